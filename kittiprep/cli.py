@@ -1,0 +1,60 @@
+"""``kittiprep`` command line. The one place that builds configurations from arguments."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from kittiprep import __version__
+from kittiprep.errors import KittiFormatError
+
+
+def _synth(args: argparse.Namespace) -> int:
+    from kittiprep.synth.config import SynthConfig
+    from kittiprep.synth.drive import generate
+
+    cfg = SynthConfig(out=args.out, frames=args.frames, seed=args.seed, drive=args.drive, jobs=args.jobs, overwrite=args.overwrite)
+    summary = generate(cfg, progress=not args.quiet)
+    print(f"synthetic drive written: {summary['drive']}")
+    print(f"  frames {summary['frames']}, {summary['points_per_scan']:.0f} points/scan, "
+          f"{summary['annotated_frames']} annotated frames ({100 * summary['annotated_density']:.1f}% of pixels), "
+          f"{100 * summary['occluded_fraction']:.1f}% of in-image points occluded, {summary['seconds']:.1f} s")
+    print(f"  annotated maps: {cfg.out / 'data_depth_annotated'}  ground truth: {cfg.out / 'truth' / cfg.drive_name}")
+    return 0
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="kittiprep", description="Prepare KITTI-style stereo + LiDAR data.")
+    parser.add_argument("--version", action="version", version=f"kittiprep {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("synth", help="write a synthetic drive in KITTI's formats, with ground truth")
+    p.add_argument("--out", required=True, help="output root folder")
+    p.add_argument("--frames", type=_positive, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--drive", default="9001", help="four-digit drive number (default 9001)")
+    p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing drive")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_synth)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (KittiFormatError, ValueError, FileExistsError, FileNotFoundError) as exc:
+        print(f"kittiprep {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,19 @@
+"""Errors raised on bad input: each names the file and the reason."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class KittiFormatError(ValueError):
+    """A KITTI file is missing, malformed or inconsistent.
+
+    Args:
+        path: the offending file or folder.
+        reason: what was expected and what was found.
+    """
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        self.path = Path(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")

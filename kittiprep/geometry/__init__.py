@@ -1,0 +1,1 @@
+"""Pure geometry over arrays: projection, motion compensation. No file I/O."""

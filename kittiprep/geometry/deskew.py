@@ -1,0 +1,97 @@
+"""Motion compensation ("deskewing") of a Velodyne sweep.
+
+KITTI's HDL-64E starts each sweep facing backwards and turns counter-clockwise seen
+from above, so a point's firing time follows from its azimuth: the fraction of the
+sweep done is ``(atan2(y, x) + pi) / (2 pi)`` (0.25 to the right, 0.5 straight ahead,
+0.75 to the left). Each point is in the sensor frame *at its firing time*; we move
+it into the sensor frame at a reference time (the camera trigger) assuming constant
+body velocity and yaw rate over the sweep, as read from the frame's OXTS packet.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kittiprep.geometry.transforms import rot_z
+
+
+def firing_fraction(points: np.ndarray) -> np.ndarray:
+    """Fraction of the sweep completed when each point was fired.
+
+    Args:
+        points: (N, >=2) Velodyne-frame coordinates.
+
+    Returns:
+        (N,) float64 in [0, 1].
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 2:
+        raise ValueError(f"points: expected (N, >=2), got {points.shape}")
+    az = np.arctan2(points[:, 1].astype(np.float64), points[:, 0].astype(np.float64))
+    return (az + np.pi) / (2.0 * np.pi)
+
+
+def planar_motion(dt: np.ndarray, velocity: np.ndarray, yaw_rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pose after ``dt`` seconds of constant body velocity and yaw rate, in the start frame.
+
+    Args:
+        dt: (N,) seconds (may be negative).
+        velocity: (3,) body-frame velocity (forward, left, up) in m/s.
+        yaw_rate: rad/s about the body's up axis.
+
+    Returns:
+        ``(R, t)``: (N, 3, 3) rotations and (N, 3) translations of the body at ``dt``
+        expressed in the body frame at 0 (x_start = R @ x_dt + t).
+    """
+    dt = np.asarray(dt, dtype=np.float64)
+    vf, vl, vu = (float(v) for v in velocity)
+    theta = yaw_rate * dt
+    # Exact integral of R(w tau) v over [0, dt]; the series form avoids 0/0 at w ~ 0.
+    if abs(yaw_rate) > 1e-9:
+        s, c1 = np.sin(theta) / yaw_rate, (1.0 - np.cos(theta)) / yaw_rate
+    else:
+        s, c1 = dt, 0.5 * yaw_rate * dt**2
+    t = np.stack([vf * s - vl * c1, vf * c1 + vl * s, vu * dt], axis=-1)
+    return rot_z(theta), t
+
+
+def deskew_points(
+    points: np.ndarray,
+    t_start: float,
+    t_end: float,
+    t_ref: float,
+    velocity: np.ndarray,
+    yaw_rate: float,
+    T_velo_imu: np.ndarray | None = None,
+) -> np.ndarray:
+    """Move each point of a sweep into the Velodyne frame at time ``t_ref``.
+
+    Args:
+        points: (N, 3+) Velodyne points, each in the sensor frame at its firing time;
+            extra columns (reflectance) are passed through.
+        t_start, t_end: sweep start and end (``velodyne_points/timestamps_{start,end}.txt``).
+        t_ref: time to compensate to (usually the camera's timestamp).
+        velocity: (3,) IMU velocity (OXTS ``vf, vl, vu``) in m/s.
+        yaw_rate: OXTS ``wu`` in rad/s.
+        T_velo_imu: (4, 4) IMU -> Velodyne; None treats the two frames as one.
+
+    Returns:
+        (N, 3+) array of the same dtype with compensated coordinates.
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 3:
+        raise ValueError(f"points: expected (N, >=3), got {points.shape}")
+    if not t_end > t_start:
+        raise ValueError(f"sweep: expected t_end > t_start, got {t_start} .. {t_end}")
+    t_fire = t_start + firing_fraction(points) * (t_end - t_start)
+    R, t = planar_motion(t_fire - t_ref, velocity, yaw_rate)
+    xyz = points[:, :3].astype(np.float64)
+    if T_velo_imu is not None:
+        T_imu_velo = np.linalg.inv(T_velo_imu)
+        xyz = xyz @ T_imu_velo[:3, :3].T + T_imu_velo[:3, 3]
+    xyz = np.einsum("nij,nj->ni", R, xyz) + t
+    if T_velo_imu is not None:
+        xyz = xyz @ T_velo_imu[:3, :3].T + T_velo_imu[:3, 3]
+    out = points.copy()
+    out[:, :3] = xyz
+    return out

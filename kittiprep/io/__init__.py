@@ -1,0 +1,1 @@
+"""Readers and writers for KITTI's file formats. No computation lives here."""

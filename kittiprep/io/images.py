@@ -1,0 +1,86 @@
+"""Image files: KITTI's 8-bit PNGs and the depth benchmark's uint16 depth PNGs.
+
+Depth PNG encoding (KITTI depth benchmark): uint16, depth in metres = value / 256,
+0 = no measurement.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from kittiprep.errors import KittiFormatError
+
+DEPTH_SCALE = 256.0
+MAX_PNG_DEPTH = 65535 / DEPTH_SCALE
+
+
+def _atomic_imwrite(path: Path, image: np.ndarray) -> None:
+    tmp = path.with_name(path.name + ".tmp.png")
+    if not cv2.imwrite(str(tmp), image):
+        raise OSError(f"{path}: OpenCV could not write the image")
+    os.replace(tmp, path)
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """Read a colour image as (H, W, 3) uint8 RGB."""
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise KittiFormatError(path, "image is missing or unreadable")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def write_rgb(path: str | Path, rgb: np.ndarray) -> None:
+    """Write (H, W, 3) uint8 RGB as PNG, atomically."""
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    _atomic_imwrite(Path(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+
+
+def write_gray(path: str | Path, gray: np.ndarray) -> None:
+    """Write (H, W) uint8 as a grey PNG, atomically."""
+    if gray.dtype != np.uint8 or gray.ndim != 2:
+        raise ValueError(f"gray: expected (H, W) uint8, got {gray.shape} {gray.dtype}")
+    _atomic_imwrite(Path(path), gray)
+
+
+def encode_depth(depth: np.ndarray) -> np.ndarray:
+    """Encode metric depth (0 or non-finite = none) as KITTI uint16 (value = depth * 256)."""
+    depth = np.asarray(depth, dtype=np.float64)
+    valid = np.isfinite(depth) & (depth > 0)
+    out = np.zeros(depth.shape, dtype=np.uint16)
+    out[valid] = np.clip(np.round(depth[valid] * DEPTH_SCALE), 1, 65535).astype(np.uint16)
+    return out
+
+
+def read_depth_png(path: str | Path, expected_size: tuple[int, int] | None = None) -> np.ndarray:
+    """Read a KITTI depth PNG.
+
+    Args:
+        path: uint16 PNG.
+        expected_size: ``(width, height)`` to check, or None.
+
+    Returns:
+        (H, W) float32 depth in metres, 0 where there is no measurement.
+
+    Raises:
+        KittiFormatError: missing/unreadable file, wrong dtype or size.
+    """
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise KittiFormatError(path, "depth map is missing or unreadable")
+    if raw.dtype != np.uint16 or raw.ndim != 2:
+        raise KittiFormatError(path, f"expected a single-channel uint16 PNG, got {raw.dtype} with shape {raw.shape}")
+    if expected_size is not None and (raw.shape[1], raw.shape[0]) != tuple(expected_size):
+        raise KittiFormatError(path, f"expected size {expected_size[0]}x{expected_size[1]}, got {raw.shape[1]}x{raw.shape[0]}")
+    return raw.astype(np.float32) / np.float32(DEPTH_SCALE)
+
+
+def write_depth_png(path: str | Path, depth: np.ndarray) -> None:
+    """Write metric depth as a KITTI uint16 depth PNG, atomically."""
+    if np.ndim(depth) != 2:
+        raise ValueError(f"depth: expected (H, W), got shape {np.shape(depth)}")
+    _atomic_imwrite(Path(path), encode_depth(depth))

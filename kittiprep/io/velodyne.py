@@ -1,0 +1,57 @@
+"""Velodyne ``.bin`` scans: float32 rows ``(x, y, z, reflectance)`` in metres, Velodyne frame."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from kittiprep.errors import KittiFormatError
+
+ROW_BYTES = 16
+
+
+def read_scan(path: str | Path, allow_empty: bool = False) -> np.ndarray:
+    """Read one scan.
+
+    Args:
+        path: a KITTI ``velodyne_points/data/%010d.bin`` file.
+        allow_empty: accept a zero-byte file (otherwise an error).
+
+    Returns:
+        (N, 4) float32 array ``x, y, z, reflectance``.
+
+    Raises:
+        KittiFormatError: missing file, a size that is not a multiple of 16 bytes,
+            an empty scan, or NaN/inf coordinates.
+    """
+    path = Path(path)
+    try:
+        raw = np.fromfile(path, dtype=np.float32)
+    except FileNotFoundError:
+        raise KittiFormatError(path, "Velodyne scan is missing") from None
+    except IsADirectoryError:
+        raise KittiFormatError(path, "expected a .bin file, found a folder") from None
+    nbytes = raw.size * 4
+    size = path.stat().st_size
+    if size % ROW_BYTES != 0 or nbytes != size:
+        raise KittiFormatError(path, f"size {size} bytes is not a multiple of {ROW_BYTES} (x, y, z, r float32); truncated?")
+    if raw.size == 0 and not allow_empty:
+        raise KittiFormatError(path, "scan is empty (0 points)")
+    scan = raw.reshape(-1, 4)
+    if not np.isfinite(scan).all():
+        bad = int((~np.isfinite(scan).all(axis=1)).sum())
+        raise KittiFormatError(path, f"{bad} points have NaN or inf values")
+    return scan
+
+
+def write_scan(path: str | Path, scan: np.ndarray) -> None:
+    """Write an (N, 4) scan as float32, atomically (temporary name, then rename)."""
+    scan = np.ascontiguousarray(scan, dtype=np.float32)
+    if scan.ndim != 2 or scan.shape[1] != 4:
+        raise ValueError(f"scan: expected shape (N, 4), got {scan.shape}")
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    scan.tofile(tmp)
+    os.replace(tmp, path)

@@ -1,0 +1,73 @@
+"""Annotated depth maps the way Uhrig et al. built KITTI's: accumulate the +-5
+neighbouring motion-compensated scans and keep only points consistent with the
+surface the camera sees.
+
+Uhrig et al. checked consistency against a stereo reconstruction; the synthetic
+world has the true surface, so the check is made against the dense true depth. The
+tolerances and the odometry error below were chosen so that the density (about 20%
+of pixels, 25-35% in the lower rows, none above the LiDAR's view) matches the real
+annotated map of drive 0001 frame 5 (19.5%, 24-42% in the lower rows).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kittiprep.geometry.projection import depth_map_from_projection
+
+WINDOW = 5  # scans on each side
+# Registration error of a neighbouring scan, per frame of distance (Uhrig et al.
+# registered scans with the vehicle's odometry, which drifts).
+ODOMETRY_SIGMA_M = 0.015
+ODOMETRY_SIGMA_YAW = 3e-4
+
+
+def misregister(points: np.ndarray, center: np.ndarray, frames_apart: int, rng: np.random.Generator) -> np.ndarray:
+    """Apply a small random rigid error to a neighbouring scan's world points.
+
+    Args:
+        points: (N, 3) world points; center: (3,) sensor position the rotation turns about.
+        frames_apart: distance in frames from the annotated frame (0 = no error).
+    """
+    if frames_apart == 0:
+        return points
+    yaw = rng.normal(0, ODOMETRY_SIGMA_YAW * frames_apart)
+    shift = rng.normal(0, ODOMETRY_SIGMA_M * frames_apart, 3) * [1, 1, 0.5]
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    return (points - center) @ R.T + center + shift
+
+
+def annotated_depth(
+    world_points: np.ndarray,
+    T_cam_world: np.ndarray,
+    K: np.ndarray,
+    true_depth: np.ndarray,
+    rel_tol: float = 0.005,
+    abs_tol: float = 0.02,
+) -> np.ndarray:
+    """Build one annotated map.
+
+    Args:
+        world_points: (N, 3) measured LiDAR points of the accumulated scans, world frame.
+        T_cam_world: (4, 4) world -> rectified camera.
+        K: (3, 3) camera intrinsics.
+        true_depth: (H, W) dense true depth (0 = sky).
+        rel_tol, abs_tol: a point is kept when ``|z - true| <= rel_tol * true + abs_tol``.
+
+    Returns:
+        (H, W) float32 depth, 0 where no consistent point fell.
+    """
+    height, width = true_depth.shape
+    cam = world_points @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    front = cam[:, 2] > 0.5
+    cam = cam[front]
+    uv = cam[:, :2] / cam[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    col, row = np.rint(uv[:, 0]).astype(np.int64), np.rint(uv[:, 1]).astype(np.int64)
+    inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    truth = np.zeros(len(cam))
+    truth[inside] = true_depth[row[inside], col[inside]]
+    z = cam[:, 2]
+    keep = inside & (truth > 0) & (np.abs(z - truth) <= rel_tol * truth + abs_tol)
+    depth, _ = depth_map_from_projection(uv[keep], z[keep], width, height)
+    return depth

@@ -1,0 +1,254 @@
+"""Procedural street scene along the ego trajectory, as one triangle mesh.
+
+Every triangle carries a material, a base colour and a LiDAR reflectance. The scene
+is built to produce what makes real data hard: thin poles, parked cars, trees and
+building edges close to the road (camera-LiDAR parallax occlusions), tall facades
+and far structure above the LiDAR's +2 degree field of view, open sky.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+import open3d as o3d
+
+from kittiprep.synth.trajectory import Trajectory
+
+
+class Material(IntEnum):
+    SKY = 0
+    ROAD = 1
+    SIDEWALK = 2
+    MARKING = 3
+    BUILDING = 4
+    CAR = 5
+    GLASS = 6
+    POLE = 7
+    TRUNK = 8
+    FOLIAGE = 9
+    FAR = 10
+    GRASS = 11
+    SIGN = 12
+
+
+# Lateral layout relative to the ego lane centre (left positive), metres.
+ROAD_RIGHT, ROAD_LEFT = -5.0, 8.5
+WALK_RIGHT, WALK_LEFT = -9.0, 12.5
+KERB_HEIGHT = 0.12
+
+
+@dataclass(frozen=True)
+class SceneMesh:
+    """Triangle soup with per-triangle attributes.
+
+    Attributes:
+        vertices: (V, 3) float32 world coordinates.
+        triangles: (F, 3) uint32.
+        material: (F,) uint8 :class:`Material`.
+        color: (F, 3) float32 linear RGB base colour in [0, 1].
+        reflectance: (F,) float32 LiDAR reflectance in [0, 1].
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    material: np.ndarray
+    color: np.ndarray
+    reflectance: np.ndarray
+
+    def raycasting_scene(self) -> o3d.t.geometry.RaycastingScene:
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(self.vertices), o3d.core.Tensor(self.triangles))
+        return scene
+
+
+class _Builder:
+    def __init__(self) -> None:
+        self.v: list[np.ndarray] = []
+        self.f: list[np.ndarray] = []
+        self.attrs: list[tuple[int, int, tuple[float, float, float], float]] = []
+        self.n_vertices = 0
+
+    def add(self, vertices: np.ndarray, triangles: np.ndarray, material: Material, color, reflectance: float) -> None:
+        self.v.append(np.asarray(vertices, dtype=np.float64))
+        self.f.append(np.asarray(triangles, dtype=np.int64) + self.n_vertices)
+        self.attrs.append((len(triangles), int(material), tuple(float(c) for c in color), float(reflectance)))
+        self.n_vertices += len(vertices)
+
+    def build(self) -> SceneMesh:
+        counts = np.array([a[0] for a in self.attrs])
+        return SceneMesh(
+            vertices=np.concatenate(self.v).astype(np.float32),
+            triangles=np.concatenate(self.f).astype(np.uint32),
+            material=np.repeat([a[1] for a in self.attrs], counts).astype(np.uint8),
+            color=np.repeat(np.array([a[2] for a in self.attrs]), counts, axis=0).astype(np.float32),
+            reflectance=np.repeat([a[3] for a in self.attrs], counts).astype(np.float32),
+        )
+
+
+_BOX_FACES = np.array(
+    [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+     [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]]
+)
+
+
+def box(center: np.ndarray, size: tuple[float, float, float], yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """Box with its base centred at ``center`` (3,), ``size`` (forward, left, up), rotated by ``yaw``."""
+    L, W, H = size
+    x = np.array([-L, L, L, -L]) / 2
+    y = np.array([-W, -W, W, W]) / 2
+    corners = np.concatenate([np.stack([x, y, np.zeros(4)], 1), np.stack([x, y, np.full(4, H)], 1)])
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    return corners @ R.T + center, _BOX_FACES
+
+
+def cylinder(base: np.ndarray, radius: float, height: float, sides: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """Closed prism approximating a vertical cylinder standing on ``base``."""
+    ang = np.arange(sides) * 2 * np.pi / sides
+    ring = np.stack([radius * np.cos(ang), radius * np.sin(ang), np.zeros(sides)], 1)
+    verts = np.concatenate([ring, ring + [0, 0, height], [[0, 0, 0], [0, 0, height]]]) + base
+    i = np.arange(sides)
+    j = (i + 1) % sides
+    side = np.concatenate([np.stack([i, j, j + sides], 1), np.stack([i, j + sides, i + sides], 1)])
+    caps = np.concatenate([np.stack([np.full(sides, 2 * sides), j, i], 1), np.stack([np.full(sides, 2 * sides + 1), i + sides, j + sides], 1)])
+    return verts, np.concatenate([side, caps])
+
+
+_SPHERE = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=8)
+_SPHERE_V = np.asarray(_SPHERE.vertices)
+_SPHERE_F = np.asarray(_SPHERE.triangles)
+
+
+def blob(center: np.ndarray, radius: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Irregular sphere (a tree crown): unit sphere with smooth radial bumps."""
+    k = rng.normal(size=(3, 3))
+    bumps = 1.0 + 0.18 * np.sin(_SPHERE_V @ k).sum(1) / 3
+    return _SPHERE_V * (radius * bumps)[:, None] * [1, 1, 0.85] + center, _SPHERE_F
+
+
+class _Path:
+    """Arc-length parametrisation of the ego trajectory for placing objects."""
+
+    def __init__(self, traj: Trajectory) -> None:
+        s = traj.arc_length()
+        keep = np.concatenate([[True], np.diff(s) > 1e-6])
+        self.s, self.x, self.y, self.yaw = s[keep], traj.x[keep], traj.y[keep], traj.yaw[keep]
+        self.s_min, self.s_max = float(self.s[0]), float(self.s[-1])
+
+    def at(self, s: float, lateral: float, z: float = 0.0) -> tuple[np.ndarray, float]:
+        x, y, yaw = (np.interp(s, self.s, a) for a in (self.x, self.y, self.yaw))
+        return np.array([x - lateral * np.sin(yaw), y + lateral * np.cos(yaw), z]), float(yaw)
+
+
+FACADE_COLORS = np.array([[0.72, 0.62, 0.48], [0.55, 0.25, 0.18], [0.6, 0.6, 0.6], [0.85, 0.82, 0.75], [0.75, 0.65, 0.35], [0.45, 0.5, 0.55]])
+CAR_COLORS = np.array([[0.7, 0.05, 0.05], [0.05, 0.1, 0.5], [0.85, 0.85, 0.85], [0.1, 0.1, 0.1], [0.5, 0.5, 0.52], [0.1, 0.35, 0.15], [0.8, 0.6, 0.1]])
+
+
+def _ground(b: _Builder, path: _Path, step: float = 1.0) -> None:
+    s = np.arange(path.s_min, path.s_max, step)
+    lat = np.array([-60.0, WALK_RIGHT, ROAD_RIGHT, ROAD_RIGHT, ROAD_LEFT, ROAD_LEFT, WALK_LEFT, 60.0])
+    z = np.array([KERB_HEIGHT] * 3 + [0.0, 0.0] + [KERB_HEIGHT] * 3)
+    mats = [Material.GRASS, Material.SIDEWALK, Material.SIDEWALK, Material.ROAD, Material.SIDEWALK, Material.SIDEWALK, Material.GRASS]
+    colors = {Material.GRASS: (0.25, 0.4, 0.15), Material.SIDEWALK: (0.62, 0.6, 0.57), Material.ROAD: (0.3, 0.3, 0.31)}
+    refl = {Material.GRASS: 0.3, Material.SIDEWALK: 0.35, Material.ROAD: 0.25}
+    pts = np.array([[path.at(si, li, zi)[0] for li, zi in zip(lat, z)] for si in s])  # (S, L, 3)
+    n_s = len(s)
+    for k, mat in enumerate(mats):
+        v = np.concatenate([pts[:, k], pts[:, k + 1]])
+        i = np.arange(n_s - 1)
+        f = np.concatenate([np.stack([i, i + 1, i + n_s + 1], 1), np.stack([i, i + n_s + 1, i + n_s], 1)])
+        b.add(v, f, mat, colors[mat], refl[mat])
+    # A wide plane under everything so that no ray escapes below the horizon.
+    cx, cy = path.x.mean(), path.y.mean()
+    big = np.array([[cx - 5000, cy - 5000, -0.05], [cx + 5000, cy - 5000, -0.05], [cx + 5000, cy + 5000, -0.05], [cx - 5000, cy + 5000, -0.05]])
+    b.add(big, np.array([[0, 1, 2], [0, 2, 3]]), Material.GRASS, colors[Material.GRASS], 0.3)
+
+
+def _markings(b: _Builder, path: _Path) -> None:
+    def strip(s0: float, s1: float, lateral: float, width: float) -> None:
+        s = np.linspace(s0, s1, max(2, int((s1 - s0) / 1.0) + 1))
+        left = np.array([path.at(si, lateral + width / 2, 0.004)[0] for si in s])
+        right = np.array([path.at(si, lateral - width / 2, 0.004)[0] for si in s])
+        n = len(s)
+        i = np.arange(n - 1)
+        f = np.concatenate([np.stack([i, i + 1, i + n + 1], 1), np.stack([i, i + n + 1, i + n], 1)])
+        b.add(np.concatenate([right, left]), f, Material.MARKING, (0.9, 0.9, 0.88), 0.8)
+
+    for lateral in (-3.0, 6.5):
+        strip(path.s_min, path.s_max, lateral, 0.15)
+    for s0 in np.arange(path.s_min, path.s_max - 3.0, 9.0):
+        strip(s0, s0 + 3.0, 1.75, 0.12)
+
+
+def _buildings(b: _Builder, path: _Path, rng: np.random.Generator) -> None:
+    for side, front in ((-1, -WALK_RIGHT), (1, WALK_LEFT)):
+        s = path.s_min
+        while s < path.s_max:
+            s += rng.uniform(4, 14) if rng.random() < 0.3 else rng.uniform(0.0, 1.5)
+            length, depth, height = rng.uniform(8, 24), rng.uniform(8, 15), rng.uniform(6, 24)
+            lateral = side * (front + rng.uniform(0, 3) + depth / 2)
+            center, yaw = path.at(s + length / 2, lateral, 0.0)
+            color = FACADE_COLORS[rng.integers(len(FACADE_COLORS))] * rng.uniform(0.85, 1.1)
+            b.add(*box(center, (length, depth, height), yaw), Material.BUILDING, np.clip(color, 0, 1), rng.uniform(0.2, 0.5))
+            s += length
+
+
+def _street_furniture(b: _Builder, path: _Path, rng: np.random.Generator) -> None:
+    for side_lat in ((ROAD_RIGHT - 0.6, WALK_RIGHT + 1.8, ROAD_RIGHT + 1.0), (ROAD_LEFT + 0.6, WALK_LEFT - 1.8, ROAD_LEFT - 1.0)):
+        pole_lat, tree_lat, car_lat = side_lat
+        s = path.s_min + rng.uniform(0, 10)
+        while s < path.s_max:  # poles, some carrying a sign
+            base, yaw = path.at(s, pole_lat, KERB_HEIGHT)
+            r, h = rng.uniform(0.06, 0.15), rng.uniform(3.5, 8.0)
+            b.add(*cylinder(base, r, h), Material.POLE, (0.45, 0.46, 0.48), 0.6)
+            if rng.random() < 0.4:
+                b.add(*box(base + [0, 0, 2.0], (0.06, 0.7, 0.7), yaw), Material.SIGN, rng.choice([(0.8, 0.1, 0.1), (0.1, 0.2, 0.7), (0.9, 0.8, 0.1)]), 0.95)
+            s += rng.uniform(10, 28)
+        s = path.s_min + rng.uniform(0, 8)
+        while s < path.s_max:  # trees
+            if rng.random() < 0.6:
+                base, _ = path.at(s, tree_lat + rng.uniform(-0.5, 0.5), KERB_HEIGHT)
+                trunk_h, crown = rng.uniform(2.0, 3.5), rng.uniform(1.2, 2.6)
+                b.add(*cylinder(base, rng.uniform(0.12, 0.25), trunk_h + crown * 0.5, sides=10), Material.TRUNK, (0.3, 0.2, 0.12), 0.4)
+                green = np.array([0.15, 0.35, 0.1]) * rng.uniform(0.7, 1.3)
+                b.add(*blob(base + [0, 0, trunk_h + crown * 0.6], crown, rng), Material.FOLIAGE, np.clip(green, 0, 1), 0.45)
+            s += rng.uniform(7, 18)
+        s = path.s_min
+        while s < path.s_max:  # parked cars
+            s += rng.uniform(5.5, 8.0)
+            if rng.random() < 0.45:
+                length, width = rng.uniform(3.8, 4.8), rng.uniform(1.7, 1.9)
+                base, yaw = path.at(s, car_lat + rng.uniform(-0.3, 0.3), 0.0)
+                yaw += rng.normal(0, 0.03)
+                paint = CAR_COLORS[rng.integers(len(CAR_COLORS))]
+                b.add(*box(base + [0, 0, 0.3], (length, width, 0.75), yaw), Material.CAR, paint, 0.7)
+                b.add(*box(base + [0, 0, 1.05], (length * 0.55, width * 0.92, 0.5), yaw), Material.GLASS, (0.08, 0.1, 0.12), 0.15)
+                for dx in (-0.32, 0.32):  # wheels, so the gap under the body is not empty
+                    for dy in (-0.42, 0.42):
+                        c = base + [dx * length * np.cos(yaw) - dy * width * np.sin(yaw), dx * length * np.sin(yaw) + dy * width * np.cos(yaw), 0.0]
+                        b.add(*box(c, (0.6, 0.2, 0.6), yaw), Material.TRUNK, (0.05, 0.05, 0.05), 0.1)
+
+
+def _far_structure(b: _Builder, path: _Path, rng: np.random.Generator) -> None:
+    """Large blocks 60-180 m away: visible to the cameras, beyond the LiDAR's reach or above its view."""
+    s = path.s_min
+    while s < path.s_max:
+        for side in (-1, 1):
+            center, yaw = path.at(s, side * rng.uniform(60, 180), 0.0)
+            size = (rng.uniform(20, 50), rng.uniform(15, 40), rng.uniform(15, 55))
+            b.add(*box(center, size, yaw + rng.normal(0, 0.3)), Material.FAR, rng.uniform(0.4, 0.7, 3), 0.3)
+        s += rng.uniform(25, 50)
+
+
+def build_scene(traj: Trajectory, rng: np.random.Generator) -> SceneMesh:
+    """Build the whole scene along ``traj`` (deterministic for a given ``rng`` state)."""
+    path = _Path(traj)
+    b = _Builder()
+    _ground(b, path)
+    _markings(b, path)
+    _buildings(b, path, rng)
+    _street_furniture(b, path, rng)
+    _far_structure(b, path, rng)
+    return b.build()

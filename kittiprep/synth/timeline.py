@@ -1,0 +1,46 @@
+"""Sensor timing of a synthetic drive, modelled on KITTI's (measured on drive 0001).
+
+The Velodyne sweeps back to back (each sweep's end is the next one's start, about
+0.1036 s apart); ``timestamps.txt`` is the middle of the sweep (the laser faces
+forward); the cameras trigger about 10.6 ms later and the OXTS packet about 20.9 ms
+later, as in the real drive.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PERIOD = 0.1036
+CAMERA_DELAY = 0.0106
+OXTS_DELAY = 0.0209
+# 2011-09-26 13:00:00 in seconds since 1970.
+DAY_START = 1317042000.0
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """Times in seconds relative to ``base`` (absolute = base + relative).
+
+    Attributes:
+        base: absolute seconds since 1970 of relative time 0 (= camera frame 0).
+        velo_start, velo_end, velo_mid, camera, oxts: (N,) relative seconds.
+    """
+
+    base: float
+    velo_start: np.ndarray
+    velo_end: np.ndarray
+    velo_mid: np.ndarray
+    camera: np.ndarray
+    oxts: np.ndarray
+
+
+def make_timeline(frames: int, rng: np.random.Generator) -> Timeline:
+    bounds = np.arange(frames + 1) * PERIOD + rng.normal(0, 2e-4, frames + 1)
+    mid = 0.5 * (bounds[:-1] + bounds[1:])
+    camera = mid + CAMERA_DELAY + rng.normal(0, 1e-4, frames)
+    oxts = mid + OXTS_DELAY + rng.normal(0, 2e-4, frames)
+    shift = camera[0]
+    base = DAY_START + float(rng.integers(0, 3600)) + shift
+    return Timeline(base, bounds[:-1] - shift, bounds[1:] - shift, mid - shift, camera - shift, oxts - shift)

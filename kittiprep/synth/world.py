@@ -1,0 +1,83 @@
+"""Everything that defines one synthetic drive, rebuilt identically from its seed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import open3d as o3d
+
+from kittiprep.calibration import Calibration, calibration_from_files_content, invert_rigid
+from kittiprep.io.calib_files import parse_calib_text, format_calib_text
+from kittiprep.synth import kitti_calib
+from kittiprep.synth.lidar import Hdl64
+from kittiprep.synth.scene import SceneMesh, build_scene
+from kittiprep.synth.textures import make_noise_tile
+from kittiprep.synth.timeline import Timeline, make_timeline
+from kittiprep.synth.trajectory import Trajectory, make_trajectory
+
+MARGIN = 15.0  # s of trajectory before the first and after the last frame
+
+
+def builtin_calibration() -> Calibration:
+    """The real 2011_09_26 calibration as a :class:`Calibration`."""
+    parse = lambda entries: parse_calib_text(format_calib_text(entries))  # noqa: E731
+    return calibration_from_files_content(
+        parse(kitti_calib.CAM_TO_CAM), parse(kitti_calib.VELO_TO_CAM), parse(kitti_calib.IMU_TO_VELO), source="builtin 2011_09_26"
+    )
+
+
+@dataclass(frozen=True)
+class World:
+    """Seeded world: timing, trajectory, scene, sensor and lighting."""
+
+    seed: int
+    frames: int
+
+    @cached_property
+    def _rng_streams(self) -> dict[str, np.random.Generator]:
+        return {name: np.random.default_rng([self.seed, k]) for k, name in enumerate(("time", "traj", "scene", "lidar", "light", "tex"))}
+
+    @cached_property
+    def calib(self) -> Calibration:
+        return builtin_calibration()
+
+    @cached_property
+    def timeline(self) -> Timeline:
+        return make_timeline(self.frames, self._rng_streams["time"])
+
+    @cached_property
+    def trajectory(self) -> Trajectory:
+        tl = self.timeline
+        return make_trajectory(self._rng_streams["traj"], float(tl.velo_start[0]) - MARGIN, float(tl.velo_end[-1]) + MARGIN)
+
+    @cached_property
+    def mesh(self) -> SceneMesh:
+        return build_scene(self.trajectory, self._rng_streams["scene"])
+
+    @cached_property
+    def raycaster(self) -> o3d.t.geometry.RaycastingScene:
+        return self.mesh.raycasting_scene()
+
+    @cached_property
+    def lidar(self) -> Hdl64:
+        return Hdl64.kitti_like(self._rng_streams["lidar"])
+
+    @cached_property
+    def sun(self) -> np.ndarray:
+        rng = self._rng_streams["light"]
+        el, az = rng.uniform(np.radians(30), np.radians(60)), rng.uniform(-np.pi, np.pi)
+        return np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+
+    @cached_property
+    def tile(self) -> np.ndarray:
+        return make_noise_tile(self._rng_streams["tex"])
+
+    @cached_property
+    def T_imu_velo(self) -> np.ndarray:
+        return invert_rigid(self.calib.T_velo_imu)
+
+    def T_world_velo(self, times: np.ndarray) -> np.ndarray:
+        """(N, 4, 4) Velodyne poses at relative ``times``."""
+        return self.trajectory.T_world_imu(times) @ self.T_imu_velo
