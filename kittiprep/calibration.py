@@ -33,9 +33,14 @@ def rigid(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def invert_rigid(T: np.ndarray) -> np.ndarray:
-    """Invert a 4x4 rigid transform exactly (R^T, -R^T t)."""
-    R, t = T[:3, :3], T[:3, 3]
-    return rigid(R.T, -R.T @ t)
+    """Invert a 4x4 rigid transform.
+
+    KITTI's rotations are printed to 7 digits and are not exactly orthonormal, so the
+    general inverse is used: projecting and back-projecting then round-trips exactly.
+    """
+    if np.shape(T) != (4, 4):
+        raise ValueError(f"T: expected shape (4, 4), got {np.shape(T)}")
+    return np.linalg.inv(T)
 
 
 @dataclass(frozen=True)

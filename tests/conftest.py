@@ -1,0 +1,32 @@
+"""Shared fixtures: a small synthetic drive and the real KITTI sample (if present)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from kittiprep.synth.config import SynthConfig
+from kittiprep.synth.drive import generate
+
+REPO = Path(__file__).resolve().parents[1]
+KITTI_SAMPLE = REPO.parent / "shared" / "kitti_sample"
+SAMPLE_DATE = KITTI_SAMPLE / "raw" / "2011_09_26"
+SAMPLE_DRIVE = SAMPLE_DATE / "2011_09_26_drive_0001_sync"
+SAMPLE_FRAME = 5
+SYNTH_FRAMES = 12
+
+
+@pytest.fixture(scope="session")
+def kitti_sample() -> Path:
+    """The real KITTI frame in ../shared/kitti_sample (skips when it is absent)."""
+    if not SAMPLE_DRIVE.is_dir():
+        pytest.skip(f"real KITTI sample not found at {KITTI_SAMPLE} (it lives outside the repository, in ../shared)")
+    return KITTI_SAMPLE
+
+
+@pytest.fixture(scope="session")
+def synth_drive(tmp_path_factory) -> tuple[SynthConfig, dict]:
+    """A 12-frame synthetic drive (annotated maps for frames 5 and 6), built once per session."""
+    cfg = SynthConfig(out=tmp_path_factory.mktemp("synth"), frames=SYNTH_FRAMES, seed=3, jobs=2)
+    return cfg, generate(cfg, progress=False)
