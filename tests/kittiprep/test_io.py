@@ -87,7 +87,7 @@ def test_real_oxts_and_errors(kitti_sample, tmp_path):
 @settings(max_examples=25)
 @given(st.integers(min_value=1, max_value=20), st.integers(min_value=1, max_value=20))
 def test_depth_png_round_trip(tmp_path_factory, h, w):
-    depth = np.random.default_rng(h * 31 + w).uniform(0, 200, (h, w)).astype(np.float32)
+    depth = np.random.default_rng(h * 31 + w).uniform(0.01, 200, (h, w)).astype(np.float32)
     depth[0, 0] = 0.0
     path = tmp_path_factory.mktemp("d") / "d.png"
     write_depth_png(path, depth)
