@@ -5,4 +5,4 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh"
 cd "$ROOT"
 OUT="${1:-$ROOT/data/synth}"
-"$ROOT/.venv/bin/kittiprep" synth --out "$OUT" --frames 50 --seed 0
+"$ROOT/.venv/bin/kittiprep" synth --out "$OUT" --frames 50 --seed 0 --overwrite
