@@ -1,11 +1,14 @@
 """Motion compensation ("deskewing") of a Velodyne sweep.
 
-KITTI's HDL-64E starts each sweep facing backwards and turns counter-clockwise seen
-from above, so a point's firing time follows from its azimuth: the fraction of the
-sweep done is ``(atan2(y, x) + pi) / (2 pi)`` (0.25 to the right, 0.5 straight ahead,
-0.75 to the left). Each point is in the sensor frame *at its firing time*; we move
-it into the sensor frame at a reference time (the camera trigger) assuming constant
-body velocity and yaw rate over the sweep, as read from the frame's OXTS packet.
+KITTI's HDL-64E starts each sweep facing backwards and turns clockwise seen from
+above (left side first), so a point's firing time follows from its azimuth: the
+fraction of the sweep done is ``(pi - atan2(y, x)) / (2 pi)`` (0.25 to the left, 0.5
+straight ahead at ``timestamps.txt``, 0.75 to the right). The direction is measured,
+not assumed: on the real sample frame it reproduces the official ``velodyne_raw`` map
+on 89% of its pixels, the counter-clockwise reading on 24% (see the README). Each point
+is in the sensor frame *at its firing time*; we move it into the sensor frame at a
+reference time assuming constant velocity and yaw rate over the sweep, as read from
+the frame's OXTS packet.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ def firing_fraction(points: np.ndarray) -> np.ndarray:
     if points.ndim != 2 or points.shape[1] < 2:
         raise ValueError(f"points: expected (N, >=2), got {points.shape}")
     az = np.arctan2(points[:, 1].astype(np.float64), points[:, 0].astype(np.float64))
-    return (az + np.pi) / (2.0 * np.pi)
+    return (np.pi - az) / (2.0 * np.pi)
 
 
 def planar_motion(dt: np.ndarray, velocity: np.ndarray, yaw_rate: float) -> tuple[np.ndarray, np.ndarray]:

@@ -4,9 +4,11 @@ Beams: 32 upper lasers from +2.0 to -8.33 deg (~1/3 deg apart) and 32 lower lase
 from -8.83 to -24.9 deg (~1/2 deg apart). Azimuth: 2000 columns per turn (0.18 deg),
 the spacing measured on the real KITTI sample (1836 points per ring over the ~340 deg
 kept; the HDL-64E's 0.08-0.09 deg figure holds at 5 Hz, not at KITTI's 10 Hz).
-A sweep starts facing backwards and turns counter-clockwise, as KITTI's; every column
-is fired from the sensor pose at its own time, and each point is stored in the sensor
-frame at that time, so the raw scan is skewed exactly as a real one.
+A sweep starts facing backwards and turns clockwise seen from above, as KITTI's (see
+:mod:`kittiprep.geometry.deskew`); every column is fired from the sensor pose at its
+own time, and each point is stored in the sensor frame at that time, so the raw scan
+is skewed exactly as a real one. Points are written ring by ring, top beam first, with
+azimuth increasing within a ring, the order of KITTI's ``.bin`` files.
 """
 
 from __future__ import annotations
@@ -41,8 +43,12 @@ class Hdl64:
 
     @property
     def azimuth(self) -> np.ndarray:
-        """(C,) column azimuths in rad, increasing from -pi (behind) in firing order."""
+        """(C,) column azimuths in rad, increasing from -pi (behind, to the right)."""
         return -np.pi + (np.arange(self.n_columns) + 0.5) * 2 * np.pi / self.n_columns
+
+    def firing_fraction(self) -> np.ndarray:
+        """(C,) fraction of the sweep done when each column fires (clockwise from the back)."""
+        return (np.pi - self.azimuth) / (2 * np.pi)
 
     def directions(self) -> np.ndarray:
         """(64, C, 3) unit ray directions in the sensor frame (x forward, y left, z up)."""
@@ -85,11 +91,11 @@ def simulate_sweep(
     Args:
         directions: (64, C, 3) from :meth:`Hdl64.directions` (reused across sweeps).
         T_world_velo_at: callable (C,) times -> (C, 4, 4) Velodyne poses.
-        t_start, t_end: sweep interval; column c fires at ``t_start + (c + 0.5) / C * (t_end - t_start)``.
+        t_start, t_end: sweep interval; a column fires at ``t_start + firing_fraction * (t_end - t_start)``.
         rng: noise source (per sweep, for determinism).
     """
     n_beams, n_cols, _ = directions.shape
-    t_col = t_start + (np.arange(n_cols) + 0.5) / n_cols * (t_end - t_start)
+    t_col = t_start + lidar.firing_fraction() * (t_end - t_start)
     T = T_world_velo_at(t_col)  # (C, 4, 4)
     dirs_world = np.einsum("cij,bcj->bci", T[:, :3, :3], directions)  # (B, C, 3)
     origins = np.broadcast_to(T[None, :, :3, 3], dirs_world.shape)
@@ -103,7 +109,7 @@ def simulate_sweep(
     # Grazing and far returns drop out more often, as on the real sensor.
     p_drop = DROPOUT + 0.3 * (cos_inc < 0.08) + 0.1 * (rng_true > 80)
     ok &= rng.random(ok.size) >= p_drop
-    idx = np.nonzero(ok)[0]  # ring-major order: top beam first, columns in firing order
+    idx = np.nonzero(ok)[0]  # ring-major order: top beam first, azimuth increasing
     measured = rng_true[idx] + rng.normal(0.0, RANGE_NOISE, idx.size)
     local = directions.reshape(-1, 3)[idx] * measured[:, None]
     refl = mesh.reflectance[prim[idx].astype(np.int64)] * (0.35 + 0.65 * cos_inc[idx]) + rng.normal(0, 0.03, idx.size)

@@ -7,9 +7,9 @@ from kittiprep.synth.world import builtin_calibration
 
 
 def test_firing_fraction_follows_kitti_rotation():
-    # Starts behind the car, turns counter-clockwise: right 0.25, front 0.5, left 0.75.
-    pts = np.array([[0.0, -5.0, 0], [5.0, 0.0, 0], [0.0, 5.0, 0], [-5.0, -1e-9, 0]])
-    np.testing.assert_allclose(firing_fraction(pts), [0.25, 0.5, 0.75, 0.0], atol=1e-9)
+    # Starts behind the car, turns clockwise seen from above: left 0.25, front 0.5, right 0.75.
+    pts = np.array([[0.0, 5.0, 0], [5.0, 0.0, 0], [0.0, -5.0, 0], [-5.0, 1e-9, 0], [-5.0, -1e-9, 0]])
+    np.testing.assert_allclose(firing_fraction(pts), [0.25, 0.5, 0.75, 0.0, 1.0], atol=1e-9)
 
 
 def test_planar_motion_straight_and_circle():
