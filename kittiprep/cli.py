@@ -23,6 +23,17 @@ def _synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _project(args: argparse.Namespace) -> int:
+    from kittiprep.project.config import ProjectConfig
+    from kittiprep.project.run import run_projection
+
+    cfg = ProjectConfig(drive=args.drive, out=args.out, cams=tuple(args.cams), deskew=args.deskew, velocity_model=args.velocity_model,
+                        jobs=args.jobs, format=args.format, overwrite=args.overwrite, skip_bad=args.skip_bad)
+    summary = run_projection(cfg, progress=not args.quiet)
+    print(summary.render())
+    return 0
+
+
 def _positive(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -43,6 +54,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing drive")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_synth)
+
+    p = sub.add_parser("project", help="project Velodyne scans into the rectified cameras (KITTI velodyne_raw maps)")
+    p.add_argument("--drive", required=True, help="RAW/<date>/<date>_drive_<NNNN>_sync")
+    p.add_argument("--out", required=True, help="output root (gets <drive>/proj_depth/velodyne_raw/image_0X/)")
+    p.add_argument("--cams", type=int, nargs="+", default=[2, 3])
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--deskew", dest="deskew", action="store_true", default=None, help="motion-compensate (default where OXTS exists)")
+    g.add_argument("--no-deskew", dest="deskew", action="store_false")
+    p.add_argument("--velocity-model", choices=["forward", "full"], default="forward",
+                   help="forward: OXTS vf + yaw rate (default, best on the official maps); full: also vl, vu")
+    p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
+    p.add_argument("--format", choices=["png", "npz"], default="png")
+    p.add_argument("--overwrite", action="store_true", help="redo frames whose outputs exist")
+    p.add_argument("--skip-bad", action="store_true", help="record bad frames in the summary and go on")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_project)
     return parser
 
 
@@ -51,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (KittiFormatError, ValueError, FileExistsError, FileNotFoundError) as exc:
+    except (KittiFormatError, ValueError, FileExistsError, FileNotFoundError, NotADirectoryError) as exc:
         print(f"kittiprep {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

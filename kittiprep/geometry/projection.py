@@ -1,8 +1,18 @@
-"""Projection of Velodyne points into a rectified camera with a true z-buffer."""
+"""Projection of Velodyne points into the rectified cameras with a true z-buffer.
+
+Pixel of a point: ``(round(u), round(v))``; depth: the camera z (the third row of
+``P_rect_0X @ R_rect_00 @ T_cam0_velo``); where several points fall on one pixel the
+nearest is kept (monodepth2's ``sub2ind`` merge of neighbouring pixels is not
+reproduced).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
+
+from kittiprep.calibration import Calibration
 
 
 def project_to_camera(points: np.ndarray, P_velo_to_image: np.ndarray, min_depth: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -14,8 +24,8 @@ def project_to_camera(points: np.ndarray, P_velo_to_image: np.ndarray, min_depth
         min_depth: points nearer than this (or behind the camera) are dropped.
 
     Returns:
-        ``(u, v, z, index)``-like tuple ``(uv, z, keep)``: (M, 2) float64 pixel
-        coordinates, (M,) depth (camera z) and (M,) indices into ``points``.
+        ``(uv, z, keep)``: (M, 2) float64 pixel coordinates, (M,) camera depth and (M,)
+        indices into ``points`` of the points kept.
     """
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 3:
@@ -30,27 +40,111 @@ def project_to_camera(points: np.ndarray, P_velo_to_image: np.ndarray, min_depth
     return uv, h[:, 2], keep
 
 
-def depth_map_from_projection(uv: np.ndarray, z: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rasterise projected points into a sparse depth map, nearest point per pixel.
+def pixel_indices(uv: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat pixel index ``row * width + col`` of each (u, v), and the mask of those inside."""
+    col = np.rint(uv[:, 0]).astype(np.int64)
+    row = np.rint(uv[:, 1]).astype(np.int64)
+    inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    return row * width + col, inside
 
-    Pixel of a point = ``(round(u), round(v))``; points outside the image are dropped.
+
+def rasterize_nearest(flat: np.ndarray, z: np.ndarray, n_pixels: int, with_winner: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    """Z-buffer: for each pixel the nearest of the points that fall on it.
+
+    Args:
+        flat: (M,) int flat pixel index of each point (all inside the image).
+        z: (M,) positive depths.
+        n_pixels: height * width.
+        with_winner: also return the index of the point kept at each pixel.
+
+    Returns:
+        ``(depth, winner)``: (n_pixels,) float32 depth (0 = empty) and (n_pixels,)
+        int64 index into ``flat``/``z`` of the point kept (-1 = empty), or None.
+    """
+    # One sort of (pixel, depth) packed in an int64 key: positive float32 depths
+    # order like their bit patterns, so the first entry of a pixel group is the nearest.
+    z32 = np.asarray(z, dtype=np.float32)
+    key = (np.asarray(flat, dtype=np.int64) << 32) | z32.view(np.uint32).astype(np.int64)
+    depth = np.zeros(n_pixels, dtype=np.float32)
+    if not with_winner:  # fast path: sort the keys themselves, no gathers
+        key.sort()
+        pix = key >> 32
+        first = np.ones(pix.size, dtype=bool)
+        first[1:] = pix[1:] != pix[:-1]
+        depth[pix[first]] = (key[first] & 0xFFFFFFFF).astype(np.uint32).view(np.float32)
+        return depth, None
+    order = np.argsort(key, kind="stable")
+    pix = flat[order]
+    first = np.ones(pix.size, dtype=bool)
+    first[1:] = pix[1:] != pix[:-1]
+    chosen = order[first]
+    depth[pix[first]] = z32[chosen]
+    winner = np.full(n_pixels, -1, dtype=np.int64)
+    winner[pix[first]] = chosen
+    return depth, winner
+
+
+def depth_map_from_projection(uv: np.ndarray, z: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rasterise projected points into a sparse (H, W) depth map, nearest point per pixel.
 
     Returns:
         ``(depth, winner)``: (H, W) float32 depth (0 = empty) and (H, W) int64 index
         into ``uv``/``z`` of the point kept at each pixel (-1 = empty).
     """
-    col = np.rint(uv[:, 0]).astype(np.int64)
-    row = np.rint(uv[:, 1]).astype(np.int64)
-    inside = np.nonzero((col >= 0) & (col < width) & (row >= 0) & (row < height))[0]
-    flat = row[inside] * width + col[inside]
-    # Sort by pixel, then by depth: the first entry of each pixel group is the nearest.
-    order = np.lexsort((z[inside], flat))
-    flat_sorted = flat[order]
-    first = np.ones(flat_sorted.size, dtype=bool)
-    first[1:] = flat_sorted[1:] != flat_sorted[:-1]
-    chosen = inside[order[first]]
-    depth = np.zeros(height * width, dtype=np.float32)
-    winner = np.full(height * width, -1, dtype=np.int64)
-    depth[flat_sorted[first]] = z[chosen]
-    winner[flat_sorted[first]] = chosen
+    flat, inside = pixel_indices(uv, width, height)
+    idx = np.nonzero(inside)[0]
+    depth, winner = rasterize_nearest(flat[idx], z[idx], width * height)
+    winner = np.where(winner >= 0, idx[np.maximum(winner, 0)], -1)
     return depth.reshape(height, width), winner.reshape(height, width)
+
+
+def project_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), min_depth: float = 0.1) -> dict[int, np.ndarray]:
+    """Sparse depth maps of one scan in several rectified cameras (the fast path).
+
+    The scan is moved into the rectified camera-0 frame once; the cameras differ from
+    it by a translation only. Points outside every requested camera's view are dropped
+    before the per-camera work. Same result as :func:`project_to_camera` followed by
+    :func:`depth_map_from_projection` for each camera.
+
+    Args:
+        points: (N, 3+) Velodyne points.
+        calib: the rig's calibration.
+        cams: rectified camera indices.
+
+    Returns:
+        ``{cam: (H, W) float32 depth}``, 0 where no point fell.
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 3:
+        raise ValueError(f"points: expected (N, >=3), got {points.shape}")
+    width, height = calib.image_size
+    cams = tuple(cams)
+    M = {c: calib.P_velo_to_image(c) for c in cams}
+    ref = M[cams[0]]
+    if any(not np.array_equal(M[c][:, :3], ref[:, :3]) for c in cams):
+        raise ValueError("project_scan: the cameras must differ by a translation only (rectified rig)")
+    # Cheap float32 pre-filter on the union of the views, with a safety margin: in
+    # camera 0's terms the others only shift the bounds by their offsets.
+    xyz32 = points[:, :3].astype(np.float32, copy=False)
+    uvw0 = xyz32 @ ref[:, :3].T.astype(np.float32)
+    du = [M[c][0, 3] - ref[0, 3] for c in cams]
+    dv = [M[c][1, 3] - ref[1, 3] for c in cams]
+    w = uvw0[:, 2] + np.float32(ref[2, 3])
+    uw = uvw0[:, 0] + np.float32(ref[0, 3])
+    vw = uvw0[:, 1] + np.float32(ref[1, 3])
+    keep = (w > min_depth - 0.01) & (uw > -2.0 * w - max(du)) & (uw < (width + 1.0) * w - min(du))
+    keep &= (vw > -2.0 * w - max(dv)) & (vw < (height + 1.0) * w - min(dv))
+    # np.compress: boolean row indexing of an (N, 4) array is ~8x slower.
+    sub = np.compress(keep, points, axis=0)[:, :3].astype(np.float64)
+    shared = sub @ ref[:, :3].T  # the cameras share the 3x3 part of M
+    out = {}
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for c in cams:
+            z = shared[:, 2] + M[c][2, 3]
+            col = np.rint((shared[:, 0] + M[c][0, 3]) / z)
+            row = np.rint((shared[:, 1] + M[c][1, 3]) / z)
+            ok = (z > min_depth) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
+            flat = np.compress(ok, row).astype(np.int64) * width + np.compress(ok, col).astype(np.int64)
+            depth, _ = rasterize_nearest(flat, np.compress(ok, z), width * height, with_winner=False)
+            out[c] = depth.reshape(height, width)
+    return out

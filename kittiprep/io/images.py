@@ -84,3 +84,51 @@ def write_depth_png(path: str | Path, depth: np.ndarray) -> None:
     if np.ndim(depth) != 2:
         raise ValueError(f"depth: expected (H, W), got shape {np.shape(depth)}")
     _atomic_imwrite(Path(path), encode_depth(depth))
+
+
+def write_depth_npz(path: str | Path, depth: np.ndarray) -> None:
+    """Write metric depth as float32 ``depth`` in an ``.npz`` (0 = none), atomically."""
+    if np.ndim(depth) != 2:
+        raise ValueError(f"depth: expected (H, W), got shape {np.shape(depth)}")
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, depth=np.asarray(depth, dtype=np.float32))
+    os.replace(tmp, path)
+
+
+def read_depth_npz(path: str | Path, expected_size: tuple[int, int] | None = None) -> np.ndarray:
+    """Read a depth ``.npz`` written by :func:`write_depth_npz` -> (H, W) float32."""
+    try:
+        with np.load(path) as data:
+            depth = data["depth"]
+    except (OSError, KeyError, ValueError) as exc:
+        raise KittiFormatError(path, f"not a readable depth .npz ({exc})") from None
+    if depth.dtype != np.float32 or depth.ndim != 2:
+        raise KittiFormatError(path, f"expected (H, W) float32 depth, got {depth.dtype} with shape {depth.shape}")
+    if expected_size is not None and (depth.shape[1], depth.shape[0]) != tuple(expected_size):
+        raise KittiFormatError(path, f"expected size {expected_size[0]}x{expected_size[1]}, got {depth.shape[1]}x{depth.shape[0]}")
+    return depth
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+
+
+def is_complete_depth_png(path: str | Path, size: tuple[int, int]) -> bool:
+    """Cheap check that a file is a whole uint16 grey PNG of ``(width, height)``.
+
+    Reads the header (signature, IHDR size, 16-bit grey) and the IEND trailer only,
+    so a resumed run can skip thousands of finished frames without decoding them.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(26)
+            fh.seek(-12, os.SEEK_END)
+            tail = fh.read(12)
+    except OSError:
+        return False
+    if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR" or tail != _PNG_END:
+        return False
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    return (width, height) == tuple(size) and head[24] == 16 and head[25] == 0

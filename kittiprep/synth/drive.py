@@ -8,6 +8,7 @@ Output under ``out``::
     raw/<date>/<drive>/oxts/data/%010d.txt, timestamps.txt, dataformat.txt
     data_depth_annotated/train/<drive>/proj_depth/groundtruth/image_0{2,3}/%010d.png
     truth/<drive>/depth/image_0{2,3}/%010d.png      dense true depth (uint16, depth*256, 0 = sky)
+    (the images are exposed at mid-sweep, ``velodyne_points/timestamps.txt``; see timeline.py)
     truth/<drive>/lidar/%010d.npz                   per-point truth of each scan (see below)
     truth/<drive>/poses_cam02.txt                   T_world_cam2 per frame, 12 values row-major
     truth/<drive>/meta.json
@@ -110,7 +111,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
         sweep = sweeps[frame]
         write_scan(paths.scan(frame), sweep.scan)
 
-        T_world_velo = world.T_world_velo(np.array([tl.camera[frame]]))[0]
+        T_world_velo = world.T_world_velo(np.array([tl.velo_mid[frame]]))[0]  # exposure time
         T_world_rect0 = rect0_pose(T_world_velo, calib)
         visibility, density, occluded = [], [], []
         for c in range(4):
@@ -170,7 +171,7 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
     calib = world.calib
     T_cam2_velo = calib.T_cam_velo(2)
     with open(truth / "poses_cam02.txt", "w") as fh:
-        for T_world_velo in world.T_world_velo(tl.camera):
+        for T_world_velo in world.T_world_velo(tl.velo_mid):
             T = T_world_velo @ invert_rigid(T_cam2_velo)
             fh.write(" ".join(f"{v:.9e}" for v in T[:3].ravel()) + "\n")
 

@@ -1,9 +1,12 @@
 """Sensor timing of a synthetic drive, modelled on KITTI's (measured on drive 0001).
 
 The Velodyne sweeps back to back (each sweep's end is the next one's start, about
-0.1036 s apart); ``timestamps.txt`` is the middle of the sweep (the laser faces
-forward); the cameras trigger about 10.6 ms later and the OXTS packet about 20.9 ms
-later, as in the real drive.
+0.1036 s apart); ``timestamps.txt`` is the middle of the sweep, when the laser faces
+forward and the cameras are triggered. The cameras' timestamp files read about 10.6
+ms later and the OXTS packets about 20.9 ms later, as in the real drive. That the
+images belong to mid-sweep, not to their timestamps, is measured: on the real sample
+the annotated maps agree with the scan compensated to mid-sweep (median relative
+difference 0.03%), not with it compensated to the image timestamp (0.56%).
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ class Timeline:
     """Times in seconds relative to ``base`` (absolute = base + relative).
 
     Attributes:
-        base: absolute seconds since 1970 of relative time 0 (= camera frame 0).
-        velo_start, velo_end, velo_mid, camera, oxts: (N,) relative seconds.
+        base: absolute seconds since 1970 of relative time 0 (= middle of sweep 0).
+        velo_start, velo_end, velo_mid, oxts: (N,) relative seconds.
+        camera: (N,) what the image timestamp files say (the exposure is at velo_mid).
     """
 
     base: float
@@ -41,6 +45,6 @@ def make_timeline(frames: int, rng: np.random.Generator) -> Timeline:
     mid = 0.5 * (bounds[:-1] + bounds[1:])
     camera = mid + CAMERA_DELAY + rng.normal(0, 1e-4, frames)
     oxts = mid + OXTS_DELAY + rng.normal(0, 2e-4, frames)
-    shift = camera[0]
+    shift = mid[0]
     base = DAY_START + float(rng.integers(0, 3600)) + shift
     return Timeline(base, bounds[:-1] - shift, bounds[1:] - shift, mid - shift, camera - shift, oxts - shift)

@@ -99,8 +99,8 @@ def _deskewed_projection(cfg, frame, deskew=True):
         oxts = read_oxts(paths.oxts(frame))
         start = read_timestamps(paths.timestamps("velodyne_points", "start"))[frame]
         end = read_timestamps(paths.timestamps("velodyne_points", "end"))[frame]
-        cam_time = read_timestamps(paths.timestamps("image_02"))[frame]
-        scan = deskew_points(scan, start, end, cam_time, np.array([oxts.vf, oxts.vl, oxts.vu]), oxts.wu, calib.T_velo_imu)
+        mid = read_timestamps(paths.timestamps("velodyne_points"))[frame]  # the exposure time
+        scan = deskew_points(scan, start, end, mid, np.array([oxts.vf, oxts.vl, oxts.vu]), oxts.wu, calib.T_velo_imu)
     uv, z, keep = project_to_camera(scan, calib.P_velo_to_image(2))
     truth = read_depth_png(cfg.out / "truth" / cfg.drive_name / "depth" / "image_02" / f"{frame:010d}.png")
     vis = np.load(cfg.out / "truth" / cfg.drive_name / "lidar" / f"{frame:010d}.npz")["visibility"][:, 0][keep]
@@ -118,11 +118,13 @@ def test_deskewed_scan_agrees_with_true_depth(synth_drive):
     assert visible.sum() > 10_000
     rel = np.abs(z[visible] - t[visible]) / t[visible]
     assert np.median(rel) < 0.01
-    # The raw (skewed) scan agrees clearly worse: the skew is real and the deskew removes it.
+    # The raw (skewed) scan agrees clearly worse. The images are exposed at mid-sweep, when
+    # the laser faces forward, so the skew inside the image is smaller than behind the car.
     z0, t0, vis0, inside0 = _deskewed_projection(cfg, 6, deskew=False)
     visible0 = inside0 & (vis0 == VISIBLE) & (t0 > 0)
     rel0 = np.abs(z0[visible0] - t0[visible0]) / t0[visible0]
-    assert np.mean(rel0 > 0.05) > 2 * np.mean(rel > 0.05)
+    assert np.percentile(rel0, 99) > 1.4 * np.percentile(rel, 99)
+    assert rel0.mean() > 1.4 * rel.mean()
 
 
 def test_occluded_points_are_behind_the_visible_surface(synth_drive):

@@ -1,0 +1,106 @@
+"""Everything ``project`` reads from a raw drive, validated before any work starts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from kittiprep.calibration import Calibration, load_calibration
+from kittiprep.errors import KittiFormatError
+from kittiprep.io.layout import DrivePaths
+from kittiprep.io.oxts import read_oxts
+from kittiprep.io.timestamps import read_timestamps
+from kittiprep.io.velodyne import ROW_BYTES, read_scan
+from kittiprep.project.frame import SweepMotion, sweep_motion
+
+
+@dataclass(frozen=True)
+class DriveInputs:
+    """A raw drive opened for projection.
+
+    Attributes:
+        paths: file layout.
+        calib: calibration of the day.
+        frames: frame indices that have a scan.
+        t_start, t_mid, t_end: (F,) sweep timing per frame index (None without OXTS deskew).
+        has_oxts: whether ``oxts/data`` exists.
+    """
+
+    paths: DrivePaths
+    calib: Calibration
+    frames: tuple[int, ...]
+    t_start: np.ndarray | None
+    t_mid: np.ndarray | None
+    t_end: np.ndarray | None
+    has_oxts: bool
+
+    def scan(self, frame: int) -> np.ndarray:
+        return read_scan(self.paths.scan(frame))
+
+    def motion(self, frame: int, model: str) -> SweepMotion:
+        """Sweep motion of ``frame`` from its OXTS packet (compensated to mid-sweep)."""
+        if self.t_start is None:
+            raise KittiFormatError(self.paths.timestamps("velodyne_points"), "sweep timestamps are needed for motion compensation")
+        packet = read_oxts(self.paths.oxts(frame))
+        return sweep_motion(packet, float(self.t_start[frame]), float(self.t_end[frame]), float(self.t_mid[frame]), model)
+
+
+def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    out = []
+    for which in ("start", "", "end"):
+        path = paths.timestamps("velodyne_points", which)
+        stamps = read_timestamps(path)
+        if len(stamps) < n_needed:
+            raise KittiFormatError(path, f"expected at least {n_needed} timestamps (one per frame), got {len(stamps)}")
+        out.append(stamps)
+    start, mid, end = out
+    bad = np.nonzero(~(end[:n_needed] > start[:n_needed]))[0]
+    if bad.size:
+        raise KittiFormatError(paths.timestamps("velodyne_points", "end"), f"sweep of frame {int(bad[0])} ends before it starts")
+    return start, mid, end
+
+
+def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None) -> tuple[DriveInputs, bool]:
+    """Open and validate a drive.
+
+    Checks the folder, the calibration, the presence of each frame's images for the
+    requested cameras, the size of every ``.bin`` (a multiple of 16 bytes, not empty),
+    and, when deskewing, the timestamps and OXTS packets.
+
+    Returns:
+        ``(inputs, deskew)`` with ``deskew`` resolved (None -> whether OXTS exists).
+
+    Raises:
+        KittiFormatError: naming the first bad file and why.
+    """
+    paths = DrivePaths.from_folder(drive)
+    calib = load_calibration(paths.date_dir)
+    frames = tuple(paths.frames())
+    if not frames:
+        raise KittiFormatError(paths.root / "velodyne_points" / "data", "no .bin scans in the drive")
+    has_oxts = (paths.root / "oxts" / "data").is_dir()
+    if deskew is None:
+        deskew = has_oxts
+    for frame in frames:
+        size = paths.scan(frame).stat().st_size
+        if size == 0 or size % ROW_BYTES:
+            raise KittiFormatError(paths.scan(frame), f"size {size} bytes: empty or not a multiple of {ROW_BYTES} (x, y, z, r float32)")
+        for cam in cams:
+            if not paths.image(cam, frame).is_file():
+                raise KittiFormatError(paths.image(cam, frame), f"image of camera {cam} for frame {frame} is missing")
+    timing = (None, None, None)
+    if deskew:
+        if not has_oxts:
+            raise KittiFormatError(paths.root / "oxts" / "data", "motion compensation needs OXTS data (or pass --no-deskew)")
+        for frame in frames:
+            if not paths.oxts(frame).is_file():
+                raise KittiFormatError(paths.oxts(frame), f"OXTS packet of frame {frame} is missing")
+        timing = _timing(paths, frames[-1] + 1)
+    return DriveInputs(paths, calib, frames, *timing, has_oxts), deskew
+
+
+def output_path(out: Path, drive_name: str, kind: str, cam: int, frame: int, fmt: str) -> Path:
+    """``out/<drive>/proj_depth/<kind>/image_0X/%010d.<fmt>``."""
+    return out / drive_name / "proj_depth" / kind / f"image_0{cam}" / f"{frame:010d}.{fmt}"

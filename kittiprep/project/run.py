@@ -1,0 +1,154 @@
+"""The ``project`` stage over a whole drive: parallel, resumable, crash-safe.
+
+Each output is written under a temporary name and renamed, so a file with the final
+name is always complete; a rerun skips frames whose outputs all exist and are valid.
+Workers get frame indices and return small statistics, never maps, so memory stays
+flat with the drive's length.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from kittiprep.errors import KittiFormatError
+from kittiprep.io.images import is_complete_depth_png, read_depth_npz, write_depth_npz, write_depth_png
+from kittiprep.project.config import ProjectConfig
+from kittiprep.project.frame import project_frame
+from kittiprep.project.inputs import DriveInputs, open_drive, output_path
+
+CHUNK = 25
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    frame: int
+    status: str  # "done", "skipped" (outputs existed) or "bad"
+    n_points: int = 0
+    filled: tuple[int, ...] = ()
+    error: str = ""
+
+
+@dataclass
+class ProjectSummary:
+    drive: str
+    deskew: bool
+    frames: int = 0
+    done: int = 0
+    skipped: int = 0
+    bad: list[str] = field(default_factory=list)
+    points_per_scan: float = 0.0
+    filled_per_camera: dict[int, float] = field(default_factory=dict)
+    seconds: float = 0.0
+    image_size: tuple[int, int] = (1242, 375)
+
+    def render(self) -> str:
+        fps = self.done / self.seconds if self.seconds > 0 else 0.0
+        lines = [
+            f"project: {self.drive}",
+            f"  frames {self.frames}: {self.done} projected, {self.skipped} already done, {len(self.bad)} bad",
+            f"  motion compensation: {'on' if self.deskew else 'off'}",
+            f"  points per scan: {self.points_per_scan:,.0f}",
+        ]
+        for cam, filled in sorted(self.filled_per_camera.items()):
+            w, h = self.image_size
+            lines.append(f"  camera {cam}: {filled:,.0f} pixels filled per frame ({100 * filled / (w * h):.2f}% of {w}x{h})")
+        lines.append(f"  time: {self.seconds:.1f} s ({fps:.1f} frames/s)")
+        lines += [f"  bad: {b}" for b in self.bad[:10]]
+        if len(self.bad) > 10:
+            lines.append(f"  ... and {len(self.bad) - 10} more bad frames")
+        return "\n".join(lines)
+
+
+def _outputs(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> dict[int, Path]:
+    return {c: output_path(cfg.out, inputs.paths.name, cfg.kind, c, frame, cfg.format) for c in cfg.cams}
+
+
+def _is_done(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> bool:
+    size = inputs.calib.image_size
+    for path in _outputs(cfg, inputs, frame).values():
+        if cfg.format == "png":
+            if not is_complete_depth_png(path, size):
+                return False
+        else:
+            try:
+                read_depth_npz(path, size)
+            except KittiFormatError:
+                return False
+    return True
+
+
+def _project_chunk(cfg: ProjectConfig, inputs: DriveInputs, deskew: bool, frames: list[int]) -> list[FrameResult]:
+    results = []
+    for frame in frames:
+        if not cfg.overwrite and _is_done(cfg, inputs, frame):
+            results.append(FrameResult(frame, "skipped"))
+            continue
+        try:
+            scan = inputs.scan(frame)
+            motion = inputs.motion(frame, cfg.velocity_model) if deskew else None
+            maps = project_frame(scan, inputs.calib, cfg.cams, motion)
+        except KittiFormatError as exc:
+            if not cfg.skip_bad:
+                raise
+            results.append(FrameResult(frame, "bad", error=str(exc)))
+            continue
+        for cam, path in _outputs(cfg, inputs, frame).items():
+            (write_depth_png if cfg.format == "png" else write_depth_npz)(path, maps[cam])
+        results.append(FrameResult(frame, "done", len(scan), tuple(int(np.count_nonzero(maps[c])) for c in cfg.cams)))
+    return results
+
+
+def _remove_temporaries(cfg: ProjectConfig, inputs: DriveInputs) -> None:
+    for cam in cfg.cams:
+        folder = output_path(cfg.out, inputs.paths.name, cfg.kind, cam, 0, cfg.format).parent
+        for tmp in folder.glob("*.tmp.*"):
+            tmp.unlink(missing_ok=True)
+
+
+def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
+    """Project every frame of ``cfg.drive``.
+
+    Raises:
+        KittiFormatError: on bad input (the first bad frame, unless ``skip_bad``); the
+            frames finished before it keep their complete outputs, nothing is half-written.
+    """
+    t0 = time.perf_counter()
+    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.deskew)
+    if not cfg.out.is_dir():
+        raise KittiFormatError(cfg.out, "output folder does not exist")
+    for cam in cfg.cams:
+        output_path(cfg.out, inputs.paths.name, cfg.kind, cam, 0, cfg.format).parent.mkdir(parents=True, exist_ok=True)
+    _remove_temporaries(cfg, inputs)  # left by a killed run
+    frames = list(inputs.frames)
+    chunks = [frames[i : i + CHUNK] for i in range(0, len(frames), CHUNK)]
+    jobs = max(1, min(cfg.n_jobs, len(chunks)))
+    summary = ProjectSummary(drive=str(inputs.paths.root), deskew=deskew, frames=len(frames), image_size=inputs.calib.image_size)
+    points, filled = [], []
+    try:
+        tasks = Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_project_chunk)(cfg, inputs, deskew, ch) for ch in chunks)
+        with tqdm(total=len(frames), desc="project", unit="frame", disable=not progress) as bar:
+            for part in tasks:
+                for r in part:
+                    if r.status == "done":
+                        summary.done += 1
+                        points.append(r.n_points)
+                        filled.append(r.filled)
+                    elif r.status == "skipped":
+                        summary.skipped += 1
+                    else:
+                        summary.bad.append(r.error)
+                bar.update(len(part))
+    finally:
+        _remove_temporaries(cfg, inputs)
+    summary.bad.sort()
+    if points:
+        summary.points_per_scan = float(np.mean(points))
+        summary.filled_per_camera = {c: float(np.mean([f[i] for f in filled])) for i, c in enumerate(cfg.cams)}
+    summary.seconds = time.perf_counter() - t0
+    return summary

@@ -1,0 +1,240 @@
+"""kittiprep project: exactness, deskew, resumption and every bad-input branch."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from kittiprep.calibration import invert_rigid, load_calibration
+from kittiprep.cli import main
+from kittiprep.errors import KittiFormatError
+from kittiprep.geometry.deskew import deskew_points
+from kittiprep.geometry.projection import project_scan
+from kittiprep.io.images import is_complete_depth_png, read_depth_npz, read_depth_png
+from kittiprep.io.layout import DrivePaths
+from kittiprep.io.oxts import read_oxts
+from kittiprep.io.timestamps import read_timestamps
+from kittiprep.io.velodyne import read_scan
+from kittiprep.project.config import ProjectConfig
+from kittiprep.project.frame import project_frame, sweep_motion
+from kittiprep.project.inputs import output_path
+from kittiprep.project.run import run_projection
+from kittiprep.synth.world import builtin_calibration
+
+from drive_tools import replicate_drive
+
+
+def reference_projection(scan: np.ndarray, P: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Independent, simple projection: homogeneous product, one point at a time."""
+    h = np.hstack([scan[:, :3].astype(np.float64), np.ones((len(scan), 1))]) @ P.T
+    depth = np.zeros((height, width), np.float32)
+    for (x, y, z) in h:
+        if z <= 0.1:
+            continue
+        col, row = int(np.rint(x / z)), int(np.rint(y / z))
+        if 0 <= col < width and 0 <= row < height and (depth[row, col] == 0 or z < depth[row, col]):
+            depth[row, col] = z
+    return depth
+
+
+def test_exact_agreement_on_the_real_frame(kitti_sample):
+    date = kitti_sample / "raw/2011_09_26"
+    calib = load_calibration(date)
+    scan = read_scan(date / "2011_09_26_drive_0001_sync/velodyne_points/data/0000000005.bin")
+    maps = project_scan(scan, calib, (2, 3))
+    for cam in (2, 3):
+        ref = reference_projection(scan, calib.P_velo_to_image(cam), 1242, 375)
+        np.testing.assert_array_equal(maps[cam], ref)
+        assert 18_000 < np.count_nonzero(ref) < 21_000
+
+
+def test_deskewed_real_frame_reproduces_the_official_map(kitti_sample):
+    """The measurement behind the README figure (target 95%; reached ~89%)."""
+    drive = DrivePaths(kitti_sample / "raw/2011_09_26/2011_09_26_drive_0001_sync")
+    calib = load_calibration(drive.date_dir)
+    scan = read_scan(drive.scan(5))
+    t = {w: read_timestamps(drive.timestamps("velodyne_points", w))[5] for w in ("start", "", "end")}
+    motion = sweep_motion(read_oxts(drive.oxts(5)), t["start"], t["end"], t[""])
+    figures = {}
+    for deskew in (False, True):
+        maps = project_frame(scan, calib, (2, 3), motion if deskew else None)
+        official = read_depth_png(kitti_sample / "data_depth_velodyne/train/2011_09_26_drive_0001_sync/proj_depth/velodyne_raw/image_02/0000000005.png")
+        ours = maps[2]
+        same = (ours > 0) & (official > 0) & (np.abs(ours - official) <= 1 / 256 + 1e-6)
+        figures[deskew] = (same.sum() / np.count_nonzero(official), same.sum() / np.count_nonzero(ours))
+    assert figures[False][0] < 0.05  # plain projection: depths differ by centimetres
+    assert figures[True][0] > 0.80 and figures[True][1] > 0.80
+
+
+def test_nearest_point_wins_in_project_scan():
+    calib = builtin_calibration()
+    T = invert_rigid(calib.T_cam_velo(2))
+    K = calib.K_cam2
+    def point(col, row, z):
+        cam = np.array([(col - K[0, 2]) * z / K[0, 0], (row - K[1, 2]) * z / K[1, 1], z, 1.0])
+        return (T @ cam)[:3]
+    pts = np.array([point(600, 200, 20.0), point(600.3, 199.8, 7.0), point(600.4, 200.4, 12.0), point(601, 200, 30.0)])
+    depth = project_scan(np.hstack([pts, np.zeros((4, 1))]), calib, (2,))[2]
+    assert depth[200, 600] == pytest.approx(7.0, abs=1e-4)
+    assert depth[200, 601] == pytest.approx(30.0, abs=1e-4)
+    assert np.count_nonzero(depth) == 2
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([2, 3]))
+def test_points_from_a_depth_map_land_back(seed, cam):
+    rng = np.random.default_rng(seed)
+    calib = builtin_calibration()
+    K = calib.K(cam)
+    truth = np.zeros((375, 1242), np.float32)
+    rows, cols = rng.integers(0, 375, 300), rng.integers(0, 1242, 300)
+    truth[rows, cols] = rng.uniform(1.0, 80.0, 300)
+    r, c = np.nonzero(truth)
+    z = truth[r, c].astype(np.float64)
+    cam_pts = np.stack([(c - K[0, 2]) * z / K[0, 0], (r - K[1, 2]) * z / K[1, 1], z, np.ones_like(z)], 1)
+    velo = cam_pts @ invert_rigid(calib.T_cam_velo(cam)).T
+    depth = project_scan(velo, calib, (cam,))[cam]
+    assert np.array_equal(depth > 0, truth > 0)
+    np.testing.assert_allclose(depth, truth, atol=1e-4)
+
+
+def test_deskew_recovers_the_unskewed_synthetic_scan(synth_drive):
+    cfg, _ = synth_drive
+    drive = DrivePaths(cfg.out / "raw" / cfg.date / cfg.drive_name)
+    frame = 4
+    scan = read_scan(drive.scan(frame))
+    t = {w: read_timestamps(drive.timestamps("velodyne_points", w))[frame] for w in ("start", "", "end")}
+    motion = sweep_motion(read_oxts(drive.oxts(frame)), t["start"], t["end"], t[""])
+    truth = np.load(cfg.out / "truth" / cfg.drive_name / "lidar" / f"{frame:010d}.npz")["deskewed"]
+    fixed = deskew_points(scan, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate)
+    err = np.linalg.norm(fixed[:, :3] - truth, axis=1)
+    raw_err = np.linalg.norm(scan[:, :3] - truth, axis=1)
+    assert np.median(raw_err) > 0.1  # the skew is tens of centimetres
+    assert np.median(err) < 0.01 and np.percentile(err, 99) < 0.03
+
+
+@pytest.fixture()
+def long_drive(synth_drive, tmp_path):
+    cfg, _ = synth_drive
+    src = DrivePaths(cfg.out / "raw" / cfg.date / cfg.drive_name)
+    return replicate_drive(src, tmp_path / "raw", 40)
+
+
+def test_run_writes_kitti_layout_and_resumes(long_drive, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    cfg = ProjectConfig(drive=long_drive.root, out=out, jobs=2)
+    summary = run_projection(cfg, progress=False)
+    assert summary.done == 40 and summary.deskew and not summary.bad
+    assert 15_000 < summary.filled_per_camera[2] < 22_000
+    first = output_path(out, long_drive.name, "velodyne_raw", 3, 0, "png")
+    assert first == out / long_drive.name / "proj_depth" / "velodyne_raw" / "image_03" / "0000000000.png"
+    assert is_complete_depth_png(first, (1242, 375))
+    again = run_projection(cfg, progress=False)
+    assert again.done == 0 and again.skipped == 40
+    # A truncated output is not "valid": it is redone.
+    first.write_bytes(first.read_bytes()[:1000])
+    assert run_projection(cfg, progress=False).done == 1
+    assert "40 projected" in summary.render() and "pixels filled per frame" in summary.render()
+
+
+def test_npz_format_and_no_deskew(long_drive, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    cfg = ProjectConfig(drive=long_drive.root, out=out, cams=(2,), deskew=False, format="npz", jobs=1)
+    summary = run_projection(cfg, progress=False)
+    assert summary.done == 40 and not summary.deskew
+    depth = read_depth_npz(output_path(out, long_drive.name, "velodyne_raw", 2, 3, "npz"), (1242, 375))
+    assert depth.dtype == np.float32 and np.count_nonzero(depth) > 10_000
+    assert not output_path(out, long_drive.name, "velodyne_raw", 3, 3, "npz").exists()
+
+
+def _outputs(out):
+    return {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+def test_killed_run_resumes_to_identical_outputs(synth_drive, tmp_path):
+    cfg, _ = synth_drive
+    src = DrivePaths(cfg.out / "raw" / cfg.date / cfg.drive_name)
+    drive = replicate_drive(src, tmp_path / "raw", 400)
+    ref_out, out = tmp_path / "ref", tmp_path / "killed"
+    ref_out.mkdir()
+    out.mkdir()
+    run_projection(ProjectConfig(drive=drive.root, out=ref_out, jobs=1), progress=False)
+    cmd = [sys.executable, "-m", "kittiprep.cli", "project", "--drive", str(drive.root), "--out", str(out), "--jobs", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    folder = out / drive.name / "proj_depth" / "velodyne_raw" / "image_02"
+    deadline = time.time() + 60
+    while time.time() < deadline and (not folder.is_dir() or len(list(folder.glob("*.png"))) < 40):
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    written = len(list(folder.glob("*.png")))
+    assert 40 <= written < 400, "the run was not killed mid-way"
+    summary = run_projection(ProjectConfig(drive=drive.root, out=out, jobs=2), progress=False)
+    assert summary.skipped >= written - 2 and summary.done + summary.skipped == 400
+    assert _outputs(out) == _outputs(ref_out)
+
+
+# --- bad input ---------------------------------------------------------------------
+
+def _break(drive: DrivePaths, frame: int, data: bytes | None) -> None:
+    path = drive.scan(frame)
+    path.unlink()
+    if data is not None:
+        path.write_bytes(data)
+
+
+@pytest.mark.parametrize(
+    "damage, fragment",
+    [
+        (lambda d: _break(d, 7, b"\0" * 33), "not a multiple of 16"),
+        (lambda d: _break(d, 7, b""), "empty or not a multiple of 16"),
+        (lambda d: _break(d, 7, np.array([[1, 2, np.nan, 0]], np.float32).tobytes()), "NaN or inf"),
+        (lambda d: _break(d, 7, np.array([[1, 2, np.inf, 0]], np.float32).tobytes()), "NaN or inf"),
+        (lambda d: (d.image(3, 7)).unlink(), "image of camera 3 for frame 7 is missing"),
+        (lambda d: (d.date_dir / "calib_velo_to_cam.txt").unlink(), "calib_velo_to_cam.txt: calibration file is missing"),
+        (lambda d: (d.oxts(7)).unlink(), "OXTS packet of frame 7 is missing"),
+    ],
+)
+def test_bad_input_stops_with_file_and_reason(long_drive, tmp_path, damage, fragment):
+    damage(long_drive)
+    out = tmp_path / "out"
+    out.mkdir()
+    with pytest.raises(KittiFormatError) as err:
+        run_projection(ProjectConfig(drive=long_drive.root, out=out, jobs=1), progress=False)
+    assert fragment in str(err.value)
+    assert str(long_drive.root) in str(err.value) or str(long_drive.date_dir) in str(err.value)
+    assert not list(out.rglob("*.tmp*")), "half-written files left behind"
+
+
+def test_skip_bad_records_and_goes_on(long_drive, tmp_path):
+    _break(long_drive, 7, np.array([[1, 2, np.nan, 0]], np.float32).tobytes())
+    out = tmp_path / "out"
+    out.mkdir()
+    summary = run_projection(ProjectConfig(drive=long_drive.root, out=out, jobs=2, skip_bad=True), progress=False)
+    assert summary.done == 39 and len(summary.bad) == 1 and "0000000007.bin" in summary.bad[0]
+    assert not output_path(out, long_drive.name, "velodyne_raw", 2, 7, "png").exists()
+    assert "bad: " in summary.render()
+
+
+def test_not_a_drive_folder_and_cli_errors(tmp_path, capsys):
+    (tmp_path / "out").mkdir()
+    assert main(["project", "--drive", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert "not a drive folder" in capsys.readouterr().err
+    assert main(["project", "--drive", str(tmp_path / "nope_sync"), "--out", str(tmp_path)]) == 2
+    assert "drive folder does not exist" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="cams: expected distinct camera indices"):
+        ProjectConfig(drive=tmp_path, out=tmp_path, cams=(2, 7))
+
+
+def test_missing_output_folder(long_drive, tmp_path):
+    with pytest.raises(KittiFormatError, match="output folder does not exist"):
+        run_projection(ProjectConfig(drive=long_drive.root, out=tmp_path / "missing"), progress=False)
