@@ -1,0 +1,88 @@
+"""Supervised term on sparse LiDAR targets (E_supervised).
+
+The target is given as inverse depth ``rho_gt = 1 / Z`` (1/m) with an explicit validity
+mask; pixels without a return carry any value (even NaN or inf) and are ignored. The
+term of one view is the mean of ``|rho - rho_gt|`` over the valid pixels of the whole
+batch; with no valid pixel at all it is 0 (and its gradient is 0, not NaN).
+
+Sparse targets are never resampled: for a coarse prediction the caller upsamples the
+prediction to the target's resolution (see :func:`upsample_to` and
+:mod:`semidepth.losses.total`), so an empty pixel is never blended with a valid one.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from semidepth.losses.warp import check_bchw
+
+
+def as_bool_mask(name: str, mask: Tensor, like: Tensor) -> Tensor:
+    """Validate a (B, 1, H, W) mask on the grid of ``like`` and return it as bool.
+
+    Args:
+        name: how the caller calls the mask, for the error message.
+        mask: (B, 1, H, W) bool, or numeric where non-zero means valid.
+        like: (B, 1, H, W) tensor the mask must match in shape.
+
+    Returns:
+        (B, 1, H, W) bool mask.
+
+    Raises:
+        TypeError: ``mask`` is not a tensor.
+        ValueError: its shape differs from ``like``'s.
+    """
+    if not isinstance(mask, Tensor):
+        raise TypeError(f"{name}: expected a torch.Tensor, got {type(mask).__name__}")
+    if mask.shape != like.shape:
+        raise ValueError(f"{name}: expected shape {tuple(like.shape)}, got {tuple(mask.shape)}")
+    return mask if mask.dtype == torch.bool else mask != 0
+
+
+def masked_inverse_depth_l1(rho: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+    """Mean absolute inverse-depth error over the pixels that have a target.
+
+    Args:
+        rho: (B, 1, H, W) predicted inverse depth (1/m).
+        target: (B, 1, H, W) target inverse depth 1/Z (1/m); values at invalid pixels are
+            ignored, whatever they are.
+        mask: (B, 1, H, W) bool (or non-zero = valid) validity of ``target``.
+
+    Returns:
+        Scalar tensor: sum over valid pixels of |rho - target| / number of valid pixels,
+        or 0 when there is none.
+
+    Raises:
+        TypeError, ValueError: bad dtypes or shapes.
+    """
+    check_bchw("rho", rho, channels=1)
+    check_bchw("target", target, channels=1)
+    if target.shape != rho.shape:
+        raise ValueError(f"target: expected shape {tuple(rho.shape)} (that of rho), got {tuple(target.shape)}")
+    valid = as_bool_mask("mask", mask, rho)
+    # Invalid pixels take the (detached) prediction as target: their error and gradient are
+    # exactly 0, and a NaN/inf stored there cannot leak into the gradients.
+    safe_target = torch.where(valid, target.to(rho.dtype), rho.detach())
+    abs_err = (rho - safe_target).abs()
+    count = valid.sum().clamp(min=1).to(rho.dtype)
+    return abs_err.sum() / count
+
+
+def upsample_to(rho: Tensor, size: tuple[int, int]) -> Tensor:
+    """Bilinearly upsample a (B, 1, h, w) map to ``size`` = (H, W) (identity if already H x W).
+
+    Uses ``align_corners=False`` (pixel areas aligned, as F.interpolate's default).
+
+    Args:
+        rho: (B, 1, h, w).
+        size: target (H, W).
+
+    Returns:
+        (B, 1, H, W).
+    """
+    check_bchw("rho", rho)
+    if tuple(rho.shape[-2:]) == tuple(size):
+        return rho
+    return F.interpolate(rho, size=size, mode="bilinear", align_corners=False)

@@ -1,0 +1,81 @@
+"""Monodepth-style decoder with skip connections and one inverse-depth output per scale.
+
+From the H/64 bottleneck the decoder goes up six times. Each step is an "upconv"
+(nearest-neighbour x2 upsampling, then a 3x3 convolution with ELU), a concatenation with
+the encoder feature map of that resolution, and a 3x3 convolution with ELU ("iconv"). At
+H/8, H/4, H/2 and H a 3x3 convolution followed by a sigmoid predicts the inverse depth
+rho in (0, 1) (1/m); the three finer steps also concatenate the coarser prediction,
+upsampled by nearest neighbour, as Monodepth does with its disparities. Unlike
+Monodepth (two disparity channels, left and right, scaled by 0.3) there is ONE output
+channel per scale: each view goes through the network on its own.
+
+Decoder widths, coarse to fine: 32, 16, 8, 4, 2, 1 times ``base_channels`` (Monodepth:
+base 16, i.e. 512, 256, 128, 64, 32, 16).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from semidepth.models.encoders import conv_elu
+
+NUM_SCALES = 4
+_WIDTH_FACTORS = (32, 16, 8, 4, 2, 1)
+
+
+def _upsample2(x: Tensor) -> Tensor:
+    return F.interpolate(x, scale_factor=2.0, mode="nearest")
+
+
+class DepthDecoder(nn.Module):
+    """Decoder producing inverse depth at full, 1/2, 1/4 and 1/8 of the input resolution.
+
+    Args:
+        skip_channels: channels of the encoder's six feature maps, finest (H/2) first;
+            the last one is the H/64 bottleneck.
+        base_channels: width of the finest decoder stage (Monodepth: 16).
+    """
+
+    def __init__(self, skip_channels: tuple[int, ...], base_channels: int = 16) -> None:
+        super().__init__()
+        if len(skip_channels) != 6:
+            raise ValueError(f"skip_channels: expected 6 encoder widths (H/2 .. H/64), got {skip_channels!r}")
+        widths = [f * base_channels for f in _WIDTH_FACTORS]
+        # Skips concatenated at each step, coarse to fine: H/32 .. H/2 features, none at H.
+        skips = (*reversed(skip_channels[:5]), 0)
+        self.upconvs = nn.ModuleList()
+        self.iconvs = nn.ModuleList()
+        self.heads = nn.ModuleList()
+        in_channels = skip_channels[5]
+        for step, (width, skip) in enumerate(zip(widths, skips)):
+            rho_in = 1 if step >= 3 else 0  # steps 3..5 also take the coarser prediction
+            self.upconvs.append(conv_elu(in_channels, width, 3))
+            self.iconvs.append(conv_elu(width + skip + rho_in, width, 3))
+            if step >= 2:
+                self.heads.append(nn.Conv2d(width, 1, 3, padding=1))
+            in_channels = width
+
+    def forward(self, features: list[Tensor]) -> list[Tensor]:
+        """Decode encoder features into inverse depth.
+
+        Args:
+            features: the six encoder maps, finest first (see ResidualEncoder.forward).
+
+        Returns:
+            Four (B, 1, H / 2^s, W / 2^s) inverse-depth maps in (0, 1), s = 0..3 (finest
+            first), for an input image of size H x W.
+        """
+        x = features[5]
+        skips = [features[4], features[3], features[2], features[1], features[0], None]
+        rhos: list[Tensor] = []
+        for step, (upconv, iconv, skip) in enumerate(zip(self.upconvs, self.iconvs, skips)):
+            x = upconv(_upsample2(x))
+            parts = [x] if skip is None else [x, skip]
+            if rhos:
+                parts.append(_upsample2(rhos[-1]))
+            x = iconv(torch.cat(parts, dim=1))
+            if step >= 2:
+                rhos.append(torch.sigmoid(self.heads[step - 2](x)))
+        return rhos[::-1]

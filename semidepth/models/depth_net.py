@@ -1,0 +1,162 @@
+"""DepthNet: image -> inverse depth at four scales, plus saving and loading.
+
+``DepthNet(config)(image)`` maps a (B, 3, H, W) image in [0, 1] to four inverse-depth
+maps rho in (0, 1) (1/m), finest first: (B, 1, H / 2^s, W / 2^s) for s = 0, 1, 2, 3.
+The encoder downsamples six times (to H/64) and the decoder concatenates skips of equal
+size on the way up, so H and W must be multiples of 64. Left and right images go
+through the same network one after the other (the caller does that).
+
+``save_depth_net`` writes a plain ``torch.save`` dictionary (format tag, config as a
+dict of str/int values, state_dict) that ``torch.load(path, weights_only=True)`` reads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from os import PathLike
+
+import torch
+from torch import Tensor, nn
+
+from semidepth.models.decoder import DepthDecoder
+from semidepth.models.encoders import ENCODER_LAYOUTS, SHORTCUTS, ResidualEncoder
+
+SIZE_MULTIPLE = 64
+CHECKPOINT_FORMAT = "semidepth.DepthNet"
+CHECKPOINT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class DepthNetConfig:
+    """Architecture of a DepthNet.
+
+    Attributes:
+        encoder: ``"resnet50"`` (Monodepth's, bottleneck blocks 3-4-6-3) or
+            ``"resnet18"`` (basic blocks 2-2-2-2, lighter).
+        decoder_base_channels: width of the finest decoder stage; the others are 2, 4,
+            8, 16, 32 times it (Monodepth: 16).
+        shortcut: ``"projection"`` (a 1x1 projection shortcut in every residual block, as
+            Monodepth's released code effectively has: ~58M parameters for resnet50) or
+            ``"identity"`` (standard ResNet shortcuts: ~49M).
+    """
+
+    encoder: str = "resnet50"
+    decoder_base_channels: int = 16
+    shortcut: str = "projection"
+
+    def __post_init__(self) -> None:
+        if self.encoder not in ENCODER_LAYOUTS:
+            raise ValueError(f"DepthNetConfig.encoder: expected one of {sorted(ENCODER_LAYOUTS)}, got {self.encoder!r}")
+        base = self.decoder_base_channels
+        if isinstance(base, bool) or not isinstance(base, int) or base < 1:
+            raise ValueError(f"DepthNetConfig.decoder_base_channels: expected an int >= 1, got {base!r}")
+        if self.shortcut not in SHORTCUTS:
+            raise ValueError(f"DepthNetConfig.shortcut: expected one of {SHORTCUTS}, got {self.shortcut!r}")
+
+    def to_dict(self) -> dict[str, str | int]:
+        """The config as a plain dict (safe for ``torch.load(weights_only=True)``)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> DepthNetConfig:
+        """Rebuild a config from :meth:`to_dict`'s output; unknown keys are an error."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"DepthNetConfig: unknown keys {sorted(unknown)}; expected a subset of {sorted(known)}")
+        return cls(**data)
+
+
+class DepthNet(nn.Module):
+    """Monodepth-style encoder-decoder predicting inverse depth at four scales.
+
+    Args:
+        config: the architecture; defaults to the paper's (resnet50 encoder).
+    """
+
+    def __init__(self, config: DepthNetConfig = DepthNetConfig()) -> None:
+        super().__init__()
+        if not isinstance(config, DepthNetConfig):
+            raise TypeError(f"config: expected a DepthNetConfig, got {type(config).__name__}")
+        self.config = config
+        self.encoder = ResidualEncoder(config.encoder, config.shortcut)
+        self.decoder = DepthDecoder(self.encoder.skip_channels, config.decoder_base_channels)
+
+    def forward(self, image: Tensor) -> list[Tensor]:
+        """Predict inverse depth.
+
+        Args:
+            image: (B, 3, H, W) floating image with values in [0, 1] (not checked, to avoid a
+                device synchronisation per step); H and W multiples of 64.
+
+        Returns:
+            Four tensors (B, 1, H / 2^s, W / 2^s), s = 0..3, with values in (0, 1) (1/m).
+
+        Raises:
+            TypeError: ``image`` is not a floating tensor.
+            ValueError: its shape is not (B, 3, H, W) with H, W multiples of 64.
+        """
+        if not isinstance(image, Tensor) or not image.is_floating_point():
+            got = image.dtype if isinstance(image, Tensor) else type(image).__name__
+            raise TypeError(f"image: expected a floating-point torch.Tensor, got {got}")
+        if image.ndim != 4 or image.shape[1] != 3:
+            raise ValueError(f"image: expected shape (B, 3, H, W), got {tuple(image.shape)}")
+        h, w = image.shape[-2:]
+        if h % SIZE_MULTIPLE or w % SIZE_MULTIPLE or h == 0 or w == 0:
+            hint_h, hint_w = (max(SIZE_MULTIPLE, round(n / SIZE_MULTIPLE) * SIZE_MULTIPLE) for n in (h, w))
+            raise ValueError(
+                f"image: H and W must be positive multiples of {SIZE_MULTIPLE} (the encoder downsamples to 1/64), "
+                f"got H={h}, W={w}; resize or pad, e.g. to {hint_h}x{hint_w}"
+            )
+        return self.decoder(self.encoder(image))
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable parameters of a module."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+def save_depth_net(path: str | PathLike, model: DepthNet) -> None:
+    """Save a DepthNet's config and weights to ``path``.
+
+    The file is a ``torch.save`` dict ``{"format", "version", "config", "state_dict"}``
+    with ``config`` a plain dict of str/int values, loadable with
+    ``torch.load(path, weights_only=True)``. Tensors are moved to the CPU.
+
+    Args:
+        path: file to write.
+        model: the network.
+    """
+    if not isinstance(model, DepthNet):
+        raise TypeError(f"model: expected a DepthNet, got {type(model).__name__}")
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "config": model.config.to_dict(),
+        "state_dict": state,
+    }
+    torch.save(payload, path)
+
+
+def load_depth_net(path: str | PathLike, map_location: str | torch.device = "cpu") -> DepthNet:
+    """Load a DepthNet written by :func:`save_depth_net` (with ``weights_only=True``).
+
+    Args:
+        path: the file.
+        map_location: where to put the weights.
+
+    Returns:
+        The network, in eval mode.
+
+    Raises:
+        ValueError: the file is not a DepthNet checkpoint of a known version.
+    """
+    payload = torch.load(path, map_location=map_location, weights_only=True)
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint (format tag missing or different)")
+    if payload.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"{path}: checkpoint version {payload.get('version')!r}, expected {CHECKPOINT_VERSION}")
+    model = DepthNet(DepthNetConfig.from_dict(payload["config"]))
+    model.load_state_dict(payload["state_dict"])
+    return model.to(map_location).eval()
