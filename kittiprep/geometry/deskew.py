@@ -73,10 +73,11 @@ def deskew_points(
         points: (N, 3+) Velodyne points, each in the sensor frame at its firing time;
             extra columns (reflectance) are passed through.
         t_start, t_end: sweep start and end (``velodyne_points/timestamps_{start,end}.txt``).
-        t_ref: time to compensate to (usually the camera's timestamp).
-        velocity: (3,) IMU velocity (OXTS ``vf, vl, vu``) in m/s.
+        t_ref: time to compensate to (``velodyne_points/timestamps.txt``, mid-sweep).
+        velocity: (3,) body velocity (OXTS ``vf, vl, vu``) in m/s.
         yaw_rate: OXTS ``wu`` in rad/s.
-        T_velo_imu: (4, 4) IMU -> Velodyne; None treats the two frames as one.
+        T_velo_imu: (4, 4) IMU -> Velodyne to apply the motion at the IMU (lever arm);
+            None applies it at the Velodyne, which reproduces the official maps best.
 
     Returns:
         (N, 3+) array of the same dtype with compensated coordinates.
@@ -86,13 +87,23 @@ def deskew_points(
         raise ValueError(f"points: expected (N, >=3), got {points.shape}")
     if not t_end > t_start:
         raise ValueError(f"sweep: expected t_end > t_start, got {t_start} .. {t_end}")
-    t_fire = t_start + firing_fraction(points) * (t_end - t_start)
-    R, t = planar_motion(t_fire - t_ref, velocity, yaw_rate)
+    dt = t_start + firing_fraction(points) * (t_end - t_start) - t_ref
     xyz = points[:, :3].astype(np.float64)
     if T_velo_imu is not None:
         T_imu_velo = np.linalg.inv(T_velo_imu)
         xyz = xyz @ T_imu_velo[:3, :3].T + T_imu_velo[:3, 3]
-    xyz = np.einsum("nij,nj->ni", R, xyz) + t
+    # The planar motion of planar_motion(), written out per point (no (N, 3, 3) stacks).
+    vf, vl, vu = (float(v) for v in velocity)
+    theta = yaw_rate * dt
+    c, s = np.cos(theta), np.sin(theta)
+    if abs(yaw_rate) > 1e-9:
+        a, b = s / yaw_rate, (1.0 - c) / yaw_rate
+    else:
+        a, b = dt, 0.5 * yaw_rate * dt**2
+    x, y = xyz[:, 0].copy(), xyz[:, 1].copy()
+    xyz[:, 0] = c * x - s * y + (vf * a - vl * b)
+    xyz[:, 1] = s * x + c * y + (vf * b + vl * a)
+    xyz[:, 2] += vu * dt
     if T_velo_imu is not None:
         xyz = xyz @ T_velo_imu[:3, :3].T + T_velo_imu[:3, 3]
     out = points.copy()

@@ -49,11 +49,12 @@ def write_gray(path: str | Path, gray: np.ndarray) -> None:
 
 def encode_depth(depth: np.ndarray) -> np.ndarray:
     """Encode metric depth (0 or non-finite = none) as KITTI uint16 (value = depth * 256)."""
-    depth = np.asarray(depth, dtype=np.float64)
-    valid = np.isfinite(depth) & (depth > 0)
-    out = np.zeros(depth.shape, dtype=np.uint16)
-    out[valid] = np.clip(np.round(depth[valid] * DEPTH_SCALE), 1, 65535).astype(np.uint16)
-    return out
+    depth = np.asarray(depth, dtype=np.float32)
+    valid = depth > 0  # False for NaN too
+    scaled = np.rint(depth * np.float32(DEPTH_SCALE))
+    np.clip(scaled, 1, 65535, out=scaled)  # +inf -> 65535, tiny positive -> 1
+    scaled[~valid] = 0
+    return scaled.astype(np.uint16)
 
 
 def read_depth_png(path: str | Path, expected_size: tuple[int, int] | None = None) -> np.ndarray:

@@ -26,9 +26,9 @@ from kittiprep.project.config import ProjectConfig
 from kittiprep.project.frame import project_frame, sweep_motion
 from kittiprep.project.inputs import output_path
 from kittiprep.project.run import run_projection
+from kittiprep.synth.replicate import replicate_drive
 from kittiprep.synth.world import builtin_calibration
 
-from drive_tools import replicate_drive
 
 
 def reference_projection(scan: np.ndarray, P: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Test helpers: long drives made cheaply from a short synthetic one."""
+"""Long drives made cheaply from a short one, by linking its frames (for throughput,
+memory and resumption tests; the scene jumps back every ``len(src)`` frames)."""
 
 from __future__ import annotations
 
