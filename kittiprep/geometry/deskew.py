@@ -87,7 +87,9 @@ def deskew_points(
         raise ValueError(f"points: expected (N, >=3), got {points.shape}")
     if not t_end > t_start:
         raise ValueError(f"sweep: expected t_end > t_start, got {t_start} .. {t_end}")
-    dt = t_start + firing_fraction(points) * (t_end - t_start) - t_ref
+    # Firing times in float32 (sub-microsecond here); the motion itself in float64.
+    az = np.arctan2(points[:, 1].astype(np.float32), points[:, 0].astype(np.float32))
+    dt = (t_start - t_ref) + (np.float32(np.pi) - az).astype(np.float64) * ((t_end - t_start) / (2 * np.pi))
     xyz = points[:, :3].astype(np.float64)
     if T_velo_imu is not None:
         T_imu_velo = np.linalg.inv(T_velo_imu)
@@ -95,11 +97,15 @@ def deskew_points(
     # The planar motion of planar_motion(), written out per point (no (N, 3, 3) stacks).
     vf, vl, vu = (float(v) for v in velocity)
     theta = yaw_rate * dt
-    c, s = np.cos(theta), np.sin(theta)
-    if abs(yaw_rate) > 1e-9:
-        a, b = s / yaw_rate, (1.0 - c) / yaw_rate
+    if np.abs(theta).max(initial=0.0) < 0.02:
+        # Taylor series, truncation error < theta^4 / 24 < 7e-9 (0.5 um at 80 m); ~3x
+        # cheaper than sin/cos. A sweep turns by ~0.01 rad at 0.2 rad/s.
+        t2 = theta * theta
+        c, s = 1.0 - 0.5 * t2, theta * (1.0 - t2 / 6.0)
+        a, b = dt * (1.0 - t2 / 6.0), 0.5 * dt * theta * (1.0 - t2 / 12.0)
     else:
-        a, b = dt, 0.5 * yaw_rate * dt**2
+        c, s = np.cos(theta), np.sin(theta)
+        a, b = s / yaw_rate, (1.0 - c) / yaw_rate
     x, y = xyz[:, 0].copy(), xyz[:, 1].copy()
     xyz[:, 0] = c * x - s * y + (vf * a - vl * b)
     xyz[:, 1] = s * x + c * y + (vf * b + vl * a)

@@ -54,10 +54,39 @@ def sweep_motion(
     return SweepMotion(t_start, t_end, t_ref, velocity, packet.wu, T_velo_imu)
 
 
-def near_view(points: np.ndarray, margin: float = MAX_DESKEW_SHIFT) -> np.ndarray:
-    """Indices of points that may fall in a forward camera's view (about +-45 deg, with margin)."""
-    x, y = points[:, 0], points[:, 1]
-    return np.nonzero((x > -margin) & (np.abs(y) < 1.2 * (x + margin) + margin))[0]
+def max_shift(points: np.ndarray, motion: SweepMotion) -> float:
+    """Upper bound (m) of how far motion compensation moves any point of the sweep."""
+    half = max(motion.t_ref - motion.t_start, motion.t_end - motion.t_ref)
+    reach = float(np.abs(points[:, :3]).max(initial=0.0)) * np.sqrt(3.0)  # >= the largest range
+    lever = 0.0 if motion.T_velo_imu is None else float(np.linalg.norm(motion.T_velo_imu[:3, 3]))
+    return float(np.linalg.norm(motion.velocity)) * half + abs(motion.yaw_rate) * half * (reach + lever) + 0.05
+
+
+def near_view(points: np.ndarray, calib: Calibration, cams: Iterable[int], margin: float = MAX_DESKEW_SHIFT) -> np.ndarray:
+    """Indices of points within ``margin`` metres of any requested camera's view frustum.
+
+    Motion compensation moves a point by less than ``margin``, so no point that ends
+    up in an image is dropped; most of the scan (behind, beside and below the cameras)
+    is, before the costly per-point work.
+    """
+    width, height = calib.image_size
+    cams = tuple(cams)
+    # One frustum serves all cameras: they differ by a translation, which widens the margin.
+    ref = cams[0]
+    margin = margin + max(float(np.linalg.norm(calib.t_rect(c) - calib.t_rect(ref))) for c in cams)
+    K, T = calib.K(ref), calib.T_cam_velo(ref)
+    # Inward unit normals of the four side planes through the camera centre, in the
+    # camera frame: x >= (-0.5 - cx) z / fx, x <= (W - 0.5 - cx) z / fx, same for y.
+    lo_u, hi_u = (-0.5 - K[0, 2]) / K[0, 0], (width - 0.5 - K[0, 2]) / K[0, 0]
+    lo_v, hi_v = (-0.5 - K[1, 2]) / K[1, 1], (height - 0.5 - K[1, 2]) / K[1, 1]
+    normals = np.array([[1, 0, -lo_u], [-1, 0, hi_u], [0, 1, -lo_v], [0, -1, hi_v]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    xyz = points[:, :3].astype(np.float32, copy=False)
+    keep = None
+    for n in normals:  # plane in the Velodyne frame: n . (R p + t) >= -margin
+        inside = xyz @ (n @ T[:3, :3]).astype(np.float32) > np.float32(-margin - n @ T[:3, 3])
+        keep = inside if keep is None else keep & inside
+    return np.flatnonzero(keep)
 
 
 def project_frame(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, np.ndarray]:
@@ -73,6 +102,7 @@ def project_frame(points: np.ndarray, calib: Calibration, cams: Iterable[int] = 
         ``{cam: (H, W) float32 depth in metres}``, 0 where there is no point.
     """
     if motion is not None:
-        points = np.take(points, near_view(points), axis=0)
+        cams = tuple(cams)
+        points = np.take(points, near_view(points, calib, cams, max_shift(points, motion)), axis=0)
         points = deskew_points(points, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate, motion.T_velo_imu)
     return project_scan(points, calib, cams)

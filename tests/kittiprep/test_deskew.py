@@ -31,13 +31,14 @@ def test_small_yaw_rate_series_matches_exact(dt, v, w):
     np.testing.assert_allclose(t1, t2, atol=1e-6)
 
 
-def test_deskew_undoes_a_known_skew():
+@pytest.mark.parametrize("w", [0.15, 1.5, 0.0])  # series branch, sin/cos branch, no turn
+def test_deskew_undoes_a_known_skew(w):
     """Simulate firing from a moving sensor, then undo it."""
     rng = np.random.default_rng(1)
     calib = builtin_calibration()
     world = rng.uniform(-30, 30, (500, 3))
     world = world[np.abs(np.arctan2(world[:, 1], world[:, 0])) < np.radians(170)]  # away from the sweep seam
-    v, w = np.array([12.0, 0.2, 0.0]), 0.15
+    v = np.array([12.0, 0.2, 0.0])
     t_start, t_end, t_ref = 0.0, 0.1, 0.06
     T_imu_velo = np.linalg.inv(calib.T_velo_imu)
     # Iterate: a point's firing time depends on its azimuth in the moving frame.

@@ -1,0 +1,1 @@
+"""Data for the trainer: the sample contract and the HDF5 cache reader."""
