@@ -9,4 +9,5 @@ from the arguments; nothing else does.
 COMMAND_MODULES = (
     "kittiprep.commands.synth",
     "kittiprep.commands.project",
+    "kittiprep.commands.audit",
 )

@@ -8,6 +8,8 @@ flat with the drive's length.
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +18,7 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
+from kittiprep import __version__
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import is_complete_depth_png, read_depth_npz, write_depth_npz, write_depth_png
 from kittiprep.project.config import ProjectConfig
@@ -150,5 +153,17 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     if points:
         summary.points_per_scan = float(np.mean(points))
         summary.filled_per_camera = {c: float(np.mean([f[i] for f in filled])) for i, c in enumerate(cfg.cams)}
+    _write_meta(cfg, inputs, deskew)
     summary.seconds = time.perf_counter() - t0
     return summary
+
+
+def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, deskew: bool) -> None:
+    """``<drive>/proj_depth/<kind>/meta.json``: how the maps were made (read by the audit)."""
+    folder = cfg.out / inputs.paths.name / "proj_depth" / cfg.kind
+    meta = {"generator": "kittiprep project", "version": __version__, "deskew": deskew, "velocity_model": cfg.velocity_model,
+            "deskew_reference": "velodyne_points/timestamps.txt (mid-sweep)", "cams": list(cfg.cams), "format": cfg.format,
+            "pixel": "(round(u), round(v)), nearest point per pixel", "depth": "camera z in metres"}
+    tmp = folder / "meta.json.tmp"
+    tmp.write_text(json.dumps(meta, indent=2) + "\n")
+    os.replace(tmp, folder / "meta.json")

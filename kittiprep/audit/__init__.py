@@ -1,0 +1,1 @@
+"""``kittiprep audit-occlusions``: projected raw LiDAR against the annotated maps."""

@@ -1,0 +1,57 @@
+"""Configuration of ``kittiprep audit-occlusions``."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class AuditConfig:
+    """What to audit.
+
+    Attributes:
+        drive: ``RAW/<date>/<date>_drive_<NNNN>_sync``.
+        annotated: root of the annotated maps (``{train,val}/<drive>/proj_depth/groundtruth``).
+        out: report folder (written whole, or not at all).
+        cams: cameras to audit.
+        projected: root of existing ``kittiprep project`` output, or None to project here
+            (with and without motion compensation).
+        threshold: relative tolerance of "agrees".
+        min_depth, max_depth: depth range scored (the paper caps at 80 m).
+        figures: how many frames get a Figure-3-like overlay.
+        jobs: worker processes (0 = all cores).
+        overwrite: replace an existing report folder.
+    """
+
+    drive: Path
+    annotated: Path
+    out: Path
+    cams: tuple[int, ...] = (2, 3)
+    projected: Path | None = None
+    threshold: float = 0.05
+    min_depth: float = 1e-3
+    max_depth: float = 80.0
+    figures: int = 3
+    jobs: int = 0
+    overwrite: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("drive", "annotated", "out"):
+            object.__setattr__(self, name, Path(getattr(self, name)))
+        if self.projected is not None:
+            object.__setattr__(self, "projected", Path(self.projected))
+        object.__setattr__(self, "cams", tuple(int(c) for c in self.cams))
+        if not self.cams or any(c not in (2, 3) for c in self.cams) or len(set(self.cams)) != len(self.cams):
+            raise ValueError(f"cams: expected distinct colour cameras (2, 3), got {self.cams}")
+        if not 0 < self.threshold < 1:
+            raise ValueError(f"threshold: expected a relative tolerance in (0, 1), got {self.threshold}")
+        if not 0 <= self.min_depth < self.max_depth:
+            raise ValueError(f"depth range: expected 0 <= min < max, got {self.min_depth} .. {self.max_depth}")
+        if self.figures < 0 or self.jobs < 0:
+            raise ValueError(f"figures and jobs: expected non-negative, got {self.figures} and {self.jobs}")
+
+    @property
+    def n_jobs(self) -> int:
+        return self.jobs or os.cpu_count() or 1

@@ -1,0 +1,59 @@
+"""Pictures of the audit: Figure-3-like overlays and artifact fraction by distance."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from kittiprep.audit.compare import FARTHER, NEARER, UNSUPPORTED
+from kittiprep.io.images import read_rgb, write_rgb
+
+
+def depth_colors(depth: np.ndarray, max_depth: float = 80.0) -> np.ndarray:
+    """(N,) depths -> (N, 3) uint8 RGB, near = red, far = blue (inverse-depth scale)."""
+    inv = np.clip(1.0 / np.maximum(depth, 1e-3) / (1.0 / 3.0), 0, 1)  # 3 m and nearer = full
+    lut = cv2.applyColorMap(np.arange(256, dtype=np.uint8)[:, None], cv2.COLORMAP_JET)[:, 0, ::-1]
+    return lut[np.rint(inv * 255).astype(int)]
+
+
+def overlay_figure(path: Path, image_path: Path, raw: np.ndarray, classes: np.ndarray, title: str) -> None:
+    """Image with LiDAR points coloured by depth; occlusion artifacts as magenta crosses,
+    nearer-than-annotation points as white rings, points without annotation dimmed."""
+    image = read_rgb(image_path)
+    canvas = (image * 0.55).astype(np.uint8)
+    rows, cols = np.nonzero(raw > 0)
+    colors = depth_colors(raw[rows, cols])
+    dim = classes[rows, cols] == UNSUPPORTED
+    colors[dim] = (colors[dim] * 0.45).astype(np.uint8)
+    canvas[rows, cols] = colors
+    for r, c in zip(*np.nonzero(classes == FARTHER)):
+        cv2.drawMarker(canvas, (int(c), int(r)), (255, 0, 255), cv2.MARKER_TILTED_CROSS, 7, 1)
+    for r, c in zip(*np.nonzero(classes == NEARER)):
+        cv2.circle(canvas, (int(c), int(r)), 3, (255, 255, 255), 1)
+    cv2.putText(canvas, title + "  (magenta x: occlusion artifact)", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+    write_rgb(path, canvas)
+
+
+def artifact_by_distance_plot(path: Path, bins: np.ndarray, series: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> None:
+    """Line plot of artifacts / overlap per distance bin, one line per series label."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    centers = 0.5 * (bins[1:] + bins[:-1])
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    for label, (overlap, artifacts) in series.items():
+        with np.errstate(invalid="ignore", divide="ignore"):
+            frac = np.where(overlap > 0, artifacts / np.maximum(overlap, 1), np.nan)
+        ax.plot(centers, 100 * frac, marker="o", label=label)
+    ax.set_xlabel("annotated depth (m)")
+    ax.set_ylabel("occlusion artifacts (% of overlapping points)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
