@@ -10,4 +10,5 @@ COMMAND_MODULES = (
     "kittiprep.commands.synth",
     "kittiprep.commands.project",
     "kittiprep.commands.audit",
+    "kittiprep.commands.cache",
 )

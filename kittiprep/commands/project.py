@@ -10,7 +10,8 @@ def run(args: argparse.Namespace) -> int:
     from kittiprep.project.run import run_projection
 
     cfg = ProjectConfig(drive=args.drive, out=args.out, cams=tuple(args.cams), deskew=args.deskew, velocity_model=args.velocity_model,
-                        jobs=args.jobs, format=args.format, overwrite=args.overwrite, skip_bad=args.skip_bad)
+                        jobs=args.jobs, format=args.format, overwrite=args.overwrite, skip_bad=args.skip_bad,
+                        filter_occlusions=args.filter_occlusions)
     summary = run_projection(cfg, progress=not args.quiet)
     print(summary.render())
     return 0
@@ -30,5 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--format", choices=["png", "npz"], default="png")
     p.add_argument("--overwrite", action="store_true", help="redo frames whose outputs exist")
     p.add_argument("--skip-bad", action="store_true", help="record bad frames in the summary and go on")
+    p.add_argument("--filter-occlusions", action="store_true",
+                   help="drop points flagged by the annotation-free occlusion filter; writes proj_depth/velodyne_filtered")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

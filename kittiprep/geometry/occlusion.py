@@ -12,8 +12,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-DEFAULT_KERNEL = 7
-DEFAULT_THRESHOLD = 0.5
+# Chosen by bench/occlusion_filter.py: the best worst case of precision and recall on
+# the synthetic truth and on the real sample frame (see the README table).
+DEFAULT_KERNEL = 5
+DEFAULT_THRESHOLD = 0.3
 DEFAULT_RELATIVE = 0.05
 
 

@@ -25,7 +25,10 @@ class ProjectConfig:
         format: ``png`` (uint16, depth * 256) or ``npz`` (float32).
         overwrite: redo frames whose outputs exist.
         skip_bad: record bad frames and go on instead of stopping.
-        kind: output folder name under ``proj_depth`` (``velodyne_raw``).
+        filter_occlusions: drop the points the annotation-free occlusion filter flags
+            (:mod:`kittiprep.geometry.occlusion`, default parameters).
+        kind: output folder under ``proj_depth`` (None: ``velodyne_raw``, or
+            ``velodyne_filtered`` when filtering).
     """
 
     drive: Path
@@ -37,7 +40,8 @@ class ProjectConfig:
     format: str = "png"
     overwrite: bool = False
     skip_bad: bool = False
-    kind: str = "velodyne_raw"
+    filter_occlusions: bool = False
+    kind: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "drive", Path(self.drive))
@@ -51,6 +55,8 @@ class ProjectConfig:
             raise ValueError(f"velocity_model: expected one of {VELOCITY_MODELS}, got {self.velocity_model!r}")
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
+        if self.kind is None:
+            object.__setattr__(self, "kind", "velodyne_filtered" if self.filter_occlusions else "velodyne_raw")
 
     @property
     def n_jobs(self) -> int:

@@ -99,8 +99,13 @@ def render(
     return color.reshape(camera.height, camera.width, 3), depth.reshape(camera.height, camera.width)
 
 
-def visible_from(scene: o3d.t.geometry.RaycastingScene, origin: np.ndarray, points: np.ndarray, tol: float = 0.01, rel_tol: float = 1e-3) -> np.ndarray:
-    """Whether each world point is the first surface hit on the ray from ``origin``.
+def visible_from(scene: o3d.t.geometry.RaycastingScene, origin: np.ndarray, points: np.ndarray, tol: float = 0.05, rel_tol: float = 0.01) -> np.ndarray:
+    """Whether each world point is seen from ``origin``: no surface blocks the line of
+    sight more than ``tol + rel_tol * distance`` in front of it.
+
+    The margin keeps "occluded" meaningful: a road point hidden by the 4 mm step of a
+    lane marking, or a wall point behind the wall's own corner, has the depth of the
+    surface the camera sees at that pixel and is not an occlusion artifact.
 
     Args:
         origin: (3,) viewpoint; points: (N, 3) world points on the scene's surfaces.

@@ -1,0 +1,64 @@
+"""Labels that occlusion filters are scored against.
+
+- Synthetic world: the true visibility of every LiDAR point from each camera
+  (``truth/<drive>/lidar/*.npz``), carried to the pixel its point wins in the map.
+- Real data: the artifacts the annotated map reveals (class ``farther``), over the
+  pixels that have an annotation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from kittiprep.audit.compare import AGREES, FARTHER, NEARER, classify
+from kittiprep.calibration import Calibration
+from kittiprep.geometry.deskew import deskew_points
+from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
+from kittiprep.project.frame import SweepMotion
+
+OCCLUDED = 2  # truth/<drive>/lidar/*.npz visibility code
+
+
+def synthetic_pixel_truth(scan: np.ndarray, visibility: np.ndarray, calib: Calibration, cam: int, motion: SweepMotion | None) -> tuple[np.ndarray, np.ndarray]:
+    """The raw map of one camera and, per filled pixel, whether its point is occluded.
+
+    Args:
+        scan: (N, 4) raw scan; visibility: (N,) truth codes of that camera.
+        motion: deskew first (as ``project``), or None.
+
+    Returns:
+        ``(depth, occluded)``: (H, W) float32 map and (H, W) bool truth (False where empty).
+    """
+    if len(scan) != len(visibility):
+        raise ValueError(f"scan and visibility: expected the same length, got {len(scan)} and {len(visibility)}")
+    if motion is not None:
+        scan = deskew_points(scan, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate, motion.T_velo_imu)
+    uv, z, keep = project_to_camera(scan, calib.P_velo_to_image(cam))
+    width, height = calib.image_size
+    depth, winner = depth_map_from_projection(uv, z, width, height)
+    occluded = np.zeros(depth.shape, dtype=bool)
+    filled = winner >= 0
+    occluded[filled] = visibility[keep[winner[filled]]] == OCCLUDED
+    return depth, occluded
+
+
+def annotated_pixel_truth(raw: np.ndarray, annotated: np.ndarray, threshold: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """``(artifact, scored)``: (H, W) bool artifacts by the annotated map, and where it can tell."""
+    classes = classify(raw, annotated, threshold)
+    return classes == FARTHER, np.isin(classes, (AGREES, FARTHER, NEARER))
+
+
+def precision_recall(flags: np.ndarray, truth: np.ndarray, scored: np.ndarray) -> tuple[float, float, int]:
+    """Precision and recall of ``flags`` against ``truth`` over the ``scored`` pixels, and the positives."""
+    f, t = flags & scored, truth & scored
+    tp = int(np.count_nonzero(f & t))
+    n_flag, n_true = int(np.count_nonzero(f)), int(np.count_nonzero(t))
+    return (tp / n_flag if n_flag else float("nan")), (tp / n_true if n_true else float("nan")), n_true
+
+
+def load_visibility(truth_dir: Path, frame: int, cam: int) -> np.ndarray:
+    """(N,) visibility codes of one scan for camera 2 or 3."""
+    with np.load(truth_dir / "lidar" / f"{frame:010d}.npz") as data:
+        return data["visibility"][:, {2: 0, 3: 1}[cam]]

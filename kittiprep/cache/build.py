@@ -1,0 +1,140 @@
+"""``kittiprep cache``: plan, compute samples in parallel, write them in order.
+
+Workers (joblib, ``--jobs``) compute chunks of consecutive samples and return them; the
+parent writes them in sample order through :class:`kittiprep.cache.writer.CacheWriter`,
+so the same inputs give the same bytes in every dataset whatever the job count, and a
+killed build resumes where its last flush left it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from kittiprep import __version__
+from kittiprep.cache.config import CacheConfig
+from kittiprep.cache.plan import BuildPlan, make_plan
+from kittiprep.cache.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULE, TARGET_RULE
+from kittiprep.cache.sample import make_samples
+from kittiprep.cache.schema import SCHEMA_VERSION
+from kittiprep.cache.writer import CacheWriter, partial_path
+from kittiprep.errors import KittiFormatError
+
+CHUNK = 4  # samples per worker task: ~4 MB of payload, a fraction of a second of work
+
+
+@dataclass
+class CacheSummary:
+    """What a build did."""
+
+    out: Path
+    samples: int
+    resumed_from: int
+    missing: list[str] = field(default_factory=list)
+    selection: dict = field(default_factory=dict)
+    seconds: float = 0.0
+    bytes: int = 0
+
+    def render(self) -> str:
+        built = self.samples - self.resumed_from
+        fps = built / self.seconds if self.seconds > 0 else 0.0
+        lines = [
+            f"cache: {self.out}",
+            f"  samples {self.samples}" + (f" ({self.resumed_from} kept from an interrupted build)" if self.resumed_from else ""),
+            f"  selection: {json.dumps(self.selection)}",
+            f"  frames without targets: {len(self.missing)}",
+            *(f"    {m}" for m in self.missing[:10]),
+        ]
+        if len(self.missing) > 10:
+            lines.append(f"    ... and {len(self.missing) - 10} more (all listed in the file's 'missing' attribute)")
+        per = self.bytes / self.samples if self.samples else 0
+        lines.append(f"  size: {self.bytes / 2**20:.1f} MiB ({per / 2**20:.3f} MiB per sample)")
+        lines.append(f"  time: {self.seconds:.1f} s ({fps:.1f} samples/s)")
+        return "\n".join(lines)
+
+
+def check_output(out: Path, overwrite: bool) -> None:
+    """Refuse an output whose folder is missing, or an existing one without ``overwrite``."""
+    if not out.parent.is_dir():
+        raise KittiFormatError(out.parent, "output folder does not exist")
+    if out.is_dir():
+        raise KittiFormatError(out, "output path is a folder; expected a file name such as data.h5")
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"{out}: cache already exists (use --overwrite to replace it)")
+
+
+def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
+    """The self-description written into every cache file."""
+    split = plan.selection.get("split") or f"drives: {plan.selection.get('drives')}"
+    deskew = {d: c.lidar.deskew for d, c in sorted(plan.drives.items()) if c.lidar is not None}
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "package_version": __version__,
+        "created_by": "kittiprep cache",
+        "source": cfg.source,
+        "height": cfg.height,
+        "width": cfg.width,
+        "split": split,
+        "config": json.dumps(cfg.resolved(), sort_keys=True),
+        "selection": json.dumps(plan.selection, sort_keys=True),
+        "missing": json.dumps(list(plan.missing)),
+        "n_missing": len(plan.missing),
+        "deskew": json.dumps(deskew, sort_keys=True),
+        "resize_rule": RESIZE_RULE,
+        "image_rule": IMAGE_RULE,
+        "intrinsics_rule": INTRINSICS_RULE,
+        "target_rule": TARGET_RULE,
+    }
+
+
+def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool = True) -> CacheSummary:
+    """Write the samples of ``plan`` to ``out`` (resuming a matching ``out.partial``).
+
+    Raises:
+        KittiFormatError, ValueError: bad input found while decoding; the temporary file is
+            removed, so nothing is left behind. Any other interruption keeps it for a rerun.
+    """
+    t0 = time.perf_counter()
+    writer = CacheWriter(out, cfg.height, cfg.width, plan.key, root_attributes(cfg, plan))
+    todo = list(plan.samples[writer.done :])
+    chunks = [todo[i : i + CHUNK] for i in range(0, len(todo), CHUNK)]
+    roots = (cfg.raw, cfg.annotated)
+    try:
+        jobs = max(1, min(jobs, len(chunks)))
+        tasks = Parallel(n_jobs=jobs, return_as="generator")(
+            delayed(make_samples)(chunk, {s.ref.drive: plan.drives[s.ref.drive] for s in chunk}, cfg.height, cfg.width, roots)
+            for chunk in chunks)
+        with tqdm(total=len(plan.samples), initial=writer.done, desc="cache", unit="frame", disable=not progress) as bar:
+            for payloads in tasks:
+                writer.append(payloads)
+                bar.update(len(payloads))
+        writer.commit({"n_samples": writer.done})
+    except (KittiFormatError, ValueError):
+        writer.abort()
+        raise
+    finally:
+        writer.close()
+    return CacheSummary(out, writer.done, writer.resumed_from, list(plan.missing), plan.selection,
+                        time.perf_counter() - t0, out.stat().st_size)
+
+
+def build_cache(cfg: CacheConfig, progress: bool = True) -> CacheSummary:
+    """Build the cache described by ``cfg``.
+
+    Raises:
+        KittiFormatError: bad input (see :func:`kittiprep.cache.plan.make_plan`), a missing
+            output folder.
+        FileExistsError: the output exists and ``overwrite`` is off.
+        ValueError: no selected frame has targets.
+    """
+    check_output(cfg.out, cfg.overwrite)
+    plan = make_plan(cfg)
+    return write_plan(cfg, plan, cfg.out, cfg.n_jobs, progress)
+
+
+__all__ = ["CacheSummary", "build_cache", "check_output", "partial_path", "root_attributes", "write_plan"]

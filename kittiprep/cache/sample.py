@@ -1,0 +1,101 @@
+"""One cache sample from its input files: what a build worker computes.
+
+Workers return payloads (field name -> numpy value, the names of
+:mod:`kittiprep.cache.schema`) and never touch the cache file; the parent writes them
+in sample order, so the bytes do not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from kittiprep.cache.plan import DriveContext, PlannedSample
+from kittiprep.cache.resize import resize_image, resize_sparse_nearest, scale_intrinsics, sparse_inverse_depth
+from kittiprep.cache.schema import CHECKSUM, VIEWS, sample_checksum, sparse_names
+from kittiprep.cache.targets import CAMS, annotated_targets, lidar_targets
+from kittiprep.errors import KittiFormatError
+from kittiprep.io.images import read_rgb
+
+
+def _relative(path: Path, root: Path | None) -> str:
+    try:
+        return path.relative_to(root).as_posix() if root is not None else path.as_posix()
+    except ValueError:
+        return path.as_posix()
+
+
+def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: int, roots: tuple[Path, Path | None]) -> dict:
+    """Build one sample.
+
+    Args:
+        item: the frame and its files.
+        drive: calibration (and LiDAR inputs) of its drive.
+        height, width: cache resolution.
+        roots: raw and annotated roots, to record input files relative to them.
+
+    Returns:
+        The payload: every per-sample field, the sparse targets of both views, the checksum.
+
+    Raises:
+        KittiFormatError: an unreadable image or target file, or an image of the wrong size.
+    """
+    calib = drive.calib
+    w0, h0 = calib.image_size
+    raw_root, annotated_root = roots
+    payload: dict = {}
+    for view, path in zip(VIEWS, item.images):
+        rgb = read_rgb(path)
+        if rgb.shape[:2] != (h0, w0):
+            raise KittiFormatError(path, f"image is {rgb.shape[1]}x{rgb.shape[0]}, the calibration says {w0}x{h0}")
+        payload[view] = resize_image(rgb, height, width)
+    provenance: dict = {"images": [_relative(p, raw_root) for p in item.images]}
+    if item.annotated is not None:
+        depth = annotated_targets(item.annotated, calib.image_size)
+        provenance["source"] = "annotated"
+        provenance["targets"] = [_relative(p, annotated_root) for p in item.annotated]
+    else:
+        assert drive.inputs is not None and drive.lidar is not None
+        depth, details = lidar_targets(drive.inputs, item.ref.frame, drive.lidar)
+        provenance["source"] = "filtered" if drive.lidar.occlusion is not None else "raw"
+        provenance["targets"] = [_relative(drive.inputs.paths.scan(item.ref.frame), raw_root)]
+        provenance.update(details)
+    counts = []
+    for view, cam in zip(VIEWS, CAMS):
+        index_name, rho_name, _ = sparse_names(view)
+        small = resize_sparse_nearest(depth[cam], height, width)
+        payload[index_name], payload[rho_name] = sparse_inverse_depth(small)
+        payload[f"K_{view}"] = scale_intrinsics(calib.K(cam), calib.image_size, (width, height))
+        counts.append([int(np.count_nonzero(depth[cam])), int(payload[index_name].size)])
+    provenance["valid_pixels"] = {"original": [c[0] for c in counts], "cache": [c[1] for c in counts]}
+    payload["bf"] = np.float64(calib.baseline * payload["K_left"][0, 0])
+    payload["original_size"] = np.array([h0, w0], np.int32)
+    payload["frame_id/date"] = item.ref.date
+    payload["frame_id/drive"] = item.ref.drive
+    payload["frame_id/frame"] = np.int32(item.ref.frame)
+    payload["provenance"] = json.dumps(provenance, sort_keys=True, separators=(",", ":"))
+    payload[CHECKSUM] = sample_checksum(payload, height, width)
+    return payload
+
+
+class WorkerFormatError(KittiFormatError):
+    """A :class:`KittiFormatError` that survives pickling, so a worker's bad-input error
+    reaches the parent as itself (``KittiFormatError(path, reason)`` does not unpickle)."""
+
+    def __reduce__(self):
+        return type(self), (str(self.path), self.reason)
+
+
+def make_samples(items: list[PlannedSample], drives: dict[str, DriveContext], height: int, width: int,
+                 roots: tuple[Path, Path | None]) -> list[dict]:
+    """:func:`make_sample` over a chunk of consecutive samples (one worker task).
+
+    Raises:
+        WorkerFormatError: bad input, naming the file and the reason.
+    """
+    try:
+        return [make_sample(item, drives[item.ref.drive], height, width, roots) for item in items]
+    except KittiFormatError as exc:
+        raise WorkerFormatError(exc.path, exc.reason) from None

@@ -1,0 +1,189 @@
+"""The cache file's schema: datasets, their storage, the per-sample checksum, the version check.
+
+Schema version 1 (``N`` samples at ``H x W``)::
+
+    /left, /right                 (N, 3, H, W) uint8   RGB of cams 2 and 3, chunk = one sample, no filter
+    /targets/<view>/index         (M,) uint32          flat target pixel row * W + col, ascending per sample
+    /targets/<view>/rho           (M,) float32         inverse depth 1/m at those pixels (all > 0)
+    /targets/<view>/offsets       (N + 1,) int64       sample i owns [offsets[i], offsets[i + 1])
+    /bf                           (N,) float64         baseline * fx at cache resolution (disparity = bf * rho)
+    /K_left, /K_right             (N, 3, 3) float64    intrinsics at cache resolution
+    /original_size                (N, 2) int32         (height, width) of the original images
+    /frame_id/date                (N,) |S10            2011_09_26
+    /frame_id/drive               (N,) |S32            2011_09_26_drive_0001_sync
+    /frame_id/frame               (N,) int32
+    /provenance                   (N,) utf-8 str       JSON: input files (relative to their roots), source details
+    /checksum                     (N,) |S32            BLAKE2b-128 (hex) of the sample's data, see sample_checksum
+
+``<view>`` is ``left`` or ``right``. A target pixel is valid exactly when it is listed
+(``mask = pixel in index``), so validity costs no storage. Storage choices were measured
+(``bench/cache.py``, layout section): uncompressed sparse targets decode several times
+faster than compressed dense maps and take less space; images are stored without a
+filter because a compressed chunk costs more to decode than its bytes cost to read.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from kittiprep.errors import KittiFormatError
+
+SCHEMA_VERSION = 1
+VIEWS = ("left", "right")
+SPARSE_CHUNK = 32768  # elements: ~ one view of one sample at 256 x 512 (20-30k targets)
+TABLE_CHUNK = 1024  # samples, for the small per-sample tables
+STR = h5py.string_dtype("utf-8")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One per-sample dataset: ``(N, *shape)`` of ``dtype``, ``per_chunk`` samples per chunk."""
+
+    name: str
+    dtype: object
+    shape: tuple[int, ...]
+    per_chunk: int = TABLE_CHUNK
+
+
+def per_sample_fields(height: int, width: int) -> tuple[Field, ...]:
+    """The fixed-shape per-sample datasets, in checksum order."""
+    image = (3, height, width)
+    return (
+        Field("left", np.uint8, image, 1),
+        Field("right", np.uint8, image, 1),
+        Field("bf", np.float64, ()),
+        Field("K_left", np.float64, (3, 3)),
+        Field("K_right", np.float64, (3, 3)),
+        Field("original_size", np.int32, (2,)),
+        Field("frame_id/date", "S10", ()),
+        Field("frame_id/drive", "S32", ()),
+        Field("frame_id/frame", np.int32, ()),
+        Field("provenance", STR, ()),
+    )
+
+
+def sparse_names(view: str) -> tuple[str, str, str]:
+    """``(index, rho, offsets)`` dataset names of a view."""
+    base = f"targets/{view}"
+    return f"{base}/index", f"{base}/rho", f"{base}/offsets"
+
+
+SPARSE_FIELDS = tuple(name for v in VIEWS for name in sparse_names(v)[:2])
+SPARSE_DTYPES = {name: (np.uint32 if name.endswith("/index") else np.float32) for name in SPARSE_FIELDS}
+CHECKSUM = "checksum"
+
+
+def _canonical(value: object, dtype: object) -> bytes:
+    if dtype is STR:
+        return (value.decode() if isinstance(value, bytes) else str(value)).encode("utf-8")
+    arr = np.asarray(value, dtype=dtype)
+    return np.ascontiguousarray(arr).tobytes()
+
+
+def sample_checksum(sample: Mapping[str, object], height: int, width: int) -> str:
+    """BLAKE2b-128 (hex) of one sample: every per-sample field, then the sparse targets.
+
+    Args:
+        sample: field name -> value, with the names of :func:`per_sample_fields` and
+            :data:`SPARSE_FIELDS`.
+    """
+    h = hashlib.blake2b(digest_size=16)
+    for f in per_sample_fields(height, width):
+        data = _canonical(sample[f.name], f.dtype)
+        h.update(len(data).to_bytes(8, "little"))
+        h.update(data)
+    for name in SPARSE_FIELDS:
+        data = _canonical(sample[name], SPARSE_DTYPES[name])
+        h.update(len(data).to_bytes(8, "little"))
+        h.update(data)
+    return h.hexdigest()
+
+
+def create_datasets(f: h5py.File, height: int, width: int) -> None:
+    """Create the empty, growable datasets of a new cache."""
+    for fld in per_sample_fields(height, width):
+        f.create_dataset(fld.name, shape=(0, *fld.shape), maxshape=(None, *fld.shape), dtype=fld.dtype,
+                         chunks=(fld.per_chunk, *fld.shape), track_times=False)
+    for view in VIEWS:
+        index, rho, offsets = sparse_names(view)
+        for name in (index, rho):
+            f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=SPARSE_DTYPES[name], chunks=(SPARSE_CHUNK,), track_times=False)
+        f.create_dataset(offsets, data=np.zeros(1, np.int64), maxshape=(None,), chunks=(TABLE_CHUNK,), track_times=False)
+    f.create_dataset(CHECKSUM, shape=(0,), maxshape=(None,), dtype="S32", chunks=(TABLE_CHUNK,), track_times=False)
+
+
+def decode_value(value: object) -> object:
+    """h5py scalars to plain Python: bytes -> str, numpy scalars -> int/float."""
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def check_schema(f: h5py.File, path: str | Path) -> None:
+    """Refuse a file that is not a cache of this schema version.
+
+    Raises:
+        KittiFormatError: no ``schema_version`` attribute, or another version.
+    """
+    version = f.attrs.get("schema_version")
+    if version is None:
+        raise KittiFormatError(path, "not a kittiprep cache (no schema_version attribute)")
+    if int(version) != SCHEMA_VERSION:
+        raise KittiFormatError(path, f"cache schema version {int(version)}, but this version of kittiprep reads version "
+                                     f"{SCHEMA_VERSION} only; rebuild the cache with `kittiprep cache`")
+
+
+def open_cache(path: str | Path) -> h5py.File:
+    """Open a cache read-only after checking its schema version.
+
+    Raises:
+        KittiFormatError: missing, not HDF5, or another schema version.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise KittiFormatError(path, "cache file does not exist")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise KittiFormatError(path, f"not a readable HDF5 file ({exc})") from None
+    try:
+        check_schema(f, path)
+    except KittiFormatError:
+        f.close()
+        raise
+    return f
+
+
+class SampleReader:
+    """Reads whole samples as numpy values from an open cache (offsets held in memory).
+
+    Args:
+        f: an open cache file.
+    """
+
+    def __init__(self, f: h5py.File) -> None:
+        self.f = f
+        self.height, self.width = int(f.attrs["height"]), int(f.attrs["width"])
+        self.fields = per_sample_fields(self.height, self.width)
+        self.datasets = {fld.name: f[fld.name] for fld in self.fields}
+        self.sparse = {v: tuple(f[n] for n in sparse_names(v)[:2]) for v in VIEWS}
+        self.offsets = {v: f[sparse_names(v)[2]][:] for v in VIEWS}
+        self.n = len(f["left"])
+
+    def read(self, i: int) -> dict[str, object]:
+        """Sample ``i``: field name -> numpy array (strings decoded)."""
+        out: dict[str, object] = {name: decode_value(ds[i]) for name, ds in self.datasets.items()}
+        for view in VIEWS:
+            a, b = (int(x) for x in self.offsets[view][i : i + 2])
+            index_name, rho_name = sparse_names(view)[:2]
+            out[index_name] = self.sparse[view][0][a:b]
+            out[rho_name] = self.sparse[view][1][a:b]
+        return out

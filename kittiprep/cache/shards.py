@@ -1,0 +1,145 @@
+"""Caches that outgrow one machine: one shard file per drive, built on a Dask cluster,
+joined into one logical file with HDF5 virtual datasets.
+
+The shards are ordinary caches (each crash-safe and resumable; a finished shard whose
+plan matches is kept by a rerun), written by Dask workers through joblib's Dask backend
+(``joblib.parallel_config(backend="dask")`` under a ``distributed.Client``), so the shard
+folder must be on storage every worker and the joining machine see. The joined file maps
+its big datasets (images, sparse targets) onto the shards' with virtual datasets, run by
+run in the plan's sample order, and holds its own copies of the small ones (offsets
+recomputed); every dataset reads exactly as in a single-machine build of the same plan.
+Source files are referenced relative to the joined file, so the folder can be moved whole.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import h5py
+import numpy as np
+from joblib import Parallel, delayed, parallel_config
+
+from kittiprep.cache.build import CacheSummary, check_output, root_attributes, write_plan
+from kittiprep.cache.config import CacheConfig
+from kittiprep.cache.plan import BuildPlan, make_plan
+from kittiprep.cache.schema import CHECKSUM, SPARSE_DTYPES, VIEWS, per_sample_fields, sparse_names
+from kittiprep.cache.writer import partial_path
+
+
+def shard_plans(plan: BuildPlan) -> dict[str, BuildPlan]:
+    """The plan split by drive (first-appearance order; plan order within a drive)."""
+    out: dict[str, BuildPlan] = {}
+    for drive in dict.fromkeys(s.ref.drive for s in plan.samples):
+        samples = tuple(s for s in plan.samples if s.ref.drive == drive)
+        key = hashlib.sha256(f"{plan.key}/{drive}".encode()).hexdigest()
+        out[drive] = replace(plan, samples=samples, drives={drive: plan.drives[drive]}, missing=(), key=key)
+    return out
+
+
+def _finished(path: Path, key: str) -> bool:
+    try:
+        with h5py.File(path, "r") as f:
+            return bool(f.attrs.get("complete")) and f.attrs.get("build_key") == key
+    except OSError:
+        return False
+
+
+def build_shard(cfg: CacheConfig, plan: BuildPlan, path: Path) -> int:
+    """Build (or keep, when finished with the same plan) one drive's shard; runs on a worker."""
+    if not _finished(path, plan.key):
+        write_plan(replace(cfg, out=path, jobs=1), plan, path, jobs=1, progress=False)
+    return len(plan.samples)
+
+
+def _runs(plan: BuildPlan, shards: dict[str, BuildPlan]) -> list[tuple[str, int, int, int]]:
+    """``(drive, first shard sample, count, first joined sample)`` of each run of consecutive samples."""
+    position = {drive: {s.ref: j for j, s in enumerate(sub.samples)} for drive, sub in shards.items()}
+    runs: list[list] = []
+    for i, s in enumerate(plan.samples):
+        j = position[s.ref.drive][s.ref]
+        if runs and runs[-1][0] == s.ref.drive and runs[-1][1] + runs[-1][2] == j:
+            runs[-1][2] += 1
+        else:
+            runs.append([s.ref.drive, j, 1, i])
+    return [tuple(r) for r in runs]
+
+
+def _virtual(f: h5py.File, name: str, shape: tuple, dtype, pieces: list[tuple[str, tuple, slice, slice]]) -> None:
+    """Create dataset ``name`` mapping ``out[dst] = source[src]`` for each piece."""
+    if shape[0] == 0:
+        f.create_dataset(name, shape=shape, dtype=dtype, maxshape=(None, *shape[1:]))
+        return
+    layout = h5py.VirtualLayout(shape=shape, dtype=dtype)
+    for source, source_shape, src, dst in pieces:
+        if src.stop > src.start:
+            layout[dst] = h5py.VirtualSource(source, name, shape=source_shape)[src]
+    f.create_virtual_dataset(name, layout, fillvalue=0)
+
+
+def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: Path) -> None:
+    """Write ``out``: one logical cache over the shards, in ``plan`` order (atomic rename)."""
+    shards = shard_plans(plan)
+    runs = _runs(plan, shards)
+    tmp = partial_path(out)
+    rel = {d: os.path.relpath(p, out.parent) for d, p in paths.items()}
+    handles = {d: h5py.File(p, "r") for d, p in paths.items()}
+    try:
+        n = len(plan.samples)
+        with h5py.File(tmp, "w") as f:
+            f.attrs.update(root_attributes(cfg, plan))
+            f.attrs["shards"] = json.dumps([rel[d] for d in shards])
+            for fld in per_sample_fields(cfg.height, cfg.width):
+                if fld.name in ("left", "right"):
+                    pieces = [(rel[d], handles[d][fld.name].shape, slice(j, j + k), slice(i, i + k)) for d, j, k, i in runs]
+                    _virtual(f, fld.name, (n, *fld.shape), fld.dtype, pieces)
+                else:
+                    data = np.concatenate([handles[d][fld.name][j : j + k] for d, j, k, _ in runs])
+                    f.create_dataset(fld.name, data=data, dtype=fld.dtype, chunks=(fld.per_chunk, *fld.shape), maxshape=(None, *fld.shape), track_times=False)
+            f.create_dataset(CHECKSUM, data=np.concatenate([handles[d][CHECKSUM][j : j + k] for d, j, k, _ in runs]), track_times=False)
+            for view in VIEWS:
+                index, rho, offsets = sparse_names(view)
+                shard_off = {d: h[offsets][:] for d, h in handles.items()}
+                pieces, lengths, start = [], [], 0
+                for d, j, k, _ in runs:
+                    a, b = int(shard_off[d][j]), int(shard_off[d][j + k])
+                    pieces.append((d, slice(a, b), slice(start, start + b - a)))
+                    lengths.append(np.diff(shard_off[d][j : j + k + 1]))
+                    start += b - a
+                for name in (index, rho):
+                    _virtual(f, name, (start,), SPARSE_DTYPES[name], [(rel[d], handles[d][name].shape, s, t) for d, s, t in pieces])
+                f.create_dataset(offsets, data=np.concatenate([[0], np.cumsum(np.concatenate(lengths))]).astype(np.int64), track_times=False)
+            f.attrs["n_samples"] = n
+            f.attrs["samples_done"] = n
+            f.attrs["complete"] = True
+    finally:
+        for h in handles.values():
+            h.close()
+    os.replace(tmp, out)
+
+
+def build_sharded(cfg: CacheConfig, shard_dir: Path | None = None, progress: bool = True) -> CacheSummary:
+    """Build one shard per drive on the current Dask cluster, then join them into ``cfg.out``.
+
+    Needs an active ``distributed.Client`` (the caller's); its workers must see ``shard_dir``
+    (default: ``<out without suffix>.shards/`` beside the output).
+
+    Raises:
+        as :func:`kittiprep.cache.build.build_cache`.
+    """
+    t0 = time.perf_counter()
+    check_output(cfg.out, cfg.overwrite)
+    plan = make_plan(cfg)
+    shard_dir = Path(shard_dir) if shard_dir is not None else cfg.out.with_suffix(".shards")
+    shard_dir.mkdir(exist_ok=True)
+    shards = shard_plans(plan)
+    paths = {d: shard_dir / f"{d}.h5" for d in shards}
+    with parallel_config(backend="dask"):
+        Parallel(n_jobs=-1, verbose=5 if progress else 0)(delayed(build_shard)(cfg, sub, paths[d]) for d, sub in shards.items())
+    join_shards(cfg, plan, paths, cfg.out)
+    size = cfg.out.stat().st_size + sum(p.stat().st_size for p in paths.values())
+    return CacheSummary(cfg.out, len(plan.samples), 0, list(plan.missing), plan.selection, time.perf_counter() - t0, size)

@@ -1,0 +1,184 @@
+"""Which stereo frames a cache holds: split files of the field, or whole drives.
+
+Two split formats are read (the project reads them, it does not ship them):
+
+- monodepth2 (``splits/eigen/test_files.txt``, ``eigen_zhou``, ``eigen_benchmark``): one
+  ``<date>/<drive> <frame> [l|r]`` per line, the frame zero-padded or not.
+- the SemiDepth authors' 4-column lists (``eigen_test_files_withGT.txt``): left image, right
+  image, left annotated map, right annotated map, as paths ending in
+  ``<date>/<drive>/image_02/data/%010d.png`` and
+  ``data_depth_annotated/{train,val}/<drive>/proj_depth/groundtruth/image_02/%010d.png``.
+
+One sample is one stereo frame (both views), so a frame named twice (``l`` and ``r``, as
+in ``eigen_zhou``) is one sample; the first mention decides its place.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from kittiprep.errors import KittiFormatError
+
+_DATE = r"\d{4}_\d{2}_\d{2}"
+_DRIVE = rf"(?P<drive>(?P<date>{_DATE})_drive_\d{{4}}_sync)"
+_DRIVE_NAME = re.compile(rf"^{_DRIVE}$")
+_DATE_DRIVE = re.compile(rf"^(?P<date2>{_DATE})/{_DRIVE}$")
+_RAW_IMAGE = re.compile(rf"(?:^|/)(?P<date2>{_DATE})/{_DRIVE}/image_0(?P<cam>[23])/data/(?P<frame>\d+)\.png$")
+_ANNOTATED = re.compile(rf"(?:^|/)(?P<subset>train|val)/{_DRIVE}/proj_depth/groundtruth/image_0(?P<cam>[23])/(?P<frame>\d+)\.png$")
+FORMATS = ("monodepth2", "semidepth")
+
+
+@dataclass(frozen=True, order=True)
+class FrameRef:
+    """One stereo frame of a raw drive.
+
+    Attributes:
+        date: recording day, ``2011_09_26``.
+        drive: drive folder name, ``2011_09_26_drive_0001_sync``.
+        frame: frame index.
+        subset: ``train`` or ``val`` where the split names the annotated maps' folder, else None.
+        line: line of the split file that first names it (0 = not from a split).
+    """
+
+    date: str
+    drive: str
+    frame: int
+    subset: str | None = field(default=None, compare=False)
+    line: int = field(default=0, compare=False)
+
+    @property
+    def key(self) -> str:
+        """``<date>/<drive> <frame>``, as listed in summaries."""
+        return f"{self.date}/{self.drive} {self.frame}"
+
+
+@dataclass(frozen=True)
+class Split:
+    """A parsed split file.
+
+    Attributes:
+        path: the file.
+        format: ``monodepth2`` or ``semidepth``.
+        frames: distinct stereo frames, in the order of their first line.
+        lines: non-empty lines read.
+        duplicates: lines naming a frame already named (e.g. its other side).
+    """
+
+    path: Path
+    format: str
+    frames: tuple[FrameRef, ...]
+    lines: int
+    duplicates: int
+
+
+def parse_drive_name(name: str) -> tuple[str, str]:
+    """``(date, drive)`` from ``2011_09_26_drive_0001_sync`` or ``2011_09_26/2011_09_26_drive_0001_sync``.
+
+    Raises:
+        ValueError: not a KITTI drive name.
+    """
+    name = name.strip().rstrip("/")
+    m = _DATE_DRIVE.match(name) or _DRIVE_NAME.match(name)
+    if not m or ("date2" in m.groupdict() and m["date2"] != m["date"]):
+        raise ValueError(f"not a KITTI drive name: {name!r} (expected like 2011_09_26_drive_0001_sync)")
+    return m["date"], m["drive"]
+
+
+def _monodepth2_line(parts: list[str], where: str) -> FrameRef:
+    m = _DATE_DRIVE.match(parts[0])
+    if not m or m["date2"] != m["date"]:
+        raise ValueError(f"{where}: expected '<date>/<date>_drive_<NNNN>_sync', got {parts[0]!r}")
+    if not parts[1].isdigit():
+        raise ValueError(f"{where}: frame index is not a number: {parts[1]!r}")
+    if len(parts) == 3 and parts[2] not in ("l", "r"):
+        raise ValueError(f"{where}: side must be 'l' or 'r', got {parts[2]!r}")
+    return FrameRef(m["date"], m["drive"], int(parts[1]))
+
+
+def _semidepth_line(parts: list[str], where: str) -> FrameRef:
+    found = []
+    for text, pattern, cam in ((parts[0], _RAW_IMAGE, "2"), (parts[1], _RAW_IMAGE, "3"), (parts[2], _ANNOTATED, "2"), (parts[3], _ANNOTATED, "3")):
+        m = pattern.search(text)
+        if not m or m["cam"] != cam:
+            raise ValueError(f"{where}: {text!r} is not a camera-{cam} {'image' if pattern is _RAW_IMAGE else 'annotated map'} path")
+        found.append(m)
+    if len({(m["drive"], int(m["frame"])) for m in found}) != 1:
+        raise ValueError(f"{where}: the four paths do not name one frame of one drive")
+    if found[2]["subset"] != found[3]["subset"]:
+        raise ValueError(f"{where}: the two annotated maps lie in different subsets")
+    m = found[0]
+    return FrameRef(m["date"], m["drive"], int(m["frame"]), found[2]["subset"])
+
+
+def parse_split_text(text: str, path: str | Path = "<string>") -> Split:
+    """Parse a split file's contents (format detected from the first line).
+
+    Raises:
+        KittiFormatError: an empty file, a malformed line, or lines of both formats.
+    """
+    frames: dict[tuple[str, int], FrameRef] = {}
+    lines, fmt = 0, None
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        parts = line.split()
+        if not parts or parts[0].startswith("#"):
+            continue
+        lines += 1
+        kind = "semidepth" if len(parts) == 4 else "monodepth2" if len(parts) in (2, 3) else None
+        try:
+            if kind is None:
+                raise ValueError(f"line {lineno}: expected '<date>/<drive> <frame> <l|r>' or four image/map paths, got {len(parts)} fields")
+            if fmt is not None and kind != fmt:
+                raise ValueError(f"line {lineno}: a {kind} line in a {fmt} split")
+            fmt = kind
+            ref = (_semidepth_line if kind == "semidepth" else _monodepth2_line)(parts, f"line {lineno}")
+        except ValueError as exc:
+            raise KittiFormatError(path, str(exc)) from None
+        frames.setdefault((ref.drive, ref.frame), replace(ref, line=lineno))
+    if fmt is None:
+        raise KittiFormatError(path, "split file names no frame")
+    return Split(Path(path), fmt, tuple(frames.values()), lines, lines - len(frames))
+
+
+def read_split(path: str | Path) -> Split:
+    """Read a split file (see :func:`parse_split_text`)."""
+    path = Path(path)
+    if not path.is_file():
+        raise KittiFormatError(path, "split file does not exist")
+    return parse_split_text(path.read_text(), path)
+
+
+def drive_frames(drive_dir: Path) -> list[int]:
+    """Frame indices of a raw drive: those with a left (``image_02``) image, sorted."""
+    folder = drive_dir / "image_02" / "data"
+    if not folder.is_dir():
+        raise KittiFormatError(folder, "not a raw drive: image_02/data is missing")
+    return sorted(int(p.stem) for p in folder.glob("*.png") if p.stem.isdigit())
+
+
+def discover_frames(raw: Path, drives: tuple[str, ...] = ()) -> list[FrameRef]:
+    """Every frame of the named drives (or of all drives under ``raw``), by drive then frame.
+
+    Raises:
+        KittiFormatError: ``raw`` or a named drive does not exist, or no drive is found.
+        ValueError: a malformed drive name.
+    """
+    raw = Path(raw)
+    if not raw.is_dir():
+        raise KittiFormatError(raw, "raw data root does not exist")
+    if drives:
+        names = [parse_drive_name(d) for d in drives]
+        for date, drive in names:
+            if not (raw / date / drive).is_dir():
+                raise KittiFormatError(raw / date / drive, "drive folder does not exist")
+    else:
+        names = sorted((p.parent.name, p.name) for p in raw.glob("*/*_drive_*_sync")
+                       if p.is_dir() and (m := _DRIVE_NAME.match(p.name)) and m["date"] == p.parent.name)
+        if not names:
+            raise KittiFormatError(raw, "no drive folders (<date>/<date>_drive_<NNNN>_sync) under the raw root")
+    out: dict[tuple[str, int], FrameRef] = {}
+    for date, drive in names:
+        for frame in drive_frames(raw / date / drive):
+            out.setdefault((drive, frame), FrameRef(date, drive, frame))
+    return list(out.values())

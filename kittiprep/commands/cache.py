@@ -1,0 +1,75 @@
+"""``kittiprep cache`` and ``kittiprep verify-cache``."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+
+from kittiprep.commands.common import positive_int
+
+
+def _dask_client(address: str, workers: int):
+    """A ``distributed.Client`` for ``--dask`` (``local`` starts a local cluster)."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ValueError("--dask needs the optional dependency dask[distributed]: pip install 'semidepth-kit[cluster]'") from None
+    if address == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        return contextlib.closing(cluster), Client(cluster)
+    return contextlib.nullcontext(), Client(address)
+
+
+def run_cache(args: argparse.Namespace) -> int:
+    from kittiprep.cache.build import build_cache
+    from kittiprep.cache.config import CacheConfig
+
+    cfg = CacheConfig(raw=args.raw, out=args.out, annotated=args.annotated, split=args.split, drives=tuple(args.drives or ()),
+                      source=args.source, height=args.height, width=args.width, jobs=args.jobs, overwrite=args.overwrite,
+                      deskew=args.deskew, velocity_model=args.velocity_model)
+    if args.dask is None:
+        summary = build_cache(cfg, progress=not args.quiet)
+    else:
+        from kittiprep.cache.shards import build_sharded
+
+        cluster, client = _dask_client(args.dask, cfg.n_jobs)
+        with cluster, client:
+            summary = build_sharded(cfg, args.shards, progress=not args.quiet)
+    print(summary.render())
+    return 0
+
+
+def run_verify(args: argparse.Namespace) -> int:
+    from kittiprep.cache.verify import verify_cache
+
+    report = verify_cache(args.cache)
+    print(report.render())
+    return 0 if report.ok else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("cache", help="build the HDF5 cache of stereo images and inverse-depth targets the trainer reads")
+    p.add_argument("--raw", required=True, help="KITTI raw root (RAW/<date>/<date>_drive_<NNNN>_sync, calibration in RAW/<date>)")
+    p.add_argument("--out", required=True, help="cache file to write, e.g. data.h5 (its folder must exist)")
+    p.add_argument("--annotated", help="annotated maps' root ({train,val}/<drive>/proj_depth/groundtruth); needed by --source annotated")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--split", help="split file: monodepth2 lines '<date>/<drive> <frame> <l|r>' or SemiDepth's 4-column lists")
+    g.add_argument("--drives", nargs="+", metavar="DRIVE", help="drive names (2011_09_26_drive_0001_sync); default: all under --raw")
+    p.add_argument("--source", choices=["annotated", "raw", "filtered"], default="annotated",
+                   help="targets: KITTI's annotated maps (default), projected raw LiDAR, or raw minus flagged occlusions")
+    p.add_argument("--height", type=positive_int, default=256)
+    p.add_argument("--width", type=positive_int, default=512)
+    p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
+    d = p.add_mutually_exclusive_group()
+    d.add_argument("--deskew", dest="deskew", action="store_true", default=None, help="motion-compensate raw scans (default where OXTS exists)")
+    d.add_argument("--no-deskew", dest="deskew", action="store_false")
+    p.add_argument("--velocity-model", choices=["forward", "full"], default="forward")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing cache")
+    p.add_argument("--dask", metavar="SCHEDULER", help="build one shard per drive on a Dask cluster (address, or 'local') and join them")
+    p.add_argument("--shards", help="shard folder for --dask (default: <out>.shards beside the output; must be shared storage)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_cache)
+
+    v = sub.add_parser("verify-cache", help="check a cache: schema, counts, shapes, values, per-sample checksums")
+    v.add_argument("cache", help="the .h5 file")
+    v.set_defaults(func=run_verify)
