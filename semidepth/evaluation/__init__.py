@@ -1,0 +1,1 @@
+"""Evaluation of depth predictions: the standard KITTI protocol (Eigen split)."""

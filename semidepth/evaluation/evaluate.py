@@ -1,0 +1,73 @@
+"""Scoring predicted depth against sparse ground truth and, where it exists, dense truth."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kittiprep.metrics import METRIC_NAMES, DepthMetrics, depth_metrics
+from semidepth.evaluation.crops import CROPS, crop_mask
+
+PAPER_TABLE1 = {"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """The protocol: crop, depth range (the paper: Garg crop, 80 m cap)."""
+
+    crop: str = "garg"
+    min_depth: float = 1e-3
+    max_depth: float = 80.0
+
+    def __post_init__(self) -> None:
+        if self.crop not in CROPS:
+            raise ValueError(f"crop: expected one of {CROPS}, got {self.crop!r}")
+        if not 0 < self.min_depth < self.max_depth:
+            raise ValueError(f"depth range: expected 0 < min < max, got {self.min_depth} .. {self.max_depth}")
+
+
+def evaluate_image(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> DepthMetrics:
+    """Metrics of one predicted depth map against its ground truth.
+
+    Args:
+        pred: (H, W) predicted depth in metres, already at the ground truth's size.
+        gt: (H, W) ground truth depth, 0 = none.
+        region: optional (H, W) bool restricting the pixels further.
+
+    Returns:
+        Metrics over ``gt`` in ``(min, max)`` within the crop (and region); prediction
+        clamped to ``[min, max]``.
+    """
+    if pred.shape != gt.shape:
+        raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
+    mask = (gt > settings.min_depth) & (gt < settings.max_depth) & crop_mask(*gt.shape, settings.crop)
+    if region is not None:
+        mask &= region
+    p = np.clip(pred[mask], settings.min_depth, settings.max_depth)
+    return depth_metrics(p, gt[mask])
+
+
+def beyond_lidar_region(sparse: np.ndarray, halfwidth: int = 10) -> np.ndarray:
+    """(H, W) bool: pixels above the LiDAR's coverage (the paper's Figure 1 argument).
+
+    A pixel is beyond the LiDAR when it lies above the highest LiDAR target in the
+    columns within ``halfwidth`` of it.
+    """
+    height, width = sparse.shape
+    rows = np.where(sparse > 0, np.arange(height)[:, None], height)
+    top = rows.min(axis=0)
+    pad = np.pad(top, halfwidth, mode="edge")
+    top = np.min(np.lib.stride_tricks.sliding_window_view(pad, 2 * halfwidth + 1), axis=1)
+    return np.arange(height)[:, None] < top[None, :]
+
+
+def format_table(rows: dict[str, DepthMetrics], with_paper: bool = True) -> str:
+    """The metrics in the paper's column order, one row per label."""
+    head = f"{'':<24}" + "".join(f"{n:>10}" for n in METRIC_NAMES)
+    lines = [head]
+    for label, m in rows.items():
+        lines.append(f"{label:<24}" + "".join(f"{getattr(m, n):>10.4f}" for n in METRIC_NAMES))
+    if with_paper:
+        lines.append(f"{'paper (Table 1, semi)':<24}" + "".join(f"{PAPER_TABLE1[n]:>10.3f}" for n in METRIC_NAMES))
+    return "\n".join(lines)

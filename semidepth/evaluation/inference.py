@@ -1,0 +1,38 @@
+"""Running a DepthNet on images of any size."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import torch
+
+from semidepth.models import DepthNet
+
+
+@torch.no_grad()
+def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: int, device: str | torch.device = "cpu") -> np.ndarray:
+    """Inverse depth of one image at its own resolution.
+
+    The image is resized to the network's input (``height`` x ``width``, area
+    interpolation), the full-resolution output is resized back bilinearly.
+
+    Args:
+        model: a trained network (eval mode is set here).
+        rgb: (H0, W0, 3) uint8 RGB.
+
+    Returns:
+        (H0, W0) float32 inverse depth in 1/m, in (0, 1).
+    """
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    h0, w0 = rgb.shape[:2]
+    model.eval()
+    small = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+    x = torch.from_numpy(small).permute(2, 0, 1)[None].float().div_(255.0).to(device)
+    rho = model(x)[0][0, 0].float().cpu().numpy()
+    return cv2.resize(rho, (w0, h0), interpolation=cv2.INTER_LINEAR)
+
+
+def depth_from_inverse(rho: np.ndarray, min_depth: float = 1e-3, max_depth: float = 80.0) -> np.ndarray:
+    """Metric depth 1 / rho clamped to ``[min_depth, max_depth]`` (stereo scale: no median scaling)."""
+    return np.clip(1.0 / np.maximum(rho, 1e-12), min_depth, max_depth).astype(np.float32)
