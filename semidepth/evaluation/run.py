@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -83,9 +83,11 @@ def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSet
         row: dict = {"name": item.name}
         results = {"sparse": evaluate_image(pred, gt, settings)}
         if item.dense is not None:
+            # "The whole image": no crop, only the depth range (sky has no truth).
+            whole = replace(settings, crop="none")
             dense = read_depth_png(item.dense, (gt.shape[1], gt.shape[0]))
-            results["dense"] = evaluate_image(pred, dense, settings)
-            results["beyond_lidar"] = evaluate_image(pred, dense, settings, beyond_lidar_region(gt))
+            results["dense"] = evaluate_image(pred, dense, whole)
+            results["beyond_lidar"] = evaluate_image(pred, dense, whole, beyond_lidar_region(gt))
         for key, m in results.items():
             row[key] = m.as_dict()
             groups.setdefault(key, []).append(m)

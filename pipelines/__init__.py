@@ -1,0 +1,1 @@
+"""Staged runs that chain the kittiprep and semidepth stages (``python -m pipelines``)."""

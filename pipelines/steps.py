@@ -1,0 +1,100 @@
+"""The stages pipelines are made of, as functions over typed configurations."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from joblib import Parallel, delayed
+
+DATE = "2011_09_26"
+
+
+@dataclass(frozen=True)
+class SynthDrive:
+    """A synthetic drive to generate: number, frames, seed."""
+
+    drive: str
+    frames: int
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{DATE}_drive_{self.drive}_sync"
+
+
+def drive_dir(root: Path, drive: SynthDrive) -> Path:
+    return root / "raw" / DATE / drive.name
+
+
+def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2) -> None:
+    """Generate drives into one root, one per worker (each worker single-process)."""
+    from kittiprep.synth.config import SynthConfig
+    from kittiprep.synth.drive import generate
+
+    cfgs = [SynthConfig(out=root, frames=d.frames, seed=d.seed, drive=d.drive, jobs=1 if len(drives) > 1 else 0, overwrite=True) for d in drives]
+    Parallel(n_jobs=min(jobs, len(cfgs)))(delayed(generate)(c, False) for c in cfgs)
+
+
+def project_drives(drives: list[Path], out: Path, jobs: int = 0) -> None:
+    from kittiprep.project.config import ProjectConfig
+    from kittiprep.project.run import run_projection
+
+    out.mkdir(parents=True, exist_ok=True)
+    for d in drives:
+        run_projection(ProjectConfig(drive=d, out=out, jobs=jobs, overwrite=True), progress=False)
+
+
+def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, out: Path, jobs: int = 0) -> None:
+    """One report folder per drive under ``out`` (projected on the fly when ``projected`` is None)."""
+    from kittiprep.audit.config import AuditConfig
+    from kittiprep.audit.run import run_audit
+
+    out.mkdir(parents=True, exist_ok=True)
+    for d in drives:
+        run_audit(AuditConfig(drive=d, annotated=annotated, out=out / d.name, projected=projected, jobs=jobs, overwrite=True), progress=False)
+
+
+def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source: str, height: int, width: int, jobs: int = 0) -> None:
+    from kittiprep.cache.build import build_cache as build
+    from kittiprep.cache.config import CacheConfig
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    build(CacheConfig(raw=raw, out=out, annotated=annotated, drives=tuple(drives), source=source, height=height, width=width,
+                      jobs=jobs, overwrite=True), progress=False)
+
+
+def train_run(cache: Path, run_dir: Path, **options) -> Path:
+    """Train on ``cache`` into ``run_dir`` (replaced) and return the final model file."""
+    import shutil
+
+    from semidepth.data.dataset import CacheDataset
+    from semidepth.train.config import TrainConfig
+    from semidepth.train.session import train
+
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    config = TrainConfig(out=run_dir, cache=cache, **options)
+    result = train(config, CacheDataset(cache), tensorboard=True)
+    return result.model
+
+
+def write_split(path: Path, drive_names: list[str], frames: dict[str, int]) -> None:
+    """A monodepth2-style split naming every frame of the drives (left view)."""
+    lines = [f"{DATE}/{name} {f} l" for name in drive_names for f in range(frames[name])]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def evaluate_run(model: Path, raw: Path, annotated: Path, split: Path, truth: Path | None, out: Path, height: int, width: int) -> dict:
+    """Evaluate a model on a split; writes the metrics JSON and returns it."""
+    from semidepth.evaluation.checkpoints import load_inference_model
+    from semidepth.evaluation.evaluate import EvalSettings
+    from semidepth.evaluation.run import evaluate_items, items_from_split, write_report
+
+    net = load_inference_model(model, height, width)
+    items, missing = items_from_split(raw, annotated, split, truth)
+    report = evaluate_items(net, items, EvalSettings(), progress=False)
+    report.missing = missing
+    write_report(report, out)
+    return json.loads(out.read_text())
