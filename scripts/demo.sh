@@ -4,5 +4,5 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh"
 cd "$ROOT"
-OUT="${1:-$ROOT/data/synth}"
-"$ROOT/.venv/bin/kittiprep" synth --out "$OUT" --frames 50 --seed 0 --overwrite
+OUT="${1:-$ROOT/runs/demo}"
+"$ROOT/.venv/bin/python" -m pipelines demo --out "$OUT" "${@:2}"

@@ -1,0 +1,76 @@
+"""The stage runner: skip when complete and newer than inputs, rerun alone, redo on change."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from pipelines.stages import Pipeline, Stage
+
+
+def _pipeline(work, calls, source, params=None):
+    def make(name, text):
+        def run():
+            calls.append(name)
+            (work / f"{name}.txt").write_text(text)
+        return run
+
+    return Pipeline(work, [
+        Stage("a", make("a", "A"), (work / "a.txt",), inputs=(source,), params=params or {"k": 1}),
+        Stage("b", make("b", "B"), (work / "b.txt",), after=("a",)),
+    ])
+
+
+def test_runs_once_then_skips(tmp_path):
+    source = tmp_path / "source.txt"
+    source.write_text("x")
+    calls = []
+    _pipeline(tmp_path, calls, source).run(log=lambda s: None)
+    assert calls == ["a", "b"]
+    _pipeline(tmp_path, calls, source).run(log=lambda s: None)
+    assert calls == ["a", "b"]
+
+
+def test_redo_on_newer_input_changed_params_missing_output(tmp_path):
+    source = tmp_path / "source.txt"
+    source.write_text("x")
+    calls = []
+    _pipeline(tmp_path, calls, source).run(log=lambda s: None)
+    future = time.time() + 5
+    os.utime(source, (future, future))
+    _pipeline(tmp_path, calls, source).run(log=lambda s: None)
+    assert calls == ["a", "b", "a", "b"]  # the newer input redoes a, and b follows its upstream
+    os.utime(source, (time.time() - 100, time.time() - 100))
+    calls.clear()
+    _pipeline(tmp_path, calls, source, params={"k": 2}).run(log=lambda s: None)
+    assert calls[0] == "a"
+    calls.clear()
+    (tmp_path / "b.txt").unlink()
+    _pipeline(tmp_path, calls, source, params={"k": 2}).run(log=lambda s: None)
+    assert calls == ["b"]
+
+
+def test_only_and_force(tmp_path):
+    source = tmp_path / "source.txt"
+    source.write_text("x")
+    calls = []
+    _pipeline(tmp_path, calls, source).run(log=lambda s: None)
+    _pipeline(tmp_path, calls, source).run(only=["b"], force=True, log=lambda s: None)
+    assert calls == ["a", "b", "b"]
+    with pytest.raises(ValueError, match="unknown stages"):
+        _pipeline(tmp_path, calls, source).run(only=["zzz"])
+
+
+def test_definition_errors(tmp_path):
+    with pytest.raises(ValueError, match="not defined before it"):
+        Pipeline(tmp_path, [Stage("b", lambda: None, (), after=("a",))])
+
+
+def test_demo_pipeline_shape(tmp_path):
+    from pipelines.demo import build
+
+    p = build(tmp_path, steps=10, height=64, width=128, batch=2, jobs=1)
+    assert [s.name for s in p.stages] == ["synth", "project", "audit", "cache", "train", "evaluate", "report"]
+    assert all(not p.is_complete(s)[0] for s in p.stages)
