@@ -74,3 +74,15 @@ def test_demo_pipeline_shape(tmp_path):
     p = build(tmp_path, steps=10, height=64, width=128, batch=2, jobs=1)
     assert [s.name for s in p.stages] == ["synth", "project", "audit", "cache", "train", "evaluate", "report"]
     assert all(not p.is_complete(s)[0] for s in p.stages)
+
+
+def test_ablation_and_kitti_pipelines_build(tmp_path):
+    import argparse
+
+    from pipelines import ablation
+
+    args = argparse.Namespace(out=tmp_path, train_drives=2, frames=12, test_drives=1, test_frames=12, steps=5, batch=2, height=64, width=128,
+                              seeds=[0, 1], jobs=1)
+    names = [s.name for s in ablation.build(args).stages]
+    assert names[:3] == ["synth", "cache-annotated", "cache-raw"] and names[-1] == "table"
+    assert len(names) == 3 + 5 * 2 + 1 and "annotated+lr-seed1" in names

@@ -1,0 +1,119 @@
+"""``python -m pipelines ablation``: the paper's Table 2 and the semi/unsupervised/
+supervised rows of Table 1, in simulation, with equal budgets and several seeds.
+
+Configurations (all ResNet18, reduced resolution, the same steps and batch):
+
+==============  ===========  ======  =============
+name            targets      LR      mode
+==============  ===========  ======  =============
+raw+lr          raw LiDAR    yes     semi
+annotated       annotated    no      semi
+annotated+lr    annotated    yes     semi   (the paper's model)
+unsupervised    -            yes     unsupervised
+supervised      annotated    -       supervised
+==============  ===========  ======  =============
+
+Each is trained with every seed and evaluated on held-out synthetic drives against their
+annotated maps (Garg crop), their dense truth (whole image) and the dense truth above
+the LiDAR's reach. ``ablation.md`` holds the table (mean +- std over seeds) and the
+budgets; the claims it checks are the paper's, not assumed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from kittiprep.metrics import METRIC_NAMES
+from pipelines.report import write_report
+from pipelines.stages import Pipeline, Stage
+from pipelines.steps import DATE, SynthDrive, build_cache, drive_dir, evaluate_run, synth_drives, train_run, write_split
+
+CONFIGS = {
+    "raw+lr": dict(source="raw", use_lr=True, mode="semi"),
+    "annotated": dict(source="annotated", use_lr=False, mode="semi"),
+    "annotated+lr": dict(source="annotated", use_lr=True, mode="semi"),
+    "unsupervised": dict(source="annotated", use_lr=True, mode="unsupervised"),
+    "supervised": dict(source="annotated", use_lr=True, mode="supervised"),
+}
+
+
+def build(args: argparse.Namespace) -> Pipeline:
+    work = args.out.resolve()
+    synth = work / "synth"
+    train = [SynthDrive(f"{9100 + i}", args.frames, 100 + i) for i in range(args.train_drives)]
+    test = [SynthDrive(f"{9200 + i}", args.test_frames, 200 + i) for i in range(args.test_drives)]
+    annotated = synth / "data_depth_annotated"
+    split = work / "test_split.txt"
+    caches = {src: work / "cache" / f"train_{src}.h5" for src in ("annotated", "raw")}
+    stages = [
+        Stage("synth", lambda: synth_drives(synth, train + test, jobs=args.jobs), tuple(drive_dir(synth, d) / "velodyne_points" / "timestamps.txt" for d in train + test),
+              params={"train": [vars(d) for d in train], "test": [vars(d) for d in test]}),
+    ]
+    for src, path in caches.items():
+        stages.append(Stage(f"cache-{src}", lambda src=src, path=path: build_cache(synth / "raw", annotated, [d.name for d in train], path, src, args.height, args.width, args.jobs),
+                            (path,), after=("synth",), params={"source": src, "height": args.height, "width": args.width}))
+    results = []
+    for name, cfg in CONFIGS.items():
+        for seed in args.seeds:
+            run_dir, metrics = work / "runs" / f"{name}-seed{seed}", work / "metrics" / f"{name}-seed{seed}.json"
+            opts = dict(encoder="resnet18", height=args.height, width=args.width, batch_size=args.batch, max_steps=args.steps, epochs=10_000,
+                        seed=seed, mode=cfg["mode"], use_lr=cfg["use_lr"], checkpoint_every=max(1, args.steps // 4), log_every=25,
+                        image_every=args.steps, progress=False)
+
+            def run(cfg=cfg, run_dir=run_dir, metrics=metrics, opts=opts):
+                train_run(caches[cfg["source"]], run_dir, **opts)
+                metrics.parent.mkdir(parents=True, exist_ok=True)
+                write_split(split, [d.name for d in test], {d.name: d.frames for d in test})
+                evaluate_run(run_dir / "depth_net.pt", synth / "raw", annotated, split, synth / "truth", metrics, args.height, args.width)
+
+            stages.append(Stage(f"{name}-seed{seed}", run, (metrics,), after=(f"cache-{cfg['source']}",), params=opts))
+            results.append((name, seed, metrics))
+    stages.append(Stage("table", lambda: write_table(work, results, args), (work / "ablation.md",), after=tuple(s.name for s in stages[3:])))
+    return Pipeline(work, stages)
+
+
+def write_table(work: Path, results: list[tuple[str, int, Path]], args: argparse.Namespace) -> None:
+    rows = {}
+    for name, seed, path in results:
+        rows.setdefault(name, []).append(json.loads(path.read_text())["mean"])
+    sections = []
+    for region, label in (("sparse", "against the annotated maps (Garg crop)"), ("dense", "against the dense truth (whole image)"),
+                          ("beyond_lidar", "against the dense truth above the LiDAR's reach")):
+        head = "| configuration | " + " | ".join(METRIC_NAMES) + " |\n|---|" + "---|" * len(METRIC_NAMES) + "\n"
+        body = ""
+        for name, runs in rows.items():
+            cells = []
+            for k in METRIC_NAMES:
+                vals = np.array([r[region][k] for r in runs if region in r and r[region][k] is not None])
+                cells.append(f"{vals.mean():.4f} ± {vals.std():.4f}" if vals.size else "n/a")
+            body += f"| {name} | " + " | ".join(cells) + " |\n"
+        sections.append((f"Held-out metrics {label}", head + body))
+    budget = (f"{args.train_drives} training drives x {args.frames} frames, {args.test_drives} held-out drives x {args.test_frames} frames; "
+              f"ResNet18 at {args.height}x{args.width}, batch {args.batch}, {args.steps} steps per run, seeds {list(args.seeds)}; mean ± std over seeds.")
+    write_report(work / "ablation.md", "SemiDepth ablation in simulation", [("Budget", budget)] + sections)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m pipelines ablation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path("runs/ablation"))
+    p.add_argument("--train-drives", type=int, default=3)
+    p.add_argument("--frames", type=int, default=40)
+    p.add_argument("--test-drives", type=int, default=1)
+    p.add_argument("--test-frames", type=int, default=24)
+    p.add_argument("--steps", type=int, default=1500)
+    p.add_argument("--batch", type=int, default=4)
+    p.add_argument("--height", type=int, default=128)
+    p.add_argument("--width", type=int, default=256)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--only", nargs="*", default=())
+    p.add_argument("--force", action="store_true")
+    args = p.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    build(args).run(args.only, args.force)
+    print(f"table: {args.out / 'ablation.md'}")
+    return 0

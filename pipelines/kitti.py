@@ -1,0 +1,100 @@
+"""``python -m pipelines kitti``: the paper's setting on real KITTI.
+
+project + audit every training drive (in parallel through joblib; ``--dask ADDRESS``
+runs them on a Dask cluster through joblib's Dask backend) -> cache the training split
+with annotated targets -> train (ResNet50, 256 x 512, 25 epochs, batch 8) -> evaluate
+on the Eigen test frames that have annotated maps (652 of 697; Garg crop, 80 m) ->
+report.md. Expect ~175 GB of raw data plus ~14 GB for the annotated maps; the cache of
+eigen_zhou at 256 x 512 is ~37 GB (see the README); training takes days on a CPU,
+about a day on one modern GPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from contextlib import nullcontext
+from pathlib import Path
+
+from joblib import Parallel, delayed
+
+from pipelines import report as rep
+from pipelines.stages import Pipeline, Stage
+from pipelines.steps import audit_drives, evaluate_run, project_drives, train_run
+
+
+def _train_drives(raw: Path, split: Path) -> list[Path]:
+    from kittiprep.cache.splits import read_split
+
+    names = sorted({(f.date, f.drive) for f in read_split(split).frames})
+    return [raw / date / drive for date, drive in names if (raw / date / drive).is_dir()]
+
+
+def build(args: argparse.Namespace) -> Pipeline:
+    work = args.out.resolve()
+    raw, annotated = args.raw.resolve(), args.annotated.resolve()
+    drives = _train_drives(raw, args.train_split)
+    proj, audit, cache, run_dir, metrics = work / "projected", work / "audit", work / "cache" / "train.h5", work / "run", work / "metrics.json"
+    opts = dict(encoder=args.encoder, height=256, width=512, batch_size=8, epochs=args.epochs, seed=args.seed, workers=args.workers)
+
+    def per_drive(fn, out_dir: Path):
+        def run():
+            backend = nullcontext()
+            if args.dask:
+                import joblib
+                from distributed import Client
+
+                Client(args.dask)
+                backend = joblib.parallel_config(backend="dask")
+            with backend:
+                Parallel(n_jobs=args.jobs)(delayed(fn)(d) for d in drives)
+        return run
+
+    def cache_run():
+        from kittiprep.cache.build import build_cache
+        from kittiprep.cache.config import CacheConfig
+
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        build_cache(CacheConfig(raw=raw, out=cache, annotated=annotated, split=args.train_split, source=args.source, overwrite=True), progress=True)
+
+    def report():
+        m = json.loads(metrics.read_text())
+        sections = [("Evaluation (Eigen test frames with annotated maps)", rep.metrics_table({f"{k} ({m['images']} images)": v for k, v in m["mean"].items()},
+                                                                                            paper={"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}))]
+        sections += [(f"Audit of {d.name}", rep.audit_section(audit / d.name)) for d in drives[:3] if (audit / d.name / "report.json").exists()]
+        rep.write_report(work / "report.md", "SemiDepth on KITTI", sections)
+
+    stages = [
+        Stage("project", per_drive(lambda d: project_drives([d], proj, 1), proj), tuple(proj / d.name / "proj_depth" / "velodyne_raw" / "meta.json" for d in drives),
+              inputs=(raw,)),
+        Stage("audit", per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1), audit), tuple(audit / d.name / "report.json" for d in drives),
+              after=("project",), inputs=(annotated,)),
+        Stage("cache", cache_run, (cache,), inputs=(raw, annotated, args.train_split), params={"source": args.source}),
+        Stage("train", lambda: train_run(cache, run_dir, **opts), (run_dir / "depth_net.pt",), after=("cache",), params=opts),
+        Stage("evaluate", lambda: evaluate_run(run_dir / "depth_net.pt", raw, annotated, args.test_split, None, metrics, 256, 512),
+              (metrics,), after=("train",), inputs=(args.test_split,)),
+        Stage("report", report, (work / "report.md",), after=("evaluate", "audit")),
+    ]
+    return Pipeline(work, stages)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m pipelines kitti", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--raw", type=Path, required=True, help="KITTI raw root (<date>/<drive>_sync)")
+    p.add_argument("--annotated", type=Path, required=True, help="data_depth_annotated root")
+    p.add_argument("--train-split", type=Path, required=True, help="e.g. splits/eigen_zhou/train_files.txt")
+    p.add_argument("--test-split", type=Path, required=True, help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
+    p.add_argument("--out", type=Path, default=Path("runs/kitti"))
+    p.add_argument("--source", choices=["annotated", "raw", "filtered"], default="annotated")
+    p.add_argument("--encoder", choices=["resnet50", "resnet18"], default="resnet50")
+    p.add_argument("--epochs", type=int, default=25)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=4, help="DataLoader workers")
+    p.add_argument("--jobs", type=int, default=-1, help="parallel drives (joblib)")
+    p.add_argument("--dask", default=None, help="Dask scheduler address for the per-drive stages")
+    p.add_argument("--only", nargs="*", default=())
+    p.add_argument("--force", action="store_true")
+    args = p.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    build(args).run(args.only, args.force)
+    return 0
