@@ -22,7 +22,7 @@ CLASS_NAMES = {AGREES: "agrees", FARTHER: "farther", NEARER: "nearer", UNSUPPORT
 
 
 def classify(raw: np.ndarray, annotated: np.ndarray, threshold: float = 0.05) -> np.ndarray:
-    """Class of every pixel.
+    """Class of every pixel (no depth range).
 
     Args:
         raw, annotated: (H, W) depth in metres, 0 = empty.
@@ -31,21 +31,7 @@ def classify(raw: np.ndarray, annotated: np.ndarray, threshold: float = 0.05) ->
     Returns:
         (H, W) uint8 class codes (``EMPTY`` where there is no raw point).
     """
-    if raw.shape != annotated.shape:
-        raise ValueError(f"raw and annotated maps: expected the same shape, got {raw.shape} and {annotated.shape}")
-    if not threshold > 0:
-        raise ValueError(f"threshold: expected > 0, got {threshold}")
-    out = np.zeros(raw.shape, dtype=np.uint8)
-    has_raw = raw > 0
-    has_ann = annotated > 0
-    both = has_raw & has_ann
-    out[has_raw & ~has_ann] = UNSUPPORTED
-    diff = raw - annotated
-    tol = threshold * annotated
-    out[both & (np.abs(diff) <= tol)] = AGREES
-    out[both & (diff > tol)] = FARTHER
-    out[both & (diff < -tol)] = NEARER
-    return out
+    return compare_maps(raw, annotated, threshold, 0.0, np.inf)[1]
 
 
 @dataclass(frozen=True)
@@ -77,18 +63,27 @@ class MapComparison:
 def compare_maps(raw: np.ndarray, annotated: np.ndarray, threshold: float = 0.05, min_depth: float = 1e-3, max_depth: float = 80.0) -> tuple[MapComparison, np.ndarray]:
     """Compare one raw map with its annotated map (both restricted to ``(min, max)`` depth).
 
+    Works on the raw map's filled pixels only (a few percent of the image).
+
     Returns:
         ``(comparison, classes)`` with the (H, W) class map of :func:`classify`.
     """
-    in_range = lambda d: np.where((d > min_depth) & (d < max_depth), d, 0.0)  # noqa: E731
-    raw, annotated = in_range(raw), in_range(annotated)
-    classes = classify(raw, annotated, threshold)
-    both = (raw > 0) & (annotated > 0)
-    counts = {name: int(np.count_nonzero(classes == code)) for code, name in CLASS_NAMES.items()}
-    comparison = MapComparison(
-        n_points=int(np.count_nonzero(raw)),
-        n_overlap=int(np.count_nonzero(both)),
-        counts=counts,
-        metrics=depth_metrics(raw[both], annotated[both]),
-    )
-    return comparison, classes
+    if raw.shape != annotated.shape:
+        raise ValueError(f"raw and annotated maps: expected the same shape, got {raw.shape} and {annotated.shape}")
+    if not threshold > 0:
+        raise ValueError(f"threshold: expected > 0, got {threshold}")
+    flat_raw, flat_ann = raw.ravel(), annotated.ravel()
+    idx = np.flatnonzero((flat_raw > min_depth) & (flat_raw < max_depth))
+    r, a = flat_raw[idx].astype(np.float64), flat_ann[idx].astype(np.float64)
+    a = np.where((a > min_depth) & (a < max_depth), a, 0.0)
+    codes = np.full(idx.size, UNSUPPORTED, dtype=np.uint8)
+    both = a > 0
+    diff, tol = r - a, threshold * a
+    codes[both & (np.abs(diff) <= tol)] = AGREES
+    codes[both & (diff > tol)] = FARTHER
+    codes[both & (diff < -tol)] = NEARER
+    classes = np.zeros(raw.size, dtype=np.uint8)
+    classes[idx] = codes
+    counts = {name: int(np.count_nonzero(codes == code)) for code, name in CLASS_NAMES.items()}
+    comparison = MapComparison(n_points=int(idx.size), n_overlap=int(np.count_nonzero(both)), counts=counts, metrics=depth_metrics(r[both], a[both]))
+    return comparison, classes.reshape(raw.shape)

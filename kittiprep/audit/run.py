@@ -82,9 +82,12 @@ def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, ann_dir: Path, jobs: lis
                 if c != cam:
                     continue
                 comparison, classes = compare_maps(raw, annotated, cfg.threshold, cfg.min_depth, cfg.max_depth)
-                overlap = (classes == AGREES) | (classes == FARTHER) | (classes == NEARER)
-                overlap_hist = np.histogram(annotated[overlap], DISTANCE_BINS)[0]
-                artifact_hist = np.histogram(annotated[classes == FARTHER], DISTANCE_BINS)[0]
+                flat = classes.ravel()
+                filled = np.flatnonzero(flat)
+                codes, ann_depth = flat[filled], annotated.ravel()[filled]
+                overlap = (codes == AGREES) | (codes == FARTHER) | (codes == NEARER)
+                overlap_hist = np.histogram(ann_depth[overlap], DISTANCE_BINS)[0]
+                artifact_hist = np.histogram(ann_depth[codes == FARTHER], DISTANCE_BINS)[0]
                 entries.append(FrameEntry(frame, cam, deskew, comparison.n_points, comparison.n_overlap, comparison.overlap_fraction, comparison.metrics,
                                           comparison.artifact_fraction, comparison.counts, tuple(int(v) for v in overlap_hist),
                                           tuple(int(v) for v in artifact_hist)))
