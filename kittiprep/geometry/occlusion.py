@@ -1,22 +1,49 @@
 """Annotation-free flagging of occlusion artifacts in projected raw LiDAR maps.
 
-The LiDAR sits 0.27 m behind and 0.08 m above the cameras, so it sees surfaces that
-the camera cannot: behind a pole or a car edge, far points project among near ones.
-A point is flagged when a point within a ``k x k`` neighbourhood of its pixel is
-nearer by more than ``threshold`` (metres, plus a fraction of the depth). The
-defaults are chosen by measurement in ``kittiprep audit-occlusions`` (see README).
+The LiDAR sits 0.27 m behind and 0.08 m above the cameras (and 0.47 m beside camera
+3), so it sees surfaces that the cameras cannot: behind a pole or a car edge, far
+points project among near ones. Two methods:
+
+- *window* (map only): a point is flagged when a point within a ``k x k``
+  neighbourhood of its pixel is nearer by more than ``threshold`` metres plus a
+  fraction ``relative`` of its depth (:func:`flag_occluded`, :func:`filter_occluded`).
+- *scan* (needs the scan): the ray from the camera to each point is cast against the
+  scan's own surface (:mod:`kittiprep.geometry.scan_mesh`); :func:`scan_occlusion_maps`
+  and :func:`filter_occluded_scan_maps` give the same maps as
+  :func:`kittiprep.project.frame.project_frame`, with their flags.
+
+Defaults are chosen by ``bench/occlusion_filter.py`` (best worst case of precision and
+recall on the synthetic truth and on the real sample frame).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from dataclasses import asdict
+
 import cv2
 import numpy as np
+import open3d as o3d
 
-# Chosen by bench/occlusion_filter.py: the best worst case of precision and recall on
-# the synthetic truth and on the real sample frame (see the README table).
+from kittiprep.calibration import Calibration
+from kittiprep.geometry.deskew import deskew_points
+from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
+from kittiprep.geometry.scan_mesh import (
+    MeshParams, assemble, camera_centre, elevation_of, hidden_from, raycasting_scene, scan_rings, skirts, split_continuous, zip_rings,
+)
+from kittiprep.project.frame import SweepMotion, max_shift, near_view
+
 DEFAULT_KERNEL = 5
 DEFAULT_THRESHOLD = 0.3
 DEFAULT_RELATIVE = 0.05
+# The scan method's default: the window's flags (SCAN_*) confirmed by a surface whose
+# skirts span the whole gap (VETO), plus whatever the bare surface hides (SURE).
+SCAN_KERNEL = 5
+SCAN_THRESHOLD = 0.5
+SCAN_RELATIVE = 0.05
+DEFAULT_SURE = MeshParams(edge_ratio=0.05, skirt=0.0)
+DEFAULT_VETO = MeshParams(edge_ratio=0.05, skirt=1.0)
+NO_DESKEW_MARGIN = 0.5  # m around the views when the scan is not deskewed
 
 
 def neighbourhood_min_depth(depth: np.ndarray, kernel: int) -> np.ndarray:
@@ -28,7 +55,7 @@ def neighbourhood_min_depth(depth: np.ndarray, kernel: int) -> np.ndarray:
 
 
 def flag_occluded(depth: np.ndarray, kernel: int = DEFAULT_KERNEL, threshold: float = DEFAULT_THRESHOLD, relative: float = DEFAULT_RELATIVE) -> np.ndarray:
-    """Flag the pixels of a sparse depth map that look occluded from the camera.
+    """Flag the pixels of a sparse depth map that look occluded from the camera (window method).
 
     Args:
         depth: (H, W) float depth in metres, 0 = empty.
@@ -47,7 +74,144 @@ def flag_occluded(depth: np.ndarray, kernel: int = DEFAULT_KERNEL, threshold: fl
 
 
 def filter_occluded(depth: np.ndarray, kernel: int = DEFAULT_KERNEL, threshold: float = DEFAULT_THRESHOLD, relative: float = DEFAULT_RELATIVE) -> np.ndarray:
-    """A copy of ``depth`` with the flagged pixels emptied (the ``filtered`` target source)."""
+    """A copy of ``depth`` with the window method's flagged pixels emptied."""
     out = np.array(depth, dtype=np.float32, copy=True)
     out[flag_occluded(depth, kernel, threshold, relative)] = 0.0
     return out
+
+
+def view_points(points: np.ndarray, calib: Calibration, cams: tuple[int, ...], motion: SweepMotion | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points within reach of the views, as :func:`~kittiprep.project.frame.project_frame` uses them.
+
+    Rings come from the raw scan's order; the points near the views are then deskewed
+    exactly as ``project_frame`` does, so their maps are the same.
+
+    Args:
+        points: (N, 4) raw Velodyne scan in its ``.bin`` order.
+        motion: compensate the sweep's ego-motion, or None.
+
+    Returns:
+        ``(xyz, ring, azimuth)``: (M, 3) float64 (deskewed) points, (M,) ring and (M,)
+        raw azimuth of each.
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 3:
+        raise ValueError(f"points: expected (N, >=3), got {points.shape}")
+    ring, _, azimuth = scan_rings(points)
+    near = near_view(points, calib, cams, max_shift(points, motion) if motion is not None else NO_DESKEW_MARGIN)
+    sub = np.take(points, near, axis=0)
+    if motion is not None:
+        sub = deskew_points(sub, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate, motion.T_velo_imu)
+    return sub[:, :3].astype(np.float64), ring[near], azimuth[near]
+
+
+def camera_points(xyz: np.ndarray, calib: Calibration, cam: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(depth, filled, targets)``: the (H, W) z-buffered map, the (F,) flat indices of its
+    filled pixels and the (F, 3) point that won each."""
+    uv, z, keep = project_to_camera(xyz, calib.P_velo_to_image(cam))
+    width, height = calib.image_size
+    depth, winner = depth_map_from_projection(uv, z, width, height)
+    filled = np.flatnonzero(winner.ravel() >= 0)
+    return depth, filled, xyz[keep[winner.ravel()[filled]]]
+
+
+def surface_scene(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams, splits: dict) -> o3d.t.geometry.RaycastingScene:
+    """Ray-casting scene of the surface ``params`` builds on ``xyz`` ((N, 3)) from the (T, 3)
+    zipped ``triangles``; ``splits`` memoises the continuity test across calls."""
+    key = (params.edge_ratio, params.min_edge, params.max_angle)
+    if key not in splits:
+        splits[key] = split_continuous(xyz, triangles, params)
+    continuous, broken = splits[key]
+    return raycasting_scene(*assemble(xyz, continuous, skirts(xyz, broken, params)))
+
+
+def scan_occlusion_maps(
+    points: np.ndarray, calib: Calibration, cams: Iterable[int], motion: SweepMotion | None, surfaces: Iterable[MeshParams] = (DEFAULT_SURE, DEFAULT_VETO)
+) -> dict[int, tuple[np.ndarray, list[np.ndarray]]]:
+    """Maps of one scan and, for each surface, the pixels it hides (scan method).
+
+    Args:
+        points: (N, 4) raw Velodyne scan in its ``.bin`` order.
+        calib: the rig's calibration; cams: rectified camera indices.
+        motion: compensate the sweep's ego-motion first, or None.
+        surfaces: how to build each surface that is tested.
+
+    Returns:
+        ``{cam: (depth, [hidden, ...])}``: the (H, W) float32 map of
+        :func:`~kittiprep.project.frame.project_frame` and one (H, W) bool map per
+        surface, True where the pixel's point is hidden.
+    """
+    cams, surfaces = tuple(cams), tuple(surfaces)
+    xyz, ring, azimuth = view_points(points, calib, cams, motion)
+    triangles = zip_rings(ring, azimuth, elevation_of(xyz))
+    splits: dict = {}
+    scenes = [surface_scene(xyz, triangles, p, splits) for p in surfaces]
+    out = {}
+    for cam in cams:
+        depth, filled, targets = camera_points(xyz, calib, cam)
+        hidden = []
+        for scene, p in zip(scenes, surfaces):
+            flags = np.zeros(depth.size, dtype=bool)
+            flags[filled] = hidden_from(scene, camera_centre(calib, cam), targets, p)
+            hidden.append(flags.reshape(depth.shape))
+        out[cam] = (depth, hidden)
+    return out
+
+
+def combine_flags(depth: np.ndarray, sure: np.ndarray, veto: np.ndarray, kernel: int = SCAN_KERNEL, threshold: float = SCAN_THRESHOLD, relative: float = SCAN_RELATIVE) -> np.ndarray:
+    """The default scan method: ``sure | (window & veto)``, all (H, W) bool."""
+    return sure | (flag_occluded(depth, kernel, threshold, relative) & veto)
+
+
+def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """The maps of :func:`~kittiprep.project.frame.project_frame` and the default scan method's flags.
+
+    Same result as :func:`scan_occlusion_maps` with (DEFAULT_SURE, DEFAULT_VETO) then
+    :func:`combine_flags` (the two surfaces share their continuity test and the sure
+    one has no skirts); the veto's skirts are only cast for the window's flags.
+
+    Args:
+        points: (N, 4) raw Velodyne scan in its ``.bin`` order.
+        motion: compensate the sweep's ego-motion first, or None.
+
+    Returns:
+        ``{cam: (depth, flags)}``: (H, W) float32 depth and (H, W) bool.
+    """
+    cams = tuple(cams)
+    xyz, ring, azimuth = view_points(points, calib, cams, motion)
+    continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), DEFAULT_VETO)
+    sure_scene = raycasting_scene(*assemble(xyz, continuous, skirts(xyz, broken, DEFAULT_SURE)))
+    # The veto surface is the sure one plus its skirts: only the skirts are left to test.
+    skirt_scene = None
+    out = {}
+    for cam in cams:
+        depth, filled, targets = camera_points(xyz, calib, cam)
+        centre = camera_centre(calib, cam)
+        flags = np.zeros(depth.size, dtype=bool)
+        flags[filled] = hidden_from(sure_scene, centre, targets, DEFAULT_SURE)
+        ask = np.flatnonzero(flag_occluded(depth, SCAN_KERNEL, SCAN_THRESHOLD, SCAN_RELATIVE).ravel()[filled] & ~flags[filled])
+        if ask.size:
+            if skirt_scene is None:
+                skirt_scene = raycasting_scene(*assemble(xyz[:0], continuous[:0], skirts(xyz, broken, DEFAULT_VETO)))
+            flags[filled[ask]] = hidden_from(skirt_scene, centre, targets[ask], DEFAULT_VETO)
+        out[cam] = (depth, flags.reshape(depth.shape))
+    return out
+
+
+def filter_occluded_scan_maps(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, np.ndarray]:
+    """The maps of :func:`~kittiprep.project.frame.project_frame` with the default scan method's flags emptied.
+
+    Args:
+        points: (N, 4) raw Velodyne scan in its ``.bin`` order.
+        motion: compensate the sweep's ego-motion first (as ``project_frame``), or None.
+
+    Returns:
+        ``{cam: (H, W) float32 depth}``, 0 where there is no point or it was flagged.
+    """
+    return {cam: np.where(flags, np.float32(0.0), depth) for cam, (depth, flags) in flag_occluded_scan(points, calib, cams, motion).items()}
+
+
+def scan_filter_meta() -> dict:
+    """The default scan method's parameters, for ``meta.json``."""
+    return {"method": "scan", "kernel": SCAN_KERNEL, "threshold": SCAN_THRESHOLD, "relative": SCAN_RELATIVE,
+            "sure": asdict(DEFAULT_SURE), "veto": asdict(DEFAULT_VETO), "rule": "sure | (window & veto)"}

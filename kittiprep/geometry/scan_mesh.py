@@ -1,0 +1,313 @@
+"""Occlusion of LiDAR points from a camera, by ray casting the scan's own surface.
+
+The scan is a spiral of rings (one per laser, top first, azimuth increasing within a
+ring). Each ring is zipped to the next one down into a triangle strip, in azimuth
+order. A triangle is *continuous* when its longest edge is below ``edge_ratio``
+times the range of its nearest corner (or ``min_edge``, for the noise of near points)
+and its corners are within ``max_angle`` of each other (no bridging across gaps in
+the scan); only those are surface. A point is hidden from a camera when the ray from
+the camera centre to it hits the surface more than ``max(margin, margin_ratio *
+distance)`` before the point (its own triangles are hit at the point itself).
+
+The scan only brackets an object's silhouette: its true edge lies somewhere between
+the last sample on the object and the next ray, which passed it. A *skirt* stands in
+for that unknown strip: each discontinuous triangle is rebuilt at its nearest
+corner's range, reaching a fraction ``skirt`` of the way across the gap (0: no
+skirt; 1: up to the next ray). The fraction is chosen by measurement: a wider skirt
+finds more of the hidden points and flags more visible ones.
+
+Where a ring starts (its *seam*) differs between sources: the real KITTI ``.bin``
+starts each laser straight ahead (azimuth 0), the synthetic scanner behind (+-pi).
+It is found from the data: the laser changes where the elevation of consecutive
+points steps, at the same azimuth on every ring.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+
+from kittiprep.calibration import Calibration, invert_rigid
+
+N_COLUMNS = 2000  # azimuth bins per turn (0.18 deg, the spacing of the HDL-64E at 10 Hz)
+MIN_SEAM_STEP = np.radians(0.1)  # mean elevation step per ring at a seam (measured: 0.29 deg real, 0.35 synthetic)
+
+
+@dataclass(frozen=True)
+class MeshParams:
+    """How the surface is built and when a point counts as hidden (see the module doc).
+
+    The defaults are the surface alone at its best on the synthetic truth
+    (``bench/occlusion_filter.py``: precision 0.83, recall 0.78 on 20 maps).
+
+    Attributes:
+        edge_ratio, min_edge: continuity: longest edge <= max(min_edge, edge_ratio * range).
+        max_angle: continuity: largest angle (deg) between a triangle's corner rays.
+        skirt: fraction of the gap beyond a silhouette that is taken as the object's.
+        margin, margin_ratio: hidden when the surface is hit this far (m, fraction of
+            the distance; the larger counts) before the point.
+    """
+
+    edge_ratio: float = 0.1
+    min_edge: float = 0.3
+    max_angle: float = 1.0
+    skirt: float = 0.6
+    margin: float = 0.1
+    margin_ratio: float = 0.03
+
+
+def spiral_azimuth(points: np.ndarray) -> np.ndarray:
+    """(N,) float64 azimuth unwrapped along the scan order: one turn per ring, never decreasing.
+
+    Within a ring the azimuth only increases, so every decrease (the wrap from +pi to
+    -pi, or the jump back to the next ring's start) adds a turn.
+
+    Args:
+        points: (N, >=2) Velodyne points in the scan's order.
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 2:
+        raise ValueError(f"points: expected (N, >=2), got {points.shape}")
+    az = np.arctan2(points[:, 1], points[:, 0]).astype(np.float64)
+    turns = np.zeros(len(az))
+    np.cumsum(np.diff(az) < 0, out=turns[1:])
+    return az + 2.0 * np.pi * turns
+
+
+def elevation_of(points: np.ndarray) -> np.ndarray:
+    """(N,) elevation angle (rad) of Velodyne points ((N, 3+))."""
+    xyz = np.asarray(points)
+    return np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1]))
+
+
+def ring_seam(points: np.ndarray, spiral: np.ndarray | None = None, n_columns: int = N_COLUMNS) -> float:
+    """Azimuth (rad, in [-pi, pi)) where the scan passes from one laser to the next.
+
+    Consecutive points at most two columns apart are binned by the azimuth between
+    them; the seam is the pair of adjacent bins where their elevation steps add up
+    most (the same step on every ring), refined to the median azimuth of the steps
+    there. Without such steps (under ``MIN_SEAM_STEP`` per ring on average: a single
+    ring, or rings that never meet) the seam is taken at the wrap, -pi.
+
+    Args:
+        points: (N, 3+) raw Velodyne points in the scan's order.
+        spiral: (N,) :func:`spiral_azimuth` of ``points`` if already computed.
+        n_columns: bins per turn.
+    """
+    spiral = spiral_azimuth(points) if spiral is None else spiral
+    width = 2.0 * np.pi / n_columns
+    close = np.flatnonzero(np.diff(spiral) < 2.0 * width)
+    if close.size == 0:
+        return -np.pi
+    elevation = elevation_of(points)
+    step = np.clip(elevation[close + 1] - elevation[close], -0.05, 0.05)  # a bad point weighs at most 3 deg
+    between = np.mod(0.5 * (spiral[close] + spiral[close + 1]) + np.pi, 2.0 * np.pi) - np.pi
+    bins = np.minimum(((between + np.pi) / width).astype(np.int64), n_columns - 1)
+    total = np.bincount(bins, weights=step, minlength=n_columns)
+    both = total + np.roll(total, -1)
+    best = int(np.argmax(np.abs(both)))
+    turns = (spiral[-1] - spiral[0]) / (2.0 * np.pi)
+    if abs(both[best]) < MIN_SEAM_STEP * max(turns, 1.0):
+        return -np.pi
+    there = ((bins == best) | (bins == (best + 1) % n_columns)) & (np.sign(step) == np.sign(both[best]))
+    centre = -np.pi + (best + 1) * width
+    offset = np.mod(between[there] - centre + np.pi, 2.0 * np.pi) - np.pi  # no wrap inside the median
+    return float(np.mod(centre + np.median(offset) + np.pi, 2.0 * np.pi) - np.pi)
+
+
+def scan_rings(points: np.ndarray, n_columns: int = N_COLUMNS, seam: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ring, azimuth column and azimuth of every point of a raw scan, from its order.
+
+    Args:
+        points: (N, 3+) raw Velodyne points in the ``.bin`` order (before deskewing,
+            which moves azimuths).
+        n_columns: azimuth bins per turn.
+        seam: azimuth where rings start; None finds it with :func:`ring_seam`.
+
+    Returns:
+        ``(ring, column, azimuth)``: (N,) int64 ring from 0 (the scan's first), (N,)
+        int64 azimuth bin in ``[0, n_columns)`` counted from azimuth -pi, and (N,)
+        float64 azimuth in [-pi, pi).
+    """
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
+    spiral = spiral_azimuth(points)
+    seam = ring_seam(points, spiral, n_columns) if seam is None else float(seam)
+    turn = np.floor((spiral - seam) / (2.0 * np.pi)).astype(np.int64)
+    from_back = np.mod(spiral + np.pi, 2.0 * np.pi)
+    column = np.minimum((from_back * (n_columns / (2.0 * np.pi))).astype(np.int64), n_columns - 1)
+    return turn - turn[0], column, from_back - np.pi
+
+
+def zip_rings(ring: np.ndarray, azimuth: np.ndarray, elevation: np.ndarray) -> np.ndarray:
+    """Triangles joining each ring to the next one down, in azimuth order.
+
+    Rings are ordered by their median elevation. The points of two neighbouring rings
+    are merged by azimuth; each point closes the triangle made of itself, the previous
+    point of its own ring and the latest point of the other ring. The strip is cut at
+    azimuth +-pi (behind the sensor).
+
+    Args:
+        ring: (N,) int ring of each point; azimuth: (N,) rad in [-pi, pi];
+        elevation: (N,) rad (only each ring's median is used).
+
+    Returns:
+        (T, 3) int64 point indices (not yet tested for continuity).
+    """
+    labels, ring_index = np.unique(ring, return_inverse=True)
+    if len(labels) < 2:
+        return np.zeros((0, 3), dtype=np.int64)
+    by_ring = np.argsort(ring_index, kind="stable")
+    starts = np.searchsorted(ring_index[by_ring], np.arange(len(labels)))
+    medians = np.array([np.median(part) for part in np.split(elevation[by_ring], starts[1:])])
+    rank = np.empty(len(labels), dtype=np.int64)
+    rank[np.argsort(-medians, kind="stable")] = np.arange(len(labels))
+    level = rank[ring_index]  # 0 = top ring
+    # Every point joins pair `level` as its upper side (0) and pair `level - 1` as its lower side (1).
+    n = len(ring)
+    point = np.concatenate([np.arange(n), np.arange(n)])
+    pair = np.concatenate([level, level - 1])
+    side = np.repeat(np.array([0, 1]), n)
+    use = (pair >= 0) & (pair < len(labels) - 1)
+    point, pair, side = point[use], pair[use], side[use]
+    merged = np.argsort(pair * 8.0 + (np.asarray(azimuth, dtype=np.float64)[point] + np.pi))  # azimuth + pi < 8
+    point, pair, side = point[merged], pair[merged], side[merged]
+    pos = np.arange(len(point))
+    first = np.ones(len(pair), dtype=bool)
+    first[1:] = pair[1:] != pair[:-1]
+    group_start = np.maximum.accumulate(np.where(first, pos, 0))
+    last = [np.maximum.accumulate(np.where(side == s, pos, -1)) for s in (0, 1)]
+    k = pos[1:]
+    own = side[k] == 0
+    same = np.where(own, last[0][k - 1], last[1][k - 1])
+    other = np.where(own, last[1][k - 1], last[0][k - 1])
+    ok = (same >= group_start[k]) & (other >= group_start[k])
+    return np.stack([point[same[ok]], point[k[ok]], point[other[ok]]], 1)
+
+
+def split_continuous(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams) -> tuple[np.ndarray, np.ndarray]:
+    """``(continuous, discontinuous)``: the triangles on one surface, and those bridging a gap in depth.
+
+    Triangles whose corners are more than ``params.max_angle`` apart (gaps in the
+    scan) are in neither.
+
+    Args:
+        xyz: (N, 3) points in the sensor frame; triangles: (T, 3) indices into them.
+    """
+    cols = np.ascontiguousarray(np.asarray(xyz, dtype=np.float32).T)  # (3, N): gathers by column are cheap
+    ranges = np.sqrt(cols[0] ** 2 + cols[1] ** 2 + cols[2] ** 2)
+    units = cols / np.maximum(ranges, 1e-6)
+    corner = [[np.take(axis, idx) for axis in cols] for idx in triangles.T]
+    ray = [[np.take(axis, idx) for axis in units] for idx in triangles.T]
+    edge2 = np.zeros(len(triangles), dtype=np.float32)
+    chord2 = np.zeros(len(triangles), dtype=np.float32)
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        np.maximum(edge2, sum((corner[i][d] - corner[j][d]) ** 2 for d in range(3)), out=edge2)
+        np.maximum(chord2, sum((ray[i][d] - ray[j][d]) ** 2 for d in range(3)), out=chord2)
+    nearest = np.minimum(np.minimum(np.take(ranges, triangles[:, 0]), np.take(ranges, triangles[:, 1])), np.take(ranges, triangles[:, 2]))
+    narrow = chord2 <= (2.0 * np.sin(np.radians(params.max_angle) / 2.0)) ** 2  # chord between unit rays
+    smooth = edge2 <= np.maximum(params.min_edge, params.edge_ratio * nearest) ** 2
+    return triangles[narrow & smooth], triangles[narrow & ~smooth]
+
+
+def skirts(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams) -> np.ndarray:
+    """The skirts of discontinuous triangles: (S, 3, 3) corner coordinates.
+
+    Each corner farther than the continuity tolerance beyond the triangle's nearest
+    corner is moved along its own ray to the nearest corner's range, then a fraction
+    ``1 - params.skirt`` of the way back to that corner.
+
+    Args:
+        xyz: (N, 3) points; triangles: (T, 3) discontinuous triangles.
+    """
+    if params.skirt <= 0 or len(triangles) == 0:
+        return np.zeros((0, 3, 3))
+    corners = np.asarray(xyz, dtype=np.float64)[triangles]
+    ranges = np.linalg.norm(corners, axis=2)
+    pick = np.arange(len(corners)), ranges.argmin(1)
+    near_range, near = ranges[pick], corners[pick]
+    tolerance = np.maximum(params.min_edge, params.edge_ratio * near_range)
+    far = ranges > (near_range + tolerance)[:, None]
+    at_near_range = corners * (near_range[:, None] / np.maximum(ranges, 1e-9))[:, :, None]
+    moved = (1.0 - params.skirt) * near[:, None, :] + params.skirt * at_near_range
+    return np.where(far[:, :, None], moved, corners)[far.any(1)]
+
+
+def assemble(xyz: np.ndarray, continuous: np.ndarray, skirt_corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, triangles)``: the points followed by the skirt corners ((V, 3)), and (T, 3) indices."""
+    extra = np.asarray(skirt_corners).reshape(-1, 3)
+    own = len(xyz) + np.arange(len(extra)).reshape(-1, 3)
+    return np.concatenate([np.asarray(xyz)[:, :3], extra]), np.concatenate([continuous, own]).astype(np.int64)
+
+
+def surface(points: np.ndarray, ring: np.ndarray, azimuth: np.ndarray, params: MeshParams = MeshParams()) -> tuple[np.ndarray, np.ndarray]:
+    """The scan's surface: its continuous triangles and skirts.
+
+    Args:
+        points: (N, 3+) points (deskewed or not; the topology comes from ``ring`` and
+            ``azimuth``, those of the raw scan, subsets allowed).
+        ring, azimuth: (N,) from :func:`scan_rings`.
+
+    Returns:
+        ``(vertices, triangles)``: (V, 3) float64, the N points followed by the skirt
+        corners, and (T, 3) int64 indices into them.
+    """
+    xyz = np.asarray(points)[:, :3].astype(np.float64)
+    continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), params)
+    return assemble(xyz, continuous, skirts(xyz, broken, params))
+
+
+def raycasting_scene(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    """An open3d ray-casting scene of one triangle mesh ((V, 3) vertices, (T, 3) indices)."""
+    scene = o3d.t.geometry.RaycastingScene()
+    if len(triangles):
+        scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)), o3d.core.Tensor(np.ascontiguousarray(triangles, dtype=np.uint32)))
+    return scene
+
+
+def hidden_from(scene: o3d.t.geometry.RaycastingScene, origin: np.ndarray, targets: np.ndarray, params: MeshParams = MeshParams()) -> np.ndarray:
+    """Which target points the scene hides from ``origin``.
+
+    Args:
+        origin: (3,) viewpoint; targets: (M, 3) points.
+
+    Returns:
+        (M,) bool: the surface is hit more than ``max(margin, margin_ratio * distance)``
+        before the point.
+    """
+    if len(targets) == 0:
+        return np.zeros(0, dtype=bool)
+    rays = np.empty((len(targets), 6), dtype=np.float32)
+    rays[:, :3] = origin
+    rays[:, 3:] = np.asarray(targets)[:, :3] - np.asarray(origin)  # t_hit in units of the distance to the point
+    t_hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
+    distance = np.linalg.norm(rays[:, 3:].astype(np.float64), axis=1)
+    return t_hit * distance < distance - np.maximum(params.margin, params.margin_ratio * distance)
+
+
+def camera_centre(calib: Calibration, cam: int) -> np.ndarray:
+    """(3,) centre of rectified camera ``cam`` in the Velodyne frame."""
+    return invert_rigid(calib.T_cam_velo(cam))[:3, 3]
+
+
+def flag_occluded_points(
+    points: np.ndarray, calib: Calibration, cam: int, ring: np.ndarray | None = None, azimuth: np.ndarray | None = None, params: MeshParams = MeshParams()
+) -> np.ndarray:
+    """Which points of a scan its own surface hides from camera ``cam`` (every point is tested).
+
+    Args:
+        points: (N, 3+) Velodyne points: the raw scan in its ``.bin`` order, or its
+            deskewed copy (or a subset) with ``ring`` and ``azimuth`` from the raw scan.
+        calib: the rig's calibration; cam: rectified camera index.
+        ring, azimuth: (N,) from :func:`scan_rings`; None computes them from ``points``.
+        params: how the surface is built and when a point counts as hidden.
+
+    Returns:
+        (N,) bool.
+    """
+    if ring is None or azimuth is None:
+        ring, _, azimuth = scan_rings(points)
+    vertices, triangles = surface(points, ring, azimuth, params)
+    return hidden_from(raycasting_scene(vertices, triangles), camera_centre(calib, cam), np.asarray(points)[:, :3], params)
