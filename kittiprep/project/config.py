@@ -26,7 +26,7 @@ class ProjectConfig:
         overwrite: redo frames whose outputs exist.
         skip_bad: record bad frames and go on instead of stopping.
         filter_occlusions: drop the points the annotation-free occlusion filter flags
-            (:mod:`kittiprep.geometry.occlusion`, default parameters).
+            (:func:`kittiprep.geometry.occlusion.filter_occluded_scan_maps`, its defaults).
         kind: output folder under ``proj_depth`` (None: ``velodyne_raw``, or
             ``velodyne_filtered`` when filtering).
     """

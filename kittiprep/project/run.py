@@ -21,8 +21,7 @@ from tqdm import tqdm
 from kittiprep import __version__
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import is_complete_depth_png, read_depth_npz, write_depth_npz, write_depth_png
-from kittiprep.geometry import occlusion
-from kittiprep.geometry.occlusion import filter_occluded
+from kittiprep.geometry.occlusion import filter_occluded_scan_maps, scan_filter_meta
 from kittiprep.project.config import ProjectConfig
 from kittiprep.project.frame import project_frame
 from kittiprep.project.inputs import DriveInputs, open_drive, output_path
@@ -97,9 +96,10 @@ def _project_chunk(cfg: ProjectConfig, inputs: DriveInputs, deskew: bool, frames
         try:
             scan = inputs.scan(frame)
             motion = inputs.motion(frame, cfg.velocity_model) if deskew else None
-            maps = project_frame(scan, inputs.calib, cfg.cams, motion)
             if cfg.filter_occlusions:
-                maps = {c: filter_occluded(m) for c, m in maps.items()}
+                maps = filter_occluded_scan_maps(scan, inputs.calib, cfg.cams, motion)
+            else:
+                maps = project_frame(scan, inputs.calib, cfg.cams, motion)
         except KittiFormatError as exc:
             if not cfg.skip_bad:
                 raise
@@ -168,8 +168,7 @@ def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, deskew: bool) -> None:
     meta = {"generator": "kittiprep project", "version": __version__, "deskew": deskew, "velocity_model": cfg.velocity_model,
             "deskew_reference": "velodyne_points/timestamps.txt (mid-sweep)", "cams": list(cfg.cams), "format": cfg.format,
             "pixel": "(round(u), round(v)), nearest point per pixel", "depth": "camera z in metres",
-            "occlusion_filter": {"kernel": occlusion.DEFAULT_KERNEL, "threshold": occlusion.DEFAULT_THRESHOLD,
-                                 "relative": occlusion.DEFAULT_RELATIVE} if cfg.filter_occlusions else None}
+            "occlusion_filter": scan_filter_meta() if cfg.filter_occlusions else None}
     tmp = folder / "meta.json.tmp"
     tmp.write_text(json.dumps(meta, indent=2) + "\n")
     os.replace(tmp, folder / "meta.json")
