@@ -8,7 +8,8 @@ A sweep starts facing backwards and turns clockwise seen from above, as KITTI's 
 :mod:`kittiprep.geometry.deskew`); every column is fired from the sensor pose at its
 own time, and each point is stored in the sensor frame at that time, so the raw scan
 is skewed exactly as a real one. Points are written ring by ring, top beam first, with
-azimuth increasing within a ring, the order of KITTI's ``.bin`` files.
+azimuth increasing within a ring from behind the car (KITTI's ``.bin`` rings run the same
+way but start straight ahead; :mod:`kittiprep.geometry.scan_mesh` recovers both).
 """
 
 from __future__ import annotations
