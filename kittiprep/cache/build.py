@@ -22,7 +22,7 @@ from kittiprep.cache.plan import BuildPlan, make_plan
 from kittiprep.cache.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULE, TARGET_RULE
 from kittiprep.cache.sample import make_samples
 from kittiprep.cache.schema import SCHEMA_VERSION
-from kittiprep.cache.writer import CacheWriter, partial_path
+from kittiprep.cache.writer import CacheWriter
 from kittiprep.errors import KittiFormatError
 
 CHUNK = 4  # samples per worker task: ~4 MB of payload, a fraction of a second of work
@@ -136,5 +136,3 @@ def build_cache(cfg: CacheConfig, progress: bool = True) -> CacheSummary:
     plan = make_plan(cfg)
     return write_plan(cfg, plan, cfg.out, cfg.n_jobs, progress)
 
-
-__all__ = ["CacheSummary", "build_cache", "check_output", "partial_path", "root_attributes", "write_plan"]

@@ -21,13 +21,11 @@ from kittiprep.cache.splits import FrameRef, Split, discover_frames, read_split
 from kittiprep.cache.targets import CAMS, LidarSpec
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.errors import KittiFormatError
-from kittiprep.io.images import is_complete_depth_png, read_depth_png
+from kittiprep.io.images import _PNG_END, _PNG_SIGNATURE, is_complete_depth_png, read_depth_png
 from kittiprep.io.layout import DrivePaths, depth_map_path
 from kittiprep.project.inputs import DriveInputs, open_drive
 
 ANNOTATED_SUBSETS = ("train", "val")
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,16 @@ Schema version 1 (``N`` samples at ``H x W``)::
     /checksum                     (N,) |S32            BLAKE2b-128 (hex) of the sample's data, see sample_checksum
 
 ``<view>`` is ``left`` or ``right``. A target pixel is valid exactly when it is listed
-(``mask = pixel in index``), so validity costs no storage. Storage choices were measured
-(``bench/cache.py``, layout section): uncompressed sparse targets decode several times
-faster than compressed dense maps and take less space; images are stored without a
-filter because a compressed chunk costs more to decode than its bytes cost to read.
+(``mask = pixel in index``), so validity costs no storage.
+
+Storage, chosen by measurement (``bench/cache.py``, section (a); read + decode of one view
+at 256 x 512, synthetic annotated targets at 44% density): sparse index + rho without a
+filter 0.42 ms and 455 KiB, against 1.6-1.9 ms for dense maps compressed with lzf or gzip
+(177 / 132 KiB) and 1.8 ms for shuffle+lzf sparse (181 KiB). Dense maps without a filter
+read fastest (0.18 ms) but take 512 KiB at any density, where sparse takes 8 bytes per
+target (340 KiB on the real KITTI frame, 130 KiB for raw LiDAR). Images: no filter,
+0.26 ms per view, against about 2 ms for lzf or gzip (which save 22-38% of 384 KiB).
+Decoding is what bounds the reader, so nothing is compressed.
 """
 
 from __future__ import annotations

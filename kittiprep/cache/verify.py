@@ -49,8 +49,7 @@ class VerifyReport:
 
 def _structure(f: h5py.File, height: int, width: int) -> list[str]:
     problems = [f"root attribute {a!r} is missing" for a in REQUIRED_ATTRS if a not in f.attrs]
-    expected = {fld.name: (np.dtype(fld.dtype) if not isinstance(fld.dtype, np.dtype) else fld.dtype, fld.shape)
-                for fld in per_sample_fields(height, width)}
+    expected = {fld.name: (np.dtype(fld.dtype), fld.shape) for fld in per_sample_fields(height, width)}
     expected[CHECKSUM] = (np.dtype("S32"), ())
     counts = {}
     for name, (dtype, shape) in expected.items():

@@ -2,18 +2,22 @@
 
 The cache is assembled under ``<out>.partial`` and renamed to ``<out>`` only when every
 sample is in. After each batch the writer records ``samples_done`` in the temporary
-file and flushes it. A rerun with the same plan (same ``build_key``) reopens the
-temporary file, checks the checksum of every sample it claims to hold, cuts each
-dataset back to ``samples_done`` (dropping what a killed run wrote after its last
-flush) and appends from there; a temporary file that cannot be opened, belongs to
-another plan or fails its checksums is discarded and the build starts again. Either
-way the finished datasets are those of an uninterrupted build.
+file and flushes it.
+
+HDF5 files are not journaled: a process killed between flushes can leave a file whose
+samples read back but whose internal structures (free space, the heap of variable-length
+strings, chunk indices) must not be written to again. So a rerun never appends to the
+file a killed run was writing. It starts a fresh file, copies into it the samples of the
+old one that read back with their build-time checksum (up to ``samples_done``, stopping
+at the first that does not), replaces the old file with it, and goes on from there. A
+temporary file of another plan (``build_key``) or schema is not used. Either way the
+finished datasets are those of an uninterrupted build.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import h5py
@@ -23,6 +27,7 @@ from kittiprep.cache.schema import (CHECKSUM, SCHEMA_VERSION, VIEWS, SampleReade
                                     sample_checksum, sparse_names)
 
 PARTIAL_SUFFIX = ".partial"
+SALVAGE_BATCH = 32
 
 
 def partial_path(out: Path) -> Path:
@@ -30,23 +35,28 @@ def partial_path(out: Path) -> Path:
     return out.with_name(out.name + PARTIAL_SUFFIX)
 
 
-def _resumable(path: Path, key: str) -> int | None:
-    """Samples a temporary file validly holds for plan ``key``, or None to start again."""
+def verified_samples(path: Path, key: str) -> Iterator[dict]:
+    """The samples of a temporary file of plan ``key`` that pass their checksum, in order.
+
+    Stops (without raising) at the first sample that is unreadable, past ``samples_done``
+    or fails its checksum, and yields nothing for a file of another plan or schema.
+    """
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("build_key") != key or int(f.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
-                return None
+                return
             done = int(f.attrs["samples_done"])
             reader = SampleReader(f)
-            if reader.n < done or any(len(reader.offsets[v]) < done + 1 for v in VIEWS):
-                return None
-            stored = f[CHECKSUM][:done]
-            for i in range(done):
-                if sample_checksum(reader.read(i), reader.height, reader.width).encode() != stored[i]:
-                    return None
-            return done
-    except (OSError, KeyError, ValueError, RuntimeError):
-        return None
+            stored = f[CHECKSUM]
+            for i in range(min(done, reader.n, len(stored))):
+                sample = reader.read(i)
+                checksum = sample_checksum(sample, reader.height, reader.width)
+                if checksum.encode() != stored[i]:
+                    return
+                sample[CHECKSUM] = checksum
+                yield sample
+    except (OSError, KeyError, ValueError, IndexError, RuntimeError):
+        return
 
 
 class CacheWriter:
@@ -56,44 +66,41 @@ class CacheWriter:
         out: final cache path.
         height, width: cache resolution.
         key: the build plan's key (see :class:`kittiprep.cache.plan.BuildPlan`).
-        attrs: root attributes written when the file is created.
+        attrs: root attributes of the file.
+
+    Attributes:
+        resumed_from: samples kept from an interrupted build's temporary file.
+        done: samples written so far.
     """
 
     def __init__(self, out: Path, height: int, width: int, key: str, attrs: dict) -> None:
         self.out, self.tmp = Path(out), partial_path(Path(out))
-        self.height, self.width, self.key = height, width, key
+        self.height, self.width = height, width
         self.fields = per_sample_fields(height, width)
-        done = _resumable(self.tmp, key) if self.tmp.exists() else None
-        if done is None:
-            self.tmp.unlink(missing_ok=True)
-            self.f = h5py.File(self.tmp, "w")
-            self.f.attrs.update(attrs)
-            self.f.attrs["build_key"] = key
-            self.f.attrs["samples_done"] = 0
-            create_datasets(self.f, height, width)
-            self.f.flush()
-            done = 0
-        else:
-            self.f = h5py.File(self.tmp, "r+")
-            self._truncate(done)
-        self.resumed_from = done
-        self.done = done
-
-    def _truncate(self, n: int) -> None:
-        for fld in self.fields:
-            self.f[fld.name].resize(n, axis=0)
-        self.f[CHECKSUM].resize(n, axis=0)
-        for view in VIEWS:
-            index, rho, offsets = (self.f[name] for name in sparse_names(view))
-            offsets.resize(n + 1, axis=0)
-            end = int(offsets[n])
-            index.resize(end, axis=0)
-            rho.resize(end, axis=0)
+        fresh = self.tmp.with_name(self.tmp.name + ".new")
+        fresh.unlink(missing_ok=True)  # left by a run killed while salvaging
+        self.f = h5py.File(fresh, "w")
+        self.f.attrs.update(attrs)
+        self.f.attrs["build_key"] = key
+        self.f.attrs["samples_done"] = 0
+        create_datasets(self.f, height, width)
+        self.done = 0
+        if self.tmp.exists():
+            batch: list[dict] = []
+            for sample in verified_samples(self.tmp, key):
+                batch.append(sample)
+                if len(batch) == SALVAGE_BATCH:
+                    self.append(batch)
+                    batch = []
+            self.append(batch)
+        self.resumed_from = self.done
         self.f.flush()
+        os.replace(fresh, self.tmp)  # the open handle follows the file
 
     def append(self, payloads: Sequence[dict]) -> None:
         """Write samples ``done .. done + len(payloads) - 1`` and record the progress."""
         if not payloads:
+            self.f.flush()
             return
         n0, n1 = self.done, self.done + len(payloads)
         for fld in self.fields:

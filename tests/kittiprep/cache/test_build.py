@@ -1,0 +1,174 @@
+"""kittiprep cache: values of every dataset against their inputs, sources, splits, determinism."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from kittiprep.cache.build import build_cache
+from kittiprep.cache.config import CacheConfig
+from kittiprep.cache.resize import resize_image, resize_sparse_nearest, scale_intrinsics
+from kittiprep.cache.schema import SCHEMA_VERSION
+from kittiprep.calibration import load_calibration
+from kittiprep.cli import main
+from kittiprep.geometry.occlusion import filter_occluded
+from kittiprep.io.images import read_depth_png, read_rgb
+from kittiprep.io.layout import DrivePaths, depth_map_path
+from kittiprep.project.frame import project_frame
+from kittiprep.project.inputs import open_drive
+
+
+def sample_targets(d: dict, view: str, i: int, height: int, width: int) -> np.ndarray:
+    """Dense rho of sample i's view from the datasets of :func:`datasets`."""
+    off = d[f"targets/{view}/offsets"]
+    rho = np.zeros(height * width, np.float32)
+    rho[d[f"targets/{view}/index"][off[i]:off[i + 1]]] = d[f"targets/{view}/rho"][off[i]:off[i + 1]]
+    return rho.reshape(height, width)
+
+
+def test_annotated_cache_holds_exactly_the_resized_inputs(synth_drive, tmp_path, cache_io):
+    datasets, _ = cache_io
+    cfg, _ = synth_drive
+    out = tmp_path / "data.h5"
+    annotated = cfg.out / "data_depth_annotated"
+    summary = build_cache(CacheConfig(raw=cfg.out / "raw", out=out, annotated=annotated, jobs=1), progress=False)
+    assert summary.samples == 2 and summary.resumed_from == 0
+    assert summary.missing == [f"2011_09_26/{cfg.drive_name} {k}" for k in (0, 1, 2, 3, 4, 7, 8, 9, 10, 11)]
+    assert "frames without targets: 10" in summary.render()
+    d = datasets(out)
+    calib = load_calibration(cfg.out / "raw" / cfg.date)
+    drive = DrivePaths(cfg.out / "raw" / cfg.date / cfg.drive_name)
+    assert d["left"].shape == (2, 3, 256, 512) and d["left"].dtype == np.uint8
+    assert d["frame_id/frame"].tolist() == [5, 6] and d["frame_id/drive"].tolist() == [cfg.drive_name.encode()] * 2
+    assert d["original_size"].tolist() == [[375, 1242]] * 2
+    for i, frame in enumerate((5, 6)):
+        for view, cam in (("left", 2), ("right", 3)):
+            np.testing.assert_array_equal(d[view][i], resize_image(read_rgb(drive.image(cam, frame)), 256, 512))
+            depth = read_depth_png(depth_map_path(annotated, cfg.drive_name, "groundtruth", cam, frame, "train"))
+            small = resize_sparse_nearest(depth, 256, 512)
+            rho = sample_targets(d, view, i, 256, 512)
+            np.testing.assert_array_equal(rho > 0, small > 0)
+            np.testing.assert_array_equal(rho[small > 0], np.float32(1) / small[small > 0])
+            np.testing.assert_allclose(d[f"K_{view}"][i], scale_intrinsics(calib.K(cam), (1242, 375), (512, 256)))
+            assert 0.3 < np.mean(rho > 0) < 0.6  # the synthetic annotated maps at 256 x 512
+        provenance = json.loads(d["provenance"][i])
+        assert provenance["source"] == "annotated"
+        assert provenance["targets"][0] == f"train/{cfg.drive_name}/proj_depth/groundtruth/image_02/{frame:010d}.png"
+        assert provenance["images"][1] == f"2011_09_26/{cfg.drive_name}/image_03/data/{frame:010d}.png"
+    # bf = baseline * fx at 512 columns; disparity = bf * rho.
+    assert d["bf"] == pytest.approx([0.5327 * 721.5377 * 512 / 1242] * 2, rel=2e-3)
+    assert d["bf"][0] == pytest.approx(calib.baseline * calib.focal_length * 512 / 1242)
+    with h5py.File(out, "r") as f:
+        a = f.attrs
+        assert a["schema_version"] == SCHEMA_VERSION and a["package_version"] == "0.1.0" and a["source"] == "annotated"
+        assert (a["height"], a["width"], a["n_samples"], a["n_missing"]) == (256, 512, 2, 10)
+        config = json.loads(a["config"])
+        assert config["annotated"] == str(annotated.resolve()) and config["source"] == "annotated" and config["height"] == 256
+        assert len(json.loads(a["missing"])) == 10 and "nearest" in a["resize_rule"] and a["complete"]
+
+
+def test_raw_and_filtered_sources(synth_drive, tmp_path, cache_io):
+    datasets, _ = cache_io
+    cfg, _ = synth_drive
+    raw_out, filtered_out = tmp_path / "raw.h5", tmp_path / "filtered.h5"
+    base = dict(raw=cfg.out / "raw", height=128, width=256, jobs=2)
+    assert build_cache(CacheConfig(out=raw_out, source="raw", **base), progress=False).samples == 12
+    assert build_cache(CacheConfig(out=filtered_out, source="filtered", **base), progress=False).samples == 12
+    raw, filtered = datasets(raw_out), datasets(filtered_out)
+    inputs, deskew = open_drive(cfg.out / "raw" / cfg.date / cfg.drive_name, (2, 3), None)
+    assert deskew
+    frame = 7
+    maps = project_frame(inputs.scan(frame), inputs.calib, (2, 3), inputs.motion(frame, "forward"))
+    for view, cam in (("left", 2), ("right", 3)):
+        small = resize_sparse_nearest(maps[cam], 128, 256)
+        rho = sample_targets(raw, view, frame, 128, 256)
+        np.testing.assert_array_equal(rho[small > 0], np.float32(1) / small[small > 0])
+        assert np.array_equal(rho > 0, small > 0)
+        small_f = resize_sparse_nearest(filter_occluded(maps[cam]), 128, 256)
+        rho_f = sample_targets(filtered, view, frame, 128, 256)
+        np.testing.assert_array_equal(rho_f[small_f > 0], np.float32(1) / small_f[small_f > 0])
+        # Filtering only removes points: fewer valid pixels, never a nearer one.
+        assert np.all(rho[rho_f > 0] >= rho_f[rho_f > 0]) and (rho_f > 0).sum() < (rho > 0).sum()
+    assert np.array_equal(raw["left"], filtered["left"])
+    prov = json.loads(filtered["provenance"][frame])
+    assert prov["source"] == "filtered" and prov["deskew"] is True and sum(prov["occlusion_flagged"]) > 0
+    assert prov["targets"] == [f"2011_09_26/{cfg.drive_name}/velodyne_points/data/{frame:010d}.bin"]
+    with h5py.File(filtered_out, "r") as f:
+        assert json.loads(f.attrs["deskew"]) == {cfg.drive_name: True}
+        assert json.loads(f.attrs["config"])["occlusion_filter"]["kernel"] >= 1
+    assert raw["bf"][0] == pytest.approx(inputs.calib.baseline * inputs.calib.focal_length * 256 / 1242)
+
+
+def test_no_deskew_is_recorded(synth_drive, tmp_path):
+    cfg, _ = synth_drive
+    out = tmp_path / "c.h5"
+    assert main(["cache", "--raw", str(cfg.out / "raw"), "--out", str(out), "--source", "raw", "--no-deskew",
+                 "--drives", cfg.drive_name, "--height", "64", "--width", "128", "--jobs", "1", "--quiet"]) == 0
+    with h5py.File(out, "r") as f:
+        assert json.loads(f.attrs["deskew"]) == {cfg.drive_name: False}
+        assert json.loads(f["provenance"][0])["deskew"] is False
+        assert json.loads(f.attrs["config"])["drives"] == [cfg.drive_name]
+
+
+def test_same_bytes_in_every_dataset_whatever_the_jobs(linked, tmp_path, cache_io):
+    datasets, assert_same = cache_io
+    raw, annotated, _ = linked(10)
+    one, two = tmp_path / "one.h5", tmp_path / "two.h5"
+    build_cache(CacheConfig(raw=raw, out=one, annotated=annotated, jobs=1), progress=False)
+    build_cache(CacheConfig(raw=raw, out=two, annotated=annotated, jobs=2), progress=False)
+    assert len(datasets(one)["left"]) == 10
+    assert_same(one, two)
+
+
+def test_split_file_on_the_real_sample(kitti_sample, tmp_path, cache_io):
+    datasets, _ = cache_io
+    split = tmp_path / "tiny.txt"
+    split.write_text("2011_09_26/2011_09_26_drive_0001_sync 5 l\n2011_09_26/2011_09_26_drive_0001_sync 0000000005 r\n")
+    out = tmp_path / "real.h5"
+    annotated = kitti_sample / "data_depth_annotated"
+    summary = build_cache(CacheConfig(raw=kitti_sample / "raw", out=out, annotated=annotated, split=split, jobs=1), progress=False)
+    assert summary.samples == 1 and not summary.missing
+    assert summary.selection["lines"] == 2 and summary.selection["duplicates"] == 1
+    d = datasets(out)
+    depth = read_depth_png(annotated / "train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png")
+    small = resize_sparse_nearest(depth, 256, 512)
+    rho = sample_targets(d, "left", 0, 256, 512)
+    np.testing.assert_array_equal(rho[small > 0], np.float32(1) / small[small > 0])
+    assert 0.25 < (rho > 0).mean() < 0.45 and 1 / 90 < np.median(rho[rho > 0]) < 1 / 5
+    assert d["bf"][0] == pytest.approx(0.5327 * 721.5377 * 512 / 1242, rel=2e-3)
+    assert d["frame_id/frame"].tolist() == [5]
+    with h5py.File(out, "r") as f:
+        assert f.attrs["split"] == str(split.resolve())
+
+
+def test_semidepth_list_and_missing_annotations_on_the_real_sample(kitti_sample, tmp_path, cache_io):
+    datasets, _ = cache_io
+    split = tmp_path / "withgt.txt"
+    line = ("KITTI/KITTI_Raw/2011_09_26/2011_09_26_drive_0001_sync/image_02/data/0000000005.png "
+            "KITTI/KITTI_Raw/2011_09_26/2011_09_26_drive_0001_sync/image_03/data/0000000005.png "
+            "KITTI/KITTI_Depth/data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png "
+            "KITTI/KITTI_Depth/data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_03/0000000005.png")
+    split.write_text(line + "\n" + line.replace("/train/", "/val/") + "\n")
+    summary = build_cache(CacheConfig(raw=kitti_sample / "raw", out=tmp_path / "a.h5", annotated=kitti_sample / "data_depth_annotated",
+                                      split=split, jobs=1), progress=False)
+    assert summary.samples == 1 and summary.selection["format"] == "semidepth" and summary.selection["duplicates"] == 1
+    # The same frame via the raw source (deskewed with the sample's OXTS packet).
+    raw = build_cache(CacheConfig(raw=kitti_sample / "raw", out=tmp_path / "r.h5", source="raw", jobs=1), progress=False)
+    assert raw.samples == 1
+    rho = sample_targets(datasets(tmp_path / "r.h5"), "left", 0, 256, 512)
+    assert 12_000 < (rho > 0).sum() < 20_000
+
+
+def test_split_frames_without_annotations_are_counted_and_listed(synth_drive, tmp_path, cache_io):
+    datasets, _ = cache_io
+    cfg, _ = synth_drive
+    split = tmp_path / "s.txt"
+    split.write_text("".join(f"2011_09_26/{cfg.drive_name} {k} l\n" for k in (6, 2, 5, 9)))
+    out = tmp_path / "c.h5"
+    summary = build_cache(CacheConfig(raw=cfg.out / "raw", out=out, annotated=cfg.out / "data_depth_annotated", split=split, jobs=1),
+                          progress=False)
+    assert summary.samples == 2 and summary.missing == [f"2011_09_26/{cfg.drive_name} 2", f"2011_09_26/{cfg.drive_name} 9"]
+    assert datasets(out)["frame_id/frame"].tolist() == [6, 5]  # split order
