@@ -43,6 +43,26 @@ def load() -> str:
     return "load average " + " ".join(open("/proc/loadavg").read().split()[:3])
 
 
+def _burn(n: int) -> float:
+    t0, x = time.perf_counter(), 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - t0
+
+
+def cpu_scaling() -> float:
+    """How many times the work of one process two processes get done now (2.0 on an idle 2-core machine)."""
+    from multiprocessing import Pool
+
+    rates = []
+    for procs in (1, 2):
+        with Pool(procs) as pool:
+            t0 = time.perf_counter()
+            pool.map(_burn, [2_000_000] * 4)
+            rates.append(1 / (time.perf_counter() - t0))
+    return rates[1] / rates[0]
+
+
 def kittiprep_cache(args: list[str]) -> float:
     """Run ``kittiprep cache`` in a child process; returns wall seconds."""
     t0 = time.perf_counter()
@@ -144,6 +164,7 @@ def sizes(cache: Path, label: str) -> float:
 def build_rates(synth: SynthConfig, out: Path) -> Path:
     raw, annotated = synth.out / "raw", synth.out / "data_depth_annotated"
     print("(b) build rate, 100-frame synthetic drive at 256x512 (child process, start-up included):")
+    print(f"    CPU available now: 2 processes do {cpu_scaling():.2f}x the work of 1 ({load()})")
     for source, frames in (("annotated", 90), ("raw", 100)):
         for jobs in (1, 2):
             path = out / f"{source}.h5"
@@ -215,7 +236,8 @@ def _rate(ds, n: int, batched: bool) -> float:
 def read_rates(cache: Path, n: int = 1200) -> None:
     torch.set_num_threads(1)
     ds = CacheDataset(cache)
-    print(f"(d) read rate, {len(ds)}-sample cache at {H}x{W} ({os.path.getsize(cache) / 2**20:.0f} MiB, in the page cache):")
+    print(f"(d) read rate, CPU available now: 2 processes do {cpu_scaling():.2f}x the work of 1")
+    print(f"    {len(ds)}-sample cache at {H}x{W} ({os.path.getsize(cache) / 2**20:.0f} MiB, in the page cache):")
     t0 = time.perf_counter()
     for i in np.random.default_rng(0).integers(0, len(ds), 300):
         ds[int(i)]

@@ -20,12 +20,12 @@ Schema version 1 (``N`` samples at ``H x W``)::
 
 Storage, chosen by measurement (``bench/cache.py``, section (a); read + decode of one view
 at 256 x 512, synthetic annotated targets at 44% density): sparse index + rho without a
-filter 0.42 ms and 455 KiB, against 1.6-1.9 ms for dense maps compressed with lzf or gzip
-(177 / 132 KiB) and 1.8 ms for shuffle+lzf sparse (181 KiB). Dense maps without a filter
-read fastest (0.18 ms) but take 512 KiB at any density, where sparse takes 8 bytes per
-target (340 KiB on the real KITTI frame, 130 KiB for raw LiDAR). Images: no filter,
-0.26 ms per view, against about 2 ms for lzf or gzip (which save 22-38% of 384 KiB).
-Decoding is what bounds the reader, so nothing is compressed.
+filter 0.25-0.41 ms and 455 KiB, 4-7x faster than dense maps compressed with lzf or gzip
+(1.5-1.9 ms, 177 / 132 KiB) and than shuffle+lzf sparse (1.7-1.8 ms, 181 KiB). Dense
+maps without a filter read fastest (0.1-0.2 ms) but take 512 KiB at any density, where
+sparse takes 8 bytes per target (340 KiB on the real KITTI frame, 130 KiB for raw
+LiDAR). Images: no filter, 0.2 ms per view, against about 2 ms for lzf or gzip (which
+save 22-38% of 384 KiB). Decoding is what bounds the reader, so nothing is compressed.
 """
 
 from __future__ import annotations
