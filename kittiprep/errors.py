@@ -17,3 +17,7 @@ class KittiFormatError(ValueError):
         self.path = Path(path)
         self.reason = reason
         super().__init__(f"{self.path}: {reason}")
+
+    def __reduce__(self):
+        # Rebuild from (path, reason), so the error crosses joblib's process boundary.
+        return (type(self), (self.path, self.reason))

@@ -128,3 +128,12 @@ def test_drive_paths(tmp_path):
     paths = DrivePaths.from_folder(d)
     assert (paths.date, paths.drive) == ("2011_09_26", "0042")
     assert paths.image(2, 7).name == "0000000007.png" and paths.image(2, 7).parent.parent.name == "image_02"
+
+
+def test_format_error_crosses_process_boundaries():
+    import pickle
+
+    from kittiprep.errors import KittiFormatError
+
+    err = pickle.loads(pickle.dumps(KittiFormatError("/data/x.bin", "size 33 bytes")))
+    assert isinstance(err, KittiFormatError) and str(err) == "/data/x.bin: size 33 bytes" and err.reason == "size 33 bytes"
