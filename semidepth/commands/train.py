@@ -1,0 +1,160 @@
+"""``semidepth train``: train a DepthNet on an HDF5 cache, or resume a run.
+
+Training options are parsed with no argparse defaults, so that :func:`config_from_args`
+knows which ones were given: a new run fills the rest from TrainConfig's defaults, a
+resumed run takes everything from ``RUN_DIR/config.json`` and accepts only the options
+that do not change what is computed. Under ``torchrun`` every process runs this command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import fields, replace
+from pathlib import Path
+
+from semidepth.train.config import RUNTIME_FIELDS, AugmentConfig, TrainConfig
+
+_DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
+_S = argparse.SUPPRESS
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text}")
+    return value
+
+
+_SWITCHES = {  # argparse dest -> (TrainConfig field, value when given)
+    "no_lr": ("use_lr", False),
+    "no_amp": ("amp", False),
+    "quiet": ("progress", False),
+    "no_augment": ("augment", AugmentConfig(enabled=False)),
+}
+_VALUED = ("epochs", "max_steps", "batch_size", "height", "width", "lr", "mode", "lidar_weight", "encoder", "seed",
+           "checkpoint_every", "log_every", "image_every", "workers", "device")
+
+
+def _given(args: argparse.Namespace) -> dict[str, tuple[object, str]]:
+    """The TrainConfig fields the command line set explicitly: field -> (value, the flag that set it)."""
+    given = {}
+    for dest in _VALUED:
+        if hasattr(args, dest):
+            given[dest] = (getattr(args, dest), "--" + dest.replace("_", "-"))
+    for dest, (name, value) in _SWITCHES.items():
+        if hasattr(args, dest):
+            given[name] = (value, "--" + dest.replace("_", "-"))
+    return given
+
+
+def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
+    """Build the run's TrainConfig from the parsed arguments.
+
+    Returns:
+        (config, resume).
+
+    Raises:
+        ValueError: no ``--cache`` for a new run, or ``--resume`` with options that would
+            change the run.
+    """
+    given = _given(args)
+    values = {name: value for name, (value, _) in given.items()}
+    cache = getattr(args, "cache", None)
+    if args.resume is not None:
+        from semidepth.train.session import read_config
+
+        config = read_config(args.resume)
+        fixed = [flag for name, (_, flag) in given.items() if name not in RUNTIME_FIELDS]
+        if fixed:
+            flags = ", ".join(fixed)
+            raise ValueError(
+                f"--resume continues {Path(args.resume) / 'config.json'} exactly; it accepts only --workers, --device, "
+                f"--quiet and --cache (a moved cache), not {flags}"
+            )
+        overrides = dict(values)
+        if cache is not None:
+            overrides["cache"] = cache
+        return replace(config, **overrides), True
+    if cache is None:
+        raise ValueError("--cache is required for a new run (the HDF5 cache of training samples)")
+    return TrainConfig(out=args.out, cache=cache, **values), False
+
+
+def load_cache(path: Path):
+    """The cache's Dataset (imported here: the reader lives in :mod:`semidepth.data.dataset`)."""
+    if not path.is_file():
+        raise FileNotFoundError(f"--cache {path}: no such file")
+    try:
+        from semidepth.data.dataset import CacheDataset
+    except ImportError as exc:
+        raise ValueError(f"--cache: the HDF5 cache reader semidepth.data.dataset.CacheDataset is not available ({exc})")
+    return CacheDataset(path)
+
+
+def run(args: argparse.Namespace) -> int:
+    from semidepth.train.loop import NonFiniteLossError
+    from semidepth.train.session import train
+
+    config, resume = config_from_args(args)
+    if config.cache is None:
+        raise ValueError(f"{config.out}: this run was started from a script with its own dataset; resume it there")
+    dataset = load_cache(config.cache)
+    try:
+        result = train(config, dataset, resume=resume)
+    except NonFiniteLossError as exc:
+        print(f"semidepth train: error: {exc}", file=sys.stderr)
+        return 3
+    if result.resumed_from is not None:
+        print(f"resumed at step {result.resumed_from}")
+    print(f"trained {result.position.step}/{result.total_steps} steps; checkpoint {result.checkpoint}; "
+          f"weights {result.model}; logs {result.run_dir}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    d = _DEFAULTS
+    p = sub.add_parser(
+        "train", help="train a depth network on an HDF5 cache (or resume a run)",
+        description="Train a DepthNet (Amiri et al.'s semi-supervised loss). Writes RUN_DIR/config.json, "
+                    "metrics.jsonl, tensorboard/, checkpoint.pt and, at the end, depth_net.pt. Run it under "
+                    "torchrun for several GPUs or machines.",
+    )
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", metavar="RUN_DIR", type=Path, help="folder of a new run")
+    where.add_argument("--resume", metavar="RUN_DIR", type=Path, help="continue the run in RUN_DIR exactly")
+    p.add_argument("--cache", type=Path, default=None, help="HDF5 cache of training samples (required for a new run)")
+    p.add_argument("--epochs", type=_positive_int, default=_S, help=f"passes over the data (default {d['epochs']})")
+    p.add_argument("--max-steps", type=_positive_int, default=_S, help="stop after N optimiser steps (short runs)")
+    p.add_argument("--batch-size", type=_positive_int, default=_S,
+                   help=f"stereo pairs per step over all processes (default {d['batch_size']})")
+    p.add_argument("--height", type=_positive_int, default=_S, help=f"training height (default {d['height']})")
+    p.add_argument("--width", type=_positive_int, default=_S, help=f"training width (default {d['width']})")
+    p.add_argument("--lr", type=float, default=_S, help=f"initial learning rate (default {d['lr']})")
+    p.add_argument("--mode", choices=("semi", "unsupervised", "supervised"), default=_S,
+                   help="loss terms: all (semi, default), no LiDAR (unsupervised), LiDAR + smoothness (supervised)")
+    p.add_argument("--no-lr", action="store_true", default=_S, help="drop the left-right consistency term (l2 = 0)")
+    p.add_argument("--lidar-weight", type=float, default=_S,
+                   help=f"weight of the LiDAR term (default {d['lidar_weight']:g}, the paper; released code: 15)")
+    p.add_argument("--encoder", choices=("resnet50", "resnet18"), default=_S, help=f"default {d['encoder']}")
+    p.add_argument("--seed", type=_non_negative_int, default=_S, help=f"default {d['seed']}")
+    p.add_argument("--checkpoint-every", type=_positive_int, default=_S,
+                   help=f"steps between checkpoints (default {d['checkpoint_every']}; one is also written at the end)")
+    p.add_argument("--log-every", type=_positive_int, default=_S,
+                   help=f"steps between TensorBoard scalars (default {d['log_every']})")
+    p.add_argument("--image-every", type=_positive_int, default=_S,
+                   help=f"steps between TensorBoard images (default {d['image_every']})")
+    p.add_argument("--workers", type=_non_negative_int, default=_S,
+                   help=f"DataLoader workers per process (default {d['workers']})")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=_S, help="default auto: CUDA when present")
+    p.add_argument("--no-amp", action="store_true", default=_S, help="no mixed precision on CUDA")
+    p.add_argument("--no-augment", action="store_true", default=_S, help="no flip / gamma / brightness / colour")
+    p.add_argument("--quiet", action="store_true", default=_S, help="no progress bar")
+    p.set_defaults(func=run)

@@ -1,0 +1,249 @@
+"""Atomic training checkpoints that load with ``torch.load(weights_only=True)``.
+
+A checkpoint is one ``torch.save`` file holding only tensors and plain Python values
+(dicts, lists, tuples, str, int, float, bool, None), so it is read without unpickling
+any object:
+
+================== ====================================================================
+key                value
+================== ====================================================================
+``format``         ``"semidepth.TrainCheckpoint"``
+``version``        1
+``step``           optimiser steps completed
+``epoch``          the epoch the next step belongs to
+``batch_in_epoch`` batches of that epoch already done
+``config``         the run's :meth:`TrainConfig.to_dict`
+``model``          ``{"format", "version", "config", "state_dict"}`` as written by
+                   :func:`semidepth.models.save_depth_net` (CPU tensors)
+``optimizer``      ``optimizer.state_dict()``
+``schedule``       :meth:`StepSchedule.state_dict`
+``scaler``         the AMP gradient scaler's ``state_dict()`` (empty when unused)
+``rng``            torch (CPU and CUDA), numpy and Python generator states as tensors
+================== ====================================================================
+
+It is written to a temporary file in the same folder, flushed to disk and renamed over
+the previous one, so a process killed at any instant leaves either the old or the new
+checkpoint, never a torn one.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from dataclasses import dataclass
+from os import PathLike
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from semidepth.models.depth_net import CHECKPOINT_FORMAT as MODEL_FORMAT
+from semidepth.models.depth_net import CHECKPOINT_VERSION as MODEL_VERSION
+from semidepth.models.depth_net import DepthNet
+
+FORMAT = "semidepth.TrainCheckpoint"
+VERSION = 1
+CHECKPOINT_NAME = "checkpoint.pt"
+
+
+def unwrap(model: nn.Module) -> nn.Module:
+    """The module inside a DistributedDataParallel (or the module itself)."""
+    return model.module if isinstance(model, nn.parallel.DistributedDataParallel) else model
+
+
+def atomic_torch_save(payload: Any, path: str | PathLike) -> Path:
+    """``torch.save`` to a temporary sibling, fsync, then rename over ``path``.
+
+    Args:
+        payload: what to save.
+        path: destination file; its folder must exist.
+
+    Returns:
+        ``path`` as a Path.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+    return path
+
+
+def rng_state() -> dict[str, Any]:
+    """The global generators' states as tensors and ints (safe for ``weights_only``)."""
+    kind, keys, pos, has_gauss, cached = np.random.get_state()
+    version, internal, gauss_next = random.getstate()
+    state: dict[str, Any] = {
+        "torch": torch.get_rng_state(),
+        "numpy": {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
+                  "has_gauss": int(has_gauss), "cached_gaussian": float(cached)},
+        "python": {"version": version, "internal": torch.tensor(internal, dtype=torch.int64),
+                   "gauss_next": gauss_next},
+    }
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore what :func:`rng_state` returned."""
+    torch.set_rng_state(state["torch"])
+    n = state["numpy"]
+    np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"],
+                         n["cached_gaussian"]))
+    p = state["python"]
+    random.setstate((p["version"], tuple(int(v) for v in p["internal"].tolist()), p["gauss_next"]))
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+@dataclass(frozen=True)
+class Position:
+    """Where a run stands: steps done, and the epoch and batch the next step takes."""
+
+    step: int = 0
+    epoch: int = 0
+    batch_in_epoch: int = 0
+
+
+def model_payload(model: nn.Module) -> dict[str, Any]:
+    """A DepthNet's config and CPU weights in :func:`semidepth.models.save_depth_net`'s layout."""
+    net = unwrap(model)
+    if not isinstance(net, DepthNet):
+        raise TypeError(f"model: expected a DepthNet (or DDP around one), got {type(net).__name__}")
+    return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "config": net.config.to_dict(),
+            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()}}
+
+
+def save_checkpoint(
+    path: str | PathLike,
+    *,
+    position: Position,
+    model: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    schedule: dict,
+    config: dict,
+    scaler: torch.amp.GradScaler | None = None,
+) -> Path:
+    """Write a training checkpoint atomically (see the module docstring for its layout).
+
+    Args:
+        path: the file.
+        position: steps done and where the next step's batch comes from.
+        model: the DepthNet (possibly wrapped in DDP).
+        optimizer: its optimiser.
+        schedule: the learning-rate schedule's ``state_dict()``.
+        config: the run's ``TrainConfig.to_dict()``.
+        scaler: the AMP gradient scaler, if any.
+
+    Returns:
+        The path written.
+    """
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "step": position.step,
+        "epoch": position.epoch,
+        "batch_in_epoch": position.batch_in_epoch,
+        "config": config,
+        "model": model_payload(model),
+        "optimizer": optimizer.state_dict(),
+        "schedule": schedule,
+        "scaler": scaler.state_dict() if scaler is not None else {},
+        "rng": rng_state(),
+    }
+    return atomic_torch_save(payload, path)
+
+
+def load_checkpoint(path: str | PathLike) -> dict[str, Any]:
+    """Read a training checkpoint with ``weights_only=True`` (tensors on the CPU).
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a training checkpoint of a known version.
+    """
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a {FORMAT} file (format tag missing or different)")
+    if payload.get("version") != VERSION:
+        raise ValueError(f"{path}: checkpoint version {payload.get('version')!r}, expected {VERSION}")
+    return payload
+
+
+def restore(
+    payload: dict[str, Any],
+    *,
+    model: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    scaler: torch.amp.GradScaler | None = None,
+) -> Position:
+    """Load a checkpoint's weights, optimiser, scaler and RNG states in place.
+
+    Args:
+        payload: from :func:`load_checkpoint`.
+        model: a DepthNet of the checkpoint's architecture (not yet wrapped in DDP).
+        optimizer: its optimiser, freshly built (its state moves to the parameters' device).
+        scaler: the AMP gradient scaler, if the run uses one.
+
+    Returns:
+        The position to continue from.
+    """
+    net = unwrap(model)
+    saved = payload["model"]["config"]
+    if isinstance(net, DepthNet) and net.config.to_dict() != saved:
+        raise ValueError(f"checkpoint: the model is {saved}, the run builds {net.config.to_dict()}")
+    net.load_state_dict(payload["model"]["state_dict"])
+    optimizer.load_state_dict(payload["optimizer"])
+    if scaler is not None and payload.get("scaler"):
+        scaler.load_state_dict(payload["scaler"])
+    set_rng_state(payload["rng"])
+    return Position(step=int(payload["step"]), epoch=int(payload["epoch"]),
+                    batch_in_epoch=int(payload["batch_in_epoch"]))
+
+
+class Checkpointer:
+    """Writes the run's checkpoint and remembers the last one written.
+
+    Args:
+        path: the checkpoint file (``RUN_DIR/checkpoint.pt``).
+        model, optimizer, scaler: what to save.
+        schedule: the schedule's ``state_dict()``.
+        config: the run's ``TrainConfig.to_dict()``.
+        enabled: False on processes other than rank 0 (they only keep ``last_step``).
+        last_step: the step of a checkpoint already on disk (when resuming).
+    """
+
+    def __init__(self, path: str | PathLike, *, model: nn.Module, optimizer: torch.optim.Optimizer, schedule: dict,
+                 config: dict, scaler: torch.amp.GradScaler | None = None, enabled: bool = True,
+                 last_step: int | None = None) -> None:
+        self.path = Path(path)
+        self._model, self._optimizer, self._scaler = model, optimizer, scaler
+        self._schedule, self._config = schedule, config
+        self.enabled = enabled
+        self.last_step = last_step
+
+    def __call__(self, position: Position) -> None:
+        """Checkpoint the run at ``position``."""
+        if self.enabled:
+            save_checkpoint(self.path, position=position, model=self._model, optimizer=self._optimizer,
+                            schedule=self._schedule, config=self._config, scaler=self._scaler)
+        self.last_step = position.step
+
+    def describe_last(self) -> str:
+        """'PATH (step N)', or a sentence saying that none has been written."""
+        if self.last_step is None:
+            return f"none (no checkpoint was written before the failure; it would be {self.path})"
+        return f"{self.path} (step {self.last_step})"

@@ -1,0 +1,242 @@
+"""Typed, validated configuration of a training run.
+
+A :class:`TrainConfig` is built once (by the ``semidepth train`` command from its
+arguments, or by a script) and is never changed afterwards: every other part of the
+trainer reads it. It round-trips through :meth:`TrainConfig.to_dict` /
+:meth:`TrainConfig.from_dict` as plain JSON values, which is how it is stored in
+``RUN_DIR/config.json`` and in every checkpoint.
+
+Defaults follow the paper (Amiri et al.) and Monodepth: Adam (0.9, 0.999, 1e-8), learning
+rate 1e-4 halved at 60% and at 80% of training, batch 8, 256 x 512, 25 epochs, LiDAR weight
+150 (the authors' released code used 15).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+from semidepth.losses.total import MODES
+from semidepth.models.depth_net import SIZE_MULTIPLE
+from semidepth.models.encoders import ENCODER_LAYOUTS
+
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_range(owner: str, name: str, value: object, positive: bool = True) -> tuple[float, float]:
+    """Validate a (low, high) pair of finite numbers with low <= high (and low > 0 if ``positive``)."""
+    if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(_is_number(v) for v in value):
+        raise ValueError(f"{owner}.{name}: expected a pair (low, high) of finite numbers, got {value!r}")
+    low, high = float(value[0]), float(value[1])
+    if low > high or (positive and low <= 0):
+        bound = "0 < low <= high" if positive else "low <= high"
+        raise ValueError(f"{owner}.{name}: expected {bound}, got {value!r}")
+    return low, high
+
+
+def _check_probability(owner: str, name: str, value: object) -> None:
+    if not _is_number(value) or not 0.0 <= value <= 1.0:
+        raise ValueError(f"{owner}.{name}: expected a probability in [0, 1], got {value!r}")
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Monodepth's training augmentation (see :mod:`semidepth.train.augment`).
+
+    Attributes:
+        enabled: False turns every augmentation off.
+        flip_probability: chance that a sample is mirrored with its views swapped.
+        probability: chance that a sample gets the photometric shifts below.
+        gamma: range of the random gamma, image ** gamma.
+        brightness: range of the random brightness factor.
+        colour: range of the three per-channel factors.
+    """
+
+    enabled: bool = True
+    flip_probability: float = 0.5
+    probability: float = 0.5
+    gamma: tuple[float, float] = (0.8, 1.2)
+    brightness: tuple[float, float] = (0.5, 2.0)
+    colour: tuple[float, float] = (0.8, 1.2)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"AugmentConfig.enabled: expected a bool, got {self.enabled!r}")
+        _check_probability("AugmentConfig", "flip_probability", self.flip_probability)
+        _check_probability("AugmentConfig", "probability", self.probability)
+        for name in ("gamma", "brightness", "colour"):
+            object.__setattr__(self, name, _check_range("AugmentConfig", name, getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run.
+
+    Attributes:
+        out: the run folder (config.json, metrics.jsonl, checkpoint.pt, TensorBoard logs).
+        cache: the HDF5 cache the samples come from (None when a script passes its own
+            Dataset).
+        epochs: passes over the training set (paper: 25).
+        max_steps: stop after this many optimiser steps (None: epochs decide). The learning
+            rate schedule is laid over the steps the run will actually make.
+        batch_size: stereo pairs per optimiser step, over all processes together (paper: 8);
+            with N processes each takes batch_size / N.
+        height, width: training resolution (multiples of 64); samples of another size are
+            resized on loading.
+        lr: initial learning rate (1e-4).
+        betas, eps: Adam's (0.9, 0.999) and 1e-8.
+        lr_milestones: fractions of the run at which the learning rate is multiplied by
+            ``lr_gamma`` (paper: 15 and 20 of 25 epochs).
+        lr_gamma: the factor (0.5).
+        mode: ``"semi"``, ``"unsupervised"`` (no LiDAR term) or ``"supervised"`` (LiDAR
+            and smoothness only).
+        use_lr: False drops the left-right consistency term (``--no-lr``).
+        lidar_weight: weight l3 of the LiDAR term (paper 150, released code 15).
+        encoder: ``"resnet50"`` or ``"resnet18"``.
+        decoder_channels: width of the finest decoder stage (Monodepth: 16).
+        seed: seeds the weights, the data order and the augmentation.
+        checkpoint_every: write a checkpoint every this many steps (and at the end).
+        log_every: TensorBoard scalars every this many steps (metrics.jsonl gets every step).
+        image_every: TensorBoard images every this many steps.
+        workers: DataLoader worker processes per training process.
+        device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
+        amp: mixed precision (float16 autocast and gradient scaling) on CUDA; ignored on
+            the CPU.
+        progress: show a progress bar.
+        augment: the augmentation.
+    """
+
+    out: Path
+    cache: Path | None = None
+    epochs: int = 25
+    max_steps: int | None = None
+    batch_size: int = 8
+    height: int = 256
+    width: int = 512
+    lr: float = 1e-4
+    betas: tuple[float, float] = (0.9, 0.999)
+    eps: float = 1e-8
+    lr_milestones: tuple[float, ...] = (0.6, 0.8)
+    lr_gamma: float = 0.5
+    mode: str = "semi"
+    use_lr: bool = True
+    lidar_weight: float = 150.0
+    encoder: str = "resnet50"
+    decoder_channels: int = 16
+    seed: int = 0
+    checkpoint_every: int = 1000
+    log_every: int = 50
+    image_every: int = 500
+    workers: int = 0
+    device: str = "auto"
+    amp: bool = True
+    progress: bool = True
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.out, (str, Path)) or str(self.out) == "":
+            raise ValueError(f"TrainConfig.out: expected a folder path, got {self.out!r}")
+        object.__setattr__(self, "out", Path(self.out))
+        if self.cache is not None:
+            if not isinstance(self.cache, (str, Path)) or str(self.cache) == "":
+                raise ValueError(f"TrainConfig.cache: expected a file path or None, got {self.cache!r}")
+            object.__setattr__(self, "cache", Path(self.cache))
+        positive = ("epochs", "batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every",
+                    "image_every")
+        for name in positive:
+            value = getattr(self, name)
+            if not _is_int(value) or value < 1:
+                raise ValueError(f"TrainConfig.{name}: expected an int >= 1, got {value!r}")
+        if self.max_steps is not None and (not _is_int(self.max_steps) or self.max_steps < 1):
+            raise ValueError(f"TrainConfig.max_steps: expected an int >= 1 or None, got {self.max_steps!r}")
+        for name in ("height", "width"):
+            if getattr(self, name) % SIZE_MULTIPLE:
+                raise ValueError(f"TrainConfig.{name}: must be a multiple of {SIZE_MULTIPLE}, got {getattr(self, name)}")
+        if not _is_int(self.seed) or self.seed < 0:
+            raise ValueError(f"TrainConfig.seed: expected an int >= 0, got {self.seed!r}")
+        if not _is_int(self.workers) or self.workers < 0:
+            raise ValueError(f"TrainConfig.workers: expected an int >= 0, got {self.workers!r}")
+        for name in ("lr", "eps", "lr_gamma"):
+            value = getattr(self, name)
+            if not _is_number(value) or value <= 0:
+                raise ValueError(f"TrainConfig.{name}: expected a finite number > 0, got {value!r}")
+        if not _is_number(self.lidar_weight) or self.lidar_weight < 0:
+            raise ValueError(f"TrainConfig.lidar_weight: expected a finite number >= 0, got {self.lidar_weight!r}")
+        betas = _check_range("TrainConfig", "betas", self.betas, positive=False)
+        if not all(0.0 <= b < 1.0 for b in betas):
+            raise ValueError(f"TrainConfig.betas: expected two numbers in [0, 1), got {self.betas!r}")
+        object.__setattr__(self, "betas", (float(self.betas[0]), float(self.betas[1])))
+        milestones = self.lr_milestones
+        if (not isinstance(milestones, (tuple, list)) or not all(_is_number(m) and 0 < m < 1 for m in milestones)
+                or list(milestones) != sorted(milestones)):
+            raise ValueError(f"TrainConfig.lr_milestones: expected increasing fractions in (0, 1), got {milestones!r}")
+        object.__setattr__(self, "lr_milestones", tuple(float(m) for m in milestones))
+        if self.mode not in MODES:
+            raise ValueError(f"TrainConfig.mode: expected one of {MODES}, got {self.mode!r}")
+        if self.encoder not in ENCODER_LAYOUTS:
+            raise ValueError(f"TrainConfig.encoder: expected one of {sorted(ENCODER_LAYOUTS)}, got {self.encoder!r}")
+        if self.device not in DEVICES:
+            raise ValueError(f"TrainConfig.device: expected one of {DEVICES}, got {self.device!r}")
+        for name in ("use_lr", "amp", "progress"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"TrainConfig.{name}: expected a bool, got {getattr(self, name)!r}")
+        if not isinstance(self.augment, AugmentConfig):
+            raise ValueError(f"TrainConfig.augment: expected an AugmentConfig, got {type(self.augment).__name__}")
+        if self.mode == "supervised" and self.lidar_weight == 0:
+            raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
+
+    def total_steps(self, batches_per_epoch: int) -> int:
+        """Optimiser steps of the whole run: epochs x batches_per_epoch, capped by max_steps."""
+        if not _is_int(batches_per_epoch) or batches_per_epoch < 1:
+            raise ValueError(f"batches_per_epoch: expected an int >= 1, got {batches_per_epoch!r}")
+        steps = self.epochs * batches_per_epoch
+        return steps if self.max_steps is None else min(steps, self.max_steps)
+
+    def to_dict(self) -> dict:
+        """The config as JSON values (paths as strings, pairs as lists)."""
+        def plain(value):
+            if isinstance(value, dict):
+                return {k: plain(v) for k, v in value.items()}
+            if isinstance(value, (tuple, list)):
+                return [plain(v) for v in value]
+            return str(value) if isinstance(value, Path) else value
+
+        return plain(asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: dict) -> TrainConfig:
+        """Rebuild a config from :meth:`to_dict`'s output; unknown keys are an error."""
+        if not isinstance(data, dict):
+            raise ValueError(f"TrainConfig: expected a dict, got {type(data).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"TrainConfig: unknown keys {sorted(unknown)}; expected a subset of {sorted(known)}")
+        values = dict(data)
+        if isinstance(values.get("augment"), dict):
+            aug = dict(values["augment"])
+            aug_known = {f.name for f in fields(AugmentConfig)}
+            if set(aug) - aug_known:
+                raise ValueError(f"AugmentConfig: unknown keys {sorted(set(aug) - aug_known)}")
+            for name in ("gamma", "brightness", "colour"):
+                if isinstance(aug.get(name), list):
+                    aug[name] = tuple(aug[name])
+            values["augment"] = AugmentConfig(**aug)
+        for name in ("betas", "lr_milestones"):
+            if isinstance(values.get(name), list):
+                values[name] = tuple(values[name])
+        return cls(**values)
+
+
+# Settings that change how a run executes but not what it computes: ``--resume`` may
+# change them (the rest of a resumed run's config comes from its config.json).
+RUNTIME_FIELDS = ("workers", "device", "progress")

@@ -1,0 +1,212 @@
+"""Assemble a training run from a TrainConfig and a Dataset, then hand it to :func:`loop.run`.
+
+:func:`train` is the one place where the config turns into parts: the DepthNet, Adam,
+the sampler and DataLoader, the schedule, the loss weights, the AMP scaler, DDP, the
+logger and the checkpointer. It writes ``RUN_DIR/config.json`` for a new run and refuses
+a folder that already holds one; with ``resume=True`` it restores ``RUN_DIR/checkpoint.pt``
+(weights, optimiser, scaler, RNG states, data position) after checking that the run's
+config and schedule are the ones that wrote it, and starts from step 0 when the run died
+before its first checkpoint. At the end it also writes ``RUN_DIR/depth_net.pt``
+(:func:`semidepth.models.save_depth_net`'s format, readable by ``load_depth_net``) for evaluation and prediction.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from semidepth.data.sample import check_sample
+from semidepth.losses.total import LossWeights, effective_weights
+from semidepth.models.depth_net import DepthNet, DepthNetConfig
+from semidepth.train.checkpoint import (
+    CHECKPOINT_NAME,
+    Checkpointer,
+    Position,
+    atomic_torch_save,
+    load_checkpoint,
+    model_payload,
+    restore,
+)
+from semidepth.train.config import RUNTIME_FIELDS, TrainConfig
+from semidepth.train.distributed import (
+    DistContext,
+    barrier,
+    context_from_env,
+    init_distributed,
+    resolve_device,
+    shutdown,
+    wrap_model,
+)
+from semidepth.train.logging import NullLogger, RunLogger
+from semidepth.train.loop import LoopSettings, make_loss_fn, run
+from semidepth.train.resize import ResizedDataset
+from semidepth.train.sampler import ResumableSampler
+from semidepth.train.schedule import StepSchedule
+
+CONFIG_NAME = "config.json"
+MODEL_NAME = "depth_net.pt"
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a finished :func:`train` reports.
+
+    Attributes:
+        position: the final step, epoch and batch.
+        total_steps: the run's length.
+        run_dir: the run folder.
+        checkpoint: the last checkpoint file.
+        model: the final weights (``depth_net.pt``).
+        resumed_from: the step the run was resumed from (None for a fresh run).
+        net: the trained network (this process's copy, outside DDP), in train mode.
+    """
+
+    position: Position
+    total_steps: int
+    run_dir: Path
+    checkpoint: Path
+    model: Path
+    resumed_from: int | None
+    net: DepthNet
+
+
+def write_config(config: TrainConfig) -> Path:
+    """Write ``config.json`` into the run folder atomically; returns its path."""
+    path = config.out / CONFIG_NAME
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(config.to_dict(), indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def read_config(run_dir: str | os.PathLike) -> TrainConfig:
+    """The TrainConfig of an existing run folder, with ``out`` set to that folder."""
+    run_dir = Path(run_dir)
+    path = run_dir / CONFIG_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file; {run_dir} is not a run folder written by `semidepth train`")
+    data = json.loads(path.read_text(encoding="utf-8"))
+    data["out"] = str(run_dir)
+    return TrainConfig.from_dict(data)
+
+
+def loss_weights(config: TrainConfig) -> LossWeights:
+    """The loss weights of a run: the paper's, with its LiDAR weight, mode and ``use_lr``."""
+    return effective_weights(LossWeights(supervised=config.lidar_weight), config.mode, config.use_lr)
+
+
+def _comparable(config: dict) -> dict:
+    return {k: v for k, v in config.items() if k not in (*RUNTIME_FIELDS, "out", "cache")}
+
+
+def _sized(dataset: Dataset, config: TrainConfig) -> Dataset:
+    """The dataset at the training resolution (resized on loading if needed), checked against the contract."""
+    first = dataset[0]
+    if tuple(first["left"].shape[-2:]) != (config.height, config.width):
+        dataset = ResizedDataset(dataset, config.height, config.width)
+        first = dataset[0]
+    check_sample(first, config.height, config.width)
+    return dataset
+
+
+def train(config: TrainConfig, dataset: Dataset, *, resume: bool = False, ctx: DistContext | None = None,
+          init_method: str = "env://", tensorboard: bool = True) -> TrainResult:
+    """Train a DepthNet on ``dataset`` as ``config`` says.
+
+    Args:
+        config: the run.
+        dataset: samples following :mod:`semidepth.data.sample` (any size: they are
+            resized to ``config.height`` x ``config.width`` when they differ).
+        resume: continue the run in ``config.out`` from its checkpoint.
+        ctx: place in a multi-process job (default: from RANK / WORLD_SIZE / LOCAL_RANK).
+        init_method: rendezvous of the process group when there are several processes.
+        tensorboard: write TensorBoard events.
+
+    Returns:
+        TrainResult.
+
+    Raises:
+        FileExistsError: a new run into a folder that already holds one.
+        ValueError: a resumed run whose config, schedule or model differ from its checkpoint's.
+        semidepth.train.loop.NonFiniteLossError: a loss term became NaN or infinite.
+    """
+    ctx = context_from_env() if ctx is None else ctx
+    device = resolve_device(config.device, ctx)
+    owns_group = ctx.is_distributed and not torch.distributed.is_initialized()
+    init_distributed(device, ctx, init_method)
+    try:
+        return _train(config, dataset, resume, ctx, device, tensorboard)
+    finally:
+        if owns_group:
+            shutdown(ctx)
+
+
+def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext, device: torch.device,
+           tensorboard: bool) -> TrainResult:
+    out = config.out
+    ckpt_path = out / CHECKPOINT_NAME
+    if not resume and ((out / CONFIG_NAME).exists() or ckpt_path.exists()):
+        raise FileExistsError(f"{out} already holds a run; continue it with --resume {out}, or choose another --out")
+    dataset = _sized(dataset, config)
+    barrier(ctx)  # every process has checked the folder before rank 0 writes into it
+    if ctx.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        if not resume or not (out / CONFIG_NAME).exists():
+            write_config(config)
+
+    torch.manual_seed(config.seed)  # same initial weights in every process
+    model = DepthNet(DepthNetConfig(encoder=config.encoder, decoder_base_channels=config.decoder_channels)).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps)
+    sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
+    loader = DataLoader(dataset, batch_size=sampler.local_batch_size, sampler=sampler, drop_last=True,
+                        num_workers=config.workers, pin_memory=device.type == "cuda")
+    total = config.total_steps(sampler.batches_per_epoch)
+    schedule = StepSchedule.from_fractions(config.lr, total, config.lr_milestones, config.lr_gamma)
+    amp = config.amp and device.type == "cuda"
+    scaler = torch.amp.GradScaler("cuda") if amp else None
+
+    start, resumed_from = Position(), None
+    if resume and ckpt_path.exists():
+        payload = load_checkpoint(ckpt_path)
+        if _comparable(payload["config"]) != _comparable(config.to_dict()):
+            raise ValueError(f"{ckpt_path}: written by a run with another config than {out / CONFIG_NAME}")
+        if payload["schedule"] != schedule.state_dict():
+            raise ValueError(
+                f"{ckpt_path}: its schedule {payload['schedule']} differs from this run's {schedule.state_dict()} "
+                "(the dataset's size changed?)"
+            )
+        start = restore(payload, model=model, optimizer=optimizer, scaler=scaler)
+        resumed_from = start.step
+        del payload
+
+    net = wrap_model(model, ctx, device)
+    checkpointer = Checkpointer(ckpt_path, model=net, optimizer=optimizer, schedule=schedule.state_dict(),
+                                config=config.to_dict(), scaler=scaler, enabled=ctx.is_main, last_step=resumed_from)
+    if ctx.is_main:
+        logger = RunLogger(out, total_steps=total, start_step=start.step, log_every=config.log_every,
+                           image_every=config.image_every, tensorboard=tensorboard, progress=config.progress)
+    else:
+        logger = NullLogger()
+    weights = loss_weights(config)
+    settings = LoopSettings(total_steps=total, checkpoint_every=config.checkpoint_every, seed=config.seed,
+                            augment=config.augment, amp=amp)
+    try:
+        final = run(model=net, optimizer=optimizer, loader=loader, sampler=sampler, loss_fn=make_loss_fn(weights),
+                    schedule=schedule, settings=settings, device=device, checkpoint=checkpointer,
+                    describe_checkpoint=checkpointer.describe_last, logger=logger, start=start, scaler=scaler, ctx=ctx)
+    finally:
+        logger.close()
+    model_path = out / MODEL_NAME
+    if ctx.is_main:
+        atomic_torch_save(model_payload(net), model_path)
+    barrier(ctx)
+    return TrainResult(position=final, total_steps=total, run_dir=out, checkpoint=ckpt_path, model=model_path,
+                       resumed_from=resumed_from, net=model)
+
+
+__all__ = ["TrainResult", "loss_weights", "read_config", "train", "write_config"]

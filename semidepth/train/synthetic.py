@@ -1,0 +1,98 @@
+"""A small in-memory stereo dataset with known geometry, following the sample contract.
+
+For smoke tests and benchmarks that must run without a cache. Every sample views a
+textured surface whose inverse depth depends on the image row only, like a road seen by
+a forward camera: ``rho(y)`` goes linearly from ``rho_top`` at the top row to
+``rho_bottom`` at the bottom row. The right image is the left one shifted by the
+disparity ``d(y) = bf * rho(y)``: ``right(x, y) = left(x + d(y), y)`` (sampled with linear
+interpolation from a texture wider than the image, so no border is missing). The LiDAR
+targets of both views are that inverse depth on a random sparse set of pixels in the
+lower two thirds of the image (where a scanner sees). The geometry is the same for every
+sample and only the texture changes, so a monocular network can learn it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+from torch.utils.data import Dataset
+
+
+def _texture(rng: np.random.Generator, height: int, width: int) -> Tensor:
+    """(3, H, W) smooth colour blobs at two sizes plus fine grain, in [0, 1]."""
+    out = torch.zeros(3, height, width)
+    for cell, weight in ((16, 0.5), (4, 0.3)):
+        h, w = math.ceil(height / cell) + 1, math.ceil(width / cell) + 1
+        coarse = torch.from_numpy(rng.random((1, 3, h, w), dtype=np.float32))
+        up = F.interpolate(coarse, size=(h * cell, w * cell), mode="bicubic", align_corners=False)
+        out += weight * up[0, :, :height, :width].clamp(0, 1)
+    out += 0.2 * torch.from_numpy(rng.random((3, height, width), dtype=np.float32))
+    return out.clamp(0, 1)
+
+
+class SyntheticStereo(Dataset):
+    """``num_samples`` rectified pairs with a row-dependent depth, built at construction.
+
+    Args:
+        num_samples: how many samples.
+        height, width: image size.
+        seed: texture and target seed (sample i uses ``default_rng([seed, i])``).
+        density: fraction of the lower two thirds' pixels with a LiDAR target.
+        rho_top, rho_bottom: inverse depth (1/m) of the top and bottom rows.
+        bf_per_width: ``bf / width`` (KITTI: 0.54 m * 721 px / 1242 px, about 0.31 m).
+
+    Attributes:
+        height, width: the image size.
+        bf: baseline x focal length in pixels at this width.
+    """
+
+    def __init__(self, num_samples: int, height: int = 64, width: int = 128, seed: int = 0, density: float = 0.05,
+                 rho_top: float = 1 / 40, rho_bottom: float = 1 / 5, bf_per_width: float = 0.31) -> None:
+        if num_samples < 1 or height < 2 or width < 2:
+            raise ValueError(f"SyntheticStereo: bad size {num_samples} x {height} x {width}")
+        self.height, self.width = height, width
+        self.bf = float(bf_per_width * width)
+        rows = torch.linspace(rho_top, rho_bottom, height)
+        self._rho = rows.view(1, height, 1).expand(1, height, width).contiguous()
+        pad = int(math.ceil(self.bf * max(rho_top, rho_bottom))) + 2
+        shift = (self.bf * rows).view(height, 1)  # d(y) in pixels
+        x_src = torch.arange(width, dtype=torch.float32).view(1, width) + shift  # (H, W) positions in the texture
+        x0 = x_src.floor().long()
+        frac = (x_src - x0).unsqueeze(0)
+        lidar_rows = torch.arange(height).view(1, height, 1) >= height // 3
+        self._samples = []
+        for i in range(num_samples):
+            rng = np.random.default_rng([int(seed), i])
+            scene = _texture(rng, height, width + pad)
+            left = scene[:, :, :width].contiguous()
+            g0 = torch.gather(scene, 2, x0.expand(3, -1, -1))
+            g1 = torch.gather(scene, 2, (x0 + 1).expand(3, -1, -1))
+            right = ((1 - frac) * g0 + frac * g1).contiguous()
+            masks = [torch.from_numpy(rng.random((1, height, width)) < density) & lidar_rows for _ in range(2)]
+            self._samples.append((left, right, masks[0], masks[1]))
+
+    def __len__(self) -> int:
+        return len(self._samples)
+
+    def __getitem__(self, index: int) -> dict[str, Tensor]:
+        left, right, mask_left, mask_right = self._samples[index]
+        return {
+            "left": left.clone(),
+            "right": right.clone(),
+            "rho_left": torch.where(mask_left, self._rho, torch.zeros(())),
+            "mask_left": mask_left.clone(),
+            "rho_right": torch.where(mask_right, self._rho, torch.zeros(())),
+            "mask_right": mask_right.clone(),
+            "bf": torch.tensor(self.bf, dtype=torch.float32),
+            "index": torch.tensor(index, dtype=torch.int64),
+        }
+
+    def true_rho(self, index: int) -> Tensor:
+        """(1, H, W) dense true inverse depth of sample ``index``'s left view (1/m)."""
+        if not 0 <= index < len(self._samples):
+            raise IndexError(f"index {index} out of range for {len(self._samples)} samples")
+        return self._rho.clone()
