@@ -63,7 +63,7 @@ def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    p.add_argument("--steps", type=int, default=300, help="training steps (default 300: a few minutes on 2 cores)")
+    p.add_argument("--steps", type=int, default=200, help="training steps (default 200: about four minutes on 2 idle cores)")
     p.add_argument("--height", type=int, default=128)
     p.add_argument("--width", type=int, default=256)
     p.add_argument("--batch", type=int, default=4)
