@@ -30,7 +30,7 @@ import numpy as np
 from kittiprep.metrics import METRIC_NAMES
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
-from pipelines.steps import DATE, SynthDrive, build_cache, drive_dir, evaluate_run, synth_drives, train_run, write_split
+from pipelines.steps import SynthDrive, build_cache, drive_dir, evaluate_run, synth_drives, train_run, write_split
 
 CONFIGS = {
     "raw+lr": dict(source="raw", use_lr=True, mode="semi"),

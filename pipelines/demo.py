@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
-from pipelines.steps import DATE, SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, project_drives, synth_drives, train_run, write_split
+from pipelines.steps import SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, project_drives, synth_drives, train_run, write_split
 
 TRAIN = SynthDrive("9001", 36, 0)
 TEST = SynthDrive("9002", 18, 1)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from kittiprep.cache.splits import FrameRef, Split, discover_frames, read_split
 from kittiprep.cache.targets import CAMS, LidarSpec
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.errors import KittiFormatError
-from kittiprep.io.images import _PNG_END, _PNG_SIGNATURE, is_complete_depth_png, read_depth_png
+from kittiprep.io.images import is_complete_depth_png, png_header, read_depth_png
 from kittiprep.io.layout import DrivePaths, depth_map_path
 from kittiprep.project.inputs import DriveInputs, open_drive
 
@@ -75,21 +74,6 @@ class BuildPlan:
     missing: tuple[str, ...]
     selection: dict
     key: str
-
-
-def png_header(path: Path) -> tuple[int, int, int, int] | None:
-    """``(width, height, bit_depth, colour_type)`` of a PNG whose signature, IHDR and IEND
-    trailer are in place, else None (missing, truncated or not a PNG)."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(26)
-            fh.seek(-12, os.SEEK_END)
-            tail = fh.read(12)
-    except OSError:
-        return None
-    if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR" or tail != _PNG_END:
-        return None
-    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big"), head[24], head[25]
 
 
 def check_image(path: Path, size: tuple[int, int], what: str) -> None:

@@ -118,21 +118,25 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 
 
-def is_complete_depth_png(path: str | Path, size: tuple[int, int]) -> bool:
-    """Cheap check that a file is a whole uint16 grey PNG of ``(width, height)``.
+def png_header(path: str | Path) -> tuple[int, int, int, int] | None:
+    """``(width, height, bit_depth, colour_type)`` of a PNG whose signature, IHDR and IEND
+    trailer are in place, else None (missing, truncated or not a PNG).
 
-    Reads the header (signature, IHDR size, 16-bit grey) and the IEND trailer only,
-    so a resumed run can skip thousands of finished frames without decoding them.
+    Reads 38 bytes, so a resumed run can check thousands of finished files without
+    decoding them.
     """
-    path = Path(path)
     try:
         with open(path, "rb") as fh:
             head = fh.read(26)
             fh.seek(-12, os.SEEK_END)
             tail = fh.read(12)
     except OSError:
-        return False
+        return None
     if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR" or tail != _PNG_END:
-        return False
-    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-    return (width, height) == tuple(size) and head[24] == 16 and head[25] == 0
+        return None
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big"), head[24], head[25]
+
+
+def is_complete_depth_png(path: str | Path, size: tuple[int, int]) -> bool:
+    """Whether a file is a whole uint16 grey PNG of ``(width, height)`` (see :func:`png_header`)."""
+    return png_header(path) == (size[0], size[1], 16, 0)

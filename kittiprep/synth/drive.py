@@ -22,7 +22,7 @@ import shutil
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
+
 
 import numpy as np
 from joblib import Parallel, delayed
