@@ -21,7 +21,7 @@ class InferenceModel:
 
 
 def load_inference_model(path: str | Path, height: int | None = None, width: int | None = None) -> InferenceModel:
-    """Load ``path``: a ``semidepth train`` checkpoint (``RUN_DIR/checkpoints/*.pt``), or a
+    """Load ``path``: a ``semidepth train`` checkpoint (``RUN_DIR/checkpoint.pt``), or a
     file written by :func:`semidepth.models.save_depth_net`. Only ``torch.load(weights_only=True)``.
 
     Args:

@@ -23,6 +23,11 @@ from semidepth.models.encoders import conv_elu
 
 NUM_SCALES = 4
 _WIDTH_FACTORS = (32, 16, 8, 4, 2, 1)
+# Heads start at sigmoid(-3) = 0.047 1/m (about 20 m, a few pixels of disparity). At the
+# default 0 (rho = 0.5, 2 m, ~40 px of disparity at width 256) the photometric loss sits
+# on a plateau and unsupervised training does not move (measured: held-out Abs Rel 0.81
+# before and after 150 steps; 0.36 after 100 steps with this start).
+HEAD_BIAS = -3.0
 
 
 def _upsample2(x: Tensor) -> Tensor:
@@ -54,7 +59,9 @@ class DepthDecoder(nn.Module):
             self.upconvs.append(conv_elu(in_channels, width, 3))
             self.iconvs.append(conv_elu(width + skip + rho_in, width, 3))
             if step >= 2:
-                self.heads.append(nn.Conv2d(width, 1, 3, padding=1))
+                head = nn.Conv2d(width, 1, 3, padding=1)
+                nn.init.constant_(head.bias, HEAD_BIAS)
+                self.heads.append(head)
             in_channels = width
 
     def forward(self, features: list[Tensor]) -> list[Tensor]:
