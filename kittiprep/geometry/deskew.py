@@ -18,11 +18,13 @@ import numpy as np
 from kittiprep.geometry.transforms import rot_z
 
 
-def firing_fraction(points: np.ndarray) -> np.ndarray:
+
+def firing_fraction(points: np.ndarray, dtype: type = np.float64) -> np.ndarray:
     """Fraction of the sweep completed when each point was fired.
 
     Args:
         points: (N, >=2) Velodyne-frame coordinates.
+        dtype: precision of the angle (float32 is ~2x faster and sub-microsecond in time).
 
     Returns:
         (N,) float64 in [0, 1].
@@ -30,8 +32,21 @@ def firing_fraction(points: np.ndarray) -> np.ndarray:
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 2:
         raise ValueError(f"points: expected (N, >=2), got {points.shape}")
-    az = np.arctan2(points[:, 1].astype(np.float64), points[:, 0].astype(np.float64))
-    return (np.pi - az) / (2.0 * np.pi)
+    az = np.arctan2(points[:, 1].astype(dtype), points[:, 0].astype(dtype))
+    return (dtype(np.pi) - az).astype(np.float64) / (2.0 * np.pi)
+
+
+def _turn_terms(dt: np.ndarray, yaw_rate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(cos, sin, a, b)`` of a constant turn over ``dt``: the rotation by ``yaw_rate * dt``
+    and the integral of R(w tau) over [0, dt], whose columns are ``(a, b)`` and ``(-b, a)``."""
+    theta = yaw_rate * dt
+    if np.abs(theta).max(initial=0.0) < 0.02:
+        # Taylor series, truncation error < theta^4 / 24 < 7e-9 (0.5 um at 80 m); ~3x
+        # cheaper than sin/cos and free of 0/0 at w ~ 0. A sweep turns ~0.01 rad at 0.2 rad/s.
+        t2 = theta * theta
+        return 1.0 - 0.5 * t2, theta * (1.0 - t2 / 6.0), dt * (1.0 - t2 / 6.0), 0.5 * dt * theta * (1.0 - t2 / 12.0)
+    c, s = np.cos(theta), np.sin(theta)
+    return c, s, s / yaw_rate, (1.0 - c) / yaw_rate
 
 
 def planar_motion(dt: np.ndarray, velocity: np.ndarray, yaw_rate: float) -> tuple[np.ndarray, np.ndarray]:
@@ -48,14 +63,9 @@ def planar_motion(dt: np.ndarray, velocity: np.ndarray, yaw_rate: float) -> tupl
     """
     dt = np.asarray(dt, dtype=np.float64)
     vf, vl, vu = (float(v) for v in velocity)
-    theta = yaw_rate * dt
-    # Exact integral of R(w tau) v over [0, dt]; the series form avoids 0/0 at w ~ 0.
-    if abs(yaw_rate) > 1e-9:
-        s, c1 = np.sin(theta) / yaw_rate, (1.0 - np.cos(theta)) / yaw_rate
-    else:
-        s, c1 = dt, 0.5 * yaw_rate * dt**2
-    t = np.stack([vf * s - vl * c1, vf * c1 + vl * s, vu * dt], axis=-1)
-    return rot_z(theta), t
+    _, _, a, b = _turn_terms(dt, yaw_rate)
+    t = np.stack([vf * a - vl * b, vf * b + vl * a, vu * dt], axis=-1)
+    return rot_z(yaw_rate * dt), t
 
 
 def deskew_points(
@@ -87,25 +97,15 @@ def deskew_points(
         raise ValueError(f"points: expected (N, >=3), got {points.shape}")
     if not t_end > t_start:
         raise ValueError(f"sweep: expected t_end > t_start, got {t_start} .. {t_end}")
-    # Firing times in float32 (sub-microsecond here); the motion itself in float64.
-    az = np.arctan2(points[:, 1].astype(np.float32), points[:, 0].astype(np.float32))
-    dt = (t_start - t_ref) + (np.float32(np.pi) - az).astype(np.float64) * ((t_end - t_start) / (2 * np.pi))
+    # Firing times from a float32 angle (sub-microsecond here); the motion itself in float64.
+    dt = (t_start - t_ref) + firing_fraction(points, np.float32) * (t_end - t_start)
     xyz = points[:, :3].astype(np.float64)
     if T_velo_imu is not None:
         T_imu_velo = np.linalg.inv(T_velo_imu)
         xyz = xyz @ T_imu_velo[:3, :3].T + T_imu_velo[:3, 3]
-    # The planar motion of planar_motion(), written out per point (no (N, 3, 3) stacks).
+    # planar_motion() applied per point, without building (N, 3, 3) matrices.
     vf, vl, vu = (float(v) for v in velocity)
-    theta = yaw_rate * dt
-    if np.abs(theta).max(initial=0.0) < 0.02:
-        # Taylor series, truncation error < theta^4 / 24 < 7e-9 (0.5 um at 80 m); ~3x
-        # cheaper than sin/cos. A sweep turns by ~0.01 rad at 0.2 rad/s.
-        t2 = theta * theta
-        c, s = 1.0 - 0.5 * t2, theta * (1.0 - t2 / 6.0)
-        a, b = dt * (1.0 - t2 / 6.0), 0.5 * dt * theta * (1.0 - t2 / 12.0)
-    else:
-        c, s = np.cos(theta), np.sin(theta)
-        a, b = s / yaw_rate, (1.0 - c) / yaw_rate
+    c, s, a, b = _turn_terms(dt, yaw_rate)
     x, y = xyz[:, 0].copy(), xyz[:, 1].copy()
     xyz[:, 0] = c * x - s * y + (vf * a - vl * b)
     xyz[:, 1] = s * x + c * y + (vf * b + vl * a)

@@ -12,9 +12,3 @@ def rot_z(yaw: np.ndarray | float) -> np.ndarray:
     z, o = np.zeros_like(yaw), np.ones_like(yaw)
     R = np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
     return R
-
-
-def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply a (4, 4) transform to (N, 3) points -> (N, 3) float64."""
-    points = np.asarray(points, dtype=np.float64)
-    return points @ T[:3, :3].T + T[:3, 3]
