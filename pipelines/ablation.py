@@ -30,7 +30,7 @@ import numpy as np
 from kittiprep.metrics import METRIC_NAMES
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
-from pipelines.steps import SynthDrive, build_cache, drive_dir, evaluate_run, synth_drives, train_run, write_split
+from pipelines.steps import SynthDrive, build_cache, drive_dir, evaluate_run, synth_drives, train_run, write_cache_split, write_split
 
 CONFIGS = {
     "raw+lr": dict(source="raw", use_lr=True, mode="semi"),
@@ -53,9 +53,21 @@ def build(args: argparse.Namespace) -> Pipeline:
         Stage("synth", lambda: synth_drives(synth, train + test, jobs=args.jobs), tuple(drive_dir(synth, d) / "velodyne_points" / "timestamps.txt" for d in train + test),
               params={"train": [vars(d) for d in train], "test": [vars(d) for d in test]}),
     ]
-    for src, path in caches.items():
-        stages.append(Stage(f"cache-{src}", lambda src=src, path=path: build_cache(synth / "raw", annotated, [d.name for d in train], path, src, args.height, args.width, args.jobs),
-                            (path,), after=("synth",), params={"source": src, "height": args.height, "width": args.width}))
+    # Raw LiDAR exists for every frame, annotated maps not for a drive's first and last
+    # frames: the raw cache holds the annotated cache's frames, so that only the targets differ.
+    frames = work / "cache" / "train_frames.txt"
+
+    def cache_raw() -> None:
+        write_cache_split(caches["annotated"], frames)
+        build_cache(synth / "raw", annotated, [], caches["raw"], "raw", args.height, args.width, args.jobs, split=frames)
+
+    stages += [
+        Stage("cache-annotated", lambda: build_cache(synth / "raw", annotated, [d.name for d in train], caches["annotated"], "annotated",
+                                                     args.height, args.width, args.jobs),
+              (caches["annotated"],), after=("synth",), params={"source": "annotated", "height": args.height, "width": args.width}),
+        Stage("cache-raw", cache_raw, (caches["raw"],), after=("cache-annotated",),
+              params={"source": "raw", "height": args.height, "width": args.width, "frames": "as cache-annotated"}),
+    ]
     results = []
     for name, cfg in CONFIGS.items():
         for seed in args.seeds:

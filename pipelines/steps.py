@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,13 +57,26 @@ def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, ou
         run_audit(AuditConfig(drive=d, annotated=annotated, out=out / d.name, projected=projected, jobs=jobs, overwrite=True), progress=False)
 
 
-def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source: str, height: int, width: int, jobs: int = 0) -> None:
+def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source: str, height: int, width: int, jobs: int = 0,
+                split: Path | None = None) -> None:
+    """Cache ``drives`` whole, or only the frames ``split`` names (then ``drives`` is ignored)."""
     from kittiprep.cache.build import build_cache as build
     from kittiprep.cache.config import CacheConfig
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    build(CacheConfig(raw=raw, out=out, annotated=annotated, drives=tuple(drives), source=source, height=height, width=width,
-                      jobs=jobs, overwrite=True), progress=False)
+    build(CacheConfig(raw=raw, out=out, annotated=annotated, drives=() if split else tuple(drives), split=split, source=source,
+                      height=height, width=width, jobs=jobs, overwrite=True), progress=False)
+
+
+def write_cache_split(cache: Path, path: Path) -> None:
+    """A monodepth2-style split naming exactly the frames of ``cache`` (left view)."""
+    from semidepth.data.dataset import CacheDataset
+
+    ds = CacheDataset(cache)
+    lines = [f"{date}/{drive} {frame} l" for date, drive, frame in (ds.frame_id(i) for i in range(len(ds)))]
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
 
 
 def train_run(cache: Path, run_dir: Path, **options) -> Path:
@@ -83,7 +97,10 @@ def train_run(cache: Path, run_dir: Path, **options) -> Path:
 def write_split(path: Path, drive_names: list[str], frames: dict[str, int]) -> None:
     """A monodepth2-style split naming every frame of the drives (left view)."""
     lines = [f"{DATE}/{name} {f} l" for name in drive_names for f in range(frames[name])]
-    path.write_text("\n".join(lines) + "\n")
+    # Written atomically: concurrent ablation processes (disjoint --only) share this file.
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
 
 
 def evaluate_run(model: Path, raw: Path, annotated: Path, split: Path, truth: Path | None, out: Path, height: int, width: int) -> dict:

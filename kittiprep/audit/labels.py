@@ -16,7 +16,7 @@ from kittiprep.audit.compare import AGREES, FARTHER, NEARER, classify
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
-from kittiprep.project.frame import SweepMotion
+from kittiprep.geometry.sweep import SweepMotion
 
 OCCLUDED = 2  # truth/<drive>/lidar/*.npz visibility code
 

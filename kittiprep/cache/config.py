@@ -6,10 +6,11 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from kittiprep.geometry.occlusion import DEFAULT_KERNEL, DEFAULT_RELATIVE, DEFAULT_THRESHOLD
+from kittiprep.geometry.occlusion import DEFAULT_KERNEL, DEFAULT_RELATIVE, DEFAULT_THRESHOLD, scan_filter_meta
 from kittiprep.project.frame import VELOCITY_MODELS
 
 SOURCES = ("annotated", "raw", "filtered")
+OCCLUSION_METHODS = ("scan", "window")
 MAX_SIDE = 4096
 # Points nearer than this are dropped by the projection (kittiprep.geometry.projection).
 MIN_DEPTH = 0.1
@@ -34,8 +35,12 @@ class CacheConfig:
         overwrite: replace an existing cache file.
         deskew: motion-compensate raw scans (None = where OXTS data exists); raw/filtered only.
         velocity_model: OXTS velocity model of the motion compensation (see ``sweep_motion``).
-        occlusion_kernel, occlusion_threshold, occlusion_relative: ``filter_occluded`` parameters
-            (its defaults), used by the ``filtered`` source.
+        occlusion_method: the ``filtered`` source's filter: ``scan`` (the default of
+            ``kittiprep project --filter-occlusions``: camera rays cast against the scan's own
+            surface, :func:`~kittiprep.geometry.occlusion.filter_occluded_scan_maps`) or
+            ``window`` (map only, :func:`~kittiprep.geometry.occlusion.filter_occluded`).
+        occlusion_kernel, occlusion_threshold, occlusion_relative: the ``window`` method's
+            parameters (its defaults).
     """
 
     raw: Path
@@ -50,6 +55,7 @@ class CacheConfig:
     overwrite: bool = False
     deskew: bool | None = None
     velocity_model: str = "forward"
+    occlusion_method: str = "scan"
     occlusion_kernel: int = DEFAULT_KERNEL
     occlusion_threshold: float = DEFAULT_THRESHOLD
     occlusion_relative: float = DEFAULT_RELATIVE
@@ -76,6 +82,8 @@ class CacheConfig:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
         if self.velocity_model not in VELOCITY_MODELS:
             raise ValueError(f"velocity_model: expected one of {VELOCITY_MODELS}, got {self.velocity_model!r}")
+        if self.occlusion_method not in OCCLUSION_METHODS:
+            raise ValueError(f"occlusion_method: expected one of {OCCLUSION_METHODS}, got {self.occlusion_method!r}")
         if self.occlusion_kernel < 1 or self.occlusion_kernel % 2 == 0:
             raise ValueError(f"occlusion_kernel: expected an odd size >= 1, got {self.occlusion_kernel}")
         if self.occlusion_threshold < 0 or self.occlusion_relative < 0:
@@ -91,14 +99,20 @@ class CacheConfig:
     def uses_lidar(self) -> bool:
         return self.source in ("raw", "filtered")
 
+    def occlusion_filter(self) -> dict:
+        """The ``filtered`` source's filter and its parameters (JSON-ready)."""
+        if self.occlusion_method == "scan":
+            return scan_filter_meta()
+        return {"method": "window", "kernel": self.occlusion_kernel, "threshold": self.occlusion_threshold,
+                "relative": self.occlusion_relative}
+
     def content(self) -> dict:
         """The settings that decide the bytes of the datasets (no paths, no job count)."""
         content = {"source": self.source, "height": self.height, "width": self.width}
         if self.uses_lidar:
             content.update(deskew=self.deskew, velocity_model=self.velocity_model, min_depth=MIN_DEPTH)
         if self.source == "filtered":
-            content["occlusion_filter"] = {"kernel": self.occlusion_kernel, "threshold": self.occlusion_threshold,
-                                           "relative": self.occlusion_relative}
+            content["occlusion_filter"] = self.occlusion_filter()
         return content
 
     def resolved(self) -> dict:
@@ -109,7 +123,6 @@ class CacheConfig:
             "raw": path(self.raw), "out": path(self.out), "annotated": path(self.annotated), "split": path(self.split),
             "drives": list(self.drives), "jobs": self.n_jobs, "overwrite": self.overwrite,
             "deskew": self.deskew, "velocity_model": self.velocity_model,
-            "occlusion_filter": {"kernel": self.occlusion_kernel, "threshold": self.occlusion_threshold,
-                                 "relative": self.occlusion_relative},
+            "occlusion_filter": self.occlusion_filter(),
             **self.content(),
         }

@@ -131,8 +131,12 @@ def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration) -> DriveContex
     if not cfg.uses_lidar:
         return DriveContext(calib)
     inputs, deskew = open_drive(root, CAMS, cfg.deskew)
-    occlusion = (cfg.occlusion_kernel, cfg.occlusion_threshold, cfg.occlusion_relative) if cfg.source == "filtered" else None
-    return DriveContext(calib, inputs, LidarSpec(bool(deskew), cfg.velocity_model, occlusion))
+    if cfg.source != "filtered":
+        spec = LidarSpec(bool(deskew), cfg.velocity_model)
+    else:
+        window = (cfg.occlusion_kernel, cfg.occlusion_threshold, cfg.occlusion_relative)
+        spec = LidarSpec(bool(deskew), cfg.velocity_model, cfg.occlusion_method, window)
+    return DriveContext(calib, inputs, spec)
 
 
 def make_plan(cfg: CacheConfig) -> BuildPlan:

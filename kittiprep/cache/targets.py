@@ -3,8 +3,10 @@
 - ``annotated``: KITTI's annotated maps (Uhrig et al.), read as they are.
 - ``raw``: the frame's Velodyne scan projected into cams 2 and 3 with
   :func:`kittiprep.project.frame.project_frame`, motion-compensated where configured.
-- ``filtered``: ``raw`` minus the points :func:`kittiprep.geometry.occlusion.filter_occluded`
-  flags, applied at the original resolution (where the filter was tuned).
+- ``filtered``: ``raw`` minus the points an occlusion filter flags at the original
+  resolution (where it was tuned): by default the scan method of
+  ``kittiprep project --filter-occlusions`` (:func:`kittiprep.geometry.occlusion.flag_occluded_scan`),
+  or the map-only window method (:func:`kittiprep.geometry.occlusion.filter_occluded`).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.geometry.occlusion import filter_occluded
+from kittiprep.geometry.occlusion import filter_occluded, flag_occluded_scan
 from kittiprep.io.images import read_depth_png
 from kittiprep.project.frame import project_frame
 from kittiprep.project.inputs import DriveInputs
@@ -29,12 +31,14 @@ class LidarSpec:
     Attributes:
         deskew: motion-compensate the sweep (resolved per drive).
         velocity_model: see :func:`kittiprep.project.frame.sweep_motion`.
-        occlusion: ``(kernel, threshold, relative)`` of the filter, or None for ``raw``.
+        occlusion: the filter, ``"scan"`` or ``"window"``, or None for ``raw``.
+        window: ``(kernel, threshold, relative)`` of the window method.
     """
 
     deskew: bool
     velocity_model: str
-    occlusion: tuple[int, float, float] | None = None
+    occlusion: str | None = None
+    window: tuple[int, float, float] | None = None
 
 
 def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[int, np.ndarray]:
@@ -65,14 +69,21 @@ def lidar_targets(inputs: DriveInputs, frame: int, spec: LidarSpec) -> tuple[dic
     """
     scan = inputs.scan(frame)
     motion = inputs.motion(frame, spec.velocity_model) if spec.deskew else None
-    maps = project_frame(scan, inputs.calib, CAMS, motion)
     details: dict = {"points": int(len(scan)), "deskew": bool(spec.deskew)}
-    if spec.occlusion is not None:
-        kernel, threshold, relative = spec.occlusion
-        flagged = []
-        for cam in CAMS:
-            kept = filter_occluded(maps[cam], kernel, threshold, relative)
-            flagged.append(int(np.count_nonzero(maps[cam]) - np.count_nonzero(kept)))
-            maps[cam] = kept
-        details["occlusion_flagged"] = flagged
+    if spec.occlusion is None:
+        return project_frame(scan, inputs.calib, CAMS, motion), details
+    if spec.occlusion == "scan":
+        flagged_maps = flag_occluded_scan(scan, inputs.calib, CAMS, motion)
+        maps = {cam: np.where(flags, np.float32(0.0), depth) for cam, (depth, flags) in flagged_maps.items()}
+        details["occlusion_flagged"] = [int(np.count_nonzero(flagged_maps[cam][1])) for cam in CAMS]
+        return maps, details
+    if spec.window is None:
+        raise ValueError("LidarSpec: the window method needs its (kernel, threshold, relative)")
+    maps = project_frame(scan, inputs.calib, CAMS, motion)
+    flagged = []
+    for cam in CAMS:
+        kept = filter_occluded(maps[cam], *spec.window)
+        flagged.append(int(np.count_nonzero(maps[cam]) - np.count_nonzero(kept)))
+        maps[cam] = kept
+    details["occlusion_flagged"] = flagged
     return maps, details

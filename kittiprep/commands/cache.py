@@ -26,7 +26,7 @@ def run_cache(args: argparse.Namespace) -> int:
 
     cfg = CacheConfig(raw=args.raw, out=args.out, annotated=args.annotated, split=args.split, drives=tuple(args.drives or ()),
                       source=args.source, height=args.height, width=args.width, jobs=args.jobs, overwrite=args.overwrite,
-                      deskew=args.deskew, velocity_model=args.velocity_model)
+                      deskew=args.deskew, velocity_model=args.velocity_model, occlusion_method=args.occlusion_method)
     if args.dask is None:
         summary = build_cache(cfg, progress=not args.quiet)
     else:
@@ -57,6 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--drives", nargs="+", metavar="DRIVE", help="drive names (2011_09_26_drive_0001_sync); default: all under --raw")
     p.add_argument("--source", choices=["annotated", "raw", "filtered"], default="annotated",
                    help="targets: KITTI's annotated maps (default), projected raw LiDAR, or raw minus flagged occlusions")
+    p.add_argument("--occlusion-method", choices=["scan", "window"], default="scan",
+                   help="filter of --source filtered: rays against the scan's surface (default, as `project --filter-occlusions`) or the map-only window")
     p.add_argument("--height", type=positive_int, default=256)
     p.add_argument("--width", type=positive_int, default=512)
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")

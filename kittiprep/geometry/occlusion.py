@@ -31,7 +31,7 @@ from kittiprep.geometry.projection import depth_map_from_projection, project_to_
 from kittiprep.geometry.scan_mesh import (
     MeshParams, assemble, camera_centre, elevation_of, hidden_from, raycasting_scene, scan_rings, skirts, split_continuous, zip_rings,
 )
-from kittiprep.project.frame import SweepMotion, max_shift, near_view
+from kittiprep.geometry.sweep import SweepMotion, max_shift, near_view
 
 DEFAULT_KERNEL = 5
 DEFAULT_THRESHOLD = 0.3

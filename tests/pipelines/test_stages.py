@@ -86,3 +86,29 @@ def test_ablation_and_kitti_pipelines_build(tmp_path):
     names = [s.name for s in ablation.build(args).stages]
     assert names[:3] == ["synth", "cache-annotated", "cache-raw"] and names[-1] == "table"
     assert len(names) == 3 + 5 * 2 + 1 and "annotated+lr-seed1" in names
+
+
+def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
+    """The ablation's raw cache is built from the annotated cache's frames: only the targets differ."""
+    import h5py
+
+    from pipelines.steps import build_cache, write_cache_split
+
+    cfg, _ = synth_drive
+    raw, annotated = cfg.out / "raw", cfg.out / "data_depth_annotated"
+    caches = {src: tmp_path / f"{src}.h5" for src in ("annotated", "raw")}
+    build_cache(raw, annotated, [cfg.drive_name], caches["annotated"], "annotated", 64, 128, jobs=1)
+    split = tmp_path / "frames.txt"
+    write_cache_split(caches["annotated"], split)
+    assert split.read_text().splitlines() == [f"{cfg.date}/{cfg.drive_name} {k} l" for k in (5, 6)]
+    build_cache(raw, annotated, [cfg.drive_name], caches["raw"], "raw", 64, 128, jobs=1, split=split)
+    frames = {}
+    for src, path in caches.items():
+        with h5py.File(path, "r") as f:
+            frames[src] = (f["frame_id/drive"][:].tolist(), f["frame_id/frame"][:].tolist(), f.attrs["source"])
+    assert frames["raw"][:2] == frames["annotated"][:2] == ([cfg.drive_name.encode()] * 2, [5, 6])
+    assert (frames["annotated"][2], frames["raw"][2]) == ("annotated", "raw")
+    # Without a split, the raw source takes every frame of the drive.
+    build_cache(raw, annotated, [cfg.drive_name], tmp_path / "all.h5", "raw", 64, 128, jobs=1)
+    with h5py.File(tmp_path / "all.h5", "r") as f:
+        assert f.attrs["n_samples"] == 12

@@ -144,6 +144,7 @@ def test_missing_roots_and_no_targets(small, tmp_path, capsys):
     (dict(velocity_model="warp"), "velocity_model"),
     (dict(occlusion_kernel=4), "occlusion_kernel: expected an odd size"),
     (dict(occlusion_threshold=-1.0), "must be >= 0"),
+    (dict(occlusion_method="hpr"), "occlusion_method: expected one of"),
     (dict(out="x.h5.partial"), "temporary files"),
 ])
 def test_bad_configuration(kwargs, fragment):

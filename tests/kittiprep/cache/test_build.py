@@ -14,7 +14,7 @@ from kittiprep.cache.resize import resize_image, resize_sparse_nearest, scale_in
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.calibration import load_calibration
 from kittiprep.cli import main
-from kittiprep.geometry.occlusion import filter_occluded
+from kittiprep.geometry.occlusion import filter_occluded, filter_occluded_scan_maps
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import DrivePaths, depth_map_path
 from kittiprep.project.frame import project_frame
@@ -73,32 +73,42 @@ def test_annotated_cache_holds_exactly_the_resized_inputs(synth_drive, tmp_path,
 def test_raw_and_filtered_sources(synth_drive, tmp_path, cache_io):
     datasets, _ = cache_io
     cfg, _ = synth_drive
-    raw_out, filtered_out = tmp_path / "raw.h5", tmp_path / "filtered.h5"
+    outs = {name: tmp_path / f"{name}.h5" for name in ("raw", "scan", "window")}
     base = dict(raw=cfg.out / "raw", height=128, width=256, jobs=2)
-    assert build_cache(CacheConfig(out=raw_out, source="raw", **base), progress=False).samples == 12
-    assert build_cache(CacheConfig(out=filtered_out, source="filtered", **base), progress=False).samples == 12
-    raw, filtered = datasets(raw_out), datasets(filtered_out)
+    assert build_cache(CacheConfig(out=outs["raw"], source="raw", **base), progress=False).samples == 12
+    assert build_cache(CacheConfig(out=outs["scan"], source="filtered", **base), progress=False).samples == 12
+    window = CacheConfig(out=outs["window"], source="filtered", occlusion_method="window", **base)
+    assert build_cache(window, progress=False).samples == 12
+    d = {name: datasets(out) for name, out in outs.items()}
+    raw = d["raw"]
     inputs, deskew = open_drive(cfg.out / "raw" / cfg.date / cfg.drive_name, (2, 3), None)
     assert deskew
     frame = 7
-    maps = project_frame(inputs.scan(frame), inputs.calib, (2, 3), inputs.motion(frame, "forward"))
+    scan, motion = inputs.scan(frame), inputs.motion(frame, "forward")
+    maps = project_frame(scan, inputs.calib, (2, 3), motion)
+    expected = {"scan": filter_occluded_scan_maps(scan, inputs.calib, (2, 3), motion),
+                "window": {cam: filter_occluded(depth) for cam, depth in maps.items()}}
     for view, cam in (("left", 2), ("right", 3)):
         small = resize_sparse_nearest(maps[cam], 128, 256)
         rho = sample_targets(raw, view, frame, 128, 256)
         np.testing.assert_array_equal(rho[small > 0], np.float32(1) / small[small > 0])
         assert np.array_equal(rho > 0, small > 0)
-        small_f = resize_sparse_nearest(filter_occluded(maps[cam]), 128, 256)
-        rho_f = sample_targets(filtered, view, frame, 128, 256)
-        np.testing.assert_array_equal(rho_f[small_f > 0], np.float32(1) / small_f[small_f > 0])
-        # Filtering only removes points: fewer valid pixels, never a nearer one.
-        assert np.all(rho[rho_f > 0] >= rho_f[rho_f > 0]) and (rho_f > 0).sum() < (rho > 0).sum()
-    assert np.array_equal(raw["left"], filtered["left"])
-    prov = json.loads(filtered["provenance"][frame])
-    assert prov["source"] == "filtered" and prov["deskew"] is True and sum(prov["occlusion_flagged"]) > 0
-    assert prov["targets"] == [f"2011_09_26/{cfg.drive_name}/velodyne_points/data/{frame:010d}.bin"]
-    with h5py.File(filtered_out, "r") as f:
-        assert json.loads(f.attrs["deskew"]) == {cfg.drive_name: True}
-        assert json.loads(f.attrs["config"])["occlusion_filter"]["kernel"] >= 1
+        for method, filtered_maps in expected.items():
+            small_f = resize_sparse_nearest(filtered_maps[cam], 128, 256)
+            rho_f = sample_targets(d[method], view, frame, 128, 256)
+            np.testing.assert_array_equal(rho_f[small_f > 0], np.float32(1) / small_f[small_f > 0])
+            # Filtering only removes points: fewer valid pixels, never a nearer one.
+            assert np.all(rho[rho_f > 0] >= rho_f[rho_f > 0]) and (rho_f > 0).sum() < (rho > 0).sum()
+    for method in ("scan", "window"):
+        filtered = d[method]
+        assert np.array_equal(raw["left"], filtered["left"])
+        prov = json.loads(filtered["provenance"][frame])
+        assert prov["source"] == "filtered" and prov["deskew"] is True and sum(prov["occlusion_flagged"]) > 0
+        assert prov["targets"] == [f"2011_09_26/{cfg.drive_name}/velodyne_points/data/{frame:010d}.bin"]
+        with h5py.File(outs[method], "r") as f:
+            assert json.loads(f.attrs["deskew"]) == {cfg.drive_name: True}
+            recorded = json.loads(f.attrs["config"])["occlusion_filter"]
+            assert recorded["method"] == method and recorded["kernel"] >= 1
     assert raw["bf"][0] == pytest.approx(inputs.calib.baseline * inputs.calib.focal_length * 256 / 1242)
 
 

@@ -1,0 +1,73 @@
+"""A sweep's motion for compensation, how far it can move a point, and the points near the views.
+
+Pure geometry shared by projection (:mod:`kittiprep.project.frame`) and the scan-based
+occlusion filter (:mod:`kittiprep.geometry.occlusion`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from kittiprep.calibration import Calibration
+
+# Motion compensation moves a point by at most ~1.5 m (15 m/s over half a sweep);
+# points farther than this outside the cameras' view are dropped before it.
+MAX_DESKEW_SHIFT = 3.0
+
+
+@dataclass(frozen=True)
+class SweepMotion:
+    """What motion compensation needs for one sweep.
+
+    Attributes:
+        t_start, t_end: sweep start and end (s).
+        t_ref: time to compensate to (s); the sweep's middle (``timestamps.txt``).
+        velocity: (3,) IMU velocity forward, left, up (m/s).
+        yaw_rate: rad/s about the up axis.
+        T_velo_imu: (4, 4) IMU -> Velodyne, or None to treat them as one frame.
+    """
+
+    t_start: float
+    t_end: float
+    t_ref: float
+    velocity: tuple[float, float, float]
+    yaw_rate: float
+    T_velo_imu: np.ndarray | None = None
+
+
+def max_shift(points: np.ndarray, motion: SweepMotion) -> float:
+    """Upper bound (m) of how far motion compensation moves any point of the sweep."""
+    half = max(motion.t_ref - motion.t_start, motion.t_end - motion.t_ref)
+    reach = float(np.abs(points[:, :3]).max(initial=0.0)) * np.sqrt(3.0)  # >= the largest range
+    lever = 0.0 if motion.T_velo_imu is None else float(np.linalg.norm(motion.T_velo_imu[:3, 3]))
+    return float(np.linalg.norm(motion.velocity)) * half + abs(motion.yaw_rate) * half * (reach + lever) + 0.05
+
+
+def near_view(points: np.ndarray, calib: Calibration, cams: Iterable[int], margin: float = MAX_DESKEW_SHIFT) -> np.ndarray:
+    """Indices of points within ``margin`` metres of any requested camera's view frustum.
+
+    Motion compensation moves a point by less than ``margin``, so no point that ends
+    up in an image is dropped; most of the scan (behind, beside and below the cameras)
+    is, before the costly per-point work.
+    """
+    width, height = calib.image_size
+    cams = tuple(cams)
+    # One frustum serves all cameras: they differ by a translation, which widens the margin.
+    ref = cams[0]
+    margin = margin + max(float(np.linalg.norm(calib.t_rect(c) - calib.t_rect(ref))) for c in cams)
+    K, T = calib.K(ref), calib.T_cam_velo(ref)
+    # Inward unit normals of the four side planes through the camera centre, in the
+    # camera frame: x >= (-0.5 - cx) z / fx, x <= (W - 0.5 - cx) z / fx, same for y.
+    lo_u, hi_u = (-0.5 - K[0, 2]) / K[0, 0], (width - 0.5 - K[0, 2]) / K[0, 0]
+    lo_v, hi_v = (-0.5 - K[1, 2]) / K[1, 1], (height - 0.5 - K[1, 2]) / K[1, 1]
+    normals = np.array([[1, 0, -lo_u], [-1, 0, hi_u], [0, 1, -lo_v], [0, -1, hi_v]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    xyz = points[:, :3].astype(np.float32, copy=False)
+    keep = None
+    for n in normals:  # plane in the Velodyne frame: n . (R p + t) >= -margin
+        inside = xyz @ (n @ T[:3, :3]).astype(np.float32) > np.float32(-margin - n @ T[:3, 3])
+        keep = inside if keep is None else keep & inside
+    return np.flatnonzero(keep)
