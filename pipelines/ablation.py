@@ -25,9 +25,7 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
-from kittiprep.metrics import METRIC_NAMES
+from pipelines.ablation_table import REGIONS, claims_table, metrics_table, per_seed_table
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import SynthDrive, build_cache, drive_dir, evaluate_run, synth_drives, train_run, write_cache_split, write_split
@@ -89,24 +87,21 @@ def build(args: argparse.Namespace) -> Pipeline:
 
 
 def write_table(work: Path, results: list[tuple[str, int, Path]], args: argparse.Namespace) -> None:
-    rows = {}
+    """``ablation.md`` from the runs' metrics files."""
+    rows: dict[str, list[dict]] = {}
     for name, seed, path in results:
         rows.setdefault(name, []).append(json.loads(path.read_text())["mean"])
-    sections = []
-    for region, label in (("sparse", "against the annotated maps (Garg crop)"), ("dense", "against the dense truth (whole image)"),
-                          ("beyond_lidar", "against the dense truth above the LiDAR's reach")):
-        head = "| configuration | " + " | ".join(METRIC_NAMES) + " |\n|---|" + "---|" * len(METRIC_NAMES) + "\n"
-        body = ""
-        for name, runs in rows.items():
-            cells = []
-            for k in METRIC_NAMES:
-                vals = np.array([r[region][k] for r in runs if region in r and r[region][k] is not None])
-                cells.append(f"{vals.mean():.4f} ± {vals.std():.4f}" if vals.size else "n/a")
-            body += f"| {name} | " + " | ".join(cells) + " |\n"
-        sections.append((f"Held-out metrics {label}", head + body))
-    budget = (f"{args.train_drives} training drives x {args.frames} frames, {args.test_drives} held-out drives x {args.test_frames} frames; "
-              f"ResNet18 at {args.height}x{args.width}, batch {args.batch}, {args.steps} steps per run, seeds {list(args.seeds)}; mean ± std over seeds.")
-    write_report(work / "ablation.md", "SemiDepth ablation in simulation", [("Budget", budget)] + sections)
+    seeds = list(args.seeds)
+    budget = (f"{args.train_drives} training drives x {args.frames} frames (the frames with annotated maps, the same for every "
+              f"configuration), {args.test_drives} held-out drives x {args.test_frames} frames; ResNet18 at {args.height}x{args.width}, "
+              f"batch {args.batch}, {args.steps} steps per run, seeds {seeds}; mean ± sample standard deviation over seeds.")
+    reading = ("A claim *holds* when every seed of the configuration the paper found better beats every seed of the other "
+               "(Abs Rel), *reversed* when the opposite is true, and is *within noise* otherwise; Welch's t of the difference is "
+               "given beside it.\n\n" + claims_table(rows))
+    sections = [("Budget", budget), ("The paper's claims, as this simulation shows them", reading)]
+    sections += [(f"Held-out metrics {label}", metrics_table(rows, region)) for region, label in REGIONS]
+    sections.append(("Abs Rel of every run", per_seed_table(rows, seeds)))
+    write_report(work / "ablation.md", "SemiDepth ablation in simulation", sections)
 
 
 def main(argv: list[str] | None = None) -> int:
