@@ -13,6 +13,9 @@ unsupervised    -            yes     unsupervised
 supervised      annotated    -       supervised
 ==============  ===========  ======  =============
 
+plus ``annotated+lr-w15``: the paper's model with the LiDAR weight of the authors'
+released code (15) instead of the paper's 150, run with ``--extra annotated+lr-w15``.
+
 Each is trained with every seed and evaluated on held-out synthetic drives against their
 annotated maps (Garg crop), their dense truth (whole image) and the dense truth above
 the LiDAR's reach. ``ablation.md`` holds the table (mean +- std over seeds) and the
@@ -37,6 +40,7 @@ CONFIGS = {
     "unsupervised": dict(source="annotated", use_lr=True, mode="unsupervised"),
     "supervised": dict(source="annotated", use_lr=True, mode="supervised"),
 }
+EXTRA = {"annotated+lr-w15": dict(source="annotated", use_lr=True, mode="semi", lidar_weight=15.0)}
 
 
 def build(args: argparse.Namespace) -> Pipeline:
@@ -67,12 +71,15 @@ def build(args: argparse.Namespace) -> Pipeline:
               params={"source": "raw", "height": args.height, "width": args.width, "frames": "as cache-annotated"}),
     ]
     results = []
-    for name, cfg in CONFIGS.items():
+    configs = CONFIGS | {name: EXTRA[name] for name in getattr(args, "extra", ())}
+    for name, cfg in configs.items():
         for seed in args.seeds:
             run_dir, metrics = work / "runs" / f"{name}-seed{seed}", work / "metrics" / f"{name}-seed{seed}.json"
             opts = dict(encoder="resnet18", height=args.height, width=args.width, batch_size=args.batch, max_steps=args.steps, epochs=10_000,
                         seed=seed, mode=cfg["mode"], use_lr=cfg["use_lr"], checkpoint_every=max(1, args.steps // 4), log_every=25,
                         image_every=args.steps, progress=False)
+            if "lidar_weight" in cfg:
+                opts["lidar_weight"] = cfg["lidar_weight"]
 
             def run(cfg=cfg, run_dir=run_dir, metrics=metrics, opts=opts):
                 train_run(caches[cfg["source"]], run_dir, **opts)
@@ -117,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=int, default=256)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--extra", nargs="*", choices=sorted(EXTRA), default=[], help="configurations beyond the paper's five")
     p.add_argument("--only", nargs="*", default=())
     p.add_argument("--force", action="store_true")
     args = p.parse_args(argv)

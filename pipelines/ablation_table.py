@@ -23,6 +23,7 @@ CLAIMS = (
     ("the LR term helps (Table 2)", "annotated+lr", "annotated"),
     ("semi-supervised beats unsupervised (Table 1)", "annotated+lr", "unsupervised"),
     ("semi-supervised beats supervised (Table 1)", "annotated+lr", "supervised"),
+    ("not a claim: the released code's LiDAR weight 15 against the paper's 150", "annotated+lr-w15", "annotated+lr"),
 )
 HIGHER_IS_BETTER = {"a1", "a2", "a3"}
 
@@ -103,7 +104,8 @@ def claims_table(rows: Rows, metric: str = "abs_rel") -> str:
             word, improvement, t = verdict(rows, better, worse, region, metric)
             a, b = values(rows, better, region, metric), values(rows, worse, region, metric)
             if word == "n/a":
-                body += f"| {claim} | {region} | {better} | {worse} | n/a | n/a | n/a |\n"
+                if better in rows and worse in rows:
+                    body += f"| {claim} | {region} | {better} | {worse} | n/a | n/a | n/a |\n"
                 continue
             body += (f"| {claim} | {region} | {better} {a.mean():.4f} | {worse} {b.mean():.4f} | {improvement:+.4f} | "
                      f"{t:.1f} | {word} |\n")

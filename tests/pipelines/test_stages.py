@@ -86,6 +86,10 @@ def test_ablation_and_kitti_pipelines_build(tmp_path):
     names = [s.name for s in ablation.build(args).stages]
     assert names[:3] == ["synth", "cache-annotated", "cache-raw"] and names[-1] == "table"
     assert len(names) == 3 + 5 * 2 + 1 and "annotated+lr-seed1" in names
+    args.extra = ["annotated+lr-w15"]
+    stages = {s.name: s for s in ablation.build(args).stages}
+    assert len(stages) == 3 + 6 * 2 + 1 and stages["annotated+lr-w15-seed0"].params["lidar_weight"] == 15.0
+    assert "lidar_weight" not in stages["annotated+lr-seed0"].params
 
 
 def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
