@@ -73,10 +73,7 @@ def write_cache_split(cache: Path, path: Path) -> None:
     from semidepth.data.dataset import CacheDataset
 
     ds = CacheDataset(cache)
-    lines = [f"{date}/{drive} {frame} l" for date, drive, frame in (ds.frame_id(i) for i in range(len(ds)))]
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    _write_lines(path, [f"{date}/{drive} {frame} l" for date, drive, frame in (ds.frame_id(i) for i in range(len(ds)))])
 
 
 def train_run(cache: Path, run_dir: Path, **options) -> Path:
@@ -96,8 +93,11 @@ def train_run(cache: Path, run_dir: Path, **options) -> Path:
 
 def write_split(path: Path, drive_names: list[str], frames: dict[str, int]) -> None:
     """A monodepth2-style split naming every frame of the drives (left view)."""
-    lines = [f"{DATE}/{name} {f} l" for name in drive_names for f in range(frames[name])]
-    # Written atomically: concurrent ablation processes (disjoint --only) share this file.
+    _write_lines(path, [f"{DATE}/{name} {f} l" for name in drive_names for f in range(frames[name])])
+
+
+def _write_lines(path: Path, lines: list[str]) -> None:
+    # Atomic: concurrent ablation processes (disjoint --only) share the split files.
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     tmp.write_text("\n".join(lines) + "\n")
     os.replace(tmp, path)
