@@ -19,7 +19,7 @@ from tqdm import tqdm
 from kittiprep import __version__
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.plan import BuildPlan, make_plan
-from kittiprep.cache.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULE, TARGET_RULE
+from kittiprep.cache.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULES, TARGET_RULE
 from kittiprep.cache.sample import make_samples
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.cache.writer import CacheWriter
@@ -85,7 +85,8 @@ def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
         "missing": json.dumps(list(plan.missing)),
         "n_missing": len(plan.missing),
         "deskew": json.dumps(deskew, sort_keys=True),
-        "resize_rule": RESIZE_RULE,
+        "target_resize": cfg.target_resize,
+        "resize_rule": RESIZE_RULES[cfg.target_resize],
         "image_rule": IMAGE_RULE,
         "intrinsics_rule": INTRINSICS_RULE,
         "target_rule": TARGET_RULE,
@@ -107,7 +108,8 @@ def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress
     try:
         jobs = max(1, min(jobs, len(chunks)))
         tasks = Parallel(n_jobs=jobs, return_as="generator")(
-            delayed(make_samples)(chunk, {s.ref.drive: plan.drives[s.ref.drive] for s in chunk}, cfg.height, cfg.width, roots)
+            delayed(make_samples)(chunk, {s.ref.drive: plan.drives[s.ref.drive] for s in chunk}, cfg.height, cfg.width, roots,
+                                  cfg.target_resize)
             for chunk in chunks)
         with tqdm(total=len(plan.samples), initial=writer.done, desc="cache", unit="frame", disable=not progress) as bar:
             for payloads in tasks:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kittiprep.geometry.occlusion import DEFAULT_KERNEL, DEFAULT_RELATIVE, DEFAULT_THRESHOLD, scan_filter_meta
+from kittiprep.cache.resize import TARGET_RESIZES
 from kittiprep.project.frame import VELOCITY_MODELS
 
 SOURCES = ("annotated", "raw", "filtered")
@@ -31,6 +32,9 @@ class CacheConfig:
         source: ``annotated`` (KITTI's annotated maps), ``raw`` (projected raw LiDAR) or
             ``filtered`` (raw minus the points the occlusion filter flags).
         height, width: cache resolution in pixels.
+        target_resize: how sparse maps reach that resolution: ``zbuffer`` (every source
+            point kept, nearest per pixel) or ``nearest`` (nearest-neighbour sampling, the
+            released SemiDepth code's); see :mod:`kittiprep.cache.resize`.
         jobs: worker processes (0 = all cores).
         overwrite: replace an existing cache file.
         deskew: motion-compensate raw scans (None = where OXTS data exists); raw/filtered only.
@@ -51,6 +55,7 @@ class CacheConfig:
     source: str = "annotated"
     height: int = 256
     width: int = 512
+    target_resize: str = "zbuffer"
     jobs: int = 0
     overwrite: bool = False
     deskew: bool | None = None
@@ -78,6 +83,8 @@ class CacheConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or not 1 <= value <= MAX_SIDE:
                 raise ValueError(f"{name}: expected an integer in 1..{MAX_SIDE}, got {value!r}")
+        if self.target_resize not in TARGET_RESIZES:
+            raise ValueError(f"target_resize: expected one of {TARGET_RESIZES}, got {self.target_resize!r}")
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
         if self.velocity_model not in VELOCITY_MODELS:
@@ -108,7 +115,7 @@ class CacheConfig:
 
     def content(self) -> dict:
         """The settings that decide the bytes of the datasets (no paths, no job count)."""
-        content = {"source": self.source, "height": self.height, "width": self.width}
+        content = {"source": self.source, "height": self.height, "width": self.width, "target_resize": self.target_resize}
         if self.uses_lidar:
             content.update(deskew=self.deskew, velocity_model=self.velocity_model, min_depth=MIN_DEPTH)
         if self.source == "filtered":

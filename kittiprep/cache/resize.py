@@ -6,11 +6,25 @@ Conventions (recorded in every cache file's attributes):
   maps a continuous coordinate ``u`` to ``(u + 0.5) * W / W0 - 0.5`` (same for rows).
 - **Images**: ``cv2.resize`` with ``INTER_AREA`` (an area average, right for shrinking),
   stored as (3, H, W) uint8 RGB.
-- **Sparse maps** are never interpolated: each valid source pixel ``(r, c)`` goes to the
-  target pixel ``(floor((r + 0.5) * H / H0), floor((c + 0.5) * W / W0))`` (the pixel
-  containing its centre under the convention above), and where several land on one
-  target pixel the **nearest** (smallest depth) is kept, a z-buffer. A target pixel is
-  valid exactly when at least one valid source pixel lands on it.
+- **Sparse maps** are never interpolated. Two rules (``kittiprep cache --target-resize``,
+  recorded in the ``target_resize`` and ``resize_rule`` attributes):
+
+  - ``zbuffer`` (the default): each valid source pixel ``(r, c)`` goes to the target pixel
+    ``(floor((r + 0.5) * H / H0), floor((c + 0.5) * W / W0))`` (the pixel containing its
+    centre under the convention above), and where several land on one target pixel the
+    **nearest** (smallest depth) is kept. A target pixel is valid exactly when at least
+    one valid source pixel lands on it, so shrinking raises the density (KITTI's annotated
+    map of 2011_09_26_drive_0001 frame 5: 19.5% at 375 x 1242, 33% at 256 x 512, 45% at
+    128 x 256).
+  - ``nearest``: nearest-neighbour sampling, the resize of the authors' released code
+    (``tf.image.resize_images(..., NEAREST_NEIGHBOR)`` on the depth PNG). Target pixel
+    ``(i, j)`` takes the source pixel containing its centre,
+    ``(floor((i + 0.5) * H0 / H), floor((j + 0.5) * W0 / W))``, valid or empty, so the
+    density stays that of the source (the same frame: 19.5% at 128 x 256 and 19.6% at
+    256 x 512). TF1's legacy sampling takes ``floor(i * H0 / H)`` instead, which is half
+    a target pixel off the images' area resize and the intrinsics below; we keep the
+    pixel-centre convention, so only the density and the choice of points are the
+    released code's, not that offset.
 - **Intrinsics**: ``fx' = fx * W / W0``, ``cx' = (cx + 0.5) * W / W0 - 0.5``, same for y.
 - **Targets**: inverse depth ``rho = 1 / depth`` in 1/m; ``disparity = bf * rho`` with
   ``bf = baseline * fx'`` at cache resolution (SemiDepth's Eq. 4).
@@ -23,8 +37,13 @@ import numpy as np
 
 from kittiprep.geometry.projection import rasterize_nearest
 
-RESIZE_RULE = ("sparse maps: valid source pixel (r, c) -> target (floor((r+0.5)*H/H0), floor((c+0.5)*W/W0)); "
-               "nearest depth kept per target pixel (z-buffer); no interpolation")
+TARGET_RESIZES = ("zbuffer", "nearest")
+RESIZE_RULES = {
+    "zbuffer": ("sparse maps: valid source pixel (r, c) -> target (floor((r+0.5)*H/H0), floor((c+0.5)*W/W0)); "
+                "nearest depth kept per target pixel (z-buffer); no interpolation"),
+    "nearest": ("sparse maps: target pixel (i, j) <- source pixel (floor((i+0.5)*H0/H), floor((j+0.5)*W0/W)), "
+                "valid or empty (nearest-neighbour sampling, as the released SemiDepth code); no interpolation"),
+}
 IMAGE_RULE = "cv2.resize INTER_AREA, RGB, stored (3, H, W) uint8"
 INTRINSICS_RULE = "fx' = fx*W/W0, cx' = (cx+0.5)*W/W0-0.5, fy' = fy*H/H0, cy' = (cy+0.5)*H/H0-0.5 (pixel centres)"
 TARGET_RULE = "rho = 1/depth (1/m), float32; disparity (pixels at cache resolution) = bf * rho, bf = baseline * fx'"
@@ -59,7 +78,8 @@ def target_pixels(rows: np.ndarray, cols: np.ndarray, src_hw: tuple[int, int], d
 
 
 def resize_sparse_nearest(depth: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Bring a sparse depth map to ``(height, width)`` keeping the nearest point per pixel.
+    """Bring a sparse depth map to ``(height, width)`` keeping the nearest point per pixel
+    (the ``zbuffer`` rule).
 
     Args:
         depth: (H0, W0) float depth in metres; 0, negative or non-finite = empty.
@@ -76,6 +96,39 @@ def resize_sparse_nearest(depth: np.ndarray, height: int, width: int) -> np.ndar
     flat = target_pixels(rows, cols, depth.shape, (height, width))
     out, _ = rasterize_nearest(flat, flat_src[valid].astype(np.float32), height * width, with_winner=False)
     return out.reshape(height, width)
+
+
+def sample_sparse_nearest(depth: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Bring a sparse depth map to ``(height, width)`` by nearest-neighbour sampling.
+
+    Each target pixel takes the source pixel that contains its centre (see the module
+    docstring); the source's density is kept and most of its points are dropped when
+    shrinking.
+
+    Args:
+        depth: (H0, W0) float depth in metres; 0, negative or non-finite = empty.
+
+    Returns:
+        (height, width) float32 depth, 0 where the sampled source pixel is empty.
+    """
+    depth = np.asarray(depth)
+    if depth.ndim != 2:
+        raise ValueError(f"depth: expected (H, W), got shape {depth.shape}")
+    h0, w0 = depth.shape
+    rows = ((2 * np.arange(height, dtype=np.int64) + 1) * h0) // (2 * height)
+    cols = ((2 * np.arange(width, dtype=np.int64) + 1) * w0) // (2 * width)
+    out = depth[np.ix_(rows, cols)].astype(np.float32)
+    out[~(np.isfinite(out) & (out > 0))] = 0.0
+    return out
+
+
+def resize_sparse(depth: np.ndarray, height: int, width: int, rule: str) -> np.ndarray:
+    """A sparse depth map at ``(height, width)`` by ``rule`` (one of :data:`TARGET_RESIZES`)."""
+    if rule == "zbuffer":
+        return resize_sparse_nearest(depth, height, width)
+    if rule == "nearest":
+        return sample_sparse_nearest(depth, height, width)
+    raise ValueError(f"target resize: expected one of {TARGET_RESIZES}, got {rule!r}")
 
 
 def sparse_inverse_depth(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

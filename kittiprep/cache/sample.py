@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from kittiprep.cache.plan import DriveContext, PlannedSample
-from kittiprep.cache.resize import resize_image, resize_sparse_nearest, scale_intrinsics, sparse_inverse_depth
+from kittiprep.cache.resize import resize_image, resize_sparse, scale_intrinsics, sparse_inverse_depth
 from kittiprep.cache.schema import CHECKSUM, VIEWS, sample_checksum, sparse_names
 from kittiprep.cache.targets import CAMS, annotated_targets, lidar_targets
 from kittiprep.errors import KittiFormatError
@@ -27,7 +27,8 @@ def _relative(path: Path, root: Path | None) -> str:
         return path.as_posix()
 
 
-def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: int, roots: tuple[Path, Path | None]) -> dict:
+def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: int, roots: tuple[Path, Path | None],
+                target_resize: str) -> dict:
     """Build one sample.
 
     Args:
@@ -35,6 +36,7 @@ def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: in
         drive: calibration (and LiDAR inputs) of its drive.
         height, width: cache resolution.
         roots: raw and annotated roots, to record input files relative to them.
+        target_resize: the sparse maps' resize rule (:func:`kittiprep.cache.resize.resize_sparse`).
 
     Returns:
         The payload: every per-sample field, the sparse targets of both views, the checksum.
@@ -65,7 +67,7 @@ def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: in
     counts = []
     for view, cam in zip(VIEWS, CAMS):
         index_name, rho_name, _ = sparse_names(view)
-        small = resize_sparse_nearest(depth[cam], height, width)
+        small = resize_sparse(depth[cam], height, width, target_resize)
         payload[index_name], payload[rho_name] = sparse_inverse_depth(small)
         payload[f"K_{view}"] = scale_intrinsics(calib.K(cam), calib.image_size, (width, height))
         counts.append([int(np.count_nonzero(depth[cam])), int(payload[index_name].size)])
@@ -89,13 +91,13 @@ class WorkerFormatError(KittiFormatError):
 
 
 def make_samples(items: list[PlannedSample], drives: dict[str, DriveContext], height: int, width: int,
-                 roots: tuple[Path, Path | None]) -> list[dict]:
+                 roots: tuple[Path, Path | None], target_resize: str) -> list[dict]:
     """:func:`make_sample` over a chunk of consecutive samples (one worker task).
 
     Raises:
         WorkerFormatError: bad input, naming the file and the reason.
     """
     try:
-        return [make_sample(item, drives[item.ref.drive], height, width, roots) for item in items]
+        return [make_sample(item, drives[item.ref.drive], height, width, roots, target_resize) for item in items]
     except KittiFormatError as exc:
         raise WorkerFormatError(exc.path, exc.reason) from None

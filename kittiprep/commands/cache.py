@@ -26,7 +26,8 @@ def run_cache(args: argparse.Namespace) -> int:
 
     cfg = CacheConfig(raw=args.raw, out=args.out, annotated=args.annotated, split=args.split, drives=tuple(args.drives or ()),
                       source=args.source, height=args.height, width=args.width, jobs=args.jobs, overwrite=args.overwrite,
-                      deskew=args.deskew, velocity_model=args.velocity_model, occlusion_method=args.occlusion_method)
+                      deskew=args.deskew, velocity_model=args.velocity_model, occlusion_method=args.occlusion_method,
+                      **({} if args.target_resize is None else {"target_resize": args.target_resize}))
     if args.dask is None:
         summary = build_cache(cfg, progress=not args.quiet)
     else:
@@ -61,6 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="filter of --source filtered: rays against the scan's surface (default, as `project --filter-occlusions`) or the map-only window")
     p.add_argument("--height", type=positive_int, default=256)
     p.add_argument("--width", type=positive_int, default=512)
+    p.add_argument("--target-resize", choices=["zbuffer", "nearest"], default=None,
+                   help="sparse maps to cache size: keep every point, nearest per pixel (zbuffer, the default), or "
+                        "nearest-neighbour sampling as the released SemiDepth code (nearest: the source's density)")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
     d = p.add_mutually_exclusive_group()
     d.add_argument("--deskew", dest="deskew", action="store_true", default=None, help="motion-compensate raw scans (default where OXTS exists)")

@@ -10,7 +10,7 @@ import pytest
 
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
-from kittiprep.cache.resize import resize_image, resize_sparse_nearest, scale_intrinsics
+from kittiprep.cache.resize import resize_image, resize_sparse, resize_sparse_nearest, scale_intrinsics
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.calibration import load_calibration
 from kittiprep.cli import main
@@ -121,6 +121,30 @@ def test_no_deskew_is_recorded(synth_drive, tmp_path):
         assert json.loads(f.attrs["deskew"]) == {cfg.drive_name: False}
         assert json.loads(f["provenance"][0])["deskew"] is False
         assert json.loads(f.attrs["config"])["drives"] == [cfg.drive_name]
+
+
+def test_target_resize_nearest_is_recorded_and_keeps_the_source_density(synth_drive, tmp_path, cache_io):
+    datasets, _ = cache_io
+    cfg, _ = synth_drive
+    annotated = cfg.out / "data_depth_annotated"
+    outs = {rule: tmp_path / f"{rule}.h5" for rule in ("zbuffer", "nearest")}
+    for rule, out in outs.items():
+        args = ["cache", "--raw", str(cfg.out / "raw"), "--out", str(out), "--annotated", str(annotated),
+                "--height", "128", "--width", "256", "--jobs", "1", "--quiet"]
+        assert main(args + (["--target-resize", rule] if rule == "nearest" else [])) == 0
+        with h5py.File(out, "r") as f:
+            assert f.attrs["target_resize"] == rule and json.loads(f.attrs["config"])["target_resize"] == rule
+            assert ("valid or empty" in f.attrs["resize_rule"]) == (rule == "nearest")
+    d = {rule: datasets(out) for rule, out in outs.items()}
+    assert np.array_equal(d["zbuffer"]["left"], d["nearest"]["left"])
+    for view, cam in (("left", 2), ("right", 3)):
+        depth = read_depth_png(depth_map_path(annotated, cfg.drive_name, "groundtruth", cam, 5, "train"))
+        sampled = resize_sparse(depth, 128, 256, "nearest")
+        rho = {rule: sample_targets(d[rule], view, 0, 128, 256) for rule in outs}
+        np.testing.assert_array_equal(rho["nearest"] > 0, sampled > 0)
+        np.testing.assert_array_equal(rho["nearest"][sampled > 0], np.float32(1) / sampled[sampled > 0])
+        assert abs(np.mean(rho["nearest"] > 0) - np.mean(depth > 0)) < 0.02
+        assert np.mean(rho["zbuffer"] > 0) > 1.5 * np.mean(rho["nearest"] > 0)
 
 
 def test_same_bytes_in_every_dataset_whatever_the_jobs(linked, tmp_path, cache_io):

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from kittiprep.cache.resize import (dense_inverse_depth, resize_image, resize_sparse_nearest, scale_intrinsics,
-                                    sparse_inverse_depth, target_pixels)
+from kittiprep.cache.resize import (dense_inverse_depth, resize_image, resize_sparse, resize_sparse_nearest,
+                                    sample_sparse_nearest, scale_intrinsics, sparse_inverse_depth, target_pixels)
+from kittiprep.io.images import read_depth_png
 
 
 def test_pixel_mapping_rule_at_the_edges():
@@ -92,3 +93,40 @@ def test_scaled_intrinsics_agree_with_the_pixel_mapping():
     target_rows = target_pixels(rows, np.zeros_like(rows), (375, 1242), (256, 512)) // 512
     scaled = (rows + 0.5) * 256 / 375 - 0.5
     assert np.all((target_rows - 0.5 <= scaled) & (scaled < target_rows + 0.5))
+
+
+def test_nearest_sampling_takes_the_source_pixel_under_each_target_centre():
+    depth = np.zeros((4, 6), np.float32)
+    depth[0, 0], depth[1, 1], depth[1, 4], depth[3, 2], depth[2, 5] = 5.0, 7.0, 9.0, 11.0, np.nan
+    # 4 x 6 -> 2 x 3: target (i, j) <- source (floor((i + 0.5) * 2), floor((j + 0.5) * 2)) = (2i + 1, 2j + 1)
+    out = sample_sparse_nearest(depth, 2, 3)
+    np.testing.assert_array_equal(out, [[7.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # (1, 1) kept; (0, 0), (3, 2) dropped
+    # 4 x 6 -> 3 x 4: rows floor((2i + 1) * 4 / 6) = 0, 2, 3; cols floor((2j + 1) * 6 / 8) = 0, 2, 3, 5
+    out = sample_sparse_nearest(depth, 3, 4)
+    expected = np.zeros((3, 4), np.float32)
+    expected[0, 0], expected[2, 1] = 5.0, 11.0  # (2, 5) is NaN: empty
+    np.testing.assert_array_equal(out, expected)
+    assert out.dtype == np.float32
+    np.testing.assert_array_equal(resize_sparse(depth, 3, 4, "nearest"), out)
+    np.testing.assert_array_equal(resize_sparse(depth, 3, 4, "zbuffer"), resize_sparse_nearest(depth, 3, 4))
+    with pytest.raises(ValueError, match="zbuffer"):
+        resize_sparse(depth, 3, 4, "bilinear")
+
+
+def test_nearest_sampling_at_the_same_size_is_the_identity():
+    rng = np.random.default_rng(2)
+    depth = np.where(rng.random((30, 50)) < 0.2, rng.uniform(1, 80, (30, 50)), 0).astype(np.float32)
+    np.testing.assert_array_equal(sample_sparse_nearest(depth, 30, 50), depth)
+
+
+def test_target_density_of_the_two_rules_on_the_real_annotated_map(kitti_sample):
+    """The review's figure: KITTI's annotated map carries ~20% targets at full size; the
+    z-buffer rule more than doubles that at 128 x 256, nearest sampling keeps it."""
+    depth = read_depth_png(kitti_sample / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/"
+                                          "groundtruth/image_02/0000000005.png")
+    source = np.mean(depth > 0)
+    assert 0.18 < source < 0.22
+    zbuffer = np.mean(resize_sparse(depth, 128, 256, "zbuffer") > 0)
+    nearest = np.mean(resize_sparse(depth, 128, 256, "nearest") > 0)
+    assert abs(nearest - source) < 0.01 and zbuffer > 2 * source
+    assert zbuffer == pytest.approx(0.448, abs=0.005) and nearest == pytest.approx(0.195, abs=0.005)
