@@ -13,7 +13,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from kittiprep.audit.compare import compare_maps
+from kittiprep.agreement import compare_maps
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.run import run_audit
 from kittiprep.io.images import read_depth_png

@@ -19,9 +19,9 @@ import dataclasses
 import time
 from pathlib import Path
 
-from kittiprep.audit.filter_eval import candidates, clear_recall, mesh_name, real_maps, score, synthetic_maps
 from kittiprep.geometry import occlusion
-from kittiprep.project.frame import project_frame
+from kittiprep.lidar_maps import project_frame
+from occlusion.filter_eval import candidates, clear_recall, mesh_name, real_maps, score, synthetic_maps
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.drive import generate
 

@@ -6,6 +6,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from kittiprep.agreement import MAX_DEPTH, MIN_DEPTH, THRESHOLD
+from kittiprep.lidar_maps import ProjectionSpec
+
 
 @dataclass(frozen=True)
 class AuditConfig:
@@ -14,10 +17,14 @@ class AuditConfig:
     Attributes:
         drive: ``RAW/<date>/<date>_drive_<NNNN>_sync``.
         annotated: root of the annotated maps (``{train,val}/<drive>/proj_depth/groundtruth``).
-        out: report folder (written whole, or not at all).
+        out: report folder (written whole, or not at all; created with its parents); the
+            flags go to ``out/<drive>/proj_depth/occlusion_flags/``.
         cams: cameras to audit.
-        projected: root of existing ``kittiprep project`` output, or None to project here
-            (with and without motion compensation).
+        projected: root of existing projected maps (``kittiprep project``'s output, or KITTI's
+            ``data_depth_velodyne`` with its ``train/``, ``val/``), or None to project here.
+        projection: how to project here (deskew None: with and without motion compensation,
+            the flags from the compensated maps where OXTS exists); with ``projected``, what
+            the maps' ``meta.json`` must agree with.
         threshold: relative tolerance of "agrees".
         min_depth, max_depth: depth range scored (the paper caps at 80 m).
         figures: how many frames get a Figure-3-like overlay.
@@ -30,9 +37,10 @@ class AuditConfig:
     out: Path
     cams: tuple[int, ...] = (2, 3)
     projected: Path | None = None
-    threshold: float = 0.05
-    min_depth: float = 1e-3
-    max_depth: float = 80.0
+    projection: ProjectionSpec = ProjectionSpec()
+    threshold: float = THRESHOLD
+    min_depth: float = MIN_DEPTH
+    max_depth: float = MAX_DEPTH
     figures: int = 3
     jobs: int = 0
     overwrite: bool = False

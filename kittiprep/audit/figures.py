@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from kittiprep.audit.compare import FARTHER, NEARER, UNSUPPORTED
+from kittiprep.agreement import FARTHER, NEARER, UNSUPPORTED
 from kittiprep.io.images import read_rgb, write_rgb
 
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from kittiprep import __version__
 from kittiprep.audit.config import AuditConfig
+from kittiprep.audit.summary import DISTANCE_BINS, summarize
 from kittiprep.metrics import METRIC_NAMES
 
 PAPER_RAW_ROW = {"overlap_fraction": 0.5489, "abs_rel": 0.010, "sq_rel": 0.126, "rmse": 1.209, "rmse_log": 0.054, "a1": 0.993, "a2": 0.996, "a3": 0.998}
@@ -25,7 +26,6 @@ def _clean(value):
 def write_report(folder: Path, cfg: AuditConfig, drive: Path, result) -> None:
     """Write every report file into ``folder`` (the caller renames it into place)."""
     from kittiprep.audit.figures import artifact_by_distance_plot
-    from kittiprep.audit.run import DISTANCE_BINS, summarize
 
     rows = [e.row() for e in result.entries]
     summary = summarize(result.entries)

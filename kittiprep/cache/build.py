@@ -59,9 +59,7 @@ class CacheSummary:
 
 
 def check_output(out: Path, overwrite: bool) -> None:
-    """Refuse an output whose folder is missing, or an existing one without ``overwrite``."""
-    if not out.parent.is_dir():
-        raise KittiFormatError(out.parent, "output folder does not exist")
+    """Refuse an output that is a folder, or an existing one without ``overwrite``."""
     if out.is_dir():
         raise KittiFormatError(out, "output path is a folder; expected a file name such as data.h5")
     if out.exists() and not overwrite:
@@ -71,7 +69,8 @@ def check_output(out: Path, overwrite: bool) -> None:
 def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
     """The self-description written into every cache file."""
     split = plan.selection.get("split") or f"drives: {plan.selection.get('drives')}"
-    deskew = {d: c.lidar.deskew for d, c in sorted(plan.drives.items()) if c.lidar is not None}
+    deskew = {d: c.lidar.spec.deskew for d, c in sorted(plan.drives.items()) if c.lidar is not None}
+    upstream = {d: c.upstream for d, c in sorted(plan.drives.items()) if c.upstream}
     return {
         "schema_version": SCHEMA_VERSION,
         "package_version": __version__,
@@ -85,6 +84,7 @@ def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
         "missing": json.dumps(list(plan.missing)),
         "n_missing": len(plan.missing),
         "deskew": json.dumps(deskew, sort_keys=True),
+        "upstream": json.dumps(upstream, sort_keys=True),
         "target_resize": cfg.target_resize,
         "resize_rule": RESIZE_RULES[cfg.target_resize],
         "image_rule": IMAGE_RULE,
@@ -129,12 +129,13 @@ def build_cache(cfg: CacheConfig, progress: bool = True) -> CacheSummary:
     """Build the cache described by ``cfg``.
 
     Raises:
-        KittiFormatError: bad input (see :func:`kittiprep.cache.plan.make_plan`), a missing
-            output folder.
+        KittiFormatError: bad input (see :func:`kittiprep.cache.plan.make_plan`); the
+            output's folder is created where missing.
         FileExistsError: the output exists and ``overwrite`` is off.
         ValueError: no selected frame has targets.
     """
     check_output(cfg.out, cfg.overwrite)
     plan = make_plan(cfg)
+    cfg.out.parent.mkdir(parents=True, exist_ok=True)
     return write_plan(cfg, plan, cfg.out, cfg.n_jobs, progress)
 

@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from kittiprep.geometry.occlusion import DEFAULT_KERNEL, DEFAULT_RELATIVE, DEFAULT_THRESHOLD, scan_filter_meta
+from kittiprep import agreement
 from kittiprep.cache.resize import TARGET_RESIZES
-from kittiprep.project.frame import VELOCITY_MODELS
+from kittiprep.lidar_maps import MIN_DEPTH, ProjectionSpec
 
-SOURCES = ("annotated", "raw", "filtered")
-OCCLUSION_METHODS = ("scan", "window")
+__all__ = ["CacheConfig", "MAX_SIDE", "MIN_DEPTH", "SOURCES"]
+
+SOURCES = ("annotated", "raw", "filtered", "audited")
+LIDAR_SOURCES = ("raw", "filtered", "audited")
 MAX_SIDE = 4096
-# Points nearer than this are dropped by the projection (kittiprep.geometry.projection).
-MIN_DEPTH = 0.1
 
 
 @dataclass(frozen=True)
@@ -25,26 +25,31 @@ class CacheConfig:
         raw: KITTI raw root (``RAW/<date>/<date>_drive_<NNNN>_sync/``, calibration in ``RAW/<date>/``).
         out: the cache file to write (``.h5``).
         annotated: depth-benchmark root with ``{train,val}/<drive>/proj_depth/groundtruth/``;
-            required for the ``annotated`` source.
+            required for the ``annotated`` and ``audited`` sources.
         split: a split file (monodepth2 lines or the SemiDepth 4-column lists), or None.
         drives: drive folder names (``2011_09_26_drive_0001_sync``) to cache whole; empty with
             no split = every drive under ``raw``.
-        source: ``annotated`` (KITTI's annotated maps), ``raw`` (projected raw LiDAR) or
-            ``filtered`` (raw minus the points the occlusion filter flags).
+        source: ``annotated`` (KITTI's annotated maps), ``raw`` (projected raw LiDAR),
+            ``filtered`` (raw minus the points the occlusion filter flags) or ``audited``
+            (raw minus the points the audit finds ``farther`` than the annotation: the
+            annotated source's frames at raw LiDAR's density, without its visible artifacts).
         height, width: cache resolution in pixels.
         target_resize: how sparse maps reach that resolution: ``zbuffer`` (every source
             point kept, nearest per pixel) or ``nearest`` (nearest-neighbour sampling, the
             released SemiDepth code's); see :mod:`kittiprep.cache.resize`.
         jobs: worker processes (0 = all cores).
         overwrite: replace an existing cache file.
-        deskew: motion-compensate raw scans (None = where OXTS data exists); raw/filtered only.
-        velocity_model: OXTS velocity model of the motion compensation (see ``sweep_motion``).
-        occlusion_method: the ``filtered`` source's filter: ``scan`` (the default of
-            ``kittiprep project --filter-occlusions``: camera rays cast against the scan's own
-            surface, :func:`~kittiprep.geometry.occlusion.filter_occluded_scan_maps`) or
-            ``window`` (map only, :func:`~kittiprep.geometry.occlusion.filter_occluded`).
-        occlusion_kernel, occlusion_threshold, occlusion_relative: the ``window`` method's
-            parameters (its defaults).
+        projection: how the LiDAR sources' maps are made (deskew None = where OXTS data
+            exists, or as ``projected``'s ``meta.json`` says). The ``filtered`` source's filter
+            is ``projection.occlusion_method`` (default ``scan``, as ``kittiprep project
+            --filter-occlusions``; or ``window``); the other sources take unfiltered maps.
+        projected: read the LiDAR maps from ``projected/[train|val/]<drive>/proj_depth/velodyne_raw``
+            (``velodyne_filtered`` for ``filtered``; ``kittiprep project``'s output or KITTI's
+            ``data_depth_velodyne``) instead of projecting the scans; a ``meta.json`` there that
+            disagrees with ``projection`` is refused.
+        flags: roots of ``kittiprep audit-occlusions`` outputs with
+            ``<drive>/proj_depth/occlusion_flags`` (``audited`` only; empty = audit on the fly
+            with the audit's defaults).
     """
 
     raw: Path
@@ -58,12 +63,9 @@ class CacheConfig:
     target_resize: str = "zbuffer"
     jobs: int = 0
     overwrite: bool = False
-    deskew: bool | None = None
-    velocity_model: str = "forward"
-    occlusion_method: str = "scan"
-    occlusion_kernel: int = DEFAULT_KERNEL
-    occlusion_threshold: float = DEFAULT_THRESHOLD
-    occlusion_relative: float = DEFAULT_RELATIVE
+    projection: ProjectionSpec = ProjectionSpec()
+    projected: Path | None = None
+    flags: tuple[Path, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "raw", Path(self.raw))
@@ -75,8 +77,19 @@ class CacheConfig:
         object.__setattr__(self, "drives", tuple(str(d) for d in self.drives))
         if self.source not in SOURCES:
             raise ValueError(f"source: expected one of {SOURCES}, got {self.source!r}")
-        if self.source == "annotated" and self.annotated is None:
-            raise ValueError("source 'annotated' needs the annotated maps' root (--annotated ANNOT_ROOT)")
+        if self.projected is not None:
+            object.__setattr__(self, "projected", Path(self.projected))
+        object.__setattr__(self, "flags", tuple(Path(p) for p in self.flags))
+        if self.source in ("annotated", "audited") and self.annotated is None:
+            raise ValueError(f"source '{self.source}' needs the annotated maps' root (--annotated ANNOT_ROOT)")
+        if self.source == "filtered" and self.projection.occlusion_method is None:
+            object.__setattr__(self, "projection", replace(self.projection, occlusion_method="scan"))
+        if self.source != "filtered" and self.projection.occlusion_method is not None:
+            raise ValueError(f"occlusion_method: only the 'filtered' source filters its maps, got source {self.source!r}")
+        if self.projected is not None and self.source not in LIDAR_SOURCES:
+            raise ValueError(f"projected maps are LiDAR targets: expected a source in {LIDAR_SOURCES}, got {self.source!r}")
+        if self.flags and self.source != "audited":
+            raise ValueError(f"occlusion flags are for the 'audited' source, got source {self.source!r}")
         if self.split is not None and self.drives:
             raise ValueError("give either a split file or a list of drives, not both")
         for name in ("height", "width"):
@@ -87,14 +100,6 @@ class CacheConfig:
             raise ValueError(f"target_resize: expected one of {TARGET_RESIZES}, got {self.target_resize!r}")
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
-        if self.velocity_model not in VELOCITY_MODELS:
-            raise ValueError(f"velocity_model: expected one of {VELOCITY_MODELS}, got {self.velocity_model!r}")
-        if self.occlusion_method not in OCCLUSION_METHODS:
-            raise ValueError(f"occlusion_method: expected one of {OCCLUSION_METHODS}, got {self.occlusion_method!r}")
-        if self.occlusion_kernel < 1 or self.occlusion_kernel % 2 == 0:
-            raise ValueError(f"occlusion_kernel: expected an odd size >= 1, got {self.occlusion_kernel}")
-        if self.occlusion_threshold < 0 or self.occlusion_relative < 0:
-            raise ValueError("occlusion_threshold and occlusion_relative must be >= 0")
         if self.out.name.endswith(".partial"):
             raise ValueError(f"out: names ending in .partial are the builder's temporary files, got {str(self.out)!r}")
 
@@ -104,22 +109,17 @@ class CacheConfig:
 
     @property
     def uses_lidar(self) -> bool:
-        return self.source in ("raw", "filtered")
-
-    def occlusion_filter(self) -> dict:
-        """The ``filtered`` source's filter and its parameters (JSON-ready)."""
-        if self.occlusion_method == "scan":
-            return scan_filter_meta()
-        return {"method": "window", "kernel": self.occlusion_kernel, "threshold": self.occlusion_threshold,
-                "relative": self.occlusion_relative}
+        return self.source in LIDAR_SOURCES
 
     def content(self) -> dict:
         """The settings that decide the bytes of the datasets (no paths, no job count)."""
         content = {"source": self.source, "height": self.height, "width": self.width, "target_resize": self.target_resize}
         if self.uses_lidar:
-            content.update(deskew=self.deskew, velocity_model=self.velocity_model, min_depth=MIN_DEPTH)
-        if self.source == "filtered":
-            content["occlusion_filter"] = self.occlusion_filter()
+            content.update(self.projection.meta())
+            content["lidar_maps"] = "projected here" if self.projected is None else "read from the projected maps"
+        if self.source == "audited":
+            content["audit"] = "flags read from the audit's output" if self.flags else {
+                "threshold": agreement.THRESHOLD, "min_depth": agreement.MIN_DEPTH, "max_depth": agreement.MAX_DEPTH}
         return content
 
     def resolved(self) -> dict:
@@ -129,7 +129,7 @@ class CacheConfig:
         return {
             "raw": path(self.raw), "out": path(self.out), "annotated": path(self.annotated), "split": path(self.split),
             "drives": list(self.drives), "jobs": self.n_jobs, "overwrite": self.overwrite,
-            "deskew": self.deskew, "velocity_model": self.velocity_model,
-            "occlusion_filter": self.occlusion_filter(),
+            "projected": path(self.projected), "flags": [path(p) for p in self.flags],
+            **self.projection.meta(),
             **self.content(),
         }

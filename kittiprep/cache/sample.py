@@ -54,15 +54,22 @@ def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: in
             raise KittiFormatError(path, f"image is {rgb.shape[1]}x{rgb.shape[0]}, the calibration says {w0}x{h0}")
         payload[view] = resize_image(rgb, height, width)
     provenance: dict = {"images": [_relative(p, raw_root) for p in item.images]}
-    if item.annotated is not None:
+    if drive.lidar is None:
+        assert item.annotated is not None
         depth = annotated_targets(item.annotated, calib.image_size)
         provenance["source"] = "annotated"
         provenance["targets"] = [_relative(p, annotated_root) for p in item.annotated]
     else:
-        assert drive.inputs is not None and drive.lidar is not None
-        depth, details = lidar_targets(drive.inputs, item.ref.frame, drive.lidar)
-        provenance["source"] = "filtered" if drive.lidar.occlusion is not None else "raw"
-        provenance["targets"] = [_relative(drive.inputs.paths.scan(item.ref.frame), raw_root)]
+        lidar = drive.lidar
+        depth, details = lidar_targets(lidar, item.ref.frame, calib.image_size, item.annotated)
+        provenance["source"] = lidar.source
+        if lidar.projected is None:
+            assert lidar.inputs is not None
+            provenance["targets"] = [_relative(lidar.inputs.paths.scan(item.ref.frame), raw_root)]
+        else:
+            provenance["targets"] = [_relative(Path(p), lidar.projected.folder.parents[2]) for p in details.pop("maps")]
+        if lidar.flags is not None:
+            provenance["flags"] = [_relative(lidar.flags.path(cam, item.ref.frame), lidar.flags.folder.parents[2]) for cam in CAMS]
         provenance.update(details)
     counts = []
     for view, cam in zip(VIEWS, CAMS):

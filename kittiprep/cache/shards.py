@@ -134,6 +134,7 @@ def build_sharded(cfg: CacheConfig, shard_dir: Path | None = None, progress: boo
     t0 = time.perf_counter()
     check_output(cfg.out, cfg.overwrite)
     plan = make_plan(cfg)
+    cfg.out.parent.mkdir(parents=True, exist_ok=True)
     shard_dir = Path(shard_dir) if shard_dir is not None else cfg.out.with_suffix(".shards")
     shard_dir.mkdir(exist_ok=True)
     shards = shard_plans(plan)

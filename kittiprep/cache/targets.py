@@ -1,12 +1,13 @@
 """Depth targets of one stereo frame at the original resolution, for each source.
 
 - ``annotated``: KITTI's annotated maps (Uhrig et al.), read as they are.
-- ``raw``: the frame's Velodyne scan projected into cams 2 and 3 with
-  :func:`kittiprep.project.frame.project_frame`, motion-compensated where configured.
+- ``raw``: the frame's LiDAR maps in cams 2 and 3: projected here with
+  :func:`kittiprep.lidar_maps.frame_maps` (motion-compensated where configured), or read
+  from an earlier ``kittiprep project`` (or KITTI's ``velodyne_raw``) with ``--projected``.
 - ``filtered``: ``raw`` minus the points an occlusion filter flags at the original
-  resolution (where it was tuned): by default the scan method of
-  ``kittiprep project --filter-occlusions`` (:func:`kittiprep.geometry.occlusion.flag_occluded_scan`),
-  or the map-only window method (:func:`kittiprep.geometry.occlusion.filter_occluded`).
+  resolution (where it was tuned), as the projection spec says.
+- ``audited``: ``raw`` minus the pixels the audit classes ``farther`` than the annotated
+  map (:mod:`kittiprep.agreement`): read from ``audit-occlusions``' flags, or classed here.
 """
 
 from __future__ import annotations
@@ -16,29 +17,41 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.geometry.occlusion import filter_occluded, flag_occluded_scan
+from kittiprep import agreement
+from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png
-from kittiprep.project.frame import project_frame
-from kittiprep.project.inputs import DriveInputs
+from kittiprep.io.layout import DepthMaps
+from kittiprep.io.stage_files import projected_map_path, read_flags, read_projected
+from kittiprep.lidar_maps import ProjectionSpec, frame_maps
+from kittiprep.raw_drive import DriveInputs
 
 CAMS = (2, 3)
 
 
 @dataclass(frozen=True)
-class LidarSpec:
-    """How the raw and filtered sources are made.
+class LidarInputs:
+    """Where one drive's LiDAR targets come from.
 
     Attributes:
-        deskew: motion-compensate the sweep (resolved per drive).
-        velocity_model: see :func:`kittiprep.project.frame.sweep_motion`.
-        occlusion: the filter, ``"scan"`` or ``"window"``, or None for ``raw``.
-        window: ``(kernel, threshold, relative)`` of the window method.
+        spec: how the maps are made (deskew resolved for this drive, or None when the
+            projected maps do not say).
+        inputs: the opened raw drive, to project here; None with ``projected``.
+        projected: the maps to read instead of projecting.
+        flags: the audit's flags (``audited`` with ``--flags``), else None.
+        audited: drop the ``farther`` pixels (the ``audited`` source).
     """
 
-    deskew: bool
-    velocity_model: str
-    occlusion: str | None = None
-    window: tuple[int, float, float] | None = None
+    spec: ProjectionSpec
+    inputs: DriveInputs | None = None
+    projected: DepthMaps | None = None
+    flags: DepthMaps | None = None
+    audited: bool = False
+
+    @property
+    def source(self) -> str:
+        if self.audited:
+            return "audited"
+        return "raw" if self.spec.occlusion_method is None else "filtered"
 
 
 def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[int, np.ndarray]:
@@ -57,33 +70,42 @@ def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[i
     return {cam: read_depth_png(path, size) for cam, path in zip(CAMS, paths)}
 
 
-def lidar_targets(inputs: DriveInputs, frame: int, spec: LidarSpec) -> tuple[dict[int, np.ndarray], dict]:
-    """Projected (and optionally filtered) raw LiDAR of one frame.
+def lidar_targets(lidar: LidarInputs, frame: int, size: tuple[int, int], annotated: tuple[Path, Path] | None = None) -> tuple[dict[int, np.ndarray], dict]:
+    """LiDAR targets of one frame (raw, filtered or audited).
+
+    Args:
+        size: the calibration's ``(width, height)``.
+        annotated: the annotated maps (``audited`` without flags: classed against them).
 
     Returns:
-        ``({cam: (H0, W0) float32 depth}, details)`` where ``details`` records the scan size,
-        whether it was deskewed, and how many pixels the occlusion filter emptied.
+        ``({cam: (H0, W0) float32 depth}, details)``: ``details`` records the scan size and
+        deskew (projected here) or the maps read, the pixels the occlusion filter emptied,
+        and (``audited``) the pixels dropped as ``farther``.
 
     Raises:
-        KittiFormatError: a bad scan, OXTS packet or timestamp.
+        KittiFormatError: a bad scan, OXTS packet, timestamp, projected map or flag file,
+            or flags that do not belong to the maps.
     """
-    scan = inputs.scan(frame)
-    motion = inputs.motion(frame, spec.velocity_model) if spec.deskew else None
-    details: dict = {"points": int(len(scan)), "deskew": bool(spec.deskew)}
-    if spec.occlusion is None:
-        return project_frame(scan, inputs.calib, CAMS, motion), details
-    if spec.occlusion == "scan":
-        flagged_maps = flag_occluded_scan(scan, inputs.calib, CAMS, motion)
-        maps = {cam: np.where(flags, np.float32(0.0), depth) for cam, (depth, flags) in flagged_maps.items()}
-        details["occlusion_flagged"] = [int(np.count_nonzero(flagged_maps[cam][1])) for cam in CAMS]
+    if lidar.projected is not None:
+        maps = {cam: read_projected(lidar.projected, cam, frame, size) for cam in CAMS}
+        details: dict = {"maps": [str(projected_map_path(lidar.projected, cam, frame)) for cam in CAMS]}
+    else:
+        assert lidar.inputs is not None
+        maps, details = frame_maps(lidar.inputs, frame, lidar.spec, CAMS)
+    if not lidar.audited:
         return maps, details
-    if spec.window is None:
-        raise ValueError("LidarSpec: the window method needs its (kernel, threshold, relative)")
-    maps = project_frame(scan, inputs.calib, CAMS, motion)
-    flagged = []
-    for cam in CAMS:
-        kept = filter_occluded(maps[cam], *spec.window)
-        flagged.append(int(np.count_nonzero(maps[cam]) - np.count_nonzero(kept)))
-        maps[cam] = kept
-    details["occlusion_flagged"] = flagged
+    removed = []
+    for i, cam in enumerate(CAMS):
+        if lidar.flags is not None:
+            classes = read_flags(lidar.flags, cam, frame, size)
+            if np.any((classes != agreement.EMPTY) & ~(maps[cam] > 0)):
+                raise KittiFormatError(lidar.flags.path(cam, frame), "the flags class pixels without a LiDAR point: they were made from other maps")
+        else:
+            if annotated is None:
+                raise ValueError("lidar_targets: the audited source without flags needs the annotated maps")
+            classes = agreement.compare_maps(maps[cam], read_depth_png(annotated[i], size))[1]
+        farther = classes == agreement.FARTHER
+        maps[cam] = np.where(farther, np.float32(0.0), maps[cam])
+        removed.append(int(np.count_nonzero(farther)))
+    details["audit_removed"] = removed
     return maps, details

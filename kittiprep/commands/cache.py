@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 
-from kittiprep.commands.common import positive_int
+from kittiprep.commands.common import add_projection_options, positive_int, projection_spec
 
 
 def _dask_client(address: str, workers: int):
@@ -24,9 +24,10 @@ def run_cache(args: argparse.Namespace) -> int:
     from kittiprep.cache.build import build_cache
     from kittiprep.cache.config import CacheConfig
 
+    spec = projection_spec(args, args.occlusion_method if args.source == "filtered" else None)
     cfg = CacheConfig(raw=args.raw, out=args.out, annotated=args.annotated, split=args.split, drives=tuple(args.drives or ()),
                       source=args.source, height=args.height, width=args.width, jobs=args.jobs, overwrite=args.overwrite,
-                      deskew=args.deskew, velocity_model=args.velocity_model, occlusion_method=args.occlusion_method,
+                      projection=spec, projected=args.projected, flags=tuple(args.flags or ()),
                       **({} if args.target_resize is None else {"target_resize": args.target_resize}))
     if args.dask is None:
         summary = build_cache(cfg, progress=not args.quiet)
@@ -51,13 +52,19 @@ def run_verify(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("cache", help="build the HDF5 cache of stereo images and inverse-depth targets the trainer reads")
     p.add_argument("--raw", required=True, help="KITTI raw root (RAW/<date>/<date>_drive_<NNNN>_sync, calibration in RAW/<date>)")
-    p.add_argument("--out", required=True, help="cache file to write, e.g. data.h5 (its folder must exist)")
-    p.add_argument("--annotated", help="annotated maps' root ({train,val}/<drive>/proj_depth/groundtruth); needed by --source annotated")
+    p.add_argument("--out", required=True, help="cache file to write, e.g. data.h5 (its folder is created if missing)")
+    p.add_argument("--annotated", help="annotated maps' root ({train,val}/<drive>/proj_depth/groundtruth); needed by --source annotated and audited")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--split", help="split file: monodepth2 lines '<date>/<drive> <frame> <l|r>' or SemiDepth's 4-column lists")
     g.add_argument("--drives", nargs="+", metavar="DRIVE", help="drive names (2011_09_26_drive_0001_sync); default: all under --raw")
-    p.add_argument("--source", choices=["annotated", "raw", "filtered"], default="annotated",
-                   help="targets: KITTI's annotated maps (default), projected raw LiDAR, or raw minus flagged occlusions")
+    p.add_argument("--source", choices=["annotated", "raw", "filtered", "audited"], default="annotated",
+                   help="targets: KITTI's annotated maps (default), projected raw LiDAR, raw minus the occlusion filter's points, "
+                        "or raw minus the audit's 'farther' pixels (the annotated frames)")
+    p.add_argument("--projected", metavar="ROOT",
+                   help="read the LiDAR maps from ROOT/[train|val/]<drive>/proj_depth/velodyne_raw (`kittiprep project` output or "
+                        "KITTI's data_depth_velodyne) instead of projecting the scans")
+    p.add_argument("--flags", nargs="+", metavar="ROOT",
+                   help="--source audited: `audit-occlusions` outputs with <drive>/proj_depth/occlusion_flags (default: audit on the fly)")
     p.add_argument("--occlusion-method", choices=["scan", "window"], default="scan",
                    help="filter of --source filtered: rays against the scan's surface (default, as `project --filter-occlusions`) or the map-only window")
     p.add_argument("--height", type=positive_int, default=256)
@@ -66,10 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sparse maps to cache size: keep every point, nearest per pixel (zbuffer, the default), or "
                         "nearest-neighbour sampling as the released SemiDepth code (nearest: the source's density)")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
-    d = p.add_mutually_exclusive_group()
-    d.add_argument("--deskew", dest="deskew", action="store_true", default=None, help="motion-compensate raw scans (default where OXTS exists)")
-    d.add_argument("--no-deskew", dest="deskew", action="store_false")
-    p.add_argument("--velocity-model", choices=["forward", "full"], default="forward")
+    add_projection_options(p, filter_option=False)
     p.add_argument("--overwrite", action="store_true", help="replace an existing cache")
     p.add_argument("--dask", metavar="SCHEDULER", help="build one shard per drive on a Dask cluster (address, or 'local') and join them")
     p.add_argument("--shards", help="shard folder for --dask (default: <out>.shards beside the output; must be shared storage)")

@@ -1,4 +1,4 @@
-"""Argument types shared by the subcommands."""
+"""Argument types and option groups shared by the subcommands."""
 
 from __future__ import annotations
 
@@ -10,3 +10,23 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
     return value
+
+
+def add_projection_options(p: argparse.ArgumentParser, filter_option: bool) -> None:
+    """The options of :class:`kittiprep.lidar_maps.ProjectionSpec` (motion compensation, velocity model)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--deskew", dest="deskew", action="store_true", default=None,
+                   help="motion-compensate the scans (default where OXTS exists; with --projected: as the maps' meta.json says)")
+    g.add_argument("--no-deskew", dest="deskew", action="store_false")
+    p.add_argument("--velocity-model", choices=["forward", "full"], default="forward",
+                   help="forward: OXTS vf + yaw rate (default, best on the official maps); full: also vl, vu")
+    if filter_option:
+        p.add_argument("--filter-occlusions", action="store_true",
+                       help="drop points flagged by the annotation-free occlusion filter; writes proj_depth/velodyne_filtered")
+
+
+def projection_spec(args: argparse.Namespace, occlusion_method: str | None = None):
+    """The :class:`~kittiprep.lidar_maps.ProjectionSpec` the options describe."""
+    from kittiprep.lidar_maps import ProjectionSpec
+
+    return ProjectionSpec(deskew=args.deskew, velocity_model=args.velocity_model, occlusion_method=occlusion_method)

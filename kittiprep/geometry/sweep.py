@@ -1,6 +1,6 @@
 """A sweep's motion for compensation, how far it can move a point, and the points near the views.
 
-Pure geometry shared by projection (:mod:`kittiprep.project.frame`) and the scan-based
+Pure geometry shared by projection (:mod:`kittiprep.lidar_maps`) and the scan-based
 occlusion filter (:mod:`kittiprep.geometry.occlusion`).
 """
 
@@ -12,10 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from kittiprep.calibration import Calibration
+from kittiprep.io.oxts import OxtsPacket
 
 # Motion compensation moves a point by at most ~1.5 m (15 m/s over half a sweep);
 # points farther than this outside the cameras' view are dropped before it.
 MAX_DESKEW_SHIFT = 3.0
+VELOCITY_MODELS = ("forward", "full")
 
 
 @dataclass(frozen=True)
@@ -71,3 +73,19 @@ def near_view(points: np.ndarray, calib: Calibration, cams: Iterable[int], margi
         inside = xyz @ (n @ T[:3, :3]).astype(np.float32) > np.float32(-margin - n @ T[:3, 3])
         keep = inside if keep is None else keep & inside
     return np.flatnonzero(keep)
+
+
+def sweep_motion(
+    packet: OxtsPacket, t_start: float, t_end: float, t_ref: float, model: str = "forward", T_velo_imu: np.ndarray | None = None
+) -> SweepMotion:
+    """Motion of a sweep from its OXTS packet.
+
+    Args:
+        model: ``"forward"`` (forward speed and yaw rate, no side slip: the default,
+            which reproduces the official KITTI maps best) or ``"full"`` (also the
+            leftward and upward velocities).
+    """
+    if model not in VELOCITY_MODELS:
+        raise ValueError(f"velocity model: expected one of {VELOCITY_MODELS}, got {model!r}")
+    velocity = (packet.vf, packet.vl, packet.vu) if model == "full" else (packet.vf, 0.0, 0.0)
+    return SweepMotion(t_start, t_end, t_ref, velocity, packet.wu, T_velo_imu)

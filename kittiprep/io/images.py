@@ -140,3 +140,19 @@ def png_header(path: str | Path) -> tuple[int, int, int, int] | None:
 def is_complete_depth_png(path: str | Path, size: tuple[int, int]) -> bool:
     """Whether a file is a whole uint16 grey PNG of ``(width, height)`` (see :func:`png_header`)."""
     return png_header(path) == (size[0], size[1], 16, 0)
+
+
+def read_gray(path: str | Path, expected_size: tuple[int, int] | None = None) -> np.ndarray:
+    """Read a single-channel uint8 PNG (e.g. occlusion flags) -> (H, W) uint8.
+
+    Raises:
+        KittiFormatError: missing/unreadable file, wrong dtype or size.
+    """
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise KittiFormatError(path, "image is missing or unreadable")
+    if raw.dtype != np.uint8 or raw.ndim != 2:
+        raise KittiFormatError(path, f"expected a single-channel uint8 PNG, got {raw.dtype} with shape {raw.shape}")
+    if expected_size is not None and (raw.shape[1], raw.shape[0]) != tuple(expected_size):
+        raise KittiFormatError(path, f"expected size {expected_size[0]}x{expected_size[1]}, got {raw.shape[1]}x{raw.shape[0]}")
+    return raw

@@ -1,4 +1,23 @@
-"""Paths of KITTI's raw-data and depth-benchmark layouts."""
+"""Every path of KITTI's raw-data and depth-benchmark layouts, and of our stages' outputs.
+
+Raw drive (:class:`DrivePaths`)::
+
+    RAW/<date>/calib_{cam_to_cam,velo_to_cam,imu_to_velo}.txt
+    RAW/<date>/<date>_drive_<NNNN>_sync/image_0X/data/%010d.png, image_0X/timestamps.txt
+    RAW/<date>/<date>_drive_<NNNN>_sync/velodyne_points/data/%010d.bin, timestamps{,_start,_end}.txt
+    RAW/<date>/<date>_drive_<NNNN>_sync/oxts/data/%010d.txt
+
+Depth maps in KITTI's depth layout (:func:`depth_maps`), ``ROOT/[train|val/]<drive>/proj_depth/<kind>/``:
+
+- ``groundtruth``: the annotated maps (``data_depth_annotated``, under ``train/`` or ``val/``);
+- ``velodyne_raw``: projected raw LiDAR, KITTI's official ``data_depth_velodyne`` (under
+  ``train/`` or ``val/``) or ``kittiprep project``'s output (directly under ``ROOT``);
+- ``velodyne_filtered``: ``kittiprep project --filter-occlusions``;
+- ``occlusion_flags``: ``kittiprep audit-occlusions``' per-pixel classes.
+
+Each of our folders carries a ``meta.json`` with the settings that made it.
+Synthetic dense truth: ``TRUTH/<drive>/depth/image_0X/%010d.png`` (:func:`truth_depth_path`).
+"""
 
 from __future__ import annotations
 
@@ -10,12 +29,24 @@ from kittiprep.errors import KittiFormatError
 
 _DRIVE_RE = re.compile(r"^(\d{4}_\d{2}_\d{2})_drive_(\d{4})_sync$")
 
+GROUNDTRUTH = "groundtruth"
+VELODYNE_RAW = "velodyne_raw"
+VELODYNE_FILTERED = "velodyne_filtered"
+OCCLUSION_FLAGS = "occlusion_flags"
+DEPTH_SUBSETS = ("train", "val")  # where KITTI's depth releases put a drive
+META_NAME = "meta.json"
+
 
 @dataclass(frozen=True)
 class DrivePaths:
     """Files of one raw drive ``RAW/<date>/<date>_drive_<NNNN>_sync``."""
 
     root: Path
+
+    @classmethod
+    def in_raw(cls, raw: str | Path, date: str, drive_name: str) -> "DrivePaths":
+        """``RAW/<date>/<drive_name>`` (not validated)."""
+        return cls(Path(raw) / date / drive_name)
 
     @classmethod
     def from_folder(cls, folder: str | Path) -> "DrivePaths":
@@ -51,14 +82,25 @@ class DrivePaths:
     def date_dir(self) -> Path:
         return self.root.parent
 
+    @property
+    def scan_dir(self) -> Path:
+        return self.root / "velodyne_points" / "data"
+
+    @property
+    def oxts_dir(self) -> Path:
+        return self.root / "oxts" / "data"
+
     def scan(self, frame: int) -> Path:
-        return self.root / "velodyne_points" / "data" / f"{frame:010d}.bin"
+        return self.scan_dir / f"{frame:010d}.bin"
+
+    def image_dir(self, cam: int) -> Path:
+        return self.root / f"image_0{cam}" / "data"
 
     def image(self, cam: int, frame: int) -> Path:
-        return self.root / f"image_0{cam}" / "data" / f"{frame:010d}.png"
+        return self.image_dir(cam) / f"{frame:010d}.png"
 
     def oxts(self, frame: int) -> Path:
-        return self.root / "oxts" / "data" / f"{frame:010d}.txt"
+        return self.oxts_dir / f"{frame:010d}.txt"
 
     def timestamps(self, sensor: str, which: str = "") -> Path:
         suffix = f"_{which}" if which else ""
@@ -66,10 +108,60 @@ class DrivePaths:
 
     def frames(self) -> list[int]:
         """Frame indices that have a Velodyne scan, sorted."""
-        return sorted(int(p.stem) for p in (self.root / "velodyne_points" / "data").glob("*.bin"))
+        return sorted(int(p.stem) for p in self.scan_dir.glob("*.bin"))
+
+
+@dataclass(frozen=True)
+class DepthMaps:
+    """One drive's maps of one kind: ``ROOT/[subset/]<drive>/proj_depth/<kind>/``."""
+
+    folder: Path
+
+    def cam_dir(self, cam: int) -> Path:
+        return self.folder / f"image_0{cam}"
+
+    def path(self, cam: int, frame: int, ext: str = "png") -> Path:
+        return self.cam_dir(cam) / f"{frame:010d}.{ext}"
+
+    @property
+    def meta(self) -> Path:
+        return self.folder / META_NAME
+
+
+def depth_maps(root: str | Path, drive_name: str, kind: str, subset: str | None = None) -> DepthMaps:
+    """The maps of ``kind`` of a drive under ``root`` (``subset``: ``train`` or ``val``, or None)."""
+    base = Path(root) / subset if subset else Path(root)
+    return DepthMaps(base / drive_name / "proj_depth" / kind)
+
+
+def find_depth_maps(root: str | Path, drive_name: str, kind: str, subsets: tuple[str | None, ...] = (None, *DEPTH_SUBSETS)) -> DepthMaps | None:
+    """The first of ``root/[subset/]<drive>/proj_depth/<kind>`` that exists, or None.
+
+    The default looks directly under ``root`` (our stages' outputs), then under ``train/``
+    and ``val/`` (KITTI's releases).
+    """
+    for subset in subsets:
+        maps = depth_maps(root, drive_name, kind, subset)
+        if maps.folder.is_dir():
+            return maps
+    return None
 
 
 def depth_map_path(root: str | Path, drive_name: str, kind: str, cam: int, frame: int, split: str | None = None) -> Path:
-    """``root/[split/]<drive>/proj_depth/<kind>/image_0X/%010d.png`` (kind: groundtruth or velodyne_raw)."""
-    base = Path(root) / split if split else Path(root)
-    return base / drive_name / "proj_depth" / kind / f"image_0{cam}" / f"{frame:010d}.png"
+    """``root/[split/]<drive>/proj_depth/<kind>/image_0X/%010d.png``."""
+    return depth_maps(root, drive_name, kind, split).path(cam, frame)
+
+
+def annotated_maps(root: str | Path, drive_name: str, frame: int, cams: tuple[int, ...] = (2, 3), subset: str | None = None) -> tuple[Path, ...] | None:
+    """The annotated maps of ``frame`` for ``cams`` in ``root/{train,val}`` (or ``subset``), all
+    in one subset; None where no subset has them all."""
+    for s in (subset,) if subset else DEPTH_SUBSETS:
+        paths = tuple(depth_map_path(root, drive_name, GROUNDTRUTH, cam, frame, s) for cam in cams)
+        if all(p.is_file() for p in paths):
+            return paths
+    return None
+
+
+def truth_depth_path(truth: str | Path, drive_name: str, cam: int, frame: int) -> Path:
+    """Synthetic dense truth ``TRUTH/<drive>/depth/image_0X/%010d.png``."""
+    return Path(truth) / drive_name / "depth" / f"image_0{cam}" / f"{frame:010d}.png"

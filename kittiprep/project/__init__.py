@@ -1,8 +1,6 @@
 """``kittiprep project``: Velodyne scans into the rectified colour cameras.
 
-Python API (the cache builder and the audit call the same code):
-
-- :func:`kittiprep.project.frame.project_frame`: pure, arrays in, depth maps out.
-- :func:`kittiprep.project.frame.sweep_motion`: the motion of one sweep from its OXTS packet.
-- :func:`kittiprep.project.run.run_projection`: the whole resumable, parallel stage.
+The stage over a whole drive (resumable, parallel): :func:`kittiprep.project.run.run_projection`.
+The projection itself is the library :mod:`kittiprep.lidar_maps` (``project_frame``,
+``frame_maps``, ``ProjectionSpec``), which the audit and the cache call too.
 """

@@ -6,7 +6,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from kittiprep.project.frame import VELOCITY_MODELS
+from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW
+from kittiprep.lidar_maps import ProjectionSpec
 
 FORMATS = ("png", "npz")
 
@@ -19,28 +20,24 @@ class ProjectConfig:
         drive: ``RAW/<date>/<date>_drive_<NNNN>_sync``.
         out: output root; maps go to ``out/<drive>/proj_depth/velodyne_raw/image_0X/``.
         cams: rectified cameras to project into.
-        deskew: motion-compensate (None = where OXTS data exists).
-        velocity_model: ``forward`` (default) or ``full``, see :func:`sweep_motion`.
+        projection: how scans become maps (motion compensation, velocity model, occlusion
+            filter; :class:`kittiprep.lidar_maps.ProjectionSpec`).
         jobs: worker processes (0 = all cores).
         format: ``png`` (uint16, depth * 256) or ``npz`` (float32).
         overwrite: redo frames whose outputs exist.
         skip_bad: record bad frames and go on instead of stopping.
-        filter_occlusions: drop the points the annotation-free occlusion filter flags
-            (:func:`kittiprep.geometry.occlusion.filter_occluded_scan_maps`, its defaults).
         kind: output folder under ``proj_depth`` (None: ``velodyne_raw``, or
-            ``velodyne_filtered`` when filtering).
+            ``velodyne_filtered`` with an occlusion filter).
     """
 
     drive: Path
     out: Path
     cams: tuple[int, ...] = (2, 3)
-    deskew: bool | None = None
-    velocity_model: str = "forward"
+    projection: ProjectionSpec = ProjectionSpec()
     jobs: int = 0
     format: str = "png"
     overwrite: bool = False
     skip_bad: bool = False
-    filter_occlusions: bool = False
     kind: str | None = None
 
     def __post_init__(self) -> None:
@@ -51,12 +48,10 @@ class ProjectConfig:
             raise ValueError(f"cams: expected distinct camera indices from 0-3, got {self.cams}")
         if self.format not in FORMATS:
             raise ValueError(f"format: expected one of {FORMATS}, got {self.format!r}")
-        if self.velocity_model not in VELOCITY_MODELS:
-            raise ValueError(f"velocity_model: expected one of {VELOCITY_MODELS}, got {self.velocity_model!r}")
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
         if self.kind is None:
-            object.__setattr__(self, "kind", "velodyne_filtered" if self.filter_occlusions else "velodyne_raw")
+            object.__setattr__(self, "kind", VELODYNE_RAW if self.projection.occlusion_method is None else VELODYNE_FILTERED)
 
     @property
     def n_jobs(self) -> int:

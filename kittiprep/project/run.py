@@ -8,10 +8,8 @@ flat with the drive's length.
 
 from __future__ import annotations
 
-import json
-import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +19,11 @@ from tqdm import tqdm
 from kittiprep import __version__
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import is_complete_depth_png, read_depth_npz, write_depth_npz, write_depth_png
-from kittiprep.geometry.occlusion import filter_occluded_scan_maps, scan_filter_meta
+from kittiprep.io.layout import DepthMaps, depth_maps
+from kittiprep.io.stage_files import write_meta
+from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.project.config import ProjectConfig
-from kittiprep.project.frame import project_frame
-from kittiprep.project.inputs import DriveInputs, open_drive, output_path
+from kittiprep.raw_drive import DriveInputs, open_drive
 
 CHUNK = 25
 
@@ -69,8 +68,14 @@ class ProjectSummary:
         return "\n".join(lines)
 
 
+def output_maps(cfg: ProjectConfig, drive_name: str) -> DepthMaps:
+    """``out/<drive>/proj_depth/<kind>``."""
+    return depth_maps(cfg.out, drive_name, cfg.kind)
+
+
 def _outputs(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> dict[int, Path]:
-    return {c: output_path(cfg.out, inputs.paths.name, cfg.kind, c, frame, cfg.format) for c in cfg.cams}
+    maps = output_maps(cfg, inputs.paths.name)
+    return {c: maps.path(c, frame, cfg.format) for c in cfg.cams}
 
 
 def _is_done(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> bool:
@@ -87,19 +92,14 @@ def _is_done(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> bool:
     return True
 
 
-def _project_chunk(cfg: ProjectConfig, inputs: DriveInputs, deskew: bool, frames: list[int]) -> list[FrameResult]:
+def _project_chunk(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, frames: list[int]) -> list[FrameResult]:
     results = []
     for frame in frames:
         if not cfg.overwrite and _is_done(cfg, inputs, frame):
             results.append(FrameResult(frame, "skipped"))
             continue
         try:
-            scan = inputs.scan(frame)
-            motion = inputs.motion(frame, cfg.velocity_model) if deskew else None
-            if cfg.filter_occlusions:
-                maps = filter_occluded_scan_maps(scan, inputs.calib, cfg.cams, motion)
-            else:
-                maps = project_frame(scan, inputs.calib, cfg.cams, motion)
+            maps, details = frame_maps(inputs, frame, spec, cfg.cams)
         except KittiFormatError as exc:
             if not cfg.skip_bad:
                 raise
@@ -107,30 +107,32 @@ def _project_chunk(cfg: ProjectConfig, inputs: DriveInputs, deskew: bool, frames
             continue
         for cam, path in _outputs(cfg, inputs, frame).items():
             (write_depth_png if cfg.format == "png" else write_depth_npz)(path, maps[cam])
-        results.append(FrameResult(frame, "done", len(scan), tuple(int(np.count_nonzero(maps[c])) for c in cfg.cams)))
+        results.append(FrameResult(frame, "done", details["points"], tuple(int(np.count_nonzero(maps[c])) for c in cfg.cams)))
     return results
 
 
 def _remove_temporaries(cfg: ProjectConfig, inputs: DriveInputs) -> None:
     for cam in cfg.cams:
-        folder = output_path(cfg.out, inputs.paths.name, cfg.kind, cam, 0, cfg.format).parent
-        for tmp in folder.glob("*.tmp.*"):
+        for tmp in output_maps(cfg, inputs.paths.name).cam_dir(cam).glob("*.tmp.*"):
             tmp.unlink(missing_ok=True)
 
 
 def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     """Project every frame of ``cfg.drive``.
 
+    The output folders are created where missing.
+
     Raises:
         KittiFormatError: on bad input (the first bad frame, unless ``skip_bad``); the
             frames finished before it keep their complete outputs, nothing is half-written.
     """
     t0 = time.perf_counter()
-    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.deskew)
-    if not cfg.out.is_dir():
-        raise KittiFormatError(cfg.out, "output folder does not exist")
+    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew)
+    spec = replace(cfg.projection, deskew=deskew)
+    if cfg.out.exists() and not cfg.out.is_dir():
+        raise KittiFormatError(cfg.out, "output path is a file; expected a folder")
     for cam in cfg.cams:
-        output_path(cfg.out, inputs.paths.name, cfg.kind, cam, 0, cfg.format).parent.mkdir(parents=True, exist_ok=True)
+        output_maps(cfg, inputs.paths.name).cam_dir(cam).mkdir(parents=True, exist_ok=True)
     _remove_temporaries(cfg, inputs)  # left by a killed run
     frames = list(inputs.frames)
     chunks = [frames[i : i + CHUNK] for i in range(0, len(frames), CHUNK)]
@@ -138,7 +140,7 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     summary = ProjectSummary(drive=str(inputs.paths.root), deskew=deskew, frames=len(frames), image_size=inputs.calib.image_size)
     points, filled = [], []
     try:
-        tasks = Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_project_chunk)(cfg, inputs, deskew, ch) for ch in chunks)
+        tasks = Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_project_chunk)(cfg, inputs, spec, ch) for ch in chunks)
         with tqdm(total=len(frames), desc="project", unit="frame", disable=not progress) as bar:
             for part in tasks:
                 for r in part:
@@ -157,18 +159,14 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     if points:
         summary.points_per_scan = float(np.mean(points))
         summary.filled_per_camera = {c: float(np.mean([f[i] for f in filled])) for i, c in enumerate(cfg.cams)}
-    _write_meta(cfg, inputs, deskew)
+    _write_meta(cfg, inputs, spec)
     summary.seconds = time.perf_counter() - t0
     return summary
 
 
-def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, deskew: bool) -> None:
-    """``<drive>/proj_depth/<kind>/meta.json``: how the maps were made (read by the audit)."""
-    folder = cfg.out / inputs.paths.name / "proj_depth" / cfg.kind
-    meta = {"generator": "kittiprep project", "version": __version__, "deskew": deskew, "velocity_model": cfg.velocity_model,
+def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec) -> None:
+    """``<drive>/proj_depth/<kind>/meta.json``: how the maps were made (read by audit and cache)."""
+    meta = {"generator": "kittiprep project", "version": __version__, **spec.meta(),
             "deskew_reference": "velodyne_points/timestamps.txt (mid-sweep)", "cams": list(cfg.cams), "format": cfg.format,
-            "pixel": "(round(u), round(v)), nearest point per pixel", "depth": "camera z in metres",
-            "occlusion_filter": scan_filter_meta() if cfg.filter_occlusions else None}
-    tmp = folder / "meta.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=2) + "\n")
-    os.replace(tmp, folder / "meta.json")
+            "pixel": "(round(u), round(v)), nearest point per pixel", "depth": "camera z in metres"}
+    write_meta(output_maps(cfg, inputs.paths.name), meta)

@@ -9,17 +9,18 @@ import shutil
 import numpy as np
 import pytest
 
-from kittiprep.audit.compare import AGREES, FARTHER, NEARER, UNSUPPORTED, classify, compare_maps
+from kittiprep.agreement import AGREES, FARTHER, NEARER, UNSUPPORTED, classify, compare_maps
 from kittiprep.audit.config import AuditConfig
-from kittiprep.audit.filter_eval import synthetic_maps
-from kittiprep.audit.labels import annotated_pixel_truth, precision_recall
+from bench.occlusion.filter_eval import synthetic_maps
+from bench.occlusion.labels import annotated_pixel_truth, precision_recall
 from kittiprep.audit.run import run_audit
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, write_depth_png
 from kittiprep.metrics import depth_metrics
+from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig
-from kittiprep.project.frame import project_frame
-from kittiprep.project.inputs import open_drive
+from kittiprep.lidar_maps import project_frame
+from kittiprep.raw_drive import open_drive
 from kittiprep.project.run import run_projection
 
 
@@ -145,7 +146,7 @@ def test_bad_inputs(synth_drive, tmp_path):
 def test_project_filter_occlusions_writes_a_third_source(synth_drive, tmp_path):
     cfg, _ = synth_drive
     drive = cfg.out / "raw" / cfg.date / cfg.drive_name
-    summary = run_projection(ProjectConfig(drive=drive, out=tmp_path, jobs=1, filter_occlusions=True), progress=False)
+    summary = run_projection(ProjectConfig(drive=drive, out=tmp_path, jobs=1, projection=ProjectionSpec(occlusion_method="scan")), progress=False)
     folder = tmp_path / cfg.drive_name / "proj_depth" / "velodyne_filtered"
     meta = json.loads((folder / "meta.json").read_text())
     assert meta["occlusion_filter"]["kernel"] == 5

@@ -6,12 +6,12 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from kittiprep.audit.filter_eval import clear_recall, real_maps, score, synthetic_maps
+from bench.occlusion.filter_eval import clear_recall, real_maps, score, synthetic_maps
 from kittiprep.geometry import occlusion
 from kittiprep.geometry.projection import project_to_camera
 from kittiprep.geometry.scan_mesh import MeshParams, camera_centre, flag_occluded_points, ring_seam, scan_rings, zip_rings
-from kittiprep.project.frame import project_frame
-from kittiprep.project.inputs import open_drive
+from kittiprep.lidar_maps import project_frame
+from kittiprep.raw_drive import open_drive
 from kittiprep.synth.world import builtin_calibration
 
 CALIB = builtin_calibration()

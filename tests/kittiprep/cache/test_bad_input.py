@@ -100,9 +100,11 @@ def test_split_line_naming_a_frame_that_does_not_exist(small, tmp_path):
 def test_output_folder_missing_and_existing_output(small, tmp_path, capsys):
     raw, annotated, name, out = small
     args = ["cache", "--raw", str(raw), "--annotated", str(annotated), "--jobs", "1", "--quiet"]
-    assert main([*args, "--out", str(tmp_path / "nowhere" / "data.h5")]) == 2
-    assert "nowhere: output folder does not exist" in capsys.readouterr().err
+    # A missing output folder is created (after the inputs are checked: bad input leaves nothing).
+    assert main([*args, "--out", str(tmp_path / "nowhere" / "data.h5"), "--drives", "2011_09_26_drive_0042_sync"]) == 2
     assert not (tmp_path / "nowhere").exists()
+    assert main([*args, "--out", str(tmp_path / "nowhere" / "data.h5")]) == 0
+    assert (tmp_path / "nowhere" / "data.h5").is_file()
     out.write_bytes(b"precious")
     assert main([*args, "--out", str(out)]) == 2
     assert "cache already exists (use --overwrite to replace it)" in capsys.readouterr().err
@@ -148,9 +150,14 @@ def test_missing_roots_and_no_targets(small, tmp_path, capsys):
     (dict(out="x.h5.partial"), "temporary files"),
 ])
 def test_bad_configuration(kwargs, fragment):
+    from kittiprep.lidar_maps import ProjectionSpec
+
     base = dict(raw="raw", out="data.h5", annotated="annotated")
+    # The projection's settings are the cache configuration's ProjectionSpec.
+    spec_keys = {"velocity_model", "occlusion_kernel", "occlusion_threshold", "occlusion_method"}
+    spec = {k: v for k, v in kwargs.items() if k in spec_keys}
     with pytest.raises(ValueError, match=fragment):
-        CacheConfig(**{**base, **kwargs})
+        CacheConfig(**{**base, **{k: v for k, v in kwargs.items() if k not in spec_keys}}, **({"projection": ProjectionSpec(**spec)} if spec else {}))
 
 
 def test_bad_drive_name_on_the_command_line(small, capsys):

@@ -17,8 +17,9 @@ from kittiprep.cli import main
 from kittiprep.geometry.occlusion import filter_occluded, filter_occluded_scan_maps
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import DrivePaths, depth_map_path
-from kittiprep.project.frame import project_frame
-from kittiprep.project.inputs import open_drive
+from kittiprep.lidar_maps import ProjectionSpec
+from kittiprep.lidar_maps import project_frame
+from kittiprep.raw_drive import open_drive
 
 
 def sample_targets(d: dict, view: str, i: int, height: int, width: int) -> np.ndarray:
@@ -77,7 +78,7 @@ def test_raw_and_filtered_sources(synth_drive, tmp_path, cache_io):
     base = dict(raw=cfg.out / "raw", height=128, width=256, jobs=2)
     assert build_cache(CacheConfig(out=outs["raw"], source="raw", **base), progress=False).samples == 12
     assert build_cache(CacheConfig(out=outs["scan"], source="filtered", **base), progress=False).samples == 12
-    window = CacheConfig(out=outs["window"], source="filtered", occlusion_method="window", **base)
+    window = CacheConfig(out=outs["window"], source="filtered", projection=ProjectionSpec(occlusion_method="window"), **base)
     assert build_cache(window, progress=False).samples == 12
     d = {name: datasets(out) for name, out in outs.items()}
     raw = d["raw"]

@@ -18,13 +18,13 @@ from kittiprep.errors import KittiFormatError
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import project_scan
 from kittiprep.io.images import is_complete_depth_png, read_depth_npz, read_depth_png
-from kittiprep.io.layout import DrivePaths
+from kittiprep.io.layout import DrivePaths, depth_map_path, depth_maps
 from kittiprep.io.oxts import read_oxts
 from kittiprep.io.timestamps import read_timestamps
 from kittiprep.io.velodyne import read_scan
 from kittiprep.project.config import ProjectConfig
-from kittiprep.project.frame import project_frame, sweep_motion
-from kittiprep.project.inputs import output_path
+from kittiprep.lidar_maps import project_frame, sweep_motion
+from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.run import run_projection
 from kittiprep.synth.replicate import replicate_drive
 from kittiprep.synth.world import builtin_calibration
@@ -134,7 +134,7 @@ def test_run_writes_kitti_layout_and_resumes(long_drive, tmp_path):
     summary = run_projection(cfg, progress=False)
     assert summary.done == 40 and summary.deskew and not summary.bad
     assert 15_000 < summary.filled_per_camera[2] < 22_000
-    first = output_path(out, long_drive.name, "velodyne_raw", 3, 0, "png")
+    first = depth_map_path(out, long_drive.name, "velodyne_raw", 3, 0)
     assert first == out / long_drive.name / "proj_depth" / "velodyne_raw" / "image_03" / "0000000000.png"
     assert is_complete_depth_png(first, (1242, 375))
     again = run_projection(cfg, progress=False)
@@ -148,12 +148,12 @@ def test_run_writes_kitti_layout_and_resumes(long_drive, tmp_path):
 def test_npz_format_and_no_deskew(long_drive, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    cfg = ProjectConfig(drive=long_drive.root, out=out, cams=(2,), deskew=False, format="npz", jobs=1)
+    cfg = ProjectConfig(drive=long_drive.root, out=out, cams=(2,), projection=ProjectionSpec(deskew=False), format="npz", jobs=1)
     summary = run_projection(cfg, progress=False)
     assert summary.done == 40 and not summary.deskew
-    depth = read_depth_npz(output_path(out, long_drive.name, "velodyne_raw", 2, 3, "npz"), (1242, 375))
+    depth = read_depth_npz(depth_maps(out, long_drive.name, "velodyne_raw").path(2, 3, "npz"), (1242, 375))
     assert depth.dtype == np.float32 and np.count_nonzero(depth) > 10_000
-    assert not output_path(out, long_drive.name, "velodyne_raw", 3, 3, "npz").exists()
+    assert not depth_maps(out, long_drive.name, "velodyne_raw").path(3, 3, "npz").exists()
 
 
 def _outputs(out):
@@ -221,7 +221,7 @@ def test_skip_bad_records_and_goes_on(long_drive, tmp_path):
     out.mkdir()
     summary = run_projection(ProjectConfig(drive=long_drive.root, out=out, jobs=2, skip_bad=True), progress=False)
     assert summary.done == 39 and len(summary.bad) == 1 and "0000000007.bin" in summary.bad[0]
-    assert not output_path(out, long_drive.name, "velodyne_raw", 2, 7, "png").exists()
+    assert not depth_map_path(out, long_drive.name, "velodyne_raw", 2, 7).exists()
     assert "bad: " in summary.render()
 
 
@@ -235,6 +235,7 @@ def test_not_a_drive_folder_and_cli_errors(tmp_path, capsys):
         ProjectConfig(drive=tmp_path, out=tmp_path, cams=(2, 7))
 
 
-def test_missing_output_folder(long_drive, tmp_path):
-    with pytest.raises(KittiFormatError, match="output folder does not exist"):
-        run_projection(ProjectConfig(drive=long_drive.root, out=tmp_path / "missing"), progress=False)
+def test_missing_output_folder_is_created(long_drive, tmp_path):
+    out = tmp_path / "missing" / "deeper"
+    summary = run_projection(ProjectConfig(drive=long_drive.root, out=out, cams=(2,), jobs=1), progress=False)
+    assert summary.done == len(long_drive.frames()) and depth_map_path(out, long_drive.name, "velodyne_raw", 2, 0).is_file()

@@ -1,4 +1,4 @@
-"""Scoring annotation-free occlusion filters (used by ``bench/occlusion_filter.py``).
+"""Scoring annotation-free occlusion filters (used by ``bench/occlusion_filter.py`` and the filter's tests).
 
 Candidates:
 
@@ -20,13 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.audit.labels import annotated_pixel_truth, load_visibility, precision_recall, synthetic_pixel_truth
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.occlusion import flag_occluded, scan_occlusion_maps
 from kittiprep.geometry.scan_mesh import MeshParams
 from kittiprep.io.images import read_depth_png
-from kittiprep.project.frame import SweepMotion, project_frame
-from kittiprep.project.inputs import open_drive
+from kittiprep.io.layout import DepthMaps, truth_depth_path
+from kittiprep.lidar_maps import SweepMotion, project_frame
+from kittiprep.raw_drive import open_drive
+
+from .labels import annotated_pixel_truth, load_visibility, precision_recall, synthetic_pixel_truth
 
 CLEAR = 0.2  # an artifact farther than this fraction beyond the surface seen is "clear"
 
@@ -68,7 +70,7 @@ def synthetic_maps(drive: Path, truth: Path, frames: Iterable[int], cams: Iterab
         scan, motion = inputs.scan(frame), inputs.motion(frame, "forward")
         for cam in cams:
             depth, occluded = synthetic_pixel_truth(scan, load_visibility(truth, frame, cam), inputs.calib, cam, motion)
-            true_depth = read_depth_png(truth / "depth" / f"image_0{cam}" / f"{frame:010d}.png", inputs.calib.image_size)
+            true_depth = read_depth_png(truth_depth_path(truth.parent, truth.name, cam, frame), inputs.calib.image_size)
             beyond = (true_depth == 0) | (depth > true_depth * (1 + threshold))
             farther = (depth > 0) & beyond
             clear = occluded & (depth > 0) & ((true_depth == 0) | (depth > true_depth * (1 + CLEAR)))
@@ -84,7 +86,7 @@ def real_maps(drive: Path, annotated: Path, frame: int, cams: Iterable[int] = (2
     maps = project_frame(scan, inputs.calib, tuple(cams), motion)
     out = []
     for cam in cams:
-        ann = read_depth_png(annotated / f"image_0{cam}" / f"{frame:010d}.png", inputs.calib.image_size)
+        ann = read_depth_png(DepthMaps(annotated).path(cam, frame), inputs.calib.image_size)
         artifact, scored = annotated_pixel_truth(maps[cam], ann, threshold)
         clear = artifact & (maps[cam] > ann * (1 + CLEAR))
         out.append(LabelledMap(maps[cam], inputs.calib.K(cam), artifact, scored, clear, scan, inputs.calib, cam, motion))

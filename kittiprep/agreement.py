@@ -1,12 +1,16 @@
-"""Per-pixel comparison of a projected raw LiDAR map with an annotated map.
+"""Per-pixel agreement of a projected raw LiDAR map with an annotated map.
 
-Each raw point (a filled pixel of the z-buffered map) gets one class:
+The audit (``kittiprep audit-occlusions``) writes these classes as its occlusion flags
+and the cache's ``audited`` source drops the ``FARTHER`` ones. Each raw point (a filled
+pixel of the z-buffered map within the depth range) gets one class, stored as a uint8 code:
 
 - ``AGREES``: an annotation exists and ``|raw - annotated| <= threshold * annotated``;
 - ``FARTHER``: farther than that: an occlusion artifact, the LiDAR saw a surface the
   camera cannot see at that pixel;
 - ``NEARER``: nearer than that;
-- ``UNSUPPORTED``: no annotation at the pixel.
+- ``UNSUPPORTED``: no annotation at the pixel;
+
+and ``EMPTY`` (0) is a pixel without a raw point in the depth range.
 """
 
 from __future__ import annotations
@@ -19,9 +23,14 @@ from kittiprep.metrics import DepthMetrics, depth_metrics
 
 EMPTY, AGREES, FARTHER, NEARER, UNSUPPORTED = 0, 1, 2, 3, 4
 CLASS_NAMES = {AGREES: "agrees", FARTHER: "farther", NEARER: "nearer", UNSUPPORTED: "unsupported"}
+CODES = {"0": "no raw point (within the depth range)", "1": "agrees", "2": "farther = occlusion artifact", "3": "nearer", "4": "unsupported (no annotation)"}
+# Defaults of the comparison (the paper caps depth at 80 m).
+THRESHOLD = 0.05
+MIN_DEPTH = 1e-3
+MAX_DEPTH = 80.0
 
 
-def classify(raw: np.ndarray, annotated: np.ndarray, threshold: float = 0.05) -> np.ndarray:
+def classify(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD) -> np.ndarray:
     """Class of every pixel (no depth range).
 
     Args:
@@ -60,7 +69,7 @@ class MapComparison:
         return self.counts["farther"] / self.n_overlap if self.n_overlap else float("nan")
 
 
-def compare_maps(raw: np.ndarray, annotated: np.ndarray, threshold: float = 0.05, min_depth: float = 1e-3, max_depth: float = 80.0) -> tuple[MapComparison, np.ndarray]:
+def compare_maps(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD, min_depth: float = MIN_DEPTH, max_depth: float = MAX_DEPTH) -> tuple[MapComparison, np.ndarray]:
     """Compare one raw map with its annotated map (both restricted to ``(min, max)`` depth).
 
     Works on the raw map's filled pixels only (a few percent of the image).

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.audit.compare import AGREES, FARTHER, NEARER, classify
+from kittiprep.agreement import AGREES, FARTHER, NEARER, classify
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera

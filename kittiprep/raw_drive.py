@@ -1,4 +1,8 @@
-"""Everything ``project`` reads from a raw drive, validated before any work starts."""
+"""A KITTI raw drive opened for reading scans: calibration, frames, sweep timing, OXTS.
+
+The library every stage that reads scans uses (``project``, ``audit-occlusions``,
+``cache``); it checks the drive before any work starts.
+"""
 
 from __future__ import annotations
 
@@ -9,16 +13,16 @@ import numpy as np
 
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.errors import KittiFormatError
+from kittiprep.geometry.sweep import SweepMotion, sweep_motion
 from kittiprep.io.layout import DrivePaths
 from kittiprep.io.oxts import read_oxts
 from kittiprep.io.timestamps import read_timestamps
 from kittiprep.io.velodyne import ROW_BYTES, read_scan
-from kittiprep.project.frame import SweepMotion, sweep_motion
 
 
 @dataclass(frozen=True)
 class DriveInputs:
-    """A raw drive opened for projection.
+    """A raw drive opened for reading scans.
 
     Attributes:
         paths: file layout.
@@ -79,8 +83,8 @@ def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None) ->
     calib = load_calibration(paths.date_dir)
     frames = tuple(paths.frames())
     if not frames:
-        raise KittiFormatError(paths.root / "velodyne_points" / "data", "no .bin scans in the drive")
-    has_oxts = (paths.root / "oxts" / "data").is_dir()
+        raise KittiFormatError(paths.scan_dir, "no .bin scans in the drive")
+    has_oxts = paths.oxts_dir.is_dir()
     if deskew is None:
         deskew = has_oxts
     for frame in frames:
@@ -93,14 +97,10 @@ def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None) ->
     timing = (None, None, None)
     if deskew:
         if not has_oxts:
-            raise KittiFormatError(paths.root / "oxts" / "data", "motion compensation needs OXTS data (or pass --no-deskew)")
+            raise KittiFormatError(paths.oxts_dir, "motion compensation needs OXTS data (or pass --no-deskew)")
         for frame in frames:
             if not paths.oxts(frame).is_file():
                 raise KittiFormatError(paths.oxts(frame), f"OXTS packet of frame {frame} is missing")
         timing = _timing(paths, frames[-1] + 1)
     return DriveInputs(paths, calib, frames, *timing, has_oxts), deskew
 
-
-def output_path(out: Path, drive_name: str, kind: str, cam: int, frame: int, fmt: str) -> Path:
-    """``out/<drive>/proj_depth/<kind>/image_0X/%010d.<fmt>``."""
-    return out / drive_name / "proj_depth" / kind / f"image_0{cam}" / f"{frame:010d}.{fmt}"

@@ -1,0 +1,58 @@
+"""The audit's results: one entry per frame, camera and motion compensation; the drive summary."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kittiprep.metrics import METRIC_NAMES, DepthMetrics
+
+DISTANCE_BINS = np.array([0, 5, 10, 15, 20, 30, 40, 60, 80], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class FrameEntry:
+    """One row of the report."""
+
+    frame: int
+    cam: int
+    deskew: bool | None
+    n_points: int
+    n_overlap: int
+    overlap_fraction: float
+    metrics: DepthMetrics
+    artifact_fraction: float
+    counts: dict[str, int]
+    overlap_by_distance: tuple[int, ...]
+    artifacts_by_distance: tuple[int, ...]
+
+    def row(self) -> dict:
+        return {"frame": self.frame, "cam": self.cam, "deskew": self.deskew, "n_points": self.n_points, "n_overlap": self.n_overlap,
+                "overlap_fraction": self.overlap_fraction, **self.metrics.as_dict(), "artifact_fraction": self.artifact_fraction,
+                **{f"n_{k}": v for k, v in self.counts.items()}}
+
+
+@dataclass(frozen=True)
+class AuditResult:
+    entries: list[FrameEntry]
+    frames_without_annotation: dict[int, list[int]]  # per camera
+    deskew_variants: tuple[bool | None, ...]
+    seconds: float
+
+
+def summarize(entries: list[FrameEntry]) -> dict:
+    """Drive summary per (camera, deskew): metrics averaged per frame; fractions pooled."""
+    groups: dict[tuple, list[FrameEntry]] = {}
+    for e in entries:
+        groups.setdefault((e.cam, e.deskew), []).append(e)
+    out = []
+    for (cam, deskew), group in sorted(groups.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
+        n_points = sum(e.n_points for e in group)
+        n_overlap = sum(e.n_overlap for e in group)
+        n_far = sum(e.counts["farther"] for e in group)
+        mean = DepthMetrics.mean([e.metrics for e in group])
+        out.append({"frame": "all", "cam": cam, "deskew": deskew, "frames": len(group), "n_points": n_points,
+                    "overlap_fraction": n_overlap / n_points if n_points else float("nan"), **mean.as_dict(),
+                    "artifact_fraction": n_far / n_overlap if n_overlap else float("nan")})
+    return {"groups": out, "metric_names": list(METRIC_NAMES)}

@@ -1,0 +1,169 @@
+"""Scan -> depth maps: the one projection of a drive's frame into the cameras.
+
+``project``, ``audit-occlusions`` and ``cache`` all make their LiDAR maps here, each
+with a :class:`ProjectionSpec` (motion compensation, velocity model, occlusion filter
+and its parameters) in its configuration. A stage that reads another stage's maps
+checks that the folder's ``meta.json`` agrees with its own spec
+(:func:`agree_with_upstream`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from kittiprep.calibration import Calibration
+from kittiprep.geometry.deskew import deskew_points
+from kittiprep.geometry.occlusion import DEFAULT_KERNEL, DEFAULT_RELATIVE, DEFAULT_THRESHOLD, filter_occluded, flag_occluded_scan, scan_filter_meta
+from kittiprep.geometry.projection import MIN_DEPTH, project_scan
+from kittiprep.geometry.sweep import VELOCITY_MODELS, SweepMotion, max_shift, near_view, sweep_motion
+from kittiprep.raw_drive import DriveInputs
+
+__all__ = ["MIN_DEPTH", "OCCLUSION_METHODS", "ProjectionSpec", "SweepMotion", "VELOCITY_MODELS", "agree_with_upstream",
+           "frame_maps", "project_frame", "sweep_motion"]
+
+OCCLUSION_METHODS = ("scan", "window")
+
+
+@dataclass(frozen=True)
+class ProjectionSpec:
+    """How a scan becomes depth maps.
+
+    Attributes:
+        deskew: motion-compensate the sweep (None = where OXTS data exists; see :meth:`resolved`).
+        velocity_model: OXTS velocity model of the compensation (:func:`sweep_motion`).
+        occlusion_method: drop the points an annotation-free occlusion filter flags:
+            ``scan`` (camera rays cast against the scan's own surface,
+            :func:`~kittiprep.geometry.occlusion.flag_occluded_scan`), ``window`` (map only,
+            :func:`~kittiprep.geometry.occlusion.filter_occluded`), or None (raw maps).
+        occlusion_kernel, occlusion_threshold, occlusion_relative: the ``window`` method's parameters.
+    """
+
+    deskew: bool | None = None
+    velocity_model: str = "forward"
+    occlusion_method: str | None = None
+    occlusion_kernel: int = DEFAULT_KERNEL
+    occlusion_threshold: float = DEFAULT_THRESHOLD
+    occlusion_relative: float = DEFAULT_RELATIVE
+
+    def __post_init__(self) -> None:
+        if self.velocity_model not in VELOCITY_MODELS:
+            raise ValueError(f"velocity_model: expected one of {VELOCITY_MODELS}, got {self.velocity_model!r}")
+        if self.occlusion_method is not None and self.occlusion_method not in OCCLUSION_METHODS:
+            raise ValueError(f"occlusion_method: expected one of {OCCLUSION_METHODS} or None, got {self.occlusion_method!r}")
+        if self.occlusion_kernel < 1 or self.occlusion_kernel % 2 == 0:
+            raise ValueError(f"occlusion_kernel: expected an odd size >= 1, got {self.occlusion_kernel}")
+        if self.occlusion_threshold < 0 or self.occlusion_relative < 0:
+            raise ValueError("occlusion_threshold and occlusion_relative must be >= 0")
+
+    def resolved(self, has_oxts: bool) -> "ProjectionSpec":
+        """This spec with ``deskew`` decided for a drive (None -> whether it has OXTS data)."""
+        return self if self.deskew is not None else replace(self, deskew=has_oxts)
+
+    def occlusion_filter(self) -> dict | None:
+        """The occlusion filter and its parameters (JSON-ready), None without one."""
+        if self.occlusion_method is None:
+            return None
+        if self.occlusion_method == "scan":
+            return scan_filter_meta()
+        return {"method": "window", "kernel": self.occlusion_kernel, "threshold": self.occlusion_threshold,
+                "relative": self.occlusion_relative}
+
+    def meta(self) -> dict:
+        """What decides the maps (JSON-ready), as ``meta.json`` and the cache's attributes record it."""
+        return {"deskew": self.deskew, "velocity_model": self.velocity_model, "min_depth": MIN_DEPTH,
+                "occlusion_filter": self.occlusion_filter()}
+
+
+def project_frame(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, np.ndarray]:
+    """Sparse depth maps of one scan in the requested cameras.
+
+    Args:
+        points: (N, 4) raw Velodyne scan.
+        calib: calibration of the drive's day.
+        cams: rectified camera indices (2, 3 for the colour pair).
+        motion: compensate the sweep's ego-motion first, or None for a plain projection.
+
+    Returns:
+        ``{cam: (H, W) float32 depth in metres}``, 0 where there is no point.
+    """
+    if motion is not None:
+        cams = tuple(cams)
+        points = np.take(points, near_view(points, calib, cams, max_shift(points, motion)), axis=0)
+        points = deskew_points(points, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate, motion.T_velo_imu)
+    return project_scan(points, calib, cams)
+
+
+def frame_maps(inputs: DriveInputs, frame: int, spec: ProjectionSpec, cams: tuple[int, ...]) -> tuple[dict[int, np.ndarray], dict]:
+    """The maps of one frame of an opened drive, made as ``spec`` says.
+
+    Args:
+        spec: with ``deskew`` resolved (:meth:`ProjectionSpec.resolved`).
+
+    Returns:
+        ``({cam: (H, W) float32 depth}, details)``; ``details`` records the scan size, whether
+        it was deskewed and, with an occlusion filter, how many pixels it emptied per camera.
+
+    Raises:
+        KittiFormatError: a bad scan, OXTS packet or timestamp.
+        ValueError: ``spec.deskew`` is not resolved.
+    """
+    if spec.deskew is None:
+        raise ValueError("frame_maps: resolve the spec's deskew for the drive first (ProjectionSpec.resolved)")
+    scan = inputs.scan(frame)
+    motion = inputs.motion(frame, spec.velocity_model) if spec.deskew else None
+    details: dict = {"points": int(len(scan)), "deskew": bool(spec.deskew)}
+    if spec.occlusion_method is None:
+        return project_frame(scan, inputs.calib, cams, motion), details
+    if spec.occlusion_method == "scan":
+        flagged_maps = flag_occluded_scan(scan, inputs.calib, cams, motion)
+        maps = {cam: np.where(flags, np.float32(0.0), depth) for cam, (depth, flags) in flagged_maps.items()}
+        details["occlusion_flagged"] = [int(np.count_nonzero(flagged_maps[cam][1])) for cam in cams]
+        return maps, details
+    maps = project_frame(scan, inputs.calib, cams, motion)
+    flagged = []
+    for cam in cams:
+        kept = filter_occluded(maps[cam], spec.occlusion_kernel, spec.occlusion_threshold, spec.occlusion_relative)
+        flagged.append(int(np.count_nonzero(maps[cam]) - np.count_nonzero(kept)))
+        maps[cam] = kept
+    details["occlusion_flagged"] = flagged
+    return maps, details
+
+
+def agree_with_upstream(spec: ProjectionSpec, cams: Iterable[int], meta: dict, where: str | Path) -> ProjectionSpec:
+    """``spec`` checked against the ``meta.json`` of the maps a stage reads, ``deskew`` adopted.
+
+    Args:
+        spec: what the reading stage asks for (``deskew`` None = whatever upstream did).
+        cams: the cameras it needs.
+        meta: the upstream ``meta.json`` (``deskew``, ``velocity_model``, ``cams``,
+            ``occlusion_filter``); empty = unknown provenance (KITTI's own maps), nothing to check.
+        where: the ``meta.json``, named in the error.
+
+    Returns:
+        ``spec`` with upstream's ``deskew`` where ``spec`` left it open.
+
+    Raises:
+        ValueError: one line naming both settings where they disagree.
+    """
+    if not meta:
+        return spec
+    up_deskew = meta.get("deskew")
+
+    def refuse(what: str, ours, theirs) -> ValueError:
+        return ValueError(f"{what}: this run asks for {ours!r} but {where} says the maps were made with {theirs!r}")
+
+    if spec.deskew is not None and up_deskew is not None and bool(spec.deskew) != bool(up_deskew):
+        raise refuse("deskew", spec.deskew, up_deskew)
+    deskewed = spec.deskew if spec.deskew is not None else up_deskew
+    if deskewed and meta.get("velocity_model") not in (None, spec.velocity_model):
+        raise refuse("velocity model", spec.velocity_model, meta.get("velocity_model"))
+    missing = [c for c in cams if "cams" in meta and c not in meta["cams"]]
+    if missing:
+        raise refuse("cameras", list(cams), meta["cams"])
+    if "occlusion_filter" in meta and meta["occlusion_filter"] != spec.occlusion_filter():
+        raise refuse("occlusion filter", spec.occlusion_filter(), meta["occlusion_filter"])
+    return spec if spec.deskew is not None or up_deskew is None else replace(spec, deskew=bool(up_deskew))
