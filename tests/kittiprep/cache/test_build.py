@@ -17,8 +17,7 @@ from kittiprep.cli import main
 from kittiprep.geometry.occlusion import filter_occluded, filter_occluded_scan_maps
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import DrivePaths, depth_map_path
-from kittiprep.lidar_maps import ProjectionSpec
-from kittiprep.lidar_maps import project_frame
+from kittiprep.lidar_maps import ProjectionSpec, project_frame
 from kittiprep.raw_drive import open_drive
 
 
