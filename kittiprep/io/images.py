@@ -59,6 +59,17 @@ def encode_depth(depth: np.ndarray) -> np.ndarray:
     return out.reshape(depth.shape)
 
 
+def _read_single_channel(path: str | Path, dtype: type, expected_size: tuple[int, int] | None, what: str) -> np.ndarray:
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise KittiFormatError(path, f"{what} is missing or unreadable")
+    if raw.dtype != dtype or raw.ndim != 2:
+        raise KittiFormatError(path, f"expected a single-channel {np.dtype(dtype).name} PNG, got {raw.dtype} with shape {raw.shape}")
+    if expected_size is not None and (raw.shape[1], raw.shape[0]) != tuple(expected_size):
+        raise KittiFormatError(path, f"expected size {expected_size[0]}x{expected_size[1]}, got {raw.shape[1]}x{raw.shape[0]}")
+    return raw
+
+
 def read_depth_png(path: str | Path, expected_size: tuple[int, int] | None = None) -> np.ndarray:
     """Read a KITTI depth PNG.
 
@@ -72,14 +83,7 @@ def read_depth_png(path: str | Path, expected_size: tuple[int, int] | None = Non
     Raises:
         KittiFormatError: missing/unreadable file, wrong dtype or size.
     """
-    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if raw is None:
-        raise KittiFormatError(path, "depth map is missing or unreadable")
-    if raw.dtype != np.uint16 or raw.ndim != 2:
-        raise KittiFormatError(path, f"expected a single-channel uint16 PNG, got {raw.dtype} with shape {raw.shape}")
-    if expected_size is not None and (raw.shape[1], raw.shape[0]) != tuple(expected_size):
-        raise KittiFormatError(path, f"expected size {expected_size[0]}x{expected_size[1]}, got {raw.shape[1]}x{raw.shape[0]}")
-    return raw.astype(np.float32) / np.float32(DEPTH_SCALE)
+    return _read_single_channel(path, np.uint16, expected_size, "depth map").astype(np.float32) / np.float32(DEPTH_SCALE)
 
 
 def write_depth_png(path: str | Path, depth: np.ndarray) -> None:
@@ -148,11 +152,4 @@ def read_gray(path: str | Path, expected_size: tuple[int, int] | None = None) ->
     Raises:
         KittiFormatError: missing/unreadable file, wrong dtype or size.
     """
-    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if raw is None:
-        raise KittiFormatError(path, "image is missing or unreadable")
-    if raw.dtype != np.uint8 or raw.ndim != 2:
-        raise KittiFormatError(path, f"expected a single-channel uint8 PNG, got {raw.dtype} with shape {raw.shape}")
-    if expected_size is not None and (raw.shape[1], raw.shape[0]) != tuple(expected_size):
-        raise KittiFormatError(path, f"expected size {expected_size[0]}x{expected_size[1]}, got {raw.shape[1]}x{raw.shape[0]}")
-    return raw
+    return _read_single_channel(path, np.uint8, expected_size, "image")
