@@ -13,6 +13,7 @@ import sys
 from dataclasses import fields, replace
 from pathlib import Path
 
+from semidepth.losses.recipes import CENSUS, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
 from semidepth.train.config import RUNTIME_FIELDS, AugmentConfig, TrainConfig
 
 _DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
@@ -40,7 +41,8 @@ _SWITCHES = {  # argparse dest -> (TrainConfig field, value when given)
     "no_augment": ("augment", AugmentConfig(enabled=False)),
 }
 _VALUED = ("epochs", "max_steps", "batch_size", "height", "width", "lr", "mode", "lidar_weight", "encoder", "seed",
-           "checkpoint_every", "log_every", "image_every", "workers", "device")
+           "checkpoint_every", "log_every", "image_every", "workers", "device",
+           "recipe", "census", "smoothness", "supervision", "target_resize", "val_cache", "val_every")
 
 
 def _given(args: argparse.Namespace) -> dict[str, tuple[object, str]]:
@@ -77,7 +79,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
             flags = ", ".join(fixed)
             raise ValueError(
                 f"--resume continues {Path(args.resume) / 'config.json'} exactly; it accepts only --workers, --device, "
-                f"--quiet and --cache (a moved cache), not {flags}"
+                f"--quiet, --val-cache, --val-every and --cache (a moved cache), not {flags}"
             )
         overrides = dict(values)
         if cache is not None:
@@ -141,8 +143,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=("semi", "unsupervised", "supervised"), default=_S,
                    help="loss terms: all (semi, default), no LiDAR (unsupervised), LiDAR + smoothness (supervised)")
     p.add_argument("--no-lr", action="store_true", default=_S, help="drop the left-right consistency term (l2 = 0)")
-    p.add_argument("--lidar-weight", type=float, default=_S,
-                   help=f"weight of the LiDAR term (default {d['lidar_weight']:g}, the paper; released code: 15)")
+    _recipe_options(p)
     p.add_argument("--encoder", choices=("resnet50", "resnet18"), default=_S, help=f"default {d['encoder']}")
     p.add_argument("--seed", type=_non_negative_int, default=_S, help=f"default {d['seed']}")
     p.add_argument("--checkpoint-every", type=_positive_int, default=_S,
@@ -157,4 +158,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-amp", action="store_true", default=_S, help="no mixed precision on CUDA")
     p.add_argument("--no-augment", action="store_true", default=_S, help="no flip / gamma / brightness / colour")
     p.add_argument("--quiet", action="store_true", default=_S, help="no progress bar")
+    _validation_options(p)
     p.set_defaults(func=run)
+
+
+def _recipe_options(p: argparse.ArgumentParser) -> None:
+    """``--recipe`` and one option per ingredient (semidepth.losses.recipes); recorded in config.json."""
+    def of(name: str) -> str:
+        return ", ".join(f"{r.name}: {r.ingredients()[name]:g}" if isinstance(r.ingredients()[name], float)
+                         else f"{r.name}: {r.ingredients()[name]}" for r in RECIPES.values())
+
+    g = p.add_argument_group("recipe", "the loss ingredients; each one given overrides the recipe's value")
+    g.add_argument("--recipe", choices=tuple(RECIPES), default=_S,
+                   help=f"paper (the paper's text) or released (the authors' released code); default {_DEFAULTS['recipe']}")
+    g.add_argument("--lidar-weight", type=float, default=_S, help=f"weight l3 of the LiDAR term ({of('lidar_weight')})")
+    for name, choices, what in (
+        ("census", CENSUS, "census normalisation: mean over the 8 neighbours, or UnFlow's sum + Charbonnier"),
+        ("smoothness", SMOOTHNESS, "paper: forward differences, x and y; released: Sobel, / 2^s, x only (the code's slip)"),
+        ("supervision", SUPERVISION, "per scale: upsample the prediction, or downsample the target (nearest, rho > 0.01)"),
+        ("target_resize", TARGET_RESIZE, "the rule the cache's targets were resized with (`kittiprep cache "
+                                         "--target-resize`), checked against the cache"),
+    ):
+        g.add_argument("--" + name.replace("_", "-"), choices=choices, default=_S, help=f"{what} ({of(name)})")
+
+
+def _validation_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("validation", "score held-out samples during training (metrics.jsonl, TensorBoard val/*)")
+    g.add_argument("--val-cache", metavar="VAL.h5", type=Path, default=_S,
+                   help="HDF5 cache of held-out samples: Abs Rel, RMSE, delta1 ... against its targets, Garg crop, 80 m")
+    g.add_argument("--val-every", metavar="N", type=_positive_int, default=_S,
+                   help=f"validate every N steps, before the first and after the last (default {_DEFAULTS['val_every']})")

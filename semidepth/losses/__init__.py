@@ -1,17 +1,32 @@
 """SemiDepth losses: stereo warping, photometric, left-right, LiDAR and smoothness terms."""
 
 from semidepth.losses.consistency import left_right_consistency, left_right_consistency_maps
-from semidepth.losses.photometric import census_distance, census_transform, reconstruction_error, ssim, to_grey
-from semidepth.losses.smoothness import edge_aware_smoothness
-from semidepth.losses.supervised import masked_inverse_depth_l1, upsample_to
+from semidepth.losses.photometric import (
+    census_distance,
+    census_transform,
+    census_unflow,
+    reconstruction_error,
+    ssim,
+    to_grey,
+)
+from semidepth.losses.recipes import PAPER, RECIPES, RELEASED, LossFormulas, Recipe
+from semidepth.losses.smoothness import edge_aware_smoothness, released_smoothness, sobel_x
+from semidepth.losses.supervised import downsample_target, masked_inverse_depth_l1, upsample_to
 from semidepth.losses.total import LossTerms, LossWeights, effective_weights, total_loss
 from semidepth.losses.warp import reconstruct_left_from_right, reconstruct_right_from_left, warp_horizontal
 
 __all__ = [
+    "LossFormulas",
     "LossTerms",
     "LossWeights",
+    "PAPER",
+    "RECIPES",
+    "RELEASED",
+    "Recipe",
     "census_distance",
     "census_transform",
+    "census_unflow",
+    "downsample_target",
     "edge_aware_smoothness",
     "effective_weights",
     "left_right_consistency",
@@ -20,6 +35,8 @@ __all__ = [
     "reconstruct_left_from_right",
     "reconstruct_right_from_left",
     "reconstruction_error",
+    "released_smoothness",
+    "sobel_x",
     "ssim",
     "to_grey",
     "total_loss",

@@ -14,8 +14,21 @@ The census term is the soft ternary census transform of UnFlow (Meister et al. 2
 the image is turned grey (ITU-R 601 luma for 3 channels) and scaled to grey levels
 (x 255, as UnFlow works on 0-255 intensities), each of the 8 neighbours q of a pixel p
 gives t = (I(q) - I(p)) / sqrt(0.81 + (I(q) - I(p))^2), and two images are compared
-by sum_q D^2 / (0.1 + D^2) with D = t1 - t2, a soft Hamming distance. We divide that sum
-by 8 so the census distance lies in [0, 1) like the other two terms.
+by sum_q D^2 / (0.1 + D^2) with D = t1 - t2, a soft Hamming distance. Two normalisations
+(``census`` of :func:`reconstruction_error`, an ingredient of the recipes in
+:mod:`semidepth.losses.recipes`):
+
+- ``mean`` (recipe ``paper``): the sum divided by 8, so the census distance lies in
+  [0, 1) like the other two terms.
+- ``unflow`` (recipe ``released``): the authors' released code, which uses UnFlow's
+  ternary loss: the sum over the 8 neighbours, then a generalised Charbonnier
+  ``(x^2 + 0.001^2)^0.45``, and a 1-pixel border set to 0 (masked, but still counted in the
+  mean over the image, as UnFlow divides by all pixels). On the same images this is
+  6.6-7.0x larger than ``mean``, and it dominates the released photometric loss (0.150
+  for 0.08 census against 0.036 for 0.85 DSSIM at the true depth). UnFlow greys with
+  TF's weights (0.2989, 0.5870, 0.1140) and zero-pads; we keep ITU-R 601 (0.299, 0.587,
+  0.114) and reflection padding, which differ from it by < 1e-3 of a grey level and,
+  with the border masked, not at all in padding.
 """
 
 from __future__ import annotations
@@ -26,12 +39,16 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from semidepth.losses.recipes import CENSUS, PAPER
 from semidepth.losses.warp import check_bchw
 
 Padding = Literal["reflect", "valid"]
 SSIM_C1 = 0.01**2
 SSIM_C2 = 0.03**2
 _LUMA = (0.299, 0.587, 0.114)
+# UnFlow's generalised Charbonnier (x^2 + eps^2)^alpha on the summed soft Hamming distance.
+UNFLOW_EPS = 0.001
+UNFLOW_ALPHA = 0.45
 # (dy, dx) of the 8 neighbours in a 3x3 window, row by row, centre left out.
 _NEIGHBOURS = tuple((dy, dx) for dy in range(3) for dx in range(3) if (dy, dx) != (1, 1))
 
@@ -141,12 +158,34 @@ def census_distance(x: Tensor, y: Tensor, padding: Padding = "reflect", intensit
     return (d2 / (0.1 + d2)).mean(dim=1, keepdim=True)
 
 
+def census_unflow(x: Tensor, y: Tensor, intensity_scale: float = 255.0) -> Tensor:
+    """UnFlow's ternary census loss per pixel, as the released SemiDepth code uses it.
+
+    Args:
+        x: (B, C, H, W) first image, values in [0, 1], H, W >= 3.
+        y: (B, C, H, W) second image.
+        intensity_scale: grey-level scale, see :func:`census_transform`.
+
+    Returns:
+        (B, 1, H, W): ``(d^2 + 0.001^2)^0.45`` with d = sum over the 8 neighbours of
+        D^2 / (0.1 + D^2), D = t_x - t_y; 0 on the 1-pixel border (and no gradient there).
+        Its mean over the image is UnFlow's ``ternary_loss`` with an all-ones mask.
+    """
+    _check_same_shape("x", x, "y", y)
+    diff = census_transform(x, "reflect", intensity_scale) - census_transform(y, "reflect", intensity_scale)
+    d2 = diff * diff
+    hamming = (d2 / (0.1 + d2)).sum(dim=1, keepdim=True)
+    charbonnier = (hamming * hamming + UNFLOW_EPS**2) ** UNFLOW_ALPHA
+    return F.pad(charbonnier[..., 1:-1, 1:-1], (1, 1, 1, 1))
+
+
 def reconstruction_error(
     image: Tensor,
     reconstruction: Tensor,
     ssim_weight: float = 0.85,
     l1_weight: float = 0.15,
     census_weight: float = 0.08,
+    census: str = PAPER.formulas.census,
 ) -> Tensor:
     """Per-pixel photometric error a1 (1 - SSIM) / 2 + a2 |I - I~| + a3 census(I, I~).
 
@@ -160,10 +199,14 @@ def reconstruction_error(
         ssim_weight: a1.
         l1_weight: a2.
         census_weight: a3.
+        census: the census normalisation, ``"mean"`` (:func:`census_distance`) or
+            ``"unflow"`` (:func:`census_unflow`); default: the ``paper`` recipe's.
 
     Returns:
         (B, 1, H, W) the error map.
     """
+    if census not in CENSUS:
+        raise ValueError(f"census: expected one of {CENSUS}, got {census!r}")
     _check_same_shape("image", image, "reconstruction", reconstruction)
     error = image.new_zeros((image.shape[0], 1, *image.shape[-2:]))
     if ssim_weight:
@@ -172,5 +215,6 @@ def reconstruction_error(
     if l1_weight:
         error = error + l1_weight * (image - reconstruction).abs().mean(dim=1, keepdim=True)
     if census_weight:
-        error = error + census_weight * census_distance(image, reconstruction)
+        census_map = census_distance if census == "mean" else census_unflow
+        error = error + census_weight * census_map(image, reconstruction)
     return error

@@ -5,9 +5,20 @@ mask; pixels without a return carry any value (even NaN or inf) and are ignored.
 term of one view is the mean of ``|rho - rho_gt|`` over the valid pixels of the whole
 batch; with no valid pixel at all it is 0 (and its gradient is 0, not NaN).
 
-Sparse targets are never resampled: for a coarse prediction the caller upsamples the
-prediction to the target's resolution (see :func:`upsample_to` and
-:mod:`semidepth.losses.total`), so an empty pixel is never blended with a valid one.
+Two ways to supervise a coarse scale (``supervision``, an ingredient of the recipes in
+:mod:`semidepth.losses.recipes`); neither ever interpolates a sparse target:
+
+- ``upsample-prediction`` (recipe ``paper``): the prediction is upsampled bilinearly to the
+  full-resolution target (:func:`upsample_to`), so every target pixel and its exact value
+  is used at every scale.
+- ``downsample-target`` (recipe ``released``), the authors' released code: the target is
+  brought to the scale by nearest-neighbour sampling (:func:`downsample_target`: target
+  pixel (i, j) of the scale takes the full-resolution pixel containing its centre,
+  ``(floor((i + 0.5) H / h), floor((j + 0.5) W / w))``, valid or not; TF1's legacy
+  sampling takes ``floor(i H / h)``, half a pixel off; we keep the pixel-centre convention
+  of the cache), and only pixels with rho > 0.01 1/m (depth below 100 m:
+  :data:`RELEASED_MIN_RHO`) count, at every scale including the finest. Coarse scales thus
+  see about 1 / 4^s of the points.
 """
 
 from __future__ import annotations
@@ -68,6 +79,35 @@ def masked_inverse_depth_l1(rho: Tensor, target: Tensor, mask: Tensor) -> Tensor
     abs_err = (rho - safe_target).abs()
     count = valid.sum().clamp(min=1).to(rho.dtype)
     return abs_err.sum() / count
+
+
+RELEASED_MIN_RHO = 0.01  # 1/m: the released code's supervision mask, rho > 0.01
+
+
+def downsample_target(target: Tensor, mask: Tensor, size: tuple[int, int]) -> tuple[Tensor, Tensor]:
+    """Nearest-neighbour sampling of a sparse target (and its mask) to ``size`` = (h, w).
+
+    Args:
+        target: (B, 1, H, W) inverse depth; values at invalid pixels are kept as they are
+            (the mask says which are valid).
+        mask: (B, 1, H, W) bool (or non-zero = valid).
+        size: (h, w) with h <= H and w <= W.
+
+    Returns:
+        ``(target_s, mask_s)``, (B, 1, h, w) each (mask_s bool): pixel (i, j) is the input's
+        pixel ``(floor((i + 0.5) * H / h), floor((j + 0.5) * W / w))``; the identity at (H, W).
+
+    Raises:
+        TypeError, ValueError: bad shapes, or a size larger than the target.
+    """
+    check_bchw("target", target, channels=1)
+    valid = as_bool_mask("mask", mask, target)
+    (big_h, big_w), (h, w) = target.shape[-2:], size
+    if not (1 <= h <= big_h and 1 <= w <= big_w):
+        raise ValueError(f"size: expected (h, w) within the target's {(big_h, big_w)}, got {tuple(size)}")
+    rows = torch.div((2 * torch.arange(h, device=target.device) + 1) * big_h, 2 * h, rounding_mode="floor")
+    cols = torch.div((2 * torch.arange(w, device=target.device) + 1) * big_w, 2 * w, rounding_mode="floor")
+    return target[..., rows[:, None], cols[None, :]], valid[..., rows[:, None], cols[None, :]]
 
 
 def upsample_to(rho: Tensor, size: tuple[int, int]) -> Tensor:

@@ -4,22 +4,27 @@ For each output scale s (full, 1/2, 1/4, 1/8 resolution from the network):
 
     L_s = l1 E_rec + l2 E_lr + l3 E_sup + l4 E_smooth,      L = sum_s L_s
 
-each term taken over both views (Amiri et al.; defaults l1 = 1, l2 = 1, l3 = 150,
-l4 = 0.1 as in the paper; the authors' released code used a LiDAR weight of 15, so
-``supervised`` is an argument).
+each term taken over both views (Amiri et al.; defaults l1 = 1, l2 = 1, l4 = 0.1 as in
+the paper, l3 the ``paper`` recipe's 150; the authors' released code used 15, see
+:mod:`semidepth.losses.recipes`). Which formula the census, smoothness and supervised
+terms use is given by a :class:`~semidepth.losses.recipes.LossFormulas` (default: the
+``paper`` recipe's).
 
 * Images for a coarse scale are downsampled with area interpolation (mean of each
   2^s x 2^s block, Monodepth's ``resize_area``); ``bf`` becomes ``bf * W_s / W``.
 * E_rec: mean of :func:`~semidepth.losses.photometric.reconstruction_error` between each
-  view and its reconstruction from the other view, warped with d = bf_s * rho.
+  view and its reconstruction from the other view, warped with d = bf_s * rho, with the
+  census normalisation of ``formulas.census``.
 * E_lr: :func:`~semidepth.losses.consistency.left_right_consistency` at the scale.
-* E_sup: every scale's prediction is upsampled (bilinear) to the full-resolution target
-  and compared there, so that sparse targets are never interpolated: downsampling a
-  sparse map would blend valid depths with empty pixels (or need a nearest-valid rule
-  that drops most points), whereas upsampling the dense prediction keeps every LiDAR
-  point and its exact value at every scale.
-* E_smooth: :func:`~semidepth.losses.smoothness.edge_aware_smoothness` against the
-  view's image at the scale.
+* E_sup, ``formulas.supervision``: ``upsample-prediction`` upsamples every scale's
+  prediction (bilinear) to the full-resolution target and compares there, so that sparse
+  targets are never interpolated and every LiDAR point keeps its exact value at every
+  scale; ``downsample-target`` (the released code) samples the target to the scale
+  (nearest) and keeps rho > 0.01 (:func:`~semidepth.losses.supervised.downsample_target`).
+* E_smooth, ``formulas.smoothness``: ``paper`` is
+  :func:`~semidepth.losses.smoothness.edge_aware_smoothness` against the view's image at
+  the scale; ``released`` is :func:`~semidepth.losses.smoothness.released_smoothness`
+  (Sobel, x only, / 2^s).
 
 A term whose weight is 0 is not computed and is reported as None.
 """
@@ -35,8 +40,15 @@ from torch import Tensor
 
 from semidepth.losses.consistency import left_right_consistency
 from semidepth.losses.photometric import reconstruction_error
-from semidepth.losses.smoothness import edge_aware_smoothness
-from semidepth.losses.supervised import as_bool_mask, masked_inverse_depth_l1, upsample_to
+from semidepth.losses.recipes import PAPER, LossFormulas
+from semidepth.losses.smoothness import edge_aware_smoothness, released_smoothness
+from semidepth.losses.supervised import (
+    RELEASED_MIN_RHO,
+    as_bool_mask,
+    downsample_target,
+    masked_inverse_depth_l1,
+    upsample_to,
+)
 from semidepth.losses.warp import (
     as_batch_scale,
     check_bchw,
@@ -56,7 +68,8 @@ class LossWeights:
     Attributes:
         reconstruction: l1, weight of the photometric term E_rec.
         left_right: l2, weight of the left-right consistency E_lr.
-        supervised: l3, weight of the LiDAR term E_sup (paper: 150; released code: 15).
+        supervised: l3, weight of the LiDAR term E_sup (default: the ``paper`` recipe's 150;
+            the released code's is 15).
         smoothness: l4, weight of the edge-aware smoothness E_smooth.
         ssim: a1, SSIM share of the per-pixel photometric error.
         l1: a2, absolute-difference share of the photometric error.
@@ -65,7 +78,7 @@ class LossWeights:
 
     reconstruction: float = 1.0
     left_right: float = 1.0
-    supervised: float = 150.0
+    supervised: float = PAPER.lidar_weight
     smoothness: float = 0.1
     ssim: float = 0.85
     l1: float = 0.15
@@ -179,6 +192,14 @@ def _add_terms(a: LossTerms, b: LossTerms) -> LossTerms:
     return LossTerms(**summed)
 
 
+def _supervised(rho: Tensor, target: Tensor, mask: Tensor, supervision: str) -> Tensor:
+    """E_sup of one view at one scale, by the ``supervision`` formula."""
+    if supervision == "upsample-prediction":
+        return masked_inverse_depth_l1(upsample_to(rho, tuple(target.shape[-2:])), target, mask)
+    target_s, mask_s = downsample_target(target, mask, tuple(rho.shape[-2:]))
+    return masked_inverse_depth_l1(rho, target_s, mask_s & (target_s > RELEASED_MIN_RHO))
+
+
 def _scale_terms(
     left: Tensor,
     right: Tensor,
@@ -187,11 +208,14 @@ def _scale_terms(
     bf: Tensor,
     targets: tuple[Tensor, Tensor, Tensor, Tensor] | None,
     weights: LossWeights,
+    formulas: LossFormulas,
+    scale: int,
 ) -> LossTerms:
-    """The terms of one scale; images and ``bf`` (B, 1, 1, 1) already at the scale's size."""
+    """The terms of scale ``scale``; images and ``bf`` (B, 1, 1, 1) already at its size."""
     rec = lr = sup = smooth = None
     if weights.reconstruction:
-        photometric = dict(ssim_weight=weights.ssim, l1_weight=weights.l1, census_weight=weights.census)
+        photometric = dict(ssim_weight=weights.ssim, l1_weight=weights.l1, census_weight=weights.census,
+                           census=formulas.census)
         left_rec = reconstruct_left_from_right(right, bf * rho_left)
         right_rec = reconstruct_right_from_left(left, bf * rho_right)
         rec = (
@@ -202,12 +226,13 @@ def _scale_terms(
         lr = left_right_consistency(rho_left, rho_right, bf)
     if weights.supervised and targets is not None:
         target_left, mask_left, target_right, mask_right = targets
-        size = tuple(target_left.shape[-2:])
-        sup = masked_inverse_depth_l1(upsample_to(rho_left, size), target_left, mask_left) + masked_inverse_depth_l1(
-            upsample_to(rho_right, size), target_right, mask_right
-        )
+        sup = (_supervised(rho_left, target_left, mask_left, formulas.supervision)
+               + _supervised(rho_right, target_right, mask_right, formulas.supervision))
     if weights.smoothness:
-        smooth = edge_aware_smoothness(rho_left, left) + edge_aware_smoothness(rho_right, right)
+        if formulas.smoothness == "paper":
+            smooth = edge_aware_smoothness(rho_left, left) + edge_aware_smoothness(rho_right, right)
+        else:
+            smooth = released_smoothness(rho_left, left, scale) + released_smoothness(rho_right, right, scale)
     total = rho_left.new_zeros(())
     for weight, term in (
         (weights.reconstruction, rec),
@@ -231,6 +256,7 @@ def total_loss(
     target_right: Tensor | None = None,
     mask_right: Tensor | None = None,
     weights: LossWeights = LossWeights(),
+    formulas: LossFormulas = PAPER.formulas,
 ) -> LossTerms:
     """The multi-scale SemiDepth loss of one stereo batch.
 
@@ -248,6 +274,7 @@ def total_loss(
         target_right: (B, 1, H, W) the same for the right view.
         mask_right: (B, 1, H, W) validity of ``target_right``.
         weights: the loss weights, e.g. from :func:`effective_weights`.
+        formulas: the census, smoothness and supervision formulas (a recipe's ``formulas``).
 
     Returns:
         LossTerms with the total and every term (summed over scales and views).
@@ -264,14 +291,16 @@ def total_loss(
     bf_full = as_batch_scale("bf", bf, b, rho_left[0])
     targets = _checked_targets(left, target_left, mask_left, target_right, mask_right) if weights.supervised else None
     result: LossTerms | None = None
-    for rl, rr in zip(rho_left, rho_right):
+    if not isinstance(formulas, LossFormulas):
+        raise TypeError(f"formulas: expected LossFormulas, got {type(formulas).__name__}")
+    for scale, (rl, rr) in enumerate(zip(rho_left, rho_right)):
         size = tuple(rl.shape[-2:])
         if size == (h, w):
             left_s, right_s = left.to(rl.dtype), right.to(rl.dtype)
         else:  # mean of each block, Monodepth's resize_area
             left_s = F.interpolate(left.to(rl.dtype), size=size, mode="area")
             right_s = F.interpolate(right.to(rl.dtype), size=size, mode="area")
-        terms = _scale_terms(left_s, right_s, rl, rr, bf_full * (size[1] / w), targets, weights)
+        terms = _scale_terms(left_s, right_s, rl, rr, bf_full * (size[1] / w), targets, weights, formulas, scale)
         result = terms if result is None else _add_terms(result, terms)
     assert result is not None  # at least one scale, checked above
     return result

@@ -7,8 +7,11 @@ trainer reads it. It round-trips through :meth:`TrainConfig.to_dict` /
 ``RUN_DIR/config.json`` and in every checkpoint.
 
 Defaults follow the paper (Amiri et al.) and Monodepth: Adam (0.9, 0.999, 1e-8), learning
-rate 1e-4 halved at 60% and at 80% of training, batch 8, 256 x 512, 25 epochs, LiDAR weight
-150 (the authors' released code used 15).
+rate 1e-4 halved at 60% and at 80% of training, batch 8, 256 x 512, 25 epochs. The loss
+ingredients (LiDAR weight, census, smoothness, supervision per scale, the cache's target
+resize) come from a recipe, ``paper`` by default or ``released`` (the authors' code), see
+:mod:`semidepth.losses.recipes`; any ingredient given explicitly overrides its recipe's
+value, and the config holds (and ``config.json`` records) the resolved value of each.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+from semidepth.losses.recipes import CENSUS, PAPER, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
 from semidepth.losses.total import MODES
 from semidepth.models.depth_net import SIZE_MULTIPLE
 from semidepth.models.encoders import ENCODER_LAYOUTS
@@ -100,7 +104,17 @@ class TrainConfig:
         mode: ``"semi"``, ``"unsupervised"`` (no LiDAR term) or ``"supervised"`` (LiDAR
             and smoothness only).
         use_lr: False drops the left-right consistency term (``--no-lr``).
-        lidar_weight: weight l3 of the LiDAR term (paper 150, released code 15).
+        recipe: ``"paper"`` or ``"released"``: where the ingredients below not given come from.
+        lidar_weight: weight l3 of the LiDAR term (None: the recipe's, paper 150, released 15).
+        census: census normalisation, ``"mean"`` or ``"unflow"`` (None: the recipe's).
+        smoothness: ``"paper"`` or ``"released"`` (None: the recipe's).
+        supervision: ``"upsample-prediction"`` or ``"downsample-target"`` (None: the recipe's).
+        target_resize: the rule the cache's targets were resized with, ``"zbuffer"`` or
+            ``"nearest"`` (None: the recipe's); checked against the cache by
+            :func:`check_target_resize`.
+        val_cache: an HDF5 cache of held-out samples scored during training (None: no
+            validation), see :mod:`semidepth.train.validate`.
+        val_every: score it every this many steps (and before the first and after the last).
         encoder: ``"resnet50"`` or ``"resnet18"``.
         decoder_channels: width of the finest decoder stage (Monodepth: 16).
         seed: seeds the weights, the data order and the augmentation.
@@ -129,7 +143,16 @@ class TrainConfig:
     lr_gamma: float = 0.5
     mode: str = "semi"
     use_lr: bool = True
-    lidar_weight: float = 150.0
+    # --- recipe and validation (issue 13): ingredients resolved from the recipe ---------
+    recipe: str = PAPER.name
+    lidar_weight: float | None = None
+    census: str | None = None
+    smoothness: str | None = None
+    supervision: str | None = None
+    target_resize: str | None = None
+    val_cache: Path | None = None
+    val_every: int = 500
+    # ------------------------------------------------------------------------------------
     encoder: str = "resnet50"
     decoder_channels: int = 16
     seed: int = 0
@@ -143,6 +166,7 @@ class TrainConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 
     def __post_init__(self) -> None:
+        self._resolve_recipe()
         if not isinstance(self.out, (str, Path)) or str(self.out) == "":
             raise ValueError(f"TrainConfig.out: expected a folder path, got {self.out!r}")
         object.__setattr__(self, "out", Path(self.out))
@@ -194,6 +218,24 @@ class TrainConfig:
         if self.mode == "supervised" and self.lidar_weight == 0:
             raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
 
+    def _resolve_recipe(self) -> None:
+        """Fill the ingredients not given from the recipe and check them; check validation."""
+        if self.recipe not in RECIPES:
+            raise ValueError(f"TrainConfig.recipe: expected one of {tuple(RECIPES)}, got {self.recipe!r}")
+        for name, value in RECIPES[self.recipe].ingredients().items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
+        for name, choices in (("census", CENSUS), ("smoothness", SMOOTHNESS), ("supervision", SUPERVISION),
+                              ("target_resize", TARGET_RESIZE)):
+            if getattr(self, name) not in choices:
+                raise ValueError(f"TrainConfig.{name}: expected one of {choices}, got {getattr(self, name)!r}")
+        if self.val_cache is not None:
+            if not isinstance(self.val_cache, (str, Path)) or str(self.val_cache) == "":
+                raise ValueError(f"TrainConfig.val_cache: expected a file path or None, got {self.val_cache!r}")
+            object.__setattr__(self, "val_cache", Path(self.val_cache))
+        if not _is_int(self.val_every) or self.val_every < 1:
+            raise ValueError(f"TrainConfig.val_every: expected an int >= 1, got {self.val_every!r}")
+
     def total_steps(self, batches_per_epoch: int) -> int:
         """Optimiser steps of the whole run: epochs x batches_per_epoch, capped by max_steps."""
         if not _is_int(batches_per_epoch) or batches_per_epoch < 1:
@@ -239,4 +281,29 @@ class TrainConfig:
 
 # Settings that change how a run executes but not what it computes: ``--resume`` may
 # change them (the rest of a resumed run's config comes from its config.json).
-RUNTIME_FIELDS = ("workers", "device", "progress")
+RUNTIME_FIELDS = ("workers", "device", "progress", "val_cache", "val_every")
+
+
+def check_target_resize(config: TrainConfig) -> None:
+    """Refuse a cache whose targets were resized by another rule than ``config.target_resize``.
+
+    Reads the cache's ``target_resize`` attribute (``kittiprep cache --target-resize``;
+    caches written before that option are ``zbuffer``, the only rule then). Nothing to
+    check when the run has no cache file (a script's own dataset).
+
+    Raises:
+        ValueError: the rules differ; the message says how to proceed either way.
+    """
+    if config.cache is None or not config.cache.is_file():
+        return
+    import h5py
+
+    with h5py.File(config.cache, "r") as f:
+        rule = f.attrs.get("target_resize", "zbuffer")
+    rule = rule.decode() if isinstance(rule, bytes) else str(rule)
+    if rule != config.target_resize:
+        raise ValueError(
+            f"{config.cache}: its targets were resized with --target-resize {rule}, but this run's recipe "
+            f"({config.recipe}) expects {config.target_resize}; rebuild the cache with `kittiprep cache "
+            f"--target-resize {config.target_resize}`, or pass --target-resize {rule} to train on it as it is"
+        )

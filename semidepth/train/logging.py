@@ -5,11 +5,14 @@
   "smoothness", "seconds", "data_s", "forward_s", "loss_s", "backward_s",
   "images_per_s"}`` (the terms not computed in the run's mode are absent). On resume
   the lines after the checkpoint's step (and a line torn by a kill) are dropped first, so
-  the file reads as if the run had never stopped.
+  the file reads as if the run had never stopped. With ``--val-cache``, validation lines
+  ``{"step", "val_abs_rel", ..., "val_images", "val_seconds"}`` come between them
+  (:mod:`semidepth.train.validate`).
 * ``RUN_DIR/tensorboard/``: every ``log_every`` steps the loss terms (``loss/*``), the
   learning rate (``lr``), the throughput and the time split (``time/*``); every
   ``image_every`` steps the left image, its predicted inverse depth and its LiDAR target
-  (``images/*``). A resumed run purges the events after its checkpoint.
+  (``images/*``); each validation's metrics (``val/*``). A resumed run purges the events
+  after its checkpoint.
 * a tqdm bar on stderr with the total loss, the learning rate and images/s (stereo pairs
   per second over all processes).
 
@@ -40,6 +43,8 @@ class Logger(Protocol):
 
     def log_images(self, step: int, batch: dict[str, Tensor], rho_left: Tensor) -> None: ...
 
+    def log_validation(self, record: dict[str, float | int]) -> None: ...
+
     def close(self) -> None: ...
 
 
@@ -53,6 +58,9 @@ class NullLogger:
         return False
 
     def log_images(self, step: int, batch: dict[str, Tensor], rho_left: Tensor) -> None:
+        pass
+
+    def log_validation(self, record: dict[str, float | int]) -> None:
         pass
 
     def close(self) -> None:
@@ -163,6 +171,23 @@ class RunLogger:
             self._writer.add_image("images/rho_left", _normalised(rho_left[0]), step)
             target = batch["rho_left"][0].masked_fill(~batch["mask_left"][0], 0.0)
             self._writer.add_image("images/lidar_left", _normalised(target), step)
+
+    def log_validation(self, record: dict[str, float | int]) -> None:
+        """Record one validation: a metrics.jsonl line and the ``val/*`` TensorBoard scalars.
+
+        Args:
+            record: ``step`` and ``val_<metric>`` keys (:mod:`semidepth.train.validate`).
+        """
+        self._metrics.write(json.dumps(record) + "\n")
+        self._metrics.flush()
+        if self._writer is not None:
+            for key, value in record.items():
+                if key.startswith("val_") and value == value:  # NaN (no target in the crop) not plotted
+                    self._writer.add_scalar(f"val/{key[4:]}", value, int(record["step"]))
+            self._writer.flush()
+        if not self._bar.disable:
+            self._bar.write(f"step {record['step']}: held-out abs_rel {record.get('val_abs_rel', float('nan')):.4f} "
+                            f"rmse {record.get('val_rmse', float('nan')):.3f} a1 {record.get('val_a1', float('nan')):.3f}")
 
     def close(self) -> None:
         self._bar.close()

@@ -24,6 +24,7 @@ from typing import Callable, Iterable, Sequence
 import torch
 from torch import Tensor, nn
 
+from semidepth.losses.recipes import PAPER, LossFormulas
 from semidepth.losses.total import LossTerms, LossWeights, total_loss
 from semidepth.train.augment import augment_batch, draw_params
 from semidepth.train.checkpoint import Position
@@ -79,8 +80,8 @@ class LoopSettings:
     time_phases: bool = False
 
 
-def make_loss_fn(weights: LossWeights) -> LossFn:
-    """The SemiDepth loss of a batch with fixed weights (see :func:`semidepth.losses.total_loss`).
+def make_loss_fn(weights: LossWeights, formulas: LossFormulas = PAPER.formulas) -> LossFn:
+    """The SemiDepth loss of a batch with fixed weights and formulas (see :func:`semidepth.losses.total_loss`).
 
     Returns:
         ``loss_fn(batch, rho_left, rho_right) -> LossTerms`` with ``rho_left`` /
@@ -91,6 +92,7 @@ def make_loss_fn(weights: LossWeights) -> LossFn:
         return total_loss(
             batch["left"], batch["right"], rho_left, rho_right, batch["bf"],
             batch["rho_left"], batch["mask_left"], batch["rho_right"], batch["mask_right"], weights=weights,
+            formulas=formulas,
         )
 
     return loss_fn
@@ -133,6 +135,7 @@ def run(
     start: Position = Position(),
     scaler: torch.amp.GradScaler | None = None,
     ctx: DistContext = SINGLE,
+    after_step: Callable[[Position], None] | None = None,
 ) -> Position:
     """Train from ``start`` until ``settings.total_steps`` steps are done.
 
@@ -154,6 +157,8 @@ def run(
         start: where to begin (a resumed checkpoint's position).
         scaler: gradient scaler for AMP, or None.
         ctx: this process's place in a multi-process job.
+        after_step: called with the position after every step, once it is logged and
+            checkpointed (validation during training, :mod:`semidepth.train.validate`).
 
     Returns:
         The final position.
@@ -224,4 +229,6 @@ def run(
             del rho, rho_left, rho_right, terms
             if pos.step % settings.checkpoint_every == 0 or pos.step == settings.total_steps:
                 checkpoint(pos)
+            if after_step is not None:
+                after_step(pos)
     return pos

@@ -21,6 +21,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from semidepth.data.sample import check_sample
+from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet, DepthNetConfig
 from semidepth.train.checkpoint import (
@@ -32,7 +33,7 @@ from semidepth.train.checkpoint import (
     model_payload,
     restore,
 )
-from semidepth.train.config import RUNTIME_FIELDS, TrainConfig
+from semidepth.train.config import RUNTIME_FIELDS, TrainConfig, check_target_resize
 from semidepth.train.distributed import (
     DistContext,
     barrier,
@@ -47,6 +48,7 @@ from semidepth.train.loop import LoopSettings, make_loss_fn, run
 from semidepth.train.resize import ResizedDataset
 from semidepth.train.sampler import ResumableSampler
 from semidepth.train.schedule import StepSchedule
+from semidepth.train.validate import make_validator
 
 CONFIG_NAME = "config.json"
 MODEL_NAME = "depth_net.pt"
@@ -98,6 +100,11 @@ def read_config(run_dir: str | os.PathLike) -> TrainConfig:
 def loss_weights(config: TrainConfig) -> LossWeights:
     """The loss weights of a run: the paper's, with its LiDAR weight, mode and ``use_lr``."""
     return effective_weights(LossWeights(supervised=config.lidar_weight), config.mode, config.use_lr)
+
+
+def loss_formulas(config: TrainConfig) -> LossFormulas:
+    """The census, smoothness and supervision formulas of a run (its recipe's, or as given)."""
+    return LossFormulas(census=config.census, smoothness=config.smoothness, supervision=config.supervision)
 
 
 def _comparable(config: dict) -> dict:
@@ -152,6 +159,7 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
     ckpt_path = out / CHECKPOINT_NAME
     if not resume and ((out / CONFIG_NAME).exists() or ckpt_path.exists()):
         raise FileExistsError(f"{out} already holds a run; continue it with --resume {out}, or choose another --out")
+    check_target_resize(config)
     dataset = _sized(dataset, config)
     barrier(ctx)  # every process has checked the folder before rank 0 writes into it
     if ctx.is_main:
@@ -173,7 +181,7 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
     start, resumed_from = Position(), None
     if resume and ckpt_path.exists():
         payload = load_checkpoint(ckpt_path)
-        if _comparable(payload["config"]) != _comparable(config.to_dict()):
+        if _comparable(TrainConfig.from_dict(payload["config"]).to_dict()) != _comparable(config.to_dict()):
             raise ValueError(f"{ckpt_path}: written by a run with another config than {out / CONFIG_NAME}")
         if payload["schedule"] != schedule.state_dict():
             raise ValueError(
@@ -195,8 +203,10 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
     weights = loss_weights(config)
     settings = LoopSettings(total_steps=total, checkpoint_every=config.checkpoint_every, seed=config.seed,
                             augment=config.augment, amp=amp)
+    validator = make_validator(config, model, device, logger, total, start.step) if ctx.is_main else None
     try:
-        final = run(model=net, optimizer=optimizer, loader=loader, sampler=sampler, loss_fn=make_loss_fn(weights),
+        final = run(model=net, optimizer=optimizer, loader=loader, sampler=sampler,
+                    loss_fn=make_loss_fn(weights, loss_formulas(config)), after_step=validator,
                     schedule=schedule, settings=settings, device=device, checkpoint=checkpointer,
                     describe_checkpoint=checkpointer.describe_last, logger=logger, start=start, scaler=scaler, ctx=ctx)
     finally:
@@ -209,4 +219,4 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
                        resumed_from=resumed_from, net=model)
 
 
-__all__ = ["TrainResult", "loss_weights", "read_config", "train", "write_config"]
+__all__ = ["TrainResult", "loss_formulas", "loss_weights", "read_config", "train", "write_config"]
