@@ -1,8 +1,11 @@
 """``python -m pipelines demo``: the whole chain on a small synthetic world, on a CPU.
 
-synth (a training and a held-out drive) -> project -> audit-occlusions -> cache ->
-train (light encoder, reduced resolution, a few minutes) -> evaluate (against the
-held-out drive's annotated maps and its dense truth) -> report.md.
+synth (a training and a held-out drive) -> project (the training drive's scans into both
+cameras) -> audit-occlusions (those maps against the annotated maps: occlusion flags) ->
+cache (``audited`` targets: project's maps minus the audit's ``farther`` pixels) -> train
+(light encoder, reduced resolution, a few minutes) -> evaluate (against the held-out
+drive's annotated maps and its dense truth) -> report.md. Each stage reads the previous
+stage's files, and the stage runner redoes a stage when they change.
 """
 
 from __future__ import annotations
@@ -14,15 +17,20 @@ from pathlib import Path
 
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
-from pipelines.steps import SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, project_drives, synth_drives, train_run, write_split
+from pipelines.steps import (
+    SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, synth_drives, train_run,
+    write_split,
+)
 
 TRAIN = SynthDrive("9001", 36, 0)
 TEST = SynthDrive("9002", 18, 1)
 
 
-def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int) -> Pipeline:
+def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int, drives_made: tuple[SynthDrive, SynthDrive] = (TRAIN, TEST)) -> Pipeline:
+    """The demo's stages (``drives_made``: the training and the held-out drive)."""
+    train_drive, test_drive = drives_made
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
-    drives = [drive_dir(synth, TRAIN), drive_dir(synth, TEST)]
+    drives = [drive_dir(synth, train_drive), drive_dir(synth, test_drive)]
     annotated = synth / "data_depth_annotated"
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
     train_opts = dict(encoder="resnet18", height=height, width=width, batch_size=batch, max_steps=steps, epochs=1000,
@@ -30,13 +38,15 @@ def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int
 
     def report() -> None:
         m = json.loads(metrics.read_text())
-        pics = rep.prediction_pictures(run_dir / "depth_net.pt", drives[1] / "image_02" / "data" / f"{TEST.frames // 2:010d}.png", work, height, width)
+        pics = rep.prediction_pictures(run_dir / "depth_net.pt", drives[1] / "image_02" / "data" / f"{test_drive.frames // 2:010d}.png", work, height, width)
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
         sections = [
-            ("What ran", f"Synthetic drives {TRAIN.name} ({TRAIN.frames} frames, training) and {TEST.name} ({TEST.frames} frames, held out); "
+            ("What ran", "synth -> project -> audit-occlusions -> cache (audited targets: the projected maps minus the audit's "
+                         "'farther' pixels) -> train -> evaluate. "
+                         f"Synthetic drives {train_drive.name} ({train_drive.frames} frames, training) and {test_drive.name} ({test_drive.frames} frames, held out); "
                          f"ResNet18 encoder at {height}x{width}, batch {batch}, {steps} steps, SemiDepth losses with the paper's weights. "
                          "A CPU demo: the numbers show the chain works, not the paper's accuracy."),
-            ("Occlusion audit of the training drive", rep.audit_section(audit / TRAIN.name)),
+            ("Occlusion audit of the training drive", rep.audit_section(audit / train_drive.name)),
             ("Evaluation on the held-out drive", "80 m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
              "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach.\n\n" + rep.metrics_table(rows)),
             ("Pictures", f"![input]({pics[0].name}) ![predicted depth]({pics[1].name})"),
@@ -44,15 +54,17 @@ def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
     stages = [
-        Stage("synth", lambda: synth_drives(synth, [TRAIN, TEST], jobs=jobs), tuple(d / "velodyne_points" / "timestamps.txt" for d in drives),
-              params={"drives": [vars(TRAIN), vars(TEST)]}),
-        Stage("project", lambda: project_drives(drives, proj, jobs), tuple(proj / d.name / "proj_depth" / "velodyne_raw" / "meta.json" for d in drives),
-              after=("synth",)),
-        Stage("audit", lambda: audit_drives(drives[:1], annotated, proj, audit, jobs), (audit / TRAIN.name / "report.json",), after=("project",)),
-        Stage("cache", lambda: build_cache(synth / "raw", annotated, [TRAIN.name], cache / "train.h5", "annotated", height, width, jobs),
-              (cache / "train.h5",), after=("synth",), params={"height": height, "width": width, "source": "annotated"}),
+        Stage("synth", lambda: synth_drives(synth, [train_drive, test_drive], jobs=jobs), tuple(d / "velodyne_points" / "timestamps.txt" for d in drives),
+              params={"drives": [vars(train_drive), vars(test_drive)]}),
+        Stage("project", lambda: project_drives(drives[:1], proj, jobs), (projected_folder(proj, train_drive.name) / "meta.json",), after=("synth",)),
+        Stage("audit", lambda: audit_drives(drives[:1], annotated, proj, audit, jobs), (audit / train_drive.name / "report.json",), after=("project",),
+              inputs=(projected_folder(proj, train_drive.name),)),
+        Stage("cache", lambda: build_cache(synth / "raw", annotated, [train_drive.name], cache / "train.h5", "audited", height, width, jobs,
+                                           projected=proj, audits=audit),
+              (cache / "train.h5",), after=("audit",), inputs=(projected_folder(proj, train_drive.name), flags_folder(audit, train_drive.name)),
+              params={"height": height, "width": width, "source": "audited"}),
         Stage("train", lambda: train_run(cache / "train.h5", run_dir, **train_opts), (run_dir / "depth_net.pt",), after=("cache",), params=train_opts),
-        Stage("evaluate", lambda: (write_split(split, [TEST.name], {TEST.name: TEST.frames}),
+        Stage("evaluate", lambda: (write_split(split, [test_drive.name], {test_drive.name: test_drive.frames}),
                                    evaluate_run(run_dir / "depth_net.pt", synth / "raw", annotated, split, synth / "truth", metrics, height, width)),
               (metrics,), after=("train",)),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate")),

@@ -1,8 +1,10 @@
 """``python -m pipelines kitti``: the paper's setting on real KITTI.
 
-project + audit every training drive (in parallel through joblib; ``--dask ADDRESS``
-runs them on a Dask cluster through joblib's Dask backend) -> cache the training split
-with annotated targets -> train (ResNet50, 256 x 512, 25 epochs, batch 8) -> evaluate
+project -> audit every training drive (in parallel through joblib; ``--dask ADDRESS``
+runs them on a Dask cluster through joblib's Dask backend; the audit reads project's maps
+and leaves occlusion flags) -> cache the training split (``--source``: the paper's
+annotated targets by default; ``raw`` and ``audited`` read project's maps, ``audited`` also
+the audit's flags) -> train (ResNet50, 256 x 512, 25 epochs, batch 8) -> evaluate
 on the Eigen test frames that have annotated maps (652 of 697; Garg crop, 80 m) ->
 report.md. Expect ~175 GB of raw data plus ~14 GB for the annotated maps; the cache of
 eigen_zhou at 256 x 512 is ~37 GB (see the README); training takes days on a CPU,
@@ -20,7 +22,7 @@ from joblib import Parallel, delayed
 
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
-from pipelines.steps import audit_drives, evaluate_run, project_drives, train_run
+from pipelines.steps import audit_drives, build_cache, evaluate_run, flags_folder, project_drives, projected_folder, train_run
 
 
 def _train_drives(raw: Path, split: Path) -> list[Path]:
@@ -51,11 +53,9 @@ def build(args: argparse.Namespace) -> Pipeline:
         return run
 
     def cache_run():
-        from kittiprep.cache.build import build_cache
-        from kittiprep.cache.config import CacheConfig
-
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        build_cache(CacheConfig(raw=raw, out=cache, annotated=annotated, split=args.train_split, source=args.source, overwrite=True), progress=True)
+        lidar = args.source in ("raw", "audited")  # 'filtered' projects here, with the occlusion filter
+        build_cache(raw, annotated, [d.name for d in drives], cache, args.source, 256, 512, args.jobs if args.jobs > 0 else 0,
+                    split=args.train_split, projected=proj if lidar else None, audits=audit if args.source == "audited" else None)
 
     def report():
         m = json.loads(metrics.read_text())
@@ -65,11 +65,13 @@ def build(args: argparse.Namespace) -> Pipeline:
         rep.write_report(work / "report.md", "SemiDepth on KITTI", sections)
 
     stages = [
-        Stage("project", per_drive(lambda d: project_drives([d], proj, 1), proj), tuple(proj / d.name / "proj_depth" / "velodyne_raw" / "meta.json" for d in drives),
+        Stage("project", per_drive(lambda d: project_drives([d], proj, 1), proj), tuple(projected_folder(proj, d.name) / "meta.json" for d in drives),
               inputs=(raw,)),
         Stage("audit", per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1), audit), tuple(audit / d.name / "report.json" for d in drives),
-              after=("project",), inputs=(annotated,)),
-        Stage("cache", cache_run, (cache,), inputs=(raw, annotated, args.train_split), params={"source": args.source}),
+              after=("project",), inputs=(annotated, *(projected_folder(proj, d.name) for d in drives))),
+        Stage("cache", cache_run, (cache,), after=("audit",),
+              inputs=(annotated, args.train_split, *(projected_folder(proj, d.name) for d in drives), *(flags_folder(audit, d.name) for d in drives)),
+              params={"source": args.source}),
         Stage("train", lambda: train_run(cache, run_dir, **opts), (run_dir / "depth_net.pt",), after=("cache",), params=opts),
         Stage("evaluate", lambda: evaluate_run(run_dir / "depth_net.pt", raw, annotated, args.test_split, None, metrics, 256, 512),
               (metrics,), after=("train",), inputs=(args.test_split,)),
@@ -85,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-split", type=Path, required=True, help="e.g. splits/eigen_zhou/train_files.txt")
     p.add_argument("--test-split", type=Path, required=True, help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
     p.add_argument("--out", type=Path, default=Path("runs/kitti"))
-    p.add_argument("--source", choices=["annotated", "raw", "filtered"], default="annotated")
+    p.add_argument("--source", choices=["annotated", "raw", "filtered", "audited"], default="annotated",
+                   help="training targets (default annotated, the paper's); raw and audited read project's maps, audited the audit's flags")
     p.add_argument("--encoder", choices=["resnet50", "resnet18"], default="resnet50")
     p.add_argument("--epochs", type=int, default=25)
     p.add_argument("--seed", type=int, default=0)

@@ -3,7 +3,9 @@ its outputs are complete and newer than its inputs.
 
 A finished stage leaves ``<work>/.stages/<name>.json`` (its parameters and outputs).
 It is redone when that stamp is missing, its parameters changed, an output is gone, or
-an input (an upstream stage's stamp or an external path) is newer than the stamp.
+an input (an upstream stage's stamp or an external path) is newer than the stamp. A
+folder given as an input counts by its newest file, so touching one map in an upstream
+stage's output folder redoes every stage that reads it, and those downstream of them.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ class Stage:
         run: does the work (takes no arguments; the closure holds its configuration).
         outputs: paths that exist when the stage is complete.
         after: names of upstream stages whose results it reads.
-        inputs: external paths it reads (their modification time counts).
+        inputs: paths it reads (their modification time counts; a folder's is its newest file's).
         params: what, besides inputs, determines the outputs (JSON-serialisable).
     """
 
@@ -35,6 +37,13 @@ class Stage:
     after: tuple[str, ...] = ()
     inputs: tuple[Path, ...] = ()
     params: dict = field(default_factory=dict)
+
+
+def newest_file(path: Path) -> Path:
+    """``path`` itself, or for a folder the most recently modified file or folder in it."""
+    if not path.is_dir():
+        return path
+    return max((path, *path.rglob("*")), key=lambda p: p.stat().st_mtime)
 
 
 class Pipeline:
@@ -73,8 +82,9 @@ class Pipeline:
         for path in stage.inputs:
             if not path.exists():
                 return False, f"input missing: {path}"
-            if path.stat().st_mtime > t:
-                return False, f"input newer: {path}"
+            newest = newest_file(path)
+            if newest.stat().st_mtime > t:
+                return False, f"input newer: {newest}"
         return True, "up to date"
 
     def run(self, only: Iterable[str] = (), force: bool = False, log: Callable[[str], None] = print) -> dict[str, float]:

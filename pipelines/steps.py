@@ -38,34 +38,55 @@ def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2) -> None:
     Parallel(n_jobs=min(jobs, len(cfgs)))(delayed(generate)(c, False) for c in cfgs)
 
 
+def projected_folder(root: Path, drive_name: str) -> Path:
+    """``root/<drive>/proj_depth/velodyne_raw``: a drive's maps from :func:`project_drives`."""
+    from kittiprep.io.layout import VELODYNE_RAW, depth_maps
+
+    return depth_maps(root, drive_name, VELODYNE_RAW).folder
+
+
 def project_drives(drives: list[Path], out: Path, jobs: int = 0) -> None:
+    """``kittiprep project`` of each drive into one root."""
     from kittiprep.project.config import ProjectConfig
     from kittiprep.project.run import run_projection
 
-    out.mkdir(parents=True, exist_ok=True)
     for d in drives:
         run_projection(ProjectConfig(drive=d, out=out, jobs=jobs, overwrite=True), progress=False)
 
 
+def flags_folder(audit_root: Path, drive_name: str) -> Path:
+    """A drive's occlusion flags from :func:`audit_drives` (its report folder is ``audit_root/<drive>``)."""
+    from kittiprep.audit.run import flags_folder as flags
+
+    return flags(audit_root / drive_name, drive_name).folder
+
+
 def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, out: Path, jobs: int = 0) -> None:
-    """One report folder per drive under ``out`` (projected on the fly when ``projected`` is None)."""
+    """One report folder per drive, ``out/<drive>``, with its flags (projected on the fly when
+    ``projected`` is None)."""
     from kittiprep.audit.config import AuditConfig
     from kittiprep.audit.run import run_audit
 
-    out.mkdir(parents=True, exist_ok=True)
     for d in drives:
         run_audit(AuditConfig(drive=d, annotated=annotated, out=out / d.name, projected=projected, jobs=jobs, overwrite=True), progress=False)
 
 
 def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source: str, height: int, width: int, jobs: int = 0,
-                split: Path | None = None) -> None:
-    """Cache ``drives`` whole, or only the frames ``split`` names (then ``drives`` is ignored)."""
+                split: Path | None = None, projected: Path | None = None, audits: Path | None = None) -> None:
+    """Cache ``drives`` whole, or only the frames ``split`` names (then ``drives`` is ignored).
+
+    Args:
+        projected: :func:`project_drives`' root, to read the LiDAR maps from (LiDAR sources).
+        audits: :func:`audit_drives`' root, to read the occlusion flags from (``audited``).
+    """
     from kittiprep.cache.build import build_cache as build
     from kittiprep.cache.config import CacheConfig
 
-    out.parent.mkdir(parents=True, exist_ok=True)
+    flags: tuple[Path, ...] = ()
+    if audits is not None and source == "audited":
+        flags = tuple(audits / d for d in drives) if drives else tuple(sorted(p for p in audits.iterdir() if p.is_dir()))
     build(CacheConfig(raw=raw, out=out, annotated=annotated, drives=() if split else tuple(drives), split=split, source=source,
-                      height=height, width=width, jobs=jobs, overwrite=True), progress=False)
+                      height=height, width=width, jobs=jobs, overwrite=True, projected=projected, flags=flags), progress=False)
 
 
 def write_cache_split(cache: Path, path: Path) -> None:

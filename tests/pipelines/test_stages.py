@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import pytest
 
@@ -116,3 +117,65 @@ def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
     build_cache(raw, annotated, [cfg.drive_name], tmp_path / "all.h5", "raw", 64, 128, jobs=1)
     with h5py.File(tmp_path / "all.h5", "r") as f:
         assert f.attrs["n_samples"] == 12
+
+
+def test_folder_inputs_count_by_their_newest_file(tmp_path):
+    folder = tmp_path / "maps"
+    (folder / "image_02").mkdir(parents=True)
+    (folder / "image_02" / "0.png").write_text("x")
+    calls = []
+    p = Pipeline(tmp_path, [Stage("a", lambda: calls.append("a") or (tmp_path / "a.txt").write_text("A"), (tmp_path / "a.txt",), inputs=(folder,))])
+    p.run(log=lambda s: None)
+    p.run(log=lambda s: None)
+    assert calls == ["a"]
+    future = time.time() + 5
+    os.utime(folder / "image_02" / "0.png", (future, future))  # the folder's own mtime does not change
+    p.run(log=lambda s: None)
+    assert calls == ["a", "a"]
+
+
+def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
+    """The demo's stages each read the previous stage's files: after a full run nothing reruns;
+    touching one projected map reruns audit, cache, train, evaluate (and the report), nothing upstream."""
+    import dataclasses
+    import json
+    import shutil
+
+    import h5py
+
+    from pipelines.demo import build
+    from pipelines.stages import Pipeline
+    from pipelines.steps import DATE, SynthDrive, flags_folder, projected_folder
+
+    world, _ = synth_drive
+    drives = (SynthDrive("9001", world.frames, 0), SynthDrive("9002", world.frames, 1))
+
+    def synth() -> None:
+        """The session's synthetic drive under both names (generating two drives here would take minutes)."""
+        root = tmp_path / "synth"
+        (root / "raw" / DATE).mkdir(parents=True, exist_ok=True)
+        for calib in (world.out / "raw" / DATE).glob("calib_*.txt"):
+            shutil.copy(calib, root / "raw" / DATE / calib.name)
+        for d in drives:
+            for sub in (Path("raw") / DATE, Path("data_depth_annotated") / "train", Path("truth")):
+                shutil.copytree(world.out / sub / world.drive_name, root / sub / d.name, dirs_exist_ok=True)
+
+    def run() -> list[str]:
+        stages = build(tmp_path, steps=2, height=64, width=128, batch=2, jobs=1, drives_made=drives).stages
+        ran: list[str] = []
+        Pipeline(tmp_path, [dataclasses.replace(stages[0], run=synth), *stages[1:]]).run(
+            log=lambda line: ran.append(line.split("]")[0][1:]) if "running" in line else None)
+        return ran
+
+    assert run() == ["synth", "project", "audit", "cache", "train", "evaluate", "report"]
+    with h5py.File(tmp_path / "cache" / "train.h5", "r") as f:
+        assert f.attrs["source"] == "audited" and f.attrs["n_samples"] == 2
+        config = json.loads(f.attrs["config"])
+        assert config["projected"] == str(tmp_path / "projected")
+        assert config["flags"] == [str(flags_folder(tmp_path / "audit", drives[0].name).parents[2])]
+        assert json.loads(f["provenance"][0])["targets"][0].startswith(f"{drives[0].name}/proj_depth/velodyne_raw/")
+    assert json.loads((tmp_path / "metrics.json").read_text())["images"] == 2
+    assert run() == []
+    os.utime(projected_folder(tmp_path / "projected", drives[0].name) / "image_03" / "0000000005.png")
+    assert run() == ["audit", "cache", "train", "evaluate", "report"]
+    assert run() == []
