@@ -23,8 +23,7 @@ def metrics_table(rows: dict[str, dict], paper: dict | None = None) -> str:
 def prediction_pictures(model: Path, image: Path, out_dir: Path, height: int, width: int) -> tuple[Path, Path]:
     """Copy of the input and its predicted depth picture (colour-mapped inverse depth)."""
     from kittiprep.io.images import read_rgb, write_rgb
-    from semidepth.evaluation.checkpoints import load_inference_model
-    from semidepth.evaluation.inference import predict_inverse_depth
+    from semidepth.evaluation.inference import load_inference_model, predict_inverse_depth
     from semidepth.evaluation.predict import colorize_inverse_depth
 
     net = load_inference_model(model, height, width)

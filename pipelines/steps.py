@@ -126,13 +126,7 @@ def _write_lines(path: Path, lines: list[str]) -> None:
 
 def evaluate_run(model: Path, raw: Path, annotated: Path, split: Path, truth: Path | None, out: Path, height: int, width: int) -> dict:
     """Evaluate a model on a split; writes the metrics JSON and returns it."""
-    from semidepth.evaluation.checkpoints import load_inference_model
-    from semidepth.evaluation.evaluate import EvalSettings
-    from semidepth.evaluation.run import evaluate_items, items_from_split, write_report
+    from semidepth.evaluation.run import evaluate_checkpoint, items_from_split
 
-    net = load_inference_model(model, height, width)
-    items, missing = items_from_split(raw, annotated, split, truth)
-    report = evaluate_items(net, items, EvalSettings(), progress=False)
-    report.missing = missing
-    write_report(report, out)
+    evaluate_checkpoint(model, *items_from_split(raw, annotated, split, truth), height=height, width=width, out=out, progress=False)
     return json.loads(out.read_text())

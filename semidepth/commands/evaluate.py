@@ -7,28 +7,23 @@ from pathlib import Path
 
 
 def run(args: argparse.Namespace) -> int:
-    from semidepth.evaluation.checkpoints import load_inference_model
     from semidepth.evaluation.evaluate import EvalSettings
-    from semidepth.evaluation.run import evaluate_items, items_from_split, write_report
+    from semidepth.evaluation.run import evaluate_checkpoint, items_from_cache, items_from_split
 
     settings = EvalSettings(crop=args.crop, min_depth=args.min_depth, max_depth=args.max_depth)
-    net = load_inference_model(args.checkpoint, args.height, args.width)
     if args.cache is not None:
-        from semidepth.evaluation.cache_eval import items_from_cache
-
         items, missing = items_from_cache(Path(args.cache), Path(args.raw) if args.raw else None,
                                           Path(args.annotated) if args.annotated else None, Path(args.truth) if args.truth else None)
     else:
         if not (args.raw and args.annotated and args.split):
             raise ValueError("evaluate: give --cache, or all of --raw, --annotated and --split")
         items, missing = items_from_split(Path(args.raw), Path(args.annotated), Path(args.split), Path(args.truth) if args.truth else None)
-    report = evaluate_items(net, items, settings, progress=not args.quiet)
-    report.missing = missing
+    report = evaluate_checkpoint(Path(args.checkpoint), items, missing, settings, args.height, args.width,
+                                 Path(args.out) if args.out else None, progress=not args.quiet)
     print(report.table())
     if missing:
         print(f"{len(missing)} frames of the split have no annotated map and were not scored")
     if args.out:
-        write_report(report, Path(args.out))
         print(f"metrics: {args.out}")
     return 0
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def run(args: argparse.Namespace) -> int:
-    from semidepth.evaluation.checkpoints import load_inference_model
+    from semidepth.evaluation.inference import load_inference_model
     from semidepth.evaluation.predict import predict_images
 
     net = load_inference_model(args.checkpoint, args.height, args.width)

@@ -1,7 +1,8 @@
 """``semidepth train``: train a DepthNet on an HDF5 cache, or resume a run.
 
 Training options are parsed with no argparse defaults, so that :func:`config_from_args`
-knows which ones were given: a new run fills the rest from TrainConfig's defaults, a
+knows which ones were given: a new run trains at the cache's resolution unless
+``--height/--width`` say otherwise and fills the rest from TrainConfig's defaults, a
 resumed run takes everything from ``RUN_DIR/config.json`` and accepts only the options
 that do not change what is computed. Under ``torchrun`` every process runs this command.
 """
@@ -87,7 +88,26 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
         return replace(config, **overrides), True
     if cache is None:
         raise ValueError("--cache is required for a new run (the HDF5 cache of training samples)")
-    return TrainConfig(out=args.out, cache=cache, **values), False
+    size = {name: values.pop(name) for name in ("height", "width") if name in values}
+    if len(size) < 2:
+        size = cache_resolution(Path(cache)) | size
+    try:
+        return TrainConfig(out=args.out, cache=cache, **size, **values), False
+    except ValueError as exc:
+        if "multiple of" in str(exc) and not {"height", "width"} <= given.keys():
+            raise ValueError(f"{exc} (the cache's resolution is {size.get('height')}x{size.get('width')}: pass --height and --width)") from None
+        raise
+
+
+def cache_resolution(path: Path) -> dict[str, int]:
+    """``{"height": H, "width": W}`` of a cache, the default training resolution (empty when
+    the file does not exist: :func:`load_cache` reports it)."""
+    from kittiprep.cache.schema import open_cache
+
+    if not path.is_file():
+        return {}
+    with open_cache(path) as f:
+        return {"height": int(f.attrs["height"]), "width": int(f.attrs["width"])}
 
 
 def load_cache(path: Path):
@@ -137,8 +157,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-steps", type=_positive_int, default=_S, help="stop after N optimiser steps (short runs)")
     p.add_argument("--batch-size", type=_positive_int, default=_S,
                    help=f"stereo pairs per step over all processes (default {d['batch_size']})")
-    p.add_argument("--height", type=_positive_int, default=_S, help=f"training height (default {d['height']})")
-    p.add_argument("--width", type=_positive_int, default=_S, help=f"training width (default {d['width']})")
+    p.add_argument("--height", type=_positive_int, default=_S, help="training height (default: the cache's)")
+    p.add_argument("--width", type=_positive_int, default=_S, help="training width (default: the cache's)")
     p.add_argument("--lr", type=float, default=_S, help=f"initial learning rate (default {d['lr']})")
     p.add_argument("--mode", choices=("semi", "unsupervised", "supervised"), default=_S,
                    help="loss terms: all (semi, default), no LiDAR (unsupervised), LiDAR + smoothness (supervised)")

@@ -1,4 +1,5 @@
-"""Scoring predicted depth against sparse ground truth and, where it exists, dense truth."""
+"""The evaluation protocol: crops, depth range, scoring predicted depth against sparse ground
+truth and, where it exists, dense truth."""
 
 from __future__ import annotations
 
@@ -7,7 +8,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from kittiprep.metrics import METRIC_NAMES, DepthMetrics, depth_metrics
-from semidepth.evaluation.crops import CROPS, crop_mask
+
+# Garg et al. (ECCV 2016); used by Monodepth, SemiDepth and most stereo-trained work.
+GARG = (0.40810811, 0.99189189, 0.03594771, 0.96405229)
+# Eigen et al. (NIPS 2014).
+EIGEN = (0.3324324, 0.91351351, 0.0359477, 0.96405229)
+CROPS = ("garg", "eigen", "none")
+
+
+def crop_mask(height: int, width: int, crop: str) -> np.ndarray:
+    """(H, W) bool mask of the pixels evaluated under ``crop`` (``garg``, ``eigen`` or ``none``)."""
+    if crop not in CROPS:
+        raise ValueError(f"crop: expected one of {CROPS}, got {crop!r}")
+    mask = np.zeros((height, width), dtype=bool)
+    if crop == "none":
+        mask[:] = True
+        return mask
+    top, bottom, left, right = GARG if crop == "garg" else EIGEN
+    mask[int(top * height) : int(bottom * height), int(left * width) : int(right * width)] = True
+    return mask
 
 PAPER_TABLE1 = {"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}
 

@@ -8,8 +8,7 @@ import cv2
 import numpy as np
 
 from kittiprep.io.images import read_rgb, write_depth_png, write_rgb
-from semidepth.evaluation.checkpoints import InferenceModel
-from semidepth.evaluation.inference import depth_from_inverse, predict_inverse_depth
+from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, predict_inverse_depth
 
 
 def colorize_inverse_depth(rho: np.ndarray) -> np.ndarray:

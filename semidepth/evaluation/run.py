@@ -1,4 +1,6 @@
-"""``semidepth evaluate``: a network on a split (full-resolution truth) or on a cache."""
+"""``semidepth evaluate``: a network on a split's frames or a cache's frames, against the
+full-resolution truth. :func:`evaluate_checkpoint` is the one call the command and the
+pipelines make."""
 
 from __future__ import annotations
 
@@ -10,10 +12,12 @@ from tqdm import tqdm
 
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, read_rgb
+from kittiprep.io.layout import DrivePaths, annotated_maps, truth_depth_path
 from kittiprep.metrics import DepthMetrics
-from semidepth.evaluation.checkpoints import InferenceModel
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, evaluate_image, format_table
-from semidepth.evaluation.inference import depth_from_inverse, predict_inverse_depth
+from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_inverse_depth
+
+CAM = 2  # the left colour camera is evaluated
 
 
 @dataclass(frozen=True)
@@ -47,25 +51,63 @@ class EvalReport:
                 "mean": {k: v.as_dict() for k, v in self.means.items()}, "per_image": self.per_image}
 
 
+def frame_item(raw: Path, annotated: Path, truth: Path | None, date: str, drive: str, frame: int, name: str, missing_image: str,
+               subset: str | None = None) -> EvalItem | None:
+    """One frame's left image, annotated map (in ``train/`` or ``val/``, or ``subset``) and dense
+    truth; None where it has no annotated map.
+
+    Raises:
+        KittiFormatError: the image does not exist (``missing_image`` says who named it).
+    """
+    image = DrivePaths.in_raw(raw, date, drive).image(CAM, frame)
+    if not image.is_file():
+        raise KittiFormatError(image, missing_image)
+    gt = annotated_maps(annotated, drive, frame, (CAM,), subset)
+    if gt is None:
+        return None
+    dense = truth_depth_path(truth, drive, CAM, frame) if truth else None
+    return EvalItem(name, image, gt[0], dense if dense is not None and dense.is_file() else None)
+
+
+def _collect(frames) -> tuple[list[EvalItem], list[str]]:
+    items, missing = [], []
+    for name, item in frames:
+        (missing.append(name) if item is None else items.append(item))
+    return items, missing
+
+
 def items_from_split(raw: Path, annotated: Path, split_file: Path, truth: Path | None = None) -> tuple[list[EvalItem], list[str]]:
     """Test images of a split file with an annotated map; the others are returned by name."""
     from kittiprep.cache.splits import read_split
 
     split = read_split(split_file)
-    items, missing = [], []
-    for ref in split.frames:
-        image = raw / ref.date / ref.drive / "image_02" / "data" / f"{ref.frame:010d}.png"
-        if not image.is_file():
-            raise KittiFormatError(image, f"image named by {split_file} line {ref.line} does not exist")
-        subsets = [ref.subset] if ref.subset else ["train", "val"]
-        gts = [annotated / s / ref.drive / "proj_depth" / "groundtruth" / "image_02" / f"{ref.frame:010d}.png" for s in subsets]
-        gt = next((g for g in gts if g.is_file()), None)
-        if gt is None:
-            missing.append(ref.key)
-            continue
-        dense = truth / ref.drive / "depth" / "image_02" / f"{ref.frame:010d}.png" if truth else None
-        items.append(EvalItem(ref.key, image, gt, dense if dense is not None and dense.is_file() else None))
-    return items, missing
+    return _collect((ref.key, frame_item(raw, annotated, truth, ref.date, ref.drive, ref.frame, ref.key,
+                                         f"image named by {split_file} line {ref.line} does not exist", ref.subset))
+                    for ref in split.frames)
+
+
+def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | None = None, truth: Path | None = None) -> tuple[list[EvalItem], list[str]]:
+    """The cache's frames as evaluation items (left image, annotated map at full size).
+
+    Evaluation uses the ground truth at its own resolution, as the protocol asks, so
+    the cache only says *which* frames: ``raw`` and ``annotated`` default to the roots
+    recorded in the cache's configuration.
+    """
+    import h5py
+
+    if not cache.is_file():
+        raise FileNotFoundError(f"{cache}: cache not found")
+    with h5py.File(cache, "r") as f:
+        config = json.loads(f.attrs.get("config", "{}"))
+        ids = list(zip((d.decode() for d in f["frame_id/date"][()]), (d.decode() for d in f["frame_id/drive"][()]),
+                       (int(x) for x in f["frame_id/frame"][()])))
+    raw = raw or (Path(config["raw"]) if config.get("raw") else None)
+    annotated = annotated or (Path(config["annotated"]) if config.get("annotated") else None)
+    if raw is None or annotated is None:
+        raise ValueError(f"{cache}: give --raw and --annotated (the cache does not record them)")
+    return _collect((f"{date}/{drive} {frame}", frame_item(raw, annotated, truth, date, drive, frame, f"{date}/{drive} {frame}",
+                                                            "image of a cached frame does not exist"))
+                    for date, drive, frame in ids)
 
 
 def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSettings, progress: bool = True) -> EvalReport:
@@ -108,3 +150,19 @@ def write_report(report: EvalReport, path: Path) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(clean(report.to_json()), indent=1) + "\n")
     tmp.replace(path)
+
+
+def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: list[str], settings: EvalSettings = EvalSettings(),
+                        height: int | None = None, width: int | None = None, out: Path | None = None, progress: bool = True) -> EvalReport:
+    """Load a checkpoint, score it on ``items`` and write the metrics JSON to ``out`` (if given).
+
+    Args:
+        missing: names of the selected frames without ground truth (recorded in the report).
+        height, width: network input size (default: the checkpoint's training resolution).
+    """
+    net = load_inference_model(checkpoint, height, width)
+    report = evaluate_items(net, items, settings, progress=progress)
+    report.missing = missing
+    if out is not None:
+        write_report(report, out)
+    return report

@@ -9,10 +9,8 @@ import pytest
 import torch
 
 from kittiprep.io.images import read_depth_png, write_rgb
-from semidepth.evaluation.checkpoints import load_inference_model
-from semidepth.evaluation.crops import crop_mask
-from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, evaluate_image
-from semidepth.evaluation.inference import depth_from_inverse
+from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, crop_mask, evaluate_image
+from semidepth.evaluation.inference import depth_from_inverse, load_inference_model
 from semidepth.models import DepthNet, DepthNetConfig, save_depth_net
 
 

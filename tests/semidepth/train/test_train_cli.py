@@ -28,6 +28,24 @@ def test_new_run_defaults_are_train_configs(tmp_path):
     assert cfg == TrainConfig(out=tmp_path / "r", cache=Path("data.h5"))
 
 
+def test_a_new_run_trains_at_the_cache_resolution(tmp_path):
+    import h5py
+
+    from kittiprep.cache.schema import SCHEMA_VERSION
+
+    cache = tmp_path / "small.h5"
+    with h5py.File(cache, "w") as f:
+        f.attrs.update(schema_version=SCHEMA_VERSION, height=64, width=128)
+    cfg, _ = config_from_args(parse("--out", str(tmp_path / "r"), "--cache", str(cache)))
+    assert (cfg.height, cfg.width) == (64, 128)  # not upsampled to 256 x 512
+    cfg, _ = config_from_args(parse("--out", str(tmp_path / "r"), "--cache", str(cache), "--height", "128"))
+    assert (cfg.height, cfg.width) == (128, 128)
+    with h5py.File(cache, "a") as f:
+        f.attrs["height"] = 100
+    with pytest.raises(ValueError, match="multiple of 64.*the cache's resolution is 100x128: pass --height and --width"):
+        config_from_args(parse("--out", str(tmp_path / "r"), "--cache", str(cache)))
+
+
 def test_flags_map_to_the_config(tmp_path):
     args = parse("--out", str(tmp_path / "r"), "--cache", "d.h5", "--epochs", "3", "--max-steps", "40", "--no-lr",
                  "--mode", "supervised", "--lidar-weight", "15", "--encoder", "resnet18", "--batch-size", "4",
