@@ -17,6 +17,7 @@ from kittiprep.agreement import compare_maps
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.run import run_audit
 from kittiprep.io.images import read_depth_png
+from kittiprep.io.layout import GROUNDTRUTH, VELODYNE_RAW, DrivePaths, depth_maps
 from kittiprep.project.config import ProjectConfig
 from kittiprep.project.run import run_projection
 from kittiprep.synth.config import SynthConfig
@@ -31,7 +32,7 @@ def main() -> None:
     args = parser.parse_args()
     cfg = SynthConfig(out=args.data / "synth100", frames=100, seed=0, drive="9100")
     drive = cfg.out / "raw" / cfg.date / cfg.drive_name
-    if not (drive / "velodyne_points" / "data" / "0000000099.bin").exists():
+    if not DrivePaths(drive).scan(99).exists():
         generate(dataclasses.replace(cfg, overwrite=True), progress=False)
     projected = args.data / "proj_audit"
     projected.mkdir(parents=True, exist_ok=True)
@@ -46,8 +47,8 @@ def main() -> None:
         print(f"audit --projected --jobs {jobs}: {n} frame-camera comparisons in {seconds:.2f} s = {n / seconds:.0f}/s "
               f"({n / seconds / jobs:.0f}/s per core), start-up and report included")
     # The comparison itself, without process start-up: read both maps and compare.
-    folder = projected / cfg.drive_name / "proj_depth" / "velodyne_raw" / "image_02"
-    ann = annotated / "train" / cfg.drive_name / "proj_depth" / "groundtruth" / "image_02"
+    folder = depth_maps(projected, cfg.drive_name, VELODYNE_RAW).cam_dir(2)
+    ann = depth_maps(annotated, cfg.drive_name, GROUNDTRUTH, "train").cam_dir(2)
     frames = sorted(int(p.stem) for p in ann.glob("*.png"))
     t0 = time.perf_counter()
     for f in frames:

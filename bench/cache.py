@@ -30,6 +30,7 @@ import torch
 from torch.utils.data import BatchSampler, DataLoader, RandomSampler
 
 from kittiprep.cache.schema import SampleReader
+from kittiprep.io.layout import DrivePaths
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.drive import generate
 from semidepth.data.dataset import CacheDataset
@@ -263,7 +264,7 @@ def main() -> None:
     parser.add_argument("--skip-build", action="store_true", help="reuse the caches of a previous run for (a), (c), (d)")
     args = parser.parse_args()
     synth = SynthConfig(out=args.data / "synth100", frames=100, seed=0, drive="9100")
-    if not (synth.out / "raw" / synth.date / synth.drive_name / "velodyne_points" / "data" / "0000000099.bin").exists():
+    if not DrivePaths.in_raw(synth.out / "raw", synth.date, synth.drive_name).scan(99).exists():
         print("generating the 100-frame synthetic drive (once) ...")
         generate(dataclasses.replace(synth, overwrite=True), progress=False)
     out = args.data / "cache"

@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 
 from kittiprep.geometry import occlusion
+from kittiprep.io.layout import GROUNDTRUTH, DrivePaths, depth_maps
 from kittiprep.lidar_maps import project_frame
-from occlusion.filter_eval import candidates, clear_recall, mesh_name, real_maps, score, synthetic_maps
+from occlusion_eval.filter_eval import candidates, clear_recall, mesh_name, real_maps, score, synthetic_maps
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.drive import generate
 
@@ -56,12 +57,12 @@ def main() -> None:
     args = parser.parse_args()
     cfg = SynthConfig(out=args.synth, frames=50, seed=0)
     drive = cfg.out / "raw" / cfg.date / cfg.drive_name
-    if not (drive / "velodyne_points" / "data" / "0000000049.bin").exists():
+    if not DrivePaths(drive).scan(49).exists():
         print("generating the 50-frame synthetic drive (once) ...")
         generate(dataclasses.replace(cfg, overwrite=True), progress=False)
     synth = synthetic_maps(drive, cfg.out / "truth" / cfg.drive_name, range(5, 45, 4))
     sample_drive = args.sample / "raw/2011_09_26/2011_09_26_drive_0001_sync"
-    real = real_maps(sample_drive, args.sample / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth", 5) if sample_drive.is_dir() else []
+    real = real_maps(sample_drive, depth_maps(args.sample / "data_depth_annotated", sample_drive.name, GROUNDTRUTH, "train").folder, 5) if sample_drive.is_dir() else []
     rows = []
     for name, fn in candidates().items():
         ps, rs, ns = score(fn, synth)

@@ -31,7 +31,7 @@ from kittiprep.io.layout import DrivePaths
 from kittiprep.io.velodyne import read_scan
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.drive import generate
-from kittiprep.synth.replicate import replicate_drive
+from kittiprep.testing import replicate_drive
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -138,7 +138,7 @@ def main() -> None:
 
     cfg = SynthConfig(out=args.data / "synth100", frames=100, seed=0, drive="9100")
     drive_dir = cfg.out / "raw" / cfg.date / cfg.drive_name
-    if not (drive_dir / "velodyne_points" / "data" / "0000000099.bin").exists():
+    if not DrivePaths(drive_dir).scan(99).exists():
         print("generating the 100-frame synthetic drive (once) ...")
         generate(dataclasses.replace(cfg, overwrite=True), progress=False)
     drive = DrivePaths(drive_dir)

@@ -35,6 +35,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset, Subset
 
+from kittiprep.io.layout import truth_depth_path
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models import DepthNet, DepthNetConfig
 from semidepth.train.config import TrainConfig
@@ -42,7 +43,7 @@ from semidepth.train.logging import read_metrics
 from semidepth.train.loop import make_loss_fn
 from semidepth.train.resize import resize_image
 from semidepth.train.session import train
-from semidepth.train.synthetic import SyntheticStereo
+from semidepth.testing import SyntheticStereo
 
 MODES = ("semi", "unsupervised", "supervised")
 MAX_DEPTH = 80.0
@@ -110,7 +111,7 @@ def split_cache(cache: Path, truth_root: Path, held_out: float, gap: int) -> Hel
 
 def _truth_path(root: Path, frame_id: tuple[str, str, int]) -> Path:
     _, drive, frame = frame_id
-    return root / drive / "depth" / "image_02" / f"{frame:010d}.png"
+    return truth_depth_path(root, drive, 2, frame)
 
 
 def split_synthetic(n: int, height: int, width: int, held_out: float) -> HeldOut:

@@ -31,7 +31,9 @@ from pathlib import Path
 from pipelines.ablation_table import REGIONS, claims_table, metrics_table, per_seed_table
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
-from pipelines.steps import SynthDrive, build_cache, drive_dir, evaluate_run, synth_drives, train_run, write_cache_split, write_split
+from pipelines.steps import (
+    SynthDrive, build_cache, drive_dir, evaluate_run, sweep_timestamps, synth_drives, train_run, write_cache_split, write_split,
+)
 
 CONFIGS = {
     "raw+lr": dict(source="raw", use_lr=True, mode="semi"),
@@ -52,7 +54,7 @@ def build(args: argparse.Namespace) -> Pipeline:
     split = work / "test_split.txt"
     caches = {src: work / "cache" / f"train_{src}.h5" for src in ("annotated", "raw")}
     stages = [
-        Stage("synth", lambda: synth_drives(synth, train + test, jobs=args.jobs), tuple(drive_dir(synth, d) / "velodyne_points" / "timestamps.txt" for d in train + test),
+        Stage("synth", lambda: synth_drives(synth, train + test, jobs=args.jobs), tuple(sweep_timestamps(drive_dir(synth, d)) for d in train + test),
               params={"train": [vars(d) for d in train], "test": [vars(d) for d in test]}),
     ]
     # Raw LiDAR exists for every frame, annotated maps not for a drive's first and last

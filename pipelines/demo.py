@@ -15,11 +15,12 @@ import json
 import time
 from pathlib import Path
 
+from kittiprep.io.layout import DrivePaths
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
-    SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, synth_drives, train_run,
-    write_split,
+    SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, sweep_timestamps, synth_drives,
+    train_run, write_split,
 )
 
 TRAIN = SynthDrive("9001", 36, 0)
@@ -38,7 +39,7 @@ def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int
 
     def report() -> None:
         m = json.loads(metrics.read_text())
-        pics = rep.prediction_pictures(run_dir / "depth_net.pt", drives[1] / "image_02" / "data" / f"{test_drive.frames // 2:010d}.png", work, height, width)
+        pics = rep.prediction_pictures(run_dir / "depth_net.pt", DrivePaths(drives[1]).image(2, test_drive.frames // 2), work, height, width)
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
         sections = [
             ("What ran", "synth -> project -> audit-occlusions -> cache (audited targets: the projected maps minus the audit's "
@@ -54,7 +55,7 @@ def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
     stages = [
-        Stage("synth", lambda: synth_drives(synth, [train_drive, test_drive], jobs=jobs), tuple(d / "velodyne_points" / "timestamps.txt" for d in drives),
+        Stage("synth", lambda: synth_drives(synth, [train_drive, test_drive], jobs=jobs), tuple(sweep_timestamps(d) for d in drives),
               params={"drives": [vars(train_drive), vars(test_drive)]}),
         Stage("project", lambda: project_drives(drives[:1], proj, jobs), (projected_folder(proj, train_drive.name) / "meta.json",), after=("synth",)),
         Stage("audit", lambda: audit_drives(drives[:1], annotated, proj, audit, jobs), (audit / train_drive.name / "report.json",), after=("project",),

@@ -20,16 +20,17 @@ from pathlib import Path
 
 from joblib import Parallel, delayed
 
+from kittiprep.io.layout import DrivePaths
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import audit_drives, build_cache, evaluate_run, flags_folder, project_drives, projected_folder, train_run
 
 
 def _train_drives(raw: Path, split: Path) -> list[Path]:
-    from kittiprep.cache.splits import read_split
+    from kittiprep.io.splits import read_split
 
     names = sorted({(f.date, f.drive) for f in read_split(split).frames})
-    return [raw / date / drive for date, drive in names if (raw / date / drive).is_dir()]
+    return [p.root for p in (DrivePaths.in_raw(raw, date, drive) for date, drive in names) if p.root.is_dir()]
 
 
 def build(args: argparse.Namespace) -> Pipeline:

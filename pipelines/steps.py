@@ -26,7 +26,17 @@ class SynthDrive:
 
 
 def drive_dir(root: Path, drive: SynthDrive) -> Path:
-    return root / "raw" / DATE / drive.name
+    """The raw drive folder of a synthetic drive written under ``root``."""
+    from kittiprep.io.layout import DrivePaths
+
+    return DrivePaths.in_raw(root / "raw", DATE, drive.name).root
+
+
+def sweep_timestamps(drive: Path) -> Path:
+    """A raw drive's ``velodyne_points/timestamps.txt`` (written last by ``kittiprep synth``)."""
+    from kittiprep.io.layout import DrivePaths
+
+    return DrivePaths(drive).timestamps("velodyne_points")
 
 
 def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2) -> None:

@@ -1,7 +1,7 @@
 """``kittiprep cache``: the HDF5 cache of stereo images and inverse-depth targets the trainer reads.
 
 - :mod:`~kittiprep.cache.config`: the frozen build configuration.
-- :mod:`~kittiprep.cache.splits`: split files (monodepth2, SemiDepth 4-column) and drive discovery.
+- :mod:`~kittiprep.io.splits`: split files (monodepth2, SemiDepth 4-column) and drive discovery.
 - :mod:`~kittiprep.cache.plan`: every sample's inputs, checked before anything is written.
 - :mod:`~kittiprep.cache.targets`, :mod:`~kittiprep.cache.resize`, :mod:`~kittiprep.cache.sample`:
   pure computation of one sample (targets per source, nearest-point sparse resize, intrinsics).

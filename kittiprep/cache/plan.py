@@ -16,7 +16,7 @@ from pathlib import Path
 
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import SCHEMA_VERSION
-from kittiprep.cache.splits import FrameRef, Split, discover_frames, read_split
+from kittiprep.io.splits import FrameRef, Split, discover_frames, read_split
 from kittiprep.cache.targets import CAMS, LidarInputs
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.errors import KittiFormatError

@@ -10,7 +10,7 @@ points project among near ones. Two methods:
 - *scan* (needs the scan): the ray from the camera to each point is cast against the
   scan's own surface (:mod:`kittiprep.geometry.scan_mesh`); :func:`scan_occlusion_maps`
   and :func:`filter_occluded_scan_maps` give the same maps as
-  :func:`kittiprep.project.frame.project_frame`, with their flags.
+  :func:`kittiprep.lidar_maps.project_frame`, with their flags.
 
 Defaults are chosen by ``bench/occlusion_filter.py`` (best worst case of precision and
 recall on the synthetic truth and on the real sample frame).
@@ -81,7 +81,7 @@ def filter_occluded(depth: np.ndarray, kernel: int = DEFAULT_KERNEL, threshold: 
 
 
 def view_points(points: np.ndarray, calib: Calibration, cams: tuple[int, ...], motion: SweepMotion | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The points within reach of the views, as :func:`~kittiprep.project.frame.project_frame` uses them.
+    """The points within reach of the views, as :func:`~kittiprep.lidar_maps.project_frame` uses them.
 
     Rings come from the raw scan's order; the points near the views are then deskewed
     exactly as ``project_frame`` does, so their maps are the same.
@@ -138,7 +138,7 @@ def scan_occlusion_maps(
 
     Returns:
         ``{cam: (depth, [hidden, ...])}``: the (H, W) float32 map of
-        :func:`~kittiprep.project.frame.project_frame` and one (H, W) bool map per
+        :func:`~kittiprep.lidar_maps.project_frame` and one (H, W) bool map per
         surface, True where the pixel's point is hidden.
     """
     cams, surfaces = tuple(cams), tuple(surfaces)
@@ -164,7 +164,7 @@ def combine_flags(depth: np.ndarray, sure: np.ndarray, veto: np.ndarray, kernel:
 
 
 def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """The maps of :func:`~kittiprep.project.frame.project_frame` and the default scan method's flags.
+    """The maps of :func:`~kittiprep.lidar_maps.project_frame` and the default scan method's flags.
 
     Same result as :func:`scan_occlusion_maps` with (DEFAULT_SURE, DEFAULT_VETO) then
     :func:`combine_flags` (the two surfaces share their continuity test and the sure
@@ -199,7 +199,7 @@ def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[in
 
 
 def filter_occluded_scan_maps(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, np.ndarray]:
-    """The maps of :func:`~kittiprep.project.frame.project_frame` with the default scan method's flags emptied.
+    """The maps of :func:`~kittiprep.lidar_maps.project_frame` with the default scan method's flags emptied.
 
     Args:
         points: (N, 4) raw Velodyne scan in its ``.bin`` order.

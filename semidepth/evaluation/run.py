@@ -78,7 +78,7 @@ def _collect(frames) -> tuple[list[EvalItem], list[str]]:
 
 def items_from_split(raw: Path, annotated: Path, split_file: Path, truth: Path | None = None) -> tuple[list[EvalItem], list[str]]:
     """Test images of a split file with an annotated map; the others are returned by name."""
-    from kittiprep.cache.splits import read_split
+    from kittiprep.io.splits import read_split
 
     split = read_split(split_file)
     return _collect((ref.key, frame_item(raw, annotated, truth, ref.date, ref.drive, ref.frame, ref.key,

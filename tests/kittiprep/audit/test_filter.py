@@ -6,7 +6,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from bench.occlusion.filter_eval import clear_recall, real_maps, score, synthetic_maps
+from bench.occlusion_eval.filter_eval import clear_recall, real_maps, score, synthetic_maps
 from kittiprep.geometry import occlusion
 from kittiprep.geometry.projection import project_to_camera
 from kittiprep.geometry.scan_mesh import MeshParams, camera_centre, flag_occluded_points, ring_seam, scan_rings, zip_rings

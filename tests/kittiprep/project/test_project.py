@@ -26,7 +26,7 @@ from kittiprep.project.config import ProjectConfig
 from kittiprep.lidar_maps import project_frame, sweep_motion
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.run import run_projection
-from kittiprep.synth.replicate import replicate_drive
+from kittiprep.testing import replicate_drive
 from kittiprep.synth.world import builtin_calibration
 
 

@@ -7,7 +7,7 @@ import torch
 from semidepth.losses import reconstruct_left_from_right
 from semidepth.train.augment import augment_batch, draw_params
 from semidepth.train.config import AugmentConfig
-from semidepth.train.synthetic import SyntheticStereo
+from semidepth.testing import SyntheticStereo
 
 FLIP_ONLY = AugmentConfig(flip_probability=1.0, probability=0.0)
 SHIFT_ONLY = AugmentConfig(flip_probability=0.0, probability=1.0)

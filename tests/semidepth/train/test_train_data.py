@@ -8,7 +8,7 @@ import torch
 from semidepth.data.sample import check_sample
 from semidepth.losses import reconstruct_left_from_right
 from semidepth.train.resize import ResizedDataset, resize_sparse
-from semidepth.train.synthetic import SyntheticStereo
+from semidepth.testing import SyntheticStereo
 
 
 def test_synthetic_follows_the_contract_and_its_geometry():

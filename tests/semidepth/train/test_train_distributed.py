@@ -12,7 +12,7 @@ from semidepth.train.config import TrainConfig
 from semidepth.train.distributed import DistContext, context_from_env
 from semidepth.train.logging import read_metrics
 from semidepth.train.session import train
-from semidepth.train.synthetic import SyntheticStereo
+from semidepth.testing import SyntheticStereo
 
 STEPS = 4
 

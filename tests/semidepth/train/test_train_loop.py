@@ -17,7 +17,7 @@ from semidepth.train.loop import LoopSettings, NonFiniteLossError, make_loss_fn,
 from semidepth.train.sampler import ResumableSampler
 from semidepth.train.schedule import StepSchedule
 from semidepth.train.session import loss_weights, train
-from semidepth.train.synthetic import SyntheticStereo
+from semidepth.testing import SyntheticStereo
 from torch.utils.data import DataLoader, Dataset
 
 H, W = 64, 128

@@ -1,4 +1,4 @@
-"""Which stereo frames a cache holds: split files of the field, or whole drives.
+"""Which stereo frames a cache or an evaluation uses: split files of the field, or whole drives.
 
 Two split formats are read (the project reads them, it does not ship them):
 
@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.layout import DrivePaths
 
 _DATE = r"\d{4}_\d{2}_\d{2}"
 _DRIVE = rf"(?P<drive>(?P<date>{_DATE})_drive_\d{{4}}_sync)"
@@ -151,7 +152,7 @@ def read_split(path: str | Path) -> Split:
 
 def drive_frames(drive_dir: Path) -> list[int]:
     """Frame indices of a raw drive: those with a left (``image_02``) image, sorted."""
-    folder = drive_dir / "image_02" / "data"
+    folder = DrivePaths(drive_dir).image_dir(2)
     if not folder.is_dir():
         raise KittiFormatError(folder, "not a raw drive: image_02/data is missing")
     return sorted(int(p.stem) for p in folder.glob("*.png") if p.stem.isdigit())
@@ -170,7 +171,7 @@ def discover_frames(raw: Path, drives: tuple[str, ...] = ()) -> list[FrameRef]:
     if drives:
         names = [parse_drive_name(d) for d in drives]
         for date, drive in names:
-            if not (raw / date / drive).is_dir():
+            if not DrivePaths.in_raw(raw, date, drive).root.is_dir():
                 raise KittiFormatError(raw / date / drive, "drive folder does not exist")
     else:
         names = sorted((p.parent.name, p.name) for p in raw.glob("*/*_drive_*_sync")
@@ -179,6 +180,6 @@ def discover_frames(raw: Path, drives: tuple[str, ...] = ()) -> list[FrameRef]:
             raise KittiFormatError(raw, "no drive folders (<date>/<date>_drive_<NNNN>_sync) under the raw root")
     out: dict[tuple[str, int], FrameRef] = {}
     for date, drive in names:
-        for frame in drive_frames(raw / date / drive):
+        for frame in drive_frames(DrivePaths.in_raw(raw, date, drive).root):
             out.setdefault((drive, frame), FrameRef(date, drive, frame))
     return list(out.values())
