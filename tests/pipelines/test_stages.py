@@ -179,3 +179,21 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     os.utime(projected_folder(tmp_path / "projected", drives[0].name) / "image_03" / "0000000005.png")
     assert run() == ["audit", "cache", "train", "evaluate", "report"]
     assert run() == []
+
+
+def test_kitti_pipeline_follows_the_chain(kitti_sample, tmp_path):
+    import argparse
+
+    from pipelines import kitti
+    from pipelines.steps import flags_folder, projected_folder
+
+    split = tmp_path / "train.txt"
+    split.write_text("2011_09_26/2011_09_26_drive_0001_sync 5 l\n")
+    args = argparse.Namespace(raw=kitti_sample / "raw", annotated=kitti_sample / "data_depth_annotated", train_split=split, test_split=split,
+                              out=tmp_path / "run", source="audited", encoder="resnet18", epochs=1, seed=0, workers=0, jobs=1, dask=None)
+    stages = {s.name: s for s in kitti.build(args).stages}
+    assert list(stages) == ["project", "audit", "cache", "train", "evaluate", "report"]
+    work, drive = (tmp_path / "run").resolve(), "2011_09_26_drive_0001_sync"
+    assert stages["audit"].after == ("project",) and projected_folder(work / "projected", drive) in stages["audit"].inputs
+    assert stages["cache"].after == ("audit",) and flags_folder(work / "audit", drive) in stages["cache"].inputs
+    assert stages["train"].after == ("cache",) and stages["evaluate"].after == ("train",)
