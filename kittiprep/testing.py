@@ -21,22 +21,23 @@ def replicate_drive(src: DrivePaths, dst_raw: Path, n_frames: int) -> DrivePaths
     does not matter for throughput, resumption or bad-input tests.
     """
     src_frames = src.frames()
-    date_dir = dst_raw / src.date
-    root = date_dir / src.name
-    if root.exists():
-        shutil.rmtree(root)
-    date_dir.mkdir(parents=True, exist_ok=True)
+    dst = DrivePaths.in_raw(dst_raw, src.date, src.name)
+    if dst.root.exists():
+        shutil.rmtree(dst.root)
+    dst.date_dir.mkdir(parents=True, exist_ok=True)
     for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt"):
-        shutil.copy(src.date_dir / name, date_dir / name)
-    for sub, ext in (("velodyne_points", "bin"), ("oxts", "txt"), ("image_02", "png"), ("image_03", "png")):
-        (root / sub / "data").mkdir(parents=True)
+        shutil.copy(src.date_dir / name, dst.date_dir / name)
+    files = {"velodyne_points": DrivePaths.scan, "oxts": DrivePaths.oxts,
+             "image_02": lambda d, k: d.image(2, k), "image_03": lambda d, k: d.image(3, k)}
+    for path_of in files.values():
+        path_of(dst, 0).parent.mkdir(parents=True)
         for k in range(n_frames):
-            os.symlink(src.root / sub / "data" / f"{src_frames[k % len(src_frames)]:010d}.{ext}", root / sub / "data" / f"{k:010d}.{ext}")
+            os.symlink(path_of(src, src_frames[k % len(src_frames)]), path_of(dst, k))
     period = 0.1036
-    for sub, names in (("velodyne_points", ("", "_start", "_end")), ("oxts", ("",)), ("image_02", ("",)), ("image_03", ("",))):
+    for sensor, names in (("velodyne_points", ("", "start", "end")), ("oxts", ("",)), ("image_02", ("",)), ("image_03", ("",))):
         for name in names:
-            stamps = read_timestamps(src.root / sub / f"timestamps{name}.txt")
+            stamps = read_timestamps(src.timestamps(sensor, name))
             idx = np.arange(n_frames)
             out = stamps[idx % len(stamps)] + (idx // len(stamps)) * len(stamps) * period
-            write_timestamps(root / sub / f"timestamps{name}.txt", out)
-    return DrivePaths(root)
+            write_timestamps(dst.timestamps(sensor, name), out)
+    return dst

@@ -19,7 +19,7 @@ import numpy as np
 
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import read_depth_npz, read_depth_png, read_gray, write_gray
-from kittiprep.io.layout import DepthMaps, find_depth_maps
+from kittiprep.io.layout import DepthMaps, depth_maps, find_depth_maps
 
 
 def read_meta(maps: DepthMaps) -> dict:
@@ -58,7 +58,7 @@ def locate(roots: Path | Sequence[Path], drive_name: str, kind: str, what: str) 
         maps = find_depth_maps(root, drive_name, kind)
         if maps is not None:
             return maps
-    where = roots[0] / drive_name / "proj_depth" / kind
+    where = depth_maps(roots[0], drive_name, kind).folder
     also = f" or under {len(roots) - 1} more roots" if len(roots) > 1 else ""
     raise KittiFormatError(where, f"{what} of drive {drive_name} are missing (also looked under train/ and val/{also})")
 

@@ -112,6 +112,10 @@ def test_projected_maps_made_otherwise_are_refused(chain, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "asks for False" in err and "made with True" in err
     assert not (tmp_path / "a.h5").exists() and not (tmp_path / "b.h5").exists()
+    # Maps of camera 2 only cannot give stereo targets.
+    run_projection(ProjectConfig(drive=cfg.out / "raw" / cfg.date / cfg.drive_name, out=tmp_path / "cam2", cams=(2,), jobs=1), progress=False)
+    with pytest.raises(ValueError, match=r"cameras: this run asks for \[2, 3\] but .* made with \[2\]"):
+        build_cache(CacheConfig(out=tmp_path / "a.h5", **{**base, "projected": tmp_path / "cam2"}), progress=False)
 
 
 def test_official_velodyne_raw_maps(kitti_sample, tmp_path, cache_io):
