@@ -23,8 +23,12 @@ def _clean(value):
     return value
 
 
-def write_report(folder: Path, cfg: AuditConfig, drive: Path, result) -> None:
-    """Write every report file into ``folder`` (the caller renames it into place)."""
+def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection: dict | None = None) -> None:
+    """Write every report file into ``folder`` (the caller renames it into place).
+
+    Args:
+        projection: the settings of the maps audited (the flags' ``meta.json`` has them too).
+    """
     from kittiprep.audit.figures import artifact_by_distance_plot
 
     rows = [e.row() for e in result.entries]
@@ -32,7 +36,7 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result) -> None:
     doc = {
         "generator": "kittiprep audit-occlusions", "version": __version__, "drive": str(drive),
         "config": {"threshold": cfg.threshold, "min_depth": cfg.min_depth, "max_depth": cfg.max_depth, "cams": list(cfg.cams),
-                   "projected": str(cfg.projected) if cfg.projected else None},
+                   "projected": str(cfg.projected) if cfg.projected else None, "projection": projection},
         "definitions": {
             "n_points": "raw LiDAR points (filled pixels of the z-buffered map) within the depth range",
             "overlap_fraction": "raw points with an annotation at their pixel / n_points",

@@ -132,7 +132,7 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
         entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
         result = AuditResult(entries, without, variants, time.perf_counter() - t0)
         write_meta(flags, _flags_meta(cfg, spec, upstream))
-        write_report(tmp, cfg, inputs.paths.root, result)
+        write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
         if cfg.out.exists():
             shutil.rmtree(cfg.out)
         os.replace(tmp, cfg.out)
