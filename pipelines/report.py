@@ -1,4 +1,10 @@
-"""``report.md`` of a pipeline run: the audit summary, the evaluation table, pictures."""
+"""``report.md`` of a pipeline run: the audit summary, the evaluation table, pictures.
+
+The learning evidence of a training run is two figures: :func:`heldout_figure` (for
+held-out frames, side by side: the input, the predicted depth, the dense truth and the
+error map) and :func:`learning_curves` (the training loss and the held-out Abs Rel of
+validation during training, ``semidepth train --val-cache``, over the run).
+"""
 
 from __future__ import annotations
 
@@ -60,3 +66,113 @@ def audit_section(report_dir: Path) -> str:
 def mean_of(rows: list[dict], key: str) -> dict:
     vals = {k: [r[key][k] for r in rows if key in r and r[key].get(k) is not None] for k in METRIC_NAMES}
     return {k: (float(np.mean(v)) if v else None) for k, v in vals.items()}
+
+
+def _inverse(depth: np.ndarray) -> np.ndarray:
+    """1 / depth where depth > 0, else 0."""
+    return np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0)
+
+
+def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int,
+                   max_depth: float = 80.0, error_max: float = 0.5) -> tuple[Path, list[float]]:
+    """Held-out frames side by side: input | predicted depth | dense truth | error map.
+
+    Depth is drawn as inverse depth (near = bright, magma), prediction and truth of a row on
+    one scale (0 to the 95th percentile of the truth's inverse depth); the error map is the
+    relative error ``|pred - truth| / truth`` (0 to ``error_max``, inferno), grey where the
+    truth has no depth (sky). Each row is titled with its frame's Abs Rel against the dense
+    truth over the whole image (the evaluation's ``dense`` row: no crop, truth in (1e-3, 80] m).
+
+    Args:
+        model: ``depth_net.pt``.
+        frames: ``(name, left image, dense truth PNG)`` per row.
+        out: the PNG to write.
+        height, width: the network's input size.
+
+    Returns:
+        ``(out, per-frame Abs Rel)``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from kittiprep.io.images import read_depth_png, read_rgb
+    from semidepth.evaluation.checkpoints import load_inference_model
+    from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
+    from semidepth.evaluation.inference import depth_from_inverse, predict_inverse_depth
+
+    net = load_inference_model(model, height, width)
+    settings = EvalSettings(crop="none", max_depth=max_depth)
+    fig, axes = plt.subplots(len(frames), 4, figsize=(16, 1.35 * len(frames) + 0.6), squeeze=False)
+    errors = []
+    for row, (name, image, truth_path) in zip(axes, frames):
+        rgb = read_rgb(image)
+        truth = read_depth_png(truth_path, (rgb.shape[1], rgb.shape[0]))
+        pred = depth_from_inverse(predict_inverse_depth(net.model, rgb, net.height, net.width), 1e-3, max_depth)
+        valid = (truth > 1e-3) & (truth < max_depth)
+        abs_rel = evaluate_image(pred, truth, settings).abs_rel
+        errors.append(abs_rel)
+        top = max(float(np.percentile(_inverse(truth)[valid], 95)) if valid.any() else 1.0, 1e-6)
+        rel = np.ma.masked_where(~valid, np.abs(pred - truth) / np.maximum(truth, 1e-6))
+        cmap = plt.get_cmap("inferno").with_extremes(bad="0.6")
+        panels = [(rgb, {}), (_inverse(pred), dict(cmap="magma", vmin=0, vmax=top)),
+                  (_inverse(truth), dict(cmap="magma", vmin=0, vmax=top)), (rel, dict(cmap=cmap, vmin=0, vmax=error_max))]
+        for ax, (img, style) in zip(row, panels):
+            shown = ax.imshow(img, **style)
+            ax.set_xticks([])
+            ax.set_yticks([])
+        row[0].set_ylabel(name.split()[-1], rotation=0, labelpad=18)
+        row[3].set_title(f"Abs Rel {abs_rel:.3f}", fontsize=9, loc="right")
+    for ax, title in zip(axes[0], ("input (left image)", "predicted depth (1/m)", "dense truth (1/m)",
+                                   f"relative error |pred - truth| / truth (0 .. {error_max:g}; grey: no truth)")):
+        ax.set_title(title, fontsize=10, loc="left")
+    fig.colorbar(shown, ax=axes[:, 3].tolist(), fraction=0.03, pad=0.01)
+    fig.savefig(out, dpi=80, bbox_inches="tight")
+    plt.close(fig)
+    return out, errors
+
+
+def learning_curves(metrics: Path, out: Path, final: float | None = None, target: float | None = None) -> Path:
+    """Training loss per step and held-out Abs Rel per validation, over the run.
+
+    Args:
+        metrics: the run's ``metrics.jsonl`` (step lines with ``total``, validation lines
+            with ``val_abs_rel``).
+        out: the PNG to write.
+        final: the evaluation's Abs Rel against the dense truth at the end, drawn as a point.
+        target: a target Abs Rel, drawn as a line.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from semidepth.train.logging import read_metrics
+
+    records = read_metrics(metrics)
+    train = np.array([(r["step"], r["total"]) for r in records if "total" in r], dtype=float).reshape(-1, 2)
+    val = np.array([(r["step"], r["val_abs_rel"]) for r in records if r.get("val_abs_rel") is not None],
+                   dtype=float).reshape(-1, 2)
+    if not len(train):
+        raise ValueError(f"{metrics}: no training step recorded")
+    fig, (ax_loss, ax_val) = plt.subplots(1, 2, figsize=(12, 3.6))
+    ax_loss.plot(train[:, 0], train[:, 1], lw=0.6, alpha=0.45, label="per step")
+    k = max(1, len(train) // 20)
+    if len(train) >= k:
+        smooth = np.convolve(train[:, 1], np.ones(k) / k, mode="valid")
+        ax_loss.plot(train[k - 1 :, 0], smooth, lw=1.8, label=f"mean of {k} steps")
+    ax_loss.set(xlabel="step", ylabel="total loss", title="training loss", yscale="log")
+    ax_loss.legend(fontsize=8)
+    if len(val):
+        ax_val.plot(val[:, 0], val[:, 1], "o-", label="validation during training (held-out annotated maps)")
+    if final is not None:
+        ax_val.plot([train[-1, 0]], [final], "s", ms=8, label=f"evaluation vs dense truth: {final:.3f}")
+    if target is not None:
+        ax_val.axhline(target, ls="--", c="0.4", lw=1, label=f"target {target:g}")
+    ax_val.set(xlabel="step", ylabel="Abs Rel", title="held-out Abs Rel")
+    ax_val.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
