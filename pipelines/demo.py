@@ -3,9 +3,16 @@
 synth (a training and a held-out drive) -> project (the training drive's scans into both
 cameras) -> audit-occlusions (those maps against the annotated maps: occlusion flags) ->
 cache (``audited`` targets: project's maps minus the audit's ``farther`` pixels) -> train
-(light encoder, reduced resolution, a few minutes) -> evaluate (against the held-out
-drive's annotated maps and its dense truth) -> report.md. Each stage reads the previous
-stage's files, and the stage runner redoes a stage when they change.
+(light encoder, reduced resolution, a few minutes, scoring the held-out drive as it goes:
+``semidepth train --val-cache``) -> evaluate (against the held-out drive's annotated maps
+and its dense truth) -> report.md (with the held-out frames side by side: input,
+predicted depth, dense truth, error map; and the curves of the training loss and the
+held-out Abs Rel). Each stage reads the previous stage's files, and the stage runner
+redoes a stage when they change.
+
+The training settings are chosen to learn within the demo's budget of 10 minutes on a
+2-core CPU (:data:`DEMO_TRAINING`; what they reach is measured in
+``bench/results/demo.md``), and the report states each of them.
 """
 
 from __future__ import annotations
@@ -13,9 +20,9 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from kittiprep.io.layout import DrivePaths
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
@@ -25,32 +32,80 @@ from pipelines.steps import (
 
 TRAIN = SynthDrive("9001", 36, 0)
 TEST = SynthDrive("9002", 18, 1)
+# The demo's target (issue 13): held-out Abs Rel against the dense truth within its budget.
+TARGET_ABS_REL = 0.20
+HELDOUT_PICTURES = 4
 
 
-def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int, drives_made: tuple[SynthDrive, SynthDrive] = (TRAIN, TEST)) -> Pipeline:
+@dataclass(frozen=True)
+class DemoTraining:
+    """What the demo trains, chosen to learn within its budget (measured in bench/results/demo.md).
+
+    Attributes:
+        steps: optimiser steps.
+        height, width: training resolution (the held-out frames are predicted at it and the
+            prediction resized to the truth's 375 x 1242).
+        batch: stereo pairs per step.
+        recipe: the loss recipe (:mod:`semidepth.losses.recipes`); the training cache's
+            target resize follows it.
+        lr: initial learning rate (halved at 60% and 80% of the steps).
+        val_every: held-out validation every this many steps.
+    """
+
+    steps: int = 1200
+    height: int = 64
+    width: int = 128
+    batch: int = 4
+    recipe: str = "released"
+    lr: float = 3e-4
+    val_every: int = 100
+
+
+DEMO_TRAINING = DemoTraining()
+
+
+def build(work: Path, training: DemoTraining, jobs: int, drives_made: tuple[SynthDrive, SynthDrive] = (TRAIN, TEST)) -> Pipeline:
     """The demo's stages (``drives_made``: the training and the held-out drive)."""
+    from semidepth.losses.recipes import RECIPES
+
     train_drive, test_drive = drives_made
+    height, width = training.height, training.width
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     drives = [drive_dir(synth, train_drive), drive_dir(synth, test_drive)]
     annotated = synth / "data_depth_annotated"
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
-    train_opts = dict(encoder="resnet18", height=height, width=width, batch_size=batch, max_steps=steps, epochs=1000,
+    target_resize = RECIPES[training.recipe].target_resize
+    steps = training.steps
+    train_opts = dict(encoder="resnet18", height=height, width=width, batch_size=training.batch, max_steps=steps, epochs=100000,
+                      recipe=training.recipe, lr=training.lr, val_cache=cache / "val.h5", val_every=training.val_every,
                       checkpoint_every=max(1, steps // 4), log_every=10, image_every=max(1, steps // 2), seed=0, progress=False)
 
     def report() -> None:
+        from semidepth.evaluation.run import items_from_split
+
         m = json.loads(metrics.read_text())
-        pics = rep.prediction_pictures(run_dir / "depth_net.pt", DrivePaths(drives[1]).image(2, test_drive.frames // 2), work, height, width)
+        config = json.loads((run_dir / "config.json").read_text())
+        items, _ = items_from_split(synth / "raw", annotated, split, synth / "truth")
+        step = max(1, len(items) // HELDOUT_PICTURES)
+        shown = [(it.name, it.image, it.dense) for it in items[::step][:HELDOUT_PICTURES] if it.dense is not None]
+        figure, _ = rep.heldout_figure(run_dir / "depth_net.pt", shown, work / "heldout.png", height, width)
+        dense = m["mean"]["dense"]["abs_rel"]
+        curves = rep.learning_curves(run_dir / "metrics.jsonl", work / "learning.png", final=dense, target=TARGET_ABS_REL)
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
         sections = [
-            ("What ran", "synth -> project -> audit-occlusions -> cache (audited targets: the projected maps minus the audit's "
-                         "'farther' pixels) -> train -> evaluate. "
-                         f"Synthetic drives {train_drive.name} ({train_drive.frames} frames, training) and {test_drive.name} ({test_drive.frames} frames, held out); "
-                         f"ResNet18 encoder at {height}x{width}, batch {batch}, {steps} steps, SemiDepth losses with the paper's weights. "
-                         "A CPU demo: the numbers show the chain works, not the paper's accuracy."),
-            ("Occlusion audit of the training drive", rep.audit_section(audit / train_drive.name)),
+            ("What ran", rep.training_section(config, train_drive.name, train_drive.frames, test_drive.name, test_drive.frames,
+                                              run_dir / "metrics.jsonl")),
+            ("Result", rep.target_line(dense, TARGET_ABS_REL)),
+            ("Learning", "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
+                         f"(`--val-cache`, every {training.val_every} steps: its annotated maps at {height}x{width}, Garg crop), "
+                         "and the final evaluation against its dense truth (full resolution, whole image).\n\n"
+                         f"![learning curves]({curves.name})\n\n" + rep.validation_table(run_dir / "metrics.jsonl")),
+            ("Held-out frames", "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
+                                "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
+                                f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})"),
             ("Evaluation on the held-out drive", "80 m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
              "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach.\n\n" + rep.metrics_table(rows)),
-            ("Pictures", f"![input]({pics[0].name}) ![predicted depth]({pics[1].name})"),
+            ("Occlusion audit of the training drive", rep.audit_section(audit / train_drive.name)),
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
@@ -61,10 +116,13 @@ def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int
         Stage("audit", lambda: audit_drives(drives[:1], annotated, proj, audit, jobs), (audit / train_drive.name / "report.json",), after=("project",),
               inputs=(projected_folder(proj, train_drive.name),)),
         Stage("cache", lambda: build_cache(synth / "raw", annotated, [train_drive.name], cache / "train.h5", "audited", height, width, jobs,
-                                           projected=proj, audits=audit),
+                                           projected=proj, audits=audit, target_resize=target_resize),
               (cache / "train.h5",), after=("audit",), inputs=(projected_folder(proj, train_drive.name), flags_folder(audit, train_drive.name)),
-              params={"height": height, "width": width, "source": "audited"}),
-        Stage("train", lambda: train_run(cache / "train.h5", run_dir, **train_opts), (run_dir / "depth_net.pt",), after=("cache",), params=train_opts),
+              params={"height": height, "width": width, "source": "audited", "target_resize": target_resize}),
+        Stage("cache-val", lambda: build_cache(synth / "raw", annotated, [test_drive.name], cache / "val.h5", "annotated", height, width, jobs),
+              (cache / "val.h5",), after=("synth",), params={"height": height, "width": width, "source": "annotated"}),
+        Stage("train", lambda: train_run(cache / "train.h5", run_dir, **train_opts), (run_dir / "depth_net.pt",), after=("cache", "cache-val"),
+              params=train_opts),
         Stage("evaluate", lambda: (write_split(split, [test_drive.name], {test_drive.name: test_drive.frames}),
                                    evaluate_run(run_dir / "depth_net.pt", synth / "raw", annotated, split, synth / "truth", metrics, height, width)),
               (metrics,), after=("train",)),
@@ -76,17 +134,23 @@ def build(work: Path, steps: int, height: int, width: int, batch: int, jobs: int
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    p.add_argument("--steps", type=int, default=200, help="training steps (default 200: about four minutes on 2 idle cores)")
-    p.add_argument("--height", type=int, default=128)
-    p.add_argument("--width", type=int, default=256)
-    p.add_argument("--batch", type=int, default=4)
+    d = DEMO_TRAINING
+    p.add_argument("--steps", type=int, default=d.steps, help=f"training steps (default {d.steps}: the demo's budget, see bench/results/demo.md)")
+    p.add_argument("--height", type=int, default=d.height, help=f"training height (default {d.height})")
+    p.add_argument("--width", type=int, default=d.width, help=f"training width (default {d.width})")
+    p.add_argument("--batch", type=int, default=d.batch, help=f"default {d.batch}")
+    p.add_argument("--recipe", choices=("paper", "released"), default=d.recipe, help=f"loss recipe (default {d.recipe})")
+    p.add_argument("--lr", type=float, default=d.lr, help=f"initial learning rate (default {d.lr:g})")
+    p.add_argument("--val-every", type=int, default=d.val_every, help=f"held-out validation period in steps (default {d.val_every})")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--only", nargs="*", default=(), help="run just these stages")
     p.add_argument("--force", action="store_true", help="redo stages even when up to date")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    pipeline = build(args.out.resolve(), args.steps, args.height, args.width, args.batch, args.jobs)
+    training = replace(DEMO_TRAINING, steps=args.steps, height=args.height, width=args.width, batch=args.batch, recipe=args.recipe,
+                       lr=args.lr, val_every=args.val_every)
+    pipeline = build(args.out.resolve(), training, args.jobs)
     pipeline.run(args.only, args.force)
     print(f"demo finished in {time.perf_counter() - t0:.0f} s: {args.out / 'report.md'}")
     return 0

@@ -26,21 +26,6 @@ def metrics_table(rows: dict[str, dict], paper: dict | None = None) -> str:
     return head + body
 
 
-def prediction_pictures(model: Path, image: Path, out_dir: Path, height: int, width: int) -> tuple[Path, Path]:
-    """Copy of the input and its predicted depth picture (colour-mapped inverse depth)."""
-    from kittiprep.io.images import read_rgb, write_rgb
-    from semidepth.evaluation.inference import load_inference_model, predict_inverse_depth
-    from semidepth.evaluation.predict import colorize_inverse_depth
-
-    net = load_inference_model(model, height, width)
-    rgb = read_rgb(image)
-    rho = predict_inverse_depth(net.model, rgb, net.height, net.width)
-    inp, pred = out_dir / "input.png", out_dir / "predicted_depth.png"
-    write_rgb(inp, rgb)
-    write_rgb(pred, colorize_inverse_depth(rho))
-    return inp, pred
-
-
 def write_report(path: Path, title: str, sections: list[tuple[str, str]]) -> None:
     """Write ``report.md``: a title and (heading, markdown) sections."""
     text = f"# {title}\n\n" + "".join(f"## {h}\n\n{body.rstrip()}\n\n" for h, body in sections)
@@ -98,7 +83,7 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
     import matplotlib.pyplot as plt
 
     from kittiprep.io.images import read_depth_png, read_rgb
-    from semidepth.evaluation.checkpoints import load_inference_model
+    from semidepth.evaluation.inference import load_inference_model
     from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
     from semidepth.evaluation.inference import depth_from_inverse, predict_inverse_depth
 
@@ -176,3 +161,54 @@ def learning_curves(metrics: Path, out: Path, final: float | None = None, target
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
+
+
+def training_section(config: dict, train_name: str, train_frames: int, test_name: str, test_frames: int, metrics: Path) -> str:
+    """What a run trained, from its ``config.json`` and ``metrics.jsonl``: data, network, recipe and
+    every ingredient, schedule, and where its time went."""
+    from semidepth.losses.recipes import INGREDIENTS
+    from semidepth.train.logging import read_metrics
+
+    records = read_metrics(metrics)
+    steps = [r for r in records if "total" in r]
+    val = [r for r in records if "val_seconds" in r]
+    train_s, val_s = sum(r["seconds"] for r in steps), sum(r["val_seconds"] for r in val)
+    milestones = ", ".join(f"{m:.0%}" for m in config["lr_milestones"])
+    ingredients = ", ".join(f"{k} `{config[k]}`" for k in INGREDIENTS)
+    return "\n".join([
+        "synth -> project -> audit-occlusions -> cache (audited targets: the projected maps minus the audit's 'farther' "
+        "pixels) -> train (scoring the held-out drive as it goes) -> evaluate.",
+        "",
+        f"- Data: synthetic drive {train_name} ({train_frames} frames; training: the frames with annotated maps) and "
+        f"{test_name} ({test_frames} frames, held out: validation and evaluation only).",
+        f"- Network: {config['encoder']} encoder at {config['height']}x{config['width']}, batch {config['batch_size']}, "
+        f"{len(steps)} steps, seed {config['seed']}, mode `{config['mode']}`"
+        + ("" if config["use_lr"] else ", no left-right term") + ".",
+        f"- Recipe `{config['recipe']}`: {ingredients}.",
+        f"- Adam {tuple(config['betas'])}, learning rate {config['lr']:g}, x{config['lr_gamma']:g} at {milestones} of the steps.",
+        f"- Time: training {train_s:.0f} s ({train_s / max(len(steps), 1):.2f} s/step), validation {val_s:.1f} s "
+        f"({len(val)} times). A CPU demo: the figures show learning on a small world, not the paper's accuracy.",
+    ])
+
+
+def target_line(abs_rel: float, target: float) -> str:
+    """The demo's figure against its target, said plainly."""
+    verdict = "met" if abs_rel <= target else "**not met**"
+    return (f"Held-out Abs Rel against the dense truth (whole image, 80 m cap): **{abs_rel:.3f}**; target <= {target:g}: "
+            f"{verdict}.")
+
+
+def validation_table(metrics: Path) -> str:
+    """Markdown table of the validation lines of a ``metrics.jsonl``: step, Abs Rel, RMSE, delta1."""
+    from semidepth.train.logging import read_metrics
+
+    rows = [r for r in read_metrics(metrics) if "val_abs_rel" in r]
+    if not rows:
+        return "(no validation during training)"
+
+    def cell(value) -> str:
+        return "n/a" if value is None else f"{value:.4f}"
+
+    head = "| step | held-out Abs Rel | RMSE (m) | delta1 |\n|---:|---:|---:|---:|\n"
+    return head + "".join(f"| {r['step']} | {cell(r.get('val_abs_rel'))} | {cell(r.get('val_rmse'))} | {cell(r.get('val_a1'))} |\n"
+                          for r in rows)

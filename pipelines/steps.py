@@ -82,12 +82,14 @@ def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, ou
 
 
 def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source: str, height: int, width: int, jobs: int = 0,
-                split: Path | None = None, projected: Path | None = None, audits: Path | None = None) -> None:
+                split: Path | None = None, projected: Path | None = None, audits: Path | None = None,
+                target_resize: str | None = None) -> None:
     """Cache ``drives`` whole, or only the frames ``split`` names (then ``drives`` is ignored).
 
     Args:
         projected: :func:`project_drives`' root, to read the LiDAR maps from (LiDAR sources).
         audits: :func:`audit_drives`' root, to read the occlusion flags from (``audited``).
+        target_resize: the sparse targets' resize rule (None: the cache's default).
     """
     from kittiprep.cache.build import build_cache as build
     from kittiprep.cache.config import CacheConfig
@@ -96,7 +98,8 @@ def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source
     if audits is not None and source == "audited":
         flags = tuple(audits / d for d in drives) if drives else tuple(sorted(p for p in audits.iterdir() if p.is_dir()))
     build(CacheConfig(raw=raw, out=out, annotated=annotated, drives=() if split else tuple(drives), split=split, source=source,
-                      height=height, width=width, jobs=jobs, overwrite=True, projected=projected, flags=flags), progress=False)
+                      height=height, width=width, jobs=jobs, overwrite=True, projected=projected, flags=flags,
+                      **({} if target_resize is None else {"target_resize": target_resize})), progress=False)
 
 
 def write_cache_split(cache: Path, path: Path) -> None:

@@ -10,7 +10,7 @@ import torch
 
 from kittiprep.io.images import read_depth_png, read_rgb, write_depth_png, write_rgb
 from pipelines.report import heldout_figure, learning_curves
-from semidepth.evaluation.checkpoints import load_inference_model
+from semidepth.evaluation.inference import load_inference_model
 from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.evaluation.inference import depth_from_inverse, predict_inverse_depth
 from semidepth.models import DepthNet, DepthNetConfig, save_depth_net

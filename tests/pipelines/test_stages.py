@@ -70,10 +70,10 @@ def test_definition_errors(tmp_path):
 
 
 def test_demo_pipeline_shape(tmp_path):
-    from pipelines.demo import build
+    from pipelines.demo import DemoTraining, build
 
-    p = build(tmp_path, steps=10, height=64, width=128, batch=2, jobs=1)
-    assert [s.name for s in p.stages] == ["synth", "project", "audit", "cache", "train", "evaluate", "report"]
+    p = build(tmp_path, DemoTraining(steps=10, height=64, width=128, batch=2), jobs=1)
+    assert [s.name for s in p.stages] == ["synth", "project", "audit", "cache", "cache-val", "train", "evaluate", "report"]
     assert all(not p.is_complete(s)[0] for s in p.stages)
 
 
@@ -143,9 +143,10 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
 
     import h5py
 
-    from pipelines.demo import build
+    from pipelines.demo import DemoTraining, build
     from pipelines.stages import Pipeline
     from pipelines.steps import DATE, SynthDrive, flags_folder, projected_folder
+    from semidepth.train.logging import read_metrics
 
     world, _ = synth_drive
     drives = (SynthDrive("9001", world.frames, 0), SynthDrive("9002", world.frames, 1))
@@ -161,20 +162,26 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
                 shutil.copytree(world.out / sub / world.drive_name, root / sub / d.name, dirs_exist_ok=True)
 
     def run() -> list[str]:
-        stages = build(tmp_path, steps=2, height=64, width=128, batch=2, jobs=1, drives_made=drives).stages
+        stages = build(tmp_path, DemoTraining(steps=2, height=64, width=128, batch=2, recipe="released"), jobs=1, drives_made=drives).stages
         ran: list[str] = []
         Pipeline(tmp_path, [dataclasses.replace(stages[0], run=synth), *stages[1:]]).run(
             log=lambda line: ran.append(line.split("]")[0][1:]) if "running" in line else None)
         return ran
 
-    assert run() == ["synth", "project", "audit", "cache", "train", "evaluate", "report"]
+    assert run() == ["synth", "project", "audit", "cache", "cache-val", "train", "evaluate", "report"]
     with h5py.File(tmp_path / "cache" / "train.h5", "r") as f:
         assert f.attrs["source"] == "audited" and f.attrs["n_samples"] == 2
+        assert f.attrs["target_resize"] == "nearest"  # the demo's recipe, released
         config = json.loads(f.attrs["config"])
         assert config["projected"] == str(tmp_path / "projected")
         assert config["flags"] == [str(flags_folder(tmp_path / "audit", drives[0].name).parents[2])]
         assert json.loads(f["provenance"][0])["targets"][0].startswith(f"{drives[0].name}/proj_depth/velodyne_raw/")
     assert json.loads((tmp_path / "metrics.json").read_text())["images"] == 2
+    assert [r["step"] for r in read_metrics(tmp_path / "run" / "metrics.jsonl") if "val_abs_rel" in r] == [0, 2]
+    report = (tmp_path / "report.md").read_text()
+    assert "![held-out frames](heldout.png)" in report and "![learning curves](learning.png)" in report
+    assert "Recipe `released`" in report and "target <= 0.2" in report
+    assert (tmp_path / "heldout.png").is_file() and (tmp_path / "learning.png").is_file()
     assert run() == []
     os.utime(projected_folder(tmp_path / "projected", drives[0].name) / "image_03" / "0000000005.png")
     assert run() == ["audit", "cache", "train", "evaluate", "report"]
