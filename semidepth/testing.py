@@ -8,7 +8,8 @@ disparity ``d(y) = bf * rho(y)``: ``right(x, y) = left(x + d(y), y)`` (sampled w
 interpolation from a texture wider than the image, so no border is missing). The LiDAR
 targets of both views are that inverse depth on a random sparse set of pixels in the
 lower two thirds of the image (where a scanner sees). The geometry is the same for every
-sample and only the texture changes, so a monocular network can learn it.
+sample and only the texture changes, so a monocular network can learn it. Images are
+quantised to 8 bits as the contract (and a camera) has them.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 from torch.utils.data import Dataset
+
+from semidepth.data.sample import to_uint8
 
 
 def _texture(rng: np.random.Generator, height: int, width: int) -> Tensor:
@@ -71,9 +74,9 @@ class SyntheticStereo(Dataset):
             left = scene[:, :, :width].contiguous()
             g0 = torch.gather(scene, 2, x0.expand(3, -1, -1))
             g1 = torch.gather(scene, 2, (x0 + 1).expand(3, -1, -1))
-            right = ((1 - frac) * g0 + frac * g1).contiguous()
+            right = (1 - frac) * g0 + frac * g1
             masks = [torch.from_numpy(rng.random((1, height, width)) < density) & lidar_rows for _ in range(2)]
-            self._samples.append((left, right, masks[0], masks[1]))
+            self._samples.append((to_uint8(left), to_uint8(right), masks[0], masks[1]))
 
     def __len__(self) -> int:
         return len(self._samples)
@@ -84,9 +87,7 @@ class SyntheticStereo(Dataset):
             "left": left.clone(),
             "right": right.clone(),
             "rho_left": torch.where(mask_left, self._rho, torch.zeros(())),
-            "mask_left": mask_left.clone(),
             "rho_right": torch.where(mask_right, self._rho, torch.zeros(())),
-            "mask_right": mask_right.clone(),
             "bf": torch.tensor(self.bf, dtype=torch.float32),
             "index": torch.tensor(index, dtype=torch.int64),
         }

@@ -16,6 +16,8 @@ from pathlib import Path
 
 from semidepth.losses.recipes import CENSUS, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
 from semidepth.train.config import RUNTIME_FIELDS, AugmentConfig, TrainConfig
+from semidepth.train.precision import PRECISIONS
+from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 
 _DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
 _S = argparse.SUPPRESS
@@ -35,15 +37,21 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _workers(text: str) -> int | None:
+    return None if text == "auto" else _non_negative_int(text)
+
+
 _SWITCHES = {  # argparse dest -> (TrainConfig field, value when given)
     "no_lr": ("use_lr", False),
-    "no_amp": ("amp", False),
     "quiet": ("progress", False),
     "no_augment": ("augment", AugmentConfig(enabled=False)),
 }
 _VALUED = ("epochs", "max_steps", "batch_size", "height", "width", "lr", "mode", "lidar_weight", "encoder", "seed",
-           "checkpoint_every", "log_every", "image_every", "workers", "device",
+           "checkpoint_every", "log_every", "image_every", "device",
            "recipe", "census", "smoothness", "supervision", "target_resize", "val_cache", "val_every")
+# Speed options (issue 15): how the step runs on its device.
+_SWITCHES |= {"no_amp": ("precision", "fp32"), "deterministic": ("deterministic", True)}
+_VALUED += ("workers", "precision", "compile", "memory_format", "threads")
 
 
 def _given(args: argparse.Namespace) -> dict[str, tuple[object, str]]:
@@ -80,7 +88,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
             flags = ", ".join(fixed)
             raise ValueError(
                 f"--resume continues {Path(args.resume) / 'config.json'} exactly; it accepts only --workers, --device, "
-                f"--quiet, --val-cache, --val-every and --cache (a moved cache), not {flags}"
+                f"--quiet, --val-cache, --val-every, --compile, --memory-format, --deterministic, --threads and --cache (a moved cache), not {flags}"
             )
         overrides = dict(values)
         if cache is not None:
@@ -172,13 +180,25 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"steps between TensorBoard scalars (default {d['log_every']})")
     p.add_argument("--image-every", type=_positive_int, default=_S,
                    help=f"steps between TensorBoard images (default {d['image_every']})")
-    p.add_argument("--workers", type=_non_negative_int, default=_S,
-                   help=f"DataLoader workers per process (default {d['workers']})")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=_S, help="default auto: CUDA when present")
-    p.add_argument("--no-amp", action="store_true", default=_S, help="no mixed precision on CUDA")
     p.add_argument("--no-augment", action="store_true", default=_S, help="no flip / gamma / brightness / colour")
     p.add_argument("--quiet", action="store_true", default=_S, help="no progress bar")
     _validation_options(p)
+    speed = p.add_argument_group("speed", "how the step runs on its device (bench/results/train_speed.md)")
+    speed.add_argument("--precision", choices=PRECISIONS, default=_S,
+                       help="auto (default): bf16 autocast on CUDA where supported, else fp16 with a gradient scaler; "
+                            "fp32 on the CPU")
+    speed.add_argument("--no-amp", action="store_true", default=_S, help="same as --precision fp32")
+    speed.add_argument("--workers", type=_workers, metavar="N|auto", default=_S,
+                       help="DataLoader workers per process (default auto: the free cores, up to 8, on CUDA; "
+                            "1 on the CPU); persistent, prefetching")
+    speed.add_argument("--compile", choices=COMPILE_CHOICES, default=_S,
+                       help="torch.compile the network (default auto: where measured to help)")
+    speed.add_argument("--memory-format", choices=MEMORY_FORMATS, default=_S,
+                       help="default auto: channels-last on CUDA")
+    speed.add_argument("--deterministic", action="store_true", default=_S,
+                       help="deterministic algorithms, no cuDNN autotuning (slower on CUDA)")
+    speed.add_argument("--threads", type=_positive_int, default=_S, help="CPU threads per process (default: torch's)")
     p.set_defaults(func=run)
 
 

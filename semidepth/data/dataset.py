@@ -6,8 +6,11 @@ not cross a ``fork``, so DataLoader workers (``num_workers > 0``, fork or spawn)
 open their own, and a handle opened in the parent is never used by a child. The
 constructor only checks the file (schema version, completeness) and reads its size.
 
-Sparse targets (pixel index + inverse depth per view, see :mod:`kittiprep.cache.schema`)
-are decoded into dense ``(1, H, W)`` maps and masks; images become float32 in [0, 1].
+Images are served as stored (uint8); sparse targets (pixel index + inverse depth per
+view, see :mod:`kittiprep.cache.schema`) are decoded into dense ``(1, H, W)`` maps with 0
+where there is no target. Floats and masks are made on the training device
+(:func:`semidepth.data.device.to_device`): a sample then crosses the worker boundary and
+the bus as 1.75 MiB instead of 4.25 MiB at 256 x 512.
 
 Two ways to load batches, with identical batches:
 
@@ -15,8 +18,8 @@ Two ways to load batches, with identical batches:
   default ``collate_fn`` stacks them.
 - ``DataLoader(ds, batch_size=None, sampler=BatchSampler(RandomSampler(ds), B, drop_last),
   num_workers=N)``: ``ds[list_of_indices]`` fills the batch tensors directly (in shared
-  memory inside a worker), saving the stack copy; faster where memory bandwidth bounds
-  loading (see ``bench/cache.py``).
+  memory inside a worker), saving the stack copy; the trainer's way
+  (:class:`semidepth.data.sample.IndexBatches`; rates in ``bench/cache.py``).
 """
 
 from __future__ import annotations
@@ -67,7 +70,7 @@ def _empty(shape: tuple[int, ...], dtype: torch.dtype, shared: bool) -> torch.Te
 
 
 class CacheDataset(Dataset):
-    """Samples of a cache file, ready for the trainer.
+    """Samples of a cache file, ready for the trainer; ``ds[list_of_indices]`` is a batch.
 
     Args:
         path: a cache written by ``kittiprep cache`` (schema version checked).
@@ -76,6 +79,8 @@ class CacheDataset(Dataset):
         KittiFormatError: missing file, not a cache, another schema version, or an
             unfinished build.
     """
+
+    reads_batches = True  # ds[list_of_indices] is the collated batch (see IndexBatches)
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -112,10 +117,9 @@ class CacheDataset(Dataset):
 
     def _allocate(self, n: int, shared: bool) -> dict[str, torch.Tensor]:
         h, w = self.height, self.width
-        out = {v: _empty((n, 3, h, w), torch.float32, shared) for v in VIEWS}
+        out = {v: _empty((n, 3, h, w), torch.uint8, shared) for v in VIEWS}
         for v in VIEWS:
             out[f"rho_{v}"] = _empty((n, 1, h, w), torch.float32, shared)
-            out[f"mask_{v}"] = _empty((n, 1, h, w), torch.bool, shared)
         out["bf"] = _empty((n,), torch.float32, shared)
         out["index"] = _empty((n,), torch.int64, shared)
         return out
@@ -124,12 +128,11 @@ class CacheDataset(Dataset):
         """Decode sample ``i`` into row ``j`` of the batch tensors ``out``."""
         h = self._open()
         for view in VIEWS:
-            np.divide(h.images[view][i], np.float32(255), out=out[view][j].numpy())
+            out[view][j].numpy()[...] = h.images[view][i]  # slicing beats read_direct here (measured)
             rho = out[f"rho_{view}"][j].numpy().reshape(-1)
             rho.fill(0)
             index, values = h.sparse(view, i)
-            rho[index] = values
-            np.greater(rho, 0, out=out[f"mask_{view}"][j].numpy().reshape(-1))  # every stored rho is > 0
+            rho[index] = values  # every stored rho is > 0: the mask is rho > 0
         out["bf"][j] = float(h.bf[i])
         out["index"][j] = i
 

@@ -2,26 +2,38 @@
 
 A sample is a ``dict[str, torch.Tensor]`` (so the default ``collate_fn`` batches it)
 with exactly these keys; shapes are per sample, a DataLoader adds the batch axis.
+It is built for the trip to the training device: images stay 8-bit, and there is no
+mask (a target is wherever ``rho != 0``), so a sample is 1.75 MiB at 256 x 512
+instead of the 4.25 MiB of float images and boolean masks (see
+``bench/results/train_speed.md`` for what that does to the loader's rate).
 
 =============== ================ =========== ==================================================
 key             shape            dtype       meaning
 =============== ================ =========== ==================================================
-``left``        (3, H, W)        float32     left (cam 2) RGB in [0, 1]
-``right``       (3, H, W)        float32     right (cam 3) RGB in [0, 1]
-``rho_left``    (1, H, W)        float32     inverse-depth target 1/Z (1/m) of the left view, 0 where none
-``mask_left``   (1, H, W)        bool        where ``rho_left`` is a target
+``left``        (3, H, W)        uint8       left (cam 2) RGB, 0..255
+``right``       (3, H, W)        uint8       right (cam 3) RGB, 0..255
+``rho_left``    (1, H, W)        float32     inverse-depth target 1/Z (1/m) of the left view; 0 where none
 ``rho_right``   (1, H, W)        float32     same for the right view
-``mask_right``  (1, H, W)        bool
 ``bf``          ()               float32     baseline * focal length in pixels at (H, W): disparity = bf * rho
 ``index``       ()               int64       sample index in the cache (for provenance look-ups)
 =============== ================ =========== ==================================================
+
+On the device, :func:`semidepth.data.device.to_device` turns a batch of these into the
+trainer's batch: images float32 in [0, 1] and the masks ``mask_left`` / ``mask_right``
+(``rho != 0``) added.
 """
 
 from __future__ import annotations
 
-import torch
+from collections.abc import Sequence
 
-SAMPLE_KEYS = ("left", "right", "rho_left", "mask_left", "rho_right", "mask_right", "bf", "index")
+import torch
+from torch.utils.data import Dataset, default_collate
+
+SAMPLE_KEYS = ("left", "right", "rho_left", "rho_right", "bf", "index")
+IMAGE_KEYS = ("left", "right")
+TARGET_KEYS = ("rho_left", "rho_right")
+MASK_OF = {"rho_left": "mask_left", "rho_right": "mask_right"}
 
 
 def check_sample(sample: dict[str, torch.Tensor], height: int, width: int) -> None:
@@ -29,13 +41,14 @@ def check_sample(sample: dict[str, torch.Tensor], height: int, width: int) -> No
     missing = [k for k in SAMPLE_KEYS if k not in sample]
     if missing:
         raise ValueError(f"sample: missing keys {missing}; expected {list(SAMPLE_KEYS)}")
+    extra = sorted(set(sample) - set(SAMPLE_KEYS))
+    if extra:
+        raise ValueError(f"sample: unexpected keys {extra}; expected exactly {list(SAMPLE_KEYS)}")
     expected = {
-        "left": ((3, height, width), torch.float32),
-        "right": ((3, height, width), torch.float32),
+        "left": ((3, height, width), torch.uint8),
+        "right": ((3, height, width), torch.uint8),
         "rho_left": ((1, height, width), torch.float32),
-        "mask_left": ((1, height, width), torch.bool),
         "rho_right": ((1, height, width), torch.float32),
-        "mask_right": ((1, height, width), torch.bool),
         "bf": ((), torch.float32),
         "index": ((), torch.int64),
     }
@@ -43,3 +56,41 @@ def check_sample(sample: dict[str, torch.Tensor], height: int, width: int) -> No
         value = sample[key]
         if tuple(value.shape) != shape or value.dtype != dtype:
             raise ValueError(f"sample[{key!r}]: expected {shape} {dtype}, got {tuple(value.shape)} {value.dtype}")
+    for key in TARGET_KEYS:
+        if bool((sample[key] < 0).any()) or not bool(torch.isfinite(sample[key]).all()):
+            raise ValueError(f"sample[{key!r}]: inverse depths must be finite and >= 0 (0 = no target)")
+
+
+def to_uint8(image: torch.Tensor) -> torch.Tensor:
+    """A float image in [0, 1] as the contract's 8-bit image (rounded, clipped)."""
+    return (image.clamp(0, 1) * 255).round_().to(torch.uint8)
+
+
+def to_float(image: torch.Tensor) -> torch.Tensor:
+    """The contract's 8-bit image (any device, any leading shape) as float32 in [0, 1]."""
+    return image.to(torch.float32).div_(255)
+
+
+
+class IndexBatches(Dataset):
+    """A contract dataset indexed by lists: ``batches[[i, j, ...]]`` is the collated batch.
+
+    For ``DataLoader(IndexBatches(ds), batch_size=None, sampler=BatchSampler(...))``: a
+    dataset with ``reads_batches = True`` (the cache reader) fills the batch itself, in
+    shared memory inside a worker, without the stacking copy of the default collate; any
+    other dataset's samples are read one by one and stacked.
+
+    Args:
+        base: a dataset following this module's contract.
+    """
+
+    def __init__(self, base: Dataset) -> None:
+        self.base = base
+
+    def __len__(self) -> int:
+        return len(self.base)  # type: ignore[arg-type]
+
+    def __getitem__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
+        if getattr(self.base, "reads_batches", False):
+            return self.base[list(indices)]
+        return default_collate([self.base[int(i)] for i in indices])

@@ -1,4 +1,4 @@
-"""Monodepth's training augmentation, applied to a batch on the training device.
+"""Monodepth's training augmentation, applied to a batch on the training device (after uint8 -> float).
 
 Per sample:
 
@@ -92,8 +92,8 @@ def augment_batch(batch: dict[str, Tensor], params: AugmentParams) -> dict[str, 
     """Apply ``params`` to a batch (a new dict; the input is not modified).
 
     Args:
-        batch: a batched sample (see :mod:`semidepth.data.sample`): left, right (B, 3, H, W);
-            rho_left, mask_left, rho_right, mask_right (B, 1, H, W); bf (B,); index (B,).
+        batch: a device batch (see :mod:`semidepth.data.device`): left, right (B, 3, H, W)
+            float in [0, 1]; rho_left, mask_left, rho_right, mask_right (B, 1, H, W); bf (B,).
         params: from :func:`draw_params` for the same B samples.
 
     Returns:

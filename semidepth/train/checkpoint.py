@@ -49,8 +49,14 @@ CHECKPOINT_NAME = "checkpoint.pt"
 
 
 def unwrap(model: nn.Module) -> nn.Module:
-    """The module inside a DistributedDataParallel (or the module itself)."""
-    return model.module if isinstance(model, nn.parallel.DistributedDataParallel) else model
+    """The module inside ``torch.compile`` and DistributedDataParallel wrappers (or the module itself)."""
+    while True:
+        if isinstance(model, nn.parallel.DistributedDataParallel):
+            model = model.module
+        elif isinstance(getattr(model, "_orig_mod", None), nn.Module):  # torch.compile's OptimizedModule
+            model = model._orig_mod
+        else:
+            return model
 
 
 def atomic_torch_save(payload: Any, path: str | PathLike) -> Path:

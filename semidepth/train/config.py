@@ -24,6 +24,8 @@ from semidepth.losses.recipes import CENSUS, PAPER, RECIPES, SMOOTHNESS, SUPERVI
 from semidepth.losses.total import MODES
 from semidepth.models.depth_net import SIZE_MULTIPLE
 from semidepth.models.encoders import ENCODER_LAYOUTS
+from semidepth.train.precision import PRECISIONS
+from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -121,12 +123,18 @@ class TrainConfig:
         checkpoint_every: write a checkpoint every this many steps (and at the end).
         log_every: TensorBoard scalars every this many steps (metrics.jsonl gets every step).
         image_every: TensorBoard images every this many steps.
-        workers: DataLoader worker processes per training process.
         device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
-        amp: mixed precision (float16 autocast and gradient scaling) on CUDA; ignored on
-            the CPU.
         progress: show a progress bar.
         augment: the augmentation.
+        precision: ``"auto"`` (bf16 autocast on CUDA where supported, else fp16 with a
+            gradient scaler; fp32 on the CPU), ``"bf16"``, ``"fp16"`` or ``"fp32"``
+            (see :mod:`semidepth.train.precision`).
+        workers: DataLoader worker processes per training process; None: chosen for the
+            device (:func:`semidepth.train.runtime.auto_workers`).
+        compile: ``"auto"``, ``"on"`` or ``"off"``: ``torch.compile`` the network.
+        memory_format: ``"auto"``, ``"channels-last"`` or ``"contiguous"``.
+        deterministic: deterministic algorithms and no cuDNN autotuning (slower on CUDA).
+        threads: intra-op CPU threads of each training process (None: torch's default).
     """
 
     out: Path
@@ -159,11 +167,16 @@ class TrainConfig:
     checkpoint_every: int = 1000
     log_every: int = 50
     image_every: int = 500
-    workers: int = 0
     device: str = "auto"
-    amp: bool = True
     progress: bool = True
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+    # --- speed (issue 15): how the step runs on its device -------------------------------
+    precision: str = "auto"
+    workers: int | None = None
+    compile: str = "auto"
+    memory_format: str = "auto"
+    deterministic: bool = False
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         self._resolve_recipe()
@@ -187,8 +200,6 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name}: must be a multiple of {SIZE_MULTIPLE}, got {getattr(self, name)}")
         if not _is_int(self.seed) or self.seed < 0:
             raise ValueError(f"TrainConfig.seed: expected an int >= 0, got {self.seed!r}")
-        if not _is_int(self.workers) or self.workers < 0:
-            raise ValueError(f"TrainConfig.workers: expected an int >= 0, got {self.workers!r}")
         for name in ("lr", "eps", "lr_gamma"):
             value = getattr(self, name)
             if not _is_number(value) or value <= 0:
@@ -210,13 +221,26 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.encoder: expected one of {sorted(ENCODER_LAYOUTS)}, got {self.encoder!r}")
         if self.device not in DEVICES:
             raise ValueError(f"TrainConfig.device: expected one of {DEVICES}, got {self.device!r}")
-        for name in ("use_lr", "amp", "progress"):
+        for name in ("use_lr", "progress"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"TrainConfig.{name}: expected a bool, got {getattr(self, name)!r}")
         if not isinstance(self.augment, AugmentConfig):
             raise ValueError(f"TrainConfig.augment: expected an AugmentConfig, got {type(self.augment).__name__}")
         if self.mode == "supervised" and self.lidar_weight == 0:
             raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
+        self._check_speed_options()
+
+    def _check_speed_options(self) -> None:
+        for name, choices in (("precision", PRECISIONS), ("compile", COMPILE_CHOICES),
+                              ("memory_format", MEMORY_FORMATS)):
+            if getattr(self, name) not in choices:
+                raise ValueError(f"TrainConfig.{name}: expected one of {choices}, got {getattr(self, name)!r}")
+        for name, low in (("workers", 0), ("threads", 1)):
+            value = getattr(self, name)
+            if value is not None and (not _is_int(value) or value < low):
+                raise ValueError(f"TrainConfig.{name}: expected an int >= {low} or None, got {value!r}")
+        if not isinstance(self.deterministic, bool):
+            raise ValueError(f"TrainConfig.deterministic: expected a bool, got {self.deterministic!r}")
 
     def _resolve_recipe(self) -> None:
         """Fill the ingredients not given from the recipe and check them; check validation."""
@@ -259,11 +283,14 @@ class TrainConfig:
         """Rebuild a config from :meth:`to_dict`'s output; unknown keys are an error."""
         if not isinstance(data, dict):
             raise ValueError(f"TrainConfig: expected a dict, got {type(data).__name__}")
-        known = {f.name for f in fields(cls)}
+        known = {f.name for f in fields(cls)} | {"amp"}
         unknown = set(data) - known
         if unknown:
             raise ValueError(f"TrainConfig: unknown keys {sorted(unknown)}; expected a subset of {sorted(known)}")
         values = dict(data)
+        if "amp" in values:  # a config.json written before --precision
+            amp = values.pop("amp")
+            values.setdefault("precision", "auto" if amp else "fp32")
         if isinstance(values.get("augment"), dict):
             aug = dict(values["augment"])
             aug_known = {f.name for f in fields(AugmentConfig)}
@@ -281,7 +308,8 @@ class TrainConfig:
 
 # Settings that change how a run executes but not what it computes: ``--resume`` may
 # change them (the rest of a resumed run's config comes from its config.json).
-RUNTIME_FIELDS = ("workers", "device", "progress", "val_cache", "val_every")
+RUNTIME_FIELDS = ("workers", "device", "progress", "val_cache", "val_every", "compile", "memory_format", "deterministic",
+                  "threads")
 
 
 def check_target_resize(config: TrainConfig) -> None:

@@ -106,7 +106,8 @@ def wrap_model(model: nn.Module, ctx: DistContext, device: torch.device) -> nn.M
     if not ctx.is_distributed:
         return model
     ids = [device.index] if device.type == "cuda" else None
-    return nn.parallel.DistributedDataParallel(model, device_ids=ids)
+    # Gradients as views into the all-reduce buckets: one copy less per step.
+    return nn.parallel.DistributedDataParallel(model, device_ids=ids, gradient_as_bucket_view=True)
 
 
 def mean_over_processes(values: Tensor, ctx: DistContext) -> Tensor:

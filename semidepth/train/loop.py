@@ -1,12 +1,21 @@
 """The training loop: :func:`run` takes everything it works with as arguments.
 
-One step: take the next batch, augment it (a pure function of seed, epoch and sample
-index), set the learning rate of the step, predict the inverse depth of the left and
-right images in one forward pass (the two views concatenated along the batch axis: the
-network has no batch statistics, so this equals two passes and lets DDP see one forward
-per backward), compute the loss terms (in float32, outside autocast), average them over
-the processes, stop if one is not finite, back-propagate and step the optimiser. Then
-log, and checkpoint every ``checkpoint_every`` steps and after the last.
+One step: take the next batch (uint8 images and targets, see :mod:`semidepth.data.sample`),
+move it to the device and decode it there (:func:`semidepth.data.device.to_device`),
+augment it on the device (a pure function of seed, epoch and sample index), set the
+learning rate of the step, predict the inverse depth of the left and right images in one
+forward pass (the two views concatenated along the batch axis: the network has no batch
+statistics, so this equals two passes and lets DDP see one forward per backward; under
+autocast where the precision says so, in channels-last order where asked), compute the
+loss terms (in float32, outside autocast), average them over the processes, stop if one
+is not finite, back-propagate and step the optimiser. Then log (with the step's time
+split, :mod:`semidepth.train.timing`), and checkpoint every ``checkpoint_every`` steps
+and after the last.
+
+A step's record is logged once the next step has synchronised with the device (the
+finiteness check does), so that timing never stalls a GPU; before a checkpoint and at
+the end every pending record is logged first, so metrics.jsonl always reaches the
+checkpoint's step.
 
 Building the model, optimiser, data loader and the rest from a TrainConfig is
 :func:`semidepth.train.session.train`'s job; tests and benchmarks may call :func:`run`
@@ -16,14 +25,13 @@ with their own parts.
 from __future__ import annotations
 
 import math
-import time
-from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
 import torch
 from torch import Tensor, nn
 
+from semidepth.data.device import to_device
 from semidepth.losses.recipes import PAPER, LossFormulas
 from semidepth.losses.total import LossTerms, LossWeights, total_loss
 from semidepth.train.augment import augment_batch, draw_params
@@ -31,11 +39,12 @@ from semidepth.train.checkpoint import Position
 from semidepth.train.config import AugmentConfig
 from semidepth.train.distributed import SINGLE, DistContext, mean_over_processes
 from semidepth.train.logging import Logger, NullLogger
+from semidepth.train.precision import FP32, Precision, autocast
 from semidepth.train.sampler import ResumableSampler
 from semidepth.train.schedule import StepSchedule
+from semidepth.train.timing import StepTimer
 
 TERMS = ("reconstruction", "left_right", "supervised", "smoothness")
-PHASES = ("data", "forward", "loss", "backward")
 
 LossFn = Callable[[dict[str, Tensor], Sequence[Tensor], Sequence[Tensor]], LossTerms]
 
@@ -67,17 +76,18 @@ class LoopSettings:
         checkpoint_every: checkpoint every this many steps (and after the last).
         seed: seeds the augmentation (with the epoch and the sample index).
         augment: the augmentation settings.
-        amp: float16 autocast for the forward pass (CUDA; pass a GradScaler to :func:`run`).
-        time_phases: synchronise the device between phases so that the per-phase times
-            are exact on CUDA (costs a little; CPU times are exact anyway).
+        precision: autocast dtype of the forward pass (see :mod:`semidepth.train.precision`;
+            pass a GradScaler to :func:`run` for fp16).
+        channels_last: feed the network channels-last images (the model must be in that
+            format too, see :func:`semidepth.train.runtime.prepare_model`).
     """
 
     total_steps: int
     checkpoint_every: int
     seed: int = 0
     augment: AugmentConfig = field(default_factory=AugmentConfig)
-    amp: bool = False
-    time_phases: bool = False
+    precision: Precision = FP32
+    channels_last: bool = False
 
 
 def make_loss_fn(weights: LossWeights, formulas: LossFormulas = PAPER.formulas) -> LossFn:
@@ -96,11 +106,6 @@ def make_loss_fn(weights: LossWeights, formulas: LossFormulas = PAPER.formulas) 
         )
 
     return loss_fn
-
-
-def _sync(device: torch.device, enabled: bool) -> None:
-    if enabled and device.type == "cuda":
-        torch.cuda.synchronize(device)
 
 
 def _advance(pos: Position, batches_per_epoch: int) -> Position:
@@ -143,19 +148,19 @@ def run(
         model: maps (2B, 3, H, W) images to four (2B, 1, H/2^s, W/2^s) inverse depths
             (a DepthNet, possibly in DDP), on ``device``.
         optimizer: its optimiser.
-        loader: iterates the batches of the epoch and position last given to
-            ``sampler.set_epoch`` (a DataLoader over ``sampler`` with drop_last=True).
+        loader: iterates the batches (contract samples, collated) of the epoch and position
+            last given to ``sampler.set_epoch`` (a DataLoader over ``sampler`` with drop_last=True).
         sampler: the data order; :func:`run` calls its ``set_epoch``.
         loss_fn: ``(batch, rho_left, rho_right) -> LossTerms``, e.g. from :func:`make_loss_fn`.
         schedule: the learning rate of each step.
-        settings: steps, checkpoint period, seed, augmentation, AMP, timing.
+        settings: steps, checkpoint period, seed, augmentation, precision, memory format.
         device: where the batches go.
         checkpoint: called with the position after every ``checkpoint_every`` steps and
             after the last one.
         describe_checkpoint: names the last good checkpoint (for the NaN error).
         logger: receives each step's record and images (default: nothing logged).
         start: where to begin (a resumed checkpoint's position).
-        scaler: gradient scaler for AMP, or None.
+        scaler: gradient scaler for fp16, or None.
         ctx: this process's place in a multi-process job.
         after_step: called with the position after every step, once it is logged and
             checkpointed (validation during training, :mod:`semidepth.train.validate`).
@@ -170,38 +175,52 @@ def run(
     per_epoch = sampler.batches_per_epoch
     pos = start
     model.train()
-    autocast = (lambda: torch.autocast(device.type, dtype=torch.float16)) if settings.amp else nullcontext
+    fmt = torch.channels_last if settings.channels_last else torch.contiguous_format
+    pending: list[tuple[dict, StepTimer]] = []
+
+    def flush() -> None:
+        for record, timer in pending:
+            split = timer.split()
+            record.update(split)
+            seconds = timer.host_seconds
+            record["seconds"] = seconds
+            record["images_per_s"] = record.pop("_pairs") / max(seconds, 1e-9)
+            logger.log_step(record)
+        pending.clear()
+
     while pos.step < settings.total_steps:
         sampler.set_epoch(pos.epoch, pos.batch_in_epoch)
         epoch = pos.epoch
         batches = iter(loader)
         while pos.step < settings.total_steps and pos.epoch == epoch:
-            t0 = time.perf_counter()
-            batch = next(batches, None)
-            if batch is None:
+            timer = StepTimer(device)
+            host_batch = next(batches, None)
+            if host_batch is None:
                 raise RuntimeError(
                     f"epoch {epoch}: the loader ended after batch {pos.batch_in_epoch} of {per_epoch}; "
                     "it must iterate the sampler with drop_last=True"
                 )
-            params = draw_params(settings.augment, settings.seed, epoch, batch["index"].tolist())
-            batch = augment_batch({k: v.to(device, non_blocking=True) for k, v in batch.items()}, params)
-            _sync(device, settings.time_phases)
-            t1 = time.perf_counter()
+            timer.mark("data")
+            params = draw_params(settings.augment, settings.seed, epoch, host_batch["index"].tolist())
+            batch = augment_batch(to_device(host_batch, device), params)
+            del host_batch
+            timer.mark("prep")
 
             lr = schedule.apply(optimizer, pos.step)
             b = batch["left"].shape[0]
-            with autocast():
-                rho = model(torch.cat([batch["left"], batch["right"]]))
+            images = torch.cat([batch["left"], batch["right"]]).contiguous(memory_format=fmt)
+            with autocast(settings.precision, device.type):
+                rho = model(images)
             rho_left = [r[:b].float() for r in rho]
             rho_right = [r[b:].float() for r in rho]
-            _sync(device, settings.time_phases)
-            t2 = time.perf_counter()
+            timer.mark("forward")
 
             terms = loss_fn(batch, rho_left, rho_right)
             names = ["total"] + [n for n in TERMS if getattr(terms, n) is not None]
             stacked = torch.stack([getattr(terms, n).detach().float() for n in names])
             values = mean_over_processes(stacked, ctx).tolist()  # synchronises: needed for the check
-            t3 = time.perf_counter()
+            timer.mark("loss")
+            flush()  # the previous step's events are complete now
             bad = _first_bad(names, values)
             if bad is not None:
                 raise NonFiniteLossError(pos.step + 1, bad[0], bad[1], describe_checkpoint())
@@ -209,26 +228,28 @@ def run(
             optimizer.zero_grad(set_to_none=True)
             if scaler is not None:
                 scaler.scale(terms.total).backward()
+                timer.mark("backward")
                 scaler.step(optimizer)
                 scaler.update()
             else:
                 terms.total.backward()
+                timer.mark("backward")
                 optimizer.step()
-            _sync(device, settings.time_phases)
-            t4 = time.perf_counter()
+            timer.mark("optimizer")
 
             pos = _advance(pos, per_epoch)
-            seconds = t4 - t0
             record: dict[str, float | int] = {"step": pos.step, "epoch": epoch, "lr": lr}
             record.update(zip(names, values))
-            record.update({"seconds": seconds, "data_s": t1 - t0, "forward_s": t2 - t1, "loss_s": t3 - t2,
-                           "backward_s": t4 - t3, "images_per_s": b * ctx.world_size / max(seconds, 1e-9)})
-            logger.log_step(record)
+            record["_pairs"] = b * ctx.world_size
+            pending.append((record, timer))
             if logger.wants_images(pos.step):
                 logger.log_images(pos.step, batch, rho_left[0])
-            del rho, rho_left, rho_right, terms
+            del rho, rho_left, rho_right, terms, images
             if pos.step % settings.checkpoint_every == 0 or pos.step == settings.total_steps:
+                flush()
                 checkpoint(pos)
             if after_step is not None:
+                flush()  # its record (e.g. a validation) comes after this step's
                 after_step(pos)
+    flush()
     return pos

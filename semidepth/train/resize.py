@@ -1,7 +1,7 @@
 """Serve a dataset's samples at another resolution (e.g. a 256 x 512 cache trained at 128 x 256).
 
 * Images: area averaging when both sizes divide exactly (Monodepth's ``resize_area``),
-  antialiased bilinear otherwise.
+  antialiased bilinear otherwise; 8-bit images come back 8-bit (rounded).
 * Sparse targets are never interpolated (that would blend a depth with empty pixels):
   every valid pixel moves to the output pixel containing its centre and each output
   pixel keeps the nearest surface that lands on it (a z-buffer), the rule
@@ -16,15 +16,23 @@ import torch.nn.functional as F
 from torch import Tensor
 from torch.utils.data import Dataset
 
+from semidepth.data.sample import to_float, to_uint8
+
 
 def resize_image(image: Tensor, height: int, width: int) -> Tensor:
-    """(C, H, W) image -> (C, height, width) (area for exact reductions, antialiased bilinear otherwise)."""
+    """(C, H, W) image -> (C, height, width) (area for exact reductions, antialiased bilinear otherwise).
+
+    A uint8 image is resized in float32 and rounded back to uint8; a float image stays float.
+    """
     h, w = image.shape[-2:]
     if (h, w) == (height, width):
         return image
+    x = to_float(image) if image.dtype == torch.uint8 else image
     if h % height == 0 and w % width == 0:
-        return F.interpolate(image[None], size=(height, width), mode="area")[0]
-    return F.interpolate(image[None], size=(height, width), mode="bilinear", align_corners=False, antialias=True)[0]
+        out = F.interpolate(x[None], size=(height, width), mode="area")[0]
+    else:
+        out = F.interpolate(x[None], size=(height, width), mode="bilinear", align_corners=False, antialias=True)[0]
+    return to_uint8(out) if image.dtype == torch.uint8 else out
 
 
 def resize_sparse(rho: Tensor, mask: Tensor, height: int, width: int) -> tuple[Tensor, Tensor]:
@@ -79,8 +87,7 @@ class ResizedDataset(Dataset):
         out["left"] = resize_image(sample["left"], self.height, self.width)
         out["right"] = resize_image(sample["right"], self.height, self.width)
         for view in ("left", "right"):
-            out[f"rho_{view}"], out[f"mask_{view}"] = resize_sparse(
-                sample[f"rho_{view}"], sample[f"mask_{view}"], self.height, self.width
-            )
+            rho = sample[f"rho_{view}"]
+            out[f"rho_{view}"], _ = resize_sparse(rho, rho > 0, self.height, self.width)
         out["bf"] = sample["bf"] * (self.width / w)
         return out

@@ -1,8 +1,9 @@
 """Assemble a training run from a TrainConfig and a Dataset, then hand it to :func:`loop.run`.
 
-:func:`train` is the one place where the config turns into parts: the DepthNet, Adam,
-the sampler and DataLoader, the schedule, the loss weights, the AMP scaler, DDP, the
-logger and the checkpointer. It writes ``RUN_DIR/config.json`` for a new run and refuses
+:func:`train` is the one place where the config turns into parts: the DepthNet (in its
+memory format, compiled where asked), Adam (fused on CUDA), the sampler and DataLoader
+(workers, pinned memory, prefetching: :mod:`semidepth.train.runtime`), the schedule, the
+loss weights, the precision and its gradient scaler, DDP, the logger and the checkpointer. It writes ``RUN_DIR/config.json`` for a new run and refuses
 a folder that already holds one; with ``resume=True`` it restores ``RUN_DIR/checkpoint.pt``
 (weights, optimiser, scaler, RNG states, data position) after checking that the run's
 config and schedule are the ones that wrote it, and starts from step 0 when the run died
@@ -18,9 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import BatchSampler, DataLoader, Dataset
 
-from semidepth.data.sample import check_sample
+from semidepth.data.sample import IndexBatches, check_sample
 from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet, DepthNetConfig
@@ -45,7 +46,20 @@ from semidepth.train.distributed import (
 )
 from semidepth.train.logging import NullLogger, RunLogger
 from semidepth.train.loop import LoopSettings, make_loss_fn, run
+from semidepth.train.precision import device_precision, make_scaler
 from semidepth.train.resize import ResizedDataset
+from semidepth.train.runtime import (
+    adam_options,
+    auto_workers,
+    backend_flags,
+    compiled,
+    loader_options,
+    prepare_model,
+    process_settings,
+    usable_cpus,
+    use_channels_last,
+    use_compile,
+)
 from semidepth.train.sampler import ResumableSampler
 from semidepth.train.schedule import StepSchedule
 from semidepth.train.validate import make_validator
@@ -147,7 +161,8 @@ def train(config: TrainConfig, dataset: Dataset, *, resume: bool = False, ctx: D
     owns_group = ctx.is_distributed and not torch.distributed.is_initialized()
     init_distributed(device, ctx, init_method)
     try:
-        return _train(config, dataset, resume, ctx, device, tensorboard)
+        with process_settings(backend_flags(device.type, config.deterministic), config.threads):
+            return _train(config, dataset, resume, ctx, device, tensorboard)
     finally:
         if owns_group:
             shutdown(ctx)
@@ -168,15 +183,22 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
             write_config(config)
 
     torch.manual_seed(config.seed)  # same initial weights in every process
+    channels_last = use_channels_last(config.memory_format, device.type)
     model = DepthNet(DepthNetConfig(encoder=config.encoder, decoder_base_channels=config.decoder_channels)).to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps)
+    prepare_model(model, channels_last)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps,
+                                 **adam_options(device.type))
     sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
-    loader = DataLoader(dataset, batch_size=sampler.local_batch_size, sampler=sampler, drop_last=True,
-                        num_workers=config.workers, pin_memory=device.type == "cuda")
+    workers = config.workers
+    if workers is None:
+        workers = auto_workers(device.type, usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
+    loader = DataLoader(IndexBatches(dataset), batch_size=None,
+                        sampler=BatchSampler(sampler, sampler.local_batch_size, drop_last=True),
+                        **loader_options(workers, device.type))
     total = config.total_steps(sampler.batches_per_epoch)
     schedule = StepSchedule.from_fractions(config.lr, total, config.lr_milestones, config.lr_gamma)
-    amp = config.amp and device.type == "cuda"
-    scaler = torch.amp.GradScaler("cuda") if amp else None
+    precision = device_precision(config.precision, device)
+    scaler = make_scaler(precision, device.type)
 
     start, resumed_from = Position(), None
     if resume and ckpt_path.exists():
@@ -192,7 +214,7 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
         resumed_from = start.step
         del payload
 
-    net = wrap_model(model, ctx, device)
+    net = compiled(wrap_model(model, ctx, device), use_compile(config.compile, device.type))
     checkpointer = Checkpointer(ckpt_path, model=net, optimizer=optimizer, schedule=schedule.state_dict(),
                                 config=config.to_dict(), scaler=scaler, enabled=ctx.is_main, last_step=resumed_from)
     if ctx.is_main:
@@ -202,7 +224,7 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
         logger = NullLogger()
     weights = loss_weights(config)
     settings = LoopSettings(total_steps=total, checkpoint_every=config.checkpoint_every, seed=config.seed,
-                            augment=config.augment, amp=amp)
+                            augment=config.augment, precision=precision, channels_last=channels_last)
     validator = make_validator(config, model, device, logger, total, start.step) if ctx.is_main else None
     try:
         final = run(model=net, optimizer=optimizer, loader=loader, sampler=sampler,

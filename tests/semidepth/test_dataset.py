@@ -33,7 +33,7 @@ def cache(synth_drive, tmp_path_factory) -> Path:
 
 def _expected(path: Path, i: int) -> dict[str, np.ndarray]:
     with h5py.File(path, "r") as f:
-        out = {"left": f["left"][i] / np.float32(255), "right": f["right"][i] / np.float32(255), "bf": f["bf"][i]}
+        out = {"left": f["left"][i], "right": f["right"][i], "bf": f["bf"][i]}
         for view in ("left", "right"):
             a, b = f[f"targets/{view}/offsets"][i : i + 2]
             rho = np.zeros(H * W, np.float32)
@@ -53,14 +53,13 @@ def test_samples_follow_the_contract_and_hold_the_file_values(cache):
         for view in ("left", "right"):
             np.testing.assert_array_equal(sample[view].numpy(), expected[view])
             np.testing.assert_array_equal(sample[f"rho_{view}"].numpy(), expected[f"rho_{view}"])
-            np.testing.assert_array_equal(sample[f"mask_{view}"].numpy(), expected[f"rho_{view}"] > 0)
-            assert 0.3 < sample[f"mask_{view}"].float().mean() < 0.8  # raw LiDAR at 64 x 128
-        assert 0.0 <= sample["left"].min() and sample["left"].max() <= 1.0
+            assert 0.3 < (sample[f"rho_{view}"] > 0).float().mean() < 0.8  # raw LiDAR at 64 x 128
+            assert sample[view].dtype == torch.uint8 and sample[view].max() > 100
         assert sample["bf"].item() == pytest.approx(float(expected["bf"]), rel=1e-7)
         assert sample["index"].item() == i
     # disparity = bf * rho: with bf ~ 0.54 * 721 * 128 / 1242 px.m, targets within a few pixels.
     sample = ds[3]
-    disparity = sample["bf"] * sample["rho_left"][sample["mask_left"]]
+    disparity = sample["bf"] * sample["rho_left"][sample["rho_left"] > 0]
     assert 39 < sample["bf"].item() < 41 and 0 < disparity.min() and disparity.max() < 40
     assert torch.equal(ds[-1]["index"], torch.tensor(11))
     assert ds.frame_id(4) == ("2011_09_26", "2011_09_26_drive_9001_sync", 4)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import torch
+from torch.utils.data import default_collate
 
+from semidepth.data.device import to_device
 from semidepth.losses import reconstruct_left_from_right
 from semidepth.train.augment import augment_batch, draw_params
 from semidepth.train.config import AugmentConfig
@@ -14,8 +16,8 @@ SHIFT_ONLY = AugmentConfig(flip_probability=0.0, probability=1.0)
 
 
 def batch_of(dataset, indices):
-    samples = [dataset[i] for i in indices]
-    return {k: torch.stack([s[k] for s in samples]) for k in samples[0]}
+    """The device batch (float images, masks) of the samples, as the loop makes it."""
+    return to_device(default_collate([dataset[i] for i in indices]), torch.device("cpu"))
 
 
 def test_params_are_a_pure_function_of_seed_epoch_index():

@@ -54,7 +54,7 @@ def test_flags_map_to_the_config(tmp_path):
     cfg, _ = config_from_args(args)
     assert cfg == TrainConfig(out=tmp_path / "r", cache=Path("d.h5"), epochs=3, max_steps=40, use_lr=False,
                               mode="supervised", lidar_weight=15.0, encoder="resnet18", batch_size=4, height=128,
-                              width=256, seed=9, checkpoint_every=10, workers=2, device="cpu", amp=False,
+                              width=256, seed=9, checkpoint_every=10, workers=2, device="cpu", precision="fp32",
                               augment=AugmentConfig(enabled=False), progress=False, lr=2e-4)
 
 

@@ -8,6 +8,7 @@ from dataclasses import replace
 import pytest
 import torch
 
+from semidepth.data.sample import to_float
 from semidepth.losses import LossTerms, LossWeights
 from semidepth.models import load_depth_net
 from semidepth.train.checkpoint import Checkpointer, load_checkpoint
@@ -55,7 +56,7 @@ def test_training_halves_the_loss_and_writes_its_outputs(tmp_path):
     assert ckpt["config"] == cfg.to_dict()
     net = load_depth_net(out / "depth_net.pt")
     with torch.no_grad():
-        rho = net(ds[0]["left"][None])[0]
+        rho = net(to_float(ds[0]["left"][None]))[0]
     assert 0.02 < rho.mean().item() < 0.4  # moved from the sigmoid's 0.5 towards the true mean 0.11
 
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -97,7 +98,7 @@ def test_terms_not_computed_are_not_logged(tmp_path):
 
 
 class PoisonedTarget(Dataset):
-    """A dataset whose sample ``bad`` has a NaN LiDAR target at a pixel marked valid."""
+    """A dataset whose sample ``bad`` has NaN LiDAR targets (a broken cache: they must not pass as 'no target')."""
 
     def __init__(self, base: Dataset, bad: int) -> None:
         self.base, self.bad = base, bad
@@ -109,7 +110,7 @@ class PoisonedTarget(Dataset):
         s = self.base[i]
         if i == self.bad:
             for view in ("left", "right"):
-                s[f"rho_{view}"] = s[f"rho_{view}"].masked_fill(s[f"mask_{view}"], float("nan"))
+                s[f"rho_{view}"] = s[f"rho_{view}"].masked_fill(s[f"rho_{view}"] != 0, float("nan"))
         return s
 
 

@@ -1,0 +1,151 @@
+"""How a run executes on its device: loader workers, memory format, compilation, optimiser and cuDNN.
+
+None of these change what a run computes (beyond floating-point rounding), so ``--resume``
+may change them. Each "auto" choice is a pure function of the device type and the
+machine, tested without a GPU; the measurements behind the defaults are in
+``bench/results/train_speed.md``:
+
+* workers: on CUDA the GPU must never wait for the main process to read the cache, so
+  ``auto`` takes the cores this process may use (the machine's cores over the processes
+  per machine) less one for the main process, at most :data:`MAX_AUTO_WORKERS`. On the
+  CPU the workers compete with the training threads for the same cores: ``auto`` is
+  :data:`CPU_AUTO_WORKERS`.
+* persistent workers (no restart at each epoch) and ``prefetch_factor``
+  (:data:`CUDA_PREFETCH` batches per worker on CUDA) whenever there are workers; pinned
+  host memory on CUDA, so that the copies to the device are asynchronous.
+* memory format: channels-last on CUDA (tensor-core convolutions want NHWC);
+  :data:`CPU_CHANNELS_LAST` on the CPU.
+* ``torch.compile``: ``auto`` compiles where :data:`COMPILE_HELPS` says it was measured
+  to help.
+* Adam: the fused CUDA kernel on CUDA (one launch for all parameters).
+* cuDNN autotuning (``torch.backends.cudnn.benchmark``) on CUDA unless the run asks for
+  deterministic algorithms.
+"""
+
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Iterator
+
+import torch
+from torch import nn
+
+MEMORY_FORMATS = ("auto", "channels-last", "contiguous")
+COMPILE_CHOICES = ("auto", "on", "off")
+MAX_AUTO_WORKERS = 8
+CUDA_PREFETCH = 4
+# Measured on the 2-core CPU machine (bench/results/train_speed.md): see the figures there.
+CPU_AUTO_WORKERS = 1
+CPU_CHANNELS_LAST = False
+# torch.compile by device type when --compile is auto. CPU: measured (slower or no gain
+# after its compile time, see bench/results/train_speed.md). CUDA: not yet measured on a
+# GPU (bench/gpu_check.sh measures it), so it stays off until a measurement says otherwise.
+COMPILE_HELPS = {"cpu": False, "cuda": False}
+
+
+def auto_workers(device_type: str, cpu_count: int | None, local_world_size: int = 1) -> int:
+    """DataLoader workers per process for ``--workers auto``.
+
+    Args:
+        device_type: ``"cuda"`` or ``"cpu"``.
+        cpu_count: the cores this machine lets the job use (None: unknown, taken as 1).
+        local_world_size: training processes on this machine (they share its cores).
+    """
+    if device_type != "cuda":
+        return CPU_AUTO_WORKERS
+    per_process = max(1, (cpu_count or 1) // max(1, local_world_size))
+    return max(1, min(MAX_AUTO_WORKERS, per_process - 1))
+
+
+def usable_cpus() -> int | None:
+    """The cores this process may run on (affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count()
+
+
+def loader_options(workers: int, device_type: str) -> dict:
+    """Keyword arguments for ``torch.utils.data.DataLoader`` with ``workers`` worker processes."""
+    options: dict = {"num_workers": workers, "pin_memory": device_type == "cuda"}
+    if workers > 0:
+        options["persistent_workers"] = True
+        options["prefetch_factor"] = CUDA_PREFETCH if device_type == "cuda" else 2
+    return options
+
+
+def use_channels_last(requested: str, device_type: str) -> bool:
+    """Whether the network and its input use the channels-last memory format."""
+    if requested not in MEMORY_FORMATS:
+        raise ValueError(f"memory format: expected one of {MEMORY_FORMATS}, got {requested!r}")
+    if requested == "auto":
+        return device_type == "cuda" or CPU_CHANNELS_LAST
+    return requested == "channels-last"
+
+
+def use_compile(requested: str, device_type: str) -> bool:
+    """Whether to wrap the network in ``torch.compile``."""
+    if requested not in COMPILE_CHOICES:
+        raise ValueError(f"compile: expected one of {COMPILE_CHOICES}, got {requested!r}")
+    if requested == "auto":
+        return COMPILE_HELPS.get(device_type, False)
+    return requested == "on"
+
+
+def adam_options(device_type: str) -> dict:
+    """Extra ``torch.optim.Adam`` arguments: the fused kernel on CUDA."""
+    return {"fused": True} if device_type == "cuda" else {}
+
+
+@dataclass(frozen=True)
+class BackendFlags:
+    """cuDNN and determinism settings of a run (see :func:`backend_flags`)."""
+
+    cudnn_benchmark: bool
+    deterministic: bool
+
+
+def backend_flags(device_type: str, deterministic: bool) -> BackendFlags:
+    """cuDNN autotuning on CUDA unless deterministic algorithms are asked for."""
+    return BackendFlags(cudnn_benchmark=device_type == "cuda" and not deterministic, deterministic=deterministic)
+
+
+@contextmanager
+def process_settings(flags: BackendFlags, threads: int | None = None) -> Iterator[None]:
+    """Set the process-wide flags for the run, and restore the previous ones afterwards.
+
+    cuDNN autotuning as ``flags`` says; deterministic algorithms where asked (they warn
+    instead of failing for the few CUDA kernels without a deterministic version, the
+    bilinear sampling's backward among them, so such a run is deterministic except for
+    those; CUBLAS_WORKSPACE_CONFIG is set if unset); ``threads`` intra-op threads.
+    """
+    saved = (torch.backends.cudnn.benchmark, torch.backends.cudnn.deterministic,
+             torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled(),
+             torch.get_num_threads())
+    torch.backends.cudnn.benchmark = flags.cudnn_benchmark
+    if flags.deterministic:
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+        torch.backends.cudnn.deterministic = True
+        torch.use_deterministic_algorithms(True, warn_only=True)
+    if threads is not None:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.backends.cudnn.benchmark, torch.backends.cudnn.deterministic = saved[0], saved[1]
+        torch.use_deterministic_algorithms(saved[2], warn_only=saved[3])
+        torch.set_num_threads(saved[4])
+
+
+def prepare_model(model: nn.Module, channels_last: bool) -> nn.Module:
+    """The model in its memory format (in place; returned for chaining)."""
+    if channels_last:
+        model.to(memory_format=torch.channels_last)
+    return model
+
+
+def compiled(model: nn.Module, enabled: bool) -> nn.Module:
+    """``torch.compile(model)`` when ``enabled`` (static shapes: every training batch has one size)."""
+    return torch.compile(model, dynamic=False) if enabled else model
