@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch.utils.data import Dataset, Subset
+from torch.utils.data import Dataset, Subset, default_collate
 
 from kittiprep.io.layout import truth_depth_path
 from semidepth.losses.total import LossWeights, effective_weights
@@ -41,6 +41,8 @@ from semidepth.models import DepthNet, DepthNetConfig
 from semidepth.train.config import TrainConfig
 from semidepth.train.logging import read_metrics
 from semidepth.train.loop import make_loss_fn
+from semidepth.data.device import to_device
+from semidepth.data.sample import to_float
 from semidepth.train.resize import resize_image
 from semidepth.train.session import train
 from semidepth.testing import SyntheticStereo
@@ -48,7 +50,7 @@ from semidepth.testing import SyntheticStereo
 MODES = ("semi", "unsupervised", "supervised")
 MAX_DEPTH = 80.0
 MIN_DEPTH = 1e-3
-PHASES = ("data_s", "forward_s", "loss_s", "backward_s")
+PHASES = ("data_s", "prep_s", "forward_s", "loss_s", "backward_s", "optimizer_s")
 
 
 def abs_rel(pred_depth: np.ndarray, true_depth: np.ndarray) -> float:
@@ -61,7 +63,7 @@ def abs_rel(pred_depth: np.ndarray, true_depth: np.ndarray) -> float:
 def predict_rho(net: DepthNet, image: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """(1, height, width) inverse depth of a (3, H, W) image brought to the training size."""
     with torch.no_grad():
-        return net(resize_image(image, height, width)[None])[0][0]
+        return net(to_float(resize_image(image, height, width))[None])[0][0]
 
 
 class HeldOut:
@@ -138,8 +140,9 @@ def phase_medians(metrics: list[dict], skip: int = 1) -> dict[str, float]:
 
 def format_phases(name: str, m: dict[str, float]) -> str:
     share = m["loss_s"] / m["seconds"] if m["seconds"] else float("nan")
-    return (f"  {name:<13} data {m['data_s']:.3f}  forward {m['forward_s']:.3f}  losses {m['loss_s']:.3f}  "
-            f"backward {m['backward_s']:.3f}  step {m['seconds']:.3f} s   losses {100 * share:.1f}% of the step")
+    return (f"  {name:<13} data {m['data_s']:.3f}  prep {m['prep_s']:.3f}  forward {m['forward_s']:.3f}  "
+            f"losses {m['loss_s']:.3f}  backward {m['backward_s']:.3f}  optimiser {m['optimizer_s']:.3f}  "
+            f"step {m['seconds']:.3f} s   losses {100 * share:.1f}% of the step")
 
 
 def learning(args: argparse.Namespace, split: HeldOut, work: Path) -> None:
@@ -173,7 +176,7 @@ def losses_with_backward(args: argparse.Namespace, mode: str, repeats: int = 5) 
     """Forward and backward time of the loss alone, on leaf predictions of an untrained network
     (median of ``repeats`` after one warm-up: the first pass at a size pays for its memory)."""
     ds = SyntheticStereo(args.batch_size, args.height, args.width, seed=0)
-    batch = {k: torch.stack([ds[i][k] for i in range(len(ds))]) for k in ds[0]}
+    batch = to_device(default_collate([ds[i] for i in range(len(ds))]), torch.device("cpu"))
     torch.manual_seed(0)
     net = DepthNet(DepthNetConfig(encoder=args.encoder))
     with torch.no_grad():

@@ -13,8 +13,8 @@ machine, tested without a GPU; the measurements behind the defaults are in
 * persistent workers (no restart at each epoch) and ``prefetch_factor``
   (:data:`CUDA_PREFETCH` batches per worker on CUDA) whenever there are workers; pinned
   host memory on CUDA, so that the copies to the device are asynchronous.
-* memory format: channels-last on CUDA (tensor-core convolutions want NHWC);
-  :data:`CPU_CHANNELS_LAST` on the CPU.
+* memory format: channels-last on CUDA (tensor-core convolutions want NHWC) and, where
+  :data:`CPU_CHANNELS_LAST` says so (measured faster), on the CPU.
 * ``torch.compile``: ``auto`` compiles where :data:`COMPILE_HELPS` says it was measured
   to help.
 * Adam: the fused CUDA kernel on CUDA (one launch for all parameters).
@@ -38,7 +38,7 @@ MAX_AUTO_WORKERS = 8
 CUDA_PREFETCH = 4
 # Measured on the 2-core CPU machine (bench/results/train_speed.md): see the figures there.
 CPU_AUTO_WORKERS = 1
-CPU_CHANNELS_LAST = False
+CPU_CHANNELS_LAST = True
 # torch.compile by device type when --compile is auto. CPU: measured (slower or no gain
 # after its compile time, see bench/results/train_speed.md). CUDA: not yet measured on a
 # GPU (bench/gpu_check.sh measures it), so it stays off until a measurement says otherwise.

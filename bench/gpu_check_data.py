@@ -1,0 +1,79 @@
+"""Make the small data set that ``bench/gpu_check.sh`` carries to the GPU machine (run it on the CPU machine).
+
+The GPU machines have no open3d, so the synthetic world and the cache are made here:
+
+* ``OUT/train.h5``: a ``kittiprep cache`` of ``--train-frames`` annotated frames of one
+  synthetic drive at 256 x 512 (the paper's size), about 1.6 MiB a frame;
+* ``OUT/eval/``: ``--eval-frames`` later frames of the same drive, held out of the cache,
+  as ``semidepth evaluate --split`` reads them: ``raw/<date>/<drive>/image_02/data/*.png``,
+  ``annotated/train/<drive>/proj_depth/groundtruth/image_02/*.png`` and ``split.txt``.
+
+The whole folder must stay well under the 64 MiB that travels with the working tree
+(checked here). The drive comes from ``--synth`` (a ``kittiprep synth`` root, e.g. the one
+``bench/cache.py`` makes in ``data/bench/synth100``), or is generated there if absent.
+
+Usage: python bench/gpu_check_data.py [--synth data/bench/synth100] [--out data/gpu_check]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+LIMIT_MIB = 56  # leaves room for the repository itself under the 64 MiB that travels
+
+
+def folder_mib(path: Path) -> float:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 2**20
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--synth", type=Path, default=REPO / "data" / "bench" / "synth100")
+    p.add_argument("--drive", default="9100", help="the synthetic drive's number (generated if absent)")
+    p.add_argument("--out", type=Path, default=REPO / "data" / "gpu_check")
+    p.add_argument("--train-frames", type=int, default=24)
+    p.add_argument("--eval-frames", type=int, default=8)
+    args = p.parse_args(argv)
+    date, drive = "2011_09_26", f"2011_09_26_drive_{args.drive}_sync"
+    raw, annotated = args.synth / "raw", args.synth / "data_depth_annotated"
+    first = 5  # synthetic drives have annotated maps from frame 5 on (the accumulation window)
+    frames = args.train_frames + args.eval_frames + 5
+    if not (raw / date / drive).is_dir():
+        subprocess.run([sys.executable, "-m", "kittiprep.cli", "synth", "--out", str(args.synth), "--frames",
+                        str(first + frames + 5), "--drive", args.drive, "--quiet"], check=True)
+    if args.out.exists():
+        shutil.rmtree(args.out)
+    args.out.mkdir(parents=True)
+    train = range(first, first + args.train_frames)
+    held = range(first + args.train_frames + 5, first + args.train_frames + 5 + args.eval_frames)  # 5-frame gap
+    split = args.out / "train_split.txt"
+    split.write_text("".join(f"{date}/{drive} {i} l\n" for i in train))
+    subprocess.run([sys.executable, "-m", "kittiprep.cli", "cache", "--raw", str(raw), "--annotated", str(annotated),
+                    "--split", str(split), "--out", str(args.out / "train.h5"), "--height", "256", "--width", "512",
+                    "--quiet"], check=True)
+    ev = args.out / "eval"
+    for i in held:
+        name = f"{i:010d}.png"
+        image = ev / "raw" / date / drive / "image_02" / "data" / name
+        gt = ev / "annotated" / "train" / drive / "proj_depth" / "groundtruth" / "image_02" / name
+        for src, dst in ((raw / date / drive / "image_02" / "data" / name, image),
+                         (annotated / "train" / drive / "proj_depth" / "groundtruth" / "image_02" / name, gt)):
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+    (ev / "split.txt").write_text("".join(f"{date}/{drive} {i} l\n" for i in held))
+    size = folder_mib(args.out)
+    print(f"{args.out}: {args.train_frames} training frames (train.h5), {args.eval_frames} held-out frames (eval/), "
+          f"{size:.1f} MiB")
+    if size > LIMIT_MIB:
+        print(f"error: {size:.1f} MiB is over the {LIMIT_MIB} MiB that may travel; use fewer frames", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
