@@ -36,7 +36,7 @@ import torch
 from semidepth.train.config import TrainConfig
 from semidepth.train.logging import read_metrics
 from semidepth.train.session import train
-from semidepth.train.synthetic import SyntheticStereo
+from semidepth.testing import SyntheticStereo
 
 PHASES = ("data", "prep", "forward", "loss", "backward", "optimizer")
 GRID = ("encoder", "size", "batch_size", "precision", "compile", "memory_format", "threads", "workers", "source")

@@ -191,11 +191,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     speed.add_argument("--no-amp", action="store_true", default=_S, help="same as --precision fp32")
     speed.add_argument("--workers", type=_workers, metavar="N|auto", default=_S,
                        help="DataLoader workers per process (default auto: the free cores, up to 8, on CUDA; "
-                            "1 on the CPU); persistent, prefetching")
+                            "none on the CPU); persistent, prefetching")
     speed.add_argument("--compile", choices=COMPILE_CHOICES, default=_S,
                        help="torch.compile the network (default auto: where measured to help)")
     speed.add_argument("--memory-format", choices=MEMORY_FORMATS, default=_S,
-                       help="default auto: channels-last on CUDA")
+                       help="default auto: channels-last (on CUDA, and on the CPU where measured faster)")
     speed.add_argument("--deterministic", action="store_true", default=_S,
                        help="deterministic algorithms, no cuDNN autotuning (slower on CUDA)")
     speed.add_argument("--threads", type=_positive_int, default=_S, help="CPU threads per process (default: torch's)")

@@ -8,8 +8,8 @@ machine, tested without a GPU; the measurements behind the defaults are in
 * workers: on CUDA the GPU must never wait for the main process to read the cache, so
   ``auto`` takes the cores this process may use (the machine's cores over the processes
   per machine) less one for the main process, at most :data:`MAX_AUTO_WORKERS`. On the
-  CPU the workers compete with the training threads for the same cores: ``auto`` is
-  :data:`CPU_AUTO_WORKERS`.
+  CPU the workers would compete with the training threads for the same cores while the
+  data wait is under 1% of a step: ``auto`` is :data:`CPU_AUTO_WORKERS`.
 * persistent workers (no restart at each epoch) and ``prefetch_factor``
   (:data:`CUDA_PREFETCH` batches per worker on CUDA) whenever there are workers; pinned
   host memory on CUDA, so that the copies to the device are asynchronous.
@@ -37,7 +37,7 @@ COMPILE_CHOICES = ("auto", "on", "off")
 MAX_AUTO_WORKERS = 8
 CUDA_PREFETCH = 4
 # Measured on the 2-core CPU machine (bench/results/train_speed.md): see the figures there.
-CPU_AUTO_WORKERS = 1
+CPU_AUTO_WORKERS = 0
 CPU_CHANNELS_LAST = True
 # torch.compile by device type when --compile is auto. CPU: measured (slower or no gain
 # after its compile time, see bench/results/train_speed.md). CUDA: not yet measured on a

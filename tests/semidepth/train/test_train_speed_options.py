@@ -26,7 +26,7 @@ from semidepth.train.runtime import (
     use_compile,
 )
 from semidepth.train.session import read_config, train, write_config
-from semidepth.train.synthetic import SyntheticStereo
+from semidepth.testing import SyntheticStereo
 from semidepth.train.timing import PHASES, StepTimer
 
 
