@@ -4,8 +4,8 @@
 
 * ``auto`` (default): bfloat16 autocast on a CUDA device that supports it (Ampere and
   newer: A100, H100, ...), float16 autocast with a gradient scaler on older GPUs, and
-  float32 on the CPU (CPU autocast makes the convolutions of this network slower, not
-  faster, on the machines we measured; see ``bench/results/train_speed.md``).
+  float32 on the CPU (``bf16`` is an option there: 1.7x faster on the project's CPU
+  machine, but it changes what a run computes; see ``bench/results/train_speed.md``).
 * ``bf16``: bfloat16 autocast (no scaler: bfloat16 has float32's exponent range).
 * ``fp16``: float16 autocast with ``torch.amp.GradScaler`` (CUDA only).
 * ``fp32``: no autocast.
