@@ -63,7 +63,8 @@ timeout 90 "${SPEED[@]}" --precision auto --compile off --source cache --cache "
 note ""; note "## 2. $STEPS steps from the carried cache, SIGKILL halfway, resume"
 EVERY=$(( STEPS / 6 )); [ "$EVERY" -lt 1 ] && EVERY=1
 HALF=$(( STEPS / 2 + EVERY / 2 ))
-RUNS=$OUT/runs; rm -rf "$RUNS"; mkdir -p "$RUNS"
+# The runs' checkpoints (ResNet50 + Adam: ~0.7 GB each) stay out of $OUT; their logs are copied there.
+RUNS=${RUNS:-/tmp/gpu_check_runs}; rm -rf "$RUNS"; mkdir -p "$RUNS"
 for name in a b; do
   timeout 120 "${TRAIN[@]}" --out "$RUNS/$name" --max-steps "$STEPS" --checkpoint-every "$EVERY" --deterministic \
     > "$RUNS/$name.log" 2>&1; note "uninterrupted run $name: exit $? at $(elapsed) s"
@@ -81,11 +82,11 @@ kill -9 -- -"$PID" 2>/dev/null; wait "$PID" 2>/dev/null
 note "killed at step $(wc -l < "$RUNS/killed/metrics.jsonl" 2>/dev/null || echo '?') (checkpoint every $EVERY) at $(elapsed) s"
 timeout 120 "$PYTHON" -m semidepth.cli train --resume "$RUNS/killed" --quiet > "$RUNS/resumed.log" 2>&1
 note "resumed: exit $? ($(head -c 200 "$RUNS/resumed.log" | tr '\n' ' ')) at $(elapsed) s"
-"$PYTHON" - "$RUNS" "$STEPS" <<'EOF' 2>&1 | tee -a "$SUMMARY"
+"$PYTHON" - "$RUNS" "$STEPS" "$OUT" <<'EOF' 2>&1 | tee -a "$SUMMARY"
 import json, sys
 from pathlib import Path
 from semidepth.train.logging import read_metrics
-runs, steps = Path(sys.argv[1]), int(sys.argv[2])
+runs, steps, out = Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
 r = {k: read_metrics(runs / k / "metrics.jsonl") for k in ("a", "b", "killed")}
 for k, v in r.items():
     print(f"- run {k}: {len(v)} records, steps {[x['step'] for x in v][:1]}..{[x['step'] for x in v][-1:]}")
@@ -106,8 +107,13 @@ print(f"- uninterrupted a vs killed+resumed: max relative loss difference {w_ak:
 last = {k: v[-1]["total"] for k, v in r.items() if v}
 print(f"- final total loss: {last}; first: {r['a'][0]['total'] if r['a'] else None}")
 json.dump({"complete": ok, "a_vs_b": [w_ab, e_ab], "a_vs_killed": [w_ak, e_ak], "final": last},
-          open(runs.parent / "resume.json", "w"), indent=1)
+          open(out / "resume.json", "w"), indent=1)
 EOF
+for name in a b killed; do
+  mkdir -p "$OUT/runs/$name"
+  cp "$RUNS/$name/metrics.jsonl" "$RUNS/$name/config.json" "$OUT/runs/$name/" 2>/dev/null
+done
+cp "$RUNS"/*.log "$OUT/runs/" 2>/dev/null
 
 # 3. evaluate the trained network on the held-out frames
 note ""; note "## 3. semidepth evaluate (held-out frames)"
