@@ -118,7 +118,7 @@ cp "$RUNS"/*.log "$OUT/runs/" 2>/dev/null
 # 3. evaluate the trained network on the held-out frames
 note ""; note "## 3. semidepth evaluate (held-out frames)"
 timeout 90 "$PYTHON" -m semidepth.cli evaluate --checkpoint "$RUNS/a/depth_net.pt" --raw "$DATA/eval/raw" \
-  --annotated "$DATA/eval/annotated" --split "$DATA/eval/split.txt" --out "$OUT/evaluate.json" --quiet \
+  --annotated "$DATA/eval/annotated" --split "$DATA/eval/split.txt" --device cuda --out "$OUT/evaluate.json" --quiet \
   > "$OUT/evaluate.txt" 2>&1; note "evaluate: exit $? at $(elapsed) s"
 { echo '```'; cat "$OUT/evaluate.txt"; echo '```'; } >> "$SUMMARY"
 

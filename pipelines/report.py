@@ -94,7 +94,7 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
     for row, (name, image, truth_path) in zip(axes, frames):
         rgb = read_rgb(image)
         truth = read_depth_png(truth_path, (rgb.shape[1], rgb.shape[0]))
-        pred = depth_from_inverse(predict_inverse_depth(net.model, rgb, net.height, net.width), 1e-3, max_depth)
+        pred = depth_from_inverse(predict_inverse_depth(net.model, rgb, net.height, net.width, net.device), 1e-3, max_depth)
         valid = (truth > 1e-3) & (truth < max_depth)
         abs_rel = evaluate_image(pred, truth, settings).abs_rel
         errors.append(abs_rel)

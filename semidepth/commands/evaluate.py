@@ -19,7 +19,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("evaluate: give --cache, or all of --raw, --annotated and --split")
         items, missing = items_from_split(Path(args.raw), Path(args.annotated), Path(args.split), Path(args.truth) if args.truth else None)
     report = evaluate_checkpoint(Path(args.checkpoint), items, missing, settings, args.height, args.width,
-                                 Path(args.out) if args.out else None, progress=not args.quiet)
+                                 Path(args.out) if args.out else None, progress=not args.quiet, device=args.device)
     print(report.table())
     if missing:
         print(f"{len(missing)} frames of the split have no annotated map and were not scored")
@@ -41,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-depth", type=float, default=80.0)
     p.add_argument("--height", type=int, default=None, help="network input height (default: from the checkpoint)")
     p.add_argument("--width", type=int, default=None)
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where the network runs (default auto: CUDA when present)")
     p.add_argument("--out", default=None, help="write metrics JSON here")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)

@@ -10,7 +10,7 @@ def run(args: argparse.Namespace) -> int:
     from semidepth.evaluation.inference import load_inference_model
     from semidepth.evaluation.predict import predict_images
 
-    net = load_inference_model(args.checkpoint, args.height, args.width)
+    net = load_inference_model(args.checkpoint, args.height, args.width, args.device)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for depth, color in predict_images(net, [Path(p) for p in args.images], out, args.max_depth):
@@ -26,4 +26,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--height", type=int, default=None)
     p.add_argument("--width", type=int, default=None)
     p.add_argument("--max-depth", type=float, default=80.0)
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where the network runs (default auto: CUDA when present)")
     p.set_defaults(func=run)

@@ -11,24 +11,28 @@ import torch
 
 from semidepth.models import DepthNet, DepthNetConfig
 from semidepth.models.depth_net import CHECKPOINT_FORMAT as MODEL_FORMAT
+from semidepth.train.distributed import resolve_device
 
 
 @dataclass(frozen=True)
 class InferenceModel:
-    """A network in eval mode and the input size it was trained at."""
+    """A network in eval mode, the input size it was trained at, and the device it is on."""
 
     model: DepthNet
     height: int
     width: int
+    device: torch.device = torch.device("cpu")
 
 
-def load_inference_model(path: str | Path, height: int | None = None, width: int | None = None) -> InferenceModel:
+def load_inference_model(path: str | Path, height: int | None = None, width: int | None = None,
+                         device: str | torch.device = "auto") -> InferenceModel:
     """Load ``path``: a ``semidepth train`` checkpoint (``RUN_DIR/checkpoint.pt``), or a
     file written by :func:`semidepth.models.save_depth_net`. Only ``torch.load(weights_only=True)``.
 
     Args:
         height, width: input size; default: the training resolution recorded in a
             checkpoint, else 256 x 512.
+        device: ``"auto"`` (CUDA when available), ``"cpu"``, ``"cuda"`` or a torch device.
     """
     path = Path(path)
     if not path.is_file():
@@ -44,8 +48,9 @@ def load_inference_model(path: str | Path, height: int | None = None, width: int
         raise ValueError(f"{path}: neither a training checkpoint nor a DepthNet file (format {payload.get('format')!r})")
     model = DepthNet(DepthNetConfig.from_dict(payload["config"]))
     model.load_state_dict(payload["state_dict"])
-    model.eval()
-    return InferenceModel(model, int(height or config.get("height", 256)), int(width or config.get("width", 512)))
+    where = resolve_device(device) if isinstance(device, str) and device in ("auto", "cpu", "cuda") else torch.device(device)
+    model.to(where).eval()
+    return InferenceModel(model, int(height or config.get("height", 256)), int(width or config.get("width", 512)), where)
 
 
 @torch.no_grad()

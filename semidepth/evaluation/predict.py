@@ -30,7 +30,7 @@ def predict_images(net: InferenceModel, images: list[Path], out: Path, max_depth
     written = []
     for image in images:
         rgb = read_rgb(image)
-        rho = predict_inverse_depth(net.model, rgb, net.height, net.width)
+        rho = predict_inverse_depth(net.model, rgb, net.height, net.width, net.device)
         depth_path, color_path = out / f"{image.stem}_depth.png", out / f"{image.stem}_color.png"
         write_depth_png(depth_path, depth_from_inverse(rho, 1e-3, max_depth))
         write_rgb(color_path, colorize_inverse_depth(rho))

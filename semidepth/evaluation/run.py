@@ -117,7 +117,7 @@ def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSet
     for item in tqdm(items, desc="evaluate", unit="image", disable=not progress):
         rgb = read_rgb(item.image)
         gt = read_depth_png(item.gt)
-        rho = predict_inverse_depth(net.model, rgb, net.height, net.width)
+        rho = predict_inverse_depth(net.model, rgb, net.height, net.width, net.device)
         if rho.shape != gt.shape:
             raise KittiFormatError(item.gt, f"ground truth {gt.shape[1]}x{gt.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}")
         pred = depth_from_inverse(rho, settings.min_depth, settings.max_depth)
@@ -153,14 +153,16 @@ def write_report(report: EvalReport, path: Path) -> None:
 
 
 def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: list[str], settings: EvalSettings = EvalSettings(),
-                        height: int | None = None, width: int | None = None, out: Path | None = None, progress: bool = True) -> EvalReport:
+                        height: int | None = None, width: int | None = None, out: Path | None = None, progress: bool = True,
+                        device: str = "auto") -> EvalReport:
     """Load a checkpoint, score it on ``items`` and write the metrics JSON to ``out`` (if given).
 
     Args:
         missing: names of the selected frames without ground truth (recorded in the report).
         height, width: network input size (default: the checkpoint's training resolution).
+        device: where the network runs (``"auto"``: CUDA when available).
     """
-    net = load_inference_model(checkpoint, height, width)
+    net = load_inference_model(checkpoint, height, width, device)
     report = evaluate_items(net, items, settings, progress=progress)
     report.missing = missing
     if out is not None:

@@ -94,10 +94,21 @@ def test_evaluate_cli_on_the_synthetic_drive(synth_drive, tiny_model, tmp_path, 
     split.write_text("".join(f"{cfg.date}/{cfg.drive_name} {f} l\n" for f in (4, 5, 6)))
     out = tmp_path / "metrics.json"
     assert main(["evaluate", "--checkpoint", str(tiny_model), "--raw", str(cfg.out / "raw"), "--annotated", str(cfg.out / "data_depth_annotated"),
-                 "--split", str(split), "--truth", str(cfg.out / "truth"), "--height", "64", "--width", "128", "--out", str(out), "--quiet"]) == 0
+                 "--split", str(split), "--truth", str(cfg.out / "truth"), "--height", "64", "--width", "128", "--device", "cpu", "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "abs_rel" in printed and "paper (Table 1, semi)" in printed and "1 frames of the split have no annotated map" in printed
     report = json.loads(out.read_text())
     assert report["images"] == 2 and report["missing_ground_truth"] == [f"{cfg.date}/{cfg.drive_name} 4"]
     assert set(report["mean"]) == {"sparse", "dense", "beyond_lidar"}
     assert 0 < report["mean"]["sparse"]["abs_rel"] < 10
+
+
+def test_inference_device_choice(tiny_model):
+    """The network sits on the device asked for; "cuda" without a GPU is refused, not silently run on the CPU."""
+    net = load_inference_model(tiny_model, 64, 128, device="cpu")
+    assert net.device == torch.device("cpu") and next(net.model.parameters()).device == torch.device("cpu")
+    auto = load_inference_model(tiny_model, 64, 128)
+    assert auto.device.type == ("cuda" if torch.cuda.is_available() else "cpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(RuntimeError, match="use --device cpu"):
+            load_inference_model(tiny_model, 64, 128, device="cuda")
