@@ -108,9 +108,10 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
             ax.set_xticks([])
             ax.set_yticks([])
         row[0].set_ylabel(name.split()[-1], rotation=0, labelpad=18)
-        row[3].set_title(f"Abs Rel {abs_rel:.3f}", fontsize=9, loc="right")
+        row[3].text(0.02, 0.95, f"Abs Rel {abs_rel:.3f}", transform=row[3].transAxes, fontsize=8, va="top",
+                    bbox=dict(facecolor="white", alpha=0.8, lw=0, pad=1.5))
     for ax, title in zip(axes[0], ("input (left image)", "predicted depth (1/m)", "dense truth (1/m)",
-                                   f"relative error |pred - truth| / truth (0 .. {error_max:g}; grey: no truth)")):
+                                   f"|pred - truth| / truth (0-{error_max:g}; grey: none)")):
         ax.set_title(title, fontsize=10, loc="left")
     fig.colorbar(shown, ax=axes[:, 3].tolist(), fraction=0.03, pad=0.01)
     fig.savefig(out, dpi=80, bbox_inches="tight")
