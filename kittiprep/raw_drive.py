@@ -30,6 +30,7 @@ class DriveInputs:
         frames: frame indices that have a scan.
         t_start, t_mid, t_end: (F,) sweep timing per frame index (None without OXTS deskew).
         has_oxts: whether ``oxts/data`` exists.
+        bad: one ``"<file>: <reason>"`` per frame left out by ``skip_bad`` (sorted by frame).
     """
 
     paths: DrivePaths
@@ -39,6 +40,7 @@ class DriveInputs:
     t_mid: np.ndarray | None
     t_end: np.ndarray | None
     has_oxts: bool
+    bad: tuple[str, ...] = ()
 
     def scan(self, frame: int) -> np.ndarray:
         return read_scan(self.paths.scan(frame))
@@ -66,12 +68,31 @@ def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, n
     return start, mid, end
 
 
-def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None) -> tuple[DriveInputs, bool]:
+def _frame_fault(paths: DrivePaths, frame: int, cams: tuple[int, ...], deskew: bool) -> KittiFormatError | None:
+    """What the pre-check finds wrong with one frame's files, or None."""
+    size = paths.scan(frame).stat().st_size
+    if size == 0 or size % ROW_BYTES:
+        return KittiFormatError(paths.scan(frame), f"size {size} bytes: empty or not a multiple of {ROW_BYTES} (x, y, z, r float32)")
+    for cam in cams:
+        if not paths.image(cam, frame).is_file():
+            return KittiFormatError(paths.image(cam, frame), f"image of camera {cam} for frame {frame} is missing")
+    if deskew and not paths.oxts(frame).is_file():
+        return KittiFormatError(paths.oxts(frame), f"OXTS packet of frame {frame} is missing")
+    return None
+
+
+def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None,
+               skip_bad: bool = False) -> tuple[DriveInputs, bool]:
     """Open and validate a drive.
 
     Checks the folder, the calibration, the presence of each frame's images for the
     requested cameras, the size of every ``.bin`` (a multiple of 16 bytes, not empty),
     and, when deskewing, the timestamps and OXTS packets.
+
+    Args:
+        skip_bad: leave frames with a per-frame fault (scan, image, OXTS packet) out of
+            ``inputs.frames`` and record them in ``inputs.bad`` instead of raising. Faults
+            of the drive as a whole (calibration, timestamps, no scans) still raise.
 
     Returns:
         ``(inputs, deskew)`` with ``deskew`` resolved (None -> whether OXTS exists).
@@ -81,26 +102,24 @@ def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None) ->
     """
     paths = DrivePaths.from_folder(drive)
     calib = load_calibration(paths.date_dir)
-    frames = tuple(paths.frames())
-    if not frames:
+    all_frames = tuple(paths.frames())
+    if not all_frames:
         raise KittiFormatError(paths.scan_dir, "no .bin scans in the drive")
     has_oxts = paths.oxts_dir.is_dir()
     if deskew is None:
         deskew = has_oxts
-    for frame in frames:
-        size = paths.scan(frame).stat().st_size
-        if size == 0 or size % ROW_BYTES:
-            raise KittiFormatError(paths.scan(frame), f"size {size} bytes: empty or not a multiple of {ROW_BYTES} (x, y, z, r float32)")
-        for cam in cams:
-            if not paths.image(cam, frame).is_file():
-                raise KittiFormatError(paths.image(cam, frame), f"image of camera {cam} for frame {frame} is missing")
-    timing = (None, None, None)
-    if deskew:
-        if not has_oxts:
-            raise KittiFormatError(paths.oxts_dir, "motion compensation needs OXTS data (or pass --no-deskew)")
-        for frame in frames:
-            if not paths.oxts(frame).is_file():
-                raise KittiFormatError(paths.oxts(frame), f"OXTS packet of frame {frame} is missing")
-        timing = _timing(paths, frames[-1] + 1)
-    return DriveInputs(paths, calib, frames, *timing, has_oxts), deskew
-
+    if deskew and not has_oxts:
+        raise KittiFormatError(paths.oxts_dir, "motion compensation needs OXTS data (or pass --no-deskew)")
+    frames, bad = [], []
+    for frame in all_frames:
+        fault = _frame_fault(paths, frame, cams, deskew)
+        if fault is None:
+            frames.append(frame)
+        elif skip_bad:
+            bad.append(str(fault))
+        else:
+            raise fault
+    if not frames:
+        raise KittiFormatError(paths.scan_dir, f"every frame is bad (first: {bad[0]})")
+    timing = _timing(paths, all_frames[-1] + 1) if deskew else (None, None, None)
+    return DriveInputs(paths, calib, tuple(frames), *timing, has_oxts, tuple(bad)), deskew

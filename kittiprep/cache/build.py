@@ -24,6 +24,7 @@ from kittiprep.cache.sample import make_samples
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.cache.writer import CacheWriter
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.run_lock import lock_path_for, run_lock
 
 CHUNK = 4  # samples per worker task: ~4 MB of payload, a fraction of a second of work
 
@@ -96,10 +97,18 @@ def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
 def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool = True) -> CacheSummary:
     """Write the samples of ``plan`` to ``out`` (resuming a matching ``out.partial``).
 
+    One run at a time writes ``out``: it holds ``<out>.lock`` (:mod:`kittiprep.io.run_lock`).
+
     Raises:
         KittiFormatError, ValueError: bad input found while decoding; the temporary file is
             removed, so nothing is left behind. Any other interruption keeps it for a rerun.
+        OutputLockedError: another live run is writing ``out``.
     """
+    with run_lock(lock_path_for(out), out):
+        return _write_locked(cfg, plan, out, jobs, progress)
+
+
+def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool) -> CacheSummary:
     t0 = time.perf_counter()
     writer = CacheWriter(out, cfg.height, cfg.width, plan.key, root_attributes(cfg, plan))
     todo = list(plan.samples[writer.done :])

@@ -17,6 +17,7 @@ import h5py
 import numpy as np
 
 from kittiprep.cache.config import MIN_DEPTH
+from kittiprep.errors import KittiFormatError
 from kittiprep.cache.schema import (CHECKSUM, SPARSE_DTYPES, SPARSE_FIELDS, VIEWS, SampleReader, open_cache, per_sample_fields,
                                     sample_checksum, sparse_names)
 
@@ -116,16 +117,22 @@ def verify_cache(path: str | Path) -> VerifyReport:
     """Verify a cache file.
 
     Raises:
-        KittiFormatError: the file is missing, not HDF5, or of another schema version.
+        KittiFormatError: the file is missing, not HDF5, or of another schema version; its
+            build did not finish (``complete`` is not true); it holds no samples.
     """
     path = Path(path)
     report = VerifyReport(path)
     with open_cache(path) as f:
+        if not f.attrs.get("complete", False):
+            raise KittiFormatError(path, "the build that wrote this cache did not finish (complete=False); "
+                                         "rebuild it with `kittiprep cache`")
         height, width = int(f.attrs.get("height", 0)), int(f.attrs.get("width", 0))
         report.problems = _structure(f, height, width)
         if report.problems:
             return report
         reader = SampleReader(f)
+        if reader.n == 0:
+            raise KittiFormatError(path, "the cache holds no samples")
         report.samples = reader.n
         stored = f[CHECKSUM][:]
         for i in range(reader.n):

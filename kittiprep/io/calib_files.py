@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.text import read_text
 
 # Keys whose values are text, not numbers.
 TEXT_KEYS = frozenset({"calib_time"})
@@ -60,7 +61,7 @@ def read_calib_file(path: str | Path) -> dict[str, np.ndarray | str]:
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "calibration file is missing")
-    return parse_calib_text(path.read_text(), path)
+    return parse_calib_text(read_text(path), path)
 
 
 def require(calib: Mapping[str, np.ndarray | str], key: str, size: int, path: str | Path) -> np.ndarray:

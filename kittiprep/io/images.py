@@ -6,6 +6,7 @@ Depth PNG encoding (KITTI depth benchmark): uint16, depth in metres = value / 25
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
@@ -13,16 +14,17 @@ import cv2
 import numpy as np
 
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.atomic import write_bytes_atomic
 
 DEPTH_SCALE = 256.0
 MAX_PNG_DEPTH = 65535 / DEPTH_SCALE
 
 
 def _atomic_imwrite(path: Path, image: np.ndarray, params: tuple[int, ...] = ()) -> None:
-    tmp = path.with_name(path.name + ".tmp.png")
-    if not cv2.imwrite(str(tmp), image, list(params)):
-        raise OSError(f"{path}: OpenCV could not write the image")
-    os.replace(tmp, path)
+    ok, encoded = cv2.imencode(".png", image, list(params))
+    if not ok:
+        raise OSError(f"{path}: OpenCV could not encode the image")
+    write_bytes_atomic(path, encoded.tobytes())
 
 
 def read_rgb(path: str | Path) -> np.ndarray:
@@ -99,9 +101,9 @@ def write_depth_npz(path: str | Path, depth: np.ndarray) -> None:
     if np.ndim(depth) != 2:
         raise ValueError(f"depth: expected (H, W), got shape {np.shape(depth)}")
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, depth=np.asarray(depth, dtype=np.float32))
-    os.replace(tmp, path)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, depth=np.asarray(depth, dtype=np.float32))
+    write_bytes_atomic(path, buffer.getvalue())
 
 
 def read_depth_npz(path: str | Path, expected_size: tuple[int, int] | None = None) -> np.ndarray:

@@ -6,6 +6,7 @@ from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.text import read_text
 
 DATAFORMAT = """\
 lat:   latitude of the oxts-unit (deg)
@@ -100,7 +101,7 @@ def read_oxts(path: str | Path) -> OxtsPacket:
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "OXTS packet is missing")
-    return parse_oxts_line(path.read_text(), path)
+    return parse_oxts_line(read_text(path), path)
 
 
 def format_oxts(packet: OxtsPacket) -> str:

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.text import read_text
 from kittiprep.io.layout import DrivePaths
 
 _DATE = r"\d{4}_\d{2}_\d{2}"
@@ -147,7 +148,7 @@ def read_split(path: str | Path) -> Split:
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "split file does not exist")
-    return parse_split_text(path.read_text(), path)
+    return parse_split_text(read_text(path), path)
 
 
 def drive_frames(drive_dir: Path) -> list[int]:

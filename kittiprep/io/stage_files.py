@@ -11,13 +11,14 @@ Paths come from :mod:`kittiprep.io.layout`.
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.text import read_text
+from kittiprep.io.atomic import write_bytes_atomic
 from kittiprep.io.images import read_depth_npz, read_depth_png, read_gray, write_gray
 from kittiprep.io.layout import DepthMaps, depth_maps, find_depth_maps
 
@@ -31,7 +32,7 @@ def read_meta(maps: DepthMaps) -> dict:
     if not maps.meta.is_file():
         return {}
     try:
-        meta = json.loads(maps.meta.read_text())
+        meta = json.loads(read_text(maps.meta))
     except json.JSONDecodeError as exc:
         raise KittiFormatError(maps.meta, f"not valid JSON ({exc})") from None
     if not isinstance(meta, dict):
@@ -41,9 +42,7 @@ def read_meta(maps: DepthMaps) -> dict:
 
 def write_meta(maps: DepthMaps, meta: dict) -> None:
     """Write ``meta.json`` atomically (the folder must exist)."""
-    tmp = maps.meta.with_name(maps.meta.name + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=2) + "\n")
-    os.replace(tmp, maps.meta)
+    write_bytes_atomic(maps.meta, (json.dumps(meta, indent=2) + "\n").encode())
 
 
 def locate(roots: Path | Sequence[Path], drive_name: str, kind: str, what: str) -> DepthMaps:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.text import read_text
 
 _EPOCH = dt.datetime(1970, 1, 1)
 
@@ -31,7 +32,7 @@ def read_timestamps(path: str | Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "timestamps file is missing")
-    lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+    lines = [ln for ln in read_text(path).splitlines() if ln.strip()]
     return np.array([parse_timestamp(ln, path, i + 1) for i, ln in enumerate(lines)], dtype=np.float64)
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from kittiprep.errors import KittiFormatError
+from kittiprep.io.atomic import write_bytes_atomic
 
 ROW_BYTES = 16
 
@@ -51,7 +51,4 @@ def write_scan(path: str | Path, scan: np.ndarray) -> None:
     scan = np.ascontiguousarray(scan, dtype=np.float32)
     if scan.ndim != 2 or scan.shape[1] != 4:
         raise ValueError(f"scan: expected shape (N, 4), got {scan.shape}")
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    scan.tofile(tmp)
-    os.replace(tmp, path)
+    write_bytes_atomic(path, scan.tobytes())

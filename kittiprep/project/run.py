@@ -19,13 +19,16 @@ from tqdm import tqdm
 from kittiprep import __version__
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import is_complete_depth_png, read_depth_npz, write_depth_npz, write_depth_png
+from kittiprep.io.atomic import remove_dead_temporaries
 from kittiprep.io.layout import DepthMaps, depth_maps
+from kittiprep.io.run_lock import run_lock
 from kittiprep.io.stage_files import write_meta
 from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.project.config import ProjectConfig
 from kittiprep.raw_drive import DriveInputs, open_drive
 
 CHUNK = 25
+LOCK_NAME = ".project.lock"  # in the drive's output folder, held while a run writes it
 
 
 @dataclass(frozen=True)
@@ -112,9 +115,9 @@ def _project_chunk(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec
 
 
 def _remove_temporaries(cfg: ProjectConfig, inputs: DriveInputs) -> None:
+    """Delete the temporaries of dead processes (a killed run or worker); a live writer's stay."""
     for cam in cfg.cams:
-        for tmp in output_maps(cfg, inputs.paths.name).cam_dir(cam).glob("*.tmp.*"):
-            tmp.unlink(missing_ok=True)
+        remove_dead_temporaries(output_maps(cfg, inputs.paths.name).cam_dir(cam))
 
 
 def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
@@ -122,22 +125,34 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
 
     The output folders are created where missing.
 
+    With ``skip_bad``, every per-frame fault (found by the drive's pre-check or while
+    projecting) is recorded in the summary and in ``meta.json`` (``bad_frames``), and the
+    run goes on. One run at a time writes a drive's folder (see :mod:`kittiprep.io.run_lock`).
+
     Raises:
         KittiFormatError: on bad input (the first bad frame, unless ``skip_bad``); the
             frames finished before it keep their complete outputs, nothing is half-written.
+        OutputLockedError: another live run is writing the same drive's folder.
     """
     t0 = time.perf_counter()
-    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew)
+    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew, skip_bad=cfg.skip_bad)
     spec = replace(cfg.projection, deskew=deskew)
     if cfg.out.exists() and not cfg.out.is_dir():
         raise KittiFormatError(cfg.out, "output path is a file; expected a folder")
+    maps = output_maps(cfg, inputs.paths.name)
     for cam in cfg.cams:
-        output_maps(cfg, inputs.paths.name).cam_dir(cam).mkdir(parents=True, exist_ok=True)
+        maps.cam_dir(cam).mkdir(parents=True, exist_ok=True)
+    with run_lock(maps.folder / LOCK_NAME, maps.folder):
+        return _run_locked(cfg, inputs, spec, t0, progress)
+
+
+def _run_locked(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, t0: float, progress: bool) -> ProjectSummary:
     _remove_temporaries(cfg, inputs)  # left by a killed run
     frames = list(inputs.frames)
     chunks = [frames[i : i + CHUNK] for i in range(0, len(frames), CHUNK)]
     jobs = max(1, min(cfg.n_jobs, len(chunks)))
-    summary = ProjectSummary(drive=str(inputs.paths.root), deskew=deskew, frames=len(frames), image_size=inputs.calib.image_size)
+    summary = ProjectSummary(drive=str(inputs.paths.root), deskew=spec.deskew, frames=len(frames) + len(inputs.bad),
+                             bad=list(inputs.bad), image_size=inputs.calib.image_size)
     points, filled = [], []
     try:
         tasks = Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_project_chunk)(cfg, inputs, spec, ch) for ch in chunks)
@@ -159,14 +174,16 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     if points:
         summary.points_per_scan = float(np.mean(points))
         summary.filled_per_camera = {c: float(np.mean([f[i] for f in filled])) for i, c in enumerate(cfg.cams)}
-    _write_meta(cfg, inputs, spec)
+    _write_meta(cfg, inputs, spec, summary.bad)
     summary.seconds = time.perf_counter() - t0
     return summary
 
 
-def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec) -> None:
-    """``<drive>/proj_depth/<kind>/meta.json``: how the maps were made (read by audit and cache)."""
+def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, bad: list[str]) -> None:
+    """``<drive>/proj_depth/<kind>/meta.json``: how the maps were made (read by audit and cache),
+    and the frames ``--skip-bad`` left out (``bad_frames``: ``"<file>: <reason>"``)."""
     meta = {"generator": "kittiprep project", "version": __version__, **spec.meta(),
             "deskew_reference": "velodyne_points/timestamps.txt (mid-sweep)", "cams": list(cfg.cams), "format": cfg.format,
-            "pixel": "(round(u), round(v)), nearest point per pixel", "depth": "camera z in metres"}
+            "pixel": "(round(u), round(v)), nearest point per pixel", "depth": "camera z in metres",
+            "bad_frames": list(bad)}
     write_meta(output_maps(cfg, inputs.paths.name), meta)

@@ -55,3 +55,10 @@ def test_require_names_missing_key_and_wrong_size():
 def test_missing_file(tmp_path):
     with pytest.raises(KittiFormatError, match="calibration file is missing"):
         read_calib_file(tmp_path / "nope.txt")
+
+
+def test_a_non_utf8_line_names_the_file(tmp_path):
+    path = tmp_path / "calib_cam_to_cam.txt"
+    path.write_bytes(b"calib_time: 09-Jan-2012\nS_02: 1.0 \xff 2.0\n")
+    with pytest.raises(KittiFormatError, match=r"calib_cam_to_cam.txt: line 2: not UTF-8 text \(byte 0xff"):
+        read_calib_file(path)

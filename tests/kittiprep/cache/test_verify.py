@@ -111,3 +111,35 @@ def test_another_schema_version_or_not_a_cache(cache, tmp_path, capsys):
         verify_cache(tmp_path / "other.h5")
     with pytest.raises(KittiFormatError, match="cache file does not exist"):
         verify_cache(tmp_path / "none.h5")
+
+
+def test_an_unfinished_cache_fails_in_one_line(cache, capsys):
+    with h5py.File(cache, "r+") as f:
+        f.attrs["complete"] = False
+    with pytest.raises(KittiFormatError, match="did not finish"):
+        verify_cache(cache)
+    assert main(["verify-cache", str(cache)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1 and str(cache) in captured.err and "complete=False" in captured.err
+
+
+def _empty(path) -> None:
+    """Resize every dataset of a cache to 0 samples (offsets to the single 0)."""
+    with h5py.File(path, "r+") as f:
+        names = []
+        f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
+        for name in names:
+            f[name].resize(1 if name.endswith("offsets") else 0, axis=0)
+            if name.endswith("offsets"):
+                f[name][0] = 0
+        f.attrs["n_samples"] = 0
+        f.attrs["samples_done"] = 0
+
+
+def test_an_empty_cache_fails_in_one_line(cache, capsys):
+    _empty(cache)
+    with pytest.raises(KittiFormatError, match="holds no samples"):
+        verify_cache(cache)
+    assert main(["verify-cache", str(cache)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1 and str(cache) in captured.err

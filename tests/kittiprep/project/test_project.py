@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -25,7 +26,9 @@ from kittiprep.io.velodyne import read_scan
 from kittiprep.project.config import ProjectConfig
 from kittiprep.lidar_maps import project_frame, sweep_motion
 from kittiprep.lidar_maps import ProjectionSpec
-from kittiprep.project.run import run_projection
+from kittiprep.io.atomic import temporary_path
+from kittiprep.io.run_lock import run_lock
+from kittiprep.project.run import LOCK_NAME, run_projection
 from kittiprep.testing import replicate_drive
 from kittiprep.synth.world import builtin_calibration
 
@@ -239,3 +242,67 @@ def test_missing_output_folder_is_created(long_drive, tmp_path):
     out = tmp_path / "missing" / "deeper"
     summary = run_projection(ProjectConfig(drive=long_drive.root, out=out, cams=(2,), jobs=1), progress=False)
     assert summary.done == len(long_drive.frames()) and depth_map_path(out, long_drive.name, "velodyne_raw", 2, 0).is_file()
+
+
+# --- --skip-bad, one run per output, temporaries -------------------------------------
+
+def test_skip_bad_skips_what_the_pre_check_finds(long_drive, tmp_path, capsys):
+    _break(long_drive, 3, b"")  # empty scan
+    _break(long_drive, 7, b"\0" * 33)  # truncated scan
+    long_drive.image(3, 9).unlink()  # missing image
+    long_drive.oxts(11).unlink()  # missing OXTS packet
+    out = tmp_path / "out"
+    summary = run_projection(ProjectConfig(drive=long_drive.root, out=out, jobs=1, skip_bad=True), progress=False)
+    assert summary.frames == 40 and summary.done == 36 and len(summary.bad) == 4
+    for fragment in ("0000000003.bin", "0000000007.bin", "image_03/data/0000000009.png", "0000000011.txt"):
+        assert any(fragment in b for b in summary.bad), fragment
+    meta = json.loads(depth_maps(out, long_drive.name, "velodyne_raw").meta.read_text())
+    assert meta["bad_frames"] == summary.bad
+    assert not depth_map_path(out, long_drive.name, "velodyne_raw", 2, 9).exists()
+    # Without --skip-bad: one line naming the first bad file, exit 2.
+    assert main(["project", "--drive", str(long_drive.root), "--out", str(tmp_path / "strict"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(long_drive.scan(3)) in err
+
+
+@pytest.fixture()
+def short_drive(synth_drive, tmp_path):
+    cfg, _ = synth_drive
+    return replicate_drive(DrivePaths(cfg.out / "raw" / cfg.date / cfg.drive_name), tmp_path / "raw", 3)
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_a_second_run_on_the_same_output_is_refused(short_drive, tmp_path, capsys):
+    out = tmp_path / "out"
+    maps = depth_maps(out, short_drive.name, "velodyne_raw")
+    maps.folder.mkdir(parents=True)
+    with run_lock(maps.folder / LOCK_NAME, maps.folder):
+        assert main(["project", "--drive", str(short_drive.root), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"another run (pid {os.getpid()}, since " in err and f"is writing {maps.folder}" in err
+    assert not list(maps.folder.rglob("*.png"))
+    # The lock a killed run left (its process is gone) is taken over, and released at the end.
+    (maps.folder / LOCK_NAME).write_text(json.dumps({"pid": _dead_pid(), "since": time.time()}))
+    cfg = ProjectConfig(drive=short_drive.root, out=out, cams=(2,), jobs=1)
+    assert run_projection(cfg, progress=False).done == 3
+    assert not (maps.folder / LOCK_NAME).exists()
+
+
+def test_temporaries_carry_the_pid_and_only_dead_ones_are_removed(short_drive, tmp_path):
+    out = tmp_path / "out"
+    cam_dir = depth_maps(out, short_drive.name, "velodyne_raw").cam_dir(2)
+    cam_dir.mkdir(parents=True)
+    final = cam_dir / "0000000001.png"
+    assert temporary_path(final).name == f".0000000001.png.{os.getpid()}.tmp"
+    dead, live = temporary_path(final, _dead_pid()), temporary_path(final, os.getppid())  # another live process's
+    dead.write_bytes(b"half")
+    assert not list(cam_dir.glob("*.png"))
+    live.write_bytes(b"another run's")
+    run_projection(ProjectConfig(drive=short_drive.root, out=out, cams=(2,), jobs=1), progress=False)
+    assert not dead.exists() and live.read_bytes() == b"another run's"
+    assert sorted(p.name for p in cam_dir.iterdir()) == sorted([live.name, *(f"{k:010d}.png" for k in range(3))])
