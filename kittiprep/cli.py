@@ -8,7 +8,7 @@ import sys
 
 from kittiprep import __version__
 from kittiprep.commands import COMMAND_MODULES
-from kittiprep.errors import KittiFormatError
+from kittiprep.errors import DiskFullError, KittiFormatError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (KittiFormatError, ValueError, FileExistsError, FileNotFoundError, NotADirectoryError) as exc:
+    except (KittiFormatError, ValueError, FileExistsError, FileNotFoundError, NotADirectoryError, DiskFullError) as exc:
         print(f"kittiprep {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

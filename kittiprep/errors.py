@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 from pathlib import Path
 
 
@@ -21,3 +22,28 @@ class KittiFormatError(ValueError):
     def __reduce__(self):
         # Rebuild from (path, reason), so the error crosses joblib's process boundary.
         return (type(self), (self.path, self.reason))
+
+
+class DiskFullError(OSError):
+    """A write failed because the disk (or quota) is full.
+
+    Args:
+        path: the file being written.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        super().__init__(errno.ENOSPC, "no space left on device")
+
+    def __str__(self) -> str:
+        return f"no space left on device: {self.path} (free some space and rerun: the build resumes)"
+
+    def __reduce__(self):
+        return (type(self), (self.path,))
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    """Whether ``exc`` is a full disk or quota (h5py's errors carry the errno in the text only)."""
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return True
+    return isinstance(exc, OSError) and ("No space left on device" in str(exc) or "errno = 28" in str(exc))

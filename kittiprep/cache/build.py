@@ -8,6 +8,7 @@ killed build resumes where its last flush left it.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from dataclasses import dataclass, field
@@ -23,8 +24,9 @@ from kittiprep.cache.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULES, TA
 from kittiprep.cache.sample import make_samples
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.cache.writer import CacheWriter
-from kittiprep.errors import KittiFormatError
+from kittiprep.errors import DiskFullError, KittiFormatError, is_disk_full
 from kittiprep.io.run_lock import lock_path_for, run_lock
+from kittiprep.workers import shutdown_workers
 
 CHUNK = 4  # samples per worker task: ~4 MB of payload, a fraction of a second of work
 
@@ -103,9 +105,18 @@ def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress
         KittiFormatError, ValueError: bad input found while decoding; the temporary file is
             removed, so nothing is left behind. Any other interruption keeps it for a rerun.
         OutputLockedError: another live run is writing ``out``.
+        DiskFullError: the disk filled up (one line naming ``out``); ``out`` is not written,
+            the temporary file keeps the samples written so far for the rerun.
     """
     with run_lock(lock_path_for(out), out):
-        return _write_locked(cfg, plan, out, jobs, progress)
+        try:
+            return _write_locked(cfg, plan, out, jobs, progress)
+        except OSError as exc:
+            if is_disk_full(exc):
+                raise DiskFullError(out) from None
+            raise
+        finally:
+            shutdown_workers()  # no loky worker outlives an in-process build
 
 
 def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool) -> CacheSummary:
@@ -129,7 +140,8 @@ def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progr
         writer.abort()
         raise
     finally:
-        writer.close()
+        with contextlib.suppress(OSError):  # closing a file on a full disk fails too: the first error is the one to report
+            writer.close()
     return CacheSummary(out, writer.done, writer.resumed_from, list(plan.missing), plan.selection,
                         time.perf_counter() - t0, out.stat().st_size)
 

@@ -16,6 +16,7 @@ finished datasets are those of an uninterrupted build.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -79,11 +80,22 @@ class CacheWriter:
         self.fields = per_sample_fields(height, width)
         fresh = self.tmp.with_name(self.tmp.name + ".new")
         fresh.unlink(missing_ok=True)  # left by a run killed while salvaging
-        self.f = h5py.File(fresh, "w")
+        self.f: h5py.File | None = None
+        try:
+            self.f = h5py.File(fresh, "w")
+            self._start(fresh, key, attrs)
+        except BaseException:  # e.g. a full disk: leave no fresh file beside the old one
+            if self.f is not None:
+                with contextlib.suppress(OSError):
+                    self.f.close()
+            fresh.unlink(missing_ok=True)
+            raise
+
+    def _start(self, fresh: Path, key: str, attrs: dict) -> None:
         self.f.attrs.update(attrs)
         self.f.attrs["build_key"] = key
         self.f.attrs["samples_done"] = 0
-        create_datasets(self.f, height, width)
+        create_datasets(self.f, self.height, self.width)
         self.done = 0
         if self.tmp.exists():
             batch: list[dict] = []

@@ -26,6 +26,7 @@ from kittiprep.io.stage_files import write_meta
 from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.project.config import ProjectConfig
 from kittiprep.raw_drive import DriveInputs, open_drive
+from kittiprep.workers import shutdown_workers
 
 CHUNK = 25
 LOCK_NAME = ".project.lock"  # in the drive's output folder, held while a run writes it
@@ -143,7 +144,10 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     for cam in cfg.cams:
         maps.cam_dir(cam).mkdir(parents=True, exist_ok=True)
     with run_lock(maps.folder / LOCK_NAME, maps.folder):
-        return _run_locked(cfg, inputs, spec, t0, progress)
+        try:
+            return _run_locked(cfg, inputs, spec, t0, progress)
+        finally:
+            shutdown_workers()  # no loky worker outlives an in-process run
 
 
 def _run_locked(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, t0: float, progress: bool) -> ProjectSummary:
