@@ -17,6 +17,6 @@ def shutdown_workers() -> None:
     """Stop loky's reusable worker processes, waiting for them to exit."""
     from joblib.externals.loky import reusable_executor
 
-    executor = reusable_executor._executor  # the next Parallel replaces a shut-down one
+    executor = getattr(reusable_executor, "_executor", None)  # the next Parallel replaces a shut-down one
     if executor is not None:
         executor.shutdown(wait=True, kill_workers=True)
