@@ -11,7 +11,8 @@ def run(args: argparse.Namespace) -> int:
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
 
-    cfg = SynthConfig(out=args.out, frames=args.frames, seed=args.seed, drive=args.drive, jobs=args.jobs, overwrite=args.overwrite)
+    cfg = SynthConfig(out=args.out, frames=args.frames, seed=args.seed, drive=args.drive, jobs=args.jobs, overwrite=args.overwrite,
+                      moving_vehicles=args.moving_vehicles, stereo_check=args.stereo_check)
     summary = generate(cfg, progress=not args.quiet)
     print(f"synthetic drive written: {summary['drive']}")
     print(f"  frames {summary['frames']}, {summary['points_per_scan']:.0f} points/scan, "
@@ -29,5 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--drive", default="9001", help="four-digit drive number (default 9001)")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing drive")
+    p.add_argument("--no-moving-vehicles", dest="moving_vehicles", action="store_false", help="a static world: no cars driving")
+    p.add_argument("--no-stereo-check", dest="stereo_check", action="store_false",
+                   help="annotated maps keep every consistent point, also where stereo matching fails")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

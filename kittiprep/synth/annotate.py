@@ -1,10 +1,15 @@
 """Annotated depth maps the way Uhrig et al. built KITTI's: accumulate the +-5
 neighbouring motion-compensated scans and keep only points consistent with the
-surface the camera sees.
+surface the camera sees, where the scans agree and stereo matching succeeds.
 
 Uhrig et al. checked consistency against a stereo reconstruction; the synthetic
-world has the true surface, so the check is made against the dense true depth. The
-tolerances and the odometry error below were chosen so that the density (about 20%
+world has the true surface, so the check is made against the dense true depth, at
+the pixels where a stereo matcher would have found it (:mod:`kittiprep.synth.stereo`).
+Accumulated scans compensate the ego-motion only, so a moving car leaves a trail of
+its earlier and later positions: where any scan saw something in front of the
+surface the camera sees (free space the scans disagree about), the pixel is dropped,
+which removes moving vehicles and their trails as the real consistency check does.
+The tolerances and the odometry error below were chosen so that the density (about 20%
 of pixels, 25-35% in the lower rows, none above the LiDAR's view) matches the real
 annotated map of drive 0001 frame 5 (19.5%, 24-42% in the lower rows).
 """
@@ -13,13 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from kittiprep.geometry.projection import depth_map_from_projection
+from kittiprep.geometry.projection import depth_map_from_projection, pixel_indices, rasterize_nearest
 
 WINDOW = 5  # scans on each side
 # Registration error of a neighbouring scan, per frame of distance (Uhrig et al.
 # registered scans with the vehicle's odometry, which drifts).
-ODOMETRY_SIGMA_M = 0.015
-ODOMETRY_SIGMA_YAW = 3e-4
+ODOMETRY_SIGMA_M = 0.01
+ODOMETRY_SIGMA_YAW = 2e-4
 
 
 def misregister(points: np.ndarray, center: np.ndarray, frames_apart: int, rng: np.random.Generator) -> np.ndarray:
@@ -38,13 +43,20 @@ def misregister(points: np.ndarray, center: np.ndarray, frames_apart: int, rng: 
     return (points - center) @ R.T + center + shift
 
 
+# A scan disagrees with the surface at a pixel when it saw something this much in front of
+# it: well beyond range noise and odometry drift, well below a car's displacement in a frame.
+FREE_SPACE_REL_TOL = 0.03
+FREE_SPACE_ABS_TOL = 0.15
+
+
 def annotated_depth(
     world_points: np.ndarray,
     T_cam_world: np.ndarray,
     K: np.ndarray,
     true_depth: np.ndarray,
-    rel_tol: float = 0.005,
-    abs_tol: float = 0.02,
+    matchable: np.ndarray | None = None,
+    rel_tol: float = 0.01,
+    abs_tol: float = 0.03,
 ) -> np.ndarray:
     """Build one annotated map.
 
@@ -53,6 +65,7 @@ def annotated_depth(
         T_cam_world: (4, 4) world -> rectified camera.
         K: (3, 3) camera intrinsics.
         true_depth: (H, W) dense true depth (0 = sky).
+        matchable: (H, W) bool where stereo matching succeeds (None: everywhere).
         rel_tol, abs_tol: a point is kept when ``|z - true| <= rel_tol * true + abs_tol``.
 
     Returns:
@@ -68,6 +81,11 @@ def annotated_depth(
     truth = np.zeros(len(cam))
     truth[inside] = true_depth[row[inside], col[inside]]
     z = cam[:, 2]
+    flat, _ = pixel_indices(uv[inside], width, height)
+    nearest = rasterize_nearest(flat, z[inside], width * height, with_winner=False)[0].reshape(height, width)
+    disagree = (nearest > 0) & (nearest < true_depth * (1 - FREE_SPACE_REL_TOL) - FREE_SPACE_ABS_TOL)
+    ok = ~disagree if matchable is None else matchable & ~disagree
     keep = inside & (truth > 0) & (np.abs(z - truth) <= rel_tol * truth + abs_tol)
+    keep[inside] &= ok[row[inside], col[inside]]
     depth, _ = depth_map_from_projection(uv[keep], z[keep], width, height)
     return depth

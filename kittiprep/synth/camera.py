@@ -5,13 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 
 from kittiprep.calibration import Calibration, invert_rigid
-from kittiprep.synth.scene import SceneMesh
+from kittiprep.synth.raycast import SceneCaster
 from kittiprep.synth.textures import shade, sky_color
-
-INVALID = o3d.t.geometry.RaycastingScene.INVALID_ID
 
 
 @dataclass(frozen=True)
@@ -49,74 +46,67 @@ class RectifiedCamera:
         return T_world_rect0 @ T
 
 
-def cast(scene: o3d.t.geometry.RaycastingScene, origins: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
-    """Cast rays; ``t_hit`` is in units of the (unnormalised) direction length."""
-    rays = np.empty((len(directions), 6), dtype=np.float32)
-    rays[:, :3] = origins
-    rays[:, 3:] = directions
-    ans = scene.cast_rays(o3d.core.Tensor(rays))
-    return {"t_hit": ans["t_hit"].numpy(), "prim": ans["primitive_ids"].numpy(), "normal": ans["primitive_normals"].numpy()}
-
-
 def render(
-    scene: o3d.t.geometry.RaycastingScene,
-    mesh: SceneMesh,
+    caster: SceneCaster,
     camera: RectifiedCamera,
     T_world_cam: np.ndarray,
+    time: float,
     directions: np.ndarray,
     tile: np.ndarray,
     sun: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Render one camera.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render one camera at one instant (the moving vehicles where they are at ``time``).
 
     Args:
         directions: (H*W, 3) from :meth:`RectifiedCamera.pixel_directions` (reused per frame).
 
     Returns:
-        ``(linear_rgb, depth)``: (H, W, 3) float32 in [0, 1] and (H, W) float32 true
-        depth (camera z, metres; 0 where the ray sees the sky).
+        ``(linear_rgb, depth, vehicle)``: (H, W, 3) float32 in [0, 1], (H, W) float32 true
+        depth (camera z, metres; 0 where the ray sees the sky) and (H, W) int16 index of the
+        moving vehicle seen (-1: the static scene or the sky).
     """
     R, origin = T_world_cam[:3, :3], T_world_cam[:3, 3]
     dirs_world = directions @ R.T.astype(np.float32)
-    hit = cast(scene, origin, dirs_world)
-    t = hit["t_hit"]
-    ok = np.isfinite(t) & (hit["prim"] != INVALID)
-    color = np.empty((t.size, 3), dtype=np.float32)
+    hit = caster.cast(origin, dirs_world, time)
+    ok = hit.ok
+    color = np.empty((ok.size, 3), dtype=np.float32)
     color[~ok] = sky_color(dirs_world[~ok], tile)
     idx = np.nonzero(ok)[0]
-    prim = hit["prim"][idx].astype(np.int64)
-    n = hit["normal"][idx]
+    n = np.array(hit.normal[idx])
     d = dirs_world[idx]
     dot = np.einsum("ij,ij->i", n, d)
     n[dot > 0] *= -1.0  # face the viewer
     ray_len = np.sqrt(np.einsum("ij,ij->i", d, d))
     cos_inc = np.abs(dot) / ray_len
-    depth_hit = t[idx]  # z = 1 directions: t_hit is camera depth
+    depth_hit = hit.t[idx]  # z = 1 directions: t_hit is camera depth
     footprint = depth_hit * ray_len / camera.K[0, 0] / np.maximum(cos_inc, 0.15)
-    points = origin + d * depth_hit[:, None]
-    color[idx] = shade(points, n, depth_hit * ray_len, footprint, mesh.material[prim], mesh.color[prim], tile, sun)
-    depth = np.where(ok, t, 0.0).astype(np.float32)
-    return color.reshape(camera.height, camera.width, 3), depth.reshape(camera.height, camera.width)
+    color[idx] = shade(hit.texture_point[idx], n, d / ray_len[:, None], depth_hit * ray_len, footprint, hit.material[idx], hit.color[idx], tile, sun)
+    depth = np.where(ok, hit.t, 0.0).astype(np.float32)
+    shape = (camera.height, camera.width)
+    return color.reshape(*shape, 3), depth.reshape(shape), hit.vehicle.reshape(shape)
 
 
-def visible_from(scene: o3d.t.geometry.RaycastingScene, origin: np.ndarray, points: np.ndarray, tol: float = 0.05, rel_tol: float = 0.01) -> np.ndarray:
-    """Whether each world point is seen from ``origin``: no surface blocks the line of
-    sight more than ``tol + rel_tol * distance`` in front of it.
+def visible_from(caster: SceneCaster, origin: np.ndarray, points: np.ndarray, time: float, tol: float = 0.05, rel_tol: float = 0.01) -> np.ndarray:
+    """Whether each world point is seen from ``origin`` at ``time``: no surface (moving
+    vehicles where they are at ``time``) blocks the line of sight more than
+    ``tol + rel_tol * distance`` in front of it.
 
     The margin keeps "occluded" meaningful: a road point hidden by the 4 mm step of a
     lane marking, or a wall point behind the wall's own corner, has the depth of the
-    surface the camera sees at that pixel and is not an occlusion artifact.
+    surface the camera sees at that pixel and is not an occlusion artifact. A LiDAR point
+    on a moving car lies where the car was when the laser fired; at ``time`` the car may
+    stand in front of that place (occluded) or have left it (visible).
 
     Args:
-        origin: (3,) viewpoint; points: (N, 3) world points on the scene's surfaces.
+        origin: (3,) viewpoint; points: (N, 3) world points.
 
     Returns:
         (N,) bool.
     """
     d = points - origin
     dist = np.linalg.norm(d, axis=1)
-    hit = cast(scene, origin, d)
-    return hit["t_hit"] * dist >= dist * (1 - rel_tol) - tol
+    hit = caster.cast(origin, d, time)
+    return hit.t * dist >= dist * (1 - rel_tol) - tol
 
 
 def rect0_pose(T_world_velo: np.ndarray, calib: Calibration) -> np.ndarray:

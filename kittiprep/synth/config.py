@@ -20,6 +20,9 @@ class SynthConfig:
         date: recording day (its real KITTI calibration is used).
         jobs: worker processes (0 = all cores).
         overwrite: replace an existing drive of the same name.
+        moving_vehicles: cars driving ahead of and towards the ego car (off: a static world).
+        stereo_check: annotated maps keep only what stereo matching of the pair recovers, as
+            KITTI's (off: every point consistent with the true surface is kept).
     """
 
     out: Path
@@ -29,6 +32,8 @@ class SynthConfig:
     date: str = "2011_09_26"
     jobs: int = 0
     overwrite: bool = False
+    moving_vehicles: bool = True
+    stereo_check: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))

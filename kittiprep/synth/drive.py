@@ -10,6 +10,8 @@ Output under ``out``::
     truth/<drive>/depth/image_0{2,3}/%010d.png      dense true depth (uint16, depth*256, 0 = sky)
     (the images are exposed at mid-sweep, ``velodyne_points/timestamps.txt``; see timeline.py)
     truth/<drive>/lidar/%010d.npz                   per-point truth of each scan (see below)
+    truth/<drive>/vehicles.npz                      the moving vehicles: kind, size, pose at each exposure
+    truth/<drive>/moving/image_0{2,3}/%010d.png     uint8 k + 1 where moving vehicle k is seen, 0 elsewhere
     truth/<drive>/poses_cam02.txt                   T_world_cam2 per frame, 12 values row-major
     truth/<drive>/meta.json
 """
@@ -41,13 +43,16 @@ from kittiprep.synth.camera import RectifiedCamera, rect0_pose, render, visible_
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.lidar import Sweep, simulate_sweep
 from kittiprep.synth.oxts_sim import oxts_packets
+from kittiprep.synth.stereo import matchable
 from kittiprep.synth.textures import to_display
 from kittiprep.synth.world import World
 
 COLOR_CAMS = (2, 3)
 # Visibility codes in truth/<drive>/lidar/*.npz "visibility" (N, 2) for cams 2 and 3.
 OUTSIDE, VISIBLE, OCCLUDED = 0, 1, 2
-CHUNK = 8
+# Frames per task: each task also simulates the +-WINDOW neighbouring sweeps its first and last
+# annotated frames need, so a few long tasks (one per worker) beat many short ones.
+MIN_CHUNK, MAX_CHUNK = 8, 64
 
 
 @dataclass(frozen=True)
@@ -56,24 +61,25 @@ class FrameStats:
     n_points: int
     annotated_density: tuple[float, ...]  # per colour camera, empty when no map
     occluded_fraction: tuple[float, ...]  # of the in-image points, per colour camera
+    moving_fraction: float  # of the scan's points, on moving vehicles
 
 
 def _world(cfg: SynthConfig, _cache: dict = {}) -> World:  # noqa: B006 - per-process cache
-    key = (cfg.seed, cfg.frames)
+    key = (cfg.seed, cfg.frames, cfg.moving_vehicles)
     if key not in _cache:
         _cache.clear()
-        _cache[key] = World(cfg.seed, cfg.frames)
+        _cache[key] = World(cfg.seed, cfg.frames, cfg.moving_vehicles)
     return _cache[key]
 
 
 def _sweep(world: World, cfg: SynthConfig, frame: int) -> Sweep:
     tl = world.timeline
     rng = np.random.default_rng([cfg.seed, frame, 2])
-    return simulate_sweep(world.raycaster, world.mesh, world.lidar, world.lidar.directions(), world.T_world_velo,
+    return simulate_sweep(world.caster, world.lidar, world.lidar.directions(), world.T_world_velo,
                           float(tl.velo_start[frame]), float(tl.velo_end[frame]), rng)
 
 
-def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera) -> np.ndarray:
+def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float) -> np.ndarray:
     T_cam_world = invert_rigid(T_world_cam)
     cam = sweep.world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
     z = cam[:, 2]
@@ -83,7 +89,7 @@ def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: Rec
     inside = (z > 0.1) & (u > -0.5) & (u < camera.width - 0.5) & (v > -0.5) & (v < camera.height - 0.5)
     codes = np.full(len(cam), OUTSIDE, dtype=np.uint8)
     idx = np.nonzero(inside)[0]
-    seen = visible_from(world.raycaster, T_world_cam[:3, 3], sweep.world[idx])
+    seen = visible_from(world.caster, T_world_cam[:3, 3], sweep.world[idx], time)
     codes[idx] = np.where(seen, VISIBLE, OCCLUDED)
     return codes
 
@@ -111,37 +117,49 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
         sweep = sweeps[frame]
         write_scan(paths.scan(frame), sweep.scan)
 
-        T_world_velo = world.T_world_velo(np.array([tl.velo_mid[frame]]))[0]  # exposure time
+        exposure = float(tl.velo_mid[frame])
+        T_world_velo = world.T_world_velo(np.array([exposure]))[0]
         T_world_rect0 = rect0_pose(T_world_velo, calib)
-        visibility, density, occluded = [], [], []
+        poses, images, depths = {}, {}, {}
         for c in range(4):
-            T_world_cam = cameras[c].T_world_cam(T_world_rect0)
-            linear, depth = render(world.raycaster, world.mesh, cameras[c], T_world_cam, directions, world.tile, world.sun)
+            poses[c] = cameras[c].T_world_cam(T_world_rect0)
+            linear, depths[c], seen = render(world.caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun)
             noise_rng = np.random.default_rng([cfg.seed, frame, 10 + c])
             if c in COLOR_CAMS:
-                write_rgb(paths.image(c, frame), to_display(linear, noise_rng))
-                write_depth_png(truth / "depth" / f"image_0{c}" / f"{frame:010d}.png", depth)
-                codes = _visibility(world, sweep, T_world_cam, cameras[c])
-                visibility.append(codes)
-                in_image = np.count_nonzero(codes != OUTSIDE)
-                occluded.append(float(np.count_nonzero(codes == OCCLUDED) / max(in_image, 1)))
-                if has_annotation:
-                    accumulated = np.concatenate([
-                        misregister(sweeps[k].world_measured, T_world_velo[:3, 3], abs(k - frame), np.random.default_rng([cfg.seed, frame, k, 3]))
-                        for k in needed])
-                    annotated = annotated_depth(accumulated, invert_rigid(T_world_cam), cameras[c].K, depth)
-                    write_depth_png(depth_map_path(annot_root, cfg.drive_name, "groundtruth", c, frame), annotated)
-                    density.append(float(np.count_nonzero(annotated) / annotated.size))
+                images[c] = to_display(linear, noise_rng)
+                write_rgb(paths.image(c, frame), images[c])
+                write_depth_png(truth / "depth" / f"image_0{c}" / f"{frame:010d}.png", depths[c])
+                write_gray(truth / "moving" / f"image_0{c}" / f"{frame:010d}.png", (seen + 1).astype(np.uint8))
             else:
                 gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
                 write_gray(paths.image(c, frame), to_display(gray, noise_rng))
+        if has_annotation:
+            accumulated = np.concatenate([
+                misregister(sweeps[k].world_measured, T_world_velo[:3, 3], abs(k - frame), np.random.default_rng([cfg.seed, frame, k, 3]))
+                for k in needed])
+        visibility, density, occluded = [], [], []
+        for c, other in zip(COLOR_CAMS, reversed(COLOR_CAMS)):
+            codes = _visibility(world, sweep, poses[c], cameras[c], exposure)
+            visibility.append(codes)
+            in_image = np.count_nonzero(codes != OUTSIDE)
+            occluded.append(float(np.count_nonzero(codes == OCCLUDED) / max(in_image, 1)))
+            if has_annotation:
+                stereo_ok = None
+                if cfg.stereo_check:
+                    focal_baseline = cameras[c].K[0, 0] * abs(cameras[c].t_rect[0] - cameras[other].t_rect[0])
+                    direction = 1 if cameras[other].t_rect[0] > cameras[c].t_rect[0] else -1
+                    stereo_ok = matchable(images[c], images[other], depths[c], depths[other], focal_baseline, direction)
+                annotated = annotated_depth(accumulated, invert_rigid(poses[c]), cameras[c].K, depths[c], stereo_ok)
+                write_depth_png(depth_map_path(annot_root, cfg.drive_name, "groundtruth", c, frame), annotated)
+                density.append(float(np.count_nonzero(annotated) / annotated.size))
         T_velo_world = invert_rigid(T_world_velo)
         deskewed = sweep.world_measured @ T_velo_world[:3, :3].T + T_velo_world[:3, 3]
         tmp = truth / "lidar" / f"{frame:010d}.tmp.npz"
         np.savez_compressed(tmp, visibility=np.stack(visibility, 1), time=sweep.time - tl.velo_mid[frame],
-                            deskewed=deskewed.astype(np.float32))
+                            deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
         os.replace(tmp, truth / "lidar" / f"{frame:010d}.npz")
-        stats.append(FrameStats(frame, len(sweep.scan), tuple(density), tuple(occluded)))
+        moving = float(np.count_nonzero(sweep.vehicle >= 0) / max(len(sweep.vehicle), 1))
+        stats.append(FrameStats(frame, len(sweep.scan), tuple(density), tuple(occluded), moving))
     return stats
 
 
@@ -167,6 +185,7 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
     truth = cfg.out / "truth" / cfg.drive_name
     for c in COLOR_CAMS:
         (truth / "depth" / f"image_0{c}").mkdir(parents=True, exist_ok=True)
+        (truth / "moving" / f"image_0{c}").mkdir(parents=True, exist_ok=True)
     (truth / "lidar").mkdir(parents=True, exist_ok=True)
     calib = world.calib
     T_cam2_velo = calib.T_cam_velo(2)
@@ -174,6 +193,10 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
         for T_world_velo in world.T_world_velo(tl.velo_mid):
             T = T_world_velo @ invert_rigid(T_cam2_velo)
             fh.write(" ".join(f"{v:.9e}" for v in T[:3].ravel()) + "\n")
+    vehicles = world.traffic.vehicles
+    poses = np.stack([world.traffic.poses(k, tl.velo_mid) for k in range(len(vehicles))], 1) if vehicles else np.zeros((cfg.frames, 0, 4, 4))
+    np.savez_compressed(truth / "vehicles.npz", kind=np.array([v.kind for v in vehicles], dtype="<U9"),
+                        size=np.array([[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]).reshape(-1, 3), T_world_vehicle=poses)
 
 
 def _chunks(frames: int, size: int) -> Iterator[list[int]]:
@@ -194,8 +217,9 @@ def generate(cfg: SynthConfig, progress: bool = True) -> dict:
         shutil.rmtree(p)
     world = _world(cfg)
     _write_static(cfg, world)
-    jobs = min(cfg.n_jobs, max(1, cfg.frames // CHUNK))
-    chunks = list(_chunks(cfg.frames, CHUNK))
+    chunk = int(np.clip(-(-cfg.frames // cfg.n_jobs), MIN_CHUNK, MAX_CHUNK))
+    chunks = list(_chunks(cfg.frames, chunk))
+    jobs = min(cfg.n_jobs, len(chunks))
     results = Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_render_chunk)(cfg, ch) for ch in chunks)
     stats: list[FrameStats] = []
     with tqdm(total=cfg.frames, desc="synth", unit="frame", disable=not progress) as bar:
@@ -212,9 +236,12 @@ def generate(cfg: SynthConfig, progress: bool = True) -> dict:
         "annotated_frames": sum(1 for s in stats if s.annotated_density),
         "annotated_density": float(np.mean(densities)) if densities else 0.0,
         "occluded_fraction": float(np.mean([o for s in stats for o in s.occluded_fraction])),
+        "moving_fraction": float(np.mean([s.moving_fraction for s in stats])),
+        "moving_vehicles": len(world.traffic.vehicles),
     }
     # No timing in meta.json: the same seed must give the same bytes.
     meta = {"generator": "kittiprep synth", "version": __version__, "seed": cfg.seed, "frames": cfg.frames, "drive": cfg.drive_name,
+            "moving_vehicles": cfg.moving_vehicles, "stereo_check": cfg.stereo_check,
             "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
             "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")}}
     (truth_dir / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")

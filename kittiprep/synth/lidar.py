@@ -10,22 +10,35 @@ own time, and each point is stored in the sensor frame at that time, so the raw 
 is skewed exactly as a real one. Points are written ring by ring, top beam first, with
 azimuth increasing within a ring from behind the car (KITTI's ``.bin`` rings run the same
 way but start straight ahead; :mod:`kittiprep.geometry.scan_mesh` recovers both).
+
+Moving vehicles are where they are when each column fires, so a car's points are skewed
+by its own motion as well (which deskewing with the ego-motion does not undo). Tree crowns
+are porous to the laser: a share of the beams that reach one pass through its gaps and
+return from what lies behind, while the cameras see the leaves (on the real sample, trees
+are where many of the occlusion artifacts lie). A beam is about 2 mrad wide: where its
+footprint straddles a depth edge it may return the range of the other side, which the
+sensor reports along the beam's centre (a "mixed" return floating off the edge), for
+every camera alike.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 
-from kittiprep.synth.camera import INVALID, cast
-from kittiprep.synth.scene import SceneMesh
+from kittiprep.synth.raycast import Hits, SceneCaster
+from kittiprep.synth.scene import Material
 
 MAX_RANGE = 120.0
 MIN_RANGE = 2.0
 RANGE_NOISE = 0.02  # m, one sigma
 DROPOUT = 0.02
+FOLIAGE_GAPS = 0.7  # share of the beams reaching a tree crown that pass through it
+FOOTPRINT_HALF = 1e-3  # rad: half the beam divergence of the HDL-64E (~2 mrad)
+EDGE_STEP = 0.5  # m (+ 5% of the range): a depth edge
+EDGE_OTHER_SIDE = 0.5  # probability that a beam straddling an edge returns the other side's range
 
 
 @dataclass(frozen=True)
@@ -69,17 +82,66 @@ class Sweep:
         world_measured: (N, 3) float64 the measured (noisy) points in the world frame,
             i.e. perfectly motion-compensated.
         time: (N,) float64 firing time of each point (s, drive clock).
+        vehicle: (N,) int16 index of the moving vehicle each point lies on (-1: static scene).
     """
 
     scan: np.ndarray
     world: np.ndarray
     world_measured: np.ndarray
     time: np.ndarray
+    vehicle: np.ndarray
+
+
+def _through_foliage(caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, hits: Hits, passing: np.ndarray) -> Hits:
+    """``hits`` where the ``passing`` rays that hit foliage go on through it to what lies behind."""
+    fields = {f.name: np.array(getattr(hits, f.name)) for f in dataclasses.fields(Hits)}
+    idx = np.nonzero(passing & hits.ok & (hits.material == Material.FOLIAGE))[0]
+    start = hits.t[idx] + 1e-3  # ray parameter to go on from
+    for _ in range(4):  # into a crown, out of it, maybe through a second one
+        if idx.size == 0:
+            break
+        sub = caster.cast(origins[idx] + dirs[idx] * start[:, None], dirs[idx], times[idx])
+        reached = start + sub.t
+        foliage = sub.ok & (sub.material == Material.FOLIAGE)
+        done = ~foliage
+        for name, values in fields.items():
+            values[idx[done]] = (reached if name == "t" else getattr(sub, name))[done]
+        idx, start = idx[foliage], reached[foliage] + 1e-3
+    fields["ok"][idx], fields["t"][idx] = False, np.inf  # lost in the leaves
+    return Hits(**fields)
+
+
+def _edge_returns(caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, hits: Hits, n_cols: int,
+                  rng: np.random.Generator) -> Hits:
+    """``hits`` where beams whose footprint straddles a depth edge may return the far (or near) side.
+
+    Candidates are the rays whose azimuth neighbour in the ring lies at another depth; a
+    second ray at the edge of the footprint, towards that neighbour, tells whether the edge
+    falls inside the footprint.
+    """
+    t = np.where(hits.ok, hits.t, np.nan).reshape(-1, n_cols)
+    step = lambda a, b: np.abs(a - b) > EDGE_STEP + 0.05 * np.fmin(a, b)  # noqa: E731 - NaN compares False
+    side = np.zeros(t.shape, dtype=np.int8)
+    side[:, 1:][step(t[:, 1:], t[:, :-1])] = -1
+    side[:, :-1][step(t[:, :-1], t[:, 1:])] = 1  # where both neighbours differ, towards the next column
+    idx = np.nonzero(side.ravel())[0]
+    if idx.size == 0:
+        return hits
+    angle = side.ravel()[idx] * FOOTPRINT_HALF  # columns are in increasing azimuth (about the up axis)
+    c, s_ = np.cos(angle), np.sin(angle)
+    d = dirs[idx]
+    rotated = np.stack([c * d[:, 0] - s_ * d[:, 1], s_ * d[:, 0] + c * d[:, 1], d[:, 2]], 1)
+    other = caster.cast(origins[idx], rotated, times[idx])
+    straddles = other.ok & step(other.t.astype(np.float64), hits.t[idx].astype(np.float64)) & (rng.random(idx.size) < EDGE_OTHER_SIDE)
+    fields = {f.name: np.array(getattr(hits, f.name)) for f in dataclasses.fields(Hits)}
+    chosen = idx[straddles]
+    for name, values in fields.items():
+        values[chosen] = getattr(other, name)[straddles]
+    return Hits(**fields)
 
 
 def simulate_sweep(
-    scene: o3d.t.geometry.RaycastingScene,
-    mesh: SceneMesh,
+    caster: SceneCaster,
     lidar: Hdl64,
     directions: np.ndarray,
     T_world_velo_at,
@@ -90,6 +152,7 @@ def simulate_sweep(
     """Ray-cast one sweep.
 
     Args:
+        caster: the world (static scene and moving vehicles).
         directions: (64, C, 3) from :meth:`Hdl64.directions` (reused across sweeps).
         T_world_velo_at: callable (C,) times -> (C, 4, 4) Velodyne poses.
         t_start, t_end: sweep interval; a column fires at ``t_start + firing_fraction * (t_end - t_start)``.
@@ -99,25 +162,26 @@ def simulate_sweep(
     t_col = t_start + lidar.firing_fraction() * (t_end - t_start)
     T = T_world_velo_at(t_col)  # (C, 4, 4)
     dirs_world = np.einsum("cij,bcj->bci", T[:, :3, :3], directions)  # (B, C, 3)
-    origins = np.broadcast_to(T[None, :, :3, 3], dirs_world.shape)
-    hit = cast(scene, origins.reshape(-1, 3), dirs_world.reshape(-1, 3))
-    rng_true = hit["t_hit"].astype(np.float64)
-    prim = hit["prim"]
-    ok = np.isfinite(rng_true) & (prim != INVALID) & (rng_true > MIN_RANGE) & (rng_true < MAX_RANGE)
-    n = hit["normal"].astype(np.float64)
+    origins = np.broadcast_to(T[None, :, :3, 3], dirs_world.shape).reshape(-1, 3)
     d_flat = dirs_world.reshape(-1, 3)
-    cos_inc = np.abs((n * d_flat).sum(1))
+    times = np.broadcast_to(t_col[None, :], (n_beams, n_cols)).reshape(-1)
+    hits = caster.cast(origins, d_flat, times)
+    hits = _through_foliage(caster, origins, d_flat, times, hits, rng.random(times.size) < FOLIAGE_GAPS)
+    hits = _edge_returns(caster, origins, d_flat, times, hits, n_cols, rng)
+    rng_true = hits.t.astype(np.float64)
+    ok = hits.ok & (rng_true > MIN_RANGE) & (rng_true < MAX_RANGE)
+    cos_inc = np.abs((hits.normal.astype(np.float64) * d_flat).sum(1))
     # Grazing and far returns drop out more often, as on the real sensor.
     p_drop = DROPOUT + 0.3 * (cos_inc < 0.08) + 0.1 * (rng_true > 80)
     ok &= rng.random(ok.size) >= p_drop
     idx = np.nonzero(ok)[0]  # ring-major order: top beam first, azimuth increasing
     measured = rng_true[idx] + rng.normal(0.0, RANGE_NOISE, idx.size)
     local = directions.reshape(-1, 3)[idx] * measured[:, None]
-    refl = mesh.reflectance[prim[idx].astype(np.int64)] * (0.35 + 0.65 * cos_inc[idx]) + rng.normal(0, 0.03, idx.size)
+    refl = hits.reflectance[idx] * (0.35 + 0.65 * cos_inc[idx]) + rng.normal(0, 0.03, idx.size)
     refl = np.round(np.clip(refl, 0.0, 0.99), 2)
     col = idx % n_cols
     origin_pts = T[col, :3, 3]
     world = origin_pts + d_flat[idx] * rng_true[idx, None]
     world_measured = origin_pts + d_flat[idx] * measured[:, None]
     scan = np.concatenate([local, refl[:, None]], 1).astype(np.float32)
-    return Sweep(scan=scan, world=world, world_measured=world_measured, time=t_col[col])
+    return Sweep(scan=scan, world=world, world_measured=world_measured, time=t_col[col], vehicle=hits.vehicle[idx])

@@ -128,25 +128,39 @@ def blob(center: np.ndarray, radius: float, rng: np.random.Generator) -> tuple[n
     return _SPHERE_V * (radius * bumps)[:, None] * [1, 1, 0.85] + center, _SPHERE_F
 
 
-class _Path:
-    """Arc-length parametrisation of the ego trajectory for placing objects."""
+class RoadPath:
+    """Arc-length parametrisation of the ego trajectory, for placing (and moving) objects along the road."""
 
     def __init__(self, traj: Trajectory) -> None:
         s = traj.arc_length()
         keep = np.concatenate([[True], np.diff(s) > 1e-6])
         self.s, self.x, self.y, self.yaw = s[keep], traj.x[keep], traj.y[keep], traj.yaw[keep]
+        self.t = traj.t[keep]
         self.s_min, self.s_max = float(self.s[0]), float(self.s[-1])
 
-    def at(self, s: float, lateral: float, z: float = 0.0) -> tuple[np.ndarray, float]:
+    def frames(self, s: np.ndarray, lateral: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Road frames at arc lengths ``s`` (N,), ``lateral`` metres left of the ego lane centre.
+
+        Returns:
+            ``(xy, yaw)``: (N, 2) world positions and (N,) road headings.
+        """
         x, y, yaw = (np.interp(s, self.s, a) for a in (self.x, self.y, self.yaw))
-        return np.array([x - lateral * np.sin(yaw), y + lateral * np.cos(yaw), z]), float(yaw)
+        return np.stack([x - lateral * np.sin(yaw), y + lateral * np.cos(yaw)], -1), yaw
+
+    def at(self, s: float, lateral: float, z: float = 0.0) -> tuple[np.ndarray, float]:
+        xy, yaw = self.frames(np.array([s]), lateral)
+        return np.array([xy[0, 0], xy[0, 1], z]), float(yaw[0])
+
+    def ego_arc_length(self, t: np.ndarray) -> np.ndarray:
+        """(N,) arc length the ego car has reached at times ``t`` (s)."""
+        return np.interp(t, self.t, self.s)
 
 
 FACADE_COLORS = np.array([[0.72, 0.62, 0.48], [0.55, 0.25, 0.18], [0.6, 0.6, 0.6], [0.85, 0.82, 0.75], [0.75, 0.65, 0.35], [0.45, 0.5, 0.55]])
 CAR_COLORS = np.array([[0.7, 0.05, 0.05], [0.05, 0.1, 0.5], [0.85, 0.85, 0.85], [0.1, 0.1, 0.1], [0.5, 0.5, 0.52], [0.1, 0.35, 0.15], [0.8, 0.6, 0.1]])
 
 
-def _ground(b: _Builder, path: _Path, step: float = 1.0) -> None:
+def _ground(b: _Builder, path: RoadPath, step: float = 1.0) -> None:
     s = np.arange(path.s_min, path.s_max, step)
     lat = np.array([-60.0, WALK_RIGHT, ROAD_RIGHT, ROAD_RIGHT, ROAD_LEFT, ROAD_LEFT, WALK_LEFT, 60.0])
     z = np.array([KERB_HEIGHT] * 3 + [0.0, 0.0] + [KERB_HEIGHT] * 3)
@@ -166,7 +180,7 @@ def _ground(b: _Builder, path: _Path, step: float = 1.0) -> None:
     b.add(big, np.array([[0, 1, 2], [0, 2, 3]]), Material.GRASS, colors[Material.GRASS], 0.3)
 
 
-def _markings(b: _Builder, path: _Path) -> None:
+def _markings(b: _Builder, path: RoadPath) -> None:
     def strip(s0: float, s1: float, lateral: float, width: float) -> None:
         s = np.linspace(s0, s1, max(2, int((s1 - s0) / 1.0) + 1))
         left = np.array([path.at(si, lateral + width / 2, 0.004)[0] for si in s])
@@ -182,7 +196,7 @@ def _markings(b: _Builder, path: _Path) -> None:
         strip(s0, s0 + 3.0, 1.75, 0.12)
 
 
-def _buildings(b: _Builder, path: _Path, rng: np.random.Generator) -> None:
+def _buildings(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
     for side, front in ((-1, -WALK_RIGHT), (1, WALK_LEFT)):
         s = path.s_min
         while s < path.s_max:
@@ -195,7 +209,7 @@ def _buildings(b: _Builder, path: _Path, rng: np.random.Generator) -> None:
             s += length
 
 
-def _street_furniture(b: _Builder, path: _Path, rng: np.random.Generator) -> None:
+def _street_furniture(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
     for side_lat in ((ROAD_RIGHT - 0.6, WALK_RIGHT + 1.8, ROAD_RIGHT + 1.0), (ROAD_LEFT + 0.6, WALK_LEFT - 1.8, ROAD_LEFT - 1.0)):
         pole_lat, tree_lat, car_lat = side_lat
         s = path.s_min + rng.uniform(0, 10)
@@ -223,15 +237,28 @@ def _street_furniture(b: _Builder, path: _Path, rng: np.random.Generator) -> Non
                 base, yaw = path.at(s, car_lat + rng.uniform(-0.3, 0.3), 0.0)
                 yaw += rng.normal(0, 0.03)
                 paint = CAR_COLORS[rng.integers(len(CAR_COLORS))]
-                b.add(*box(base + [0, 0, 0.3], (length, width, 0.75), yaw), Material.CAR, paint, 0.7)
-                b.add(*box(base + [0, 0, 1.05], (length * 0.55, width * 0.92, 0.5), yaw), Material.GLASS, (0.08, 0.1, 0.12), 0.15)
-                for dx in (-0.32, 0.32):  # wheels, so the gap under the body is not empty
-                    for dy in (-0.42, 0.42):
-                        c = base + [dx * length * np.cos(yaw) - dy * width * np.sin(yaw), dx * length * np.sin(yaw) + dy * width * np.cos(yaw), 0.0]
-                        b.add(*box(c, (0.6, 0.2, 0.6), yaw), Material.TRUNK, (0.05, 0.05, 0.05), 0.1)
+                c, s_ = np.cos(yaw), np.sin(yaw)
+                R = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+                for verts, faces, material, color, refl in car_parts(length, width, paint):
+                    b.add(verts @ R.T + base, faces, material, color, refl)
 
 
-def _far_structure(b: _Builder, path: _Path, rng: np.random.Generator) -> None:
+def car_parts(length: float, width: float, paint) -> list[tuple[np.ndarray, np.ndarray, Material, tuple, float]]:
+    """A car in its own frame (x forward, y left, z up, origin on the ground under its centre).
+
+    Returns:
+        ``[(vertices, triangles, material, colour, reflectance)]``: body, glass cabin and
+        four wheels (so the gap under the body is not empty).
+    """
+    parts = [(*box(np.array([0.0, 0.0, 0.3]), (length, width, 0.75), 0.0), Material.CAR, tuple(paint), 0.7),
+             (*box(np.array([0.0, 0.0, 1.05]), (length * 0.55, width * 0.92, 0.5), 0.0), Material.GLASS, (0.08, 0.1, 0.12), 0.15)]
+    for dx in (-0.32, 0.32):
+        for dy in (-0.42, 0.42):
+            parts.append((*box(np.array([dx * length, dy * width, 0.0]), (0.6, 0.2, 0.6), 0.0), Material.TRUNK, (0.05, 0.05, 0.05), 0.1))
+    return parts
+
+
+def _far_structure(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
     """Large blocks 60-180 m away: visible to the cameras, beyond the LiDAR's reach or above its view."""
     s = path.s_min
     while s < path.s_max:
@@ -244,7 +271,7 @@ def _far_structure(b: _Builder, path: _Path, rng: np.random.Generator) -> None:
 
 def build_scene(traj: Trajectory, rng: np.random.Generator) -> SceneMesh:
     """Build the whole scene along ``traj`` (deterministic for a given ``rng`` state)."""
-    path = _Path(traj)
+    path = RoadPath(traj)
     b = _Builder()
     _ground(b, path)
     _markings(b, path)

@@ -106,9 +106,28 @@ def sky_color(directions: np.ndarray, tile: np.ndarray) -> np.ndarray:
     return color * (1 - cloud) + cloud * np.array([0.95, 0.95, 0.97])
 
 
+# Mirror-like coats: the share of the reflected environment at normal incidence (Schlick's
+# approximation raises it towards 1 at grazing angles). What they reflect depends on the
+# viewpoint, so the two cameras of the stereo pair see them differently, as on real car
+# paint and windows, where stereo matching fails.
+SPECULAR = {Material.GLASS: 0.45, Material.CAR: 0.2}
+GROUND_REFLECTION = np.array([0.22, 0.22, 0.23])
+
+
+def reflection(view: np.ndarray, normals: np.ndarray, tile: np.ndarray) -> np.ndarray:
+    """(N, 3) linear RGB that a mirror with ``normals`` (facing the viewer) shows along ``view`` (N, 3) unit rays."""
+    r = view - 2.0 * np.einsum("ij,ij->i", view, normals)[:, None] * normals
+    env = np.tile(GROUND_REFLECTION, (len(r), 1)).astype(np.float32)
+    up = r[:, 2] > 0.0
+    if up.any():
+        env[up] = sky_color(r[up], tile)
+    return env
+
+
 def shade(
     points: np.ndarray,
     normals: np.ndarray,
+    view: np.ndarray,
     distance: np.ndarray,
     footprint: np.ndarray,
     material: np.ndarray,
@@ -119,7 +138,8 @@ def shade(
     """Linear RGB of surface hits.
 
     Args:
-        points, normals: (N, 3) world hit points and unit normals facing the viewer.
+        points: (N, 3) where the texture is looked up (world point, or a vehicle's own frame).
+        normals: (N, 3) world unit normals facing the viewer; view: (N, 3) unit viewing rays.
         distance: (N,) metres from the camera (for haze).
         footprint: (N,) size of one pixel on the surface in metres.
         material, base_color: (N,) :class:`Material` and (N, 3) colours.
@@ -141,6 +161,12 @@ def shade(
         albedo[windows] = np.array([0.12, 0.15, 0.2]) * (1.0 + 1.5 * variation[windows])[:, None]
     light = 0.45 + 0.7 * np.clip(normals @ sun, 0.0, 1.0)
     color = albedo * light[:, None]
+    for mat, f0 in SPECULAR.items():
+        sel = np.nonzero(material == mat)[0]
+        if sel.size:
+            cos = np.clip(-np.einsum("ij,ij->i", view[sel], normals[sel]), 0.0, 1.0)
+            w = (f0 + (1.0 - f0) * (1.0 - cos) ** 5)[:, None]
+            color[sel] = (1.0 - w) * color[sel] + w * reflection(view[sel], normals[sel], tile)
     haze = (1.0 - np.exp(-distance / 350.0))[:, None]
     return (color * (1 - haze) + haze * np.array([0.75, 0.8, 0.88])).astype(np.float32)
 

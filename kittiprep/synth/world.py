@@ -6,15 +6,16 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-import open3d as o3d
 
 from kittiprep.calibration import Calibration, calibration_from_files_content, invert_rigid
 from kittiprep.io.calib_files import parse_calib_text, format_calib_text
 from kittiprep.synth import kitti_calib
 from kittiprep.synth.lidar import Hdl64
-from kittiprep.synth.scene import SceneMesh, build_scene
+from kittiprep.synth.raycast import SceneCaster
+from kittiprep.synth.scene import RoadPath, SceneMesh, build_scene
 from kittiprep.synth.textures import make_noise_tile
 from kittiprep.synth.timeline import Timeline, make_timeline
+from kittiprep.synth.traffic import Traffic, place_vehicles
 from kittiprep.synth.trajectory import Trajectory, make_trajectory
 
 MARGIN = 15.0  # s of trajectory before the first and after the last frame
@@ -30,14 +31,16 @@ def builtin_calibration() -> Calibration:
 
 @dataclass(frozen=True)
 class World:
-    """Seeded world: timing, trajectory, scene, sensor and lighting."""
+    """Seeded world: timing, trajectory, scene, traffic, sensor and lighting."""
 
     seed: int
     frames: int
+    moving_vehicles: bool = True
 
     @cached_property
     def _rng_streams(self) -> dict[str, np.random.Generator]:
-        return {name: np.random.default_rng([self.seed, k]) for k, name in enumerate(("time", "traj", "scene", "lidar", "light", "tex"))}
+        names = ("time", "traj", "scene", "lidar", "light", "tex", "traffic")
+        return {name: np.random.default_rng([self.seed, k]) for k, name in enumerate(names)}
 
     @cached_property
     def calib(self) -> Calibration:
@@ -57,8 +60,16 @@ class World:
         return build_scene(self.trajectory, self._rng_streams["scene"])
 
     @cached_property
-    def raycaster(self) -> o3d.t.geometry.RaycastingScene:
-        return self.mesh.raycasting_scene()
+    def traffic(self) -> Traffic:
+        """The moving vehicles (none when ``moving_vehicles`` is off)."""
+        path = RoadPath(self.trajectory)
+        tl = self.timeline
+        vehicles = place_vehicles(path, float(tl.velo_start[0]), float(tl.velo_end[-1]), self._rng_streams["traffic"])
+        return Traffic(vehicles if self.moving_vehicles else (), path)
+
+    @cached_property
+    def caster(self) -> SceneCaster:
+        return SceneCaster(self.mesh, self.traffic)
 
     @cached_property
     def lidar(self) -> Hdl64:

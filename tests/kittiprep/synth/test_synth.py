@@ -88,7 +88,9 @@ def test_annotated_maps(synth_drive):
         truth = read_depth_png(cfg.out / "truth" / cfg.drive_name / "depth" / f"image_0{cam}" / "0000000005.png")
         m = depth > 0
         rel = np.abs(depth[m] - truth[m]) / truth[m]
-        assert np.median(rel) < 0.005 and rel.max() < 0.02
+        # Tolerance 1% + 3 cm (was 0.5% + 2 cm): looser, as Uhrig et al.'s stereo check, so that
+        # the density matches the real map's after the stereo and free-space checks drop their share.
+        assert np.median(rel) < 0.005 and np.all(np.abs(depth[m] - truth[m]) <= 0.01 * truth[m] + 0.03 + 1 / 128)
 
 
 def _deskewed_projection(cfg, frame, deskew=True):

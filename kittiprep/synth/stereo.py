@@ -1,0 +1,82 @@
+"""Where stereo matching succeeds: the mask that KITTI's annotated maps inherit.
+
+Uhrig et al. kept an accumulated LiDAR point only where it agreed with a semi-global
+stereo reconstruction of the rectified pair, so the annotated maps lack what stereo
+cannot match: the sky, regions seen by one camera only (the left border of the left
+image, the right border of the right one, the background beside a near object), and
+surfaces whose two views do not correlate: textureless ones (where sensor noise is all
+there is) and reflective ones (car paint and windows, whose reflections move with the
+viewpoint).
+
+The synthetic world knows the true disparity, so instead of running a matcher it asks
+whether a matcher *could* succeed at each pixel: the window around the pixel must
+correlate with the other image's window at the true disparity (zero-mean normalised
+cross-correlation of the written 8-bit images, sensor noise included), and the surface
+must be the one the other camera sees there.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+# Side of the correlation window (px). SGM aggregates matching costs along paths across
+# the image, so its support is larger than its census window; 15 px makes the synthetic
+# road match with scattered holes, as KITTI's road does.
+WINDOW = 15
+# With texture of standard deviation s and sensor noise sigma in both images, the
+# correlation at the true disparity is about s^2 / (s^2 + sigma^2): 0.55 is texture of
+# about 1.1 sigma. Below it a match would not survive SGM's uniqueness and left-right
+# checks. Textureless windows (noise only) correlate near 0, reflective ones (a
+# different reflection in each view) poorly.
+MIN_ZNCC = 0.55
+VISIBLE_REL_TOL = 0.03  # the other camera's depth at the match within 3%: same surface
+
+
+def grey(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB or (H, W) -> (H, W) float32 luminance."""
+    image = image.astype(np.float32)
+    return image @ np.array([0.299, 0.587, 0.114], dtype=np.float32) if image.ndim == 3 else image
+
+
+def matchable(image: np.ndarray, other: np.ndarray, depth: np.ndarray, other_depth: np.ndarray, focal_baseline: float, direction: int) -> np.ndarray:
+    """Pixels of ``image`` that stereo matching against ``other`` would recover.
+
+    Args:
+        image, other: (H, W[, 3]) uint8 images of this camera and the other one of the pair.
+        depth, other_depth: (H, W) true depth of both (0 = sky).
+        focal_baseline: ``f * b`` in pixel metres (disparity = focal_baseline / depth).
+        direction: -1 when ``other`` is to the right (a point at column u is at u - d there),
+            +1 when it is to the left.
+
+    Returns:
+        (H, W) bool.
+    """
+    if image.shape[:2] != depth.shape or other.shape[:2] != depth.shape or other_depth.shape != depth.shape:
+        raise ValueError(f"images and depths: expected one (H, W), got {image.shape}, {other.shape}, {depth.shape}, {other_depth.shape}")
+    if direction not in (-1, 1):
+        raise ValueError(f"direction: expected -1 or +1, got {direction}")
+    height, width = depth.shape
+    valid = depth > 0
+    disparity = np.where(valid, focal_baseline / np.where(valid, depth, 1.0), 0.0).astype(np.float32)
+    u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    u_other = u + direction * disparity
+    half = WINDOW // 2
+    inside = (u_other >= half) & (u_other <= width - 1 - half) & (u >= half) & (u <= width - 1 - half)
+    inside[:half], inside[height - half :] = False, False
+    col = np.clip(np.rint(u_other).astype(np.int64), 0, width - 1)
+    seen = np.abs(other_depth[v.astype(np.int64), col] - depth) <= VISIBLE_REL_TOL * depth
+    # Correlate over the part of the window that the other camera sees too: what it cannot
+    # see (the background beside a near object) is no evidence against the match.
+    weight = (valid & seen).astype(np.float32)
+    a = grey(image)
+    b = cv2.remap(grey(other), u_other, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    box = lambda x: cv2.boxFilter(x, -1, (WINDOW, WINDOW), normalize=True, borderType=cv2.BORDER_REFLECT)  # noqa: E731
+    w = np.maximum(box(weight), 1e-6)
+    wa, wb = weight * a, weight * b
+    mean_a, mean_b = box(wa) / w, box(wb) / w
+    var_a = np.maximum(box(wa * a) / w - mean_a**2, 0.0)
+    var_b = np.maximum(box(wb * b) / w - mean_b**2, 0.0)
+    cov = box(wa * b) / w - mean_a * mean_b
+    zncc = cov / np.sqrt(np.maximum(var_a * var_b, 1e-6))
+    return valid & inside & seen & (zncc >= MIN_ZNCC)

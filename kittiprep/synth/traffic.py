@@ -1,0 +1,201 @@
+"""Moving vehicles: cars that drive with the ego car and cars that come towards it.
+
+Each vehicle is a rigid car (:func:`kittiprep.synth.scene.car_parts`) that follows the
+road at a fixed lateral offset. Two kinds, as on a two-lane KITTI street:
+
+- *leading*: in the ego lane ahead, keeping a gap that varies slowly between about 8
+  and 35 m (relative speed up to ~2 m/s); some drives also have a *following* car
+  behind the ego car (seen by the LiDAR only);
+- *oncoming*: in the opposite lane (4.1 m left of the ego lane centre) at 8-14 m/s
+  towards the ego car (relative speed 15-30 m/s), 30-90 m apart, all at one speed.
+
+A vehicle's pose is known at any time, so the LiDAR sees each one where it is when the
+column fires (the raw scans are skewed by the vehicle's own motion, which no ego-motion
+deskew removes) and the cameras and the dense truth see it where it is at the exposure.
+Rays are cast in each vehicle's own frame: a rigid transform keeps the ray parameter, so
+one small ray-casting scene per vehicle serves every time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import open3d as o3d
+
+from kittiprep.synth.raycast import cast
+from kittiprep.synth.scene import CAR_COLORS, RoadPath, SceneMesh, _Builder, car_parts
+
+ONCOMING_LATERAL = 4.1  # m left of the ego lane centre: the middle of the opposite lane
+LEADING, FOLLOWING, ONCOMING = "leading", "following", "oncoming"
+MAX_DISTANCE = 200.0  # m: a camera does not look for cars farther away (they are a few pixels)
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """One moving car.
+
+    Attributes:
+        kind: ``leading``, ``following`` or ``oncoming``.
+        lateral: offset from the ego lane centre (m, left positive).
+        length, width: body size (m).
+        paint: (3,) linear RGB.
+        s0, speed: oncoming cars: arc length at t = 0 and speed (m/s, against the road direction).
+        gap, gap_amp, gap_period, gap_phase: leading/following cars: arc-length offset from the
+            ego car ``gap + gap_amp * sin(2 pi t / gap_period + gap_phase)`` (negative behind).
+    """
+
+    kind: str
+    lateral: float
+    length: float
+    width: float
+    paint: tuple[float, float, float]
+    s0: float = 0.0
+    speed: float = 0.0
+    gap: float = 0.0
+    gap_amp: float = 0.0
+    gap_period: float = 1.0
+    gap_phase: float = 0.0
+
+    @property
+    def radius(self) -> float:
+        """Radius of a sphere about the local origin + 0.8 m up that holds the whole car."""
+        return float(np.hypot(self.length / 2, self.width / 2) + 0.9)
+
+    def mesh(self) -> SceneMesh:
+        b = _Builder()
+        for part in car_parts(self.length, self.width, self.paint):
+            b.add(*part)
+        return b.build()
+
+
+def _arc_length(v: Vehicle, path: RoadPath, t: np.ndarray) -> np.ndarray:
+    if v.kind == ONCOMING:
+        return v.s0 - v.speed * t
+    return path.ego_arc_length(t) + v.gap + v.gap_amp * np.sin(2 * np.pi * t / v.gap_period + v.gap_phase)
+
+
+def place_vehicles(path: RoadPath, t_begin: float, t_end: float, rng: np.random.Generator) -> tuple[Vehicle, ...]:
+    """Random traffic for the frames between ``t_begin`` and ``t_end`` (s)."""
+
+    def car(kind: str, lateral: float, **motion) -> Vehicle:
+        paint = tuple(float(c) for c in CAR_COLORS[rng.integers(len(CAR_COLORS))])
+        return Vehicle(kind, lateral, rng.uniform(3.9, 4.9), rng.uniform(1.7, 1.9), paint, **motion)
+
+    def follow(kind: str, sign: int, near: float, far: float) -> Vehicle:
+        mean = rng.uniform(near, far)
+        amp = min(rng.uniform(2.0, 8.0), mean - near + 2.0)
+        return car(kind, rng.uniform(-0.25, 0.25), gap=sign * mean, gap_amp=amp, gap_period=rng.uniform(12.0, 30.0), gap_phase=rng.uniform(0, 2 * np.pi))
+
+    vehicles = []
+    if rng.random() < 0.85:
+        vehicles.append(follow(LEADING, 1, 10.0, 30.0))
+    if rng.random() < 0.5:
+        vehicles.append(follow(FOLLOWING, -1, 10.0, 25.0))
+    # Oncoming cars: one traffic flow (one speed, so no car ever runs into another), spaced
+    # along the road so that over the frames they pass by.
+    speed, duration = rng.uniform(8.0, 14.0), t_end - t_begin
+    ego = path.ego_arc_length(np.array([t_begin, t_end]))
+    s = ego[0] - 40.0 + rng.uniform(0.0, 30.0)  # arc length at t_begin
+    while s - speed * duration < ego[1] + 120.0:
+        if path.s_min + 5.0 < s - speed * duration and s < path.s_max - 5.0:
+            vehicles.append(car(ONCOMING, ONCOMING_LATERAL + rng.uniform(-0.2, 0.2), s0=s + speed * t_begin, speed=speed))
+        s += rng.uniform(30.0, 90.0)
+    return tuple(vehicles)
+
+
+@dataclass(frozen=True)
+class VehicleHits:
+    """Where rays hit the moving vehicles.
+
+    Attributes:
+        t: (N,) ray parameter of the hit (inf = none).
+        vehicle: (N,) index of the vehicle hit (-1 = none).
+        prim: (N,) triangle index in that vehicle's mesh.
+        normal: (N, 3) world unit normal of the hit triangle.
+        local: (N, 3) hit point in the vehicle's frame (moves with it, for texturing).
+    """
+
+    t: np.ndarray
+    vehicle: np.ndarray
+    prim: np.ndarray
+    normal: np.ndarray
+    local: np.ndarray
+
+
+class Traffic:
+    """The moving vehicles of one drive, with their poses and ray casting at any time."""
+
+    def __init__(self, vehicles: tuple[Vehicle, ...], path: RoadPath) -> None:
+        self.vehicles = vehicles
+        self.path = path
+
+    @cached_property
+    def meshes(self) -> list[SceneMesh]:
+        return [v.mesh() for v in self.vehicles]
+
+    @cached_property
+    def _scenes(self) -> list[o3d.t.geometry.RaycastingScene]:
+        return [m.raycasting_scene() for m in self.meshes]
+
+    def poses(self, k: int, times: np.ndarray) -> np.ndarray:
+        """(N, 4, 4) ``T_world_vehicle`` of vehicle ``k`` at ``times`` (N,) s."""
+        v = self.vehicles[k]
+        times = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        xy, yaw = self.path.frames(_arc_length(v, self.path, times), v.lateral)
+        if v.kind == ONCOMING:
+            yaw = yaw + np.pi
+        c, s = np.cos(yaw), np.sin(yaw)
+        T = np.tile(np.eye(4), (len(times), 1, 1))
+        T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+        T[:, :2, 3] = xy
+        return T
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray, times: np.ndarray | float) -> VehicleHits:
+        """Cast rays against the vehicles, each ray at its own time.
+
+        Args:
+            origins: (N, 3) or (3,); directions: (N, 3) world rays (``t`` in units of their length).
+            times: (N,) or a scalar, seconds.
+        """
+        n = len(directions)
+        single_origin = np.ndim(origins) == 1
+        origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
+        out = VehicleHits(np.full(n, np.inf, np.float32), np.full(n, -1, np.int16), np.zeros(n, np.int64),
+                          np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32))
+        if n == 0 or not self.vehicles:
+            return out
+        scalar_time = np.ndim(times) == 0
+        unique, inverse = (np.atleast_1d(times), np.zeros(n, np.int64)) if scalar_time else np.unique(times, return_inverse=True)
+        inv_len = 1.0 / np.linalg.norm(directions, axis=1)
+        for k, v in enumerate(self.vehicles):
+            T = self.poses(k, unique)
+            centre = T[:, :3, 3] + [0.0, 0.0, 0.8]
+            if single_origin:  # one viewpoint (a camera): cull by the angle to the car
+                rel = centre[0] - origins[0]
+                dist2 = float(rel @ rel)
+                if dist2 > (MAX_DISTANCE + v.radius) ** 2:
+                    continue
+                along = (directions @ rel.astype(directions.dtype)) * inv_len
+                miss = dist2 - along**2
+            else:
+                rel = centre[inverse] - origins
+                along = np.einsum("ij,ij->i", rel, directions) * inv_len
+                miss = np.einsum("ij,ij->i", rel, rel) - along**2
+            idx = np.nonzero((along > -v.radius) & (miss < v.radius**2))[0]
+            if idx.size == 0:
+                continue
+            R, p = T[inverse[idx], :3, :3], T[inverse[idx], :3, 3]
+            o_local = np.einsum("nji,nj->ni", R, origins[idx] - p)
+            d_local = np.einsum("nji,nj->ni", R, directions[idx])
+            hit = cast(self._scenes[k], o_local.astype(np.float32), d_local.astype(np.float32))
+            t = hit["t_hit"]
+            better = np.isfinite(t) & (t < out.t[idx])
+            sel = idx[better]
+            out.t[sel] = t[better]
+            out.vehicle[sel] = k
+            out.prim[sel] = hit["prim"][better]
+            out.normal[sel] = np.einsum("nij,nj->ni", R[better], hit["normal"][better])
+            out.local[sel] = o_local[better] + d_local[better] * t[better, None]
+        return out
