@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import shutil
 import subprocess
 import sys
@@ -37,6 +38,11 @@ def cli(*args: str) -> str:
     if done.returncode:
         raise SystemExit(f"kittiprep {' '.join(args)} failed:\n{done.stdout}{done.stderr}")
     return done.stdout
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def audit(raw_root: Path, annotated: Path, drive_name: str, work: Path) -> dict:
@@ -70,9 +76,9 @@ def main() -> None:
     parser.add_argument("synth_options", nargs="*", help="passed on to kittiprep synth (after --)")
     args = parser.parse_args()
     synth = args.out / "synth"
-    t0 = time.perf_counter()
-    summary = cli("synth", "--out", str(synth), "--frames", str(args.frames), "--seed", str(args.seed), "--overwrite", "--quiet", *args.synth_options)
-    seconds = time.perf_counter() - t0
+    t0, cpu0 = time.perf_counter(), _children_cpu()
+    cli("synth", "--out", str(synth), "--frames", str(args.frames), "--seed", str(args.seed), "--overwrite", "--quiet", *args.synth_options)
+    seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
     drive_name = f"{DATE}_drive_9001_sync"
     meta = json.loads((synth / "truth" / drive_name / "meta.json").read_text())["summary"]
     rows = {"synthetic": audit(synth / "raw", synth / "data_depth_annotated", drive_name, args.out / "synthetic")}
@@ -81,7 +87,7 @@ def main() -> None:
         rows["real"] = audit(args.real / "raw", args.real / "data_depth_annotated", real_drive, args.out / "real")
     else:
         print(f"(real KITTI sample not found at {args.real}: synthetic figures only)")
-    print(f"kittiprep synth {' '.join(args.synth_options)} --frames {args.frames} --seed {args.seed}: {seconds:.1f} s wall-clock, "
+    print(f"kittiprep synth {' '.join(args.synth_options)} --frames {args.frames} --seed {args.seed}: {seconds:.1f} s wall-clock ({cpu:.0f} s of CPU), "
           f"{meta['points_per_scan']:.0f} points/scan, {meta.get('moving_vehicles', 0)} moving vehicles, "
           f"{100 * meta.get('moving_fraction', 0.0):.2f}% of the points on them")
     print()

@@ -9,9 +9,10 @@ Accumulated scans compensate the ego-motion only, so a moving car leaves a trail
 its earlier and later positions: where any scan saw something in front of the
 surface the camera sees (free space the scans disagree about), the pixel is dropped,
 which removes moving vehicles and their trails as the real consistency check does.
-The tolerances and the odometry error below were chosen so that the density (about 20%
-of pixels, 25-35% in the lower rows, none above the LiDAR's view) matches the real
-annotated map of drive 0001 frame 5 (19.5%, 24-42% in the lower rows).
+The tolerances, the odometry error and the stereo check's threshold were chosen so that,
+on the default drive, the density (18% of pixels, 28% in the lower half of the image,
+none above the LiDAR's view) and the share of raw points with an annotation (62%) match
+the real annotated map of drive 0001 frame 5 (19.5%, 34%; 60%): bench/results/synth.md.
 """
 
 from __future__ import annotations

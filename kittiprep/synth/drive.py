@@ -11,7 +11,7 @@ Output under ``out``::
     (the images are exposed at mid-sweep, ``velodyne_points/timestamps.txt``; see timeline.py)
     truth/<drive>/lidar/%010d.npz                   per-point truth of each scan (see below)
     truth/<drive>/vehicles.npz                      the moving vehicles: kind, size, pose at each exposure
-    truth/<drive>/moving/image_0{2,3}/%010d.png     uint8 k + 1 where moving vehicle k is seen, 0 elsewhere
+    truth/<drive>/moving/image_0{2,3}/%010d.npz     "vehicle" (H, W) int16: the moving vehicle seen (index into vehicles.npz), -1 elsewhere
     truth/<drive>/poses_cam02.txt                   T_world_cam2 per frame, 12 values row-major
     truth/<drive>/meta.json
 """
@@ -94,6 +94,13 @@ def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: Rec
     return codes
 
 
+def _save_npz(path, **arrays) -> None:
+    """``np.savez_compressed`` to ``path``, atomically."""
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+
+
 def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
     world = _world(cfg)
     calib, tl = world.calib, world.timeline
@@ -129,7 +136,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 images[c] = to_display(linear, noise_rng)
                 write_rgb(paths.image(c, frame), images[c])
                 write_depth_png(truth / "depth" / f"image_0{c}" / f"{frame:010d}.png", depths[c])
-                write_gray(truth / "moving" / f"image_0{c}" / f"{frame:010d}.png", (seen + 1).astype(np.uint8))
+                _save_npz(truth / "moving" / f"image_0{c}" / f"{frame:010d}.npz", vehicle=seen)
             else:
                 gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
                 write_gray(paths.image(c, frame), to_display(gray, noise_rng))
@@ -154,10 +161,8 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 density.append(float(np.count_nonzero(annotated) / annotated.size))
         T_velo_world = invert_rigid(T_world_velo)
         deskewed = sweep.world_measured @ T_velo_world[:3, :3].T + T_velo_world[:3, 3]
-        tmp = truth / "lidar" / f"{frame:010d}.tmp.npz"
-        np.savez_compressed(tmp, visibility=np.stack(visibility, 1), time=sweep.time - tl.velo_mid[frame],
-                            deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
-        os.replace(tmp, truth / "lidar" / f"{frame:010d}.npz")
+        _save_npz(truth / "lidar" / f"{frame:010d}.npz", visibility=np.stack(visibility, 1), time=sweep.time - tl.velo_mid[frame],
+                  deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
         moving = float(np.count_nonzero(sweep.vehicle >= 0) / max(len(sweep.vehicle), 1))
         stats.append(FrameStats(frame, len(sweep.scan), tuple(density), tuple(occluded), moving))
     return stats

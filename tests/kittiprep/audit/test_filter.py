@@ -164,15 +164,17 @@ def _default(m):
 
 
 def test_default_precision_recall_on_the_synthetic_drive(synth_drive):
-    # Measured (seed 3, frames 5-6, 1511 artifacts): default P 0.715 R 0.913; window P 0.676 R 0.881;
-    # the surface alone with half skirts P 0.912 R 0.818 (it meets 0.8 / 0.8 on synthetic data).
+    # Measured (seed 3, frames 5-6, 2117 artifacts): default P 0.759 R 0.778; window P 0.725 R 0.767;
+    # the surface alone with half skirts P 0.914 R 0.621. Lower recall than in the static world of
+    # before issue 13 (1511 artifacts, R 0.913 / 0.881 / 0.818): porous tree crowns and mixed edge
+    # returns add occluded points that the scan's own surface cannot reveal, as on real data.
     cfg, _ = synth_drive
     maps = synthetic_maps(cfg.out / "raw" / cfg.date / cfg.drive_name, cfg.out / "truth" / cfg.drive_name, [5, 6])
     precision, recall, positives = score(_default, maps)
     assert positives > 1000
-    assert precision >= 0.69 and recall >= 0.89, (precision, recall)
+    assert precision >= 0.73 and recall >= 0.75, (precision, recall)
     p_mesh, r_mesh, _ = score(_surface_only(HALF_SKIRTS), maps)
-    assert p_mesh >= 0.88 and r_mesh >= 0.8, (p_mesh, r_mesh)
+    assert p_mesh >= 0.88 and r_mesh >= 0.6, (p_mesh, r_mesh)
     p_window, _, _ = score(lambda m: occlusion.flag_occluded(m.depth), maps)
     assert precision > p_window + 0.02
 

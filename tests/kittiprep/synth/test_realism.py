@@ -142,7 +142,7 @@ def test_moving_vehicles_are_skewed_in_the_scan_and_absent_from_the_annotation(m
                 shift = np.abs(at_exp[:, 0] - at_fire[:, 0])
                 np.testing.assert_allclose(shift, v.speed * np.abs(t[sel] - tl.velo_mid[frame]), atol=0.2)
         for cam in (2, 3):
-            moving = cv2.imread(str(truth / "moving" / f"image_0{cam}" / f"{frame:010d}.png"), cv2.IMREAD_UNCHANGED) > 0
+            moving = np.load(truth / "moving" / f"image_0{cam}" / f"{frame:010d}.npz")["vehicle"] >= 0
             annotated = read_depth_png(depth_map_path(cfg.out / "data_depth_annotated" / "train", cfg.drive_name, "groundtruth", cam, frame))
             lidar_rows = np.zeros_like(moving)
             lidar_rows[150:] = True  # where the LiDAR sees
@@ -164,7 +164,7 @@ def test_truth_sees_the_vehicles_at_the_exposure(movers):
     poses = np.loadtxt(truth / "poses_cam02.txt").reshape(-1, 3, 4)
     checked = 0
     for frame in range(cfg.frames):
-        ids = cv2.imread(str(truth / "moving" / "image_02" / f"{frame:010d}.png"), cv2.IMREAD_UNCHANGED).astype(int) - 1
+        ids = np.load(truth / "moving" / "image_02" / f"{frame:010d}.npz")["vehicle"]
         depth = read_depth_png(truth / "depth" / "image_02" / f"{frame:010d}.png")
         for k in np.unique(ids[ids >= 0]):
             T_world_vehicle = saved["T_world_vehicle"][frame, k]
