@@ -33,6 +33,7 @@ from torch.utils.data import Dataset
 
 from kittiprep.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
+from semidepth.data.sample import to_float
 from semidepth.evaluation.inference import depth_from_inverse
 from semidepth.train.checkpoint import Position
 
@@ -47,7 +48,7 @@ def _left_and_target(sample: dict[str, torch.Tensor]) -> tuple[torch.Tensor, np.
     target, so either form of the sample contract validates.
     """
     image = sample["left"]
-    image = image.float().div(255.0) if image.dtype == torch.uint8 else image.float()
+    image = to_float(image) if image.dtype == torch.uint8 else image.float()
     rho = sample["rho_left"][0].float()
     mask = sample["mask_left"][0] if "mask_left" in sample else rho > 0
     valid = mask & (rho > 0)
