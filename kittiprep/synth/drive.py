@@ -18,8 +18,8 @@ Output under ``out``::
 
 from __future__ import annotations
 
+import io
 import json
-import os
 import shutil
 import time
 from collections.abc import Iterator
@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from kittiprep import __version__
 from kittiprep.calibration import invert_rigid
+from kittiprep.io.atomic import write_bytes_atomic
 from kittiprep.io.images import write_depth_png, write_gray, write_rgb
 from kittiprep.io.layout import DrivePaths, depth_map_path
 from kittiprep.io.oxts import DATAFORMAT, write_oxts
@@ -95,10 +96,10 @@ def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: Rec
 
 
 def _save_npz(path, **arrays) -> None:
-    """``np.savez_compressed`` to ``path``, atomically."""
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
+    """``np.savez_compressed`` to ``path``, atomically (the project's temporaries: pid-named, no ``*.npz`` match)."""
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    write_bytes_atomic(path, buffer.getvalue())
 
 
 def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
