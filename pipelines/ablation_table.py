@@ -1,5 +1,12 @@
-"""The ablation's tables: metrics per configuration (mean and spread over seeds) and the
-paper's claims read off them, each one either held, reversed or within the seeds' noise.
+"""The ablation's tables: metrics per row (mean and spread over seeds) and the paper's
+claims tested on them with Welch's t (``scipy.stats.ttest_ind``, unequal variances).
+
+A claim compares two rows on one metric in one region. Its verdict is ``holds`` (the
+row the claim calls better is better, p < 0.05), ``reversed`` (the other one is, p <
+0.05) or ``undecided`` (p >= 0.05: the seeds cannot tell). Beside the p-value each
+claim carries the Benjamini-Hochberg q-value over the whole family of tests in the
+table (``scipy.stats.false_discovery_control``), so a reader can see which verdicts
+survive testing 21 hypotheses at once.
 
 Pure functions of the per-seed metrics; :mod:`pipelines.ablation` reads the files.
 """
@@ -7,8 +14,10 @@ Pure functions of the per-seed metrics; :mod:`pipelines.ablation` reads the file
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 
 from kittiprep.metrics import METRIC_NAMES
 
@@ -17,18 +26,54 @@ REGIONS = (
     ("dense", "against the dense truth (whole image)"),
     ("beyond_lidar", "against the dense truth above the LiDAR's reach"),
 )
-# (claim, the configuration the paper found better, the one it found worse)
-CLAIMS = (
-    ("annotated targets beat raw LiDAR (Table 2)", "annotated+lr", "raw+lr"),
-    ("the LR term helps (Table 2)", "annotated+lr", "annotated"),
-    ("semi-supervised beats unsupervised (Table 1)", "annotated+lr", "unsupervised"),
-    ("semi-supervised beats supervised (Table 1)", "annotated+lr", "supervised"),
-    ("not a claim: the released code's LiDAR weight 15 against the paper's 150", "annotated+lr-w15", "annotated+lr"),
-)
 HIGHER_IS_BETTER = {"a1", "a2", "a3"}
+ALPHA = 0.05
 
-# rows: {configuration: [{region: {metric: value or None}} per seed]}
+
+@dataclass(frozen=True)
+class Claim:
+    """``better`` beats ``worse`` (row names), as the paper says or as a question asks."""
+
+    text: str
+    better: str
+    worse: str
+
+
+# rows: {row name: [{region: {metric: value or None}} per seed]}
 Rows = dict[str, list[dict]]
+
+
+@dataclass(frozen=True)
+class WelchResult:
+    """Welch's t-test of one claim in one region.
+
+    Attributes:
+        improvement: mean of ``better`` minus mean of ``worse``, signed so that positive is
+            the claim's direction (lower Abs Rel, higher delta).
+        low, high: its 95% confidence interval (Welch).
+        t, df, p: the statistic (of the improvement), Welch's degrees of freedom and the
+            two-sided p-value.
+    """
+
+    claim: Claim
+    region: str
+    metric: str
+    better_mean: float
+    worse_mean: float
+    n_better: int
+    n_worse: int
+    improvement: float
+    low: float
+    high: float
+    t: float
+    df: float
+    p: float
+
+    @property
+    def verdict(self) -> str:
+        if not math.isfinite(self.p) or self.p >= ALPHA:
+            return "undecided"
+        return "holds" if self.improvement > 0 else "reversed"
 
 
 def values(rows: Rows, name: str, region: str, metric: str) -> np.ndarray:
@@ -41,9 +86,59 @@ def spread(v: np.ndarray) -> float:
     return float(v.std(ddof=1)) if v.size > 1 else float("nan")
 
 
+def welch(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> WelchResult | None:
+    """Welch's t-test of ``claim`` (None when a row has fewer than 2 seeds with the metric)."""
+    a, b = values(rows, claim.better, region, metric), values(rows, claim.worse, region, metric)
+    if a.size < 2 or b.size < 2:
+        return None
+    sign = 1.0 if metric in HIGHER_IS_BETTER else -1.0
+    # ttest_ind tests mean(a) - mean(b); the claim's direction is sign * that.
+    result = stats.ttest_ind(a, b, equal_var=False)
+    ci = result.confidence_interval(0.95)
+    low, high = sorted((sign * float(ci.low), sign * float(ci.high)))
+    return WelchResult(claim, region, metric, float(a.mean()), float(b.mean()), int(a.size), int(b.size),
+                sign * float(a.mean() - b.mean()), low, high, sign * float(result.statistic), float(result.df), float(result.pvalue))
+
+
+def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel") -> list[WelchResult]:
+    """Every claim in every region where both rows have at least 2 seeds."""
+    out = [welch(rows, c, region, metric) for c in claims for region, _ in REGIONS]
+    return [t for t in out if t is not None]
+
+
+def q_values(results: list[WelchResult]) -> list[float]:
+    """Benjamini-Hochberg adjusted p-values over ``results`` (scipy.stats.false_discovery_control)."""
+    p = np.array([t.p for t in results], dtype=np.float64)
+    if not p.size:
+        return []
+    ok = np.isfinite(p)
+    q = np.full(p.shape, np.nan)
+    if ok.any():
+        q[ok] = stats.false_discovery_control(p[ok])
+    return q.tolist()
+
+
+def claims_table(results: list[WelchResult]) -> str:
+    """Markdown: each claim in each region with its test and verdict."""
+    head = ("| claim | region | better row (mean) | worse row (mean) | improvement [95% CI] | Welch t (df) | p | BH q | verdict |\n"
+            "|---|---|---|---|---|---|---|---|---|\n")
+    body = ""
+    for t, q in zip(results, q_values(results)):
+        body += (f"| {t.claim.text} | {t.region} | {t.claim.better} {t.better_mean:.4f} | {t.claim.worse} {t.worse_mean:.4f} | "
+                 f"{t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}] | {t.t:.2f} ({t.df:.1f}) | {_p(t.p)} | {_p(q)} | "
+                 f"**{t.verdict}** |\n")
+    return head + body
+
+
+def _p(p: float) -> str:
+    if not math.isfinite(p):
+        return "n/a"
+    return f"{p:.2g}" if p >= 1e-4 else "<1e-4"
+
+
 def metrics_table(rows: Rows, region: str) -> str:
-    """Markdown: one row per configuration, ``mean ± sample std`` over seeds per metric."""
-    head = "| configuration | seeds | " + " | ".join(METRIC_NAMES) + " |\n|---|---|" + "---|" * len(METRIC_NAMES) + "\n"
+    """Markdown: one row per ablation row, ``mean ± sample std`` over seeds per metric."""
+    head = "| row | seeds | " + " | ".join(METRIC_NAMES) + " |\n|---|---|" + "---|" * len(METRIC_NAMES) + "\n"
     body = ""
     for name in rows:
         cells = []
@@ -57,7 +152,7 @@ def metrics_table(rows: Rows, region: str) -> str:
 def per_seed_table(rows: Rows, seeds: list[int], metric: str = "abs_rel") -> str:
     """Markdown: the metric of every run, per region and seed."""
     cols = [(region, seed) for region, _ in REGIONS for seed in seeds]
-    head = "| configuration | " + " | ".join(f"{region} s{seed}" for region, seed in cols) + " |\n|---|" + "---|" * len(cols) + "\n"
+    head = "| row | " + " | ".join(f"{region} s{seed}" for region, seed in cols) + " |\n|---|" + "---|" * len(cols) + "\n"
     body = ""
     for name, runs in rows.items():
         cells = []
@@ -66,47 +161,4 @@ def per_seed_table(rows: Rows, seeds: list[int], metric: str = "abs_rel") -> str
             value = runs[i].get(region, {}).get(metric) if i < len(runs) else None
             cells.append("n/a" if value is None else f"{value:.4f}")
         body += f"| {name} | " + " | ".join(cells) + " |\n"
-    return head + body
-
-
-def verdict(rows: Rows, better: str, worse: str, region: str, metric: str = "abs_rel") -> tuple[str, float, float]:
-    """Whether ``better`` beats ``worse`` on ``metric``, told apart from the seeds' noise.
-
-    Returns:
-        ``(word, improvement, t)``: ``improvement`` is how much better ``better``'s mean is
-        (positive = as the paper found), ``t`` the Welch statistic of that difference; the
-        word is ``holds`` when every seed of ``better`` beats every seed of ``worse``,
-        ``reversed`` when every seed of ``worse`` beats every seed of ``better``, else
-        ``within noise`` (``n/a`` without values).
-    """
-    a, b = values(rows, better, region, metric), values(rows, worse, region, metric)
-    if not a.size or not b.size:
-        return "n/a", float("nan"), float("nan")
-    sign = 1.0 if metric in HIGHER_IS_BETTER else -1.0
-    improvement = sign * (a.mean() - b.mean())
-    se = math.sqrt((a.var(ddof=1) / a.size if a.size > 1 else 0.0) + (b.var(ddof=1) / b.size if b.size > 1 else 0.0))
-    t = improvement / se if se > 0 else math.copysign(math.inf, improvement) if improvement else 0.0
-    a_worst, a_best = (a.min(), a.max()) if sign > 0 else (a.max(), a.min())
-    b_worst, b_best = (b.min(), b.max()) if sign > 0 else (b.max(), b.min())
-    if sign * (a_worst - b_best) > 0:
-        return "holds", improvement, t
-    if sign * (b_worst - a_best) > 0:
-        return "reversed", improvement, t
-    return "within noise", improvement, t
-
-
-def claims_table(rows: Rows, metric: str = "abs_rel") -> str:
-    """Markdown: each of the paper's claims in each region, with its verdict."""
-    head = f"| claim | region | better ({metric}) | worse | improvement | Welch t | verdict |\n|---|---|---|---|---|---|---|\n"
-    body = ""
-    for claim, better, worse in CLAIMS:
-        for region, _ in REGIONS:
-            word, improvement, t = verdict(rows, better, worse, region, metric)
-            a, b = values(rows, better, region, metric), values(rows, worse, region, metric)
-            if word == "n/a":
-                if better in rows and worse in rows:
-                    body += f"| {claim} | {region} | {better} | {worse} | n/a | n/a | n/a |\n"
-                continue
-            body += (f"| {claim} | {region} | {better} {a.mean():.4f} | {worse} {b.mean():.4f} | {improvement:+.4f} | "
-                     f"{t:.1f} | {word} |\n")
     return head + body

@@ -1,13 +1,17 @@
-"""The ablation's tables and the verdicts on the paper's claims, on hand-made metrics."""
+"""The ablation's tables, Welch tests and verdicts, on hand-made metrics."""
 
 from __future__ import annotations
 
+import json
 import math
 
+import numpy as np
 import pytest
 
 from kittiprep.metrics import METRIC_NAMES
-from pipelines.ablation_table import claims_table, metrics_table, per_seed_table, spread, values, verdict
+from pipelines.ablation import CLAIMS, ROW, ROWS, run_name
+from pipelines.ablation_curve import common_steps, curve_table, order_settles, read_curve, summary
+from pipelines.ablation_table import Claim, claims_table, metrics_table, claim_tests, per_seed_table, q_values, spread, values, welch
 
 
 def run(abs_rel: float, a1: float = 0.9, beyond: float | None = None) -> dict:
@@ -17,64 +21,92 @@ def run(abs_rel: float, a1: float = 0.9, beyond: float | None = None) -> dict:
     return out
 
 
-ROWS = {
-    "annotated+lr": [run(0.10, 0.95), run(0.12, 0.93)],
-    "raw+lr": [run(0.20, 0.80), run(0.22, 0.82)],        # clearly worse
-    "annotated": [run(0.11, 0.90), run(0.13, 0.96)],     # overlaps annotated+lr
-    "unsupervised": [run(0.05), run(0.07)],              # clearly better: the claim is reversed
-    "supervised": [run(0.11, beyond=0.50), run(0.13, beyond=0.60)],
+ROWS_SEEN = {
+    "good": [run(0.10, 0.95), run(0.12, 0.93), run(0.11, 0.94)],
+    "bad": [run(0.20, 0.80), run(0.22, 0.82), run(0.21, 0.81)],      # clearly worse
+    "same": [run(0.11, 0.90), run(0.13, 0.96), run(0.09, 0.92)],     # overlaps "good"
+    "one": [run(0.05)],
 }
+BETTER = Claim("good beats bad", "good", "bad")
 
 
 def test_values_and_sample_spread():
-    v = values(ROWS, "raw+lr", "sparse", "abs_rel")
-    assert v.tolist() == [0.20, 0.22]
-    assert spread(v) == pytest.approx(0.01 * math.sqrt(2))  # ddof 1: |a - b| / sqrt(2)
+    v = values(ROWS_SEEN, "bad", "sparse", "abs_rel")
+    assert v.tolist() == [0.20, 0.22, 0.21]
+    assert spread(v) == pytest.approx(0.01)  # ddof 1 of 0.20, 0.21, 0.22
     assert math.isnan(spread(v[:1]))
     assert values({"x": [{"sparse": {"abs_rel": None}}]}, "x", "sparse", "abs_rel").size == 0
 
 
-def test_verdicts():
-    word, improvement, t = verdict(ROWS, "annotated+lr", "raw+lr", "sparse")
-    assert word == "holds" and improvement == pytest.approx(0.10)
-    # Welch: each sample variance is 0.0002 over 2 seeds.
-    assert t == pytest.approx(0.10 / math.sqrt(0.0002 / 2 + 0.0002 / 2))
-    assert verdict(ROWS, "annotated+lr", "annotated", "sparse")[0] == "within noise"
-    word, improvement, _ = verdict(ROWS, "annotated+lr", "unsupervised", "dense")
-    assert word == "reversed" and improvement == pytest.approx(-0.05)
-    # Higher is better for the delta thresholds.
-    word, improvement, _ = verdict(ROWS, "annotated+lr", "raw+lr", "sparse", "a1")
-    assert word == "holds" and improvement == pytest.approx(0.13)
-    assert verdict(ROWS, "annotated+lr", "annotated", "sparse", "a1")[0] == "within noise"
-    assert verdict(ROWS, "annotated+lr", "supervised", "beyond_lidar")[0] == "holds"
-    assert verdict(ROWS, "annotated+lr", "missing", "sparse")[0] == "n/a"
+def test_welch_by_hand():
+    t = welch(ROWS_SEEN, BETTER, "sparse")
+    # Equal sample variances 1e-4 over 3 seeds each: se = sqrt(2e-4 / 3), df = 4 (Welch-Satterthwaite).
+    se = math.sqrt(2e-4 / 3)
+    assert t.improvement == pytest.approx(0.10) and t.t == pytest.approx(0.10 / se) and t.df == pytest.approx(4.0)
+    from scipy import stats
+
+    assert t.p == pytest.approx(2 * stats.t.sf(0.10 / se, 4.0))
+    assert t.low == pytest.approx(0.10 - stats.t.ppf(0.975, 4.0) * se) and t.high == pytest.approx(0.10 + stats.t.ppf(0.975, 4.0) * se)
+    assert t.verdict == "holds"
+    # The same test the other way round is reversed; an overlap is undecided.
+    assert welch(ROWS_SEEN, Claim("bad beats good", "bad", "good"), "sparse").verdict == "reversed"
+    assert welch(ROWS_SEEN, Claim("good beats same", "good", "same"), "sparse").verdict == "undecided"
+    # Higher is better for the delta thresholds: good's a1 0.94 against bad's 0.81.
+    a1 = welch(ROWS_SEEN, BETTER, "sparse", "a1")
+    assert a1.improvement == pytest.approx(0.13) and a1.t > 0 and a1.verdict == "holds"
+    # Fewer than two seeds: no test.
+    assert welch(ROWS_SEEN, Claim("one", "one", "bad"), "sparse") is None
+    assert welch(ROWS_SEEN, Claim("missing", "good", "missing"), "sparse") is None
 
 
-def test_tables_render_every_configuration_and_claim():
-    table = metrics_table(ROWS, "sparse")
-    assert "| raw+lr | 2 | 0.2100 ± 0.0141 |" in table and len(table.splitlines()) == 2 + len(ROWS)
-    seeds = per_seed_table(ROWS, [0, 1])
-    assert "| supervised | 0.1100 | 0.1300 | 0.1100 | 0.1300 | 0.5000 | 0.6000 |" in seeds
-    claims = claims_table(ROWS)
-    assert claims.count("| holds |") == 3 + 1  # raw+lr in 3 regions, supervised beyond the LiDAR
-    assert claims.count("| reversed |") == 3 and claims.count("| within noise |") == 3 + 2
+def test_q_values_are_benjamini_hochberg():
+    found = claim_tests(ROWS_SEEN, (BETTER, Claim("good beats same", "good", "same")))
+    assert len(found) == 6
+    p = np.array([t.p for t in found])
+    q = np.array(q_values(found))
+    order = np.argsort(p)
+    ranked = p[order] * len(p) / np.arange(1, len(p) + 1)
+    expect = np.minimum.accumulate(ranked[::-1])[::-1].clip(max=1)
+    assert q[order] == pytest.approx(expect)
 
 
-def test_write_table_reads_the_runs(tmp_path):
-    import argparse
-    import json
+def test_tables_render_every_row_and_claim():
+    table = metrics_table(ROWS_SEEN, "sparse")
+    assert "| bad | 3 | 0.2100 ± 0.0100 |" in table and len(table.splitlines()) == 2 + len(ROWS_SEEN)
+    seeds = per_seed_table({k: v for k, v in ROWS_SEEN.items() if k != "one"}, [0, 1, 2])
+    assert "| bad | 0.2000 | 0.2200 | 0.2100 | 0.2000 |" in seeds
+    claims = claims_table(claim_tests(ROWS_SEEN, (BETTER, Claim("good beats same", "good", "same"))))
+    assert claims.count("**holds**") == 3 and claims.count("**undecided**") == 3
+    assert "| good beats bad | sparse | good 0.1100 | bad 0.2100 | +0.1000 [" in claims
 
-    from pipelines.ablation import write_table
 
-    results = []
-    for name, runs in ROWS.items():
-        for seed, metrics in enumerate(runs):
-            path = tmp_path / f"{name}-seed{seed}.json"
-            path.write_text(json.dumps({"mean": metrics}))
-            results.append((name, seed, path))
-    args = argparse.Namespace(train_drives=3, frames=40, test_drives=2, test_frames=16, height=128, width=256, batch=4, steps=400,
-                              seeds=[0, 1])
-    write_table(tmp_path, results, args)
-    text = (tmp_path / "ablation.md").read_text()
-    assert "400 steps per run, seeds [0, 1]" in text and "| raw+lr | 2 | 0.2100 ± 0.0141 |" in text
-    assert text.count("| holds |") == 4 and "Abs Rel of every run" in text
+def test_rows_and_claims_are_the_issue_s():
+    assert [r.name for r in ROWS] == ["unsupervised", "supervised", "raw+lr", "annotated", "annotated+lr", "annotated+lr (released)",
+                                      "audited+lr"]
+    # The released recipe reads the nearest-resized annotated cache; every other row its z-buffered source.
+    assert ROW["annotated+lr (released)"].cache_key == "annotated-nearest"
+    assert {r.cache_key for r in ROWS} == {"annotated-zbuffer", "annotated-nearest", "raw-zbuffer", "audited-zbuffer"}
+    assert all(c.better in ROW and c.worse in ROW for c in CLAIMS)
+    assert run_name("annotated+lr (released)", 3) == "annotated+lr-released-seed3"
+
+
+def test_learning_curve(tmp_path):
+    def metrics(path, vals):
+        path.write_text("".join(json.dumps({"step": s, "total": 1.0}) + "\n" + json.dumps({"step": s, "val_abs_rel": v}) + "\n"
+                                for s, v in vals.items()))
+        return read_curve(path)
+
+    curves = {
+        "a": [metrics(tmp_path / "a0", {0: 1.0, 100: 0.30, 200: 0.20, 300: 0.18}), metrics(tmp_path / "a1", {0: 1.0, 100: 0.34, 200: 0.22, 300: 0.16})],
+        "b": [metrics(tmp_path / "b0", {0: 1.0, 100: 0.25, 200: 0.24, 300: 0.23, 400: 0.2})],
+    }
+    assert common_steps(curves) == [0, 100, 200, 300]
+    steps, mean, std = summary(curves)
+    assert mean["a"].tolist() == pytest.approx([1.0, 0.32, 0.21, 0.17]) and std["a"][1] == pytest.approx(0.04 / math.sqrt(2))
+    assert math.isnan(std["b"][0])
+    # b leads at step 100, a from 200 on.
+    assert order_settles(curves) == 200
+    assert "| 100 | 0.3200 ± 0.0283 | 0.2500 ± nan | b |" in curve_table(curves)
+    (tmp_path / "none").write_text(json.dumps({"step": 0, "total": 1.0}) + "\n")
+    with pytest.raises(ValueError, match="no validation line"):
+        read_curve(tmp_path / "none")

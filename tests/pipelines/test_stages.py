@@ -77,20 +77,35 @@ def test_demo_pipeline_shape(tmp_path):
     assert all(not p.is_complete(s)[0] for s in p.stages)
 
 
-def test_ablation_and_kitti_pipelines_build(tmp_path):
-    import argparse
-
+def test_ablation_pipeline_builds(tmp_path):
     from pipelines import ablation
 
-    args = argparse.Namespace(out=tmp_path, train_drives=2, frames=12, test_drives=1, test_frames=12, steps=5, batch=2, height=64, width=128,
-                              seeds=[0, 1], jobs=1)
-    names = [s.name for s in ablation.build(args).stages]
-    assert names[:3] == ["synth", "cache-annotated", "cache-raw"] and names[-1] == "table"
-    assert len(names) == 3 + 5 * 2 + 1 and "annotated+lr-seed1" in names
-    args.extra = ["annotated+lr-w15"]
-    stages = {s.name: s for s in ablation.build(args).stages}
-    assert len(stages) == 3 + 6 * 2 + 1 and stages["annotated+lr-w15-seed0"].params["lidar_weight"] == 15.0
-    assert "lidar_weight" not in stages["annotated+lr-seed0"].params
+    import argparse
+
+    args = argparse.Namespace(out=tmp_path, train_drives=2, frames=12, test_drives=1, test_frames=12, steps=8, batch=2, height=64, width=128,
+                              lr=3e-4, seeds=[0, 1, 2], curve_rows=["annotated+lr", "unsupervised"], curve_seeds=[0], curve_steps=16,
+                              curve_every=4, threads=1, jobs=1, force=False)
+    p = ablation.build(args)
+    stages = {s.name: s for s in p.stages}
+    names = list(stages)
+    assert names[:4] == ["synth", "split", "project", "audit"] and names[-1] == "table"
+    caches = ["cache-annotated-zbuffer", "cache-annotated-nearest", "cache-audited-zbuffer", "cache-raw-zbuffer", "cache-val"]
+    assert names[4:9] == caches
+    # Every LiDAR cache is built after the annotated one (its frames) and the audit (its flags).
+    assert all(stages[c].after == ("cache-annotated-zbuffer", "audit") for c in caches[1:4])
+    trained = ablation.training_stages(p)
+    assert trained[:2] == ["curve-annotated+lr-seed0", "curve-unsupervised-seed0"] and len(trained) == 2 + 7 * 3
+    assert stages["table"].after == tuple(trained)
+    # Seeds outermost: the first seven runs are every row at seed 0.
+    assert trained[2:9] == [ablation.run_name(r.name, 0) for r in ablation.ROWS]
+    released, paper = stages["annotated+lr-released-seed1"], stages["annotated+lr-seed1"]
+    assert released.after[0] == "cache-annotated-nearest" and released.params["recipe"] == "released"
+    assert paper.after[0] == "cache-annotated-zbuffer" and paper.params["recipe"] == "paper"
+    assert stages["annotated-seed2"].params["use_lr"] is False and stages["unsupervised-seed0"].params["mode"] == "unsupervised"
+    assert stages["audited+lr-seed0"].after[0] == "cache-audited-zbuffer"
+    assert stages["curve-unsupervised-seed0"].params["max_steps"] == 16 and stages["curve-unsupervised-seed0"].params["val_every"] == 4
+    assert paper.params["max_steps"] == 8 and paper.params["val_every"] == 2
+    assert all(not p.is_complete(s)[0] for s in p.stages)
 
 
 def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
