@@ -35,85 +35,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 from pipelines.ablation_curve import curve_figure, curve_table, order_settles, read_curve
-from pipelines.ablation_table import REGIONS, Claim, claims_table, claim_tests, metrics_table, per_seed_table
+from pipelines.ablation_rows import BUDGET, CLAIMS, CURVE_ROWS, ROW, ROWS, Budget, Row, run_name, train_options
+from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, per_seed_table
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
     SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, sweep_timestamps,
     synth_drives, train_run, write_cache_split, write_split,
 )
-
-
-@dataclass(frozen=True)
-class Row:
-    """One configuration of the ablation.
-
-    Attributes:
-        name: the row's name in the tables.
-        source: the cache's target source (``annotated``, ``raw`` or ``audited``).
-        mode: ``semi``, ``unsupervised`` or ``supervised`` (``semidepth train --mode``).
-        use_lr: the left-right consistency term.
-        recipe: ``paper`` or ``released`` (:mod:`semidepth.losses.recipes`); its target
-            resize picks the cache.
-    """
-
-    name: str
-    source: str
-    mode: str
-    use_lr: bool
-    recipe: str
-
-    @property
-    def cache_key(self) -> str:
-        from semidepth.losses.recipes import RECIPES
-
-        return f"{self.source}-{RECIPES[self.recipe].target_resize}"
-
-
-ROWS = (
-    Row("unsupervised", "annotated", "unsupervised", True, "paper"),
-    Row("supervised", "annotated", "supervised", True, "paper"),
-    Row("raw+lr", "raw", "semi", True, "paper"),
-    Row("annotated", "annotated", "semi", False, "paper"),
-    Row("annotated+lr", "annotated", "semi", True, "paper"),
-    Row("annotated+lr (released)", "annotated", "semi", True, "released"),
-    Row("audited+lr", "audited", "semi", True, "paper"),
-)
-ROW = {r.name: r for r in ROWS}
-CLAIMS = (
-    Claim("semi-supervised beats unsupervised (Table 1)", "annotated+lr", "unsupervised"),
-    Claim("semi-supervised beats supervised (Table 1)", "annotated+lr", "supervised"),
-    Claim("annotated maps beat raw LiDAR as targets (Table 2)", "annotated+lr", "raw+lr"),
-    Claim("the left-right consistency term helps (Table 2)", "annotated+lr", "annotated"),
-    Claim("density vs artifacts: removing raw LiDAR's artifacts helps", "audited+lr", "raw+lr"),
-    Claim("density vs artifacts: annotated maps beat artifact-free raw LiDAR", "annotated+lr", "audited+lr"),
-    Claim("not a claim: the released code's recipe beats the paper's", "annotated+lr (released)", "annotated+lr"),
-)
-CURVE_ROWS = ("annotated+lr", "unsupervised")
-
-
-@dataclass(frozen=True)
-class Budget:
-    """What every run of the ablation trains (the defaults are the measured CPU budget, see
-    ``bench/results/ablation.md``)."""
-
-    steps: int = 400
-    height: int = 64
-    width: int = 128
-    batch: int = 4
-    lr: float = 3e-4
-
-
-BUDGET = Budget()
-
-
-def run_name(row: str, seed: int) -> str:
-    """The stage (and run folder) name of one row x seed: no spaces or brackets."""
-    return f"{row.replace(' (', '-').replace(')', '')}-seed{seed}"
 
 
 def _world(args: argparse.Namespace) -> tuple[list[SynthDrive], list[SynthDrive]]:
@@ -166,10 +98,11 @@ def build(args: argparse.Namespace) -> Pipeline:
                                                          args.jobs, target_resize="nearest"),
                         (val,), after=("synth",), params={"source": "annotated", "target_resize": "nearest", **size}))
 
+    budget = Budget(steps=args.steps, height=args.height, width=args.width, batch=args.batch, lr=args.lr)
+
     def options(row: Row, seed: int, steps: int, val_every: int) -> dict:
-        return dict(encoder="resnet18", height=args.height, width=args.width, batch_size=args.batch, max_steps=steps, epochs=100_000,
-                    lr=args.lr, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe, val_cache=val, val_every=val_every,
-                    checkpoint_every=steps, log_every=25, image_every=steps, progress=False, threads=args.threads)
+        return train_options(row, seed, steps, val_every, budget) | dict(
+            val_cache=val, checkpoint_every=steps, log_every=25, image_every=steps, progress=False, threads=args.threads)
 
     curves = []
     for name in args.curve_rows:

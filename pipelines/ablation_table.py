@@ -20,6 +20,7 @@ import numpy as np
 from scipy import stats
 
 from kittiprep.metrics import METRIC_NAMES
+from pipelines.ablation_rows import Claim
 
 REGIONS = (
     ("sparse", "against the annotated maps (Garg crop)"),
@@ -28,15 +29,6 @@ REGIONS = (
 )
 HIGHER_IS_BETTER = {"a1", "a2", "a3"}
 ALPHA = 0.05
-
-
-@dataclass(frozen=True)
-class Claim:
-    """``better`` beats ``worse`` (row names), as the paper says or as a question asks."""
-
-    text: str
-    better: str
-    worse: str
 
 
 # rows: {row name: [{region: {metric: value or None}} per seed]}
