@@ -30,7 +30,7 @@ from pipelines.steps import (
     train_run, write_split,
 )
 
-TRAIN = SynthDrive("9001", 36, 0)
+TRAIN = (SynthDrive("9001", 36, 0),)
 TEST = SynthDrive("9002", 18, 1)
 # The demo's target (issue 13): held-out Abs Rel against the dense truth within its budget.
 TARGET_ABS_REL = 0.20
@@ -64,14 +64,15 @@ class DemoTraining:
 DEMO_TRAINING = DemoTraining()
 
 
-def build(work: Path, training: DemoTraining, jobs: int, drives_made: tuple[SynthDrive, SynthDrive] = (TRAIN, TEST)) -> Pipeline:
-    """The demo's stages (``drives_made``: the training and the held-out drive)."""
+def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN,
+          test_drive: SynthDrive = TEST) -> Pipeline:
+    """The demo's stages: the training drives and the held-out drive."""
     from semidepth.losses.recipes import RECIPES
 
-    train_drive, test_drive = drives_made
     height, width = training.height, training.width
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
-    drives = [drive_dir(synth, train_drive), drive_dir(synth, test_drive)]
+    trained = [drive_dir(synth, d) for d in train_drives]
+    names = [d.name for d in train_drives]
     annotated = synth / "data_depth_annotated"
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
     target_resize = RECIPES[training.recipe].target_resize
@@ -93,7 +94,7 @@ def build(work: Path, training: DemoTraining, jobs: int, drives_made: tuple[Synt
         curves = rep.learning_curves(run_dir / "metrics.jsonl", work / "learning.png", final=dense, target=TARGET_ABS_REL)
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
         sections = [
-            ("What ran", rep.training_section(config, train_drive.name, train_drive.frames, test_drive.name, test_drive.frames,
+            ("What ran", rep.training_section(config, " and ".join(names), sum(d.frames for d in train_drives), test_drive.name, test_drive.frames,
                                               run_dir / "metrics.jsonl")),
             ("Result", rep.target_line(dense, TARGET_ABS_REL)),
             ("Learning", "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
@@ -105,19 +106,20 @@ def build(work: Path, training: DemoTraining, jobs: int, drives_made: tuple[Synt
                                 f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})"),
             ("Evaluation on the held-out drive", "80 m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
              "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach.\n\n" + rep.metrics_table(rows)),
-            ("Occlusion audit of the training drive", rep.audit_section(audit / train_drive.name)),
+            ("Occlusion audit of the training drives", "\n\n".join(f"{n}:\n\n" + rep.audit_section(audit / n) for n in names)),
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
     stages = [
-        Stage("synth", lambda: synth_drives(synth, [train_drive, test_drive], jobs=jobs), tuple(sweep_timestamps(d) for d in drives),
-              params={"drives": [vars(train_drive), vars(test_drive)]}),
-        Stage("project", lambda: project_drives(drives[:1], proj, jobs), (projected_folder(proj, train_drive.name) / "meta.json",), after=("synth",)),
-        Stage("audit", lambda: audit_drives(drives[:1], annotated, proj, audit, jobs), (audit / train_drive.name / "report.json",), after=("project",),
-              inputs=(projected_folder(proj, train_drive.name),)),
-        Stage("cache", lambda: build_cache(synth / "raw", annotated, [train_drive.name], cache / "train.h5", "audited", height, width, jobs,
+        Stage("synth", lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs),
+              tuple(sweep_timestamps(d) for d in [*trained, drive_dir(synth, test_drive)]),
+              params={"drives": [vars(d) for d in (*train_drives, test_drive)]}),
+        Stage("project", lambda: project_drives(trained, proj, jobs), tuple(projected_folder(proj, n) / "meta.json" for n in names), after=("synth",)),
+        Stage("audit", lambda: audit_drives(trained, annotated, proj, audit, jobs), tuple(audit / n / "report.json" for n in names), after=("project",),
+              inputs=tuple(projected_folder(proj, n) for n in names)),
+        Stage("cache", lambda: build_cache(synth / "raw", annotated, names, cache / "train.h5", "audited", height, width, jobs,
                                            projected=proj, audits=audit, target_resize=target_resize),
-              (cache / "train.h5",), after=("audit",), inputs=(projected_folder(proj, train_drive.name), flags_folder(audit, train_drive.name)),
+              (cache / "train.h5",), after=("audit",), inputs=tuple(f(root, n) for n in names for f, root in ((projected_folder, proj), (flags_folder, audit))),
               params={"height": height, "width": width, "source": "audited", "target_resize": target_resize}),
         Stage("cache-val", lambda: build_cache(synth / "raw", annotated, [test_drive.name], cache / "val.h5", "annotated", height, width, jobs),
               (cache / "val.h5",), after=("synth",), params={"height": height, "width": width, "source": "annotated"}),

@@ -177,7 +177,8 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
                 shutil.copytree(world.out / sub / world.drive_name, root / sub / d.name, dirs_exist_ok=True)
 
     def run() -> list[str]:
-        stages = build(tmp_path, DemoTraining(steps=2, height=64, width=128, batch=2, recipe="released"), jobs=1, drives_made=drives).stages
+        stages = build(tmp_path, DemoTraining(steps=2, height=64, width=128, batch=2, recipe="released"), jobs=1, train_drives=drives[:1],
+                       test_drive=drives[1]).stages
         ran: list[str] = []
         Pipeline(tmp_path, [dataclasses.replace(stages[0], run=synth), *stages[1:]]).run(
             log=lambda line: ran.append(line.split("]")[0][1:]) if "running" in line else None)
