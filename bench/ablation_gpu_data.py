@@ -112,8 +112,8 @@ def copy_eval_files(work: Path, carry: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("data/ablation_gpu"))
-    p.add_argument("--height", type=int, default=128)
-    p.add_argument("--width", type=int, default=256)
+    p.add_argument("--height", type=int, default=64)
+    p.add_argument("--width", type=int, default=128)
     p.add_argument("--reuse", type=Path, default=None, help="a CPU ablation's --out: reuse its synth, projection and audit")
     p.add_argument("--jobs", type=int, default=2)
     # The world: the CPU ablation's defaults (python -m pipelines ablation); change them together.
