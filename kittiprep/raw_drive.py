@@ -6,7 +6,9 @@ The library every stage that reads scans uses (``project``, ``audit-occlusions``
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,7 @@ import numpy as np
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.errors import KittiFormatError
 from kittiprep.geometry.sweep import SweepMotion, sweep_motion
-from kittiprep.io.layout import DrivePaths
+from kittiprep.io.layout import AUTO, DrivePaths
 from kittiprep.io.oxts import read_oxts
 from kittiprep.io.timestamps import read_timestamps
 from kittiprep.io.velodyne import ROW_BYTES, read_scan
@@ -25,12 +27,15 @@ class DriveInputs:
     """A raw drive opened for reading scans.
 
     Attributes:
-        paths: file layout.
+        paths: file layout (the image extension resolved).
         calib: calibration of the day.
-        frames: frame indices that have a scan.
-        t_start, t_mid, t_end: (F,) sweep timing per frame index (None without OXTS deskew).
-        has_oxts: whether ``oxts/data`` exists.
+        frames: frame numbers with every input present (scan, images, OXTS packet when deskewing).
+        t_start, t_mid, t_end: sweep timing indexed by frame number (None without OXTS deskew).
+        has_oxts: whether ``oxts/data`` holds packets.
         bad: one ``"<file>: <reason>"`` per frame left out by ``skip_bad`` (sorted by frame).
+        missing: ``(frame, reason)`` of the frames left out for a missing input (a gap:
+            ``no scan``, ``no image_03``, ``no OXTS packet``), sorted by frame.
+        notice: one line on what was done differently for this drive (no usable OXTS), else "".
     """
 
     paths: DrivePaths
@@ -41,6 +46,16 @@ class DriveInputs:
     t_end: np.ndarray | None
     has_oxts: bool
     bad: tuple[str, ...] = ()
+    missing: tuple[tuple[int, str], ...] = ()
+    notice: str = ""
+
+    @cached_property
+    def frame_set(self) -> frozenset[int]:
+        return frozenset(self.frames)
+
+    @cached_property
+    def missing_reasons(self) -> dict[int, str]:
+        return dict(self.missing)
 
     def scan(self, frame: int) -> np.ndarray:
         return read_scan(self.paths.scan(frame))
@@ -53,13 +68,28 @@ class DriveInputs:
         return sweep_motion(packet, float(self.t_start[frame]), float(self.t_end[frame]), float(self.t_mid[frame]), model)
 
 
+def count_reasons(missing: Iterable[tuple[object, str]]) -> dict[str, int]:
+    """How many frames lack each input: ``{"no scan": 3, "no image_03": 1}`` (a frame may count twice)."""
+    counts: dict[str, int] = {}
+    for _, reason in missing:
+        for part in reason.split(", "):
+            counts[part] = counts.get(part, 0) + 1
+    return dict(sorted(counts.items()))
+
+
+def render_missing(missing: Iterable[tuple[object, str]]) -> str:
+    """``"no scan 3, no image_03 1"`` (or ``"none"``), for one-screen summaries."""
+    counts = count_reasons(missing)
+    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
+
+
 def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     out = []
     for which in ("start", "", "end"):
         path = paths.timestamps("velodyne_points", which)
         stamps = read_timestamps(path)
         if len(stamps) < n_needed:
-            raise KittiFormatError(path, f"expected at least {n_needed} timestamps (one per frame), got {len(stamps)}")
+            raise KittiFormatError(path, f"expected at least {n_needed} timestamps (one per frame number), got {len(stamps)}")
         out.append(stamps)
     start, mid, end = out
     bad = np.nonzero(~(end[:n_needed] > start[:n_needed]))[0]
@@ -68,51 +98,71 @@ def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, n
     return start, mid, end
 
 
-def _frame_fault(paths: DrivePaths, frame: int, cams: tuple[int, ...], deskew: bool) -> KittiFormatError | None:
-    """What the pre-check finds wrong with one frame's files, or None."""
+def _scan_fault(paths: DrivePaths, frame: int) -> KittiFormatError | None:
+    """What the pre-check finds wrong with a frame's scan that is there, or None."""
     size = paths.scan(frame).stat().st_size
     if size == 0 or size % ROW_BYTES:
         return KittiFormatError(paths.scan(frame), f"size {size} bytes: empty or not a multiple of {ROW_BYTES} (x, y, z, r float32)")
-    for cam in cams:
-        if not paths.image(cam, frame).is_file():
-            return KittiFormatError(paths.image(cam, frame), f"image of camera {cam} for frame {frame} is missing")
-    if deskew and not paths.oxts(frame).is_file():
-        return KittiFormatError(paths.oxts(frame), f"OXTS packet of frame {frame} is missing")
     return None
 
 
+def _oxts_unusable(paths: DrivePaths, packets: set[int], scans: set[int]) -> str:
+    """Why the drive's OXTS cannot compensate motion ("" where it can)."""
+    if not paths.oxts_dir.is_dir():
+        return "no OXTS data (oxts/data is missing)"
+    if not packets & scans:
+        return "no usable OXTS data (oxts/data holds no packet of a scanned frame)"
+    return ""
+
+
 def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None,
-               skip_bad: bool = False) -> tuple[DriveInputs, bool]:
+               skip_bad: bool = False, image_ext: str = AUTO) -> tuple[DriveInputs, bool]:
     """Open and validate a drive.
 
-    Checks the folder, the calibration, the presence of each frame's images for the
-    requested cameras, the size of every ``.bin`` (a multiple of 16 bytes, not empty),
-    and, when deskewing, the timestamps and OXTS packets.
+    Frames are numbers (the union of those with a scan or an image of ``cams``): a frame
+    whose scan, image or (when deskewing) OXTS packet is missing is a gap, left out and
+    listed in ``inputs.missing`` with the reason; it never stops the run. A frame whose
+    files are present but malformed (a ``.bin`` that is empty or not a multiple of 16
+    bytes) raises, unless ``skip_bad``.
 
     Args:
-        skip_bad: leave frames with a per-frame fault (scan, image, OXTS packet) out of
-            ``inputs.frames`` and record them in ``inputs.bad`` instead of raising. Faults
-            of the drive as a whole (calibration, timestamps, no scans) still raise.
+        deskew: None = where the drive has usable OXTS data; without it the drive is
+            projected without motion compensation and ``inputs.notice`` says so.
+        skip_bad: leave frames with a malformed file out of ``inputs.frames`` and record them
+            in ``inputs.bad`` instead of raising. Faults of the drive as a whole
+            (calibration, timestamps, no scans) still raise.
+        image_ext: ``png``, ``jpg`` or ``auto`` (see :func:`kittiprep.io.layout.detect_image_ext`).
 
     Returns:
-        ``(inputs, deskew)`` with ``deskew`` resolved (None -> whether OXTS exists).
+        ``(inputs, deskew)`` with ``deskew`` resolved.
 
     Raises:
         KittiFormatError: naming the first bad file and why.
     """
-    paths = DrivePaths.from_folder(drive)
+    paths = DrivePaths.from_folder(drive, image_ext, cams)
     calib = load_calibration(paths.date_dir)
-    all_frames = tuple(paths.frames())
-    if not all_frames:
+    scans = set(paths.frames())
+    if not scans:
         raise KittiFormatError(paths.scan_dir, "no .bin scans in the drive")
-    has_oxts = paths.oxts_dir.is_dir()
+    images = {cam: set(paths.image_frames(cam)) for cam in cams}
+    packets = set(paths.oxts_frames())
+    unusable = _oxts_unusable(paths, packets, scans)
+    notice = ""
     if deskew is None:
-        deskew = has_oxts
-    if deskew and not has_oxts:
-        raise KittiFormatError(paths.oxts_dir, "motion compensation needs OXTS data (or pass --no-deskew)")
-    frames, bad = [], []
-    for frame in all_frames:
-        fault = _frame_fault(paths, frame, cams, deskew)
+        deskew = not unusable
+        if unusable:
+            notice = f"{unusable}: projected without motion compensation"
+    if deskew and unusable:
+        raise KittiFormatError(paths.oxts_dir, f"motion compensation needs OXTS data (or pass --no-deskew): {unusable}")
+    frames, bad, missing = [], [], []
+    for frame in sorted(scans.union(*images.values())):
+        gaps = ([] if frame in scans else ["no scan"]) + [f"no image_0{c}" for c in cams if frame not in images[c]]
+        if deskew and frame in scans and frame not in packets:
+            gaps.append("no OXTS packet")
+        if gaps:
+            missing.append((frame, ", ".join(gaps)))
+            continue
+        fault = _scan_fault(paths, frame)
         if fault is None:
             frames.append(frame)
         elif skip_bad:
@@ -120,6 +170,7 @@ def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None,
         else:
             raise fault
     if not frames:
-        raise KittiFormatError(paths.scan_dir, f"every frame is bad (first: {bad[0]})")
-    timing = _timing(paths, all_frames[-1] + 1) if deskew else (None, None, None)
-    return DriveInputs(paths, calib, tuple(frames), *timing, has_oxts, tuple(bad)), deskew
+        first = bad[0] if bad else f"frame {missing[0][0]}: {missing[0][1]}"
+        raise KittiFormatError(paths.root, f"no frame has all its inputs (first: {first})")
+    timing = _timing(paths, max(frames) + 1) if deskew else (None, None, None)
+    return DriveInputs(paths, calib, tuple(frames), *timing, bool(packets), tuple(bad), tuple(missing), notice), deskew

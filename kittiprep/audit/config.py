@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kittiprep.agreement import MAX_DEPTH, MIN_DEPTH, THRESHOLD
+from kittiprep.io.layout import AUTO, IMAGE_EXTS
 from kittiprep.lidar_maps import ProjectionSpec
 
 
@@ -30,6 +31,7 @@ class AuditConfig:
         figures: how many frames get a Figure-3-like overlay.
         jobs: worker processes (0 = all cores).
         overwrite: replace an existing report folder.
+        image_ext: the drive's images, ``png``, ``jpg`` or ``auto`` (found in the drive).
     """
 
     drive: Path
@@ -44,6 +46,7 @@ class AuditConfig:
     figures: int = 3
     jobs: int = 0
     overwrite: bool = False
+    image_ext: str = AUTO
 
     def __post_init__(self) -> None:
         for name in ("drive", "annotated", "out"):
@@ -57,6 +60,8 @@ class AuditConfig:
             raise ValueError(f"threshold: expected a relative tolerance in (0, 1), got {self.threshold}")
         if not 0 <= self.min_depth < self.max_depth:
             raise ValueError(f"depth range: expected 0 <= min < max, got {self.min_depth} .. {self.max_depth}")
+        if self.image_ext not in (*IMAGE_EXTS, AUTO):
+            raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {self.image_ext!r}")
         if self.figures < 0 or self.jobs < 0:
             raise ValueError(f"figures and jobs: expected non-negative, got {self.figures} and {self.jobs}")
 

@@ -13,6 +13,7 @@ from kittiprep import __version__
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.summary import DISTANCE_BINS, summarize
 from kittiprep.metrics import METRIC_NAMES
+from kittiprep.raw_drive import render_missing
 
 PAPER_RAW_ROW = {"overlap_fraction": 0.5489, "abs_rel": 0.010, "sq_rel": 0.126, "rmse": 1.209, "rmse_log": 0.054, "a1": 0.993, "a2": 0.996, "a3": 0.998}
 
@@ -45,6 +46,8 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
         },
         "paper_raw_lidar_row": PAPER_RAW_ROW,
         "frames_without_annotation": {str(c): f for c, f in result.frames_without_annotation.items()},
+        "skipped_frames": {str(f): r for f, r in result.skipped.items()},
+        "notice": result.notice or None,
         "entries": [{k: _clean(v) for k, v in r.items()} for r in rows],
         "summary": [{k: _clean(v) for k, v in g.items()} for g in summary["groups"]],
     }
@@ -56,7 +59,7 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
         writer.writerows(rows)
         for g in summary["groups"]:
             writer.writerow({k: g.get(k, "") for k in fields})
-    (folder / "summary.txt").write_text(render_summary(summary["groups"], result.frames_without_annotation) + "\n")
+    (folder / "summary.txt").write_text(render_summary(summary["groups"], result.frames_without_annotation, result.skipped, result.notice) + "\n")
     series = {}
     for deskew in result.deskew_variants:
         for cam in cfg.cams:
@@ -67,7 +70,7 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
         artifact_by_distance_plot(folder / "figures" / "artifacts_by_distance.png", DISTANCE_BINS, series, f"{drive.name}: occlusion artifacts by distance")
 
 
-def render_summary(groups: list[dict], without: dict[int, list[int]]) -> str:
+def render_summary(groups: list[dict], without: dict[int, list[int]], skipped: dict[int, str] | None = None, notice: str = "") -> str:
     """A table a person reads: one line per camera and motion compensation, and the paper's row."""
     head = f"{'cam':>3} {'deskew':>6} {'frames':>6} {'points':>9} {'overlap':>8} " + " ".join(f"{m:>8}" for m in METRIC_NAMES) + f" {'artifacts':>9}"
     lines = [head]
@@ -78,4 +81,10 @@ def render_summary(groups: list[dict], without: dict[int, list[int]]) -> str:
     lines.append(f"{'paper (Eigen, raw LiDAR)':>25} {'':>9} {100 * p['overlap_fraction']:>7.2f}% " + " ".join(f"{p[m]:>8.4f}" for m in METRIC_NAMES))
     for cam, frames in without.items():
         lines.append(f"camera {cam}: {len(frames)} frames without an annotated map" + (f" ({frames[:5]}{' ...' if len(frames) > 5 else ''})" if frames else ""))
+    if skipped:
+        some = sorted(skipped)
+        lines.append(f"{len(skipped)} annotated frames skipped, inputs missing: {render_missing(skipped.items())} "
+                     f"({some[:5]}{' ...' if len(some) > 5 else ''}; all in report.json skipped_frames)")
+    if notice:
+        lines.append(f"notice: {notice}")
     return "\n".join(lines)

@@ -28,7 +28,7 @@ from kittiprep.audit.sources import annotated_folder, annotated_frames
 from kittiprep.audit.summary import DISTANCE_BINS, AuditResult, FrameEntry
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, depth_maps
-from kittiprep.io.stage_files import locate, read_meta, read_projected, write_flags, write_meta
+from kittiprep.io.stage_files import locate, projected_map_path, read_meta, read_projected, write_flags, write_meta
 from kittiprep.lidar_maps import ProjectionSpec, agree_with_upstream, frame_maps
 from kittiprep.raw_drive import DriveInputs, open_drive
 
@@ -87,19 +87,23 @@ def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, jo
 def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
     """Audit ``cfg.drive`` and write the report folder ``cfg.out`` (whole or not at all).
 
+    Annotated frames whose scan, image, OXTS packet (when deskewing) or projected map is
+    missing are left out and listed in the result's ``skipped`` (and the report).
+
     Raises:
-        KittiFormatError: bad or missing inputs, naming the file.
+        KittiFormatError: bad inputs, or missing ones the whole drive needs, naming the file.
         FileExistsError: the report folder exists and ``overwrite`` is off.
         ValueError: ``cfg.projection`` disagrees with the ``meta.json`` of ``cfg.projected``.
     """
     t0 = time.perf_counter()
     if cfg.out.exists() and not cfg.overwrite:
         raise FileExistsError(f"{cfg.out}: report folder already exists (use --overwrite to replace it)")
-    inputs, has_deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew if cfg.projected is None else False)
+    inputs, has_deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew if cfg.projected is None else False, image_ext=cfg.image_ext)
     annotated = annotated_folder(cfg.annotated, inputs.paths.name)
-    drive_frames = set(inputs.frames)
-    per_cam = {c: set(annotated_frames(annotated, c, inputs.paths, drive_frames)) for c in cfg.cams}
+    drive_frames, gaps = set(inputs.frames), dict(inputs.missing)
+    per_cam = {c: set(annotated_frames(annotated, c, inputs.paths, drive_frames | set(gaps))) for c in cfg.cams}
     without = {c: sorted(drive_frames - per_cam[c]) for c in cfg.cams}
+    skipped = {f: gaps[f] for f in sorted(set().union(*per_cam.values()) - drive_frames)}
     projected, upstream = None, None
     if cfg.projected is not None:
         kind = VELODYNE_RAW if cfg.projection.occlusion_method is None else VELODYNE_FILTERED
@@ -107,10 +111,15 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
         upstream = read_meta(projected)
         spec = agree_with_upstream(cfg.projection, cfg.cams, upstream, projected.meta)
         variants: tuple[bool | None, ...] = (spec.deskew,)
+        for f in sorted(set().union(*per_cam.values()) - set(skipped)):
+            lacking = [f"no projected map of camera {c}" for c in cfg.cams if projected_map_path(projected, c, f) is None]
+            if lacking:
+                skipped[f] = ", ".join(lacking)
+        skipped = dict(sorted(skipped.items()))
     else:
         variants = (False, True) if cfg.projection.deskew is None and has_deskew else (bool(has_deskew),)
         spec = replace(cfg.projection, deskew=variants[-1])
-    frames = sorted(set().union(*per_cam.values()))
+    frames = sorted(set().union(*per_cam.values()) - set(skipped))
     work = [(f, tuple(c for c in cfg.cams if f in per_cam[c])) for f in frames]
     figure_frames = set(frames[:: max(1, len(frames) // cfg.figures)][: cfg.figures]) if cfg.figures and frames else set()
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
@@ -130,7 +139,7 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
                 entries.extend(part)
                 bar.update(len({e.frame for e in part}))
         entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
-        result = AuditResult(entries, without, variants, time.perf_counter() - t0)
+        result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, inputs.notice)
         write_meta(flags, _flags_meta(cfg, spec, upstream))
         write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
         if cfg.out.exists():

@@ -17,7 +17,8 @@ def annotated_folder(root: Path, drive_name: str) -> DepthMaps:
 
 
 def annotated_frames(maps: DepthMaps, cam: int, drive: DrivePaths, drive_frames: set[int]) -> list[int]:
-    """Frame ids with an annotated map for ``cam``; an id the drive lacks is an error."""
+    """Frame numbers with an annotated map for ``cam``; a number the drive does not know
+    (``drive_frames``: every frame with a scan or an image) is an error."""
     cam_dir = maps.cam_dir(cam)
     if not cam_dir.is_dir():
         raise KittiFormatError(cam_dir, f"annotated maps of camera {cam} are missing")

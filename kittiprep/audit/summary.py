@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,8 @@ class AuditResult:
     frames_without_annotation: dict[int, list[int]]  # per camera
     deskew_variants: tuple[bool | None, ...]
     seconds: float
+    skipped: dict[int, str] = field(default_factory=dict)  # annotated frames left out: frame -> missing input
+    notice: str = ""  # the drive's notice (no usable OXTS)
 
 
 def summarize(entries: list[FrameEntry]) -> dict:

@@ -26,6 +26,7 @@ from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.cache.writer import CacheWriter
 from kittiprep.errors import DiskFullError, KittiFormatError, is_disk_full
 from kittiprep.io.run_lock import lock_path_for, run_lock
+from kittiprep.raw_drive import render_missing
 from kittiprep.workers import shutdown_workers
 
 CHUNK = 4  # samples per worker task: ~4 MB of payload, a fraction of a second of work
@@ -38,10 +39,11 @@ class CacheSummary:
     out: Path
     samples: int
     resumed_from: int
-    missing: list[str] = field(default_factory=list)
+    missing: dict[str, str] = field(default_factory=dict)  # frame key -> the input it lacks
     selection: dict = field(default_factory=dict)
     seconds: float = 0.0
     bytes: int = 0
+    notices: list[str] = field(default_factory=list)  # "<drive>: <notice>" (no usable OXTS)
 
     def render(self) -> str:
         built = self.samples - self.resumed_from
@@ -50,14 +52,15 @@ class CacheSummary:
             f"cache: {self.out}",
             f"  samples {self.samples}" + (f" ({self.resumed_from} kept from an interrupted build)" if self.resumed_from else ""),
             f"  selection: {json.dumps(self.selection)}",
-            f"  frames without targets: {len(self.missing)}",
-            *(f"    {m}" for m in self.missing[:10]),
+            f"  frames without targets: {len(self.missing)}" + (f" ({render_missing(self.missing.items())})" if self.missing else ""),
+            *(f"    {k}: {r}" for k, r in list(self.missing.items())[:10]),
         ]
         if len(self.missing) > 10:
             lines.append(f"    ... and {len(self.missing) - 10} more (all listed in the file's 'missing' attribute)")
         per = self.bytes / self.samples if self.samples else 0
         lines.append(f"  size: {self.bytes / 2**20:.1f} MiB ({per / 2**20:.3f} MiB per sample)")
         lines.append(f"  time: {self.seconds:.1f} s ({fps:.1f} samples/s)")
+        lines += [f"  notice: {n}" for n in self.notices]
         return "\n".join(lines)
 
 
@@ -84,7 +87,8 @@ def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
         "split": split,
         "config": json.dumps(cfg.resolved(), sort_keys=True),
         "selection": json.dumps(plan.selection, sort_keys=True),
-        "missing": json.dumps(list(plan.missing)),
+        "missing": json.dumps(plan.missing),
+        "image_ext": json.dumps(plan.image_ext, sort_keys=True),
         "n_missing": len(plan.missing),
         "deskew": json.dumps(deskew, sort_keys=True),
         "upstream": json.dumps(upstream, sort_keys=True),
@@ -142,8 +146,14 @@ def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progr
     finally:
         with contextlib.suppress(OSError):  # closing a file on a full disk fails too: the first error is the one to report
             writer.close()
-    return CacheSummary(out, writer.done, writer.resumed_from, list(plan.missing), plan.selection,
-                        time.perf_counter() - t0, out.stat().st_size)
+    return CacheSummary(out, writer.done, writer.resumed_from, dict(plan.missing), plan.selection,
+                        time.perf_counter() - t0, out.stat().st_size, plan_notices(plan))
+
+
+def plan_notices(plan: BuildPlan) -> list[str]:
+    """``<drive>: <notice>`` of the drives projected differently (no usable OXTS)."""
+    return [f"{d}: {c.lidar.inputs.notice}" for d, c in sorted(plan.drives.items())
+            if c.lidar is not None and c.lidar.inputs is not None and c.lidar.inputs.notice]
 
 
 def build_cache(cfg: CacheConfig, progress: bool = True) -> CacheSummary:

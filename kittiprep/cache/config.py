@@ -8,6 +8,7 @@ from pathlib import Path
 
 from kittiprep import agreement
 from kittiprep.cache.resize import TARGET_RESIZES
+from kittiprep.io.layout import AUTO, IMAGE_EXTS
 from kittiprep.lidar_maps import MIN_DEPTH, ProjectionSpec
 
 __all__ = ["CacheConfig", "MAX_SIDE", "MIN_DEPTH", "SOURCES"]
@@ -50,6 +51,7 @@ class CacheConfig:
         flags: roots of ``kittiprep audit-occlusions`` outputs with
             ``<drive>/proj_depth/occlusion_flags`` (``audited`` only; empty = audit on the fly
             with the audit's defaults).
+        image_ext: the drives' images, ``png``, ``jpg`` or ``auto`` (found per drive).
     """
 
     raw: Path
@@ -66,6 +68,7 @@ class CacheConfig:
     projection: ProjectionSpec = ProjectionSpec()
     projected: Path | None = None
     flags: tuple[Path, ...] = ()
+    image_ext: str = AUTO
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "raw", Path(self.raw))
@@ -98,6 +101,8 @@ class CacheConfig:
                 raise ValueError(f"{name}: expected an integer in 1..{MAX_SIDE}, got {value!r}")
         if self.target_resize not in TARGET_RESIZES:
             raise ValueError(f"target_resize: expected one of {TARGET_RESIZES}, got {self.target_resize!r}")
+        if self.image_ext not in (*IMAGE_EXTS, AUTO):
+            raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {self.image_ext!r}")
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
         if self.out.name.endswith(".partial"):
@@ -129,7 +134,7 @@ class CacheConfig:
         return {
             "raw": path(self.raw), "out": path(self.out), "annotated": path(self.annotated), "split": path(self.split),
             "drives": list(self.drives), "jobs": self.n_jobs, "overwrite": self.overwrite,
-            "projected": path(self.projected), "flags": [path(p) for p in self.flags],
+            "projected": path(self.projected), "flags": [path(p) for p in self.flags], "image_ext": self.image_ext,
             **self.projection.meta(),
             **self.content(),
         }

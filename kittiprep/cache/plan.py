@@ -1,17 +1,18 @@
 """The build plan: every sample's input files, checked before the cache file is touched.
 
-Everything that can be checked without decoding is checked here (files present, PNG
-headers and trailers, image and map sizes against the calibration, scans and OXTS for
-the LiDAR sources), so bad input stops the build before any output exists. Frames whose
-targets are absent (no annotated map for the ``annotated`` and ``audited`` sources, no
-scan or projected map for the LiDAR sources) are not errors: they are counted and listed.
+Everything that can be checked without decoding is checked here (PNG and JPEG headers
+and trailers, image and map sizes against the calibration, scans for the LiDAR sources),
+so bad input stops the build before any output exists. Frames whose inputs are absent (a
+drive or image not there, no annotated map for the ``annotated`` and ``audited`` sources,
+no scan, OXTS packet or projected map for the LiDAR sources) are not errors: they are
+left out and listed with the reason (``BuildPlan.missing``, the file's ``missing`` attribute).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from kittiprep.cache.config import CacheConfig
@@ -20,7 +21,7 @@ from kittiprep.io.splits import FrameRef, Split, discover_frames, read_split
 from kittiprep.cache.targets import CAMS, LidarInputs
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.errors import KittiFormatError
-from kittiprep.io.images import is_complete_depth_png, png_header, read_depth_png
+from kittiprep.io.images import colour_image_header, is_complete_depth_png, png_header, read_depth_png
 from kittiprep.io.layout import OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DrivePaths, annotated_maps
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta
 from kittiprep.lidar_maps import agree_with_upstream
@@ -64,28 +65,35 @@ class BuildPlan:
     Attributes:
         samples: in cache order.
         drives: drive name -> context.
-        missing: ``<date>/<drive> <frame>`` of the selected frames without targets.
+        missing: ``<date>/<drive> <frame>`` -> reason, of the selected frames left out for a
+            missing input (``no annotated map``, ``no image_03``, ``no scan``, ...).
+        image_ext: drive name -> the extension of the images read (``png`` or ``jpg``).
         selection: how the frames were chosen (JSON-ready: split file, its line counts, drives).
         key: digest of everything that decides the datasets' bytes (a resumed build must match it).
     """
 
     samples: tuple[PlannedSample, ...]
     drives: dict[str, DriveContext]
-    missing: tuple[str, ...]
+    missing: dict[str, str]
     selection: dict
     key: str
+    image_ext: dict[str, str] = field(default_factory=dict)
 
 
 def check_image(path: Path, size: tuple[int, int], what: str) -> None:
-    """Raise KittiFormatError unless ``path`` is a complete 8-bit colour PNG of ``size`` (w, h)."""
+    """Raise KittiFormatError unless ``path`` is a complete 8-bit colour PNG or JPEG of ``size`` (w, h)."""
     if not path.is_file():
         raise KittiFormatError(path, f"{what} is missing")
-    header = png_header(path)
+    kind = "PNG" if path.suffix == ".png" else "JPEG"
+    header = colour_image_header(path)
     if header is None:
-        raise KittiFormatError(path, f"{what} is unreadable: not a complete PNG file")
-    width, height, depth, colour = header
-    if depth != 8 or colour not in (2, 6):
-        raise KittiFormatError(path, f"{what}: expected an 8-bit colour PNG, got bit depth {depth}, colour type {colour}")
+        raise KittiFormatError(path, f"{what} is unreadable: not a complete {kind} file")
+    width, height, colour = header
+    if not colour:
+        if kind == "PNG":
+            _, _, depth, colour_type = png_header(path)
+            raise KittiFormatError(path, f"{what}: expected an 8-bit colour PNG, got bit depth {depth}, colour type {colour_type}")
+        raise KittiFormatError(path, f"{what}: expected an 8-bit colour JPEG (3 components)")
     if (width, height) != tuple(size):
         raise KittiFormatError(path, f"{what}: expected size {size[0]}x{size[1]} (calibration), got {width}x{height}")
 
@@ -97,14 +105,17 @@ def check_depth_map(path: Path, size: tuple[int, int], what: str = "annotated ma
         raise KittiFormatError(path, f"{what} is not a complete 16-bit PNG")
 
 
-def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -> bool:
-    """Whether the frame lacks projected maps (checking those that exist, and the flags)."""
+def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -> str:
+    """What LiDAR input the frame lacks (a scan, an OXTS packet, a projected map), or ""
+    (checking the projected maps that exist, and the flags)."""
     lidar = ctx.lidar
     assert lidar is not None
+    if lidar.inputs is not None and frame not in lidar.inputs.frame_set:
+        return lidar.inputs.missing_reasons.get(frame, "no scan")
     if lidar.projected is not None:
         found = [projected_map_path(lidar.projected, cam, frame) for cam in CAMS]
         if any(p is None for p in found):
-            return True
+            return ", ".join(f"no projected map of camera {cam}" for cam, p in zip(CAMS, found) if p is None)
         for path in found:
             if path.suffix == ".png":
                 check_depth_map(path, size, "projected map")
@@ -115,7 +126,7 @@ def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -
             if header is None or header[2:] != (8, 0) or header[:2] != tuple(size):
                 raise KittiFormatError(flag, f"occlusion flags of camera {cam}, frame {frame}: expected a complete 8-bit grey PNG of "
                                              f"{size[0]}x{size[1]}" + ("" if flag.is_file() else " (missing: audit this drive first)"))
-    return False
+    return ""
 
 
 def _select(cfg: CacheConfig) -> tuple[list[FrameRef], dict]:
@@ -126,19 +137,12 @@ def _select(cfg: CacheConfig) -> tuple[list[FrameRef], dict]:
         selection = {"split": str(cfg.split.resolve()), "format": split.format, "lines": split.lines,
                      "duplicates": split.duplicates, "frames": len(split.frames)}
         return list(split.frames), selection
-    frames = discover_frames(cfg.raw, cfg.drives)
+    frames = discover_frames(cfg.raw, cfg.drives, cfg.image_ext)
     selection = {"drives": list(cfg.drives) or "all drives under the raw root", "frames": len(frames)}
     return frames, selection
 
 
-def _frame_missing(cfg: CacheConfig, ref: FrameRef, image: Path, what: str) -> KittiFormatError:
-    if ref.line and cfg.split is not None:
-        return KittiFormatError(cfg.split, f"line {ref.line}: names frame {ref.frame} of {ref.date}/{ref.drive}, "
-                                           f"which does not exist ({image}: {what} is missing)")
-    return KittiFormatError(image, f"{what} is missing")
-
-
-def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration) -> DriveContext:
+def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration, image_ext: str) -> DriveContext:
     """The drive's LiDAR inputs: the opened drive, or the projected maps (their ``meta.json``
     checked against the request), and the audit's flags."""
     if not cfg.uses_lidar:
@@ -151,7 +155,7 @@ def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration) -> DriveContex
         upstream[kind] = read_meta(projected)
         spec = agree_with_upstream(spec, CAMS, upstream[kind], projected.meta)
     else:
-        inputs, deskew = open_drive(root, CAMS, spec.deskew)
+        inputs, deskew = open_drive(root, CAMS, spec.deskew, image_ext=image_ext)
         spec = replace(spec, deskew=bool(deskew))
     if cfg.flags:
         flags = locate(cfg.flags, name, OCCLUSION_FLAGS, "occlusion flags")
@@ -164,24 +168,30 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
     """Select the frames, check their inputs and resolve every path.
 
     Raises:
-        KittiFormatError: a missing root, split file or drive, a split line naming a frame
-            that does not exist, a missing/unreadable/wrong-size image or annotated map, a
-            bad scan or OXTS packet (LiDAR sources).
-        ValueError: no selected frame has the targets the source needs.
+        KittiFormatError: a missing root or split file, an unreadable/wrong-size image or
+            annotated map, a bad scan (LiDAR sources), a drive holding both .png and .jpg.
+        ValueError: no selected frame has the inputs the source needs.
     """
     if cfg.annotated is not None and not cfg.annotated.is_dir():
         raise KittiFormatError(cfg.annotated, "annotated maps' root does not exist")
     refs, selection = _select(cfg)
     calibs: dict[str, Calibration] = {}
     drives: dict[str, DriveContext] = {}
-    samples, missing = [], []
+    layouts: dict[str, DrivePaths] = {}
+    samples, missing = [], {}
     for ref in refs:
-        paths = DrivePaths.in_raw(cfg.raw, ref.date, ref.drive)
+        if ref.drive not in layouts:
+            layouts[ref.drive] = DrivePaths.in_raw(cfg.raw, ref.date, ref.drive, cfg.image_ext, CAMS)
+        paths = layouts[ref.drive]
         root = paths.root
+        if not root.is_dir():
+            missing[ref.key] = "drive not in the raw root"
+            continue
         images = (paths.image(2, ref.frame), paths.image(3, ref.frame))
-        for cam, image in zip(CAMS, images):
-            if not image.is_file():
-                raise _frame_missing(cfg, ref, image, f"image of camera {cam}")
+        lacking = [f"no image_0{cam}" for cam, image in zip(CAMS, images) if not image.is_file()]
+        if lacking:
+            missing[ref.key] = ", ".join(lacking)
+            continue
         if ref.date not in calibs:
             calibs[ref.date] = load_calibration(root.parent)
         size = calibs[ref.date].image_size
@@ -192,26 +202,29 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
             assert cfg.annotated is not None
             annotated = annotated_maps(cfg.annotated, ref.drive, ref.frame, CAMS, ref.subset)
             if annotated is None:
-                missing.append(ref.key)
+                missing[ref.key] = "no annotated map"
                 continue
             for path in annotated:
                 check_depth_map(path, size)
         if cfg.uses_lidar:
             if cfg.projected is None and not paths.scan(ref.frame).is_file():
-                missing.append(ref.key)
+                missing[ref.key] = "no scan"
                 continue
             if ref.drive not in drives:
-                drives[ref.drive] = _open_drive(cfg, root, calibs[ref.date])
-            if _lidar_frame_missing(drives[ref.drive], ref.frame, size):
-                missing.append(ref.key)
+                drives[ref.drive] = _open_drive(cfg, root, calibs[ref.date], paths.image_ext)
+            reason = _lidar_frame_missing(drives[ref.drive], ref.frame, size)
+            if reason:
+                missing[ref.key] = reason
                 continue
         elif ref.drive not in drives:
             drives[ref.drive] = DriveContext(calibs[ref.date])
         samples.append(PlannedSample(ref, images, annotated))
     if not samples:
-        raise ValueError(f"no frame to cache: none of the {len(refs)} selected frames has {cfg.source} targets"
-                         + (f" (e.g. {missing[0]})" if missing else ""))
-    return BuildPlan(tuple(samples), drives, tuple(missing), selection, plan_key(cfg, samples, drives))
+        first = next(iter(missing.items()), None)
+        raise ValueError(f"no frame to cache: none of the {len(refs)} selected frames has {cfg.source} targets and images"
+                         + (f" (e.g. {first[0]}: {first[1]})" if first else ""))
+    image_ext = {d: layouts[d].image_ext for d in sorted(drives)}
+    return BuildPlan(tuple(samples), drives, missing, selection, plan_key(cfg, samples, drives), image_ext)
 
 
 def plan_key(cfg: CacheConfig, samples: list[PlannedSample], drives: dict[str, DriveContext]) -> str:

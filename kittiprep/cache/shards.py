@@ -24,7 +24,7 @@ import h5py
 import numpy as np
 from joblib import Parallel, delayed, parallel_config
 
-from kittiprep.cache.build import CacheSummary, check_output, root_attributes, write_plan
+from kittiprep.cache.build import CacheSummary, check_output, plan_notices, root_attributes, write_plan
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.plan import BuildPlan, make_plan
 from kittiprep.cache.schema import CHECKSUM, SPARSE_DTYPES, VIEWS, per_sample_fields, sparse_names
@@ -37,7 +37,8 @@ def shard_plans(plan: BuildPlan) -> dict[str, BuildPlan]:
     for drive in dict.fromkeys(s.ref.drive for s in plan.samples):
         samples = tuple(s for s in plan.samples if s.ref.drive == drive)
         key = hashlib.sha256(f"{plan.key}/{drive}".encode()).hexdigest()
-        out[drive] = replace(plan, samples=samples, drives={drive: plan.drives[drive]}, missing=(), key=key)
+        out[drive] = replace(plan, samples=samples, drives={drive: plan.drives[drive]}, missing={}, key=key,
+                             image_ext={drive: plan.image_ext[drive]})
     return out
 
 
@@ -143,4 +144,5 @@ def build_sharded(cfg: CacheConfig, shard_dir: Path | None = None, progress: boo
         Parallel(n_jobs=-1, verbose=5 if progress else 0)(delayed(build_shard)(cfg, sub, paths[d]) for d, sub in shards.items())
     join_shards(cfg, plan, paths, cfg.out)
     size = cfg.out.stat().st_size + sum(p.stat().st_size for p in paths.values())
-    return CacheSummary(cfg.out, len(plan.samples), 0, list(plan.missing), plan.selection, time.perf_counter() - t0, size)
+    return CacheSummary(cfg.out, len(plan.samples), 0, dict(plan.missing), plan.selection, time.perf_counter() - t0, size,
+                        plan_notices(plan))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from kittiprep.commands.common import add_projection_options, projection_spec
+from kittiprep.commands.common import add_image_ext_option, add_projection_options, projection_spec
 
 
 def run(args: argparse.Namespace) -> int:
@@ -16,9 +16,9 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = AuditConfig(drive=args.drive, annotated=args.annotated, out=args.out, cams=tuple(args.cams), projected=args.projected,
                       projection=projection_spec(args), threshold=args.threshold, max_depth=args.max_depth, figures=args.figures,
-                      jobs=args.jobs, overwrite=args.overwrite)
+                      jobs=args.jobs, overwrite=args.overwrite, image_ext=args.image_ext)
     result = run_audit(cfg, progress=not args.quiet)
-    print(render_summary(summarize(result.entries)["groups"], result.frames_without_annotation))
+    print(render_summary(summarize(result.entries)["groups"], result.frames_without_annotation, result.skipped, result.notice))
     print(f"report: {cfg.out / 'report.json'} (and report.csv, summary.txt, figures/) in {result.seconds:.1f} s")
     print(f"flags: {flags_folder(cfg.out, DrivePaths(cfg.drive).name).folder}")
     return 0
@@ -38,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threshold", type=float, default=THRESHOLD, help=f"relative tolerance of agreement (default {THRESHOLD})")
     p.add_argument("--max-depth", type=float, default=MAX_DEPTH)
     p.add_argument("--figures", type=int, default=3, help="frames with an overlay picture")
+    add_image_ext_option(p)
     p.add_argument("--jobs", type=int, default=0)
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--quiet", action="store_true")

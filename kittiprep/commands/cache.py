@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 
-from kittiprep.commands.common import add_projection_options, positive_int, projection_spec
+from kittiprep.commands.common import add_image_ext_option, add_projection_options, positive_int, projection_spec
 
 
 def _dask_client(address: str, workers: int):
@@ -27,7 +27,7 @@ def run_cache(args: argparse.Namespace) -> int:
     spec = projection_spec(args, args.occlusion_method if args.source == "filtered" else None)
     cfg = CacheConfig(raw=args.raw, out=args.out, annotated=args.annotated, split=args.split, drives=tuple(args.drives or ()),
                       source=args.source, height=args.height, width=args.width, jobs=args.jobs, overwrite=args.overwrite,
-                      projection=spec, projected=args.projected, flags=tuple(args.flags or ()),
+                      projection=spec, projected=args.projected, flags=tuple(args.flags or ()), image_ext=args.image_ext,
                       **({} if args.target_resize is None else {"target_resize": args.target_resize}))
     if args.dask is None:
         summary = build_cache(cfg, progress=not args.quiet)
@@ -73,6 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sparse maps to cache size: keep every point, nearest per pixel (zbuffer, the default), or "
                         "nearest-neighbour sampling as the released SemiDepth code (nearest: the source's density)")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
+    add_image_ext_option(p)
     add_projection_options(p, filter_option=False)
     p.add_argument("--overwrite", action="store_true", help="replace an existing cache")
     p.add_argument("--dask", metavar="SCHEDULER", help="build one shard per drive on a Dask cluster (address, or 'local') and join them")

@@ -30,3 +30,11 @@ def projection_spec(args: argparse.Namespace, occlusion_method: str | None = Non
     from kittiprep.lidar_maps import ProjectionSpec
 
     return ProjectionSpec(deskew=args.deskew, velocity_model=args.velocity_model, occlusion_method=occlusion_method)
+
+
+def add_image_ext_option(p: argparse.ArgumentParser) -> None:
+    """``--image-ext``: the drives' images, found per drive unless forced."""
+    from kittiprep.io.layout import AUTO, IMAGE_EXTS
+
+    p.add_argument("--image-ext", choices=[*IMAGE_EXTS, AUTO], default=AUTO,
+                   help="images are .png (raw release) or .jpg (converted, as monodepth2 does); default: found per drive")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from kittiprep.commands.common import add_projection_options, projection_spec
+from kittiprep.commands.common import add_image_ext_option, add_projection_options, projection_spec
 
 
 def run(args: argparse.Namespace) -> int:
@@ -13,7 +13,7 @@ def run(args: argparse.Namespace) -> int:
 
     spec = projection_spec(args, "scan" if args.filter_occlusions else None)
     cfg = ProjectConfig(drive=args.drive, out=args.out, cams=tuple(args.cams), projection=spec, jobs=args.jobs, format=args.format,
-                        overwrite=args.overwrite, skip_bad=args.skip_bad)
+                        overwrite=args.overwrite, skip_bad=args.skip_bad, image_ext=args.image_ext)
     summary = run_projection(cfg, progress=not args.quiet)
     print(summary.render())
     return 0
@@ -25,9 +25,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output root, created if missing (gets <drive>/proj_depth/velodyne_raw/image_0X/)")
     p.add_argument("--cams", type=int, nargs="+", default=[2, 3])
     add_projection_options(p, filter_option=True)
+    add_image_ext_option(p)
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
     p.add_argument("--format", choices=["png", "npz"], default="png")
     p.add_argument("--overwrite", action="store_true", help="redo frames whose outputs exist")
-    p.add_argument("--skip-bad", action="store_true", help="record bad frames in the summary and go on")
+    p.add_argument("--skip-bad", action="store_true", help="record malformed frames in the summary and go on (missing inputs are always skipped and listed)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

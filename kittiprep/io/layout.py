@@ -3,7 +3,7 @@
 Raw drive (:class:`DrivePaths`)::
 
     RAW/<date>/calib_{cam_to_cam,velo_to_cam,imu_to_velo}.txt
-    RAW/<date>/<date>_drive_<NNNN>_sync/image_0X/data/%010d.png, image_0X/timestamps.txt
+    RAW/<date>/<date>_drive_<NNNN>_sync/image_0X/data/%010d.{png,jpg}, image_0X/timestamps.txt
     RAW/<date>/<date>_drive_<NNNN>_sync/velodyne_points/data/%010d.bin, timestamps{,_start,_end}.txt
     RAW/<date>/<date>_drive_<NNNN>_sync/oxts/data/%010d.txt
 
@@ -15,12 +15,18 @@ Depth maps in KITTI's depth layout (:func:`depth_maps`), ``ROOT/[train|val/]<dri
 - ``velodyne_filtered``: ``kittiprep project --filter-occlusions``;
 - ``occlusion_flags``: ``kittiprep audit-occlusions``' per-pixel classes.
 
+Images are ``.png`` (the raw release) or ``.jpg`` (converted, as monodepth2 tells its users
+to do); :func:`detect_image_ext` decides per drive, and :class:`DrivePaths` carries the answer.
+Frames are numbers, not positions: real sync drives have gaps (``2011_09_26_drive_0009_sync``
+lacks scans in the middle), so every listing here returns frame numbers.
+
 Each of our folders carries a ``meta.json`` with the settings that made it.
 Synthetic dense truth: ``TRUTH/<drive>/depth/image_0X/%010d.png`` (:func:`truth_depth_path`).
 """
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,24 +39,88 @@ GROUNDTRUTH = "groundtruth"
 VELODYNE_RAW = "velodyne_raw"
 VELODYNE_FILTERED = "velodyne_filtered"
 OCCLUSION_FLAGS = "occlusion_flags"
+IMAGE_EXTS = ("png", "jpg")  # the raw release's, and monodepth2's converted copies
+AUTO = "auto"  # detect the image extension per drive
+CALIB_FILES = ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt")
 DEPTH_SUBSETS = ("train", "val")  # where KITTI's depth releases put a drive
 META_NAME = "meta.json"
 
 
+def frame_numbers(folder: Path, suffix: str) -> list[int]:
+    """Sorted frame numbers of the ``%010d<suffix>`` files in ``folder`` ([] where it is missing)."""
+    try:
+        with os.scandir(folder) as entries:
+            names = [e.name for e in entries]
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+    n = len(suffix)
+    return sorted(int(name[:-n]) for name in names if name.endswith(suffix) and name[:-n].isdigit())
+
+
+def _image_counts(root: Path, cam: int) -> dict[str, int]:
+    folder = root / f"image_0{cam}" / "data"
+    try:
+        with os.scandir(folder) as entries:
+            suffixes = [e.name.rpartition(".")[2].lower() for e in entries]
+    except (FileNotFoundError, NotADirectoryError):
+        return {}
+    return {ext: n for ext in IMAGE_EXTS if (n := suffixes.count(ext))}
+
+
+def detect_image_ext(root: str | Path, cams: tuple[int, ...] = (2, 3), image_ext: str = AUTO) -> str:
+    """The extension of a drive's images: ``image_ext`` where it is ``png`` or ``jpg``, else
+    the one the ``image_0X/data`` folders of ``cams`` hold.
+
+    A drive folder that does not exist, or holds no image folder at all, gets ``png`` (the
+    callers report its missing frames).
+
+    Raises:
+        KittiFormatError: ``image_ext`` unknown; the image folders hold neither ``.png`` nor
+            ``.jpg`` files, or both (a half-finished conversion: pass ``--image-ext``).
+    """
+    if image_ext in IMAGE_EXTS:
+        return image_ext
+    if image_ext != AUTO:
+        raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {image_ext!r}")
+    root = Path(root)
+    counts: dict[str, int] = {}
+    folders = [root / f"image_0{c}" / "data" for c in cams]
+    for cam in cams:
+        for ext, n in _image_counts(root, cam).items():
+            counts[ext] = counts.get(ext, 0) + n
+    if len(counts) == 1:
+        return next(iter(counts))
+    if len(counts) > 1:
+        found = ", ".join(f"{n} .{ext}" for ext, n in counts.items())
+        raise KittiFormatError(root, f"the images of cameras {list(cams)} are both .png and .jpg ({found}): "
+                                     "pass --image-ext png or --image-ext jpg")
+    if any(f.is_dir() for f in folders):
+        raise KittiFormatError(folders[0].parent.parent, f"no .png or .jpg images in {', '.join(f.relative_to(root).as_posix() for f in folders)}")
+    return "png"
+
+
 @dataclass(frozen=True)
 class DrivePaths:
-    """Files of one raw drive ``RAW/<date>/<date>_drive_<NNNN>_sync``."""
+    """Files of one raw drive ``RAW/<date>/<date>_drive_<NNNN>_sync``; images ``.<image_ext>``."""
 
     root: Path
+    image_ext: str = "png"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "root", Path(self.root))
+        if self.image_ext not in IMAGE_EXTS:
+            raise ValueError(f"image_ext: expected one of {IMAGE_EXTS}, got {self.image_ext!r}")
 
     @classmethod
-    def in_raw(cls, raw: str | Path, date: str, drive_name: str) -> "DrivePaths":
-        """``RAW/<date>/<drive_name>`` (not validated)."""
-        return cls(Path(raw) / date / drive_name)
+    def in_raw(cls, raw: str | Path, date: str, drive_name: str, image_ext: str = "png",
+               cams: tuple[int, ...] = (2, 3)) -> "DrivePaths":
+        """``RAW/<date>/<drive_name>`` (not validated; ``image_ext="auto"``: see :func:`detect_image_ext`)."""
+        root = Path(raw) / date / drive_name
+        return cls(root, detect_image_ext(root, cams, image_ext))
 
     @classmethod
-    def from_folder(cls, folder: str | Path) -> "DrivePaths":
-        """Validate that ``folder`` is a KITTI raw drive folder.
+    def from_folder(cls, folder: str | Path, image_ext: str = AUTO, cams: tuple[int, ...] = (2, 3)) -> "DrivePaths":
+        """Validate that ``folder`` is a KITTI raw drive folder (images: :func:`detect_image_ext`).
 
         Raises:
             KittiFormatError: not a folder, a name not like ``<date>_drive_<NNNN>_sync``,
@@ -63,7 +133,7 @@ class DrivePaths:
             raise KittiFormatError(folder, "not a drive folder: expected a name like 2011_09_26_drive_0001_sync")
         if not (folder / "velodyne_points" / "data").is_dir():
             raise KittiFormatError(folder, "not a drive folder: velodyne_points/data is missing")
-        return cls(folder)
+        return cls(folder, detect_image_ext(folder, cams, image_ext))
 
     @property
     def name(self) -> str:
@@ -97,7 +167,7 @@ class DrivePaths:
         return self.root / f"image_0{cam}" / "data"
 
     def image(self, cam: int, frame: int) -> Path:
-        return self.image_dir(cam) / f"{frame:010d}.png"
+        return self.image_dir(cam) / f"{frame:010d}.{self.image_ext}"
 
     def oxts(self, frame: int) -> Path:
         return self.oxts_dir / f"{frame:010d}.txt"
@@ -107,8 +177,16 @@ class DrivePaths:
         return self.root / sensor / f"timestamps{suffix}.txt"
 
     def frames(self) -> list[int]:
-        """Frame indices that have a Velodyne scan, sorted."""
-        return sorted(int(p.stem) for p in self.scan_dir.glob("*.bin"))
+        """Frame numbers that have a Velodyne scan, sorted."""
+        return frame_numbers(self.scan_dir, ".bin")
+
+    def image_frames(self, cam: int) -> list[int]:
+        """Frame numbers that have an image of ``cam``, sorted."""
+        return frame_numbers(self.image_dir(cam), f".{self.image_ext}")
+
+    def oxts_frames(self) -> list[int]:
+        """Frame numbers that have an OXTS packet, sorted."""
+        return frame_numbers(self.oxts_dir, ".txt")
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ Two split formats are read (the project reads them, it does not ship them):
   ``<date>/<drive> <frame> [l|r]`` per line, the frame zero-padded or not.
 - the SemiDepth authors' 4-column lists (``eigen_test_files_withGT.txt``): left image, right
   image, left annotated map, right annotated map, as paths ending in
-  ``<date>/<drive>/image_02/data/%010d.png`` and
+  ``<date>/<drive>/image_02/data/%010d.png`` (or ``.jpg``) and
   ``data_depth_annotated/{train,val}/<drive>/proj_depth/groundtruth/image_02/%010d.png``.
 
 One sample is one stereo frame (both views), so a frame named twice (``l`` and ``r``, as
@@ -21,13 +21,13 @@ from pathlib import Path
 
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.text import read_text
-from kittiprep.io.layout import DrivePaths
+from kittiprep.io.layout import AUTO, DrivePaths, detect_image_ext
 
 _DATE = r"\d{4}_\d{2}_\d{2}"
 _DRIVE = rf"(?P<drive>(?P<date>{_DATE})_drive_\d{{4}}_sync)"
 _DRIVE_NAME = re.compile(rf"^{_DRIVE}$")
 _DATE_DRIVE = re.compile(rf"^(?P<date2>{_DATE})/{_DRIVE}$")
-_RAW_IMAGE = re.compile(rf"(?:^|/)(?P<date2>{_DATE})/{_DRIVE}/image_0(?P<cam>[23])/data/(?P<frame>\d+)\.png$")
+_RAW_IMAGE = re.compile(rf"(?:^|/)(?P<date2>{_DATE})/{_DRIVE}/image_0(?P<cam>[23])/data/(?P<frame>\d+)\.(?:png|jpg)$")
 _ANNOTATED = re.compile(rf"(?:^|/)(?P<subset>train|val)/{_DRIVE}/proj_depth/groundtruth/image_0(?P<cam>[23])/(?P<frame>\d+)\.png$")
 FORMATS = ("monodepth2", "semidepth")
 
@@ -151,15 +151,16 @@ def read_split(path: str | Path) -> Split:
     return parse_split_text(read_text(path), path)
 
 
-def drive_frames(drive_dir: Path) -> list[int]:
-    """Frame indices of a raw drive: those with a left (``image_02``) image, sorted."""
-    folder = DrivePaths(drive_dir).image_dir(2)
-    if not folder.is_dir():
-        raise KittiFormatError(folder, "not a raw drive: image_02/data is missing")
-    return sorted(int(p.stem) for p in folder.glob("*.png") if p.stem.isdigit())
+def drive_frames(drive_dir: Path, image_ext: str = AUTO) -> list[int]:
+    """Frame numbers of a raw drive: those with an image of camera 2 or 3, sorted (a frame
+    lacking one of them is kept, for the stage to report)."""
+    paths = DrivePaths(drive_dir, detect_image_ext(drive_dir, (2, 3), image_ext))
+    if not paths.image_dir(2).is_dir():
+        raise KittiFormatError(paths.image_dir(2), "not a raw drive: image_02/data is missing")
+    return sorted(set(paths.image_frames(2)) | set(paths.image_frames(3)))
 
 
-def discover_frames(raw: Path, drives: tuple[str, ...] = ()) -> list[FrameRef]:
+def discover_frames(raw: Path, drives: tuple[str, ...] = (), image_ext: str = AUTO) -> list[FrameRef]:
     """Every frame of the named drives (or of all drives under ``raw``), by drive then frame.
 
     Raises:
@@ -181,6 +182,6 @@ def discover_frames(raw: Path, drives: tuple[str, ...] = ()) -> list[FrameRef]:
             raise KittiFormatError(raw, "no drive folders (<date>/<date>_drive_<NNNN>_sync) under the raw root")
     out: dict[tuple[str, int], FrameRef] = {}
     for date, drive in names:
-        for frame in drive_frames(DrivePaths.in_raw(raw, date, drive).root):
+        for frame in drive_frames(raw / date / drive, image_ext):
             out.setdefault((drive, frame), FrameRef(date, drive, frame))
     return list(out.values())

@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW
+from kittiprep.io.layout import AUTO, IMAGE_EXTS, VELODYNE_FILTERED, VELODYNE_RAW
 from kittiprep.lidar_maps import ProjectionSpec
 
 FORMATS = ("png", "npz")
@@ -28,6 +28,7 @@ class ProjectConfig:
         skip_bad: record bad frames and go on instead of stopping.
         kind: output folder under ``proj_depth`` (None: ``velodyne_raw``, or
             ``velodyne_filtered`` with an occlusion filter).
+        image_ext: the drive's images, ``png``, ``jpg`` or ``auto`` (found in the drive).
     """
 
     drive: Path
@@ -39,6 +40,7 @@ class ProjectConfig:
     overwrite: bool = False
     skip_bad: bool = False
     kind: str | None = None
+    image_ext: str = AUTO
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "drive", Path(self.drive))
@@ -48,6 +50,8 @@ class ProjectConfig:
             raise ValueError(f"cams: expected distinct camera indices from 0-3, got {self.cams}")
         if self.format not in FORMATS:
             raise ValueError(f"format: expected one of {FORMATS}, got {self.format!r}")
+        if self.image_ext not in (*IMAGE_EXTS, AUTO):
+            raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {self.image_ext!r}")
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
         if self.kind is None:

@@ -25,7 +25,7 @@ from kittiprep.io.run_lock import run_lock
 from kittiprep.io.stage_files import write_meta
 from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.project.config import ProjectConfig
-from kittiprep.raw_drive import DriveInputs, open_drive
+from kittiprep.raw_drive import DriveInputs, open_drive, render_missing
 from kittiprep.workers import shutdown_workers
 
 CHUNK = 25
@@ -49,6 +49,8 @@ class ProjectSummary:
     done: int = 0
     skipped: int = 0
     bad: list[str] = field(default_factory=list)
+    missing: dict[int, str] = field(default_factory=dict)
+    notice: str = ""
     points_per_scan: float = 0.0
     filled_per_camera: dict[int, float] = field(default_factory=dict)
     seconds: float = 0.0
@@ -58,18 +60,26 @@ class ProjectSummary:
         fps = self.done / self.seconds if self.seconds > 0 else 0.0
         lines = [
             f"project: {self.drive}",
-            f"  frames {self.frames}: {self.done} projected, {self.skipped} already done, {len(self.bad)} bad",
-            f"  motion compensation: {'on' if self.deskew else 'off'}",
+            f"  frames {self.frames}: {self.done} projected, {self.skipped} already done, {len(self.bad)} bad, "
+            f"{len(self.missing)} with inputs missing",
+            f"  motion compensation: {'on' if self.deskew else 'off'}" + (f" ({self.notice})" if self.notice else ""),
             f"  points per scan: {self.points_per_scan:,.0f}",
         ]
         for cam, filled in sorted(self.filled_per_camera.items()):
             w, h = self.image_size
             lines.append(f"  camera {cam}: {filled:,.0f} pixels filled per frame ({100 * filled / (w * h):.2f}% of {w}x{h})")
         lines.append(f"  time: {self.seconds:.1f} s ({fps:.1f} frames/s)")
+        if self.missing:
+            lines.append(f"  skipped, inputs missing: {render_missing(self.missing.items())} (frames {_some(sorted(self.missing))}; "
+                         "all in meta.json missing_frames)")
         lines += [f"  bad: {b}" for b in self.bad[:10]]
         if len(self.bad) > 10:
             lines.append(f"  ... and {len(self.bad) - 10} more bad frames")
         return "\n".join(lines)
+
+
+def _some(frames: list[int], n: int = 5) -> str:
+    return ", ".join(map(str, frames[:n])) + (" ..." if len(frames) > n else "")
 
 
 def output_maps(cfg: ProjectConfig, drive_name: str) -> DepthMaps:
@@ -136,7 +146,7 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
         OutputLockedError: another live run is writing the same drive's folder.
     """
     t0 = time.perf_counter()
-    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew, skip_bad=cfg.skip_bad)
+    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew, skip_bad=cfg.skip_bad, image_ext=cfg.image_ext)
     spec = replace(cfg.projection, deskew=deskew)
     if cfg.out.exists() and not cfg.out.is_dir():
         raise KittiFormatError(cfg.out, "output path is a file; expected a folder")
@@ -155,8 +165,8 @@ def _run_locked(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, t
     frames = list(inputs.frames)
     chunks = [frames[i : i + CHUNK] for i in range(0, len(frames), CHUNK)]
     jobs = max(1, min(cfg.n_jobs, len(chunks)))
-    summary = ProjectSummary(drive=str(inputs.paths.root), deskew=spec.deskew, frames=len(frames) + len(inputs.bad),
-                             bad=list(inputs.bad), image_size=inputs.calib.image_size)
+    summary = ProjectSummary(drive=str(inputs.paths.root), deskew=spec.deskew, frames=len(frames) + len(inputs.bad) + len(inputs.missing),
+                             bad=list(inputs.bad), missing=dict(inputs.missing), notice=inputs.notice, image_size=inputs.calib.image_size)
     points, filled = [], []
     try:
         tasks = Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_project_chunk)(cfg, inputs, spec, ch) for ch in chunks)
@@ -178,16 +188,18 @@ def _run_locked(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, t
     if points:
         summary.points_per_scan = float(np.mean(points))
         summary.filled_per_camera = {c: float(np.mean([f[i] for f in filled])) for i, c in enumerate(cfg.cams)}
-    _write_meta(cfg, inputs, spec, summary.bad)
+    _write_meta(cfg, inputs, spec, summary.bad)  # missing frames and the notice come from inputs
     summary.seconds = time.perf_counter() - t0
     return summary
 
 
 def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, bad: list[str]) -> None:
     """``<drive>/proj_depth/<kind>/meta.json``: how the maps were made (read by audit and cache),
-    and the frames ``--skip-bad`` left out (``bad_frames``: ``"<file>: <reason>"``)."""
+    the frames ``--skip-bad`` left out (``bad_frames``: ``"<file>: <reason>"``), the frames left out
+    for a missing input (``missing_frames``: frame number -> reason) and the drive's notice."""
     meta = {"generator": "kittiprep project", "version": __version__, **spec.meta(),
             "deskew_reference": "velodyne_points/timestamps.txt (mid-sweep)", "cams": list(cfg.cams), "format": cfg.format,
             "pixel": "(round(u), round(v)), nearest point per pixel", "depth": "camera z in metres",
-            "bad_frames": list(bad)}
+            "image_ext": inputs.paths.image_ext, "bad_frames": list(bad),
+            "missing_frames": {str(f): r for f, r in inputs.missing}, "notice": inputs.notice or None}
     write_meta(output_maps(cfg, inputs.paths.name), meta)

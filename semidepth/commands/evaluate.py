@@ -13,11 +13,13 @@ def run(args: argparse.Namespace) -> int:
     settings = EvalSettings(crop=args.crop, min_depth=args.min_depth, max_depth=args.max_depth)
     if args.cache is not None:
         items, missing = items_from_cache(Path(args.cache), Path(args.raw) if args.raw else None,
-                                          Path(args.annotated) if args.annotated else None, Path(args.truth) if args.truth else None)
+                                          Path(args.annotated) if args.annotated else None, Path(args.truth) if args.truth else None,
+                                          args.image_ext)
     else:
         if not (args.raw and args.annotated and args.split):
             raise ValueError("evaluate: give --cache, or all of --raw, --annotated and --split")
-        items, missing = items_from_split(Path(args.raw), Path(args.annotated), Path(args.split), Path(args.truth) if args.truth else None)
+        items, missing = items_from_split(Path(args.raw), Path(args.annotated), Path(args.split), Path(args.truth) if args.truth else None,
+                                          args.image_ext)
     report = evaluate_checkpoint(Path(args.checkpoint), items, missing, settings, args.height, args.width,
                                  Path(args.out) if args.out else None, progress=not args.quiet, device=args.device)
     print(report.table())
@@ -29,6 +31,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from kittiprep.commands.common import add_image_ext_option
+
     p = sub.add_parser("evaluate", help="score a trained network on the Eigen split (or a cache) with the standard metrics")
     p.add_argument("--checkpoint", required=True, help="RUN_DIR/checkpoints/*.pt or a model file")
     p.add_argument("--cache", default=None, help="test cache (kittiprep cache); truth from its provenance")
@@ -36,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--annotated", default=None, help="annotated depth root ({train,val}/<drive>/proj_depth/groundtruth)")
     p.add_argument("--split", default=None, help="split file (monodepth2 or SemiDepth 4-column format)")
     p.add_argument("--truth", default=None, help="synthetic world only: truth root with <drive>/depth/image_02 (dense truth)")
+    add_image_ext_option(p)
     p.add_argument("--crop", choices=["garg", "eigen", "none"], default="garg")
     p.add_argument("--min-depth", type=float, default=1e-3)
     p.add_argument("--max-depth", type=float, default=80.0)

@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, read_rgb
-from kittiprep.io.layout import DrivePaths, annotated_maps, truth_depth_path
+from kittiprep.io.layout import AUTO, DrivePaths, annotated_maps, truth_depth_path
 from kittiprep.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, evaluate_image, format_table
 from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_inverse_depth
@@ -51,17 +51,30 @@ class EvalReport:
                 "mean": {k: v.as_dict() for k, v in self.means.items()}, "per_image": self.per_image}
 
 
-def frame_item(raw: Path, annotated: Path, truth: Path | None, date: str, drive: str, frame: int, name: str, missing_image: str,
+class DriveLayouts:
+    """The :class:`DrivePaths` of a raw root's drives, the image extension found once per drive."""
+
+    def __init__(self, raw: Path, image_ext: str = AUTO) -> None:
+        self.raw, self.image_ext, self._known = raw, image_ext, {}
+
+    def __call__(self, date: str, drive: str) -> DrivePaths:
+        if drive not in self._known:
+            self._known[drive] = DrivePaths.in_raw(self.raw, date, drive, self.image_ext, (CAM,))
+        return self._known[drive]
+
+
+def frame_item(paths: DrivePaths, annotated: Path, truth: Path | None, frame: int, name: str, missing_image: str,
                subset: str | None = None) -> EvalItem | None:
-    """One frame's left image, annotated map (in ``train/`` or ``val/``, or ``subset``) and dense
-    truth; None where it has no annotated map.
+    """One frame's left image (``.png`` or ``.jpg``, as ``paths`` says), annotated map (in
+    ``train/`` or ``val/``, or ``subset``) and dense truth; None where it has no annotated map.
 
     Raises:
         KittiFormatError: the image does not exist (``missing_image`` says who named it).
     """
-    image = DrivePaths.in_raw(raw, date, drive).image(CAM, frame)
+    image = paths.image(CAM, frame)
     if not image.is_file():
         raise KittiFormatError(image, missing_image)
+    drive = paths.name
     gt = annotated_maps(annotated, drive, frame, (CAM,), subset)
     if gt is None:
         return None
@@ -76,17 +89,20 @@ def _collect(frames) -> tuple[list[EvalItem], list[str]]:
     return items, missing
 
 
-def items_from_split(raw: Path, annotated: Path, split_file: Path, truth: Path | None = None) -> tuple[list[EvalItem], list[str]]:
+def items_from_split(raw: Path, annotated: Path, split_file: Path, truth: Path | None = None,
+                     image_ext: str = AUTO) -> tuple[list[EvalItem], list[str]]:
     """Test images of a split file with an annotated map; the others are returned by name."""
     from kittiprep.io.splits import read_split
 
     split = read_split(split_file)
-    return _collect((ref.key, frame_item(raw, annotated, truth, ref.date, ref.drive, ref.frame, ref.key,
+    layouts = DriveLayouts(raw, image_ext)
+    return _collect((ref.key, frame_item(layouts(ref.date, ref.drive), annotated, truth, ref.frame, ref.key,
                                          f"image named by {split_file} line {ref.line} does not exist", ref.subset))
                     for ref in split.frames)
 
 
-def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | None = None, truth: Path | None = None) -> tuple[list[EvalItem], list[str]]:
+def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | None = None, truth: Path | None = None,
+                     image_ext: str = AUTO) -> tuple[list[EvalItem], list[str]]:
     """The cache's frames as evaluation items (left image, annotated map at full size).
 
     Evaluation uses the ground truth at its own resolution, as the protocol asks, so
@@ -105,7 +121,8 @@ def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | Non
     annotated = annotated or (Path(config["annotated"]) if config.get("annotated") else None)
     if raw is None or annotated is None:
         raise ValueError(f"{cache}: give --raw and --annotated (the cache does not record them)")
-    return _collect((f"{date}/{drive} {frame}", frame_item(raw, annotated, truth, date, drive, frame, f"{date}/{drive} {frame}",
+    layouts = DriveLayouts(raw, image_ext)
+    return _collect((f"{date}/{drive} {frame}", frame_item(layouts(date, drive), annotated, truth, frame, f"{date}/{drive} {frame}",
                                                             "image of a cached frame does not exist"))
                     for date, drive, frame in ids)
 

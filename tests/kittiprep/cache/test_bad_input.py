@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import cv2
+import h5py
 import numpy as np
 import pytest
 
@@ -57,7 +59,6 @@ def _png(array) -> bytes:
      "image of camera 2: expected size 1242x375 (calibration), got 1224x370"),
     (lambda raw, ann, name: _replace(_image(raw, name, 3, 3), _png(np.zeros((375, 1242), np.uint8))),
      "expected an 8-bit colour PNG, got bit depth 8, colour type 0"),
-    (lambda raw, ann, name: _image(raw, name, 3, 5).unlink(), "image of camera 3 is missing"),
     (lambda raw, ann, name: _replace(_map(ann, name, 2, 1), _png(np.ones((370, 1224), np.uint16))),
      "expected size 1242x375, got 1224x370"),
     (lambda raw, ann, name: _replace(_map(ann, name, 3, 0), _png(np.ones((375, 1242), np.uint8))),
@@ -84,17 +85,25 @@ def test_an_image_corrupt_inside_is_found_by_a_worker(small):
     _nothing_left(out)
 
 
-def test_split_line_naming_a_frame_that_does_not_exist(small, tmp_path):
+def test_split_lines_naming_frames_that_are_not_there_are_reported(small, tmp_path):
+    """A split naming a frame past the drive's end, a drive not downloaded, a frame without an
+    annotated map or without an image: each left out with its reason, the rest cached."""
     raw, annotated, name, out = small
+    _image(raw, name, 3, 2).unlink()
     split = tmp_path / "split.txt"
-    split.write_text(f"2011_09_26/{name} 1 l\n2011_09_26/{name} 77 l\n")
-    with pytest.raises(KittiFormatError) as err:
-        build_cache(CacheConfig(raw=raw, out=out, annotated=annotated, split=split), progress=False)
-    assert f"split.txt: line 2: names frame 77 of 2011_09_26/{name}, which does not exist" in str(err.value)
+    split.write_text(f"2011_09_26/{name} 1 l\n2011_09_26/{name} 77 l\n2011_09_26/{name} 2 l\n"
+                     "2011_09_26/2011_09_26_drive_0042_sync 1 l\n")
+    summary = build_cache(CacheConfig(raw=raw, out=out, annotated=annotated, split=split), progress=False)
+    assert summary.samples == 1
+    assert summary.missing == {f"2011_09_26/{name} 77": "no image_02, no image_03", f"2011_09_26/{name} 2": "no image_03",
+                               "2011_09_26/2011_09_26_drive_0042_sync 1": "drive not in the raw root"}
+    with h5py.File(out, "r") as f:
+        assert json.loads(f.attrs["missing"]) == summary.missing and f.attrs["n_missing"] == 3
+    assert "frames without targets: 3 (drive not in the raw root 1, no image_02 1, no image_03 2)" in summary.render()
     split.write_text("2011_09_26/2011_09_26_drive_0042_sync 1 l\n")
-    with pytest.raises(KittiFormatError, match="line 1: names frame 1 of 2011_09_26/2011_09_26_drive_0042_sync, which does not exist"):
-        build_cache(CacheConfig(raw=raw, out=out, annotated=annotated, split=split), progress=False)
-    _nothing_left(out)
+    with pytest.raises(ValueError, match="no frame to cache.*2011_09_26_drive_0042_sync 1: drive not in the raw root"):
+        build_cache(CacheConfig(raw=raw, out=tmp_path / "none.h5", annotated=annotated, split=split), progress=False)
+    _nothing_left(tmp_path / "none.h5")
 
 
 def test_output_folder_missing_and_existing_output(small, tmp_path, capsys):

@@ -36,7 +36,7 @@ def test_annotated_cache_holds_exactly_the_resized_inputs(synth_drive, tmp_path,
     annotated = cfg.out / "data_depth_annotated"
     summary = build_cache(CacheConfig(raw=cfg.out / "raw", out=out, annotated=annotated, jobs=1), progress=False)
     assert summary.samples == 2 and summary.resumed_from == 0
-    assert summary.missing == [f"2011_09_26/{cfg.drive_name} {k}" for k in (0, 1, 2, 3, 4, 7, 8, 9, 10, 11)]
+    assert summary.missing == {f"2011_09_26/{cfg.drive_name} {k}": "no annotated map" for k in (0, 1, 2, 3, 4, 7, 8, 9, 10, 11)}
     assert "frames without targets: 10" in summary.render()
     d = datasets(out)
     calib = load_calibration(cfg.out / "raw" / cfg.date)
@@ -204,5 +204,5 @@ def test_split_frames_without_annotations_are_counted_and_listed(synth_drive, tm
     out = tmp_path / "c.h5"
     summary = build_cache(CacheConfig(raw=cfg.out / "raw", out=out, annotated=cfg.out / "data_depth_annotated", split=split, jobs=1),
                           progress=False)
-    assert summary.samples == 2 and summary.missing == [f"2011_09_26/{cfg.drive_name} 2", f"2011_09_26/{cfg.drive_name} 9"]
+    assert summary.samples == 2 and list(summary.missing) == [f"2011_09_26/{cfg.drive_name} 2", f"2011_09_26/{cfg.drive_name} 9"]
     assert datasets(out)["frame_id/frame"].tolist() == [6, 5]  # split order

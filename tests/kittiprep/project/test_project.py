@@ -202,9 +202,7 @@ def _break(drive: DrivePaths, frame: int, data: bytes | None) -> None:
         (lambda d: _break(d, 7, b""), "empty or not a multiple of 16"),
         (lambda d: _break(d, 7, np.array([[1, 2, np.nan, 0]], np.float32).tobytes()), "NaN or inf"),
         (lambda d: _break(d, 7, np.array([[1, 2, np.inf, 0]], np.float32).tobytes()), "NaN or inf"),
-        (lambda d: (d.image(3, 7)).unlink(), "image of camera 3 for frame 7 is missing"),
         (lambda d: (d.date_dir / "calib_velo_to_cam.txt").unlink(), "calib_velo_to_cam.txt: calibration file is missing"),
-        (lambda d: (d.oxts(7)).unlink(), "OXTS packet of frame 7 is missing"),
     ],
 )
 def test_bad_input_stops_with_file_and_reason(long_drive, tmp_path, damage, fragment):
@@ -249,15 +247,16 @@ def test_missing_output_folder_is_created(long_drive, tmp_path):
 def test_skip_bad_skips_what_the_pre_check_finds(long_drive, tmp_path, capsys):
     _break(long_drive, 3, b"")  # empty scan
     _break(long_drive, 7, b"\0" * 33)  # truncated scan
-    long_drive.image(3, 9).unlink()  # missing image
-    long_drive.oxts(11).unlink()  # missing OXTS packet
+    long_drive.image(3, 9).unlink()  # missing image: a gap, skipped with or without --skip-bad
+    long_drive.oxts(11).unlink()  # missing OXTS packet: a gap too
     out = tmp_path / "out"
     summary = run_projection(ProjectConfig(drive=long_drive.root, out=out, jobs=1, skip_bad=True), progress=False)
-    assert summary.frames == 40 and summary.done == 36 and len(summary.bad) == 4
-    for fragment in ("0000000003.bin", "0000000007.bin", "image_03/data/0000000009.png", "0000000011.txt"):
+    assert summary.frames == 40 and summary.done == 36 and len(summary.bad) == 2
+    for fragment in ("0000000003.bin", "0000000007.bin"):
         assert any(fragment in b for b in summary.bad), fragment
+    assert summary.missing == {9: "no image_03", 11: "no OXTS packet"}
     meta = json.loads(depth_maps(out, long_drive.name, "velodyne_raw").meta.read_text())
-    assert meta["bad_frames"] == summary.bad
+    assert meta["bad_frames"] == summary.bad and meta["missing_frames"] == {"9": "no image_03", "11": "no OXTS packet"}
     assert not depth_map_path(out, long_drive.name, "velodyne_raw", 2, 9).exists()
     # Without --skip-bad: one line naming the first bad file, exit 2.
     assert main(["project", "--drive", str(long_drive.root), "--out", str(tmp_path / "strict"), "--quiet"]) == 2
