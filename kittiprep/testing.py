@@ -41,3 +41,27 @@ def replicate_drive(src: DrivePaths, dst_raw: Path, n_frames: int) -> DrivePaths
             out = stamps[idx % len(stamps)] + (idx // len(stamps)) * len(stamps) * period
             write_timestamps(dst.timestamps(sensor, name), out)
     return dst
+
+
+def link_copy_drive(src: DrivePaths, dst_raw: Path, drive: str) -> DrivePaths:
+    """``dst_raw/<date>/<date>_drive_<drive>_sync``: every file a link to ``src``'s (calibration
+    copied), so a test can delete, convert or replace files without touching the source."""
+    dst = DrivePaths(Path(dst_raw) / src.date / f"{src.date}_drive_{drive}_sync")
+    dst.date_dir.mkdir(parents=True, exist_ok=True)
+    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt"):
+        if not (dst.date_dir / name).exists():
+            shutil.copy(src.date_dir / name, dst.date_dir / name)
+    shutil.copytree(src.root, dst.root, copy_function=os.symlink)
+    return dst
+
+
+def convert_images_to_jpg(drive: DrivePaths, cams: tuple[int, ...] = (2, 3), quality: int = 95) -> DrivePaths:
+    """Replace a drive's ``.png`` images by ``.jpg`` ones, as monodepth2's instructions do."""
+    import cv2
+
+    for cam in cams:
+        for png in sorted(drive.image_dir(cam).glob("*.png")):
+            image = cv2.imread(str(png), cv2.IMREAD_COLOR)
+            cv2.imwrite(str(png.with_suffix(".jpg")), image, [cv2.IMWRITE_JPEG_QUALITY, quality])
+            png.unlink()
+    return DrivePaths(drive.root, "jpg")
