@@ -65,3 +65,9 @@ def convert_images_to_jpg(drive: DrivePaths, cams: tuple[int, ...] = (2, 3), qua
             cv2.imwrite(str(png.with_suffix(".jpg")), image, [cv2.IMWRITE_JPEG_QUALITY, quality])
             png.unlink()
     return DrivePaths(drive.root, "jpg")
+
+
+def write_split(path: Path, drives: list[DrivePaths], frames: tuple[int, ...]) -> Path:
+    """A monodepth2 split file naming ``frames`` of each of ``drives`` (left side)."""
+    Path(path).write_text("".join(f"{d.date}/{d.name} {k} l\n" for d in drives for k in frames))
+    return Path(path)

@@ -74,6 +74,26 @@ def per_sample_fields(height: int, width: int) -> tuple[Field, ...]:
     )
 
 
+# Bytes of the targets per view, measured at 256 x 512 (module docstring): the real KITTI
+# frame's annotated map 340 KiB, raw LiDAR 130 KiB, at 8 bytes per target. As fractions of
+# the pixels they estimate a cache's size before it is built (``kittiprep inspect``).
+MEASURED_TARGET_FRACTION = {"annotated": 340 * 1024 / 8 / (256 * 512), "raw": 130 * 1024 / 8 / (256 * 512)}
+PROVENANCE_BYTES = 600  # a sample's provenance JSON, typically 300-600 bytes (paths relative to the roots)
+
+
+def sample_bytes(height: int, width: int, targets_per_view: float) -> float:
+    """Bytes one sample takes in a cache of ``height x width`` with ``targets_per_view`` targets
+    in each view: every per-sample field at its dtype's size (the provenance string at
+    :data:`PROVENANCE_BYTES`), the checksum, both views' offsets and 8 bytes per target
+    (uint32 index + float32 rho). HDF5's own metadata (chunk indices) comes on top, < 1%."""
+    fixed = 0
+    for f in per_sample_fields(height, width):
+        n = int(np.prod(f.shape)) if f.shape else 1
+        fixed += PROVENANCE_BYTES if f.dtype is STR else n * np.dtype(f.dtype).itemsize
+    fixed += 32 + len(VIEWS) * np.dtype(np.int64).itemsize  # checksum, offsets
+    return fixed + len(VIEWS) * targets_per_view * (np.dtype(np.uint32).itemsize + np.dtype(np.float32).itemsize)
+
+
 def sparse_names(view: str) -> tuple[str, str, str]:
     """``(index, rho, offsets)`` dataset names of a view."""
     base = f"targets/{view}"

@@ -20,39 +20,10 @@ from kittiprep.io.images import jpeg_header, read_depth_png, read_rgb
 from kittiprep.io.layout import DrivePaths, depth_maps, detect_image_ext
 from kittiprep.project.config import ProjectConfig
 from kittiprep.project.run import run_projection
-from kittiprep.testing import convert_images_to_jpg, link_copy_drive
+from kittiprep.testing import link_copy_drive, write_split
 from semidepth.evaluation.run import items_from_split
 
-PNG, JPG, GAPS, NO_OXTS = "9001", "9002", "9003", "9004"
-
-
-def _name(cfg, drive: str) -> str:
-    return f"{cfg.date}_drive_{drive}_sync"
-
-
-@pytest.fixture(scope="module")
-def layouts(synth_drive, tmp_path_factory):
-    """Four drives linked from the synthetic one: as is, .jpg images, scans of frames 3 and 6
-    missing (6 is annotated), no oxts/ folder; annotated maps for all four."""
-    cfg, _ = synth_drive
-    root = tmp_path_factory.mktemp("layouts")
-    src = DrivePaths(cfg.out / "raw" / cfg.date / cfg.drive_name)
-    drives = {d: link_copy_drive(src, root / "raw", d) for d in (PNG, JPG, GAPS, NO_OXTS)}
-    drives[JPG] = convert_images_to_jpg(drives[JPG])
-    for frame in (3, 6):
-        drives[GAPS].scan(frame).unlink()
-    shutil.rmtree(drives[NO_OXTS].root / "oxts")
-    ann_src = cfg.out / "data_depth_annotated" / "train" / cfg.drive_name
-    for d in drives:
-        (root / "annotated" / "train").mkdir(parents=True, exist_ok=True)
-        (root / "annotated" / "train" / _name(cfg, d)).symlink_to(ann_src)
-    return cfg, root, drives
-
-
-def _split(root: Path, cfg, drives, frames=(5, 6)) -> Path:
-    path = root / f"split_{'_'.join(drives)}.txt"
-    path.write_text("".join(f"{cfg.date}/{_name(cfg, d)} {k} l\n" for d in drives for k in frames))
-    return path
+PNG, JPG, GAPS, NO_OXTS = "9001", "9002", "9003", "9004"  # as conftest.py builds them
 
 
 def test_image_ext_is_found_per_drive_and_ambiguity_is_one_line(layouts, tmp_path, capsys):
@@ -81,14 +52,14 @@ def test_jpg_gives_the_same_targets_and_nearly_the_same_samples(layouts):
     caches = {}
     for d in (PNG, JPG):
         out = root / f"cache_{d}.h5"
-        build_cache(CacheConfig(raw=root / "raw", out=out, annotated=root / "annotated", split=_split(root, cfg, [d]),
+        build_cache(CacheConfig(raw=root / "raw", out=out, annotated=root / "annotated", split=write_split(root / f"split_{d}.txt", [drives[d]], (5, 6)),
                                 height=64, width=128, jobs=1), progress=False)
         with h5py.File(out, "r") as f:
             caches[d] = ({k: f[k][()] for k in ("targets/left/index", "targets/left/rho", "targets/right/index",
                                                 "targets/right/rho", "bf", "K_left", "original_size", "left", "right")},
                          json.loads(f.attrs["image_ext"]), json.loads(f["provenance"][0])["images"][0])
     (png, png_ext, png_image), (jpg, jpg_ext, jpg_image) = caches[PNG], caches[JPG]
-    assert png_ext == {_name(cfg, PNG): "png"} and jpg_ext == {_name(cfg, JPG): "jpg"}
+    assert png_ext == {drives[PNG].name: "png"} and jpg_ext == {drives[JPG].name: "jpg"}
     assert png_image.endswith(".png") and jpg_image.endswith(".jpg")
     for key in ("targets/left/index", "targets/left/rho", "targets/right/index", "targets/right/rho", "bf", "K_left", "original_size"):
         assert png[key].tobytes() == jpg[key].tobytes(), key
@@ -102,16 +73,16 @@ def test_jpg_drive_through_project_audit_and_evaluate(layouts, tmp_path):
     maps = {}
     for d in (PNG, JPG):
         run_projection(ProjectConfig(drive=drives[d].root, out=tmp_path / d, cams=(2,), jobs=1), progress=False)
-        maps[d] = read_depth_png(depth_maps(tmp_path / d, _name(cfg, d), "velodyne_raw").path(2, 5))
+        maps[d] = read_depth_png(depth_maps(tmp_path / d, drives[d].name, "velodyne_raw").path(2, 5))
     assert np.array_equal(maps[PNG], maps[JPG]) and np.count_nonzero(maps[JPG]) > 1000
-    meta = json.loads(depth_maps(tmp_path / JPG, _name(cfg, JPG), "velodyne_raw").meta.read_text())
+    meta = json.loads(depth_maps(tmp_path / JPG, drives[JPG].name, "velodyne_raw").meta.read_text())
     assert meta["image_ext"] == "jpg"
     result = run_audit(AuditConfig(drive=drives[JPG].root, annotated=root / "annotated", out=tmp_path / "audit", cams=(2,),
                                    projected=tmp_path / JPG, figures=1, jobs=1), progress=False)
     assert sorted({e.frame for e in result.entries}) == [5, 6]
     assert any(p.name.startswith("overlay_") for p in (tmp_path / "audit" / "figures").iterdir())  # drawn over the .jpg
-    items, missing = items_from_split(root / "raw", root / "annotated", _split(root, cfg, [JPG], (4, 5)))
-    assert [i.image.suffix for i in items] == [".jpg"] and missing == [f"{cfg.date}/{_name(cfg, JPG)} 4"]
+    items, missing = items_from_split(root / "raw", root / "annotated", write_split(tmp_path / "s.txt", [drives[JPG]], (4, 5)))
+    assert [i.image.suffix for i in items] == [".jpg"] and missing == [f"{cfg.date}/{drives[JPG].name} 4"]
     assert read_rgb(items[0].image).shape == (375, 1242, 3)  # what predict and evaluate read: any OpenCV image
 
 
@@ -124,9 +95,9 @@ def test_gaps_and_a_drive_without_oxts_through_project_audit_and_cache(layouts, 
     assert "12: 10 projected, 0 already done, 0 bad, 2 with inputs missing" in text
     assert "skipped, inputs missing: no scan 2 (frames 3, 6;" in text
     assert "motion compensation: off (no OXTS data (oxts/data is missing): projected without motion compensation)" in text
-    gaps_meta = json.loads(depth_maps(out, _name(cfg, GAPS), "velodyne_raw").meta.read_text())
+    gaps_meta = json.loads(depth_maps(out, drives[GAPS].name, "velodyne_raw").meta.read_text())
     assert gaps_meta["missing_frames"] == {"3": "no scan", "6": "no scan"} and gaps_meta["deskew"] is True
-    oxts_meta = json.loads(depth_maps(out, _name(cfg, NO_OXTS), "velodyne_raw").meta.read_text())
+    oxts_meta = json.loads(depth_maps(out, drives[NO_OXTS].name, "velodyne_raw").meta.read_text())
     assert oxts_meta["deskew"] is False and "no OXTS data" in oxts_meta["notice"]
     # Audit: annotated frame 6 has no scan (skipped, reported); the OXTS-less drive is audited without deskew.
     gaps = run_audit(AuditConfig(drive=drives[GAPS].root, annotated=root / "annotated", out=tmp_path / "a1", cams=(2,),
@@ -140,11 +111,11 @@ def test_gaps_and_a_drive_without_oxts_through_project_audit_and_cache(layouts, 
     assert no_oxts.deskew_variants == (False,) and "no OXTS data" in no_oxts.notice
     assert "notice: no OXTS data" in (tmp_path / "a2" / "summary.txt").read_text()
     # Cache, raw LiDAR: frame 6 of the gappy drive is left out with its reason; the other drive has no deskew.
-    summary = build_cache(CacheConfig(raw=root / "raw", out=tmp_path / "c.h5", split=_split(root, cfg, [GAPS, NO_OXTS]),
+    summary = build_cache(CacheConfig(raw=root / "raw", out=tmp_path / "c.h5", split=write_split(tmp_path / "s.txt", [drives[GAPS], drives[NO_OXTS]], (5, 6)),
                                       source="raw", height=32, width=64, jobs=1), progress=False)
-    assert summary.samples == 3 and summary.missing == {f"{cfg.date}/{_name(cfg, GAPS)} 6": "no scan"}
-    assert summary.notices == [f"{_name(cfg, NO_OXTS)}: no OXTS data (oxts/data is missing): projected without motion compensation"]
+    assert summary.samples == 3 and summary.missing == {f"{cfg.date}/{drives[GAPS].name} 6": "no scan"}
+    assert summary.notices == [f"{drives[NO_OXTS].name}: no OXTS data (oxts/data is missing): projected without motion compensation"]
     with h5py.File(tmp_path / "c.h5", "r") as f:
         assert json.loads(f.attrs["missing"]) == summary.missing
-        assert json.loads(f.attrs["deskew"]) == {_name(cfg, GAPS): True, _name(cfg, NO_OXTS): False}
+        assert json.loads(f.attrs["deskew"]) == {drives[GAPS].name: True, drives[NO_OXTS].name: False}
     assert "frames without targets: 1 (no scan 1)" in summary.render() and "notice: " in summary.render()

@@ -1,0 +1,1 @@
+"""``kittiprep inspect``: what a KITTI root holds, before a long job (:mod:`.scan` reads, :mod:`.report` tells)."""

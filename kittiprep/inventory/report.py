@@ -1,0 +1,178 @@
+"""What an :class:`~kittiprep.inventory.scan.Inventory` means for the stages: the frames each
+can use (with the reasons the others cannot, in the words the stages record), the disk a
+cache will take, and the one-screen text and JSON of ``kittiprep inspect``."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+from kittiprep.cache.schema import MEASURED_TARGET_FRACTION, sample_bytes
+from kittiprep.inventory.scan import CAMS, DriveFacts, Inventory
+from kittiprep.io.splits import FrameRef, Split
+
+STAGES = ("project", "audit-occlusions", "cache annotated", "cache raw", "evaluate")
+MAX_GAP_LINES = 12
+
+
+def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> str:
+    """What ``stage`` lacks for ``frame`` ("" where it can use it)."""
+    if facts is None:
+        return "drive not in the raw root"
+    cams = (2,) if stage == "evaluate" else CAMS
+    lacking = [f"no image_0{c}" for c in cams if frame not in facts.images[c]]
+    lidar = stage in ("project", "audit-occlusions") or (stage == "cache raw" and inv.projected_root is None)
+    if lidar:
+        if frame not in facts.scans:
+            lacking.append("no scan")
+        elif facts.oxts_usable and frame not in facts.oxts:
+            lacking.append("no OXTS packet")
+    if stage == "cache raw" and inv.projected_root is not None:
+        lacking += [f"no projected map of camera {c}" for c in CAMS if facts.projected is None or frame not in facts.projected[c]]
+    if stage in ("audit-occlusions", "cache annotated", "evaluate"):
+        if facts.annotated is None or any(frame not in facts.annotated[c] for c in cams):
+            lacking.append("no annotated map")
+    return ", ".join(lacking)
+
+
+@dataclass(frozen=True)
+class StageUse:
+    """How many of the selected frames a stage can use, and why the others not."""
+
+    stage: str
+    usable: int
+    reasons: dict[str, int]
+
+
+def stage_use(inv: Inventory, frames: list[FrameRef]) -> list[StageUse]:
+    """Per stage (those whose inputs were given: annotated maps for audit, cache annotated, evaluate)."""
+    stages = [s for s in STAGES if inv.annotated_root is not None or s not in ("audit-occlusions", "cache annotated", "evaluate")]
+    out = []
+    for stage in stages:
+        reasons: Counter = Counter()
+        usable = 0
+        for ref in frames:
+            why = _lacks(inv.drives.get(ref.drive), ref.frame, stage, inv)
+            if why:
+                reasons.update(why.split(", "))
+            else:
+                usable += 1
+        out.append(StageUse(stage, usable, dict(sorted(reasons.items()))))
+    return out
+
+
+def all_frames(inv: Inventory) -> list[FrameRef]:
+    """Every frame of every drive, as a split would name them."""
+    return [FrameRef(f.date, f.name, k) for f in inv.drives.values() for k in sorted(f.frames)]
+
+
+def cache_disk(n_samples: int, height: int, width: int, source: str) -> dict:
+    """Bytes of a cache of ``n_samples`` at ``height x width``: estimated at the measured target
+    density of ``source`` (annotated or raw LiDAR), and the bound with every pixel a target."""
+    fraction = MEASURED_TARGET_FRACTION["annotated" if source == "annotated" else "raw"]
+    per = sample_bytes(height, width, fraction * height * width)
+    bound = sample_bytes(height, width, height * width)
+    return {"samples": n_samples, "height": height, "width": width, "source": source, "bytes_per_sample": round(per),
+            "estimate_bytes": round(per * n_samples), "upper_bound_bytes": round(bound * n_samples),
+            "target_fraction": round(fraction, 4)}
+
+
+def _gap_line(f: DriveFacts, annotated_asked: bool) -> str | None:
+    parts = []
+    if f.ext_error:
+        parts.append(f.ext_error)
+    gaps = f.gaps()
+    if gaps:
+        counts = Counter(r for reason in gaps.values() for r in reason.split(", "))
+        some = sorted(gaps)
+        parts.append(", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + f" (frames {', '.join(map(str, some[:4]))}{' ...' if len(some) > 4 else ''})")
+    if f.oxts is None:
+        parts.append("no OXTS (oxts/data missing): projected without motion compensation")
+    elif not f.oxts_usable:
+        parts.append("OXTS unusable (no packet of a scanned frame): projected without motion compensation")
+    if f.header_problems:
+        parts.append(f"{len(f.header_problems)} bad image headers (first: {f.header_problems[0]})")
+    if annotated_asked and (f.annotated is None or not any(f.annotated.values())):
+        parts.append("no annotated maps")
+    return f"{f.name}: " + "; ".join(parts) if parts else None
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.1f} MiB"
+
+
+def to_json(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict) -> dict:
+    """Everything :func:`render` shows, in full (every gap of every drive)."""
+    drives = []
+    for f in inv.drives.values():
+        drives.append({
+            "date": f.date, "drive": f.name, "frames": len(f.frames), "scans": len(f.scans),
+            "images": {str(c): len(f.images[c]) for c in CAMS}, "image_ext": None if f.ext_error else f.image_ext,
+            "image_ext_error": f.ext_error or None, "image_sizes": {str(c): [list(s) for s in f.sizes.get(c, [])] for c in CAMS},
+            "oxts": None if f.oxts is None else len(f.oxts), "oxts_usable": f.oxts_usable,
+            "missing": {str(k): v for k, v in f.gaps().items()}, "header_problems": f.header_problems,
+            "annotated": None if f.annotated is None else {str(c): len(f.annotated[c]) for c in CAMS},
+            "annotated_subset": f.annotated_subset,
+            "projected": None if f.projected is None else {str(c): len(f.projected[c]) for c in CAMS},
+        })
+    return {
+        "root": str(inv.root), "annotated": str(inv.annotated_root) if inv.annotated_root else None,
+        "projected": str(inv.projected_root) if inv.projected_root else None,
+        "headers_read": "every image" if inv.all_headers else "first and last image per camera and drive",
+        "dates": {d.date: {"drives": sum(1 for f in inv.drives.values() if f.date == d.date), "calib_missing": d.calib_missing,
+                           "calib_error": d.calib_error or None, "image_size": list(d.image_size) if d.image_size else None,
+                           "fx": d.fx} for d in inv.dates.values()},
+        "drives": drives,
+        "split": None if split is None else {"path": str(split.path), "format": split.format, "lines": split.lines,
+                                             "frames": len(split.frames)},
+        "stages": {u.stage: {"usable": u.usable, "not_usable": u.reasons} for u in uses},
+        "cache_disk": disk,
+    }
+
+
+def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict) -> str:
+    """One screen: per date, the drives with gaps, the stages' usable frames, the cache's disk."""
+    facts = list(inv.drives.values())
+    n_frames = sum(len(f.frames) for f in facts)
+    lines = [f"inspect: {inv.root}",
+             f"  {len(inv.dates)} dates, {len(facts)} drives, {n_frames:,} frames "
+             f"(scans {sum(len(f.scans) for f in facts):,}, " + ", ".join(f"image_0{c} {sum(len(f.images[c]) for f in facts):,}" for c in CAMS) + ")",
+             f"  {'date':<11} {'drives':>6} {'frames':>8}  {'image size':<16} {'calibration':<24} images"]
+    for d in inv.dates.values():
+        mine = [f for f in facts if f.date == d.date]
+        sizes = sorted({s for f in mine for c in CAMS for s in f.sizes.get(c, [])})
+        exts = Counter("?" if f.ext_error else f.image_ext for f in mine)
+        calib = (f"fx {d.fx:.4f}, {d.image_size[0]}x{d.image_size[1]}" if d.image_size else "unreadable")
+        if d.calib_missing:
+            calib += f" (missing {', '.join(n.removeprefix('calib_').removesuffix('.txt') for n in d.calib_missing)})"
+        lines.append(f"  {d.date:<11} {len(mine):>6} {sum(len(f.frames) for f in mine):>8,}  "
+                     f"{', '.join(f'{w}x{h}' for w, h in sizes) or '-':<16} {calib:<24} "
+                     + ", ".join(f"{k} {v}" for k, v in sorted(exts.items())))
+        if d.calib_error:
+            lines.append(f"    calibration: {d.calib_error}")
+    gap_lines = [g for f in facts if (g := _gap_line(f, inv.annotated_root is not None))]
+    lines.append(f"  drives with gaps or problems: {len(gap_lines)}")
+    lines += [f"    {g}" for g in gap_lines[:MAX_GAP_LINES]]
+    if len(gap_lines) > MAX_GAP_LINES:
+        lines.append(f"    ... and {len(gap_lines) - MAX_GAP_LINES} more (--json lists all)")
+    if inv.annotated_root is not None:
+        with_maps = [f for f in facts if f.annotated is not None]
+        subsets = Counter(f.annotated_subset for f in with_maps)
+        lines.append(f"  annotated maps ({inv.annotated_root}): {len(with_maps)} of {len(facts)} drives "
+                     f"({', '.join(f'{k} {v}' for k, v in sorted(subsets.items()))}), "
+                     f"{sum(len(f.annotated[2]) for f in with_maps):,} frames (image_02)")
+    if inv.projected_root is not None:
+        with_maps = [f for f in facts if f.projected is not None]
+        lines.append(f"  projected maps ({inv.projected_root}): {len(with_maps)} of {len(facts)} drives, "
+                     f"{sum(len(f.projected[2]) for f in with_maps):,} frames (image_02)")
+    what = f"split {split.path} ({len(split.frames):,} frames, {split.lines:,} lines)" if split else f"all {n_frames:,} frames"
+    lines.append(f"  frames each stage can use, of {what}:")
+    for u in uses:
+        why = ", ".join(f"{k} {v:,}" for k, v in u.reasons.items())
+        lines.append(f"    {u.stage:<17} {u.usable:>8,}" + (f"   not: {why}" if why else ""))
+    lines.append(f"  cache ({disk['source']}, {disk['height']}x{disk['width']}): {disk['samples']:,} samples x "
+                 f"{disk['bytes_per_sample'] / 2**20:.2f} MiB = {_gib(disk['estimate_bytes'])} "
+                 f"(at the real frame's target density {100 * disk['target_fraction']:.1f}%; at most {_gib(disk['upper_bound_bytes'])})")
+    headers = "every image's header" if inv.all_headers else "headers of each camera's first and last image (--all-headers: every image)"
+    lines.append(f"  read: folder listings, {headers}")
+    return "\n".join(lines)

@@ -1,0 +1,189 @@
+"""What a KITTI root holds, read from folder listings and file headers (``kittiprep inspect``).
+
+Nothing is decoded: frames are counted from ``os.scandir`` listings (numbers, not
+positions: real sync drives have gaps), image sizes come from the PNG IHDR chunk or the
+JPEG start-of-frame segment (:func:`kittiprep.io.images.colour_image_header`, tens of
+bytes per file), calibrations are parsed (a few lines per date). By default the headers
+of each camera's first and last image are read (the size of a drive's images, and a
+truncated end); ``all_headers`` reads every image's (one ``open`` per image: on a cold
+disk that is the slow part).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from kittiprep.calibration import load_calibration
+from kittiprep.errors import KittiFormatError
+from kittiprep.io.images import colour_image_header
+from kittiprep.io.layout import (AUTO, CALIB_FILES, DEPTH_SUBSETS, GROUNDTRUTH, VELODYNE_RAW, DrivePaths, detect_image_ext,
+                                 find_depth_maps, frame_numbers)
+from kittiprep.io.splits import parse_drive_name
+
+CAMS = (2, 3)
+
+
+@dataclass
+class DateFacts:
+    """One recording date's folder: its calibration files and what they say."""
+
+    date: str
+    calib_missing: list[str] = field(default_factory=list)
+    calib_error: str = ""
+    image_size: tuple[int, int] | None = None  # (width, height) of the rectified images, from the calibration
+    fx: float | None = None
+
+
+@dataclass
+class DriveFacts:
+    """One drive: which frame numbers have which files, the image extension and sizes.
+
+    Attributes:
+        oxts: frame numbers with an OXTS packet, None without an ``oxts/data`` folder.
+        sizes: per camera, the ``(width, height)`` seen in the headers read.
+        header_problems: ``"<file>: <reason>"`` for headers unreadable, not 8-bit colour,
+            or of another size than the calibration's.
+        annotated, projected: per camera, frame numbers with a map (None: no such folder or not asked).
+        annotated_subset: ``train`` or ``val``, where the annotated maps lie.
+    """
+
+    date: str
+    name: str
+    image_ext: str = "png"
+    ext_error: str = ""
+    scans: set[int] = field(default_factory=set)
+    images: dict[int, set[int]] = field(default_factory=dict)
+    oxts: set[int] | None = None
+    sizes: dict[int, list[tuple[int, int]]] = field(default_factory=dict)
+    header_problems: list[str] = field(default_factory=list)
+    annotated: dict[int, set[int]] | None = None
+    annotated_subset: str | None = None
+    projected: dict[int, set[int]] | None = None
+
+    @property
+    def frames(self) -> set[int]:
+        """Every frame number with a scan or an image."""
+        return self.scans.union(*self.images.values())
+
+    @property
+    def oxts_usable(self) -> bool:
+        """As :func:`kittiprep.raw_drive.open_drive` decides: packets of some scanned frame."""
+        return bool(self.oxts and self.oxts & self.scans)
+
+    def gaps(self) -> dict[int, str]:
+        """Frame number -> the inputs it lacks (the reasons the stages record)."""
+        out = {}
+        deskew = self.oxts_usable
+        for frame in sorted(self.frames):
+            lacking = ([] if frame in self.scans else ["no scan"]) + [f"no image_0{c}" for c in CAMS if frame not in self.images[c]]
+            if deskew and frame in self.scans and frame not in self.oxts:
+                lacking.append("no OXTS packet")
+            if lacking:
+                out[frame] = ", ".join(lacking)
+        return out
+
+
+@dataclass
+class Inventory:
+    """A raw root (and optionally annotated and projected roots) as found."""
+
+    root: Path
+    annotated_root: Path | None
+    projected_root: Path | None
+    dates: dict[str, DateFacts]
+    drives: dict[str, DriveFacts]
+    all_headers: bool
+
+
+def _date_facts(date_dir: Path) -> DateFacts:
+    facts = DateFacts(date_dir.name, [n for n in CALIB_FILES if not (date_dir / n).is_file()])
+    try:
+        calib = load_calibration(date_dir)
+        facts.image_size, facts.fx = calib.image_size, float(calib.K(2)[0, 0])
+    except KittiFormatError as exc:
+        facts.calib_error = str(exc)
+    return facts
+
+
+def _read_headers(facts: DriveFacts, paths: DrivePaths, expected: tuple[int, int] | None, all_headers: bool) -> None:
+    for cam in CAMS:
+        frames = sorted(facts.images[cam])
+        chosen = frames if all_headers else sorted({frames[0], frames[-1]}) if frames else []
+        sizes = set()
+        for frame in chosen:
+            path = paths.image(cam, frame)
+            header = colour_image_header(path)
+            if header is None:
+                facts.header_problems.append(f"{path}: not a complete .{paths.image_ext} file")
+                continue
+            w, h, colour = header
+            sizes.add((w, h))
+            if not colour:
+                facts.header_problems.append(f"{path}: not an 8-bit colour image")
+            elif expected is not None and (w, h) != tuple(expected):
+                facts.header_problems.append(f"{path}: {w}x{h}, the calibration says {expected[0]}x{expected[1]}")
+        facts.sizes[cam] = sorted(sizes)
+
+
+def _maps(root: Path | None, name: str, kind: str, subsets, suffixes: tuple[str, ...]) -> tuple[dict[int, set[int]] | None, str | None]:
+    if root is None:
+        return None, None
+    maps = find_depth_maps(root, name, kind, subsets)
+    if maps is None:
+        return None, None
+    found = {c: set().union(*(frame_numbers(maps.cam_dir(c), s) for s in suffixes)) for c in CAMS}
+    subset = maps.folder.parents[2].name if maps.folder.parents[2] != Path(root) else None
+    return found, subset
+
+
+def drive_facts(raw: Path, date: str, name: str, expected: tuple[int, int] | None, annotated: Path | None = None,
+                projected: Path | None = None, image_ext: str = AUTO, all_headers: bool = False) -> DriveFacts:
+    """What one drive holds (see :class:`DriveFacts`)."""
+    root = Path(raw) / date / name
+    facts = DriveFacts(date, name)
+    try:
+        facts.image_ext = detect_image_ext(root, CAMS, image_ext)
+    except KittiFormatError as exc:
+        facts.ext_error = exc.reason
+    paths = DrivePaths(root, facts.image_ext)
+    facts.scans = set(paths.frames())
+    facts.images = {c: set(paths.image_frames(c)) for c in CAMS}
+    facts.oxts = set(paths.oxts_frames()) if paths.oxts_dir.is_dir() else None
+    if not facts.ext_error:
+        _read_headers(facts, paths, expected, all_headers)
+    facts.annotated, facts.annotated_subset = _maps(annotated, name, GROUNDTRUTH, DEPTH_SUBSETS, (".png",))
+    facts.projected, _ = _maps(projected, name, VELODYNE_RAW, (None, *DEPTH_SUBSETS), (".png", ".npz"))
+    return facts
+
+
+def scan_root(raw: str | Path, annotated: str | Path | None = None, projected: str | Path | None = None,
+              image_ext: str = AUTO, all_headers: bool = False) -> Inventory:
+    """Every date and drive under ``raw`` (``<date>/<date>_drive_<NNNN>_sync``).
+
+    Raises:
+        KittiFormatError: ``raw`` (or a given annotated or projected root) does not exist.
+    """
+    raw = Path(raw)
+    for root, what in ((raw, "raw data root"), (annotated, "annotated maps' root"), (projected, "projected maps' root")):
+        if root is not None and not Path(root).is_dir():
+            raise KittiFormatError(root, f"{what} does not exist")
+    annotated = Path(annotated) if annotated is not None else None
+    projected = Path(projected) if projected is not None else None
+    dates, drives = {}, {}
+    for date_dir in sorted(p for p in raw.iterdir() if p.is_dir()):
+        names = []
+        for drive_dir in sorted(date_dir.iterdir()):
+            try:
+                date, name = parse_drive_name(drive_dir.name)
+            except ValueError:
+                continue
+            if date == date_dir.name and drive_dir.is_dir():
+                names.append(name)
+        if not names:
+            continue
+        dates[date_dir.name] = _date_facts(date_dir)
+        for name in names:
+            drives[name] = drive_facts(raw, date_dir.name, name, dates[date_dir.name].image_size, annotated, projected, image_ext,
+                                       all_headers)
+    return Inventory(raw, annotated, projected, dates, drives, all_headers)

@@ -1,0 +1,91 @@
+"""kittiprep inspect: every planted gap reported, in text and JSON; the disk estimate from the schema."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from kittiprep.cache.schema import sample_bytes
+from kittiprep.cli import main
+from kittiprep.io.layout import DrivePaths
+from kittiprep.testing import link_copy_drive, write_split
+
+PNG, JPG, GAPS, NO_OXTS = "9001", "9002", "9003", "9004"  # as conftest.py builds them
+
+
+@pytest.fixture()
+def planted(layouts, tmp_path):
+    """The four layout drives, plus: image_03 of frame 8 missing and a truncated last image_02 in
+    the .jpg drive, a second date lacking calib_imu_to_velo.txt, no annotated maps for the
+    OXTS-less drive, and a split naming a drive that is not there."""
+    cfg, root, drives = layouts
+    raw = tmp_path / "raw"
+    mine = {d: link_copy_drive(p, raw, d) for d, p in drives.items()}
+    mine[JPG] = DrivePaths(mine[JPG].root, "jpg")
+    mine[JPG].image(3, 8).unlink()
+    last = mine[JPG].image(2, 11)
+    data = last.read_bytes()
+    last.unlink()
+    last.write_bytes(data[: len(data) // 2])
+    other = raw / "2011_09_28"
+    other.mkdir()
+    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt"):
+        shutil.copy(mine[PNG].date_dir / name, other / name)
+    shutil.copytree(mine[PNG].root, other / "2011_09_28_drive_0001_sync", symlinks=True)
+    annotated = tmp_path / "annotated" / "val"
+    annotated.mkdir(parents=True)
+    for d in (PNG, JPG, GAPS):
+        (annotated / mine[d].name).symlink_to(root / "annotated" / "train" / drives[d].name)
+    absent = DrivePaths(raw / cfg.date / f"{cfg.date}_drive_0042_sync")
+    split = write_split(tmp_path / "split.txt", [mine[PNG], mine[JPG], mine[GAPS], mine[NO_OXTS], absent], (5, 6, 8))
+    return raw, tmp_path / "annotated", split, mine
+
+
+def test_inspect_reports_every_planted_gap(planted, capsys):
+    raw, annotated, split, drives = planted
+    assert main(["inspect", str(raw), "--annotated", str(annotated), "--split", str(split), "--resolution", "128x256"]) == 0
+    text = capsys.readouterr().out
+    assert "2 dates, 5 drives, 60 frames (scans 58, image_02 60, image_03 59)" in text
+    assert "2011_09_26       4       48  1242x375         fx 721.5377, 1242x375    jpg 1, png 3" in text
+    assert "2011_09_28       1       12  1242x375         fx 721.5377, 1242x375 (missing imu_to_velo) png 1" in text
+    assert f"{drives[JPG].name}: no image_03 1 (frames 8); 1 bad image headers (first: {drives[JPG].image(2, 11)}: not a complete .jpg file)" in text
+    assert f"{drives[GAPS].name}: no scan 2 (frames 3, 6)" in text
+    assert f"{drives[NO_OXTS].name}: no OXTS (oxts/data missing): projected without motion compensation; no annotated maps" in text
+    assert "2011_09_28_drive_0001_sync: no annotated maps" in text
+    assert "annotated maps (" in text and "3 of 5 drives (val 3), 6 frames (image_02)" in text
+    # 15 split frames: 3 of a drive not there; frame 8 has no annotated map (5 and 6 have), nor image_03 in JPG;
+    # 6 of GAPS has no scan; NO_OXTS has no annotated maps.
+    assert "project                 10   not: drive not in the raw root 3, no image_03 1, no scan 1" in text
+    assert "audit-occlusions         5   not: drive not in the raw root 3, no annotated map 6, no image_03 1, no scan 1" in text
+    assert "cache annotated          6   not: drive not in the raw root 3, no annotated map 6, no image_03 1" in text
+    assert "cache raw               10   not: drive not in the raw root 3, no image_03 1, no scan 1" in text
+    assert "evaluate                 6   not: drive not in the raw root 3, no annotated map 6" in text
+    per = sample_bytes(128, 256, 340 * 1024 / 8 / (256 * 512) * 128 * 256)
+    assert f"cache (annotated, 128x256): 6 samples x {per / 2**20:.2f} MiB" in text
+
+    assert main(["inspect", str(raw), "--annotated", str(annotated), "--split", str(split), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    by_name = {d["drive"]: d for d in doc["drives"]}
+    assert by_name[drives[GAPS].name]["missing"] == {"3": "no scan", "6": "no scan"}
+    assert by_name[drives[JPG].name]["missing"] == {"8": "no image_03"} and by_name[drives[JPG].name]["image_ext"] == "jpg"
+    assert by_name[drives[NO_OXTS].name]["oxts"] is None and by_name[drives[NO_OXTS].name]["annotated"] is None
+    assert doc["dates"]["2011_09_28"]["calib_missing"] == ["calib_imu_to_velo.txt"]
+    assert doc["stages"]["cache annotated"] == {"usable": 6, "not_usable": {"drive not in the raw root": 3, "no annotated map": 6,
+                                                                            "no image_03": 1}}
+    assert doc["cache_disk"]["samples"] == 6 and doc["cache_disk"]["height"] == 256  # the cache's default resolution
+
+
+def test_inspect_all_headers_and_errors(planted, tmp_path, capsys):
+    raw, annotated, split, drives = planted
+    bad = drives[PNG].image(3, 4)
+    bad.unlink()
+    bad.write_bytes(b"\x89PNG not really")
+    assert main(["inspect", str(raw)]) == 0
+    assert str(bad) not in capsys.readouterr().out  # a middle frame: only --all-headers reads it
+    assert main(["inspect", str(raw), "--all-headers", "--json"]) == 0
+    problems = {d["drive"]: d["header_problems"] for d in json.loads(capsys.readouterr().out)["drives"]}
+    assert problems[drives[PNG].name] == [f"{bad}: not a complete .png file"]
+    assert main(["inspect", str(tmp_path / "nowhere")]) == 2
+    assert "raw data root does not exist" in capsys.readouterr().err
