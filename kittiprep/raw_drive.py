@@ -106,13 +106,31 @@ def _scan_fault(paths: DrivePaths, frame: int) -> KittiFormatError | None:
     return None
 
 
-def _oxts_unusable(paths: DrivePaths, packets: set[int], scans: set[int]) -> str:
-    """Why the drive's OXTS cannot compensate motion ("" where it can)."""
-    if not paths.oxts_dir.is_dir():
+def oxts_unusable(packets: set[int] | None, scans: set[int]) -> str:
+    """Why a drive's OXTS cannot compensate motion ("" where it can).
+
+    Args:
+        packets: frame numbers with an OXTS packet; None without an ``oxts/data`` folder.
+        scans: frame numbers with a scan.
+    """
+    if packets is None:
         return "no OXTS data (oxts/data is missing)"
     if not packets & scans:
         return "no usable OXTS data (oxts/data holds no packet of a scanned frame)"
     return ""
+
+
+def frame_gaps(frame: int, scans: set[int], images: dict[int, set[int]], packets: set[int] | None) -> str:
+    """The inputs ``frame`` lacks, as the stages record them (``"no scan, no image_03"``), or "".
+
+    Args:
+        images: camera -> frame numbers with an image.
+        packets: frame numbers with an OXTS packet, or None when not deskewing.
+    """
+    gaps = ([] if frame in scans else ["no scan"]) + [f"no image_0{c}" for c, have in images.items() if frame not in have]
+    if packets is not None and frame in scans and frame not in packets:
+        gaps.append("no OXTS packet")
+    return ", ".join(gaps)
 
 
 def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None,
@@ -146,7 +164,7 @@ def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None,
         raise KittiFormatError(paths.scan_dir, "no .bin scans in the drive")
     images = {cam: set(paths.image_frames(cam)) for cam in cams}
     packets = set(paths.oxts_frames())
-    unusable = _oxts_unusable(paths, packets, scans)
+    unusable = oxts_unusable(packets if paths.oxts_dir.is_dir() else None, scans)
     notice = ""
     if deskew is None:
         deskew = not unusable
@@ -156,11 +174,9 @@ def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None,
         raise KittiFormatError(paths.oxts_dir, f"motion compensation needs OXTS data (or pass --no-deskew): {unusable}")
     frames, bad, missing = [], [], []
     for frame in sorted(scans.union(*images.values())):
-        gaps = ([] if frame in scans else ["no scan"]) + [f"no image_0{c}" for c in cams if frame not in images[c]]
-        if deskew and frame in scans and frame not in packets:
-            gaps.append("no OXTS packet")
+        gaps = frame_gaps(frame, scans, images, packets if deskew else None)
         if gaps:
-            missing.append((frame, ", ".join(gaps)))
+            missing.append((frame, gaps))
             continue
         fault = _scan_fault(paths, frame)
         if fault is None:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from kittiprep.cache.schema import MEASURED_TARGET_FRACTION, sample_bytes
 from kittiprep.inventory.scan import CAMS, DriveFacts, Inventory
 from kittiprep.io.splits import FrameRef, Split
+from kittiprep.raw_drive import frame_gaps
 
 STAGES = ("project", "audit-occlusions", "cache annotated", "cache raw", "evaluate")
 MAX_GAP_LINES = 12
@@ -20,13 +21,13 @@ def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> 
     if facts is None:
         return "drive not in the raw root"
     cams = (2,) if stage == "evaluate" else CAMS
-    lacking = [f"no image_0{c}" for c in cams if frame not in facts.images[c]]
+    images = {c: facts.images[c] for c in cams}
     lidar = stage in ("project", "audit-occlusions") or (stage == "cache raw" and inv.projected_root is None)
     if lidar:
-        if frame not in facts.scans:
-            lacking.append("no scan")
-        elif facts.oxts_usable and frame not in facts.oxts:
-            lacking.append("no OXTS packet")
+        why = frame_gaps(frame, facts.scans, images, None if facts.oxts_unusable else facts.oxts)
+    else:
+        why = frame_gaps(frame, facts.scans | {frame}, images, None)  # the scan is not needed
+    lacking = why.split(", ") if why else []
     if stage == "cache raw" and inv.projected_root is not None:
         lacking += [f"no projected map of camera {c}" for c in CAMS if facts.projected is None or frame not in facts.projected[c]]
     if stage in ("audit-occlusions", "cache annotated", "evaluate"):
@@ -86,10 +87,8 @@ def _gap_line(f: DriveFacts, annotated_asked: bool) -> str | None:
         counts = Counter(r for reason in gaps.values() for r in reason.split(", "))
         some = sorted(gaps)
         parts.append(", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + f" (frames {', '.join(map(str, some[:4]))}{' ...' if len(some) > 4 else ''})")
-    if f.oxts is None:
-        parts.append("no OXTS (oxts/data missing): projected without motion compensation")
-    elif not f.oxts_usable:
-        parts.append("OXTS unusable (no packet of a scanned frame): projected without motion compensation")
+    if f.oxts_unusable:
+        parts.append(f"{f.oxts_unusable}: projected without motion compensation")
     if f.header_problems:
         parts.append(f"{len(f.header_problems)} bad image headers (first: {f.header_problems[0]})")
     if annotated_asked and (f.annotated is None or not any(f.annotated.values())):
@@ -109,7 +108,7 @@ def to_json(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dic
             "date": f.date, "drive": f.name, "frames": len(f.frames), "scans": len(f.scans),
             "images": {str(c): len(f.images[c]) for c in CAMS}, "image_ext": None if f.ext_error else f.image_ext,
             "image_ext_error": f.ext_error or None, "image_sizes": {str(c): [list(s) for s in f.sizes.get(c, [])] for c in CAMS},
-            "oxts": None if f.oxts is None else len(f.oxts), "oxts_usable": f.oxts_usable,
+            "oxts": None if f.oxts is None else len(f.oxts), "oxts_unusable": f.oxts_unusable or None,
             "missing": {str(k): v for k, v in f.gaps().items()}, "header_problems": f.header_problems,
             "annotated": None if f.annotated is None else {str(c): len(f.annotated[c]) for c in CAMS},
             "annotated_subset": f.annotated_subset,

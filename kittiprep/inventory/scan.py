@@ -20,6 +20,7 @@ from kittiprep.io.images import colour_image_header
 from kittiprep.io.layout import (AUTO, CALIB_FILES, DEPTH_SUBSETS, GROUNDTRUTH, VELODYNE_RAW, DrivePaths, detect_image_ext,
                                  find_depth_maps, frame_numbers)
 from kittiprep.io.splits import parse_drive_name
+from kittiprep.raw_drive import frame_gaps, oxts_unusable
 
 CAMS = (2, 3)
 
@@ -67,21 +68,15 @@ class DriveFacts:
         return self.scans.union(*self.images.values())
 
     @property
-    def oxts_usable(self) -> bool:
-        """As :func:`kittiprep.raw_drive.open_drive` decides: packets of some scanned frame."""
-        return bool(self.oxts and self.oxts & self.scans)
+    def oxts_unusable(self) -> str:
+        """Why :func:`kittiprep.raw_drive.open_drive` would not compensate motion ("" where it would)."""
+        return oxts_unusable(self.oxts, self.scans)
 
     def gaps(self) -> dict[int, str]:
-        """Frame number -> the inputs it lacks (the reasons the stages record)."""
-        out = {}
-        deskew = self.oxts_usable
-        for frame in sorted(self.frames):
-            lacking = ([] if frame in self.scans else ["no scan"]) + [f"no image_0{c}" for c in CAMS if frame not in self.images[c]]
-            if deskew and frame in self.scans and frame not in self.oxts:
-                lacking.append("no OXTS packet")
-            if lacking:
-                out[frame] = ", ".join(lacking)
-        return out
+        """Frame number -> the inputs it lacks, as ``project`` records them (motion compensation
+        where the OXTS data is usable)."""
+        packets = None if self.oxts_unusable else self.oxts
+        return {frame: why for frame in sorted(self.frames) if (why := frame_gaps(frame, self.scans, self.images, packets))}
 
 
 @dataclass

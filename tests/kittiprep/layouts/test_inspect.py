@@ -52,7 +52,7 @@ def test_inspect_reports_every_planted_gap(planted, capsys):
     assert "2011_09_28       1       12  1242x375         fx 721.5377, 1242x375 (missing imu_to_velo) png 1" in text
     assert f"{drives[JPG].name}: no image_03 1 (frames 8); 1 bad image headers (first: {drives[JPG].image(2, 11)}: not a complete .jpg file)" in text
     assert f"{drives[GAPS].name}: no scan 2 (frames 3, 6)" in text
-    assert f"{drives[NO_OXTS].name}: no OXTS (oxts/data missing): projected without motion compensation; no annotated maps" in text
+    assert f"{drives[NO_OXTS].name}: no OXTS data (oxts/data is missing): projected without motion compensation; no annotated maps" in text
     assert "2011_09_28_drive_0001_sync: no annotated maps" in text
     assert "annotated maps (" in text and "3 of 5 drives (val 3), 6 frames (image_02)" in text
     # 15 split frames: 3 of a drive not there; frame 8 has no annotated map (5 and 6 have), nor image_03 in JPG;
