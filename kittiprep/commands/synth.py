@@ -11,25 +11,36 @@ def run(args: argparse.Namespace) -> int:
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
 
-    cfg = SynthConfig(out=args.out, frames=args.frames, seed=args.seed, drive=args.drive, jobs=args.jobs, overwrite=args.overwrite,
-                      moving_vehicles=args.moving_vehicles, stereo_check=args.stereo_check)
+    cfg = SynthConfig(out=args.out, frames=args.frames, seed=args.seed, drive=args.drive, date=args.date, jobs=args.jobs,
+                      overwrite=args.overwrite, moving_vehicles=args.moving_vehicles, stereo_check=args.stereo_check,
+                      first_frame=args.first_frame, subset=args.subset, map_window=args.map_window)
     summary = generate(cfg, progress=not args.quiet)
     print(f"synthetic drive written: {summary['drive']}")
-    print(f"  frames {summary['frames']}, {summary['points_per_scan']:.0f} points/scan, "
+    print(f"  {summary['image_size'][0]}x{summary['image_size'][1]} ({cfg.date}), frames {summary['frames']} "
+          f"(from {cfg.first_frame}), {summary['points_per_scan']:.0f} points/scan, "
           f"{summary['annotated_frames']} annotated frames ({100 * summary['annotated_density']:.1f}% of pixels), "
           f"{100 * summary['occluded_fraction']:.1f}% of in-image points occluded, {summary['seconds']:.1f} s")
-    print(f"  annotated maps: {cfg.out / 'data_depth_annotated'}  ground truth: {cfg.out / 'truth' / cfg.drive_name}")
+    print(f"  annotated maps: {cfg.root.annotated_maps(cfg.drive_name, cfg.subset).folder}  ground truth: {cfg.root.truth_drive(cfg.drive_name).folder}")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("synth", help="write a synthetic drive in KITTI's formats, with ground truth")
-    p.add_argument("--out", required=True, help="output root folder")
+    from kittiprep.synth.annotate import WINDOW
+    from kittiprep.synth.kitti_calib import DEFAULT_DATE, RECORDING_DATES
+
+    p = sub.add_parser("synth", help="write a synthetic drive in KITTI's formats, with ground truth (adds it to an existing root)")
+    p.add_argument("--out", required=True, help="output root folder (drives already in it stay)")
     p.add_argument("--frames", type=positive_int, default=50)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--date", choices=RECORDING_DATES, default=DEFAULT_DATE,
+                   help=f"recording day whose rig (calibration, image size) is used (default {DEFAULT_DATE})")
     p.add_argument("--drive", default="9001", help="four-digit drive number (default 9001)")
+    p.add_argument("--first-frame", type=int, default=0, help="index of the drive's first frame (default 0)")
+    p.add_argument("--subset", choices=["train", "val"], default=None,
+                   help="where the annotated maps go (default: where KITTI's depth release files a drive of this name)")
+    p.add_argument("--map-window", type=int, default=WINDOW, help=f"scans accumulated on each side of an annotated map (default {WINDOW}, KITTI's)")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing drive")
+    p.add_argument("--overwrite", action="store_true", help="replace the drive if it exists")
     p.add_argument("--no-moving-vehicles", dest="moving_vehicles", action="store_false", help="a static world: no cars driving")
     p.add_argument("--no-stereo-check", dest="stereo_check", action="store_false",
                    help="annotated maps keep every consistent point, also where stereo matching fails")

@@ -21,7 +21,14 @@ Frames are numbers, not positions: real sync drives have gaps (``2011_09_26_driv
 lacks scans in the middle), so every listing here returns frame numbers.
 
 Each of our folders carries a ``meta.json`` with the settings that made it.
-Synthetic dense truth: ``TRUTH/<drive>/depth/image_0X/%010d.png`` (:func:`truth_depth_path`).
+
+A synthetic root (``kittiprep synth``, ``kittiprep synth-mirror``; :class:`SynthRoot`)::
+
+    ROOT/raw/...                         the raw layout above (RAW = ROOT/raw)
+    ROOT/data_depth_annotated/{train,val}/<drive>/proj_depth/groundtruth/image_0X/%010d.png
+    ROOT/truth/<drive>/...               the world's truth (:class:`TruthDrive`)
+    ROOT/splits/<name>/<file>.txt        (a mirror) the split files given, cut to the frames it holds
+    ROOT/mirror.json                     (a mirror) what was generated from which split lines
 """
 
 from __future__ import annotations
@@ -44,6 +51,21 @@ AUTO = "auto"  # detect the image extension per drive
 CALIB_FILES = ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt")
 DEPTH_SUBSETS = ("train", "val")  # where KITTI's depth releases put a drive
 META_NAME = "meta.json"
+# The 13 drives KITTI's depth releases (data_depth_annotated, data_depth_velodyne) file under
+# val/; every other drive they hold is under train/.
+DEPTH_VAL_DRIVES = frozenset(
+    [f"2011_09_26_drive_{n}_sync" for n in ("0002", "0005", "0013", "0020", "0023", "0036", "0079", "0095", "0113")]
+    + ["2011_09_28_drive_0037_sync", "2011_09_29_drive_0026_sync", "2011_09_30_drive_0016_sync", "2011_10_03_drive_0047_sync"])
+
+
+def depth_subset(drive_name: str) -> str:
+    """``val`` or ``train``: where KITTI's depth releases file a drive's maps."""
+    return "val" if drive_name in DEPTH_VAL_DRIVES else "train"
+
+
+def drive_name(date: str, drive: str) -> str:
+    """``<date>_drive_<NNNN>_sync``."""
+    return f"{date}_drive_{drive}_sync"
 
 
 def frame_numbers(folder: Path, suffix: str) -> list[int]:
@@ -240,6 +262,88 @@ def annotated_maps(root: str | Path, drive_name: str, frame: int, cams: tuple[in
     return None
 
 
+@dataclass(frozen=True)
+class TruthDrive:
+    """The truth of one synthetic drive, ``TRUTH/<drive>/``::
+
+        depth/image_0X/%010d.png    dense true depth (uint16, depth*256, 0 = sky)
+        moving/image_0X/%010d.npz   the moving vehicle seen per pixel
+        lidar/%010d.npz             per-point truth of each scan
+        vehicles.npz, poses_cam02.txt, meta.json
+    """
+
+    folder: Path
+
+    def depth(self, cam: int, frame: int) -> Path:
+        return self.folder / "depth" / f"image_0{cam}" / f"{frame:010d}.png"
+
+    def moving(self, cam: int, frame: int) -> Path:
+        return self.folder / "moving" / f"image_0{cam}" / f"{frame:010d}.npz"
+
+    def lidar(self, frame: int) -> Path:
+        return self.folder / "lidar" / f"{frame:010d}.npz"
+
+    @property
+    def vehicles(self) -> Path:
+        return self.folder / "vehicles.npz"
+
+    @property
+    def poses(self) -> Path:
+        return self.folder / "poses_cam02.txt"
+
+    @property
+    def meta(self) -> Path:
+        return self.folder / META_NAME
+
+
 def truth_depth_path(truth: str | Path, drive_name: str, cam: int, frame: int) -> Path:
     """Synthetic dense truth ``TRUTH/<drive>/depth/image_0X/%010d.png``."""
-    return Path(truth) / drive_name / "depth" / f"image_0{cam}" / f"{frame:010d}.png"
+    return TruthDrive(Path(truth) / drive_name).depth(cam, frame)
+
+
+@dataclass(frozen=True)
+class SynthRoot:
+    """The folders of a synthetic root (see the module docstring)."""
+
+    root: Path
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "root", Path(self.root))
+
+    @property
+    def raw(self) -> Path:
+        return self.root / "raw"
+
+    @property
+    def annotated(self) -> Path:
+        return self.root / "data_depth_annotated"
+
+    @property
+    def truth(self) -> Path:
+        return self.root / "truth"
+
+    @property
+    def splits(self) -> Path:
+        return self.root / "splits"
+
+    @property
+    def manifest(self) -> Path:
+        return self.root / "mirror.json"
+
+    def date_dir(self, date: str) -> Path:
+        return self.raw / date
+
+    def drive(self, date: str, drive_name: str) -> DrivePaths:
+        return DrivePaths.in_raw(self.raw, date, drive_name)
+
+    def annotated_maps(self, drive_name: str, subset: str) -> DepthMaps:
+        return depth_maps(self.annotated, drive_name, GROUNDTRUTH, subset)
+
+    def truth_drive(self, drive_name: str) -> TruthDrive:
+        return TruthDrive(self.truth / drive_name)
+
+    def split_file(self, source: str | Path) -> Path:
+        """Where a mirror writes its cut of split file ``source``: ``splits/<its folder>/<its name>``
+        (``splits/eigen/test_files.txt`` for monodepth2's ``splits/eigen/test_files.txt``)."""
+        source = Path(source)
+        return self.splits / source.parent.name / source.name

@@ -7,17 +7,30 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from kittiprep.io.layout import DEPTH_SUBSETS, SynthRoot, depth_subset
+from kittiprep.io.layout import drive_name as kitti_drive_name
+from kittiprep.synth.annotate import WINDOW
+from kittiprep.synth.kitti_calib import DEFAULT_DATE, check_date
+
 
 @dataclass(frozen=True)
 class SynthConfig:
     """What to generate.
 
     Attributes:
-        out: output root (gets ``raw/``, ``data_depth_annotated/``, ``truth/``).
-        frames: number of frames (annotated maps exist for frames 5 .. frames-6).
+        out: output root (gets ``raw/``, ``data_depth_annotated/``, ``truth/``); other drives
+            already in it stay.
+        frames: number of frames (annotated maps exist for the frames ``map_window`` or more
+            from either end: 5 .. frames-6 by default).
         seed: world seed; the same seed gives the same bytes.
         drive: four-digit drive number.
-        date: recording day (its real KITTI calibration is used).
+        date: recording day, one of KITTI's five: the rig's calibration and image size of that
+            day are used (see :mod:`kittiprep.synth.kitti_calib`).
+        first_frame: index of the drive's first frame (its files are named from there, the
+            timestamp files have a line per index from 0, as a drive cut from a longer one).
+        subset: ``train`` or ``val``, where the annotated maps go (None: where KITTI's depth
+            release files a drive of this name).
+        map_window: scans accumulated on each side of an annotated frame (KITTI: 5).
         jobs: worker processes (0 = all cores).
         overwrite: replace an existing drive of the same name.
         moving_vehicles: cars driving ahead of and towards the ego car (off: a static world).
@@ -29,11 +42,14 @@ class SynthConfig:
     frames: int = 50
     seed: int = 0
     drive: str = "9001"
-    date: str = "2011_09_26"
+    date: str = DEFAULT_DATE
     jobs: int = 0
     overwrite: bool = False
     moving_vehicles: bool = True
     stereo_check: bool = True
+    first_frame: int = 0
+    subset: str | None = None
+    map_window: int = WINDOW
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -43,14 +59,30 @@ class SynthConfig:
             raise ValueError(f"seed: expected a non-negative integer, got {self.seed}")
         if not re.fullmatch(r"\d{4}", self.drive):
             raise ValueError(f"drive: expected four digits like 0001, got {self.drive!r}")
-        if self.date != "2011_09_26":
-            raise ValueError(f"date: only 2011_09_26 (whose calibration is built in) is supported, got {self.date!r}")
+        check_date(self.date)
+        if self.first_frame < 0:
+            raise ValueError(f"first_frame: expected a non-negative index, got {self.first_frame}")
+        if self.subset is None:
+            object.__setattr__(self, "subset", depth_subset(self.drive_name))
+        if self.subset not in DEPTH_SUBSETS:
+            raise ValueError(f"subset: expected one of {DEPTH_SUBSETS}, got {self.subset!r}")
+        if not 0 <= self.map_window <= WINDOW:
+            raise ValueError(f"map_window: expected 0..{WINDOW} scans on each side, got {self.map_window}")
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
 
     @property
     def drive_name(self) -> str:
-        return f"{self.date}_drive_{self.drive}_sync"
+        return kitti_drive_name(self.date, self.drive)
+
+    @property
+    def root(self) -> SynthRoot:
+        return SynthRoot(self.out)
+
+    @property
+    def frame_indices(self) -> range:
+        """The drive's frame indices (file names)."""
+        return range(self.first_frame, self.first_frame + self.frames)
 
     @property
     def n_jobs(self) -> int:

@@ -1,12 +1,12 @@
-"""Write one synthetic drive: KITTI raw layout, depth-benchmark layout, ground truth.
+"""Write one synthetic drive into a root: KITTI raw layout, depth-benchmark layout, ground truth.
 
-Output under ``out``::
+Output under ``out`` (:class:`kittiprep.io.layout.SynthRoot`; other drives and dates in it stay)::
 
-    raw/<date>/calib_{cam_to_cam,velo_to_cam,imu_to_velo}.txt
+    raw/<date>/calib_{cam_to_cam,velo_to_cam,imu_to_velo}.txt   the day's (written once per date, then checked)
     raw/<date>/<drive>/image_0{0..3}/data/%010d.png, image_0X/timestamps.txt
     raw/<date>/<drive>/velodyne_points/data/%010d.bin, timestamps{,_start,_end}.txt
     raw/<date>/<drive>/oxts/data/%010d.txt, timestamps.txt, dataformat.txt
-    data_depth_annotated/train/<drive>/proj_depth/groundtruth/image_0{2,3}/%010d.png
+    data_depth_annotated/{train,val}/<drive>/proj_depth/groundtruth/image_0{2,3}/%010d.png
     truth/<drive>/depth/image_0{2,3}/%010d.png      dense true depth (uint16, depth*256, 0 = sky)
     (the images are exposed at mid-sweep, ``velodyne_points/timestamps.txt``; see timeline.py)
     truth/<drive>/lidar/%010d.npz                   per-point truth of each scan (see below)
@@ -31,27 +31,28 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from kittiprep import __version__
-from kittiprep.calibration import invert_rigid
+from kittiprep.calibration import invert_rigid, load_calibration
 from kittiprep.io.atomic import write_bytes_atomic
 from kittiprep.io.images import write_depth_png, write_gray, write_rgb
-from kittiprep.io.layout import DrivePaths, depth_map_path
+from kittiprep.io.layout import DEPTH_SUBSETS
 from kittiprep.io.oxts import DATAFORMAT, write_oxts
 from kittiprep.io.timestamps import write_timestamps
 from kittiprep.io.velodyne import write_scan
 from kittiprep.synth import kitti_calib
-from kittiprep.synth.annotate import WINDOW, annotated_depth, misregister
+from kittiprep.synth.annotate import annotated_depth, misregister
 from kittiprep.synth.camera import RectifiedCamera, rect0_pose, render, visible_from
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.lidar import Sweep, simulate_sweep
 from kittiprep.synth.oxts_sim import oxts_packets
 from kittiprep.synth.stereo import matchable
 from kittiprep.synth.textures import to_display
-from kittiprep.synth.world import World
+from kittiprep.synth.timeline import with_earlier_frames
+from kittiprep.synth.world import World, builtin_calibration
 
 COLOR_CAMS = (2, 3)
 # Visibility codes in truth/<drive>/lidar/*.npz "visibility" (N, 2) for cams 2 and 3.
 OUTSIDE, VISIBLE, OCCLUDED = 0, 1, 2
-# Frames per task: each task also simulates the +-WINDOW neighbouring sweeps its first and last
+# Frames per task: each task also simulates the +-map_window neighbouring sweeps its first and last
 # annotated frames need, so a few long tasks (one per worker) beat many short ones.
 MIN_CHUNK, MAX_CHUNK = 8, 64
 
@@ -66,10 +67,10 @@ class FrameStats:
 
 
 def _world(cfg: SynthConfig, _cache: dict = {}) -> World:  # noqa: B006 - per-process cache
-    key = (cfg.seed, cfg.frames, cfg.moving_vehicles)
+    key = (cfg.seed, cfg.frames, cfg.moving_vehicles, cfg.date)
     if key not in _cache:
         _cache.clear()
-        _cache[key] = World(cfg.seed, cfg.frames, cfg.moving_vehicles)
+        _cache[key] = World(cfg.seed, cfg.frames, cfg.moving_vehicles, cfg.date)
     return _cache[key]
 
 
@@ -105,16 +106,18 @@ def _save_npz(path, **arrays) -> None:
 def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
     world = _world(cfg)
     calib, tl = world.calib, world.timeline
-    paths = DrivePaths(cfg.out / "raw" / cfg.date / cfg.drive_name)
-    truth = cfg.out / "truth" / cfg.drive_name
-    annot_root = cfg.out / "data_depth_annotated" / "train"
+    paths = cfg.root.drive(cfg.date, cfg.drive_name)
+    truth = cfg.root.truth_drive(cfg.drive_name)
+    annotated_maps = cfg.root.annotated_maps(cfg.drive_name, cfg.subset)
+    window, first = cfg.map_window, cfg.first_frame
     cameras = {c: RectifiedCamera.from_calibration(calib, c) for c in range(4)}
     directions = cameras[0].pixel_directions()  # identical for all four (same K)
     sweeps: dict[int, Sweep] = {}
     stats = []
     for frame in frames:
-        lo, hi = max(0, frame - WINDOW), min(cfg.frames - 1, frame + WINDOW)
-        has_annotation = frame - WINDOW >= 0 and frame + WINDOW < cfg.frames
+        # ``frame`` counts from the drive's first frame; its files are named first + frame.
+        lo, hi = max(0, frame - window), min(cfg.frames - 1, frame + window)
+        has_annotation = frame - window >= 0 and frame + window < cfg.frames
         needed = range(lo, hi + 1) if has_annotation else [frame]
         for k in list(sweeps):
             if k not in needed:
@@ -123,7 +126,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
             if k not in sweeps:
                 sweeps[k] = _sweep(world, cfg, k)
         sweep = sweeps[frame]
-        write_scan(paths.scan(frame), sweep.scan)
+        write_scan(paths.scan(first + frame), sweep.scan)
 
         exposure = float(tl.velo_mid[frame])
         T_world_velo = world.T_world_velo(np.array([exposure]))[0]
@@ -135,12 +138,12 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
             noise_rng = np.random.default_rng([cfg.seed, frame, 10 + c])
             if c in COLOR_CAMS:
                 images[c] = to_display(linear, noise_rng)
-                write_rgb(paths.image(c, frame), images[c])
-                write_depth_png(truth / "depth" / f"image_0{c}" / f"{frame:010d}.png", depths[c])
-                _save_npz(truth / "moving" / f"image_0{c}" / f"{frame:010d}.npz", vehicle=seen)
+                write_rgb(paths.image(c, first + frame), images[c])
+                write_depth_png(truth.depth(c, first + frame), depths[c])
+                _save_npz(truth.moving(c, first + frame), vehicle=seen)
             else:
                 gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
-                write_gray(paths.image(c, frame), to_display(gray, noise_rng))
+                write_gray(paths.image(c, first + frame), to_display(gray, noise_rng))
         if has_annotation:
             accumulated = np.concatenate([
                 misregister(sweeps[k].world_measured, T_world_velo[:3, 3], abs(k - frame), np.random.default_rng([cfg.seed, frame, k, 3]))
@@ -158,51 +161,83 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                     direction = 1 if cameras[other].t_rect[0] > cameras[c].t_rect[0] else -1
                     stereo_ok = matchable(images[c], images[other], depths[c], depths[other], focal_baseline, direction)
                 annotated = annotated_depth(accumulated, invert_rigid(poses[c]), cameras[c].K, depths[c], stereo_ok)
-                write_depth_png(depth_map_path(annot_root, cfg.drive_name, "groundtruth", c, frame), annotated)
+                write_depth_png(annotated_maps.path(c, first + frame), annotated)
                 density.append(float(np.count_nonzero(annotated) / annotated.size))
         T_velo_world = invert_rigid(T_world_velo)
         deskewed = sweep.world_measured @ T_velo_world[:3, :3].T + T_velo_world[:3, 3]
-        _save_npz(truth / "lidar" / f"{frame:010d}.npz", visibility=np.stack(visibility, 1), time=sweep.time - tl.velo_mid[frame],
+        _save_npz(truth.lidar(first + frame), visibility=np.stack(visibility, 1), time=sweep.time - tl.velo_mid[frame],
                   deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
         moving = float(np.count_nonzero(sweep.vehicle >= 0) / max(len(sweep.vehicle), 1))
-        stats.append(FrameStats(frame, len(sweep.scan), tuple(density), tuple(occluded), moving))
+        stats.append(FrameStats(first + frame, len(sweep.scan), tuple(density), tuple(occluded), moving))
     return stats
+
+
+def ensure_calibration(date_dir: Path, date: str) -> None:
+    """Write the day's calibration files where they are missing; check those already there.
+
+    Raises:
+        ValueError: files already in ``date_dir`` hold another calibration than the day's
+            (a synthetic drive beside them would not match them).
+    """
+    from kittiprep.synth.kitti_calib import CALIB_FILES, write_kitti_calibration
+
+    if not any((date_dir / name).exists() for name in CALIB_FILES):
+        write_kitti_calibration(date_dir, date)
+        return
+    theirs, ours = load_calibration(date_dir), builtin_calibration(date)
+    same = theirs.image_size == ours.image_size and all(
+        np.allclose(getattr(theirs, name), getattr(ours, name), rtol=1e-6, atol=1e-9) for name in ("T_cam0_velo", "R_rect_00")
+    ) and all(np.allclose(theirs.P_rect[c], ours.P_rect[c], rtol=1e-6, atol=1e-9) for c in ours.P_rect)
+    if not same:
+        raise ValueError(f"{date_dir}: its calibration files are not the {date} calibration kittiprep synth uses "
+                         f"(image size {theirs.image_size[0]}x{theirs.image_size[1]}, fx {theirs.focal_length:g}); "
+                         "a synthetic drive there would not match them")
 
 
 def _write_static(cfg: SynthConfig, world: World) -> None:
     tl = world.timeline
-    date_dir = cfg.out / "raw" / cfg.date
-    kitti_calib.write_kitti_calibration(date_dir)
-    drive = date_dir / cfg.drive_name
+    root, first = cfg.root, cfg.first_frame
+    ensure_calibration(root.date_dir(cfg.date), cfg.date)
+    paths = root.drive(cfg.date, cfg.drive_name)
+    drive = paths.root
+    full = lambda times: tl.base + with_earlier_frames(times, first)  # noqa: E731 - one line per frame index from 0
     for c in range(4):
-        (drive / f"image_0{c}" / "data").mkdir(parents=True, exist_ok=True)
-        write_timestamps(drive / f"image_0{c}" / "timestamps.txt", tl.base + tl.camera)
-    (drive / "velodyne_points" / "data").mkdir(parents=True, exist_ok=True)
-    write_timestamps(drive / "velodyne_points" / "timestamps.txt", tl.base + tl.velo_mid)
-    write_timestamps(drive / "velodyne_points" / "timestamps_start.txt", tl.base + tl.velo_start)
-    write_timestamps(drive / "velodyne_points" / "timestamps_end.txt", tl.base + tl.velo_end)
-    (drive / "oxts" / "data").mkdir(parents=True, exist_ok=True)
+        paths.image_dir(c).mkdir(parents=True, exist_ok=True)
+        write_timestamps(paths.timestamps(f"image_0{c}"), full(tl.camera))
+    paths.scan_dir.mkdir(parents=True, exist_ok=True)
+    write_timestamps(paths.timestamps("velodyne_points"), full(tl.velo_mid))
+    write_timestamps(paths.timestamps("velodyne_points", "start"), full(tl.velo_start))
+    write_timestamps(paths.timestamps("velodyne_points", "end"), full(tl.velo_end))
+    paths.oxts_dir.mkdir(parents=True, exist_ok=True)
     (drive / "oxts" / "dataformat.txt").write_text(DATAFORMAT)
-    write_timestamps(drive / "oxts" / "timestamps.txt", tl.base + tl.oxts)
+    write_timestamps(paths.timestamps("oxts"), full(tl.oxts))
     for frame, packet in enumerate(oxts_packets(world, np.random.default_rng([cfg.seed, 99]))):
-        write_oxts(drive / "oxts" / "data" / f"{frame:010d}.txt", packet)
+        write_oxts(paths.oxts(first + frame), packet)
+    maps = root.annotated_maps(cfg.drive_name, cfg.subset)
+    truth = root.truth_drive(cfg.drive_name)
     for c in COLOR_CAMS:
-        (cfg.out / "data_depth_annotated" / "train" / cfg.drive_name / "proj_depth" / "groundtruth" / f"image_0{c}").mkdir(parents=True, exist_ok=True)
-    truth = cfg.out / "truth" / cfg.drive_name
-    for c in COLOR_CAMS:
-        (truth / "depth" / f"image_0{c}").mkdir(parents=True, exist_ok=True)
-        (truth / "moving" / f"image_0{c}").mkdir(parents=True, exist_ok=True)
-    (truth / "lidar").mkdir(parents=True, exist_ok=True)
+        maps.cam_dir(c).mkdir(parents=True, exist_ok=True)
+        truth.depth(c, 0).parent.mkdir(parents=True, exist_ok=True)
+        truth.moving(c, 0).parent.mkdir(parents=True, exist_ok=True)
+    truth.lidar(0).parent.mkdir(parents=True, exist_ok=True)
     calib = world.calib
     T_cam2_velo = calib.T_cam_velo(2)
-    with open(truth / "poses_cam02.txt", "w") as fh:
+    with open(truth.poses, "w") as fh:
         for T_world_velo in world.T_world_velo(tl.velo_mid):
             T = T_world_velo @ invert_rigid(T_cam2_velo)
             fh.write(" ".join(f"{v:.9e}" for v in T[:3].ravel()) + "\n")
     vehicles = world.traffic.vehicles
     poses = np.stack([world.traffic.poses(k, tl.velo_mid) for k in range(len(vehicles))], 1) if vehicles else np.zeros((cfg.frames, 0, 4, 4))
-    np.savez_compressed(truth / "vehicles.npz", kind=np.array([v.kind for v in vehicles], dtype="<U9"),
+    np.savez_compressed(truth.vehicles, kind=np.array([v.kind for v in vehicles], dtype="<U9"),
                         size=np.array([[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]).reshape(-1, 3), T_world_vehicle=poses)
+
+
+def existing_drive(cfg: SynthConfig) -> list[Path]:
+    """The folders of ``cfg``'s drive already in its root (raw, truth, annotated maps in either subset)."""
+    root = cfg.root
+    folders = [root.drive(cfg.date, cfg.drive_name).root, root.truth_drive(cfg.drive_name).folder,
+               *(root.annotated_maps(cfg.drive_name, s).folder.parents[1] for s in DEPTH_SUBSETS)]
+    return [p for p in folders if p.exists()]
 
 
 def _chunks(frames: int, size: int) -> Iterator[list[int]]:
@@ -213,10 +248,8 @@ def _chunks(frames: int, size: int) -> Iterator[list[int]]:
 def generate(cfg: SynthConfig, progress: bool = True) -> dict:
     """Generate the drive described by ``cfg`` and return a summary dict."""
     t0 = time.perf_counter()
-    drive_dir = cfg.out / "raw" / cfg.date / cfg.drive_name
-    truth_dir = cfg.out / "truth" / cfg.drive_name
-    annot_dir = cfg.out / "data_depth_annotated" / "train" / cfg.drive_name
-    existing = [p for p in (drive_dir, truth_dir, annot_dir) if p.exists()]
+    drive_dir = cfg.root.drive(cfg.date, cfg.drive_name).root
+    existing = existing_drive(cfg)
     if existing and not cfg.overwrite:
         raise FileExistsError(f"{existing[0]}: drive already exists (use --overwrite to replace it)")
     for p in existing:
@@ -244,11 +277,13 @@ def generate(cfg: SynthConfig, progress: bool = True) -> dict:
         "occluded_fraction": float(np.mean([o for s in stats for o in s.occluded_fraction])),
         "moving_fraction": float(np.mean([s.moving_fraction for s in stats])),
         "moving_vehicles": len(world.traffic.vehicles),
+        "image_size": list(world.calib.image_size),
     }
     # No timing in meta.json: the same seed must give the same bytes.
     meta = {"generator": "kittiprep synth", "version": __version__, "seed": cfg.seed, "frames": cfg.frames, "drive": cfg.drive_name,
+            "date": cfg.date, "first_frame": cfg.first_frame, "subset": cfg.subset, "map_window": cfg.map_window,
             "moving_vehicles": cfg.moving_vehicles, "stereo_check": cfg.stereo_check,
             "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
             "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")}}
-    (truth_dir / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+    cfg.root.truth_drive(cfg.drive_name).meta.write_text(json.dumps(meta, indent=2) + "\n")
     return summary

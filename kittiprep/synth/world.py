@@ -21,21 +21,24 @@ from kittiprep.synth.trajectory import Trajectory, make_trajectory
 MARGIN = 15.0  # s of trajectory before the first and after the last frame
 
 
-def builtin_calibration() -> Calibration:
-    """The real 2011_09_26 calibration as a :class:`Calibration`."""
+def builtin_calibration(date: str = kitti_calib.DEFAULT_DATE) -> Calibration:
+    """The calibration of KITTI's recording day ``date`` (see :mod:`kittiprep.synth.kitti_calib`)
+    as a :class:`Calibration`, exactly as :func:`kittiprep.calibration.load_calibration` reads
+    the files :func:`~kittiprep.synth.kitti_calib.write_kitti_calibration` writes."""
     parse = lambda entries: parse_calib_text(format_calib_text(entries))  # noqa: E731
     return calibration_from_files_content(
-        parse(kitti_calib.CAM_TO_CAM), parse(kitti_calib.VELO_TO_CAM), parse(kitti_calib.IMU_TO_VELO), source="builtin 2011_09_26"
+        parse(kitti_calib.cam_to_cam(date)), parse(kitti_calib.velo_to_cam(date)), parse(kitti_calib.imu_to_velo(date)), source=f"builtin {date}"
     )
 
 
 @dataclass(frozen=True)
 class World:
-    """Seeded world: timing, trajectory, scene, traffic, sensor and lighting."""
+    """Seeded world: timing, trajectory, scene, traffic, sensor and lighting, on the rig of recording day ``date``."""
 
     seed: int
     frames: int
     moving_vehicles: bool = True
+    date: str = kitti_calib.DEFAULT_DATE
 
     @cached_property
     def _rng_streams(self) -> dict[str, np.random.Generator]:
@@ -44,11 +47,11 @@ class World:
 
     @cached_property
     def calib(self) -> Calibration:
-        return builtin_calibration()
+        return builtin_calibration(self.date)
 
     @cached_property
     def timeline(self) -> Timeline:
-        return make_timeline(self.frames, self._rng_streams["time"])
+        return make_timeline(self.frames, self._rng_streams["time"], self.date)
 
     @cached_property
     def trajectory(self) -> Trajectory:
