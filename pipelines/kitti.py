@@ -38,7 +38,9 @@ def build(args: argparse.Namespace) -> Pipeline:
     raw, annotated = args.raw.resolve(), args.annotated.resolve()
     drives = _train_drives(raw, args.train_split)
     proj, audit, cache, run_dir, metrics = work / "projected", work / "audit", work / "cache" / "train.h5", work / "run", work / "metrics.json"
-    opts = dict(encoder=args.encoder, height=256, width=512, batch_size=8, epochs=args.epochs, seed=args.seed, workers=args.workers)
+    opts = dict(encoder=args.encoder, height=args.height, width=args.width, batch_size=args.batch_size, epochs=args.epochs, seed=args.seed,
+                workers=args.workers, **({"max_steps": args.steps} if args.steps else {}))
+    truth = args.truth.resolve() if args.truth else None
 
     def per_drive(fn, out_dir: Path):
         def run():
@@ -55,7 +57,7 @@ def build(args: argparse.Namespace) -> Pipeline:
 
     def cache_run():
         lidar = args.source in ("raw", "audited")  # 'filtered' projects here, with the occlusion filter
-        build_cache(raw, annotated, [d.name for d in drives], cache, args.source, 256, 512, args.jobs if args.jobs > 0 else 0,
+        build_cache(raw, annotated, [d.name for d in drives], cache, args.source, args.height, args.width, args.jobs if args.jobs > 0 else 0,
                     split=args.train_split, projected=proj if lidar else None, audits=audit if args.source == "audited" else None)
 
     def report():
@@ -72,10 +74,10 @@ def build(args: argparse.Namespace) -> Pipeline:
               after=("project",), inputs=(annotated, *(projected_folder(proj, d.name) for d in drives))),
         Stage("cache", cache_run, (cache,), after=("audit",),
               inputs=(annotated, args.train_split, *(projected_folder(proj, d.name) for d in drives), *(flags_folder(audit, d.name) for d in drives)),
-              params={"source": args.source}),
+              params={"source": args.source, "height": args.height, "width": args.width}),
         Stage("train", lambda: train_run(cache, run_dir, **opts), (run_dir / "depth_net.pt",), after=("cache",), params=opts),
-        Stage("evaluate", lambda: evaluate_run(run_dir / "depth_net.pt", raw, annotated, args.test_split, None, metrics, 256, 512),
-              (metrics,), after=("train",), inputs=(args.test_split,)),
+        Stage("evaluate", lambda: evaluate_run(run_dir / "depth_net.pt", raw, annotated, args.test_split, truth, metrics, args.height, args.width),
+              (metrics,), after=("train",), inputs=(args.test_split,), params={"truth": str(truth) if truth else None}),
         Stage("report", report, (work / "report.md",), after=("evaluate", "audit")),
     ]
     return Pipeline(work, stages)
@@ -92,6 +94,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="training targets (default annotated, the paper's); raw and audited read project's maps, audited the audit's flags")
     p.add_argument("--encoder", choices=["resnet50", "resnet18"], default="resnet50")
     p.add_argument("--epochs", type=int, default=25)
+    p.add_argument("--steps", type=int, default=None, help="stop training after this many steps (default: --epochs decide)")
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--height", type=int, default=256, help="cache and network resolution (multiples of 64; default 256 x 512)")
+    p.add_argument("--width", type=int, default=512)
+    p.add_argument("--truth", type=Path, default=None, help="dense truth root (a synthetic mirror's truth/): also scored where present")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=4, help="DataLoader workers")
     p.add_argument("--jobs", type=int, default=-1, help="parallel drives (joblib)")

@@ -8,6 +8,7 @@ from the arguments; nothing else does.
 # Order shown in ``kittiprep --help``.
 COMMAND_MODULES = (
     "kittiprep.commands.synth",
+    "kittiprep.commands.synth_mirror",
     "kittiprep.commands.inspect",
     "kittiprep.commands.project",
     "kittiprep.commands.audit",

@@ -212,3 +212,32 @@ def read_gray(path: str | Path, expected_size: tuple[int, int] | None = None) ->
         KittiFormatError: missing/unreadable file, wrong dtype or size.
     """
     return _read_single_channel(path, np.uint8, expected_size, "image")
+
+
+# monodepth2's instructions convert KITTI's PNGs with ImageMagick:
+# ``convert -quality 92 -sampling-factor 2x2,1x1,1x1 {.}.png {.}.jpg && rm {}``.
+JPEG_QUALITY = 92
+
+
+def png_to_jpeg(png: str | Path, quality: int = JPEG_QUALITY) -> Path:
+    """Convert an 8-bit PNG the way monodepth2 tells its users to (JPEG quality 92, 4:2:0
+    chroma), writing ``<name>.jpg`` beside it atomically and then removing the PNG.
+
+    Returns:
+        The ``.jpg`` path.
+
+    Raises:
+        KittiFormatError: the PNG is missing or unreadable.
+    """
+    png = Path(png)
+    image = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
+    if image is None or image.dtype != np.uint8:
+        raise KittiFormatError(png, "expected a readable 8-bit PNG to convert")
+    ok, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, quality,
+                                               cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420])
+    if not ok:
+        raise OSError(f"{png}: OpenCV could not encode the image as JPEG")
+    jpg = png.with_suffix(".jpg")
+    write_bytes_atomic(jpg, encoded.tobytes())
+    png.unlink()
+    return jpg

@@ -128,7 +128,8 @@ def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | Non
 
 
 def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSettings, progress: bool = True) -> EvalReport:
-    """Predict each image at the network's size, resize to the truth's, score."""
+    """Predict each image at the network's size, resize to that image's own size (KITTI's five
+    recording days differ), score; each row records the (width, height) it was scored at."""
     report = EvalReport(settings)
     groups: dict[str, list[DepthMetrics]] = {}
     for item in tqdm(items, desc="evaluate", unit="image", disable=not progress):
@@ -138,7 +139,7 @@ def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSet
         if rho.shape != gt.shape:
             raise KittiFormatError(item.gt, f"ground truth {gt.shape[1]}x{gt.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}")
         pred = depth_from_inverse(rho, settings.min_depth, settings.max_depth)
-        row: dict = {"name": item.name}
+        row: dict = {"name": item.name, "size": [int(gt.shape[1]), int(gt.shape[0])]}  # (width, height) it was scored at
         results = {"sparse": evaluate_image(pred, gt, settings)}
         if item.dense is not None:
             # "The whole image": no crop, only the depth range (sky has no truth).

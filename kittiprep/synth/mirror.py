@@ -1,0 +1,254 @@
+"""A mini KITTI mirror: synthetic drives under the real names and days a split file names.
+
+For every drive the split files name (``2011_09_26/2011_09_26_drive_0002_sync 69 l``), the
+mirror writes a synthetic drive of that name on that day's rig (its image size and
+calibration, :mod:`kittiprep.synth.kitti_calib`), holding ``frames_per_drive`` of the frames
+the splits name there under their real indices, each with the ``map_window`` scans on
+either side its annotated map is accumulated from. The annotated maps go where KITTI's
+depth release files the drive (``data_depth_annotated/{train,val}/``, or the subset a
+SemiDepth-style split names). Each split file is written again under ``ROOT/splits/``, cut
+to the frames the mirror holds, so ``python -m pipelines kitti`` reads the mirror the way it
+reads KITTI. Optionally the images are converted to ``.jpg`` as monodepth2's users convert
+theirs, and a few scans are removed from the middle of drives (real sync drives have such
+gaps, e.g. 2011_09_26_drive_0009). ``ROOT/mirror.json`` says what was generated from what.
+
+Frames are chosen per drive as the ``frames_per_drive`` consecutive named frames (in index
+order, at least ``map_window`` from the start) that lie closest together, so the drive to
+generate stays short: its frames run from the first chosen frame - ``map_window`` to the last
++ ``map_window``, named by their real indices (the timestamp files have a line per index
+from 0, as a drive cut out of a longer one).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from kittiprep import __version__
+from kittiprep.io.atomic import write_bytes_atomic
+from kittiprep.io.images import png_to_jpeg
+from kittiprep.io.layout import SynthRoot, depth_subset
+from kittiprep.io.splits import FrameRef, parse_split_text, read_split
+from kittiprep.io.text import read_text
+from kittiprep.synth.annotate import WINDOW
+from kittiprep.synth.kitti_calib import DAYS, check_date
+
+
+@dataclass(frozen=True)
+class MirrorConfig:
+    """What ``kittiprep synth-mirror`` generates.
+
+    Attributes:
+        out: the mirror's root (:class:`kittiprep.io.layout.SynthRoot`).
+        splits: split files (monodepth2 or SemiDepth format) naming the drives and frames.
+        frames_per_drive: named frames to hold per drive.
+        drives_per_date: at most this many drives of each day, the first by name (None: all).
+        map_window: scans on each side of an annotated frame (KITTI: 5; fewer generate faster).
+        jpg: convert every image to ``.jpg`` (quality 92, monodepth2's conversion).
+        drop_scans: scans to remove, one per drive in turn, never a named frame's.
+        seed: the drives' seeds derive from it and their names.
+        jobs: drives generated at once (0 = all cores).
+        overwrite: replace drives that exist.
+        moving_vehicles: cars driving in the synthetic world.
+    """
+
+    out: Path
+    splits: tuple[Path, ...]
+    frames_per_drive: int = 2
+    drives_per_date: int | None = None
+    map_window: int = WINDOW
+    jpg: bool = False
+    drop_scans: int = 0
+    seed: int = 0
+    jobs: int = 0
+    overwrite: bool = False
+    moving_vehicles: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        object.__setattr__(self, "splits", tuple(Path(p) for p in self.splits))
+        if not self.splits:
+            raise ValueError("splits: expected at least one split file")
+        targets = [SynthRoot(self.out).split_file(p) for p in self.splits]
+        if len(set(targets)) != len(targets):
+            raise ValueError(f"splits: two split files would be written to the same place under {self.out / 'splits'} "
+                             "(give files whose <folder>/<name> differ)")
+        if self.frames_per_drive < 1:
+            raise ValueError(f"frames_per_drive: expected a positive count, got {self.frames_per_drive}")
+        if self.drives_per_date is not None and self.drives_per_date < 1:
+            raise ValueError(f"drives_per_date: expected a positive count or None, got {self.drives_per_date}")
+        if not 0 <= self.map_window <= WINDOW:
+            raise ValueError(f"map_window: expected 0..{WINDOW}, got {self.map_window}")
+        if self.drop_scans < 0 or self.seed < 0 or self.jobs < 0:
+            raise ValueError(f"drop_scans, seed, jobs: expected non-negative integers, got {self.drop_scans}, {self.seed}, {self.jobs}")
+
+    @property
+    def root(self) -> SynthRoot:
+        return SynthRoot(self.out)
+
+
+@dataclass(frozen=True)
+class MirrorDrive:
+    """One drive of the mirror.
+
+    Attributes:
+        date, name: as KITTI names it.
+        frames: the named frames it holds (sorted).
+        first_frame, count: the frames generated, ``first_frame .. first_frame + count - 1``.
+        subset: ``train`` or ``val`` (its annotated maps' folder).
+        seed: its world's seed.
+        dropped: scans removed after generation.
+    """
+
+    date: str
+    name: str
+    frames: tuple[int, ...]
+    first_frame: int
+    count: int
+    subset: str
+    seed: int
+    dropped: tuple[int, ...] = field(default=())
+
+    @property
+    def number(self) -> str:
+        return self.name[17:21]
+
+
+def _closest_run(frames: list[int], n: int, window: int) -> list[int]:
+    """The ``n`` consecutive entries of sorted ``frames`` spanning the fewest indices (earliest on ties),
+    preferring frames that can have an annotated map (index >= ``window``)."""
+    usable = [f for f in frames if f >= window] or frames
+    if len(usable) <= n:
+        return usable
+    start = min(range(len(usable) - n + 1), key=lambda i: (usable[i + n - 1] - usable[i], i))
+    return usable[start : start + n]
+
+
+def _seed(seed: int, name: str) -> int:
+    return int.from_bytes(hashlib.blake2b(f"{seed}:{name}".encode(), digest_size=4).digest(), "little")
+
+
+def plan_mirror(cfg: MirrorConfig) -> list[MirrorDrive]:
+    """The drives to generate, by day then name.
+
+    Raises:
+        KittiFormatError: a split file is missing or malformed.
+        ValueError: a split names a day that is not one of KITTI's five.
+    """
+    named: dict[tuple[str, str], dict[int, FrameRef]] = {}
+    for path in cfg.splits:
+        for ref in read_split(path).frames:
+            named.setdefault((ref.date, ref.drive), {}).setdefault(ref.frame, ref)
+    drives, per_date = [], {}
+    for (date, name), refs in sorted(named.items()):
+        check_date(date)
+        per_date[date] = per_date.get(date, 0) + 1
+        if cfg.drives_per_date is not None and per_date[date] > cfg.drives_per_date:
+            continue
+        chosen = _closest_run(sorted(refs), cfg.frames_per_drive, cfg.map_window)
+        first = max(0, chosen[0] - cfg.map_window)
+        subset = next((refs[f].subset for f in chosen if refs[f].subset), None) or depth_subset(name)
+        drives.append(MirrorDrive(date, name, tuple(chosen), first, chosen[-1] + cfg.map_window - first + 1, subset, _seed(cfg.seed, name)))
+    return _with_gaps(drives, cfg.drop_scans)
+
+
+def _with_gaps(drives: list[MirrorDrive], count: int) -> list[MirrorDrive]:
+    """Assign ``count`` scans to remove: one per drive in turn, the middle one of a drive's
+    frames that no split names and that are neither its first nor its last."""
+    candidates = [[f for f in range(d.first_frame + 1, d.first_frame + d.count - 1) if f not in d.frames] for d in drives]
+    for c in candidates:
+        middle = (c[0] + c[-1]) / 2 if c else 0
+        c.sort(key=lambda f, m=middle: (abs(f - m), f))
+    dropped: list[list[int]] = [[] for _ in drives]
+    while count > 0 and any(candidates):
+        for i, c in enumerate(candidates):
+            if count and c:
+                dropped[i].append(c.pop(0))
+                count -= 1
+    return [replace(d, dropped=tuple(sorted(g))) for d, g in zip(drives, dropped)]
+
+
+def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
+    from kittiprep.synth.config import SynthConfig
+    from kittiprep.synth.drive import generate
+
+    synth = SynthConfig(out=cfg.out, frames=drive.count, seed=drive.seed, drive=drive.number, date=drive.date, jobs=jobs,
+                        overwrite=cfg.overwrite, moving_vehicles=cfg.moving_vehicles, first_frame=drive.first_frame,
+                        subset=drive.subset, map_window=cfg.map_window)
+    summary = generate(synth, progress=False)
+    paths = cfg.root.drive(drive.date, drive.name)
+    for frame in drive.dropped:
+        paths.scan(frame).unlink()
+    if cfg.jpg:
+        for cam in range(4):
+            for frame in range(drive.first_frame, drive.first_frame + drive.count):
+                png_to_jpeg(paths.image(cam, frame))
+    return summary
+
+
+def _named(split) -> tuple[str, int]:
+    ref = split.frames[0]
+    return ref.drive, ref.frame
+
+
+def _write_splits(cfg: MirrorConfig, drives: list[MirrorDrive]) -> list[dict]:
+    """Each split file again under ``ROOT/splits/``, keeping the lines (both sides, comments
+    dropped) that name a frame the mirror holds."""
+    held = {(d.name, f) for d in drives for f in d.frames}
+    out = []
+    for path in cfg.splits:
+        read_split(path)  # the whole file is valid
+        lines = [ln for ln in read_text(path).splitlines() if ln.split() and not ln.lstrip().startswith("#")]
+        kept = [ln for ln in lines if _named(parse_split_text(ln, path)) in held]
+        target = cfg.root.split_file(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(target, ("\n".join(kept) + "\n").encode())
+        out.append({"source": str(path.resolve()), "written": str(target), "lines": len(lines), "kept": len(kept)})
+    return out
+
+
+def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
+    """Generate the mirror and return what ``mirror.json`` records (plus the seconds taken).
+
+    Raises:
+        FileExistsError: a drive exists and ``overwrite`` is off (checked before anything is written).
+    """
+    from kittiprep.synth.config import SynthConfig
+    from kittiprep.synth.drive import ensure_calibration, existing_drive
+
+    t0 = time.perf_counter()
+    drives = plan_mirror(cfg)
+    if not cfg.overwrite:
+        for d in drives:
+            found = existing_drive(SynthConfig(out=cfg.out, drive=d.number, date=d.date))
+            if found:
+                raise FileExistsError(f"{found[0]}: drive already exists (use --overwrite to replace it)")
+    for date in sorted({d.date for d in drives}):
+        ensure_calibration(cfg.root.date_dir(date), date)
+    n_jobs = min(cfg.jobs or _cores(), len(drives))
+    results = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(_generate_drive)(cfg, d, 1 if n_jobs > 1 else 0) for d in drives)
+    summaries = list(tqdm(results, total=len(drives), desc="synth-mirror", unit="drive", disable=not progress))
+    splits = _write_splits(cfg, drives)
+    manifest = {
+        "generator": "kittiprep synth-mirror", "version": __version__, "seed": cfg.seed, "frames_per_drive": cfg.frames_per_drive,
+        "drives_per_date": cfg.drives_per_date, "map_window": cfg.map_window, "image_ext": "jpg" if cfg.jpg else "png",
+        "splits": splits,
+        "dates": {date: {"image_size": list(DAYS[date].size), "fx": DAYS[date].fx, "stand_ins": list(DAYS[date].stand_ins)}
+                  for date in sorted({d.date for d in drives})},
+        "drives": [{**asdict(d), "frames": list(d.frames), "dropped": list(d.dropped), "annotated_frames": s["annotated_frames"]}
+                   for d, s in zip(drives, summaries)],
+        "dropped_scans": [f"{d.date}/{d.name} {f}" for d in drives for f in d.dropped],
+    }
+    write_bytes_atomic(cfg.root.manifest, (json.dumps(manifest, indent=1) + "\n").encode())
+    return {**manifest, "seconds": round(time.perf_counter() - t0, 1), "frames": sum(d.count for d in drives)}
+
+
+def _cores() -> int:
+    return os.cpu_count() or 1
