@@ -10,7 +10,8 @@ SemiDepth-style split names). Each split file is written again under ``ROOT/spli
 to the frames the mirror holds, so ``python -m pipelines kitti`` reads the mirror the way it
 reads KITTI. Optionally the images are converted to ``.jpg`` as monodepth2's users convert
 theirs, and a few scans are removed from the middle of drives (real sync drives have such
-gaps, e.g. 2011_09_26_drive_0009). ``ROOT/mirror.json`` says what was generated from what.
+gaps, e.g. 2011_09_26_drive_0009; the frame keeps its images and loses its annotated maps,
+which the depth release made from the scans). ``ROOT/mirror.json`` says what was generated from what.
 
 Frames are chosen per drive as the ``frames_per_drive`` consecutive named frames (in index
 order, at least ``map_window`` from the start) that lie closest together, so the drive to
@@ -52,7 +53,8 @@ class MirrorConfig:
         drives_per_date: at most this many drives of each day, the first by name (None: all).
         map_window: scans on each side of an annotated frame (KITTI: 5; fewer generate faster).
         jpg: convert every image to ``.jpg`` (quality 92, monodepth2's conversion).
-        drop_scans: scans to remove, one per drive in turn, never a named frame's.
+        drop_scans: scans to remove (with the frame's annotated maps), one per drive in turn,
+            never a named frame's.
         seed: the drives' seeds derive from it and their names.
         jobs: drives generated at once (0 = all cores).
         overwrite: replace drives that exist.
@@ -184,8 +186,12 @@ def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
                         subset=drive.subset, map_window=cfg.map_window)
     summary = generate(synth, progress=False)
     paths = cfg.root.drive(drive.date, drive.name)
+    maps = cfg.root.annotated_maps(drive.name, drive.subset)
     for frame in drive.dropped:
+        # The depth release is made from the scans: a frame without one has no map either.
         paths.scan(frame).unlink()
+        for cam in (2, 3):
+            maps.path(cam, frame).unlink(missing_ok=True)
     if cfg.jpg:
         for cam in range(4):
             for frame in range(drive.first_frame, drive.first_frame + drive.count):

@@ -213,7 +213,8 @@ def test_kitti_pipeline_follows_the_chain(kitti_sample, tmp_path):
     split = tmp_path / "train.txt"
     split.write_text("2011_09_26/2011_09_26_drive_0001_sync 5 l\n")
     args = argparse.Namespace(raw=kitti_sample / "raw", annotated=kitti_sample / "data_depth_annotated", train_split=split, test_split=split,
-                              out=tmp_path / "run", source="audited", encoder="resnet18", epochs=1, seed=0, workers=0, jobs=1, dask=None)
+                              out=tmp_path / "run", source="audited", encoder="resnet18", epochs=1, seed=0, workers=0, jobs=1, dask=None,
+                              steps=None, batch_size=8, height=256, width=512, truth=None)
     stages = {s.name: s for s in kitti.build(args).stages}
     assert list(stages) == ["project", "audit", "cache", "train", "evaluate", "report"]
     work, drive = (tmp_path / "run").resolve(), "2011_09_26_drive_0001_sync"

@@ -1,0 +1,95 @@
+"""The whole KITTI chain on a mini mirror of all five recording days (CI scale).
+
+``kittiprep synth-mirror`` writes one drive per day under a real Eigen test drive's name (a
+named frame each, two for 2011_09_26_drive_0002 so one scan between them can be removed),
+then ``python -m pipelines kitti`` runs project -> audit -> cache -> train -> evaluate on
+it: the cache must hold samples of the five image sizes with each day's intrinsics, and
+each test image must be scored at its own size.
+"""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from kittiprep.calibration import load_calibration
+from kittiprep.cli import main as kittiprep_main
+from kittiprep.io.images import read_depth_png, read_rgb
+from kittiprep.io.layout import SynthRoot
+from kittiprep.io.timestamps import read_timestamps
+from pipelines.kitti import main as kitti_main
+
+# Lines of monodepth2's splits/eigen/test_files.txt (one drive per day; 71 added beside 69).
+LINES = ["2011_09_26/2011_09_26_drive_0002_sync 0000000069 l", "2011_09_26/2011_09_26_drive_0002_sync 0000000071 l",
+         "2011_09_28/2011_09_28_drive_0002_sync 0000000024 l", "2011_09_29/2011_09_29_drive_0071_sync 0000000252 l",
+         "2011_09_30/2011_09_30_drive_0016_sync 0000000132 l", "2011_10_03/2011_10_03_drive_0027_sync 0000002906 l"]
+SIZES = {"2011_09_26": (1242, 375), "2011_09_28": (1224, 370), "2011_09_29": (1238, 374), "2011_09_30": (1226, 370), "2011_10_03": (1241, 376)}
+HEIGHT, WIDTH = 64, 128
+
+
+@pytest.fixture(scope="module")
+def mirror(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("mirror")
+    split = tmp / "in" / "eigen" / "test_files.txt"
+    split.parent.mkdir(parents=True)
+    split.write_text("\n".join(LINES) + "\n")
+    root = SynthRoot(tmp / "kitti")
+    assert kittiprep_main(["synth-mirror", "--out", str(root.root), "--split", str(split), "--frames-per-drive", "2", "--map-window", "1",
+                           "--drop-scans", "1", "--jobs", "2", "--quiet"]) == 0
+    return root
+
+
+def test_mirror_is_kitti_of_five_days(mirror):
+    manifest = json.loads(mirror.manifest.read_text())
+    assert manifest["dropped_scans"] == ["2011_09_26/2011_09_26_drive_0002_sync 70"]
+    assert {d["name"]: (d["frames"], d["subset"]) for d in manifest["drives"]} == {
+        "2011_09_26_drive_0002_sync": ([69, 71], "val"), "2011_09_28_drive_0002_sync": ([24], "train"),
+        "2011_09_29_drive_0071_sync": ([252], "train"), "2011_09_30_drive_0016_sync": ([132], "val"),
+        "2011_10_03_drive_0027_sync": ([2906], "train")}
+    for d in manifest["drives"]:
+        paths = mirror.drive(d["date"], d["name"])
+        assert load_calibration(paths.date_dir).image_size == SIZES[d["date"]]
+        last = max(d["frames"]) + 1
+        assert len(read_timestamps(paths.timestamps("velodyne_points"))) == last + 1
+        for frame in d["frames"]:
+            assert read_rgb(paths.image(3, frame)).shape == (SIZES[d["date"]][1], SIZES[d["date"]][0], 3)
+            for cam in (2, 3):
+                depth = read_depth_png(mirror.annotated_maps(d["name"], d["subset"]).path(cam, frame), SIZES[d["date"]])
+                assert np.count_nonzero(depth) > 0.02 * depth.size
+    gap = mirror.drive("2011_09_26", "2011_09_26_drive_0002_sync")
+    assert gap.frames() == [68, 69, 71, 72] and gap.image(2, 70).is_file()  # the scan is gone, the images stay
+    assert not mirror.annotated_maps(gap.name, "val").path(2, 70).exists()  # and so are its maps, made from the scans
+    assert mirror.split_file("x/eigen/test_files.txt").read_text().splitlines() == LINES
+
+
+def test_pipeline_runs_on_the_mirror(mirror, tmp_path):
+    split = mirror.split_file("eigen/test_files.txt")
+    work = tmp_path / "run"
+    assert kitti_main(["--raw", str(mirror.raw), "--annotated", str(mirror.annotated), "--train-split", str(split), "--test-split", str(split),
+                       "--truth", str(mirror.truth), "--out", str(work), "--encoder", "resnet18", "--steps", "2", "--batch-size", "2",
+                       "--height", str(HEIGHT), "--width", str(WIDTH), "--workers", "0", "--jobs", "1"]) == 0
+    for stage in ("project", "audit", "cache", "train", "evaluate", "report"):
+        assert (work / ".stages" / f"{stage}.json").is_file()
+    # The gap's frame is not projected; the named frames are.
+    projected = work / "projected" / "2011_09_26_drive_0002_sync" / "proj_depth" / "velodyne_raw" / "image_02"
+    assert sorted(p.name for p in projected.iterdir()) == [f"00000000{k}.png" for k in (68, 69, 71, 72)]
+    with h5py.File(work / "cache" / "train.h5", "r") as f:
+        dates = [d.decode() for d in f["frame_id/date"][()]]
+        sizes = {date: tuple(int(v) for v in size[::-1]) for date, size in zip(dates, f["original_size"][()])}
+        K_left, bf = f["K_left"][()], f["bf"][()]
+        assert f.attrs["n_samples"] == 6 and f["left"].shape[2:] == (HEIGHT, WIDTH)
+    assert sizes == SIZES  # five original sizes in one cache
+    for date, K, b in zip(dates, K_left, bf):
+        calib = load_calibration(mirror.date_dir(date))
+        width = calib.image_size[0]
+        # Each sample's intrinsics are its own day's, scaled to the cache's width.
+        assert K[0, 0] == pytest.approx(calib.focal_length * WIDTH / width, rel=1e-9)
+        assert b == pytest.approx(calib.baseline * calib.focal_length * WIDTH / width, rel=1e-6)
+    metrics = json.loads((work / "metrics.json").read_text())
+    assert metrics["images"] == 6 and metrics["missing_ground_truth"] == []
+    scored = {row["name"].split("/")[0]: tuple(row["size"]) for row in metrics["per_image"]}
+    assert scored == SIZES  # each prediction resized to its own image's size
+    assert all(np.isfinite(row["sparse"]["abs_rel"]) and "dense" in row for row in metrics["per_image"])
