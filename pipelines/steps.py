@@ -9,7 +9,7 @@ from pathlib import Path
 
 from joblib import Parallel, delayed
 
-DATE = "2011_09_26"
+from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
 
 
 @dataclass(frozen=True)
@@ -22,7 +22,9 @@ class SynthDrive:
 
     @property
     def name(self) -> str:
-        return f"{DATE}_drive_{self.drive}_sync"
+        from kittiprep.io.layout import drive_name
+
+        return drive_name(DATE, self.drive)
 
 
 def drive_dir(root: Path, drive: SynthDrive) -> Path:
