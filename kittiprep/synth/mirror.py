@@ -242,15 +242,21 @@ def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
     results = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(_generate_drive)(cfg, d, 1 if n_jobs > 1 else 0) for d in drives)
     summaries = list(tqdm(results, total=len(drives), desc="synth-mirror", unit="drive", disable=not progress))
     splits = _write_splits(cfg, drives)
+    records = [{**asdict(d), "frames": list(d.frames), "dropped": list(d.dropped), "annotated_frames": s["annotated_frames"],
+                "map_window": cfg.map_window, "image_ext": "jpg" if cfg.jpg else "png"} for d, s in zip(drives, summaries)]
+    earlier = json.loads(cfg.root.manifest.read_text()) if cfg.root.manifest.is_file() else {}
+    # A mirror extended by a second run keeps the record of the drives and splits of the first.
+    names, written = {r["name"] for r in records}, {s["written"] for s in splits}
+    records = sorted([r for r in earlier.get("drives", []) if r["name"] not in names] + records, key=lambda r: (r["date"], r["name"]))
+    splits = [s for s in earlier.get("splits", []) if s["written"] not in written] + splits
+    dates = sorted({r["date"] for r in records})
     manifest = {
         "generator": "kittiprep synth-mirror", "version": __version__, "seed": cfg.seed, "frames_per_drive": cfg.frames_per_drive,
         "drives_per_date": cfg.drives_per_date, "map_window": cfg.map_window, "image_ext": "jpg" if cfg.jpg else "png",
         "splits": splits,
-        "dates": {date: {"image_size": list(DAYS[date].size), "fx": DAYS[date].fx, "stand_ins": list(DAYS[date].stand_ins)}
-                  for date in sorted({d.date for d in drives})},
-        "drives": [{**asdict(d), "frames": list(d.frames), "dropped": list(d.dropped), "annotated_frames": s["annotated_frames"]}
-                   for d, s in zip(drives, summaries)],
-        "dropped_scans": [f"{d.date}/{d.name} {f}" for d in drives for f in d.dropped],
+        "dates": {date: {"image_size": list(DAYS[date].size), "fx": DAYS[date].fx, "stand_ins": list(DAYS[date].stand_ins)} for date in dates},
+        "drives": records,
+        "dropped_scans": [f"{r['date']}/{r['name']} {f}" for r in records for f in r["dropped"]],
     }
     write_bytes_atomic(cfg.root.manifest, (json.dumps(manifest, indent=1) + "\n").encode())
     return {**manifest, "seconds": round(time.perf_counter() - t0, 1), "frames": sum(d.count for d in drives)}

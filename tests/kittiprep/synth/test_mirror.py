@@ -5,6 +5,7 @@ The whole chain on a generated mirror is tests/pipelines/test_kitti_mirror.py.
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from pathlib import Path
 
@@ -92,3 +93,9 @@ def test_jpg_mirror_and_refusal(tmp_path, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "drive already exists (use --overwrite" in err[0]
+    # A second run adds its drive (png) to the mirror; the record keeps both.
+    other = _split(tmp_path, ["2011_09_30/2011_09_30_drive_0016_sync 132 l"], "eigen_zhou/val_files.txt")
+    assert main(["synth-mirror", "--out", str(cfg.out), "--split", str(other), "--frames-per-drive", "1", "--map-window", "0", "--quiet"]) == 0
+    manifest = json.loads(SynthRoot(cfg.out).manifest.read_text())
+    assert [(d["name"], d["image_ext"]) for d in manifest["drives"]] == [("2011_09_29_drive_0071_sync", "jpg"), ("2011_09_30_drive_0016_sync", "png")]
+    assert sorted(manifest["dates"]) == ["2011_09_29", "2011_09_30"] and len(manifest["splits"]) == 2
