@@ -1,11 +1,11 @@
 """``kittiprep synth-mirror``: which drives and frames a split file asks for, where they go.
 
-The whole chain on a generated mirror is tests/pipelines/test_kitti_mirror.py.
+Generated mirrors (with .jpg images, gaps, a second run, the refusal) and the whole chain on
+one: tests/pipelines/test_kitti_mirror.py.
 """
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from pathlib import Path
 
@@ -13,10 +13,9 @@ import cv2
 import numpy as np
 import pytest
 
-from kittiprep.cli import main
 from kittiprep.io.images import png_to_jpeg, write_rgb
 from kittiprep.io.layout import SynthRoot
-from kittiprep.synth.mirror import MirrorConfig, _write_splits, generate_mirror, plan_mirror
+from kittiprep.synth.mirror import MirrorConfig, _write_splits, plan_mirror
 
 SPLITS = Path(__file__).resolve().parents[3].parent / "shared" / "splits"
 
@@ -78,24 +77,3 @@ def test_jpeg_conversion_is_monodepth2s(tmp_path):
     assert back.shape == rgb.shape
     psnr = 10 * np.log10(255**2 / np.mean((back.astype(float) - rgb) ** 2))
     assert 30 < psnr < 60  # lossy, at quality 92
-
-
-def test_jpg_mirror_and_refusal(tmp_path, capsys):
-    split = _split(tmp_path, ["2011_09_29/2011_09_29_drive_0071_sync 252 l"])
-    cfg = MirrorConfig(out=tmp_path / "m", splits=(split,), frames_per_drive=1, map_window=0, jpg=True, jobs=1)
-    manifest = generate_mirror(cfg, progress=False)
-    paths = SynthRoot(cfg.out).drive("2011_09_29", "2011_09_29_drive_0071_sync")
-    for cam in range(4):
-        assert sorted(p.name for p in paths.image_dir(cam).iterdir()) == ["0000000252.jpg"]
-    assert cv2.imread(str(paths.image_dir(2) / "0000000252.jpg")).shape == (374, 1238, 3)
-    assert manifest["image_ext"] == "jpg" and manifest["drives"][0]["annotated_frames"] == 1
-    args = ["synth-mirror", "--out", str(cfg.out), "--split", str(split), "--frames-per-drive", "1", "--map-window", "0"]
-    assert main(args) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "drive already exists (use --overwrite" in err[0]
-    # A second run adds its drive (png) to the mirror; the record keeps both.
-    other = _split(tmp_path, ["2011_09_30/2011_09_30_drive_0016_sync 132 l"], "eigen_zhou/val_files.txt")
-    assert main(["synth-mirror", "--out", str(cfg.out), "--split", str(other), "--frames-per-drive", "1", "--map-window", "0", "--quiet"]) == 0
-    manifest = json.loads(SynthRoot(cfg.out).manifest.read_text())
-    assert [(d["name"], d["image_ext"]) for d in manifest["drives"]] == [("2011_09_29_drive_0071_sync", "jpg"), ("2011_09_30_drive_0016_sync", "png")]
-    assert sorted(manifest["dates"]) == ["2011_09_29", "2011_09_30"] and len(manifest["splits"]) == 2
