@@ -5,7 +5,8 @@
 
 Prints the mirror's drives and image sizes, the seconds to generate it (and per generated
 frame), the pipeline's seconds per stage at the tiny budget given (``--steps``, 64 x 128,
-ResNet18), and the sizes the cache and the evaluation saw. Results: bench/results/mirror.md.
+ResNet18), the sizes the cache and the evaluation saw, and the machine's load average (the
+timings are the machine's only if it stayed near 0). Results: bench/results/mirror.md.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ def main() -> None:
 
     if args.out.exists():
         shutil.rmtree(args.out)
+    load_before = Path("/proc/loadavg").read_text().split()[:3]
     root = SynthRoot(args.out / "kitti")
     t0 = time.perf_counter()
     code = kittiprep_main(["synth-mirror", "--out", str(root.root), "--split", str(args.split), "--drives-per-date", str(args.drives_per_date),
@@ -67,6 +69,7 @@ def main() -> None:
           f"map window {args.map_window}, removed scans {len(manifest['dropped_scans'])}")
     print(f"synth-mirror: {synth_s:.1f} s ({synth_s / frames:.2f} s per frame, {args.jobs} jobs)")
     print(f"pipelines kitti: {pipeline_s:.1f} s; " + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items()))
+    print(f"load average before / after: {' '.join(load_before)} / {' '.join(Path('/proc/loadavg').read_text().split()[:3])} (2 cores)")
     print(f"cache original sizes: {cached}")
     print(f"evaluated at sizes:   {scored}")
 
