@@ -35,7 +35,7 @@ from tqdm import tqdm
 from kittiprep import __version__
 from kittiprep.io.atomic import write_bytes_atomic
 from kittiprep.io.images import png_to_jpeg
-from kittiprep.io.layout import SynthRoot, depth_subset
+from kittiprep.io.layout import DrivePaths, SynthRoot, depth_subset
 from kittiprep.io.splits import FrameRef, parse_split_text, read_split
 from kittiprep.io.text import read_text
 from kittiprep.synth.annotate import WINDOW
@@ -120,7 +120,8 @@ class MirrorDrive:
 
     @property
     def number(self) -> str:
-        return self.name[17:21]
+        """The four-digit drive number."""
+        return DrivePaths(Path(self.name)).drive
 
 
 def _closest_run(frames: list[int], n: int, window: int) -> list[int]:
