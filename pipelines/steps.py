@@ -29,9 +29,9 @@ class SynthDrive:
 
 def drive_dir(root: Path, drive: SynthDrive) -> Path:
     """The raw drive folder of a synthetic drive written under ``root``."""
-    from kittiprep.io.layout import DrivePaths
+    from kittiprep.io.layout import SynthRoot
 
-    return DrivePaths.in_raw(root / "raw", DATE, drive.name).root
+    return SynthRoot(root).drive(DATE, drive.name).root
 
 
 def sweep_timestamps(drive: Path) -> Path:
