@@ -31,6 +31,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"  raw: {root.raw}  annotated maps: {root.annotated}  truth: {root.truth}")
     for s in m["splits"]:
         print(f"  split {s['written']}: {s['kept']} of {s['lines']} lines")
+    written = [s["written"] for s in m["splits"]]
+    train = next((w for w in written if "train" in w.rsplit("/", 1)[-1]), written[0])
+    test = next((w for w in written if "test" in w.rsplit("/", 1)[-1]), written[-1])
+    print(f"next: python -m pipelines kitti --raw {root.raw} --annotated {root.annotated} --train-split {train} --test-split {test} "
+          f"--truth {root.truth}")
     return 0
 
 
