@@ -57,13 +57,11 @@ def link_copy_drive(src: DrivePaths, dst_raw: Path, drive: str) -> DrivePaths:
 
 def convert_images_to_jpg(drive: DrivePaths, cams: tuple[int, ...] = (2, 3), quality: int = 95) -> DrivePaths:
     """Replace a drive's ``.png`` images by ``.jpg`` ones, as monodepth2's instructions do."""
-    import cv2
+    from kittiprep.io.images import png_to_jpeg
 
     for cam in cams:
         for png in sorted(drive.image_dir(cam).glob("*.png")):
-            image = cv2.imread(str(png), cv2.IMREAD_COLOR)
-            cv2.imwrite(str(png.with_suffix(".jpg")), image, [cv2.IMWRITE_JPEG_QUALITY, quality])
-            png.unlink()
+            png_to_jpeg(png, quality)
     return DrivePaths(drive.root, "jpg")
 
 

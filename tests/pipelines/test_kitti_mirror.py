@@ -94,8 +94,10 @@ def test_mirror_is_kitti_of_five_days(mirror):
 
 def test_pipeline_runs_on_the_mirror(mirror, tmp_path):
     split = mirror.split_file("eigen/test_files.txt")
+    train = tmp_path / "train_files.txt"  # the five days' drives and the .jpg drive
+    train.write_text(split.read_text() + mirror.split_file("eigen_zhou/val_files.txt").read_text())
     work = tmp_path / "run"
-    assert kitti_main(["--raw", str(mirror.raw), "--annotated", str(mirror.annotated), "--train-split", str(split), "--test-split", str(split),
+    assert kitti_main(["--raw", str(mirror.raw), "--annotated", str(mirror.annotated), "--train-split", str(train), "--test-split", str(split),
                        "--truth", str(mirror.truth), "--out", str(work), "--encoder", "resnet18", "--steps", "1", "--batch-size", "2",
                        "--height", str(HEIGHT), "--width", str(WIDTH), "--workers", "0", "--jobs", "1"]) == 0
     for stage in ("project", "audit", "cache", "train", "evaluate", "report"):
@@ -107,8 +109,10 @@ def test_pipeline_runs_on_the_mirror(mirror, tmp_path):
         dates = [d.decode() for d in f["frame_id/date"][()]]
         sizes = {date: tuple(int(v) for v in size[::-1]) for date, size in zip(dates, f["original_size"][()])}
         K_left, bf = f["K_left"][()], f["bf"][()]
-        assert f.attrs["n_samples"] == 6 and f["left"].shape[2:] == (HEIGHT, WIDTH)
+        assert f.attrs["n_samples"] == 7 and f["left"].shape[2:] == (HEIGHT, WIDTH)
+        exts = json.loads(f.attrs["image_ext"])
     assert sizes == SIZES  # five original sizes in one cache
+    assert exts["2011_09_26_drive_0009_sync"] == "jpg" and sum(e == "png" for e in exts.values()) == 5
     for date, K, b in zip(dates, K_left, bf):
         calib = load_calibration(mirror.date_dir(date))
         width = calib.image_size[0]
