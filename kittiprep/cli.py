@@ -9,6 +9,7 @@ import sys
 from kittiprep import __version__
 from kittiprep.commands import COMMAND_MODULES
 from kittiprep.errors import DiskFullError, KittiFormatError
+from kittiprep.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -20,13 +21,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+INTERRUPTED = "finished outputs are complete, nothing partial looks finished; rerun the same command to go on"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with terminate_raises():
+            return args.func(args)
     except (KittiFormatError, ValueError, FileExistsError, FileNotFoundError, NotADirectoryError, DiskFullError) as exc:
         print(f"kittiprep {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (kittiprep.interrupts): clean-up has run
+        print(interrupted_line(f"kittiprep {args.command}", exc, INTERRUPTED), file=sys.stderr)
+        return exit_status(signal_of(exc))
 
 
 if __name__ == "__main__":

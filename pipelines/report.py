@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kittiprep.io.atomic import write_text_atomic
 from kittiprep.metrics import METRIC_NAMES
 
 
@@ -29,9 +30,7 @@ def metrics_table(rows: dict[str, dict], paper: dict | None = None) -> str:
 def write_report(path: Path, title: str, sections: list[tuple[str, str]]) -> None:
     """Write ``report.md``: a title and (heading, markdown) sections."""
     text = f"# {title}\n\n" + "".join(f"## {h}\n\n{body.rstrip()}\n\n" for h, body in sections)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    write_text_atomic(path, text)
 
 
 def audit_section(report_dir: Path) -> str:

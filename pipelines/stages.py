@@ -11,11 +11,12 @@ stage's output folder redoes every stage that reads it, and those downstream of 
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from kittiprep.io.atomic import write_text_atomic
 
 
 @dataclass(frozen=True)
@@ -111,9 +112,7 @@ class Pipeline:
             spent[stage.name] = time.perf_counter() - t0
             stamp = self.stamp(stage.name)
             stamp.parent.mkdir(parents=True, exist_ok=True)
-            tmp = stamp.with_name(stamp.name + ".tmp")
-            tmp.write_text(json.dumps({"params": stage.params, "outputs": [str(p) for p in stage.outputs],
-                                       "seconds": round(spent[stage.name], 2)}, indent=1, default=str) + "\n")
-            os.replace(tmp, stamp)
+            write_text_atomic(stamp, json.dumps({"params": stage.params, "outputs": [str(p) for p in stage.outputs],
+                                                 "seconds": round(spent[stage.name], 2)}, indent=1, default=str) + "\n")
             log(f"[{stage.name}] done in {spent[stage.name]:.1f} s")
         return spent

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from joblib import Parallel, delayed
 
+from kittiprep.io.atomic import write_text_atomic
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
 
 
@@ -134,9 +134,7 @@ def write_split(path: Path, drive_names: list[str], frames: dict[str, int]) -> N
 
 def _write_lines(path: Path, lines: list[str]) -> None:
     # Atomic: concurrent ablation processes (disjoint --only) share the split files.
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    write_text_atomic(path, "\n".join(lines) + "\n")
 
 
 def evaluate_run(model: Path, raw: Path, annotated: Path, split: Path, truth: Path | None, out: Path, height: int, width: int) -> dict:

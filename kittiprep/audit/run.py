@@ -10,7 +10,6 @@ report folder holds the class of every projected pixel in KITTI's depth layout,
 
 from __future__ import annotations
 
-import os
 import shutil
 import time
 from dataclasses import replace
@@ -26,11 +25,14 @@ from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.report import write_report
 from kittiprep.audit.sources import annotated_folder, annotated_frames
 from kittiprep.audit.summary import DISTANCE_BINS, AuditResult, FrameEntry
+from kittiprep.io.atomic import atomic_path, remove_dead_temporaries
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, depth_maps
+from kittiprep.io.run_lock import lock_path_for, run_lock
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta, read_projected, write_flags, write_meta
 from kittiprep.lidar_maps import ProjectionSpec, agree_with_upstream, frame_maps
 from kittiprep.raw_drive import DriveInputs, open_drive
+from kittiprep.workers import shutdown_workers
 
 CHUNK = 10
 
@@ -90,10 +92,14 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
     Annotated frames whose scan, image, OXTS packet (when deskewing) or projected map is
     missing are left out and listed in the result's ``skipped`` (and the report).
 
+    One run at a time writes a report folder: it holds ``<out>.lock`` beside it
+    (:mod:`kittiprep.io.run_lock`), as ``project`` and ``cache`` do for theirs.
+
     Raises:
         KittiFormatError: bad inputs, or missing ones the whole drive needs, naming the file.
         FileExistsError: the report folder exists and ``overwrite`` is off.
         ValueError: ``cfg.projection`` disagrees with the ``meta.json`` of ``cfg.projected``.
+        OutputLockedError: another live run is writing the same report folder.
     """
     t0 = time.perf_counter()
     if cfg.out.exists() and not cfg.overwrite:
@@ -123,31 +129,32 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
     work = [(f, tuple(c for c in cfg.cams if f in per_cam[c])) for f in frames]
     figure_frames = set(frames[:: max(1, len(frames) // cfg.figures)][: cfg.figures]) if cfg.figures and frames else set()
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cfg.out.with_name(f"{cfg.out.name}.tmp-{os.getpid()}")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    (tmp / "figures").mkdir(parents=True)
-    flags = flags_folder(tmp, inputs.paths.name)
-    flags.folder.mkdir(parents=True)
-    try:
-        chunks = [work[i : i + CHUNK] for i in range(0, len(work), CHUNK)]
-        tasks = Parallel(n_jobs=max(1, min(cfg.n_jobs, len(chunks))), return_as="generator_unordered")(
-            delayed(_audit_chunk)(cfg, inputs, annotated, ch, variants, spec, projected, figure_frames, tmp / "figures", flags) for ch in chunks)
-        entries: list[FrameEntry] = []
-        with tqdm(total=len(work), desc="audit", unit="frame", disable=not progress) as bar:
-            for part in tasks:
-                entries.extend(part)
-                bar.update(len({e.frame for e in part}))
-        entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
-        result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, inputs.notice)
-        write_meta(flags, _flags_meta(cfg, spec, upstream))
-        write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
-        if cfg.out.exists():
-            shutil.rmtree(cfg.out)
-        os.replace(tmp, cfg.out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with run_lock(lock_path_for(cfg.out), cfg.out):
+        if cfg.out.exists() and not cfg.overwrite:  # written by a run that held the lock meanwhile
+            raise FileExistsError(f"{cfg.out}: report folder already exists (use --overwrite to replace it)")
+        remove_dead_temporaries(cfg.out.parent)  # a killed audit's report folder under construction
+        try:
+            with atomic_path(cfg.out) as tmp:
+                (tmp / "figures").mkdir(parents=True)
+                flags = flags_folder(tmp, inputs.paths.name)
+                flags.folder.mkdir(parents=True)
+                chunks = [work[i : i + CHUNK] for i in range(0, len(work), CHUNK)]
+                tasks = Parallel(n_jobs=max(1, min(cfg.n_jobs, len(chunks))), return_as="generator_unordered")(
+                    delayed(_audit_chunk)(cfg, inputs, annotated, ch, variants, spec, projected, figure_frames, tmp / "figures",
+                                          flags) for ch in chunks)
+                entries: list[FrameEntry] = []
+                with tqdm(total=len(work), desc="audit", unit="frame", disable=not progress) as bar:
+                    for part in tasks:
+                        entries.extend(part)
+                        bar.update(len({e.frame for e in part}))
+                entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
+                result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, inputs.notice)
+                write_meta(flags, _flags_meta(cfg, spec, upstream))
+                write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
+                if cfg.out.exists():
+                    shutil.rmtree(cfg.out)
+        finally:
+            shutdown_workers()  # no loky worker outlives an in-process run
     return result
 
 

@@ -28,7 +28,7 @@ from kittiprep.cache.build import CacheSummary, check_output, plan_notices, root
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.plan import BuildPlan, make_plan
 from kittiprep.cache.schema import CHECKSUM, SPARSE_DTYPES, VIEWS, per_sample_fields, sparse_names
-from kittiprep.cache.writer import partial_path
+from kittiprep.io.atomic import atomic_path
 
 
 def shard_plans(plan: BuildPlan) -> dict[str, BuildPlan]:
@@ -86,12 +86,11 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
     """Write ``out``: one logical cache over the shards, in ``plan`` order (atomic rename)."""
     shards = shard_plans(plan)
     runs = _runs(plan, shards)
-    tmp = partial_path(out)
     rel = {d: os.path.relpath(p, out.parent) for d, p in paths.items()}
     handles = {d: h5py.File(p, "r") for d, p in paths.items()}
     try:
         n = len(plan.samples)
-        with h5py.File(tmp, "w") as f:
+        with atomic_path(out) as tmp, h5py.File(tmp, "w") as f:
             f.attrs.update(root_attributes(cfg, plan))
             f.attrs["shards"] = json.dumps([rel[d] for d in shards])
             for fld in per_sample_fields(cfg.height, cfg.width):
@@ -120,7 +119,6 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
     finally:
         for h in handles.values():
             h.close()
-    os.replace(tmp, out)
 
 
 def build_sharded(cfg: CacheConfig, shard_dir: Path | None = None, progress: bool = True) -> CacheSummary:

@@ -5,13 +5,23 @@ a file with the final name is always complete. The name carries the writer's pro
 so two runs never share a temporary, and it starts with a dot and ends in ``.tmp``, so no
 ``*.png``, ``*.npz`` or ``*.h5`` glob matches it. :func:`remove_dead_temporaries` removes
 only the temporaries of processes that are gone: a live run's files are left alone.
+
+:func:`atomic_path` is the one primitive (a path to write a file or a folder at, renamed
+into place on success, removed on failure); :func:`atomic_write` opens it as a file,
+:func:`write_bytes_atomic` and :func:`write_text_atomic` write a whole file. ``durable``
+adds an ``fsync`` of the file and of its folder, for files a crash must not lose
+(training checkpoints).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+import shutil
+from collections.abc import Iterator
 from pathlib import Path
+from typing import IO
 
 TMP_SUFFIX = ".tmp"
 _TMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.tmp$")
@@ -40,26 +50,69 @@ def pid_alive(pid: int) -> bool:
         return True
 
 
-def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def _fsync_folder(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, durable: bool = False) -> Iterator[Path]:
+    """``with atomic_path(p) as tmp:`` write a file or a folder at ``tmp``; on success it is
+    renamed to ``p`` (a folder ``p`` must not exist or be empty), on any exception (an
+    interrupt included) it is removed and ``p`` is untouched.
+    """
+    path = Path(path)
+    tmp = temporary_path(path)
+    _remove(tmp)  # this process's own leftover (a recycled pid)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        _remove(tmp)
+        raise
+    if durable:
+        _fsync_folder(path.parent)
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | Path, mode: str = "wb", durable: bool = False, **open_args) -> Iterator[IO]:
+    """``with atomic_write(p, "w", encoding="utf-8") as fh:`` an open file that becomes ``p``
+    when the block ends without an exception (see :func:`atomic_path`)."""
+    with atomic_path(path, durable) as tmp, open(tmp, mode, **open_args) as fh:
+        yield fh
+        if durable:
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def write_bytes_atomic(path: str | Path, data: bytes, durable: bool = False) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename.
 
     Raises:
         OSError: the write failed (e.g. a full disk); the temporary file is removed and
             ``path`` is untouched.
     """
-    path = Path(path)
-    tmp = temporary_path(path)
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_write(path, "wb", durable) as fh:
+        fh.write(data)
+
+
+def write_text_atomic(path: str | Path, text: str, durable: bool = False) -> None:
+    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename."""
+    write_bytes_atomic(path, text.encode("utf-8"), durable)
 
 
 def remove_dead_temporaries(folder: str | Path) -> list[Path]:
-    """Delete the temporaries in ``folder`` left by processes that no longer exist.
+    """Delete the temporaries (files or folders) in ``folder`` left by processes that no longer exist.
 
     Returns:
         The paths removed.
@@ -68,6 +121,6 @@ def remove_dead_temporaries(folder: str | Path) -> list[Path]:
     for tmp in Path(folder).glob(f".*{TMP_SUFFIX}"):
         match = _TMP_NAME.match(tmp.name)
         if match and not pid_alive(int(match["pid"])):
-            tmp.unlink(missing_ok=True)
+            _remove(tmp)
             removed.append(tmp)
     return removed

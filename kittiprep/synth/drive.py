@@ -24,6 +24,7 @@ import shutil
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 
 import numpy as np
@@ -48,6 +49,7 @@ from kittiprep.synth.stereo import matchable
 from kittiprep.synth.textures import to_display
 from kittiprep.synth.timeline import with_earlier_frames
 from kittiprep.synth.world import World, builtin_calibration
+from kittiprep.workers import shutdown_workers
 
 COLOR_CAMS = (2, 3)
 # Visibility codes in truth/<drive>/lidar/*.npz "visibility" (N, 2) for cams 2 and 3.
@@ -254,6 +256,17 @@ def generate(cfg: SynthConfig, progress: bool = True) -> dict:
         raise FileExistsError(f"{existing[0]}: drive already exists (use --overwrite to replace it)")
     for p in existing:
         shutil.rmtree(p)
+    try:  # not resumable: an interrupted or failed generation leaves no drive (a rerun starts afresh)
+        return _generate(cfg, t0, drive_dir)
+    except BaseException:
+        for p in existing_drive(cfg):
+            shutil.rmtree(p, ignore_errors=True)
+        raise
+    finally:
+        shutdown_workers()  # no loky worker outlives an in-process run
+
+
+def _generate(cfg: SynthConfig, t0: float, drive_dir: Path) -> dict:
     world = _world(cfg)
     _write_static(cfg, world)
     chunk = int(np.clip(-(-cfg.frames // cfg.n_jobs), MIN_CHUNK, MAX_CHUNK))
@@ -285,5 +298,5 @@ def generate(cfg: SynthConfig, progress: bool = True) -> dict:
             "moving_vehicles": cfg.moving_vehicles, "stereo_check": cfg.stereo_check,
             "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
             "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")}}
-    cfg.root.truth_drive(cfg.drive_name).meta.write_text(json.dumps(meta, indent=2) + "\n")
+    write_bytes_atomic(cfg.root.truth_drive(cfg.drive_name).meta, (json.dumps(meta, indent=2) + "\n").encode())  # written last: the drive is whole
     return summary

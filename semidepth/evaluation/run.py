@@ -10,6 +10,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from kittiprep.io.atomic import write_text_atomic
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import AUTO, DrivePaths, annotated_maps, truth_depth_path
@@ -165,9 +166,7 @@ def write_report(report: EvalReport, path: Path) -> None:
             return [clean(v) for v in obj]
         return obj
 
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(clean(report.to_json()), indent=1) + "\n")
-    tmp.replace(path)
+    write_text_atomic(path, json.dumps(clean(report.to_json()), indent=1) + "\n")
 
 
 def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: list[str], settings: EvalSettings = EvalSettings(),

@@ -28,7 +28,6 @@ checkpoint, never a torn one.
 
 from __future__ import annotations
 
-import os
 import random
 from dataclasses import dataclass
 from os import PathLike
@@ -38,6 +37,8 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
+
+from kittiprep.io.atomic import atomic_write
 
 from semidepth.models.depth_net import CHECKPOINT_FORMAT as MODEL_FORMAT
 from semidepth.models.depth_net import CHECKPOINT_VERSION as MODEL_VERSION
@@ -70,21 +71,8 @@ def atomic_torch_save(payload: Any, path: str | PathLike) -> Path:
         ``path`` as a Path.
     """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    with atomic_write(path, "wb", durable=True) as f:
+        torch.save(payload, f)
     return path
 
 

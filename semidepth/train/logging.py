@@ -22,13 +22,14 @@ Only the process of rank 0 logs; the others use :class:`NullLogger`.
 from __future__ import annotations
 
 import json
-import os
 from os import PathLike
 from pathlib import Path
 from typing import Protocol
 
 import torch
 from torch import Tensor
+
+from kittiprep.io.atomic import write_text_atomic
 
 METRICS_NAME = "metrics.jsonl"
 TENSORBOARD_DIR = "tensorboard"
@@ -85,12 +86,7 @@ def truncate_metrics(path: str | PathLike, last_step: int) -> None:
     if not path.exists():
         return
     kept = [r for r in read_metrics(path) if isinstance(r.get("step"), int) and r["step"] <= last_step]
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.writelines(json.dumps(r) + "\n" for r in kept)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    write_text_atomic(path, "".join(json.dumps(r) + "\n" for r in kept), durable=True)
 
 
 def _normalised(x: Tensor) -> Tensor:

@@ -21,6 +21,8 @@ from pathlib import Path
 import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset
 
+from kittiprep.io.atomic import write_text_atomic
+
 from semidepth.data.sample import IndexBatches, check_sample
 from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
@@ -94,9 +96,7 @@ class TrainResult:
 def write_config(config: TrainConfig) -> Path:
     """Write ``config.json`` into the run folder atomically; returns its path."""
     path = config.out / CONFIG_NAME
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(config.to_dict(), indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(config.to_dict(), indent=2) + "\n", durable=True)
     return path
 
 

@@ -1,0 +1,57 @@
+"""Ending a command on Ctrl-C or SIGTERM: clean-up runs, one line is printed, the exit status says which.
+
+Python turns SIGINT into ``KeyboardInterrupt``, which unwinds the stack through every
+``finally`` and ``except BaseException`` (temporaries removed, locks released, workers
+shut down). SIGTERM (what ``kill``, schedulers such as Slurm and containers send) kills
+the process at once by default, without any of that. :func:`terminate_raises` makes it
+raise :class:`Terminated`, a ``KeyboardInterrupt``, so both take the same clean path.
+
+Exit statuses follow the shell's convention, 128 + the signal's number: 130 for SIGINT,
+143 for SIGTERM, which is what a shell reports for a process the signal killed and what
+job schedulers' requeue rules test for.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived (raised by the handler :func:`terminate_raises` installs)."""
+
+    signum = signal.SIGTERM
+
+
+def exit_status(signum: int) -> int:
+    """128 + ``signum``: 130 for SIGINT, 143 for SIGTERM."""
+    return 128 + int(signum)
+
+
+def signal_of(exc: KeyboardInterrupt) -> int:
+    """The signal an interrupt came from (SIGINT unless it is a :class:`Terminated`)."""
+    return int(getattr(exc, "signum", signal.SIGINT))
+
+
+def interrupted_line(command: str, exc: KeyboardInterrupt, what: str) -> str:
+    """``"<command>: interrupted (SIGINT); <what>"``."""
+    return f"{command}: interrupted ({signal.Signals(signal_of(exc)).name}); {what}"
+
+
+@contextlib.contextmanager
+def terminate_raises() -> Iterator[None]:
+    """While inside, SIGTERM raises :class:`Terminated` in the main thread (elsewhere: nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def raise_terminated(signum, frame):
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
