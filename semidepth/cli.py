@@ -6,6 +6,7 @@ import argparse
 import importlib
 import sys
 
+from kittiprep.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
 from semidepth import __version__
 from semidepth.commands import COMMAND_MODULES
 
@@ -22,10 +23,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with terminate_raises():  # SIGTERM unwinds like Ctrl-C (train checkpoints on both: semidepth.train.interrupt)
+            return args.func(args)
     except (ValueError, FileExistsError, FileNotFoundError, NotADirectoryError) as exc:
         print(f"semidepth {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        print(interrupted_line(f"semidepth {args.command}", exc, "the files written so far are complete"), file=sys.stderr)
+        return exit_status(signal_of(exc))
 
 
 if __name__ == "__main__":

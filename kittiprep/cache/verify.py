@@ -16,10 +16,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from kittiprep.cache.config import MIN_DEPTH
-from kittiprep.errors import KittiFormatError
 from kittiprep.cache.schema import (CHECKSUM, SPARSE_DTYPES, SPARSE_FIELDS, VIEWS, SampleReader, open_cache, per_sample_fields,
                                     sample_checksum, sparse_names)
+from kittiprep.errors import KittiFormatError
+from kittiprep.geometry.projection import MIN_DEPTH  # the home of the value (cache.config re-exports it, with open3d behind it)
 
 REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "width", "split", "config", "n_samples")
 RHO_MAX = 1.0 / MIN_DEPTH * (1 + 1e-6)
@@ -113,6 +113,64 @@ def _values(sample: dict, height: int, width: int) -> list[str]:
     return problems
 
 
+def _require_finished(f: h5py.File, path: Path) -> None:
+    if not f.attrs.get("complete", False):
+        raise KittiFormatError(path, "the build that wrote this cache did not finish (complete=False); "
+                                     "rebuild it with `kittiprep cache`")
+
+
+def check_at_open(f: h5py.File, path: str | Path) -> int:
+    """What :func:`verify_cache` checks without reading the samples: a finished build, the
+    root attributes, every dataset with its dtype and shape, one sample count, the sparse
+    offsets, virtual sources present, at least one sample. For readers (the trainer,
+    ``semidepth evaluate --cache``), on a file :func:`~kittiprep.cache.schema.open_cache`
+    opened (schema version checked).
+
+    Returns:
+        The number of samples.
+
+    Raises:
+        KittiFormatError: the first problem found (one line; ``kittiprep verify-cache`` lists all).
+    """
+    path = Path(path)
+    _require_finished(f, path)
+    problems = _structure(f, int(f.attrs.get("height", 0)), int(f.attrs.get("width", 0)))
+    if problems:
+        more = f" (and {len(problems) - 1} more problems: run `kittiprep verify-cache {path}`)" if len(problems) > 1 else ""
+        raise KittiFormatError(path, problems[0] + more)
+    n = len(f["left"])
+    if n == 0:
+        raise KittiFormatError(path, "the cache holds no samples")
+    return n
+
+
+def describe_sample(i: int, sample: dict) -> str:
+    """``sample I (DATE/DRIVE frame F)``."""
+    return f"sample {i} ({sample['frame_id/date']}/{sample['frame_id/drive']} frame {sample['frame_id/frame']})"
+
+
+def checksum_problem(sample: dict, stored: bytes, height: int, width: int) -> str | None:
+    """None when ``sample`` (from :class:`~kittiprep.cache.schema.SampleReader`) matches its
+    build-time checksum ``stored``, else the problem."""
+    if sample_checksum(sample, height, width).encode() != stored:
+        return "checksum mismatch (data changed since the build)"
+    return None
+
+
+def read_checked(reader: SampleReader, stored: np.ndarray, i: int, path: str | Path) -> dict:
+    """Sample ``i`` read whole, after checking it against its build-time checksum ``stored[i]``
+    (the readers' ``--verify``).
+
+    Raises:
+        KittiFormatError: it does not match (names the sample and its frame).
+    """
+    sample = reader.read(i)
+    bad = checksum_problem(sample, stored[i], reader.height, reader.width)
+    if bad:
+        raise KittiFormatError(path, f"{describe_sample(i, sample)}: {bad}; `kittiprep verify-cache {path}` lists every problem")
+    return sample
+
+
 def verify_cache(path: str | Path) -> VerifyReport:
     """Verify a cache file.
 
@@ -123,9 +181,7 @@ def verify_cache(path: str | Path) -> VerifyReport:
     path = Path(path)
     report = VerifyReport(path)
     with open_cache(path) as f:
-        if not f.attrs.get("complete", False):
-            raise KittiFormatError(path, "the build that wrote this cache did not finish (complete=False); "
-                                         "rebuild it with `kittiprep cache`")
+        _require_finished(f, path)
         height, width = int(f.attrs.get("height", 0)), int(f.attrs.get("width", 0))
         report.problems = _structure(f, height, width)
         if report.problems:
@@ -141,8 +197,9 @@ def verify_cache(path: str | Path) -> VerifyReport:
             except (OSError, ValueError, RuntimeError) as exc:
                 report.problems.append(f"sample {i}: unreadable ({exc})")
                 continue
-            where = f"sample {i} ({sample['frame_id/date']}/{sample['frame_id/drive']} frame {sample['frame_id/frame']})"
-            if sample_checksum(sample, height, width).encode() != stored[i]:
-                report.problems.append(f"{where}: checksum mismatch (data changed since the build)")
+            where = describe_sample(i, sample)
+            bad = checksum_problem(sample, stored[i], height, width)
+            if bad:
+                report.problems.append(f"{where}: {bad}")
             report.problems += [f"{where}: {p}" for p in _values(sample, height, width)]
     return report

@@ -14,7 +14,7 @@ def run(args: argparse.Namespace) -> int:
     if args.cache is not None:
         items, missing = items_from_cache(Path(args.cache), Path(args.raw) if args.raw else None,
                                           Path(args.annotated) if args.annotated else None, Path(args.truth) if args.truth else None,
-                                          args.image_ext)
+                                          args.image_ext, verify=args.verify)
     else:
         if not (args.raw and args.annotated and args.split):
             raise ValueError("evaluate: give --cache, or all of --raw, --annotated and --split")
@@ -49,4 +49,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where the network runs (default auto: CUDA when present)")
     p.add_argument("--out", default=None, help="write metrics JSON here")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--verify", action="store_true", help="with --cache: check every sample against its build-time checksum")
     p.set_defaults(func=run)

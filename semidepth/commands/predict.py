@@ -8,12 +8,22 @@ from pathlib import Path
 
 def run(args: argparse.Namespace) -> int:
     from semidepth.evaluation.inference import load_inference_model
-    from semidepth.evaluation.predict import predict_images
+    from semidepth.evaluation.predict import output_paths, predict_images
 
-    net = load_inference_model(args.checkpoint, args.height, args.width, args.device)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    for depth, color in predict_images(net, [Path(p) for p in args.images], out, args.max_depth):
+    images = [Path(p) for p in args.images]
+    output_paths(images, out)  # refuses colliding names before the network loads
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {out}: is a file; expected a folder for the depth maps")
+    missing = [str(p) for p in images if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f"{missing[0]}: no such image" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+    net = load_inference_model(args.checkpoint, args.height, args.width, args.device)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise NotADirectoryError(f"--out {out}: a part of the path is a file; expected a folder for the depth maps") from None
+    for depth, color in predict_images(net, images, out, args.max_depth):
         print(f"{depth}  {color}")
     return 0
 
@@ -22,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("predict", help="depth for images of any size (KITTI uint16 PNG + a colour picture)")
     p.add_argument("images", nargs="+")
     p.add_argument("--checkpoint", required=True)
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, help="folder for <stem>_depth.png and <stem>_color.png (two inputs with one stem are refused)")
     p.add_argument("--height", type=int, default=None)
     p.add_argument("--width", type=int, default=None)
     p.add_argument("--max-depth", type=float, default=80.0)

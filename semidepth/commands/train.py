@@ -118,30 +118,40 @@ def cache_resolution(path: Path) -> dict[str, int]:
         return {"height": int(f.attrs["height"]), "width": int(f.attrs["width"])}
 
 
-def load_cache(path: Path):
-    """The cache's Dataset (imported here: the reader lives in :mod:`semidepth.data.dataset`)."""
+def load_cache(path: Path, verify: bool = False):
+    """The cache's Dataset, checked at open (see :class:`semidepth.data.dataset.CacheDataset`)."""
+    from semidepth.data.dataset import CacheDataset
+
     if not path.is_file():
         raise FileNotFoundError(f"--cache {path}: no such file")
-    try:
-        from semidepth.data.dataset import CacheDataset
-    except ImportError as exc:
-        raise ValueError(f"--cache: the HDF5 cache reader semidepth.data.dataset.CacheDataset is not available ({exc})")
-    return CacheDataset(path)
+    return CacheDataset(path, verify=verify)
 
 
 def run(args: argparse.Namespace) -> int:
+    from kittiprep.interrupts import exit_status, interrupted_line, signal_of
+    from semidepth.train.checkpoint import CHECKPOINT_NAME
+    from semidepth.train.interrupt import TrainingInterrupted, resume_command
     from semidepth.train.loop import NonFiniteLossError
     from semidepth.train.session import train
 
     config, resume = config_from_args(args)
     if config.cache is None:
         raise ValueError(f"{config.out}: this run was started from a script with its own dataset; resume it there")
-    dataset = load_cache(config.cache)
+    dataset = load_cache(config.cache, args.verify)
     try:
         result = train(config, dataset, resume=resume)
     except NonFiniteLossError as exc:
         print(f"semidepth train: error: {exc}", file=sys.stderr)
         return 3
+    except TrainingInterrupted as exc:  # checkpointed at the step it stopped
+        print(f"semidepth train: {exc}", file=sys.stderr)
+        return exit_status(exc.signum)
+    except KeyboardInterrupt as exc:  # a second signal, or one before the loop: the last checkpoint stands
+        checkpoint = config.out / CHECKPOINT_NAME
+        what = (f"the last checkpoint {checkpoint} is kept; resume with: {resume_command(config.out)}" if checkpoint.exists()
+                else "no checkpoint was written; start the run again")
+        print(interrupted_line("semidepth train", exc, what), file=sys.stderr)
+        return exit_status(signal_of(exc))
     if result.resumed_from is not None:
         print(f"resumed at step {result.resumed_from}")
     print(f"trained {result.position.step}/{result.total_steps} steps; checkpoint {result.checkpoint}; "
@@ -155,7 +165,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "train", help="train a depth network on an HDF5 cache (or resume a run)",
         description="Train a DepthNet (Amiri et al.'s semi-supervised loss). Writes RUN_DIR/config.json, "
                     "metrics.jsonl, tensorboard/, checkpoint.pt and, at the end, depth_net.pt. Run it under "
-                    "torchrun for several GPUs or machines.",
+                    "torchrun for several GPUs or machines. Ctrl-C or SIGTERM finishes the step, checkpoints, "
+                    "prints the --resume command and exits 130 (SIGINT) or 143 (SIGTERM).",
     )
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", metavar="RUN_DIR", type=Path, help="folder of a new run")
@@ -183,6 +194,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=_S, help="default auto: CUDA when present")
     p.add_argument("--no-augment", action="store_true", default=_S, help="no flip / gamma / brightness / colour")
     p.add_argument("--quiet", action="store_true", default=_S, help="no progress bar")
+    p.add_argument("--verify", action="store_true",
+                   help="check every sample read against its build-time checksum (cost: bench/results/reliability.md)")
     _validation_options(p)
     speed = p.add_argument_group("speed", "how the step runs on its device (bench/results/train_speed.md)")
     speed.add_argument("--precision", choices=PRECISIONS, default=_S,

@@ -4,7 +4,11 @@ Samples follow :mod:`semidepth.data.sample` exactly. The HDF5 file is opened laz
 per process (keyed by ``os.getpid()``), on the first access there: an h5py handle must
 not cross a ``fork``, so DataLoader workers (``num_workers > 0``, fork or spawn) each
 open their own, and a handle opened in the parent is never used by a child. The
-constructor only checks the file (schema version, completeness) and reads its size.
+constructor checks what ``kittiprep verify-cache`` checks without reading the samples
+(:func:`kittiprep.cache.verify.check_at_open`: schema version, a finished build, datasets
+and their shapes, one sample count, at least one sample) and reads its size. With
+``verify=True`` every sample read is checked against its build-time checksum
+(``semidepth train/evaluate --verify``; the cost is in bench/results/reliability.md).
 
 Images are served as stored (uint8); sparse targets (pixel index + inverse depth per
 view, see :mod:`kittiprep.cache.schema`) are decoded into dense ``(1, H, W)`` maps with 0
@@ -33,15 +37,17 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, get_worker_info
 
-from kittiprep.cache.schema import VIEWS, open_cache, sparse_names
-from kittiprep.errors import KittiFormatError
+from kittiprep.cache.schema import CHECKSUM, VIEWS, SampleReader, open_cache, sparse_names
+from kittiprep.cache.verify import check_at_open, read_checked
 
 
 class _Handle:
     """One process's open file: dataset objects and the sparse offsets, held in memory."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, verify: bool) -> None:
         self.file = h5py.File(path, "r")
+        self.reader = SampleReader(self.file) if verify else None
+        self.checksums = self.file[CHECKSUM][:] if verify else None
         self.images = {v: self.file[v] for v in VIEWS}
         self.targets = {}
         for view in VIEWS:
@@ -73,23 +79,24 @@ class CacheDataset(Dataset):
     """Samples of a cache file, ready for the trainer; ``ds[list_of_indices]`` is a batch.
 
     Args:
-        path: a cache written by ``kittiprep cache`` (schema version checked).
+        path: a cache written by ``kittiprep cache`` (checked at open, see the module docstring).
+        verify: check every sample read against its build-time checksum.
 
     Raises:
-        KittiFormatError: missing file, not a cache, another schema version, or an
-            unfinished build.
+        KittiFormatError: missing file, not a cache, another schema version, an unfinished
+            build, a malformed or empty file; with ``verify``, a sample whose checksum does
+            not match (when it is read).
     """
 
     reads_batches = True  # ds[list_of_indices] is the collated batch (see IndexBatches)
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, verify: bool = False) -> None:
         self.path = Path(path)
+        self.verify = bool(verify)
         with open_cache(self.path) as f:
-            if not f.attrs.get("complete", False):
-                raise KittiFormatError(self.path, "the cache build did not finish")
+            self._len = check_at_open(f, self.path)
             self.height, self.width = int(f.attrs["height"]), int(f.attrs["width"])
             self.source = str(f.attrs["source"])
-            self._len = int(f["left"].shape[0])
         self._pid: int | None = None
         self._handle: _Handle | None = None
 
@@ -99,7 +106,7 @@ class CacheDataset(Dataset):
     def _open(self) -> _Handle:
         if self._pid != os.getpid() or self._handle is None:
             # A handle inherited through fork belongs to the parent: leave it alone.
-            self._handle = _Handle(self.path)
+            self._handle = _Handle(self.path, self.verify)
             self._pid = os.getpid()
         return self._handle
 
@@ -127,11 +134,17 @@ class CacheDataset(Dataset):
     def _fill(self, out: dict[str, torch.Tensor], j: int, i: int) -> None:
         """Decode sample ``i`` into row ``j`` of the batch tensors ``out``."""
         h = self._open()
+        checked = read_checked(h.reader, h.checksums, i, self.path) if self.verify else None
         for view in VIEWS:
-            out[view][j].numpy()[...] = h.images[view][i]  # slicing beats read_direct here (measured)
+            if checked is None:
+                out[view][j].numpy()[...] = h.images[view][i]  # slicing beats read_direct here (measured)
+                index, values = h.sparse(view, i)
+            else:
+                index_name, rho_name, _ = sparse_names(view)
+                out[view][j].numpy()[...] = checked[view]
+                index, values = checked[index_name].astype(np.intp), checked[rho_name]
             rho = out[f"rho_{view}"][j].numpy().reshape(-1)
             rho.fill(0)
-            index, values = h.sparse(view, i)
             rho[index] = values  # every stored rho is > 0: the mask is rho > 0
         out["bf"][j] = float(h.bf[i])
         out["index"][j] = i

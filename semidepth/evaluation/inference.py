@@ -9,8 +9,12 @@ import cv2
 import numpy as np
 import torch
 
-from semidepth.models import DepthNet, DepthNetConfig
+from semidepth.models import DepthNet
 from semidepth.models.depth_net import CHECKPOINT_FORMAT as MODEL_FORMAT
+from semidepth.models.depth_net import CHECKPOINT_VERSION as MODEL_VERSION
+from semidepth.models.depth_net import depth_net_from_payload
+from semidepth.models.torch_files import load_torch_file, require_format
+from semidepth.train.checkpoint import FORMAT as TRAIN_FORMAT
 from semidepth.train.distributed import resolve_device
 
 
@@ -33,21 +37,19 @@ def load_inference_model(path: str | Path, height: int | None = None, width: int
         height, width: input size; default: the training resolution recorded in a
             checkpoint, else 256 x 512.
         device: ``"auto"`` (CUDA when available), ``"cpu"``, ``"cuda"`` or a torch device.
+
+    Raises:
+        FileNotFoundError: no such file.
+        CheckpointError: neither a training checkpoint nor a DepthNet file, or damaged.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: checkpoint not found")
-    payload = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(payload, dict):
-        raise ValueError(f"{path}: not a semidepth checkpoint")
+    payload = load_torch_file(path, "cpu")
     config = {}
-    if payload.get("format") != MODEL_FORMAT and isinstance(payload.get("model"), dict):
+    if isinstance(payload, dict) and payload.get("format") == TRAIN_FORMAT:
         config = payload.get("config", {}) or {}
-        payload = payload["model"]
-    if payload.get("format") != MODEL_FORMAT:
-        raise ValueError(f"{path}: neither a training checkpoint nor a DepthNet file (format {payload.get('format')!r})")
-    model = DepthNet(DepthNetConfig.from_dict(payload["config"]))
-    model.load_state_dict(payload["state_dict"])
+        payload = payload.get("model")
+    payload = require_format(path, payload, MODEL_FORMAT, MODEL_VERSION)
+    model = depth_net_from_payload(path, payload)
     where = resolve_device(device) if isinstance(device, str) and device in ("auto", "cpu", "cuda") else torch.device(device)
     model.to(where).eval()
     return InferenceModel(model, int(height or config.get("height", 256)), int(width or config.get("width", 512)), where)

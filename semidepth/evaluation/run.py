@@ -103,21 +103,31 @@ def items_from_split(raw: Path, annotated: Path, split_file: Path, truth: Path |
 
 
 def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | None = None, truth: Path | None = None,
-                     image_ext: str = AUTO) -> tuple[list[EvalItem], list[str]]:
+                     image_ext: str = AUTO, verify: bool = False) -> tuple[list[EvalItem], list[str]]:
     """The cache's frames as evaluation items (left image, annotated map at full size).
 
     Evaluation uses the ground truth at its own resolution, as the protocol asks, so
     the cache only says *which* frames: ``raw`` and ``annotated`` default to the roots
-    recorded in the cache's configuration.
-    """
-    import h5py
+    recorded in the cache's configuration. The cache is checked at open as the trainer's
+    reader checks it (:func:`kittiprep.cache.verify.check_at_open`); with ``verify``, every
+    sample's build-time checksum too (its frame id is part of it).
 
-    if not cache.is_file():
-        raise FileNotFoundError(f"{cache}: cache not found")
-    with h5py.File(cache, "r") as f:
+    Raises:
+        KittiFormatError: the cache is missing, unfinished, malformed or empty, or (with
+            ``verify``) a sample does not match its checksum.
+    """
+    from kittiprep.cache.schema import CHECKSUM, SampleReader, open_cache
+    from kittiprep.cache.verify import check_at_open, read_checked
+
+    with open_cache(cache) as f:
+        check_at_open(f, cache)
         config = json.loads(f.attrs.get("config", "{}"))
         ids = list(zip((d.decode() for d in f["frame_id/date"][()]), (d.decode() for d in f["frame_id/drive"][()]),
                        (int(x) for x in f["frame_id/frame"][()])))
+        if verify:
+            reader, stored = SampleReader(f), f[CHECKSUM][:]
+            for i in range(reader.n):
+                read_checked(reader, stored, i, cache)
     raw = raw or (Path(config["raw"]) if config.get("raw") else None)
     annotated = annotated or (Path(config["annotated"]) if config.get("annotated") else None)
     if raw is None or annotated is None:

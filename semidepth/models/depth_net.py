@@ -20,6 +20,7 @@ from torch import Tensor, nn
 
 from semidepth.models.decoder import DepthDecoder
 from semidepth.models.encoders import ENCODER_LAYOUTS, SHORTCUTS, ResidualEncoder
+from semidepth.models.torch_files import CheckpointError, load_torch_file, require_format
 
 SIZE_MULTIPLE = 64
 CHECKPOINT_FORMAT = "semidepth.DepthNet"
@@ -127,6 +128,8 @@ def save_depth_net(path: str | PathLike, model: DepthNet) -> None:
         path: file to write.
         model: the network.
     """
+    from kittiprep.io.atomic import atomic_write
+
     if not isinstance(model, DepthNet):
         raise TypeError(f"model: expected a DepthNet, got {type(model).__name__}")
     state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
@@ -136,7 +139,8 @@ def save_depth_net(path: str | PathLike, model: DepthNet) -> None:
         "config": model.config.to_dict(),
         "state_dict": state,
     }
-    torch.save(payload, path)
+    with atomic_write(path, "wb") as f:
+        torch.save(payload, f)
 
 
 def load_depth_net(path: str | PathLike, map_location: str | torch.device = "cpu") -> DepthNet:
@@ -150,13 +154,23 @@ def load_depth_net(path: str | PathLike, map_location: str | torch.device = "cpu
         The network, in eval mode.
 
     Raises:
-        ValueError: the file is not a DepthNet checkpoint of a known version.
+        FileNotFoundError: no such file.
+        CheckpointError: the file is not a DepthNet file of a known version, or is damaged
+            (:mod:`semidepth.models.torch_files`).
     """
-    payload = torch.load(path, map_location=map_location, weights_only=True)
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint (format tag missing or different)")
-    if payload.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {payload.get('version')!r}, expected {CHECKPOINT_VERSION}")
-    model = DepthNet(DepthNetConfig.from_dict(payload["config"]))
-    model.load_state_dict(payload["state_dict"])
-    return model.to(map_location).eval()
+    payload = require_format(path, load_torch_file(path, map_location), CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+    return depth_net_from_payload(path, payload).to(map_location).eval()
+
+
+def depth_net_from_payload(path: str | PathLike, payload: dict) -> DepthNet:
+    """The DepthNet of a :func:`save_depth_net` payload read from ``path`` (format already checked).
+
+    Raises:
+        CheckpointError: its config or weights are missing or do not fit together.
+    """
+    try:
+        model = DepthNet(DepthNetConfig.from_dict(payload["config"]))
+        model.load_state_dict(payload["state_dict"])
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
+        raise CheckpointError(path, f"its DepthNet config or weights are missing or do not fit ({type(exc).__name__})") from None
+    return model

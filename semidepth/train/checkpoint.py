@@ -43,6 +43,7 @@ from kittiprep.io.atomic import atomic_write
 from semidepth.models.depth_net import CHECKPOINT_FORMAT as MODEL_FORMAT
 from semidepth.models.depth_net import CHECKPOINT_VERSION as MODEL_VERSION
 from semidepth.models.depth_net import DepthNet
+from semidepth.models.torch_files import CheckpointError, load_torch_file, require_format
 
 FORMAT = "semidepth.TrainCheckpoint"
 VERSION = 1
@@ -167,14 +168,10 @@ def load_checkpoint(path: str | PathLike) -> dict[str, Any]:
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: not a training checkpoint of a known version.
+        CheckpointError: not a training checkpoint of a known version, or damaged
+            (:mod:`semidepth.models.torch_files`).
     """
-    payload = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a {FORMAT} file (format tag missing or different)")
-    if payload.get("version") != VERSION:
-        raise ValueError(f"{path}: checkpoint version {payload.get('version')!r}, expected {VERSION}")
-    return payload
+    return require_format(path, load_torch_file(path, "cpu"), FORMAT, VERSION)
 
 
 def restore(
@@ -183,6 +180,7 @@ def restore(
     model: nn.Module,
     optimizer: torch.optim.Optimizer,
     scaler: torch.amp.GradScaler | None = None,
+    path: str | PathLike | None = None,
 ) -> Position:
     """Load a checkpoint's weights, optimiser, scaler and RNG states in place.
 
@@ -191,21 +189,29 @@ def restore(
         model: a DepthNet of the checkpoint's architecture (not yet wrapped in DDP).
         optimizer: its optimiser, freshly built (its state moves to the parameters' device).
         scaler: the AMP gradient scaler, if the run uses one.
+        path: the file the payload came from (named in errors).
 
     Returns:
         The position to continue from.
+
+    Raises:
+        ValueError: the checkpoint's model is another architecture than ``model``.
+        CheckpointError: entries are missing or malformed (``path``, when given, is named).
     """
     net = unwrap(model)
-    saved = payload["model"]["config"]
-    if isinstance(net, DepthNet) and net.config.to_dict() != saved:
-        raise ValueError(f"checkpoint: the model is {saved}, the run builds {net.config.to_dict()}")
-    net.load_state_dict(payload["model"]["state_dict"])
-    optimizer.load_state_dict(payload["optimizer"])
-    if scaler is not None and payload.get("scaler"):
-        scaler.load_state_dict(payload["scaler"])
-    set_rng_state(payload["rng"])
-    return Position(step=int(payload["step"]), epoch=int(payload["epoch"]),
-                    batch_in_epoch=int(payload["batch_in_epoch"]))
+    try:
+        saved = payload["model"]["config"]
+        if isinstance(net, DepthNet) and net.config.to_dict() != saved:
+            raise ValueError(f"{path or 'checkpoint'}: the model is {saved}, the run builds {net.config.to_dict()}")
+        net.load_state_dict(payload["model"]["state_dict"])
+        optimizer.load_state_dict(payload["optimizer"])
+        if scaler is not None and payload.get("scaler"):
+            scaler.load_state_dict(payload["scaler"])
+        set_rng_state(payload["rng"])
+        return Position(step=int(payload["step"]), epoch=int(payload["epoch"]),
+                        batch_in_epoch=int(payload["batch_in_epoch"]))
+    except (KeyError, TypeError, IndexError, AttributeError, RuntimeError) as exc:
+        raise CheckpointError(path or "checkpoint", f"missing or malformed entries ({type(exc).__name__})") from None
 
 
 class Checkpointer:

@@ -141,8 +141,9 @@ def run(
     scaler: torch.amp.GradScaler | None = None,
     ctx: DistContext = SINGLE,
     after_step: Callable[[Position], None] | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> Position:
-    """Train from ``start`` until ``settings.total_steps`` steps are done.
+    """Train from ``start`` until ``settings.total_steps`` steps are done, or ``stop`` asks.
 
     Args:
         model: maps (2B, 3, H, W) images to four (2B, 1, H/2^s, W/2^s) inverse depths
@@ -164,9 +165,13 @@ def run(
         ctx: this process's place in a multi-process job.
         after_step: called with the position after every step, once it is logged and
             checkpointed (validation during training, :mod:`semidepth.train.validate`).
+        stop: polled once a step, with the loss (and averaged over the processes with it,
+            so that all stop after the same step); when it said True in any process, the
+            step is finished, checkpointed, and :func:`run` returns
+            (:mod:`semidepth.train.interrupt`).
 
     Returns:
-        The final position.
+        The final position (before ``settings.total_steps`` when ``stop`` asked).
 
     Raises:
         NonFiniteLossError: a loss term became NaN or infinite (nothing of that step applied).
@@ -177,6 +182,7 @@ def run(
     model.train()
     fmt = torch.channels_last if settings.channels_last else torch.contiguous_format
     pending: list[tuple[dict, StepTimer]] = []
+    stopping, checkpointed = False, start.step
 
     def flush() -> None:
         for record, timer in pending:
@@ -218,7 +224,11 @@ def run(
             terms = loss_fn(batch, rho_left, rho_right)
             names = ["total"] + [n for n in TERMS if getattr(terms, n) is not None]
             stacked = torch.stack([getattr(terms, n).detach().float() for n in names])
+            if stop is not None:  # the request travels with the loss: no extra synchronisation
+                stacked = torch.cat([stacked, stacked.new_tensor([float(stop())])])
             values = mean_over_processes(stacked, ctx).tolist()  # synchronises: needed for the check
+            if stop is not None:
+                stopping = values.pop() > 0
             timer.mark("loss")
             flush()  # the previous step's events are complete now
             bad = _first_bad(names, values)
@@ -248,8 +258,14 @@ def run(
             if pos.step % settings.checkpoint_every == 0 or pos.step == settings.total_steps:
                 flush()
                 checkpoint(pos)
+                checkpointed = pos.step
             if after_step is not None:
                 flush()  # its record (e.g. a validation) comes after this step's
                 after_step(pos)
+            if stopping:
+                flush()
+                if checkpointed != pos.step:
+                    checkpoint(pos)
+                return pos
     flush()
     return pos

@@ -3,18 +3,36 @@
 :func:`train` is the one place where the config turns into parts: the DepthNet (in its
 memory format, compiled where asked), Adam (fused on CUDA), the sampler and DataLoader
 (workers, pinned memory, prefetching: :mod:`semidepth.train.runtime`), the schedule, the
-loss weights, the precision and its gradient scaler, DDP, the logger and the checkpointer. It writes ``RUN_DIR/config.json`` for a new run and refuses
-a folder that already holds one; with ``resume=True`` it restores ``RUN_DIR/checkpoint.pt``
-(weights, optimiser, scaler, RNG states, data position) after checking that the run's
-config and schedule are the ones that wrote it, and starts from step 0 when the run died
-before its first checkpoint. At the end it also writes ``RUN_DIR/depth_net.pt``
+loss weights, the precision and its gradient scaler, DDP, the logger and the checkpointer.
+With ``resume=True`` it restores ``RUN_DIR/checkpoint.pt`` (weights, optimiser, scaler,
+RNG states, data position) after checking that the run's config and schedule are the ones
+that wrote it. At the end it also writes ``RUN_DIR/depth_net.pt``
 (:func:`semidepth.models.save_depth_net`'s format, readable by ``load_depth_net``) for evaluation and prediction.
+
+What a user can do to a run folder, and what happens:
+
+- One run writes a folder at a time: the run holds ``RUN_DIR/.train.lock``
+  (:mod:`kittiprep.io.run_lock`); a second ``train --out`` or ``--resume`` on it is refused
+  with "another run (pid N, since T) is writing RUN_DIR"; the lock of a killed run is taken over.
+- A run's marker is its checkpoint. A new run is refused in a folder that has one
+  ("already holds a run; continue it with --resume"); everything that can refuse a new
+  run (the cache's first sample, the batch size against the cache, the schedule) is
+  checked before anything is written, so a failed start leaves nothing; a folder whose
+  run stopped before its first checkpoint (killed) is simply started again (its
+  ``config.json`` rewritten, its metrics and TensorBoard events from step 0 replaced).
+- ``--resume`` without ``checkpoint.pt`` is refused (nothing to resume) rather than
+  silently restarting and replacing ``metrics.jsonl``.
+- SIGINT / SIGTERM: the step is finished and checkpointed, and :class:`TrainingInterrupted`
+  names the ``--resume`` command (:mod:`semidepth.train.interrupt`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +40,7 @@ import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset
 
 from kittiprep.io.atomic import write_text_atomic
+from kittiprep.io.run_lock import run_lock
 
 from semidepth.data.sample import IndexBatches, check_sample
 from semidepth.losses.recipes import LossFormulas
@@ -46,6 +65,7 @@ from semidepth.train.distributed import (
     shutdown,
     wrap_model,
 )
+from semidepth.train.interrupt import StopRequest, TrainingInterrupted, stop_on_signals
 from semidepth.train.logging import NullLogger, RunLogger
 from semidepth.train.loop import LoopSettings, make_loss_fn, run
 from semidepth.train.precision import device_precision, make_scaler
@@ -68,6 +88,7 @@ from semidepth.train.validate import make_validator
 
 CONFIG_NAME = "config.json"
 MODEL_NAME = "depth_net.pt"
+LOCK_NAME = ".train.lock"  # held by the run writing the folder (kittiprep.io.run_lock)
 
 
 @dataclass(frozen=True)
@@ -153,8 +174,12 @@ def train(config: TrainConfig, dataset: Dataset, *, resume: bool = False, ctx: D
 
     Raises:
         FileExistsError: a new run into a folder that already holds one.
+        FileNotFoundError: a resumed run without its checkpoint.
+        OutputLockedError: another live run is writing ``config.out``.
         ValueError: a resumed run whose config, schedule or model differ from its checkpoint's.
+        CheckpointError: the checkpoint is not one, or is damaged.
         semidepth.train.loop.NonFiniteLossError: a loss term became NaN or infinite.
+        TrainingInterrupted: SIGINT or SIGTERM; the run is checkpointed at the step it ended.
     """
     ctx = context_from_env() if ctx is None else ctx
     device = resolve_device(config.device, ctx)
@@ -168,40 +193,72 @@ def train(config: TrainConfig, dataset: Dataset, *, resume: bool = False, ctx: D
             shutdown(ctx)
 
 
+def _refuse_folder(out: Path, resume: bool) -> None:
+    """A new run needs a folder without a checkpoint; a resumed one needs its checkpoint."""
+    ckpt_path = out / CHECKPOINT_NAME
+    if resume and not ckpt_path.exists():
+        raise FileNotFoundError(
+            f"{ckpt_path}: no such file, nothing to resume (the run stopped before its first checkpoint, or the file "
+            f"was deleted); start the run again with --out {out} and its options ({out / CONFIG_NAME} records them)"
+        )
+    if not resume and ckpt_path.exists():
+        raise FileExistsError(f"{out} already holds a run; continue it with --resume {out}, or choose another --out")
+
+
+@contextlib.contextmanager
+def _run_folder(out: Path, ctx: DistContext) -> Iterator[None]:
+    """Rank 0 holds ``RUN_DIR/.train.lock`` (:mod:`kittiprep.io.run_lock`) for the whole run; a
+    folder it created is removed again if the run leaves nothing in it (a failed start)."""
+    if not ctx.is_main:
+        yield
+        return
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        with run_lock(out / LOCK_NAME, out):
+            yield
+    finally:
+        if created:
+            with contextlib.suppress(OSError):
+                out.rmdir()  # only when empty
+
+
 def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext, device: torch.device,
            tensorboard: bool) -> TrainResult:
+    # Everything that can refuse the run is checked before anything is written: a failed
+    # start leaves no config.json (nor a folder it created) that would block its retry.
     out = config.out
     ckpt_path = out / CHECKPOINT_NAME
-    if not resume and ((out / CONFIG_NAME).exists() or ckpt_path.exists()):
-        raise FileExistsError(f"{out} already holds a run; continue it with --resume {out}, or choose another --out")
+    if not ctx.is_main:
+        _refuse_folder(out, resume)
     check_target_resize(config)
     dataset = _sized(dataset, config)
-    barrier(ctx)  # every process has checked the folder before rank 0 writes into it
-    if ctx.is_main:
-        out.mkdir(parents=True, exist_ok=True)
-        if not resume or not (out / CONFIG_NAME).exists():
-            write_config(config)
+    sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
+    total = config.total_steps(sampler.batches_per_epoch)
+    schedule = StepSchedule.from_fractions(config.lr, total, config.lr_milestones, config.lr_gamma)
+    with _run_folder(out, ctx), stop_on_signals() as stop_request:
+        if ctx.is_main:
+            _refuse_folder(out, resume)  # under the lock: no other run writes it meanwhile
+        barrier(ctx)  # every process has checked the folder before rank 0 writes into it
+        return _train_locked(config, dataset, resume, ctx, device, tensorboard, sampler, total, schedule, ckpt_path,
+                             stop_request)
 
+
+def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext, device: torch.device,
+                  tensorboard: bool, sampler: ResumableSampler, total: int, schedule: StepSchedule, ckpt_path: Path,
+                  stop_request: StopRequest) -> TrainResult:
+    out = config.out
     torch.manual_seed(config.seed)  # same initial weights in every process
     channels_last = use_channels_last(config.memory_format, device.type)
     model = DepthNet(DepthNetConfig(encoder=config.encoder, decoder_base_channels=config.decoder_channels)).to(device)
     prepare_model(model, channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps,
                                  **adam_options(device.type))
-    sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
-    workers = config.workers
-    if workers is None:
-        workers = auto_workers(device.type, usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
-    loader = DataLoader(IndexBatches(dataset), batch_size=None,
-                        sampler=BatchSampler(sampler, sampler.local_batch_size, drop_last=True),
-                        **loader_options(workers, device.type))
-    total = config.total_steps(sampler.batches_per_epoch)
-    schedule = StepSchedule.from_fractions(config.lr, total, config.lr_milestones, config.lr_gamma)
     precision = device_precision(config.precision, device)
     scaler = make_scaler(precision, device.type)
 
     start, resumed_from = Position(), None
-    if resume and ckpt_path.exists():
+    if resume:
         payload = load_checkpoint(ckpt_path)
         if _comparable(TrainConfig.from_dict(payload["config"]).to_dict()) != _comparable(config.to_dict()):
             raise ValueError(f"{ckpt_path}: written by a run with another config than {out / CONFIG_NAME}")
@@ -210,10 +267,18 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
                 f"{ckpt_path}: its schedule {payload['schedule']} differs from this run's {schedule.state_dict()} "
                 "(the dataset's size changed?)"
             )
-        start = restore(payload, model=model, optimizer=optimizer, scaler=scaler)
+        start = restore(payload, model=model, optimizer=optimizer, scaler=scaler, path=ckpt_path)
         resumed_from = start.step
         del payload
+    if ctx.is_main and (not resume or not (out / CONFIG_NAME).exists()):
+        write_config(config)  # the run's marker is its checkpoint: a folder with only this one is taken over
 
+    workers = config.workers
+    if workers is None:
+        workers = auto_workers(device.type, usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
+    loader = DataLoader(IndexBatches(dataset), batch_size=None,
+                        sampler=BatchSampler(sampler, sampler.local_batch_size, drop_last=True),
+                        **loader_options(workers, device.type))
     net = compiled(wrap_model(model, ctx, device), use_compile(config.compile, device.type))
     checkpointer = Checkpointer(ckpt_path, model=net, optimizer=optimizer, schedule=schedule.state_dict(),
                                 config=config.to_dict(), scaler=scaler, enabled=ctx.is_main, last_step=resumed_from)
@@ -230,9 +295,13 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
         final = run(model=net, optimizer=optimizer, loader=loader, sampler=sampler,
                     loss_fn=make_loss_fn(weights, loss_formulas(config)), after_step=validator,
                     schedule=schedule, settings=settings, device=device, checkpoint=checkpointer,
-                    describe_checkpoint=checkpointer.describe_last, logger=logger, start=start, scaler=scaler, ctx=ctx)
+                    describe_checkpoint=checkpointer.describe_last, logger=logger, start=start, scaler=scaler, ctx=ctx,
+                    stop=stop_request)
     finally:
         logger.close()
+    barrier(ctx)
+    if final.step < total:  # a signal asked: the loop checkpointed this step
+        raise TrainingInterrupted(stop_request.signum or signal.SIGINT, final.step, total, ckpt_path, out)
     model_path = out / MODEL_NAME
     if ctx.is_main:
         atomic_torch_save(model_payload(net), model_path)
