@@ -257,7 +257,7 @@ def generate(cfg: SynthConfig, progress: bool = True) -> dict:
     for p in existing:
         shutil.rmtree(p)
     try:  # not resumable: an interrupted or failed generation leaves no drive (a rerun starts afresh)
-        return _generate(cfg, t0, drive_dir)
+        return _generate(cfg, t0, drive_dir, progress)
     except BaseException:
         for p in existing_drive(cfg):
             shutil.rmtree(p, ignore_errors=True)
@@ -266,7 +266,7 @@ def generate(cfg: SynthConfig, progress: bool = True) -> dict:
         shutdown_workers()  # no loky worker outlives an in-process run
 
 
-def _generate(cfg: SynthConfig, t0: float, drive_dir: Path) -> dict:
+def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> dict:
     world = _world(cfg)
     _write_static(cfg, world)
     chunk = int(np.clip(-(-cfg.frames // cfg.n_jobs), MIN_CHUNK, MAX_CHUNK))

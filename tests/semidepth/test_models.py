@@ -95,7 +95,7 @@ def test_save_load_round_trip(tmp_path):
     with torch.no_grad():
         assert all(torch.equal(a, b) for a, b in zip(net(x), loaded(x)))
     torch.save({"format": "other"}, tmp_path / "bad.pt")
-    with pytest.raises(ValueError, match=r"not a semidepth.DepthNet checkpoint"):
+    with pytest.raises(ValueError, match=r"not a semidepth checkpoint \(or damaged\): .*bad.pt \(format .other., expected .semidepth.DepthNet.\)"):
         load_depth_net(tmp_path / "bad.pt")
 
 

@@ -99,7 +99,7 @@ def test_atomic_replace_keeps_old_file_on_failure(tmp_path):
 
 def test_load_refuses_other_files(tmp_path):
     torch.save({"format": "something else"}, tmp_path / "x.pt")
-    with pytest.raises(ValueError, match="not a semidepth.TrainCheckpoint"):
+    with pytest.raises(ValueError, match=r"not a semidepth checkpoint \(or damaged\): .*x.pt \(format .something else., expected .semidepth.TrainCheckpoint.\)"):
         load_checkpoint(tmp_path / "x.pt")
 
 
