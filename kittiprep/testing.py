@@ -1,5 +1,6 @@
-"""Long drives made cheaply from a short one, by linking its frames (for throughput,
-memory and resumption tests; the scene jumps back every ``len(src)`` frames)."""
+"""Test helpers: long drives made cheaply from a short one, by linking its frames (for
+throughput, memory and resumption tests; the scene jumps back every ``len(src)`` frames),
+and damaged copies of a cache (for the readers' and verify-cache's fault tests)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import os
 import shutil
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from kittiprep.io.layout import DrivePaths
@@ -69,3 +71,22 @@ def write_split(path: Path, drives: list[DrivePaths], frames: tuple[int, ...]) -
     """A monodepth2 split file naming ``frames`` of each of ``drives`` (left side)."""
     Path(path).write_text("".join(f"{d.date}/{d.name} {k} l\n" for d in drives for k in frames))
     return Path(path)
+
+
+def empty_cache(path: Path) -> None:
+    """Resize every dataset of a cache to 0 samples (offsets to the single 0), in place."""
+    with h5py.File(path, "r+") as f:
+        names = []
+        f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
+        for name in names:
+            f[name].resize(1 if name.endswith("offsets") else 0, axis=0)
+            if name.endswith("offsets"):
+                f[name][0] = 0
+        f.attrs["n_samples"] = 0
+        f.attrs["samples_done"] = 0
+
+
+def flip_pixel(path: Path, sample: int, view: str = "left") -> None:
+    """Change one pixel of a sample's image in place (its checksum no longer matches)."""
+    with h5py.File(path, "r+") as f:
+        f[view][sample, 0, 0, 0] = (int(f[view][sample, 0, 0, 0]) + 128) % 256

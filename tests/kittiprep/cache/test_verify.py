@@ -11,6 +11,7 @@ import pytest
 from kittiprep.cache.verify import verify_cache
 from kittiprep.cli import main
 from kittiprep.errors import KittiFormatError
+from kittiprep.testing import empty_cache
 
 
 @pytest.fixture()
@@ -123,21 +124,8 @@ def test_an_unfinished_cache_fails_in_one_line(cache, capsys):
     assert captured.err.count("\n") == 1 and str(cache) in captured.err and "complete=False" in captured.err
 
 
-def _empty(path) -> None:
-    """Resize every dataset of a cache to 0 samples (offsets to the single 0)."""
-    with h5py.File(path, "r+") as f:
-        names = []
-        f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
-        for name in names:
-            f[name].resize(1 if name.endswith("offsets") else 0, axis=0)
-            if name.endswith("offsets"):
-                f[name][0] = 0
-        f.attrs["n_samples"] = 0
-        f.attrs["samples_done"] = 0
-
-
 def test_an_empty_cache_fails_in_one_line(cache, capsys):
-    _empty(cache)
+    empty_cache(cache)
     with pytest.raises(KittiFormatError, match="holds no samples"):
         verify_cache(cache)
     assert main(["verify-cache", str(cache)]) == 2

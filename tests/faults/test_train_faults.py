@@ -1,0 +1,90 @@
+"""``semidepth train`` under faults: a second run on the folder, SIGINT, SIGTERM, SIGKILL, a failed start,
+a deleted checkpoint. Real subprocesses of the command for the signals (tiny network, see harness.py)."""
+
+from __future__ import annotations
+
+import json
+import signal
+
+from semidepth.cli import main
+from semidepth.train.checkpoint import load_checkpoint
+from semidepth.train.logging import read_metrics
+from semidepth.train.session import LOCK_NAME
+from tests.faults.harness import TRAIN_OPTIONS, start_train, steps_logged, wait_for
+
+RESUME_OPTIONS = ("--quiet", "--threads", "1")
+
+
+def _steps(run_dir) -> list[int]:
+    return [r["step"] for r in read_metrics(run_dir / "metrics.jsonl") if "total" in r]
+
+
+def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refused(tiny_cache, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    proc = start_train(tmp_path, "--cache", str(tiny_cache), "--out", str(run_dir), "--max-steps", "10",
+                       "--checkpoint-every", "1000", *TRAIN_OPTIONS)
+    wait_for(lambda: steps_logged(run_dir / "metrics.jsonl") >= 1, proc, "the first step")
+    # While it runs, a second run on the folder (new or resumed) is refused, naming the holder.
+    for argv in (["--out", str(run_dir), "--cache", str(tiny_cache), *TRAIN_OPTIONS], ["--resume", str(run_dir), *RESUME_OPTIONS]):
+        assert main(["train", *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"another run (pid {proc.pid}, since " in err and f"is writing {run_dir}" in err, err
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    step = load_checkpoint(run_dir / "checkpoint.pt")["step"]  # --checkpoint-every 1000: written by the interrupt
+    assert 1 <= step < 10
+    assert err.splitlines()[-1] == (f"semidepth train: interrupted (SIGINT) at step {step}/10; checkpoint {run_dir / 'checkpoint.pt'} "
+                                    f"(step {step}); resume with: semidepth train --resume {run_dir}")
+    assert _steps(run_dir) == list(range(1, step + 1)) and not (run_dir / "depth_net.pt").exists()
+    assert not (run_dir / LOCK_NAME).exists()
+    # The printed command finishes the run; nothing was lost or repeated.
+    assert main(["train", "--resume", str(run_dir), *RESUME_OPTIONS]) == 0
+    assert f"resumed at step {step}" in capsys.readouterr().out
+    assert _steps(run_dir) == list(range(1, 11)) and (run_dir / "depth_net.pt").is_file()
+
+
+def test_sigterm_checkpoints_and_a_sigkilled_runs_lock_is_taken_over(tiny_cache, tmp_path, capsys):
+    term_dir, kill_dir = tmp_path / "term", tmp_path / "kill"
+    term = start_train(tmp_path, "--cache", str(tiny_cache), "--out", str(term_dir), "--max-steps", "50",
+                       "--checkpoint-every", "1000", *TRAIN_OPTIONS)
+    kill = start_train(tmp_path, "--cache", str(tiny_cache), "--out", str(kill_dir), "--max-steps", "3",
+                       "--checkpoint-every", "1", *TRAIN_OPTIONS)
+    wait_for(lambda: steps_logged(term_dir / "metrics.jsonl") >= 1, term, "the first step")
+    term.send_signal(signal.SIGTERM)
+    wait_for(lambda: (kill_dir / "checkpoint.pt").exists(), kill, "the first checkpoint")
+    kill.send_signal(signal.SIGKILL)
+    _, err = term.communicate(timeout=120)
+    kill.wait(timeout=30)
+    assert term.returncode == 143, err
+    assert "Traceback" not in err
+    step = load_checkpoint(term_dir / "checkpoint.pt")["step"]
+    assert err.splitlines()[-1].startswith(f"semidepth train: interrupted (SIGTERM) at step {step}/50; checkpoint ")
+    assert _steps(term_dir) == list(range(1, step + 1))
+    # kill -9 left its lock file (the kernel dropped its flock): the resume takes it over.
+    assert kill.returncode == -signal.SIGKILL
+    assert json.loads((kill_dir / LOCK_NAME).read_text())["pid"] == kill.pid
+    assert main(["train", "--resume", str(kill_dir), *RESUME_OPTIONS]) == 0
+    assert "resumed at step" in capsys.readouterr().out
+    assert _steps(kill_dir) == [1, 2, 3] and not (kill_dir / LOCK_NAME).exists()
+
+
+def test_a_failed_start_leaves_nothing_and_resume_needs_a_checkpoint(tiny_cache, tmp_path, capsys, tiny_net):
+    run_dir = tmp_path / "run"
+    new = ["train", "--cache", str(tiny_cache), "--out", str(run_dir), *TRAIN_OPTIONS]
+    assert main([*new, "--batch-size", "16"]) == 2  # 12 samples
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "16" in err and "12" in err, err
+    assert not run_dir.exists()  # nothing that makes the retry say "already holds a run"
+    assert main([*new, "--max-steps", "1"]) == 0
+    capsys.readouterr()
+    assert main([*new, "--max-steps", "1"]) == 2
+    assert f"{run_dir} already holds a run; continue it with --resume {run_dir}" in capsys.readouterr().err
+    # --resume on a folder whose checkpoint was deleted refuses, keeping its metrics.
+    (run_dir / "checkpoint.pt").unlink()
+    metrics = (run_dir / "metrics.jsonl").read_bytes()
+    assert main(["train", "--resume", str(run_dir), *RESUME_OPTIONS]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{run_dir / 'checkpoint.pt'}: no such file, nothing to resume" in err
+    assert (run_dir / "metrics.jsonl").read_bytes() == metrics
