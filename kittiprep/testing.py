@@ -1,6 +1,7 @@
 """Test helpers: long drives made cheaply from a short one, by linking its frames (for
 throughput, memory and resumption tests; the scene jumps back every ``len(src)`` frames),
-and damaged copies of a cache (for the readers' and verify-cache's fault tests)."""
+damaged copies of a cache (for the readers' and verify-cache's fault tests), and the loky
+workers a process has left running."""
 
 from __future__ import annotations
 
@@ -90,3 +91,21 @@ def flip_pixel(path: Path, sample: int, view: str = "left") -> None:
     """Change one pixel of a sample's image in place (its checksum no longer matches)."""
     with h5py.File(path, "r+") as f:
         f[view][sample, 0, 0, 0] = (int(f[view][sample, 0, 0, 0]) + 128) % 256
+
+
+def loky_workers(parent: int | None = None) -> list[int]:
+    """Process ids of the live loky worker processes whose parent is ``parent`` (default: this
+    process), not counting loky's resource tracker."""
+    parent = os.getpid() if parent is None else parent
+    found = []
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            lines = status.read_text().splitlines()
+            ppid = int(next(ln for ln in lines if ln.startswith("PPid:")).split()[1])
+            state = next(ln for ln in lines if ln.startswith("State:")).split()[1]
+            cmdline = (status.parent / "cmdline").read_bytes()
+        except (OSError, StopIteration, ValueError):
+            continue
+        if ppid == parent and state != "Z" and b"resource_tracker" not in cmdline and b"loky" in cmdline:
+            found.append(int(status.parent.name))
+    return found

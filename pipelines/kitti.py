@@ -51,8 +51,13 @@ def build(args: argparse.Namespace) -> Pipeline:
 
                 Client(args.dask)
                 backend = joblib.parallel_config(backend="dask")
-            with backend:
-                Parallel(n_jobs=args.jobs)(delayed(fn)(d) for d in drives)
+            from kittiprep.workers import shutdown_workers
+
+            try:
+                with backend:
+                    Parallel(n_jobs=args.jobs)(delayed(fn)(d) for d in drives)
+            finally:
+                shutdown_workers()  # no loky worker outlives the stage
         return run
 
     def cache_run():

@@ -45,9 +45,13 @@ def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2) -> None:
     """Generate drives into one root, one per worker (each worker single-process)."""
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
+    from kittiprep.workers import shutdown_workers
 
     cfgs = [SynthConfig(out=root, frames=d.frames, seed=d.seed, drive=d.drive, jobs=1 if len(drives) > 1 else 0, overwrite=True) for d in drives]
-    Parallel(n_jobs=min(jobs, len(cfgs)))(delayed(generate)(c, False) for c in cfgs)
+    try:
+        Parallel(n_jobs=min(jobs, len(cfgs)))(delayed(generate)(c, False) for c in cfgs)
+    finally:
+        shutdown_workers()  # no loky worker outlives an in-process call
 
 
 def projected_folder(root: Path, drive_name: str) -> Path:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
@@ -30,3 +31,15 @@ def synth_drive(tmp_path_factory) -> tuple[SynthConfig, dict]:
     """A 12-frame synthetic drive (annotated maps for frames 5 and 6), built once per session."""
     cfg = SynthConfig(out=tmp_path_factory.mktemp("synth"), frames=SYNTH_FRAMES, seed=3, jobs=2)
     return cfg, generate(cfg, progress=False)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_worker_outlives_the_suite():
+    """After the last test, no loky worker started by an in-process build is left (issue 16)."""
+    yield
+    from kittiprep.testing import loky_workers
+
+    deadline = time.monotonic() + 5
+    while loky_workers() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert loky_workers() == [], "loky worker processes outlived the test suite (a stage without shutdown_workers?)"

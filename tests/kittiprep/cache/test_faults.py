@@ -5,7 +5,6 @@ from __future__ import annotations
 import errno
 import os
 import time
-from pathlib import Path
 
 import h5py
 import pytest
@@ -14,6 +13,7 @@ import kittiprep.cache.writer as writer_module
 from kittiprep.cache.writer import CacheWriter, partial_path
 from kittiprep.cli import main
 from kittiprep.io.run_lock import lock_path_for, run_lock
+from kittiprep.testing import loky_workers
 
 
 @pytest.fixture()
@@ -68,24 +68,10 @@ def test_a_full_disk_ends_in_one_line_and_the_rerun_resumes(small, capsys, monke
     assert "(4 kept from an interrupted build)" in capsys.readouterr().out and out.is_file()
 
 
-def _loky_children() -> list[int]:
-    """Child processes of this one that are loky workers (not its resource tracker)."""
-    found = []
-    for status in Path("/proc").glob("[0-9]*/status"):
-        try:
-            ppid = int(next(ln for ln in status.read_text().splitlines() if ln.startswith("PPid:")).split()[1])
-            cmdline = (status.parent / "cmdline").read_bytes()
-        except (OSError, StopIteration, ValueError):
-            continue
-        if ppid == os.getpid() and b"resource_tracker" not in cmdline and b"loky" in cmdline:
-            found.append(int(status.parent.name))
-    return found
-
-
 def test_no_worker_outlives_an_in_process_build(small):
     args, out = small
     assert main([*args, "--jobs", "2"]) == 0
     deadline = time.time() + 2  # loky alone keeps idle workers for 300 s
-    while _loky_children() and time.time() < deadline:
+    while loky_workers() and time.time() < deadline:
         time.sleep(0.1)
-    assert _loky_children() == []
+    assert loky_workers() == []
