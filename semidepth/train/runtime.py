@@ -25,6 +25,7 @@ machine, tested without a GPU; the measurements behind the defaults are in
 from __future__ import annotations
 
 import os
+import signal
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Iterator
@@ -67,12 +68,22 @@ def usable_cpus() -> int | None:
         return os.cpu_count()
 
 
+def ignore_stop_signals(worker_id: int) -> None:
+    """A DataLoader worker's start: it ignores SIGINT and SIGTERM. A terminal's Ctrl-C (or a
+    scheduler's SIGTERM to the job) reaches every process; the trainer finishes its step and
+    checkpoints (:mod:`semidepth.train.interrupt`), which needs its workers alive until the
+    loader shuts them down (they also exit when the trainer dies)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def loader_options(workers: int, device_type: str) -> dict:
     """Keyword arguments for ``torch.utils.data.DataLoader`` with ``workers`` worker processes."""
     options: dict = {"num_workers": workers, "pin_memory": device_type == "cuda"}
     if workers > 0:
         options["persistent_workers"] = True
         options["prefetch_factor"] = CUDA_PREFETCH if device_type == "cuda" else 2
+        options["worker_init_fn"] = ignore_stop_signals
     return options
 
 

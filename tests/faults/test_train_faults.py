@@ -4,6 +4,7 @@ a deleted checkpoint. Real subprocesses of the command for the signals (tiny net
 from __future__ import annotations
 
 import json
+import os
 import signal
 
 from semidepth.cli import main
@@ -20,16 +21,17 @@ def _steps(run_dir) -> list[int]:
 
 
 def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refused(tiny_cache, tmp_path, capsys):
+    """Ctrl-C as a terminal sends it (to the process group: the DataLoader worker gets it too)."""
     run_dir = tmp_path / "run"
     proc = start_train(tmp_path, "--cache", str(tiny_cache), "--out", str(run_dir), "--max-steps", "10",
-                       "--checkpoint-every", "1000", *TRAIN_OPTIONS)
+                       "--checkpoint-every", "1000", "--workers", "1", *TRAIN_OPTIONS)
     wait_for(lambda: steps_logged(run_dir / "metrics.jsonl") >= 1, proc, "the first step")
     # While it runs, a second run on the folder (new or resumed) is refused, naming the holder.
     for argv in (["--out", str(run_dir), "--cache", str(tiny_cache), *TRAIN_OPTIONS], ["--resume", str(run_dir), *RESUME_OPTIONS]):
         assert main(["train", *argv]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and f"another run (pid {proc.pid}, since " in err and f"is writing {run_dir}" in err, err
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
@@ -40,7 +42,7 @@ def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refuse
     assert _steps(run_dir) == list(range(1, step + 1)) and not (run_dir / "depth_net.pt").exists()
     assert not (run_dir / LOCK_NAME).exists()
     # The printed command finishes the run; nothing was lost or repeated.
-    assert main(["train", "--resume", str(run_dir), *RESUME_OPTIONS]) == 0
+    assert main(["train", "--resume", str(run_dir), "--workers", "0", *RESUME_OPTIONS]) == 0
     assert f"resumed at step {step}" in capsys.readouterr().out
     assert _steps(run_dir) == list(range(1, 11)) and (run_dir / "depth_net.pt").is_file()
 

@@ -20,6 +20,7 @@ from semidepth.train.runtime import (
     adam_options,
     auto_workers,
     backend_flags,
+    ignore_stop_signals,
     loader_options,
     process_settings,
     use_channels_last,
@@ -74,7 +75,7 @@ def test_auto_workers(device, cpus, local, expected):
 def test_loader_options():
     assert loader_options(0, "cpu") == {"num_workers": 0, "pin_memory": False}
     assert loader_options(8, "cuda") == {"num_workers": 8, "pin_memory": True, "persistent_workers": True,
-                                         "prefetch_factor": 4}
+                                         "prefetch_factor": 4, "worker_init_fn": ignore_stop_signals}
     assert loader_options(1, "cpu")["persistent_workers"]
 
 
