@@ -7,8 +7,12 @@ import json
 import os
 import signal
 
+import pytest
+
+from kittiprep.interrupts import Terminated
 from semidepth.cli import main
 from semidepth.train.checkpoint import load_checkpoint
+from semidepth.train.interrupt import stop_on_signals
 from semidepth.train.logging import read_metrics
 from semidepth.train.session import LOCK_NAME
 from tests.faults.harness import TRAIN_OPTIONS, start_train, steps_logged, wait_for
@@ -90,3 +94,14 @@ def test_a_failed_start_leaves_nothing_and_resume_needs_a_checkpoint(tiny_cache,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{run_dir / 'checkpoint.pt'}: no such file, nothing to resume" in err
     assert (run_dir / "metrics.jsonl").read_bytes() == metrics
+
+
+def test_the_first_signal_asks_the_second_stops_at_once(capsys):
+    for signum, raised in ((signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, Terminated)):
+        with stop_on_signals() as request:
+            os.kill(os.getpid(), signum)
+            assert request() and request.signum == signum  # the step goes on
+            assert f"{signal.Signals(signum).name} received: stopping after this step" in capsys.readouterr().err
+            with pytest.raises(raised):
+                os.kill(os.getpid(), signum)
+    assert signal.getsignal(signal.SIGINT) == signal.default_int_handler and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
