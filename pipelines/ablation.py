@@ -217,9 +217,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         from joblib import Parallel, delayed
 
+        from kittiprep.workers import shutdown_workers
+
         pipeline.run([s.name for s in pipeline.stages if s.name not in runs and s.name != "table"], args.force)
         pending = [n for n in runs if args.force or not pipeline.is_complete(next(s for s in pipeline.stages if s.name == n))[0]]
-        Parallel(n_jobs=args.parallel)(delayed(_run_stage)(args, n) for n in pending)
+        try:
+            Parallel(n_jobs=args.parallel)(delayed(_run_stage)(args, n) for n in pending)
+        finally:
+            shutdown_workers()  # no loky worker outlives the call
         pipeline.run(["table"], args.force)
     print(f"table: {args.out / 'ablation.md'}")
     return 0
