@@ -33,6 +33,19 @@ def synth_drive(tmp_path_factory) -> tuple[SynthConfig, dict]:
     return cfg, generate(cfg, progress=False)
 
 
+@pytest.fixture(scope="session")
+def raw_cache(synth_drive, tmp_path_factory) -> Path:
+    """A raw-LiDAR cache of the 12-frame synthetic drive at 64 x 128 (12 samples), built once
+    per session: tests read it, or copy it before damaging it."""
+    from kittiprep.cache.build import build_cache
+    from kittiprep.cache.config import CacheConfig
+
+    cfg, _ = synth_drive
+    path = tmp_path_factory.mktemp("raw_cache") / "raw.h5"
+    build_cache(CacheConfig(raw=cfg.out / "raw", out=path, source="raw", height=64, width=128, jobs=1), progress=False)
+    return path
+
+
 @pytest.fixture(scope="session", autouse=True)
 def no_worker_outlives_the_suite():
     """After the last test, no loky worker started by an in-process build is left (issue 16)."""

@@ -11,6 +11,8 @@ def run(args: argparse.Namespace) -> int:
     from semidepth.evaluation.run import evaluate_checkpoint, items_from_cache, items_from_split
 
     settings = EvalSettings(crop=args.crop, min_depth=args.min_depth, max_depth=args.max_depth)
+    if args.verify and args.cache is None:
+        raise ValueError("evaluate: --verify checks a --cache's samples; give --cache")
     if args.cache is not None:
         items, missing = items_from_cache(Path(args.cache), Path(args.raw) if args.raw else None,
                                           Path(args.annotated) if args.annotated else None, Path(args.truth) if args.truth else None,

@@ -18,12 +18,6 @@ def tiny_net(monkeypatch):
 
 
 @pytest.fixture(scope="session")
-def tiny_cache(synth_drive, tmp_path_factory) -> Path:
-    """A raw-LiDAR cache of the 12-frame synthetic drive at 64 x 128 (12 samples)."""
-    from kittiprep.cache.build import build_cache
-    from kittiprep.cache.config import CacheConfig
-
-    cfg, _ = synth_drive
-    path = tmp_path_factory.mktemp("faults") / "tiny.h5"
-    build_cache(CacheConfig(raw=cfg.out / "raw", out=path, source="raw", height=64, width=128, jobs=1), progress=False)
-    return path
+def tiny_cache(raw_cache) -> Path:
+    """The session's raw-LiDAR cache of the 12-frame synthetic drive at 64 x 128 (12 samples; read only)."""
+    return raw_cache

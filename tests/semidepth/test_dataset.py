@@ -13,8 +13,6 @@ import torch
 from torch.utils.data import BatchSampler, DataLoader, SequentialSampler
 from torch.utils.data._utils.collate import default_collate
 
-from kittiprep.cache.build import build_cache
-from kittiprep.cache.config import CacheConfig
 from kittiprep.errors import KittiFormatError
 from semidepth.data.dataset import CacheDataset
 from semidepth.data.sample import SAMPLE_KEYS, check_sample
@@ -23,12 +21,9 @@ H, W = 64, 128
 
 
 @pytest.fixture(scope="module")
-def cache(synth_drive, tmp_path_factory) -> Path:
-    """A raw-LiDAR cache of the 12-frame synthetic drive at 64 x 128."""
-    cfg, _ = synth_drive
-    path = tmp_path_factory.mktemp("dataset") / "raw.h5"
-    build_cache(CacheConfig(raw=cfg.out / "raw", out=path, source="raw", height=H, width=W, jobs=2), progress=False)
-    return path
+def cache(raw_cache) -> Path:
+    """A raw-LiDAR cache of the 12-frame synthetic drive at 64 x 128 (the session's, read only)."""
+    return raw_cache
 
 
 def _expected(path: Path, i: int) -> dict[str, np.ndarray]:

@@ -15,8 +15,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-from kittiprep.cache.build import build_cache
-from kittiprep.cache.config import CacheConfig
 
 REPO = Path(__file__).resolve().parents[2]
 BLOCKED = ("open3d", "pykitti")
@@ -61,10 +59,9 @@ def test_every_semidepth_module_imports_without_open3d(tmp_path):
     assert int(done.stdout.split()[0]) > 30
 
 
-def test_train_and_evaluate_from_a_cache_without_open3d(synth_drive, tmp_path):
+def test_train_and_evaluate_from_a_cache_without_open3d(synth_drive, raw_cache, tmp_path):
     synth, _ = synth_drive
-    cache = tmp_path / "raw.h5"
-    build_cache(CacheConfig(raw=synth.out / "raw", out=cache, source="raw", height=64, width=128, jobs=1), progress=False)
+    cache = raw_cache
     run_dir = tmp_path / "run"
     done = run_blocked(f"""
         import sys
