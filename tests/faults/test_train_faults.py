@@ -39,6 +39,7 @@ def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refuse
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
+    assert err.count("SIGINT received") == 1, err  # the worker ignores it (a forked one would inherit the handler)
     step = load_checkpoint(run_dir / "checkpoint.pt")["step"]  # --checkpoint-every 1000: written by the interrupt
     assert 1 <= step < 10
     assert err.splitlines()[-1] == (f"semidepth train: interrupted (SIGINT) at step {step}/10; checkpoint {run_dir / 'checkpoint.pt'} "
