@@ -20,6 +20,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def worker_error(exc: BaseException) -> str | None:
+    """The original one-line error of an exception a DataLoader worker raised, or None.
+
+    torch re-raises a worker's exception in the trainer as a RuntimeError (when the original
+    class cannot be rebuilt from one message, as our errors naming a path cannot) whose text
+    holds the worker's whole traceback; its last line is ``module.Class: message``.
+    """
+    text = str(exc)
+    if not isinstance(exc, RuntimeError) or "DataLoader worker" not in text or "Original Traceback" not in text:
+        return None
+    last = text.strip().splitlines()[-1]
+    name, sep, message = last.partition(": ")
+    return message if sep and "." in name and " " not in name else last
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -27,6 +42,12 @@ def main(argv: list[str] | None = None) -> int:
             return args.func(args)
     except (ValueError, FileExistsError, FileNotFoundError, NotADirectoryError) as exc:
         print(f"semidepth {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        line = worker_error(exc)
+        if line is None:
+            raise
+        print(f"semidepth {args.command}: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
         print(interrupted_line(f"semidepth {args.command}", exc, "the files written so far are complete"), file=sys.stderr)

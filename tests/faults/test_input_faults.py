@@ -57,6 +57,11 @@ def test_verify_checks_every_sample_read(tiny_cache, synth_drive, tmp_path, caps
     assert main([*new, "--verify"]) == 2  # sample 0 passes (read first, at the start); the first batch does not
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "checksum mismatch (data changed since the build)" in err and str(cache) in err, err
+    # The same from a DataLoader worker (torch re-raises it as a RuntimeError holding the worker's traceback).
+    assert main([*new, "--verify", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "checksum mismatch (data changed since the build)" in err and str(cache) in err, err
+    assert "Traceback" not in err and "DataLoader worker" not in err, err
     assert not (run_dir / "checkpoint.pt").exists()
     assert main([*new]) == 0  # without --verify the reader trusts the file (the retry is not blocked either)
     capsys.readouterr()
