@@ -124,3 +124,21 @@ def test_pipeline_runs_on_the_mirror(mirror, tmp_path):
     scored = {row["name"].split("/")[0]: tuple(row["size"]) for row in metrics["per_image"]}
     assert scored == SIZES  # each prediction resized to its own image's size
     assert all(np.isfinite(row["sparse"]["abs_rel"]) and "dense" in row for row in metrics["per_image"])
+
+
+def test_inspect_reports_the_mirror_s_gaps(mirror, capsys):
+    split = mirror.split_file("eigen/test_files.txt")
+    assert kittiprep_main(["inspect", str(mirror.raw), "--annotated", str(mirror.annotated), "--split", str(split), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert {date: tuple(d["image_size"]) for date, d in report["dates"].items()} == SIZES
+    assert all(not d["calib_missing"] for d in report["dates"].values())
+    drives = {d["drive"]: d for d in report["drives"]}
+    assert len(drives) == 6 and drives["2011_09_26_drive_0009_sync"]["image_ext"] == "jpg"
+    assert sum(d["image_ext"] == "png" for d in drives.values()) == 5
+    # The planted gap: the scan of 2011_09_26_drive_0002 frame 70 was removed, its images stay.
+    gap = drives["2011_09_26_drive_0002_sync"]
+    assert (gap["frames"], gap["scans"]) == (3, 2)
+    assert gap["missing"] == {"70": "no scan"}, gap
+    assert all(not d["missing"] for name, d in drives.items() if name != gap["drive"]), drives
+    # Every line of the split names a frame with a scan, images and an annotated map.
+    assert report["split"]["frames"] == len(LINES) and all(not u["not_usable"] for u in report["stages"].values()), report["stages"]
