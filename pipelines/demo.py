@@ -1,7 +1,7 @@
 """``python -m pipelines demo``: the whole chain on a small synthetic world, on a CPU.
 
-synth (a training and a held-out drive) -> project (the training drive's scans into both
-cameras) -> audit-occlusions (those maps against the annotated maps: occlusion flags) ->
+synth (three training drives and a held-out drive) -> project (the training drives' scans into
+both cameras) -> audit-occlusions (those maps against the annotated maps: occlusion flags) ->
 cache (``audited`` targets: project's maps minus the audit's ``farther`` pixels) -> train
 (light encoder, reduced resolution, a few minutes, scoring the held-out drive as it goes:
 ``semidepth train --val-cache``) -> evaluate (against the held-out drive's annotated maps
@@ -30,7 +30,9 @@ from pipelines.steps import (
     train_run, write_split,
 )
 
-TRAIN = (SynthDrive("9001", 36, 0),)
+# Three training drives: one drive of 36 frames overfits within 200 steps on the current world
+# (bench/results/demo.md), two of 40 reach a held-out dense Abs Rel of 0.226 at 400 steps.
+TRAIN = (SynthDrive("9001", 40, 0), SynthDrive("9003", 40, 2), SynthDrive("9005", 40, 4))
 TEST = SynthDrive("9002", 18, 1)
 # The demo's target (issue 13): held-out Abs Rel against the dense truth within its budget.
 TARGET_ABS_REL = 0.20
@@ -52,7 +54,7 @@ class DemoTraining:
         val_every: held-out validation every this many steps.
     """
 
-    steps: int = 1200
+    steps: int = 800
     height: int = 64
     width: int = 128
     batch: int = 4
