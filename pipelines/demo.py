@@ -54,7 +54,7 @@ class DemoTraining:
         val_every: held-out validation every this many steps.
     """
 
-    steps: int = 800
+    steps: int = 600
     height: int = 64
     width: int = 128
     batch: int = 4
