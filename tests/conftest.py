@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
 
@@ -9,6 +10,12 @@ import pytest
 
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.drive import generate
+
+# A suite started in the background without job control (nohup, `cmd &` in a script) inherits
+# SIGINT ignored, and so would every command the interrupt tests start: give them what a
+# terminal gives, Python's own handler here and the default disposition in the children.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 REPO = Path(__file__).resolve().parents[1]
 KITTI_SAMPLE = REPO.parent / "shared" / "kitti_sample"
