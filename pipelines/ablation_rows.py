@@ -69,10 +69,11 @@ CURVE_ROWS = ("annotated+lr", "unsupervised")
 
 @dataclass(frozen=True)
 class Budget:
-    """What every run of the ablation trains (the defaults are the measured CPU budget, see
+    """What every run of the ablation trains on the CPU. ``steps`` is provisional: the learning
+    curve of ``python -m pipelines ablation`` is to confirm it (not yet run, see
     ``bench/results/ablation.md``)."""
 
-    steps: int = 400
+    steps: int = 300
     height: int = 64
     width: int = 128
     batch: int = 4
