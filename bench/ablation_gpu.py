@@ -32,6 +32,7 @@ import h5py
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from kittiprep.io.layout import SynthRoot  # noqa: E402
 from pipelines.ablation_rows import CURVE_ROWS, ROW, ROWS, Budget, run_name, train_options  # noqa: E402
 
 TARGET_PARTS = ("targets", "checksum", "provenance")
@@ -70,19 +71,17 @@ def restore(carry: Path, work: Path) -> None:
 def _flags(options: dict) -> list[str]:
     out = []
     for k, v in options.items():
-        flag = "--" + k.replace("_", "-")
         if k == "use_lr":
             out += [] if v else ["--no-lr"]
-        elif k == "batch_size":
-            out += ["--batch-size", str(v)]
         else:
-            out += [flag, str(v)]
+            out += ["--" + k.replace("_", "-"), str(v)]
     return out
 
 
 def jobs(args: argparse.Namespace, budget: Budget) -> list[tuple[str, list[list[str]]]]:
     """``(run name, [train command, evaluate command or nothing])`` in launch order."""
     work, out, py = args.work, args.out, sys.executable
+    synth = SynthRoot(work / "synth")
     todo = []
 
     def train_cmd(row, seed, steps, every, run_dir):
@@ -99,9 +98,9 @@ def jobs(args: argparse.Namespace, budget: Budget) -> list[tuple[str, list[list[
         for row in ROWS:
             run = run_name(row.name, seed)
             run_dir = out / "runs" / run
-            evaluate = [py, "-m", "semidepth.cli", "evaluate", "--checkpoint", str(run_dir / "depth_net.pt"), "--raw", str(work / "synth" / "raw"),
-                        "--annotated", str(work / "synth" / "data_depth_annotated"), "--split", str(work / "test_split.txt"),
-                        "--truth", str(work / "synth" / "truth"), "--height", str(budget.height), "--width", str(budget.width),
+            evaluate = [py, "-m", "semidepth.cli", "evaluate", "--checkpoint", str(run_dir / "depth_net.pt"), "--raw", str(synth.raw),
+                        "--annotated", str(synth.annotated), "--split", str(work / "test_split.txt"),
+                        "--truth", str(synth.truth), "--height", str(budget.height), "--width", str(budget.width),
                         "--device", args.device, "--quiet", "--out", str(out / "metrics" / f"{run}.json")]
             todo.append((run, [train_cmd(row, seed, args.steps, max(1, args.steps // 4), run_dir), evaluate]))
     return todo

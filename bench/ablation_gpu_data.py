@@ -89,10 +89,12 @@ def _datasets(group: h5py.Group):
 
 def copy_eval_files(work: Path, carry: Path) -> None:
     """The held-out frames' left image, annotated map and dense truth, under the same relative paths."""
+    from kittiprep.io.layout import SynthRoot
     from semidepth.evaluation.run import items_from_split
 
     synth = work / "synth"
-    items, _ = items_from_split(synth / "raw", synth / "data_depth_annotated", work / "test_split.txt", synth / "truth")
+    layout = SynthRoot(synth)
+    items, _ = items_from_split(layout.raw, layout.annotated, work / "test_split.txt", layout.truth)
     for item in items:
         for path in (item.image, item.gt, item.dense):
             if path is None:

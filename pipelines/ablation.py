@@ -37,6 +37,7 @@ import json
 import os
 from pathlib import Path
 
+from kittiprep.io.layout import SynthRoot
 from pipelines.ablation_curve import curve_figure, curve_table, order_settles, read_curve
 from pipelines.ablation_rows import BUDGET, CLAIMS, CURVE_ROWS, ROW, ROWS, Budget, Row, run_name, train_options
 from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, per_seed_table
@@ -58,7 +59,8 @@ def build(args: argparse.Namespace) -> Pipeline:
     work = args.out.resolve()
     synth, proj, audit = work / "synth", work / "projected", work / "audit"
     train, test = _world(args)
-    raw, annotated = synth / "raw", synth / "data_depth_annotated"
+    layout = SynthRoot(synth)
+    raw, annotated, truth = layout.raw, layout.annotated, layout.truth
     names = [d.name for d in train]
     split, frames = work / "test_split.txt", work / "cache" / "train_frames.txt"
     size = {"height": args.height, "width": args.width}
@@ -122,7 +124,7 @@ def build(args: argparse.Namespace) -> Pipeline:
             def run(row=row, run_dir=run_dir, metrics=metrics, opts=opts) -> None:
                 train_run(caches[row.cache_key], run_dir, **opts)
                 metrics.parent.mkdir(parents=True, exist_ok=True)
-                evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, synth / "truth", metrics, args.height, args.width)
+                evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics, args.height, args.width)
 
             stages.append(Stage(stage, run, (metrics,), after=(f"cache-{row.cache_key}", "cache-val", "split"), params=opts))
             results.append((row.name, seed, metrics, run_dir / "metrics.jsonl"))

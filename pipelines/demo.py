@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from kittiprep.io.layout import SynthRoot
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
@@ -75,7 +76,8 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     trained = [drive_dir(synth, d) for d in train_drives]
     names = [d.name for d in train_drives]
-    annotated = synth / "data_depth_annotated"
+    layout = SynthRoot(synth)
+    raw, annotated, truth = layout.raw, layout.annotated, layout.truth
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
     target_resize = RECIPES[training.recipe].target_resize
     steps = training.steps
@@ -88,7 +90,7 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
 
         m = json.loads(metrics.read_text())
         config = json.loads((run_dir / "config.json").read_text())
-        items, _ = items_from_split(synth / "raw", annotated, split, synth / "truth")
+        items, _ = items_from_split(raw, annotated, split, truth)
         step = max(1, len(items) // HELDOUT_PICTURES)
         shown = [(it.name, it.image, it.dense) for it in items[::step][:HELDOUT_PICTURES] if it.dense is not None]
         figure, _ = rep.heldout_figure(run_dir / "depth_net.pt", shown, work / "heldout.png", height, width)
@@ -119,16 +121,16 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
         Stage("project", lambda: project_drives(trained, proj, jobs), tuple(projected_folder(proj, n) / "meta.json" for n in names), after=("synth",)),
         Stage("audit", lambda: audit_drives(trained, annotated, proj, audit, jobs), tuple(audit / n / "report.json" for n in names), after=("project",),
               inputs=tuple(projected_folder(proj, n) for n in names)),
-        Stage("cache", lambda: build_cache(synth / "raw", annotated, names, cache / "train.h5", "audited", height, width, jobs,
+        Stage("cache", lambda: build_cache(raw, annotated, names, cache / "train.h5", "audited", height, width, jobs,
                                            projected=proj, audits=audit, target_resize=target_resize),
               (cache / "train.h5",), after=("audit",), inputs=tuple(f(root, n) for n in names for f, root in ((projected_folder, proj), (flags_folder, audit))),
               params={"height": height, "width": width, "source": "audited", "target_resize": target_resize}),
-        Stage("cache-val", lambda: build_cache(synth / "raw", annotated, [test_drive.name], cache / "val.h5", "annotated", height, width, jobs),
+        Stage("cache-val", lambda: build_cache(raw, annotated, [test_drive.name], cache / "val.h5", "annotated", height, width, jobs),
               (cache / "val.h5",), after=("synth",), params={"height": height, "width": width, "source": "annotated"}),
         Stage("train", lambda: train_run(cache / "train.h5", run_dir, **train_opts), (run_dir / "depth_net.pt",), after=("cache", "cache-val"),
               params=train_opts),
         Stage("evaluate", lambda: (write_split(split, [test_drive.name], {test_drive.name: test_drive.frames}),
-                                   evaluate_run(run_dir / "depth_net.pt", synth / "raw", annotated, split, synth / "truth", metrics, height, width)),
+                                   evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics, height, width)),
               (metrics,), after=("train",)),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate")),
     ]
