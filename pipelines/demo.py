@@ -51,6 +51,9 @@ class DemoTraining:
         batch: stereo pairs per step.
         recipe: the loss recipe (:mod:`semidepth.losses.recipes`); the training cache's
             target resize follows it.
+        lidar_weight: l3, the LiDAR term's weight, in place of the recipe's (released 15): 5
+            leaves the photometric terms more of the far field, where no target reaches
+            (held-out dense Abs Rel 0.213 with 15, see bench/results/demo.md).
         lr: initial learning rate (halved at 60% and 80% of the steps).
         val_every: held-out validation every this many steps.
     """
@@ -60,6 +63,7 @@ class DemoTraining:
     width: int = 128
     batch: int = 4
     recipe: str = "released"
+    lidar_weight: float = 5.0
     lr: float = 3e-4
     val_every: int = 100
 
@@ -82,7 +86,7 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
     target_resize = RECIPES[training.recipe].target_resize
     steps = training.steps
     train_opts = dict(encoder="resnet18", height=height, width=width, batch_size=training.batch, max_steps=steps, epochs=100000,
-                      recipe=training.recipe, lr=training.lr, val_cache=cache / "val.h5", val_every=training.val_every,
+                      recipe=training.recipe, lidar_weight=training.lidar_weight, lr=training.lr, val_cache=cache / "val.h5", val_every=training.val_every,
                       checkpoint_every=max(1, steps // 4), log_every=10, image_every=max(1, steps // 2), seed=0, progress=False)
 
     def report() -> None:
@@ -146,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=int, default=d.width, help=f"training width (default {d.width})")
     p.add_argument("--batch", type=int, default=d.batch, help=f"default {d.batch}")
     p.add_argument("--recipe", choices=("paper", "released"), default=d.recipe, help=f"loss recipe (default {d.recipe})")
+    p.add_argument("--lidar-weight", type=float, default=d.lidar_weight, help=f"LiDAR term weight l3 (default {d.lidar_weight:g}; the recipe's: 150 paper, 15 released)")
     p.add_argument("--lr", type=float, default=d.lr, help=f"initial learning rate (default {d.lr:g})")
     p.add_argument("--val-every", type=int, default=d.val_every, help=f"held-out validation period in steps (default {d.val_every})")
     p.add_argument("--jobs", type=int, default=2)
@@ -155,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     training = replace(DEMO_TRAINING, steps=args.steps, height=args.height, width=args.width, batch=args.batch, recipe=args.recipe,
-                       lr=args.lr, val_every=args.val_every)
+                       lidar_weight=args.lidar_weight, lr=args.lr, val_every=args.val_every)
     pipeline = build(args.out.resolve(), training, args.jobs)
     pipeline.run(args.only, args.force)
     print(f"demo finished in {time.perf_counter() - t0:.0f} s: {args.out / 'report.md'}")

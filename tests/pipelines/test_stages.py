@@ -197,6 +197,9 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "![held-out frames](heldout.png)" in report and "![learning curves](learning.png)" in report
     assert "Recipe `released`" in report and "target <= 0.2" in report
+    # the demo's LiDAR weight replaces the recipe's 15, in config.json and in the report
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["lidar_weight"] == DemoTraining().lidar_weight == 5.0
+    assert "lidar_weight `5.0`" in report
     assert (tmp_path / "heldout.png").is_file() and (tmp_path / "learning.png").is_file()
     assert run() == []
     os.utime(projected_folder(tmp_path / "projected", drives[0].name) / "image_03" / "0000000005.png")
