@@ -1,6 +1,7 @@
 """``python -m pipelines demo``: the whole chain on a small synthetic world, on a CPU.
 
-synth (three training drives and a held-out drive) -> project (the training drives' scans into
+synth (three training drives and a held-out drive; the colour cameras only, as nothing
+downstream reads the greyscale pair and it is half of synth's time) -> project (the training drives' scans into
 both cameras) -> audit-occlusions (those maps against the annotated maps: occlusion flags) ->
 cache (``audited`` targets: project's maps minus the audit's ``farther`` pixels) -> train
 (light encoder, reduced resolution, a few minutes, scoring the held-out drive as it goes:
@@ -119,9 +120,9 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
     stages = [
-        Stage("synth", lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs),
+        Stage("synth", lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=False),
               tuple(sweep_timestamps(d) for d in [*trained, drive_dir(synth, test_drive)]),
-              params={"drives": [vars(d) for d in (*train_drives, test_drive)]}),
+              params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": False}),
         Stage("project", lambda: project_drives(trained, proj, jobs), tuple(projected_folder(proj, n) / "meta.json" for n in names), after=("synth",)),
         Stage("audit", lambda: audit_drives(trained, annotated, proj, audit, jobs), tuple(audit / n / "report.json" for n in names), after=("project",),
               inputs=tuple(projected_folder(proj, n) for n in names)),

@@ -41,13 +41,17 @@ def sweep_timestamps(drive: Path) -> Path:
     return DrivePaths(drive).timestamps("velodyne_points")
 
 
-def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2) -> None:
-    """Generate drives into one root, one per worker (each worker single-process)."""
+def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2, gray_cameras: bool = True) -> None:
+    """Generate drives into one root, one per worker (each worker single-process).
+
+    ``gray_cameras``: as :class:`kittiprep.synth.config.SynthConfig` (off: no ``image_00``/``image_01``).
+    """
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
     from kittiprep.workers import shutdown_workers
 
-    cfgs = [SynthConfig(out=root, frames=d.frames, seed=d.seed, drive=d.drive, jobs=1 if len(drives) > 1 else 0, overwrite=True) for d in drives]
+    cfgs = [SynthConfig(out=root, frames=d.frames, seed=d.seed, drive=d.drive, jobs=1 if len(drives) > 1 else 0, overwrite=True,
+                        gray_cameras=gray_cameras) for d in drives]
     try:
         Parallel(n_jobs=min(jobs, len(cfgs)))(delayed(generate)(c, False) for c in cfgs)
     finally:

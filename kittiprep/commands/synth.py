@@ -13,7 +13,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = SynthConfig(out=args.out, frames=args.frames, seed=args.seed, drive=args.drive, date=args.date, jobs=args.jobs,
                       overwrite=args.overwrite, moving_vehicles=args.moving_vehicles, stereo_check=args.stereo_check,
-                      first_frame=args.first_frame, subset=args.subset, map_window=args.map_window)
+                      gray_cameras=args.gray_cameras, first_frame=args.first_frame, subset=args.subset, map_window=args.map_window)
     summary = generate(cfg, progress=not args.quiet)
     print(f"synthetic drive written: {summary['drive']}")
     print(f"  {summary['image_size'][0]}x{summary['image_size'][1]} ({cfg.date}), frames {summary['frames']} "
@@ -44,5 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-moving-vehicles", dest="moving_vehicles", action="store_false", help="a static world: no cars driving")
     p.add_argument("--no-stereo-check", dest="stereo_check", action="store_false",
                    help="annotated maps keep every consistent point, also where stereo matching fails")
+    p.add_argument("--no-gray-cameras", dest="gray_cameras", action="store_false",
+                   help="leave out the greyscale pair image_00/image_01 (nothing here reads them; halves the rendering)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -36,6 +36,10 @@ class SynthConfig:
         moving_vehicles: cars driving ahead of and towards the ego car (off: a static world).
         stereo_check: annotated maps keep only what stereo matching of the pair recovers, as
             KITTI's (off: every point consistent with the true surface is kept).
+        gray_cameras: render the greyscale pair ``image_00``/``image_01`` as KITTI's raw drives
+            have it. Nothing in this toolkit reads them; off leaves them out (no folders, no
+            timestamps) and halves the rendering, the larger part of synth's time. The colour
+            images, scans, maps and truth are the same bytes either way.
     """
 
     out: Path
@@ -47,6 +51,7 @@ class SynthConfig:
     overwrite: bool = False
     moving_vehicles: bool = True
     stereo_check: bool = True
+    gray_cameras: bool = True
     first_frame: int = 0
     subset: str | None = None
     map_window: int = WINDOW
@@ -83,6 +88,11 @@ class SynthConfig:
     def frame_indices(self) -> range:
         """The drive's frame indices (file names)."""
         return range(self.first_frame, self.first_frame + self.frames)
+
+    @property
+    def cameras(self) -> tuple[int, ...]:
+        """The cameras rendered: 0-3, or the colour pair 2 and 3 without :attr:`gray_cameras`."""
+        return (0, 1, 2, 3) if self.gray_cameras else (2, 3)
 
     @property
     def n_jobs(self) -> int:

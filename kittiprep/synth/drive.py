@@ -3,7 +3,7 @@
 Output under ``out`` (:class:`kittiprep.io.layout.SynthRoot`; other drives and dates in it stay)::
 
     raw/<date>/calib_{cam_to_cam,velo_to_cam,imu_to_velo}.txt   the day's (written once per date, then checked)
-    raw/<date>/<drive>/image_0{0..3}/data/%010d.png, image_0X/timestamps.txt
+    raw/<date>/<drive>/image_0{0..3}/data/%010d.png, image_0X/timestamps.txt   (0, 1: unless gray_cameras is off)
     raw/<date>/<drive>/velodyne_points/data/%010d.bin, timestamps{,_start,_end}.txt
     raw/<date>/<drive>/oxts/data/%010d.txt, timestamps.txt, dataformat.txt
     data_depth_annotated/{train,val}/<drive>/proj_depth/groundtruth/image_0{2,3}/%010d.png
@@ -113,7 +113,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
     annotated_maps = cfg.root.annotated_maps(cfg.drive_name, cfg.subset)
     window, first = cfg.map_window, cfg.first_frame
     cameras = {c: RectifiedCamera.from_calibration(calib, c) for c in range(4)}
-    directions = cameras[0].pixel_directions()  # identical for all four (same K)
+    directions = cameras[2].pixel_directions()  # identical for all four (same K)
     sweeps: dict[int, Sweep] = {}
     stats = []
     for frame in frames:
@@ -134,7 +134,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
         T_world_velo = world.T_world_velo(np.array([exposure]))[0]
         T_world_rect0 = rect0_pose(T_world_velo, calib)
         poses, images, depths = {}, {}, {}
-        for c in range(4):
+        for c in cfg.cameras:
             poses[c] = cameras[c].T_world_cam(T_world_rect0)
             linear, depths[c], seen = render(world.caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun)
             noise_rng = np.random.default_rng([cfg.seed, frame, 10 + c])
@@ -203,7 +203,7 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
     paths = root.drive(cfg.date, cfg.drive_name)
     drive = paths.root
     full = lambda times: tl.base + with_earlier_frames(times, first)  # noqa: E731 - one line per frame index from 0
-    for c in range(4):
+    for c in cfg.cameras:
         paths.image_dir(c).mkdir(parents=True, exist_ok=True)
         write_timestamps(paths.timestamps(f"image_0{c}"), full(tl.camera))
     paths.scan_dir.mkdir(parents=True, exist_ok=True)
@@ -295,7 +295,7 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
     # No timing in meta.json: the same seed must give the same bytes.
     meta = {"generator": "kittiprep synth", "version": __version__, "seed": cfg.seed, "frames": cfg.frames, "drive": cfg.drive_name,
             "date": cfg.date, "first_frame": cfg.first_frame, "subset": cfg.subset, "map_window": cfg.map_window,
-            "moving_vehicles": cfg.moving_vehicles, "stereo_check": cfg.stereo_check,
+            "moving_vehicles": cfg.moving_vehicles, "stereo_check": cfg.stereo_check, "cameras": list(cfg.cameras),
             "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
             "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")}}
     write_bytes_atomic(cfg.root.truth_drive(cfg.drive_name).meta, (json.dumps(meta, indent=2) + "\n").encode())  # written last: the drive is whole

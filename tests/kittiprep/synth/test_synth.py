@@ -165,6 +165,28 @@ def test_deterministic_and_independent_of_jobs(tmp_path):
         assert (a.out / rel).read_bytes() == (b.out / rel).read_bytes(), rel
 
 
+def test_without_gray_cameras_the_rest_is_the_same_bytes(tmp_path):
+    a = SynthConfig(out=tmp_path / "a", frames=2, seed=5, jobs=1)
+    b = SynthConfig(out=tmp_path / "b", frames=2, seed=5, jobs=1, gray_cameras=False)
+    generate(a, progress=False)
+    generate(b, progress=False)
+    files_a = {p.relative_to(a.out) for p in a.out.rglob("*") if p.is_file()}
+    files_b = {p.relative_to(b.out) for p in b.out.rglob("*") if p.is_file()}
+    gray = {rel for rel in files_a if {"image_00", "image_01"} & set(rel.parts)}
+    assert len(gray) == 2 * (2 + 1)  # two frames and a timestamps file per camera
+    assert files_b == files_a - gray
+    for rel in files_b:
+        if rel.name == "meta.json":
+            meta_a, meta_b = json.loads((a.out / rel).read_text()), json.loads((b.out / rel).read_text())
+            assert (meta_a.pop("cameras"), meta_b.pop("cameras")) == ([0, 1, 2, 3], [2, 3])
+            assert meta_a == meta_b
+        else:
+            assert (a.out / rel).read_bytes() == (b.out / rel).read_bytes(), rel
+    assert main(["synth", "--out", str(tmp_path / "c"), "--frames", "2", "--seed", "5", "--jobs", "1",
+                 "--no-gray-cameras", "--quiet"]) == 0
+    assert not list((tmp_path / "c").rglob("image_00"))
+
+
 def test_cli_bad_arguments(tmp_path, capsys):
     assert main(["synth", "--out", str(tmp_path), "--drive", "12", "--frames", "2"]) == 2
     err = capsys.readouterr().err.strip()
