@@ -45,6 +45,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-stereo-check", dest="stereo_check", action="store_false",
                    help="annotated maps keep every consistent point, also where stereo matching fails")
     p.add_argument("--no-gray-cameras", dest="gray_cameras", action="store_false",
-                   help="leave out the greyscale pair image_00/image_01 (nothing here reads them; halves the rendering)")
+                   help="leave out the greyscale pair image_00/image_01 (nothing here reads them; 45%% less CPU time)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -38,7 +38,7 @@ class SynthConfig:
             KITTI's (off: every point consistent with the true surface is kept).
         gray_cameras: render the greyscale pair ``image_00``/``image_01`` as KITTI's raw drives
             have it. Nothing in this toolkit reads them; off leaves them out (no folders, no
-            timestamps) and halves the rendering, the larger part of synth's time. The colour
+            timestamps) and takes 45% off synth's CPU time (bench/results/synth.md). The colour
             images, scans, maps and truth are the same bytes either way.
     """
 
