@@ -1,15 +1,15 @@
 """``python -m pipelines demo``: the whole chain on a small synthetic world, on a CPU.
 
-synth (three training drives and a held-out drive; the colour cameras only: nothing downstream
-reads the greyscale pair, and leaving it out takes 45% off synth's CPU time) -> project (the
-training drives' scans into both cameras) -> audit-occlusions (those maps against the
-annotated maps: occlusion flags) -> cache (``audited`` targets: project's maps minus the
-audit's ``farther`` pixels) -> train (light encoder, reduced resolution, a few minutes, scoring the held-out drive as it goes:
-``semidepth train --val-cache``) -> evaluate (against the held-out drive's annotated maps
-and its dense truth) -> report.md (with the held-out frames side by side: input,
-predicted depth, dense truth, error map; and the curves of the training loss and the
-held-out Abs Rel). Each stage reads the previous stage's files, and the stage runner
-redoes a stage when they change.
+synth (three training drives and a held-out drive; the colour cameras only: nothing
+downstream reads the greyscale pair, and leaving it out takes 45% off synth's CPU time) ->
+project (the training drives' scans into both cameras) -> audit-occlusions (those maps
+against the annotated maps: occlusion flags) -> cache (``audited`` targets: project's maps
+minus the audit's ``farther`` pixels) -> train (light encoder, reduced resolution, a few
+minutes, scoring the held-out drive as it goes: ``semidepth train --val-cache``) -> evaluate
+(against the held-out drive's annotated maps and its dense truth) -> report.md (with the
+held-out frames side by side: input, predicted depth, dense truth, error map; and the curves
+of the training loss and the held-out Abs Rel). Each stage reads the previous stage's files,
+and the stage runner redoes a stage when they change.
 
 The training settings are chosen to learn within the demo's budget of 10 minutes on a
 2-core CPU (:data:`DEMO_TRAINING`; what they reach is measured in
