@@ -71,8 +71,8 @@ CURVE_ROWS = ("annotated+lr", "unsupervised")
 class Budget:
     """What every run of the ablation trains on the CPU. ``steps`` is read off the learning curve
     (``bench/results/ablation.md``, 2026-12-17): on the held-out annotated maps, ``annotated+lr``
-    leads ``unsupervised`` from step 300 to 800 (2 seeds each; by 0.0009 only at 800), and 35 runs
-    of 300 steps fit about 2.5 hours of a 2-core CPU."""
+    leads ``unsupervised`` from step 300 to 800 (2 seeds each; by 0.0009 only at 800). With
+    35 runs of 300 steps the whole ablation took 2 h 41 min on a 2-core CPU."""
 
     steps: int = 300
     height: int = 64

@@ -70,6 +70,8 @@ class DemoTraining:
 
 
 DEMO_TRAINING = DemoTraining()
+# The demo's synth leaves out image_00/01: no stage reads them (SynthConfig.gray_cameras).
+GRAY_CAMERAS = False
 
 
 def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN,
@@ -120,9 +122,9 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
     stages = [
-        Stage("synth", lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=False),
+        Stage("synth", lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=GRAY_CAMERAS),
               tuple(sweep_timestamps(d) for d in [*trained, drive_dir(synth, test_drive)]),
-              params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": False}),
+              params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": GRAY_CAMERAS}),
         Stage("project", lambda: project_drives(trained, proj, jobs), tuple(projected_folder(proj, n) / "meta.json" for n in names), after=("synth",)),
         Stage("audit", lambda: audit_drives(trained, annotated, proj, audit, jobs), tuple(audit / n / "report.json" for n in names), after=("project",),
               inputs=tuple(projected_folder(proj, n) for n in names)),

@@ -12,6 +12,8 @@ from kittiprep.io.layout import drive_name as kitti_drive_name
 from kittiprep.synth.annotate import WINDOW
 from kittiprep.synth.kitti_calib import DEFAULT_DATE, check_date
 
+GRAY_CAMS, COLOR_CAMS = (0, 1), (2, 3)  # KITTI's greyscale and colour pairs
+
 
 @dataclass(frozen=True)
 class SynthConfig:
@@ -92,7 +94,7 @@ class SynthConfig:
     @property
     def cameras(self) -> tuple[int, ...]:
         """The cameras rendered: 0-3, or the colour pair 2 and 3 without :attr:`gray_cameras`."""
-        return (0, 1, 2, 3) if self.gray_cameras else (2, 3)
+        return GRAY_CAMS + COLOR_CAMS if self.gray_cameras else COLOR_CAMS
 
     @property
     def n_jobs(self) -> int:

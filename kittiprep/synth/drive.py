@@ -42,7 +42,7 @@ from kittiprep.io.velodyne import write_scan
 from kittiprep.synth import kitti_calib
 from kittiprep.synth.annotate import annotated_depth, misregister
 from kittiprep.synth.camera import RectifiedCamera, rect0_pose, render, visible_from
-from kittiprep.synth.config import SynthConfig
+from kittiprep.synth.config import COLOR_CAMS, SynthConfig
 from kittiprep.synth.lidar import Sweep, simulate_sweep
 from kittiprep.synth.oxts_sim import oxts_packets
 from kittiprep.synth.stereo import matchable
@@ -51,7 +51,6 @@ from kittiprep.synth.timeline import with_earlier_frames
 from kittiprep.synth.world import World, builtin_calibration
 from kittiprep.workers import shutdown_workers
 
-COLOR_CAMS = (2, 3)
 # Visibility codes in truth/<drive>/lidar/*.npz "visibility" (N, 2) for cams 2 and 3.
 OUTSIDE, VISIBLE, OCCLUDED = 0, 1, 2
 # Frames per task: each task also simulates the +-map_window neighbouring sweeps its first and last
