@@ -6,7 +6,8 @@ project (the training drives' scans into both cameras) -> audit-occlusions (thos
 against the annotated maps: occlusion flags) -> cache (``audited`` targets: project's maps
 minus the audit's ``farther`` pixels) -> train (light encoder, reduced resolution, a few
 minutes, scoring the held-out drive as it goes: ``semidepth train --val-cache``) -> evaluate
-(against the held-out drive's annotated maps and its dense truth) -> report.md (with the
+(against the held-out drive's annotated maps and its dense truth; plain, the paper's protocol
+and the target's, and with Monodepth's post-processing beside it) -> report.md (with the
 held-out frames side by side: input, predicted depth, dense truth, error map; and the curves
 of the training loss and the held-out Abs Rel). Each stage reads the previous stage's files,
 and the stage runner redoes a stage when they change.
@@ -74,6 +75,14 @@ DEMO_TRAINING = DemoTraining()
 GRAY_CAMERAS = False
 
 
+def train_options(training: DemoTraining, val_cache: Path, seed: int = 0, threads: int | None = None) -> dict:
+    """The :class:`semidepth.train.config.TrainConfig` arguments (besides ``out`` and ``cache``) of the demo's training."""
+    steps = training.steps
+    return dict(encoder="resnet18", height=training.height, width=training.width, batch_size=training.batch, max_steps=steps, epochs=100000,
+                recipe=training.recipe, lidar_weight=training.lidar_weight, lr=training.lr, val_cache=val_cache, val_every=training.val_every,
+                checkpoint_every=max(1, steps // 4), log_every=10, image_every=max(1, steps // 2), seed=seed, progress=False, threads=threads)
+
+
 def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN,
           test_drive: SynthDrive = TEST) -> Pipeline:
     """The demo's stages: the training drives and the held-out drive."""
@@ -86,16 +95,15 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
     layout = SynthRoot(synth)
     raw, annotated, truth = layout.raw, layout.annotated, layout.truth
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
+    metrics_pp = work / "metrics_post_processed.json"
     target_resize = RECIPES[training.recipe].target_resize
-    steps = training.steps
-    train_opts = dict(encoder="resnet18", height=height, width=width, batch_size=training.batch, max_steps=steps, epochs=100000,
-                      recipe=training.recipe, lidar_weight=training.lidar_weight, lr=training.lr, val_cache=cache / "val.h5", val_every=training.val_every,
-                      checkpoint_every=max(1, steps // 4), log_every=10, image_every=max(1, steps // 2), seed=0, progress=False)
+    train_opts = train_options(training, cache / "val.h5")
 
     def report() -> None:
         from semidepth.evaluation.run import items_from_split
 
         m = json.loads(metrics.read_text())
+        pp = json.loads(metrics_pp.read_text())
         config = json.loads((run_dir / "config.json").read_text())
         items, _ = items_from_split(raw, annotated, split, truth)
         step = max(1, len(items) // HELDOUT_PICTURES)
@@ -104,10 +112,12 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
         dense = m["mean"]["dense"]["abs_rel"]
         curves = rep.learning_curves(run_dir / "metrics.jsonl", work / "learning.png", final=dense, target=TARGET_ABS_REL)
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
+        rows.update({f"{k}, post-processed": v for k, v in pp["mean"].items()})
         sections = [
             ("What ran", rep.training_section(config, " and ".join(names), sum(d.frames for d in train_drives), test_drive.name, test_drive.frames,
                                               run_dir / "metrics.jsonl")),
-            ("Result", rep.target_line(dense, TARGET_ABS_REL)),
+            ("Result", rep.target_line(dense, TARGET_ABS_REL) + f" With Monodepth's post-processing (`--post-process`; not the "
+                       f"paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}."),
             ("Learning", "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
                          f"(`--val-cache`, every {training.val_every} steps: its annotated maps at {height}x{width}, Garg crop), "
                          "and the final evaluation against its dense truth (full resolution, whole image).\n\n"
@@ -116,7 +126,9 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
                                 "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
                                 f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})"),
             ("Evaluation on the held-out drive", "80 m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
-             "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach.\n\n" + rep.metrics_table(rows)),
+             "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
+             "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in).\n\n"
+             + rep.metrics_table(rows)),
             ("Occlusion audit of the training drives", "\n\n".join(f"{n}:\n\n" + rep.audit_section(audit / n) for n in names)),
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
@@ -137,8 +149,9 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
         Stage("train", lambda: train_run(cache / "train.h5", run_dir, **train_opts), (run_dir / "depth_net.pt",), after=("cache", "cache-val"),
               params=train_opts),
         Stage("evaluate", lambda: (write_split(split, [test_drive.name], {test_drive.name: test_drive.frames}),
-                                   evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics, height, width)),
-              (metrics,), after=("train",)),
+                                   evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics, height, width),
+                                   evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics_pp, height, width, post_process=True)),
+              (metrics, metrics_pp), after=("train",)),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate")),
     ]
     return Pipeline(work, stages)

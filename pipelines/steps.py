@@ -145,9 +145,11 @@ def _write_lines(path: Path, lines: list[str]) -> None:
     write_text_atomic(path, "\n".join(lines) + "\n")
 
 
-def evaluate_run(model: Path, raw: Path, annotated: Path, split: Path, truth: Path | None, out: Path, height: int, width: int) -> dict:
-    """Evaluate a model on a split; writes the metrics JSON and returns it."""
+def evaluate_run(model: Path, raw: Path, annotated: Path, split: Path, truth: Path | None, out: Path, height: int, width: int,
+                 post_process: bool = False) -> dict:
+    """Evaluate a model on a split (with Monodepth's post-processing if asked); writes the metrics JSON and returns it."""
     from semidepth.evaluation.run import evaluate_checkpoint, items_from_split
 
-    evaluate_checkpoint(model, *items_from_split(raw, annotated, split, truth), height=height, width=width, out=out, progress=False)
+    evaluate_checkpoint(model, *items_from_split(raw, annotated, split, truth), height=height, width=width, out=out, progress=False,
+                        post_process=post_process)
     return json.loads(out.read_text())

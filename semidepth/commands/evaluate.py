@@ -23,7 +23,8 @@ def run(args: argparse.Namespace) -> int:
         items, missing = items_from_split(Path(args.raw), Path(args.annotated), Path(args.split), Path(args.truth) if args.truth else None,
                                           args.image_ext)
     report = evaluate_checkpoint(Path(args.checkpoint), items, missing, settings, args.height, args.width,
-                                 Path(args.out) if args.out else None, progress=not args.quiet, device=args.device)
+                                 Path(args.out) if args.out else None, progress=not args.quiet, device=args.device,
+                                 post_process=args.post_process)
     print(report.table())
     if missing:
         print(f"{len(missing)} frames of the split have no annotated map and were not scored")
@@ -34,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     from kittiprep.commands.common import add_image_ext_option
+    from semidepth.commands.predict import add_post_process_option
 
     p = sub.add_parser("evaluate", help="score a trained network on the Eigen split (or a cache) with the standard metrics")
     p.add_argument("--checkpoint", required=True, help="RUN_DIR/checkpoints/*.pt or a model file")
@@ -49,6 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--height", type=int, default=None, help="network input height (default: from the checkpoint)")
     p.add_argument("--width", type=int, default=None)
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where the network runs (default auto: CUDA when present)")
+    add_post_process_option(p)
     p.add_argument("--out", default=None, help="write metrics JSON here")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--verify", action="store_true", help="with --cache: check every sample against its build-time checksum")

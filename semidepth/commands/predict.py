@@ -18,7 +18,7 @@ def run(args: argparse.Namespace) -> int:
     missing = [str(p) for p in images if not p.is_file()]
     if missing:
         raise FileNotFoundError(f"{missing[0]}: no such image" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
-    net = load_inference_model(args.checkpoint, args.height, args.width, args.device)
+    net = load_inference_model(args.checkpoint, args.height, args.width, args.device, args.post_process)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
@@ -26,6 +26,13 @@ def run(args: argparse.Namespace) -> int:
     for depth, color in predict_images(net, images, out, args.max_depth):
         print(f"{depth}  {color}")
     return 0
+
+
+def add_post_process_option(p: argparse.ArgumentParser) -> None:
+    """``--post-process``, shared by ``predict`` and ``evaluate``."""
+    p.add_argument("--post-process", action="store_true",
+                   help="Monodepth's post-processing: also predict the mirrored image and blend (mirrored prediction at the "
+                        "left border, plain at the right, their mean between; twice the inference time)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,4 +44,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=None)
     p.add_argument("--max-depth", type=float, default=80.0)
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where the network runs (default auto: CUDA when present)")
+    add_post_process_option(p)
     p.set_defaults(func=run)

@@ -1,4 +1,13 @@
-"""A trained DepthNet for inference: loading it from a checkpoint, running it on images of any size."""
+"""A trained DepthNet for inference: loading it from a checkpoint, running it on images of any size.
+
+Optionally with Monodepth's post-processing (Godard et al., CVPR 2017, section 4): the network
+also sees the mirrored image, and its prediction, mirrored back, is blended with the plain
+one (:func:`post_process_inverse_depth`). The plain prediction of a left view carries the
+stereo disocclusion ramps on the left of objects and along the image's left border; the
+mirrored one has them on the right. The blend takes the mirrored prediction at the left
+border, the plain one at the right border, and their mean elsewhere. It costs a second
+forward pass.
+"""
 
 from __future__ import annotations
 
@@ -18,18 +27,29 @@ from semidepth.train.checkpoint import FORMAT as TRAIN_FORMAT
 from semidepth.train.distributed import resolve_device
 
 
+# Monodepth's blend: the outer 5% of the width from one prediction alone, a linear ramp to
+# the mean over the next 5%.
+POST_PROCESS_BORDER = 0.05
+
+
 @dataclass(frozen=True)
 class InferenceModel:
-    """A network in eval mode, the input size it was trained at, and the device it is on."""
+    """A network in eval mode, the input size it was trained at, the device it is on, and
+    whether its predictions are post-processed (:func:`post_process_inverse_depth`)."""
 
     model: DepthNet
     height: int
     width: int
     device: torch.device = torch.device("cpu")
+    post_process: bool = False
+
+    def describe(self) -> dict:
+        """What a report records of how the predictions were made."""
+        return {"height": self.height, "width": self.width, "post_process": self.post_process}
 
 
 def load_inference_model(path: str | Path, height: int | None = None, width: int | None = None,
-                         device: str | torch.device = "auto") -> InferenceModel:
+                         device: str | torch.device = "auto", post_process: bool = False) -> InferenceModel:
     """Load ``path``: a ``semidepth train`` checkpoint (``RUN_DIR/checkpoint.pt``), or a
     file written by :func:`semidepth.models.save_depth_net`. Only ``torch.load(weights_only=True)``.
 
@@ -37,6 +57,7 @@ def load_inference_model(path: str | Path, height: int | None = None, width: int
         height, width: input size; default: the training resolution recorded in a
             checkpoint, else 256 x 512.
         device: ``"auto"`` (CUDA when available), ``"cpu"``, ``"cuda"`` or a torch device.
+        post_process: blend with the mirrored image's prediction (:func:`post_process_inverse_depth`).
 
     Raises:
         FileNotFoundError: no such file.
@@ -52,11 +73,41 @@ def load_inference_model(path: str | Path, height: int | None = None, width: int
     model = depth_net_from_payload(path, payload)
     where = resolve_device(device) if isinstance(device, str) and device in ("auto", "cpu", "cuda") else torch.device(device)
     model.to(where).eval()
-    return InferenceModel(model, int(height or config.get("height", 256)), int(width or config.get("width", 512)), where)
+    return InferenceModel(model, int(height or config.get("height", 256)), int(width or config.get("width", 512)), where,
+                          post_process)
+
+
+def post_process_inverse_depth(rho: torch.Tensor, rho_of_mirrored: torch.Tensor, border: float = POST_PROCESS_BORDER) -> torch.Tensor:
+    """Monodepth's post-processing of a prediction with the prediction of the mirrored image.
+
+    With ``m`` = ``rho_of_mirrored`` mirrored back, x in [0, 1] the column's position
+    (``linspace`` over the width) and ``a(x) = 1 - clip((x - border) / border, 0, 1)``
+    (1 up to ``border``, 0 from ``2 * border``): ``a(x) * m + a(1 - x) * rho +
+    (1 - a(x) - a(1 - x)) * (rho + m) / 2``.
+
+    Args:
+        rho: (..., H, W) inverse depth of the image.
+        rho_of_mirrored: (..., H, W) inverse depth predicted for the horizontally mirrored
+            image, as predicted (not mirrored back).
+        border: the width fraction taken from one prediction alone, in (0, 0.5).
+
+    Returns:
+        (..., H, W) the blend.
+    """
+    if rho.shape != rho_of_mirrored.shape or rho.ndim < 2:
+        raise ValueError(f"post-processing: expected two (..., H, W) maps of one shape, got {tuple(rho.shape)} and {tuple(rho_of_mirrored.shape)}")
+    if not 0 < border < 0.5:
+        raise ValueError(f"post-processing border: expected a fraction in (0, 0.5), got {border}")
+    mirrored = rho_of_mirrored.flip(-1)
+    x = torch.linspace(0.0, 1.0, rho.shape[-1], dtype=rho.dtype, device=rho.device)
+    left = 1.0 - torch.clamp((x - border) / border, 0.0, 1.0)  # the mirrored prediction's weight
+    right = left.flip(-1)  # the plain prediction's weight
+    return left * mirrored + right * rho + (1.0 - left - right) * 0.5 * (rho + mirrored)
 
 
 @torch.no_grad()
-def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: int, device: str | torch.device = "cpu") -> np.ndarray:
+def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: int, device: str | torch.device = "cpu",
+                          post_process: bool = False) -> np.ndarray:
     """Inverse depth of one image at its own resolution.
 
     The image is resized to the network's input (``height`` x ``width``, area
@@ -65,6 +116,8 @@ def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: 
     Args:
         model: a trained network (eval mode is set here).
         rgb: (H0, W0, 3) uint8 RGB.
+        post_process: also predict the mirrored image and blend
+            (:func:`post_process_inverse_depth`; one batch of two).
 
     Returns:
         (H0, W0) float32 inverse depth in 1/m, in (0, 1).
@@ -75,8 +128,17 @@ def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: 
     model.eval()
     small = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
     x = torch.from_numpy(small).permute(2, 0, 1)[None].float().div_(255.0).to(device)
-    rho = model(x)[0][0, 0].float().cpu().numpy()
-    return cv2.resize(rho, (w0, h0), interpolation=cv2.INTER_LINEAR)
+    if post_process:
+        both = model(torch.cat([x, x.flip(-1)]))[0][:, 0].float()
+        rho_t = post_process_inverse_depth(both[0], both[1])
+    else:
+        rho_t = model(x)[0][0, 0].float()
+    return cv2.resize(rho_t.cpu().numpy(), (w0, h0), interpolation=cv2.INTER_LINEAR)
+
+
+def predict_with(net: InferenceModel, rgb: np.ndarray) -> np.ndarray:
+    """:func:`predict_inverse_depth` with ``net``'s size, device and post-processing."""
+    return predict_inverse_depth(net.model, rgb, net.height, net.width, net.device, net.post_process)
 
 
 def depth_from_inverse(rho: np.ndarray, min_depth: float = 1e-3, max_depth: float = 80.0) -> np.ndarray:

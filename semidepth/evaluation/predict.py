@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from kittiprep.io.images import read_rgb, write_depth_png, write_rgb
-from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, predict_inverse_depth
+from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, predict_with
 
 
 def colorize_inverse_depth(rho: np.ndarray) -> np.ndarray:
@@ -54,7 +54,7 @@ def predict_images(net: InferenceModel, images: list[Path], out: Path, max_depth
         if (depth_path, color_path) in written:  # the same file given twice
             continue
         rgb = read_rgb(image)
-        rho = predict_inverse_depth(net.model, rgb, net.height, net.width, net.device)
+        rho = predict_with(net, rgb)
         write_depth_png(depth_path, depth_from_inverse(rho, 1e-3, max_depth))
         write_rgb(color_path, colorize_inverse_depth(rho))
         written.append((depth_path, color_path))

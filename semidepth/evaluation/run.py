@@ -16,7 +16,7 @@ from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import AUTO, DrivePaths, annotated_maps, truth_depth_path
 from kittiprep.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, evaluate_image, format_table
-from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_inverse_depth
+from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_with
 
 CAM = 2  # the left colour camera is evaluated
 
@@ -34,9 +34,11 @@ class EvalItem:
 @dataclass
 class EvalReport:
     """Per-image metrics and their means (over ``sparse`` truth; ``dense`` and
-    ``beyond_lidar`` where dense truth exists)."""
+    ``beyond_lidar`` where dense truth exists), and how the predictions were made
+    (:meth:`InferenceModel.describe`: input size, post-processing)."""
 
     settings: EvalSettings
+    inference: dict = field(default_factory=dict)
     per_image: list[dict] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
     means: dict[str, DepthMetrics] = field(default_factory=dict)
@@ -48,7 +50,7 @@ class EvalReport:
         return sum(1 for r in self.per_image if key in r)
 
     def to_json(self) -> dict:
-        return {"settings": vars(self.settings), "images": len(self.per_image), "missing_ground_truth": self.missing,
+        return {"settings": vars(self.settings), "inference": self.inference, "images": len(self.per_image), "missing_ground_truth": self.missing,
                 "mean": {k: v.as_dict() for k, v in self.means.items()}, "per_image": self.per_image}
 
 
@@ -141,12 +143,12 @@ def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | Non
 def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSettings, progress: bool = True) -> EvalReport:
     """Predict each image at the network's size, resize to that image's own size (KITTI's five
     recording days differ), score; each row records the (width, height) it was scored at."""
-    report = EvalReport(settings)
+    report = EvalReport(settings, net.describe())
     groups: dict[str, list[DepthMetrics]] = {}
     for item in tqdm(items, desc="evaluate", unit="image", disable=not progress):
         rgb = read_rgb(item.image)
         gt = read_depth_png(item.gt)
-        rho = predict_inverse_depth(net.model, rgb, net.height, net.width, net.device)
+        rho = predict_with(net, rgb)
         if rho.shape != gt.shape:
             raise KittiFormatError(item.gt, f"ground truth {gt.shape[1]}x{gt.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}")
         pred = depth_from_inverse(rho, settings.min_depth, settings.max_depth)
@@ -181,15 +183,17 @@ def write_report(report: EvalReport, path: Path) -> None:
 
 def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: list[str], settings: EvalSettings = EvalSettings(),
                         height: int | None = None, width: int | None = None, out: Path | None = None, progress: bool = True,
-                        device: str = "auto") -> EvalReport:
+                        device: str = "auto", post_process: bool = False) -> EvalReport:
     """Load a checkpoint, score it on ``items`` and write the metrics JSON to ``out`` (if given).
 
     Args:
         missing: names of the selected frames without ground truth (recorded in the report).
         height, width: network input size (default: the checkpoint's training resolution).
         device: where the network runs (``"auto"``: CUDA when available).
+        post_process: Monodepth's post-processing with the mirrored image
+            (:func:`semidepth.evaluation.inference.post_process_inverse_depth`).
     """
-    net = load_inference_model(checkpoint, height, width, device)
+    net = load_inference_model(checkpoint, height, width, device, post_process)
     report = evaluate_items(net, items, settings, progress=progress)
     report.missing = missing
     if out is not None:

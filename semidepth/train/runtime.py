@@ -17,7 +17,9 @@ machine, tested without a GPU; the measurements behind the defaults are in
   :data:`CPU_CHANNELS_LAST` says so (measured faster), on the CPU.
 * ``torch.compile``: ``auto`` compiles where :data:`COMPILE_HELPS` says it was measured
   to help.
-* Adam: the fused CUDA kernel on CUDA (one launch for all parameters).
+* Adam: the fused kernel (one launch for all parameters on CUDA; on the CPU one pass over
+  each parameter: 60 -> 20 ms a step for the demo's ResNet18, measured in
+  ``bench/results/train_speed.md``).
 * cuDNN autotuning (``torch.backends.cudnn.benchmark``) on CUDA unless the run asks for
   deterministic algorithms.
 """
@@ -106,8 +108,8 @@ def use_compile(requested: str, device_type: str) -> bool:
 
 
 def adam_options(device_type: str) -> dict:
-    """Extra ``torch.optim.Adam`` arguments: the fused kernel on CUDA."""
-    return {"fused": True} if device_type == "cuda" else {}
+    """Extra ``torch.optim.Adam`` arguments: the fused kernel (CUDA and CPU; other devices: none)."""
+    return {"fused": True} if device_type in ("cuda", "cpu") else {}
 
 
 @dataclass(frozen=True)

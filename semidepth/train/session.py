@@ -1,7 +1,7 @@
 """Assemble a training run from a TrainConfig and a Dataset, then hand it to :func:`loop.run`.
 
 :func:`train` is the one place where the config turns into parts: the DepthNet (in its
-memory format, compiled where asked), Adam (fused on CUDA), the sampler and DataLoader
+memory format, compiled where asked), Adam (fused), the sampler and DataLoader
 (workers, pinned memory, prefetching: :mod:`semidepth.train.runtime`), the schedule, the
 loss weights, the precision and its gradient scaler, DDP, the logger and the checkpointer.
 With ``resume=True`` it restores ``RUN_DIR/checkpoint.pt`` (weights, optimiser, scaler,

@@ -192,11 +192,15 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
         assert config["projected"] == str(tmp_path / "projected")
         assert config["flags"] == [str(flags_folder(tmp_path / "audit", drives[0].name).parents[2])]
         assert json.loads(f["provenance"][0])["targets"][0].startswith(f"{drives[0].name}/proj_depth/velodyne_raw/")
-    assert json.loads((tmp_path / "metrics.json").read_text())["images"] == 2
+    plain, pp = (json.loads((tmp_path / name).read_text()) for name in ("metrics.json", "metrics_post_processed.json"))
+    assert plain["images"] == pp["images"] == 2
+    assert (plain["inference"]["post_process"], pp["inference"]["post_process"]) == (False, True)
     assert [r["step"] for r in read_metrics(tmp_path / "run" / "metrics.jsonl") if "val_abs_rel" in r] == [0, 2]
     report = (tmp_path / "report.md").read_text()
     assert "![held-out frames](heldout.png)" in report and "![learning curves](learning.png)" in report
     assert "Recipe `released`" in report and "target <= 0.2" in report
+    assert f"post-processing (`--post-process`; not the paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}" in report
+    assert "| dense, post-processed |" in report
     # the demo's LiDAR weight replaces the recipe's 15, in config.json and in the report
     assert json.loads((tmp_path / "run" / "config.json").read_text())["lidar_weight"] == DemoTraining().lidar_weight == 5.0
     assert "lidar_weight `5.0`" in report

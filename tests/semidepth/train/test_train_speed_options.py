@@ -83,7 +83,7 @@ def test_device_choices():
     assert use_channels_last("auto", "cuda") and use_channels_last("channels-last", "cpu")
     assert not use_channels_last("contiguous", "cuda")
     assert use_compile("on", "cpu") and not use_compile("off", "cuda")
-    assert adam_options("cuda") == {"fused": True} and adam_options("cpu") == {}
+    assert adam_options("cuda") == {"fused": True} == adam_options("cpu") and adam_options("mps") == {}
     assert backend_flags("cuda", False).cudnn_benchmark and not backend_flags("cuda", True).cudnn_benchmark
     assert not backend_flags("cpu", False).cudnn_benchmark
     with pytest.raises(ValueError, match="memory format"):
