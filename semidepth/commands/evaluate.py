@@ -26,6 +26,8 @@ def run(args: argparse.Namespace) -> int:
                                  Path(args.out) if args.out else None, progress=not args.quiet, device=args.device,
                                  post_process=args.post_process)
     print(report.table())
+    if args.post_process:
+        print("predictions post-processed (Monodepth's flip blend); the paper's Table 1 and its released test code score the image alone")
     if missing:
         print(f"{len(missing)} frames of the split have no annotated map and were not scored")
     if args.out:

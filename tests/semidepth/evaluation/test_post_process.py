@@ -60,7 +60,7 @@ def test_prediction_blends_the_network_on_the_image_and_its_mirror(tiny_model):
     assert not np.allclose(without, want, atol=1e-4)
 
 
-def test_evaluate_and_predict_clis_record_and_apply_it(synth_drive, tiny_model, tmp_path):
+def test_evaluate_and_predict_clis_record_and_apply_it(synth_drive, tiny_model, tmp_path, capsys):
     from semidepth.cli import main
 
     cfg, _ = synth_drive
@@ -72,6 +72,7 @@ def test_evaluate_and_predict_clis_record_and_apply_it(synth_drive, tiny_model, 
     for name, extra in (("plain", []), ("pp", ["--post-process"])):
         assert main([*common, *extra, "--out", str(tmp_path / f"{name}.json")]) == 0
         reports[name] = json.loads((tmp_path / f"{name}.json").read_text())
+        assert ("post-processed" in capsys.readouterr().out) == (name == "pp")
     assert reports["plain"]["inference"] == {"height": 64, "width": 128, "post_process": False}
     assert reports["pp"]["inference"] == {"height": 64, "width": 128, "post_process": True}
     assert reports["pp"]["mean"]["dense"]["abs_rel"] != reports["plain"]["mean"]["dense"]["abs_rel"]
