@@ -12,7 +12,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from kittiprep.io.layout import DrivePaths
+from kittiprep.io.layout import COLOR_CAMS, DrivePaths
 from kittiprep.io.timestamps import read_timestamps, write_timestamps
 
 
@@ -58,7 +58,7 @@ def link_copy_drive(src: DrivePaths, dst_raw: Path, drive: str) -> DrivePaths:
     return dst
 
 
-def convert_images_to_jpg(drive: DrivePaths, cams: tuple[int, ...] = (2, 3), quality: int = 95) -> DrivePaths:
+def convert_images_to_jpg(drive: DrivePaths, cams: tuple[int, ...] = COLOR_CAMS, quality: int = 95) -> DrivePaths:
     """Replace a drive's ``.png`` images by ``.jpg`` ones, as monodepth2's instructions do."""
     from kittiprep.io.images import png_to_jpeg
 

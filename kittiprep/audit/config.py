@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kittiprep.agreement import MAX_DEPTH, MIN_DEPTH, THRESHOLD
-from kittiprep.io.layout import AUTO, IMAGE_EXTS
+from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS
 from kittiprep.lidar_maps import ProjectionSpec
 
 
@@ -37,7 +37,7 @@ class AuditConfig:
     drive: Path
     annotated: Path
     out: Path
-    cams: tuple[int, ...] = (2, 3)
+    cams: tuple[int, ...] = COLOR_CAMS
     projected: Path | None = None
     projection: ProjectionSpec = ProjectionSpec()
     threshold: float = THRESHOLD
@@ -54,7 +54,7 @@ class AuditConfig:
         if self.projected is not None:
             object.__setattr__(self, "projected", Path(self.projected))
         object.__setattr__(self, "cams", tuple(int(c) for c in self.cams))
-        if not self.cams or any(c not in (2, 3) for c in self.cams) or len(set(self.cams)) != len(self.cams):
+        if not self.cams or any(c not in COLOR_CAMS for c in self.cams) or len(set(self.cams)) != len(self.cams):
             raise ValueError(f"cams: expected distinct colour cameras (2, 3), got {self.cams}")
         if not 0 < self.threshold < 1:
             raise ValueError(f"threshold: expected a relative tolerance in (0, 1), got {self.threshold}")

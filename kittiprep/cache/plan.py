@@ -18,11 +18,11 @@ from pathlib import Path
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.io.splits import FrameRef, Split, discover_frames, read_split
-from kittiprep.cache.targets import CAMS, LidarInputs
+from kittiprep.cache.targets import LidarInputs
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import colour_image_header, is_complete_depth_png, png_header, read_depth_png
-from kittiprep.io.layout import OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DrivePaths, annotated_maps
+from kittiprep.io.layout import COLOR_CAMS, OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DrivePaths, annotated_maps
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta
 from kittiprep.lidar_maps import agree_with_upstream
 from kittiprep.raw_drive import open_drive
@@ -113,14 +113,14 @@ def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -
     if lidar.inputs is not None and frame not in lidar.inputs.frame_set:
         return lidar.inputs.missing_reasons.get(frame, "no scan")
     if lidar.projected is not None:
-        found = [projected_map_path(lidar.projected, cam, frame) for cam in CAMS]
+        found = [projected_map_path(lidar.projected, cam, frame) for cam in COLOR_CAMS]
         if any(p is None for p in found):
-            return ", ".join(f"no projected map of camera {cam}" for cam, p in zip(CAMS, found) if p is None)
+            return ", ".join(f"no projected map of camera {cam}" for cam, p in zip(COLOR_CAMS, found) if p is None)
         for path in found:
             if path.suffix == ".png":
                 check_depth_map(path, size, "projected map")
     if lidar.flags is not None:
-        for cam in CAMS:
+        for cam in COLOR_CAMS:
             flag = lidar.flags.path(cam, frame)
             header = png_header(flag) if flag.is_file() else None
             if header is None or header[2:] != (8, 0) or header[:2] != tuple(size):
@@ -153,14 +153,14 @@ def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration, image_ext: str
         kind = VELODYNE_FILTERED if cfg.source == "filtered" else VELODYNE_RAW
         projected = locate(cfg.projected, name, kind, "projected maps")
         upstream[kind] = read_meta(projected)
-        spec = agree_with_upstream(spec, CAMS, upstream[kind], projected.meta)
+        spec = agree_with_upstream(spec, COLOR_CAMS, upstream[kind], projected.meta)
     else:
-        inputs, deskew = open_drive(root, CAMS, spec.deskew, image_ext=image_ext)
+        inputs, deskew = open_drive(root, COLOR_CAMS, spec.deskew, image_ext=image_ext)
         spec = replace(spec, deskew=bool(deskew))
     if cfg.flags:
         flags = locate(cfg.flags, name, OCCLUSION_FLAGS, "occlusion flags")
         upstream[OCCLUSION_FLAGS] = read_meta(flags)
-        spec = agree_with_upstream(spec, CAMS, upstream[OCCLUSION_FLAGS], flags.meta)
+        spec = agree_with_upstream(spec, COLOR_CAMS, upstream[OCCLUSION_FLAGS], flags.meta)
     return DriveContext(calib, LidarInputs(spec, inputs, projected, flags, cfg.source == "audited"), upstream or None)
 
 
@@ -181,26 +181,26 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
     samples, missing = [], {}
     for ref in refs:
         if ref.drive not in layouts:
-            layouts[ref.drive] = DrivePaths.in_raw(cfg.raw, ref.date, ref.drive, cfg.image_ext, CAMS)
+            layouts[ref.drive] = DrivePaths.in_raw(cfg.raw, ref.date, ref.drive, cfg.image_ext, COLOR_CAMS)
         paths = layouts[ref.drive]
         root = paths.root
         if not root.is_dir():
             missing[ref.key] = "drive not in the raw root"
             continue
         images = (paths.image(2, ref.frame), paths.image(3, ref.frame))
-        lacking = [f"no image_0{cam}" for cam, image in zip(CAMS, images) if not image.is_file()]
+        lacking = [f"no image_0{cam}" for cam, image in zip(COLOR_CAMS, images) if not image.is_file()]
         if lacking:
             missing[ref.key] = ", ".join(lacking)
             continue
         if ref.date not in calibs:
             calibs[ref.date] = load_calibration(root.parent)
         size = calibs[ref.date].image_size
-        for cam, image in zip(CAMS, images):
+        for cam, image in zip(COLOR_CAMS, images):
             check_image(image, size, f"image of camera {cam}")
         annotated = None
         if cfg.source in ("annotated", "audited"):
             assert cfg.annotated is not None
-            annotated = annotated_maps(cfg.annotated, ref.drive, ref.frame, CAMS, ref.subset)
+            annotated = annotated_maps(cfg.annotated, ref.drive, ref.frame, COLOR_CAMS, ref.subset)
             if annotated is None:
                 missing[ref.key] = "no annotated map"
                 continue

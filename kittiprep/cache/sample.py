@@ -15,9 +15,10 @@ import numpy as np
 from kittiprep.cache.plan import DriveContext, PlannedSample
 from kittiprep.cache.resize import resize_image, resize_sparse, scale_intrinsics, sparse_inverse_depth
 from kittiprep.cache.schema import CHECKSUM, VIEWS, sample_checksum, sparse_names
-from kittiprep.cache.targets import CAMS, annotated_targets, lidar_targets
+from kittiprep.cache.targets import annotated_targets, lidar_targets
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import read_rgb
+from kittiprep.io.layout import COLOR_CAMS
 
 
 def _relative(path: Path, root: Path | None) -> str:
@@ -69,10 +70,10 @@ def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: in
         else:
             provenance["targets"] = [_relative(Path(p), lidar.projected.folder.parents[2]) for p in details.pop("maps")]
         if lidar.flags is not None:
-            provenance["flags"] = [_relative(lidar.flags.path(cam, item.ref.frame), lidar.flags.folder.parents[2]) for cam in CAMS]
+            provenance["flags"] = [_relative(lidar.flags.path(cam, item.ref.frame), lidar.flags.folder.parents[2]) for cam in COLOR_CAMS]
         provenance.update(details)
     counts = []
-    for view, cam in zip(VIEWS, CAMS):
+    for view, cam in zip(VIEWS, COLOR_CAMS):
         index_name, rho_name, _ = sparse_names(view)
         small = resize_sparse(depth[cam], height, width, target_resize)
         payload[index_name], payload[rho_name] = sparse_inverse_depth(small)

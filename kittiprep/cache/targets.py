@@ -20,12 +20,11 @@ import numpy as np
 from kittiprep import agreement
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png
-from kittiprep.io.layout import DepthMaps
+from kittiprep.io.layout import COLOR_CAMS, DepthMaps
 from kittiprep.io.stage_files import projected_map_path, read_flags, read_projected
 from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.raw_drive import DriveInputs
 
-CAMS = (2, 3)
 
 
 @dataclass(frozen=True)
@@ -67,7 +66,7 @@ def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[i
     Raises:
         KittiFormatError: a map is missing, unreadable or of another size.
     """
-    return {cam: read_depth_png(path, size) for cam, path in zip(CAMS, paths)}
+    return {cam: read_depth_png(path, size) for cam, path in zip(COLOR_CAMS, paths)}
 
 
 def lidar_targets(lidar: LidarInputs, frame: int, size: tuple[int, int], annotated: tuple[Path, Path] | None = None) -> tuple[dict[int, np.ndarray], dict]:
@@ -87,15 +86,15 @@ def lidar_targets(lidar: LidarInputs, frame: int, size: tuple[int, int], annotat
             or flags that do not belong to the maps.
     """
     if lidar.projected is not None:
-        maps = {cam: read_projected(lidar.projected, cam, frame, size) for cam in CAMS}
-        details: dict = {"maps": [str(projected_map_path(lidar.projected, cam, frame)) for cam in CAMS]}
+        maps = {cam: read_projected(lidar.projected, cam, frame, size) for cam in COLOR_CAMS}
+        details: dict = {"maps": [str(projected_map_path(lidar.projected, cam, frame)) for cam in COLOR_CAMS]}
     else:
         assert lidar.inputs is not None
-        maps, details = frame_maps(lidar.inputs, frame, lidar.spec, CAMS)
+        maps, details = frame_maps(lidar.inputs, frame, lidar.spec, COLOR_CAMS)
     if not lidar.audited:
         return maps, details
     removed = []
-    for i, cam in enumerate(CAMS):
+    for i, cam in enumerate(COLOR_CAMS):
         if lidar.flags is not None:
             classes = read_flags(lidar.flags, cam, frame, size)
             if np.any((classes != agreement.EMPTY) & ~(maps[cam] > 0)):

@@ -32,6 +32,7 @@ from kittiprep.geometry.scan_mesh import (
     MeshParams, assemble, camera_centre, elevation_of, hidden_from, raycasting_scene, scan_rings, skirts, split_continuous, zip_rings,
 )
 from kittiprep.geometry.sweep import SweepMotion, max_shift, near_view
+from kittiprep.io.layout import COLOR_CAMS
 
 DEFAULT_KERNEL = 5
 DEFAULT_THRESHOLD = 0.3
@@ -163,7 +164,7 @@ def combine_flags(depth: np.ndarray, sure: np.ndarray, veto: np.ndarray, kernel:
     return sure | (flag_occluded(depth, kernel, threshold, relative) & veto)
 
 
-def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, motion: SweepMotion | None = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """The maps of :func:`~kittiprep.lidar_maps.project_frame` and the default scan method's flags.
 
     Same result as :func:`scan_occlusion_maps` with (DEFAULT_SURE, DEFAULT_VETO) then
@@ -198,7 +199,7 @@ def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[in
     return out
 
 
-def filter_occluded_scan_maps(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, np.ndarray]:
+def filter_occluded_scan_maps(points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, motion: SweepMotion | None = None) -> dict[int, np.ndarray]:
     """The maps of :func:`~kittiprep.lidar_maps.project_frame` with the default scan method's flags emptied.
 
     Args:

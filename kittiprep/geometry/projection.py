@@ -13,6 +13,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from kittiprep.calibration import Calibration
+from kittiprep.io.layout import COLOR_CAMS
 
 # Points nearer than this to the camera (or behind it) are dropped.
 MIN_DEPTH = 0.1
@@ -101,7 +102,7 @@ def depth_map_from_projection(uv: np.ndarray, z: np.ndarray, width: int, height:
     return depth.reshape(height, width), winner.reshape(height, width)
 
 
-def project_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), min_depth: float = MIN_DEPTH) -> dict[int, np.ndarray]:
+def project_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, min_depth: float = MIN_DEPTH) -> dict[int, np.ndarray]:
     """Sparse depth maps of one scan in several rectified cameras (the fast path).
 
     The scan is moved into the rectified camera-0 frame once; the cameras differ from

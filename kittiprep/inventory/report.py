@@ -8,7 +8,8 @@ from collections import Counter
 from dataclasses import dataclass
 
 from kittiprep.cache.schema import MEASURED_TARGET_FRACTION, sample_bytes
-from kittiprep.inventory.scan import CAMS, DriveFacts, Inventory
+from kittiprep.inventory.scan import DriveFacts, Inventory
+from kittiprep.io.layout import COLOR_CAMS
 from kittiprep.io.splits import FrameRef, Split
 from kittiprep.raw_drive import frame_gaps
 
@@ -20,7 +21,7 @@ def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> 
     """What ``stage`` lacks for ``frame`` ("" where it can use it)."""
     if facts is None:
         return "drive not in the raw root"
-    cams = (2,) if stage == "evaluate" else CAMS
+    cams = (2,) if stage == "evaluate" else COLOR_CAMS
     images = {c: facts.images[c] for c in cams}
     lidar = stage in ("project", "audit-occlusions") or (stage == "cache raw" and inv.projected_root is None)
     if lidar:
@@ -29,7 +30,7 @@ def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> 
         why = frame_gaps(frame, facts.scans | {frame}, images, None)  # the scan is not needed
     lacking = why.split(", ") if why else []
     if stage == "cache raw" and inv.projected_root is not None:
-        lacking += [f"no projected map of camera {c}" for c in CAMS if facts.projected is None or frame not in facts.projected[c]]
+        lacking += [f"no projected map of camera {c}" for c in COLOR_CAMS if facts.projected is None or frame not in facts.projected[c]]
     if stage in ("audit-occlusions", "cache annotated", "evaluate"):
         if facts.annotated is None or any(frame not in facts.annotated[c] for c in cams):
             lacking.append("no annotated map")
@@ -106,13 +107,13 @@ def to_json(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dic
     for f in inv.drives.values():
         drives.append({
             "date": f.date, "drive": f.name, "frames": len(f.frames), "scans": len(f.scans),
-            "images": {str(c): len(f.images[c]) for c in CAMS}, "image_ext": None if f.ext_error else f.image_ext,
-            "image_ext_error": f.ext_error or None, "image_sizes": {str(c): [list(s) for s in f.sizes.get(c, [])] for c in CAMS},
+            "images": {str(c): len(f.images[c]) for c in COLOR_CAMS}, "image_ext": None if f.ext_error else f.image_ext,
+            "image_ext_error": f.ext_error or None, "image_sizes": {str(c): [list(s) for s in f.sizes.get(c, [])] for c in COLOR_CAMS},
             "oxts": None if f.oxts is None else len(f.oxts), "oxts_unusable": f.oxts_unusable or None,
             "missing": {str(k): v for k, v in f.gaps().items()}, "header_problems": f.header_problems,
-            "annotated": None if f.annotated is None else {str(c): len(f.annotated[c]) for c in CAMS},
+            "annotated": None if f.annotated is None else {str(c): len(f.annotated[c]) for c in COLOR_CAMS},
             "annotated_subset": f.annotated_subset,
-            "projected": None if f.projected is None else {str(c): len(f.projected[c]) for c in CAMS},
+            "projected": None if f.projected is None else {str(c): len(f.projected[c]) for c in COLOR_CAMS},
         })
     return {
         "root": str(inv.root), "annotated": str(inv.annotated_root) if inv.annotated_root else None,
@@ -135,11 +136,11 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
     n_frames = sum(len(f.frames) for f in facts)
     lines = [f"inspect: {inv.root}",
              f"  {len(inv.dates)} dates, {len(facts)} drives, {n_frames:,} frames "
-             f"(scans {sum(len(f.scans) for f in facts):,}, " + ", ".join(f"image_0{c} {sum(len(f.images[c]) for f in facts):,}" for c in CAMS) + ")",
+             f"(scans {sum(len(f.scans) for f in facts):,}, " + ", ".join(f"image_0{c} {sum(len(f.images[c]) for f in facts):,}" for c in COLOR_CAMS) + ")",
              f"  {'date':<11} {'drives':>6} {'frames':>8}  {'image size':<16} {'calibration':<24} images"]
     for d in inv.dates.values():
         mine = [f for f in facts if f.date == d.date]
-        sizes = sorted({s for f in mine for c in CAMS for s in f.sizes.get(c, [])})
+        sizes = sorted({s for f in mine for c in COLOR_CAMS for s in f.sizes.get(c, [])})
         exts = Counter("?" if f.ext_error else f.image_ext for f in mine)
         calib = (f"fx {d.fx:.4f}, {d.image_size[0]}x{d.image_size[1]}" if d.image_size else "unreadable")
         if d.calib_missing:

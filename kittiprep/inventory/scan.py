@@ -17,12 +17,11 @@ from pathlib import Path
 from kittiprep.calibration import load_calibration
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.images import colour_image_header
-from kittiprep.io.layout import (AUTO, CALIB_FILES, DEPTH_SUBSETS, GROUNDTRUTH, VELODYNE_RAW, DrivePaths, detect_image_ext,
+from kittiprep.io.layout import (AUTO, CALIB_FILES, COLOR_CAMS, DEPTH_SUBSETS, GROUNDTRUTH, VELODYNE_RAW, DrivePaths, detect_image_ext,
                                  find_depth_maps, frame_numbers)
 from kittiprep.io.splits import parse_drive_name
 from kittiprep.raw_drive import frame_gaps, oxts_unusable
 
-CAMS = (2, 3)
 
 
 @dataclass
@@ -102,7 +101,7 @@ def _date_facts(date_dir: Path) -> DateFacts:
 
 
 def _read_headers(facts: DriveFacts, paths: DrivePaths, expected: tuple[int, int] | None, all_headers: bool) -> None:
-    for cam in CAMS:
+    for cam in COLOR_CAMS:
         frames = sorted(facts.images[cam])
         chosen = frames if all_headers else sorted({frames[0], frames[-1]}) if frames else []
         sizes = set()
@@ -127,7 +126,7 @@ def _maps(root: Path | None, name: str, kind: str, subsets, suffixes: tuple[str,
     maps = find_depth_maps(root, name, kind, subsets)
     if maps is None:
         return None, None
-    found = {c: set().union(*(frame_numbers(maps.cam_dir(c), s) for s in suffixes)) for c in CAMS}
+    found = {c: set().union(*(frame_numbers(maps.cam_dir(c), s) for s in suffixes)) for c in COLOR_CAMS}
     subset = maps.folder.parents[2].name if maps.folder.parents[2] != Path(root) else None
     return found, subset
 
@@ -138,12 +137,12 @@ def drive_facts(raw: Path, date: str, name: str, expected: tuple[int, int] | Non
     root = Path(raw) / date / name
     facts = DriveFacts(date, name)
     try:
-        facts.image_ext = detect_image_ext(root, CAMS, image_ext)
+        facts.image_ext = detect_image_ext(root, COLOR_CAMS, image_ext)
     except KittiFormatError as exc:
         facts.ext_error = exc.reason
     paths = DrivePaths(root, facts.image_ext)
     facts.scans = set(paths.frames())
-    facts.images = {c: set(paths.image_frames(c)) for c in CAMS}
+    facts.images = {c: set(paths.image_frames(c)) for c in COLOR_CAMS}
     facts.oxts = set(paths.oxts_frames()) if paths.oxts_dir.is_dir() else None
     if not facts.ext_error:
         _read_headers(facts, paths, expected, all_headers)

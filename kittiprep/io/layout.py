@@ -50,6 +50,7 @@ IMAGE_EXTS = ("png", "jpg")  # the raw release's, and monodepth2's converted cop
 AUTO = "auto"  # detect the image extension per drive
 CALIB_FILES = ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt")
 DEPTH_SUBSETS = ("train", "val")  # where KITTI's depth releases put a drive
+GRAY_CAMS, COLOR_CAMS = (0, 1), (2, 3)  # KITTI's greyscale and colour pairs (image_00/01, image_02/03)
 META_NAME = "meta.json"
 # The 13 drives KITTI's depth releases (data_depth_annotated, data_depth_velodyne) file under
 # val/; every other drive they hold is under train/.
@@ -89,7 +90,7 @@ def _image_counts(root: Path, cam: int) -> dict[str, int]:
     return {ext: n for ext in IMAGE_EXTS if (n := suffixes.count(ext))}
 
 
-def detect_image_ext(root: str | Path, cams: tuple[int, ...] = (2, 3), image_ext: str = AUTO) -> str:
+def detect_image_ext(root: str | Path, cams: tuple[int, ...] = COLOR_CAMS, image_ext: str = AUTO) -> str:
     """The extension of a drive's images: ``image_ext`` where it is ``png`` or ``jpg``, else
     the one the ``image_0X/data`` folders of ``cams`` hold.
 
@@ -135,13 +136,13 @@ class DrivePaths:
 
     @classmethod
     def in_raw(cls, raw: str | Path, date: str, drive_name: str, image_ext: str = "png",
-               cams: tuple[int, ...] = (2, 3)) -> "DrivePaths":
+               cams: tuple[int, ...] = COLOR_CAMS) -> "DrivePaths":
         """``RAW/<date>/<drive_name>`` (not validated; ``image_ext="auto"``: see :func:`detect_image_ext`)."""
         root = Path(raw) / date / drive_name
         return cls(root, detect_image_ext(root, cams, image_ext))
 
     @classmethod
-    def from_folder(cls, folder: str | Path, image_ext: str = AUTO, cams: tuple[int, ...] = (2, 3)) -> "DrivePaths":
+    def from_folder(cls, folder: str | Path, image_ext: str = AUTO, cams: tuple[int, ...] = COLOR_CAMS) -> "DrivePaths":
         """Validate that ``folder`` is a KITTI raw drive folder (images: :func:`detect_image_ext`).
 
         Raises:
@@ -252,7 +253,7 @@ def depth_map_path(root: str | Path, drive_name: str, kind: str, cam: int, frame
     return depth_maps(root, drive_name, kind, split).path(cam, frame)
 
 
-def annotated_maps(root: str | Path, drive_name: str, frame: int, cams: tuple[int, ...] = (2, 3), subset: str | None = None) -> tuple[Path, ...] | None:
+def annotated_maps(root: str | Path, drive_name: str, frame: int, cams: tuple[int, ...] = COLOR_CAMS, subset: str | None = None) -> tuple[Path, ...] | None:
     """The annotated maps of ``frame`` for ``cams`` in ``root/{train,val}`` (or ``subset``), all
     in one subset; None where no subset has them all."""
     for s in (subset,) if subset else DEPTH_SUBSETS:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from kittiprep.errors import KittiFormatError
 from kittiprep.io.text import read_text
-from kittiprep.io.layout import AUTO, DrivePaths, detect_image_ext
+from kittiprep.io.layout import AUTO, COLOR_CAMS, DrivePaths, detect_image_ext
 
 _DATE = r"\d{4}_\d{2}_\d{2}"
 _DRIVE = rf"(?P<drive>(?P<date>{_DATE})_drive_\d{{4}}_sync)"
@@ -154,7 +154,7 @@ def read_split(path: str | Path) -> Split:
 def drive_frames(drive_dir: Path, image_ext: str = AUTO) -> list[int]:
     """Frame numbers of a raw drive: those with an image of camera 2 or 3, sorted (a frame
     lacking one of them is kept, for the stage to report)."""
-    paths = DrivePaths(drive_dir, detect_image_ext(drive_dir, (2, 3), image_ext))
+    paths = DrivePaths(drive_dir, detect_image_ext(drive_dir, COLOR_CAMS, image_ext))
     if not paths.image_dir(2).is_dir():
         raise KittiFormatError(paths.image_dir(2), "not a raw drive: image_02/data is missing")
     return sorted(set(paths.image_frames(2)) | set(paths.image_frames(3)))

@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from kittiprep.io.layout import AUTO, IMAGE_EXTS, VELODYNE_FILTERED, VELODYNE_RAW
+from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS, VELODYNE_FILTERED, VELODYNE_RAW
 from kittiprep.lidar_maps import ProjectionSpec
 
 FORMATS = ("png", "npz")
@@ -33,7 +33,7 @@ class ProjectConfig:
 
     drive: Path
     out: Path
-    cams: tuple[int, ...] = (2, 3)
+    cams: tuple[int, ...] = COLOR_CAMS
     projection: ProjectionSpec = ProjectionSpec()
     jobs: int = 0
     format: str = "png"

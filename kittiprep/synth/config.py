@@ -7,12 +7,11 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from kittiprep.io.layout import DEPTH_SUBSETS, SynthRoot, depth_subset
+from kittiprep.io.layout import COLOR_CAMS, DEPTH_SUBSETS, GRAY_CAMS, SynthRoot, depth_subset
 from kittiprep.io.layout import drive_name as kitti_drive_name
 from kittiprep.synth.annotate import WINDOW
 from kittiprep.synth.kitti_calib import DEFAULT_DATE, check_date
 
-GRAY_CAMS, COLOR_CAMS = (0, 1), (2, 3)  # KITTI's greyscale and colour pairs
 
 
 @dataclass(frozen=True)

@@ -35,14 +35,14 @@ from kittiprep import __version__
 from kittiprep.calibration import invert_rigid, load_calibration
 from kittiprep.io.atomic import write_bytes_atomic
 from kittiprep.io.images import write_depth_png, write_gray, write_rgb
-from kittiprep.io.layout import DEPTH_SUBSETS
+from kittiprep.io.layout import COLOR_CAMS, DEPTH_SUBSETS
 from kittiprep.io.oxts import DATAFORMAT, write_oxts
 from kittiprep.io.timestamps import write_timestamps
 from kittiprep.io.velodyne import write_scan
 from kittiprep.synth import kitti_calib
 from kittiprep.synth.annotate import annotated_depth, misregister
 from kittiprep.synth.camera import RectifiedCamera, rect0_pose, render, visible_from
-from kittiprep.synth.config import COLOR_CAMS, SynthConfig
+from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.lidar import Sweep, simulate_sweep
 from kittiprep.synth.oxts_sim import oxts_packets
 from kittiprep.synth.stereo import matchable
