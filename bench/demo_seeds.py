@@ -2,7 +2,7 @@
 
 The demo (``python -m pipelines demo``) trains once, with seed 0, and its report gives one
 figure. This script trains the same configuration (:func:`pipelines.demo.train_options`,
-with ``--steps`` / ``--lidar-weight`` / ``--lr`` as in the demo's options) on the caches an
+with ``--steps`` / ``--lidar-weight`` / ``--lr`` / ``--batch`` as in the demo's options) on the caches an
 earlier demo run left in ``WORK`` (``WORK/cache/train.h5`` and ``val.h5``), once per seed,
 and evaluates each network on the held-out drive as the demo does, plain (the paper's
 protocol, the target's) and with Monodepth's post-processing. It prints one row per seed,
@@ -16,7 +16,7 @@ changes floating-point rounding, so a seed's figure here is not bit-identical to
 
 Usage:
     python -m pipelines demo --out /tmp/demo            # once, for the caches and the synthetic drives
-    python bench/demo_seeds.py /tmp/demo --seeds 0 1 2 3 [--steps 600] [--parallel 2] [--threads 1]
+    python bench/demo_seeds.py /tmp/demo --seeds 0 1 2 3 [--steps 600] [--batch 4] [--parallel 2] [--threads 1]
 """
 
 from __future__ import annotations
@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=d.steps)
     p.add_argument("--lidar-weight", type=float, default=d.lidar_weight)
     p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--batch", type=int, default=d.batch)
     p.add_argument("--parallel", type=int, default=2, help="runs at a time")
     p.add_argument("--threads", type=int, default=1, help="intra-op threads per run")
     p.add_argument("--out", type=Path, default=None, help="where the runs go (default WORK/seeds)")
@@ -90,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{args.work}: not a finished demo folder (missing {', '.join(missing)}); run python -m pipelines demo --out {args.work}")
     out = args.out or args.work / "seeds"
     out.mkdir(parents=True, exist_ok=True)
-    training = replace(d, steps=args.steps, lidar_weight=args.lidar_weight, lr=args.lr)
+    training = replace(d, steps=args.steps, lidar_weight=args.lidar_weight, lr=args.lr, batch=args.batch)
     with ProcessPoolExecutor(max_workers=args.parallel) as pool:
         rows = list(pool.map(one_seed, *zip(*[(args.work, out, training, s, args.threads) for s in args.seeds])))
     print(f"demo training: {training}; {args.parallel} at a time, {args.threads} thread(s) each\n")
