@@ -58,7 +58,7 @@ def _inverse(depth: np.ndarray) -> np.ndarray:
 
 
 def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int,
-                   max_depth: float = 80.0, error_max: float = 0.5, post_process: bool = False) -> tuple[Path, list[float]]:
+                   max_depth: float = 80.0, error_max: float = 0.5) -> tuple[Path, list[float]]:
     """Held-out frames side by side: input | predicted depth | dense truth | error map.
 
     Depth is drawn as inverse depth (near = bright, magma), prediction and truth of a row on
@@ -72,8 +72,6 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
         frames: ``(name, left image, dense truth PNG)`` per row.
         out: the PNG to write.
         height, width: the network's input size.
-        post_process: predict with Monodepth's post-processing (as the evaluation that the
-            figure illustrates does).
 
     Returns:
         ``(out, per-frame Abs Rel)``.
@@ -88,7 +86,7 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
     from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
     from semidepth.evaluation.inference import depth_from_inverse, predict_with
 
-    net = load_inference_model(model, height, width, post_process=post_process)
+    net = load_inference_model(model, height, width)
     settings = EvalSettings(crop="none", max_depth=max_depth)
     fig, axes = plt.subplots(len(frames), 4, figsize=(16, 1.35 * len(frames) + 0.6), squeeze=False)
     errors = []

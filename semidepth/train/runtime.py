@@ -18,8 +18,8 @@ machine, tested without a GPU; the measurements behind the defaults are in
 * ``torch.compile``: ``auto`` compiles where :data:`COMPILE_HELPS` says it was measured
   to help.
 * Adam: the fused kernel (one launch for all parameters on CUDA; on the CPU one pass over
-  each parameter: 60 -> 20 ms a step for the demo's ResNet18, measured in
-  ``bench/results/train_speed.md``).
+  each parameter: the optimiser phase of the demo's ResNet18 step 65-75 -> 37-39 ms,
+  measured in ``bench/results/train_speed.md``).
 * cuDNN autotuning (``torch.backends.cudnn.benchmark``) on CUDA unless the run asks for
   deterministic algorithms.
 """

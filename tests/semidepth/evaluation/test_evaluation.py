@@ -11,7 +11,6 @@ import torch
 from kittiprep.io.images import read_depth_png, write_rgb
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, crop_mask, evaluate_image
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model
-from semidepth.models import DepthNet, DepthNetConfig, save_depth_net
 
 
 def test_garg_crop_on_kitti_size():
@@ -61,15 +60,6 @@ def test_real_frame_annotated_against_itself_and_a_shifted_map(kitti_sample):
     assert scaled.abs_rel == pytest.approx(np.mean(np.abs(np.clip(gt[valid] * 1.1, 1e-3, 80) - gt[valid]) / gt[valid]), rel=1e-6)
     assert scaled.rmse == pytest.approx(expected_rmse, rel=1e-6)
     assert scaled.a1 == 1.0
-
-
-@pytest.fixture()
-def tiny_model(tmp_path):
-    torch.manual_seed(0)
-    model = DepthNet(DepthNetConfig(encoder="resnet18"))
-    path = tmp_path / "model.pt"
-    save_depth_net(path, model)
-    return path
 
 
 def test_predict_any_size_and_cli(tiny_model, tmp_path):

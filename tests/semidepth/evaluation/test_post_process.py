@@ -11,7 +11,6 @@ import torch
 
 from kittiprep.io.images import read_depth_png, write_rgb
 from semidepth.evaluation.inference import load_inference_model, post_process_inverse_depth, predict_inverse_depth, predict_with
-from semidepth.models import DepthNet, DepthNetConfig, save_depth_net
 
 
 def test_blend_by_hand():
@@ -36,14 +35,6 @@ def test_blend_keeps_a_map_that_both_predictions_agree_on_and_checks_its_inputs(
         post_process_inverse_depth(rho, rho[..., :32])
     with pytest.raises(ValueError, match="border"):
         post_process_inverse_depth(rho, rho, border=0.5)
-
-
-@pytest.fixture()
-def tiny_model(tmp_path):
-    torch.manual_seed(0)
-    path = tmp_path / "model.pt"
-    save_depth_net(path, DepthNet(DepthNetConfig(encoder="resnet18")))
-    return path
 
 
 def test_prediction_blends_the_network_on_the_image_and_its_mirror(tiny_model):
