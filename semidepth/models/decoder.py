@@ -19,6 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from semidepth.models.conv import Conv2d
 from semidepth.models.encoders import conv_elu
 
 NUM_SCALES = 4
@@ -59,7 +60,7 @@ class DepthDecoder(nn.Module):
             self.upconvs.append(conv_elu(in_channels, width, 3))
             self.iconvs.append(conv_elu(width + skip + rho_in, width, 3))
             if step >= 2:
-                head = nn.Conv2d(width, 1, 3, padding=1)
+                head = Conv2d(width, 1, 3, padding=1)
                 nn.init.constant_(head.bias, HEAD_BIAS)
                 self.heads.append(head)
             in_channels = width
