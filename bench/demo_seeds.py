@@ -2,7 +2,7 @@
 
 The demo (``python -m pipelines demo``) trains once, with seed 0, and its report gives one
 figure. This script trains the same configuration (:func:`pipelines.demo.train_options`,
-with ``--steps`` / ``--lidar-weight`` / ``--lr`` / ``--batch`` as in the demo's options) on the caches an
+with ``--steps`` / ``--lidar-weight`` / ``--lr`` / ``--lr-milestones`` / ``--lr-gamma`` / ``--batch`` as in the demo's options) on the caches an
 earlier demo run left in ``WORK`` (``WORK/cache/train.h5`` and ``val.h5``), once per seed,
 and evaluates each network on the held-out drive as the demo does, plain (the paper's
 protocol, the target's) and with Monodepth's post-processing. It prints one row per seed,
@@ -81,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lidar-weight", type=float, default=d.lidar_weight)
     p.add_argument("--lr", type=float, default=d.lr)
     p.add_argument("--batch", type=int, default=d.batch)
+    p.add_argument("--lr-milestones", type=float, nargs="+", default=d.lr_milestones, help="fractions of the steps (default: the demo's)")
+    p.add_argument("--lr-gamma", type=float, default=d.lr_gamma)
     p.add_argument("--parallel", type=int, default=2, help="runs at a time")
     p.add_argument("--threads", type=int, default=1, help="intra-op threads per run")
     p.add_argument("--out", type=Path, default=None, help="where the runs go (default WORK/seeds)")
@@ -91,7 +93,9 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{args.work}: not a finished demo folder (missing {', '.join(missing)}); run python -m pipelines demo --out {args.work}")
     out = args.out or args.work / "seeds"
     out.mkdir(parents=True, exist_ok=True)
-    training = replace(d, steps=args.steps, lidar_weight=args.lidar_weight, lr=args.lr, batch=args.batch)
+    milestones = None if args.lr_milestones is None else tuple(args.lr_milestones)
+    training = replace(d, steps=args.steps, lidar_weight=args.lidar_weight, lr=args.lr, batch=args.batch, lr_milestones=milestones,
+                       lr_gamma=args.lr_gamma)
     with ProcessPoolExecutor(max_workers=args.parallel) as pool:
         rows = list(pool.map(one_seed, *zip(*[(args.work, out, training, s, args.threads) for s in args.seeds])))
     print(f"demo training: {training}; {args.parallel} at a time, {args.threads} thread(s) each\n")

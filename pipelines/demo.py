@@ -56,7 +56,9 @@ class DemoTraining:
         lidar_weight: l3, the LiDAR term's weight, in place of the recipe's (released 15): 5
             leaves the photometric terms more of the far field, where no target reaches
             (held-out dense Abs Rel 0.213 with 15, see bench/results/demo.md).
-        lr: initial learning rate (halved at 60% and 80% of the steps).
+        lr: initial learning rate.
+        lr_milestones, lr_gamma: the rate is multiplied by ``lr_gamma`` at these fractions
+            of the steps (None: the trainer's, i.e. the paper's: halved at 60% and 80%).
         val_every: held-out validation every this many steps.
     """
 
@@ -67,6 +69,8 @@ class DemoTraining:
     recipe: str = "released"
     lidar_weight: float = 5.0
     lr: float = 3e-4
+    lr_milestones: tuple[float, ...] | None = None
+    lr_gamma: float | None = None
     val_every: int = 100
 
 
@@ -80,7 +84,8 @@ def train_options(training: DemoTraining, val_cache: Path, seed: int = 0, thread
     steps = training.steps
     return dict(encoder="resnet18", height=training.height, width=training.width, batch_size=training.batch, max_steps=steps, epochs=100000,
                 recipe=training.recipe, lidar_weight=training.lidar_weight, lr=training.lr, val_cache=val_cache, val_every=training.val_every,
-                checkpoint_every=max(1, steps // 4), log_every=10, image_every=max(1, steps // 2), seed=seed, progress=False, threads=threads)
+                checkpoint_every=max(1, steps // 4), log_every=10, image_every=max(1, steps // 2), seed=seed, progress=False, threads=threads,
+                **{k: v for k, v in (("lr_milestones", training.lr_milestones), ("lr_gamma", training.lr_gamma)) if v is not None})
 
 
 def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN,
