@@ -228,3 +228,18 @@ def test_kitti_pipeline_follows_the_chain(kitti_sample, tmp_path):
     assert stages["audit"].after == ("project",) and projected_folder(work / "projected", drive) in stages["audit"].inputs
     assert stages["cache"].after == ("audit",) and flags_folder(work / "audit", drive) in stages["cache"].inputs
     assert stages["train"].after == ("cache",) and stages["evaluate"].after == ("train",)
+
+
+def test_demo_training_schedule_defaults_to_the_trainers():
+    from dataclasses import replace
+
+    from pipelines.demo import DEMO_TRAINING, train_options
+    from semidepth.train.config import TrainConfig
+
+    base = dict(out=Path("/tmp/unused-run"), cache=Path("/tmp/unused.h5"))
+    options = train_options(DEMO_TRAINING, Path("/tmp/val.h5"))
+    assert "lr_milestones" not in options and "lr_gamma" not in options
+    default = TrainConfig(**base, **options)
+    assert (default.lr_milestones, default.lr_gamma) == (TrainConfig(**base).lr_milestones, TrainConfig(**base).lr_gamma) == ((0.6, 0.8), 0.5)
+    custom = TrainConfig(**base, **train_options(replace(DEMO_TRAINING, lr_milestones=(0.5, 0.75), lr_gamma=0.25), Path("/tmp/val.h5")))
+    assert (custom.lr_milestones, custom.lr_gamma) == ((0.5, 0.75), 0.25)
