@@ -4,9 +4,10 @@ Why by hand: at the demo's 64 x 128 input the encoder's last stage and the decod
 first steps work on 2 x 4 and 1 x 2 maps with 512-768 channels. There a convolution is
 all weights and almost no positions, and oneDNN's forward and backward (PyTorch's CPU
 path) spend their time on the weights, not the arithmetic: a 512 -> 512 3 x 3 convolution
-of a (8, 512, 2, 4) map took 31-48 ms forward and backward on the 2-core Zen 3 host,
-the same convolution as im2col columns times the weight matrix 13-20 ms
-(``bench/results/train_speed.md``, "Small maps as one matrix product"). The matrix-product
+of a (8, 512, 2, 4) map took 29 ms forward and backward on the 2-core Zen 3 host, the
+same convolution as im2col columns times the weight matrix 12 ms (``python
+bench/conv_small_maps.py``; ``bench/results/train_speed.md``, "Small maps as one matrix
+product"). The matrix-product
 form computes the same function (to float rounding, tested against ``F.conv2d`` in
 float64 with its gradients); autograd derives its backward (a matrix product for the
 weights, one and a fold for the input).
@@ -26,7 +27,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 # Output positions per sample (H_out * W_out) up to which the CPU trains through a matrix
-# product: 2 x 4 and 1 x 2 maps measured 2.3-3.5x faster, 4 x 8 maps slower (see above).
+# product: 2 x 4 and 1 x 2 output maps measured 1.3-3.3x faster, 4 x 8 ones slower (see above).
 SMALL_MAP_POSITIONS = 8
 
 
