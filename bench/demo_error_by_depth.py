@@ -1,0 +1,120 @@
+"""Where a demo network's error against the dense truth comes from: by true depth, inside and above the LiDAR's reach.
+
+For each depth bin of the synthetic dense truth (whole image, 80 m cap, as the demo scores it)
+it prints the bin's share of the pixels, its Abs Rel, its share of the image's Abs Rel
+(``contrib``: the bins' contributions add up to the pooled Abs Rel) and the median ratio
+predicted / true depth (below 1: predicted too near), pooled over the drive's scored frames;
+then the same split into pixels within and above the LiDAR's reach
+(:func:`semidepth.evaluation.evaluate.beyond_lidar_region`). Scored on the held-out drive
+(the demo's test split), or with ``--drive`` on any drive of the demo's synthetic world, a
+training drive included: the gap between the two is the network's generalisation gap.
+
+Usage:
+    python -m pipelines demo --out /tmp/demo
+    python bench/demo_error_by_depth.py /tmp/demo [--model /tmp/demo/run/depth_net.pt] [--drive 2011_09_26_drive_9001_sync --frames 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from kittiprep.io.images import read_depth_png, read_rgb
+from kittiprep.io.layout import SynthRoot
+from pipelines.demo import DEMO_TRAINING
+from pipelines.steps import write_split
+from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region
+from semidepth.evaluation.inference import depth_from_inverse, load_inference_model, predict_with
+from semidepth.evaluation.run import items_from_split
+
+BINS_M = (0.0, 5.0, 10.0, 20.0, 40.0, 80.0)
+
+
+def error_by_depth(pred: np.ndarray, truth: np.ndarray, select: np.ndarray | None = None,
+                   bins: tuple[float, ...] = BINS_M) -> list[dict]:
+    """Per-bin statistics of pooled pixels.
+
+    Args:
+        pred: (N,) predicted depth (m), already clamped to the evaluation range.
+        truth: (N,) true depth (m), all valid.
+        select: optional (N,) bool: only these pixels are binned (shares and contributions
+            stay fractions of all N pixels, so a split's rows add up to the whole's).
+        bins: increasing bin edges (m); a pixel with true depth in [lo, hi) belongs to a bin.
+
+    Returns:
+        One dict per non-empty bin: ``lo``, ``hi``, ``share`` (of the N pixels), ``abs_rel``,
+        ``contrib`` (the bin's sum of |pred - truth| / truth over N) and ``median_ratio``.
+    """
+    if pred.shape != truth.shape or pred.ndim != 1 or (select is not None and select.shape != pred.shape):
+        raise ValueError(f"pred, truth (and select): expected (N,) arrays, got {pred.shape}, {truth.shape}"
+                         f"{'' if select is None else f' and {select.shape}'}")
+    if len(bins) < 2 or any(b >= a for a, b in zip(bins[1:], bins[:-1])):
+        raise ValueError(f"bins: expected at least two increasing edges, got {bins}")
+    rel = np.abs(pred - truth) / truth
+    rows = []
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        sel = (truth >= lo) & (truth < hi)
+        if select is not None:
+            sel &= select
+        if sel.any():
+            rows.append({"lo": lo, "hi": hi, "share": float(sel.mean()), "abs_rel": float(rel[sel].mean()),
+                         "contrib": float(rel[sel].sum() / rel.size), "median_ratio": float(np.median(pred[sel] / truth[sel]))})
+    return rows
+
+
+def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, width: int,
+                  settings: EvalSettings = EvalSettings()) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(pred, truth, above-the-LiDAR flag) of every scored dense-truth pixel of the split's frames, and the frame count."""
+    net = load_inference_model(model, height, width, "cpu")
+    items, _ = items_from_split(layout.raw, layout.annotated, split, layout.truth)
+    preds, truths, beyond = [], [], []
+    for item in items:
+        sparse = read_depth_png(item.gt)
+        dense = read_depth_png(item.dense, (sparse.shape[1], sparse.shape[0]))
+        pred = depth_from_inverse(predict_with(net, read_rgb(item.image)), settings.min_depth, settings.max_depth)
+        mask = (dense > settings.min_depth) & (dense < settings.max_depth)
+        preds.append(np.clip(pred[mask], settings.min_depth, settings.max_depth))
+        truths.append(dense[mask])
+        beyond.append(beyond_lidar_region(sparse)[mask])
+    if not items:
+        raise SystemExit(f"{split}: no frame with an annotated map and a dense truth")
+    return np.concatenate(preds), np.concatenate(truths), np.concatenate(beyond), len(items)
+
+
+def format_rows(label: str, rows: list[dict]) -> str:
+    return "\n".join(f"| {label} | {r['lo']:g}-{r['hi']:g} | {r['share']:.3f} | {r['abs_rel']:.3f} | {r['contrib']:.4f} | "
+                     f"{r['median_ratio']:.3f} |" for r in rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("work", type=Path, help="a finished demo's --out folder")
+    p.add_argument("--model", type=Path, default=None, help="default WORK/run/depth_net.pt")
+    p.add_argument("--drive", default=None, help="score this drive of WORK/synth instead of the held-out split")
+    p.add_argument("--frames", type=int, default=40, help="frames of --drive (those without an annotated map are skipped)")
+    args = p.parse_args(argv)
+    layout = SynthRoot(args.work / "synth")
+    model = args.model or args.work / "run" / "depth_net.pt"
+    d = DEMO_TRAINING
+    with tempfile.TemporaryDirectory() as tmp:
+        split = args.work / "test_split.txt"
+        if args.drive:
+            split = Path(tmp) / "split.txt"
+            write_split(split, [args.drive], {args.drive: args.frames})
+        pred, truth, beyond, frames = pooled_pixels(model, split, layout, d.height, d.width)
+    rel = np.abs(pred - truth) / truth
+    print(f"{model} on {args.drive or 'the held-out split'}: {frames} frames, pooled dense Abs Rel {rel.mean():.4f}, "
+          f"median ratio {np.median(pred / truth):.3f}\n")
+    print("| pixels | true depth (m) | share | Abs Rel | contrib | median pred / true |\n|---|---|---:|---:|---:|---:|")
+    print(format_rows("all", error_by_depth(pred, truth)))
+    print(format_rows("within the LiDAR", error_by_depth(pred, truth, ~beyond)))
+    print(format_rows("above the LiDAR", error_by_depth(pred, truth, beyond)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
