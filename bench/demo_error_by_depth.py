@@ -71,6 +71,8 @@ def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, widt
     """(pred, truth, above-the-LiDAR flag) of every scored dense-truth pixel of the split's frames, and the frame count."""
     net = load_inference_model(model, height, width, "cpu")
     items, _ = items_from_split(layout.raw, layout.annotated, split, layout.truth)
+    if not items:
+        raise SystemExit(f"{split}: no frame with an annotated map and a dense truth")
     preds, truths, beyond = [], [], []
     for item in items:
         sparse = read_depth_png(item.gt)
@@ -80,8 +82,6 @@ def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, widt
         preds.append(np.clip(pred[mask], settings.min_depth, settings.max_depth))
         truths.append(dense[mask])
         beyond.append(beyond_lidar_region(sparse)[mask])
-    if not items:
-        raise SystemExit(f"{split}: no frame with an annotated map and a dense truth")
     return np.concatenate(preds), np.concatenate(truths), np.concatenate(beyond), len(items)
 
 
@@ -96,16 +96,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", type=Path, default=None, help="default WORK/run/depth_net.pt")
     p.add_argument("--drive", default=None, help="score this drive of WORK/synth instead of the held-out split")
     p.add_argument("--frames", type=int, default=40, help="frames of --drive (those without an annotated map are skipped)")
+    p.add_argument("--height", type=int, default=DEMO_TRAINING.height, help="network input height (default: the demo's)")
+    p.add_argument("--width", type=int, default=DEMO_TRAINING.width, help="network input width (default: the demo's)")
     args = p.parse_args(argv)
     layout = SynthRoot(args.work / "synth")
     model = args.model or args.work / "run" / "depth_net.pt"
-    d = DEMO_TRAINING
     with tempfile.TemporaryDirectory() as tmp:
         split = args.work / "test_split.txt"
         if args.drive:
             split = Path(tmp) / "split.txt"
             write_split(split, [args.drive], {args.drive: args.frames})
-        pred, truth, beyond, frames = pooled_pixels(model, split, layout, d.height, d.width)
+        pred, truth, beyond, frames = pooled_pixels(model, split, layout, args.height, args.width)
     rel = np.abs(pred - truth) / truth
     print(f"{model} on {args.drive or 'the held-out split'}: {frames} frames, pooled dense Abs Rel {rel.mean():.4f}, "
           f"median ratio {np.median(pred / truth):.3f}\n")

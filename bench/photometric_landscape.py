@@ -72,11 +72,11 @@ def main(argv: list[str] | None = None) -> int:
     census = RECIPES[DEMO_TRAINING.recipe].formulas.census
     sums = {b: np.zeros(len(SCALES)) for b in BINS_M}
     counts = {b: 0 for b in BINS_M}
+    h, w = cache[0]["left"].shape[-2:]
     for i in range(len(cache)):
         sample = cache[i]
         _, drive, frame = cache.frame_id(i)
         left, right = (to_float(sample[v])[None] for v in ("left", "right"))
-        h, w = left.shape[-2:]
         depth = torch.from_numpy(read_depth_png(truth_depth_path(layout.truth, drive, 2, frame)))[None, None]
         rho = torch.where(depth > 0, 1.0 / depth.clamp(min=1e-3), torch.zeros_like(depth))
         rho = F.interpolate(rho, size=(h, w), mode="nearest")
