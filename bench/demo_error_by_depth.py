@@ -75,6 +75,8 @@ def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, widt
         raise SystemExit(f"{split}: no frame with an annotated map and a dense truth")
     preds, truths, beyond = [], [], []
     for item in items:
+        if item.dense is None:
+            raise SystemExit(f"{item.name}: no dense truth under {layout.truth}")
         sparse = read_depth_png(item.gt)
         dense = read_depth_png(item.dense, (sparse.shape[1], sparse.shape[0]))
         pred = depth_from_inverse(predict_with(net, read_rgb(item.image)), settings.min_depth, settings.max_depth)
