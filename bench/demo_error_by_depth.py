@@ -27,7 +27,7 @@ from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import SynthRoot
 from pipelines.demo import DEMO_TRAINING
 from pipelines.steps import write_split
-from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region
+from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, scored_pixels
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model, predict_with
 from semidepth.evaluation.run import items_from_split
 
@@ -67,8 +67,10 @@ def error_by_depth(pred: np.ndarray, truth: np.ndarray, select: np.ndarray | Non
 
 
 def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, width: int,
-                  settings: EvalSettings = EvalSettings()) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """(pred, truth, above-the-LiDAR flag) of every scored dense-truth pixel of the split's frames, and the frame count."""
+                  settings: EvalSettings = EvalSettings(crop="none")) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(pred, truth, above-the-LiDAR flag) of every dense-truth pixel the protocol scores
+    (:func:`semidepth.evaluation.evaluate.scored_pixels`; the demo scores the dense truth on the
+    whole image) in the split's frames, and the frame count."""
     net = load_inference_model(model, height, width, "cpu")
     items, _ = items_from_split(layout.raw, layout.annotated, split, layout.truth)
     if not items:
@@ -80,10 +82,12 @@ def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, widt
         sparse = read_depth_png(item.gt)
         dense = read_depth_png(item.dense, (sparse.shape[1], sparse.shape[0]))
         pred = depth_from_inverse(predict_with(net, read_rgb(item.image)), settings.min_depth, settings.max_depth)
-        mask = (dense > settings.min_depth) & (dense < settings.max_depth)
-        preds.append(np.clip(pred[mask], settings.min_depth, settings.max_depth))
-        truths.append(dense[mask])
-        beyond.append(beyond_lidar_region(sparse)[mask])
+        above = beyond_lidar_region(sparse)
+        for region, flag in ((above, True), (~above, False)):
+            p, t = scored_pixels(pred, dense, settings, region)
+            preds.append(p)
+            truths.append(t)
+            beyond.append(np.full(p.shape, flag))
     return np.concatenate(preds), np.concatenate(truths), np.concatenate(beyond), len(items)
 
 

@@ -46,8 +46,8 @@ class EvalSettings:
             raise ValueError(f"depth range: expected 0 < min < max, got {self.min_depth} .. {self.max_depth}")
 
 
-def evaluate_image(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> DepthMetrics:
-    """Metrics of one predicted depth map against its ground truth.
+def scored_pixels(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels the protocol scores: (predicted, true) depth pairs.
 
     Args:
         pred: (H, W) predicted depth in metres, already at the ground truth's size.
@@ -55,16 +55,20 @@ def evaluate_image(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, reg
         region: optional (H, W) bool restricting the pixels further.
 
     Returns:
-        Metrics over ``gt`` in ``(min, max)`` within the crop (and region); prediction
-        clamped to ``[min, max]``.
+        (N,) prediction clamped to ``[min, max]`` and (N,) ``gt``, over the pixels with ``gt``
+        in ``(min, max)`` within the crop (and region), in row-major order.
     """
     if pred.shape != gt.shape:
         raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
     mask = (gt > settings.min_depth) & (gt < settings.max_depth) & crop_mask(*gt.shape, settings.crop)
     if region is not None:
         mask &= region
-    p = np.clip(pred[mask], settings.min_depth, settings.max_depth)
-    return depth_metrics(p, gt[mask])
+    return np.clip(pred[mask], settings.min_depth, settings.max_depth), gt[mask]
+
+
+def evaluate_image(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> DepthMetrics:
+    """Metrics of one predicted depth map against its ground truth, over :func:`scored_pixels`."""
+    return depth_metrics(*scored_pixels(pred, gt, settings, region))
 
 
 def beyond_lidar_region(sparse: np.ndarray, halfwidth: int = 10) -> np.ndarray:
