@@ -2,7 +2,8 @@
 
 On the held-out drive's cached stereo pairs (``WORK/cache/val.h5``: the images, the resolution
 and ``bf`` the trainer sees), the true inverse depth (the synthetic dense truth, sampled to the
-cache's size by nearest neighbour; sky gets 1/200 m) warps the right image onto the left. For
+cache's size by the cache's nearest rule, :func:`kittiprep.cache.resize.sample_sparse_nearest`;
+sky gets 1/200 m) warps the right image onto the left. For
 each depth bin, the inverse depth of that bin's pixels alone is multiplied by k (k > 1: nearer)
 and the mean per-pixel reconstruction error (:func:`semidepth.losses.photometric.reconstruction_error`
 with the demo recipe's census) over the bin's pixels is printed for each k. A minimum at k = 1
@@ -22,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
+from kittiprep.cache.resize import sample_sparse_nearest
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import SynthRoot, truth_depth_path
 from pipelines.demo import DEMO_TRAINING
@@ -77,11 +78,9 @@ def main(argv: list[str] | None = None) -> int:
         sample = cache[i]
         _, drive, frame = cache.frame_id(i)
         left, right = (to_float(sample[v])[None] for v in ("left", "right"))
-        depth = torch.from_numpy(read_depth_png(truth_depth_path(layout.truth, drive, 2, frame)))[None, None]
-        rho = torch.where(depth > 0, 1.0 / depth.clamp(min=1e-3), torch.zeros_like(depth))
-        rho = F.interpolate(rho, size=(h, w), mode="nearest")
-        metres = torch.where(rho > 0, 1.0 / rho.clamp(min=1e-6), torch.full_like(rho, torch.inf))
-        rho = torch.where(rho > 0, rho, torch.full_like(rho, SKY_RHO))
+        # the cache's nearest rule: each cached pixel takes the truth pixel containing its centre
+        metres = torch.from_numpy(sample_sparse_nearest(read_depth_png(truth_depth_path(layout.truth, drive, 2, frame)), h, w))[None, None]
+        rho = torch.where(metres > 0, 1.0 / metres.clamp(min=1e-3), torch.full_like(metres, SKY_RHO))
         for lo, hi in BINS_M:
             select = (metres >= lo) & (metres < hi)
             if int(select.sum()) >= 10:
