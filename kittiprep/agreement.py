@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kittiprep.metrics import DepthMetrics, depth_metrics
+from kitbase.metrics import DepthMetrics, depth_metrics
 
 EMPTY, AGREES, FARTHER, NEARER, UNSUPPORTED = 0, 1, 2, 3, 4
 CLASS_NAMES = {AGREES: "agrees", FARTHER: "farther", NEARER: "nearer", UNSUPPORTED: "unsupported"}

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.calib_files import read_calib_file, require
 
 CAMERAS = (0, 1, 2, 3)

@@ -8,8 +8,8 @@ import sys
 
 from kittiprep import __version__
 from kittiprep.commands import COMMAND_MODULES
-from kittiprep.errors import DiskFullError, KittiFormatError
-from kittiprep.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
+from kitbase.errors import DiskFullError, KittiFormatError
+from kitbase.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     except (KittiFormatError, ValueError, FileExistsError, FileNotFoundError, NotADirectoryError, DiskFullError) as exc:
         print(f"kittiprep {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (kittiprep.interrupts): clean-up has run
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (kitbase.interrupts): clean-up has run
         print(interrupted_line(f"kittiprep {args.command}", exc, INTERRUPTED), file=sys.stderr)
         return exit_status(signal_of(exc))
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from kittiprep.calibration import Calibration, load_calibration
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.geometry.sweep import SweepMotion, sweep_motion
 from kittiprep.io.layout import AUTO, DrivePaths
 from kittiprep.io.oxts import read_oxts

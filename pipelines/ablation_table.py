@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from kittiprep.metrics import METRIC_NAMES
+from kitbase.metrics import METRIC_NAMES
 from pipelines.ablation_rows import Claim
 
 REGIONS = (

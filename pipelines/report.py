@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.io.atomic import write_text_atomic
-from kittiprep.metrics import METRIC_NAMES
+from kitbase.atomic import write_text_atomic
+from kitbase.metrics import METRIC_NAMES
 
 
 def metrics_table(rows: dict[str, dict], paper: dict | None = None) -> str:

@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from kittiprep.io.atomic import write_text_atomic
+from kitbase.atomic import write_text_atomic
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from joblib import Parallel, delayed
 
-from kittiprep.io.atomic import write_text_atomic
+from kitbase.atomic import write_text_atomic
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
 
 

@@ -6,7 +6,7 @@ import argparse
 import importlib
 import sys
 
-from kittiprep.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
+from kitbase.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
 from semidepth import __version__
 from semidepth.commands import COMMAND_MODULES
 

@@ -12,7 +12,7 @@ import numpy as np
 from kittiprep import __version__
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.summary import DISTANCE_BINS, summarize
-from kittiprep.metrics import METRIC_NAMES
+from kitbase.metrics import METRIC_NAMES
 from kittiprep.raw_drive import render_missing
 
 PAPER_RAW_ROW = {"overlap_fraction": 0.5489, "abs_rel": 0.010, "sq_rel": 0.126, "rmse": 1.209, "rmse_log": 0.054, "a1": 0.993, "a2": 0.996, "a3": 0.998}

@@ -25,10 +25,10 @@ from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.report import write_report
 from kittiprep.audit.sources import annotated_folder, annotated_frames
 from kittiprep.audit.summary import DISTANCE_BINS, AuditResult, FrameEntry
-from kittiprep.io.atomic import atomic_path, remove_dead_temporaries
+from kitbase.atomic import atomic_path, remove_dead_temporaries
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, depth_maps
-from kittiprep.io.run_lock import lock_path_for, run_lock
+from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta, read_projected, write_flags, write_meta
 from kittiprep.lidar_maps import ProjectionSpec, agree_with_upstream, frame_maps
 from kittiprep.raw_drive import DriveInputs, open_drive
@@ -93,7 +93,7 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
     missing are left out and listed in the result's ``skipped`` (and the report).
 
     One run at a time writes a report folder: it holds ``<out>.lock`` beside it
-    (:mod:`kittiprep.io.run_lock`), as ``project`` and ``cache`` do for theirs.
+    (:mod:`kitbase.run_lock`), as ``project`` and ``cache`` do for theirs.
 
     Raises:
         KittiFormatError: bad inputs, or missing ones the whole drive needs, naming the file.

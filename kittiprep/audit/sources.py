@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.layout import DEPTH_SUBSETS, GROUNDTRUTH, DepthMaps, DrivePaths, find_depth_maps
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from kittiprep.metrics import METRIC_NAMES, DepthMetrics
+from kitbase.metrics import METRIC_NAMES, DepthMetrics
 
 DISTANCE_BINS = np.array([0, 5, 10, 15, 20, 30, 40, 60, 80], dtype=np.float64)
 

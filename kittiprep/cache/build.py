@@ -24,8 +24,8 @@ from kittiprep.cache.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULES, TA
 from kittiprep.cache.sample import make_samples
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.cache.writer import CacheWriter
-from kittiprep.errors import DiskFullError, KittiFormatError, is_disk_full
-from kittiprep.io.run_lock import lock_path_for, run_lock
+from kitbase.errors import DiskFullError, KittiFormatError, is_disk_full
+from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.raw_drive import render_missing
 from kittiprep.workers import shutdown_workers
 
@@ -103,7 +103,7 @@ def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
 def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool = True) -> CacheSummary:
     """Write the samples of ``plan`` to ``out`` (resuming a matching ``out.partial``).
 
-    One run at a time writes ``out``: it holds ``<out>.lock`` (:mod:`kittiprep.io.run_lock`).
+    One run at a time writes ``out``: it holds ``<out>.lock`` (:mod:`kitbase.run_lock`).
 
     Raises:
         KittiFormatError, ValueError: bad input found while decoding; the temporary file is

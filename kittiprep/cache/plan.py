@@ -20,7 +20,7 @@ from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.io.splits import FrameRef, Split, discover_frames, read_split
 from kittiprep.cache.targets import LidarInputs
 from kittiprep.calibration import Calibration, load_calibration
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import colour_image_header, is_complete_depth_png, png_header, read_depth_png
 from kittiprep.io.layout import COLOR_CAMS, OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DrivePaths, annotated_maps
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta

@@ -16,7 +16,7 @@ from kittiprep.cache.plan import DriveContext, PlannedSample
 from kittiprep.cache.resize import resize_image, resize_sparse, scale_intrinsics, sparse_inverse_depth
 from kittiprep.cache.schema import CHECKSUM, VIEWS, sample_checksum, sparse_names
 from kittiprep.cache.targets import annotated_targets, lidar_targets
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_rgb
 from kittiprep.io.layout import COLOR_CAMS
 

@@ -38,7 +38,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 
 SCHEMA_VERSION = 1
 VIEWS = ("left", "right")

@@ -28,7 +28,7 @@ from kittiprep.cache.build import CacheSummary, check_output, plan_notices, root
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.plan import BuildPlan, make_plan
 from kittiprep.cache.schema import CHECKSUM, SPARSE_DTYPES, VIEWS, per_sample_fields, sparse_names
-from kittiprep.io.atomic import atomic_path
+from kitbase.atomic import atomic_path
 
 
 def shard_plans(plan: BuildPlan) -> dict[str, BuildPlan]:

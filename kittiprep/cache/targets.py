@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from kittiprep import agreement
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import COLOR_CAMS, DepthMaps
 from kittiprep.io.stage_files import projected_map_path, read_flags, read_projected

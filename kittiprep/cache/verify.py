@@ -18,7 +18,7 @@ import numpy as np
 
 from kittiprep.cache.schema import (CHECKSUM, SPARSE_DTYPES, SPARSE_FIELDS, VIEWS, SampleReader, open_cache, per_sample_fields,
                                     sample_checksum, sparse_names)
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.geometry.projection import MIN_DEPTH  # the home of the value (cache.config re-exports it, with open3d behind it)
 
 REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "width", "split", "config", "n_samples")

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from kittiprep.calibration import load_calibration
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import colour_image_header
 from kittiprep.io.layout import (AUTO, CALIB_FILES, COLOR_CAMS, DEPTH_SUBSETS, GROUNDTRUTH, VELODYNE_RAW, DrivePaths, detect_image_ext,
                                  find_depth_maps, frame_numbers)

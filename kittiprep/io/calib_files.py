@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.text import read_text
 
 # Keys whose values are text, not numbers.

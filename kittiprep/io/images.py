@@ -14,8 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from kittiprep.errors import KittiFormatError
-from kittiprep.io.atomic import write_bytes_atomic
+from kitbase.errors import KittiFormatError
+from kitbase.atomic import write_bytes_atomic
 
 DEPTH_SCALE = 256.0
 MAX_PNG_DEPTH = 65535 / DEPTH_SCALE

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.text import read_text
 
 DATAFORMAT = """\

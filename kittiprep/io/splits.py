@@ -19,7 +19,7 @@ import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.text import read_text
 from kittiprep.io.layout import AUTO, COLOR_CAMS, DrivePaths, detect_image_ext
 

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.text import read_text
-from kittiprep.io.atomic import write_bytes_atomic
+from kitbase.atomic import write_bytes_atomic
 from kittiprep.io.images import read_depth_npz, read_depth_png, read_gray, write_gray
 from kittiprep.io.layout import DepthMaps, depth_maps, find_depth_maps
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 
 
 def read_text(path: str | Path) -> str:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.text import read_text
 
 _EPOCH = dt.datetime(1970, 1, 1)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.errors import KittiFormatError
-from kittiprep.io.atomic import write_bytes_atomic
+from kitbase.errors import KittiFormatError
+from kitbase.atomic import write_bytes_atomic
 
 ROW_BYTES = 16
 

@@ -17,11 +17,11 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from kittiprep import __version__
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import is_complete_depth_png, read_depth_npz, write_depth_npz, write_depth_png
-from kittiprep.io.atomic import remove_dead_temporaries
+from kitbase.atomic import remove_dead_temporaries
 from kittiprep.io.layout import DepthMaps, depth_maps
-from kittiprep.io.run_lock import run_lock
+from kitbase.run_lock import run_lock
 from kittiprep.io.stage_files import write_meta
 from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.project.config import ProjectConfig
@@ -138,7 +138,7 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
 
     With ``skip_bad``, every per-frame fault (found by the drive's pre-check or while
     projecting) is recorded in the summary and in ``meta.json`` (``bad_frames``), and the
-    run goes on. One run at a time writes a drive's folder (see :mod:`kittiprep.io.run_lock`).
+    run goes on. One run at a time writes a drive's folder (see :mod:`kitbase.run_lock`).
 
     Raises:
         KittiFormatError: on bad input (the first bad frame, unless ``skip_bad``); the

@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from kittiprep import __version__
 from kittiprep.calibration import invert_rigid, load_calibration
-from kittiprep.io.atomic import write_bytes_atomic
+from kitbase.atomic import write_bytes_atomic
 from kittiprep.io.images import write_depth_png, write_gray, write_rgb
 from kittiprep.io.layout import COLOR_CAMS, DEPTH_SUBSETS
 from kittiprep.io.oxts import DATAFORMAT, write_oxts

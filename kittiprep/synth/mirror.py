@@ -33,7 +33,7 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from kittiprep import __version__
-from kittiprep.io.atomic import write_bytes_atomic
+from kitbase.atomic import write_bytes_atomic
 from kittiprep.io.images import png_to_jpeg
 from kittiprep.io.layout import DrivePaths, SynthRoot, depth_subset
 from kittiprep.io.splits import FrameRef, parse_split_text, read_split

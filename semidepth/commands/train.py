@@ -128,7 +128,7 @@ def load_cache(path: Path, verify: bool = False):
 
 
 def run(args: argparse.Namespace) -> int:
-    from kittiprep.interrupts import exit_status, interrupted_line, signal_of
+    from kitbase.interrupts import exit_status, interrupted_line, signal_of
     from semidepth.train.checkpoint import CHECKPOINT_NAME
     from semidepth.train.interrupt import TrainingInterrupted, resume_command
     from semidepth.train.loop import NonFiniteLossError

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kittiprep.metrics import METRIC_NAMES, DepthMetrics, depth_metrics
+from kitbase.metrics import METRIC_NAMES, DepthMetrics, depth_metrics
 
 # Garg et al. (ECCV 2016); used by Monodepth, SemiDepth and most stereo-trained work.
 GARG = (0.40810811, 0.99189189, 0.03594771, 0.96405229)

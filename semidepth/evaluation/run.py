@@ -10,11 +10,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from kittiprep.io.atomic import write_text_atomic
-from kittiprep.errors import KittiFormatError
+from kitbase.atomic import write_text_atomic
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import AUTO, DrivePaths, annotated_maps, truth_depth_path
-from kittiprep.metrics import DepthMetrics
+from kitbase.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, evaluate_image, format_table
 from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_with
 

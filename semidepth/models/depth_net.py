@@ -128,7 +128,7 @@ def save_depth_net(path: str | PathLike, model: DepthNet) -> None:
         path: file to write.
         model: the network.
     """
-    from kittiprep.io.atomic import atomic_write
+    from kitbase.atomic import atomic_write
 
     if not isinstance(model, DepthNet):
         raise TypeError(f"model: expected a DepthNet, got {type(model).__name__}")

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from kittiprep.io.atomic import atomic_write
+from kitbase.atomic import atomic_write
 
 from semidepth.models.depth_net import CHECKPOINT_FORMAT as MODEL_FORMAT
 from semidepth.models.depth_net import CHECKPOINT_VERSION as MODEL_VERSION

@@ -5,11 +5,11 @@ request and says so on stderr; the loop finishes the step it is in, writes a che
 and returns (the request is averaged over the processes with the step's loss, so every
 process of a multi-GPU job stops after the same step), and :func:`semidepth.train.session.train`
 raises :class:`TrainingInterrupted`, whose message is the exact ``--resume`` command. A
-second signal stops at once (``KeyboardInterrupt``, or :class:`kittiprep.interrupts.Terminated`
+second signal stops at once (``KeyboardInterrupt``, or :class:`kitbase.interrupts.Terminated`
 for SIGTERM), without a new checkpoint: the last one written stays valid, since every
 checkpoint is written atomically.
 
-The exit statuses follow :mod:`kittiprep.interrupts`: 130 for SIGINT, 143 for SIGTERM
+The exit statuses follow :mod:`kitbase.interrupts`: 130 for SIGINT, 143 for SIGTERM
 (128 + the signal number: what a shell and a job scheduler read as "ended by that signal").
 """
 
@@ -23,7 +23,7 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
-from kittiprep.interrupts import Terminated
+from kitbase.interrupts import Terminated
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 

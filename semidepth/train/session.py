@@ -12,7 +12,7 @@ that wrote it. At the end it also writes ``RUN_DIR/depth_net.pt``
 What a user can do to a run folder, and what happens:
 
 - One run writes a folder at a time: the run holds ``RUN_DIR/.train.lock``
-  (:mod:`kittiprep.io.run_lock`); a second ``train --out`` or ``--resume`` on it is refused
+  (:mod:`kitbase.run_lock`); a second ``train --out`` or ``--resume`` on it is refused
   with "another run (pid N, since T) is writing RUN_DIR"; the lock of a killed run is taken over.
 - A run's marker is its checkpoint. A new run is refused in a folder that has one
   ("already holds a run; continue it with --resume"); everything that can refuse a new
@@ -39,8 +39,8 @@ from pathlib import Path
 import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset
 
-from kittiprep.io.atomic import write_text_atomic
-from kittiprep.io.run_lock import run_lock
+from kitbase.atomic import write_text_atomic
+from kitbase.run_lock import run_lock
 
 from semidepth.data.sample import IndexBatches, check_sample
 from semidepth.losses.recipes import LossFormulas
@@ -88,7 +88,7 @@ from semidepth.train.validate import make_validator
 
 CONFIG_NAME = "config.json"
 MODEL_NAME = "depth_net.pt"
-LOCK_NAME = ".train.lock"  # held by the run writing the folder (kittiprep.io.run_lock)
+LOCK_NAME = ".train.lock"  # held by the run writing the folder (kitbase.run_lock)
 
 
 @dataclass(frozen=True)
@@ -207,7 +207,7 @@ def _refuse_folder(out: Path, resume: bool) -> None:
 
 @contextlib.contextmanager
 def _run_folder(out: Path, ctx: DistContext) -> Iterator[None]:
-    """Rank 0 holds ``RUN_DIR/.train.lock`` (:mod:`kittiprep.io.run_lock`) for the whole run; a
+    """Rank 0 holds ``RUN_DIR/.train.lock`` (:mod:`kitbase.run_lock`) for the whole run; a
     folder it created is removed again if the run leaves nothing in it (a failed start)."""
     if not ctx.is_main:
         yield

@@ -31,7 +31,7 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset
 
-from kittiprep.metrics import DepthMetrics
+from kitbase.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.data.sample import to_float
 from semidepth.evaluation.inference import depth_from_inverse

@@ -20,7 +20,7 @@ from kittiprep.cache.writer import CacheWriter, partial_path
 from kittiprep.cli import INTERRUPTED, main
 from kittiprep.io.images import is_complete_depth_png
 from kittiprep.io.layout import DrivePaths
-from kittiprep.io.run_lock import lock_path_for, run_lock
+from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.testing import replicate_drive
 from tests.faults.harness import REPO, env
 

@@ -9,7 +9,7 @@ import signal
 
 import pytest
 
-from kittiprep.interrupts import Terminated
+from kitbase.interrupts import Terminated
 from semidepth.cli import main
 from semidepth.train.checkpoint import load_checkpoint
 from semidepth.train.interrupt import stop_on_signals

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from kittiprep.calibration import invert_rigid, load_calibration
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.synth.kitti_calib import write_kitti_calibration
 from kittiprep.synth.world import builtin_calibration
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import encode_depth, read_depth_png, read_rgb, write_depth_png, write_rgb
 from kittiprep.io.layout import DrivePaths
 from kittiprep.io.oxts import FIELD_NAMES, OxtsPacket, format_oxts, parse_oxts_line, read_oxts
@@ -133,7 +133,7 @@ def test_drive_paths(tmp_path):
 def test_format_error_crosses_process_boundaries():
     import pickle
 
-    from kittiprep.errors import KittiFormatError
+    from kitbase.errors import KittiFormatError
 
     err = pickle.loads(pickle.dumps(KittiFormatError("/data/x.bin", "size 33 bytes")))
     assert isinstance(err, KittiFormatError) and str(err) == "/data/x.bin: size 33 bytes" and err.reason == "size 33 bytes"

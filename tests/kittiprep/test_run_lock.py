@@ -1,4 +1,4 @@
-"""kittiprep.io.run_lock and kittiprep.io.atomic: one writer per output; per-process temporaries."""
+"""kitbase.run_lock and kitbase.atomic: one writer per output; per-process temporaries."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import sys
 
 import pytest
 
-from kittiprep.io.atomic import pid_alive, remove_dead_temporaries, temporary_path, write_bytes_atomic
-from kittiprep.io.run_lock import OutputLockedError, run_lock
+from kitbase.atomic import pid_alive, remove_dead_temporaries, temporary_path, write_bytes_atomic
+from kitbase.run_lock import OutputLockedError, run_lock
 
 
 def test_a_live_holder_in_another_process_refuses_and_its_death_frees_the_lock(tmp_path):
     lock, out = tmp_path / "x.lock", tmp_path / "x.h5"
-    code = ("import sys, time; from kittiprep.io.run_lock import run_lock\n"
+    code = ("import sys, time; from kitbase.run_lock import run_lock\n"
             f"with run_lock({str(lock)!r}, 'x'):\n    print('held', flush=True); time.sleep(60)")
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     try:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from kittiprep.metrics import METRIC_NAMES
+from kitbase.metrics import METRIC_NAMES
 from pipelines.ablation_rows import CLAIMS, ROW, ROWS, run_name
 from pipelines.ablation_curve import common_steps, curve_table, order_settles, read_curve, summary
 from pipelines.ablation_table import Claim, claims_table, metrics_table, claim_tests, per_seed_table, q_values, spread, values, welch

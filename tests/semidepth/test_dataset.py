@@ -13,7 +13,7 @@ import torch
 from torch.utils.data import BatchSampler, DataLoader, SequentialSampler
 from torch.utils.data._utils.collate import default_collate
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from semidepth.data.dataset import CacheDataset
 from semidepth.data.sample import SAMPLE_KEYS, check_sample
 

@@ -14,9 +14,9 @@ from kittiprep.audit.config import AuditConfig
 from bench.occlusion_eval.filter_eval import synthetic_maps
 from bench.occlusion_eval.labels import annotated_pixel_truth, precision_recall
 from kittiprep.audit.run import run_audit
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, write_depth_png
-from kittiprep.metrics import depth_metrics
+from kitbase.metrics import depth_metrics
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig
 from kittiprep.lidar_maps import project_frame

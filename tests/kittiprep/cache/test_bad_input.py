@@ -14,7 +14,7 @@ from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.writer import partial_path
 from kittiprep.cli import main
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.layout import depth_map_path
 
 

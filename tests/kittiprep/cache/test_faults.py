@@ -12,7 +12,7 @@ import pytest
 import kittiprep.cache.writer as writer_module
 from kittiprep.cache.writer import CacheWriter, partial_path
 from kittiprep.cli import main
-from kittiprep.io.run_lock import lock_path_for, run_lock
+from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.testing import loky_workers
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from kittiprep.io.splits import FrameRef, discover_frames, parse_drive_name, parse_split_text, read_split
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 
 SPLITS = Path(__file__).resolve().parents[3].parent / "shared" / "splits"
 

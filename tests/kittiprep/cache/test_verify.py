@@ -10,7 +10,7 @@ import pytest
 
 from kittiprep.cache.verify import verify_cache
 from kittiprep.cli import main
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.testing import empty_cache
 
 

@@ -15,7 +15,7 @@ from kittiprep.audit.run import run_audit
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cli import main
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import jpeg_header, read_depth_png, read_rgb
 from kittiprep.io.layout import DrivePaths, depth_maps, detect_image_ext
 from kittiprep.project.config import ProjectConfig

@@ -15,7 +15,7 @@ from hypothesis import given, settings, strategies as st
 
 from kittiprep.calibration import invert_rigid, load_calibration
 from kittiprep.cli import main
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import project_scan
 from kittiprep.io.images import is_complete_depth_png, read_depth_npz, read_depth_png
@@ -26,8 +26,8 @@ from kittiprep.io.velodyne import read_scan
 from kittiprep.project.config import ProjectConfig
 from kittiprep.lidar_maps import project_frame, sweep_motion
 from kittiprep.lidar_maps import ProjectionSpec
-from kittiprep.io.atomic import temporary_path
-from kittiprep.io.run_lock import run_lock
+from kitbase.atomic import temporary_path
+from kitbase.run_lock import run_lock
 from kittiprep.project.run import LOCK_NAME, run_projection
 from kittiprep.testing import replicate_drive
 from kittiprep.synth.world import builtin_calibration

@@ -18,7 +18,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from kittiprep.errors import KittiFormatError
+from kitbase.errors import KittiFormatError
 
 LOCK_SUFFIX = ".lock"
 
