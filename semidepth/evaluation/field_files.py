@@ -1,0 +1,189 @@
+"""The field's evaluation files: monodepth2's exported truth and other methods' predictions.
+
+- ``gt_depths.npz`` (monodepth2's ``export_gt_depth.py``): its ``data`` array holds one depth
+  map (metres, 0 = none) per line of the split file, in the file's order; maps of different
+  sizes (KITTI's five days) make it an object array. :func:`read_gt_depths` reads it without
+  running arbitrary pickled code: only numpy's own array reconstruction is let through.
+- ``--predictions FILE.npy``: an (N, H, W) array, one map per line of the split file, either
+  disparities as monodepth2's ``--ext_disp_to_eval`` takes them (depth = scale / value) or
+  metric depths. :func:`prediction_at` brings one to its truth's size the way monodepth2
+  does: the inverse depth is resized bilinearly (``cv2.resize``), then inverted.
+- :class:`Scaling`: monodepth2's choices. ``median`` (its default, for monocular methods):
+  each image's prediction times median(truth) / median(prediction) over the scored pixels;
+  ``fixed`` (its ``--eval_stereo``: a factor of 5.4 for its stereo models, whose baseline
+  is 0.1 units); ``none`` (metric predictions, as this project's networks make).
+  The scale is applied to the scored pixels before the clamp to the depth range, as there.
+
+Every error names the file and the numbers that disagree (:class:`~kitbase.errors.KittiFormatError`).
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from kitbase.errors import KittiFormatError
+
+SCALINGS = ("none", "median", "fixed")
+PREDICTION_KINDS = ("disparity", "depth")
+# monodepth2's STEREO_SCALE_FACTOR: its stereo models' disparities to metres.
+MONODEPTH2_STEREO_FACTOR = 5.4
+
+_NUMPY_GLOBALS = {
+    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy", "ndarray"), ("numpy", "dtype"),
+    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
+}
+
+
+class _ArraysOnly(pickle.Unpickler):
+    """An unpickler that builds numpy arrays and nothing else."""
+
+    def find_class(self, module: str, name: str):
+        if (module, name) not in _NUMPY_GLOBALS:
+            raise pickle.UnpicklingError(f"{module}.{name} is not a numpy array part")
+        return super().find_class(module, name)
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """How a prediction is scaled before scoring: ``none``, ``median`` (per image) or ``fixed`` (``factor``)."""
+
+    kind: str = "none"
+    factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SCALINGS:
+            raise ValueError(f"scaling: expected one of {SCALINGS}, got {self.kind!r}")
+        if not (np.isfinite(self.factor) and self.factor > 0):
+            raise ValueError(f"scale factor: expected a positive number, got {self.factor!r}")
+        if self.kind != "fixed" and self.factor != 1.0:
+            raise ValueError(f"scale factor {self.factor} given with scaling {self.kind!r}: it applies to 'fixed' only")
+
+    def describe(self) -> dict:
+        return {"scaling": self.kind, "scale_factor": self.factor}
+
+
+def _object_array(member: io.BufferedIOBase, path: Path) -> np.ndarray:
+    version = np.lib.format.read_magic(member)
+    readers = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+    if version not in readers:
+        raise KittiFormatError(path, f"'data': .npy format {version} not read (1.0 and 2.0 are)")
+    shape, _, dtype = readers[version](member)
+    if dtype != object or len(shape) != 1:
+        raise KittiFormatError(path, f"'data': expected a numeric array or a 1-D array of maps, got {dtype} {shape}")
+    try:
+        return _ArraysOnly(member, encoding="latin1").load()
+    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError) as e:
+        raise KittiFormatError(path, f"'data': not a plain array of depth maps ({e})") from None
+
+
+def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.ndarray]:
+    """The maps of a monodepth2 ``gt_depths.npz``, in the file's order.
+
+    Args:
+        path: the ``.npz`` file.
+        expected: the number of maps it must hold (the split file's line count), or None.
+
+    Returns:
+        One (H, W) float32 depth map (metres, 0 = none) per entry.
+    """
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as z:
+            if "data.npy" not in z.namelist():
+                raise KittiFormatError(path, f"expected monodepth2's 'data' array, found {sorted(n.removesuffix('.npy') for n in z.namelist())}")
+            with z.open("data.npy") as member:
+                header = io.BytesIO(member.read())
+    except (OSError, zipfile.BadZipFile) as e:
+        if isinstance(e, FileNotFoundError):
+            raise KittiFormatError(path, "no such file") from None
+        raise KittiFormatError(path, f"not an .npz file ({e})") from None
+    try:
+        data = np.load(header, allow_pickle=False)
+        maps = list(data) if data.ndim == 3 else None
+        if maps is None:
+            raise KittiFormatError(path, f"'data': expected (N, H, W) maps, got shape {data.shape}")
+    except ValueError as e:
+        if "allow_pickle" not in str(e):
+            raise KittiFormatError(path, f"'data': unreadable ({e})") from None
+        header.seek(0)
+        maps = list(_object_array(header, path))
+    out = []
+    for i, m in enumerate(maps):
+        m = np.asarray(m)
+        if m.ndim != 2 or not np.issubdtype(m.dtype, np.number):
+            raise KittiFormatError(path, f"map {i}: expected an (H, W) numeric depth map, got {m.dtype} {m.shape}")
+        out.append(m.astype(np.float32, copy=False))
+    if expected is not None and len(out) != expected:
+        raise KittiFormatError(path, f"holds {len(out)} maps, the split file has {expected} lines")
+    return out
+
+
+def read_predictions(path: str | Path, expected: int | None = None) -> np.ndarray:
+    """An (N, H, W) ``.npy`` of predictions (float), checked for shape, count and finiteness."""
+    path = Path(path)
+    try:
+        pred = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise KittiFormatError(path, "no such file") from None
+    except (OSError, ValueError) as e:
+        raise KittiFormatError(path, f"not a numeric .npy array ({e})") from None
+    if pred.ndim == 4 and pred.shape[1] == 1:  # monodepth2 saves (N, 1, H, W) from some scripts
+        pred = pred[:, 0]
+    if pred.ndim != 3 or not np.issubdtype(pred.dtype, np.number):
+        raise KittiFormatError(path, f"expected an (N, H, W) numeric array, got {pred.dtype} {pred.shape}")
+    if expected is not None and pred.shape[0] != expected:
+        raise KittiFormatError(path, f"holds {pred.shape[0]} predictions, the split file has {expected} lines")
+    if not np.isfinite(pred).all():
+        raise KittiFormatError(path, f"{int((~np.isfinite(pred)).sum())} values are not finite")
+    return pred.astype(np.float32, copy=False)
+
+
+def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.ndarray:
+    """One prediction as depth (unscaled) at the truth's (height, width).
+
+    Args:
+        pred: (h, w) disparity (any positive scale) or metric depth.
+        kind: ``disparity`` or ``depth``.
+
+    Returns:
+        (height, width) float32 depth, ``1 / resize(inverse depth)``; inf where the inverse is 0.
+    """
+    if kind not in PREDICTION_KINDS:
+        raise ValueError(f"prediction kind: expected one of {PREDICTION_KINDS}, got {kind!r}")
+    if pred.ndim != 2:
+        raise ValueError(f"pred: expected (h, w), got {pred.shape}")
+    with np.errstate(divide="ignore"):
+        inverse = pred if kind == "disparity" else 1.0 / pred
+        inverse = cv2.resize(np.asarray(inverse, dtype=np.float32), (width, height), interpolation=cv2.INTER_LINEAR)
+        return (1.0 / inverse).astype(np.float32)
+
+
+def scale_pixels(pred: np.ndarray, gt: np.ndarray, scaling: Scaling) -> tuple[np.ndarray, float]:
+    """The scored pixels' prediction after ``scaling``, and the factor used.
+
+    Args:
+        pred: (N,) predicted depths at the scored pixels (before the clamp).
+        gt: (N,) true depths there.
+
+    Returns:
+        ``(scaled, ratio)``; ``ratio`` is the median ratio (``median``), the factor
+        (``fixed``) or 1 (``none``); NaN for an image without scored pixels.
+    """
+    if pred.shape != gt.shape:
+        raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
+    if scaling.kind == "none":
+        return pred, 1.0
+    if scaling.kind == "fixed":
+        return pred * scaling.factor, scaling.factor
+    if pred.size == 0:
+        return pred, float("nan")
+    ratio = float(np.median(gt) / np.median(pred))
+    return pred * ratio, ratio
