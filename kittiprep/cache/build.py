@@ -20,7 +20,7 @@ from tqdm import tqdm
 from kittiprep import __version__
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.plan import BuildPlan, make_plan
-from kittiprep.cache.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULES, TARGET_RULE
+from kitbase.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULES, TARGET_RULE
 from kittiprep.cache.sample import make_samples
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.cache.writer import CacheWriter

@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from kittiprep import agreement
-from kittiprep.cache.resize import TARGET_RESIZES
+from kitbase.resize import TARGET_RESIZES
 from kittiprep.io.layout import AUTO, IMAGE_EXTS
 from kittiprep.lidar_maps import MIN_DEPTH, ProjectionSpec
 
@@ -37,7 +37,7 @@ class CacheConfig:
         height, width: cache resolution in pixels.
         target_resize: how sparse maps reach that resolution: ``zbuffer`` (every source
             point kept, nearest per pixel) or ``nearest`` (nearest-neighbour sampling, the
-            released SemiDepth code's); see :mod:`kittiprep.cache.resize`.
+            released SemiDepth code's); see :mod:`kitbase.resize`.
         jobs: worker processes (0 = all cores).
         overwrite: replace an existing cache file.
         projection: how the LiDAR sources' maps are made (deskew None = where OXTS data

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from kittiprep.cache.plan import DriveContext, PlannedSample
-from kittiprep.cache.resize import resize_image, resize_sparse, scale_intrinsics, sparse_inverse_depth
+from kitbase.resize import resize_image, resize_sparse, scale_intrinsics, sparse_inverse_depth
 from kittiprep.cache.schema import CHECKSUM, VIEWS, sample_checksum, sparse_names
 from kittiprep.cache.targets import annotated_targets, lidar_targets
 from kitbase.errors import KittiFormatError
@@ -37,7 +37,7 @@ def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: in
         drive: calibration (and LiDAR inputs) of its drive.
         height, width: cache resolution.
         roots: raw and annotated roots, to record input files relative to them.
-        target_resize: the sparse maps' resize rule (:func:`kittiprep.cache.resize.resize_sparse`).
+        target_resize: the sparse maps' resize rule (:func:`kitbase.resize.resize_sparse`).
 
     Returns:
         The payload: every per-sample field, the sparse targets of both views, the checksum.

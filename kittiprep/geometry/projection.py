@@ -13,6 +13,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from kittiprep.calibration import Calibration
+from kitbase.zbuffer import rasterize_nearest  # noqa: F401  (kittiprep.synth imports it from here)
 from kittiprep.io.layout import COLOR_CAMS
 
 # Points nearer than this to the camera (or behind it) are dropped.
@@ -50,42 +51,6 @@ def pixel_indices(uv: np.ndarray, width: int, height: int) -> tuple[np.ndarray, 
     row = np.rint(uv[:, 1]).astype(np.int64)
     inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
     return row * width + col, inside
-
-
-def rasterize_nearest(flat: np.ndarray, z: np.ndarray, n_pixels: int, with_winner: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
-    """Z-buffer: for each pixel the nearest of the points that fall on it.
-
-    Args:
-        flat: (M,) int flat pixel index of each point (all inside the image).
-        z: (M,) positive depths.
-        n_pixels: height * width.
-        with_winner: also return the index of the point kept at each pixel.
-
-    Returns:
-        ``(depth, winner)``: (n_pixels,) float32 depth (0 = empty) and (n_pixels,)
-        int64 index into ``flat``/``z`` of the point kept (-1 = empty), or None.
-    """
-    # One sort of (pixel, depth) packed in an int64 key: positive float32 depths
-    # order like their bit patterns, so the first entry of a pixel group is the nearest.
-    z32 = np.asarray(z, dtype=np.float32)
-    key = (np.asarray(flat, dtype=np.int64) << 32) | z32.view(np.uint32).astype(np.int64)
-    depth = np.zeros(n_pixels, dtype=np.float32)
-    if not with_winner:  # fast path: sort the keys themselves, no gathers
-        key.sort()
-        pix = key >> 32
-        first = np.ones(pix.size, dtype=bool)
-        first[1:] = pix[1:] != pix[:-1]
-        depth[pix[first]] = (key[first] & 0xFFFFFFFF).astype(np.uint32).view(np.float32)
-        return depth, None
-    order = np.argsort(key, kind="stable")
-    pix = flat[order]
-    first = np.ones(pix.size, dtype=bool)
-    first[1:] = pix[1:] != pix[:-1]
-    chosen = order[first]
-    depth[pix[first]] = z32[chosen]
-    winner = np.full(n_pixels, -1, dtype=np.int64)
-    winner[pix[first]] = chosen
-    return depth, winner
 
 
 def depth_map_from_projection(uv: np.ndarray, z: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:

@@ -97,6 +97,7 @@ class CacheDataset(Dataset):
             self._len = check_at_open(f, self.path)
             self.height, self.width = int(f.attrs["height"]), int(f.attrs["width"])
             self.source = str(f.attrs["source"])
+            self.target_resize = str(f.attrs.get("target_resize", "zbuffer"))
         self._pid: int | None = None
         self._handle: _Handle | None = None
 

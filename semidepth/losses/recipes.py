@@ -4,7 +4,7 @@ A review of the authors' released TF1 code (``jahaniam/semiDepth``) against the 
 found five places where the code trains something other than the paper's text says (or
 where the paper is silent and our choice differs from the code's). Each is an
 *ingredient* with its own option of ``semidepth train`` (and, for the target resize,
-of ``kittiprep cache``); a recipe names one value of each:
+of the cache stage, ``cache --target-resize``); a recipe names one value of each:
 
 ===================  ======================  =====================================
 ingredient           ``paper``               ``released``
@@ -35,7 +35,7 @@ Why each matters (figures of the review, at 128 x 256 on the synthetic world):
 - **Target resize** (a property of the cache, checked by ``semidepth train``): our
   z-buffer keeps every LiDAR point, ~45-60% of the pixels carry a target at 128 x 256;
   the code samples the nearest neighbour (~20%, the annotated maps' own density). See
-  :mod:`kittiprep.cache.resize`.
+  :mod:`kitbase.resize`.
 
 ``paper`` is the paper's text where it speaks and this project's earlier choice where it
 is silent (census normalisation, supervision per scale, target resize). The weights l1,
@@ -49,17 +49,31 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from kittiprep.cache.resize import TARGET_RESIZES as TARGET_RESIZE
+from kitbase.resize import TARGET_RESIZES as TARGET_RESIZE
 
 CENSUS = ("mean", "unflow")
 SMOOTHNESS = ("paper", "released")
 SUPERVISION = ("upsample-prediction", "downsample-target")
 INGREDIENTS = ("lidar_weight", "census", "smoothness", "supervision", "target_resize")
+_CHOICES = {"census": CENSUS, "smoothness": SMOOTHNESS, "supervision": SUPERVISION, "target_resize": TARGET_RESIZE}
 
 
-def _check_choice(owner: str, name: str, value: object, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ValueError(f"{owner}.{name}: expected one of {choices}, got {value!r}")
+def check_ingredient(owner: str, name: str, value: object) -> None:
+    """The one check of an ingredient's value: a finite LiDAR weight >= 0, or one of the
+    ingredient's choices. Every holder of ingredients (LossFormulas, Recipe, the trainer's
+    config through :func:`resolve_recipe`) calls it.
+
+    Raises:
+        ValueError: ``"<owner>.<name>: expected ..., got ..."``; an unknown ``name`` too.
+    """
+    if name == "lidar_weight":
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
+            raise ValueError(f"{owner}.lidar_weight: expected a finite number >= 0, got {value!r}")
+        return
+    if name not in _CHOICES:
+        raise ValueError(f"{owner}: {name!r} is not an ingredient; expected one of {INGREDIENTS}")
+    if value not in _CHOICES[name]:
+        raise ValueError(f"{owner}.{name}: expected one of {_CHOICES[name]}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -79,9 +93,8 @@ class LossFormulas:
     supervision: str
 
     def __post_init__(self) -> None:
-        _check_choice("LossFormulas", "census", self.census, CENSUS)
-        _check_choice("LossFormulas", "smoothness", self.smoothness, SMOOTHNESS)
-        _check_choice("LossFormulas", "supervision", self.supervision, SUPERVISION)
+        for name in ("census", "smoothness", "supervision"):
+            check_ingredient("LossFormulas", name, getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -93,7 +106,7 @@ class Recipe:
         lidar_weight: l3, the weight of the supervised LiDAR term.
         formulas: the loss formulas.
         target_resize: how the cache's sparse targets were brought to its resolution
-            (``kittiprep cache --target-resize``).
+            (``cache --target-resize``).
     """
 
     name: str
@@ -102,12 +115,10 @@ class Recipe:
     target_resize: str
 
     def __post_init__(self) -> None:
-        w = self.lidar_weight
-        if not isinstance(w, (int, float)) or isinstance(w, bool) or not math.isfinite(w) or w < 0:
-            raise ValueError(f"Recipe.lidar_weight: expected a finite number >= 0, got {w!r}")
+        check_ingredient("Recipe", "lidar_weight", self.lidar_weight)
         if not isinstance(self.formulas, LossFormulas):
             raise ValueError(f"Recipe.formulas: expected LossFormulas, got {type(self.formulas).__name__}")
-        _check_choice("Recipe", "target_resize", self.target_resize, TARGET_RESIZE)
+        check_ingredient("Recipe", "target_resize", self.target_resize)
 
     def ingredients(self) -> dict[str, object]:
         """``{ingredient: value}`` for every name in :data:`INGREDIENTS` (flat, JSON-ready)."""
@@ -117,3 +128,27 @@ class Recipe:
 PAPER = Recipe("paper", 150.0, LossFormulas("mean", "paper", "upsample-prediction"), "zbuffer")
 RELEASED = Recipe("released", 15.0, LossFormulas("unflow", "released", "downsample-target"), "nearest")
 RECIPES: dict[str, Recipe] = {r.name: r for r in (PAPER, RELEASED)}
+
+
+def resolve_recipe(name: object, given: dict[str, object], owner: str = "recipe") -> Recipe:
+    """Recipe ``name`` with the ingredients ``given`` (those not None) in place of its own.
+
+    Args:
+        name: a key of :data:`RECIPES`.
+        given: ``{ingredient: value or None}``, names from :data:`INGREDIENTS`.
+        owner: who holds the values, for the error messages (e.g. ``"TrainConfig"``).
+
+    Returns:
+        The resolved :class:`Recipe` (its name is ``name``); every ingredient checked by
+        :func:`check_ingredient`.
+
+    Raises:
+        ValueError: an unknown recipe or ingredient, or a value out of its range.
+    """
+    if not isinstance(name, str) or name not in RECIPES:
+        raise ValueError(f"{owner}.recipe: expected one of {tuple(RECIPES)}, got {name!r}")
+    values = RECIPES[name].ingredients() | {k: v for k, v in given.items() if v is not None}
+    for ingredient, value in values.items():  # an unknown name given is refused here too
+        check_ingredient(owner, ingredient, value)
+    formulas = LossFormulas(census=values["census"], smoothness=values["smoothness"], supervision=values["supervision"])
+    return Recipe(name, float(values["lidar_weight"]), formulas, values["target_resize"])

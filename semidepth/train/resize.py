@@ -1,68 +1,52 @@
 """Serve a dataset's samples at another resolution (e.g. a 256 x 512 cache trained at 128 x 256).
 
-* Images: area averaging when both sizes divide exactly (Monodepth's ``resize_area``),
-  antialiased bilinear otherwise; 8-bit images come back 8-bit (rounded).
+The computations are :mod:`kitbase.resize`'s, the cache stage's own rules:
+
+* Images: area averaging (``cv2.INTER_AREA``), 8-bit in, 8-bit out.
 * Sparse targets are never interpolated (that would blend a depth with empty pixels):
-  every valid pixel moves to the output pixel containing its centre and each output
-  pixel keeps the nearest surface that lands on it (a z-buffer), the rule
-  ``kittiprep cache`` uses.
+  they follow the rule the cache's targets were resized with (its ``target_resize``
+  attribute, ``cache --target-resize``): ``zbuffer`` moves every valid pixel to the
+  output pixel containing its centre and keeps the nearest surface per output pixel,
+  ``nearest`` samples the pixel containing each output pixel's centre.
 * ``bf`` (disparity per unit inverse depth, in pixels) scales with the width.
 """
 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 from torch.utils.data import Dataset
 
-from semidepth.data.sample import to_float, to_uint8
+from kitbase.resize import check_target_resize, resize_image_chw, resize_sparse_inverse
+
+DEFAULT_TARGET_RESIZE = "zbuffer"  # a dataset that records no rule (a script's own samples)
 
 
 def resize_image(image: Tensor, height: int, width: int) -> Tensor:
-    """(C, H, W) image -> (C, height, width) (area for exact reductions, antialiased bilinear otherwise).
-
-    A uint8 image is resized in float32 and rounded back to uint8; a float image stays float.
-    """
-    h, w = image.shape[-2:]
-    if (h, w) == (height, width):
+    """(3, H, W) uint8 image -> (3, height, width) uint8 (area averaging, :func:`kitbase.resize.resize_rgb`)."""
+    if image.dtype != torch.uint8 or image.ndim != 3:
+        raise ValueError(f"image: expected (3, H, W) torch.uint8, got {tuple(image.shape)} {image.dtype}")
+    if tuple(image.shape[-2:]) == (height, width):
         return image
-    x = to_float(image) if image.dtype == torch.uint8 else image
-    if h % height == 0 and w % width == 0:
-        out = F.interpolate(x[None], size=(height, width), mode="area")[0]
-    else:
-        out = F.interpolate(x[None], size=(height, width), mode="bilinear", align_corners=False, antialias=True)[0]
-    return to_uint8(out) if image.dtype == torch.uint8 else out
+    return torch.from_numpy(resize_image_chw(image.numpy(), height, width))
 
 
-def resize_sparse(rho: Tensor, mask: Tensor, height: int, width: int) -> tuple[Tensor, Tensor]:
-    """Resample a sparse (1, H, W) inverse-depth target without interpolating it.
-
-    Each valid pixel (r, c) goes to the output pixel containing its centre,
-    ``(floor((r + 0.5) * height / H), floor((c + 0.5) * width / W))``; where several land
-    on one output pixel the largest inverse depth (the nearest surface) is kept. An output
-    pixel is valid exactly when a valid pixel lands on it (the rule of kittiprep's cache).
+def resize_sparse(rho: Tensor, height: int, width: int, rule: str) -> Tensor:
+    """Resample a sparse (1, H, W) inverse-depth target by ``rule`` without interpolating it.
 
     Args:
-        rho: (1, H, W) inverse depth (any value where ``mask`` is False).
-        mask: (1, H, W) bool validity.
+        rho: (1, H, W) float32 inverse depth, 0 (or non-finite) where there is no target.
         height, width: output size.
+        rule: ``"zbuffer"`` or ``"nearest"`` (:func:`kitbase.resize.resize_sparse_inverse`).
 
     Returns:
-        (1, height, width) target (0 where invalid) and (1, height, width) bool mask.
+        (1, height, width) float32 target, 0 where there is none.
     """
-    h, w = rho.shape[-2:]
-    if (h, w) == (height, width):
-        return rho, mask
-    rows = ((2 * torch.arange(h) + 1) * height) // (2 * h)
-    cols = ((2 * torch.arange(w) + 1) * width) // (2 * w)
-    flat = (rows.view(h, 1) * width + cols.view(1, w)).reshape(-1)
-    valid = mask.reshape(-1)
-    best = torch.full((height * width,), -torch.inf, dtype=rho.dtype)
-    best.scatter_reduce_(0, flat[valid], rho.reshape(-1)[valid], reduce="amax")
-    out_mask = torch.isfinite(best)
-    out = torch.where(out_mask, best, torch.zeros_like(best))
-    return out.view(1, height, width), out_mask.view(1, height, width)
+    if rho.ndim != 3 or rho.shape[0] != 1:
+        raise ValueError(f"rho: expected (1, H, W), got {tuple(rho.shape)}")
+    if tuple(rho.shape[-2:]) == (height, width):
+        return rho
+    return torch.from_numpy(resize_sparse_inverse(rho[0].numpy(), height, width, rule))[None]
 
 
 class ResizedDataset(Dataset):
@@ -71,11 +55,17 @@ class ResizedDataset(Dataset):
     Args:
         base: the dataset; its samples all have one size.
         height, width: the output size.
+        target_resize: the sparse targets' rule; None: the base's ``target_resize``
+            attribute (a cache's, as recorded at build time), else ``"zbuffer"``.
     """
 
-    def __init__(self, base: Dataset, height: int, width: int) -> None:
+    def __init__(self, base: Dataset, height: int, width: int, target_resize: str | None = None) -> None:
+        if int(height) < 1 or int(width) < 1:
+            raise ValueError(f"ResizedDataset: expected height, width >= 1, got {height} x {width}")
         self.base = base
-        self.height, self.width = height, width
+        self.height, self.width = int(height), int(width)
+        rule = target_resize if target_resize is not None else getattr(base, "target_resize", DEFAULT_TARGET_RESIZE)
+        self.target_resize = check_target_resize(rule)
 
     def __len__(self) -> int:
         return len(self.base)  # type: ignore[arg-type]
@@ -84,10 +74,8 @@ class ResizedDataset(Dataset):
         sample = self.base[index]
         w = sample["left"].shape[-1]
         out = dict(sample)
-        out["left"] = resize_image(sample["left"], self.height, self.width)
-        out["right"] = resize_image(sample["right"], self.height, self.width)
         for view in ("left", "right"):
-            rho = sample[f"rho_{view}"]
-            out[f"rho_{view}"], _ = resize_sparse(rho, rho > 0, self.height, self.width)
+            out[view] = resize_image(sample[view], self.height, self.width)
+            out[f"rho_{view}"] = resize_sparse(sample[f"rho_{view}"], self.height, self.width, self.target_resize)
         out["bf"] = sample["bf"] * (self.width / w)
         return out

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from kittiprep.cache.resize import (dense_inverse_depth, resize_image, resize_sparse, resize_sparse_nearest,
-                                    sample_sparse_nearest, scale_intrinsics, sparse_inverse_depth, target_pixels)
+from kitbase.resize import (dense_inverse_depth, resize_image, resize_sparse, resize_sparse_nearest,
+                            sample_sparse_nearest, scale_intrinsics, sparse_inverse_depth, target_pixels)
 from kittiprep.io.images import read_depth_png
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from kittiprep.cache.resize import TARGET_RESIZES
+from kitbase.resize import TARGET_RESIZES
 from semidepth.losses import (
     PAPER,
     RECIPES,

@@ -10,7 +10,7 @@ import pytest
 
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
-from kittiprep.cache.resize import resize_image, resize_sparse, resize_sparse_nearest, scale_intrinsics
+from kitbase.resize import resize_image, resize_sparse, resize_sparse_nearest, scale_intrinsics
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.calibration import load_calibration
 from kittiprep.cli import main

@@ -7,6 +7,7 @@ import torch
 
 from semidepth.data.sample import check_sample, to_float, to_uint8
 from semidepth.losses import reconstruct_left_from_right
+from kitbase.resize import resize_image
 from semidepth.train.resize import ResizedDataset, resize_sparse
 from semidepth.testing import SyntheticStereo
 
@@ -38,29 +39,69 @@ def test_synthetic_follows_the_contract_and_its_geometry():
 
 def test_resize_sparse_keeps_the_nearest_surface():
     rho = torch.zeros(1, 4, 4)
-    mask = torch.zeros(1, 4, 4, dtype=torch.bool)
     rho[0, 0, 0], rho[0, 1, 1], rho[0, 3, 3] = 0.1, 0.5, 0.2
-    mask[0, 0, 0] = mask[0, 1, 1] = mask[0, 3, 3] = True
-    rho[0, 2, 2] = float("nan")  # invalid pixel: ignored whatever it holds
-    out, valid = resize_sparse(rho, mask, 2, 2)
-    assert valid.tolist() == [[[True, False], [False, True]]]
+    rho[0, 2, 2] = float("nan")  # invalid pixel: ignored
+    out = resize_sparse(rho, 2, 2, "zbuffer")
     assert out.tolist() == [[[0.5, 0.0], [0.0, pytest.approx(0.2)]]]
+    assert out[0, 1, 1].item() == rho[0, 3, 3].item()  # values copied, not recomputed through 1 / depth
     # A non-integer ratio uses the same rule (pixel containing the centre).
-    out3, valid3 = resize_sparse(rho, mask, 3, 3)
-    assert valid3.sum().item() == 3 and out3.max().item() == pytest.approx(0.5)
+    out3 = resize_sparse(rho, 3, 3, "zbuffer")
+    assert (out3 > 0).sum().item() == 3 and out3.max().item() == pytest.approx(0.5)
+    # nearest: output pixel (i, j) samples source (floor((2i+1)*4/4), ...) = (2i+1, 2j+1) at 2 x 2
+    assert resize_sparse(rho, 2, 2, "nearest").tolist() == [[[0.5, 0.0], [0.0, pytest.approx(0.2)]]]
+    rho[0, 1, 1] = 0.0
+    assert resize_sparse(rho, 2, 2, "nearest").tolist() == [[[0.0, 0.0], [0.0, pytest.approx(0.2)]]]
+    assert resize_sparse(rho, 2, 2, "zbuffer")[0, 0, 0].item() == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="target resize: expected one of"):
+        resize_sparse(rho, 2, 2, "bilinear")
 
 
 def test_resized_dataset_scales_bf_and_keeps_the_contract():
     base = SyntheticStereo(2, 128, 256, seed=1, density=0.1)
     ds = ResizedDataset(base, 64, 128)
+    assert ds.target_resize == "zbuffer"  # a dataset that records no rule
     s, b = ds[0], base[0]
     check_sample(s, 64, 128)
     assert s["bf"].item() == pytest.approx(b["bf"].item() / 2)
-    assert torch.equal(s["left"], to_uint8(torch.nn.functional.avg_pool2d(to_float(b["left"][None]), 2)[0]))
+    # the cache stage's area rule; an exact 2 x 2 reduction is the block mean, rounded
+    assert torch.equal(s["left"], torch.from_numpy(resize_image(b["left"].permute(1, 2, 0).numpy(), 64, 128)))
+    block_mean = to_uint8(torch.nn.functional.avg_pool2d(to_float(b["left"][None]), 2)[0])
+    assert (s["left"].int() - block_mean.int()).abs().max().item() <= 1
     # inverse depth is a physical quantity: resizing leaves the values, only the disparity scale changes
     kept = s["rho_left"][s["rho_left"] > 0]
     assert kept.min() >= b["rho_left"][b["rho_left"] > 0].min() - 1e-6
     assert (s["rho_left"] > 0).float().mean() > (b["rho_left"] > 0).float().mean()  # 2x2 blocks gather points
+
+
+def test_resized_cache_follows_the_rule_its_targets_were_built_with(synth_drive, tmp_path):
+    """A cache built with ``--target-resize nearest`` is served at another size by nearest
+    sampling, a z-buffer cache by the z-buffer (which keeps more points)."""
+    from kittiprep.cache.build import build_cache
+    from kittiprep.cache.config import CacheConfig
+    from semidepth.data.dataset import CacheDataset
+
+    cfg, _ = synth_drive
+    built = {}
+    for rule in ("zbuffer", "nearest"):
+        path = tmp_path / f"{rule}.h5"
+        build_cache(CacheConfig(raw=cfg.out / "raw", out=path, source="raw", height=64, width=128, jobs=1,
+                                target_resize=rule), progress=False)
+        built[rule] = CacheDataset(path)
+        assert built[rule].target_resize == rule
+    for rule, base in built.items():
+        ds = ResizedDataset(base, 32, 64)
+        assert ds.target_resize == rule
+        rho = base[1]["rho_left"]
+        out = ds[1]["rho_left"]
+        rows = (2 * torch.arange(32) + 1) * 64 // 64
+        cols = (2 * torch.arange(64) + 1) * 128 // 128
+        sampled = rho[0][rows][:, cols]
+        if rule == "nearest":
+            assert torch.equal(out[0], sampled)
+        else:
+            # every sampled point lands where it is sampled, and the z-buffer keeps the others too
+            assert bool((out[0] > 0)[sampled > 0].all())
+            assert (out > 0).float().mean() > (sampled > 0).float().mean() + 0.03
 
 
 def test_contract_conversions_round_trip_8_bit_values():
