@@ -8,7 +8,7 @@ import sys
 
 from kittiprep import __version__
 from kittiprep.commands import COMMAND_MODULES
-from kitbase.errors import DiskFullError, KittiFormatError
+from kitbase.console import BAD_INPUT, USER_ERRORS, error_line, run_command
 from kitbase.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
 
 
@@ -25,13 +25,17 @@ INTERRUPTED = "finished outputs are complete, nothing partial looks finished; re
 
 
 def main(argv: list[str] | None = None) -> int:
+    return run_command(lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
         with terminate_raises():
             return args.func(args)
-    except (KittiFormatError, ValueError, FileExistsError, FileNotFoundError, NotADirectoryError, DiskFullError) as exc:
-        print(f"kittiprep {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    except USER_ERRORS as exc:
+        print(error_line(f"kittiprep {args.command}", exc), file=sys.stderr)
+        return BAD_INPUT
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (kitbase.interrupts): clean-up has run
         print(interrupted_line(f"kittiprep {args.command}", exc, INTERRUPTED), file=sys.stderr)
         return exit_status(signal_of(exc))

@@ -1,18 +1,48 @@
-"""``python -m pipelines {demo,kitti,ablation} [options]``."""
+"""``python -m pipelines {demo,kitti,ablation} [options]``: the stages chained."""
 
 from __future__ import annotations
 
 import importlib
 import sys
 
-PIPELINES = ("demo", "kitti", "ablation")
+from kitbase.console import BAD_INPUT, USER_ERRORS, error_line, run_command
+from kitbase.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
+
+PIPELINES = {
+    "demo": "synthetic world -> project -> audit -> cache -> train -> evaluate, with a report",
+    "kitti": "a KITTI download: project -> audit -> cache -> train -> evaluate, with a report",
+    "ablation": "the paper's claims as rows x seeds on the synthetic world, with Welch's tests",
+}
+USAGE = "usage: python -m pipelines {" + ",".join(PIPELINES) + "} [options]"
 
 
-def main() -> int:
-    if len(sys.argv) < 2 or sys.argv[1] not in PIPELINES:
-        print(f"usage: python -m pipelines {{{','.join(PIPELINES)}}} [options]  (--help after the name for its options)", file=sys.stderr)
-        return 2
-    return importlib.import_module(f"pipelines.{sys.argv[1]}").main(sys.argv[2:])
+def _help() -> str:
+    rows = "\n".join(f"  {name:<10}{what}" for name, what in PIPELINES.items())
+    return f"{USAGE}\n\npipelines:\n{rows}\n\n'python -m pipelines NAME --help' lists a pipeline's options."
+
+
+def _main(argv: list[str]) -> int:
+    if argv[:1] in (["-h"], ["--help"]):
+        print(_help())
+        return 0
+    if not argv or argv[0] not in PIPELINES:
+        got = f"unknown pipeline {argv[0]!r}" if argv else "no pipeline named"
+        print(f"{USAGE}\npython -m pipelines: error: {got} (choose from {', '.join(PIPELINES)})", file=sys.stderr)
+        return BAD_INPUT
+    prog = f"python -m pipelines {argv[0]}"
+    try:
+        with terminate_raises():
+            return importlib.import_module(f"pipelines.{argv[0]}").main(argv[1:])
+    except USER_ERRORS as exc:
+        print(error_line(prog, exc), file=sys.stderr)
+        return BAD_INPUT
+    except KeyboardInterrupt as exc:
+        print(interrupted_line(prog, exc, "finished stages are complete; rerun the same command to go on"), file=sys.stderr)
+        return exit_status(signal_of(exc))
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_command(lambda: _main(sys.argv[1:] if argv is None else argv))
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ import argparse
 import importlib
 import sys
 
+from kitbase.console import BAD_INPUT, USER_ERRORS, error_line, run_command
 from kitbase.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
 from semidepth import __version__
 from semidepth.commands import COMMAND_MODULES
@@ -36,19 +37,23 @@ def worker_error(exc: BaseException) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    return run_command(lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
         with terminate_raises():  # SIGTERM unwinds like Ctrl-C (train checkpoints on both: semidepth.train.interrupt)
             return args.func(args)
-    except (ValueError, FileExistsError, FileNotFoundError, NotADirectoryError) as exc:
-        print(f"semidepth {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    except USER_ERRORS as exc:
+        print(error_line(f"semidepth {args.command}", exc), file=sys.stderr)
+        return BAD_INPUT
     except RuntimeError as exc:
         line = worker_error(exc)
         if line is None:
             raise
-        print(f"semidepth {args.command}: error: {line}", file=sys.stderr)
-        return 2
+        print(error_line(f"semidepth {args.command}", line), file=sys.stderr)
+        return BAD_INPUT
     except KeyboardInterrupt as exc:
         print(interrupted_line(f"semidepth {args.command}", exc, "the files written so far are complete"), file=sys.stderr)
         return exit_status(signal_of(exc))

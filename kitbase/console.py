@@ -1,0 +1,39 @@
+"""What every command line does at its edge: a closed output pipe and one-line errors.
+
+``kittiprep inspect ... | head`` closes the pipe before the command has printed all; Python
+then raises ``BrokenPipeError`` at the next write and again when it flushes stdout at exit,
+each with a traceback. :func:`run_command` turns that into the quiet exit a Unix tool makes
+(status 141 = 128 + SIGPIPE, nothing printed), following the recipe of Python's ``signal``
+documentation: stdout is pointed at ``/dev/null`` so that the final flush finds nothing to do.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from collections.abc import Callable
+
+from kitbase.errors import DiskFullError, KittiFormatError
+
+# The errors of bad input or of the environment that a command reports in one line (rc 2).
+USER_ERRORS = (KittiFormatError, ValueError, FileExistsError, FileNotFoundError, NotADirectoryError, DiskFullError)
+BAD_INPUT = 2
+CLOSED_PIPE = 128 + signal.SIGPIPE
+
+
+def error_line(prog: str, exc: BaseException) -> str:
+    """``<prog>: error: <message>``: the one line a command prints for a user error."""
+    return f"{prog}: error: {exc}"
+
+
+def run_command(main: Callable[[], int]) -> int:
+    """Run ``main`` and return its status; a reader that closed stdout ends it with 141, silently."""
+    try:
+        status = main()
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return CLOSED_PIPE

@@ -1,0 +1,35 @@
+"""A command whose reader closes the pipe ends quietly (141), as a Unix tool does."""
+
+import subprocess
+import sys
+
+import pytest
+
+from kitbase.console import CLOSED_PIPE, error_line
+
+PROGRAM = """
+import sys
+from kitbase.console import run_command
+from {module} import main as _unused  # the command line imports cleanly
+
+def main():
+    for i in range(200000):
+        print(f"line {{i}}")
+    return 0
+
+sys.exit(run_command(main))
+"""
+
+
+@pytest.mark.parametrize("module", ["kittiprep.cli", "semidepth.cli", "pipelines.__main__"])
+def test_closed_pipe_exits_141_without_a_traceback(module):
+    proc = subprocess.Popen([sys.executable, "-c", PROGRAM.format(module=module)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline() == b"line 0\n"
+    proc.stdout.close()  # what `| head -1` does after its line
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == CLOSED_PIPE == 141
+    assert b"Traceback" not in err and b"BrokenPipeError" not in err and err == b""
+
+
+def test_error_line():
+    assert error_line("kittiprep cache", ValueError("a.h5: no such file")) == "kittiprep cache: error: a.h5: no such file"
