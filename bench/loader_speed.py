@@ -40,7 +40,7 @@ def load() -> str:
 
 
 class FloatContract(CacheDataset):
-    """The contract before issue 15: float32 images in [0, 1] and boolean masks, made in the worker."""
+    """The former sample contract: float32 images in [0, 1] and boolean masks, made in the worker."""
 
     def _allocate(self, n: int, shared: bool) -> dict[str, torch.Tensor]:
         h, w = self.height, self.width

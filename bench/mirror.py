@@ -1,6 +1,6 @@
 """Time ``kittiprep synth-mirror`` and ``python -m pipelines kitti`` on the mirror it writes.
 
-    python bench/mirror.py --out /tmp/mirror --split ../shared/splits/eigen/test_files.txt \
+    python bench/mirror.py --out runs/mirror --split ../shared/splits/eigen/test_files.txt \
         --drives-per-date 1 --frames-per-drive 1 --map-window 5
 
 Prints the mirror's drives and image sizes, the seconds to generate it (and per generated

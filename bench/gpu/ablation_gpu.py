@@ -1,11 +1,11 @@
 """The ablation on one GPU: restore the carried caches, train every row x seed, evaluate, tabulate.
 
 Runs where PyTorch, h5py and NumPy are (no open3d, joblib or scipy): ``restore`` and
-``run`` on the device (``bench/ablation_gpu.sh``), ``table`` back here, where scipy
+``run`` on the device (``bench/gpu/ablation_gpu.sh``), ``table`` back here, where scipy
 computes the tests, with the same table code as ``python -m pipelines ablation``.
 
 - ``restore CARRY WORK``: reassemble the training caches from ``images.h5`` and the
-  ``targets_<key>.h5`` files of ``bench/ablation_gpu_data.py`` and check each against its
+  ``targets_<key>.h5`` files of ``bench/gpu/ablation_gpu_data.py`` and check each against its
   manifest entry (sample count, source, every per-sample checksum; the images are the
   same frames, so the original checksums hold only if the assembly is exact).
 - ``run WORK OUT``: ``semidepth train`` + ``semidepth evaluate`` of every row x seed (seeds
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import h5py
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from kittiprep.io.layout import SynthRoot  # noqa: E402
 from pipelines.ablation_rows import CURVE_ROWS, ROW, ROWS, Budget, run_name, train_options  # noqa: E402

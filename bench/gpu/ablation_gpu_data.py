@@ -1,4 +1,4 @@
-"""Prepare, on this machine, what the GPU ablation (``bench/ablation_gpu.sh``) carries to the device.
+"""Prepare, on the CPU machine, what the GPU ablation (``bench/gpu/ablation_gpu.sh``) carries to the device.
 
 The device has PyTorch, h5py, OpenCV and NumPy but neither open3d nor joblib, so the
 synthetic world, its projection, its audit and the caches are made here, by the same
@@ -7,17 +7,18 @@ resolution). The working tree travels with at most 64 MiB, and the four training
 of the ablation hold the same images and differ only in their targets, so they travel as
 one full cache (``images.h5``: the annotated, z-buffered one) plus, for each other
 source, its targets, checksums and attributes (``targets_<key>.h5``, gzip);
-``bench/ablation_gpu.py restore`` reassembles them on the device and checks the
+``bench/gpu/ablation_gpu.py restore`` reassembles them on the device and checks the
 assembled files against the originals' size, frame list and per-sample checksum list.
 The held-out drives travel as the files evaluation reads (left image, annotated map,
 dense truth of each frame of the test split).
 
 Usage::
 
-    python bench/ablation_gpu_data.py [--out data/ablation_gpu] [--height 128 --width 256]
+    python bench/gpu/ablation_gpu_data.py [--out data/ablation_gpu] [--height 128 --width 256]
                                       [--reuse DIR]   # a CPU ablation's folder: its synth, projection and audit
 
-then ``run(command="bash bench/ablation_gpu.sh", carry=["data/ablation_gpu/carry"], timeout_s=540)``.
+then copy the working tree with ``data/ablation_gpu/carry`` to the GPU machine and run
+``bash bench/gpu/ablation_gpu.sh`` there.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from pathlib import Path
 
 import h5py
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from pipelines import ablation  # noqa: E402
 from pipelines.ablation_rows import ROWS  # noqa: E402

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The prepared GPU check of issue 15: fits in 8 minutes on one H100, writes everything under $OUT.
+# The GPU check of the trainer (speed, kill-and-resume, evaluation): fits in 8 minutes on one H100,
+# writes everything under $OUT.
 #
 #   1. the speed table for the paper's setting (ResNet50, 256 x 512, batch 8, all four losses):
 #      fp32 / bf16 eager from in-memory batches, bf16 from the carried cache with the default
@@ -9,15 +10,16 @@
 #   3. `semidepth evaluate` of the trained network on held-out frames.
 #
 # Before: make the data on the CPU machine (the GPU machine has no open3d) and carry it:
-#   python bench/gpu_check_data.py                      # -> data/gpu_check (about 45 MiB)
-#   run(command="bash bench/gpu_check.sh", carry=["data/gpu_check"], timeout_s=540)
+#   python bench/gpu/gpu_check_data.py                      # -> data/gpu_check (about 45 MiB)
+#   then copy the working tree with data/gpu_check to the GPU machine and run there, within 9 minutes:
+#   bash bench/gpu/gpu_check.sh
 # Afterwards put $OUT/speed.md (it names the card) into bench/results/train_speed.md.
 #
 # Environment: OUT (default ./gpu_check_out), DATA (default data/gpu_check), PYTHON (python3),
 # DEVICE (cuda; `DEVICE=cpu STEPS=12 ...` rehearses the script on a CPU machine at a small size),
 # STEPS (300), ENCODER (resnet50), HEIGHT/WIDTH (256/512), BATCH (8), SPEED_STEPS (20).
 set -u
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 REPO=$(pwd)
 OUT=${OUT:-$REPO/gpu_check_out}
 DATA=${DATA:-$REPO/data/gpu_check}
@@ -44,7 +46,7 @@ note "# GPU check ($(date -u +%FT%TZ))"
   echo '```'
 } 2>&1 | tee -a "$SUMMARY"
 if [ ! -f "$DATA/train.h5" ]; then
-  note "error: $DATA/train.h5 missing: run python bench/gpu_check_data.py here and carry data/gpu_check"
+  note "error: $DATA/train.h5 missing: run python bench/gpu/gpu_check_data.py here and carry data/gpu_check"
   exit 2
 fi
 TRAIN=("$PYTHON" -m semidepth.cli train --cache "$DATA/train.h5" --encoder "$ENCODER" --height "$HEIGHT"
@@ -64,7 +66,7 @@ note ""; note "## 2. $STEPS steps from the carried cache, SIGKILL halfway, resum
 EVERY=$(( STEPS / 6 )); [ "$EVERY" -lt 1 ] && EVERY=1
 HALF=$(( STEPS / 2 + EVERY / 2 ))
 # The runs' checkpoints (ResNet50 + Adam: ~0.7 GB each) stay out of $OUT; their logs are copied there.
-RUNS=${RUNS:-/tmp/gpu_check_runs}; rm -rf "$RUNS"; mkdir -p "$RUNS"
+RUNS=${RUNS:-$(mktemp -d)}; rm -rf "$RUNS"; mkdir -p "$RUNS"
 for name in a b; do
   timeout 120 "${TRAIN[@]}" --out "$RUNS/$name" --max-steps "$STEPS" --checkpoint-every "$EVERY" --deterministic \
     > "$RUNS/$name.log" 2>&1; note "uninterrupted run $name: exit $? at $(elapsed) s"
@@ -137,7 +139,7 @@ for name in ("speed_eager", "speed_cache", "speed_compiled"):
     rows += json.loads(f.read_text()) if f.is_file() else []
 import torch
 card = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "CPU"
-print(f"Measured on {card}, torch {torch.__version__} (bench/gpu_check.sh)\n")
+print(f"Measured on {card}, torch {torch.__version__} (bench/gpu/gpu_check.sh)\n")
 print("| precision | compile | source | workers | samples/s | step ms | data | prep | forward | loss | backward | optimiser | warm-up excess s |")
 print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for r in rows:

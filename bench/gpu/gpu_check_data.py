@@ -1,4 +1,4 @@
-"""Make the small data set that ``bench/gpu_check.sh`` carries to the GPU machine (run it on the CPU machine).
+"""Make the small data set that ``bench/gpu/gpu_check.sh`` carries to the GPU machine (run it on the CPU machine).
 
 The GPU machines have no open3d, so the synthetic world and the cache are made here:
 
@@ -12,7 +12,7 @@ The whole folder must stay well under the 64 MiB that travels with the working t
 (checked here). The drive comes from ``--synth`` (a ``kittiprep synth`` root, e.g. the one
 ``bench/cache.py`` makes in ``data/bench/synth100``), or is generated there if absent.
 
-Usage: python bench/gpu_check_data.py [--synth data/bench/synth100] [--out data/gpu_check]
+Usage: python bench/gpu/gpu_check_data.py [--synth data/bench/synth100] [--out data/gpu_check]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 LIMIT_MIB = 56  # leaves room for the repository itself under the 64 MiB that travels
 
 

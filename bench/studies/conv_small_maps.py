@@ -7,7 +7,7 @@ network has at 64 x 128 (the demo's and the ablation's resolution; batch 8 = 4 s
 both views in one pass), so the threshold can be checked on another CPU.
 
 Usage:
-    python bench/conv_small_maps.py [--calls 20] [--warmup 3] [--threads 2]
+    python bench/studies/conv_small_maps.py [--calls 20] [--warmup 3] [--threads 2]
 """
 
 from __future__ import annotations

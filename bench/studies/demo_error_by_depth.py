@@ -10,8 +10,8 @@ then the same split into pixels within and above the LiDAR's reach
 training drive included: the gap between the two is the network's generalisation gap.
 
 Usage:
-    python -m pipelines demo --out /tmp/demo
-    python bench/demo_error_by_depth.py /tmp/demo [--model /tmp/demo/run/depth_net.pt] [--drive 2011_09_26_drive_9001_sync --frames 40]
+    python -m pipelines demo --out runs/demo
+    python bench/studies/demo_error_by_depth.py runs/demo [--model runs/demo/run/depth_net.pt] [--drive 2011_09_26_drive_9001_sync --frames 40]
 """
 
 from __future__ import annotations
@@ -27,43 +27,10 @@ from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import SynthRoot
 from pipelines.demo import DEMO_TRAINING
 from pipelines.steps import write_split
+from semidepth.evaluation.by_depth import error_by_depth
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, scored_pixels
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model, predict_with
 from semidepth.evaluation.run import items_from_split
-
-BINS_M = (0.0, 5.0, 10.0, 20.0, 40.0, 80.0)
-
-
-def error_by_depth(pred: np.ndarray, truth: np.ndarray, select: np.ndarray | None = None,
-                   bins: tuple[float, ...] = BINS_M) -> list[dict]:
-    """Per-bin statistics of pooled pixels.
-
-    Args:
-        pred: (N,) predicted depth (m), already clamped to the evaluation range.
-        truth: (N,) true depth (m), all valid.
-        select: optional (N,) bool: only these pixels are binned (shares and contributions
-            stay fractions of all N pixels, so a split's rows add up to the whole's).
-        bins: increasing bin edges (m); a pixel with true depth in [lo, hi) belongs to a bin.
-
-    Returns:
-        One dict per non-empty bin: ``lo``, ``hi``, ``share`` (of the N pixels), ``abs_rel``,
-        ``contrib`` (the bin's sum of |pred - truth| / truth over N) and ``median_ratio``.
-    """
-    if pred.shape != truth.shape or pred.ndim != 1 or (select is not None and select.shape != pred.shape):
-        raise ValueError(f"pred, truth (and select): expected (N,) arrays, got {pred.shape}, {truth.shape}"
-                         f"{'' if select is None else f' and {select.shape}'}")
-    if len(bins) < 2 or any(b >= a for a, b in zip(bins[1:], bins[:-1])):
-        raise ValueError(f"bins: expected at least two increasing edges, got {bins}")
-    rel = np.abs(pred - truth) / truth
-    rows = []
-    for lo, hi in zip(bins[:-1], bins[1:]):
-        sel = (truth >= lo) & (truth < hi)
-        if select is not None:
-            sel &= select
-        if sel.any():
-            rows.append({"lo": lo, "hi": hi, "share": float(sel.mean()), "abs_rel": float(rel[sel].mean()),
-                         "contrib": float(rel[sel].sum() / rel.size), "median_ratio": float(np.median(pred[sel] / truth[sel]))})
-    return rows
 
 
 def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, width: int,

@@ -15,8 +15,8 @@ time, one thread each, on two cores); their step times then say nothing about th
 changes floating-point rounding, so a seed's figure here is not bit-identical to the demo's.
 
 Usage:
-    python -m pipelines demo --out /tmp/demo            # once, for the caches and the synthetic drives
-    python bench/demo_seeds.py /tmp/demo --seeds 0 1 2 3 [--steps 600] [--batch 4] [--parallel 2] [--threads 1]
+    python -m pipelines demo --out runs/demo            # once, for the caches and the synthetic drives
+    python bench/studies/demo_seeds.py runs/demo --seeds 0 1 2 3 [--steps 600] [--batch 4] [--parallel 2] [--threads 1]
 """
 
 from __future__ import annotations

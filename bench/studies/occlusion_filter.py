@@ -9,7 +9,7 @@ four figures (precision and recall on both): the scan method's default
 the real artifacts more than 20% farther than the annotation (the clear ones). The
 cost of the default scan method is timed on the real frame.
 
-Usage: python bench/occlusion_filter.py [--synth DIR] [--sample ../shared/kitti_sample] [--top N]
+Usage: python bench/studies/occlusion_filter.py [--synth DIR] [--sample ../shared/kitti_sample] [--top N]
 """
 
 from __future__ import annotations
@@ -17,16 +17,83 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
+import numpy as np
+
+from kittiprep.audit.filter_eval import LabelledMap, clear_recall, real_maps, score, synthetic_maps
 from kittiprep.geometry import occlusion
+from kittiprep.geometry.occlusion import flag_occluded, scan_occlusion_maps
+from kittiprep.geometry.scan_mesh import MeshParams
 from kittiprep.io.layout import GROUNDTRUTH, DrivePaths, depth_maps
 from kittiprep.lidar_maps import project_frame
-from occlusion_eval.filter_eval import candidates, clear_recall, mesh_name, real_maps, score, synthetic_maps
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.drive import generate
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
+
+
+def hpr_flags(depth: np.ndarray, K: np.ndarray, radius_factor: float) -> np.ndarray:
+    """Pixels whose points open3d's hidden point removal finds hidden from the camera."""
+    import open3d as o3d
+
+    rows, cols = np.nonzero(depth > 0)
+    z = depth[rows, cols].astype(np.float64)
+    xyz = np.stack([(cols - K[0, 2]) * z / K[0, 0], (rows - K[1, 2]) * z / K[1, 1], z], 1)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    extent = float(np.linalg.norm(xyz.max(0) - xyz.min(0)))
+    _, visible = cloud.hidden_point_removal([0.0, 0.0, 0.0], extent * radius_factor)
+    hidden = np.ones(len(z), dtype=bool)
+    hidden[np.asarray(visible)] = False
+    flags = np.zeros(depth.shape, dtype=bool)
+    flags[rows[hidden], cols[hidden]] = True
+    return flags
+
+
+class SurfaceFlags:
+    """Memo of the scan method's flags: every surface of ``params`` for a map, computed in one pass."""
+
+    def __init__(self, params: Iterable[MeshParams]):
+        self.params = tuple(dict.fromkeys(params))
+        self._done: dict[int, tuple[LabelledMap, dict[MeshParams, np.ndarray]]] = {}
+
+    def __call__(self, m: LabelledMap, params: MeshParams) -> np.ndarray:
+        """(H, W) bool: the pixels of ``m`` whose points the surface built with ``params`` hides."""
+        if m.scan is None or m.calib is None:
+            raise ValueError("the scan method needs the map's scan and calibration (LabelledMap.scan, .calib)")
+        if id(m) not in self._done:  # the map is kept with its flags, so its id is not reused
+            _, hidden = scan_occlusion_maps(m.scan, m.calib, (m.cam,), m.motion, self.params)[m.cam]
+            self._done[id(m)] = (m, dict(zip(self.params, hidden)))
+        return self._done[id(m)][1][params]
+
+
+def mesh_name(p: MeshParams) -> str:
+    return f"mesh e={p.edge_ratio:g} s={p.skirt:g}"
+
+
+def candidates() -> dict[str, Callable[[LabelledMap], np.ndarray]]:
+    """The filters scored, by name."""
+    out: dict[str, Callable[[LabelledMap], np.ndarray]] = {}
+    for k in (3, 5, 7, 9):
+        for t in (0.1, 0.3, 0.5, 1.0):
+            for r in (0.0, 0.02, 0.05, 0.1):
+                out[f"window k={k} t={t} r={r}"] = lambda m, k=k, t=t, r=r: flag_occluded(m.depth, k, t, r)
+    for f in (100.0, 1000.0, 3000.0, 10000.0):
+        out[f"hpr radius={f:g}x"] = lambda m, f=f: hpr_flags(m.depth, m.K, f)
+    surfaces = [MeshParams(edge_ratio=e, skirt=s) for e in (0.05, 0.1) for s in (0.0, 0.5, 0.6, 0.75, 0.9, 1.0)]
+    flags = SurfaceFlags(surfaces)
+    for p in surfaces:
+        out[mesh_name(p)] = lambda m, p=p: flags(m, p)
+    for e in (0.05, 0.1):
+        for t in (0.3, 0.5):
+            for r in (0.02, 0.05):
+                for veto in (0.9, 1.0):
+                    for sure in (0.0, 0.5):
+                        pv, ps = MeshParams(edge_ratio=e, skirt=veto), MeshParams(edge_ratio=e, skirt=sure)
+                        name = f"window k=5 t={t} r={r} & {mesh_name(pv)} | s={sure:g}"
+                        out[name] = lambda m, t=t, r=r, pv=pv, ps=ps: (flag_occluded(m.depth, 5, t, r) & flags(m, pv)) | flags(m, ps)
+    return out
 
 
 def default_name() -> str:

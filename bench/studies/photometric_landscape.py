@@ -2,7 +2,7 @@
 
 On the held-out drive's cached stereo pairs (``WORK/cache/val.h5``: the images, the resolution
 and ``bf`` the trainer sees), the true inverse depth (the synthetic dense truth, sampled to the
-cache's size by the cache's nearest rule, :func:`kittiprep.cache.resize.sample_sparse_nearest`;
+cache's size by the cache's nearest rule, :func:`kitbase.resize.sample_sparse_nearest`;
 sky gets 1/200 m) warps the right image onto the left. For
 each depth bin, the inverse depth of that bin's pixels alone is multiplied by k (k > 1: nearer)
 and the mean per-pixel reconstruction error (:func:`semidepth.losses.photometric.reconstruction_error`
@@ -11,8 +11,8 @@ means the loss, at this resolution, points at the true depth of the bin; a flat 
 curve means the loss itself cannot teach that bin.
 
 Usage:
-    python -m pipelines demo --out /tmp/demo
-    python bench/photometric_landscape.py /tmp/demo
+    python -m pipelines demo --out runs/demo
+    python bench/studies/photometric_landscape.py runs/demo [--frames N]
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from kittiprep.cache.resize import sample_sparse_nearest
+from kitbase.resize import sample_sparse_nearest
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import SynthRoot, truth_depth_path
 from pipelines.demo import DEMO_TRAINING
@@ -67,14 +67,18 @@ def landscape(left: torch.Tensor, right: torch.Tensor, rho: torch.Tensor, bf: fl
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("work", type=Path, help="a finished demo's --out folder")
+    p.add_argument("--frames", type=int, default=None, help="score only the first N cached frames (default: all)")
     args = p.parse_args(argv)
+    if args.frames is not None and args.frames < 1:
+        p.error(f"--frames: expected at least 1, got {args.frames}")
     layout = SynthRoot(args.work / "synth")
     cache = CacheDataset(args.work / "cache" / "val.h5")
     census = RECIPES[DEMO_TRAINING.recipe].formulas.census
     sums = {b: np.zeros(len(SCALES)) for b in BINS_M}
     counts = {b: 0 for b in BINS_M}
     h, w = cache[0]["left"].shape[-2:]
-    for i in range(len(cache)):
+    frames = len(cache) if args.frames is None else min(args.frames, len(cache))
+    for i in range(frames):
         sample = cache[i]
         _, drive, frame = cache.frame_id(i)
         left, right = (to_float(sample[v])[None] for v in ("left", "right"))
@@ -86,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             if int(select.sum()) >= 10:
                 sums[(lo, hi)] += landscape(left, right, rho, float(sample["bf"]), select, census=census)
                 counts[(lo, hi)] += 1
-    print(f"{args.work / 'cache' / 'val.h5'}: {len(cache)} frames at {h} x {w}, census {census}; "
+    print(f"{args.work / 'cache' / 'val.h5'}: {frames} frames at {h} x {w}, census {census}; "
           "mean reconstruction error of the bin's pixels with their inverse depth x k\n")
     print("| true depth (m) | frames | " + " | ".join(f"k = {k:g}" for k in SCALES) + " | minimum at |")
     print("|---|---:|" + "---:|" * (len(SCALES) + 1))

@@ -1,15 +1,15 @@
 """How KITTI-like the synthetic world is: ``synth``, ``project`` and ``audit-occlusions`` on
 the default synthetic drive and on the real KITTI frame, side by side (prints a Markdown table).
 
-Targets (issue 13): deskewed overlap 50-65% (real 60.0% cam 2), artifact fraction 0.7-2%
+Targets (the real frame's figures): deskewed overlap 50-65% (real 60.0% cam 2), artifact fraction 0.7-2%
 (real 0.98% cam 2, 0.90% cam 3), annotated density in the lower rows 20-40%, ``synth`` of
 50 frames under a minute. The lower rows are the bottom half of the image (rows 188-374),
 where the LiDAR's view lies; the upper rows hold almost no annotation in either.
 
 Every stage runs as the user runs it, through the command line, so the time of ``synth``
-includes start-up. Time it on an idle machine (``flock -x /work/coord/cpu.lock`` here).
+includes start-up. Time it on an idle machine.
 
-Usage: python bench/synth.py [--out data/bench_synth] [--frames 50] [--seed 0] [--real ../shared/kitti_sample]
+Usage: python bench/studies/synth.py [--out data/bench_synth] [--frames 50] [--seed 0] [--real ../shared/kitti_sample]
        (extra ``synth`` options after ``--``, e.g. ``-- --no-moving-vehicles``)
 """
 
@@ -28,7 +28,7 @@ import numpy as np
 
 from kittiprep.io.images import read_depth_png
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DATE = "2011_09_26"
 LOWER_ROWS = slice(188, None)
 

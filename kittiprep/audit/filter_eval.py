@@ -1,15 +1,10 @@
-"""Scoring annotation-free occlusion filters (used by ``bench/occlusion_filter.py`` and the filter's tests).
+"""Scoring occlusion filters against labelled maps: the synthetic world's truth and the annotated maps.
 
-Candidates:
-
-- ``window``: :func:`kittiprep.geometry.occlusion.flag_occluded` (a point is occluded
-  when a point in the k x k window is nearer by more than t + r * depth);
-- ``hpr``: open3d's hidden point removal (Katz et al.) from the camera centre, with
-  the radius a multiple of the cloud's extent;
-- ``mesh``: the ray from the camera to the point hits the scan's own surface
-  (:mod:`kittiprep.geometry.scan_mesh`; e = continuity edge ratio, s = skirt fraction);
-- ``window & mesh | mesh``: the window's flags confirmed by a surface with wide skirts,
-  plus what a bare surface hides (:func:`kittiprep.geometry.occlusion.combine_flags`).
+A filter is a function of a :class:`LabelledMap` that returns the (H, W) bool pixels it
+flags as occlusion artifacts; :func:`score` pools its precision and recall over maps.
+The labels come from :mod:`kittiprep.audit.labels`. The defaults of
+:mod:`kittiprep.geometry.occlusion` were chosen with these scores
+(``bench/studies/occlusion_filter.py``), and the filter's tests hold them.
 """
 
 from __future__ import annotations
@@ -20,15 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from kittiprep.audit.labels import annotated_pixel_truth, load_visibility, precision_recall, synthetic_pixel_truth
 from kittiprep.calibration import Calibration
-from kittiprep.geometry.occlusion import flag_occluded, scan_occlusion_maps
-from kittiprep.geometry.scan_mesh import MeshParams
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import DepthMaps, truth_depth_path
 from kittiprep.lidar_maps import SweepMotion, project_frame
 from kittiprep.raw_drive import open_drive
-
-from .labels import annotated_pixel_truth, load_visibility, precision_recall, synthetic_pixel_truth
 
 CLEAR = 0.2  # an artifact farther than this fraction beyond the surface seen is "clear"
 
@@ -93,70 +85,10 @@ def real_maps(drive: Path, annotated: Path, frame: int, cams: Iterable[int] = (2
     return out
 
 
-def hpr_flags(depth: np.ndarray, K: np.ndarray, radius_factor: float) -> np.ndarray:
-    """Pixels whose points open3d's hidden point removal finds hidden from the camera."""
-    import open3d as o3d
-
-    rows, cols = np.nonzero(depth > 0)
-    z = depth[rows, cols].astype(np.float64)
-    xyz = np.stack([(cols - K[0, 2]) * z / K[0, 0], (rows - K[1, 2]) * z / K[1, 1], z], 1)
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
-    extent = float(np.linalg.norm(xyz.max(0) - xyz.min(0)))
-    _, visible = cloud.hidden_point_removal([0.0, 0.0, 0.0], extent * radius_factor)
-    hidden = np.ones(len(z), dtype=bool)
-    hidden[np.asarray(visible)] = False
-    flags = np.zeros(depth.shape, dtype=bool)
-    flags[rows[hidden], cols[hidden]] = True
-    return flags
-
-
-class SurfaceFlags:
-    """Memo of the scan method's flags: every surface of ``params`` for a map, computed in one pass."""
-
-    def __init__(self, params: Iterable[MeshParams]):
-        self.params = tuple(dict.fromkeys(params))
-        self._done: dict[int, tuple[LabelledMap, dict[MeshParams, np.ndarray]]] = {}
-
-    def __call__(self, m: LabelledMap, params: MeshParams) -> np.ndarray:
-        """(H, W) bool: the pixels of ``m`` whose points the surface built with ``params`` hides."""
-        if m.scan is None or m.calib is None:
-            raise ValueError("the scan method needs the map's scan and calibration (LabelledMap.scan, .calib)")
-        if id(m) not in self._done:  # the map is kept with its flags, so its id is not reused
-            _, hidden = scan_occlusion_maps(m.scan, m.calib, (m.cam,), m.motion, self.params)[m.cam]
-            self._done[id(m)] = (m, dict(zip(self.params, hidden)))
-        return self._done[id(m)][1][params]
-
-
-def mesh_name(p: MeshParams) -> str:
-    return f"mesh e={p.edge_ratio:g} s={p.skirt:g}"
-
-
-def candidates() -> dict[str, Callable[[LabelledMap], np.ndarray]]:
-    """The filters scored, by name."""
-    out: dict[str, Callable[[LabelledMap], np.ndarray]] = {}
-    for k in (3, 5, 7, 9):
-        for t in (0.1, 0.3, 0.5, 1.0):
-            for r in (0.0, 0.02, 0.05, 0.1):
-                out[f"window k={k} t={t} r={r}"] = lambda m, k=k, t=t, r=r: flag_occluded(m.depth, k, t, r)
-    for f in (100.0, 1000.0, 3000.0, 10000.0):
-        out[f"hpr radius={f:g}x"] = lambda m, f=f: hpr_flags(m.depth, m.K, f)
-    surfaces = [MeshParams(edge_ratio=e, skirt=s) for e in (0.05, 0.1) for s in (0.0, 0.5, 0.6, 0.75, 0.9, 1.0)]
-    flags = SurfaceFlags(surfaces)
-    for p in surfaces:
-        out[mesh_name(p)] = lambda m, p=p: flags(m, p)
-    for e in (0.05, 0.1):
-        for t in (0.3, 0.5):
-            for r in (0.02, 0.05):
-                for veto in (0.9, 1.0):
-                    for sure in (0.0, 0.5):
-                        pv, ps = MeshParams(edge_ratio=e, skirt=veto), MeshParams(edge_ratio=e, skirt=sure)
-                        name = f"window k=5 t={t} r={r} & {mesh_name(pv)} | s={sure:g}"
-                        out[name] = lambda m, t=t, r=r, pv=pv, ps=ps: (flag_occluded(m.depth, 5, t, r) & flags(m, pv)) | flags(m, ps)
-    return out
-
-
 def score(filter_fn: Callable[[LabelledMap], np.ndarray], maps: list[LabelledMap]) -> tuple[float, float, int]:
     """Precision and recall pooled over ``maps``, and the number of true artifacts."""
+    if not maps:
+        raise ValueError("score: expected at least one labelled map, got none")
     flags = np.concatenate([filter_fn(m)[m.scored] for m in maps])
     truth = np.concatenate([m.artifact[m.scored] for m in maps])
     return precision_recall(flags, truth, np.ones_like(truth))

@@ -1,25 +1,49 @@
-"""bench/photometric_landscape.py: the loss around a known disparity has its minimum at k = 1."""
+"""bench/studies/photometric_landscape.py, run as a script on the 12-frame synthetic drive's raw cache.
 
-import pytest
-import torch
+With the true inverse depth, the right view warps onto the left: the reconstruction error of
+every bin nearer than 40 m is least at k = 1 (no scaling) and grows on both sides. Beyond 40 m
+a disparity at 64 x 128 is under a pixel and the curve is flat (2 frames: minimum at k = 1.1).
+"""
 
-from bench.photometric_landscape import landscape
-from semidepth.losses.warp import reconstruct_left_from_right
+from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
 
-def test_a_known_shift_is_the_minimum():
-    torch.manual_seed(0)
-    right = torch.rand(1, 3, 16, 48)
-    bf, rho = 40.0, torch.full((1, 1, 16, 48), 0.1)  # a disparity of 4 pixels everywhere
-    left = reconstruct_left_from_right(right, bf * rho)
-    select = torch.zeros(1, 1, 16, 48, dtype=torch.bool)
-    select[..., 4:12, 12:40] = True  # away from the borders the warp leaves empty
-    values = landscape(left, right, rho, bf, select, scales=(0.5, 0.75, 1.0, 1.25, 1.5))
-    assert values[2] == pytest.approx(0.0, abs=1e-3)  # the census Charbonnier leaves (1e-6) ** 0.45 per pixel
-    assert min(values[:2] + values[3:]) > 0.05
+SCRIPT = Path(__file__).resolve().parents[2] / "bench" / "studies" / "photometric_landscape.py"
 
 
-def test_an_empty_selection_is_refused():
-    x = torch.rand(1, 3, 8, 8)
-    with pytest.raises(ValueError, match="at least one pixel"):
-        landscape(x, x, torch.full((1, 1, 8, 8), 0.1), 10.0, torch.zeros(1, 1, 8, 8, dtype=torch.bool))
+def _table(stdout: str) -> dict[str, list[float]]:
+    """``{bin: [error at each k]}`` from the printed table (the last column is the arg-min)."""
+    rows = {}
+    for line in stdout.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) > 3 and cells[0][:1].isdigit():
+            rows[cells[0]] = [float(c) for c in cells[2:-1]]
+    return rows
+
+
+def test_the_minimum_of_every_near_bin_is_at_the_true_depth(synth_drive, raw_cache, tmp_path):
+    cfg, _ = synth_drive
+    work = tmp_path / "demo"
+    (work / "cache").mkdir(parents=True)
+    (work / "synth").symlink_to(cfg.out)
+    (work / "cache" / "val.h5").symlink_to(raw_cache)
+    done = subprocess.run([sys.executable, str(SCRIPT), str(work), "--frames", "2"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "2 frames at 64 x 128" in done.stdout
+    rows = _table(done.stdout)
+    assert set(rows) >= {"5-10", "10-20", "20-40"}, done.stdout
+    scales = [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.25, 1.4, 1.6]
+    at_one = scales.index(1.0)
+    for name in ("5-10", "10-20", "20-40"):
+        values = rows[name]
+        assert len(values) == len(scales), (name, values)
+        assert min(range(len(values)), key=values.__getitem__) == at_one, (name, values)
+        assert values[0] > values[at_one] * 1.2 and values[-1] > values[at_one] * 1.2, (name, values)
+
+
+def test_a_bad_frame_count_is_refused(tmp_path):
+    done = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "--frames", "0"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "--frames: expected at least 1, got 0" in done.stderr

@@ -11,8 +11,8 @@ import pytest
 
 from kittiprep.agreement import AGREES, FARTHER, NEARER, UNSUPPORTED, classify, compare_maps
 from kittiprep.audit.config import AuditConfig
-from bench.occlusion_eval.filter_eval import synthetic_maps
-from bench.occlusion_eval.labels import annotated_pixel_truth, precision_recall
+from kittiprep.audit.filter_eval import synthetic_maps
+from kittiprep.audit.labels import annotated_pixel_truth, precision_recall
 from kittiprep.audit.run import run_audit
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, write_depth_png

@@ -6,7 +6,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from bench.occlusion_eval.filter_eval import clear_recall, real_maps, score, synthetic_maps
+from kittiprep.audit.filter_eval import clear_recall, real_maps, score, synthetic_maps
 from kittiprep.geometry import occlusion
 from kittiprep.geometry.projection import project_to_camera
 from kittiprep.geometry.scan_mesh import MeshParams, camera_centre, flag_occluded_points, ring_seam, scan_rings, zip_rings
@@ -165,8 +165,8 @@ def _default(m):
 
 def test_default_precision_recall_on_the_synthetic_drive(synth_drive):
     # Measured (seed 3, frames 5-6, 2117 artifacts): default P 0.759 R 0.778; window P 0.725 R 0.767;
-    # the surface alone with half skirts P 0.914 R 0.621. Lower recall than in the static world of
-    # before issue 13 (1511 artifacts, R 0.913 / 0.881 / 0.818): porous tree crowns and mixed edge
+    # the surface alone with half skirts P 0.914 R 0.621. Lower recall than in the former static world
+    # (1511 artifacts, R 0.913 / 0.881 / 0.818): porous tree crowns and mixed edge
     # returns add occluded points that the scan's own surface cannot reveal, as on real data.
     cfg, _ = synth_drive
     maps = synthetic_maps(cfg.out / "raw" / cfg.date / cfg.drive_name, cfg.out / "truth" / cfg.drive_name, [5, 6])
@@ -181,7 +181,7 @@ def test_default_precision_recall_on_the_synthetic_drive(synth_drive):
 
 def test_default_precision_recall_on_the_real_frame(kitti_sample):
     # Measured (212 artifacts, 82 of them > 20% farther): default P 0.509 R 0.509 (108 of 212),
-    # window P 0.462 R 0.538. The 0.8 / 0.8 target is not reached on this frame (bench/occlusion_filter.py).
+    # window P 0.462 R 0.538. The 0.8 / 0.8 target is not reached on this frame (bench/studies/occlusion_filter.py).
     maps = real_maps(kitti_sample / SAMPLE_DRIVE, kitti_sample / SAMPLE_ANNOTATED, 5)
     precision, recall, positives = score(_default, maps)
     assert positives == 212

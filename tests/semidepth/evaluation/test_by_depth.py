@@ -1,9 +1,9 @@
-"""bench/demo_error_by_depth.py: the per-depth-bin split of the dense Abs Rel, on hand values."""
+"""error_by_depth: the per-depth-bin split of the dense Abs Rel, on hand values."""
 
 import numpy as np
 import pytest
 
-from bench.demo_error_by_depth import error_by_depth
+from semidepth.evaluation.by_depth import error_by_depth
 
 
 def test_bins_shares_contributions_and_ratios_by_hand():
@@ -33,3 +33,5 @@ def test_bad_input_is_refused():
         error_by_depth(np.ones(3), np.ones(4))
     with pytest.raises(ValueError, match="increasing"):
         error_by_depth(np.ones(3), np.ones(3), bins=(0.0, 10.0, 5.0))
+    with pytest.raises(ValueError, match="> 0 m"):
+        error_by_depth(np.ones(2), np.array([1.0, 0.0]))

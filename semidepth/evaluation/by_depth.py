@@ -1,0 +1,49 @@
+"""The error of a depth prediction split by true depth: which distances make the pooled Abs Rel.
+
+A network's pooled Abs Rel says how wrong it is, not where: :func:`error_by_depth` splits it
+into depth bins (each bin's share of the pixels, its own Abs Rel, its contribution to the
+pooled figure and its median ratio predicted / true), optionally within a region (e.g. within
+or above the LiDAR's reach, :func:`semidepth.evaluation.evaluate.beyond_lidar_region`), so that
+the rows of a split add up to the whole's. ``bench/studies/demo_error_by_depth.py`` prints it
+for a demo network.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BINS_M = (0.0, 5.0, 10.0, 20.0, 40.0, 80.0)  # bin edges (m), up to the evaluation's cap
+
+
+def error_by_depth(pred: np.ndarray, truth: np.ndarray, select: np.ndarray | None = None,
+                   bins: tuple[float, ...] = BINS_M) -> list[dict]:
+    """Per-bin statistics of pooled pixels.
+
+    Args:
+        pred: (N,) predicted depth (m), already clamped to the evaluation range.
+        truth: (N,) true depth (m), all valid (> 0).
+        select: optional (N,) bool: only these pixels are binned (shares and contributions
+            stay fractions of all N pixels, so a split's rows add up to the whole's).
+        bins: increasing bin edges (m); a pixel with true depth in [lo, hi) belongs to a bin.
+
+    Returns:
+        One dict per non-empty bin: ``lo``, ``hi``, ``share`` (of the N pixels), ``abs_rel``,
+        ``contrib`` (the bin's sum of |pred - truth| / truth over N) and ``median_ratio``.
+    """
+    if pred.shape != truth.shape or pred.ndim != 1 or (select is not None and select.shape != pred.shape):
+        raise ValueError(f"pred, truth (and select): expected (N,) arrays, got {pred.shape}, {truth.shape}"
+                         f"{'' if select is None else f' and {select.shape}'}")
+    if len(bins) < 2 or any(b >= a for a, b in zip(bins[1:], bins[:-1])):
+        raise ValueError(f"bins: expected at least two increasing edges, got {bins}")
+    if truth.size and not (truth > 0).all():
+        raise ValueError(f"truth: expected depths > 0 m, got a minimum of {truth.min():g}")
+    rel = np.abs(pred - truth) / truth
+    rows = []
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        sel = (truth >= lo) & (truth < hi)
+        if select is not None:
+            sel &= select
+        if sel.any():
+            rows.append({"lo": lo, "hi": hi, "share": float(sel.mean()), "abs_rel": float(rel[sel].mean()),
+                         "contrib": float(rel[sel].sum() / rel.size), "median_ratio": float(np.median(pred[sel] / truth[sel]))})
+    return rows
