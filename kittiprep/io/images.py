@@ -18,7 +18,6 @@ from kitbase.errors import KittiFormatError
 from kitbase.atomic import write_bytes_atomic
 
 DEPTH_SCALE = 256.0
-MAX_PNG_DEPTH = 65535 / DEPTH_SCALE
 
 
 def _atomic_imwrite(path: Path, image: np.ndarray, params: tuple[int, ...] = ()) -> None:
