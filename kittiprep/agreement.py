@@ -20,14 +20,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from kitbase.metrics import DepthMetrics, depth_metrics
+from kitbase.protocol import MAX_DEPTH_M as MAX_DEPTH
+from kitbase.protocol import MIN_DEPTH_M as MIN_DEPTH
 
 EMPTY, AGREES, FARTHER, NEARER, UNSUPPORTED = 0, 1, 2, 3, 4
 CLASS_NAMES = {AGREES: "agrees", FARTHER: "farther", NEARER: "nearer", UNSUPPORTED: "unsupported"}
 CODES = {"0": "no raw point (within the depth range)", "1": "agrees", "2": "farther = occlusion artifact", "3": "nearer", "4": "unsupported (no annotation)"}
-# Defaults of the comparison (the paper caps depth at 80 m).
+# Defaults of the comparison (the depth range is the evaluation protocol's: kitbase.protocol).
 THRESHOLD = 0.05
-MIN_DEPTH = 1e-3
-MAX_DEPTH = 80.0
 
 
 def classify(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD) -> np.ndarray:

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import SCHEMA_VERSION
-from kittiprep.io.splits import FrameRef, Split, discover_frames, read_split
+from kittiprep.io.frame_selection import find_frames, selected_refs
+from kittiprep.io.splits import FrameRef
 from kittiprep.cache.targets import LidarInputs
 from kittiprep.calibration import Calibration, load_calibration
 from kitbase.errors import KittiFormatError
@@ -129,19 +130,6 @@ def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -
     return ""
 
 
-def _select(cfg: CacheConfig) -> tuple[list[FrameRef], dict]:
-    if not cfg.raw.is_dir():
-        raise KittiFormatError(cfg.raw, "raw data root does not exist")
-    if cfg.split is not None:
-        split: Split = read_split(cfg.split)
-        selection = {"split": str(cfg.split.resolve()), "format": split.format, "lines": split.lines,
-                     "duplicates": split.duplicates, "frames": len(split.frames)}
-        return list(split.frames), selection
-    frames = discover_frames(cfg.raw, cfg.drives, cfg.image_ext)
-    selection = {"drives": list(cfg.drives) or "all drives under the raw root", "frames": len(frames)}
-    return frames, selection
-
-
 def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration, image_ext: str) -> DriveContext:
     """The drive's LiDAR inputs: the opened drive, or the projected maps (their ``meta.json``
     checked against the request), and the audit's flags."""
@@ -174,24 +162,16 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
     """
     if cfg.annotated is not None and not cfg.annotated.is_dir():
         raise KittiFormatError(cfg.annotated, "annotated maps' root does not exist")
-    refs, selection = _select(cfg)
+    refs, selection = selected_refs(cfg.raw, cfg.split, cfg.drives, cfg.image_ext)
+    found, lacking = find_frames(cfg.raw, refs, COLOR_CAMS, cfg.image_ext)  # the rule evaluation uses too
+    missing = {ref.key: reason for ref, reason in lacking}
     calibs: dict[str, Calibration] = {}
     drives: dict[str, DriveContext] = {}
     layouts: dict[str, DrivePaths] = {}
-    samples, missing = [], {}
-    for ref in refs:
-        if ref.drive not in layouts:
-            layouts[ref.drive] = DrivePaths.in_raw(cfg.raw, ref.date, ref.drive, cfg.image_ext, COLOR_CAMS)
-        paths = layouts[ref.drive]
-        root = paths.root
-        if not root.is_dir():
-            missing[ref.key] = "drive not in the raw root"
-            continue
-        images = (paths.image(2, ref.frame), paths.image(3, ref.frame))
-        lacking = [f"no image_0{cam}" for cam, image in zip(COLOR_CAMS, images) if not image.is_file()]
-        if lacking:
-            missing[ref.key] = ", ".join(lacking)
-            continue
+    samples = []
+    for frame in found:
+        ref, paths, images = frame.ref, frame.paths, frame.images
+        root = layouts.setdefault(ref.drive, paths).root
         if ref.date not in calibs:
             calibs[ref.date] = load_calibration(root.parent)
         size = calibs[ref.date].image_size
@@ -219,6 +199,7 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
         elif ref.drive not in drives:
             drives[ref.drive] = DriveContext(calibs[ref.date])
         samples.append(PlannedSample(ref, images, annotated))
+    missing = {ref.key: missing[ref.key] for ref in refs if ref.key in missing}  # in selection order
     if not samples:
         first = next(iter(missing.items()), None)
         raise ValueError(f"no frame to cache: none of the {len(refs)} selected frames has {cfg.source} targets and images"

@@ -42,6 +42,8 @@ class FrameRef:
         frame: frame index.
         subset: ``train`` or ``val`` where the split names the annotated maps' folder, else None.
         line: line of the split file that first names it (0 = not from a split).
+        cams: the cameras its lines name, in order (``l`` is camera 2, ``r`` camera 3; a
+            line without a side and a four-column line name camera 2).
     """
 
     date: str
@@ -49,6 +51,7 @@ class FrameRef:
     frame: int
     subset: str | None = field(default=None, compare=False)
     line: int = field(default=0, compare=False)
+    cams: tuple[int, ...] = field(default=(2,), compare=False)
 
     @property
     def key(self) -> str:
@@ -96,7 +99,7 @@ def _monodepth2_line(parts: list[str], where: str) -> FrameRef:
         raise ValueError(f"{where}: frame index is not a number: {parts[1]!r}")
     if len(parts) == 3 and parts[2] not in ("l", "r"):
         raise ValueError(f"{where}: side must be 'l' or 'r', got {parts[2]!r}")
-    return FrameRef(m["date"], m["drive"], int(parts[1]))
+    return FrameRef(m["date"], m["drive"], int(parts[1]), cams=(3,) if parts[2:] == ["r"] else (2,))
 
 
 def _semidepth_line(parts: list[str], where: str) -> FrameRef:
@@ -137,7 +140,9 @@ def parse_split_text(text: str, path: str | Path = "<string>") -> Split:
             ref = (_semidepth_line if kind == "semidepth" else _monodepth2_line)(parts, f"line {lineno}")
         except ValueError as exc:
             raise KittiFormatError(path, str(exc)) from None
-        frames.setdefault((ref.drive, ref.frame), replace(ref, line=lineno))
+        first = frames.setdefault((ref.drive, ref.frame), replace(ref, line=lineno))
+        if ref.cams[0] not in first.cams:  # the frame's other side
+            frames[(ref.drive, ref.frame)] = replace(first, cams=first.cams + ref.cams)
     if fmt is None:
         raise KittiFormatError(path, "split file names no frame")
     return Split(Path(path), fmt, tuple(frames.values()), lines, lines - len(frames))

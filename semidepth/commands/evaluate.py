@@ -28,31 +28,31 @@ def run(args: argparse.Namespace) -> int:
     print(report.table())
     if args.post_process:
         print("predictions post-processed (Monodepth's flip blend); the paper's Table 1 and its released test code score the image alone")
-    if missing:
-        print(f"{len(missing)} frames of the split have no annotated map and were not scored")
+    for line in report.missing_lines():
+        print(line)
     if args.out:
         print(f"metrics: {args.out}")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from kitbase.protocol import CROPS, DEFAULT_CROP, MAX_DEPTH_M, MIN_DEPTH_M
     from kittiprep.commands.common import add_image_ext_option
-    from semidepth.commands.predict import add_post_process_option
+    from semidepth.commands.predict import add_model_options, add_post_process_option
 
     p = sub.add_parser("evaluate", help="score a trained network on the Eigen split (or a cache) with the standard metrics")
-    p.add_argument("--checkpoint", required=True, help="RUN_DIR/checkpoints/*.pt or a model file")
+    p.add_argument("--checkpoint", required=True, help="a model file (RUN_DIR/depth_net.pt) or a training checkpoint "
+                                                       "(RUN_DIR/checkpoint.pt); both run the network at its training size")
     p.add_argument("--cache", default=None, help="test cache (kittiprep cache); truth from its provenance")
     p.add_argument("--raw", default=None, help="KITTI raw root")
     p.add_argument("--annotated", default=None, help="annotated depth root ({train,val}/<drive>/proj_depth/groundtruth)")
     p.add_argument("--split", default=None, help="split file (monodepth2 or SemiDepth 4-column format)")
     p.add_argument("--truth", default=None, help="synthetic world only: truth root with <drive>/depth/image_02 (dense truth)")
     add_image_ext_option(p)
-    p.add_argument("--crop", choices=["garg", "eigen", "none"], default="garg")
-    p.add_argument("--min-depth", type=float, default=1e-3)
-    p.add_argument("--max-depth", type=float, default=80.0)
-    p.add_argument("--height", type=int, default=None, help="network input height (default: from the checkpoint)")
-    p.add_argument("--width", type=int, default=None)
-    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where the network runs (default auto: CUDA when present)")
+    p.add_argument("--crop", choices=CROPS, default=DEFAULT_CROP)
+    p.add_argument("--min-depth", type=float, default=MIN_DEPTH_M, help=f"scored depth range, metres (default {MIN_DEPTH_M:g})")
+    p.add_argument("--max-depth", type=float, default=MAX_DEPTH_M, help=f"(default {MAX_DEPTH_M:g})")
+    add_model_options(p)
     add_post_process_option(p)
     p.add_argument("--out", default=None, help="write metrics JSON here")
     p.add_argument("--quiet", action="store_true")

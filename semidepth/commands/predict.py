@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from semidepth.device import DEVICES
+
 
 def run(args: argparse.Namespace) -> int:
     from semidepth.evaluation.inference import load_inference_model
@@ -28,6 +30,14 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_model_options(p: argparse.ArgumentParser) -> None:
+    """``--height``, ``--width`` and ``--device``, shared by ``predict`` and ``evaluate``."""
+    p.add_argument("--height", type=int, default=None, help="network input height (default: the size the model file says "
+                                                            "it was trained at)")
+    p.add_argument("--width", type=int, default=None, help="network input width (default: the model file's)")
+    p.add_argument("--device", choices=DEVICES, default="auto", help="where the network runs (default auto: CUDA when present)")
+
+
 def add_post_process_option(p: argparse.ArgumentParser) -> None:
     """``--post-process``, shared by ``predict`` and ``evaluate``."""
     p.add_argument("--post-process", action="store_true",
@@ -38,11 +48,9 @@ def add_post_process_option(p: argparse.ArgumentParser) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("predict", help="depth for images of any size (KITTI uint16 PNG + a colour picture)")
     p.add_argument("images", nargs="+")
-    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--checkpoint", required=True, help="a model file (RUN_DIR/depth_net.pt) or a training checkpoint (RUN_DIR/checkpoint.pt)")
     p.add_argument("--out", required=True, help="folder for <stem>_depth.png and <stem>_color.png (two inputs with one stem are refused)")
-    p.add_argument("--height", type=int, default=None)
-    p.add_argument("--width", type=int, default=None)
-    p.add_argument("--max-depth", type=float, default=80.0)
-    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where the network runs (default auto: CUDA when present)")
+    add_model_options(p)
+    p.add_argument("--max-depth", type=float, default=None, help="depth cap in metres (default: the model file's depth range)")
     add_post_process_option(p)
     p.set_defaults(func=run)

@@ -8,42 +8,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from kitbase.metrics import METRIC_NAMES, DepthMetrics, depth_metrics
+from kitbase.protocol import CROPS, DEFAULT_CROP, MAX_DEPTH_M, MIN_DEPTH_M, check_depth_range, crop_mask
 
-# Garg et al. (ECCV 2016); used by Monodepth, SemiDepth and most stereo-trained work.
-GARG = (0.40810811, 0.99189189, 0.03594771, 0.96405229)
-# Eigen et al. (NIPS 2014).
-EIGEN = (0.3324324, 0.91351351, 0.0359477, 0.96405229)
-CROPS = ("garg", "eigen", "none")
-
-
-def crop_mask(height: int, width: int, crop: str) -> np.ndarray:
-    """(H, W) bool mask of the pixels evaluated under ``crop`` (``garg``, ``eigen`` or ``none``)."""
-    if crop not in CROPS:
-        raise ValueError(f"crop: expected one of {CROPS}, got {crop!r}")
-    mask = np.zeros((height, width), dtype=bool)
-    if crop == "none":
-        mask[:] = True
-        return mask
-    top, bottom, left, right = GARG if crop == "garg" else EIGEN
-    mask[int(top * height) : int(bottom * height), int(left * width) : int(right * width)] = True
-    return mask
+__all__ = ["CROPS", "EvalSettings", "beyond_lidar_region", "crop_mask", "evaluate_image", "format_table", "scored_pixels"]
 
 PAPER_TABLE1 = {"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}
 
 
 @dataclass(frozen=True)
 class EvalSettings:
-    """The protocol: crop, depth range (the paper: Garg crop, 80 m cap)."""
+    """The protocol: crop, depth range (the paper: Garg crop, 80 m cap; :mod:`kitbase.protocol`)."""
 
-    crop: str = "garg"
-    min_depth: float = 1e-3
-    max_depth: float = 80.0
+    crop: str = DEFAULT_CROP
+    min_depth: float = MIN_DEPTH_M
+    max_depth: float = MAX_DEPTH_M
 
     def __post_init__(self) -> None:
         if self.crop not in CROPS:
             raise ValueError(f"crop: expected one of {CROPS}, got {self.crop!r}")
-        if not 0 < self.min_depth < self.max_depth:
-            raise ValueError(f"depth range: expected 0 < min < max, got {self.min_depth} .. {self.max_depth}")
+        check_depth_range(self.min_depth, self.max_depth)
 
 
 def scored_pixels(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

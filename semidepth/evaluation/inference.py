@@ -1,4 +1,8 @@
-"""A trained DepthNet for inference: loading it from a checkpoint, running it on images of any size.
+"""A trained DepthNet for inference: loading it from a model file, running it on images of any size.
+
+The model file (:mod:`semidepth.models.model_file`: ``RUN_DIR/depth_net.pt``, or the one a
+training checkpoint embeds) says at which size the network was trained and to which depth
+range its maps are clamped; inference runs it at that size unless told otherwise.
 
 Optionally with Monodepth's post-processing (Godard et al., CVPR 2017, section 4): the network
 also sees the mirrored image, and its prediction, mirrored back, is blended with the plain
@@ -18,13 +22,11 @@ import cv2
 import numpy as np
 import torch
 
-from semidepth.models import DepthNet
-from semidepth.models.depth_net import CHECKPOINT_FORMAT as MODEL_FORMAT
-from semidepth.models.depth_net import CHECKPOINT_VERSION as MODEL_VERSION
-from semidepth.models.depth_net import depth_net_from_payload
-from semidepth.models.torch_files import load_torch_file, require_format
-from semidepth.train.checkpoint import FORMAT as TRAIN_FORMAT
-from semidepth.train.distributed import resolve_device
+from kitbase.protocol import MAX_DEPTH_M, MIN_DEPTH_M
+from kitbase.resize import resize_rgb
+from semidepth.device import resolve_device
+from semidepth.models import DepthNet, ModelDescription, read_model_file
+from semidepth.models.model_file import require_description
 
 
 # Monodepth's blend: the outer 5% of the width from one prediction alone, a linear ramp to
@@ -34,47 +36,62 @@ POST_PROCESS_BORDER = 0.05
 
 @dataclass(frozen=True)
 class InferenceModel:
-    """A network in eval mode, the input size it was trained at, the device it is on, and
-    whether its predictions are post-processed (:func:`post_process_inverse_depth`)."""
+    """A network in eval mode, the input size it runs at, the device it is on, whether its
+    predictions are post-processed (:func:`post_process_inverse_depth`), and its model
+    file's description (None for a version-1 file run at a size given by hand)."""
 
     model: DepthNet
     height: int
     width: int
     device: torch.device = torch.device("cpu")
     post_process: bool = False
+    description: ModelDescription | None = None
+
+    @property
+    def depth_range(self) -> tuple[float, float]:
+        """(min, max) metres its depth maps are clamped to: the model file's, else the protocol's."""
+        if self.description is None:
+            return MIN_DEPTH_M, MAX_DEPTH_M
+        return self.description.min_depth, self.description.max_depth
 
     def describe(self) -> dict:
-        """What a report records of how the predictions were made."""
-        return {"height": self.height, "width": self.width, "post_process": self.post_process}
+        """What a report records of how the predictions were made (and of the network)."""
+        out: dict = {"height": self.height, "width": self.width, "post_process": self.post_process,
+                     "encoder": self.model.config.encoder}
+        if self.description is not None:
+            d = self.description
+            out["model"] = {"trained_at": [d.height, d.width], "depth_range": [d.min_depth, d.max_depth],
+                            "recipe": d.recipe, "cache": d.cache}
+        return out
 
 
 def load_inference_model(path: str | Path, height: int | None = None, width: int | None = None,
                          device: str | torch.device = "auto", post_process: bool = False) -> InferenceModel:
-    """Load ``path``: a ``semidepth train`` checkpoint (``RUN_DIR/checkpoint.pt``), or a
-    file written by :func:`semidepth.models.save_depth_net`. Only ``torch.load(weights_only=True)``.
+    """Load a model file (``RUN_DIR/depth_net.pt``) or a training checkpoint
+    (``RUN_DIR/checkpoint.pt``, which embeds the same model file); both give the same
+    network at the same size. Only ``torch.load(weights_only=True)``.
 
     Args:
-        height, width: input size; default: the training resolution recorded in a
-            checkpoint, else 256 x 512.
+        height, width: input size; default: the size it was trained at (the model file's).
         device: ``"auto"`` (CUDA when available), ``"cpu"``, ``"cuda"`` or a torch device.
         post_process: blend with the mirrored image's prediction (:func:`post_process_inverse_depth`).
 
     Raises:
         FileNotFoundError: no such file.
-        CheckpointError: neither a training checkpoint nor a DepthNet file, or damaged.
+        CheckpointError: neither a model file nor a training checkpoint, or damaged.
+        OldModelFileError: a version-1 model file (it does not record its training size)
+            without both ``height`` and ``width``.
+        DeviceUnavailableError: ``"cuda"`` without a GPU.
     """
     path = Path(path)
-    payload = load_torch_file(path, "cpu")
-    config = {}
-    if isinstance(payload, dict) and payload.get("format") == TRAIN_FORMAT:
-        config = payload.get("config", {}) or {}
-        payload = payload.get("model")
-    payload = require_format(path, payload, MODEL_FORMAT, MODEL_VERSION)
-    model = depth_net_from_payload(path, payload)
-    where = resolve_device(device) if isinstance(device, str) and device in ("auto", "cpu", "cuda") else torch.device(device)
-    model.to(where).eval()
-    return InferenceModel(model, int(height or config.get("height", 256)), int(width or config.get("width", 512)), where,
-                          post_process)
+    where = resolve_device(device)
+    model_file = read_model_file(path, "cpu")
+    description = model_file.description
+    if description is None and (height is None or width is None):
+        require_description(path, model_file)
+    height = int(height or description.height)
+    width = int(width or description.width)
+    return InferenceModel(model_file.net.to(where).eval(), height, width, where, post_process, description)
 
 
 def post_process_inverse_depth(rho: torch.Tensor, rho_of_mirrored: torch.Tensor, border: float = POST_PROCESS_BORDER) -> torch.Tensor:
@@ -126,7 +143,7 @@ def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: 
         raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
     h0, w0 = rgb.shape[:2]
     model.eval()
-    small = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+    small = resize_rgb(rgb, height, width)
     x = torch.from_numpy(small).permute(2, 0, 1)[None].float().div_(255.0).to(device)
     if post_process:
         both = model(torch.cat([x, x.flip(-1)]))[0][:, 0].float()
@@ -141,6 +158,6 @@ def predict_with(net: InferenceModel, rgb: np.ndarray) -> np.ndarray:
     return predict_inverse_depth(net.model, rgb, net.height, net.width, net.device, net.post_process)
 
 
-def depth_from_inverse(rho: np.ndarray, min_depth: float = 1e-3, max_depth: float = 80.0) -> np.ndarray:
+def depth_from_inverse(rho: np.ndarray, min_depth: float = MIN_DEPTH_M, max_depth: float = MAX_DEPTH_M) -> np.ndarray:
     """Metric depth 1 / rho clamped to ``[min_depth, max_depth]`` (stereo scale: no median scaling)."""
     return np.clip(1.0 / np.maximum(rho, 1e-12), min_depth, max_depth).astype(np.float32)

@@ -38,8 +38,12 @@ def output_paths(images: list[Path], out: Path) -> list[tuple[Path, Path]]:
     return [(out / f"{image.stem}_depth.png", out / f"{image.stem}_color.png") for image in images]
 
 
-def predict_images(net: InferenceModel, images: list[Path], out: Path, max_depth: float = 80.0) -> list[tuple[Path, Path]]:
+def predict_images(net: InferenceModel, images: list[Path], out: Path, max_depth: float | None = None) -> list[tuple[Path, Path]]:
     """Write ``<stem>_depth.png`` (uint16, depth * 256, KITTI encoding) and ``<stem>_color.png``.
+
+    Args:
+        max_depth: the depth cap in metres (default: the model file's depth range,
+            :attr:`InferenceModel.depth_range`).
 
     Returns:
         The written (depth, picture) paths per image.
@@ -49,13 +53,15 @@ def predict_images(net: InferenceModel, images: list[Path], out: Path, max_depth
     """
     if not out.is_dir():
         raise FileNotFoundError(f"{out}: output folder does not exist")
+    min_depth, cap = net.depth_range
+    max_depth = cap if max_depth is None else max_depth
     written = []
     for image, (depth_path, color_path) in zip(images, output_paths(images, out)):
         if (depth_path, color_path) in written:  # the same file given twice
             continue
         rgb = read_rgb(image)
         rho = predict_with(net, rgb)
-        write_depth_png(depth_path, depth_from_inverse(rho, 1e-3, max_depth))
+        write_depth_png(depth_path, depth_from_inverse(rho, min_depth, max_depth))
         write_rgb(color_path, colorize_inverse_depth(rho))
         written.append((depth_path, color_path))
     return written

@@ -12,23 +12,32 @@ from tqdm import tqdm
 
 from kitbase.atomic import write_text_atomic
 from kitbase.errors import KittiFormatError
+from kittiprep.io.frame_selection import find_frames, selected_refs
 from kittiprep.io.images import read_depth_png, read_rgb
-from kittiprep.io.layout import AUTO, DrivePaths, annotated_maps, truth_depth_path
+from kittiprep.io.layout import AUTO, annotated_maps, truth_depth_path
+from kittiprep.io.splits import FrameRef
 from kitbase.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, evaluate_image, format_table
 from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_with
 
-CAM = 2  # the left colour camera is evaluated
+SIDES = {2: "l", 3: "r"}  # monodepth2's names of the left (camera 2) and right (camera 3) image
+NO_GROUND_TRUTH = "no annotated map"
 
 
 @dataclass(frozen=True)
 class EvalItem:
-    """One test image: its left image, sparse truth and (synthetic world only) dense truth."""
+    """One test image: its camera's image, sparse truth and (synthetic world only) dense truth.
+
+    Attributes:
+        name: ``<date>/<drive> <frame> <l|r>``.
+        cam: 2 (left) or 3 (right): the image and both truths are that camera's.
+    """
 
     name: str
     image: Path
     gt: Path
     dense: Path | None = None
+    cam: int = 2
 
 
 @dataclass
@@ -40,7 +49,7 @@ class EvalReport:
     settings: EvalSettings
     inference: dict = field(default_factory=dict)
     per_image: list[dict] = field(default_factory=list)
-    missing: list[str] = field(default_factory=list)
+    missing: dict[str, str] = field(default_factory=dict)
     means: dict[str, DepthMetrics] = field(default_factory=dict)
 
     def table(self) -> str:
@@ -50,94 +59,106 @@ class EvalReport:
         return sum(1 for r in self.per_image if key in r)
 
     def to_json(self) -> dict:
-        return {"settings": vars(self.settings), "inference": self.inference, "images": len(self.per_image), "missing_ground_truth": self.missing,
+        return {"settings": vars(self.settings), "inference": self.inference, "images": len(self.per_image),
+                "missing": self.missing, "missing_ground_truth": [k for k, v in self.missing.items() if v == NO_GROUND_TRUTH],
                 "mean": {k: v.as_dict() for k, v in self.means.items()}, "per_image": self.per_image}
 
-
-class DriveLayouts:
-    """The :class:`DrivePaths` of a raw root's drives, the image extension found once per drive."""
-
-    def __init__(self, raw: Path, image_ext: str = AUTO) -> None:
-        self.raw, self.image_ext, self._known = raw, image_ext, {}
-
-    def __call__(self, date: str, drive: str) -> DrivePaths:
-        if drive not in self._known:
-            self._known[drive] = DrivePaths.in_raw(self.raw, date, drive, self.image_ext, (CAM,))
-        return self._known[drive]
+    def missing_lines(self) -> list[str]:
+        """What a user reads of the images not scored: a count per reason, and a few names."""
+        by_reason: dict[str, list[str]] = {}
+        for name, reason in self.missing.items():
+            by_reason.setdefault(reason, []).append(name)
+        return [f"{len(names)} images not scored, {reason}: " + ", ".join(names[:3]) + (" ..." if len(names) > 3 else "")
+                for reason, names in by_reason.items()]
 
 
-def frame_item(paths: DrivePaths, annotated: Path, truth: Path | None, frame: int, name: str, missing_image: str,
-               subset: str | None = None) -> EvalItem | None:
-    """One frame's left image (``.png`` or ``.jpg``, as ``paths`` says), annotated map (in
-    ``train/`` or ``val/``, or ``subset``) and dense truth; None where it has no annotated map.
+def image_name(ref: FrameRef, cam: int) -> str:
+    """``<date>/<drive> <frame> <l|r>``: a frame's image of ``cam``, as a monodepth2 split line names it."""
+    return f"{ref.key} {SIDES[cam]}"
+
+
+def eval_items(raw: Path, annotated: Path, refs: list[FrameRef], truth: Path | None = None,
+               image_ext: str = AUTO) -> tuple[list[EvalItem], dict[str, str]]:
+    """The images of ``refs`` (each frame's cameras, ``FrameRef.cams``) that have an image and
+    an annotated map, and the others by :func:`image_name` with the reason.
+
+    The frames' images are found by :func:`kittiprep.io.frame_selection.find_frames` (the rule
+    the cache's plan uses too); the annotated map of camera ``c`` is looked for in ``train/``
+    or ``val/`` (or the split's subset), the dense truth (synthetic world) beside it.
+    """
+    per_image = [replace(ref, cams=(cam,)) for ref in refs for cam in ref.cams]
+    found, lacking = find_frames(raw, per_image, None, image_ext)
+    missing = {image_name(ref, ref.cams[0]): reason for ref, reason in lacking}
+    items = []
+    for frame in found:
+        ref, cam = frame.ref, frame.cams[0]
+        gt = annotated_maps(annotated, ref.drive, ref.frame, (cam,), ref.subset)
+        if gt is None:
+            missing[image_name(ref, cam)] = NO_GROUND_TRUTH
+            continue
+        dense = truth_depth_path(truth, ref.drive, cam, ref.frame) if truth else None
+        items.append(EvalItem(image_name(ref, cam), frame.image(cam), gt[0], dense if dense is not None and dense.is_file() else None, cam))
+    order = {image_name(ref, ref.cams[0]): i for i, ref in enumerate(per_image)}
+    return items, dict(sorted(missing.items(), key=lambda kv: order[kv[0]]))
+
+
+def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) -> None:
+    """Refuse a selection with no image to score, in one line naming ``source`` and an example.
 
     Raises:
-        KittiFormatError: the image does not exist (``missing_image`` says who named it).
+        ValueError: ``items`` is empty.
     """
-    image = paths.image(CAM, frame)
-    if not image.is_file():
-        raise KittiFormatError(image, missing_image)
-    drive = paths.name
-    gt = annotated_maps(annotated, drive, frame, (CAM,), subset)
-    if gt is None:
-        return None
-    dense = truth_depth_path(truth, drive, CAM, frame) if truth else None
-    return EvalItem(name, image, gt[0], dense if dense is not None and dense.is_file() else None)
-
-
-def _collect(frames) -> tuple[list[EvalItem], list[str]]:
-    items, missing = [], []
-    for name, item in frames:
-        (missing.append(name) if item is None else items.append(item))
-    return items, missing
+    if not items:
+        first = next(iter(missing.items()), None)
+        raise ValueError(f"{source}: none of its {len(missing)} images has an image and ground truth to score"
+                         + (f" (e.g. {first[0]}: {first[1]})" if first else ""))
 
 
 def items_from_split(raw: Path, annotated: Path, split_file: Path, truth: Path | None = None,
-                     image_ext: str = AUTO) -> tuple[list[EvalItem], list[str]]:
-    """Test images of a split file with an annotated map; the others are returned by name."""
-    from kittiprep.io.splits import read_split
+                     image_ext: str = AUTO) -> tuple[list[EvalItem], dict[str, str]]:
+    """The images a split file names (``l``: camera 2, ``r``: camera 3; a frame named twice is
+    scored on both) that exist with an annotated map; the others by name with the reason.
 
-    split = read_split(split_file)
-    layouts = DriveLayouts(raw, image_ext)
-    return _collect((ref.key, frame_item(layouts(ref.date, ref.drive), annotated, truth, ref.frame, ref.key,
-                                         f"image named by {split_file} line {ref.line} does not exist", ref.subset))
-                    for ref in split.frames)
+    Raises:
+        KittiFormatError: the raw root or the split file does not exist, or a malformed split.
+        ValueError: no image of the split can be scored.
+    """
+    refs, _ = selected_refs(raw, split_file)
+    items, missing = eval_items(raw, annotated, refs, truth, image_ext)
+    require_items(items, missing, split_file)
+    return items, missing
 
 
 def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | None = None, truth: Path | None = None,
-                     image_ext: str = AUTO, verify: bool = False) -> tuple[list[EvalItem], list[str]]:
+                     image_ext: str = AUTO, verify: bool = False) -> tuple[list[EvalItem], dict[str, str]]:
     """The cache's frames as evaluation items (left image, annotated map at full size).
 
     Evaluation uses the ground truth at its own resolution, as the protocol asks, so
     the cache only says *which* frames: ``raw`` and ``annotated`` default to the roots
     recorded in the cache's configuration. The cache is checked at open as the trainer's
-    reader checks it (:func:`kittiprep.cache.verify.check_at_open`); with ``verify``, every
+    reader checks it (:func:`kittiprep.cache.file.open_cache`); with ``verify``, every
     sample's build-time checksum too (its frame id is part of it).
 
     Raises:
         KittiFormatError: the cache is missing, unfinished, malformed or empty, or (with
             ``verify``) a sample does not match its checksum.
+        ValueError: no root to read the frames from, or none of its frames can be scored.
     """
-    from kittiprep.cache.schema import CHECKSUM, SampleReader, open_cache
-    from kittiprep.cache.verify import check_at_open, read_checked
+    from kittiprep.cache.file import open_cache
 
     with open_cache(cache) as f:
-        check_at_open(f, cache)
-        config = json.loads(f.attrs.get("config", "{}"))
-        ids = list(zip((d.decode() for d in f["frame_id/date"][()]), (d.decode() for d in f["frame_id/drive"][()]),
-                       (int(x) for x in f["frame_id/frame"][()])))
+        config = f.attrs.config
+        ids = f.frame_ids()
         if verify:
-            reader, stored = SampleReader(f), f[CHECKSUM][:]
-            for i in range(reader.n):
-                read_checked(reader, stored, i, cache)
+            for i, stored in enumerate(f.checksums()):
+                f.read_checked(i, stored)
     raw = raw or (Path(config["raw"]) if config.get("raw") else None)
     annotated = annotated or (Path(config["annotated"]) if config.get("annotated") else None)
     if raw is None or annotated is None:
         raise ValueError(f"{cache}: give --raw and --annotated (the cache does not record them)")
-    layouts = DriveLayouts(raw, image_ext)
-    return _collect((f"{date}/{drive} {frame}", frame_item(layouts(date, drive), annotated, truth, frame, f"{date}/{drive} {frame}",
-                                                            "image of a cached frame does not exist"))
-                    for date, drive, frame in ids)
+    items, missing = eval_items(raw, annotated, [FrameRef(date, drive, frame) for date, drive, frame in ids], truth, image_ext)
+    require_items(items, missing, cache)
+    return items, missing
 
 
 def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSettings, progress: bool = True) -> EvalReport:
@@ -152,7 +173,7 @@ def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSet
         if rho.shape != gt.shape:
             raise KittiFormatError(item.gt, f"ground truth {gt.shape[1]}x{gt.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}")
         pred = depth_from_inverse(rho, settings.min_depth, settings.max_depth)
-        row: dict = {"name": item.name, "size": [int(gt.shape[1]), int(gt.shape[0])]}  # (width, height) it was scored at
+        row: dict = {"name": item.name, "cam": item.cam, "size": [int(gt.shape[1]), int(gt.shape[0])]}  # (width, height) it was scored at
         results = {"sparse": evaluate_image(pred, gt, settings)}
         if item.dense is not None:
             # "The whole image": no crop, only the depth range (sky has no truth).
@@ -181,13 +202,13 @@ def write_report(report: EvalReport, path: Path) -> None:
     write_text_atomic(path, json.dumps(clean(report.to_json()), indent=1) + "\n")
 
 
-def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: list[str], settings: EvalSettings = EvalSettings(),
+def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[str, str], settings: EvalSettings = EvalSettings(),
                         height: int | None = None, width: int | None = None, out: Path | None = None, progress: bool = True,
                         device: str = "auto", post_process: bool = False) -> EvalReport:
     """Load a checkpoint, score it on ``items`` and write the metrics JSON to ``out`` (if given).
 
     Args:
-        missing: names of the selected frames without ground truth (recorded in the report).
+        missing: the selected images not scored, name -> reason (recorded in the report).
         height, width: network input size (default: the checkpoint's training resolution).
         device: where the network runs (``"auto"``: CUDA when available).
         post_process: Monodepth's post-processing with the mirrored image
@@ -195,7 +216,7 @@ def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: list[s
     """
     net = load_inference_model(checkpoint, height, width, device, post_process)
     report = evaluate_items(net, items, settings, progress=progress)
-    report.missing = missing
+    report.missing = dict(missing)
     if out is not None:
         write_report(report, out)
     return report

@@ -1,4 +1,4 @@
-"""DepthNet: image -> inverse depth at four scales, plus saving and loading.
+"""DepthNet: image -> inverse depth at four scales.
 
 ``DepthNet(config)(image)`` maps a (B, 3, H, W) image in [0, 1] to four inverse-depth
 maps rho in (0, 1) (1/m), finest first: (B, 1, H / 2^s, W / 2^s) for s = 0, 1, 2, 3.
@@ -6,25 +6,19 @@ The encoder downsamples six times (to H/64) and the decoder concatenates skips o
 size on the way up, so H and W must be multiples of 64. Left and right images go
 through the same network one after the other (the caller does that).
 
-``save_depth_net`` writes a plain ``torch.save`` dictionary (format tag, config as a
-dict of str/int values, state_dict) that ``torch.load(path, weights_only=True)`` reads.
+Saving and loading, with what inference needs to run the network: :mod:`semidepth.models.model_file`.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
-from os import PathLike
 
-import torch
 from torch import Tensor, nn
 
 from semidepth.models.decoder import DepthDecoder
 from semidepth.models.encoders import ENCODER_LAYOUTS, SHORTCUTS, ResidualEncoder
-from semidepth.models.torch_files import CheckpointError, load_torch_file, require_format
 
 SIZE_MULTIPLE = 64
-CHECKPOINT_FORMAT = "semidepth.DepthNet"
-CHECKPOINT_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -115,62 +109,3 @@ class DepthNet(nn.Module):
 def count_parameters(model: nn.Module) -> int:
     """Number of trainable parameters of a module."""
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
-
-
-def save_depth_net(path: str | PathLike, model: DepthNet) -> None:
-    """Save a DepthNet's config and weights to ``path``.
-
-    The file is a ``torch.save`` dict ``{"format", "version", "config", "state_dict"}``
-    with ``config`` a plain dict of str/int values, loadable with
-    ``torch.load(path, weights_only=True)``. Tensors are moved to the CPU.
-
-    Args:
-        path: file to write.
-        model: the network.
-    """
-    from kitbase.atomic import atomic_write
-
-    if not isinstance(model, DepthNet):
-        raise TypeError(f"model: expected a DepthNet, got {type(model).__name__}")
-    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "config": model.config.to_dict(),
-        "state_dict": state,
-    }
-    with atomic_write(path, "wb") as f:
-        torch.save(payload, f)
-
-
-def load_depth_net(path: str | PathLike, map_location: str | torch.device = "cpu") -> DepthNet:
-    """Load a DepthNet written by :func:`save_depth_net` (with ``weights_only=True``).
-
-    Args:
-        path: the file.
-        map_location: where to put the weights.
-
-    Returns:
-        The network, in eval mode.
-
-    Raises:
-        FileNotFoundError: no such file.
-        CheckpointError: the file is not a DepthNet file of a known version, or is damaged
-            (:mod:`semidepth.models.torch_files`).
-    """
-    payload = require_format(path, load_torch_file(path, map_location), CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
-    return depth_net_from_payload(path, payload).to(map_location).eval()
-
-
-def depth_net_from_payload(path: str | PathLike, payload: dict) -> DepthNet:
-    """The DepthNet of a :func:`save_depth_net` payload read from ``path`` (format already checked).
-
-    Raises:
-        CheckpointError: its config or weights are missing or do not fit together.
-    """
-    try:
-        model = DepthNet(DepthNetConfig.from_dict(payload["config"]))
-        model.load_state_dict(payload["state_dict"])
-    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
-        raise CheckpointError(path, f"its DepthNet config or weights are missing or do not fit ({type(exc).__name__})") from None
-    return model

@@ -13,8 +13,10 @@ key                value
 ``epoch``          the epoch the next step belongs to
 ``batch_in_epoch`` batches of that epoch already done
 ``config``         the run's :meth:`TrainConfig.to_dict`
-``model``          ``{"format", "version", "config", "state_dict"}`` as written by
-                   :func:`semidepth.models.save_depth_net` (CPU tensors)
+``model``          the model file (:mod:`semidepth.models.model_file`): architecture, the
+                   description inference needs (training size, depth range, output
+                   convention, recipe, cache) and the CPU weights; ``RUN_DIR/depth_net.pt``
+                   is the same dictionary on its own
 ``optimizer``      ``optimizer.state_dict()``
 ``schedule``       :meth:`StepSchedule.state_dict`
 ``scaler``         the AMP gradient scaler's ``state_dict()`` (empty when unused)
@@ -40,9 +42,10 @@ from torch import nn
 
 from kitbase.atomic import atomic_write
 
-from semidepth.models.depth_net import CHECKPOINT_FORMAT as MODEL_FORMAT
-from semidepth.models.depth_net import CHECKPOINT_VERSION as MODEL_VERSION
+from semidepth.losses.recipes import INGREDIENTS
 from semidepth.models.depth_net import DepthNet
+from semidepth.models.model_file import ModelDescription
+from semidepth.models.model_file import model_payload as model_file_payload
 from semidepth.models.torch_files import CheckpointError, load_torch_file, require_format
 
 FORMAT = "semidepth.TrainCheckpoint"
@@ -114,13 +117,50 @@ class Position:
     batch_in_epoch: int = 0
 
 
-def model_payload(model: nn.Module) -> dict[str, Any]:
-    """A DepthNet's config and CPU weights in :func:`semidepth.models.save_depth_net`'s layout."""
+def cache_identity(path: str | PathLike) -> dict[str, Any]:
+    """What a model file records of the cache it was trained on: its path and what the cache
+    records of itself (build key, sample count, size, target source, and a BLAKE2b-128 digest
+    of its per-sample checksums, which changes with any sample's content)."""
+    import hashlib
+
+    from kittiprep.cache.file import open_cache
+
+    path = Path(path)
+    if not path.is_file():  # a script's own dataset naming a cache file it does not read
+        return {"path": str(path)}
+    with open_cache(path) as cache:
+        attrs = cache.attrs
+        digest = hashlib.blake2b(cache.checksums().tobytes(), digest_size=16).hexdigest()
+        return {"path": str(path.resolve()), "build_key": attrs.build_key, "samples": attrs.n_samples,
+                "height": attrs.height, "width": attrs.width, "source": attrs.source,
+                "target_resize": attrs.target_resize, "checksums_blake2b": digest}
+
+
+def describe_run(config: dict) -> ModelDescription:
+    """The model file's description of the network a run trains.
+
+    Args:
+        config: the run's :meth:`TrainConfig.to_dict`.
+
+    Raises:
+        ValueError: ``config`` lacks the training size.
+    """
+    try:
+        height, width = config["height"], config["width"]
+    except (KeyError, TypeError):
+        raise ValueError(f"describe_run: expected a TrainConfig.to_dict() with height and width, got {config!r}") from None
+    recipe = {"name": config.get("recipe"), "mode": config.get("mode"), "use_lr": config.get("use_lr"),
+              **{name: config.get(name) for name in INGREDIENTS}}
+    cache = cache_identity(config["cache"]) if config.get("cache") else None
+    return ModelDescription(height, width, recipe=recipe, cache=cache)
+
+
+def model_payload(model: nn.Module, description: ModelDescription) -> dict[str, Any]:
+    """The model file of a DepthNet (possibly inside torch.compile or DDP wrappers)."""
     net = unwrap(model)
     if not isinstance(net, DepthNet):
         raise TypeError(f"model: expected a DepthNet (or DDP around one), got {type(net).__name__}")
-    return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "config": net.config.to_dict(),
-            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()}}
+    return model_file_payload(net, description)
 
 
 def save_checkpoint(
@@ -132,6 +172,7 @@ def save_checkpoint(
     schedule: dict,
     config: dict,
     scaler: torch.amp.GradScaler | None = None,
+    description: ModelDescription | None = None,
 ) -> Path:
     """Write a training checkpoint atomically (see the module docstring for its layout).
 
@@ -143,6 +184,7 @@ def save_checkpoint(
         schedule: the learning-rate schedule's ``state_dict()``.
         config: the run's ``TrainConfig.to_dict()``.
         scaler: the AMP gradient scaler, if any.
+        description: the model file's description (default: :func:`describe_run` of ``config``).
 
     Returns:
         The path written.
@@ -154,7 +196,7 @@ def save_checkpoint(
         "epoch": position.epoch,
         "batch_in_epoch": position.batch_in_epoch,
         "config": config,
-        "model": model_payload(model),
+        "model": model_payload(model, description or describe_run(config)),
         "optimizer": optimizer.state_dict(),
         "schedule": schedule,
         "scaler": scaler.state_dict() if scaler is not None else {},
@@ -224,23 +266,32 @@ class Checkpointer:
         config: the run's ``TrainConfig.to_dict()``.
         enabled: False on processes other than rank 0 (they only keep ``last_step``).
         last_step: the step of a checkpoint already on disk (when resuming).
+        description: the model file's description (default: :func:`describe_run` of
+            ``config``, built once, on rank 0).
     """
 
     def __init__(self, path: str | PathLike, *, model: nn.Module, optimizer: torch.optim.Optimizer, schedule: dict,
                  config: dict, scaler: torch.amp.GradScaler | None = None, enabled: bool = True,
-                 last_step: int | None = None) -> None:
+                 last_step: int | None = None, description: ModelDescription | None = None) -> None:
         self.path = Path(path)
         self._model, self._optimizer, self._scaler = model, optimizer, scaler
         self._schedule, self._config = schedule, config
         self.enabled = enabled
         self.last_step = last_step
+        self.description = description if description is not None or not enabled else describe_run(config)
 
     def __call__(self, position: Position) -> None:
         """Checkpoint the run at ``position``."""
         if self.enabled:
             save_checkpoint(self.path, position=position, model=self._model, optimizer=self._optimizer,
-                            schedule=self._schedule, config=self._config, scaler=self._scaler)
+                            schedule=self._schedule, config=self._config, scaler=self._scaler,
+                            description=self.description)
         self.last_step = position.step
+
+    def save_model_file(self, path: str | PathLike) -> Path:
+        """Write the model file alone (``RUN_DIR/depth_net.pt``): the dictionary the
+        checkpoints embed, so both describe the network identically."""
+        return atomic_torch_save(model_payload(self._model, self.description or describe_run(self._config)), path)
 
     def describe_last(self) -> str:
         """'PATH (step N)', or a sentence saying that none has been written."""

@@ -21,13 +21,13 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from semidepth.losses.recipes import CENSUS, PAPER, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
+from semidepth.device import DEVICES
 from semidepth.losses.total import MODES
 from semidepth.models.depth_net import SIZE_MULTIPLE
 from semidepth.models.encoders import ENCODER_LAYOUTS
 from semidepth.train.precision import PRECISIONS
 from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 
-DEVICES = ("auto", "cpu", "cuda")
 
 
 def _is_int(value: object) -> bool:

@@ -62,23 +62,6 @@ def context_from_env() -> DistContext:
     return DistContext(rank=rank, world_size=world, local_rank=local)
 
 
-def resolve_device(requested: str, ctx: DistContext = SINGLE) -> torch.device:
-    """The device this process trains on.
-
-    Args:
-        requested: ``"auto"`` (CUDA when available), ``"cpu"`` or ``"cuda"``.
-        ctx: the process's place; on CUDA it uses GPU ``local_rank``.
-
-    Raises:
-        RuntimeError: ``"cuda"`` requested without a GPU.
-    """
-    if requested == "cpu" or (requested == "auto" and not torch.cuda.is_available()):
-        return torch.device("cpu")
-    if not torch.cuda.is_available():
-        raise RuntimeError("device 'cuda' requested but torch.cuda.is_available() is False; use --device cpu")
-    return torch.device("cuda", ctx.local_rank % torch.cuda.device_count())
-
-
 def init_distributed(device: torch.device, ctx: DistContext | None = None, init_method: str = "env://") -> DistContext:
     """Join the process group when there are several processes.
 

@@ -6,8 +6,8 @@ memory format, compiled where asked), Adam (fused), the sampler and DataLoader
 loss weights, the precision and its gradient scaler, DDP, the logger and the checkpointer.
 With ``resume=True`` it restores ``RUN_DIR/checkpoint.pt`` (weights, optimiser, scaler,
 RNG states, data position) after checking that the run's config and schedule are the ones
-that wrote it. At the end it also writes ``RUN_DIR/depth_net.pt``
-(:func:`semidepth.models.save_depth_net`'s format, readable by ``load_depth_net``) for evaluation and prediction.
+that wrote it. At the end it also writes ``RUN_DIR/depth_net.pt``, the model file the
+checkpoints embed (:mod:`semidepth.models.model_file`), for evaluation and prediction.
 
 What a user can do to a run folder, and what happens:
 
@@ -43,6 +43,7 @@ from kitbase.atomic import write_text_atomic
 from kitbase.run_lock import run_lock
 
 from semidepth.data.sample import IndexBatches, check_sample
+from semidepth.device import resolve_device
 from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet, DepthNetConfig
@@ -50,9 +51,7 @@ from semidepth.train.checkpoint import (
     CHECKPOINT_NAME,
     Checkpointer,
     Position,
-    atomic_torch_save,
     load_checkpoint,
-    model_payload,
     restore,
 )
 from semidepth.train.config import RUNTIME_FIELDS, TrainConfig, check_target_resize
@@ -61,7 +60,6 @@ from semidepth.train.distributed import (
     barrier,
     context_from_env,
     init_distributed,
-    resolve_device,
     shutdown,
     wrap_model,
 )
@@ -182,7 +180,7 @@ def train(config: TrainConfig, dataset: Dataset, *, resume: bool = False, ctx: D
         TrainingInterrupted: SIGINT or SIGTERM; the run is checkpointed at the step it ended.
     """
     ctx = context_from_env() if ctx is None else ctx
-    device = resolve_device(config.device, ctx)
+    device = resolve_device(config.device, ctx.local_rank)
     owns_group = ctx.is_distributed and not torch.distributed.is_initialized()
     init_distributed(device, ctx, init_method)
     try:
@@ -304,7 +302,7 @@ def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: Dist
         raise TrainingInterrupted(stop_request.signum or signal.SIGINT, final.step, total, ckpt_path, out)
     model_path = out / MODEL_NAME
     if ctx.is_main:
-        atomic_torch_save(model_payload(net), model_path)
+        checkpointer.save_model_file(model_path)
     barrier(ctx)
     return TrainResult(position=final, total_steps=total, run_dir=out, checkpoint=ckpt_path, model=model_path,
                        resumed_from=resumed_from, net=model)

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from semidepth.cli import main
-from semidepth.models import DepthNet, DepthNetConfig, save_depth_net
+from semidepth.models import DepthNet, DepthNetConfig, ModelDescription, save_depth_net
 from semidepth.train.config import TrainConfig
 from semidepth.train.session import write_config
 
@@ -29,7 +29,7 @@ class Crafted:
 
 def _files(folder: Path, marker: Path) -> dict[str, Path]:
     good = folder / "good.pt"
-    save_depth_net(good, DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=4)))
+    save_depth_net(good, DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=4)), ModelDescription(64, 128))
     data = good.read_bytes()
     zipped = io.BytesIO()
     torch.save({"format": "semidepth.DepthNet", "config": Crafted(marker)}, zipped)

@@ -13,13 +13,13 @@ from pipelines.report import heldout_figure, learning_curves
 from semidepth.evaluation.inference import load_inference_model
 from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.evaluation.inference import depth_from_inverse, predict_inverse_depth
-from semidepth.models import DepthNet, DepthNetConfig, save_depth_net
+from semidepth.models import DepthNet, DepthNetConfig, ModelDescription, save_depth_net
 
 
 def test_heldout_figure_scores_each_frame_against_its_dense_truth(tmp_path):
     torch.manual_seed(0)
     model = tmp_path / "depth_net.pt"
-    save_depth_net(model, DepthNet(DepthNetConfig(encoder="resnet18")))
+    save_depth_net(model, DepthNet(DepthNetConfig(encoder="resnet18")), ModelDescription(64, 128))
     rng = np.random.default_rng(0)
     frames = []
     for k in range(2):

@@ -8,11 +8,14 @@ import torch
 from semidepth.models import (
     DepthNet,
     DepthNetConfig,
+    ModelDescription,
     ResidualEncoder,
     count_parameters,
     load_depth_net,
+    read_model_file,
     save_depth_net,
 )
+from semidepth.models.model_file import OldModelFileError, require_description
 
 
 @pytest.fixture(scope="module")
@@ -86,17 +89,50 @@ def test_save_load_round_trip(tmp_path):
     torch.manual_seed(3)
     net = DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=8, shortcut="identity")).eval()
     path = tmp_path / "net.pt"
-    save_depth_net(path, net)
+    save_depth_net(path, net, ModelDescription(64, 192, recipe={"name": "paper"}, cache={"path": "c.h5"}))
     payload = torch.load(path, weights_only=True)
+    assert (payload["format"], payload["version"]) == ("semidepth.DepthNet", 2)
     assert payload["config"] == {"encoder": "resnet18", "decoder_base_channels": 8, "shortcut": "identity"}
+    assert payload["inference"]["height"] == 64 and payload["inference"]["width"] == 192
+    assert (payload["inference"]["min_depth"], payload["inference"]["max_depth"]) == (1e-3, 80.0)
+    assert payload["inference"]["convention"]["unit"] == "1/m"
+    assert payload["training"] == {"recipe": {"name": "paper"}, "cache": {"path": "c.h5"}}
+    read = read_model_file(path)
+    assert read.version == 2 and read.description == ModelDescription(64, 192, recipe={"name": "paper"}, cache={"path": "c.h5"})
     loaded = load_depth_net(path)
     assert loaded.config == net.config and not loaded.training
     x = torch.rand(2, 3, 64, 128)
     with torch.no_grad():
         assert all(torch.equal(a, b) for a, b in zip(net(x), loaded(x)))
     torch.save({"format": "other"}, tmp_path / "bad.pt")
-    with pytest.raises(ValueError, match=r"not a semidepth checkpoint \(or damaged\): .*bad.pt \(format .other., expected .semidepth.DepthNet.\)"):
+    with pytest.raises(ValueError, match=r"not a semidepth checkpoint \(or damaged\): .*bad.pt \(format .other., expected .semidepth.DepthNet. or a training checkpoint holding one\)"):
         load_depth_net(tmp_path / "bad.pt")
+
+
+def test_a_version_1_file_gives_its_weights_but_inference_is_refused_in_one_line(tmp_path):
+    torch.manual_seed(4)
+    net = DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=2)).eval()
+    path = tmp_path / "old.pt"
+    torch.save({"format": "semidepth.DepthNet", "version": 1, "config": net.config.to_dict(),
+                "state_dict": net.state_dict()}, path)
+    old = read_model_file(path)
+    assert old.version == 1 and old.description is None
+    assert all(torch.equal(a, b) for a, b in zip(old.net.state_dict().values(), net.state_dict().values()))
+    with pytest.raises(OldModelFileError, match=r"old.pt: a semidepth.DepthNet file of version 1, .*give --height and --width"):
+        require_description(path, old)
+    changed = torch.load(path, weights_only=True)
+    changed["version"], changed["inference"] = 2, {"height": 64, "width": 128, "min_depth": 1e-3, "max_depth": 80.0,
+                                                   "convention": {"output": "depth"}}
+    torch.save(changed, path)
+    with pytest.raises(ValueError, match=r"description of the network is malformed \(output convention"):
+        read_model_file(path)
+
+
+def test_model_description_is_checked():
+    with pytest.raises(ValueError, match=r"ModelDescription.height: expected a positive multiple of 64, got 100"):
+        ModelDescription(100, 128)
+    with pytest.raises(ValueError, match=r"depth range: expected 0 < min < max, got 80.0 .. 1.0"):
+        ModelDescription(64, 128, 80.0, 1.0)
 
 
 def test_bad_inputs_and_configs(resnet18):

@@ -82,7 +82,7 @@ def test_jpg_drive_through_project_audit_and_evaluate(layouts, tmp_path):
     assert sorted({e.frame for e in result.entries}) == [5, 6]
     assert any(p.name.startswith("overlay_") for p in (tmp_path / "audit" / "figures").iterdir())  # drawn over the .jpg
     items, missing = items_from_split(root / "raw", root / "annotated", write_split(tmp_path / "s.txt", [drives[JPG]], (4, 5)))
-    assert [i.image.suffix for i in items] == [".jpg"] and missing == [f"{cfg.date}/{drives[JPG].name} 4"]
+    assert [i.image.suffix for i in items] == [".jpg"] and missing == {f"{cfg.date}/{drives[JPG].name} 4 l": "no annotated map"}
     assert read_rgb(items[0].image).shape == (375, 1242, 3)  # what predict and evaluate read: any OpenCV image
 
 

@@ -73,7 +73,7 @@ def test_predict_any_size_and_cli(tiny_model, tmp_path):
     assert depth.shape == (100, 333) and depth.min() >= 1.0  # rho < 1: depth > 1 m
     assert (out / "img_color.png").is_file()
     net = load_inference_model(tiny_model)
-    assert (net.height, net.width) == (256, 512)
+    assert (net.height, net.width) == (64, 128)  # the size its model file says it was trained at
 
 
 def test_evaluate_cli_on_the_synthetic_drive(synth_drive, tiny_model, tmp_path, capsys):
@@ -86,9 +86,12 @@ def test_evaluate_cli_on_the_synthetic_drive(synth_drive, tiny_model, tmp_path, 
     assert main(["evaluate", "--checkpoint", str(tiny_model), "--raw", str(cfg.out / "raw"), "--annotated", str(cfg.out / "data_depth_annotated"),
                  "--split", str(split), "--truth", str(cfg.out / "truth"), "--height", "64", "--width", "128", "--device", "cpu", "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert "abs_rel" in printed and "paper (Table 1, semi)" in printed and "1 frames of the split have no annotated map" in printed
+    assert "abs_rel" in printed and "paper (Table 1, semi)" in printed
+    assert f"1 images not scored, no annotated map: {cfg.date}/{cfg.drive_name} 4 l" in printed
     report = json.loads(out.read_text())
-    assert report["images"] == 2 and report["missing_ground_truth"] == [f"{cfg.date}/{cfg.drive_name} 4"]
+    assert report["images"] == 2 and report["missing_ground_truth"] == [f"{cfg.date}/{cfg.drive_name} 4 l"]
+    assert report["missing"] == {f"{cfg.date}/{cfg.drive_name} 4 l": "no annotated map"}
+    assert [row["name"] for row in report["per_image"]] == [f"{cfg.date}/{cfg.drive_name} {f} l" for f in (5, 6)]
     assert set(report["mean"]) == {"sparse", "dense", "beyond_lidar"}
     assert 0 < report["mean"]["sparse"]["abs_rel"] < 10
 
@@ -100,5 +103,5 @@ def test_inference_device_choice(tiny_model):
     auto = load_inference_model(tiny_model, 64, 128)
     assert auto.device.type == ("cuda" if torch.cuda.is_available() else "cpu")
     if not torch.cuda.is_available():
-        with pytest.raises(RuntimeError, match="use --device cpu"):
+        with pytest.raises(ValueError, match="use --device cpu"):  # a one-line error, exit status 2
             load_inference_model(tiny_model, 64, 128, device="cuda")

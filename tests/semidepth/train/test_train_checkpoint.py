@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from semidepth.models import DepthNet, DepthNetConfig, load_depth_net
+from semidepth.models import DepthNet, DepthNetConfig, ModelDescription, load_depth_net, read_model_file
 from semidepth.train.checkpoint import (
     Checkpointer,
     Position,
@@ -21,7 +21,7 @@ from semidepth.train.checkpoint import (
     set_rng_state,
 )
 
-CONFIG = {"encoder": "resnet18", "note": [1, 2]}
+CONFIG = {"encoder": "resnet18", "note": [1, 2], "height": 64, "width": 128, "recipe": "paper", "cache": None}
 
 
 def small_net() -> DepthNet:
@@ -63,11 +63,29 @@ def test_round_trip_with_weights_only(tmp_path):
 
 def test_model_payload_is_a_depth_net_file(tmp_path):
     net, _ = trained()
-    atomic_torch_save(model_payload(net), tmp_path / "net.pt")
+    atomic_torch_save(model_payload(net, ModelDescription(64, 64)), tmp_path / "net.pt")
     loaded = load_depth_net(tmp_path / "net.pt")
     x = torch.rand(1, 3, 64, 64)
     with torch.no_grad():
         assert torch.equal(loaded(x)[0], net.eval()(x)[0])
+
+
+def test_the_checkpoint_and_the_model_file_describe_the_network_alike(tmp_path, raw_cache):
+    net, opt = trained()
+    config = {**CONFIG, "cache": str(raw_cache), "mode": "semi", "use_lr": True, "lidar_weight": 150.0,
+              "census": "mean", "smoothness": "paper", "supervision": "upsample-prediction", "target_resize": "zbuffer"}
+    checkpointer = Checkpointer(tmp_path / "checkpoint.pt", model=net, optimizer=opt, schedule={}, config=config)
+    checkpointer(Position(3, 0, 3))
+    checkpointer.save_model_file(tmp_path / "depth_net.pt")
+    from_checkpoint, alone = read_model_file(tmp_path / "checkpoint.pt"), read_model_file(tmp_path / "depth_net.pt")
+    assert from_checkpoint.description == alone.description == checkpointer.description
+    d = alone.description
+    assert (d.height, d.width) == (64, 128) and d.recipe["name"] == "paper" and d.recipe["lidar_weight"] == 150.0
+    assert d.cache["path"] == str(raw_cache.resolve()) and d.cache["samples"] == 12 and d.cache["source"] == "raw"
+    assert (d.cache["height"], d.cache["width"]) == (64, 128) and len(d.cache["checksums_blake2b"]) == 32
+    assert len(d.cache["build_key"]) == 64
+    for a, b in zip(from_checkpoint.net.state_dict().values(), alone.net.state_dict().values()):
+        assert torch.equal(a, b)
 
 
 def test_rng_states_round_trip():
