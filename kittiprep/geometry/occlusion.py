@@ -12,7 +12,7 @@ points project among near ones. Two methods:
   and :func:`filter_occluded_scan_maps` give the same maps as
   :func:`kittiprep.lidar_maps.project_frame`, with their flags.
 
-Defaults are chosen by ``bench/occlusion_filter.py`` (best worst case of precision and
+Defaults are chosen by ``bench/studies/occlusion_filter.py`` (best worst case of precision and
 recall on the synthetic truth and on the real sample frame).
 """
 

@@ -40,7 +40,7 @@ class MeshParams:
     """How the surface is built and when a point counts as hidden (see the module doc).
 
     The defaults are the surface alone at its best on the synthetic truth
-    (``bench/occlusion_filter.py``: precision 0.83, recall 0.78 on 20 maps).
+    (``bench/studies/occlusion_filter.py``: precision 0.83, recall 0.78 on 20 maps).
 
     Attributes:
         edge_ratio, min_edge: continuity: longest edge <= max(min_edge, edge_ratio * range).

@@ -6,7 +6,7 @@ all weights and almost no positions, and oneDNN's forward and backward (PyTorch'
 path) spend their time on the weights, not the arithmetic: a 512 -> 512 3 x 3 convolution
 of a (8, 512, 2, 4) map took 29 ms forward and backward on the 2-core Zen 3 host, the
 same convolution as im2col columns times the weight matrix 12 ms (``python
-bench/conv_small_maps.py``; ``bench/results/train_speed.md``, "Small maps as one matrix
+bench/studies/conv_small_maps.py``; ``bench/results/train_speed.md``, "Small maps as one matrix
 product"). The matrix-product
 form computes the same function (to float rounding, tested against ``F.conv2d`` in
 float64 with its gradients); autograd derives its backward (a matrix product for the

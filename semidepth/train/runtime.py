@@ -44,7 +44,7 @@ CPU_AUTO_WORKERS = 0
 CPU_CHANNELS_LAST = True
 # torch.compile by device type when --compile is auto. CPU: measured (slower or no gain
 # after its compile time, see bench/results/train_speed.md). CUDA: not yet measured on a
-# GPU (bench/gpu_check.sh measures it), so it stays off until a measurement says otherwise.
+# GPU (bench/gpu/gpu_check.sh measures it), so it stays off until a measurement says otherwise.
 COMPILE_HELPS = {"cpu": False, "cuda": False}
 
 
