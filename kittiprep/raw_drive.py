@@ -77,10 +77,17 @@ def count_reasons(missing: Iterable[tuple[object, str]]) -> dict[str, int]:
     return dict(sorted(counts.items()))
 
 
+NO_PACKET = "no OXTS packet"
+# A frame that lacks only its OXTS packet is still usable without motion compensation.
+NO_PACKET_HINT = "--no-deskew keeps the frames without an OXTS packet"
+
+
 def render_missing(missing: Iterable[tuple[object, str]]) -> str:
-    """``"no scan 3, no image_03 1"`` (or ``"none"``), for one-screen summaries."""
+    """``"no scan 3, no image_03 1"`` (or ``"none"``), for one-screen summaries; where frames lack
+    an OXTS packet, it says that ``--no-deskew`` keeps them."""
     counts = count_reasons(missing)
-    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
+    text = ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
+    return f"{text} ({NO_PACKET_HINT})" if NO_PACKET in counts else text
 
 
 def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -129,7 +136,7 @@ def frame_gaps(frame: int, scans: set[int], images: dict[int, set[int]], packets
     """
     gaps = ([] if frame in scans else ["no scan"]) + [f"no image_0{c}" for c, have in images.items() if frame not in have]
     if packets is not None and frame in scans and frame not in packets:
-        gaps.append("no OXTS packet")
+        gaps.append(NO_PACKET)
     return ", ".join(gaps)
 
 

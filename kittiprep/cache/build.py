@@ -81,7 +81,7 @@ def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
         "schema_version": SCHEMA_VERSION,
         "package_version": __version__,
         "created_by": "kittiprep cache",
-        "source": cfg.source,
+        "source": cfg.source.name,
         "height": cfg.height,
         "width": cfg.width,
         "split": split,

@@ -11,7 +11,7 @@ from kittiprep.cache.schema import MEASURED_TARGET_FRACTION, sample_bytes
 from kittiprep.inventory.scan import DriveFacts, Inventory
 from kittiprep.io.layout import COLOR_CAMS
 from kittiprep.io.splits import FrameRef, Split
-from kittiprep.raw_drive import frame_gaps
+from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT, frame_gaps
 
 STAGES = ("project", "audit-occlusions", "cache annotated", "cache raw", "evaluate")
 MAX_GAP_LINES = 12
@@ -170,6 +170,8 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
     for u in uses:
         why = ", ".join(f"{k} {v:,}" for k, v in u.reasons.items())
         lines.append(f"    {u.stage:<17} {u.usable:>8,}" + (f"   not: {why}" if why else ""))
+    if any(NO_PACKET in u.reasons for u in uses):
+        lines.append(f"    ({NO_PACKET_HINT})")
     lines.append(f"  cache ({disk['source']}, {disk['height']}x{disk['width']}): {disk['samples']:,} samples x "
                  f"{disk['bytes_per_sample'] / 2**20:.2f} MiB = {_gib(disk['estimate_bytes'])} "
                  f"(at the real frame's target density {100 * disk['target_fraction']:.1f}%; at most {_gib(disk['upper_bound_bytes'])})")

@@ -110,12 +110,12 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
 def cache_resolution(path: Path) -> dict[str, int]:
     """``{"height": H, "width": W}`` of a cache, the default training resolution (empty when
     the file does not exist: :func:`load_cache` reports it)."""
-    from kittiprep.cache.schema import open_cache
+    from kittiprep.cache.file import read_attributes
 
     if not path.is_file():
         return {}
-    with open_cache(path) as f:
-        return {"height": int(f.attrs["height"]), "width": int(f.attrs["width"])}
+    height, width = read_attributes(path, structure=False).resolution
+    return {"height": height, "width": width}
 
 
 def load_cache(path: Path, verify: bool = False):

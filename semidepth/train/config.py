@@ -312,11 +312,12 @@ RUNTIME_FIELDS = ("workers", "device", "progress", "val_cache", "val_every", "co
                   "threads")
 
 
-def check_target_resize(config: TrainConfig) -> None:
+def check_target_resize(config: TrainConfig, dataset: object = None) -> None:
     """Refuse a cache whose targets were resized by another rule than ``config.target_resize``.
 
-    Reads the cache's ``target_resize`` attribute (``kittiprep cache --target-resize``;
-    caches written before that option are ``zbuffer``, the only rule then). Nothing to
+    The cache's ``target_resize`` attribute (``kittiprep cache --target-resize``; caches
+    written before that option are ``zbuffer``, the only rule then): ``dataset``'s when it
+    is the reader of ``config.cache`` (no second open), else read from the file. Nothing to
     check when the run has no cache file (a script's own dataset).
 
     Raises:
@@ -324,11 +325,12 @@ def check_target_resize(config: TrainConfig) -> None:
     """
     if config.cache is None or not config.cache.is_file():
         return
-    import h5py
+    if getattr(dataset, "path", None) == config.cache and hasattr(dataset, "target_resize"):
+        rule = dataset.target_resize
+    else:
+        from kittiprep.cache.file import read_attributes
 
-    with h5py.File(config.cache, "r") as f:
-        rule = f.attrs.get("target_resize", "zbuffer")
-    rule = rule.decode() if isinstance(rule, bytes) else str(rule)
+        rule = read_attributes(config.cache, structure=False).target_resize
     if rule != config.target_resize:
         raise ValueError(
             f"{config.cache}: its targets were resized with --target-resize {rule}, but this run's recipe "

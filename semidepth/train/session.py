@@ -229,7 +229,7 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
     ckpt_path = out / CHECKPOINT_NAME
     if not ctx.is_main:
         _refuse_folder(out, resume)
-    check_target_resize(config)
+    check_target_resize(config, dataset)
     dataset = _sized(dataset, config)
     sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
     total = config.total_steps(sampler.batches_per_epoch)

@@ -1,0 +1,30 @@
+"""The real KITTI frames of ../shared/kitti_real as a new user has them: frames 25 and 45 of
+drive 0001 have no OXTS packet, and only --no-deskew keeps them."""
+
+from pathlib import Path
+
+import pytest
+
+from kittiprep.raw_drive import NO_PACKET_HINT, open_drive, render_missing
+
+REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "kitti_real"
+DRIVE = REAL / "raw" / "2011_09_26" / "2011_09_26_drive_0001_sync"
+pytestmark = pytest.mark.skipif(not DRIVE.is_dir(), reason="the real KITTI frames (../shared/kitti_real) are absent")
+
+
+def test_no_deskew_keeps_the_frames_without_a_packet():
+    inputs, deskew = open_drive(DRIVE, (2, 3), None)  # OXTS exists for frames 0-5: compensated
+    assert deskew and inputs.frames == (0, 1, 2, 3, 4, 5)
+    assert dict(inputs.missing) == {25: "no OXTS packet", 45: "no OXTS packet"}
+    assert render_missing(inputs.missing) == f"no OXTS packet 2 ({NO_PACKET_HINT})"
+    inputs, deskew = open_drive(DRIVE, (2, 3), False)
+    assert not deskew and inputs.frames == (0, 1, 2, 3, 4, 5, 25, 45) and inputs.missing == ()
+
+
+def test_inspect_says_what_keeps_them(capsys):
+    from kittiprep.cli import main
+
+    assert main(["inspect", str(REAL / "raw"), "--annotated", str(REAL / "data_depth_annotated")]) == 0
+    out = capsys.readouterr().out
+    assert "project                 31   not: no OXTS packet 2" in out
+    assert f"({NO_PACKET_HINT})" in out
