@@ -157,7 +157,8 @@ def agree_with_upstream(spec: ProjectionSpec, cams: Iterable[int], meta: dict, w
         return ValueError(f"{what}: this run asks for {ours!r} but {where} says the maps were made with {theirs!r}")
 
     if spec.deskew is not None and up_deskew is not None and bool(spec.deskew) != bool(up_deskew):
-        raise refuse("deskew", spec.deskew, up_deskew)
+        flag = "--deskew" if up_deskew else "--no-deskew"
+        raise ValueError(f"{refuse('deskew', spec.deskew, up_deskew)}; pass {flag} to read them")
     deskewed = spec.deskew if spec.deskew is not None else up_deskew
     if deskewed and meta.get("velocity_model") not in (None, spec.velocity_model):
         raise refuse("velocity model", spec.velocity_model, meta.get("velocity_model"))

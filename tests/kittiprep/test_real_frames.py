@@ -28,3 +28,20 @@ def test_inspect_says_what_keeps_them(capsys):
     out = capsys.readouterr().out
     assert "project                 31   not: no OXTS packet 2" in out
     assert f"({NO_PACKET_HINT})" in out
+
+
+def test_flags_made_without_deskew_name_the_flag_that_reads_them(tmp_path, capsys):
+    from kittiprep.cli import main
+
+    audit = tmp_path / "audit"
+    assert main(["audit-occlusions", "--drive", str(DRIVE), "--annotated", str(REAL / "data_depth_annotated"),
+                 "--out", str(audit), "--no-deskew", "--figures", "0"]) == 0
+    cache = ["cache", "--raw", str(REAL / "raw"), "--annotated", str(REAL / "data_depth_annotated"), "--drives", DRIVE.name,
+             "--source", "audited", "--flags", str(audit), "--height", "64", "--width", "128"]
+    assert main([*cache, "--out", str(tmp_path / "a.h5")]) == 2
+    assert "pass --no-deskew to read them" in capsys.readouterr().err
+    assert not (tmp_path / "a.h5").exists()
+    assert main([*cache, "--out", str(tmp_path / "b.h5"), "--no-deskew"]) == 0
+    capsys.readouterr()
+    assert main(["verify-cache", str(tmp_path / "b.h5")]) == 0
+    assert "3 samples, OK" in capsys.readouterr().out  # frames 5, 25 and 45: two of them have no OXTS packet
