@@ -15,6 +15,7 @@ import numpy as np
 
 from kitbase.atomic import write_text_atomic
 from kitbase.metrics import METRIC_NAMES
+from kitbase.protocol import MAX_DEPTH_M, MIN_DEPTH_M
 
 
 def metrics_table(rows: dict[str, dict], paper: dict | None = None) -> str:
@@ -58,7 +59,7 @@ def _inverse(depth: np.ndarray) -> np.ndarray:
 
 
 def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int,
-                   max_depth: float = 80.0, error_max: float = 0.5) -> tuple[Path, list[float]]:
+                   max_depth: float = MAX_DEPTH_M, error_max: float = 0.5) -> tuple[Path, list[float]]:
     """Held-out frames side by side: input | predicted depth | dense truth | error map.
 
     Depth is drawn as inverse depth (near = bright, magma), prediction and truth of a row on
@@ -93,8 +94,8 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
     for row, (name, image, truth_path) in zip(axes, frames):
         rgb = read_rgb(image)
         truth = read_depth_png(truth_path, (rgb.shape[1], rgb.shape[0]))
-        pred = depth_from_inverse(predict_with(net, rgb), 1e-3, max_depth)
-        valid = (truth > 1e-3) & (truth < max_depth)
+        pred = depth_from_inverse(predict_with(net, rgb), MIN_DEPTH_M, max_depth)
+        valid = (truth > MIN_DEPTH_M) & (truth < max_depth)
         abs_rel = evaluate_image(pred, truth, settings).abs_rel
         errors.append(abs_rel)
         top = max(float(np.percentile(_inverse(truth)[valid], 95)) if valid.any() else 1.0, 1e-6)

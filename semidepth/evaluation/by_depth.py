@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-BINS_M = (0.0, 5.0, 10.0, 20.0, 40.0, 80.0)  # bin edges (m), up to the evaluation's cap
+from kitbase.protocol import MAX_DEPTH_M
+
+BINS_M = (0.0, 5.0, 10.0, 20.0, 40.0, MAX_DEPTH_M)  # bin edges (m), up to the evaluation's cap
 
 
 def error_by_depth(pred: np.ndarray, truth: np.ndarray, select: np.ndarray | None = None,

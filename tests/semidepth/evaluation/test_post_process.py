@@ -39,7 +39,7 @@ def test_blend_keeps_a_map_that_both_predictions_agree_on_and_checks_its_inputs(
 
 def test_prediction_blends_the_network_on_the_image_and_its_mirror(tiny_model):
     net = load_inference_model(tiny_model, 64, 128, device="cpu", post_process=True)
-    assert net.describe() == {"height": 64, "width": 128, "post_process": True}
+    assert net.describe() == {"height": 64, "width": 128, "post_process": True, "encoder": "resnet18", "model": {"trained_at": [64, 128], "depth_range": [0.001, 80.0], "recipe": None, "cache": None}}
     rgb = (np.random.default_rng(1).random((70, 150, 3)) * 255).astype(np.uint8)
     x = torch.from_numpy(cv2.resize(rgb, (128, 64), interpolation=cv2.INTER_AREA)).permute(2, 0, 1)[None].float() / 255
     with torch.no_grad():
@@ -64,8 +64,9 @@ def test_evaluate_and_predict_clis_record_and_apply_it(synth_drive, tiny_model, 
         assert main([*common, *extra, "--out", str(tmp_path / f"{name}.json")]) == 0
         reports[name] = json.loads((tmp_path / f"{name}.json").read_text())
         assert ("post-processed" in capsys.readouterr().out) == (name == "pp")
-    assert reports["plain"]["inference"] == {"height": 64, "width": 128, "post_process": False}
-    assert reports["pp"]["inference"] == {"height": 64, "width": 128, "post_process": True}
+    model = {"trained_at": [64, 128], "depth_range": [0.001, 80.0], "recipe": None, "cache": None}
+    assert reports["plain"]["inference"] == {"height": 64, "width": 128, "post_process": False, "encoder": "resnet18", "model": model}
+    assert reports["pp"]["inference"] == {"height": 64, "width": 128, "post_process": True, "encoder": "resnet18", "model": model}
     assert reports["pp"]["mean"]["dense"]["abs_rel"] != reports["plain"]["mean"]["dense"]["abs_rel"]
 
     image = tmp_path / "img.png"
