@@ -12,6 +12,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from kittiprep.cache.file import edit_file
 from kittiprep.io.layout import COLOR_CAMS, DrivePaths
 from kittiprep.io.timestamps import read_timestamps, write_timestamps
 
@@ -76,7 +77,7 @@ def write_split(path: Path, drives: list[DrivePaths], frames: tuple[int, ...]) -
 
 def empty_cache(path: Path) -> None:
     """Resize every dataset of a cache to 0 samples (offsets to the single 0), in place."""
-    with h5py.File(path, "r+") as f:
+    with edit_file(path) as f:
         names = []
         f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
         for name in names:
@@ -89,7 +90,7 @@ def empty_cache(path: Path) -> None:
 
 def flip_pixel(path: Path, sample: int, view: str = "left") -> None:
     """Change one pixel of a sample's image in place (its checksum no longer matches)."""
-    with h5py.File(path, "r+") as f:
+    with edit_file(path) as f:
         f[view][sample, 0, 0, 0] = (int(f[view][sample, 0, 0, 0]) + 128) % 256
 
 

@@ -6,15 +6,14 @@ import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from kittiprep import agreement
 from kitbase.resize import TARGET_RESIZES
+from kittiprep import agreement
+from kittiprep.cache.source import SOURCES, TargetSource
 from kittiprep.io.layout import AUTO, IMAGE_EXTS
 from kittiprep.lidar_maps import MIN_DEPTH, ProjectionSpec
 
 __all__ = ["CacheConfig", "MAX_SIDE", "MIN_DEPTH", "SOURCES"]
 
-SOURCES = ("annotated", "raw", "filtered", "audited")
-LIDAR_SOURCES = ("raw", "filtered", "audited")
 MAX_SIDE = 4096
 
 
@@ -34,6 +33,8 @@ class CacheConfig:
             ``filtered`` (raw minus the points the occlusion filter flags) or ``audited``
             (raw minus the points the audit finds ``farther`` than the annotation: the
             annotated source's frames at raw LiDAR's density, without its visible artifacts).
+            Given as its name, held as a :class:`~kittiprep.cache.source.TargetSource`
+            (which also knows whether ``projected`` maps are read).
         height, width: cache resolution in pixels.
         target_resize: how sparse maps reach that resolution: ``zbuffer`` (every source
             point kept, nearest per pixel) or ``nearest`` (nearest-neighbour sampling, the
@@ -59,7 +60,7 @@ class CacheConfig:
     annotated: Path | None = None
     split: Path | None = None
     drives: tuple[str, ...] = ()
-    source: str = "annotated"
+    source: TargetSource | str = "annotated"
     height: int = 256
     width: int = 512
     target_resize: str = "zbuffer"
@@ -78,21 +79,20 @@ class CacheConfig:
         if self.split is not None:
             object.__setattr__(self, "split", Path(self.split))
         object.__setattr__(self, "drives", tuple(str(d) for d in self.drives))
-        if self.source not in SOURCES:
-            raise ValueError(f"source: expected one of {SOURCES}, got {self.source!r}")
         if self.projected is not None:
             object.__setattr__(self, "projected", Path(self.projected))
+        name = self.source.name if isinstance(self.source, TargetSource) else self.source
+        source = TargetSource(name, projected=self.projected is not None)  # built once, here
+        object.__setattr__(self, "source", source)
         object.__setattr__(self, "flags", tuple(Path(p) for p in self.flags))
-        if self.source in ("annotated", "audited") and self.annotated is None:
-            raise ValueError(f"source '{self.source}' needs the annotated maps' root (--annotated ANNOT_ROOT)")
-        if self.source == "filtered" and self.projection.occlusion_method is None:
+        if source.needs_annotated and self.annotated is None:
+            raise ValueError(f"source '{source}' needs the annotated maps' root (--annotated ANNOT_ROOT)")
+        if source.filtered and self.projection.occlusion_method is None:
             object.__setattr__(self, "projection", replace(self.projection, occlusion_method="scan"))
-        if self.source != "filtered" and self.projection.occlusion_method is not None:
-            raise ValueError(f"occlusion_method: only the 'filtered' source filters its maps, got source {self.source!r}")
-        if self.projected is not None and self.source not in LIDAR_SOURCES:
-            raise ValueError(f"projected maps are LiDAR targets: expected a source in {LIDAR_SOURCES}, got {self.source!r}")
-        if self.flags and self.source != "audited":
-            raise ValueError(f"occlusion flags are for the 'audited' source, got source {self.source!r}")
+        if not source.filtered and self.projection.occlusion_method is not None:
+            raise ValueError(f"occlusion_method: only the 'filtered' source filters its maps, got source {source.name!r}")
+        if self.flags and not source.audited:
+            raise ValueError(f"occlusion flags are for the 'audited' source, got source {source.name!r}")
         if self.split is not None and self.drives:
             raise ValueError("give either a split file or a list of drives, not both")
         for name in ("height", "width"):
@@ -112,17 +112,13 @@ class CacheConfig:
     def n_jobs(self) -> int:
         return self.jobs or os.cpu_count() or 1
 
-    @property
-    def uses_lidar(self) -> bool:
-        return self.source in LIDAR_SOURCES
-
     def content(self) -> dict:
         """The settings that decide the bytes of the datasets (no paths, no job count)."""
-        content = {"source": self.source, "height": self.height, "width": self.width, "target_resize": self.target_resize}
-        if self.uses_lidar:
+        content = {"source": self.source.name, "height": self.height, "width": self.width, "target_resize": self.target_resize}
+        if self.source.uses_lidar:
             content.update(self.projection.meta())
             content["lidar_maps"] = "projected here" if self.projected is None else "read from the projected maps"
-        if self.source == "audited":
+        if self.source.audited:
             content["audit"] = "flags read from the audit's output" if self.flags else {
                 "threshold": agreement.THRESHOLD, "min_depth": agreement.MIN_DEPTH, "max_depth": agreement.MAX_DEPTH}
         return content

@@ -23,7 +23,7 @@ from kittiprep.cache.targets import LidarInputs
 from kittiprep.calibration import Calibration, load_calibration
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import colour_image_header, is_complete_depth_png, png_header, read_depth_png
-from kittiprep.io.layout import COLOR_CAMS, OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DrivePaths, annotated_maps
+from kittiprep.io.layout import COLOR_CAMS, OCCLUSION_FLAGS, DrivePaths, annotated_maps
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta
 from kittiprep.lidar_maps import agree_with_upstream
 from kittiprep.raw_drive import open_drive
@@ -133,12 +133,12 @@ def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -
 def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration, image_ext: str) -> DriveContext:
     """The drive's LiDAR inputs: the opened drive, or the projected maps (their ``meta.json``
     checked against the request), and the audit's flags."""
-    if not cfg.uses_lidar:
+    if not cfg.source.uses_lidar:
         return DriveContext(calib)
     name, spec, upstream = root.name, cfg.projection, {}
     inputs = projected = flags = None
-    if cfg.projected is not None:
-        kind = VELODYNE_FILTERED if cfg.source == "filtered" else VELODYNE_RAW
+    if cfg.source.projected:
+        kind = cfg.source.projected_kind
         projected = locate(cfg.projected, name, kind, "projected maps")
         upstream[kind] = read_meta(projected)
         spec = agree_with_upstream(spec, COLOR_CAMS, upstream[kind], projected.meta)
@@ -149,7 +149,7 @@ def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration, image_ext: str
         flags = locate(cfg.flags, name, OCCLUSION_FLAGS, "occlusion flags")
         upstream[OCCLUSION_FLAGS] = read_meta(flags)
         spec = agree_with_upstream(spec, COLOR_CAMS, upstream[OCCLUSION_FLAGS], flags.meta)
-    return DriveContext(calib, LidarInputs(spec, inputs, projected, flags, cfg.source == "audited"), upstream or None)
+    return DriveContext(calib, LidarInputs(cfg.source, spec, inputs, projected, flags), upstream or None)
 
 
 def make_plan(cfg: CacheConfig) -> BuildPlan:
@@ -178,7 +178,7 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
         for cam, image in zip(COLOR_CAMS, images):
             check_image(image, size, f"image of camera {cam}")
         annotated = None
-        if cfg.source in ("annotated", "audited"):
+        if cfg.source.needs_annotated:
             assert cfg.annotated is not None
             annotated = annotated_maps(cfg.annotated, ref.drive, ref.frame, COLOR_CAMS, ref.subset)
             if annotated is None:
@@ -186,8 +186,8 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
                 continue
             for path in annotated:
                 check_depth_map(path, size)
-        if cfg.uses_lidar:
-            if cfg.projected is None and not paths.scan(ref.frame).is_file():
+        if cfg.source.uses_lidar:
+            if not cfg.source.projected and not paths.scan(ref.frame).is_file():
                 missing[ref.key] = "no scan"
                 continue
             if ref.drive not in drives:

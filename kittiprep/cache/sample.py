@@ -63,7 +63,7 @@ def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: in
     else:
         lidar = drive.lidar
         depth, details = lidar_targets(lidar, item.ref.frame, calib.image_size, item.annotated)
-        provenance["source"] = lidar.source
+        provenance["source"] = lidar.source.name
         if lidar.projected is None:
             assert lidar.inputs is not None
             provenance["targets"] = [_relative(lidar.inputs.paths.scan(item.ref.frame), raw_root)]

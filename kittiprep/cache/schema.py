@@ -1,4 +1,5 @@
-"""The cache file's schema: datasets, their storage, the per-sample checksum, the version check.
+"""The cache file's schema: datasets, their storage, the per-sample checksum (opening and
+checking a file is :mod:`kittiprep.cache.file`'s).
 
 Schema version 1 (``N`` samples at ``H x W``)::
 
@@ -33,12 +34,10 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import h5py
 import numpy as np
 
-from kitbase.errors import KittiFormatError
 
 SCHEMA_VERSION = 1
 VIEWS = ("left", "right")
@@ -131,7 +130,7 @@ def sample_checksum(sample: Mapping[str, object], height: int, width: int) -> st
     return h.hexdigest()
 
 
-def create_datasets(f: h5py.File, height: int, width: int) -> None:
+def create_datasets(f: h5py.Group, height: int, width: int) -> None:
     """Create the empty, growable datasets of a new cache."""
     for fld in per_sample_fields(height, width):
         f.create_dataset(fld.name, shape=(0, *fld.shape), maxshape=(None, *fld.shape), dtype=fld.dtype,
@@ -151,65 +150,3 @@ def decode_value(value: object) -> object:
     if isinstance(value, np.generic):
         return value.item()
     return value
-
-
-def check_schema(f: h5py.File, path: str | Path) -> None:
-    """Refuse a file that is not a cache of this schema version.
-
-    Raises:
-        KittiFormatError: no ``schema_version`` attribute, or another version.
-    """
-    version = f.attrs.get("schema_version")
-    if version is None:
-        raise KittiFormatError(path, "not a kittiprep cache (no schema_version attribute)")
-    if int(version) != SCHEMA_VERSION:
-        raise KittiFormatError(path, f"cache schema version {int(version)}, but this version of kittiprep reads version "
-                                     f"{SCHEMA_VERSION} only; rebuild the cache with `kittiprep cache`")
-
-
-def open_cache(path: str | Path) -> h5py.File:
-    """Open a cache read-only after checking its schema version.
-
-    Raises:
-        KittiFormatError: missing, not HDF5, or another schema version.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise KittiFormatError(path, "cache file does not exist")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise KittiFormatError(path, f"not a readable HDF5 file ({exc})") from None
-    try:
-        check_schema(f, path)
-    except KittiFormatError:
-        f.close()
-        raise
-    return f
-
-
-class SampleReader:
-    """Reads whole samples as numpy values from an open cache (offsets held in memory).
-
-    Args:
-        f: an open cache file.
-    """
-
-    def __init__(self, f: h5py.File) -> None:
-        self.f = f
-        self.height, self.width = int(f.attrs["height"]), int(f.attrs["width"])
-        self.fields = per_sample_fields(self.height, self.width)
-        self.datasets = {fld.name: f[fld.name] for fld in self.fields}
-        self.sparse = {v: tuple(f[n] for n in sparse_names(v)[:2]) for v in VIEWS}
-        self.offsets = {v: f[sparse_names(v)[2]][:] for v in VIEWS}
-        self.n = len(f["left"])
-
-    def read(self, i: int) -> dict[str, object]:
-        """Sample ``i``: field name -> numpy array (strings decoded)."""
-        out: dict[str, object] = {name: decode_value(ds[i]) for name, ds in self.datasets.items()}
-        for view in VIEWS:
-            a, b = (int(x) for x in self.offsets[view][i : i + 2])
-            index_name, rho_name = sparse_names(view)[:2]
-            out[index_name] = self.sparse[view][0][a:b]
-            out[rho_name] = self.sparse[view][1][a:b]
-        return out

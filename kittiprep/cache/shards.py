@@ -27,8 +27,10 @@ from joblib import Parallel, delayed, parallel_config
 from kittiprep.cache.build import CacheSummary, check_output, plan_notices, root_attributes, write_plan
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.plan import BuildPlan, make_plan
-from kittiprep.cache.schema import CHECKSUM, SPARSE_DTYPES, VIEWS, per_sample_fields, sparse_names
 from kitbase.atomic import atomic_path
+from kitbase.errors import KittiFormatError
+from kittiprep.cache.file import create_file, open_cache
+from kittiprep.cache.schema import CHECKSUM, SPARSE_DTYPES, VIEWS, per_sample_fields, sparse_names
 
 
 def shard_plans(plan: BuildPlan) -> dict[str, BuildPlan]:
@@ -44,9 +46,9 @@ def shard_plans(plan: BuildPlan) -> dict[str, BuildPlan]:
 
 def _finished(path: Path, key: str) -> bool:
     try:
-        with h5py.File(path, "r") as f:
-            return bool(f.attrs.get("complete")) and f.attrs.get("build_key") == key
-    except OSError:
+        with open_cache(path, structure=False) as cache:
+            return cache.attrs.complete and cache.attrs.build_key == key
+    except (KittiFormatError, OSError):
         return False
 
 
@@ -70,7 +72,7 @@ def _runs(plan: BuildPlan, shards: dict[str, BuildPlan]) -> list[tuple[str, int,
     return [tuple(r) for r in runs]
 
 
-def _virtual(f: h5py.File, name: str, shape: tuple, dtype, pieces: list[tuple[str, tuple, slice, slice]]) -> None:
+def _virtual(f: h5py.Group, name: str, shape: tuple, dtype, pieces: list[tuple[str, tuple, slice, slice]]) -> None:
     """Create dataset ``name`` mapping ``out[dst] = source[src]`` for each piece."""
     if shape[0] == 0:
         f.create_dataset(name, shape=shape, dtype=dtype, maxshape=(None, *shape[1:]))
@@ -87,10 +89,10 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
     shards = shard_plans(plan)
     runs = _runs(plan, shards)
     rel = {d: os.path.relpath(p, out.parent) for d, p in paths.items()}
-    handles = {d: h5py.File(p, "r") for d, p in paths.items()}
+    handles = {d: open_cache(p, structure=False).h5 for d, p in paths.items()}
     try:
         n = len(plan.samples)
-        with atomic_path(out) as tmp, h5py.File(tmp, "w") as f:
+        with atomic_path(out) as tmp, create_file(tmp) as f:
             f.attrs.update(root_attributes(cfg, plan))
             f.attrs["shards"] = json.dumps([rel[d] for d in shards])
             for fld in per_sample_fields(cfg.height, cfg.width):

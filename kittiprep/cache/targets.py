@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from kittiprep import agreement
+from kittiprep.cache.source import TargetSource
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import COLOR_CAMS, DepthMaps
@@ -32,25 +33,26 @@ class LidarInputs:
     """Where one drive's LiDAR targets come from.
 
     Attributes:
+        source: the target source (a LiDAR one).
         spec: how the maps are made (deskew resolved for this drive, or None when the
             projected maps do not say).
         inputs: the opened raw drive, to project here; None with ``projected``.
         projected: the maps to read instead of projecting.
         flags: the audit's flags (``audited`` with ``--flags``), else None.
-        audited: drop the ``farther`` pixels (the ``audited`` source).
     """
 
+    source: TargetSource
     spec: ProjectionSpec
     inputs: DriveInputs | None = None
     projected: DepthMaps | None = None
     flags: DepthMaps | None = None
-    audited: bool = False
 
-    @property
-    def source(self) -> str:
-        if self.audited:
-            return "audited"
-        return "raw" if self.spec.occlusion_method is None else "filtered"
+    def __post_init__(self) -> None:
+        if not self.source.uses_lidar:
+            raise ValueError(f"LidarInputs: expected a LiDAR source, got {self.source.name!r}")
+        if self.source.projected != (self.projected is not None):
+            raise ValueError(f"LidarInputs: source {self.source.name!r} projected={self.source.projected}, "
+                             f"but projected maps are {'given' if self.projected is not None else 'missing'}")
 
 
 def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[int, np.ndarray]:
@@ -91,7 +93,7 @@ def lidar_targets(lidar: LidarInputs, frame: int, size: tuple[int, int], annotat
     else:
         assert lidar.inputs is not None
         maps, details = frame_maps(lidar.inputs, frame, lidar.spec, COLOR_CAMS)
-    if not lidar.audited:
+    if not lidar.source.audited:
         return maps, details
     removed = []
     for i, cam in enumerate(COLOR_CAMS):

@@ -24,8 +24,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from kittiprep.cache.schema import (CHECKSUM, SCHEMA_VERSION, VIEWS, SampleReader, create_datasets, per_sample_fields,
-                                    sample_checksum, sparse_names)
+from kitbase.errors import KittiFormatError
+from kittiprep.cache.file import create_file, open_cache
+from kittiprep.cache.schema import CHECKSUM, VIEWS, create_datasets, per_sample_fields, sample_checksum, sparse_names
 
 PARTIAL_SUFFIX = ".partial"
 SALVAGE_BATCH = 32
@@ -43,20 +44,18 @@ def verified_samples(path: Path, key: str) -> Iterator[dict]:
     or fails its checksum, and yields nothing for a file of another plan or schema.
     """
     try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("build_key") != key or int(f.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
+        with open_cache(path, structure=False) as cache:
+            if cache.attrs.build_key != key or cache.attrs.samples_done is None:
                 return
-            done = int(f.attrs["samples_done"])
-            reader = SampleReader(f)
-            stored = f[CHECKSUM]
-            for i in range(min(done, reader.n, len(stored))):
-                sample = reader.read(i)
-                checksum = sample_checksum(sample, reader.height, reader.width)
+            stored = cache.checksums()
+            for i in range(min(cache.attrs.samples_done, len(cache), len(stored))):
+                sample = cache.read(i)
+                checksum = sample_checksum(sample, *cache.attrs.resolution)
                 if checksum.encode() != stored[i]:
                     return
                 sample[CHECKSUM] = checksum
                 yield sample
-    except (OSError, KeyError, ValueError, IndexError, RuntimeError):
+    except (KittiFormatError, OSError, KeyError, ValueError, IndexError, RuntimeError):
         return
 
 
@@ -80,9 +79,9 @@ class CacheWriter:
         self.fields = per_sample_fields(height, width)
         fresh = self.tmp.with_name(self.tmp.name + ".new")
         fresh.unlink(missing_ok=True)  # left by a run killed while salvaging
-        self.f: h5py.File | None = None
+        self.f: h5py.Group | None = None
         try:
-            self.f = h5py.File(fresh, "w")
+            self.f = create_file(fresh)
             self._start(fresh, key, attrs)
         except BaseException:  # e.g. a full disk: leave no fresh file beside the old one
             if self.f is not None:

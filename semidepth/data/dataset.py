@@ -1,12 +1,13 @@
 """The trainer's reader of ``kittiprep cache`` files: a ``torch.utils.data.Dataset``.
 
-Samples follow :mod:`semidepth.data.sample` exactly. The HDF5 file is opened lazily, once
-per process (keyed by ``os.getpid()``), on the first access there: an h5py handle must
-not cross a ``fork``, so DataLoader workers (``num_workers > 0``, fork or spawn) each
-open their own, and a handle opened in the parent is never used by a child. The
-constructor checks what ``kittiprep verify-cache`` checks without reading the samples
-(:func:`kittiprep.cache.verify.check_at_open`: schema version, a finished build, datasets
-and their shapes, one sample count, at least one sample) and reads its size. With
+Samples follow :mod:`semidepth.data.sample` exactly. The HDF5 file is opened once per
+process (keyed by ``os.getpid()``): the constructor opens it through
+:func:`kittiprep.cache.file.open_cache`, which checks what ``kittiprep verify-cache``
+checks without reading the samples (schema version, a finished build, datasets and their
+shapes, one sample count, at least one sample), reads its attributes and keeps the handle
+for this process's reads. An h5py handle must not cross a ``fork``, so DataLoader workers
+(``num_workers > 0``, fork or spawn) each open their own on their first access, and a
+handle opened in the parent is never used by a child. With
 ``verify=True`` every sample read is checked against its build-time checksum
 (``semidepth train/evaluate --verify``; the cost is in bench/results/reliability.md).
 
@@ -32,38 +33,12 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-import h5py
 import numpy as np
 import torch
 from torch.utils.data import Dataset, get_worker_info
 
-from kittiprep.cache.schema import CHECKSUM, VIEWS, SampleReader, open_cache, sparse_names
-from kittiprep.cache.verify import check_at_open, read_checked
-
-
-class _Handle:
-    """One process's open file: dataset objects and the sparse offsets, held in memory."""
-
-    def __init__(self, path: Path, verify: bool) -> None:
-        self.file = h5py.File(path, "r")
-        self.reader = SampleReader(self.file) if verify else None
-        self.checksums = self.file[CHECKSUM][:] if verify else None
-        self.images = {v: self.file[v] for v in VIEWS}
-        self.targets = {}
-        for view in VIEWS:
-            index, rho, offsets = sparse_names(view)
-            self.targets[view] = (self.file[index], self.file[rho], self.file[offsets][:])
-        self.bf = self.file["bf"][:].astype(np.float32)
-
-    def sparse(self, view: str, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Pixel indices (intp) and inverse depths of sample ``i``'s ``view``."""
-        index_ds, rho_ds, offsets = self.targets[view]
-        a, b = int(offsets[i]), int(offsets[i + 1])
-        if a == b:
-            return np.empty(0, np.intp), np.empty(0, np.float32)
-        # Plain slicing beats h5py's read_direct here (measured 20-60 vs ~150 us), and
-        # numpy indexes with intp far faster than with uint32 (0.10 vs 0.3 ms a view).
-        return index_ds[a:b].astype(np.intp), rho_ds[a:b]
+from kittiprep.cache.file import CacheFile, open_cache
+from kittiprep.cache.schema import VIEWS, sparse_names
 
 
 def _empty(shape: tuple[int, ...], dtype: torch.dtype, shared: bool) -> torch.Tensor:
@@ -93,27 +68,30 @@ class CacheDataset(Dataset):
     def __init__(self, path: str | Path, verify: bool = False) -> None:
         self.path = Path(path)
         self.verify = bool(verify)
-        with open_cache(self.path) as f:
-            self._len = check_at_open(f, self.path)
-            self.height, self.width = int(f.attrs["height"]), int(f.attrs["width"])
-            self.source = str(f.attrs["source"])
-            self.target_resize = str(f.attrs.get("target_resize", "zbuffer"))
+        self._handle: CacheFile | None = None
         self._pid: int | None = None
-        self._handle: _Handle | None = None
+        handle = self._open()
+        self._len = len(handle)
+        self.attrs = handle.attrs
+        self.height, self.width = handle.attrs.resolution
+        self.source = handle.attrs.source
+        self.target_resize = handle.attrs.target_resize
 
     def __len__(self) -> int:
         return self._len
 
-    def _open(self) -> _Handle:
+    def _open(self) -> CacheFile:
         if self._pid != os.getpid() or self._handle is None:
             # A handle inherited through fork belongs to the parent: leave it alone.
-            self._handle = _Handle(self.path, self.verify)
+            self._handle = open_cache(self.path)
             self._pid = os.getpid()
+            self._bf = self._handle.bf()
+            self._checksums = self._handle.checksums() if self.verify else None
         return self._handle
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        state["_handle"], state["_pid"] = None, None
+        state["_handle"], state["_pid"], state["_bf"], state["_checksums"] = None, None, None, None
         return state
 
     def _index(self, i: object) -> int:
@@ -135,10 +113,10 @@ class CacheDataset(Dataset):
     def _fill(self, out: dict[str, torch.Tensor], j: int, i: int) -> None:
         """Decode sample ``i`` into row ``j`` of the batch tensors ``out``."""
         h = self._open()
-        checked = read_checked(h.reader, h.checksums, i, self.path) if self.verify else None
+        checked = h.read_checked(i, self._checksums[i]) if self.verify else None
         for view in VIEWS:
             if checked is None:
-                out[view][j].numpy()[...] = h.images[view][i]  # slicing beats read_direct here (measured)
+                out[view][j].numpy()[...] = h.images(view)[i]  # slicing beats read_direct here (measured)
                 index, values = h.sparse(view, i)
             else:
                 index_name, rho_name, _ = sparse_names(view)
@@ -147,7 +125,7 @@ class CacheDataset(Dataset):
             rho = out[f"rho_{view}"][j].numpy().reshape(-1)
             rho.fill(0)
             rho[index] = values  # every stored rho is > 0: the mask is rho > 0
-        out["bf"][j] = float(h.bf[i])
+        out["bf"][j] = float(self._bf[i])
         out["index"][j] = i
 
     def __getitem__(self, i: int | Sequence[int]) -> dict[str, torch.Tensor]:
@@ -167,12 +145,10 @@ class CacheDataset(Dataset):
 
     def frame_id(self, i: int) -> tuple[str, str, int]:
         """``(date, drive, frame)`` of sample ``i``."""
-        f = self._open().file
-        i = self._index(i)
-        return f["frame_id/date"][i].decode(), f["frame_id/drive"][i].decode(), int(f["frame_id/frame"][i])
+        return self._open().frame_id(self._index(i))
 
     def close(self) -> None:
         """Close this process's handle (reopened on the next access)."""
         if self._handle is not None and self._pid == os.getpid():
-            self._handle.file.close()
+            self._handle.close()
         self._handle, self._pid = None, None

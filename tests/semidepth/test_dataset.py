@@ -71,11 +71,11 @@ def test_batches_by_index_list_equal_default_collate(cache):
         assert batch[key].dtype == reference[key].dtype and torch.equal(batch[key], reference[key]), key
 
 
-def test_the_file_opens_lazily_once_per_process_and_pickles_without_its_handle(cache):
+def test_the_file_opens_once_per_process_and_pickles_without_its_handle(cache):
     ds = CacheDataset(cache)
-    assert ds._handle is None
+    first = ds._handle  # the constructor's handle serves this process's reads
+    assert first is not None and ds._pid == os.getpid()
     ds[0]
-    first = ds._handle
     ds[1]
     assert ds._handle is first and ds._pid == os.getpid()
     clone = pickle.loads(pickle.dumps(ds))
@@ -118,3 +118,24 @@ def test_refuses_other_schema_versions_and_unfinished_builds(cache, tmp_path):
         CacheDataset(other)
     with pytest.raises(KittiFormatError, match="does not exist"):
         CacheDataset(tmp_path / "none.h5")
+
+
+def test_a_training_run_opens_its_cache_twice_in_the_main_process(cache, tmp_path, monkeypatch):
+    """``semidepth train --cache``: the resolution is read once, then the reader's one handle
+    serves the checks (schema, structure, target resize) and this process's sample reads."""
+    import kittiprep.cache.file as cache_file
+    from semidepth.cli import build_parser
+    from semidepth.commands.train import config_from_args, load_cache
+    from semidepth.train.config import check_target_resize
+
+    opened = []
+    real = cache_file._h5
+    monkeypatch.setattr(cache_file, "_h5", lambda path, mode: opened.append((path, mode)) or real(path, mode))
+    config, _ = config_from_args(build_parser().parse_args(["train", "--out", str(tmp_path / "r"), "--cache", str(cache)]))
+    assert (config.height, config.width) == (H, W) and len(opened) == 1
+    ds = load_cache(config.cache)
+    check_target_resize(config, ds)
+    for i in range(3):
+        ds[i]
+    ds.frame_id(2)
+    assert opened == [(cache, "r"), (cache, "r")]

@@ -6,10 +6,10 @@ import json
 import shutil
 
 import cv2
-import h5py
 import numpy as np
 import pytest
 
+from kittiprep.cache.file import open_cache
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.writer import partial_path
@@ -97,8 +97,8 @@ def test_split_lines_naming_frames_that_are_not_there_are_reported(small, tmp_pa
     assert summary.samples == 1
     assert summary.missing == {f"2011_09_26/{name} 77": "no image_02, no image_03", f"2011_09_26/{name} 2": "no image_03",
                                "2011_09_26/2011_09_26_drive_0042_sync 1": "drive not in the raw root"}
-    with h5py.File(out, "r") as f:
-        assert json.loads(f.attrs["missing"]) == summary.missing and f.attrs["n_missing"] == 3
+    with open_cache(out) as f:
+        assert json.loads(f.attrs.values["missing"]) == summary.missing and f.attrs.values["n_missing"] == 3
     assert "frames without targets: 3 (drive not in the raw root 1, no image_02 1, no image_03 2)" in summary.render()
     split.write_text("2011_09_26/2011_09_26_drive_0042_sync 1 l\n")
     with pytest.raises(ValueError, match="no frame to cache.*2011_09_26_drive_0042_sync 1: drive not in the raw root"):

@@ -8,6 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
+from kittiprep.cache.file import open_cache
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
 from kitbase.resize import resize_image, resize_sparse, resize_sparse_nearest, scale_intrinsics
@@ -61,8 +62,8 @@ def test_annotated_cache_holds_exactly_the_resized_inputs(synth_drive, tmp_path,
     # bf = baseline * fx at 512 columns; disparity = bf * rho.
     assert d["bf"] == pytest.approx([0.5327 * 721.5377 * 512 / 1242] * 2, rel=2e-3)
     assert d["bf"][0] == pytest.approx(calib.baseline * calib.focal_length * 512 / 1242)
-    with h5py.File(out, "r") as f:
-        a = f.attrs
+    with open_cache(out) as f:
+        a = f.attrs.values
         assert a["schema_version"] == SCHEMA_VERSION and a["package_version"] == "0.1.0" and a["source"] == "annotated"
         assert (a["height"], a["width"], a["n_samples"], a["n_missing"]) == (256, 512, 2, 10)
         config = json.loads(a["config"])
@@ -105,9 +106,9 @@ def test_raw_and_filtered_sources(synth_drive, tmp_path, cache_io):
         prov = json.loads(filtered["provenance"][frame])
         assert prov["source"] == "filtered" and prov["deskew"] is True and sum(prov["occlusion_flagged"]) > 0
         assert prov["targets"] == [f"2011_09_26/{cfg.drive_name}/velodyne_points/data/{frame:010d}.bin"]
-        with h5py.File(outs[method], "r") as f:
-            assert json.loads(f.attrs["deskew"]) == {cfg.drive_name: True}
-            recorded = json.loads(f.attrs["config"])["occlusion_filter"]
+        with open_cache(outs[method]) as f:
+            assert json.loads(f.attrs.values["deskew"]) == {cfg.drive_name: True}
+            recorded = json.loads(f.attrs.values["config"])["occlusion_filter"]
             assert recorded["method"] == method and recorded["kernel"] >= 1
     assert raw["bf"][0] == pytest.approx(inputs.calib.baseline * inputs.calib.focal_length * 256 / 1242)
 
@@ -132,9 +133,9 @@ def test_target_resize_nearest_is_recorded_and_keeps_the_source_density(synth_dr
         args = ["cache", "--raw", str(cfg.out / "raw"), "--out", str(out), "--annotated", str(annotated),
                 "--height", "128", "--width", "256", "--jobs", "1", "--quiet"]
         assert main(args + (["--target-resize", rule] if rule == "nearest" else [])) == 0
-        with h5py.File(out, "r") as f:
-            assert f.attrs["target_resize"] == rule and json.loads(f.attrs["config"])["target_resize"] == rule
-            assert ("valid or empty" in f.attrs["resize_rule"]) == (rule == "nearest")
+        with open_cache(out) as f:
+            assert f.attrs.values["target_resize"] == rule and json.loads(f.attrs.values["config"])["target_resize"] == rule
+            assert ("valid or empty" in f.attrs.values["resize_rule"]) == (rule == "nearest")
     d = {rule: datasets(out) for rule, out in outs.items()}
     assert np.array_equal(d["zbuffer"]["left"], d["nearest"]["left"])
     for view, cam in (("left", 2), ("right", 3)):
@@ -174,8 +175,8 @@ def test_split_file_on_the_real_sample(kitti_sample, tmp_path, cache_io):
     assert 0.25 < (rho > 0).mean() < 0.45 and 1 / 90 < np.median(rho[rho > 0]) < 1 / 5
     assert d["bf"][0] == pytest.approx(0.5327 * 721.5377 * 512 / 1242, rel=2e-3)
     assert d["frame_id/frame"].tolist() == [5]
-    with h5py.File(out, "r") as f:
-        assert f.attrs["split"] == str(split.resolve())
+    with open_cache(out) as f:
+        assert f.attrs.values["split"] == str(split.resolve())
 
 
 def test_semidepth_list_and_missing_annotations_on_the_real_sample(kitti_sample, tmp_path, cache_io):

@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
+from kittiprep.cache.file import open_cache
 from kittiprep.agreement import FARTHER, compare_maps
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.run import run_audit
@@ -87,10 +88,10 @@ def test_projected_maps_give_the_same_bytes_as_projecting(chain, tmp_path, cache
             assert fly[name].tobytes() == npz[name].tobytes(), name
     prov = json.loads(npz["provenance"][3])
     assert prov["targets"] == [f"{cfg.drive_name}/proj_depth/velodyne_raw/image_0{c}/0000000003.npz" for c in (2, 3)]
-    with h5py.File(tmp_path / "npz.h5", "r") as f:
-        upstream = json.loads(f.attrs["upstream"])[cfg.drive_name]["velodyne_raw"]
+    with open_cache(tmp_path / "npz.h5") as f:
+        upstream = json.loads(f.attrs.values["upstream"])[cfg.drive_name]["velodyne_raw"]
         assert upstream["generator"] == "kittiprep project" and upstream["deskew"] is True
-        assert json.loads(f.attrs["config"])["projected"] == str((work / "proj_npz").resolve())
+        assert json.loads(f.attrs.values["config"])["projected"] == str((work / "proj_npz").resolve())
     # The PNG maps hold depth on KITTI's 1/256 m grid: the same pixels, depth within half a step.
     build_cache(CacheConfig(out=tmp_path / "png.h5", projected=work / "proj_png", **base), progress=False)
     for (i_f, r_f), (i_p, r_p) in zip(_targets(tmp_path / "fly.h5", "left"), _targets(tmp_path / "png.h5", "left")):
@@ -134,8 +135,8 @@ def test_official_velodyne_raw_maps(kitti_sample, tmp_path, cache_io):
         np.testing.assert_array_equal(d[f"targets/{view}/rho"], np.float32(1) / truth.ravel()[idx])
     prov = json.loads(d["provenance"][0])
     assert prov["targets"][0] == "2011_09_26_drive_0001_sync/proj_depth/velodyne_raw/image_02/0000000005.png"
-    with h5py.File(out, "r") as f:  # KITTI's release has no meta.json: nothing to check, nothing known
-        assert json.loads(f.attrs["upstream"]) == {"2011_09_26_drive_0001_sync": {"velodyne_raw": {}}}
+    with open_cache(out) as f:  # KITTI's release has no meta.json: nothing to check, nothing known
+        assert json.loads(f.attrs.values["upstream"]) == {"2011_09_26_drive_0001_sync": {"velodyne_raw": {}}}
 
 
 def test_audit_of_official_maps_then_audited_cache(kitti_sample, tmp_path):
@@ -186,9 +187,9 @@ def test_audited_targets_are_raw_minus_every_flagged_pixel(chain, tmp_path, cach
     prov = json.loads(d["provenance"][0])
     assert prov["source"] == "audited" and sum(prov["audit_removed"]) > 0
     assert prov["flags"][0] == f"{cfg.drive_name}/proj_depth/occlusion_flags/image_02/0000000005.png"
-    with h5py.File(tmp_path / "audited.h5", "r") as f:
-        assert f.attrs["source"] == "audited"
-        assert json.loads(f.attrs["upstream"])[cfg.drive_name][OCCLUSION_FLAGS]["generator"] == "kittiprep audit-occlusions"
+    with open_cache(tmp_path / "audited.h5") as f:
+        assert f.attrs.values["source"] == "audited"
+        assert json.loads(f.attrs.values["upstream"])[cfg.drive_name][OCCLUSION_FLAGS]["generator"] == "kittiprep audit-occlusions"
 
 
 def test_flags_of_other_maps_are_refused(chain, tmp_path):

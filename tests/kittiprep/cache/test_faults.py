@@ -6,10 +6,10 @@ import errno
 import os
 import time
 
-import h5py
 import pytest
 
 import kittiprep.cache.writer as writer_module
+from kittiprep.cache.file import open_cache
 from kittiprep.cache.writer import CacheWriter, partial_path
 from kittiprep.cli import main
 from kitbase.run_lock import lock_path_for, run_lock
@@ -56,8 +56,8 @@ def test_a_full_disk_ends_in_one_line_and_the_rerun_resumes(small, capsys, monke
     err = capsys.readouterr().err
     assert err == f"kittiprep cache: error: no space left on device: {out} (free some space and rerun: the build resumes)\n"
     assert not out.exists() and not lock_path_for(out).exists()
-    with h5py.File(partial_path(out), "r") as f:
-        assert not f.attrs.get("complete", False) and int(f.attrs["samples_done"]) == 4
+    with open_cache(partial_path(out), structure=False) as f:
+        assert not f.attrs.values.get("complete", False) and int(f.attrs.values["samples_done"]) == 4
     # A rerun on the still-full disk: the same line, and no fresh file left beside the partial.
     monkeypatch.setattr(writer_module, "create_datasets", _no_space)
     assert main([*args, "--jobs", "1"]) == 2

@@ -13,6 +13,7 @@ import h5py
 import pytest
 
 import kittiprep.cache.build as build_module
+from kittiprep.cache.file import open_cache
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.writer import partial_path
@@ -77,8 +78,8 @@ def _interrupted_build(cfg: CacheConfig, monkeypatch, tasks: int) -> None:
 def test_interrupted_build_resumes_where_it_stopped(job, assert_same, monkeypatch):
     cfg, ref = job
     _interrupted_build(cfg, monkeypatch, 3)
-    with h5py.File(partial_path(cfg.out), "r") as f:
-        assert f.attrs["samples_done"] == 3 * build_module.CHUNK and not f.attrs.get("complete", False)
+    with open_cache(partial_path(cfg.out), structure=False) as f:
+        assert f.attrs.values["samples_done"] == 3 * build_module.CHUNK and not f.attrs.values.get("complete", False)
     summary = build_cache(cfg, progress=False)
     assert summary.resumed_from == 12 and "12 kept from an interrupted build" in summary.render()
     assert_same(cfg.out, ref)

@@ -10,6 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
+from kittiprep.cache.file import open_cache
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.run import run_audit
 from kittiprep.cache.build import build_cache
@@ -17,7 +18,7 @@ from kittiprep.cache.config import CacheConfig
 from kittiprep.cli import main
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import jpeg_header, read_depth_png, read_rgb
-from kittiprep.io.layout import DrivePaths, depth_maps, detect_image_ext
+from kittiprep.io.layout import DrivePaths, audit_folder, depth_maps, detect_image_ext
 from kittiprep.project.config import ProjectConfig
 from kittiprep.project.run import run_projection
 from kittiprep.testing import link_copy_drive, write_split
@@ -80,7 +81,7 @@ def test_jpg_drive_through_project_audit_and_evaluate(layouts, tmp_path):
     result = run_audit(AuditConfig(drive=drives[JPG].root, annotated=root / "annotated", out=tmp_path / "audit", cams=(2,),
                                    projected=tmp_path / JPG, figures=1, jobs=1), progress=False)
     assert sorted({e.frame for e in result.entries}) == [5, 6]
-    assert any(p.name.startswith("overlay_") for p in (tmp_path / "audit" / "figures").iterdir())  # drawn over the .jpg
+    assert any(p.name.startswith("overlay_") for p in (audit_folder(tmp_path / "audit", drives[JPG].name).folder / "figures").iterdir())  # drawn over the .jpg
     items, missing = items_from_split(root / "raw", root / "annotated", write_split(tmp_path / "s.txt", [drives[JPG]], (4, 5)))
     assert [i.image.suffix for i in items] == [".jpg"] and missing == {f"{cfg.date}/{drives[JPG].name} 4 l": "no annotated map"}
     assert read_rgb(items[0].image).shape == (375, 1242, 3)  # what predict and evaluate read: any OpenCV image
@@ -103,19 +104,19 @@ def test_gaps_and_a_drive_without_oxts_through_project_audit_and_cache(layouts, 
     gaps = run_audit(AuditConfig(drive=drives[GAPS].root, annotated=root / "annotated", out=tmp_path / "a1", cams=(2,),
                                  figures=0, jobs=1), progress=False)
     assert {e.frame for e in gaps.entries} == {5} and gaps.skipped == {6: "no scan"}
-    report = json.loads((tmp_path / "a1" / "report.json").read_text())
+    report = json.loads((audit_folder(tmp_path / "a1", drives[GAPS].name).folder / "report.json").read_text())
     assert report["skipped_frames"] == {"6": "no scan"}
-    assert "1 annotated frames skipped, inputs missing: no scan 1" in (tmp_path / "a1" / "summary.txt").read_text()
+    assert "1 annotated frames skipped, inputs missing: no scan 1" in (audit_folder(tmp_path / "a1", drives[GAPS].name).folder / "summary.txt").read_text()
     no_oxts = run_audit(AuditConfig(drive=drives[NO_OXTS].root, annotated=root / "annotated", out=tmp_path / "a2", cams=(2,),
                                     figures=0, jobs=1), progress=False)
     assert no_oxts.deskew_variants == (False,) and "no OXTS data" in no_oxts.notice
-    assert "notice: no OXTS data" in (tmp_path / "a2" / "summary.txt").read_text()
+    assert "notice: no OXTS data" in (audit_folder(tmp_path / "a2", drives[NO_OXTS].name).folder / "summary.txt").read_text()
     # Cache, raw LiDAR: frame 6 of the gappy drive is left out with its reason; the other drive has no deskew.
     summary = build_cache(CacheConfig(raw=root / "raw", out=tmp_path / "c.h5", split=write_split(tmp_path / "s.txt", [drives[GAPS], drives[NO_OXTS]], (5, 6)),
                                       source="raw", height=32, width=64, jobs=1), progress=False)
     assert summary.samples == 3 and summary.missing == {f"{cfg.date}/{drives[GAPS].name} 6": "no scan"}
     assert summary.notices == [f"{drives[NO_OXTS].name}: no OXTS data (oxts/data is missing): projected without motion compensation"]
-    with h5py.File(tmp_path / "c.h5", "r") as f:
-        assert json.loads(f.attrs["missing"]) == summary.missing
-        assert json.loads(f.attrs["deskew"]) == {drives[GAPS].name: True, drives[NO_OXTS].name: False}
+    with open_cache(tmp_path / "c.h5") as f:
+        assert json.loads(f.attrs.values["missing"]) == summary.missing
+        assert json.loads(f.attrs.values["deskew"]) == {drives[GAPS].name: True, drives[NO_OXTS].name: False}
     assert "frames without targets: 1 (no scan 1)" in summary.render() and "notice: " in summary.render()

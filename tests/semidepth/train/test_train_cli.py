@@ -13,6 +13,7 @@ import pytest
 from semidepth.cli import build_parser, main
 from semidepth.commands.train import config_from_args
 from semidepth.train.config import AugmentConfig, TrainConfig
+from semidepth.train.logging import read_metrics
 from semidepth.train.session import read_config, write_config
 
 REPO = Path(__file__).resolve().parents[3]
@@ -29,18 +30,17 @@ def test_new_run_defaults_are_train_configs(tmp_path):
 
 
 def test_a_new_run_trains_at_the_cache_resolution(tmp_path):
-    import h5py
-
+    from kittiprep.cache.file import create_file, edit_file
     from kittiprep.cache.schema import SCHEMA_VERSION
 
     cache = tmp_path / "small.h5"
-    with h5py.File(cache, "w") as f:
+    with create_file(cache) as f:
         f.attrs.update(schema_version=SCHEMA_VERSION, height=64, width=128)
     cfg, _ = config_from_args(parse("--out", str(tmp_path / "r"), "--cache", str(cache)))
     assert (cfg.height, cfg.width) == (64, 128)  # not upsampled to 256 x 512
     cfg, _ = config_from_args(parse("--out", str(tmp_path / "r"), "--cache", str(cache), "--height", "128"))
     assert (cfg.height, cfg.width) == (128, 128)
-    with h5py.File(cache, "a") as f:
+    with edit_file(cache) as f:
         f.attrs["height"] = 100
     with pytest.raises(ValueError, match="multiple of 64.*the cache's resolution is 100x128: pass --height and --width"):
         config_from_args(parse("--out", str(tmp_path / "r"), "--cache", str(cache)))
@@ -111,3 +111,16 @@ def test_train_and_resume_on_a_real_cache(synth_drive, tmp_path):
                              text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert "resumed at step 1" in resumed.stdout and "trained 1/1 steps" in resumed.stdout
+
+
+def test_max_steps_alone_bounds_the_run(raw_cache, tmp_path, capsys):
+    """200 steps on a 12-sample cache, batch 4: past the 25 epochs x 3 batches = 75 steps the default epochs would allow."""
+    run_dir = tmp_path / "run"
+    assert main(["train", "--cache", str(raw_cache), "--out", str(run_dir), "--max-steps", "200", "--batch-size", "4",
+                 "--encoder", "resnet18", "--device", "cpu", "--quiet"]) == 0
+    assert "trained 200/200 steps" in capsys.readouterr().out
+    records = [r for r in read_metrics(run_dir / "metrics.jsonl") if "total" in r]
+    assert [r["step"] for r in records] == list(range(1, 201)) and records[-1]["epoch"] == 66  # 199 // 3
+    lr = [r["lr"] for r in records]  # the schedule follows the 200 steps: halved after 120 and 160
+    assert lr[119] == 1e-4 and lr[120] == 5e-5 and lr[159] == 5e-5 and lr[160] == 2.5e-5
+    assert read_config(run_dir).epochs is None

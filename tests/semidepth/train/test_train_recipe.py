@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
-import h5py
 import pytest
 import torch
 from torch import nn
@@ -14,6 +14,8 @@ from torch import nn
 from semidepth.cli import build_parser, main
 from semidepth.commands.train import config_from_args
 from semidepth.losses import PAPER, RELEASED
+from kittiprep.cache.file import create_file
+from kittiprep.cache.schema import SCHEMA_VERSION
 from semidepth.train.config import TrainConfig, check_target_resize
 from semidepth.train.logging import read_metrics
 from semidepth.train.session import loss_formulas, loss_weights, write_config
@@ -63,13 +65,16 @@ def test_recipe_flags_reach_config_json_and_resume_accepts_validation_flags(tmp_
 
 def test_the_cache_target_resize_must_match_the_recipe(tmp_path):
     cache = tmp_path / "c.h5"
-    with h5py.File(cache, "w") as f:
-        f.attrs["target_resize"] = "nearest"
+    with create_file(cache) as f:
+        f.attrs.update(schema_version=SCHEMA_VERSION, target_resize="nearest")
     check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"))
     with pytest.raises(ValueError, match="--target-resize nearest"):
         check_target_resize(TrainConfig(out=tmp_path, cache=cache))
-    with h5py.File(cache, "w"):
-        pass  # a cache from before the option: z-buffer
+    # the reader of the cache answers for it (the file is not opened again)
+    reader = SimpleNamespace(path=cache, target_resize="zbuffer")
+    check_target_resize(TrainConfig(out=tmp_path, cache=cache), reader)
+    with create_file(cache) as f:
+        f.attrs["schema_version"] = SCHEMA_VERSION  # a cache from before the option: z-buffer
     check_target_resize(TrainConfig(out=tmp_path, cache=cache))
     with pytest.raises(ValueError, match="zbuffer"):
         check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"))

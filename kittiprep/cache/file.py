@@ -1,0 +1,304 @@
+"""The cache file: the one place that opens it (``h5py.File``), checks it, reads its root
+attributes and its samples, and creates it for the writer.
+
+Readers (the trainer's dataset, ``semidepth evaluate --cache``, ``verify-cache``, the
+model file's record of its cache) open it with :func:`open_cache`, which checks it once:
+the schema version, and (``structure=True``, the default) a finished build, the root
+attributes, every dataset with its dtype and shape at the file's resolution, one sample
+count, the sparse offsets, the virtual sources present, at least one sample. The layout
+itself (datasets, dtypes, checksum) is :mod:`kittiprep.cache.schema`'s.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from kitbase.errors import KittiFormatError
+from kittiprep.cache.schema import (CHECKSUM, SCHEMA_VERSION, SPARSE_DTYPES, SPARSE_FIELDS, VIEWS, decode_value,
+                                    per_sample_fields, sample_checksum, sparse_names)
+
+REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "width", "split", "config", "n_samples")
+LEGACY_TARGET_RESIZE = "zbuffer"  # files written before ``--target-resize`` existed: the only rule then
+
+
+def _h5(path: Path, mode: str) -> h5py.File:
+    """The one call of ``h5py.File`` on a cache (``r``, ``r+`` or ``w``)."""
+    return h5py.File(path, mode)
+
+
+def create_file(path: str | Path) -> h5py.File:
+    """A new, empty HDF5 file at ``path`` for the writer (truncates)."""
+    return _h5(Path(path), "w")
+
+
+def edit_file(path: str | Path) -> h5py.File:
+    """An existing cache opened read-write without checks (for tests that damage a file on purpose)."""
+    return _h5(Path(path), "r+")
+
+
+@dataclass(frozen=True)
+class CacheAttributes:
+    """A cache's root attributes, decoded (a missing one reads as its empty value;
+    :func:`open_cache` with ``structure=True`` refuses a file that lacks a required one).
+
+    Attributes:
+        schema_version, height, width, source: as written by ``kittiprep cache``.
+        target_resize: the sparse maps' resize rule (``zbuffer`` for files written before it was recorded).
+        complete: the build finished.
+        n_samples, samples_done: sample counts (None when not recorded).
+        build_key: the build plan's key (None when not recorded).
+        config: the build's resolved configuration (``{}`` when not recorded).
+        values: every root attribute, decoded.
+    """
+
+    schema_version: int
+    height: int
+    width: int
+    source: str
+    target_resize: str
+    complete: bool
+    n_samples: int | None
+    samples_done: int | None
+    build_key: str | None
+    config: dict = field(default_factory=dict)
+    values: dict = field(default_factory=dict)
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        """``(height, width)``."""
+        return self.height, self.width
+
+    @classmethod
+    def of(cls, attrs: Any) -> CacheAttributes:
+        """Decode an HDF5 attribute mapping."""
+        values = {k: decode_value(v) for k, v in attrs.items()}
+
+        def optional_int(name: str) -> int | None:
+            return int(values[name]) if name in values else None
+
+        return cls(schema_version=int(values.get("schema_version", -1)), height=int(values.get("height", 0)),
+                   width=int(values.get("width", 0)), source=str(values.get("source", "")),
+                   target_resize=str(values.get("target_resize", LEGACY_TARGET_RESIZE)),
+                   complete=bool(values.get("complete", False)), n_samples=optional_int("n_samples"),
+                   samples_done=optional_int("samples_done"), build_key=str(values["build_key"]) if values.get("build_key") else None,
+                   config=json.loads(values.get("config") or "{}"), values=values)
+
+
+def structure_problems(f: h5py.File, height: int, width: int) -> list[str]:
+    """Every problem of a file's structure at ``height x width``: root attributes, datasets with
+    their dtype and shape, one sample count, sparse offsets, virtual sources (empty = none)."""
+    problems = [f"root attribute {a!r} is missing" for a in REQUIRED_ATTRS if a not in f.attrs]
+    expected = {fld.name: (np.dtype(fld.dtype), fld.shape) for fld in per_sample_fields(height, width)}
+    expected[CHECKSUM] = (np.dtype("S32"), ())
+    counts = {}
+    for name, (dtype, shape) in expected.items():
+        if name not in f:
+            problems.append(f"dataset {name!r} is missing")
+            continue
+        ds = f[name]
+        if ds.shape[1:] != shape or (dtype.kind != "O" and ds.dtype != dtype):
+            problems.append(f"dataset {name!r}: expected (N, {', '.join(map(str, shape))}) {dtype}, got {ds.shape} {ds.dtype}")
+        counts[name] = ds.shape[0]
+    for view in VIEWS:
+        index, rho, offsets = sparse_names(view)
+        for name in (index, rho, offsets):
+            if name not in f:
+                problems.append(f"dataset {name!r} is missing")
+        if problems:
+            continue
+        if f[index].dtype != SPARSE_DTYPES[index] or f[rho].dtype != SPARSE_DTYPES[rho]:
+            problems.append(f"targets of the {view} view: wrong dtype ({f[index].dtype}, {f[rho].dtype})")
+        off = f[offsets][:]
+        counts[offsets] = len(off) - 1
+        if off[0] != 0 or np.any(np.diff(off) < 0) or off[-1] != len(f[index]) or len(f[index]) != len(f[rho]):
+            problems.append(f"targets of the {view} view: offsets do not partition the {len(f[index])} stored targets")
+    if len(set(counts.values())) > 1:
+        problems.append("sample counts disagree: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    if counts and "n_samples" in f.attrs and int(f.attrs["n_samples"]) != counts.get("left"):
+        problems.append(f"attribute n_samples = {int(f.attrs['n_samples'])}, but the file holds {counts.get('left')} samples")
+    for name in ("left", "right", *SPARSE_FIELDS):
+        if name in f and f[name].is_virtual:
+            for src in f[name].virtual_sources():
+                source = Path(src.file_name)
+                source = source if source.is_absolute() else Path(f.filename).parent / source
+                if src.file_name != "." and not source.is_file():
+                    problems.append(f"dataset {name!r}: virtual source file {src.file_name} is missing")
+    return problems
+
+
+def describe_sample(i: int, sample: dict) -> str:
+    """``sample I (DATE/DRIVE frame F)``."""
+    return f"sample {i} ({sample['frame_id/date']}/{sample['frame_id/drive']} frame {sample['frame_id/frame']})"
+
+
+class CacheFile:
+    """An open cache (read-only): its attributes, sample count and sample reads.
+
+    Made by :func:`open_cache`; a context manager. Sparse offsets are held in memory.
+
+    Attributes:
+        path: the file.
+        attrs: the root attributes (:class:`CacheAttributes`).
+        h5: the open ``h5py.File``, for the cache package's own modules (verify, shards).
+    """
+
+    def __init__(self, h5: h5py.File, path: Path) -> None:
+        self.h5, self.path = h5, path
+        self.attrs = CacheAttributes.of(h5.attrs)
+        self._offsets: dict[str, np.ndarray] = {}
+
+    def __enter__(self) -> CacheFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.h5.id.valid:
+            self.h5.close()
+
+    def __len__(self) -> int:
+        return len(self.h5["left"])
+
+    def images(self, view: str) -> h5py.Dataset:
+        """The (N, 3, H, W) uint8 image dataset of ``view`` (slice it: ``images(view)[i]``)."""
+        return self.h5[view]
+
+    def offsets(self, view: str) -> np.ndarray:
+        """(N + 1,) int64: sample i's targets of ``view`` are ``[offsets[i], offsets[i + 1])``."""
+        if view not in self._offsets:
+            self._offsets[view] = self.h5[sparse_names(view)[2]][:]
+        return self._offsets[view]
+
+    def sparse(self, view: str, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sample ``i``'s targets of ``view``: (M,) intp flat pixel indices and (M,) float32 rho."""
+        offsets = self.offsets(view)
+        a, b = int(offsets[i]), int(offsets[i + 1])
+        if a == b:
+            return np.empty(0, np.intp), np.empty(0, np.float32)
+        # Plain slicing beats h5py's read_direct here (measured 20-60 vs ~150 us), and
+        # numpy indexes with intp far faster than with uint32 (0.10 vs 0.3 ms a view).
+        index_name, rho_name, _ = sparse_names(view)
+        return self.h5[index_name][a:b].astype(np.intp), self.h5[rho_name][a:b]
+
+    def bf(self) -> np.ndarray:
+        """(N,) float32 ``baseline * fx`` per sample, at cache resolution."""
+        return self.h5["bf"][:].astype(np.float32)
+
+    def checksums(self) -> np.ndarray:
+        """(N,) S32 build-time checksums."""
+        return self.h5[CHECKSUM][:]
+
+    def frame_ids(self) -> list[tuple[str, str, int]]:
+        """``(date, drive, frame)`` of every sample, in order."""
+        f = self.h5
+        return list(zip((d.decode() for d in f["frame_id/date"][()]), (d.decode() for d in f["frame_id/drive"][()]),
+                        (int(x) for x in f["frame_id/frame"][()])))
+
+    def frame_id(self, i: int) -> tuple[str, str, int]:
+        """``(date, drive, frame)`` of sample ``i``."""
+        f = self.h5
+        return f["frame_id/date"][i].decode(), f["frame_id/drive"][i].decode(), int(f["frame_id/frame"][i])
+
+    def read(self, i: int) -> dict[str, object]:
+        """Sample ``i`` whole: field name -> numpy value (strings decoded), the sparse
+        targets under their dataset names (see :func:`~kittiprep.cache.schema.sample_checksum`)."""
+        out: dict[str, object] = {fld.name: decode_value(self.h5[fld.name][i]) for fld in per_sample_fields(*self.attrs.resolution)}
+        for view in VIEWS:
+            a, b = (int(x) for x in self.offsets(view)[i : i + 2])
+            for name in sparse_names(view)[:2]:
+                out[name] = self.h5[name][a:b]
+        return out
+
+    def checksum_problem(self, sample: dict, stored: bytes) -> str | None:
+        """None when ``sample`` (:meth:`read`) matches its build-time checksum ``stored``, else the problem."""
+        if sample_checksum(sample, *self.attrs.resolution).encode() != stored:
+            return "checksum mismatch (data changed since the build)"
+        return None
+
+    def read_checked(self, i: int, stored: bytes) -> dict[str, object]:
+        """:meth:`read`, after checking the sample against its build-time checksum ``stored``
+        (an entry of :meth:`checksums`; the readers' ``--verify``).
+
+        Raises:
+            KittiFormatError: it does not match (names the sample and its frame).
+        """
+        sample = self.read(i)
+        bad = self.checksum_problem(sample, stored)
+        if bad:
+            raise KittiFormatError(self.path, f"{describe_sample(i, sample)}: {bad}; "
+                                              f"`kittiprep verify-cache {self.path}` lists every problem")
+        return sample
+
+
+def require_finished(cache: CacheFile) -> None:
+    """Refuse a file whose build did not finish (KittiFormatError)."""
+    if not cache.attrs.complete:
+        raise KittiFormatError(cache.path, "the build that wrote this cache did not finish (complete=False); "
+                                           "rebuild it with `kittiprep cache`")
+
+
+def require_samples(cache: CacheFile) -> int:
+    """The sample count; KittiFormatError when it is 0."""
+    n = len(cache)
+    if n == 0:
+        raise KittiFormatError(cache.path, "the cache holds no samples")
+    return n
+
+
+def _check(cache: CacheFile, structure: bool) -> None:
+    path, attrs = cache.path, cache.attrs
+    if "schema_version" not in attrs.values:
+        raise KittiFormatError(path, "not a kittiprep cache (no schema_version attribute)")
+    if attrs.schema_version != SCHEMA_VERSION:
+        raise KittiFormatError(path, f"cache schema version {attrs.schema_version}, but this version of kittiprep reads "
+                                     f"version {SCHEMA_VERSION} only; rebuild the cache with `kittiprep cache`")
+    if not structure:
+        return
+    require_finished(cache)
+    problems = structure_problems(cache.h5, attrs.height, attrs.width)
+    if problems:
+        more = f" (and {len(problems) - 1} more problems: run `kittiprep verify-cache {path}`)" if len(problems) > 1 else ""
+        raise KittiFormatError(path, problems[0] + more)
+    require_samples(cache)
+
+
+def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
+    """Open a cache read-only and check it once.
+
+    Args:
+        path: the cache file.
+        structure: also require a finished build, a sound structure and at least one sample
+            (what readers need); False checks the schema version only (``verify-cache``,
+            which then lists every problem; the writer's salvage of a temporary file).
+
+    Raises:
+        KittiFormatError: missing, not HDF5, another schema version; with ``structure``, the
+            first structural problem (one line; ``kittiprep verify-cache`` lists all).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise KittiFormatError(path, "cache file does not exist")
+    try:
+        h5 = _h5(path, "r")
+    except OSError as exc:
+        raise KittiFormatError(path, f"not a readable HDF5 file ({exc})") from None
+    cache = CacheFile(h5, path)
+    try:
+        _check(cache, structure)
+    except BaseException:
+        cache.close()
+        raise
+    return cache
+
+
+def read_attributes(path: str | Path, structure: bool = True) -> CacheAttributes:
+    """A cache's root attributes (the file opened, checked as :func:`open_cache` says, and closed)."""
+    with open_cache(path, structure) as cache:
+        return cache.attrs
