@@ -1,8 +1,14 @@
-"""SemiDepth networks: Monodepth-style residual encoder-decoders predicting inverse depth."""
+"""SemiDepth networks: Monodepth-style residual encoder-decoders predicting inverse depth.
+
+The paper's encoders (the default) or torchvision's ResNets, optionally from its ImageNet
+weights (:mod:`semidepth.models.imagenet_weights`, imported where needed: it is the one
+module that may reach the network).
+"""
 
 from semidepth.models.decoder import NUM_SCALES, DepthDecoder
-from semidepth.models.depth_net import DepthNet, DepthNetConfig, count_parameters
+from semidepth.models.depth_net import ENCODER_NAMES, IMAGENET_ENCODERS, DepthNet, DepthNetConfig, count_parameters
 from semidepth.models.encoders import ResidualEncoder
+from semidepth.models.imagenet_resnet import ImageNetResNet
 from semidepth.models.model_file import (
     ModelDescription,
     ModelFile,
@@ -16,6 +22,9 @@ __all__ = [
     "DepthDecoder",
     "DepthNet",
     "DepthNetConfig",
+    "ENCODER_NAMES",
+    "IMAGENET_ENCODERS",
+    "ImageNetResNet",
     "ModelDescription",
     "ModelFile",
     "ResidualEncoder",

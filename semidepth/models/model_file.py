@@ -11,11 +11,13 @@ key              value
 ``format``       ``"semidepth.DepthNet"``
 ``version``      2
 ``config``       the architecture, :meth:`DepthNetConfig.to_dict` (encoder, decoder width,
-                 shortcuts)
+                 shortcuts, input normalisation; a file without the last is ``"none"``)
 ``inference``    :meth:`ModelDescription.to_dict`: the input size it was trained at, the
                  depth range its depth maps are clamped to, the output convention
-``training``     how it was trained: the recipe (its name and resolved ingredients) and
-                 the cache (path and the identity the cache records), or None
+``training``     how it was trained: the recipe (its name and resolved ingredients), the
+                 cache (path and the identity the cache records) and where its weights
+                 started (``initialised_from``: None from scratch, ImageNet weights, or
+                 another model file), each or all None
 ``state_dict``   the weights (CPU tensors)
 ================ ======================================================================
 
@@ -81,6 +83,10 @@ class ModelDescription:
         recipe: the training recipe's name and resolved ingredients (JSON values), or None.
         cache: the cache it was trained on: ``{"path", ...}`` plus what the cache records of
             its identity (build key, sample count, checksums digest), or None.
+        initialised_from: where its weights started (JSON values), or None (from scratch):
+            ``{"encoder": "imagenet", "weights": URL}`` for torchvision's ImageNet weights
+            (:func:`~semidepth.models.imagenet_weights.load_imagenet_weights`), or the model
+            file or checkpoint a run started from (``{"model": PATH, ...}``).
     """
 
     height: int
@@ -89,6 +95,7 @@ class ModelDescription:
     max_depth: float = MAX_DEPTH_M
     recipe: dict | None = None
     cache: dict | None = None
+    initialised_from: dict | None = None
 
     def __post_init__(self) -> None:
         for name in ("height", "width"):
@@ -98,7 +105,7 @@ class ModelDescription:
         check_depth_range(float(self.min_depth), float(self.max_depth))
         object.__setattr__(self, "min_depth", float(self.min_depth))
         object.__setattr__(self, "max_depth", float(self.max_depth))
-        for name in ("recipe", "cache"):
+        for name in ("recipe", "cache", "initialised_from"):
             if getattr(self, name) is not None and not isinstance(getattr(self, name), dict):
                 raise ValueError(f"ModelDescription.{name}: expected a dict or None, got {type(getattr(self, name)).__name__}")
 
@@ -109,7 +116,7 @@ class ModelDescription:
 
     def training_dict(self) -> dict[str, Any]:
         """The ``training`` entry of the file."""
-        return {"recipe": self.recipe, "cache": self.cache}
+        return {"recipe": self.recipe, "cache": self.cache, "initialised_from": self.initialised_from}
 
     @classmethod
     def from_entries(cls, inference: dict, training: dict | None) -> ModelDescription:
@@ -124,7 +131,7 @@ class ModelDescription:
             raise ValueError(f"output convention {inference.get('convention')!r}, expected {CONVENTION!r}")
         training = training or {}
         return cls(int(inference["height"]), int(inference["width"]), inference["min_depth"], inference["max_depth"],
-                   training.get("recipe"), training.get("cache"))
+                   training.get("recipe"), training.get("cache"), training.get("initialised_from"))
 
 
 @dataclass(frozen=True)

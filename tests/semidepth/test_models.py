@@ -92,11 +92,12 @@ def test_save_load_round_trip(tmp_path):
     save_depth_net(path, net, ModelDescription(64, 192, recipe={"name": "paper"}, cache={"path": "c.h5"}))
     payload = torch.load(path, weights_only=True)
     assert (payload["format"], payload["version"]) == ("semidepth.DepthNet", 2)
-    assert payload["config"] == {"encoder": "resnet18", "decoder_base_channels": 8, "shortcut": "identity"}
+    assert payload["config"] == {"encoder": "resnet18", "decoder_base_channels": 8, "shortcut": "identity",
+                                 "input_normalisation": "none"}
     assert payload["inference"]["height"] == 64 and payload["inference"]["width"] == 192
     assert (payload["inference"]["min_depth"], payload["inference"]["max_depth"]) == (1e-3, 80.0)
     assert payload["inference"]["convention"]["unit"] == "1/m"
-    assert payload["training"] == {"recipe": {"name": "paper"}, "cache": {"path": "c.h5"}}
+    assert payload["training"] == {"recipe": {"name": "paper"}, "cache": {"path": "c.h5"}, "initialised_from": None}
     read = read_model_file(path)
     assert read.version == 2 and read.description == ModelDescription(64, 192, recipe={"name": "paper"}, cache={"path": "c.h5"})
     loaded = load_depth_net(path)
@@ -142,7 +143,7 @@ def test_bad_inputs_and_configs(resnet18):
         resnet18(torch.rand(1, 1, 64, 64))
     with pytest.raises(TypeError, match=r"floating-point"):
         resnet18(torch.zeros(1, 3, 64, 64, dtype=torch.uint8))
-    with pytest.raises(ValueError, match=r"DepthNetConfig.encoder: expected one of \['resnet18', 'resnet50'\]"):
+    with pytest.raises(ValueError, match=r"DepthNetConfig.encoder: expected one of \['resnet50', 'resnet18', 'tv-resnet18', 'tv-resnet50'\]"):
         DepthNetConfig(encoder="vgg")
     with pytest.raises(ValueError, match=r"decoder_base_channels"):
         DepthNetConfig(decoder_base_channels=0)

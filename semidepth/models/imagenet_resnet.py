@@ -1,0 +1,167 @@
+"""ImageNet-layout ResNet-18 and ResNet-50 encoders (torchvision's architecture, monodepth2's encoder).
+
+The paper's encoders (:mod:`semidepth.models.encoders`) have biases, no batch norm and ELUs,
+so no published ImageNet weights fit them. These are the standard ResNets as torchvision
+builds them, so torchvision's published ImageNet weights load into them unchanged
+(:mod:`semidepth.models.imagenet_weights`):
+
+    conv1    7x7, stride 2, 64 ch, no bias; bn1; ReLU     H/2   (feature 0)
+    maxpool  3x3, stride 2                                 H/4
+    layer1   BasicBlock x2 (64) / Bottleneck x3 (64 -> 256)          H/4   (feature 1)
+    layer2   x2 (128) / x4 (128 -> 512), stride 2 in the first block H/8   (feature 2)
+    layer3   x2 (256) / x6 (256 -> 1024)                             H/16  (feature 3)
+    layer4   x2 (512) / x3 (512 -> 2048)                             H/32  (feature 4)
+
+A BasicBlock is conv1 3x3 (stride), bn1, ReLU, conv2 3x3, bn2; a Bottleneck is conv1 1x1,
+bn1, conv2 3x3 (stride: torchvision's "v1.5"), bn2, conv3 1x1 to 4x the width, bn3; ReLU
+after each but the last, then ReLU(body + shortcut). The shortcut is the identity, or
+``downsample`` (a 1x1 convolution with the block's stride, no bias, and a batch norm) where
+the shape changes. Every ``state_dict`` key and shape is torchvision's (``conv1.weight``,
+``bn1.running_mean``, ``layer2.0.downsample.0.weight``, ...), without its classifier
+(``fc``), which an encoder does not have.
+
+The five returned features, finest first, are monodepth2's: the stem after its ReLU (H/2)
+and the four layers (H/4 .. H/32), with :data:`IMAGENET_SKIP_CHANNELS` channels.
+
+``normalise=True`` (an ImageNet-initialised encoder) standardises the [0, 1] image with
+ImageNet's per-channel mean and standard deviation first, as the weights were trained; the
+model file records it (``DepthNetConfig.input_normalisation``), so inference does the same.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from semidepth.models.conv import Conv2d
+
+# name -> (block kind, blocks per layer)
+IMAGENET_LAYOUTS: dict[str, tuple[str, tuple[int, int, int, int]]] = {
+    "tv-resnet18": ("basic", (2, 2, 2, 2)),
+    "tv-resnet50": ("bottleneck", (3, 4, 6, 3)),
+}
+LAYER_WIDTHS = (64, 128, 256, 512)
+EXPANSION = {"basic": 1, "bottleneck": 4}
+IMAGENET_SKIP_CHANNELS = {name: (64, *(w * EXPANSION[kind] for w in LAYER_WIDTHS))
+                          for name, (kind, _) in IMAGENET_LAYOUTS.items()}
+# The statistics torchvision's ImageNet weights were trained with (RGB, images in [0, 1]).
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def _conv(in_channels: int, out_channels: int, kernel_size: int, stride: int = 1) -> Conv2d:
+    """A bias-free convolution with 'same' zero padding (k // 2), as torchvision's ResNets have."""
+    return Conv2d(in_channels, out_channels, kernel_size, stride, padding=kernel_size // 2, bias=False)
+
+
+def _downsample(in_channels: int, out_channels: int, stride: int) -> nn.Sequential | None:
+    """torchvision's projection shortcut (1x1 convolution and batch norm) where the shape changes, else None."""
+    if stride == 1 and in_channels == out_channels:
+        return None
+    return nn.Sequential(_conv(in_channels, out_channels, 1, stride), nn.BatchNorm2d(out_channels))
+
+
+class BasicBlock(nn.Module):
+    """3x3 (stride), bn, ReLU, 3x3, bn, plus the shortcut, ReLU; ``width`` channels out."""
+
+    def __init__(self, in_channels: int, width: int, stride: int) -> None:
+        super().__init__()
+        self.conv1, self.bn1 = _conv(in_channels, width, 3, stride), nn.BatchNorm2d(width)
+        self.conv2, self.bn2 = _conv(width, width, 3), nn.BatchNorm2d(width)
+        self.relu = nn.ReLU(inplace=True)
+        self.downsample = _downsample(in_channels, width, stride)
+
+    def forward(self, x: Tensor) -> Tensor:
+        out = self.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        shortcut = x if self.downsample is None else self.downsample(x)
+        return self.relu(out + shortcut)
+
+
+class Bottleneck(nn.Module):
+    """1x1, bn, ReLU, 3x3 (stride), bn, ReLU, 1x1 to 4 x ``width``, bn, plus the shortcut, ReLU."""
+
+    def __init__(self, in_channels: int, width: int, stride: int) -> None:
+        super().__init__()
+        out_channels = width * EXPANSION["bottleneck"]
+        self.conv1, self.bn1 = _conv(in_channels, width, 1), nn.BatchNorm2d(width)
+        self.conv2, self.bn2 = _conv(width, width, 3, stride), nn.BatchNorm2d(width)
+        self.conv3, self.bn3 = _conv(width, out_channels, 1), nn.BatchNorm2d(out_channels)
+        self.relu = nn.ReLU(inplace=True)
+        self.downsample = _downsample(in_channels, out_channels, stride)
+
+    def forward(self, x: Tensor) -> Tensor:
+        out = self.relu(self.bn1(self.conv1(x)))
+        out = self.relu(self.bn2(self.conv2(out)))
+        out = self.bn3(self.conv3(out))
+        shortcut = x if self.downsample is None else self.downsample(x)
+        return self.relu(out + shortcut)
+
+
+class ImageNetResNet(nn.Module):
+    """ResNet-18 or ResNet-50 in torchvision's layout, without the classifier (see the module docstring).
+
+    Args:
+        name: ``"tv-resnet18"`` or ``"tv-resnet50"``.
+        normalise: standardise the image with :data:`IMAGENET_MEAN` and :data:`IMAGENET_STD`
+            first (for ImageNet weights).
+
+    Attributes:
+        skip_channels: channels of the five returned feature maps, finest first.
+    """
+
+    def __init__(self, name: str = "tv-resnet18", normalise: bool = False) -> None:
+        super().__init__()
+        if name not in IMAGENET_LAYOUTS:
+            raise ValueError(f"encoder: expected one of {sorted(IMAGENET_LAYOUTS)}, got {name!r}")
+        if not isinstance(normalise, bool):
+            raise ValueError(f"normalise: expected a bool, got {normalise!r}")
+        kind, counts = IMAGENET_LAYOUTS[name]
+        block = BasicBlock if kind == "basic" else Bottleneck
+        self.name, self.normalise = name, normalise
+        self.conv1, self.bn1 = _conv(3, 64, 7, 2), nn.BatchNorm2d(64)
+        self.relu = nn.ReLU(inplace=True)
+        self.maxpool = nn.MaxPool2d(3, stride=2, padding=1)
+        in_channels = 64
+        for index, (width, count) in enumerate(zip(LAYER_WIDTHS, counts), start=1):
+            blocks = []
+            for i in range(count):
+                blocks.append(block(in_channels, width, 2 if i == 0 and index > 1 else 1))
+                in_channels = width * EXPANSION[kind]
+            setattr(self, f"layer{index}", nn.Sequential(*blocks))
+        self.skip_channels: tuple[int, ...] = IMAGENET_SKIP_CHANNELS[name]
+        # Not in the state_dict (persistent=False): the keys stay torchvision's.
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        self._initialise()
+
+    def _initialise(self) -> None:
+        """torchvision's initialisation of an untrained ResNet: He (fan-out) convolutions, unit batch norms."""
+        for module in self.modules():
+            if isinstance(module, nn.Conv2d):
+                nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
+            elif isinstance(module, nn.BatchNorm2d):
+                nn.init.ones_(module.weight)
+                nn.init.zeros_(module.bias)
+
+    def layers(self) -> tuple[nn.Sequential, ...]:
+        """``layer1`` .. ``layer4``."""
+        return (self.layer1, self.layer2, self.layer3, self.layer4)
+
+    def forward(self, image: Tensor) -> list[Tensor]:
+        """Encode an image.
+
+        Args:
+            image: (B, 3, H, W) in [0, 1], H and W divisible by 32.
+
+        Returns:
+            Five feature maps, (B, skip_channels[i], H / 2^(i+1), W / 2^(i+1)) for i = 0..4.
+        """
+        x = (image - self.mean.to(image.dtype)) / self.std.to(image.dtype) if self.normalise else image
+        stem = self.relu(self.bn1(self.conv1(x)))
+        features = [stem]
+        x = self.maxpool(stem)
+        for layer in self.layers():
+            x = layer(x)
+            features.append(x)
+        return features
