@@ -93,6 +93,21 @@ def resize_image(rgb: np.ndarray, height: int, width: int) -> np.ndarray:
     return np.ascontiguousarray(resize_rgb(rgb, height, width).transpose(2, 0, 1))
 
 
+def resize_dense(values: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Bilinear resize of a dense map, e.g. a predicted inverse depth back to its image's size.
+
+    Args:
+        values: (H0, W0) float.
+
+    Returns:
+        (height, width) float32.
+    """
+    _check_size(height, width)
+    if values.ndim != 2:
+        raise ValueError(f"values: expected an (H, W) map, got {values.shape}")
+    return cv2.resize(np.asarray(values, dtype=np.float32), (width, height), interpolation=cv2.INTER_LINEAR)
+
+
 def resize_image_chw(image: np.ndarray, height: int, width: int) -> np.ndarray:
     """:func:`resize_rgb` for a channels-first image: (3, H0, W0) uint8 -> (3, height, width) uint8."""
     if image.ndim != 3 or image.shape[0] != 3:

@@ -69,6 +69,9 @@ class Split:
         frames: distinct stereo frames, in the order of their first line.
         lines: non-empty lines read.
         duplicates: lines naming a frame already named (e.g. its other side).
+        line_refs: one entry per line, in the file's order, each with the one camera its
+            line names: the order of files made per line (monodepth2's ``gt_depths.npz``,
+            another method's predictions).
     """
 
     path: Path
@@ -76,6 +79,7 @@ class Split:
     frames: tuple[FrameRef, ...]
     lines: int
     duplicates: int
+    line_refs: tuple[FrameRef, ...] = ()
 
 
 def parse_drive_name(name: str) -> tuple[str, str]:
@@ -124,6 +128,7 @@ def parse_split_text(text: str, path: str | Path = "<string>") -> Split:
         KittiFormatError: an empty file, a malformed line, or lines of both formats.
     """
     frames: dict[tuple[str, int], FrameRef] = {}
+    per_line: list[FrameRef] = []
     lines, fmt = 0, None
     for lineno, line in enumerate(text.splitlines(), start=1):
         parts = line.split()
@@ -140,12 +145,13 @@ def parse_split_text(text: str, path: str | Path = "<string>") -> Split:
             ref = (_semidepth_line if kind == "semidepth" else _monodepth2_line)(parts, f"line {lineno}")
         except ValueError as exc:
             raise KittiFormatError(path, str(exc)) from None
+        per_line.append(replace(ref, line=lineno))
         first = frames.setdefault((ref.drive, ref.frame), replace(ref, line=lineno))
         if ref.cams[0] not in first.cams:  # the frame's other side
             frames[(ref.drive, ref.frame)] = replace(first, cams=first.cams + ref.cams)
     if fmt is None:
         raise KittiFormatError(path, "split file names no frame")
-    return Split(Path(path), fmt, tuple(frames.values()), lines, lines - len(frames))
+    return Split(Path(path), fmt, tuple(frames.values()), lines, lines - len(frames), tuple(per_line))
 
 
 def read_split(path: str | Path) -> Split:

@@ -1,35 +1,91 @@
-"""``semidepth evaluate``."""
+"""``semidepth evaluate``: a network, or another method's predictions, on the protocol of choice."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
+SCALING_HINT = ("say how they are scaled: --scaling median (monocular methods), --scaling fixed --scale-factor 5.4 "
+                "(monodepth2's stereo models), or --scaling none (metric depths)")
+
+
+def _path(value: str | None) -> Path | None:
+    return Path(value) if value else None
+
+
+def _truth(args: argparse.Namespace):
+    from semidepth.evaluation.truth import FROM_FILE, TruthSpec
+
+    if args.gt_depths is not None:
+        if args.ground_truth is not None:
+            raise ValueError("evaluate: --gt-depths is the ground truth; leave out --ground-truth")
+        if args.split is None:
+            raise ValueError("evaluate: --gt-depths holds one map per line of a split file; give that file as --split")
+        return TruthSpec(FROM_FILE, file=Path(args.gt_depths))
+    return TruthSpec(args.ground_truth or "annotated", args.lidar_depth)
+
+
+def _scaling(args: argparse.Namespace):
+    from semidepth.evaluation.evaluate import MONODEPTH2_STEREO_FACTOR, Scaling
+
+    if args.scaling is None:
+        if args.predictions is not None:
+            raise ValueError(f"evaluate: --predictions: {SCALING_HINT}")
+        if args.scale_factor is not None:
+            raise ValueError("evaluate: --scale-factor goes with --scaling fixed")
+        return Scaling()
+    if args.scaling == "fixed":
+        return Scaling("fixed", args.scale_factor if args.scale_factor is not None else MONODEPTH2_STEREO_FACTOR)
+    if args.scale_factor is not None:
+        raise ValueError(f"evaluate: --scale-factor goes with --scaling fixed, not {args.scaling}")
+    return Scaling(args.scaling)
+
 
 def run(args: argparse.Namespace) -> int:
+    from kittiprep.io.splits import read_split
     from semidepth.evaluation.evaluate import EvalSettings
-    from semidepth.evaluation.run import evaluate_checkpoint, items_from_cache, items_from_split
+    from semidepth.evaluation.run import evaluate_checkpoint, evaluate_prediction_file, items_from_cache, items_from_split, line_items
 
     settings = EvalSettings(crop=args.crop, min_depth=args.min_depth, max_depth=args.max_depth)
+    gt, scaling = _truth(args), _scaling(args)
+    if (args.checkpoint is None) == (args.predictions is None):
+        raise ValueError("evaluate: give --checkpoint (a network) or --predictions (another method's .npy), one of them")
     if args.verify and args.cache is None:
         raise ValueError("evaluate: --verify checks a --cache's samples; give --cache")
+    if args.predictions is not None and (args.post_process or args.save_predictions):
+        raise ValueError("evaluate: --post-process and --save-predictions run a network; they do not go with --predictions")
+    per_line = args.predictions is not None or args.gt_depths is not None
+    lines = None
     if args.cache is not None:
-        items, missing = items_from_cache(Path(args.cache), Path(args.raw) if args.raw else None,
-                                          Path(args.annotated) if args.annotated else None, Path(args.truth) if args.truth else None,
-                                          args.image_ext, verify=args.verify)
+        if per_line:
+            raise ValueError("evaluate: --predictions and --gt-depths follow a split file's lines; give --split, not --cache")
+        items, missing = items_from_cache(Path(args.cache), _path(args.raw), _path(args.annotated), _path(args.truth),
+                                          args.image_ext, verify=args.verify, gt=gt)
+    elif args.split is None:
+        raise ValueError("evaluate: give --split (with --raw, and --annotated for the annotated maps) or --cache")
     else:
-        if not (args.raw and args.annotated and args.split):
-            raise ValueError("evaluate: give --cache, or all of --raw, --annotated and --split")
-        items, missing = items_from_split(Path(args.raw), Path(args.annotated), Path(args.split), Path(args.truth) if args.truth else None,
-                                          args.image_ext)
-    report = evaluate_checkpoint(Path(args.checkpoint), items, missing, settings, args.height, args.width,
-                                 Path(args.out) if args.out else None, progress=not args.quiet, device=args.device,
-                                 post_process=args.post_process)
+        lines = read_split(args.split).lines if per_line else None
+        if args.predictions is not None and args.gt_depths is not None and args.raw is None:
+            items, missing = line_items(Path(args.split)), {}  # files only: nothing else to read
+        else:
+            items, missing = items_from_split(_path(args.raw), _path(args.annotated), Path(args.split), _path(args.truth),
+                                              args.image_ext, gt=gt, per_line=per_line)
+    out = _path(args.out)
+    if args.predictions is not None:
+        report = evaluate_prediction_file(Path(args.predictions), args.prediction_kind, items, missing, settings, gt, scaling,
+                                          lines, out, progress=not args.quiet)
+    else:
+        report = evaluate_checkpoint(Path(args.checkpoint), items, missing, settings, args.height, args.width, out,
+                                     progress=not args.quiet, device=args.device, post_process=args.post_process, gt=gt,
+                                     lines=lines, save_predictions=_path(args.save_predictions))
+    print(report.protocol_line())
     print(report.table())
     if args.post_process:
         print("predictions post-processed (Monodepth's flip blend); the paper's Table 1 and its released test code score the image alone")
     for line in report.missing_lines():
         print(line)
+    if args.save_predictions:
+        print(f"predictions (inverse depth, 1/m, at the network's size, in the order scored): {args.save_predictions}")
     if args.out:
         print(f"metrics: {args.out}")
     return 0
@@ -38,22 +94,48 @@ def run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     from kitbase.protocol import CROPS, DEFAULT_CROP, MAX_DEPTH_M, MIN_DEPTH_M
     from kittiprep.commands.common import add_image_ext_option
+    from kittiprep.geometry.lidar_truth import LIDAR_DEPTHS
     from semidepth.commands.predict import add_model_options, add_post_process_option
+    from semidepth.evaluation.evaluate import SCALINGS
+    from semidepth.evaluation.field_files import PREDICTION_KINDS
+    from semidepth.evaluation.truth import GROUND_TRUTHS
 
-    p = sub.add_parser("evaluate", help="score a trained network on the Eigen split (or a cache) with the standard metrics")
-    p.add_argument("--checkpoint", required=True, help="a model file (RUN_DIR/depth_net.pt) or a training checkpoint "
-                                                       "(RUN_DIR/checkpoint.pt); both run the network at its training size")
-    p.add_argument("--cache", default=None, help="test cache (kittiprep cache); truth from its provenance")
-    p.add_argument("--raw", default=None, help="KITTI raw root")
-    p.add_argument("--annotated", default=None, help="annotated depth root ({train,val}/<drive>/proj_depth/groundtruth)")
-    p.add_argument("--split", default=None, help="split file (monodepth2 or SemiDepth 4-column format)")
-    p.add_argument("--truth", default=None, help="synthetic world only: truth root with <drive>/depth/image_02 (dense truth)")
-    add_image_ext_option(p)
-    p.add_argument("--crop", choices=CROPS, default=DEFAULT_CROP)
-    p.add_argument("--min-depth", type=float, default=MIN_DEPTH_M, help=f"scored depth range, metres (default {MIN_DEPTH_M:g})")
-    p.add_argument("--max-depth", type=float, default=MAX_DEPTH_M, help=f"(default {MAX_DEPTH_M:g})")
+    p = sub.add_parser("evaluate", help="score a trained network (or another method's predictions) on the Eigen split or a cache")
+    what = p.add_argument_group("what is scored (one of)")
+    what.add_argument("--checkpoint", default=None, help="a model file (RUN_DIR/depth_net.pt) or a training checkpoint "
+                                                         "(RUN_DIR/checkpoint.pt); both run the network at its training size")
+    what.add_argument("--predictions", default=None, metavar="FILE.npy",
+                      help="another method's (N, H, W) predictions, one per line of --split (or one map for all)")
+    what.add_argument("--prediction-kind", choices=PREDICTION_KINDS, default="disparity",
+                      help="disparity (monodepth2's --ext_disp_to_eval: depth = 1 / value) or depth in metres (default disparity)")
+    what.add_argument("--scaling", choices=SCALINGS, default=None,
+                      help="per-image median scaling (monocular methods), a fixed factor, or none; default none for --checkpoint "
+                           "(metric), required with --predictions")
+    what.add_argument("--scale-factor", type=float, default=None, help="with --scaling fixed (default 5.4, monodepth2's stereo factor)")
+    frames = p.add_argument_group("which frames")
+    frames.add_argument("--split", default=None, help="split file (monodepth2 or SemiDepth 4-column format)")
+    frames.add_argument("--cache", default=None, help="test cache (kittiprep cache); roots from its provenance")
+    frames.add_argument("--raw", default=None, help="KITTI raw root")
+    add_image_ext_option(frames)
+    truth = p.add_argument_group("ground truth")
+    truth.add_argument("--ground-truth", choices=GROUND_TRUTHS, default=None,
+                       help="annotated maps (default; monodepth2's eigen_benchmark, the paper's Table 1) or raw LiDAR "
+                            "(monodepth2's eigen: the scan in the image's camera, no motion compensation, nearest point)")
+    truth.add_argument("--lidar-depth", choices=LIDAR_DEPTHS, default="velodyne_x",
+                       help="with --ground-truth lidar: the point's forward distance in the Velodyne frame (monodepth2's, "
+                            "default) or its camera z (what kittiprep project writes)")
+    truth.add_argument("--annotated", default=None, help="annotated depth root ({train,val}/<drive>/proj_depth/groundtruth)")
+    truth.add_argument("--gt-depths", default=None, metavar="FILE.npz",
+                       help="monodepth2's exported truth (export_gt_depth.py): one map per line of --split, in its order")
+    truth.add_argument("--truth", default=None, help="synthetic world only: truth root with <drive>/depth/image_02 (dense truth)")
+    protocol = p.add_argument_group("protocol")
+    protocol.add_argument("--crop", choices=CROPS, default=DEFAULT_CROP)
+    protocol.add_argument("--min-depth", type=float, default=MIN_DEPTH_M, help=f"scored depth range, metres (default {MIN_DEPTH_M:g})")
+    protocol.add_argument("--max-depth", type=float, default=MAX_DEPTH_M, help=f"(default {MAX_DEPTH_M:g})")
     add_model_options(p)
     add_post_process_option(p)
+    p.add_argument("--save-predictions", default=None, metavar="FILE.npy",
+                   help="with --checkpoint: write the (N, h, w) inverse depths (1/m) at the network's size, in the order scored")
     p.add_argument("--out", default=None, help="write metrics JSON here")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--verify", action="store_true", help="with --cache: check every sample against its build-time checksum")

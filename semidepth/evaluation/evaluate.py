@@ -10,7 +10,8 @@ import numpy as np
 from kitbase.metrics import METRIC_NAMES, DepthMetrics, depth_metrics
 from kitbase.protocol import CROPS, DEFAULT_CROP, MAX_DEPTH_M, MIN_DEPTH_M, check_depth_range, crop_mask
 
-__all__ = ["CROPS", "EvalSettings", "beyond_lidar_region", "crop_mask", "evaluate_image", "format_table", "scored_pixels"]
+__all__ = ["CROPS", "SCALINGS", "EvalSettings", "Scaling", "beyond_lidar_region", "crop_mask", "evaluate_image", "evaluate_scaled",
+           "format_table", "scored_mask", "scored_pixels"]
 
 PAPER_TABLE1 = {"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}
 
@@ -43,15 +44,74 @@ def scored_pixels(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, regi
     """
     if pred.shape != gt.shape:
         raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
-    mask = (gt > settings.min_depth) & (gt < settings.max_depth) & crop_mask(*gt.shape, settings.crop)
-    if region is not None:
-        mask &= region
+    mask = scored_mask(gt, settings, region)
     return np.clip(pred[mask], settings.min_depth, settings.max_depth), gt[mask]
+
+
+def scored_mask(gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) bool: the pixels with truth in ``(min, max)`` within the crop (and ``region``)."""
+    mask = (gt > settings.min_depth) & (gt < settings.max_depth) & crop_mask(*gt.shape, settings.crop)
+    return mask & region if region is not None else mask
 
 
 def evaluate_image(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> DepthMetrics:
     """Metrics of one predicted depth map against its ground truth, over :func:`scored_pixels`."""
     return depth_metrics(*scored_pixels(pred, gt, settings, region))
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """How a prediction is scaled before scoring (monodepth2's choices).
+
+    ``none``: metric predictions, as this project's networks make (the default); ``median``:
+    each image's prediction times median(truth) / median(prediction) over its scored pixels
+    (monodepth2's default, for monocular methods); ``fixed``: times ``factor`` (monodepth2's
+    ``--eval_stereo`` uses 5.4 for its stereo models, trained with a 0.1-unit baseline). The
+    scale applies to the scored pixels before the clamp to the depth range, as there.
+    """
+
+    kind: str = "none"
+    factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SCALINGS:
+            raise ValueError(f"scaling: expected one of {SCALINGS}, got {self.kind!r}")
+        if not (np.isfinite(self.factor) and self.factor > 0):
+            raise ValueError(f"scale factor: expected a positive number, got {self.factor!r}")
+        if self.kind != "fixed" and self.factor != 1.0:
+            raise ValueError(f"scale factor {self.factor} given with scaling {self.kind!r}: it applies to 'fixed' only")
+
+    def describe(self) -> dict:
+        return {"scaling": self.kind, "scale_factor": self.factor}
+
+
+SCALINGS = ("none", "median", "fixed")
+# monodepth2's STEREO_SCALE_FACTOR: its stereo models' disparities to metres.
+MONODEPTH2_STEREO_FACTOR = 5.4
+
+
+def evaluate_scaled(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, scaling: Scaling) -> tuple[DepthMetrics, float]:
+    """Metrics of a prediction scaled by ``scaling`` over the scored pixels, and the factor used.
+
+    Args:
+        pred: (H, W) predicted depth at the truth's size, not clamped.
+        gt: (H, W) truth, 0 = none.
+
+    Returns:
+        ``(metrics, ratio)``: ``ratio`` is the median ratio (``median``; NaN for an image with
+        no scored pixel), the factor (``fixed``) or 1 (``none``).
+    """
+    if pred.shape != gt.shape:
+        raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
+    mask = scored_mask(gt, settings)
+    p, g = pred[mask].astype(np.float64), gt[mask]
+    if scaling.kind == "fixed":
+        ratio = scaling.factor
+    elif scaling.kind == "median":
+        ratio = float(np.median(g) / np.median(p)) if p.size else float("nan")
+    else:
+        ratio = 1.0
+    return depth_metrics(np.clip(p * ratio, settings.min_depth, settings.max_depth), g), ratio
 
 
 def beyond_lidar_region(sparse: np.ndarray, halfwidth: int = 10) -> np.ndarray:

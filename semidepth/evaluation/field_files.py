@@ -4,15 +4,13 @@
   map (metres, 0 = none) per line of the split file, in the file's order; maps of different
   sizes (KITTI's five days) make it an object array. :func:`read_gt_depths` reads it without
   running arbitrary pickled code: only numpy's own array reconstruction is let through.
-- ``--predictions FILE.npy``: an (N, H, W) array, one map per line of the split file, either
+- ``--predictions FILE.npy``: an (N, H, W) array, one map per line of the split file (or one
+  map, (1, H, W), for every line: an image-blind prediction), either
   disparities as monodepth2's ``--ext_disp_to_eval`` takes them (depth = scale / value) or
   metric depths. :func:`prediction_at` brings one to its truth's size the way monodepth2
   does: the inverse depth is resized bilinearly (``cv2.resize``), then inverted.
-- :class:`Scaling`: monodepth2's choices. ``median`` (its default, for monocular methods):
-  each image's prediction times median(truth) / median(prediction) over the scored pixels;
-  ``fixed`` (its ``--eval_stereo``: a factor of 5.4 for its stereo models, whose baseline
-  is 0.1 units); ``none`` (metric predictions, as this project's networks make).
-  The scale is applied to the scored pixels before the clamp to the depth range, as there.
+- Scaling them as monodepth2 does (median, fixed, none) is the protocol's business:
+  :class:`semidepth.evaluation.evaluate.Scaling`.
 
 Every error names the file and the numbers that disagree (:class:`~kitbase.errors.KittiFormatError`).
 """
@@ -22,18 +20,14 @@ from __future__ import annotations
 import io
 import pickle
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from kitbase.errors import KittiFormatError
+from kitbase.resize import resize_dense
 
-SCALINGS = ("none", "median", "fixed")
 PREDICTION_KINDS = ("disparity", "depth")
-# monodepth2's STEREO_SCALE_FACTOR: its stereo models' disparities to metres.
-MONODEPTH2_STEREO_FACTOR = 5.4
 
 _NUMPY_GLOBALS = {
     ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
@@ -49,25 +43,6 @@ class _ArraysOnly(pickle.Unpickler):
         if (module, name) not in _NUMPY_GLOBALS:
             raise pickle.UnpicklingError(f"{module}.{name} is not a numpy array part")
         return super().find_class(module, name)
-
-
-@dataclass(frozen=True)
-class Scaling:
-    """How a prediction is scaled before scoring: ``none``, ``median`` (per image) or ``fixed`` (``factor``)."""
-
-    kind: str = "none"
-    factor: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in SCALINGS:
-            raise ValueError(f"scaling: expected one of {SCALINGS}, got {self.kind!r}")
-        if not (np.isfinite(self.factor) and self.factor > 0):
-            raise ValueError(f"scale factor: expected a positive number, got {self.factor!r}")
-        if self.kind != "fixed" and self.factor != 1.0:
-            raise ValueError(f"scale factor {self.factor} given with scaling {self.kind!r}: it applies to 'fixed' only")
-
-    def describe(self) -> dict:
-        return {"scaling": self.kind, "scale_factor": self.factor}
 
 
 def _object_array(member: io.BufferedIOBase, path: Path) -> np.ndarray:
@@ -139,7 +114,7 @@ def read_predictions(path: str | Path, expected: int | None = None) -> np.ndarra
         pred = pred[:, 0]
     if pred.ndim != 3 or not np.issubdtype(pred.dtype, np.number):
         raise KittiFormatError(path, f"expected an (N, H, W) numeric array, got {pred.dtype} {pred.shape}")
-    if expected is not None and pred.shape[0] != expected:
+    if expected is not None and pred.shape[0] not in (1, expected):
         raise KittiFormatError(path, f"holds {pred.shape[0]} predictions, the split file has {expected} lines")
     if not np.isfinite(pred).all():
         raise KittiFormatError(path, f"{int((~np.isfinite(pred)).sum())} values are not finite")
@@ -161,29 +136,5 @@ def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.nd
     if pred.ndim != 2:
         raise ValueError(f"pred: expected (h, w), got {pred.shape}")
     with np.errstate(divide="ignore"):
-        inverse = pred if kind == "disparity" else 1.0 / pred
-        inverse = cv2.resize(np.asarray(inverse, dtype=np.float32), (width, height), interpolation=cv2.INTER_LINEAR)
+        inverse = resize_dense(pred if kind == "disparity" else 1.0 / pred, height, width)
         return (1.0 / inverse).astype(np.float32)
-
-
-def scale_pixels(pred: np.ndarray, gt: np.ndarray, scaling: Scaling) -> tuple[np.ndarray, float]:
-    """The scored pixels' prediction after ``scaling``, and the factor used.
-
-    Args:
-        pred: (N,) predicted depths at the scored pixels (before the clamp).
-        gt: (N,) true depths there.
-
-    Returns:
-        ``(scaled, ratio)``; ``ratio`` is the median ratio (``median``), the factor
-        (``fixed``) or 1 (``none``); NaN for an image without scored pixels.
-    """
-    if pred.shape != gt.shape:
-        raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
-    if scaling.kind == "none":
-        return pred, 1.0
-    if scaling.kind == "fixed":
-        return pred * scaling.factor, scaling.factor
-    if pred.size == 0:
-        return pred, float("nan")
-    ratio = float(np.median(gt) / np.median(pred))
-    return pred * ratio, ratio

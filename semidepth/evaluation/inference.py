@@ -18,12 +18,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
 from kitbase.protocol import MAX_DEPTH_M, MIN_DEPTH_M
-from kitbase.resize import resize_rgb
+from kitbase.resize import resize_dense, resize_rgb
 from semidepth.device import resolve_device
 from semidepth.models import DepthNet, ModelDescription, read_model_file
 from semidepth.models.model_file import require_description
@@ -139,9 +138,15 @@ def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: 
     Returns:
         (H0, W0) float32 inverse depth in 1/m, in (0, 1).
     """
+    return resize_dense(network_inverse_depth(model, rgb, height, width, device, post_process), *rgb.shape[:2])
+
+
+@torch.no_grad()
+def network_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: int, device: str | torch.device = "cpu",
+                          post_process: bool = False) -> np.ndarray:
+    """:func:`predict_inverse_depth` at the network's own size: (height, width) float32, 1/m."""
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
-    h0, w0 = rgb.shape[:2]
     model.eval()
     small = resize_rgb(rgb, height, width)
     x = torch.from_numpy(small).permute(2, 0, 1)[None].float().div_(255.0).to(device)
@@ -150,12 +155,18 @@ def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: 
         rho_t = post_process_inverse_depth(both[0], both[1])
     else:
         rho_t = model(x)[0][0, 0].float()
-    return cv2.resize(rho_t.cpu().numpy(), (w0, h0), interpolation=cv2.INTER_LINEAR)
+    return rho_t.cpu().numpy()
 
 
 def predict_with(net: InferenceModel, rgb: np.ndarray) -> np.ndarray:
     """:func:`predict_inverse_depth` with ``net``'s size, device and post-processing."""
-    return predict_inverse_depth(net.model, rgb, net.height, net.width, net.device, net.post_process)
+    return predict_both(net, rgb)[1]
+
+
+def predict_both(net: InferenceModel, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(at the network's size, at the image's size)``: one prediction's inverse depth (1/m) both ways."""
+    small = network_inverse_depth(net.model, rgb, net.height, net.width, net.device, net.post_process)
+    return small, resize_dense(small, *rgb.shape[:2])
 
 
 def depth_from_inverse(rho: np.ndarray, min_depth: float = MIN_DEPTH_M, max_depth: float = MAX_DEPTH_M) -> np.ndarray:

@@ -1,6 +1,7 @@
-"""``semidepth evaluate``: a network on a split's frames or a cache's frames, against the
-full-resolution truth. :func:`evaluate_checkpoint` is the one call the command and the
-pipelines make."""
+"""``semidepth evaluate``: a network (or another method's predictions) on a split's frames or a
+cache's frames, against the full-resolution truth of its choice (:mod:`semidepth.evaluation.truth`).
+:func:`evaluate_checkpoint` and :func:`evaluate_prediction_file` are the calls the command and
+the pipelines make."""
 
 from __future__ import annotations
 
@@ -12,13 +13,17 @@ from tqdm import tqdm
 
 from kitbase.atomic import write_text_atomic
 from kitbase.errors import KittiFormatError
+import numpy as np
+
 from kittiprep.io.frame_selection import find_frames, selected_refs
 from kittiprep.io.images import read_depth_png, read_rgb
-from kittiprep.io.layout import AUTO, annotated_maps, truth_depth_path
-from kittiprep.io.splits import FrameRef
+from kittiprep.io.layout import AUTO, DrivePaths, annotated_maps, truth_depth_path
+from kittiprep.io.splits import FrameRef, read_split
 from kitbase.metrics import DepthMetrics
-from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, evaluate_image, format_table
-from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_with
+from semidepth.evaluation.evaluate import EvalSettings, Scaling, beyond_lidar_region, evaluate_image, evaluate_scaled, format_table
+from semidepth.evaluation.field_files import prediction_at, read_gt_depths, read_predictions
+from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_both
+from semidepth.evaluation.truth import FROM_FILE, NO_SCAN, TruthSpec, annotated_truth, lidar_truth
 
 SIDES = {2: "l", 3: "r"}  # monodepth2's names of the left (camera 2) and right (camera 3) image
 NO_GROUND_TRUTH = "no annotated map"
@@ -26,18 +31,26 @@ NO_GROUND_TRUTH = "no annotated map"
 
 @dataclass(frozen=True)
 class EvalItem:
-    """One test image: its camera's image, sparse truth and (synthetic world only) dense truth.
+    """One test image: its camera's image, where its truth comes from and (synthetic world
+    only) its dense truth.
 
     Attributes:
         name: ``<date>/<drive> <frame> <l|r>``.
-        cam: 2 (left) or 3 (right): the image and both truths are that camera's.
+        image: the image (None when another method's predictions are scored).
+        gt: the annotated map (``annotated`` truth).
+        cam: 2 (left) or 3 (right): the image and its truths are that camera's.
+        scan, date_dir: the frame's scan and its calibration folder (``lidar`` truth).
+        index: its line's place in the split file (per-line files: ``gt_depths.npz``, predictions).
     """
 
     name: str
-    image: Path
-    gt: Path
+    image: Path | None
+    gt: Path | None
     dense: Path | None = None
     cam: int = 2
+    scan: Path | None = None
+    date_dir: Path | None = None
+    index: int | None = None
 
 
 @dataclass
@@ -51,15 +64,29 @@ class EvalReport:
     per_image: list[dict] = field(default_factory=list)
     missing: dict[str, str] = field(default_factory=dict)
     means: dict[str, DepthMetrics] = field(default_factory=dict)
+    truth: TruthSpec = TruthSpec()
+    scaling: Scaling = Scaling()
+
+    def protocol(self) -> dict:
+        """Which protocol the numbers follow: truth, crop, depth range, resolution, scaling."""
+        return {**self.truth.describe(), "crop": self.settings.crop, "depth_range_m": [self.settings.min_depth, self.settings.max_depth],
+                "resolution": "each image's own (full) size", **self.scaling.describe()}
+
+    def protocol_line(self) -> str:
+        """The protocol in one printed line, so that no one compares these numbers with others'."""
+        s = self.settings
+        scale = {"none": "no scaling", "median": "per-image median scaling", "fixed": f"scaled by {self.scaling.factor:g}"}[self.scaling.kind]
+        return (f"protocol: {self.truth.line()}, {s.crop} crop, {s.min_depth:g}-{s.max_depth:g} m, "
+                f"full resolution, {scale} (training's validation scores at the training size: not comparable)")
 
     def table(self) -> str:
-        return format_table({f"{k} ({self.count(k)})": v for k, v in self.means.items()})
+        return format_table({f"{k} ({self.count(k)})": v for k, v in self.means.items()}, with_paper=self.truth.kind == "annotated")
 
     def count(self, key: str) -> int:
         return sum(1 for r in self.per_image if key in r)
 
     def to_json(self) -> dict:
-        return {"settings": vars(self.settings), "inference": self.inference, "images": len(self.per_image),
+        return {"protocol": self.protocol(), "settings": vars(self.settings), "inference": self.inference, "images": len(self.per_image),
                 "missing": self.missing, "missing_ground_truth": [k for k, v in self.missing.items() if v == NO_GROUND_TRUTH],
                 "mean": {k: v.as_dict() for k, v in self.means.items()}, "per_image": self.per_image}
 
@@ -77,29 +104,47 @@ def image_name(ref: FrameRef, cam: int) -> str:
     return f"{ref.key} {SIDES[cam]}"
 
 
-def eval_items(raw: Path, annotated: Path, refs: list[FrameRef], truth: Path | None = None,
-               image_ext: str = AUTO) -> tuple[list[EvalItem], dict[str, str]]:
+def eval_items(raw: Path, annotated: Path | None, refs: list[FrameRef], truth: Path | None = None,
+               image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False) -> tuple[list[EvalItem], dict[str, str]]:
     """The images of ``refs`` (each frame's cameras, ``FrameRef.cams``) that have an image and
-    an annotated map, and the others by :func:`image_name` with the reason.
+    the truth ``gt`` needs, and the others by :func:`image_name` with the reason.
 
     The frames' images are found by :func:`kittiprep.io.frame_selection.find_frames` (the rule
-    the cache's plan uses too); the annotated map of camera ``c`` is looked for in ``train/``
-    or ``val/`` (or the split's subset), the dense truth (synthetic world) beside it.
+    the cache's plan uses too). ``annotated``: the map of camera ``c`` in ``train/`` or ``val/``
+    (or the split's subset); ``lidar``: the frame's scan; ``gt_depths``: the file's entry of
+    the item's line (``per_line``: ``refs`` are a split's lines, :attr:`Split.line_refs`, and
+    item ``i`` is line ``i``). The dense truth (synthetic world) is looked for beside.
     """
-    per_image = [replace(ref, cams=(cam,)) for ref in refs for cam in ref.cams]
+    per_image = list(refs) if per_line else [replace(ref, cams=(cam,)) for ref in refs for cam in ref.cams]
+    index = {ref.line: i for i, ref in enumerate(per_image)} if per_line else {}
     found, lacking = find_frames(raw, per_image, None, image_ext)
     missing = {image_name(ref, ref.cams[0]): reason for ref, reason in lacking}
     items = []
     for frame in found:
         ref, cam = frame.ref, frame.cams[0]
-        gt = annotated_maps(annotated, ref.drive, ref.frame, (cam,), ref.subset)
-        if gt is None:
-            missing[image_name(ref, cam)] = NO_GROUND_TRUTH
+        name, where = image_name(ref, cam), None
+        if gt.kind == "annotated":
+            maps = annotated_maps(annotated, ref.drive, ref.frame, (cam,), ref.subset)
+            if maps is None:
+                missing[name] = NO_GROUND_TRUTH
+                continue
+            where = maps[0]
+        scan = frame.paths.scan(ref.frame)
+        if gt.kind == "lidar" and not scan.is_file():
+            missing[name] = NO_SCAN
             continue
         dense = truth_depth_path(truth, ref.drive, cam, ref.frame) if truth else None
-        items.append(EvalItem(image_name(ref, cam), frame.image(cam), gt[0], dense if dense is not None and dense.is_file() else None, cam))
+        items.append(EvalItem(name, frame.image(cam), where, dense if dense is not None and dense.is_file() else None, cam,
+                              scan, frame.paths.date_dir, index.get(ref.line)))
     order = {image_name(ref, ref.cams[0]): i for i, ref in enumerate(per_image)}
     return items, dict(sorted(missing.items(), key=lambda kv: order[kv[0]]))
+
+
+def line_items(split_file: Path) -> list[EvalItem]:
+    """One item per line of a split file, with no file behind it: another method's predictions
+    scored against a monodepth2 ``gt_depths.npz``, where nothing else is read."""
+    return [EvalItem(image_name(ref, ref.cams[0]), None, None, cam=ref.cams[0], index=i)
+            for i, ref in enumerate(read_split(split_file).line_refs)]
 
 
 def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) -> None:
@@ -114,30 +159,47 @@ def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) 
                          + (f" (e.g. {first[0]}: {first[1]})" if first else ""))
 
 
-def items_from_split(raw: Path, annotated: Path, split_file: Path, truth: Path | None = None,
-                     image_ext: str = AUTO) -> tuple[list[EvalItem], dict[str, str]]:
+def items_from_split(raw: Path | None, annotated: Path | None, split_file: Path, truth: Path | None = None,
+                     image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False) -> tuple[list[EvalItem], dict[str, str]]:
     """The images a split file names (``l``: camera 2, ``r``: camera 3; a frame named twice is
-    scored on both) that exist with an annotated map; the others by name with the reason.
+    scored on both) that exist with the truth ``gt`` needs; the others by name with the reason.
+
+    Args:
+        per_line: one item per line in the file's order (files made per line: a
+            ``gt_depths.npz``, another method's predictions); else one per frame and side.
 
     Raises:
         KittiFormatError: the raw root or the split file does not exist, or a malformed split.
-        ValueError: no image of the split can be scored.
+        ValueError: no image of the split can be scored, or a root the truth needs is not given.
     """
-    refs, _ = selected_refs(raw, split_file)
-    items, missing = eval_items(raw, annotated, refs, truth, image_ext)
+    _require_roots(split_file, raw, annotated, gt)
+    if per_line:
+        refs = list(read_split(split_file).line_refs)
+    else:
+        refs, _ = selected_refs(raw, split_file)
+    items, missing = eval_items(raw, annotated, refs, truth, image_ext, gt, per_line)
     require_items(items, missing, split_file)
     return items, missing
 
 
+def _require_roots(source: Path, raw: Path | None, annotated: Path | None, gt: TruthSpec) -> None:
+    """Refuse, in one line, a selection without the roots its truth needs (the images need ``raw``)."""
+    if raw is None:
+        raise ValueError(f"{source}: give --raw (the images{', scans' if gt.kind == 'lidar' else ''} of the frames to score)")
+    if gt.kind == "annotated" and annotated is None:
+        raise ValueError(f"{source}: give --annotated (the annotated maps), or score against --ground-truth lidar")
+
+
 def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | None = None, truth: Path | None = None,
-                     image_ext: str = AUTO, verify: bool = False) -> tuple[list[EvalItem], dict[str, str]]:
-    """The cache's frames as evaluation items (left image, annotated map at full size).
+                     image_ext: str = AUTO, verify: bool = False, gt: TruthSpec = TruthSpec()) -> tuple[list[EvalItem], dict[str, str]]:
+    """The cache's frames as evaluation items (left image, its truth at full size).
 
     Evaluation uses the ground truth at its own resolution, as the protocol asks, so
     the cache only says *which* frames: ``raw`` and ``annotated`` default to the roots
-    recorded in the cache's configuration. The cache is checked at open as the trainer's
-    reader checks it (:func:`kittiprep.cache.file.open_cache`); with ``verify``, every
-    sample's build-time checksum too (its frame id is part of it).
+    recorded in the cache's configuration (a cache of raw LiDAR records no annotated root:
+    score it against ``lidar``). The cache is checked at open as the trainer's reader checks
+    it (:func:`kittiprep.cache.file.open_cache`); with ``verify``, every sample's build-time
+    checksum too (its frame id is part of it).
 
     Raises:
         KittiFormatError: the cache is missing, unfinished, malformed or empty, or (with
@@ -154,38 +216,103 @@ def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | Non
                 f.read_checked(i, stored)
     raw = raw or (Path(config["raw"]) if config.get("raw") else None)
     annotated = annotated or (Path(config["annotated"]) if config.get("annotated") else None)
-    if raw is None or annotated is None:
-        raise ValueError(f"{cache}: give --raw and --annotated (the cache does not record them)")
-    items, missing = eval_items(raw, annotated, [FrameRef(date, drive, frame) for date, drive, frame in ids], truth, image_ext)
+    _require_roots(cache, raw, annotated, gt)
+    items, missing = eval_items(raw, annotated, [FrameRef(date, drive, frame) for date, drive, frame in ids], truth, image_ext, gt)
     require_items(items, missing, cache)
     return items, missing
 
 
-def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSettings, progress: bool = True) -> EvalReport:
+class TruthReader:
+    """The truth of an item, as :class:`TruthSpec` says (``gt_depths``: the file, read once)."""
+
+    def __init__(self, spec: TruthSpec, lines: int | None = None) -> None:
+        self.spec = spec
+        self.maps = read_gt_depths(spec.file, lines) if spec.kind == FROM_FILE else None
+
+    def __call__(self, item: EvalItem) -> tuple[np.ndarray, Path | str]:
+        """``(depth, where)``: the (H, W) truth in metres (0 = none) and what it was read from."""
+        if self.spec.kind == "annotated":
+            return annotated_truth(item.gt), item.gt
+        if self.spec.kind == "lidar":
+            return lidar_truth(item.scan, item.date_dir, item.cam, self.spec.lidar_depth), item.scan
+        return self.maps[item.index], f"{self.spec.file} entry {item.index}"
+
+
+def _score(report: EvalReport, groups: dict[str, list[DepthMetrics]], item: EvalItem, pred: np.ndarray, gt: np.ndarray) -> None:
+    """Score one image's prediction (metres, its truth's size, not clamped) into ``report``."""
+    settings = report.settings
+    row: dict = {"name": item.name, "cam": item.cam, "size": [int(gt.shape[1]), int(gt.shape[0])]}  # (width, height) it was scored at
+    sparse, ratio = evaluate_scaled(pred, gt, settings, report.scaling)
+    results = {"sparse": sparse}
+    if report.scaling.kind == "median":
+        row["scale"] = ratio
+    if item.dense is not None:
+        # "The whole image": no crop, only the depth range (sky has no truth).
+        whole = replace(settings, crop="none")
+        dense = read_depth_png(item.dense, (gt.shape[1], gt.shape[0]))
+        clamped = np.clip(pred * ratio, settings.min_depth, settings.max_depth)
+        results["dense"] = evaluate_image(clamped, dense, whole)
+        results["beyond_lidar"] = evaluate_image(clamped, dense, whole, beyond_lidar_region(gt))
+    for key, m in results.items():
+        row[key] = m.as_dict()
+        groups.setdefault(key, []).append(m)
+    report.per_image.append(row)
+
+
+def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSettings, progress: bool = True,
+                   gt: TruthSpec = TruthSpec(), scaling: Scaling = Scaling(), lines: int | None = None,
+                   keep_predictions: bool = False) -> tuple[EvalReport, np.ndarray | None]:
     """Predict each image at the network's size, resize to that image's own size (KITTI's five
-    recording days differ), score; each row records the (width, height) it was scored at."""
-    report = EvalReport(settings, net.describe())
+    recording days differ), score against ``gt``; each row records the (width, height) it was
+    scored at.
+
+    Args:
+        lines: the split's line count (``gt_depths``: the file must hold as many maps).
+        keep_predictions: also return the (N, h, w) inverse depths at the network's size, in
+            ``items`` order (monodepth2's ``--save_pred_disps`` layout, in 1/m).
+    """
+    report = EvalReport(settings, net.describe(), truth=gt, scaling=scaling)
+    read_truth = TruthReader(gt, lines)
     groups: dict[str, list[DepthMetrics]] = {}
+    kept = []
     for item in tqdm(items, desc="evaluate", unit="image", disable=not progress):
         rgb = read_rgb(item.image)
-        gt = read_depth_png(item.gt)
-        rho = predict_with(net, rgb)
-        if rho.shape != gt.shape:
-            raise KittiFormatError(item.gt, f"ground truth {gt.shape[1]}x{gt.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}")
-        pred = depth_from_inverse(rho, settings.min_depth, settings.max_depth)
-        row: dict = {"name": item.name, "cam": item.cam, "size": [int(gt.shape[1]), int(gt.shape[0])]}  # (width, height) it was scored at
-        results = {"sparse": evaluate_image(pred, gt, settings)}
-        if item.dense is not None:
-            # "The whole image": no crop, only the depth range (sky has no truth).
-            whole = replace(settings, crop="none")
-            dense = read_depth_png(item.dense, (gt.shape[1], gt.shape[0]))
-            results["dense"] = evaluate_image(pred, dense, whole)
-            results["beyond_lidar"] = evaluate_image(pred, dense, whole, beyond_lidar_region(gt))
-        for key, m in results.items():
-            row[key] = m.as_dict()
-            groups.setdefault(key, []).append(m)
-        report.per_image.append(row)
+        truth, where = read_truth(item)
+        small, rho = predict_both(net, rgb)
+        if rho.shape != truth.shape:
+            raise KittiFormatError(where, f"ground truth {truth.shape[1]}x{truth.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}")
+        if keep_predictions:
+            kept.append(small)
+        _score(report, groups, item, 1.0 / np.maximum(rho, 1e-12), truth)
     report.means = {k: DepthMetrics.mean(v) for k, v in groups.items()}
+    return report, (np.stack(kept) if keep_predictions and kept else None)
+
+
+def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem], missing: dict[str, str],
+                             settings: EvalSettings = EvalSettings(), gt: TruthSpec = TruthSpec(), scaling: Scaling = Scaling(),
+                             lines: int | None = None, out: Path | None = None, progress: bool = True) -> EvalReport:
+    """Score another method's predictions (an (N, H, W) ``.npy``, one per split line, or one map for
+    every line) on the same protocol as a network: each resized to its truth's size by its
+    inverse depth (:func:`semidepth.evaluation.field_files.prediction_at`), scaled by ``scaling``.
+
+    Args:
+        kind: ``disparity`` (monodepth2's ``--ext_disp_to_eval``: depth = 1 / value, then the
+            scaling) or ``depth`` (metres).
+        items: per-line items (their ``index`` is their line).
+        lines: the split's line count: the file must hold as many predictions (or one).
+    """
+    preds = read_predictions(predictions, lines)
+    report = EvalReport(settings, {"predictions": str(predictions), "kind": kind}, truth=gt, scaling=scaling)
+    read_truth = TruthReader(gt, lines)
+    groups: dict[str, list[DepthMetrics]] = {}
+    for item in tqdm(items, desc="evaluate", unit="image", disable=not progress):
+        truth, _ = read_truth(item)
+        pred = prediction_at(preds[item.index if len(preds) > 1 else 0], kind, *truth.shape)
+        _score(report, groups, item, pred, truth)
+    report.means = {k: DepthMetrics.mean(v) for k, v in groups.items()}
+    report.missing = dict(missing)
+    if out is not None:
+        write_report(report, out)
     return report
 
 
@@ -204,7 +331,8 @@ def write_report(report: EvalReport, path: Path) -> None:
 
 def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[str, str], settings: EvalSettings = EvalSettings(),
                         height: int | None = None, width: int | None = None, out: Path | None = None, progress: bool = True,
-                        device: str = "auto", post_process: bool = False) -> EvalReport:
+                        device: str = "auto", post_process: bool = False, gt: TruthSpec = TruthSpec(), lines: int | None = None,
+                        save_predictions: Path | None = None) -> EvalReport:
     """Load a checkpoint, score it on ``items`` and write the metrics JSON to ``out`` (if given).
 
     Args:
@@ -213,10 +341,18 @@ def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[s
         device: where the network runs (``"auto"``: CUDA when available).
         post_process: Monodepth's post-processing with the mirrored image
             (:func:`semidepth.evaluation.inference.post_process_inverse_depth`).
+        gt: the truth scored against; ``lines``: the split's line count (``gt_depths``).
+        save_predictions: write the (N, h, w) inverse depths (1/m) at the network's size, in
+            the order of ``items``, as a ``.npy`` (monodepth2's layout of saved predictions).
     """
+    from kitbase.atomic import atomic_path
+
     net = load_inference_model(checkpoint, height, width, device, post_process)
-    report = evaluate_items(net, items, settings, progress=progress)
+    report, kept = evaluate_items(net, items, settings, progress=progress, gt=gt, lines=lines, keep_predictions=save_predictions is not None)
     report.missing = dict(missing)
+    if save_predictions is not None and kept is not None:
+        with atomic_path(save_predictions) as tmp, open(tmp, "wb") as f:
+            np.save(f, kept.astype(np.float32))
     if out is not None:
         write_report(report, out)
     return report

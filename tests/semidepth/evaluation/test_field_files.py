@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from kitbase.errors import KittiFormatError
-from semidepth.evaluation.field_files import Scaling, prediction_at, read_gt_depths, read_predictions, scale_pixels
+from semidepth.evaluation.evaluate import EvalSettings, Scaling, evaluate_scaled
+from semidepth.evaluation.field_files import prediction_at, read_gt_depths, read_predictions
 
 
 def _maps(*shapes):
@@ -67,6 +68,9 @@ def test_predictions_checked(tmp_path):
     assert read_predictions(good, expected=3).shape == (3, 8, 16)  # (N, 1, H, W) accepted
     with pytest.raises(KittiFormatError, match="holds 3 predictions, the split file has 652 lines"):
         read_predictions(good, expected=652)
+    one = tmp_path / "one.npy"
+    np.save(one, np.ones((1, 8, 16), dtype=np.float32))
+    assert read_predictions(one, expected=652).shape == (1, 8, 16)  # one map for every line
     flat = tmp_path / "flat.npy"
     np.save(flat, np.zeros((3, 8)))
     with pytest.raises(KittiFormatError, match=r"expected an \(N, H, W\) numeric array, got float64 \(3, 8\)"):
@@ -89,14 +93,20 @@ def test_prediction_at_resizes_the_inverse_depth():
         prediction_at(disp, "inverse", 4, 8)
 
 
-def test_scalings():
-    gt = np.array([2.0, 4.0, 6.0])
-    pred = gt / 3.0
-    scaled, ratio = scale_pixels(pred, gt, Scaling("median"))
-    assert ratio == pytest.approx(3.0) and np.allclose(scaled, gt)
-    scaled, ratio = scale_pixels(pred, gt, Scaling("fixed", 5.4))
-    assert ratio == 5.4 and np.allclose(scaled, pred * 5.4)
-    assert scale_pixels(pred, gt, Scaling())[1] == 1.0
+def test_scalings_before_the_clamp():
+    settings = EvalSettings(crop="none", min_depth=1e-3, max_depth=80.0)
+    gt = np.array([[2.0, 4.0, 6.0, 0.0]], dtype=np.float32)
+    pred = np.array([[2.0, 4.0, 6.0, 500.0]], dtype=np.float32) / 3.0  # the last pixel has no truth
+    m, ratio = evaluate_scaled(pred, gt, settings, Scaling("median"))
+    assert ratio == pytest.approx(3.0) and m.abs_rel == pytest.approx(0.0, abs=1e-6) and m.a1 == 1.0
+    m, ratio = evaluate_scaled(pred * 3 / 5.4, gt, settings, Scaling("fixed", 5.4))
+    assert ratio == 5.4 and m.abs_rel == pytest.approx(0.0, abs=1e-6)
+    # Scaled first, clamped after: 100 m predicted for 60 m of truth scores as 80 m.
+    far = np.array([[60.0]], dtype=np.float32)
+    m, _ = evaluate_scaled(np.array([[50.0]], dtype=np.float32), far, settings, Scaling("fixed", 2.0))
+    assert m.abs_rel == pytest.approx(20 / 60)
+    m, ratio = evaluate_scaled(pred, gt, settings, Scaling())
+    assert ratio == 1.0 and m.abs_rel == pytest.approx(2 / 3)
     with pytest.raises(ValueError, match="applies to 'fixed' only"):
         Scaling("median", 5.4)
     with pytest.raises(ValueError, match="expected one of"):
