@@ -44,8 +44,8 @@ from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
-    SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, sweep_timestamps,
-    synth_drives, train_run, write_cache_split, write_split,
+    SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder,
+    sweep_timestamps, synth_drives, train_run, write_cache_split, write_split,
 )
 
 
@@ -72,7 +72,7 @@ def build(args: argparse.Namespace) -> Pipeline:
         Stage("project", lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs),
               tuple(projected_folder(proj, n) / "meta.json" for n in names), after=("synth",)),
         Stage("audit", lambda: audit_drives([drive_dir(synth, d) for d in train], annotated, proj, audit, args.jobs),
-              tuple(audit / n / "report.json" for n in names), after=("project",)),
+              tuple(audit_report(audit, n) for n in names), after=("project",)),
     ]
     # Annotated maps do not cover a drive's first and last frames; every other cache holds
     # exactly the annotated cache's frames, so that only the targets differ between rows.
@@ -217,16 +217,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.parallel == 1 or args.only:
         pipeline.run(args.only, args.force)
     else:
-        from joblib import Parallel, delayed
+        from joblib import delayed
 
-        from kittiprep.workers import shutdown_workers
+        from kittiprep.stage_runner import worker_pool
 
         pipeline.run([s.name for s in pipeline.stages if s.name not in runs and s.name != "table"], args.force)
         pending = [n for n in runs if args.force or not pipeline.is_complete(next(s for s in pipeline.stages if s.name == n))[0]]
-        try:
-            Parallel(n_jobs=args.parallel)(delayed(_run_stage)(args, n) for n in pending)
-        finally:
-            shutdown_workers()  # no loky worker outlives the call
+        with worker_pool(args.parallel) as pool:
+            pool(delayed(_run_stage)(args, n) for n in pending)
         pipeline.run(["table"], args.force)
     print(f"table: {args.out / 'ablation.md'}")
     return 0

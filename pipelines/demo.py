@@ -29,8 +29,8 @@ from kittiprep.io.layout import SynthRoot
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
-    SynthDrive, audit_drives, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, sweep_timestamps, synth_drives,
-    train_run, write_split,
+    SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, sweep_timestamps,
+    synth_drives, train_run, write_split,
 )
 
 # Three training drives: one drive of 36 frames overfits within 200 steps on the current world
@@ -134,7 +134,7 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
              "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
              "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in).\n\n"
              + rep.metrics_table(rows)),
-            ("Occlusion audit of the training drives", "\n\n".join(f"{n}:\n\n" + rep.audit_section(audit / n) for n in names)),
+            ("Occlusion audit of the training drives", "\n\n".join(f"{n}:\n\n" + rep.audit_section(flags_folder(audit, n)) for n in names)),
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
@@ -143,7 +143,7 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
               tuple(sweep_timestamps(d) for d in [*trained, drive_dir(synth, test_drive)]),
               params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": GRAY_CAMERAS}),
         Stage("project", lambda: project_drives(trained, proj, jobs), tuple(projected_folder(proj, n) / "meta.json" for n in names), after=("synth",)),
-        Stage("audit", lambda: audit_drives(trained, annotated, proj, audit, jobs), tuple(audit / n / "report.json" for n in names), after=("project",),
+        Stage("audit", lambda: audit_drives(trained, annotated, proj, audit, jobs), tuple(audit_report(audit, n) for n in names), after=("project",),
               inputs=tuple(projected_folder(proj, n) for n in names)),
         Stage("cache", lambda: build_cache(raw, annotated, names, cache / "train.h5", "audited", height, width, jobs,
                                            projected=proj, audits=audit, target_resize=target_resize),

@@ -18,12 +18,12 @@ import json
 from contextlib import nullcontext
 from pathlib import Path
 
-from joblib import Parallel, delayed
+from joblib import delayed
 
 from kittiprep.io.layout import DrivePaths
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
-from pipelines.steps import audit_drives, build_cache, evaluate_run, flags_folder, project_drives, projected_folder, train_run
+from pipelines.steps import audit_drives, audit_report, build_cache, evaluate_run, flags_folder, project_drives, projected_folder, train_run
 
 
 def _train_drives(raw: Path, split: Path) -> list[Path]:
@@ -51,13 +51,10 @@ def build(args: argparse.Namespace) -> Pipeline:
 
                 Client(args.dask)
                 backend = joblib.parallel_config(backend="dask")
-            from kittiprep.workers import shutdown_workers
+            from kittiprep.stage_runner import worker_pool
 
-            try:
-                with backend:
-                    Parallel(n_jobs=args.jobs)(delayed(fn)(d) for d in drives)
-            finally:
-                shutdown_workers()  # no loky worker outlives the stage
+            with backend, worker_pool(args.jobs) as pool:
+                pool(delayed(fn)(d) for d in drives)
         return run
 
     def cache_run():
@@ -69,13 +66,13 @@ def build(args: argparse.Namespace) -> Pipeline:
         m = json.loads(metrics.read_text())
         sections = [("Evaluation (Eigen test frames with annotated maps)", rep.metrics_table({f"{k} ({m['images']} images)": v for k, v in m["mean"].items()},
                                                                                             paper={"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}))]
-        sections += [(f"Audit of {d.name}", rep.audit_section(audit / d.name)) for d in drives[:3] if (audit / d.name / "report.json").exists()]
+        sections += [(f"Audit of {d.name}", rep.audit_section(flags_folder(audit, d.name))) for d in drives[:3] if audit_report(audit, d.name).exists()]
         rep.write_report(work / "report.md", "SemiDepth on KITTI", sections)
 
     stages = [
         Stage("project", per_drive(lambda d: project_drives([d], proj, 1), proj), tuple(projected_folder(proj, d.name) / "meta.json" for d in drives),
               inputs=(raw,)),
-        Stage("audit", per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1), audit), tuple(audit / d.name / "report.json" for d in drives),
+        Stage("audit", per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1), audit), tuple(audit_report(audit, d.name) for d in drives),
               after=("project",), inputs=(annotated, *(projected_folder(proj, d.name) for d in drives))),
         Stage("cache", cache_run, (cache,), after=("audit",),
               inputs=(annotated, args.train_split, *(projected_folder(proj, d.name) for d in drives), *(flags_folder(audit, d.name) for d in drives)),

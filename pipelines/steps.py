@@ -6,7 +6,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from joblib import Parallel, delayed
+from joblib import delayed
 
 from kitbase.atomic import write_text_atomic
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
@@ -48,14 +48,12 @@ def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2, gray_camer
     """
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
-    from kittiprep.workers import shutdown_workers
+    from kittiprep.stage_runner import worker_pool
 
     cfgs = [SynthConfig(out=root, frames=d.frames, seed=d.seed, drive=d.drive, jobs=1 if len(drives) > 1 else 0, overwrite=True,
                         gray_cameras=gray_cameras) for d in drives]
-    try:
-        Parallel(n_jobs=min(jobs, len(cfgs)))(delayed(generate)(c, False) for c in cfgs)
-    finally:
-        shutdown_workers()  # no loky worker outlives an in-process call
+    with worker_pool(min(jobs, len(cfgs))) as pool:
+        pool(delayed(generate)(c, False) for c in cfgs)
 
 
 def projected_folder(root: Path, drive_name: str) -> Path:
@@ -75,20 +73,28 @@ def project_drives(drives: list[Path], out: Path, jobs: int = 0) -> None:
 
 
 def flags_folder(audit_root: Path, drive_name: str) -> Path:
-    """A drive's occlusion flags from :func:`audit_drives` (its report folder is ``audit_root/<drive>``)."""
-    from kittiprep.audit.run import flags_folder as flags
+    """A drive's audit from :func:`audit_drives`, its occlusion flags and its report:
+    ``audit_root/<drive>/proj_depth/occlusion_flags``."""
+    from kittiprep.io.layout import audit_folder
 
-    return flags(audit_root / drive_name, drive_name).folder
+    return audit_folder(audit_root, drive_name).folder
+
+
+def audit_report(audit_root: Path, drive_name: str) -> Path:
+    """A drive's ``report.json`` from :func:`audit_drives` (it exists once the drive's audit is complete)."""
+    from kittiprep.io.layout import audit_report as report
+
+    return report(audit_root, drive_name)
 
 
 def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, out: Path, jobs: int = 0) -> None:
-    """One report folder per drive, ``out/<drive>``, with its flags (projected on the fly when
-    ``projected`` is None)."""
+    """Every drive's audit into the one root ``out`` (:func:`flags_folder`; projected on the fly
+    when ``projected`` is None)."""
     from kittiprep.audit.config import AuditConfig
     from kittiprep.audit.run import run_audit
 
     for d in drives:
-        run_audit(AuditConfig(drive=d, annotated=annotated, out=out / d.name, projected=projected, jobs=jobs, overwrite=True), progress=False)
+        run_audit(AuditConfig(drive=d, annotated=annotated, out=out, projected=projected, jobs=jobs, overwrite=True), progress=False)
 
 
 def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source: str, height: int, width: int, jobs: int = 0,
@@ -104,9 +110,7 @@ def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source
     from kittiprep.cache.build import build_cache as build
     from kittiprep.cache.config import CacheConfig
 
-    flags: tuple[Path, ...] = ()
-    if audits is not None and source == "audited":
-        flags = tuple(audits / d for d in drives) if drives else tuple(sorted(p for p in audits.iterdir() if p.is_dir()))
+    flags = (audits,) if audits is not None and source == "audited" else ()
     build(CacheConfig(raw=raw, out=out, annotated=annotated, drives=() if split else tuple(drives), split=split, source=source,
                       height=height, width=width, jobs=jobs, overwrite=True, projected=projected, flags=flags,
                       **({} if target_resize is None else {"target_resize": target_resize})), progress=False)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
 import time
 from pathlib import Path
@@ -10,6 +12,14 @@ import pytest
 
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.drive import generate
+from tests.faults import processes
+
+# Every process the suite starts inherits this marker, so that the check at the end finds
+# it even after its parent died (tests/faults/processes.py).
+TOKEN = f"{os.getpid()}-{time.time_ns()}"
+os.environ[processes.MARKER] = TOKEN
+# Helpers of this process that end with it: they read end-of-file on their pipe when it exits.
+OWN_HELPERS = ("resource_tracker", "compile_worker")
 
 # A suite started in the background without job control (nohup, `cmd &` in a script) inherits
 # SIGINT ignored, and so would every command the interrupt tests start: give them what a
@@ -54,12 +64,22 @@ def raw_cache(synth_drive, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session", autouse=True)
-def no_worker_outlives_the_suite():
-    """After the last test, no loky worker started by an in-process build is left (issue 16)."""
+def no_process_outlives_the_suite():
+    """After the last test, no process the suite started is left: neither a child of this
+    process or of its children (a stage's loky workers, a DataLoader's), nor a process that
+    carries the session's environment marker whatever its parent now (the workers of a
+    command a test killed). This process's own helpers that end with it (its resource
+    trackers, a compile worker) are not counted. The run fails, naming each one, and they
+    are killed."""
     yield
-    from kittiprep.testing import loky_workers
+    me = os.getpid()
 
-    deadline = time.monotonic() + 5
-    while loky_workers() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert loky_workers() == [], "loky worker processes outlived the test suite (a stage without shutdown_workers?)"
+    def ends_with_this_process(pid: int) -> bool:
+        return processes.parent_of(pid) == me and any(h in processes.command_line(pid) for h in OWN_HELPERS)
+
+    left = processes.wait_gone({p for p in processes.marked(TOKEN) | processes.descendants(me) if not ends_with_this_process(p)}, 5)
+    report = processes.describe(left)
+    for pid in left:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    assert not left, f"processes started by the test suite outlived it:\n{report}"

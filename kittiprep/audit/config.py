@@ -18,8 +18,9 @@ class AuditConfig:
     Attributes:
         drive: ``RAW/<date>/<date>_drive_<NNNN>_sync``.
         annotated: root of the annotated maps (``{train,val}/<drive>/proj_depth/groundtruth``).
-        out: report folder (written whole, or not at all; created with its parents); the
-            flags go to ``out/<drive>/proj_depth/occlusion_flags/``.
+        out: the root of the audits (created with its parents; many drives share one): the
+            drive's flags and report go to ``out/<drive>/proj_depth/occlusion_flags/``, one
+            folder written whole, or not at all (:func:`kittiprep.io.layout.audit_folder`).
         cams: cameras to audit.
         projected: root of existing projected maps (``kittiprep project``'s output, or KITTI's
             ``data_depth_velodyne`` with its ``train/``, ``val/``), or None to project here.
@@ -30,7 +31,7 @@ class AuditConfig:
         min_depth, max_depth: depth range scored (the paper caps at 80 m).
         figures: how many frames get a Figure-3-like overlay.
         jobs: worker processes (0 = all cores).
-        overwrite: replace an existing report folder.
+        overwrite: replace the drive's existing audit folder.
         image_ext: the drive's images, ``png``, ``jpg`` or ``auto`` (found in the drive).
     """
 

@@ -13,6 +13,7 @@ from kittiprep import __version__
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.summary import DISTANCE_BINS, summarize
 from kitbase.metrics import METRIC_NAMES
+from kittiprep.io.layout import AUDIT_REPORT
 from kittiprep.raw_drive import render_missing
 
 PAPER_RAW_ROW = {"overlap_fraction": 0.5489, "abs_rel": 0.010, "sq_rel": 0.126, "rmse": 1.209, "rmse_log": 0.054, "a1": 0.993, "a2": 0.996, "a3": 0.998}
@@ -51,7 +52,7 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
         "entries": [{k: _clean(v) for k, v in r.items()} for r in rows],
         "summary": [{k: _clean(v) for k, v in g.items()} for g in summary["groups"]],
     }
-    (folder / "report.json").write_text(json.dumps(doc, indent=1) + "\n")
+    (folder / AUDIT_REPORT).write_text(json.dumps(doc, indent=1) + "\n")
     fields = list(rows[0]) if rows else ["frame", "cam", "deskew", "n_points", "overlap_fraction", *METRIC_NAMES, "artifact_fraction"]
     with open(folder / "report.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")

@@ -1,23 +1,25 @@
 """The audit over a drive: per frame, camera and motion compensation; the occlusion flags.
 
-Besides the report (``report.json``, ``report.csv``, ``summary.txt``, ``figures/``), the
-report folder holds the class of every projected pixel in KITTI's depth layout,
-``<out>/<drive>/proj_depth/occlusion_flags/image_0X/%010d.png`` (uint8, the codes of
-:mod:`kittiprep.agreement`: 0 no point, 1 agrees, 2 farther = artifact, 3 nearer,
-4 unsupported) with a ``meta.json`` of the projection settings audited; the cache's
-``audited`` source reads them.
+A drive's audit is one folder in KITTI's depth layout, ``<out>/<drive>/proj_depth/occlusion_flags/``
+(:func:`kittiprep.io.layout.audit_folder`), written whole or not at all: the class of every
+projected pixel, ``image_0X/%010d.png`` (uint8, the codes of :mod:`kittiprep.agreement`:
+0 no point, 1 agrees, 2 farther = artifact, 3 nearer, 4 unsupported), with a ``meta.json``
+of the projection settings audited, which the cache's ``audited`` source reads
+(``cache --flags <out>``); and the report, ``report.json``, ``report.csv``, ``summary.txt``,
+``figures/``. Every drive audited into one root keeps its own folder.
 """
 
 from __future__ import annotations
 
 import shutil
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from kittiprep import __version__
 from kittiprep.agreement import AGREES, CODES, FARTHER, NEARER, compare_maps
@@ -27,19 +29,14 @@ from kittiprep.audit.sources import annotated_folder, annotated_frames
 from kittiprep.audit.summary import DISTANCE_BINS, AuditResult, FrameEntry
 from kitbase.atomic import atomic_path, remove_dead_temporaries
 from kittiprep.io.images import read_depth_png
-from kittiprep.io.layout import OCCLUSION_FLAGS, VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, depth_maps
+from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, audit_folder
 from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta, read_projected, write_flags, write_meta
 from kittiprep.lidar_maps import ProjectionSpec, agree_with_upstream, frame_maps
 from kittiprep.raw_drive import DriveInputs, open_drive
-from kittiprep.workers import shutdown_workers
+from kittiprep.stage_runner import run_chunks
 
 CHUNK = 10
-
-
-def flags_folder(out: Path, drive_name: str) -> DepthMaps:
-    """``out/<drive>/proj_depth/occlusion_flags``: where the audit leaves its flags."""
-    return depth_maps(out, drive_name, OCCLUSION_FLAGS)
 
 
 def _raw_maps(cfg: AuditConfig, inputs: DriveInputs, frame: int, variants: tuple[bool | None, ...], spec: ProjectionSpec,
@@ -54,9 +51,9 @@ def _raw_maps(cfg: AuditConfig, inputs: DriveInputs, frame: int, variants: tuple
     return maps
 
 
-def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, jobs: list[tuple[int, tuple[int, ...]]],
-                 variants: tuple[bool | None, ...], spec: ProjectionSpec, projected: DepthMaps | None, figure_frames: set[int],
-                 figure_dir: Path, flags: DepthMaps) -> list[FrameEntry]:
+def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, variants: tuple[bool | None, ...], spec: ProjectionSpec,
+                 projected: DepthMaps | None, figure_frames: set[int], figure_dir: Path, flags: DepthMaps,
+                 jobs: list[tuple[int, tuple[int, ...]]]) -> list[FrameEntry]:
     from kittiprep.audit.figures import overlay_figure
 
     entries = []
@@ -87,23 +84,23 @@ def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, jo
 
 
 def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
-    """Audit ``cfg.drive`` and write the report folder ``cfg.out`` (whole or not at all).
+    """Audit ``cfg.drive`` into its folder under the root ``cfg.out`` (whole or not at all).
 
     Annotated frames whose scan, image, OXTS packet (when deskewing) or projected map is
     missing are left out and listed in the result's ``skipped`` (and the report).
 
-    One run at a time writes a report folder: it holds ``<out>.lock`` beside it
+    One run at a time writes a drive's audit folder: it holds ``<folder>.lock`` beside it
     (:mod:`kitbase.run_lock`), as ``project`` and ``cache`` do for theirs.
 
     Raises:
         KittiFormatError: bad inputs, or missing ones the whole drive needs, naming the file.
-        FileExistsError: the report folder exists and ``overwrite`` is off.
+        FileExistsError: the drive's audit folder exists and ``overwrite`` is off.
         ValueError: ``cfg.projection`` disagrees with the ``meta.json`` of ``cfg.projected``.
-        OutputLockedError: another live run is writing the same report folder.
+        OutputLockedError: another live run is writing the same drive's audit folder.
     """
     t0 = time.perf_counter()
-    if cfg.out.exists() and not cfg.overwrite:
-        raise FileExistsError(f"{cfg.out}: report folder already exists (use --overwrite to replace it)")
+    folder = audit_folder(cfg.out, cfg.drive.name).folder
+    _refuse_existing(folder, cfg.overwrite)
     inputs, has_deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew if cfg.projected is None else False, image_ext=cfg.image_ext)
     annotated = annotated_folder(cfg.annotated, inputs.paths.name)
     drive_frames, gaps = set(inputs.frames), dict(inputs.missing)
@@ -128,34 +125,45 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
     frames = sorted(set().union(*per_cam.values()) - set(skipped))
     work = [(f, tuple(c for c in cfg.cams if f in per_cam[c])) for f in frames]
     figure_frames = set(frames[:: max(1, len(frames) // cfg.figures)][: cfg.figures]) if cfg.figures and frames else set()
-    cfg.out.parent.mkdir(parents=True, exist_ok=True)
-    with run_lock(lock_path_for(cfg.out), cfg.out):
-        if cfg.out.exists() and not cfg.overwrite:  # written by a run that held the lock meanwhile
-            raise FileExistsError(f"{cfg.out}: report folder already exists (use --overwrite to replace it)")
-        remove_dead_temporaries(cfg.out.parent)  # a killed audit's report folder under construction
-        try:
-            with atomic_path(cfg.out) as tmp:
-                (tmp / "figures").mkdir(parents=True)
-                flags = flags_folder(tmp, inputs.paths.name)
-                flags.folder.mkdir(parents=True)
-                chunks = [work[i : i + CHUNK] for i in range(0, len(work), CHUNK)]
-                tasks = Parallel(n_jobs=max(1, min(cfg.n_jobs, len(chunks))), return_as="generator_unordered")(
-                    delayed(_audit_chunk)(cfg, inputs, annotated, ch, variants, spec, projected, figure_frames, tmp / "figures",
-                                          flags) for ch in chunks)
-                entries: list[FrameEntry] = []
-                with tqdm(total=len(work), desc="audit", unit="frame", disable=not progress) as bar:
-                    for part in tasks:
-                        entries.extend(part)
-                        bar.update(len({e.frame for e in part}))
-                entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
-                result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, inputs.notice)
-                write_meta(flags, _flags_meta(cfg, spec, upstream))
-                write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
-                if cfg.out.exists():
-                    shutil.rmtree(cfg.out)
-        finally:
-            shutdown_workers()  # no loky worker outlives an in-process run
+    with _created_folders_removed_on_failure(folder.parent), run_lock(lock_path_for(folder), folder):
+        _refuse_existing(folder, cfg.overwrite)  # written by a run that held the lock meanwhile
+        remove_dead_temporaries(folder.parent)  # a killed audit's folder under construction
+        with atomic_path(folder) as tmp:
+            (tmp / "figures").mkdir(parents=True)
+            flags = DepthMaps(tmp)
+            audit = partial(_audit_chunk, cfg, inputs, annotated, variants, spec, projected, figure_frames, tmp / "figures", flags)
+            entries: list[FrameEntry] = []
+            with run_chunks(audit, work, chunk=CHUNK, jobs=cfg.n_jobs, desc="audit", progress=progress) as results:
+                for part in results:
+                    entries.extend(part)
+            entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
+            result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, inputs.notice)
+            write_meta(flags, _flags_meta(cfg, spec, upstream))
+            write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
+            if folder.exists():
+                shutil.rmtree(folder)
     return result
+
+
+@contextmanager
+def _created_folders_removed_on_failure(folder: Path) -> Iterator[None]:
+    """Create ``folder`` and its missing parents; if the block fails, remove those of them left empty."""
+    created = [p for p in (folder, *folder.parents) if not p.exists()]  # deepest first
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        yield
+    except BaseException:
+        for p in created:
+            try:
+                p.rmdir()
+            except OSError:  # not empty: another run's, or this one's lock still there
+                break
+        raise
+
+
+def _refuse_existing(folder: Path, overwrite: bool) -> None:
+    if folder.exists() and not overwrite:
+        raise FileExistsError(f"{folder}: the drive's audit already exists (use --overwrite to replace it)")
 
 
 def _flags_meta(cfg: AuditConfig, spec: ProjectionSpec, upstream: dict | None) -> dict:

@@ -12,10 +12,8 @@ import contextlib
 import json
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
-
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from kittiprep import __version__
 from kittiprep.cache.config import CacheConfig
@@ -27,7 +25,7 @@ from kittiprep.cache.writer import CacheWriter
 from kitbase.errors import DiskFullError, KittiFormatError, is_disk_full
 from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.raw_drive import render_missing
-from kittiprep.workers import shutdown_workers
+from kittiprep.stage_runner import after_prefix, run_chunks
 
 CHUNK = 4  # samples per worker task: ~4 MB of payload, a fraction of a second of work
 
@@ -119,26 +117,17 @@ def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress
             if is_disk_full(exc):
                 raise DiskFullError(out) from None
             raise
-        finally:
-            shutdown_workers()  # no loky worker outlives an in-process build
 
 
 def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool) -> CacheSummary:
     t0 = time.perf_counter()
     writer = CacheWriter(out, cfg.height, cfg.width, plan.key, root_attributes(cfg, plan))
-    todo = list(plan.samples[writer.done :])
-    chunks = [todo[i : i + CHUNK] for i in range(0, len(todo), CHUNK)]
-    roots = (cfg.raw, cfg.annotated)
+    todo = [(s, plan.drives[s.ref.drive]) for s in after_prefix(plan.samples, writer.done)]  # each task carries its drives only
+    work = partial(_make_chunk, cfg.height, cfg.width, (cfg.raw, cfg.annotated), cfg.target_resize)
     try:
-        jobs = max(1, min(jobs, len(chunks)))
-        tasks = Parallel(n_jobs=jobs, return_as="generator")(
-            delayed(make_samples)(chunk, {s.ref.drive: plan.drives[s.ref.drive] for s in chunk}, cfg.height, cfg.width, roots,
-                                  cfg.target_resize)
-            for chunk in chunks)
-        with tqdm(total=len(plan.samples), initial=writer.done, desc="cache", unit="frame", disable=not progress) as bar:
-            for payloads in tasks:
+        with run_chunks(work, todo, chunk=CHUNK, jobs=jobs, desc="cache", progress=progress, ordered=True, done=writer.done) as results:
+            for payloads in results:
                 writer.append(payloads)
-                bar.update(len(payloads))
         writer.commit({"n_samples": writer.done})
     except (KittiFormatError, ValueError):
         writer.abort()
@@ -148,6 +137,11 @@ def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progr
             writer.close()
     return CacheSummary(out, writer.done, writer.resumed_from, dict(plan.missing), plan.selection,
                         time.perf_counter() - t0, out.stat().st_size, plan_notices(plan))
+
+
+def _make_chunk(height: int, width: int, roots: tuple, target_resize: str, chunk: list[tuple]) -> list:
+    """The payloads of one chunk of ``(sample, its drive's context)`` (in a worker)."""
+    return make_samples([s for s, _ in chunk], {s.ref.drive: c for s, c in chunk}, height, width, roots, target_resize)
 
 
 def plan_notices(plan: BuildPlan) -> list[str]:

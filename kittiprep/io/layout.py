@@ -13,7 +13,10 @@ Depth maps in KITTI's depth layout (:func:`depth_maps`), ``ROOT/[train|val/]<dri
 - ``velodyne_raw``: projected raw LiDAR, KITTI's official ``data_depth_velodyne`` (under
   ``train/`` or ``val/``) or ``kittiprep project``'s output (directly under ``ROOT``);
 - ``velodyne_filtered``: ``kittiprep project --filter-occlusions``;
-- ``occlusion_flags``: ``kittiprep audit-occlusions``' per-pixel classes.
+- ``occlusion_flags``: ``kittiprep audit-occlusions``' per-pixel classes, and beside them
+  the audit's report of the drive (:func:`audit_folder`; ``report.json``, ``report.csv``,
+  ``summary.txt``, ``figures/``): one folder per drive, written whole, so one root holds
+  every drive's audit (``cache --flags ROOT``) and can be the root ``project`` writes to.
 
 Images are ``.png`` (the raw release) or ``.jpg`` (converted, as monodepth2 tells its users
 to do); :func:`detect_image_ext` decides per drive, and :class:`DrivePaths` carries the answer.
@@ -52,6 +55,7 @@ CALIB_FILES = ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_ve
 DEPTH_SUBSETS = ("train", "val")  # where KITTI's depth releases put a drive
 GRAY_CAMS, COLOR_CAMS = (0, 1), (2, 3)  # KITTI's greyscale and colour pairs (image_00/01, image_02/03)
 META_NAME = "meta.json"
+AUDIT_REPORT = "report.json"  # the audit's report of a drive, in its folder (audit_folder)
 # The 13 drives KITTI's depth releases (data_depth_annotated, data_depth_velodyne) file under
 # val/; every other drive they hold is under train/.
 DEPTH_VAL_DRIVES = frozenset(
@@ -233,6 +237,18 @@ def depth_maps(root: str | Path, drive_name: str, kind: str, subset: str | None 
     """The maps of ``kind`` of a drive under ``root`` (``subset``: ``train`` or ``val``, or None)."""
     base = Path(root) / subset if subset else Path(root)
     return DepthMaps(base / drive_name / "proj_depth" / kind)
+
+
+def audit_folder(root: str | Path, drive_name: str) -> DepthMaps:
+    """``root/<drive>/proj_depth/occlusion_flags/``: a drive's audit, its flags (``image_0X/``,
+    ``meta.json``) and its report (``report.json`` ... , :data:`AUDIT_REPORT`)."""
+    return depth_maps(root, drive_name, OCCLUSION_FLAGS)
+
+
+def audit_report(root: str | Path, drive_name: str) -> Path:
+    """``root/<drive>/proj_depth/occlusion_flags/report.json`` (the folder is renamed into
+    place whole: the file exists when the drive's audit is complete)."""
+    return audit_folder(root, drive_name).folder / AUDIT_REPORT
 
 
 def find_depth_maps(root: str | Path, drive_name: str, kind: str, subsets: tuple[str | None, ...] = (None, *DEPTH_SUBSETS)) -> DepthMaps | None:

@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from kittiprep import __version__
 from kitbase.errors import KittiFormatError
@@ -26,7 +25,7 @@ from kittiprep.io.stage_files import write_meta
 from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.project.config import ProjectConfig
 from kittiprep.raw_drive import DriveInputs, open_drive, render_missing
-from kittiprep.workers import shutdown_workers
+from kittiprep.stage_runner import SKIPPED, SkipFinished, run_chunks
 
 CHUNK = 25
 LOCK_NAME = ".project.lock"  # in the drive's output folder, held while a run writes it
@@ -35,7 +34,7 @@ LOCK_NAME = ".project.lock"  # in the drive's output folder, held while a run wr
 @dataclass(frozen=True)
 class FrameResult:
     frame: int
-    status: str  # "done", "skipped" (outputs existed) or "bad"
+    status: str  # "done" or "bad" (a frame whose outputs existed is SKIPPED, not a FrameResult)
     n_points: int = 0
     filled: tuple[int, ...] = ()
     error: str = ""
@@ -106,23 +105,16 @@ def _is_done(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> bool:
     return True
 
 
-def _project_chunk(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, frames: list[int]) -> list[FrameResult]:
-    results = []
-    for frame in frames:
-        if not cfg.overwrite and _is_done(cfg, inputs, frame):
-            results.append(FrameResult(frame, "skipped"))
-            continue
-        try:
-            maps, details = frame_maps(inputs, frame, spec, cfg.cams)
-        except KittiFormatError as exc:
-            if not cfg.skip_bad:
-                raise
-            results.append(FrameResult(frame, "bad", error=str(exc)))
-            continue
-        for cam, path in _outputs(cfg, inputs, frame).items():
-            (write_depth_png if cfg.format == "png" else write_depth_npz)(path, maps[cam])
-        results.append(FrameResult(frame, "done", details["points"], tuple(int(np.count_nonzero(maps[c])) for c in cfg.cams)))
-    return results
+def _project_frame(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, frame: int) -> FrameResult:
+    try:
+        maps, details = frame_maps(inputs, frame, spec, cfg.cams)
+    except KittiFormatError as exc:
+        if not cfg.skip_bad:
+            raise
+        return FrameResult(frame, "bad", error=str(exc))
+    for cam, path in _outputs(cfg, inputs, frame).items():
+        (write_depth_png if cfg.format == "png" else write_depth_npz)(path, maps[cam])
+    return FrameResult(frame, "done", details["points"], tuple(int(np.count_nonzero(maps[c])) for c in cfg.cams))
 
 
 def _remove_temporaries(cfg: ProjectConfig, inputs: DriveInputs) -> None:
@@ -154,34 +146,28 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     for cam in cfg.cams:
         maps.cam_dir(cam).mkdir(parents=True, exist_ok=True)
     with run_lock(maps.folder / LOCK_NAME, maps.folder):
-        try:
-            return _run_locked(cfg, inputs, spec, t0, progress)
-        finally:
-            shutdown_workers()  # no loky worker outlives an in-process run
+        return _run_locked(cfg, inputs, spec, t0, progress)
 
 
 def _run_locked(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, t0: float, progress: bool) -> ProjectSummary:
     _remove_temporaries(cfg, inputs)  # left by a killed run
     frames = list(inputs.frames)
-    chunks = [frames[i : i + CHUNK] for i in range(0, len(frames), CHUNK)]
-    jobs = max(1, min(cfg.n_jobs, len(chunks)))
     summary = ProjectSummary(drive=str(inputs.paths.root), deskew=spec.deskew, frames=len(frames) + len(inputs.bad) + len(inputs.missing),
                              bad=list(inputs.bad), missing=dict(inputs.missing), notice=inputs.notice, image_size=inputs.calib.image_size)
     points, filled = [], []
+    work = SkipFinished(partial(_project_frame, cfg, inputs, spec), None if cfg.overwrite else partial(_is_done, cfg, inputs))
     try:
-        tasks = Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_project_chunk)(cfg, inputs, spec, ch) for ch in chunks)
-        with tqdm(total=len(frames), desc="project", unit="frame", disable=not progress) as bar:
-            for part in tasks:
+        with run_chunks(work, frames, chunk=CHUNK, jobs=cfg.n_jobs, desc="project", progress=progress) as results:
+            for part in results:
                 for r in part:
-                    if r.status == "done":
+                    if r == SKIPPED:
+                        summary.skipped += 1
+                    elif r.status == "done":
                         summary.done += 1
                         points.append(r.n_points)
                         filled.append(r.filled)
-                    elif r.status == "skipped":
-                        summary.skipped += 1
                     else:
                         summary.bad.append(r.error)
-                bar.update(len(part))
     finally:
         _remove_temporaries(cfg, inputs)
     summary.bad.sort()

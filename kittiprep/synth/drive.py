@@ -22,14 +22,11 @@ import io
 import json
 import shutil
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
-
 import numpy as np
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from kittiprep import __version__
 from kittiprep.calibration import invert_rigid, load_calibration
@@ -49,7 +46,7 @@ from kittiprep.synth.stereo import matchable
 from kittiprep.synth.textures import to_display
 from kittiprep.synth.timeline import with_earlier_frames
 from kittiprep.synth.world import World, builtin_calibration
-from kittiprep.workers import shutdown_workers
+from kittiprep.stage_runner import run_chunks
 
 # Visibility codes in truth/<drive>/lidar/*.npz "visibility" (N, 2) for cams 2 and 3.
 OUTSIDE, VISIBLE, OCCLUDED = 0, 1, 2
@@ -241,11 +238,6 @@ def existing_drive(cfg: SynthConfig) -> list[Path]:
     return [p for p in folders if p.exists()]
 
 
-def _chunks(frames: int, size: int) -> Iterator[list[int]]:
-    for a in range(0, frames, size):
-        yield list(range(a, min(frames, a + size)))
-
-
 def generate(cfg: SynthConfig, progress: bool = True) -> dict:
     """Generate the drive described by ``cfg`` and return a summary dict."""
     t0 = time.perf_counter()
@@ -261,22 +253,16 @@ def generate(cfg: SynthConfig, progress: bool = True) -> dict:
         for p in existing_drive(cfg):
             shutil.rmtree(p, ignore_errors=True)
         raise
-    finally:
-        shutdown_workers()  # no loky worker outlives an in-process run
 
 
 def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> dict:
     world = _world(cfg)
     _write_static(cfg, world)
     chunk = int(np.clip(-(-cfg.frames // cfg.n_jobs), MIN_CHUNK, MAX_CHUNK))
-    chunks = list(_chunks(cfg.frames, chunk))
-    jobs = min(cfg.n_jobs, len(chunks))
-    results = Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_render_chunk)(cfg, ch) for ch in chunks)
     stats: list[FrameStats] = []
-    with tqdm(total=cfg.frames, desc="synth", unit="frame", disable=not progress) as bar:
+    with run_chunks(partial(_render_chunk, cfg), range(cfg.frames), chunk=chunk, jobs=cfg.n_jobs, desc="synth", progress=progress) as results:
         for part in results:
             stats.extend(part)
-            bar.update(len(part))
     stats.sort(key=lambda s: s.frame)
     densities = [d for s in stats for d in s.annotated_density]
     summary = {

@@ -27,10 +27,8 @@ import json
 import os
 import time
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from pathlib import Path
-
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from kittiprep import __version__
 from kitbase.atomic import write_bytes_atomic
@@ -40,6 +38,7 @@ from kittiprep.io.splits import FrameRef, parse_split_text, read_split
 from kittiprep.io.text import read_text
 from kittiprep.synth.annotate import WINDOW
 from kittiprep.synth.kitti_calib import DAYS, check_date
+from kittiprep.stage_runner import run_chunks
 
 
 @dataclass(frozen=True)
@@ -178,6 +177,10 @@ def _with_gaps(drives: list[MirrorDrive], count: int) -> list[MirrorDrive]:
     return [replace(d, dropped=tuple(sorted(g))) for d, g in zip(drives, dropped)]
 
 
+def _generate_drives(cfg: MirrorConfig, jobs: int, drives: list[MirrorDrive]) -> list[dict]:
+    return [_generate_drive(cfg, d, jobs) for d in drives]
+
+
 def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
@@ -239,9 +242,10 @@ def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
                 raise FileExistsError(f"{found[0]}: drive already exists (use --overwrite to replace it)")
     for date in sorted({d.date for d in drives}):
         ensure_calibration(cfg.root.date_dir(date), date)
-    n_jobs = min(cfg.jobs or _cores(), len(drives))
-    results = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(_generate_drive)(cfg, d, 1 if n_jobs > 1 else 0) for d in drives)
-    summaries = list(tqdm(results, total=len(drives), desc="synth-mirror", unit="drive", disable=not progress))
+    n_jobs = max(1, min(cfg.jobs or _cores(), len(drives)))
+    work = partial(_generate_drives, cfg, 1 if n_jobs > 1 else 0)
+    with run_chunks(work, drives, chunk=1, jobs=n_jobs, desc="synth-mirror", unit="drive", progress=progress, ordered=True) as results:
+        summaries = [s for part in results for s in part]
     splits = _write_splits(cfg, drives)
     records = [{**asdict(d), "frames": list(d.frames), "dropped": list(d.dropped), "annotated_frames": s["annotated_frames"],
                 "map_window": cfg.map_window, "image_ext": "jpg" if cfg.jpg else "png"} for d, s in zip(drives, summaries)]

@@ -12,11 +12,14 @@ the helpers are no-ops.
 from __future__ import annotations
 
 import os
+import signal
 from dataclasses import dataclass
 
 import torch
 import torch.distributed as dist
 from torch import Tensor, nn
+
+from kitbase.lifetime import die_with_parent
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,26 @@ def context_from_env() -> DistContext:
     return DistContext(rank=rank, world_size=world, local_rank=local)
 
 
+LAUNCHER_ENV = "TORCHELASTIC_RUN_ID"  # set by torchrun in every process it starts
+
+
+def follow_launcher() -> bool:
+    """In a process ``torchrun`` started: end with SIGTERM when torchrun ends, however it ends.
+
+    torchrun starts its processes in sessions of their own, without a parent-death signal,
+    so a ``kill -9`` of torchrun (the OOM killer, a lost terminal) would leave them training
+    with nobody to collect them. SIGTERM is what a scheduler sends: each process finishes its
+    step, rank 0 checkpoints, all stop after the same step (:mod:`semidepth.train.interrupt`).
+
+    Returns:
+        Whether this process was started by torchrun (and is now bound to it).
+    """
+    if LAUNCHER_ENV not in os.environ:
+        return False
+    die_with_parent(os.getppid(), signal.SIGTERM)
+    return True
+
+
 def init_distributed(device: torch.device, ctx: DistContext | None = None, init_method: str = "env://") -> DistContext:
     """Join the process group when there are several processes.
 
@@ -75,6 +98,7 @@ def init_distributed(device: torch.device, ctx: DistContext | None = None, init_
         The context.
     """
     ctx = context_from_env() if ctx is None else ctx
+    follow_launcher()
     if ctx.is_distributed and not dist.is_initialized():
         backend = "nccl" if device.type == "cuda" else "gloo"
         if device.type == "cuda":

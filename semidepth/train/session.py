@@ -40,6 +40,7 @@ import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset
 
 from kitbase.atomic import write_text_atomic
+from kitbase.lifetime import WorkerStart
 from kitbase.run_lock import run_lock
 
 from semidepth.data.sample import IndexBatches, check_sample
@@ -274,9 +275,10 @@ def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: Dist
     workers = config.workers
     if workers is None:
         workers = auto_workers(device.type, usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
+    options = loader_options(workers, device.type)
+    options["worker_init_fn"] = WorkerStart(os.getpid(), options.get("worker_init_fn"))  # the workers end with the trainer, however it ends
     loader = DataLoader(IndexBatches(dataset), batch_size=None,
-                        sampler=BatchSampler(sampler, sampler.local_batch_size, drop_last=True),
-                        **loader_options(workers, device.type))
+                        sampler=BatchSampler(sampler, sampler.local_batch_size, drop_last=True), **options)
     net = compiled(wrap_model(model, ctx, device), use_compile(config.compile, device.type))
     checkpointer = Checkpointer(ckpt_path, model=net, optimizer=optimizer, schedule=schedule.state_dict(),
                                 config=config.to_dict(), scaler=scaler, enabled=ctx.is_main, last_step=resumed_from)

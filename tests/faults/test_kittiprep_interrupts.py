@@ -19,7 +19,7 @@ import kittiprep.synth.drive as synth_drive_module
 from kittiprep.cache.writer import CacheWriter, partial_path
 from kittiprep.cli import INTERRUPTED, main
 from kittiprep.io.images import is_complete_depth_png
-from kittiprep.io.layout import DrivePaths
+from kittiprep.io.layout import DrivePaths, audit_folder
 from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.testing import replicate_drive
 from tests.faults.harness import REPO, env
@@ -93,15 +93,17 @@ def test_ctrl_c_in_audit_and_synth_leaves_no_report_and_no_drive(synth_drive, tm
     assert list(synth_out.rglob("*_sync")) == []  # no partial drive: the rerun is not refused as "already exists"
 
 
-def test_audit_holds_a_lock_per_report_folder(synth_drive, tmp_path, capsys):
+def test_audit_holds_a_lock_per_drive_folder(synth_drive, tmp_path, capsys):
     cfg, _ = synth_drive
-    report = tmp_path / "report"
-    with run_lock(lock_path_for(report), report):
+    root = tmp_path / "audit"
+    folder = audit_folder(root, cfg.drive_name).folder
+    folder.parent.mkdir(parents=True)
+    with run_lock(lock_path_for(folder), folder):
         assert main(["audit-occlusions", "--drive", str(cfg.out / "raw" / cfg.date / cfg.drive_name), "--annotated",
-                     str(cfg.out / "data_depth_annotated"), "--out", str(report), "--jobs", "1", "--quiet"]) == 2
+                     str(cfg.out / "data_depth_annotated"), "--out", str(root), "--jobs", "1", "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"another run (pid {os.getpid()}, since " in err and f"is writing {report}" in err
-    assert not report.exists()
+    assert err.count("\n") == 1 and f"another run (pid {os.getpid()}, since " in err and f"is writing {folder}" in err
+    assert not folder.exists() and folder.parent.is_dir()  # the folders that were there stay
 
 
 def _children(pid: int) -> set[int]:

@@ -16,6 +16,7 @@ from kittiprep.audit.labels import annotated_pixel_truth, precision_recall
 from kittiprep.audit.run import run_audit
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, write_depth_png
+from kittiprep.io.layout import audit_folder
 from kitbase.metrics import depth_metrics
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig
@@ -59,8 +60,10 @@ def _independent(raw, ann, threshold, max_depth):
 def test_real_frame_metrics_equal_an_independent_computation(kitti_sample, tmp_path):
     drive = kitti_sample / "raw/2011_09_26/2011_09_26_drive_0001_sync"
     annotated = kitti_sample / "data_depth_annotated"
-    cfg = AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "report", figures=1, jobs=1)
+    cfg = AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "audit", figures=1, jobs=1)
     result = run_audit(cfg, progress=False)
+    folder = audit_folder(tmp_path / "audit", drive.name).folder
+    assert folder == tmp_path / "audit" / drive.name / "proj_depth" / "occlusion_flags"  # KITTI's layout, one root for all drives
     inputs, _ = open_drive(drive, (2, 3), None)
     for deskew in (False, True):
         maps = project_frame(inputs.scan(5), inputs.calib, (2, 3), inputs.motion(5, "forward") if deskew else None)
@@ -70,16 +73,16 @@ def test_real_frame_metrics_equal_an_independent_computation(kitti_sample, tmp_p
             row = next(e.row() for e in result.entries if e.cam == cam and e.deskew == deskew)
             for key, value in expected.items():
                 assert row[key] == pytest.approx(value, abs=1e-6), (cam, deskew, key)
-    report = json.loads((tmp_path / "report" / "report.json").read_text())
+    report = json.loads((folder / "report.json").read_text())
     assert len(report["entries"]) == 4 and report["frames_without_annotation"] == {"2": [], "3": []}
     # Motion compensation matters on the real frame: the overlap with the annotation rises.
     by = {(e["cam"], e["deskew"]): e for e in report["entries"]}
     assert by[(2, True)]["overlap_fraction"] > by[(2, False)]["overlap_fraction"] + 0.1
     for key in ("frame", "cam", "deskew", "n_points", "overlap_fraction", "abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3", "artifact_fraction"):
         assert key in report["entries"][0] and key in report["summary"][0]
-    rows = list(csv.DictReader(open(tmp_path / "report" / "report.csv")))
+    rows = list(csv.DictReader(open(folder / "report.csv")))
     assert len(rows) == 4 + 4 and rows[0]["cam"] in ("2", "3")
-    figures = sorted(p.name for p in (tmp_path / "report" / "figures").iterdir())
+    figures = sorted(p.name for p in (folder / "figures").iterdir())
     assert "artifacts_by_distance.png" in figures and any(f.startswith("overlay_0000000005") for f in figures)
 
 
@@ -109,7 +112,7 @@ def test_audit_of_projected_maps_and_drive_summary(synth_drive, tmp_path):
     assert {e.deskew for e in result.entries} == {True}  # read from the projection's meta.json
     assert sorted({e.frame for e in result.entries}) == [5, 6]
     assert result.frames_without_annotation[2] == [0, 1, 2, 3, 4, 7, 8, 9, 10, 11]
-    summary = (tmp_path / "r" / "summary.txt").read_text()
+    summary = (audit_folder(tmp_path / "r", cfg.drive_name).folder / "summary.txt").read_text()
     assert "paper (Eigen, raw LiDAR)" in summary and "10 frames without an annotated map" in summary
 
 
@@ -136,7 +139,7 @@ def test_bad_inputs(synth_drive, tmp_path):
     with pytest.raises(KittiFormatError, match="expected a single-channel uint16 PNG"):
         run_audit(AuditConfig(**base, out=tmp_path / "r4"), progress=False)
     assert not any(p.name.startswith(("r2", "r3", "r4")) for p in tmp_path.iterdir()), "half-written report left behind"
-    (tmp_path / "exists").mkdir()
+    audit_folder(tmp_path / "exists", cfg.drive_name).folder.mkdir(parents=True)
     with pytest.raises(FileExistsError, match="use --overwrite"):
         run_audit(AuditConfig(**base, out=tmp_path / "exists"), progress=False)
     with pytest.raises(ValueError, match="threshold"):
@@ -156,3 +159,32 @@ def test_project_filter_occlusions_writes_a_third_source(synth_drive, tmp_path):
     assert np.all((filtered == 0) | (np.abs(filtered - raw) < 1 / 256))  # a subset of the raw map
     assert 0 < np.count_nonzero(raw) - np.count_nonzero(filtered) < 0.2 * np.count_nonzero(raw)
     assert summary.done == cfg.frames
+
+
+def test_drives_audited_into_one_root_keep_their_own_audit_and_the_cache_reads_that_root(synth_drive, tmp_path):
+    import os
+
+    from kittiprep.cache.build import build_cache
+    from kittiprep.cache.config import CacheConfig
+    from kittiprep.io.layout import CALIB_FILES, drive_name
+
+    cfg, _ = synth_drive
+    twin = drive_name(cfg.date, "9009")  # the synthetic drive again, under a second name (links)
+    raw, ann = tmp_path / "raw" / cfg.date, tmp_path / "ann" / "train"
+    raw.mkdir(parents=True)
+    ann.mkdir(parents=True)
+    for name in CALIB_FILES:
+        os.symlink(cfg.out / "raw" / cfg.date / name, raw / name)
+    for name in (cfg.drive_name, twin):
+        os.symlink(cfg.out / "raw" / cfg.date / cfg.drive_name, raw / name)
+        os.symlink(cfg.out / "data_depth_annotated" / "train" / cfg.drive_name, ann / name)
+    root = tmp_path / "audit"
+    for name in (cfg.drive_name, twin):
+        run_audit(AuditConfig(drive=raw / name, annotated=ann.parent, out=root, figures=0, jobs=1), progress=False)
+    reports = {name: json.loads((audit_folder(root, name).folder / "report.json").read_text()) for name in (cfg.drive_name, twin)}
+    assert {n: r["drive"] for n, r in reports.items()} == {n: str(raw / n) for n in reports}  # neither replaced the other
+    assert sorted(p.name for p in root.iterdir()) == sorted([cfg.drive_name, twin])
+    assert sorted(p.name for p in audit_folder(root, twin).cam_dir(2).iterdir()) == ["0000000005.png", "0000000006.png"]
+    summary = build_cache(CacheConfig(raw=tmp_path / "raw", annotated=ann.parent, out=tmp_path / "audited.h5", source="audited",
+                                      flags=(root,), height=64, width=128, jobs=1), progress=False)
+    assert summary.samples == 4  # frames 5 and 6 of both drives, their targets cut by each drive's own flags
