@@ -23,7 +23,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from semidepth.models.depth_net import DepthNet
+from semidepth.models.depth_net import DepthNet, DepthNetConfig
+from semidepth.models.imagenet_resnet import ImageNetResNet
 
 CLASSIFIER_PREFIX = "fc."
 # Batch-norm step counters: in a model's state_dict, absent from files saved before torch
@@ -110,6 +111,50 @@ def fetch_imagenet_state_dict(encoder: str, progress: bool = True) -> dict[str, 
     return {k: v for k, v in state.items() if not k.startswith(CLASSIFIER_PREFIX)}
 
 
+def imagenet_encoder_state(encoder: str, progress: bool = True) -> dict[str, Tensor]:
+    """torchvision's ImageNet weights for ``encoder``, checked to be an
+    :class:`~semidepth.models.imagenet_resnet.ImageNetResNet`'s ``state_dict`` key for key
+    and shape (batch-norm step counters a file lacks are 0).
+
+    Raises:
+        ValueError: ``encoder`` has no published weights.
+        PretrainedWeightsError: they cannot be fetched, or their keys or shapes do not fit.
+    """
+    state = fetch_imagenet_state_dict(encoder, progress)
+    with torch.device("meta"):  # shapes only, no memory, no initialisation cost
+        own = ImageNetResNet(encoder).state_dict()
+    state.update({k: torch.zeros((), dtype=v.dtype) for k, v in own.items()
+                  if k.endswith(STEP_COUNTER_SUFFIX) and k not in state})
+    missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
+    wrong = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
+    if missing or extra or wrong:
+        detail = "; ".join(f"{what} {keys[:3]}{' ...' if len(keys) > 3 else ''}" for what, keys in
+                           (("missing", missing), ("unexpected", extra), ("other shapes", wrong)) if keys)
+        raise PretrainedWeightsError(encoder, f"{IMAGENET_WEIGHTS[encoder].cache_path()} is not {encoder}'s weights ({detail})")
+    return state
+
+
+def imagenet_origin(encoder: str) -> dict[str, str]:
+    """What a model file records of an encoder started from ImageNet weights (``initialised_from``)."""
+    if encoder not in IMAGENET_WEIGHTS:
+        raise ValueError(f"encoder: ImageNet weights exist for {sorted(IMAGENET_WEIGHTS)}, got {encoder!r}")
+    return {"encoder": "imagenet", "weights": IMAGENET_WEIGHTS[encoder].url}
+
+
+def check_imagenet_config(config: DepthNetConfig) -> None:
+    """A network that can take ImageNet weights: an ImageNet encoder with ImageNet-normalised input.
+
+    Raises:
+        ValueError: a paper encoder, or input not normalised as the weights expect.
+    """
+    if config.encoder not in IMAGENET_WEIGHTS:
+        raise ValueError(f"ImageNet weights exist for the encoders {sorted(IMAGENET_WEIGHTS)}, not {config.encoder!r} "
+                         "(the paper's encoder has biases and no batch norm; choose tv-resnet18 or tv-resnet50)")
+    if config.input_normalisation != "imagenet":
+        raise ValueError(f"ImageNet weights expect ImageNet-normalised input: input_normalisation 'imagenet', "
+                         f"got {config.input_normalisation!r}")
+
+
 def load_imagenet_weights(net: DepthNet, progress: bool = True) -> dict[str, str]:
     """Put torchvision's ImageNet weights into ``net``'s encoder (its decoder stays as it is).
 
@@ -118,31 +163,13 @@ def load_imagenet_weights(net: DepthNet, progress: bool = True) -> dict[str, str
         progress: show a download's progress bar.
 
     Returns:
-        Where the encoder was initialised from, for the model file:
+        Where the encoder was initialised from, for the model file (:func:`imagenet_origin`):
         ``{"encoder": "imagenet", "weights": URL}``.
 
     Raises:
-        ValueError: ``net`` has a paper encoder, or does not normalise its input as the
-            weights expect.
-        PretrainedWeightsError: the weights cannot be fetched, or their keys or shapes do
-            not fit the encoder.
+        ValueError: ``net`` cannot take them (:func:`check_imagenet_config`).
+        PretrainedWeightsError: the weights cannot be fetched, or do not fit the encoder.
     """
-    config = net.config
-    if config.encoder not in IMAGENET_WEIGHTS:
-        raise ValueError(f"ImageNet weights exist for the encoders {sorted(IMAGENET_WEIGHTS)}, not {config.encoder!r} "
-                         "(the paper's encoder has biases and no batch norm; choose tv-resnet18 or tv-resnet50)")
-    if config.input_normalisation != "imagenet":
-        raise ValueError(f"ImageNet weights expect ImageNet-normalised input: input_normalisation 'imagenet', "
-                         f"got {config.input_normalisation!r}")
-    state = fetch_imagenet_state_dict(config.encoder, progress)
-    own = net.encoder.state_dict()
-    state.update({k: torch.zeros_like(v) for k, v in own.items() if k.endswith(STEP_COUNTER_SUFFIX) and k not in state})
-    missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
-    wrong = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
-    if missing or extra or wrong:
-        path = IMAGENET_WEIGHTS[config.encoder].cache_path()
-        detail = "; ".join(f"{what} {keys[:3]}{' ...' if len(keys) > 3 else ''}" for what, keys in
-                           (("missing", missing), ("unexpected", extra), ("other shapes", wrong)) if keys)
-        raise PretrainedWeightsError(config.encoder, f"{path} is not {config.encoder}'s weights ({detail})")
-    net.encoder.load_state_dict(state)
-    return {"encoder": "imagenet", "weights": IMAGENET_WEIGHTS[config.encoder].url}
+    check_imagenet_config(net.config)
+    net.encoder.load_state_dict(imagenet_encoder_state(net.config.encoder, progress))
+    return imagenet_origin(net.config.encoder)
