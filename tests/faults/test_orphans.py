@@ -14,7 +14,7 @@ import pytest
 from kittiprep.io.layout import DrivePaths
 from kittiprep.testing import replicate_drive
 from tests.faults import processes
-from tests.faults.harness import REPO, TRAIN_OPTIONS, env, start_train, steps_logged, wait_for
+from tests.faults.harness import REPO, TRAIN_MAIN, TRAIN_OPTIONS, env, start_train, steps_logged, wait_for
 
 GRACE = 5.0  # seconds the tree of a killed command may take to end
 
@@ -60,6 +60,27 @@ def test_kill_9_of_train_with_two_loader_workers_leaves_no_process(tiny_cache, t
                        "--checkpoint-every", "10000", *TRAIN_OPTIONS)
     tree, left = _kill_9(proc, 2, lambda: steps_logged(run / "metrics.jsonl") >= 1)
     assert not left, f"alive {GRACE:.0f} s after kill -9 of train:\n{processes.describe(left)}"
+
+
+def test_kill_9_of_torchrun_stops_its_process_with_a_checkpoint(tiny_cache, tmp_path):
+    """torchrun starts its processes in sessions of their own: killed, it would leave them training.
+    They get SIGTERM instead, finish their step, checkpoint and end (and their loader workers with them)."""
+    run = tmp_path / "run"
+    script = tmp_path / "train_main.py"
+    script.write_text(TRAIN_MAIN)
+    proc = subprocess.Popen([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "1", str(script), "train", "--out", str(run),
+                             "--cache", str(tiny_cache), "--max-steps", "10000", "--workers", "1", "--checkpoint-every", "10000",
+                             *TRAIN_OPTIONS], cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    wait_for(lambda: len(processes.descendants(proc.pid)) >= 2 and steps_logged(run / "metrics.jsonl") >= 1, proc, "a step")
+    tree = processes.descendants(proc.pid)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    left = processes.wait_gone(tree, 30)  # a step and a checkpoint, on a loaded machine
+    proc.stdout.close()
+    proc.stderr.close()
+    assert not left, f"alive 30 s after kill -9 of torchrun:\n{processes.describe(left)}"
+    assert (run / "checkpoint.pt").is_file()  # stopped as on a scheduler's SIGTERM, not killed
 
 
 def test_a_command_with_a_pool_ends_with_a_clean_stderr(synth_drive, tmp_path):
