@@ -55,7 +55,9 @@ def audit(raw_root: Path, annotated: Path, drive_name: str, work: Path) -> dict:
     cli("project", "--drive", str(drive), "--out", str(proj), "--quiet")
     cli("audit-occlusions", "--drive", str(drive), "--annotated", str(annotated), "--out", str(report), "--projected", str(proj),
         "--figures", "0", "--quiet")
-    doc = json.loads((report / "report.json").read_text())
+    from kittiprep.io.layout import audit_report
+
+    doc = json.loads(audit_report(report, drive_name).read_text())
     out = {}
     for group in doc["summary"]:
         cam = group["cam"]
