@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The target-source ablation on one GPU, in at most 8 minutes on one H100 (bench/gpu/ablation_gpu.py):
+# The ablation of the paper's claims on one GPU, in at most 8 minutes on one H100 (bench/gpu/ablation_gpu.py):
 # seven rows x up to 8 seeds at 128 x 256, batch 8, 1500 steps (the CPU ablation: 64 x 128,
 # batch 4, see bench/results/ablation.md), plus the learning curve (two rows, two seeds, 3000 steps).
 #

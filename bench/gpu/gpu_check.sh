@@ -17,7 +17,8 @@
 #
 # Environment: OUT (default ./gpu_check_out), DATA (default data/gpu_check), PYTHON (python3),
 # DEVICE (cuda; `DEVICE=cpu STEPS=12 ...` rehearses the script on a CPU machine at a small size),
-# STEPS (300), ENCODER (resnet50), HEIGHT/WIDTH (256/512), BATCH (8), SPEED_STEPS (20).
+# STEPS (300), ENCODER (resnet50), HEIGHT/WIDTH (256/512), BATCH (8), SPEED_STEPS (20),
+# RUNS (the training runs' folder; default a temporary one, removed at the end).
 set -u
 cd "$(dirname "$0")/../.."
 REPO=$(pwd)
@@ -66,7 +67,9 @@ note ""; note "## 2. $STEPS steps from the carried cache, SIGKILL halfway, resum
 EVERY=$(( STEPS / 6 )); [ "$EVERY" -lt 1 ] && EVERY=1
 HALF=$(( STEPS / 2 + EVERY / 2 ))
 # The runs' checkpoints (ResNet50 + Adam: ~0.7 GB each) stay out of $OUT; their logs are copied there.
-RUNS=${RUNS:-$(mktemp -d)}; rm -rf "$RUNS"; mkdir -p "$RUNS"
+# RUNS, when not given: a private temporary folder, removed when the script ends.
+if [ -z "${RUNS:-}" ]; then RUNS=$(mktemp -d); trap 'rm -rf "$RUNS"' EXIT; fi
+rm -rf "$RUNS"; mkdir -p "$RUNS"
 for name in a b; do
   timeout 120 "${TRAIN[@]}" --out "$RUNS/$name" --max-steps "$STEPS" --checkpoint-every "$EVERY" --deterministic \
     > "$RUNS/$name.log" 2>&1; note "uninterrupted run $name: exit $? at $(elapsed) s"
@@ -120,7 +123,7 @@ cp "$RUNS"/*.log "$OUT/runs/" 2>/dev/null
 # 3. evaluate the trained network on the held-out frames
 note ""; note "## 3. semidepth evaluate (held-out frames)"
 timeout 90 "$PYTHON" -m semidepth.cli evaluate --checkpoint "$RUNS/a/depth_net.pt" --raw "$DATA/eval/raw" \
-  --annotated "$DATA/eval/annotated" --split "$DATA/eval/split.txt" --device cuda --out "$OUT/evaluate.json" --quiet \
+  --annotated "$DATA/eval/annotated" --split "$DATA/eval/split.txt" --device "$DEVICE" --out "$OUT/evaluate.json" --quiet \
   > "$OUT/evaluate.txt" 2>&1; note "evaluate: exit $? at $(elapsed) s"
 { echo '```'; cat "$OUT/evaluate.txt"; echo '```'; } >> "$SUMMARY"
 
