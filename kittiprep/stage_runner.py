@@ -32,6 +32,7 @@ KeyError tracebacks.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -57,11 +58,20 @@ def worker_pool(n_jobs: int, return_as: str = "list") -> Iterator[Parallel]:
     (:func:`shutdown_workers`).
     """
     try:
-        yield Parallel(n_jobs=n_jobs, return_as=return_as, initializer=die_with_parent, initargs=(os.getpid(),))
+        yield Parallel(n_jobs=n_jobs, return_as=return_as, initializer=_start_worker, initargs=(os.getpid(),))
     except BaseException:
         shutdown_workers(kill=True)
         raise
     shutdown_workers(kill=False)
+
+
+def _start_worker(parent: int) -> None:
+    """A pool worker's start: it ends with ``parent``, the command that started it
+    (:func:`kitbase.lifetime.die_with_parent`), and its progress bars (a stage run inside a
+    worker draws none) take a thread lock instead of tqdm's default multiprocessing one, a
+    semaphore that a killed worker leaves to the resource tracker, which reports it leaked."""
+    die_with_parent(parent)
+    tqdm.set_lock(threading.RLock())
 
 
 def shutdown_workers(kill: bool = True) -> None:

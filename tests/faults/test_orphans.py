@@ -102,16 +102,24 @@ NESTED = textwrap.dedent("""
 
     def stage(n):  # a stage run inside a worker, as the pipelines run synth, project and audit per drive
         with run_chunks(double, list(range(n)), chunk=2, jobs=1, desc="inner", progress=False) as results:
-            return sum(sum(part) for part in results)
+            total = sum(sum(part) for part in results)
+        if n == FAIL:
+            time.sleep(1)  # the other worker has run a stage too
+            raise ValueError(n)
+        return total
 
-    with worker_pool(2) as pool:
-        print(pool(delayed(stage)(n) for n in (3, 4, 5, 6)))
+    try:
+        with worker_pool(2) as pool:  # an error kills the workers
+            print(pool(delayed(stage)(n) for n in (3, 4, 5, 6)))
+    except ValueError as exc:
+        print("failed", exc)
 """)
 
 
-def test_stages_run_in_a_pipelines_workers_end_without_a_leaked_semaphore_warning(tmp_path):
+@pytest.mark.parametrize("fail, out", [(0, "[6, 12, 20, 30]\n"), (6, "failed 6\n")])
+def test_stages_run_in_a_pipelines_workers_end_without_a_leaked_semaphore_warning(tmp_path, fail, out):
     script = tmp_path / "nested.py"
-    script.write_text(NESTED)
+    script.write_text(f"import time\nFAIL = {fail}\n" + NESTED)
     done = subprocess.run([sys.executable, str(script)], cwd=REPO, env=env(), capture_output=True, text=True, timeout=300)
-    assert (done.returncode, done.stdout) == (0, "[6, 12, 20, 30]\n"), done.stderr
-    assert done.stderr == ""  # each worker's progress-bar lock is released as it exits, not reported leaked
+    assert (done.returncode, done.stdout) == (0, out), done.stderr
+    assert done.stderr == ""  # no worker's progress-bar lock is left to the resource tracker, killed or not
