@@ -21,7 +21,7 @@ The pool: joblib's loky processes. Each worker runs
 started it does, however that command died (SIGKILL, the OOM killer, a closed terminal);
 loky's resource tracker then exits by itself. Every joblib pool of the project is made by
 :func:`worker_pool` for that reason. loky keeps its workers alive after ``Parallel``
-returns, to reuse them; from a notebook or a test session they would outlive the call by
+returns, to reuse them; from a notebook or a test run they would outlive the call by
 loky's idle timeout, each holding its memory, so :func:`worker_pool` ends them with
 :func:`shutdown_workers` when its block ends (the next pool starts fresh ones, about a second). loky's resource
 tracker (one small process, no data) stays until this process exits: stopping it while

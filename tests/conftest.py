@@ -67,7 +67,7 @@ def raw_cache(synth_drive, tmp_path_factory) -> Path:
 def no_process_outlives_the_suite():
     """After the last test, no process the suite started is left: neither a child of this
     process or of its children (a stage's loky workers, a DataLoader's), nor a process that
-    carries the session's environment marker whatever its parent now (the workers of a
+    carries the run's environment marker whatever its parent now (the workers of a
     command a test killed). This process's own helpers that end with it (its resource
     trackers, a compile worker) are not counted. The run fails, naming each one, and they
     are killed."""

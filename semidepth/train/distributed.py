@@ -71,7 +71,7 @@ LAUNCHER_ENV = "TORCHELASTIC_RUN_ID"  # set by torchrun in every process it star
 def follow_launcher() -> bool:
     """In a process ``torchrun`` started: end with SIGTERM when torchrun ends, however it ends.
 
-    torchrun starts its processes in sessions of their own, without a parent-death signal,
+    torchrun starts its processes detached (setsid), without a parent-death signal,
     so a ``kill -9`` of torchrun (the OOM killer, a lost terminal) would leave them training
     with nobody to collect them. SIGTERM is what a scheduler sends: each process finishes its
     step, rank 0 checkpoints, all stop after the same step (:mod:`semidepth.train.interrupt`).

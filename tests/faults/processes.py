@@ -1,4 +1,4 @@
-"""The processes a test session started, found through ``/proc`` (Linux).
+"""The processes a run of the test suite started, found through ``/proc`` (Linux).
 
 Every process the suite starts inherits :data:`MARKER` in its environment (tests/conftest.py
 sets it), its children and their children too, whoever their parent is by now: a worker
@@ -11,7 +11,7 @@ import os
 import time
 from pathlib import Path
 
-MARKER = "KITTIPREP_TEST_SESSION"  # name of the environment variable; its value is the session's token
+MARKER = "KITTIPREP_TEST_RUN"  # name of the environment variable; its value is the run's token
 
 
 def alive(pid: int) -> bool:

@@ -63,7 +63,7 @@ def test_kill_9_of_train_with_two_loader_workers_leaves_no_process(tiny_cache, t
 
 
 def test_kill_9_of_torchrun_stops_its_process_with_a_checkpoint(tiny_cache, tmp_path):
-    """torchrun starts its processes in sessions of their own: killed, it would leave them training.
+    """torchrun starts its processes detached (setsid): killed, it would leave them training.
     They get SIGTERM instead, finish their step, checkpoint and end (and their loader workers with them)."""
     run = tmp_path / "run"
     script = tmp_path / "train_main.py"
