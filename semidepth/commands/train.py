@@ -1,10 +1,14 @@
 """``semidepth train``: train a DepthNet on an HDF5 cache, or resume a run.
 
 Training options are parsed with no argparse defaults, so that :func:`config_from_args`
-knows which ones were given: a new run trains at the cache's resolution unless
-``--height/--width`` say otherwise and fills the rest from TrainConfig's defaults, a
-resumed run takes everything from ``RUN_DIR/config.json`` and accepts only the options
-that do not change what is computed. Under ``torchrun`` every process runs this command.
+(the one place a config is built from the command line) knows which ones were given: a
+new run takes ``--preset``'s fields (:mod:`semidepth.train.presets`; default ``paper``,
+TrainConfig's defaults), trains at the cache's resolution unless the preset or
+``--height/--width`` say otherwise, and lets every option given override them; a resumed
+run takes everything from ``RUN_DIR/config.json`` and accepts only the options that do
+not change what is computed. Values are checked once, by TrainConfig (and the recipe's
+ingredients by :mod:`semidepth.losses.recipes`). Under ``torchrun`` every process runs
+this command.
 """
 
 from __future__ import annotations
@@ -15,8 +19,9 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 from semidepth.losses.recipes import CENSUS, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
-from semidepth.train.config import RUNTIME_FIELDS, AugmentConfig, TrainConfig
+from semidepth.train.config import PAPER_EPOCHS, RUNTIME_FIELDS, AugmentConfig, TrainConfig
 from semidepth.train.precision import PRECISIONS
+from semidepth.train.presets import PRESETS, preset
 from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 
 _DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
@@ -49,7 +54,7 @@ _SWITCHES = {  # argparse dest -> (TrainConfig field, value when given)
 _VALUED = ("epochs", "max_steps", "batch_size", "height", "width", "lr", "mode", "lidar_weight", "encoder", "seed",
            "checkpoint_every", "log_every", "image_every", "device",
            "recipe", "census", "smoothness", "supervision", "target_resize", "val_cache", "val_every")
-# Speed options (issue 15): how the step runs on its device.
+# Speed options: how the step runs on its device.
 _SWITCHES |= {"no_amp": ("precision", "fp32"), "deterministic": ("deterministic", True)}
 _VALUED += ("workers", "precision", "compile", "memory_format", "threads")
 
@@ -79,11 +84,13 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
     given = _given(args)
     values = {name: value for name, (value, _) in given.items()}
     cache = getattr(args, "cache", None)
+    preset_name = getattr(args, "preset", None)
     if args.resume is not None:
         from semidepth.train.session import read_config
 
         config = read_config(args.resume)
         fixed = [flag for name, (_, flag) in given.items() if name not in RUNTIME_FIELDS]
+        fixed += ["--preset"] if preset_name is not None else []
         if fixed:
             flags = ", ".join(fixed)
             raise ValueError(
@@ -96,6 +103,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
         return replace(config, **overrides), True
     if cache is None:
         raise ValueError("--cache is required for a new run (the HDF5 cache of training samples)")
+    values = preset(preset_name or "paper").options() | values
     size = {name: values.pop(name) for name in ("height", "width") if name in values}
     if len(size) < 2:
         size = cache_resolution(Path(cache)) | size
@@ -172,8 +180,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--out", metavar="RUN_DIR", type=Path, help="folder of a new run")
     where.add_argument("--resume", metavar="RUN_DIR", type=Path, help="continue the run in RUN_DIR exactly")
     p.add_argument("--cache", type=Path, default=None, help="HDF5 cache of training samples (required for a new run)")
-    p.add_argument("--epochs", type=_positive_int, default=_S, help=f"passes over the data (default {d['epochs']})")
-    p.add_argument("--max-steps", type=_positive_int, default=_S, help="stop after N optimiser steps (short runs)")
+    p.add_argument("--preset", metavar="{" + ",".join(PRESETS) + "}", default=_S,
+                   help="named settings every other option overrides: " + "; ".join(f"{n}: {p.summary}".replace("%", "%%") for n, p in PRESETS.items())
+                        + " (default paper)")
+    p.add_argument("--epochs", type=_positive_int, default=_S,
+                   help=f"passes over the data (default {PAPER_EPOCHS}; none with --max-steps alone)")
+    p.add_argument("--max-steps", type=_positive_int, default=_S,
+                   help="the run's length in optimiser steps (alone: no epoch bound; with --epochs: whichever comes first)")
     p.add_argument("--batch-size", type=_positive_int, default=_S,
                    help=f"stereo pairs per step over all processes (default {d['batch_size']})")
     p.add_argument("--height", type=_positive_int, default=_S, help="training height (default: the cache's)")
@@ -222,7 +235,7 @@ def _recipe_options(p: argparse.ArgumentParser) -> None:
                          else f"{r.name}: {r.ingredients()[name]}" for r in RECIPES.values())
 
     g = p.add_argument_group("recipe", "the loss ingredients; each one given overrides the recipe's value")
-    g.add_argument("--recipe", choices=tuple(RECIPES), default=_S,
+    g.add_argument("--recipe", metavar="{" + ",".join(RECIPES) + "}", default=_S,
                    help=f"paper (the paper's text) or released (the authors' released code); default {_DEFAULTS['recipe']}")
     g.add_argument("--lidar-weight", type=float, default=_S, help=f"weight l3 of the LiDAR term ({of('lidar_weight')})")
     for name, choices, what in (
@@ -232,7 +245,7 @@ def _recipe_options(p: argparse.ArgumentParser) -> None:
         ("target_resize", TARGET_RESIZE, "the rule the cache's targets were resized with (`kittiprep cache "
                                          "--target-resize`), checked against the cache"),
     ):
-        g.add_argument("--" + name.replace("_", "-"), choices=choices, default=_S, help=f"{what} ({of(name)})")
+        g.add_argument("--" + name.replace("_", "-"), metavar="{" + ",".join(choices) + "}", default=_S, help=f"{what} ({of(name)})")
 
 
 def _validation_options(p: argparse.ArgumentParser) -> None:

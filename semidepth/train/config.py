@@ -7,7 +7,11 @@ trainer reads it. It round-trips through :meth:`TrainConfig.to_dict` /
 ``RUN_DIR/config.json`` and in every checkpoint.
 
 Defaults follow the paper (Amiri et al.) and Monodepth: Adam (0.9, 0.999, 1e-8), learning
-rate 1e-4 halved at 60% and at 80% of training, batch 8, 256 x 512, 25 epochs. The loss
+rate 1e-4 halved at 60% and at 80% of training, batch 8, 256 x 512, 25 epochs. A run's
+length is ``max_steps`` when given (no epoch bound then, unless ``epochs`` is given too:
+whichever comes first), else ``epochs`` passes over the data; the learning-rate schedule
+is laid over that length. Named partial configs (the demo's, the ablation's) are in
+:mod:`semidepth.train.presets`. The loss
 ingredients (LiDAR weight, census, smoothness, supervision per scale, the cache's target
 resize) come from a recipe, ``paper`` by default or ``released`` (the authors' code), see
 :mod:`semidepth.losses.recipes`; any ingredient given explicitly overrides its recipe's
@@ -20,13 +24,15 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-from semidepth.losses.recipes import CENSUS, PAPER, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
+from semidepth.losses.recipes import INGREDIENTS, PAPER, resolve_recipe
 from semidepth.device import DEVICES
 from semidepth.losses.total import MODES
 from semidepth.models.depth_net import SIZE_MULTIPLE
 from semidepth.models.encoders import ENCODER_LAYOUTS
 from semidepth.train.precision import PRECISIONS
 from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
+
+PAPER_EPOCHS = 25  # the run's length when neither epochs nor max_steps is given
 
 
 
@@ -91,9 +97,11 @@ class TrainConfig:
         out: the run folder (config.json, metrics.jsonl, checkpoint.pt, TensorBoard logs).
         cache: the HDF5 cache the samples come from (None when a script passes its own
             Dataset).
-        epochs: passes over the training set (paper: 25).
-        max_steps: stop after this many optimiser steps (None: epochs decide). The learning
-            rate schedule is laid over the steps the run will actually make.
+        epochs: passes over the training set (paper: 25). None: 25 when ``max_steps`` is
+            None too, else no epoch bound (``max_steps`` alone is the run's length).
+        max_steps: the run's length in optimiser steps (None: ``epochs`` decide); with
+            ``epochs`` given too, whichever bound comes first. The learning rate schedule
+            is laid over the steps the run will actually make.
         batch_size: stereo pairs per optimiser step, over all processes together (paper: 8);
             with N processes each takes batch_size / N.
         height, width: training resolution (multiples of 64); samples of another size are
@@ -139,7 +147,7 @@ class TrainConfig:
 
     out: Path
     cache: Path | None = None
-    epochs: int = 25
+    epochs: int | None = None
     max_steps: int | None = None
     batch_size: int = 8
     height: int = 256
@@ -151,7 +159,7 @@ class TrainConfig:
     lr_gamma: float = 0.5
     mode: str = "semi"
     use_lr: bool = True
-    # --- recipe and validation (issue 13): ingredients resolved from the recipe ---------
+    # --- the loss recipe, its ingredients (resolved from it) and held-out validation ------
     recipe: str = PAPER.name
     lidar_weight: float | None = None
     census: str | None = None
@@ -170,7 +178,7 @@ class TrainConfig:
     device: str = "auto"
     progress: bool = True
     augment: AugmentConfig = field(default_factory=AugmentConfig)
-    # --- speed (issue 15): how the step runs on its device -------------------------------
+    # --- speed: how the step runs on its device ------------------------------------------
     precision: str = "auto"
     workers: int | None = None
     compile: str = "auto"
@@ -180,6 +188,10 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         self._resolve_recipe()
+        if self.epochs is None and self.max_steps is None:
+            object.__setattr__(self, "epochs", PAPER_EPOCHS)
+        if self.epochs is not None and (not _is_int(self.epochs) or self.epochs < 1):
+            raise ValueError(f"TrainConfig.epochs: expected an int >= 1 or None, got {self.epochs!r}")
         if not isinstance(self.out, (str, Path)) or str(self.out) == "":
             raise ValueError(f"TrainConfig.out: expected a folder path, got {self.out!r}")
         object.__setattr__(self, "out", Path(self.out))
@@ -187,7 +199,7 @@ class TrainConfig:
             if not isinstance(self.cache, (str, Path)) or str(self.cache) == "":
                 raise ValueError(f"TrainConfig.cache: expected a file path or None, got {self.cache!r}")
             object.__setattr__(self, "cache", Path(self.cache))
-        positive = ("epochs", "batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every",
+        positive = ("batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every",
                     "image_every")
         for name in positive:
             value = getattr(self, name)
@@ -204,8 +216,6 @@ class TrainConfig:
             value = getattr(self, name)
             if not _is_number(value) or value <= 0:
                 raise ValueError(f"TrainConfig.{name}: expected a finite number > 0, got {value!r}")
-        if not _is_number(self.lidar_weight) or self.lidar_weight < 0:
-            raise ValueError(f"TrainConfig.lidar_weight: expected a finite number >= 0, got {self.lidar_weight!r}")
         betas = _check_range("TrainConfig", "betas", self.betas, positive=False)
         if not all(0.0 <= b < 1.0 for b in betas):
             raise ValueError(f"TrainConfig.betas: expected two numbers in [0, 1), got {self.betas!r}")
@@ -243,16 +253,10 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.deterministic: expected a bool, got {self.deterministic!r}")
 
     def _resolve_recipe(self) -> None:
-        """Fill the ingredients not given from the recipe and check them; check validation."""
-        if self.recipe not in RECIPES:
-            raise ValueError(f"TrainConfig.recipe: expected one of {tuple(RECIPES)}, got {self.recipe!r}")
-        for name, value in RECIPES[self.recipe].ingredients().items():
-            if getattr(self, name) is None:
-                object.__setattr__(self, name, value)
-        for name, choices in (("census", CENSUS), ("smoothness", SMOOTHNESS), ("supervision", SUPERVISION),
-                              ("target_resize", TARGET_RESIZE)):
-            if getattr(self, name) not in choices:
-                raise ValueError(f"TrainConfig.{name}: expected one of {choices}, got {getattr(self, name)!r}")
+        """Fill the ingredients not given from the recipe (all checked there); check validation."""
+        recipe = resolve_recipe(self.recipe, {name: getattr(self, name) for name in INGREDIENTS}, owner="TrainConfig")
+        for name, value in recipe.ingredients().items():
+            object.__setattr__(self, name, value)
         if self.val_cache is not None:
             if not isinstance(self.val_cache, (str, Path)) or str(self.val_cache) == "":
                 raise ValueError(f"TrainConfig.val_cache: expected a file path or None, got {self.val_cache!r}")
@@ -261,11 +265,12 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.val_every: expected an int >= 1, got {self.val_every!r}")
 
     def total_steps(self, batches_per_epoch: int) -> int:
-        """Optimiser steps of the whole run: epochs x batches_per_epoch, capped by max_steps."""
+        """Optimiser steps of the whole run: ``max_steps`` when given, ``epochs x
+        batches_per_epoch`` when given, the smaller of the two when both are."""
         if not _is_int(batches_per_epoch) or batches_per_epoch < 1:
             raise ValueError(f"batches_per_epoch: expected an int >= 1, got {batches_per_epoch!r}")
-        steps = self.epochs * batches_per_epoch
-        return steps if self.max_steps is None else min(steps, self.max_steps)
+        by_epochs = None if self.epochs is None else self.epochs * batches_per_epoch
+        return min(b for b in (self.max_steps, by_epochs) if b is not None)
 
     def to_dict(self) -> dict:
         """The config as JSON values (paths as strings, pairs as lists)."""

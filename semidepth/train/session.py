@@ -66,7 +66,7 @@ from semidepth.train.distributed import (
 )
 from semidepth.train.interrupt import StopRequest, TrainingInterrupted, stop_on_signals
 from semidepth.train.logging import NullLogger, RunLogger
-from semidepth.train.loop import LoopSettings, make_loss_fn, run
+from semidepth.train.loop import Bookkeeping, DataFeed, StepSettings, TrainStep, make_loss_fn, run
 from semidepth.train.precision import device_precision, make_scaler
 from semidepth.train.resize import ResizedDataset
 from semidepth.train.runtime import (
@@ -287,16 +287,14 @@ def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: Dist
                            image_every=config.image_every, tensorboard=tensorboard, progress=config.progress)
     else:
         logger = NullLogger()
-    weights = loss_weights(config)
-    settings = LoopSettings(total_steps=total, checkpoint_every=config.checkpoint_every, seed=config.seed,
-                            augment=config.augment, precision=precision, channels_last=channels_last)
+    settings = StepSettings(seed=config.seed, augment=config.augment, precision=precision, channels_last=channels_last)
+    step = TrainStep(net, optimizer, make_loss_fn(loss_weights(config), loss_formulas(config)), device, settings,
+                     scaler=scaler, ctx=ctx)
     validator = make_validator(config, model, device, logger, total, start.step) if ctx.is_main else None
+    books = Bookkeeping(checkpointer, config.checkpoint_every, logger=logger, describe_checkpoint=checkpointer.describe_last,
+                        after_step=validator, start_step=start.step)
     try:
-        final = run(model=net, optimizer=optimizer, loader=loader, sampler=sampler,
-                    loss_fn=make_loss_fn(weights, loss_formulas(config)), after_step=validator,
-                    schedule=schedule, settings=settings, device=device, checkpoint=checkpointer,
-                    describe_checkpoint=checkpointer.describe_last, logger=logger, start=start, scaler=scaler, ctx=ctx,
-                    stop=stop_request)
+        final = run(step, DataFeed(loader, sampler), schedule, books, start=start, stop=stop_request)
     finally:
         logger.close()
     barrier(ctx)

@@ -9,11 +9,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+import torch
 
 from semidepth.cli import build_parser, main
 from semidepth.commands.train import config_from_args
 from semidepth.train.config import AugmentConfig, TrainConfig
-from semidepth.train.logging import read_metrics
 from semidepth.train.session import read_config, write_config
 
 REPO = Path(__file__).resolve().parents[3]
@@ -113,14 +113,57 @@ def test_train_and_resume_on_a_real_cache(synth_drive, tmp_path):
     assert "resumed at step 1" in resumed.stdout and "trained 1/1 steps" in resumed.stdout
 
 
-def test_max_steps_alone_bounds_the_run(raw_cache, tmp_path, capsys):
-    """200 steps on a 12-sample cache, batch 4: past the 25 epochs x 3 batches = 75 steps the default epochs would allow."""
-    run_dir = tmp_path / "run"
-    assert main(["train", "--cache", str(raw_cache), "--out", str(run_dir), "--max-steps", "200", "--batch-size", "4",
-                 "--encoder", "resnet18", "--device", "cpu", "--quiet"]) == 0
-    assert "trained 200/200 steps" in capsys.readouterr().out
-    records = [r for r in read_metrics(run_dir / "metrics.jsonl") if "total" in r]
-    assert [r["step"] for r in records] == list(range(1, 201)) and records[-1]["epoch"] == 66  # 199 // 3
-    lr = [r["lr"] for r in records]  # the schedule follows the 200 steps: halved after 120 and 160
+
+class TinyDepth(torch.nn.Module):
+    """A stand-in for the DepthNet: one 3x3 convolution, four scales of inverse depth in (0, 0.3)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.conv = torch.nn.Conv2d(3, 1, 3, padding=1)
+
+    def forward(self, images: torch.Tensor) -> list[torch.Tensor]:
+        rho = 0.3 * torch.sigmoid(self.conv(images))
+        return [torch.nn.functional.avg_pool2d(rho, 2**s) if s else rho for s in range(4)]
+
+
+def test_max_steps_alone_bounds_the_run(raw_cache, tmp_path):
+    """``semidepth train --max-steps 200 --batch-size 4`` on a 12-sample cache: 200 steps, past the 25 epochs x 3
+    batches = 75 the default epochs would allow, with the schedule over the 200. The run is the trainer's loop over
+    the cache's batches, in the session's order; a one-layer network stands in for the DepthNet to keep it fast."""
+    from torch.utils.data import BatchSampler, DataLoader
+
+    from semidepth.data.dataset import CacheDataset
+    from semidepth.data.sample import IndexBatches
+    from semidepth.train.checkpoint import Position
+    from semidepth.train.loop import Bookkeeping, DataFeed, TrainStep, make_loss_fn, run
+    from semidepth.train.sampler import ResumableSampler
+    from semidepth.train.schedule import StepSchedule
+    from semidepth.train.session import loss_formulas, loss_weights
+
+    config, _ = config_from_args(parse("--cache", str(raw_cache), "--out", str(tmp_path / "run"), "--max-steps", "200",
+                                       "--batch-size", "4", "--mode", "supervised"))  # no photometric terms: fast
+    assert (config.epochs, config.max_steps, config.height, config.width) == (None, 200, 64, 128)
+    dataset = CacheDataset(raw_cache)
+    sampler = ResumableSampler(len(dataset), config.batch_size, config.seed)
+    total = config.total_steps(sampler.batches_per_epoch)
+    assert (len(dataset), sampler.batches_per_epoch, total) == (12, 3, 200)
+    schedule = StepSchedule.from_fractions(config.lr, total, config.lr_milestones, config.lr_gamma)
+    model = TinyDepth()
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    loader = DataLoader(IndexBatches(dataset), batch_size=None, sampler=BatchSampler(sampler, 4, drop_last=True))
+    records, checkpoints = [], []
+
+    class Records:
+        def log_step(self, record):
+            records.append(record)
+
+        def wants_images(self, step):
+            return False
+
+    step = TrainStep(model, optimizer, make_loss_fn(loss_weights(config), loss_formulas(config)), torch.device("cpu"))
+    books = Bookkeeping(checkpoints.append, config.checkpoint_every, logger=Records())
+    final = run(step, DataFeed(loader, sampler), schedule, books)
+    assert final == Position(step=200, epoch=66, batch_in_epoch=2) and checkpoints == [final]  # 200 = 66 x 3 + 2
+    assert [r["step"] for r in records] == list(range(1, 201)) and records[-1]["epoch"] == 66
+    lr = [r["lr"] for r in records]  # halved after 120 and after 160 of the 200 steps
     assert lr[119] == 1e-4 and lr[120] == 5e-5 and lr[159] == 5e-5 and lr[160] == 2.5e-5
-    assert read_config(run_dir).epochs is None

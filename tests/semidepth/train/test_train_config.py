@@ -41,6 +41,9 @@ def test_frozen(tmp_path):
         ({"encoder": "vgg"}, "encoder"),
         ({"device": "tpu"}, "device"),
         ({"lidar_weight": -1.0}, "lidar_weight"),
+        ({"census": "sum"}, "TrainConfig.census"),
+        ({"recipe": "mine"}, "TrainConfig.recipe"),
+        ({"target_resize": "bilinear"}, "TrainConfig.target_resize"),
         ({"use_lr": 1}, "use_lr"),
         ({"workers": -1}, "workers"),
         ({"mode": "supervised", "lidar_weight": 0.0}, "supervised"),
@@ -64,7 +67,17 @@ def test_total_steps(tmp_path):
     cfg = TrainConfig(out=tmp_path, epochs=25)
     assert cfg.total_steps(100) == 2500
     assert replace(cfg, max_steps=40).total_steps(100) == 40
-    assert replace(cfg, max_steps=10_000).total_steps(100) == 2500
+    assert replace(cfg, max_steps=10_000).total_steps(100) == 2500  # both given: whichever comes first
+
+
+def test_max_steps_alone_is_the_runs_length(tmp_path):
+    alone = TrainConfig(out=tmp_path, max_steps=200)
+    assert alone.epochs is None and alone.total_steps(3) == 200  # not capped at 25 epochs x 3 batches = 75
+    assert TrainConfig(out=tmp_path).epochs == 25 and TrainConfig(out=tmp_path).total_steps(3) == 75
+    assert TrainConfig(out=tmp_path, epochs=2).total_steps(3) == 6
+    assert TrainConfig.from_dict(alone.to_dict()) == alone and alone.to_dict()["epochs"] is None
+    with pytest.raises(ValueError, match="TrainConfig.epochs"):
+        TrainConfig(out=tmp_path, epochs=0)
 
 
 def test_json_round_trip(tmp_path):

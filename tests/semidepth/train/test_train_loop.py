@@ -14,7 +14,7 @@ from semidepth.models import load_depth_net
 from semidepth.train.checkpoint import Checkpointer, load_checkpoint
 from semidepth.train.config import TrainConfig
 from semidepth.train.logging import read_metrics
-from semidepth.train.loop import LoopSettings, NonFiniteLossError, make_loss_fn, run
+from semidepth.train.loop import Bookkeeping, DataFeed, NonFiniteLossError, TrainStep, make_loss_fn, run
 from semidepth.train.sampler import ResumableSampler
 from semidepth.train.schedule import StepSchedule
 from semidepth.train.session import loss_weights, train
@@ -153,9 +153,8 @@ def test_nan_from_the_loss_function_through_run(tmp_path):
     ck = Checkpointer(tmp_path / "checkpoint.pt", model=model, optimizer=optimizer, schedule={}, config={},
                       enabled=False)  # remembers the step without writing (the test above checks the file)
     with pytest.raises(NonFiniteLossError, match=r"step 3: loss term 'smoothness' is inf") as info:
-        run(model=model, optimizer=optimizer, loader=loader, sampler=sampler, loss_fn=flaky,
-            schedule=StepSchedule.from_fractions(1e-4, 10, (0.6, 0.8), 0.5),
-            settings=LoopSettings(total_steps=10, checkpoint_every=2), device=torch.device("cpu"),
-            checkpoint=ck, describe_checkpoint=ck.describe_last)
+        run(TrainStep(model, optimizer, flaky, torch.device("cpu")), DataFeed(loader, sampler),
+            StepSchedule.from_fractions(1e-4, 10, (0.6, 0.8), 0.5),
+            Bookkeeping(ck, checkpoint_every=2, describe_checkpoint=ck.describe_last))
     assert str(tmp_path / "checkpoint.pt") + " (step 2)" in str(info.value)
     assert len(calls) == 3

@@ -1,0 +1,118 @@
+"""Named training presets: partial :class:`~semidepth.train.config.TrainConfig` values.
+
+A preset names the fields it sets; every other field keeps TrainConfig's default, and
+any field may be overridden on top. It is the one form in which a setting of the trainer
+is written down: ``semidepth train --preset NAME``, ``python -m pipelines demo``, the
+ablation and the benchmark scripts all build their configs from one.
+
+=========  ==============================================================================
+preset     what it trains
+=========  ==============================================================================
+paper      the paper's setting (Amiri et al., Monodepth): ResNet50, 256 x 512, batch 8,
+           25 epochs, Adam 1e-4 halved at 60% and 80% of the run (TrainConfig's defaults)
+demo       the demo's training, within its budget of 10 minutes on a 2-core CPU:
+           ResNet18 at 64 x 128, batch 4, 600 steps, the ``released`` recipe with LiDAR
+           weight 5, learning rate 3e-4 (``bench/results/demo.md``)
+ablation   every run of the ablation in simulation: ResNet18 at 64 x 128, batch 4,
+           300 steps, learning rate 3e-4 (``bench/results/ablation.md``)
+=========  ==============================================================================
+
+Example::
+
+    config = preset("demo").config(out=Path("runs/x"), cache=Path("train.h5"), max_steps=200)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Mapping
+
+from semidepth.train.config import TrainConfig
+
+_NOT_PRESET = ("out", "cache")  # where a run writes and reads is never part of a preset
+_PRESETTABLE = tuple(f.name for f in fields(TrainConfig) if f.name not in _NOT_PRESET)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named partial TrainConfig.
+
+    Attributes:
+        name: what it is called (``semidepth train --preset NAME``).
+        summary: one line saying what it trains and where its choice is measured.
+        values: ``((field, value), ...)``: the TrainConfig fields it sets (a mapping is
+            accepted and stored as pairs, so that a preset is hashable and picklable).
+
+    Raises:
+        ValueError: a field that is not TrainConfig's (or is ``out`` / ``cache``), or
+            values a TrainConfig refuses; the message names the preset.
+    """
+
+    name: str
+    summary: str
+    values: tuple[tuple[str, object], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"Preset.name: expected a non-empty string, got {self.name!r}")
+        pairs = tuple(self.values.items()) if isinstance(self.values, Mapping) else tuple(tuple(p) for p in self.values)
+        unknown = [k for k, _ in pairs if k not in _PRESETTABLE]
+        if unknown:
+            raise ValueError(f"preset {self.name!r}: {unknown} are not TrainConfig fields a preset sets; expected some of "
+                             f"{_PRESETTABLE}")
+        if len({k for k, _ in pairs}) != len(pairs):
+            raise ValueError(f"preset {self.name!r}: a field is set twice in {[k for k, _ in pairs]}")
+        object.__setattr__(self, "values", pairs)
+        try:
+            self.config(out=Path(self.name))
+        except ValueError as exc:
+            raise ValueError(f"preset {self.name!r}: {exc}") from None
+
+    def options(self) -> dict[str, object]:
+        """``{field: value}`` of the fields the preset sets (the keyword arguments of TrainConfig)."""
+        return dict(self.values)
+
+    def config(self, out: str | Path, cache: str | Path | None = None, **overrides: object) -> TrainConfig:
+        """The TrainConfig of a run: the preset's values, then ``overrides`` on top."""
+        return TrainConfig(out=out, cache=cache, **(self.options() | overrides))
+
+    def with_overrides(self, **overrides: object) -> Preset:
+        """The same preset with some fields set otherwise (checked like any preset)."""
+        return Preset(self.name, self.summary, self.options() | overrides)
+
+    def __getitem__(self, name: str) -> object:
+        """The value a run of this preset has for field ``name``: the preset's, else the one
+        TrainConfig resolves (its default, or the recipe's for an ingredient)."""
+        if name not in _PRESETTABLE:
+            raise KeyError(f"{name!r}: not a TrainConfig field a preset sets; expected one of {_PRESETTABLE}")
+        return getattr(self.config(out=Path(self.name)), name)
+
+
+PAPER = Preset("paper", "the paper's setting: ResNet50, 256 x 512, batch 8, 25 epochs, Adam 1e-4 halved at 60% and 80%")
+# The demo's choices (bench/results/demo.md): LiDAR weight 5 in place of the released
+# recipe's 15 leaves the photometric terms more of the far field, where no target reaches
+# (held-out dense Abs Rel 0.213 with 15); a checkpoint every quarter of its 600 steps,
+# TensorBoard images at half and at the end.
+DEMO = Preset("demo", "the demo's training within 10 minutes on a 2-core CPU: ResNet18, 64 x 128, batch 4, 600 steps, "
+                      "recipe released with LiDAR weight 5, lr 3e-4",
+              dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=600, recipe="released", lidar_weight=5.0,
+                   lr=3e-4, val_every=100, checkpoint_every=150, log_every=10, image_every=300, progress=False))
+# The ablation's 300 steps are read off its learning curve (bench/results/ablation.md,
+# 2026-12-17): on the held-out annotated maps, annotated+lr leads unsupervised from step
+# 300 to 800 (2 seeds each; by 0.0009 only at 800). With 35 runs of 300 steps the whole
+# ablation took 2 h 41 min on a 2-core CPU.
+ABLATION = Preset("ablation", "every run of the ablation in simulation: ResNet18, 64 x 128, batch 4, 300 steps, lr 3e-4",
+                  dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=300, lr=3e-4))
+PRESETS: dict[str, Preset] = {p.name: p for p in (PAPER, DEMO, ABLATION)}
+
+
+def preset(name: str) -> Preset:
+    """The preset called ``name``.
+
+    Raises:
+        ValueError: no preset has that name; the message lists them.
+    """
+    if name not in PRESETS:
+        raise ValueError(f"preset: expected one of {tuple(PRESETS)}, got {name!r}")
+    return PRESETS[name]
