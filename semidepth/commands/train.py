@@ -19,6 +19,8 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 from semidepth.losses.recipes import CENSUS, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
+from semidepth.models.depth_net import ENCODER_NAMES
+from semidepth.train.continuation import extended
 from semidepth.train.config import PAPER_EPOCHS, RUNTIME_FIELDS, AugmentConfig, TrainConfig
 from semidepth.train.precision import PRECISIONS
 from semidepth.train.presets import PRESETS, preset
@@ -50,10 +52,11 @@ _SWITCHES = {  # argparse dest -> (TrainConfig field, value when given)
     "no_lr": ("use_lr", False),
     "quiet": ("progress", False),
     "no_augment": ("augment", AugmentConfig(enabled=False)),
+    "pretrained": ("pretrained", True),
 }
 _VALUED = ("epochs", "max_steps", "batch_size", "height", "width", "lr", "mode", "lidar_weight", "encoder", "seed",
            "checkpoint_every", "log_every", "image_every", "device",
-           "recipe", "census", "smoothness", "supervision", "target_resize", "val_cache", "val_every")
+           "recipe", "census", "smoothness", "supervision", "target_resize", "val_cache", "val_every", "init_from")
 # Speed options: how the step runs on its device.
 _SWITCHES |= {"no_amp": ("precision", "fp32"), "deterministic": ("deterministic", True)}
 _VALUED += ("workers", "precision", "compile", "memory_format", "threads")
@@ -89,15 +92,17 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
         from semidepth.train.session import read_config
 
         config = read_config(args.resume)
-        fixed = [flag for name, (_, flag) in given.items() if name not in RUNTIME_FIELDS]
+        fixed = [flag for name, (_, flag) in given.items() if name not in (*RUNTIME_FIELDS, "max_steps")]
         fixed += ["--preset"] if preset_name is not None else []
         if fixed:
             flags = ", ".join(fixed)
             raise ValueError(
                 f"--resume continues {Path(args.resume) / 'config.json'} exactly; it accepts only --workers, --device, "
-                f"--quiet, --val-cache, --val-every, --compile, --memory-format, --deterministic, --threads and --cache (a moved cache), not {flags}"
+                f"--quiet, --val-cache, --val-every, --compile, --memory-format, --deterministic, --threads, --cache (a moved cache) and --max-steps (to continue it), not {flags}"
             )
         overrides = dict(values)
+        if "max_steps" in overrides:  # continue the run to more steps (semidepth.train.continuation)
+            config = extended(config, overrides.pop("max_steps"))
         if cache is not None:
             overrides["cache"] = cache
         return replace(config, **overrides), True
@@ -178,7 +183,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", metavar="RUN_DIR", type=Path, help="folder of a new run")
-    where.add_argument("--resume", metavar="RUN_DIR", type=Path, help="continue the run in RUN_DIR exactly")
+    where.add_argument("--resume", metavar="RUN_DIR", type=Path,
+                       help="continue the run in RUN_DIR exactly; with --max-steps N (at least its length) continue it "
+                            "to N steps: the learning-rate milestones stay at the steps they were, so the added steps "
+                            "run at the rate the run had reached (as torchvision's scripts resume a MultiStepLR)")
     p.add_argument("--cache", type=Path, default=None, help="HDF5 cache of training samples (required for a new run)")
     p.add_argument("--preset", metavar="{" + ",".join(PRESETS) + "}", default=_S,
                    help="named settings every other option overrides: " + "; ".join(f"{n}: {p.summary}".replace("%", "%%") for n, p in PRESETS.items())
@@ -186,7 +194,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--epochs", type=_positive_int, default=_S,
                    help=f"passes over the data (default {PAPER_EPOCHS}; none with --max-steps alone)")
     p.add_argument("--max-steps", type=_positive_int, default=_S,
-                   help="the run's length in optimiser steps (alone: no epoch bound; with --epochs: whichever comes first)")
+                   help="the run's length in optimiser steps (alone: no epoch bound; with --epochs: whichever comes first; "
+                        "with --resume: continue the run to this many steps)")
     p.add_argument("--batch-size", type=_positive_int, default=_S,
                    help=f"stereo pairs per step over all processes (default {d['batch_size']})")
     p.add_argument("--height", type=_positive_int, default=_S, help="training height (default: the cache's)")
@@ -196,7 +205,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="loss terms: all (semi, default), no LiDAR (unsupervised), LiDAR + smoothness (supervised)")
     p.add_argument("--no-lr", action="store_true", default=_S, help="drop the left-right consistency term (l2 = 0)")
     _recipe_options(p)
-    p.add_argument("--encoder", choices=("resnet50", "resnet18"), default=_S, help=f"default {d['encoder']}")
+    p.add_argument("--encoder", choices=ENCODER_NAMES, default=_S,
+                   help=f"resnet50, resnet18: the paper's (biases, no batch norm, ELU, to 1/64; default {d['encoder']}); "
+                        "tv-resnet18, tv-resnet50: torchvision's ResNets (monodepth2's encoder: batch norm, ReLU, to 1/32)")
+    p.add_argument("--pretrained", action="store_true", default=_S,
+                   help="start a tv-resnet encoder from torchvision's ImageNet weights (fetched once into torch's cache, "
+                        "$TORCH_HOME/hub/checkpoints; the input is ImageNet-normalised, as the model file records)")
+    p.add_argument("--init-from", metavar="MODEL", type=lambda text: Path(text).resolve(), default=_S,
+                   help="start a new run from the weights of MODEL (a depth_net.pt or checkpoint.pt of the same network: "
+                        "--encoder, and --pretrained if it was); fresh optimiser, schedule and step count")
     p.add_argument("--seed", type=_non_negative_int, default=_S, help=f"default {d['seed']}")
     p.add_argument("--checkpoint-every", type=_positive_int, default=_S,
                    help=f"steps between checkpoints (default {d['checkpoint_every']}; one is also written at the end)")

@@ -47,6 +47,7 @@ from semidepth.models.depth_net import DepthNet
 from semidepth.models.model_file import ModelDescription
 from semidepth.models.model_file import model_payload as model_file_payload
 from semidepth.models.torch_files import CheckpointError, load_torch_file, require_format
+from semidepth.train.initial_weights import weights_origin
 
 FORMAT = "semidepth.TrainCheckpoint"
 VERSION = 1
@@ -152,7 +153,7 @@ def describe_run(config: dict) -> ModelDescription:
     recipe = {"name": config.get("recipe"), "mode": config.get("mode"), "use_lr": config.get("use_lr"),
               **{name: config.get(name) for name in INGREDIENTS}}
     cache = cache_identity(config["cache"]) if config.get("cache") else None
-    return ModelDescription(height, width, recipe=recipe, cache=cache)
+    return ModelDescription(height, width, recipe=recipe, cache=cache, initialised_from=weights_origin(config))
 
 
 def model_payload(model: nn.Module, description: ModelDescription) -> dict[str, Any]:

@@ -28,7 +28,7 @@ from semidepth.losses.recipes import INGREDIENTS, PAPER, resolve_recipe
 from semidepth.device import DEVICES
 from semidepth.losses.total import MODES
 from semidepth.models.depth_net import SIZE_MULTIPLE
-from semidepth.models.encoders import ENCODER_LAYOUTS
+from semidepth.models.depth_net import ENCODER_NAMES, IMAGENET_ENCODERS
 from semidepth.train.precision import PRECISIONS
 from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 
@@ -125,8 +125,16 @@ class TrainConfig:
         val_cache: an HDF5 cache of held-out samples scored during training (None: no
             validation), see :mod:`semidepth.train.validate`.
         val_every: score it every this many steps (and before the first and after the last).
-        encoder: ``"resnet50"`` or ``"resnet18"``.
+        encoder: ``"resnet50"`` or ``"resnet18"`` (the paper's), ``"tv-resnet18"`` or
+            ``"tv-resnet50"`` (torchvision's, monodepth2's), see :mod:`semidepth.models.depth_net`.
         decoder_channels: width of the finest decoder stage (Monodepth: 16).
+        pretrained: start a tv-resnet encoder from torchvision's ImageNet weights, with
+            ImageNet input normalisation (:mod:`semidepth.train.initial_weights`).
+        init_from: a model file or checkpoint whose weights a new run starts from (the same
+            network), or None; see :mod:`semidepth.train.initial_weights`.
+        lr_schedule_steps: the steps the learning-rate milestones are laid over (None: the
+            run's length); a continued run keeps its first length here
+            (:mod:`semidepth.train.continuation`).
         seed: seeds the weights, the data order and the augmentation.
         checkpoint_every: write a checkpoint every this many steps (and at the end).
         log_every: TensorBoard scalars every this many steps (metrics.jsonl gets every step).
@@ -149,6 +157,7 @@ class TrainConfig:
     cache: Path | None = None
     epochs: int | None = None
     max_steps: int | None = None
+    lr_schedule_steps: int | None = None
     batch_size: int = 8
     height: int = 256
     width: int = 512
@@ -171,6 +180,8 @@ class TrainConfig:
     # ------------------------------------------------------------------------------------
     encoder: str = "resnet50"
     decoder_channels: int = 16
+    pretrained: bool = False
+    init_from: Path | None = None
     seed: int = 0
     checkpoint_every: int = 1000
     log_every: int = 50
@@ -227,8 +238,9 @@ class TrainConfig:
         object.__setattr__(self, "lr_milestones", tuple(float(m) for m in milestones))
         if self.mode not in MODES:
             raise ValueError(f"TrainConfig.mode: expected one of {MODES}, got {self.mode!r}")
-        if self.encoder not in ENCODER_LAYOUTS:
-            raise ValueError(f"TrainConfig.encoder: expected one of {sorted(ENCODER_LAYOUTS)}, got {self.encoder!r}")
+        if self.encoder not in ENCODER_NAMES:
+            raise ValueError(f"TrainConfig.encoder: expected one of {list(ENCODER_NAMES)}, got {self.encoder!r}")
+        self._check_starting_weights()
         if self.device not in DEVICES:
             raise ValueError(f"TrainConfig.device: expected one of {DEVICES}, got {self.device!r}")
         for name in ("use_lr", "progress"):
@@ -239,6 +251,20 @@ class TrainConfig:
         if self.mode == "supervised" and self.lidar_weight == 0:
             raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
         self._check_speed_options()
+
+    def _check_starting_weights(self) -> None:
+        if not isinstance(self.pretrained, bool):
+            raise ValueError(f"TrainConfig.pretrained: expected a bool, got {self.pretrained!r}")
+        if self.pretrained and self.encoder not in IMAGENET_ENCODERS:
+            raise ValueError(f"TrainConfig.pretrained: ImageNet weights exist for {' and '.join(IMAGENET_ENCODERS)}, "
+                             f"not {self.encoder} (the paper's encoder has no batch norm); choose --encoder tv-resnet18")
+        if self.init_from is not None:
+            if not isinstance(self.init_from, (str, Path)) or str(self.init_from) == "":
+                raise ValueError(f"TrainConfig.init_from: expected a file path or None, got {self.init_from!r}")
+            object.__setattr__(self, "init_from", Path(self.init_from))
+        steps = self.lr_schedule_steps
+        if steps is not None and (not _is_int(steps) or steps < 1):
+            raise ValueError(f"TrainConfig.lr_schedule_steps: expected an int >= 1 or None, got {steps!r}")
 
     def _check_speed_options(self) -> None:
         for name, choices in (("precision", PRECISIONS), ("compile", COMPILE_CHOICES),

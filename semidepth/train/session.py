@@ -47,7 +47,7 @@ from semidepth.data.sample import IndexBatches, check_sample
 from semidepth.device import resolve_device
 from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
-from semidepth.models.depth_net import DepthNet, DepthNetConfig
+from semidepth.models.depth_net import DepthNet
 from semidepth.train.checkpoint import (
     CHECKPOINT_NAME,
     Checkpointer,
@@ -56,6 +56,8 @@ from semidepth.train.checkpoint import (
     restore,
 )
 from semidepth.train.config import RUNTIME_FIELDS, TrainConfig, check_target_resize
+from semidepth.train.continuation import BOUND_FIELDS, bound_changed, continuation, run_schedule, same_rates
+from semidepth.train.initial_weights import StartingWeights, network_config, starting_weights
 from semidepth.train.distributed import (
     DistContext,
     barrier,
@@ -142,7 +144,7 @@ def loss_formulas(config: TrainConfig) -> LossFormulas:
 
 
 def _comparable(config: dict) -> dict:
-    return {k: v for k, v in config.items() if k not in (*RUNTIME_FIELDS, "out", "cache")}
+    return {k: v for k, v in config.items() if k not in (*RUNTIME_FIELDS, *BOUND_FIELDS, "out", "cache")}
 
 
 def _sized(dataset: Dataset, config: TrainConfig) -> Dataset:
@@ -233,23 +235,29 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
     check_target_resize(config, dataset)
     dataset = _sized(dataset, config)
     sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
+    if resume and (out / CONFIG_NAME).is_file():  # --resume --max-steps N: continued (semidepth.train.continuation)
+        config = continuation(config, read_config(out), sampler.batches_per_epoch, out)
     total = config.total_steps(sampler.batches_per_epoch)
-    schedule = StepSchedule.from_fractions(config.lr, total, config.lr_milestones, config.lr_gamma)
+    schedule = run_schedule(config, sampler.batches_per_epoch)
+    starting = StartingWeights() if resume else starting_weights(config, config.progress and ctx.is_main)
     with _run_folder(out, ctx), stop_on_signals() as stop_request:
         if ctx.is_main:
             _refuse_folder(out, resume)  # under the lock: no other run writes it meanwhile
         barrier(ctx)  # every process has checked the folder before rank 0 writes into it
-        return _train_locked(config, dataset, resume, ctx, device, tensorboard, sampler, total, schedule, ckpt_path,
+        return _train_locked(config, dataset, resume, ctx, device, tensorboard, sampler, total, schedule, starting, ckpt_path,
                              stop_request)
 
 
 def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext, device: torch.device,
-                  tensorboard: bool, sampler: ResumableSampler, total: int, schedule: StepSchedule, ckpt_path: Path,
+                  tensorboard: bool, sampler: ResumableSampler, total: int, schedule: StepSchedule,
+                  starting: StartingWeights, ckpt_path: Path,
                   stop_request: StopRequest) -> TrainResult:
     out = config.out
     torch.manual_seed(config.seed)  # same initial weights in every process
     channels_last = use_channels_last(config.memory_format, device.type)
-    model = DepthNet(DepthNetConfig(encoder=config.encoder, decoder_base_channels=config.decoder_channels)).to(device)
+    model = DepthNet(network_config(config))
+    starting.apply(model)  # --init-from / --pretrained (checked before the run wrote anything)
+    model = model.to(device)
     prepare_model(model, channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps,
                                  **adam_options(device.type))
@@ -261,7 +269,7 @@ def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: Dist
         payload = load_checkpoint(ckpt_path)
         if _comparable(TrainConfig.from_dict(payload["config"]).to_dict()) != _comparable(config.to_dict()):
             raise ValueError(f"{ckpt_path}: written by a run with another config than {out / CONFIG_NAME}")
-        if payload["schedule"] != schedule.state_dict():
+        if not same_rates(payload["schedule"], schedule):
             raise ValueError(
                 f"{ckpt_path}: its schedule {payload['schedule']} differs from this run's {schedule.state_dict()} "
                 "(the dataset's size changed?)"
@@ -269,7 +277,7 @@ def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: Dist
         start = restore(payload, model=model, optimizer=optimizer, scaler=scaler, path=ckpt_path)
         resumed_from = start.step
         del payload
-    if ctx.is_main and (not resume or not (out / CONFIG_NAME).exists()):
+    if ctx.is_main and (not resume or not (out / CONFIG_NAME).exists() or bound_changed(config, read_config(out))):
         write_config(config)  # the run's marker is its checkpoint: a folder with only this one is taken over
 
     workers = config.workers
