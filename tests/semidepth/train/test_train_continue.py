@@ -135,3 +135,23 @@ def test_pretrained_flags_on_the_command_line(tmp_path, capsys):
     assert main(["train", "--out", str(tmp_path / "r"), "--cache", "d.h5", "--height", "64", "--width", "128",
                  "--encoder", "resnet18", "--pretrained"]) == 2
     assert "TrainConfig.pretrained: ImageNet weights exist for tv-resnet18 and tv-resnet50, not resnet18" in capsys.readouterr().err
+
+
+def test_pretrained_offline_on_the_command_line_is_one_line_rc_2_and_writes_nothing(raw_cache, tmp_path, monkeypatch,
+                                                                                     capsys):
+    import urllib.error
+
+    def no_network(*args, **kwargs):
+        raise urllib.error.URLError(OSError(101, "Network is unreachable"))
+
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
+    monkeypatch.setattr(torch.hub, "download_url_to_file", no_network)
+    run_dir = tmp_path / "run"
+    assert main(["train", "--cache", str(raw_cache), "--out", str(run_dir), "--encoder", "tv-resnet18", "--pretrained",
+                 "--max-steps", "1", "--batch-size", "2", "--device", "cpu", "--workers", "0", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    target = tmp_path / "torch" / "hub" / "checkpoints" / "resnet18-f37072fd.pth"
+    assert err == [f"semidepth train: error: ImageNet weights for tv-resnet18: download failed (URLError: [Errno 101] "
+                   f"Network is unreachable); fetch https://download.pytorch.org/models/resnet18-f37072fd.pth on a "
+                   f"machine with network and place it at {target} (torch's cache, under $TORCH_HOME)"]
+    assert not run_dir.exists()
