@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch.utils.data import BatchSampler, DataLoader, RandomSampler
 
-from kittiprep.cache.schema import SampleReader
+from kittiprep.cache.file import open_cache
 from kittiprep.io.layout import DrivePaths
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.drive import generate
@@ -74,6 +74,7 @@ def kittiprep_cache(args: list[str]) -> float:
 # --- (a) layout --------------------------------------------------------------------------
 
 def _write_variant(path: Path, samples: list[dict], kind: str, filters: dict) -> None:
+    # A storage trial, not a cache: plain HDF5 datasets of one layout each, written and read here only.
     with h5py.File(path, "w") as f:
         n = len(samples)
         if kind == "images":
@@ -113,9 +114,8 @@ def _read_variant(path: Path, kind: str, order: np.ndarray) -> float:
 
 
 def layout(cache: Path, tmp: Path) -> None:
-    with h5py.File(cache, "r") as f:
-        reader = SampleReader(f)
-        samples = [reader.read(i) for i in range(min(40, reader.n))]
+    with open_cache(cache) as c:
+        samples = [c.read(i) for i in range(min(40, len(c)))]
     order = np.random.default_rng(0).permutation(len(samples))
     density = np.mean([s["targets/left/index"].size for s in samples]) / (H * W)
     print(f"(a) layout, one view of {len(samples)} synthetic samples at {H}x{W} (target density {100 * density:.0f}%), random order:")
@@ -141,17 +141,17 @@ def layout(cache: Path, tmp: Path) -> None:
 
 def dataset_bytes(path: Path) -> dict[str, int]:
     out: dict[str, int] = {}
-    with h5py.File(path, "r") as f:
-        f.visititems(lambda name, obj: out.__setitem__(name, obj.id.get_storage_size()) if isinstance(obj, h5py.Dataset) else None)
+    with open_cache(path, structure=False) as c:
+        c.h5.visititems(lambda name, obj: out.__setitem__(name, obj.id.get_storage_size()) if isinstance(obj, h5py.Dataset) else None)
     return out
 
 
 def sizes(cache: Path, label: str) -> float:
     """Print and return the bytes per sample of ``cache``."""
     parts = dataset_bytes(cache)
-    with h5py.File(cache, "r") as f:
-        n = len(f["left"])
-        targets = [int(f[f"targets/{v}/offsets"][-1]) / n for v in ("left", "right")]
+    with open_cache(cache) as c:
+        n = len(c)
+        targets = [int(c.offsets(v)[-1]) / n for v in ("left", "right")]
     images = parts["left"] + parts["right"]
     sparse = sum(v for k, v in parts.items() if k.startswith("targets/"))
     other = sum(parts.values()) - images - sparse
@@ -183,8 +183,8 @@ def size_report(synth_cache: Path, raw_cache: Path, sample: Path, out: Path) -> 
     if (sample / "raw").is_dir():
         real = out / "real.h5"
         kittiprep_cache(["--raw", str(sample / "raw"), "--annotated", str(sample / "data_depth_annotated"), "--out", str(real), "--jobs", "1"])
-        with h5py.File(real, "r") as f:
-            counts = [int(f[f"targets/{v}/offsets"][-1]) for v in ("left", "right")]
+        with open_cache(real) as c:
+            counts = [int(c.offsets(v)[-1]) for v in ("left", "right")]
         # One sample cannot amortise the chunks of the tables and targets: count the bytes.
         per_real = 2 * 3 * H * W + 8 * sum(counts) + 3 * 1024
         print(f"    real KITTI 0001/5, annotated: {per_real / 2**20:.3f} MiB per frame = images 768 KiB + targets "

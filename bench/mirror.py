@@ -34,7 +34,7 @@ def main() -> None:
     p.add_argument("--width", type=int, default=128)
     args = p.parse_args()
 
-    import h5py
+    from kittiprep.cache.file import open_cache
 
     from kittiprep.cli import main as kittiprep_main
     from kittiprep.io.layout import SynthRoot
@@ -62,8 +62,8 @@ def main() -> None:
     pipeline_s = time.perf_counter() - t0
     assert code == 0, "pipelines kitti failed"
     stages = {s.stem: json.loads(s.read_text())["seconds"] for s in sorted((work / ".stages").glob("*.json"))}
-    with h5py.File(work / "cache" / "train.h5", "r") as f:
-        cached = sorted({tuple(int(v) for v in s[::-1]) for s in f["original_size"][()]})
+    with open_cache(work / "cache" / "train.h5") as c:
+        cached = sorted({tuple(int(v) for v in c.read(i)["original_size"][::-1]) for i in range(len(c))})
     scored = sorted({tuple(r["size"]) for r in json.loads((work / "metrics.json").read_text())["per_image"]})
     print(f"drives {len(manifest['drives'])}, named frames {sum(len(d['frames']) for d in manifest['drives'])}, generated frames {frames}, "
           f"map window {args.map_window}, removed scans {len(manifest['dropped_scans'])}")

@@ -33,6 +33,7 @@ import h5py
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+from kittiprep.cache.file import create_file, open_cache  # noqa: E402
 from pipelines import ablation  # noqa: E402
 from pipelines.ablation_rows import ROWS  # noqa: E402
 
@@ -66,7 +67,8 @@ def _link(a: str, b: str) -> None:
 
 def targets_only(cache: Path, out: Path) -> None:
     """Copy the targets, checksums, provenance and attributes of ``cache`` (gzip), without its images."""
-    with h5py.File(cache, "r") as src, h5py.File(out, "w") as dst:
+    with open_cache(cache) as c, create_file(out) as dst:
+        src = c.h5
         dst.attrs.update(dict(src.attrs))
         for part in TARGET_PARTS:
             if isinstance(src[part], h5py.Group):
@@ -159,9 +161,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _summary(cache: Path) -> dict:
     """What ``restore`` checks the reassembled cache against."""
-    with h5py.File(cache, "r") as f:
-        return {"bytes": cache.stat().st_size, "n_samples": int(f.attrs["n_samples"]), "source": str(f.attrs["source"]),
-                "checksums": [c.decode() for c in f["checksum"][...]]}
+    with open_cache(cache) as c:
+        return {"bytes": cache.stat().st_size, "n_samples": c.attrs.n_samples, "source": c.attrs.source,
+                "checksums": [x.decode() for x in c.checksums()]}
 
 
 if __name__ == "__main__":
