@@ -15,7 +15,7 @@ from kittiprep.synth.drive import ensure_calibration
 from kittiprep.synth.kitti_calib import DAYS, RECORDING_DATES, write_kitti_calibration
 from kittiprep.synth.world import builtin_calibration
 
-# The table (KITTI raw release): rectified size and fx of each day.
+# KITTI's raw release (each day's calib_cam_to_cam.txt): rectified size and fx of each day.
 PUBLISHED = {"2011_09_26": ((1242, 375), 721.5377), "2011_09_28": ((1224, 370), 707.0493), "2011_09_29": ((1238, 374), 718.3351),
              "2011_09_30": ((1226, 370), 707.0912), "2011_10_03": ((1241, 376), 718.856)}
 
