@@ -7,7 +7,8 @@
     the untrained network (same seed, same initial weights). The held-out part is the last
     ``--held-out`` fraction of each drive's frames, ``--gap`` frames away from the training
     frames; the truth is read at its own resolution (``DIR/truth/<drive>/depth/image_02/``,
-    uint16 depth * 256, 0 = sky) and the prediction is upsampled to it. The steps that fit
+    uint16 depth * 256, 0 = sky), the prediction is upsampled to it and scored by the
+    evaluation's protocol over the whole image (1e-3 to 80 m, no crop). The steps that fit
     the budget are measured on 3 calibration steps; the learning-rate schedule (halved at 60%
     and 80%) is laid over them.
 (b) Time per step split into data (loading, transfer, augmentation), forward, losses and
@@ -38,6 +39,7 @@ from torch.utils.data import Dataset, Subset, default_collate
 from kittiprep.io.layout import truth_depth_path
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models import DepthNet, DepthNetConfig
+from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.train.config import TrainConfig
 from semidepth.train.logging import read_metrics
 from semidepth.train.loop import make_loss_fn
@@ -48,16 +50,14 @@ from semidepth.train.session import train
 from semidepth.testing import SyntheticStereo
 
 MODES = ("semi", "unsupervised", "supervised")
-MAX_DEPTH = 80.0
-MIN_DEPTH = 1e-3
+WHOLE_IMAGE = EvalSettings(crop="none")  # the dense truth: every pixel within the protocol's depth range
 PHASES = ("data_s", "prep_s", "forward_s", "loss_s", "backward_s", "optimizer_s")
 
 
 def abs_rel(pred_depth: np.ndarray, true_depth: np.ndarray) -> float:
-    """Mean |pred - true| / true over the pixels with a true depth in (MIN_DEPTH, MAX_DEPTH)."""
-    valid = (true_depth > MIN_DEPTH) & (true_depth < MAX_DEPTH)
-    pred = np.clip(pred_depth[valid], MIN_DEPTH, MAX_DEPTH)
-    return float(np.mean(np.abs(pred - true_depth[valid]) / true_depth[valid]))
+    """Abs Rel of an (H, W) predicted depth against the (H, W) truth over the whole image
+    (:func:`semidepth.evaluation.evaluate.evaluate_image`, :mod:`kitbase.metrics`)."""
+    return evaluate_image(pred_depth, true_depth, WHOLE_IMAGE).abs_rel
 
 
 def predict_rho(net: DepthNet, image: torch.Tensor, height: int, width: int) -> torch.Tensor:
@@ -80,7 +80,7 @@ class HeldOut:
             truth = self.truth_of(i)
             rho = predict_rho(net, self.dataset[i]["left"], height, width)
             rho = F.interpolate(rho[None], size=truth.shape, mode="bilinear", align_corners=False)[0, 0]
-            values.append(abs_rel(1.0 / rho.clamp(min=1.0 / MAX_DEPTH).numpy(), truth))
+            values.append(abs_rel(1.0 / rho.clamp(min=1.0 / WHOLE_IMAGE.max_depth).numpy(), truth))
         return float(np.mean(values))
 
 
@@ -124,7 +124,8 @@ def split_synthetic(n: int, height: int, width: int, held_out: float) -> HeldOut
 
 
 def base_config(args: argparse.Namespace, out: Path, mode: str, steps: int) -> TrainConfig:
-    return TrainConfig(out=out, epochs=100_000, max_steps=steps, batch_size=args.batch_size, height=args.height,
+    """The run of one mode: ``steps`` steps (the whole run's length) of the bench's network and data settings."""
+    return TrainConfig(out=out, max_steps=steps, batch_size=args.batch_size, height=args.height,
                        width=args.width, mode=mode, encoder=args.encoder, seed=args.seed,
                        checkpoint_every=max(steps, 1), log_every=25, image_every=max(steps, 1), workers=args.workers,
                        device="cpu", progress=not args.quiet)

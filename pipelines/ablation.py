@@ -39,7 +39,7 @@ from pathlib import Path
 
 from kittiprep.io.layout import SynthRoot
 from pipelines.ablation_curve import curve_figure, curve_table, order_settles, read_curve
-from pipelines.ablation_rows import BUDGET, CLAIMS, CURVE_ROWS, ROW, ROWS, Budget, Row, run_name, train_options
+from pipelines.ablation_rows import BUDGET, CLAIMS, CURVE_ROWS, ROW, ROWS, Row, run_name, train_options
 from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, per_seed_table
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
@@ -100,7 +100,7 @@ def build(args: argparse.Namespace) -> Pipeline:
                                                          args.jobs, target_resize="nearest"),
                         (val,), after=("synth",), params={"source": "annotated", "target_resize": "nearest", **size}))
 
-    budget = Budget(steps=args.steps, height=args.height, width=args.width, batch=args.batch, lr=args.lr)
+    budget = BUDGET.with_overrides(max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr)
 
     def options(row: Row, seed: int, steps: int, val_every: int) -> dict:
         return train_options(row, seed, steps, val_every, budget) | dict(
@@ -191,11 +191,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--frames", type=int, default=40, help="frames per training drive")
     p.add_argument("--test-drives", type=int, default=2)
     p.add_argument("--test-frames", type=int, default=16, help="frames per held-out drive")
-    p.add_argument("--steps", type=int, default=b.steps, help=f"steps per run (default {b.steps}: chosen from the learning curve)")
-    p.add_argument("--batch", type=int, default=b.batch)
-    p.add_argument("--height", type=int, default=b.height)
-    p.add_argument("--width", type=int, default=b.width)
-    p.add_argument("--lr", type=float, default=b.lr)
+    p.add_argument("--steps", type=int, default=b["max_steps"], help=f"steps per run (default {b['max_steps']}: chosen from the learning curve)")
+    p.add_argument("--batch", type=int, default=b["batch_size"])
+    p.add_argument("--height", type=int, default=b["height"])
+    p.add_argument("--width", type=int, default=b["width"])
+    p.add_argument("--lr", type=float, default=b["lr"])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     p.add_argument("--curve-rows", nargs="*", choices=list(ROW), default=list(CURVE_ROWS), help="rows of the learning curve")
     p.add_argument("--curve-seeds", type=int, nargs="*", default=[0, 1])

@@ -1,5 +1,5 @@
 """The ablation's rows, claims and budget: what is compared, importable without the
-pipeline's dependencies (the GPU script of ``bench/ablation_gpu.py`` runs where neither
+pipeline's dependencies (the GPU script ``bench/gpu/ablation_gpu.py`` runs where neither
 open3d nor joblib is installed).
 
 See :mod:`pipelines.ablation` for the table of rows and what ``audited`` means.
@@ -8,6 +8,8 @@ See :mod:`pipelines.ablation` for the table of rows and what ``audited`` means.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from semidepth.train.presets import ABLATION, Preset
 
 
 @dataclass(frozen=True)
@@ -67,21 +69,7 @@ CLAIMS = (
 CURVE_ROWS = ("annotated+lr", "unsupervised")
 
 
-@dataclass(frozen=True)
-class Budget:
-    """What every run of the ablation trains on the CPU. ``steps`` is read off the learning curve
-    (``bench/results/ablation.md``, 2026-12-17): on the held-out annotated maps, ``annotated+lr``
-    leads ``unsupervised`` from step 300 to 800 (2 seeds each; by 0.0009 only at 800). With
-    35 runs of 300 steps the whole ablation took 2 h 41 min on a 2-core CPU."""
-
-    steps: int = 300
-    height: int = 64
-    width: int = 128
-    batch: int = 4
-    lr: float = 3e-4
-
-
-BUDGET = Budget()
+BUDGET = ABLATION  # what every run trains on the CPU: the trainer's ``ablation`` preset
 
 
 def run_name(row: str, seed: int) -> str:
@@ -89,8 +77,10 @@ def run_name(row: str, seed: int) -> str:
     return f"{row.replace(' (', '-').replace(')', '')}-seed{seed}"
 
 
-def train_options(row: Row, seed: int, steps: int, val_every: int, budget: Budget) -> dict:
+def train_options(row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET) -> dict:
     """The ``semidepth.train.config.TrainConfig`` fields one run of ``row`` sets (paths and
-    logging apart): the same for the CPU pipeline and the GPU script."""
-    return dict(encoder="resnet18", height=budget.height, width=budget.width, batch_size=budget.batch, max_steps=steps, epochs=100_000,
-                lr=budget.lr, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe, val_every=val_every)
+    logging apart): the budget's (the ``ablation`` preset, or it with fields overridden), the
+    row's mode, left-right term and recipe, ``steps`` and the seed; the same for the CPU
+    pipeline and the GPU script."""
+    return budget.options() | dict(max_steps=steps, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe,
+                                   val_every=val_every)

@@ -12,9 +12,10 @@ held-out frames side by side: input, predicted depth, dense truth, error map; an
 of the training loss and the held-out Abs Rel). Each stage reads the previous stage's files,
 and the stage runner redoes a stage when they change.
 
-The training settings are chosen to learn within the demo's budget of 10 minutes on a
-2-core CPU (:data:`DEMO_TRAINING`; what they reach is measured in
-``bench/results/demo.md``), and the report states each of them.
+The training settings are the trainer's ``demo`` preset (:data:`semidepth.train.presets.DEMO`),
+chosen to learn within the demo's budget of 10 minutes on a 2-core CPU (what they reach is
+measured in ``bench/results/demo.md``); the options below override its fields, and the
+report states each of them.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import dataclass, replace
 from pathlib import Path
 
 from kittiprep.io.layout import SynthRoot
@@ -32,68 +32,33 @@ from pipelines.steps import (
     SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, sweep_timestamps,
     synth_drives, train_run, write_split,
 )
+from semidepth.train.presets import DEMO, Preset
 
 # Three training drives: one drive of 36 frames overfits within 200 steps on the current world
 # (bench/results/demo.md), two of 40 reach a held-out dense Abs Rel of 0.226 at 400 steps.
 TRAIN = (SynthDrive("9001", 40, 0), SynthDrive("9003", 40, 2), SynthDrive("9005", 40, 4))
 TEST = SynthDrive("9002", 18, 1)
-# The demo's target (issue 13): held-out Abs Rel against the dense truth within its budget.
+# The demo's target: held-out Abs Rel against the dense truth within its budget.
 TARGET_ABS_REL = 0.20
 HELDOUT_PICTURES = 4
 
 
-@dataclass(frozen=True)
-class DemoTraining:
-    """What the demo trains, chosen to learn within its budget (measured in bench/results/demo.md).
-
-    Attributes:
-        steps: optimiser steps.
-        height, width: training resolution (the held-out frames are predicted at it and the
-            prediction resized to the truth's 375 x 1242).
-        batch: stereo pairs per step.
-        recipe: the loss recipe (:mod:`semidepth.losses.recipes`); the training cache's
-            target resize follows it.
-        lidar_weight: l3, the LiDAR term's weight, in place of the recipe's (released 15): 5
-            leaves the photometric terms more of the far field, where no target reaches
-            (held-out dense Abs Rel 0.213 with 15, see bench/results/demo.md).
-        lr: initial learning rate.
-        lr_milestones, lr_gamma: the rate is multiplied by ``lr_gamma`` at these fractions
-            of the steps (None: the trainer's, i.e. the paper's: halved at 60% and 80%).
-        val_every: held-out validation every this many steps.
-    """
-
-    steps: int = 600
-    height: int = 64
-    width: int = 128
-    batch: int = 4
-    recipe: str = "released"
-    lidar_weight: float = 5.0
-    lr: float = 3e-4
-    lr_milestones: tuple[float, ...] | None = None
-    lr_gamma: float | None = None
-    val_every: int = 100
-
-
-DEMO_TRAINING = DemoTraining()
 # The demo's synth leaves out image_00/01: no stage reads them (SynthConfig.gray_cameras).
 GRAY_CAMERAS = False
 
 
-def train_options(training: DemoTraining, val_cache: Path, seed: int = 0, threads: int | None = None) -> dict:
-    """The :class:`semidepth.train.config.TrainConfig` arguments (besides ``out`` and ``cache``) of the demo's training."""
-    steps = training.steps
-    return dict(encoder="resnet18", height=training.height, width=training.width, batch_size=training.batch, max_steps=steps, epochs=100000,
-                recipe=training.recipe, lidar_weight=training.lidar_weight, lr=training.lr, val_cache=val_cache, val_every=training.val_every,
-                checkpoint_every=max(1, steps // 4), log_every=10, image_every=max(1, steps // 2), seed=seed, progress=False, threads=threads,
-                **{k: v for k, v in (("lr_milestones", training.lr_milestones), ("lr_gamma", training.lr_gamma)) if v is not None})
+def train_options(training: Preset, val_cache: Path, seed: int = 0, threads: int | None = None) -> dict:
+    """The :class:`semidepth.train.config.TrainConfig` arguments (besides ``out`` and ``cache``) of
+    the demo's training: the preset's fields, the held-out cache scored during training, the seed
+    and the CPU threads."""
+    return training.options() | dict(val_cache=val_cache, seed=seed, threads=threads)
 
 
-def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN,
+def build(work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN,
           test_drive: SynthDrive = TEST) -> Pipeline:
-    """The demo's stages: the training drives and the held-out drive."""
-    from semidepth.losses.recipes import RECIPES
-
-    height, width = training.height, training.width
+    """The demo's stages: the training drives and the held-out drive, trained as ``training``
+    (:data:`semidepth.train.presets.DEMO`, or it with fields overridden) says."""
+    height, width = training["height"], training["width"]
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     trained = [drive_dir(synth, d) for d in train_drives]
     names = [d.name for d in train_drives]
@@ -101,7 +66,7 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
     raw, annotated, truth = layout.raw, layout.annotated, layout.truth
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
     metrics_pp = work / "metrics_post_processed.json"
-    target_resize = RECIPES[training.recipe].target_resize
+    target_resize = training["target_resize"]  # the recipe's: the training cache is built by its rule
     train_opts = train_options(training, cache / "val.h5")
 
     def report() -> None:
@@ -124,7 +89,7 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
             ("Result", rep.target_line(dense, TARGET_ABS_REL) + f" With Monodepth's post-processing (`--post-process`; not the "
                        f"paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}."),
             ("Learning", "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
-                         f"(`--val-cache`, every {training.val_every} steps: its annotated maps at {height}x{width}, Garg crop), "
+                         f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
                          "and the final evaluation against its dense truth (full resolution, whole image).\n\n"
                          f"![learning curves]({curves.name})\n\n" + rep.validation_table(run_dir / "metrics.jsonl")),
             ("Held-out frames", "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
@@ -162,26 +127,34 @@ def build(work: Path, training: DemoTraining, jobs: int, train_drives: tuple[Syn
     return Pipeline(work, stages)
 
 
+# The demo's options: each overrides one field of the demo preset (flag, TrainConfig field, type, help).
+_OPTIONS = (
+    ("--steps", "max_steps", int, "training steps, the demo's budget (bench/results/demo.md)"),
+    ("--height", "height", int, "training height"),
+    ("--width", "width", int, "training width"),
+    ("--batch", "batch_size", int, "stereo pairs per step"),
+    ("--recipe", "recipe", str, "loss recipe, paper or released"),
+    ("--lidar-weight", "lidar_weight", float, "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)"),
+    ("--lr", "lr", float, "initial learning rate"),
+    ("--val-every", "val_every", int, "held-out validation period in steps"),
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    d = DEMO_TRAINING
-    p.add_argument("--steps", type=int, default=d.steps, help=f"training steps (default {d.steps}: the demo's budget, see bench/results/demo.md)")
-    p.add_argument("--height", type=int, default=d.height, help=f"training height (default {d.height})")
-    p.add_argument("--width", type=int, default=d.width, help=f"training width (default {d.width})")
-    p.add_argument("--batch", type=int, default=d.batch, help=f"default {d.batch}")
-    p.add_argument("--recipe", choices=("paper", "released"), default=d.recipe, help=f"loss recipe (default {d.recipe})")
-    p.add_argument("--lidar-weight", type=float, default=d.lidar_weight, help=f"LiDAR term weight l3 (default {d.lidar_weight:g}; the recipe's: 150 paper, 15 released)")
-    p.add_argument("--lr", type=float, default=d.lr, help=f"initial learning rate (default {d.lr:g})")
-    p.add_argument("--val-every", type=int, default=d.val_every, help=f"held-out validation period in steps (default {d.val_every})")
+    for flag, name, kind, what in _OPTIONS:
+        p.add_argument(flag, dest=name, metavar=flag[2:].upper().replace("-", "_"), type=kind, default=None, help=f"{what} (default {DEMO[name]}, the demo preset's)")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--only", nargs="*", default=(), help="run just these stages")
     p.add_argument("--force", action="store_true", help="redo stages even when up to date")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    training = replace(DEMO_TRAINING, steps=args.steps, height=args.height, width=args.width, batch=args.batch, recipe=args.recipe,
-                       lidar_weight=args.lidar_weight, lr=args.lr, val_every=args.val_every)
+    try:
+        training = DEMO.with_overrides(**{name: getattr(args, name) for _, name, _, _ in _OPTIONS if getattr(args, name) is not None})
+    except ValueError as exc:
+        p.error(str(exc))
     pipeline = build(args.out.resolve(), training, args.jobs)
     pipeline.run(args.only, args.force)
     print(f"demo finished in {time.perf_counter() - t0:.0f} s: {args.out / 'report.md'}")

@@ -4,7 +4,8 @@ project -> audit every training drive (in parallel through joblib; ``--dask ADDR
 runs them on a Dask cluster through joblib's Dask backend; the audit reads project's maps
 and leaves occlusion flags) -> cache the training split (``--source``: the paper's
 annotated targets by default; ``raw`` and ``audited`` read project's maps, ``audited`` also
-the audit's flags) -> train (ResNet50, 256 x 512, 25 epochs, batch 8) -> evaluate
+the audit's flags) -> train (the trainer's ``paper`` preset: ResNet50, 256 x 512, 25 epochs,
+batch 8; each training option given overrides it) -> evaluate
 on the Eigen test frames that have annotated maps (652 of 697; Garg crop, 80 m) ->
 report.md. Expect ~175 GB of raw data plus ~14 GB for the annotated maps; the cache of
 eigen_zhou at 256 x 512 is ~37 GB (see the README); training takes days on a CPU,
@@ -24,6 +25,7 @@ from kittiprep.io.layout import DrivePaths
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import audit_drives, audit_report, build_cache, evaluate_run, flags_folder, project_drives, projected_folder, train_run
+from semidepth.train.presets import PAPER
 
 
 def _train_drives(raw: Path, split: Path) -> list[Path]:
@@ -33,13 +35,33 @@ def _train_drives(raw: Path, split: Path) -> list[Path]:
     return [p.root for p in (DrivePaths.in_raw(raw, date, drive) for date, drive in names) if p.root.is_dir()]
 
 
+# The training options: each overrides one field of the paper preset (flag, TrainConfig field, type, help).
+_TRAIN_OPTIONS = (
+    ("--encoder", "encoder", str, "resnet50 or resnet18"),
+    ("--epochs", "epochs", int, "passes over the training split (none with --steps alone)"),
+    ("--steps", "max_steps", int, "the run's length in steps (alone: no epoch bound)"),
+    ("--batch-size", "batch_size", int, "stereo pairs per step"),
+    ("--seed", "seed", int, "seeds the weights, the data order and the augmentation"),
+    ("--workers", "workers", int, "DataLoader workers (default: chosen for the device)"),
+)
+
+
+def train_options(args: argparse.Namespace) -> dict:
+    """The TrainConfig fields of the run (besides ``out`` and ``cache``): the paper preset's, the
+    cache's resolution, and every training option given."""
+    given = {name: getattr(args, dest) for dest, name in ((flag[2:].replace("-", "_"), name) for flag, name, _, _ in _TRAIN_OPTIONS)
+             if getattr(args, dest, None) is not None}
+    options = PAPER.options() | {"height": args.height, "width": args.width} | given
+    PAPER.with_overrides(**options)  # checked now, not after the hours of preparation before training
+    return options
+
+
 def build(args: argparse.Namespace) -> Pipeline:
     work = args.out.resolve()
     raw, annotated = args.raw.resolve(), args.annotated.resolve()
     drives = _train_drives(raw, args.train_split)
     proj, audit, cache, run_dir, metrics = work / "projected", work / "audit", work / "cache" / "train.h5", work / "run", work / "metrics.json"
-    opts = dict(encoder=args.encoder, height=args.height, width=args.width, batch_size=args.batch_size, epochs=args.epochs, seed=args.seed,
-                workers=args.workers, **({"max_steps": args.steps} if args.steps else {}))
+    opts = train_options(args)
     truth = args.truth.resolve() if args.truth else None
 
     def per_drive(fn, out_dir: Path):
@@ -94,15 +116,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("runs/kitti"))
     p.add_argument("--source", choices=["annotated", "raw", "filtered", "audited"], default="annotated",
                    help="training targets (default annotated, the paper's); raw and audited read project's maps, audited the audit's flags")
-    p.add_argument("--encoder", choices=["resnet50", "resnet18"], default="resnet50")
-    p.add_argument("--epochs", type=int, default=25)
-    p.add_argument("--steps", type=int, default=None, help="stop training after this many steps (default: --epochs decide)")
-    p.add_argument("--batch-size", type=int, default=8)
-    p.add_argument("--height", type=int, default=256, help="cache and network resolution (multiples of 64; default 256 x 512)")
-    p.add_argument("--width", type=int, default=512)
+    for flag, name, kind, what in _TRAIN_OPTIONS:
+        default = "" if PAPER[name] is None else f" (default {PAPER[name]}, the paper preset's)"
+        p.add_argument(flag, type=kind, default=None, help=what + default)
+    p.add_argument("--height", type=int, default=PAPER["height"], help=f"cache and network resolution (multiples of 64; "
+                                                                       f"default {PAPER['height']} x {PAPER['width']})")
+    p.add_argument("--width", type=int, default=PAPER["width"])
     p.add_argument("--truth", type=Path, default=None, help="dense truth root (a synthetic mirror's truth/): also scored where present")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=4, help="DataLoader workers")
     p.add_argument("--jobs", type=int, default=-1, help="parallel drives (joblib)")
     p.add_argument("--dask", default=None, help="Dask scheduler address for the per-drive stages")
     p.add_argument("--only", nargs="*", default=())

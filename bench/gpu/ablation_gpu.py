@@ -33,7 +33,8 @@ import h5py
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from kittiprep.io.layout import SynthRoot  # noqa: E402
-from pipelines.ablation_rows import CURVE_ROWS, ROW, ROWS, Budget, run_name, train_options  # noqa: E402
+from pipelines.ablation_rows import BUDGET, CURVE_ROWS, ROW, ROWS, run_name, train_options  # noqa: E402
+from semidepth.train.presets import Preset  # noqa: E402
 
 TARGET_PARTS = ("targets", "checksum", "provenance")
 
@@ -78,7 +79,7 @@ def _flags(options: dict) -> list[str]:
     return out
 
 
-def jobs(args: argparse.Namespace, budget: Budget) -> list[tuple[str, list[list[str]]]]:
+def jobs(args: argparse.Namespace, budget: Preset) -> list[tuple[str, list[list[str]]]]:
     """``(run name, [train command, evaluate command or nothing])`` in launch order."""
     work, out, py = args.work, args.out, sys.executable
     synth = SynthRoot(work / "synth")
@@ -100,7 +101,7 @@ def jobs(args: argparse.Namespace, budget: Budget) -> list[tuple[str, list[list[
             run_dir = out / "runs" / run
             evaluate = [py, "-m", "semidepth.cli", "evaluate", "--checkpoint", str(run_dir / "depth_net.pt"), "--raw", str(synth.raw),
                         "--annotated", str(synth.annotated), "--split", str(work / "test_split.txt"),
-                        "--truth", str(synth.truth), "--height", str(budget.height), "--width", str(budget.width),
+                        "--truth", str(synth.truth), "--height", str(budget["height"]), "--width", str(budget["width"]),
                         "--device", args.device, "--quiet", "--out", str(out / "metrics" / f"{run}.json")]
             todo.append((run, [train_cmd(row, seed, args.steps, max(1, args.steps // 4), run_dir), evaluate]))
     return todo
@@ -108,7 +109,8 @@ def jobs(args: argparse.Namespace, budget: Budget) -> list[tuple[str, list[list[
 
 def run(args: argparse.Namespace) -> None:
     manifest = json.loads((args.work / "manifest.json").read_text())
-    budget = Budget(steps=args.steps, height=manifest["height"], width=manifest["width"], batch=args.batch, lr=args.lr)
+    budget = BUDGET.with_overrides(max_steps=args.steps, height=manifest["height"], width=manifest["width"], batch_size=args.batch,
+                                   lr=args.lr)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "metrics").mkdir(exist_ok=True)
     log = (args.out / "log.txt").open("a")
@@ -139,7 +141,7 @@ def run(args: argparse.Namespace) -> None:
     card = "cpu (a rehearsal)" if args.device == "cpu" else subprocess.run(
         ["nvidia-smi", "--query-gpu=name,memory.total", "--format=csv,noheader"], capture_output=True, text=True).stdout.strip()
     (args.out / "budget.json").write_text(json.dumps({
-        "card": card, "steps": args.steps, "batch": args.batch, "lr": args.lr, "height": budget.height, "width": budget.width,
+        "card": card, "steps": args.steps, "batch": args.batch, "lr": args.lr, "height": budget["height"], "width": budget["width"],
         "seeds": args.seeds, "curve_rows": args.curve_rows, "curve_seeds": args.curve_seeds, "curve_steps": args.curve_steps,
         "curve_every": args.curve_every, "parallel": args.parallel, "deadline": args.deadline, "world": manifest["world"],
         "wall_seconds": round(time.perf_counter() - t0, 1), "runs": finished, "skipped": skipped}, indent=1) + "\n")
@@ -177,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--device", choices=("cuda", "cpu"), default="cuda")
     g.add_argument("--steps", type=int, default=1500)
     g.add_argument("--batch", type=int, default=8)
-    g.add_argument("--lr", type=float, default=Budget().lr)
+    g.add_argument("--lr", type=float, default=BUDGET["lr"])
     g.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4, 5, 6, 7])
     g.add_argument("--curve-rows", nargs="*", default=list(CURVE_ROWS))
     g.add_argument("--curve-seeds", type=int, nargs="*", default=[0, 1])

@@ -25,7 +25,7 @@ import numpy as np
 
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import SynthRoot
-from pipelines.demo import DEMO_TRAINING
+from semidepth.train.presets import DEMO
 from pipelines.steps import write_split
 from semidepth.evaluation.by_depth import error_by_depth
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, scored_pixels
@@ -69,8 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", type=Path, default=None, help="default WORK/run/depth_net.pt")
     p.add_argument("--drive", default=None, help="score this drive of WORK/synth instead of the held-out split")
     p.add_argument("--frames", type=int, default=40, help="frames of --drive (those without an annotated map are skipped)")
-    p.add_argument("--height", type=int, default=DEMO_TRAINING.height, help="network input height (default: the demo's)")
-    p.add_argument("--width", type=int, default=DEMO_TRAINING.width, help="network input width (default: the demo's)")
+    p.add_argument("--height", type=int, default=DEMO["height"], help="network input height (default: the demo's)")
+    p.add_argument("--width", type=int, default=DEMO["width"], help="network input width (default: the demo's)")
     args = p.parse_args(argv)
     layout = SynthRoot(args.work / "synth")
     model = args.model or args.work / "run" / "depth_net.pt"

@@ -26,15 +26,15 @@ import json
 import statistics
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 
 from kittiprep.io.layout import SynthRoot
-from pipelines.demo import DEMO_TRAINING, TARGET_ABS_REL, DemoTraining, train_options
+from pipelines.demo import TARGET_ABS_REL, train_options
+from semidepth.train.presets import DEMO, Preset
 from pipelines.steps import evaluate_run, train_run
 
 
-def one_seed(work: Path, out: Path, training: DemoTraining, seed: int, threads: int) -> dict:
+def one_seed(work: Path, out: Path, training: Preset, seed: int, threads: int) -> dict:
     """Train seed ``seed`` into ``out/seed<N>`` and evaluate it (plain and post-processed)."""
     run_dir = out / f"seed{seed}"
     model = train_run(work / "cache" / "train.h5", run_dir / "run", **train_options(training, work / "cache" / "val.h5", seed, threads))
@@ -42,7 +42,7 @@ def one_seed(work: Path, out: Path, training: DemoTraining, seed: int, threads: 
     row: dict = {"seed": seed}
     for name, post in (("plain", False), ("post_processed", True)):
         m = evaluate_run(model, layout.raw, layout.annotated, work / "test_split.txt", layout.truth, run_dir / f"metrics_{name}.json",
-                         training.height, training.width, post_process=post)
+                         training["height"], training["width"], post_process=post)
         row[name] = {k: v["abs_rel"] for k, v in m["mean"].items()}
     records = [json.loads(line) for line in (run_dir / "run" / "metrics.jsonl").read_text().splitlines()]
     row["step_s"] = statistics.median(r["seconds"] for r in records if "seconds" in r)
@@ -76,13 +76,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("work", type=Path, help="a finished demo's --out folder (its caches, synthetic drives and test split are read)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
-    d = DEMO_TRAINING
-    p.add_argument("--steps", type=int, default=d.steps)
-    p.add_argument("--lidar-weight", type=float, default=d.lidar_weight)
-    p.add_argument("--lr", type=float, default=d.lr)
-    p.add_argument("--batch", type=int, default=d.batch)
-    p.add_argument("--lr-milestones", type=float, nargs="+", default=d.lr_milestones, help="fractions of the steps (default: the demo's)")
-    p.add_argument("--lr-gamma", type=float, default=d.lr_gamma)
+    d = DEMO
+    p.add_argument("--steps", type=int, default=d["max_steps"])
+    p.add_argument("--lidar-weight", type=float, default=d["lidar_weight"])
+    p.add_argument("--lr", type=float, default=d["lr"])
+    p.add_argument("--batch", type=int, default=d["batch_size"])
+    p.add_argument("--lr-milestones", type=float, nargs="+", default=d["lr_milestones"], help="fractions of the steps (default: the demo's)")
+    p.add_argument("--lr-gamma", type=float, default=d["lr_gamma"])
     p.add_argument("--parallel", type=int, default=2, help="runs at a time")
     p.add_argument("--threads", type=int, default=1, help="intra-op threads per run")
     p.add_argument("--out", type=Path, default=None, help="where the runs go (default WORK/seeds)")
@@ -93,9 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{args.work}: not a finished demo folder (missing {', '.join(missing)}); run python -m pipelines demo --out {args.work}")
     out = args.out or args.work / "seeds"
     out.mkdir(parents=True, exist_ok=True)
-    milestones = None if args.lr_milestones is None else tuple(args.lr_milestones)
-    training = replace(d, steps=args.steps, lidar_weight=args.lidar_weight, lr=args.lr, batch=args.batch, lr_milestones=milestones,
-                       lr_gamma=args.lr_gamma)
+    training = d.with_overrides(max_steps=args.steps, lidar_weight=args.lidar_weight, lr=args.lr, batch_size=args.batch,
+                                lr_milestones=tuple(args.lr_milestones), lr_gamma=args.lr_gamma)
     with ProcessPoolExecutor(max_workers=args.parallel) as pool:
         rows = list(pool.map(one_seed, *zip(*[(args.work, out, training, s, args.threads) for s in args.seeds])))
     print(f"demo training: {training}; {args.parallel} at a time, {args.threads} thread(s) each\n")

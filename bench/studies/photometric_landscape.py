@@ -27,11 +27,10 @@ import torch
 from kitbase.resize import sample_sparse_nearest
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import SynthRoot, truth_depth_path
-from pipelines.demo import DEMO_TRAINING
+from semidepth.train.presets import DEMO
 from semidepth.data.dataset import CacheDataset
 from semidepth.data.sample import to_float
 from semidepth.losses.photometric import reconstruction_error
-from semidepth.losses.recipes import RECIPES
 from semidepth.losses.warp import reconstruct_left_from_right
 
 SCALES = (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.25, 1.4, 1.6)
@@ -73,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--frames: expected at least 1, got {args.frames}")
     layout = SynthRoot(args.work / "synth")
     cache = CacheDataset(args.work / "cache" / "val.h5")
-    census = RECIPES[DEMO_TRAINING.recipe].formulas.census
+    census = DEMO["census"]
     sums = {b: np.zeros(len(SCALES)) for b in BINS_M}
     counts = {b: 0 for b in BINS_M}
     h, w = cache[0]["left"].shape[-2:]

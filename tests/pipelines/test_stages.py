@@ -70,9 +70,10 @@ def test_definition_errors(tmp_path):
 
 
 def test_demo_pipeline_shape(tmp_path):
-    from pipelines.demo import DemoTraining, build
+    from pipelines.demo import build
+    from semidepth.train.presets import DEMO
 
-    p = build(tmp_path, DemoTraining(steps=10, height=64, width=128, batch=2), jobs=1)
+    p = build(tmp_path, DEMO.with_overrides(max_steps=10, batch_size=2), jobs=1)
     assert [s.name for s in p.stages] == ["synth", "project", "audit", "cache", "cache-val", "train", "evaluate", "report"]
     assert all(not p.is_complete(s)[0] for s in p.stages)
 
@@ -158,10 +159,11 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
 
     import h5py
 
-    from pipelines.demo import DemoTraining, build
+    from pipelines.demo import build
     from pipelines.stages import Pipeline
     from pipelines.steps import DATE, SynthDrive, flags_folder, projected_folder
     from semidepth.train.logging import read_metrics
+    from semidepth.train.presets import DEMO
 
     world, _ = synth_drive
     drives = (SynthDrive("9001", world.frames, 0), SynthDrive("9002", world.frames, 1))
@@ -177,7 +179,7 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
                 shutil.copytree(world.out / sub / world.drive_name, root / sub / d.name, dirs_exist_ok=True)
 
     def run() -> list[str]:
-        stages = build(tmp_path, DemoTraining(steps=2, height=64, width=128, batch=2, recipe="released"), jobs=1, train_drives=drives[:1],
+        stages = build(tmp_path, DEMO.with_overrides(max_steps=2, batch_size=2), jobs=1, train_drives=drives[:1],
                        test_drive=drives[1]).stages
         ran: list[str] = []
         Pipeline(tmp_path, [dataclasses.replace(stages[0], run=synth), *stages[1:]]).run(
@@ -202,7 +204,7 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     assert f"post-processing (`--post-process`; not the paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}" in report
     assert "| dense, post-processed |" in report
     # the demo's LiDAR weight replaces the recipe's 15, in config.json and in the report
-    assert json.loads((tmp_path / "run" / "config.json").read_text())["lidar_weight"] == DemoTraining().lidar_weight == 5.0
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["lidar_weight"] == DEMO["lidar_weight"] == 5.0
     assert "lidar_weight `5.0`" in report
     assert (tmp_path / "heldout.png").is_file() and (tmp_path / "learning.png").is_file()
     assert run() == []
@@ -231,15 +233,33 @@ def test_kitti_pipeline_follows_the_chain(kitti_sample, tmp_path):
 
 
 def test_demo_training_schedule_defaults_to_the_trainers():
-    from dataclasses import replace
-
-    from pipelines.demo import DEMO_TRAINING, train_options
+    from pipelines.demo import train_options
     from semidepth.train.config import TrainConfig
+    from semidepth.train.presets import DEMO
 
     base = dict(out=Path("/tmp/unused-run"), cache=Path("/tmp/unused.h5"))
-    options = train_options(DEMO_TRAINING, Path("/tmp/val.h5"))
-    assert "lr_milestones" not in options and "lr_gamma" not in options
+    options = train_options(DEMO, Path("/tmp/val.h5"))
+    assert "lr_milestones" not in options and "lr_gamma" not in options and "epochs" not in options
+    assert options == DEMO.options() | {"val_cache": Path("/tmp/val.h5"), "seed": 0, "threads": None}
     default = TrainConfig(**base, **options)
     assert (default.lr_milestones, default.lr_gamma) == (TrainConfig(**base).lr_milestones, TrainConfig(**base).lr_gamma) == ((0.6, 0.8), 0.5)
-    custom = TrainConfig(**base, **train_options(replace(DEMO_TRAINING, lr_milestones=(0.5, 0.75), lr_gamma=0.25), Path("/tmp/val.h5")))
+    assert default.total_steps(30) == 600  # max_steps alone: 600 steps on 30 batches an epoch, not 25 epochs' 750 cut to 600
+    custom = TrainConfig(**base, **train_options(DEMO.with_overrides(lr_milestones=(0.5, 0.75), lr_gamma=0.25), Path("/tmp/val.h5")))
     assert (custom.lr_milestones, custom.lr_gamma) == ((0.5, 0.75), 0.25)
+
+
+def test_kitti_steps_alone_bound_the_run(tmp_path):
+    """``pipelines kitti --steps 100`` trains 100 steps on a cache of 1 batch an epoch (the paper's 25 epochs no cap)."""
+    import argparse
+
+    from pipelines import kitti
+    from semidepth.train.config import TrainConfig
+
+    given = dict(height=256, width=512, encoder=None, epochs=None, steps=100, batch_size=None, seed=None, workers=None)
+    options = kitti.train_options(argparse.Namespace(**given))
+    assert options == {"height": 256, "width": 512, "max_steps": 100}
+    assert TrainConfig(out=tmp_path, **options).total_steps(1) == 100
+    both = kitti.train_options(argparse.Namespace(**given | {"epochs": 2}))
+    assert TrainConfig(out=tmp_path, **both).total_steps(1) == 2  # both given: whichever comes first
+    with pytest.raises(ValueError, match="TrainConfig.encoder"):
+        kitti.train_options(argparse.Namespace(**given | {"encoder": "vgg"}))
