@@ -28,10 +28,9 @@ import sys
 import time
 from pathlib import Path
 
-import h5py
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+from kittiprep.cache.file import edit_file, open_cache  # noqa: E402
 from kittiprep.io.layout import SynthRoot  # noqa: E402
 from pipelines.ablation_rows import BUDGET, CURVE_ROWS, ROW, ROWS, run_name, train_options  # noqa: E402
 from semidepth.train.presets import Preset  # noqa: E402
@@ -46,7 +45,8 @@ def restore(carry: Path, work: Path) -> None:
         out = work / "cache" / f"train_{key}.h5"
         shutil.copy2(carry / "cache" / "images.h5", out)
         if key != manifest["images"]:
-            with h5py.File(carry / "cache" / f"targets_{key}.h5", "r") as src, h5py.File(out, "r+") as dst:
+            with open_cache(carry / "cache" / f"targets_{key}.h5", structure=False) as targets, edit_file(out) as dst:
+                src = targets.h5  # a targets-only file: its images were left behind, so only the schema is checked
                 for part in TARGET_PARTS:
                     del dst[part]
                     src.copy(src[part], dst, name=part)
@@ -54,9 +54,8 @@ def restore(carry: Path, work: Path) -> None:
                     del dst.attrs[name]
                 dst.attrs.update(dict(src.attrs))
         want = manifest["caches"][key]
-        with h5py.File(out, "r") as f:
-            got = {"n_samples": int(f.attrs["n_samples"]), "source": str(f.attrs["source"]),
-                   "checksums": [c.decode() for c in f["checksum"][...]]}
+        with open_cache(out) as c:
+            got = {"n_samples": c.attrs.n_samples, "source": c.attrs.source, "checksums": [x.decode() for x in c.checksums()]}
         for k, v in got.items():
             if want[k] != v:
                 raise SystemExit(f"restore: {out}: {k} differs from the manifest ({str(v)[:60]} against {str(want[k])[:60]})")
