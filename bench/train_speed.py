@@ -54,7 +54,7 @@ def measure(case: dict, args: argparse.Namespace, work: Path, dataset) -> dict:
     height, width = case["size"]
     out = work / "-".join(str(v) for v in case.values()).replace(" ", "").replace("(", "").replace(")", "").replace(",", "x")
     total = args.warmup + args.steps
-    config = TrainConfig(out=out, max_steps=total, epochs=100_000, batch_size=case["batch_size"], height=height,
+    config = TrainConfig(out=out, max_steps=total, batch_size=case["batch_size"], height=height,
                          width=width, encoder=case["encoder"], precision=case["precision"], compile=case["compile"],
                          memory_format=case["memory_format"], threads=case["threads"], workers=case["workers"],
                          device=args.device, checkpoint_every=10 * total, log_every=10 * total,

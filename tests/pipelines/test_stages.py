@@ -169,7 +169,7 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     drives = (SynthDrive("9001", world.frames, 0), SynthDrive("9002", world.frames, 1))
 
     def synth() -> None:
-        """The session's synthetic drive under both names (generating two drives here would take minutes)."""
+        """The suite's synthetic drive under both names (generating two drives here would take minutes)."""
         root = tmp_path / "synth"
         (root / "raw" / DATE).mkdir(parents=True, exist_ok=True)
         for calib in (world.out / "raw" / DATE).glob("calib_*.txt"):
@@ -237,14 +237,14 @@ def test_demo_training_schedule_defaults_to_the_trainers():
     from semidepth.train.config import TrainConfig
     from semidepth.train.presets import DEMO
 
-    base = dict(out=Path("/tmp/unused-run"), cache=Path("/tmp/unused.h5"))
-    options = train_options(DEMO, Path("/tmp/val.h5"))
+    base = dict(out=Path("unused-run"), cache=Path("unused.h5"))
+    options = train_options(DEMO, Path("val.h5"))
     assert "lr_milestones" not in options and "lr_gamma" not in options and "epochs" not in options
-    assert options == DEMO.options() | {"val_cache": Path("/tmp/val.h5"), "seed": 0, "threads": None}
+    assert options == DEMO.options() | {"val_cache": Path("val.h5"), "seed": 0, "threads": None}
     default = TrainConfig(**base, **options)
     assert (default.lr_milestones, default.lr_gamma) == (TrainConfig(**base).lr_milestones, TrainConfig(**base).lr_gamma) == ((0.6, 0.8), 0.5)
     assert default.total_steps(30) == 600  # max_steps alone: 600 steps on 30 batches an epoch, not 25 epochs' 750 cut to 600
-    custom = TrainConfig(**base, **train_options(DEMO.with_overrides(lr_milestones=(0.5, 0.75), lr_gamma=0.25), Path("/tmp/val.h5")))
+    custom = TrainConfig(**base, **train_options(DEMO.with_overrides(lr_milestones=(0.5, 0.75), lr_gamma=0.25), Path("val.h5")))
     assert (custom.lr_milestones, custom.lr_gamma) == ((0.5, 0.75), 0.25)
 
 
