@@ -158,3 +158,49 @@ def test_nan_from_the_loss_function_through_run(tmp_path):
             Bookkeeping(ck, checkpoint_every=2, describe_checkpoint=ck.describe_last))
     assert str(tmp_path / "checkpoint.pt") + " (step 2)" in str(info.value)
     assert len(calls) == 3
+
+
+def test_bookkeeping_checkpoints_on_period_last_step_and_stop():
+    """The calls around the steps, in order: a checkpoint every 3 steps and at the last, the hook after each step,
+    a stop checkpointed once (not twice when it falls on a checkpoint step)."""
+    from semidepth.train.checkpoint import Position
+    from semidepth.train.timing import StepTimer
+
+    calls = []
+    logged = []
+
+    class Records:
+        def log_step(self, record):
+            logged.append(record["step"])
+            calls.append(("log", record["step"]))
+
+        def wants_images(self, step):
+            return False
+
+    books = Bookkeeping(lambda p: calls.append(("checkpoint", p.step)), 3, logger=Records(),
+                        after_step=lambda p: calls.append(("after", p.step)), start_step=0)
+    out = type("Out", (), {"names": ["total"], "values": [1.0], "pairs": 2})()
+    for step, last, stopping in ((1, False, False), (2, False, False), (3, False, True), (4, False, True), (5, True, False)):
+        timer = StepTimer(torch.device("cpu"))
+        for phase in ("data", "prep", "forward", "loss", "backward", "optimizer"):
+            timer.mark(phase)
+        books.record(Position(step=step), 0, 1e-4, out, timer)
+        books.end_of_step(Position(step=step), last=last, stopping=stopping)
+    assert calls == [("log", 1), ("after", 1), ("log", 2), ("after", 2), ("log", 3), ("checkpoint", 3), ("after", 3),
+                     ("log", 4), ("after", 4), ("checkpoint", 4), ("log", 5), ("checkpoint", 5), ("after", 5)]
+    with pytest.raises(ValueError, match="checkpoint_every"):
+        Bookkeeping(lambda p: None, 0)
+
+
+def test_a_short_loader_is_named():
+    from semidepth.train.checkpoint import Position
+    from semidepth.train.timing import StepTimer
+
+    sampler = ResumableSampler(4, 2)
+    feed = DataFeed([{"index": torch.tensor([0, 1])}], sampler)  # one batch of an epoch of two
+    timer = StepTimer(torch.device("cpu"))
+    assert feed.next(Position(), timer)["index"].tolist() == [0, 1]
+    assert feed.advance(Position()) == Position(step=1, epoch=0, batch_in_epoch=1)
+    assert feed.advance(Position(step=1, epoch=0, batch_in_epoch=1)) == Position(step=2, epoch=1, batch_in_epoch=0)
+    with pytest.raises(RuntimeError, match="epoch 0: the loader ended after batch 1 of 2; it must iterate the sampler with drop_last=True"):
+        feed.next(Position(step=1, epoch=0, batch_in_epoch=1), StepTimer(torch.device("cpu")))
