@@ -51,7 +51,7 @@ def test_overrides_make_a_checked_preset(tmp_path):
         Preset("x", "a typo", {"learning_rate": 1.0})
     with pytest.raises(ValueError, match=r"\['out'\] are not TrainConfig fields a preset sets"):
         Preset("x", "a run folder", {"out": "runs/x"})
-    with pytest.raises(ValueError, match=r"preset: expected one of \('paper', 'demo', 'ablation'\), got 'fast'"):
+    with pytest.raises(ValueError, match=r"preset: expected one of \('paper', 'demo', 'ablation'.*\), got 'fast'"):
         preset("fast")
 
 
