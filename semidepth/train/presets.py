@@ -15,6 +15,8 @@ demo       the demo's training, within its budget of 10 minutes on a 2-core CPU:
            weight 5, learning rate 3e-4 (``bench/results/demo.md``)
 ablation   every run of the ablation in simulation: ResNet18 at 64 x 128, batch 4,
            300 steps, learning rate 3e-4 (``bench/results/ablation.md``)
+real-small a small run on real frames within 15 CPU minutes on 2 cores: the demo's
+           recipe at 128 x 256, 600 steps, z-buffer targets (``bench/results/real_learning.md``)
 =========  ==============================================================================
 
 Example::
@@ -104,7 +106,18 @@ DEMO = Preset("demo", "the demo's training within 10 minutes on a 2-core CPU: Re
 # ablation took 2 h 41 min on a 2-core CPU.
 ABLATION = Preset("ablation", "every run of the ablation in simulation: ResNet18, 64 x 128, batch 4, 300 steps, lr 3e-4",
                   dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=300, lr=3e-4))
-PRESETS: dict[str, Preset] = {p.name: p for p in (PAPER, DEMO, ABLATION)}
+# A small real-data run, each choice on principle and none tuned on the frames it is scored on:
+# the demo's recipe and learning rate (measured on the synthetic world, bench/results/demo.md)
+# at twice its resolution, as real frames carry detail that 64 x 128 loses; the paper's
+# encoder, which needs no download (tv-resnet18 --pretrained starts from ImageNet where the
+# weights can be fetched); z-buffer target resizing, which keeps the nearest LiDAR point of a
+# target pixel rather than one from behind a foreground edge; and 600 steps, the length that
+# fits 15 CPU minutes on a 2-core CPU at one thread (1.25 s a step, bench/results/real_learning.md).
+REAL_SMALL = Preset("real-small", "a small real-data run within 15 CPU minutes on 2 cores: ResNet18, 128 x 256, batch 4, 600 steps, "
+                                  "recipe released with LiDAR weight 5, lr 3e-4, z-buffer targets",
+                    dict(encoder="resnet18", height=128, width=256, batch_size=4, max_steps=600, recipe="released", lidar_weight=5.0,
+                         lr=3e-4, target_resize="zbuffer", checkpoint_every=200, log_every=10, image_every=300))
+PRESETS: dict[str, Preset] = {p.name: p for p in (PAPER, DEMO, ABLATION, REAL_SMALL)}
 
 
 def preset(name: str) -> Preset:

@@ -18,7 +18,7 @@ def parse(*argv: str):
 
 
 def test_the_presets_hold_the_settings_they_name(tmp_path):
-    assert list(PRESETS) == ["paper", "demo", "ablation"] and preset("demo") is DEMO
+    assert list(PRESETS) == ["paper", "demo", "ablation", "real-small"] and preset("demo") is DEMO
     assert PAPER.options() == {} and PAPER.config(tmp_path) == TrainConfig(out=tmp_path)
     # The demo's figures (bench/results/demo.md) were trained with exactly these values.
     assert DEMO.options() == dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=600, recipe="released",
