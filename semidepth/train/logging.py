@@ -178,12 +178,14 @@ class RunLogger:
         self._metrics.flush()
         if self._writer is not None:
             for key, value in record.items():
-                if key.startswith("val_") and value == value:  # NaN (no target in the crop) not plotted
+                # NaN (no target in the crop) and the protocol's sentence are not plotted
+                if key.startswith("val_") and isinstance(value, (int, float)) and value == value:
                     self._writer.add_scalar(f"val/{key[4:]}", value, int(record["step"]))
             self._writer.flush()
         if not self._bar.disable:
             self._bar.write(f"step {record['step']}: held-out abs_rel {record.get('val_abs_rel', float('nan')):.4f} "
-                            f"rmse {record.get('val_rmse', float('nan')):.3f} a1 {record.get('val_a1', float('nan')):.3f}")
+                            f"rmse {record.get('val_rmse', float('nan')):.3f} a1 {record.get('val_a1', float('nan')):.3f} "
+                            f"(at the training size against the cache's targets: not semidepth evaluate's protocol)")
 
     def close(self) -> None:
         self._bar.close()

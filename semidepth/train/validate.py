@@ -10,7 +10,8 @@ then the mean over images), as monodepth2's validation logging does. Everything 
 written where the training losses go:
 
 * ``metrics.jsonl``: one line per validation, ``{"step", "val_abs_rel", "val_sq_rel",
-  "val_rmse", "val_rmse_log", "val_a1", "val_a2", "val_a3", "val_images", "val_seconds"}``
+  "val_rmse", "val_rmse_log", "val_a1", "val_a2", "val_a3", "val_images", "val_seconds",
+  "val_protocol"}`` (the last a sentence saying what these numbers measure)
   (training-step lines carry ``total``; validation lines do not);
 * TensorBoard: ``val/abs_rel``, ``val/rmse``, ``val/a1`` (delta < 1.25) and the other four.
 
@@ -111,20 +112,29 @@ class Validator:
     every: int
     total_steps: int
     batch_size: int = 8
+    protocol: str = ""
 
     def validate(self, step: int) -> dict:
-        """Score now and log the result as step ``step``; returns the logged record."""
+        """Score now and log the result as step ``step``; returns the logged record (with
+        ``val_protocol``, the line saying what the numbers measure)."""
         t0 = time.perf_counter()
         metrics, images = score(self.model, self.dataset, self.device, self.batch_size)
-        record: dict[str, float | int] = {"step": step}
+        record: dict[str, float | int | str] = {"step": step}
         record.update({PREFIX + k: v for k, v in metrics.as_dict().items()})
-        record.update({PREFIX + "images": images, PREFIX + "seconds": time.perf_counter() - t0})
+        record.update({PREFIX + "images": images, PREFIX + "seconds": time.perf_counter() - t0, PREFIX + "protocol": self.protocol})
         self.logger.log_validation(record)
         return record
 
     def __call__(self, pos: Position) -> None:
         if pos.step % self.every == 0 or pos.step == self.total_steps:
             self.validate(pos.step)
+
+
+def validation_protocol(height: int, width: int, cache: str, settings: EvalSettings = EvalSettings()) -> str:
+    """What validation during training measures, said so that no one compares it with ``semidepth evaluate``."""
+    return (f"validation: {cache}'s targets at the training size {height}x{width}, {settings.crop} crop, "
+            f"{settings.min_depth:g}-{settings.max_depth:g} m; not semidepth evaluate's protocol (full resolution, "
+            f"annotated maps or raw LiDAR)")
 
 
 def make_validator(config, model: nn.Module, device: torch.device, logger, total_steps: int,
@@ -154,10 +164,11 @@ def make_validator(config, model: nn.Module, device: torch.device, logger, total
     dataset: Dataset = CacheDataset(config.val_cache)
     if tuple(dataset[0]["left"].shape[-2:]) != (config.height, config.width):
         dataset = ResizedDataset(dataset, config.height, config.width)
-    validator = Validator(model, dataset, device, logger, config.val_every, total_steps, config.batch_size)
+    validator = Validator(model, dataset, device, logger, config.val_every, total_steps, config.batch_size,
+                          validation_protocol(config.height, config.width, config.val_cache.name))
     if start_step == 0:
         validator.validate(0)
     return validator
 
 
-__all__ = ["TENSORBOARD_METRICS", "Validator", "make_validator", "score"]
+__all__ = ["TENSORBOARD_METRICS", "Validator", "make_validator", "score", "validation_protocol"]

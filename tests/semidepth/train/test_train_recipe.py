@@ -130,6 +130,10 @@ def test_train_with_a_val_cache_logs_held_out_metrics(synth_drive, tmp_path):
     val = [r for r in records if "val_abs_rel" in r]
     assert [r["step"] for r in val] == [0, 2, 3] and [r["step"] for r in records if "total" in r] == [1, 2, 3]
     assert all(r["val_images"] == 2 and 0 < r["val_abs_rel"] < 10 and 0 <= r["val_a1"] <= 1 for r in val)
+    # Each validation says what it measures, so that nobody compares it with semidepth evaluate's figures.
+    h, w = config["height"], config["width"]
+    assert {r["val_protocol"] for r in val} == {f"validation: {cache.name}'s targets at the training size {h}x{w}, garg crop, "
+                                                 f"0.001-80 m; not semidepth evaluate's protocol (full resolution, annotated maps or raw LiDAR)"}
     # The last line scores the final weights: recompute it from depth_net.pt.
     from semidepth.data.dataset import CacheDataset
     from semidepth.models import load_depth_net
