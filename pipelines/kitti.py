@@ -1,15 +1,22 @@
 """``python -m pipelines kitti``: the paper's setting on real KITTI.
 
-project -> audit every training drive (in parallel through joblib; ``--dask ADDRESS``
-runs them on a Dask cluster through joblib's Dask backend; the audit reads project's maps
-and leaves occlusion flags) -> cache the training split (``--source``: the paper's
-annotated targets by default; ``raw`` and ``audited`` read project's maps, ``audited`` also
-the audit's flags) -> train (the trainer's ``paper`` preset: ResNet50, 256 x 512, 25 epochs,
-batch 8; each training option given overrides it) -> evaluate
-on the Eigen test frames that have annotated maps (652 of 697; Garg crop, 80 m) ->
-report.md. Expect ~175 GB of raw data plus ~14 GB for the annotated maps; the cache of
-eigen_zhou at 256 x 512 is ~37 GB (see the README); training takes days on a CPU,
-about a day on one modern GPU.
+project -> audit the training drives that have annotated maps (in parallel through joblib;
+``--dask ADDRESS`` runs them on a Dask cluster through joblib's Dask backend; the audit reads
+project's maps and leaves occlusion flags) -> cache the training split (``--source``: the
+paper's annotated targets by default; ``raw`` and ``audited`` read project's maps, ``audited``
+also the audit's flags) -> train (the trainer's ``paper`` preset: ResNet50, 256 x 512, 25
+epochs, batch 8; each training option given overrides it) -> evaluate the test split against
+both truths (the annotated maps, the paper's Table 1; raw LiDAR, monodepth2's ``eigen``; Garg
+crop, 80 m, each image at its own size) beside the image-blind baseline (at each pixel, the
+median of the training frames' projected LiDAR depth: what a network that ignored its image
+could learn at best) -> report.md (the audit's Table-1 rows, the learning curves, held-out
+frames at their own size, the two tables with the baseline and whether the network beat it).
+
+Before any stage runs, the frames each stage can use are counted (as ``kittiprep inspect``
+counts them): a split no stage can use, or a training cache smaller than one batch, stops
+in one line. With the Eigen split expect ~175 GB of raw data plus ~14 GB for the annotated
+maps; the cache of eigen_zhou at 256 x 512 is ~37 GB (see the README); training takes days
+on a CPU, about a day on one modern GPU.
 """
 
 from __future__ import annotations
@@ -17,15 +24,26 @@ from __future__ import annotations
 import argparse
 import json
 from contextlib import nullcontext
+from dataclasses import replace
 from pathlib import Path
 
 from joblib import delayed
 
-from kittiprep.io.layout import DrivePaths
+from kittiprep.io.layout import DEPTH_SUBSETS, GROUNDTRUTH, DrivePaths, find_depth_maps
+from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
-from pipelines.steps import audit_drives, audit_report, build_cache, evaluate_run, flags_folder, project_drives, projected_folder, train_run
+from pipelines.steps import (
+    audit_drives, audit_report, build_cache, evaluate_depth_file, evaluate_run, flags_folder, image_blind_baseline, project_drives,
+    projected_folder, train_run,
+)
+from semidepth.evaluation.truth import GROUND_TRUTHS, TruthSpec
 from semidepth.train.presets import PAPER
+
+HELDOUT_PICTURES = 3
+# The paper's Table 1 (semi-supervised, Eigen split, annotated maps).
+PAPER_ROW = {"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}
+TRUTH_WORDS = {"annotated": "the annotated maps", "lidar": "raw LiDAR (monodepth2's eigen: no motion compensation, Velodyne x)"}
 
 
 def _train_drives(raw: Path, split: Path) -> list[Path]:
@@ -35,6 +53,23 @@ def _train_drives(raw: Path, split: Path) -> list[Path]:
     return [p.root for p in (DrivePaths.in_raw(raw, date, drive) for date, drive in names) if p.root.is_dir()]
 
 
+def has_annotated(annotated: Path, drive_name: str) -> bool:
+    """Whether the annotated maps' root holds the drive (the audit runs only on those drives)."""
+    return find_depth_maps(annotated, drive_name, GROUNDTRUTH, DEPTH_SUBSETS) is not None
+
+
+def metrics_path(work: Path, truth: str, what: str = "network") -> Path:
+    """Where the evaluation of ``what`` (``network`` or ``image_blind``) against ``truth`` is written."""
+    if what == "network":
+        return work / ("metrics.json" if truth == "annotated" else f"metrics_{truth}.json")
+    return work / f"{what}_{truth}.json"
+
+
+def split_name(path: Path) -> str:
+    """A split as a user names it: ``eigen/test_files.txt``."""
+    return f"{path.parent.name}/{path.name}"
+
+
 # The training options: each overrides one field of the paper preset (flag, TrainConfig field, type, help).
 _TRAIN_OPTIONS = (
     ("--encoder", "encoder", str, "resnet50 or resnet18"),
@@ -42,7 +77,8 @@ _TRAIN_OPTIONS = (
     ("--steps", "max_steps", int, "the run's length in steps (alone: no epoch bound)"),
     ("--batch-size", "batch_size", int, "stereo pairs per step"),
     ("--seed", "seed", int, "seeds the weights, the data order and the augmentation"),
-    ("--workers", "workers", int, "DataLoader workers (default: chosen for the device)"),
+    ("--workers", "workers", int, "DataLoader workers (default: chosen for the device: none on a CPU, min(cores - 1, 4) with CUDA)"),
+    ("--threads", "threads", int, "intra-op CPU threads of training (default: torch's)"),
 )
 
 
@@ -56,16 +92,64 @@ def train_options(args: argparse.Namespace) -> dict:
     return options
 
 
+def _stages_needed(source: str) -> tuple[str, ...]:
+    """The ``kittiprep inspect`` stages the training split's frames go through for ``source``."""
+    cache = {"annotated": ("cache annotated",), "raw": ("cache raw",), "filtered": ("cache raw",),
+             "audited": ("audit-occlusions", "cache annotated", "cache raw")}[source]
+    return ("project", *cache)
+
+
+def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None,
+                 batch_size: int) -> dict[str, int]:
+    """Count the frames each stage can use (``kittiprep inspect``'s count) before any stage runs.
+
+    Returns:
+        stage -> usable frames (``evaluate``: of the test split; the others: of the training split).
+
+    Raises:
+        ValueError: a stage can use none of its split's frames, or the training cache would
+            hold fewer samples than one batch (in one line naming the split and why).
+        KittiFormatError: a root or a split file does not exist or is malformed.
+    """
+    from kittiprep.inventory.report import stage_use
+    from kittiprep.inventory.scan import scan_root
+    from kittiprep.io.splits import read_split
+    from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
+
+    inv = scan_root(raw, annotated)
+    if deskew is False:  # frames without an OXTS packet are projected as they are
+        inv = replace(inv, drives={k: replace(f, oxts=None) for k, f in inv.drives.items()})
+    counts = {}
+    for split, stages in ((train_split, _stages_needed(source)), (test_split, ("evaluate",))):
+        frames = list(read_split(split).frames)
+        for use in (u for u in stage_use(inv, frames) if u.stage in stages):
+            counts[use.stage] = use.usable
+            if use.usable == 0:
+                why = ", ".join(f"{k} {v}" for k, v in use.reasons.items())
+                hint = f"; {NO_PACKET_HINT}" if NO_PACKET in use.reasons else ""
+                raise ValueError(f"{split}: {use.stage} can use none of its {len(frames)} frames (not: {why}{hint})")
+    cached = min(counts[s] for s in _stages_needed(source) if s.startswith("cache"))
+    if cached < batch_size:
+        raise ValueError(f"{train_split}: the training cache would hold {cached} samples, fewer than one batch of {batch_size} "
+                         f"(give a smaller --batch-size)")
+    return counts
+
+
 def build(args: argparse.Namespace) -> Pipeline:
     work = args.out.resolve()
     raw, annotated = args.raw.resolve(), args.annotated.resolve()
     drives = _train_drives(raw, args.train_split)
-    proj, audit, cache, run_dir, metrics = work / "projected", work / "audit", work / "cache" / "train.h5", work / "run", work / "metrics.json"
+    audited = [d for d in drives if has_annotated(annotated, d.name)]
+    proj, audit, cache, run_dir = work / "projected", work / "audit", work / "cache" / "train.h5", work / "run"
     opts = train_options(args)
     truth = args.truth.resolve() if args.truth else None
+    projection = ProjectionSpec(deskew=args.deskew)
+    blind = work / "image_blind.npy"
 
-    def per_drive(fn, out_dir: Path):
+    def per_drive(fn, chosen: list[Path]):
         def run():
+            if not chosen:
+                return
             backend = nullcontext()
             if args.dask:
                 import joblib
@@ -76,35 +160,111 @@ def build(args: argparse.Namespace) -> Pipeline:
             from kittiprep.stage_runner import worker_pool
 
             with backend, worker_pool(args.jobs) as pool:
-                pool(delayed(fn)(d) for d in drives)
+                pool(delayed(fn)(d) for d in chosen)
         return run
 
     def cache_run():
         lidar = args.source in ("raw", "audited")  # 'filtered' projects here, with the occlusion filter
         build_cache(raw, annotated, [d.name for d in drives], cache, args.source, args.height, args.width, args.jobs if args.jobs > 0 else 0,
-                    split=args.train_split, projected=proj if lidar else None, audits=audit if args.source == "audited" else None)
+                    split=args.train_split, projected=proj if lidar else None, audits=audit if args.source == "audited" else None,
+                    projection=projection)
+
+    def evaluate():
+        for kind in GROUND_TRUTHS:
+            evaluate_run(run_dir / "depth_net.pt", raw, annotated, args.test_split, truth, metrics_path(work, kind), args.height, args.width,
+                         gt=TruthSpec(kind))
+
+    def baseline():
+        image_blind_baseline(proj, args.train_split, blind)
+        for kind in GROUND_TRUTHS:
+            evaluate_depth_file(blind, raw, annotated, args.test_split, metrics_path(work, kind, "image_blind"), TruthSpec(kind))
 
     def report():
-        m = json.loads(metrics.read_text())
-        sections = [("Evaluation (Eigen test frames with annotated maps)", rep.metrics_table({f"{k} ({m['images']} images)": v for k, v in m["mean"].items()},
-                                                                                            paper={"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}))]
-        sections += [(f"Audit of {d.name}", rep.audit_section(flags_folder(audit, d.name))) for d in drives[:3] if audit_report(audit, d.name).exists()]
-        rep.write_report(work / "report.md", "SemiDepth on KITTI", sections)
+        write_kitti_report(work, raw, annotated, args.train_split, args.test_split, args.source, args.deskew, {d.name: audit_report(audit, d.name) for d in audited},
+                           args.height, args.width)
 
+    deskew = {"deskew": args.deskew}
     stages = [
-        Stage("project", per_drive(lambda d: project_drives([d], proj, 1), proj), tuple(projected_folder(proj, d.name) / "meta.json" for d in drives),
-              inputs=(raw,)),
-        Stage("audit", per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1), audit), tuple(audit_report(audit, d.name) for d in drives),
-              after=("project",), inputs=(annotated, *(projected_folder(proj, d.name) for d in drives))),
+        Stage("project", per_drive(lambda d: project_drives([d], proj, 1, projection), drives), tuple(projected_folder(proj, d.name) / "meta.json" for d in drives),
+              inputs=(raw,), params=deskew),
+        Stage("audit", per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1, projection), audited), tuple(audit_report(audit, d.name) for d in audited),
+              after=("project",), inputs=(annotated, *(projected_folder(proj, d.name) for d in audited)), params=deskew),
         Stage("cache", cache_run, (cache,), after=("audit",),
-              inputs=(annotated, args.train_split, *(projected_folder(proj, d.name) for d in drives), *(flags_folder(audit, d.name) for d in drives)),
-              params={"source": args.source, "height": args.height, "width": args.width}),
+              inputs=(annotated, args.train_split, *(projected_folder(proj, d.name) for d in drives), *(flags_folder(audit, d.name) for d in audited)),
+              params={"source": args.source, "height": args.height, "width": args.width, **deskew}),
         Stage("train", lambda: train_run(cache, run_dir, **opts), (run_dir / "depth_net.pt",), after=("cache",), params=opts),
-        Stage("evaluate", lambda: evaluate_run(run_dir / "depth_net.pt", raw, annotated, args.test_split, truth, metrics, args.height, args.width),
-              (metrics,), after=("train",), inputs=(args.test_split,), params={"truth": str(truth) if truth else None}),
-        Stage("report", report, (work / "report.md",), after=("evaluate", "audit")),
+        Stage("evaluate", evaluate, tuple(metrics_path(work, k) for k in GROUND_TRUTHS), after=("train",), inputs=(args.test_split,),
+              params={"truth": str(truth) if truth else None, "ground_truths": list(GROUND_TRUTHS)}),
+        Stage("baseline", baseline, (blind, *(metrics_path(work, k, "image_blind") for k in GROUND_TRUTHS)), after=("project",),
+              inputs=(args.train_split, args.test_split, *(projected_folder(proj, d.name) for d in drives))),
+        Stage("report", report, (work / "report.md",), after=("evaluate", "baseline", "audit")),
     ]
     return Pipeline(work, stages)
+
+
+def _protocol(m: dict) -> str:
+    p = m["protocol"]
+    low, high = p["depth_range_m"]
+    return (f"Truth: {p['what']}; {p['crop']} crop, {low:g}-{high:g} m, each image at its own size, scaling `{p['scaling']}`. "
+            f"{m['images']} images scored" + (f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else "")
+            + ".")
+
+
+def write_kitti_report(work: Path, raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None,
+                       audits: dict[str, Path], height: int, width: int) -> Path:
+    """``work/report.md`` of a finished run: what ran, the result against the image-blind baseline for
+    both truths, the learning curves, held-out frames at their own size, the tables, the audit."""
+    from kittiprep.io.splits import read_split
+    from semidepth.evaluation.image_blind import spaced
+    from semidepth.evaluation.run import items_from_split
+
+    run_dir = work / "run"
+    config = json.loads((run_dir / "config.json").read_text())
+    net = {k: json.loads(metrics_path(work, k).read_text()) for k in GROUND_TRUTHS}
+    blind = {k: json.loads(metrics_path(work, k, "image_blind").read_text()) for k in GROUND_TRUTHS}
+    train, test = read_split(train_split), read_split(test_split)
+    lines = {k: rep.baseline_line(net[k]["mean"]["sparse"]["abs_rel"], blind[k]["mean"]["sparse"]["abs_rel"], TRUTH_WORDS[k]) for k in GROUND_TRUTHS}
+    curves = rep.learning_curves(run_dir / "metrics.jsonl", work / "learning.png", final=net["annotated"]["mean"]["sparse"]["abs_rel"],
+                                 target=blind["annotated"]["mean"]["sparse"]["abs_rel"], final_label="evaluation vs annotated maps",
+                                 target_label="image-blind baseline")
+    items, _ = items_from_split(raw, annotated, test_split)
+    pictures = rep.heldout_pictures(run_dir / "depth_net.pt", [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)],
+                                    work, height, width)
+    tname, ename = split_name(train_split), split_name(test_split)
+
+    def table(kind: str) -> str:
+        rows = {f"network, {key} ({net[kind]['images']} images)": v for key, v in net[kind]["mean"].items()}
+        rows[f"image-blind baseline ({blind[kind]['images']} images)"] = blind[kind]["mean"]["sparse"]
+        return (_protocol(net[kind]) + "\n\n" + rep.metrics_table(rows, paper=PAPER_ROW if kind == "annotated" else None) + "\n" + lines[kind]
+                + (" `paper`: the SemiDepth paper's Table 1 on the Eigen test frames (not these frames unless the split is theirs)."
+                   if kind == "annotated" else ""))
+
+    ran = "\n".join([
+        f"- Training: `{tname}` ({len(train.frames)} frames of {len({(f.date, f.drive) for f in train.frames})} drives), targets `{source}`, "
+        f"motion compensation {'where OXTS exists' if deskew is None else ('on' if deskew else 'off')}.",
+        f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
+        f"{config.get('max_steps') or '-'} steps / {config.get('epochs') or '-'} epochs, recipe `{config['recipe']}`, learning rate {config['lr']:g}, "
+        f"seed {config['seed']}.",
+        f"- Test: `{ename}` ({len(test.frames)} frames), scored against both truths; the image-blind baseline is the per-pixel "
+        f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
+        f"scored like the network.",
+    ])
+    sections = [
+        ("What ran", ran),
+        ("Result", "\n\n".join(lines.values())),
+        ("Learning", f"The total training loss per step; right: the final evaluation against the annotated maps of `{ename}` "
+                     f"and the image-blind baseline's.\n\n![learning curves]({curves.name})"),
+        (f"Held-out frames of {ename}", "Each at its own size: the input, the predicted depth, the annotated truth's points (both as "
+                                        "inverse depth on one scale, near = bright) and the relative error at those points.\n\n"
+                                        + "\n\n".join(f"![{p.stem}]({p.name})" for p, _ in pictures)),
+        *((f"Evaluation on {ename} against {TRUTH_WORDS[k]}", table(k)) for k in GROUND_TRUTHS),
+        ("Occlusion audit of the training drives (Table 1's raw LiDAR row)",
+         "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n" + rep.audit_table(audits)
+         if audits else f"None of the training drives of `{tname}` has annotated maps under {annotated.name}/: the audit runs only where they exist."),
+    ]
+    out = work / "report.md"
+    rep.write_report(out, f"SemiDepth on KITTI: trained on {tname}, tested on {ename}", sections)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,6 +276,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("runs/kitti"))
     p.add_argument("--source", choices=["annotated", "raw", "filtered", "audited"], default="annotated",
                    help="training targets (default annotated, the paper's); raw and audited read project's maps, audited the audit's flags")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--deskew", dest="deskew", action="store_true", default=None,
+                   help="motion-compensate the scans in project, audit and cache (default: where OXTS exists)")
+    g.add_argument("--no-deskew", dest="deskew", action="store_false", help="project the scans as they are (keeps frames without an OXTS packet)")
     for flag, name, kind, what in _TRAIN_OPTIONS:
         default = "" if PAPER[name] is None else f" (default {PAPER[name]}, the paper preset's)"
         p.add_argument(flag, type=kind, default=None, help=what + default)
@@ -128,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", nargs="*", default=())
     p.add_argument("--force", action="store_true")
     args = p.parse_args(argv)
+    opts = train_options(args)
+    check_frames(args.raw, args.annotated, args.train_split, args.test_split, args.source, args.deskew, opts.get("batch_size", PAPER["batch_size"]))
     args.out.mkdir(parents=True, exist_ok=True)
     build(args).run(args.only, args.force)
     return 0

@@ -2,8 +2,10 @@
 
 The learning evidence of a training run is two figures: :func:`heldout_figure` (for
 held-out frames, side by side: the input, the predicted depth, the dense truth and the
-error map) and :func:`learning_curves` (the training loss and the held-out Abs Rel of
-validation during training, ``semidepth train --val-cache``, over the run).
+error map; :func:`heldout_pictures` for real frames, whose truth is a sparse map: one
+picture per frame at its own size) and :func:`learning_curves` (the training loss and the
+held-out Abs Rel of validation during training, ``semidepth train --val-cache``, over the run).
+Against a baseline, :func:`baseline_line` says in one sentence whether the network beat it.
 """
 
 from __future__ import annotations
@@ -58,6 +60,20 @@ def _inverse(depth: np.ndarray) -> np.ndarray:
     return np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0)
 
 
+def _heldout_frame(net, image: Path, truth_path: Path, max_depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """One held-out frame: ``(rgb, truth, predicted depth, truth's valid pixels, top)`` at the image's
+    own size; ``top``: the 95th percentile of the truth's inverse depth (the colour scale's top)."""
+    from kittiprep.io.images import read_depth_png, read_rgb
+    from semidepth.evaluation.inference import depth_from_inverse, predict_with
+
+    rgb = read_rgb(image)
+    truth = read_depth_png(truth_path, (rgb.shape[1], rgb.shape[0]))
+    pred = depth_from_inverse(predict_with(net, rgb), MIN_DEPTH_M, max_depth)
+    valid = (truth > MIN_DEPTH_M) & (truth < max_depth)
+    top = max(float(np.percentile(_inverse(truth)[valid], 95)) if valid.any() else 1.0, 1e-6)
+    return rgb, truth, pred, valid, top
+
+
 def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int,
                    max_depth: float = MAX_DEPTH_M, error_max: float = 0.5) -> tuple[Path, list[float]]:
     """Held-out frames side by side: input | predicted depth | dense truth | error map.
@@ -82,23 +98,17 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from kittiprep.io.images import read_depth_png, read_rgb
     from semidepth.evaluation.inference import load_inference_model
     from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
-    from semidepth.evaluation.inference import depth_from_inverse, predict_with
 
     net = load_inference_model(model, height, width)
     settings = EvalSettings(crop="none", max_depth=max_depth)
     fig, axes = plt.subplots(len(frames), 4, figsize=(16, 1.35 * len(frames) + 0.6), squeeze=False)
     errors = []
     for row, (name, image, truth_path) in zip(axes, frames):
-        rgb = read_rgb(image)
-        truth = read_depth_png(truth_path, (rgb.shape[1], rgb.shape[0]))
-        pred = depth_from_inverse(predict_with(net, rgb), MIN_DEPTH_M, max_depth)
-        valid = (truth > MIN_DEPTH_M) & (truth < max_depth)
+        rgb, truth, pred, valid, top = _heldout_frame(net, image, truth_path, max_depth)
         abs_rel = evaluate_image(pred, truth, settings).abs_rel
         errors.append(abs_rel)
-        top = max(float(np.percentile(_inverse(truth)[valid], 95)) if valid.any() else 1.0, 1e-6)
         rel = np.ma.masked_where(~valid, np.abs(pred - truth) / np.maximum(truth, 1e-6))
         cmap = plt.get_cmap("inferno").with_extremes(bad="0.6")
         panels = [(rgb, {}), (_inverse(pred), dict(cmap="magma", vmin=0, vmax=top)),
@@ -119,15 +129,146 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
     return out, errors
 
 
-def learning_curves(metrics: Path, out: Path, final: float | None = None, target: float | None = None) -> Path:
+def _coloured(values: np.ndarray, cmap: str, top: float, where: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB: ``values`` / ``top`` through a matplotlib colour map where ``where``, grey elsewhere."""
+    from matplotlib import colormaps
+
+    rgb = (colormaps[cmap](np.clip(values / top, 0.0, 1.0))[..., :3] * 255).astype(np.uint8)
+    return np.where(where[..., None], rgb, np.uint8(GREY))
+
+
+def _label(panel: np.ndarray, text: str) -> np.ndarray:
+    """``panel`` with ``text`` written in its top-left corner (white on a black box)."""
+    import cv2
+
+    out = np.ascontiguousarray(panel).copy()
+    (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.6, 1)
+    cv2.rectangle(out, (0, 0), (w + 12, h + base + 10), (0, 0, 0), -1)
+    cv2.putText(out, text, (6, h + 5), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+GREY = 153  # panels' "no truth here"
+POINT_SIZE = 3  # sparse truth drawn as squares of this side (the nearest point wins), to be seen at the frame's size
+
+
+def heldout_pictures(model: Path, frames: list[tuple[str, Path, Path]], out_dir: Path, height: int, width: int,
+                     max_depth: float = MAX_DEPTH_M, error_max: float = 0.5) -> list[tuple[Path, float]]:
+    """Held-out real frames, one PNG each at the frame's own size: four panels stacked, the input,
+    the predicted depth, the sparse truth's points, and the relative error at the truth's points.
+
+    Depth is drawn as inverse depth (near = bright, magma), prediction and truth of a frame on one
+    scale (0 to the 95th percentile of the truth's inverse depth); the error is ``|pred - truth| /
+    truth`` (0 to ``error_max``, inferno) at the truth's pixels, grey where it has none; the points
+    are drawn ``POINT_SIZE`` pixels wide. Each picture is labelled with its frame's Abs Rel by the
+    evaluation's protocol (Garg crop, 80 m: the tables' per-image number).
+
+    Args:
+        model: ``depth_net.pt``.
+        frames: ``(name, image, truth PNG)`` per frame (``name``: ``<date>/<drive> <frame> <l|r>``).
+        out_dir: the PNGs go here, ``heldout_<drive>_<frame>_<side>.png``.
+        height, width: the network's input size.
+
+    Returns:
+        ``(picture, Abs Rel)`` per frame, in order.
+    """
+    import cv2
+
+    from kitbase.atomic import atomic_path
+    from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
+    from semidepth.evaluation.inference import load_inference_model
+
+    if not frames:
+        raise ValueError("heldout_pictures: expected at least one frame, got none")
+    net = load_inference_model(model, height, width)
+    settings = EvalSettings(max_depth=max_depth)
+    kernel = np.ones((POINT_SIZE, POINT_SIZE), np.uint8)
+    out = []
+    for name, image, truth_path in frames:
+        rgb, truth, pred, valid, top = _heldout_frame(net, image, truth_path, max_depth)
+        abs_rel = evaluate_image(pred, truth, settings).abs_rel
+        rel = np.where(valid, np.abs(pred - truth) / np.maximum(truth, 1e-6), -1.0).astype(np.float32)
+        shown = cv2.dilate(valid.astype(np.uint8), kernel) > 0
+        panels = [_label(rgb, f"{name}: input"),
+                  _label(_coloured(_inverse(pred), "magma", top, np.ones_like(valid)), "predicted depth (1/m)"),
+                  _label(_coloured(cv2.dilate(_inverse(truth).astype(np.float32), kernel), "magma", top, shown),
+                         f"truth: annotated points (1/m; grey: none), {int(valid.sum()):,} points"),
+                  _label(_coloured(cv2.dilate(rel, kernel), "inferno", error_max, shown),
+                         f"|pred - truth| / truth at the points (0-{error_max:g}), Abs Rel {abs_rel:.3f}")]
+        path = out_dir / f"heldout_{name.replace('/', '_').replace(' ', '_')}.png"
+        ok, png = cv2.imencode(".png", cv2.cvtColor(np.concatenate(panels), cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise ValueError(f"{path}: the picture could not be encoded")
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(png.tobytes())
+        out.append((path, float(abs_rel)))
+    return out
+
+
+def baseline_line(network: float, baseline: float, truth: str) -> str:
+    """One sentence: whether the network's Abs Rel beat the image-blind baseline's against ``truth``, and by how much."""
+    if not (network > 0 and baseline > 0):
+        raise ValueError(f"baseline_line: expected positive Abs Rel values, got network {network!r} and baseline {baseline!r}")
+    change = (baseline - network) / baseline
+    if change > 0:
+        return (f"Against {truth}, the network's Abs Rel {network:.3f} is {change:.0%} below the image-blind baseline's "
+                f"{baseline:.3f}: it learned depth from the image beyond the scene's average layout.")
+    return (f"Against {truth}, the network's Abs Rel {network:.3f} did **not** beat the image-blind baseline's {baseline:.3f} "
+            f"({-change:.0%} above it): it has not learned more than the scene's average layout.")
+
+
+def audit_table(reports: dict[str, Path]) -> str:
+    """The audit's Table-1 rows: raw LiDAR against the annotated maps, per drive and over all of them.
+
+    Args:
+        reports: drive name -> its audit's ``report.json`` (:func:`pipelines.steps.audit_report`).
+
+    Returns:
+        A markdown table: per drive, camera and motion compensation, the frames, the overlap,
+        the metrics (mean over frames) and the artifacts' share; then the same over all the
+        drives (metrics: mean over every frame; fractions pooled), then the paper's row.
+    """
+    if not reports:
+        raise ValueError("audit_table: expected at least one audit report, got none")
+    head = ("| drive | cam | deskew | frames | overlap | " + " | ".join(METRIC_NAMES) + " | artifacts |\n"
+            + "|---|---|---|---:|---:|" + "---:|" * len(METRIC_NAMES) + "---:|\n")
+
+    def line(label: str, g: dict) -> str:
+        cells = [f"{100 * g['overlap_fraction']:.2f}%" if g.get("overlap_fraction") is not None else "n/a"]
+        cells += [f"{g[k]:.4f}" if g.get(k) is not None else "n/a" for k in METRIC_NAMES]
+        cells.append(f"{100 * g['artifact_fraction']:.2f}%" if g.get("artifact_fraction") is not None else "")
+        return f"| {label} | {g.get('cam', '')} | {g.get('deskew', '')} | {g.get('frames', '')} | " + " | ".join(cells) + " |\n"
+
+    rows, pooled = [], {}
+    for name, path in reports.items():
+        doc = json.loads(path.read_text())
+        for g in doc["summary"]:
+            rows.append(line(name, g))
+            pooled.setdefault((g["cam"], str(g["deskew"])), []).append(g)
+        paper = doc["paper_raw_lidar_row"]
+    for (cam, deskew), groups in pooled.items() if len(reports) > 1 else ():
+        frames = sum(g["frames"] for g in groups)
+        points = sum(g["n_points"] for g in groups)
+        overlap = sum(g["n_points"] * (g["overlap_fraction"] or 0) for g in groups)
+        far = sum(g["n_points"] * (g["overlap_fraction"] or 0) * (g["artifact_fraction"] or 0) for g in groups)
+        mean = {k: sum(g[k] * g["frames"] for g in groups) / frames for k in METRIC_NAMES if all(g.get(k) is not None for g in groups)}
+        rows.append(line(f"all {len(reports)} drives", {"cam": cam, "deskew": deskew, "frames": frames, **mean,
+                                                          "overlap_fraction": overlap / points if points else None,
+                                                          "artifact_fraction": far / overlap if overlap else None}))
+    rows.append(line("paper (Eigen, raw LiDAR)", {**paper, "artifact_fraction": None}))
+    return head + "".join(rows)
+
+
+def learning_curves(metrics: Path, out: Path, final: float | None = None, target: float | None = None,
+                    final_label: str = "evaluation vs dense truth", target_label: str = "target") -> Path:
     """Training loss per step and held-out Abs Rel per validation, over the run.
 
     Args:
         metrics: the run's ``metrics.jsonl`` (step lines with ``total``, validation lines
             with ``val_abs_rel``).
         out: the PNG to write.
-        final: the evaluation's Abs Rel against the dense truth at the end, drawn as a point.
-        target: a target Abs Rel, drawn as a line.
+        final: the evaluation's Abs Rel at the end (``final_label``: against what), drawn as a point.
+        target: a target Abs Rel (``target_label``: what it is), drawn as a line.
     """
     import matplotlib
 
@@ -153,9 +294,9 @@ def learning_curves(metrics: Path, out: Path, final: float | None = None, target
     if len(val):
         ax_val.plot(val[:, 0], val[:, 1], "o-", label="validation during training (held-out annotated maps)")
     if final is not None:
-        ax_val.plot([train[-1, 0]], [final], "s", ms=8, label=f"evaluation vs dense truth: {final:.3f}")
+        ax_val.plot([train[-1, 0]], [final], "s", ms=8, label=f"{final_label}: {final:.3f}")
     if target is not None:
-        ax_val.axhline(target, ls="--", c="0.4", lw=1, label=f"target {target:g}")
+        ax_val.axhline(target, ls="--", c="0.4", lw=1, label=f"{target_label} {target:.3g}")
     ax_val.set(xlabel="step", ylabel="Abs Rel", title="held-out Abs Rel")
     ax_val.legend(fontsize=8)
     fig.tight_layout()

@@ -9,6 +9,8 @@ from pathlib import Path
 from joblib import delayed
 
 from kitbase.atomic import write_text_atomic
+from kittiprep.lidar_maps import ProjectionSpec
+from semidepth.evaluation.truth import TruthSpec
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
 
 
@@ -63,13 +65,13 @@ def projected_folder(root: Path, drive_name: str) -> Path:
     return depth_maps(root, drive_name, VELODYNE_RAW).folder
 
 
-def project_drives(drives: list[Path], out: Path, jobs: int = 0) -> None:
-    """``kittiprep project`` of each drive into one root."""
+def project_drives(drives: list[Path], out: Path, jobs: int = 0, projection: ProjectionSpec = ProjectionSpec()) -> None:
+    """``kittiprep project`` of each drive into one root (``projection``: motion compensation and the rest)."""
     from kittiprep.project.config import ProjectConfig
     from kittiprep.project.run import run_projection
 
     for d in drives:
-        run_projection(ProjectConfig(drive=d, out=out, jobs=jobs, overwrite=True), progress=False)
+        run_projection(ProjectConfig(drive=d, out=out, jobs=jobs, overwrite=True, projection=projection), progress=False)
 
 
 def flags_folder(audit_root: Path, drive_name: str) -> Path:
@@ -87,32 +89,35 @@ def audit_report(audit_root: Path, drive_name: str) -> Path:
     return report(audit_root, drive_name)
 
 
-def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, out: Path, jobs: int = 0) -> None:
+def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, out: Path, jobs: int = 0,
+                 projection: ProjectionSpec = ProjectionSpec()) -> None:
     """Every drive's audit into the one root ``out`` (:func:`flags_folder`; projected on the fly
-    when ``projected`` is None)."""
+    when ``projected`` is None, with ``projection``; else ``projection`` is what the maps must agree with)."""
     from kittiprep.audit.config import AuditConfig
     from kittiprep.audit.run import run_audit
 
     for d in drives:
-        run_audit(AuditConfig(drive=d, annotated=annotated, out=out, projected=projected, jobs=jobs, overwrite=True), progress=False)
+        run_audit(AuditConfig(drive=d, annotated=annotated, out=out, projected=projected, jobs=jobs, overwrite=True, projection=projection),
+                  progress=False)
 
 
 def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source: str, height: int, width: int, jobs: int = 0,
                 split: Path | None = None, projected: Path | None = None, audits: Path | None = None,
-                target_resize: str | None = None) -> None:
+                target_resize: str | None = None, projection: ProjectionSpec = ProjectionSpec()) -> None:
     """Cache ``drives`` whole, or only the frames ``split`` names (then ``drives`` is ignored).
 
     Args:
         projected: :func:`project_drives`' root, to read the LiDAR maps from (LiDAR sources).
         audits: :func:`audit_drives`' root, to read the occlusion flags from (``audited``).
         target_resize: the sparse targets' resize rule (None: the cache's default).
+        projection: how the LiDAR sources' maps are made (motion compensation), as ``projected``'s were.
     """
     from kittiprep.cache.build import build_cache as build
     from kittiprep.cache.config import CacheConfig
 
     flags = (audits,) if audits is not None and source == "audited" else ()
     build(CacheConfig(raw=raw, out=out, annotated=annotated, drives=() if split else tuple(drives), split=split, source=source,
-                      height=height, width=width, jobs=jobs, overwrite=True, projected=projected, flags=flags,
+                      height=height, width=width, jobs=jobs, overwrite=True, projected=projected, flags=flags, projection=projection,
                       **({} if target_resize is None else {"target_resize": target_resize})), progress=False)
 
 
@@ -132,10 +137,13 @@ def train_run(cache: Path, run_dir: Path, **options) -> Path:
     from semidepth.train.config import TrainConfig
     from semidepth.train.session import train
 
+    config = TrainConfig(out=run_dir, cache=cache, **options)
+    dataset = CacheDataset(cache)
+    if len(dataset) < config.batch_size:
+        raise ValueError(f"{cache}: {len(dataset)} training samples, fewer than one batch of {config.batch_size} (give a smaller --batch-size)")
     if run_dir.exists():
         shutil.rmtree(run_dir)
-    config = TrainConfig(out=run_dir, cache=cache, **options)
-    result = train(config, CacheDataset(cache), tensorboard=True)
+    result = train(config, dataset, tensorboard=True)
     return result.model
 
 
@@ -150,10 +158,54 @@ def _write_lines(path: Path, lines: list[str]) -> None:
 
 
 def evaluate_run(model: Path, raw: Path, annotated: Path, split: Path, truth: Path | None, out: Path, height: int, width: int,
-                 post_process: bool = False) -> dict:
-    """Evaluate a model on a split (with Monodepth's post-processing if asked); writes the metrics JSON and returns it."""
+                 post_process: bool = False, gt: TruthSpec = TruthSpec()) -> dict:
+    """Evaluate a model on a split against the truth ``gt`` (with Monodepth's post-processing if asked); writes the
+    metrics JSON and returns it."""
     from semidepth.evaluation.run import evaluate_checkpoint, items_from_split
 
-    evaluate_checkpoint(model, *items_from_split(raw, annotated, split, truth), height=height, width=width, out=out, progress=False,
-                        post_process=post_process)
+    evaluate_checkpoint(model, *items_from_split(raw, annotated, split, truth, gt=gt), height=height, width=width, out=out, progress=False,
+                        post_process=post_process, gt=gt)
+    return json.loads(out.read_text())
+
+
+def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) -> int:
+    """The image-blind baseline (:mod:`semidepth.evaluation.image_blind`) of the training frames
+    ``split`` names, from their maps of camera ``cam`` under ``projected`` (:func:`project_drives`'
+    root), written as a (1, H, W) depth ``.npy``: the prediction of every test line.
+
+    At most :data:`~semidepth.evaluation.image_blind.MAX_FRAMES` maps, evenly spaced, enter it;
+    maps of another size than the first's (KITTI's days differ by a few pixels) are resized
+    to it (nearest). Returns the number of maps used.
+
+    Raises:
+        ValueError: no frame of ``split`` has a projected map.
+    """
+    import numpy as np
+
+    from kitbase.atomic import atomic_path
+    from kittiprep.io.images import read_depth_png
+    from kittiprep.io.layout import VELODYNE_RAW, depth_maps
+    from kittiprep.io.splits import read_split
+    from semidepth.evaluation.image_blind import baseline_at, image_blind_depth, spaced
+
+    paths = [p for f in read_split(split).frames if (p := depth_maps(projected, f.drive, VELODYNE_RAW).path(cam, f.frame)).is_file()]
+    if not paths:
+        raise ValueError(f"{split}: none of its frames has a projected map of camera {cam} under {projected}")
+    maps = [read_depth_png(p) for p in spaced(paths)]
+    height, width = maps[0].shape
+    with atomic_path(out) as tmp, open(tmp, "wb") as f:
+        np.save(f, image_blind_depth([baseline_at(m, height, width) for m in maps])[None])
+    return len(maps)
+
+
+def evaluate_depth_file(predictions: Path, raw: Path, annotated: Path, split: Path, out: Path, gt: TruthSpec = TruthSpec()) -> dict:
+    """Score a (1, H, W) or per-line (N, H, W) depth ``.npy`` (metres, no scaling) on a split against
+    ``gt``, as a network is scored; writes the metrics JSON and returns it."""
+    from kittiprep.io.splits import read_split
+    from semidepth.evaluation.evaluate import Scaling
+    from semidepth.evaluation.run import evaluate_prediction_file, items_from_split
+
+    items, missing = items_from_split(raw, annotated, split, gt=gt, per_line=True)
+    evaluate_prediction_file(predictions, "depth", items, missing, gt=gt, scaling=Scaling("none"), lines=read_split(split).lines,
+                             out=out, progress=False)
     return json.loads(out.read_text())
