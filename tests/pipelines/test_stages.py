@@ -223,13 +223,14 @@ def test_kitti_pipeline_follows_the_chain(kitti_sample, tmp_path):
     split.write_text("2011_09_26/2011_09_26_drive_0001_sync 5 l\n")
     args = argparse.Namespace(raw=kitti_sample / "raw", annotated=kitti_sample / "data_depth_annotated", train_split=split, test_split=split,
                               out=tmp_path / "run", source="audited", encoder="resnet18", epochs=1, seed=0, workers=0, jobs=1, dask=None,
-                              steps=None, batch_size=8, height=256, width=512, truth=None)
+                              steps=None, batch_size=8, height=256, width=512, truth=None, deskew=None, threads=None)
     stages = {s.name: s for s in kitti.build(args).stages}
-    assert list(stages) == ["project", "audit", "cache", "train", "evaluate", "report"]
+    assert list(stages) == ["project", "audit", "cache", "train", "evaluate", "baseline", "report"]
     work, drive = (tmp_path / "run").resolve(), "2011_09_26_drive_0001_sync"
     assert stages["audit"].after == ("project",) and projected_folder(work / "projected", drive) in stages["audit"].inputs
     assert stages["cache"].after == ("audit",) and flags_folder(work / "audit", drive) in stages["cache"].inputs
     assert stages["train"].after == ("cache",) and stages["evaluate"].after == ("train",)
+    assert stages["baseline"].after == ("project",) and projected_folder(work / "projected", drive) in stages["baseline"].inputs
 
 
 def test_demo_training_schedule_defaults_to_the_trainers():
