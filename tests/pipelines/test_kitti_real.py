@@ -98,8 +98,11 @@ def test_held_out_pictures_at_the_frame_s_own_size(run):
 
 
 def test_workers_default_to_none_on_a_cpu_and_threads_reach_the_run(run):
+    from semidepth.train.runtime import auto_workers
+
     config = json.loads((run / "run" / "config.json").read_text())
     assert config["threads"] == 2 and config["encoder"] == "resnet18" and config["max_steps"] == 2
+    assert config["workers"] is None and auto_workers("cpu", 2) == 0  # left to the trainer: no DataLoader worker on a CPU
 
 
 def test_a_split_no_stage_can_use_stops_in_one_line_before_any_stage(tmp_path, capsys):
