@@ -78,19 +78,17 @@ def _default_split(out: Path) -> Path:
 
 def image_blind(projected: Path, drives: list[str], split: Path, out: Path, log: Path, args: argparse.Namespace) -> dict:
     """The baseline from the training frames' projected maps, scored by ``semidepth evaluate --predictions``."""
-    from kittiprep.io.images import read_depth_png
-    from kittiprep.io.layout import depth_maps
-    from semidepth.evaluation.image_blind import MAX_FRAMES, image_blind_depth, spaced
+    from kittiprep.io.layout import VELODYNE_RAW, depth_maps
+    from semidepth.evaluation.image_blind import baseline_from_files
 
-    paths = sorted(p for d in drives for p in depth_maps(projected, d, "velodyne_raw").cam_dir(2).glob("*.png"))
-    used = spaced(paths, MAX_FRAMES)
-    baseline = image_blind_depth([read_depth_png(p) for p in used])
+    paths = sorted(p for d in drives for p in depth_maps(projected, d, VELODYNE_RAW).cam_dir(2).glob("*.png"))
+    baseline, used = baseline_from_files(paths)
     np.save(out / "image_blind.npy", baseline[None])  # one map: the prediction of every line
     metrics = out / "image_blind.json"
     _run([_bin("semidepth"), "evaluate", "--predictions", str(out / "image_blind.npy"), "--prediction-kind", "depth",
           "--scaling", "none", "--raw", str(args.test_raw), "--annotated", str(args.test_annotated), "--split", str(split),
           "--out", str(metrics), "--quiet"], log)
-    return {"frames": len(used), "metrics": json.loads(metrics.read_text())}
+    return {"frames": used, "metrics": json.loads(metrics.read_text())}
 
 
 def train(seeds: list[int], cache: Path, out: Path, args: argparse.Namespace) -> dict[int, dict]:

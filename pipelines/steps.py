@@ -183,19 +183,17 @@ def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) 
     import numpy as np
 
     from kitbase.atomic import atomic_path
-    from kittiprep.io.images import read_depth_png
     from kittiprep.io.layout import VELODYNE_RAW, depth_maps
     from kittiprep.io.splits import read_split
-    from semidepth.evaluation.image_blind import baseline_at, image_blind_depth, spaced
+    from semidepth.evaluation.image_blind import baseline_from_files
 
     paths = [p for f in read_split(split).frames if (p := depth_maps(projected, f.drive, VELODYNE_RAW).path(cam, f.frame)).is_file()]
     if not paths:
         raise ValueError(f"{split}: none of its frames has a projected map of camera {cam} under {projected}")
-    maps = [read_depth_png(p) for p in spaced(paths)]
-    height, width = maps[0].shape
+    baseline, used = baseline_from_files(paths)
     with atomic_path(out) as tmp, open(tmp, "wb") as f:
-        np.save(f, image_blind_depth([baseline_at(m, height, width) for m in maps])[None])
-    return len(maps)
+        np.save(f, baseline[None])
+    return used
 
 
 def evaluate_depth_file(predictions: Path, raw: Path, annotated: Path, split: Path, out: Path, gt: TruthSpec = TruthSpec()) -> dict:

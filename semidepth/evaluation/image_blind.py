@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -65,6 +66,27 @@ def image_blind_depth(maps: Sequence[np.ndarray]) -> np.ndarray:
     row = row[nearest]
     out = np.where(np.isfinite(pixel), pixel, row[:, None])
     return out.astype(np.float32)
+
+
+def baseline_from_files(paths: Sequence[Path], max_frames: int = MAX_FRAMES) -> tuple[np.ndarray, int]:
+    """The baseline from the training frames' projected depth PNGs (``kittiprep project``'s maps).
+
+    At most ``max_frames`` of ``paths`` (:func:`spaced`) enter it; maps of another size than
+    the first's (KITTI's days differ by a few pixels) are resized to it (nearest).
+
+    Returns:
+        ``((H, W) float32 depth, number of maps used)``.
+
+    Raises:
+        ValueError: no paths.
+    """
+    from kittiprep.io.images import read_depth_png
+
+    if not paths:
+        raise ValueError("image-blind baseline: no projected map of a training frame")
+    maps = [read_depth_png(p) for p in spaced(list(paths), max_frames)]
+    height, width = maps[0].shape
+    return image_blind_depth([baseline_at(m, height, width) for m in maps]), len(maps)
 
 
 def baseline_at(baseline: np.ndarray, height: int, width: int) -> np.ndarray:

@@ -36,3 +36,18 @@ def test_spaced_and_resized():
     base = np.arange(6, dtype=np.float32).reshape(2, 3)
     assert baseline_at(base, 2, 3) is base
     assert baseline_at(base, 4, 6).shape == (4, 6) and baseline_at(base, 4, 6)[3, 5] == 5.0
+
+
+def test_from_files_of_two_sizes(tmp_path):
+    from kittiprep.io.images import write_depth_png
+    from semidepth.evaluation.image_blind import baseline_from_files
+
+    a, b = np.zeros((4, 6), np.float32), np.zeros((2, 3), np.float32)
+    a[3, 0], b[1, 0] = 8.0, 10.0  # b's pixel (1, 0) covers a's rows 2-3, columns 0-1 once resized
+    write_depth_png(tmp_path / "a.png", a)
+    write_depth_png(tmp_path / "b.png", b)
+    base, used = baseline_from_files([tmp_path / "a.png", tmp_path / "b.png"])
+    assert used == 2 and base.shape == (4, 6)
+    assert base[3, 0] == 9.0 and base[2, 1] == 10.0
+    with pytest.raises(ValueError, match="no projected map"):
+        baseline_from_files([])
