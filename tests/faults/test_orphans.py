@@ -50,7 +50,8 @@ def test_kill_9_of_a_jobs_2_command_leaves_no_process(synth_drive, tmp_path, com
                           "--height", "64", "--width", "128", "--jobs", "2", "--quiet")
         ready = lambda: (tmp_path / "c.h5.partial").exists()  # noqa: E731
     tree, left = _kill_9(proc, 2, ready)
-    assert len(tree) >= 3, f"expected the workers and loky's resource tracker, saw:\n{processes.describe(tree)}"
+    # The two workers at least (loky's resource tracker too, once loky has started it: not always yet on a loaded machine).
+    assert len(tree) >= 2, f"expected the workers, saw:\n{processes.describe(tree)}"
     assert not left, f"alive {GRACE:.0f} s after kill -9 of {command}:\n{processes.describe(left)}"
 
 
