@@ -52,14 +52,14 @@ def _raw_maps(cfg: AuditConfig, inputs: DriveInputs, frame: int, variants: tuple
 
 
 def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, variants: tuple[bool | None, ...], spec: ProjectionSpec,
-                 projected: DepthMaps | None, figure_frames: set[int], figure_dir: Path, flags: DepthMaps,
+                 projected: DepthMaps | None, figure_frames: set[int], figure_dir: Path, flags: DepthMaps, uncompensated_only: set[int],
                  jobs: list[tuple[int, tuple[int, ...]]]) -> list[FrameEntry]:
     from kittiprep.audit.figures import overlay_figure
 
     entries = []
     size = inputs.calib.image_size
     for frame, cams in jobs:
-        maps = _raw_maps(cfg, inputs, frame, variants, spec, projected)
+        maps = _raw_maps(cfg, inputs, frame, (False,) if frame in uncompensated_only else variants, spec, projected)
         for cam in cams:
             ann = read_depth_png(annotated.path(cam, frame), size)
             for (deskew, c), raw in maps.items():
@@ -104,6 +104,12 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
     inputs, has_deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew if cfg.projected is None else False, image_ext=cfg.image_ext)
     annotated = annotated_folder(cfg.annotated, inputs.paths.name)
     drive_frames, gaps = set(inputs.frames), dict(inputs.missing)
+    uncompensated_only: set[int] = set()
+    if cfg.projected is None and cfg.projection.deskew is None and has_deskew:
+        # Both variants are audited: a frame without an OXTS packet still has its uncompensated rows.
+        every, _ = open_drive(cfg.drive, cfg.cams, False, image_ext=cfg.image_ext)
+        uncompensated_only = set(every.frames) - drive_frames
+        drive_frames, gaps = set(every.frames), dict(every.missing)
     per_cam = {c: set(annotated_frames(annotated, c, inputs.paths, drive_frames | set(gaps))) for c in cfg.cams}
     without = {c: sorted(drive_frames - per_cam[c]) for c in cfg.cams}
     skipped = {f: gaps[f] for f in sorted(set().union(*per_cam.values()) - drive_frames)}
@@ -131,13 +137,16 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
         with atomic_path(folder) as tmp:
             (tmp / "figures").mkdir(parents=True)
             flags = DepthMaps(tmp)
-            audit = partial(_audit_chunk, cfg, inputs, annotated, variants, spec, projected, figure_frames, tmp / "figures", flags)
+            audit = partial(_audit_chunk, cfg, inputs, annotated, variants, spec, projected, figure_frames, tmp / "figures", flags,
+                            uncompensated_only)
             entries: list[FrameEntry] = []
             with run_chunks(audit, work, chunk=CHUNK, jobs=cfg.n_jobs, desc="audit", progress=progress) as results:
                 for part in results:
                     entries.extend(part)
             entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
-            result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, inputs.notice)
+            notice = "; ".join(filter(None, [inputs.notice, f"frames {sorted(uncompensated_only)} have no OXTS packet: audited without "
+                                                             f"motion compensation only" if uncompensated_only & set(frames) else ""]))
+            result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, notice)
             write_meta(flags, _flags_meta(cfg, spec, upstream))
             write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
             if folder.exists():

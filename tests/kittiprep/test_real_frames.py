@@ -45,3 +45,23 @@ def test_flags_made_without_deskew_name_the_flag_that_reads_them(tmp_path, capsy
     capsys.readouterr()
     assert main(["verify-cache", str(tmp_path / "b.h5")]) == 0
     assert "3 samples, OK" in capsys.readouterr().out  # frames 5, 25 and 45: two of them have no OXTS packet
+
+
+def test_audit_scores_every_frame_without_compensation(tmp_path, capsys):
+    """Both variants audited: frames 25 and 45 (no OXTS packet) are in the uncompensated rows, and
+    those rows over frames 5, 25 and 45 give the Table-1 figure of raw LiDAR (Abs Rel 0.0100)."""
+    import json
+
+    from kittiprep.cli import main
+
+    assert main(["audit-occlusions", "--drive", str(DRIVE), "--annotated", str(REAL / "data_depth_annotated"),
+                 "--out", str(tmp_path), "--figures", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "frames [25, 45] have no OXTS packet: audited without motion compensation only" in out
+    report = json.loads((tmp_path / DRIVE.name / "proj_depth" / "occlusion_flags" / "report.json").read_text())
+    assert sorted({(e["frame"], e["deskew"]) for e in report["entries"]}) == [(5, False), (5, True), (25, False), (45, False)]
+    assert report["skipped_frames"] == {}
+    row = next(line.split() for line in out.splitlines() if line.split()[:3] == ["2", "False", "3"])
+    assert float(row[5]) == pytest.approx(0.0100, abs=5e-5)
+    flags = tmp_path / DRIVE.name / "proj_depth" / "occlusion_flags" / "image_02"
+    assert sorted(p.name for p in flags.iterdir()) == ["0000000005.png"]  # the flags are the compensated maps'
