@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         report = evaluate_checkpoint(Path(args.checkpoint), items, missing, settings, args.height, args.width, out,
                                      progress=not args.quiet, device=args.device, post_process=args.post_process, gt=gt,
-                                     lines=lines, save_predictions=_path(args.save_predictions))
+                                     lines=lines, save_predictions=_path(args.save_predictions), scaling=scaling)
     print(report.protocol_line())
     print(report.table())
     if args.post_process:

@@ -332,7 +332,7 @@ def write_report(report: EvalReport, path: Path) -> None:
 def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[str, str], settings: EvalSettings = EvalSettings(),
                         height: int | None = None, width: int | None = None, out: Path | None = None, progress: bool = True,
                         device: str = "auto", post_process: bool = False, gt: TruthSpec = TruthSpec(), lines: int | None = None,
-                        save_predictions: Path | None = None) -> EvalReport:
+                        save_predictions: Path | None = None, scaling: Scaling = Scaling()) -> EvalReport:
     """Load a checkpoint, score it on ``items`` and write the metrics JSON to ``out`` (if given).
 
     Args:
@@ -342,13 +342,15 @@ def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[s
         post_process: Monodepth's post-processing with the mirrored image
             (:func:`semidepth.evaluation.inference.post_process_inverse_depth`).
         gt: the truth scored against; ``lines``: the split's line count (``gt_depths``).
+        scaling: none (the network is metric), or median / fixed, to compare with methods scored so.
         save_predictions: write the (N, h, w) inverse depths (1/m) at the network's size, in
             the order of ``items``, as a ``.npy`` (monodepth2's layout of saved predictions).
     """
     from kitbase.atomic import atomic_path
 
     net = load_inference_model(checkpoint, height, width, device, post_process)
-    report, kept = evaluate_items(net, items, settings, progress=progress, gt=gt, lines=lines, keep_predictions=save_predictions is not None)
+    report, kept = evaluate_items(net, items, settings, progress=progress, gt=gt, scaling=scaling, lines=lines,
+                                  keep_predictions=save_predictions is not None)
     report.missing = dict(missing)
     if save_predictions is not None and kept is not None:
         with atomic_path(save_predictions) as tmp, open(tmp, "wb") as f:

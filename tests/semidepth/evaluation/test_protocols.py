@@ -116,6 +116,12 @@ def test_saved_predictions_and_gt_depths_round_trip(tiny_model, tmp_path, capsys
                      "--split", str(split), "--out", str(median)) == 0
     rows = json.loads(median.read_text())["per_image"]
     assert all(r["scale"] > 1 for r in rows) and json.loads(median.read_text())["protocol"]["scaling"] == "median"
+    # The network scaled the same way: the same numbers (median scaling is blind to a fixed factor).
+    net_median = tmp_path / "net_median.json"
+    assert _evaluate("--checkpoint", str(tiny_model), "--raw", RAW, "--split", str(split), "--gt-depths", str(gt_file),
+                     "--scaling", "median", "--out", str(net_median)) == 0
+    for a, b in zip(json.loads(net_median.read_text())["per_image"], rows):
+        assert a["sparse"]["abs_rel"] == pytest.approx(b["sparse"]["abs_rel"], rel=1e-4) and b["scale"] == pytest.approx(7 * a["scale"], rel=1e-4)
 
 
 def test_wrong_lengths_and_shapes_are_one_line(tiny_model, tmp_path, capsys):
