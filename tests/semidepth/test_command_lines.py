@@ -10,30 +10,21 @@ import pytest
 import torch
 
 from semidepth.cli import main
-from semidepth.models import DepthNet, DepthNetConfig, ModelDescription, save_depth_net
 
 no_gpu = pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a GPU: --device cuda is served")
 
 
-@pytest.fixture()
-def model(tmp_path):
-    torch.manual_seed(0)
-    path = tmp_path / "depth_net.pt"
-    save_depth_net(path, DepthNet(DepthNetConfig(encoder="resnet18")), ModelDescription(64, 128))
-    return path
-
-
 @no_gpu
-def test_device_cuda_without_a_gpu_is_one_line(raw_cache, model, tmp_path, capsys):
+def test_device_cuda_without_a_gpu_is_one_line(raw_cache, tiny_model, tmp_path, capsys):
     import cv2
 
     image = tmp_path / "image.png"
     cv2.imwrite(str(image), np.zeros((40, 80, 3), np.uint8))
     commands = {
         "train": ["train", "--cache", str(raw_cache), "--out", str(tmp_path / "run"), "--max-steps", "1", "--device", "cuda"],
-        "evaluate": ["evaluate", "--checkpoint", str(model), "--cache", str(raw_cache), "--ground-truth", "lidar", "--device", "cuda",
+        "evaluate": ["evaluate", "--checkpoint", str(tiny_model), "--cache", str(raw_cache), "--ground-truth", "lidar", "--device", "cuda",
                      "--quiet"],
-        "predict": ["predict", str(image), "--checkpoint", str(model), "--out", str(tmp_path / "pred"), "--device", "cuda"],
+        "predict": ["predict", str(image), "--checkpoint", str(tiny_model), "--out", str(tmp_path / "pred"), "--device", "cuda"],
     }
     for name, args in commands.items():
         assert main(args) == 2, name

@@ -1,4 +1,4 @@
-"""Fixtures of the evaluation tests."""
+"""Fixtures of the semidepth tests."""
 
 from __future__ import annotations
 
