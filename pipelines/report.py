@@ -50,11 +50,6 @@ def audit_section(report_dir: Path) -> str:
     return "\n".join(lines)
 
 
-def mean_of(rows: list[dict], key: str) -> dict:
-    vals = {k: [r[key][k] for r in rows if key in r and r[key].get(k) is not None] for k in METRIC_NAMES}
-    return {k: (float(np.mean(v)) if v else None) for k, v in vals.items()}
-
-
 def _inverse(depth: np.ndarray) -> np.ndarray:
     """1 / depth where depth > 0, else 0."""
     return np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0)
