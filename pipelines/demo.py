@@ -32,7 +32,7 @@ from pipelines.steps import (
     SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, sweep_timestamps,
     synth_drives, train_run, write_split,
 )
-from semidepth.train.presets import DEMO, Preset
+from semidepth.train.presets import DEMO, Preset, PresetOption, add_preset_options, given_options
 
 # Three training drives: one drive of 36 frames overfits within 200 steps on the current world
 # (bench/results/demo.md), two of 40 reach a held-out dense Abs Rel of 0.226 at 400 steps.
@@ -127,24 +127,23 @@ def build(work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDriv
     return Pipeline(work, stages)
 
 
-# The demo's options: each overrides one field of the demo preset (flag, TrainConfig field, type, help).
+# The demo's options: each overrides one field of the demo preset.
 _OPTIONS = (
-    ("--steps", "max_steps", int, "training steps, the demo's budget (bench/results/demo.md)"),
-    ("--height", "height", int, "training height"),
-    ("--width", "width", int, "training width"),
-    ("--batch", "batch_size", int, "stereo pairs per step"),
-    ("--recipe", "recipe", str, "loss recipe, paper or released"),
-    ("--lidar-weight", "lidar_weight", float, "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)"),
-    ("--lr", "lr", float, "initial learning rate"),
-    ("--val-every", "val_every", int, "held-out validation period in steps"),
+    PresetOption("--steps", "max_steps", int, "training steps, the demo's budget (bench/results/demo.md)"),
+    PresetOption("--height", "height", int, "training height"),
+    PresetOption("--width", "width", int, "training width"),
+    PresetOption("--batch", "batch_size", int, "stereo pairs per step"),
+    PresetOption("--recipe", "recipe", str, "loss recipe, paper or released"),
+    PresetOption("--lidar-weight", "lidar_weight", float, "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)"),
+    PresetOption("--lr", "lr", float, "initial learning rate"),
+    PresetOption("--val-every", "val_every", int, "held-out validation period in steps"),
 )
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    for flag, name, kind, what in _OPTIONS:
-        p.add_argument(flag, dest=name, metavar=flag[2:].upper().replace("-", "_"), type=kind, default=None, help=f"{what} (default {DEMO[name]}, the demo preset's)")
+    add_preset_options(p, DEMO, _OPTIONS)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--only", nargs="*", default=(), help="run just these stages")
     p.add_argument("--force", action="store_true", help="redo stages even when up to date")
@@ -152,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     try:
-        training = DEMO.with_overrides(**{name: getattr(args, name) for _, name, _, _ in _OPTIONS if getattr(args, name) is not None})
+        training = DEMO.with_overrides(**given_options(args, _OPTIONS))
     except ValueError as exc:
         p.error(str(exc))
     pipeline = build(args.out.resolve(), training, args.jobs)

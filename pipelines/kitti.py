@@ -38,7 +38,7 @@ from pipelines.steps import (
     projected_folder, train_run,
 )
 from semidepth.evaluation.truth import GROUND_TRUTHS, TruthSpec
-from semidepth.train.presets import PAPER
+from semidepth.train.presets import PAPER, PresetOption, add_preset_options, given_options
 
 HELDOUT_PICTURES = 3
 # The paper's Table 1 (semi-supervised, Eigen split, annotated maps).
@@ -70,24 +70,22 @@ def split_name(path: Path) -> str:
     return f"{path.parent.name}/{path.name}"
 
 
-# The training options: each overrides one field of the paper preset (flag, TrainConfig field, type, help).
+# The training options: each overrides one field of the paper preset.
 _TRAIN_OPTIONS = (
-    ("--encoder", "encoder", str, "resnet50 or resnet18"),
-    ("--epochs", "epochs", int, "passes over the training split (none with --steps alone)"),
-    ("--steps", "max_steps", int, "the run's length in steps (alone: no epoch bound)"),
-    ("--batch-size", "batch_size", int, "stereo pairs per step"),
-    ("--seed", "seed", int, "seeds the weights, the data order and the augmentation"),
-    ("--workers", "workers", int, "DataLoader workers (default: chosen for the device: none on a CPU, min(cores - 1, 4) with CUDA)"),
-    ("--threads", "threads", int, "intra-op CPU threads of training (default: torch's)"),
+    PresetOption("--encoder", "encoder", str, "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"),
+    PresetOption("--epochs", "epochs", int, "passes over the training split (none with --steps alone)"),
+    PresetOption("--steps", "max_steps", int, "the run's length in steps (alone: no epoch bound)"),
+    PresetOption("--batch-size", "batch_size", int, "stereo pairs per step"),
+    PresetOption("--seed", "seed", int, "seeds the weights, the data order and the augmentation"),
+    PresetOption("--workers", "workers", int, "DataLoader workers (default: chosen for the device: none on a CPU, min(cores - 1, 4) with CUDA)"),
+    PresetOption("--threads", "threads", int, "intra-op CPU threads of training (default: torch's)"),
 )
 
 
 def train_options(args: argparse.Namespace) -> dict:
     """The TrainConfig fields of the run (besides ``out`` and ``cache``): the paper preset's, the
     cache's resolution, and every training option given."""
-    given = {name: getattr(args, dest) for dest, name in ((flag[2:].replace("-", "_"), name) for flag, name, _, _ in _TRAIN_OPTIONS)
-             if getattr(args, dest, None) is not None}
-    options = PAPER.options() | {"height": args.height, "width": args.width} | given
+    options = PAPER.options() | {"height": args.height, "width": args.width} | given_options(args, _TRAIN_OPTIONS)
     PAPER.with_overrides(**options)  # checked now, not after the hours of preparation before training
     return options
 
@@ -280,9 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--deskew", dest="deskew", action="store_true", default=None,
                    help="motion-compensate the scans in project, audit and cache (default: where OXTS exists)")
     g.add_argument("--no-deskew", dest="deskew", action="store_false", help="project the scans as they are (keeps frames without an OXTS packet)")
-    for flag, name, kind, what in _TRAIN_OPTIONS:
-        default = "" if PAPER[name] is None else f" (default {PAPER[name]}, the paper preset's)"
-        p.add_argument(flag, type=kind, default=None, help=what + default)
+    add_preset_options(p, PAPER, _TRAIN_OPTIONS)
     p.add_argument("--height", type=int, default=PAPER["height"], help=f"cache and network resolution (multiples of 64; "
                                                                        f"default {PAPER['height']} x {PAPER['width']})")
     p.add_argument("--width", type=int, default=PAPER["width"])

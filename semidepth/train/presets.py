@@ -129,3 +129,37 @@ def preset(name: str) -> Preset:
     if name not in PRESETS:
         raise ValueError(f"preset: expected one of {tuple(PRESETS)}, got {name!r}")
     return PRESETS[name]
+
+
+@dataclass(frozen=True)
+class PresetOption:
+    """A command-line flag that overrides one field of a preset (the pipelines' training options).
+
+    Attributes:
+        flag: ``--steps``; its value lands in ``args.<flag without dashes>``.
+        field: the TrainConfig field it sets, ``max_steps``.
+        type: how argparse reads it.
+        help: what it does; :func:`add_preset_options` adds the preset's default.
+    """
+
+    flag: str
+    field: str
+    type: type
+    help: str
+
+    @property
+    def dest(self) -> str:
+        return self.flag[2:].replace("-", "_")
+
+
+def add_preset_options(parser, base: Preset, options: tuple[PresetOption, ...]) -> None:
+    """Add each option to ``parser`` (default None: the preset's value), its help naming that value."""
+    for o in options:
+        default = "" if base[o.field] is None else f" (default {base[o.field]}, the {base.name} preset's)"
+        parser.add_argument(o.flag, type=o.type, default=None, help=o.help + default)
+
+
+def given_options(args, options: tuple[PresetOption, ...]) -> dict[str, object]:
+    """``{field: value}`` of the options given on the command line (the overrides of the preset)."""
+    return {o.field: getattr(args, o.dest) for o in options if getattr(args, o.dest, None) is not None}
+
