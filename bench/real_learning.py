@@ -41,32 +41,29 @@ def _bin(name: str) -> str:
     return str(Path(sys.executable).with_name(name))
 
 
-def _run(cmd: list[str], log: Path) -> None:
-    """Run one stage; its output goes to ``log``; a failure stops the benchmark with its last lines."""
-    with open(log, "a") as f:
+def _start(cmd: list[str], log: Path, mode: str = "w") -> subprocess.Popen:
+    """Start one stage, its output into ``log`` (``mode`` ``a``: after what is there)."""
+    with open(log, mode) as f:
         f.write("$ " + " ".join(cmd) + "\n")
         f.flush()
-        rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT).returncode
-    if rc != 0:
-        tail = log.read_text().splitlines()[-5:]
-        raise SystemExit(f"real_learning: `{' '.join(cmd[:2])}` failed (rc {rc}); last lines of {log}:\n" + "\n".join(tail))
-
-
-def _start(cmd: list[str], log: Path) -> subprocess.Popen:
-    f = open(log, "w")
-    f.write("$ " + " ".join(cmd) + "\n")
-    f.flush()
-    return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT)
+        return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT)  # the child holds its own copy of f
 
 
 def _wait(proc: subprocess.Popen, log: Path) -> float:
-    """Wait for a started stage; its CPU seconds (user + system, its own and its children's)."""
+    """Wait for a started stage; its CPU seconds (user + system, its own and its children's).
+    A failure stops the benchmark with the stage's last lines."""
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode != 0:
         tail = log.read_text().splitlines()[-5:]
-        raise SystemExit(f"real_learning: training failed (rc {proc.returncode}); last lines of {log}:\n" + "\n".join(tail))
+        raise SystemExit(f"real_learning: `{' '.join(proc.args[:2])}` failed (rc {proc.returncode}); last lines of {log}:\n"
+                         + "\n".join(tail))
     return usage.ru_utime + usage.ru_stime
+
+
+def _run(cmd: list[str], log: Path) -> None:
+    """Run one stage to its end, its output appended to ``log``."""
+    _wait(_start(cmd, log, "a"), log)
 
 
 def _default_split(out: Path) -> Path:

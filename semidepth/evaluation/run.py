@@ -11,7 +11,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from kitbase.atomic import write_text_atomic
+from kitbase.atomic import atomic_path, write_text_atomic
 from kitbase.errors import KittiFormatError
 import numpy as np
 
@@ -346,8 +346,6 @@ def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[s
         save_predictions: write the (N, h, w) inverse depths (1/m) at the network's size, in
             the order of ``items``, as a ``.npy`` (monodepth2's layout of saved predictions).
     """
-    from kitbase.atomic import atomic_path
-
     net = load_inference_model(checkpoint, height, width, device, post_process)
     report, kept = evaluate_items(net, items, settings, progress=progress, gt=gt, scaling=scaling, lines=lines,
                                   keep_predictions=save_predictions is not None)
