@@ -29,6 +29,7 @@ from pathlib import Path
 
 from joblib import delayed
 
+from kittiprep.cache.source import SOURCES, TargetSource
 from kittiprep.io.layout import DEPTH_SUBSETS, GROUNDTRUTH, DrivePaths, find_depth_maps
 from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
@@ -92,9 +93,9 @@ def train_options(args: argparse.Namespace) -> dict:
 
 def _stages_needed(source: str) -> tuple[str, ...]:
     """The ``kittiprep inspect`` stages the training split's frames go through for ``source``."""
-    cache = {"annotated": ("cache annotated",), "raw": ("cache raw",), "filtered": ("cache raw",),
-             "audited": ("audit-occlusions", "cache annotated", "cache raw")}[source]
-    return ("project", *cache)
+    src = TargetSource(source)
+    return ("project", *(("audit-occlusions",) if src.audited else ()), *(("cache annotated",) if src.needs_annotated else ()),
+            *(("cache raw",) if src.uses_lidar else ()))
 
 
 def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None,
@@ -162,9 +163,10 @@ def build(args: argparse.Namespace) -> Pipeline:
         return run
 
     def cache_run():
-        lidar = args.source in ("raw", "audited")  # 'filtered' projects here, with the occlusion filter
+        src = TargetSource(args.source)
+        projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
         build_cache(raw, annotated, [d.name for d in drives], cache, args.source, args.height, args.width, args.jobs if args.jobs > 0 else 0,
-                    split=args.train_split, projected=proj if lidar else None, audits=audit if args.source == "audited" else None,
+                    split=args.train_split, projected=proj if projected else None, audits=audit if src.audited else None,
                     projection=projection)
 
     def evaluate():
@@ -272,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-split", type=Path, required=True, help="e.g. splits/eigen_zhou/train_files.txt")
     p.add_argument("--test-split", type=Path, required=True, help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
     p.add_argument("--out", type=Path, default=Path("runs/kitti"))
-    p.add_argument("--source", choices=["annotated", "raw", "filtered", "audited"], default="annotated",
+    p.add_argument("--source", choices=SOURCES, default="annotated",
                    help="training targets (default annotated, the paper's); raw and audited read project's maps, audited the audit's flags")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--deskew", dest="deskew", action="store_true", default=None,
