@@ -44,7 +44,7 @@ from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
-    SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder,
+    SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, project_drives, projected_folder,
     sweep_timestamps, synth_drives, train_run, write_cache_split, write_split,
 )
 

@@ -17,12 +17,12 @@ import numpy as np
 
 from kittiprep.io.frame_selection import find_frames, selected_refs
 from kittiprep.io.images import read_depth_png, read_rgb
-from kittiprep.io.layout import AUTO, DrivePaths, annotated_maps, truth_depth_path
+from kittiprep.io.layout import AUTO, annotated_maps, truth_depth_path
 from kittiprep.io.splits import FrameRef, read_split
 from kitbase.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import EvalSettings, Scaling, beyond_lidar_region, evaluate_image, evaluate_scaled, format_table
 from semidepth.evaluation.field_files import prediction_at, read_gt_depths, read_predictions
-from semidepth.evaluation.inference import InferenceModel, depth_from_inverse, load_inference_model, predict_both
+from semidepth.evaluation.inference import InferenceModel, load_inference_model, predict_both
 from semidepth.evaluation.truth import FROM_FILE, NO_SCAN, TruthSpec, annotated_truth, lidar_truth
 
 SIDES = {2: "l", 3: "r"}  # monodepth2's names of the left (camera 2) and right (camera 3) image

@@ -9,7 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
-from kittiprep.agreement import AGREES, FARTHER, NEARER, UNSUPPORTED, classify, compare_maps
+from kittiprep.agreement import AGREES, FARTHER, NEARER, UNSUPPORTED, classify
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.filter_eval import synthetic_maps
 from kittiprep.audit.labels import annotated_pixel_truth, precision_recall

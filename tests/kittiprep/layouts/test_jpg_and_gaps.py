@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import shutil
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -18,7 +17,7 @@ from kittiprep.cache.config import CacheConfig
 from kittiprep.cli import main
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import jpeg_header, read_depth_png, read_rgb
-from kittiprep.io.layout import DrivePaths, audit_folder, depth_maps, detect_image_ext
+from kittiprep.io.layout import audit_folder, depth_maps, detect_image_ext
 from kittiprep.project.config import ProjectConfig
 from kittiprep.project.run import run_projection
 from kittiprep.testing import link_copy_drive, write_split
