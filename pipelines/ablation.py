@@ -1,6 +1,6 @@
 """``python -m pipelines ablation``: the paper's claims in simulation, with the seeds to decide them.
 
-Seven rows, all ResNet18 at the same resolution, steps, batch and learning rate, trained
+``--study paper`` (the default): seven rows, all ResNet18 at the same resolution, steps, batch and learning rate, trained
 on the same frames of the synthetic world (moving vehicles, KITTI-like annotated maps:
 ``bench/results/synth.md``):
 
@@ -21,9 +21,28 @@ audited+lr                 raw LiDAR minus artifacts   yes   semi          paper
 artifacts. It separates the two things the paper's raw-versus-annotated comparison
 confounds: annotated maps are denser (11 accumulated scans) *and* cleaner.
 
+``--study density`` asks that question where the artifacts survive: four rows, all
+``semi`` with the left-right term and the released recipe, differing only in their targets:
+
+=========================  =================================================
+row                        targets
+=========================  =================================================
+raw+lr (released)          raw LiDAR
+audited+lr (released)      raw LiDAR minus the audit's artifacts
+filtered+lr (released)     raw LiDAR minus the annotation-free filter's points
+annotated+lr (released)    annotated maps
+=========================  =================================================
+
+with the verdicts raw vs audited (do artifacts hurt?), audited vs annotated (is density
+what annotated maps add?) and filtered vs raw (does the filter help without annotations?).
+The z-buffer resize keeps the nearest point per target pixel and so already drops most
+artifacts; ``--target-resize nearest`` (the released code's rule) keeps them in proportion.
+The ``artifact-share`` stage measures, per row, the share of its training targets that are
+the audit's ``farther`` points (:mod:`kittiprep.cache.artifacts`), printed in the table.
+
 Stages: synth (training and held-out drives) -> project and audit (the training drives)
--> one cache per target source (the same frames: those with annotated maps) and a
-validation cache of the held-out drives -> the learning curve (two rows trained longer,
+-> one cache per target source and resize rule (the same frames: those with annotated
+maps), the artifact share of each row's cache, and a validation cache of the held-out drives -> the learning curve (two rows trained longer,
 validated as they go) -> every row x seed -> the table (``ablation.md``: mean ± std per
 row and region, Welch's t and p per claim, the verdicts, the curve). The stage runner
 skips what is done, so an interrupted run resumes where it stopped; ``--parallel N``
@@ -37,9 +56,11 @@ import json
 import os
 from pathlib import Path
 
-from kittiprep.io.layout import SynthRoot
+from kitbase.resize import TARGET_RESIZES
+from kittiprep.io.layout import VELODYNE_FILTERED, SynthRoot, depth_maps
+from kittiprep.lidar_maps import ProjectionSpec
 from pipelines.ablation_curve import curve_figure, curve_table, order_settles, read_curve
-from pipelines.ablation_rows import BUDGET, CLAIMS, CURVE_ROWS, ROW, ROWS, Row, run_name, train_options
+from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
 from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, per_seed_table
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
@@ -47,6 +68,24 @@ from pipelines.steps import (
     SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, project_drives, projected_folder,
     sweep_timestamps, synth_drives, train_run, write_cache_split, write_split,
 )
+
+REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames
+FILTER = ProjectionSpec(occlusion_method="scan")  # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
+
+
+def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:
+    """``artifact_share.json``: per row, the share of its training cache's targets that are
+    the audit's ``farther`` points (:func:`kittiprep.cache.artifacts.cache_artifacts`)."""
+    from dataclasses import asdict
+
+    from kitbase.atomic import write_text_atomic
+    from kittiprep.cache.artifacts import cache_artifacts
+
+    found = {}
+    for name, path in caches.items():
+        share = cache_artifacts(path, projected, audits)
+        found[name] = asdict(share) | {"share": share.share, "original_share": share.original_share}
+    write_text_atomic(out, json.dumps(found, indent=1) + "\n")
 
 
 def _world(args: argparse.Namespace) -> tuple[list[SynthDrive], list[SynthDrive]]:
@@ -74,27 +113,38 @@ def build(args: argparse.Namespace) -> Pipeline:
         Stage("audit", lambda: audit_drives([drive_dir(synth, d) for d in train], annotated, proj, audit, args.jobs),
               tuple(audit_report(audit, n) for n in names), after=("project",)),
     ]
+    study = STUDIES[args.study]
     # Annotated maps do not cover a drive's first and last frames; every other cache holds
-    # exactly the annotated cache's frames, so that only the targets differ between rows.
-    caches = {key: work / "cache" / f"train_{key}.h5" for key in sorted({r.cache_key for r in ROWS})}
+    # exactly the reference cache's frames, so that only the targets differ between rows.
+    caches = {key: work / "cache" / f"train_{key}.h5" for key in sorted({r.cache_key(args.target_resize) for r in study.rows} | {REFERENCE_CACHE})}
 
     def cache_annotated() -> None:
-        build_cache(raw, annotated, names, caches["annotated-zbuffer"], "annotated", args.height, args.width, args.jobs, target_resize="zbuffer")
-        write_cache_split(caches["annotated-zbuffer"], frames)
+        build_cache(raw, annotated, names, caches[REFERENCE_CACHE], "annotated", args.height, args.width, args.jobs, target_resize="zbuffer")
+        write_cache_split(caches[REFERENCE_CACHE], frames)
 
-    stages.append(Stage("cache-annotated-zbuffer", cache_annotated, (caches["annotated-zbuffer"], frames), after=("synth",),
+    stages.append(Stage(f"cache-{REFERENCE_CACHE}", cache_annotated, (caches[REFERENCE_CACHE], frames), after=("synth",),
                         params={"source": "annotated", "target_resize": "zbuffer", **size}))
+    if any(key.startswith("filtered-") for key in caches):
+        stages.append(Stage("project-filtered", lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs, FILTER),
+                            tuple(depth_maps(proj, n, VELODYNE_FILTERED).meta for n in names), after=("synth",),
+                            params={"projection": FILTER.occlusion_filter()}))
     for key, path in caches.items():
-        if key == "annotated-zbuffer":
+        if key == REFERENCE_CACHE:
             continue
         source, resize = key.split("-")
 
         def make(source=source, resize=resize, path=path) -> None:
             lidar = {} if source == "annotated" else {"projected": proj, "audits": audit}
-            build_cache(raw, annotated, [], path, source, args.height, args.width, args.jobs, split=frames, target_resize=resize, **lidar)
+            build_cache(raw, annotated, [], path, source, args.height, args.width, args.jobs, split=frames, target_resize=resize,
+                        projection=FILTER if source == "filtered" else ProjectionSpec(), **lidar)
 
-        stages.append(Stage(f"cache-{key}", make, (path,), after=("cache-annotated-zbuffer", "audit"),
-                            params={"source": source, "target_resize": resize, "frames": "as cache-annotated-zbuffer", **size}))
+        after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
+        stages.append(Stage(f"cache-{key}", make, (path,), after=after,
+                            params={"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size}))
+    shares = work / "cache" / "artifact_share.json"
+    row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}
+    stages.append(Stage("artifact-share", lambda: write_artifact_shares(row_caches, proj, audit, shares), (shares,),
+                        after=tuple(f"cache-{k}" for k in caches) + ("audit",), params={"caches": {k: str(v) for k, v in row_caches.items()}}))
     val = work / "cache" / "val.h5"
     stages.append(Stage("cache-val", lambda: build_cache(raw, annotated, [d.name for d in test], val, "annotated", args.height, args.width,
                                                          args.jobs, target_resize="nearest"),
@@ -103,7 +153,7 @@ def build(args: argparse.Namespace) -> Pipeline:
     budget = BUDGET.with_overrides(max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr)
 
     def options(row: Row, seed: int, steps: int, val_every: int) -> dict:
-        return train_options(row, seed, steps, val_every, budget) | dict(
+        return train_options(row, seed, steps, val_every, budget, args.target_resize) | dict(
             val_cache=val, checkpoint_every=steps, log_every=25, image_every=steps, progress=False, threads=args.threads)
 
     curves = []
@@ -111,46 +161,60 @@ def build(args: argparse.Namespace) -> Pipeline:
         for seed in args.curve_seeds:
             row, stage = ROW[name], f"curve-{run_name(name, seed)}"
             run_dir, opts = work / "runs" / stage, options(ROW[name], seed, args.curve_steps, args.curve_every)
-            stages.append(Stage(stage, lambda row=row, run_dir=run_dir, opts=opts: train_run(caches[row.cache_key], run_dir, **opts),
-                                (run_dir / "metrics.jsonl", run_dir / "depth_net.pt"), after=(f"cache-{row.cache_key}", "cache-val"), params=opts))
+            key = row.cache_key(args.target_resize)
+            stages.append(Stage(stage, lambda key=key, run_dir=run_dir, opts=opts: train_run(caches[key], run_dir, **opts),
+                                (run_dir / "metrics.jsonl", run_dir / "depth_net.pt"), after=(f"cache-{key}", "cache-val"), params=opts))
             curves.append((name, run_dir / "metrics.jsonl"))
     results = []
     for seed in args.seeds:  # seeds outermost: an interrupted ablation has every row at its first seeds
-        for row in ROWS:
+        for row in study.rows:
             stage = run_name(row.name, seed)
             run_dir, metrics = work / "runs" / stage, work / "metrics" / f"{stage}.json"
             opts = options(row, seed, args.steps, max(1, args.steps // 4))
 
-            def run(row=row, run_dir=run_dir, metrics=metrics, opts=opts) -> None:
-                train_run(caches[row.cache_key], run_dir, **opts)
+            def run(key=row.cache_key(args.target_resize), run_dir=run_dir, metrics=metrics, opts=opts) -> None:
+                train_run(caches[key], run_dir, **opts)
                 metrics.parent.mkdir(parents=True, exist_ok=True)
                 evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics, args.height, args.width)
 
-            stages.append(Stage(stage, run, (metrics,), after=(f"cache-{row.cache_key}", "cache-val", "split"), params=opts))
+            stages.append(Stage(stage, run, (metrics,), after=(f"cache-{row.cache_key(args.target_resize)}", "cache-val", "split"), params=opts))
             results.append((row.name, seed, metrics, run_dir / "metrics.jsonl"))
     trained = tuple(f"curve-{run_name(n, k)}" for n in args.curve_rows for k in args.curve_seeds) + tuple(
         run_name(n, k) for n, k, _, _ in results)
     table = (work / "ablation.md", work / "ablation_curve.png", work / "ablation.json")
-    stages.append(Stage("table", lambda: write_table(work, results, curves, args), table, after=trained, params={"trained": trained}))
+    stages.append(Stage("table", lambda: write_table(work, results, curves, args, shares), table, after=trained + ("artifact-share",),
+                        params={"trained": trained}))
     return Pipeline(work, stages)
 
 
-def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: list[tuple[str, Path]], args: argparse.Namespace) -> None:
-    """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs' files."""
+def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: list[tuple[str, Path]], args: argparse.Namespace,
+                shares: Path | None = None) -> None:
+    """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs' files
+    (and, where given, the rows' surviving artifacts, :func:`write_artifact_shares`)."""
     rows: dict[str, list[dict]] = {}
     for name, _, path, _ in results:
         rows.setdefault(name, []).append(json.loads(path.read_text())["mean"])
     seeds = list(args.seeds)
+    study = STUDIES[getattr(args, "study", "paper")]
+    rule = getattr(args, "target_resize", None)
     train, test = _world(args)
+    resized = ("each row's recipe's rule (the paper's: zbuffer; the released: nearest)" if rule is None
+               else f"`{rule}` for every row")
     budget = (f"{len(train)} training drives x {args.frames} frames (the frames with annotated maps, the same for every row), "
               f"{len(test)} held-out drives x {args.test_frames} frames; ResNet18 at {args.height}x{args.width}, batch {args.batch}, "
-              f"learning rate {args.lr:g} (halved at 60% and 80%), {args.steps} steps per run, seeds {seeds}; mean ± sample "
-              "standard deviation over seeds. Evaluation at the truth's full resolution, 80 m cap, no median scaling.")
-    results_tests = claim_tests(rows, CLAIMS)
+              f"learning rate {args.lr:g} (halved at 60% and 80%), {args.steps} steps per run, seeds {seeds}; targets resized by "
+              f"{resized}; mean ± sample standard deviation over seeds. Evaluation at the truth's full resolution, 80 m cap, no "
+              "median scaling.")
+    results_tests = claim_tests(rows, study.claims)
     reading = (f"Welch's t-test (scipy.stats.ttest_ind, unequal variances) of Abs Rel per claim and region; verdict *holds* / "
                f"*reversed* only where p < 0.05, else *undecided*. BH q: Benjamini-Hochberg adjusted over the {len(results_tests)} "
-               "tests of this table.\n\n" + claims_table(results_tests))
-    sections = [("Budget", budget), ("The paper's claims and the density-versus-artifacts question", reading)]
+               "tests of this table; d: the improvement over the two rows' pooled standard deviation (Cohen's d).\n\n"
+               + claims_table(results_tests))
+    heading = "The paper's claims and the density-versus-artifacts question" if study.name == "paper" else "Density versus artifacts"
+    sections = [("Budget", budget)]
+    if shares is not None and shares.is_file():
+        sections.append(("Artifacts that survive in the targets", artifact_table(json.loads(shares.read_text()))))
+    sections.append((heading, reading))
     curve_runs: dict[str, list[dict[int, float]]] = {}
     for name, path in curves:
         curve_runs.setdefault(name, []).append(read_curve(path))
@@ -170,8 +234,33 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
     write_report(work / "ablation.md", "SemiDepth ablation in simulation", sections)
     if not curve_runs:  # the stage's outputs exist either way
         (work / "ablation_curve.png").write_bytes(b"")
-    (work / "ablation.json").write_text(json.dumps({"rows": rows, "seeds": seeds, "budget": vars(args) | {"out": str(args.out)}},
-                                                   indent=1, default=str) + "\n")
+    found = json.loads(shares.read_text()) if shares is not None and shares.is_file() else None
+    (work / "ablation.json").write_text(json.dumps({"rows": rows, "seeds": seeds, "artifact_share": found,
+                                                    "budget": vars(args) | {"out": str(args.out)}}, indent=1, default=str) + "\n")
+
+
+ASKED_ABOVE = 0.005  # the question is asked only where raw LiDAR's targets keep well above 0.5% artifacts
+
+
+def artifact_table(shares: dict[str, dict]) -> str:
+    """Markdown: per row, its training cache's rule, targets and the share that are the audit's
+    ``farther`` points, then whether the density-versus-artifacts question is asked at all."""
+    head = ("| row | cache | rule | target pixels | artifact pixels | share | flagged share at full resolution |\n"
+            "|---|---|---|---|---|---|---|\n")
+    body = "".join(f"| {name} | {Path(v['cache']).name} | {v['rule']} | {v['targets']:,} | {v['artifacts']:,} | {100 * v['share']:.2f}% | "
+                   f"{100 * v['original_share']:.2f}% |\n" for name, v in shares.items())
+    raw = [v["share"] for v in shares.values() if v["source"] == "raw"]
+    if not raw:
+        verdict = "No row trains on raw LiDAR, so the share of artifacts it keeps is not measured here."
+    elif raw[0] > 2 * ASKED_ABOVE:
+        verdict = (f"Raw LiDAR's targets keep {100 * raw[0]:.2f}% artifacts, well above {100 * ASKED_ABOVE:.1f}%: the rows differ "
+                   "in the artifacts they train on, so the question is asked.")
+    else:
+        verdict = (f"Raw LiDAR's targets keep only {100 * raw[0]:.2f}% artifacts (not well above {100 * ASKED_ABOVE:.1f}%): the rows "
+                   "barely differ in the artifacts they train on, so an *undecided* below says little about artifacts.")
+    return ("The share of each row's training targets (both views, every frame) that are raw LiDAR points the audit flags "
+            "`farther` than the annotated map (`kittiprep.cache.artifacts`), and the flagged share of the raw maps' points at "
+            "the original resolution.\n\n" + head + body + "\n" + verdict)
 
 
 def training_stages(pipeline: Pipeline) -> list[str]:
@@ -183,7 +272,8 @@ def _run_stage(args: argparse.Namespace, name: str) -> None:
     build(args).run([name], args.force)
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The pipeline's options, checked (``--curve-rows`` defaults to the study's)."""
     p = argparse.ArgumentParser(prog="python -m pipelines ablation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     b = BUDGET
     p.add_argument("--out", type=Path, default=Path("runs/ablation"))
@@ -197,7 +287,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=int, default=b["width"])
     p.add_argument("--lr", type=float, default=b["lr"])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    p.add_argument("--curve-rows", nargs="*", choices=list(ROW), default=list(CURVE_ROWS), help="rows of the learning curve")
+    p.add_argument("--study", choices=list(STUDIES), default="paper",
+                   help="paper: the seven rows of the paper's claims (default); density: raw, audited, filtered and annotated "
+                        "targets with the released recipe (density versus artifacts; use it with --target-resize nearest)")
+    p.add_argument("--target-resize", choices=list(TARGET_RESIZES), default=None,
+                   help="resize every row's training targets by this rule (zbuffer keeps the nearest point per pixel; nearest "
+                        "samples, as the released code, so the artifacts survive in proportion); default: each row's recipe's rule")
+    p.add_argument("--curve-rows", nargs="*", choices=list(ROW), default=None, help="rows of the learning curve (default: the study's)")
     p.add_argument("--curve-seeds", type=int, nargs="*", default=[0, 1])
     p.add_argument("--curve-steps", type=int, default=1200)
     p.add_argument("--curve-every", type=int, default=100)
@@ -211,6 +307,17 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--parallel: expected >= 1, got {args.parallel}")
     if args.threads is None:
         args.threads = max(1, (os.cpu_count() or 1) // args.parallel)
+    study = STUDIES[args.study]
+    if args.curve_rows is None:
+        args.curve_rows = list(study.curve_rows)
+    outside = [n for n in args.curve_rows if n not in {r.name for r in study.rows}]
+    if outside:
+        p.error(f"--curve-rows: {outside} are not rows of --study {args.study} ({', '.join(r.name for r in study.rows)})")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     pipeline = build(args)
     runs = training_stages(pipeline)

@@ -27,11 +27,13 @@ class Row:
 
     Attributes:
         name: the row's name in the tables.
-        source: the cache's target source (``annotated``, ``raw`` or ``audited``).
+        source: the cache's target source (``annotated``, ``raw``, ``filtered`` or ``audited``;
+            :mod:`kittiprep.cache.source`).
         mode: ``semi``, ``unsupervised`` or ``supervised`` (``semidepth train --mode``).
         use_lr: the left-right consistency term.
         recipe: ``paper`` or ``released`` (:mod:`semidepth.losses.recipes`); its target
-            resize picks the cache.
+            resize picks the cache unless the ablation is told another
+            (:meth:`cache_key`, ``--target-resize``).
     """
 
     name: str
@@ -40,11 +42,15 @@ class Row:
     use_lr: bool
     recipe: str
 
-    @property
-    def cache_key(self) -> str:
+    def target_resize(self, rule: str | None = None) -> str:
+        """The rule its cache's targets are resized by: ``rule``, or the recipe's when None."""
         from semidepth.losses.recipes import RECIPES
 
-        return f"{self.source}-{RECIPES[self.recipe].target_resize}"
+        return RECIPES[self.recipe].target_resize if rule is None else rule
+
+    def cache_key(self, rule: str | None = None) -> str:
+        """The name of its training cache (``<source>-<resize rule>``; ``rule`` as :meth:`target_resize`)."""
+        return f"{self.source}-{self.target_resize(rule)}"
 
 
 ROWS = (
@@ -56,7 +62,16 @@ ROWS = (
     Row("annotated+lr (released)", "annotated", "semi", True, "released"),
     Row("audited+lr", "audited", "semi", True, "paper"),
 )
-ROW = {r.name: r for r in ROWS}
+# Density versus artifacts, asked where the artifacts survive (``--study density``, best
+# with ``--target-resize nearest``): four targets, all semi-supervised with the
+# left-right term and the released recipe, so only the targets differ.
+DENSITY_ROWS = (
+    Row("raw+lr (released)", "raw", "semi", True, "released"),
+    Row("audited+lr (released)", "audited", "semi", True, "released"),
+    Row("filtered+lr (released)", "filtered", "semi", True, "released"),
+    Row("annotated+lr (released)", "annotated", "semi", True, "released"),
+)
+ROW = {r.name: r for r in ROWS + DENSITY_ROWS}
 CLAIMS = (
     Claim("semi-supervised beats unsupervised (Table 1)", "annotated+lr", "unsupervised"),
     Claim("semi-supervised beats supervised (Table 1)", "annotated+lr", "supervised"),
@@ -66,7 +81,37 @@ CLAIMS = (
     Claim("density vs artifacts: annotated maps beat artifact-free raw LiDAR", "annotated+lr", "audited+lr"),
     Claim("not a claim: the released code's recipe beats the paper's", "annotated+lr (released)", "annotated+lr"),
 )
+DENSITY_CLAIMS = (
+    Claim("do artifacts hurt? raw LiDAR without the audit's artifacts beats raw LiDAR", "audited+lr (released)", "raw+lr (released)"),
+    Claim("is density what annotated maps add? annotated maps beat artifact-free raw LiDAR", "annotated+lr (released)",
+          "audited+lr (released)"),
+    Claim("does the filter help without annotations? filtered raw LiDAR beats raw LiDAR", "filtered+lr (released)", "raw+lr (released)"),
+)
 CURVE_ROWS = ("annotated+lr", "unsupervised")
+
+
+@dataclass(frozen=True)
+class Study:
+    """What one ablation compares: its rows, the claims tested on them, the learning curve's rows."""
+
+    name: str
+    rows: tuple[Row, ...]
+    claims: tuple[Claim, ...]
+    curve_rows: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        names = {r.name for r in self.rows}
+        for c in self.claims:
+            if {c.better, c.worse} - names:
+                raise ValueError(f"study {self.name!r}: claim {c.text!r} names rows outside the study: {sorted({c.better, c.worse} - names)}")
+        if set(self.curve_rows) - names:
+            raise ValueError(f"study {self.name!r}: curve rows outside the study: {sorted(set(self.curve_rows) - names)}")
+
+
+STUDIES = {
+    "paper": Study("paper", ROWS, CLAIMS, CURVE_ROWS),
+    "density": Study("density", DENSITY_ROWS, DENSITY_CLAIMS, ("raw+lr (released)", "annotated+lr (released)")),
+}
 
 
 BUDGET = ABLATION  # what every run trains on the CPU: the trainer's ``ablation`` preset
@@ -77,10 +122,11 @@ def run_name(row: str, seed: int) -> str:
     return f"{row.replace(' (', '-').replace(')', '')}-seed{seed}"
 
 
-def train_options(row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET) -> dict:
+def train_options(row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET, target_resize: str | None = None) -> dict:
     """The ``semidepth.train.config.TrainConfig`` fields one run of ``row`` sets (paths and
     logging apart): the budget's (the ``ablation`` preset, or it with fields overridden), the
-    row's mode, left-right term and recipe, ``steps`` and the seed; the same for the CPU
-    pipeline and the GPU script."""
+    row's mode, left-right term and recipe, ``steps`` and the seed, and the resize rule of
+    its cache's targets (:meth:`Row.target_resize`); the same for the CPU pipeline and the
+    GPU script."""
     return budget.options() | dict(max_steps=steps, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe,
-                                   val_every=val_every)
+                                   val_every=val_every, target_resize=row.target_resize(target_resize))

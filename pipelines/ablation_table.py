@@ -45,6 +45,9 @@ class WelchResult:
         low, high: its 95% confidence interval (Welch).
         t, df, p: the statistic (of the improvement), Welch's degrees of freedom and the
             two-sided p-value.
+        d: the effect size, the improvement over the pooled standard deviation
+            ``sqrt((s_better^2 + s_worse^2) / 2)`` (Cohen's d; nan when both rows agree
+            exactly across seeds).
     """
 
     claim: Claim
@@ -60,6 +63,7 @@ class WelchResult:
     t: float
     df: float
     p: float
+    d: float
 
     @property
     def verdict(self) -> str:
@@ -88,8 +92,11 @@ def welch(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Wel
     result = stats.ttest_ind(a, b, equal_var=False)
     ci = result.confidence_interval(0.95)
     low, high = sorted((sign * float(ci.low), sign * float(ci.high)))
+    improvement = sign * float(a.mean() - b.mean())
+    pooled = math.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2)
+    d = improvement / pooled if pooled > 0 else float("nan")
     return WelchResult(claim, region, metric, float(a.mean()), float(b.mean()), int(a.size), int(b.size),
-                sign * float(a.mean() - b.mean()), low, high, sign * float(result.statistic), float(result.df), float(result.pvalue))
+                       improvement, low, high, sign * float(result.statistic), float(result.df), float(result.pvalue), d)
 
 
 def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel") -> list[WelchResult]:
@@ -112,12 +119,12 @@ def q_values(results: list[WelchResult]) -> list[float]:
 
 def claims_table(results: list[WelchResult]) -> str:
     """Markdown: each claim in each region with its test and verdict."""
-    head = ("| claim | region | better row (mean) | worse row (mean) | improvement [95% CI] | Welch t (df) | p | BH q | verdict |\n"
-            "|---|---|---|---|---|---|---|---|---|\n")
+    head = ("| claim | region | better row (mean) | worse row (mean) | improvement [95% CI] | d | Welch t (df) | p | BH q | verdict |\n"
+            "|---|---|---|---|---|---|---|---|---|---|\n")
     body = ""
     for t, q in zip(results, q_values(results)):
         body += (f"| {t.claim.text} | {t.region} | {t.claim.better} {t.better_mean:.4f} | {t.claim.worse} {t.worse_mean:.4f} | "
-                 f"{t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}] | {t.t:.2f} ({t.df:.1f}) | {_p(t.p)} | {_p(q)} | "
+                 f"{t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}] | {t.d:+.2f} | {t.t:.2f} ({t.df:.1f}) | {_p(t.p)} | {_p(q)} | "
                  f"**{t.verdict}** |\n")
     return head + body
 

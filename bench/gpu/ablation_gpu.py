@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from kittiprep.cache.file import edit_file, open_cache  # noqa: E402
 from kittiprep.io.layout import SynthRoot  # noqa: E402
-from pipelines.ablation_rows import BUDGET, CURVE_ROWS, ROW, ROWS, run_name, train_options  # noqa: E402
+from pipelines.ablation_rows import BUDGET, ROW, STUDIES, run_name, train_options  # noqa: E402
 from semidepth.train.presets import Preset  # noqa: E402
 
 TARGET_PARTS = ("targets", "checksum", "provenance")
@@ -61,6 +61,7 @@ def restore(carry: Path, work: Path) -> None:
                 raise SystemExit(f"restore: {out}: {k} differs from the manifest ({str(v)[:60]} against {str(want[k])[:60]})")
         print(f"restored {out.name}: {got['n_samples']} samples, source {got['source']}")
     shutil.copy2(carry / "cache" / "val.h5", work / "cache" / "val.h5")
+    shutil.copy2(carry / "artifact_share.json", work / "artifact_share.json")
     if (work / "synth").exists():
         shutil.rmtree(work / "synth")
     shutil.copytree(carry / "synth", work / "synth")
@@ -78,24 +79,26 @@ def _flags(options: dict) -> list[str]:
     return out
 
 
-def jobs(args: argparse.Namespace, budget: Preset) -> list[tuple[str, list[list[str]]]]:
-    """``(run name, [train command, evaluate command or nothing])`` in launch order."""
+def jobs(args: argparse.Namespace, budget: Preset, manifest: dict) -> list[tuple[str, list[list[str]]]]:
+    """``(run name, [train command, evaluate command or nothing])`` in launch order, for the
+    manifest's study and target resize (as ``python -m pipelines ablation --study --target-resize``)."""
     work, out, py = args.work, args.out, sys.executable
     synth = SynthRoot(work / "synth")
+    study, rule = STUDIES[manifest.get("study", "paper")], manifest.get("target_resize")
     todo = []
 
     def train_cmd(row, seed, steps, every, run_dir):
-        opts = train_options(row, seed, steps, every, budget)
-        return [py, "-m", "semidepth.cli", "train", "--cache", str(work / "cache" / f"train_{row.cache_key}.h5"), "--out", str(run_dir),
+        opts = train_options(row, seed, steps, every, budget, rule)
+        return [py, "-m", "semidepth.cli", "train", "--cache", str(work / "cache" / f"train_{row.cache_key(rule)}.h5"), "--out", str(run_dir),
                 "--val-cache", str(work / "cache" / "val.h5"), "--checkpoint-every", str(steps), "--log-every", "50",
                 "--image-every", str(steps), "--quiet", "--device", args.device, *_flags(opts)]
 
-    for name in args.curve_rows:
+    for name in study.curve_rows if args.curve_rows is None else args.curve_rows:
         for seed in args.curve_seeds:
             run = f"curve-{run_name(name, seed)}"
             todo.append((run, [train_cmd(ROW[name], seed, args.curve_steps, args.curve_every, out / "runs" / run)]))
     for seed in args.seeds:
-        for row in ROWS:
+        for row in study.rows:
             run = run_name(row.name, seed)
             run_dir = out / "runs" / run
             evaluate = [py, "-m", "semidepth.cli", "evaluate", "--checkpoint", str(run_dir / "depth_net.pt"), "--raw", str(synth.raw),
@@ -113,7 +116,11 @@ def run(args: argparse.Namespace) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "metrics").mkdir(exist_ok=True)
     log = (args.out / "log.txt").open("a")
-    queue, running, finished = jobs(args, budget), {}, {}
+    queue, running, finished = jobs(args, budget, manifest), {}, {}
+    study = STUDIES[manifest.get("study", "paper")]
+    curve_rows = list(study.curve_rows) if args.curve_rows is None else args.curve_rows
+    if (args.work / "artifact_share.json").is_file():
+        shutil.copy2(args.work / "artifact_share.json", args.out / "artifact_share.json")
     t0 = time.perf_counter()
     env = dict(os.environ, OMP_NUM_THREADS=str(max(1, (os.cpu_count() or 2) // args.parallel)))
 
@@ -141,7 +148,8 @@ def run(args: argparse.Namespace) -> None:
         ["nvidia-smi", "--query-gpu=name,memory.total", "--format=csv,noheader"], capture_output=True, text=True).stdout.strip()
     (args.out / "budget.json").write_text(json.dumps({
         "card": card, "steps": args.steps, "batch": args.batch, "lr": args.lr, "height": budget["height"], "width": budget["width"],
-        "seeds": args.seeds, "curve_rows": args.curve_rows, "curve_seeds": args.curve_seeds, "curve_steps": args.curve_steps,
+        "study": study.name, "target_resize": manifest.get("target_resize"),
+        "seeds": args.seeds, "curve_rows": curve_rows, "curve_seeds": args.curve_seeds, "curve_steps": args.curve_steps,
         "curve_every": args.curve_every, "parallel": args.parallel, "deadline": args.deadline, "world": manifest["world"],
         "wall_seconds": round(time.perf_counter() - t0, 1), "runs": finished, "skipped": skipped}, indent=1) + "\n")
     print(f"done in {time.perf_counter() - t0:.0f} s: {sum(v['rc'] == 0 for v in finished.values())} runs, {len(skipped)} skipped")
@@ -151,18 +159,19 @@ def table(out: Path) -> None:
     from pipelines.ablation import write_table
 
     b = json.loads((out / "budget.json").read_text())
+    rows = STUDIES[b.get("study", "paper")].rows
     done = {n for n, v in b["runs"].items() if v["rc"] == 0}
-    seeds = [k for k in b["seeds"] if all(run_name(r.name, k) in done and (out / "metrics" / f"{run_name(r.name, k)}.json").is_file() for r in ROWS)]
+    seeds = [k for k in b["seeds"] if all(run_name(r.name, k) in done and (out / "metrics" / f"{run_name(r.name, k)}.json").is_file() for r in rows)]
     results = [(r.name, k, out / "metrics" / f"{run_name(r.name, k)}.json", out / "runs" / run_name(r.name, k) / "metrics.jsonl")
-               for k in seeds for r in ROWS]
+               for k in seeds for r in rows]
     curves = [(n, out / "runs" / f"curve-{run_name(n, k)}" / "metrics.jsonl") for n in b["curve_rows"] for k in b["curve_seeds"]
               if f"curve-{run_name(n, k)}" in done]
     w = b["world"]
     args = argparse.Namespace(seeds=seeds, frames=w["frames"], test_frames=w["test_frames"], train_drives=w["train_drives"],
                               test_drives=w["test_drives"], height=b["height"], width=b["width"], batch=b["batch"], lr=b["lr"],
                               steps=b["steps"], curve_rows=b["curve_rows"], curve_seeds=b["curve_seeds"], curve_steps=b["curve_steps"],
-                              curve_every=b["curve_every"], out=out)
-    write_table(out, results, curves, args)
+                              curve_every=b["curve_every"], out=out, study=b.get("study", "paper"), target_resize=b.get("target_resize"))
+    write_table(out, results, curves, args, out / "artifact_share.json")
     print(f"{out / 'ablation.md'}: {len(seeds)} complete seeds ({b['card']}, {b['wall_seconds']} s)")
 
 
@@ -180,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--batch", type=int, default=8)
     g.add_argument("--lr", type=float, default=BUDGET["lr"])
     g.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4, 5, 6, 7])
-    g.add_argument("--curve-rows", nargs="*", default=list(CURVE_ROWS))
+    g.add_argument("--curve-rows", nargs="*", choices=list(ROW), default=None, help="default: the carried study's")
     g.add_argument("--curve-seeds", type=int, nargs="*", default=[0, 1])
     g.add_argument("--curve-steps", type=int, default=3000)
     g.add_argument("--curve-every", type=int, default=250)

@@ -4,7 +4,10 @@
 # batch 4, see bench/results/ablation.md), plus the learning curve (two rows, two seeds, 3000 steps).
 #
 # Before (on the CPU machine: the device has neither open3d nor joblib):
-#   python bench/gpu/ablation_gpu_data.py --reuse runs/ablation     # -> data/ablation_gpu/carry (< 60 MiB)
+#   python bench/gpu/ablation_gpu_data.py --reuse runs/ablation --height 128 --width 256    # -> data/ablation_gpu/carry (< 60 MiB)
+# or, for density versus artifacts (raw, audited, filtered and annotated targets, released recipe, nearest-resized;
+# bench/results/ablation.md, "Density versus artifacts"; the carry's manifest tells the GPU script the rows and the rule):
+#   python bench/gpu/ablation_gpu_data.py --reuse runs/density --study density --target-resize nearest --height 128 --width 256
 # then copy the working tree with data/ablation_gpu/carry to the GPU machine and run there, within 9 minutes:
 #   bash bench/gpu/ablation_gpu.sh
 # Afterwards, on the CPU machine: python bench/gpu/ablation_gpu.py table OUT/ablation_gpu   (scipy's tests)

@@ -3,10 +3,10 @@
 The device has PyTorch, h5py, OpenCV and NumPy but neither open3d nor joblib, so the
 synthetic world, its projection, its audit and the caches are made here, by the same
 stages as ``python -m pipelines ablation`` (same drives and seeds, at the GPU's
-resolution). The working tree travels with at most 64 MiB, and the four training caches
-of the ablation hold the same images and differ only in their targets, so they travel as
-one full cache (``images.h5``: the annotated, z-buffered one) plus, for each other
-source, its targets, checksums and attributes (``targets_<key>.h5``, gzip);
+resolution). The working tree travels with at most 64 MiB, and the training caches of
+the ablation hold the same images and differ only in their targets, so they travel as
+one full cache (``images.h5``: the smallest) plus, for each other one, its targets,
+checksums and attributes (``targets_<key>.h5``, gzip);
 ``bench/gpu/ablation_gpu.py restore`` reassembles them on the device and checks the
 assembled files against the originals' size, frame list and per-sample checksum list.
 The held-out drives travel as the files evaluation reads (left image, annotated map,
@@ -16,6 +16,7 @@ Usage::
 
     python bench/gpu/ablation_gpu_data.py [--out data/ablation_gpu] [--height 128 --width 256]
                                       [--reuse DIR]   # a CPU ablation's folder: its synth, projection and audit
+                                      [--study density --target-resize nearest]   # the rows and rule of the CPU pipeline's options
 
 then copy the working tree with ``data/ablation_gpu/carry`` to the GPU machine and run
 ``bash bench/gpu/ablation_gpu.sh`` there.
@@ -35,18 +36,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from kittiprep.cache.file import create_file, open_cache  # noqa: E402
 from pipelines import ablation  # noqa: E402
-from pipelines.ablation_rows import ROWS  # noqa: E402
+from pipelines.ablation_rows import STUDIES  # noqa: E402
 
 LIMIT = 60 * 2**20  # bytes: the carry limit is 64 MiB, for the working tree and the carried paths together
-IMAGES_KEY = "annotated-zbuffer"
 TARGET_PARTS = ("targets", "checksum", "provenance")
 
 
 def pipeline_args(out: Path, cli: argparse.Namespace) -> argparse.Namespace:
     """The ablation pipeline's arguments for the GPU's caches (training settings are the GPU script's)."""
-    return argparse.Namespace(out=out, train_drives=cli.train_drives, frames=cli.frames, test_drives=cli.test_drives,
-                              test_frames=cli.test_frames, steps=1, batch=1, height=cli.height, width=cli.width, lr=3e-4, seeds=[0],
-                              curve_rows=[], curve_seeds=[], curve_steps=1, curve_every=1, threads=1, jobs=cli.jobs, force=False)
+    rule = ["--target-resize", cli.target_resize] if cli.target_resize else []
+    return ablation.parse_args(["--out", str(out), "--study", cli.study, *rule, "--train-drives", str(cli.train_drives),
+                                "--frames", str(cli.frames), "--test-drives", str(cli.test_drives), "--test-frames", str(cli.test_frames),
+                                "--height", str(cli.height), "--width", str(cli.width), "--seeds", "0", "--curve-rows",
+                                "--jobs", str(cli.jobs), "--threads", "1"])
 
 
 def reuse(src: Path, work: Path) -> None:
@@ -93,7 +95,7 @@ def _datasets(group: h5py.Group):
 def copy_eval_files(work: Path, carry: Path) -> None:
     """The held-out frames' left image, annotated map and dense truth, under the same relative paths."""
     from kittiprep.io.layout import SynthRoot
-    from semidepth.evaluation.run import items_from_split
+    from semidepth.evaluation.run import image_name, items_from_split
 
     synth = work / "synth"
     layout = SynthRoot(synth)
@@ -110,7 +112,9 @@ def copy_eval_files(work: Path, carry: Path) -> None:
 
     scored = {item.name for item in items}
     lines = (work / "test_split.txt").read_text().splitlines()
-    kept = [lines[ref.line - 1] for ref in read_split(work / "test_split.txt").frames if ref.key in scored]
+    kept = [lines[ref.line - 1] for ref in read_split(work / "test_split.txt").frames if any(image_name(ref, cam) in scored for cam in ref.cams)]
+    if not kept:
+        raise SystemExit(f"{work / 'test_split.txt'}: none of its frames has the files evaluation reads")
     (carry / "test_split.txt").write_text("\n".join(kept) + "\n")
 
 
@@ -121,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=int, default=128)
     p.add_argument("--reuse", type=Path, default=None, help="a CPU ablation's --out: reuse its synth, projection and audit")
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--study", choices=list(STUDIES), default="paper", help="the rows to carry caches for (python -m pipelines ablation --study)")
+    p.add_argument("--target-resize", choices=("zbuffer", "nearest"), default=None,
+                   help="every row's targets by this rule (python -m pipelines ablation --target-resize); default: each recipe's")
     # The world: the CPU ablation's defaults (python -m pipelines ablation); change them together.
     p.add_argument("--train-drives", type=int, default=3)
     p.add_argument("--frames", type=int, default=40)
@@ -138,14 +145,18 @@ def main(argv: list[str] | None = None) -> int:
     if carry.exists():
         shutil.rmtree(carry)
     (carry / "cache").mkdir(parents=True)
-    keys = sorted({r.cache_key for r in ROWS})
-    shutil.copy2(work / "cache" / f"train_{IMAGES_KEY}.h5", carry / "cache" / "images.h5")
+    keys = sorted({r.cache_key(args.target_resize) for r in STUDIES[args.study].rows})
+    # Every training cache holds the same frames' images: the smallest travels whole, the others as their targets.
+    images_key = min(keys, key=lambda k: (work / "cache" / f"train_{k}.h5").stat().st_size)
+    shutil.copy2(work / "cache" / f"train_{images_key}.h5", carry / "cache" / "images.h5")
     for key in keys:
-        if key != IMAGES_KEY:
+        if key != images_key:
             targets_only(work / "cache" / f"train_{key}.h5", carry / "cache" / f"targets_{key}.h5")
     shutil.copy2(work / "cache" / "val.h5", carry / "cache" / "val.h5")
+    shutil.copy2(work / "cache" / "artifact_share.json", carry / "artifact_share.json")
     copy_eval_files(work, carry)
-    manifest = {"height": args.height, "width": args.width, "images": IMAGES_KEY, "keys": keys,
+    manifest = {"height": args.height, "width": args.width, "images": images_key, "keys": keys, "study": args.study,
+                "target_resize": args.target_resize,
                 "world": {k: getattr(pargs, k) for k in ("train_drives", "frames", "test_drives", "test_frames")},
                 "caches": {key: _summary(work / "cache" / f"train_{key}.h5") for key in keys}}
     (carry / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from kitbase.metrics import METRIC_NAMES
-from pipelines.ablation_rows import CLAIMS, ROW, ROWS, run_name
+from pipelines.ablation_rows import CLAIMS, ROW, ROWS, STUDIES, Study, run_name, train_options
 from pipelines.ablation_curve import common_steps, curve_table, order_settles, read_curve, summary
 from pipelines.ablation_table import Claim, claims_table, metrics_table, claim_tests, per_seed_table, q_values, spread, values, welch
 
@@ -84,10 +84,33 @@ def test_rows_and_claims_are_the_issue_s():
     assert [r.name for r in ROWS] == ["unsupervised", "supervised", "raw+lr", "annotated", "annotated+lr", "annotated+lr (released)",
                                       "audited+lr"]
     # The released recipe reads the nearest-resized annotated cache; every other row its z-buffered source.
-    assert ROW["annotated+lr (released)"].cache_key == "annotated-nearest"
-    assert {r.cache_key for r in ROWS} == {"annotated-zbuffer", "annotated-nearest", "raw-zbuffer", "audited-zbuffer"}
+    assert ROW["annotated+lr (released)"].cache_key() == "annotated-nearest"
+    assert {r.cache_key() for r in ROWS} == {"annotated-zbuffer", "annotated-nearest", "raw-zbuffer", "audited-zbuffer"}
+    # --target-resize puts every row on one rule.
+    assert {r.cache_key("nearest") for r in ROWS} == {"annotated-nearest", "raw-nearest", "audited-nearest"}
     assert all(c.better in ROW and c.worse in ROW for c in CLAIMS)
     assert run_name("annotated+lr (released)", 3) == "annotated+lr-released-seed3"
+
+
+def test_the_density_study_differs_only_in_targets():
+    study = STUDIES["density"]
+    assert [r.source for r in study.rows] == ["raw", "audited", "filtered", "annotated"]
+    assert {(r.mode, r.use_lr, r.recipe) for r in study.rows} == {("semi", True, "released")}
+    assert {r.cache_key() for r in study.rows} == {f"{s}-nearest" for s in ("raw", "audited", "filtered", "annotated")}
+    assert [(c.better, c.worse) for c in study.claims] == [("audited+lr (released)", "raw+lr (released)"),
+                                                           ("annotated+lr (released)", "audited+lr (released)"),
+                                                           ("filtered+lr (released)", "raw+lr (released)")]
+    assert train_options(study.rows[0], 1, 10, 5, target_resize="zbuffer")["target_resize"] == "zbuffer"
+    with pytest.raises(ValueError, match="outside the study"):
+        Study("x", study.rows[:1], study.claims, ())
+
+
+def test_effect_size_is_cohens_d():
+    rows = {"a": [{"sparse": {"abs_rel": v}} for v in (0.10, 0.12, 0.14)], "b": [{"sparse": {"abs_rel": v}} for v in (0.20, 0.24, 0.28)]}
+    t = welch(rows, Claim("a beats b", "a", "b"), "sparse")
+    # improvement 0.12; sample variances 0.0004 and 0.0016, pooled sd sqrt(0.001).
+    assert t.d == pytest.approx(0.12 / np.sqrt(0.001))
+    assert "| +3.79 |" in claims_table([t])
 
 
 def test_learning_curve(tmp_path):

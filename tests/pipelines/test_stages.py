@@ -81,24 +81,22 @@ def test_demo_pipeline_shape(tmp_path):
 def test_ablation_pipeline_builds(tmp_path):
     from pipelines import ablation
 
-    import argparse
-
-    args = argparse.Namespace(out=tmp_path, train_drives=2, frames=12, test_drives=1, test_frames=12, steps=8, batch=2, height=64, width=128,
-                              lr=3e-4, seeds=[0, 1, 2], curve_rows=["annotated+lr", "unsupervised"], curve_seeds=[0], curve_steps=16,
-                              curve_every=4, threads=1, jobs=1, force=False)
+    args = ablation.parse_args(["--out", str(tmp_path), "--train-drives", "2", "--frames", "12", "--test-drives", "1", "--test-frames", "12",
+                                "--steps", "8", "--batch", "2", "--height", "64", "--width", "128", "--seeds", "0", "1", "2",
+                                "--curve-seeds", "0", "--curve-steps", "16", "--curve-every", "4", "--threads", "1", "--jobs", "1"])
     p = ablation.build(args)
     stages = {s.name: s for s in p.stages}
     names = list(stages)
     assert names[:4] == ["synth", "split", "project", "audit"] and names[-1] == "table"
-    caches = ["cache-annotated-zbuffer", "cache-annotated-nearest", "cache-audited-zbuffer", "cache-raw-zbuffer", "cache-val"]
-    assert names[4:9] == caches
+    caches = ["cache-annotated-zbuffer", "cache-annotated-nearest", "cache-audited-zbuffer", "cache-raw-zbuffer", "artifact-share", "cache-val"]
+    assert names[4:10] == caches
     # Every LiDAR cache is built after the annotated one (its frames) and the audit (its flags).
     assert all(stages[c].after == ("cache-annotated-zbuffer", "audit") for c in caches[1:4])
     trained = ablation.training_stages(p)
     assert trained[:2] == ["curve-annotated+lr-seed0", "curve-unsupervised-seed0"] and len(trained) == 2 + 7 * 3
-    assert stages["table"].after == tuple(trained)
+    assert stages["table"].after == (*trained, "artifact-share")
     # Seeds outermost: the first seven runs are every row at seed 0.
-    assert trained[2:9] == [ablation.run_name(r.name, 0) for r in ablation.ROWS]
+    assert trained[2:9] == [ablation.run_name(r.name, 0) for r in ablation.STUDIES["paper"].rows]
     released, paper = stages["annotated+lr-released-seed1"], stages["annotated+lr-seed1"]
     assert released.after[0] == "cache-annotated-nearest" and released.params["recipe"] == "released"
     assert paper.after[0] == "cache-annotated-zbuffer" and paper.params["recipe"] == "paper"
@@ -106,7 +104,37 @@ def test_ablation_pipeline_builds(tmp_path):
     assert stages["audited+lr-seed0"].after[0] == "cache-audited-zbuffer"
     assert stages["curve-unsupervised-seed0"].params["max_steps"] == 16 and stages["curve-unsupervised-seed0"].params["val_every"] == 4
     assert paper.params["max_steps"] == 8 and paper.params["val_every"] == 2
+    assert paper.params["target_resize"] == "zbuffer" and released.params["target_resize"] == "nearest"
     assert all(not p.is_complete(s)[0] for s in p.stages)
+
+
+def test_ablation_target_resize_and_density_study(tmp_path):
+    """``--target-resize`` builds every row's cache (and trains every run) with one rule; ``--study density``
+    trains the four target sources, the filtered one from ``project --filter-occlusions``' maps."""
+    from pipelines import ablation
+
+    base = ["--out", str(tmp_path), "--steps", "8", "--seeds", "0", "1", "--curve-seeds", "0", "--threads", "1"]
+    p = ablation.build(ablation.parse_args(base + ["--target-resize", "nearest"]))
+    stages = {s.name: s for s in p.stages}
+    assert {n for n in stages if n.startswith("cache-")} == {"cache-annotated-zbuffer", "cache-annotated-nearest", "cache-raw-nearest",
+                                                            "cache-audited-nearest", "cache-val"}
+    assert stages["annotated+lr-seed0"].after[0] == "cache-annotated-nearest" and stages["annotated+lr-seed0"].params["target_resize"] == "nearest"
+    assert stages["raw+lr-seed1"].after[0] == "cache-raw-nearest"
+    p = ablation.build(ablation.parse_args(base + ["--target-resize", "zbuffer"]))
+    released = next(s for s in p.stages if s.name == "annotated+lr-released-seed0")
+    assert released.after[0] == "cache-annotated-zbuffer" and released.params["target_resize"] == "zbuffer"
+
+    p = ablation.build(ablation.parse_args(base + ["--study", "density", "--target-resize", "nearest"]))
+    stages = {s.name: s for s in p.stages}
+    assert stages["cache-filtered-nearest"].after == ("cache-annotated-zbuffer", "audit", "project-filtered")
+    assert stages["project-filtered"].params["projection"]["method"] == "scan"
+    assert ablation.training_stages(p) == ["curve-raw+lr-released-seed0", "curve-annotated+lr-released-seed0"] + [
+        ablation.run_name(n, k) for k in (0, 1) for n in ("raw+lr (released)", "audited+lr (released)", "filtered+lr (released)",
+                                                          "annotated+lr (released)")]
+    assert {stages[f"{n}-seed0"].params["recipe"] for n in ("raw+lr-released", "filtered+lr-released")} == {"released"}
+    assert set(stages["artifact-share"].params["caches"]) == {r.name for r in ablation.STUDIES["density"].rows}
+    with pytest.raises(SystemExit):
+        ablation.parse_args(base + ["--study", "density", "--curve-rows", "unsupervised"])
 
 
 def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
