@@ -1,8 +1,8 @@
 """``python -m pipelines ablation``: the paper's claims in simulation, with the seeds to decide them.
 
-``--study paper`` (the default): seven rows, all ResNet18 at the same resolution, steps, batch and learning rate, trained
-on the same frames of the synthetic world (moving vehicles, KITTI-like annotated maps:
-``bench/results/synth.md``):
+``--study paper`` (the default): seven rows, all ResNet18 at the same resolution, steps,
+batch and learning rate, trained on the same frames of the synthetic world (moving
+vehicles, KITTI-like annotated maps: ``bench/results/synth.md``):
 
 =========================  ==========================  ====  ============  ========
 row                        targets                     LR    mode          recipe
@@ -42,8 +42,8 @@ the audit's ``farther`` points (:mod:`kittiprep.cache.artifacts`), printed in th
 
 Stages: synth (training and held-out drives) -> project and audit (the training drives)
 -> one cache per target source and resize rule (the same frames: those with annotated
-maps), the artifact share of each row's cache, and a validation cache of the held-out drives -> the learning curve (two rows trained longer,
-validated as they go) -> every row x seed -> the table (``ablation.md``: mean ± std per
+maps), the artifact share of each row's cache, and a validation cache of the held-out
+drives -> the learning curve (two rows trained longer, validated as they go) -> every row x seed -> the table (``ablation.md``: mean ± std per
 row and region, Welch's t and p per claim, the verdicts, the curve). The stage runner
 skips what is done, so an interrupted run resumes where it stopped; ``--parallel N``
 trains N runs at a time (one CPU thread each on a 2-core machine).
@@ -85,6 +85,8 @@ def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path
     for name, path in caches.items():
         share = cache_artifacts(path, projected, audits)
         found[name] = asdict(share) | {"share": share.share, "original_share": share.original_share}
+        print(f"[artifact-share] {name}: {share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%) are the "
+              f"audit's farther points ({share.rule}-resized {share.source} targets)", flush=True)
     write_text_atomic(out, json.dumps(found, indent=1) + "\n")
 
 

@@ -5,7 +5,7 @@ synthetic world, its projection, its audit and the caches are made here, by the 
 stages as ``python -m pipelines ablation`` (same drives and seeds, at the GPU's
 resolution). The working tree travels with at most 64 MiB, and the training caches of
 the ablation hold the same images and differ only in their targets, so they travel as
-one full cache (``images.h5``: the smallest) plus, for each other one, its targets,
+one full cache (``images.h5``: the largest) plus, for each other one, its targets,
 checksums and attributes (``targets_<key>.h5``, gzip);
 ``bench/gpu/ablation_gpu.py restore`` reassembles them on the device and checks the
 assembled files against the originals' size, frame list and per-sample checksum list.
@@ -146,8 +146,9 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(carry)
     (carry / "cache").mkdir(parents=True)
     keys = sorted({r.cache_key(args.target_resize) for r in STUDIES[args.study].rows})
-    # Every training cache holds the same frames' images: the smallest travels whole, the others as their targets.
-    images_key = min(keys, key=lambda k: (work / "cache" / f"train_{k}.h5").stat().st_size)
+    # Every training cache holds the same frames' images: the largest (the most targets, which would cost
+    # the most to carry on their own) travels whole, the others as their targets.
+    images_key = max(keys, key=lambda k: (work / "cache" / f"train_{k}.h5").stat().st_size)
     shutil.copy2(work / "cache" / f"train_{images_key}.h5", carry / "cache" / "images.h5")
     for key in keys:
         if key != images_key:

@@ -14,7 +14,8 @@ and an unflagged point at the same float32 depth in one target pixel.
 
 - ``raw``: the flagged points the rule keeps.
 - ``audited``: none (the audit's points are removed before resizing).
-- ``filtered``: those the annotation-free filter missed.
+- ``filtered``: those the annotation-free filter missed (its maps are the raw maps with
+  the filter's pixels emptied, so the audit's classes of the raw maps apply to them).
 - ``annotated``: none by construction (a flagged point differs from the annotated depth
   there by more than the audit's threshold).
 
