@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from kittiprep.cache.file import edit_file, open_cache  # noqa: E402
 from kittiprep.io.layout import SynthRoot  # noqa: E402
-from pipelines.ablation_rows import BUDGET, ROW, STUDIES, run_name, train_options  # noqa: E402
+from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Study, run_name, train_options  # noqa: E402
 from semidepth.train.presets import Preset  # noqa: E402
 
 TARGET_PARTS = ("targets", "checksum", "provenance")
@@ -79,12 +79,18 @@ def _flags(options: dict) -> list[str]:
     return out
 
 
+def carried_study(manifest: dict, curve_rows: list[str] | None) -> tuple[Study, list[str]]:
+    """The carry's study (``paper`` for a manifest that names none) and the curve's rows (its own unless given)."""
+    study = STUDIES[manifest.get("study", "paper")]
+    return study, list(study.curve_rows) if curve_rows is None else curve_rows
+
+
 def jobs(args: argparse.Namespace, budget: Preset, manifest: dict) -> list[tuple[str, list[list[str]]]]:
     """``(run name, [train command, evaluate command or nothing])`` in launch order, for the
     manifest's study and target resize (as ``python -m pipelines ablation --study --target-resize``)."""
     work, out, py = args.work, args.out, sys.executable
     synth = SynthRoot(work / "synth")
-    study, rule = STUDIES[manifest.get("study", "paper")], manifest.get("target_resize")
+    (study, curve_rows), rule = carried_study(manifest, args.curve_rows), manifest.get("target_resize")
     todo = []
 
     def train_cmd(row, seed, steps, every, run_dir):
@@ -93,7 +99,7 @@ def jobs(args: argparse.Namespace, budget: Preset, manifest: dict) -> list[tuple
                 "--val-cache", str(work / "cache" / "val.h5"), "--checkpoint-every", str(steps), "--log-every", "50",
                 "--image-every", str(steps), "--quiet", "--device", args.device, *_flags(opts)]
 
-    for name in study.curve_rows if args.curve_rows is None else args.curve_rows:
+    for name in curve_rows:
         for seed in args.curve_seeds:
             run = f"curve-{run_name(name, seed)}"
             todo.append((run, [train_cmd(ROW[name], seed, args.curve_steps, args.curve_every, out / "runs" / run)]))
@@ -117,8 +123,7 @@ def run(args: argparse.Namespace) -> None:
     (args.out / "metrics").mkdir(exist_ok=True)
     log = (args.out / "log.txt").open("a")
     queue, running, finished = jobs(args, budget, manifest), {}, {}
-    study = STUDIES[manifest.get("study", "paper")]
-    curve_rows = list(study.curve_rows) if args.curve_rows is None else args.curve_rows
+    study, curve_rows = carried_study(manifest, args.curve_rows)
     if (args.work / "artifact_share.json").is_file():
         shutil.copy2(args.work / "artifact_share.json", args.out / "artifact_share.json")
     t0 = time.perf_counter()
