@@ -37,7 +37,7 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset, Subset, default_collate
 
 from kittiprep.io.layout import truth_depth_path
-from semidepth.losses.total import LossWeights, effective_weights
+from semidepth.losses.total import MODES, LossWeights, effective_weights
 from semidepth.models import DepthNet, DepthNetConfig
 from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.train.config import TrainConfig
@@ -49,7 +49,6 @@ from semidepth.train.resize import resize_image
 from semidepth.train.session import train
 from semidepth.testing import SyntheticStereo
 
-MODES = ("semi", "unsupervised", "supervised")
 WHOLE_IMAGE = EvalSettings(crop="none")  # the dense truth: every pixel within the protocol's depth range
 PHASES = ("data_s", "prep_s", "forward_s", "loss_s", "backward_s", "optimizer_s")
 

@@ -34,6 +34,8 @@ from pathlib import Path
 import torch
 
 from semidepth.train.config import TrainConfig
+from semidepth.train.precision import PRECISIONS
+from semidepth.train.runtime import MEMORY_FORMATS
 from semidepth.train.logging import read_metrics
 from semidepth.train.session import train
 from semidepth.testing import SyntheticStereo
@@ -106,9 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--height", type=int, default=128)
     p.add_argument("--width", type=int, default=256)
     p.add_argument("--batch-size", type=int, default=4)
-    p.add_argument("--precision", nargs="+", choices=("auto", "fp32", "bf16", "fp16"), default=["fp32"])
+    p.add_argument("--precision", nargs="+", choices=PRECISIONS, default=["fp32"])
     p.add_argument("--compile", nargs="+", choices=("off", "on"), default=["off"])
-    p.add_argument("--memory-format", nargs="+", choices=("auto", "contiguous", "channels-last"), default=["auto"])
+    p.add_argument("--memory-format", nargs="+", choices=MEMORY_FORMATS, default=["auto"])
     p.add_argument("--threads", nargs="+", type=int, default=[0], help="intra-op threads (0: torch's default)")
     p.add_argument("--workers", nargs="+", default=["0"], help="loader workers per run ('auto' allowed)")
     p.add_argument("--source", nargs="+", choices=("memory", "cache"), default=["memory"])

@@ -19,13 +19,14 @@ from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.occlusion import DEFAULT_KERNEL, DEFAULT_RELATIVE, DEFAULT_THRESHOLD, filter_occluded, flag_occluded_scan, scan_filter_meta
 from kittiprep.geometry.projection import MIN_DEPTH, project_scan
-from kittiprep.geometry.sweep import VELOCITY_MODELS, SweepMotion, max_shift, near_view, sweep_motion
+from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL, VELOCITY_MODELS, SweepMotion, max_shift, near_view, sweep_motion
 from kittiprep.raw_drive import DriveInputs
 
-__all__ = ["MIN_DEPTH", "OCCLUSION_METHODS", "ProjectionSpec", "SweepMotion", "VELOCITY_MODELS", "agree_with_upstream",
+__all__ = ["DEFAULT_OCCLUSION_METHOD", "MIN_DEPTH", "OCCLUSION_METHODS", "ProjectionSpec", "SweepMotion", "VELOCITY_MODELS", "agree_with_upstream",
            "frame_maps", "project_frame", "sweep_motion"]
 
 OCCLUSION_METHODS = ("scan", "window")
+DEFAULT_OCCLUSION_METHOD = "scan"  # `project --filter-occlusions`, `cache --source filtered`
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,7 @@ class ProjectionSpec:
     """
 
     deskew: bool | None = None
-    velocity_model: str = "forward"
+    velocity_model: str = DEFAULT_VELOCITY_MODEL
     occlusion_method: str | None = None
     occlusion_kernel: int = DEFAULT_KERNEL
     occlusion_threshold: float = DEFAULT_THRESHOLD

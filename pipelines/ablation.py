@@ -58,7 +58,7 @@ from pathlib import Path
 
 from kitbase.resize import TARGET_RESIZES
 from kittiprep.io.layout import VELODYNE_FILTERED, SynthRoot, depth_maps
-from kittiprep.lidar_maps import ProjectionSpec
+from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
 from pipelines.ablation_curve import curve_figure, curve_table, order_settles, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
 from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, per_seed_table
@@ -70,7 +70,7 @@ from pipelines.steps import (
 )
 
 REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames
-FILTER = ProjectionSpec(occlusion_method="scan")  # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
+FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)  # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
 
 
 def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:

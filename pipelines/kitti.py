@@ -93,9 +93,9 @@ def train_options(args: argparse.Namespace) -> dict:
 
 def _stages_needed(source: str) -> tuple[str, ...]:
     """The ``kittiprep inspect`` stages the training split's frames go through for ``source``."""
-    src = TargetSource(source)
-    return ("project", *(("audit-occlusions",) if src.audited else ()), *(("cache annotated",) if src.needs_annotated else ()),
-            *(("cache raw",) if src.uses_lidar else ()))
+    from kittiprep.inventory.report import cache_stages
+
+    return ("project", *(("audit-occlusions",) if TargetSource(source).audited else ()), *cache_stages(source))
 
 
 def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None,
@@ -110,7 +110,7 @@ def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path
             hold fewer samples than one batch (in one line naming the split and why).
         KittiFormatError: a root or a split file does not exist or is malformed.
     """
-    from kittiprep.inventory.report import stage_use
+    from kittiprep.inventory.report import cache_frames, stage_use
     from kittiprep.inventory.scan import scan_root
     from kittiprep.io.splits import read_split
     from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
@@ -127,7 +127,7 @@ def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path
                 why = ", ".join(f"{k} {v}" for k, v in use.reasons.items())
                 hint = f"; {NO_PACKET_HINT}" if NO_PACKET in use.reasons else ""
                 raise ValueError(f"{split}: {use.stage} can use none of its {len(frames)} frames (not: {why}{hint})")
-    cached = min(counts[s] for s in _stages_needed(source) if s.startswith("cache"))
+    cached = cache_frames(inv, list(read_split(train_split).frames), source)
     if cached < batch_size:
         raise ValueError(f"{train_split}: the training cache would hold {cached} samples, fewer than one batch of {batch_size} "
                          f"(give a smaller --batch-size)")

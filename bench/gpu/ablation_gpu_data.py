@@ -34,6 +34,7 @@ import h5py
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+from kitbase.resize import TARGET_RESIZES  # noqa: E402
 from kittiprep.cache.file import create_file, open_cache  # noqa: E402
 from pipelines import ablation  # noqa: E402
 from pipelines.ablation_rows import STUDIES  # noqa: E402
@@ -126,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reuse", type=Path, default=None, help="a CPU ablation's --out: reuse its synth, projection and audit")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--study", choices=list(STUDIES), default="paper", help="the rows to carry caches for (python -m pipelines ablation --study)")
-    p.add_argument("--target-resize", choices=("zbuffer", "nearest"), default=None,
+    p.add_argument("--target-resize", choices=TARGET_RESIZES, default=None,
                    help="every row's targets by this rule (python -m pipelines ablation --target-resize); default: each recipe's")
     # The world: the CPU ablation's defaults (python -m pipelines ablation); change them together.
     p.add_argument("--train-drives", type=int, default=3)

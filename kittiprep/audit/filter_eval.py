@@ -19,6 +19,7 @@ from kittiprep.audit.labels import annotated_pixel_truth, load_visibility, preci
 from kittiprep.calibration import Calibration
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import DepthMaps, truth_depth_path
+from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL
 from kittiprep.lidar_maps import SweepMotion, project_frame
 from kittiprep.raw_drive import open_drive
 
@@ -59,7 +60,7 @@ def synthetic_maps(drive: Path, truth: Path, frames: Iterable[int], cams: Iterab
     inputs, _ = open_drive(drive, tuple(cams), True)
     out = []
     for frame in frames:
-        scan, motion = inputs.scan(frame), inputs.motion(frame, "forward")
+        scan, motion = inputs.scan(frame), inputs.motion(frame, DEFAULT_VELOCITY_MODEL)
         for cam in cams:
             depth, occluded = synthetic_pixel_truth(scan, load_visibility(truth, frame, cam), inputs.calib, cam, motion)
             true_depth = read_depth_png(truth_depth_path(truth.parent, truth.name, cam, frame), inputs.calib.image_size)
@@ -73,7 +74,7 @@ def synthetic_maps(drive: Path, truth: Path, frames: Iterable[int], cams: Iterab
 def real_maps(drive: Path, annotated: Path, frame: int, cams: Iterable[int] = (2, 3), threshold: float = 0.05) -> list[LabelledMap]:
     """Deskewed raw maps of a real frame, labelled by its annotated maps (scored on the overlap)."""
     inputs, deskew = open_drive(drive, tuple(cams), None)
-    motion = inputs.motion(frame, "forward") if deskew else None
+    motion = inputs.motion(frame, DEFAULT_VELOCITY_MODEL) if deskew else None
     scan = inputs.scan(frame)
     maps = project_frame(scan, inputs.calib, tuple(cams), motion)
     out = []

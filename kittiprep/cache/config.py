@@ -10,7 +10,7 @@ from kitbase.resize import TARGET_RESIZES
 from kittiprep import agreement
 from kittiprep.cache.source import SOURCES, TargetSource
 from kittiprep.io.layout import AUTO, IMAGE_EXTS
-from kittiprep.lidar_maps import MIN_DEPTH, ProjectionSpec
+from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, MIN_DEPTH, ProjectionSpec
 
 __all__ = ["CacheConfig", "MAX_SIDE", "MIN_DEPTH", "SOURCES"]
 
@@ -88,7 +88,7 @@ class CacheConfig:
         if source.needs_annotated and self.annotated is None:
             raise ValueError(f"source '{source}' needs the annotated maps' root (--annotated ANNOT_ROOT)")
         if source.filtered and self.projection.occlusion_method is None:
-            object.__setattr__(self, "projection", replace(self.projection, occlusion_method="scan"))
+            object.__setattr__(self, "projection", replace(self.projection, occlusion_method=DEFAULT_OCCLUSION_METHOD))
         if not source.filtered and self.projection.occlusion_method is not None:
             raise ValueError(f"occlusion_method: only the 'filtered' source filters its maps, got source {source.name!r}")
         if self.flags and not source.audited:

@@ -50,6 +50,10 @@ def run_verify(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from kitbase.resize import TARGET_RESIZES
+    from kittiprep.cache.source import SOURCES
+    from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, OCCLUSION_METHODS
+
     p = sub.add_parser("cache", help="build the HDF5 cache of stereo images and inverse-depth targets the trainer reads")
     p.add_argument("--raw", required=True, help="KITTI raw root (RAW/<date>/<date>_drive_<NNNN>_sync, calibration in RAW/<date>)")
     p.add_argument("--out", required=True, help="cache file to write, e.g. data.h5 (its folder is created if missing)")
@@ -57,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--split", help="split file: monodepth2 lines '<date>/<drive> <frame> <l|r>' or SemiDepth's 4-column lists")
     g.add_argument("--drives", nargs="+", metavar="DRIVE", help="drive names (2011_09_26_drive_0001_sync); default: all under --raw")
-    p.add_argument("--source", choices=["annotated", "raw", "filtered", "audited"], default="annotated",
+    p.add_argument("--source", choices=SOURCES, default="annotated",
                    help="targets: KITTI's annotated maps (default), projected raw LiDAR, raw minus the occlusion filter's points, "
                         "or raw minus the audit's 'farther' pixels (the annotated frames)")
     p.add_argument("--projected", metavar="ROOT",
@@ -65,11 +69,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "KITTI's data_depth_velodyne) instead of projecting the scans")
     p.add_argument("--flags", nargs="+", metavar="ROOT",
                    help="--source audited: `audit-occlusions` outputs with <drive>/proj_depth/occlusion_flags (default: audit on the fly)")
-    p.add_argument("--occlusion-method", choices=["scan", "window"], default="scan",
+    p.add_argument("--occlusion-method", choices=OCCLUSION_METHODS, default=DEFAULT_OCCLUSION_METHOD,
                    help="filter of --source filtered: rays against the scan's surface (default, as `project --filter-occlusions`) or the map-only window")
     p.add_argument("--height", type=positive_int, default=256)
     p.add_argument("--width", type=positive_int, default=512)
-    p.add_argument("--target-resize", choices=["zbuffer", "nearest"], default=None,
+    p.add_argument("--target-resize", choices=TARGET_RESIZES, default=None,
                    help="sparse maps to cache size: keep every point, nearest per pixel (zbuffer, the default), or "
                         "nearest-neighbour sampling as the released SemiDepth code (nearest: the source's density)")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")

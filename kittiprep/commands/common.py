@@ -14,11 +14,13 @@ def positive_int(text: str) -> int:
 
 def add_projection_options(p: argparse.ArgumentParser, filter_option: bool) -> None:
     """The options of :class:`kittiprep.lidar_maps.ProjectionSpec` (motion compensation, velocity model)."""
+    from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL, VELOCITY_MODELS
+
     g = p.add_mutually_exclusive_group()
     g.add_argument("--deskew", dest="deskew", action="store_true", default=None,
                    help="motion-compensate the scans (default where OXTS exists; with --projected: as the maps' meta.json says)")
     g.add_argument("--no-deskew", dest="deskew", action="store_false")
-    p.add_argument("--velocity-model", choices=["forward", "full"], default="forward",
+    p.add_argument("--velocity-model", choices=VELOCITY_MODELS, default=DEFAULT_VELOCITY_MODEL,
                    help="forward: OXTS vf + yaw rate (default, best on the official maps); full: also vl, vu")
     if filter_option:
         p.add_argument("--filter-occlusions", action="store_true",

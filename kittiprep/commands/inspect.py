@@ -15,7 +15,7 @@ def resolution(text: str) -> tuple[int, int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kittiprep.inventory.report import all_frames, cache_disk, render, stage_use, to_json
+    from kittiprep.inventory.report import all_frames, cache_disk, cache_frames, render, stage_use, to_json
     from kittiprep.inventory.scan import scan_root
     from kittiprep.io.splits import read_split
 
@@ -24,14 +24,14 @@ def run(args: argparse.Namespace) -> int:
     frames = list(split.frames) if split else all_frames(inv)
     uses = stage_use(inv, frames)
     source = args.source or ("annotated" if args.annotated else "raw")
-    used = {u.stage: u.usable for u in uses}[f"cache {'annotated' if source == 'annotated' else 'raw'}"]
-    disk = cache_disk(used, *args.resolution, source)
+    disk = cache_disk(cache_frames(inv, frames, source), *args.resolution, source)
     print(json.dumps(to_json(inv, split, uses, disk), indent=1) if args.json else render(inv, split, uses, disk))
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     from kittiprep.cache.config import CacheConfig
+    from kittiprep.cache.source import SOURCES
     from kittiprep.commands.common import add_image_ext_option
 
     default = (CacheConfig.__dataclass_fields__["height"].default, CacheConfig.__dataclass_fields__["width"].default)
@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", help="count the frames of this split file each stage can use (default: every frame)")
     p.add_argument("--resolution", type=resolution, default=default, metavar="HxW",
                    help=f"cache resolution for the disk estimate (default {default[0]}x{default[1]}, as `kittiprep cache`)")
-    p.add_argument("--source", choices=["annotated", "raw"], default=None,
+    p.add_argument("--source", choices=SOURCES, default=None,
                    help="cache source of the disk estimate (default: annotated with --annotated, else raw)")
     p.add_argument("--all-headers", action="store_true", help="read every image's header (default: first and last per camera)")
     add_image_ext_option(p)

@@ -11,7 +11,9 @@ def run(args: argparse.Namespace) -> int:
     from kittiprep.project.config import ProjectConfig
     from kittiprep.project.run import run_projection
 
-    spec = projection_spec(args, "scan" if args.filter_occlusions else None)
+    from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD
+
+    spec = projection_spec(args, DEFAULT_OCCLUSION_METHOD if args.filter_occlusions else None)
     cfg = ProjectConfig(drive=args.drive, out=args.out, cams=tuple(args.cams), projection=spec, jobs=args.jobs, format=args.format,
                         overwrite=args.overwrite, skip_bad=args.skip_bad, image_ext=args.image_ext)
     summary = run_projection(cfg, progress=not args.quiet)
@@ -20,6 +22,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from kittiprep.project.config import FORMATS
+
     p = sub.add_parser("project", help="project Velodyne scans into the rectified cameras (KITTI velodyne_raw maps)")
     p.add_argument("--drive", required=True, help="RAW/<date>/<date>_drive_<NNNN>_sync")
     p.add_argument("--out", required=True, help="output root, created if missing (gets <drive>/proj_depth/velodyne_raw/image_0X/)")
@@ -27,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_projection_options(p, filter_option=True)
     add_image_ext_option(p)
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
-    p.add_argument("--format", choices=["png", "npz"], default="png")
+    p.add_argument("--format", choices=FORMATS, default="png", help="png: uint16, depth x 256 (KITTI's); npz: float32")
     p.add_argument("--overwrite", action="store_true", help="redo frames whose outputs exist")
     p.add_argument("--skip-bad", action="store_true", help="record malformed frames in the summary and go on (missing inputs are always skipped and listed)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -18,6 +18,7 @@ from kittiprep.io.oxts import OxtsPacket
 # points farther than this outside the cameras' view are dropped before it.
 MAX_DESKEW_SHIFT = 3.0
 VELOCITY_MODELS = ("forward", "full")
+DEFAULT_VELOCITY_MODEL = "forward"  # the closer to the official maps (bench/results/projection.md)
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ def near_view(points: np.ndarray, calib: Calibration, cams: Iterable[int], margi
 
 
 def sweep_motion(
-    packet: OxtsPacket, t_start: float, t_end: float, t_ref: float, model: str = "forward", T_velo_imu: np.ndarray | None = None
+    packet: OxtsPacket, t_start: float, t_end: float, t_ref: float, model: str = DEFAULT_VELOCITY_MODEL, T_velo_imu: np.ndarray | None = None
 ) -> SweepMotion:
     """Motion of a sweep from its OXTS packet.
 

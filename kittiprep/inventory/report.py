@@ -8,6 +8,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 from kittiprep.cache.schema import MEASURED_TARGET_FRACTION, sample_bytes
+from kittiprep.cache.source import TargetSource
 from kittiprep.inventory.scan import DriveFacts, Inventory
 from kittiprep.io.layout import COLOR_CAMS
 from kittiprep.io.splits import FrameRef, Split
@@ -63,6 +64,23 @@ def stage_use(inv: Inventory, frames: list[FrameRef]) -> list[StageUse]:
     return out
 
 
+def cache_stages(source: str) -> tuple[str, ...]:
+    """The stages of :data:`STAGES` whose inputs a cache of ``source`` reads: ``cache annotated``
+    (the annotated maps: ``annotated``, ``audited``) and ``cache raw`` (the LiDAR: ``raw``,
+    ``filtered``, ``audited``)."""
+    src = TargetSource(source)
+    return (*(("cache annotated",) if src.needs_annotated else ()), *(("cache raw",) if src.uses_lidar else ()))
+
+
+def cache_frames(inv: Inventory, frames: list[FrameRef], source: str) -> int:
+    """How many of ``frames`` a cache of ``source`` can hold: those every one of its
+    :func:`cache_stages` can use (``audited``: a scan or projected map and an annotated map)."""
+    stages = cache_stages(source)
+    if "cache annotated" in stages and inv.annotated_root is None:
+        raise ValueError(f"source {source!r} reads the annotated maps: give their root (--annotated)")
+    return sum(not any(_lacks(inv.drives.get(ref.drive), ref.frame, s, inv) for s in stages) for ref in frames)
+
+
 def all_frames(inv: Inventory) -> list[FrameRef]:
     """Every frame of every drive, as a split would name them."""
     return [FrameRef(f.date, f.name, k) for f in inv.drives.values() for k in sorted(f.frames)]
@@ -70,8 +88,10 @@ def all_frames(inv: Inventory) -> list[FrameRef]:
 
 def cache_disk(n_samples: int, height: int, width: int, source: str) -> dict:
     """Bytes of a cache of ``n_samples`` at ``height x width``: estimated at the measured target
-    density of ``source`` (annotated or raw LiDAR), and the bound with every pixel a target."""
-    fraction = MEASURED_TARGET_FRACTION["annotated" if source == "annotated" else "raw"]
+    density of ``source`` (the annotated maps'; raw LiDAR's for the LiDAR sources, which is
+    high by the few percent ``filtered`` and ``audited`` drop), and the bound with every pixel a
+    target."""
+    fraction = MEASURED_TARGET_FRACTION["raw" if TargetSource(source).uses_lidar else "annotated"]
     per = sample_bytes(height, width, fraction * height * width)
     bound = sample_bytes(height, width, height * width)
     return {"samples": n_samples, "height": height, "width": width, "source": source, "bytes_per_sample": round(per),

@@ -18,7 +18,9 @@ import sys
 from dataclasses import fields, replace
 from pathlib import Path
 
+from semidepth.device import DEVICES
 from semidepth.losses.recipes import CENSUS, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
+from semidepth.losses.total import MODES
 from semidepth.models.depth_net import ENCODER_NAMES
 from semidepth.train.continuation import extended
 from semidepth.train.config import PAPER_EPOCHS, RUNTIME_FIELDS, AugmentConfig, TrainConfig
@@ -201,7 +203,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--height", type=_positive_int, default=_S, help="training height (default: the cache's)")
     p.add_argument("--width", type=_positive_int, default=_S, help="training width (default: the cache's)")
     p.add_argument("--lr", type=float, default=_S, help=f"initial learning rate (default {d['lr']})")
-    p.add_argument("--mode", choices=("semi", "unsupervised", "supervised"), default=_S,
+    p.add_argument("--mode", choices=MODES, default=_S,
                    help="loss terms: all (semi, default), no LiDAR (unsupervised), LiDAR + smoothness (supervised)")
     p.add_argument("--no-lr", action="store_true", default=_S, help="drop the left-right consistency term (l2 = 0)")
     _recipe_options(p)
@@ -221,7 +223,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"steps between TensorBoard scalars (default {d['log_every']})")
     p.add_argument("--image-every", type=_positive_int, default=_S,
                    help=f"steps between TensorBoard images (default {d['image_every']})")
-    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=_S, help="default auto: CUDA when present")
+    p.add_argument("--device", choices=DEVICES, default=_S, help="default auto: CUDA when present")
     p.add_argument("--no-augment", action="store_true", default=_S, help="no flip / gamma / brightness / colour")
     p.add_argument("--quiet", action="store_true", default=_S, help="no progress bar")
     p.add_argument("--verify", action="store_true",

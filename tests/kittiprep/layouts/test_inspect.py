@@ -77,6 +77,22 @@ def test_inspect_reports_every_planted_gap(planted, capsys):
     assert doc["cache_disk"]["samples"] == 6 and doc["cache_disk"]["height"] == 256  # the cache's default resolution
 
 
+def test_inspect_disk_of_every_source(planted, capsys):
+    """Each source's cache holds the frames all the stages it reads can use, at its density."""
+    raw, annotated, split, _ = planted
+    samples = {}
+    for source in ("annotated", "raw", "filtered", "audited"):
+        assert main(["inspect", str(raw), "--annotated", str(annotated), "--split", str(split), "--source", source, "--json"]) == 0
+        disk = json.loads(capsys.readouterr().out)["cache_disk"]
+        samples[source] = disk["samples"]
+        fraction = (340 if source == "annotated" else 130) * 1024 / 8 / (256 * 512)
+        assert disk["source"] == source and disk["target_fraction"] == round(fraction, 4)
+    # audited needs an annotated map (6 frames) and a scan: the annotated frame without one is out
+    assert samples == {"annotated": 6, "raw": 10, "filtered": 10, "audited": 5}
+    assert main(["inspect", str(raw), "--split", str(split), "--source", "audited"]) == 2
+    assert "source 'audited' reads the annotated maps: give their root (--annotated)" in capsys.readouterr().err
+
+
 def test_inspect_all_headers_and_errors(planted, tmp_path, capsys):
     raw, annotated, split, drives = planted
     bad = drives[PNG].image(3, 4)
