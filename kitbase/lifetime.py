@@ -15,6 +15,10 @@ Either way a parent that died before the call is caught by comparing ``os.getppi
 with the pid the parent passed. Once the workers are gone, loky's and Python's resource
 trackers read end-of-file on their pipe and exit by themselves (measured in
 ``bench/results/reliability.md``).
+
+The processes ``torchrun`` starts are detached (setsid) and have no parent-death signal:
+:func:`follow_launcher` binds them to it, first thing in ``semidepth`` (before torch is
+imported), and ends at once a process whose torchrun died before that call.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+import pathlib
 import signal
 import sys
 import threading
@@ -31,6 +36,9 @@ from dataclasses import dataclass
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 POLL_SECONDS = 0.5  # the fallback watcher's period: how late it notices
+LAUNCHER_ENV = "TORCHELASTIC_RUN_ID"  # set by torchrun in every process it starts
+INIT_PID = 1  # where an orphan goes (without a subreaper)
+_following: list[int] = []  # the launcher this process follows, once bound
 
 
 def _set_pdeathsig(sig: int) -> bool:
@@ -102,3 +110,44 @@ class WorkerStart:
         die_with_parent(self.parent, self.sig)
         if self.then is not None:
             self.then(*args)
+
+
+def _is_launcher(pid: int) -> bool:
+    """Whether process ``pid`` runs torchrun (Linux: its command line; elsewhere assumed)."""
+    try:
+        words = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return True  # nothing to read it from: trust the parent
+    return any(w.endswith(b"torchrun") or w in (b"torch.distributed.run", b"torch.distributed.launch") for w in words)
+
+
+def follow_launcher(sig: int = signal.SIGTERM) -> bool:
+    """In a process ``torchrun`` started (:data:`LAUNCHER_ENV` set): end with ``sig`` when
+    torchrun ends, however it ends.
+
+    torchrun starts its processes detached (setsid), without a parent-death signal, so a
+    ``kill -9`` of torchrun (the OOM killer, a lost terminal) would leave them training with
+    nobody to collect them. SIGTERM is what a scheduler sends: each process finishes its step,
+    rank 0 checkpoints, all stop after the same step (:mod:`semidepth.train.interrupt`). A
+    torchrun that died before this call has left the process to init (pid 1, when it is not
+    torchrun itself, as in a container): the process ends now. Under a subreaper (``tini
+    -s``, ``systemd --user``) an orphan is the subreaper's child, which cannot be told from a
+    launcher; call this first thing to make that window short (``semidepth.cli`` does).
+    Binding twice is binding once.
+
+    Args:
+        sig: the signal to end with.
+
+    Returns:
+        Whether this process was started by torchrun (and is now bound to it).
+    """
+    if LAUNCHER_ENV not in os.environ:
+        return False
+    parent = os.getppid()
+    if _following:
+        return True
+    if parent == INIT_PID and not _is_launcher(parent):
+        _end(sig)
+    die_with_parent(parent, sig)
+    _following.append(parent)
+    return True

@@ -8,6 +8,7 @@ import sys
 
 from kitbase.console import BAD_INPUT, USER_ERRORS, error_line, run_command
 from kitbase.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
+from kitbase.lifetime import follow_launcher
 from semidepth import __version__
 from semidepth.commands import COMMAND_MODULES
 
@@ -37,6 +38,7 @@ def worker_error(exc: BaseException) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    follow_launcher()  # under torchrun: end with it, bound before the seconds of importing torch
     return run_command(lambda: _main(argv))
 
 

@@ -12,14 +12,13 @@ the helpers are no-ops.
 from __future__ import annotations
 
 import os
-import signal
 from dataclasses import dataclass
 
 import torch
 import torch.distributed as dist
 from torch import Tensor, nn
 
-from kitbase.lifetime import die_with_parent
+from kitbase.lifetime import follow_launcher
 
 
 @dataclass(frozen=True)
@@ -63,26 +62,6 @@ def context_from_env() -> DistContext:
     except ValueError as exc:
         raise ValueError(f"RANK / WORLD_SIZE / LOCAL_RANK: expected integers ({exc})") from None
     return DistContext(rank=rank, world_size=world, local_rank=local)
-
-
-LAUNCHER_ENV = "TORCHELASTIC_RUN_ID"  # set by torchrun in every process it starts
-
-
-def follow_launcher() -> bool:
-    """In a process ``torchrun`` started: end with SIGTERM when torchrun ends, however it ends.
-
-    torchrun starts its processes detached (setsid), without a parent-death signal,
-    so a ``kill -9`` of torchrun (the OOM killer, a lost terminal) would leave them training
-    with nobody to collect them. SIGTERM is what a scheduler sends: each process finishes its
-    step, rank 0 checkpoints, all stop after the same step (:mod:`semidepth.train.interrupt`).
-
-    Returns:
-        Whether this process was started by torchrun (and is now bound to it).
-    """
-    if LAUNCHER_ENV not in os.environ:
-        return False
-    die_with_parent(os.getppid(), signal.SIGTERM)
-    return True
 
 
 def init_distributed(device: torch.device, ctx: DistContext | None = None, init_method: str = "env://") -> DistContext:

@@ -1,4 +1,5 @@
-"""die_with_parent: a process ends with its parent, by the parent-death signal or by the watcher."""
+"""die_with_parent: a process ends with its parent, by the parent-death signal or by the watcher;
+follow_launcher: a process torchrun started ends with it, even when torchrun died first."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ import time
 
 import pytest
 
-from kitbase.lifetime import die_with_parent
+import kitbase.lifetime as lifetime
+from kitbase.lifetime import LAUNCHER_ENV, die_with_parent, follow_launcher
 from tests.faults import processes
 
 # A parent that starts a child bound to it, prints the child's pid, and sleeps until killed.
@@ -64,3 +66,65 @@ def test_bad_parent_and_the_worker_start_calls_the_pools_own():
     done = subprocess.run([sys.executable, "-c", "import os; from kitbase.lifetime import WorkerStart; WorkerStart(os.getppid(), print)(3)"],
                           capture_output=True, text=True, timeout=60)
     assert (done.returncode, done.stdout) == (0, "3\n"), done.stderr
+
+
+# A launcher that starts a grandchild and exits at once: the grandchild calls follow_launcher
+# only once it is an orphan, as a process does whose torchrun was killed while it started.
+LAUNCHER = textwrap.dedent("""
+    import subprocess, sys
+    subprocess.Popen([sys.executable, "-c", sys.argv[1], *sys.argv[2:]])
+""")
+LATE = textwrap.dedent("""
+    import os, sys, time
+    folder = sys.argv[1]
+    open(os.path.join(folder, "pid"), "w").write(str(os.getpid()))
+    while not os.path.exists(os.path.join(folder, "launcher_gone")):
+        time.sleep(0.02)
+    open(os.path.join(folder, "ppid"), "w").write(str(os.getppid()))
+    from kitbase.lifetime import follow_launcher
+    follow_launcher()
+    open(os.path.join(folder, "alive"), "w").write("alive")
+    time.sleep(600)
+""")
+
+
+def test_a_process_whose_launcher_died_before_it_followed_ends_at_once(tmp_path):
+    launcher = subprocess.run([sys.executable, "-c", LAUNCHER, LATE, str(tmp_path)], env={**os.environ, LAUNCHER_ENV: "run"},
+                              timeout=60, start_new_session=True)
+    assert launcher.returncode == 0
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "pid").is_file() or not (tmp_path / "pid").read_text():
+        assert time.monotonic() < deadline, "the grandchild did not start"
+        time.sleep(0.02)
+    pid = int((tmp_path / "pid").read_text())
+    (tmp_path / "launcher_gone").touch()
+    left = processes.wait_gone([pid], 30)
+    ppid = (tmp_path / "ppid").read_text() if (tmp_path / "ppid").is_file() else ""
+    if left:
+        os.kill(pid, signal.SIGKILL)
+    if ppid and int(ppid) != lifetime.INIT_PID:
+        pytest.skip(f"orphans here go to a subreaper (pid {ppid}), which follow_launcher cannot tell from a launcher")
+    assert not left, "the orphan of a dead launcher kept running"
+    assert not (tmp_path / "alive").exists()
+
+
+def test_follow_launcher_binds_once_and_only_under_a_launcher(monkeypatch):
+    bound, ended = [], []
+    monkeypatch.setattr(lifetime, "die_with_parent", lambda parent, sig: bound.append((parent, sig)))
+    monkeypatch.setattr(lifetime, "_end", lambda sig: ended.append(sig))
+    monkeypatch.setattr(lifetime, "_following", [])
+    monkeypatch.delenv(LAUNCHER_ENV, raising=False)
+    assert follow_launcher() is False and bound == []
+    monkeypatch.setenv(LAUNCHER_ENV, "run")
+    assert follow_launcher() is True and follow_launcher() is True
+    assert bound == [(os.getppid(), signal.SIGTERM)] and ended == []  # once, to the live parent
+    # Parent pid 1: torchrun itself (a container's first process) is followed; anything else means it died.
+    for launcher, want_end in ((True, []), (False, [signal.SIGTERM])):
+        monkeypatch.setattr(lifetime, "_following", [])
+        monkeypatch.setattr(lifetime.os, "getppid", lambda: 1)
+        monkeypatch.setattr(lifetime, "_is_launcher", lambda pid, launcher=launcher: launcher)
+        ended.clear()
+        follow_launcher()
+        assert ended == want_end
+    monkeypatch.undo()
+    assert lifetime._is_launcher(os.getpid()) is False  # pytest is not torchrun
