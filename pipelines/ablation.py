@@ -59,7 +59,7 @@ from pathlib import Path
 from kitbase.resize import TARGET_RESIZES
 from kittiprep.io.layout import VELODYNE_FILTERED, SynthRoot, depth_maps
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
-from pipelines.ablation_curve import curve_figure, curve_table, order_settles, read_curve
+from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
 from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, per_seed_table
 from pipelines.report import write_report
@@ -222,11 +222,10 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
         curve_runs.setdefault(name, []).append(read_curve(path))
     if curve_runs:
         figure = curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
-        settle = order_settles(curve_runs)
         sections.append(("Learning curve", (
             f"{', '.join(curve_runs)} trained for {args.curve_steps} steps (seeds {list(args.curve_seeds)}, otherwise the ablation's "
             f"settings), held-out Abs Rel every {args.curve_every} steps (the held-out drives' annotated maps at "
-            f"{args.height}x{args.width}, Garg crop). The row ahead stays the same from step {settle} on.\n\n"
+            f"{args.height}x{args.width}, Garg crop). {order_sentence(curve_runs)}\n\n"
             f"![learning curve]({figure.name})\n\n" + curve_table(curve_runs))))
     at_budget = {name: [read_curve(j) for n, _, _, j in results if n == name] for name in rows}
     sections.append(("Validation during the ablation's runs", "Held-out Abs Rel (annotated maps at the training resolution) at "

@@ -57,14 +57,28 @@ def order_settles(curves: Curves) -> int | None:
     return steps[settle]
 
 
+def _seeds(n: int) -> str:
+    return f"{n} seed{'s' if n != 1 else ''}"
+
+
+def order_sentence(curves: Curves) -> str:
+    """Where the row ahead settles (:func:`order_settles`), or that it has not by the last step."""
+    settle, last = order_settles(curves), common_steps(curves)[-1]
+    if settle < last:
+        return f"The row ahead stays the same from step {settle} on."
+    return f"The row ahead changes up to the last validation (step {last}): the order has not settled."
+
+
 def curve_table(curves: Curves) -> str:
-    """Markdown: step | each row's mean ± std (n seeds) | the row ahead."""
+    """Markdown: step | each row's mean ± std (n seeds; one seed: its value) | the row ahead."""
     steps, mean, std = summary(curves)
     names = list(curves)
-    head = "| step | " + " | ".join(f"{n} ({len(curves[n])} seeds)" for n in names) + " | ahead |\n|---|" + "---|" * (len(names) + 1) + "\n"
+    seeds = {n: len(curves[n]) for n in names}
+    head = ("| step | " + " | ".join(f"{n} ({_seeds(seeds[n])})" for n in names) + " | ahead |\n|---|"
+            + "---|" * (len(names) + 1) + "\n")
     body = ""
     for i, s in enumerate(steps):
-        cells = [f"{mean[n][i]:.4f} ± {std[n][i]:.4f}" for n in names]
+        cells = [f"{mean[n][i]:.4f} ± {std[n][i]:.4f}" if seeds[n] > 1 else f"{mean[n][i]:.4f}" for n in names]
         ahead = names[int(np.argmin([mean[n][i] for n in names]))]
         body += f"| {s} | " + " | ".join(cells) + f" | {ahead} |\n"
     return head + body
@@ -80,7 +94,7 @@ def curve_figure(curves: Curves, out: Path, budget: int | None = None) -> Path:
     steps, mean, std = summary(curves)
     fig, ax = plt.subplots(figsize=(7, 4))
     for name in curves:
-        ax.plot(steps, mean[name], "o-", ms=3, label=f"{name} ({len(curves[name])} seeds)")
+        ax.plot(steps, mean[name], "o-", ms=3, label=f"{name} ({_seeds(len(curves[name]))})")
         if len(curves[name]) > 1:
             ax.fill_between(steps, mean[name] - std[name], mean[name] + std[name], alpha=0.2)
     if budget is not None:

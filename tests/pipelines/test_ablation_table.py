@@ -10,7 +10,7 @@ import pytest
 
 from kitbase.metrics import METRIC_NAMES
 from pipelines.ablation_rows import CLAIMS, ROW, ROWS, STUDIES, Study, run_name, train_options
-from pipelines.ablation_curve import common_steps, curve_table, order_settles, read_curve, summary
+from pipelines.ablation_curve import common_steps, curve_table, order_sentence, order_settles, read_curve, summary
 from pipelines.ablation_table import Claim, claims_table, metrics_table, claim_tests, per_seed_table, q_values, spread, values, welch
 
 
@@ -129,7 +129,12 @@ def test_learning_curve(tmp_path):
     assert math.isnan(std["b"][0])
     # b leads at step 100, a from 200 on.
     assert order_settles(curves) == 200
-    assert "| 100 | 0.3200 ± 0.0283 | 0.2500 ± nan | b |" in curve_table(curves)
+    assert order_sentence(curves) == "The row ahead stays the same from step 200 on."
+    swapped = {"a": curves["a"], "b": [{0: 1.0, 100: 0.25, 200: 0.24, 300: 0.15}]}  # b ahead again at the last step
+    assert order_sentence(swapped) == "The row ahead changes up to the last validation (step 300): the order has not settled."
+    table = curve_table(curves)
+    assert "| step | a (2 seeds) | b (1 seed) | ahead |" in table
+    assert "| 100 | 0.3200 ± 0.0283 | 0.2500 | b |" in table  # one seed: its value, no spread
     (tmp_path / "none").write_text(json.dumps({"step": 0, "total": 1.0}) + "\n")
     with pytest.raises(ValueError, match="no validation line"):
         read_curve(tmp_path / "none")
