@@ -119,15 +119,16 @@ def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path
     if deskew is False:  # frames without an OXTS packet are projected as they are
         inv = replace(inv, drives={k: replace(f, oxts=None) for k, f in inv.drives.items()})
     counts = {}
-    for split, stages in ((train_split, _stages_needed(source)), (test_split, ("evaluate",))):
-        frames = list(read_split(split).frames)
+    train_frames = list(read_split(train_split).frames)
+    for split, frames, stages in ((train_split, train_frames, _stages_needed(source)),
+                                  (test_split, list(read_split(test_split).frames), ("evaluate",))):
         for use in (u for u in stage_use(inv, frames) if u.stage in stages):
             counts[use.stage] = use.usable
             if use.usable == 0:
                 why = ", ".join(f"{k} {v}" for k, v in use.reasons.items())
                 hint = f"; {NO_PACKET_HINT}" if NO_PACKET in use.reasons else ""
                 raise ValueError(f"{split}: {use.stage} can use none of its {len(frames)} frames (not: {why}{hint})")
-    cached = cache_frames(inv, list(read_split(train_split).frames), source)
+    cached = cache_frames(inv, train_frames, source)
     if cached < batch_size:
         raise ValueError(f"{train_split}: the training cache would hold {cached} samples, fewer than one batch of {batch_size} "
                          f"(give a smaller --batch-size)")
