@@ -38,7 +38,7 @@ PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 POLL_SECONDS = 0.5  # the fallback watcher's period: how late it notices
 LAUNCHER_ENV = "TORCHELASTIC_RUN_ID"  # set by torchrun in every process it starts
 INIT_PID = 1  # where an orphan goes (without a subreaper)
-_following: list[int] = []  # the launcher this process follows, once bound
+_followed: int | None = None  # the pid of the launcher this process follows, once bound
 
 
 def _set_pdeathsig(sig: int) -> bool:
@@ -143,11 +143,12 @@ def follow_launcher(sig: int = signal.SIGTERM) -> bool:
     """
     if LAUNCHER_ENV not in os.environ:
         return False
-    parent = os.getppid()
-    if _following:
+    global _followed
+    if _followed is not None:
         return True
+    parent = os.getppid()
     if parent == INIT_PID and not _is_launcher(parent):
         _end(sig)
     die_with_parent(parent, sig)
-    _following.append(parent)
+    _followed = parent
     return True

@@ -112,7 +112,7 @@ def test_follow_launcher_binds_once_and_only_under_a_launcher(monkeypatch):
     bound, ended = [], []
     monkeypatch.setattr(lifetime, "die_with_parent", lambda parent, sig: bound.append((parent, sig)))
     monkeypatch.setattr(lifetime, "_end", lambda sig: ended.append(sig))
-    monkeypatch.setattr(lifetime, "_following", [])
+    monkeypatch.setattr(lifetime, "_followed", None)
     monkeypatch.delenv(LAUNCHER_ENV, raising=False)
     assert follow_launcher() is False and bound == []
     monkeypatch.setenv(LAUNCHER_ENV, "run")
@@ -120,7 +120,7 @@ def test_follow_launcher_binds_once_and_only_under_a_launcher(monkeypatch):
     assert bound == [(os.getppid(), signal.SIGTERM)] and ended == []  # once, to the live parent
     # Parent pid 1: torchrun itself (a container's first process) is followed; anything else means it died.
     for launcher, want_end in ((True, []), (False, [signal.SIGTERM])):
-        monkeypatch.setattr(lifetime, "_following", [])
+        monkeypatch.setattr(lifetime, "_followed", None)
         monkeypatch.setattr(lifetime.os, "getppid", lambda: 1)
         monkeypatch.setattr(lifetime, "_is_launcher", lambda pid, launcher=launcher: launcher)
         ended.clear()
