@@ -8,6 +8,11 @@ height and width:
   rows 0.40810811-0.99189189, columns 0.03594771-0.96405229;
 - Eigen et al. (NIPS 2014): rows 0.3324324-0.91351351, columns 0.0359477-0.96405229.
 
+Which truth pixels count is the protocol's too (:data:`TRUTH_RANGES`): those with truth
+inside the depth range (Monodepth's and monodepth2's ``eigen``, the SemiDepth paper's
+Table 1), or every pixel with truth (monodepth2's ``eigen_benchmark`` on the annotated
+maps, which reach past 80 m; only the prediction is clamped there).
+
 Every part of both packages that scores depth (``semidepth evaluate``, the trainer's
 validation, ``kittiprep audit-occlusions``, ``semidepth predict``'s depth cap) reads them
 from here.
@@ -26,6 +31,9 @@ EIGEN_CROP = (0.3324324, 0.91351351, 0.0359477, 0.96405229)
 CROP_FRACTIONS: dict[str, tuple[float, float, float, float] | None] = {"garg": GARG_CROP, "eigen": EIGEN_CROP, "none": None}
 CROPS = tuple(CROP_FRACTIONS)
 DEFAULT_CROP = "garg"
+# "depth_range": truth in (min, max) is scored; "positive": every pixel with truth > 0.
+TRUTH_RANGES = ("depth_range", "positive")
+DEFAULT_TRUTH_RANGE = "depth_range"
 
 
 def crop_mask(height: int, width: int, crop: str) -> np.ndarray:

@@ -13,16 +13,15 @@ def _path(value: str | None) -> Path | None:
     return Path(value) if value else None
 
 
-def _truth(args: argparse.Namespace):
-    from semidepth.evaluation.truth import FROM_FILE, TruthSpec
+def _protocol(args: argparse.Namespace):
+    """The truth and the pixels scored: ``--protocol``, or the choices one by one."""
+    from semidepth.evaluation.protocols import choose
 
-    if args.gt_depths is not None:
-        if args.ground_truth is not None:
-            raise ValueError("evaluate: --gt-depths is the ground truth; leave out --ground-truth")
-        if args.split is None:
-            raise ValueError("evaluate: --gt-depths holds one map per line of a split file; give that file as --split")
-        return TruthSpec(FROM_FILE, file=Path(args.gt_depths))
-    return TruthSpec(args.ground_truth or "annotated", args.lidar_depth)
+    if args.gt_depths is not None and args.split is None:
+        raise ValueError("evaluate: --gt-depths holds one map per line of a split file; give that file as --split")
+    return choose(args.protocol, gt_file=_path(args.gt_depths), kind=args.ground_truth, lidar_depth=args.lidar_depth,
+                  lidar_pixels=args.lidar_pixels, crop=args.crop, min_depth=args.min_depth, max_depth=args.max_depth,
+                  truth_range=args.truth_range)
 
 
 def _scaling(args: argparse.Namespace):
@@ -43,11 +42,9 @@ def _scaling(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from kittiprep.io.splits import read_split
-    from semidepth.evaluation.evaluate import EvalSettings
     from semidepth.evaluation.run import evaluate_checkpoint, evaluate_prediction_file, items_from_cache, items_from_split, line_items
 
-    settings = EvalSettings(crop=args.crop, min_depth=args.min_depth, max_depth=args.max_depth)
-    gt, scaling = _truth(args), _scaling(args)
+    (gt, settings), scaling = _protocol(args), _scaling(args)
     if (args.checkpoint is None) == (args.predictions is None):
         raise ValueError("evaluate: give --checkpoint (a network) or --predictions (another method's .npy), one of them")
     if args.verify and args.cache is None:
@@ -92,12 +89,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from kitbase.protocol import CROPS, DEFAULT_CROP, MAX_DEPTH_M, MIN_DEPTH_M
+    from kitbase.protocol import CROPS, DEFAULT_CROP, MAX_DEPTH_M, MIN_DEPTH_M, TRUTH_RANGES
     from kittiprep.commands.common import add_image_ext_option
-    from kittiprep.geometry.lidar_truth import LIDAR_DEPTHS
+    from kittiprep.geometry.lidar_truth import LIDAR_DEPTHS, LIDAR_PIXELS
     from semidepth.commands.predict import add_model_options, add_post_process_option
     from semidepth.evaluation.evaluate import SCALINGS
     from semidepth.evaluation.field_files import PREDICTION_KINDS
+    from semidepth.evaluation.protocols import DEFAULT_PROTOCOL, PROTOCOLS
     from semidepth.evaluation.truth import GROUND_TRUTHS
 
     p = sub.add_parser("evaluate", help="score a trained network (or another method's predictions) on the Eigen split or a cache")
@@ -117,21 +115,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     frames.add_argument("--cache", default=None, help="test cache (kittiprep cache); roots from its provenance")
     frames.add_argument("--raw", default=None, help="KITTI raw root")
     add_image_ext_option(frames)
+    protocol = p.add_argument_group(
+        "protocol", "a named protocol fixes the truth and the pixels scored; without one, each choice below defaults to "
+                    f"{DEFAULT_PROTOCOL}'s. A choice that contradicts the protocol named is refused")
+    protocol.add_argument("--protocol", choices=tuple(PROTOCOLS), default=None,
+                          help="; ".join(f"{name}: {p.whose}" for name, p in PROTOCOLS.items())
+                               + f" (default: the choices given, else {DEFAULT_PROTOCOL})")
+    protocol.add_argument("--crop", choices=CROPS, default=None, help=f"(default {DEFAULT_CROP})")
+    protocol.add_argument("--min-depth", type=float, default=None,
+                          help=f"depth range, metres: predictions are clamped to it (default {MIN_DEPTH_M:g})")
+    protocol.add_argument("--max-depth", type=float, default=None, help=f"(default {MAX_DEPTH_M:g})")
+    protocol.add_argument("--truth-range", choices=TRUTH_RANGES, default=None,
+                          help="depth_range: truth within the depth range is scored (default); positive: every pixel with truth")
     truth = p.add_argument_group("ground truth")
     truth.add_argument("--ground-truth", choices=GROUND_TRUTHS, default=None,
-                       help="annotated maps (default; monodepth2's eigen_benchmark, the paper's Table 1) or raw LiDAR "
-                            "(monodepth2's eigen: the scan in the image's camera, no motion compensation, nearest point)")
-    truth.add_argument("--lidar-depth", choices=LIDAR_DEPTHS, default="velodyne_x",
+                       help="annotated maps (default) or raw LiDAR (the scan in the image's camera, no motion compensation, "
+                            "nearest point)")
+    truth.add_argument("--lidar-depth", choices=LIDAR_DEPTHS, default=None,
                        help="with --ground-truth lidar: the point's forward distance in the Velodyne frame (monodepth2's, "
                             "default) or its camera z (what kittiprep project writes)")
+    truth.add_argument("--lidar-pixels", choices=LIDAR_PIXELS, default=None,
+                       help="with --ground-truth lidar: the nearest pixel centre (default) or monodepth2's export_gt_depth.py "
+                            "(one pixel up-left; --protocol eigen uses it)")
     truth.add_argument("--annotated", default=None, help="annotated depth root ({train,val}/<drive>/proj_depth/groundtruth)")
     truth.add_argument("--gt-depths", default=None, metavar="FILE.npz",
-                       help="monodepth2's exported truth (export_gt_depth.py): one map per line of --split, in its order")
+                       help="monodepth2's exported truth (export_gt_depth.py): one map per line of --split, in its order; "
+                            "give the --protocol it was exported for")
     truth.add_argument("--truth", default=None, help="synthetic world only: truth root with <drive>/depth/image_02 (dense truth)")
-    protocol = p.add_argument_group("protocol")
-    protocol.add_argument("--crop", choices=CROPS, default=DEFAULT_CROP)
-    protocol.add_argument("--min-depth", type=float, default=MIN_DEPTH_M, help=f"scored depth range, metres (default {MIN_DEPTH_M:g})")
-    protocol.add_argument("--max-depth", type=float, default=MAX_DEPTH_M, help=f"(default {MAX_DEPTH_M:g})")
     add_model_options(p)
     add_post_process_option(p)
     p.add_argument("--save-predictions", default=None, metavar="FILE.npy",

@@ -8,26 +8,39 @@ from dataclasses import dataclass
 import numpy as np
 
 from kitbase.metrics import METRIC_NAMES, DepthMetrics, depth_metrics
-from kitbase.protocol import CROPS, DEFAULT_CROP, MAX_DEPTH_M, MIN_DEPTH_M, check_depth_range, crop_mask
+from kitbase.protocol import CROPS, DEFAULT_CROP, DEFAULT_TRUTH_RANGE, MAX_DEPTH_M, MIN_DEPTH_M, TRUTH_RANGES, check_depth_range, crop_mask
 
 __all__ = ["CROPS", "SCALINGS", "EvalSettings", "Scaling", "beyond_lidar_region", "crop_mask", "evaluate_image", "evaluate_scaled",
            "format_table", "scored_mask", "scored_pixels"]
 
+# The SemiDepth paper's Table 1 (semi-supervised, 652 Eigen test frames, annotated maps, Garg crop, 80 m).
 PAPER_TABLE1 = {"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}
 
 
 @dataclass(frozen=True)
 class EvalSettings:
-    """The protocol: crop, depth range (the paper: Garg crop, 80 m cap; :mod:`kitbase.protocol`)."""
+    """The protocol's pixels: crop, depth range, which truth counts (the paper: Garg crop, truth
+    within 1e-3..80 m; :mod:`kitbase.protocol`). Predictions are clamped to the depth range
+    whatever ``truth_range`` says; ``positive`` scores every pixel with truth (monodepth2's
+    ``eigen_benchmark``), ``depth_range`` only truth inside the range."""
 
     crop: str = DEFAULT_CROP
     min_depth: float = MIN_DEPTH_M
     max_depth: float = MAX_DEPTH_M
+    truth_range: str = DEFAULT_TRUTH_RANGE
 
     def __post_init__(self) -> None:
         if self.crop not in CROPS:
             raise ValueError(f"crop: expected one of {CROPS}, got {self.crop!r}")
+        if self.truth_range not in TRUTH_RANGES:
+            raise ValueError(f"truth range: expected one of {TRUTH_RANGES}, got {self.truth_range!r}")
         check_depth_range(self.min_depth, self.max_depth)
+
+    def truth_words(self) -> str:
+        """Which truth is scored, in a few words."""
+        if self.truth_range == "positive":
+            return "every pixel with truth"
+        return f"truth within {self.min_depth:g}-{self.max_depth:g} m"
 
 
 def scored_pixels(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -39,8 +52,8 @@ def scored_pixels(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, regi
         region: optional (H, W) bool restricting the pixels further.
 
     Returns:
-        (N,) prediction clamped to ``[min, max]`` and (N,) ``gt``, over the pixels with ``gt``
-        in ``(min, max)`` within the crop (and region), in row-major order.
+        (N,) prediction clamped to ``[min, max]`` and (N,) ``gt``, over :func:`scored_mask`'s
+        pixels, in row-major order.
     """
     if pred.shape != gt.shape:
         raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
@@ -49,8 +62,13 @@ def scored_pixels(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, regi
 
 
 def scored_mask(gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> np.ndarray:
-    """(H, W) bool: the pixels with truth in ``(min, max)`` within the crop (and ``region``)."""
-    mask = (gt > settings.min_depth) & (gt < settings.max_depth) & crop_mask(*gt.shape, settings.crop)
+    """(H, W) bool: the pixels with truth in ``(min, max)`` (``truth_range`` ``positive``: with
+    truth > 0) within the crop (and ``region``)."""
+    if settings.truth_range == "positive":
+        valid = gt > 0
+    else:
+        valid = (gt > settings.min_depth) & (gt < settings.max_depth)
+    mask = valid & crop_mask(*gt.shape, settings.crop)
     return mask & region if region is not None else mask
 
 

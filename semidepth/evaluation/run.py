@@ -20,13 +20,16 @@ from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import AUTO, annotated_maps, truth_depth_path
 from kittiprep.io.splits import FrameRef, read_split
 from kitbase.metrics import DepthMetrics
-from semidepth.evaluation.evaluate import EvalSettings, Scaling, beyond_lidar_region, evaluate_image, evaluate_scaled, format_table
+from semidepth.evaluation.evaluate import (EvalSettings, Scaling, beyond_lidar_region, evaluate_image, evaluate_scaled, format_table,
+                                           scored_mask)
 from semidepth.evaluation.field_files import prediction_at, read_gt_depths, read_predictions
 from semidepth.evaluation.inference import InferenceModel, load_inference_model, predict_both
+from semidepth.evaluation.protocols import protocol_name, whose
 from semidepth.evaluation.truth import FROM_FILE, NO_SCAN, TruthSpec, annotated_truth, lidar_truth
 
 SIDES = {2: "l", 3: "r"}  # monodepth2's names of the left (camera 2) and right (camera 3) image
 NO_GROUND_TRUTH = "no annotated map"
+NO_SCORED_PIXEL = "no truth among the protocol's pixels"
 
 
 @dataclass(frozen=True)
@@ -67,20 +70,27 @@ class EvalReport:
     truth: TruthSpec = TruthSpec()
     scaling: Scaling = Scaling()
 
+    def protocol_name(self) -> str:
+        """The named protocol the numbers follow (:mod:`semidepth.evaluation.protocols`), or ``custom``."""
+        return protocol_name(self.truth, self.settings)
+
     def protocol(self) -> dict:
-        """Which protocol the numbers follow: truth, crop, depth range, resolution, scaling."""
-        return {**self.truth.describe(), "crop": self.settings.crop, "depth_range_m": [self.settings.min_depth, self.settings.max_depth],
+        """Which protocol the numbers follow: its name, truth, crop, the truth scored, the range
+        predictions are clamped to, resolution, scaling."""
+        name = self.protocol_name()
+        return {"name": name, "whose": whose(name), **self.truth.describe(), "crop": self.settings.crop,
+                "truth_range": self.settings.truth_range, "depth_range_m": [self.settings.min_depth, self.settings.max_depth],
                 "resolution": "each image's own (full) size", **self.scaling.describe()}
 
     def protocol_line(self) -> str:
         """The protocol in one printed line, so that no one compares these numbers with others'."""
-        s = self.settings
+        s, name = self.settings, self.protocol_name()
         scale = {"none": "no scaling", "median": "per-image median scaling", "fixed": f"scaled by {self.scaling.factor:g}"}[self.scaling.kind]
-        return (f"protocol: {self.truth.line()}, {s.crop} crop, {s.min_depth:g}-{s.max_depth:g} m, "
-                f"full resolution, {scale} (training's validation scores at the training size: not comparable)")
+        return (f"protocol: {name} ({whose(name)}): {self.truth.line()}, {s.crop} crop, {s.truth_words()}, predictions clamped to "
+                f"{s.min_depth:g}-{s.max_depth:g} m, full resolution, {scale} (training's validation scores at the training size: not comparable)")
 
     def table(self) -> str:
-        return format_table({f"{k} ({self.count(k)})": v for k, v in self.means.items()}, with_paper=self.truth.kind == "annotated")
+        return format_table({f"{k} ({self.count(k)})": v for k, v in self.means.items()}, with_paper=self.protocol_name() == "semidepth")
 
     def count(self, key: str) -> int:
         return sum(1 for r in self.per_image if key in r)
@@ -234,13 +244,18 @@ class TruthReader:
         if self.spec.kind == "annotated":
             return annotated_truth(item.gt), item.gt
         if self.spec.kind == "lidar":
-            return lidar_truth(item.scan, item.date_dir, item.cam, self.spec.lidar_depth), item.scan
+            return lidar_truth(item.scan, item.date_dir, item.cam, self.spec.lidar_depth, self.spec.lidar_pixels), item.scan
         return self.maps[item.index], f"{self.spec.file} entry {item.index}"
 
 
 def _score(report: EvalReport, groups: dict[str, list[DepthMetrics]], item: EvalItem, pred: np.ndarray, gt: np.ndarray) -> None:
-    """Score one image's prediction (metres, its truth's size, not clamped) into ``report``."""
+    """Score one image's prediction (metres, its truth's size, not clamped) into ``report``; an
+    image without truth among the protocol's pixels is listed as not scored (it has no metrics,
+    and no median to scale by)."""
     settings = report.settings
+    if not scored_mask(gt, settings).any():
+        report.missing[item.name] = NO_SCORED_PIXEL
+        return
     row: dict = {"name": item.name, "cam": item.cam, "size": [int(gt.shape[1]), int(gt.shape[0])]}  # (width, height) it was scored at
     sparse, ratio = evaluate_scaled(pred, gt, settings, report.scaling)
     results = {"sparse": sparse}
@@ -310,7 +325,7 @@ def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem]
         pred = prediction_at(preds[item.index if len(preds) > 1 else 0], kind, *truth.shape)
         _score(report, groups, item, pred, truth)
     report.means = {k: DepthMetrics.mean(v) for k, v in groups.items()}
-    report.missing = dict(missing)
+    report.missing = {**missing, **report.missing}
     if out is not None:
         write_report(report, out)
     return report
@@ -349,7 +364,7 @@ def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[s
     net = load_inference_model(checkpoint, height, width, device, post_process)
     report, kept = evaluate_items(net, items, settings, progress=progress, gt=gt, scaling=scaling, lines=lines,
                                   keep_predictions=save_predictions is not None)
-    report.missing = dict(missing)
+    report.missing = {**missing, **report.missing}
     if save_predictions is not None and kept is not None:
         with atomic_path(save_predictions) as tmp, open(tmp, "wb") as f:
             np.save(f, kept.astype(np.float32))

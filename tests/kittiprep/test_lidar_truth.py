@@ -1,5 +1,7 @@
-"""The raw-LiDAR truth (monodepth2's ``eigen`` depth): hand-made rig, and the real frame."""
+"""The raw-LiDAR truth (monodepth2's ``eigen`` depth): hand-made rig, and the real frame; monodepth2's
+exported map, against a point-by-point statement of its rule."""
 
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +55,65 @@ def test_bad_arguments():
         lidar_truth_map(np.zeros((1, 3)), calib, 0)
     with pytest.raises(ValueError, match=r"expected \(N, >=3\)"):
         lidar_truth_map(np.zeros((4, 2)), calib, 2)
+    with pytest.raises(ValueError, match="pixels: expected one of"):
+        lidar_truth_map(np.zeros((1, 3)), calib, 2, pixels="corners")
+
+
+def _monodepth2_by_point(points: np.ndarray, calib: Calibration, cam: int) -> np.ndarray:
+    """monodepth2's export rule, one point at a time: the points ahead of the sensor projected
+    with no camera-z test, pixel (round(u) - 1, round(v) - 1), each pixel its last point's x;
+    then each index of row * (W - 1) + col - 1 shared by several points writes their smallest
+    x to the pixel of the first of them."""
+    width, height = calib.image_size
+    P = calib.P_velo_to_image(cam)
+    kept = []
+    for x, y, z in points[:, :3].astype(np.float64):
+        if x < 0:
+            continue
+        h = P @ np.array([x, y, z, 1.0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            col, row = np.round(h[0] / h[2]) - 1, np.round(h[1] / h[2]) - 1
+        if 0 <= col < width and 0 <= row < height:
+            kept.append((int(row), int(col), x))
+    depth = np.zeros((height, width))
+    for row, col, x in kept:
+        depth[row, col] = x
+    index = [row * (width - 1) + col - 1 for row, col, _ in kept]
+    for shared, count in Counter(index).items():
+        if count > 1:
+            members = [k for k, i in enumerate(index) if i == shared]
+            row, col, _ = kept[members[0]]
+            depth[row, col] = min(kept[k][2] for k in members)
+    return depth.astype(np.float32)
+
+
+def test_monodepth2_pixels_one_up_left_and_its_last_point():
+    calib = _rig()  # 20 x 10, principal point (10, 5), f = 100 px, camera 0 0.27 m ahead of the Velodyne
+    on_axis = np.array([[20.27, 0, 0], [10.27, 0, 0]])  # pixel (5, 10), monodepth2's (4, 9)
+    x = lidar_truth_map(on_axis, calib, 2, pixels="monodepth2")
+    assert np.argwhere(x > 0).tolist() == [[4, 9]] and x[4, 9] == pytest.approx(10.27)  # the nearer
+    # Many points on few pixels, some behind the sensor, some between the two sensors' planes.
+    rng = np.random.default_rng(3)
+    cloud = np.column_stack([rng.uniform(-1.0, 8.0, 400), rng.uniform(-0.6, 0.6, 400), rng.uniform(-0.3, 0.3, 400)])
+    np.testing.assert_array_equal(lidar_truth_map(cloud, calib, 2, pixels="monodepth2"), _monodepth2_by_point(cloud, calib, 2))
+    np.testing.assert_array_equal(lidar_truth_map(cloud, calib, 3, pixels="monodepth2"), _monodepth2_by_point(cloud, calib, 3))
+
+
+def test_monodepth2_edge_merge_by_hand():
+    calib = _rig()
+    width = calib.image_size[0]
+    # Pixel (row 4, col 0) and (row 3, col 19) have one sub2ind index: 4 * 19 - 1 = 3 * 19 + 18 = 75.
+    # monodepth2's pixel (r, c) is round(v) - 1, round(u) - 1: aim at u = c + 1, v = r + 1 with x - 0.27 = 10.
+    def at(row, col, x):
+        d = x - 0.27
+        return [x, -(col + 1 - 10) * d / 100, -(row + 1 - 5) * d / 100]
+    first, second = at(4, 0, 30.27), at(3, width - 1, 12.27)
+    x = lidar_truth_map(np.array([first, second]), calib, 2, pixels="monodepth2")
+    # The pair's smallest depth goes to the first point's pixel; the second pixel keeps its own point.
+    assert x[4, 0] == pytest.approx(12.27) and x[3, width - 1] == pytest.approx(12.27)
+    x = lidar_truth_map(np.array([second, first]), calib, 2, pixels="monodepth2")
+    assert x[3, width - 1] == pytest.approx(12.27) and x[4, 0] == pytest.approx(30.27)
+    np.testing.assert_array_equal(x, _monodepth2_by_point(np.array([second, first]), calib, 2))
 
 
 @pytest.mark.skipif(not SAMPLE.is_dir(), reason="the real KITTI sample (../shared/kitti_sample) is absent")
@@ -66,3 +127,16 @@ def test_real_frame_velodyne_x_is_camera_z_plus_the_offset():
         both = (x > 0) & (z > 0)
         assert both.sum() == (z > 0).sum() > 15000
         assert np.median(x[both] - z[both]) == pytest.approx(0.2865, abs=2e-3)
+
+
+@pytest.mark.skipif(not SAMPLE.is_dir(), reason="the real KITTI sample (../shared/kitti_sample) is absent")
+def test_real_frame_monodepth2_map_is_its_rule_and_the_centres_map_shifted():
+    calib = load_calibration(SAMPLE)
+    points = read_scan(SAMPLE / "2011_09_26_drive_0001_sync" / "velodyne_points" / "data" / "0000000005.bin")
+    for cam in (2, 3):
+        got = lidar_truth_map(points, calib, cam, pixels="monodepth2")
+        np.testing.assert_array_equal(got, _monodepth2_by_point(points, calib, cam))
+        centres = lidar_truth_map(points, calib, cam)
+        both = (got[:-1, :-1] > 0) & (centres[1:, 1:] > 0)
+        # One pixel up and left of the centres' map, the same depth almost everywhere (edges and ties apart).
+        assert both.sum() > 15000 and np.mean(got[:-1, :-1][both] == centres[1:, 1:][both]) > 0.999

@@ -12,7 +12,7 @@ import pytest
 
 from kittiprep.calibration import load_calibration
 from kittiprep.geometry.lidar_truth import lidar_truth_map
-from kittiprep.io.images import read_rgb
+from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.velodyne import read_scan
 from semidepth.cli import main
 from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
@@ -37,25 +37,48 @@ def _evaluate(*args: str) -> int:
 def test_lidar_truth_scores_every_frame_with_a_scan(tiny_model, tmp_path, capsys):
     split = _split(tmp_path, [f"{D1} 5 l", f"{D1} 25 r", f"{D1} 45 l", f"{D9} 3 l"])
     out = tmp_path / "lidar.json"
-    assert _evaluate("--checkpoint", str(tiny_model), "--raw", RAW, "--split", str(split), "--ground-truth", "lidar", "--out", str(out)) == 0
+    assert _evaluate("--checkpoint", str(tiny_model), "--raw", RAW, "--split", str(split), "--protocol", "eigen", "--out", str(out)) == 0
     printed = capsys.readouterr().out
-    assert "protocol: raw LiDAR (Velodyne x, monodepth2 eigen), garg crop, 0.001-80 m, full resolution, no scaling" in printed
+    assert ("protocol: eigen (monodepth2's eigen): raw LiDAR (Velodyne x, monodepth2 export pixels), garg crop, truth within "
+            "0.001-80 m, predictions clamped to 0.001-80 m, full resolution, no scaling") in printed
+    assert "paper (Table 1" not in printed  # the paper's row stands beside its own protocol only
     report = json.loads(out.read_text())
     assert report["images"] == 4 and report["missing"] == {}  # drive 0009 has no annotated map, every frame a scan
-    assert report["protocol"]["ground_truth"] == "lidar" and report["protocol"]["depth"] == "velodyne_x"
-    # The right image of frame 25 against camera 3's LiDAR truth, by hand.
+    p = report["protocol"]
+    assert (p["name"], p["ground_truth"], p["depth"], p["pixels"], p["crop"], p["truth_range"]) == (
+        "eigen", "lidar", "velodyne_x", "monodepth2", "garg", "depth_range")
+    # The right image of frame 25 against camera 3's LiDAR truth as monodepth2 exports it, by hand.
     net = load_inference_model(tiny_model, device="cpu")
     drive = REAL / "raw" / D1
     rgb = read_rgb(drive / "image_03" / "data" / "0000000025.png")
-    gt = lidar_truth_map(read_scan(drive / "velodyne_points" / "data" / "0000000025.bin"), load_calibration(drive.parent), 3)
-    want = evaluate_image(1.0 / predict_with(net, rgb), gt, EvalSettings())
+    scan, calib = read_scan(drive / "velodyne_points" / "data" / "0000000025.bin"), load_calibration(drive.parent)
+    pred = 1.0 / predict_with(net, rgb)
+    want = evaluate_image(pred, lidar_truth_map(scan, calib, 3, pixels="monodepth2"), EvalSettings())
     row = report["per_image"][1]
     assert row["name"] == f"{D1} 25 r" and row["sparse"]["abs_rel"] == pytest.approx(want.abs_rel, rel=1e-6)
+    # --ground-truth lidar alone: pixel centres, a protocol of its own.
+    centres = tmp_path / "centres.json"
+    assert _evaluate("--checkpoint", str(tiny_model), "--raw", RAW, "--split", str(split), "--ground-truth", "lidar", "--out", str(centres)) == 0
+    assert "protocol: custom (choices of one's own, no published protocol): raw LiDAR (Velodyne x, pixel centres)" in capsys.readouterr().out
+    row = json.loads(centres.read_text())["per_image"][1]
+    assert row["sparse"]["abs_rel"] == pytest.approx(evaluate_image(pred, lidar_truth_map(scan, calib, 3), EvalSettings()).abs_rel, rel=1e-6)
     # The annotated truth of the same split: only drive 0001's three images.
     assert _evaluate("--checkpoint", str(tiny_model), "--raw", RAW, "--annotated", ANNOT, "--split", str(split), "--out", str(tmp_path / "a.json")) == 0
     annotated = json.loads((tmp_path / "a.json").read_text())
     assert annotated["images"] == 3 and annotated["missing"] == {f"{D9} 3 l": "no annotated map"}
-    assert annotated["protocol"]["ground_truth"] == "annotated"
+    assert annotated["protocol"]["ground_truth"] == "annotated" and annotated["protocol"]["name"] == "semidepth"
+    assert "paper (Table 1, semi)" in capsys.readouterr().out
+    # monodepth2's eigen_benchmark: the same maps, every pixel with truth, no crop; only the prediction clamped.
+    bench = tmp_path / "benchmark.json"
+    assert _evaluate("--checkpoint", str(tiny_model), "--raw", RAW, "--annotated", ANNOT, "--split", str(split), "--protocol", "eigen_benchmark",
+                     "--out", str(bench)) == 0
+    rows = json.loads(bench.read_text())["per_image"]
+    gt = read_depth_png(REAL / "data_depth_annotated" / "train" / D1.split("/")[1] / "proj_depth" / "groundtruth" / "image_03" / "0000000025.png")
+    scored = gt > 0
+    p_clamped = np.clip(pred[scored], 1e-3, 80.0)
+    assert rows[1]["name"] == f"{D1} 25 r"
+    assert rows[1]["sparse"]["abs_rel"] == pytest.approx(float(np.mean(np.abs(p_clamped - gt[scored]) / gt[scored])), rel=1e-5)
+    assert rows[1]["sparse"]["abs_rel"] != pytest.approx(annotated["per_image"][1]["sparse"]["abs_rel"], rel=1e-6)
 
 
 def test_raw_source_cache_scores_against_lidar(tiny_model, tmp_path, capsys):

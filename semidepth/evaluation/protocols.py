@@ -1,0 +1,115 @@
+"""The field's named evaluation protocols on KITTI's Eigen test split, and choosing one.
+
+A protocol is a ground truth (:class:`TruthSpec`) and the pixels scored on it
+(:class:`EvalSettings`: crop, depth range, which truth counts). The three in use:
+
+- ``semidepth`` (the default): the SemiDepth paper's Table 1 and Monodepth's
+  ``--garg_crop`` evaluation: KITTI's annotated maps, truth within 1e-3..80 m, Garg crop.
+- ``eigen_benchmark``: monodepth2's ``--eval_split eigen_benchmark``: the same annotated
+  maps, but every pixel with truth (no crop, truth past 80 m kept); only the prediction is
+  clamped to 1e-3..80 m.
+- ``eigen``: monodepth2's ``--eval_split eigen``, the protocol of most published Eigen
+  tables: the raw scan as its ``export_gt_depth.py`` makes it (Velodyne x, its pixels and
+  merge, :func:`kittiprep.geometry.lidar_truth.lidar_truth_map`), truth within 1e-3..80 m,
+  Garg crop (monodepth2 calls it the Eigen crop, with Garg's fractions).
+
+Median scaling and the stereo factor are not part of a protocol here: they say how a
+method's output becomes metres (:class:`~semidepth.evaluation.evaluate.Scaling`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from semidepth.evaluation.evaluate import EvalSettings
+from semidepth.evaluation.truth import FROM_FILE, TruthSpec
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A named protocol: its truth, its pixels, and one line saying whose it is."""
+
+    name: str
+    truth: TruthSpec
+    settings: EvalSettings
+    whose: str
+
+
+PROTOCOLS = {p.name: p for p in (
+    Protocol("semidepth", TruthSpec("annotated"), EvalSettings(),
+             "the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)"),
+    Protocol("eigen_benchmark", TruthSpec("annotated"), EvalSettings(crop="none", truth_range="positive"),
+             "monodepth2's eigen_benchmark"),
+    Protocol("eigen", TruthSpec("lidar", "velodyne_x", "monodepth2"), EvalSettings(), "monodepth2's eigen"),
+)}
+PROTOCOL_NAMES = tuple(PROTOCOLS)
+DEFAULT_PROTOCOL = "semidepth"
+CUSTOM = "custom"
+
+# The command line's names of the choices a protocol fixes.
+_TRUTH_FLAGS = {"kind": "--ground-truth", "lidar_depth": "--lidar-depth", "lidar_pixels": "--lidar-pixels"}
+_SETTINGS_FLAGS = {"crop": "--crop", "min_depth": "--min-depth", "max_depth": "--max-depth", "truth_range": "--truth-range"}
+
+
+def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
+    """The protocol ``truth`` and ``settings`` make, or :data:`CUSTOM`. A monodepth2 file
+    (``gt_depths``) stands for whichever truth it was exported from: it is named by the pixels
+    scored on it alone."""
+    for p in PROTOCOLS.values():
+        if p.settings == settings and (truth.kind == FROM_FILE or p.truth == truth):
+            return p.name
+    return CUSTOM
+
+
+def choose(protocol: str | None, *, gt_file: Path | None = None, **given) -> tuple[TruthSpec, EvalSettings]:
+    """The truth and pixels of an evaluation, from a protocol's name and the choices given
+    one by one (None: not given).
+
+    Args:
+        protocol: a name of :data:`PROTOCOLS`, or None: the choices given, each defaulting
+            to :data:`DEFAULT_PROTOCOL`'s (with ``--ground-truth lidar``: pixel centres).
+        gt_file: a monodepth2 ``gt_depths.npz`` standing for the truth.
+        given: ``kind``, ``lidar_depth``, ``lidar_pixels`` (:class:`TruthSpec`) and ``crop``,
+            ``min_depth``, ``max_depth``, ``truth_range`` (:class:`EvalSettings`).
+
+    Raises:
+        ValueError: an unknown name or choice, a choice that contradicts the protocol named
+            (so that no number carries a protocol's name it does not follow), or a LiDAR
+            choice without the LiDAR truth.
+    """
+    unknown = set(given) - set(_TRUTH_FLAGS) - set(_SETTINGS_FLAGS)
+    if unknown:
+        raise TypeError(f"choose: unknown choices {sorted(unknown)}")
+    given = {k: v for k, v in given.items() if v is not None}
+    if gt_file is not None:
+        chosen = [_TRUTH_FLAGS[k] for k in given if k in _TRUTH_FLAGS]
+        if chosen:
+            raise ValueError(f"evaluate: --gt-depths is the ground truth; leave out {', '.join(chosen)}")
+    if protocol is None:
+        truth_given = {k: v for k, v in given.items() if k in _TRUTH_FLAGS}
+        lidar_only = sorted(_TRUTH_FLAGS[k] for k in truth_given if k != "kind")
+        if lidar_only and truth_given.get("kind", PROTOCOLS[DEFAULT_PROTOCOL].truth.kind) != "lidar":
+            raise ValueError(f"evaluate: {', '.join(lidar_only)} go with --ground-truth lidar")
+        truth = TruthSpec(**truth_given)
+        settings = EvalSettings(**{k: v for k, v in given.items() if k in _SETTINGS_FLAGS})
+    else:
+        if protocol not in PROTOCOLS:
+            raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
+        p = PROTOCOLS[protocol]
+        for key, value in given.items():
+            fixed = getattr(p.truth if key in _TRUTH_FLAGS else p.settings, key)
+            if value != fixed:
+                flag = _TRUTH_FLAGS.get(key) or _SETTINGS_FLAGS[key]
+                shown = f"{fixed:g}" if isinstance(fixed, float) else fixed
+                raise ValueError(f"evaluate: --protocol {protocol} ({p.whose}) scores with {flag} {shown}; "
+                                 f"{flag} {value} is another protocol: leave out one of them")
+        truth, settings = p.truth, p.settings
+    if gt_file is not None:
+        truth = TruthSpec(FROM_FILE, file=gt_file)
+    return truth, settings
+
+
+def whose(name: str) -> str:
+    """Whose protocol ``name`` is (:func:`protocol_name`'s answer), in a few words."""
+    return PROTOCOLS[name].whose if name in PROTOCOLS else "choices of one's own, no published protocol"
