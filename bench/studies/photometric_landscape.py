@@ -6,7 +6,7 @@ cache's size by the cache's nearest rule, :func:`kitbase.resize.sample_sparse_ne
 sky gets 1/200 m) warps the right image onto the left. For
 each depth bin, the inverse depth of that bin's pixels alone is multiplied by k (k > 1: nearer)
 and the mean per-pixel reconstruction error (:func:`semidepth.losses.photometric.reconstruction_error`
-with the demo recipe's census) over the bin's pixels is printed for each k. A minimum at k = 1
+with the demo run's photometric weights and census) over the bin's pixels is printed for each k. A minimum at k = 1
 means the loss, at this resolution, points at the true depth of the bin; a flat or shifted
 curve means the loss itself cannot teach that bin.
 
@@ -31,7 +31,9 @@ from semidepth.train.presets import DEMO
 from semidepth.data.dataset import CacheDataset
 from semidepth.data.sample import to_float
 from semidepth.losses.photometric import reconstruction_error
+from semidepth.losses.total import LossWeights
 from semidepth.losses.warp import reconstruct_left_from_right
+from semidepth.train.session import loss_formulas, loss_weights
 
 SCALES = (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.25, 1.4, 1.6)
 BINS_M = ((5.0, 10.0), (10.0, 20.0), (20.0, 40.0), (40.0, 80.0))
@@ -39,7 +41,7 @@ SKY_RHO = 1.0 / 200.0  # 1/m, where the dense truth has no depth (sky)
 
 
 def landscape(left: torch.Tensor, right: torch.Tensor, rho: torch.Tensor, bf: float, select: torch.Tensor,
-              scales: tuple[float, ...] = SCALES, census: str = "unflow") -> list[float]:
+              weights: LossWeights, census: str, scales: tuple[float, ...] = SCALES) -> list[float]:
     """Mean reconstruction error of the left view over ``select`` with that region's inverse depth times k.
 
     Args:
@@ -47,8 +49,9 @@ def landscape(left: torch.Tensor, right: torch.Tensor, rho: torch.Tensor, bf: fl
         rho: (1, 1, H, W) true inverse depth (1/m), > 0 everywhere.
         bf: disparity per unit inverse depth at width W (pixels x m).
         select: (1, 1, H, W) bool, the pixels scaled and scored.
-        scales: the factors k.
+        weights: the run's loss weights (their a1-a3 blend the error).
         census: the census normalisation of the loss.
+        scales: the factors k.
 
     Returns:
         One mean error per k.
@@ -58,7 +61,8 @@ def landscape(left: torch.Tensor, right: torch.Tensor, rho: torch.Tensor, bf: fl
     out = []
     for k in scales:
         scaled = torch.where(select, rho * k, rho)
-        error = reconstruction_error(left, reconstruct_left_from_right(right, bf * scaled), census=census)
+        error = reconstruction_error(left, reconstruct_left_from_right(right, bf * scaled), **weights.photometric(),
+                                     census=census)
         out.append(float(error[select].mean()))
     return out
 
@@ -72,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--frames: expected at least 1, got {args.frames}")
     layout = SynthRoot(args.work / "synth")
     cache = CacheDataset(args.work / "cache" / "val.h5")
-    census = DEMO["census"]
+    demo = DEMO.config(out=args.work)
+    weights, census = loss_weights(demo), loss_formulas(demo).census
     sums = {b: np.zeros(len(SCALES)) for b in BINS_M}
     counts = {b: 0 for b in BINS_M}
     h, w = cache[0]["left"].shape[-2:]
@@ -87,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         for lo, hi in BINS_M:
             select = (metres >= lo) & (metres < hi)
             if int(select.sum()) >= 10:
-                sums[(lo, hi)] += landscape(left, right, rho, float(sample["bf"]), select, census=census)
+                sums[(lo, hi)] += landscape(left, right, rho, float(sample["bf"]), select, weights, census)
                 counts[(lo, hi)] += 1
     print(f"{args.work / 'cache' / 'val.h5'}: {frames} frames at {h} x {w}, census {census}; "
           "mean reconstruction error of the bin's pixels with their inverse depth x k\n")

@@ -182,9 +182,9 @@ def census_unflow(x: Tensor, y: Tensor, intensity_scale: float = 255.0) -> Tenso
 def reconstruction_error(
     image: Tensor,
     reconstruction: Tensor,
-    ssim_weight: float = 0.85,
-    l1_weight: float = 0.15,
-    census_weight: float = 0.08,
+    ssim_weight: float,
+    l1_weight: float,
+    census_weight: float,
     census: str = PAPER.formulas.census,
 ) -> Tensor:
     """Per-pixel photometric error a1 (1 - SSIM) / 2 + a2 |I - I~| + a3 census(I, I~).
@@ -198,7 +198,8 @@ def reconstruction_error(
         reconstruction: (B, C, H, W) its reconstruction from the other view.
         ssim_weight: a1.
         l1_weight: a2.
-        census_weight: a3.
+        census_weight: a3 (a training run's a1-a3 are its
+            :class:`~semidepth.losses.total.LossWeights`, :meth:`~semidepth.losses.total.LossWeights.photometric`).
         census: the census normalisation, ``"mean"`` (:func:`census_distance`) or
             ``"unflow"`` (:func:`census_unflow`); default: the ``paper`` recipe's.
 

@@ -39,7 +39,7 @@ Why each matters (figures of the review, at 128 x 256 on the synthetic world):
 
 ``paper`` is the paper's text where it speaks and this project's earlier choice where it
 is silent (census normalisation, supervision per scale, target resize). The weights l1,
-l2, l4, a1-a3 (1, 1, 0.1, 0.85, 0.15, 0.08) are the same in both and live in
+l2, l4 and a1-a3 are the same in both and live in
 :class:`semidepth.losses.total.LossWeights`. This module is the one home of the
 ingredients' defaults: everything else (LossWeights, TrainConfig, the CLI) reads them here.
 """

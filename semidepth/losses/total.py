@@ -91,6 +91,10 @@ class LossWeights:
             if not is_number or not math.isfinite(value) or value < 0:
                 raise ValueError(f"LossWeights.{f.name}: expected a finite number >= 0, got {value!r}")
 
+    def photometric(self) -> dict[str, float]:
+        """a1-a3 as the keyword arguments of :func:`~semidepth.losses.photometric.reconstruction_error`."""
+        return {"ssim_weight": self.ssim, "l1_weight": self.l1, "census_weight": self.census}
+
 
 def effective_weights(weights: LossWeights = LossWeights(), mode: Mode = "semi", use_lr: bool = True) -> LossWeights:
     """The weights a training mode actually uses.
@@ -214,8 +218,7 @@ def _scale_terms(
     """The terms of scale ``scale``; images and ``bf`` (B, 1, 1, 1) already at its size."""
     rec = lr = sup = smooth = None
     if weights.reconstruction:
-        photometric = dict(ssim_weight=weights.ssim, l1_weight=weights.l1, census_weight=weights.census,
-                           census=formulas.census)
+        photometric = weights.photometric() | {"census": formulas.census}
         left_rec = reconstruct_left_from_right(right, bf * rho_left)
         right_rec = reconstruct_right_from_left(left, bf * rho_right)
         rec = (

@@ -17,6 +17,7 @@ from semidepth.losses.photometric import (
     ssim,
     to_grey,
 )
+from semidepth.losses.total import LossWeights
 
 
 def _img(values, dtype=torch.float64) -> torch.Tensor:
@@ -111,16 +112,18 @@ def test_reconstruction_error_blend_by_hand():
     torch.manual_seed(4)
     x = torch.rand(2, 3, 5, 6, dtype=torch.float64)
     y = torch.rand(2, 3, 5, 6, dtype=torch.float64)
-    err = reconstruction_error(x, y)
+    paper = LossWeights().photometric()
+    assert paper == {"ssim_weight": 0.85, "l1_weight": 0.15, "census_weight": 0.08}
+    err = reconstruction_error(x, y, **paper)
     assert err.shape == (2, 1, 5, 6)
     dssim = ((1 - ssim(x, y)) / 2).clamp(0, 1).mean(1, keepdim=True)
     l1 = (x - y).abs().mean(1, keepdim=True)
     expected = 0.85 * dssim + 0.15 * l1 + 0.08 * census_distance(x, y)
     assert torch.allclose(err, expected)
     assert torch.allclose(reconstruction_error(x, y, 0.0, 1.0, 0.0), l1)
-    assert torch.count_nonzero(reconstruction_error(x, x)) == 0
+    assert torch.count_nonzero(reconstruction_error(x, x, **paper)) == 0
     # A constant offset of 0.1: L1 = 0.1 and census = 0; SSIM drops only a little.
-    offset = reconstruction_error(x, x + 0.1, ssim_weight=0.0)
+    offset = reconstruction_error(x, x + 0.1, **(paper | {"ssim_weight": 0.0}))
     assert torch.allclose(offset, torch.full_like(offset, 0.015))
 
 

@@ -98,7 +98,7 @@ def test_census_unflow_gradcheck_and_the_photometric_switch():
     torch.testing.assert_close(unflow, census_unflow(x, y.detach()))
     assert reconstruction_error(x, y.detach(), 0.0, 0.0, 1.0).equal(mean)  # default: the paper recipe's
     with pytest.raises(ValueError, match="census"):
-        reconstruction_error(x, y.detach(), census="ternary")
+        reconstruction_error(x, y.detach(), 0.0, 0.0, 1.0, census="ternary")
 
 
 # --- smoothness: Sobel, x only, / 2^s ------------------------------------------------------
