@@ -15,10 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
+from kittiprep.agreement import THRESHOLD
 from kittiprep.audit.labels import annotated_pixel_truth, load_visibility, precision_recall, synthetic_pixel_truth
 from kittiprep.calibration import Calibration
 from kittiprep.io.images import read_depth_png
-from kittiprep.io.layout import DepthMaps, truth_depth_path
+from kittiprep.io.layout import COLOR_CAMS, DepthMaps, truth_depth_path
 from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL
 from kittiprep.lidar_maps import SweepMotion, project_frame
 from kittiprep.raw_drive import open_drive
@@ -48,7 +49,7 @@ class LabelledMap:
     motion: SweepMotion | None = None
 
 
-def synthetic_maps(drive: Path, truth: Path, frames: Iterable[int], cams: Iterable[int] = (2, 3), threshold: float = 0.05) -> list[LabelledMap]:
+def synthetic_maps(drive: Path, truth: Path, frames: Iterable[int], cams: Iterable[int] = COLOR_CAMS, threshold: float = THRESHOLD) -> list[LabelledMap]:
     """Deskewed raw maps of a synthetic drive, labelled by the truth.
 
     A pixel is an artifact when its point is hidden from the camera (ray-level truth)
@@ -71,7 +72,7 @@ def synthetic_maps(drive: Path, truth: Path, frames: Iterable[int], cams: Iterab
     return out
 
 
-def real_maps(drive: Path, annotated: Path, frame: int, cams: Iterable[int] = (2, 3), threshold: float = 0.05) -> list[LabelledMap]:
+def real_maps(drive: Path, annotated: Path, frame: int, cams: Iterable[int] = COLOR_CAMS, threshold: float = THRESHOLD) -> list[LabelledMap]:
     """Deskewed raw maps of a real frame, labelled by its annotated maps (scored on the overlap)."""
     inputs, deskew = open_drive(drive, tuple(cams), None)
     motion = inputs.motion(frame, DEFAULT_VELOCITY_MODEL) if deskew else None

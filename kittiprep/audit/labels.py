@@ -12,13 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.agreement import AGREES, FARTHER, NEARER, classify
+from kittiprep.agreement import AGREES, FARTHER, NEARER, THRESHOLD, classify
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
 from kittiprep.geometry.sweep import SweepMotion
-
-OCCLUDED = 2  # truth/<drive>/lidar/*.npz visibility code
+from kittiprep.io.layout import COLOR_CAMS, TruthDrive
+from kittiprep.synth.drive import OCCLUDED
 
 
 def synthetic_pixel_truth(scan: np.ndarray, visibility: np.ndarray, calib: Calibration, cam: int, motion: SweepMotion | None) -> tuple[np.ndarray, np.ndarray]:
@@ -44,7 +44,7 @@ def synthetic_pixel_truth(scan: np.ndarray, visibility: np.ndarray, calib: Calib
     return depth, occluded
 
 
-def annotated_pixel_truth(raw: np.ndarray, annotated: np.ndarray, threshold: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+def annotated_pixel_truth(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD) -> tuple[np.ndarray, np.ndarray]:
     """``(artifact, scored)``: (H, W) bool artifacts by the annotated map, and where it can tell."""
     classes = classify(raw, annotated, threshold)
     return classes == FARTHER, np.isin(classes, (AGREES, FARTHER, NEARER))
@@ -59,6 +59,13 @@ def precision_recall(flags: np.ndarray, truth: np.ndarray, scored: np.ndarray) -
 
 
 def load_visibility(truth_dir: Path, frame: int, cam: int) -> np.ndarray:
-    """(N,) visibility codes of one scan for camera 2 or 3."""
-    with np.load(truth_dir / "lidar" / f"{frame:010d}.npz") as data:
-        return data["visibility"][:, {2: 0, 3: 1}[cam]]
+    """(N,) visibility codes of one scan for a colour camera (one column per camera of
+    ``COLOR_CAMS``, in its order).
+
+    Raises:
+        ValueError: ``cam`` is not a colour camera.
+    """
+    if cam not in COLOR_CAMS:
+        raise ValueError(f"cam: expected one of {COLOR_CAMS}, got {cam!r}")
+    with np.load(TruthDrive(Path(truth_dir)).lidar(frame)) as data:
+        return data["visibility"][:, COLOR_CAMS.index(cam)]

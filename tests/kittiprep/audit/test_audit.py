@@ -12,17 +12,27 @@ import pytest
 from kittiprep.agreement import AGREES, FARTHER, NEARER, UNSUPPORTED, classify
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.filter_eval import synthetic_maps
-from kittiprep.audit.labels import annotated_pixel_truth, precision_recall
+from kittiprep.audit.labels import annotated_pixel_truth, load_visibility, precision_recall
 from kittiprep.audit.run import run_audit
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, write_depth_png
-from kittiprep.io.layout import audit_folder
+from kittiprep.io.layout import TruthDrive, audit_folder
 from kitbase.metrics import depth_metrics
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig
 from kittiprep.lidar_maps import project_frame
 from kittiprep.raw_drive import open_drive
 from kittiprep.project.run import run_projection
+
+
+def test_visibility_columns_follow_the_colour_cameras(tmp_path):
+    truth = TruthDrive(tmp_path / "drive")
+    truth.lidar(7).parent.mkdir(parents=True)
+    np.savez(truth.lidar(7), visibility=np.array([[0, 1], [2, 0], [1, 2]], dtype=np.uint8))
+    assert load_visibility(truth.folder, 7, 2).tolist() == [0, 2, 1]
+    assert load_visibility(truth.folder, 7, 3).tolist() == [1, 0, 2]
+    with pytest.raises(ValueError, match=r"cam: expected one of \(2, 3\), got 0"):
+        load_visibility(truth.folder, 7, 0)
 
 
 def test_classes_by_hand():
