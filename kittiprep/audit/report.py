@@ -11,7 +11,7 @@ import numpy as np
 
 from kittiprep import __version__
 from kittiprep.audit.config import AuditConfig
-from kittiprep.audit.summary import DISTANCE_BINS, summarize
+from kittiprep.audit.summary import distance_bins, summarize
 from kitbase.metrics import METRIC_NAMES
 from kittiprep.io.layout import AUDIT_REPORT
 from kittiprep.raw_drive import render_missing
@@ -68,7 +68,7 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
             if sel:
                 series[f"cam {cam}, deskew {deskew}"] = (np.sum([e.overlap_by_distance for e in sel], 0), np.sum([e.artifacts_by_distance for e in sel], 0))
     if series:
-        artifact_by_distance_plot(folder / "figures" / "artifacts_by_distance.png", DISTANCE_BINS, series, f"{drive.name}: occlusion artifacts by distance")
+        artifact_by_distance_plot(folder / "figures" / "artifacts_by_distance.png", distance_bins(cfg.max_depth), series, f"{drive.name}: occlusion artifacts by distance")
 
 
 def render_summary(groups: list[dict], without: dict[int, list[int]], skipped: dict[int, str] | None = None, notice: str = "") -> str:

@@ -26,7 +26,7 @@ from kittiprep.agreement import AGREES, CODES, FARTHER, NEARER, compare_maps
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.report import write_report
 from kittiprep.audit.sources import annotated_folder, annotated_frames
-from kittiprep.audit.summary import DISTANCE_BINS, AuditResult, FrameEntry
+from kittiprep.audit.summary import AuditResult, FrameEntry, distance_bins
 from kitbase.atomic import atomic_path, remove_dead_temporaries
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, audit_folder
@@ -58,6 +58,7 @@ def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, va
 
     entries = []
     size = inputs.calib.image_size
+    bins = distance_bins(cfg.max_depth)
     for frame, cams in jobs:
         maps = _raw_maps(cfg, inputs, frame, (False,) if frame in uncompensated_only else variants, spec, projected)
         for cam in cams:
@@ -72,8 +73,8 @@ def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, va
                 filled = np.flatnonzero(flat)
                 codes, ann_depth = flat[filled], ann.ravel()[filled]
                 overlap = (codes == AGREES) | (codes == FARTHER) | (codes == NEARER)
-                overlap_hist = np.histogram(ann_depth[overlap], DISTANCE_BINS)[0]
-                artifact_hist = np.histogram(ann_depth[codes == FARTHER], DISTANCE_BINS)[0]
+                overlap_hist = np.histogram(ann_depth[overlap], bins)[0]
+                artifact_hist = np.histogram(ann_depth[codes == FARTHER], bins)[0]
                 entries.append(FrameEntry(frame, cam, deskew, comparison.n_points, comparison.n_overlap, comparison.overlap_fraction, comparison.metrics,
                                           comparison.artifact_fraction, comparison.counts, tuple(int(v) for v in overlap_hist),
                                           tuple(int(v) for v in artifact_hist)))

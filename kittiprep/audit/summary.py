@@ -8,7 +8,21 @@ import numpy as np
 
 from kitbase.metrics import METRIC_NAMES, DepthMetrics
 
-DISTANCE_BINS = np.array([0, 5, 10, 15, 20, 30, 40, 60, 80], dtype=np.float64)
+# Edges (m) of the distance bins of the artifacts; those below the audit's max depth are used
+# and the last bin ends at the max depth itself (distance_bins).
+DISTANCE_EDGES = (0.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0)
+
+
+def distance_bins(max_depth: float) -> np.ndarray:
+    """Bin edges (m) of the artifacts by annotated depth for an audit scored up to ``max_depth``:
+    ``DISTANCE_EDGES`` below it, then ``max_depth`` (80: the edges as they stand).
+
+    Raises:
+        ValueError: ``max_depth`` not above the first edge.
+    """
+    if not max_depth > DISTANCE_EDGES[0]:
+        raise ValueError(f"max_depth: expected above {DISTANCE_EDGES[0]}, got {max_depth!r}")
+    return np.array([e for e in DISTANCE_EDGES if e < max_depth] + [float(max_depth)], dtype=np.float64)
 
 
 @dataclass(frozen=True)

@@ -198,3 +198,29 @@ def test_drives_audited_into_one_root_keep_their_own_audit_and_the_cache_reads_t
     summary = build_cache(CacheConfig(raw=tmp_path / "raw", annotated=ann.parent, out=tmp_path / "audited.h5", source="audited",
                                       flags=(root,), height=64, width=128, jobs=1), progress=False)
     assert summary.samples == 4  # frames 5 and 6 of both drives, their targets cut by each drive's own flags
+
+
+def test_the_distance_bins_end_at_the_max_depth_scored(synth_drive, tmp_path):
+    from kittiprep.audit.summary import distance_bins
+    from kittiprep.io.stage_files import read_flags
+
+    assert distance_bins(80.0).tolist() == [0, 5, 10, 15, 20, 30, 40, 60, 80]
+    assert distance_bins(100.0).tolist() == [0, 5, 10, 15, 20, 30, 40, 60, 80, 100]
+    assert distance_bins(50.0).tolist() == [0, 5, 10, 15, 20, 30, 40, 50]
+    cfg, _ = synth_drive
+    drive = cfg.out / "raw" / cfg.date / cfg.drive_name
+    annotated = cfg.out / "data_depth_annotated"
+    result = run_audit(AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "r", max_depth=100.0, figures=0, jobs=1),
+                       progress=False)
+    flags = audit_folder(tmp_path / "r", cfg.drive_name)
+    beyond_80 = 0
+    for e in (e for e in result.entries if e.deskew == result.deskew_variants[-1]):
+        assert len(e.overlap_by_distance) == len(e.artifacts_by_distance) == 9
+        ann = read_depth_png(annotated / "train" / cfg.drive_name / f"proj_depth/groundtruth/image_0{e.cam}/{e.frame:010d}.png")
+        classes = read_flags(flags, e.cam, e.frame, ann.shape[::-1])
+        overlap = np.isin(classes, (AGREES, FARTHER, NEARER))
+        far = overlap & (ann > 80) & (ann <= 100)
+        assert e.overlap_by_distance[-1] == np.count_nonzero(far)
+        assert e.artifacts_by_distance[-1] == np.count_nonzero(far & (classes == FARTHER))
+        beyond_80 += e.overlap_by_distance[-1]
+    assert beyond_80 > 0
