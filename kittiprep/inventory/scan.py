@@ -20,6 +20,7 @@ from kittiprep.io.images import colour_image_header
 from kittiprep.io.layout import (AUTO, CALIB_FILES, COLOR_CAMS, DEPTH_SUBSETS, GROUNDTRUTH, VELODYNE_RAW, DrivePaths, detect_image_ext,
                                  find_depth_maps, frame_numbers)
 from kittiprep.io.splits import parse_drive_name
+from kittiprep.io.stage_files import MAP_FORMATS
 from kittiprep.raw_drive import frame_gaps, oxts_unusable
 
 
@@ -147,7 +148,7 @@ def drive_facts(raw: Path, date: str, name: str, expected: tuple[int, int] | Non
     if not facts.ext_error:
         _read_headers(facts, paths, expected, all_headers)
     facts.annotated, facts.annotated_subset = _maps(annotated, name, GROUNDTRUTH, DEPTH_SUBSETS, (".png",))
-    facts.projected, _ = _maps(projected, name, VELODYNE_RAW, (None, *DEPTH_SUBSETS), (".png", ".npz"))
+    facts.projected, _ = _maps(projected, name, VELODYNE_RAW, (None, *DEPTH_SUBSETS), tuple(f".{f}" for f in MAP_FORMATS))
     return facts
 
 

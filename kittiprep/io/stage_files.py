@@ -22,6 +22,10 @@ from kitbase.atomic import write_bytes_atomic
 from kittiprep.io.images import read_depth_npz, read_depth_png, read_gray, write_gray
 from kittiprep.io.layout import DepthMaps, depth_maps, find_depth_maps
 
+# The formats of a projected map, in the order a reader looks for them: ``png`` (uint16,
+# depth * 256, KITTI's) and ``npz`` (float32).
+MAP_FORMATS = ("png", "npz")
+
 
 def read_meta(maps: DepthMaps) -> dict:
     """The folder's ``meta.json`` (empty when there is none, as in KITTI's own releases).
@@ -64,7 +68,7 @@ def locate(roots: Path | Sequence[Path], drive_name: str, kind: str, what: str) 
 
 def projected_map_path(maps: DepthMaps, cam: int, frame: int) -> Path | None:
     """The PNG or ``.npz`` map of ``frame``, or None."""
-    for ext in ("png", "npz"):
+    for ext in MAP_FORMATS:
         path = maps.path(cam, frame, ext)
         if path.is_file():
             return path

@@ -7,9 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS, VELODYNE_FILTERED, VELODYNE_RAW
+from kittiprep.io.stage_files import MAP_FORMATS as FORMATS
 from kittiprep.lidar_maps import ProjectionSpec
-
-FORMATS = ("png", "npz")
 
 
 @dataclass(frozen=True)
