@@ -115,8 +115,9 @@ ABLATION = Preset("ablation", "every run of the ablation in simulation: ResNet18
 # fits 15 CPU minutes on a 2-core CPU at one thread (1.25 s a step, bench/results/real_learning.md).
 REAL_SMALL = Preset("real-small", "a small real-data run within 15 CPU minutes on 2 cores: ResNet18, 128 x 256, batch 4, 600 steps, "
                                   "recipe released with LiDAR weight 5, lr 3e-4, z-buffer targets",
-                    dict(encoder="resnet18", height=128, width=256, batch_size=4, max_steps=600, recipe="released", lidar_weight=5.0,
-                         lr=3e-4, target_resize="zbuffer", checkpoint_every=200, log_every=10, image_every=300))
+                    dict(encoder="resnet18", height=128, width=256, batch_size=4, max_steps=600,
+                         **{k: DEMO.options()[k] for k in ("recipe", "lidar_weight", "lr")},
+                         target_resize="zbuffer", checkpoint_every=200, log_every=10, image_every=300))
 PRESETS: dict[str, Preset] = {p.name: p for p in (PAPER, DEMO, ABLATION, REAL_SMALL)}
 
 

@@ -10,7 +10,7 @@ import pytest
 from semidepth.cli import build_parser
 from semidepth.commands.train import config_from_args
 from semidepth.train.config import TrainConfig
-from semidepth.train.presets import ABLATION, DEMO, PAPER, PRESETS, Preset, preset
+from semidepth.train.presets import ABLATION, DEMO, PAPER, PRESETS, REAL_SMALL, Preset, preset
 
 
 def parse(*argv: str):
@@ -25,6 +25,11 @@ def test_the_presets_hold_the_settings_they_name(tmp_path):
                                   lidar_weight=5.0, lr=3e-4, val_every=100, checkpoint_every=150, log_every=10,
                                   image_every=300, progress=False)
     assert ABLATION.options() == dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=300, lr=3e-4)
+    # the demo's recipe, LiDAR weight and learning rate at twice its resolution
+    assert REAL_SMALL.options() == dict(encoder="resnet18", height=128, width=256, batch_size=4, max_steps=600, recipe="released",
+                                        lidar_weight=5.0, lr=3e-4, target_resize="zbuffer", checkpoint_every=200, log_every=10,
+                                        image_every=300)
+    assert all(REAL_SMALL[k] == DEMO[k] for k in ("recipe", "lidar_weight", "lr", "census", "smoothness", "supervision"))
     demo = DEMO.config(tmp_path / "run", cache=tmp_path / "train.h5")
     assert (demo.out, demo.cache, demo.census, demo.target_resize) == (tmp_path / "run", tmp_path / "train.h5", "unflow", "nearest")
     assert demo.epochs is None and demo.total_steps(3) == 600  # max_steps alone: no 25-epoch cap (75 steps here)
