@@ -33,36 +33,31 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch.utils.data import Dataset, Subset, default_collate
 
+from kitbase.resize import resize_dense
 from kittiprep.io.layout import truth_depth_path
 from semidepth.losses.total import MODES, LossWeights, effective_weights
 from semidepth.models import DepthNet, DepthNetConfig
+from semidepth.models.depth_net import ENCODER_NAMES
 from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
+from semidepth.evaluation.inference import depth_from_inverse, network_inverse_depth
 from semidepth.train.config import TrainConfig
 from semidepth.train.logging import read_metrics
 from semidepth.train.loop import make_loss_fn
 from semidepth.data.device import to_device
-from semidepth.data.sample import to_float
-from semidepth.train.resize import resize_image
 from semidepth.train.session import train
+from semidepth.train.timing import PHASES as STEP_PHASES
 from semidepth.testing import SyntheticStereo
 
 WHOLE_IMAGE = EvalSettings(crop="none")  # the dense truth: every pixel within the protocol's depth range
-PHASES = ("data_s", "prep_s", "forward_s", "loss_s", "backward_s", "optimizer_s")
+PHASES = tuple(f"{p}_s" for p in STEP_PHASES)  # their columns in metrics.jsonl
 
 
 def abs_rel(pred_depth: np.ndarray, true_depth: np.ndarray) -> float:
     """Abs Rel of an (H, W) predicted depth against the (H, W) truth over the whole image
     (:func:`semidepth.evaluation.evaluate.evaluate_image`, :mod:`kitbase.metrics`)."""
     return evaluate_image(pred_depth, true_depth, WHOLE_IMAGE).abs_rel
-
-
-def predict_rho(net: DepthNet, image: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """(1, height, width) inverse depth of a (3, H, W) image brought to the training size."""
-    with torch.no_grad():
-        return net(to_float(resize_image(image, height, width))[None])[0][0]
 
 
 class HeldOut:
@@ -72,14 +67,14 @@ class HeldOut:
         self.dataset, self.train_indices, self.test_indices, self.truth_of = dataset, train_indices, test_indices, truth_of
 
     def score(self, net: DepthNet, height: int, width: int) -> float:
-        """Mean per-image Abs Rel over the held-out samples (prediction upsampled to the truth's size)."""
-        net.eval()
+        """Mean per-image Abs Rel over the held-out samples (the network's prediction, brought to the truth's size)."""
         values = []
         for i in self.test_indices:
             truth = self.truth_of(i)
-            rho = predict_rho(net, self.dataset[i]["left"], height, width)
-            rho = F.interpolate(rho[None], size=truth.shape, mode="bilinear", align_corners=False)[0, 0]
-            values.append(abs_rel(1.0 / rho.clamp(min=1.0 / WHOLE_IMAGE.max_depth).numpy(), truth))
+            rgb = np.ascontiguousarray(self.dataset[i]["left"].permute(1, 2, 0).numpy())
+            rho = resize_dense(network_inverse_depth(net, rgb, height, width), *truth.shape)
+            depth = depth_from_inverse(rho, WHOLE_IMAGE.min_depth, WHOLE_IMAGE.max_depth)
+            values.append(abs_rel(depth, truth))
         return float(np.mean(values))
 
 
@@ -218,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--truth", type=Path, help="DIR/truth of the synthetic world (with --cache)")
     p.add_argument("--minutes", type=float, default=15.0, help="training time per mode (default 15)")
     p.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES))
-    p.add_argument("--encoder", choices=("resnet18", "resnet50"), default="resnet18")
+    p.add_argument("--encoder", choices=ENCODER_NAMES, default="resnet18")
     p.add_argument("--height", type=int, default=128)
     p.add_argument("--width", type=int, default=256)
     p.add_argument("--batch-size", type=int, default=4)
