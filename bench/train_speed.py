@@ -33,14 +33,16 @@ from pathlib import Path
 
 import torch
 
+from semidepth.device import DEVICES, resolve_device
+from semidepth.models.depth_net import ENCODER_NAMES
 from semidepth.train.config import TrainConfig
 from semidepth.train.precision import PRECISIONS
-from semidepth.train.runtime import MEMORY_FORMATS
+from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 from semidepth.train.logging import read_metrics
 from semidepth.train.session import train
+from semidepth.train.timing import PHASES
 from semidepth.testing import SyntheticStereo
 
-PHASES = ("data", "prep", "forward", "loss", "backward", "optimizer")
 GRID = ("encoder", "size", "batch_size", "precision", "compile", "memory_format", "threads", "workers", "source")
 
 
@@ -103,13 +105,13 @@ def table(rows: list[tuple[dict, dict]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
-    p.add_argument("--encoder", nargs="+", choices=("resnet50", "resnet18"), default=["resnet18"])
+    p.add_argument("--device", choices=DEVICES, default="cpu")
+    p.add_argument("--encoder", nargs="+", choices=ENCODER_NAMES, default=["resnet18"])
     p.add_argument("--height", type=int, default=128)
     p.add_argument("--width", type=int, default=256)
     p.add_argument("--batch-size", type=int, default=4)
     p.add_argument("--precision", nargs="+", choices=PRECISIONS, default=["fp32"])
-    p.add_argument("--compile", nargs="+", choices=("off", "on"), default=["off"])
+    p.add_argument("--compile", nargs="+", choices=COMPILE_CHOICES, default=["off"])
     p.add_argument("--memory-format", nargs="+", choices=MEMORY_FORMATS, default=["auto"])
     p.add_argument("--threads", nargs="+", type=int, default=[0], help="intra-op threads (0: torch's default)")
     p.add_argument("--workers", nargs="+", default=["0"], help="loader workers per run ('auto' allowed)")
@@ -126,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     cases = [dict(zip(GRID, values)) for values in itertools.product(
         args.encoder, sizes, [args.batch_size], args.precision, args.compile, args.memory_format,
         [t or None for t in args.threads], [None if w == "auto" else int(w) for w in args.workers], args.source)]
-    device = torch.cuda.get_device_name(0) if args.device == "cuda" else f"CPU, {torch.get_num_threads()} threads by default"
+    on_gpu = resolve_device(args.device).type == "cuda"
+    device = torch.cuda.get_device_name(0) if on_gpu else f"CPU, {torch.get_num_threads()} threads by default"
     print(f"torch {torch.__version__}, {device}; {args.warmup} warm-up + {args.steps} timed steps per run; "
           f"{load()} at the start")
     rows = []
