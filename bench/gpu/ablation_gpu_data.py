@@ -129,11 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--study", choices=list(STUDIES), default="paper", help="the rows to carry caches for (python -m pipelines ablation --study)")
     p.add_argument("--target-resize", choices=TARGET_RESIZES, default=None,
                    help="every row's targets by this rule (python -m pipelines ablation --target-resize); default: each recipe's")
-    # The world: the CPU ablation's defaults (python -m pipelines ablation); change them together.
-    p.add_argument("--train-drives", type=int, default=3)
-    p.add_argument("--frames", type=int, default=40)
-    p.add_argument("--test-drives", type=int, default=2)
-    p.add_argument("--test-frames", type=int, default=16)
+    world = ablation.parse_args([])  # the world: the CPU ablation's defaults (python -m pipelines ablation)
+    for name in ("train_drives", "frames", "test_drives", "test_frames"):
+        p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(world, name))
     args = p.parse_args(argv)
     work, carry = (args.out / "work").resolve(), (args.out / "carry").resolve()
     work.mkdir(parents=True, exist_ok=True)
