@@ -1,4 +1,5 @@
-"""What every command line does at its edge: a closed output pipe and one-line errors.
+"""What every command line does at its edge: a closed output pipe, one-line errors, and
+the argument types the commands share (:func:`positive_int`).
 
 ``kittiprep inspect ... | head`` closes the pipe before the command has printed all; Python
 then raises ``BrokenPipeError`` at the next write and again when it flushes stdout at exit,
@@ -9,6 +10,7 @@ documentation: stdout is pointed at ``/dev/null`` so that the final flush finds 
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import sys
@@ -20,6 +22,14 @@ from kitbase.errors import DiskFullError, KittiFormatError
 USER_ERRORS = (KittiFormatError, ValueError, FileExistsError, FileNotFoundError, NotADirectoryError, DiskFullError)
 BAD_INPUT = 2
 CLOSED_PIPE = 128 + signal.SIGPIPE
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
 
 
 def error_line(prog: str, exc: BaseException) -> str:

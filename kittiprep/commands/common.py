@@ -4,12 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
-    return value
+from kitbase.console import positive_int  # noqa: F401  (the subcommands take it from here)
 
 
 def add_projection_options(p: argparse.ArgumentParser, filter_option: bool) -> None:

@@ -18,6 +18,7 @@ import sys
 from dataclasses import fields, replace
 from pathlib import Path
 
+from kitbase.console import positive_int
 from semidepth.device import DEVICES
 from semidepth.losses.recipes import CENSUS, RECIPES, SMOOTHNESS, SUPERVISION, TARGET_RESIZE
 from semidepth.losses.total import MODES
@@ -30,13 +31,6 @@ from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 
 _DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
 _S = argparse.SUPPRESS
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
-    return value
 
 
 def _non_negative_int(text: str) -> int:
@@ -193,15 +187,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", metavar="{" + ",".join(PRESETS) + "}", default=_S,
                    help="named settings every other option overrides: " + "; ".join(f"{n}: {p.summary}".replace("%", "%%") for n, p in PRESETS.items())
                         + " (default paper)")
-    p.add_argument("--epochs", type=_positive_int, default=_S,
+    p.add_argument("--epochs", type=positive_int, default=_S,
                    help=f"passes over the data (default {PAPER_EPOCHS}; none with --max-steps alone)")
-    p.add_argument("--max-steps", type=_positive_int, default=_S,
+    p.add_argument("--max-steps", type=positive_int, default=_S,
                    help="the run's length in optimiser steps (alone: no epoch bound; with --epochs: whichever comes first; "
                         "with --resume: continue the run to this many steps)")
-    p.add_argument("--batch-size", type=_positive_int, default=_S,
+    p.add_argument("--batch-size", type=positive_int, default=_S,
                    help=f"stereo pairs per step over all processes (default {d['batch_size']})")
-    p.add_argument("--height", type=_positive_int, default=_S, help="training height (default: the cache's)")
-    p.add_argument("--width", type=_positive_int, default=_S, help="training width (default: the cache's)")
+    p.add_argument("--height", type=positive_int, default=_S, help="training height (default: the cache's)")
+    p.add_argument("--width", type=positive_int, default=_S, help="training width (default: the cache's)")
     p.add_argument("--lr", type=float, default=_S, help=f"initial learning rate (default {d['lr']})")
     p.add_argument("--mode", choices=MODES, default=_S,
                    help="loss terms: all (semi, default), no LiDAR (unsupervised), LiDAR + smoothness (supervised)")
@@ -217,11 +211,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="start a new run from the weights of MODEL (a depth_net.pt or checkpoint.pt of the same network: "
                         "--encoder, and --pretrained if it was); fresh optimiser, schedule and step count")
     p.add_argument("--seed", type=_non_negative_int, default=_S, help=f"default {d['seed']}")
-    p.add_argument("--checkpoint-every", type=_positive_int, default=_S,
+    p.add_argument("--checkpoint-every", type=positive_int, default=_S,
                    help=f"steps between checkpoints (default {d['checkpoint_every']}; one is also written at the end)")
-    p.add_argument("--log-every", type=_positive_int, default=_S,
+    p.add_argument("--log-every", type=positive_int, default=_S,
                    help=f"steps between TensorBoard scalars (default {d['log_every']})")
-    p.add_argument("--image-every", type=_positive_int, default=_S,
+    p.add_argument("--image-every", type=positive_int, default=_S,
                    help=f"steps between TensorBoard images (default {d['image_every']})")
     p.add_argument("--device", choices=DEVICES, default=_S, help="default auto: CUDA when present")
     p.add_argument("--no-augment", action="store_true", default=_S, help="no flip / gamma / brightness / colour")
@@ -243,7 +237,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="default auto: channels-last (on CUDA, and on the CPU where measured faster)")
     speed.add_argument("--deterministic", action="store_true", default=_S,
                        help="deterministic algorithms, no cuDNN autotuning (slower on CUDA)")
-    speed.add_argument("--threads", type=_positive_int, default=_S, help="CPU threads per process (default: torch's)")
+    speed.add_argument("--threads", type=positive_int, default=_S, help="CPU threads per process (default: torch's)")
     p.set_defaults(func=run)
 
 
@@ -271,5 +265,5 @@ def _validation_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("validation", "score held-out samples during training (metrics.jsonl, TensorBoard val/*)")
     g.add_argument("--val-cache", metavar="VAL.h5", type=Path, default=_S,
                    help="HDF5 cache of held-out samples: Abs Rel, RMSE, delta1 ... against its targets, Garg crop, 80 m")
-    g.add_argument("--val-every", metavar="N", type=_positive_int, default=_S,
+    g.add_argument("--val-every", metavar="N", type=positive_int, default=_S,
                    help=f"validate every N steps, before the first and after the last (default {_DEFAULTS['val_every']})")

@@ -33,3 +33,16 @@ def test_closed_pipe_exits_141_without_a_traceback(module):
 
 def test_error_line():
     assert error_line("kittiprep cache", ValueError("a.h5: no such file")) == "kittiprep cache: error: a.h5: no such file"
+
+
+def test_positive_int_is_the_one_argument_type_of_both_command_lines():
+    import argparse
+
+    from kittiprep.commands import common
+    from semidepth.commands import train
+    from kitbase.console import positive_int
+
+    assert positive_int("3") == 3
+    with pytest.raises(argparse.ArgumentTypeError, match="expected a positive integer, got 0"):
+        positive_int("0")
+    assert common.positive_int is positive_int and train.positive_int is positive_int
