@@ -12,17 +12,27 @@ import pytest
 from kittiprep.agreement import AGREES, FARTHER, NEARER, UNSUPPORTED, classify
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.filter_eval import synthetic_maps
-from kittiprep.audit.labels import annotated_pixel_truth, precision_recall
+from kittiprep.audit.labels import annotated_pixel_truth, load_visibility, precision_recall
 from kittiprep.audit.run import run_audit
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, write_depth_png
-from kittiprep.io.layout import audit_folder
+from kittiprep.io.layout import TruthDrive, audit_folder
 from kitbase.metrics import depth_metrics
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig
 from kittiprep.lidar_maps import project_frame
 from kittiprep.raw_drive import open_drive
 from kittiprep.project.run import run_projection
+
+
+def test_visibility_columns_follow_the_colour_cameras(tmp_path):
+    truth = TruthDrive(tmp_path / "drive")
+    truth.lidar(7).parent.mkdir(parents=True)
+    np.savez(truth.lidar(7), visibility=np.array([[0, 1], [2, 0], [1, 2]], dtype=np.uint8))
+    assert load_visibility(truth.folder, 7, 2).tolist() == [0, 2, 1]
+    assert load_visibility(truth.folder, 7, 3).tolist() == [1, 0, 2]
+    with pytest.raises(ValueError, match=r"cam: expected one of \(2, 3\), got 0"):
+        load_visibility(truth.folder, 7, 0)
 
 
 def test_classes_by_hand():
@@ -188,3 +198,29 @@ def test_drives_audited_into_one_root_keep_their_own_audit_and_the_cache_reads_t
     summary = build_cache(CacheConfig(raw=tmp_path / "raw", annotated=ann.parent, out=tmp_path / "audited.h5", source="audited",
                                       flags=(root,), height=64, width=128, jobs=1), progress=False)
     assert summary.samples == 4  # frames 5 and 6 of both drives, their targets cut by each drive's own flags
+
+
+def test_the_distance_bins_end_at_the_max_depth_scored(synth_drive, tmp_path):
+    from kittiprep.audit.summary import distance_bins
+    from kittiprep.io.stage_files import read_flags
+
+    assert distance_bins(80.0).tolist() == [0, 5, 10, 15, 20, 30, 40, 60, 80]
+    assert distance_bins(100.0).tolist() == [0, 5, 10, 15, 20, 30, 40, 60, 80, 100]
+    assert distance_bins(50.0).tolist() == [0, 5, 10, 15, 20, 30, 40, 50]
+    cfg, _ = synth_drive
+    drive = cfg.out / "raw" / cfg.date / cfg.drive_name
+    annotated = cfg.out / "data_depth_annotated"
+    result = run_audit(AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "r", max_depth=100.0, figures=0, jobs=1),
+                       progress=False)
+    flags = audit_folder(tmp_path / "r", cfg.drive_name)
+    beyond_80 = 0
+    for e in (e for e in result.entries if e.deskew == result.deskew_variants[-1]):
+        assert len(e.overlap_by_distance) == len(e.artifacts_by_distance) == 9
+        ann = read_depth_png(annotated / "train" / cfg.drive_name / f"proj_depth/groundtruth/image_0{e.cam}/{e.frame:010d}.png")
+        classes = read_flags(flags, e.cam, e.frame, ann.shape[::-1])
+        overlap = np.isin(classes, (AGREES, FARTHER, NEARER))
+        far = overlap & (ann > 80) & (ann <= 100)
+        assert e.overlap_by_distance[-1] == np.count_nonzero(far)
+        assert e.artifacts_by_distance[-1] == np.count_nonzero(far & (classes == FARTHER))
+        beyond_80 += e.overlap_by_distance[-1]
+    assert beyond_80 > 0
