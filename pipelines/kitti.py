@@ -29,6 +29,7 @@ from pathlib import Path
 
 from joblib import delayed
 
+from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.source import SOURCES, TargetSource
 from kittiprep.io.layout import DEPTH_SUBSETS, GROUNDTRUTH, DrivePaths, find_depth_maps
 from kittiprep.lidar_maps import ProjectionSpec
@@ -275,8 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-split", type=Path, required=True, help="e.g. splits/eigen_zhou/train_files.txt")
     p.add_argument("--test-split", type=Path, required=True, help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
     p.add_argument("--out", type=Path, default=Path("runs/kitti"))
-    p.add_argument("--source", choices=SOURCES, default="annotated",
-                   help="training targets (default annotated, the paper's); raw and audited read project's maps, audited the audit's flags")
+    p.add_argument("--source", choices=SOURCES, default=CacheConfig.source,
+                   help=f"training targets (default {CacheConfig.source}, the paper's); raw and audited read project's maps, audited the audit's flags")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--deskew", dest="deskew", action="store_true", default=None,
                    help="motion-compensate the scans in project, audit and cache (default: where OXTS exists)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
-from kittiprep.commands.common import add_image_ext_option, add_projection_options, projection_spec
+from kittiprep.commands.common import add_cams_option, add_image_ext_option, add_jobs_option, add_projection_options, projection_spec
 
 
 PROJECTED_KINDS = {"raw": "velodyne_raw", "filtered": "velodyne_filtered"}  # --projected-kind -> the folder under proj_depth
@@ -69,25 +69,26 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from kittiprep.agreement import MAX_DEPTH, THRESHOLD
+    from kittiprep.audit.config import AuditConfig
 
     p = sub.add_parser("audit-occlusions", help="measure and flag occlusion artifacts of projected raw LiDAR against annotated maps")
     p.add_argument("--drive", required=True, help="RAW/<date>/<date>_drive_<NNNN>_sync")
     p.add_argument("--annotated", required=True, help="annotated root with {train,val}/<drive>/proj_depth/groundtruth")
     p.add_argument("--out", required=True, help="root of the audits, created if missing (one for every drive): the drive's flags and report go to "
                         "OUT/<drive>/proj_depth/occlusion_flags/; `cache --flags OUT` reads them")
-    p.add_argument("--cams", type=int, nargs="+", default=[2, 3])
+    add_cams_option(p, AuditConfig.cams, "cameras to audit")
     p.add_argument("--projected", default=None,
                    help="projected maps' root: `kittiprep project` output or KITTI's data_depth_velodyne (default: project here, with and without deskew)")
     p.add_argument("--projected-kind", choices=list(PROJECTED_KINDS), default=None,
                    help="with --projected: audit proj_depth/velodyne_raw (raw) or velodyne_filtered (filtered: `project --filter-occlusions`' "
                         "maps, with the filter their meta.json records); default: the drive's velodyne_raw, else velodyne_filtered")
     add_projection_options(p, filter_option=False)
-    p.add_argument("--threshold", type=float, default=THRESHOLD, help=f"relative tolerance of agreement (default {THRESHOLD})")
-    p.add_argument("--max-depth", type=float, default=MAX_DEPTH)
-    p.add_argument("--figures", type=int, default=3, help="frames with an overlay picture")
+    p.add_argument("--threshold", type=float, default=AuditConfig.threshold,
+                   help=f"relative tolerance of agreement (default {AuditConfig.threshold})")
+    p.add_argument("--max-depth", type=float, default=AuditConfig.max_depth, help=f"farthest depth scored, in metres (default {AuditConfig.max_depth})")
+    p.add_argument("--figures", type=int, default=AuditConfig.figures, help=f"frames with an overlay picture (default {AuditConfig.figures})")
     add_image_ext_option(p)
-    p.add_argument("--jobs", type=int, default=0)
+    add_jobs_option(p, AuditConfig.jobs)
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 
-from kittiprep.commands.common import add_image_ext_option, add_projection_options, positive_int, projection_spec
+from kittiprep.commands.common import add_image_ext_option, add_jobs_option, add_projection_options, positive_int, projection_spec
 
 
 def _dask_client(address: str, workers: int):
@@ -27,8 +27,8 @@ def run_cache(args: argparse.Namespace) -> int:
     spec = projection_spec(args, args.occlusion_method if args.source == "filtered" else None)
     cfg = CacheConfig(raw=args.raw, out=args.out, annotated=args.annotated, split=args.split, drives=tuple(args.drives or ()),
                       source=args.source, height=args.height, width=args.width, jobs=args.jobs, overwrite=args.overwrite,
-                      projection=spec, projected=args.projected, flags=tuple(args.flags or ()), image_ext=args.image_ext,
-                      **({} if args.target_resize is None else {"target_resize": args.target_resize}))
+                      target_resize=args.target_resize, projection=spec, projected=args.projected, flags=tuple(args.flags or ()),
+                      image_ext=args.image_ext)
     if args.dask is None:
         summary = build_cache(cfg, progress=not args.quiet)
     else:
@@ -51,6 +51,7 @@ def run_verify(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     from kitbase.resize import TARGET_RESIZES
+    from kittiprep.cache.config import CacheConfig
     from kittiprep.cache.source import SOURCES
     from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, OCCLUSION_METHODS
 
@@ -61,9 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--split", help="split file: monodepth2 lines '<date>/<drive> <frame> <l|r>' or SemiDepth's 4-column lists")
     g.add_argument("--drives", nargs="+", metavar="DRIVE", help="drive names (2011_09_26_drive_0001_sync); default: all under --raw")
-    p.add_argument("--source", choices=SOURCES, default="annotated",
-                   help="targets: KITTI's annotated maps (default), projected raw LiDAR, raw minus the occlusion filter's points, "
-                        "or raw minus the audit's 'farther' pixels (the annotated frames)")
+    p.add_argument("--source", choices=SOURCES, default=CacheConfig.source,
+                   help="targets: KITTI's annotated maps, projected raw LiDAR, raw minus the occlusion filter's points, "
+                        f"or raw minus the audit's 'farther' pixels (the annotated frames); default: {CacheConfig.source}")
     p.add_argument("--projected", metavar="ROOT",
                    help="read the LiDAR maps from ROOT/[train|val/]<drive>/proj_depth/velodyne_raw (`kittiprep project` output or "
                         "KITTI's data_depth_velodyne) instead of projecting the scans")
@@ -71,12 +72,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="--source audited: `audit-occlusions` outputs with <drive>/proj_depth/occlusion_flags (default: audit on the fly)")
     p.add_argument("--occlusion-method", choices=OCCLUSION_METHODS, default=DEFAULT_OCCLUSION_METHOD,
                    help="filter of --source filtered: rays against the scan's surface (default, as `project --filter-occlusions`) or the map-only window")
-    p.add_argument("--height", type=positive_int, default=256)
-    p.add_argument("--width", type=positive_int, default=512)
-    p.add_argument("--target-resize", choices=TARGET_RESIZES, default=None,
-                   help="sparse maps to cache size: keep every point, nearest per pixel (zbuffer, the default), or "
-                        "nearest-neighbour sampling as the released SemiDepth code (nearest: the source's density)")
-    p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
+    p.add_argument("--height", type=positive_int, default=CacheConfig.height, help=f"cache height in pixels (default {CacheConfig.height})")
+    p.add_argument("--width", type=positive_int, default=CacheConfig.width, help=f"cache width in pixels (default {CacheConfig.width})")
+    p.add_argument("--target-resize", choices=TARGET_RESIZES, default=CacheConfig.target_resize,
+                   help="sparse maps to cache size: keep every point, nearest per pixel (zbuffer), or nearest-neighbour "
+                        f"sampling as the released SemiDepth code (nearest: the source's density); default: {CacheConfig.target_resize}")
+    add_jobs_option(p, CacheConfig.jobs)
     add_image_ext_option(p)
     add_projection_options(p, filter_option=False)
     p.add_argument("--overwrite", action="store_true", help="replace an existing cache")

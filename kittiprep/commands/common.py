@@ -40,3 +40,13 @@ def add_image_ext_option(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--image-ext", choices=[*IMAGE_EXTS, AUTO], default=AUTO,
                    help="images are .png (raw release) or .jpg (converted, as monodepth2 does); default: found per drive")
+
+
+def add_jobs_option(p: argparse.ArgumentParser, default: int) -> None:
+    """``--jobs``: worker processes, ``default`` the command's configuration's."""
+    p.add_argument("--jobs", type=int, default=default, help=f"worker processes (0 = all cores; default {default})")
+
+
+def add_cams_option(p: argparse.ArgumentParser, default: tuple[int, ...], what: str) -> None:
+    """``--cams``: the cameras ``what`` names, ``default`` the command's configuration's."""
+    p.add_argument("--cams", type=int, nargs="+", default=list(default), help=f"{what} (default {' '.join(map(str, default))})")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from kittiprep.commands.common import add_image_ext_option, add_projection_options, projection_spec
+from kittiprep.commands.common import add_cams_option, add_image_ext_option, add_jobs_option, add_projection_options, projection_spec
 
 
 def run(args: argparse.Namespace) -> int:
@@ -22,16 +22,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from kittiprep.project.config import FORMATS
+    from kittiprep.project.config import FORMATS, ProjectConfig
 
     p = sub.add_parser("project", help="project Velodyne scans into the rectified cameras (KITTI velodyne_raw maps)")
     p.add_argument("--drive", required=True, help="RAW/<date>/<date>_drive_<NNNN>_sync")
     p.add_argument("--out", required=True, help="output root, created if missing (gets <drive>/proj_depth/velodyne_raw/image_0X/)")
-    p.add_argument("--cams", type=int, nargs="+", default=[2, 3])
+    add_cams_option(p, ProjectConfig.cams, "rectified cameras to project into")
     add_projection_options(p, filter_option=True)
     add_image_ext_option(p)
-    p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
-    p.add_argument("--format", choices=FORMATS, default="png", help="png: uint16, depth x 256 (KITTI's); npz: float32")
+    add_jobs_option(p, ProjectConfig.jobs)
+    p.add_argument("--format", choices=FORMATS, default=ProjectConfig.format,
+                   help=f"png: uint16, depth x 256 (KITTI's); npz: float32 (default {ProjectConfig.format})")
     p.add_argument("--overwrite", action="store_true", help="redo frames whose outputs exist")
     p.add_argument("--skip-bad", action="store_true", help="record malformed frames in the summary and go on (missing inputs are always skipped and listed)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from kittiprep.commands.common import positive_int
+from kittiprep.commands.common import add_jobs_option, positive_int
 
 
 def run(args: argparse.Namespace) -> int:
@@ -25,21 +25,23 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from kittiprep.synth.annotate import WINDOW
-    from kittiprep.synth.kitti_calib import DEFAULT_DATE, RECORDING_DATES
+    from kittiprep.io.layout import DEPTH_SUBSETS
+    from kittiprep.synth.config import SynthConfig
+    from kittiprep.synth.kitti_calib import RECORDING_DATES
 
     p = sub.add_parser("synth", help="write a synthetic drive in KITTI's formats, with ground truth (adds it to an existing root)")
     p.add_argument("--out", required=True, help="output root folder (drives already in it stay)")
-    p.add_argument("--frames", type=positive_int, default=50)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--date", choices=RECORDING_DATES, default=DEFAULT_DATE,
-                   help=f"recording day whose rig (calibration, image size) is used (default {DEFAULT_DATE})")
-    p.add_argument("--drive", default="9001", help="four-digit drive number (default 9001)")
-    p.add_argument("--first-frame", type=int, default=0, help="index of the drive's first frame (default 0)")
-    p.add_argument("--subset", choices=["train", "val"], default=None,
+    p.add_argument("--frames", type=positive_int, default=SynthConfig.frames, help=f"frames of the drive (default {SynthConfig.frames})")
+    p.add_argument("--seed", type=int, default=SynthConfig.seed, help=f"world seed: the same seed gives the same bytes (default {SynthConfig.seed})")
+    p.add_argument("--date", choices=RECORDING_DATES, default=SynthConfig.date,
+                   help=f"recording day whose rig (calibration, image size) is used (default {SynthConfig.date})")
+    p.add_argument("--drive", default=SynthConfig.drive, help=f"four-digit drive number (default {SynthConfig.drive})")
+    p.add_argument("--first-frame", type=int, default=SynthConfig.first_frame, help=f"index of the drive's first frame (default {SynthConfig.first_frame})")
+    p.add_argument("--subset", choices=DEPTH_SUBSETS, default=SynthConfig.subset,
                    help="where the annotated maps go (default: where KITTI's depth release files a drive of this name)")
-    p.add_argument("--map-window", type=int, default=WINDOW, help=f"scans accumulated on each side of an annotated map (default {WINDOW}, KITTI's)")
-    p.add_argument("--jobs", type=int, default=0, help="worker processes (0 = all cores)")
+    p.add_argument("--map-window", type=int, default=SynthConfig.map_window,
+                   help=f"scans accumulated on each side of an annotated map (default {SynthConfig.map_window}, KITTI's)")
+    add_jobs_option(p, SynthConfig.jobs)
     p.add_argument("--overwrite", action="store_true", help="replace the drive if it exists")
     p.add_argument("--no-moving-vehicles", dest="moving_vehicles", action="store_false", help="a static world: no cars driving")
     p.add_argument("--no-stereo-check", dest="stereo_check", action="store_false",
