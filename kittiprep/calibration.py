@@ -14,6 +14,7 @@ import numpy as np
 
 from kitbase.errors import KittiFormatError
 from kittiprep.io.calib_files import read_calib_file, require
+from kittiprep.io.layout import CALIB_CAM_TO_CAM, CALIB_FILES, CALIB_IMU_TO_VELO, CALIB_VELO_TO_CAM
 
 CAMERAS = (0, 1, 2, 3)
 
@@ -145,9 +146,9 @@ def _rt(calib: dict, path: Path, R_key: str, T_key: str) -> np.ndarray:
 
 def calibration_from_files_content(
     cam: dict, velo: dict, imu: dict | None = None,
-    cam_path: str | Path = "calib_cam_to_cam.txt",
-    velo_path: str | Path = "calib_velo_to_cam.txt",
-    imu_path: str | Path = "calib_imu_to_velo.txt",
+    cam_path: str | Path = CALIB_CAM_TO_CAM,
+    velo_path: str | Path = CALIB_VELO_TO_CAM,
+    imu_path: str | Path = CALIB_IMU_TO_VELO,
     source: str = "",
 ) -> Calibration:
     """Build a :class:`Calibration` from parsed calibration files (paths for errors only).
@@ -179,9 +180,7 @@ def load_calibration(date_dir: str | Path) -> Calibration:
         KittiFormatError: a file is missing, or a required key is missing or malformed.
     """
     date_dir = Path(date_dir)
-    cam_path = date_dir / "calib_cam_to_cam.txt"
-    velo_path = date_dir / "calib_velo_to_cam.txt"
-    imu_path = date_dir / "calib_imu_to_velo.txt"
+    cam_path, velo_path, imu_path = (date_dir / name for name in CALIB_FILES)
     imu = read_calib_file(imu_path) if imu_path.exists() else None
     return calibration_from_files_content(
         read_calib_file(cam_path), read_calib_file(velo_path), imu, cam_path, velo_path, imu_path, source=str(date_dir)

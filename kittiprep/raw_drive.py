@@ -63,7 +63,7 @@ class DriveInputs:
     def motion(self, frame: int, model: str) -> SweepMotion:
         """Sweep motion of ``frame`` from its OXTS packet (compensated to mid-sweep)."""
         if self.t_start is None:
-            raise KittiFormatError(self.paths.timestamps("velodyne_points"), "sweep timestamps are needed for motion compensation")
+            raise KittiFormatError(self.paths.scan_timestamps(), "sweep timestamps are needed for motion compensation")
         packet = read_oxts(self.paths.oxts(frame))
         return sweep_motion(packet, float(self.t_start[frame]), float(self.t_end[frame]), float(self.t_mid[frame]), model)
 
@@ -93,7 +93,7 @@ def render_missing(missing: Iterable[tuple[object, str]]) -> str:
 def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     out = []
     for which in ("start", "", "end"):
-        path = paths.timestamps("velodyne_points", which)
+        path = paths.scan_timestamps(which)
         stamps = read_timestamps(path)
         if len(stamps) < n_needed:
             raise KittiFormatError(path, f"expected at least {n_needed} timestamps (one per frame number), got {len(stamps)}")
@@ -101,7 +101,7 @@ def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, n
     start, mid, end = out
     bad = np.nonzero(~(end[:n_needed] > start[:n_needed]))[0]
     if bad.size:
-        raise KittiFormatError(paths.timestamps("velodyne_points", "end"), f"sweep of frame {int(bad[0])} ends before it starts")
+        raise KittiFormatError(paths.scan_timestamps("end"), f"sweep of frame {int(bad[0])} ends before it starts")
     return start, mid, end
 
 

@@ -7,14 +7,16 @@ from __future__ import annotations
 
 import os
 import shutil
+from functools import partial
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from kittiprep.cache.file import edit_file
-from kittiprep.io.layout import COLOR_CAMS, DrivePaths
+from kittiprep.io.layout import CALIB_FILES, COLOR_CAMS, DrivePaths, drive_name
 from kittiprep.io.timestamps import read_timestamps, write_timestamps
+from kittiprep.synth.timeline import PERIOD
 
 
 def replicate_drive(src: DrivePaths, dst_raw: Path, n_frames: int) -> DrivePaths:
@@ -29,30 +31,26 @@ def replicate_drive(src: DrivePaths, dst_raw: Path, n_frames: int) -> DrivePaths
     if dst.root.exists():
         shutil.rmtree(dst.root)
     dst.date_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt"):
+    for name in CALIB_FILES:
         shutil.copy(src.date_dir / name, dst.date_dir / name)
-    files = {"velodyne_points": DrivePaths.scan, "oxts": DrivePaths.oxts,
-             "image_02": lambda d, k: d.image(2, k), "image_03": lambda d, k: d.image(3, k)}
-    for path_of in files.values():
-        path_of(dst, 0).parent.mkdir(parents=True)
+    files = [DrivePaths.scan, DrivePaths.oxts, *(partial(DrivePaths.image, cam=c) for c in COLOR_CAMS)]
+    for path_of in files:
+        path_of(dst, frame=0).parent.mkdir(parents=True)
         for k in range(n_frames):
-            os.symlink(path_of(src, src_frames[k % len(src_frames)]), path_of(dst, k))
-    period = 0.1036
-    for sensor, names in (("velodyne_points", ("", "start", "end")), ("oxts", ("",)), ("image_02", ("",)), ("image_03", ("",))):
-        for name in names:
-            stamps = read_timestamps(src.timestamps(sensor, name))
-            idx = np.arange(n_frames)
-            out = stamps[idx % len(stamps)] + (idx // len(stamps)) * len(stamps) * period
-            write_timestamps(dst.timestamps(sensor, name), out)
+            os.symlink(path_of(src, frame=src_frames[k % len(src_frames)]), path_of(dst, frame=k))
+    for src_stamps, dst_stamps in zip(src.timestamp_files(COLOR_CAMS), dst.timestamp_files(COLOR_CAMS)):
+        stamps = read_timestamps(src_stamps)
+        idx = np.arange(n_frames)
+        write_timestamps(dst_stamps, stamps[idx % len(stamps)] + (idx // len(stamps)) * len(stamps) * PERIOD)
     return dst
 
 
 def link_copy_drive(src: DrivePaths, dst_raw: Path, drive: str) -> DrivePaths:
     """``dst_raw/<date>/<date>_drive_<drive>_sync``: every file a link to ``src``'s (calibration
     copied), so a test can delete, convert or replace files without touching the source."""
-    dst = DrivePaths(Path(dst_raw) / src.date / f"{src.date}_drive_{drive}_sync")
+    dst = DrivePaths(Path(dst_raw) / src.date / drive_name(src.date, drive))
     dst.date_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt"):
+    for name in CALIB_FILES:
         if not (dst.date_dir / name).exists():
             shutil.copy(src.date_dir / name, dst.date_dir / name)
     shutil.copytree(src.root, dst.root, copy_function=os.symlink)

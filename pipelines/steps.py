@@ -40,7 +40,7 @@ def sweep_timestamps(drive: Path) -> Path:
     """A raw drive's ``velodyne_points/timestamps.txt`` (written last by ``kittiprep synth``)."""
     from kittiprep.io.layout import DrivePaths
 
-    return DrivePaths(drive).timestamps("velodyne_points")
+    return DrivePaths(drive).scan_timestamps()
 
 
 def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2, gray_cameras: bool = True) -> None:

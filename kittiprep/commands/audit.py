@@ -6,9 +6,9 @@ import argparse
 from dataclasses import replace
 
 from kittiprep.commands.common import add_cams_option, add_image_ext_option, add_jobs_option, add_projection_options, projection_spec
+from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW
 
-
-PROJECTED_KINDS = {"raw": "velodyne_raw", "filtered": "velodyne_filtered"}  # --projected-kind -> the folder under proj_depth
+PROJECTED_KINDS = {"raw": VELODYNE_RAW, "filtered": VELODYNE_FILTERED}  # --projected-kind -> the folder under proj_depth
 
 
 def projected_projection(args: argparse.Namespace):

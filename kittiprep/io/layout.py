@@ -43,17 +43,20 @@ from pathlib import Path
 
 from kitbase.errors import KittiFormatError
 
-_DRIVE_RE = re.compile(r"^(\d{4}_\d{2}_\d{2})_drive_(\d{4})_sync$")
-
 GROUNDTRUTH = "groundtruth"
 VELODYNE_RAW = "velodyne_raw"
 VELODYNE_FILTERED = "velodyne_filtered"
 OCCLUSION_FLAGS = "occlusion_flags"
 IMAGE_EXTS = ("png", "jpg")  # the raw release's, and monodepth2's converted copies
 AUTO = "auto"  # detect the image extension per drive
-CALIB_FILES = ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt")
+CALIB_CAM_TO_CAM, CALIB_VELO_TO_CAM, CALIB_IMU_TO_VELO = "calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt"
+CALIB_FILES = (CALIB_CAM_TO_CAM, CALIB_VELO_TO_CAM, CALIB_IMU_TO_VELO)  # a date folder's
+VELODYNE_POINTS, OXTS = "velodyne_points", "oxts"  # a raw drive's scan and OXTS folders
+SWEEP_TIMESTAMPS = ("", "start", "end")  # velodyne_points/timestamps{,_start,_end}.txt: mid-sweep, start, end
 DEPTH_SUBSETS = ("train", "val")  # where KITTI's depth releases put a drive
 GRAY_CAMS, COLOR_CAMS = (0, 1), (2, 3)  # KITTI's greyscale and colour pairs (image_00/01, image_02/03)
+PROJ_DEPTH = "proj_depth"  # a drive's depth maps in the depth layout, one folder per kind
+_CAMERA = "image_0{}"  # camera_folder
 META_NAME = "meta.json"
 AUDIT_REPORT = "report.json"  # the audit's report of a drive, in its folder (audit_folder)
 # The 13 drives KITTI's depth releases (data_depth_annotated, data_depth_velodyne) file under
@@ -61,6 +64,19 @@ AUDIT_REPORT = "report.json"  # the audit's report of a drive, in its folder (au
 DEPTH_VAL_DRIVES = frozenset(
     [f"2011_09_26_drive_{n}_sync" for n in ("0002", "0005", "0013", "0020", "0023", "0036", "0079", "0095", "0113")]
     + ["2011_09_28_drive_0037_sync", "2011_09_29_drive_0026_sync", "2011_09_30_drive_0016_sync", "2011_10_03_drive_0047_sync"])
+
+
+# The names above as patterns, for the paths split files give (kittiprep.io.splits).
+DATE_PATTERN = r"\d{4}_\d{2}_\d{2}"
+DRIVE_PATTERN = rf"(?P<drive>(?P<date>{DATE_PATTERN})_drive_\d{{4}}_sync)"  # a drive's name; groups drive, date
+DRIVE_NAME_RE = re.compile(rf"^{DRIVE_PATTERN}$")
+DATE_DRIVE_RE = re.compile(rf"^(?P<date2>{DATE_PATTERN})/{DRIVE_PATTERN}$")  # <date>/<drive>
+_COLOR_CAM_FOLDER = _CAMERA.format(rf"(?P<cam>[{''.join(map(str, COLOR_CAMS))}])")
+_FRAME_FILE = r"(?P<frame>\d+)\."
+# .../<date>/<drive>/image_0X/data/<frame>.{png,jpg}, X a colour camera
+RAW_IMAGE_RE = re.compile(rf"(?:^|/)(?P<date2>{DATE_PATTERN})/{DRIVE_PATTERN}/{_COLOR_CAM_FOLDER}/data/{_FRAME_FILE}(?:{'|'.join(IMAGE_EXTS)})$")
+# .../{train,val}/<drive>/proj_depth/groundtruth/image_0X/<frame>.png, X a colour camera
+ANNOTATED_MAP_RE = re.compile(rf"(?:^|/)(?P<subset>{'|'.join(DEPTH_SUBSETS)})/{DRIVE_PATTERN}/{PROJ_DEPTH}/{GROUNDTRUTH}/{_COLOR_CAM_FOLDER}/{_FRAME_FILE}png$")
 
 
 def depth_subset(drive_name: str) -> str:
@@ -71,6 +87,17 @@ def depth_subset(drive_name: str) -> str:
 def drive_name(date: str, drive: str) -> str:
     """``<date>_drive_<NNNN>_sync``."""
     return f"{date}_drive_{drive}_sync"
+
+
+def camera_folder(cam: int) -> str:
+    """``image_0X``: the folder of camera ``cam`` in a raw drive and in a drive's depth maps."""
+    return _CAMERA.format(cam)
+
+
+def raw_drives(raw: str | Path) -> list[tuple[str, str]]:
+    """``(date, drive name)`` of every drive folder ``RAW/<date>/<date>_drive_<NNNN>_sync``, sorted."""
+    return sorted((p.parent.name, p.name) for p in Path(raw).glob("*/*_drive_*_sync")
+                  if p.is_dir() and (m := DRIVE_NAME_RE.match(p.name)) and m["date"] == p.parent.name)
 
 
 def frame_numbers(folder: Path, suffix: str) -> list[int]:
@@ -85,7 +112,7 @@ def frame_numbers(folder: Path, suffix: str) -> list[int]:
 
 
 def _image_counts(root: Path, cam: int) -> dict[str, int]:
-    folder = root / f"image_0{cam}" / "data"
+    folder = DrivePaths(root).image_dir(cam)
     try:
         with os.scandir(folder) as entries:
             suffixes = [e.name.rpartition(".")[2].lower() for e in entries]
@@ -111,7 +138,7 @@ def detect_image_ext(root: str | Path, cams: tuple[int, ...] = COLOR_CAMS, image
         raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {image_ext!r}")
     root = Path(root)
     counts: dict[str, int] = {}
-    folders = [root / f"image_0{c}" / "data" for c in cams]
+    folders = [DrivePaths(root).image_dir(c) for c in cams]
     for cam in cams:
         for ext, n in _image_counts(root, cam).items():
             counts[ext] = counts.get(ext, 0) + n
@@ -156,7 +183,7 @@ class DrivePaths:
         folder = Path(folder)
         if not folder.is_dir():
             raise KittiFormatError(folder, "drive folder does not exist")
-        if not _DRIVE_RE.match(folder.name):
+        if not DRIVE_NAME_RE.match(folder.name):
             raise KittiFormatError(folder, "not a drive folder: expected a name like 2011_09_26_drive_0001_sync")
         if not (folder / "velodyne_points" / "data").is_dir():
             raise KittiFormatError(folder, "not a drive folder: velodyne_points/data is missing")
@@ -181,17 +208,22 @@ class DrivePaths:
 
     @property
     def scan_dir(self) -> Path:
-        return self.root / "velodyne_points" / "data"
+        return self.root / VELODYNE_POINTS / "data"
 
     @property
     def oxts_dir(self) -> Path:
-        return self.root / "oxts" / "data"
+        return self.root / OXTS / "data"
+
+    @property
+    def oxts_dataformat(self) -> Path:
+        """``oxts/dataformat.txt``: the fields of an OXTS packet."""
+        return self.root / OXTS / "dataformat.txt"
 
     def scan(self, frame: int) -> Path:
         return self.scan_dir / f"{frame:010d}.bin"
 
     def image_dir(self, cam: int) -> Path:
-        return self.root / f"image_0{cam}" / "data"
+        return self.root / camera_folder(cam) / "data"
 
     def image(self, cam: int, frame: int) -> Path:
         return self.image_dir(cam) / f"{frame:010d}.{self.image_ext}"
@@ -200,8 +232,29 @@ class DrivePaths:
         return self.oxts_dir / f"{frame:010d}.txt"
 
     def timestamps(self, sensor: str, which: str = "") -> Path:
+        """``<sensor>/timestamps[_<which>].txt`` (``sensor`` a folder of the drive)."""
         suffix = f"_{which}" if which else ""
         return self.root / sensor / f"timestamps{suffix}.txt"
+
+    def scan_timestamps(self, which: str = "") -> Path:
+        """``velodyne_points/timestamps[_<which>].txt``, ``which`` one of :data:`SWEEP_TIMESTAMPS`."""
+        if which not in SWEEP_TIMESTAMPS:
+            raise ValueError(f"which: expected one of {SWEEP_TIMESTAMPS}, got {which!r}")
+        return self.timestamps(VELODYNE_POINTS, which)
+
+    def image_timestamps(self, cam: int) -> Path:
+        """``image_0X/timestamps.txt``: the exposure times of camera ``cam``."""
+        return self.timestamps(camera_folder(cam))
+
+    @property
+    def oxts_timestamps(self) -> Path:
+        """``oxts/timestamps.txt``."""
+        return self.timestamps(OXTS)
+
+    def timestamp_files(self, cams: tuple[int, ...] = COLOR_CAMS) -> tuple[Path, ...]:
+        """Every timestamp file of the drive's scans, OXTS and cameras ``cams``, in that order."""
+        return (*(self.scan_timestamps(w) for w in SWEEP_TIMESTAMPS), self.oxts_timestamps,
+                *(self.image_timestamps(c) for c in cams))
 
     def frames(self) -> list[int]:
         """Frame numbers that have a Velodyne scan, sorted."""
@@ -223,7 +276,7 @@ class DepthMaps:
     folder: Path
 
     def cam_dir(self, cam: int) -> Path:
-        return self.folder / f"image_0{cam}"
+        return self.folder / camera_folder(cam)
 
     def path(self, cam: int, frame: int, ext: str = "png") -> Path:
         return self.cam_dir(cam) / f"{frame:010d}.{ext}"
@@ -236,7 +289,7 @@ class DepthMaps:
 def depth_maps(root: str | Path, drive_name: str, kind: str, subset: str | None = None) -> DepthMaps:
     """The maps of ``kind`` of a drive under ``root`` (``subset``: ``train`` or ``val``, or None)."""
     base = Path(root) / subset if subset else Path(root)
-    return DepthMaps(base / drive_name / "proj_depth" / kind)
+    return DepthMaps(base / drive_name / PROJ_DEPTH / kind)
 
 
 def audit_folder(root: str | Path, drive_name: str) -> DepthMaps:
@@ -292,10 +345,10 @@ class TruthDrive:
     folder: Path
 
     def depth(self, cam: int, frame: int) -> Path:
-        return self.folder / "depth" / f"image_0{cam}" / f"{frame:010d}.png"
+        return self.folder / "depth" / camera_folder(cam) / f"{frame:010d}.png"
 
     def moving(self, cam: int, frame: int) -> Path:
-        return self.folder / "moving" / f"image_0{cam}" / f"{frame:010d}.npz"
+        return self.folder / "moving" / camera_folder(cam) / f"{frame:010d}.npz"
 
     def lidar(self, frame: int) -> Path:
         return self.folder / "lidar" / f"{frame:010d}.npz"

@@ -15,20 +15,14 @@ in ``eigen_zhou``) is one sample; the first mention decides its place.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from kitbase.errors import KittiFormatError
 from kittiprep.io.text import read_text
-from kittiprep.io.layout import AUTO, COLOR_CAMS, DrivePaths, detect_image_ext
+from kittiprep.io.layout import (AUTO, ANNOTATED_MAP_RE, COLOR_CAMS, DATE_DRIVE_RE, DRIVE_NAME_RE, RAW_IMAGE_RE, DrivePaths,
+                                 detect_image_ext, raw_drives)
 
-_DATE = r"\d{4}_\d{2}_\d{2}"
-_DRIVE = rf"(?P<drive>(?P<date>{_DATE})_drive_\d{{4}}_sync)"
-_DRIVE_NAME = re.compile(rf"^{_DRIVE}$")
-_DATE_DRIVE = re.compile(rf"^(?P<date2>{_DATE})/{_DRIVE}$")
-_RAW_IMAGE = re.compile(rf"(?:^|/)(?P<date2>{_DATE})/{_DRIVE}/image_0(?P<cam>[23])/data/(?P<frame>\d+)\.(?:png|jpg)$")
-_ANNOTATED = re.compile(rf"(?:^|/)(?P<subset>train|val)/{_DRIVE}/proj_depth/groundtruth/image_0(?P<cam>[23])/(?P<frame>\d+)\.png$")
 FORMATS = ("monodepth2", "semidepth")
 
 
@@ -89,14 +83,14 @@ def parse_drive_name(name: str) -> tuple[str, str]:
         ValueError: not a KITTI drive name.
     """
     name = name.strip().rstrip("/")
-    m = _DATE_DRIVE.match(name) or _DRIVE_NAME.match(name)
+    m = DATE_DRIVE_RE.match(name) or DRIVE_NAME_RE.match(name)
     if not m or ("date2" in m.groupdict() and m["date2"] != m["date"]):
         raise ValueError(f"not a KITTI drive name: {name!r} (expected like 2011_09_26_drive_0001_sync)")
     return m["date"], m["drive"]
 
 
 def _monodepth2_line(parts: list[str], where: str) -> FrameRef:
-    m = _DATE_DRIVE.match(parts[0])
+    m = DATE_DRIVE_RE.match(parts[0])
     if not m or m["date2"] != m["date"]:
         raise ValueError(f"{where}: expected '<date>/<date>_drive_<NNNN>_sync', got {parts[0]!r}")
     if not parts[1].isdigit():
@@ -108,10 +102,10 @@ def _monodepth2_line(parts: list[str], where: str) -> FrameRef:
 
 def _semidepth_line(parts: list[str], where: str) -> FrameRef:
     found = []
-    for text, pattern, cam in ((parts[0], _RAW_IMAGE, "2"), (parts[1], _RAW_IMAGE, "3"), (parts[2], _ANNOTATED, "2"), (parts[3], _ANNOTATED, "3")):
+    for text, pattern, cam in ((parts[0], RAW_IMAGE_RE, "2"), (parts[1], RAW_IMAGE_RE, "3"), (parts[2], ANNOTATED_MAP_RE, "2"), (parts[3], ANNOTATED_MAP_RE, "3")):
         m = pattern.search(text)
         if not m or m["cam"] != cam:
-            raise ValueError(f"{where}: {text!r} is not a camera-{cam} {'image' if pattern is _RAW_IMAGE else 'annotated map'} path")
+            raise ValueError(f"{where}: {text!r} is not a camera-{cam} {'image' if pattern is RAW_IMAGE_RE else 'annotated map'} path")
         found.append(m)
     if len({(m["drive"], int(m["frame"])) for m in found}) != 1:
         raise ValueError(f"{where}: the four paths do not name one frame of one drive")
@@ -187,8 +181,7 @@ def discover_frames(raw: Path, drives: tuple[str, ...] = (), image_ext: str = AU
             if not DrivePaths.in_raw(raw, date, drive).root.is_dir():
                 raise KittiFormatError(raw / date / drive, "drive folder does not exist")
     else:
-        names = sorted((p.parent.name, p.name) for p in raw.glob("*/*_drive_*_sync")
-                       if p.is_dir() and (m := _DRIVE_NAME.match(p.name)) and m["date"] == p.parent.name)
+        names = raw_drives(raw)
         if not names:
             raise KittiFormatError(raw, "no drive folders (<date>/<date>_drive_<NNNN>_sync) under the raw root")
     out: dict[tuple[str, int], FrameRef] = {}

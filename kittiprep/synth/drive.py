@@ -32,7 +32,7 @@ from kittiprep import __version__
 from kittiprep.calibration import invert_rigid, load_calibration
 from kitbase.atomic import write_bytes_atomic
 from kittiprep.io.images import write_depth_png, write_gray, write_rgb
-from kittiprep.io.layout import COLOR_CAMS, DEPTH_SUBSETS
+from kittiprep.io.layout import CALIB_FILES, COLOR_CAMS, DEPTH_SUBSETS
 from kittiprep.io.oxts import DATAFORMAT, write_oxts
 from kittiprep.io.timestamps import write_timestamps
 from kittiprep.io.velodyne import write_scan
@@ -177,7 +177,7 @@ def ensure_calibration(date_dir: Path, date: str) -> None:
         ValueError: files already in ``date_dir`` hold another calibration than the day's
             (a synthetic drive beside them would not match them).
     """
-    from kittiprep.synth.kitti_calib import CALIB_FILES, write_kitti_calibration
+    from kittiprep.synth.kitti_calib import write_kitti_calibration
 
     if not any((date_dir / name).exists() for name in CALIB_FILES):
         write_kitti_calibration(date_dir, date)
@@ -197,18 +197,17 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
     root, first = cfg.root, cfg.first_frame
     ensure_calibration(root.date_dir(cfg.date), cfg.date)
     paths = root.drive(cfg.date, cfg.drive_name)
-    drive = paths.root
     full = lambda times: tl.base + with_earlier_frames(times, first)  # noqa: E731 - one line per frame index from 0
     for c in cfg.cameras:
         paths.image_dir(c).mkdir(parents=True, exist_ok=True)
-        write_timestamps(paths.timestamps(f"image_0{c}"), full(tl.camera))
+        write_timestamps(paths.image_timestamps(c), full(tl.camera))
     paths.scan_dir.mkdir(parents=True, exist_ok=True)
-    write_timestamps(paths.timestamps("velodyne_points"), full(tl.velo_mid))
-    write_timestamps(paths.timestamps("velodyne_points", "start"), full(tl.velo_start))
-    write_timestamps(paths.timestamps("velodyne_points", "end"), full(tl.velo_end))
+    write_timestamps(paths.scan_timestamps(), full(tl.velo_mid))
+    write_timestamps(paths.scan_timestamps("start"), full(tl.velo_start))
+    write_timestamps(paths.scan_timestamps("end"), full(tl.velo_end))
     paths.oxts_dir.mkdir(parents=True, exist_ok=True)
-    (drive / "oxts" / "dataformat.txt").write_text(DATAFORMAT)
-    write_timestamps(paths.timestamps("oxts"), full(tl.oxts))
+    paths.oxts_dataformat.write_text(DATAFORMAT)
+    write_timestamps(paths.oxts_timestamps, full(tl.oxts))
     for frame, packet in enumerate(oxts_packets(world, np.random.default_rng([cfg.seed, 99]))):
         write_oxts(paths.oxts(first + frame), packet)
     maps = root.annotated_maps(cfg.drive_name, cfg.subset)

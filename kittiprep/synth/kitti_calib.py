@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from kittiprep.io.calib_files import write_calib_file
+from kittiprep.io.layout import CALIB_CAM_TO_CAM, CALIB_IMU_TO_VELO, CALIB_VELO_TO_CAM
 
 DEFAULT_DATE = "2011_09_26"
 
@@ -208,12 +209,12 @@ def imu_to_velo(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]
     return list(_IMU_TO_VELO)
 
 
-CALIB_FILES = {"calib_cam_to_cam.txt": cam_to_cam, "calib_velo_to_cam.txt": velo_to_cam, "calib_imu_to_velo.txt": imu_to_velo}
+CALIB_ENTRIES = {CALIB_CAM_TO_CAM: cam_to_cam, CALIB_VELO_TO_CAM: velo_to_cam, CALIB_IMU_TO_VELO: imu_to_velo}
 
 
 def write_kitti_calibration(date_dir: str | Path, date: str = DEFAULT_DATE) -> None:
     """Write the day's ``calib_cam_to_cam.txt``, ``calib_velo_to_cam.txt`` and ``calib_imu_to_velo.txt``."""
     date_dir = Path(date_dir)
     date_dir.mkdir(parents=True, exist_ok=True)
-    for name, entries in CALIB_FILES.items():
+    for name, entries in CALIB_ENTRIES.items():
         write_calib_file(date_dir / name, entries(date))

@@ -4,7 +4,7 @@ from hypothesis import given, settings, strategies as st
 
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import encode_depth, read_depth_png, read_rgb, write_depth_png, write_rgb
-from kittiprep.io.layout import DrivePaths
+from kittiprep.io.layout import ANNOTATED_MAP_RE, RAW_IMAGE_RE, DrivePaths
 from kittiprep.io.oxts import FIELD_NAMES, OxtsPacket, format_oxts, parse_oxts_line, read_oxts
 from kittiprep.io.timestamps import format_timestamp, parse_timestamp, read_timestamps
 from kittiprep.io.velodyne import read_scan, write_scan
@@ -128,6 +128,22 @@ def test_drive_paths(tmp_path):
     paths = DrivePaths.from_folder(d)
     assert (paths.date, paths.drive) == ("2011_09_26", "0042")
     assert paths.image(2, 7).name == "0000000007.png" and paths.image(2, 7).parent.parent.name == "image_02"
+    names = [p.relative_to(d).as_posix() for p in paths.timestamp_files()]
+    assert names == ["velodyne_points/timestamps.txt", "velodyne_points/timestamps_start.txt", "velodyne_points/timestamps_end.txt",
+                     "oxts/timestamps.txt", "image_02/timestamps.txt", "image_03/timestamps.txt"]
+    assert paths.oxts_dataformat.relative_to(d).as_posix() == "oxts/dataformat.txt"
+    with pytest.raises(ValueError, match="which"):
+        paths.scan_timestamps("middle")
+
+
+def test_split_path_patterns():
+    m = RAW_IMAGE_RE.search("kitti/2011_09_26/2011_09_26_drive_0002_sync/image_03/data/0000000069.jpg")
+    assert (m["date2"], m["drive"], m["date"], m["cam"], m["frame"]) == (
+        "2011_09_26", "2011_09_26_drive_0002_sync", "2011_09_26", "3", "0000000069")
+    assert RAW_IMAGE_RE.search("2011_09_26/2011_09_26_drive_0002_sync/image_01/data/0000000069.png") is None
+    m = ANNOTATED_MAP_RE.search("data_depth_annotated/val/2011_09_26_drive_0002_sync/proj_depth/groundtruth/image_02/0000000069.png")
+    assert (m["subset"], m["drive"], m["cam"], m["frame"]) == ("val", "2011_09_26_drive_0002_sync", "2", "0000000069")
+    assert ANNOTATED_MAP_RE.search("test/2011_09_26_drive_0002_sync/proj_depth/groundtruth/image_02/0000000069.png") is None
 
 
 def test_format_error_crosses_process_boundaries():
