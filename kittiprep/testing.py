@@ -15,6 +15,7 @@ import numpy as np
 
 from kittiprep.cache.file import edit_file
 from kittiprep.io.layout import CALIB_FILES, COLOR_CAMS, DrivePaths, drive_name
+from kittiprep.io.splits import FrameRef, split_line
 from kittiprep.io.timestamps import read_timestamps, write_timestamps
 from kittiprep.synth.timeline import PERIOD
 
@@ -69,7 +70,7 @@ def convert_images_to_jpg(drive: DrivePaths, cams: tuple[int, ...] = COLOR_CAMS,
 
 def write_split(path: Path, drives: list[DrivePaths], frames: tuple[int, ...]) -> Path:
     """A monodepth2 split file naming ``frames`` of each of ``drives`` (left side)."""
-    Path(path).write_text("".join(f"{d.date}/{d.name} {k} l\n" for d in drives for k in frames))
+    Path(path).write_text("".join(split_line(FrameRef(d.date, d.name, k)) + "\n" for d in drives for k in frames))
     return Path(path)
 
 

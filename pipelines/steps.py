@@ -9,6 +9,7 @@ from pathlib import Path
 from joblib import delayed
 
 from kitbase.atomic import write_text_atomic
+from kittiprep.io.splits import FrameRef, split_line
 from kittiprep.lidar_maps import ProjectionSpec
 from semidepth.evaluation.truth import TruthSpec
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
@@ -126,7 +127,7 @@ def write_cache_split(cache: Path, path: Path) -> None:
     from semidepth.data.dataset import CacheDataset
 
     ds = CacheDataset(cache)
-    _write_lines(path, [f"{date}/{drive} {frame} l" for date, drive, frame in (ds.frame_id(i) for i in range(len(ds)))])
+    _write_lines(path, [split_line(FrameRef(*ds.frame_id(i))) for i in range(len(ds))])
 
 
 def train_run(cache: Path, run_dir: Path, **options) -> Path:
@@ -149,7 +150,7 @@ def train_run(cache: Path, run_dir: Path, **options) -> Path:
 
 def write_split(path: Path, drive_names: list[str], frames: dict[str, int]) -> None:
     """A monodepth2-style split naming every frame of the drives (left view)."""
-    _write_lines(path, [f"{DATE}/{name} {f} l" for name in drive_names for f in range(frames[name])])
+    _write_lines(path, [split_line(FrameRef(DATE, name, f)) for name in drive_names for f in range(frames[name])])
 
 
 def _write_lines(path: Path, lines: list[str]) -> None:

@@ -24,6 +24,8 @@ from kittiprep.io.layout import (AUTO, ANNOTATED_MAP_RE, COLOR_CAMS, DATE_DRIVE_
                                  detect_image_ext, raw_drives)
 
 FORMATS = ("monodepth2", "semidepth")
+SIDES = {2: "l", 3: "r"}  # the side a monodepth2 line names of each colour camera: left camera 2, right camera 3
+CAM_OF_SIDE = {side: cam for cam, side in SIDES.items()}
 
 
 @dataclass(frozen=True, order=True)
@@ -76,6 +78,11 @@ class Split:
     line_refs: tuple[FrameRef, ...] = ()
 
 
+def split_line(ref: FrameRef, cam: int = 2) -> str:
+    """``<date>/<drive> <frame> <l|r>``: the monodepth2 split line naming ``ref``'s image of ``cam``."""
+    return f"{ref.key} {SIDES[cam]}"
+
+
 def parse_drive_name(name: str) -> tuple[str, str]:
     """``(date, drive)`` from ``2011_09_26_drive_0001_sync`` or ``2011_09_26/2011_09_26_drive_0001_sync``.
 
@@ -95,9 +102,9 @@ def _monodepth2_line(parts: list[str], where: str) -> FrameRef:
         raise ValueError(f"{where}: expected '<date>/<date>_drive_<NNNN>_sync', got {parts[0]!r}")
     if not parts[1].isdigit():
         raise ValueError(f"{where}: frame index is not a number: {parts[1]!r}")
-    if len(parts) == 3 and parts[2] not in ("l", "r"):
-        raise ValueError(f"{where}: side must be 'l' or 'r', got {parts[2]!r}")
-    return FrameRef(m["date"], m["drive"], int(parts[1]), cams=(3,) if parts[2:] == ["r"] else (2,))
+    if len(parts) == 3 and parts[2] not in CAM_OF_SIDE:
+        raise ValueError(f"{where}: side must be {' or '.join(map(repr, CAM_OF_SIDE))}, got {parts[2]!r}")
+    return FrameRef(m["date"], m["drive"], int(parts[1]), cams=(CAM_OF_SIDE[parts[2]] if len(parts) == 3 else 2,))
 
 
 def _semidepth_line(parts: list[str], where: str) -> FrameRef:

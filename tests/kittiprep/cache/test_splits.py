@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from kittiprep.io.splits import FrameRef, discover_frames, parse_drive_name, parse_split_text, read_split
+from kittiprep.io.splits import FrameRef, discover_frames, parse_drive_name, parse_split_text, read_split, split_line
 from kitbase.errors import KittiFormatError
 
 SPLITS = Path(__file__).resolve().parents[3].parent / "shared" / "splits"
@@ -17,6 +17,14 @@ def _split(rel: str) -> Path:
     if not path.is_file():
         pytest.skip(f"split file not found at {path} (it lives outside the repository, in ../shared/splits)")
     return path
+
+
+def test_split_line_is_read_back():
+    ref = FrameRef("2011_09_26", "2011_09_26_drive_0002_sync", 69)
+    lines = [split_line(ref), split_line(ref, 3)]
+    assert lines == ["2011_09_26/2011_09_26_drive_0002_sync 69 l", "2011_09_26/2011_09_26_drive_0002_sync 69 r"]
+    split = parse_split_text("\n".join(lines))
+    assert split.frames == (ref,) and split.frames[0].cams == (2, 3) and [r.cams for r in split.line_refs] == [(2,), (3,)]
 
 
 def test_monodepth2_lines_padded_or_not_and_sides_merged():
