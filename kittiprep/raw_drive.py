@@ -16,6 +16,7 @@ import numpy as np
 from kittiprep.calibration import Calibration, load_calibration
 from kitbase.errors import KittiFormatError
 from kittiprep.geometry.sweep import SweepMotion, sweep_motion
+from kittiprep.io.frame_selection import SCAN_MISSING, image_missing
 from kittiprep.io.layout import AUTO, DrivePaths
 from kittiprep.io.oxts import read_oxts
 from kittiprep.io.timestamps import read_timestamps
@@ -134,7 +135,7 @@ def frame_gaps(frame: int, scans: set[int], images: dict[int, set[int]], packets
         images: camera -> frame numbers with an image.
         packets: frame numbers with an OXTS packet, or None when not deskewing.
     """
-    gaps = ([] if frame in scans else ["no scan"]) + [f"no image_0{c}" for c, have in images.items() if frame not in have]
+    gaps = ([] if frame in scans else [SCAN_MISSING]) + [image_missing(c) for c, have in images.items() if frame not in have]
     if packets is not None and frame in scans and frame not in packets:
         gaps.append(NO_PACKET)
     return ", ".join(gaps)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import SCHEMA_VERSION
-from kittiprep.io.frame_selection import find_frames, selected_refs
+from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING, find_frames, projected_missing, selected_refs
 from kittiprep.io.splits import FrameRef
 from kittiprep.cache.targets import LidarInputs
 from kittiprep.calibration import Calibration, load_calibration
@@ -112,11 +112,11 @@ def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -
     lidar = ctx.lidar
     assert lidar is not None
     if lidar.inputs is not None and frame not in lidar.inputs.frame_set:
-        return lidar.inputs.missing_reasons.get(frame, "no scan")
+        return lidar.inputs.missing_reasons.get(frame, SCAN_MISSING)
     if lidar.projected is not None:
         found = [projected_map_path(lidar.projected, cam, frame) for cam in COLOR_CAMS]
         if any(p is None for p in found):
-            return ", ".join(f"no projected map of camera {cam}" for cam, p in zip(COLOR_CAMS, found) if p is None)
+            return ", ".join(projected_missing(cam) for cam, p in zip(COLOR_CAMS, found) if p is None)
         for path in found:
             if path.suffix == ".png":
                 check_depth_map(path, size, "projected map")
@@ -182,13 +182,13 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
             assert cfg.annotated is not None
             annotated = annotated_maps(cfg.annotated, ref.drive, ref.frame, COLOR_CAMS, ref.subset)
             if annotated is None:
-                missing[ref.key] = "no annotated map"
+                missing[ref.key] = ANNOTATED_MISSING
                 continue
             for path in annotated:
                 check_depth_map(path, size)
         if cfg.source.uses_lidar:
             if not cfg.source.projected and not paths.scan(ref.frame).is_file():
-                missing[ref.key] = "no scan"
+                missing[ref.key] = SCAN_MISSING
                 continue
             if ref.drive not in drives:
                 drives[ref.drive] = _open_drive(cfg, root, calibs[ref.date], paths.image_ext)

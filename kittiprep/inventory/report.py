@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from kittiprep.cache.schema import MEASURED_TARGET_FRACTION, sample_bytes
 from kittiprep.cache.source import TargetSource
 from kittiprep.inventory.scan import DriveFacts, Inventory
+from kittiprep.io.frame_selection import ANNOTATED_MISSING, DRIVE_MISSING, projected_missing
 from kittiprep.io.layout import COLOR_CAMS
 from kittiprep.io.splits import FrameRef, Split
 from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT, frame_gaps
@@ -21,7 +22,7 @@ MAX_GAP_LINES = 12
 def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> str:
     """What ``stage`` lacks for ``frame`` ("" where it can use it)."""
     if facts is None:
-        return "drive not in the raw root"
+        return DRIVE_MISSING
     cams = (2,) if stage == "evaluate" else COLOR_CAMS
     images = {c: facts.images[c] for c in cams}
     lidar = stage in ("project", "audit-occlusions") or (stage == "cache raw" and inv.projected_root is None)
@@ -31,10 +32,10 @@ def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> 
         why = frame_gaps(frame, facts.scans | {frame}, images, None)  # the scan is not needed
     lacking = why.split(", ") if why else []
     if stage == "cache raw" and inv.projected_root is not None:
-        lacking += [f"no projected map of camera {c}" for c in COLOR_CAMS if facts.projected is None or frame not in facts.projected[c]]
+        lacking += [projected_missing(c) for c in COLOR_CAMS if facts.projected is None or frame not in facts.projected[c]]
     if stage in ("audit-occlusions", "cache annotated", "evaluate"):
         if facts.annotated is None or any(frame not in facts.annotated[c] for c in cams):
-            lacking.append("no annotated map")
+            lacking.append(ANNOTATED_MISSING)
     return ", ".join(lacking)
 
 

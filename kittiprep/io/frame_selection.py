@@ -14,15 +14,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from kitbase.errors import KittiFormatError
-from kittiprep.io.layout import AUTO, COLOR_CAMS, DrivePaths
+from kittiprep.io.layout import AUTO, COLOR_CAMS, DrivePaths, camera_folder
 from kittiprep.io.splits import FrameRef, discover_frames, read_split
 
+# What a frame lacks, in the words every stage records (``missing``, ``kittiprep inspect``).
 DRIVE_MISSING = "drive not in the raw root"
+SCAN_MISSING = "no scan"
+ANNOTATED_MISSING = "no annotated map"
 
 
 def image_missing(cam: int) -> str:
     """The reason of a frame without its image of ``cam``."""
-    return f"no image_0{cam}"
+    return f"no {camera_folder(cam)}"
+
+
+def projected_missing(cam: int) -> str:
+    """The reason of a frame without its projected map of ``cam``."""
+    return f"no projected map of camera {cam}"
 
 
 @dataclass(frozen=True)
