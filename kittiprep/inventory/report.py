@@ -19,11 +19,13 @@ STAGES = ("project", "audit-occlusions", "cache annotated", "cache raw", "evalua
 MAX_GAP_LINES = 12
 
 
-def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> str:
-    """What ``stage`` lacks for ``frame`` ("" where it can use it)."""
+def _lacks(facts: DriveFacts | None, ref: FrameRef, stage: str, inv: Inventory) -> str:
+    """What ``stage`` lacks for frame ``ref`` ("" where it can use it): ``evaluate`` scores the
+    cameras the frame's split lines name (``ref.cams``), the other stages both colour cameras."""
     if facts is None:
         return DRIVE_MISSING
-    cams = (2,) if stage == "evaluate" else COLOR_CAMS
+    frame = ref.frame
+    cams = ref.cams if stage == "evaluate" else COLOR_CAMS
     images = {c: facts.images[c] for c in cams}
     lidar = stage in ("project", "audit-occlusions") or (stage == "cache raw" and inv.projected_root is None)
     if lidar:
@@ -56,7 +58,7 @@ def stage_use(inv: Inventory, frames: list[FrameRef]) -> list[StageUse]:
         reasons: Counter = Counter()
         usable = 0
         for ref in frames:
-            why = _lacks(inv.drives.get(ref.drive), ref.frame, stage, inv)
+            why = _lacks(inv.drives.get(ref.drive), ref, stage, inv)
             if why:
                 reasons.update(why.split(", "))
             else:
@@ -79,7 +81,7 @@ def cache_frames(inv: Inventory, frames: list[FrameRef], source: str) -> int:
     stages = cache_stages(source)
     if "cache annotated" in stages and inv.annotated_root is None:
         raise ValueError(f"source {source!r} reads the annotated maps: give their root (--annotated)")
-    return sum(not any(_lacks(inv.drives.get(ref.drive), ref.frame, s, inv) for s in stages) for ref in frames)
+    return sum(not any(_lacks(inv.drives.get(ref.drive), ref, s, inv) for s in stages) for ref in frames)
 
 
 def all_frames(inv: Inventory) -> list[FrameRef]:

@@ -105,3 +105,18 @@ def test_inspect_all_headers_and_errors(planted, tmp_path, capsys):
     assert problems[drives[PNG].name] == [f"{bad}: not a complete .png file"]
     assert main(["inspect", str(tmp_path / "nowhere")]) == 2
     assert "raw data root does not exist" in capsys.readouterr().err
+
+
+def test_inspect_evaluate_needs_the_cameras_the_split_names(planted, tmp_path, capsys):
+    """``l`` names camera 2, ``r`` camera 3: evaluate needs the image and annotated map of each camera a frame's lines name."""
+    raw, annotated, _, drives = planted
+    png = drives[PNG]
+    png.image(3, 5).unlink()
+    png.image(2, 6).unlink()
+    split = tmp_path / "sides.txt"
+    split.write_text(f"{png.date}/{png.name} 5 l\n{png.date}/{png.name} 6 r\n{png.date}/{png.name} 7 l\n{png.date}/{png.name} 5 r\n")
+    assert main(["inspect", str(raw), "--annotated", str(annotated), "--split", str(split), "--json"]) == 0
+    stages = json.loads(capsys.readouterr().out)["stages"]
+    # frame 5 (l and r) lacks image_03; frame 6 (r) has image_03 and its map; frame 7 (l) has no annotated map
+    assert stages["evaluate"] == {"usable": 1, "not_usable": {"no annotated map": 1, "no image_03": 1}}
+    assert stages["cache annotated"] == {"usable": 0, "not_usable": {"no annotated map": 1, "no image_02": 1, "no image_03": 1}}
