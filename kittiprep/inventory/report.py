@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from kittiprep.cache.schema import MEASURED_TARGET_FRACTION, sample_bytes
 from kittiprep.cache.source import TargetSource
 from kittiprep.inventory.scan import DriveFacts, Inventory
+from kittiprep.io.frame_selection import ANNOTATED_MISSING, DRIVE_MISSING, projected_missing
 from kittiprep.io.layout import COLOR_CAMS
 from kittiprep.io.splits import FrameRef, Split
 from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT, frame_gaps
@@ -18,11 +19,13 @@ STAGES = ("project", "audit-occlusions", "cache annotated", "cache raw", "evalua
 MAX_GAP_LINES = 12
 
 
-def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> str:
-    """What ``stage`` lacks for ``frame`` ("" where it can use it)."""
+def _lacks(facts: DriveFacts | None, ref: FrameRef, stage: str, inv: Inventory) -> str:
+    """What ``stage`` lacks for frame ``ref`` ("" where it can use it): ``evaluate`` scores the
+    cameras the frame's split lines name (``ref.cams``), the other stages both colour cameras."""
     if facts is None:
-        return "drive not in the raw root"
-    cams = (2,) if stage == "evaluate" else COLOR_CAMS
+        return DRIVE_MISSING
+    frame = ref.frame
+    cams = ref.cams if stage == "evaluate" else COLOR_CAMS
     images = {c: facts.images[c] for c in cams}
     lidar = stage in ("project", "audit-occlusions") or (stage == "cache raw" and inv.projected_root is None)
     if lidar:
@@ -31,10 +34,10 @@ def _lacks(facts: DriveFacts | None, frame: int, stage: str, inv: Inventory) -> 
         why = frame_gaps(frame, facts.scans | {frame}, images, None)  # the scan is not needed
     lacking = why.split(", ") if why else []
     if stage == "cache raw" and inv.projected_root is not None:
-        lacking += [f"no projected map of camera {c}" for c in COLOR_CAMS if facts.projected is None or frame not in facts.projected[c]]
+        lacking += [projected_missing(c) for c in COLOR_CAMS if facts.projected is None or frame not in facts.projected[c]]
     if stage in ("audit-occlusions", "cache annotated", "evaluate"):
         if facts.annotated is None or any(frame not in facts.annotated[c] for c in cams):
-            lacking.append("no annotated map")
+            lacking.append(ANNOTATED_MISSING)
     return ", ".join(lacking)
 
 
@@ -55,7 +58,7 @@ def stage_use(inv: Inventory, frames: list[FrameRef]) -> list[StageUse]:
         reasons: Counter = Counter()
         usable = 0
         for ref in frames:
-            why = _lacks(inv.drives.get(ref.drive), ref.frame, stage, inv)
+            why = _lacks(inv.drives.get(ref.drive), ref, stage, inv)
             if why:
                 reasons.update(why.split(", "))
             else:
@@ -78,7 +81,7 @@ def cache_frames(inv: Inventory, frames: list[FrameRef], source: str) -> int:
     stages = cache_stages(source)
     if "cache annotated" in stages and inv.annotated_root is None:
         raise ValueError(f"source {source!r} reads the annotated maps: give their root (--annotated)")
-    return sum(not any(_lacks(inv.drives.get(ref.drive), ref.frame, s, inv) for s in stages) for ref in frames)
+    return sum(not any(_lacks(inv.drives.get(ref.drive), ref, s, inv) for s in stages) for ref in frames)
 
 
 def all_frames(inv: Inventory) -> list[FrameRef]:
