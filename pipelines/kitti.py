@@ -39,13 +39,13 @@ from pipelines.steps import (
     audit_drives, audit_report, build_cache, evaluate_depth_file, evaluate_run, flags_folder, image_blind_baseline, project_drives,
     projected_folder, train_run,
 )
+from semidepth.evaluation.evaluate import PAPER_TABLE1
 from semidepth.evaluation.truth import GROUND_TRUTHS, TruthSpec
 from semidepth.train.presets import PAPER, PresetOption, add_preset_options, given_options
 
 HELDOUT_PICTURES = 3
-# The paper's Table 1 (semi-supervised, Eigen split, annotated maps).
-PAPER_ROW = {"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}
-TRUTH_WORDS = {"annotated": "the annotated maps", "lidar": "raw LiDAR (monodepth2's eigen: no motion compensation, Velodyne x)"}
+TRUTH_WORDS = {"annotated": "the annotated maps",
+               "lidar": "raw LiDAR (no motion compensation, Velodyne x, at pixel centres: monodepth2's eigen truth one pixel down-right)"}
 
 
 def _train_drives(raw: Path, split: Path) -> list[Path]:
@@ -207,7 +207,9 @@ def build(args: argparse.Namespace) -> Pipeline:
 def _protocol(m: dict) -> str:
     p = m["protocol"]
     low, high = p["depth_range_m"]
-    return (f"Truth: {p['what']}; {p['crop']} crop, {low:g}-{high:g} m, each image at its own size, scaling `{p['scaling']}`. "
+    scored = "every pixel with truth" if p["truth_range"] == "positive" else f"truth within {low:g}-{high:g} m"
+    return (f"Protocol `{p['name']}` ({p['whose']}). Truth: {p['what']}; {p['crop']} crop, {scored}, "
+            f"each image at its own size, scaling `{p['scaling']}`. "
             f"{m['images']} images scored" + (f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else "")
             + ".")
 
@@ -237,7 +239,7 @@ def write_kitti_report(work: Path, raw: Path, annotated: Path, train_split: Path
     def table(kind: str) -> str:
         rows = {f"network, {key} ({net[kind]['images']} images)": v for key, v in net[kind]["mean"].items()}
         rows[f"image-blind baseline ({blind[kind]['images']} images)"] = blind[kind]["mean"]["sparse"]
-        return (_protocol(net[kind]) + "\n\n" + rep.metrics_table(rows, paper=PAPER_ROW if kind == "annotated" else None) + "\n" + lines[kind]
+        return (_protocol(net[kind]) + "\n\n" + rep.metrics_table(rows, paper=PAPER_TABLE1 if kind == "annotated" else None) + "\n" + lines[kind]
                 + (" `paper`: the SemiDepth paper's Table 1 on the Eigen test frames (not these frames unless the split is theirs)."
                    if kind == "annotated" else ""))
 

@@ -96,7 +96,8 @@ def _datasets(group: h5py.Group):
 def copy_eval_files(work: Path, carry: Path) -> None:
     """The held-out frames' left image, annotated map and dense truth, under the same relative paths."""
     from kittiprep.io.layout import SynthRoot
-    from semidepth.evaluation.run import image_name, items_from_split
+    from kittiprep.io.splits import split_line
+    from semidepth.evaluation.run import items_from_split
 
     synth = work / "synth"
     layout = SynthRoot(synth)
@@ -113,7 +114,7 @@ def copy_eval_files(work: Path, carry: Path) -> None:
 
     scored = {item.name for item in items}
     lines = (work / "test_split.txt").read_text().splitlines()
-    kept = [lines[ref.line - 1] for ref in read_split(work / "test_split.txt").frames if any(image_name(ref, cam) in scored for cam in ref.cams)]
+    kept = [lines[ref.line - 1] for ref in read_split(work / "test_split.txt").frames if any(split_line(ref, cam) in scored for cam in ref.cams)]
     if not kept:
         raise SystemExit(f"{work / 'test_split.txt'}: none of its frames has the files evaluation reads")
     (carry / "test_split.txt").write_text("\n".join(kept) + "\n")

@@ -28,6 +28,7 @@ from kittiprep.audit.report import write_report
 from kittiprep.audit.sources import annotated_folder, annotated_frames
 from kittiprep.audit.summary import AuditResult, FrameEntry, distance_bins
 from kitbase.atomic import atomic_path, remove_dead_temporaries
+from kittiprep.io.frame_selection import projected_missing
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, audit_folder
 from kitbase.run_lock import lock_path_for, run_lock
@@ -122,7 +123,7 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
         spec = agree_with_upstream(cfg.projection, cfg.cams, upstream, projected.meta)
         variants: tuple[bool | None, ...] = (spec.deskew,)
         for f in sorted(set().union(*per_cam.values()) - set(skipped)):
-            lacking = [f"no projected map of camera {c}" for c in cfg.cams if projected_map_path(projected, c, f) is None]
+            lacking = [projected_missing(c) for c in cfg.cams if projected_map_path(projected, c, f) is None]
             if lacking:
                 skipped[f] = ", ".join(lacking)
         skipped = dict(sorted(skipped.items()))

@@ -15,20 +15,18 @@ from kitbase.atomic import atomic_path, write_text_atomic
 from kitbase.errors import KittiFormatError
 import numpy as np
 
-from kittiprep.io.frame_selection import find_frames, selected_refs
+from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING, find_frames, selected_refs
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import AUTO, annotated_maps, truth_depth_path
-from kittiprep.io.splits import FrameRef, read_split
+from kittiprep.io.splits import FrameRef, read_split, split_line
 from kitbase.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import (EvalSettings, Scaling, beyond_lidar_region, evaluate_image, evaluate_scaled, format_table,
                                            scored_mask)
 from semidepth.evaluation.field_files import prediction_at, read_gt_depths, read_predictions
 from semidepth.evaluation.inference import InferenceModel, load_inference_model, predict_both
 from semidepth.evaluation.protocols import protocol_name, whose
-from semidepth.evaluation.truth import FROM_FILE, NO_SCAN, TruthSpec, annotated_truth, lidar_truth
+from semidepth.evaluation.truth import FROM_FILE, TruthSpec, annotated_truth, lidar_truth
 
-SIDES = {2: "l", 3: "r"}  # monodepth2's names of the left (camera 2) and right (camera 3) image
-NO_GROUND_TRUTH = "no annotated map"
 NO_SCORED_PIXEL = "no truth among the protocol's pixels"
 
 
@@ -97,7 +95,7 @@ class EvalReport:
 
     def to_json(self) -> dict:
         return {"protocol": self.protocol(), "settings": vars(self.settings), "inference": self.inference, "images": len(self.per_image),
-                "missing": self.missing, "missing_ground_truth": [k for k, v in self.missing.items() if v == NO_GROUND_TRUTH],
+                "missing": self.missing, "missing_ground_truth": [k for k, v in self.missing.items() if v == ANNOTATED_MISSING],
                 "mean": {k: v.as_dict() for k, v in self.means.items()}, "per_image": self.per_image}
 
     def missing_lines(self) -> list[str]:
@@ -109,15 +107,10 @@ class EvalReport:
                 for reason, names in by_reason.items()]
 
 
-def image_name(ref: FrameRef, cam: int) -> str:
-    """``<date>/<drive> <frame> <l|r>``: a frame's image of ``cam``, as a monodepth2 split line names it."""
-    return f"{ref.key} {SIDES[cam]}"
-
-
 def eval_items(raw: Path, annotated: Path | None, refs: list[FrameRef], truth: Path | None = None,
                image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False) -> tuple[list[EvalItem], dict[str, str]]:
     """The images of ``refs`` (each frame's cameras, ``FrameRef.cams``) that have an image and
-    the truth ``gt`` needs, and the others by :func:`image_name` with the reason.
+    the truth ``gt`` needs, and the others by :func:`kittiprep.io.splits.split_line` with the reason.
 
     The frames' images are found by :func:`kittiprep.io.frame_selection.find_frames` (the rule
     the cache's plan uses too). ``annotated``: the map of camera ``c`` in ``train/`` or ``val/``
@@ -128,32 +121,32 @@ def eval_items(raw: Path, annotated: Path | None, refs: list[FrameRef], truth: P
     per_image = list(refs) if per_line else [replace(ref, cams=(cam,)) for ref in refs for cam in ref.cams]
     index = {ref.line: i for i, ref in enumerate(per_image)} if per_line else {}
     found, lacking = find_frames(raw, per_image, None, image_ext)
-    missing = {image_name(ref, ref.cams[0]): reason for ref, reason in lacking}
+    missing = {split_line(ref, ref.cams[0]): reason for ref, reason in lacking}
     items = []
     for frame in found:
         ref, cam = frame.ref, frame.cams[0]
-        name, where = image_name(ref, cam), None
+        name, where = split_line(ref, cam), None
         if gt.kind == "annotated":
             maps = annotated_maps(annotated, ref.drive, ref.frame, (cam,), ref.subset)
             if maps is None:
-                missing[name] = NO_GROUND_TRUTH
+                missing[name] = ANNOTATED_MISSING
                 continue
             where = maps[0]
         scan = frame.paths.scan(ref.frame)
         if gt.kind == "lidar" and not scan.is_file():
-            missing[name] = NO_SCAN
+            missing[name] = SCAN_MISSING
             continue
         dense = truth_depth_path(truth, ref.drive, cam, ref.frame) if truth else None
         items.append(EvalItem(name, frame.image(cam), where, dense if dense is not None and dense.is_file() else None, cam,
                               scan, frame.paths.date_dir, index.get(ref.line)))
-    order = {image_name(ref, ref.cams[0]): i for i, ref in enumerate(per_image)}
+    order = {split_line(ref, ref.cams[0]): i for i, ref in enumerate(per_image)}
     return items, dict(sorted(missing.items(), key=lambda kv: order[kv[0]]))
 
 
 def line_items(split_file: Path) -> list[EvalItem]:
     """One item per line of a split file, with no file behind it: another method's predictions
     scored against a monodepth2 ``gt_depths.npz``, where nothing else is read."""
-    return [EvalItem(image_name(ref, ref.cams[0]), None, None, cam=ref.cams[0], index=i)
+    return [EvalItem(split_line(ref, ref.cams[0]), None, None, cam=ref.cams[0], index=i)
             for i, ref in enumerate(read_split(split_file).line_refs)]
 
 

@@ -31,7 +31,6 @@ from kittiprep.io.velodyne import read_scan
 
 GROUND_TRUTHS = ("annotated", "lidar")
 FROM_FILE = "gt_depths"
-NO_SCAN = "no scan"
 
 
 @dataclass(frozen=True)

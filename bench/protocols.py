@@ -1,0 +1,109 @@
+"""How much the protocol moves the number: one set of predictions scored on each named protocol.
+
+    python bench/protocols.py --raw RAW --annotated ANNOT --split SPLIT
+        (--checkpoint MODEL | --predictions FILE.npy --prediction-kind depth|disparity) [--out FILE.json]
+
+Scores the same predictions with ``semidepth evaluate``'s code on ``semidepth`` (the paper's
+Table 1: annotated maps, Garg crop, truth within 1e-3..80 m), ``eigen_benchmark``
+(monodepth2's: the same maps, every pixel with truth, no crop) and ``eigen`` (monodepth2's
+raw-scan truth as its ``export_gt_depth.py`` makes it), and on the raw scan at pixel centres
+(``--ground-truth lidar`` alone), on the split's images that have an annotated map (so every
+row scores the same images). Prints, per row, the images, the truth pixels scored per image
+and the seven metrics; and, of the annotated maps, the share of their pixels past 80 m and
+outside the Garg crop (what ``eigen_benchmark`` adds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from kitbase.metrics import METRIC_NAMES
+from kitbase.protocol import MAX_DEPTH_M, crop_mask
+from semidepth.evaluation.evaluate import scored_mask
+from semidepth.evaluation.field_files import PREDICTION_KINDS
+from semidepth.evaluation.protocols import PROTOCOLS, choose, protocol_name
+from semidepth.evaluation.run import TruthReader, evaluate_checkpoint, evaluate_prediction_file, items_from_split
+
+ROWS = (("semidepth", {}), ("eigen_benchmark", {}), ("eigen", {}), (None, {"kind": "lidar"}))
+
+
+def _annotated_names(raw: Path, annotated: Path, split: Path) -> set[str]:
+    items, _ = items_from_split(raw, annotated, split, per_line=True)
+    return {it.name for it in items}
+
+
+def score_rows(raw: Path, annotated: Path, split: Path, checkpoint: Path | None, predictions: Path | None, kind: str) -> list[dict]:
+    """One dict per row of :data:`ROWS`: protocol, images, truth pixels per image, the mean metrics."""
+    keep = _annotated_names(raw, annotated, split)
+    rows = []
+    for name, given in ROWS:
+        truth, settings = choose(name, **given)
+        items, _ = items_from_split(raw, annotated, split, gt=truth, per_line=True)
+        items = [it for it in items if it.name in keep]
+        lines = sum(1 for line in split.read_text().splitlines() if line.strip())
+        if checkpoint is not None:
+            report = evaluate_checkpoint(checkpoint, items, {}, settings, gt=truth, lines=lines, progress=False, device="cpu")
+        else:
+            report = evaluate_prediction_file(predictions, kind, items, {}, settings, truth, lines=lines, progress=False)
+        read = TruthReader(truth, lines)
+        pixels = [int(scored_mask(read(it)[0], settings).sum()) for it in items]
+        rows.append({"protocol": protocol_name(truth, settings), "truth": report.truth.line(), "images": len(report.per_image),
+                     "pixels_per_image": float(np.mean(pixels)), **report.means["sparse"].as_dict()})
+    return rows
+
+
+def annotated_shares(raw: Path, annotated: Path, split: Path) -> dict:
+    """Of the annotated maps' pixels with truth: the share at or past 80 m and outside the Garg crop."""
+    truth, _ = choose("eigen_benchmark")
+    items, _ = items_from_split(raw, annotated, split, gt=truth, per_line=True)
+    read = TruthReader(truth)
+    total = far = outside = 0
+    for it in items:
+        gt = read(it)[0]
+        has = gt > 0
+        total += int(has.sum())
+        far += int((gt >= MAX_DEPTH_M).sum())
+        outside += int((has & ~crop_mask(*gt.shape, "garg")).sum())
+    return {"pixels": total, "at_or_past_80m": far / total, "outside_garg_crop": outside / total}
+
+
+def table(rows: list[dict], shares: dict) -> str:
+    head = "| protocol | truth | images | truth pixels per image | " + " | ".join(METRIC_NAMES) + " |"
+    lines = [head, "|" + "---|" * (4 + len(METRIC_NAMES))]
+    for r in rows:
+        whose = PROTOCOLS[r["protocol"]].whose if r["protocol"] in PROTOCOLS else "pixel centres, no named protocol"
+        lines.append(f"| {r['protocol']} ({whose}) | {r['truth']} | {r['images']} | {r['pixels_per_image']:,.0f} | "
+                     + " | ".join(f"{r[m]:.4f}" for m in METRIC_NAMES) + " |")
+    lines.append("")
+    lines.append(f"Of the annotated maps' {shares['pixels']:,} pixels with truth, {100 * shares['at_or_past_80m']:.2f}% are at or past "
+                 f"80 m and {100 * shares['outside_garg_crop']:.2f}% lie outside the Garg crop: the pixels eigen_benchmark scores "
+                 "that semidepth does not.")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--raw", required=True, type=Path)
+    p.add_argument("--annotated", required=True, type=Path)
+    p.add_argument("--split", required=True, type=Path)
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--checkpoint", type=Path)
+    what.add_argument("--predictions", type=Path, help="(N, H, W) .npy, one per split line")
+    p.add_argument("--prediction-kind", choices=PREDICTION_KINDS, default="depth")
+    p.add_argument("--out", type=Path, help="also write the rows as JSON here")
+    args = p.parse_args(argv)
+    rows = score_rows(args.raw, args.annotated, args.split, args.checkpoint, args.predictions, args.prediction_kind)
+    shares = annotated_shares(args.raw, args.annotated, args.split)
+    print(table(rows, shares))
+    if args.out:
+        args.out.write_text(json.dumps({"rows": rows, "annotated": shares}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
