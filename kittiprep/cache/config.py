@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from kitbase.resize import TARGET_RESIZES
+from kitbase.resize import DEFAULT_TARGET_RESIZE, TARGET_RESIZES
 from kittiprep import agreement
 from kittiprep.cache.source import SOURCES, TargetSource
 from kittiprep.io.layout import AUTO, IMAGE_EXTS
@@ -63,7 +63,7 @@ class CacheConfig:
     source: TargetSource | str = "annotated"
     height: int = 256
     width: int = 512
-    target_resize: str = "zbuffer"
+    target_resize: str = DEFAULT_TARGET_RESIZE
     jobs: int = 0
     overwrite: bool = False
     projection: ProjectionSpec = ProjectionSpec()

@@ -17,9 +17,7 @@ import torch
 from torch import Tensor
 from torch.utils.data import Dataset
 
-from kitbase.resize import check_target_resize, resize_image_chw, resize_sparse_inverse
-
-DEFAULT_TARGET_RESIZE = "zbuffer"  # a dataset that records no rule (a script's own samples)
+from kitbase.resize import DEFAULT_TARGET_RESIZE, check_target_resize, resize_image_chw, resize_sparse_inverse
 
 
 def resize_image(image: Tensor, height: int, width: int) -> Tensor:
