@@ -56,6 +56,7 @@ import json
 import os
 from pathlib import Path
 
+from kitbase.protocol import MAX_DEPTH_M
 from kitbase.resize import TARGET_RESIZES
 from kittiprep.io.layout import VELODYNE_FILTERED, SynthRoot, depth_maps
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
@@ -68,6 +69,7 @@ from pipelines.steps import (
     SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, project_drives, projected_folder,
     sweep_timestamps, synth_drives, train_run, write_cache_split, write_split,
 )
+from semidepth.train.config import TrainConfig
 
 REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames
 FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)  # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
@@ -200,13 +202,15 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
     study = STUDIES[getattr(args, "study", "paper")]
     rule = getattr(args, "target_resize", None)
     train, test = _world(args)
+    encoder = BUDGET.options()["encoder"]
+    halved = " and ".join(f"{100 * f:g}%" for f in TrainConfig.lr_milestones)
     resized = ("each row's recipe's rule (the paper's: zbuffer; the released: nearest)" if rule is None
                else f"`{rule}` for every row")
     budget = (f"{len(train)} training drives x {args.frames} frames (the frames with annotated maps, the same for every row), "
-              f"{len(test)} held-out drives x {args.test_frames} frames; ResNet18 at {args.height}x{args.width}, batch {args.batch}, "
-              f"learning rate {args.lr:g} (halved at 60% and 80%), {args.steps} steps per run, seeds {seeds}; targets resized by "
-              f"{resized}; mean ± sample standard deviation over seeds. Evaluation at the truth's full resolution, 80 m cap, no "
-              "median scaling.")
+              f"{len(test)} held-out drives x {args.test_frames} frames; encoder `{encoder}` at {args.height}x{args.width}, "
+              f"batch {args.batch}, learning rate {args.lr:g} (halved at {halved}), {args.steps} steps per run, seeds {seeds}; targets "
+              f"resized by {resized}; mean ± sample standard deviation over seeds. Evaluation at the truth's full resolution, "
+              f"{MAX_DEPTH_M:g} m cap, no median scaling.")
     results_tests = claim_tests(rows, study.claims)
     reading = (f"Welch's t-test (scipy.stats.ttest_ind, unequal variances) of Abs Rel per claim and region; verdict *holds* / "
                f"*reversed* only where p < 0.05, else *undecided*. BH q: Benjamini-Hochberg adjusted over the {len(results_tests)} "

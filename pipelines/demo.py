@@ -25,6 +25,7 @@ import json
 import time
 from pathlib import Path
 
+from kitbase.protocol import MAX_DEPTH_M
 from kittiprep.io.layout import SynthRoot
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
@@ -95,7 +96,7 @@ def build(work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDriv
             ("Held-out frames", "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
                                 "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
                                 f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})"),
-            ("Evaluation on the held-out drive", "80 m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
+            ("Evaluation on the held-out drive", f"{MAX_DEPTH_M:g} m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
              "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
              "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in).\n\n"
              + rep.metrics_table(rows)),

@@ -331,7 +331,7 @@ def training_section(config: dict, train_name: str, train_frames: int, test_name
 def target_line(abs_rel: float, target: float) -> str:
     """The demo's figure against its target, said plainly."""
     verdict = "met" if abs_rel <= target else "**not met**"
-    return (f"Held-out Abs Rel against the dense truth (whole image, 80 m cap): **{abs_rel:.3f}**; target <= {target:g}: "
+    return (f"Held-out Abs Rel against the dense truth (whole image, {MAX_DEPTH_M:g} m cap): **{abs_rel:.3f}**; target <= {target:g}: "
             f"{verdict}.")
 
 

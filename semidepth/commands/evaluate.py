@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-SCALING_HINT = ("say how they are scaled: --scaling median (monocular methods), --scaling fixed --scale-factor 5.4 "
+SCALING_HINT = ("say how they are scaled: --scaling median (monocular methods), --scaling fixed --scale-factor {factor:g} "
                 "(monodepth2's stereo models), or --scaling none (metric depths)")
 
 
@@ -29,7 +29,7 @@ def _scaling(args: argparse.Namespace):
 
     if args.scaling is None:
         if args.predictions is not None:
-            raise ValueError(f"evaluate: --predictions: {SCALING_HINT}")
+            raise ValueError(f"evaluate: --predictions: {SCALING_HINT.format(factor=MONODEPTH2_STEREO_FACTOR)}")
         if args.scale_factor is not None:
             raise ValueError("evaluate: --scale-factor goes with --scaling fixed")
         return Scaling()
@@ -93,7 +93,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from kittiprep.commands.common import add_image_ext_option
     from kittiprep.geometry.lidar_truth import LIDAR_DEPTHS, LIDAR_PIXELS
     from semidepth.commands.predict import add_model_options, add_post_process_option
-    from semidepth.evaluation.evaluate import SCALINGS
+    from semidepth.evaluation.evaluate import MONODEPTH2_STEREO_FACTOR, SCALINGS
     from semidepth.evaluation.field_files import PREDICTION_KINDS
     from semidepth.evaluation.protocols import DEFAULT_PROTOCOL, PROTOCOLS
     from semidepth.evaluation.truth import GROUND_TRUTHS
@@ -109,7 +109,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     what.add_argument("--scaling", choices=SCALINGS, default=None,
                       help="per-image median scaling (monocular methods), a fixed factor, or none; default none for --checkpoint "
                            "(metric), required with --predictions")
-    what.add_argument("--scale-factor", type=float, default=None, help="with --scaling fixed (default 5.4, monodepth2's stereo factor)")
+    what.add_argument("--scale-factor", type=float, default=None, help=f"with --scaling fixed (default {MONODEPTH2_STEREO_FACTOR:g}, monodepth2's stereo factor)")
     frames = p.add_argument_group("which frames")
     frames.add_argument("--split", default=None, help="split file (monodepth2 or SemiDepth 4-column format)")
     frames.add_argument("--cache", default=None, help="test cache (kittiprep cache); roots from its provenance")
