@@ -10,7 +10,7 @@ raw-scan truth as its ``export_gt_depth.py`` makes it), and on the raw scan at p
 (``--ground-truth lidar`` alone), on the split's images that have an annotated map (so every
 row scores the same images). Prints, per row, the images, the truth pixels scored per image
 and the seven metrics; and, of the annotated maps, the share of their pixels past 80 m and
-outside the Garg crop (what ``eigen_benchmark`` adds).
+outside the Garg crop, above, below and beside it (what ``eigen_benchmark`` adds).
 """
 
 from __future__ import annotations
@@ -58,31 +58,40 @@ def score_rows(raw: Path, annotated: Path, split: Path, checkpoint: Path | None,
 
 
 def annotated_shares(raw: Path, annotated: Path, split: Path) -> dict:
-    """Of the annotated maps' pixels with truth: the share at or past 80 m and outside the Garg crop."""
+    """Of the annotated maps' pixels with truth: the share at or past 80 m, and the shares outside
+    the Garg crop above its top rows, below its bottom rows and beside it (the side columns)."""
     truth, _ = choose("eigen_benchmark")
     items, _ = items_from_split(raw, annotated, split, gt=truth, per_line=True)
     read = TruthReader(truth)
-    total = far = outside = 0
+    counts = dict.fromkeys(("pixels", "far", "above", "below", "beside"), 0)
     for it in items:
         gt = read(it)[0]
         has = gt > 0
-        total += int(has.sum())
-        far += int((gt >= MAX_DEPTH_M).sum())
-        outside += int((has & ~crop_mask(*gt.shape, "garg")).sum())
-    return {"pixels": total, "at_or_past_80m": far / total, "outside_garg_crop": outside / total}
+        inside = crop_mask(*gt.shape, "garg")
+        rows = np.flatnonzero(inside.any(axis=1))
+        top, bottom = rows[0], rows[-1]
+        row = np.arange(gt.shape[0])[:, None]
+        counts["pixels"] += int(has.sum())
+        counts["far"] += int((has & (gt >= MAX_DEPTH_M)).sum())
+        counts["above"] += int((has & (row < top)).sum())
+        counts["below"] += int((has & (row > bottom)).sum())
+        counts["beside"] += int((has & ~inside & (row >= top) & (row <= bottom)).sum())
+    total = counts["pixels"]
+    return {"pixels": total, **{k: counts[k] / total for k in ("far", "above", "below", "beside")}}
 
 
 def table(rows: list[dict], shares: dict) -> str:
-    head = "| protocol | truth | images | truth pixels per image | " + " | ".join(METRIC_NAMES) + " |"
-    lines = [head, "|" + "---|" * (4 + len(METRIC_NAMES))]
+    head = "| protocol | whose | truth | images | truth pixels per image | " + " | ".join(METRIC_NAMES) + " |"
+    lines = [head, "|" + "---|" * (5 + len(METRIC_NAMES))]
     for r in rows:
-        whose = PROTOCOLS[r["protocol"]].whose if r["protocol"] in PROTOCOLS else "pixel centres, no named protocol"
-        lines.append(f"| {r['protocol']} ({whose}) | {r['truth']} | {r['images']} | {r['pixels_per_image']:,.0f} | "
+        whose = PROTOCOLS[r["protocol"]].whose if r["protocol"] in PROTOCOLS else "no named protocol"
+        lines.append(f"| {r['protocol']} | {whose} | {r['truth']} | {r['images']} | {r['pixels_per_image']:,.0f} | "
                      + " | ".join(f"{r[m]:.4f}" for m in METRIC_NAMES) + " |")
     lines.append("")
-    lines.append(f"Of the annotated maps' {shares['pixels']:,} pixels with truth, {100 * shares['at_or_past_80m']:.2f}% are at or past "
-                 f"80 m and {100 * shares['outside_garg_crop']:.2f}% lie outside the Garg crop: the pixels eigen_benchmark scores "
-                 "that semidepth does not.")
+    lines.append(f"Of the annotated maps' {shares['pixels']:,} pixels with truth, {100 * shares['far']:.2f}% are at or past "
+                 f"{MAX_DEPTH_M:g} m; outside the Garg crop lie {100 * shares['above']:.2f}% above its top row, "
+                 f"{100 * shares['below']:.2f}% below its bottom row and {100 * shares['beside']:.2f}% beside it: the pixels "
+                 "eigen_benchmark scores and semidepth does not.")
     return "\n".join(lines)
 
 

@@ -45,7 +45,7 @@ from semidepth.train.presets import PAPER, PresetOption, add_preset_options, giv
 
 HELDOUT_PICTURES = 3
 TRUTH_WORDS = {"annotated": "the annotated maps",
-               "lidar": "raw LiDAR (no motion compensation, Velodyne x, at pixel centres: monodepth2's eigen truth one pixel down-right)"}
+               "lidar": "raw LiDAR (no motion compensation, Velodyne x, at pixel centres; monodepth2's eigen truth is one pixel up-left of it)"}
 
 
 def _train_drives(raw: Path, split: Path) -> list[Path]:
@@ -207,8 +207,9 @@ def build(args: argparse.Namespace) -> Pipeline:
 def _protocol(m: dict) -> str:
     p = m["protocol"]
     low, high = p["depth_range_m"]
-    scored = "every pixel with truth" if p["truth_range"] == "positive" else f"truth within {low:g}-{high:g} m"
-    return (f"Protocol `{p['name']}` ({p['whose']}). Truth: {p['what']}; {p['crop']} crop, {scored}, "
+    scored = "every pixel with truth" if p.get("truth_range") == "positive" else f"truth within {low:g}-{high:g} m"
+    named = f"Protocol `{p['name']}` ({p['whose']}). " if "name" in p else ""  # metrics written before protocols had names
+    return (f"{named}Truth: {p['what']}; {p['crop']} crop, {scored}, "
             f"each image at its own size, scaling `{p['scaling']}`. "
             f"{m['images']} images scored" + (f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else "")
             + ".")

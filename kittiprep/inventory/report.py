@@ -189,7 +189,7 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
         lines.append(f"  projected maps ({inv.projected_root}): {len(with_maps)} of {len(facts)} drives, "
                      f"{sum(len(f.projected[2]) for f in with_maps):,} frames (image_02)")
     what = f"split {split.path} ({len(split.frames):,} frames, {split.lines:,} lines)" if split else f"all {n_frames:,} frames"
-    lines.append(f"  frames each stage can use, of {what}:")
+    lines.append(f"  frames each stage can use (evaluate: with every image their lines name), of {what}:")
     for u in uses:
         why = ", ".join(f"{k} {v:,}" for k, v in u.reasons.items())
         lines.append(f"    {u.stage:<17} {u.usable:>8,}" + (f"   not: {why}" if why else ""))

@@ -54,10 +54,14 @@ _SETTINGS_FLAGS = {"crop": "--crop", "min_depth": "--min-depth", "max_depth": "-
 
 def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
     """The protocol ``truth`` and ``settings`` make, or :data:`CUSTOM`. A monodepth2 file
-    (``gt_depths``) stands for whichever truth it was exported from: it is named by the pixels
-    scored on it alone."""
+    (``gt_depths``) is the truth of the protocol it was exported for (``exported_for``, as
+    :func:`choose` records ``--protocol``): without one, the file's numbers are no named
+    protocol's (``semidepth`` and ``eigen`` score the same pixels of different truths)."""
+    if truth.kind == FROM_FILE:
+        p = PROTOCOLS.get(truth.exported_for)
+        return p.name if p is not None and p.settings == settings else CUSTOM
     for p in PROTOCOLS.values():
-        if p.settings == settings and (truth.kind == FROM_FILE or p.truth == truth):
+        if p.settings == settings and p.truth == truth:
             return p.name
     return CUSTOM
 
@@ -106,7 +110,7 @@ def choose(protocol: str | None, *, gt_file: Path | None = None, **given) -> tup
                                  f"{flag} {value} is another protocol: leave out one of them")
         truth, settings = p.truth, p.settings
     if gt_file is not None:
-        truth = TruthSpec(FROM_FILE, file=gt_file)
+        truth = TruthSpec(FROM_FILE, file=gt_file, exported_for=protocol)
     return truth, settings
 
 

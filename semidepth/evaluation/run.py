@@ -242,16 +242,23 @@ class TruthReader:
 
 
 def _score(report: EvalReport, groups: dict[str, list[DepthMetrics]], item: EvalItem, pred: np.ndarray, gt: np.ndarray) -> None:
-    """Score one image's prediction (metres, its truth's size, not clamped) into ``report``; an
-    image without truth among the protocol's pixels is listed as not scored (it has no metrics,
-    and no median to scale by)."""
+    """Score one image's prediction (metres, its truth's size, not clamped) into ``report``.
+
+    An image without truth among the protocol's pixels has no ``sparse`` metrics; it is listed
+    as not scored, unless it has dense truth and a scale that needs no truth (``none``,
+    ``fixed``): then its row holds the dense metrics alone (a median has nothing to be taken
+    over)."""
     settings = report.settings
-    if not scored_mask(gt, settings).any():
+    has_sparse = bool(scored_mask(gt, settings).any())
+    if not has_sparse and (report.scaling.kind == "median" or item.dense is None):
         report.missing[item.name] = NO_SCORED_PIXEL
         return
     row: dict = {"name": item.name, "cam": item.cam, "size": [int(gt.shape[1]), int(gt.shape[0])]}  # (width, height) it was scored at
-    sparse, ratio = evaluate_scaled(pred, gt, settings, report.scaling)
-    results = {"sparse": sparse}
+    results: dict[str, DepthMetrics] = {}
+    if has_sparse:
+        results["sparse"], ratio = evaluate_scaled(pred, gt, settings, report.scaling)
+    else:
+        ratio = report.scaling.factor  # 1 without scaling
     if report.scaling.kind == "median":
         row["scale"] = ratio
     if item.dense is not None:

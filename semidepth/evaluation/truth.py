@@ -42,12 +42,15 @@ class TruthSpec:
         lidar_depth: with ``lidar``: ``velodyne_x`` (monodepth2's) or ``camera_z``.
         lidar_pixels: with ``lidar``: ``centres`` or ``monodepth2`` (its exported file's rule).
         file: with ``gt_depths``: the ``.npz``.
+        exported_for: with ``gt_depths``: the protocol whose truth the file holds, as its user
+            says (:mod:`semidepth.evaluation.protocols`; None: not said).
     """
 
     kind: str = "annotated"
     lidar_depth: str = "velodyne_x"
     lidar_pixels: str = "centres"
     file: Path | None = None
+    exported_for: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in (*GROUND_TRUTHS, FROM_FILE):
@@ -58,6 +61,8 @@ class TruthSpec:
             raise ValueError(f"lidar pixels: expected one of {LIDAR_PIXELS}, got {self.lidar_pixels!r}")
         if (self.kind == FROM_FILE) != (self.file is not None):
             raise ValueError("ground truth: a gt_depths file goes with kind 'gt_depths', and only with it")
+        if self.exported_for is not None and self.kind != FROM_FILE:
+            raise ValueError("ground truth: the protocol a file was exported for goes with a gt_depths file only")
 
     def describe(self) -> dict:
         """What the metrics JSON records of the truth."""
@@ -69,7 +74,8 @@ class TruthSpec:
                       else "monodepth2's export_gt_depth.py pixels (one up-left) and merge")
             return {"ground_truth": "lidar", "depth": self.lidar_depth, "pixels": self.lidar_pixels,
                     "what": f"raw scan, no motion compensation, {depth}, {pixels}"}
-        return {"ground_truth": "gt_depths", "file": str(self.file), "what": "monodepth2's exported maps, one per split line"}
+        return {"ground_truth": "gt_depths", "file": str(self.file), "exported_for": self.exported_for,
+                "what": "monodepth2's exported maps, one per split line"}
 
     def line(self) -> str:
         """The truth in a few words, for the printed protocol line."""

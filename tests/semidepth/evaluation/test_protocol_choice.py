@@ -27,7 +27,12 @@ def test_named_protocols_fix_truth_and_pixels():
     # Choices that agree with the protocol named are allowed; a monodepth2 file is named by its pixels.
     assert choose("eigen", crop="garg", max_depth=80.0) == choose("eigen")
     truth, settings = choose("eigen_benchmark", gt_file=Path("gt.npz"))
-    assert truth == TruthSpec(FROM_FILE, file=Path("gt.npz")) and protocol_name(truth, settings) == "eigen_benchmark"
+    assert truth == TruthSpec(FROM_FILE, file=Path("gt.npz"), exported_for="eigen_benchmark")
+    assert protocol_name(truth, settings) == "eigen_benchmark"
+    # semidepth and eigen score the same pixels: a file is named by the protocol it was exported for, or none.
+    assert protocol_name(*choose("eigen", gt_file=Path("gt.npz"))) == "eigen"
+    assert protocol_name(*choose("semidepth", gt_file=Path("gt.npz"))) == "semidepth"
+    assert protocol_name(*choose(None, gt_file=Path("gt.npz"))) == CUSTOM
 
 
 @pytest.mark.parametrize("protocol, given, message", [
@@ -79,6 +84,13 @@ def test_an_image_without_truth_among_the_pixels_is_listed_not_scored(tmp_path):
     item = EvalItem("d 0 l", None, None, dense=tmp_path / "dense.png")
     _score(report, groups, item, np.full((10, 10), 10.0), sparse)  # no median to scale the dense truth's pixels by
     assert report.per_image == [] and groups == {} and report.missing == {"d 0 l": NO_SCORED_PIXEL}
+    # Unscaled, the same image still has its dense truth scored, and no sparse row.
+    unscaled, by_kind = EvalReport(EvalSettings()), {}
+    _score(unscaled, by_kind, item, np.full((10, 10), 10.0), sparse)
+    assert unscaled.missing == {} and set(unscaled.per_image[0]) == {"name", "cam", "size", "dense", "beyond_lidar"}
+    assert unscaled.per_image[0]["dense"]["abs_rel"] == pytest.approx(0.5) and unscaled.count("sparse") == 0
+    _score(unscaled, by_kind, EvalItem("d 2 l", None, None), np.full((10, 10), 10.0), sparse)  # no dense truth either
+    assert unscaled.missing == {"d 2 l": NO_SCORED_PIXEL}
     sparse[6, 5] = 20.0
     _score(report, groups, EvalItem("d 1 l", None, None, dense=tmp_path / "dense.png"), np.full((10, 10), 10.0), sparse)
     assert [r["name"] for r in report.per_image] == ["d 1 l"] and report.count("sparse") == 1

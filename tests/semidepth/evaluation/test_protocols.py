@@ -125,6 +125,11 @@ def test_saved_predictions_and_gt_depths_round_trip(tiny_model, tmp_path, capsys
     assert _evaluate("--predictions", str(saved), "--scaling", "none", "--gt-depths", str(gt_file), "--split", str(split),
                      "--out", str(pure)) == 0  # files only: no --raw
     assert json.loads(pure.read_text())["mean"]["sparse"]["abs_rel"] == pytest.approx(net["mean"]["sparse"]["abs_rel"], rel=1e-5)
+    assert json.loads(pure.read_text())["protocol"]["name"] == "custom"  # a file whose protocol was not said
+    named = tmp_path / "named.json"
+    assert _evaluate("--predictions", str(saved), "--scaling", "none", "--gt-depths", str(gt_file), "--split", str(split),
+                     "--protocol", "eigen", "--out", str(named)) == 0
+    assert json.loads(named.read_text())["protocol"]["name"] == "eigen" and "protocol: eigen (monodepth2's eigen)" in capsys.readouterr().out
     with_net = tmp_path / "with_net.json"
     assert _evaluate("--checkpoint", str(tiny_model), "--raw", RAW, "--split", str(split), "--gt-depths", str(gt_file), "--out", str(with_net)) == 0
     assert json.loads(with_net.read_text())["mean"]["sparse"]["abs_rel"] == pytest.approx(net["mean"]["sparse"]["abs_rel"], rel=1e-5)
