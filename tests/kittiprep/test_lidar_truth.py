@@ -59,13 +59,13 @@ def test_bad_arguments():
         lidar_truth_map(np.zeros((1, 3)), calib, 2, pixels="corners")
 
 
-def _monodepth2_by_point(points: np.ndarray, calib: Calibration, cam: int) -> np.ndarray:
+def _monodepth2_by_point(points: np.ndarray, calib: Calibration, cam: int, P: np.ndarray | None = None) -> np.ndarray:
     """monodepth2's export rule, one point at a time: the points ahead of the sensor projected
     with no camera-z test, pixel (round(u) - 1, round(v) - 1), each pixel its last point's x;
     then each index of row * (W - 1) + col - 1 shared by several points writes their smallest
     x to the pixel of the first of them."""
     width, height = calib.image_size
-    P = calib.P_velo_to_image(cam)
+    P = calib.P_velo_to_image(cam) if P is None else P
     kept = []
     for x, y, z in points[:, :3].astype(np.float64):
         if x < 0:
@@ -133,9 +133,17 @@ def test_real_frame_velodyne_x_is_camera_z_plus_the_offset():
 def test_real_frame_monodepth2_map_is_its_rule_and_the_centres_map_shifted():
     calib = load_calibration(SAMPLE)
     points = read_scan(SAMPLE / "2011_09_26_drive_0001_sync" / "velodyne_points" / "data" / "0000000005.bin")
+    pykitti = pytest.importorskip("pykitti")
+    cam_to_cam = pykitti.utils.read_calib_file(str(SAMPLE / "calib_cam_to_cam.txt"))
+    velo_to_cam = pykitti.utils.read_calib_file(str(SAMPLE / "calib_velo_to_cam.txt"))
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = velo_to_cam["R"].reshape(3, 3), velo_to_cam["T"]
+    R = np.eye(4)
+    R[:3, :3] = cam_to_cam["R_rect_00"].reshape(3, 3)
     for cam in (2, 3):
+        P = cam_to_cam[f"P_rect_0{cam}"].reshape(3, 4) @ R @ T  # read from the files here, not by the code under test
         got = lidar_truth_map(points, calib, cam, pixels="monodepth2")
-        np.testing.assert_array_equal(got, _monodepth2_by_point(points, calib, cam))
+        np.testing.assert_array_equal(got, _monodepth2_by_point(points, calib, cam, P))
         centres = lidar_truth_map(points, calib, cam)
         both = (got[:-1, :-1] > 0) & (centres[1:, 1:] > 0)
         # One pixel up and left of the centres' map, the same depth almost everywhere (edges and ties apart).
