@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 
-from kittiprep.commands.common import add_image_ext_option, add_jobs_option, add_projection_options, positive_int, projection_spec
+from kitbase.console import positive_int
+from kittiprep.commands.common import add_image_ext_option, add_jobs_option, add_projection_options, projection_spec
 
 
 def _dask_client(address: str, workers: int):

@@ -1,10 +1,8 @@
-"""Argument types and option groups shared by the subcommands."""
+"""Option groups shared by the subcommands, and the projection spec they build."""
 
 from __future__ import annotations
 
 import argparse
-
-from kitbase.console import positive_int  # noqa: F401  (the subcommands take it from here)
 
 
 def add_projection_options(p: argparse.ArgumentParser, filter_option: bool) -> None:

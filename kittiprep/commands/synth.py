@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from kittiprep.commands.common import add_jobs_option, positive_int
+from kitbase.console import positive_int
+from kittiprep.commands.common import add_jobs_option
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from kittiprep.commands.common import positive_int
+from kitbase.console import positive_int
 
 
 def run(args: argparse.Namespace) -> int:

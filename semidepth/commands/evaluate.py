@@ -49,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("evaluate: give --checkpoint (a network) or --predictions (another method's .npy), one of them")
     if args.verify and args.cache is None:
         raise ValueError("evaluate: --verify checks a --cache's samples; give --cache")
+    if args.predictions_split is not None and (args.predictions is None or args.split is None):
+        raise ValueError("evaluate: --predictions-split names the lines a --predictions file follows; give it with --predictions and --split")
     if args.predictions is not None and (args.post_process or args.save_predictions):
         raise ValueError("evaluate: --post-process and --save-predictions run a network; they do not go with --predictions")
     per_line = args.predictions is not None or args.gt_depths is not None
@@ -69,8 +71,9 @@ def run(args: argparse.Namespace) -> int:
                                               args.image_ext, gt=gt, per_line=per_line)
     out = _path(args.out)
     if args.predictions is not None:
+        predicted = read_split(args.predictions_split) if args.predictions_split is not None else None
         report = evaluate_prediction_file(Path(args.predictions), args.prediction_kind, items, missing, settings, gt, scaling,
-                                          lines, out, progress=not args.quiet)
+                                          lines, out, progress=not args.quiet, predicted=predicted)
     else:
         report = evaluate_checkpoint(Path(args.checkpoint), items, missing, settings, args.height, args.width, out,
                                      progress=not args.quiet, device=args.device, post_process=args.post_process, gt=gt,
@@ -104,6 +107,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                          "(RUN_DIR/checkpoint.pt); both run the network at its training size")
     what.add_argument("--predictions", default=None, metavar="FILE.npy",
                       help="another method's (N, H, W) predictions, one per line of --split (or one map for all)")
+    what.add_argument("--predictions-split", default=None, metavar="FILE",
+                      help="the split file whose lines --predictions follows, when not --split's: each image scored takes the "
+                           "row of the line naming it (monodepth2's --eval_eigen_to_benchmark: predictions for splits/eigen's "
+                           "697 lines, --split splits/eigen_benchmark's 652)")
     what.add_argument("--prediction-kind", choices=PREDICTION_KINDS, default="disparity",
                       help="disparity (monodepth2's --ext_disp_to_eval: depth = 1 / value) or depth in metres (default disparity)")
     what.add_argument("--scaling", choices=SCALINGS, default=None,

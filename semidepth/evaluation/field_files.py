@@ -7,7 +7,10 @@
 - ``--predictions FILE.npy``: an (N, H, W) array, one map per line of the split file (or one
   map, (1, H, W), for every line: an image-blind prediction), either
   disparities as monodepth2's ``--ext_disp_to_eval`` takes them (depth = scale / value) or
-  metric depths. :func:`prediction_at` brings one to its truth's size the way monodepth2
+  metric depths. Made for another split's lines (monodepth2 predicts the 697 ``eigen`` lines and
+  scores the 652 ``eigen_benchmark`` ones with ``--eval_eigen_to_benchmark``), a file's rows are
+  matched to the lines scored by the image each line names (:func:`prediction_rows`,
+  ``--predictions-split``). :func:`prediction_at` brings one to its truth's size the way monodepth2
   does: the inverse depth is resized bilinearly (``cv2.resize``), then inverted.
 - Scaling them as monodepth2 does (median, fixed, none) is the protocol's business:
   :class:`semidepth.evaluation.evaluate.Scaling`.
@@ -26,6 +29,7 @@ import numpy as np
 
 from kitbase.errors import KittiFormatError
 from kitbase.resize import resize_dense
+from kittiprep.io.splits import Split, split_line
 
 PREDICTION_KINDS = ("disparity", "depth")
 
@@ -119,6 +123,36 @@ def read_predictions(path: str | Path, expected: int | None = None) -> np.ndarra
     if not np.isfinite(pred).all():
         raise KittiFormatError(path, f"{int((~np.isfinite(pred)).sum())} values are not finite")
     return pred.astype(np.float32, copy=False)
+
+
+def prediction_rows(predicted: Split, scored: list[str]) -> list[int]:
+    """The row of a predictions file made for ``predicted``'s lines that holds each image scored.
+
+    Args:
+        predicted: the split whose lines the file's rows follow, in order.
+        scored: the images scored, as :func:`kittiprep.io.splits.split_line` names them
+            (``<date>/<drive> <frame> <l|r>``; a frame's zero padding does not matter).
+
+    Returns:
+        One row index per name of ``scored``.
+
+    Raises:
+        KittiFormatError: ``predicted`` names an image on two lines (which row is its prediction is
+            not known), or does not name an image scored (the first such is named).
+    """
+    rows: dict[str, int] = {}
+    for row, ref in enumerate(predicted.line_refs):
+        name = split_line(ref, ref.cams[0])
+        if name in rows:
+            raise KittiFormatError(predicted.path, f"lines {predicted.line_refs[rows[name]].line} and {ref.line} both name {name}: "
+                                                   "which row holds its prediction is not known")
+        rows[name] = row
+    absent = [name for name in scored if name not in rows]
+    if absent:
+        raise KittiFormatError(predicted.path, f"names {len(absent)} of the {len(scored)} images scored on none of its "
+                                               f"{predicted.lines} lines, the first {absent[0]}: the predictions were made "
+                                               "for other images")
+    return [rows[name] for name in scored]
 
 
 def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.ndarray:

@@ -18,11 +18,11 @@ import numpy as np
 from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING, find_frames, selected_refs
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import AUTO, annotated_maps, truth_depth_path
-from kittiprep.io.splits import FrameRef, read_split, split_line
+from kittiprep.io.splits import FrameRef, Split, read_split, split_line
 from kitbase.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import (EvalSettings, Scaling, beyond_lidar_region, evaluate_image, evaluate_scaled, format_table,
                                            scored_mask)
-from semidepth.evaluation.field_files import prediction_at, read_gt_depths, read_predictions
+from semidepth.evaluation.field_files import prediction_at, prediction_rows, read_gt_depths, read_predictions
 from semidepth.evaluation.inference import InferenceModel, load_inference_model, predict_both
 from semidepth.evaluation.protocols import protocol_name, whose
 from semidepth.evaluation.truth import FROM_FILE, TruthSpec, annotated_truth, lidar_truth
@@ -305,7 +305,8 @@ def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSet
 
 def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem], missing: dict[str, str],
                              settings: EvalSettings = EvalSettings(), gt: TruthSpec = TruthSpec(), scaling: Scaling = Scaling(),
-                             lines: int | None = None, out: Path | None = None, progress: bool = True) -> EvalReport:
+                             lines: int | None = None, out: Path | None = None, progress: bool = True,
+                             predicted: Split | None = None) -> EvalReport:
     """Score another method's predictions (an (N, H, W) ``.npy``, one per split line, or one map for
     every line) on the same protocol as a network: each resized to its truth's size by its
     inverse depth (:func:`semidepth.evaluation.field_files.prediction_at`), scaled by ``scaling``.
@@ -314,15 +315,23 @@ def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem]
         kind: ``disparity`` (monodepth2's ``--ext_disp_to_eval``: depth = 1 / value, then the
             scaling) or ``depth`` (metres).
         items: per-line items (their ``index`` is their line).
-        lines: the split's line count: the file must hold as many predictions (or one).
+        lines: the split's line count: the file must hold as many predictions (or one), and a
+            ``gt_depths`` file as many maps.
+        predicted: the split whose lines the file's rows follow when it is not the split scored
+            (monodepth2's 697 ``eigen`` predictions scored on the 652 ``eigen_benchmark`` lines):
+            each image scored takes the row of the line that names it
+            (:func:`semidepth.evaluation.field_files.prediction_rows`), and the file must hold
+            ``predicted``'s line count.
     """
-    preds = read_predictions(predictions, lines)
-    report = EvalReport(settings, {"predictions": str(predictions), "kind": kind}, truth=gt, scaling=scaling)
+    rows = prediction_rows(predicted, [item.name for item in items]) if predicted is not None else [item.index for item in items]
+    preds = read_predictions(predictions, lines if predicted is None else predicted.lines)
+    made = {"predictions": str(predictions), "kind": kind, **({"predictions_split": str(predicted.path)} if predicted is not None else {})}
+    report = EvalReport(settings, made, truth=gt, scaling=scaling)
     read_truth = TruthReader(gt, lines)
     groups: dict[str, list[DepthMetrics]] = {}
-    for item in tqdm(items, desc="evaluate", unit="image", disable=not progress):
+    for item, row in zip(tqdm(items, desc="evaluate", unit="image", disable=not progress), rows):
         truth, _ = read_truth(item)
-        pred = prediction_at(preds[item.index if len(preds) > 1 else 0], kind, *truth.shape)
+        pred = prediction_at(preds[row if len(preds) > 1 else 0], kind, *truth.shape)
         _score(report, groups, item, pred, truth)
     report.means = {k: DepthMetrics.mean(v) for k, v in groups.items()}
     report.missing = {**missing, **report.missing}

@@ -1,7 +1,7 @@
 """Training recipes: the paper's as we read it, and the authors' released code's.
 
-A review of the authors' released TF1 code (``jahaniam/semiDepth``) against the paper
-found five places where the code trains something other than the paper's text says (or
+Reading the authors' released TF1 code (``jahaniam/semiDepth``) against the paper
+finds five places where the code trains something other than the paper's text says (or
 where the paper is silent and our choice differs from the code's). Each is an
 *ingredient* with its own option of ``semidepth train`` (and, for the target resize,
 of the cache stage, ``cache --target-resize``); a recipe names one value of each:
@@ -16,7 +16,7 @@ supervision          ``upsample-prediction`` ``downsample-target``
 target resize        ``zbuffer``             ``nearest``
 ===================  ======================  =====================================
 
-Why each matters (figures of the review, at 128 x 256 on the synthetic world):
+Why each matters (measured at 128 x 256 on the synthetic world):
 
 - **LiDAR weight**: with 150 the supervised term is ~99% of the gradient norm at step 0
   and still ~97-99% after 90 steps; the photometric term contributes 1-4%.

@@ -38,11 +38,11 @@ def test_error_line():
 def test_positive_int_is_the_one_argument_type_of_both_command_lines():
     import argparse
 
-    from kittiprep.commands import common
+    from kittiprep.commands import cache, synth, synth_mirror
     from semidepth.commands import train
     from kitbase.console import positive_int
 
     assert positive_int("3") == 3
     with pytest.raises(argparse.ArgumentTypeError, match="expected a positive integer, got 0"):
         positive_int("0")
-    assert common.positive_int is positive_int and train.positive_int is positive_int
+    assert all(m.positive_int is positive_int for m in (cache, synth, synth_mirror, train))

@@ -120,7 +120,7 @@ def test_nearest_sampling_at_the_same_size_is_the_identity():
 
 
 def test_target_density_of_the_two_rules_on_the_real_annotated_map(kitti_sample):
-    """The review's figure: KITTI's annotated map carries ~20% targets at full size; the
+    """KITTI's annotated map carries ~20% targets at full size; the
     z-buffer rule more than doubles that at 128 x 256, nearest sampling keeps it."""
     depth = read_depth_png(kitti_sample / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/"
                                           "groundtruth/image_02/0000000005.png")

@@ -1,11 +1,15 @@
 """monodepth2's evaluation files: reading its truth safely, other methods' predictions, its scalings."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from kitbase.errors import KittiFormatError
+from kittiprep.io.splits import read_split, split_line
 from semidepth.evaluation.evaluate import EvalSettings, Scaling, evaluate_scaled
-from semidepth.evaluation.field_files import prediction_at, read_gt_depths, read_predictions
+from semidepth.evaluation.field_files import prediction_at, prediction_rows, read_gt_depths, read_predictions
 
 
 def _maps(*shapes):
@@ -111,3 +115,73 @@ def test_scalings_before_the_clamp():
         Scaling("median", 5.4)
     with pytest.raises(ValueError, match="expected one of"):
         Scaling("mean")
+
+
+SPLITS = Path(__file__).resolve().parents[3].parent / "shared" / "splits"
+A, B = "2011_09_26/2011_09_26_drive_0001_sync", "2011_09_28/2011_09_28_drive_0002_sync"
+
+
+def _split_file(path: Path, lines: list[str]) -> Path:
+    path.write_text("".join(line + "\n" for line in lines))
+    return path
+
+
+def test_prediction_rows_match_images_not_line_numbers(tmp_path):
+    predicted = read_split(_split_file(tmp_path / "made.txt", [f"{A} 0000000005 l", f"{A} 0000000005 r", f"{B} 0000000012 l"]))
+    assert prediction_rows(predicted, [f"{B} 12 l", f"{A} 5 l"]) == [2, 0]  # zero padding aside
+    assert prediction_rows(predicted, [f"{A} 5 r"]) == [1]  # the side is part of the image
+    with pytest.raises(KittiFormatError, match=rf"made\.txt: names 1 of the 2 images scored on none of its 3 lines, the first {A} 6 l"):
+        prediction_rows(predicted, [f"{A} 5 l", f"{A} 6 l"])
+    twice = read_split(_split_file(tmp_path / "twice.txt", [f"{A} 5 l", f"{B} 12 l", f"{A} 0000000005 l"]))
+    with pytest.raises(KittiFormatError, match=rf"twice\.txt: lines 1 and 3 both name {A} 5 l"):
+        prediction_rows(twice, [f"{B} 12 l"])
+
+
+def test_eigen_rows_of_the_benchmark_lines_are_the_authors_index():
+    """The rows of monodepth2's 697 eigen lines that hold the 652 eigen_benchmark images are the
+    index the SemiDepth authors published for the same purpose (eigen692_652_shared_index.txt)."""
+    files = [SPLITS / "eigen/test_files.txt", SPLITS / "eigen_benchmark/test_files.txt", SPLITS / "semidepth/eigen692_652_shared_index.txt"]
+    if not all(f.is_file() for f in files):
+        pytest.skip(f"split files not found under {SPLITS} (they live outside the repository, in ../shared/splits)")
+    eigen, benchmark = read_split(files[0]), read_split(files[1])
+    rows = prediction_rows(eigen, [split_line(ref, ref.cams[0]) for ref in benchmark.line_refs])
+    authors = [int(v) for v in files[2].read_text().split()]
+    assert (eigen.lines, benchmark.lines, len(rows)) == (697, 652, 652)
+    assert rows == authors
+
+
+def test_predictions_made_for_another_split_score_as_if_made_for_this_one(tmp_path, capsys):
+    """697-style predictions scored on 652-style lines: each image takes its own row, the same
+    numbers as a file made for the lines scored; the JSON names the split the rows follow."""
+    from semidepth.cli import main
+
+    made = _split_file(tmp_path / "made.txt", [f"{A} 0000000005 l", f"{B} 0000000012 l", f"{A} 0000000007 l"])
+    scored = _split_file(tmp_path / "scored.txt", [f"{A} 7 l", f"{A} 5 l"])
+    truth = np.empty(2, dtype=object)
+    truth[0], truth[1] = np.full((6, 10), 10.0, dtype=np.float32), np.full((5, 8), 20.0, dtype=np.float32)
+    np.savez(tmp_path / "gt.npz", data=truth)
+    depth = np.stack([np.full((4, 8), d, dtype=np.float32) for d in (25.0, 3.0, 12.0)])  # rows of made.txt: A5, B12, A7
+    np.save(tmp_path / "made.npy", depth)
+    np.save(tmp_path / "direct.npy", depth[[2, 0]])
+
+    def score(*args):
+        out = tmp_path / "m.json"
+        assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"), "--prediction-kind", "depth",
+                     "--scaling", "none", "--crop", "none", "--out", str(out), *args]) == 0
+        return json.loads(out.read_text())
+
+    via = score("--predictions", str(tmp_path / "made.npy"), "--predictions-split", str(made))
+    direct = score("--predictions", str(tmp_path / "direct.npy"))
+    assert [r["sparse"]["abs_rel"] for r in via["per_image"]] == pytest.approx([0.2, 0.25])  # 12 m for 10, 25 m for 20
+    assert via["mean"] == direct["mean"] and via["inference"]["predictions_split"] == str(made)
+    capsys.readouterr()
+    # Read as made for the lines scored, the file is refused: it holds three rows for two lines.
+    assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"), "--scaling", "none",
+                 "--predictions", str(tmp_path / "made.npy")]) == 2
+    assert "holds 3 predictions, the split file has 2 lines" in capsys.readouterr().err
+    assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"), "--scaling", "none",
+                 "--predictions", str(tmp_path / "direct.npy"), "--predictions-split", str(made)]) == 2
+    assert "holds 2 predictions, the split file has 3 lines" in capsys.readouterr().err
+    assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"),
+                 "--checkpoint", "x.pt", "--predictions-split", str(made)]) == 2
+    assert "give it with --predictions and --split" in capsys.readouterr().err
