@@ -10,5 +10,6 @@ here.
 COMMAND_MODULES = (
     "semidepth.commands.train",
     "semidepth.commands.evaluate",
+    "semidepth.commands.export_gt",
     "semidepth.commands.predict",
 )

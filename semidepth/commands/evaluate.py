@@ -15,11 +15,19 @@ def _path(value: str | None) -> Path | None:
 
 def _protocol(args: argparse.Namespace):
     """The truth and the pixels scored: ``--protocol``, or the choices one by one."""
-    from semidepth.evaluation.protocols import choose
+    from kittiprep.io.splits import read_split
+    from semidepth.evaluation.field_files import check_gt_lines, read_gt_record
+    from semidepth.evaluation.protocols import choose, file_protocol
 
-    if args.gt_depths is not None and args.split is None:
-        raise ValueError("evaluate: --gt-depths holds one map per line of a split file; give that file as --split")
-    return choose(args.protocol, gt_file=_path(args.gt_depths), kind=args.ground_truth, lidar_depth=args.lidar_depth,
+    exported_for = None
+    if args.gt_depths is not None:
+        if args.split is None:
+            raise ValueError("evaluate: --gt-depths holds one map per line of a split file; give that file as --split")
+        record = read_gt_record(args.gt_depths)
+        if record is not None:
+            check_gt_lines(record, args.gt_depths, read_split(args.split))
+        exported_for = file_protocol(record, args.protocol, Path(args.gt_depths))
+    return choose(args.protocol, gt_file=_path(args.gt_depths), exported_for=exported_for, kind=args.ground_truth, lidar_depth=args.lidar_depth,
                   lidar_pixels=args.lidar_pixels, crop=args.crop, min_depth=args.min_depth, max_depth=args.max_depth,
                   truth_range=args.truth_range)
 
@@ -146,8 +154,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "(one pixel up-left; --protocol eigen uses it)")
     truth.add_argument("--annotated", default=None, help="annotated depth root ({train,val}/<drive>/proj_depth/groundtruth)")
     truth.add_argument("--gt-depths", default=None, metavar="FILE.npz",
-                       help="monodepth2's exported truth (export_gt_depth.py): one map per line of --split, in its order; "
-                            "give the --protocol it was exported for")
+                       help="monodepth2's exported truth (export_gt_depth.py, or semidepth export-gt): one map per line of "
+                            "--split, in its order; give the --protocol it was exported for (semidepth export-gt's files say it)")
     truth.add_argument("--truth", default=None, help="synthetic world only: truth root with <drive>/depth/image_02 (dense truth)")
     add_model_options(p)
     add_post_process_option(p)

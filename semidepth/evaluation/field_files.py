@@ -4,6 +4,9 @@
   map (metres, 0 = none) per line of the split file, in the file's order; maps of different
   sizes (KITTI's five days) make it an object array. :func:`read_gt_depths` reads it without
   running arbitrary pickled code: only numpy's own array reconstruction is let through.
+  A file ``semidepth export-gt`` writes (:func:`write_gt_depths`) also records, beside
+  ``data`` (monodepth2 reads ``data`` only), the protocol it was exported for, that
+  protocol's truth and the split lines of its maps (:func:`read_gt_record`).
 - ``--predictions FILE.npy``: an (N, H, W) array, one map per line of the split file (or one
   map, (1, H, W), for every line: an image-blind prediction), either
   disparities as monodepth2's ``--ext_disp_to_eval`` takes them (depth = scale / value) or
@@ -21,8 +24,10 @@ Every error names the file and the numbers that disagree (:class:`~kitbase.error
 from __future__ import annotations
 
 import io
+import json
 import pickle
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +35,7 @@ import numpy as np
 from kitbase.errors import KittiFormatError
 from kitbase.resize import resize_dense
 from kittiprep.io.splits import Split, split_line
+from semidepth.evaluation.truth import TruthSpec
 
 PREDICTION_KINDS = ("disparity", "depth")
 
@@ -103,6 +109,83 @@ def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.nda
     if expected is not None and len(out) != expected:
         raise KittiFormatError(path, f"holds {len(out)} maps, the split file has {expected} lines")
     return out
+
+
+# The members of an exported gt_depths file beside monodepth2's ``data``.
+RECORD_KEYS = ("protocol", "truth", "lines")
+
+
+def truth_record(truth: TruthSpec) -> str:
+    """The choices of a truth read from the scene, as a file's ``truth`` member records them (JSON)."""
+    return json.dumps({"kind": truth.kind, "lidar_depth": truth.lidar_depth, "lidar_pixels": truth.lidar_pixels}, sort_keys=True)
+
+
+@dataclass(frozen=True)
+class GtRecord:
+    """What an exported ``gt_depths.npz`` says of itself.
+
+    Attributes:
+        protocol: the protocol it was exported for.
+        truth: :func:`truth_record` of that protocol's truth.
+        lines: the split line of each map, ``<date>/<drive> <frame> <l|r>``, in order.
+    """
+
+    protocol: str
+    truth: str
+    lines: tuple[str, ...]
+
+
+def write_gt_depths(path: str | Path, maps: list[np.ndarray], record: GtRecord) -> None:
+    """Write ``maps`` (one (H, W) float32 depth map per line) as monodepth2's ``gt_depths.npz``
+    with ``record`` beside, whole or not at all."""
+    from kitbase.atomic import atomic_write
+
+    if len(maps) != len(record.lines):
+        raise ValueError(f"gt_depths: expected one map per line, got {len(maps)} maps for {len(record.lines)} lines")
+    data = np.empty(len(maps), dtype=object)
+    for i, m in enumerate(maps):
+        data[i] = np.asarray(m, dtype=np.float32)
+    with atomic_write(path) as fh:
+        np.savez_compressed(fh, data=data, protocol=np.array(record.protocol), truth=np.array(record.truth), lines=np.array(record.lines))
+
+
+def read_gt_record(path: str | Path) -> GtRecord | None:
+    """The record of a ``gt_depths.npz`` written by :func:`write_gt_depths`; None for a file
+    without one (monodepth2's own). Reads no pickled data.
+
+    Raises:
+        KittiFormatError: no such file, not an ``.npz``, or a record in part or unreadable.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            present = [k for k in RECORD_KEYS if k in z.files]
+            if not present:
+                return None
+            if len(present) != len(RECORD_KEYS):
+                raise KittiFormatError(path, f"records {present} of {list(RECORD_KEYS)}: expected all or none")
+            protocol, truth, lines = (z[k] for k in RECORD_KEYS)
+    except FileNotFoundError:
+        raise KittiFormatError(path, "no such file") from None
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
+        raise KittiFormatError(path, f"not a gt_depths .npz file ({e})") from None
+    if protocol.ndim != 0 or truth.ndim != 0 or lines.ndim != 1 or not all(a.dtype.kind == "U" for a in (protocol, truth, lines)):
+        raise KittiFormatError(path, "the record's protocol and truth must be strings, its lines a list of them")
+    return GtRecord(str(protocol), str(truth), tuple(str(v) for v in lines))
+
+
+def check_gt_lines(record: GtRecord, path: str | Path, split: Split) -> None:
+    """Refuse a split whose lines are not the ones an exported file's maps were made for.
+
+    Raises:
+        KittiFormatError: another count of lines, or the first line that names another image.
+    """
+    names = [split_line(ref, ref.cams[0]) for ref in split.line_refs]
+    if len(names) != len(record.lines):
+        raise KittiFormatError(path, f"holds the maps of {len(record.lines)} split lines, {split.path} has {len(names)}")
+    for i, (ours, theirs) in enumerate(zip(names, record.lines)):
+        if ours != theirs:
+            raise KittiFormatError(path, f"map {i} is the truth of {theirs}, line {split.line_refs[i].line} of {split.path} names {ours}")
 
 
 def read_predictions(path: str | Path, expected: int | None = None) -> np.ndarray:

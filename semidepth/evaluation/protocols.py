@@ -19,10 +19,12 @@ method's output becomes metres (:class:`~semidepth.evaluation.evaluate.Scaling`)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from kitbase.errors import KittiFormatError
 from semidepth.evaluation.evaluate import EvalSettings
+from semidepth.evaluation.field_files import GtRecord, truth_record
 from semidepth.evaluation.truth import FROM_FILE, TruthSpec
 
 
@@ -66,14 +68,17 @@ def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
     return CUSTOM
 
 
-def choose(protocol: str | None, *, gt_file: Path | None = None, **given) -> tuple[TruthSpec, EvalSettings]:
+def choose(protocol: str | None, *, gt_file: Path | None = None, exported_for: str | None = None, **given) -> tuple[TruthSpec, EvalSettings]:
     """The truth and pixels of an evaluation, from a protocol's name and the choices given
     one by one (None: not given).
 
     Args:
         protocol: a name of :data:`PROTOCOLS`, or None: the choices given, each defaulting
-            to :data:`DEFAULT_PROTOCOL`'s (with ``--ground-truth lidar``: pixel centres).
+            to :data:`DEFAULT_PROTOCOL`'s (with ``--ground-truth lidar``: pixel centres), or to
+            ``exported_for``'s with a file that records it.
         gt_file: a monodepth2 ``gt_depths.npz`` standing for the truth.
+        exported_for: the protocol ``gt_file`` records it was exported for
+            (:func:`file_protocol` checks ``protocol`` against it), or None.
         given: ``kind``, ``lidar_depth``, ``lidar_pixels`` (:class:`TruthSpec`) and ``crop``,
             ``min_depth``, ``max_depth``, ``truth_range`` (:class:`EvalSettings`).
 
@@ -96,7 +101,8 @@ def choose(protocol: str | None, *, gt_file: Path | None = None, **given) -> tup
         if lidar_only and truth_given.get("kind", PROTOCOLS[DEFAULT_PROTOCOL].truth.kind) != "lidar":
             raise ValueError(f"evaluate: {', '.join(lidar_only)} go with --ground-truth lidar")
         truth = TruthSpec(**truth_given)
-        settings = EvalSettings(**{k: v for k, v in given.items() if k in _SETTINGS_FLAGS})
+        base = PROTOCOLS[exported_for].settings if gt_file is not None and exported_for in PROTOCOLS else EvalSettings()
+        settings = replace(base, **{k: v for k, v in given.items() if k in _SETTINGS_FLAGS})
     else:
         if protocol not in PROTOCOLS:
             raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
@@ -110,8 +116,29 @@ def choose(protocol: str | None, *, gt_file: Path | None = None, **given) -> tup
                                  f"{flag} {value} is another protocol: leave out one of them")
         truth, settings = p.truth, p.settings
     if gt_file is not None:
-        truth = TruthSpec(FROM_FILE, file=gt_file, exported_for=protocol)
+        truth = TruthSpec(FROM_FILE, file=gt_file, exported_for=protocol if protocol is not None else exported_for)
     return truth, settings
+
+
+def file_protocol(record: GtRecord | None, given: str | None, path: Path) -> str | None:
+    """The protocol an exported ``gt_depths`` file holds the truth of (:func:`choose`'s
+    ``exported_for``), checked against the one ``given`` (``--protocol``): a protocol whose
+    truth is the file's is taken (``semidepth`` and ``eigen_benchmark`` share the annotated
+    maps), one of another truth is refused. None for a file without a record.
+
+    Raises:
+        KittiFormatError: the record names no known protocol, or another truth than that protocol's.
+        ValueError: ``given`` scores another truth than the file holds.
+    """
+    if record is None:
+        return None
+    if record.protocol not in PROTOCOLS or truth_record(PROTOCOLS[record.protocol].truth) != record.truth:
+        raise KittiFormatError(path, f"was exported for protocol {record.protocol!r} with truth {record.truth}; "
+                                     f"expected one of {PROTOCOL_NAMES} with its own truth")
+    if given in PROTOCOLS and truth_record(PROTOCOLS[given].truth) != record.truth:
+        raise ValueError(f"evaluate: {path} holds {record.protocol}'s truth ({PROTOCOLS[record.protocol].truth.line()}); "
+                         f"--protocol {given} scores {PROTOCOLS[given].truth.line()}: leave out --protocol, or export its truth")
+    return record.protocol
 
 
 def whose(name: str) -> str:

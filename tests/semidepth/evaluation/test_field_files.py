@@ -185,3 +185,38 @@ def test_predictions_made_for_another_split_score_as_if_made_for_this_one(tmp_pa
     assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"),
                  "--checkpoint", "x.pt", "--predictions-split", str(made)]) == 2
     assert "give it with --predictions and --split" in capsys.readouterr().err
+
+
+def test_exported_file_records_what_it_holds_and_monodepth2s_does_not(tmp_path):
+    from semidepth.evaluation.field_files import GtRecord, check_gt_lines, read_gt_record, truth_record, write_gt_depths
+    from semidepth.evaluation.protocols import PROTOCOLS, file_protocol
+
+    eigen = truth_record(PROTOCOLS["eigen"].truth)
+    record = GtRecord("eigen", eigen, (f"{A} 5 l", f"{B} 12 r"))
+    path = tmp_path / "gt.npz"
+    write_gt_depths(path, [np.full((3, 4), 7.0), np.zeros((2, 5))], record)
+    assert read_gt_record(path) == record
+    assert [m.shape for m in read_gt_depths(path, expected=2)] == [(3, 4), (2, 5)]
+    check_gt_lines(record, path, read_split(_split_file(tmp_path / "s.txt", [f"{A} 0000000005 l", f"{B} 12 r"])))
+    with pytest.raises(KittiFormatError, match=r"holds the maps of 2 split lines, .*one\.txt has 1"):
+        check_gt_lines(record, path, read_split(_split_file(tmp_path / "one.txt", [f"{A} 5 l"])))
+    with pytest.raises(ValueError, match="expected one map per line, got 1 maps for 2 lines"):
+        write_gt_depths(tmp_path / "never.npz", [np.zeros((2, 2))], record)
+    assert not (tmp_path / "never.npz").exists()
+    # monodepth2's own file: no record, and no protocol it could be checked against.
+    np.savez_compressed(tmp_path / "m2.npz", data=_maps((4, 6), (4, 6)))
+    assert read_gt_record(tmp_path / "m2.npz") is None and file_protocol(None, "eigen", tmp_path / "m2.npz") is None
+    # A record in part, of another type, or of a protocol not known, is refused naming the file.
+    np.savez(tmp_path / "part.npz", data=np.zeros((1, 2, 2)), protocol=np.array("eigen"))
+    with pytest.raises(KittiFormatError, match=r"part\.npz: records \['protocol'\] of \['protocol', 'truth', 'lines'\]"):
+        read_gt_record(tmp_path / "part.npz")
+    np.savez(tmp_path / "nums.npz", data=np.zeros((1, 2, 2)), protocol=np.array(3), truth=np.array("x"), lines=np.array(["a"]))
+    with pytest.raises(KittiFormatError, match="must be strings"):
+        read_gt_record(tmp_path / "nums.npz")
+    with pytest.raises(KittiFormatError, match="was exported for protocol 'kitti15'"):
+        file_protocol(GtRecord("kitti15", eigen, ()), None, path)
+    with pytest.raises(KittiFormatError, match="was exported for protocol 'semidepth' with truth"):
+        file_protocol(GtRecord("semidepth", eigen, ()), None, path)  # a truth that is not its protocol's
+    assert file_protocol(record, None, path) == "eigen" and file_protocol(record, "eigen", path) == "eigen"
+    with pytest.raises(ValueError, match="--protocol eigen_benchmark scores annotated maps"):
+        file_protocol(record, "eigen_benchmark", path)
