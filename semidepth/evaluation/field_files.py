@@ -135,9 +135,30 @@ class GtRecord:
     lines: tuple[str, ...]
 
 
+class _Numpy1Names(pickle._Pickler):
+    """A pickler that names numpy's functions by the modules every numpy has: numpy 2 pickles
+    ``numpy._core.multiarray._reconstruct``, which numpy 1 (monodepth2's environments) cannot
+    import; ``numpy.core.multiarray`` is the same function in both. (The pure-Python pickler:
+    the C one does not let a subclass choose a global's name.)"""
+
+    def save_global(self, obj, name=None):
+        module = getattr(obj, "__module__", None) or ""
+        if module == "numpy._core" or module.startswith("numpy._core."):
+            self.write(pickle.GLOBAL + f"numpy.core{module[len('numpy._core'):]}\n{name or obj.__qualname__}\n".encode("utf-8"))
+            self.memoize(obj)
+            return
+        super().save_global(obj, name)
+
+
 def write_gt_depths(path: str | Path, maps: list[np.ndarray], record: GtRecord) -> None:
-    """Write ``maps`` (one (H, W) float32 depth map per line) as monodepth2's ``gt_depths.npz``
-    with ``record`` beside, whole or not at all."""
+    """Write ``maps`` (one (H, W) depth map per line, stored float32) as monodepth2's
+    ``gt_depths.npz``, readable by numpy 1 and 2 alike, with ``record`` beside; whole or not
+    at all.
+
+    ``data`` is the object array monodepth2's ``export_gt_depth.py`` saves (pickled as
+    ``np.save`` pickles it, protocol 3, but with :class:`_Numpy1Names`); the record's members
+    are plain string arrays.
+    """
     from kitbase.atomic import atomic_write
 
     if len(maps) != len(record.lines):
@@ -145,8 +166,14 @@ def write_gt_depths(path: str | Path, maps: list[np.ndarray], record: GtRecord) 
     data = np.empty(len(maps), dtype=object)
     for i, m in enumerate(maps):
         data[i] = np.asarray(m, dtype=np.float32)
-    with atomic_write(path) as fh:
-        np.savez_compressed(fh, data=data, protocol=np.array(record.protocol), truth=np.array(record.truth), lines=np.array(record.lines))
+    members = {"protocol": np.array(record.protocol), "truth": np.array(record.truth), "lines": np.array(record.lines, dtype=str)}
+    with atomic_write(path) as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as z:
+        with z.open("data.npy", "w", force_zip64=True) as member:
+            np.lib.format.write_array_header_1_0(member, np.lib.format.header_data_from_array_1_0(data))
+            _Numpy1Names(member, protocol=3).dump(data)
+        for key, value in members.items():
+            with z.open(f"{key}.npy", "w") as member:
+                np.lib.format.write_array(member, value, allow_pickle=False)
 
 
 def read_gt_record(path: str | Path) -> GtRecord | None:
@@ -158,17 +185,20 @@ def read_gt_record(path: str | Path) -> GtRecord | None:
     """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            present = [k for k in RECORD_KEYS if k in z.files]
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            present = [k for k in RECORD_KEYS if f"{k}.npy" in names]
             if not present:
                 return None
             if len(present) != len(RECORD_KEYS):
                 raise KittiFormatError(path, f"records {present} of {list(RECORD_KEYS)}: expected all or none")
-            protocol, truth, lines = (z[k] for k in RECORD_KEYS)
+            protocol, truth, lines = (np.load(io.BytesIO(z.read(f"{k}.npy")), allow_pickle=False) for k in RECORD_KEYS)
     except FileNotFoundError:
         raise KittiFormatError(path, "no such file") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
-        raise KittiFormatError(path, f"not a gt_depths .npz file ({e})") from None
+    except (OSError, zipfile.BadZipFile) as e:
+        raise KittiFormatError(path, f"not an .npz file ({e})") from None
+    except ValueError as e:
+        raise KittiFormatError(path, f"the record is not plain arrays ({e})") from None
     if protocol.ndim != 0 or truth.ndim != 0 or lines.ndim != 1 or not all(a.dtype.kind == "U" for a in (protocol, truth, lines)):
         raise KittiFormatError(path, "the record's protocol and truth must be strings, its lines a list of them")
     return GtRecord(str(protocol), str(truth), tuple(str(v) for v in lines))
@@ -185,11 +215,13 @@ def check_gt_lines(record: GtRecord, path: str | Path, split: Split) -> None:
         raise KittiFormatError(path, f"holds the maps of {len(record.lines)} split lines, {split.path} has {len(names)}")
     for i, (ours, theirs) in enumerate(zip(names, record.lines)):
         if ours != theirs:
-            raise KittiFormatError(path, f"map {i} is the truth of {theirs}, line {split.line_refs[i].line} of {split.path} names {ours}")
+            raise KittiFormatError(path, f"its map {i + 1} (of {len(names)}) is the truth of {theirs}; line {split.line_refs[i].line} "
+                                         f"of {split.path} names {ours}")
 
 
-def read_predictions(path: str | Path, expected: int | None = None) -> np.ndarray:
-    """An (N, H, W) ``.npy`` of predictions (float), checked for shape, count and finiteness."""
+def read_predictions(path: str | Path, expected: int | None = None, split: str = "the split file") -> np.ndarray:
+    """An (N, H, W) ``.npy`` of predictions (float), checked for shape, count (``expected``:
+    the line count of ``split``, or one map for every line) and finiteness."""
     path = Path(path)
     try:
         pred = np.load(path, allow_pickle=False)
@@ -202,7 +234,7 @@ def read_predictions(path: str | Path, expected: int | None = None) -> np.ndarra
     if pred.ndim != 3 or not np.issubdtype(pred.dtype, np.number):
         raise KittiFormatError(path, f"expected an (N, H, W) numeric array, got {pred.dtype} {pred.shape}")
     if expected is not None and pred.shape[0] not in (1, expected):
-        raise KittiFormatError(path, f"holds {pred.shape[0]} predictions, the split file has {expected} lines")
+        raise KittiFormatError(path, f"holds {pred.shape[0]} predictions, {split} has {expected} lines")
     if not np.isfinite(pred).all():
         raise KittiFormatError(path, f"{int((~np.isfinite(pred)).sum())} values are not finite")
     return pred.astype(np.float32, copy=False)

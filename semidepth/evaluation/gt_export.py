@@ -19,7 +19,10 @@ split whose lines are not the file's.
 Each map is the truth of its line's camera (``l``: 2, ``r``: 3); monodepth2's export always
 takes camera 2, which is the same on its Eigen splits (every line is ``l``). Every map is
 computed by the truth readers evaluation uses (:class:`semidepth.evaluation.run.TruthReader`),
-so a file scores exactly as the truth it was made from.
+so a file scores exactly as the truth it was made from. The frames are found by their images,
+as evaluation finds them (monodepth2's export reads no image). The maps are held in memory
+until the file is written, as monodepth2's export holds them: 697 full-size maps are about
+1.3 GB of float32.
 """
 
 from __future__ import annotations

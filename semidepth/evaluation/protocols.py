@@ -57,11 +57,14 @@ _SETTINGS_FLAGS = {"crop": "--crop", "min_depth": "--min-depth", "max_depth": "-
 def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
     """The protocol ``truth`` and ``settings`` make, or :data:`CUSTOM`. A monodepth2 file
     (``gt_depths``) is the truth of the protocol it was exported for (``exported_for``, as
-    :func:`choose` records ``--protocol``): without one, the file's numbers are no named
-    protocol's (``semidepth`` and ``eigen`` score the same pixels of different truths)."""
+    :func:`choose` records it): the protocol of that truth whose pixels ``settings`` are
+    (``semidepth`` and ``eigen_benchmark`` share the annotated maps). Without one, the file's
+    numbers are no named protocol's (``semidepth`` and ``eigen`` score the same pixels of
+    different truths)."""
     if truth.kind == FROM_FILE:
-        p = PROTOCOLS.get(truth.exported_for)
-        return p.name if p is not None and p.settings == settings else CUSTOM
+        exported = PROTOCOLS.get(truth.exported_for)
+        same_truth = [p for p in PROTOCOLS.values() if exported is not None and p.truth == exported.truth]
+        return next((p.name for p in same_truth if p.settings == settings), CUSTOM)
     for p in PROTOCOLS.values():
         if p.settings == settings and p.truth == truth:
             return p.name
@@ -78,7 +81,8 @@ def choose(protocol: str | None, *, gt_file: Path | None = None, exported_for: s
             ``exported_for``'s with a file that records it.
         gt_file: a monodepth2 ``gt_depths.npz`` standing for the truth.
         exported_for: the protocol ``gt_file`` records it was exported for
-            (:func:`file_protocol` checks ``protocol`` against it), or None.
+            (:func:`file_protocol` checks ``protocol`` against it), or None: then the file is
+            taken to hold ``protocol``'s truth, as its user says.
         given: ``kind``, ``lidar_depth``, ``lidar_pixels`` (:class:`TruthSpec`) and ``crop``,
             ``min_depth``, ``max_depth``, ``truth_range`` (:class:`EvalSettings`).
 
@@ -116,7 +120,7 @@ def choose(protocol: str | None, *, gt_file: Path | None = None, exported_for: s
                                  f"{flag} {value} is another protocol: leave out one of them")
         truth, settings = p.truth, p.settings
     if gt_file is not None:
-        truth = TruthSpec(FROM_FILE, file=gt_file, exported_for=protocol if protocol is not None else exported_for)
+        truth = TruthSpec(FROM_FILE, file=gt_file, exported_for=exported_for if exported_for is not None else protocol)
     return truth, settings
 
 

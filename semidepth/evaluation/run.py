@@ -321,17 +321,21 @@ def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem]
             (monodepth2's 697 ``eigen`` predictions scored on the 652 ``eigen_benchmark`` lines):
             each image scored takes the row of the line that names it
             (:func:`semidepth.evaluation.field_files.prediction_rows`), and the file must hold
-            ``predicted``'s line count.
+            ``predicted``'s line count (or one map for every line).
     """
-    rows = prediction_rows(predicted, [item.name for item in items]) if predicted is not None else [item.index for item in items]
-    preds = read_predictions(predictions, lines if predicted is None else predicted.lines)
+    if predicted is None:
+        preds = read_predictions(predictions, lines)
+        rows = [item.index for item in items]
+    else:
+        preds = read_predictions(predictions, predicted.lines, f"--predictions-split {predicted.path}")
+        rows = prediction_rows(predicted, [item.name for item in items]) if len(preds) > 1 else [0] * len(items)
     made = {"predictions": str(predictions), "kind": kind, **({"predictions_split": str(predicted.path)} if predicted is not None else {})}
     report = EvalReport(settings, made, truth=gt, scaling=scaling)
     read_truth = TruthReader(gt, lines)
     groups: dict[str, list[DepthMetrics]] = {}
     for item, row in zip(tqdm(items, desc="evaluate", unit="image", disable=not progress), rows):
         truth, _ = read_truth(item)
-        pred = prediction_at(preds[row if len(preds) > 1 else 0], kind, *truth.shape)
+        pred = prediction_at(preds[row if len(preds) > 1 else 0], kind, *truth.shape)  # one map: every image's
         _score(report, groups, item, pred, truth)
     report.means = {k: DepthMetrics.mean(v) for k, v in groups.items()}
     report.missing = {**missing, **report.missing}

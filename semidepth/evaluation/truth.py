@@ -42,8 +42,9 @@ class TruthSpec:
         lidar_depth: with ``lidar``: ``velodyne_x`` (monodepth2's) or ``camera_z``.
         lidar_pixels: with ``lidar``: ``centres`` or ``monodepth2`` (its exported file's rule).
         file: with ``gt_depths``: the ``.npz``.
-        exported_for: with ``gt_depths``: the protocol whose truth the file holds, as its user
-            says (:mod:`semidepth.evaluation.protocols`; None: not said).
+        exported_for: with ``gt_depths``: the protocol whose truth the file holds, as the file
+            records it (``semidepth export-gt``) or else as its user says
+            (:mod:`semidepth.evaluation.protocols`; None: not said).
     """
 
     kind: str = "annotated"

@@ -181,7 +181,11 @@ def test_predictions_made_for_another_split_score_as_if_made_for_this_one(tmp_pa
     assert "holds 3 predictions, the split file has 2 lines" in capsys.readouterr().err
     assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"), "--scaling", "none",
                  "--predictions", str(tmp_path / "direct.npy"), "--predictions-split", str(made)]) == 2
-    assert "holds 2 predictions, the split file has 3 lines" in capsys.readouterr().err
+    assert f"holds 2 predictions, --predictions-split {made} has 3 lines" in capsys.readouterr().err
+    # One map for every line: no row to find, whatever the predictions' split names.
+    np.save(tmp_path / "one.npy", depth[:1])
+    one = score("--predictions", str(tmp_path / "one.npy"), "--predictions-split", str(_split_file(tmp_path / "few.txt", [f"{B} 1 l"])))
+    assert [r["sparse"]["abs_rel"] for r in one["per_image"]] == pytest.approx([1.5, 0.25])  # 25 m for 10 and for 20
     assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"),
                  "--checkpoint", "x.pt", "--predictions-split", str(made)]) == 2
     assert "give it with --predictions and --split" in capsys.readouterr().err
@@ -202,11 +206,24 @@ def test_exported_file_records_what_it_holds_and_monodepth2s_does_not(tmp_path):
         check_gt_lines(record, path, read_split(_split_file(tmp_path / "one.txt", [f"{A} 5 l"])))
     with pytest.raises(ValueError, match="expected one map per line, got 1 maps for 2 lines"):
         write_gt_depths(tmp_path / "never.npz", [np.zeros((2, 2))], record)
-    assert not (tmp_path / "never.npz").exists()
+    # monodepth2's environments run numpy 1, which has no numpy._core: the pickle names numpy.core.
+    import io
+    import pickletools
+    import zipfile
+
+    member = io.BytesIO(zipfile.ZipFile(path).read("data.npy"))
+    np.lib.format.read_magic(member)
+    np.lib.format.read_array_header_1_0(member)
+    names = {arg for op, arg, _ in pickletools.genops(member) if op.name in ("GLOBAL", "STACK_GLOBAL")}
+    assert names == {"numpy.core.multiarray _reconstruct", "numpy ndarray", "numpy dtype"}
+    assert np.load(path, fix_imports=True, encoding="latin1", allow_pickle=True)["data"][0][2, 3] == 7.0  # as monodepth2 loads it
     # monodepth2's own file: no record, and no protocol it could be checked against.
     np.savez_compressed(tmp_path / "m2.npz", data=_maps((4, 6), (4, 6)))
     assert read_gt_record(tmp_path / "m2.npz") is None and file_protocol(None, "eigen", tmp_path / "m2.npz") is None
     # A record in part, of another type, or of a protocol not known, is refused naming the file.
+    np.save(tmp_path / "plain.npy", np.zeros((1, 2, 2)))
+    with pytest.raises(KittiFormatError, match=r"plain\.npy: not an \.npz file"):
+        read_gt_record(tmp_path / "plain.npy")
     np.savez(tmp_path / "part.npz", data=np.zeros((1, 2, 2)), protocol=np.array("eigen"))
     with pytest.raises(KittiFormatError, match=r"part\.npz: records \['protocol'\] of \['protocol', 'truth', 'lines'\]"):
         read_gt_record(tmp_path / "part.npz")
@@ -220,3 +237,35 @@ def test_exported_file_records_what_it_holds_and_monodepth2s_does_not(tmp_path):
     assert file_protocol(record, None, path) == "eigen" and file_protocol(record, "eigen", path) == "eigen"
     with pytest.raises(ValueError, match="--protocol eigen_benchmark scores annotated maps"):
         file_protocol(record, "eigen_benchmark", path)
+
+
+def test_a_gt_depths_file_cut_short_while_written_is_not_left(tmp_path, monkeypatch):
+    from semidepth.evaluation import field_files
+
+    record = field_files.GtRecord("eigen", "{}", ("a", "b"))
+    path = tmp_path / "gt.npz"
+    real = np.lib.format.write_array
+
+    def fail_on_lines(fh, array, **kw):
+        if array.ndim == 1:  # the record's lines, written after the maps
+            raise OSError(28, "No space left on device")
+        return real(fh, array, **kw)
+
+    monkeypatch.setattr(np.lib.format, "write_array", fail_on_lines)
+    with pytest.raises(OSError, match="No space left"):
+        field_files.write_gt_depths(path, [np.ones((3, 4)), np.ones((3, 4))], record)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_exported_file_names_every_protocol_of_its_truth():
+    from semidepth.evaluation.protocols import choose, protocol_name
+
+    gt = Path("gt.npz")
+    truth, settings = choose(None, gt_file=gt, exported_for="semidepth", crop="none", truth_range="positive")
+    assert truth.exported_for == "semidepth" and protocol_name(truth, settings) == "eigen_benchmark"
+    truth, settings = choose("semidepth", gt_file=gt, exported_for="eigen_benchmark")
+    assert truth.exported_for == "eigen_benchmark" and protocol_name(truth, settings) == "semidepth"
+    truth, settings = choose(None, gt_file=gt, exported_for="eigen", crop="none")
+    assert protocol_name(truth, settings) == "custom"  # eigen's truth, eigen_benchmark's crop: no protocol's
+    truth, settings = choose(None, gt_file=gt)  # monodepth2's own file, protocol not said
+    assert truth.exported_for is None and protocol_name(truth, settings) == "custom"
