@@ -88,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
                                      lines=lines, save_predictions=_path(args.save_predictions), scaling=scaling)
     print(report.protocol_line())
     print(report.table())
+    if report.scale_line() is not None:
+        print(report.scale_line())
     if args.post_process:
         print("predictions post-processed (Monodepth's flip blend); the paper's Table 1 and its released test code score the image alone")
     for line in report.missing_lines():

@@ -93,10 +93,25 @@ class EvalReport:
     def count(self, key: str) -> int:
         return sum(1 for r in self.per_image if key in r)
 
+    def scale_ratios(self) -> dict | None:
+        """With median scaling: the median of the images' ratios and the spread of the ratios
+        over it (monodepth2's "Scaling ratios | med | std" line: how consistent the method's
+        scale is from image to image); None otherwise."""
+        ratios = np.array([r["scale"] for r in self.per_image if "scale" in r], dtype=np.float64)
+        if self.scaling.kind != "median" or not ratios.size:
+            return None
+        med = float(np.median(ratios))
+        return {"median": med, "std_over_median": float(np.std(ratios / med)), "images": int(ratios.size)}
+
+    def scale_line(self) -> str | None:
+        """:meth:`scale_ratios` in one printed line, or None."""
+        r = self.scale_ratios()
+        return None if r is None else f"scaling ratios ({r['images']} images): median {r['median']:.3f}, std / median {r['std_over_median']:.3f}"
+
     def to_json(self) -> dict:
         return {"protocol": self.protocol(), "settings": vars(self.settings), "inference": self.inference, "images": len(self.per_image),
                 "missing": self.missing, "missing_ground_truth": [k for k, v in self.missing.items() if v == ANNOTATED_MISSING],
-                "mean": {k: v.as_dict() for k, v in self.means.items()}, "per_image": self.per_image}
+                "mean": {k: v.as_dict() for k, v in self.means.items()}, "scale_ratios": self.scale_ratios(), "per_image": self.per_image}
 
     def missing_lines(self) -> list[str]:
         """What a user reads of the images not scored: a count per reason, and a few names."""

@@ -269,3 +269,22 @@ def test_an_exported_file_names_every_protocol_of_its_truth():
     assert protocol_name(truth, settings) == "custom"  # eigen's truth, eigen_benchmark's crop: no protocol's
     truth, settings = choose(None, gt_file=gt)  # monodepth2's own file, protocol not said
     assert truth.exported_for is None and protocol_name(truth, settings) == "custom"
+
+
+def test_median_scaling_reports_monodepth2s_scaling_ratios(tmp_path, capsys):
+    from semidepth.cli import main
+
+    split = _split_file(tmp_path / "s.txt", [f"{A} 5 l", f"{A} 7 l"])
+    truth = np.empty(2, dtype=object)
+    truth[0], truth[1] = np.full((6, 10), 10.0, dtype=np.float32), np.full((5, 8), 20.0, dtype=np.float32)
+    np.savez(tmp_path / "gt.npz", data=truth)
+    np.save(tmp_path / "p.npy", np.stack([np.full((4, 8), 5.0, np.float32), np.full((4, 8), 5.0, np.float32)]))  # off by 2 and by 4
+    out = tmp_path / "m.json"
+    assert main(["evaluate", "--quiet", "--split", str(split), "--gt-depths", str(tmp_path / "gt.npz"), "--predictions", str(tmp_path / "p.npy"),
+                 "--prediction-kind", "depth", "--scaling", "median", "--crop", "none", "--out", str(out)]) == 0
+    assert "scaling ratios (2 images): median 3.000, std / median 0.333" in capsys.readouterr().out
+    ratios = json.loads(out.read_text())["scale_ratios"]
+    assert ratios["median"] == pytest.approx(3.0) and ratios["std_over_median"] == pytest.approx(1 / 3)
+    assert main(["evaluate", "--quiet", "--split", str(split), "--gt-depths", str(tmp_path / "gt.npz"), "--predictions", str(tmp_path / "p.npy"),
+                 "--prediction-kind", "depth", "--scaling", "none", "--out", str(out)]) == 0
+    assert "scaling ratios" not in capsys.readouterr().out and json.loads(out.read_text())["scale_ratios"] is None
