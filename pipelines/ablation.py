@@ -62,7 +62,7 @@ from kittiprep.io.layout import VELODYNE_FILTERED, SynthRoot, depth_maps
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
 from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
-from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, per_seed_table
+from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, paired_table, paired_tests, per_seed_table
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
@@ -221,6 +221,7 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
     if shares is not None and shares.is_file():
         sections.append(("Artifacts that survive in the targets", artifact_table(json.loads(shares.read_text()))))
     sections.append((heading, reading))
+    sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_table(paired_tests(rows, study.claims))))
     curve_runs: dict[str, list[dict[int, float]]] = {}
     for name, path in curves:
         curve_runs.setdefault(name, []).append(read_curve(path))
@@ -244,6 +245,10 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
                                                     "budget": vars(args) | {"out": str(args.out)}}, indent=1, default=str) + "\n")
 
 
+SEED_MATCHED = ("A seed fixes the same initial weights, data order and augmentation in every row, so the rows' runs pair by seed: "
+                "the per-seed differences tested against zero (scipy.stats.ttest_rel; r: the two rows' correlation across seeds, "
+                "what pairing gains). BH q over the tests of this table. A second reading beside Welch's, which the verdicts "
+                "above keep.")
 ASKED_ABOVE = 0.005  # the question is asked only where raw LiDAR's targets keep well above 0.5% artifacts
 
 

@@ -8,6 +8,12 @@ claim carries the Benjamini-Hochberg q-value over the whole family of tests in t
 table (``scipy.stats.false_discovery_control``), so a reader can see which verdicts
 survive testing 21 hypotheses at once.
 
+Every row trains with every seed, and a seed fixes the same initial weights, data order and
+augmentation in every row: the rows differ in what they train on, the seed blocks the rest.
+The seed-matched test (:func:`paired`, ``scipy.stats.ttest_rel`` of the per-seed
+differences) uses that design; it is reported beside Welch's as a second reading, with its
+own q-values, and does not change the verdicts, which stay Welch's.
+
 Pure functions of the per-seed metrics; :mod:`pipelines.ablation` reads the files.
 """
 
@@ -99,13 +105,84 @@ def welch(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Wel
                        improvement, low, high, sign * float(result.statistic), float(result.df), float(result.pvalue), d)
 
 
+@dataclass(frozen=True)
+class PairedResult:
+    """The seed-matched test of one claim in one region.
+
+    Attributes:
+        pairs: the seeds both rows have the metric for.
+        improvement: the mean over those seeds of ``better`` minus ``worse``, signed so that
+            positive is the claim's direction; ``low``, ``high`` its 95% confidence interval.
+        t, df, p: the paired t statistic (of the improvement), ``pairs - 1`` and the two-sided p.
+        r: the two rows' correlation across seeds (what pairing gains: none at r <= 0).
+    """
+
+    claim: Claim
+    region: str
+    metric: str
+    pairs: int
+    improvement: float
+    low: float
+    high: float
+    t: float
+    df: float
+    p: float
+    r: float
+
+    @property
+    def verdict(self) -> str:
+        if not math.isfinite(self.p) or self.p >= ALPHA:
+            return "undecided"
+        return "holds" if self.improvement > 0 else "reversed"
+
+
+def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> PairedResult | None:
+    """The seed-matched test of ``claim``: ``rows[name][i]`` is seed ``i``'s run in every row,
+    so the per-seed differences are tested against zero (``scipy.stats.ttest_rel``). None with
+    fewer than 2 seeds that both rows have the metric for."""
+    def at(name: str) -> list[float | None]:
+        return [r.get(region, {}).get(metric) for r in rows.get(name, [])]
+
+    pairs = [(a, b) for a, b in zip(at(claim.better), at(claim.worse)) if a is not None and b is not None]
+    if len(pairs) < 2:
+        return None
+    a, b = (np.array(v, dtype=np.float64) for v in zip(*pairs))
+    sign = 1.0 if metric in HIGHER_IS_BETTER else -1.0
+    diff = sign * (a - b)
+    if np.allclose(diff, diff[0], rtol=1e-9, atol=1e-12):  # every seed the same difference (to rounding): no spread to test against
+        return PairedResult(claim, region, metric, len(pairs), float(diff.mean()), float(diff.mean()), float(diff.mean()),
+                            float("nan"), float(len(pairs) - 1), float("nan"), float("nan"))
+    result = stats.ttest_rel(diff, np.zeros_like(diff))
+    ci = result.confidence_interval(0.95)
+    r = float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
+    return PairedResult(claim, region, metric, len(pairs), float(diff.mean()), float(ci.low), float(ci.high), float(result.statistic),
+                        float(result.df), float(result.pvalue), r)
+
+
+def paired_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel") -> list[PairedResult]:
+    """Every claim in every region where both rows share at least 2 seeds."""
+    out = [paired(rows, c, region, metric) for c in claims for region, _ in REGIONS]
+    return [t for t in out if t is not None]
+
+
+def paired_table(results: list[PairedResult]) -> str:
+    """Markdown: each claim in each region with its seed-matched test."""
+    head = ("| claim | region | seeds | improvement [95% CI] | r across seeds | paired t (df) | p | BH q | seed-matched reading |\n"
+            "|---|---|---|---|---|---|---|---|---|\n")
+    body = ""
+    for t, q in zip(results, q_values(results)):
+        body += (f"| {t.claim.text} | {t.region} | {t.pairs} | {t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}] | {t.r:+.2f} | "
+                 f"{t.t:.2f} ({t.df:.0f}) | {_p(t.p)} | {_p(q)} | {t.verdict} |\n")
+    return head + body
+
+
 def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel") -> list[WelchResult]:
     """Every claim in every region where both rows have at least 2 seeds."""
     out = [welch(rows, c, region, metric) for c in claims for region, _ in REGIONS]
     return [t for t in out if t is not None]
 
 
-def q_values(results: list[WelchResult]) -> list[float]:
+def q_values(results: list[WelchResult] | list[PairedResult]) -> list[float]:
     """Benjamini-Hochberg adjusted p-values over ``results`` (scipy.stats.false_discovery_control)."""
     p = np.array([t.p for t in results], dtype=np.float64)
     if not p.size:

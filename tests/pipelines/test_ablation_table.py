@@ -11,7 +11,8 @@ import pytest
 from kitbase.metrics import METRIC_NAMES
 from pipelines.ablation_rows import CLAIMS, ROW, ROWS, STUDIES, Study, run_name, train_options
 from pipelines.ablation_curve import common_steps, curve_table, order_sentence, order_settles, read_curve, summary
-from pipelines.ablation_table import Claim, claims_table, metrics_table, claim_tests, per_seed_table, q_values, spread, values, welch
+from pipelines.ablation_table import (Claim, claims_table, metrics_table, claim_tests, paired, paired_table, paired_tests, per_seed_table, q_values,
+                                      spread, values, welch)
 
 
 def run(abs_rel: float, a1: float = 0.9, beyond: float | None = None) -> dict:
@@ -57,6 +58,31 @@ def test_welch_by_hand():
     # Fewer than two seeds: no test.
     assert welch(ROWS_SEEN, Claim("one", "one", "bad"), "sparse") is None
     assert welch(ROWS_SEEN, Claim("missing", "good", "missing"), "sparse") is None
+
+
+def test_seed_matched_test_by_hand():
+    """Two rows that move together with the seed: Welch's cannot tell them apart, the per-seed
+    differences (all 0.01 +- 0.001) can."""
+    rows = {"lower": [run(v) for v in (0.110, 0.151, 0.089, 0.131)], "higher": [run(v) for v in (0.120, 0.160, 0.100, 0.140)]}
+    claim = Claim("lower beats higher", "lower", "higher")
+    diffs = np.array([0.010, 0.009, 0.011, 0.009])
+    t = paired(rows, claim, "sparse")
+    se = diffs.std(ddof=1) / 2
+    from scipy import stats
+
+    assert (t.pairs, t.df) == (4, 3.0) and t.improvement == pytest.approx(diffs.mean()) and t.t == pytest.approx(diffs.mean() / se)
+    assert t.p == pytest.approx(2 * stats.t.sf(diffs.mean() / se, 3)) and t.p < 1e-3 and t.verdict == "holds"
+    assert t.low == pytest.approx(diffs.mean() - stats.t.ppf(0.975, 3) * se) and t.r > 0.99
+    assert welch(rows, claim, "sparse").verdict == "undecided"  # the seeds' spread hides it from the unpaired test
+    # Pairs are by seed: a seed one row lacks drops out; a single pair is no test.
+    gap = {"lower": rows["lower"][:1] + [{"sparse": {"abs_rel": None}}] + rows["lower"][2:], "higher": rows["higher"]}
+    assert paired(gap, claim, "sparse").pairs == 3
+    assert paired({"lower": rows["lower"][:1], "higher": rows["higher"]}, claim, "sparse") is None
+    # Every seed the same difference: nothing to test against, undecided.
+    same = {"lower": [run(v) for v in (0.1, 0.2)], "higher": [run(v) for v in (0.2, 0.3)]}
+    assert paired(same, claim, "sparse").verdict == "undecided"
+    table = paired_table(paired_tests(rows, (claim,)))
+    assert table.count("| holds |") == 3 and "| lower beats higher | sparse | 4 | +0.0098 [" in table
 
 
 def test_q_values_are_benjamini_hochberg():
@@ -138,3 +164,31 @@ def test_learning_curve(tmp_path):
     (tmp_path / "none").write_text(json.dumps({"step": 0, "total": 1.0}) + "\n")
     with pytest.raises(ValueError, match="no validation line"):
         read_curve(tmp_path / "none")
+
+
+def test_the_pipeline_table_reads_the_runs_and_prints_both_readings(tmp_path):
+    """write_table on hand-made run files of the density study: the Welch section and the
+    seed-matched one, whose raw-versus-audited row pairs the seeds as the files give them."""
+    from pipelines.ablation import parse_args, write_table
+
+    args = parse_args(["--out", str(tmp_path), "--study", "density", "--seeds", "0", "1", "2", "--curve-seeds"])
+    study = STUDIES["density"]
+    shift = {"raw+lr (released)": 0.0, "audited+lr (released)": 0.010, "filtered+lr (released)": 0.020, "annotated+lr (released)": 0.0}
+    results = []
+    for seed, base in enumerate((0.15, 0.20, 0.17)):
+        for row in study.rows:
+            metrics, log = tmp_path / f"{row.name}-{seed}.json", tmp_path / f"{row.name}-{seed}.jsonl"
+            value = base + shift[row.name] + (0.001 * seed if row.name == "audited+lr (released)" else 0.0)
+            metrics.write_text(json.dumps({"mean": run(value)}))
+            log.write_text(json.dumps({"step": 30, "val_abs_rel": value}) + "\n")
+            results.append((row.name, seed, metrics, log))
+    write_table(tmp_path, results, [], args)
+    text = (tmp_path / "ablation.md").read_text()
+    assert "## Density versus artifacts" in text and "## Seed-matched comparisons (a second reading)" in text
+    seed_matched = text.split("## Seed-matched comparisons (a second reading)")[1]
+    line = next(l for l in seed_matched.splitlines() if l.startswith("| do artifacts hurt?") and "| sparse |" in l)
+    # Audited is 0.010, 0.011, 0.012 above raw seed by seed: Welch cannot tell (the seeds spread by 0.05), pairing can.
+    assert "| 3 | -0.0110 [" in line and line.endswith("| reversed |")
+    welch_line = next(l for l in text.split("## Seed-matched")[0].splitlines() if l.startswith("| do artifacts hurt?") and "| sparse |" in l)
+    assert welch_line.endswith("**undecided** |")
+    assert json.loads((tmp_path / "ablation.json").read_text())["seeds"] == [0, 1, 2]
