@@ -62,7 +62,7 @@ from kittiprep.io.layout import VELODYNE_FILTERED, SynthRoot, depth_maps
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
 from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
-from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, paired_table, paired_tests, per_seed_table
+from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, paired, paired_table, per_seed_table
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
@@ -221,7 +221,7 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
     if shares is not None and shares.is_file():
         sections.append(("Artifacts that survive in the targets", artifact_table(json.loads(shares.read_text()))))
     sections.append((heading, reading))
-    sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_table(paired_tests(rows, study.claims))))
+    sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_table(claim_tests(rows, study.claims, test=paired))))
     curve_runs: dict[str, list[dict[int, float]]] = {}
     for name, path in curves:
         curve_runs.setdefault(name, []).append(read_curve(path))

@@ -42,40 +42,51 @@ Rows = dict[str, list[dict]]
 
 
 @dataclass(frozen=True)
-class WelchResult:
-    """Welch's t-test of one claim in one region.
+class ClaimTest:
+    """A test of one claim in one region, and its verdict.
 
     Attributes:
-        improvement: mean of ``better`` minus mean of ``worse``, signed so that positive is
-            the claim's direction (lower Abs Rel, higher delta).
-        low, high: its 95% confidence interval (Welch).
-        t, df, p: the statistic (of the improvement), Welch's degrees of freedom and the
+        improvement: how much ``better`` beats ``worse``, signed so that positive is the
+            claim's direction (lower Abs Rel, higher delta); ``low``, ``high`` its 95%
+            confidence interval.
+        t, df, p: the statistic (of the improvement), its degrees of freedom and the
             two-sided p-value.
-        d: the effect size, the improvement over the pooled standard deviation
-            ``sqrt((s_better^2 + s_worse^2) / 2)`` (Cohen's d; nan when both rows agree
-            exactly across seeds).
     """
 
     claim: Claim
     region: str
     metric: str
-    better_mean: float
-    worse_mean: float
-    n_better: int
-    n_worse: int
     improvement: float
     low: float
     high: float
     t: float
     df: float
     p: float
-    d: float
 
     @property
     def verdict(self) -> str:
         if not math.isfinite(self.p) or self.p >= ALPHA:
             return "undecided"
         return "holds" if self.improvement > 0 else "reversed"
+
+
+@dataclass(frozen=True)
+class WelchResult(ClaimTest):
+    """Welch's t-test of one claim in one region: the improvement is the difference of the
+    rows' means, ``df`` Welch's.
+
+    Attributes:
+        better_mean, worse_mean, n_better, n_worse: the rows' means and seed counts.
+        d: the effect size, the improvement over the pooled standard deviation
+            ``sqrt((s_better^2 + s_worse^2) / 2)`` (Cohen's d; nan when both rows agree
+            exactly across seeds).
+    """
+
+    better_mean: float
+    worse_mean: float
+    n_better: int
+    n_worse: int
+    d: float
 
 
 def values(rows: Rows, name: str, region: str, metric: str) -> np.ndarray:
@@ -101,39 +112,22 @@ def welch(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Wel
     improvement = sign * float(a.mean() - b.mean())
     pooled = math.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2)
     d = improvement / pooled if pooled > 0 else float("nan")
-    return WelchResult(claim, region, metric, float(a.mean()), float(b.mean()), int(a.size), int(b.size),
-                       improvement, low, high, sign * float(result.statistic), float(result.df), float(result.pvalue), d)
+    return WelchResult(claim, region, metric, improvement, low, high, sign * float(result.statistic), float(result.df), float(result.pvalue),
+                       better_mean=float(a.mean()), worse_mean=float(b.mean()), n_better=int(a.size), n_worse=int(b.size), d=d)
 
 
 @dataclass(frozen=True)
-class PairedResult:
-    """The seed-matched test of one claim in one region.
+class PairedResult(ClaimTest):
+    """The seed-matched test of one claim in one region: the improvement is the mean over the
+    seeds of ``better`` minus ``worse``, ``t`` the paired statistic with ``pairs - 1`` df.
 
     Attributes:
         pairs: the seeds both rows have the metric for.
-        improvement: the mean over those seeds of ``better`` minus ``worse``, signed so that
-            positive is the claim's direction; ``low``, ``high`` its 95% confidence interval.
-        t, df, p: the paired t statistic (of the improvement), ``pairs - 1`` and the two-sided p.
         r: the two rows' correlation across seeds (what pairing gains: none at r <= 0).
     """
 
-    claim: Claim
-    region: str
-    metric: str
     pairs: int
-    improvement: float
-    low: float
-    high: float
-    t: float
-    df: float
-    p: float
     r: float
-
-    @property
-    def verdict(self) -> str:
-        if not math.isfinite(self.p) or self.p >= ALPHA:
-            return "undecided"
-        return "holds" if self.improvement > 0 else "reversed"
 
 
 def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> PairedResult | None:
@@ -150,19 +144,13 @@ def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Pa
     sign = 1.0 if metric in HIGHER_IS_BETTER else -1.0
     diff = sign * (a - b)
     if np.allclose(diff, diff[0], rtol=1e-9, atol=1e-12):  # every seed the same difference (to rounding): no spread to test against
-        return PairedResult(claim, region, metric, len(pairs), float(diff.mean()), float(diff.mean()), float(diff.mean()),
-                            float("nan"), float(len(pairs) - 1), float("nan"), float("nan"))
+        return PairedResult(claim, region, metric, float(diff.mean()), float(diff.mean()), float(diff.mean()), float("nan"),
+                            float(len(pairs) - 1), float("nan"), pairs=len(pairs), r=float("nan"))
     result = stats.ttest_rel(diff, np.zeros_like(diff))
     ci = result.confidence_interval(0.95)
     r = float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
-    return PairedResult(claim, region, metric, len(pairs), float(diff.mean()), float(ci.low), float(ci.high), float(result.statistic),
-                        float(result.df), float(result.pvalue), r)
-
-
-def paired_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel") -> list[PairedResult]:
-    """Every claim in every region where both rows share at least 2 seeds."""
-    out = [paired(rows, c, region, metric) for c in claims for region, _ in REGIONS]
-    return [t for t in out if t is not None]
+    return PairedResult(claim, region, metric, float(diff.mean()), float(ci.low), float(ci.high), float(result.statistic),
+                        float(result.df), float(result.pvalue), pairs=len(pairs), r=r)
 
 
 def paired_table(results: list[PairedResult]) -> str:
@@ -176,13 +164,15 @@ def paired_table(results: list[PairedResult]) -> str:
     return head + body
 
 
-def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel") -> list[WelchResult]:
-    """Every claim in every region where both rows have at least 2 seeds."""
-    out = [welch(rows, c, region, metric) for c in claims for region, _ in REGIONS]
+def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=None) -> list[ClaimTest]:
+    """Every claim in every region that ``test`` (:func:`welch`, the default, or :func:`paired`)
+    can test: where both rows have at least 2 seeds (``paired``: 2 seeds in common)."""
+    test = welch if test is None else test
+    out = [test(rows, c, region, metric) for c in claims for region, _ in REGIONS]
     return [t for t in out if t is not None]
 
 
-def q_values(results: list[WelchResult] | list[PairedResult]) -> list[float]:
+def q_values(results: list[ClaimTest]) -> list[float]:
     """Benjamini-Hochberg adjusted p-values over ``results`` (scipy.stats.false_discovery_control)."""
     p = np.array([t.p for t in results], dtype=np.float64)
     if not p.size:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from pipelines.ablation import SEED_MATCHED
 from pipelines.ablation_rows import STUDIES
-from pipelines.ablation_table import REGIONS, Rows, paired_table, paired_tests
+from pipelines.ablation_table import REGIONS, Rows, claim_tests, paired, paired_table
 
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "ablation.md"
 HEADER = "| row | sparse s0"
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     print(SEED_MATCHED + "\n")
     for name, rows in tables:
         print(f"Study `{name}` ({len(next(iter(rows.values())))} seeds a row):\n")
-        print(paired_table(paired_tests(rows, STUDIES[name].claims)))
+        print(paired_table(claim_tests(rows, STUDIES[name].claims, test=paired)))
     return 0
 
 

@@ -11,7 +11,7 @@ import pytest
 from kitbase.metrics import METRIC_NAMES
 from pipelines.ablation_rows import CLAIMS, ROW, ROWS, STUDIES, Study, run_name, train_options
 from pipelines.ablation_curve import common_steps, curve_table, order_sentence, order_settles, read_curve, summary
-from pipelines.ablation_table import (Claim, claims_table, metrics_table, claim_tests, paired, paired_table, paired_tests, per_seed_table, q_values,
+from pipelines.ablation_table import (Claim, claims_table, metrics_table, claim_tests, paired, paired_table, per_seed_table, q_values,
                                       spread, values, welch)
 
 
@@ -81,7 +81,7 @@ def test_seed_matched_test_by_hand():
     # Every seed the same difference: nothing to test against, undecided.
     same = {"lower": [run(v) for v in (0.1, 0.2)], "higher": [run(v) for v in (0.2, 0.3)]}
     assert paired(same, claim, "sparse").verdict == "undecided"
-    table = paired_table(paired_tests(rows, (claim,)))
+    table = paired_table(claim_tests(rows, (claim,), test=paired))
     assert table.count("| holds |") == 3 and "| lower beats higher | sparse | 4 | +0.0098 [" in table
 
 
