@@ -50,7 +50,7 @@ def _scaling(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from kittiprep.io.splits import read_split
-    from semidepth.evaluation.run import evaluate_checkpoint, evaluate_prediction_file, items_from_cache, items_from_split, line_items
+    from semidepth.evaluation.run import evaluate_checkpoint, evaluate_prediction_file, items_from_cache, items_from_split
 
     (gt, settings), scaling = _protocol(args), _scaling(args)
     if (args.checkpoint is None) == (args.predictions is None):
@@ -72,11 +72,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("evaluate: give --split (with --raw, and --annotated for the annotated maps) or --cache")
     else:
         lines = read_split(args.split).lines if per_line else None
-        if args.predictions is not None and args.gt_depths is not None and args.raw is None:
-            items, missing = line_items(Path(args.split)), {}  # files only: nothing else to read
-        else:
-            items, missing = items_from_split(_path(args.raw), _path(args.annotated), Path(args.split), _path(args.truth),
-                                              args.image_ext, gt=gt, per_line=per_line)
+        # Another method's predictions need no image: only what the truth needs is read
+        # (a gt_depths file alone, the annotated maps alone, or the raw scans).
+        items, missing = items_from_split(_path(args.raw), _path(args.annotated), Path(args.split), _path(args.truth),
+                                          args.image_ext, gt=gt, per_line=per_line, images=args.predictions is None)
     out = _path(args.out)
     if args.predictions is not None:
         predicted = read_split(args.predictions_split) if args.predictions_split is not None else None

@@ -19,8 +19,9 @@ split whose lines are not the file's.
 Each map is the truth of its line's camera (``l``: 2, ``r``: 3); monodepth2's export always
 takes camera 2, which is the same on its Eigen splits (every line is ``l``). Every map is
 computed by the truth readers evaluation uses (:class:`semidepth.evaluation.run.TruthReader`),
-so a file scores exactly as the truth it was made from. The frames are found by their images,
-as evaluation finds them (monodepth2's export reads no image). The maps are held in memory
+so a file scores exactly as the truth it was made from. As monodepth2's export, it reads no
+image: the annotated maps alone make the annotated protocols' files, the raw scans and
+calibration ``eigen``'s. The maps are held in memory
 until the file is written, as monodepth2's export holds them: 697 full-size maps are about
 1.3 GB of float32.
 """
@@ -33,7 +34,6 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from kittiprep.io.layout import AUTO
 from kittiprep.io.splits import read_split
 from semidepth.evaluation.field_files import GtRecord, truth_record, write_gt_depths
 from semidepth.evaluation.protocols import PROTOCOL_NAMES, PROTOCOLS
@@ -56,13 +56,13 @@ class GtExport:
                 f"{self.points:,} pixels with truth; sizes {sizes}")
 
 
-def export_gt_depths(split_file: Path, raw: Path, annotated: Path | None, protocol: str, out: Path,
-                     image_ext: str = AUTO, progress: bool = True) -> GtExport:
+def export_gt_depths(split_file: Path, raw: Path | None, annotated: Path | None, protocol: str, out: Path,
+                     progress: bool = True) -> GtExport:
     """Write ``protocol``'s truth of every line of ``split_file`` to ``out`` (whole or not at all).
 
     Args:
         split_file: a monodepth2 or SemiDepth split; one map per line, in its order.
-        raw: KITTI raw root (the images, the scans and calibration the truth needs).
+        raw: KITTI raw root (the scans and calibration of ``eigen``'s truth; not read for the others).
         annotated: the annotated maps' root (``semidepth`` and ``eigen_benchmark``).
         protocol: a name of :data:`~semidepth.evaluation.protocols.PROTOCOLS`.
 
@@ -77,7 +77,7 @@ def export_gt_depths(split_file: Path, raw: Path, annotated: Path | None, protoc
         raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
     truth = PROTOCOLS[protocol].truth
     split = read_split(split_file)
-    items, missing = items_from_split(raw, annotated, Path(split_file), gt=truth, image_ext=image_ext, per_line=True)
+    items, missing = items_from_split(raw, annotated, Path(split_file), gt=truth, per_line=True, images=False)
     if missing:
         name, reason = next(iter(missing.items()))
         raise ValueError(f"{split_file}: {len(missing)} of its {split.lines} lines have no {truth.line()} to export "

@@ -122,8 +122,9 @@ class EvalReport:
                 for reason, names in by_reason.items()]
 
 
-def eval_items(raw: Path, annotated: Path | None, refs: list[FrameRef], truth: Path | None = None,
-               image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False) -> tuple[list[EvalItem], dict[str, str]]:
+def eval_items(raw: Path | None, annotated: Path | None, refs: list[FrameRef], truth: Path | None = None,
+               image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False,
+               images: bool = True) -> tuple[list[EvalItem], dict[str, str]]:
     """The images of ``refs`` (each frame's cameras, ``FrameRef.cams``) that have an image and
     the truth ``gt`` needs, and the others by :func:`kittiprep.io.splits.split_line` with the reason.
 
@@ -132,14 +133,23 @@ def eval_items(raw: Path, annotated: Path | None, refs: list[FrameRef], truth: P
     (or the split's subset); ``lidar``: the frame's scan; ``gt_depths``: the file's entry of
     the item's line (``per_line``: ``refs`` are a split's lines, :attr:`Split.line_refs`, and
     item ``i`` is line ``i``). The dense truth (synthetic world) is looked for beside.
+
+    ``images`` off (another method's predictions, an export of the truth): no image is needed
+    or named; the raw root is read only for what the truth needs (the ``lidar`` truth's scans
+    and calibration), so the annotated maps alone suffice for theirs.
     """
     per_image = list(refs) if per_line else [replace(ref, cams=(cam,)) for ref in refs for cam in ref.cams]
     index = {ref.line: i for i, ref in enumerate(per_image)} if per_line else {}
-    found, lacking = find_frames(raw, per_image, None, image_ext)
+    if images or gt.kind == "lidar":
+        # Without images the extension is not looked for (a half-converted drive is no error then).
+        found, lacking = find_frames(raw, per_image, None if images else (), image_ext if images else "png")
+        frames = [(f.ref, f.paths, f.image(f.ref.cams[0]) if images else None) for f in found]
+    else:
+        frames, lacking = [(ref, None, None) for ref in per_image], []
     missing = {split_line(ref, ref.cams[0]): reason for ref, reason in lacking}
     items = []
-    for frame in found:
-        ref, cam = frame.ref, frame.cams[0]
+    for ref, paths, image in frames:
+        cam = ref.cams[0]
         name, where = split_line(ref, cam), None
         if gt.kind == "annotated":
             maps = annotated_maps(annotated, ref.drive, ref.frame, (cam,), ref.subset)
@@ -147,22 +157,15 @@ def eval_items(raw: Path, annotated: Path | None, refs: list[FrameRef], truth: P
                 missing[name] = ANNOTATED_MISSING
                 continue
             where = maps[0]
-        scan = frame.paths.scan(ref.frame)
+        scan = paths.scan(ref.frame) if paths is not None else None
         if gt.kind == "lidar" and not scan.is_file():
             missing[name] = SCAN_MISSING
             continue
         dense = truth_depth_path(truth, ref.drive, cam, ref.frame) if truth else None
-        items.append(EvalItem(name, frame.image(cam), where, dense if dense is not None and dense.is_file() else None, cam,
-                              scan, frame.paths.date_dir, index.get(ref.line)))
+        items.append(EvalItem(name, image, where, dense if dense is not None and dense.is_file() else None, cam,
+                              scan, paths.date_dir if paths is not None else None, index.get(ref.line)))
     order = {split_line(ref, ref.cams[0]): i for i, ref in enumerate(per_image)}
     return items, dict(sorted(missing.items(), key=lambda kv: order[kv[0]]))
-
-
-def line_items(split_file: Path) -> list[EvalItem]:
-    """One item per line of a split file, with no file behind it: another method's predictions
-    scored against a monodepth2 ``gt_depths.npz``, where nothing else is read."""
-    return [EvalItem(split_line(ref, ref.cams[0]), None, None, cam=ref.cams[0], index=i)
-            for i, ref in enumerate(read_split(split_file).line_refs)]
 
 
 def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) -> None:
@@ -178,32 +181,38 @@ def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) 
 
 
 def items_from_split(raw: Path | None, annotated: Path | None, split_file: Path, truth: Path | None = None,
-                     image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False) -> tuple[list[EvalItem], dict[str, str]]:
+                     image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False,
+                     images: bool = True) -> tuple[list[EvalItem], dict[str, str]]:
     """The images a split file names (``l``: camera 2, ``r``: camera 3; a frame named twice is
     scored on both) that exist with the truth ``gt`` needs; the others by name with the reason.
 
     Args:
         per_line: one item per line in the file's order (files made per line: a
             ``gt_depths.npz``, another method's predictions); else one per frame and side.
+        images: off: no image is needed (:func:`eval_items`); only with ``per_line``.
 
     Raises:
         KittiFormatError: the raw root or the split file does not exist, or a malformed split.
         ValueError: no image of the split can be scored, or a root the truth needs is not given.
     """
-    _require_roots(split_file, raw, annotated, gt)
+    if not (images or per_line):
+        raise ValueError("items_from_split: images off goes with per_line (files made per split line)")
+    _require_roots(split_file, raw, annotated, gt, images)
     if per_line:
         refs = list(read_split(split_file).line_refs)
     else:
         refs, _ = selected_refs(raw, split_file)
-    items, missing = eval_items(raw, annotated, refs, truth, image_ext, gt, per_line)
+    items, missing = eval_items(raw, annotated, refs, truth, image_ext, gt, per_line, images)
     require_items(items, missing, split_file)
     return items, missing
 
 
-def _require_roots(source: Path, raw: Path | None, annotated: Path | None, gt: TruthSpec) -> None:
-    """Refuse, in one line, a selection without the roots its truth needs (the images need ``raw``)."""
-    if raw is None:
-        raise ValueError(f"{source}: give --raw (the images{', scans' if gt.kind == 'lidar' else ''} of the frames to score)")
+def _require_roots(source: Path, raw: Path | None, annotated: Path | None, gt: TruthSpec, images: bool = True) -> None:
+    """Refuse, in one line, a selection without the roots its truth needs (the images, and the
+    ``lidar`` truth's scans, need ``raw``)."""
+    if raw is None and (images or gt.kind == "lidar"):
+        needs = [w for w, need in (("images", images), ("scans and calibration", gt.kind == "lidar")) if need]
+        raise ValueError(f"{source}: give --raw (the {' and '.join(needs)} of the frames to score)")
     if gt.kind == "annotated" and annotated is None:
         raise ValueError(f"{source}: give --annotated (the annotated maps), or score against --ground-truth lidar")
 

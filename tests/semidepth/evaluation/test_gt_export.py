@@ -29,7 +29,7 @@ def _split(path: Path, lines: list[str]) -> Path:
 
 
 def _export(*args: str) -> int:
-    return main(["export-gt", "--quiet", "--raw", RAW, *args])
+    return main(["export-gt", "--quiet", *args])
 
 
 def _evaluate(split: Path, *args: str) -> dict:
@@ -43,7 +43,9 @@ def test_eigen_export_is_monodepth2s_raw_truth_and_scores_as_the_raw_scan(tmp_pa
     lines = [f"{D1} 5 l", f"{D1} 25 r", f"{D9} 0000000003 l"]
     split = _split(tmp_path / "split.txt", lines)
     out = tmp_path / "gt_depths.npz"
-    assert _export("--protocol", "eigen", "--split", str(split), "--out", str(out)) == 0
+    assert _export("--protocol", "eigen", "--split", str(split), "--out", str(out)) == 2  # the scans are the raw root's
+    assert "give --raw (the scans and calibration of the frames to score)" in capsys.readouterr().err
+    assert _export("--protocol", "eigen", "--raw", RAW, "--split", str(split), "--out", str(out)) == 0
     # monodepth2's evaluate_depth.py reads the file so:
     data = np.load(out, fix_imports=True, encoding="latin1", allow_pickle=True)["data"]
     assert data.dtype == object and len(data) == 3
@@ -77,7 +79,7 @@ def test_eigen_export_is_monodepth2s_raw_truth_and_scores_as_the_raw_scan(tmp_pa
 def test_annotated_export_serves_both_annotated_protocols(tmp_path):
     split = _split(tmp_path / "split.txt", [f"{D1} 45 l", f"{D1} 5 r"])
     out = tmp_path / "gt.npz"
-    assert _export("--protocol", "eigen_benchmark", "--annotated", ANNOT, "--split", str(split), "--out", str(out)) == 0
+    assert _export("--protocol", "eigen_benchmark", "--annotated", ANNOT, "--split", str(split), "--out", str(out)) == 0  # no raw root
     maps = read_gt_depths(out, expected=2)
     np.testing.assert_array_equal(maps[0], read_depth_png(MAPS / "image_02" / "0000000045.png"))
     np.testing.assert_array_equal(maps[1], read_depth_png(MAPS / "image_03" / "0000000005.png"))
@@ -86,9 +88,11 @@ def test_annotated_export_serves_both_annotated_protocols(tmp_path):
     assert named["protocol"]["name"] == "eigen_benchmark" and named["settings"]["crop"] == "none"
     # The same maps under the paper's protocol (its own crop and range), as from the maps themselves.
     paper = _evaluate(split, "--gt-depths", str(out), "--protocol", "semidepth")
-    maps_direct = _evaluate(split, "--raw", RAW, "--annotated", ANNOT, "--protocol", "semidepth")
+    maps_direct = _evaluate(split, "--annotated", ANNOT, "--protocol", "semidepth")  # predictions need no image: no raw root
+    with_raw = _evaluate(split, "--raw", RAW, "--annotated", ANNOT, "--protocol", "semidepth")
     assert paper["protocol"]["name"] == "semidepth"
-    assert [r["sparse"] for r in paper["per_image"]] == [r["sparse"] for r in maps_direct["per_image"]]
+    assert [r["sparse"] for r in paper["per_image"]] == [r["sparse"] for r in maps_direct["per_image"]] == [
+        r["sparse"] for r in with_raw["per_image"]]
     # A choice made one by one on such a file starts from the protocol it was exported for.
     cropped = _evaluate(split, "--gt-depths", str(out), "--crop", "garg")
     assert cropped["protocol"]["name"] == "custom" and cropped["settings"]["truth_range"] == "positive"
@@ -97,10 +101,10 @@ def test_annotated_export_serves_both_annotated_protocols(tmp_path):
 def test_a_line_without_truth_writes_nothing(tmp_path, capsys):
     split = _split(tmp_path / "split.txt", [f"{D1} 5 l", f"{D9} 3 l", f"{D9} 4 l"])
     out = tmp_path / "gt.npz"
-    assert _export("--protocol", "semidepth", "--annotated", ANNOT, "--split", str(split), "--out", str(out)) == 2
+    assert _export("--protocol", "semidepth", "--raw", RAW, "--annotated", ANNOT, "--split", str(split), "--out", str(out)) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("semidepth export-gt: error: ")
     assert f"2 of its 3 lines have no annotated maps to export (the first: {D9} 3 l, " in err[0]
     assert not out.exists() and list(tmp_path.iterdir()) == [split]
-    assert _export("--protocol", "semidepth", "--split", str(split), "--out", str(out)) == 2
+    assert _export("--protocol", "semidepth", "--raw", RAW, "--split", str(split), "--out", str(out)) == 2
     assert "give --annotated" in capsys.readouterr().err
