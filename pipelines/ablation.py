@@ -67,7 +67,7 @@ from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
     SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, project_drives, projected_folder,
-    sweep_timestamps, synth_drives, train_run, write_cache_split, write_split,
+    require_frames_of, sweep_timestamps, synth_drives, train_run, write_cache_split, write_split,
 )
 from semidepth.train.config import TrainConfig
 
@@ -141,6 +141,7 @@ def build(args: argparse.Namespace) -> Pipeline:
             lidar = {} if source == "annotated" else {"projected": proj, "audits": audit}
             build_cache(raw, annotated, [], path, source, args.height, args.width, args.jobs, split=frames, target_resize=resize,
                         projection=FILTER if source == "filtered" else ProjectionSpec(), **lidar)
+            require_frames_of(path, caches[REFERENCE_CACHE])
 
         after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
         stages.append(Stage(f"cache-{key}", make, (path,), after=after,

@@ -118,8 +118,12 @@ def welch(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Wel
 
 @dataclass(frozen=True)
 class PairedResult(ClaimTest):
-    """The seed-matched test of one claim in one region: the improvement is the mean over the
-    seeds of ``better`` minus ``worse``, ``t`` the paired statistic with ``pairs - 1`` df.
+    """The seed-matched test of one claim in one region: ``t`` is the paired statistic with
+    ``pairs - 1`` df.
+
+    The improvement is the mean over the seeds of the per-seed improvement, signed as
+    :class:`ClaimTest`'s. A difference the same at every seed (to rounding) has no spread to
+    test: its p is nan and it reads *undecided*.
 
     Attributes:
         pairs: the seeds both rows have the metric for.
@@ -159,7 +163,7 @@ def paired_table(results: list[PairedResult]) -> str:
             "|---|---|---|---|---|---|---|---|---|\n")
     body = ""
     for t, q in zip(results, q_values(results)):
-        body += (f"| {t.claim.text} | {t.region} | {t.pairs} | {t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}] | {t.r:+.2f} | "
+        body += (f"| {t.claim.text} | {t.region} | {t.pairs} | {t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}] | {_r(t.r)} | "
                  f"{t.t:.2f} ({t.df:.0f}) | {_p(t.p)} | {_p(q)} | {t.verdict} |\n")
     return head + body
 
@@ -196,6 +200,10 @@ def claims_table(results: list[WelchResult]) -> str:
     return head + body
 
 
+def _r(r: float) -> str:
+    return f"{r:+.2f}" if math.isfinite(r) else "n/a"
+
+
 def _p(p: float) -> str:
     if not math.isfinite(p):
         return "n/a"
@@ -215,10 +223,15 @@ def metrics_table(rows: Rows, region: str) -> str:
     return head + body
 
 
+def per_seed_column(region: str, seed: int) -> str:
+    """The heading of one column of :func:`per_seed_table`: ``<region> s<seed>``."""
+    return f"{region} s{seed}"
+
+
 def per_seed_table(rows: Rows, seeds: list[int], metric: str = "abs_rel") -> str:
-    """Markdown: the metric of every run, per region and seed."""
+    """Markdown: the metric of every run, per region and seed (columns :func:`per_seed_column`)."""
     cols = [(region, seed) for region, _ in REGIONS for seed in seeds]
-    head = "| row | " + " | ".join(f"{region} s{seed}" for region, seed in cols) + " |\n|---|" + "---|" * len(cols) + "\n"
+    head = "| row | " + " | ".join(per_seed_column(region, seed) for region, seed in cols) + " |\n|---|" + "---|" * len(cols) + "\n"
     body = ""
     for name, runs in rows.items():
         cells = []

@@ -124,10 +124,37 @@ def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source
 
 def write_cache_split(cache: Path, path: Path) -> None:
     """A monodepth2-style split naming exactly the frames of ``cache`` (left view)."""
+    _write_lines(path, [split_line(FrameRef(*frame)) for frame in cache_frames(cache)])
+
+
+def cache_frames(cache: Path) -> list[tuple[str, str, int]]:
+    """``(date, drive, frame)`` of every sample of ``cache``, in the cache's order."""
     from semidepth.data.dataset import CacheDataset
 
     ds = CacheDataset(cache)
-    _write_lines(path, [split_line(FrameRef(*ds.frame_id(i))) for i in range(len(ds))])
+    try:
+        return [ds.frame_id(i) for i in range(len(ds))]
+    finally:
+        ds.close()
+
+
+def require_frames_of(cache: Path, reference: Path) -> None:
+    """Refuse ``cache`` (and remove it) unless it holds ``reference``'s frames in its order: the
+    ablation's rows pair by seed only if a seed's data order and augmentation, functions of the
+    sample index, fall on the same frames in every row.
+
+    Raises:
+        ValueError: the counts, or the first sample that differs, naming both caches.
+    """
+    ours, theirs = cache_frames(cache), cache_frames(reference)
+    if ours == theirs:
+        return
+    Path(cache).unlink()
+    first = next((i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b), min(len(ours), len(theirs)))
+    raise ValueError(f"{cache}: {len(ours)} samples, {reference} {len(theirs)}; they differ from sample {first} "
+                     f"({' '.join(map(str, ours[first])) if first < len(ours) else 'none'} against "
+                     f"{' '.join(map(str, theirs[first])) if first < len(theirs) else 'none'}): its rows would not pair with the "
+                     "others' by seed (a frame without its scan, projection or flags is left out of a cache)")
 
 
 def train_run(cache: Path, run_dir: Path, **options) -> Path:

@@ -19,10 +19,11 @@ from pathlib import Path
 
 from pipelines.ablation import SEED_MATCHED
 from pipelines.ablation_rows import STUDIES
-from pipelines.ablation_table import REGIONS, Rows, claim_tests, paired, paired_table
+from pipelines.ablation_table import REGIONS, Rows, claim_tests, paired, paired_table, per_seed_column
 
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "ablation.md"
-HEADER = "| row | sparse s0"
+FIRST_COLUMN = per_seed_column(REGIONS[0][0], 0).rsplit(" s", 1)[0] + " s"  # "sparse s": any first seed
+HEADER = f"| row | {FIRST_COLUMN}"
 
 
 def per_seed_tables(text: str, where: Path) -> list[Rows]:
@@ -34,14 +35,19 @@ def per_seed_tables(text: str, where: Path) -> list[Rows]:
             continue
         cols = [c.strip() for c in line.strip("|").split("|")][1:]
         keys = [c.rsplit(" s", 1) for c in cols]
-        if any(len(k) != 2 or k[0] not in dict(REGIONS) or not k[1].isdigit() for k in keys):
+        if any(len(k) != 2 or k[0] not in dict(REGIONS) or not k[1].isdigit() or per_seed_column(k[0], int(k[1])) != c
+               for k, c in zip(keys, cols)):
             raise ValueError(f"{where}:{i + 1}: expected columns '<region> s<seed>', got {cols}")
+        if i + 1 >= len(lines) or not set(lines[i + 1].replace("|", "")) <= {"-", " "}:
+            raise ValueError(f"{where}:{i + 2}: expected the table's separator line under its header")
         seeds = sorted({int(s) for _, s in keys})
         rows: Rows = {}
-        for row in lines[i + 2:]:
+        for j, row in enumerate(lines[i + 2:], start=i + 3):
             if not row.startswith("|"):
                 break
             cells = [c.strip() for c in row.strip("|").split("|")]
+            if len(cells) != len(cols) + 1:
+                raise ValueError(f"{where}:{j}: expected {len(cols) + 1} cells (the row and its {len(cols)} runs), got {len(cells)}")
             runs = [dict() for _ in seeds]
             for (region, seed), cell in zip(keys, cells[1:]):
                 runs[seeds.index(int(seed))].setdefault(region, {})["abs_rel"] = None if cell == "n/a" else float(cell)

@@ -215,8 +215,8 @@ def check_gt_lines(record: GtRecord, path: str | Path, split: Split) -> None:
         raise KittiFormatError(path, f"holds the maps of {len(record.lines)} split lines, {split.path} has {len(names)}")
     for i, (ours, theirs) in enumerate(zip(names, record.lines)):
         if ours != theirs:
-            raise KittiFormatError(path, f"its map {i + 1} (of {len(names)}) is the truth of {theirs}; line {split.line_refs[i].line} "
-                                         f"of {split.path} names {ours}")
+            raise KittiFormatError(path, f"its entry {i} (of {len(names)}, from 0) is the truth of {theirs}; line "
+                                         f"{split.line_refs[i].line} of {split.path} names {ours}")
 
 
 def read_predictions(path: str | Path, expected: int | None = None, split: str = "the split file") -> np.ndarray:

@@ -42,7 +42,8 @@ from semidepth.evaluation.run import TruthReader, items_from_split
 
 @dataclass(frozen=True)
 class GtExport:
-    """What :func:`export_gt_depths` wrote: the file, its protocol, and the maps' sizes (H, W) with their counts."""
+    """What :func:`export_gt_depths` wrote: the file, its protocol, the number of maps, their
+    sizes (H, W) with the count of each, and ``points``: the pixels with truth over all maps."""
 
     path: Path
     protocol: str
@@ -68,7 +69,7 @@ def export_gt_depths(split_file: Path, raw: Path | None, annotated: Path | None,
 
     Raises:
         ValueError: an unknown protocol, a root the truth needs not given, or a line without
-            its image or truth (the file must hold one map per line: the count and the first
+            its truth (the file must hold one map per line: the count and the first
             such line with its reason are named; monodepth2's ``eigen_benchmark`` split is
             the 652 Eigen lines that have annotated maps).
         KittiFormatError: a malformed split or input file, naming it.

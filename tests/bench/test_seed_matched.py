@@ -37,4 +37,9 @@ def test_a_file_without_the_table_is_one_line(tmp_path):
     empty.write_text("# nothing measured\n")
     done = subprocess.run([sys.executable, str(SCRIPT), "--results", str(empty)], capture_output=True, text=True, timeout=120, cwd=REPO)
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [
-        f"seed_matched.py: error: {empty}: no table of every run's Abs Rel (a line starting '| row | sparse s0')"]
+        f"seed_matched.py: error: {empty}: no table of every run's Abs Rel (a line starting '| row | sparse s')"]
+    # A run's cell missing from a row is refused, naming the line (seeds other than 0-4 are read as they come).
+    short = tmp_path / "short.md"
+    short.write_text("| row | sparse s3 | sparse s7 |\n|---|---|---|\n| raw+lr | 0.1 | 0.2 |\n| annotated+lr | 0.1 |\n")
+    done = subprocess.run([sys.executable, str(SCRIPT), "--results", str(short)], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert done.returncode == 2 and f"{short}:4: expected 3 cells (the row and its 2 runs), got 2" in done.stderr

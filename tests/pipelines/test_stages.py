@@ -141,7 +141,7 @@ def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
     """The ablation's raw cache is built from the annotated cache's frames: only the targets differ."""
     import h5py
 
-    from pipelines.steps import build_cache, write_cache_split
+    from pipelines.steps import build_cache, require_frames_of, write_cache_split
 
     cfg, _ = synth_drive
     raw, annotated = cfg.out / "raw", cfg.out / "data_depth_annotated"
@@ -157,10 +157,15 @@ def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
             frames[src] = (f["frame_id/drive"][:].tolist(), f["frame_id/frame"][:].tolist(), f.attrs["source"])
     assert frames["raw"][:2] == frames["annotated"][:2] == ([cfg.drive_name.encode()] * 2, [5, 6])
     assert (frames["annotated"][2], frames["raw"][2]) == ("annotated", "raw")
-    # Without a split, the raw source takes every frame of the drive.
+    require_frames_of(caches["raw"], caches["annotated"])  # the same frames: the rows pair by seed
+    # Without a split, the raw source takes every frame of the drive: refused as another row's cache, and removed.
     build_cache(raw, annotated, [cfg.drive_name], tmp_path / "all.h5", "raw", 64, 128, jobs=1)
     with h5py.File(tmp_path / "all.h5", "r") as f:
         assert f.attrs["n_samples"] == 12
+    with pytest.raises(ValueError, match=rf"all\.h5: 12 samples, .*annotated\.h5 2; they differ from sample 0 \({cfg.date} {cfg.drive_name} 0 "
+                                         rf"against {cfg.date} {cfg.drive_name} 5\): its rows would not pair"):
+        require_frames_of(tmp_path / "all.h5", caches["annotated"])
+    assert not (tmp_path / "all.h5").exists()
 
 
 def test_folder_inputs_count_by_their_newest_file(tmp_path):

@@ -73,7 +73,7 @@ def test_eigen_export_is_monodepth2s_raw_truth_and_scores_as_the_raw_scan(tmp_pa
     other = _split(tmp_path / "other.txt", [f"{D1} 5 l", f"{D1} 25 l", f"{D9} 3 l"])
     assert main(["evaluate", "--quiet", "--split", str(other), "--predictions", str(tmp_path / "disp.npy"), "--scaling", "median",
                  "--gt-depths", str(out)]) == 2
-    assert f"its map 2 (of 3) is the truth of {D1} 25 r; line 2 of {other} names {D1} 25 l" in capsys.readouterr().err
+    assert f"its entry 1 (of 3, from 0) is the truth of {D1} 25 r; line 2 of {other} names {D1} 25 l" in capsys.readouterr().err
 
 
 def test_annotated_export_serves_both_annotated_protocols(tmp_path):
