@@ -58,11 +58,11 @@ from pathlib import Path
 
 from kitbase.protocol import MAX_DEPTH_M
 from kitbase.resize import TARGET_RESIZES
-from kittiprep.io.layout import VELODYNE_FILTERED, SynthRoot, depth_maps
+from kittiprep.io.layout import META_NAME, VELODYNE_FILTERED, SynthRoot, depth_maps
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
 from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
-from pipelines.ablation_table import REGIONS, claims_table, claim_tests, metrics_table, paired, paired_table, per_seed_table
+from pipelines.ablation_table import ALPHA, REGIONS, claims_table, claim_tests, metrics_table, paired, paired_table, per_seed_table
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
@@ -70,6 +70,8 @@ from pipelines.steps import (
     require_frames_of, sweep_timestamps, synth_drives, train_run, write_cache_split, write_split,
 )
 from semidepth.train.config import TrainConfig
+from semidepth.train.logging import METRICS_NAME
+from semidepth.train.session import MODEL_NAME
 
 REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames
 FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)  # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
@@ -113,7 +115,7 @@ def build(args: argparse.Namespace) -> Pipeline:
         Stage("split", lambda: write_split(split, [d.name for d in test], {d.name: d.frames for d in test}), (split,), after=("synth",),
               params={"test": [vars(d) for d in test]}),
         Stage("project", lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs),
-              tuple(projected_folder(proj, n) / "meta.json" for n in names), after=("synth",)),
+              tuple(projected_folder(proj, n) / META_NAME for n in names), after=("synth",)),
         Stage("audit", lambda: audit_drives([drive_dir(synth, d) for d in train], annotated, proj, audit, args.jobs),
               tuple(audit_report(audit, n) for n in names), after=("project",)),
     ]
@@ -168,8 +170,8 @@ def build(args: argparse.Namespace) -> Pipeline:
             run_dir, opts = work / "runs" / stage, options(ROW[name], seed, args.curve_steps, args.curve_every)
             key = row.cache_key(args.target_resize)
             stages.append(Stage(stage, lambda key=key, run_dir=run_dir, opts=opts: train_run(caches[key], run_dir, **opts),
-                                (run_dir / "metrics.jsonl", run_dir / "depth_net.pt"), after=(f"cache-{key}", "cache-val"), params=opts))
-            curves.append((name, run_dir / "metrics.jsonl"))
+                                (run_dir / METRICS_NAME, run_dir / MODEL_NAME), after=(f"cache-{key}", "cache-val"), params=opts))
+            curves.append((name, run_dir / METRICS_NAME))
     results = []
     for seed in args.seeds:  # seeds outermost: an interrupted ablation has every row at its first seeds
         for row in study.rows:
@@ -180,10 +182,10 @@ def build(args: argparse.Namespace) -> Pipeline:
             def run(key=row.cache_key(args.target_resize), run_dir=run_dir, metrics=metrics, opts=opts) -> None:
                 train_run(caches[key], run_dir, **opts)
                 metrics.parent.mkdir(parents=True, exist_ok=True)
-                evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics, args.height, args.width)
+                evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics, args.height, args.width)
 
             stages.append(Stage(stage, run, (metrics,), after=(f"cache-{row.cache_key(args.target_resize)}", "cache-val", "split"), params=opts))
-            results.append((row.name, seed, metrics, run_dir / "metrics.jsonl"))
+            results.append((row.name, seed, metrics, run_dir / METRICS_NAME))
     trained = tuple(f"curve-{run_name(n, k)}" for n in args.curve_rows for k in args.curve_seeds) + tuple(
         run_name(n, k) for n, k, _, _ in results)
     table = (work / "ablation.md", work / "ablation_curve.png", work / "ablation.json")
@@ -214,7 +216,7 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
               f"{MAX_DEPTH_M:g} m cap, no median scaling.")
     results_tests = claim_tests(rows, study.claims)
     reading = (f"Welch's t-test (scipy.stats.ttest_ind, unequal variances) of Abs Rel per claim and region; verdict *holds* / "
-               f"*reversed* only where p < 0.05, else *undecided*. BH q: Benjamini-Hochberg adjusted over the {len(results_tests)} "
+               f"*reversed* only where p < {ALPHA:g}, else *undecided*. BH q: Benjamini-Hochberg adjusted over the {len(results_tests)} "
                "tests of this table; d: the improvement over the two rows' pooled standard deviation (Cohen's d).\n\n"
                + claims_table(results_tests))
     heading = "The paper's claims and the density-versus-artifacts question" if study.name == "paper" else "Density versus artifacts"

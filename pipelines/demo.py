@@ -26,14 +26,16 @@ import time
 from pathlib import Path
 
 from kitbase.protocol import MAX_DEPTH_M
-from kittiprep.io.layout import SynthRoot
+from kittiprep.io.layout import META_NAME, SynthRoot
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
 from pipelines.steps import (
     SynthDrive, audit_drives, audit_report, build_cache, drive_dir, evaluate_run, flags_folder, project_drives, projected_folder, sweep_timestamps,
     synth_drives, train_run, write_split,
 )
+from semidepth.train.logging import METRICS_NAME
 from semidepth.train.presets import DEMO, Preset, PresetOption, add_preset_options, given_options
+from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
 # Three training drives: one drive of 36 frames overfits within 200 steps on the current world
 # (bench/results/demo.md), two of 40 reach a held-out dense Abs Rel of 0.226 at 400 steps.
@@ -75,24 +77,24 @@ def build(work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDriv
 
         m = json.loads(metrics.read_text())
         pp = json.loads(metrics_pp.read_text())
-        config = json.loads((run_dir / "config.json").read_text())
+        config = json.loads((run_dir / CONFIG_NAME).read_text())
         items, _ = items_from_split(raw, annotated, split, truth)
         step = max(1, len(items) // HELDOUT_PICTURES)
         shown = [(it.name, it.image, it.dense) for it in items[::step][:HELDOUT_PICTURES] if it.dense is not None]
-        figure, _ = rep.heldout_figure(run_dir / "depth_net.pt", shown, work / "heldout.png", height, width)
+        figure, _ = rep.heldout_figure(run_dir / MODEL_NAME, shown, work / "heldout.png", height, width)
         dense = m["mean"]["dense"]["abs_rel"]
-        curves = rep.learning_curves(run_dir / "metrics.jsonl", work / "learning.png", final=dense, target=TARGET_ABS_REL)
+        curves = rep.learning_curves(run_dir / METRICS_NAME, work / "learning.png", final=dense, target=TARGET_ABS_REL)
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
         rows.update({f"{k}, post-processed": v for k, v in pp["mean"].items()})
         sections = [
             ("What ran", rep.training_section(config, " and ".join(names), sum(d.frames for d in train_drives), test_drive.name, test_drive.frames,
-                                              run_dir / "metrics.jsonl")),
+                                              run_dir / METRICS_NAME)),
             ("Result", rep.target_line(dense, TARGET_ABS_REL) + f" With Monodepth's post-processing (`--post-process`; not the "
                        f"paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}."),
             ("Learning", "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
                          f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
                          "and the final evaluation against its dense truth (full resolution, whole image).\n\n"
-                         f"![learning curves]({curves.name})\n\n" + rep.validation_table(run_dir / "metrics.jsonl")),
+                         f"![learning curves]({curves.name})\n\n" + rep.validation_table(run_dir / METRICS_NAME)),
             ("Held-out frames", "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
                                 "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
                                 f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})"),
@@ -108,7 +110,7 @@ def build(work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDriv
         Stage("synth", lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=GRAY_CAMERAS),
               tuple(sweep_timestamps(d) for d in [*trained, drive_dir(synth, test_drive)]),
               params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": GRAY_CAMERAS}),
-        Stage("project", lambda: project_drives(trained, proj, jobs), tuple(projected_folder(proj, n) / "meta.json" for n in names), after=("synth",)),
+        Stage("project", lambda: project_drives(trained, proj, jobs), tuple(projected_folder(proj, n) / META_NAME for n in names), after=("synth",)),
         Stage("audit", lambda: audit_drives(trained, annotated, proj, audit, jobs), tuple(audit_report(audit, n) for n in names), after=("project",),
               inputs=tuple(projected_folder(proj, n) for n in names)),
         Stage("cache", lambda: build_cache(raw, annotated, names, cache / "train.h5", "audited", height, width, jobs,
@@ -117,11 +119,11 @@ def build(work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDriv
               params={"height": height, "width": width, "source": "audited", "target_resize": target_resize}),
         Stage("cache-val", lambda: build_cache(raw, annotated, [test_drive.name], cache / "val.h5", "annotated", height, width, jobs),
               (cache / "val.h5",), after=("synth",), params={"height": height, "width": width, "source": "annotated"}),
-        Stage("train", lambda: train_run(cache / "train.h5", run_dir, **train_opts), (run_dir / "depth_net.pt",), after=("cache", "cache-val"),
+        Stage("train", lambda: train_run(cache / "train.h5", run_dir, **train_opts), (run_dir / MODEL_NAME,), after=("cache", "cache-val"),
               params=train_opts),
         Stage("evaluate", lambda: (write_split(split, [test_drive.name], {test_drive.name: test_drive.frames}),
-                                   evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics, height, width),
-                                   evaluate_run(run_dir / "depth_net.pt", raw, annotated, split, truth, metrics_pp, height, width, post_process=True)),
+                                   evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics, height, width),
+                                   evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics_pp, height, width, post_process=True)),
               (metrics, metrics_pp), after=("train",)),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate")),
     ]

@@ -31,7 +31,7 @@ from joblib import delayed
 
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.source import SOURCES, TargetSource
-from kittiprep.io.layout import DEPTH_SUBSETS, GROUNDTRUTH, DrivePaths, find_depth_maps
+from kittiprep.io.layout import DEPTH_SUBSETS, GROUNDTRUTH, META_NAME, DrivePaths, find_depth_maps
 from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage
@@ -41,7 +41,10 @@ from pipelines.steps import (
 )
 from semidepth.evaluation.evaluate import PAPER_TABLE1
 from semidepth.evaluation.truth import GROUND_TRUTHS, TruthSpec
+from semidepth.train.logging import METRICS_NAME
 from semidepth.train.presets import PAPER, PresetOption, add_preset_options, given_options
+from semidepth.train.runtime import MAX_AUTO_WORKERS
+from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
 HELDOUT_PICTURES = 3
 TRUTH_WORDS = {"annotated": "the annotated maps",
@@ -79,7 +82,8 @@ _TRAIN_OPTIONS = (
     PresetOption("--steps", "max_steps", int, "the run's length in steps (alone: no epoch bound)"),
     PresetOption("--batch-size", "batch_size", int, "stereo pairs per step"),
     PresetOption("--seed", "seed", int, "seeds the weights, the data order and the augmentation"),
-    PresetOption("--workers", "workers", int, "DataLoader workers (default: chosen for the device: none on a CPU, min(cores - 1, 4) with CUDA)"),
+    PresetOption("--workers", "workers", int, "DataLoader workers (default: chosen for the device: none on a CPU, the free cores less "
+                                              f"one, up to {MAX_AUTO_WORKERS}, with CUDA)"),
     PresetOption("--threads", "threads", int, "intra-op CPU threads of training (default: torch's)"),
 )
 
@@ -173,7 +177,7 @@ def build(args: argparse.Namespace) -> Pipeline:
 
     def evaluate():
         for kind in GROUND_TRUTHS:
-            evaluate_run(run_dir / "depth_net.pt", raw, annotated, args.test_split, truth, metrics_path(work, kind), args.height, args.width,
+            evaluate_run(run_dir / MODEL_NAME, raw, annotated, args.test_split, truth, metrics_path(work, kind), args.height, args.width,
                          gt=TruthSpec(kind))
 
     def baseline():
@@ -187,14 +191,14 @@ def build(args: argparse.Namespace) -> Pipeline:
 
     deskew = {"deskew": args.deskew}
     stages = [
-        Stage("project", per_drive(lambda d: project_drives([d], proj, 1, projection), drives), tuple(projected_folder(proj, d.name) / "meta.json" for d in drives),
+        Stage("project", per_drive(lambda d: project_drives([d], proj, 1, projection), drives), tuple(projected_folder(proj, d.name) / META_NAME for d in drives),
               inputs=(raw,), params=deskew),
         Stage("audit", per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1, projection), audited), tuple(audit_report(audit, d.name) for d in audited),
               after=("project",), inputs=(annotated, *(projected_folder(proj, d.name) for d in audited)), params=deskew),
         Stage("cache", cache_run, (cache,), after=("audit",),
               inputs=(annotated, args.train_split, *(projected_folder(proj, d.name) for d in drives), *(flags_folder(audit, d.name) for d in audited)),
               params={"source": args.source, "height": args.height, "width": args.width, **deskew}),
-        Stage("train", lambda: train_run(cache, run_dir, **opts), (run_dir / "depth_net.pt",), after=("cache",), params=opts),
+        Stage("train", lambda: train_run(cache, run_dir, **opts), (run_dir / MODEL_NAME,), after=("cache",), params=opts),
         Stage("evaluate", evaluate, tuple(metrics_path(work, k) for k in GROUND_TRUTHS), after=("train",), inputs=(args.test_split,),
               params={"truth": str(truth) if truth else None, "ground_truths": list(GROUND_TRUTHS)}),
         Stage("baseline", baseline, (blind, *(metrics_path(work, k, "image_blind") for k in GROUND_TRUTHS)), after=("project",),
@@ -224,16 +228,16 @@ def write_kitti_report(work: Path, raw: Path, annotated: Path, train_split: Path
     from semidepth.evaluation.run import items_from_split
 
     run_dir = work / "run"
-    config = json.loads((run_dir / "config.json").read_text())
+    config = json.loads((run_dir / CONFIG_NAME).read_text())
     net = {k: json.loads(metrics_path(work, k).read_text()) for k in GROUND_TRUTHS}
     blind = {k: json.loads(metrics_path(work, k, "image_blind").read_text()) for k in GROUND_TRUTHS}
     train, test = read_split(train_split), read_split(test_split)
     lines = {k: rep.baseline_line(net[k]["mean"]["sparse"]["abs_rel"], blind[k]["mean"]["sparse"]["abs_rel"], TRUTH_WORDS[k]) for k in GROUND_TRUTHS}
-    curves = rep.learning_curves(run_dir / "metrics.jsonl", work / "learning.png", final=net["annotated"]["mean"]["sparse"]["abs_rel"],
+    curves = rep.learning_curves(run_dir / METRICS_NAME, work / "learning.png", final=net["annotated"]["mean"]["sparse"]["abs_rel"],
                                  target=blind["annotated"]["mean"]["sparse"]["abs_rel"], final_label="evaluation vs annotated maps",
                                  target_label="image-blind baseline")
     items, _ = items_from_split(raw, annotated, test_split)
-    pictures = rep.heldout_pictures(run_dir / "depth_net.pt", [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)],
+    pictures = rep.heldout_pictures(run_dir / MODEL_NAME, [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)],
                                     work, height, width)
     tname, ename = split_name(train_split), split_name(test_split)
 

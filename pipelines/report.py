@@ -37,13 +37,15 @@ def write_report(path: Path, title: str, sections: list[tuple[str, str]]) -> Non
 
 
 def audit_section(report_dir: Path) -> str:
-    summary = (report_dir / "summary.txt").read_text()
-    doc = json.loads((report_dir / "report.json").read_text())
-    overlays = sorted((report_dir / "figures").glob("overlay_*_cam2.png"))
+    from kittiprep.io.layout import AUDIT_DISTANCE_FIGURE, AUDIT_FIGURES, AUDIT_REPORT, AUDIT_SUMMARY, audit_overlay
+
+    summary = (report_dir / AUDIT_SUMMARY).read_text()
+    doc = json.loads((report_dir / AUDIT_REPORT).read_text())
+    overlays = sorted((report_dir / AUDIT_FIGURES).glob(audit_overlay("*", 2)))
     lines = ["Raw LiDAR against the annotated maps (`kittiprep audit-occlusions`):", "", "```", summary.rstrip(), "```", ""]
     if overlays:
         lines.append(f"![LiDAR overlay with occlusion artifacts (magenta)]({overlays[0].relative_to(report_dir.parent.parent)})")
-    plot = report_dir / "figures" / "artifacts_by_distance.png"
+    plot = report_dir / AUDIT_FIGURES / AUDIT_DISTANCE_FIGURE
     if plot.exists():
         lines.append(f"![artifacts by distance]({plot.relative_to(report_dir.parent.parent)})")
     lines.append(f"\n{len(doc['entries'])} frame-camera comparisons.")

@@ -1,4 +1,4 @@
-"""Writing the audit report: ``report.json``, ``report.csv``, ``summary.txt``, figures."""
+"""Writing the audit report: ``report.json``, ``report.csv``, ``summary.txt``, figures (names: :mod:`kittiprep.io.layout`)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from kittiprep import __version__
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.summary import distance_bins, summarize
 from kitbase.metrics import METRIC_NAMES
-from kittiprep.io.layout import AUDIT_REPORT
+from kittiprep.io.layout import AUDIT_DISTANCE_FIGURE, AUDIT_FIGURES, AUDIT_REPORT, AUDIT_SUMMARY, AUDIT_TABLE
 from kittiprep.raw_drive import render_missing
 
 PAPER_RAW_ROW = {"overlap_fraction": 0.5489, "abs_rel": 0.010, "sq_rel": 0.126, "rmse": 1.209, "rmse_log": 0.054, "a1": 0.993, "a2": 0.996, "a3": 0.998}
@@ -54,13 +54,13 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
     }
     (folder / AUDIT_REPORT).write_text(json.dumps(doc, indent=1) + "\n")
     fields = list(rows[0]) if rows else ["frame", "cam", "deskew", "n_points", "overlap_fraction", *METRIC_NAMES, "artifact_fraction"]
-    with open(folder / "report.csv", "w", newline="") as fh:
+    with open(folder / AUDIT_TABLE, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
         for g in summary["groups"]:
             writer.writerow({k: g.get(k, "") for k in fields})
-    (folder / "summary.txt").write_text(render_summary(summary["groups"], result.frames_without_annotation, result.skipped, result.notice) + "\n")
+    (folder / AUDIT_SUMMARY).write_text(render_summary(summary["groups"], result.frames_without_annotation, result.skipped, result.notice) + "\n")
     series = {}
     for deskew in result.deskew_variants:
         for cam in cfg.cams:
@@ -68,7 +68,7 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
             if sel:
                 series[f"cam {cam}, deskew {deskew}"] = (np.sum([e.overlap_by_distance for e in sel], 0), np.sum([e.artifacts_by_distance for e in sel], 0))
     if series:
-        artifact_by_distance_plot(folder / "figures" / "artifacts_by_distance.png", distance_bins(cfg.max_depth), series, f"{drive.name}: occlusion artifacts by distance")
+        artifact_by_distance_plot(folder / AUDIT_FIGURES / AUDIT_DISTANCE_FIGURE, distance_bins(cfg.max_depth), series, f"{drive.name}: occlusion artifacts by distance")
 
 
 def render_summary(groups: list[dict], without: dict[int, list[int]], skipped: dict[int, str] | None = None, notice: str = "") -> str:

@@ -30,7 +30,7 @@ from kittiprep.audit.summary import AuditResult, FrameEntry, distance_bins
 from kitbase.atomic import atomic_path, remove_dead_temporaries
 from kittiprep.io.frame_selection import projected_missing
 from kittiprep.io.images import read_depth_png
-from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, audit_folder
+from kittiprep.io.layout import AUDIT_FIGURES, VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, audit_folder, audit_overlay
 from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta, read_projected, write_flags, write_meta
 from kittiprep.lidar_maps import ProjectionSpec, agree_with_upstream, frame_maps
@@ -80,7 +80,7 @@ def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, va
                                           comparison.artifact_fraction, comparison.counts, tuple(int(v) for v in overlap_hist),
                                           tuple(int(v) for v in artifact_hist)))
                 if frame in figure_frames and deskew == variants[-1]:
-                    overlay_figure(figure_dir / f"overlay_{frame:010d}_cam{cam}.png", inputs.paths.image(cam, frame), raw, classes,
+                    overlay_figure(figure_dir / audit_overlay(frame, cam), inputs.paths.image(cam, frame), raw, classes,
                                    f"frame {frame}, camera {cam}, deskew {deskew}")
     return entries
 
@@ -137,9 +137,9 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
         _refuse_existing(folder, cfg.overwrite)  # written by a run that held the lock meanwhile
         remove_dead_temporaries(folder.parent)  # a killed audit's folder under construction
         with atomic_path(folder) as tmp:
-            (tmp / "figures").mkdir(parents=True)
+            (tmp / AUDIT_FIGURES).mkdir(parents=True)
             flags = DepthMaps(tmp)
-            audit = partial(_audit_chunk, cfg, inputs, annotated, variants, spec, projected, figure_frames, tmp / "figures", flags,
+            audit = partial(_audit_chunk, cfg, inputs, annotated, variants, spec, projected, figure_frames, tmp / AUDIT_FIGURES, flags,
                             uncompensated_only)
             entries: list[FrameEntry] = []
             with run_chunks(audit, work, chunk=CHUNK, jobs=cfg.n_jobs, desc="audit", progress=progress) as results:

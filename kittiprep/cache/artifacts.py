@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from kitbase.errors import KittiFormatError
-from kitbase.resize import check_target_resize, resize_sparse
+from kitbase.resize import check_target_resize, dense_inverse_depth, resize_sparse, sparse_inverse_depth
 from kittiprep.agreement import FARTHER
 from kittiprep.cache.file import open_cache
 from kittiprep.cache.schema import VIEWS
@@ -62,10 +62,9 @@ def artifact_pixels(target_rho: np.ndarray, raw_depth: np.ndarray, classes: np.n
     flagged = np.where(classes == FARTHER, raw_depth, 0).astype(np.float32)
     small = resize_sparse(flagged, *target_rho.shape, rule)
     kept = (target_rho > 0) & (small > 0)
-    # The cache stores rho = float32(1 / depth) of the resized map's depth; the same
-    # arithmetic on the flagged map gives the same float where the rule picked that point.
-    rho = np.zeros_like(small)
-    np.divide(np.float32(1.0), small, out=rho, where=small > 0)
+    # The cache stores the resized map's rho as kitbase.resize.sparse_inverse_depth makes it;
+    # the same function of the flagged map gives the same float where the rule picked that point.
+    rho = dense_inverse_depth(*sparse_inverse_depth(small), *small.shape)
     return kept & (rho == target_rho.astype(np.float32))
 
 

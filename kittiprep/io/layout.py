@@ -59,6 +59,15 @@ PROJ_DEPTH = "proj_depth"  # a drive's depth maps in the depth layout, one folde
 _CAMERA = "image_0{}"  # camera_folder
 META_NAME = "meta.json"
 AUDIT_REPORT = "report.json"  # the audit's report of a drive, in its folder (audit_folder)
+AUDIT_TABLE = "report.csv"  # one row per frame, camera and motion compensation
+AUDIT_SUMMARY = "summary.txt"  # the printed summary
+AUDIT_FIGURES = "figures"  # its figures: the overlays (audit_overlay) and the artifacts by distance
+AUDIT_DISTANCE_FIGURE = "artifacts_by_distance.png"
+
+
+def audit_overlay(frame: int | str, cam: int) -> str:
+    """The name of a frame's overlay figure in an audit's :data:`AUDIT_FIGURES` (``frame`` ``*``: the glob of every frame's)."""
+    return f"overlay_{frame if frame == '*' else f'{int(frame):010d}'}_cam{cam}.png"
 # The 13 drives KITTI's depth releases (data_depth_annotated, data_depth_velodyne) file under
 # val/; every other drive they hold is under train/.
 DEPTH_VAL_DRIVES = frozenset(

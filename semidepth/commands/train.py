@@ -26,6 +26,7 @@ from semidepth.models.depth_net import ENCODER_NAMES
 from semidepth.train.continuation import extended
 from semidepth.train.config import PAPER_EPOCHS, RUNTIME_FIELDS, AugmentConfig, TrainConfig
 from semidepth.train.precision import PRECISIONS
+from semidepth.train.runtime import MAX_AUTO_WORKERS
 from semidepth.train.presets import PRESETS, preset
 from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 
@@ -229,8 +230,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "fp32 on the CPU")
     speed.add_argument("--no-amp", action="store_true", default=_S, help="same as --precision fp32")
     speed.add_argument("--workers", type=_workers, metavar="N|auto", default=_S,
-                       help="DataLoader workers per process (default auto: the free cores, up to 8, on CUDA; "
-                            "none on the CPU); persistent, prefetching")
+                       help=f"DataLoader workers per process (default auto: the free cores less one, up to {MAX_AUTO_WORKERS}, on "
+                            "CUDA; none on the CPU); persistent, prefetching")
     speed.add_argument("--compile", choices=COMPILE_CHOICES, default=_S,
                        help="torch.compile the network (default auto: where measured to help)")
     speed.add_argument("--memory-format", choices=MEMORY_FORMATS, default=_S,

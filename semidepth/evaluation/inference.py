@@ -23,6 +23,7 @@ import torch
 
 from kitbase.protocol import MAX_DEPTH_M, MIN_DEPTH_M
 from kitbase.resize import resize_dense, resize_rgb
+from semidepth.data.sample import to_float
 from semidepth.device import resolve_device
 from semidepth.models import DepthNet, ModelDescription, read_model_file
 from semidepth.models.model_file import require_description
@@ -149,7 +150,7 @@ def network_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: 
         raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
     model.eval()
     small = resize_rgb(rgb, height, width)
-    x = torch.from_numpy(small).permute(2, 0, 1)[None].float().div_(255.0).to(device)
+    x = to_float(torch.from_numpy(small).permute(2, 0, 1)[None]).to(device)  # as training reads its images
     if post_process:
         both = model(torch.cat([x, x.flip(-1)]))[0][:, 0].float()
         rho_t = post_process_inverse_depth(both[0], both[1])
@@ -169,6 +170,12 @@ def predict_both(net: InferenceModel, rgb: np.ndarray) -> tuple[np.ndarray, np.n
     return small, resize_dense(small, *rgb.shape[:2])
 
 
+def depth_unclamped(rho: np.ndarray) -> np.ndarray:
+    """Metric depth 1 / rho of a predicted inverse depth (rho below 1e-12 taken as 1e-12), not
+    clamped: what a protocol scales, then clamps (:func:`semidepth.evaluation.evaluate.evaluate_scaled`)."""
+    return 1.0 / np.maximum(rho, 1e-12)
+
+
 def depth_from_inverse(rho: np.ndarray, min_depth: float = MIN_DEPTH_M, max_depth: float = MAX_DEPTH_M) -> np.ndarray:
     """Metric depth 1 / rho clamped to ``[min_depth, max_depth]`` (stereo scale: no median scaling)."""
-    return np.clip(1.0 / np.maximum(rho, 1e-12), min_depth, max_depth).astype(np.float32)
+    return np.clip(depth_unclamped(rho), min_depth, max_depth).astype(np.float32)

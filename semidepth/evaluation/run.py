@@ -23,7 +23,7 @@ from kitbase.metrics import DepthMetrics
 from semidepth.evaluation.evaluate import (EvalSettings, Scaling, beyond_lidar_region, evaluate_image, evaluate_scaled, format_table,
                                            scored_mask)
 from semidepth.evaluation.field_files import prediction_at, prediction_rows, read_gt_depths, read_predictions
-from semidepth.evaluation.inference import InferenceModel, load_inference_model, predict_both
+from semidepth.evaluation.inference import InferenceModel, depth_unclamped, load_inference_model, predict_both
 from semidepth.evaluation.protocols import protocol_name, whose
 from semidepth.evaluation.truth import FROM_FILE, TruthSpec, annotated_truth, lidar_truth
 
@@ -322,7 +322,7 @@ def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSet
             raise KittiFormatError(where, f"ground truth {truth.shape[1]}x{truth.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}")
         if keep_predictions:
             kept.append(small)
-        _score(report, groups, item, 1.0 / np.maximum(rho, 1e-12), truth)
+        _score(report, groups, item, depth_unclamped(rho), truth)
     report.means = {k: DepthMetrics.mean(v) for k, v in groups.items()}
     return report, (np.stack(kept) if keep_predictions and kept else None)
 
