@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from torch.utils.data import BatchSampler, DataLoader, RandomSampler
 
+from kitbase.resize import PAPER_SIZE
 from kittiprep.cache.file import open_cache
 from kittiprep.io.layout import DrivePaths
 from kittiprep.synth.config import SynthConfig
@@ -37,7 +38,7 @@ from semidepth.data.dataset import CacheDataset
 
 REPO = Path(__file__).resolve().parents[1]
 EIGEN_ZHOU_LINES, EIGEN_ZHOU_FRAMES = 39_810, 21_880  # lines; distinct stereo frames (l and r lines merged)
-H, W = 256, 512
+H, W = PAPER_SIZE
 
 
 def load() -> str:

@@ -42,6 +42,7 @@ from kitbase.zbuffer import rasterize_nearest
 
 TARGET_RESIZES = ("zbuffer", "nearest")
 DEFAULT_TARGET_RESIZE = "zbuffer"  # a cache's rule unless asked, and a dataset's that records none
+PAPER_SIZE = (256, 512)  # (height, width): the paper's network input, the cache's and the trainer's default size
 RESIZE_RULES = {
     "zbuffer": ("sparse maps: valid source pixel (r, c) -> target (floor((r+0.5)*H/H0), floor((c+0.5)*W/W0)); "
                 "nearest depth kept per target pixel (z-buffer); no interpolation"),

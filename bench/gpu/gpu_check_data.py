@@ -23,6 +23,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from kitbase.resize import PAPER_SIZE
+
 REPO = Path(__file__).resolve().parents[2]
 LIMIT_MIB = 56  # leaves room for the repository itself under the 64 MiB that travels
 
@@ -54,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     split = args.out / "train_split.txt"
     split.write_text("".join(f"{date}/{drive} {i} l\n" for i in train))
     subprocess.run([sys.executable, "-m", "kittiprep.cli", "cache", "--raw", str(raw), "--annotated", str(annotated),
-                    "--split", str(split), "--out", str(args.out / "train.h5"), "--height", "256", "--width", "512",
+                    "--split", str(split), "--out", str(args.out / "train.h5"), "--height", str(PAPER_SIZE[0]), "--width", str(PAPER_SIZE[1]),
                     "--quiet"], check=True)
     ev = args.out / "eval"
     for i in held:

@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from kitbase.resize import DEFAULT_TARGET_RESIZE, TARGET_RESIZES
+from kitbase.resize import DEFAULT_TARGET_RESIZE, PAPER_SIZE, TARGET_RESIZES
 from kittiprep import agreement
 from kittiprep.cache.source import SOURCES, TargetSource
 from kittiprep.io.layout import AUTO, IMAGE_EXTS
@@ -61,8 +61,8 @@ class CacheConfig:
     split: Path | None = None
     drives: tuple[str, ...] = ()
     source: TargetSource | str = "annotated"
-    height: int = 256
-    width: int = 512
+    height: int = PAPER_SIZE[0]
+    width: int = PAPER_SIZE[1]
     target_resize: str = DEFAULT_TARGET_RESIZE
     jobs: int = 0
     overwrite: bool = False

@@ -24,6 +24,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+from kitbase.resize import PAPER_SIZE
 from semidepth.losses.recipes import INGREDIENTS, PAPER, resolve_recipe
 from semidepth.device import DEVICES
 from semidepth.losses.total import MODES
@@ -159,8 +160,8 @@ class TrainConfig:
     max_steps: int | None = None
     lr_schedule_steps: int | None = None
     batch_size: int = 8
-    height: int = 256
-    width: int = 512
+    height: int = PAPER_SIZE[0]
+    width: int = PAPER_SIZE[1]
     lr: float = 1e-4
     betas: tuple[float, float] = (0.9, 0.999)
     eps: float = 1e-8
