@@ -198,10 +198,12 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
                 shares: Path | None = None) -> None:
     """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs' files
     (and, where given, the rows' surviving artifacts, :func:`write_artifact_shares`)."""
-    rows: dict[str, list[dict]] = {}
-    for name, _, path, _ in results:
-        rows.setdefault(name, []).append(json.loads(path.read_text())["mean"])
     seeds = list(args.seeds)
+    # Entry i of a row is seed seeds[i]'s run in every row (the seed-matched reading pairs them so).
+    by_run = {(name, seed): path for name, seed, path, _ in results}
+    rows: dict[str, list[dict]] = {}
+    for name, _, _, _ in results:
+        rows.setdefault(name, [json.loads(by_run[name, seed].read_text())["mean"] for seed in seeds])
     study = STUDIES[getattr(args, "study", "paper")]
     rule = getattr(args, "target_resize", None)
     train, test = _world(args)
