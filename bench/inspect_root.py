@@ -25,6 +25,8 @@ import time
 import zlib
 from pathlib import Path
 
+from kittiprep.io.layout import COLOR_CAMS, GROUNDTRUTH, DrivePaths, depth_maps, drive_name
+from kittiprep.io.splits import FrameRef, split_line
 from kittiprep.synth.kitti_calib import write_kitti_calibration
 
 DATES = ("2011_09_26", "2011_09_28", "2011_09_29", "2011_09_30", "2011_10_03")
@@ -53,30 +55,26 @@ def build_tree(work: Path, n_frames: int) -> tuple[Path, Path, Path]:
         write_kitti_calibration(raw / date)
         ext = "jpg" if date in JPG_DATES else "png"
         for d in range(DRIVES_PER_DATE):
-            name = f"{date}_drive_{d + 1:04d}_sync"
-            drive = raw / date / name
-            folders = {k: drive / k / "data" for k in ("image_02", "image_03", "velodyne_points", "oxts")}
-            if d == 1:
-                del folders["oxts"]  # a drive without OXTS
-            for folder in folders.values():
+            name = drive_name(date, f"{d + 1:04d}")
+            paths = DrivePaths(raw / date / name, ext)
+            folders = [paths.image_dir(c) for c in COLOR_CAMS] + [paths.scan_dir] + ([] if d == 1 else [paths.oxts_dir])  # d 1: no OXTS
+            for folder in folders:
                 folder.mkdir(parents=True)
-            subset = "val" if d >= DRIVES_PER_DATE - 3 else "train"
-            maps = {c: annotated / subset / name / "proj_depth" / "groundtruth" / f"image_0{c}" for c in (2, 3)}
-            for folder in maps.values():
-                folder.mkdir(parents=True)
+            maps = depth_maps(annotated, name, GROUNDTRUTH, "val" if d >= DRIVES_PER_DATE - 3 else "train")
+            for c in COLOR_CAMS:
+                maps.cam_dir(c).mkdir(parents=True)
             for k in range(per_drive):
-                stem = f"{k:010d}"
-                for cam in ("image_02", "image_03"):
-                    (folders[cam] / f"{stem}.{ext}").write_bytes(images[ext])
+                for c in COLOR_CAMS:
+                    paths.image(c, k).write_bytes(images[ext])
                 if not (d == 0 and 100 <= k < 104):  # scans missing in the middle, as in 2011_09_26_drive_0009_sync
-                    (folders["velodyne_points"] / f"{stem}.bin").touch()
-                if "oxts" in folders:
-                    (folders["oxts"] / f"{stem}.txt").touch()
+                    paths.scan(k).touch()
+                if d != 1:
+                    paths.oxts(k).touch()
                 if 5 <= k < per_drive - 5:
-                    for folder in maps.values():
-                        (folder / f"{stem}.png").touch()
+                    for c in COLOR_CAMS:
+                        maps.path(c, k).touch()
                 if k % 10 == 0:
-                    split_lines.append(f"{date}/{name} {k} l\n")
+                    split_lines.append(split_line(FrameRef(date, name, k)) + "\n")
     split = work / "split.txt"
     split.write_text("".join(split_lines))
     return raw, annotated, split

@@ -24,6 +24,10 @@ import sys
 from pathlib import Path
 
 from kitbase.resize import PAPER_SIZE
+from kittiprep.io.layout import GROUNDTRUTH, DrivePaths, SynthRoot, depth_maps, depth_subset, drive_name
+from kittiprep.io.splits import FrameRef, split_line
+from kittiprep.synth.annotate import WINDOW
+from kittiprep.synth.kitti_calib import DEFAULT_DATE
 
 REPO = Path(__file__).resolve().parents[2]
 LIMIT_MIB = 56  # leaves room for the repository itself under the 64 MiB that travels
@@ -41,9 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-frames", type=int, default=24)
     p.add_argument("--eval-frames", type=int, default=8)
     args = p.parse_args(argv)
-    date, drive = "2011_09_26", f"2011_09_26_drive_{args.drive}_sync"
-    raw, annotated = args.synth / "raw", args.synth / "data_depth_annotated"
-    first = 5  # synthetic drives have annotated maps from frame 5 on (the accumulation window)
+    root = SynthRoot(args.synth)
+    date = DEFAULT_DATE
+    drive = drive_name(date, args.drive)
+    raw, annotated = root.raw, root.annotated
+    first = WINDOW  # synthetic drives have annotated maps from frame WINDOW on (the accumulation window)
     frames = args.train_frames + args.eval_frames + 5
     if not (raw / date / drive).is_dir():
         subprocess.run([sys.executable, "-m", "kittiprep.cli", "synth", "--out", str(args.synth), "--frames",
@@ -54,20 +60,19 @@ def main(argv: list[str] | None = None) -> int:
     train = range(first, first + args.train_frames)
     held = range(first + args.train_frames + 5, first + args.train_frames + 5 + args.eval_frames)  # 5-frame gap
     split = args.out / "train_split.txt"
-    split.write_text("".join(f"{date}/{drive} {i} l\n" for i in train))
+    split.write_text("".join(split_line(FrameRef(date, drive, i)) + "\n" for i in train))
     subprocess.run([sys.executable, "-m", "kittiprep.cli", "cache", "--raw", str(raw), "--annotated", str(annotated),
                     "--split", str(split), "--out", str(args.out / "train.h5"), "--height", str(PAPER_SIZE[0]), "--width", str(PAPER_SIZE[1]),
                     "--quiet"], check=True)
     ev = args.out / "eval"
+    subset = depth_subset(drive)
+    source_images, source_maps = DrivePaths(raw / date / drive), depth_maps(annotated, drive, GROUNDTRUTH, subset)
+    images, maps = DrivePaths(ev / "raw" / date / drive), depth_maps(ev / "annotated", drive, GROUNDTRUTH, subset)
     for i in held:
-        name = f"{i:010d}.png"
-        image = ev / "raw" / date / drive / "image_02" / "data" / name
-        gt = ev / "annotated" / "train" / drive / "proj_depth" / "groundtruth" / "image_02" / name
-        for src, dst in ((raw / date / drive / "image_02" / "data" / name, image),
-                         (annotated / "train" / drive / "proj_depth" / "groundtruth" / "image_02" / name, gt)):
+        for src, dst in ((source_images.image(2, i), images.image(2, i)), (source_maps.path(2, i), maps.path(2, i))):
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src, dst)
-    (ev / "split.txt").write_text("".join(f"{date}/{drive} {i} l\n" for i in held))
+    (ev / "split.txt").write_text("".join(split_line(FrameRef(date, drive, i)) + "\n" for i in held))
     size = folder_mib(args.out)
     print(f"{args.out}: {args.train_frames} training frames (train.h5), {args.eval_frames} held-out frames (eval/), "
           f"{size:.1f} MiB")
