@@ -31,13 +31,13 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=REPO / "data" / "bench")
     args = parser.parse_args()
     cfg = SynthConfig(out=args.data / "synth100", frames=100, seed=0, drive="9100")
-    drive = cfg.out / "raw" / cfg.date / cfg.drive_name
+    drive = cfg.root.raw / cfg.date / cfg.drive_name
     if not DrivePaths(drive).scan(99).exists():
         generate(dataclasses.replace(cfg, overwrite=True), progress=False)
     projected = args.data / "proj_audit"
     projected.mkdir(parents=True, exist_ok=True)
     run_projection(ProjectConfig(drive=drive, out=projected, jobs=2), progress=False)
-    annotated = cfg.out / "data_depth_annotated"
+    annotated = cfg.root.annotated
     for jobs in (1, 2):
         t0 = time.perf_counter()
         result = run_audit(AuditConfig(drive=drive, annotated=annotated, out=args.data / f"audit_j{jobs}", projected=projected, jobs=jobs,

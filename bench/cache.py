@@ -164,7 +164,7 @@ def sizes(cache: Path, label: str) -> float:
 
 
 def build_rates(synth: SynthConfig, out: Path) -> Path:
-    raw, annotated = synth.out / "raw", synth.out / "data_depth_annotated"
+    raw, annotated = synth.root.raw, synth.root.annotated
     print("(b) build rate, 100-frame synthetic drive at 256x512 (child process, start-up included):")
     print(f"    CPU available now: 2 processes do {cpu_scaling():.2f}x the work of 1 ({load()})")
     for source, frames in (("annotated", 90), ("raw", 100)):
@@ -265,7 +265,7 @@ def main() -> None:
     parser.add_argument("--skip-build", action="store_true", help="reuse the caches of a previous run for (a), (c), (d)")
     args = parser.parse_args()
     synth = SynthConfig(out=args.data / "synth100", frames=100, seed=0, drive="9100")
-    if not DrivePaths.in_raw(synth.out / "raw", synth.date, synth.drive_name).scan(99).exists():
+    if not DrivePaths.in_raw(synth.root.raw, synth.date, synth.drive_name).scan(99).exists():
         print("generating the 100-frame synthetic drive (once) ...")
         generate(dataclasses.replace(synth, overwrite=True), progress=False)
     out = args.data / "cache"

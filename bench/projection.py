@@ -137,7 +137,7 @@ def main() -> None:
     args = parser.parse_args()
 
     cfg = SynthConfig(out=args.data / "synth100", frames=100, seed=0, drive="9100")
-    drive_dir = cfg.out / "raw" / cfg.date / cfg.drive_name
+    drive_dir = cfg.root.raw / cfg.date / cfg.drive_name
     if not DrivePaths(drive_dir).scan(99).exists():
         print("generating the 100-frame synthetic drive (once) ...")
         generate(dataclasses.replace(cfg, overwrite=True), progress=False)

@@ -123,11 +123,11 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=30, help="rows of the table to print (0: all)")
     args = parser.parse_args()
     cfg = SynthConfig(out=args.synth, frames=50, seed=0)
-    drive = cfg.out / "raw" / cfg.date / cfg.drive_name
+    drive = cfg.root.raw / cfg.date / cfg.drive_name
     if not DrivePaths(drive).scan(49).exists():
         print("generating the 50-frame synthetic drive (once) ...")
         generate(dataclasses.replace(cfg, overwrite=True), progress=False)
-    synth = synthetic_maps(drive, cfg.out / "truth" / cfg.drive_name, range(5, 45, 4))
+    synth = synthetic_maps(drive, cfg.root.truth_drive(cfg.drive_name).folder, range(5, 45, 4))
     sample_drive = args.sample / "raw/2011_09_26/2011_09_26_drive_0001_sync"
     real = real_maps(sample_drive, depth_maps(args.sample / "data_depth_annotated", sample_drive.name, GROUNDTRUTH, "train").folder, 5) if sample_drive.is_dir() else []
     rows = []

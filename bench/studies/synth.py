@@ -27,9 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from kittiprep.io.images import read_depth_png
+from kittiprep.synth.config import SynthConfig
+from kittiprep.synth.kitti_calib import DEFAULT_DATE
 
 REPO = Path(__file__).resolve().parents[2]
-DATE = "2011_09_26"
+DATE = DEFAULT_DATE  # the synthetic drive's day, and the real sample's
 LOWER_ROWS = slice(188, None)
 
 
@@ -81,9 +83,10 @@ def main() -> None:
     t0, cpu0 = time.perf_counter(), _children_cpu()
     cli("synth", "--out", str(synth), "--frames", str(args.frames), "--seed", str(args.seed), "--overwrite", "--quiet", *args.synth_options)
     seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
-    drive_name = f"{DATE}_drive_9001_sync"
-    meta = json.loads((synth / "truth" / drive_name / "meta.json").read_text())["summary"]
-    rows = {"synthetic": audit(synth / "raw", synth / "data_depth_annotated", drive_name, args.out / "synthetic")}
+    world = SynthConfig(out=synth)  # the drive `kittiprep synth` writes by default
+    drive_name, root = world.drive_name, world.root
+    meta = json.loads(root.truth_drive(drive_name).meta.read_text())["summary"]
+    rows = {"synthetic": audit(root.raw, root.annotated, drive_name, args.out / "synthetic")}
     if (args.real / "raw" / DATE).is_dir():
         real_drive = next(p.name for p in (args.real / "raw" / DATE).iterdir() if p.is_dir())
         rows["real"] = audit(args.real / "raw", args.real / "data_depth_annotated", real_drive, args.out / "real")
