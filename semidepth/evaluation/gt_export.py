@@ -21,9 +21,8 @@ takes camera 2, which is the same on its Eigen splits (every line is ``l``). Eve
 computed by the truth readers evaluation uses (:class:`semidepth.evaluation.run.TruthReader`),
 so a file scores exactly as the truth it was made from. As monodepth2's export, it reads no
 image: the annotated maps alone make the annotated protocols' files, the raw scans and
-calibration ``eigen``'s. The maps are held in memory
-until the file is written, as monodepth2's export holds them: 697 full-size maps are about
-1.3 GB of float32.
+calibration ``eigen``'s. The maps are held in memory until the file is written, as
+monodepth2's export holds them: 697 full-size maps are about 1.3 GB of float32.
 """
 
 from __future__ import annotations
