@@ -99,12 +99,17 @@ def spread(v: np.ndarray) -> float:
     return float(v.std(ddof=1)) if v.size > 1 else float("nan")
 
 
+def direction(metric: str) -> float:
+    """+1 where a higher ``metric`` is better (the delta thresholds), -1 where lower is (the errors)."""
+    return 1.0 if metric in HIGHER_IS_BETTER else -1.0
+
+
 def welch(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> WelchResult | None:
     """Welch's t-test of ``claim`` (None when a row has fewer than 2 seeds with the metric)."""
     a, b = values(rows, claim.better, region, metric), values(rows, claim.worse, region, metric)
     if a.size < 2 or b.size < 2:
         return None
-    sign = 1.0 if metric in HIGHER_IS_BETTER else -1.0
+    sign = direction(metric)
     # ttest_ind tests mean(a) - mean(b); the claim's direction is sign * that.
     result = stats.ttest_ind(a, b, equal_var=False)
     ci = result.confidence_interval(0.95)
@@ -145,8 +150,7 @@ def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Pa
     if len(pairs) < 2:
         return None
     a, b = (np.array(v, dtype=np.float64) for v in zip(*pairs))
-    sign = 1.0 if metric in HIGHER_IS_BETTER else -1.0
-    diff = sign * (a - b)
+    diff = direction(metric) * (a - b)
     if np.allclose(diff, diff[0], rtol=1e-9, atol=1e-12):  # every seed the same difference (to rounding): no spread to test against
         return PairedResult(claim, region, metric, float(diff.mean()), float(diff.mean()), float(diff.mean()), float("nan"),
                             float(len(pairs) - 1), float("nan"), pairs=len(pairs), r=float("nan"))
@@ -159,13 +163,9 @@ def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Pa
 
 def paired_table(results: list[PairedResult]) -> str:
     """Markdown: each claim in each region with its seed-matched test."""
-    head = ("| claim | region | seeds | improvement [95% CI] | r across seeds | paired t (df) | p | BH q | seed-matched reading |\n"
-            "|---|---|---|---|---|---|---|---|---|\n")
-    body = ""
-    for t, q in zip(results, q_values(results)):
-        body += (f"| {t.claim.text} | {t.region} | {t.pairs} | {t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}] | {_r(t.r)} | "
-                 f"{t.t:.2f} ({t.df:.0f}) | {_p(t.p)} | {_p(q)} | {t.verdict} |\n")
-    return head + body
+    columns = ("claim", "region", "seeds", "improvement [95% CI]", "r across seeds", "paired t (df)", "p", "BH q", "seed-matched reading")
+    return _tests_table(columns, results, lambda t, q: (
+        t.claim.text, t.region, str(t.pairs), _interval(t), _r(t.r), f"{t.t:.2f} ({t.df:.0f})", _p(t.p), _p(q), t.verdict))
 
 
 def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=None) -> list[ClaimTest]:
@@ -190,14 +190,20 @@ def q_values(results: list[ClaimTest]) -> list[float]:
 
 def claims_table(results: list[WelchResult]) -> str:
     """Markdown: each claim in each region with its test and verdict."""
-    head = ("| claim | region | better row (mean) | worse row (mean) | improvement [95% CI] | d | Welch t (df) | p | BH q | verdict |\n"
-            "|---|---|---|---|---|---|---|---|---|---|\n")
-    body = ""
-    for t, q in zip(results, q_values(results)):
-        body += (f"| {t.claim.text} | {t.region} | {t.claim.better} {t.better_mean:.4f} | {t.claim.worse} {t.worse_mean:.4f} | "
-                 f"{t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}] | {t.d:+.2f} | {t.t:.2f} ({t.df:.1f}) | {_p(t.p)} | {_p(q)} | "
-                 f"**{t.verdict}** |\n")
-    return head + body
+    columns = ("claim", "region", "better row (mean)", "worse row (mean)", "improvement [95% CI]", "d", "Welch t (df)", "p", "BH q", "verdict")
+    return _tests_table(columns, results, lambda t, q: (
+        t.claim.text, t.region, f"{t.claim.better} {t.better_mean:.4f}", f"{t.claim.worse} {t.worse_mean:.4f}", _interval(t),
+        f"{t.d:+.2f}", f"{t.t:.2f} ({t.df:.1f})", _p(t.p), _p(q), f"**{t.verdict}**"))
+
+
+def _tests_table(columns: tuple[str, ...], results: list[ClaimTest], cells) -> str:
+    """Markdown: one line per test, ``cells(test, q)`` its cells (``q``: its BH q over ``results``)."""
+    head = "| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n"
+    return head + "".join("| " + " | ".join(cells(t, q)) + " |\n" for t, q in zip(results, q_values(results)))
+
+
+def _interval(t: ClaimTest) -> str:
+    return f"{t.improvement:+.4f} [{t.low:+.4f}, {t.high:+.4f}]"
 
 
 def _r(r: float) -> str:
