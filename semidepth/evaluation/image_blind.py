@@ -68,11 +68,18 @@ def image_blind_depth(maps: Sequence[np.ndarray]) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def baseline_from_files(paths: Sequence[Path], max_frames: int = MAX_FRAMES) -> tuple[np.ndarray, int]:
+def baseline_from_files(paths: Sequence[Path], size: tuple[int, int] | None = None,
+                        max_frames: int = MAX_FRAMES) -> tuple[np.ndarray, int]:
     """The baseline from the training frames' projected depth PNGs (``kittiprep project``'s maps).
 
-    At most ``max_frames`` of ``paths`` (:func:`spaced`) enter it; maps of another size than
-    the first's (KITTI's days differ by a few pixels) are resized to it (nearest).
+    At most ``max_frames`` of ``paths`` (:func:`spaced`) enter it. Maps of another size than
+    ``size`` (KITTI's days differ by a few pixels) are brought to it by the cache's z-buffer
+    rule (:func:`kitbase.resize.resize_sparse_nearest`: each point lands once, at the same
+    place relative to the image's size). That is how the cache shows every frame to the
+    network, so the baseline is the best a network blind to the image could learn from them.
+
+    Args:
+        size: ``(H, W)`` of the baseline; default: the first map's.
 
     Returns:
         ``((H, W) float32 depth, number of maps used)``.
@@ -80,13 +87,15 @@ def baseline_from_files(paths: Sequence[Path], max_frames: int = MAX_FRAMES) -> 
     Raises:
         ValueError: no paths.
     """
+    from kitbase.resize import resize_sparse_nearest
     from kittiprep.io.images import read_depth_png
 
     if not paths:
         raise ValueError("image-blind baseline: no projected map of a training frame")
     maps = [read_depth_png(p) for p in spaced(list(paths), max_frames)]
-    height, width = maps[0].shape
-    return image_blind_depth([baseline_at(m, height, width) for m in maps]), len(maps)
+    height, width = size or maps[0].shape
+    same = [m if m.shape == (height, width) else resize_sparse_nearest(m, height, width) for m in maps]
+    return image_blind_depth(same), len(maps)
 
 
 def baseline_at(baseline: np.ndarray, height: int, width: int) -> np.ndarray:

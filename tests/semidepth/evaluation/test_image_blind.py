@@ -43,11 +43,14 @@ def test_from_files_of_two_sizes(tmp_path):
     from semidepth.evaluation.image_blind import baseline_from_files
 
     a, b = np.zeros((4, 6), np.float32), np.zeros((2, 3), np.float32)
-    a[3, 0], b[1, 0] = 8.0, 10.0  # b's pixel (1, 0) covers a's rows 2-3, columns 0-1 once resized
+    a[3, 0], b[1, 0] = 8.0, 10.0  # z-buffer: b's pixel (1, 0) lands once, on a's (3, 1): rows (2*1+1)*4//4, cols 1*6//6
     write_depth_png(tmp_path / "a.png", a)
     write_depth_png(tmp_path / "b.png", b)
     base, used = baseline_from_files([tmp_path / "a.png", tmp_path / "b.png"])
     assert used == 2 and base.shape == (4, 6)
-    assert base[3, 0] == 9.0 and base[2, 1] == 10.0
+    assert base[3, 0] == 8.0 and base[3, 1] == 10.0
+    assert base[2, 1] == 9.0  # row 2 has no point: the median of the nearest covered row, 3
+    small, _ = baseline_from_files([tmp_path / "a.png", tmp_path / "b.png"], size=(2, 3))
+    assert small.shape == (2, 3) and small[1, 0] == 9.0  # a's (3, 0) lands on (1, 0) beside b's point
     with pytest.raises(ValueError, match="no projected map"):
         baseline_from_files([])
