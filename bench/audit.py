@@ -40,12 +40,24 @@ def main() -> None:
     annotated = cfg.root.annotated
     for jobs in (1, 2):
         t0 = time.perf_counter()
-        result = run_audit(AuditConfig(drive=drive, annotated=annotated, out=args.data / f"audit_j{jobs}", projected=projected, jobs=jobs,
-                                       figures=0, overwrite=True), progress=False)
+        result = run_audit(
+            AuditConfig(
+                drive=drive,
+                annotated=annotated,
+                out=args.data / f"audit_j{jobs}",
+                projected=projected,
+                jobs=jobs,
+                figures=0,
+                overwrite=True,
+            ),
+            progress=False,
+        )
         seconds = time.perf_counter() - t0
         n = len(result.entries)
-        print(f"audit --projected --jobs {jobs}: {n} frame-camera comparisons in {seconds:.2f} s = {n / seconds:.0f}/s "
-              f"({n / seconds / jobs:.0f}/s per core), start-up and report included")
+        print(
+            f"audit --projected --jobs {jobs}: {n} frame-camera comparisons in {seconds:.2f} s = {n / seconds:.0f}/s "
+            f"({n / seconds / jobs:.0f}/s per core), start-up and report included"
+        )
     # The comparison itself, without process start-up: read both maps and compare.
     folder = depth_maps(projected, cfg.drive_name, VELODYNE_RAW).cam_dir(2)
     ann = depth_maps(annotated, cfg.drive_name, GROUNDTRUTH, "train").cam_dir(2)

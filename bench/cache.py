@@ -68,11 +68,16 @@ def cpu_scaling() -> float:
 def kittiprep_cache(args: list[str]) -> float:
     """Run ``kittiprep cache`` in a child process; returns wall seconds."""
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "kittiprep.cli", "cache", *args, "--overwrite", "--quiet"], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, "-m", "kittiprep.cli", "cache", *args, "--overwrite", "--quiet"],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     return time.perf_counter() - t0
 
 
 # --- (a) layout --------------------------------------------------------------------------
+
 
 def _write_variant(path: Path, samples: list[dict], kind: str, filters: dict) -> None:
     # A storage trial, not a cache: plain HDF5 datasets of one layout each, written and read here only.
@@ -86,8 +91,12 @@ def _write_variant(path: Path, samples: list[dict], kind: str, filters: dict) ->
                 dense[i, s["targets/left/index"]] = s["targets/left/rho"]
             f.create_dataset("x", data=dense.reshape(n, 1, H, W), chunks=(1, 1, H, W), **filters)
         else:
-            f.create_dataset("index", data=np.concatenate([s["targets/left/index"] for s in samples]), chunks=(32768,), **filters)
-            f.create_dataset("rho", data=np.concatenate([s["targets/left/rho"] for s in samples]), chunks=(32768,), **filters)
+            f.create_dataset(
+                "index", data=np.concatenate([s["targets/left/index"] for s in samples]), chunks=(32768,), **filters
+            )
+            f.create_dataset(
+                "rho", data=np.concatenate([s["targets/left/rho"] for s in samples]), chunks=(32768,), **filters
+            )
             f.create_dataset("offsets", data=np.cumsum([0] + [s["targets/left/index"].size for s in samples]))
 
 
@@ -119,7 +128,9 @@ def layout(cache: Path, tmp: Path) -> None:
         samples = [c.read(i) for i in range(min(40, len(c)))]
     order = np.random.default_rng(0).permutation(len(samples))
     density = np.mean([s["targets/left/index"].size for s in samples]) / (H * W)
-    print(f"(a) layout, one view of {len(samples)} synthetic samples at {H}x{W} (target density {100 * density:.0f}%), random order:")
+    print(
+        f"(a) layout, one view of {len(samples)} synthetic samples at {H}x{W} (target density {100 * density:.0f}%), random order:"
+    )
     variants = [
         ("targets", "dense", "dense float32, gzip 4", dict(compression="gzip", compression_opts=4)),
         ("targets", "dense", "dense float32, lzf", dict(compression="lzf")),
@@ -140,10 +151,15 @@ def layout(cache: Path, tmp: Path) -> None:
 
 # --- (b), (c) build and size ---------------------------------------------------------------
 
+
 def dataset_bytes(path: Path) -> dict[str, int]:
     out: dict[str, int] = {}
     with open_cache(path, structure=False) as c:
-        c.h5.visititems(lambda name, obj: out.__setitem__(name, obj.id.get_storage_size()) if isinstance(obj, h5py.Dataset) else None)
+        c.h5.visititems(
+            lambda name, obj: (
+                out.__setitem__(name, obj.id.get_storage_size()) if isinstance(obj, h5py.Dataset) else None
+            )
+        )
     return out
 
 
@@ -157,9 +173,11 @@ def sizes(cache: Path, label: str) -> float:
     sparse = sum(v for k, v in parts.items() if k.startswith("targets/"))
     other = sum(parts.values()) - images - sparse
     per = os.path.getsize(cache) / n
-    print(f"    {label}: {per / 2**20:.3f} MiB per frame in the file = images {images / n / 1024:.0f} KiB + targets "
-          f"{sparse / n / 1024:.0f} KiB ({targets[0]:,.0f} + {targets[1]:,.0f} target pixels, "
-          f"{100 * np.mean(targets) / (H * W):.0f}% of {H}x{W}) + tables {other / n / 1024:.1f} KiB")
+    print(
+        f"    {label}: {per / 2**20:.3f} MiB per frame in the file = images {images / n / 1024:.0f} KiB + targets "
+        f"{sparse / n / 1024:.0f} KiB ({targets[0]:,.0f} + {targets[1]:,.0f} target pixels, "
+        f"{100 * np.mean(targets) / (H * W):.0f}% of {H}x{W}) + tables {other / n / 1024:.1f} KiB"
+    )
     return (images + sparse + other) / n
 
 
@@ -171,8 +189,12 @@ def build_rates(synth: SynthConfig, out: Path) -> Path:
         for jobs in (1, 2):
             path = out / f"{source}.h5"
             extra = ["--annotated", str(annotated)] if source == "annotated" else []
-            seconds = kittiprep_cache(["--raw", str(raw), "--out", str(path), "--source", source, "--jobs", str(jobs), *extra])
-            print(f"    --source {source:9s} --jobs {jobs}: {frames} frames in {seconds:5.1f} s = {frames / seconds:5.1f} frames/s  ({load()})")
+            seconds = kittiprep_cache(
+                ["--raw", str(raw), "--out", str(path), "--source", source, "--jobs", str(jobs), *extra]
+            )
+            print(
+                f"    --source {source:9s} --jobs {jobs}: {frames} frames in {seconds:5.1f} s = {frames / seconds:5.1f} frames/s  ({load()})"
+            )
     return out / "annotated.h5"
 
 
@@ -183,24 +205,40 @@ def size_report(synth_cache: Path, raw_cache: Path, sample: Path, out: Path) -> 
     per_real = None
     if (sample / "raw").is_dir():
         real = out / "real.h5"
-        kittiprep_cache(["--raw", str(sample / "raw"), "--annotated", str(sample / "data_depth_annotated"), "--out", str(real), "--jobs", "1"])
+        kittiprep_cache(
+            [
+                "--raw",
+                str(sample / "raw"),
+                "--annotated",
+                str(sample / "data_depth_annotated"),
+                "--out",
+                str(real),
+                "--jobs",
+                "1",
+            ]
+        )
         with open_cache(real) as c:
             counts = [int(c.offsets(v)[-1]) for v in ("left", "right")]
         # One sample cannot amortise the chunks of the tables and targets: count the bytes.
         per_real = 2 * 3 * H * W + 8 * sum(counts) + 3 * 1024
-        print(f"    real KITTI 0001/5, annotated: {per_real / 2**20:.3f} MiB per frame = images 768 KiB + targets "
-              f"{8 * sum(counts) / 1024:.0f} KiB ({counts[0]:,} + {counts[1]:,} target pixels, "
-              f"{100 * np.mean(counts) / (H * W):.0f}% of {H}x{W}) + tables ~3 KiB")
+        print(
+            f"    real KITTI 0001/5, annotated: {per_real / 2**20:.3f} MiB per frame = images 768 KiB + targets "
+            f"{8 * sum(counts) / 1024:.0f} KiB ({counts[0]:,} + {counts[1]:,} target pixels, "
+            f"{100 * np.mean(counts) / (H * W):.0f}% of {H}x{W}) + tables ~3 KiB"
+        )
     else:
         print(f"    real sample not found at {sample}: skipped")
     for label, per in (("synthetic density", per_synth), ("real-frame density", per_real)):
         if per is None:
             continue
-        print(f"    eigen_zhou train at {label}: {EIGEN_ZHOU_FRAMES:,} distinct stereo frames x {per / 2**20:.2f} MiB = "
-              f"{EIGEN_ZHOU_FRAMES * per / 2**30:.1f} GiB  (one sample per line, {EIGEN_ZHOU_LINES:,}: {EIGEN_ZHOU_LINES * per / 2**30:.1f} GiB)")
+        print(
+            f"    eigen_zhou train at {label}: {EIGEN_ZHOU_FRAMES:,} distinct stereo frames x {per / 2**20:.2f} MiB = "
+            f"{EIGEN_ZHOU_FRAMES * per / 2**30:.1f} GiB  (one sample per line, {EIGEN_ZHOU_LINES:,}: {EIGEN_ZHOU_LINES * per / 2**30:.1f} GiB)"
+        )
 
 
 # --- (d) read rate -------------------------------------------------------------------------
+
 
 class _AllocateOnly(torch.utils.data.Dataset):
     """Batches of the contract's shapes that are only allocated (the loader's own ceiling)."""
@@ -246,7 +284,9 @@ def read_rates(cache: Path, n: int = 1200) -> None:
     print(f"    CacheDataset, one process:                 {300 / (time.perf_counter() - t0):6.0f} samples/s")
     print(f"    DataLoader batch 8, 2 workers, shuffled:   {_rate(ds, n, False):6.0f} samples/s (best of 3, {load()})")
     print(f"    same, index-list batches (BatchSampler):   {_rate(ds, n, True):6.0f} samples/s (best of 3, {load()})")
-    print(f"    ceiling: batches only allocated, no read:  {_rate(_AllocateOnly(ds), n, True):6.0f} samples/s (best of 3, {load()})")
+    print(
+        f"    ceiling: batches only allocated, no read:  {_rate(_AllocateOnly(ds), n, True):6.0f} samples/s (best of 3, {load()})"
+    )
     batch = ds._allocate(8, shared=False)
     per_sample = sum(t.numel() * t.element_size() for t in batch.values()) / 8
     t0 = time.perf_counter()
@@ -254,15 +294,19 @@ def read_rates(cache: Path, n: int = 1200) -> None:
         for t in ds._allocate(8, shared=True).values():
             t.zero_()
     shm = (time.perf_counter() - t0) / 160 * 1000
-    print(f"    a sample is {per_sample / 2**20:.2f} MiB of tensors; allocating and touching it in shared memory "
-          f"costs {shm:.2f} ms here")
+    print(
+        f"    a sample is {per_sample / 2**20:.2f} MiB of tensors; allocating and touching it in shared memory "
+        f"costs {shm:.2f} ms here"
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", type=Path, default=REPO / "data" / "bench")
     parser.add_argument("--sample", type=Path, default=REPO.parent / "shared" / "kitti_sample")
-    parser.add_argument("--skip-build", action="store_true", help="reuse the caches of a previous run for (a), (c), (d)")
+    parser.add_argument(
+        "--skip-build", action="store_true", help="reuse the caches of a previous run for (a), (c), (d)"
+    )
     args = parser.parse_args()
     synth = SynthConfig(out=args.data / "synth100", frames=100, seed=0, drive="9100")
     if not DrivePaths.in_raw(synth.root.raw, synth.date, synth.drive_name).scan(99).exists():

@@ -57,7 +57,9 @@ def build_tree(work: Path, n_frames: int) -> tuple[Path, Path, Path]:
         for d in range(DRIVES_PER_DATE):
             name = drive_name(date, f"{d + 1:04d}")
             paths = DrivePaths(raw / date / name, ext)
-            folders = [paths.image_dir(c) for c in COLOR_CAMS] + [paths.scan_dir] + ([] if d == 1 else [paths.oxts_dir])  # d 1: no OXTS
+            folders = (
+                [paths.image_dir(c) for c in COLOR_CAMS] + [paths.scan_dir] + ([] if d == 1 else [paths.oxts_dir])
+            )  # d 1: no OXTS
             for folder in folders:
                 folder.mkdir(parents=True)
             maps = depth_maps(annotated, name, GROUNDTRUTH, "val" if d >= DRIVES_PER_DATE - 3 else "train")
@@ -82,7 +84,9 @@ def build_tree(work: Path, n_frames: int) -> tuple[Path, Path, Path]:
 
 def timed(args: list[str]) -> tuple[float, str]:
     t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-m", "kittiprep.cli", "inspect", *args], check=True, capture_output=True, text=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "kittiprep.cli", "inspect", *args], check=True, capture_output=True, text=True
+    ).stdout
     return time.perf_counter() - t0, out
 
 

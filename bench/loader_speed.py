@@ -136,8 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     torch.set_num_threads(1)
     old, new = FloatContract(args.cache), CacheDataset(args.cache)
-    print(f"{args.cache} ({len(new)} samples at {new.height}x{new.width}); batch {BATCH}, {WORKERS} workers, shuffled; "
-          f"best of {args.repeats} x {args.samples} samples; {load()}")
+    print(
+        f"{args.cache} ({len(new)} samples at {new.height}x{new.width}); batch {BATCH}, {WORKERS} workers, shuffled; "
+        f"best of {args.repeats} x {args.samples} samples; {load()}"
+    )
     cases = [
         (f"before: float images + masks ({mib_per_sample(old):.2f} MiB), default collate", old, False),
         ("before: float images + masks, index-list batches", old, True),

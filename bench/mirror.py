@@ -35,7 +35,6 @@ def main() -> None:
     args = p.parse_args()
 
     from kittiprep.cache.file import open_cache
-
     from kittiprep.cli import main as kittiprep_main
     from kittiprep.io.layout import SynthRoot
     from pipelines.kitti import main as kitti_main
@@ -45,9 +44,26 @@ def main() -> None:
     load_before = Path("/proc/loadavg").read_text().split()[:3]
     root = SynthRoot(args.out / "kitti")
     t0 = time.perf_counter()
-    code = kittiprep_main(["synth-mirror", "--out", str(root.root), "--split", str(args.split), "--drives-per-date", str(args.drives_per_date),
-                           "--frames-per-drive", str(args.frames_per_drive), "--map-window", str(args.map_window),
-                           "--drop-scans", str(args.drop_scans), "--jobs", str(args.jobs), "--quiet"])
+    code = kittiprep_main(
+        [
+            "synth-mirror",
+            "--out",
+            str(root.root),
+            "--split",
+            str(args.split),
+            "--drives-per-date",
+            str(args.drives_per_date),
+            "--frames-per-drive",
+            str(args.frames_per_drive),
+            "--map-window",
+            str(args.map_window),
+            "--drop-scans",
+            str(args.drop_scans),
+            "--jobs",
+            str(args.jobs),
+            "--quiet",
+        ]
+    )
     synth_s = time.perf_counter() - t0
     assert code == 0, "synth-mirror failed"
     manifest = json.loads(root.manifest.read_text())
@@ -55,21 +71,51 @@ def main() -> None:
     split = root.split_file(args.split)
     work = args.out / "run"
     t0 = time.perf_counter()
-    code = kitti_main(["--raw", str(root.raw), "--annotated", str(root.annotated), "--train-split", str(split), "--test-split", str(split),
-                       "--truth", str(root.truth), "--out", str(work), "--encoder", "resnet18", "--steps", str(args.steps),
-                       "--batch-size", "2", "--height", str(args.height), "--width", str(args.width), "--workers", "0",
-                       "--jobs", str(args.jobs)])
+    code = kitti_main(
+        [
+            "--raw",
+            str(root.raw),
+            "--annotated",
+            str(root.annotated),
+            "--train-split",
+            str(split),
+            "--test-split",
+            str(split),
+            "--truth",
+            str(root.truth),
+            "--out",
+            str(work),
+            "--encoder",
+            "resnet18",
+            "--steps",
+            str(args.steps),
+            "--batch-size",
+            "2",
+            "--height",
+            str(args.height),
+            "--width",
+            str(args.width),
+            "--workers",
+            "0",
+            "--jobs",
+            str(args.jobs),
+        ]
+    )
     pipeline_s = time.perf_counter() - t0
     assert code == 0, "pipelines kitti failed"
     stages = {s.stem: json.loads(s.read_text())["seconds"] for s in sorted((work / ".stages").glob("*.json"))}
     with open_cache(work / "cache" / "train.h5") as c:
         cached = sorted({tuple(int(v) for v in c.read(i)["original_size"][::-1]) for i in range(len(c))})
     scored = sorted({tuple(r["size"]) for r in json.loads((work / "metrics.json").read_text())["per_image"]})
-    print(f"drives {len(manifest['drives'])}, named frames {sum(len(d['frames']) for d in manifest['drives'])}, generated frames {frames}, "
-          f"map window {args.map_window}, removed scans {len(manifest['dropped_scans'])}")
+    print(
+        f"drives {len(manifest['drives'])}, named frames {sum(len(d['frames']) for d in manifest['drives'])}, generated frames {frames}, "
+        f"map window {args.map_window}, removed scans {len(manifest['dropped_scans'])}"
+    )
     print(f"synth-mirror: {synth_s:.1f} s ({synth_s / frames:.2f} s per frame, {args.jobs} jobs)")
     print(f"pipelines kitti: {pipeline_s:.1f} s; " + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items()))
-    print(f"load average before / after: {' '.join(load_before)} / {' '.join(Path('/proc/loadavg').read_text().split()[:3])} (2 cores)")
+    print(
+        f"load average before / after: {' '.join(load_before)} / {' '.join(Path('/proc/loadavg').read_text().split()[:3])} (2 cores)"
+    )
     print(f"cache original sizes: {cached}")
     print(f"evaluated at sizes:   {scored}")
 

@@ -118,7 +118,20 @@ def _tree_rss_mib(root: int) -> float:
 def run_stage(drive: DrivePaths, out: Path) -> tuple[float, float]:
     """Run ``kittiprep project --jobs 2`` in a child; returns (seconds, peak MiB of its process tree)."""
     out.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "kittiprep.cli", "project", "--drive", str(drive.root), "--out", str(out), "--jobs", "2", "--overwrite", "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "kittiprep.cli",
+        "project",
+        "--drive",
+        str(drive.root),
+        "--out",
+        str(out),
+        "--jobs",
+        "2",
+        "--overwrite",
+        "--quiet",
+    ]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
     peak = 0.0
@@ -145,14 +158,18 @@ def main() -> None:
     per_frame(drive.date_dir, drive.scan(50), "synthetic frame 50")
     sample = args.sample / "raw" / "2011_09_26"
     if sample.is_dir():
-        per_frame(sample, sample / "2011_09_26_drive_0001_sync/velodyne_points/data/0000000005.bin", "real KITTI frame 0001/5")
+        per_frame(
+            sample, sample / "2011_09_26_drive_0001_sync/velodyne_points/data/0000000005.bin", "real KITTI frame 0001/5"
+        )
     else:
         print(f"real sample not found at {args.sample}: skipped")
 
     seconds100, rss100 = run_stage(drive, args.data / "proj100")
     long = replicate_drive(drive, args.data / "raw1000", 1000)
     seconds1000, rss1000 = run_stage(long, args.data / "proj1000")
-    print(f"  (c) kittiprep project --jobs 2, 100 frames: {seconds100:.2f} s wall incl. start-up = {100 / seconds100:.0f} frames/s")
+    print(
+        f"  (c) kittiprep project --jobs 2, 100 frames: {seconds100:.2f} s wall incl. start-up = {100 / seconds100:.0f} frames/s"
+    )
     print(f"      1000 frames: {seconds1000:.2f} s = {1000 / seconds1000:.0f} frames/s")
     print(f"      peak memory of the process tree: {rss100:.0f} MiB for 100 frames, {rss1000:.0f} MiB for 1000 frames")
 

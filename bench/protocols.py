@@ -22,18 +22,17 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
-
-import tempfile
-from dataclasses import asdict, replace
 
 from kitbase.metrics import ALL_FIELDS, METRIC_SETS, DepthMetrics
 from kitbase.protocol import MAX_DEPTH_M, crop_mask, kb_cut
 from semidepth.evaluation.evaluate import scored_mask
 from semidepth.evaluation.field_files import PREDICTION_KINDS, read_predictions
-from semidepth.evaluation.protocols import PROTOCOLS, choose, protocol_name
+from semidepth.evaluation.protocols import choose, protocol_name
 from semidepth.evaluation.run import TruthReader, evaluate_checkpoint, evaluate_prediction_file, items_from_split
 
 BASES = (("semidepth", {}), ("eigen_benchmark", {}), ("eigen", {}), (None, {"kind": "lidar"}))
@@ -52,7 +51,9 @@ def _window_file(predictions: Path, folder: Path) -> Path:
     return cut
 
 
-def score_rows(raw: Path, annotated: Path, split: Path, checkpoint: Path | None, predictions: Path | None, kind: str) -> list[dict]:
+def score_rows(
+    raw: Path, annotated: Path, split: Path, checkpoint: Path | None, predictions: Path | None, kind: str
+) -> list[dict]:
     """One dict per row of :data:`ROWS`: protocol, KB crop, images, truth pixels per image, every metric (natural units)."""
     keep = _annotated_names(raw, annotated, split)
     rows = []
@@ -65,15 +66,25 @@ def score_rows(raw: Path, annotated: Path, split: Path, checkpoint: Path | None,
             items = [it for it in items if it.name in keep]
             lines = sum(1 for line in split.read_text().splitlines() if line.strip())
             if checkpoint is not None:
-                report = evaluate_checkpoint(checkpoint, items, {}, settings, gt=truth, lines=lines, progress=False, device="cpu")
+                report = evaluate_checkpoint(
+                    checkpoint, items, {}, settings, gt=truth, lines=lines, progress=False, device="cpu"
+                )
             else:
-                report = evaluate_prediction_file(window if kb else predictions, kind, items, {}, settings, truth, lines=lines,
-                                                  progress=False)
+                report = evaluate_prediction_file(
+                    window if kb else predictions, kind, items, {}, settings, truth, lines=lines, progress=False
+                )
             read = TruthReader(truth, lines)
             pixels = [int(scored_mask(read(it)[0], settings).sum()) for it in items]
-            rows.append({"protocol": protocol_name(truth, settings), "kb_crop": kb, "truth": report.truth.line(),
-                         "images": len(report.per_image), "pixels_per_image": float(np.mean(pixels)),
-                         **asdict(report.means["sparse"])})
+            rows.append(
+                {
+                    "protocol": protocol_name(truth, settings),
+                    "kb_crop": kb,
+                    "truth": report.truth.line(),
+                    "images": len(report.per_image),
+                    "pixels_per_image": float(np.mean(pixels)),
+                    **asdict(report.means["sparse"]),
+                }
+            )
     return rows
 
 
@@ -104,21 +115,28 @@ def table(rows: list[dict], metric_set: str = "paper") -> str:
     """The rows as a markdown table of ``metric_set``'s columns (their units in the heading)."""
     metrics = METRIC_SETS[metric_set]
     heads = [c.key + (f" ({c.unit})" if c.unit else "") for c in metrics.columns]
-    lines = [f"Metric set `{metric_set}` ({metrics.whose}):", "",
-             "| protocol | KB crop | truth | images | truth pixels per image | " + " | ".join(heads) + " |",
-             "|" + "---|" * (5 + len(heads))]
+    lines = [
+        f"Metric set `{metric_set}` ({metrics.whose}):",
+        "",
+        "| protocol | KB crop | truth | images | truth pixels per image | " + " | ".join(heads) + " |",
+        "|" + "---|" * (5 + len(heads)),
+    ]
     for r in rows:
         values = metrics.values(DepthMetrics(**{k: r[k] for k in ALL_FIELDS}))
-        lines.append(f"| {r['protocol']} | {'yes' if r['kb_crop'] else 'no'} | {r['truth']} | {r['images']} | "
-                     f"{r['pixels_per_image']:,.0f} | " + " | ".join(f"{v:.4f}" for v in values.values()) + " |")
+        lines.append(
+            f"| {r['protocol']} | {'yes' if r['kb_crop'] else 'no'} | {r['truth']} | {r['images']} | "
+            f"{r['pixels_per_image']:,.0f} | " + " | ".join(f"{v:.4f}" for v in values.values()) + " |"
+        )
     return "\n".join(lines)
 
 
 def shares_line(shares: dict) -> str:
-    return (f"Of the annotated maps' {shares['pixels']:,} pixels with truth, {100 * shares['far']:.2f}% are at or past "
-            f"{MAX_DEPTH_M:g} m; outside the Garg crop lie {100 * shares['above']:.2f}% above its top row, "
-            f"{100 * shares['below']:.2f}% below its bottom row and {100 * shares['beside']:.2f}% beside it: the pixels "
-            "eigen_benchmark scores and semidepth does not.")
+    return (
+        f"Of the annotated maps' {shares['pixels']:,} pixels with truth, {100 * shares['far']:.2f}% are at or past "
+        f"{MAX_DEPTH_M:g} m; outside the Garg crop lie {100 * shares['above']:.2f}% above its top row, "
+        f"{100 * shares['below']:.2f}% below its bottom row and {100 * shares['beside']:.2f}% beside it: the pixels "
+        "eigen_benchmark scores and semidepth does not."
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

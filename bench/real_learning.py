@@ -70,8 +70,10 @@ def _wait(proc: subprocess.Popen, log: Path) -> float:
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode != 0:
         tail = log.read_text().splitlines()[-5:]
-        raise SystemExit(f"real_learning: `{' '.join(proc.args[:2])}` failed (rc {proc.returncode}); last lines of {log}:\n"
-                         + "\n".join(tail))
+        raise SystemExit(
+            f"real_learning: `{' '.join(proc.args[:2])}` failed (rc {proc.returncode}); last lines of {log}:\n"
+            + "\n".join(tail)
+        )
     return usage.ru_utime + usage.ru_stime
 
 
@@ -93,7 +95,9 @@ def _image_size(raw: Path, drive: str) -> tuple[int, int]:
     return cv2.imread(str(first), cv2.IMREAD_UNCHANGED).shape[:2]
 
 
-def image_blind(projected: Path, drives: list[str], split: Path, out: Path, log: Path, args: argparse.Namespace) -> dict:
+def image_blind(
+    projected: Path, drives: list[str], split: Path, out: Path, log: Path, args: argparse.Namespace
+) -> dict:
     """Both baselines (:data:`BASELINE_RULES`), each scored by ``semidepth evaluate --predictions``."""
     from kittiprep.io.layout import VELODYNE_RAW, depth_maps
     from semidepth.evaluation.image_blind import baseline_from_files
@@ -109,9 +113,28 @@ def image_blind(projected: Path, drives: list[str], split: Path, out: Path, log:
         baseline, used = baseline_from_files(paths, size=test_size)
         np.save(out / f"image_blind_{rule}.npy", baseline[None])  # one map: the prediction of every line
         metrics = out / f"image_blind_{rule}.json"
-        _run([_bin("semidepth"), "evaluate", "--predictions", str(out / f"image_blind_{rule}.npy"), "--prediction-kind",
-              "depth", "--scaling", "none", "--raw", str(args.test_raw), "--annotated", str(args.test_annotated),
-              "--split", str(split), "--out", str(metrics), "--quiet"], log)
+        _run(
+            [
+                _bin("semidepth"),
+                "evaluate",
+                "--predictions",
+                str(out / f"image_blind_{rule}.npy"),
+                "--prediction-kind",
+                "depth",
+                "--scaling",
+                "none",
+                "--raw",
+                str(args.test_raw),
+                "--annotated",
+                str(args.test_annotated),
+                "--split",
+                str(split),
+                "--out",
+                str(metrics),
+                "--quiet",
+            ],
+            log,
+        )
         scored[rule] = {"drives": chosen, "frames": used, "metrics": json.loads(metrics.read_text())}
     return scored
 
@@ -130,9 +153,29 @@ def train(seeds: list[int], cache: Path, val: Path, out: Path, args: argparse.Na
         started = []
         for seed in batch:
             run = out / f"seed_{seed}"
-            cmd = [_bin("semidepth"), "train", "--cache", str(cache), "--out", str(run), "--preset", PRESET, "--seed", str(seed),
-                   "--val-cache", str(val), "--val-every", str(args.val_every),
-                   "--threads", str(args.threads), "--workers", "0", "--device", "cpu", "--quiet"]
+            cmd = [
+                _bin("semidepth"),
+                "train",
+                "--cache",
+                str(cache),
+                "--out",
+                str(run),
+                "--preset",
+                PRESET,
+                "--seed",
+                str(seed),
+                "--val-cache",
+                str(val),
+                "--val-every",
+                str(args.val_every),
+                "--threads",
+                str(args.threads),
+                "--workers",
+                "0",
+                "--device",
+                "cpu",
+                "--quiet",
+            ]
             cmd += ["--max-steps", str(args.steps)] if args.steps else []
             started.append((seed, time.perf_counter(), _start(cmd, out / f"train_{seed}.log")))
         for seed, t0, proc in started:
@@ -160,10 +203,32 @@ def curves(run: Path, window: int = 50) -> dict:
 def score(seed: int, split: Path, out: Path, log: Path, args: argparse.Namespace) -> dict:
     run = out / f"seed_{seed}"
     metrics = run / "test_metrics.json"
-    _run([_bin("semidepth"), "evaluate", "--checkpoint", str(run / "depth_net.pt"), "--raw", str(args.test_raw),
-          "--annotated", str(args.test_annotated), "--split", str(split), "--device", "cpu", "--out", str(metrics), "--quiet"], log)
-    return {"seed": seed, "config": json.loads((run / "config.json").read_text()), "metrics": json.loads(metrics.read_text()),
-            "curve": curves(run)}
+    _run(
+        [
+            _bin("semidepth"),
+            "evaluate",
+            "--checkpoint",
+            str(run / "depth_net.pt"),
+            "--raw",
+            str(args.test_raw),
+            "--annotated",
+            str(args.test_annotated),
+            "--split",
+            str(split),
+            "--device",
+            "cpu",
+            "--out",
+            str(metrics),
+            "--quiet",
+        ],
+        log,
+    )
+    return {
+        "seed": seed,
+        "config": json.loads((run / "config.json").read_text()),
+        "metrics": json.loads(metrics.read_text()),
+        "curve": curves(run),
+    }
 
 
 def _abs_rel(metrics: dict) -> float:
@@ -192,9 +257,17 @@ def cache_geometry(cache: Path, raw: Path, drives: list[str]) -> list[dict]:
         calib = load_calibration(raw / d[:10])
         pick = names == d
         scale = width / calib.image_size[0]
-        rows.append({"drive": d, "image_size": [int(x) for x in original[pick][0][::-1]], "samples": int(pick.sum()),
-                     "fx": float(fx[pick].mean()), "fx_expected": float(calib.K(2)[0, 0] * scale),
-                     "bf": float(bf[pick].mean()), "bf_expected": float(calib.baseline * calib.K(2)[0, 0] * scale)})
+        rows.append(
+            {
+                "drive": d,
+                "image_size": [int(x) for x in original[pick][0][::-1]],
+                "samples": int(pick.sum()),
+                "fx": float(fx[pick].mean()),
+                "fx_expected": float(calib.K(2)[0, 0] * scale),
+                "bf": float(bf[pick].mean()),
+                "bf_expected": float(calib.baseline * calib.K(2)[0, 0] * scale),
+            }
+        )
     return rows
 
 
@@ -202,11 +275,18 @@ def table(results: dict) -> str:
     from scipy import stats
 
     net, base = results["network"], results["image_blind"]["all"]
-    lines = [f"Training drives: {', '.join(results['train_drives'])}.", "",
-             "| run | Abs Rel | frames 5 / 25 / 45 | vs image-blind | CPU min | wall min |",
-             "| --- | ---: | --- | ---: | ---: | ---: |"]
-    for s, a, f, c, w in zip(results["seeds"], net, results["per_frame"], results["cpu_minutes"], results["wall_minutes"]):
-        lines.append(f"| seed {s} | {a:.4f} | {' / '.join(f'{x:.3f}' for x in f)} | {a / base - 1:+.1%} | {c:.1f} | {w:.1f} |")
+    lines = [
+        f"Training drives: {', '.join(results['train_drives'])}.",
+        "",
+        "| run | Abs Rel | frames 5 / 25 / 45 | vs image-blind | CPU min | wall min |",
+        "| --- | ---: | --- | ---: | ---: | ---: |",
+    ]
+    for s, a, f, c, w in zip(
+        results["seeds"], net, results["per_frame"], results["cpu_minutes"], results["wall_minutes"]
+    ):
+        lines.append(
+            f"| seed {s} | {a:.4f} | {' / '.join(f'{x:.3f}' for x in f)} | {a / base - 1:+.1%} | {c:.1f} | {w:.1f} |"
+        )
     mean = statistics.fmean(net)
     std = statistics.stdev(net) if len(net) > 1 else float("nan")
     lines.append(f"| mean +- std ({len(net)} seeds) | {mean:.4f} +- {std:.4f} | | {mean / base - 1:+.1%} | | |")
@@ -214,13 +294,17 @@ def table(results: dict) -> str:
         if results["image_blind"].get(rule) is not None:
             b = results["image_blind"][rule]
             frames = " / ".join(f"{x:.3f}" for x in results["image_blind_per_frame"][rule])
-            lines.append(f"| image-blind, {rule.replace('_', ' ')} ({results['image_blind_frames'][rule]} frames) "
-                         f"| {b:.4f} | {frames} | {b / base - 1:+.1%} | | |")
+            lines.append(
+                f"| image-blind, {rule.replace('_', ' ')} ({results['image_blind_frames'][rule]} frames) "
+                f"| {b:.4f} | {frames} | {b / base - 1:+.1%} | | |"
+            )
     if len(net) > 1:
         test = stats.ttest_1samp(net, TARGET_RATIO * base, alternative="less")
         verdict = "met" if test.pvalue < 0.05 else ("missed" if mean >= TARGET_RATIO * base else "undecided")
-        lines.append(f"\nTarget: mean Abs Rel <= {TARGET_RATIO} x baseline (all) = {TARGET_RATIO * base:.4f}; "
-                     f"one-sided one-sample t-test t = {test.statistic:.2f}, p = {test.pvalue:.3g}: {verdict}.")
+        lines.append(
+            f"\nTarget: mean Abs Rel <= {TARGET_RATIO} x baseline (all) = {TARGET_RATIO * base:.4f}; "
+            f"one-sided one-sample t-test t = {test.statistic:.2f}, p = {test.pvalue:.3g}: {verdict}."
+        )
     return "\n".join(lines)
 
 
@@ -233,18 +317,24 @@ def compare(one: Path, two: Path) -> str:
     welch = stats.ttest_ind(y, x, equal_var=False, alternative="less")
     levene = stats.levene(x, y, center="median")
     sd = [statistics.stdev(v) for v in (x, y)]
-    return "\n".join([
-        f"| training drives | seeds | Abs Rel mean +- std | vs image-blind (all) | vs image-blind (same size) |",
-        "| --- | ---: | ---: | ---: | ---: |",
-        *(f"| {' + '.join(d[11:21] for d in r['train_drives'])} | {len(r['network'])} | "
-          f"{statistics.fmean(r['network']):.4f} +- {statistics.stdev(r['network']):.4f} | "
-          f"{statistics.fmean(r['network']) / r['image_blind']['all'] - 1:+.1%} | "
-          f"{statistics.fmean(r['network']) / r['image_blind']['same_size'] - 1:+.1%} |" for r in (a, b)),
-        "",
-        f"Welch's t ({len(y)} vs {len(x)} seeds), \"the second's Abs Rel is below the first's\": "
-        f"t = {welch.statistic:.2f}, p = {welch.pvalue:.3g}.",
-        f"Seed spread: std {sd[0]:.4f} -> {sd[1]:.4f}; Levene (median-centred) W = {levene.statistic:.2f}, "
-        f"p = {levene.pvalue:.3g} (two-sided)."])
+    return "\n".join(
+        [
+            "| training drives | seeds | Abs Rel mean +- std | vs image-blind (all) | vs image-blind (same size) |",
+            "| --- | ---: | ---: | ---: | ---: |",
+            *(
+                f"| {' + '.join(d[11:21] for d in r['train_drives'])} | {len(r['network'])} | "
+                f"{statistics.fmean(r['network']):.4f} +- {statistics.stdev(r['network']):.4f} | "
+                f"{statistics.fmean(r['network']) / r['image_blind']['all'] - 1:+.1%} | "
+                f"{statistics.fmean(r['network']) / r['image_blind']['same_size'] - 1:+.1%} |"
+                for r in (a, b)
+            ),
+            "",
+            f"Welch's t ({len(y)} vs {len(x)} seeds), \"the second's Abs Rel is below the first's\": "
+            f"t = {welch.statistic:.2f}, p = {welch.pvalue:.3g}.",
+            f"Seed spread: std {sd[0]:.4f} -> {sd[1]:.4f}; Levene (median-centred) W = {levene.statistic:.2f}, "
+            f"p = {levene.pvalue:.3g} (two-sided).",
+        ]
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -256,9 +346,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=None, help=f"training steps (default: the {PRESET} preset's)")
     p.add_argument("--val-every", type=int, default=100, help="steps between validations on drive 0001's frames 0-4")
-    p.add_argument("--threads", type=int, default=1, help="threads per training run (default 1: its CPU minutes are its compute)")
-    p.add_argument("--parallel", type=int, default=min(2, os.cpu_count() or 1), help="training runs at a time (default: 2 on 2 cores)")
-    p.add_argument("--compare", type=Path, nargs=2, metavar=("ONE_DIR", "TWO_DIR"), help="compare two finished runs and stop")
+    p.add_argument(
+        "--threads", type=int, default=1, help="threads per training run (default 1: its CPU minutes are its compute)"
+    )
+    p.add_argument(
+        "--parallel",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="training runs at a time (default: 2 on 2 cores)",
+    )
+    p.add_argument(
+        "--compare", type=Path, nargs=2, metavar=("ONE_DIR", "TWO_DIR"), help="compare two finished runs and stop"
+    )
     p.add_argument("--out", type=Path)
     args = p.parse_args(argv)
     if args.compare:
@@ -274,11 +373,47 @@ def main(argv: list[str] | None = None) -> int:
     for d in args.train_drives:
         _run([_bin("kittiprep"), "project", "--drive", str(args.train_raw / d[:10] / d), "--out", str(projected)], log)
     if not cache.exists():
-        _run([_bin("kittiprep"), "cache", "--raw", str(args.train_raw), "--drives", *args.train_drives, "--source", "raw",
-              "--projected", str(projected), "--height", SIZE[0], "--width", SIZE[1], "--out", str(cache)], log)
+        _run(
+            [
+                _bin("kittiprep"),
+                "cache",
+                "--raw",
+                str(args.train_raw),
+                "--drives",
+                *args.train_drives,
+                "--source",
+                "raw",
+                "--projected",
+                str(projected),
+                "--height",
+                SIZE[0],
+                "--width",
+                SIZE[1],
+                "--out",
+                str(cache),
+            ],
+            log,
+        )
     if not val.exists():
-        _run([_bin("kittiprep"), "cache", "--raw", str(args.test_raw), "--split", str(val_split), "--source", "raw",
-              "--height", SIZE[0], "--width", SIZE[1], "--out", str(val)], log)
+        _run(
+            [
+                _bin("kittiprep"),
+                "cache",
+                "--raw",
+                str(args.test_raw),
+                "--split",
+                str(val_split),
+                "--source",
+                "raw",
+                "--height",
+                SIZE[0],
+                "--width",
+                SIZE[1],
+                "--out",
+                str(val),
+            ],
+            log,
+        )
     blind = image_blind(projected, args.train_drives, split, out, log, args)
     timing = train(args.seeds, cache, val, out, args)
     runs = [score(s, split, out, log, args) | timing[s] for s in args.seeds]
@@ -295,8 +430,10 @@ def main(argv: list[str] | None = None) -> int:
         "train_drives": args.train_drives,
         "cache_geometry": cache_geometry(cache, args.train_raw, args.train_drives),
         "curves": {f"seed_{r['seed']}": r["curve"]["rows"] for r in runs},
-        "metrics": {**{f"image_blind_{k}": v["metrics"]["mean"]["sparse"] for k, v in blind.items() if v},
-                    **{f"seed_{r['seed']}": r["metrics"]["mean"]["sparse"] for r in runs}},
+        "metrics": {
+            **{f"image_blind_{k}": v["metrics"]["mean"]["sparse"] for k, v in blind.items() if v},
+            **{f"seed_{r['seed']}": r["metrics"]["mean"]["sparse"] for r in runs},
+        },
     }
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     text = table(results)

@@ -37,18 +37,18 @@ from torch.utils.data import Dataset, Subset, default_collate
 
 from kitbase.resize import resize_dense
 from kittiprep.io.layout import truth_depth_path
+from semidepth.data.device import to_device
+from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
+from semidepth.evaluation.inference import depth_from_inverse, network_inverse_depth
 from semidepth.losses.total import MODES, LossWeights, effective_weights
 from semidepth.models import DepthNet, DepthNetConfig
 from semidepth.models.depth_net import ENCODER_NAMES
-from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
-from semidepth.evaluation.inference import depth_from_inverse, network_inverse_depth
+from semidepth.testing import SyntheticStereo
 from semidepth.train.config import TrainConfig
 from semidepth.train.logging import read_metrics
 from semidepth.train.loop import make_loss_fn
-from semidepth.data.device import to_device
 from semidepth.train.session import train
 from semidepth.train.timing import PHASES as STEP_PHASES
-from semidepth.testing import SyntheticStereo
 
 WHOLE_IMAGE = EvalSettings(crop="none")  # the dense truth: every pixel within the protocol's depth range
 PHASES = tuple(f"{p}_s" for p in STEP_PHASES)  # their columns in metrics.jsonl
@@ -64,7 +64,12 @@ class HeldOut:
     """Which samples are held out, and how to score a network on them."""
 
     def __init__(self, dataset: Dataset, train_indices: list[int], test_indices: list[int], truth_of) -> None:
-        self.dataset, self.train_indices, self.test_indices, self.truth_of = dataset, train_indices, test_indices, truth_of
+        self.dataset, self.train_indices, self.test_indices, self.truth_of = (
+            dataset,
+            train_indices,
+            test_indices,
+            truth_of,
+        )
 
     def score(self, net: DepthNet, height: int, width: int) -> float:
         """Mean per-image Abs Rel over the held-out samples (the network's prediction, brought to the truth's size)."""
@@ -89,7 +94,7 @@ def split_cache(cache: Path, truth_root: Path, held_out: float, gap: int) -> Hel
     for i, (_, drive, frame) in enumerate(ids):
         by_drive[drive].append((frame, i))
     train_idx, test_idx = [], []
-    for drive, frames in sorted(by_drive.items()):
+    for _drive, frames in sorted(by_drive.items()):
         frames.sort()
         n_test = max(1, int(round(held_out * len(frames))))
         cut = len(frames) - n_test
@@ -119,10 +124,22 @@ def split_synthetic(n: int, height: int, width: int, held_out: float) -> HeldOut
 
 def base_config(args: argparse.Namespace, out: Path, mode: str, steps: int) -> TrainConfig:
     """The run of one mode: ``steps`` steps (the whole run's length) of the bench's network and data settings."""
-    return TrainConfig(out=out, max_steps=steps, batch_size=args.batch_size, height=args.height,
-                       width=args.width, mode=mode, encoder=args.encoder, seed=args.seed,
-                       checkpoint_every=max(steps, 1), log_every=25, image_every=max(steps, 1), workers=args.workers,
-                       device="cpu", progress=not args.quiet)
+    return TrainConfig(
+        out=out,
+        max_steps=steps,
+        batch_size=args.batch_size,
+        height=args.height,
+        width=args.width,
+        mode=mode,
+        encoder=args.encoder,
+        seed=args.seed,
+        checkpoint_every=max(steps, 1),
+        log_every=25,
+        image_every=max(steps, 1),
+        workers=args.workers,
+        device="cpu",
+        progress=not args.quiet,
+    )
 
 
 def phase_medians(metrics: list[dict], skip: int = 1) -> dict[str, float]:
@@ -135,9 +152,11 @@ def phase_medians(metrics: list[dict], skip: int = 1) -> dict[str, float]:
 
 def format_phases(name: str, m: dict[str, float]) -> str:
     share = m["loss_s"] / m["seconds"] if m["seconds"] else float("nan")
-    return (f"  {name:<13} data {m['data_s']:.3f}  prep {m['prep_s']:.3f}  forward {m['forward_s']:.3f}  "
-            f"losses {m['loss_s']:.3f}  backward {m['backward_s']:.3f}  optimiser {m['optimizer_s']:.3f}  "
-            f"step {m['seconds']:.3f} s   losses {100 * share:.1f}% of the step")
+    return (
+        f"  {name:<13} data {m['data_s']:.3f}  prep {m['prep_s']:.3f}  forward {m['forward_s']:.3f}  "
+        f"losses {m['loss_s']:.3f}  backward {m['backward_s']:.3f}  optimiser {m['optimizer_s']:.3f}  "
+        f"step {m['seconds']:.3f} s   losses {100 * share:.1f}% of the step"
+    )
 
 
 def learning(args: argparse.Namespace, split: HeldOut, work: Path) -> None:
@@ -145,8 +164,11 @@ def learning(args: argparse.Namespace, split: HeldOut, work: Path) -> None:
     torch.manual_seed(args.seed)
     untrained = DepthNet(DepthNetConfig(encoder=args.encoder))
     before = split.score(untrained, args.height, args.width)
-    print(f"{len(split.train_indices)} training / {len(split.test_indices)} held-out samples, {args.encoder} at "
-          f"{args.height}x{args.width}, batch {args.batch_size}, {args.minutes:g} min per mode", flush=True)
+    print(
+        f"{len(split.train_indices)} training / {len(split.test_indices)} held-out samples, {args.encoder} at "
+        f"{args.height}x{args.width}, batch {args.batch_size}, {args.minutes:g} min per mode",
+        flush=True,
+    )
     results, timings = {}, {}
     for mode in args.modes:
         calib = train(base_config(args, work / f"{mode}-calibration", mode, 3), train_set, tensorboard=False)
@@ -193,15 +215,19 @@ def losses_with_backward(args: argparse.Namespace, mode: str, repeats: int = 5) 
 
 def timing(args: argparse.Namespace, work: Path) -> None:
     ds = SyntheticStereo(2 * args.batch_size, args.height, args.width, seed=0)
-    print(f"time per step on in-memory data: {args.encoder} at {args.height}x{args.width}, batch {args.batch_size}, "
-          f"{args.steps} steps after one warm-up, {torch.get_num_threads()} threads (seconds, median)")
+    print(
+        f"time per step on in-memory data: {args.encoder} at {args.height}x{args.width}, batch {args.batch_size}, "
+        f"{args.steps} steps after one warm-up, {torch.get_num_threads()} threads (seconds, median)"
+    )
     for mode in args.modes:
         result = train(base_config(args, work / f"timing-{mode}", mode, args.steps + 1), ds, tensorboard=False)
         m = phase_medians(read_metrics(result.run_dir / "metrics.jsonl"))
         print(format_phases(mode, m))
         fwd, bwd = losses_with_backward(args, mode)
-        print(f"  {'':<13} the losses alone: forward {fwd:.3f} + their backward {bwd:.3f} = "
-              f"{100 * (fwd + bwd) / m['seconds']:.1f}% of the step")
+        print(
+            f"  {'':<13} the losses alone: forward {fwd:.3f} + their backward {bwd:.3f} = "
+            f"{100 * (fwd + bwd) / m['seconds']:.1f}% of the step"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

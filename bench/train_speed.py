@@ -35,13 +35,13 @@ import torch
 
 from semidepth.device import DEVICES, resolve_device
 from semidepth.models.depth_net import ENCODER_NAMES
+from semidepth.testing import SyntheticStereo
 from semidepth.train.config import TrainConfig
+from semidepth.train.logging import read_metrics
 from semidepth.train.precision import PRECISIONS
 from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
-from semidepth.train.logging import read_metrics
 from semidepth.train.session import train
 from semidepth.train.timing import PHASES
-from semidepth.testing import SyntheticStereo
 
 GRID = ("encoder", "size", "batch_size", "precision", "compile", "memory_format", "threads", "workers", "source")
 
@@ -56,18 +56,34 @@ def load() -> str:
 def measure(case: dict, args: argparse.Namespace, work: Path, dataset) -> dict:
     """One run of ``warmup + steps`` steps; the medians of the timed steps and the warm-up time."""
     height, width = case["size"]
-    out = work / "-".join(str(v) for v in case.values()).replace(" ", "").replace("(", "").replace(")", "").replace(",", "x")
+    out = work / "-".join(str(v) for v in case.values()).replace(" ", "").replace("(", "").replace(")", "").replace(
+        ",", "x"
+    )
     total = args.warmup + args.steps
-    config = TrainConfig(out=out, max_steps=total, batch_size=case["batch_size"], height=height,
-                         width=width, encoder=case["encoder"], precision=case["precision"], compile=case["compile"],
-                         memory_format=case["memory_format"], threads=case["threads"], workers=case["workers"],
-                         device=args.device, checkpoint_every=10 * total, log_every=10 * total,
-                         image_every=10 * total, progress=False, seed=0)
+    config = TrainConfig(
+        out=out,
+        max_steps=total,
+        batch_size=case["batch_size"],
+        height=height,
+        width=width,
+        encoder=case["encoder"],
+        precision=case["precision"],
+        compile=case["compile"],
+        memory_format=case["memory_format"],
+        threads=case["threads"],
+        workers=case["workers"],
+        device=args.device,
+        checkpoint_every=10 * total,
+        log_every=10 * total,
+        image_every=10 * total,
+        progress=False,
+        seed=0,
+    )
     t0 = time.perf_counter()
     train(config, dataset, tensorboard=False)
     wall = time.perf_counter() - t0
     records = read_metrics(out / "metrics.jsonl")
-    timed = records[args.warmup:]
+    timed = records[args.warmup :]
     m = {p: statistics.median(r[f"{p}_s"] for r in timed) for p in PHASES}
     m["step"] = statistics.median(r["seconds"] for r in timed)
     m["warmup_excess"] = sum(r["seconds"] for r in records[: args.warmup]) - args.warmup * m["step"]
@@ -90,15 +106,28 @@ def datasets(args: argparse.Namespace, sizes: list[tuple[int, int]], batch: int)
 
 
 def table(rows: list[tuple[dict, dict]]) -> str:
-    head = ("| encoder | size | batch | precision | compile | memory format | threads | workers | source | samples/s "
-            "| step ms | data | prep | forward | loss | backward | optimiser | warm-up excess s |")
+    head = (
+        "| encoder | size | batch | precision | compile | memory format | threads | workers | source | samples/s "
+        "| step ms | data | prep | forward | loss | backward | optimiser | warm-up excess s |"
+    )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for case, m in rows:
         h, w = case["size"]
-        cells = [case["encoder"], f"{h}x{w}", case["batch_size"], case["precision"], case["compile"],
-                 case["memory_format"], case["threads"] or "default", "auto" if case["workers"] is None else case["workers"],
-                 case["source"], f"{m['samples_per_s']:.1f}", f"{1000 * m['step']:.0f}",
-                 *(f"{1000 * m[p]:.0f}" for p in PHASES), f"{m['warmup_excess']:.1f}"]
+        cells = [
+            case["encoder"],
+            f"{h}x{w}",
+            case["batch_size"],
+            case["precision"],
+            case["compile"],
+            case["memory_format"],
+            case["threads"] or "default",
+            "auto" if case["workers"] is None else case["workers"],
+            case["source"],
+            f"{m['samples_per_s']:.1f}",
+            f"{1000 * m['step']:.0f}",
+            *(f"{1000 * m[p]:.0f}" for p in PHASES),
+            f"{m['warmup_excess']:.1f}",
+        ]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines)
 
@@ -125,19 +154,34 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--source cache needs --cache FILE")
     sizes = [(args.height, args.width)]
     data = datasets(args, sizes, args.batch_size)
-    cases = [dict(zip(GRID, values)) for values in itertools.product(
-        args.encoder, sizes, [args.batch_size], args.precision, args.compile, args.memory_format,
-        [t or None for t in args.threads], [None if w == "auto" else int(w) for w in args.workers], args.source)]
+    cases = [
+        dict(zip(GRID, values))
+        for values in itertools.product(
+            args.encoder,
+            sizes,
+            [args.batch_size],
+            args.precision,
+            args.compile,
+            args.memory_format,
+            [t or None for t in args.threads],
+            [None if w == "auto" else int(w) for w in args.workers],
+            args.source,
+        )
+    ]
     on_gpu = resolve_device(args.device).type == "cuda"
     device = torch.cuda.get_device_name(0) if on_gpu else f"CPU, {torch.get_num_threads()} threads by default"
-    print(f"torch {torch.__version__}, {device}; {args.warmup} warm-up + {args.steps} timed steps per run; "
-          f"{load()} at the start")
+    print(
+        f"torch {torch.__version__}, {device}; {args.warmup} warm-up + {args.steps} timed steps per run; "
+        f"{load()} at the start"
+    )
     rows = []
     with tempfile.TemporaryDirectory(prefix="train-speed-") as tmp:
         for case in cases:
             m = measure(case, args, Path(tmp), data[case["source"], case["size"]])
             rows.append((case, m))
-            print(f"  {case}: {m['samples_per_s']:.1f} samples/s, step {1000 * m['step']:.0f} ms ({load()})", flush=True)
+            print(
+                f"  {case}: {m['samples_per_s']:.1f} samples/s, step {1000 * m['step']:.0f} ms ({load()})", flush=True
+            )
     print(f"\n{table(rows)}\n\n(milliseconds per step, medians; {load()} at the end)")
     if args.json:
         args.json.write_text(json.dumps([{**c, "size": list(c["size"]), **m} for c, m in rows], indent=1) + "\n")

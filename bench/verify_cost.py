@@ -42,7 +42,9 @@ def main() -> None:
     plain = ms_per_sample(args.cache, False, args.repeats)
     checked = ms_per_sample(args.cache, True, args.repeats)
     print(f"read without --verify: {plain:.3f} ms/sample")
-    print(f"read with --verify:    {checked:.3f} ms/sample (+{checked - plain:.3f} ms, +{100 * (checked / plain - 1):.0f}%)")
+    print(
+        f"read with --verify:    {checked:.3f} ms/sample (+{checked - plain:.3f} ms, +{100 * (checked / plain - 1):.0f}%)"
+    )
 
 
 if __name__ == "__main__":

@@ -142,7 +142,11 @@ class _LauncherGone:
 
     def __call__(self, signum, frame) -> None:
         signal.signal(signum, signal.SIG_IGN)
-        print(f"{self.command}: its launcher (pid {self.launcher}) ended: stopping as on SIGTERM", file=sys.stderr, flush=True)
+        print(
+            f"{self.command}: its launcher (pid {self.launcher}) ended: stopping as on SIGTERM",
+            file=sys.stderr,
+            flush=True,
+        )
         os.kill(os.getpid(), signal.SIGTERM)
 
 
@@ -174,7 +178,11 @@ def follow_launcher(command: str = "semidepth") -> bool:
         return True
     parent = os.getppid()
     if parent == INIT_PID and not _is_launcher(parent):
-        print(f"{command}: its launcher (torchrun) ended before this process started: stopping", file=sys.stderr, flush=True)
+        print(
+            f"{command}: its launcher (torchrun) ended before this process started: stopping",
+            file=sys.stderr,
+            flush=True,
+        )
         _end(signal.SIGTERM)
         return True
     # Where a handler can be set and the platform has real-time signals (elsewhere the watcher

@@ -56,7 +56,7 @@ class DepthMetrics:
         return {k: values[k] for k in names}
 
     @classmethod
-    def mean(cls, items: list["DepthMetrics"]) -> "DepthMetrics":
+    def mean(cls, items: list[DepthMetrics]) -> DepthMetrics:
         """Mean over images (NaN entries, from images with no pixel, are ignored)."""
         names = [f.name for f in fields(cls)]
         values = np.array([[getattr(m, k) for k in names] for m in items], dtype=np.float64)
@@ -153,19 +153,47 @@ class MetricSet:
 
 
 _PAPER = tuple(Column(k, k, 1.0, "m" if k in ("sq_rel", "rmse") else "") for k in METRIC_NAMES)
-METRIC_SETS = {s.name: s for s in (
-    MetricSet("paper", _PAPER, "the SemiDepth paper's Table 1 (Eigen et al.'s seven)"),
-    MetricSet("field", (Column("silog", "silog"), Column("abs_rel", "abs_rel"), Column("log10", "log10"),
-                        Column("rmse", "rmse", unit="m"), Column("sq_rel", "sq_rel", unit="m"), Column("rmse_log", "rmse_log"),
-                        Column("a1", "a1"), Column("a2", "a2"), Column("a3", "a3")),
-              "BTS, AdaBins, NeWCRFs, ZoeDepth, Metric3D, Depth Anything (their compute_errors)"),
-    MetricSet("kitti_prediction", (Column("silog", "silog"), Column("sq_err_rel_pct", "sq_err_rel", 100.0, "%"),
-                                   Column("abs_err_rel_pct", "abs_rel", 100.0, "%"), Column("irmse_per_km", "irmse", 1000.0, "1/km")),
-              "the KITTI depth-prediction benchmark (ranked by SILog)"),
-    MetricSet("kitti_completion", (Column("irmse_per_km", "irmse", 1000.0, "1/km"), Column("imae_per_km", "imae", 1000.0, "1/km"),
-                                   Column("rmse_mm", "rmse", 1000.0, "mm"), Column("mae_mm", "mae", 1000.0, "mm")),
-              "the KITTI depth-completion benchmark (ranked by RMSE)"),
-)}
+METRIC_SETS = {
+    s.name: s
+    for s in (
+        MetricSet("paper", _PAPER, "the SemiDepth paper's Table 1 (Eigen et al.'s seven)"),
+        MetricSet(
+            "field",
+            (
+                Column("silog", "silog"),
+                Column("abs_rel", "abs_rel"),
+                Column("log10", "log10"),
+                Column("rmse", "rmse", unit="m"),
+                Column("sq_rel", "sq_rel", unit="m"),
+                Column("rmse_log", "rmse_log"),
+                Column("a1", "a1"),
+                Column("a2", "a2"),
+                Column("a3", "a3"),
+            ),
+            "BTS, AdaBins, NeWCRFs, ZoeDepth, Metric3D, Depth Anything (their compute_errors)",
+        ),
+        MetricSet(
+            "kitti_prediction",
+            (
+                Column("silog", "silog"),
+                Column("sq_err_rel_pct", "sq_err_rel", 100.0, "%"),
+                Column("abs_err_rel_pct", "abs_rel", 100.0, "%"),
+                Column("irmse_per_km", "irmse", 1000.0, "1/km"),
+            ),
+            "the KITTI depth-prediction benchmark (ranked by SILog)",
+        ),
+        MetricSet(
+            "kitti_completion",
+            (
+                Column("irmse_per_km", "irmse", 1000.0, "1/km"),
+                Column("imae_per_km", "imae", 1000.0, "1/km"),
+                Column("rmse_mm", "rmse", 1000.0, "mm"),
+                Column("mae_mm", "mae", 1000.0, "mm"),
+            ),
+            "the KITTI depth-completion benchmark (ranked by RMSE)",
+        ),
+    )
+}
 DEFAULT_METRIC_SET = "paper"
 
 

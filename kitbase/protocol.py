@@ -42,7 +42,11 @@ MAX_DEPTH_M = 80.0
 # (top, bottom, left, right) as fractions of the image's height and width.
 GARG_CROP = (0.40810811, 0.99189189, 0.03594771, 0.96405229)
 EIGEN_CROP = (0.3324324, 0.91351351, 0.0359477, 0.96405229)
-CROP_FRACTIONS: dict[str, tuple[float, float, float, float] | None] = {"garg": GARG_CROP, "eigen": EIGEN_CROP, "none": None}
+CROP_FRACTIONS: dict[str, tuple[float, float, float, float] | None] = {
+    "garg": GARG_CROP,
+    "eigen": EIGEN_CROP,
+    "none": None,
+}
 # Crops whose fractions are of the KB window's shape, placed where the window lies (AdaBins'
 # evaluate.py, BTS-derived dataloaders' online eval: the truth cut to the window, then cropped).
 WINDOW_CROP_FRACTIONS = {"garg_window": GARG_CROP}

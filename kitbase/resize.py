@@ -44,10 +44,14 @@ TARGET_RESIZES = ("zbuffer", "nearest")
 DEFAULT_TARGET_RESIZE = "zbuffer"  # a cache's rule unless asked, and a dataset's that records none
 PAPER_SIZE = (256, 512)  # (height, width): the paper's network input, the cache's and the trainer's default size
 RESIZE_RULES = {
-    "zbuffer": ("sparse maps: valid source pixel (r, c) -> target (floor((r+0.5)*H/H0), floor((c+0.5)*W/W0)); "
-                "nearest depth kept per target pixel (z-buffer); no interpolation"),
-    "nearest": ("sparse maps: target pixel (i, j) <- source pixel (floor((i+0.5)*H0/H), floor((j+0.5)*W0/W)), "
-                "valid or empty (nearest-neighbour sampling, as the released SemiDepth code); no interpolation"),
+    "zbuffer": (
+        "sparse maps: valid source pixel (r, c) -> target (floor((r+0.5)*H/H0), floor((c+0.5)*W/W0)); "
+        "nearest depth kept per target pixel (z-buffer); no interpolation"
+    ),
+    "nearest": (
+        "sparse maps: target pixel (i, j) <- source pixel (floor((i+0.5)*H0/H), floor((j+0.5)*W0/W)), "
+        "valid or empty (nearest-neighbour sampling, as the released SemiDepth code); no interpolation"
+    ),
 }
 IMAGE_RULE = "cv2.resize INTER_AREA, RGB, stored (3, H, W) uint8"
 INTRINSICS_RULE = "fx' = fx*W/W0, cx' = (cx+0.5)*W/W0-0.5, fy' = fy*H/H0, cy' = (cy+0.5)*H/H0-0.5 (pixel centres)"

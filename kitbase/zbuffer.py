@@ -9,7 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def rasterize_nearest(flat: np.ndarray, z: np.ndarray, n_pixels: int, with_winner: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+def rasterize_nearest(
+    flat: np.ndarray, z: np.ndarray, n_pixels: int, with_winner: bool = True
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Z-buffer: for each pixel the nearest of the points that fall on it.
 
     Args:

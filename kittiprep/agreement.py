@@ -25,7 +25,13 @@ from kitbase.protocol import MIN_DEPTH_M as MIN_DEPTH
 
 EMPTY, AGREES, FARTHER, NEARER, UNSUPPORTED = 0, 1, 2, 3, 4
 CLASS_NAMES = {AGREES: "agrees", FARTHER: "farther", NEARER: "nearer", UNSUPPORTED: "unsupported"}
-CODES = {"0": "no raw point (within the depth range)", "1": "agrees", "2": "farther = occlusion artifact", "3": "nearer", "4": "unsupported (no annotation)"}
+CODES = {
+    "0": "no raw point (within the depth range)",
+    "1": "agrees",
+    "2": "farther = occlusion artifact",
+    "3": "nearer",
+    "4": "unsupported (no annotation)",
+}
 # Defaults of the comparison (the depth range is the evaluation protocol's: kitbase.protocol).
 THRESHOLD = 0.05
 
@@ -69,7 +75,13 @@ class MapComparison:
         return self.counts["farther"] / self.n_overlap if self.n_overlap else float("nan")
 
 
-def compare_maps(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD, min_depth: float = MIN_DEPTH, max_depth: float = MAX_DEPTH) -> tuple[MapComparison, np.ndarray]:
+def compare_maps(
+    raw: np.ndarray,
+    annotated: np.ndarray,
+    threshold: float = THRESHOLD,
+    min_depth: float = MIN_DEPTH,
+    max_depth: float = MAX_DEPTH,
+) -> tuple[MapComparison, np.ndarray]:
     """Compare one raw map with its annotated map (both restricted to ``(min, max)`` depth).
 
     Works on the raw map's filled pixels only (a few percent of the image).
@@ -94,5 +106,10 @@ def compare_maps(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRE
     classes = np.zeros(raw.size, dtype=np.uint8)
     classes[idx] = codes
     counts = {name: int(np.count_nonzero(codes == code)) for code, name in CLASS_NAMES.items()}
-    comparison = MapComparison(n_points=int(idx.size), n_overlap=int(np.count_nonzero(both)), counts=counts, metrics=depth_metrics(r[both], a[both]))
+    comparison = MapComparison(
+        n_points=int(idx.size),
+        n_overlap=int(np.count_nonzero(both)),
+        counts=counts,
+        metrics=depth_metrics(r[both], a[both]),
+    )
     return comparison, classes.reshape(raw.shape)

@@ -145,7 +145,9 @@ def _rt(calib: dict, path: Path, R_key: str, T_key: str) -> np.ndarray:
 
 
 def calibration_from_files_content(
-    cam: dict, velo: dict, imu: dict | None = None,
+    cam: dict,
+    velo: dict,
+    imu: dict | None = None,
     cam_path: str | Path = CALIB_CAM_TO_CAM,
     velo_path: str | Path = CALIB_VELO_TO_CAM,
     imu_path: str | Path = CALIB_IMU_TO_VELO,

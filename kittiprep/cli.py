@@ -6,10 +6,10 @@ import argparse
 import importlib
 import sys
 
-from kittiprep import __version__
-from kittiprep.commands import COMMAND_MODULES
 from kitbase.console import BAD_INPUT, USER_ERRORS, error_line, run_command
 from kitbase.interrupts import exit_status, interrupted_line, signal_of, terminate_raises
+from kittiprep import __version__
+from kittiprep.commands import COMMAND_MODULES
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -17,13 +17,37 @@ import numpy as np
 
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
-from kittiprep.geometry.occlusion import DEFAULT_KERNEL, DEFAULT_RELATIVE, DEFAULT_THRESHOLD, filter_occluded, flag_occluded_scan, scan_filter_meta
+from kittiprep.geometry.occlusion import (
+    DEFAULT_KERNEL,
+    DEFAULT_RELATIVE,
+    DEFAULT_THRESHOLD,
+    filter_occluded,
+    flag_occluded_scan,
+    scan_filter_meta,
+)
 from kittiprep.geometry.projection import MIN_DEPTH, project_scan
-from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL, VELOCITY_MODELS, SweepMotion, max_shift, near_view, sweep_motion
+from kittiprep.geometry.sweep import (
+    DEFAULT_VELOCITY_MODEL,
+    VELOCITY_MODELS,
+    SweepMotion,
+    max_shift,
+    near_view,
+    sweep_motion,
+)
 from kittiprep.raw_drive import DriveInputs
 
-__all__ = ["DEFAULT_OCCLUSION_METHOD", "MIN_DEPTH", "OCCLUSION_METHODS", "ProjectionSpec", "SweepMotion", "VELOCITY_MODELS", "agree_with_upstream",
-           "frame_maps", "project_frame", "sweep_motion"]
+__all__ = [
+    "DEFAULT_OCCLUSION_METHOD",
+    "MIN_DEPTH",
+    "OCCLUSION_METHODS",
+    "ProjectionSpec",
+    "SweepMotion",
+    "VELOCITY_MODELS",
+    "agree_with_upstream",
+    "frame_maps",
+    "project_frame",
+    "sweep_motion",
+]
 
 OCCLUSION_METHODS = ("scan", "window")
 DEFAULT_OCCLUSION_METHOD = "scan"  # `project --filter-occlusions`, `cache --source filtered`
@@ -54,13 +78,15 @@ class ProjectionSpec:
         if self.velocity_model not in VELOCITY_MODELS:
             raise ValueError(f"velocity_model: expected one of {VELOCITY_MODELS}, got {self.velocity_model!r}")
         if self.occlusion_method is not None and self.occlusion_method not in OCCLUSION_METHODS:
-            raise ValueError(f"occlusion_method: expected one of {OCCLUSION_METHODS} or None, got {self.occlusion_method!r}")
+            raise ValueError(
+                f"occlusion_method: expected one of {OCCLUSION_METHODS} or None, got {self.occlusion_method!r}"
+            )
         if self.occlusion_kernel < 1 or self.occlusion_kernel % 2 == 0:
             raise ValueError(f"occlusion_kernel: expected an odd size >= 1, got {self.occlusion_kernel}")
         if self.occlusion_threshold < 0 or self.occlusion_relative < 0:
             raise ValueError("occlusion_threshold and occlusion_relative must be >= 0")
 
-    def resolved(self, has_oxts: bool) -> "ProjectionSpec":
+    def resolved(self, has_oxts: bool) -> ProjectionSpec:
         """This spec with ``deskew`` decided for a drive (None -> whether it has OXTS data)."""
         return self if self.deskew is not None else replace(self, deskew=has_oxts)
 
@@ -70,16 +96,26 @@ class ProjectionSpec:
             return None
         if self.occlusion_method == "scan":
             return scan_filter_meta()
-        return {"method": "window", "kernel": self.occlusion_kernel, "threshold": self.occlusion_threshold,
-                "relative": self.occlusion_relative}
+        return {
+            "method": "window",
+            "kernel": self.occlusion_kernel,
+            "threshold": self.occlusion_threshold,
+            "relative": self.occlusion_relative,
+        }
 
     def meta(self) -> dict:
         """What decides the maps (JSON-ready), as ``meta.json`` and the cache's attributes record it."""
-        return {"deskew": self.deskew, "velocity_model": self.velocity_model, "min_depth": MIN_DEPTH,
-                "occlusion_filter": self.occlusion_filter()}
+        return {
+            "deskew": self.deskew,
+            "velocity_model": self.velocity_model,
+            "min_depth": MIN_DEPTH,
+            "occlusion_filter": self.occlusion_filter(),
+        }
 
 
-def project_frame(points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None) -> dict[int, np.ndarray]:
+def project_frame(
+    points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None
+) -> dict[int, np.ndarray]:
     """Sparse depth maps of one scan in the requested cameras.
 
     Args:
@@ -94,11 +130,21 @@ def project_frame(points: np.ndarray, calib: Calibration, cams: Iterable[int] = 
     if motion is not None:
         cams = tuple(cams)
         points = np.take(points, near_view(points, calib, cams, max_shift(points, motion)), axis=0)
-        points = deskew_points(points, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate, motion.T_velo_imu)
+        points = deskew_points(
+            points,
+            motion.t_start,
+            motion.t_end,
+            motion.t_ref,
+            np.asarray(motion.velocity),
+            motion.yaw_rate,
+            motion.T_velo_imu,
+        )
     return project_scan(points, calib, cams)
 
 
-def frame_maps(inputs: DriveInputs, frame: int, spec: ProjectionSpec, cams: tuple[int, ...]) -> tuple[dict[int, np.ndarray], dict]:
+def frame_maps(
+    inputs: DriveInputs, frame: int, spec: ProjectionSpec, cams: tuple[int, ...]
+) -> tuple[dict[int, np.ndarray], dict]:
     """The maps of one frame of an opened drive, made as ``spec`` says.
 
     Args:

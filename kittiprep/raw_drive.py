@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.calibration import Calibration, load_calibration
 from kitbase.errors import KittiFormatError
+from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.geometry.sweep import SweepMotion, sweep_motion
 from kittiprep.io.frame_selection import SCAN_MISSING, image_missing
 from kittiprep.io.layout import AUTO, DrivePaths
@@ -66,7 +66,9 @@ class DriveInputs:
         if self.t_start is None:
             raise KittiFormatError(self.paths.scan_timestamps(), "sweep timestamps are needed for motion compensation")
         packet = read_oxts(self.paths.oxts(frame))
-        return sweep_motion(packet, float(self.t_start[frame]), float(self.t_end[frame]), float(self.t_mid[frame]), model)
+        return sweep_motion(
+            packet, float(self.t_start[frame]), float(self.t_end[frame]), float(self.t_mid[frame]), model
+        )
 
 
 def count_reasons(missing: Iterable[tuple[object, str]]) -> dict[str, int]:
@@ -97,7 +99,9 @@ def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, n
         path = paths.scan_timestamps(which)
         stamps = read_timestamps(path)
         if len(stamps) < n_needed:
-            raise KittiFormatError(path, f"expected at least {n_needed} timestamps (one per frame number), got {len(stamps)}")
+            raise KittiFormatError(
+                path, f"expected at least {n_needed} timestamps (one per frame number), got {len(stamps)}"
+            )
         out.append(stamps)
     start, mid, end = out
     bad = np.nonzero(~(end[:n_needed] > start[:n_needed]))[0]
@@ -110,7 +114,9 @@ def _scan_fault(paths: DrivePaths, frame: int) -> KittiFormatError | None:
     """What the pre-check finds wrong with a frame's scan that is there, or None."""
     size = paths.scan(frame).stat().st_size
     if size == 0 or size % ROW_BYTES:
-        return KittiFormatError(paths.scan(frame), f"size {size} bytes: empty or not a multiple of {ROW_BYTES} (x, y, z, r float32)")
+        return KittiFormatError(
+            paths.scan(frame), f"size {size} bytes: empty or not a multiple of {ROW_BYTES} (x, y, z, r float32)"
+        )
     return None
 
 
@@ -135,14 +141,17 @@ def frame_gaps(frame: int, scans: set[int], images: dict[int, set[int]], packets
         images: camera -> frame numbers with an image.
         packets: frame numbers with an OXTS packet, or None when not deskewing.
     """
-    gaps = ([] if frame in scans else [SCAN_MISSING]) + [image_missing(c) for c, have in images.items() if frame not in have]
+    gaps = ([] if frame in scans else [SCAN_MISSING]) + [
+        image_missing(c) for c, have in images.items() if frame not in have
+    ]
     if packets is not None and frame in scans and frame not in packets:
         gaps.append(NO_PACKET)
     return ", ".join(gaps)
 
 
-def open_drive(drive: str | Path, cams: tuple[int, ...], deskew: bool | None,
-               skip_bad: bool = False, image_ext: str = AUTO) -> tuple[DriveInputs, bool]:
+def open_drive(
+    drive: str | Path, cams: tuple[int, ...], deskew: bool | None, skip_bad: bool = False, image_ext: str = AUTO
+) -> tuple[DriveInputs, bool]:
     """Open and validate a drive.
 
     Frames are numbers (the union of those with a scan or an image of ``cams``): a frame

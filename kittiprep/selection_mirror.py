@@ -24,15 +24,26 @@ from pathlib import Path
 
 import numpy as np
 
-from kitbase.errors import KittiFormatError, require_roots
 from kitbase.atomic import atomic_path
+from kitbase.errors import KittiFormatError, require_roots
 from kitbase.protocol import check_kb_size, kb_cut, kb_window
 from kittiprep.calibration import load_calibration
 from kittiprep.geometry.lidar_truth import lidar_truth_map
 from kittiprep.io.images import colour_image_header, read_depth_png, read_rgb, write_depth_png, write_rgb
 from kittiprep.io.layout import ANNOTATED_MAP_RE, DrivePaths
-from kittiprep.io.selection import (GROUNDTRUTH_DEPTH, IMAGE, INTRINSICS, TEST_FOLDERS, TEST_PREDICTION, VAL_FOLDERS,
-                                    VAL_SELECTION, VELODYNE_RAW, anonymous_name, val_name, write_intrinsics)
+from kittiprep.io.selection import (
+    GROUNDTRUTH_DEPTH,
+    IMAGE,
+    INTRINSICS,
+    TEST_FOLDERS,
+    TEST_PREDICTION,
+    VAL_FOLDERS,
+    VAL_SELECTION,
+    VELODYNE_RAW,
+    anonymous_name,
+    val_name,
+    write_intrinsics,
+)
 from kittiprep.io.velodyne import read_scan
 
 
@@ -56,8 +67,10 @@ class SelectionMirror:
     test_images: int
 
     def summary(self) -> str:
-        return (f"{self.val}: {self.val_frames} frames (image, velodyne_raw, groundtruth_depth, intrinsics)\n"
-                f"{self.test}: {self.test_images} images (image, intrinsics)")
+        return (
+            f"{self.val}: {self.val_frames} frames (image, velodyne_raw, groundtruth_depth, intrinsics)\n"
+            f"{self.test}: {self.test_images} images (image, intrinsics)"
+        )
 
 
 def _annotated_maps(annotated: Path) -> list[tuple[str, str, int, int, Path]]:
@@ -109,8 +122,11 @@ def write_selection_mirror(raw: Path, annotated: Path, out: Path, test_drives: t
     require_roots((raw, "raw data root"), (annotated, "annotated maps' root"))
     val, test = Path(out) / VAL_SELECTION, Path(out) / TEST_PREDICTION
     _refuse_existing(val, test)
-    maps = [(d, n, f, c, p) for d, n, f, c, p in _annotated_maps(Path(annotated))
-            if DrivePaths.in_raw(raw, d, n).image(c, f).is_file()]
+    maps = [
+        (d, n, f, c, p)
+        for d, n, f, c, p in _annotated_maps(Path(annotated))
+        if DrivePaths.in_raw(raw, d, n).image(c, f).is_file()
+    ]
     if not maps:
         raise KittiFormatError(annotated, "no annotated map has its raw image under --raw")
     drives = []
@@ -149,12 +165,16 @@ def _write_val(raw: Path, maps: list[tuple[str, str, int, int, Path]], val: Path
         truth = read_depth_png(map_path, (width, height))
         scan = lidar_truth_map(read_scan(paths.scan(frame)), calib, cam, "camera_z")
         write_rgb(val / IMAGE / val_name(drive, IMAGE, frame, cam), np.ascontiguousarray(kb_cut(rgb)))
-        write_depth_png(val / GROUNDTRUTH_DEPTH / val_name(drive, GROUNDTRUTH_DEPTH, frame, cam),
-                        np.ascontiguousarray(kb_cut(truth)))
-        write_depth_png(val / VELODYNE_RAW / val_name(drive, VELODYNE_RAW, frame, cam),
-                        np.ascontiguousarray(kb_cut(scan)))
-        write_intrinsics(val / INTRINSICS / val_name(drive, INTRINSICS, frame, cam),
-                         window_K(calib.K(cam), height, width))
+        write_depth_png(
+            val / GROUNDTRUTH_DEPTH / val_name(drive, GROUNDTRUTH_DEPTH, frame, cam),
+            np.ascontiguousarray(kb_cut(truth)),
+        )
+        write_depth_png(
+            val / VELODYNE_RAW / val_name(drive, VELODYNE_RAW, frame, cam), np.ascontiguousarray(kb_cut(scan))
+        )
+        write_intrinsics(
+            val / INTRINSICS / val_name(drive, INTRINSICS, frame, cam), window_K(calib.K(cam), height, width)
+        )
 
 
 def _write_test(drives: list[DrivePaths], test: Path) -> int:
@@ -167,7 +187,6 @@ def _write_test(drives: list[DrivePaths], test: Path) -> int:
         for frame in paths.image_frames(2):
             rgb = read_rgb(paths.image(2, frame))
             write_rgb(test / IMAGE / anonymous_name(index), np.ascontiguousarray(kb_cut(rgb)))
-            write_intrinsics(test / INTRINSICS / anonymous_name(index, ".txt"),
-                             window_K(calib.K(2), *rgb.shape[:2]))
+            write_intrinsics(test / INTRINSICS / anonymous_name(index, ".txt"), window_K(calib.K(2), *rgb.shape[:2]))
             index += 1
     return index

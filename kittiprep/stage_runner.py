@@ -138,8 +138,18 @@ def _counted(work: Callable[[list], T], chunk: list) -> tuple[int, T]:
 
 
 @contextmanager
-def run_chunks(work: Callable[[list], T], items: Sequence, *, chunk: int, jobs: int, desc: str, progress: bool = True,
-               ordered: bool = False, done: int = 0, unit: str = "frame") -> Iterator[Iterator[T]]:
+def run_chunks(
+    work: Callable[[list], T],
+    items: Sequence,
+    *,
+    chunk: int,
+    jobs: int,
+    desc: str,
+    progress: bool = True,
+    ordered: bool = False,
+    done: int = 0,
+    unit: str = "frame",
+) -> Iterator[Iterator[T]]:
     """Run ``work`` over ``items`` in chunks, in up to ``jobs`` worker processes.
 
     Use as ``with run_chunks(work, items, ...) as results: for part in results: ...``;

@@ -62,20 +62,44 @@ from kittiprep.io.layout import META_NAME, VELODYNE_FILTERED, SynthRoot, depth_m
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
 from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
-from pipelines.ablation_table import ALPHA, REGIONS, claims_table, claim_tests, metrics_table, paired, paired_table, per_seed_table
+from pipelines.ablation_table import (
+    ALPHA,
+    REGIONS,
+    claim_tests,
+    claims_table,
+    metrics_table,
+    paired,
+    paired_table,
+    per_seed_table,
+)
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
 from pipelines.steps import (
-    SynthDrive, audit_drives, audit_report, build_cache, cache_files, drive_dir, evaluate_run, project_drives,
+    SynthDrive,
+    audit_drives,
+    audit_report,
+    build_cache,
+    cache_files,
+    drive_dir,
+    evaluate_run,
+    project_drives,
     projected_folder,
-    require_frames_of, sweep_timestamps, synth_drives, train_params, train_run, write_cache_split, write_split,
+    require_frames_of,
+    sweep_timestamps,
+    synth_drives,
+    train_params,
+    train_run,
+    write_cache_split,
+    write_split,
 )
 from semidepth.train.config import TrainConfig
 from semidepth.train.logging import METRICS_NAME
 from semidepth.train.session import MODEL_NAME
 
 REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames
-FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)  # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
+FILTER = ProjectionSpec(
+    occlusion_method=DEFAULT_OCCLUSION_METHOD
+)  # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
 
 
 def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:
@@ -90,8 +114,11 @@ def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path
     for name, path in caches.items():
         share = cache_artifacts(path, projected, audits)
         found[name] = asdict(share) | {"share": share.share, "original_share": share.original_share}
-        print(f"[artifact-share] {name}: {share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%) are the "
-              f"audit's farther points ({share.rule}-resized {share.source} targets)", flush=True)
+        print(
+            f"[artifact-share] {name}: {share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%) are the "
+            f"audit's farther points ({share.rule}-resized {share.source} targets)",
+            flush=True,
+        )
     write_text_atomic(out, json.dumps(found, indent=1) + "\n")
 
 
@@ -111,33 +138,78 @@ def build(args: argparse.Namespace) -> Pipeline:
     split, frames = work / "test_split.txt", work / "cache" / "train_frames.txt"
     size = {"height": args.height, "width": args.width}
     stages = [
-        Stage("synth", lambda: synth_drives(synth, train + test, jobs=args.jobs), tuple(sweep_timestamps(drive_dir(synth, d)) for d in train + test),
-              params={"train": [vars(d) for d in train], "test": [vars(d) for d in test]}, clear=(synth,)),
-        Stage("split", lambda: write_split(split, [d.name for d in test], {d.name: d.frames for d in test}), (split,), after=("synth",),
-              params={"test": [vars(d) for d in test]}),
-        Stage("project", lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs),
-              tuple(projected_folder(proj, n) / META_NAME for n in names), after=("synth",),
-              clear=tuple(projected_folder(proj, n) for n in names)),
-        Stage("audit", lambda: audit_drives([drive_dir(synth, d) for d in train], annotated, proj, audit, args.jobs),
-              tuple(audit_report(audit, n) for n in names), after=("project",), clear=(audit,)),
+        Stage(
+            "synth",
+            lambda: synth_drives(synth, train + test, jobs=args.jobs),
+            tuple(sweep_timestamps(drive_dir(synth, d)) for d in train + test),
+            params={"train": [vars(d) for d in train], "test": [vars(d) for d in test]},
+            clear=(synth,),
+        ),
+        Stage(
+            "split",
+            lambda: write_split(split, [d.name for d in test], {d.name: d.frames for d in test}),
+            (split,),
+            after=("synth",),
+            params={"test": [vars(d) for d in test]},
+        ),
+        Stage(
+            "project",
+            lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs),
+            tuple(projected_folder(proj, n) / META_NAME for n in names),
+            after=("synth",),
+            clear=tuple(projected_folder(proj, n) for n in names),
+        ),
+        Stage(
+            "audit",
+            lambda: audit_drives([drive_dir(synth, d) for d in train], annotated, proj, audit, args.jobs),
+            tuple(audit_report(audit, n) for n in names),
+            after=("project",),
+            clear=(audit,),
+        ),
     ]
     study = STUDIES[args.study]
     # Annotated maps do not cover a drive's first and last frames; every other cache holds
     # exactly the reference cache's frames, so that only the targets differ between rows.
-    caches = {key: work / "cache" / f"train_{key}.h5" for key in sorted({r.cache_key(args.target_resize) for r in study.rows} | {REFERENCE_CACHE})}
+    caches = {
+        key: work / "cache" / f"train_{key}.h5"
+        for key in sorted({r.cache_key(args.target_resize) for r in study.rows} | {REFERENCE_CACHE})
+    }
 
     def cache_annotated() -> None:
-        build_cache(raw, annotated, names, caches[REFERENCE_CACHE], "annotated", args.height, args.width, args.jobs, target_resize="zbuffer")
+        build_cache(
+            raw,
+            annotated,
+            names,
+            caches[REFERENCE_CACHE],
+            "annotated",
+            args.height,
+            args.width,
+            args.jobs,
+            target_resize="zbuffer",
+        )
         write_cache_split(caches[REFERENCE_CACHE], frames)
 
-    stages.append(Stage(f"cache-{REFERENCE_CACHE}", cache_annotated, (caches[REFERENCE_CACHE], frames), after=("synth",),
-                        params={"source": "annotated", "target_resize": "zbuffer", **size},
-                        clear=cache_files(caches[REFERENCE_CACHE])))
+    stages.append(
+        Stage(
+            f"cache-{REFERENCE_CACHE}",
+            cache_annotated,
+            (caches[REFERENCE_CACHE], frames),
+            after=("synth",),
+            params={"source": "annotated", "target_resize": "zbuffer", **size},
+            clear=cache_files(caches[REFERENCE_CACHE]),
+        )
+    )
     if any(key.startswith("filtered-") for key in caches):
-        stages.append(Stage("project-filtered", lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs, FILTER),
-                            tuple(depth_maps(proj, n, VELODYNE_FILTERED).meta for n in names), after=("synth",),
-                            params={"projection": FILTER.occlusion_filter()},
-                            clear=tuple(depth_maps(proj, n, VELODYNE_FILTERED).folder for n in names)))
+        stages.append(
+            Stage(
+                "project-filtered",
+                lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs, FILTER),
+                tuple(depth_maps(proj, n, VELODYNE_FILTERED).meta for n in names),
+                after=("synth",),
+                params={"projection": FILTER.occlusion_filter()},
+                clear=tuple(depth_maps(proj, n, VELODYNE_FILTERED).folder for n in names),
+            )
+        )
     for key, path in caches.items():
         if key == REFERENCE_CACHE:
             continue
@@ -145,30 +217,74 @@ def build(args: argparse.Namespace) -> Pipeline:
 
         def make(source=source, resize=resize, path=path) -> None:
             lidar = {} if source == "annotated" else {"projected": proj, "audits": audit}
-            build_cache(raw, annotated, [], path, source, args.height, args.width, args.jobs, split=frames, target_resize=resize,
-                        projection=FILTER if source == "filtered" else ProjectionSpec(), **lidar)
+            build_cache(
+                raw,
+                annotated,
+                [],
+                path,
+                source,
+                args.height,
+                args.width,
+                args.jobs,
+                split=frames,
+                target_resize=resize,
+                projection=FILTER if source == "filtered" else ProjectionSpec(),
+                **lidar,
+            )
             require_frames_of(path, caches[REFERENCE_CACHE])
 
         after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
-        stages.append(Stage(f"cache-{key}", make, (path,), after=after,
-                            params={"source": source, "target_resize": resize,
-                                    "frames": f"as cache-{REFERENCE_CACHE}", **size},
-                            clear=cache_files(path)))
+        stages.append(
+            Stage(
+                f"cache-{key}",
+                make,
+                (path,),
+                after=after,
+                params={"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size},
+                clear=cache_files(path),
+            )
+        )
     shares = work / "cache" / "artifact_share.json"
     row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}
-    stages.append(Stage("artifact-share", lambda: write_artifact_shares(row_caches, proj, audit, shares), (shares,),
-                        after=tuple(f"cache-{k}" for k in caches) + ("audit",), params={"caches": {k: str(v) for k, v in row_caches.items()}}))
+    stages.append(
+        Stage(
+            "artifact-share",
+            lambda: write_artifact_shares(row_caches, proj, audit, shares),
+            (shares,),
+            after=tuple(f"cache-{k}" for k in caches) + ("audit",),
+            params={"caches": {k: str(v) for k, v in row_caches.items()}},
+        )
+    )
     val = work / "cache" / "val.h5"
-    stages.append(Stage("cache-val", lambda: build_cache(raw, annotated, [d.name for d in test], val, "annotated", args.height, args.width,
-                                                         args.jobs, target_resize="nearest"),
-                        (val,), after=("synth",), params={"source": "annotated", "target_resize": "nearest", **size},
-                        clear=cache_files(val)))
+    stages.append(
+        Stage(
+            "cache-val",
+            lambda: build_cache(
+                raw,
+                annotated,
+                [d.name for d in test],
+                val,
+                "annotated",
+                args.height,
+                args.width,
+                args.jobs,
+                target_resize="nearest",
+            ),
+            (val,),
+            after=("synth",),
+            params={"source": "annotated", "target_resize": "nearest", **size},
+            clear=cache_files(val),
+        )
+    )
 
-    budget = BUDGET.with_overrides(max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr)
+    budget = BUDGET.with_overrides(
+        max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr
+    )
 
     def options(row: Row, seed: int, steps: int, val_every: int) -> dict:
         return train_options(row, seed, steps, val_every, budget, args.target_resize) | dict(
-            val_cache=val, checkpoint_every=steps, log_every=25, image_every=steps, progress=False, threads=args.threads)
+            val_cache=val, checkpoint_every=steps, log_every=25, image_every=steps, progress=False, threads=args.threads
+        )
 
     curves = []
     for name in args.curve_rows:
@@ -176,9 +292,16 @@ def build(args: argparse.Namespace) -> Pipeline:
             row, stage = ROW[name], f"curve-{run_name(name, seed)}"
             run_dir, opts = work / "runs" / stage, options(ROW[name], seed, args.curve_steps, args.curve_every)
             key = row.cache_key(args.target_resize)
-            stages.append(Stage(stage, lambda key=key, run_dir=run_dir, opts=opts: train_run(caches[key], run_dir, **opts),
-                                (run_dir / METRICS_NAME, run_dir / MODEL_NAME), after=(f"cache-{key}", "cache-val"),
-                                params=train_params(opts), clear=(run_dir,)))
+            stages.append(
+                Stage(
+                    stage,
+                    lambda key=key, run_dir=run_dir, opts=opts: train_run(caches[key], run_dir, **opts),
+                    (run_dir / METRICS_NAME, run_dir / MODEL_NAME),
+                    after=(f"cache-{key}", "cache-val"),
+                    params=train_params(opts),
+                    clear=(run_dir,),
+                )
+            )
             curves.append((name, run_dir / METRICS_NAME))
     results = []
     for seed in args.seeds:  # seeds outermost: an interrupted ablation has every row at its first seeds
@@ -187,25 +310,47 @@ def build(args: argparse.Namespace) -> Pipeline:
             run_dir, metrics = work / "runs" / stage, work / "metrics" / f"{stage}.json"
             opts = options(row, seed, args.steps, max(1, args.steps // 4))
 
-            def run(key=row.cache_key(args.target_resize), run_dir=run_dir, metrics=metrics, opts=opts) -> None:
+            key = row.cache_key(args.target_resize)
+
+            def run(key=key, run_dir=run_dir, metrics=metrics, opts=opts) -> None:
                 train_run(caches[key], run_dir, **opts)
                 metrics.parent.mkdir(parents=True, exist_ok=True)
                 evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics, args.height, args.width)
 
-            stages.append(Stage(stage, run, (metrics,), after=(f"cache-{row.cache_key(args.target_resize)}",
-                                                               "cache-val", "split"),
-                                params=train_params(opts), clear=(run_dir,)))
+            stages.append(
+                Stage(
+                    stage,
+                    run,
+                    (metrics,),
+                    after=(f"cache-{row.cache_key(args.target_resize)}", "cache-val", "split"),
+                    params=train_params(opts),
+                    clear=(run_dir,),
+                )
+            )
             results.append((row.name, seed, metrics, run_dir / METRICS_NAME))
     trained = tuple(f"curve-{run_name(n, k)}" for n in args.curve_rows for k in args.curve_seeds) + tuple(
-        run_name(n, k) for n, k, _, _ in results)
+        run_name(n, k) for n, k, _, _ in results
+    )
     table = (work / "ablation.md", work / "ablation_curve.png", work / "ablation.json")
-    stages.append(Stage("table", lambda: write_table(work, results, curves, args, shares), table, after=trained + ("artifact-share",),
-                        params={"trained": trained}))
+    stages.append(
+        Stage(
+            "table",
+            lambda: write_table(work, results, curves, args, shares),
+            table,
+            after=trained + ("artifact-share",),
+            params={"trained": trained},
+        )
+    )
     return Pipeline(work, stages)
 
 
-def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: list[tuple[str, Path]], args: argparse.Namespace,
-                shares: Path | None = None) -> None:
+def write_table(
+    work: Path,
+    results: list[tuple[str, int, Path, Path]],
+    curves: list[tuple[str, Path]],
+    args: argparse.Namespace,
+    shares: Path | None = None,
+) -> None:
     """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs' files
     (and, where given, the rows' surviving artifacts, :func:`write_artifact_shares`)."""
     seeds = list(args.seeds)
@@ -219,73 +364,120 @@ def write_table(work: Path, results: list[tuple[str, int, Path, Path]], curves: 
     train, test = _world(args)
     encoder = BUDGET.options()["encoder"]
     halved = " and ".join(f"{100 * f:g}%" for f in TrainConfig.lr_milestones)
-    resized = ("each row's recipe's rule (the paper's: zbuffer; the released: nearest)" if rule is None
-               else f"`{rule}` for every row")
-    budget = (f"{len(train)} training drives x {args.frames} frames (the frames with annotated maps, the same for every row), "
-              f"{len(test)} held-out drives x {args.test_frames} frames; encoder `{encoder}` at {args.height}x{args.width}, "
-              f"batch {args.batch}, learning rate {args.lr:g} (halved at {halved}), {args.steps} steps per run, seeds {seeds}; targets "
-              f"resized by {resized}; mean ± sample standard deviation over seeds. Evaluation at the truth's full resolution, "
-              f"{MAX_DEPTH_M:g} m cap, no median scaling.")
+    resized = (
+        "each row's recipe's rule (the paper's: zbuffer; the released: nearest)"
+        if rule is None
+        else f"`{rule}` for every row"
+    )
+    budget = (
+        f"{len(train)} training drives x {args.frames} frames (the frames with annotated maps, the same for every row), "
+        f"{len(test)} held-out drives x {args.test_frames} frames; encoder `{encoder}` at {args.height}x{args.width}, "
+        f"batch {args.batch}, learning rate {args.lr:g} (halved at {halved}), {args.steps} steps per run, seeds {seeds}; targets "
+        f"resized by {resized}; mean ± sample standard deviation over seeds. Evaluation at the truth's full resolution, "
+        f"{MAX_DEPTH_M:g} m cap, no median scaling."
+    )
     results_tests = claim_tests(rows, study.claims)
-    reading = (f"Welch's t-test (scipy.stats.ttest_ind, unequal variances) of Abs Rel per claim and region; verdict *holds* / "
-               f"*reversed* only where p < {ALPHA:g}, else *undecided*. BH q: Benjamini-Hochberg adjusted over the {len(results_tests)} "
-               "tests of this table; d: the improvement over the two rows' pooled standard deviation (Cohen's d).\n\n"
-               + claims_table(results_tests))
-    heading = "The paper's claims and the density-versus-artifacts question" if study.name == "paper" else "Density versus artifacts"
+    reading = (
+        f"Welch's t-test (scipy.stats.ttest_ind, unequal variances) of Abs Rel per claim and region; verdict *holds* / "
+        f"*reversed* only where p < {ALPHA:g}, else *undecided*. BH q: Benjamini-Hochberg adjusted over the {len(results_tests)} "
+        "tests of this table; d: the improvement over the two rows' pooled standard deviation (Cohen's d).\n\n"
+        + claims_table(results_tests)
+    )
+    heading = (
+        "The paper's claims and the density-versus-artifacts question"
+        if study.name == "paper"
+        else "Density versus artifacts"
+    )
     sections = [("Budget", budget)]
     if shares is not None and shares.is_file():
         sections.append(("Artifacts that survive in the targets", artifact_table(json.loads(shares.read_text()))))
     sections.append((heading, reading))
-    sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_table(claim_tests(rows, study.claims, test=paired))))
+    sections.append(
+        (
+            "Seed-matched comparisons (a second reading)",
+            SEED_MATCHED + "\n\n" + paired_table(claim_tests(rows, study.claims, test=paired)),
+        )
+    )
     curve_runs: dict[str, list[dict[int, float]]] = {}
     for name, path in curves:
         curve_runs.setdefault(name, []).append(read_curve(path))
     if curve_runs:
         figure = curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
-        sections.append(("Learning curve", (
-            f"{', '.join(curve_runs)} trained for {args.curve_steps} steps (seeds {list(args.curve_seeds)}, otherwise the ablation's "
-            f"settings), held-out Abs Rel every {args.curve_every} steps (the held-out drives' annotated maps at "
-            f"{args.height}x{args.width}, Garg crop). {order_sentence(curve_runs)}\n\n"
-            f"![learning curve]({figure.name})\n\n" + curve_table(curve_runs))))
+        sections.append(
+            (
+                "Learning curve",
+                (
+                    f"{', '.join(curve_runs)} trained for {args.curve_steps} steps (seeds {list(args.curve_seeds)}, otherwise the ablation's "
+                    f"settings), held-out Abs Rel every {args.curve_every} steps (the held-out drives' annotated maps at "
+                    f"{args.height}x{args.width}, Garg crop). {order_sentence(curve_runs)}\n\n"
+                    f"![learning curve]({figure.name})\n\n" + curve_table(curve_runs)
+                ),
+            )
+        )
     at_budget = {name: [read_curve(j) for n, _, _, j in results if n == name] for name in rows}
-    sections.append(("Validation during the ablation's runs", "Held-out Abs Rel (annotated maps at the training resolution) at "
-                     "a quarter, half, three quarters and the end of every run, mean ± std over seeds.\n\n" + curve_table(at_budget)))
+    sections.append(
+        (
+            "Validation during the ablation's runs",
+            "Held-out Abs Rel (annotated maps at the training resolution) at "
+            "a quarter, half, three quarters and the end of every run, mean ± std over seeds.\n\n"
+            + curve_table(at_budget),
+        )
+    )
     sections += [(f"Held-out metrics {label}", metrics_table(rows, region)) for region, label in REGIONS]
     sections.append(("Abs Rel of every run", per_seed_table(rows, seeds)))
     write_report(work / "ablation.md", "SemiDepth ablation in simulation", sections)
     if not curve_runs:  # the stage's outputs exist either way
         (work / "ablation_curve.png").write_bytes(b"")
     found = json.loads(shares.read_text()) if shares is not None and shares.is_file() else None
-    (work / "ablation.json").write_text(json.dumps({"rows": rows, "seeds": seeds, "artifact_share": found,
-                                                    "budget": vars(args) | {"out": str(args.out)}}, indent=1, default=str) + "\n")
+    (work / "ablation.json").write_text(
+        json.dumps(
+            {"rows": rows, "seeds": seeds, "artifact_share": found, "budget": vars(args) | {"out": str(args.out)}},
+            indent=1,
+            default=str,
+        )
+        + "\n"
+    )
 
 
-SEED_MATCHED = ("A seed fixes the same initial weights, data order and augmentation in every row, so the rows' runs pair by seed: "
-                "the per-seed differences tested against zero (scipy.stats.ttest_rel; r: the two rows' correlation across seeds, "
-                "what pairing gains). BH q over the tests of this table. A second reading beside Welch's, which the verdicts "
-                "above keep.")
+SEED_MATCHED = (
+    "A seed fixes the same initial weights, data order and augmentation in every row, so the rows' runs pair by seed: "
+    "the per-seed differences tested against zero (scipy.stats.ttest_rel; r: the two rows' correlation across seeds, "
+    "what pairing gains). BH q over the tests of this table. A second reading beside Welch's, which the verdicts "
+    "above keep."
+)
 ASKED_ABOVE = 0.005  # the question is asked only where raw LiDAR's targets keep well above 0.5% artifacts
 
 
 def artifact_table(shares: dict[str, dict]) -> str:
     """Markdown: per row, its training cache's rule, targets and the share that are the audit's
     ``farther`` points, then whether the density-versus-artifacts question is asked at all."""
-    head = ("| row | cache | rule | target pixels | artifact pixels | share | flagged share at full resolution |\n"
-            "|---|---|---|---|---|---|---|\n")
-    body = "".join(f"| {name} | {Path(v['cache']).name} | {v['rule']} | {v['targets']:,} | {v['artifacts']:,} | {100 * v['share']:.2f}% | "
-                   f"{100 * v['original_share']:.2f}% |\n" for name, v in shares.items())
+    head = (
+        "| row | cache | rule | target pixels | artifact pixels | share | flagged share at full resolution |\n"
+        "|---|---|---|---|---|---|---|\n"
+    )
+    body = "".join(
+        f"| {name} | {Path(v['cache']).name} | {v['rule']} | {v['targets']:,} | {v['artifacts']:,} | {100 * v['share']:.2f}% | "
+        f"{100 * v['original_share']:.2f}% |\n"
+        for name, v in shares.items()
+    )
     raw = [v["share"] for v in shares.values() if v["source"] == "raw"]
     if not raw:
         verdict = "No row trains on raw LiDAR, so the share of artifacts it keeps is not measured here."
     elif raw[0] > 2 * ASKED_ABOVE:
-        verdict = (f"Raw LiDAR's targets keep {100 * raw[0]:.2f}% artifacts, well above {100 * ASKED_ABOVE:.1f}%: the rows differ "
-                   "in the artifacts they train on, so the question is asked.")
+        verdict = (
+            f"Raw LiDAR's targets keep {100 * raw[0]:.2f}% artifacts, well above {100 * ASKED_ABOVE:.1f}%: the rows differ "
+            "in the artifacts they train on, so the question is asked."
+        )
     else:
-        verdict = (f"Raw LiDAR's targets keep only {100 * raw[0]:.2f}% artifacts (not well above {100 * ASKED_ABOVE:.1f}%): the rows "
-                   "barely differ in the artifacts they train on, so an *undecided* below says little about artifacts.")
-    return ("The share of each row's training targets (both views, every frame) that are raw LiDAR points the audit flags "
-            "`farther` than the annotated map (`kittiprep.cache.artifacts`), and the flagged share of the raw maps' points at "
-            "the original resolution.\n\n" + head + body + "\n" + verdict)
+        verdict = (
+            f"Raw LiDAR's targets keep only {100 * raw[0]:.2f}% artifacts (not well above {100 * ASKED_ABOVE:.1f}%): the rows "
+            "barely differ in the artifacts they train on, so an *undecided* below says little about artifacts."
+        )
+    return (
+        "The share of each row's training targets (both views, every frame) that are raw LiDAR points the audit flags "
+        "`farther` than the annotated map (`kittiprep.cache.artifacts`), and the flagged share of the raw maps' points at "
+        "the original resolution.\n\n" + head + body + "\n" + verdict
+    )
 
 
 def training_stages(pipeline: Pipeline) -> list[str]:
@@ -299,26 +491,47 @@ def _run_stage(args: argparse.Namespace, name: str) -> None:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The pipeline's options, checked (``--curve-rows`` defaults to the study's)."""
-    p = argparse.ArgumentParser(prog="python -m pipelines ablation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m pipelines ablation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     b = BUDGET
     p.add_argument("--out", type=Path, default=Path("runs/ablation"))
     p.add_argument("--train-drives", type=int, default=3)
     p.add_argument("--frames", type=int, default=40, help="frames per training drive")
     p.add_argument("--test-drives", type=int, default=2)
     p.add_argument("--test-frames", type=int, default=16, help="frames per held-out drive")
-    p.add_argument("--steps", type=int, default=b["max_steps"], help=f"steps per run (default {b['max_steps']}: chosen from the learning curve)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=b["max_steps"],
+        help=f"steps per run (default {b['max_steps']}: chosen from the learning curve)",
+    )
     p.add_argument("--batch", type=int, default=b["batch_size"])
     p.add_argument("--height", type=int, default=b["height"])
     p.add_argument("--width", type=int, default=b["width"])
     p.add_argument("--lr", type=float, default=b["lr"])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    p.add_argument("--study", choices=list(STUDIES), default="paper",
-                   help="paper: the seven rows of the paper's claims (default); density: raw, audited, filtered and annotated "
-                        "targets with the released recipe (density versus artifacts; use it with --target-resize nearest)")
-    p.add_argument("--target-resize", choices=list(TARGET_RESIZES), default=None,
-                   help="resize every row's training targets by this rule (zbuffer keeps the nearest point per pixel; nearest "
-                        "samples, as the released code, so the artifacts survive in proportion); default: each row's recipe's rule")
-    p.add_argument("--curve-rows", nargs="*", choices=list(ROW), default=None, help="rows of the learning curve (default: the study's)")
+    p.add_argument(
+        "--study",
+        choices=list(STUDIES),
+        default="paper",
+        help="paper: the seven rows of the paper's claims (default); density: raw, audited, filtered and annotated "
+        "targets with the released recipe (density versus artifacts; use it with --target-resize nearest)",
+    )
+    p.add_argument(
+        "--target-resize",
+        choices=list(TARGET_RESIZES),
+        default=None,
+        help="resize every row's training targets by this rule (zbuffer keeps the nearest point per pixel; nearest "
+        "samples, as the released code, so the artifacts survive in proportion); default: each row's recipe's rule",
+    )
+    p.add_argument(
+        "--curve-rows",
+        nargs="*",
+        choices=list(ROW),
+        default=None,
+        help="rows of the learning curve (default: the study's)",
+    )
     p.add_argument("--curve-seeds", type=int, nargs="*", default=[0, 1])
     p.add_argument("--curve-steps", type=int, default=1200)
     p.add_argument("--curve-every", type=int, default=100)
@@ -336,7 +549,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         args.curve_rows = list(study.curve_rows)
     outside = [n for n in args.curve_rows if n not in {r.name for r in study.rows}]
     if outside:
-        p.error(f"--curve-rows: {outside} are not rows of --study {args.study} ({', '.join(r.name for r in study.rows)})")
+        p.error(
+            f"--curve-rows: {outside} are not rows of --study {args.study} ({', '.join(r.name for r in study.rows)})"
+        )
     return args
 
 
@@ -358,9 +573,16 @@ def _run(args: argparse.Namespace) -> None:
 
         from kittiprep.stage_runner import worker_pool
 
-        pipeline.run([s.name for s in pipeline.stages if s.name not in runs and s.name != "table"], args.force,
-                     restart=args.restart)
-        pending = [n for n in runs if args.force or not pipeline.is_complete(next(s for s in pipeline.stages if s.name == n))[0]]
+        pipeline.run(
+            [s.name for s in pipeline.stages if s.name not in runs and s.name != "table"],
+            args.force,
+            restart=args.restart,
+        )
+        pending = [
+            n
+            for n in runs
+            if args.force or not pipeline.is_complete(next(s for s in pipeline.stages if s.name == n))[0]
+        ]
         with worker_pool(args.parallel) as pool:
             pool(delayed(_run_stage)(args, n) for n in pending)
         pipeline.run(["table"], args.force, restart=args.restart)

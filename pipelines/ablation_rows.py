@@ -82,10 +82,21 @@ CLAIMS = (
     Claim("not a claim: the released code's recipe beats the paper's", "annotated+lr (released)", "annotated+lr"),
 )
 DENSITY_CLAIMS = (
-    Claim("do artifacts hurt? raw LiDAR without the audit's artifacts beats raw LiDAR", "audited+lr (released)", "raw+lr (released)"),
-    Claim("is density what annotated maps add? annotated maps beat artifact-free raw LiDAR", "annotated+lr (released)",
-          "audited+lr (released)"),
-    Claim("does the filter help without annotations? filtered raw LiDAR beats raw LiDAR", "filtered+lr (released)", "raw+lr (released)"),
+    Claim(
+        "do artifacts hurt? raw LiDAR without the audit's artifacts beats raw LiDAR",
+        "audited+lr (released)",
+        "raw+lr (released)",
+    ),
+    Claim(
+        "is density what annotated maps add? annotated maps beat artifact-free raw LiDAR",
+        "annotated+lr (released)",
+        "audited+lr (released)",
+    ),
+    Claim(
+        "does the filter help without annotations? filtered raw LiDAR beats raw LiDAR",
+        "filtered+lr (released)",
+        "raw+lr (released)",
+    ),
 )
 CURVE_ROWS = ("annotated+lr", "unsupervised")
 
@@ -103,9 +114,13 @@ class Study:
         names = {r.name for r in self.rows}
         for c in self.claims:
             if {c.better, c.worse} - names:
-                raise ValueError(f"study {self.name!r}: claim {c.text!r} names rows outside the study: {sorted({c.better, c.worse} - names)}")
+                raise ValueError(
+                    f"study {self.name!r}: claim {c.text!r} names rows outside the study: {sorted({c.better, c.worse} - names)}"
+                )
         if set(self.curve_rows) - names:
-            raise ValueError(f"study {self.name!r}: curve rows outside the study: {sorted(set(self.curve_rows) - names)}")
+            raise ValueError(
+                f"study {self.name!r}: curve rows outside the study: {sorted(set(self.curve_rows) - names)}"
+            )
 
 
 STUDIES = {
@@ -122,11 +137,20 @@ def run_name(row: str, seed: int) -> str:
     return f"{row.replace(' (', '-').replace(')', '')}-seed{seed}"
 
 
-def train_options(row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET, target_resize: str | None = None) -> dict:
+def train_options(
+    row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET, target_resize: str | None = None
+) -> dict:
     """The ``semidepth.train.config.TrainConfig`` fields one run of ``row`` sets (paths and
     logging apart): the budget's (the ``ablation`` preset, or it with fields overridden), the
     row's mode, left-right term and recipe, ``steps`` and the seed, and the resize rule of
     its cache's targets (:meth:`Row.target_resize`); the same for the CPU pipeline and the
     GPU script."""
-    return budget.options() | dict(max_steps=steps, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe,
-                                   val_every=val_every, target_resize=row.target_resize(target_resize))
+    return budget.options() | dict(
+        max_steps=steps,
+        seed=seed,
+        mode=row.mode,
+        use_lr=row.use_lr,
+        recipe=row.recipe,
+        val_every=val_every,
+        target_resize=row.target_resize(target_resize),
+    )

@@ -91,7 +91,10 @@ class WelchResult(ClaimTest):
 
 def values(rows: Rows, name: str, region: str, metric: str) -> np.ndarray:
     """The per-seed values of one metric (the seeds where it exists)."""
-    return np.array([r[region][metric] for r in rows.get(name, []) if region in r and r[region].get(metric) is not None], dtype=np.float64)
+    return np.array(
+        [r[region][metric] for r in rows.get(name, []) if region in r and r[region].get(metric) is not None],
+        dtype=np.float64,
+    )
 
 
 def spread(v: np.ndarray) -> float:
@@ -117,8 +120,22 @@ def welch(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Wel
     improvement = sign * float(a.mean() - b.mean())
     pooled = math.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2)
     d = improvement / pooled if pooled > 0 else float("nan")
-    return WelchResult(claim, region, metric, improvement, low, high, sign * float(result.statistic), float(result.df), float(result.pvalue),
-                       better_mean=float(a.mean()), worse_mean=float(b.mean()), n_better=int(a.size), n_worse=int(b.size), d=d)
+    return WelchResult(
+        claim,
+        region,
+        metric,
+        improvement,
+        low,
+        high,
+        sign * float(result.statistic),
+        float(result.df),
+        float(result.pvalue),
+        better_mean=float(a.mean()),
+        worse_mean=float(b.mean()),
+        n_better=int(a.size),
+        n_worse=int(b.size),
+        d=d,
+    )
 
 
 @dataclass(frozen=True)
@@ -143,6 +160,7 @@ def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Pa
     """The seed-matched test of ``claim``: ``rows[name][i]`` is seed ``i``'s run in every row,
     so the per-seed differences are tested against zero (``scipy.stats.ttest_rel``). None with
     fewer than 2 seeds that both rows have the metric for."""
+
     def at(name: str) -> list[float | None]:
         return [r.get(region, {}).get(metric) for r in rows.get(name, [])]
 
@@ -151,21 +169,68 @@ def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Pa
         return None
     a, b = (np.array(v, dtype=np.float64) for v in zip(*pairs))
     diff = direction(metric) * (a - b)
-    if np.allclose(diff, diff[0], rtol=1e-9, atol=1e-12):  # every seed the same difference (to rounding): no spread to test against
-        return PairedResult(claim, region, metric, float(diff.mean()), float(diff.mean()), float(diff.mean()), float("nan"),
-                            float(len(pairs) - 1), float("nan"), pairs=len(pairs), r=float("nan"))
+    if np.allclose(
+        diff, diff[0], rtol=1e-9, atol=1e-12
+    ):  # every seed the same difference (to rounding): no spread to test against
+        return PairedResult(
+            claim,
+            region,
+            metric,
+            float(diff.mean()),
+            float(diff.mean()),
+            float(diff.mean()),
+            float("nan"),
+            float(len(pairs) - 1),
+            float("nan"),
+            pairs=len(pairs),
+            r=float("nan"),
+        )
     result = stats.ttest_rel(diff, np.zeros_like(diff))
     ci = result.confidence_interval(0.95)
     r = float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
-    return PairedResult(claim, region, metric, float(diff.mean()), float(ci.low), float(ci.high), float(result.statistic),
-                        float(result.df), float(result.pvalue), pairs=len(pairs), r=r)
+    return PairedResult(
+        claim,
+        region,
+        metric,
+        float(diff.mean()),
+        float(ci.low),
+        float(ci.high),
+        float(result.statistic),
+        float(result.df),
+        float(result.pvalue),
+        pairs=len(pairs),
+        r=r,
+    )
 
 
 def paired_table(results: list[PairedResult]) -> str:
     """Markdown: each claim in each region with its seed-matched test."""
-    columns = ("claim", "region", "seeds", "improvement [95% CI]", "r across seeds", "paired t (df)", "p", "BH q", "seed-matched reading")
-    return _tests_table(columns, results, lambda t, q: (
-        t.claim.text, t.region, str(t.pairs), _interval(t), _r(t.r), f"{t.t:.2f} ({t.df:.0f})", _p(t.p), _p(q), t.verdict))
+    columns = (
+        "claim",
+        "region",
+        "seeds",
+        "improvement [95% CI]",
+        "r across seeds",
+        "paired t (df)",
+        "p",
+        "BH q",
+        "seed-matched reading",
+    )
+    return _tests_table(
+        columns,
+        results,
+        lambda t, q: (
+            t.claim.text,
+            t.region,
+            str(t.pairs),
+            _interval(t),
+            _r(t.r),
+            f"{t.t:.2f} ({t.df:.0f})",
+            _p(t.p),
+            _p(q),
+            t.verdict,
+        ),
+    )
 
 
 def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=None) -> list[ClaimTest]:
@@ -190,10 +255,34 @@ def q_values(results: list[ClaimTest]) -> list[float]:
 
 def claims_table(results: list[WelchResult]) -> str:
     """Markdown: each claim in each region with its test and verdict."""
-    columns = ("claim", "region", "better row (mean)", "worse row (mean)", "improvement [95% CI]", "d", "Welch t (df)", "p", "BH q", "verdict")
-    return _tests_table(columns, results, lambda t, q: (
-        t.claim.text, t.region, f"{t.claim.better} {t.better_mean:.4f}", f"{t.claim.worse} {t.worse_mean:.4f}", _interval(t),
-        f"{t.d:+.2f}", f"{t.t:.2f} ({t.df:.1f})", _p(t.p), _p(q), f"**{t.verdict}**"))
+    columns = (
+        "claim",
+        "region",
+        "better row (mean)",
+        "worse row (mean)",
+        "improvement [95% CI]",
+        "d",
+        "Welch t (df)",
+        "p",
+        "BH q",
+        "verdict",
+    )
+    return _tests_table(
+        columns,
+        results,
+        lambda t, q: (
+            t.claim.text,
+            t.region,
+            f"{t.claim.better} {t.better_mean:.4f}",
+            f"{t.claim.worse} {t.worse_mean:.4f}",
+            _interval(t),
+            f"{t.d:+.2f}",
+            f"{t.t:.2f} ({t.df:.1f})",
+            _p(t.p),
+            _p(q),
+            f"**{t.verdict}**",
+        ),
+    )
 
 
 def _tests_table(columns: tuple[str, ...], results: list[ClaimTest], cells) -> str:
@@ -237,7 +326,13 @@ def per_seed_column(region: str, seed: int) -> str:
 def per_seed_table(rows: Rows, seeds: list[int], metric: str = "abs_rel") -> str:
     """Markdown: the metric of every run, per region and seed (columns :func:`per_seed_column`)."""
     cols = [(region, seed) for region, _ in REGIONS for seed in seeds]
-    head = "| row | " + " | ".join(per_seed_column(region, seed) for region, seed in cols) + " |\n|---|" + "---|" * len(cols) + "\n"
+    head = (
+        "| row | "
+        + " | ".join(per_seed_column(region, seed) for region, seed in cols)
+        + " |\n|---|"
+        + "---|" * len(cols)
+        + "\n"
+    )
     body = ""
     for name, runs in rows.items():
         cells = []

@@ -30,9 +30,21 @@ from kittiprep.io.layout import META_NAME, SynthRoot
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
 from pipelines.steps import (
-    SynthDrive, audit_drives, audit_report, build_cache, cache_files, drive_dir, evaluate_run, flags_folder,
-    project_drives, projected_folder,
-    sweep_timestamps, synth_drives, train_params, train_run, write_split,
+    SynthDrive,
+    audit_drives,
+    audit_report,
+    build_cache,
+    cache_files,
+    drive_dir,
+    evaluate_run,
+    flags_folder,
+    project_drives,
+    projected_folder,
+    sweep_timestamps,
+    synth_drives,
+    train_params,
+    train_run,
+    write_split,
 )
 from semidepth.train.logging import METRICS_NAME
 from semidepth.train.presets import DEMO, Preset, PresetOption, add_preset_options, overridden
@@ -58,8 +70,9 @@ def train_options(training: Preset, val_cache: Path, seed: int = 0, threads: int
     return training.options() | dict(val_cache=val_cache, seed=seed, threads=threads)
 
 
-def build(work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN,
-          test_drive: SynthDrive = TEST) -> Pipeline:
+def build(
+    work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN, test_drive: SynthDrive = TEST
+) -> Pipeline:
     """The demo's stages: the training drives and the held-out drive, trained as ``training``
     (:data:`semidepth.train.presets.DEMO`, or it with fields overridden) says."""
     height, width = training["height"], training["width"]
@@ -88,48 +101,122 @@ def build(work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDriv
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
         rows.update({f"{k}, post-processed": v for k, v in pp["mean"].items()})
         sections = [
-            ("What ran", rep.training_section(config, " and ".join(names), sum(d.frames for d in train_drives), test_drive.name, test_drive.frames,
-                                              run_dir / METRICS_NAME)),
-            ("Result", rep.target_line(dense, TARGET_ABS_REL) + f" With Monodepth's post-processing (`--post-process`; not the "
-                       f"paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}."),
-            ("Learning", "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
-                         f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
-                         "and the final evaluation against its dense truth (full resolution, whole image).\n\n"
-                         f"![learning curves]({curves.name})\n\n" + rep.validation_table(run_dir / METRICS_NAME)),
-            ("Held-out frames", "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
-                                "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
-                                f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})"),
-            ("Evaluation on the held-out drive", f"{MAX_DEPTH_M:g} m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
-             "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
-             "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in).\n\n"
-             + rep.metrics_table(rows)),
-            ("Occlusion audit of the training drives", "\n\n".join(f"{n}:\n\n" + rep.audit_section(flags_folder(audit, n)) for n in names)),
+            (
+                "What ran",
+                rep.training_section(
+                    config,
+                    " and ".join(names),
+                    sum(d.frames for d in train_drives),
+                    test_drive.name,
+                    test_drive.frames,
+                    run_dir / METRICS_NAME,
+                ),
+            ),
+            (
+                "Result",
+                rep.target_line(dense, TARGET_ABS_REL)
+                + f" With Monodepth's post-processing (`--post-process`; not the "
+                f"paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}.",
+            ),
+            (
+                "Learning",
+                "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
+                f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
+                "and the final evaluation against its dense truth (full resolution, whole image).\n\n"
+                f"![learning curves]({curves.name})\n\n" + rep.validation_table(run_dir / METRICS_NAME),
+            ),
+            (
+                "Held-out frames",
+                "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
+                "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
+                f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})",
+            ),
+            (
+                "Evaluation on the held-out drive",
+                f"{MAX_DEPTH_M:g} m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
+                "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
+                "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in).\n\n"
+                + rep.metrics_table(rows),
+            ),
+            (
+                "Occlusion audit of the training drives",
+                "\n\n".join(f"{n}:\n\n" + rep.audit_section(flags_folder(audit, n)) for n in names),
+            ),
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
     stages = [
-        Stage("synth", lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=GRAY_CAMERAS),
-              tuple(sweep_timestamps(d) for d in [*trained, drive_dir(synth, test_drive)]),
-              params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": GRAY_CAMERAS},
-              clear=(synth,)),
-        Stage("project", lambda: project_drives(trained, proj, jobs),
-              tuple(projected_folder(proj, n) / META_NAME for n in names), after=("synth",), clear=(proj,)),
-        Stage("audit", lambda: audit_drives(trained, annotated, proj, audit, jobs), tuple(audit_report(audit, n) for n in names), after=("project",),
-              inputs=tuple(projected_folder(proj, n) for n in names), clear=(audit,)),
-        Stage("cache", lambda: build_cache(raw, annotated, names, cache / "train.h5", "audited", height, width, jobs,
-                                           projected=proj, audits=audit, target_resize=target_resize),
-              (cache / "train.h5",), after=("audit",), inputs=tuple(f(root, n) for n in names for f, root in ((projected_folder, proj), (flags_folder, audit))),
-              params={"height": height, "width": width, "source": "audited", "target_resize": target_resize},
-              clear=cache_files(cache / "train.h5")),
-        Stage("cache-val", lambda: build_cache(raw, annotated, [test_drive.name], cache / "val.h5", "annotated", height, width, jobs),
-              (cache / "val.h5",), after=("synth",), params={"height": height, "width": width, "source": "annotated"},
-              clear=cache_files(cache / "val.h5")),
-        Stage("train", lambda: train_run(cache / "train.h5", run_dir, **train_opts), (run_dir / MODEL_NAME,), after=("cache", "cache-val"),
-              params=train_params(train_opts), clear=(run_dir,)),
-        Stage("evaluate", lambda: (write_split(split, [test_drive.name], {test_drive.name: test_drive.frames}),
-                                   evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics, height, width),
-                                   evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics_pp, height, width, post_process=True)),
-              (metrics, metrics_pp), after=("train",)),
+        Stage(
+            "synth",
+            lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=GRAY_CAMERAS),
+            tuple(sweep_timestamps(d) for d in [*trained, drive_dir(synth, test_drive)]),
+            params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": GRAY_CAMERAS},
+            clear=(synth,),
+        ),
+        Stage(
+            "project",
+            lambda: project_drives(trained, proj, jobs),
+            tuple(projected_folder(proj, n) / META_NAME for n in names),
+            after=("synth",),
+            clear=(proj,),
+        ),
+        Stage(
+            "audit",
+            lambda: audit_drives(trained, annotated, proj, audit, jobs),
+            tuple(audit_report(audit, n) for n in names),
+            after=("project",),
+            inputs=tuple(projected_folder(proj, n) for n in names),
+            clear=(audit,),
+        ),
+        Stage(
+            "cache",
+            lambda: build_cache(
+                raw,
+                annotated,
+                names,
+                cache / "train.h5",
+                "audited",
+                height,
+                width,
+                jobs,
+                projected=proj,
+                audits=audit,
+                target_resize=target_resize,
+            ),
+            (cache / "train.h5",),
+            after=("audit",),
+            inputs=tuple(f(root, n) for n in names for f, root in ((projected_folder, proj), (flags_folder, audit))),
+            params={"height": height, "width": width, "source": "audited", "target_resize": target_resize},
+            clear=cache_files(cache / "train.h5"),
+        ),
+        Stage(
+            "cache-val",
+            lambda: build_cache(raw, annotated, [test_drive.name], cache / "val.h5", "annotated", height, width, jobs),
+            (cache / "val.h5",),
+            after=("synth",),
+            params={"height": height, "width": width, "source": "annotated"},
+            clear=cache_files(cache / "val.h5"),
+        ),
+        Stage(
+            "train",
+            lambda: train_run(cache / "train.h5", run_dir, **train_opts),
+            (run_dir / MODEL_NAME,),
+            after=("cache", "cache-val"),
+            params=train_params(train_opts),
+            clear=(run_dir,),
+        ),
+        Stage(
+            "evaluate",
+            lambda: (
+                write_split(split, [test_drive.name], {test_drive.name: test_drive.frames}),
+                evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics, height, width),
+                evaluate_run(
+                    run_dir / MODEL_NAME, raw, annotated, split, truth, metrics_pp, height, width, post_process=True
+                ),
+            ),
+            (metrics, metrics_pp),
+            after=("train",),
+        ),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate")),
     ]
     return Pipeline(work, stages)
@@ -142,14 +229,21 @@ _OPTIONS = (
     PresetOption("--width", "width", int, "training width"),
     PresetOption("--batch", "batch_size", int, "stereo pairs per step"),
     PresetOption("--recipe", "recipe", str, "loss recipe, paper or released"),
-    PresetOption("--lidar-weight", "lidar_weight", float, "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)"),
+    PresetOption(
+        "--lidar-weight",
+        "lidar_weight",
+        float,
+        "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)",
+    ),
     PresetOption("--lr", "lr", float, "initial learning rate"),
     PresetOption("--val-every", "val_every", int, "held-out validation period in steps"),
 )
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
     add_preset_options(p, DEMO, _OPTIONS)
     p.add_argument("--jobs", type=int, default=2)

@@ -48,9 +48,19 @@ from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines.stages import RERUN_RULE, Pipeline, Stage, add_run_options, pipeline_lock
 from pipelines.steps import (
-    audit_drives, audit_report, build_cache, cache_files, evaluate_depth_file, evaluate_run, flags_folder,
+    audit_drives,
+    audit_report,
+    build_cache,
+    cache_files,
+    evaluate_depth_file,
+    evaluate_run,
+    flags_folder,
     image_blind_baseline,
-    merged_root, project_drives, projected_folder, train_params, train_run,
+    merged_root,
+    project_drives,
+    projected_folder,
+    train_params,
+    train_run,
 )
 from semidepth.evaluation.evaluate import PAPER_TABLE1
 from semidepth.evaluation.protocols import PROTOCOLS
@@ -63,8 +73,10 @@ HELDOUT_PICTURES = 3
 # The report's two tables, each a protocol `semidepth evaluate --protocol NAME` scores the same way.
 REPORT_PROTOCOLS = ("semidepth", "eigen")
 PAPER_PROTOCOL = "semidepth"  # the protocol of the paper's Table 1, printed beside its table
-TRUTH_WORDS = {"semidepth": "the annotated maps (protocol semidepth)",
-               "eigen": "raw LiDAR (protocol eigen: monodepth2's export_gt_depth.py truth)"}
+TRUTH_WORDS = {
+    "semidepth": "the annotated maps (protocol semidepth)",
+    "eigen": "raw LiDAR (protocol eigen: monodepth2's export_gt_depth.py truth)",
+}
 
 
 def _train_drives(raw: Path, split: Path) -> list[Path]:
@@ -93,19 +105,30 @@ def split_name(path: Path) -> str:
 
 # The training options: each overrides one field of the preset (--preset, paper by default).
 _TRAIN_OPTIONS = (
-    PresetOption("--encoder", "encoder", str, "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"),
+    PresetOption(
+        "--encoder", "encoder", str, "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"
+    ),
     PresetOption("--height", "height", int, "cache and network height (a multiple of 64)"),
     PresetOption("--width", "width", int, "cache and network width (a multiple of 64)"),
     PresetOption("--epochs", "epochs", int, "passes over the training split (none with --steps alone)"),
     PresetOption("--steps", "max_steps", int, "the run's length in steps (alone: no epoch bound)"),
     PresetOption("--batch-size", "batch_size", int, "stereo pairs per step"),
     PresetOption("--recipe", "recipe", str, "loss recipe, paper or released"),
-    PresetOption("--lidar-weight", "lidar_weight", float,
-                 "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)"),
+    PresetOption(
+        "--lidar-weight",
+        "lidar_weight",
+        float,
+        "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)",
+    ),
     PresetOption("--lr", "lr", float, "initial learning rate"),
     PresetOption("--seed", "seed", int, "seeds the weights, the data order and the augmentation"),
-    PresetOption("--workers", "workers", int, "DataLoader workers (default: chosen for the device: none on a CPU, the free cores less "
-                                              f"one, up to {MAX_AUTO_WORKERS}, with CUDA)"),
+    PresetOption(
+        "--workers",
+        "workers",
+        int,
+        "DataLoader workers (default: chosen for the device: none on a CPU, the free cores less "
+        f"one, up to {MAX_AUTO_WORKERS}, with CUDA)",
+    ),
     PresetOption("--threads", "threads", int, "intra-op CPU threads of training (default: torch's)"),
 )
 
@@ -131,8 +154,9 @@ def _stages_needed(source: str) -> tuple[str, ...]:
     return ("project", *(("audit-occlusions",) if TargetSource(source).audited else ()), *cache_stages(source))
 
 
-def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None,
-                 batch_size: int) -> dict[str, int]:
+def check_frames(
+    raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None, batch_size: int
+) -> dict[str, int]:
     """Count the frames each stage can use (``kittiprep inspect``'s count) before any stage runs.
 
     Returns:
@@ -148,12 +172,18 @@ def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path
     from kittiprep.io.splits import read_split
     from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
 
-    train_frames, test_frames = list(read_split(train_split).frames), list(read_split(test_split).frames)  # the cheap checks first
+    train_frames, test_frames = (
+        list(read_split(train_split).frames),
+        list(read_split(test_split).frames),
+    )  # the cheap checks first
     inv = scan_root(raw, annotated)
     if deskew is False:  # frames without an OXTS packet are projected as they are
         inv = replace(inv, drives={k: replace(f, oxts=None) for k, f in inv.drives.items()})
     counts = {}
-    for split, frames, stages in ((train_split, train_frames, _stages_needed(source)), (test_split, test_frames, ("evaluate",))):
+    for split, frames, stages in (
+        (train_split, train_frames, _stages_needed(source)),
+        (test_split, test_frames, ("evaluate",)),
+    ):
         for use in (u for u in stage_use(inv, frames) if u.stage in stages):
             counts[use.stage] = use.usable
             if use.usable == 0:
@@ -162,8 +192,10 @@ def check_frames(raw: Path, annotated: Path, train_split: Path, test_split: Path
                 raise ValueError(f"{split}: {use.stage} can use none of its {len(frames)} frames (not: {why}{hint})")
     cached = cache_frames(inv, train_frames, source)
     if cached < batch_size:
-        raise ValueError(f"{train_split}: the training cache would hold {cached} samples, fewer than one batch of {batch_size} "
-                         f"(give a smaller --batch-size)")
+        raise ValueError(
+            f"{train_split}: the training cache would hold {cached} samples, fewer than one batch of {batch_size} "
+            f"(give a smaller --batch-size)"
+        )
     return counts
 
 
@@ -171,8 +203,10 @@ def input_roots(args: argparse.Namespace) -> tuple[Path, Path]:
     """The raw and annotated roots the stages read: the one given, or a view of the several given
     (:func:`pipelines.steps.merged_root`, under ``<out>/inputs``)."""
     work = args.out.resolve()
-    return (merged_root([r.resolve() for r in args.raw], work / "inputs" / "raw"),
-            merged_root([r.resolve() for r in args.annotated], work / "inputs" / "annotated"))
+    return (
+        merged_root([r.resolve() for r in args.raw], work / "inputs" / "raw"),
+        merged_root([r.resolve() for r in args.annotated], work / "inputs" / "annotated"),
+    )
 
 
 def build(args: argparse.Namespace) -> Pipeline:
@@ -204,57 +238,116 @@ def build(args: argparse.Namespace) -> Pipeline:
 
             with backend, worker_pool(args.jobs) as pool:
                 pool(delayed(fn)(d) for d in chosen)
+
         return run
 
     def cache_run():
         src = TargetSource(args.source)
         projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
-        build_cache(raw, annotated, [d.name for d in drives], cache, args.source, height, width,
-                    args.jobs if args.jobs > 0 else 0,
-                    split=args.train_split, projected=proj if projected else None, audits=audit if src.audited else None,
-                    target_resize=target_resize, projection=projection)
+        build_cache(
+            raw,
+            annotated,
+            [d.name for d in drives],
+            cache,
+            args.source,
+            height,
+            width,
+            args.jobs if args.jobs > 0 else 0,
+            split=args.train_split,
+            projected=proj if projected else None,
+            audits=audit if src.audited else None,
+            target_resize=target_resize,
+            projection=projection,
+        )
 
     def evaluate():
         for name in REPORT_PROTOCOLS:
-            evaluate_run(run_dir / MODEL_NAME, raw, annotated, args.test_split, truth, metrics_path(work, name),
-                         height, width,
-                         protocol=PROTOCOLS[name])
+            evaluate_run(
+                run_dir / MODEL_NAME,
+                raw,
+                annotated,
+                args.test_split,
+                truth,
+                metrics_path(work, name),
+                height,
+                width,
+                protocol=PROTOCOLS[name],
+            )
 
     def baseline():
         image_blind_baseline(proj, args.train_split, blind)
         for name in REPORT_PROTOCOLS:
-            evaluate_depth_file(blind, raw, annotated, args.test_split, metrics_path(work, name, "image_blind"),
-                                PROTOCOLS[name])
+            evaluate_depth_file(
+                blind, raw, annotated, args.test_split, metrics_path(work, name, "image_blind"), PROTOCOLS[name]
+            )
 
     def report():
-        write_kitti_report(work, (raw, annotated), (args.train_split, args.test_split), args.source, args.deskew,
-                           {d.name: audit_report(audit, d.name) for d in audited})
+        write_kitti_report(
+            work,
+            (raw, annotated),
+            (args.train_split, args.test_split),
+            args.source,
+            args.deskew,
+            {d.name: audit_report(audit, d.name) for d in audited},
+        )
 
     deskew = {"deskew": args.deskew}
     stages = [
-        Stage("project", per_drive(lambda d: project_drives([d], proj, 1, projection), drives),
-              tuple(projected_folder(proj, d.name) / META_NAME for d in drives), inputs=raw_roots, params=deskew,
-              clear=(proj,)),
-        Stage("audit", per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1, projection), audited),
-              tuple(audit_report(audit, d.name) for d in audited), after=("project",),
-              inputs=(*annotated_roots, *(projected_folder(proj, d.name) for d in audited)), params=deskew,
-              clear=(audit,)),
-        Stage("cache", cache_run, (cache,), after=("audit",),
-              inputs=(*annotated_roots, args.train_split, *(projected_folder(proj, d.name) for d in drives),
-                      *(flags_folder(audit, d.name) for d in audited)),
-              params={"source": args.source, "height": height, "width": width, "target_resize": target_resize,
-                      **deskew},
-              clear=cache_files(cache)),
-        Stage("train", lambda: train_run(cache, run_dir, **opts), (run_dir / MODEL_NAME,), after=("cache",),
-              params=train_params(opts),
-              clear=(run_dir,)),
-        Stage("evaluate", evaluate, tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS), after=("train",),
-              inputs=(args.test_split,),
-              params={"truth": str(truth) if truth else None, "protocols": list(REPORT_PROTOCOLS)}),
-        Stage("baseline", baseline, (blind, *(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)),
-              after=("project",),
-              inputs=(args.train_split, args.test_split, *(projected_folder(proj, d.name) for d in drives)),
-              params={"protocols": list(REPORT_PROTOCOLS)}),
+        Stage(
+            "project",
+            per_drive(lambda d: project_drives([d], proj, 1, projection), drives),
+            tuple(projected_folder(proj, d.name) / META_NAME for d in drives),
+            inputs=raw_roots,
+            params=deskew,
+            clear=(proj,),
+        ),
+        Stage(
+            "audit",
+            per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1, projection), audited),
+            tuple(audit_report(audit, d.name) for d in audited),
+            after=("project",),
+            inputs=(*annotated_roots, *(projected_folder(proj, d.name) for d in audited)),
+            params=deskew,
+            clear=(audit,),
+        ),
+        Stage(
+            "cache",
+            cache_run,
+            (cache,),
+            after=("audit",),
+            inputs=(
+                *annotated_roots,
+                args.train_split,
+                *(projected_folder(proj, d.name) for d in drives),
+                *(flags_folder(audit, d.name) for d in audited),
+            ),
+            params={"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew},
+            clear=cache_files(cache),
+        ),
+        Stage(
+            "train",
+            lambda: train_run(cache, run_dir, **opts),
+            (run_dir / MODEL_NAME,),
+            after=("cache",),
+            params=train_params(opts),
+            clear=(run_dir,),
+        ),
+        Stage(
+            "evaluate",
+            evaluate,
+            tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS),
+            after=("train",),
+            inputs=(args.test_split,),
+            params={"truth": str(truth) if truth else None, "protocols": list(REPORT_PROTOCOLS)},
+        ),
+        Stage(
+            "baseline",
+            baseline,
+            (blind, *(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)),
+            after=("project",),
+            inputs=(args.train_split, args.test_split, *(projected_folder(proj, d.name) for d in drives)),
+            params={"protocols": list(REPORT_PROTOCOLS)},
+        ),
         Stage("report", report, (work / "report.md",), after=("evaluate", "baseline", "audit")),
     ]
     return Pipeline(work, stages)
@@ -264,11 +357,16 @@ def _protocol(m: dict) -> str:
     p = m["protocol"]
     low, high = p["depth_range_m"]
     scored = "every pixel with truth" if p.get("truth_range") == "positive" else f"truth within {low:g}-{high:g} m"
-    named = f"Protocol `{p['name']}` ({p['whose']}). " if "name" in p else ""  # metrics written before protocols had names
-    return (f"{named}Truth: {p['what']}; {p['crop']} crop, {scored}, "
-            f"each image at its own size, scaling `{p['scaling']}`. "
-            f"{m['images']} images scored" + (f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else "")
-            + ".")
+    named = (
+        f"Protocol `{p['name']}` ({p['whose']}). " if "name" in p else ""
+    )  # metrics written before protocols had names
+    return (
+        f"{named}Truth: {p['what']}; {p['crop']} crop, {scored}, "
+        f"each image at its own size, scaling `{p['scaling']}`. "
+        f"{m['images']} images scored"
+        + (f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else "")
+        + "."
+    )
 
 
 def _plural(n: int, word: str) -> str:
@@ -283,9 +381,14 @@ def run_length(config: dict) -> str:
     return _plural(steps, "step") if steps else _plural(epochs, "epoch")
 
 
-def write_kitti_report(work: Path, roots: tuple[Path, Path], splits: tuple[Path, Path], source: str,
-                       deskew: bool | None,
-                       audits: dict[str, Path]) -> Path:
+def write_kitti_report(
+    work: Path,
+    roots: tuple[Path, Path],
+    splits: tuple[Path, Path],
+    source: str,
+    deskew: bool | None,
+    audits: dict[str, Path],
+) -> Path:
     """``work/report.md`` of a finished run: what ran, the result against the image-blind baseline on
     both protocols, the learning curves, held-out frames at their own size, the tables, the audit.
     ``roots``: the raw and annotated roots; ``splits``: the training and test splits."""
@@ -299,17 +402,26 @@ def write_kitti_report(work: Path, roots: tuple[Path, Path], splits: tuple[Path,
     net = {k: json.loads(metrics_path(work, k).read_text()) for k in REPORT_PROTOCOLS}
     blind = {k: json.loads(metrics_path(work, k, "image_blind").read_text()) for k in REPORT_PROTOCOLS}
     train, test = read_split(train_split), read_split(test_split)
-    lines = {k: rep.baseline_line(net[k]["mean"]["sparse"]["abs_rel"], blind[k]["mean"]["sparse"]["abs_rel"],
-                                  TRUTH_WORDS[k])
-             for k in REPORT_PROTOCOLS}
-    curves = rep.learning_curves(run_dir / METRICS_NAME, work / "learning.png",
-                                 final=net[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
-                                 target=blind[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
-                                 final_label="evaluation vs annotated maps",
-                                 target_label="image-blind baseline")
+    lines = {
+        k: rep.baseline_line(net[k]["mean"]["sparse"]["abs_rel"], blind[k]["mean"]["sparse"]["abs_rel"], TRUTH_WORDS[k])
+        for k in REPORT_PROTOCOLS
+    }
+    curves = rep.learning_curves(
+        run_dir / METRICS_NAME,
+        work / "learning.png",
+        final=net[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
+        target=blind[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
+        final_label="evaluation vs annotated maps",
+        target_label="image-blind baseline",
+    )
     items, _ = items_from_split(raw, annotated, test_split)
-    pictures = rep.heldout_pictures(run_dir / MODEL_NAME, [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)],
-                                    work, config["height"], config["width"])
+    pictures = rep.heldout_pictures(
+        run_dir / MODEL_NAME,
+        [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)],
+        work,
+        config["height"],
+        config["width"],
+    )
     tname, ename = split_name(train_split), split_name(test_split)
 
     def table(name: str) -> str:
@@ -317,35 +429,56 @@ def write_kitti_report(work: Path, roots: tuple[Path, Path], splits: tuple[Path,
         rows[f"image-blind baseline ({blind[name]['images']} images)"] = blind[name]["mean"]["sparse"]
         paper = name == PAPER_PROTOCOL
         table = rep.metrics_table(rows, paper=PAPER_TABLE1 if paper else None)
-        return (_protocol(net[name]) + "\n\n" + table + "\n" + lines[name]
-                + (" `paper`: the SemiDepth paper's Table 1 on the Eigen test frames (not these frames unless the split is theirs)."
-                   if paper else ""))
+        return (
+            _protocol(net[name])
+            + "\n\n"
+            + table
+            + "\n"
+            + lines[name]
+            + (
+                " `paper`: the SemiDepth paper's Table 1 on the Eigen test frames (not these frames unless the split is theirs)."
+                if paper
+                else ""
+            )
+        )
 
     train_drives = {(f.date, f.drive) for f in train.frames}
     compensation = "where OXTS exists" if deskew is None else ("on" if deskew else "off")
     protocols = " and ".join(f"`{k}`" for k in REPORT_PROTOCOLS)
-    ran = "\n".join([
-        f"- Training: `{tname}` ({_plural(len(train.frames), 'frame')} of {_plural(len(train_drives), 'drive')}), "
-        f"targets `{source}`, motion compensation {compensation}.",
-        f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
-        f"{run_length(config)}, recipe `{config['recipe']}`, learning rate {config['lr']:g}, seed {config['seed']}.",
-        f"- Test: `{ename}` ({_plural(len(test.frames), 'frame')}), scored on protocols {protocols} "
-        f"(as `semidepth evaluate --protocol` scores them); the image-blind baseline is the per-pixel "
-        f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
-        f"scored like the network.",
-    ])
+    ran = "\n".join(
+        [
+            f"- Training: `{tname}` ({_plural(len(train.frames), 'frame')} of {_plural(len(train_drives), 'drive')}), "
+            f"targets `{source}`, motion compensation {compensation}.",
+            f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
+            f"{run_length(config)}, recipe `{config['recipe']}`, learning rate {config['lr']:g}, seed {config['seed']}.",
+            f"- Test: `{ename}` ({_plural(len(test.frames), 'frame')}), scored on protocols {protocols} "
+            f"(as `semidepth evaluate --protocol` scores them); the image-blind baseline is the per-pixel "
+            f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
+            f"scored like the network.",
+        ]
+    )
     sections = [
         ("What ran", ran),
         ("Result", "\n\n".join(lines.values())),
-        ("Learning", f"The total training loss per step; right: the final evaluation against the annotated maps of `{ename}` "
-                     f"and the image-blind baseline's.\n\n![learning curves]({curves.name})"),
-        (f"Held-out frames of {ename}", "Each at its own size: the input, the predicted depth, the annotated truth's points (both as "
-                                        "inverse depth on one scale, near = bright) and the relative error at those points.\n\n"
-                                        + "\n\n".join(f"![{p.stem}]({p.name})" for p, _ in pictures)),
+        (
+            "Learning",
+            f"The total training loss per step; right: the final evaluation against the annotated maps of `{ename}` "
+            f"and the image-blind baseline's.\n\n![learning curves]({curves.name})",
+        ),
+        (
+            f"Held-out frames of {ename}",
+            "Each at its own size: the input, the predicted depth, the annotated truth's points (both as "
+            "inverse depth on one scale, near = bright) and the relative error at those points.\n\n"
+            + "\n\n".join(f"![{p.stem}]({p.name})" for p, _ in pictures),
+        ),
         *((f"Evaluation on {ename} against {TRUTH_WORDS[k]}", table(k)) for k in REPORT_PROTOCOLS),
-        ("Occlusion audit of the training drives (Table 1's raw LiDAR row)",
-         "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n" + rep.audit_table(audits)
-         if audits else f"None of the training drives of `{tname}` has annotated maps under {annotated.name}/: the audit runs only where they exist."),
+        (
+            "Occlusion audit of the training drives (Table 1's raw LiDAR row)",
+            "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n"
+            + rep.audit_table(audits)
+            if audits
+            else f"None of the training drives of `{tname}` has annotated maps under {annotated.name}/: the audit runs only where they exist.",
+        ),
     ]
     out = work / "report.md"
     rep.write_report(out, f"SemiDepth on KITTI: trained on {tname}, tested on {ename}", sections)
@@ -355,26 +488,56 @@ def write_kitti_report(work: Path, roots: tuple[Path, Path], splits: tuple[Path,
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The pipeline's options (the training options checked against the preset: ValueError)."""
     about = __doc__.format(eigen_zhou=eigen_zhou_size(), rule=textwrap.fill(RERUN_RULE, 92))
-    p = argparse.ArgumentParser(prog="python -m pipelines kitti", description=about,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--raw", type=Path, nargs="+", required=True,
-                   help="KITTI raw roots (<date>/<drive>_sync), one or several")
-    p.add_argument("--annotated", type=Path, nargs="+", required=True,
-                   help="data_depth_annotated roots, one or several")
+    p = argparse.ArgumentParser(
+        prog="python -m pipelines kitti", description=about, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--raw", type=Path, nargs="+", required=True, help="KITTI raw roots (<date>/<drive>_sync), one or several"
+    )
+    p.add_argument(
+        "--annotated", type=Path, nargs="+", required=True, help="data_depth_annotated roots, one or several"
+    )
     p.add_argument("--train-split", type=Path, required=True, help="e.g. splits/eigen_zhou/train_files.txt")
-    p.add_argument("--test-split", type=Path, required=True, help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
+    p.add_argument(
+        "--test-split",
+        type=Path,
+        required=True,
+        help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/kitti"))
-    p.add_argument("--source", choices=SOURCES, default=CacheConfig.source,
-                   help=f"training targets (default {CacheConfig.source}, the paper's); raw and audited read project's maps, audited the audit's flags")
+    p.add_argument(
+        "--source",
+        choices=SOURCES,
+        default=CacheConfig.source,
+        help=f"training targets (default {CacheConfig.source}, the paper's); raw and audited read project's maps, audited the audit's flags",
+    )
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--deskew", dest="deskew", action="store_true", default=None,
-                   help="motion-compensate the scans in project, audit and cache (default: where OXTS exists)")
-    g.add_argument("--no-deskew", dest="deskew", action="store_false", help="project the scans as they are (keeps frames without an OXTS packet)")
-    p.add_argument("--preset", choices=list(PRESETS), default=PAPER.name,
-                   help=f"the training preset the options below override (default {PAPER.name}; "
-                        "real-small: a CPU-sized run)")
+    g.add_argument(
+        "--deskew",
+        dest="deskew",
+        action="store_true",
+        default=None,
+        help="motion-compensate the scans in project, audit and cache (default: where OXTS exists)",
+    )
+    g.add_argument(
+        "--no-deskew",
+        dest="deskew",
+        action="store_false",
+        help="project the scans as they are (keeps frames without an OXTS packet)",
+    )
+    p.add_argument(
+        "--preset",
+        choices=list(PRESETS),
+        default=PAPER.name,
+        help=f"the training preset the options below override (default {PAPER.name}; real-small: a CPU-sized run)",
+    )
     add_preset_options(p, PAPER, _TRAIN_OPTIONS)
-    p.add_argument("--truth", type=Path, default=None, help="dense truth root (a synthetic mirror's truth/): also scored where present")
+    p.add_argument(
+        "--truth",
+        type=Path,
+        default=None,
+        help="dense truth root (a synthetic mirror's truth/): also scored where present",
+    )
     p.add_argument("--jobs", type=int, default=-1, help="parallel drives (joblib)")
     p.add_argument("--dask", default=None, help="Dask scheduler address for the per-drive stages")
     add_run_options(p)

@@ -18,14 +18,18 @@ import numpy as np
 from kitbase.atomic import write_text_atomic
 from kitbase.metrics import METRIC_NAMES
 from kitbase.protocol import MAX_DEPTH_M, MIN_DEPTH_M
-from semidepth.evaluation.pictures import coloured as _coloured, inverse as _inverse, label as _label
+from semidepth.evaluation.pictures import coloured as _coloured
+from semidepth.evaluation.pictures import inverse as _inverse
+from semidepth.evaluation.pictures import label as _label
 
 
 def metrics_table(rows: dict[str, dict], paper: dict | None = None) -> str:
     """Markdown table in the paper's column order."""
     head = "| | " + " | ".join(METRIC_NAMES) + " |\n|---|" + "---|" * len(METRIC_NAMES) + "\n"
-    body = "".join(f"| {label} | " + " | ".join(f"{m[k]:.4f}" if m.get(k) is not None else "n/a" for k in METRIC_NAMES) + " |\n"
-                   for label, m in rows.items())
+    body = "".join(
+        f"| {label} | " + " | ".join(f"{m[k]:.4f}" if m.get(k) is not None else "n/a" for k in METRIC_NAMES) + " |\n"
+        for label, m in rows.items()
+    )
     if paper:
         body += "| paper | " + " | ".join(f"{paper[k]:.3f}" for k in METRIC_NAMES) + " |\n"
     return head + body
@@ -43,9 +47,18 @@ def audit_section(report_dir: Path) -> str:
     summary = (report_dir / AUDIT_SUMMARY).read_text()
     doc = json.loads((report_dir / AUDIT_REPORT).read_text())
     overlays = sorted((report_dir / AUDIT_FIGURES).glob(audit_overlay("*", 2)))
-    lines = ["Raw LiDAR against the annotated maps (`kittiprep audit-occlusions`):", "", "```", summary.rstrip(), "```", ""]
+    lines = [
+        "Raw LiDAR against the annotated maps (`kittiprep audit-occlusions`):",
+        "",
+        "```",
+        summary.rstrip(),
+        "```",
+        "",
+    ]
     if overlays:
-        lines.append(f"![LiDAR overlay with occlusion artifacts (magenta)]({overlays[0].relative_to(report_dir.parent.parent)})")
+        lines.append(
+            f"![LiDAR overlay with occlusion artifacts (magenta)]({overlays[0].relative_to(report_dir.parent.parent)})"
+        )
     plot = report_dir / AUDIT_FIGURES / AUDIT_DISTANCE_FIGURE
     if plot.exists():
         lines.append(f"![artifacts by distance]({plot.relative_to(report_dir.parent.parent)})")
@@ -53,7 +66,9 @@ def audit_section(report_dir: Path) -> str:
     return "\n".join(lines)
 
 
-def _heldout_frame(net, image: Path, truth_path: Path, max_depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+def _heldout_frame(
+    net, image: Path, truth_path: Path, max_depth: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """One held-out frame: ``(rgb, truth, predicted depth, truth's valid pixels, top)`` at the image's
     own size; ``top``: the 95th percentile of the truth's inverse depth (the colour scale's top)."""
     from kittiprep.io.images import read_depth_png, read_rgb
@@ -67,8 +82,15 @@ def _heldout_frame(net, image: Path, truth_path: Path, max_depth: float) -> tupl
     return rgb, truth, pred, valid, top
 
 
-def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int,
-                   max_depth: float = MAX_DEPTH_M, error_max: float = 0.5) -> tuple[Path, list[float]]:
+def heldout_figure(
+    model: Path,
+    frames: list[tuple[str, Path, Path]],
+    out: Path,
+    height: int,
+    width: int,
+    max_depth: float = MAX_DEPTH_M,
+    error_max: float = 0.5,
+) -> tuple[Path, list[float]]:
     """Held-out frames side by side: input | predicted depth | dense truth | error map.
 
     Depth is drawn as inverse depth (near = bright, magma), prediction and truth of a row on
@@ -91,8 +113,8 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from semidepth.evaluation.inference import load_inference_model
     from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
+    from semidepth.evaluation.inference import load_inference_model
 
     net = load_inference_model(model, height, width)
     settings = EvalSettings(crop="none", max_depth=max_depth)
@@ -104,17 +126,35 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
         errors.append(abs_rel)
         rel = np.ma.masked_where(~valid, np.abs(pred - truth) / np.maximum(truth, 1e-6))
         cmap = plt.get_cmap("inferno").with_extremes(bad="0.6")
-        panels = [(rgb, {}), (_inverse(pred), dict(cmap="magma", vmin=0, vmax=top)),
-                  (_inverse(truth), dict(cmap="magma", vmin=0, vmax=top)), (rel, dict(cmap=cmap, vmin=0, vmax=error_max))]
+        panels = [
+            (rgb, {}),
+            (_inverse(pred), dict(cmap="magma", vmin=0, vmax=top)),
+            (_inverse(truth), dict(cmap="magma", vmin=0, vmax=top)),
+            (rel, dict(cmap=cmap, vmin=0, vmax=error_max)),
+        ]
         for ax, (img, style) in zip(row, panels):
             shown = ax.imshow(img, **style)
             ax.set_xticks([])
             ax.set_yticks([])
         row[0].set_ylabel(name.split()[-1], rotation=0, labelpad=18)
-        row[3].text(0.02, 0.95, f"Abs Rel {abs_rel:.3f}", transform=row[3].transAxes, fontsize=8, va="top",
-                    bbox=dict(facecolor="white", alpha=0.8, lw=0, pad=1.5))
-    for ax, title in zip(axes[0], ("input (left image)", "predicted depth (1/m)", "dense truth (1/m)",
-                                   f"|pred - truth| / truth (0-{error_max:g}; grey: none)")):
+        row[3].text(
+            0.02,
+            0.95,
+            f"Abs Rel {abs_rel:.3f}",
+            transform=row[3].transAxes,
+            fontsize=8,
+            va="top",
+            bbox=dict(facecolor="white", alpha=0.8, lw=0, pad=1.5),
+        )
+    for ax, title in zip(
+        axes[0],
+        (
+            "input (left image)",
+            "predicted depth (1/m)",
+            "dense truth (1/m)",
+            f"|pred - truth| / truth (0-{error_max:g}; grey: none)",
+        ),
+    ):
         ax.set_title(title, fontsize=10, loc="left")
     fig.colorbar(shown, ax=axes[:, 3].tolist(), fraction=0.03, pad=0.01)
     fig.savefig(out, dpi=80, bbox_inches="tight")
@@ -125,8 +165,15 @@ def heldout_figure(model: Path, frames: list[tuple[str, Path, Path]], out: Path,
 POINT_SIZE = 3  # sparse truth drawn as squares of this side (the nearest point wins), to be seen at the frame's size
 
 
-def heldout_pictures(model: Path, frames: list[tuple[str, Path, Path]], out_dir: Path, height: int, width: int,
-                     max_depth: float = MAX_DEPTH_M, error_max: float = 0.5) -> list[tuple[Path, float]]:
+def heldout_pictures(
+    model: Path,
+    frames: list[tuple[str, Path, Path]],
+    out_dir: Path,
+    height: int,
+    width: int,
+    max_depth: float = MAX_DEPTH_M,
+    error_max: float = 0.5,
+) -> list[tuple[Path, float]]:
     """Held-out real frames, one PNG each at the frame's own size: four panels stacked, the input,
     the predicted depth, the sparse truth's points, and the relative error at the truth's points.
 
@@ -162,12 +209,18 @@ def heldout_pictures(model: Path, frames: list[tuple[str, Path, Path]], out_dir:
         abs_rel = evaluate_image(pred, truth, settings).abs_rel
         rel = np.where(valid, np.abs(pred - truth) / np.maximum(truth, 1e-6), -1.0).astype(np.float32)
         shown = cv2.dilate(valid.astype(np.uint8), kernel) > 0
-        panels = [_label(rgb, f"{name}: input"),
-                  _label(_coloured(_inverse(pred), "magma", top, np.ones_like(valid)), "predicted depth (1/m)"),
-                  _label(_coloured(cv2.dilate(_inverse(truth).astype(np.float32), kernel), "magma", top, shown),
-                         f"truth: annotated points (1/m; grey: none), {int(valid.sum()):,} points"),
-                  _label(_coloured(cv2.dilate(rel, kernel), "inferno", error_max, shown),
-                         f"|pred - truth| / truth at the points (0-{error_max:g}), Abs Rel {abs_rel:.3f}")]
+        panels = [
+            _label(rgb, f"{name}: input"),
+            _label(_coloured(_inverse(pred), "magma", top, np.ones_like(valid)), "predicted depth (1/m)"),
+            _label(
+                _coloured(cv2.dilate(_inverse(truth).astype(np.float32), kernel), "magma", top, shown),
+                f"truth: annotated points (1/m; grey: none), {int(valid.sum()):,} points",
+            ),
+            _label(
+                _coloured(cv2.dilate(rel, kernel), "inferno", error_max, shown),
+                f"|pred - truth| / truth at the points (0-{error_max:g}), Abs Rel {abs_rel:.3f}",
+            ),
+        ]
         path = out_dir / f"heldout_{name.replace('/', '_').replace(' ', '_')}.png"
         ok, png = cv2.imencode(".png", cv2.cvtColor(np.concatenate(panels), cv2.COLOR_RGB2BGR))
         if not ok:
@@ -181,13 +234,19 @@ def heldout_pictures(model: Path, frames: list[tuple[str, Path, Path]], out_dir:
 def baseline_line(network: float, baseline: float, truth: str) -> str:
     """One sentence: whether the network's Abs Rel beat the image-blind baseline's against ``truth``, and by how much."""
     if not (network > 0 and baseline > 0):
-        raise ValueError(f"baseline_line: expected positive Abs Rel values, got network {network!r} and baseline {baseline!r}")
+        raise ValueError(
+            f"baseline_line: expected positive Abs Rel values, got network {network!r} and baseline {baseline!r}"
+        )
     change = (baseline - network) / baseline
     if change > 0:
-        return (f"Against {truth}, the network's Abs Rel {network:.3f} is {change:.0%} below the image-blind baseline's "
-                f"{baseline:.3f}: it learned depth from the image beyond the scene's average layout.")
-    return (f"Against {truth}, the network's Abs Rel {network:.3f} did **not** beat the image-blind baseline's {baseline:.3f} "
-            f"({-change:.0%} above it): it has not learned more than the scene's average layout.")
+        return (
+            f"Against {truth}, the network's Abs Rel {network:.3f} is {change:.0%} below the image-blind baseline's "
+            f"{baseline:.3f}: it learned depth from the image beyond the scene's average layout."
+        )
+    return (
+        f"Against {truth}, the network's Abs Rel {network:.3f} did **not** beat the image-blind baseline's {baseline:.3f} "
+        f"({-change:.0%} above it): it has not learned more than the scene's average layout."
+    )
 
 
 def audit_table(reports: dict[str, Path]) -> str:
@@ -203,14 +262,24 @@ def audit_table(reports: dict[str, Path]) -> str:
     """
     if not reports:
         raise ValueError("audit_table: expected at least one audit report, got none")
-    head = ("| drive | cam | deskew | frames | overlap | " + " | ".join(METRIC_NAMES) + " | artifacts |\n"
-            + "|---|---|---|---:|---:|" + "---:|" * len(METRIC_NAMES) + "---:|\n")
+    head = (
+        "| drive | cam | deskew | frames | overlap | "
+        + " | ".join(METRIC_NAMES)
+        + " | artifacts |\n"
+        + "|---|---|---|---:|---:|"
+        + "---:|" * len(METRIC_NAMES)
+        + "---:|\n"
+    )
 
     def line(label: str, g: dict) -> str:
         cells = [f"{100 * g['overlap_fraction']:.2f}%" if g.get("overlap_fraction") is not None else "n/a"]
         cells += [f"{g[k]:.4f}" if g.get(k) is not None else "n/a" for k in METRIC_NAMES]
         cells.append(f"{100 * g['artifact_fraction']:.2f}%" if g.get("artifact_fraction") is not None else "")
-        return f"| {label} | {g.get('cam', '')} | {g.get('deskew', '')} | {g.get('frames', '')} | " + " | ".join(cells) + " |\n"
+        return (
+            f"| {label} | {g.get('cam', '')} | {g.get('deskew', '')} | {g.get('frames', '')} | "
+            + " | ".join(cells)
+            + " |\n"
+        )
 
     rows, pooled = [], {}
     for name, path in reports.items():
@@ -224,16 +293,36 @@ def audit_table(reports: dict[str, Path]) -> str:
         points = sum(g["n_points"] for g in groups)
         overlap = sum(g["n_points"] * (g["overlap_fraction"] or 0) for g in groups)
         far = sum(g["n_points"] * (g["overlap_fraction"] or 0) * (g["artifact_fraction"] or 0) for g in groups)
-        mean = {k: sum(g[k] * g["frames"] for g in groups) / frames for k in METRIC_NAMES if all(g.get(k) is not None for g in groups)}
-        rows.append(line(f"all {len(reports)} drives", {"cam": cam, "deskew": deskew, "frames": frames, **mean,
-                                                          "overlap_fraction": overlap / points if points else None,
-                                                          "artifact_fraction": far / overlap if overlap else None}))
+        mean = {
+            k: sum(g[k] * g["frames"] for g in groups) / frames
+            for k in METRIC_NAMES
+            if all(g.get(k) is not None for g in groups)
+        }
+        rows.append(
+            line(
+                f"all {len(reports)} drives",
+                {
+                    "cam": cam,
+                    "deskew": deskew,
+                    "frames": frames,
+                    **mean,
+                    "overlap_fraction": overlap / points if points else None,
+                    "artifact_fraction": far / overlap if overlap else None,
+                },
+            )
+        )
     rows.append(line("paper (Eigen, raw LiDAR)", {**paper, "artifact_fraction": None}))
     return head + "".join(rows)
 
 
-def learning_curves(metrics: Path, out: Path, final: float | None = None, target: float | None = None,
-                    final_label: str = "evaluation vs dense truth", target_label: str = "target") -> Path:
+def learning_curves(
+    metrics: Path,
+    out: Path,
+    final: float | None = None,
+    target: float | None = None,
+    final_label: str = "evaluation vs dense truth",
+    target_label: str = "target",
+) -> Path:
     """Training loss per step and held-out Abs Rel per validation, over the run.
 
     Args:
@@ -252,8 +341,9 @@ def learning_curves(metrics: Path, out: Path, final: float | None = None, target
 
     records = read_metrics(metrics)
     train = np.array([(r["step"], r["total"]) for r in records if "total" in r], dtype=float).reshape(-1, 2)
-    val = np.array([(r["step"], r["val_abs_rel"]) for r in records if r.get("val_abs_rel") is not None],
-                   dtype=float).reshape(-1, 2)
+    val = np.array(
+        [(r["step"], r["val_abs_rel"]) for r in records if r.get("val_abs_rel") is not None], dtype=float
+    ).reshape(-1, 2)
     if not len(train):
         raise ValueError(f"{metrics}: no training step recorded")
     fig, (ax_loss, ax_val) = plt.subplots(1, 2, figsize=(12, 3.6))
@@ -278,7 +368,9 @@ def learning_curves(metrics: Path, out: Path, final: float | None = None, target
     return out
 
 
-def training_section(config: dict, train_name: str, train_frames: int, test_name: str, test_frames: int, metrics: Path) -> str:
+def training_section(
+    config: dict, train_name: str, train_frames: int, test_name: str, test_frames: int, metrics: Path
+) -> str:
     """What a run trained, from its ``config.json`` and ``metrics.jsonl``: data, network, recipe and
     every ingredient, schedule, and where its time went."""
     from semidepth.losses.recipes import INGREDIENTS
@@ -290,27 +382,32 @@ def training_section(config: dict, train_name: str, train_frames: int, test_name
     train_s, val_s = sum(r["seconds"] for r in steps), sum(r["val_seconds"] for r in val)
     milestones = ", ".join(f"{m:.0%}" for m in config["lr_milestones"])
     ingredients = ", ".join(f"{k} `{config[k]}`" for k in INGREDIENTS)
-    return "\n".join([
-        "synth -> project -> audit-occlusions -> cache (audited targets: the projected maps minus the audit's 'farther' "
-        "pixels) -> train (scoring the held-out drive as it goes) -> evaluate.",
-        "",
-        f"- Data: synthetic drive {train_name} ({train_frames} frames; training: the frames with annotated maps) and "
-        f"{test_name} ({test_frames} frames, held out: validation and evaluation only).",
-        f"- Network: {config['encoder']} encoder at {config['height']}x{config['width']}, batch {config['batch_size']}, "
-        f"{len(steps)} steps, seed {config['seed']}, mode `{config['mode']}`"
-        + ("" if config["use_lr"] else ", no left-right term") + ".",
-        f"- Recipe `{config['recipe']}`: {ingredients}.",
-        f"- Adam {tuple(config['betas'])}, learning rate {config['lr']:g}, x{config['lr_gamma']:g} at {milestones} of the steps.",
-        f"- Time: training {train_s:.0f} s ({train_s / max(len(steps), 1):.2f} s/step), validation {val_s:.1f} s "
-        f"({len(val)} times). A CPU demo: the figures show learning on a small world, not the paper's accuracy.",
-    ])
+    return "\n".join(
+        [
+            "synth -> project -> audit-occlusions -> cache (audited targets: the projected maps minus the audit's 'farther' "
+            "pixels) -> train (scoring the held-out drive as it goes) -> evaluate.",
+            "",
+            f"- Data: synthetic drive {train_name} ({train_frames} frames; training: the frames with annotated maps) and "
+            f"{test_name} ({test_frames} frames, held out: validation and evaluation only).",
+            f"- Network: {config['encoder']} encoder at {config['height']}x{config['width']}, batch {config['batch_size']}, "
+            f"{len(steps)} steps, seed {config['seed']}, mode `{config['mode']}`"
+            + ("" if config["use_lr"] else ", no left-right term")
+            + ".",
+            f"- Recipe `{config['recipe']}`: {ingredients}.",
+            f"- Adam {tuple(config['betas'])}, learning rate {config['lr']:g}, x{config['lr_gamma']:g} at {milestones} of the steps.",
+            f"- Time: training {train_s:.0f} s ({train_s / max(len(steps), 1):.2f} s/step), validation {val_s:.1f} s "
+            f"({len(val)} times). A CPU demo: the figures show learning on a small world, not the paper's accuracy.",
+        ]
+    )
 
 
 def target_line(abs_rel: float, target: float) -> str:
     """The demo's figure against its target, said plainly."""
     verdict = "met" if abs_rel <= target else "**not met**"
-    return (f"Held-out Abs Rel against the dense truth (whole image, {MAX_DEPTH_M:g} m cap): **{abs_rel:.3f}**; target <= {target:g}: "
-            f"{verdict}.")
+    return (
+        f"Held-out Abs Rel against the dense truth (whole image, {MAX_DEPTH_M:g} m cap): **{abs_rel:.3f}**; target <= {target:g}: "
+        f"{verdict}."
+    )
 
 
 def validation_table(metrics: Path) -> str:
@@ -325,5 +422,7 @@ def validation_table(metrics: Path) -> str:
         return "n/a" if value is None else f"{value:.4f}"
 
     head = "| step | held-out Abs Rel | RMSE (m) | delta1 |\n|---:|---:|---:|---:|\n"
-    return head + "".join(f"| {r['step']} | {cell(r.get('val_abs_rel'))} | {cell(r.get('val_rmse'))} | {cell(r.get('val_a1'))} |\n"
-                          for r in rows)
+    return head + "".join(
+        f"| {r['step']} | {cell(r.get('val_abs_rel'))} | {cell(r.get('val_rmse'))} | {cell(r.get('val_a1'))} |\n"
+        for r in rows
+    )

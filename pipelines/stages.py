@@ -32,8 +32,10 @@ from pathlib import Path
 from kitbase.atomic import write_text_atomic
 from kitbase.run_lock import run_lock
 
-RERUN_RULE = ("A rerun continues what was interrupted (training from its checkpoint); a stage whose settings or inputs "
-              "changed is refused, naming the change, until --restart asks to redo it.")
+RERUN_RULE = (
+    "A rerun continues what was interrupted (training from its checkpoint); a stage whose settings or inputs "
+    "changed is refused, naming the change, until --restart asks to redo it."
+)
 LOCK_NAME = ".pipeline.lock"  # held by the pipeline writing the work folder (kitbase.run_lock)
 SKIP, RUN, CONTINUE, REDO = "skip", "run", "continue", "redo"
 
@@ -96,9 +98,12 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     """``--only``, ``--force`` and ``--restart``, as every pipeline takes them (:meth:`Pipeline.run`)."""
     p.add_argument("--only", nargs="*", default=(), help="run just these stages")
     p.add_argument("--force", action="store_true", help="redo the stages run from scratch, even when up to date")
-    p.add_argument("--restart", action="store_true",
-                   help="redo the stages whose settings or inputs changed from scratch (their earlier outputs are "
-                        "replaced); without it such a stage is refused, and an interrupted one is continued")
+    p.add_argument(
+        "--restart",
+        action="store_true",
+        help="redo the stages whose settings or inputs changed from scratch (their earlier outputs are "
+        "replaced); without it such a stage is refused, and an interrupted one is continued",
+    )
 
 
 class Pipeline:
@@ -170,11 +175,14 @@ class Pipeline:
 
     def _refuse(self, stage: Stage, why: str) -> StageRefused:
         made = next(p for p in (*stage.clear, *stage.outputs) if p.exists())
-        return StageRefused(f"{made}: stage {stage.name!r}: {why}; redoing it replaces what an earlier run made: "
-                            "rerun with --restart to redo it, or choose another --out")
+        return StageRefused(
+            f"{made}: stage {stage.name!r}: {why}; redoing it replaces what an earlier run made: "
+            "rerun with --restart to redo it, or choose another --out"
+        )
 
-    def run(self, only: Iterable[str] = (), force: bool = False, log: Callable[[str], None] = print,
-            restart: bool = False) -> dict[str, float]:
+    def run(
+        self, only: Iterable[str] = (), force: bool = False, log: Callable[[str], None] = print, restart: bool = False
+    ) -> dict[str, float]:
         """Run the stages that are not complete (``only``: just these; ``force``: redo them from scratch;
         ``restart``: redo from scratch those whose settings or inputs changed, rather than refuse).
 

@@ -12,8 +12,8 @@ from joblib import delayed
 from kitbase.atomic import write_text_atomic
 from kittiprep.io.splits import FrameRef, split_line
 from kittiprep.lidar_maps import ProjectionSpec
-from semidepth.evaluation.protocols import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
+from semidepth.evaluation.protocols import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
 
 
 @dataclass(frozen=True)
@@ -52,15 +52,25 @@ def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2, gray_camer
 
     ``gray_cameras``: as :class:`kittiprep.synth.config.SynthConfig` (off: no ``image_00``/``image_01``).
     """
+    from kittiprep.stage_runner import worker_pool
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
-    from kittiprep.stage_runner import worker_pool
 
     drives = [d for d in drives if not sweep_timestamps(drive_dir(root, d)).is_file()]
     if not drives:
         return
-    cfgs = [SynthConfig(out=root, frames=d.frames, seed=d.seed, drive=d.drive, jobs=1 if len(drives) > 1 else 0, overwrite=True,
-                        gray_cameras=gray_cameras) for d in drives]
+    cfgs = [
+        SynthConfig(
+            out=root,
+            frames=d.frames,
+            seed=d.seed,
+            drive=d.drive,
+            jobs=1 if len(drives) > 1 else 0,
+            overwrite=True,
+            gray_cameras=gray_cameras,
+        )
+        for d in drives
+    ]
     with worker_pool(min(jobs, len(cfgs))) as pool:
         pool(delayed(generate)(c, False) for c in cfgs)
 
@@ -97,8 +107,14 @@ def audit_report(audit_root: Path, drive_name: str) -> Path:
     return report(audit_root, drive_name)
 
 
-def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, out: Path, jobs: int = 0,
-                 projection: ProjectionSpec = ProjectionSpec()) -> None:
+def audit_drives(
+    drives: list[Path],
+    annotated: Path,
+    projected: Path | None,
+    out: Path,
+    jobs: int = 0,
+    projection: ProjectionSpec = ProjectionSpec(),
+) -> None:
     """Every drive's audit into the one root ``out`` (:func:`flags_folder`; projected on the fly
     when ``projected`` is None, with ``projection``; else ``projection`` is what the maps must agree with).
     A drive whose audit is there is kept (an audit folder is written whole or not at all)."""
@@ -107,14 +123,29 @@ def audit_drives(drives: list[Path], annotated: Path, projected: Path | None, ou
 
     for d in drives:
         if not flags_folder(out, d.name).exists():
-            run_audit(AuditConfig(drive=d, annotated=annotated, out=out, projected=projected, jobs=jobs,
-                                  projection=projection),
-                      progress=False)
+            run_audit(
+                AuditConfig(
+                    drive=d, annotated=annotated, out=out, projected=projected, jobs=jobs, projection=projection
+                ),
+                progress=False,
+            )
 
 
-def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source: str, height: int, width: int, jobs: int = 0,
-                split: Path | None = None, projected: Path | None = None, audits: Path | None = None,
-                target_resize: str | None = None, projection: ProjectionSpec = ProjectionSpec()) -> None:
+def build_cache(
+    raw: Path,
+    annotated: Path,
+    drives: list[str],
+    out: Path,
+    source: str,
+    height: int,
+    width: int,
+    jobs: int = 0,
+    split: Path | None = None,
+    projected: Path | None = None,
+    audits: Path | None = None,
+    target_resize: str | None = None,
+    projection: ProjectionSpec = ProjectionSpec(),
+) -> None:
     """Cache ``drives`` whole, or only the frames ``split`` names (then ``drives`` is ignored). An
     interrupted build of ``out`` is resumed; a complete ``out`` is kept.
 
@@ -130,9 +161,24 @@ def build_cache(raw: Path, annotated: Path, drives: list[str], out: Path, source
     if out.exists():
         return
     flags = (audits,) if audits is not None and source == "audited" else ()
-    build(CacheConfig(raw=raw, out=out, annotated=annotated, drives=() if split else tuple(drives), split=split, source=source,
-                      height=height, width=width, jobs=jobs, projected=projected, flags=flags, projection=projection,
-                      **({} if target_resize is None else {"target_resize": target_resize})), progress=False)
+    build(
+        CacheConfig(
+            raw=raw,
+            out=out,
+            annotated=annotated,
+            drives=() if split else tuple(drives),
+            split=split,
+            source=source,
+            height=height,
+            width=width,
+            jobs=jobs,
+            projected=projected,
+            flags=flags,
+            projection=projection,
+            **({} if target_resize is None else {"target_resize": target_resize}),
+        ),
+        progress=False,
+    )
 
 
 def cache_files(cache: Path) -> tuple[Path, Path]:
@@ -171,8 +217,10 @@ def merged_root(roots: list[Path], view: Path) -> Path:
             first = links.setdefault(entry.relative_to(root), entry)
             same_file = first.is_file() and entry.is_file() and filecmp.cmp(first, entry, shallow=False)
             if first != entry and not same_file:
-                raise ValueError(f"{entry}: {first} is there too; a drive must be in one of the roots given, and a "
-                                 "date's calibration files the same in each")
+                raise ValueError(
+                    f"{entry}: {first} is there too; a drive must be in one of the roots given, and a "
+                    "date's calibration files the same in each"
+                )
     if view.is_dir() and {p.relative_to(view): Path(os.readlink(p)) for p in view.glob("*/*")} == links:
         return view
     if view.exists():
@@ -214,10 +262,12 @@ def require_frames_of(cache: Path, reference: Path) -> None:
         return
     Path(cache).unlink()
     first = next((i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b), min(len(ours), len(theirs)))
-    raise ValueError(f"{cache}: {len(ours)} samples, {reference} {len(theirs)}; they differ from sample {first} "
-                     f"({' '.join(map(str, ours[first])) if first < len(ours) else 'none'} against "
-                     f"{' '.join(map(str, theirs[first])) if first < len(theirs) else 'none'}): its rows would not pair with the "
-                     "others' by seed (a frame without its scan, projection or flags is left out of a cache)")
+    raise ValueError(
+        f"{cache}: {len(ours)} samples, {reference} {len(theirs)}; they differ from sample {first} "
+        f"({' '.join(map(str, ours[first])) if first < len(ours) else 'none'} against "
+        f"{' '.join(map(str, theirs[first])) if first < len(theirs) else 'none'}): its rows would not pair with the "
+        "others' by seed (a frame without its scan, projection or flags is left out of a cache)"
+    )
 
 
 def train_params(options: dict) -> dict:
@@ -243,7 +293,9 @@ def train_run(cache: Path, run_dir: Path, **options) -> Path:
     config = TrainConfig(out=run_dir, cache=cache, **options)
     dataset = CacheDataset(cache)
     if len(dataset) < config.batch_size:
-        raise ValueError(f"{cache}: {len(dataset)} training samples, fewer than one batch of {config.batch_size} (give a smaller --batch-size)")
+        raise ValueError(
+            f"{cache}: {len(dataset)} training samples, fewer than one batch of {config.batch_size} (give a smaller --batch-size)"
+        )
     result = train(config, dataset, resume=(run_dir / CHECKPOINT_NAME).is_file(), tensorboard=True)
     return result.model
 
@@ -258,17 +310,35 @@ def _write_lines(path: Path, lines: list[str]) -> None:
     write_text_atomic(path, "\n".join(lines) + "\n")
 
 
-def evaluate_run(model: Path, raw: Path, annotated: Path, split: Path, truth: Path | None, out: Path, height: int, width: int,
-                 post_process: bool = False, protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL]) -> dict:
+def evaluate_run(
+    model: Path,
+    raw: Path,
+    annotated: Path,
+    split: Path,
+    truth: Path | None,
+    out: Path,
+    height: int,
+    width: int,
+    post_process: bool = False,
+    protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL],
+) -> dict:
     """Evaluate a model on a split on ``protocol`` (its truth and pixels, as ``semidepth evaluate
     --protocol`` scores them; with Monodepth's post-processing if asked); writes the metrics JSON
     and returns it."""
     from semidepth.evaluation.run import evaluate_checkpoint, items_from_split
 
     gt = protocol.truth
-    evaluate_checkpoint(model, *items_from_split(raw, annotated, split, truth, gt=gt), protocol.settings,
-                        height=height, width=width,
-                        out=out, progress=False, post_process=post_process, gt=gt)
+    evaluate_checkpoint(
+        model,
+        *items_from_split(raw, annotated, split, truth, gt=gt),
+        protocol.settings,
+        height=height,
+        width=width,
+        out=out,
+        progress=False,
+        post_process=post_process,
+        gt=gt,
+    )
     return json.loads(out.read_text())
 
 
@@ -291,7 +361,11 @@ def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) 
     from kittiprep.io.splits import read_split
     from semidepth.evaluation.image_blind import baseline_from_files
 
-    paths = [p for f in read_split(split).frames if (p := depth_maps(projected, f.drive, VELODYNE_RAW).path(cam, f.frame)).is_file()]
+    paths = [
+        p
+        for f in read_split(split).frames
+        if (p := depth_maps(projected, f.drive, VELODYNE_RAW).path(cam, f.frame)).is_file()
+    ]
     if not paths:
         raise ValueError(f"{split}: none of its frames has a projected map of camera {cam} under {projected}")
     baseline, used = baseline_from_files(paths)
@@ -300,8 +374,14 @@ def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) 
     return used
 
 
-def evaluate_depth_file(predictions: Path, raw: Path, annotated: Path, split: Path, out: Path,
-                        protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL]) -> dict:
+def evaluate_depth_file(
+    predictions: Path,
+    raw: Path,
+    annotated: Path,
+    split: Path,
+    out: Path,
+    protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL],
+) -> dict:
     """Score a (1, H, W) or per-line (N, H, W) depth ``.npy`` (metres, no scaling) on a split on
     ``protocol``, as a network is scored; writes the metrics JSON and returns it."""
     from kittiprep.io.splits import read_split
@@ -310,6 +390,16 @@ def evaluate_depth_file(predictions: Path, raw: Path, annotated: Path, split: Pa
 
     gt = protocol.truth
     items, missing = items_from_split(raw, annotated, split, gt=gt, per_line=True)
-    evaluate_prediction_file(predictions, "depth", items, missing, protocol.settings, gt=gt, scaling=Scaling("none"),
-                             lines=read_split(split).lines, out=out, progress=False)
+    evaluate_prediction_file(
+        predictions,
+        "depth",
+        items,
+        missing,
+        protocol.settings,
+        gt=gt,
+        scaling=Scaling("none"),
+        lines=read_split(split).lines,
+        out=out,
+        progress=False,
+    )
     return json.loads(out.read_text())

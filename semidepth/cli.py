@@ -14,7 +14,9 @@ from semidepth.commands import COMMAND_MODULES
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="semidepth", description="Semi-supervised monocular depth (SemiDepth) in PyTorch.")
+    parser = argparse.ArgumentParser(
+        prog="semidepth", description="Semi-supervised monocular depth (SemiDepth) in PyTorch."
+    )
     parser.add_argument("--version", action="version", version=f"semidepth {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:
@@ -57,7 +59,9 @@ def _main(argv: list[str] | None) -> int:
         print(error_line(f"semidepth {args.command}", line), file=sys.stderr)
         return BAD_INPUT
     except KeyboardInterrupt as exc:
-        print(interrupted_line(f"semidepth {args.command}", exc, "the files written so far are complete"), file=sys.stderr)
+        print(
+            interrupted_line(f"semidepth {args.command}", exc, "the files written so far are complete"), file=sys.stderr
+        )
         return exit_status(signal_of(exc))
 
 

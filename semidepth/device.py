@@ -44,6 +44,8 @@ def resolve_device(requested: str | torch.device, local_rank: int = 0) -> torch.
     if requested == "cpu" or (requested == "auto" and not torch.cuda.is_available()):
         return torch.device("cpu")
     if not torch.cuda.is_available():
-        raise DeviceUnavailableError("device 'cuda' requested but torch.cuda.is_available() is False; use --device cpu "
-                                     "(or --device auto, which takes a GPU where there is one)")
+        raise DeviceUnavailableError(
+            "device 'cuda' requested but torch.cuda.is_available() is False; use --device cpu "
+            "(or --device auto, which takes a GPU where there is one)"
+        )
     return torch.device("cuda", local_rank % torch.cuda.device_count())

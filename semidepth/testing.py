@@ -53,8 +53,17 @@ class SyntheticStereo(Dataset):
         bf: baseline x focal length in pixels at this width.
     """
 
-    def __init__(self, num_samples: int, height: int = 64, width: int = 128, seed: int = 0, density: float = 0.05,
-                 rho_top: float = 1 / 40, rho_bottom: float = 1 / 5, bf_per_width: float = 0.31) -> None:
+    def __init__(
+        self,
+        num_samples: int,
+        height: int = 64,
+        width: int = 128,
+        seed: int = 0,
+        density: float = 0.05,
+        rho_top: float = 1 / 40,
+        rho_bottom: float = 1 / 5,
+        bf_per_width: float = 0.31,
+    ) -> None:
         if num_samples < 1 or height < 2 or width < 2:
             raise ValueError(f"SyntheticStereo: bad size {num_samples} x {height} x {width}")
         self.height, self.width = height, width

@@ -77,7 +77,9 @@ def no_process_outlives_the_suite():
     def ends_with_this_process(pid: int) -> bool:
         return processes.parent_of(pid) == me and any(h in processes.command_line(pid) for h in OWN_HELPERS)
 
-    left = processes.wait_gone({p for p in processes.marked(TOKEN) | processes.descendants(me) if not ends_with_this_process(p)}, 5)
+    left = processes.wait_gone(
+        {p for p in processes.marked(TOKEN) | processes.descendants(me) if not ends_with_this_process(p)}, 5
+    )
     report = processes.describe(left)
     for pid in left:
         with contextlib.suppress(OSError):

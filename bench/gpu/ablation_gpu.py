@@ -55,10 +55,16 @@ def restore(carry: Path, work: Path) -> None:
                 dst.attrs.update(dict(src.attrs))
         want = manifest["caches"][key]
         with open_cache(out) as c:
-            got = {"n_samples": c.attrs.n_samples, "source": c.attrs.source, "checksums": [x.decode() for x in c.checksums()]}
+            got = {
+                "n_samples": c.attrs.n_samples,
+                "source": c.attrs.source,
+                "checksums": [x.decode() for x in c.checksums()],
+            }
         for k, v in got.items():
             if want[k] != v:
-                raise SystemExit(f"restore: {out}: {k} differs from the manifest ({str(v)[:60]} against {str(want[k])[:60]})")
+                raise SystemExit(
+                    f"restore: {out}: {k} differs from the manifest ({str(v)[:60]} against {str(want[k])[:60]})"
+                )
         print(f"restored {out.name}: {got['n_samples']} samples, source {got['source']}")
     shutil.copy2(carry / "cache" / "val.h5", work / "cache" / "val.h5")
     shutil.copy2(carry / "artifact_share.json", work / "artifact_share.json")
@@ -95,9 +101,28 @@ def jobs(args: argparse.Namespace, budget: Preset, manifest: dict) -> list[tuple
 
     def train_cmd(row, seed, steps, every, run_dir):
         opts = train_options(row, seed, steps, every, budget, rule)
-        return [py, "-m", "semidepth.cli", "train", "--cache", str(work / "cache" / f"train_{row.cache_key(rule)}.h5"), "--out", str(run_dir),
-                "--val-cache", str(work / "cache" / "val.h5"), "--checkpoint-every", str(steps), "--log-every", "50",
-                "--image-every", str(steps), "--quiet", "--device", args.device, *_flags(opts)]
+        return [
+            py,
+            "-m",
+            "semidepth.cli",
+            "train",
+            "--cache",
+            str(work / "cache" / f"train_{row.cache_key(rule)}.h5"),
+            "--out",
+            str(run_dir),
+            "--val-cache",
+            str(work / "cache" / "val.h5"),
+            "--checkpoint-every",
+            str(steps),
+            "--log-every",
+            "50",
+            "--image-every",
+            str(steps),
+            "--quiet",
+            "--device",
+            args.device,
+            *_flags(opts),
+        ]
 
     for name in curve_rows:
         for seed in args.curve_seeds:
@@ -107,18 +132,40 @@ def jobs(args: argparse.Namespace, budget: Preset, manifest: dict) -> list[tuple
         for row in study.rows:
             run = run_name(row.name, seed)
             run_dir = out / "runs" / run
-            evaluate = [py, "-m", "semidepth.cli", "evaluate", "--checkpoint", str(run_dir / "depth_net.pt"), "--raw", str(synth.raw),
-                        "--annotated", str(synth.annotated), "--split", str(work / "test_split.txt"),
-                        "--truth", str(synth.truth), "--height", str(budget["height"]), "--width", str(budget["width"]),
-                        "--device", args.device, "--quiet", "--out", str(out / "metrics" / f"{run}.json")]
+            evaluate = [
+                py,
+                "-m",
+                "semidepth.cli",
+                "evaluate",
+                "--checkpoint",
+                str(run_dir / "depth_net.pt"),
+                "--raw",
+                str(synth.raw),
+                "--annotated",
+                str(synth.annotated),
+                "--split",
+                str(work / "test_split.txt"),
+                "--truth",
+                str(synth.truth),
+                "--height",
+                str(budget["height"]),
+                "--width",
+                str(budget["width"]),
+                "--device",
+                args.device,
+                "--quiet",
+                "--out",
+                str(out / "metrics" / f"{run}.json"),
+            ]
             todo.append((run, [train_cmd(row, seed, args.steps, max(1, args.steps // 4), run_dir), evaluate]))
     return todo
 
 
 def run(args: argparse.Namespace) -> None:
     manifest = json.loads((args.work / "manifest.json").read_text())
-    budget = BUDGET.with_overrides(max_steps=args.steps, height=manifest["height"], width=manifest["width"], batch_size=args.batch,
-                                   lr=args.lr)
+    budget = BUDGET.with_overrides(
+        max_steps=args.steps, height=manifest["height"], width=manifest["width"], batch_size=args.batch, lr=args.lr
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "metrics").mkdir(exist_ok=True)
     log = (args.out / "log.txt").open("a")
@@ -131,14 +178,25 @@ def run(args: argparse.Namespace) -> None:
 
     def start(name, cmds):
         script = " && ".join(" ".join(f"'{c}'" for c in cmd) for cmd in cmds)
-        running[name] = (subprocess.Popen(["bash", "-c", script], stdout=log, stderr=subprocess.STDOUT, env=env), time.perf_counter(), cmds)
+        running[name] = (
+            subprocess.Popen(["bash", "-c", script], stdout=log, stderr=subprocess.STDOUT, env=env),
+            time.perf_counter(),
+            cmds,
+        )
 
     skipped = []
     while queue or running:
-        for name, (proc, started, cmds) in list(running.items()):
+        for name, (proc, started, _cmds) in list(running.items()):
             if proc.poll() is not None:
-                finished[name] = {"rc": proc.returncode, "seconds": round(time.perf_counter() - started, 1), "curve": name.startswith("curve-")}
-                print(f"{time.perf_counter() - t0:6.0f} s  {name}: rc {proc.returncode} in {finished[name]['seconds']} s", flush=True)
+                finished[name] = {
+                    "rc": proc.returncode,
+                    "seconds": round(time.perf_counter() - started, 1),
+                    "curve": name.startswith("curve-"),
+                }
+                print(
+                    f"{time.perf_counter() - t0:6.0f} s  {name}: rc {proc.returncode} in {finished[name]['seconds']} s",
+                    flush=True,
+                )
                 del running[name]
         while queue and len(running) < args.parallel:
             name, cmds = queue[0]
@@ -149,15 +207,43 @@ def run(args: argparse.Namespace) -> None:
                 continue
             start(*queue.pop(0))
         time.sleep(1.0)
-    card = "cpu (a rehearsal)" if args.device == "cpu" else subprocess.run(
-        ["nvidia-smi", "--query-gpu=name,memory.total", "--format=csv,noheader"], capture_output=True, text=True).stdout.strip()
-    (args.out / "budget.json").write_text(json.dumps({
-        "card": card, "steps": args.steps, "batch": args.batch, "lr": args.lr, "height": budget["height"], "width": budget["width"],
-        "study": study.name, "target_resize": manifest.get("target_resize"),
-        "seeds": args.seeds, "curve_rows": curve_rows, "curve_seeds": args.curve_seeds, "curve_steps": args.curve_steps,
-        "curve_every": args.curve_every, "parallel": args.parallel, "deadline": args.deadline, "world": manifest["world"],
-        "wall_seconds": round(time.perf_counter() - t0, 1), "runs": finished, "skipped": skipped}, indent=1) + "\n")
-    print(f"done in {time.perf_counter() - t0:.0f} s: {sum(v['rc'] == 0 for v in finished.values())} runs, {len(skipped)} skipped")
+    card = (
+        "cpu (a rehearsal)"
+        if args.device == "cpu"
+        else subprocess.run(
+            ["nvidia-smi", "--query-gpu=name,memory.total", "--format=csv,noheader"], capture_output=True, text=True
+        ).stdout.strip()
+    )
+    (args.out / "budget.json").write_text(
+        json.dumps(
+            {
+                "card": card,
+                "steps": args.steps,
+                "batch": args.batch,
+                "lr": args.lr,
+                "height": budget["height"],
+                "width": budget["width"],
+                "study": study.name,
+                "target_resize": manifest.get("target_resize"),
+                "seeds": args.seeds,
+                "curve_rows": curve_rows,
+                "curve_seeds": args.curve_seeds,
+                "curve_steps": args.curve_steps,
+                "curve_every": args.curve_every,
+                "parallel": args.parallel,
+                "deadline": args.deadline,
+                "world": manifest["world"],
+                "wall_seconds": round(time.perf_counter() - t0, 1),
+                "runs": finished,
+                "skipped": skipped,
+            },
+            indent=1,
+        )
+        + "\n"
+    )
+    print(
+        f"done in {time.perf_counter() - t0:.0f} s: {sum(v['rc'] == 0 for v in finished.values())} runs, {len(skipped)} skipped"
+    )
 
 
 def table(out: Path) -> None:
@@ -166,16 +252,49 @@ def table(out: Path) -> None:
     b = json.loads((out / "budget.json").read_text())
     rows = STUDIES[b.get("study", "paper")].rows
     done = {n for n, v in b["runs"].items() if v["rc"] == 0}
-    seeds = [k for k in b["seeds"] if all(run_name(r.name, k) in done and (out / "metrics" / f"{run_name(r.name, k)}.json").is_file() for r in rows)]
-    results = [(r.name, k, out / "metrics" / f"{run_name(r.name, k)}.json", out / "runs" / run_name(r.name, k) / "metrics.jsonl")
-               for k in seeds for r in rows]
-    curves = [(n, out / "runs" / f"curve-{run_name(n, k)}" / "metrics.jsonl") for n in b["curve_rows"] for k in b["curve_seeds"]
-              if f"curve-{run_name(n, k)}" in done]
+    seeds = [
+        k
+        for k in b["seeds"]
+        if all(
+            run_name(r.name, k) in done and (out / "metrics" / f"{run_name(r.name, k)}.json").is_file() for r in rows
+        )
+    ]
+    results = [
+        (
+            r.name,
+            k,
+            out / "metrics" / f"{run_name(r.name, k)}.json",
+            out / "runs" / run_name(r.name, k) / "metrics.jsonl",
+        )
+        for k in seeds
+        for r in rows
+    ]
+    curves = [
+        (n, out / "runs" / f"curve-{run_name(n, k)}" / "metrics.jsonl")
+        for n in b["curve_rows"]
+        for k in b["curve_seeds"]
+        if f"curve-{run_name(n, k)}" in done
+    ]
     w = b["world"]
-    args = argparse.Namespace(seeds=seeds, frames=w["frames"], test_frames=w["test_frames"], train_drives=w["train_drives"],
-                              test_drives=w["test_drives"], height=b["height"], width=b["width"], batch=b["batch"], lr=b["lr"],
-                              steps=b["steps"], curve_rows=b["curve_rows"], curve_seeds=b["curve_seeds"], curve_steps=b["curve_steps"],
-                              curve_every=b["curve_every"], out=out, study=b.get("study", "paper"), target_resize=b.get("target_resize"))
+    args = argparse.Namespace(
+        seeds=seeds,
+        frames=w["frames"],
+        test_frames=w["test_frames"],
+        train_drives=w["train_drives"],
+        test_drives=w["test_drives"],
+        height=b["height"],
+        width=b["width"],
+        batch=b["batch"],
+        lr=b["lr"],
+        steps=b["steps"],
+        curve_rows=b["curve_rows"],
+        curve_seeds=b["curve_seeds"],
+        curve_steps=b["curve_steps"],
+        curve_every=b["curve_every"],
+        out=out,
+        study=b.get("study", "paper"),
+        target_resize=b.get("target_resize"),
+    )
     write_table(out, results, curves, args, out / "artifact_share.json")
     print(f"{out / 'ablation.md'}: {len(seeds)} complete seeds ({b['card']}, {b['wall_seconds']} s)")
 

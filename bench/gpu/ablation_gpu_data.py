@@ -46,10 +46,34 @@ TARGET_PARTS = ("targets", "checksum", "provenance")
 def pipeline_args(out: Path, cli: argparse.Namespace) -> argparse.Namespace:
     """The ablation pipeline's arguments for the GPU's caches (training settings are the GPU script's)."""
     rule = ["--target-resize", cli.target_resize] if cli.target_resize else []
-    return ablation.parse_args(["--out", str(out), "--study", cli.study, *rule, "--train-drives", str(cli.train_drives),
-                                "--frames", str(cli.frames), "--test-drives", str(cli.test_drives), "--test-frames", str(cli.test_frames),
-                                "--height", str(cli.height), "--width", str(cli.width), "--seeds", "0", "--curve-rows",
-                                "--jobs", str(cli.jobs), "--threads", "1"])
+    return ablation.parse_args(
+        [
+            "--out",
+            str(out),
+            "--study",
+            cli.study,
+            *rule,
+            "--train-drives",
+            str(cli.train_drives),
+            "--frames",
+            str(cli.frames),
+            "--test-drives",
+            str(cli.test_drives),
+            "--test-frames",
+            str(cli.test_frames),
+            "--height",
+            str(cli.height),
+            "--width",
+            str(cli.width),
+            "--seeds",
+            "0",
+            "--curve-rows",
+            "--jobs",
+            str(cli.jobs),
+            "--threads",
+            "1",
+        ]
+    )
 
 
 def reuse(src: Path, work: Path) -> None:
@@ -114,7 +138,11 @@ def copy_eval_files(work: Path, carry: Path) -> None:
 
     scored = {item.name for item in items}
     lines = (work / "test_split.txt").read_text().splitlines()
-    kept = [lines[ref.line - 1] for ref in read_split(work / "test_split.txt").frames if any(split_line(ref, cam) in scored for cam in ref.cams)]
+    kept = [
+        lines[ref.line - 1]
+        for ref in read_split(work / "test_split.txt").frames
+        if any(split_line(ref, cam) in scored for cam in ref.cams)
+    ]
     if not kept:
         raise SystemExit(f"{work / 'test_split.txt'}: none of its frames has the files evaluation reads")
     (carry / "test_split.txt").write_text("\n".join(kept) + "\n")
@@ -125,11 +153,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("data/ablation_gpu"))
     p.add_argument("--height", type=int, default=64)
     p.add_argument("--width", type=int, default=128)
-    p.add_argument("--reuse", type=Path, default=None, help="a CPU ablation's --out: reuse its synth, projection and audit")
+    p.add_argument(
+        "--reuse", type=Path, default=None, help="a CPU ablation's --out: reuse its synth, projection and audit"
+    )
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--study", choices=list(STUDIES), default="paper", help="the rows to carry caches for (python -m pipelines ablation --study)")
-    p.add_argument("--target-resize", choices=TARGET_RESIZES, default=None,
-                   help="every row's targets by this rule (python -m pipelines ablation --target-resize); default: each recipe's")
+    p.add_argument(
+        "--study",
+        choices=list(STUDIES),
+        default="paper",
+        help="the rows to carry caches for (python -m pipelines ablation --study)",
+    )
+    p.add_argument(
+        "--target-resize",
+        choices=TARGET_RESIZES,
+        default=None,
+        help="every row's targets by this rule (python -m pipelines ablation --target-resize); default: each recipe's",
+    )
     world = ablation.parse_args([])  # the world: the CPU ablation's defaults (python -m pipelines ablation)
     for name in ("train_drives", "frames", "test_drives", "test_frames"):
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(world, name))
@@ -156,17 +195,26 @@ def main(argv: list[str] | None = None) -> int:
     shutil.copy2(work / "cache" / "val.h5", carry / "cache" / "val.h5")
     shutil.copy2(work / "cache" / "artifact_share.json", carry / "artifact_share.json")
     copy_eval_files(work, carry)
-    manifest = {"height": args.height, "width": args.width, "images": images_key, "keys": keys, "study": args.study,
-                "target_resize": args.target_resize,
-                "world": {k: getattr(pargs, k) for k in ("train_drives", "frames", "test_drives", "test_frames")},
-                "caches": {key: _summary(work / "cache" / f"train_{key}.h5") for key in keys}}
+    manifest = {
+        "height": args.height,
+        "width": args.width,
+        "images": images_key,
+        "keys": keys,
+        "study": args.study,
+        "target_resize": args.target_resize,
+        "world": {k: getattr(pargs, k) for k in ("train_drives", "frames", "test_drives", "test_frames")},
+        "caches": {key: _summary(work / "cache" / f"train_{key}.h5") for key in keys},
+    }
     (carry / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     size = sum(f.stat().st_size for f in carry.rglob("*") if f.is_file())
     print(f"carry: {carry} holds {size / 2**20:.1f} MiB in {sum(1 for f in carry.rglob('*') if f.is_file())} files")
     for f in sorted(carry.glob("cache/*.h5")):
         print(f"  {f.name}: {f.stat().st_size / 2**20:.1f} MiB")
     if size > LIMIT:
-        print(f"too big to carry: {size / 2**20:.1f} MiB > {LIMIT / 2**20:.0f} MiB; lower --height/--width", file=sys.stderr)
+        print(
+            f"too big to carry: {size / 2**20:.1f} MiB > {LIMIT / 2**20:.0f} MiB; lower --height/--width",
+            file=sys.stderr,
+        )
         return 2
     return 0
 
@@ -174,8 +222,12 @@ def main(argv: list[str] | None = None) -> int:
 def _summary(cache: Path) -> dict:
     """What ``restore`` checks the reassembled cache against."""
     with open_cache(cache) as c:
-        return {"bytes": cache.stat().st_size, "n_samples": c.attrs.n_samples, "source": c.attrs.source,
-                "checksums": [x.decode() for x in c.checksums()]}
+        return {
+            "bytes": cache.stat().st_size,
+            "n_samples": c.attrs.n_samples,
+            "source": c.attrs.source,
+            "checksums": [x.decode() for x in c.checksums()],
+        }
 
 
 if __name__ == "__main__":

@@ -52,8 +52,22 @@ def main(argv: list[str] | None = None) -> int:
     first = WINDOW  # synthetic drives have annotated maps from frame WINDOW on (the accumulation window)
     frames = args.train_frames + args.eval_frames + 5
     if not (raw / date / drive).is_dir():
-        subprocess.run([sys.executable, "-m", "kittiprep.cli", "synth", "--out", str(args.synth), "--frames",
-                        str(first + frames + 5), "--drive", args.drive, "--quiet"], check=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "kittiprep.cli",
+                "synth",
+                "--out",
+                str(args.synth),
+                "--frames",
+                str(first + frames + 5),
+                "--drive",
+                args.drive,
+                "--quiet",
+            ],
+            check=True,
+        )
     if args.out.exists():
         shutil.rmtree(args.out)
     args.out.mkdir(parents=True)
@@ -61,9 +75,28 @@ def main(argv: list[str] | None = None) -> int:
     held = range(first + args.train_frames + 5, first + args.train_frames + 5 + args.eval_frames)  # 5-frame gap
     split = args.out / "train_split.txt"
     split.write_text("".join(split_line(FrameRef(date, drive, i)) + "\n" for i in train))
-    subprocess.run([sys.executable, "-m", "kittiprep.cli", "cache", "--raw", str(raw), "--annotated", str(annotated),
-                    "--split", str(split), "--out", str(args.out / "train.h5"), "--height", str(PAPER_SIZE[0]), "--width", str(PAPER_SIZE[1]),
-                    "--quiet"], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "kittiprep.cli",
+            "cache",
+            "--raw",
+            str(raw),
+            "--annotated",
+            str(annotated),
+            "--split",
+            str(split),
+            "--out",
+            str(args.out / "train.h5"),
+            "--height",
+            str(PAPER_SIZE[0]),
+            "--width",
+            str(PAPER_SIZE[1]),
+            "--quiet",
+        ],
+        check=True,
+    )
     ev = args.out / "eval"
     subset = depth_subset(drive)
     source_images, source_maps = DrivePaths(raw / date / drive), depth_maps(annotated, drive, GROUNDTRUTH, subset)
@@ -74,8 +107,10 @@ def main(argv: list[str] | None = None) -> int:
             shutil.copyfile(src, dst)
     (ev / "split.txt").write_text("".join(split_line(FrameRef(date, drive, i)) + "\n" for i in held))
     size = folder_mib(args.out)
-    print(f"{args.out}: {args.train_frames} training frames (train.h5), {args.eval_frames} held-out frames (eval/), "
-          f"{size:.1f} MiB")
+    print(
+        f"{args.out}: {args.train_frames} training frames (train.h5), {args.eval_frames} held-out frames (eval/), "
+        f"{size:.1f} MiB"
+    )
     if size > LIMIT_MIB:
         print(f"error: {size:.1f} MiB is over the {LIMIT_MIB} MiB that may travel; use fewer frames", file=sys.stderr)
         return 1

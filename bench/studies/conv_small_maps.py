@@ -23,8 +23,13 @@ from semidepth.models.conv import conv2d_as_matmul, conv_output_size
 
 # (in channels, out channels, input H, input W, stride) of the network's 3 x 3 convolutions at 64 x 128.
 SHAPES = (
-    (512, 512, 2, 4, 1), (768, 512, 2, 4, 1), (512, 512, 1, 2, 1), (256, 512, 4, 8, 2),
-    (512, 256, 2, 4, 1), (256, 256, 4, 8, 1), (128, 128, 8, 16, 1),
+    (512, 512, 2, 4, 1),
+    (768, 512, 2, 4, 1),
+    (512, 512, 1, 2, 1),
+    (256, 512, 4, 8, 2),
+    (512, 256, 2, 4, 1),
+    (256, 256, 4, 8, 1),
+    (128, 128, 8, 16, 1),
 )
 
 
@@ -49,18 +54,29 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {args.batch}, "
-          f"{args.warmup} warm-up + {args.calls} timed calls\n")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {args.batch}, "
+        f"{args.warmup} warm-up + {args.calls} timed calls\n"
+    )
     print("| input | weight | stride | output positions | oneDNN ms | matrix product ms |")
     print("|---|---|---:|---:|---:|---:|")
     for c_in, c_out, h, w_, stride in SHAPES:
         x = torch.randn(args.batch, c_in, h, w_, requires_grad=True)
         w = (torch.randn(c_out, c_in, 3, 3) * 0.01).requires_grad_()
         b = torch.zeros(c_out, requires_grad=True)
-        onednn = time_ms(lambda x, w, b: F.conv2d(x, w, b, stride, 1), x, w, b, args.calls, args.warmup)
-        matmul = time_ms(lambda x, w, b: conv2d_as_matmul(x, w, b, (stride, stride), (1, 1)), x, w, b, args.calls, args.warmup)
+        onednn = time_ms(lambda x, w, b, stride=stride: F.conv2d(x, w, b, stride, 1), x, w, b, args.calls, args.warmup)
+        matmul = time_ms(
+            lambda x, w, b, stride=stride: conv2d_as_matmul(x, w, b, (stride, stride), (1, 1)),
+            x,
+            w,
+            b,
+            args.calls,
+            args.warmup,
+        )
         positions = conv_output_size(h, 3, stride, 1) * conv_output_size(w_, 3, stride, 1)
-        print(f"| {c_in} x {h} x {w_} | {c_out} x {c_in} x 3 x 3 | {stride} | {positions} | {onednn:.1f} | {matmul:.1f} |")
+        print(
+            f"| {c_in} x {h} x {w_} | {c_out} x {c_in} x 3 x 3 | {stride} | {positions} | {onednn:.1f} | {matmul:.1f} |"
+        )
     return 0
 
 

@@ -25,16 +25,22 @@ import numpy as np
 
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import SynthRoot
-from semidepth.train.presets import DEMO
 from pipelines.steps import write_split
 from semidepth.evaluation.by_depth import error_by_depth
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, scored_pixels
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model, predict_with
 from semidepth.evaluation.run import items_from_split
+from semidepth.train.presets import DEMO
 
 
-def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, width: int,
-                  settings: EvalSettings = EvalSettings(crop="none")) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def pooled_pixels(
+    model: Path,
+    split: Path,
+    layout: SynthRoot,
+    height: int,
+    width: int,
+    settings: EvalSettings = EvalSettings(crop="none"),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """(pred, truth, above-the-LiDAR flag) of every dense-truth pixel the protocol scores
     (:func:`semidepth.evaluation.evaluate.scored_pixels`; the demo scores the dense truth on the
     whole image) in the split's frames, and the frame count."""
@@ -59,8 +65,11 @@ def pooled_pixels(model: Path, split: Path, layout: SynthRoot, height: int, widt
 
 
 def format_rows(label: str, rows: list[dict]) -> str:
-    return "\n".join(f"| {label} | {r['lo']:g}-{r['hi']:g} | {r['share']:.3f} | {r['abs_rel']:.3f} | {r['contrib']:.4f} | "
-                     f"{r['median_ratio']:.3f} |" for r in rows)
+    return "\n".join(
+        f"| {label} | {r['lo']:g}-{r['hi']:g} | {r['share']:.3f} | {r['abs_rel']:.3f} | {r['contrib']:.4f} | "
+        f"{r['median_ratio']:.3f} |"
+        for r in rows
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,7 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("work", type=Path, help="a finished demo's --out folder")
     p.add_argument("--model", type=Path, default=None, help="default WORK/run/depth_net.pt")
     p.add_argument("--drive", default=None, help="score this drive of WORK/synth instead of the held-out split")
-    p.add_argument("--frames", type=int, default=40, help="frames of --drive (those without an annotated map are skipped)")
+    p.add_argument(
+        "--frames", type=int, default=40, help="frames of --drive (those without an annotated map are skipped)"
+    )
     p.add_argument("--height", type=int, default=DEMO["height"], help="network input height (default: the demo's)")
     p.add_argument("--width", type=int, default=DEMO["width"], help="network input width (default: the demo's)")
     args = p.parse_args(argv)
@@ -81,8 +92,10 @@ def main(argv: list[str] | None = None) -> int:
             write_split(split, [args.drive], {args.drive: args.frames})
         pred, truth, beyond, frames = pooled_pixels(model, split, layout, args.height, args.width)
     rel = np.abs(pred - truth) / truth
-    print(f"{model} on {args.drive or 'the held-out split'}: {frames} frames, pooled dense Abs Rel {rel.mean():.4f}, "
-          f"median ratio {np.median(pred / truth):.3f}\n")
+    print(
+        f"{model} on {args.drive or 'the held-out split'}: {frames} frames, pooled dense Abs Rel {rel.mean():.4f}, "
+        f"median ratio {np.median(pred / truth):.3f}\n"
+    )
     print("| pixels | true depth (m) | share | Abs Rel | contrib | median pred / true |\n|---|---|---:|---:|---:|---:|")
     print(format_rows("all", error_by_depth(pred, truth)))
     print(format_rows("within the LiDAR", error_by_depth(pred, truth, ~beyond)))

@@ -30,19 +30,32 @@ from pathlib import Path
 
 from kittiprep.io.layout import SynthRoot
 from pipelines.demo import TARGET_ABS_REL, train_options
-from semidepth.train.presets import DEMO, Preset
 from pipelines.steps import evaluate_run, train_run
+from semidepth.train.presets import DEMO, Preset
 
 
 def one_seed(work: Path, out: Path, training: Preset, seed: int, threads: int) -> dict:
     """Train seed ``seed`` into ``out/seed<N>`` and evaluate it (plain and post-processed)."""
     run_dir = out / f"seed{seed}"
-    model = train_run(work / "cache" / "train.h5", run_dir / "run", **train_options(training, work / "cache" / "val.h5", seed, threads))
+    model = train_run(
+        work / "cache" / "train.h5",
+        run_dir / "run",
+        **train_options(training, work / "cache" / "val.h5", seed, threads),
+    )
     layout = SynthRoot(work / "synth")
     row: dict = {"seed": seed}
     for name, post in (("plain", False), ("post_processed", True)):
-        m = evaluate_run(model, layout.raw, layout.annotated, work / "test_split.txt", layout.truth, run_dir / f"metrics_{name}.json",
-                         training["height"], training["width"], post_process=post)
+        m = evaluate_run(
+            model,
+            layout.raw,
+            layout.annotated,
+            work / "test_split.txt",
+            layout.truth,
+            run_dir / f"metrics_{name}.json",
+            training["height"],
+            training["width"],
+            post_process=post,
+        )
         row[name] = {k: v["abs_rel"] for k, v in m["mean"].items()}
     records = [json.loads(line) for line in (run_dir / "run" / "metrics.jsonl").read_text().splitlines()]
     row["step_s"] = statistics.median(r["seconds"] for r in records if "seconds" in r)
@@ -52,12 +65,16 @@ def one_seed(work: Path, out: Path, training: Preset, seed: int, threads: int) -
 
 def summary(rows: list[dict], target: float) -> str:
     """The table: a row per seed, mean +- std, and the t-test against ``target``."""
-    lines = ["| seed | dense truth | dense, post-processed | annotated maps (Garg) | above the LiDAR | validation, last | step s |",
-             "|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| seed | dense truth | dense, post-processed | annotated maps (Garg) | above the LiDAR | validation, last | step s |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
         p, q = r["plain"], r["post_processed"]
-        lines.append(f"| {r['seed']} | {p['dense']:.4f} | {q['dense']:.4f} | {p['sparse']:.4f} | {p['beyond_lidar']:.4f} | "
-                     f"{r['validation'][-1]:.4f} | {r['step_s']:.3f} |")
+        lines.append(
+            f"| {r['seed']} | {p['dense']:.4f} | {q['dense']:.4f} | {p['sparse']:.4f} | {p['beyond_lidar']:.4f} | "
+            f"{r['validation'][-1]:.4f} | {r['step_s']:.3f} |"
+        )
     text = "\n".join(lines) + "\n"
     for name, key in (("dense truth", "plain"), ("dense truth, post-processed", "post_processed")):
         values = [r[key]["dense"] for r in rows]
@@ -67,21 +84,31 @@ def summary(rows: list[dict], target: float) -> str:
         from scipy import stats
 
         test = stats.ttest_1samp(values, target, alternative="less")
-        text += (f"\n{name}: mean {statistics.mean(values):.4f} +- {statistics.stdev(values):.4f} (std, n = {len(values)}); "
-                 f"mean < {target:g}: t = {test.statistic:.2f}, one-sided p = {test.pvalue:.3f}\n")
+        text += (
+            f"\n{name}: mean {statistics.mean(values):.4f} +- {statistics.stdev(values):.4f} (std, n = {len(values)}); "
+            f"mean < {target:g}: t = {test.statistic:.2f}, one-sided p = {test.pvalue:.3f}\n"
+        )
     return text
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("work", type=Path, help="a finished demo's --out folder (its caches, synthetic drives and test split are read)")
+    p.add_argument(
+        "work", type=Path, help="a finished demo's --out folder (its caches, synthetic drives and test split are read)"
+    )
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     d = DEMO
     p.add_argument("--steps", type=int, default=d["max_steps"])
     p.add_argument("--lidar-weight", type=float, default=d["lidar_weight"])
     p.add_argument("--lr", type=float, default=d["lr"])
     p.add_argument("--batch", type=int, default=d["batch_size"])
-    p.add_argument("--lr-milestones", type=float, nargs="+", default=d["lr_milestones"], help="fractions of the steps (default: the demo's)")
+    p.add_argument(
+        "--lr-milestones",
+        type=float,
+        nargs="+",
+        default=d["lr_milestones"],
+        help="fractions of the steps (default: the demo's)",
+    )
     p.add_argument("--lr-gamma", type=float, default=d["lr_gamma"])
     p.add_argument("--parallel", type=int, default=2, help="runs at a time")
     p.add_argument("--threads", type=int, default=1, help="intra-op threads per run")
@@ -90,11 +117,19 @@ def main(argv: list[str] | None = None) -> int:
     needed = [args.work / "cache" / "train.h5", args.work / "cache" / "val.h5", args.work / "test_split.txt"]
     missing = [str(f) for f in needed if not f.is_file()]
     if missing:
-        raise SystemExit(f"{args.work}: not a finished demo folder (missing {', '.join(missing)}); run python -m pipelines demo --out {args.work}")
+        raise SystemExit(
+            f"{args.work}: not a finished demo folder (missing {', '.join(missing)}); run python -m pipelines demo --out {args.work}"
+        )
     out = args.out or args.work / "seeds"
     out.mkdir(parents=True, exist_ok=True)
-    training = d.with_overrides(max_steps=args.steps, lidar_weight=args.lidar_weight, lr=args.lr, batch_size=args.batch,
-                                lr_milestones=tuple(args.lr_milestones), lr_gamma=args.lr_gamma)
+    training = d.with_overrides(
+        max_steps=args.steps,
+        lidar_weight=args.lidar_weight,
+        lr=args.lr,
+        batch_size=args.batch,
+        lr_milestones=tuple(args.lr_milestones),
+        lr_gamma=args.lr_gamma,
+    )
     with ProcessPoolExecutor(max_workers=args.parallel) as pool:
         rows = list(pool.map(one_seed, *zip(*[(args.work, out, training, s, args.threads) for s in args.seeds])))
     print(f"demo training: {training}; {args.parallel} at a time, {args.threads} thread(s) each\n")

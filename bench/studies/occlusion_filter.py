@@ -92,7 +92,9 @@ def candidates() -> dict[str, Callable[[LabelledMap], np.ndarray]]:
                     for sure in (0.0, 0.5):
                         pv, ps = MeshParams(edge_ratio=e, skirt=veto), MeshParams(edge_ratio=e, skirt=sure)
                         name = f"window k=5 t={t} r={r} & {mesh_name(pv)} | s={sure:g}"
-                        out[name] = lambda m, t=t, r=r, pv=pv, ps=ps: (flag_occluded(m.depth, 5, t, r) & flags(m, pv)) | flags(m, ps)
+                        out[name] = lambda m, t=t, r=r, pv=pv, ps=ps: (
+                            (flag_occluded(m.depth, 5, t, r) & flags(m, pv)) | flags(m, ps)
+                        )
     return out
 
 
@@ -107,7 +109,10 @@ def time_default(real, repeats: int = 5) -> tuple[float, float]:
     m = real[0]
     cams = tuple(x.cam for x in real)
     out = []
-    for fn in (lambda: project_frame(m.scan, m.calib, cams, m.motion), lambda: occlusion.filter_occluded_scan_maps(m.scan, m.calib, cams, m.motion)):
+    for fn in (
+        lambda: project_frame(m.scan, m.calib, cams, m.motion),
+        lambda: occlusion.filter_occluded_scan_maps(m.scan, m.calib, cams, m.motion),
+    ):
         fn()
         t0 = time.perf_counter()
         for _ in range(repeats):
@@ -129,14 +134,24 @@ def main() -> None:
         generate(dataclasses.replace(cfg, overwrite=True), progress=False)
     synth = synthetic_maps(drive, cfg.root.truth_drive(cfg.drive_name).folder, range(5, 45, 4))
     sample_drive = args.sample / "raw/2011_09_26/2011_09_26_drive_0001_sync"
-    real = real_maps(sample_drive, depth_maps(args.sample / "data_depth_annotated", sample_drive.name, GROUNDTRUTH, "train").folder, 5) if sample_drive.is_dir() else []
+    real = (
+        real_maps(
+            sample_drive,
+            depth_maps(args.sample / "data_depth_annotated", sample_drive.name, GROUNDTRUTH, "train").folder,
+            5,
+        )
+        if sample_drive.is_dir()
+        else []
+    )
     rows = []
     for name, fn in candidates().items():
         ps, rs, ns = score(fn, synth)
         pr, rr, nr = score(fn, real) if real else (float("nan"),) * 2 + (0,)
         rows.append((name, ps, rs, pr, rr, clear_recall(fn, real) if real else float("nan")))
     nc = sum(int((m.clear & m.scored).sum()) for m in real)
-    print(f"labels: synthetic {ns} occluded points in {len(synth)} maps; real {nr} artifacts ({nc} clear) in {len(real)} maps")
+    print(
+        f"labels: synthetic {ns} occluded points in {len(synth)} maps; real {nr} artifacts ({nc} clear) in {len(real)} maps"
+    )
     worst = lambda r: min(v for v in r[1:5] if v == v)  # noqa: E731
     rows.sort(key=lambda r: -worst(r))
     print(f"{'filter':<52} {'P synth':>8} {'R synth':>8} {'P real':>8} {'R real':>8} {'R real>20%':>11} {'worst':>7}")
@@ -150,14 +165,19 @@ def main() -> None:
         print(f"{name:<52} " + " ".join(f"{v:>8.3f}" for v in values[:4]) + f" {values[4]:>11.3f} {worst(row):>7.3f}")
     current = default_name()
     mine = next((r for r in rows if r[0] == current), None)
-    print(f"best worst-case: {rows[0][0]}; library default (scan method): {current}" + (f", worst {worst(mine):.3f}" if mine else " (not a candidate)"))
+    print(
+        f"best worst-case: {rows[0][0]}; library default (scan method): {current}"
+        + (f", worst {worst(mine):.3f}" if mine else " (not a candidate)")
+    )
     window = f"window k={occlusion.DEFAULT_KERNEL} t={occlusion.DEFAULT_THRESHOLD} r={occlusion.DEFAULT_RELATIVE}"
     print(f"library default (window method, map only): {window}")
     if real:
         t_project, t_filter = time_default(real)
         n = len(real)
-        print(f"cost on the real frame ({n} cameras): project_frame {t_project:.0f} ms, filter_occluded_scan_maps {t_filter:.0f} ms "
-              f"({t_filter / n:.0f} ms per camera, {(t_filter - t_project) / n:.0f} ms per camera over the projection)")
+        print(
+            f"cost on the real frame ({n} cameras): project_frame {t_project:.0f} ms, filter_occluded_scan_maps {t_filter:.0f} ms "
+            f"({t_filter / n:.0f} ms per camera, {(t_filter - t_project) / n:.0f} ms per camera over the projection)"
+        )
 
 
 if __name__ == "__main__":

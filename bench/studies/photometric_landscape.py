@@ -27,12 +27,12 @@ import torch
 from kitbase.resize import sample_sparse_nearest
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import SynthRoot, truth_depth_path
-from semidepth.train.presets import DEMO
 from semidepth.data.dataset import CacheDataset
 from semidepth.data.sample import to_float
 from semidepth.losses.photometric import reconstruction_error
 from semidepth.losses.total import LossWeights
 from semidepth.losses.warp import reconstruct_left_from_right
+from semidepth.train.presets import DEMO
 from semidepth.train.session import loss_formulas, loss_weights
 
 SCALES = (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.25, 1.4, 1.6)
@@ -40,8 +40,16 @@ BINS_M = ((5.0, 10.0), (10.0, 20.0), (20.0, 40.0), (40.0, 80.0))
 SKY_RHO = 1.0 / 200.0  # 1/m, where the dense truth has no depth (sky)
 
 
-def landscape(left: torch.Tensor, right: torch.Tensor, rho: torch.Tensor, bf: float, select: torch.Tensor,
-              weights: LossWeights, census: str, scales: tuple[float, ...] = SCALES) -> list[float]:
+def landscape(
+    left: torch.Tensor,
+    right: torch.Tensor,
+    rho: torch.Tensor,
+    bf: float,
+    select: torch.Tensor,
+    weights: LossWeights,
+    census: str,
+    scales: tuple[float, ...] = SCALES,
+) -> list[float]:
     """Mean reconstruction error of the left view over ``select`` with that region's inverse depth times k.
 
     Args:
@@ -61,8 +69,9 @@ def landscape(left: torch.Tensor, right: torch.Tensor, rho: torch.Tensor, bf: fl
     out = []
     for k in scales:
         scaled = torch.where(select, rho * k, rho)
-        error = reconstruction_error(left, reconstruct_left_from_right(right, bf * scaled), **weights.photometric(),
-                                     census=census)
+        error = reconstruction_error(
+            left, reconstruct_left_from_right(right, bf * scaled), **weights.photometric(), census=census
+        )
         out.append(float(error[select].mean()))
     return out
 
@@ -87,21 +96,29 @@ def main(argv: list[str] | None = None) -> int:
         _, drive, frame = cache.frame_id(i)
         left, right = (to_float(sample[v])[None] for v in ("left", "right"))
         # the cache's nearest rule: each cached pixel takes the truth pixel containing its centre
-        metres = torch.from_numpy(sample_sparse_nearest(read_depth_png(truth_depth_path(layout.truth, drive, 2, frame)), h, w))[None, None]
+        metres = torch.from_numpy(
+            sample_sparse_nearest(read_depth_png(truth_depth_path(layout.truth, drive, 2, frame)), h, w)
+        )[None, None]
         rho = torch.where(metres > 0, 1.0 / metres.clamp(min=1e-3), torch.full_like(metres, SKY_RHO))
         for lo, hi in BINS_M:
             select = (metres >= lo) & (metres < hi)
             if int(select.sum()) >= 10:
                 sums[(lo, hi)] += landscape(left, right, rho, float(sample["bf"]), select, weights, census)
                 counts[(lo, hi)] += 1
-    print(f"{args.work / 'cache' / 'val.h5'}: {frames} frames at {h} x {w}, census {census}; "
-          "mean reconstruction error of the bin's pixels with their inverse depth x k\n")
+    print(
+        f"{args.work / 'cache' / 'val.h5'}: {frames} frames at {h} x {w}, census {census}; "
+        "mean reconstruction error of the bin's pixels with their inverse depth x k\n"
+    )
     print("| true depth (m) | frames | " + " | ".join(f"k = {k:g}" for k in SCALES) + " | minimum at |")
     print("|---|---:|" + "---:|" * (len(SCALES) + 1))
     for b in BINS_M:
         if counts[b]:
             mean = sums[b] / counts[b]
-            print(f"| {b[0]:g}-{b[1]:g} | {counts[b]} | " + " | ".join(f"{v:.4f}" for v in mean) + f" | {SCALES[int(mean.argmin())]:g} |")
+            print(
+                f"| {b[0]:g}-{b[1]:g} | {counts[b]} | "
+                + " | ".join(f"{v:.4f}" for v in mean)
+                + f" | {SCALES[int(mean.argmin())]:g} |"
+            )
     return 0
 
 

@@ -35,19 +35,23 @@ def per_seed_tables(text: str, where: Path) -> list[Rows]:
             continue
         cols = [c.strip() for c in line.strip("|").split("|")][1:]
         keys = [c.rsplit(" s", 1) for c in cols]
-        if any(len(k) != 2 or k[0] not in dict(REGIONS) or not k[1].isdigit() or per_seed_column(k[0], int(k[1])) != c
-               for k, c in zip(keys, cols)):
+        if any(
+            len(k) != 2 or k[0] not in dict(REGIONS) or not k[1].isdigit() or per_seed_column(k[0], int(k[1])) != c
+            for k, c in zip(keys, cols)
+        ):
             raise ValueError(f"{where}:{i + 1}: expected columns '<region> s<seed>', got {cols}")
         if i + 1 >= len(lines) or not set(lines[i + 1].replace("|", "")) <= {"-", " "}:
             raise ValueError(f"{where}:{i + 2}: expected the table's separator line under its header")
         seeds = sorted({int(s) for _, s in keys})
         rows: Rows = {}
-        for j, row in enumerate(lines[i + 2:], start=i + 3):
+        for j, row in enumerate(lines[i + 2 :], start=i + 3):
             if not row.startswith("|"):
                 break
             cells = [c.strip() for c in row.strip("|").split("|")]
             if len(cells) != len(cols) + 1:
-                raise ValueError(f"{where}:{j}: expected {len(cols) + 1} cells (the row and its {len(cols)} runs), got {len(cells)}")
+                raise ValueError(
+                    f"{where}:{j}: expected {len(cols) + 1} cells (the row and its {len(cols)} runs), got {len(cells)}"
+                )
             runs = [dict() for _ in seeds]
             for (region, seed), cell in zip(keys, cells[1:]):
                 runs[seeds.index(int(seed))].setdefault(region, {})["abs_rel"] = None if cell == "n/a" else float(cell)

@@ -55,8 +55,20 @@ def audit(raw_root: Path, annotated: Path, drive_name: str, work: Path) -> dict:
         shutil.rmtree(folder, ignore_errors=True)
     proj.mkdir(parents=True)
     cli("project", "--drive", str(drive), "--out", str(proj), "--quiet")
-    cli("audit-occlusions", "--drive", str(drive), "--annotated", str(annotated), "--out", str(report), "--projected", str(proj),
-        "--figures", "0", "--quiet")
+    cli(
+        "audit-occlusions",
+        "--drive",
+        str(drive),
+        "--annotated",
+        str(annotated),
+        "--out",
+        str(report),
+        "--projected",
+        str(proj),
+        "--figures",
+        "0",
+        "--quiet",
+    )
     from kittiprep.io.layout import audit_report
 
     doc = json.loads(audit_report(report, drive_name).read_text())
@@ -65,9 +77,14 @@ def audit(raw_root: Path, annotated: Path, drive_name: str, work: Path) -> dict:
         cam = group["cam"]
         maps = sorted((annotated / "train" / drive_name / "proj_depth" / "groundtruth" / f"image_0{cam}").glob("*.png"))
         depth = np.stack([read_depth_png(p) for p in maps])
-        out[cam] = {"frames": group["frames"], "deskew": group["deskew"], "overlap": group["overlap_fraction"],
-                    "artifacts": group["artifact_fraction"], "density": float(np.mean(depth > 0)),
-                    "lower": float(np.mean(depth[:, LOWER_ROWS] > 0))}
+        out[cam] = {
+            "frames": group["frames"],
+            "deskew": group["deskew"],
+            "overlap": group["overlap_fraction"],
+            "artifacts": group["artifact_fraction"],
+            "density": float(np.mean(depth > 0)),
+            "lower": float(np.mean(depth[:, LOWER_ROWS] > 0)),
+        }
     return out
 
 
@@ -81,7 +98,18 @@ def main() -> None:
     args = parser.parse_args()
     synth = args.out / "synth"
     t0, cpu0 = time.perf_counter(), _children_cpu()
-    cli("synth", "--out", str(synth), "--frames", str(args.frames), "--seed", str(args.seed), "--overwrite", "--quiet", *args.synth_options)
+    cli(
+        "synth",
+        "--out",
+        str(synth),
+        "--frames",
+        str(args.frames),
+        "--seed",
+        str(args.seed),
+        "--overwrite",
+        "--quiet",
+        *args.synth_options,
+    )
     seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
     world = SynthConfig(out=synth)  # the drive `kittiprep synth` writes by default
     drive_name, root = world.drive_name, world.root
@@ -92,16 +120,20 @@ def main() -> None:
         rows["real"] = audit(args.real / "raw", args.real / "data_depth_annotated", real_drive, args.out / "real")
     else:
         print(f"(real KITTI sample not found at {args.real}: synthetic figures only)")
-    print(f"kittiprep synth {' '.join(args.synth_options)} --frames {args.frames} --seed {args.seed}: {seconds:.1f} s wall-clock ({cpu:.0f} s of CPU), "
-          f"{meta['points_per_scan']:.0f} points/scan, {meta.get('moving_vehicles', 0)} moving vehicles, "
-          f"{100 * meta.get('moving_fraction', 0.0):.2f}% of the points on them")
+    print(
+        f"kittiprep synth {' '.join(args.synth_options)} --frames {args.frames} --seed {args.seed}: {seconds:.1f} s wall-clock ({cpu:.0f} s of CPU), "
+        f"{meta['points_per_scan']:.0f} points/scan, {meta.get('moving_vehicles', 0)} moving vehicles, "
+        f"{100 * meta.get('moving_fraction', 0.0):.2f}% of the points on them"
+    )
     print()
     print("| drive | cam | annotated frames | deskewed overlap | artifacts | annotated density | lower rows |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, cams in rows.items():
         for cam, r in sorted(cams.items()):
-            print(f"| {name} | {cam} | {r['frames']} | {100 * r['overlap']:.1f}% | {100 * r['artifacts']:.2f}% | "
-                  f"{100 * r['density']:.1f}% | {100 * r['lower']:.1f}% |")
+            print(
+                f"| {name} | {cam} | {r['frames']} | {100 * r['overlap']:.1f}% | {100 * r['artifacts']:.2f}% | "
+                f"{100 * r['density']:.1f}% | {100 * r['lower']:.1f}% |"
+            )
     print("| target | | | 50-65% | 0.7-2% | | 20-40% |")
 
 

@@ -22,10 +22,12 @@ def depth_colors(depth: np.ndarray, max_depth: float = MAX_DEPTH_M) -> np.ndarra
 ARTIFACT_COLOUR, NEARER_COLOUR = (255, 0, 255), (255, 255, 255)
 DIM = 0.45  # brightness of the points the annotation does not cover
 # What the overlay draws, each mark with the words its legend gives it (every mark drawn is listed).
-LEGEND = (("depth", "LiDAR point by depth: red near (3 m), blue far"),
-          (UNSUPPORTED, "dimmed: no annotated depth to compare"),
-          (FARTHER, "magenta x: occlusion artifact (farther than the annotation)"),
-          (NEARER, "white ring: nearer than the annotation"))
+LEGEND = (
+    ("depth", "LiDAR point by depth: red near (3 m), blue far"),
+    (UNSUPPORTED, "dimmed: no annotated depth to compare"),
+    (FARTHER, "magenta x: occlusion artifact (farther than the annotation)"),
+    (NEARER, "white ring: nearer than the annotation"),
+)
 LEGEND_ROW = 18  # pixels per legend line
 
 
@@ -44,7 +46,7 @@ def _legend(width: int) -> np.ndarray:
         r = LEGEND_ROW * i + LEGEND_ROW // 2 + 2
         if kind in ("depth", UNSUPPORTED):
             colours = ramp if kind == "depth" else (ramp * DIM).astype(np.uint8)
-            band[r - 2:r + 2, 8:8 + len(ramp)] = colours[None]
+            band[r - 2 : r + 2, 8 : 8 + len(ramp)] = colours[None]
         else:
             _mark(band, kind, r, 20)
         cv2.putText(band, words, (40, r + 5), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
@@ -69,7 +71,9 @@ def overlay_figure(path: Path, image_path: Path, raw: np.ndarray, classes: np.nd
     write_rgb(path, np.concatenate([canvas, _legend(canvas.shape[1])]))
 
 
-def artifact_by_distance_plot(path: Path, bins: np.ndarray, series: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> None:
+def artifact_by_distance_plot(
+    path: Path, bins: np.ndarray, series: dict[str, tuple[np.ndarray, np.ndarray]], title: str
+) -> None:
     """Line plot of artifacts / overlap per distance bin, one line per series label."""
     import matplotlib
 

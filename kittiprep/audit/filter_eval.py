@@ -18,9 +18,9 @@ import numpy as np
 from kittiprep.agreement import THRESHOLD
 from kittiprep.audit.labels import annotated_pixel_truth, load_visibility, precision_recall, synthetic_pixel_truth
 from kittiprep.calibration import Calibration
+from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import COLOR_CAMS, DepthMaps, truth_depth_path
-from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL
 from kittiprep.lidar_maps import SweepMotion, project_frame
 from kittiprep.raw_drive import open_drive
 
@@ -49,7 +49,9 @@ class LabelledMap:
     motion: SweepMotion | None = None
 
 
-def synthetic_maps(drive: Path, truth: Path, frames: Iterable[int], cams: Iterable[int] = COLOR_CAMS, threshold: float = THRESHOLD) -> list[LabelledMap]:
+def synthetic_maps(
+    drive: Path, truth: Path, frames: Iterable[int], cams: Iterable[int] = COLOR_CAMS, threshold: float = THRESHOLD
+) -> list[LabelledMap]:
     """Deskewed raw maps of a synthetic drive, labelled by the truth.
 
     A pixel is an artifact when its point is hidden from the camera (ray-level truth)
@@ -68,11 +70,25 @@ def synthetic_maps(drive: Path, truth: Path, frames: Iterable[int], cams: Iterab
             beyond = (true_depth == 0) | (depth > true_depth * (1 + threshold))
             farther = (depth > 0) & beyond
             clear = occluded & (depth > 0) & ((true_depth == 0) | (depth > true_depth * (1 + CLEAR)))
-            out.append(LabelledMap(depth, inputs.calib.K(cam), occluded & farther, (depth > 0) & ~(occluded & ~farther), clear, scan, inputs.calib, cam, motion))
+            out.append(
+                LabelledMap(
+                    depth,
+                    inputs.calib.K(cam),
+                    occluded & farther,
+                    (depth > 0) & ~(occluded & ~farther),
+                    clear,
+                    scan,
+                    inputs.calib,
+                    cam,
+                    motion,
+                )
+            )
     return out
 
 
-def real_maps(drive: Path, annotated: Path, frame: int, cams: Iterable[int] = COLOR_CAMS, threshold: float = THRESHOLD) -> list[LabelledMap]:
+def real_maps(
+    drive: Path, annotated: Path, frame: int, cams: Iterable[int] = COLOR_CAMS, threshold: float = THRESHOLD
+) -> list[LabelledMap]:
     """Deskewed raw maps of a real frame, labelled by its annotated maps (scored on the overlap)."""
     inputs, deskew = open_drive(drive, tuple(cams), None)
     motion = inputs.motion(frame, DEFAULT_VELOCITY_MODEL) if deskew else None
@@ -83,7 +99,9 @@ def real_maps(drive: Path, annotated: Path, frame: int, cams: Iterable[int] = CO
         ann = read_depth_png(DepthMaps(annotated).path(cam, frame), inputs.calib.image_size)
         artifact, scored = annotated_pixel_truth(maps[cam], ann, threshold)
         clear = artifact & (maps[cam] > ann * (1 + CLEAR))
-        out.append(LabelledMap(maps[cam], inputs.calib.K(cam), artifact, scored, clear, scan, inputs.calib, cam, motion))
+        out.append(
+            LabelledMap(maps[cam], inputs.calib.K(cam), artifact, scored, clear, scan, inputs.calib, cam, motion)
+        )
     return out
 
 

@@ -21,7 +21,9 @@ from kittiprep.io.layout import COLOR_CAMS, TruthDrive
 from kittiprep.synth.drive import OCCLUDED
 
 
-def synthetic_pixel_truth(scan: np.ndarray, visibility: np.ndarray, calib: Calibration, cam: int, motion: SweepMotion | None) -> tuple[np.ndarray, np.ndarray]:
+def synthetic_pixel_truth(
+    scan: np.ndarray, visibility: np.ndarray, calib: Calibration, cam: int, motion: SweepMotion | None
+) -> tuple[np.ndarray, np.ndarray]:
     """The raw map of one camera and, per filled pixel, whether its point is occluded.
 
     Args:
@@ -34,7 +36,15 @@ def synthetic_pixel_truth(scan: np.ndarray, visibility: np.ndarray, calib: Calib
     if len(scan) != len(visibility):
         raise ValueError(f"scan and visibility: expected the same length, got {len(scan)} and {len(visibility)}")
     if motion is not None:
-        scan = deskew_points(scan, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate, motion.T_velo_imu)
+        scan = deskew_points(
+            scan,
+            motion.t_start,
+            motion.t_end,
+            motion.t_ref,
+            np.asarray(motion.velocity),
+            motion.yaw_rate,
+            motion.T_velo_imu,
+        )
     uv, z, keep = project_to_camera(scan, calib.P_velo_to_image(cam))
     width, height = calib.image_size
     depth, winner = depth_map_from_projection(uv, z, width, height)
@@ -44,7 +54,9 @@ def synthetic_pixel_truth(scan: np.ndarray, visibility: np.ndarray, calib: Calib
     return depth, occluded
 
 
-def annotated_pixel_truth(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD) -> tuple[np.ndarray, np.ndarray]:
+def annotated_pixel_truth(
+    raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD
+) -> tuple[np.ndarray, np.ndarray]:
     """``(artifact, scored)``: (H, W) bool artifacts by the annotated map, and where it can tell."""
     classes = classify(raw, annotated, threshold)
     return classes == FARTHER, np.isin(classes, (AGREES, FARTHER, NEARER))

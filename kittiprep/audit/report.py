@@ -9,14 +9,23 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.metrics import METRIC_NAMES
 from kittiprep import __version__
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.summary import distance_bins, summarize
-from kitbase.metrics import METRIC_NAMES
 from kittiprep.io.layout import AUDIT_DISTANCE_FIGURE, AUDIT_FIGURES, AUDIT_REPORT, AUDIT_SUMMARY, AUDIT_TABLE
 from kittiprep.raw_drive import render_missing
 
-PAPER_RAW_ROW = {"overlap_fraction": 0.5489, "abs_rel": 0.010, "sq_rel": 0.126, "rmse": 1.209, "rmse_log": 0.054, "a1": 0.993, "a2": 0.996, "a3": 0.998}
+PAPER_RAW_ROW = {
+    "overlap_fraction": 0.5489,
+    "abs_rel": 0.010,
+    "sq_rel": 0.126,
+    "rmse": 1.209,
+    "rmse_log": 0.054,
+    "a1": 0.993,
+    "a2": 0.996,
+    "a3": 0.998,
+}
 
 
 def _clean(value):
@@ -36,9 +45,17 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
     rows = [e.row() for e in result.entries]
     summary = summarize(result.entries)
     doc = {
-        "generator": "kittiprep audit-occlusions", "version": __version__, "drive": str(drive),
-        "config": {"threshold": cfg.threshold, "min_depth": cfg.min_depth, "max_depth": cfg.max_depth, "cams": list(cfg.cams),
-                   "projected": str(cfg.projected) if cfg.projected else None, "projection": projection},
+        "generator": "kittiprep audit-occlusions",
+        "version": __version__,
+        "drive": str(drive),
+        "config": {
+            "threshold": cfg.threshold,
+            "min_depth": cfg.min_depth,
+            "max_depth": cfg.max_depth,
+            "cams": list(cfg.cams),
+            "projected": str(cfg.projected) if cfg.projected else None,
+            "projection": projection,
+        },
         "definitions": {
             "n_points": "raw LiDAR points (filled pixels of the z-buffered map) within the depth range",
             "overlap_fraction": "raw points with an annotation at their pixel / n_points",
@@ -53,39 +70,70 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
         "summary": [{k: _clean(v) for k, v in g.items()} for g in summary["groups"]],
     }
     (folder / AUDIT_REPORT).write_text(json.dumps(doc, indent=1) + "\n")
-    fields = list(rows[0]) if rows else ["frame", "cam", "deskew", "n_points", "overlap_fraction", *METRIC_NAMES, "artifact_fraction"]
+    fields = (
+        list(rows[0])
+        if rows
+        else ["frame", "cam", "deskew", "n_points", "overlap_fraction", *METRIC_NAMES, "artifact_fraction"]
+    )
     with open(folder / AUDIT_TABLE, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
         for g in summary["groups"]:
             writer.writerow({k: g.get(k, "") for k in fields})
-    (folder / AUDIT_SUMMARY).write_text(render_summary(summary["groups"], result.frames_without_annotation, result.skipped, result.notice) + "\n")
+    (folder / AUDIT_SUMMARY).write_text(
+        render_summary(summary["groups"], result.frames_without_annotation, result.skipped, result.notice) + "\n"
+    )
     series = {}
     for deskew in result.deskew_variants:
         for cam in cfg.cams:
             sel = [e for e in result.entries if e.cam == cam and e.deskew == deskew]
             if sel:
-                series[f"cam {cam}, deskew {deskew}"] = (np.sum([e.overlap_by_distance for e in sel], 0), np.sum([e.artifacts_by_distance for e in sel], 0))
+                series[f"cam {cam}, deskew {deskew}"] = (
+                    np.sum([e.overlap_by_distance for e in sel], 0),
+                    np.sum([e.artifacts_by_distance for e in sel], 0),
+                )
     if series:
-        artifact_by_distance_plot(folder / AUDIT_FIGURES / AUDIT_DISTANCE_FIGURE, distance_bins(cfg.max_depth), series, f"{drive.name}: occlusion artifacts by distance")
+        artifact_by_distance_plot(
+            folder / AUDIT_FIGURES / AUDIT_DISTANCE_FIGURE,
+            distance_bins(cfg.max_depth),
+            series,
+            f"{drive.name}: occlusion artifacts by distance",
+        )
 
 
-def render_summary(groups: list[dict], without: dict[int, list[int]], skipped: dict[int, str] | None = None, notice: str = "") -> str:
+def render_summary(
+    groups: list[dict], without: dict[int, list[int]], skipped: dict[int, str] | None = None, notice: str = ""
+) -> str:
     """A table a person reads: one line per camera and motion compensation, and the paper's row."""
-    head = f"{'cam':>3} {'deskew':>6} {'frames':>6} {'points':>9} {'overlap':>8} " + " ".join(f"{m:>8}" for m in METRIC_NAMES) + f" {'artifacts':>9}"
+    head = (
+        f"{'cam':>3} {'deskew':>6} {'frames':>6} {'points':>9} {'overlap':>8} "
+        + " ".join(f"{m:>8}" for m in METRIC_NAMES)
+        + f" {'artifacts':>9}"
+    )
     lines = [head]
     for g in groups:
-        lines.append(f"{g['cam']:>3} {str(g['deskew']):>6} {g['frames']:>6} {g['n_points']:>9} {100 * g['overlap_fraction']:>7.2f}% "
-                     + " ".join(f"{g[m]:>8.4f}" for m in METRIC_NAMES) + f" {100 * g['artifact_fraction']:>8.2f}%")
+        lines.append(
+            f"{g['cam']:>3} {str(g['deskew']):>6} {g['frames']:>6} {g['n_points']:>9} {100 * g['overlap_fraction']:>7.2f}% "
+            + " ".join(f"{g[m]:>8.4f}" for m in METRIC_NAMES)
+            + f" {100 * g['artifact_fraction']:>8.2f}%"
+        )
     p = PAPER_RAW_ROW
-    lines.append(f"{'paper (Eigen, raw LiDAR)':>25} {'':>9} {100 * p['overlap_fraction']:>7.2f}% " + " ".join(f"{p[m]:>8.4f}" for m in METRIC_NAMES))
+    lines.append(
+        f"{'paper (Eigen, raw LiDAR)':>25} {'':>9} {100 * p['overlap_fraction']:>7.2f}% "
+        + " ".join(f"{p[m]:>8.4f}" for m in METRIC_NAMES)
+    )
     for cam, frames in without.items():
-        lines.append(f"camera {cam}: {len(frames)} frames without an annotated map" + (f" ({frames[:5]}{' ...' if len(frames) > 5 else ''})" if frames else ""))
+        lines.append(
+            f"camera {cam}: {len(frames)} frames without an annotated map"
+            + (f" ({frames[:5]}{' ...' if len(frames) > 5 else ''})" if frames else "")
+        )
     if skipped:
         some = sorted(skipped)
-        lines.append(f"{len(skipped)} annotated frames skipped, inputs missing: {render_missing(skipped.items())} "
-                     f"({some[:5]}{' ...' if len(some) > 5 else ''}; all in report.json skipped_frames)")
+        lines.append(
+            f"{len(skipped)} annotated frames skipped, inputs missing: {render_missing(skipped.items())} "
+            f"({some[:5]}{' ...' if len(some) > 5 else ''}; all in report.json skipped_frames)"
+        )
     if notice:
         lines.append(f"notice: {notice}")
     return "\n".join(lines)

@@ -21,17 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.atomic import atomic_path, remove_dead_temporaries
+from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep import __version__
 from kittiprep.agreement import AGREES, CODES, FARTHER, NEARER, compare_maps
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.report import write_report
 from kittiprep.audit.sources import annotated_folder, annotated_frames
 from kittiprep.audit.summary import AuditResult, FrameEntry, distance_bins
-from kitbase.atomic import atomic_path, remove_dead_temporaries
 from kittiprep.io.frame_selection import projected_missing
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import AUDIT_FIGURES, VELODYNE_FILTERED, VELODYNE_RAW, DepthMaps, audit_folder, audit_overlay
-from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta, read_projected, write_flags, write_meta
 from kittiprep.lidar_maps import ProjectionSpec, agree_with_upstream, frame_maps
 from kittiprep.raw_drive import DriveInputs, open_drive
@@ -40,8 +40,14 @@ from kittiprep.stage_runner import run_chunks
 CHUNK = 10
 
 
-def _raw_maps(cfg: AuditConfig, inputs: DriveInputs, frame: int, variants: tuple[bool | None, ...], spec: ProjectionSpec,
-              projected: DepthMaps | None) -> dict:
+def _raw_maps(
+    cfg: AuditConfig,
+    inputs: DriveInputs,
+    frame: int,
+    variants: tuple[bool | None, ...],
+    spec: ProjectionSpec,
+    projected: DepthMaps | None,
+) -> dict:
     """``{(deskew, cam): map}`` for the variants audited."""
     if projected is not None:
         return {(variants[0], c): read_projected(projected, c, frame, inputs.calib.image_size) for c in cfg.cams}
@@ -52,9 +58,19 @@ def _raw_maps(cfg: AuditConfig, inputs: DriveInputs, frame: int, variants: tuple
     return maps
 
 
-def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, variants: tuple[bool | None, ...], spec: ProjectionSpec,
-                 projected: DepthMaps | None, figure_frames: set[int], figure_dir: Path, flags: DepthMaps, uncompensated_only: set[int],
-                 jobs: list[tuple[int, tuple[int, ...]]]) -> list[FrameEntry]:
+def _audit_chunk(
+    cfg: AuditConfig,
+    inputs: DriveInputs,
+    annotated: DepthMaps,
+    variants: tuple[bool | None, ...],
+    spec: ProjectionSpec,
+    projected: DepthMaps | None,
+    figure_frames: set[int],
+    figure_dir: Path,
+    flags: DepthMaps,
+    uncompensated_only: set[int],
+    jobs: list[tuple[int, tuple[int, ...]]],
+) -> list[FrameEntry]:
     from kittiprep.audit.figures import overlay_figure
 
     entries = []
@@ -76,12 +92,29 @@ def _audit_chunk(cfg: AuditConfig, inputs: DriveInputs, annotated: DepthMaps, va
                 overlap = (codes == AGREES) | (codes == FARTHER) | (codes == NEARER)
                 overlap_hist = np.histogram(ann_depth[overlap], bins)[0]
                 artifact_hist = np.histogram(ann_depth[codes == FARTHER], bins)[0]
-                entries.append(FrameEntry(frame, cam, deskew, comparison.n_points, comparison.n_overlap, comparison.overlap_fraction, comparison.metrics,
-                                          comparison.artifact_fraction, comparison.counts, tuple(int(v) for v in overlap_hist),
-                                          tuple(int(v) for v in artifact_hist)))
+                entries.append(
+                    FrameEntry(
+                        frame,
+                        cam,
+                        deskew,
+                        comparison.n_points,
+                        comparison.n_overlap,
+                        comparison.overlap_fraction,
+                        comparison.metrics,
+                        comparison.artifact_fraction,
+                        comparison.counts,
+                        tuple(int(v) for v in overlap_hist),
+                        tuple(int(v) for v in artifact_hist),
+                    )
+                )
                 if frame in figure_frames and deskew == variants[-1]:
-                    overlay_figure(figure_dir / audit_overlay(frame, cam), inputs.paths.image(cam, frame), raw, classes,
-                                   f"frame {frame}, camera {cam}, deskew {deskew}")
+                    overlay_figure(
+                        figure_dir / audit_overlay(frame, cam),
+                        inputs.paths.image(cam, frame),
+                        raw,
+                        classes,
+                        f"frame {frame}, camera {cam}, deskew {deskew}",
+                    )
     return entries
 
 
@@ -103,7 +136,9 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
     t0 = time.perf_counter()
     folder = audit_folder(cfg.out, cfg.drive.name).folder
     _refuse_existing(folder, cfg.overwrite)
-    inputs, has_deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew if cfg.projected is None else False, image_ext=cfg.image_ext)
+    inputs, has_deskew = open_drive(
+        cfg.drive, cfg.cams, cfg.projection.deskew if cfg.projected is None else False, image_ext=cfg.image_ext
+    )
     annotated = annotated_folder(cfg.annotated, inputs.paths.name)
     drive_frames, gaps = set(inputs.frames), dict(inputs.missing)
     uncompensated_only: set[int] = set()
@@ -132,22 +167,45 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
         spec = replace(cfg.projection, deskew=variants[-1])
     frames = sorted(set().union(*per_cam.values()) - set(skipped))
     work = [(f, tuple(c for c in cfg.cams if f in per_cam[c])) for f in frames]
-    figure_frames = set(frames[:: max(1, len(frames) // cfg.figures)][: cfg.figures]) if cfg.figures and frames else set()
+    figure_frames = (
+        set(frames[:: max(1, len(frames) // cfg.figures)][: cfg.figures]) if cfg.figures and frames else set()
+    )
     with _created_folders_removed_on_failure(folder.parent), run_lock(lock_path_for(folder), folder):
         _refuse_existing(folder, cfg.overwrite)  # written by a run that held the lock meanwhile
         remove_dead_temporaries(folder.parent)  # a killed audit's folder under construction
         with atomic_path(folder) as tmp:
             (tmp / AUDIT_FIGURES).mkdir(parents=True)
             flags = DepthMaps(tmp)
-            audit = partial(_audit_chunk, cfg, inputs, annotated, variants, spec, projected, figure_frames, tmp / AUDIT_FIGURES, flags,
-                            uncompensated_only)
+            audit = partial(
+                _audit_chunk,
+                cfg,
+                inputs,
+                annotated,
+                variants,
+                spec,
+                projected,
+                figure_frames,
+                tmp / AUDIT_FIGURES,
+                flags,
+                uncompensated_only,
+            )
             entries: list[FrameEntry] = []
             with run_chunks(audit, work, chunk=CHUNK, jobs=cfg.n_jobs, desc="audit", progress=progress) as results:
                 for part in results:
                     entries.extend(part)
             entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
-            notice = "; ".join(filter(None, [inputs.notice, f"frames {sorted(uncompensated_only)} have no OXTS packet: audited without "
-                                                             f"motion compensation only" if uncompensated_only & set(frames) else ""]))
+            notice = "; ".join(
+                filter(
+                    None,
+                    [
+                        inputs.notice,
+                        f"frames {sorted(uncompensated_only)} have no OXTS packet: audited without "
+                        f"motion compensation only"
+                        if uncompensated_only & set(frames)
+                        else "",
+                    ],
+                )
+            )
             result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, notice)
             write_meta(flags, _flags_meta(cfg, spec, upstream))
             write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
@@ -179,7 +237,16 @@ def _refuse_existing(folder: Path, overwrite: bool) -> None:
 
 def _flags_meta(cfg: AuditConfig, spec: ProjectionSpec, upstream: dict | None) -> dict:
     """The flags' ``meta.json``: the codes, the comparison and the projection audited."""
-    return {"generator": "kittiprep audit-occlusions", "version": __version__, **spec.meta(), "cams": list(cfg.cams),
-            "codes": CODES, "threshold": cfg.threshold, "min_depth_scored": cfg.min_depth, "max_depth_scored": cfg.max_depth,
-            "maps": "projected by the audit" if cfg.projected is None else str(cfg.projected.resolve()),
-            "upstream": upstream, "annotated": str(cfg.annotated.resolve())}
+    return {
+        "generator": "kittiprep audit-occlusions",
+        "version": __version__,
+        **spec.meta(),
+        "cams": list(cfg.cams),
+        "codes": CODES,
+        "threshold": cfg.threshold,
+        "min_depth_scored": cfg.min_depth,
+        "max_depth_scored": cfg.max_depth,
+        "maps": "projected by the audit" if cfg.projected is None else str(cfg.projected.resolve()),
+        "upstream": upstream,
+        "annotated": str(cfg.annotated.resolve()),
+    }

@@ -42,9 +42,17 @@ class FrameEntry:
     artifacts_by_distance: tuple[int, ...]
 
     def row(self) -> dict:
-        return {"frame": self.frame, "cam": self.cam, "deskew": self.deskew, "n_points": self.n_points, "n_overlap": self.n_overlap,
-                "overlap_fraction": self.overlap_fraction, **self.metrics.as_dict(), "artifact_fraction": self.artifact_fraction,
-                **{f"n_{k}": v for k, v in self.counts.items()}}
+        return {
+            "frame": self.frame,
+            "cam": self.cam,
+            "deskew": self.deskew,
+            "n_points": self.n_points,
+            "n_overlap": self.n_overlap,
+            "overlap_fraction": self.overlap_fraction,
+            **self.metrics.as_dict(),
+            "artifact_fraction": self.artifact_fraction,
+            **{f"n_{k}": v for k, v in self.counts.items()},
+        }
 
 
 @dataclass(frozen=True)
@@ -68,7 +76,16 @@ def summarize(entries: list[FrameEntry]) -> dict:
         n_overlap = sum(e.n_overlap for e in group)
         n_far = sum(e.counts["farther"] for e in group)
         mean = DepthMetrics.mean([e.metrics for e in group])
-        out.append({"frame": "all", "cam": cam, "deskew": deskew, "frames": len(group), "n_points": n_points,
-                    "overlap_fraction": n_overlap / n_points if n_points else float("nan"), **mean.as_dict(),
-                    "artifact_fraction": n_far / n_overlap if n_overlap else float("nan")})
+        out.append(
+            {
+                "frame": "all",
+                "cam": cam,
+                "deskew": deskew,
+                "frames": len(group),
+                "n_points": n_points,
+                "overlap_fraction": n_overlap / n_points if n_points else float("nan"),
+                **mean.as_dict(),
+                "artifact_fraction": n_far / n_overlap if n_overlap else float("nan"),
+            }
+        )
     return {"groups": out, "metric_names": list(METRIC_NAMES)}

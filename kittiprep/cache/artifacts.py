@@ -56,7 +56,9 @@ def artifact_pixels(target_rho: np.ndarray, raw_depth: np.ndarray, classes: np.n
     check_target_resize(rule)
     target_rho, raw_depth, classes = np.asarray(target_rho), np.asarray(raw_depth), np.asarray(classes)
     if target_rho.ndim != 2 or raw_depth.ndim != 2:
-        raise ValueError(f"artifact_pixels: expected (H, W) and (H0, W0) maps, got {target_rho.shape} and {raw_depth.shape}")
+        raise ValueError(
+            f"artifact_pixels: expected (H, W) and (H0, W0) maps, got {target_rho.shape} and {raw_depth.shape}"
+        )
     if classes.shape != raw_depth.shape:
         raise ValueError(f"artifact_pixels: classes {classes.shape} and raw map {raw_depth.shape} differ in shape")
     flagged = np.where(classes == FARTHER, raw_depth, 0).astype(np.float32)
@@ -121,8 +123,10 @@ def cache_artifacts(cache_path: str | Path, projected: str | Path, audits: str |
                 raw = read_projected(depth_maps(projected, drive, VELODYNE_RAW), cam, frame, (w0, h0))
                 classes = read_flags(audit_folder(audits, drive), cam, frame, (w0, h0))
                 if np.any((classes != 0) & ~(raw > 0)):
-                    raise KittiFormatError(audit_folder(audits, drive).path(cam, frame),
-                                           f"the flags class pixels without a point of {depth_maps(projected, drive, VELODYNE_RAW).folder}")
+                    raise KittiFormatError(
+                        audit_folder(audits, drive).path(cam, frame),
+                        f"the flags class pixels without a point of {depth_maps(projected, drive, VELODYNE_RAW).folder}",
+                    )
                 index, rho = cache.sparse(view, i)
                 target = np.zeros(height * width, np.float32)
                 target[index] = rho

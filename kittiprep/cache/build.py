@@ -15,15 +15,15 @@ from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
+from kitbase.errors import DiskFullError, KittiFormatError, is_disk_full
+from kitbase.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULES, TARGET_RULE
+from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep import __version__
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.plan import BuildPlan, make_plan
-from kitbase.resize import IMAGE_RULE, INTRINSICS_RULE, RESIZE_RULES, TARGET_RULE
 from kittiprep.cache.sample import make_samples
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.cache.writer import CacheWriter
-from kitbase.errors import DiskFullError, KittiFormatError, is_disk_full
-from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.raw_drive import render_missing
 from kittiprep.stage_runner import after_prefix, run_chunks
 
@@ -49,9 +49,11 @@ class CacheSummary:
         lines = [
             f"cache: {self.out}: {self.samples} frames cached, {len(self.missing)} selected frames skipped"
             + (" (listed below; --strict refuses any skip)" if self.missing else ""),
-            f"  samples {self.samples}" + (f" ({self.resumed_from} kept from an interrupted build)" if self.resumed_from else ""),
+            f"  samples {self.samples}"
+            + (f" ({self.resumed_from} kept from an interrupted build)" if self.resumed_from else ""),
             f"  selection: {json.dumps(self.selection)}",
-            f"  frames without targets: {len(self.missing)}" + (f" ({render_missing(self.missing.items())})" if self.missing else ""),
+            f"  frames without targets: {len(self.missing)}"
+            + (f" ({render_missing(self.missing.items())})" if self.missing else ""),
             *(f"    {k}: {r}" for k, r in list(self.missing.items())[:10]),
         ]
         if len(self.missing) > 10:
@@ -123,10 +125,14 @@ def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress
 def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool) -> CacheSummary:
     t0 = time.perf_counter()
     writer = CacheWriter(out, cfg.height, cfg.width, plan.key, root_attributes(cfg, plan))
-    todo = [(s, plan.drives[s.ref.drive]) for s in after_prefix(plan.samples, writer.done)]  # each task carries its drives only
+    todo = [
+        (s, plan.drives[s.ref.drive]) for s in after_prefix(plan.samples, writer.done)
+    ]  # each task carries its drives only
     work = partial(_make_chunk, cfg.height, cfg.width, (cfg.raw, cfg.annotated), cfg.target_resize)
     try:
-        with run_chunks(work, todo, chunk=CHUNK, jobs=jobs, desc="cache", progress=progress, ordered=True, done=writer.done) as results:
+        with run_chunks(
+            work, todo, chunk=CHUNK, jobs=jobs, desc="cache", progress=progress, ordered=True, done=writer.done
+        ) as results:
             for payloads in results:
                 writer.append(payloads)
         writer.commit({"n_samples": writer.done})
@@ -134,10 +140,20 @@ def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progr
         writer.abort()
         raise
     finally:
-        with contextlib.suppress(OSError):  # closing a file on a full disk fails too: the first error is the one to report
+        with contextlib.suppress(
+            OSError
+        ):  # closing a file on a full disk fails too: the first error is the one to report
             writer.close()
-    return CacheSummary(out, writer.done, writer.resumed_from, dict(plan.missing), plan.selection,
-                        time.perf_counter() - t0, out.stat().st_size, plan_notices(plan))
+    return CacheSummary(
+        out,
+        writer.done,
+        writer.resumed_from,
+        dict(plan.missing),
+        plan.selection,
+        time.perf_counter() - t0,
+        out.stat().st_size,
+        plan_notices(plan),
+    )
 
 
 def _make_chunk(height: int, width: int, roots: tuple, target_resize: str, chunk: list[tuple]) -> list:
@@ -147,8 +163,11 @@ def _make_chunk(height: int, width: int, roots: tuple, target_resize: str, chunk
 
 def plan_notices(plan: BuildPlan) -> list[str]:
     """``<drive>: <notice>`` of the drives projected differently (no usable OXTS)."""
-    return [f"{d}: {c.lidar.inputs.notice}" for d, c in sorted(plan.drives.items())
-            if c.lidar is not None and c.lidar.inputs is not None and c.lidar.inputs.notice]
+    return [
+        f"{d}: {c.lidar.inputs.notice}"
+        for d, c in sorted(plan.drives.items())
+        if c.lidar is not None and c.lidar.inputs is not None and c.lidar.inputs.notice
+    ]
 
 
 def refuse_skips(plan: BuildPlan, cfg: CacheConfig) -> None:
@@ -159,9 +178,12 @@ def refuse_skips(plan: BuildPlan, cfg: CacheConfig) -> None:
     """
     if plan.missing:
         key, reason = next(iter(plan.missing.items()))
-        raise KittiFormatError(cfg.split or cfg.raw, f"{len(plan.missing)} of its {len(plan.missing) + len(plan.samples)} "
-                                                     f"selected frames would be skipped (the first: {key}, {reason}); "
-                                                     "--strict refuses any skip")
+        raise KittiFormatError(
+            cfg.split or cfg.raw,
+            f"{len(plan.missing)} of its {len(plan.missing) + len(plan.samples)} "
+            f"selected frames would be skipped (the first: {key}, {reason}); "
+            "--strict refuses any skip",
+        )
 
 
 def build_cache(cfg: CacheConfig, progress: bool = True, strict: bool = False) -> CacheSummary:
@@ -180,4 +202,3 @@ def build_cache(cfg: CacheConfig, progress: bool = True, strict: bool = False) -
         refuse_skips(plan, cfg)
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
     return write_plan(cfg, plan, cfg.out, cfg.n_jobs, progress)
-

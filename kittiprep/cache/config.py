@@ -90,7 +90,9 @@ class CacheConfig:
         if source.filtered and self.projection.occlusion_method is None:
             object.__setattr__(self, "projection", replace(self.projection, occlusion_method=DEFAULT_OCCLUSION_METHOD))
         if not source.filtered and self.projection.occlusion_method is not None:
-            raise ValueError(f"occlusion_method: only the 'filtered' source filters its maps, got source {source.name!r}")
+            raise ValueError(
+                f"occlusion_method: only the 'filtered' source filters its maps, got source {source.name!r}"
+            )
         if self.flags and not source.audited:
             raise ValueError(f"occlusion flags are for the 'audited' source, got source {source.name!r}")
         if self.split is not None and self.drives:
@@ -114,23 +116,44 @@ class CacheConfig:
 
     def content(self) -> dict:
         """The settings that decide the bytes of the datasets (no paths, no job count)."""
-        content = {"source": self.source.name, "height": self.height, "width": self.width, "target_resize": self.target_resize}
+        content = {
+            "source": self.source.name,
+            "height": self.height,
+            "width": self.width,
+            "target_resize": self.target_resize,
+        }
         if self.source.uses_lidar:
             content.update(self.projection.meta())
             content["lidar_maps"] = "projected here" if self.projected is None else "read from the projected maps"
         if self.source.audited:
-            content["audit"] = "flags read from the audit's output" if self.flags else {
-                "threshold": agreement.THRESHOLD, "min_depth": agreement.MIN_DEPTH, "max_depth": agreement.MAX_DEPTH}
+            content["audit"] = (
+                "flags read from the audit's output"
+                if self.flags
+                else {
+                    "threshold": agreement.THRESHOLD,
+                    "min_depth": agreement.MIN_DEPTH,
+                    "max_depth": agreement.MAX_DEPTH,
+                }
+            )
         return content
 
     def resolved(self) -> dict:
         """The full configuration with absolute paths and the job count resolved (JSON-ready)."""
+
         def path(p: Path | None) -> str | None:
             return None if p is None else str(p.resolve())
+
         return {
-            "raw": path(self.raw), "out": path(self.out), "annotated": path(self.annotated), "split": path(self.split),
-            "drives": list(self.drives), "jobs": self.n_jobs, "overwrite": self.overwrite,
-            "projected": path(self.projected), "flags": [path(p) for p in self.flags], "image_ext": self.image_ext,
+            "raw": path(self.raw),
+            "out": path(self.out),
+            "annotated": path(self.annotated),
+            "split": path(self.split),
+            "drives": list(self.drives),
+            "jobs": self.n_jobs,
+            "overwrite": self.overwrite,
+            "projected": path(self.projected),
+            "flags": [path(p) for p in self.flags],
+            "image_ext": self.image_ext,
             **self.projection.meta(),
             **self.content(),
         }

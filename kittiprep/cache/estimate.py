@@ -39,12 +39,13 @@ def measured_density(cfg: CacheConfig, frames: list[FrameRef], count: int = DENS
     if not frames or count < 1:
         return 0.0, 0
     step = max(1, len(frames) // count)
-    chosen = frames[step // 2::step][:count]
+    chosen = frames[step // 2 :: step][:count]
     with tempfile.TemporaryDirectory() as tmp:
         split = Path(tmp) / "frames.txt"
         split.write_text("".join(split_line(f) + "\n" for f in chosen))
         plan = make_plan(replace(cfg, split=split, drives=()))
-        payloads = make_samples(list(plan.samples), plan.drives, cfg.height, cfg.width, (cfg.raw, cfg.annotated),
-                                cfg.target_resize)
+        payloads = make_samples(
+            list(plan.samples), plan.drives, cfg.height, cfg.width, (cfg.raw, cfg.annotated), cfg.target_resize
+        )
     targets = sum(p[sparse_names(v)[0]].size for p in payloads for v in VIEWS)
     return targets / (len(payloads) * len(VIEWS) * cfg.height * cfg.width), len(payloads)

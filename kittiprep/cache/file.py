@@ -20,8 +20,17 @@ import h5py
 import numpy as np
 
 from kitbase.errors import KittiFormatError
-from kittiprep.cache.schema import (CHECKSUM, SCHEMA_VERSION, SPARSE_DTYPES, SPARSE_FIELDS, VIEWS, decode_value,
-                                    per_sample_fields, sample_checksum, sparse_names)
+from kittiprep.cache.schema import (
+    CHECKSUM,
+    SCHEMA_VERSION,
+    SPARSE_DTYPES,
+    SPARSE_FIELDS,
+    VIEWS,
+    decode_value,
+    per_sample_fields,
+    sample_checksum,
+    sparse_names,
+)
 
 REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "width", "split", "config", "n_samples")
 LEGACY_TARGET_RESIZE = "zbuffer"  # files written before ``--target-resize`` existed: the only rule then
@@ -82,12 +91,19 @@ class CacheAttributes:
         def optional_int(name: str) -> int | None:
             return int(values[name]) if name in values else None
 
-        return cls(schema_version=int(values.get("schema_version", -1)), height=int(values.get("height", 0)),
-                   width=int(values.get("width", 0)), source=str(values.get("source", "")),
-                   target_resize=str(values.get("target_resize", LEGACY_TARGET_RESIZE)),
-                   complete=bool(values.get("complete", False)), n_samples=optional_int("n_samples"),
-                   samples_done=optional_int("samples_done"), build_key=str(values["build_key"]) if values.get("build_key") else None,
-                   config=json.loads(values.get("config") or "{}"), values=values)
+        return cls(
+            schema_version=int(values.get("schema_version", -1)),
+            height=int(values.get("height", 0)),
+            width=int(values.get("width", 0)),
+            source=str(values.get("source", "")),
+            target_resize=str(values.get("target_resize", LEGACY_TARGET_RESIZE)),
+            complete=bool(values.get("complete", False)),
+            n_samples=optional_int("n_samples"),
+            samples_done=optional_int("samples_done"),
+            build_key=str(values["build_key"]) if values.get("build_key") else None,
+            config=json.loads(values.get("config") or "{}"),
+            values=values,
+        )
 
 
 def structure_problems(f: h5py.File, height: int, width: int) -> list[str]:
@@ -103,7 +119,9 @@ def structure_problems(f: h5py.File, height: int, width: int) -> list[str]:
             continue
         ds = f[name]
         if ds.shape[1:] != shape or (dtype.kind != "O" and ds.dtype != dtype):
-            problems.append(f"dataset {name!r}: expected (N, {', '.join(map(str, shape))}) {dtype}, got {ds.shape} {ds.dtype}")
+            problems.append(
+                f"dataset {name!r}: expected (N, {', '.join(map(str, shape))}) {dtype}, got {ds.shape} {ds.dtype}"
+            )
         counts[name] = ds.shape[0]
     for view in VIEWS:
         index, rho, offsets = sparse_names(view)
@@ -121,7 +139,9 @@ def structure_problems(f: h5py.File, height: int, width: int) -> list[str]:
     if len(set(counts.values())) > 1:
         problems.append("sample counts disagree: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     if counts and "n_samples" in f.attrs and int(f.attrs["n_samples"]) != counts.get("left"):
-        problems.append(f"attribute n_samples = {int(f.attrs['n_samples'])}, but the file holds {counts.get('left')} samples")
+        problems.append(
+            f"attribute n_samples = {int(f.attrs['n_samples'])}, but the file holds {counts.get('left')} samples"
+        )
     for name in ("left", "right", *SPARSE_FIELDS):
         if name in f and f[name].is_virtual:
             for src in f[name].virtual_sources():
@@ -198,8 +218,13 @@ class CacheFile:
     def frame_ids(self) -> list[tuple[str, str, int]]:
         """``(date, drive, frame)`` of every sample, in order."""
         f = self.h5
-        return list(zip((d.decode() for d in f["frame_id/date"][()]), (d.decode() for d in f["frame_id/drive"][()]),
-                        (int(x) for x in f["frame_id/frame"][()])))
+        return list(
+            zip(
+                (d.decode() for d in f["frame_id/date"][()]),
+                (d.decode() for d in f["frame_id/drive"][()]),
+                (int(x) for x in f["frame_id/frame"][()]),
+            )
+        )
 
     def frame_id(self, i: int) -> tuple[str, str, int]:
         """``(date, drive, frame)`` of sample ``i``."""
@@ -209,7 +234,9 @@ class CacheFile:
     def read(self, i: int) -> dict[str, object]:
         """Sample ``i`` whole: field name -> numpy value (strings decoded), the sparse
         targets under their dataset names (see :func:`~kittiprep.cache.schema.sample_checksum`)."""
-        out: dict[str, object] = {fld.name: decode_value(self.h5[fld.name][i]) for fld in per_sample_fields(*self.attrs.resolution)}
+        out: dict[str, object] = {
+            fld.name: decode_value(self.h5[fld.name][i]) for fld in per_sample_fields(*self.attrs.resolution)
+        }
         for view in VIEWS:
             a, b = (int(x) for x in self.offsets(view)[i : i + 2])
             for name in sparse_names(view)[:2]:
@@ -232,16 +259,20 @@ class CacheFile:
         sample = self.read(i)
         bad = self.checksum_problem(sample, stored)
         if bad:
-            raise KittiFormatError(self.path, f"{describe_sample(i, sample)}: {bad}; "
-                                              f"`kittiprep verify-cache {self.path}` lists every problem")
+            raise KittiFormatError(
+                self.path,
+                f"{describe_sample(i, sample)}: {bad}; `kittiprep verify-cache {self.path}` lists every problem",
+            )
         return sample
 
 
 def require_finished(cache: CacheFile) -> None:
     """Refuse a file whose build did not finish (KittiFormatError)."""
     if not cache.attrs.complete:
-        raise KittiFormatError(cache.path, "the build that wrote this cache did not finish (complete=False); "
-                                           "rebuild it with `kittiprep cache`")
+        raise KittiFormatError(
+            cache.path,
+            "the build that wrote this cache did not finish (complete=False); rebuild it with `kittiprep cache`",
+        )
 
 
 def require_samples(cache: CacheFile) -> int:
@@ -257,14 +288,21 @@ def _check(cache: CacheFile, structure: bool) -> None:
     if "schema_version" not in attrs.values:
         raise KittiFormatError(path, "not a kittiprep cache (no schema_version attribute)")
     if attrs.schema_version != SCHEMA_VERSION:
-        raise KittiFormatError(path, f"cache schema version {attrs.schema_version}, but this version of kittiprep reads "
-                                     f"version {SCHEMA_VERSION} only; rebuild the cache with `kittiprep cache`")
+        raise KittiFormatError(
+            path,
+            f"cache schema version {attrs.schema_version}, but this version of kittiprep reads "
+            f"version {SCHEMA_VERSION} only; rebuild the cache with `kittiprep cache`",
+        )
     if not structure:
         return
     require_finished(cache)
     problems = structure_problems(cache.h5, attrs.height, attrs.width)
     if problems:
-        more = f" (and {len(problems) - 1} more problems: run `kittiprep verify-cache {path}`)" if len(problems) > 1 else ""
+        more = (
+            f" (and {len(problems) - 1} more problems: run `kittiprep verify-cache {path}`)"
+            if len(problems) > 1
+            else ""
+        )
         raise KittiFormatError(path, problems[0] + more)
     require_samples(cache)
 

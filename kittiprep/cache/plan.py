@@ -15,15 +15,15 @@ import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from kitbase.errors import KittiFormatError, require_roots
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import SCHEMA_VERSION
-from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING, find_frames, projected_missing, selected_refs
-from kittiprep.io.splits import FrameRef
 from kittiprep.cache.targets import LidarInputs
 from kittiprep.calibration import Calibration, load_calibration
-from kitbase.errors import KittiFormatError, require_roots
+from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING, find_frames, projected_missing, selected_refs
 from kittiprep.io.images import colour_image_header, is_complete_depth_png, png_header, read_depth_png
 from kittiprep.io.layout import COLOR_CAMS, OCCLUSION_FLAGS, DrivePaths, annotated_maps
+from kittiprep.io.splits import FrameRef
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta
 from kittiprep.lidar_maps import agree_with_upstream
 from kittiprep.raw_drive import open_drive
@@ -93,7 +93,9 @@ def check_image(path: Path, size: tuple[int, int], what: str) -> None:
     if not colour:
         if kind == "PNG":
             _, _, depth, colour_type = png_header(path)
-            raise KittiFormatError(path, f"{what}: expected an 8-bit colour PNG, got bit depth {depth}, colour type {colour_type}")
+            raise KittiFormatError(
+                path, f"{what}: expected an 8-bit colour PNG, got bit depth {depth}, colour type {colour_type}"
+            )
         raise KittiFormatError(path, f"{what}: expected an 8-bit colour JPEG (3 components)")
     if (width, height) != tuple(size):
         raise KittiFormatError(path, f"{what}: expected size {size[0]}x{size[1]} (calibration), got {width}x{height}")
@@ -125,8 +127,11 @@ def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -
             flag = lidar.flags.path(cam, frame)
             header = png_header(flag) if flag.is_file() else None
             if header is None or header[2:] != (8, 0) or header[:2] != tuple(size):
-                raise KittiFormatError(flag, f"occlusion flags of camera {cam}, frame {frame}: expected a complete 8-bit grey PNG of "
-                                             f"{size[0]}x{size[1]}" + ("" if flag.is_file() else " (missing: audit this drive first)"))
+                raise KittiFormatError(
+                    flag,
+                    f"occlusion flags of camera {cam}, frame {frame}: expected a complete 8-bit grey PNG of "
+                    f"{size[0]}x{size[1]}" + ("" if flag.is_file() else " (missing: audit this drive first)"),
+                )
     return ""
 
 
@@ -201,8 +206,10 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
     missing = {ref.key: missing[ref.key] for ref in refs if ref.key in missing}  # in selection order
     if not samples:
         first = next(iter(missing.items()), None)
-        raise ValueError(f"no frame to cache: none of the {len(refs)} selected frames has {cfg.source} targets and images"
-                         + (f" (e.g. {first[0]}: {first[1]})" if first else ""))
+        raise ValueError(
+            f"no frame to cache: none of the {len(refs)} selected frames has {cfg.source} targets and images"
+            + (f" (e.g. {first[0]}: {first[1]})" if first else "")
+        )
     image_ext = {d: layouts[d].image_ext for d in sorted(drives)}
     return BuildPlan(tuple(samples), drives, missing, selection, plan_key(cfg, samples, drives), image_ext)
 
@@ -210,7 +217,8 @@ def make_plan(cfg: CacheConfig) -> BuildPlan:
 def plan_key(cfg: CacheConfig, samples: list[PlannedSample], drives: dict[str, DriveContext]) -> str:
     """SHA-256 of the schema version, the content settings and every sample's input files."""
     content = {
-        "schema": SCHEMA_VERSION, "content": cfg.content(),
+        "schema": SCHEMA_VERSION,
+        "content": cfg.content(),
         "deskew": {d: c.lidar.spec.deskew for d, c in drives.items() if c.lidar is not None},
         "samples": [[s.ref.key, *map(str, s.images), *(map(str, s.annotated) if s.annotated else ())] for s in samples],
     }

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep.cache.plan import DriveContext, PlannedSample
+from kitbase.errors import KittiFormatError
 from kitbase.resize import resize_image, resize_sparse, scale_intrinsics, sparse_inverse_depth
+from kittiprep.cache.plan import DriveContext, PlannedSample
 from kittiprep.cache.schema import CHECKSUM, VIEWS, sample_checksum, sparse_names
 from kittiprep.cache.targets import annotated_targets, lidar_targets
-from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_rgb
 from kittiprep.io.layout import COLOR_CAMS
 
@@ -28,8 +28,14 @@ def _relative(path: Path, root: Path | None) -> str:
         return path.as_posix()
 
 
-def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: int, roots: tuple[Path, Path | None],
-                target_resize: str) -> dict:
+def make_sample(
+    item: PlannedSample,
+    drive: DriveContext,
+    height: int,
+    width: int,
+    roots: tuple[Path, Path | None],
+    target_resize: str,
+) -> dict:
     """Build one sample.
 
     Args:
@@ -70,7 +76,9 @@ def make_sample(item: PlannedSample, drive: DriveContext, height: int, width: in
         else:
             provenance["targets"] = [_relative(Path(p), lidar.projected.folder.parents[2]) for p in details.pop("maps")]
         if lidar.flags is not None:
-            provenance["flags"] = [_relative(lidar.flags.path(cam, item.ref.frame), lidar.flags.folder.parents[2]) for cam in COLOR_CAMS]
+            provenance["flags"] = [
+                _relative(lidar.flags.path(cam, item.ref.frame), lidar.flags.folder.parents[2]) for cam in COLOR_CAMS
+            ]
         provenance.update(details)
     counts = []
     for view, cam in zip(VIEWS, COLOR_CAMS):
@@ -98,8 +106,14 @@ class WorkerFormatError(KittiFormatError):
         return type(self), (str(self.path), self.reason)
 
 
-def make_samples(items: list[PlannedSample], drives: dict[str, DriveContext], height: int, width: int,
-                 roots: tuple[Path, Path | None], target_resize: str) -> list[dict]:
+def make_samples(
+    items: list[PlannedSample],
+    drives: dict[str, DriveContext],
+    height: int,
+    width: int,
+    roots: tuple[Path, Path | None],
+    target_resize: str,
+) -> list[dict]:
     """:func:`make_sample` over a chunk of consecutive samples (one worker task).
 
     Raises:

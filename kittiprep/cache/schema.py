@@ -40,7 +40,6 @@ import numpy as np
 
 from kitbase.resize import PAPER_SIZE
 
-
 SCHEMA_VERSION = 1
 VIEWS = ("left", "right")
 SPARSE_CHUNK = 32768  # elements: ~ one view of one sample at 256 x 512 (20-30k targets)
@@ -172,13 +171,23 @@ def sample_checksum(sample: Mapping[str, object], height: int, width: int) -> st
 def create_datasets(f: h5py.Group, height: int, width: int) -> None:
     """Create the empty, growable datasets of a new cache."""
     for fld in per_sample_fields(height, width):
-        f.create_dataset(fld.name, shape=(0, *fld.shape), maxshape=(None, *fld.shape), dtype=fld.dtype,
-                         chunks=(fld.per_chunk, *fld.shape), track_times=False)
+        f.create_dataset(
+            fld.name,
+            shape=(0, *fld.shape),
+            maxshape=(None, *fld.shape),
+            dtype=fld.dtype,
+            chunks=(fld.per_chunk, *fld.shape),
+            track_times=False,
+        )
     for view in VIEWS:
         index, rho, offsets = sparse_names(view)
         for name in (index, rho):
-            f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=SPARSE_DTYPES[name], chunks=(SPARSE_CHUNK,), track_times=False)
-        f.create_dataset(offsets, data=np.zeros(1, np.int64), maxshape=(None,), chunks=(TABLE_CHUNK,), track_times=False)
+            f.create_dataset(
+                name, shape=(0,), maxshape=(None,), dtype=SPARSE_DTYPES[name], chunks=(SPARSE_CHUNK,), track_times=False
+            )
+        f.create_dataset(
+            offsets, data=np.zeros(1, np.int64), maxshape=(None,), chunks=(TABLE_CHUNK,), track_times=False
+        )
     f.create_dataset(CHECKSUM, shape=(0,), maxshape=(None,), dtype="S32", chunks=(TABLE_CHUNK,), track_times=False)
 
 

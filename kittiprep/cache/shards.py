@@ -24,12 +24,12 @@ import h5py
 import numpy as np
 from joblib import Parallel, delayed, parallel_config
 
-from kittiprep.cache.build import CacheSummary, check_output, plan_notices, refuse_skips, root_attributes, write_plan
-from kittiprep.cache.config import CacheConfig
-from kittiprep.cache.plan import BuildPlan, make_plan
 from kitbase.atomic import atomic_path
 from kitbase.errors import KittiFormatError
+from kittiprep.cache.build import CacheSummary, check_output, plan_notices, refuse_skips, root_attributes, write_plan
+from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.file import create_file, open_cache
+from kittiprep.cache.plan import BuildPlan, make_plan
 from kittiprep.cache.schema import CHECKSUM, SPARSE_DTYPES, VIEWS, per_sample_fields, sparse_names
 
 
@@ -39,8 +39,14 @@ def shard_plans(plan: BuildPlan) -> dict[str, BuildPlan]:
     for drive in dict.fromkeys(s.ref.drive for s in plan.samples):
         samples = tuple(s for s in plan.samples if s.ref.drive == drive)
         key = hashlib.sha256(f"{plan.key}/{drive}".encode()).hexdigest()
-        out[drive] = replace(plan, samples=samples, drives={drive: plan.drives[drive]}, missing={}, key=key,
-                             image_ext={drive: plan.image_ext[drive]})
+        out[drive] = replace(
+            plan,
+            samples=samples,
+            drives={drive: plan.drives[drive]},
+            missing={},
+            key=key,
+            image_ext={drive: plan.image_ext[drive]},
+        )
     return out
 
 
@@ -97,12 +103,25 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
             f.attrs["shards"] = json.dumps([rel[d] for d in shards])
             for fld in per_sample_fields(cfg.height, cfg.width):
                 if fld.name in ("left", "right"):
-                    pieces = [(rel[d], handles[d][fld.name].shape, slice(j, j + k), slice(i, i + k)) for d, j, k, i in runs]
+                    pieces = [
+                        (rel[d], handles[d][fld.name].shape, slice(j, j + k), slice(i, i + k)) for d, j, k, i in runs
+                    ]
                     _virtual(f, fld.name, (n, *fld.shape), fld.dtype, pieces)
                 else:
                     data = np.concatenate([handles[d][fld.name][j : j + k] for d, j, k, _ in runs])
-                    f.create_dataset(fld.name, data=data, dtype=fld.dtype, chunks=(fld.per_chunk, *fld.shape), maxshape=(None, *fld.shape), track_times=False)
-            f.create_dataset(CHECKSUM, data=np.concatenate([handles[d][CHECKSUM][j : j + k] for d, j, k, _ in runs]), track_times=False)
+                    f.create_dataset(
+                        fld.name,
+                        data=data,
+                        dtype=fld.dtype,
+                        chunks=(fld.per_chunk, *fld.shape),
+                        maxshape=(None, *fld.shape),
+                        track_times=False,
+                    )
+            f.create_dataset(
+                CHECKSUM,
+                data=np.concatenate([handles[d][CHECKSUM][j : j + k] for d, j, k, _ in runs]),
+                track_times=False,
+            )
             for view in VIEWS:
                 index, rho, offsets = sparse_names(view)
                 shard_off = {d: h[offsets][:] for d, h in handles.items()}
@@ -113,8 +132,18 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
                     lengths.append(np.diff(shard_off[d][j : j + k + 1]))
                     start += b - a
                 for name in (index, rho):
-                    _virtual(f, name, (start,), SPARSE_DTYPES[name], [(rel[d], handles[d][name].shape, s, t) for d, s, t in pieces])
-                f.create_dataset(offsets, data=np.concatenate([[0], np.cumsum(np.concatenate(lengths))]).astype(np.int64), track_times=False)
+                    _virtual(
+                        f,
+                        name,
+                        (start,),
+                        SPARSE_DTYPES[name],
+                        [(rel[d], handles[d][name].shape, s, t) for d, s, t in pieces],
+                    )
+                f.create_dataset(
+                    offsets,
+                    data=np.concatenate([[0], np.cumsum(np.concatenate(lengths))]).astype(np.int64),
+                    track_times=False,
+                )
             f.attrs["n_samples"] = n
             f.attrs["samples_done"] = n
             f.attrs["complete"] = True
@@ -123,7 +152,9 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
             h.close()
 
 
-def build_sharded(cfg: CacheConfig, shard_dir: Path | None = None, progress: bool = True, strict: bool = False) -> CacheSummary:
+def build_sharded(
+    cfg: CacheConfig, shard_dir: Path | None = None, progress: bool = True, strict: bool = False
+) -> CacheSummary:
     """Build one shard per drive on the current Dask cluster, then join them into ``cfg.out``.
 
     Needs an active ``distributed.Client`` (the caller's); its workers must see ``shard_dir``
@@ -143,8 +174,18 @@ def build_sharded(cfg: CacheConfig, shard_dir: Path | None = None, progress: boo
     shards = shard_plans(plan)
     paths = {d: shard_dir / f"{d}.h5" for d in shards}
     with parallel_config(backend="dask"):
-        Parallel(n_jobs=-1, verbose=5 if progress else 0)(delayed(build_shard)(cfg, sub, paths[d]) for d, sub in shards.items())
+        Parallel(n_jobs=-1, verbose=5 if progress else 0)(
+            delayed(build_shard)(cfg, sub, paths[d]) for d, sub in shards.items()
+        )
     join_shards(cfg, plan, paths, cfg.out)
     size = cfg.out.stat().st_size + sum(p.stat().st_size for p in paths.values())
-    return CacheSummary(cfg.out, len(plan.samples), 0, dict(plan.missing), plan.selection, time.perf_counter() - t0, size,
-                        plan_notices(plan))
+    return CacheSummary(
+        cfg.out,
+        len(plan.samples),
+        0,
+        dict(plan.missing),
+        plan.selection,
+        time.perf_counter() - t0,
+        size,
+        plan_notices(plan),
+    )

@@ -41,7 +41,9 @@ class TargetSource:
         if not isinstance(self.projected, bool):
             raise ValueError(f"source: projected must be a bool, got {self.projected!r}")
         if self.projected and not self.uses_lidar:
-            raise ValueError(f"projected maps are LiDAR targets: expected a source in {LIDAR_SOURCES}, got {self.name!r}")
+            raise ValueError(
+                f"projected maps are LiDAR targets: expected a source in {LIDAR_SOURCES}, got {self.name!r}"
+            )
 
     def __str__(self) -> str:
         return self.name

@@ -17,15 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.errors import KittiFormatError
 from kittiprep import agreement
 from kittiprep.cache.source import TargetSource
-from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.layout import COLOR_CAMS, DepthMaps
 from kittiprep.io.stage_files import projected_map_path, read_flags, read_projected
 from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.raw_drive import DriveInputs
-
 
 
 @dataclass(frozen=True)
@@ -51,8 +50,10 @@ class LidarInputs:
         if not self.source.uses_lidar:
             raise ValueError(f"LidarInputs: expected a LiDAR source, got {self.source.name!r}")
         if self.source.projected != (self.projected is not None):
-            raise ValueError(f"LidarInputs: source {self.source.name!r} projected={self.source.projected}, "
-                             f"but projected maps are {'given' if self.projected is not None else 'missing'}")
+            raise ValueError(
+                f"LidarInputs: source {self.source.name!r} projected={self.source.projected}, "
+                f"but projected maps are {'given' if self.projected is not None else 'missing'}"
+            )
 
 
 def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[int, np.ndarray]:
@@ -71,7 +72,9 @@ def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[i
     return {cam: read_depth_png(path, size) for cam, path in zip(COLOR_CAMS, paths)}
 
 
-def lidar_targets(lidar: LidarInputs, frame: int, size: tuple[int, int], annotated: tuple[Path, Path] | None = None) -> tuple[dict[int, np.ndarray], dict]:
+def lidar_targets(
+    lidar: LidarInputs, frame: int, size: tuple[int, int], annotated: tuple[Path, Path] | None = None
+) -> tuple[dict[int, np.ndarray], dict]:
     """LiDAR targets of one frame (raw, filtered or audited).
 
     Args:
@@ -100,7 +103,10 @@ def lidar_targets(lidar: LidarInputs, frame: int, size: tuple[int, int], annotat
         if lidar.flags is not None:
             classes = read_flags(lidar.flags, cam, frame, size)
             if np.any((classes != agreement.EMPTY) & ~(maps[cam] > 0)):
-                raise KittiFormatError(lidar.flags.path(cam, frame), "the flags class pixels without a LiDAR point: they were made from other maps")
+                raise KittiFormatError(
+                    lidar.flags.path(cam, frame),
+                    "the flags class pixels without a LiDAR point: they were made from other maps",
+                )
         else:
             if annotated is None:
                 raise ValueError("lidar_targets: the audited source without flags needs the annotated maps")

@@ -17,7 +17,9 @@ import numpy as np
 
 from kittiprep.cache.file import describe_sample, open_cache, require_finished, require_samples, structure_problems
 from kittiprep.cache.schema import VIEWS, sparse_names
-from kittiprep.geometry.projection import MIN_DEPTH  # the home of the value (cache.config re-exports it, with open3d behind it)
+from kittiprep.geometry.projection import (
+    MIN_DEPTH,  # the home of the value (cache.config re-exports it, with open3d behind it)
+)
 
 RHO_MAX = 1.0 / MIN_DEPTH * (1 + 1e-6)
 MAX_LISTED = 50

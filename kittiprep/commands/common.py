@@ -10,14 +10,26 @@ def add_projection_options(p: argparse.ArgumentParser, filter_option: bool) -> N
     from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL, VELOCITY_MODELS
 
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--deskew", dest="deskew", action="store_true", default=None,
-                   help="motion-compensate the scans (default where OXTS exists; with --projected: as the maps' meta.json says)")
+    g.add_argument(
+        "--deskew",
+        dest="deskew",
+        action="store_true",
+        default=None,
+        help="motion-compensate the scans (default where OXTS exists; with --projected: as the maps' meta.json says)",
+    )
     g.add_argument("--no-deskew", dest="deskew", action="store_false")
-    p.add_argument("--velocity-model", choices=VELOCITY_MODELS, default=DEFAULT_VELOCITY_MODEL,
-                   help="forward: OXTS vf + yaw rate (default, best on the official maps); full: also vl, vu")
+    p.add_argument(
+        "--velocity-model",
+        choices=VELOCITY_MODELS,
+        default=DEFAULT_VELOCITY_MODEL,
+        help="forward: OXTS vf + yaw rate (default, best on the official maps); full: also vl, vu",
+    )
     if filter_option:
-        p.add_argument("--filter-occlusions", action="store_true",
-                       help="drop points flagged by the annotation-free occlusion filter; writes proj_depth/velodyne_filtered")
+        p.add_argument(
+            "--filter-occlusions",
+            action="store_true",
+            help="drop points flagged by the annotation-free occlusion filter; writes proj_depth/velodyne_filtered",
+        )
 
 
 def projection_spec(args: argparse.Namespace, occlusion_method: str | None = None):
@@ -31,8 +43,12 @@ def add_image_ext_option(p: argparse.ArgumentParser) -> None:
     """``--image-ext``: the drives' images, found per drive unless forced."""
     from kittiprep.io.layout import AUTO, IMAGE_EXTS
 
-    p.add_argument("--image-ext", choices=[*IMAGE_EXTS, AUTO], default=AUTO,
-                   help="images are .png (raw release) or .jpg (converted, as monodepth2 does); default: found per drive")
+    p.add_argument(
+        "--image-ext",
+        choices=[*IMAGE_EXTS, AUTO],
+        default=AUTO,
+        help="images are .png (raw release) or .jpg (converted, as monodepth2 does); default: found per drive",
+    )
 
 
 def add_jobs_option(p: argparse.ArgumentParser, default: int) -> None:
@@ -42,4 +58,6 @@ def add_jobs_option(p: argparse.ArgumentParser, default: int) -> None:
 
 def add_cams_option(p: argparse.ArgumentParser, default: tuple[int, ...], what: str) -> None:
     """``--cams``: the cameras ``what`` names, ``default`` the command's configuration's."""
-    p.add_argument("--cams", type=int, nargs="+", default=list(default), help=f"{what} (default {' '.join(map(str, default))})")
+    p.add_argument(
+        "--cams", type=int, nargs="+", default=list(default), help=f"{what} (default {' '.join(map(str, default))})"
+    )

@@ -26,9 +26,16 @@ def _density(args: argparse.Namespace, source: str, refs: list) -> tuple[float, 
     height, width = args.resolution
     projected = args.projected if TargetSource(source).uses_lidar and not TargetSource(source).filtered else None
     try:
-        cfg = CacheConfig(raw=args.root, out=Path("estimate.h5"), annotated=args.annotated, source=source,
-                          height=height, width=width,
-                          projected=projected, image_ext=args.image_ext)
+        cfg = CacheConfig(
+            raw=args.root,
+            out=Path("estimate.h5"),
+            annotated=args.annotated,
+            source=source,
+            height=height,
+            width=width,
+            projected=projected,
+            image_ext=args.image_ext,
+        )
         return measured_density(cfg, refs)
     except (KittiFormatError, ValueError):  # the frames' problems are the inventory's to report
         return None
@@ -56,16 +63,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     from kittiprep.commands.common import add_image_ext_option
 
     default = (CacheConfig.__dataclass_fields__["height"].default, CacheConfig.__dataclass_fields__["width"].default)
-    p = sub.add_parser("inspect", help="before a long job: dates, drives, frames, image sizes, gaps, usable frames per stage, cache disk")
+    p = sub.add_parser(
+        "inspect",
+        help="before a long job: dates, drives, frames, image sizes, gaps, usable frames per stage, cache disk",
+    )
     p.add_argument("root", help="KITTI raw root (<date>/<date>_drive_<NNNN>_sync)")
     p.add_argument("--annotated", help="annotated maps' root ({train,val}/<drive>/proj_depth/groundtruth)")
     p.add_argument("--projected", help="projected maps' root (`kittiprep project` output or data_depth_velodyne)")
     p.add_argument("--split", help="count the frames of this split file each stage can use (default: every frame)")
-    p.add_argument("--resolution", type=resolution, default=default, metavar="HxW",
-                   help=f"cache resolution for the disk estimate (default {default[0]}x{default[1]}, as `kittiprep cache`)")
-    p.add_argument("--source", choices=SOURCES, default=None,
-                   help="cache source of the disk estimate (default: annotated with --annotated, else raw)")
-    p.add_argument("--all-headers", action="store_true", help="read every image's header (default: first and last per camera)")
+    p.add_argument(
+        "--resolution",
+        type=resolution,
+        default=default,
+        metavar="HxW",
+        help=f"cache resolution for the disk estimate (default {default[0]}x{default[1]}, as `kittiprep cache`)",
+    )
+    p.add_argument(
+        "--source",
+        choices=SOURCES,
+        default=None,
+        help="cache source of the disk estimate (default: annotated with --annotated, else raw)",
+    )
+    p.add_argument(
+        "--all-headers", action="store_true", help="read every image's header (default: first and last per camera)"
+    )
     add_image_ext_option(p)
     p.add_argument("--json", action="store_true", help="everything, every gap of every drive, as JSON")
     p.set_defaults(func=run)

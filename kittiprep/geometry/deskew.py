@@ -18,7 +18,6 @@ import numpy as np
 from kittiprep.geometry.transforms import rot_z
 
 
-
 def firing_fraction(points: np.ndarray, dtype: type = np.float64) -> np.ndarray:
     """Fraction of the sweep completed when each point was fired.
 

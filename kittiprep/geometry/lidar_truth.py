@@ -41,7 +41,9 @@ LIDAR_DEPTHS = ("velodyne_x", "camera_z")
 LIDAR_PIXELS = ("centres", "monodepth2")
 
 
-def lidar_truth_map(points: np.ndarray, calib: Calibration, cam: int, depth: str = "velodyne_x", pixels: str = "centres") -> np.ndarray:
+def lidar_truth_map(
+    points: np.ndarray, calib: Calibration, cam: int, depth: str = "velodyne_x", pixels: str = "centres"
+) -> np.ndarray:
     """The raw scan's ground-truth depth map in rectified camera ``cam``.
 
     Args:
@@ -68,7 +70,9 @@ def lidar_truth_map(points: np.ndarray, calib: Calibration, cam: int, depth: str
     ahead = np.nonzero(points[:, 0] >= 0)[0]  # monodepth2 drops the points behind the sensor
     width, height = calib.image_size
     if pixels == "monodepth2":
-        with np.errstate(divide="ignore", invalid="ignore"):  # a point in the camera's plane projects to infinity: dropped
+        with np.errstate(
+            divide="ignore", invalid="ignore"
+        ):  # a point in the camera's plane projects to infinity: dropped
             uv, z, keep = project_to_camera(points[ahead], calib.P_velo_to_image(cam), -np.inf)
         value = points[ahead[keep], 0].astype(np.float64) if depth == "velodyne_x" else z
         return _monodepth2_raster(uv, value, width, height)

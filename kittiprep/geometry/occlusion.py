@@ -29,7 +29,16 @@ from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
 from kittiprep.geometry.scan_mesh import (
-    MeshParams, assemble, camera_centre, elevation_of, hidden_from, raycasting_scene, scan_rings, skirts, split_continuous, zip_rings,
+    MeshParams,
+    assemble,
+    camera_centre,
+    elevation_of,
+    hidden_from,
+    raycasting_scene,
+    scan_rings,
+    skirts,
+    split_continuous,
+    zip_rings,
 )
 from kittiprep.geometry.sweep import SweepMotion, max_shift, near_view
 from kittiprep.io.layout import COLOR_CAMS
@@ -55,7 +64,12 @@ def neighbourhood_min_depth(depth: np.ndarray, kernel: int) -> np.ndarray:
     return cv2.erode(filled, np.ones((kernel, kernel), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
 
 
-def flag_occluded(depth: np.ndarray, kernel: int = DEFAULT_KERNEL, threshold: float = DEFAULT_THRESHOLD, relative: float = DEFAULT_RELATIVE) -> np.ndarray:
+def flag_occluded(
+    depth: np.ndarray,
+    kernel: int = DEFAULT_KERNEL,
+    threshold: float = DEFAULT_THRESHOLD,
+    relative: float = DEFAULT_RELATIVE,
+) -> np.ndarray:
     """Flag the pixels of a sparse depth map that look occluded from the camera (window method).
 
     Args:
@@ -74,14 +88,21 @@ def flag_occluded(depth: np.ndarray, kernel: int = DEFAULT_KERNEL, threshold: fl
     return valid & (depth - nearest > threshold + relative * depth)
 
 
-def filter_occluded(depth: np.ndarray, kernel: int = DEFAULT_KERNEL, threshold: float = DEFAULT_THRESHOLD, relative: float = DEFAULT_RELATIVE) -> np.ndarray:
+def filter_occluded(
+    depth: np.ndarray,
+    kernel: int = DEFAULT_KERNEL,
+    threshold: float = DEFAULT_THRESHOLD,
+    relative: float = DEFAULT_RELATIVE,
+) -> np.ndarray:
     """A copy of ``depth`` with the window method's flagged pixels emptied."""
     out = np.array(depth, dtype=np.float32, copy=True)
     out[flag_occluded(depth, kernel, threshold, relative)] = 0.0
     return out
 
 
-def view_points(points: np.ndarray, calib: Calibration, cams: tuple[int, ...], motion: SweepMotion | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def view_points(
+    points: np.ndarray, calib: Calibration, cams: tuple[int, ...], motion: SweepMotion | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The points within reach of the views, as :func:`~kittiprep.lidar_maps.project_frame` uses them.
 
     Rings come from the raw scan's order; the points near the views are then deskewed
@@ -102,7 +123,15 @@ def view_points(points: np.ndarray, calib: Calibration, cams: tuple[int, ...], m
     near = near_view(points, calib, cams, max_shift(points, motion) if motion is not None else NO_DESKEW_MARGIN)
     sub = np.take(points, near, axis=0)
     if motion is not None:
-        sub = deskew_points(sub, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate, motion.T_velo_imu)
+        sub = deskew_points(
+            sub,
+            motion.t_start,
+            motion.t_end,
+            motion.t_ref,
+            np.asarray(motion.velocity),
+            motion.yaw_rate,
+            motion.T_velo_imu,
+        )
     return sub[:, :3].astype(np.float64), ring[near], azimuth[near]
 
 
@@ -116,7 +145,9 @@ def camera_points(xyz: np.ndarray, calib: Calibration, cam: int) -> tuple[np.nda
     return depth, filled, xyz[keep[winner.ravel()[filled]]]
 
 
-def surface_scene(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams, splits: dict) -> o3d.t.geometry.RaycastingScene:
+def surface_scene(
+    xyz: np.ndarray, triangles: np.ndarray, params: MeshParams, splits: dict
+) -> o3d.t.geometry.RaycastingScene:
     """Ray-casting scene of the surface ``params`` builds on ``xyz`` ((N, 3)) from the (T, 3)
     zipped ``triangles``; ``splits`` memoises the continuity test across calls."""
     key = (params.edge_ratio, params.min_edge, params.max_angle)
@@ -127,7 +158,11 @@ def surface_scene(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams, sp
 
 
 def scan_occlusion_maps(
-    points: np.ndarray, calib: Calibration, cams: Iterable[int], motion: SweepMotion | None, surfaces: Iterable[MeshParams] = (DEFAULT_SURE, DEFAULT_VETO)
+    points: np.ndarray,
+    calib: Calibration,
+    cams: Iterable[int],
+    motion: SweepMotion | None,
+    surfaces: Iterable[MeshParams] = (DEFAULT_SURE, DEFAULT_VETO),
 ) -> dict[int, tuple[np.ndarray, list[np.ndarray]]]:
     """Maps of one scan and, for each surface, the pixels it hides (scan method).
 
@@ -159,12 +194,21 @@ def scan_occlusion_maps(
     return out
 
 
-def combine_flags(depth: np.ndarray, sure: np.ndarray, veto: np.ndarray, kernel: int = SCAN_KERNEL, threshold: float = SCAN_THRESHOLD, relative: float = SCAN_RELATIVE) -> np.ndarray:
+def combine_flags(
+    depth: np.ndarray,
+    sure: np.ndarray,
+    veto: np.ndarray,
+    kernel: int = SCAN_KERNEL,
+    threshold: float = SCAN_THRESHOLD,
+    relative: float = SCAN_RELATIVE,
+) -> np.ndarray:
     """The default scan method: ``sure | (window & veto)``, all (H, W) bool."""
     return sure | (flag_occluded(depth, kernel, threshold, relative) & veto)
 
 
-def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, motion: SweepMotion | None = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+def flag_occluded_scan(
+    points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, motion: SweepMotion | None = None
+) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """The maps of :func:`~kittiprep.lidar_maps.project_frame` and the default scan method's flags.
 
     Same result as :func:`scan_occlusion_maps` with (DEFAULT_SURE, DEFAULT_VETO) then
@@ -190,7 +234,9 @@ def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[in
         centre = camera_centre(calib, cam)
         flags = np.zeros(depth.size, dtype=bool)
         flags[filled] = hidden_from(sure_scene, centre, targets, DEFAULT_SURE)
-        ask = np.flatnonzero(flag_occluded(depth, SCAN_KERNEL, SCAN_THRESHOLD, SCAN_RELATIVE).ravel()[filled] & ~flags[filled])
+        ask = np.flatnonzero(
+            flag_occluded(depth, SCAN_KERNEL, SCAN_THRESHOLD, SCAN_RELATIVE).ravel()[filled] & ~flags[filled]
+        )
         if ask.size:
             if skirt_scene is None:
                 skirt_scene = raycasting_scene(*assemble(xyz[:0], continuous[:0], skirts(xyz, broken, DEFAULT_VETO)))
@@ -199,7 +245,9 @@ def flag_occluded_scan(points: np.ndarray, calib: Calibration, cams: Iterable[in
     return out
 
 
-def filter_occluded_scan_maps(points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, motion: SweepMotion | None = None) -> dict[int, np.ndarray]:
+def filter_occluded_scan_maps(
+    points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, motion: SweepMotion | None = None
+) -> dict[int, np.ndarray]:
     """The maps of :func:`~kittiprep.lidar_maps.project_frame` with the default scan method's flags emptied.
 
     Args:
@@ -209,10 +257,20 @@ def filter_occluded_scan_maps(points: np.ndarray, calib: Calibration, cams: Iter
     Returns:
         ``{cam: (H, W) float32 depth}``, 0 where there is no point or it was flagged.
     """
-    return {cam: np.where(flags, np.float32(0.0), depth) for cam, (depth, flags) in flag_occluded_scan(points, calib, cams, motion).items()}
+    return {
+        cam: np.where(flags, np.float32(0.0), depth)
+        for cam, (depth, flags) in flag_occluded_scan(points, calib, cams, motion).items()
+    }
 
 
 def scan_filter_meta() -> dict:
     """The default scan method's parameters, for ``meta.json``."""
-    return {"method": "scan", "kernel": SCAN_KERNEL, "threshold": SCAN_THRESHOLD, "relative": SCAN_RELATIVE,
-            "sure": asdict(DEFAULT_SURE), "veto": asdict(DEFAULT_VETO), "rule": "sure | (window & veto)"}
+    return {
+        "method": "scan",
+        "kernel": SCAN_KERNEL,
+        "threshold": SCAN_THRESHOLD,
+        "relative": SCAN_RELATIVE,
+        "sure": asdict(DEFAULT_SURE),
+        "veto": asdict(DEFAULT_VETO),
+        "rule": "sure | (window & veto)",
+    }

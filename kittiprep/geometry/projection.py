@@ -12,15 +12,17 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from kittiprep.calibration import Calibration
 from kitbase.zbuffer import rasterize_nearest  # noqa: F401  (kittiprep.synth imports it from here)
+from kittiprep.calibration import Calibration
 from kittiprep.io.layout import COLOR_CAMS
 
 # Points nearer than this to the camera (or behind it) are dropped.
 MIN_DEPTH = 0.1
 
 
-def project_to_camera(points: np.ndarray, P_velo_to_image: np.ndarray, min_depth: float = MIN_DEPTH) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def project_to_camera(
+    points: np.ndarray, P_velo_to_image: np.ndarray, min_depth: float = MIN_DEPTH
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Project Velodyne points with a (3, 4) matrix ``P_rect_0X @ R_rect_00 @ T_cam0_velo``.
 
     Args:
@@ -67,7 +69,9 @@ def depth_map_from_projection(uv: np.ndarray, z: np.ndarray, width: int, height:
     return depth.reshape(height, width), winner.reshape(height, width)
 
 
-def project_scan(points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, min_depth: float = MIN_DEPTH) -> dict[int, np.ndarray]:
+def project_scan(
+    points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, min_depth: float = MIN_DEPTH
+) -> dict[int, np.ndarray]:
     """Sparse depth maps of one scan in several rectified cameras (the fast path).
 
     The scan is moved into the rectified camera-0 frame once; the cameras differ from

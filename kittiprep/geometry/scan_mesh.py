@@ -117,7 +117,9 @@ def ring_seam(points: np.ndarray, spiral: np.ndarray | None = None, n_columns: i
     return float(np.mod(centre + np.median(offset) + np.pi, 2.0 * np.pi) - np.pi)
 
 
-def scan_rings(points: np.ndarray, n_columns: int = N_COLUMNS, seam: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def scan_rings(
+    points: np.ndarray, n_columns: int = N_COLUMNS, seam: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ring, azimuth column and azimuth of every point of a raw scan, from its order.
 
     Args:
@@ -206,7 +208,9 @@ def split_continuous(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams)
     for i, j in ((0, 1), (1, 2), (2, 0)):
         np.maximum(edge2, sum((corner[i][d] - corner[j][d]) ** 2 for d in range(3)), out=edge2)
         np.maximum(chord2, sum((ray[i][d] - ray[j][d]) ** 2 for d in range(3)), out=chord2)
-    nearest = np.minimum(np.minimum(np.take(ranges, triangles[:, 0]), np.take(ranges, triangles[:, 1])), np.take(ranges, triangles[:, 2]))
+    nearest = np.minimum(
+        np.minimum(np.take(ranges, triangles[:, 0]), np.take(ranges, triangles[:, 1])), np.take(ranges, triangles[:, 2])
+    )
     narrow = chord2 <= (2.0 * np.sin(np.radians(params.max_angle) / 2.0)) ** 2  # chord between unit rays
     smooth = edge2 <= np.maximum(params.min_edge, params.edge_ratio * nearest) ** 2
     return triangles[narrow & smooth], triangles[narrow & ~smooth]
@@ -242,7 +246,9 @@ def assemble(xyz: np.ndarray, continuous: np.ndarray, skirt_corners: np.ndarray)
     return np.concatenate([np.asarray(xyz)[:, :3], extra]), np.concatenate([continuous, own]).astype(np.int64)
 
 
-def surface(points: np.ndarray, ring: np.ndarray, azimuth: np.ndarray, params: MeshParams = MeshParams()) -> tuple[np.ndarray, np.ndarray]:
+def surface(
+    points: np.ndarray, ring: np.ndarray, azimuth: np.ndarray, params: MeshParams = MeshParams()
+) -> tuple[np.ndarray, np.ndarray]:
     """The scan's surface: its continuous triangles and skirts.
 
     Args:
@@ -263,11 +269,16 @@ def raycasting_scene(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geome
     """An open3d ray-casting scene of one triangle mesh ((V, 3) vertices, (T, 3) indices)."""
     scene = o3d.t.geometry.RaycastingScene()
     if len(triangles):
-        scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)), o3d.core.Tensor(np.ascontiguousarray(triangles, dtype=np.uint32)))
+        scene.add_triangles(
+            o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)),
+            o3d.core.Tensor(np.ascontiguousarray(triangles, dtype=np.uint32)),
+        )
     return scene
 
 
-def hidden_from(scene: o3d.t.geometry.RaycastingScene, origin: np.ndarray, targets: np.ndarray, params: MeshParams = MeshParams()) -> np.ndarray:
+def hidden_from(
+    scene: o3d.t.geometry.RaycastingScene, origin: np.ndarray, targets: np.ndarray, params: MeshParams = MeshParams()
+) -> np.ndarray:
     """Which target points the scene hides from ``origin``.
 
     Args:
@@ -293,7 +304,12 @@ def camera_centre(calib: Calibration, cam: int) -> np.ndarray:
 
 
 def flag_occluded_points(
-    points: np.ndarray, calib: Calibration, cam: int, ring: np.ndarray | None = None, azimuth: np.ndarray | None = None, params: MeshParams = MeshParams()
+    points: np.ndarray,
+    calib: Calibration,
+    cam: int,
+    ring: np.ndarray | None = None,
+    azimuth: np.ndarray | None = None,
+    params: MeshParams = MeshParams(),
 ) -> np.ndarray:
     """Which points of a scan its own surface hides from camera ``cam`` (every point is tested).
 
@@ -310,4 +326,6 @@ def flag_occluded_points(
     if ring is None or azimuth is None:
         ring, _, azimuth = scan_rings(points)
     vertices, triangles = surface(points, ring, azimuth, params)
-    return hidden_from(raycasting_scene(vertices, triangles), camera_centre(calib, cam), np.asarray(points)[:, :3], params)
+    return hidden_from(
+        raycasting_scene(vertices, triangles), camera_centre(calib, cam), np.asarray(points)[:, :3], params
+    )

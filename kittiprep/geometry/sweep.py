@@ -49,7 +49,9 @@ def max_shift(points: np.ndarray, motion: SweepMotion) -> float:
     return float(np.linalg.norm(motion.velocity)) * half + abs(motion.yaw_rate) * half * (reach + lever) + 0.05
 
 
-def near_view(points: np.ndarray, calib: Calibration, cams: Iterable[int], margin: float = MAX_DESKEW_SHIFT) -> np.ndarray:
+def near_view(
+    points: np.ndarray, calib: Calibration, cams: Iterable[int], margin: float = MAX_DESKEW_SHIFT
+) -> np.ndarray:
     """Indices of points within ``margin`` metres of any requested camera's view frustum.
 
     Motion compensation moves a point by less than ``margin``, so no point that ends
@@ -77,7 +79,12 @@ def near_view(points: np.ndarray, calib: Calibration, cams: Iterable[int], margi
 
 
 def sweep_motion(
-    packet: OxtsPacket, t_start: float, t_end: float, t_ref: float, model: str = DEFAULT_VELOCITY_MODEL, T_velo_imu: np.ndarray | None = None
+    packet: OxtsPacket,
+    t_start: float,
+    t_end: float,
+    t_ref: float,
+    model: str = DEFAULT_VELOCITY_MODEL,
+    T_velo_imu: np.ndarray | None = None,
 ) -> SweepMotion:
     """Motion of a sweep from its OXTS packet.
 

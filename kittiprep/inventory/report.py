@@ -34,7 +34,9 @@ def _lacks(facts: DriveFacts | None, ref: FrameRef, stage: str, inv: Inventory) 
         why = frame_gaps(frame, facts.scans | {frame}, images, None)  # the scan is not needed
     lacking = why.split(", ") if why else []
     if stage == "cache raw" and inv.projected_root is not None:
-        lacking += [projected_missing(c) for c in COLOR_CAMS if facts.projected is None or frame not in facts.projected[c]]
+        lacking += [
+            projected_missing(c) for c in COLOR_CAMS if facts.projected is None or frame not in facts.projected[c]
+        ]
     if stage in ("audit-occlusions", "cache annotated", "evaluate"):
         if facts.annotated is None or any(frame not in facts.annotated[c] for c in cams):
             lacking.append(ANNOTATED_MISSING)
@@ -52,7 +54,11 @@ class StageUse:
 
 def stage_use(inv: Inventory, frames: list[FrameRef]) -> list[StageUse]:
     """Per stage (those whose inputs were given: annotated maps for audit, cache annotated, evaluate)."""
-    stages = [s for s in STAGES if inv.annotated_root is not None or s not in ("audit-occlusions", "cache annotated", "evaluate")]
+    stages = [
+        s
+        for s in STAGES
+        if inv.annotated_root is not None or s not in ("audit-occlusions", "cache annotated", "evaluate")
+    ]
     out = []
     for stage in stages:
         reasons: Counter = Counter()
@@ -107,10 +113,17 @@ def cache_disk(n_samples: int, height: int, width: int, source: str, density: tu
         fraction, measured = density
     total = cache_bytes(n_samples, height, width, fraction * height * width)
     per = total / n_samples if n_samples else sample_bytes(height, width, fraction * height * width)
-    return {"samples": n_samples, "height": height, "width": width, "source": source, "bytes_per_sample": round(per),
-            "estimate_bytes": round(total),
-            "upper_bound_bytes": round(cache_bytes(n_samples, height, width, height * width)),
-            "target_fraction": round(fraction, 4), "density_frames": measured}
+    return {
+        "samples": n_samples,
+        "height": height,
+        "width": width,
+        "source": source,
+        "bytes_per_sample": round(per),
+        "estimate_bytes": round(total),
+        "upper_bound_bytes": round(cache_bytes(n_samples, height, width, height * width)),
+        "target_fraction": round(fraction, 4),
+        "density_frames": measured,
+    }
 
 
 def _gap_line(f: DriveFacts, annotated_asked: bool) -> str | None:
@@ -121,7 +134,10 @@ def _gap_line(f: DriveFacts, annotated_asked: bool) -> str | None:
     if gaps:
         counts = Counter(r for reason in gaps.values() for r in reason.split(", "))
         some = sorted(gaps)
-        parts.append(", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + f" (frames {', '.join(map(str, some[:4]))}{' ...' if len(some) > 4 else ''})")
+        parts.append(
+            ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+            + f" (frames {', '.join(map(str, some[:4]))}{' ...' if len(some) > 4 else ''})"
+        )
     if f.oxts_unusable:
         parts.append(f"{f.oxts_unusable}: projected without motion compensation")
     if f.header_problems:
@@ -146,26 +162,44 @@ def to_json(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dic
     """Everything :func:`render` shows, in full (every gap of every drive)."""
     drives = []
     for f in inv.drives.values():
-        drives.append({
-            "date": f.date, "drive": f.name, "frames": len(f.frames), "scans": len(f.scans),
-            "images": {str(c): len(f.images[c]) for c in COLOR_CAMS}, "image_ext": None if f.ext_error else f.image_ext,
-            "image_ext_error": f.ext_error or None, "image_sizes": {str(c): [list(s) for s in f.sizes.get(c, [])] for c in COLOR_CAMS},
-            "oxts": None if f.oxts is None else len(f.oxts), "oxts_unusable": f.oxts_unusable or None,
-            "missing": {str(k): v for k, v in f.gaps().items()}, "header_problems": f.header_problems,
-            "annotated": None if f.annotated is None else {str(c): len(f.annotated[c]) for c in COLOR_CAMS},
-            "annotated_subset": f.annotated_subset,
-            "projected": None if f.projected is None else {str(c): len(f.projected[c]) for c in COLOR_CAMS},
-        })
+        drives.append(
+            {
+                "date": f.date,
+                "drive": f.name,
+                "frames": len(f.frames),
+                "scans": len(f.scans),
+                "images": {str(c): len(f.images[c]) for c in COLOR_CAMS},
+                "image_ext": None if f.ext_error else f.image_ext,
+                "image_ext_error": f.ext_error or None,
+                "image_sizes": {str(c): [list(s) for s in f.sizes.get(c, [])] for c in COLOR_CAMS},
+                "oxts": None if f.oxts is None else len(f.oxts),
+                "oxts_unusable": f.oxts_unusable or None,
+                "missing": {str(k): v for k, v in f.gaps().items()},
+                "header_problems": f.header_problems,
+                "annotated": None if f.annotated is None else {str(c): len(f.annotated[c]) for c in COLOR_CAMS},
+                "annotated_subset": f.annotated_subset,
+                "projected": None if f.projected is None else {str(c): len(f.projected[c]) for c in COLOR_CAMS},
+            }
+        )
     return {
-        "root": str(inv.root), "annotated": str(inv.annotated_root) if inv.annotated_root else None,
+        "root": str(inv.root),
+        "annotated": str(inv.annotated_root) if inv.annotated_root else None,
         "projected": str(inv.projected_root) if inv.projected_root else None,
         "headers_read": "every image" if inv.all_headers else "first and last image per camera and drive",
-        "dates": {d.date: {"drives": sum(1 for f in inv.drives.values() if f.date == d.date), "calib_missing": d.calib_missing,
-                           "calib_error": d.calib_error or None, "image_size": list(d.image_size) if d.image_size else None,
-                           "fx": d.fx} for d in inv.dates.values()},
+        "dates": {
+            d.date: {
+                "drives": sum(1 for f in inv.drives.values() if f.date == d.date),
+                "calib_missing": d.calib_missing,
+                "calib_error": d.calib_error or None,
+                "image_size": list(d.image_size) if d.image_size else None,
+                "fx": d.fx,
+            }
+            for d in inv.dates.values()
+        },
         "drives": drives,
-        "split": None if split is None else {"path": str(split.path), "format": split.format, "lines": split.lines,
-                                             "frames": len(split.frames)},
+        "split": None
+        if split is None
+        else {"path": str(split.path), "format": split.format, "lines": split.lines, "frames": len(split.frames)},
         "stages": {u.stage: {"usable": u.usable, "not_usable": u.reasons} for u in uses},
         "cache_disk": disk,
     }
@@ -175,20 +209,26 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
     """One screen: per date, the drives with gaps, the stages' usable frames, the cache's disk."""
     facts = list(inv.drives.values())
     n_frames = sum(len(f.frames) for f in facts)
-    lines = [f"inspect: {inv.root}",
-             f"  {len(inv.dates)} dates, {len(facts)} drives, {n_frames:,} frames "
-             f"(scans {sum(len(f.scans) for f in facts):,}, " + ", ".join(f"image_0{c} {sum(len(f.images[c]) for f in facts):,}" for c in COLOR_CAMS) + ")",
-             f"  {'date':<11} {'drives':>6} {'frames':>8}  {'image size':<16} {'calibration':<24} images"]
+    lines = [
+        f"inspect: {inv.root}",
+        f"  {len(inv.dates)} dates, {len(facts)} drives, {n_frames:,} frames "
+        f"(scans {sum(len(f.scans) for f in facts):,}, "
+        + ", ".join(f"image_0{c} {sum(len(f.images[c]) for f in facts):,}" for c in COLOR_CAMS)
+        + ")",
+        f"  {'date':<11} {'drives':>6} {'frames':>8}  {'image size':<16} {'calibration':<24} images",
+    ]
     for d in inv.dates.values():
         mine = [f for f in facts if f.date == d.date]
         sizes = sorted({s for f in mine for c in COLOR_CAMS for s in f.sizes.get(c, [])})
         exts = Counter("?" if f.ext_error else f.image_ext for f in mine)
-        calib = (f"fx {d.fx:.4f}, {d.image_size[0]}x{d.image_size[1]}" if d.image_size else "unreadable")
+        calib = f"fx {d.fx:.4f}, {d.image_size[0]}x{d.image_size[1]}" if d.image_size else "unreadable"
         if d.calib_missing:
             calib += f" (missing {', '.join(n.removeprefix('calib_').removesuffix('.txt') for n in d.calib_missing)})"
-        lines.append(f"  {d.date:<11} {len(mine):>6} {sum(len(f.frames) for f in mine):>8,}  "
-                     f"{', '.join(f'{w}x{h}' for w, h in sizes) or '-':<16} {calib:<24} "
-                     + ", ".join(f"{k} {v}" for k, v in sorted(exts.items())))
+        lines.append(
+            f"  {d.date:<11} {len(mine):>6} {sum(len(f.frames) for f in mine):>8,}  "
+            f"{', '.join(f'{w}x{h}' for w, h in sizes) or '-':<16} {calib:<24} "
+            + ", ".join(f"{k} {v}" for k, v in sorted(exts.items()))
+        )
         if d.calib_error:
             lines.append(f"    calibration: {d.calib_error}")
     gap_lines = [g for f in facts if (g := _gap_line(f, inv.annotated_root is not None))]
@@ -199,25 +239,39 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
     if inv.annotated_root is not None:
         with_maps = [f for f in facts if f.annotated is not None]
         subsets = Counter(f.annotated_subset for f in with_maps)
-        lines.append(f"  annotated maps ({inv.annotated_root}): {len(with_maps)} of {len(facts)} drives "
-                     f"({', '.join(f'{k} {v}' for k, v in sorted(subsets.items()))}), "
-                     f"{sum(len(f.annotated[2]) for f in with_maps):,} frames (image_02)")
+        lines.append(
+            f"  annotated maps ({inv.annotated_root}): {len(with_maps)} of {len(facts)} drives "
+            f"({', '.join(f'{k} {v}' for k, v in sorted(subsets.items()))}), "
+            f"{sum(len(f.annotated[2]) for f in with_maps):,} frames (image_02)"
+        )
     if inv.projected_root is not None:
         with_maps = [f for f in facts if f.projected is not None]
-        lines.append(f"  projected maps ({inv.projected_root}): {len(with_maps)} of {len(facts)} drives, "
-                     f"{sum(len(f.projected[2]) for f in with_maps):,} frames (image_02)")
-    what = f"split {split.path} ({len(split.frames):,} frames, {split.lines:,} lines)" if split else f"all {n_frames:,} frames"
+        lines.append(
+            f"  projected maps ({inv.projected_root}): {len(with_maps)} of {len(facts)} drives, "
+            f"{sum(len(f.projected[2]) for f in with_maps):,} frames (image_02)"
+        )
+    what = (
+        f"split {split.path} ({len(split.frames):,} frames, {split.lines:,} lines)"
+        if split
+        else f"all {n_frames:,} frames"
+    )
     lines.append(f"  frames each stage can use (evaluate: with every image their lines name), of {what}:")
     for u in uses:
         why = ", ".join(f"{k} {v:,}" for k, v in u.reasons.items())
         lines.append(f"    {u.stage:<17} {u.usable:>8,}" + (f"   not: {why}" if why else ""))
     if any(NO_PACKET in u.reasons for u in uses):
         lines.append(f"    ({NO_PACKET_HINT})")
-    lines.append(f"  cache ({disk['source']}, {disk['height']}x{disk['width']}): {disk['samples']:,} samples x "
-                 f"{disk['bytes_per_sample'] / 2**20:.2f} MiB = {_gib(disk['estimate_bytes'])} "
-                 f"(target density {100 * disk['target_fraction']:.1f}%, {_density_origin(disk)}; "
-                 f"at most {_gib(disk['upper_bound_bytes'])})")
-    headers = "every image's header" if inv.all_headers else "headers of each camera's first and last image (--all-headers: every image)"
+    lines.append(
+        f"  cache ({disk['source']}, {disk['height']}x{disk['width']}): {disk['samples']:,} samples x "
+        f"{disk['bytes_per_sample'] / 2**20:.2f} MiB = {_gib(disk['estimate_bytes'])} "
+        f"(target density {100 * disk['target_fraction']:.1f}%, {_density_origin(disk)}; "
+        f"at most {_gib(disk['upper_bound_bytes'])})"
+    )
+    headers = (
+        "every image's header"
+        if inv.all_headers
+        else "headers of each camera's first and last image (--all-headers: every image)"
+    )
     made = f", {disk['density_frames']} frames made as the cache makes them" if disk.get("density_frames") else ""
     lines.append(f"  read: folder listings, {headers}{made}")
     return "\n".join(lines)

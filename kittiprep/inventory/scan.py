@@ -15,18 +15,28 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from kittiprep.calibration import load_calibration
 from kitbase.errors import KittiFormatError, require_roots
+from kittiprep.calibration import load_calibration
 from kittiprep.io.images import colour_image_header
-from kittiprep.io.layout import (AUTO, CALIB_FILES, COLOR_CAMS, DATE_PATTERN, DEPTH_SUBSETS, DRIVE_NAME_RE,
-                                 GROUNDTRUTH, VELODYNE_RAW,
-                                 DrivePaths, detect_image_ext, find_depth_maps, frame_numbers)
+from kittiprep.io.layout import (
+    AUTO,
+    CALIB_FILES,
+    COLOR_CAMS,
+    DATE_PATTERN,
+    DEPTH_SUBSETS,
+    DRIVE_NAME_RE,
+    GROUNDTRUTH,
+    VELODYNE_RAW,
+    DrivePaths,
+    detect_image_ext,
+    find_depth_maps,
+    frame_numbers,
+)
 from kittiprep.io.splits import parse_drive_name
 from kittiprep.io.stage_files import MAP_FORMATS
 from kittiprep.raw_drive import frame_gaps, oxts_unusable
 
 DATE_RE = re.compile(rf"^{DATE_PATTERN}$")
-
 
 
 @dataclass
@@ -80,7 +90,9 @@ class DriveFacts:
         """Frame number -> the inputs it lacks, as ``project`` records them (motion compensation
         where the OXTS data is usable)."""
         packets = None if self.oxts_unusable else self.oxts
-        return {frame: why for frame in sorted(self.frames) if (why := frame_gaps(frame, self.scans, self.images, packets))}
+        return {
+            frame: why for frame in sorted(self.frames) if (why := frame_gaps(frame, self.scans, self.images, packets))
+        }
 
 
 @dataclass
@@ -125,7 +137,9 @@ def _read_headers(facts: DriveFacts, paths: DrivePaths, expected: tuple[int, int
         facts.sizes[cam] = sorted(sizes)
 
 
-def _maps(root: Path | None, name: str, kind: str, subsets, suffixes: tuple[str, ...]) -> tuple[dict[int, set[int]] | None, str | None]:
+def _maps(
+    root: Path | None, name: str, kind: str, subsets, suffixes: tuple[str, ...]
+) -> tuple[dict[int, set[int]] | None, str | None]:
     if root is None:
         return None, None
     maps = find_depth_maps(root, name, kind, subsets)
@@ -136,8 +150,16 @@ def _maps(root: Path | None, name: str, kind: str, subsets, suffixes: tuple[str,
     return found, subset
 
 
-def drive_facts(raw: Path, date: str, name: str, expected: tuple[int, int] | None, annotated: Path | None = None,
-                projected: Path | None = None, image_ext: str = AUTO, all_headers: bool = False) -> DriveFacts:
+def drive_facts(
+    raw: Path,
+    date: str,
+    name: str,
+    expected: tuple[int, int] | None,
+    annotated: Path | None = None,
+    projected: Path | None = None,
+    image_ext: str = AUTO,
+    all_headers: bool = False,
+) -> DriveFacts:
     """What one drive holds (see :class:`DriveFacts`)."""
     root = Path(raw) / date / name
     facts = DriveFacts(date, name)
@@ -152,12 +174,19 @@ def drive_facts(raw: Path, date: str, name: str, expected: tuple[int, int] | Non
     if not facts.ext_error:
         _read_headers(facts, paths, expected, all_headers)
     facts.annotated, facts.annotated_subset = _maps(annotated, name, GROUNDTRUTH, DEPTH_SUBSETS, (".png",))
-    facts.projected, _ = _maps(projected, name, VELODYNE_RAW, (None, *DEPTH_SUBSETS), tuple(f".{f}" for f in MAP_FORMATS))
+    facts.projected, _ = _maps(
+        projected, name, VELODYNE_RAW, (None, *DEPTH_SUBSETS), tuple(f".{f}" for f in MAP_FORMATS)
+    )
     return facts
 
 
-def scan_root(raw: str | Path, annotated: str | Path | None = None, projected: str | Path | None = None,
-              image_ext: str = AUTO, all_headers: bool = False) -> Inventory:
+def scan_root(
+    raw: str | Path,
+    annotated: str | Path | None = None,
+    projected: str | Path | None = None,
+    image_ext: str = AUTO,
+    all_headers: bool = False,
+) -> Inventory:
     """Every date and drive under ``raw`` (``<date>/<date>_drive_<NNNN>_sync``).
 
     Raises:
@@ -181,8 +210,9 @@ def scan_root(raw: str | Path, annotated: str | Path | None = None, projected: s
             continue
         dates[date_dir.name] = _date_facts(date_dir)
         for name in names:
-            drives[name] = drive_facts(raw, date_dir.name, name, dates[date_dir.name].image_size, annotated, projected, image_ext,
-                                       all_headers)
+            drives[name] = drive_facts(
+                raw, date_dir.name, name, dates[date_dir.name].image_size, annotated, projected, image_ext, all_headers
+            )
     if not drives:
         raise KittiFormatError(raw, _no_drive(raw))
     return Inventory(raw, annotated, projected, dates, drives, all_headers)
@@ -194,8 +224,11 @@ RAW_LAYOUT = "RAW/<date>/<date>_drive_NNNN_sync/"  # what a raw root holds
 def _holds_drives(folder: Path) -> bool:
     """Whether ``folder`` is a raw root: some ``<date>/<date>_drive_NNNN_sync`` folder in it."""
     try:
-        return any(DATE_RE.match(d.name) and any(DRIVE_NAME_RE.match(x.name) for x in d.iterdir() if x.is_dir())
-                   for d in folder.iterdir() if d.is_dir())
+        return any(
+            DATE_RE.match(d.name) and any(DRIVE_NAME_RE.match(x.name) for x in d.iterdir() if x.is_dir())
+            for d in folder.iterdir()
+            if d.is_dir()
+        )
     except OSError:  # unreadable: not one to point to
         return False
 

@@ -75,8 +75,9 @@ class FrameSelection:
         return len(self.found) + len(self.missing)
 
 
-def selected_refs(raw: Path, split: Path | None = None, drives: tuple[str, ...] = (),
-                  image_ext: str = AUTO) -> tuple[list[FrameRef], dict]:
+def selected_refs(
+    raw: Path, split: Path | None = None, drives: tuple[str, ...] = (), image_ext: str = AUTO
+) -> tuple[list[FrameRef], dict]:
     """The frames a split file names (or every frame of ``drives``, or of every drive under
     ``raw``), and how they were chosen (JSON-ready).
 
@@ -89,14 +90,20 @@ def selected_refs(raw: Path, split: Path | None = None, drives: tuple[str, ...] 
         raise KittiFormatError(raw, "raw data root does not exist")
     if split is not None:
         parsed = read_split(split)
-        return list(parsed.frames), {"split": str(Path(split).resolve()), "format": parsed.format, "lines": parsed.lines,
-                                     "duplicates": parsed.duplicates, "frames": len(parsed.frames)}
+        return list(parsed.frames), {
+            "split": str(Path(split).resolve()),
+            "format": parsed.format,
+            "lines": parsed.lines,
+            "duplicates": parsed.duplicates,
+            "frames": len(parsed.frames),
+        }
     refs = discover_frames(Path(raw), tuple(drives), image_ext)
     return refs, {"drives": list(drives) or "all drives under the raw root", "frames": len(refs)}
 
 
-def find_frames(raw: Path, refs: list[FrameRef], cams: tuple[int, ...] | None = COLOR_CAMS,
-                image_ext: str = AUTO) -> tuple[list[FoundFrame], list[tuple[FrameRef, str]]]:
+def find_frames(
+    raw: Path, refs: list[FrameRef], cams: tuple[int, ...] | None = COLOR_CAMS, image_ext: str = AUTO
+) -> tuple[list[FoundFrame], list[tuple[FrameRef, str]]]:
     """Split ``refs`` into the frames whose images exist and the others, with reasons.
 
     Args:
@@ -132,8 +139,13 @@ def find_frames(raw: Path, refs: list[FrameRef], cams: tuple[int, ...] | None = 
     return found, missing
 
 
-def select_frames(raw: Path, split: Path | None = None, drives: tuple[str, ...] = (), cams: tuple[int, ...] | None = COLOR_CAMS,
-                  image_ext: str = AUTO) -> FrameSelection:
+def select_frames(
+    raw: Path,
+    split: Path | None = None,
+    drives: tuple[str, ...] = (),
+    cams: tuple[int, ...] | None = COLOR_CAMS,
+    image_ext: str = AUTO,
+) -> FrameSelection:
     """:func:`selected_refs` then :func:`find_frames`: the selection's frames found and missing."""
     refs, selection = selected_refs(raw, split, drives, image_ext)
     found, missing = find_frames(raw, refs, cams, image_ext)

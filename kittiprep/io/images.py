@@ -14,8 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from kitbase.errors import KittiFormatError
 from kitbase.atomic import write_bytes_atomic
+from kitbase.errors import KittiFormatError
 
 DEPTH_SCALE = 256.0
 
@@ -66,9 +66,13 @@ def _read_single_channel(path: str | Path, dtype: type, expected_size: tuple[int
     if raw is None:
         raise KittiFormatError(path, f"{what} is missing or unreadable")
     if raw.dtype != dtype or raw.ndim != 2:
-        raise KittiFormatError(path, f"expected a single-channel {np.dtype(dtype).name} PNG, got {raw.dtype} with shape {raw.shape}")
+        raise KittiFormatError(
+            path, f"expected a single-channel {np.dtype(dtype).name} PNG, got {raw.dtype} with shape {raw.shape}"
+        )
     if expected_size is not None and (raw.shape[1], raw.shape[0]) != tuple(expected_size):
-        raise KittiFormatError(path, f"expected size {expected_size[0]}x{expected_size[1]}, got {raw.shape[1]}x{raw.shape[0]}")
+        raise KittiFormatError(
+            path, f"expected size {expected_size[0]}x{expected_size[1]}, got {raw.shape[1]}x{raw.shape[0]}"
+        )
     return raw
 
 
@@ -85,7 +89,9 @@ def read_depth_png(path: str | Path, expected_size: tuple[int, int] | None = Non
     Raises:
         KittiFormatError: missing/unreadable file, wrong dtype or size.
     """
-    return _read_single_channel(path, np.uint16, expected_size, "depth map").astype(np.float32) / np.float32(DEPTH_SCALE)
+    return _read_single_channel(path, np.uint16, expected_size, "depth map").astype(np.float32) / np.float32(
+        DEPTH_SCALE
+    )
 
 
 def write_depth_png(path: str | Path, depth: np.ndarray) -> None:
@@ -116,7 +122,9 @@ def read_depth_npz(path: str | Path, expected_size: tuple[int, int] | None = Non
     if depth.dtype != np.float32 or depth.ndim != 2:
         raise KittiFormatError(path, f"expected (H, W) float32 depth, got {depth.dtype} with shape {depth.shape}")
     if expected_size is not None and (depth.shape[1], depth.shape[0]) != tuple(expected_size):
-        raise KittiFormatError(path, f"expected size {expected_size[0]}x{expected_size[1]}, got {depth.shape[1]}x{depth.shape[0]}")
+        raise KittiFormatError(
+            path, f"expected size {expected_size[0]}x{expected_size[1]}, got {depth.shape[1]}x{depth.shape[0]}"
+        )
     return depth
 
 
@@ -232,8 +240,11 @@ def png_to_jpeg(png: str | Path, quality: int = JPEG_QUALITY) -> Path:
     image = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
     if image is None or image.dtype != np.uint8:
         raise KittiFormatError(png, "expected a readable 8-bit PNG to convert")
-    ok, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, quality,
-                                               cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420])
+    ok, encoded = cv2.imencode(
+        ".jpg",
+        image,
+        [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420],
+    )
     if not ok:
         raise OSError(f"{png}: OpenCV could not encode the image as JPEG")
     jpg = png.with_suffix(".jpg")

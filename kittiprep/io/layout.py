@@ -49,7 +49,11 @@ VELODYNE_FILTERED = "velodyne_filtered"
 OCCLUSION_FLAGS = "occlusion_flags"
 IMAGE_EXTS = ("png", "jpg")  # the raw release's, and monodepth2's converted copies
 AUTO = "auto"  # detect the image extension per drive
-CALIB_CAM_TO_CAM, CALIB_VELO_TO_CAM, CALIB_IMU_TO_VELO = "calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt"
+CALIB_CAM_TO_CAM, CALIB_VELO_TO_CAM, CALIB_IMU_TO_VELO = (
+    "calib_cam_to_cam.txt",
+    "calib_velo_to_cam.txt",
+    "calib_imu_to_velo.txt",
+)
 CALIB_FILES = (CALIB_CAM_TO_CAM, CALIB_VELO_TO_CAM, CALIB_IMU_TO_VELO)  # a date folder's
 VELODYNE_POINTS, OXTS = "velodyne_points", "oxts"  # a raw drive's scan and OXTS folders
 SWEEP_TIMESTAMPS = ("", "start", "end")  # velodyne_points/timestamps{,_start,_end}.txt: mid-sweep, start, end
@@ -68,11 +72,19 @@ AUDIT_DISTANCE_FIGURE = "artifacts_by_distance.png"
 def audit_overlay(frame: int | str, cam: int) -> str:
     """The name of a frame's overlay figure in an audit's :data:`AUDIT_FIGURES` (``frame`` ``*``: the glob of every frame's)."""
     return f"overlay_{frame if frame == '*' else f'{int(frame):010d}'}_cam{cam}.png"
+
+
 # The 13 drives KITTI's depth releases (data_depth_annotated, data_depth_velodyne) file under
 # val/; every other drive they hold is under train/.
 DEPTH_VAL_DRIVES = frozenset(
     [f"2011_09_26_drive_{n}_sync" for n in ("0002", "0005", "0013", "0020", "0023", "0036", "0079", "0095", "0113")]
-    + ["2011_09_28_drive_0037_sync", "2011_09_29_drive_0026_sync", "2011_09_30_drive_0016_sync", "2011_10_03_drive_0047_sync"])
+    + [
+        "2011_09_28_drive_0037_sync",
+        "2011_09_29_drive_0026_sync",
+        "2011_09_30_drive_0016_sync",
+        "2011_10_03_drive_0047_sync",
+    ]
+)
 
 
 # The names above as patterns, for the paths split files give (kittiprep.io.splits).
@@ -83,9 +95,13 @@ DATE_DRIVE_RE = re.compile(rf"^(?P<date2>{DATE_PATTERN})/{DRIVE_PATTERN}$")  # <
 _COLOR_CAM_FOLDER = _CAMERA.format(rf"(?P<cam>[{''.join(map(str, COLOR_CAMS))}])")
 _FRAME_FILE = r"(?P<frame>\d+)\."
 # .../<date>/<drive>/image_0X/data/<frame>.{png,jpg}, X a colour camera
-RAW_IMAGE_RE = re.compile(rf"(?:^|/)(?P<date2>{DATE_PATTERN})/{DRIVE_PATTERN}/{_COLOR_CAM_FOLDER}/data/{_FRAME_FILE}(?:{'|'.join(IMAGE_EXTS)})$")
+RAW_IMAGE_RE = re.compile(
+    rf"(?:^|/)(?P<date2>{DATE_PATTERN})/{DRIVE_PATTERN}/{_COLOR_CAM_FOLDER}/data/{_FRAME_FILE}(?:{'|'.join(IMAGE_EXTS)})$"
+)
 # .../{train,val}/<drive>/proj_depth/groundtruth/image_0X/<frame>.png, X a colour camera
-ANNOTATED_MAP_RE = re.compile(rf"(?:^|/)(?P<subset>{'|'.join(DEPTH_SUBSETS)})/{DRIVE_PATTERN}/{PROJ_DEPTH}/{GROUNDTRUTH}/{_COLOR_CAM_FOLDER}/{_FRAME_FILE}png$")
+ANNOTATED_MAP_RE = re.compile(
+    rf"(?:^|/)(?P<subset>{'|'.join(DEPTH_SUBSETS)})/{DRIVE_PATTERN}/{PROJ_DEPTH}/{GROUNDTRUTH}/{_COLOR_CAM_FOLDER}/{_FRAME_FILE}png$"
+)
 
 
 def depth_subset(drive_name: str) -> str:
@@ -105,8 +121,11 @@ def camera_folder(cam: int) -> str:
 
 def raw_drives(raw: str | Path) -> list[tuple[str, str]]:
     """``(date, drive name)`` of every drive folder ``RAW/<date>/<date>_drive_<NNNN>_sync``, sorted."""
-    return sorted((p.parent.name, p.name) for p in Path(raw).glob("*/*_drive_*_sync")
-                  if p.is_dir() and (m := DRIVE_NAME_RE.match(p.name)) and m["date"] == p.parent.name)
+    return sorted(
+        (p.parent.name, p.name)
+        for p in Path(raw).glob("*/*_drive_*_sync")
+        if p.is_dir() and (m := DRIVE_NAME_RE.match(p.name)) and m["date"] == p.parent.name
+    )
 
 
 def frame_numbers(folder: Path, suffix: str) -> list[int]:
@@ -155,10 +174,16 @@ def detect_image_ext(root: str | Path, cams: tuple[int, ...] = COLOR_CAMS, image
         return next(iter(counts))
     if len(counts) > 1:
         found = ", ".join(f"{n} .{ext}" for ext, n in counts.items())
-        raise KittiFormatError(root, f"the images of cameras {list(cams)} are both .png and .jpg ({found}): "
-                                     "pass --image-ext png or --image-ext jpg")
+        raise KittiFormatError(
+            root,
+            f"the images of cameras {list(cams)} are both .png and .jpg ({found}): "
+            "pass --image-ext png or --image-ext jpg",
+        )
     if any(f.is_dir() for f in folders):
-        raise KittiFormatError(folders[0].parent.parent, f"no .png or .jpg images in {', '.join(f.relative_to(root).as_posix() for f in folders)}")
+        raise KittiFormatError(
+            folders[0].parent.parent,
+            f"no .png or .jpg images in {', '.join(f.relative_to(root).as_posix() for f in folders)}",
+        )
     return "png"
 
 
@@ -175,14 +200,15 @@ class DrivePaths:
             raise ValueError(f"image_ext: expected one of {IMAGE_EXTS}, got {self.image_ext!r}")
 
     @classmethod
-    def in_raw(cls, raw: str | Path, date: str, drive_name: str, image_ext: str = "png",
-               cams: tuple[int, ...] = COLOR_CAMS) -> "DrivePaths":
+    def in_raw(
+        cls, raw: str | Path, date: str, drive_name: str, image_ext: str = "png", cams: tuple[int, ...] = COLOR_CAMS
+    ) -> DrivePaths:
         """``RAW/<date>/<drive_name>`` (not validated; ``image_ext="auto"``: see :func:`detect_image_ext`)."""
         root = Path(raw) / date / drive_name
         return cls(root, detect_image_ext(root, cams, image_ext))
 
     @classmethod
-    def from_folder(cls, folder: str | Path, image_ext: str = AUTO, cams: tuple[int, ...] = COLOR_CAMS) -> "DrivePaths":
+    def from_folder(cls, folder: str | Path, image_ext: str = AUTO, cams: tuple[int, ...] = COLOR_CAMS) -> DrivePaths:
         """Validate that ``folder`` is a KITTI raw drive folder (images: :func:`detect_image_ext`).
 
         Raises:
@@ -262,8 +288,11 @@ class DrivePaths:
 
     def timestamp_files(self, cams: tuple[int, ...] = COLOR_CAMS) -> tuple[Path, ...]:
         """Every timestamp file of the drive's scans, OXTS and cameras ``cams``, in that order."""
-        return (*(self.scan_timestamps(w) for w in SWEEP_TIMESTAMPS), self.oxts_timestamps,
-                *(self.image_timestamps(c) for c in cams))
+        return (
+            *(self.scan_timestamps(w) for w in SWEEP_TIMESTAMPS),
+            self.oxts_timestamps,
+            *(self.image_timestamps(c) for c in cams),
+        )
 
     def frames(self) -> list[int]:
         """Frame numbers that have a Velodyne scan, sorted."""
@@ -313,7 +342,9 @@ def audit_report(root: str | Path, drive_name: str) -> Path:
     return audit_folder(root, drive_name).folder / AUDIT_REPORT
 
 
-def find_depth_maps(root: str | Path, drive_name: str, kind: str, subsets: tuple[str | None, ...] = (None, *DEPTH_SUBSETS)) -> DepthMaps | None:
+def find_depth_maps(
+    root: str | Path, drive_name: str, kind: str, subsets: tuple[str | None, ...] = (None, *DEPTH_SUBSETS)
+) -> DepthMaps | None:
     """The first of ``root/[subset/]<drive>/proj_depth/<kind>`` that exists, or None.
 
     The default looks directly under ``root`` (our stages' outputs), then under ``train/``
@@ -326,12 +357,16 @@ def find_depth_maps(root: str | Path, drive_name: str, kind: str, subsets: tuple
     return None
 
 
-def depth_map_path(root: str | Path, drive_name: str, kind: str, cam: int, frame: int, split: str | None = None) -> Path:
+def depth_map_path(
+    root: str | Path, drive_name: str, kind: str, cam: int, frame: int, split: str | None = None
+) -> Path:
     """``root/[split/]<drive>/proj_depth/<kind>/image_0X/%010d.png``."""
     return depth_maps(root, drive_name, kind, split).path(cam, frame)
 
 
-def annotated_maps(root: str | Path, drive_name: str, frame: int, cams: tuple[int, ...] = COLOR_CAMS, subset: str | None = None) -> tuple[Path, ...] | None:
+def annotated_maps(
+    root: str | Path, drive_name: str, frame: int, cams: tuple[int, ...] = COLOR_CAMS, subset: str | None = None
+) -> tuple[Path, ...] | None:
     """The annotated maps of ``frame`` for ``cams`` in ``root/{train,val}`` (or ``subset``), all
     in one subset; None where no subset has them all."""
     for s in (subset,) if subset else DEPTH_SUBSETS:
@@ -345,10 +380,10 @@ def annotated_maps(root: str | Path, drive_name: str, frame: int, cams: tuple[in
 class TruthDrive:
     """The truth of one synthetic drive, ``TRUTH/<drive>/``::
 
-        depth/image_0X/%010d.png    dense true depth (uint16, depth*256, 0 = sky)
-        moving/image_0X/%010d.npz   the moving vehicle seen per pixel
-        lidar/%010d.npz             per-point truth of each scan
-        vehicles.npz, poses_cam02.txt, meta.json
+    depth/image_0X/%010d.png    dense true depth (uint16, depth*256, 0 = sky)
+    moving/image_0X/%010d.npz   the moving vehicle seen per pixel
+    lidar/%010d.npz             per-point truth of each scan
+    vehicles.npz, poses_cam02.txt, meta.json
     """
 
     folder: Path

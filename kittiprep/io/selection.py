@@ -32,7 +32,9 @@ VAL_FOLDERS = (IMAGE, VELODYNE_RAW, GROUNDTRUTH_DEPTH, INTRINSICS)
 TEST_FOLDERS = (IMAGE, INTRINSICS)
 TEST_IMAGES = 500  # the benchmark's test images
 
-_VAL_NAME = re.compile(rf"^{DRIVE_PATTERN}_(?P<kind>image|velodyne_raw|groundtruth_depth)_(?P<frame>\d{{10}})_image_0(?P<cam>[23])\.png$")
+_VAL_NAME = re.compile(
+    rf"^{DRIVE_PATTERN}_(?P<kind>image|velodyne_raw|groundtruth_depth)_(?P<frame>\d{{10}})_image_0(?P<cam>[23])\.png$"
+)
 
 
 def val_name(drive: str, kind: str, frame: int, cam: int) -> str:
@@ -90,8 +92,19 @@ def selection_frames(root: str | Path) -> tuple[list[SelectionFrame], dict[str, 
             continue
         velodyne = root / VELODYNE_RAW / val_name(drive, VELODYNE_RAW, frame, cam)
         intrinsics = root / INTRINSICS / val_name(drive, INTRINSICS, frame, cam)
-        frames.append(SelectionFrame(drive, m["date"], frame, cam, image, path, velodyne if velodyne.is_file() else None,
-                                     intrinsics if intrinsics.is_file() else None, index))
+        frames.append(
+            SelectionFrame(
+                drive,
+                m["date"],
+                frame,
+                cam,
+                image,
+                path,
+                velodyne if velodyne.is_file() else None,
+                intrinsics if intrinsics.is_file() else None,
+                index,
+            )
+        )
     return frames, missing
 
 

@@ -19,9 +19,18 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from kitbase.errors import KittiFormatError
+from kittiprep.io.layout import (
+    ANNOTATED_MAP_RE,
+    AUTO,
+    COLOR_CAMS,
+    DATE_DRIVE_RE,
+    DRIVE_NAME_RE,
+    RAW_IMAGE_RE,
+    DrivePaths,
+    detect_image_ext,
+    raw_drives,
+)
 from kittiprep.io.text import read_text
-from kittiprep.io.layout import (AUTO, ANNOTATED_MAP_RE, COLOR_CAMS, DATE_DRIVE_RE, DRIVE_NAME_RE, RAW_IMAGE_RE, DrivePaths,
-                                 detect_image_ext, raw_drives)
 
 FORMATS = ("monodepth2", "semidepth")
 SIDES = {2: "l", 3: "r"}  # the side a monodepth2 line names of each colour camera: left camera 2, right camera 3
@@ -109,10 +118,17 @@ def _monodepth2_line(parts: list[str], where: str) -> FrameRef:
 
 def _semidepth_line(parts: list[str], where: str) -> FrameRef:
     found = []
-    for text, pattern, cam in ((parts[0], RAW_IMAGE_RE, "2"), (parts[1], RAW_IMAGE_RE, "3"), (parts[2], ANNOTATED_MAP_RE, "2"), (parts[3], ANNOTATED_MAP_RE, "3")):
+    for text, pattern, cam in (
+        (parts[0], RAW_IMAGE_RE, "2"),
+        (parts[1], RAW_IMAGE_RE, "3"),
+        (parts[2], ANNOTATED_MAP_RE, "2"),
+        (parts[3], ANNOTATED_MAP_RE, "3"),
+    ):
         m = pattern.search(text)
         if not m or m["cam"] != cam:
-            raise ValueError(f"{where}: {text!r} is not a camera-{cam} {'image' if pattern is RAW_IMAGE_RE else 'annotated map'} path")
+            raise ValueError(
+                f"{where}: {text!r} is not a camera-{cam} {'image' if pattern is RAW_IMAGE_RE else 'annotated map'} path"
+            )
         found.append(m)
     if len({(m["drive"], int(m["frame"])) for m in found}) != 1:
         raise ValueError(f"{where}: the four paths do not name one frame of one drive")
@@ -139,7 +155,9 @@ def parse_split_text(text: str, path: str | Path = "<string>") -> Split:
         kind = "semidepth" if len(parts) == 4 else "monodepth2" if len(parts) in (2, 3) else None
         try:
             if kind is None:
-                raise ValueError(f"line {lineno}: expected '<date>/<drive> <frame> <l|r>' or four image/map paths, got {len(parts)} fields")
+                raise ValueError(
+                    f"line {lineno}: expected '<date>/<drive> <frame> <l|r>' or four image/map paths, got {len(parts)} fields"
+                )
             if fmt is not None and kind != fmt:
                 raise ValueError(f"line {lineno}: a {kind} line in a {fmt} split")
             fmt = kind

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from kitbase.errors import KittiFormatError
-from kittiprep.io.text import read_text
 from kitbase.atomic import write_bytes_atomic
+from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_npz, read_depth_png, read_gray, write_gray
 from kittiprep.io.layout import DepthMaps, depth_maps, find_depth_maps
+from kittiprep.io.text import read_text
 
 # The formats of a projected map, in the order a reader looks for them: ``png`` (uint16,
 # depth * 256, KITTI's) and ``npz`` (float32).

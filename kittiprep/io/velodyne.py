@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kitbase.errors import KittiFormatError
 from kitbase.atomic import write_bytes_atomic
+from kitbase.errors import KittiFormatError
 
 ROW_BYTES = 16
 
@@ -36,7 +36,9 @@ def read_scan(path: str | Path, allow_empty: bool = False) -> np.ndarray:
     nbytes = raw.size * 4
     size = path.stat().st_size
     if size % ROW_BYTES != 0 or nbytes != size:
-        raise KittiFormatError(path, f"size {size} bytes is not a multiple of {ROW_BYTES} (x, y, z, r float32); truncated?")
+        raise KittiFormatError(
+            path, f"size {size} bytes is not a multiple of {ROW_BYTES} (x, y, z, r float32); truncated?"
+        )
     if raw.size == 0 and not allow_empty:
         raise KittiFormatError(path, "scan is empty (0 points)")
     scan = raw.reshape(-1, 4)

@@ -54,7 +54,9 @@ class ProjectConfig:
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
         if self.kind is None:
-            object.__setattr__(self, "kind", VELODYNE_RAW if self.projection.occlusion_method is None else VELODYNE_FILTERED)
+            object.__setattr__(
+                self, "kind", VELODYNE_RAW if self.projection.occlusion_method is None else VELODYNE_FILTERED
+            )
 
     @property
     def n_jobs(self) -> int:

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from kittiprep import __version__
-from kitbase.errors import KittiFormatError
-from kittiprep.io.images import is_complete_depth_png, read_depth_npz, write_depth_npz, write_depth_png
 from kitbase.atomic import remove_dead_temporaries
-from kittiprep.io.layout import DepthMaps, depth_maps
+from kitbase.errors import KittiFormatError
 from kitbase.run_lock import run_lock
+from kittiprep import __version__
+from kittiprep.io.images import is_complete_depth_png, read_depth_npz, write_depth_npz, write_depth_png
+from kittiprep.io.layout import DepthMaps, depth_maps
 from kittiprep.io.stage_files import write_meta
 from kittiprep.lidar_maps import ProjectionSpec, frame_maps
 from kittiprep.project.config import ProjectConfig
@@ -66,11 +66,15 @@ class ProjectSummary:
         ]
         for cam, filled in sorted(self.filled_per_camera.items()):
             w, h = self.image_size
-            lines.append(f"  camera {cam}: {filled:,.0f} pixels filled per frame ({100 * filled / (w * h):.2f}% of {w}x{h})")
+            lines.append(
+                f"  camera {cam}: {filled:,.0f} pixels filled per frame ({100 * filled / (w * h):.2f}% of {w}x{h})"
+            )
         lines.append(f"  time: {self.seconds:.1f} s ({fps:.1f} frames/s)")
         if self.missing:
-            lines.append(f"  skipped, inputs missing: {render_missing(self.missing.items())} (frames {_some(sorted(self.missing))}; "
-                         "all in meta.json missing_frames)")
+            lines.append(
+                f"  skipped, inputs missing: {render_missing(self.missing.items())} (frames {_some(sorted(self.missing))}; "
+                "all in meta.json missing_frames)"
+            )
         lines += [f"  bad: {b}" for b in self.bad[:10]]
         if len(self.bad) > 10:
             lines.append(f"  ... and {len(self.bad) - 10} more bad frames")
@@ -138,7 +142,9 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
         OutputLockedError: another live run is writing the same drive's folder.
     """
     t0 = time.perf_counter()
-    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew, skip_bad=cfg.skip_bad, image_ext=cfg.image_ext)
+    inputs, deskew = open_drive(
+        cfg.drive, cfg.cams, cfg.projection.deskew, skip_bad=cfg.skip_bad, image_ext=cfg.image_ext
+    )
     spec = replace(cfg.projection, deskew=deskew)
     if cfg.out.exists() and not cfg.out.is_dir():
         raise KittiFormatError(cfg.out, "output path is a file; expected a folder")
@@ -149,13 +155,24 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
         return _run_locked(cfg, inputs, spec, t0, progress)
 
 
-def _run_locked(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, t0: float, progress: bool) -> ProjectSummary:
+def _run_locked(
+    cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, t0: float, progress: bool
+) -> ProjectSummary:
     _remove_temporaries(cfg, inputs)  # left by a killed run
     frames = list(inputs.frames)
-    summary = ProjectSummary(drive=str(inputs.paths.root), deskew=spec.deskew, frames=len(frames) + len(inputs.bad) + len(inputs.missing),
-                             bad=list(inputs.bad), missing=dict(inputs.missing), notice=inputs.notice, image_size=inputs.calib.image_size)
+    summary = ProjectSummary(
+        drive=str(inputs.paths.root),
+        deskew=spec.deskew,
+        frames=len(frames) + len(inputs.bad) + len(inputs.missing),
+        bad=list(inputs.bad),
+        missing=dict(inputs.missing),
+        notice=inputs.notice,
+        image_size=inputs.calib.image_size,
+    )
     points, filled = [], []
-    work = SkipFinished(partial(_project_frame, cfg, inputs, spec), None if cfg.overwrite else partial(_is_done, cfg, inputs))
+    work = SkipFinished(
+        partial(_project_frame, cfg, inputs, spec), None if cfg.overwrite else partial(_is_done, cfg, inputs)
+    )
     try:
         with run_chunks(work, frames, chunk=CHUNK, jobs=cfg.n_jobs, desc="project", progress=progress) as results:
             for part in results:
@@ -183,9 +200,18 @@ def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, b
     """``<drive>/proj_depth/<kind>/meta.json``: how the maps were made (read by audit and cache),
     the frames ``--skip-bad`` left out (``bad_frames``: ``"<file>: <reason>"``), the frames left out
     for a missing input (``missing_frames``: frame number -> reason) and the drive's notice."""
-    meta = {"generator": "kittiprep project", "version": __version__, **spec.meta(),
-            "deskew_reference": "velodyne_points/timestamps.txt (mid-sweep)", "cams": list(cfg.cams), "format": cfg.format,
-            "pixel": "(round(u), round(v)), nearest point per pixel", "depth": "camera z in metres",
-            "image_ext": inputs.paths.image_ext, "bad_frames": list(bad),
-            "missing_frames": {str(f): r for f, r in inputs.missing}, "notice": inputs.notice or None}
+    meta = {
+        "generator": "kittiprep project",
+        "version": __version__,
+        **spec.meta(),
+        "deskew_reference": "velodyne_points/timestamps.txt (mid-sweep)",
+        "cams": list(cfg.cams),
+        "format": cfg.format,
+        "pixel": "(round(u), round(v)), nearest point per pixel",
+        "depth": "camera z in metres",
+        "image_ext": inputs.paths.image_ext,
+        "bad_frames": list(bad),
+        "missing_frames": {str(f): r for f, r in inputs.missing},
+        "notice": inputs.notice or None,
+    }
     write_meta(output_maps(cfg, inputs.paths.name), meta)

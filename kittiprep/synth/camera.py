@@ -29,7 +29,7 @@ class RectifiedCamera:
     height: int
 
     @classmethod
-    def from_calibration(cls, calib: Calibration, cam: int) -> "RectifiedCamera":
+    def from_calibration(cls, calib: Calibration, cam: int) -> RectifiedCamera:
         w, h = calib.image_size
         return cls(cam, calib.K(cam), calib.t_rect(cam), w, h)
 
@@ -80,13 +80,25 @@ def render(
     cos_inc = np.abs(dot) / ray_len
     depth_hit = hit.t[idx]  # z = 1 directions: t_hit is camera depth
     footprint = depth_hit * ray_len / camera.K[0, 0] / np.maximum(cos_inc, 0.15)
-    color[idx] = shade(hit.texture_point[idx], n, d / ray_len[:, None], depth_hit * ray_len, footprint, hit.material[idx], hit.color[idx], tile, sun)
+    color[idx] = shade(
+        hit.texture_point[idx],
+        n,
+        d / ray_len[:, None],
+        depth_hit * ray_len,
+        footprint,
+        hit.material[idx],
+        hit.color[idx],
+        tile,
+        sun,
+    )
     depth = np.where(ok, hit.t, 0.0).astype(np.float32)
     shape = (camera.height, camera.width)
     return color.reshape(*shape, 3), depth.reshape(shape), hit.vehicle.reshape(shape)
 
 
-def visible_from(caster: SceneCaster, origin: np.ndarray, points: np.ndarray, time: float, tol: float = 0.05, rel_tol: float = 0.01) -> np.ndarray:
+def visible_from(
+    caster: SceneCaster, origin: np.ndarray, points: np.ndarray, time: float, tol: float = 0.05, rel_tol: float = 0.01
+) -> np.ndarray:
     """Whether each world point is seen from ``origin`` at ``time``: no surface (moving
     vehicles where they are at ``time``) blocks the line of sight more than
     ``tol + rel_tol * distance`` in front of it.

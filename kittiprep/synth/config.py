@@ -13,7 +13,6 @@ from kittiprep.synth.annotate import WINDOW
 from kittiprep.synth.kitti_calib import DEFAULT_DATE, check_date
 
 
-
 @dataclass(frozen=True)
 class SynthConfig:
     """What to generate.

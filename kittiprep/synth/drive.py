@@ -28,15 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.atomic import write_bytes_atomic
 from kittiprep import __version__
 from kittiprep.calibration import invert_rigid, load_calibration
-from kitbase.atomic import write_bytes_atomic
 from kittiprep.io.images import write_depth_png, write_gray, write_rgb
 from kittiprep.io.layout import CALIB_FILES, COLOR_CAMS, DEPTH_SUBSETS
 from kittiprep.io.oxts import DATAFORMAT, write_oxts
 from kittiprep.io.timestamps import write_timestamps
 from kittiprep.io.velodyne import write_scan
-from kittiprep.synth import kitti_calib
+from kittiprep.stage_runner import run_chunks
 from kittiprep.synth.annotate import annotated_depth, misregister
 from kittiprep.synth.camera import RectifiedCamera, rect0_pose, render, visible_from
 from kittiprep.synth.config import SynthConfig
@@ -46,7 +46,6 @@ from kittiprep.synth.stereo import matchable
 from kittiprep.synth.textures import to_display
 from kittiprep.synth.timeline import with_earlier_frames
 from kittiprep.synth.world import World, builtin_calibration
-from kittiprep.stage_runner import run_chunks
 
 # Visibility codes in truth/<drive>/lidar/*.npz "visibility" (N, 2) for cams 2 and 3.
 OUTSIDE, VISIBLE, OCCLUDED = 0, 1, 2
@@ -75,11 +74,20 @@ def _world(cfg: SynthConfig, _cache: dict = {}) -> World:  # noqa: B006 - per-pr
 def _sweep(world: World, cfg: SynthConfig, frame: int) -> Sweep:
     tl = world.timeline
     rng = np.random.default_rng([cfg.seed, frame, 2])
-    return simulate_sweep(world.caster, world.lidar, world.lidar.directions(), world.T_world_velo,
-                          float(tl.velo_start[frame]), float(tl.velo_end[frame]), rng)
+    return simulate_sweep(
+        world.caster,
+        world.lidar,
+        world.lidar.directions(),
+        world.T_world_velo,
+        float(tl.velo_start[frame]),
+        float(tl.velo_end[frame]),
+        rng,
+    )
 
 
-def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float) -> np.ndarray:
+def _visibility(
+    world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float
+) -> np.ndarray:
     T_cam_world = invert_rigid(T_world_cam)
     cam = sweep.world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
     z = cam[:, 2]
@@ -132,7 +140,9 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
         poses, images, depths = {}, {}, {}
         for c in cfg.cameras:
             poses[c] = cameras[c].T_world_cam(T_world_rect0)
-            linear, depths[c], seen = render(world.caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun)
+            linear, depths[c], seen = render(
+                world.caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun
+            )
             noise_rng = np.random.default_rng([cfg.seed, frame, 10 + c])
             if c in COLOR_CAMS:
                 images[c] = to_display(linear, noise_rng)
@@ -143,9 +153,17 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
                 write_gray(paths.image(c, first + frame), to_display(gray, noise_rng))
         if has_annotation:
-            accumulated = np.concatenate([
-                misregister(sweeps[k].world_measured, T_world_velo[:3, 3], abs(k - frame), np.random.default_rng([cfg.seed, frame, k, 3]))
-                for k in needed])
+            accumulated = np.concatenate(
+                [
+                    misregister(
+                        sweeps[k].world_measured,
+                        T_world_velo[:3, 3],
+                        abs(k - frame),
+                        np.random.default_rng([cfg.seed, frame, k, 3]),
+                    )
+                    for k in needed
+                ]
+            )
         visibility, density, occluded = [], [], []
         for c, other in zip(COLOR_CAMS, reversed(COLOR_CAMS)):
             codes = _visibility(world, sweep, poses[c], cameras[c], exposure)
@@ -163,8 +181,13 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 density.append(float(np.count_nonzero(annotated) / annotated.size))
         T_velo_world = invert_rigid(T_world_velo)
         deskewed = sweep.world_measured @ T_velo_world[:3, :3].T + T_velo_world[:3, 3]
-        _save_npz(truth.lidar(first + frame), visibility=np.stack(visibility, 1), time=sweep.time - tl.velo_mid[frame],
-                  deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
+        _save_npz(
+            truth.lidar(first + frame),
+            visibility=np.stack(visibility, 1),
+            time=sweep.time - tl.velo_mid[frame],
+            deskewed=deskewed.astype(np.float32),
+            vehicle=sweep.vehicle,
+        )
         moving = float(np.count_nonzero(sweep.vehicle >= 0) / max(len(sweep.vehicle), 1))
         stats.append(FrameStats(first + frame, len(sweep.scan), tuple(density), tuple(occluded), moving))
     return stats
@@ -183,13 +206,20 @@ def ensure_calibration(date_dir: Path, date: str) -> None:
         write_kitti_calibration(date_dir, date)
         return
     theirs, ours = load_calibration(date_dir), builtin_calibration(date)
-    same = theirs.image_size == ours.image_size and all(
-        np.allclose(getattr(theirs, name), getattr(ours, name), rtol=1e-6, atol=1e-9) for name in ("T_cam0_velo", "R_rect_00")
-    ) and all(np.allclose(theirs.P_rect[c], ours.P_rect[c], rtol=1e-6, atol=1e-9) for c in ours.P_rect)
+    same = (
+        theirs.image_size == ours.image_size
+        and all(
+            np.allclose(getattr(theirs, name), getattr(ours, name), rtol=1e-6, atol=1e-9)
+            for name in ("T_cam0_velo", "R_rect_00")
+        )
+        and all(np.allclose(theirs.P_rect[c], ours.P_rect[c], rtol=1e-6, atol=1e-9) for c in ours.P_rect)
+    )
     if not same:
-        raise ValueError(f"{date_dir}: its calibration files are not the {date} calibration kittiprep synth uses "
-                         f"(image size {theirs.image_size[0]}x{theirs.image_size[1]}, fx {theirs.focal_length:g}); "
-                         "a synthetic drive there would not match them")
+        raise ValueError(
+            f"{date_dir}: its calibration files are not the {date} calibration kittiprep synth uses "
+            f"(image size {theirs.image_size[0]}x{theirs.image_size[1]}, fx {theirs.focal_length:g}); "
+            "a synthetic drive there would not match them"
+        )
 
 
 def _write_static(cfg: SynthConfig, world: World) -> None:
@@ -224,16 +254,29 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
             T = T_world_velo @ invert_rigid(T_cam2_velo)
             fh.write(" ".join(f"{v:.9e}" for v in T[:3].ravel()) + "\n")
     vehicles = world.traffic.vehicles
-    poses = np.stack([world.traffic.poses(k, tl.velo_mid) for k in range(len(vehicles))], 1) if vehicles else np.zeros((cfg.frames, 0, 4, 4))
-    np.savez_compressed(truth.vehicles, kind=np.array([v.kind for v in vehicles], dtype="<U9"),
-                        size=np.array([[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]).reshape(-1, 3), T_world_vehicle=poses)
+    poses = (
+        np.stack([world.traffic.poses(k, tl.velo_mid) for k in range(len(vehicles))], 1)
+        if vehicles
+        else np.zeros((cfg.frames, 0, 4, 4))
+    )
+    np.savez_compressed(
+        truth.vehicles,
+        kind=np.array([v.kind for v in vehicles], dtype="<U9"),
+        size=np.array(
+            [[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]
+        ).reshape(-1, 3),
+        T_world_vehicle=poses,
+    )
 
 
 def existing_drive(cfg: SynthConfig) -> list[Path]:
     """The folders of ``cfg``'s drive already in its root (raw, truth, annotated maps in either subset)."""
     root = cfg.root
-    folders = [root.drive(cfg.date, cfg.drive_name).root, root.truth_drive(cfg.drive_name).folder,
-               *(root.annotated_maps(cfg.drive_name, s).folder.parents[1] for s in DEPTH_SUBSETS)]
+    folders = [
+        root.drive(cfg.date, cfg.drive_name).root,
+        root.truth_drive(cfg.drive_name).folder,
+        *(root.annotated_maps(cfg.drive_name, s).folder.parents[1] for s in DEPTH_SUBSETS),
+    ]
     return [p for p in folders if p.exists()]
 
 
@@ -259,7 +302,9 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
     _write_static(cfg, world)
     chunk = int(np.clip(-(-cfg.frames // cfg.n_jobs), MIN_CHUNK, MAX_CHUNK))
     stats: list[FrameStats] = []
-    with run_chunks(partial(_render_chunk, cfg), range(cfg.frames), chunk=chunk, jobs=cfg.n_jobs, desc="synth", progress=progress) as results:
+    with run_chunks(
+        partial(_render_chunk, cfg), range(cfg.frames), chunk=chunk, jobs=cfg.n_jobs, desc="synth", progress=progress
+    ) as results:
         for part in results:
             stats.extend(part)
     stats.sort(key=lambda s: s.frame)
@@ -277,10 +322,23 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
         "image_size": list(world.calib.image_size),
     }
     # No timing in meta.json: the same seed must give the same bytes.
-    meta = {"generator": "kittiprep synth", "version": __version__, "seed": cfg.seed, "frames": cfg.frames, "drive": cfg.drive_name,
-            "date": cfg.date, "first_frame": cfg.first_frame, "subset": cfg.subset, "map_window": cfg.map_window,
-            "moving_vehicles": cfg.moving_vehicles, "stereo_check": cfg.stereo_check, "cameras": list(cfg.cameras),
-            "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
-            "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")}}
-    write_bytes_atomic(cfg.root.truth_drive(cfg.drive_name).meta, (json.dumps(meta, indent=2) + "\n").encode())  # written last: the drive is whole
+    meta = {
+        "generator": "kittiprep synth",
+        "version": __version__,
+        "seed": cfg.seed,
+        "frames": cfg.frames,
+        "drive": cfg.drive_name,
+        "date": cfg.date,
+        "first_frame": cfg.first_frame,
+        "subset": cfg.subset,
+        "map_window": cfg.map_window,
+        "moving_vehicles": cfg.moving_vehicles,
+        "stereo_check": cfg.stereo_check,
+        "cameras": list(cfg.cameras),
+        "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
+        "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")},
+    }
+    write_bytes_atomic(
+        cfg.root.truth_drive(cfg.drive_name).meta, (json.dumps(meta, indent=2) + "\n").encode()
+    )  # written last: the drive is whole
     return summary

@@ -49,7 +49,7 @@ class Hdl64:
     n_columns: int = 2000
 
     @classmethod
-    def kitti_like(cls, rng: np.random.Generator) -> "Hdl64":
+    def kitti_like(cls, rng: np.random.Generator) -> Hdl64:
         upper = np.linspace(2.0, -8.33, 32)
         lower = np.linspace(-8.83, -24.9, 32)
         jitter = rng.normal(0.0, 0.03, 64)  # per-laser calibration spread
@@ -92,7 +92,9 @@ class Sweep:
     vehicle: np.ndarray
 
 
-def _through_foliage(caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, hits: Hits, passing: np.ndarray) -> Hits:
+def _through_foliage(
+    caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, hits: Hits, passing: np.ndarray
+) -> Hits:
     """``hits`` where the ``passing`` rays that hit foliage go on through it to what lies behind."""
     fields = {f.name: np.array(getattr(hits, f.name)) for f in dataclasses.fields(Hits)}
     idx = np.nonzero(passing & hits.ok & (hits.material == Material.FOLIAGE))[0]
@@ -111,8 +113,15 @@ def _through_foliage(caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray,
     return Hits(**fields)
 
 
-def _edge_returns(caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, hits: Hits, n_cols: int,
-                  rng: np.random.Generator) -> Hits:
+def _edge_returns(
+    caster: SceneCaster,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    times: np.ndarray,
+    hits: Hits,
+    n_cols: int,
+    rng: np.random.Generator,
+) -> Hits:
     """``hits`` where beams whose footprint straddles a depth edge may return the far (or near) side.
 
     Candidates are the rays whose azimuth neighbour in the ring lies at another depth; a
@@ -132,7 +141,11 @@ def _edge_returns(caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray, ti
     d = dirs[idx]
     rotated = np.stack([c * d[:, 0] - s_ * d[:, 1], s_ * d[:, 0] + c * d[:, 1], d[:, 2]], 1)
     other = caster.cast(origins[idx], rotated, times[idx])
-    straddles = other.ok & step(other.t.astype(np.float64), hits.t[idx].astype(np.float64)) & (rng.random(idx.size) < EDGE_OTHER_SIDE)
+    straddles = (
+        other.ok
+        & step(other.t.astype(np.float64), hits.t[idx].astype(np.float64))
+        & (rng.random(idx.size) < EDGE_OTHER_SIDE)
+    )
     fields = {f.name: np.array(getattr(hits, f.name)) for f in dataclasses.fields(Hits)}
     chosen = idx[straddles]
     for name, values in fields.items():

@@ -30,15 +30,15 @@ from dataclasses import asdict, dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
-from kittiprep import __version__
 from kitbase.atomic import write_bytes_atomic
+from kittiprep import __version__
 from kittiprep.io.images import png_to_jpeg
 from kittiprep.io.layout import DrivePaths, SynthRoot, depth_subset
 from kittiprep.io.splits import FrameRef, parse_split_text, read_split
 from kittiprep.io.text import read_text
+from kittiprep.stage_runner import run_chunks
 from kittiprep.synth.annotate import WINDOW
 from kittiprep.synth.kitti_calib import DAYS, check_date
-from kittiprep.stage_runner import run_chunks
 
 
 @dataclass(frozen=True)
@@ -79,8 +79,10 @@ class MirrorConfig:
             raise ValueError("splits: expected at least one split file")
         targets = [SynthRoot(self.out).split_file(p) for p in self.splits]
         if len(set(targets)) != len(targets):
-            raise ValueError(f"splits: two split files would be written to the same place under {self.out / 'splits'} "
-                             "(give files whose <folder>/<name> differ)")
+            raise ValueError(
+                f"splits: two split files would be written to the same place under {self.out / 'splits'} "
+                "(give files whose <folder>/<name> differ)"
+            )
         if self.frames_per_drive < 1:
             raise ValueError(f"frames_per_drive: expected a positive count, got {self.frames_per_drive}")
         if self.drives_per_date is not None and self.drives_per_date < 1:
@@ -88,7 +90,9 @@ class MirrorConfig:
         if not 0 <= self.map_window <= WINDOW:
             raise ValueError(f"map_window: expected 0..{WINDOW}, got {self.map_window}")
         if self.drop_scans < 0 or self.seed < 0 or self.jobs < 0:
-            raise ValueError(f"drop_scans, seed, jobs: expected non-negative integers, got {self.drop_scans}, {self.seed}, {self.jobs}")
+            raise ValueError(
+                f"drop_scans, seed, jobs: expected non-negative integers, got {self.drop_scans}, {self.seed}, {self.jobs}"
+            )
 
     @property
     def root(self) -> SynthRoot:
@@ -157,14 +161,20 @@ def plan_mirror(cfg: MirrorConfig) -> list[MirrorDrive]:
         chosen = _closest_run(sorted(refs), cfg.frames_per_drive, cfg.map_window)
         first = max(0, chosen[0] - cfg.map_window)
         subset = next((refs[f].subset for f in chosen if refs[f].subset), None) or depth_subset(name)
-        drives.append(MirrorDrive(date, name, tuple(chosen), first, chosen[-1] + cfg.map_window - first + 1, subset, _seed(cfg.seed, name)))
+        drives.append(
+            MirrorDrive(
+                date, name, tuple(chosen), first, chosen[-1] + cfg.map_window - first + 1, subset, _seed(cfg.seed, name)
+            )
+        )
     return _with_gaps(drives, cfg.drop_scans)
 
 
 def _with_gaps(drives: list[MirrorDrive], count: int) -> list[MirrorDrive]:
     """Assign ``count`` scans to remove: one per drive in turn, the middle one of a drive's
     frames that no split names and that are neither its first nor its last."""
-    candidates = [[f for f in range(d.first_frame + 1, d.first_frame + d.count - 1) if f not in d.frames] for d in drives]
+    candidates = [
+        [f for f in range(d.first_frame + 1, d.first_frame + d.count - 1) if f not in d.frames] for d in drives
+    ]
     for c in candidates:
         middle = (c[0] + c[-1]) / 2 if c else 0
         c.sort(key=lambda f, m=middle: (abs(f - m), f))
@@ -185,9 +195,19 @@ def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
 
-    synth = SynthConfig(out=cfg.out, frames=drive.count, seed=drive.seed, drive=drive.number, date=drive.date, jobs=jobs,
-                        overwrite=cfg.overwrite, moving_vehicles=cfg.moving_vehicles, first_frame=drive.first_frame,
-                        subset=drive.subset, map_window=cfg.map_window)
+    synth = SynthConfig(
+        out=cfg.out,
+        frames=drive.count,
+        seed=drive.seed,
+        drive=drive.number,
+        date=drive.date,
+        jobs=jobs,
+        overwrite=cfg.overwrite,
+        moving_vehicles=cfg.moving_vehicles,
+        first_frame=drive.first_frame,
+        subset=drive.subset,
+        map_window=cfg.map_window,
+    )
     summary = generate(synth, progress=False)
     paths = cfg.root.drive(drive.date, drive.name)
     maps = cfg.root.annotated_maps(drive.name, drive.subset)
@@ -244,22 +264,43 @@ def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
         ensure_calibration(cfg.root.date_dir(date), date)
     n_jobs = max(1, min(cfg.jobs or _cores(), len(drives)))
     work = partial(_generate_drives, cfg, 1 if n_jobs > 1 else 0)
-    with run_chunks(work, drives, chunk=1, jobs=n_jobs, desc="synth-mirror", unit="drive", progress=progress, ordered=True) as results:
+    with run_chunks(
+        work, drives, chunk=1, jobs=n_jobs, desc="synth-mirror", unit="drive", progress=progress, ordered=True
+    ) as results:
         summaries = [s for part in results for s in part]
     splits = _write_splits(cfg, drives)
-    records = [{**asdict(d), "frames": list(d.frames), "dropped": list(d.dropped), "annotated_frames": s["annotated_frames"],
-                "map_window": cfg.map_window, "image_ext": "jpg" if cfg.jpg else "png"} for d, s in zip(drives, summaries)]
+    records = [
+        {
+            **asdict(d),
+            "frames": list(d.frames),
+            "dropped": list(d.dropped),
+            "annotated_frames": s["annotated_frames"],
+            "map_window": cfg.map_window,
+            "image_ext": "jpg" if cfg.jpg else "png",
+        }
+        for d, s in zip(drives, summaries)
+    ]
     earlier = json.loads(cfg.root.manifest.read_text()) if cfg.root.manifest.is_file() else {}
     # A mirror extended by a second run keeps the record of the drives and splits of the first.
     names, written = {r["name"] for r in records}, {s["written"] for s in splits}
-    records = sorted([r for r in earlier.get("drives", []) if r["name"] not in names] + records, key=lambda r: (r["date"], r["name"]))
+    records = sorted(
+        [r for r in earlier.get("drives", []) if r["name"] not in names] + records, key=lambda r: (r["date"], r["name"])
+    )
     splits = [s for s in earlier.get("splits", []) if s["written"] not in written] + splits
     dates = sorted({r["date"] for r in records})
     manifest = {
-        "generator": "kittiprep synth-mirror", "version": __version__, "seed": cfg.seed, "frames_per_drive": cfg.frames_per_drive,
-        "drives_per_date": cfg.drives_per_date, "map_window": cfg.map_window, "image_ext": "jpg" if cfg.jpg else "png",
+        "generator": "kittiprep synth-mirror",
+        "version": __version__,
+        "seed": cfg.seed,
+        "frames_per_drive": cfg.frames_per_drive,
+        "drives_per_date": cfg.drives_per_date,
+        "map_window": cfg.map_window,
+        "image_ext": "jpg" if cfg.jpg else "png",
         "splits": splits,
-        "dates": {date: {"image_size": list(DAYS[date].size), "fx": DAYS[date].fx, "stand_ins": list(DAYS[date].stand_ins)} for date in dates},
+        "dates": {
+            date: {"image_size": list(DAYS[date].size), "fx": DAYS[date].fx, "stand_ins": list(DAYS[date].stand_ins)}
+            for date in dates
+        },
         "drives": records,
         "dropped_scans": [f"{r['date']}/{r['name']} {f}" for r in records for f in r["dropped"]],
     }

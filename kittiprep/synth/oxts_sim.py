@@ -34,11 +34,38 @@ def oxts_packets(world, rng: np.random.Generator) -> list[OxtsPacket]:
         w = s["yaw_rate"][i] + rng.normal(0, RATE_NOISE)
         yaw = float(np.arctan2(np.sin(s["yaw"][i]), np.cos(s["yaw"][i])))
         a_f, a_l = s["accel"][i], v * w
-        packets.append(OxtsPacket(
-            lat=float(lat[i]), lon=float(lon[i]), alt=ALT0 + IMU_HEIGHT, roll=0.0, pitch=0.0, yaw=yaw,
-            vn=float(v * np.sin(yaw)), ve=float(v * np.cos(yaw)), vf=float(v), vl=float(rng.normal(0, VEL_NOISE)), vu=float(rng.normal(0, VEL_NOISE)),
-            ax=float(a_f), ay=float(a_l), az=9.81, af=float(a_f), al=float(a_l), au=9.81,
-            wx=0.0, wy=0.0, wz=float(w), wf=0.0, wl=0.0, wu=float(w),
-            pos_accuracy=0.03, vel_accuracy=0.013, navstat=4, numsats=11, posmode=6, velmode=6, orimode=6,
-        ))
+        packets.append(
+            OxtsPacket(
+                lat=float(lat[i]),
+                lon=float(lon[i]),
+                alt=ALT0 + IMU_HEIGHT,
+                roll=0.0,
+                pitch=0.0,
+                yaw=yaw,
+                vn=float(v * np.sin(yaw)),
+                ve=float(v * np.cos(yaw)),
+                vf=float(v),
+                vl=float(rng.normal(0, VEL_NOISE)),
+                vu=float(rng.normal(0, VEL_NOISE)),
+                ax=float(a_f),
+                ay=float(a_l),
+                az=9.81,
+                af=float(a_f),
+                al=float(a_l),
+                au=9.81,
+                wx=0.0,
+                wy=0.0,
+                wz=float(w),
+                wf=0.0,
+                wl=0.0,
+                wu=float(w),
+                pos_accuracy=0.03,
+                vel_accuracy=0.013,
+                navstat=4,
+                numsats=11,
+                posmode=6,
+                velmode=6,
+                orimode=6,
+            )
+        )
     return packets

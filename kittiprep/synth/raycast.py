@@ -22,7 +22,11 @@ def cast(scene: o3d.t.geometry.RaycastingScene, origins: np.ndarray, directions:
     rays[:, :3] = origins
     rays[:, 3:] = directions
     ans = scene.cast_rays(o3d.core.Tensor(rays))
-    return {"t_hit": ans["t_hit"].numpy(), "prim": ans["primitive_ids"].numpy(), "normal": ans["primitive_normals"].numpy()}
+    return {
+        "t_hit": ans["t_hit"].numpy(),
+        "prim": ans["primitive_ids"].numpy(),
+        "normal": ans["primitive_normals"].numpy(),
+    }
 
 
 @dataclass(frozen=True)
@@ -86,7 +90,9 @@ class SceneCaster:
                     reflectance[nearer[sel]] = vm.reflectance[vp[sel]]
                 t[nearer] = vh.t[nearer]
                 normal[nearer] = vh.normal[nearer]
-                texture_point[nearer] = vh.local[nearer] + 1000.0 * (vh.vehicle[nearer, None] + 1)  # decorrelate the cars' textures
+                texture_point[nearer] = vh.local[nearer] + 1000.0 * (
+                    vh.vehicle[nearer, None] + 1
+                )  # decorrelate the cars' textures
                 vehicle[nearer] = vh.vehicle[nearer]
         ok = np.isfinite(t)
         material = np.where(ok, material, 0).astype(np.uint8)

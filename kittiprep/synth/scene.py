@@ -88,8 +88,20 @@ class _Builder:
 
 
 _BOX_FACES = np.array(
-    [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-     [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]]
+    [
+        [0, 2, 1],
+        [0, 3, 2],
+        [4, 5, 6],
+        [4, 6, 7],
+        [0, 1, 5],
+        [0, 5, 4],
+        [1, 2, 6],
+        [1, 6, 5],
+        [2, 3, 7],
+        [2, 7, 6],
+        [3, 0, 4],
+        [3, 4, 7],
+    ]
 )
 
 
@@ -112,7 +124,12 @@ def cylinder(base: np.ndarray, radius: float, height: float, sides: int = 12) ->
     i = np.arange(sides)
     j = (i + 1) % sides
     side = np.concatenate([np.stack([i, j, j + sides], 1), np.stack([i, j + sides, i + sides], 1)])
-    caps = np.concatenate([np.stack([np.full(sides, 2 * sides), j, i], 1), np.stack([np.full(sides, 2 * sides + 1), i + sides, j + sides], 1)])
+    caps = np.concatenate(
+        [
+            np.stack([np.full(sides, 2 * sides), j, i], 1),
+            np.stack([np.full(sides, 2 * sides + 1), i + sides, j + sides], 1),
+        ]
+    )
     return verts, np.concatenate([side, caps])
 
 
@@ -156,15 +173,35 @@ class RoadPath:
         return np.interp(t, self.t, self.s)
 
 
-FACADE_COLORS = np.array([[0.72, 0.62, 0.48], [0.55, 0.25, 0.18], [0.6, 0.6, 0.6], [0.85, 0.82, 0.75], [0.75, 0.65, 0.35], [0.45, 0.5, 0.55]])
-CAR_COLORS = np.array([[0.7, 0.05, 0.05], [0.05, 0.1, 0.5], [0.85, 0.85, 0.85], [0.1, 0.1, 0.1], [0.5, 0.5, 0.52], [0.1, 0.35, 0.15], [0.8, 0.6, 0.1]])
+FACADE_COLORS = np.array(
+    [[0.72, 0.62, 0.48], [0.55, 0.25, 0.18], [0.6, 0.6, 0.6], [0.85, 0.82, 0.75], [0.75, 0.65, 0.35], [0.45, 0.5, 0.55]]
+)
+CAR_COLORS = np.array(
+    [
+        [0.7, 0.05, 0.05],
+        [0.05, 0.1, 0.5],
+        [0.85, 0.85, 0.85],
+        [0.1, 0.1, 0.1],
+        [0.5, 0.5, 0.52],
+        [0.1, 0.35, 0.15],
+        [0.8, 0.6, 0.1],
+    ]
+)
 
 
 def _ground(b: _Builder, path: RoadPath, step: float = 1.0) -> None:
     s = np.arange(path.s_min, path.s_max, step)
     lat = np.array([-60.0, WALK_RIGHT, ROAD_RIGHT, ROAD_RIGHT, ROAD_LEFT, ROAD_LEFT, WALK_LEFT, 60.0])
     z = np.array([KERB_HEIGHT] * 3 + [0.0, 0.0] + [KERB_HEIGHT] * 3)
-    mats = [Material.GRASS, Material.SIDEWALK, Material.SIDEWALK, Material.ROAD, Material.SIDEWALK, Material.SIDEWALK, Material.GRASS]
+    mats = [
+        Material.GRASS,
+        Material.SIDEWALK,
+        Material.SIDEWALK,
+        Material.ROAD,
+        Material.SIDEWALK,
+        Material.SIDEWALK,
+        Material.GRASS,
+    ]
     colors = {Material.GRASS: (0.25, 0.4, 0.15), Material.SIDEWALK: (0.62, 0.6, 0.57), Material.ROAD: (0.3, 0.3, 0.31)}
     refl = {Material.GRASS: 0.3, Material.SIDEWALK: 0.35, Material.ROAD: 0.25}
     pts = np.array([[path.at(si, li, zi)[0] for li, zi in zip(lat, z)] for si in s])  # (S, L, 3)
@@ -176,7 +213,14 @@ def _ground(b: _Builder, path: RoadPath, step: float = 1.0) -> None:
         b.add(v, f, mat, colors[mat], refl[mat])
     # A wide plane under everything so that no ray escapes below the horizon.
     cx, cy = path.x.mean(), path.y.mean()
-    big = np.array([[cx - 5000, cy - 5000, -0.05], [cx + 5000, cy - 5000, -0.05], [cx + 5000, cy + 5000, -0.05], [cx - 5000, cy + 5000, -0.05]])
+    big = np.array(
+        [
+            [cx - 5000, cy - 5000, -0.05],
+            [cx + 5000, cy - 5000, -0.05],
+            [cx + 5000, cy + 5000, -0.05],
+            [cx - 5000, cy + 5000, -0.05],
+        ]
+    )
     b.add(big, np.array([[0, 1, 2], [0, 2, 3]]), Material.GRASS, colors[Material.GRASS], 0.3)
 
 
@@ -205,12 +249,20 @@ def _buildings(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
             lateral = side * (front + rng.uniform(0, 3) + depth / 2)
             center, yaw = path.at(s + length / 2, lateral, 0.0)
             color = FACADE_COLORS[rng.integers(len(FACADE_COLORS))] * rng.uniform(0.85, 1.1)
-            b.add(*box(center, (length, depth, height), yaw), Material.BUILDING, np.clip(color, 0, 1), rng.uniform(0.2, 0.5))
+            b.add(
+                *box(center, (length, depth, height), yaw),
+                Material.BUILDING,
+                np.clip(color, 0, 1),
+                rng.uniform(0.2, 0.5),
+            )
             s += length
 
 
 def _street_furniture(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
-    for side_lat in ((ROAD_RIGHT - 0.6, WALK_RIGHT + 1.8, ROAD_RIGHT + 1.0), (ROAD_LEFT + 0.6, WALK_LEFT - 1.8, ROAD_LEFT - 1.0)):
+    for side_lat in (
+        (ROAD_RIGHT - 0.6, WALK_RIGHT + 1.8, ROAD_RIGHT + 1.0),
+        (ROAD_LEFT + 0.6, WALK_LEFT - 1.8, ROAD_LEFT - 1.0),
+    ):
         pole_lat, tree_lat, car_lat = side_lat
         s = path.s_min + rng.uniform(0, 10)
         while s < path.s_max:  # poles, some carrying a sign
@@ -218,16 +270,31 @@ def _street_furniture(b: _Builder, path: RoadPath, rng: np.random.Generator) -> 
             r, h = rng.uniform(0.06, 0.15), rng.uniform(3.5, 8.0)
             b.add(*cylinder(base, r, h), Material.POLE, (0.45, 0.46, 0.48), 0.6)
             if rng.random() < 0.4:
-                b.add(*box(base + [0, 0, 2.0], (0.06, 0.7, 0.7), yaw), Material.SIGN, rng.choice([(0.8, 0.1, 0.1), (0.1, 0.2, 0.7), (0.9, 0.8, 0.1)]), 0.95)
+                b.add(
+                    *box(base + [0, 0, 2.0], (0.06, 0.7, 0.7), yaw),
+                    Material.SIGN,
+                    rng.choice([(0.8, 0.1, 0.1), (0.1, 0.2, 0.7), (0.9, 0.8, 0.1)]),
+                    0.95,
+                )
             s += rng.uniform(10, 28)
         s = path.s_min + rng.uniform(0, 8)
         while s < path.s_max:  # trees
             if rng.random() < 0.6:
                 base, _ = path.at(s, tree_lat + rng.uniform(-0.5, 0.5), KERB_HEIGHT)
                 trunk_h, crown = rng.uniform(2.0, 3.5), rng.uniform(1.2, 2.6)
-                b.add(*cylinder(base, rng.uniform(0.12, 0.25), trunk_h + crown * 0.5, sides=10), Material.TRUNK, (0.3, 0.2, 0.12), 0.4)
+                b.add(
+                    *cylinder(base, rng.uniform(0.12, 0.25), trunk_h + crown * 0.5, sides=10),
+                    Material.TRUNK,
+                    (0.3, 0.2, 0.12),
+                    0.4,
+                )
                 green = np.array([0.15, 0.35, 0.1]) * rng.uniform(0.7, 1.3)
-                b.add(*blob(base + [0, 0, trunk_h + crown * 0.6], crown, rng), Material.FOLIAGE, np.clip(green, 0, 1), 0.45)
+                b.add(
+                    *blob(base + [0, 0, trunk_h + crown * 0.6], crown, rng),
+                    Material.FOLIAGE,
+                    np.clip(green, 0, 1),
+                    0.45,
+                )
             s += rng.uniform(7, 18)
         s = path.s_min
         while s < path.s_max:  # parked cars
@@ -250,11 +317,25 @@ def car_parts(length: float, width: float, paint) -> list[tuple[np.ndarray, np.n
         ``[(vertices, triangles, material, colour, reflectance)]``: body, glass cabin and
         four wheels (so the gap under the body is not empty).
     """
-    parts = [(*box(np.array([0.0, 0.0, 0.3]), (length, width, 0.75), 0.0), Material.CAR, tuple(paint), 0.7),
-             (*box(np.array([0.0, 0.0, 1.05]), (length * 0.55, width * 0.92, 0.5), 0.0), Material.GLASS, (0.08, 0.1, 0.12), 0.15)]
+    parts = [
+        (*box(np.array([0.0, 0.0, 0.3]), (length, width, 0.75), 0.0), Material.CAR, tuple(paint), 0.7),
+        (
+            *box(np.array([0.0, 0.0, 1.05]), (length * 0.55, width * 0.92, 0.5), 0.0),
+            Material.GLASS,
+            (0.08, 0.1, 0.12),
+            0.15,
+        ),
+    ]
     for dx in (-0.32, 0.32):
         for dy in (-0.42, 0.42):
-            parts.append((*box(np.array([dx * length, dy * width, 0.0]), (0.6, 0.2, 0.6), 0.0), Material.TRUNK, (0.05, 0.05, 0.05), 0.1))
+            parts.append(
+                (
+                    *box(np.array([dx * length, dy * width, 0.0]), (0.6, 0.2, 0.6), 0.0),
+                    Material.TRUNK,
+                    (0.05, 0.05, 0.05),
+                    0.1,
+                )
+            )
     return parts
 
 

@@ -39,7 +39,14 @@ def grey(image: np.ndarray) -> np.ndarray:
     return image @ np.array([0.299, 0.587, 0.114], dtype=np.float32) if image.ndim == 3 else image
 
 
-def matchable(image: np.ndarray, other: np.ndarray, depth: np.ndarray, other_depth: np.ndarray, focal_baseline: float, direction: int) -> np.ndarray:
+def matchable(
+    image: np.ndarray,
+    other: np.ndarray,
+    depth: np.ndarray,
+    other_depth: np.ndarray,
+    focal_baseline: float,
+    direction: int,
+) -> np.ndarray:
     """Pixels of ``image`` that stereo matching against ``other`` would recover.
 
     Args:
@@ -53,7 +60,9 @@ def matchable(image: np.ndarray, other: np.ndarray, depth: np.ndarray, other_dep
         (H, W) bool.
     """
     if image.shape[:2] != depth.shape or other.shape[:2] != depth.shape or other_depth.shape != depth.shape:
-        raise ValueError(f"images and depths: expected one (H, W), got {image.shape}, {other.shape}, {depth.shape}, {other_depth.shape}")
+        raise ValueError(
+            f"images and depths: expected one (H, W), got {image.shape}, {other.shape}, {depth.shape}, {other_depth.shape}"
+        )
     if direction not in (-1, 1):
         raise ValueError(f"direction: expected -1 or +1, got {direction}")
     height, width = depth.shape

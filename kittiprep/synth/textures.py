@@ -42,7 +42,9 @@ def sample_tile(tile: np.ndarray, a: np.ndarray, b: np.ndarray, texel: float) ->
     return out.reshape(-1)[:n]
 
 
-def fractal(tile: np.ndarray, a: np.ndarray, b: np.ndarray, footprint: np.ndarray, amps: tuple[float, ...]) -> np.ndarray:
+def fractal(
+    tile: np.ndarray, a: np.ndarray, b: np.ndarray, footprint: np.ndarray, amps: tuple[float, ...]
+) -> np.ndarray:
     """Sum of octaves, centred on 0, each faded by the pixel footprint (m) -> (N,)."""
     out = np.zeros(a.shape, dtype=np.float32)
     inv_footprint = (0.5 / footprint).astype(np.float32)

@@ -86,7 +86,14 @@ def place_vehicles(path: RoadPath, t_begin: float, t_end: float, rng: np.random.
     def follow(kind: str, sign: int, near: float, far: float) -> Vehicle:
         mean = rng.uniform(near, far)
         amp = min(rng.uniform(2.0, 8.0), mean - near + 2.0)
-        return car(kind, rng.uniform(-0.25, 0.25), gap=sign * mean, gap_amp=amp, gap_period=rng.uniform(12.0, 30.0), gap_phase=rng.uniform(0, 2 * np.pi))
+        return car(
+            kind,
+            rng.uniform(-0.25, 0.25),
+            gap=sign * mean,
+            gap_amp=amp,
+            gap_period=rng.uniform(12.0, 30.0),
+            gap_phase=rng.uniform(0, 2 * np.pi),
+        )
 
     vehicles = []
     if rng.random() < 0.85:
@@ -100,7 +107,9 @@ def place_vehicles(path: RoadPath, t_begin: float, t_end: float, rng: np.random.
     s = ego[0] - 40.0 + rng.uniform(0.0, 30.0)  # arc length at t_begin
     while s - speed * duration < ego[1] + 120.0:
         if path.s_min + 5.0 < s - speed * duration and s < path.s_max - 5.0:
-            vehicles.append(car(ONCOMING, ONCOMING_LATERAL + rng.uniform(-0.2, 0.2), s0=s + speed * t_begin, speed=speed))
+            vehicles.append(
+                car(ONCOMING, ONCOMING_LATERAL + rng.uniform(-0.2, 0.2), s0=s + speed * t_begin, speed=speed)
+            )
         s += rng.uniform(30.0, 90.0)
     return tuple(vehicles)
 
@@ -162,12 +171,19 @@ class Traffic:
         n = len(directions)
         single_origin = np.ndim(origins) == 1
         origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
-        out = VehicleHits(np.full(n, np.inf, np.float32), np.full(n, -1, np.int16), np.zeros(n, np.int64),
-                          np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32))
+        out = VehicleHits(
+            np.full(n, np.inf, np.float32),
+            np.full(n, -1, np.int16),
+            np.zeros(n, np.int64),
+            np.zeros((n, 3), np.float32),
+            np.zeros((n, 3), np.float32),
+        )
         if n == 0 or not self.vehicles:
             return out
         scalar_time = np.ndim(times) == 0
-        unique, inverse = (np.atleast_1d(times), np.zeros(n, np.int64)) if scalar_time else np.unique(times, return_inverse=True)
+        unique, inverse = (
+            (np.atleast_1d(times), np.zeros(n, np.int64)) if scalar_time else np.unique(times, return_inverse=True)
+        )
         inv_len = 1.0 / np.linalg.norm(directions, axis=1)
         for k, v in enumerate(self.vehicles):
             T = self.poses(k, unique)

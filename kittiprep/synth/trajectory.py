@@ -38,7 +38,9 @@ class Trajectory:
         """Interpolate every state at ``times`` (N,) -> dict of (N,) arrays."""
         times = np.asarray(times, dtype=np.float64)
         if times.min() < self.t[0] or times.max() > self.t[-1]:
-            raise ValueError(f"times {times.min():.3f}..{times.max():.3f} s outside the trajectory {self.t[0]:.3f}..{self.t[-1]:.3f} s")
+            raise ValueError(
+                f"times {times.min():.3f}..{times.max():.3f} s outside the trajectory {self.t[0]:.3f}..{self.t[-1]:.3f} s"
+            )
         return {k: np.interp(times, self.t, getattr(self, k)) for k in ("x", "y", "yaw", "speed", "yaw_rate", "accel")}
 
     def T_world_imu(self, times: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ from functools import cached_property
 import numpy as np
 
 from kittiprep.calibration import Calibration, calibration_from_files_content, invert_rigid
-from kittiprep.io.calib_files import parse_calib_text, format_calib_text
+from kittiprep.io.calib_files import format_calib_text, parse_calib_text
 from kittiprep.synth import kitti_calib
 from kittiprep.synth.lidar import Hdl64
 from kittiprep.synth.raycast import SceneCaster
@@ -27,7 +27,10 @@ def builtin_calibration(date: str = kitti_calib.DEFAULT_DATE) -> Calibration:
     the files :func:`~kittiprep.synth.kitti_calib.write_kitti_calibration` writes."""
     parse = lambda entries: parse_calib_text(format_calib_text(entries))  # noqa: E731
     return calibration_from_files_content(
-        parse(kitti_calib.cam_to_cam(date)), parse(kitti_calib.velo_to_cam(date)), parse(kitti_calib.imu_to_velo(date)), source=f"builtin {date}"
+        parse(kitti_calib.cam_to_cam(date)),
+        parse(kitti_calib.velo_to_cam(date)),
+        parse(kitti_calib.imu_to_velo(date)),
+        source=f"builtin {date}",
     )
 
 
@@ -56,7 +59,9 @@ class World:
     @cached_property
     def trajectory(self) -> Trajectory:
         tl = self.timeline
-        return make_trajectory(self._rng_streams["traj"], float(tl.velo_start[0]) - MARGIN, float(tl.velo_end[-1]) + MARGIN)
+        return make_trajectory(
+            self._rng_streams["traj"], float(tl.velo_start[0]) - MARGIN, float(tl.velo_end[-1]) + MARGIN
+        )
 
     @cached_property
     def mesh(self) -> SceneMesh:

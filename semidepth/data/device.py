@@ -50,7 +50,9 @@ def to_device(batch: dict[str, Tensor], device: torch.device) -> dict[str, Tenso
     size = (batch["left"].shape[0], 1, *batch["left"].shape[-2:])
     for key in TARGET_KEYS:
         if batch[key].dtype != torch.float32 or tuple(batch[key].shape) != size:
-            raise ValueError(f"batch[{key!r}]: expected {size} float32, got {tuple(batch[key].shape)} {batch[key].dtype}")
+            raise ValueError(
+                f"batch[{key!r}]: expected {size} float32, got {tuple(batch[key].shape)} {batch[key].dtype}"
+            )
     out: dict[str, Tensor] = {"index": batch["index"]}
     for key in IMAGE_KEYS:
         out[key] = to_float(batch[key].to(device, non_blocking=True))

@@ -71,7 +71,6 @@ def to_float(image: torch.Tensor) -> torch.Tensor:
     return image.to(torch.float32).div_(255)
 
 
-
 class IndexBatches(Dataset):
     """A contract dataset indexed by lists: ``batches[[i, j, ...]]`` is the collated batch.
 

@@ -17,8 +17,9 @@ from kitbase.protocol import MAX_DEPTH_M
 BINS_M = (0.0, 5.0, 10.0, 20.0, 40.0, MAX_DEPTH_M)  # bin edges (m), up to the evaluation's cap
 
 
-def error_by_depth(pred: np.ndarray, truth: np.ndarray, select: np.ndarray | None = None,
-                   bins: tuple[float, ...] = BINS_M) -> list[dict]:
+def error_by_depth(
+    pred: np.ndarray, truth: np.ndarray, select: np.ndarray | None = None, bins: tuple[float, ...] = BINS_M
+) -> list[dict]:
     """Per-bin statistics of pooled pixels.
 
     Args:
@@ -33,8 +34,10 @@ def error_by_depth(pred: np.ndarray, truth: np.ndarray, select: np.ndarray | Non
         ``contrib`` (the bin's sum of |pred - truth| / truth over N) and ``median_ratio``.
     """
     if pred.shape != truth.shape or pred.ndim != 1 or (select is not None and select.shape != pred.shape):
-        raise ValueError(f"pred, truth (and select): expected (N,) arrays, got {pred.shape}, {truth.shape}"
-                         f"{'' if select is None else f' and {select.shape}'}")
+        raise ValueError(
+            f"pred, truth (and select): expected (N,) arrays, got {pred.shape}, {truth.shape}"
+            f"{'' if select is None else f' and {select.shape}'}"
+        )
     if len(bins) < 2 or any(b >= a for a, b in zip(bins[1:], bins[:-1])):
         raise ValueError(f"bins: expected at least two increasing edges, got {bins}")
     if truth.size and not (truth > 0).all():
@@ -46,6 +49,14 @@ def error_by_depth(pred: np.ndarray, truth: np.ndarray, select: np.ndarray | Non
         if select is not None:
             sel &= select
         if sel.any():
-            rows.append({"lo": lo, "hi": hi, "share": float(sel.mean()), "abs_rel": float(rel[sel].mean()),
-                         "contrib": float(rel[sel].sum() / rel.size), "median_ratio": float(np.median(pred[sel] / truth[sel]))})
+            rows.append(
+                {
+                    "lo": lo,
+                    "hi": hi,
+                    "share": float(sel.mean()),
+                    "abs_rel": float(rel[sel].mean()),
+                    "contrib": float(rel[sel].sum() / rel.size),
+                    "median_ratio": float(np.median(pred[sel] / truth[sel])),
+                }
+            )
     return rows

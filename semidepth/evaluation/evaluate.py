@@ -8,15 +8,45 @@ from dataclasses import dataclass
 import numpy as np
 
 from kitbase.metrics import DEFAULT_METRIC_SET, DepthMetrics, MetricSet, depth_metrics, metric_set
-from kitbase.protocol import (CROPS, DEFAULT_CROP, DEFAULT_TRUTH_RANGE, MAX_DEPTH_M, MIN_DEPTH_M, TRUTH_RANGES,
-                              WINDOW_CROP_FRACTIONS, check_depth_range, crop_mask, kb_mask)
+from kitbase.protocol import (
+    CROPS,
+    DEFAULT_CROP,
+    DEFAULT_TRUTH_RANGE,
+    MAX_DEPTH_M,
+    MIN_DEPTH_M,
+    TRUTH_RANGES,
+    WINDOW_CROP_FRACTIONS,
+    check_depth_range,
+    crop_mask,
+    kb_mask,
+)
 
-__all__ = ["CROPS", "SCALINGS", "EvalSettings", "Fit", "Scaling", "beyond_lidar_region", "crop_mask", "evaluate_image",
-           "evaluate_scaled", "format_table", "scored_mask", "scored_pixels"]
+__all__ = [
+    "CROPS",
+    "SCALINGS",
+    "EvalSettings",
+    "Fit",
+    "Scaling",
+    "beyond_lidar_region",
+    "crop_mask",
+    "evaluate_image",
+    "evaluate_scaled",
+    "format_table",
+    "scored_mask",
+    "scored_pixels",
+]
 
 # The SemiDepth paper's Table 1 (semi-supervised, 652 Eigen test frames, annotated maps, Garg crop, 80 m).
 PAPER_IMAGES = 652  # the Eigen test frames with an annotated map, scored there
-PAPER_TABLE1 = {"abs_rel": 0.078, "sq_rel": 0.417, "rmse": 3.464, "rmse_log": 0.126, "a1": 0.923, "a2": 0.984, "a3": 0.995}
+PAPER_TABLE1 = {
+    "abs_rel": 0.078,
+    "sq_rel": 0.417,
+    "rmse": 3.464,
+    "rmse_log": 0.126,
+    "a1": 0.923,
+    "a2": 0.984,
+    "a3": 0.995,
+}
 
 
 @dataclass(frozen=True)
@@ -54,7 +84,9 @@ class EvalSettings:
         return f"truth within {self.min_depth:g}-{self.max_depth:g} m"
 
 
-def scored_pixels(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def scored_pixels(
+    pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The pixels the protocol scores: (predicted, true) depth pairs.
 
     Args:
@@ -85,7 +117,9 @@ def scored_mask(gt: np.ndarray, settings: EvalSettings, region: np.ndarray | Non
     return mask & region if region is not None else mask
 
 
-def evaluate_image(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> DepthMetrics:
+def evaluate_image(
+    pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None
+) -> DepthMetrics:
     """Metrics of one predicted depth map against its ground truth, over :func:`scored_pixels`."""
     return depth_metrics(*scored_pixels(pred, gt, settings, region))
 
@@ -127,8 +161,12 @@ class Scaling:
 
     def words(self) -> str:
         """The scaling in a few words, for the printed protocol line."""
-        return {"none": "no scaling", "median": "per-image median scaling", "fixed": f"scaled by {self.factor:g}",
-                AFFINE_INVERSE: "per-image least-squares scale and shift of inverse depth"}[self.kind]
+        return {
+            "none": "no scaling",
+            "median": "per-image median scaling",
+            "fixed": f"scaled by {self.factor:g}",
+            AFFINE_INVERSE: "per-image least-squares scale and shift of inverse depth",
+        }[self.kind]
 
 
 AFFINE_INVERSE = "affine-inverse"
@@ -196,8 +234,9 @@ def fit_scaling(pred: np.ndarray, gt: np.ndarray, scaling: Scaling, max_depth: f
     return Fit(AFFINE_INVERSE, float(s), float(t), int(np.count_nonzero(s * x + t <= 0)))
 
 
-def evaluate_scaled(pred: np.ndarray, gt: np.ndarray, settings: EvalSettings,
-                    scaling: Scaling) -> tuple[DepthMetrics | None, Fit]:
+def evaluate_scaled(
+    pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, scaling: Scaling
+) -> tuple[DepthMetrics | None, Fit]:
     """Metrics of a prediction scaled by ``scaling`` over the scored pixels, and the fit used.
 
     Args:
@@ -248,5 +287,7 @@ def format_table(rows: dict[str, DepthMetrics], with_paper: bool = False, metric
     if with_paper and metrics.name != DEFAULT_METRIC_SET:
         raise ValueError(f"the paper's Table 1 row holds the {DEFAULT_METRIC_SET} set, not {metrics.name}")
     if with_paper:
-        lines.append(f"{'paper (Table 1, semi)':<24}" + "".join(f"{PAPER_TABLE1[k]:>{width}.3f}" for k in metrics.keys()))
+        lines.append(
+            f"{'paper (Table 1, semi)':<24}" + "".join(f"{PAPER_TABLE1[k]:>{width}.3f}" for k in metrics.keys())
+        )
     return "\n".join(lines)

@@ -40,9 +40,12 @@ from semidepth.evaluation.truth import TruthSpec
 PREDICTION_KINDS = ("disparity", "depth")
 
 _NUMPY_GLOBALS = {
-    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy", "ndarray"), ("numpy", "dtype"),
-    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
 }
 
 
@@ -61,7 +64,7 @@ def _object_array(member: io.BufferedIOBase, path: Path) -> np.ndarray:
     if version not in readers:
         raise KittiFormatError(path, f"'data': .npy format {version} not read (1.0 and 2.0 are)")
     shape, _, dtype = readers[version](member)
-    if dtype != object or len(shape) != 1:
+    if dtype.kind != "O" or len(shape) != 1:
         raise KittiFormatError(path, f"'data': expected a numeric array or a 1-D array of maps, got {dtype} {shape}")
     try:
         return _ArraysOnly(member, encoding="latin1").load()
@@ -83,7 +86,10 @@ def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.nda
     try:
         with zipfile.ZipFile(path) as z:
             if "data.npy" not in z.namelist():
-                raise KittiFormatError(path, f"expected monodepth2's 'data' array, found {sorted(n.removesuffix('.npy') for n in z.namelist())}")
+                raise KittiFormatError(
+                    path,
+                    f"expected monodepth2's 'data' array, found {sorted(n.removesuffix('.npy') for n in z.namelist())}",
+                )
             with z.open("data.npy") as member:
                 header = io.BytesIO(member.read())
     except (OSError, zipfile.BadZipFile) as e:
@@ -117,7 +123,9 @@ RECORD_KEYS = ("protocol", "truth", "lines")
 
 def truth_record(truth: TruthSpec) -> str:
     """The choices of a truth read from the scene, as a file's ``truth`` member records them (JSON)."""
-    return json.dumps({"kind": truth.kind, "lidar_depth": truth.lidar_depth, "lidar_pixels": truth.lidar_pixels}, sort_keys=True)
+    return json.dumps(
+        {"kind": truth.kind, "lidar_depth": truth.lidar_depth, "lidar_pixels": truth.lidar_pixels}, sort_keys=True
+    )
 
 
 @dataclass(frozen=True)
@@ -144,7 +152,9 @@ class _Numpy1Names(pickle._Pickler):
     def save_global(self, obj, name=None):
         module = getattr(obj, "__module__", None) or ""
         if module == "numpy._core" or module.startswith("numpy._core."):
-            self.write(pickle.GLOBAL + f"numpy.core{module[len('numpy._core'):]}\n{name or obj.__qualname__}\n".encode("utf-8"))
+            self.write(
+                pickle.GLOBAL + f"numpy.core{module[len('numpy._core') :]}\n{name or obj.__qualname__}\n".encode()
+            )
             self.memoize(obj)
             return
         super().save_global(obj, name)
@@ -166,7 +176,11 @@ def write_gt_depths(path: str | Path, maps: list[np.ndarray], record: GtRecord) 
     data = np.empty(len(maps), dtype=object)
     for i, m in enumerate(maps):
         data[i] = np.asarray(m, dtype=np.float32)
-    members = {"protocol": np.array(record.protocol), "truth": np.array(record.truth), "lines": np.array(record.lines, dtype=str)}
+    members = {
+        "protocol": np.array(record.protocol),
+        "truth": np.array(record.truth),
+        "lines": np.array(record.lines, dtype=str),
+    }
     with atomic_write(path) as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as z:
         with z.open("data.npy", "w", force_zip64=True) as member:
             np.lib.format.write_array_header_1_0(member, np.lib.format.header_data_from_array_1_0(data))
@@ -199,7 +213,12 @@ def read_gt_record(path: str | Path) -> GtRecord | None:
         raise KittiFormatError(path, f"not an .npz file ({e})") from None
     except ValueError as e:
         raise KittiFormatError(path, f"the record is not plain arrays ({e})") from None
-    if protocol.ndim != 0 or truth.ndim != 0 or lines.ndim != 1 or not all(a.dtype.kind == "U" for a in (protocol, truth, lines)):
+    if (
+        protocol.ndim != 0
+        or truth.ndim != 0
+        or lines.ndim != 1
+        or not all(a.dtype.kind == "U" for a in (protocol, truth, lines))
+    ):
         raise KittiFormatError(path, "the record's protocol and truth must be strings, its lines a list of them")
     return GtRecord(str(protocol), str(truth), tuple(str(v) for v in lines))
 
@@ -212,11 +231,16 @@ def check_gt_lines(record: GtRecord, path: str | Path, split: Split) -> None:
     """
     names = [split_line(ref, ref.cams[0]) for ref in split.line_refs]
     if len(names) != len(record.lines):
-        raise KittiFormatError(path, f"holds the maps of {len(record.lines)} split lines, {split.path} has {len(names)}")
+        raise KittiFormatError(
+            path, f"holds the maps of {len(record.lines)} split lines, {split.path} has {len(names)}"
+        )
     for i, (ours, theirs) in enumerate(zip(names, record.lines)):
         if ours != theirs:
-            raise KittiFormatError(path, f"its entry {i} (of {len(names)}, from 0) is the truth of {theirs}; line "
-                                         f"{split.line_refs[i].line} of {split.path} names {ours}")
+            raise KittiFormatError(
+                path,
+                f"its entry {i} (of {len(names)}, from 0) is the truth of {theirs}; line "
+                f"{split.line_refs[i].line} of {split.path} names {ours}",
+            )
 
 
 def read_predictions(path: str | Path, expected: int | None = None, split: str = "the split file") -> np.ndarray:
@@ -259,14 +283,20 @@ def prediction_rows(predicted: Split, scored: list[str]) -> list[int]:
     for row, ref in enumerate(predicted.line_refs):
         name = split_line(ref, ref.cams[0])
         if name in rows:
-            raise KittiFormatError(predicted.path, f"lines {predicted.line_refs[rows[name]].line} and {ref.line} both name {name}: "
-                                                   "which row holds its prediction is not known")
+            raise KittiFormatError(
+                predicted.path,
+                f"lines {predicted.line_refs[rows[name]].line} and {ref.line} both name {name}: "
+                "which row holds its prediction is not known",
+            )
         rows[name] = row
     absent = [name for name in scored if name not in rows]
     if absent:
-        raise KittiFormatError(predicted.path, f"names {len(absent)} of the {len(scored)} images scored on none of its "
-                                               f"{predicted.lines} lines, the first {absent[0]}: the predictions were made "
-                                               "for other images")
+        raise KittiFormatError(
+            predicted.path,
+            f"names {len(absent)} of the {len(scored)} images scored on none of its "
+            f"{predicted.lines} lines, the first {absent[0]}: the predictions were made "
+            "for other images",
+        )
     return [rows[name] for name in scored]
 
 

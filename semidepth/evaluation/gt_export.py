@@ -52,12 +52,15 @@ class GtExport:
 
     def summary(self) -> str:
         sizes = ", ".join(f"{h}x{w} ({n})" for (h, w), n in sorted(self.sizes.items()))
-        return (f"{self.path}: {self.maps} maps of {PROTOCOLS[self.protocol].truth.line()} for --protocol {self.protocol}, "
-                f"{self.points:,} pixels with truth; sizes {sizes}")
+        return (
+            f"{self.path}: {self.maps} maps of {PROTOCOLS[self.protocol].truth.line()} for --protocol {self.protocol}, "
+            f"{self.points:,} pixels with truth; sizes {sizes}"
+        )
 
 
-def export_gt_depths(split_file: Path, raw: Path | None, annotated: Path | None, protocol: str, out: Path,
-                     progress: bool = True) -> GtExport:
+def export_gt_depths(
+    split_file: Path, raw: Path | None, annotated: Path | None, protocol: str, out: Path, progress: bool = True
+) -> GtExport:
     """Write ``protocol``'s truth of every line of ``split_file`` to ``out`` (whole or not at all).
 
     Args:
@@ -80,8 +83,10 @@ def export_gt_depths(split_file: Path, raw: Path | None, annotated: Path | None,
     items, missing = items_from_split(raw, annotated, Path(split_file), gt=truth, per_line=True, images=False)
     if missing:
         name, reason = next(iter(missing.items()))
-        raise ValueError(f"{split_file}: {len(missing)} of its {split.lines} lines have no {truth.line()} to export "
-                         f"(the first: {name}, {reason}); a gt_depths file holds one map per line: give a split of the lines that have it")
+        raise ValueError(
+            f"{split_file}: {len(missing)} of its {split.lines} lines have no {truth.line()} to export "
+            f"(the first: {name}, {reason}); a gt_depths file holds one map per line: give a split of the lines that have it"
+        )
     items = sorted(items, key=lambda item: item.index)
     read_truth = TruthReader(truth)
     maps = [read_truth(item)[0] for item in tqdm(items, desc="export-gt", unit="map", disable=not progress)]

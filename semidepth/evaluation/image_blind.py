@@ -68,8 +68,9 @@ def image_blind_depth(maps: Sequence[np.ndarray]) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def baseline_from_files(paths: Sequence[Path], size: tuple[int, int] | None = None,
-                        max_frames: int = MAX_FRAMES) -> tuple[np.ndarray, int]:
+def baseline_from_files(
+    paths: Sequence[Path], size: tuple[int, int] | None = None, max_frames: int = MAX_FRAMES
+) -> tuple[np.ndarray, int]:
     """The baseline from the training frames' projected depth PNGs (``kittiprep project``'s maps).
 
     At most ``max_frames`` of ``paths`` (:func:`spaced`) enter it. Maps of another size than

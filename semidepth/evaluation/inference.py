@@ -28,7 +28,6 @@ from semidepth.device import resolve_device
 from semidepth.models import DepthNet, ModelDescription, read_model_file
 from semidepth.models.model_file import require_description
 
-
 # Monodepth's blend: the outer 5% of the width from one prediction alone, a linear ramp to
 # the mean over the next 5%.
 POST_PROCESS_BORDER = 0.05
@@ -56,17 +55,30 @@ class InferenceModel:
 
     def describe(self) -> dict:
         """What a report records of how the predictions were made (and of the network)."""
-        out: dict = {"height": self.height, "width": self.width, "post_process": self.post_process,
-                     "encoder": self.model.config.encoder}
+        out: dict = {
+            "height": self.height,
+            "width": self.width,
+            "post_process": self.post_process,
+            "encoder": self.model.config.encoder,
+        }
         if self.description is not None:
             d = self.description
-            out["model"] = {"trained_at": [d.height, d.width], "depth_range": [d.min_depth, d.max_depth],
-                            "recipe": d.recipe, "cache": d.cache}
+            out["model"] = {
+                "trained_at": [d.height, d.width],
+                "depth_range": [d.min_depth, d.max_depth],
+                "recipe": d.recipe,
+                "cache": d.cache,
+            }
         return out
 
 
-def load_inference_model(path: str | Path, height: int | None = None, width: int | None = None,
-                         device: str | torch.device = "auto", post_process: bool = False) -> InferenceModel:
+def load_inference_model(
+    path: str | Path,
+    height: int | None = None,
+    width: int | None = None,
+    device: str | torch.device = "auto",
+    post_process: bool = False,
+) -> InferenceModel:
     """Load a model file (``RUN_DIR/depth_net.pt``) or a training checkpoint
     (``RUN_DIR/checkpoint.pt``, which embeds the same model file); both give the same
     network at the same size. Only ``torch.load(weights_only=True)``.
@@ -94,7 +106,9 @@ def load_inference_model(path: str | Path, height: int | None = None, width: int
     return InferenceModel(model_file.net.to(where).eval(), height, width, where, post_process, description)
 
 
-def post_process_inverse_depth(rho: torch.Tensor, rho_of_mirrored: torch.Tensor, border: float = POST_PROCESS_BORDER) -> torch.Tensor:
+def post_process_inverse_depth(
+    rho: torch.Tensor, rho_of_mirrored: torch.Tensor, border: float = POST_PROCESS_BORDER
+) -> torch.Tensor:
     """Monodepth's post-processing of a prediction with the prediction of the mirrored image.
 
     With ``m`` = ``rho_of_mirrored`` mirrored back, x in [0, 1] the column's position
@@ -112,7 +126,9 @@ def post_process_inverse_depth(rho: torch.Tensor, rho_of_mirrored: torch.Tensor,
         (..., H, W) the blend.
     """
     if rho.shape != rho_of_mirrored.shape or rho.ndim < 2:
-        raise ValueError(f"post-processing: expected two (..., H, W) maps of one shape, got {tuple(rho.shape)} and {tuple(rho_of_mirrored.shape)}")
+        raise ValueError(
+            f"post-processing: expected two (..., H, W) maps of one shape, got {tuple(rho.shape)} and {tuple(rho_of_mirrored.shape)}"
+        )
     if not 0 < border < 0.5:
         raise ValueError(f"post-processing border: expected a fraction in (0, 0.5), got {border}")
     mirrored = rho_of_mirrored.flip(-1)
@@ -123,8 +139,14 @@ def post_process_inverse_depth(rho: torch.Tensor, rho_of_mirrored: torch.Tensor,
 
 
 @torch.no_grad()
-def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: int, device: str | torch.device = "cpu",
-                          post_process: bool = False) -> np.ndarray:
+def predict_inverse_depth(
+    model: DepthNet,
+    rgb: np.ndarray,
+    height: int,
+    width: int,
+    device: str | torch.device = "cpu",
+    post_process: bool = False,
+) -> np.ndarray:
     """Inverse depth of one image at its own resolution.
 
     The image is resized to the network's input (``height`` x ``width``, area
@@ -143,8 +165,14 @@ def predict_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: 
 
 
 @torch.no_grad()
-def network_inverse_depth(model: DepthNet, rgb: np.ndarray, height: int, width: int, device: str | torch.device = "cpu",
-                          post_process: bool = False) -> np.ndarray:
+def network_inverse_depth(
+    model: DepthNet,
+    rgb: np.ndarray,
+    height: int,
+    width: int,
+    device: str | torch.device = "cpu",
+    post_process: bool = False,
+) -> np.ndarray:
     """:func:`predict_inverse_depth` at the network's own size: (height, width) float32, 1/m."""
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")

@@ -31,8 +31,11 @@ def check_colour_image(path: Path, kb_crop: bool = False) -> None:
     """
     header = colour_image_header(path)
     if header is not None and not header[2]:
-        raise KittiFormatError(path, "not an 8-bit colour image (a 16-bit or one-channel PNG, such as a KITTI depth map?); "
-                                     "predict takes the camera's colour images")
+        raise KittiFormatError(
+            path,
+            "not an 8-bit colour image (a 16-bit or one-channel PNG, such as a KITTI depth map?); "
+            "predict takes the camera's colour images",
+        )
     if header is not None and kb_crop:
         check_kb_size(path, header[1], header[0])
 
@@ -51,13 +54,21 @@ def output_paths(images: list[Path], out: Path) -> list[tuple[Path, Path]]:
     for image in images:
         other = seen.setdefault(image.stem, image)
         if other != image and other.resolve() != image.resolve():
-            raise ValueError(f"{other} and {image} would both write {out / (image.stem + '_depth.png')}; "
-                             "predict them into separate --out folders (or rename one)")
+            raise ValueError(
+                f"{other} and {image} would both write {out / (image.stem + '_depth.png')}; "
+                "predict them into separate --out folders (or rename one)"
+            )
     return [(out / f"{image.stem}_depth.png", out / f"{image.stem}_color.png") for image in images]
 
 
-def predict_images(net: InferenceModel, images: list[Path], out: Path, max_depth: float | None = None,
-                   kb_crop: bool = False, colormap: bool = False) -> list[tuple[Path, Path]]:
+def predict_images(
+    net: InferenceModel,
+    images: list[Path],
+    out: Path,
+    max_depth: float | None = None,
+    kb_crop: bool = False,
+    colormap: bool = False,
+) -> list[tuple[Path, Path]]:
     """Write ``<stem>_depth.png`` (uint16, depth * 256, KITTI encoding) and ``<stem>_color.png``.
 
     Args:

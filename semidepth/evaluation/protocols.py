@@ -53,19 +53,42 @@ class Protocol:
     whose: str
 
 
-PROTOCOLS = {p.name: p for p in (
-    Protocol("semidepth", TruthSpec("annotated"), EvalSettings(),
-             "the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)"),
-    Protocol("eigen_benchmark", TruthSpec("annotated"), EvalSettings(crop="none", truth_range="positive"),
-             "monodepth2's eigen_benchmark"),
-    Protocol("eigen", TruthSpec("lidar", "velodyne_x", "monodepth2"), EvalSettings(), "monodepth2's eigen"),
-    Protocol("garg_kb", TruthSpec("annotated"), EvalSettings(kb_crop=True),
-             "BTS's offline eval: eigen_test_files_with_gt, --garg_crop --do_kb_crop, the Garg crop of the full frame"),
-    Protocol("garg_kb_window", TruthSpec("annotated"), EvalSettings(crop="garg_window", kb_crop=True),
-             "AdaBins' evaluate.py, BTS-derived online evals: --garg_crop --do_kb_crop, the window's Garg fractions"),
-    Protocol("kitti_benchmark", TruthSpec("annotated"), EvalSettings(crop="none", truth_range="positive", kb_crop=True),
-             "the KITTI depth-prediction server's pixels: every truth pixel in the KB window"),
-)}
+PROTOCOLS = {
+    p.name: p
+    for p in (
+        Protocol(
+            "semidepth",
+            TruthSpec("annotated"),
+            EvalSettings(),
+            "the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)",
+        ),
+        Protocol(
+            "eigen_benchmark",
+            TruthSpec("annotated"),
+            EvalSettings(crop="none", truth_range="positive"),
+            "monodepth2's eigen_benchmark",
+        ),
+        Protocol("eigen", TruthSpec("lidar", "velodyne_x", "monodepth2"), EvalSettings(), "monodepth2's eigen"),
+        Protocol(
+            "garg_kb",
+            TruthSpec("annotated"),
+            EvalSettings(kb_crop=True),
+            "BTS's offline eval: eigen_test_files_with_gt, --garg_crop --do_kb_crop, the Garg crop of the full frame",
+        ),
+        Protocol(
+            "garg_kb_window",
+            TruthSpec("annotated"),
+            EvalSettings(crop="garg_window", kb_crop=True),
+            "AdaBins' evaluate.py, BTS-derived online evals: --garg_crop --do_kb_crop, the window's Garg fractions",
+        ),
+        Protocol(
+            "kitti_benchmark",
+            TruthSpec("annotated"),
+            EvalSettings(crop="none", truth_range="positive", kb_crop=True),
+            "the KITTI depth-prediction server's pixels: every truth pixel in the KB window",
+        ),
+    )
+}
 PROTOCOL_NAMES = tuple(PROTOCOLS)
 DEFAULT_PROTOCOL = "semidepth"
 SELECTION_PROTOCOL = "kitti_benchmark"  # the default of a val_selection_cropped folder (its frames are the KB window)
@@ -73,8 +96,13 @@ CUSTOM = "custom"
 
 # The command line's names of the choices a protocol fixes.
 _TRUTH_FLAGS = {"kind": "--ground-truth", "lidar_depth": "--lidar-depth", "lidar_pixels": "--lidar-pixels"}
-_SETTINGS_FLAGS = {"crop": "--crop", "min_depth": "--min-depth", "max_depth": "--max-depth", "truth_range": "--truth-range",
-                   "kb_crop": "--kb-crop"}
+_SETTINGS_FLAGS = {
+    "crop": "--crop",
+    "min_depth": "--min-depth",
+    "max_depth": "--max-depth",
+    "truth_range": "--truth-range",
+    "kb_crop": "--kb-crop",
+}
 
 
 def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
@@ -94,8 +122,14 @@ def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
     return CUSTOM
 
 
-def choose(protocol: str | None, *, gt_file: Path | None = None, exported_for: str | None = None, start: str | None = None,
-           **given) -> tuple[TruthSpec, EvalSettings]:
+def choose(
+    protocol: str | None,
+    *,
+    gt_file: Path | None = None,
+    exported_for: str | None = None,
+    start: str | None = None,
+    **given,
+) -> tuple[TruthSpec, EvalSettings]:
     """The truth and pixels of an evaluation, from a protocol's name and the choices given
     one by one (None: not given).
 
@@ -146,11 +180,15 @@ def choose(protocol: str | None, *, gt_file: Path | None = None, exported_for: s
             if value != fixed:
                 flag = _TRUTH_FLAGS.get(key) or _SETTINGS_FLAGS[key]
                 if isinstance(fixed, bool):
-                    raise ValueError(f"--protocol {protocol} ({p.whose}) scores {'with' if fixed else 'without'} {flag}: "
-                                     "leave out one of them")
+                    raise ValueError(
+                        f"--protocol {protocol} ({p.whose}) scores {'with' if fixed else 'without'} {flag}: "
+                        "leave out one of them"
+                    )
                 shown = f"{fixed:g}" if isinstance(fixed, float) else fixed
-                raise ValueError(f"--protocol {protocol} ({p.whose}) scores with {flag} {shown}; "
-                                 f"{flag} {value} is another protocol: leave out one of them")
+                raise ValueError(
+                    f"--protocol {protocol} ({p.whose}) scores with {flag} {shown}; "
+                    f"{flag} {value} is another protocol: leave out one of them"
+                )
         truth, settings = p.truth, p.settings
     if gt_file is not None:
         truth = TruthSpec(FROM_FILE, file=gt_file, exported_for=exported_for if exported_for is not None else protocol)
@@ -170,11 +208,16 @@ def file_protocol(record: GtRecord | None, given: str | None, path: Path) -> str
     if record is None:
         return None
     if record.protocol not in PROTOCOLS or truth_record(PROTOCOLS[record.protocol].truth) != record.truth:
-        raise KittiFormatError(path, f"was exported for protocol {record.protocol!r} with truth {record.truth}; "
-                                     f"expected one of {PROTOCOL_NAMES} with its own truth")
+        raise KittiFormatError(
+            path,
+            f"was exported for protocol {record.protocol!r} with truth {record.truth}; "
+            f"expected one of {PROTOCOL_NAMES} with its own truth",
+        )
     if given in PROTOCOLS and truth_record(PROTOCOLS[given].truth) != record.truth:
-        raise ValueError(f"{path} holds {record.protocol}'s truth ({PROTOCOLS[record.protocol].truth.line()}); "
-                         f"--protocol {given} scores {PROTOCOLS[given].truth.line()}: leave out --protocol, or export its truth")
+        raise ValueError(
+            f"{path} holds {record.protocol}'s truth ({PROTOCOLS[record.protocol].truth.line()}); "
+            f"--protocol {given} scores {PROTOCOLS[given].truth.line()}: leave out --protocol, or export its truth"
+        )
     return record.protocol
 
 

@@ -10,29 +10,50 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from kitbase.atomic import atomic_path, write_text_atomic
 from kitbase.errors import KittiFormatError, require_roots
+from kitbase.metrics import DEFAULT_METRIC_SET, DepthMetrics, MetricSet, metric_set
 from kitbase.protocol import KB_HEIGHT, KB_WIDTH, check_kb_size, kb_cut, kb_paste
-import numpy as np
-
 from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING, find_frames, selected_refs
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import AUTO, annotated_maps, truth_depth_path
 from kittiprep.io.splits import FrameRef, Split, read_split, split_line
-from kitbase.metrics import DEFAULT_METRIC_SET, DepthMetrics, MetricSet, metric_set
-from semidepth.evaluation.evaluate import (AFFINE_INVERSE, PAPER_IMAGES, EvalSettings, Fit, Scaling, beyond_lidar_region, evaluate_image, evaluate_scaled,
-                                           format_table, scored_mask)
-from semidepth.evaluation.field_files import PREDICTION_KINDS, prediction_at, prediction_rows, read_gt_depths, read_predictions
+from semidepth.evaluation.evaluate import (
+    AFFINE_INVERSE,
+    PAPER_IMAGES,
+    EvalSettings,
+    Fit,
+    Scaling,
+    beyond_lidar_region,
+    evaluate_image,
+    evaluate_scaled,
+    format_table,
+    scored_mask,
+)
+from semidepth.evaluation.field_files import (
+    PREDICTION_KINDS,
+    prediction_at,
+    prediction_rows,
+    read_gt_depths,
+    read_predictions,
+)
 from semidepth.evaluation.inference import InferenceModel, depth_unclamped, load_inference_model, predict_both
 from semidepth.evaluation.protocols import protocol_name, whose
 from semidepth.evaluation.truth import FROM_FILE, TruthSpec, annotated_truth, lidar_truth
 
 NO_SCORED_PIXEL = "no truth among the protocol's pixels"
-NO_SCALE_FITS = ("no scale fits its prediction (fewer than two scored pixels with a finite, positive predicted depth, "
-                 "or all of them equal)")
-METRIC_GROUPS = ("sparse", "dense", "beyond_lidar")  # a row's metrics: against the truth, the dense truth, beyond the LiDAR
+NO_SCALE_FITS = (
+    "no scale fits its prediction (fewer than two scored pixels with a finite, positive predicted depth, "
+    "or all of them equal)"
+)
+METRIC_GROUPS = (
+    "sparse",
+    "dense",
+    "beyond_lidar",
+)  # a row's metrics: against the truth, the dense truth, beyond the LiDAR
 KIND_FACTOR = 10.0  # a prediction this many times off the truth is of the wrong kind (kind_warning)
 
 
@@ -85,10 +106,17 @@ class EvalReport:
         """Which protocol the numbers follow: its name, truth, crop, the truth scored, the range
         predictions are clamped to, resolution, scaling."""
         name = self.protocol_name()
-        return {"name": name, "whose": whose(name), **self.truth.describe(), "crop": self.settings.crop,
-                "kb_crop": self.settings.kb_crop, "truth_range": self.settings.truth_range,
-                "depth_range_m": [self.settings.min_depth, self.settings.max_depth],
-                "resolution": "each image's own (full) size", **self.scaling.describe()}
+        return {
+            "name": name,
+            "whose": whose(name),
+            **self.truth.describe(),
+            "crop": self.settings.crop,
+            "kb_crop": self.settings.kb_crop,
+            "truth_range": self.settings.truth_range,
+            "depth_range_m": [self.settings.min_depth, self.settings.max_depth],
+            "resolution": "each image's own (full) size",
+            **self.scaling.describe(),
+        }
 
     @property
     def from_network(self) -> bool:
@@ -100,14 +128,17 @@ class EvalReport:
         s, name = self.settings, self.protocol_name()
         kb = ", KB crop (352 x 1216 window)" if s.kb_crop else ""
         training = " (training's validation scores at the training size: not comparable)" if self.from_network else ""
-        return (f"protocol: {name} ({whose(name)}): {self.truth.line()}, {s.crop} crop{kb}, {s.truth_words()}, predictions clamped to "
-                f"{s.min_depth:g}-{s.max_depth:g} m, full resolution, {self.scaling.words()}{training}")
+        return (
+            f"protocol: {name} ({whose(name)}): {self.truth.line()}, {s.crop} crop{kb}, {s.truth_words()}, predictions clamped to "
+            f"{s.min_depth:g}-{s.max_depth:g} m, full resolution, {self.scaling.words()}{training}"
+        )
 
     def counts_line(self) -> str:
         """How many images were scored and skipped: the first printed line."""
         skipped = len(self.missing)
-        return (f"scored {self.count('sparse')} images, skipped {skipped}"
-                + (" (listed at the end; --strict refuses any skip)" if skipped else ""))
+        return f"scored {self.count('sparse')} images, skipped {skipped}" + (
+            " (listed at the end; --strict refuses any skip)" if skipped else ""
+        )
 
     def paper_comparable(self) -> bool:
         """Whether the paper's Table 1 row stands beside these numbers (the one rule): its
@@ -115,19 +146,28 @@ class EvalReport:
         and its test set: :data:`PAPER_IMAGES` images scored, every other line of the split
         skipped only for having no annotated map (:data:`ANNOTATED_MISSING`: the Eigen split's
         697 lines less those 45 are the benchmark's 652)."""
-        return (self.protocol_name() == "semidepth" and self.scaling.kind == "none"
-                and self.metrics.name == DEFAULT_METRIC_SET and self.count("sparse") == PAPER_IMAGES
-                and all(reason == ANNOTATED_MISSING for reason in self.missing.values()))
+        return (
+            self.protocol_name() == "semidepth"
+            and self.scaling.kind == "none"
+            and self.metrics.name == DEFAULT_METRIC_SET
+            and self.count("sparse") == PAPER_IMAGES
+            and all(reason == ANNOTATED_MISSING for reason in self.missing.values())
+        )
 
     def table(self) -> str:
-        return format_table({f"{k} ({self.count(k)})": v for k, v in self.means.items()}, with_paper=self.paper_comparable(),
-                            metrics=self.metrics)
+        return format_table(
+            {f"{k} ({self.count(k)})": v for k, v in self.means.items()},
+            with_paper=self.paper_comparable(),
+            metrics=self.metrics,
+        )
 
     def worst_table(self, rows: int = 20) -> str:
         """The scored images, worst Abs Rel first, at most ``rows``: frame, pixels, Abs Rel, RMSE, delta1."""
         scored = sorted((r for r in self.per_image if "sparse" in r), key=lambda r: -r["sparse"]["abs_rel"])
-        lines = [f"per image, worst Abs Rel first ({min(rows, len(scored))} of {len(scored)}; all in the JSON):",
-                 f"  {'frame':<48}{'pixels':>9}{'abs_rel':>10}{'rmse':>10}{'a1':>8}"]
+        lines = [
+            f"per image, worst Abs Rel first ({min(rows, len(scored))} of {len(scored)}; all in the JSON):",
+            f"  {'frame':<48}{'pixels':>9}{'abs_rel':>10}{'rmse':>10}{'a1':>8}",
+        ]
         for r in scored[:rows]:
             m = r["sparse"]
             lines.append(f"  {r['name']:<48}{r['pixels']:>9,}{m['abs_rel']:>10.4f}{m['rmse']:>10.3f}{m['a1']:>8.3f}")
@@ -148,8 +188,10 @@ class EvalReport:
             return None
         kind = self.inference["kind"]
         other = next(k for k in PREDICTION_KINDS if k != kind)
-        return (f"warning: the median predicted depth, {pred:.3g} m, is {off:.0f}x {'below' if pred < truth else 'above'} the "
-                f"truth's, {truth:.3g} m: are these {other} values? they were read with --prediction-kind {kind}")
+        return (
+            f"warning: the median predicted depth, {pred:.3g} m, is {off:.0f}x {'below' if pred < truth else 'above'} the "
+            f"truth's, {truth:.3g} m: are these {other} values? they were read with --prediction-kind {kind}"
+        )
 
     def count(self, key: str) -> int:
         return sum(1 for r in self.per_image if key in r)
@@ -168,8 +210,11 @@ class EvalReport:
         out = {"median": med, "std_over_median": float(np.std(ratios / med)), "images": int(ratios.size)}
         if "shift" in rows[0]:
             shifts = np.array([r["shift"] for r in rows], dtype=np.float64)
-            out.update(shift_median=float(np.median(shifts)), shift_std=float(np.std(shifts)),
-                       nonpositive_pixels=int(sum(r["nonpositive"] for r in rows)))
+            out.update(
+                shift_median=float(np.median(shifts)),
+                shift_std=float(np.std(shifts)),
+                nonpositive_pixels=int(sum(r["nonpositive"] for r in rows)),
+            )
         return out
 
     def scale_line(self) -> str | None:
@@ -177,35 +222,58 @@ class EvalReport:
         r = self.scale_ratios()
         if r is None:
             return None
-        line = f"scaling ratios ({r['images']} images): median {r['median']:.3f}, std / median {r['std_over_median']:.3f}"
+        line = (
+            f"scaling ratios ({r['images']} images): median {r['median']:.3f}, std / median {r['std_over_median']:.3f}"
+        )
         if "shift_median" in r:
-            line += (f"; shifts (1/m): median {r['shift_median']:.4g}, std {r['shift_std']:.4g}; {r['nonpositive_pixels']} pixels "
-                     "with an aligned inverse depth not positive, set to 1 / max depth")
+            line += (
+                f"; shifts (1/m): median {r['shift_median']:.4g}, std {r['shift_std']:.4g}; {r['nonpositive_pixels']} pixels "
+                "with an aligned inverse depth not positive, set to 1 / max depth"
+            )
         return line
 
     def to_json(self) -> dict:
         def shown(row: dict) -> dict:
-            return {k: (self.metrics.values(DepthMetrics(**v)) if k in self.means or k in METRIC_GROUPS else v) for k, v in row.items()}
+            return {
+                k: (self.metrics.values(DepthMetrics(**v)) if k in self.means or k in METRIC_GROUPS else v)
+                for k, v in row.items()
+            }
 
-        return {"protocol": self.protocol(), "metric_set": self.metrics.describe(), "settings": vars(self.settings),
-                "inference": self.inference, "images": len(self.per_image),
-                "counts": {"scored": self.count("sparse"), "skipped": len(self.missing)}, "missing": self.missing,
-                "missing_ground_truth": [k for k, v in self.missing.items() if v == ANNOTATED_MISSING],
-                "mean": {k: self.metrics.values(v) for k, v in self.means.items()}, "scale_ratios": self.scale_ratios(),
-                "per_image": [shown(r) for r in self.per_image]}
+        return {
+            "protocol": self.protocol(),
+            "metric_set": self.metrics.describe(),
+            "settings": vars(self.settings),
+            "inference": self.inference,
+            "images": len(self.per_image),
+            "counts": {"scored": self.count("sparse"), "skipped": len(self.missing)},
+            "missing": self.missing,
+            "missing_ground_truth": [k for k, v in self.missing.items() if v == ANNOTATED_MISSING],
+            "mean": {k: self.metrics.values(v) for k, v in self.means.items()},
+            "scale_ratios": self.scale_ratios(),
+            "per_image": [shown(r) for r in self.per_image],
+        }
 
     def missing_lines(self) -> list[str]:
         """What a user reads of the images not scored: a count per reason, and a few names."""
         by_reason: dict[str, list[str]] = {}
         for name, reason in self.missing.items():
             by_reason.setdefault(reason, []).append(name)
-        return [f"{len(names)} images not scored, {reason}: " + ", ".join(names[:3]) + (" ..." if len(names) > 3 else "")
-                for reason, names in by_reason.items()]
+        return [
+            f"{len(names)} images not scored, {reason}: " + ", ".join(names[:3]) + (" ..." if len(names) > 3 else "")
+            for reason, names in by_reason.items()
+        ]
 
 
-def eval_items(raw: Path | None, annotated: Path | None, refs: list[FrameRef], truth: Path | None = None,
-               image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False,
-               images: bool = True) -> tuple[list[EvalItem], dict[str, str]]:
+def eval_items(
+    raw: Path | None,
+    annotated: Path | None,
+    refs: list[FrameRef],
+    truth: Path | None = None,
+    image_ext: str = AUTO,
+    gt: TruthSpec = TruthSpec(),
+    per_line: bool = False,
+    images: bool = True,
+) -> tuple[list[EvalItem], dict[str, str]]:
     """The images of ``refs`` (each frame's cameras, ``FrameRef.cams``) that have an image and
     the truth ``gt`` needs, and the others by :func:`kittiprep.io.splits.split_line` with the reason.
 
@@ -243,8 +311,18 @@ def eval_items(raw: Path | None, annotated: Path | None, refs: list[FrameRef], t
             missing[name] = SCAN_MISSING
             continue
         dense = truth_depth_path(truth, ref.drive, cam, ref.frame) if truth else None
-        items.append(EvalItem(name, image, where, dense if dense is not None and dense.is_file() else None, cam,
-                              scan, paths.date_dir if paths is not None else None, index.get(ref.line)))
+        items.append(
+            EvalItem(
+                name,
+                image,
+                where,
+                dense if dense is not None and dense.is_file() else None,
+                cam,
+                scan,
+                paths.date_dir if paths is not None else None,
+                index.get(ref.line),
+            )
+        )
     order = {split_line(ref, ref.cams[0]): i for i, ref in enumerate(per_image)}
     return items, dict(sorted(missing.items(), key=lambda kv: order[kv[0]]))
 
@@ -257,13 +335,22 @@ def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) 
     """
     if not items:
         first = next(iter(missing.items()), None)
-        raise ValueError(f"{source}: none of its {len(missing)} images has an image and ground truth to score"
-                         + (f" (e.g. {first[0]}: {first[1]})" if first else ""))
+        raise ValueError(
+            f"{source}: none of its {len(missing)} images has an image and ground truth to score"
+            + (f" (e.g. {first[0]}: {first[1]})" if first else "")
+        )
 
 
-def items_from_split(raw: Path | None, annotated: Path | None, split_file: Path, truth: Path | None = None,
-                     image_ext: str = AUTO, gt: TruthSpec = TruthSpec(), per_line: bool = False,
-                     images: bool = True) -> tuple[list[EvalItem], dict[str, str]]:
+def items_from_split(
+    raw: Path | None,
+    annotated: Path | None,
+    split_file: Path,
+    truth: Path | None = None,
+    image_ext: str = AUTO,
+    gt: TruthSpec = TruthSpec(),
+    per_line: bool = False,
+    images: bool = True,
+) -> tuple[list[EvalItem], dict[str, str]]:
     """The images a split file names (``l``: camera 2, ``r``: camera 3; a frame named twice is
     scored on both) that exist with the truth ``gt`` needs; the others by name with the reason.
 
@@ -296,12 +383,21 @@ def _require_roots(source: Path, raw: Path | None, annotated: Path | None, gt: T
         raise ValueError(f"{source}: give --raw (the {' and '.join(needs)} of the frames to score)")
     if gt.kind == "annotated" and annotated is None:
         raise ValueError(f"{source}: give --annotated (the annotated maps), or score against --ground-truth lidar")
-    require_roots((raw if images or gt.kind == "lidar" else None, "raw data root"),
-                  (annotated if gt.kind == "annotated" else None, "annotated maps' root"))
+    require_roots(
+        (raw if images or gt.kind == "lidar" else None, "raw data root"),
+        (annotated if gt.kind == "annotated" else None, "annotated maps' root"),
+    )
 
 
-def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | None = None, truth: Path | None = None,
-                     image_ext: str = AUTO, verify: bool = False, gt: TruthSpec = TruthSpec()) -> tuple[list[EvalItem], dict[str, str]]:
+def items_from_cache(
+    cache: Path,
+    raw: Path | None = None,
+    annotated: Path | None = None,
+    truth: Path | None = None,
+    image_ext: str = AUTO,
+    verify: bool = False,
+    gt: TruthSpec = TruthSpec(),
+) -> tuple[list[EvalItem], dict[str, str]]:
     """The cache's frames as evaluation items (left image, its truth at full size).
 
     Evaluation uses the ground truth at its own resolution, as the protocol asks, so
@@ -327,7 +423,9 @@ def items_from_cache(cache: Path, raw: Path | None = None, annotated: Path | Non
     raw = raw or (Path(config["raw"]) if config.get("raw") else None)
     annotated = annotated or (Path(config["annotated"]) if config.get("annotated") else None)
     _require_roots(cache, raw, annotated, gt)
-    items, missing = eval_items(raw, annotated, [FrameRef(date, drive, frame) for date, drive, frame in ids], truth, image_ext, gt)
+    items, missing = eval_items(
+        raw, annotated, [FrameRef(date, drive, frame) for date, drive, frame in ids], truth, image_ext, gt
+    )
     require_items(items, missing, cache)
     return items, missing
 
@@ -346,8 +444,12 @@ def items_from_selection(root: Path) -> tuple[list[EvalItem], dict[str, str]]:
     from kittiprep.io.selection import selection_frames
 
     frames, missing = selection_frames(root)
-    items = [EvalItem(split_line(FrameRef(f.date, f.drive, f.frame), f.cam), f.image, f.groundtruth, cam=f.cam, index=f.index)
-             for f in frames]
+    items = [
+        EvalItem(
+            split_line(FrameRef(f.date, f.drive, f.frame), f.cam), f.image, f.groundtruth, cam=f.cam, index=f.index
+        )
+        for f in frames
+    ]
     require_items(items, missing, Path(root))
     return items, missing
 
@@ -364,11 +466,15 @@ class TruthReader:
         if self.spec.kind == "annotated":
             return annotated_truth(item.gt), item.gt
         if self.spec.kind == "lidar":
-            return lidar_truth(item.scan, item.date_dir, item.cam, self.spec.lidar_depth, self.spec.lidar_pixels), item.scan
+            return lidar_truth(
+                item.scan, item.date_dir, item.cam, self.spec.lidar_depth, self.spec.lidar_pixels
+            ), item.scan
         return self.maps[item.index], f"{self.spec.file} entry {item.index}"
 
 
-def _score(report: EvalReport, groups: dict[str, list[DepthMetrics]], item: EvalItem, pred: np.ndarray, gt: np.ndarray) -> None:
+def _score(
+    report: EvalReport, groups: dict[str, list[DepthMetrics]], item: EvalItem, pred: np.ndarray, gt: np.ndarray
+) -> None:
     """Score one image's prediction (metres, its truth's size, not clamped) into ``report``.
 
     An image without truth among the protocol's pixels has no ``sparse`` metrics; it is listed
@@ -382,8 +488,12 @@ def _score(report: EvalReport, groups: dict[str, list[DepthMetrics]], item: Eval
     if not pixels and (report.scaling.needs_truth or item.dense is None):
         report.missing[item.name] = NO_SCORED_PIXEL
         return
-    row: dict = {"name": item.name, "cam": item.cam, "size": [int(gt.shape[1]), int(gt.shape[0])],  # (width, height) scored at
-                 "pixels": pixels}
+    row: dict = {
+        "name": item.name,
+        "cam": item.cam,
+        "size": [int(gt.shape[1]), int(gt.shape[0])],  # (width, height) scored at
+        "pixels": pixels,
+    }
     results: dict[str, DepthMetrics] = {}
     if pixels:
         sparse, fit = evaluate_scaled(pred, gt, settings, report.scaling)
@@ -398,7 +508,9 @@ def _score(report: EvalReport, groups: dict[str, list[DepthMetrics]], item: Eval
     if report.scaling.kind == AFFINE_INVERSE:
         row.update(shift=fit.shift, nonpositive=fit.nonpositive)
     if pixels:
-        scaled = np.clip(fit.depth(pred[mask].astype(np.float64), settings.max_depth), settings.min_depth, settings.max_depth)
+        scaled = np.clip(
+            fit.depth(pred[mask].astype(np.float64), settings.max_depth), settings.min_depth, settings.max_depth
+        )
         row["median_depth_m"] = {"predicted": float(np.median(scaled)), "truth": float(np.median(gt[mask]))}
     if item.dense is not None:
         # "The whole image": no crop, only the depth range (sky has no truth).
@@ -413,9 +525,16 @@ def _score(report: EvalReport, groups: dict[str, list[DepthMetrics]], item: Eval
     report.per_image.append(row)
 
 
-def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSettings, progress: bool = True,
-                   gt: TruthSpec = TruthSpec(), scaling: Scaling = Scaling(), lines: int | None = None,
-                   keep_predictions: bool = False) -> tuple[EvalReport, np.ndarray | None]:
+def evaluate_items(
+    net: InferenceModel,
+    items: list[EvalItem],
+    settings: EvalSettings,
+    progress: bool = True,
+    gt: TruthSpec = TruthSpec(),
+    scaling: Scaling = Scaling(),
+    lines: int | None = None,
+    keep_predictions: bool = False,
+) -> tuple[EvalReport, np.ndarray | None]:
     """Predict each image at the network's size, resize to that image's own size (KITTI's five
     recording days differ), score against ``gt``; each row records the (width, height) it was
     scored at.
@@ -436,7 +555,10 @@ def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSet
         truth, where = read_truth(item)
         small, rho = predict_both(net, rgb, settings.kb_crop)
         if rho.shape != truth.shape:
-            raise KittiFormatError(where, f"ground truth {truth.shape[1]}x{truth.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}")
+            raise KittiFormatError(
+                where,
+                f"ground truth {truth.shape[1]}x{truth.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}",
+            )
         if keep_predictions:
             kept.append(small)
         _score(report, groups, item, depth_unclamped(rho), truth)
@@ -444,10 +566,19 @@ def evaluate_items(net: InferenceModel, items: list[EvalItem], settings: EvalSet
     return report, (np.stack(kept) if keep_predictions and kept else None)
 
 
-def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem], missing: dict[str, str],
-                             settings: EvalSettings = EvalSettings(), gt: TruthSpec = TruthSpec(), scaling: Scaling = Scaling(),
-                             lines: int | None = None, out: Path | None = None, progress: bool = True,
-                             predicted: Split | None = None) -> EvalReport:
+def evaluate_prediction_file(
+    predictions: Path,
+    kind: str,
+    items: list[EvalItem],
+    missing: dict[str, str],
+    settings: EvalSettings = EvalSettings(),
+    gt: TruthSpec = TruthSpec(),
+    scaling: Scaling = Scaling(),
+    lines: int | None = None,
+    out: Path | None = None,
+    progress: bool = True,
+    predicted: Split | None = None,
+) -> EvalReport:
     """Score another method's predictions (an (N, H, W) ``.npy``, one per split line, or one map for
     every line) on the same protocol as a network: each resized to its truth's size by its
     inverse depth (:func:`semidepth.evaluation.field_files.prediction_at`), scaled by ``scaling``.
@@ -470,7 +601,11 @@ def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem]
     else:
         preds = read_predictions(predictions, predicted.lines, f"--predictions-split {predicted.path}")
         rows = prediction_rows(predicted, [item.name for item in items]) if len(preds) > 1 else [0] * len(items)
-    made = {"predictions": str(predictions), "kind": kind, **({"predictions_split": str(predicted.path)} if predicted is not None else {})}
+    made = {
+        "predictions": str(predictions),
+        "kind": kind,
+        **({"predictions_split": str(predicted.path)} if predicted is not None else {}),
+    }
     report = EvalReport(settings, made, truth=gt, scaling=scaling)
     read_truth = TruthReader(gt, lines)
     groups: dict[str, list[DepthMetrics]] = {}
@@ -478,8 +613,13 @@ def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem]
         truth, where = read_truth(item)
         if settings.kb_crop:
             check_kb_size(where, *truth.shape)
-        pred = _prediction_map(preds[row if len(preds) > 1 else 0], kind, truth.shape, settings.kb_crop,  # one map: every image's
-                               predictions)
+        pred = _prediction_map(
+            preds[row if len(preds) > 1 else 0],
+            kind,
+            truth.shape,
+            settings.kb_crop,  # one map: every image's
+            predictions,
+        )
         _score(report, groups, item, pred, truth)
     report.means = {k: DepthMetrics.mean(v) for k, v in groups.items()}
     report.missing = {**missing, **report.missing}
@@ -488,8 +628,9 @@ def evaluate_prediction_file(predictions: Path, kind: str, items: list[EvalItem]
     return report
 
 
-def _prediction_map(pred: np.ndarray, kind: str, shape: tuple[int, int], kb_crop: bool,
-                    source: Path | str = "predictions") -> np.ndarray:
+def _prediction_map(
+    pred: np.ndarray, kind: str, shape: tuple[int, int], kb_crop: bool, source: Path | str = "predictions"
+) -> np.ndarray:
     """A predictions file's map as depth at the truth's ``shape``; with ``kb_crop`` the map
     covers the KB window only (inf, no prediction, elsewhere): a map at the truth's own size is
     cut to the window (:func:`kitbase.protocol.kb_cut`), a map of the window's aspect is the
@@ -504,8 +645,11 @@ def _prediction_map(pred: np.ndarray, kind: str, shape: tuple[int, int], kb_crop
     if pred.shape == tuple(shape):
         pred = kb_cut(pred)
     elif pred.ndim != 2 or round(pred.shape[1] * KB_HEIGHT / KB_WIDTH) != pred.shape[0]:
-        raise KittiFormatError(source, f"with the KB crop, expected a map at the truth's size {shape} or of the "
-                                       f"{KB_HEIGHT} x {KB_WIDTH} window's aspect, got {pred.shape}")
+        raise KittiFormatError(
+            source,
+            f"with the KB crop, expected a map at the truth's size {shape} or of the "
+            f"{KB_HEIGHT} x {KB_WIDTH} window's aspect, got {pred.shape}",
+        )
     return kb_paste(prediction_at(pred, kind, KB_HEIGHT, KB_WIDTH), *shape, fill=np.inf)
 
 
@@ -522,11 +666,23 @@ def write_report(report: EvalReport, path: Path) -> None:
     write_text_atomic(path, json.dumps(clean(report.to_json()), indent=1) + "\n")
 
 
-def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[str, str], settings: EvalSettings = EvalSettings(),
-                        height: int | None = None, width: int | None = None, out: Path | None = None, progress: bool = True,
-                        device: str = "auto", post_process: bool = False, gt: TruthSpec = TruthSpec(), lines: int | None = None,
-                        save_predictions: Path | None = None, scaling: Scaling = Scaling(),
-                        before_writing: Callable[[dict[str, str]], None] | None = None) -> EvalReport:
+def evaluate_checkpoint(
+    checkpoint: Path,
+    items: list[EvalItem],
+    missing: dict[str, str],
+    settings: EvalSettings = EvalSettings(),
+    height: int | None = None,
+    width: int | None = None,
+    out: Path | None = None,
+    progress: bool = True,
+    device: str = "auto",
+    post_process: bool = False,
+    gt: TruthSpec = TruthSpec(),
+    lines: int | None = None,
+    save_predictions: Path | None = None,
+    scaling: Scaling = Scaling(),
+    before_writing: Callable[[dict[str, str]], None] | None = None,
+) -> EvalReport:
     """Load a checkpoint, score it on ``items`` and write the metrics JSON to ``out`` (if given).
 
     Args:
@@ -543,8 +699,16 @@ def evaluate_checkpoint(checkpoint: Path, items: list[EvalItem], missing: dict[s
             written; an exception it raises (``--strict``'s refusal) leaves nothing written.
     """
     net = load_inference_model(checkpoint, height, width, device, post_process)
-    report, kept = evaluate_items(net, items, settings, progress=progress, gt=gt, scaling=scaling, lines=lines,
-                                  keep_predictions=save_predictions is not None)
+    report, kept = evaluate_items(
+        net,
+        items,
+        settings,
+        progress=progress,
+        gt=gt,
+        scaling=scaling,
+        lines=lines,
+        keep_predictions=save_predictions is not None,
+    )
     report.missing = {**missing, **report.missing}
     if before_writing is not None:
         before_writing(report.missing)

@@ -47,8 +47,10 @@ def check_submission_inputs(images: list[Path], folder: Path, kb_crop: bool = Fa
     """
     names = [p.name for p in images]
     if len(set(names)) != len(names):
-        raise ValueError(f"two input images share a file name (e.g. {next(n for n in names if names.count(n) > 1)}): "
-                         "a submission names each prediction after its image")
+        raise ValueError(
+            f"two input images share a file name (e.g. {next(n for n in names if names.count(n) > 1)}): "
+            "a submission names each prediction after its image"
+        )
     for image in images:
         if image.suffix.lower() != ".png":
             raise KittiFormatError(image, "expected a .png test image (the server's names are the images' own)")
@@ -67,13 +69,17 @@ def submission_warnings(images: list[Path]) -> list[str]:
     names = sorted(p.name for p in images)
     warnings = []
     if len(names) != TEST_IMAGES:
-        warnings.append(f"warning: {len(names)} predictions; the benchmark's test set has {TEST_IMAGES} images "
-                        "(the server takes them all)")
+        warnings.append(
+            f"warning: {len(names)} predictions; the benchmark's test set has {TEST_IMAGES} images "
+            "(the server takes them all)"
+        )
     expected = [anonymous_name(i) for i in range(len(names))]
     if names != expected:
         wrong = next(n for n, e in zip(names, expected) if n != e)
-        warnings.append(f"warning: the test images are named {expected[0]} on, in order; {wrong} is not "
-                        "(the predictions are named as the images given)")
+        warnings.append(
+            f"warning: the test images are named {expected[0]} on, in order; {wrong} is not "
+            "(the predictions are named as the images given)"
+        )
     return warnings
 
 
@@ -107,8 +113,9 @@ def write_submission(net: InferenceModel, images: list[Path], folder: Path, kb_c
     return out
 
 
-def check_submission(folder: Path, images: list[Path], depth_range: tuple[float, float] | None = None,
-                     zipped: Path | None = None) -> None:
+def check_submission(
+    folder: Path, images: list[Path], depth_range: tuple[float, float] | None = None, zipped: Path | None = None
+) -> None:
     """Refuse a submission that breaks the devkit's rules: one PNG per image of the same name and
     nothing else, each one channel of 16 bits at its image's size, its estimates (non-zero
     values) within ``depth_range`` x 256 where one is given (a map of metres, or of another
@@ -122,19 +129,26 @@ def check_submission(folder: Path, images: list[Path], depth_range: tuple[float,
     have = sorted(p.name for p in folder.iterdir())
     if have != want:
         extra, lacking = sorted(set(have) - set(want)), sorted(set(want) - set(have))
-        raise KittiFormatError(folder, f"expected {len(want)} files named as the images, got {len(have)}"
-                                       + (f"; extra {extra[:3]}" if extra else "")
-                                       + (f"; missing {lacking[:3]}" if lacking else ""))
+        raise KittiFormatError(
+            folder,
+            f"expected {len(want)} files named as the images, got {len(have)}"
+            + (f"; extra {extra[:3]}" if extra else "")
+            + (f"; missing {lacking[:3]}" if lacking else ""),
+        )
     for image in images:
         path, size = folder / image.name, png_header(image)
         if size is None:
             raise KittiFormatError(image, "expected a whole PNG image (its header could not be read)")
         if not is_complete_depth_png(path, size[:2]):
             header = png_header(path)
-            got = ("an unreadable PNG" if header is None
-                   else f"{header[0]}x{header[1]}, {header[2]}-bit, colour type {header[3]}")
-            raise KittiFormatError(path, f"expected a one-channel 16-bit PNG of its image's size {size[0]}x{size[1]}, "
-                                         f"got {got}")
+            got = (
+                "an unreadable PNG"
+                if header is None
+                else f"{header[0]}x{header[1]}, {header[2]}-bit, colour type {header[3]}"
+            )
+            raise KittiFormatError(
+                path, f"expected a one-channel 16-bit PNG of its image's size {size[0]}x{size[1]}, got {got}"
+            )
         if depth_range is not None:
             _check_scale(path, depth_range)
     zipped = zip_path(folder) if zipped is None else zipped
@@ -149,6 +163,9 @@ def _check_scale(path: Path, depth_range: tuple[float, float]) -> None:
     estimates = values[values > 0]
     low, high = int(np.floor(depth_range[0] * DEPTH_SCALE)), int(np.ceil(depth_range[1] * DEPTH_SCALE))
     if estimates.size and (estimates.min() < low or estimates.max() > high):
-        raise KittiFormatError(path, f"values {int(estimates.min())}..{int(estimates.max())}, expected depth x "
-                                     f"{DEPTH_SCALE} within {depth_range[0]:g}-{depth_range[1]:g} m ({low}..{high}) "
-                                     "or 0 (no estimate)")
+        raise KittiFormatError(
+            path,
+            f"values {int(estimates.min())}..{int(estimates.max())}, expected depth x "
+            f"{DEPTH_SCALE} within {depth_range[0]:g}-{depth_range[1]:g} m ({low}..{high}) "
+            "or 0 (no estimate)",
+        )

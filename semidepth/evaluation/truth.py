@@ -70,13 +70,28 @@ class TruthSpec:
         if self.kind == "annotated":
             return {"ground_truth": "annotated", "what": "KITTI's annotated depth maps (Uhrig et al. 2017)"}
         if self.kind == "lidar":
-            depth = "Velodyne forward distance (monodepth2's)" if self.lidar_depth == "velodyne_x" else "camera z, as kittiprep project writes"
-            pixels = ("nearest pixel centre, nearest point per pixel" if self.lidar_pixels == "centres"
-                      else "monodepth2's export_gt_depth.py pixels (one up-left) and merge")
-            return {"ground_truth": "lidar", "depth": self.lidar_depth, "pixels": self.lidar_pixels,
-                    "what": f"raw scan, no motion compensation, {depth}, {pixels}"}
-        return {"ground_truth": "gt_depths", "file": str(self.file), "exported_for": self.exported_for,
-                "what": "monodepth2's exported maps, one per split line"}
+            depth = (
+                "Velodyne forward distance (monodepth2's)"
+                if self.lidar_depth == "velodyne_x"
+                else "camera z, as kittiprep project writes"
+            )
+            pixels = (
+                "nearest pixel centre, nearest point per pixel"
+                if self.lidar_pixels == "centres"
+                else "monodepth2's export_gt_depth.py pixels (one up-left) and merge"
+            )
+            return {
+                "ground_truth": "lidar",
+                "depth": self.lidar_depth,
+                "pixels": self.lidar_pixels,
+                "what": f"raw scan, no motion compensation, {depth}, {pixels}",
+            }
+        return {
+            "ground_truth": "gt_depths",
+            "file": str(self.file),
+            "exported_for": self.exported_for,
+            "what": "monodepth2's exported maps, one per split line",
+        }
 
     def line(self) -> str:
         """The truth in a few words, for the printed protocol line."""

@@ -32,8 +32,9 @@ A term whose weight is 0 is not computed and is reported as None.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
-from typing import Literal, Sequence
+from typing import Literal
 
 import torch.nn.functional as F
 from torch import Tensor
@@ -229,8 +230,9 @@ def _scale_terms(
         lr = left_right_consistency(rho_left, rho_right, bf)
     if weights.supervised and targets is not None:
         target_left, mask_left, target_right, mask_right = targets
-        sup = (_supervised(rho_left, target_left, mask_left, formulas.supervision)
-               + _supervised(rho_right, target_right, mask_right, formulas.supervision))
+        sup = _supervised(rho_left, target_left, mask_left, formulas.supervision) + _supervised(
+            rho_right, target_right, mask_right, formulas.supervision
+        )
     if weights.smoothness:
         if formulas.smoothness == "paper":
             smooth = edge_aware_smoothness(rho_left, left) + edge_aware_smoothness(rho_right, right)

@@ -71,8 +71,7 @@ def check_same_grid(name_a: str, a: Tensor, name_b: str, b: Tensor) -> None:
     """
     if a.shape[0] != b.shape[0] or a.shape[-2:] != b.shape[-2:]:
         raise ValueError(
-            f"{name_a} and {name_b} must share batch size and H x W: "
-            f"got {tuple(a.shape)} and {tuple(b.shape)}"
+            f"{name_a} and {name_b} must share batch size and H x W: got {tuple(a.shape)} and {tuple(b.shape)}"
         )
 
 

@@ -9,13 +9,7 @@ from semidepth.models.decoder import NUM_SCALES, DepthDecoder
 from semidepth.models.depth_net import ENCODER_NAMES, IMAGENET_ENCODERS, DepthNet, DepthNetConfig, count_parameters
 from semidepth.models.encoders import ResidualEncoder
 from semidepth.models.imagenet_resnet import ImageNetResNet
-from semidepth.models.model_file import (
-    ModelDescription,
-    ModelFile,
-    load_depth_net,
-    read_model_file,
-    save_depth_net,
-)
+from semidepth.models.model_file import ModelDescription, ModelFile, load_depth_net, read_model_file, save_depth_net
 
 __all__ = [
     "NUM_SCALES",

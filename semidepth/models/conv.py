@@ -36,8 +36,9 @@ def conv_output_size(size: int, kernel: int, stride: int, padding: int) -> int:
     return (size + 2 * padding - kernel) // stride + 1
 
 
-def conv2d_as_matmul(x: Tensor, weight: Tensor, bias: Tensor | None, stride: tuple[int, int],
-                     padding: tuple[int, int]) -> Tensor:
+def conv2d_as_matmul(
+    x: Tensor, weight: Tensor, bias: Tensor | None, stride: tuple[int, int], padding: tuple[int, int]
+) -> Tensor:
     """``F.conv2d(x, weight, bias, stride, padding)`` (groups 1, dilation 1) as im2col columns times the weights.
 
     Args:
@@ -53,8 +54,10 @@ def conv2d_as_matmul(x: Tensor, weight: Tensor, bias: Tensor | None, stride: tup
         ValueError: ``x`` is not 4-D, or its channels are not ``weight``'s input channels.
     """
     if x.dim() != 4 or weight.dim() != 4 or x.shape[1] != weight.shape[1]:
-        raise ValueError(f"conv2d_as_matmul: expected x (B, C, H, W) and weight (O, C, kh, kw) with the same C, "
-                         f"got x {tuple(x.shape)} and weight {tuple(weight.shape)}")
+        raise ValueError(
+            f"conv2d_as_matmul: expected x (B, C, H, W) and weight (O, C, kh, kw) with the same C, "
+            f"got x {tuple(x.shape)} and weight {tuple(weight.shape)}"
+        )
     batch, _, height, width = x.shape
     out_channels, _, kh, kw = weight.shape
     out_h = conv_output_size(height, kh, stride[0], padding[0])

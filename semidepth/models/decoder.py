@@ -51,8 +51,10 @@ class DepthDecoder(nn.Module):
     def __init__(self, skip_channels: tuple[int, ...], base_channels: int = 16) -> None:
         super().__init__()
         if len(skip_channels) not in FEATURE_COUNTS:
-            raise ValueError(f"skip_channels: expected {' or '.join(map(str, FEATURE_COUNTS))} encoder widths "
-                             f"(H/2 .. H/64 or H/32), got {skip_channels!r}")
+            raise ValueError(
+                f"skip_channels: expected {' or '.join(map(str, FEATURE_COUNTS))} encoder widths "
+                f"(H/2 .. H/64 or H/32), got {skip_channels!r}"
+            )
         steps = len(skip_channels)
         self.first_head = steps - NUM_SCALES  # the steps from here on predict, at H/8 .. H
         widths = [f * base_channels for f in _WIDTH_FACTORS[-steps:]]

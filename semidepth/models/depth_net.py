@@ -37,7 +37,10 @@ ENCODER_NAMES = (*PAPER_ENCODERS, *IMAGENET_ENCODERS)
 INPUT_NORMALISATIONS = ("none", "imagenet")
 # The shortcut each encoder family takes when none is given: Monodepth's projection in every
 # block for the paper's; torchvision's (a projection only where the shape changes) for the others.
-DEFAULT_SHORTCUT = {**{name: "projection" for name in PAPER_ENCODERS}, **{name: "identity" for name in IMAGENET_ENCODERS}}
+DEFAULT_SHORTCUT = {
+    **{name: "projection" for name in PAPER_ENCODERS},
+    **{name: "identity" for name in IMAGENET_ENCODERS},
+}
 
 
 @dataclass(frozen=True)
@@ -77,14 +80,20 @@ class DepthNetConfig:
         if self.shortcut not in SHORTCUTS:
             raise ValueError(f"DepthNetConfig.shortcut: expected one of {SHORTCUTS}, got {self.shortcut!r}")
         if self.encoder in IMAGENET_ENCODERS and self.shortcut != "identity":
-            raise ValueError(f"DepthNetConfig.shortcut: {self.encoder} has torchvision's shortcuts ('identity'), "
-                             f"got {self.shortcut!r}")
+            raise ValueError(
+                f"DepthNetConfig.shortcut: {self.encoder} has torchvision's shortcuts ('identity'), "
+                f"got {self.shortcut!r}"
+            )
         if self.input_normalisation not in INPUT_NORMALISATIONS:
-            raise ValueError(f"DepthNetConfig.input_normalisation: expected one of {INPUT_NORMALISATIONS}, "
-                             f"got {self.input_normalisation!r}")
+            raise ValueError(
+                f"DepthNetConfig.input_normalisation: expected one of {INPUT_NORMALISATIONS}, "
+                f"got {self.input_normalisation!r}"
+            )
         if self.input_normalisation == "imagenet" and self.encoder not in IMAGENET_ENCODERS:
-            raise ValueError(f"DepthNetConfig.input_normalisation: 'imagenet' is for the ImageNet encoders "
-                             f"{list(IMAGENET_ENCODERS)}, got encoder {self.encoder!r}")
+            raise ValueError(
+                f"DepthNetConfig.input_normalisation: 'imagenet' is for the ImageNet encoders "
+                f"{list(IMAGENET_ENCODERS)}, got encoder {self.encoder!r}"
+            )
 
     def to_dict(self) -> dict[str, str | int]:
         """The config as a plain dict (safe for ``torch.load(weights_only=True)``)."""

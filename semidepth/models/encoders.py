@@ -70,9 +70,7 @@ class _Residual(nn.Module):
 def bottleneck_block(in_channels: int, width: int, stride: int, project: bool = True) -> _Residual:
     """Monodepth's bottleneck: 1x1 (ELU), 3x3 / stride (ELU), 1x1 to 4 x width, plus shortcut."""
     body = nn.Sequential(
-        conv_elu(in_channels, width, 1),
-        conv_elu(width, width, 3, stride),
-        conv_elu(width, 4 * width, 1, elu=False),
+        conv_elu(in_channels, width, 1), conv_elu(width, width, 3, stride), conv_elu(width, 4 * width, 1, elu=False)
     )
     return _Residual(body, in_channels, 4 * width, stride, project)
 

@@ -42,8 +42,9 @@ IMAGENET_LAYOUTS: dict[str, tuple[str, tuple[int, int, int, int]]] = {
 }
 LAYER_WIDTHS = (64, 128, 256, 512)
 EXPANSION = {"basic": 1, "bottleneck": 4}
-IMAGENET_SKIP_CHANNELS = {name: (64, *(w * EXPANSION[kind] for w in LAYER_WIDTHS))
-                          for name, (kind, _) in IMAGENET_LAYOUTS.items()}
+IMAGENET_SKIP_CHANNELS = {
+    name: (64, *(w * EXPANSION[kind] for w in LAYER_WIDTHS)) for name, (kind, _) in IMAGENET_LAYOUTS.items()
+}
 # The statistics torchvision's ImageNet weights were trained with (RGB, images in [0, 1]).
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

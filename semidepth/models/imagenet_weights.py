@@ -69,8 +69,10 @@ class PretrainedWeightsError(ValueError):
     def __init__(self, encoder: str, cause: str) -> None:
         self.encoder, self.cause = encoder, cause
         weights = IMAGENET_WEIGHTS[encoder]
-        super().__init__(f"ImageNet weights for {encoder}: {cause}; fetch {weights.url} on a machine with network "
-                         f"and place it at {weights.cache_path()} (torch's cache, under $TORCH_HOME)")
+        super().__init__(
+            f"ImageNet weights for {encoder}: {cause}; fetch {weights.url} on a machine with network "
+            f"and place it at {weights.cache_path()} (torch's cache, under $TORCH_HOME)"
+        )
 
 
 def _cause(exc: BaseException) -> str:
@@ -101,8 +103,9 @@ def fetch_imagenet_state_dict(encoder: str, progress: bool = True) -> dict[str, 
     weights = IMAGENET_WEIGHTS[encoder]
     had_file = weights.cache_path().is_file()
     try:
-        state: Any = torch.hub.load_state_dict_from_url(weights.url, map_location="cpu", progress=progress,
-                                                        check_hash=True, weights_only=True)
+        state: Any = torch.hub.load_state_dict_from_url(
+            weights.url, map_location="cpu", progress=progress, check_hash=True, weights_only=True
+        )
     except Exception as exc:  # noqa: BLE001 - network, hash, disk or unpickling: the same one line
         where = f"{weights.cache_path()} does not load" if had_file else "download failed"
         raise PretrainedWeightsError(encoder, f"{where} ({_cause(exc)})") from None
@@ -123,14 +126,24 @@ def imagenet_encoder_state(encoder: str, progress: bool = True) -> dict[str, Ten
     state = fetch_imagenet_state_dict(encoder, progress)
     with torch.device("meta"):  # shapes only, no memory, no initialisation cost
         own = ImageNetResNet(encoder).state_dict()
-    state.update({k: torch.zeros((), dtype=v.dtype) for k, v in own.items()
-                  if k.endswith(STEP_COUNTER_SUFFIX) and k not in state})
+    state.update(
+        {
+            k: torch.zeros((), dtype=v.dtype)
+            for k, v in own.items()
+            if k.endswith(STEP_COUNTER_SUFFIX) and k not in state
+        }
+    )
     missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
     wrong = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
     if missing or extra or wrong:
-        detail = "; ".join(f"{what} {keys[:3]}{' ...' if len(keys) > 3 else ''}" for what, keys in
-                           (("missing", missing), ("unexpected", extra), ("other shapes", wrong)) if keys)
-        raise PretrainedWeightsError(encoder, f"{IMAGENET_WEIGHTS[encoder].cache_path()} is not {encoder}'s weights ({detail})")
+        detail = "; ".join(
+            f"{what} {keys[:3]}{' ...' if len(keys) > 3 else ''}"
+            for what, keys in (("missing", missing), ("unexpected", extra), ("other shapes", wrong))
+            if keys
+        )
+        raise PretrainedWeightsError(
+            encoder, f"{IMAGENET_WEIGHTS[encoder].cache_path()} is not {encoder}'s weights ({detail})"
+        )
     return state
 
 
@@ -148,11 +161,15 @@ def check_imagenet_config(config: DepthNetConfig) -> None:
         ValueError: a paper encoder, or input not normalised as the weights expect.
     """
     if config.encoder not in IMAGENET_WEIGHTS:
-        raise ValueError(f"ImageNet weights exist for the encoders {sorted(IMAGENET_WEIGHTS)}, not {config.encoder!r} "
-                         "(the paper's encoder has biases and no batch norm; choose tv-resnet18 or tv-resnet50)")
+        raise ValueError(
+            f"ImageNet weights exist for the encoders {sorted(IMAGENET_WEIGHTS)}, not {config.encoder!r} "
+            "(the paper's encoder has biases and no batch norm; choose tv-resnet18 or tv-resnet50)"
+        )
     if config.input_normalisation != "imagenet":
-        raise ValueError(f"ImageNet weights expect ImageNet-normalised input: input_normalisation 'imagenet', "
-                         f"got {config.input_normalisation!r}")
+        raise ValueError(
+            f"ImageNet weights expect ImageNet-normalised input: input_normalisation 'imagenet', "
+            f"got {config.input_normalisation!r}"
+        )
 
 
 def load_imagenet_weights(net: DepthNet, progress: bool = True) -> dict[str, str]:

@@ -66,9 +66,11 @@ class OldModelFileError(ValueError):
 
     def __init__(self, path: str | PathLike, version: int) -> None:
         self.path, self.version = Path(path), version
-        super().__init__(f"{self.path}: a {FORMAT} file of version {version}, written before model files recorded their "
-                         "training size and depth range; give --height and --width of its training (the run's "
-                         "config.json records them), or train it again")
+        super().__init__(
+            f"{self.path}: a {FORMAT} file of version {version}, written before model files recorded their "
+            "training size and depth range; give --height and --width of its training (the run's "
+            "config.json records them), or train it again"
+        )
 
 
 @dataclass(frozen=True)
@@ -101,18 +103,27 @@ class ModelDescription:
         for name in ("height", "width"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1 or value % SIZE_MULTIPLE:
-                raise ValueError(f"ModelDescription.{name}: expected a positive multiple of {SIZE_MULTIPLE}, got {value!r}")
+                raise ValueError(
+                    f"ModelDescription.{name}: expected a positive multiple of {SIZE_MULTIPLE}, got {value!r}"
+                )
         check_depth_range(float(self.min_depth), float(self.max_depth))
         object.__setattr__(self, "min_depth", float(self.min_depth))
         object.__setattr__(self, "max_depth", float(self.max_depth))
         for name in ("recipe", "cache", "initialised_from"):
             if getattr(self, name) is not None and not isinstance(getattr(self, name), dict):
-                raise ValueError(f"ModelDescription.{name}: expected a dict or None, got {type(getattr(self, name)).__name__}")
+                raise ValueError(
+                    f"ModelDescription.{name}: expected a dict or None, got {type(getattr(self, name)).__name__}"
+                )
 
     def inference_dict(self) -> dict[str, Any]:
         """The ``inference`` entry of the file."""
-        return {"height": self.height, "width": self.width, "min_depth": self.min_depth, "max_depth": self.max_depth,
-                "convention": dict(CONVENTION)}
+        return {
+            "height": self.height,
+            "width": self.width,
+            "min_depth": self.min_depth,
+            "max_depth": self.max_depth,
+            "convention": dict(CONVENTION),
+        }
 
     def training_dict(self) -> dict[str, Any]:
         """The ``training`` entry of the file."""
@@ -130,8 +141,15 @@ class ModelDescription:
         if inference.get("convention") != CONVENTION:
             raise ValueError(f"output convention {inference.get('convention')!r}, expected {CONVENTION!r}")
         training = training or {}
-        return cls(int(inference["height"]), int(inference["width"]), inference["min_depth"], inference["max_depth"],
-                   training.get("recipe"), training.get("cache"), training.get("initialised_from"))
+        return cls(
+            int(inference["height"]),
+            int(inference["width"]),
+            inference["min_depth"],
+            inference["max_depth"],
+            training.get("recipe"),
+            training.get("cache"),
+            training.get("initialised_from"),
+        )
 
 
 @dataclass(frozen=True)
@@ -149,9 +167,14 @@ def model_payload(net: DepthNet, description: ModelDescription) -> dict[str, Any
         raise TypeError(f"model: expected a DepthNet, got {type(net).__name__}")
     if not isinstance(description, ModelDescription):
         raise TypeError(f"description: expected a ModelDescription, got {type(description).__name__}")
-    return {"format": FORMAT, "version": VERSION, "config": net.config.to_dict(),
-            "inference": description.inference_dict(), "training": description.training_dict(),
-            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()}}
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "config": net.config.to_dict(),
+        "inference": description.inference_dict(),
+        "training": description.training_dict(),
+        "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+    }
 
 
 def save_depth_net(path: str | PathLike, net: DepthNet, description: ModelDescription, durable: bool = False) -> None:
@@ -180,7 +203,9 @@ def model_entry(path: str | PathLike, payload: Any) -> dict:
     if not isinstance(payload, dict):
         raise CheckpointError(path, f"holds a {type(payload).__name__}, expected a {FORMAT} dict")
     if payload.get("format") != FORMAT:
-        raise CheckpointError(path, f"format {payload.get('format')!r}, expected {FORMAT!r} or a training checkpoint holding one")
+        raise CheckpointError(
+            path, f"format {payload.get('format')!r}, expected {FORMAT!r} or a training checkpoint holding one"
+        )
     if payload.get("version") not in (VERSION, *OLD_VERSIONS):
         raise CheckpointError(path, f"{FORMAT} version {payload.get('version')!r}, expected {VERSION}")
     return payload
@@ -203,7 +228,9 @@ def read_model_file(path: str | PathLike, map_location: str | torch.device = "cp
         net = DepthNet(DepthNetConfig.from_dict(entry["config"]))
         net.load_state_dict(entry["state_dict"])
     except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
-        raise CheckpointError(path, f"its DepthNet config or weights are missing or do not fit ({type(exc).__name__})") from None
+        raise CheckpointError(
+            path, f"its DepthNet config or weights are missing or do not fit ({type(exc).__name__})"
+        ) from None
     description = None
     if entry["version"] == VERSION:
         try:

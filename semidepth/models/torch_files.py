@@ -46,8 +46,9 @@ def _cause(exc: BaseException) -> str:
         return "not a torch.save file of tensors and plain values"
     if isinstance(exc, EOFError):
         return "empty or truncated"
-    if isinstance(exc, (RuntimeError, zipfile.BadZipFile)) and ("zip archive" in str(exc) or "central directory" in str(exc)
-                                                                 or isinstance(exc, zipfile.BadZipFile)):
+    if isinstance(exc, (RuntimeError, zipfile.BadZipFile)) and (
+        "zip archive" in str(exc) or "central directory" in str(exc) or isinstance(exc, zipfile.BadZipFile)
+    ):
         return "truncated, or not a torch.save file"
     if isinstance(exc, IsADirectoryError):
         return "a folder, not a file"

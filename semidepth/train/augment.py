@@ -18,8 +18,8 @@ DataLoader workers or processes, or whether the run was interrupted and resumed.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import torch

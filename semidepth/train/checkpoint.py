@@ -41,7 +41,6 @@ import torch
 from torch import nn
 
 from kitbase.atomic import atomic_write
-
 from semidepth.losses.recipes import INGREDIENTS
 from semidepth.models.depth_net import DepthNet
 from semidepth.models.model_file import ModelDescription
@@ -87,10 +86,14 @@ def rng_state() -> dict[str, Any]:
     version, internal, gauss_next = random.getstate()
     state: dict[str, Any] = {
         "torch": torch.get_rng_state(),
-        "numpy": {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
-                  "has_gauss": int(has_gauss), "cached_gaussian": float(cached)},
-        "python": {"version": version, "internal": torch.tensor(internal, dtype=torch.int64),
-                   "gauss_next": gauss_next},
+        "numpy": {
+            "kind": kind,
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached_gaussian": float(cached),
+        },
+        "python": {"version": version, "internal": torch.tensor(internal, dtype=torch.int64), "gauss_next": gauss_next},
     }
     if torch.cuda.is_available() and torch.cuda.is_initialized():
         state["cuda"] = torch.cuda.get_rng_state_all()
@@ -101,8 +104,9 @@ def set_rng_state(state: dict[str, Any]) -> None:
     """Restore what :func:`rng_state` returned."""
     torch.set_rng_state(state["torch"])
     n = state["numpy"]
-    np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"],
-                         n["cached_gaussian"]))
+    np.random.set_state(
+        (n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"])
+    )
     p = state["python"]
     random.setstate((p["version"], tuple(int(v) for v in p["internal"].tolist()), p["gauss_next"]))
     if "cuda" in state and torch.cuda.is_available():
@@ -132,9 +136,16 @@ def cache_identity(path: str | PathLike) -> dict[str, Any]:
     with open_cache(path) as cache:
         attrs = cache.attrs
         digest = hashlib.blake2b(cache.checksums().tobytes(), digest_size=16).hexdigest()
-        return {"path": str(path.resolve()), "build_key": attrs.build_key, "samples": attrs.n_samples,
-                "height": attrs.height, "width": attrs.width, "source": attrs.source,
-                "target_resize": attrs.target_resize, "checksums_blake2b": digest}
+        return {
+            "path": str(path.resolve()),
+            "build_key": attrs.build_key,
+            "samples": attrs.n_samples,
+            "height": attrs.height,
+            "width": attrs.width,
+            "source": attrs.source,
+            "target_resize": attrs.target_resize,
+            "checksums_blake2b": digest,
+        }
 
 
 def describe_run(config: dict) -> ModelDescription:
@@ -149,9 +160,15 @@ def describe_run(config: dict) -> ModelDescription:
     try:
         height, width = config["height"], config["width"]
     except (KeyError, TypeError):
-        raise ValueError(f"describe_run: expected a TrainConfig.to_dict() with height and width, got {config!r}") from None
-    recipe = {"name": config.get("recipe"), "mode": config.get("mode"), "use_lr": config.get("use_lr"),
-              **{name: config.get(name) for name in INGREDIENTS}}
+        raise ValueError(
+            f"describe_run: expected a TrainConfig.to_dict() with height and width, got {config!r}"
+        ) from None
+    recipe = {
+        "name": config.get("recipe"),
+        "mode": config.get("mode"),
+        "use_lr": config.get("use_lr"),
+        **{name: config.get(name) for name in INGREDIENTS},
+    }
     cache = cache_identity(config["cache"]) if config.get("cache") else None
     return ModelDescription(height, width, recipe=recipe, cache=cache, initialised_from=weights_origin(config))
 
@@ -251,8 +268,9 @@ def restore(
         if scaler is not None and payload.get("scaler"):
             scaler.load_state_dict(payload["scaler"])
         set_rng_state(payload["rng"])
-        return Position(step=int(payload["step"]), epoch=int(payload["epoch"]),
-                        batch_in_epoch=int(payload["batch_in_epoch"]))
+        return Position(
+            step=int(payload["step"]), epoch=int(payload["epoch"]), batch_in_epoch=int(payload["batch_in_epoch"])
+        )
     except (KeyError, TypeError, IndexError, AttributeError, RuntimeError) as exc:
         raise CheckpointError(path or "checkpoint", f"missing or malformed entries ({type(exc).__name__})") from None
 
@@ -271,9 +289,19 @@ class Checkpointer:
             ``config``, built once, on rank 0).
     """
 
-    def __init__(self, path: str | PathLike, *, model: nn.Module, optimizer: torch.optim.Optimizer, schedule: dict,
-                 config: dict, scaler: torch.amp.GradScaler | None = None, enabled: bool = True,
-                 last_step: int | None = None, description: ModelDescription | None = None) -> None:
+    def __init__(
+        self,
+        path: str | PathLike,
+        *,
+        model: nn.Module,
+        optimizer: torch.optim.Optimizer,
+        schedule: dict,
+        config: dict,
+        scaler: torch.amp.GradScaler | None = None,
+        enabled: bool = True,
+        last_step: int | None = None,
+        description: ModelDescription | None = None,
+    ) -> None:
         self.path = Path(path)
         self._model, self._optimizer, self._scaler = model, optimizer, scaler
         self._schedule, self._config = schedule, config
@@ -284,9 +312,16 @@ class Checkpointer:
     def __call__(self, position: Position) -> None:
         """Checkpoint the run at ``position``."""
         if self.enabled:
-            save_checkpoint(self.path, position=position, model=self._model, optimizer=self._optimizer,
-                            schedule=self._schedule, config=self._config, scaler=self._scaler,
-                            description=self.description)
+            save_checkpoint(
+                self.path,
+                position=position,
+                model=self._model,
+                optimizer=self._optimizer,
+                schedule=self._schedule,
+                config=self._config,
+                scaler=self._scaler,
+                description=self.description,
+            )
         self.last_step = position.step
 
     def save_model_file(self, path: str | PathLike) -> Path:

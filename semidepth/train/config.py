@@ -25,16 +25,14 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from kitbase.resize import PAPER_SIZE
-from semidepth.losses.recipes import INGREDIENTS, PAPER, resolve_recipe
 from semidepth.device import DEVICES
+from semidepth.losses.recipes import INGREDIENTS, PAPER, resolve_recipe
 from semidepth.losses.total import MODES
-from semidepth.models.depth_net import SIZE_MULTIPLE
-from semidepth.models.depth_net import ENCODER_NAMES, IMAGENET_ENCODERS
+from semidepth.models.depth_net import ENCODER_NAMES, IMAGENET_ENCODERS, SIZE_MULTIPLE
 from semidepth.train.precision import PRECISIONS
 from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
 
 PAPER_EPOCHS = 25  # the run's length when neither epochs nor max_steps is given
-
 
 
 def _is_int(value: object) -> bool:
@@ -211,8 +209,7 @@ class TrainConfig:
             if not isinstance(self.cache, (str, Path)) or str(self.cache) == "":
                 raise ValueError(f"TrainConfig.cache: expected a file path or None, got {self.cache!r}")
             object.__setattr__(self, "cache", Path(self.cache))
-        positive = ("batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every",
-                    "image_every")
+        positive = ("batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every", "image_every")
         for name in positive:
             value = getattr(self, name)
             if not _is_int(value) or value < 1:
@@ -221,7 +218,9 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.max_steps: expected an int >= 1 or None, got {self.max_steps!r}")
         for name in ("height", "width"):
             if getattr(self, name) % SIZE_MULTIPLE:
-                raise ValueError(f"TrainConfig.{name}: must be a multiple of {SIZE_MULTIPLE}, got {getattr(self, name)}")
+                raise ValueError(
+                    f"TrainConfig.{name}: must be a multiple of {SIZE_MULTIPLE}, got {getattr(self, name)}"
+                )
         if not _is_int(self.seed) or self.seed < 0:
             raise ValueError(f"TrainConfig.seed: expected an int >= 0, got {self.seed!r}")
         for name in ("lr", "eps", "lr_gamma"):
@@ -233,8 +232,11 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.betas: expected two numbers in [0, 1), got {self.betas!r}")
         object.__setattr__(self, "betas", (float(self.betas[0]), float(self.betas[1])))
         milestones = self.lr_milestones
-        if (not isinstance(milestones, (tuple, list)) or not all(_is_number(m) and 0 < m < 1 for m in milestones)
-                or list(milestones) != sorted(milestones)):
+        if (
+            not isinstance(milestones, (tuple, list))
+            or not all(_is_number(m) and 0 < m < 1 for m in milestones)
+            or list(milestones) != sorted(milestones)
+        ):
             raise ValueError(f"TrainConfig.lr_milestones: expected increasing fractions in (0, 1), got {milestones!r}")
         object.__setattr__(self, "lr_milestones", tuple(float(m) for m in milestones))
         if self.mode not in MODES:
@@ -257,8 +259,10 @@ class TrainConfig:
         if not isinstance(self.pretrained, bool):
             raise ValueError(f"TrainConfig.pretrained: expected a bool, got {self.pretrained!r}")
         if self.pretrained and self.encoder not in IMAGENET_ENCODERS:
-            raise ValueError(f"TrainConfig.pretrained: ImageNet weights exist for {' and '.join(IMAGENET_ENCODERS)}, "
-                             f"not {self.encoder} (the paper's encoder has no batch norm); choose --encoder tv-resnet18")
+            raise ValueError(
+                f"TrainConfig.pretrained: ImageNet weights exist for {' and '.join(IMAGENET_ENCODERS)}, "
+                f"not {self.encoder} (the paper's encoder has no batch norm); choose --encoder tv-resnet18"
+            )
         if self.init_from is not None:
             if not isinstance(self.init_from, (str, Path)) or str(self.init_from) == "":
                 raise ValueError(f"TrainConfig.init_from: expected a file path or None, got {self.init_from!r}")
@@ -268,8 +272,11 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.lr_schedule_steps: expected an int >= 1 or None, got {steps!r}")
 
     def _check_speed_options(self) -> None:
-        for name, choices in (("precision", PRECISIONS), ("compile", COMPILE_CHOICES),
-                              ("memory_format", MEMORY_FORMATS)):
+        for name, choices in (
+            ("precision", PRECISIONS),
+            ("compile", COMPILE_CHOICES),
+            ("memory_format", MEMORY_FORMATS),
+        ):
             if getattr(self, name) not in choices:
                 raise ValueError(f"TrainConfig.{name}: expected one of {choices}, got {getattr(self, name)!r}")
         for name, low in (("workers", 0), ("threads", 1)):
@@ -301,6 +308,7 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         """The config as JSON values (paths as strings, pairs as lists)."""
+
         def plain(value):
             if isinstance(value, dict):
                 return {k: plain(v) for k, v in value.items()}
@@ -340,8 +348,17 @@ class TrainConfig:
 
 # Settings that change how a run executes but not what it computes: ``--resume`` may
 # change them (the rest of a resumed run's config comes from its config.json).
-RUNTIME_FIELDS = ("workers", "device", "progress", "val_cache", "val_every", "compile", "memory_format", "deterministic",
-                  "threads")
+RUNTIME_FIELDS = (
+    "workers",
+    "device",
+    "progress",
+    "val_cache",
+    "val_every",
+    "compile",
+    "memory_format",
+    "deterministic",
+    "threads",
+)
 
 
 def check_target_resize(config: TrainConfig, dataset: object = None) -> None:

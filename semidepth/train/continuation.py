@@ -59,22 +59,26 @@ def continuation(requested: Any, saved: Any, batches_per_epoch: int, run_dir: An
         return requested
     if new < old:
         where = f"the run in {run_dir}" if run_dir is not None else "the run"
-        raise ValueError(f"--max-steps {requested.max_steps}: {where} is {old} steps long; --resume with --max-steps "
-                         f"continues a run to more steps (N >= {old}), it does not shorten one")
+        raise ValueError(
+            f"--max-steps {requested.max_steps}: {where} is {old} steps long; --resume with --max-steps "
+            f"continues a run to more steps (N >= {old}), it does not shorten one"
+        )
     return replace(requested, lr_schedule_steps=schedule_steps(saved, batches_per_epoch))
 
 
 def run_schedule(config: Any, batches_per_epoch: int) -> StepSchedule:
     """A run's learning-rate schedule: the milestones laid over :func:`schedule_steps`, its
     ``total_steps`` the run's length (:meth:`TrainConfig.total_steps`)."""
-    laid = StepSchedule.from_fractions(config.lr, schedule_steps(config, batches_per_epoch), config.lr_milestones,
-                                       config.lr_gamma)
+    laid = StepSchedule.from_fractions(
+        config.lr, schedule_steps(config, batches_per_epoch), config.lr_milestones, config.lr_gamma
+    )
     return replace(laid, total_steps=config.total_steps(batches_per_epoch))
 
 
 def same_rates(saved: dict, schedule: StepSchedule) -> bool:
     """Whether a checkpoint's schedule (its ``state_dict``) gives every step the rate ``schedule``
     gives; their lengths may differ (a continued run)."""
+
     def rates(state: dict) -> dict:
         return {k: v for k, v in state.items() if k != "total_steps"}
 

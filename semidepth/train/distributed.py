@@ -37,8 +37,9 @@ class DistContext:
 
     def __post_init__(self) -> None:
         if self.world_size < 1 or not 0 <= self.rank < self.world_size or self.local_rank < 0:
-            raise ValueError(f"DistContext: bad rank {self.rank} / world_size {self.world_size} / "
-                             f"local_rank {self.local_rank}")
+            raise ValueError(
+                f"DistContext: bad rank {self.rank} / world_size {self.world_size} / local_rank {self.local_rank}"
+            )
 
     @property
     def is_main(self) -> bool:

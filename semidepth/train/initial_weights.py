@@ -44,8 +44,11 @@ def network_config(config: Any) -> DepthNetConfig:
     Raises:
         ValueError: ``pretrained`` with a paper encoder (:class:`DepthNetConfig` says which encoders take it).
     """
-    return DepthNetConfig(encoder=config.encoder, decoder_base_channels=config.decoder_channels,
-                          input_normalisation="imagenet" if getattr(config, "pretrained", False) else "none")
+    return DepthNetConfig(
+        encoder=config.encoder,
+        decoder_base_channels=config.decoder_channels,
+        input_normalisation="imagenet" if getattr(config, "pretrained", False) else "none",
+    )
 
 
 def weights_origin(config: dict) -> dict | None:
@@ -69,11 +72,16 @@ class InitFromError(ValueError):
 
     def __init__(self, path: str | PathLike, found: DepthNetConfig, wanted: DepthNetConfig) -> None:
         self.path, self.found, self.wanted = Path(path), found, wanted
-        differ = [f"{k} {v!r} (the run: {wanted.to_dict()[k]!r})" for k, v in found.to_dict().items()
-                  if wanted.to_dict()[k] != v]
+        differ = [
+            f"{k} {v!r} (the run: {wanted.to_dict()[k]!r})"
+            for k, v in found.to_dict().items()
+            if wanted.to_dict()[k] != v
+        ]
         flags = f"--encoder {found.encoder}" + (" --pretrained" if found.input_normalisation == "imagenet" else "")
-        super().__init__(f"--init-from {self.path}: another network than this run's: {', '.join(differ)}; "
-                         f"start the run with {flags} to continue from its weights")
+        super().__init__(
+            f"--init-from {self.path}: another network than this run's: {', '.join(differ)}; "
+            f"start the run with {flags} to continue from its weights"
+        )
 
 
 @dataclass(frozen=True)
@@ -100,7 +108,9 @@ class StartingWeights:
         missing, unexpected = net.load_state_dict(self.state, strict=False)
         partial = all(k.startswith(ENCODER_PREFIX) for k in self.state)
         if unexpected or (missing and not partial):
-            raise ValueError(f"starting weights do not fit the network: missing {missing[:3]}, unexpected {unexpected[:3]}")
+            raise ValueError(
+                f"starting weights do not fit the network: missing {missing[:3]}, unexpected {unexpected[:3]}"
+            )
 
 
 def starting_weights(config: Any, progress: bool = True) -> StartingWeights:
@@ -125,8 +135,9 @@ def starting_weights(config: Any, progress: bool = True) -> StartingWeights:
         source = read_model_file(path)
         if source.net.config != wanted:
             raise InitFromError(path, source.net.config, wanted)
-        return StartingWeights({k: v.detach().cpu() for k, v in source.net.state_dict().items()},
-                               weights_origin({"init_from": init_from}))
+        return StartingWeights(
+            {k: v.detach().cpu() for k, v in source.net.state_dict().items()}, weights_origin({"init_from": init_from})
+        )
     if wanted.input_normalisation == "imagenet":
         check_imagenet_config(wanted)
         encoder = imagenet_encoder_state(wanted.encoder, progress)

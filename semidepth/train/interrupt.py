@@ -29,7 +29,6 @@ from pathlib import Path
 
 from kitbase.interrupts import forget_sigterm, take_sigterm
 
-
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -65,8 +64,10 @@ class TrainingInterrupted(KeyboardInterrupt):
         super().__init__(str(self))
 
     def __str__(self) -> str:
-        return (f"interrupted ({signal.Signals(self.signum).name}) at step {self.step}/{self.total_steps}; checkpoint "
-                f"{self.checkpoint} (step {self.step}); resume with: {resume_command(self.run_dir)}")
+        return (
+            f"interrupted ({signal.Signals(self.signum).name}) at step {self.step}/{self.total_steps}; checkpoint "
+            f"{self.checkpoint} (step {self.step}); resume with: {resume_command(self.run_dir)}"
+        )
 
 
 @contextlib.contextmanager
@@ -88,8 +89,12 @@ def stop_on_signals(enabled: bool = True) -> Iterator[StopRequest]:
             return  # SIGTERM after SIGINT: already stopping
         request.signum = signum
         again = "Ctrl-C again" if signum == signal.SIGINT else "SIGINT (Ctrl-C)"
-        print(f"semidepth train: {signal.Signals(signum).name} received: stopping after this step with a checkpoint "
-              f"({again} stops at once, keeping the last checkpoint)", file=sys.stderr, flush=True)
+        print(
+            f"semidepth train: {signal.Signals(signum).name} received: stopping after this step with a checkpoint "
+            f"({again} stops at once, keeping the last checkpoint)",
+            file=sys.stderr,
+            flush=True,
+        )
 
     forget_sigterm()
     previous = {s: signal.signal(s, handler) for s in SIGNALS}

@@ -108,8 +108,17 @@ class RunLogger:
         progress: show the bar.
     """
 
-    def __init__(self, out: str | PathLike, *, total_steps: int, start_step: int = 0, log_every: int = 50,
-                 image_every: int = 500, tensorboard: bool = True, progress: bool = True) -> None:
+    def __init__(
+        self,
+        out: str | PathLike,
+        *,
+        total_steps: int,
+        start_step: int = 0,
+        log_every: int = 50,
+        image_every: int = 500,
+        tensorboard: bool = True,
+        progress: bool = True,
+    ) -> None:
         from kitbase.console import progress_bar
 
         self.out = Path(out)
@@ -124,8 +133,9 @@ class RunLogger:
 
             # Events of steps after the start (left by an interrupted run) are hidden.
             self._writer = SummaryWriter(log_dir=str(self.out / TENSORBOARD_DIR), purge_step=start_step + 1)
-        self._bar = progress_bar(total=total_steps, initial=start_step, disable=not progress, unit="step",
-                                 dynamic_ncols=True)
+        self._bar = progress_bar(
+            total=total_steps, initial=start_step, disable=not progress, unit="step", dynamic_ncols=True
+        )
         self._rate: float | None = None
 
     def log_step(self, record: dict[str, float | int]) -> None:
@@ -135,8 +145,9 @@ class RunLogger:
         self._metrics.flush()
         rate = float(record["images_per_s"])
         self._rate = rate if self._rate is None else 0.9 * self._rate + 0.1 * rate
-        self._bar.set_postfix(loss=f"{record['total']:.4g}", lr=f"{record['lr']:.2e}", img_s=f"{self._rate:.1f}",
-                              refresh=False)
+        self._bar.set_postfix(
+            loss=f"{record['total']:.4g}", lr=f"{record['lr']:.2e}", img_s=f"{self._rate:.1f}", refresh=False
+        )
         self._bar.update(1)
         step = int(record["step"])
         if self._writer is not None and (step % self.log_every == 0 or step == 1):
@@ -184,9 +195,11 @@ class RunLogger:
                     self._writer.add_scalar(f"val/{key[4:]}", value, int(record["step"]))
             self._writer.flush()
         if not self._bar.disable:
-            self._bar.write(f"step {record['step']}: held-out abs_rel {record.get('val_abs_rel', float('nan')):.4f} "
-                            f"rmse {record.get('val_rmse', float('nan')):.3f} a1 {record.get('val_a1', float('nan')):.3f} "
-                            f"(at the training size against the cache's targets: not semidepth evaluate's protocol)")
+            self._bar.write(
+                f"step {record['step']}: held-out abs_rel {record.get('val_abs_rel', float('nan')):.4f} "
+                f"rmse {record.get('val_rmse', float('nan')):.3f} a1 {record.get('val_a1', float('nan')):.3f} "
+                f"(at the training size against the cache's targets: not semidepth evaluate's protocol)"
+            )
 
     def close(self) -> None:
         self._bar.close()

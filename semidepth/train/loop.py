@@ -28,8 +28,8 @@ with their own parts.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Iterator, Sequence
 
 import torch
 from torch import Tensor, nn
@@ -99,8 +99,16 @@ def make_loss_fn(weights: LossWeights, formulas: LossFormulas = PAPER.formulas) 
 
     def loss_fn(batch: dict[str, Tensor], rho_left: Sequence[Tensor], rho_right: Sequence[Tensor]) -> LossTerms:
         return total_loss(
-            batch["left"], batch["right"], rho_left, rho_right, batch["bf"],
-            batch["rho_left"], batch["mask_left"], batch["rho_right"], batch["mask_right"], weights=weights,
+            batch["left"],
+            batch["right"],
+            rho_left,
+            rho_right,
+            batch["bf"],
+            batch["rho_left"],
+            batch["mask_left"],
+            batch["rho_right"],
+            batch["mask_right"],
+            weights=weights,
             formulas=formulas,
         )
 
@@ -156,15 +164,23 @@ class TrainStep:
         ctx: this process's place in a multi-process job (the loss is averaged over it).
     """
 
-    def __init__(self, model: nn.Module, optimizer: torch.optim.Optimizer, loss_fn: LossFn, device: torch.device,
-                 settings: StepSettings = StepSettings(), scaler: torch.amp.GradScaler | None = None,
-                 ctx: DistContext = SINGLE) -> None:
+    def __init__(
+        self,
+        model: nn.Module,
+        optimizer: torch.optim.Optimizer,
+        loss_fn: LossFn,
+        device: torch.device,
+        settings: StepSettings = StepSettings(),
+        scaler: torch.amp.GradScaler | None = None,
+        ctx: DistContext = SINGLE,
+    ) -> None:
         self.model, self.optimizer, self.loss_fn, self.device = model, optimizer, loss_fn, device
         self.settings, self.scaler, self.ctx = settings, scaler, ctx
         self._format = torch.channels_last if settings.channels_last else torch.contiguous_format
 
-    def forward(self, host_batch: dict[str, Tensor], epoch: int, timer: StepTimer,
-                stop: Callable[[], bool] | None = None) -> StepOutput:
+    def forward(
+        self, host_batch: dict[str, Tensor], epoch: int, timer: StepTimer, stop: Callable[[], bool] | None = None
+    ) -> StepOutput:
         """Prepare the batch, predict, compute the loss; marks ``prep``, ``forward`` and ``loss``.
 
         Args:
@@ -265,9 +281,16 @@ class Bookkeeping:
         start_step: the step the run starts from (its checkpoint is on disk when resuming).
     """
 
-    def __init__(self, checkpoint: Callable[[Position], None], checkpoint_every: int, *, logger: Logger | None = None,
-                 describe_checkpoint: Callable[[], str] = lambda: "none",
-                 after_step: Callable[[Position], None] | None = None, start_step: int = 0) -> None:
+    def __init__(
+        self,
+        checkpoint: Callable[[Position], None],
+        checkpoint_every: int,
+        *,
+        logger: Logger | None = None,
+        describe_checkpoint: Callable[[], str] = lambda: "none",
+        after_step: Callable[[Position], None] | None = None,
+        start_step: int = 0,
+    ) -> None:
         if not isinstance(checkpoint_every, int) or checkpoint_every < 1:
             raise ValueError(f"Bookkeeping.checkpoint_every: expected an int >= 1, got {checkpoint_every!r}")
         self.checkpoint, self.checkpoint_every = checkpoint, checkpoint_every
@@ -311,8 +334,15 @@ class Bookkeeping:
                 self._checkpointed = pos.step
 
 
-def run(step: TrainStep, feed: DataFeed, schedule: StepSchedule, books: Bookkeeping, *, start: Position = Position(),
-        stop: Callable[[], bool] | None = None) -> Position:
+def run(
+    step: TrainStep,
+    feed: DataFeed,
+    schedule: StepSchedule,
+    books: Bookkeeping,
+    *,
+    start: Position = Position(),
+    stop: Callable[[], bool] | None = None,
+) -> Position:
     """Train from ``start`` until ``schedule.total_steps`` steps are done, or ``stop`` asks.
 
     Args:

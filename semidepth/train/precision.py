@@ -71,8 +71,10 @@ def resolve_precision(requested: str, device_type: str, bf16_supported: bool) ->
         return FP32
     if device_type == "cpu":
         if requested == "fp16":
-            raise ValueError("precision 'fp16' needs a CUDA device (float16 with gradient scaling); "
-                             "on the CPU use 'fp32' (default) or 'bf16'")
+            raise ValueError(
+                "precision 'fp16' needs a CUDA device (float16 with gradient scaling); "
+                "on the CPU use 'fp32' (default) or 'bf16'"
+            )
         return BF16 if requested == "bf16" else FP32
     if requested == "auto":
         return BF16 if bf16_supported else FP16

@@ -26,9 +26,9 @@ Example::
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Mapping
 
 from semidepth.train.config import TrainConfig
 
@@ -61,8 +61,10 @@ class Preset:
         pairs = tuple(self.values.items()) if isinstance(self.values, Mapping) else tuple(tuple(p) for p in self.values)
         unknown = [k for k, _ in pairs if k not in _PRESETTABLE]
         if unknown:
-            raise ValueError(f"preset {self.name!r}: {unknown} are not TrainConfig fields a preset sets; expected some of "
-                             f"{_PRESETTABLE}")
+            raise ValueError(
+                f"preset {self.name!r}: {unknown} are not TrainConfig fields a preset sets; expected some of "
+                f"{_PRESETTABLE}"
+            )
         if len({k for k, _ in pairs}) != len(pairs):
             raise ValueError(f"preset {self.name!r}: a field is set twice in {[k for k, _ in pairs]}")
         object.__setattr__(self, "values", pairs)
@@ -96,16 +98,35 @@ PAPER = Preset("paper", "the paper's setting: ResNet50, 256 x 512, batch 8, 25 e
 # recipe's 15 leaves the photometric terms more of the far field, where no target reaches
 # (held-out dense Abs Rel 0.213 with 15); a checkpoint every quarter of its 600 steps,
 # TensorBoard images at half and at the end.
-DEMO = Preset("demo", "the demo's training within 10 minutes on a 2-core CPU: ResNet18, 64 x 128, batch 4, 600 steps, "
-                      "recipe released with LiDAR weight 5, lr 3e-4",
-              dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=600, recipe="released", lidar_weight=5.0,
-                   lr=3e-4, val_every=100, checkpoint_every=150, log_every=10, image_every=300, progress=False))
+DEMO = Preset(
+    "demo",
+    "the demo's training within 10 minutes on a 2-core CPU: ResNet18, 64 x 128, batch 4, 600 steps, "
+    "recipe released with LiDAR weight 5, lr 3e-4",
+    dict(
+        encoder="resnet18",
+        height=64,
+        width=128,
+        batch_size=4,
+        max_steps=600,
+        recipe="released",
+        lidar_weight=5.0,
+        lr=3e-4,
+        val_every=100,
+        checkpoint_every=150,
+        log_every=10,
+        image_every=300,
+        progress=False,
+    ),
+)
 # The ablation's 300 steps are read off its learning curve (bench/results/ablation.md,
 # 2026-12-17): on the held-out annotated maps, annotated+lr leads unsupervised from step
 # 300 to 800 (2 seeds each; by 0.0009 only at 800). With 35 runs of 300 steps the whole
 # ablation took 2 h 41 min on a 2-core CPU.
-ABLATION = Preset("ablation", "every run of the ablation in simulation: ResNet18, 64 x 128, batch 4, 300 steps, lr 3e-4",
-                  dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=300, lr=3e-4))
+ABLATION = Preset(
+    "ablation",
+    "every run of the ablation in simulation: ResNet18, 64 x 128, batch 4, 300 steps, lr 3e-4",
+    dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=300, lr=3e-4),
+)
 # A small real-data run, each choice on principle and none tuned on the frames it is scored on:
 # the demo's recipe and learning rate (measured on the synthetic world, bench/results/demo.md)
 # at twice its resolution, as real frames carry detail that 64 x 128 loses; the paper's
@@ -113,11 +134,23 @@ ABLATION = Preset("ablation", "every run of the ablation in simulation: ResNet18
 # weights can be fetched); z-buffer target resizing, which keeps the nearest LiDAR point of a
 # target pixel rather than one from behind a foreground edge; and 600 steps, the length that
 # fits 15 CPU minutes on a 2-core CPU at one thread (1.25 s a step, bench/results/real_learning.md).
-REAL_SMALL = Preset("real-small", "a small real-data run within 15 CPU minutes on 2 cores: ResNet18, 128 x 256, batch 4, 600 steps, "
-                                  "recipe released with LiDAR weight 5, lr 3e-4, z-buffer targets",
-                    dict(encoder="resnet18", height=128, width=256, batch_size=4, max_steps=600,
-                         **{k: DEMO.options()[k] for k in ("recipe", "lidar_weight", "lr")},
-                         target_resize="zbuffer", checkpoint_every=200, log_every=10, image_every=300))
+REAL_SMALL = Preset(
+    "real-small",
+    "a small real-data run within 15 CPU minutes on 2 cores: ResNet18, 128 x 256, batch 4, 600 steps, "
+    "recipe released with LiDAR weight 5, lr 3e-4, z-buffer targets",
+    dict(
+        encoder="resnet18",
+        height=128,
+        width=256,
+        batch_size=4,
+        max_steps=600,
+        **{k: DEMO.options()[k] for k in ("recipe", "lidar_weight", "lr")},
+        target_resize="zbuffer",
+        checkpoint_every=200,
+        log_every=10,
+        image_every=300,
+    ),
+)
 PRESETS: dict[str, Preset] = {p.name: p for p in (PAPER, DEMO, ABLATION, REAL_SMALL)}
 
 
@@ -163,7 +196,6 @@ def add_preset_options(parser, base: Preset, options: tuple[PresetOption, ...]) 
 def given_options(args, options: tuple[PresetOption, ...]) -> dict[str, object]:
     """``{field: value}`` of the options given on the command line (the overrides of the preset)."""
     return {o.field: getattr(args, o.dest) for o in options if getattr(args, o.dest, None) is not None}
-
 
 
 def overridden(base: Preset, args, options: tuple[PresetOption, ...]) -> Preset:

@@ -58,8 +58,14 @@ class ResizedDataset(Dataset):
         source_size: the base's sample (height, width), where known (a run records it).
     """
 
-    def __init__(self, base: Dataset, height: int, width: int, target_resize: str | None = None,
-                 source_size: tuple[int, int] | None = None) -> None:
+    def __init__(
+        self,
+        base: Dataset,
+        height: int,
+        width: int,
+        target_resize: str | None = None,
+        source_size: tuple[int, int] | None = None,
+    ) -> None:
         if int(height) < 1 or int(width) < 1:
             raise ValueError(f"ResizedDataset: expected height, width >= 1, got {height} x {width}")
         self.base = base

@@ -14,7 +14,7 @@ middle of an epoch carries on with exactly the batches the interrupted run had n
 
 from __future__ import annotations
 
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 from torch.utils.data import Sampler

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import torch
 
@@ -72,11 +72,19 @@ class StepSchedule:
 
     def state_dict(self) -> dict:
         """Plain description (ints, floats, lists) for checkpoints."""
-        return {"base_lr": self.base_lr, "boundaries": list(self.boundaries), "gamma": self.gamma,
-                "total_steps": self.total_steps}
+        return {
+            "base_lr": self.base_lr,
+            "boundaries": list(self.boundaries),
+            "gamma": self.gamma,
+            "total_steps": self.total_steps,
+        }
 
     @classmethod
     def from_state_dict(cls, state: dict) -> StepSchedule:
         """Inverse of :meth:`state_dict`."""
-        return cls(base_lr=float(state["base_lr"]), boundaries=tuple(state["boundaries"]), gamma=float(state["gamma"]),
-                   total_steps=int(state["total_steps"]))
+        return cls(
+            base_lr=float(state["base_lr"]),
+            boundaries=tuple(state["boundaries"]),
+            gamma=float(state["gamma"]),
+            total_steps=int(state["total_steps"]),
+        )

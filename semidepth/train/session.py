@@ -42,30 +42,16 @@ from torch.utils.data import BatchSampler, DataLoader, Dataset
 from kitbase.atomic import write_text_atomic
 from kitbase.lifetime import WorkerStart
 from kitbase.run_lock import run_lock
-
 from semidepth.data.sample import IndexBatches, check_sample
 from semidepth.device import resolve_device
 from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet
-from semidepth.train.checkpoint import (
-    CHECKPOINT_NAME,
-    Checkpointer,
-    Position,
-    load_checkpoint,
-    restore,
-)
+from semidepth.train.checkpoint import CHECKPOINT_NAME, Checkpointer, Position, load_checkpoint, restore
 from semidepth.train.config import RUNTIME_FIELDS, TrainConfig, check_target_resize
 from semidepth.train.continuation import BOUND_FIELDS, bound_changed, continuation, run_schedule, same_rates
+from semidepth.train.distributed import DistContext, barrier, context_from_env, init_distributed, shutdown, wrap_model
 from semidepth.train.initial_weights import StartingWeights, network_config, starting_weights
-from semidepth.train.distributed import (
-    DistContext,
-    barrier,
-    context_from_env,
-    init_distributed,
-    shutdown,
-    wrap_model,
-)
 from semidepth.train.interrupt import StopRequest, TrainingInterrupted, stop_on_signals
 from semidepth.train.logging import NullLogger, RunLogger
 from semidepth.train.loop import Bookkeeping, DataFeed, StepSettings, TrainStep, make_loss_fn, run
@@ -163,17 +149,27 @@ def _sized(dataset: Dataset, config: TrainConfig, announce: bool) -> Dataset:
         dataset = ResizedDataset(dataset, config.height, config.width, source_size=size)
         if announce:
             how = "upsampled" if config.height * config.width > size[0] * size[1] else "downsampled"
-            print(f"semidepth train: the samples are {size[0]}x{size[1]}, the run trains at "
-                  f"{config.height}x{config.width}: each is {how} on loading (images by area, targets by the "
-                  f"{dataset.target_resize} rule, bf with the width); {config.out / CONFIG_NAME} records it "
-                  f"({SERVED_FROM})", flush=True)
+            print(
+                f"semidepth train: the samples are {size[0]}x{size[1]}, the run trains at "
+                f"{config.height}x{config.width}: each is {how} on loading (images by area, targets by the "
+                f"{dataset.target_resize} rule, bf with the width); {config.out / CONFIG_NAME} records it "
+                f"({SERVED_FROM})",
+                flush=True,
+            )
         first = dataset[0]
     check_sample(first, config.height, config.width)
     return dataset
 
 
-def train(config: TrainConfig, dataset: Dataset, *, resume: bool = False, ctx: DistContext | None = None,
-          init_method: str = "env://", tensorboard: bool = True) -> TrainResult:
+def train(
+    config: TrainConfig,
+    dataset: Dataset,
+    *,
+    resume: bool = False,
+    ctx: DistContext | None = None,
+    init_method: str = "env://",
+    tensorboard: bool = True,
+) -> TrainResult:
     """Train a DepthNet on ``dataset`` as ``config`` says.
 
     Args:
@@ -239,8 +235,9 @@ def _run_folder(out: Path, ctx: DistContext) -> Iterator[None]:
                 out.rmdir()  # only when empty
 
 
-def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext, device: torch.device,
-           tensorboard: bool) -> TrainResult:
+def _train(
+    config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext, device: torch.device, tensorboard: bool
+) -> TrainResult:
     # Everything that can refuse the run is checked before anything is written: a failed
     # start leaves no config.json (nor a folder it created) that would block its retry.
     out = config.out
@@ -259,14 +256,36 @@ def _train(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext
         if ctx.is_main:
             _refuse_folder(out, resume)  # under the lock: no other run writes it meanwhile
         barrier(ctx)  # every process has checked the folder before rank 0 writes into it
-        return _train_locked(config, dataset, resume, ctx, device, tensorboard, sampler, total, schedule, starting, ckpt_path,
-                             stop_request)
+        return _train_locked(
+            config,
+            dataset,
+            resume,
+            ctx,
+            device,
+            tensorboard,
+            sampler,
+            total,
+            schedule,
+            starting,
+            ckpt_path,
+            stop_request,
+        )
 
 
-def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: DistContext, device: torch.device,
-                  tensorboard: bool, sampler: ResumableSampler, total: int, schedule: StepSchedule,
-                  starting: StartingWeights, ckpt_path: Path,
-                  stop_request: StopRequest) -> TrainResult:
+def _train_locked(
+    config: TrainConfig,
+    dataset: Dataset,
+    resume: bool,
+    ctx: DistContext,
+    device: torch.device,
+    tensorboard: bool,
+    sampler: ResumableSampler,
+    total: int,
+    schedule: StepSchedule,
+    starting: StartingWeights,
+    ckpt_path: Path,
+    stop_request: StopRequest,
+) -> TrainResult:
     out = config.out
     torch.manual_seed(config.seed)  # same initial weights in every process
     channels_last = use_channels_last(config.memory_format, device.type)
@@ -274,8 +293,9 @@ def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: Dist
     starting.apply(model)  # --init-from / --pretrained (checked before the run wrote anything)
     model = model.to(device)
     prepare_model(model, channels_last)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps,
-                                 **adam_options(device.type))
+    optimizer = torch.optim.Adam(
+        model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps, **adam_options(device.type)
+    )
     precision = device_precision(config.precision, device)
     scaler = make_scaler(precision, device.type)
 
@@ -300,23 +320,57 @@ def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: Dist
     if workers is None:
         workers = auto_workers(device.type, usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
     options = loader_options(workers, device.type)
-    options["worker_init_fn"] = WorkerStart(os.getpid(), options.get("worker_init_fn"))  # the workers end with the trainer, however it ends
-    loader = DataLoader(IndexBatches(dataset), batch_size=None,
-                        sampler=BatchSampler(sampler, sampler.local_batch_size, drop_last=True), **options)
+    options["worker_init_fn"] = WorkerStart(
+        os.getpid(), options.get("worker_init_fn")
+    )  # the workers end with the trainer, however it ends
+    loader = DataLoader(
+        IndexBatches(dataset),
+        batch_size=None,
+        sampler=BatchSampler(sampler, sampler.local_batch_size, drop_last=True),
+        **options,
+    )
     net = compiled(wrap_model(model, ctx, device), use_compile(config.compile, device.type))
-    checkpointer = Checkpointer(ckpt_path, model=net, optimizer=optimizer, schedule=schedule.state_dict(),
-                                config=config.to_dict(), scaler=scaler, enabled=ctx.is_main, last_step=resumed_from)
+    checkpointer = Checkpointer(
+        ckpt_path,
+        model=net,
+        optimizer=optimizer,
+        schedule=schedule.state_dict(),
+        config=config.to_dict(),
+        scaler=scaler,
+        enabled=ctx.is_main,
+        last_step=resumed_from,
+    )
     if ctx.is_main:
-        logger = RunLogger(out, total_steps=total, start_step=start.step, log_every=config.log_every,
-                           image_every=config.image_every, tensorboard=tensorboard, progress=config.progress)
+        logger = RunLogger(
+            out,
+            total_steps=total,
+            start_step=start.step,
+            log_every=config.log_every,
+            image_every=config.image_every,
+            tensorboard=tensorboard,
+            progress=config.progress,
+        )
     else:
         logger = NullLogger()
     settings = StepSettings(seed=config.seed, augment=config.augment, precision=precision, channels_last=channels_last)
-    step = TrainStep(net, optimizer, make_loss_fn(loss_weights(config), loss_formulas(config)), device, settings,
-                     scaler=scaler, ctx=ctx)
+    step = TrainStep(
+        net,
+        optimizer,
+        make_loss_fn(loss_weights(config), loss_formulas(config)),
+        device,
+        settings,
+        scaler=scaler,
+        ctx=ctx,
+    )
     validator = make_validator(config, model, device, logger, total, start.step) if ctx.is_main else None
-    books = Bookkeeping(checkpointer, config.checkpoint_every, logger=logger, describe_checkpoint=checkpointer.describe_last,
-                        after_step=validator, start_step=start.step)
+    books = Bookkeeping(
+        checkpointer,
+        config.checkpoint_every,
+        logger=logger,
+        describe_checkpoint=checkpointer.describe_last,
+        after_step=validator,
+        start_step=start.step,
+    )
     try:
         final = run(step, DataFeed(loader, sampler), schedule, books, start=start, stop=stop_request)
     finally:
@@ -328,8 +382,15 @@ def _train_locked(config: TrainConfig, dataset: Dataset, resume: bool, ctx: Dist
     if ctx.is_main:
         checkpointer.save_model_file(model_path)
     barrier(ctx)
-    return TrainResult(position=final, total_steps=total, run_dir=out, checkpoint=ckpt_path, model=model_path,
-                       resumed_from=resumed_from, net=model)
+    return TrainResult(
+        position=final,
+        total_steps=total,
+        run_dir=out,
+        checkpoint=ckpt_path,
+        model=model_path,
+        resumed_from=resumed_from,
+        net=model,
+    )
 
 
 __all__ = ["TrainResult", "loss_formulas", "loss_weights", "read_config", "train", "write_config"]

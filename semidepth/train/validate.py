@@ -33,8 +33,8 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from kitbase.metrics import DepthMetrics
-from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.data.sample import to_float
+from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.evaluation.inference import depth_from_inverse
 from semidepth.train.checkpoint import Position
 
@@ -58,8 +58,13 @@ def _left_and_target(sample: dict[str, torch.Tensor]) -> tuple[torch.Tensor, np.
 
 
 @torch.no_grad()
-def score(model: nn.Module, dataset: Dataset, device: torch.device, batch_size: int = 8,
-          settings: EvalSettings = EvalSettings()) -> tuple[DepthMetrics, int]:
+def score(
+    model: nn.Module,
+    dataset: Dataset,
+    device: torch.device,
+    batch_size: int = 8,
+    settings: EvalSettings = EvalSettings(),
+) -> tuple[DepthMetrics, int]:
     """Mean metrics of ``model``'s left-view depth over every sample of ``dataset``.
 
     Args:
@@ -81,8 +86,9 @@ def score(model: nn.Module, dataset: Dataset, device: torch.device, batch_size: 
             images = torch.stack([p[0] for p in pairs]).to(device)
             rho = model(images)[0][:, 0].float().cpu().numpy()
             for pred_rho, (_, gt) in zip(rho, pairs):
-                metrics = evaluate_image(depth_from_inverse(pred_rho, settings.min_depth, settings.max_depth), gt,
-                                         settings)
+                metrics = evaluate_image(
+                    depth_from_inverse(pred_rho, settings.min_depth, settings.max_depth), gt, settings
+                )
                 if not np.isnan(metrics.abs_rel):
                     per_image.append(metrics)
     finally:
@@ -121,7 +127,13 @@ class Validator:
         metrics, images = score(self.model, self.dataset, self.device, self.batch_size)
         record: dict[str, float | int | str] = {"step": step}
         record.update({PREFIX + k: v for k, v in metrics.as_dict().items()})
-        record.update({PREFIX + "images": images, PREFIX + "seconds": time.perf_counter() - t0, PREFIX + "protocol": self.protocol})
+        record.update(
+            {
+                PREFIX + "images": images,
+                PREFIX + "seconds": time.perf_counter() - t0,
+                PREFIX + "protocol": self.protocol,
+            }
+        )
         self.logger.log_validation(record)
         return record
 
@@ -132,13 +144,16 @@ class Validator:
 
 def validation_protocol(height: int, width: int, cache: str, settings: EvalSettings = EvalSettings()) -> str:
     """What validation during training measures, said so that no one compares it with ``semidepth evaluate``."""
-    return (f"validation: {cache}'s targets at the training size {height}x{width}, {settings.crop} crop, "
-            f"{settings.min_depth:g}-{settings.max_depth:g} m; not semidepth evaluate's protocol (full resolution, "
-            f"annotated maps or raw LiDAR)")
+    return (
+        f"validation: {cache}'s targets at the training size {height}x{width}, {settings.crop} crop, "
+        f"{settings.min_depth:g}-{settings.max_depth:g} m; not semidepth evaluate's protocol (full resolution, "
+        f"annotated maps or raw LiDAR)"
+    )
 
 
-def make_validator(config, model: nn.Module, device: torch.device, logger, total_steps: int,
-                   start_step: int) -> Validator | None:
+def make_validator(
+    config, model: nn.Module, device: torch.device, logger, total_steps: int, start_step: int
+) -> Validator | None:
     """The run's validator (None without ``config.val_cache``); scores the untrained network
     at once when the run starts at step 0, so the curve begins where training does.
 
@@ -164,8 +179,16 @@ def make_validator(config, model: nn.Module, device: torch.device, logger, total
     dataset: Dataset = CacheDataset(config.val_cache)
     if tuple(dataset[0]["left"].shape[-2:]) != (config.height, config.width):
         dataset = ResizedDataset(dataset, config.height, config.width)
-    validator = Validator(model, dataset, device, logger, config.val_every, total_steps, config.batch_size,
-                          validation_protocol(config.height, config.width, config.val_cache.name))
+    validator = Validator(
+        model,
+        dataset,
+        device,
+        logger,
+        config.val_every,
+        total_steps,
+        config.batch_size,
+        validation_protocol(config.height, config.width, config.val_cache.name),
+    )
     if start_step == 0:
         validator.validate(0)
     return validator

@@ -22,8 +22,9 @@ def _imported_modules(path: Path) -> set[str]:
 def test_no_test_imports_bench():
     tests = sorted((REPO / "tests").rglob("*.py"))
     assert len(tests) > 50  # the whole suite is read, not an empty folder
-    offenders = {str(p.relative_to(REPO)): sorted(m for m in _imported_modules(p) if m.split(".")[0] == "bench")
-                 for p in tests}
+    offenders = {
+        str(p.relative_to(REPO)): sorted(m for m in _imported_modules(p) if m.split(".")[0] == "bench") for p in tests
+    }
     assert {p: m for p, m in offenders.items() if m} == {}
 
 

@@ -30,7 +30,9 @@ def test_the_minimum_of_every_near_bin_is_at_the_true_depth(synth_drive, raw_cac
     (work / "cache").mkdir(parents=True)
     (work / "synth").symlink_to(cfg.out)
     (work / "cache" / "val.h5").symlink_to(raw_cache)
-    done = subprocess.run([sys.executable, str(SCRIPT), str(work), "--frames", "2"], capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), str(work), "--frames", "2"], capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stderr
     assert "2 frames at 64 x 128" in done.stdout
     rows = _table(done.stdout)
@@ -45,5 +47,7 @@ def test_the_minimum_of_every_near_bin_is_at_the_true_depth(synth_drive, raw_cac
 
 
 def test_a_bad_frame_count_is_refused(tmp_path):
-    done = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "--frames", "0"], capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), str(tmp_path), "--frames", "0"], capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 2 and "--frames: expected at least 1, got 0" in done.stderr

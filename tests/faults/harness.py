@@ -55,8 +55,14 @@ def start_reaped(tmp_path: Path, *command: str) -> tuple[subprocess.Popen, Path]
     (:func:`reaped`)."""
     report = tmp_path / "reaped.txt"
     with open(tmp_path / "output.txt", "w") as output:
-        proc = subprocess.Popen([sys.executable, "-c", SUBREAPER, str(report), *command], cwd=REPO, env=env(),
-                                stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", SUBREAPER, str(report), *command],
+            cwd=REPO,
+            env=env(),
+            stdout=output,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
     return proc, report
 
 
@@ -71,7 +77,8 @@ def reaped(report: Path) -> tuple[int | None, dict[int, int]]:
 # TRAIN_MAIN, paused where a launcher's death is to find it: "importing" (bound to the launcher,
 # before semidepth is imported: SIGTERM still has its default action) or "before-init" (inside
 # semidepth train, before init_distributed). It writes PAUSED when it is there and waits.
-PAUSED_MAIN = textwrap.dedent("""
+PAUSED_MAIN = (
+    textwrap.dedent("""
     import pathlib, sys, time
     from kitbase.lifetime import follow_launcher
 
@@ -87,12 +94,15 @@ PAUSED_MAIN = textwrap.dedent("""
     import semidepth.train.session as session
     init = session.init_distributed
     session.init_distributed = lambda *a: (pause(), init(*a))
-""") + TRAIN_MAIN
+""")
+    + TRAIN_MAIN
+)
 
 
 # TRAIN_MAIN whose stop checkpoint waits, after writing SAVING, until a repeated SIGTERM has
 # reached the process (and been taken as one: REPEAT), so the repeat lands in the checkpoint.
-REPEAT_MAIN = textwrap.dedent("""
+REPEAT_MAIN = (
+    textwrap.dedent("""
     import pathlib, time
     import semidepth.train.checkpoint as checkpoint
     import semidepth.train.interrupt as interrupt
@@ -114,14 +124,18 @@ REPEAT_MAIN = textwrap.dedent("""
         return save(self, position)
 
     interrupt.take_sigterm, checkpoint.Checkpointer.__call__ = noted_take, paused_save
-""") + TRAIN_MAIN
+""")
+    + TRAIN_MAIN
+)
 
 
 def shrink(config_from_args):
     """``config_from_args`` whose new runs have the tiny network."""
+
     def tiny(args):
         config, resume = config_from_args(args)
         return (config if resume else replace(config, decoder_channels=4)), resume
+
     return tiny
 
 
@@ -133,8 +147,15 @@ def start_train(tmp_path: Path, *args: str) -> subprocess.Popen:
     """``semidepth train ARGS`` (tiny network) as a subprocess in its own session."""
     script = tmp_path / "train_main.py"
     script.write_text(TRAIN_MAIN)
-    return subprocess.Popen([sys.executable, str(script), "train", *args], cwd=REPO, env=env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, str(script), "train", *args],
+        cwd=REPO,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def wait_for(condition, proc: subprocess.Popen, what: str, timeout: float = 120) -> None:

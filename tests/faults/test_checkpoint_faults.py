@@ -29,7 +29,9 @@ class Crafted:
 
 def _files(folder: Path, marker: Path) -> dict[str, Path]:
     good = folder / "good.pt"
-    save_depth_net(good, DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=4)), ModelDescription(64, 128))
+    save_depth_net(
+        good, DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=4)), ModelDescription(64, 128)
+    )
     data = good.read_bytes()
     zipped = io.BytesIO()
     torch.save({"format": "semidepth.DepthNet", "config": Crafted(marker)}, zipped)
@@ -68,8 +70,9 @@ def bad(tmp_path_factory):
 COMMANDS = ("train --resume", "evaluate", "predict")
 
 
-@pytest.mark.parametrize("kind", ["truncated", "random bytes", "empty", "crafted pickle", "crafted torch.save",
-                                  "a list of tensors"])
+@pytest.mark.parametrize(
+    "kind", ["truncated", "random bytes", "empty", "crafted pickle", "crafted torch.save", "a list of tensors"]
+)
 @pytest.mark.parametrize("command", COMMANDS)
 def test_a_bad_checkpoint_is_one_line_and_runs_nothing(bad, kind, command, tiny_cache, synth_drive, tmp_path, capsys):
     files, marker = bad
@@ -78,21 +81,42 @@ def test_a_bad_checkpoint_is_one_line_and_runs_nothing(bad, kind, command, tiny_
     if command == "train --resume":
         run_dir = tmp_path / "run"
         run_dir.mkdir()
-        write_config(TrainConfig(out=run_dir, cache=tiny_cache, height=64, width=128, batch_size=2, max_steps=2,
-                                 encoder="resnet18", decoder_channels=4, progress=False))
+        write_config(
+            TrainConfig(
+                out=run_dir,
+                cache=tiny_cache,
+                height=64,
+                width=128,
+                batch_size=2,
+                max_steps=2,
+                encoder="resnet18",
+                decoder_channels=4,
+                progress=False,
+            )
+        )
         path = run_dir / "checkpoint.pt"
         path.write_bytes(files[kind].read_bytes())
         argv = ["train", "--resume", str(run_dir), "--threads", "1"]
     elif command == "evaluate":
-        argv = ["evaluate", "--checkpoint", str(path), "--cache", str(tiny_cache), "--annotated",
-                str(synth.out / "data_depth_annotated"), "--quiet"]
+        argv = [
+            "evaluate",
+            "--checkpoint",
+            str(path),
+            "--cache",
+            str(tiny_cache),
+            "--annotated",
+            str(synth.out / "data_depth_annotated"),
+            "--quiet",
+        ]
     else:
         image = next((synth.out / "raw").rglob("image_02/data/*.png"))
         argv = ["predict", str(image), "--checkpoint", str(path), "--out", str(tmp_path / "pred")]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
-    assert err.startswith(f"semidepth {command.split()[0]}: error: not a semidepth checkpoint (or damaged): {path} ("), err
+    assert err.startswith(
+        f"semidepth {command.split()[0]}: error: not a semidepth checkpoint (or damaged): {path} ("
+    ), err
     assert "weights_only" not in err and "Traceback" not in err
     assert not marker.exists()
     if command == "train --resume":

@@ -30,12 +30,17 @@ def _miscounted(path):
         f.attrs["n_samples"] = 99
 
 
-@pytest.mark.parametrize("damage, fragment", [
-    (_unfinished, "did not finish (complete=False)"),
-    (empty_cache, "the cache holds no samples"),
-    (_miscounted, "attribute n_samples = 99, but the file holds 12 samples"),
-])
-def test_train_and_evaluate_refuse_what_verify_cache_refuses(tiny_cache, synth_drive, tmp_path, capsys, damage, fragment):
+@pytest.mark.parametrize(
+    "damage, fragment",
+    [
+        (_unfinished, "did not finish (complete=False)"),
+        (empty_cache, "the cache holds no samples"),
+        (_miscounted, "attribute n_samples = 99, but the file holds 12 samples"),
+    ],
+)
+def test_train_and_evaluate_refuse_what_verify_cache_refuses(
+    tiny_cache, synth_drive, tmp_path, capsys, damage, fragment
+):
     synth, _ = synth_drive
     cache = _damaged(tiny_cache, tmp_path, damage)
     run_dir = tmp_path / "run"
@@ -43,8 +48,21 @@ def test_train_and_evaluate_refuse_what_verify_cache_refuses(tiny_cache, synth_d
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{cache}: " in err and fragment in err, err
     assert not run_dir.exists()
-    assert main(["evaluate", "--checkpoint", str(tmp_path / "never_read.pt"), "--cache", str(cache), "--annotated",
-                 str(synth.out / "data_depth_annotated"), "--quiet"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(tmp_path / "never_read.pt"),
+                "--cache",
+                str(cache),
+                "--annotated",
+                str(synth.out / "data_depth_annotated"),
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and fragment in err, err
 
@@ -84,8 +102,10 @@ def test_predict_refuses_colliding_names_and_a_file_as_out(synth_drive, tmp_path
     out = tmp_path / "pred"
     assert main(["predict", str(a), str(b), "--checkpoint", str(tmp_path / "never_read.pt"), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err == (f"semidepth predict: error: {a} and {b} would both write {out / 'x_depth.png'}; "
-                   "predict them into separate --out folders (or rename one)\n")
+    assert err == (
+        f"semidepth predict: error: {a} and {b} would both write {out / 'x_depth.png'}; "
+        "predict them into separate --out folders (or rename one)\n"
+    )
     assert not out.exists()
     file_out = tmp_path / "taken.txt"
     file_out.write_text("mine")

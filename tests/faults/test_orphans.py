@@ -16,7 +16,6 @@ from kittiprep.io.layout import DrivePaths
 from kittiprep.testing import replicate_drive
 from semidepth.train.checkpoint import load_checkpoint
 from tests.faults import processes
-from tests.faults.processes import GRACE
 from tests.faults.harness import (
     PAUSED_MAIN,
     REPEAT_MAIN,
@@ -30,12 +29,19 @@ from tests.faults.harness import (
     steps_logged,
     wait_for,
 )
-
+from tests.faults.processes import GRACE
 
 
 def _kittiprep(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "kittiprep.cli", *args], cwd=REPO, env=env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "kittiprep.cli", *args],
+        cwd=REPO,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def _kill_9(proc: subprocess.Popen, workers: int, ready) -> tuple[set[int], set[int]]:
@@ -56,12 +62,28 @@ def test_kill_9_of_a_jobs_2_command_leaves_no_process(synth_drive, tmp_path, com
     cfg, _ = synth_drive
     drive = replicate_drive(DrivePaths(cfg.out / "raw" / cfg.date / cfg.drive_name), tmp_path / "raw", 300)
     if command == "project":
-        proc = _kittiprep("project", "--drive", str(drive.root), "--out", str(tmp_path / "out"), "--jobs", "2", "--quiet")
+        proc = _kittiprep(
+            "project", "--drive", str(drive.root), "--out", str(tmp_path / "out"), "--jobs", "2", "--quiet"
+        )
         maps = tmp_path / "out" / drive.name / "proj_depth" / "velodyne_raw" / "image_02"
         ready = lambda: maps.is_dir() and len(list(maps.glob("*.png"))) >= 4  # noqa: E731 - the workers are mid-drive
     else:
-        proc = _kittiprep("cache", "--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "c.h5"), "--source", "raw",
-                          "--height", "64", "--width", "128", "--jobs", "2", "--quiet")
+        proc = _kittiprep(
+            "cache",
+            "--raw",
+            str(tmp_path / "raw"),
+            "--out",
+            str(tmp_path / "c.h5"),
+            "--source",
+            "raw",
+            "--height",
+            "64",
+            "--width",
+            "128",
+            "--jobs",
+            "2",
+            "--quiet",
+        )
         ready = lambda: (tmp_path / "c.h5.partial").exists()  # noqa: E731
     tree, left = _kill_9(proc, 2, ready)
     # The two workers at least (loky's resource tracker too, once loky has started it: not always yet on a loaded machine).
@@ -71,8 +93,20 @@ def test_kill_9_of_a_jobs_2_command_leaves_no_process(synth_drive, tmp_path, com
 
 def test_kill_9_of_train_with_two_loader_workers_leaves_no_process(tiny_cache, tmp_path):
     run = tmp_path / "run"
-    proc = start_train(tmp_path, "--out", str(run), "--cache", str(tiny_cache), "--max-steps", "10000", "--workers", "2",
-                       "--checkpoint-every", "10000", *TRAIN_OPTIONS)
+    proc = start_train(
+        tmp_path,
+        "--out",
+        str(run),
+        "--cache",
+        str(tiny_cache),
+        "--max-steps",
+        "10000",
+        "--workers",
+        "2",
+        "--checkpoint-every",
+        "10000",
+        *TRAIN_OPTIONS,
+    )
     tree, left = _kill_9(proc, 2, lambda: steps_logged(run / "metrics.jsonl") >= 1)
     assert not left, f"alive {GRACE:.0f} s after kill -9 of train:\n{processes.describe(left)}"
 
@@ -81,8 +115,18 @@ def _torchrun(tmp_path, script: str, *args: str) -> tuple[subprocess.Popen, Path
     """``torchrun --nproc-per-node 1 SCRIPT train ARGS`` under the test's subreaper (harness.SUBREAPER)."""
     path = tmp_path / "train_main.py"
     path.write_text(script)
-    return start_reaped(tmp_path, sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "1", str(path), "train",
-                        *args, *TRAIN_OPTIONS)
+    return start_reaped(
+        tmp_path,
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc-per-node",
+        "1",
+        str(path),
+        "train",
+        *args,
+        *TRAIN_OPTIONS,
+    )
 
 
 def _trainer(report: Path) -> int:
@@ -99,7 +143,9 @@ def _end_of(proc: subprocess.Popen, report: Path, tree: set[int]) -> tuple[dict[
     proc.wait(timeout=300)  # a hang guard only: it ends when the last process has
     output = (report.parent / "output.txt").read_text()
     assert proc.returncode == 0, output
-    assert not {p for p in tree if processes.alive(p)}, f"alive after their subreaper ended:\n{processes.describe(tree)}"
+    assert not {p for p in tree if processes.alive(p)}, (
+        f"alive after their subreaper ended:\n{processes.describe(tree)}"
+    )
     return reaped(report)[1], output
 
 
@@ -116,9 +162,25 @@ def test_a_torchrun_run_whose_launcher_ends_checkpoints_and_exits_143(tiny_cache
     which forwards another, is one stop too. The process finishes its step, checkpoints and
     exits 143, its loader worker with it."""
     run, saving, repeat = tmp_path / "run", tmp_path / "saving", tmp_path / "repeat"
-    script = TRAIN_MAIN if how == "kill -9 of torchrun" else f"SAVING = {str(saving)!r}\nREPEAT = {str(repeat)!r}\n" + REPEAT_MAIN
-    proc, report = _torchrun(tmp_path, script, "--out", str(run), "--cache", str(tiny_cache), "--max-steps", "10000",
-                             "--workers", "1", "--checkpoint-every", "10000")
+    script = (
+        TRAIN_MAIN
+        if how == "kill -9 of torchrun"
+        else f"SAVING = {str(saving)!r}\nREPEAT = {str(repeat)!r}\n" + REPEAT_MAIN
+    )
+    proc, report = _torchrun(
+        tmp_path,
+        script,
+        "--out",
+        str(run),
+        "--cache",
+        str(tiny_cache),
+        "--max-steps",
+        "10000",
+        "--workers",
+        "1",
+        "--checkpoint-every",
+        "10000",
+    )
     wait_for(lambda: reaped(report)[0] is not None and steps_logged(run / "metrics.jsonl") >= 1, proc, "a step")
     launcher, trainer = reaped(report)[0], _trainer(report)
     wait_for(lambda: processes.descendants(trainer), proc, "the loader worker")
@@ -131,15 +193,22 @@ def test_a_torchrun_run_whose_launcher_ends_checkpoints_and_exits_143(tiny_cache
         os.kill(launcher, signal.SIGTERM)  # torchrun sends the process its own SIGTERM, and reaps it
     ended, output = _end_of(proc, report, tree)
     step = load_checkpoint(run / "checkpoint.pt")["step"]  # --checkpoint-every 10000: written by the stop
-    stopped = [f"semidepth train: SIGTERM received: stopping after this step with a checkpoint (SIGINT (Ctrl-C) stops "
-               "at once, keeping the last checkpoint)",
-               f"semidepth train: interrupted (SIGTERM) at step {step}/10000; checkpoint {run / 'checkpoint.pt'} (step "
-               f"{step}); resume with: semidepth train --resume {run}"]
+    stopped = [
+        "semidepth train: SIGTERM received: stopping after this step with a checkpoint (SIGINT (Ctrl-C) stops "
+        "at once, keeping the last checkpoint)",
+        f"semidepth train: interrupted (SIGTERM) at step {step}/10000; checkpoint {run / 'checkpoint.pt'} (step "
+        f"{step}); resume with: semidepth train --resume {run}",
+    ]
     if how == "kill -9 of torchrun":
         assert ended[trainer] == 143, output
-        assert _lines(output) == [f"semidepth: its launcher (pid {launcher}) ended: stopping as on SIGTERM", *stopped], output
+        assert _lines(output) == [
+            f"semidepth: its launcher (pid {launcher}) ended: stopping as on SIGTERM",
+            *stopped,
+        ], output
     else:
-        assert repeat.exists() and f"Sending process {trainer} closing signal SIGTERM" in output  # it came, and was taken
+        assert (
+            repeat.exists() and f"Sending process {trainer} closing signal SIGTERM" in output
+        )  # it came, and was taken
         assert _lines(output) == stopped, output
 
 
@@ -160,16 +229,41 @@ def test_a_launcher_that_dies_before_training_starts_ends_its_process_with_one_l
     if where == "importing":  # nothing to clean up yet: it ends by the signal, as an unprepared process does
         assert (ended[trainer], mine) == (-signal.SIGTERM, [gone]), err
     else:
-        assert (ended[trainer], mine) == (143, [gone, "semidepth train: interrupted (SIGTERM); no checkpoint was written; "
-                                                      "start the run again"]), err
+        assert (ended[trainer], mine) == (
+            143,
+            [gone, "semidepth train: interrupted (SIGTERM); no checkpoint was written; start the run again"],
+        ), err
     assert not run.exists()  # a failed start leaves nothing
 
 
 def test_a_command_with_a_pool_ends_with_a_clean_stderr(synth_drive, tmp_path):
     cfg, _ = synth_drive
-    done = subprocess.run([sys.executable, "-m", "kittiprep.cli", "cache", "--raw", str(cfg.out / "raw"), "--out", str(tmp_path / "c.h5"),
-                           "--source", "raw", "--height", "64", "--width", "128", "--jobs", "2", "--quiet"],
-                          cwd=REPO, env=env(), capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "kittiprep.cli",
+            "cache",
+            "--raw",
+            str(cfg.out / "raw"),
+            "--out",
+            str(tmp_path / "c.h5"),
+            "--source",
+            "raw",
+            "--height",
+            "64",
+            "--width",
+            "128",
+            "--jobs",
+            "2",
+            "--quiet",
+        ],
+        cwd=REPO,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert "samples 12" in done.stdout
     assert done.stderr == ""  # no leaked-semaphore or resource_tracker warning, no progress bar (--quiet)
@@ -206,7 +300,11 @@ NESTED = textwrap.dedent("""
 def test_stages_run_in_a_pipelines_workers_end_without_a_leaked_semaphore_warning(tmp_path, fail, out):
     script = tmp_path / "nested.py"
     (tmp_path / "done").mkdir()
-    script.write_text(f"import os, pathlib, time\nFAIL = {fail}\nDONE = pathlib.Path({str(tmp_path / 'done')!r})\n" + NESTED)
-    done = subprocess.run([sys.executable, str(script)], cwd=REPO, env=env(), capture_output=True, text=True, timeout=300)
+    script.write_text(
+        f"import os, pathlib, time\nFAIL = {fail}\nDONE = pathlib.Path({str(tmp_path / 'done')!r})\n" + NESTED
+    )
+    done = subprocess.run(
+        [sys.executable, str(script)], cwd=REPO, env=env(), capture_output=True, text=True, timeout=300
+    )
     assert (done.returncode, done.stdout) == (0, out), done.stderr
     assert done.stderr == ""  # no worker's progress-bar lock is left to the resource tracker, killed or not

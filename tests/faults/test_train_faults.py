@@ -27,14 +27,31 @@ def _steps(run_dir) -> list[int]:
 def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refused(tiny_cache, tmp_path, capsys):
     """Ctrl-C as a terminal sends it (to the process group: the DataLoader worker gets it too)."""
     run_dir = tmp_path / "run"
-    proc = start_train(tmp_path, "--cache", str(tiny_cache), "--out", str(run_dir), "--max-steps", "10",
-                       "--checkpoint-every", "1000", "--workers", "1", *TRAIN_OPTIONS)
+    proc = start_train(
+        tmp_path,
+        "--cache",
+        str(tiny_cache),
+        "--out",
+        str(run_dir),
+        "--max-steps",
+        "10",
+        "--checkpoint-every",
+        "1000",
+        "--workers",
+        "1",
+        *TRAIN_OPTIONS,
+    )
     wait_for(lambda: steps_logged(run_dir / "metrics.jsonl") >= 1, proc, "the first step")
     # While it runs, a second run on the folder (new or resumed) is refused, naming the holder.
-    for argv in (["--out", str(run_dir), "--cache", str(tiny_cache), *TRAIN_OPTIONS], ["--resume", str(run_dir), *RESUME_OPTIONS]):
+    for argv in (
+        ["--out", str(run_dir), "--cache", str(tiny_cache), *TRAIN_OPTIONS],
+        ["--resume", str(run_dir), *RESUME_OPTIONS],
+    ):
         assert main(["train", *argv]) == 2
         err = capsys.readouterr().err
-        assert err.count("\n") == 1 and f"another run (pid {proc.pid}, since " in err and f"is writing {run_dir}" in err, err
+        assert (
+            err.count("\n") == 1 and f"another run (pid {proc.pid}, since " in err and f"is writing {run_dir}" in err
+        ), err
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
@@ -42,8 +59,10 @@ def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refuse
     assert err.count("SIGINT received") == 1, err  # the worker ignores it (a forked one would inherit the handler)
     step = load_checkpoint(run_dir / "checkpoint.pt")["step"]  # --checkpoint-every 1000: written by the interrupt
     assert 1 <= step < 10
-    assert err.splitlines()[-1] == (f"semidepth train: interrupted (SIGINT) at step {step}/10; checkpoint {run_dir / 'checkpoint.pt'} "
-                                    f"(step {step}); resume with: semidepth train --resume {run_dir}")
+    assert err.splitlines()[-1] == (
+        f"semidepth train: interrupted (SIGINT) at step {step}/10; checkpoint {run_dir / 'checkpoint.pt'} "
+        f"(step {step}); resume with: semidepth train --resume {run_dir}"
+    )
     assert _steps(run_dir) == list(range(1, step + 1)) and not (run_dir / "depth_net.pt").exists()
     assert not (run_dir / LOCK_NAME).exists()
     # The printed command finishes the run; nothing was lost or repeated.
@@ -54,10 +73,30 @@ def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refuse
 
 def test_sigterm_checkpoints_and_a_sigkilled_runs_lock_is_taken_over(tiny_cache, tmp_path, capsys):
     term_dir, kill_dir = tmp_path / "term", tmp_path / "kill"
-    term = start_train(tmp_path, "--cache", str(tiny_cache), "--out", str(term_dir), "--max-steps", "50",
-                       "--checkpoint-every", "1000", *TRAIN_OPTIONS)
-    kill = start_train(tmp_path, "--cache", str(tiny_cache), "--out", str(kill_dir), "--max-steps", "3",
-                       "--checkpoint-every", "1", *TRAIN_OPTIONS)
+    term = start_train(
+        tmp_path,
+        "--cache",
+        str(tiny_cache),
+        "--out",
+        str(term_dir),
+        "--max-steps",
+        "50",
+        "--checkpoint-every",
+        "1000",
+        *TRAIN_OPTIONS,
+    )
+    kill = start_train(
+        tmp_path,
+        "--cache",
+        str(tiny_cache),
+        "--out",
+        str(kill_dir),
+        "--max-steps",
+        "3",
+        "--checkpoint-every",
+        "1",
+        *TRAIN_OPTIONS,
+    )
     wait_for(lambda: steps_logged(term_dir / "metrics.jsonl") >= 1, term, "the first step")
     term.send_signal(signal.SIGTERM)
     wait_for(lambda: (kill_dir / "checkpoint.pt").exists(), kill, "the first checkpoint")
@@ -107,7 +146,10 @@ def test_the_first_signal_asks_a_second_sigint_stops_at_once_a_second_sigterm_ch
             assert request.signum == first and capsys.readouterr().err == ""
             with pytest.raises(KeyboardInterrupt):  # Ctrl-C (again)
                 os.kill(os.getpid(), signal.SIGINT)
-    assert signal.getsignal(signal.SIGINT) == signal.default_int_handler and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    assert (
+        signal.getsignal(signal.SIGINT) == signal.default_int_handler
+        and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    )
 
 
 def test_after_a_runs_sigterm_stop_the_command_ignores_repeats():

@@ -23,7 +23,9 @@ sys.exit(run_command(main))
 
 @pytest.mark.parametrize("module", ["kittiprep.cli", "semidepth.cli", "pipelines.__main__"])
 def test_closed_pipe_exits_141_without_a_traceback(module):
-    proc = subprocess.Popen([sys.executable, "-c", PROGRAM.format(module=module)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", PROGRAM.format(module=module)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
     assert proc.stdout.readline() == b"line 0\n"
     proc.stdout.close()  # what `| head -1` does after its line
     _, err = proc.communicate(timeout=60)
@@ -32,15 +34,17 @@ def test_closed_pipe_exits_141_without_a_traceback(module):
 
 
 def test_error_line():
-    assert error_line("kittiprep cache", ValueError("a.h5: no such file")) == "kittiprep cache: error: a.h5: no such file"
+    assert (
+        error_line("kittiprep cache", ValueError("a.h5: no such file")) == "kittiprep cache: error: a.h5: no such file"
+    )
 
 
 def test_positive_int_is_the_one_argument_type_of_both_command_lines():
     import argparse
 
+    from kitbase.console import positive_int
     from kittiprep.commands import cache, synth, synth_mirror
     from semidepth.commands import train
-    from kitbase.console import positive_int
 
     assert positive_int("3") == 3
     with pytest.raises(argparse.ArgumentTypeError, match="expected a positive integer, got 0"):

@@ -26,5 +26,8 @@ def test_the_first_sigterm_raises_and_a_repeat_during_the_clean_up_is_ignored():
 
 def test_exit_status_and_line_name_the_signal():
     assert (exit_status(signal.SIGINT), exit_status(signal.SIGTERM)) == (130, 143)
-    assert interrupted_line("kittiprep cache", Terminated(), "nothing written") == "kittiprep cache: interrupted (SIGTERM); nothing written"
+    assert (
+        interrupted_line("kittiprep cache", Terminated(), "nothing written")
+        == "kittiprep cache: interrupted (SIGTERM); nothing written"
+    )
     assert interrupted_line("x", KeyboardInterrupt(), "y") == "x: interrupted (SIGINT); y"

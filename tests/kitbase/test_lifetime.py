@@ -37,8 +37,12 @@ CHILD = textwrap.dedent("""
 @pytest.mark.parametrize("watcher", [False, True])
 def test_a_child_ends_within_a_second_of_its_parents_kill_9(tmp_path, watcher):
     ready = tmp_path / "ready"
-    parent = subprocess.Popen([sys.executable, "-c", PARENT, CHILD.format(watcher=watcher, ready=str(ready))],
-                              stdout=subprocess.PIPE, text=True, start_new_session=True)
+    parent = subprocess.Popen(
+        [sys.executable, "-c", PARENT, CHILD.format(watcher=watcher, ready=str(ready))],
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     child = int(parent.stdout.readline())
     deadline = time.monotonic() + 60
     while not ready.exists() or not ready.read_text():
@@ -54,8 +58,16 @@ def test_a_child_ends_within_a_second_of_its_parents_kill_9(tmp_path, watcher):
 
 
 def test_a_parent_already_gone_ends_the_process_at_once():
-    done = subprocess.run([sys.executable, "-c", "from kitbase.lifetime import die_with_parent; die_with_parent(2 ** 22 + 1); print('alive')"],
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from kitbase.lifetime import die_with_parent; die_with_parent(2 ** 22 + 1); print('alive')",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.stdout == "" and done.returncode in (-signal.SIGKILL, 128 + signal.SIGKILL)
 
 
@@ -63,8 +75,16 @@ def test_bad_parent_and_the_worker_start_calls_the_pools_own():
     with pytest.raises(ValueError, match="expected the parent's pid"):
         die_with_parent(0)
     # In a child: the parent-death signal is set on the process that calls it.
-    done = subprocess.run([sys.executable, "-c", "import os; from kitbase.lifetime import WorkerStart; WorkerStart(os.getppid(), print)(3)"],
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import os; from kitbase.lifetime import WorkerStart; WorkerStart(os.getppid(), print)(3)",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert (done.returncode, done.stdout) == (0, "3\n"), done.stderr
 
 
@@ -90,8 +110,13 @@ LATE = textwrap.dedent("""
 
 def test_a_process_whose_launcher_died_before_it_followed_ends_at_once(tmp_path):
     with open(tmp_path / "stderr", "w") as stderr:  # the grandchild's too
-        launcher = subprocess.run([sys.executable, "-c", LAUNCHER, LATE, str(tmp_path)], env={**os.environ, LAUNCHER_ENV: "run"},
-                                  stderr=stderr, timeout=60, start_new_session=True)
+        launcher = subprocess.run(
+            [sys.executable, "-c", LAUNCHER, LATE, str(tmp_path)],
+            env={**os.environ, LAUNCHER_ENV: "run"},
+            stderr=stderr,
+            timeout=60,
+            start_new_session=True,
+        )
     assert launcher.returncode == 0
     deadline = time.monotonic() + 60
     while not (tmp_path / "pid").is_file() or not (tmp_path / "pid").read_text():
@@ -107,7 +132,9 @@ def test_a_process_whose_launcher_died_before_it_followed_ends_at_once(tmp_path)
         pytest.skip(f"orphans here go to a subreaper (pid {ppid}), which follow_launcher cannot tell from a launcher")
     assert not left, "the orphan of a dead launcher kept running"
     assert not (tmp_path / "alive").exists()
-    assert (tmp_path / "stderr").read_text() == "semidepth: its launcher (torchrun) ended before this process started: stopping\n"
+    assert (
+        tmp_path / "stderr"
+    ).read_text() == "semidepth: its launcher (torchrun) ended before this process started: stopping\n"
 
 
 def test_follow_launcher_binds_once_and_only_under_a_launcher(monkeypatch, capsys):
@@ -129,8 +156,9 @@ def test_follow_launcher_binds_once_and_only_under_a_launcher(monkeypatch, capsy
         ended.clear()
         follow_launcher("semidepth")
         assert ended == want_end
-        assert capsys.readouterr().err == ("" if launcher else
-                                           "semidepth: its launcher (torchrun) ended before this process started: stopping\n")
+        assert capsys.readouterr().err == (
+            "" if launcher else "semidepth: its launcher (torchrun) ended before this process started: stopping\n"
+        )
     monkeypatch.undo()
     assert lifetime._is_launcher(os.getpid()) is False  # pytest is not torchrun
 

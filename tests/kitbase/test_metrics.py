@@ -30,7 +30,9 @@ def test_each_new_metric_by_hand():
 def test_sets_show_their_units():
     m = depth_metrics(np.array([2.0, 10.0]), np.array([1.0, 20.0]))
     kitti = metric_set("kitti_prediction").values(m)
-    assert kitti == pytest.approx({"silog": m.silog, "sq_err_rel_pct": 62.5, "abs_err_rel_pct": 75.0, "irmse_per_km": 1000 * m.irmse})
+    assert kitti == pytest.approx(
+        {"silog": m.silog, "sq_err_rel_pct": 62.5, "abs_err_rel_pct": 75.0, "irmse_per_km": 1000 * m.irmse}
+    )
     completion = metric_set("kitti_completion").values(m)
     assert completion["rmse_mm"] == pytest.approx(1000 * m.rmse) and completion["mae_mm"] == pytest.approx(5500.0)
     assert completion["imae_per_km"] == pytest.approx(1000 * m.imae)

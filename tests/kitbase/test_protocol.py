@@ -15,12 +15,17 @@ REPO = Path(__file__).resolve().parents[2]
 
 def test_values_and_crops_on_the_kitti_size():
     assert (MIN_DEPTH_M, MAX_DEPTH_M) == (1e-3, 80.0)
-    for crop, fractions, rows, cols in (("garg", GARG_CROP, (153, 371), (44, 1197)), ("eigen", EIGEN_CROP, (124, 342), (44, 1197))):
+    for crop, fractions, rows, cols in (
+        ("garg", GARG_CROP, (153, 371), (44, 1197)),
+        ("eigen", EIGEN_CROP, (124, 342), (44, 1197)),
+    ):
         r, c = np.nonzero(crop_mask(375, 1242, crop))
         assert (r.min(), r.max() + 1) == rows == (int(fractions[0] * 375), int(fractions[1] * 375))
         assert (c.min(), c.max() + 1) == cols
     assert crop_mask(3, 4, "none").all()
-    with pytest.raises(ValueError, match=r"crop: expected one of \('garg', 'eigen', 'none', 'garg_window'\), got 'middle'"):
+    with pytest.raises(
+        ValueError, match=r"crop: expected one of \('garg', 'eigen', 'none', 'garg_window'\), got 'middle'"
+    ):
         crop_mask(3, 4, "middle")
     with pytest.raises(ValueError, match=r"expected a positive image size, got 0 x 4"):
         crop_mask(0, 4, "garg")

@@ -4,10 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from kitbase.resize import (dense_inverse_depth, resize_image, resize_sparse, resize_sparse_nearest,
-                            sample_sparse_nearest, scale_intrinsics, sparse_inverse_depth, target_pixels)
+from kitbase.resize import (
+    dense_inverse_depth,
+    resize_image,
+    resize_sparse,
+    resize_sparse_nearest,
+    sample_sparse_nearest,
+    scale_intrinsics,
+    sparse_inverse_depth,
+    target_pixels,
+)
 from kittiprep.io.images import read_depth_png
 
 
@@ -61,7 +70,9 @@ def test_sparse_inverse_depth_round_trip():
     index, rho = sparse_inverse_depth(depth)
     assert index.dtype == np.uint32 and rho.dtype == np.float32
     assert index.tolist() == [4, 10] and rho.tolist() == [0.25, 2.0]
-    np.testing.assert_array_equal(dense_inverse_depth(index, rho, 3, 5), np.where(depth > 0, 1 / np.maximum(depth, 1e-9), 0))
+    np.testing.assert_array_equal(
+        dense_inverse_depth(index, rho, 3, 5), np.where(depth > 0, 1 / np.maximum(depth, 1e-9), 0)
+    )
 
 
 def test_resize_image_is_channels_first_and_area_averaged():
@@ -122,8 +133,10 @@ def test_nearest_sampling_at_the_same_size_is_the_identity():
 def test_target_density_of_the_two_rules_on_the_real_annotated_map(kitti_sample):
     """KITTI's annotated map carries ~20% targets at full size; the
     z-buffer rule more than doubles that at 128 x 256, nearest sampling keeps it."""
-    depth = read_depth_png(kitti_sample / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/"
-                                          "groundtruth/image_02/0000000005.png")
+    depth = read_depth_png(
+        kitti_sample / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/"
+        "groundtruth/image_02/0000000005.png"
+    )
     source = np.mean(depth > 0)
     assert 0.18 < source < 0.22
     zbuffer = np.mean(resize_sparse(depth, 128, 256, "zbuffer") > 0)

@@ -1,12 +1,15 @@
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from kitbase.errors import KittiFormatError
 from kittiprep.io.calib_files import format_calib_text, parse_calib_text, read_calib_file, require
 
 keys = st.from_regex(r"[A-Za-z][A-Za-z0-9_]{0,10}", fullmatch=True).filter(lambda k: k != "calib_time")
-values = st.lists(st.floats(allow_nan=False, allow_infinity=False, width=32, min_value=-1e6, max_value=1e6), min_size=1, max_size=12)
+values = st.lists(
+    st.floats(allow_nan=False, allow_infinity=False, width=32, min_value=-1e6, max_value=1e6), min_size=1, max_size=12
+)
 
 
 @given(st.dictionaries(keys, values, min_size=1, max_size=6))

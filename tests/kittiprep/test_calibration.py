@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from kittiprep.calibration import invert_rigid, load_calibration
 from kitbase.errors import KittiFormatError
+from kittiprep.calibration import invert_rigid, load_calibration
 from kittiprep.synth.kitti_calib import write_kitti_calibration
 from kittiprep.synth.world import builtin_calibration
 
@@ -31,7 +31,7 @@ def test_derived_geometry_is_consistent():
 
 def test_frozen():
     calib = builtin_calibration()
-    with pytest.raises(Exception):
+    with pytest.raises(AttributeError):  # dataclasses.FrozenInstanceError
         calib.image_size = (1, 1)
     with pytest.raises(ValueError):
         calib.T_cam0_velo[0, 0] = 2.0

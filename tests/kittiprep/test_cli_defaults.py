@@ -13,9 +13,16 @@ from kittiprep.synth.config import SynthConfig
 CASES = [
     (["cache", "--raw", "r", "--out", "o.h5"], CacheConfig, ("source", "height", "width", "target_resize", "jobs")),
     (["project", "--drive", "d", "--out", "o"], ProjectConfig, ("cams", "jobs", "format")),
-    (["audit-occlusions", "--drive", "d", "--annotated", "a", "--out", "o"], AuditConfig,
-     ("cams", "threshold", "max_depth", "figures", "jobs")),
-    (["synth", "--out", "o"], SynthConfig, ("frames", "seed", "date", "drive", "first_frame", "subset", "map_window", "jobs")),
+    (
+        ["audit-occlusions", "--drive", "d", "--annotated", "a", "--out", "o"],
+        AuditConfig,
+        ("cams", "threshold", "max_depth", "figures", "jobs"),
+    ),
+    (
+        ["synth", "--out", "o"],
+        SynthConfig,
+        ("frames", "seed", "date", "drive", "first_frame", "subset", "map_window", "jobs"),
+    ),
 ]
 
 
@@ -31,7 +38,12 @@ def test_help_shows_the_defaults(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["cache", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "(default 256)" in text and "(default 512)" in text and "default: annotated" in text and "default: zbuffer" in text
+    assert (
+        "(default 256)" in text
+        and "(default 512)" in text
+        and "default: annotated" in text
+        and "default: zbuffer" in text
+    )
     with pytest.raises(SystemExit):
         build_parser().parse_args(["synth", "--help"])
     text = " ".join(capsys.readouterr().out.split())

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from kittiprep.geometry.deskew import deskew_points, firing_fraction, planar_motion
 from kittiprep.synth.world import builtin_calibration

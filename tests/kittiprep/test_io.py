@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import encode_depth, read_depth_png, read_rgb, write_depth_png, write_rgb
@@ -69,8 +70,10 @@ def test_real_timestamps(kitti_sample):
     np.testing.assert_allclose(mid, 0.5 * (start + end), atol=2e-3)
 
 
-@given(st.lists(st.floats(min_value=-1e3, max_value=1e3, allow_nan=False), min_size=25, max_size=25),
-       st.lists(st.integers(min_value=0, max_value=20), min_size=5, max_size=5))
+@given(
+    st.lists(st.floats(min_value=-1e3, max_value=1e3, allow_nan=False), min_size=25, max_size=25),
+    st.lists(st.integers(min_value=0, max_value=20), min_size=5, max_size=5),
+)
 def test_oxts_round_trip(floats, ints):
     packet = OxtsPacket(*floats, *ints)
     assert parse_oxts_line(format_oxts(packet)) == packet
@@ -111,7 +114,10 @@ def test_depth_png_wrong_type_or_size(tmp_path):
 
 
 def test_real_annotated_map(kitti_sample):
-    path = kitti_sample / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png"
+    path = (
+        kitti_sample
+        / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png"
+    )
     depth = read_depth_png(path, expected_size=(1242, 375))
     assert 0.15 < np.count_nonzero(depth) / depth.size < 0.25
     assert depth.max() < 90
@@ -129,8 +135,14 @@ def test_drive_paths(tmp_path):
     assert (paths.date, paths.drive) == ("2011_09_26", "0042")
     assert paths.image(2, 7).name == "0000000007.png" and paths.image(2, 7).parent.parent.name == "image_02"
     names = [p.relative_to(d).as_posix() for p in paths.timestamp_files()]
-    assert names == ["velodyne_points/timestamps.txt", "velodyne_points/timestamps_start.txt", "velodyne_points/timestamps_end.txt",
-                     "oxts/timestamps.txt", "image_02/timestamps.txt", "image_03/timestamps.txt"]
+    assert names == [
+        "velodyne_points/timestamps.txt",
+        "velodyne_points/timestamps_start.txt",
+        "velodyne_points/timestamps_end.txt",
+        "oxts/timestamps.txt",
+        "image_02/timestamps.txt",
+        "image_03/timestamps.txt",
+    ]
     assert paths.oxts_dataformat.relative_to(d).as_posix() == "oxts/dataformat.txt"
     with pytest.raises(ValueError, match="which"):
         paths.scan_timestamps("middle")
@@ -139,11 +151,21 @@ def test_drive_paths(tmp_path):
 def test_split_path_patterns():
     m = RAW_IMAGE_RE.search("kitti/2011_09_26/2011_09_26_drive_0002_sync/image_03/data/0000000069.jpg")
     assert (m["date2"], m["drive"], m["date"], m["cam"], m["frame"]) == (
-        "2011_09_26", "2011_09_26_drive_0002_sync", "2011_09_26", "3", "0000000069")
+        "2011_09_26",
+        "2011_09_26_drive_0002_sync",
+        "2011_09_26",
+        "3",
+        "0000000069",
+    )
     assert RAW_IMAGE_RE.search("2011_09_26/2011_09_26_drive_0002_sync/image_01/data/0000000069.png") is None
-    m = ANNOTATED_MAP_RE.search("data_depth_annotated/val/2011_09_26_drive_0002_sync/proj_depth/groundtruth/image_02/0000000069.png")
+    m = ANNOTATED_MAP_RE.search(
+        "data_depth_annotated/val/2011_09_26_drive_0002_sync/proj_depth/groundtruth/image_02/0000000069.png"
+    )
     assert (m["subset"], m["drive"], m["cam"], m["frame"]) == ("val", "2011_09_26_drive_0002_sync", "2", "0000000069")
-    assert ANNOTATED_MAP_RE.search("test/2011_09_26_drive_0002_sync/proj_depth/groundtruth/image_02/0000000069.png") is None
+    assert (
+        ANNOTATED_MAP_RE.search("test/2011_09_26_drive_0002_sync/proj_depth/groundtruth/image_02/0000000069.png")
+        is None
+    )
 
 
 def test_format_error_crosses_process_boundaries():
@@ -152,4 +174,6 @@ def test_format_error_crosses_process_boundaries():
     from kitbase.errors import KittiFormatError
 
     err = pickle.loads(pickle.dumps(KittiFormatError("/data/x.bin", "size 33 bytes")))
-    assert isinstance(err, KittiFormatError) and str(err) == "/data/x.bin: size 33 bytes" and err.reason == "size 33 bytes"
+    assert (
+        isinstance(err, KittiFormatError) and str(err) == "/data/x.bin: size 33 bytes" and err.reason == "size 33 bytes"
+    )

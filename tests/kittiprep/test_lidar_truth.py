@@ -95,18 +95,24 @@ def test_monodepth2_pixels_one_up_left_and_its_last_point():
     # Many points on few pixels, some behind the sensor, some between the two sensors' planes.
     rng = np.random.default_rng(3)
     cloud = np.column_stack([rng.uniform(-1.0, 8.0, 400), rng.uniform(-0.6, 0.6, 400), rng.uniform(-0.3, 0.3, 400)])
-    np.testing.assert_array_equal(lidar_truth_map(cloud, calib, 2, pixels="monodepth2"), _monodepth2_by_point(cloud, calib, 2))
-    np.testing.assert_array_equal(lidar_truth_map(cloud, calib, 3, pixels="monodepth2"), _monodepth2_by_point(cloud, calib, 3))
+    np.testing.assert_array_equal(
+        lidar_truth_map(cloud, calib, 2, pixels="monodepth2"), _monodepth2_by_point(cloud, calib, 2)
+    )
+    np.testing.assert_array_equal(
+        lidar_truth_map(cloud, calib, 3, pixels="monodepth2"), _monodepth2_by_point(cloud, calib, 3)
+    )
 
 
 def test_monodepth2_edge_merge_by_hand():
     calib = _rig()
     width = calib.image_size[0]
+
     # Pixel (row 4, col 0) and (row 3, col 19) have one sub2ind index: 4 * 19 - 1 = 3 * 19 + 18 = 75.
     # monodepth2's pixel (r, c) is round(v) - 1, round(u) - 1: aim at u = c + 1, v = r + 1 with x - 0.27 = 10.
     def at(row, col, x):
         d = x - 0.27
         return [x, -(col + 1 - 10) * d / 100, -(row + 1 - 5) * d / 100]
+
     first, second = at(4, 0, 30.27), at(3, width - 1, 12.27)
     x = lidar_truth_map(np.array([first, second]), calib, 2, pixels="monodepth2")
     # The pair's smallest depth goes to the first point's pixel; the second pixel keeps its own point.

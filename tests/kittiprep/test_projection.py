@@ -1,5 +1,6 @@
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from kittiprep.calibration import invert_rigid
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera

@@ -49,10 +49,40 @@ def test_flags_made_without_deskew_name_the_flag_that_reads_them(tmp_path, capsy
     from kittiprep.cli import main
 
     audit = tmp_path / "audit"
-    assert main(["audit-occlusions", "--drive", str(DRIVE), "--annotated", str(REAL / "data_depth_annotated"),
-                 "--out", str(audit), "--no-deskew", "--figures", "0"]) == 0
-    cache = ["cache", "--raw", str(REAL / "raw"), "--annotated", str(REAL / "data_depth_annotated"), "--drives", DRIVE.name,
-             "--source", "audited", "--flags", str(audit), "--height", "64", "--width", "128"]
+    assert (
+        main(
+            [
+                "audit-occlusions",
+                "--drive",
+                str(DRIVE),
+                "--annotated",
+                str(REAL / "data_depth_annotated"),
+                "--out",
+                str(audit),
+                "--no-deskew",
+                "--figures",
+                "0",
+            ]
+        )
+        == 0
+    )
+    cache = [
+        "cache",
+        "--raw",
+        str(REAL / "raw"),
+        "--annotated",
+        str(REAL / "data_depth_annotated"),
+        "--drives",
+        DRIVE.name,
+        "--source",
+        "audited",
+        "--flags",
+        str(audit),
+        "--height",
+        "64",
+        "--width",
+        "128",
+    ]
     assert main([*cache, "--out", str(tmp_path / "a.h5")]) == 2
     assert "pass --no-deskew to read them" in capsys.readouterr().err
     assert not (tmp_path / "a.h5").exists()
@@ -69,14 +99,80 @@ def test_audit_scores_every_frame_without_compensation(tmp_path, capsys):
 
     from kittiprep.cli import main
 
-    assert main(["audit-occlusions", "--drive", str(DRIVE), "--annotated", str(REAL / "data_depth_annotated"),
-                 "--out", str(tmp_path), "--figures", "0"]) == 0
+    assert (
+        main(
+            [
+                "audit-occlusions",
+                "--drive",
+                str(DRIVE),
+                "--annotated",
+                str(REAL / "data_depth_annotated"),
+                "--out",
+                str(tmp_path),
+                "--figures",
+                "0",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "frames [25, 45] have no OXTS packet: audited without motion compensation only" in out
     report = json.loads((tmp_path / DRIVE.name / "proj_depth" / "occlusion_flags" / "report.json").read_text())
-    assert sorted({(e["frame"], e["deskew"]) for e in report["entries"]}) == [(5, False), (5, True), (25, False), (45, False)]
+    assert sorted({(e["frame"], e["deskew"]) for e in report["entries"]}) == [
+        (5, False),
+        (5, True),
+        (25, False),
+        (45, False),
+    ]
     assert report["skipped_frames"] == {}
     row = next(line.split() for line in out.splitlines() if line.split()[:3] == ["2", "False", "3"])
     assert float(row[5]) == pytest.approx(0.0100, abs=5e-5)
     flags = tmp_path / DRIVE.name / "proj_depth" / "occlusion_flags" / "image_02"
     assert sorted(p.name for p in flags.iterdir()) == ["0000000005.png"]  # the flags are the compensated maps'
+
+
+def test_a_cache_of_two_dates_scales_each_frame_s_intrinsics_and_bf_from_its_own_size(tmp_path):
+    """Drive 0001 (2011_09_26, 1242 x 375) and drive 0016 (2011_09_30, 1226 x 370) in one cache:
+    each frame is resized from its own size, and its K and bf follow its own calibration."""
+    import h5py
+    import numpy as np
+
+    from kittiprep.calibration import load_calibration
+    from kittiprep.cli import main
+
+    split = tmp_path / "split.txt"
+    split.write_text("2011_09_26/2011_09_26_drive_0001_sync 0 l\n2011_09_30/2011_09_30_drive_0016_sync 0 l\n")
+    out = tmp_path / "two_dates.h5"
+    argv = [
+        "cache",
+        "--raw",
+        str(REAL / "raw"),
+        "--split",
+        str(split),
+        "--source",
+        "raw",
+        "--no-deskew",
+        "--height",
+        "64",
+        "--width",
+        "128",
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    assert main(argv) == 0
+    with h5py.File(out, "r") as h5:
+        drives = [d.decode() for d in h5["frame_id/drive"][:]]
+        sizes, K, bf = h5["original_size"][:], h5["K_left"][:], h5["bf"][:]
+    assert drives == ["2011_09_26_drive_0001_sync", "2011_09_30_drive_0016_sync"]
+    assert sizes.tolist() == [[375, 1242], [370, 1226]]
+    for i, date in enumerate(("2011_09_26", "2011_09_30")):
+        calib = load_calibration(REAL / "raw" / date)
+        sx, sy = 128 / sizes[i, 1], 64 / sizes[i, 0]
+        k = calib.K(2)
+        np.testing.assert_allclose(K[i, 0, 0], k[0, 0] * sx, rtol=1e-12)
+        np.testing.assert_allclose(K[i, 1, 1], k[1, 1] * sy, rtol=1e-12)
+        np.testing.assert_allclose(bf[i], calib.baseline * k[0, 0] * sx, rtol=1e-12)
+    assert abs(bf[0] / bf[1] - 1) > 1e-3  # the two days' cameras differ: bf is per frame, not per cache

@@ -15,8 +15,10 @@ from kitbase.run_lock import OutputLockedError, run_lock
 
 def test_a_live_holder_in_another_process_refuses_and_its_death_frees_the_lock(tmp_path):
     lock, out = tmp_path / "x.lock", tmp_path / "x.h5"
-    code = ("import sys, time; from kitbase.run_lock import run_lock\n"
-            f"with run_lock({str(lock)!r}, 'x'):\n    print('held', flush=True); time.sleep(60)")
+    code = (
+        "import sys, time; from kitbase.run_lock import run_lock\n"
+        f"with run_lock({str(lock)!r}, 'x'):\n    print('held', flush=True); time.sleep(60)"
+    )
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"

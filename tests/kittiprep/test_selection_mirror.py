@@ -16,7 +16,9 @@ from kittiprep.selection_mirror import write_selection_mirror
 
 REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "kitti_real"
 DATE, DRIVE = "2011_09_26", "2011_09_26_drive_0001_sync"
-pytestmark = pytest.mark.skipif(not (REAL / "raw" / DATE / DRIVE).is_dir(), reason=f"real KITTI frames not found at {REAL}")
+pytestmark = pytest.mark.skipif(
+    not (REAL / "raw" / DATE / DRIVE).is_dir(), reason=f"real KITTI frames not found at {REAL}"
+)
 
 
 def _tree(tmp_path: Path, frames: tuple[int, ...] = (5, 25)) -> tuple[Path, Path]:
@@ -34,7 +36,9 @@ def _tree(tmp_path: Path, frames: tuple[int, ...] = (5, 25)) -> tuple[Path, Path
     for frame in frames:
         name = f"{frame:010d}"
         os.symlink(src / DRIVE / "image_02" / "data" / f"{name}.png", drive / "image_02" / "data" / f"{name}.png")
-        os.symlink(src / DRIVE / "velodyne_points" / "data" / f"{name}.bin", drive / "velodyne_points" / "data" / f"{name}.bin")
+        os.symlink(
+            src / DRIVE / "velodyne_points" / "data" / f"{name}.bin", drive / "velodyne_points" / "data" / f"{name}.bin"
+        )
         os.symlink(maps_src / f"{name}.png", maps / f"{name}.png")
     return raw, annotated
 

@@ -25,11 +25,22 @@ from kittiprep.io.timestamps import read_timestamps
 from pipelines.kitti import main as kitti_main
 
 # Lines of monodepth2's splits/eigen/test_files.txt (one drive per day; 71 added beside 69).
-LINES = ["2011_09_26/2011_09_26_drive_0002_sync 0000000069 l", "2011_09_26/2011_09_26_drive_0002_sync 0000000071 l",
-         "2011_09_28/2011_09_28_drive_0002_sync 0000000024 l", "2011_09_29/2011_09_29_drive_0071_sync 0000000252 l",
-         "2011_09_30/2011_09_30_drive_0016_sync 0000000132 l", "2011_10_03/2011_10_03_drive_0027_sync 0000002906 l"]
+LINES = [
+    "2011_09_26/2011_09_26_drive_0002_sync 0000000069 l",
+    "2011_09_26/2011_09_26_drive_0002_sync 0000000071 l",
+    "2011_09_28/2011_09_28_drive_0002_sync 0000000024 l",
+    "2011_09_29/2011_09_29_drive_0071_sync 0000000252 l",
+    "2011_09_30/2011_09_30_drive_0016_sync 0000000132 l",
+    "2011_10_03/2011_10_03_drive_0027_sync 0000002906 l",
+]
 JPG_LINE = "2011_09_26/2011_09_26_drive_0009_sync 0000000016 l"  # of eigen_zhou/val_files.txt
-SIZES = {"2011_09_26": (1242, 375), "2011_09_28": (1224, 370), "2011_09_29": (1238, 374), "2011_09_30": (1226, 370), "2011_10_03": (1241, 376)}
+SIZES = {
+    "2011_09_26": (1242, 375),
+    "2011_09_28": (1224, 370),
+    "2011_09_29": (1238, 374),
+    "2011_09_30": (1226, 370),
+    "2011_10_03": (1241, 376),
+}
 HEIGHT, WIDTH = 64, 128
 
 
@@ -45,9 +56,27 @@ def mirror(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("mirror")
     root = SynthRoot(tmp / "kitti")
     common = ["--out", str(root.root), "--map-window", "0", "--jobs", "2", "--quiet"]
-    assert kittiprep_main(["synth-mirror", "--split", str(_split(tmp, "eigen/test_files.txt", LINES)), "--frames-per-drive", "2",
-                           "--drop-scans", "1", *common]) == 0
-    assert kittiprep_main(["synth-mirror", "--split", str(_split(tmp, "eigen_zhou/val_files.txt", [JPG_LINE])), "--jpg", *common]) == 0
+    assert (
+        kittiprep_main(
+            [
+                "synth-mirror",
+                "--split",
+                str(_split(tmp, "eigen/test_files.txt", LINES)),
+                "--frames-per-drive",
+                "2",
+                "--drop-scans",
+                "1",
+                *common,
+            ]
+        )
+        == 0
+    )
+    assert (
+        kittiprep_main(
+            ["synth-mirror", "--split", str(_split(tmp, "eigen_zhou/val_files.txt", [JPG_LINE])), "--jpg", *common]
+        )
+        == 0
+    )
     return root
 
 
@@ -61,7 +90,9 @@ def test_refuses_to_overwrite_a_drive(mirror, capsys):
 def test_jpg_drive_added_by_a_second_run(mirror):
     manifest = json.loads(mirror.manifest.read_text())
     assert [(d["name"], d["image_ext"]) for d in manifest["drives"]][:2] == [
-        ("2011_09_26_drive_0002_sync", "png"), ("2011_09_26_drive_0009_sync", "jpg")]
+        ("2011_09_26_drive_0002_sync", "png"),
+        ("2011_09_26_drive_0009_sync", "jpg"),
+    ]
     assert len(manifest["drives"]) == 6 and len(manifest["splits"]) == 2
     paths = mirror.drive("2011_09_26", "2011_09_26_drive_0009_sync")
     for cam in range(4):
@@ -74,13 +105,18 @@ def test_mirror_is_kitti_of_five_days(mirror):
     manifest = json.loads(mirror.manifest.read_text())
     assert manifest["dropped_scans"] == ["2011_09_26/2011_09_26_drive_0002_sync 70"]
     assert {d["name"]: (d["frames"], d["subset"]) for d in manifest["drives"] if d["image_ext"] == "png"} == {
-        "2011_09_26_drive_0002_sync": ([69, 71], "val"), "2011_09_28_drive_0002_sync": ([24], "train"),
-        "2011_09_29_drive_0071_sync": ([252], "train"), "2011_09_30_drive_0016_sync": ([132], "val"),
-        "2011_10_03_drive_0027_sync": ([2906], "train")}
+        "2011_09_26_drive_0002_sync": ([69, 71], "val"),
+        "2011_09_28_drive_0002_sync": ([24], "train"),
+        "2011_09_29_drive_0071_sync": ([252], "train"),
+        "2011_09_30_drive_0016_sync": ([132], "val"),
+        "2011_10_03_drive_0027_sync": ([2906], "train"),
+    }
     for d in (d for d in manifest["drives"] if d["image_ext"] == "png"):
         paths = mirror.drive(d["date"], d["name"])
         assert load_calibration(paths.date_dir).image_size == SIZES[d["date"]]
-        assert len(read_timestamps(paths.timestamps("velodyne_points"))) == max(d["frames"]) + 1  # a line per index from 0
+        assert (
+            len(read_timestamps(paths.timestamps("velodyne_points"))) == max(d["frames"]) + 1
+        )  # a line per index from 0
         for frame in d["frames"]:
             assert read_rgb(paths.image(3, frame)).shape == (SIZES[d["date"]][1], SIZES[d["date"]][0], 3)
             for cam in (2, 3):
@@ -97,9 +133,39 @@ def test_pipeline_runs_on_the_mirror(mirror, tmp_path):
     train = tmp_path / "train_files.txt"  # the five days' drives and the .jpg drive
     train.write_text(split.read_text() + mirror.split_file("eigen_zhou/val_files.txt").read_text())
     work = tmp_path / "run"
-    assert kitti_main(["--raw", str(mirror.raw), "--annotated", str(mirror.annotated), "--train-split", str(train), "--test-split", str(split),
-                       "--truth", str(mirror.truth), "--out", str(work), "--encoder", "resnet18", "--steps", "1", "--batch-size", "2",
-                       "--height", str(HEIGHT), "--width", str(WIDTH), "--workers", "0", "--jobs", "1"]) == 0
+    assert (
+        kitti_main(
+            [
+                "--raw",
+                str(mirror.raw),
+                "--annotated",
+                str(mirror.annotated),
+                "--train-split",
+                str(train),
+                "--test-split",
+                str(split),
+                "--truth",
+                str(mirror.truth),
+                "--out",
+                str(work),
+                "--encoder",
+                "resnet18",
+                "--steps",
+                "1",
+                "--batch-size",
+                "2",
+                "--height",
+                str(HEIGHT),
+                "--width",
+                str(WIDTH),
+                "--workers",
+                "0",
+                "--jobs",
+                "1",
+            ]
+        )
+        == 0
+    )
     for stage in ("project", "audit", "cache", "train", "evaluate", "report"):
         assert (work / ".stages" / f"{stage}.json").is_file()
     # The gap's frame is not projected; the named frames are.
@@ -128,7 +194,12 @@ def test_pipeline_runs_on_the_mirror(mirror, tmp_path):
 
 def test_inspect_reports_the_mirror_s_gaps(mirror, capsys):
     split = mirror.split_file("eigen/test_files.txt")
-    assert kittiprep_main(["inspect", str(mirror.raw), "--annotated", str(mirror.annotated), "--split", str(split), "--json"]) == 0
+    assert (
+        kittiprep_main(
+            ["inspect", str(mirror.raw), "--annotated", str(mirror.annotated), "--split", str(split), "--json"]
+        )
+        == 0
+    )
     report = json.loads(capsys.readouterr().out)
     assert {date: tuple(d["image_size"]) for date, d in report["dates"].items()} == SIZES
     assert all(not d["calib_missing"] for d in report["dates"].values())
@@ -141,4 +212,6 @@ def test_inspect_reports_the_mirror_s_gaps(mirror, capsys):
     assert gap["missing"] == {"70": "no scan"}, gap
     assert all(not d["missing"] for name, d in drives.items() if name != gap["drive"]), drives
     # Every line of the split names a frame with a scan, images and an annotated map.
-    assert report["split"]["frames"] == len(LINES) and all(not u["not_usable"] for u in report["stages"].values()), report["stages"]
+    assert report["split"]["frames"] == len(LINES) and all(not u["not_usable"] for u in report["stages"].values()), (
+        report["stages"]
+    )

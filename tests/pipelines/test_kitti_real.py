@@ -28,7 +28,9 @@ TRAIN_DRIVE, TEST_DRIVE = f"{DATE}_drive_0009_sync", f"{DATE}_drive_0001_sync"
 TEST_FRAMES = (5, 25, 45)
 KITTI_SIZE = (1242, 375)  # 2011_09_26's images (width, height)
 
-pytestmark = pytest.mark.skipif(not (RAW / DATE / TRAIN_DRIVE).is_dir(), reason=f"the real KITTI frames ({REAL}) are absent")
+pytestmark = pytest.mark.skipif(
+    not (RAW / DATE / TRAIN_DRIVE).is_dir(), reason=f"the real KITTI frames ({REAL}) are absent"
+)
 
 
 def _split(path: Path, drive: str, frames) -> Path:
@@ -37,9 +39,36 @@ def _split(path: Path, drive: str, frames) -> Path:
 
 
 def _args(train: Path, test: Path, out: Path, *more: str) -> list[str]:
-    return ["kitti", "--raw", str(RAW), "--annotated", str(ANNOTATED), "--train-split", str(train), "--test-split", str(test),
-            "--out", str(out), "--source", "raw", "--encoder", "resnet18", "--steps", "2", "--batch-size", "2",
-            "--height", "64", "--width", "128", "--jobs", "1", "--threads", "2", *more]
+    return [
+        "kitti",
+        "--raw",
+        str(RAW),
+        "--annotated",
+        str(ANNOTATED),
+        "--train-split",
+        str(train),
+        "--test-split",
+        str(test),
+        "--out",
+        str(out),
+        "--source",
+        "raw",
+        "--encoder",
+        "resnet18",
+        "--steps",
+        "2",
+        "--batch-size",
+        "2",
+        "--height",
+        "64",
+        "--width",
+        "128",
+        "--jobs",
+        "1",
+        "--threads",
+        "2",
+        *more,
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -62,9 +91,15 @@ def _row(report: str, heading: str, label: str) -> list[float]:
 def test_report_shows_the_network_beside_the_image_blind_baseline_for_both_truths(run):
     report = (run / "report.md").read_text()
     folder = run.parent.name  # the splits' folder: the title and the headings name the splits used
-    assert report.startswith(f"# SemiDepth on KITTI: trained on {folder}/train_files.txt, tested on {folder}/test_files.txt\n")
+    assert report.startswith(
+        f"# SemiDepth on KITTI: trained on {folder}/train_files.txt, tested on {folder}/test_files.txt\n"
+    )
     for protocol, truth, words in (("semidepth", "annotated", "the annotated maps"), ("eigen", "lidar", "raw LiDAR")):
-        heading = next(h for h in re.findall(r"^## (.*)$", report, re.M) if h.startswith(f"Evaluation on {folder}/test_files.txt against " + words))
+        heading = next(
+            h
+            for h in re.findall(r"^## (.*)$", report, re.M)
+            if h.startswith(f"Evaluation on {folder}/test_files.txt against " + words)
+        )
         assert f"(protocol {protocol}" in heading
         net = json.loads(metrics_path(run, protocol).read_text())
         blind = json.loads(metrics_path(run, protocol, "image_blind").read_text())
@@ -79,7 +114,9 @@ def test_report_shows_the_network_beside_the_image_blind_baseline_for_both_truth
         # The median of 25 frames' LiDAR depth per pixel: ~0.18 on these frames (bench/results/real_learning.md).
         assert 0.12 < baseline[0] < 0.25
         # Two steps learn nothing: the sentence says the network did not beat the baseline, by how much.
-        sentence = baseline_line(net["mean"]["sparse"]["abs_rel"], blind["mean"]["sparse"]["abs_rel"], "x").split("x", 1)[1]
+        sentence = baseline_line(net["mean"]["sparse"]["abs_rel"], blind["mean"]["sparse"]["abs_rel"], "x").split(
+            "x", 1
+        )[1]
         assert sentence in report
         assert "did **not** beat the image-blind baseline" in report.split(f"## {heading}\n", 1)[1].split("\n## ", 1)[0]
     assert "| paper | 0.078 |" in report  # the paper's row, beside the annotated table only
@@ -95,9 +132,27 @@ def test_the_report_s_lidar_table_is_what_semidepth_evaluate_protocol_eigen_scor
     test = run.parent / "test_files.txt"
     for protocol in ("semidepth", "eigen"):
         out = tmp_path / f"{protocol}.json"
-        assert semidepth_main(["evaluate", "--checkpoint", str(run / "run" / "depth_net.pt"), "--raw", str(RAW),
-                               "--annotated", str(ANNOTATED),
-                               "--split", str(test), "--protocol", protocol, "--out", str(out), "--quiet"]) == 0
+        assert (
+            semidepth_main(
+                [
+                    "evaluate",
+                    "--checkpoint",
+                    str(run / "run" / "depth_net.pt"),
+                    "--raw",
+                    str(RAW),
+                    "--annotated",
+                    str(ANNOTATED),
+                    "--split",
+                    str(test),
+                    "--protocol",
+                    protocol,
+                    "--out",
+                    str(out),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
         alone = json.loads(out.read_text())["mean"]["sparse"]["abs_rel"]
         reported = json.loads(metrics_path(run, protocol).read_text())["mean"]["sparse"]["abs_rel"]
         assert reported == pytest.approx(alone, rel=1e-9)
@@ -113,7 +168,7 @@ def test_held_out_pictures_at_the_frame_s_own_size(run):
         assert f"]({name})" in report
         picture = cv2.imread(str(run / name))
         assert picture.shape == (4 * KITTI_SIZE[1], KITTI_SIZE[0], 3)  # input, prediction, truth, error, stacked
-        truth_panel = picture[2 * KITTI_SIZE[1]:3 * KITTI_SIZE[1]]
+        truth_panel = picture[2 * KITTI_SIZE[1] : 3 * KITTI_SIZE[1]]
         grey = (truth_panel == 153).all(axis=2).mean()
         assert 0.3 < grey < 0.95  # the sparse truth: points drawn, grey where there are none
     assert (run / "learning.png").stat().st_size > 10_000
@@ -124,11 +179,15 @@ def test_workers_default_to_none_on_a_cpu_and_threads_reach_the_run(run):
 
     config = json.loads((run / "run" / "config.json").read_text())
     assert config["threads"] == 2 and config["encoder"] == "resnet18" and config["max_steps"] == 2
-    assert config["workers"] is None and auto_workers("cpu", 2) == 0  # left to the trainer: no DataLoader worker on a CPU
+    assert (
+        config["workers"] is None and auto_workers("cpu", 2) == 0
+    )  # left to the trainer: no DataLoader worker on a CPU
 
 
 def test_a_split_no_stage_can_use_stops_in_one_line_before_any_stage(tmp_path, capsys):
-    train = _split(tmp_path / "train.txt", TEST_DRIVE, (25, 45))  # no OXTS packet: not projected with motion compensation
+    train = _split(
+        tmp_path / "train.txt", TEST_DRIVE, (25, 45)
+    )  # no OXTS packet: not projected with motion compensation
     test = _split(tmp_path / "test.txt", TEST_DRIVE, (5,))
     out = tmp_path / "run"
     assert pipelines_main(_args(train, test, out)) == 2
@@ -145,7 +204,9 @@ def test_a_training_cache_smaller_than_one_batch_stops_in_one_line(tmp_path, cap
     test = _split(tmp_path / "test.txt", TEST_DRIVE, (5,))
     assert pipelines_main(_args(train, test, tmp_path / "run", "--batch-size", "4")) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and f"{train}: the training cache would hold 3 samples, fewer than one batch of 4" in err[0], err
+    assert len(err) == 1 and f"{train}: the training cache would hold 3 samples, fewer than one batch of 4" in err[0], (
+        err
+    )
     # The test frames without annotated maps count as not usable by evaluate, with their reason.
     with pytest.raises(ValueError, match=r"evaluate can use none of its 1 frames \(not: no annotated map 1\)"):
         check_frames(RAW, ANNOTATED, train, _split(tmp_path / "t2.txt", TEST_DRIVE, (0,)), "raw", None, 2)
@@ -173,11 +234,39 @@ def test_no_deskew_projects_and_audits_the_frames_without_an_oxts_packet(tmp_pat
 
 def test_audit_table_pools_drives_by_frames(tmp_path):
     def report(name: str, frames: int, abs_rel: float, points: int, overlap: float, artifacts: float) -> Path:
-        group = {"cam": 2, "deskew": True, "frames": frames, "n_points": points, "overlap_fraction": overlap, "abs_rel": abs_rel,
-                 "sq_rel": 0.1, "rmse": 1.0, "rmse_log": 0.05, "a1": 0.99, "a2": 0.995, "a3": 0.999, "artifact_fraction": artifacts}
+        group = {
+            "cam": 2,
+            "deskew": True,
+            "frames": frames,
+            "n_points": points,
+            "overlap_fraction": overlap,
+            "abs_rel": abs_rel,
+            "sq_rel": 0.1,
+            "rmse": 1.0,
+            "rmse_log": 0.05,
+            "a1": 0.99,
+            "a2": 0.995,
+            "a3": 0.999,
+            "artifact_fraction": artifacts,
+        }
         path = tmp_path / f"{name}.json"
-        path.write_text(json.dumps({"summary": [group], "paper_raw_lidar_row": {"overlap_fraction": 0.5489, "abs_rel": 0.010, "sq_rel": 0.126,
-                                    "rmse": 1.209, "rmse_log": 0.054, "a1": 0.993, "a2": 0.996, "a3": 0.998}}))
+        path.write_text(
+            json.dumps(
+                {
+                    "summary": [group],
+                    "paper_raw_lidar_row": {
+                        "overlap_fraction": 0.5489,
+                        "abs_rel": 0.010,
+                        "sq_rel": 0.126,
+                        "rmse": 1.209,
+                        "rmse_log": 0.054,
+                        "a1": 0.993,
+                        "a2": 0.996,
+                        "a3": 0.998,
+                    },
+                }
+            )
+        )
         return path
 
     table = audit_table({"a": report("a", 1, 0.01, 1000, 0.5, 0.02), "b": report("b", 3, 0.03, 3000, 0.6, 0.04)})
@@ -194,7 +283,8 @@ def test_audit_table_pools_drives_by_frames(tmp_path):
 def test_baseline_line_says_by_how_much():
     assert baseline_line(0.144, 0.180, "the annotated maps") == (
         "Against the annotated maps, the network's Abs Rel 0.144 is 20% below the image-blind baseline's 0.180: "
-        "it learned depth from the image beyond the scene's average layout.")
+        "it learned depth from the image beyond the scene's average layout."
+    )
     assert "did **not** beat the image-blind baseline's 0.180 (10% above it)" in baseline_line(0.198, 0.180, "x")
     with pytest.raises(ValueError, match="positive Abs Rel"):
         baseline_line(float("nan"), 0.18, "x")

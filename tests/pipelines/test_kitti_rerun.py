@@ -30,15 +30,42 @@ REPO = Path(__file__).resolve().parents[2]
 STEPS = 12
 OTHER_DATE, OTHER_DRIVE = "2011_09_30", "2011_09_30_drive_0016_sync"  # no OXTS, 1226 x 370 images
 
-pytestmark = pytest.mark.skipif(not (RAW / OTHER_DATE / OTHER_DRIVE).is_dir(),
-                                reason=f"the real KITTI frames ({RAW}) are absent")
+pytestmark = pytest.mark.skipif(
+    not (RAW / OTHER_DATE / OTHER_DRIVE).is_dir(), reason=f"the real KITTI frames ({RAW}) are absent"
+)
 
 
 def _argv(train: Path, test: Path, out: Path, *more: str) -> list[str]:
-    return ["kitti", "--raw", str(RAW), "--annotated", str(ANNOTATED), "--train-split", str(train), "--test-split",
-            str(test),
-            "--out", str(out), "--source", "raw", "--encoder", "resnet18", "--steps", str(STEPS), "--batch-size", "2",
-            "--height", "64", "--width", "128", "--jobs", "1", "--threads", "1", *more]
+    return [
+        "kitti",
+        "--raw",
+        str(RAW),
+        "--annotated",
+        str(ANNOTATED),
+        "--train-split",
+        str(train),
+        "--test-split",
+        str(test),
+        "--out",
+        str(out),
+        "--source",
+        "raw",
+        "--encoder",
+        "resnet18",
+        "--steps",
+        str(STEPS),
+        "--batch-size",
+        "2",
+        "--height",
+        "64",
+        "--width",
+        "128",
+        "--jobs",
+        "1",
+        "--threads",
+        "1",
+        *more,
+    ]
 
 
 def _steps(run_dir: Path) -> list[int]:
@@ -50,8 +77,15 @@ def test_ctrl_c_in_training_then_the_same_command_continues_bit_for_bit(tmp_path
     test = _split(tmp_path / "test_files.txt", TEST_DRIVE, (5,))
     work = tmp_path / "run"
     argv = _argv(train, test, work)
-    proc = subprocess.Popen([sys.executable, "-m", "pipelines", *argv], cwd=REPO, env=env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipelines", *argv],
+        cwd=REPO,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         wait_for(lambda: steps_logged(work / "run" / "metrics.jsonl") >= 3, proc, "the third training step")
         # A second pipeline into the same --out is refused while the first writes it, in one line.
@@ -69,8 +103,10 @@ def test_ctrl_c_in_training_then_the_same_command_continues_bit_for_bit(tmp_path
     step = load_checkpoint(work / "run" / "checkpoint.pt")["step"]
     assert 3 <= step < STEPS and not (work / "run" / "depth_net.pt").exists()
     checkpoint = work / "run" / "checkpoint.pt"
-    assert err.splitlines()[-1] == (f"python -m pipelines kitti: interrupted (SIGINT); training checkpointed at step "
-                                    f"{step}/{STEPS} ({checkpoint}); rerun the same command to continue")
+    assert err.splitlines()[-1] == (
+        f"python -m pipelines kitti: interrupted (SIGINT); training checkpointed at step "
+        f"{step}/{STEPS} ({checkpoint}); rerun the same command to continue"
+    )
 
     # The same command continues the run from its checkpoint: no step lost or repeated.
     assert pipelines_main(argv) == 0
@@ -88,9 +124,11 @@ def test_ctrl_c_in_training_then_the_same_command_continues_bit_for_bit(tmp_path
     capsys.readouterr()
     assert pipelines_main(_argv(train, test, work, "--lr", "0.001")) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"python -m pipelines kitti: error: {work / 'run'}: stage 'train': "
-                                               "settings changed (lr 0.0001 -> 0.001); redoing it replaces what an "
-                                               "earlier run made: rerun with --restart")
+    assert len(err) == 1 and err[0].startswith(
+        f"python -m pipelines kitti: error: {work / 'run'}: stage 'train': "
+        "settings changed (lr 0.0001 -> 0.001); redoing it replaces what an "
+        "earlier run made: rerun with --restart"
+    )
     assert (work / "run" / "depth_net.pt").read_bytes() == weights
     # --restart asks for it: a new run, from step 1.
     assert pipelines_main(_argv(train, test, work, "--lr", "0.001", "--restart", "--only", "train")) == 0
@@ -110,15 +148,36 @@ def _root_of(tmp: Path, date: str, drive: str) -> Path:
 
 
 def test_drives_of_two_dates_in_separate_roots_are_read_as_one(tmp_path, capsys):
-    first, second = _root_of(tmp_path / "a", "2011_09_26", TRAIN_DRIVE), _root_of(tmp_path / "b", OTHER_DATE,
-                                                                                  OTHER_DRIVE)
+    first, second = (
+        _root_of(tmp_path / "a", "2011_09_26", TRAIN_DRIVE),
+        _root_of(tmp_path / "b", OTHER_DATE, OTHER_DRIVE),
+    )
     train = tmp_path / "train_files.txt"
     train.write_text(f"2011_09_26/{TRAIN_DRIVE} 0 l\n2011_09_26/{TRAIN_DRIVE} 1 l\n{OTHER_DATE}/{OTHER_DRIVE} 0 l\n")
     test = _split(tmp_path / "test_files.txt", TEST_DRIVE, (5,))
     work = tmp_path / "run"
-    argv = ["kitti", "--raw", str(first), str(second), "--annotated", str(ANNOTATED), "--train-split", str(train),
-            "--test-split",
-            str(test), "--out", str(work), "--source", "raw", "--batch-size", "2", "--jobs", "1", "--only", "project"]
+    argv = [
+        "kitti",
+        "--raw",
+        str(first),
+        str(second),
+        "--annotated",
+        str(ANNOTATED),
+        "--train-split",
+        str(train),
+        "--test-split",
+        str(test),
+        "--out",
+        str(work),
+        "--source",
+        "raw",
+        "--batch-size",
+        "2",
+        "--jobs",
+        "1",
+        "--only",
+        "project",
+    ]
     # The test drive is in neither root: its frames cannot be scored.
     assert pipelines_main(argv) == 2 and "evaluate can use none of its 1 frames" in capsys.readouterr().err
     assert not work.exists()  # the view of the roots was the only thing written, and it is gone

@@ -16,12 +16,16 @@ def _pipeline(work, calls, source, params=None):
         def run():
             calls.append(name)
             (work / f"{name}.txt").write_text(text)
+
         return run
 
-    return Pipeline(work, [
-        Stage("a", make("a", "A"), (work / "a.txt",), inputs=(source,), params=params or {"k": 1}),
-        Stage("b", make("b", "B"), (work / "b.txt",), after=("a",)),
-    ])
+    return Pipeline(
+        work,
+        [
+            Stage("a", make("a", "A"), (work / "a.txt",), inputs=(source,), params=params or {"k": 1}),
+            Stage("b", make("b", "B"), (work / "b.txt",), after=("a",)),
+        ],
+    )
 
 
 def test_runs_once_then_skips(tmp_path):
@@ -43,8 +47,9 @@ def test_redo_on_newer_input_changed_params_missing_output(tmp_path):
     _pipeline(tmp_path, calls, source).run(log=lambda s: None)
     future = time.time() + 5
     os.utime(source, (future, future))
-    with pytest.raises(StageRefused,
-                       match=rf"^{tmp_path / 'a.txt'}: stage 'a': input newer: {source}; .* rerun with --restart"):
+    with pytest.raises(
+        StageRefused, match=rf"^{tmp_path / 'a.txt'}: stage 'a': input newer: {source}; .* rerun with --restart"
+    ):
         _pipeline(tmp_path, calls, source).run(log=lambda s: None)
     assert calls == ["a", "b"] and (tmp_path / "a.txt").read_text() == "A"
     _pipeline(tmp_path, calls, source).run(log=lambda s: None, restart=True)
@@ -77,6 +82,7 @@ def test_an_interrupted_stage_is_continued_and_only_a_restart_clears_it(tmp_path
             if stop:
                 raise KeyboardInterrupt
             (work / "out.txt").write_text("whole")
+
         return Pipeline(work, [Stage("t", run, (work / "out.txt",), params=params, clear=(work / "part.txt",))])
 
     with pytest.raises(KeyboardInterrupt):
@@ -112,21 +118,70 @@ def test_demo_pipeline_shape(tmp_path):
     from semidepth.train.presets import DEMO
 
     p = build(tmp_path, DEMO.with_overrides(max_steps=10, batch_size=2), jobs=1)
-    assert [s.name for s in p.stages] == ["synth", "project", "audit", "cache", "cache-val", "train", "evaluate", "report"]
+    assert [s.name for s in p.stages] == [
+        "synth",
+        "project",
+        "audit",
+        "cache",
+        "cache-val",
+        "train",
+        "evaluate",
+        "report",
+    ]
     assert all(not p.is_complete(s)[0] for s in p.stages)
 
 
 def test_ablation_pipeline_builds(tmp_path):
     from pipelines import ablation
 
-    args = ablation.parse_args(["--out", str(tmp_path), "--train-drives", "2", "--frames", "12", "--test-drives", "1", "--test-frames", "12",
-                                "--steps", "8", "--batch", "2", "--height", "64", "--width", "128", "--seeds", "0", "1", "2",
-                                "--curve-seeds", "0", "--curve-steps", "16", "--curve-every", "4", "--threads", "1", "--jobs", "1"])
+    args = ablation.parse_args(
+        [
+            "--out",
+            str(tmp_path),
+            "--train-drives",
+            "2",
+            "--frames",
+            "12",
+            "--test-drives",
+            "1",
+            "--test-frames",
+            "12",
+            "--steps",
+            "8",
+            "--batch",
+            "2",
+            "--height",
+            "64",
+            "--width",
+            "128",
+            "--seeds",
+            "0",
+            "1",
+            "2",
+            "--curve-seeds",
+            "0",
+            "--curve-steps",
+            "16",
+            "--curve-every",
+            "4",
+            "--threads",
+            "1",
+            "--jobs",
+            "1",
+        ]
+    )
     p = ablation.build(args)
     stages = {s.name: s for s in p.stages}
     names = list(stages)
     assert names[:4] == ["synth", "split", "project", "audit"] and names[-1] == "table"
-    caches = ["cache-annotated-zbuffer", "cache-annotated-nearest", "cache-audited-zbuffer", "cache-raw-zbuffer", "artifact-share", "cache-val"]
+    caches = [
+        "cache-annotated-zbuffer",
+        "cache-annotated-nearest",
+        "cache-audited-zbuffer",
+        "cache-raw-zbuffer",
+        "artifact-share",
+        "cache-val",
+    ]
     assert names[4:10] == caches
     # Every LiDAR cache is built after the annotated one (its frames) and the audit (its flags).
     assert all(stages[c].after == ("cache-annotated-zbuffer", "audit") for c in caches[1:4])
@@ -138,9 +193,15 @@ def test_ablation_pipeline_builds(tmp_path):
     released, paper = stages["annotated+lr-released-seed1"], stages["annotated+lr-seed1"]
     assert released.after[0] == "cache-annotated-nearest" and released.params["recipe"] == "released"
     assert paper.after[0] == "cache-annotated-zbuffer" and paper.params["recipe"] == "paper"
-    assert stages["annotated-seed2"].params["use_lr"] is False and stages["unsupervised-seed0"].params["mode"] == "unsupervised"
+    assert (
+        stages["annotated-seed2"].params["use_lr"] is False
+        and stages["unsupervised-seed0"].params["mode"] == "unsupervised"
+    )
     assert stages["audited+lr-seed0"].after[0] == "cache-audited-zbuffer"
-    assert stages["curve-unsupervised-seed0"].params["max_steps"] == 16 and stages["curve-unsupervised-seed0"].params["val_every"] == 4
+    assert (
+        stages["curve-unsupervised-seed0"].params["max_steps"] == 16
+        and stages["curve-unsupervised-seed0"].params["val_every"] == 4
+    )
     assert paper.params["max_steps"] == 8 and paper.params["val_every"] == 2
     assert paper.params["target_resize"] == "zbuffer" and released.params["target_resize"] == "nearest"
     assert all(not p.is_complete(s)[0] for s in p.stages)
@@ -154,9 +215,17 @@ def test_ablation_target_resize_and_density_study(tmp_path):
     base = ["--out", str(tmp_path), "--steps", "8", "--seeds", "0", "1", "--curve-seeds", "0", "--threads", "1"]
     p = ablation.build(ablation.parse_args(base + ["--target-resize", "nearest"]))
     stages = {s.name: s for s in p.stages}
-    assert {n for n in stages if n.startswith("cache-")} == {"cache-annotated-zbuffer", "cache-annotated-nearest", "cache-raw-nearest",
-                                                            "cache-audited-nearest", "cache-val"}
-    assert stages["annotated+lr-seed0"].after[0] == "cache-annotated-nearest" and stages["annotated+lr-seed0"].params["target_resize"] == "nearest"
+    assert {n for n in stages if n.startswith("cache-")} == {
+        "cache-annotated-zbuffer",
+        "cache-annotated-nearest",
+        "cache-raw-nearest",
+        "cache-audited-nearest",
+        "cache-val",
+    }
+    assert (
+        stages["annotated+lr-seed0"].after[0] == "cache-annotated-nearest"
+        and stages["annotated+lr-seed0"].params["target_resize"] == "nearest"
+    )
     assert stages["raw+lr-seed1"].after[0] == "cache-raw-nearest"
     p = ablation.build(ablation.parse_args(base + ["--target-resize", "zbuffer"]))
     released = next(s for s in p.stages if s.name == "annotated+lr-released-seed0")
@@ -167,8 +236,10 @@ def test_ablation_target_resize_and_density_study(tmp_path):
     assert stages["cache-filtered-nearest"].after == ("cache-annotated-zbuffer", "audit", "project-filtered")
     assert stages["project-filtered"].params["projection"]["method"] == "scan"
     assert ablation.training_stages(p) == ["curve-raw+lr-released-seed0", "curve-annotated+lr-released-seed0"] + [
-        ablation.run_name(n, k) for k in (0, 1) for n in ("raw+lr (released)", "audited+lr (released)", "filtered+lr (released)",
-                                                          "annotated+lr (released)")]
+        ablation.run_name(n, k)
+        for k in (0, 1)
+        for n in ("raw+lr (released)", "audited+lr (released)", "filtered+lr (released)", "annotated+lr (released)")
+    ]
     assert {stages[f"{n}-seed0"].params["recipe"] for n in ("raw+lr-released", "filtered+lr-released")} == {"released"}
     assert set(stages["artifact-share"].params["caches"]) == {r.name for r in ablation.STUDIES["density"].rows}
     with pytest.raises(SystemExit):
@@ -200,8 +271,11 @@ def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
     build_cache(raw, annotated, [cfg.drive_name], tmp_path / "all.h5", "raw", 64, 128, jobs=1)
     with h5py.File(tmp_path / "all.h5", "r") as f:
         assert f.attrs["n_samples"] == 12
-    with pytest.raises(ValueError, match=rf"all\.h5: 12 samples, .*annotated\.h5 2; they differ from sample 0 \({cfg.date} {cfg.drive_name} 0 "
-                                         rf"against {cfg.date} {cfg.drive_name} 5\): its rows would not pair"):
+    with pytest.raises(
+        ValueError,
+        match=rf"all\.h5: 12 samples, .*annotated\.h5 2; they differ from sample 0 \({cfg.date} {cfg.drive_name} 0 "
+        rf"against {cfg.date} {cfg.drive_name} 5\): its rows would not pair",
+    ):
         require_frames_of(tmp_path / "all.h5", caches["annotated"])
     assert not (tmp_path / "all.h5").exists()
 
@@ -211,7 +285,17 @@ def test_folder_inputs_count_by_their_newest_file(tmp_path):
     (folder / "image_02").mkdir(parents=True)
     (folder / "image_02" / "0.png").write_text("x")
     calls = []
-    p = Pipeline(tmp_path, [Stage("a", lambda: calls.append("a") or (tmp_path / "a.txt").write_text("A"), (tmp_path / "a.txt",), inputs=(folder,))])
+    p = Pipeline(
+        tmp_path,
+        [
+            Stage(
+                "a",
+                lambda: calls.append("a") or (tmp_path / "a.txt").write_text("A"),
+                (tmp_path / "a.txt",),
+                inputs=(folder,),
+            )
+        ],
+    )
     p.run(log=lambda s: None)
     p.run(log=lambda s: None)
     assert calls == ["a"]
@@ -251,11 +335,17 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
                 shutil.copytree(world.out / sub / world.drive_name, root / sub / d.name, dirs_exist_ok=True)
 
     def run(restart: bool = False) -> list[str]:
-        stages = build(tmp_path, DEMO.with_overrides(max_steps=2, batch_size=2), jobs=1, train_drives=drives[:1],
-                       test_drive=drives[1]).stages
+        stages = build(
+            tmp_path,
+            DEMO.with_overrides(max_steps=2, batch_size=2),
+            jobs=1,
+            train_drives=drives[:1],
+            test_drive=drives[1],
+        ).stages
         ran: list[str] = []
         Pipeline(tmp_path, [dataclasses.replace(stages[0], run=synth), *stages[1:]]).run(
-            log=lambda line: ran.append(line.split("]")[0][1:]) if "running" in line else None, restart=restart)
+            log=lambda line: ran.append(line.split("]")[0][1:]) if "running" in line else None, restart=restart
+        )
         return ran
 
     assert run() == ["synth", "project", "audit", "cache", "cache-val", "train", "evaluate", "report"]
@@ -273,7 +363,10 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "![held-out frames](heldout.png)" in report and "![learning curves](learning.png)" in report
     assert "Recipe `released`" in report and "target <= 0.2" in report
-    assert f"post-processing (`--post-process`; not the paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}" in report
+    assert (
+        f"post-processing (`--post-process`; not the paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}"
+        in report
+    )
     assert "| dense, post-processed |" in report
     # the demo's LiDAR weight replaces the recipe's 15, in config.json and in the report
     assert json.loads((tmp_path / "run" / "config.json").read_text())["lidar_weight"] == DEMO["lidar_weight"] == 5.0
@@ -288,25 +381,48 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
 
 
 def test_kitti_pipeline_follows_the_chain(kitti_sample, tmp_path):
-    import argparse
 
     from pipelines import kitti
     from pipelines.steps import flags_folder, projected_folder
 
     split = tmp_path / "train.txt"
     split.write_text("2011_09_26/2011_09_26_drive_0001_sync 5 l\n")
-    args = kitti.parse_args(["--raw", str(kitti_sample / "raw"), "--annotated",
-                             str(kitti_sample / "data_depth_annotated"),
-                             "--train-split", str(split), "--test-split", str(split), "--out", str(tmp_path / "run"),
-                             "--source", "audited",
-                             "--encoder", "resnet18", "--epochs", "1", "--workers", "0", "--jobs", "1"])
+    args = kitti.parse_args(
+        [
+            "--raw",
+            str(kitti_sample / "raw"),
+            "--annotated",
+            str(kitti_sample / "data_depth_annotated"),
+            "--train-split",
+            str(split),
+            "--test-split",
+            str(split),
+            "--out",
+            str(tmp_path / "run"),
+            "--source",
+            "audited",
+            "--encoder",
+            "resnet18",
+            "--epochs",
+            "1",
+            "--workers",
+            "0",
+            "--jobs",
+            "1",
+        ]
+    )
     stages = {s.name: s for s in kitti.build(args).stages}
     assert list(stages) == ["project", "audit", "cache", "train", "evaluate", "baseline", "report"]
     work, drive = (tmp_path / "run").resolve(), "2011_09_26_drive_0001_sync"
-    assert stages["audit"].after == ("project",) and projected_folder(work / "projected", drive) in stages["audit"].inputs
+    assert (
+        stages["audit"].after == ("project",) and projected_folder(work / "projected", drive) in stages["audit"].inputs
+    )
     assert stages["cache"].after == ("audit",) and flags_folder(work / "audit", drive) in stages["cache"].inputs
     assert stages["train"].after == ("cache",) and stages["evaluate"].after == ("train",)
-    assert stages["baseline"].after == ("project",) and projected_folder(work / "projected", drive) in stages["baseline"].inputs
+    assert (
+        stages["baseline"].after == ("project",)
+        and projected_folder(work / "projected", drive) in stages["baseline"].inputs
+    )
 
 
 def test_demo_training_schedule_defaults_to_the_trainers():
@@ -319,9 +435,17 @@ def test_demo_training_schedule_defaults_to_the_trainers():
     assert "lr_milestones" not in options and "lr_gamma" not in options and "epochs" not in options
     assert options == DEMO.options() | {"val_cache": Path("val.h5"), "seed": 0, "threads": None}
     default = TrainConfig(**base, **options)
-    assert (default.lr_milestones, default.lr_gamma) == (TrainConfig(**base).lr_milestones, TrainConfig(**base).lr_gamma) == ((0.6, 0.8), 0.5)
-    assert default.total_steps(30) == 600  # max_steps alone: 600 steps on 30 batches an epoch, not 25 epochs' 750 cut to 600
-    custom = TrainConfig(**base, **train_options(DEMO.with_overrides(lr_milestones=(0.5, 0.75), lr_gamma=0.25), Path("val.h5")))
+    assert (
+        (default.lr_milestones, default.lr_gamma)
+        == (TrainConfig(**base).lr_milestones, TrainConfig(**base).lr_gamma)
+        == ((0.6, 0.8), 0.5)
+    )
+    assert (
+        default.total_steps(30) == 600
+    )  # max_steps alone: 600 steps on 30 batches an epoch, not 25 epochs' 750 cut to 600
+    custom = TrainConfig(
+        **base, **train_options(DEMO.with_overrides(lr_milestones=(0.5, 0.75), lr_gamma=0.25), Path("val.h5"))
+    )
     assert (custom.lr_milestones, custom.lr_gamma) == ((0.5, 0.75), 0.25)
 
 
@@ -340,6 +464,7 @@ def test_kitti_steps_alone_bound_the_run(tmp_path):
     assert TrainConfig(out=tmp_path, **both).total_steps(1) == 2  # both given: whichever comes first
     with pytest.raises(ValueError, match="--encoder: expected one of"):
         kitti.train_options(argparse.Namespace(**given | {"encoder": "vgg"}))
-    with pytest.raises(ValueError,
-                       match=r"--width: must be a multiple of 64, got 100$"):  # the flag, not TrainConfig.width
+    with pytest.raises(
+        ValueError, match=r"--width: must be a multiple of 64, got 100$"
+    ):  # the flag, not TrainConfig.width
         kitti.train_options(argparse.Namespace(**given | {"width": 100}))

@@ -24,14 +24,17 @@ def test_hand_computed_3x3():
     assert torch.equal(conv2d_as_matmul(x, centre, None, (2, 2), (1, 1)), torch.tensor([[[[2.0]]]]))
 
 
-@pytest.mark.parametrize("shape, out_channels, kernel, stride, padding", [
-    ((2, 5, 2, 4), 3, 3, 1, 1),
-    ((2, 5, 4, 8), 3, 3, 2, 1),   # stride 2 onto a 2 x 4 map
-    ((1, 4, 1, 2), 6, 3, 1, 1),   # the 1 x 2 bottleneck
-    ((2, 4, 3, 5), 2, 1, 1, 0),   # 1 x 1 projection
-    ((2, 3, 5, 6), 2, 7, 2, 3),   # the stem's 7 x 7 / 2
-    ((1, 2, 3, 4), 2, (1, 3), (1, 2), (0, 1)),  # anisotropic
-])
+@pytest.mark.parametrize(
+    "shape, out_channels, kernel, stride, padding",
+    [
+        ((2, 5, 2, 4), 3, 3, 1, 1),
+        ((2, 5, 4, 8), 3, 3, 2, 1),  # stride 2 onto a 2 x 4 map
+        ((1, 4, 1, 2), 6, 3, 1, 1),  # the 1 x 2 bottleneck
+        ((2, 4, 3, 5), 2, 1, 1, 0),  # 1 x 1 projection
+        ((2, 3, 5, 6), 2, 7, 2, 3),  # the stem's 7 x 7 / 2
+        ((1, 2, 3, 4), 2, (1, 3), (1, 2), (0, 1)),  # anisotropic
+    ],
+)
 def test_matches_conv2d_and_gradchecks(shape, out_channels, kernel, stride, padding):
     torch.manual_seed(0)
     pair = lambda v: (v, v) if isinstance(v, int) else v  # noqa: E731
@@ -65,8 +68,8 @@ def test_output_size():
 
 def test_module_takes_the_matmul_path_only_where_measured():
     conv = Conv2d(4, 4, 3, 1, padding=1)
-    small = torch.zeros(2, 4, 2, 4)   # 8 positions
-    large = torch.zeros(2, 4, 4, 8)   # 32 positions
+    small = torch.zeros(2, 4, 2, 4)  # 8 positions
+    large = torch.zeros(2, 4, 4, 8)  # 32 positions
     assert SMALL_MAP_POSITIONS == 8
     assert conv.uses_matmul(small)
     assert not conv.uses_matmul(large)

@@ -109,7 +109,9 @@ def test_refuses_other_schema_versions_and_unfinished_builds(cache, tmp_path):
     other.write_bytes(cache.read_bytes())
     with h5py.File(other, "r+") as f:
         f.attrs["schema_version"] = 2
-    with pytest.raises(KittiFormatError, match="cache schema version 2, but this version of kittiprep reads version 1 only"):
+    with pytest.raises(
+        KittiFormatError, match="cache schema version 2, but this version of kittiprep reads version 1 only"
+    ):
         CacheDataset(other)
     with h5py.File(other, "r+") as f:
         f.attrs["schema_version"] = 1
@@ -131,7 +133,9 @@ def test_a_training_run_opens_its_cache_twice_in_the_main_process(cache, tmp_pat
     opened = []
     real = cache_file._h5
     monkeypatch.setattr(cache_file, "_h5", lambda path, mode: opened.append((path, mode)) or real(path, mode))
-    config, _ = config_from_args(build_parser().parse_args(["train", "--out", str(tmp_path / "r"), "--cache", str(cache)]))
+    config, _ = config_from_args(
+        build_parser().parse_args(["train", "--out", str(tmp_path / "r"), "--cache", str(cache)])
+    )
     assert (config.height, config.width) == (H, W) and len(opened) == 1
     ds = load_cache(config.cache)
     check_target_resize(config, ds)

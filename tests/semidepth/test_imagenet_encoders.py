@@ -8,7 +8,15 @@ import urllib.error
 import pytest
 import torch
 
-from semidepth.models import DepthNet, DepthNetConfig, ImageNetResNet, ModelDescription, count_parameters, read_model_file, save_depth_net
+from semidepth.models import (
+    DepthNet,
+    DepthNetConfig,
+    ImageNetResNet,
+    ModelDescription,
+    count_parameters,
+    read_model_file,
+    save_depth_net,
+)
 from semidepth.models.imagenet_resnet import IMAGENET_MEAN, IMAGENET_STD
 from semidepth.models.imagenet_weights import (
     IMAGENET_WEIGHTS,
@@ -21,7 +29,10 @@ from semidepth.models.imagenet_weights import (
 TORCHVISION_KEYS = {
     "tv-resnet18": {
         "conv1.weight": (64, 3, 7, 7),
-        "bn1.weight": (64,), "bn1.bias": (64,), "bn1.running_mean": (64,), "bn1.running_var": (64,),
+        "bn1.weight": (64,),
+        "bn1.bias": (64,),
+        "bn1.running_mean": (64,),
+        "bn1.running_var": (64,),
         "bn1.num_batches_tracked": (),
         "layer1.0.conv1.weight": (64, 64, 3, 3),
         "layer1.1.bn2.running_var": (64,),
@@ -51,8 +62,10 @@ TORCHVISION_KEYS = {
 # parameter counts (11,689,512 and 25,557,032) less the classifier's (513,000 and 2,049,000).
 KEY_COUNTS = {"tv-resnet18": 120, "tv-resnet50": 318}
 PARAMETERS = {"tv-resnet18": 11_176_512, "tv-resnet50": 23_508_032}
-ABSENT = {"tv-resnet18": ("layer1.0.downsample.0.weight", "fc.weight", "layer1.0.conv3.weight", "mean"),
-          "tv-resnet50": ("layer2.1.downsample.0.weight", "fc.bias", "std")}
+ABSENT = {
+    "tv-resnet18": ("layer1.0.downsample.0.weight", "fc.weight", "layer1.0.conv3.weight", "mean"),
+    "tv-resnet50": ("layer2.1.downsample.0.weight", "fc.bias", "std"),
+}
 
 
 @pytest.mark.parametrize("name", ["tv-resnet18", "tv-resnet50"])
@@ -70,8 +83,9 @@ def test_state_dict_keys_and_shapes_are_torchvisions(name):
         assert first.conv1.stride == (1, 1) and first.conv3.stride == (1, 1)
 
 
-@pytest.mark.parametrize("name, channels", [("tv-resnet18", (64, 64, 128, 256, 512)),
-                                            ("tv-resnet50", (64, 256, 512, 1024, 2048))])
+@pytest.mark.parametrize(
+    "name, channels", [("tv-resnet18", (64, 64, 128, 256, 512)), ("tv-resnet50", (64, 256, 512, 1024, 2048))]
+)
 def test_five_features_to_h32_and_four_full_resolution_outputs(name, channels):
     torch.manual_seed(0)
     net = DepthNet(DepthNetConfig(encoder=name, decoder_base_channels=4)).eval()
@@ -116,14 +130,22 @@ def test_imagenet_normalisation_is_applied_inside_the_encoder():
 
 def test_config_rules_and_old_config_dicts():
     assert DepthNetConfig().shortcut == "projection" and DepthNetConfig(encoder="resnet18").shortcut == "projection"
-    assert DepthNetConfig(encoder="tv-resnet50").to_dict() == {"encoder": "tv-resnet50", "decoder_base_channels": 16,
-                                                               "shortcut": "identity", "input_normalisation": "none"}
+    assert DepthNetConfig(encoder="tv-resnet50").to_dict() == {
+        "encoder": "tv-resnet50",
+        "decoder_base_channels": 16,
+        "shortcut": "identity",
+        "input_normalisation": "none",
+    }
     # A config written before input_normalisation existed: the paper's network, unnormalised.
     old = DepthNetConfig.from_dict({"encoder": "resnet50", "decoder_base_channels": 16, "shortcut": "projection"})
     assert old == DepthNetConfig() and old.input_normalisation == "none"
-    with pytest.raises(ValueError, match=r"shortcut: tv-resnet18 has torchvision's shortcuts \('identity'\), got 'projection'"):
+    with pytest.raises(
+        ValueError, match=r"shortcut: tv-resnet18 has torchvision's shortcuts \('identity'\), got 'projection'"
+    ):
         DepthNetConfig(encoder="tv-resnet18", shortcut="projection")
-    with pytest.raises(ValueError, match=r"input_normalisation: 'imagenet' is for the ImageNet encoders .*got encoder 'resnet50'"):
+    with pytest.raises(
+        ValueError, match=r"input_normalisation: 'imagenet' is for the ImageNet encoders .*got encoder 'resnet50'"
+    ):
         DepthNetConfig(input_normalisation="imagenet")
     with pytest.raises(ValueError, match=r"input_normalisation: expected one of \('none', 'imagenet'\), got 'caffe'"):
         DepthNetConfig(encoder="tv-resnet18", input_normalisation="caffe")
@@ -133,7 +155,8 @@ def test_published_weights_are_torchvisions_imagenet1k_v1(tmp_path, monkeypatch)
     monkeypatch.setenv("TORCH_HOME", str(tmp_path))
     assert {k: w.url for k, w in IMAGENET_WEIGHTS.items()} == {
         "tv-resnet18": "https://download.pytorch.org/models/resnet18-f37072fd.pth",
-        "tv-resnet50": "https://download.pytorch.org/models/resnet50-0676ba61.pth"}
+        "tv-resnet50": "https://download.pytorch.org/models/resnet50-0676ba61.pth",
+    }
     assert IMAGENET_WEIGHTS["tv-resnet50"].cache_path() == tmp_path / "hub" / "checkpoints" / "resnet50-0676ba61.pth"
 
 
@@ -186,9 +209,11 @@ def test_offline_is_one_line_naming_the_address_and_the_cache(tmp_path, monkeypa
         load_imagenet_weights(net, progress=False)
     line = str(caught.value)
     target = tmp_path / "hub" / "checkpoints" / "resnet50-0676ba61.pth"
-    assert line == (f"ImageNet weights for tv-resnet50: download failed (URLError: [Errno -3] Temporary failure in name "
-                    f"resolution); fetch https://download.pytorch.org/models/resnet50-0676ba61.pth on a machine with "
-                    f"network and place it at {target} (torch's cache, under $TORCH_HOME)")
+    assert line == (
+        f"ImageNet weights for tv-resnet50: download failed (URLError: [Errno -3] Temporary failure in name "
+        f"resolution); fetch https://download.pytorch.org/models/resnet50-0676ba61.pth on a machine with "
+        f"network and place it at {target} (torch's cache, under $TORCH_HOME)"
+    )
     assert isinstance(caught.value, ValueError) and "\n" not in line  # the command lines' one line, rc 2
     assert not target.exists()
 
@@ -197,8 +222,11 @@ def test_a_wrong_or_damaged_file_in_the_cache_is_one_line(tmp_path, monkeypatch)
     _place(tmp_path, monkeypatch, "tv-resnet18", ImageNetResNet("tv-resnet50").state_dict())
     net = DepthNet(DepthNetConfig(encoder="tv-resnet18", decoder_base_channels=2, input_normalisation="imagenet"))
     before = net.encoder.conv1.weight.clone()
-    with pytest.raises(PretrainedWeightsError, match=r"resnet18-f37072fd.pth is not tv-resnet18's weights \(unexpected "
-                                                     r"\['layer1.0.bn3.bias', .*other shapes \['layer1.0.conv1.weight'"):
+    with pytest.raises(
+        PretrainedWeightsError,
+        match=r"resnet18-f37072fd.pth is not tv-resnet18's weights \(unexpected "
+        r"\['layer1.0.bn3.bias', .*other shapes \['layer1.0.conv1.weight'",
+    ):
         load_imagenet_weights(net, progress=False)
     assert torch.equal(before, net.encoder.conv1.weight)  # nothing half-loaded
     IMAGENET_WEIGHTS["tv-resnet18"].cache_path().write_bytes(b"not a torch file")
@@ -207,7 +235,9 @@ def test_a_wrong_or_damaged_file_in_the_cache_is_one_line(tmp_path, monkeypatch)
 
 
 def test_imagenet_weights_need_an_imagenet_encoder_and_normalisation():
-    with pytest.raises(ValueError, match=r"ImageNet weights exist for the encoders \['tv-resnet18', 'tv-resnet50'\], not 'resnet18'"):
+    with pytest.raises(
+        ValueError, match=r"ImageNet weights exist for the encoders \['tv-resnet18', 'tv-resnet50'\], not 'resnet18'"
+    ):
         load_imagenet_weights(DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=2)))
     with pytest.raises(ValueError, match=r"ImageNet-normalised input: input_normalisation 'imagenet', got 'none'"):
         load_imagenet_weights(DepthNet(DepthNetConfig(encoder="tv-resnet18", decoder_base_channels=2)))

@@ -243,7 +243,9 @@ def test_depth_net_training_halves_the_loss():
         losses.append(terms.total.item())
     with torch.no_grad():
         rho = model(left)[0]
-    print(f"resnet18 64x128 x2: total {losses[0]:.1f} -> {losses[-1]:.1f}, mean rho {rho.mean():.3f} (true 0.1), "
-          f"{time.perf_counter() - start:.1f} s")
+    print(
+        f"resnet18 64x128 x2: total {losses[0]:.1f} -> {losses[-1]:.1f}, mean rho {rho.mean():.3f} (true 0.1), "
+        f"{time.perf_counter() - start:.1f} s"
+    )
     assert min(losses[-3:]) < 0.5 * losses[0]
     assert 0.04 < rho.mean().item() < 0.25  # moved from 0.5 towards the true 0.1, not collapsed

@@ -92,21 +92,30 @@ def test_save_load_round_trip(tmp_path):
     save_depth_net(path, net, ModelDescription(64, 192, recipe={"name": "paper"}, cache={"path": "c.h5"}))
     payload = torch.load(path, weights_only=True)
     assert (payload["format"], payload["version"]) == ("semidepth.DepthNet", 2)
-    assert payload["config"] == {"encoder": "resnet18", "decoder_base_channels": 8, "shortcut": "identity",
-                                 "input_normalisation": "none"}
+    assert payload["config"] == {
+        "encoder": "resnet18",
+        "decoder_base_channels": 8,
+        "shortcut": "identity",
+        "input_normalisation": "none",
+    }
     assert payload["inference"]["height"] == 64 and payload["inference"]["width"] == 192
     assert (payload["inference"]["min_depth"], payload["inference"]["max_depth"]) == (1e-3, 80.0)
     assert payload["inference"]["convention"]["unit"] == "1/m"
     assert payload["training"] == {"recipe": {"name": "paper"}, "cache": {"path": "c.h5"}, "initialised_from": None}
     read = read_model_file(path)
-    assert read.version == 2 and read.description == ModelDescription(64, 192, recipe={"name": "paper"}, cache={"path": "c.h5"})
+    assert read.version == 2 and read.description == ModelDescription(
+        64, 192, recipe={"name": "paper"}, cache={"path": "c.h5"}
+    )
     loaded = load_depth_net(path)
     assert loaded.config == net.config and not loaded.training
     x = torch.rand(2, 3, 64, 128)
     with torch.no_grad():
         assert all(torch.equal(a, b) for a, b in zip(net(x), loaded(x)))
     torch.save({"format": "other"}, tmp_path / "bad.pt")
-    with pytest.raises(ValueError, match=r"not a semidepth checkpoint \(or damaged\): .*bad.pt \(format .other., expected .semidepth.DepthNet. or a training checkpoint holding one\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"not a semidepth checkpoint \(or damaged\): .*bad.pt \(format .other., expected .semidepth.DepthNet. or a training checkpoint holding one\)",
+    ):
         load_depth_net(tmp_path / "bad.pt")
 
 
@@ -114,16 +123,22 @@ def test_a_version_1_file_gives_its_weights_but_inference_is_refused_in_one_line
     torch.manual_seed(4)
     net = DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=2)).eval()
     path = tmp_path / "old.pt"
-    torch.save({"format": "semidepth.DepthNet", "version": 1, "config": net.config.to_dict(),
-                "state_dict": net.state_dict()}, path)
+    torch.save(
+        {"format": "semidepth.DepthNet", "version": 1, "config": net.config.to_dict(), "state_dict": net.state_dict()},
+        path,
+    )
     old = read_model_file(path)
     assert old.version == 1 and old.description is None
     assert all(torch.equal(a, b) for a, b in zip(old.net.state_dict().values(), net.state_dict().values()))
-    with pytest.raises(OldModelFileError, match=r"old.pt: a semidepth.DepthNet file of version 1, .*give --height and --width"):
+    with pytest.raises(
+        OldModelFileError, match=r"old.pt: a semidepth.DepthNet file of version 1, .*give --height and --width"
+    ):
         require_description(path, old)
     changed = torch.load(path, weights_only=True)
-    changed["version"], changed["inference"] = 2, {"height": 64, "width": 128, "min_depth": 1e-3, "max_depth": 80.0,
-                                                   "convention": {"output": "depth"}}
+    changed["version"], changed["inference"] = (
+        2,
+        {"height": 64, "width": 128, "min_depth": 1e-3, "max_depth": 80.0, "convention": {"output": "depth"}},
+    )
     torch.save(changed, path)
     with pytest.raises(ValueError, match=r"description of the network is malformed \(output convention"):
         read_model_file(path)
@@ -143,7 +158,10 @@ def test_bad_inputs_and_configs(resnet18):
         resnet18(torch.rand(1, 1, 64, 64))
     with pytest.raises(TypeError, match=r"floating-point"):
         resnet18(torch.zeros(1, 3, 64, 64, dtype=torch.uint8))
-    with pytest.raises(ValueError, match=r"DepthNetConfig.encoder: expected one of \['resnet50', 'resnet18', 'tv-resnet18', 'tv-resnet50'\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"DepthNetConfig.encoder: expected one of \['resnet50', 'resnet18', 'tv-resnet18', 'tv-resnet50'\]",
+    ):
         DepthNetConfig(encoder="vgg")
     with pytest.raises(ValueError, match=r"decoder_base_channels"):
         DepthNetConfig(decoder_base_channels=0)

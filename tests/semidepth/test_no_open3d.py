@@ -15,7 +15,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-
 REPO = Path(__file__).resolve().parents[2]
 BLOCKED = ("open3d", "pykitti")
 
@@ -36,8 +35,9 @@ def run_blocked(code: str, tmp_path: Path) -> subprocess.CompletedProcess:
     script = tmp_path / "blocked.py"
     script.write_text(BLOCKER + textwrap.dedent(code))
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path,
-                          timeout=600)
+    return subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600
+    )
 
 
 def test_the_blocker_blocks(tmp_path):
@@ -46,7 +46,8 @@ def test_the_blocker_blocks(tmp_path):
 
 
 def test_every_semidepth_module_imports_without_open3d(tmp_path):
-    done = run_blocked("""
+    done = run_blocked(
+        """
         import importlib, pkgutil, sys
         import semidepth
         names = [m.name for m in pkgutil.walk_packages(semidepth.__path__, "semidepth.")]
@@ -54,7 +55,9 @@ def test_every_semidepth_module_imports_without_open3d(tmp_path):
             importlib.import_module(name)
         assert not {"open3d", "pykitti"} & set(sys.modules)
         print(len(names), "modules")
-    """, tmp_path)
+    """,
+        tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     assert int(done.stdout.split()[0]) > 30
 
@@ -63,7 +66,8 @@ def test_train_and_evaluate_from_a_cache_without_open3d(synth_drive, raw_cache, 
     synth, _ = synth_drive
     cache = raw_cache
     run_dir = tmp_path / "run"
-    done = run_blocked(f"""
+    done = run_blocked(
+        f"""
         import sys
         from semidepth.cli import main
         common = ["--quiet"]
@@ -74,7 +78,9 @@ def test_train_and_evaluate_from_a_cache_without_open3d(synth_drive, raw_cache, 
                      "--raw", {str(synth.out / "raw")!r}, "--annotated", {str(synth.out / "data_depth_annotated")!r},
                      "--out", {str(tmp_path / "metrics.json")!r}, *common]) == 0
         assert not {{"open3d", "pykitti"}} & set(sys.modules), sorted({{"open3d", "pykitti"}} & set(sys.modules))
-    """, tmp_path)
+    """,
+        tmp_path,
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     assert (run_dir / "depth_net.pt").is_file() and (run_dir / "checkpoint.pt").is_file()
     metrics = json.loads((tmp_path / "metrics.json").read_text())

@@ -28,10 +28,20 @@ from semidepth.losses.recipes import TARGET_RESIZE, Recipe
 
 def test_the_two_recipes_and_the_one_home_of_their_defaults():
     assert RECIPES == {"paper": PAPER, "released": RELEASED}
-    assert PAPER.ingredients() == {"lidar_weight": 150.0, "census": "mean", "smoothness": "paper",
-                                   "supervision": "upsample-prediction", "target_resize": "zbuffer"}
-    assert RELEASED.ingredients() == {"lidar_weight": 15.0, "census": "unflow", "smoothness": "released",
-                                      "supervision": "downsample-target", "target_resize": "nearest"}
+    assert PAPER.ingredients() == {
+        "lidar_weight": 150.0,
+        "census": "mean",
+        "smoothness": "paper",
+        "supervision": "upsample-prediction",
+        "target_resize": "zbuffer",
+    }
+    assert RELEASED.ingredients() == {
+        "lidar_weight": 15.0,
+        "census": "unflow",
+        "smoothness": "released",
+        "supervision": "downsample-target",
+        "target_resize": "nearest",
+    }
     assert LossWeights().supervised == PAPER.lidar_weight
     assert TARGET_RESIZE == TARGET_RESIZES
     with pytest.raises(ValueError, match="census"):
@@ -195,6 +205,7 @@ def test_total_loss_with_the_released_smoothness_divides_each_scale():
     expected = sum(
         released_smoothness(rho_l[s], area(left, size=(8 >> s, 8 >> s), mode="area") if s else left, s)
         + released_smoothness(rho_r[s], area(right, size=(8 >> s, 8 >> s), mode="area") if s else right, s)
-        for s in range(3))
+        for s in range(3)
+    )
     assert terms.smoothness.item() == pytest.approx(expected.item(), rel=1e-12)
     assert terms.total.item() == pytest.approx(0.1 * expected.item(), rel=1e-12)

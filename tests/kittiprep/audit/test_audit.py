@@ -9,20 +9,19 @@ import shutil
 import numpy as np
 import pytest
 
+from kitbase.errors import KittiFormatError
+from kitbase.metrics import depth_metrics
 from kittiprep.agreement import AGREES, FARTHER, NEARER, UNSUPPORTED, classify
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.filter_eval import synthetic_maps
 from kittiprep.audit.labels import annotated_pixel_truth, load_visibility, precision_recall
 from kittiprep.audit.run import run_audit
-from kitbase.errors import KittiFormatError
 from kittiprep.io.images import read_depth_png, write_depth_png
 from kittiprep.io.layout import TruthDrive, audit_folder
-from kitbase.metrics import depth_metrics
-from kittiprep.lidar_maps import ProjectionSpec
+from kittiprep.lidar_maps import ProjectionSpec, project_frame
 from kittiprep.project.config import ProjectConfig
-from kittiprep.lidar_maps import project_frame
-from kittiprep.raw_drive import open_drive
 from kittiprep.project.run import run_projection
+from kittiprep.raw_drive import open_drive
 
 
 def test_visibility_columns_follow_the_colour_cameras(tmp_path):
@@ -62,9 +61,17 @@ def _independent(raw, ann, threshold, max_depth):
                 farther += d - g > threshold * g
     p, g = np.array(pairs).T
     thresh = np.maximum(p / g, g / p)
-    return {"overlap_fraction": len(pairs) / n_points, "abs_rel": np.mean(np.abs(p - g) / g), "sq_rel": np.mean((p - g) ** 2 / g),
-            "rmse": np.sqrt(np.mean((p - g) ** 2)), "rmse_log": np.sqrt(np.mean((np.log(p) - np.log(g)) ** 2)),
-            "a1": np.mean(thresh < 1.25), "a2": np.mean(thresh < 1.25**2), "a3": np.mean(thresh < 1.25**3), "artifact_fraction": farther / len(pairs)}
+    return {
+        "overlap_fraction": len(pairs) / n_points,
+        "abs_rel": np.mean(np.abs(p - g) / g),
+        "sq_rel": np.mean((p - g) ** 2 / g),
+        "rmse": np.sqrt(np.mean((p - g) ** 2)),
+        "rmse_log": np.sqrt(np.mean((np.log(p) - np.log(g)) ** 2)),
+        "a1": np.mean(thresh < 1.25),
+        "a2": np.mean(thresh < 1.25**2),
+        "a3": np.mean(thresh < 1.25**3),
+        "artifact_fraction": farther / len(pairs),
+    }
 
 
 def test_real_frame_metrics_equal_an_independent_computation(kitti_sample, tmp_path):
@@ -73,12 +80,16 @@ def test_real_frame_metrics_equal_an_independent_computation(kitti_sample, tmp_p
     cfg = AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "audit", figures=1, jobs=1)
     result = run_audit(cfg, progress=False)
     folder = audit_folder(tmp_path / "audit", drive.name).folder
-    assert folder == tmp_path / "audit" / drive.name / "proj_depth" / "occlusion_flags"  # KITTI's layout, one root for all drives
+    assert (
+        folder == tmp_path / "audit" / drive.name / "proj_depth" / "occlusion_flags"
+    )  # KITTI's layout, one root for all drives
     inputs, _ = open_drive(drive, (2, 3), None)
     for deskew in (False, True):
         maps = project_frame(inputs.scan(5), inputs.calib, (2, 3), inputs.motion(5, "forward") if deskew else None)
         for cam in (2, 3):
-            ann = read_depth_png(annotated / f"train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_0{cam}/0000000005.png")
+            ann = read_depth_png(
+                annotated / f"train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_0{cam}/0000000005.png"
+            )
             expected = _independent(maps[cam], ann, 0.05, 80.0)
             row = next(e.row() for e in result.entries if e.cam == cam and e.deskew == deskew)
             for key, value in expected.items():
@@ -88,7 +99,21 @@ def test_real_frame_metrics_equal_an_independent_computation(kitti_sample, tmp_p
     # Motion compensation matters on the real frame: the overlap with the annotation rises.
     by = {(e["cam"], e["deskew"]): e for e in report["entries"]}
     assert by[(2, True)]["overlap_fraction"] > by[(2, False)]["overlap_fraction"] + 0.1
-    for key in ("frame", "cam", "deskew", "n_points", "overlap_fraction", "abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3", "artifact_fraction"):
+    for key in (
+        "frame",
+        "cam",
+        "deskew",
+        "n_points",
+        "overlap_fraction",
+        "abs_rel",
+        "sq_rel",
+        "rmse",
+        "rmse_log",
+        "a1",
+        "a2",
+        "a3",
+        "artifact_fraction",
+    ):
         assert key in report["entries"][0] and key in report["summary"][0]
     rows = list(csv.DictReader(open(folder / "report.csv")))
     assert len(rows) == 4 + 4 and rows[0]["cam"] in ("2", "3")
@@ -102,12 +127,19 @@ def test_synthetic_audit_finds_the_true_artifacts(synth_drive):
     maps = synthetic_maps(drive, cfg.out / "truth" / cfg.drive_name, [5, 6])
     flags, truth = [], []
     for m, (frame, cam) in zip(maps, [(5, 2), (5, 3), (6, 2), (6, 3)]):
-        ann = read_depth_png(cfg.out / "data_depth_annotated/train" / cfg.drive_name / f"proj_depth/groundtruth/image_0{cam}/{frame:010d}.png")
+        ann = read_depth_png(
+            cfg.out
+            / "data_depth_annotated/train"
+            / cfg.drive_name
+            / f"proj_depth/groundtruth/image_0{cam}/{frame:010d}.png"
+        )
         artifact, scored = annotated_pixel_truth(m.depth, ann)
         keep = scored & m.scored
         flags.append(artifact[keep])
         truth.append(m.artifact[keep])
-    precision, recall, positives = precision_recall(np.concatenate(flags), np.concatenate(truth), np.ones(sum(map(len, flags)), bool))
+    precision, recall, positives = precision_recall(
+        np.concatenate(flags), np.concatenate(truth), np.ones(sum(map(len, flags)), bool)
+    )
     assert positives > 30
     assert precision >= 0.9 and recall >= 0.9, (precision, recall)
 
@@ -118,7 +150,10 @@ def test_audit_of_projected_maps_and_drive_summary(synth_drive, tmp_path):
     out = tmp_path / "proj"
     out.mkdir()
     run_projection(ProjectConfig(drive=drive, out=out, jobs=1), progress=False)
-    result = run_audit(AuditConfig(drive=drive, annotated=cfg.out / "data_depth_annotated", out=tmp_path / "r", projected=out, jobs=2), progress=False)
+    result = run_audit(
+        AuditConfig(drive=drive, annotated=cfg.out / "data_depth_annotated", out=tmp_path / "r", projected=out, jobs=2),
+        progress=False,
+    )
     assert {e.deskew for e in result.entries} == {True}  # read from the projection's meta.json
     assert sorted({e.frame for e in result.entries}) == [5, 6]
     assert result.frames_without_annotation[2] == [0, 1, 2, 3, 4, 7, 8, 9, 10, 11]
@@ -159,7 +194,10 @@ def test_bad_inputs(synth_drive, tmp_path):
 def test_project_filter_occlusions_writes_a_third_source(synth_drive, tmp_path):
     cfg, _ = synth_drive
     drive = cfg.out / "raw" / cfg.date / cfg.drive_name
-    summary = run_projection(ProjectConfig(drive=drive, out=tmp_path, jobs=1, projection=ProjectionSpec(occlusion_method="scan")), progress=False)
+    summary = run_projection(
+        ProjectConfig(drive=drive, out=tmp_path, jobs=1, projection=ProjectionSpec(occlusion_method="scan")),
+        progress=False,
+    )
     folder = tmp_path / cfg.drive_name / "proj_depth" / "velodyne_filtered"
     meta = json.loads((folder / "meta.json").read_text())
     assert meta["occlusion_filter"]["kernel"] == 5
@@ -191,12 +229,28 @@ def test_drives_audited_into_one_root_keep_their_own_audit_and_the_cache_reads_t
     root = tmp_path / "audit"
     for name in (cfg.drive_name, twin):
         run_audit(AuditConfig(drive=raw / name, annotated=ann.parent, out=root, figures=0, jobs=1), progress=False)
-    reports = {name: json.loads((audit_folder(root, name).folder / "report.json").read_text()) for name in (cfg.drive_name, twin)}
-    assert {n: r["drive"] for n, r in reports.items()} == {n: str(raw / n) for n in reports}  # neither replaced the other
+    reports = {
+        name: json.loads((audit_folder(root, name).folder / "report.json").read_text())
+        for name in (cfg.drive_name, twin)
+    }
+    assert {n: r["drive"] for n, r in reports.items()} == {
+        n: str(raw / n) for n in reports
+    }  # neither replaced the other
     assert sorted(p.name for p in root.iterdir()) == sorted([cfg.drive_name, twin])
     assert sorted(p.name for p in audit_folder(root, twin).cam_dir(2).iterdir()) == ["0000000005.png", "0000000006.png"]
-    summary = build_cache(CacheConfig(raw=tmp_path / "raw", annotated=ann.parent, out=tmp_path / "audited.h5", source="audited",
-                                      flags=(root,), height=64, width=128, jobs=1), progress=False)
+    summary = build_cache(
+        CacheConfig(
+            raw=tmp_path / "raw",
+            annotated=ann.parent,
+            out=tmp_path / "audited.h5",
+            source="audited",
+            flags=(root,),
+            height=64,
+            width=128,
+            jobs=1,
+        ),
+        progress=False,
+    )
     assert summary.samples == 4  # frames 5 and 6 of both drives, their targets cut by each drive's own flags
 
 
@@ -210,13 +264,17 @@ def test_the_distance_bins_end_at_the_max_depth_scored(synth_drive, tmp_path):
     cfg, _ = synth_drive
     drive = cfg.out / "raw" / cfg.date / cfg.drive_name
     annotated = cfg.out / "data_depth_annotated"
-    result = run_audit(AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "r", max_depth=100.0, figures=0, jobs=1),
-                       progress=False)
+    result = run_audit(
+        AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "r", max_depth=100.0, figures=0, jobs=1),
+        progress=False,
+    )
     flags = audit_folder(tmp_path / "r", cfg.drive_name)
     beyond_80 = 0
     for e in (e for e in result.entries if e.deskew == result.deskew_variants[-1]):
         assert len(e.overlap_by_distance) == len(e.artifacts_by_distance) == 9
-        ann = read_depth_png(annotated / "train" / cfg.drive_name / f"proj_depth/groundtruth/image_0{e.cam}/{e.frame:010d}.png")
+        ann = read_depth_png(
+            annotated / "train" / cfg.drive_name / f"proj_depth/groundtruth/image_0{e.cam}/{e.frame:010d}.png"
+        )
         classes = read_flags(flags, e.cam, e.frame, ann.shape[::-1])
         overlap = np.isin(classes, (AGREES, FARTHER, NEARER))
         far = overlap & (ann > 80) & (ann <= 100)

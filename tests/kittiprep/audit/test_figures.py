@@ -25,7 +25,7 @@ def test_the_overlay_s_legend_names_every_mark_it_draws(tmp_path):
     assert drawn <= {AGREES, *(k for k, _ in LEGEND if k != "depth")}
     legend = picture[60:]
     for i, (kind, _) in enumerate(LEGEND):
-        row = legend[LEGEND_ROW * i + 2:LEGEND_ROW * (i + 1) + 2, :36]
+        row = legend[LEGEND_ROW * i + 2 : LEGEND_ROW * (i + 1) + 2, :36]
         if kind == FARTHER:
             assert (row == ARTIFACT_COLOUR).all(axis=2).any()
         elif kind == NEARER:

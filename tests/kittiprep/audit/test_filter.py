@@ -9,7 +9,14 @@ import pytest
 from kittiprep.audit.filter_eval import clear_recall, real_maps, score, synthetic_maps
 from kittiprep.geometry import occlusion
 from kittiprep.geometry.projection import project_to_camera
-from kittiprep.geometry.scan_mesh import MeshParams, camera_centre, flag_occluded_points, ring_seam, scan_rings, zip_rings
+from kittiprep.geometry.scan_mesh import (
+    MeshParams,
+    camera_centre,
+    flag_occluded_points,
+    ring_seam,
+    scan_rings,
+    zip_rings,
+)
 from kittiprep.lidar_maps import project_frame
 from kittiprep.raw_drive import open_drive
 from kittiprep.synth.world import builtin_calibration
@@ -100,7 +107,9 @@ def test_zip_rings_by_hand():
     azimuth = np.array([0.0, 1.0, 2.0, 0.5, 1.5, 2.5])
     elevation = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
     tri = zip_rings(ring, azimuth, elevation)
-    assert len(tri) == 4 and {frozenset(t) for t in tri.tolist()} == {frozenset(s) for s in ([0, 3, 1], [3, 1, 4], [1, 4, 2], [4, 2, 5])}
+    assert len(tri) == 4 and {frozenset(t) for t in tri.tolist()} == {
+        frozenset(s) for s in ([0, 3, 1], [3, 1, 4], [1, 4, 2], [4, 2, 5])
+    }
 
 
 def test_rings_and_columns_of_the_real_scan(kitti_sample):
@@ -137,7 +146,9 @@ def test_scan_method_shortcut_and_filtered_maps(kitti_sample):
     inputs, _ = open_drive(kitti_sample / SAMPLE_DRIVE, (2, 3), None)
     scan, motion = inputs.scan(5), inputs.motion(5, "forward")
     raw = project_frame(scan, inputs.calib, (2, 3), motion)
-    full = occlusion.scan_occlusion_maps(scan, inputs.calib, (2, 3), motion, (occlusion.DEFAULT_SURE, occlusion.DEFAULT_VETO))
+    full = occlusion.scan_occlusion_maps(
+        scan, inputs.calib, (2, 3), motion, (occlusion.DEFAULT_SURE, occlusion.DEFAULT_VETO)
+    )
     fast = occlusion.flag_occluded_scan(scan, inputs.calib, (2, 3), motion)
     filtered = occlusion.filter_occluded_scan_maps(scan, inputs.calib, (2, 3), motion)
     for cam in (2, 3):

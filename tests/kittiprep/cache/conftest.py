@@ -36,8 +36,12 @@ def link_drive(src_out: Path, dst: Path, n_frames: int, drive: str = "9001", dat
         for k in range(n_frames):
             src_frame = ANNOTATED_FRAMES[k % 2]
             os.symlink(src_drive / f"image_0{cam}" / "data" / f"{src_frame:010d}.png", images / f"{k:010d}.png")
-            os.symlink(depth_map_path(src_out / "data_depth_annotated", src_drive.name, "groundtruth", cam, src_frame, "train"),
-                       maps / f"{k:010d}.png")
+            os.symlink(
+                depth_map_path(
+                    src_out / "data_depth_annotated", src_drive.name, "groundtruth", cam, src_frame, "train"
+                ),
+                maps / f"{k:010d}.png",
+            )
     return name
 
 

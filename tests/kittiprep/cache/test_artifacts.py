@@ -70,17 +70,39 @@ def audited_drive(synth_drive, tmp_path_factory):
     work = tmp_path_factory.mktemp("artifacts")
     drive = cfg.out / "raw" / cfg.date / cfg.drive_name
     run_projection(ProjectConfig(drive=drive, out=work / "proj", jobs=1), progress=False)
-    run_audit(AuditConfig(drive=drive, annotated=cfg.out / "data_depth_annotated", out=work / "audit", projected=work / "proj",
-                          figures=0, jobs=1), progress=False)
+    run_audit(
+        AuditConfig(
+            drive=drive,
+            annotated=cfg.out / "data_depth_annotated",
+            out=work / "audit",
+            projected=work / "proj",
+            figures=0,
+            jobs=1,
+        ),
+        progress=False,
+    )
     split = work / "frames.txt"
     split.write_text("".join(f"{cfg.date}/{cfg.drive_name} {k} l\n" for k in (5, 6)))
     return cfg, work, split
 
 
 def _cache(cfg, work, split, out, source, height, width, rule):
-    build_cache(CacheConfig(raw=cfg.out / "raw", annotated=cfg.out / "data_depth_annotated", out=out, source=source, projected=None
-                            if source == "annotated" else work / "proj", flags=(work / "audit",) if source == "audited" else (),
-                            split=split, height=height, width=width, target_resize=rule, jobs=1), progress=False)
+    build_cache(
+        CacheConfig(
+            raw=cfg.out / "raw",
+            annotated=cfg.out / "data_depth_annotated",
+            out=out,
+            source=source,
+            projected=None if source == "annotated" else work / "proj",
+            flags=(work / "audit",) if source == "audited" else (),
+            split=split,
+            height=height,
+            width=width,
+            target_resize=rule,
+            jobs=1,
+        ),
+        progress=False,
+    )
     return out
 
 
@@ -92,19 +114,31 @@ def test_caches_keep_the_artifacts_their_rule_samples(audited_drive, tmp_path):
     assert flagged > 100
 
     # At the original size every flagged point is a target of the raw cache.
-    full = cache_artifacts(_cache(cfg, work, split, tmp_path / "full.h5", "raw", H0, W0, "nearest"), work / "proj", work / "audit")
+    full = cache_artifacts(
+        _cache(cfg, work, split, tmp_path / "full.h5", "raw", H0, W0, "nearest"), work / "proj", work / "audit"
+    )
     assert (full.artifacts, full.flagged_points, full.samples) == (flagged, flagged, 2)
-    assert full.share == pytest.approx(flagged / full.targets) and full.original_share == pytest.approx(flagged / full.raw_points)
+    assert full.share == pytest.approx(flagged / full.targets) and full.original_share == pytest.approx(
+        flagged / full.raw_points
+    )
 
     # Nearest sampling at 64 x 128 keeps exactly the flagged points the sampled pixels hold.
     rows, cols = sampled_pixels((H0, W0), (64, 128))
     expect = sum(int(np.count_nonzero(c[np.ix_(rows, cols)] == FARTHER)) for c in classes.values())
-    raw = cache_artifacts(_cache(cfg, work, split, tmp_path / "raw.h5", "raw", 64, 128, "nearest"), work / "proj", work / "audit")
+    raw = cache_artifacts(
+        _cache(cfg, work, split, tmp_path / "raw.h5", "raw", 64, 128, "nearest"), work / "proj", work / "audit"
+    )
     assert raw.artifacts == expect > 0 and raw.rule == "nearest" and raw.source == "raw"
 
     # The audit's own points removed, or the annotated maps: none; the z-buffer keeps far fewer.
     for source in ("audited", "annotated"):
-        none = cache_artifacts(_cache(cfg, work, split, tmp_path / f"{source}.h5", source, 64, 128, "nearest"), work / "proj", work / "audit")
+        none = cache_artifacts(
+            _cache(cfg, work, split, tmp_path / f"{source}.h5", source, 64, 128, "nearest"),
+            work / "proj",
+            work / "audit",
+        )
         assert none.artifacts == 0 and none.targets > 0
-    zbuffer = cache_artifacts(_cache(cfg, work, split, tmp_path / "z.h5", "raw", 64, 128, "zbuffer"), work / "proj", work / "audit")
+    zbuffer = cache_artifacts(
+        _cache(cfg, work, split, tmp_path / "z.h5", "raw", 64, 128, "zbuffer"), work / "proj", work / "audit"
+    )
     assert zbuffer.share < raw.share / 4

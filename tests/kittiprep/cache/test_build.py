@@ -8,10 +8,10 @@ import h5py
 import numpy as np
 import pytest
 
-from kittiprep.cache.file import open_cache
+from kitbase.resize import resize_image, resize_sparse, resize_sparse_nearest, scale_intrinsics
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
-from kitbase.resize import resize_image, resize_sparse, resize_sparse_nearest, scale_intrinsics
+from kittiprep.cache.file import open_cache
 from kittiprep.cache.schema import SCHEMA_VERSION
 from kittiprep.calibration import load_calibration
 from kittiprep.cli import main
@@ -26,7 +26,7 @@ def sample_targets(d: dict, view: str, i: int, height: int, width: int) -> np.nd
     """Dense rho of sample i's view from the datasets of :func:`datasets`."""
     off = d[f"targets/{view}/offsets"]
     rho = np.zeros(height * width, np.float32)
-    rho[d[f"targets/{view}/index"][off[i]:off[i + 1]]] = d[f"targets/{view}/rho"][off[i]:off[i + 1]]
+    rho[d[f"targets/{view}/index"][off[i] : off[i + 1]]] = d[f"targets/{view}/rho"][off[i] : off[i + 1]]
     return rho.reshape(height, width)
 
 
@@ -37,7 +37,9 @@ def test_annotated_cache_holds_exactly_the_resized_inputs(synth_drive, tmp_path,
     annotated = cfg.out / "data_depth_annotated"
     summary = build_cache(CacheConfig(raw=cfg.out / "raw", out=out, annotated=annotated, jobs=1), progress=False)
     assert summary.samples == 2 and summary.resumed_from == 0
-    assert summary.missing == {f"2011_09_26/{cfg.drive_name} {k}": "no annotated map" for k in (0, 1, 2, 3, 4, 7, 8, 9, 10, 11)}
+    assert summary.missing == {
+        f"2011_09_26/{cfg.drive_name} {k}": "no annotated map" for k in (0, 1, 2, 3, 4, 7, 8, 9, 10, 11)
+    }
     assert "frames without targets: 10" in summary.render()
     d = datasets(out)
     calib = load_calibration(cfg.out / "raw" / cfg.date)
@@ -67,7 +69,11 @@ def test_annotated_cache_holds_exactly_the_resized_inputs(synth_drive, tmp_path,
         assert a["schema_version"] == SCHEMA_VERSION and a["package_version"] == "0.1.0" and a["source"] == "annotated"
         assert (a["height"], a["width"], a["n_samples"], a["n_missing"]) == (256, 512, 2, 10)
         config = json.loads(a["config"])
-        assert config["annotated"] == str(annotated.resolve()) and config["source"] == "annotated" and config["height"] == 256
+        assert (
+            config["annotated"] == str(annotated.resolve())
+            and config["source"] == "annotated"
+            and config["height"] == 256
+        )
         assert len(json.loads(a["missing"])) == 10 and "nearest" in a["resize_rule"] and a["complete"]
 
 
@@ -78,7 +84,9 @@ def test_raw_and_filtered_sources(synth_drive, tmp_path, cache_io):
     base = dict(raw=cfg.out / "raw", height=128, width=256, jobs=2)
     assert build_cache(CacheConfig(out=outs["raw"], source="raw", **base), progress=False).samples == 12
     assert build_cache(CacheConfig(out=outs["scan"], source="filtered", **base), progress=False).samples == 12
-    window = CacheConfig(out=outs["window"], source="filtered", projection=ProjectionSpec(occlusion_method="window"), **base)
+    window = CacheConfig(
+        out=outs["window"], source="filtered", projection=ProjectionSpec(occlusion_method="window"), **base
+    )
     assert build_cache(window, progress=False).samples == 12
     d = {name: datasets(out) for name, out in outs.items()}
     raw = d["raw"]
@@ -87,8 +95,10 @@ def test_raw_and_filtered_sources(synth_drive, tmp_path, cache_io):
     frame = 7
     scan, motion = inputs.scan(frame), inputs.motion(frame, "forward")
     maps = project_frame(scan, inputs.calib, (2, 3), motion)
-    expected = {"scan": filter_occluded_scan_maps(scan, inputs.calib, (2, 3), motion),
-                "window": {cam: filter_occluded(depth) for cam, depth in maps.items()}}
+    expected = {
+        "scan": filter_occluded_scan_maps(scan, inputs.calib, (2, 3), motion),
+        "window": {cam: filter_occluded(depth) for cam, depth in maps.items()},
+    }
     for view, cam in (("left", 2), ("right", 3)):
         small = resize_sparse_nearest(maps[cam], 128, 256)
         rho = sample_targets(raw, view, frame, 128, 256)
@@ -116,8 +126,30 @@ def test_raw_and_filtered_sources(synth_drive, tmp_path, cache_io):
 def test_no_deskew_is_recorded(synth_drive, tmp_path):
     cfg, _ = synth_drive
     out = tmp_path / "c.h5"
-    assert main(["cache", "--raw", str(cfg.out / "raw"), "--out", str(out), "--source", "raw", "--no-deskew",
-                 "--drives", cfg.drive_name, "--height", "64", "--width", "128", "--jobs", "1", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "cache",
+                "--raw",
+                str(cfg.out / "raw"),
+                "--out",
+                str(out),
+                "--source",
+                "raw",
+                "--no-deskew",
+                "--drives",
+                cfg.drive_name,
+                "--height",
+                "64",
+                "--width",
+                "128",
+                "--jobs",
+                "1",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     with h5py.File(out, "r") as f:
         assert json.loads(f.attrs["deskew"]) == {cfg.drive_name: False}
         assert json.loads(f["provenance"][0])["deskew"] is False
@@ -130,11 +162,28 @@ def test_target_resize_nearest_is_recorded_and_keeps_the_source_density(synth_dr
     annotated = cfg.out / "data_depth_annotated"
     outs = {rule: tmp_path / f"{rule}.h5" for rule in ("zbuffer", "nearest")}
     for rule, out in outs.items():
-        args = ["cache", "--raw", str(cfg.out / "raw"), "--out", str(out), "--annotated", str(annotated),
-                "--height", "128", "--width", "256", "--jobs", "1", "--quiet"]
+        args = [
+            "cache",
+            "--raw",
+            str(cfg.out / "raw"),
+            "--out",
+            str(out),
+            "--annotated",
+            str(annotated),
+            "--height",
+            "128",
+            "--width",
+            "256",
+            "--jobs",
+            "1",
+            "--quiet",
+        ]
         assert main(args + (["--target-resize", rule] if rule == "nearest" else [])) == 0
         with open_cache(out) as f:
-            assert f.attrs.values["target_resize"] == rule and json.loads(f.attrs.values["config"])["target_resize"] == rule
+            assert (
+                f.attrs.values["target_resize"] == rule
+                and json.loads(f.attrs.values["config"])["target_resize"] == rule
+            )
             assert ("valid or empty" in f.attrs.values["resize_rule"]) == (rule == "nearest")
     d = {rule: datasets(out) for rule, out in outs.items()}
     assert np.array_equal(d["zbuffer"]["left"], d["nearest"]["left"])
@@ -164,11 +213,15 @@ def test_split_file_on_the_real_sample(kitti_sample, tmp_path, cache_io):
     split.write_text("2011_09_26/2011_09_26_drive_0001_sync 5 l\n2011_09_26/2011_09_26_drive_0001_sync 0000000005 r\n")
     out = tmp_path / "real.h5"
     annotated = kitti_sample / "data_depth_annotated"
-    summary = build_cache(CacheConfig(raw=kitti_sample / "raw", out=out, annotated=annotated, split=split, jobs=1), progress=False)
+    summary = build_cache(
+        CacheConfig(raw=kitti_sample / "raw", out=out, annotated=annotated, split=split, jobs=1), progress=False
+    )
     assert summary.samples == 1 and not summary.missing
     assert summary.selection["lines"] == 2 and summary.selection["duplicates"] == 1
     d = datasets(out)
-    depth = read_depth_png(annotated / "train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png")
+    depth = read_depth_png(
+        annotated / "train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png"
+    )
     small = resize_sparse_nearest(depth, 256, 512)
     rho = sample_targets(d, "left", 0, 256, 512)
     np.testing.assert_array_equal(rho[small > 0], np.float32(1) / small[small > 0])
@@ -182,16 +235,28 @@ def test_split_file_on_the_real_sample(kitti_sample, tmp_path, cache_io):
 def test_semidepth_list_and_missing_annotations_on_the_real_sample(kitti_sample, tmp_path, cache_io):
     datasets, _ = cache_io
     split = tmp_path / "withgt.txt"
-    line = ("KITTI/KITTI_Raw/2011_09_26/2011_09_26_drive_0001_sync/image_02/data/0000000005.png "
-            "KITTI/KITTI_Raw/2011_09_26/2011_09_26_drive_0001_sync/image_03/data/0000000005.png "
-            "KITTI/KITTI_Depth/data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png "
-            "KITTI/KITTI_Depth/data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_03/0000000005.png")
+    line = (
+        "KITTI/KITTI_Raw/2011_09_26/2011_09_26_drive_0001_sync/image_02/data/0000000005.png "
+        "KITTI/KITTI_Raw/2011_09_26/2011_09_26_drive_0001_sync/image_03/data/0000000005.png "
+        "KITTI/KITTI_Depth/data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png "
+        "KITTI/KITTI_Depth/data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_03/0000000005.png"
+    )
     split.write_text(line + "\n" + line.replace("/train/", "/val/") + "\n")
-    summary = build_cache(CacheConfig(raw=kitti_sample / "raw", out=tmp_path / "a.h5", annotated=kitti_sample / "data_depth_annotated",
-                                      split=split, jobs=1), progress=False)
+    summary = build_cache(
+        CacheConfig(
+            raw=kitti_sample / "raw",
+            out=tmp_path / "a.h5",
+            annotated=kitti_sample / "data_depth_annotated",
+            split=split,
+            jobs=1,
+        ),
+        progress=False,
+    )
     assert summary.samples == 1 and summary.selection["format"] == "semidepth" and summary.selection["duplicates"] == 1
     # The same frame via the raw source (deskewed with the sample's OXTS packet).
-    raw = build_cache(CacheConfig(raw=kitti_sample / "raw", out=tmp_path / "r.h5", source="raw", jobs=1), progress=False)
+    raw = build_cache(
+        CacheConfig(raw=kitti_sample / "raw", out=tmp_path / "r.h5", source="raw", jobs=1), progress=False
+    )
     assert raw.samples == 1
     rho = sample_targets(datasets(tmp_path / "r.h5"), "left", 0, 256, 512)
     assert 12_000 < (rho > 0).sum() < 20_000
@@ -203,7 +268,12 @@ def test_split_frames_without_annotations_are_counted_and_listed(synth_drive, tm
     split = tmp_path / "s.txt"
     split.write_text("".join(f"2011_09_26/{cfg.drive_name} {k} l\n" for k in (6, 2, 5, 9)))
     out = tmp_path / "c.h5"
-    summary = build_cache(CacheConfig(raw=cfg.out / "raw", out=out, annotated=cfg.out / "data_depth_annotated", split=split, jobs=1),
-                          progress=False)
-    assert summary.samples == 2 and list(summary.missing) == [f"2011_09_26/{cfg.drive_name} 2", f"2011_09_26/{cfg.drive_name} 9"]
+    summary = build_cache(
+        CacheConfig(raw=cfg.out / "raw", out=out, annotated=cfg.out / "data_depth_annotated", split=split, jobs=1),
+        progress=False,
+    )
+    assert summary.samples == 2 and list(summary.missing) == [
+        f"2011_09_26/{cfg.drive_name} 2",
+        f"2011_09_26/{cfg.drive_name} 9",
+    ]
     assert datasets(out)["frame_id/frame"].tolist() == [6, 5]  # split order

@@ -9,12 +9,12 @@ import h5py
 import numpy as np
 import pytest
 
-from kittiprep.cache.file import open_cache
 from kittiprep.agreement import FARTHER, compare_maps
 from kittiprep.audit.config import AuditConfig
 from kittiprep.audit.run import run_audit
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
+from kittiprep.cache.file import open_cache
 from kittiprep.cli import main
 from kittiprep.io.images import read_depth_png, read_gray
 from kittiprep.io.layout import OCCLUSION_FLAGS, depth_map_path, depth_maps
@@ -41,8 +41,17 @@ def chain(synth_drive, tmp_path_factory):
     drive = cfg.out / "raw" / cfg.date / cfg.drive_name
     for fmt in ("png", "npz"):
         run_projection(ProjectConfig(drive=drive, out=work / f"proj_{fmt}", format=fmt, jobs=1), progress=False)
-    run_audit(AuditConfig(drive=drive, annotated=cfg.out / "data_depth_annotated", out=work / "audit", projected=work / "proj_png",
-                          figures=0, jobs=1), progress=False)
+    run_audit(
+        AuditConfig(
+            drive=drive,
+            annotated=cfg.out / "data_depth_annotated",
+            out=work / "audit",
+            projected=work / "proj_png",
+            figures=0,
+            jobs=1,
+        ),
+        progress=False,
+    )
     return cfg, work
 
 
@@ -50,14 +59,21 @@ def test_audit_writes_flags_in_the_depth_layout(chain):
     cfg, work = chain
     flags = depth_maps(work / "audit", cfg.drive_name, OCCLUSION_FLAGS)
     meta = json.loads(flags.meta.read_text())
-    assert meta["deskew"] is True and meta["velocity_model"] == "forward" and meta["cams"] == [2, 3] and meta["occlusion_filter"] is None
+    assert (
+        meta["deskew"] is True
+        and meta["velocity_model"] == "forward"
+        and meta["cams"] == [2, 3]
+        and meta["occlusion_filter"] is None
+    )
     assert meta["codes"]["2"].startswith("farther") and meta["upstream"]["generator"] == "kittiprep project"
     assert sorted(p.name for p in flags.cam_dir(2).iterdir()) == ["0000000005.png", "0000000006.png"]
     for cam in (2, 3):
         for frame in (5, 6):
             classes = read_gray(flags.path(cam, frame), (W0, H0))
             raw = read_depth_png(depth_map_path(work / "proj_png", cfg.drive_name, "velodyne_raw", cam, frame))
-            ann = read_depth_png(depth_map_path(cfg.out / "data_depth_annotated", cfg.drive_name, "groundtruth", cam, frame, "train"))
+            ann = read_depth_png(
+                depth_map_path(cfg.out / "data_depth_annotated", cfg.drive_name, "groundtruth", cam, frame, "train")
+            )
             np.testing.assert_array_equal(classes, compare_maps(raw, ann)[1])
             assert set(np.unique(classes)) <= {0, 1, 2, 3, 4} and np.count_nonzero(classes == FARTHER) > 0
 
@@ -65,8 +81,17 @@ def test_audit_writes_flags_in_the_depth_layout(chain):
 def test_on_the_fly_audit_flags_the_deskewed_maps(synth_drive, tmp_path):
     cfg, _ = synth_drive
     drive = cfg.out / "raw" / cfg.date / cfg.drive_name
-    run_audit(AuditConfig(drive=drive, annotated=cfg.out / "data_depth_annotated", out=tmp_path / "nested" / "audit", cams=(2,),
-                          figures=0, jobs=1), progress=False)
+    run_audit(
+        AuditConfig(
+            drive=drive,
+            annotated=cfg.out / "data_depth_annotated",
+            out=tmp_path / "nested" / "audit",
+            cams=(2,),
+            figures=0,
+            jobs=1,
+        ),
+        progress=False,
+    )
     flags = depth_maps(tmp_path / "nested" / "audit", cfg.drive_name, OCCLUSION_FLAGS)
     assert json.loads(flags.meta.read_text())["deskew"] is True
     inputs, _ = open_drive(drive, (2,), True)
@@ -103,18 +128,36 @@ def test_projected_maps_made_otherwise_are_refused(chain, tmp_path, capsys):
     cfg, work = chain
     base = dict(raw=cfg.out / "raw", source="raw", height=64, width=128, jobs=1, projected=work / "proj_npz")
     meta = depth_maps(work / "proj_npz", cfg.drive_name, "velodyne_raw").meta
-    with pytest.raises(ValueError, match=rf"deskew: this run asks for False but {meta} says the maps were made with True"):
+    with pytest.raises(
+        ValueError, match=rf"deskew: this run asks for False but {meta} says the maps were made with True"
+    ):
         build_cache(CacheConfig(out=tmp_path / "a.h5", projection=ProjectionSpec(deskew=False), **base), progress=False)
     with pytest.raises(ValueError, match="velocity model: this run asks for 'full'"):
-        build_cache(CacheConfig(out=tmp_path / "a.h5", projection=ProjectionSpec(velocity_model="full"), **base), progress=False)
-    args = ["cache", "--raw", str(cfg.out / "raw"), "--out", str(tmp_path / "b.h5"), "--source", "raw", "--projected", str(work / "proj_npz"),
-            "--no-deskew", "--quiet"]
+        build_cache(
+            CacheConfig(out=tmp_path / "a.h5", projection=ProjectionSpec(velocity_model="full"), **base), progress=False
+        )
+    args = [
+        "cache",
+        "--raw",
+        str(cfg.out / "raw"),
+        "--out",
+        str(tmp_path / "b.h5"),
+        "--source",
+        "raw",
+        "--projected",
+        str(work / "proj_npz"),
+        "--no-deskew",
+        "--quiet",
+    ]
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "asks for False" in err and "made with True" in err
     assert not (tmp_path / "a.h5").exists() and not (tmp_path / "b.h5").exists()
     # Maps of camera 2 only cannot give stereo targets.
-    run_projection(ProjectConfig(drive=cfg.out / "raw" / cfg.date / cfg.drive_name, out=tmp_path / "cam2", cams=(2,), jobs=1), progress=False)
+    run_projection(
+        ProjectConfig(drive=cfg.out / "raw" / cfg.date / cfg.drive_name, out=tmp_path / "cam2", cams=(2,), jobs=1),
+        progress=False,
+    )
     with pytest.raises(ValueError, match=r"cameras: this run asks for \[2, 3\] but .* made with \[2\]"):
         build_cache(CacheConfig(out=tmp_path / "a.h5", **{**base, "projected": tmp_path / "cam2"}), progress=False)
 
@@ -123,8 +166,12 @@ def test_official_velodyne_raw_maps(kitti_sample, tmp_path, cache_io):
     datasets, _ = cache_io
     official = kitti_sample / "data_depth_velodyne"
     out = tmp_path / "official.h5"
-    summary = build_cache(CacheConfig(raw=kitti_sample / "raw", out=out, source="raw", projected=official, height=375, width=1242, jobs=1),
-                          progress=False)
+    summary = build_cache(
+        CacheConfig(
+            raw=kitti_sample / "raw", out=out, source="raw", projected=official, height=375, width=1242, jobs=1
+        ),
+        progress=False,
+    )
     assert summary.samples == 1
     d = datasets(out)
     for view, cam in (("left", 2), ("right", 3)):
@@ -142,13 +189,28 @@ def test_official_velodyne_raw_maps(kitti_sample, tmp_path, cache_io):
 def test_audit_of_official_maps_then_audited_cache(kitti_sample, tmp_path):
     official, annotated = kitti_sample / "data_depth_velodyne", kitti_sample / "data_depth_annotated"
     drive = kitti_sample / "raw" / "2011_09_26" / "2011_09_26_drive_0001_sync"
-    run_audit(AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "audit", projected=official, figures=0, jobs=1), progress=False)
+    run_audit(
+        AuditConfig(drive=drive, annotated=annotated, out=tmp_path / "audit", projected=official, figures=0, jobs=1),
+        progress=False,
+    )
     flags = depth_maps(tmp_path / "audit", drive.name, OCCLUSION_FLAGS)
     assert json.loads(flags.meta.read_text())["upstream"] == {}
     out = tmp_path / "audited.h5"
-    build_cache(CacheConfig(raw=kitti_sample / "raw", out=out, annotated=annotated, source="audited", projected=official,
-                            flags=(tmp_path / "audit",), height=375, width=1242, jobs=1), progress=False)
-    (idx, _), = _targets(out, "left")
+    build_cache(
+        CacheConfig(
+            raw=kitti_sample / "raw",
+            out=out,
+            annotated=annotated,
+            source="audited",
+            projected=official,
+            flags=(tmp_path / "audit",),
+            height=375,
+            width=1242,
+            jobs=1,
+        ),
+        progress=False,
+    )
+    ((idx, _),) = _targets(out, "left")
     classes = read_gray(flags.path(2, 5)).ravel()
     raw = read_depth_png(depth_map_path(official, drive.name, "velodyne_raw", 2, 5, "train")).ravel()
     np.testing.assert_array_equal(idx, np.flatnonzero((raw > 0) & (classes != FARTHER)))
@@ -160,14 +222,28 @@ def test_audited_targets_are_raw_minus_every_flagged_pixel(chain, tmp_path, cach
     cfg, work = chain
     annotated = cfg.out / "data_depth_annotated"
     base = dict(raw=cfg.out / "raw", annotated=annotated, height=H0, width=W0, jobs=1)
-    audited = build_cache(CacheConfig(out=tmp_path / "audited.h5", source="audited", projected=work / "proj_png", flags=(work / "audit",), **base),
-                          progress=False)
+    audited = build_cache(
+        CacheConfig(
+            out=tmp_path / "audited.h5", source="audited", projected=work / "proj_png", flags=(work / "audit",), **base
+        ),
+        progress=False,
+    )
     assert audited.samples == 2 and len(audited.missing) == 10  # the annotated source's frames
-    build_cache(CacheConfig(out=tmp_path / "fly.h5", source="audited", projected=work / "proj_png", **base), progress=False)
+    build_cache(
+        CacheConfig(out=tmp_path / "fly.h5", source="audited", projected=work / "proj_png", **base), progress=False
+    )
     split = tmp_path / "frames.txt"
     split.write_text("".join(f"{cfg.date}/{cfg.drive_name} {k} l\n" for k in (5, 6)))
-    build_cache(CacheConfig(out=tmp_path / "raw.h5", source="raw", projected=work / "proj_png", split=split,
-                            **{k: v for k, v in base.items() if k != "annotated"}), progress=False)
+    build_cache(
+        CacheConfig(
+            out=tmp_path / "raw.h5",
+            source="raw",
+            projected=work / "proj_png",
+            split=split,
+            **{k: v for k, v in base.items() if k != "annotated"},
+        ),
+        progress=False,
+    )
     flags = depth_maps(work / "audit", cfg.drive_name, OCCLUSION_FLAGS)
     removed = 0
     for view, cam in (("left", 2), ("right", 3)):
@@ -189,13 +265,23 @@ def test_audited_targets_are_raw_minus_every_flagged_pixel(chain, tmp_path, cach
     assert prov["flags"][0] == f"{cfg.drive_name}/proj_depth/occlusion_flags/image_02/0000000005.png"
     with open_cache(tmp_path / "audited.h5") as f:
         assert f.attrs.values["source"] == "audited"
-        assert json.loads(f.attrs.values["upstream"])[cfg.drive_name][OCCLUSION_FLAGS]["generator"] == "kittiprep audit-occlusions"
+        assert (
+            json.loads(f.attrs.values["upstream"])[cfg.drive_name][OCCLUSION_FLAGS]["generator"]
+            == "kittiprep audit-occlusions"
+        )
 
 
 def test_flags_of_other_maps_are_refused(chain, tmp_path):
     cfg, work = chain
-    base = dict(raw=cfg.out / "raw", annotated=cfg.out / "data_depth_annotated", height=64, width=128, jobs=1, source="audited",
-                flags=(work / "audit",))
+    base = dict(
+        raw=cfg.out / "raw",
+        annotated=cfg.out / "data_depth_annotated",
+        height=64,
+        width=128,
+        jobs=1,
+        source="audited",
+        flags=(work / "audit",),
+    )
     with pytest.raises(ValueError, match="deskew: this run asks for False"):
         build_cache(CacheConfig(out=tmp_path / "a.h5", projection=ProjectionSpec(deskew=False), **base), progress=False)
     with pytest.raises(ValueError, match="occlusion flags are for the 'audited' source"):

@@ -9,10 +9,10 @@ import time
 import pytest
 
 import kittiprep.cache.writer as writer_module
+from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.cache.file import open_cache
 from kittiprep.cache.writer import CacheWriter, partial_path
 from kittiprep.cli import main
-from kitbase.run_lock import lock_path_for, run_lock
 from kittiprep.testing import loky_workers
 
 
@@ -21,8 +21,20 @@ def small(linked, tmp_path):
     raw, annotated, _ = linked(8)
     out = tmp_path / "out" / "data.h5"
     out.parent.mkdir()
-    return ["cache", "--raw", str(raw), "--annotated", str(annotated), "--height", "64", "--width", "128", "--quiet",
-            "--out", str(out)], out
+    return [
+        "cache",
+        "--raw",
+        str(raw),
+        "--annotated",
+        str(annotated),
+        "--height",
+        "64",
+        "--width",
+        "128",
+        "--quiet",
+        "--out",
+        str(out),
+    ], out
 
 
 def test_a_second_build_of_the_same_cache_is_refused(small, capsys):
@@ -54,7 +66,10 @@ def test_a_full_disk_ends_in_one_line_and_the_rerun_resumes(small, capsys, monke
     monkeypatch.setattr(CacheWriter, "append", append_then_fill)
     assert main([*args, "--jobs", "1"]) == 2
     err = capsys.readouterr().err
-    assert err == f"kittiprep cache: error: no space left on device: {out} (free some space and rerun: the build resumes)\n"
+    assert (
+        err
+        == f"kittiprep cache: error: no space left on device: {out} (free some space and rerun: the build resumes)\n"
+    )
     assert not out.exists() and not lock_path_for(out).exists()
     with open_cache(partial_path(out), structure=False) as f:
         assert not f.attrs.values.get("complete", False) and int(f.attrs.values["samples_done"]) == 4

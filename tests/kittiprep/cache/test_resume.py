@@ -13,9 +13,9 @@ import h5py
 import pytest
 
 import kittiprep.cache.build as build_module
-from kittiprep.cache.file import open_cache
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
+from kittiprep.cache.file import open_cache
 from kittiprep.cache.writer import partial_path
 
 
@@ -39,8 +39,21 @@ def job(linked40, tmp_path):
 def test_killed_build_process_resumes_to_identical_datasets(drive, tmp_path, assert_same):
     raw, annotated, ref = drive
     out = tmp_path / "killed.h5"
-    cmd = [sys.executable, "-m", "kittiprep.cli", "cache", "--raw", str(raw), "--annotated", str(annotated), "--out", str(out),
-           "--jobs", "2", "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "kittiprep.cli",
+        "cache",
+        "--raw",
+        str(raw),
+        "--annotated",
+        str(annotated),
+        "--out",
+        str(out),
+        "--jobs",
+        "2",
+        "--quiet",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     tmp = partial_path(out)
     deadline = time.time() + 120

@@ -13,7 +13,9 @@ from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.verify import verify_cache
 
-distributed = pytest.importorskip("distributed", reason="dask[distributed] is an optional dependency (extras 'test', 'cluster')")
+distributed = pytest.importorskip(
+    "distributed", reason="dask[distributed] is an optional dependency (extras 'test', 'cluster')"
+)
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +45,10 @@ def test_sharded_build_on_dask_equals_the_single_machine_cache(linked, tmp_path,
     assert sorted(p.name for p in shards.iterdir()) == [f"{first}.h5", f"{second}.h5"]
     with h5py.File(joined, "r") as f:
         assert f["left"].is_virtual and f["targets/right/rho"].is_virtual
-        assert {s.file_name for s in f["left"].virtual_sources()} == {f"joined.shards/{first}.h5", f"joined.shards/{second}.h5"}
+        assert {s.file_name for s in f["left"].virtual_sources()} == {
+            f"joined.shards/{first}.h5",
+            f"joined.shards/{second}.h5",
+        }
         assert json.loads(f.attrs["shards"]) == [f"joined.shards/{first}.h5", f"joined.shards/{second}.h5"]
     with h5py.File(shards / f"{second}.h5", "r") as f:
         assert f["frame_id/frame"][:].tolist() == [3, 0, 1]  # split order within the drive

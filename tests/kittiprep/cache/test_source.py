@@ -10,20 +10,33 @@ from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW
 
 
 def test_each_source_says_what_it_needs():
-    table = {s: (TargetSource(s).uses_lidar, TargetSource(s).needs_annotated, TargetSource(s).filtered, TargetSource(s).audited)
-             for s in SOURCES}
-    assert table == {"annotated": (False, True, False, False), "raw": (True, False, False, False),
-                     "filtered": (True, False, True, False), "audited": (True, True, False, True)}
+    table = {
+        s: (
+            TargetSource(s).uses_lidar,
+            TargetSource(s).needs_annotated,
+            TargetSource(s).filtered,
+            TargetSource(s).audited,
+        )
+        for s in SOURCES
+    }
+    assert table == {
+        "annotated": (False, True, False, False),
+        "raw": (True, False, False, False),
+        "filtered": (True, False, True, False),
+        "audited": (True, True, False, True),
+    }
     assert TargetSource("filtered", projected=True).projected_kind == VELODYNE_FILTERED
     assert TargetSource("raw", projected=True).projected_kind == VELODYNE_RAW
     assert TargetSource("audited", projected=True).projected_kind == VELODYNE_RAW
     assert str(TargetSource("audited")) == "audited"
     with pytest.raises(ValueError, match="reads no projected maps"):
-        TargetSource("raw").projected_kind
+        _ = TargetSource("raw").projected_kind
 
 
 def test_bad_sources_are_refused_at_construction():
-    with pytest.raises(ValueError, match=r"source: expected one of \('annotated', 'raw', 'filtered', 'audited'\), got 'lidar'"):
+    with pytest.raises(
+        ValueError, match=r"source: expected one of \('annotated', 'raw', 'filtered', 'audited'\), got 'lidar'"
+    ):
         TargetSource("lidar")
     with pytest.raises(ValueError, match="projected maps are LiDAR targets.*got 'annotated'"):
         TargetSource("annotated", projected=True)

@@ -8,9 +8,9 @@ import h5py
 import numpy as np
 import pytest
 
+from kitbase.errors import KittiFormatError
 from kittiprep.cache.verify import verify_cache
 from kittiprep.cli import main
-from kitbase.errors import KittiFormatError
 from kittiprep.testing import empty_cache
 
 
@@ -43,7 +43,9 @@ def test_a_sound_cache_passes(small_cache, capsys):
 def test_a_flipped_byte_is_reported_with_its_sample(cache, capsys):
     flip_byte(cache, "right", (2, 0, 0, 0), offset=5000)
     report = verify_cache(cache)
-    assert report.problems == ["sample 2 (2011_09_26/2011_09_26_drive_9001_sync frame 2): checksum mismatch (data changed since the build)"]
+    assert report.problems == [
+        "sample 2 (2011_09_26/2011_09_26_drive_9001_sync frame 2): checksum mismatch (data changed since the build)"
+    ]
     assert main(["verify-cache", str(cache)]) == 1
     assert "1 problem(s)" in capsys.readouterr().out
 
@@ -58,12 +60,15 @@ def test_a_flipped_byte_in_the_sparse_targets(cache):
     assert all(p.startswith("sample 3 (") for p in problems)
 
 
-@pytest.mark.parametrize("value, fragment", [
-    (np.nan, "left targets hold NaN or inf"),
-    (np.inf, "left targets hold NaN or inf"),
-    (-0.5, "left inverse depth outside (0, 10] 1/m"),
-    (25.0, "left inverse depth outside (0, 10] 1/m"),
-])
+@pytest.mark.parametrize(
+    "value, fragment",
+    [
+        (np.nan, "left targets hold NaN or inf"),
+        (np.inf, "left targets hold NaN or inf"),
+        (-0.5, "left inverse depth outside (0, 10] 1/m"),
+        (25.0, "left inverse depth outside (0, 10] 1/m"),
+    ],
+)
 def test_bad_target_values(cache, value, fragment):
     with h5py.File(cache, "r+") as f:
         f["targets/left/rho"][int(f["targets/left/offsets"][1]) + 7] = value
@@ -98,7 +103,9 @@ def test_structure_problems(cache):
 def test_another_schema_version_or_not_a_cache(cache, tmp_path, capsys):
     with h5py.File(cache, "r+") as f:
         f.attrs["schema_version"] = 2
-    with pytest.raises(KittiFormatError, match="cache schema version 2, but this version of kittiprep reads version 1 only"):
+    with pytest.raises(
+        KittiFormatError, match="cache schema version 2, but this version of kittiprep reads version 1 only"
+    ):
         verify_cache(cache)
     assert main(["verify-cache", str(cache)]) == 2
     assert "rebuild the cache" in capsys.readouterr().err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+
 import pytest
 
 from kittiprep.io.layout import DrivePaths
@@ -28,4 +29,3 @@ def layouts(synth_drive, tmp_path_factory):
         (root / "annotated" / "train").mkdir(parents=True, exist_ok=True)
         (root / "annotated" / "train" / drives[d].name).symlink_to(ann_src)
     return cfg, root, drives
-

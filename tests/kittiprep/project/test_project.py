@@ -11,11 +11,14 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from kitbase.atomic import temporary_path
+from kitbase.errors import KittiFormatError
+from kitbase.run_lock import run_lock
 from kittiprep.calibration import invert_rigid, load_calibration
 from kittiprep.cli import main
-from kitbase.errors import KittiFormatError
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import project_scan
 from kittiprep.io.images import is_complete_depth_png, read_depth_npz, read_depth_png
@@ -23,22 +26,18 @@ from kittiprep.io.layout import DrivePaths, depth_map_path, depth_maps
 from kittiprep.io.oxts import read_oxts
 from kittiprep.io.timestamps import read_timestamps
 from kittiprep.io.velodyne import read_scan
+from kittiprep.lidar_maps import ProjectionSpec, project_frame, sweep_motion
 from kittiprep.project.config import ProjectConfig
-from kittiprep.lidar_maps import project_frame, sweep_motion
-from kittiprep.lidar_maps import ProjectionSpec
-from kitbase.atomic import temporary_path
-from kitbase.run_lock import run_lock
 from kittiprep.project.run import LOCK_NAME, run_projection
-from kittiprep.testing import replicate_drive
 from kittiprep.synth.world import builtin_calibration
-
+from kittiprep.testing import replicate_drive
 
 
 def reference_projection(scan: np.ndarray, P: np.ndarray, width: int, height: int) -> np.ndarray:
     """Independent, simple projection: homogeneous product, one point at a time."""
     h = np.hstack([scan[:, :3].astype(np.float64), np.ones((len(scan), 1))]) @ P.T
     depth = np.zeros((height, width), np.float32)
-    for (x, y, z) in h:
+    for x, y, z in h:
         if z <= 0.1:
             continue
         col, row = int(np.rint(x / z)), int(np.rint(y / z))
@@ -68,7 +67,10 @@ def test_deskewed_real_frame_reproduces_the_official_map(kitti_sample):
     figures = {}
     for deskew in (False, True):
         maps = project_frame(scan, calib, (2, 3), motion if deskew else None)
-        official = read_depth_png(kitti_sample / "data_depth_velodyne/train/2011_09_26_drive_0001_sync/proj_depth/velodyne_raw/image_02/0000000005.png")
+        official = read_depth_png(
+            kitti_sample
+            / "data_depth_velodyne/train/2011_09_26_drive_0001_sync/proj_depth/velodyne_raw/image_02/0000000005.png"
+        )
         ours = maps[2]
         same = (ours > 0) & (official > 0) & (np.abs(ours - official) <= 1 / 256 + 1e-6)
         figures[deskew] = (same.sum() / np.count_nonzero(official), same.sum() / np.count_nonzero(ours))
@@ -80,9 +82,11 @@ def test_nearest_point_wins_in_project_scan():
     calib = builtin_calibration()
     T = invert_rigid(calib.T_cam_velo(2))
     K = calib.K_cam2
+
     def point(col, row, z):
         cam = np.array([(col - K[0, 2]) * z / K[0, 0], (row - K[1, 2]) * z / K[1, 1], z, 1.0])
         return (T @ cam)[:3]
+
     pts = np.array([point(600, 200, 20.0), point(600.3, 199.8, 7.0), point(600.4, 200.4, 12.0), point(601, 200, 30.0)])
     depth = project_scan(np.hstack([pts, np.zeros((4, 1))]), calib, (2,))[2]
     assert depth[200, 600] == pytest.approx(7.0, abs=1e-4)
@@ -116,7 +120,9 @@ def test_deskew_recovers_the_unskewed_synthetic_scan(synth_drive):
     t = {w: read_timestamps(drive.timestamps("velodyne_points", w))[frame] for w in ("start", "", "end")}
     motion = sweep_motion(read_oxts(drive.oxts(frame)), t["start"], t["end"], t[""])
     truth = np.load(cfg.out / "truth" / cfg.drive_name / "lidar" / f"{frame:010d}.npz")["deskewed"]
-    fixed = deskew_points(scan, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate)
+    fixed = deskew_points(
+        scan, motion.t_start, motion.t_end, motion.t_ref, np.asarray(motion.velocity), motion.yaw_rate
+    )
     err = np.linalg.norm(fixed[:, :3] - truth, axis=1)
     raw_err = np.linalg.norm(scan[:, :3] - truth, axis=1)
     assert np.median(raw_err) > 0.1  # the skew is tens of centimetres
@@ -151,7 +157,9 @@ def test_run_writes_kitti_layout_and_resumes(long_drive, tmp_path):
 def test_npz_format_and_no_deskew(long_drive, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    cfg = ProjectConfig(drive=long_drive.root, out=out, cams=(2,), projection=ProjectionSpec(deskew=False), format="npz", jobs=1)
+    cfg = ProjectConfig(
+        drive=long_drive.root, out=out, cams=(2,), projection=ProjectionSpec(deskew=False), format="npz", jobs=1
+    )
     summary = run_projection(cfg, progress=False)
     assert summary.done == 40 and not summary.deskew
     depth = read_depth_npz(depth_maps(out, long_drive.name, "velodyne_raw").path(2, 3, "npz"), (1242, 375))
@@ -171,7 +179,19 @@ def test_killed_run_resumes_to_identical_outputs(synth_drive, tmp_path):
     ref_out.mkdir()
     out.mkdir()
     run_projection(ProjectConfig(drive=drive.root, out=ref_out, jobs=1), progress=False)
-    cmd = [sys.executable, "-m", "kittiprep.cli", "project", "--drive", str(drive.root), "--out", str(out), "--jobs", "1", "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "kittiprep.cli",
+        "project",
+        "--drive",
+        str(drive.root),
+        "--out",
+        str(out),
+        "--jobs",
+        "1",
+        "--quiet",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     folder = out / drive.name / "proj_depth" / "velodyne_raw" / "image_02"
     deadline = time.time() + 60
@@ -188,6 +208,7 @@ def test_killed_run_resumes_to_identical_outputs(synth_drive, tmp_path):
 
 # --- bad input ---------------------------------------------------------------------
 
+
 def _break(drive: DrivePaths, frame: int, data: bytes | None) -> None:
     path = drive.scan(frame)
     path.unlink()
@@ -202,7 +223,10 @@ def _break(drive: DrivePaths, frame: int, data: bytes | None) -> None:
         (lambda d: _break(d, 7, b""), "empty or not a multiple of 16"),
         (lambda d: _break(d, 7, np.array([[1, 2, np.nan, 0]], np.float32).tobytes()), "NaN or inf"),
         (lambda d: _break(d, 7, np.array([[1, 2, np.inf, 0]], np.float32).tobytes()), "NaN or inf"),
-        (lambda d: (d.date_dir / "calib_velo_to_cam.txt").unlink(), "calib_velo_to_cam.txt: calibration file is missing"),
+        (
+            lambda d: (d.date_dir / "calib_velo_to_cam.txt").unlink(),
+            "calib_velo_to_cam.txt: calibration file is missing",
+        ),
     ],
 )
 def test_bad_input_stops_with_file_and_reason(long_drive, tmp_path, damage, fragment):
@@ -239,10 +263,14 @@ def test_not_a_drive_folder_and_cli_errors(tmp_path, capsys):
 def test_missing_output_folder_is_created(long_drive, tmp_path):
     out = tmp_path / "missing" / "deeper"
     summary = run_projection(ProjectConfig(drive=long_drive.root, out=out, cams=(2,), jobs=1), progress=False)
-    assert summary.done == len(long_drive.frames()) and depth_map_path(out, long_drive.name, "velodyne_raw", 2, 0).is_file()
+    assert (
+        summary.done == len(long_drive.frames())
+        and depth_map_path(out, long_drive.name, "velodyne_raw", 2, 0).is_file()
+    )
 
 
 # --- --skip-bad, one run per output, temporaries -------------------------------------
+
 
 def test_skip_bad_skips_what_the_pre_check_finds(long_drive, tmp_path, capsys):
     _break(long_drive, 3, b"")  # empty scan
@@ -283,7 +311,9 @@ def test_a_second_run_on_the_same_output_is_refused(short_drive, tmp_path, capsy
     with run_lock(maps.folder / LOCK_NAME, maps.folder):
         assert main(["project", "--drive", str(short_drive.root), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"another run (pid {os.getpid()}, since " in err and f"is writing {maps.folder}" in err
+    assert (
+        err.count("\n") == 1 and f"another run (pid {os.getpid()}, since " in err and f"is writing {maps.folder}" in err
+    )
     assert not list(maps.folder.rglob("*.png"))
     # The lock a killed run left (its process is gone) is taken over, and released at the end.
     (maps.folder / LOCK_NAME).write_text(json.dumps({"pid": _dead_pid(), "since": time.time()}))

@@ -16,8 +16,13 @@ from kittiprep.synth.kitti_calib import DAYS, RECORDING_DATES, write_kitti_calib
 from kittiprep.synth.world import builtin_calibration
 
 # KITTI's raw release (each day's calib_cam_to_cam.txt): rectified size and fx of each day.
-PUBLISHED = {"2011_09_26": ((1242, 375), 721.5377), "2011_09_28": ((1224, 370), 707.0493), "2011_09_29": ((1238, 374), 718.3351),
-             "2011_09_30": ((1226, 370), 707.0912), "2011_10_03": ((1241, 376), 718.856)}
+PUBLISHED = {
+    "2011_09_26": ((1242, 375), 721.5377),
+    "2011_09_28": ((1224, 370), 707.0493),
+    "2011_09_29": ((1238, 374), 718.3351),
+    "2011_09_30": ((1226, 370), 707.0912),
+    "2011_10_03": ((1241, 376), 718.856),
+}
 
 
 @pytest.mark.parametrize("date", RECORDING_DATES)
@@ -79,8 +84,24 @@ def test_cli_adds_a_drive_of_another_day_to_a_root(tmp_path, capsys):
     other = root.drive("2011_09_26", "2011_09_26_drive_0001_sync").scan(0)
     other.parent.mkdir(parents=True)
     other.write_bytes(b"\0" * 16)
-    args = ["synth", "--out", str(tmp_path), "--date", "2011_09_28", "--drive", "0002", "--frames", "1", "--first-frame", "24",
-            "--map-window", "0", "--jobs", "1", "--quiet"]
+    args = [
+        "synth",
+        "--out",
+        str(tmp_path),
+        "--date",
+        "2011_09_28",
+        "--drive",
+        "0002",
+        "--frames",
+        "1",
+        "--first-frame",
+        "24",
+        "--map-window",
+        "0",
+        "--jobs",
+        "1",
+        "--quiet",
+    ]
     assert main(args) == 0
     assert "1224x370 (2011_09_28)" in capsys.readouterr().out
     paths = root.drive("2011_09_28", "2011_09_28_drive_0002_sync")

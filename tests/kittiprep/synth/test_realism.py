@@ -23,7 +23,14 @@ K = np.array([[100.0, 0.0, 32.0], [0.0, 100.0, 16.0], [0.0, 0.0, 1.0]])
 def _straight_path() -> RoadPath:
     traj = make_trajectory(np.random.default_rng(0), -5.0, 15.0)
     n = traj.t.size
-    flat = dict(x=10.0 * (traj.t - traj.t[0]), y=np.zeros(n), yaw=np.zeros(n), speed=np.full(n, 10.0), yaw_rate=np.zeros(n), accel=np.zeros(n))
+    flat = dict(
+        x=10.0 * (traj.t - traj.t[0]),
+        y=np.zeros(n),
+        yaw=np.zeros(n),
+        speed=np.full(n, 10.0),
+        yaw_rate=np.zeros(n),
+        accel=np.zeros(n),
+    )
     return RoadPath(type(traj)(t=traj.t, **flat))
 
 
@@ -134,8 +141,14 @@ def test_moving_vehicles_are_skewed_in_the_scan_and_absent_from_the_annotation(m
             sel = np.nonzero(vehicle == k)[0]
             moving_points += sel.size
             v = world.traffic.vehicles[k]
-            at_fire = np.einsum("nji,nj->ni", world.traffic.poses(k, t[sel])[:, :3, :3], world_pts[sel] - world.traffic.poses(k, t[sel])[:, :3, 3])
-            assert np.all(np.abs(at_fire[:, 0]) < v.length / 2 + 0.1) and np.all(np.abs(at_fire[:, 1]) < v.width / 2 + 0.1)
+            at_fire = np.einsum(
+                "nji,nj->ni",
+                world.traffic.poses(k, t[sel])[:, :3, :3],
+                world_pts[sel] - world.traffic.poses(k, t[sel])[:, :3, 3],
+            )
+            assert np.all(np.abs(at_fire[:, 0]) < v.length / 2 + 0.1) and np.all(
+                np.abs(at_fire[:, 1]) < v.width / 2 + 0.1
+            )
             if v.kind == ONCOMING:  # at the exposure the car is elsewhere: the skew of its own motion
                 T_exp = world.traffic.poses(k, np.array([tl.velo_mid[frame]]))[0]
                 at_exp = (world_pts[sel] - T_exp[:3, 3]) @ T_exp[:3, :3]
@@ -143,7 +156,9 @@ def test_moving_vehicles_are_skewed_in_the_scan_and_absent_from_the_annotation(m
                 np.testing.assert_allclose(shift, v.speed * np.abs(t[sel] - tl.velo_mid[frame]), atol=0.2)
         for cam in (2, 3):
             moving = np.load(truth / "moving" / f"image_0{cam}" / f"{frame:010d}.npz")["vehicle"] >= 0
-            annotated = read_depth_png(depth_map_path(cfg.out / "data_depth_annotated" / "train", cfg.drive_name, "groundtruth", cam, frame))
+            annotated = read_depth_png(
+                depth_map_path(cfg.out / "data_depth_annotated" / "train", cfg.drive_name, "groundtruth", cam, frame)
+            )
             lidar_rows = np.zeros_like(moving)
             lidar_rows[150:] = True  # where the LiDAR sees
             counts[0] += np.count_nonzero(annotated[moving & lidar_rows])

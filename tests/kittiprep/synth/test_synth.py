@@ -182,8 +182,24 @@ def test_without_gray_cameras_the_rest_is_the_same_bytes(tmp_path):
             assert meta_a == meta_b
         else:
             assert (a.out / rel).read_bytes() == (b.out / rel).read_bytes(), rel
-    assert main(["synth", "--out", str(tmp_path / "c"), "--frames", "2", "--seed", "5", "--jobs", "1",
-                 "--no-gray-cameras", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--out",
+                str(tmp_path / "c"),
+                "--frames",
+                "2",
+                "--seed",
+                "5",
+                "--jobs",
+                "1",
+                "--no-gray-cameras",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert not list((tmp_path / "c").rglob("image_00"))
 
 

@@ -10,7 +10,11 @@ def test_bins_shares_contributions_and_ratios_by_hand():
     truth = np.array([4.0, 8.0, 8.0, 30.0])
     pred = np.array([5.0, 8.0, 4.0, 15.0])  # relative errors 0.25, 0, 0.5, 0.5
     rows = error_by_depth(pred, truth)
-    assert [(r["lo"], r["hi"]) for r in rows] == [(0.0, 5.0), (5.0, 10.0), (20.0, 40.0)]  # the empty 10-20 bin is left out
+    assert [(r["lo"], r["hi"]) for r in rows] == [
+        (0.0, 5.0),
+        (5.0, 10.0),
+        (20.0, 40.0),
+    ]  # the empty 10-20 bin is left out
     assert [r["share"] for r in rows] == [0.25, 0.5, 0.25]
     assert [r["abs_rel"] for r in rows] == pytest.approx([0.25, 0.25, 0.5])
     assert [r["contrib"] for r in rows] == pytest.approx([0.0625, 0.125, 0.125])
@@ -25,7 +29,9 @@ def test_a_selection_keeps_fractions_of_all_pixels():
     rows = error_by_depth(pred, truth, select)
     assert [(r["lo"], r["share"], r["contrib"]) for r in rows] == [(5.0, 0.25, 0.0), (20.0, 0.25, 0.125)]
     inside, outside = error_by_depth(pred, truth, select), error_by_depth(pred, truth, ~select)
-    assert sum(r["contrib"] for r in inside + outside) == pytest.approx(sum(r["contrib"] for r in error_by_depth(pred, truth)))
+    assert sum(r["contrib"] for r in inside + outside) == pytest.approx(
+        sum(r["contrib"] for r in error_by_depth(pred, truth))
+    )
 
 
 def test_bad_input_is_refused():

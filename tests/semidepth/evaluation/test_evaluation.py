@@ -51,13 +51,18 @@ def test_beyond_lidar_region():
 
 
 def test_real_frame_annotated_against_itself_and_a_shifted_map(kitti_sample):
-    gt = read_depth_png(kitti_sample / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png")
+    gt = read_depth_png(
+        kitti_sample
+        / "data_depth_annotated/train/2011_09_26_drive_0001_sync/proj_depth/groundtruth/image_02/0000000005.png"
+    )
     perfect = evaluate_image(np.where(gt > 0, gt, 50.0), gt, EvalSettings())
     assert perfect.abs_rel == 0 and perfect.rmse == 0 and perfect.a1 == 1
     scaled = evaluate_image(np.where(gt > 0, gt * 1.1, 50.0), gt, EvalSettings())
     valid = (gt > 1e-3) & (gt < 80) & crop_mask(375, 1242, "garg")
     expected_rmse = np.sqrt(np.mean((np.clip(gt[valid] * 1.1, 1e-3, 80) - gt[valid]) ** 2))
-    assert scaled.abs_rel == pytest.approx(np.mean(np.abs(np.clip(gt[valid] * 1.1, 1e-3, 80) - gt[valid]) / gt[valid]), rel=1e-6)
+    assert scaled.abs_rel == pytest.approx(
+        np.mean(np.abs(np.clip(gt[valid] * 1.1, 1e-3, 80) - gt[valid]) / gt[valid]), rel=1e-6
+    )
     assert scaled.rmse == pytest.approx(expected_rmse, rel=1e-6)
     assert scaled.a1 == 1.0
 
@@ -68,7 +73,23 @@ def test_predict_any_size_and_cli(tiny_model, tmp_path):
     image = tmp_path / "img.png"
     write_rgb(image, (np.random.default_rng(0).random((100, 333, 3)) * 255).astype(np.uint8))
     out = tmp_path / "pred"
-    assert main(["predict", str(image), "--checkpoint", str(tiny_model), "--out", str(out), "--height", "64", "--width", "128"]) == 0
+    assert (
+        main(
+            [
+                "predict",
+                str(image),
+                "--checkpoint",
+                str(tiny_model),
+                "--out",
+                str(out),
+                "--height",
+                "64",
+                "--width",
+                "128",
+            ]
+        )
+        == 0
+    )
     depth = read_depth_png(out / "img_depth.png")
     assert depth.shape == (100, 333) and depth.min() >= 1.0  # rho < 1: depth > 1 m
     assert (out / "img_color.png").is_file()
@@ -83,8 +104,33 @@ def test_evaluate_cli_on_the_synthetic_drive(synth_drive, tiny_model, tmp_path, 
     split = tmp_path / "split.txt"
     split.write_text("".join(f"{cfg.date}/{cfg.drive_name} {f} l\n" for f in (4, 5, 6)))
     out = tmp_path / "metrics.json"
-    assert main(["evaluate", "--checkpoint", str(tiny_model), "--raw", str(cfg.out / "raw"), "--annotated", str(cfg.out / "data_depth_annotated"),
-                 "--split", str(split), "--truth", str(cfg.out / "truth"), "--height", "64", "--width", "128", "--device", "cpu", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(tiny_model),
+                "--raw",
+                str(cfg.out / "raw"),
+                "--annotated",
+                str(cfg.out / "data_depth_annotated"),
+                "--split",
+                str(split),
+                "--truth",
+                str(cfg.out / "truth"),
+                "--height",
+                "64",
+                "--width",
+                "128",
+                "--device",
+                "cpu",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert printed.splitlines()[0] == "scored 2 images, skipped 1 (listed at the end; --strict refuses any skip)"
     # Two of the paper's 652 frames: its Table 1 row is not comparable, and not printed.

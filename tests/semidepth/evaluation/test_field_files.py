@@ -40,6 +40,7 @@ class _Exploit:
 
     def __reduce__(self):
         import os
+
         return (os.system, (f"touch {self.target}",))
 
 
@@ -127,10 +128,14 @@ def _split_file(path: Path, lines: list[str]) -> Path:
 
 
 def test_prediction_rows_match_images_not_line_numbers(tmp_path):
-    predicted = read_split(_split_file(tmp_path / "made.txt", [f"{A} 0000000005 l", f"{A} 0000000005 r", f"{B} 0000000012 l"]))
+    predicted = read_split(
+        _split_file(tmp_path / "made.txt", [f"{A} 0000000005 l", f"{A} 0000000005 r", f"{B} 0000000012 l"])
+    )
     assert prediction_rows(predicted, [f"{B} 12 l", f"{A} 5 l"]) == [2, 0]  # zero padding aside
     assert prediction_rows(predicted, [f"{A} 5 r"]) == [1]  # the side is part of the image
-    with pytest.raises(KittiFormatError, match=rf"made\.txt: names 1 of the 2 images scored on none of its 3 lines, the first {A} 6 l"):
+    with pytest.raises(
+        KittiFormatError, match=rf"made\.txt: names 1 of the 2 images scored on none of its 3 lines, the first {A} 6 l"
+    ):
         prediction_rows(predicted, [f"{A} 5 l", f"{A} 6 l"])
     twice = read_split(_split_file(tmp_path / "twice.txt", [f"{A} 5 l", f"{B} 12 l", f"{A} 0000000005 l"]))
     with pytest.raises(KittiFormatError, match=rf"twice\.txt: lines 1 and 3 both name {A} 5 l"):
@@ -140,7 +145,11 @@ def test_prediction_rows_match_images_not_line_numbers(tmp_path):
 def test_eigen_rows_of_the_benchmark_lines_are_the_authors_index():
     """The rows of monodepth2's 697 eigen lines that hold the 652 eigen_benchmark images are the
     index the SemiDepth authors published for the same purpose (eigen692_652_shared_index.txt)."""
-    files = [SPLITS / "eigen/test_files.txt", SPLITS / "eigen_benchmark/test_files.txt", SPLITS / "semidepth/eigen692_652_shared_index.txt"]
+    files = [
+        SPLITS / "eigen/test_files.txt",
+        SPLITS / "eigen_benchmark/test_files.txt",
+        SPLITS / "semidepth/eigen692_652_shared_index.txt",
+    ]
     if not all(f.is_file() for f in files):
         pytest.skip(f"split files not found under {SPLITS} (they live outside the repository, in ../shared/splits)")
     eigen, benchmark = read_split(files[0]), read_split(files[1])
@@ -166,8 +175,28 @@ def test_predictions_made_for_another_split_score_as_if_made_for_this_one(tmp_pa
 
     def score(*args):
         out = tmp_path / "m.json"
-        assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"), "--prediction-kind", "depth",
-                     "--scaling", "none", "--protocol", "eigen_benchmark", "--out", str(out), *args]) == 0
+        assert (
+            main(
+                [
+                    "evaluate",
+                    "--quiet",
+                    "--split",
+                    str(scored),
+                    "--gt-depths",
+                    str(tmp_path / "gt.npz"),
+                    "--prediction-kind",
+                    "depth",
+                    "--scaling",
+                    "none",
+                    "--protocol",
+                    "eigen_benchmark",
+                    "--out",
+                    str(out),
+                    *args,
+                ]
+            )
+            == 0
+        )
         return json.loads(out.read_text())
 
     via = score("--predictions", str(tmp_path / "made.npy"), "--predictions-split", str(made))
@@ -176,18 +205,76 @@ def test_predictions_made_for_another_split_score_as_if_made_for_this_one(tmp_pa
     assert via["mean"] == direct["mean"] and via["inference"]["predictions_split"] == str(made)
     capsys.readouterr()
     # Read as made for the lines scored, the file is refused: it holds three rows for two lines.
-    assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"), "--scaling", "none",
-                 "--predictions", str(tmp_path / "made.npy"), "--protocol", "eigen_benchmark"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quiet",
+                "--split",
+                str(scored),
+                "--gt-depths",
+                str(tmp_path / "gt.npz"),
+                "--scaling",
+                "none",
+                "--predictions",
+                str(tmp_path / "made.npy"),
+                "--protocol",
+                "eigen_benchmark",
+            ]
+        )
+        == 2
+    )
     assert "holds 3 predictions, the split file has 2 lines" in capsys.readouterr().err
-    assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"), "--scaling", "none",
-                 "--predictions", str(tmp_path / "direct.npy"), "--predictions-split", str(made), "--protocol", "eigen_benchmark"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quiet",
+                "--split",
+                str(scored),
+                "--gt-depths",
+                str(tmp_path / "gt.npz"),
+                "--scaling",
+                "none",
+                "--predictions",
+                str(tmp_path / "direct.npy"),
+                "--predictions-split",
+                str(made),
+                "--protocol",
+                "eigen_benchmark",
+            ]
+        )
+        == 2
+    )
     assert f"holds 2 predictions, --predictions-split {made} has 3 lines" in capsys.readouterr().err
     # One map for every line: no row to find, whatever the predictions' split names.
     np.save(tmp_path / "one.npy", depth[:1])
-    one = score("--predictions", str(tmp_path / "one.npy"), "--predictions-split", str(_split_file(tmp_path / "few.txt", [f"{B} 1 l"])))
+    one = score(
+        "--predictions",
+        str(tmp_path / "one.npy"),
+        "--predictions-split",
+        str(_split_file(tmp_path / "few.txt", [f"{B} 1 l"])),
+    )
     assert [r["sparse"]["abs_rel"] for r in one["per_image"]] == pytest.approx([1.5, 0.25])  # 25 m for 10 and for 20
-    assert main(["evaluate", "--quiet", "--split", str(scored), "--gt-depths", str(tmp_path / "gt.npz"),
-                 "--checkpoint", "x.pt", "--predictions-split", str(made), "--protocol", "eigen_benchmark"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quiet",
+                "--split",
+                str(scored),
+                "--gt-depths",
+                str(tmp_path / "gt.npz"),
+                "--checkpoint",
+                "x.pt",
+                "--predictions-split",
+                str(made),
+                "--protocol",
+                "eigen_benchmark",
+            ]
+        )
+        == 2
+    )
     assert "give it with --predictions and --split" in capsys.readouterr().err
 
 
@@ -216,7 +303,9 @@ def test_exported_file_records_what_it_holds_and_monodepth2s_does_not(tmp_path):
     np.lib.format.read_array_header_1_0(member)
     names = {arg for op, arg, _ in pickletools.genops(member) if op.name in ("GLOBAL", "STACK_GLOBAL")}
     assert names == {"numpy.core.multiarray _reconstruct", "numpy ndarray", "numpy dtype"}
-    assert np.load(path, fix_imports=True, encoding="latin1", allow_pickle=True)["data"][0][2, 3] == 7.0  # as monodepth2 loads it
+    assert (
+        np.load(path, fix_imports=True, encoding="latin1", allow_pickle=True)["data"][0][2, 3] == 7.0
+    )  # as monodepth2 loads it
     # monodepth2's own file: no record, and no protocol it could be checked against.
     np.savez_compressed(tmp_path / "m2.npz", data=_maps((4, 6), (4, 6)))
     assert read_gt_record(tmp_path / "m2.npz") is None and file_protocol(None, "eigen", tmp_path / "m2.npz") is None
@@ -225,9 +314,17 @@ def test_exported_file_records_what_it_holds_and_monodepth2s_does_not(tmp_path):
     with pytest.raises(KittiFormatError, match=r"plain\.npy: not an \.npz file"):
         read_gt_record(tmp_path / "plain.npy")
     np.savez(tmp_path / "part.npz", data=np.zeros((1, 2, 2)), protocol=np.array("eigen"))
-    with pytest.raises(KittiFormatError, match=r"part\.npz: records \['protocol'\] of \['protocol', 'truth', 'lines'\]"):
+    with pytest.raises(
+        KittiFormatError, match=r"part\.npz: records \['protocol'\] of \['protocol', 'truth', 'lines'\]"
+    ):
         read_gt_record(tmp_path / "part.npz")
-    np.savez(tmp_path / "nums.npz", data=np.zeros((1, 2, 2)), protocol=np.array(3), truth=np.array("x"), lines=np.array(["a"]))
+    np.savez(
+        tmp_path / "nums.npz",
+        data=np.zeros((1, 2, 2)),
+        protocol=np.array(3),
+        truth=np.array("x"),
+        lines=np.array(["a"]),
+    )
     with pytest.raises(KittiFormatError, match="must be strings"):
         read_gt_record(tmp_path / "nums.npz")
     with pytest.raises(KittiFormatError, match="was exported for protocol 'kitti15'"):
@@ -278,15 +375,59 @@ def test_median_scaling_reports_monodepth2s_scaling_ratios(tmp_path, capsys):
     truth = np.empty(2, dtype=object)
     truth[0], truth[1] = np.full((6, 10), 10.0, dtype=np.float32), np.full((5, 8), 20.0, dtype=np.float32)
     np.savez(tmp_path / "gt.npz", data=truth)
-    np.save(tmp_path / "p.npy", np.stack([np.full((4, 8), 5.0, np.float32), np.full((4, 8), 5.0, np.float32)]))  # off by 2 and by 4
+    np.save(
+        tmp_path / "p.npy", np.stack([np.full((4, 8), 5.0, np.float32), np.full((4, 8), 5.0, np.float32)])
+    )  # off by 2 and by 4
     out = tmp_path / "m.json"
-    assert main(["evaluate", "--quiet", "--split", str(split), "--gt-depths", str(tmp_path / "gt.npz"), "--predictions", str(tmp_path / "p.npy"),
-                 "--prediction-kind", "depth", "--scaling", "median", "--protocol", "eigen_benchmark", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quiet",
+                "--split",
+                str(split),
+                "--gt-depths",
+                str(tmp_path / "gt.npz"),
+                "--predictions",
+                str(tmp_path / "p.npy"),
+                "--prediction-kind",
+                "depth",
+                "--scaling",
+                "median",
+                "--protocol",
+                "eigen_benchmark",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "scaling ratios (2 images): median 3.000, std / median 0.333" in capsys.readouterr().out
     ratios = json.loads(out.read_text())["scale_ratios"]
     assert ratios["median"] == pytest.approx(3.0) and ratios["std_over_median"] == pytest.approx(1 / 3)
-    assert main(["evaluate", "--quiet", "--split", str(split), "--gt-depths", str(tmp_path / "gt.npz"), "--predictions", str(tmp_path / "p.npy"),
-                 "--prediction-kind", "depth", "--scaling", "none", "--protocol", "eigen_benchmark", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quiet",
+                "--split",
+                str(split),
+                "--gt-depths",
+                str(tmp_path / "gt.npz"),
+                "--predictions",
+                str(tmp_path / "p.npy"),
+                "--prediction-kind",
+                "depth",
+                "--scaling",
+                "none",
+                "--protocol",
+                "eigen_benchmark",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "scaling ratios" not in capsys.readouterr().out and json.loads(out.read_text())["scale_ratios"] is None
 
 
@@ -298,10 +439,12 @@ def test_kb_crop_cuts_a_full_frame_map_keeps_the_window_and_refuses_other_shapes
     top, left = kb_window(*shape)
     full = np.tile(np.arange(1, shape[1] + 1, dtype=np.float32), (shape[0], 1))  # depth = column + 1
     out = _prediction_map(full, "depth", shape, True, "p.npy")
-    np.testing.assert_allclose(out[top:, left:left + KB_WIDTH], full[top:, left:left + KB_WIDTH], rtol=1e-6)
+    np.testing.assert_allclose(out[top:, left : left + KB_WIDTH], full[top:, left : left + KB_WIDTH], rtol=1e-6)
     assert np.isinf(out[:top]).all() and np.isinf(out[:, :left]).all()
     window = np.full((KB_HEIGHT // 2, KB_WIDTH // 2), 7.0, np.float32)  # the window at half size
-    np.testing.assert_allclose(_prediction_map(window, "depth", shape, True, "p.npy")[top:, left:left + KB_WIDTH], 7.0)
+    np.testing.assert_allclose(
+        _prediction_map(window, "depth", shape, True, "p.npy")[top:, left : left + KB_WIDTH], 7.0
+    )
     with pytest.raises(KittiFormatError, match=r"p\.npy: .*\(375, 1242\).*got \(192, 640\)"):
         _prediction_map(np.ones((192, 640), np.float32), "depth", shape, True, "p.npy")
 
@@ -318,6 +461,8 @@ def test_selection_rows_follow_every_groundtruth_file_frames_without_an_image_co
         if frame != 5:  # the first frame has no image
             (tmp_path / IMAGE / val_name(drive, IMAGE, frame, 2)).touch()
     items, missing = items_from_selection(tmp_path)
-    assert [(item.name, item.index) for item in items] == [("2011_09_26/2011_09_26_drive_0002_sync 6 l", 1),
-                                                          ("2011_09_26/2011_09_26_drive_0002_sync 7 l", 2)]
+    assert [(item.name, item.index) for item in items] == [
+        ("2011_09_26/2011_09_26_drive_0002_sync 6 l", 1),
+        ("2011_09_26/2011_09_26_drive_0002_sync 7 l", 2),
+    ]
     assert list(missing) == [val_name(drive, GROUNDTRUTH_DEPTH, 5, 2)]

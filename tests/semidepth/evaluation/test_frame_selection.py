@@ -19,8 +19,10 @@ REAL_DRIVE = "2011_09_26/2011_09_26_drive_0001_sync"
 
 
 def test_split_lines_name_their_cameras():
-    split = parse_split_text("2011_09_26/2011_09_26_drive_0001_sync 25 r\n2011_09_26/2011_09_26_drive_0001_sync 25 l\n"
-                             "2011_09_26/2011_09_26_drive_0001_sync 5\n2011_09_26/2011_09_26_drive_0001_sync 25 r\n")
+    split = parse_split_text(
+        "2011_09_26/2011_09_26_drive_0001_sync 25 r\n2011_09_26/2011_09_26_drive_0001_sync 25 l\n"
+        "2011_09_26/2011_09_26_drive_0001_sync 5\n2011_09_26/2011_09_26_drive_0001_sync 25 r\n"
+    )
     assert [(f.frame, f.cams) for f in split.frames] == [(25, (3, 2)), (5, (2,))]
     assert split.duplicates == 2
 
@@ -31,7 +33,9 @@ def test_frames_found_and_missing_with_reasons(synth_drive, tmp_path):
     shutil.copytree(cfg.out / "raw", raw)
     drive = raw / cfg.date / cfg.drive_name
     (drive / "image_03" / "data" / "0000000002.png").unlink()
-    refs = [FrameRef(cfg.date, cfg.drive_name, f) for f in (1, 2)] + [FrameRef(cfg.date, "2011_09_26_drive_0099_sync", 0)]
+    refs = [FrameRef(cfg.date, cfg.drive_name, f) for f in (1, 2)] + [
+        FrameRef(cfg.date, "2011_09_26_drive_0099_sync", 0)
+    ]
     found, missing = find_frames(raw, refs)
     assert [f.ref.frame for f in found] == [1] and found[0].image(3) == drive / "image_03" / "data" / "0000000001.png"
     assert [(r.frame, why) for r, why in missing] == [(2, "no image_03"), (0, "drive not in the raw root")]
@@ -54,7 +58,10 @@ def test_right_image_lines_are_scored_on_camera_3(synth_drive, tiny_model, tmp_p
     assert [(i.name, i.cam) for i in items] == [(f"{name} 5 l", 2), (f"{name} 5 r", 3), (f"{name} 6 r", 3)]
     right = items[1]
     assert right.image.parts[-3:] == ("image_03", "data", "0000000005.png")
-    assert right.gt.parts[-2:] == ("image_03", "0000000005.png") and right.dense.parts[-2:] == ("image_03", "0000000005.png")
+    assert right.gt.parts[-2:] == ("image_03", "0000000005.png") and right.dense.parts[-2:] == (
+        "image_03",
+        "0000000005.png",
+    )
     assert missing == {f"{name} 6 l": "no image_02", f"{name} 4 r": "no annotated map"}
     out = tmp_path / "metrics.json"
     report = evaluate_checkpoint(tiny_model, items, missing, out=out, progress=False, device="cpu")
@@ -68,11 +75,30 @@ def test_a_split_with_nothing_to_score_is_one_line(synth_drive, tiny_model, tmp_
     cfg, _ = synth_drive
     split = tmp_path / "split.txt"
     split.write_text(f"{cfg.date}/{cfg.drive_name} 3 l\n{cfg.date}/2011_09_26_drive_0099_sync 1 l\n")
-    assert main(["evaluate", "--checkpoint", str(tiny_model), "--raw", str(cfg.out / "raw"), "--annotated",
-                 str(cfg.out / "data_depth_annotated"), "--split", str(split), "--device", "cpu", "--quiet"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(tiny_model),
+                "--raw",
+                str(cfg.out / "raw"),
+                "--annotated",
+                str(cfg.out / "data_depth_annotated"),
+                "--split",
+                str(split),
+                "--device",
+                "cpu",
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
-    assert err == (f"semidepth evaluate: error: {split}: none of its 2 images has an image and ground truth to score "
-                   f"(e.g. {cfg.date}/{cfg.drive_name} 3 l: no annotated map)\n")
+    assert err == (
+        f"semidepth evaluate: error: {split}: none of its 2 images has an image and ground truth to score "
+        f"(e.g. {cfg.date}/{cfg.drive_name} 3 l: no annotated map)\n"
+    )
 
 
 def test_real_right_image_is_scored_against_its_own_truth(tiny_model, tmp_path):

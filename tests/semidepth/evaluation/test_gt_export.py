@@ -18,7 +18,9 @@ from semidepth.evaluation.field_files import read_gt_depths, read_gt_record
 
 REAL = Path(__file__).resolve().parents[3].parent / "shared" / "kitti_real"
 D1, D9 = "2011_09_26/2011_09_26_drive_0001_sync", "2011_09_26/2011_09_26_drive_0009_sync"
-pytestmark = pytest.mark.skipif(not (REAL / "raw" / D1).is_dir(), reason=f"real KITTI frames not found at {REAL} (../shared)")
+pytestmark = pytest.mark.skipif(
+    not (REAL / "raw" / D1).is_dir(), reason=f"real KITTI frames not found at {REAL} (../shared)"
+)
 RAW, ANNOT = str(REAL / "raw"), str(REAL / "data_depth_annotated")
 MAPS = REAL / "data_depth_annotated" / "train" / "2011_09_26_drive_0001_sync" / "proj_depth" / "groundtruth"
 
@@ -34,8 +36,24 @@ def _export(*args: str) -> int:
 
 def _evaluate(split: Path, *args: str) -> dict:
     out = split.parent / "metrics.json"
-    assert main(["evaluate", "--quiet", "--split", str(split), "--predictions", str(split.parent / "disp.npy"), "--scaling", "median",
-                 "--out", str(out), *args]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quiet",
+                "--split",
+                str(split),
+                "--predictions",
+                str(split.parent / "disp.npy"),
+                "--scaling",
+                "median",
+                "--out",
+                str(out),
+                *args,
+            ]
+        )
+        == 0
+    )
     return json.loads(out.read_text())
 
 
@@ -65,21 +83,61 @@ def test_eigen_export_is_monodepth2s_raw_truth_and_scores_as_the_raw_scan(tmp_pa
     assert [r["sparse"] for r in from_file["per_image"]] == [r["sparse"] for r in from_scan["per_image"]]
     # The file is the raw scan's truth: a protocol of the annotated maps is refused, in one line.
     capsys.readouterr()
-    assert main(["evaluate", "--quiet", "--split", str(split), "--predictions", str(tmp_path / "disp.npy"), "--scaling", "median",
-                 "--gt-depths", str(out), "--protocol", "semidepth"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quiet",
+                "--split",
+                str(split),
+                "--predictions",
+                str(tmp_path / "disp.npy"),
+                "--scaling",
+                "median",
+                "--gt-depths",
+                str(out),
+                "--protocol",
+                "semidepth",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip()
-    assert "holds eigen's truth (raw LiDAR (Velodyne x, monodepth2 export pixels)); --protocol semidepth scores annotated maps" in err
+    assert (
+        "holds eigen's truth (raw LiDAR (Velodyne x, monodepth2 export pixels)); --protocol semidepth scores annotated maps"
+        in err
+    )
     # Another split's lines are refused: the maps are not theirs.
     other = _split(tmp_path / "other.txt", [f"{D1} 5 l", f"{D1} 25 l", f"{D9} 3 l"])
-    assert main(["evaluate", "--quiet", "--split", str(other), "--predictions", str(tmp_path / "disp.npy"), "--scaling", "median",
-                 "--gt-depths", str(out)]) == 2
-    assert f"its entry 1 (of 3, from 0) is the truth of {D1} 25 r; line 2 of {other} names {D1} 25 l" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "evaluate",
+                "--quiet",
+                "--split",
+                str(other),
+                "--predictions",
+                str(tmp_path / "disp.npy"),
+                "--scaling",
+                "median",
+                "--gt-depths",
+                str(out),
+            ]
+        )
+        == 2
+    )
+    assert (
+        f"its entry 1 (of 3, from 0) is the truth of {D1} 25 r; line 2 of {other} names {D1} 25 l"
+        in capsys.readouterr().err
+    )
 
 
 def test_annotated_export_serves_both_annotated_protocols(tmp_path):
     split = _split(tmp_path / "split.txt", [f"{D1} 45 l", f"{D1} 5 r"])
     out = tmp_path / "gt.npz"
-    assert _export("--protocol", "eigen_benchmark", "--annotated", ANNOT, "--split", str(split), "--out", str(out)) == 0  # no raw root
+    assert (
+        _export("--protocol", "eigen_benchmark", "--annotated", ANNOT, "--split", str(split), "--out", str(out)) == 0
+    )  # no raw root
     maps = read_gt_depths(out, expected=2)
     np.testing.assert_array_equal(maps[0], read_depth_png(MAPS / "image_02" / "0000000045.png"))
     np.testing.assert_array_equal(maps[1], read_depth_png(MAPS / "image_03" / "0000000005.png"))
@@ -88,11 +146,16 @@ def test_annotated_export_serves_both_annotated_protocols(tmp_path):
     assert named["protocol"]["name"] == "eigen_benchmark" and named["settings"]["crop"] == "none"
     # The same maps under the paper's protocol (its own crop and range), as from the maps themselves.
     paper = _evaluate(split, "--gt-depths", str(out), "--protocol", "semidepth")
-    maps_direct = _evaluate(split, "--annotated", ANNOT, "--protocol", "semidepth")  # predictions need no image: no raw root
+    maps_direct = _evaluate(
+        split, "--annotated", ANNOT, "--protocol", "semidepth"
+    )  # predictions need no image: no raw root
     with_raw = _evaluate(split, "--raw", RAW, "--annotated", ANNOT, "--protocol", "semidepth")
     assert paper["protocol"]["name"] == "semidepth"
-    assert [r["sparse"] for r in paper["per_image"]] == [r["sparse"] for r in maps_direct["per_image"]] == [
-        r["sparse"] for r in with_raw["per_image"]]
+    assert (
+        [r["sparse"] for r in paper["per_image"]]
+        == [r["sparse"] for r in maps_direct["per_image"]]
+        == [r["sparse"] for r in with_raw["per_image"]]
+    )
     # A choice made one by one on such a file starts from the protocol it was exported for.
     cropped = _evaluate(split, "--gt-depths", str(out), "--crop", "garg")
     assert cropped["protocol"]["name"] == "custom" and cropped["settings"]["truth_range"] == "positive"
@@ -101,7 +164,10 @@ def test_annotated_export_serves_both_annotated_protocols(tmp_path):
 def test_a_line_without_truth_writes_nothing(tmp_path, capsys):
     split = _split(tmp_path / "split.txt", [f"{D1} 5 l", f"{D9} 3 l", f"{D9} 4 l"])
     out = tmp_path / "gt.npz"
-    assert _export("--protocol", "semidepth", "--raw", RAW, "--annotated", ANNOT, "--split", str(split), "--out", str(out)) == 2
+    assert (
+        _export("--protocol", "semidepth", "--raw", RAW, "--annotated", ANNOT, "--split", str(split), "--out", str(out))
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("semidepth export-gt: error: ")
     assert f"2 of its 3 lines have no annotated maps to export (the first: {D9} 3 l, " in err[0]

@@ -18,16 +18,60 @@ from semidepth.models import DepthNet, DepthNetConfig
 def run_64x128(raw_cache, tmp_path_factory):
     """A one-step resnet18 run on the 64 x 128 raw cache (not the trainer's default 256 x 512)."""
     run_dir = tmp_path_factory.mktemp("run") / "run"
-    assert main(["train", "--out", str(run_dir), "--cache", str(raw_cache), "--max-steps", "1", "--batch-size", "2",
-                 "--height", "64", "--width", "128", "--encoder", "resnet18", "--device", "cpu", "--workers", "0",
-                 "--threads", "1", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--out",
+                str(run_dir),
+                "--cache",
+                str(raw_cache),
+                "--max-steps",
+                "1",
+                "--batch-size",
+                "2",
+                "--height",
+                "64",
+                "--width",
+                "128",
+                "--encoder",
+                "resnet18",
+                "--device",
+                "cpu",
+                "--workers",
+                "0",
+                "--threads",
+                "1",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     return run_dir
 
 
 def _evaluate(model, cache, synth, out) -> dict:
-    assert main(["evaluate", "--checkpoint", str(model), "--cache", str(cache), "--raw", str(synth.out / "raw"),
-                 "--annotated", str(synth.out / "data_depth_annotated"), "--device", "cpu", "--out", str(out),
-                 "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(model),
+                "--cache",
+                str(cache),
+                "--raw",
+                str(synth.out / "raw"),
+                "--annotated",
+                str(synth.out / "data_depth_annotated"),
+                "--device",
+                "cpu",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     return json.loads(out.read_text())
 
 
@@ -47,13 +91,33 @@ def test_depth_net_and_checkpoint_give_the_same_metrics_and_predictions(run_64x1
     depth = {}
     for name in ("depth_net.pt", "checkpoint.pt"):
         out = tmp_path / name
-        assert main(["predict", str(image), "--checkpoint", str(run_64x128 / name), "--out", str(out), "--device", "cpu"]) == 0
+        assert (
+            main(["predict", str(image), "--checkpoint", str(run_64x128 / name), "--out", str(out), "--device", "cpu"])
+            == 0
+        )
         depth[name] = read_depth_png(out / "0000000005_depth.png")
     assert np.array_equal(depth["depth_net.pt"], depth["checkpoint.pt"])
     # Not vacuous: the network run at the trainer's default size predicts something else.
     other = tmp_path / "at_256x512"
-    assert main(["predict", str(image), "--checkpoint", str(run_64x128 / "depth_net.pt"), "--out", str(other),
-                 "--height", "256", "--width", "512", "--device", "cpu"]) == 0
+    assert (
+        main(
+            [
+                "predict",
+                str(image),
+                "--checkpoint",
+                str(run_64x128 / "depth_net.pt"),
+                "--out",
+                str(other),
+                "--height",
+                "256",
+                "--width",
+                "512",
+                "--device",
+                "cpu",
+            ]
+        )
+        == 0
+    )
     assert not np.array_equal(read_depth_png(other / "0000000005_depth.png"), depth["depth_net.pt"])
 
 
@@ -62,8 +126,10 @@ def test_a_version_1_model_file_is_one_line_and_says_what_to_do(synth_drive, tmp
     torch.manual_seed(0)
     net = DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=2))
     old = tmp_path / "old.pt"
-    torch.save({"format": "semidepth.DepthNet", "version": 1, "config": net.config.to_dict(),
-                "state_dict": net.state_dict()}, old)
+    torch.save(
+        {"format": "semidepth.DepthNet", "version": 1, "config": net.config.to_dict(), "state_dict": net.state_dict()},
+        old,
+    )
     image = next((synth.out / "raw").rglob("image_02/data/0000000005.png"))
     out = tmp_path / "pred"
     assert main(["predict", str(image), "--checkpoint", str(old), "--out", str(out), "--device", "cpu"]) == 2
@@ -73,6 +139,23 @@ def test_a_version_1_model_file_is_one_line_and_says_what_to_do(synth_drive, tmp
     assert "give --height and --width of its training" in err
     assert not list(out.glob("*.png")) if out.exists() else True
     # What the line says works.
-    assert main(["predict", str(image), "--checkpoint", str(old), "--out", str(out), "--height", "64", "--width", "128",
-                 "--device", "cpu"]) == 0
+    assert (
+        main(
+            [
+                "predict",
+                str(image),
+                "--checkpoint",
+                str(old),
+                "--out",
+                str(out),
+                "--height",
+                "64",
+                "--width",
+                "128",
+                "--device",
+                "cpu",
+            ]
+        )
+        == 0
+    )
     assert read_depth_png(out / "0000000005_depth.png").shape == (375, 1242)

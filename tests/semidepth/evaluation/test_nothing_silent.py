@@ -20,8 +20,20 @@ def _files(tmp_path: Path, predictions: np.ndarray) -> list[str]:
     truth = np.stack([np.full((6, 10), 10.0, np.float32), np.full((6, 10), 20.0, np.float32)])
     np.savez(tmp_path / "gt.npz", data=truth)
     np.save(tmp_path / "p.npy", predictions.astype(np.float32))
-    return ["evaluate", "--quiet", "--split", str(split), "--gt-depths", str(tmp_path / "gt.npz"), "--predictions",
-            str(tmp_path / "p.npy"), "--scaling", "none", "--protocol", "eigen_benchmark"]
+    return [
+        "evaluate",
+        "--quiet",
+        "--split",
+        str(split),
+        "--gt-depths",
+        str(tmp_path / "gt.npz"),
+        "--predictions",
+        str(tmp_path / "p.npy"),
+        "--scaling",
+        "none",
+        "--protocol",
+        "eigen_benchmark",
+    ]
 
 
 def test_depths_read_as_disparities_are_warned_of(tmp_path, capsys):
@@ -49,8 +61,22 @@ def test_skipped_lines_are_counted_first_and_refused_with_strict(tmp_path, capsy
     split.write_text(f"{DRIVE} 5 l\n{DRIVE} 7 l\n")  # frame 7: a typo, no map
     np.save(tmp_path / "p.npy", np.full((2, 3, 5), 10.0, np.float32))
     out = tmp_path / "m.json"
-    args = ["evaluate", "--quiet", "--split", str(split), "--annotated", str(annotated), "--predictions", str(tmp_path / "p.npy"),
-            "--prediction-kind", "depth", "--scaling", "none", "--out", str(out)]
+    args = [
+        "evaluate",
+        "--quiet",
+        "--split",
+        str(split),
+        "--annotated",
+        str(annotated),
+        "--predictions",
+        str(tmp_path / "p.npy"),
+        "--prediction-kind",
+        "depth",
+        "--scaling",
+        "none",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     printed = capsys.readouterr().out.splitlines()
     assert printed[0] == "scored 1 images, skipped 1 (listed at the end; --strict refuses any skip)"
@@ -59,8 +85,10 @@ def test_skipped_lines_are_counted_first_and_refused_with_strict(tmp_path, capsy
     out.unlink()
     assert main([*args, "--strict"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"semidepth evaluate: error: {split}: 1 of its 2 images are not scored (the first: {DRIVE} 7 l, no annotated map); "
-                   "--strict refuses any skip"]
+    assert err == [
+        f"semidepth evaluate: error: {split}: 1 of its 2 images are not scored (the first: {DRIVE} 7 l, no annotated map); "
+        "--strict refuses any skip"
+    ]
     assert not out.exists()
     # A missing annotated root: one line naming it, not "no annotated map" per line.
     assert main([*args[:5], str(tmp_path / "nowhere"), *args[6:]]) == 2

@@ -10,7 +10,12 @@ import pytest
 import torch
 
 from kittiprep.io.images import read_depth_png, write_rgb
-from semidepth.evaluation.inference import load_inference_model, post_process_inverse_depth, predict_inverse_depth, predict_with
+from semidepth.evaluation.inference import (
+    load_inference_model,
+    post_process_inverse_depth,
+    predict_inverse_depth,
+    predict_with,
+)
 
 
 def test_blend_by_hand():
@@ -39,7 +44,13 @@ def test_blend_keeps_a_map_that_both_predictions_agree_on_and_checks_its_inputs(
 
 def test_prediction_blends_the_network_on_the_image_and_its_mirror(tiny_model):
     net = load_inference_model(tiny_model, 64, 128, device="cpu", post_process=True)
-    assert net.describe() == {"height": 64, "width": 128, "post_process": True, "encoder": "resnet18", "model": {"trained_at": [64, 128], "depth_range": [0.001, 80.0], "recipe": None, "cache": None}}
+    assert net.describe() == {
+        "height": 64,
+        "width": 128,
+        "post_process": True,
+        "encoder": "resnet18",
+        "model": {"trained_at": [64, 128], "depth_range": [0.001, 80.0], "recipe": None, "cache": None},
+    }
     rgb = (np.random.default_rng(1).random((70, 150, 3)) * 255).astype(np.uint8)
     x = torch.from_numpy(cv2.resize(rgb, (128, 64), interpolation=cv2.INTER_AREA)).permute(2, 0, 1)[None].float() / 255
     with torch.no_grad():
@@ -57,23 +68,71 @@ def test_evaluate_and_predict_clis_record_and_apply_it(synth_drive, tiny_model, 
     cfg, _ = synth_drive
     split = tmp_path / "split.txt"
     split.write_text(f"{cfg.date}/{cfg.drive_name} 5 l\n")
-    common = ["evaluate", "--checkpoint", str(tiny_model), "--raw", str(cfg.out / "raw"), "--annotated", str(cfg.out / "data_depth_annotated"),
-              "--split", str(split), "--truth", str(cfg.out / "truth"), "--height", "64", "--width", "128", "--device", "cpu", "--quiet"]
+    common = [
+        "evaluate",
+        "--checkpoint",
+        str(tiny_model),
+        "--raw",
+        str(cfg.out / "raw"),
+        "--annotated",
+        str(cfg.out / "data_depth_annotated"),
+        "--split",
+        str(split),
+        "--truth",
+        str(cfg.out / "truth"),
+        "--height",
+        "64",
+        "--width",
+        "128",
+        "--device",
+        "cpu",
+        "--quiet",
+    ]
     reports = {}
     for name, extra in (("plain", []), ("pp", ["--post-process"])):
         assert main([*common, *extra, "--out", str(tmp_path / f"{name}.json")]) == 0
         reports[name] = json.loads((tmp_path / f"{name}.json").read_text())
         assert ("post-processed" in capsys.readouterr().out) == (name == "pp")
     model = {"trained_at": [64, 128], "depth_range": [0.001, 80.0], "recipe": None, "cache": None}
-    assert reports["plain"]["inference"] == {"height": 64, "width": 128, "post_process": False, "encoder": "resnet18", "model": model}
-    assert reports["pp"]["inference"] == {"height": 64, "width": 128, "post_process": True, "encoder": "resnet18", "model": model}
+    assert reports["plain"]["inference"] == {
+        "height": 64,
+        "width": 128,
+        "post_process": False,
+        "encoder": "resnet18",
+        "model": model,
+    }
+    assert reports["pp"]["inference"] == {
+        "height": 64,
+        "width": 128,
+        "post_process": True,
+        "encoder": "resnet18",
+        "model": model,
+    }
     assert reports["pp"]["mean"]["dense"]["abs_rel"] != reports["plain"]["mean"]["dense"]["abs_rel"]
 
     image = tmp_path / "img.png"
     write_rgb(image, (np.random.default_rng(0).random((60, 200, 3)) * 255).astype(np.uint8))
     depth = {}
     for name, extra in (("plain", []), ("pp", ["--post-process"])):
-        assert main(["predict", str(image), "--checkpoint", str(tiny_model), "--out", str(tmp_path / name), "--height", "64", "--width", "128",
-                     "--device", "cpu", *extra]) == 0
+        assert (
+            main(
+                [
+                    "predict",
+                    str(image),
+                    "--checkpoint",
+                    str(tiny_model),
+                    "--out",
+                    str(tmp_path / name),
+                    "--height",
+                    "64",
+                    "--width",
+                    "128",
+                    "--device",
+                    "cpu",
+                    *extra,
+                ]
+            )
+            == 0
+        )
         depth[name] = read_depth_png(tmp_path / name / "img_depth.png")
     assert depth["pp"].shape == depth["plain"].shape == (60, 200) and not np.array_equal(depth["pp"], depth["plain"])

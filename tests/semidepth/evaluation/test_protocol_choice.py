@@ -13,7 +13,11 @@ from semidepth.evaluation.truth import FROM_FILE, TruthSpec
 
 
 def test_named_protocols_fix_truth_and_pixels():
-    assert choose(None) == (TruthSpec("annotated"), EvalSettings()) == (PROTOCOLS["semidepth"].truth, PROTOCOLS["semidepth"].settings)
+    assert (
+        choose(None)
+        == (TruthSpec("annotated"), EvalSettings())
+        == (PROTOCOLS["semidepth"].truth, PROTOCOLS["semidepth"].settings)
+    )
     truth, settings = choose("eigen_benchmark")
     assert truth == TruthSpec("annotated") and (settings.crop, settings.truth_range) == ("none", "positive")
     assert (settings.min_depth, settings.max_depth) == (1e-3, 80.0)  # the prediction's clamp stays
@@ -35,15 +39,34 @@ def test_named_protocols_fix_truth_and_pixels():
     assert protocol_name(*choose(None, gt_file=Path("gt.npz"))) == CUSTOM
 
 
-@pytest.mark.parametrize("protocol, given, message", [
-    ("eigen_benchmark", {"crop": "garg"}, "--protocol eigen_benchmark (monodepth2's eigen_benchmark) scores with --crop none; --crop garg"),
-    ("eigen", {"kind": "annotated"}, "scores with --ground-truth lidar; --ground-truth annotated is another protocol"),
-    ("semidepth", {"max_depth": 50.0}, "scores with --max-depth 80; --max-depth 50.0 is another protocol"),
-    ("eigen", {"lidar_pixels": "centres"}, "scores with --lidar-pixels monodepth2"),
-    (None, {"lidar_depth": "camera_z"}, "--lidar-depth go with --ground-truth lidar"),
-    ("monodepth", {}, "protocol: expected one of ('semidepth', 'eigen_benchmark', 'eigen', 'garg_kb', 'garg_kb_window', 'kitti_benchmark'), got 'monodepth'"),
-    ("semidepth", {"kb_crop": True}, "--protocol semidepth (the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)) scores without --kb-crop"),
-])
+@pytest.mark.parametrize(
+    "protocol, given, message",
+    [
+        (
+            "eigen_benchmark",
+            {"crop": "garg"},
+            "--protocol eigen_benchmark (monodepth2's eigen_benchmark) scores with --crop none; --crop garg",
+        ),
+        (
+            "eigen",
+            {"kind": "annotated"},
+            "scores with --ground-truth lidar; --ground-truth annotated is another protocol",
+        ),
+        ("semidepth", {"max_depth": 50.0}, "scores with --max-depth 80; --max-depth 50.0 is another protocol"),
+        ("eigen", {"lidar_pixels": "centres"}, "scores with --lidar-pixels monodepth2"),
+        (None, {"lidar_depth": "camera_z"}, "--lidar-depth go with --ground-truth lidar"),
+        (
+            "monodepth",
+            {},
+            "protocol: expected one of ('semidepth', 'eigen_benchmark', 'eigen', 'garg_kb', 'garg_kb_window', 'kitti_benchmark'), got 'monodepth'",
+        ),
+        (
+            "semidepth",
+            {"kb_crop": True},
+            "--protocol semidepth (the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)) scores without --kb-crop",
+        ),
+    ],
+)
 def test_contradictions_are_refused(protocol, given, message):
     with pytest.raises(ValueError, match=None) as err:
         choose(protocol, **given)
@@ -68,7 +91,9 @@ def test_positive_truth_range_scores_truth_past_the_cap_and_outside_no_crop():
     assert evaluate_image(pred, gt, benchmark).abs_rel == pytest.approx(want, rel=1e-5)
     # Median scaling over the same pixels, then the clamp.
     m, fit = evaluate_scaled(pred, gt, benchmark, Scaling("median"))
-    assert fit.scale == pytest.approx(10.0 / 100.0) and m.abs_rel == pytest.approx(np.mean([75 / 85, 0.0, (10 - 0.0005) / 0.0005]), rel=1e-5)
+    assert fit.scale == pytest.approx(10.0 / 100.0) and m.abs_rel == pytest.approx(
+        np.mean([75 / 85, 0.0, (10 - 0.0005) / 0.0005]), rel=1e-5
+    )
     with pytest.raises(ValueError, match="truth range: expected one of"):
         EvalSettings(truth_range="any")
 
@@ -88,14 +113,23 @@ def test_an_image_without_truth_among_the_pixels_is_listed_not_scored(tmp_path):
     # Unscaled, the same image still has its dense truth scored, and no sparse row.
     unscaled, by_kind = EvalReport(EvalSettings()), {}
     _score(unscaled, by_kind, item, np.full((10, 10), 10.0), sparse)
-    assert unscaled.missing == {} and set(unscaled.per_image[0]) == {"name", "cam", "size", "pixels", "dense", "beyond_lidar"}
+    assert unscaled.missing == {} and set(unscaled.per_image[0]) == {
+        "name",
+        "cam",
+        "size",
+        "pixels",
+        "dense",
+        "beyond_lidar",
+    }
     assert unscaled.per_image[0]["dense"]["abs_rel"] == pytest.approx(0.5) and unscaled.count("sparse") == 0
     _score(unscaled, by_kind, EvalItem("d 2 l", None, None), np.full((10, 10), 10.0), sparse)  # no dense truth either
     assert unscaled.missing == {"d 2 l": NO_SCORED_PIXEL}
     sparse[6, 5] = 20.0
     _score(report, groups, EvalItem("d 1 l", None, None, dense=tmp_path / "dense.png"), np.full((10, 10), 10.0), sparse)
     assert [r["name"] for r in report.per_image] == ["d 1 l"] and report.count("sparse") == 1
-    assert report.per_image[0]["scale"] == pytest.approx(2.0) and report.per_image[0]["dense"]["abs_rel"] == pytest.approx(0.0, abs=1e-3)
+    assert report.per_image[0]["scale"] == pytest.approx(2.0) and report.per_image[0]["dense"][
+        "abs_rel"
+    ] == pytest.approx(0.0, abs=1e-3)
 
 
 def test_the_paper_row_stands_beside_the_eigen_split_less_its_lines_without_an_annotated_map():
@@ -106,11 +140,18 @@ def test_the_paper_row_stands_beside_the_eigen_split_less_its_lines_without_an_a
     m = depth_metrics(np.array([10.0, 20.0]), np.array([10.0, 21.0]))
 
     def report(missing: dict[str, str], scored: int = 652, **kw) -> EvalReport:
-        r = EvalReport(EvalSettings(), per_image=[{"name": f"d {i} l", "sparse": {}} for i in range(scored)],
-                       missing=missing, means={"sparse": m}, **kw)
+        r = EvalReport(
+            EvalSettings(),
+            per_image=[{"name": f"d {i} l", "sparse": {}} for i in range(scored)],
+            missing=missing,
+            means={"sparse": m},
+            **kw,
+        )
         return r
 
-    without_maps = {f"d {1000 + i} l": ANNOTATED_MISSING for i in range(45)}  # splits/eigen: 697 lines, 45 without a map
+    without_maps = {
+        f"d {1000 + i} l": ANNOTATED_MISSING for i in range(45)
+    }  # splits/eigen: 697 lines, 45 without a map
     assert report(without_maps).paper_comparable() and "paper (Table 1, semi)" in report(without_maps).table()
     assert report({}).paper_comparable()
     assert not report({**without_maps, "d 2000 l": SCAN_MISSING}).paper_comparable()
@@ -121,17 +162,34 @@ def test_the_paper_row_stands_beside_the_eigen_split_less_its_lines_without_an_a
     assert not field.paper_comparable() and "paper (Table 1" not in field.table()
 
 
-@pytest.mark.parametrize("given, name, max_depth", [({}, "kitti_benchmark", 80.0), ({"kb_crop": True}, "kitti_benchmark", 80.0),
-                                                    ({"max_depth": 50.0}, "custom", 50.0)])
+@pytest.mark.parametrize(
+    "given, name, max_depth",
+    [
+        ({}, "kitti_benchmark", 80.0),
+        ({"kb_crop": True}, "kitti_benchmark", 80.0),
+        ({"max_depth": 50.0}, "custom", 50.0),
+    ],
+)
 def test_selection_choices_start_from_the_selection_protocol(given, name, max_depth):
     import argparse
 
     from semidepth.commands.evaluate import _protocol
     from semidepth.evaluation.protocols import protocol_name
 
-    args = argparse.Namespace(protocol=None, gt_depths=None, split=None, selection="val_selection_cropped", ground_truth=None,
-                              lidar_depth=None, lidar_pixels=None, crop=None, min_depth=None, max_depth=None, truth_range=None,
-                              kb_crop=None)
+    args = argparse.Namespace(
+        protocol=None,
+        gt_depths=None,
+        split=None,
+        selection="val_selection_cropped",
+        ground_truth=None,
+        lidar_depth=None,
+        lidar_pixels=None,
+        crop=None,
+        min_depth=None,
+        max_depth=None,
+        truth_range=None,
+        kb_crop=None,
+    )
     for key, value in given.items():
         setattr(args, key, value)
     truth, settings = _protocol(args)

@@ -3,7 +3,6 @@ named; --strict's refusal of skipped images before the predictions file."""
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
@@ -17,8 +16,22 @@ def test_an_input_smaller_than_the_kb_window_is_named(tiny_model, tmp_path, caps
     from semidepth.evaluation.run import EvalItem, evaluate_checkpoint, evaluate_prediction_file
 
     image = colour_pngs(tmp_path)[0]
-    assert main(["predict", str(image), "--checkpoint", str(tiny_model), "--device", "cpu", "--kb-crop",
-                 "--out", str(tmp_path / "out")]) == 2
+    assert (
+        main(
+            [
+                "predict",
+                str(image),
+                "--checkpoint",
+                str(tiny_model),
+                "--device",
+                "cpu",
+                "--kb-crop",
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 2
+    )
     assert f"{image}: KB crop: expected an image of at least 1216x352, got 16x8" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
     truth = tmp_path / "truth.png"
@@ -28,7 +41,9 @@ def test_an_input_smaller_than_the_kb_window_is_named(tiny_model, tmp_path, caps
         evaluate_checkpoint(tiny_model, items, {}, EvalSettings(kb_crop=True), device="cpu", progress=False)
     np.save(tmp_path / "p.npy", np.ones((1, 8, 16), np.float32))
     with pytest.raises(KittiFormatError, match=rf"{truth}: KB crop: expected an image of at least"):
-        evaluate_prediction_file(tmp_path / "p.npy", "depth", items, {}, EvalSettings(kb_crop=True), lines=1, progress=False)
+        evaluate_prediction_file(
+            tmp_path / "p.npy", "depth", items, {}, EvalSettings(kb_crop=True), lines=1, progress=False
+        )
 
 
 def test_a_refusal_of_skipped_images_comes_before_the_predictions_file(tiny_model, tmp_path, colour_pngs):
@@ -46,6 +61,14 @@ def test_a_refusal_of_skipped_images_comes_before_the_predictions_file(tiny_mode
 
     saved = tmp_path / "pred.npy"
     with pytest.raises(ValueError, match="refused"):
-        evaluate_checkpoint(tiny_model, [EvalItem("d 0 l", image, truth)], {}, EvalSettings(), device="cpu", progress=False,
-                            save_predictions=saved, before_writing=refuse)
+        evaluate_checkpoint(
+            tiny_model,
+            [EvalItem("d 0 l", image, truth)],
+            {},
+            EvalSettings(),
+            device="cpu",
+            progress=False,
+            save_predictions=saved,
+            before_writing=refuse,
+        )
     assert seen == [{"d 0 l": NO_SCORED_PIXEL}] and not saved.exists()

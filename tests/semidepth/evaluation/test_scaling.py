@@ -28,7 +28,9 @@ def test_relative_prediction_scores_as_the_metric_one():
     relative_inverse = 3.7 / metric + 0.02  # what a relative model gives: an affine map of inverse depth
     settings = EvalSettings(crop="none")
     m_metric, fit_metric = evaluate_scaled(metric, gt, settings, Scaling("affine-inverse"))
-    m_relative, fit_relative = evaluate_scaled((1.0 / relative_inverse).astype(np.float32), gt, settings, Scaling("affine-inverse"))
+    m_relative, fit_relative = evaluate_scaled(
+        (1.0 / relative_inverse).astype(np.float32), gt, settings, Scaling("affine-inverse")
+    )
     for key, value in m_metric.as_dict(("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "silog")).items():
         assert getattr(m_relative, key) == pytest.approx(value, rel=1e-6, abs=1e-9)
     assert fit_relative.scale == pytest.approx(fit_metric.scale / 3.7, rel=1e-5)

@@ -33,9 +33,17 @@ def _zip(folder: Path) -> None:
             z.write(p, arcname=p.name)
 
 
-@pytest.mark.parametrize("broken, message", [
-    ("uint8", "expected a one-channel 16-bit PNG"), ("size", "expected a one-channel 16-bit PNG of its image's size 16x8"),
-    ("missing", "missing"), ("extra", "extra"), ("metres", "expected depth x 256"), ("zip", "at the zip's root")])
+@pytest.mark.parametrize(
+    "broken, message",
+    [
+        ("uint8", "expected a one-channel 16-bit PNG"),
+        ("size", "expected a one-channel 16-bit PNG of its image's size 16x8"),
+        ("missing", "missing"),
+        ("extra", "extra"),
+        ("metres", "expected depth x 256"),
+        ("zip", "at the zip's root"),
+    ],
+)
 def test_check_submission_refuses_each_broken_rule(tmp_path, broken, message, colour_pngs):
     images = colour_pngs(tmp_path)
     folder = _folder(tmp_path, images)
@@ -84,14 +92,17 @@ def test_a_submission_is_whole_or_absent(tiny_model, tmp_path, capsys, monkeypat
     monkeypatch.setattr(submission, "check_submission", failing)
     assert main([*common, *map(str, images)]) == 2
     assert "a broken rule" in capsys.readouterr().err
-    assert not out.exists() and not zip_path(out).exists() and sorted(p.name for p in tmp_path.iterdir()) == ["in", "model.pt"]
+    assert (
+        not out.exists()
+        and not zip_path(out).exists()
+        and sorted(p.name for p in tmp_path.iterdir()) == ["in", "model.pt"]
+    )
     monkeypatch.undo()
     assert main([*common, *map(str, images)]) == 0
     assert "2 predictions; the benchmark's test set has 500" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == [p.name for p in images]
     with zipfile.ZipFile(zip_path(out)) as z:
         assert sorted(z.namelist()) == [p.name for p in images]
-
 
 
 def test_predict_help_states_the_constants(capsys, monkeypatch):

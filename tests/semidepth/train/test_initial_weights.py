@@ -22,7 +22,9 @@ from semidepth.train.initial_weights import (
 
 def _run(**kw) -> SimpleNamespace:
     """The TrainConfig fields the starting weights read."""
-    return SimpleNamespace(**({"encoder": "tv-resnet18", "decoder_channels": 2, "pretrained": False, "init_from": None} | kw))
+    return SimpleNamespace(
+        **({"encoder": "tv-resnet18", "decoder_channels": 2, "pretrained": False, "init_from": None} | kw)
+    )
 
 
 def test_network_config_follows_the_run():
@@ -36,9 +38,12 @@ def test_network_config_follows_the_run():
 def test_weights_origin_for_the_model_file():
     assert weights_origin({"encoder": "resnet18", "pretrained": False, "init_from": None}) is None
     assert weights_origin({"encoder": "tv-resnet50", "pretrained": True, "init_from": None}) == {
-        "encoder": "imagenet", "weights": "https://download.pytorch.org/models/resnet50-0676ba61.pth"}
+        "encoder": "imagenet",
+        "weights": "https://download.pytorch.org/models/resnet50-0676ba61.pth",
+    }
     assert weights_origin({"encoder": "tv-resnet50", "pretrained": True, "init_from": "/runs/a/depth_net.pt"}) == {
-        "model": "/runs/a/depth_net.pt"}
+        "model": "/runs/a/depth_net.pt"
+    }
     assert weights_origin({"encoder": "resnet18"}) is None  # a config written before the options
 
 
@@ -57,14 +62,20 @@ def test_init_from_a_model_file_gives_every_weight(tmp_path):
 
 def test_init_from_another_network_or_no_model_is_one_line(tmp_path):
     path = tmp_path / "depth_net.pt"
-    save_depth_net(path, DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=2)), ModelDescription(64, 128))
+    save_depth_net(
+        path, DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=2)), ModelDescription(64, 128)
+    )
     with pytest.raises(InitFromError) as caught:
         starting_weights(_run(init_from=path))
-    assert str(caught.value) == (f"--init-from {path}: another network than this run's: encoder 'resnet18' (the run: "
-                                 "'tv-resnet18'), shortcut 'projection' (the run: 'identity'); start the run with "
-                                 "--encoder resnet18 to continue from its weights")
+    assert str(caught.value) == (
+        f"--init-from {path}: another network than this run's: encoder 'resnet18' (the run: "
+        "'tv-resnet18'), shortcut 'projection' (the run: 'identity'); start the run with "
+        "--encoder resnet18 to continue from its weights"
+    )
     assert isinstance(caught.value, ValueError)
-    with pytest.raises(FileNotFoundError, match=r"--init-from .*nothing.pt: no such file \(a depth_net.pt or a run's checkpoint.pt\)"):
+    with pytest.raises(
+        FileNotFoundError, match=r"--init-from .*nothing.pt: no such file \(a depth_net.pt or a run's checkpoint.pt\)"
+    ):
         starting_weights(_run(init_from=tmp_path / "nothing.pt"))
     (tmp_path / "notes.pt").write_text("not weights")
     with pytest.raises(CheckpointError, match=r"notes.pt"):
@@ -96,8 +107,11 @@ def test_pretrained_offline_refuses_before_anything_is_built(tmp_path, monkeypat
         raise urllib.error.URLError("no route to host")
 
     monkeypatch.setattr(torch.hub, "download_url_to_file", no_network)
-    with pytest.raises(PretrainedWeightsError, match=r"tv-resnet18: download failed \(URLError: no route to host\); fetch "
-                                                     r"https://download.pytorch.org/models/resnet18-f37072fd.pth"):
+    with pytest.raises(
+        PretrainedWeightsError,
+        match=r"tv-resnet18: download failed \(URLError: no route to host\); fetch "
+        r"https://download.pytorch.org/models/resnet18-f37072fd.pth",
+    ):
         starting_weights(_run(pretrained=True), progress=False)
 
 

@@ -41,8 +41,14 @@ def trained(seed: int = 0):
 
 def test_round_trip_with_weights_only(tmp_path):
     net, opt = trained()
-    path = save_checkpoint(tmp_path / "c.pt", position=Position(7, 1, 3), model=net, optimizer=opt,
-                           schedule={"base_lr": 1e-4, "boundaries": [6, 8]}, config=CONFIG)
+    path = save_checkpoint(
+        tmp_path / "c.pt",
+        position=Position(7, 1, 3),
+        model=net,
+        optimizer=opt,
+        schedule={"base_lr": 1e-4, "boundaries": [6, 8]},
+        config=CONFIG,
+    )
     payload = torch.load(path, weights_only=True)  # plain torch.load, no trusted classes needed
     assert payload["format"] == "semidepth.TrainCheckpoint" and payload["step"] == 7
     assert (payload["epoch"], payload["batch_in_epoch"]) == (1, 3)
@@ -72,8 +78,17 @@ def test_model_payload_is_a_depth_net_file(tmp_path):
 
 def test_the_checkpoint_and_the_model_file_describe_the_network_alike(tmp_path, raw_cache):
     net, opt = trained()
-    config = {**CONFIG, "cache": str(raw_cache), "mode": "semi", "use_lr": True, "lidar_weight": 150.0,
-              "census": "mean", "smoothness": "paper", "supervision": "upsample-prediction", "target_resize": "zbuffer"}
+    config = {
+        **CONFIG,
+        "cache": str(raw_cache),
+        "mode": "semi",
+        "use_lr": True,
+        "lidar_weight": 150.0,
+        "census": "mean",
+        "smoothness": "paper",
+        "supervision": "upsample-prediction",
+        "target_resize": "zbuffer",
+    }
     checkpointer = Checkpointer(tmp_path / "checkpoint.pt", model=net, optimizer=opt, schedule={}, config=config)
     checkpointer(Position(3, 0, 3))
     checkpointer.save_model_file(tmp_path / "depth_net.pt")
@@ -117,7 +132,10 @@ def test_atomic_replace_keeps_old_file_on_failure(tmp_path):
 
 def test_load_refuses_other_files(tmp_path):
     torch.save({"format": "something else"}, tmp_path / "x.pt")
-    with pytest.raises(ValueError, match=r"not a semidepth checkpoint \(or damaged\): .*x.pt \(format .something else., expected .semidepth.TrainCheckpoint.\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"not a semidepth checkpoint \(or damaged\): .*x.pt \(format .something else., expected .semidepth.TrainCheckpoint.\)",
+    ):
         load_checkpoint(tmp_path / "x.pt")
 
 

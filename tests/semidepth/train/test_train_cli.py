@@ -42,20 +42,71 @@ def test_a_new_run_trains_at_the_cache_resolution(tmp_path):
     assert (cfg.height, cfg.width) == (128, 128)
     with edit_file(cache) as f:
         f.attrs["height"] = 100
-    with pytest.raises(ValueError, match="multiple of 64.*the cache's resolution is 100x128: pass --height and --width"):
+    with pytest.raises(
+        ValueError, match="multiple of 64.*the cache's resolution is 100x128: pass --height and --width"
+    ):
         config_from_args(parse("--out", str(tmp_path / "r"), "--cache", str(cache)))
 
 
 def test_flags_map_to_the_config(tmp_path):
-    args = parse("--out", str(tmp_path / "r"), "--cache", "d.h5", "--epochs", "3", "--max-steps", "40", "--no-lr",
-                 "--mode", "supervised", "--lidar-weight", "15", "--encoder", "resnet18", "--batch-size", "4",
-                 "--height", "128", "--width", "256", "--seed", "9", "--checkpoint-every", "10", "--workers", "2",
-                 "--device", "cpu", "--no-amp", "--no-augment", "--quiet", "--lr", "2e-4")
+    args = parse(
+        "--out",
+        str(tmp_path / "r"),
+        "--cache",
+        "d.h5",
+        "--epochs",
+        "3",
+        "--max-steps",
+        "40",
+        "--no-lr",
+        "--mode",
+        "supervised",
+        "--lidar-weight",
+        "15",
+        "--encoder",
+        "resnet18",
+        "--batch-size",
+        "4",
+        "--height",
+        "128",
+        "--width",
+        "256",
+        "--seed",
+        "9",
+        "--checkpoint-every",
+        "10",
+        "--workers",
+        "2",
+        "--device",
+        "cpu",
+        "--no-amp",
+        "--no-augment",
+        "--quiet",
+        "--lr",
+        "2e-4",
+    )
     cfg, _ = config_from_args(args)
-    assert cfg == TrainConfig(out=tmp_path / "r", cache=Path("d.h5"), epochs=3, max_steps=40, use_lr=False,
-                              mode="supervised", lidar_weight=15.0, encoder="resnet18", batch_size=4, height=128,
-                              width=256, seed=9, checkpoint_every=10, workers=2, device="cpu", precision="fp32",
-                              augment=AugmentConfig(enabled=False), progress=False, lr=2e-4)
+    assert cfg == TrainConfig(
+        out=tmp_path / "r",
+        cache=Path("d.h5"),
+        epochs=3,
+        max_steps=40,
+        use_lr=False,
+        mode="supervised",
+        lidar_weight=15.0,
+        encoder="resnet18",
+        batch_size=4,
+        height=128,
+        width=256,
+        seed=9,
+        checkpoint_every=10,
+        workers=2,
+        device="cpu",
+        precision="fp32",
+        augment=AugmentConfig(enabled=False),
+        progress=False,
+        lr=2e-4,
+    )
 
 
 def test_resume_reads_config_json_and_allows_runtime_options_only(tmp_path):
@@ -94,24 +145,69 @@ def test_train_and_resume_on_a_real_cache(synth_drive, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cache = tmp_path / "data.h5"
     built = subprocess.run(
-        [sys.executable, "-m", "kittiprep.cli", "cache", "--raw", str(synth.out / "raw"), "--annotated",
-         str(synth.out / "data_depth_annotated"), "--out", str(cache), "--height", "64", "--width", "128",
-         "--jobs", "1", "--quiet"], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+        [
+            sys.executable,
+            "-m",
+            "kittiprep.cli",
+            "cache",
+            "--raw",
+            str(synth.out / "raw"),
+            "--annotated",
+            str(synth.out / "data_depth_annotated"),
+            "--out",
+            str(cache),
+            "--height",
+            "64",
+            "--width",
+            "128",
+            "--jobs",
+            "1",
+            "--quiet",
+        ],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert built.returncode == 0, built.stderr
     run_dir = tmp_path / "run"
     cmd = [sys.executable, "-m", "semidepth.cli", "train"]
     trained = subprocess.run(
-        [*cmd, "--cache", str(cache), "--out", str(run_dir), "--epochs", "1", "--batch-size", "2", "--height", "64",
-         "--width", "128", "--encoder", "resnet18", "--checkpoint-every", "1", "--quiet"],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+        [
+            *cmd,
+            "--cache",
+            str(cache),
+            "--out",
+            str(run_dir),
+            "--epochs",
+            "1",
+            "--batch-size",
+            "2",
+            "--height",
+            "64",
+            "--width",
+            "128",
+            "--encoder",
+            "resnet18",
+            "--checkpoint-every",
+            "1",
+            "--quiet",
+        ],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert trained.returncode == 0, trained.stderr
     assert "trained 1/1 steps" in trained.stdout  # the drive has two annotated frames: one batch of 2
     assert (run_dir / "checkpoint.pt").is_file() and (run_dir / "depth_net.pt").is_file()
-    resumed = subprocess.run([*cmd, "--resume", str(run_dir), "--quiet"], cwd=REPO, env=env, capture_output=True,
-                             text=True, timeout=300)
+    resumed = subprocess.run(
+        [*cmd, "--resume", str(run_dir), "--quiet"], cwd=REPO, env=env, capture_output=True, text=True, timeout=300
+    )
     assert resumed.returncode == 0, resumed.stderr
     assert "resumed at step 1" in resumed.stdout and "trained 1/1 steps" in resumed.stdout
-
 
 
 class TinyDepth(torch.nn.Module):
@@ -140,8 +236,20 @@ def test_max_steps_alone_bounds_the_run(raw_cache, tmp_path):
     from semidepth.train.schedule import StepSchedule
     from semidepth.train.session import loss_formulas, loss_weights
 
-    config, _ = config_from_args(parse("--cache", str(raw_cache), "--out", str(tmp_path / "run"), "--max-steps", "200",
-                                       "--batch-size", "4", "--mode", "supervised"))  # no photometric terms: fast
+    config, _ = config_from_args(
+        parse(
+            "--cache",
+            str(raw_cache),
+            "--out",
+            str(tmp_path / "run"),
+            "--max-steps",
+            "200",
+            "--batch-size",
+            "4",
+            "--mode",
+            "supervised",
+        )
+    )  # no photometric terms: fast
     assert (config.epochs, config.max_steps, config.height, config.width) == (None, 200, 64, 128)
     dataset = CacheDataset(raw_cache)
     sampler = ResumableSampler(len(dataset), config.batch_size, config.seed)

@@ -56,7 +56,13 @@ def test_validation_names_the_field(tmp_path, change, message):
 
 @pytest.mark.parametrize(
     "change",
-    [{"flip_probability": 1.5}, {"gamma": (1.2, 0.8)}, {"brightness": (0.0, 2.0)}, {"colour": (1.0,)}, {"enabled": "y"}],
+    [
+        {"flip_probability": 1.5},
+        {"gamma": (1.2, 0.8)},
+        {"brightness": (0.0, 2.0)},
+        {"colour": (1.0,)},
+        {"enabled": "y"},
+    ],
 )
 def test_augment_validation(change):
     with pytest.raises(ValueError, match="AugmentConfig"):
@@ -81,8 +87,15 @@ def test_max_steps_alone_is_the_runs_length(tmp_path):
 
 
 def test_json_round_trip(tmp_path):
-    cfg = TrainConfig(out=tmp_path / "run", cache=tmp_path / "data.h5", mode="unsupervised", use_lr=False,
-                      max_steps=7, betas=(0.5, 0.999), augment=AugmentConfig(enabled=False, gamma=(0.9, 1.1)))
+    cfg = TrainConfig(
+        out=tmp_path / "run",
+        cache=tmp_path / "data.h5",
+        mode="unsupervised",
+        use_lr=False,
+        max_steps=7,
+        betas=(0.5, 0.999),
+        augment=AugmentConfig(enabled=False, gamma=(0.9, 1.1)),
+    )
     data = json.loads(json.dumps(cfg.to_dict()))
     assert data["out"] == str(tmp_path / "run") and data["betas"] == [0.5, 0.999]
     back = TrainConfig.from_dict(data)

@@ -30,8 +30,21 @@ def stereo() -> SyntheticStereo:
 
 
 def _config(out, **kw) -> TrainConfig:
-    base = dict(out=out, max_steps=4, batch_size=BATCH, height=64, width=128, encoder="resnet18", decoder_channels=2,
-                checkpoint_every=2, seed=3, progress=False, workers=0, device="cpu", precision="fp32")
+    base = dict(
+        out=out,
+        max_steps=4,
+        batch_size=BATCH,
+        height=64,
+        width=128,
+        encoder="resnet18",
+        decoder_channels=2,
+        checkpoint_every=2,
+        seed=3,
+        progress=False,
+        workers=0,
+        device="cpu",
+        precision="fp32",
+    )
     return TrainConfig(**(base | kw))
 
 
@@ -70,8 +83,11 @@ def test_continuation_rules(tmp_path):
     longer = continuation(extended(by_epochs, 10), by_epochs, 3)
     assert (longer.epochs, longer.max_steps, longer.lr_schedule_steps) == (None, 10, 6)
     assert continuation(extended(longer, 12), longer, 3).lr_schedule_steps == 6
-    with pytest.raises(ValueError, match=r"--max-steps 5: the run in .*r is 6 steps long; --resume with --max-steps "
-                                         r"continues a run to more steps \(N >= 6\), it does not shorten one"):
+    with pytest.raises(
+        ValueError,
+        match=r"--max-steps 5: the run in .*r is 6 steps long; --resume with --max-steps "
+        r"continues a run to more steps \(N >= 6\), it does not shorten one",
+    ):
         continuation(extended(by_epochs, 5), by_epochs, 3, tmp_path / "r")
 
 
@@ -104,8 +120,11 @@ def test_init_from_starts_a_new_run_from_a_models_weights(stereo, tmp_path):
 
 def test_init_from_another_network_is_one_line_and_writes_nothing(stereo, tmp_path, capsys):
     first = train(_config(tmp_path / "first", max_steps=1), stereo, tensorboard=False)
-    with pytest.raises(ValueError, match=r"--init-from .*depth_net.pt: another network than this run's: encoder "
-                                         r"'resnet18' \(the run: 'resnet50'\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"--init-from .*depth_net.pt: another network than this run's: encoder "
+        r"'resnet18' \(the run: 'resnet50'\)",
+    ):
         train(_config(tmp_path / "second", encoder="resnet50", init_from=first.model), stereo, tensorboard=False)
     assert not (tmp_path / "second").exists()
 
@@ -117,8 +136,9 @@ def test_pretrained_run_records_imagenet_weights_and_normalises(stereo, tmp_path
     path = IMAGENET_WEIGHTS["tv-resnet18"].cache_path()
     path.parent.mkdir(parents=True)
     torch.save(published, path)
-    result = train(_config(tmp_path / "tv", max_steps=1, encoder="tv-resnet18", pretrained=True), stereo,
-                   tensorboard=False)
+    result = train(
+        _config(tmp_path / "tv", max_steps=1, encoder="tv-resnet18", pretrained=True), stereo, tensorboard=False
+    )
     model = read_model_file(result.model)
     assert model.net.config.input_normalisation == "imagenet"
     assert model.description.initialised_from == {"encoder": "imagenet", "weights": IMAGENET_WEIGHTS["tv-resnet18"].url}
@@ -127,18 +147,54 @@ def test_pretrained_run_records_imagenet_weights_and_normalises(stereo, tmp_path
 
 
 def test_pretrained_flags_on_the_command_line(tmp_path, capsys):
-    args = build_parser().parse_args(["train", "--out", str(tmp_path / "r"), "--cache", "d.h5", "--height", "64",
-                                      "--width", "128", "--encoder", "tv-resnet50", "--pretrained",
-                                      "--init-from", "m.pt"])
+    args = build_parser().parse_args(
+        [
+            "train",
+            "--out",
+            str(tmp_path / "r"),
+            "--cache",
+            "d.h5",
+            "--height",
+            "64",
+            "--width",
+            "128",
+            "--encoder",
+            "tv-resnet50",
+            "--pretrained",
+            "--init-from",
+            "m.pt",
+        ]
+    )
     cfg, _ = config_from_args(args)
     assert (cfg.encoder, cfg.pretrained, cfg.init_from) == ("tv-resnet50", True, Path("m.pt").resolve())
-    assert main(["train", "--out", str(tmp_path / "r"), "--cache", "d.h5", "--height", "64", "--width", "128",
-                 "--encoder", "resnet18", "--pretrained"]) == 2
-    assert "TrainConfig.pretrained: ImageNet weights exist for tv-resnet18 and tv-resnet50, not resnet18" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "train",
+                "--out",
+                str(tmp_path / "r"),
+                "--cache",
+                "d.h5",
+                "--height",
+                "64",
+                "--width",
+                "128",
+                "--encoder",
+                "resnet18",
+                "--pretrained",
+            ]
+        )
+        == 2
+    )
+    assert (
+        "TrainConfig.pretrained: ImageNet weights exist for tv-resnet18 and tv-resnet50, not resnet18"
+        in capsys.readouterr().err
+    )
 
 
-def test_pretrained_offline_on_the_command_line_is_one_line_rc_2_and_writes_nothing(raw_cache, tmp_path, monkeypatch,
-                                                                                     capsys):
+def test_pretrained_offline_on_the_command_line_is_one_line_rc_2_and_writes_nothing(
+    raw_cache, tmp_path, monkeypatch, capsys
+):
     import urllib.error
 
     def no_network(*args, **kwargs):
@@ -147,11 +203,35 @@ def test_pretrained_offline_on_the_command_line_is_one_line_rc_2_and_writes_noth
     monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
     monkeypatch.setattr(torch.hub, "download_url_to_file", no_network)
     run_dir = tmp_path / "run"
-    assert main(["train", "--cache", str(raw_cache), "--out", str(run_dir), "--encoder", "tv-resnet18", "--pretrained",
-                 "--max-steps", "1", "--batch-size", "2", "--device", "cpu", "--workers", "0", "--quiet"]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--cache",
+                str(raw_cache),
+                "--out",
+                str(run_dir),
+                "--encoder",
+                "tv-resnet18",
+                "--pretrained",
+                "--max-steps",
+                "1",
+                "--batch-size",
+                "2",
+                "--device",
+                "cpu",
+                "--workers",
+                "0",
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     target = tmp_path / "torch" / "hub" / "checkpoints" / "resnet18-f37072fd.pth"
-    assert err == [f"semidepth train: error: ImageNet weights for tv-resnet18: download failed (URLError: [Errno 101] "
-                   f"Network is unreachable); fetch https://download.pytorch.org/models/resnet18-f37072fd.pth on a "
-                   f"machine with network and place it at {target} (torch's cache, under $TORCH_HOME)"]
+    assert err == [
+        f"semidepth train: error: ImageNet weights for tv-resnet18: download failed (URLError: [Errno 101] "
+        f"Network is unreachable); fetch https://download.pytorch.org/models/resnet18-f37072fd.pth on a "
+        f"machine with network and place it at {target} (torch's cache, under $TORCH_HOME)"
+    ]
     assert not run_dir.exists()

@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
+from kitbase.resize import resize_image
 from semidepth.data.sample import check_sample, to_float, to_uint8
 from semidepth.losses import reconstruct_left_from_right
-from kitbase.resize import resize_image
-from semidepth.train.resize import ResizedDataset, resize_sparse
 from semidepth.testing import SyntheticStereo
+from semidepth.train.resize import ResizedDataset, resize_sparse
 
 
 def test_synthetic_follows_the_contract_and_its_geometry():
@@ -84,8 +84,10 @@ def test_resized_cache_follows_the_rule_its_targets_were_built_with(synth_drive,
     built = {}
     for rule in ("zbuffer", "nearest"):
         path = tmp_path / f"{rule}.h5"
-        build_cache(CacheConfig(raw=cfg.out / "raw", out=path, source="raw", height=64, width=128, jobs=1,
-                                target_resize=rule), progress=False)
+        build_cache(
+            CacheConfig(raw=cfg.out / "raw", out=path, source="raw", height=64, width=128, jobs=1, target_resize=rule),
+            progress=False,
+        )
         built[rule] = CacheDataset(path)
         assert built[rule].target_resize == rule
     for rule, base in built.items():
@@ -131,19 +133,43 @@ def test_training_at_another_size_than_the_cache_s_says_so_and_config_json_recor
     from semidepth.train.config import TrainConfig
     from semidepth.train.session import SERVED_FROM, read_config, train
 
-    config = TrainConfig(out=tmp_path / "run", cache=raw_cache, height=128, width=256, encoder="resnet18",
-                         decoder_channels=4,
-                         batch_size=2, max_steps=1, progress=False, threads=1)
+    config = TrainConfig(
+        out=tmp_path / "run",
+        cache=raw_cache,
+        height=128,
+        width=256,
+        encoder="resnet18",
+        decoder_channels=4,
+        batch_size=2,
+        max_steps=1,
+        progress=False,
+        threads=1,
+    )
     train(config, CacheDataset(raw_cache), tensorboard=False)
     lines = [ln for ln in capsys.readouterr().out.splitlines() if "on loading" in ln]
-    assert lines == [f"semidepth train: the samples are 64x128, the run trains at 128x256: each is upsampled on "
-                     f"loading (images by area, targets by the zbuffer rule, bf with the width); "
-                     f"{tmp_path / 'run' / 'config.json'} records it "
-                     f"({SERVED_FROM})"]
+    assert lines == [
+        f"semidepth train: the samples are 64x128, the run trains at 128x256: each is upsampled on "
+        f"loading (images by area, targets by the zbuffer rule, bf with the width); "
+        f"{tmp_path / 'run' / 'config.json'} records it "
+        f"({SERVED_FROM})"
+    ]
     assert json.loads((tmp_path / "run" / "config.json").read_text())[SERVED_FROM] == {"height": 64, "width": 128}
     assert read_config(tmp_path / "run") == config
-    train(TrainConfig(out=tmp_path / "same", cache=raw_cache, height=64, width=128, encoder="resnet18",
-                      decoder_channels=4, batch_size=2,
-                      max_steps=1, progress=False, threads=1), CacheDataset(raw_cache), tensorboard=False)
+    train(
+        TrainConfig(
+            out=tmp_path / "same",
+            cache=raw_cache,
+            height=64,
+            width=128,
+            encoder="resnet18",
+            decoder_channels=4,
+            batch_size=2,
+            max_steps=1,
+            progress=False,
+            threads=1,
+        ),
+        CacheDataset(raw_cache),
+        tensorboard=False,
+    )
     assert "on loading" not in capsys.readouterr().out
     assert SERVED_FROM not in json.loads((tmp_path / "same" / "config.json").read_text())

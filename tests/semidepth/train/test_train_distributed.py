@@ -8,11 +8,11 @@ from pathlib import Path
 import torch
 import torch.multiprocessing as mp
 
+from semidepth.testing import SyntheticStereo
 from semidepth.train.config import TrainConfig
 from semidepth.train.distributed import DistContext, context_from_env
 from semidepth.train.logging import read_metrics
 from semidepth.train.session import train
-from semidepth.testing import SyntheticStereo
 
 STEPS = 4
 
@@ -21,8 +21,19 @@ def config(out: Path) -> TrainConfig:
     # Unsupervised: every term is a mean over the batch, so 2 x 2 samples with averaged
     # gradients is the same step as 4 samples in one process (the LiDAR term is a mean over
     # the valid pixels of each process's batch instead).
-    return TrainConfig(out=out, max_steps=STEPS, batch_size=4, height=64, width=128, encoder="resnet18",
-                       decoder_channels=4, mode="unsupervised", checkpoint_every=STEPS, seed=3, progress=False)
+    return TrainConfig(
+        out=out,
+        max_steps=STEPS,
+        batch_size=4,
+        height=64,
+        width=128,
+        encoder="resnet18",
+        decoder_channels=4,
+        mode="unsupervised",
+        checkpoint_every=STEPS,
+        seed=3,
+        progress=False,
+    )
 
 
 def dataset() -> SyntheticStereo:
@@ -32,8 +43,9 @@ def dataset() -> SyntheticStereo:
 def worker(rank: int, world: int, tmp: str) -> None:
     torch.set_num_threads(1)
     ctx = DistContext(rank=rank, world_size=world, local_rank=rank)
-    result = train(config(Path(tmp) / "ddp"), dataset(), ctx=ctx, init_method=f"file://{tmp}/rendezvous",
-                   tensorboard=False)
+    result = train(
+        config(Path(tmp) / "ddp"), dataset(), ctx=ctx, init_method=f"file://{tmp}/rendezvous", tensorboard=False
+    )
     torch.save({k: v.detach().clone() for k, v in result.net.state_dict().items()}, Path(tmp) / f"rank{rank}.pt")
 
 
@@ -46,7 +58,11 @@ def test_two_gloo_processes_match_one_process_with_the_whole_batch(tmp_path):
     ddp = read_metrics(tmp_path / "ddp" / "metrics.jsonl")  # rank 0 logs the mean over the processes
     assert [r["step"] for r in ddp] == list(range(1, STEPS + 1))
     assert sorted(p.name for p in (tmp_path / "ddp").iterdir()) == [
-        "checkpoint.pt", "config.json", "depth_net.pt", "metrics.jsonl"]
+        "checkpoint.pt",
+        "config.json",
+        "depth_net.pt",
+        "metrics.jsonl",
+    ]
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as in the workers

@@ -11,11 +11,11 @@ import pytest
 import torch
 from torch import nn
 
+from kittiprep.cache.file import create_file
+from kittiprep.cache.schema import SCHEMA_VERSION
 from semidepth.cli import build_parser, main
 from semidepth.commands.train import config_from_args
 from semidepth.losses import PAPER, RELEASED
-from kittiprep.cache.file import create_file
-from kittiprep.cache.schema import SCHEMA_VERSION
 from semidepth.train.config import TrainConfig, check_target_resize
 from semidepth.train.logging import read_metrics
 from semidepth.train.session import loss_formulas, loss_weights, write_config
@@ -37,22 +37,47 @@ def test_the_config_resolves_every_ingredient_from_its_recipe(tmp_path):
         assert TrainConfig.from_dict(saved) == cfg
     mixed = TrainConfig(out=tmp_path, recipe="released", lidar_weight=150.0, smoothness="paper")
     assert (mixed.lidar_weight, mixed.census, mixed.smoothness, mixed.supervision) == (
-        150.0, "unflow", "paper", "downsample-target")
+        150.0,
+        "unflow",
+        "paper",
+        "downsample-target",
+    )
     old = paper.to_dict()  # a config.json written before recipes: the paper's values
     for key in ("recipe", *PAPER.ingredients(), "val_cache", "val_every"):
         old.pop(key)
     assert TrainConfig.from_dict(old) == paper
-    for bad in (dict(recipe="monodepth"), dict(census="sum"), dict(smoothness="sobel"), dict(supervision="both"),
-                dict(target_resize="bilinear"), dict(val_every=0)):
+    for bad in (
+        dict(recipe="monodepth"),
+        dict(census="sum"),
+        dict(smoothness="sobel"),
+        dict(supervision="both"),
+        dict(target_resize="bilinear"),
+        dict(val_every=0),
+    ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             TrainConfig(out=tmp_path, **bad)
 
 
 def test_recipe_flags_reach_config_json_and_resume_accepts_validation_flags(tmp_path):
-    cfg, _ = config_from_args(parse("--out", str(tmp_path / "r"), "--cache", "d.h5", "--recipe", "released",
-                                    "--census", "mean", "--val-cache", "v.h5", "--val-every", "7"))
-    assert cfg == TrainConfig(out=tmp_path / "r", cache=Path("d.h5"), recipe="released", census="mean",
-                              val_cache=Path("v.h5"), val_every=7)
+    cfg, _ = config_from_args(
+        parse(
+            "--out",
+            str(tmp_path / "r"),
+            "--cache",
+            "d.h5",
+            "--recipe",
+            "released",
+            "--census",
+            "mean",
+            "--val-cache",
+            "v.h5",
+            "--val-every",
+            "7",
+        )
+    )
+    assert cfg == TrainConfig(
+        out=tmp_path / "r", cache=Path("d.h5"), recipe="released", census="mean", val_cache=Path("v.h5"), val_every=7
+    )
     (tmp_path / "r").mkdir()
     write_config(cfg)
     written = json.loads((tmp_path / "r" / "config.json").read_text())
@@ -116,14 +141,45 @@ def test_train_with_a_val_cache_logs_held_out_metrics(synth_drive, tmp_path):
 
     synth, _ = synth_drive
     cache = tmp_path / "val.h5"
-    build_cache(CacheConfig(raw=synth.out / "raw", out=cache, annotated=synth.out / "data_depth_annotated",
-                            height=64, width=128, target_resize="nearest", jobs=1), progress=False)
+    build_cache(
+        CacheConfig(
+            raw=synth.out / "raw",
+            out=cache,
+            annotated=synth.out / "data_depth_annotated",
+            height=64,
+            width=128,
+            target_resize="nearest",
+            jobs=1,
+        ),
+        progress=False,
+    )
     run_dir = tmp_path / "run"
-    base = ["train", "--cache", str(cache), "--max-steps", "3", "--epochs", "10", "--batch-size", "2", "--height", "64",
-            "--width", "128", "--encoder", "resnet18", "--checkpoint-every", "10", "--quiet", "--device", "cpu"]
+    base = [
+        "train",
+        "--cache",
+        str(cache),
+        "--max-steps",
+        "3",
+        "--epochs",
+        "10",
+        "--batch-size",
+        "2",
+        "--height",
+        "64",
+        "--width",
+        "128",
+        "--encoder",
+        "resnet18",
+        "--checkpoint-every",
+        "10",
+        "--quiet",
+        "--device",
+        "cpu",
+    ]
     assert main([*base, "--out", str(tmp_path / "refused")]) == 2  # the paper recipe expects a z-buffer cache
-    assert main([*base, "--out", str(run_dir), "--recipe", "released", "--val-cache", str(cache),
-                 "--val-every", "2"]) == 0
+    assert (
+        main([*base, "--out", str(run_dir), "--recipe", "released", "--val-cache", str(cache), "--val-every", "2"]) == 0
+    )
     config = json.loads((run_dir / "config.json").read_text())
     assert config["recipe"] == "released" and config["target_resize"] == "nearest" and config["val_every"] == 2
     records = read_metrics(run_dir / "metrics.jsonl")
@@ -132,8 +188,10 @@ def test_train_with_a_val_cache_logs_held_out_metrics(synth_drive, tmp_path):
     assert all(r["val_images"] == 2 and 0 < r["val_abs_rel"] < 10 and 0 <= r["val_a1"] <= 1 for r in val)
     # Each validation says what it measures, so that nobody compares it with semidepth evaluate's figures.
     h, w = config["height"], config["width"]
-    assert {r["val_protocol"] for r in val} == {f"validation: {cache.name}'s targets at the training size {h}x{w}, garg crop, "
-                                                 f"0.001-80 m; not semidepth evaluate's protocol (full resolution, annotated maps or raw LiDAR)"}
+    assert {r["val_protocol"] for r in val} == {
+        f"validation: {cache.name}'s targets at the training size {h}x{w}, garg crop, "
+        f"0.001-80 m; not semidepth evaluate's protocol (full resolution, annotated maps or raw LiDAR)"
+    }
     # The last line scores the final weights: recompute it from depth_net.pt.
     from semidepth.data.dataset import CacheDataset
     from semidepth.models import load_depth_net

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import torch
 
+from semidepth.testing import SyntheticStereo
 from semidepth.train.checkpoint import load_checkpoint
 from semidepth.train.logging import read_metrics
-from semidepth.testing import SyntheticStereo
 
 REPO = Path(__file__).resolve().parents[3]
 STEPS = 10  # 10 samples / batch 2 = 5 steps per epoch, 2 epochs
@@ -51,8 +51,14 @@ SCRIPT = textwrap.dedent(
 
 def start(script: Path, out: Path, samples: Path, mode: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.Popen([sys.executable, str(script), str(out), str(samples), mode], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, str(script), str(out), str(samples), mode],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def last_step(metrics: Path) -> int:

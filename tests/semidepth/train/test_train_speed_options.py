@@ -11,6 +11,7 @@ from torch import nn
 
 from semidepth.cli import build_parser
 from semidepth.commands.train import config_from_args
+from semidepth.testing import SyntheticStereo
 from semidepth.train.checkpoint import unwrap
 from semidepth.train.config import TrainConfig
 from semidepth.train.logging import read_metrics
@@ -27,16 +28,23 @@ from semidepth.train.runtime import (
     use_compile,
 )
 from semidepth.train.session import read_config, train, write_config
-from semidepth.testing import SyntheticStereo
 from semidepth.train.timing import PHASES, StepTimer
 
 
-@pytest.mark.parametrize("requested, device, bf16, expected", [
-    ("auto", "cpu", False, FP32), ("auto", "cpu", True, FP32), ("fp32", "cpu", False, FP32),
-    ("bf16", "cpu", False, BF16),
-    ("auto", "cuda", True, BF16), ("auto", "cuda", False, FP16), ("bf16", "cuda", True, BF16),
-    ("fp16", "cuda", True, FP16), ("fp32", "cuda", True, FP32),
-])
+@pytest.mark.parametrize(
+    "requested, device, bf16, expected",
+    [
+        ("auto", "cpu", False, FP32),
+        ("auto", "cpu", True, FP32),
+        ("fp32", "cpu", False, FP32),
+        ("bf16", "cpu", False, BF16),
+        ("auto", "cuda", True, BF16),
+        ("auto", "cuda", False, FP16),
+        ("bf16", "cuda", True, BF16),
+        ("fp16", "cuda", True, FP16),
+        ("fp32", "cuda", True, FP32),
+    ],
+)
 def test_precision_choices(requested, device, bf16, expected):
     assert resolve_precision(requested, device, bf16) == expected
 
@@ -64,18 +72,32 @@ def test_only_fp16_gets_a_gradient_scaler_and_autocast_uses_the_dtype():
         assert conv(x).dtype == torch.float32
 
 
-@pytest.mark.parametrize("device, cpus, local, expected", [
-    ("cuda", 16, 1, 8), ("cuda", 4, 1, 3), ("cuda", 16, 8, 1), ("cuda", 1, 1, 1), ("cuda", None, 1, 1),
-    ("cuda", 16, 2, 7), ("cpu", 16, 1, CPU_AUTO_WORKERS), ("cpu", 2, 1, CPU_AUTO_WORKERS),
-])
+@pytest.mark.parametrize(
+    "device, cpus, local, expected",
+    [
+        ("cuda", 16, 1, 8),
+        ("cuda", 4, 1, 3),
+        ("cuda", 16, 8, 1),
+        ("cuda", 1, 1, 1),
+        ("cuda", None, 1, 1),
+        ("cuda", 16, 2, 7),
+        ("cpu", 16, 1, CPU_AUTO_WORKERS),
+        ("cpu", 2, 1, CPU_AUTO_WORKERS),
+    ],
+)
 def test_auto_workers(device, cpus, local, expected):
     assert auto_workers(device, cpus, local) == expected
 
 
 def test_loader_options():
     assert loader_options(0, "cpu") == {"num_workers": 0, "pin_memory": False}
-    assert loader_options(8, "cuda") == {"num_workers": 8, "pin_memory": True, "persistent_workers": True,
-                                         "prefetch_factor": 4, "worker_init_fn": ignore_stop_signals}
+    assert loader_options(8, "cuda") == {
+        "num_workers": 8,
+        "pin_memory": True,
+        "persistent_workers": True,
+        "prefetch_factor": 4,
+        "worker_init_fn": ignore_stop_signals,
+    }
     assert loader_options(1, "cpu")["persistent_workers"]
 
 
@@ -98,8 +120,11 @@ def test_process_settings_are_restored():
         assert torch.backends.cudnn.benchmark and torch.get_num_threads() == 1
     with process_settings(backend_flags("cuda", True)):
         assert torch.are_deterministic_algorithms_enabled() and not torch.backends.cudnn.benchmark
-    assert (torch.backends.cudnn.benchmark, torch.are_deterministic_algorithms_enabled(),
-            torch.get_num_threads()) == before
+    assert (
+        torch.backends.cudnn.benchmark,
+        torch.are_deterministic_algorithms_enabled(),
+        torch.get_num_threads(),
+    ) == before
 
 
 def test_step_timer_phases_in_order_and_summing_to_the_step():
@@ -122,26 +147,61 @@ def test_unwrap_sees_through_torch_compile():
 
 
 def test_speed_flags_map_to_the_config_and_resume_may_change_them(tmp_path):
-    args = build_parser().parse_args(["train", "--out", str(tmp_path / "r"), "--cache", "d.h5", "--precision", "bf16",
-                                      "--workers", "auto", "--compile", "on", "--memory-format", "channels-last",
-                                      "--deterministic", "--threads", "2"])
+    args = build_parser().parse_args(
+        [
+            "train",
+            "--out",
+            str(tmp_path / "r"),
+            "--cache",
+            "d.h5",
+            "--precision",
+            "bf16",
+            "--workers",
+            "auto",
+            "--compile",
+            "on",
+            "--memory-format",
+            "channels-last",
+            "--deterministic",
+            "--threads",
+            "2",
+        ]
+    )
     cfg, _ = config_from_args(args)
     assert (cfg.precision, cfg.workers, cfg.compile, cfg.memory_format, cfg.deterministic, cfg.threads) == (
-        "bf16", None, "on", "channels-last", True, 2)
-    assert config_from_args(build_parser().parse_args(["train", "--out", "r", "--cache", "d", "--no-amp"]))[0].precision == "fp32"
+        "bf16",
+        None,
+        "on",
+        "channels-last",
+        True,
+        2,
+    )
+    assert (
+        config_from_args(build_parser().parse_args(["train", "--out", "r", "--cache", "d", "--no-amp"]))[0].precision
+        == "fp32"
+    )
     run_dir = tmp_path / "old"
     run_dir.mkdir()
     write_config(TrainConfig(out=run_dir, cache=Path("d.h5")))
-    resumed, _ = config_from_args(build_parser().parse_args(["train", "--resume", str(run_dir), "--compile", "off",
-                                                             "--workers", "3", "--memory-format", "contiguous"]))
+    resumed, _ = config_from_args(
+        build_parser().parse_args(
+            ["train", "--resume", str(run_dir), "--compile", "off", "--workers", "3", "--memory-format", "contiguous"]
+        )
+    )
     assert (resumed.compile, resumed.workers, resumed.memory_format) == ("off", 3, "contiguous")
     with pytest.raises(ValueError, match="--precision"):
         config_from_args(build_parser().parse_args(["train", "--resume", str(run_dir), "--precision", "fp32"]))
 
 
 def test_config_validation_and_configs_written_before_precision(tmp_path):
-    for bad in (dict(precision="half"), dict(workers=-1), dict(compile=True), dict(memory_format="nhwc"),
-                dict(threads=0), dict(deterministic=1)):
+    for bad in (
+        dict(precision="half"),
+        dict(workers=-1),
+        dict(compile=True),
+        dict(memory_format="nhwc"),
+        dict(threads=0),
+        dict(deterministic=1),
+    ):
         with pytest.raises(ValueError, match="TrainConfig"):
             TrainConfig(out=tmp_path, **bad)
     legacy = TrainConfig(out=tmp_path).to_dict()
@@ -155,16 +215,32 @@ def test_config_validation_and_configs_written_before_precision(tmp_path):
 
 
 def tiny(out: Path, **kw) -> TrainConfig:
-    return TrainConfig(out=out, max_steps=2, batch_size=2, height=64, width=128, encoder="resnet18",
-                       decoder_channels=2, checkpoint_every=2, progress=False, device="cpu", workers=0, **kw)
+    return TrainConfig(
+        out=out,
+        max_steps=2,
+        batch_size=2,
+        height=64,
+        width=128,
+        encoder="resnet18",
+        decoder_channels=2,
+        checkpoint_every=2,
+        progress=False,
+        device="cpu",
+        workers=0,
+        **kw,
+    )
 
 
 def test_channels_last_and_bf16_autocast_train_on_the_cpu(tmp_path):
     ds = SyntheticStereo(4, 64, 128, seed=0)
-    runs = {name: train(tiny(tmp_path / name, **kw), ds, tensorboard=False) for name, kw in (
-        ("fp32", dict(precision="fp32", memory_format="contiguous")),
-        ("fp32-cl", dict(precision="fp32", memory_format="channels-last")),
-        ("bf16-cl", dict(precision="bf16", memory_format="channels-last")))}
+    runs = {
+        name: train(tiny(tmp_path / name, **kw), ds, tensorboard=False)
+        for name, kw in (
+            ("fp32", dict(precision="fp32", memory_format="contiguous")),
+            ("fp32-cl", dict(precision="fp32", memory_format="channels-last")),
+            ("bf16-cl", dict(precision="bf16", memory_format="channels-last")),
+        )
+    }
     m = {name: read_metrics(r.run_dir / "metrics.jsonl") for name, r in runs.items()}
     assert all([r["step"] for r in v] == [1, 2] for v in m.values())
     assert all(set(f"{p}_s" for p in PHASES) <= set(r) for r in m["bf16-cl"])
