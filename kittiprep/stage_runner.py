@@ -1,32 +1,17 @@
-"""How every kittiprep stage runs its work: chunks in parallel worker processes.
+"""How every kittiprep stage runs its work: chunks in worker processes (:func:`run_chunks`).
 
-A stage (``project``, ``audit-occlusions``, ``cache``, ``synth``, ``synth-mirror``) lists
-its items (frames, samples, drives), decides what is left to do by the resume model of
-its kind of output (below), takes its run lock, and hands its per-chunk work to
-:func:`run_chunks`, which owns the rest: the chunks, the worker pool, the progress bar, and
-the pool's end. The stage then writes its summary and ``meta.json``.
+A stage lists its items, keeps those its resume model leaves to do, takes its run lock and
+hands the per-chunk work here. Resume models, one per kind of output:
 
-Resume models, one per kind of output:
+- one file set per frame (``project``): :class:`SkipFinished`, checked in the workers;
+- one appended file (``cache``): :func:`after_prefix`;
+- one output written whole (``audit-occlusions``, ``synth``): none, a rerun starts afresh.
 
-- **one file per frame** (``project``): a frame whose files all exist and are complete is
-  skipped (:class:`SkipFinished`, checked in the workers, so a rerun's checks run in
-  parallel too); every file is written under a temporary name and renamed.
-- **one appended file** (``cache``): the items after the prefix the file already holds
-  are done (:func:`after_prefix`); the progress bar starts at the prefix.
-- **one output written whole** (``audit-occlusions``' folder of a drive, ``synth``'s drive):
-  none; the output is complete or absent, and a rerun starts afresh.
-
-The pool: joblib's loky processes. Each worker runs
-:func:`kitbase.lifetime.die_with_parent` first, so it ends the moment the command that
-started it does, however that command died (SIGKILL, the OOM killer, a closed terminal);
-loky's resource tracker then exits by itself. Every joblib pool of the project is made by
-:func:`worker_pool` for that reason. loky keeps its workers alive after ``Parallel``
-returns, to reuse them; from a notebook or a test run they would outlive the call by
-loky's idle timeout, each holding its memory, so :func:`worker_pool` ends them with
-:func:`shutdown_workers` when its block ends (the next pool starts fresh ones, about a second). loky's resource
-tracker (one small process, no data) stays until this process exits: stopping it while
-joblib's memory-mapped folders are registered with it makes the next tracker print
-KeyError tracebacks.
+Every joblib pool of the project is made by :func:`worker_pool`: its loky workers end with
+the command that started them, however it died (:func:`kitbase.lifetime.die_with_parent`),
+and end when the block does rather than after loky's idle timeout. loky's resource tracker
+is left to exit with this process: stopping it while joblib's memory-mapped folders are
+registered makes the next tracker print KeyError tracebacks.
 """
 
 from __future__ import annotations
@@ -51,13 +36,8 @@ SKIPPED = "skipped"  # what SkipFinished gives for a frame whose outputs were al
 @contextmanager
 def worker_pool(n_jobs: int, return_as: str = "list") -> Iterator[Parallel]:
     """``with worker_pool(n) as pool: pool(delayed(f)(x) for x in xs)``: a ``joblib.Parallel(n)``
-    whose loky workers end with this process, and end when the block does.
-
-    Under another backend (``joblib.parallel_config(backend="dask")``, threads, one job)
-    the initializer is not used and the call is a plain ``Parallel``. After an error or an
-    interrupt the workers are killed, busy or not; after success they exit by themselves
-    (:func:`shutdown_workers`).
-    """
+    whose loky workers end with this process, and end when the block does (killed after an
+    error or an interrupt). Under another backend it is a plain ``Parallel``."""
     try:
         yield Parallel(n_jobs=n_jobs, return_as=return_as, initializer=_start_worker, initargs=(os.getpid(),))
     except BaseException:
@@ -67,25 +47,18 @@ def worker_pool(n_jobs: int, return_as: str = "list") -> Iterator[Parallel]:
 
 
 def _start_worker(parent: int) -> None:
-    """A pool worker's start: it ends with ``parent``, the command that started it
-    (:func:`kitbase.lifetime.die_with_parent`), and its progress bars (a stage run inside a
-    worker draws none) take a thread lock instead of tqdm's default multiprocessing one, a
-    semaphore that a killed worker leaves to the resource tracker, which reports it leaked."""
+    """A pool worker's start: it ends with ``parent``; its tqdm bars take a thread lock, since
+    the default multiprocessing semaphore of a killed worker is reported leaked."""
     die_with_parent(parent)
     tqdm.set_lock(threading.RLock())
 
 
 def shutdown_workers(kill: bool = True) -> None:
-    """Stop loky's reusable worker processes, waiting for them to exit.
+    """Stop loky's reusable worker processes and wait for them (joblib has no public call).
 
     Args:
-        kill: end them at once, busy or not (after an error or an interrupt); False: let
-            idle workers exit by themselves, which runs their exit handlers (a worker that
-            created a multiprocessing lock, as a ``tqdm`` bar does, unregisters it; killed,
-            it leaves the lock to the resource tracker, which warns of a leaked semaphore).
-
-    joblib has no public call for this; loky's reusable executor is shut down directly
-    (the next ``Parallel`` replaces a shut-down one).
+        kill: end them at once, busy or not; False: let idle workers exit and run their exit
+            handlers (which unregister their locks from the resource tracker).
     """
     from joblib.externals.loky import reusable_executor
 
@@ -119,12 +92,8 @@ def after_prefix(items: Sequence[T], done: int) -> list[T]:
 
 @dataclass(frozen=True)
 class SkipFinished:
-    """The resume model of one file set per frame, as per-chunk work for :func:`run_chunks`.
-
-    ``SkipFinished(work, is_done)(frames)`` is ``[SKIPPED if is_done(f) else work(f) for f in frames]``;
-    ``is_done`` None redoes every frame (``--overwrite``). Both are called in the workers
-    and must be picklable (module-level functions, ``functools.partial`` of them).
-    """
+    """Per-chunk work that gives :data:`SKIPPED` for a frame ``is_done`` accepts (None: redo all,
+    ``--overwrite``). Both callables run in the workers, so they must be picklable."""
 
     work: Callable[[Any], Any]
     is_done: Callable[[Any], bool] | None = None
@@ -150,25 +119,10 @@ def run_chunks(
     done: int = 0,
     unit: str = "frame",
 ) -> Iterator[Iterator[T]]:
-    """Run ``work`` over ``items`` in chunks, in up to ``jobs`` worker processes.
-
-    Use as ``with run_chunks(work, items, ...) as results: for part in results: ...``;
-    the workers are shut down when the block ends, however it ends.
-
-    Args:
-        work: takes one chunk (a list of items) and returns its result (picklable: a
-            module-level function or a ``functools.partial`` of one).
-        items: the work left to do (after the stage's resume model).
-        chunk: items per task.
-        jobs: worker processes at most (1: in this process); no more than there are chunks.
-        desc, unit: the progress bar's label and unit.
-        progress: show the progress bar (on stderr).
-        ordered: yield the results in the order of ``items`` (else as they finish).
-        done: items finished before this run (the progress bar starts there).
-
-    Yields:
-        An iterator of ``work``'s results, one per chunk; the progress bar advances by the
-        chunk's length as each arrives.
+    """``with run_chunks(work, items, ...) as results: for part in results: ...``: ``work`` (picklable)
+    over chunks of ``chunk`` items in up to ``jobs`` workers (no more than there are chunks),
+    one result per chunk, in order if ``ordered`` else as they finish. A progress bar on
+    stderr (``desc``, ``unit``) starts at ``done``. The workers end with the block.
 
     Raises:
         ValueError: ``jobs`` is not positive, or ``done`` is negative.

@@ -1,7 +1,7 @@
 """``python -m pipelines demo``: the whole chain on a small synthetic world, on a CPU.
 
 synth (three training drives and a held-out drive; the colour cameras only: nothing
-downstream reads the greyscale pair, and leaving it out takes 45% off synth's CPU time) ->
+downstream reads the greyscale pair) ->
 project (the training drives' scans into both cameras) -> audit-occlusions (those maps
 against the annotated maps: occlusion flags) -> cache (``audited`` targets: project's maps
 minus the audit's ``farther`` pixels) -> train (light encoder, reduced resolution, a few
@@ -13,9 +13,8 @@ of the training loss and the held-out Abs Rel). Each stage reads the previous st
 and the stage runner redoes a stage when they change.
 
 The training settings are the trainer's ``demo`` preset (:data:`semidepth.train.presets.DEMO`),
-chosen to learn within the demo's budget of 10 minutes on a 2-core CPU (what they reach is
-measured in ``bench/results/demo.md``); the options below override its fields, and the
-report states each of them.
+chosen to learn within a few CPU minutes (``bench/results/demo.md``); the options below
+override its fields, and the report states each of them.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from kittiprep.cache.writer import CacheWriter
 from kittiprep.raw_drive import render_missing
 from kittiprep.stage_runner import after_prefix, run_chunks
 
-CHUNK = 4  # samples per worker task: ~4 MB of payload, a fraction of a second of work
+CHUNK = 4  # samples per worker task: ~4 MB of payload
 
 
 @dataclass

@@ -32,8 +32,17 @@ from kittiprep.cache.schema import (
     sparse_names,
 )
 
-REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "width", "split", "config", "n_samples")
-LEGACY_TARGET_RESIZE = "zbuffer"  # files written before ``--target-resize`` existed: the only rule then
+REQUIRED_ATTRS = (
+    "schema_version",
+    "package_version",
+    "source",
+    "height",
+    "width",
+    "split",
+    "config",
+    "n_samples",
+    "target_resize",
+)
 
 
 def _h5(path: Path, mode: str) -> h5py.File:
@@ -58,7 +67,7 @@ class CacheAttributes:
 
     Attributes:
         schema_version, height, width, source: as written by ``kittiprep cache``.
-        target_resize: the sparse maps' resize rule (``zbuffer`` for files written before it was recorded).
+        target_resize: the sparse maps' resize rule (:func:`kitbase.resize.resize_sparse`).
         complete: the build finished.
         n_samples, samples_done: sample counts (None when not recorded).
         build_key: the build plan's key (None when not recorded).
@@ -96,7 +105,7 @@ class CacheAttributes:
             height=int(values.get("height", 0)),
             width=int(values.get("width", 0)),
             source=str(values.get("source", "")),
-            target_resize=str(values.get("target_resize", LEGACY_TARGET_RESIZE)),
+            target_resize=str(values.get("target_resize", "")),
             complete=bool(values.get("complete", False)),
             n_samples=optional_int("n_samples"),
             samples_done=optional_int("samples_done"),
@@ -202,8 +211,7 @@ class CacheFile:
         a, b = int(offsets[i]), int(offsets[i + 1])
         if a == b:
             return np.empty(0, np.intp), np.empty(0, np.float32)
-        # Plain slicing beats h5py's read_direct here (measured 20-60 vs ~150 us), and
-        # numpy indexes with intp far faster than with uint32 (0.10 vs 0.3 ms a view).
+        # Plain slicing, not read_direct, and intp indices, not uint32: both faster (bench/results/cache.md).
         index_name, rho_name, _ = sparse_names(view)
         return self.h5[index_name][a:b].astype(np.intp), self.h5[rho_name][a:b]
 

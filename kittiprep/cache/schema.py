@@ -19,14 +19,9 @@ Schema version 1 (``N`` samples at ``H x W``)::
 ``<view>`` is ``left`` or ``right``. A target pixel is valid exactly when it is listed
 (``mask = pixel in index``), so validity costs no storage.
 
-Storage, chosen by measurement (``bench/cache.py``, section (a); read + decode of one view
-at 256 x 512, synthetic annotated targets at 44% density): sparse index + rho without a
-filter 0.25-0.41 ms and 455 KiB, 4-7x faster than dense maps compressed with lzf or gzip
-(1.5-1.9 ms, 177 / 132 KiB) and than shuffle+lzf sparse (1.7-1.8 ms, 181 KiB). Dense
-maps without a filter read fastest (0.1-0.2 ms) but take 512 KiB at any density, where
-sparse takes 8 bytes per target (340 KiB on the real KITTI frame, 130 KiB for raw
-LiDAR). Images: no filter, 0.2 ms per view, against about 2 ms for lzf or gzip (which
-save 22-38% of 384 KiB). Decoding is what bounds the reader, so nothing is compressed.
+Storage: sparse ``index + rho`` targets and uint8 images, no filter. Decoding bounds the
+reader and every filter tried costs several times the decode time it saves in bytes; chosen by
+measurement: ``bench/results/cache.md``.
 """
 
 from __future__ import annotations
@@ -74,9 +69,9 @@ def per_sample_fields(height: int, width: int) -> tuple[Field, ...]:
     )
 
 
-# Bytes of the targets per view, measured at 256 x 512 (module docstring): the real KITTI
-# frame's annotated map 340 KiB, raw LiDAR 130 KiB, at 8 bytes per target. As fractions of
-# the pixels they estimate a cache's size before it is built (``kittiprep inspect``).
+# Target share of the pixels of the real KITTI frame at 256 x 512 (``bench/results/cache.md``:
+# 340 KiB annotated, 130 KiB raw LiDAR, at 8 bytes a target): what ``kittiprep inspect``
+# estimates a cache's size from before it is built.
 MEASURED_TARGET_FRACTION = {"annotated": 340 * 1024 / 8 / (256 * 512), "raw": 130 * 1024 / 8 / (256 * 512)}
 PROVENANCE_BYTES = 600  # a sample's provenance JSON, typically 300-600 bytes (paths relative to the roots)
 # The distinct stereo frames monodepth2's eigen_zhou training split names (its 39,810 lines: both
@@ -97,7 +92,7 @@ def sample_bytes(height: int, width: int, targets_per_view: float) -> float:
     return fixed + len(VIEWS) * targets_per_view * (np.dtype(np.uint32).itemsize + np.dtype(np.float32).itemsize)
 
 
-FILE_BYTES = 64 * 1024  # HDF5's superblock, object headers and the root's attributes: 62 KiB in a 3-sample cache
+FILE_BYTES = 64 * 1024  # HDF5's superblock, object headers and the root's attributes
 VLEN_BYTES = 16  # a variable-length string's entry in its chunk (length and heap id); the string is in the heap
 
 

@@ -23,7 +23,7 @@ def firing_fraction(points: np.ndarray, dtype: type = np.float64) -> np.ndarray:
 
     Args:
         points: (N, >=2) Velodyne-frame coordinates.
-        dtype: precision of the angle (float32 is ~2x faster and sub-microsecond in time).
+        dtype: precision of the angle (float32 is sub-microsecond in time).
 
     Returns:
         (N,) float64 in [0, 1].

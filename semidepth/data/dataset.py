@@ -116,7 +116,7 @@ class CacheDataset(Dataset):
         checked = h.read_checked(i, self._checksums[i]) if self.verify else None
         for view in VIEWS:
             if checked is None:
-                out[view][j].numpy()[...] = h.images(view)[i]  # slicing beats read_direct here (measured)
+                out[view][j].numpy()[...] = h.images(view)[i]  # slicing, not read_direct: bench/results/cache.md
                 index, values = h.sparse(view, i)
             else:
                 index_name, rho_name, _ = sparse_names(view)

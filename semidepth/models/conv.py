@@ -1,23 +1,12 @@
 """A 2-D convolution that trains small feature maps on the CPU as one matrix product.
 
-Why by hand: at the demo's 64 x 128 input the encoder's last stage and the decoder's
-first steps work on 2 x 4 and 1 x 2 maps with 512-768 channels. There a convolution is
-all weights and almost no positions, and oneDNN's forward and backward (PyTorch's CPU
-path) spend their time on the weights, not the arithmetic: a 512 -> 512 3 x 3 convolution
-of a (8, 512, 2, 4) map took 29 ms forward and backward on the 2-core Zen 3 host, the
-same convolution as im2col columns times the weight matrix 12 ms (``python
-bench/studies/conv_small_maps.py``; ``bench/results/train_speed.md``, "Small maps as one matrix
-product"). The matrix-product
-form computes the same function (to float rounding, tested against ``F.conv2d`` in
-float64 with its gradients); autograd derives its backward (a matrix product for the
-weights, one and a fold for the input).
-
-It is used only where it was measured faster: on the CPU, with gradients on (the gain is
-in the backward; inference keeps oneDNN), for output maps of at most
-:data:`SMALL_MAP_POSITIONS` positions (at 4 x 8 = 32 positions oneDNN was faster again),
-groups 1, dilation 1, zero padding. Everywhere else, and always on the GPU, it is
-``nn.Conv2d`` unchanged. Parameters and ``state_dict`` keys are ``nn.Conv2d``'s, so
-checkpoints do not depend on it.
+On maps of a few positions and many channels (the demo's 2 x 4 and 1 x 2 maps of 512-768
+channels) oneDNN's backward is weight-bound; im2col columns times the weight matrix computes
+the same function (to float rounding; autograd derives the backward) faster. It is used only
+on the CPU, with gradients on, for output maps of at most :data:`SMALL_MAP_POSITIONS`
+positions, groups 1, dilation 1, zero padding; elsewhere it is ``nn.Conv2d`` unchanged.
+Parameters and ``state_dict`` keys are ``nn.Conv2d``'s. Chosen by measurement:
+``bench/results/train_speed.md`` ("Small maps as one matrix product").
 """
 
 from __future__ import annotations
@@ -26,8 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-# Output positions per sample (H_out * W_out) up to which the CPU trains through a matrix
-# product: 2 x 4 and 1 x 2 output maps measured 1.3-3.3x faster, 4 x 8 ones slower (see above).
+# Output positions per sample (H_out * W_out) up to which the CPU trains through a matrix product.
 SMALL_MAP_POSITIONS = 8
 
 

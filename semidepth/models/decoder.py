@@ -28,10 +28,8 @@ from semidepth.models.encoders import conv_elu
 NUM_SCALES = 4
 FEATURE_COUNTS = (6, 5)  # encoder maps the decoder takes: the paper encoders' (to H/64), an ImageNet ResNet's (to H/32)
 _WIDTH_FACTORS = (32, 16, 8, 4, 2, 1)
-# Heads start at sigmoid(-3) = 0.047 1/m (about 20 m, a few pixels of disparity). At the
-# default 0 (rho = 0.5, 2 m, ~40 px of disparity at width 256) the photometric loss sits
-# on a plateau and unsupervised training does not move (measured: held-out Abs Rel 0.81
-# before and after 150 steps; 0.36 after 100 steps with this start).
+# Heads start at sigmoid(-3) = 0.047 1/m (about 20 m, a few pixels of disparity): from the
+# default 0 (rho = 0.5, 2 m) unsupervised training sits on a plateau (bench/results/train.md).
 HEAD_BIAS = -3.0
 
 
