@@ -17,8 +17,7 @@ from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
 from kittiprep.geometry.sweep import SweepMotion
-from kittiprep.io.layout import COLOR_CAMS, TruthDrive
-from kittiprep.synth.drive import OCCLUDED
+from kittiprep.io.layout import COLOR_CAMS, OCCLUDED, TruthDrive
 
 
 def synthetic_pixel_truth(

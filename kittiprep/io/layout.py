@@ -376,13 +376,18 @@ def annotated_maps(
     return None
 
 
+# Visibility codes of a LiDAR point from a camera in a truth drive's ``lidar/*.npz``.
+OUTSIDE, VISIBLE, OCCLUDED = 0, 1, 2
+
+
 @dataclass(frozen=True)
 class TruthDrive:
     """The truth of one synthetic drive, ``TRUTH/<drive>/``::
 
     depth/image_0X/%010d.png    dense true depth (uint16, depth*256, 0 = sky)
     moving/image_0X/%010d.npz   the moving vehicle seen per pixel
-    lidar/%010d.npz             per-point truth of each scan
+    lidar/%010d.npz             per-point truth of each scan ("visibility": (N, 2) codes
+                                for cams 2 and 3, :data:`OUTSIDE`, :data:`VISIBLE`, :data:`OCCLUDED`)
     vehicles.npz, poses_cam02.txt, meta.json
     """
 

@@ -32,7 +32,7 @@ from kitbase.atomic import write_bytes_atomic
 from kittiprep import __version__
 from kittiprep.calibration import invert_rigid, load_calibration
 from kittiprep.io.images import write_depth_png, write_gray, write_rgb
-from kittiprep.io.layout import CALIB_FILES, COLOR_CAMS, DEPTH_SUBSETS
+from kittiprep.io.layout import CALIB_FILES, COLOR_CAMS, DEPTH_SUBSETS, OCCLUDED, OUTSIDE, VISIBLE
 from kittiprep.io.oxts import DATAFORMAT, write_oxts
 from kittiprep.io.timestamps import write_timestamps
 from kittiprep.io.velodyne import write_scan
@@ -47,8 +47,6 @@ from kittiprep.synth.textures import to_display
 from kittiprep.synth.timeline import with_earlier_frames
 from kittiprep.synth.world import World, builtin_calibration
 
-# Visibility codes in truth/<drive>/lidar/*.npz "visibility" (N, 2) for cams 2 and 3.
-OUTSIDE, VISIBLE, OCCLUDED = 0, 1, 2
 # Frames per task: each task also simulates the +-map_window neighbouring sweeps its first and last
 # annotated frames need, so a few long tasks (one per worker) beat many short ones.
 MIN_CHUNK, MAX_CHUNK = 8, 64

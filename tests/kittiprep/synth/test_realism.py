@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 
 from kittiprep.io.images import read_depth_png
-from kittiprep.io.layout import depth_map_path
+from kittiprep.io.layout import OCCLUDED, depth_map_path
 from kittiprep.synth.annotate import annotated_depth
-from kittiprep.synth.drive import OCCLUDED
 from kittiprep.synth.scene import RoadPath
 from kittiprep.synth.stereo import WINDOW, matchable
 from kittiprep.synth.traffic import LEADING, ONCOMING, Traffic, Vehicle, place_vehicles

@@ -12,12 +12,12 @@ from kittiprep.cli import main
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import project_to_camera
 from kittiprep.io.images import read_depth_png, read_rgb
-from kittiprep.io.layout import DrivePaths, depth_map_path
+from kittiprep.io.layout import OCCLUDED, VISIBLE, DrivePaths, depth_map_path
 from kittiprep.io.oxts import read_oxts
 from kittiprep.io.timestamps import read_timestamps
 from kittiprep.io.velodyne import read_scan
 from kittiprep.synth.config import SynthConfig
-from kittiprep.synth.drive import OCCLUDED, VISIBLE, generate
+from kittiprep.synth.drive import generate
 
 
 def _paths(cfg):
