@@ -24,17 +24,12 @@ key              value
 The output convention: the network predicts inverse depth rho in (0, 1), in 1/m; the
 disparity in pixels of a rectified pair at the input width is ``bf * rho``, with ``bf``
 the baseline times the focal length in pixels at that width.
-
-Version 1 files (before the ``inference`` and ``training`` entries) still give their
-weights (:func:`read_model_file`), but not how to run them: inference refuses them with
-one line that says what to do (:func:`require_description`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from os import PathLike
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -46,7 +41,6 @@ from semidepth.models.torch_files import CheckpointError, load_torch_file
 
 FORMAT = "semidepth.DepthNet"
 VERSION = 2
-OLD_VERSIONS = (1,)  # weights and architecture only
 EMBED_KEY = "model"  # where a training checkpoint holds its model file
 CONVENTION = {
     "output": "inverse depth rho",
@@ -54,23 +48,6 @@ CONVENTION = {
     "range": "(0, 1)",
     "disparity": "bf * rho, bf = baseline x focal length in pixels at the input width",
 }
-
-
-class OldModelFileError(ValueError):
-    """A model file of an earlier version, which does not say how to run its network.
-
-    Args:
-        path: the file.
-        version: its version.
-    """
-
-    def __init__(self, path: str | PathLike, version: int) -> None:
-        self.path, self.version = Path(path), version
-        super().__init__(
-            f"{self.path}: a {FORMAT} file of version {version}, written before model files recorded their "
-            "training size and depth range; give --height and --width of its training (the run's "
-            "config.json records them), or train it again"
-        )
 
 
 @dataclass(frozen=True)
@@ -154,10 +131,10 @@ class ModelDescription:
 
 @dataclass(frozen=True)
 class ModelFile:
-    """A model file as read: the network, and its description (None for a version-1 file)."""
+    """A model file as read: the network and its description."""
 
     net: DepthNet
-    description: ModelDescription | None
+    description: ModelDescription
     version: int
 
 
@@ -206,7 +183,7 @@ def model_entry(path: str | PathLike, payload: Any) -> dict:
         raise CheckpointError(
             path, f"format {payload.get('format')!r}, expected {FORMAT!r} or a training checkpoint holding one"
         )
-    if payload.get("version") not in (VERSION, *OLD_VERSIONS):
+    if payload.get("version") != VERSION:
         raise CheckpointError(path, f"{FORMAT} version {payload.get('version')!r}, expected {VERSION}")
     return payload
 
@@ -215,13 +192,12 @@ def read_model_file(path: str | PathLike, map_location: str | torch.device = "cp
     """Read a model file, or the model file inside a training checkpoint.
 
     Returns:
-        The network (in eval mode, on ``map_location``), its description (None for version 1)
-        and the file's version.
+        The network (in eval mode, on ``map_location``), its description and the file's version.
 
     Raises:
         FileNotFoundError: no such file.
-        CheckpointError: not a model file (nor a checkpoint holding one) of a known version,
-            or one whose entries are missing or do not fit together.
+        CheckpointError: not a model file (nor a checkpoint holding one) of this version, or
+            one whose entries are missing or do not fit together.
     """
     entry = model_entry(path, load_torch_file(path, map_location))
     try:
@@ -231,27 +207,18 @@ def read_model_file(path: str | PathLike, map_location: str | torch.device = "cp
         raise CheckpointError(
             path, f"its DepthNet config or weights are missing or do not fit ({type(exc).__name__})"
         ) from None
-    description = None
-    if entry["version"] == VERSION:
-        try:
-            description = ModelDescription.from_entries(entry.get("inference"), entry.get("training"))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CheckpointError(path, f"its description of the network is malformed ({exc})") from None
+    try:
+        description = ModelDescription.from_entries(entry.get("inference"), entry.get("training"))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(path, f"its description of the network is malformed ({exc})") from None
     return ModelFile(net.to(map_location).eval(), description, int(entry["version"]))
 
 
 def load_depth_net(path: str | PathLike, map_location: str | torch.device = "cpu") -> DepthNet:
-    """The network of a model file or training checkpoint (any known version), in eval mode
-    (:func:`read_model_file`)."""
+    """The network of a model file or training checkpoint, in eval mode (:func:`read_model_file`)."""
     return read_model_file(path, map_location).net
 
 
 def require_description(path: str | PathLike, model_file: ModelFile) -> ModelDescription:
-    """The file's description, or a one-line refusal of a version-1 file saying what to do.
-
-    Raises:
-        OldModelFileError: a version-1 file.
-    """
-    if model_file.description is None:
-        raise OldModelFileError(path, model_file.version)
+    """The description of ``model_file`` (read from ``path``): every readable file has one."""
     return model_file.description

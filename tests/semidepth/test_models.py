@@ -15,7 +15,6 @@ from semidepth.models import (
     read_model_file,
     save_depth_net,
 )
-from semidepth.models.model_file import OldModelFileError, require_description
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +118,7 @@ def test_save_load_round_trip(tmp_path):
         load_depth_net(tmp_path / "bad.pt")
 
 
-def test_a_version_1_file_gives_its_weights_but_inference_is_refused_in_one_line(tmp_path):
+def test_a_file_of_another_version_or_convention_is_refused(tmp_path):
     torch.manual_seed(4)
     net = DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=2)).eval()
     path = tmp_path / "old.pt"
@@ -127,13 +126,8 @@ def test_a_version_1_file_gives_its_weights_but_inference_is_refused_in_one_line
         {"format": "semidepth.DepthNet", "version": 1, "config": net.config.to_dict(), "state_dict": net.state_dict()},
         path,
     )
-    old = read_model_file(path)
-    assert old.version == 1 and old.description is None
-    assert all(torch.equal(a, b) for a, b in zip(old.net.state_dict().values(), net.state_dict().values()))
-    with pytest.raises(
-        OldModelFileError, match=r"old.pt: a semidepth.DepthNet file of version 1, .*give --height and --width"
-    ):
-        require_description(path, old)
+    with pytest.raises(ValueError, match=r"old.pt \(semidepth.DepthNet version 1, expected 2\)"):
+        read_model_file(path)
     changed = torch.load(path, weights_only=True)
     changed["version"], changed["inference"] = (
         2,

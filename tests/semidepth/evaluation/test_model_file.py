@@ -1,5 +1,5 @@
 """A run trained at a non-default size: ``depth_net.pt`` and ``checkpoint.pt`` run at that size
-with default flags and give identical predictions and metrics; a version-1 model file is one line."""
+with default flags and give identical predictions and metrics; a model file of another version is refused in one line."""
 
 from __future__ import annotations
 
@@ -121,7 +121,7 @@ def test_depth_net_and_checkpoint_give_the_same_metrics_and_predictions(run_64x1
     assert not np.array_equal(read_depth_png(other / "0000000005_depth.png"), depth["depth_net.pt"])
 
 
-def test_a_version_1_model_file_is_one_line_and_says_what_to_do(synth_drive, tmp_path, capsys):
+def test_a_model_file_of_another_version_is_refused_in_one_line(synth_drive, tmp_path, capsys):
     synth, _ = synth_drive
     torch.manual_seed(0)
     net = DepthNet(DepthNetConfig(encoder="resnet18", decoder_base_channels=2))
@@ -132,30 +132,9 @@ def test_a_version_1_model_file_is_one_line_and_says_what_to_do(synth_drive, tmp
     )
     image = next((synth.out / "raw").rglob("image_02/data/0000000005.png"))
     out = tmp_path / "pred"
-    assert main(["predict", str(image), "--checkpoint", str(old), "--out", str(out), "--device", "cpu"]) == 2
+    args = ["predict", str(image), "--checkpoint", str(old), "--out", str(out), "--device", "cpu"]
+    assert main(args + ["--height", "64", "--width", "128"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
-    assert err.startswith(f"semidepth predict: error: {old}: a semidepth.DepthNet file of version 1, written before")
-    assert "give --height and --width of its training" in err
-    assert not list(out.glob("*.png")) if out.exists() else True
-    # What the line says works.
-    assert (
-        main(
-            [
-                "predict",
-                str(image),
-                "--checkpoint",
-                str(old),
-                "--out",
-                str(out),
-                "--height",
-                "64",
-                "--width",
-                "128",
-                "--device",
-                "cpu",
-            ]
-        )
-        == 0
-    )
-    assert read_depth_png(out / "0000000005_depth.png").shape == (375, 1242)
+    assert err.startswith("semidepth predict: error: ") and f"{old} (semidepth.DepthNet version 1, expected 2)" in err
+    assert not out.exists() or not list(out.glob("*.png"))
