@@ -1,25 +1,12 @@
 """Worker processes that die with their parent, however the parent died.
 
-A worker pool's processes (joblib/loky, a DataLoader's, the processes ``torchrun``
-starts) outlive a parent killed with SIGKILL, by the OOM killer or a closed terminal:
-nothing tells them, and loky's workers wait for work that never comes, each holding its
-memory, with loky's resource tracker beside them. :func:`die_with_parent`, run first in
-each worker, closes that gap with what the platform gives:
-
-- Linux: ``prctl(PR_SET_PDEATHSIG, sig)``; the kernel sends ``sig`` the moment the parent
-  (strictly, the parent's thread that started the worker) ends;
-- elsewhere, or where the call fails: a daemon thread that polls ``os.getppid()`` every
-  :data:`POLL_SECONDS` and ends the process when the parent changed.
-
-Either way a parent that died before the call is caught by comparing ``os.getppid()``
-with the pid the parent passed. Once the workers are gone, loky's and Python's resource
-trackers read end-of-file on their pipe and exit by themselves (measured in
-``bench/results/reliability.md``).
-
-The processes ``torchrun`` starts are detached (setsid) and have no parent-death signal:
-:func:`follow_launcher` binds them to it, first thing in ``semidepth`` (before torch is
-imported): torchrun's death reaches the process as one SIGTERM, and a process whose torchrun
-died before that call ends at once.
+A pool's workers (loky's, a DataLoader's, those ``torchrun`` starts) outlive a parent killed
+with SIGKILL, by the OOM killer or a closed terminal, each holding its memory.
+:func:`die_with_parent`, run first in each worker, ends the worker with its parent: on Linux by
+``prctl(PR_SET_PDEATHSIG)``, elsewhere by a thread polling ``os.getppid()`` every
+:data:`POLL_SECONDS`; a parent that died before the call is caught by comparing ``os.getppid()``
+with the pid it passed. :func:`follow_launcher` binds a process ``torchrun`` started (detached,
+without a parent-death signal) to the launcher. Measured: ``bench/results/reliability.md``.
 """
 
 from __future__ import annotations
@@ -154,16 +141,12 @@ def follow_launcher(command: str = "semidepth") -> bool:
     """In a process ``torchrun`` started (:data:`LAUNCHER_ENV` set): stop as on one SIGTERM when
     torchrun ends, however it ends.
 
-    torchrun starts its processes detached (setsid), without a parent-death signal, so a
-    ``kill -9`` of torchrun (the OOM killer, a lost terminal, a node agent's crash) would leave
-    them training with nobody to collect them. The parent-death signal here is
-    :data:`LAUNCHER_GONE`, which :class:`_LauncherGone` turns into exactly one SIGTERM, what a
-    scheduler sends: each process finishes its step, rank 0 checkpoints, all stop after the same
-    step (:mod:`semidepth.train.interrupt`). A torchrun that died before this call has left the
-    process to init (pid 1, when it is not torchrun itself, as in a container): the process says
-    so and ends now, by SIGTERM. Under a subreaper (``tini -s``, ``systemd --user``) an orphan
-    is the subreaper's child, which cannot be told from a launcher; call this first thing to
-    make that window short (``semidepth.cli`` does). Binding twice is binding once.
+    The parent-death signal is :data:`LAUNCHER_GONE`, which :class:`_LauncherGone` turns into
+    exactly one SIGTERM, what a scheduler sends: each process finishes its step, rank 0
+    checkpoints (:mod:`semidepth.train.interrupt`). A process already left to init (pid 1, not
+    torchrun) says so and ends now. Under a subreaper (``tini -s``) an orphan cannot be told from
+    a launcher's child, so call this first thing (``semidepth.cli`` does). Binding twice is
+    binding once.
 
     Args:
         command: the name the one line starts with.

@@ -1,30 +1,20 @@
 """The trainer's reader of ``kittiprep cache`` files: a ``torch.utils.data.Dataset``.
 
-Samples follow :mod:`semidepth.data.sample` exactly. The HDF5 file is opened once per
-process (keyed by ``os.getpid()``): the constructor opens it through
-:func:`kittiprep.cache.file.open_cache`, which checks what ``kittiprep verify-cache``
-checks without reading the samples (schema version, a finished build, datasets and their
-shapes, one sample count, at least one sample), reads its attributes and keeps the handle
-for this process's reads. An h5py handle must not cross a ``fork``, so DataLoader workers
-(``num_workers > 0``, fork or spawn) each open their own on their first access, and a
-handle opened in the parent is never used by a child. With
-``verify=True`` every sample read is checked against its build-time checksum
-(``semidepth train/evaluate --verify``; the cost is in bench/results/reliability.md).
+Samples follow :mod:`semidepth.data.sample`. The constructor checks the file through
+:func:`kittiprep.cache.file.open_cache` (what ``verify-cache`` checks without reading the
+samples); the HDF5 handle is opened once per process (keyed by ``os.getpid()``), since an h5py
+handle must not cross a ``fork``. ``verify=True`` checks every sample read against its
+build-time checksum (the cost: ``bench/results/reliability.md``).
 
-Images are served as stored (uint8); sparse targets (pixel index + inverse depth per
-view, see :mod:`kittiprep.cache.schema`) are decoded into dense ``(1, H, W)`` maps with 0
-where there is no target. Floats and masks are made on the training device
-(:func:`semidepth.data.device.to_device`): a sample then crosses the worker boundary and
-the bus as 1.75 MiB instead of 4.25 MiB at 256 x 512.
+Images are served as stored (uint8) and sparse targets decoded into dense ``(1, H, W)`` maps,
+0 where there is no target; floats and masks are made on the device
+(:func:`semidepth.data.device.to_device`), so a sample crosses the worker boundary as 1.75 MiB
+instead of 4.25 MiB at 256 x 512.
 
-Two ways to load batches, with identical batches:
-
-- ``DataLoader(ds, batch_size=B, shuffle=True, num_workers=N)``: per-sample reads, the
-  default ``collate_fn`` stacks them.
-- ``DataLoader(ds, batch_size=None, sampler=BatchSampler(RandomSampler(ds), B, drop_last),
-  num_workers=N)``: ``ds[list_of_indices]`` fills the batch tensors directly (in shared
-  memory inside a worker), saving the stack copy; the trainer's way
-  (:class:`semidepth.data.sample.IndexBatches`; rates in ``bench/cache.py``).
+``ds[i]`` is one sample for the default collate; ``ds[list_of_indices]`` fills a whole batch
+directly (in shared memory inside a worker), for ``DataLoader(ds, batch_size=None,
+sampler=BatchSampler(...))``, the trainer's way (:class:`semidepth.data.sample.IndexBatches`).
+The two give identical batches.
 """
 
 from __future__ import annotations

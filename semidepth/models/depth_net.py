@@ -101,9 +101,8 @@ class DepthNetConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> DepthNetConfig:
-        """Rebuild a config from :meth:`to_dict`'s output; unknown keys are an error (a
-        dict written before ``input_normalisation`` existed gets ``"none"``, as its
-        network had)."""
+        """Rebuild a config from :meth:`to_dict`'s output: a missing key takes its default,
+        an unknown key is an error."""
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:

@@ -58,7 +58,7 @@ def test_exact_agreement_on_the_real_frame(kitti_sample):
 
 
 def test_deskewed_real_frame_reproduces_the_official_map(kitti_sample):
-    """The measurement behind bench/results/projection.md's figure (target 95%; reached ~89%)."""
+    """The measurement behind bench/results/projection.md's figure (about 89% of the official pixels reproduced)."""
     drive = DrivePaths(kitti_sample / "raw/2011_09_26/2011_09_26_drive_0001_sync")
     calib = load_calibration(drive.date_dir)
     scan = read_scan(drive.scan(5))
