@@ -107,7 +107,7 @@ def project_scan(
     vw = uvw0[:, 1] + np.float32(ref[1, 3])
     keep = (w > min_depth - 0.01) & (uw > -2.0 * w - max(du)) & (uw < (width + 1.0) * w - min(du))
     keep &= (vw > -2.0 * w - max(dv)) & (vw < (height + 1.0) * w - min(dv))
-    # np.compress: boolean row indexing of an (N, 4) array is ~8x slower.
+    # np.compress, not boolean row indexing of the (N, 4) array: faster (bench/results/projection.md).
     sub = np.compress(keep, points, axis=0)[:, :3].astype(np.float64)
     shared = sub @ ref[:, :3].T  # the cameras share the 3x3 part of M
     out = {}

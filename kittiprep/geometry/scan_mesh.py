@@ -39,8 +39,8 @@ MIN_SEAM_STEP = np.radians(0.1)  # mean elevation step per ring at a seam (measu
 class MeshParams:
     """How the surface is built and when a point counts as hidden (see the module doc).
 
-    The defaults are the surface alone at its best on the synthetic truth
-    (``bench/studies/occlusion_filter.py``: precision 0.83, recall 0.78 on 20 maps).
+    The defaults are the surface alone at its best on the synthetic truth, chosen by
+    measurement: ``bench/results/audit.md``.
 
     Attributes:
         edge_ratio, min_edge: continuity: longest edge <= max(min_edge, edge_ratio * range).

@@ -98,7 +98,7 @@ def write_depth_png(path: str | Path, depth: np.ndarray) -> None:
     """Write metric depth as a KITTI uint16 depth PNG, atomically."""
     if np.ndim(depth) != 2:
         raise ValueError(f"depth: expected (H, W), got shape {np.shape(depth)}")
-    # No PNG row filter: sparse maps compress better and 25% faster than with the default.
+    # No PNG row filter: smaller and faster for sparse maps than the default (bench/results/projection.md).
     _atomic_imwrite(Path(path), encode_depth(depth), (cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE))
 
 
