@@ -6,8 +6,9 @@ project (the training drives' scans into both cameras) -> audit-occlusions (thos
 against the annotated maps: occlusion flags) -> cache (``audited`` targets: project's maps
 minus the audit's ``farther`` pixels) -> train (light encoder, reduced resolution, a few
 minutes, scoring the held-out drive as it goes: ``semidepth train --val-cache``) -> evaluate
-(against the held-out drive's annotated maps and its dense truth; plain, the paper's protocol
-and the target's, and with Monodepth's post-processing beside it) -> report.md (with the
+(against the held-out drive's annotated maps and its dense truth, plain and with Monodepth's
+post-processing) -> baseline (the image-blind baseline of the training drives' projected maps,
+scored on the held-out drive as the network is) -> report.md (with the
 held-out frames side by side: input, predicted depth, dense truth, error map; and the curves
 of the training loss and the held-out Abs Rel). Each stage reads the previous stage's files,
 and the stage runner redoes a stage when they change.
@@ -35,8 +36,10 @@ from pipelines.steps import (
     build_cache,
     cache_files,
     drive_dir,
+    evaluate_depth_file,
     evaluate_run,
     flags_folder,
+    image_blind_baseline,
     project_drives,
     projected_folder,
     sweep_timestamps,
@@ -49,12 +52,9 @@ from semidepth.train.logging import METRICS_NAME
 from semidepth.train.presets import DEMO, Preset, PresetOption, add_preset_options, overridden
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
-# Three training drives: one drive of 36 frames overfits within 200 steps on the current world
-# (bench/results/demo.md), two of 40 reach a held-out dense Abs Rel of 0.226 at 400 steps.
+# Three training drives: fewer overfit (bench/results/demo.md, "How the settings were chosen").
 TRAIN = (SynthDrive("9001", 40, 0), SynthDrive("9003", 40, 2), SynthDrive("9005", 40, 4))
 TEST = SynthDrive("9002", 18, 1)
-# The demo's target: held-out Abs Rel against the dense truth within its budget.
-TARGET_ABS_REL = 0.20
 HELDOUT_PICTURES = 4
 
 
@@ -82,23 +82,36 @@ def build(
     raw, annotated, truth = layout.raw, layout.annotated, layout.truth
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
     metrics_pp = work / "metrics_post_processed.json"
+    train_split, blind, blind_metrics = work / "train_split.txt", work / "image_blind.npy", work / "image_blind.json"
     target_resize = training["target_resize"]  # the recipe's: the training cache is built by its rule
     train_opts = train_options(training, cache / "val.h5")
+
+    def write_test_split() -> None:
+        write_split(split, [test_drive.name], {test_drive.name: test_drive.frames})
 
     def report() -> None:
         from semidepth.evaluation.run import items_from_split
 
         m = json.loads(metrics.read_text())
         pp = json.loads(metrics_pp.read_text())
+        baseline = json.loads(blind_metrics.read_text())
         config = json.loads((run_dir / CONFIG_NAME).read_text())
         items, _ = items_from_split(raw, annotated, split, truth)
         step = max(1, len(items) // HELDOUT_PICTURES)
         shown = [(it.name, it.image, it.dense) for it in items[::step][:HELDOUT_PICTURES] if it.dense is not None]
         figure, _ = rep.heldout_figure(run_dir / MODEL_NAME, shown, work / "heldout.png", height, width)
-        dense = m["mean"]["dense"]["abs_rel"]
-        curves = rep.learning_curves(run_dir / METRICS_NAME, work / "learning.png", final=dense, target=TARGET_ABS_REL)
+        dense, sparse = m["mean"]["dense"]["abs_rel"], m["mean"]["sparse"]["abs_rel"]
+        blind_sparse = baseline["mean"]["sparse"]["abs_rel"]
+        curves = rep.learning_curves(
+            run_dir / METRICS_NAME,
+            work / "learning.png",
+            final=dense,
+            baseline=blind_sparse,
+            baseline_label="image-blind baseline vs annotated maps",
+        )
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
         rows.update({f"{k}, post-processed": v for k, v in pp["mean"].items()})
+        rows[f"image-blind baseline, sparse ({baseline['images']} images)"] = baseline["mean"]["sparse"]
         sections = [
             (
                 "What ran",
@@ -113,15 +126,18 @@ def build(
             ),
             (
                 "Result",
-                rep.target_line(dense, TARGET_ABS_REL)
-                + f" With Monodepth's post-processing (`--post-process`; not the "
-                f"paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}.",
+                rep.baseline_line(sparse, blind_sparse, f"the annotated maps of {test_drive.name} (Garg crop)")
+                + f"\n\nAgainst the dense truth (whole image, {MAX_DEPTH_M:g} m cap) the network's Abs Rel is "
+                f"**{dense:.3f}**; with Monodepth's post-processing (`--post-process`): "
+                f"{pp['mean']['dense']['abs_rel']:.3f}. The image-blind baseline is the per-pixel median of the "
+                f"training drives' projected LiDAR depth (camera 2), the same prediction for every frame.",
             ),
             (
                 "Learning",
                 "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
                 f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
-                "and the final evaluation against its dense truth (full resolution, whole image).\n\n"
+                "the final evaluation against its dense truth (full resolution, whole image), and the image-blind "
+                "baseline against its annotated maps.\n\n"
                 f"![learning curves]({curves.name})\n\n" + rep.validation_table(run_dir / METRICS_NAME),
             ),
             (
@@ -134,8 +150,8 @@ def build(
                 "Evaluation on the held-out drive",
                 f"{MAX_DEPTH_M:g} m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
                 "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
-                "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in).\n\n"
-                + rep.metrics_table(rows),
+                "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in). "
+                "`image-blind baseline`: scored like the network's `sparse` row.\n\n" + rep.metrics_table(rows),
             ),
             (
                 "Occlusion audit of the training drives",
@@ -207,7 +223,7 @@ def build(
         Stage(
             "evaluate",
             lambda: (
-                write_split(split, [test_drive.name], {test_drive.name: test_drive.frames}),
+                write_test_split(),
                 evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics, height, width),
                 evaluate_run(
                     run_dir / MODEL_NAME, raw, annotated, split, truth, metrics_pp, height, width, post_process=True
@@ -216,7 +232,19 @@ def build(
             (metrics, metrics_pp),
             after=("train",),
         ),
-        Stage("report", report, (work / "report.md",), after=("audit", "evaluate")),
+        Stage(
+            "baseline",
+            lambda: (
+                write_split(train_split, names, {d.name: d.frames for d in train_drives}),
+                write_test_split(),
+                image_blind_baseline(proj, train_split, blind),
+                evaluate_depth_file(blind, raw, annotated, split, blind_metrics),
+            ),
+            (blind, blind_metrics),
+            after=("project",),
+            inputs=tuple(projected_folder(proj, n) for n in names),
+        ),
+        Stage("report", report, (work / "report.md",), after=("audit", "evaluate", "baseline")),
     ]
     return Pipeline(work, stages)
 

@@ -410,9 +410,9 @@ def write_kitti_report(
         run_dir / METRICS_NAME,
         work / "learning.png",
         final=net[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
-        target=blind[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
+        baseline=blind[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
         final_label="evaluation vs annotated maps",
-        target_label="image-blind baseline",
+        baseline_label="image-blind baseline",
     )
     items, _ = items_from_split(raw, annotated, test_split)
     pictures = rep.heldout_pictures(

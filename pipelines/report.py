@@ -319,9 +319,9 @@ def learning_curves(
     metrics: Path,
     out: Path,
     final: float | None = None,
-    target: float | None = None,
+    baseline: float | None = None,
     final_label: str = "evaluation vs dense truth",
-    target_label: str = "target",
+    baseline_label: str = "image-blind baseline",
 ) -> Path:
     """Training loss per step and held-out Abs Rel per validation, over the run.
 
@@ -330,7 +330,7 @@ def learning_curves(
             with ``val_abs_rel``).
         out: the PNG to write.
         final: the evaluation's Abs Rel at the end (``final_label``: against what), drawn as a point.
-        target: a target Abs Rel (``target_label``: what it is), drawn as a line.
+        baseline: a baseline's Abs Rel (``baseline_label``: which, against what), drawn as a line.
     """
     import matplotlib
 
@@ -358,8 +358,8 @@ def learning_curves(
         ax_val.plot(val[:, 0], val[:, 1], "o-", label="validation during training (held-out annotated maps)")
     if final is not None:
         ax_val.plot([train[-1, 0]], [final], "s", ms=8, label=f"{final_label}: {final:.3f}")
-    if target is not None:
-        ax_val.axhline(target, ls="--", c="0.4", lw=1, label=f"{target_label} {target:.3g}")
+    if baseline is not None:
+        ax_val.axhline(baseline, ls="--", c="0.4", lw=1, label=f"{baseline_label} {baseline:.3g}")
     ax_val.set(xlabel="step", ylabel="Abs Rel", title="held-out Abs Rel")
     ax_val.legend(fontsize=8)
     fig.tight_layout()
@@ -398,15 +398,6 @@ def training_section(
             f"- Time: training {train_s:.0f} s ({train_s / max(len(steps), 1):.2f} s/step), validation {val_s:.1f} s "
             f"({len(val)} times). A CPU demo: the figures show learning on a small world, not the paper's accuracy.",
         ]
-    )
-
-
-def target_line(abs_rel: float, target: float) -> str:
-    """The demo's figure against its target, said plainly."""
-    verdict = "met" if abs_rel <= target else "**not met**"
-    return (
-        f"Held-out Abs Rel against the dense truth (whole image, {MAX_DEPTH_M:g} m cap): **{abs_rel:.3f}**; target <= {target:g}: "
-        f"{verdict}."
     )
 
 

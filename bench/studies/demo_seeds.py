@@ -5,9 +5,9 @@ figure. This script trains the same configuration (:func:`pipelines.demo.train_o
 with ``--steps`` / ``--lidar-weight`` / ``--lr`` / ``--lr-milestones`` / ``--lr-gamma`` / ``--batch`` as in the demo's options) on the caches an
 earlier demo run left in ``WORK`` (``WORK/cache/train.h5`` and ``val.h5``), once per seed,
 and evaluates each network on the held-out drive as the demo does, plain (the paper's
-protocol, the target's) and with Monodepth's post-processing. It prints one row per seed,
-the mean +- std, and a one-sided one-sample t-test (scipy) of "the mean Abs Rel against the
-dense truth is below the target".
+protocol) and with Monodepth's post-processing. It prints one row per seed, the mean +- std,
+and a one-sided one-sample t-test (scipy) of "the mean Abs Rel against the dense truth is
+below ``--below``" (default :data:`ABS_REL_BELOW`).
 
 Runs go ``--parallel`` at a time with ``--threads`` intra-op threads each (default two at a
 time, one thread each, on two cores); their step times then say nothing about the demo's
@@ -29,9 +29,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from kittiprep.io.layout import SynthRoot
-from pipelines.demo import TARGET_ABS_REL, train_options
+from pipelines.demo import train_options
 from pipelines.steps import evaluate_run, train_run
 from semidepth.train.presets import DEMO, Preset
+
+ABS_REL_BELOW = 0.20  # the held-out dense Abs Rel the seeds' mean is tested to be below
 
 
 def one_seed(work: Path, out: Path, training: Preset, seed: int, threads: int) -> dict:
@@ -63,8 +65,8 @@ def one_seed(work: Path, out: Path, training: Preset, seed: int, threads: int) -
     return row
 
 
-def summary(rows: list[dict], target: float) -> str:
-    """The table: a row per seed, mean +- std, and the t-test against ``target``."""
+def summary(rows: list[dict], below: float) -> str:
+    """The table: a row per seed, mean +- std, and the t-test of a mean below ``below``."""
     lines = [
         "| seed | dense truth | dense, post-processed | annotated maps (Garg) | above the LiDAR | validation, last | step s |",
         "|---:|---:|---:|---:|---:|---:|---:|",
@@ -83,10 +85,10 @@ def summary(rows: list[dict], target: float) -> str:
             continue
         from scipy import stats
 
-        test = stats.ttest_1samp(values, target, alternative="less")
+        test = stats.ttest_1samp(values, below, alternative="less")
         text += (
             f"\n{name}: mean {statistics.mean(values):.4f} +- {statistics.stdev(values):.4f} (std, n = {len(values)}); "
-            f"mean < {target:g}: t = {test.statistic:.2f}, one-sided p = {test.pvalue:.3f}\n"
+            f"mean < {below:g}: t = {test.statistic:.2f}, one-sided p = {test.pvalue:.3f}\n"
         )
     return text
 
@@ -110,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         help="fractions of the steps (default: the demo's)",
     )
     p.add_argument("--lr-gamma", type=float, default=d["lr_gamma"])
+    p.add_argument("--below", type=float, default=ABS_REL_BELOW, help="the Abs Rel the mean is tested to be below")
     p.add_argument("--parallel", type=int, default=2, help="runs at a time")
     p.add_argument("--threads", type=int, default=1, help="intra-op threads per run")
     p.add_argument("--out", type=Path, default=None, help="where the runs go (default WORK/seeds)")
@@ -133,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=args.parallel) as pool:
         rows = list(pool.map(one_seed, *zip(*[(args.work, out, training, s, args.threads) for s in args.seeds])))
     print(f"demo training: {training}; {args.parallel} at a time, {args.threads} thread(s) each\n")
-    print(summary(rows, TARGET_ABS_REL))
+    print(summary(rows, args.below))
     (out / "seeds.json").write_text(json.dumps(rows, indent=1) + "\n")
     return 0
 

@@ -42,7 +42,7 @@ def test_learning_curves_plot_training_and_validation_lines(tmp_path):
     lines += [{"step": s, "total": 10.0 / s, "lr": 1e-4} for s in range(1, 41)]
     lines += [{"step": 20, "val_abs_rel": 0.4}, {"step": 40, "val_abs_rel": 0.3}]
     metrics.write_text("".join(json.dumps(r) + "\n" for r in lines))
-    out = learning_curves(metrics, tmp_path / "curves.png", final=0.25, target=0.2)
+    out = learning_curves(metrics, tmp_path / "curves.png", final=0.25, baseline=0.2)
     assert out.is_file() and out.stat().st_size > 10_000
     metrics.write_text(json.dumps({"step": 0, "val_abs_rel": 0.9}) + "\n")
     with pytest.raises(ValueError, match="no training step"):

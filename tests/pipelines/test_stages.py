@@ -126,9 +126,12 @@ def test_demo_pipeline_shape(tmp_path):
         "cache-val",
         "train",
         "evaluate",
+        "baseline",
         "report",
     ]
     assert all(not p.is_complete(s)[0] for s in p.stages)
+    stages = {s.name: s for s in p.stages}
+    assert stages["baseline"].after == ("project",) and stages["report"].after == ("audit", "evaluate", "baseline")
 
 
 def test_ablation_pipeline_builds(tmp_path):
@@ -314,6 +317,7 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     import shutil
 
     import h5py
+    import numpy as np
 
     from pipelines.demo import build
     from pipelines.stages import Pipeline
@@ -348,7 +352,7 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
         )
         return ran
 
-    assert run() == ["synth", "project", "audit", "cache", "cache-val", "train", "evaluate", "report"]
+    assert run() == ["synth", "project", "audit", "cache", "cache-val", "train", "evaluate", "baseline", "report"]
     with h5py.File(tmp_path / "cache" / "train.h5", "r") as f:
         assert f.attrs["source"] == "audited" and f.attrs["n_samples"] == 2
         assert f.attrs["target_resize"] == "nearest"  # the demo's recipe, released
@@ -360,14 +364,22 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     assert plain["images"] == pp["images"] == 2
     assert (plain["inference"]["post_process"], pp["inference"]["post_process"]) == (False, True)
     assert [r["step"] for r in read_metrics(tmp_path / "run" / "metrics.jsonl") if "val_abs_rel" in r] == [0, 2]
+    blind = json.loads((tmp_path / "image_blind.json").read_text())
+    assert blind["images"] == 2 and blind["inference"]["kind"] == "depth"
+    assert np.load(tmp_path / "image_blind.npy").shape == (1, 375, 1242)  # the synthetic camera's full size
+    net, baseline = plain["mean"]["sparse"]["abs_rel"], blind["mean"]["sparse"]["abs_rel"]
+    assert 0 < baseline < 1 and net != baseline
     report = (tmp_path / "report.md").read_text()
     assert "![held-out frames](heldout.png)" in report and "![learning curves](learning.png)" in report
-    assert "Recipe `released`" in report and "target <= 0.2" in report
+    assert "Recipe `released`" in report and "target" not in report.split("## Result")[1].split("##")[0]
+    verdict = "is" if net < baseline else "did **not** beat"
     assert (
-        f"post-processing (`--post-process`; not the paper's protocol, which the target follows): {pp['mean']['dense']['abs_rel']:.3f}"
+        f"Against the annotated maps of {drives[1].name} (Garg crop), the network's Abs Rel {net:.3f} {verdict}"
         in report
     )
-    assert "| dense, post-processed |" in report
+    assert f"the image-blind baseline's {baseline:.3f}" in report
+    assert f"with Monodepth's post-processing (`--post-process`): {pp['mean']['dense']['abs_rel']:.3f}" in report
+    assert "| dense, post-processed |" in report and "| image-blind baseline, sparse (2 images) |" in report
     # the demo's LiDAR weight replaces the recipe's 15, in config.json and in the report
     assert json.loads((tmp_path / "run" / "config.json").read_text())["lidar_weight"] == DEMO["lidar_weight"] == 5.0
     assert "lidar_weight `5.0`" in report
@@ -376,7 +388,7 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     os.utime(projected_folder(tmp_path / "projected", drives[0].name) / "image_03" / "0000000005.png")
     with pytest.raises(StageRefused, match=r"stage 'audit': input newer: .*0000000005.png"):
         run()  # it would replace the audit (and the training after it): only when asked
-    assert run(restart=True) == ["audit", "cache", "train", "evaluate", "report"]
+    assert run(restart=True) == ["audit", "cache", "train", "evaluate", "baseline", "report"]
     assert run() == []
 
 
