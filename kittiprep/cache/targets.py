@@ -57,14 +57,8 @@ class LidarInputs:
 
 
 def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[int, np.ndarray]:
-    """The annotated maps of cams 2 and 3.
-
-    Args:
-        paths: the two uint16 PNGs.
-        size: expected ``(width, height)``.
-
-    Returns:
-        ``{cam: (H0, W0) float32 depth}``, 0 = no target.
+    """``{cam: (H0, W0) float32 depth}`` (0 = no target) of cams 2 and 3 from their uint16 PNGs
+    ``paths``, each of ``size`` ``(width, height)``.
 
     Raises:
         KittiFormatError: a map is missing, unreadable or of another size.

@@ -31,15 +31,8 @@ from semidepth.losses.warp import check_bchw
 
 
 def as_bool_mask(name: str, mask: Tensor, like: Tensor) -> Tensor:
-    """Validate a (B, 1, H, W) mask on the grid of ``like`` and return it as bool.
-
-    Args:
-        name: how the caller calls the mask, for the error message.
-        mask: (B, 1, H, W) bool, or numeric where non-zero means valid.
-        like: (B, 1, H, W) tensor the mask must match in shape.
-
-    Returns:
-        (B, 1, H, W) bool mask.
+    """``mask`` ((B, 1, H, W) bool, or numeric: non-zero = valid; ``name`` for the message) as a
+    bool mask of ``like``'s shape.
 
     Raises:
         TypeError: ``mask`` is not a tensor.

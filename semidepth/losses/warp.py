@@ -141,26 +141,12 @@ def warp_horizontal(image: Tensor, disparity: Tensor, direction: Direction) -> T
 
 
 def reconstruct_left_from_right(right: Tensor, disp_left: Tensor) -> Tensor:
-    """Left view rebuilt from the right one: samples ``right`` at ``x - disp_left``.
-
-    Args:
-        right: (B, C, H, W) right image (or any right-view map, e.g. inverse depth).
-        disp_left: (B, 1, H, W) left disparity in pixels at width W.
-
-    Returns:
-        (B, C, H, W) the reconstruction of the left view.
-    """
+    """(B, C, H, W) left view rebuilt from ``right`` (any (B, C, H, W) right-view map) by sampling
+    it at ``x - disp_left`` ((B, 1, H, W) left disparity in pixels at width W)."""
     return warp_horizontal(right, disp_left, "left_from_right")
 
 
 def reconstruct_right_from_left(left: Tensor, disp_right: Tensor) -> Tensor:
-    """Right view rebuilt from the left one: samples ``left`` at ``x + disp_right``.
-
-    Args:
-        left: (B, C, H, W) left image (or any left-view map, e.g. inverse depth).
-        disp_right: (B, 1, H, W) right disparity in pixels at width W.
-
-    Returns:
-        (B, C, H, W) the reconstruction of the right view.
-    """
+    """(B, C, H, W) right view rebuilt from ``left`` (any (B, C, H, W) left-view map) by sampling
+    it at ``x + disp_right`` ((B, 1, H, W) right disparity in pixels at width W)."""
     return warp_horizontal(left, disp_right, "right_from_left")

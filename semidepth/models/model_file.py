@@ -155,14 +155,8 @@ def model_payload(net: DepthNet, description: ModelDescription) -> dict[str, Any
 
 
 def save_depth_net(path: str | PathLike, net: DepthNet, description: ModelDescription, durable: bool = False) -> None:
-    """Write :func:`model_payload` to ``path`` atomically (a temporary sibling renamed over it).
-
-    Args:
-        path: the file.
-        net: the network.
-        description: what inference needs to run it (its training size first of all).
-        durable: also flush it to disk before the rename (the trainer's files).
-    """
+    """Write :func:`model_payload` to ``path`` atomically (a temporary sibling renamed over it);
+    ``durable``: flushed to disk before the rename (the trainer's files)."""
     payload = model_payload(net, description)
     with atomic_write(path, "wb", durable=durable) as f:
         torch.save(payload, f)
