@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.options import option
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.occlusion import (
@@ -67,8 +68,17 @@ class ProjectionSpec:
         occlusion_kernel, occlusion_threshold, occlusion_relative: the ``window`` method's parameters.
     """
 
-    deskew: bool | None = None
-    velocity_model: str = DEFAULT_VELOCITY_MODEL
+    deskew: bool | None = option(
+        None,
+        switch=True,
+        group="deskew",
+        help="motion-compensate the scans (default where OXTS exists; with --projected: as the maps' meta.json says)",
+    )
+    velocity_model: str = option(
+        DEFAULT_VELOCITY_MODEL,
+        choices=VELOCITY_MODELS,
+        help="forward: OXTS vf + yaw rate (default, best on the official maps); full: also vl, vu",
+    )
     occlusion_method: str | None = None
     occlusion_kernel: int = DEFAULT_KERNEL
     occlusion_threshold: float = DEFAULT_THRESHOLD

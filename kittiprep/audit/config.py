@@ -6,7 +6,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from kitbase.options import option
 from kittiprep.agreement import MAX_DEPTH, MIN_DEPTH, THRESHOLD
+from kittiprep.commands.common import image_ext_option, jobs_option
 from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS
 from kittiprep.lidar_maps import ProjectionSpec
 
@@ -35,19 +37,26 @@ class AuditConfig:
         image_ext: the drive's images, ``png``, ``jpg`` or ``auto`` (found in the drive).
     """
 
-    drive: Path
-    annotated: Path
-    out: Path
-    cams: tuple[int, ...] = COLOR_CAMS
-    projected: Path | None = None
-    projection: ProjectionSpec = ProjectionSpec()
-    threshold: float = THRESHOLD
+    drive: Path = option(help="RAW/<date>/<date>_drive_<NNNN>_sync")
+    annotated: Path = option(help="annotated root with {train,val}/<drive>/proj_depth/groundtruth")
+    out: Path = option(
+        help="root of the audits, created if missing (one for every drive): the drive's flags and report go to "
+        "OUT/<drive>/proj_depth/occlusion_flags/; `cache --flags OUT` reads them"
+    )
+    cams: tuple[int, ...] = option(COLOR_CAMS, help=f"cameras to audit (default {' '.join(map(str, COLOR_CAMS))})")
+    projected: Path | None = option(
+        None,
+        help="projected maps' root: `kittiprep project` output or KITTI's data_depth_velodyne (default: project "
+        "here, with and without deskew)",
+    )
+    threshold: float = option(THRESHOLD, help=f"relative tolerance of agreement (default {THRESHOLD})")
     min_depth: float = MIN_DEPTH
-    max_depth: float = MAX_DEPTH
-    figures: int = 3
-    jobs: int = 0
-    overwrite: bool = False
-    image_ext: str = AUTO
+    max_depth: float = option(MAX_DEPTH, help=f"farthest depth scored, in metres (default {MAX_DEPTH})")
+    figures: int = option(3, help="frames with an overlay picture (default 3)")
+    image_ext: str = image_ext_option()
+    jobs: int = jobs_option()
+    overwrite: bool = option(False, switch=True, help="replace the drive's existing audit folder")
+    projection: ProjectionSpec = ProjectionSpec()  # its own flags: kittiprep.commands.common.add_projection_options
 
     def __post_init__(self) -> None:
         for name in ("drive", "annotated", "out"):

@@ -6,15 +6,20 @@ import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from kitbase.console import positive_int
+from kitbase.options import option
 from kitbase.resize import DEFAULT_TARGET_RESIZE, PAPER_SIZE, TARGET_RESIZES
 from kittiprep import agreement
 from kittiprep.cache.source import SOURCES, TargetSource
+from kittiprep.commands.common import image_ext_option, jobs_option
 from kittiprep.io.layout import AUTO, IMAGE_EXTS
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, MIN_DEPTH, ProjectionSpec
 
 __all__ = ["CacheConfig", "MAX_SIDE", "MIN_DEPTH", "SOURCES"]
 
 MAX_SIDE = 4096
+DEFAULT_SOURCE = "annotated"
+SELECTION = "split or drives"  # the group of --split and --drives, which exclude each other
 
 
 @dataclass(frozen=True)
@@ -55,21 +60,51 @@ class CacheConfig:
         image_ext: the drives' images, ``png``, ``jpg`` or ``auto`` (found per drive).
     """
 
-    raw: Path
-    out: Path
-    annotated: Path | None = None
-    split: Path | None = None
-    drives: tuple[str, ...] = ()
-    source: TargetSource | str = "annotated"
-    height: int = PAPER_SIZE[0]
-    width: int = PAPER_SIZE[1]
-    target_resize: str = DEFAULT_TARGET_RESIZE
-    jobs: int = 0
-    overwrite: bool = False
-    projection: ProjectionSpec = ProjectionSpec()
-    projected: Path | None = None
-    flags: tuple[Path, ...] = ()
-    image_ext: str = AUTO
+    raw: Path = option(help="KITTI raw root (RAW/<date>/<date>_drive_<NNNN>_sync, calibration in RAW/<date>)")
+    out: Path = option(help="cache file to write, e.g. data.h5 (its folder is created if missing)")
+    annotated: Path | None = option(
+        None,
+        help="annotated maps' root ({train,val}/<drive>/proj_depth/groundtruth); needed by --source annotated and audited",
+    )
+    split: Path | None = option(
+        None,
+        group=SELECTION,
+        help="split file: monodepth2 lines '<date>/<drive> <frame> <l|r>' or SemiDepth's 4-column lists",
+    )
+    drives: tuple[str, ...] = option(
+        (), group=SELECTION, metavar="DRIVE", help="drive names (2011_09_26_drive_0001_sync); default: all under --raw"
+    )
+    source: TargetSource | str = option(
+        DEFAULT_SOURCE,
+        read=str,
+        choices=SOURCES,
+        help="targets: KITTI's annotated maps, projected raw LiDAR, raw minus the occlusion filter's points, "
+        f"or raw minus the audit's 'farther' pixels (the annotated frames); default: {DEFAULT_SOURCE}",
+    )
+    projected: Path | None = option(
+        None,
+        metavar="ROOT",
+        help="read the LiDAR maps from ROOT/[train|val/]<drive>/proj_depth/velodyne_raw (`kittiprep project` output or "
+        "KITTI's data_depth_velodyne) instead of projecting the scans",
+    )
+    flags: tuple[Path, ...] = option(
+        (),
+        metavar="ROOT",
+        help="--source audited: `audit-occlusions` outputs with <drive>/proj_depth/occlusion_flags "
+        "(default: audit on the fly)",
+    )
+    height: int = option(PAPER_SIZE[0], read=positive_int, help=f"cache height in pixels (default {PAPER_SIZE[0]})")
+    width: int = option(PAPER_SIZE[1], read=positive_int, help=f"cache width in pixels (default {PAPER_SIZE[1]})")
+    target_resize: str = option(
+        DEFAULT_TARGET_RESIZE,
+        choices=TARGET_RESIZES,
+        help="sparse maps to cache size: keep every point, nearest per pixel (zbuffer), or nearest-neighbour "
+        f"sampling as the released SemiDepth code (nearest: the source's density); default: {DEFAULT_TARGET_RESIZE}",
+    )
+    jobs: int = jobs_option()
+    image_ext: str = image_ext_option()
+    overwrite: bool = option(False, switch=True, help="replace an existing cache")
+    projection: ProjectionSpec = ProjectionSpec()  # its own flags: kittiprep.commands.common.add_projection_options
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "raw", Path(self.raw))

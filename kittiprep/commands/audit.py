@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from pathlib import Path
 
-from kittiprep.commands.common import (
-    add_cams_option,
-    add_image_ext_option,
-    add_jobs_option,
-    add_projection_options,
-    projection_spec,
-)
+from kitbase.options import given, option
+from kittiprep.audit.config import AuditConfig
+from kittiprep.commands.common import add_config_options, add_projection_options
 from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW
+from kittiprep.lidar_maps import ProjectionSpec
 
 PROJECTED_KINDS = {
     "raw": VELODYNE_RAW,
@@ -20,7 +18,21 @@ PROJECTED_KINDS = {
 }  # --projected-kind -> the folder under proj_depth
 
 
-def projected_projection(args: argparse.Namespace):
+@dataclass(frozen=True)
+class AuditCommand:
+    """The flags of ``kittiprep audit-occlusions`` that are no field of its configuration."""
+
+    projected_kind: str | None = option(
+        None,
+        choices=tuple(PROJECTED_KINDS),
+        help="with --projected: audit proj_depth/velodyne_raw (raw) or velodyne_filtered (filtered: `project "
+        "--filter-occlusions`' maps, with the filter their meta.json records); default: the drive's velodyne_raw, "
+        "else velodyne_filtered",
+    )
+    quiet: bool = option(False, switch=True, help="no progress bar")
+
+
+def projected_projection(spec: ProjectionSpec, drive: Path, projected: Path | None, kind: str | None):
     """The projection the audit reads with ``--projected``: ``--projected-kind`` (default: the
     drive's ``velodyne_raw`` maps, else its ``velodyne_filtered`` ones), and for filtered maps
     the occlusion filter their ``meta.json`` records (``project --filter-occlusions``).
@@ -32,24 +44,17 @@ def projected_projection(args: argparse.Namespace):
         KittiFormatError: the drive has no maps of the kind asked for (or of either kind), or the
             filtered maps' ``meta.json`` records no filter.
     """
-    from pathlib import Path
-
     from kitbase.errors import KittiFormatError
     from kittiprep.io.layout import find_depth_maps
     from kittiprep.io.stage_files import locate, read_meta
 
-    spec = projection_spec(args)
-    if args.projected is None:
-        if args.projected_kind is not None:
+    if projected is None:
+        if kind is not None:
             raise ValueError("--projected-kind: give --projected ROOT too (the maps to read)")
         return spec, None
-    drive = Path(args.drive).name
-    kinds = (
-        [args.projected_kind]
-        if args.projected_kind
-        else [k for k in PROJECTED_KINDS if find_depth_maps(args.projected, drive, PROJECTED_KINDS[k])]
-    )
-    maps = locate(args.projected, drive, PROJECTED_KINDS[(kinds or ["raw"])[0]], "projected maps")
+    drive = Path(drive).name
+    kinds = [kind] if kind else [k for k in PROJECTED_KINDS if find_depth_maps(projected, drive, PROJECTED_KINDS[k])]
+    maps = locate(projected, drive, PROJECTED_KINDS[(kinds or ["raw"])[0]], "projected maps")
     if maps.folder.name != PROJECTED_KINDS["filtered"]:
         return spec, maps.folder
     recorded = read_meta(maps).get("occlusion_filter")
@@ -68,28 +73,18 @@ def projected_projection(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from kittiprep.audit.config import AuditConfig
     from kittiprep.audit.report import render_summary
     from kittiprep.audit.run import run_audit
     from kittiprep.audit.summary import summarize
     from kittiprep.io.layout import audit_folder
 
-    projection, read = projected_projection(args)
-    cfg = AuditConfig(
-        drive=args.drive,
-        annotated=args.annotated,
-        out=args.out,
-        cams=tuple(args.cams),
-        projected=args.projected,
-        projection=projection,
-        threshold=args.threshold,
-        max_depth=args.max_depth,
-        figures=args.figures,
-        jobs=args.jobs,
-        overwrite=args.overwrite,
-        image_ext=args.image_ext,
+    command = AuditCommand(**given(args, AuditCommand))
+    fields = given(args, AuditConfig)
+    projection, read = projected_projection(
+        ProjectionSpec(**given(args, ProjectionSpec)), fields["drive"], fields.get("projected"), command.projected_kind
     )
-    result = run_audit(cfg, progress=not args.quiet)
+    cfg = AuditConfig(**fields, projection=projection)
+    result = run_audit(cfg, progress=not command.quiet)
     print(
         render_summary(
             summarize(result.entries)["groups"], result.frames_without_annotation, result.skipped, result.notice
@@ -109,53 +104,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from kittiprep.audit.config import AuditConfig
-
     p = sub.add_parser(
         "audit-occlusions", help="measure and flag occlusion artifacts of projected raw LiDAR against annotated maps"
     )
-    p.add_argument("--drive", required=True, help="RAW/<date>/<date>_drive_<NNNN>_sync")
-    p.add_argument("--annotated", required=True, help="annotated root with {train,val}/<drive>/proj_depth/groundtruth")
-    p.add_argument(
-        "--out",
-        required=True,
-        help="root of the audits, created if missing (one for every drive): the drive's flags and report go to "
-        "OUT/<drive>/proj_depth/occlusion_flags/; `cache --flags OUT` reads them",
-    )
-    add_cams_option(p, AuditConfig.cams, "cameras to audit")
-    p.add_argument(
-        "--projected",
-        default=None,
-        help="projected maps' root: `kittiprep project` output or KITTI's data_depth_velodyne (default: project here, with and without deskew)",
-    )
-    p.add_argument(
-        "--projected-kind",
-        choices=list(PROJECTED_KINDS),
-        default=None,
-        help="with --projected: audit proj_depth/velodyne_raw (raw) or velodyne_filtered (filtered: `project --filter-occlusions`' "
-        "maps, with the filter their meta.json records); default: the drive's velodyne_raw, else velodyne_filtered",
-    )
-    add_projection_options(p, filter_option=False)
-    p.add_argument(
-        "--threshold",
-        type=float,
-        default=AuditConfig.threshold,
-        help=f"relative tolerance of agreement (default {AuditConfig.threshold})",
-    )
-    p.add_argument(
-        "--max-depth",
-        type=float,
-        default=AuditConfig.max_depth,
-        help=f"farthest depth scored, in metres (default {AuditConfig.max_depth})",
-    )
-    p.add_argument(
-        "--figures",
-        type=int,
-        default=AuditConfig.figures,
-        help=f"frames with an overlay picture (default {AuditConfig.figures})",
-    )
-    add_image_ext_option(p)
-    add_jobs_option(p, AuditConfig.jobs)
-    p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--quiet", action="store_true")
+    add_config_options(p, AuditConfig)
+    add_projection_options(p)
+    add_config_options(p, AuditCommand)
     p.set_defaults(func=run)

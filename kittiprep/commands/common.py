@@ -1,63 +1,74 @@
-"""Option groups shared by the subcommands, and the projection spec they build."""
+"""Options shared by the subcommands, and the two rules their flags follow beyond :mod:`kitbase.options`.
+
+A command's flags are the option fields of its configuration, of the
+:class:`~kittiprep.lidar_maps.ProjectionSpec` in it, and of a small dataclass of the flags
+that are no field of either (``--quiet``, ...). :func:`add_config_options` adds them with
+the rules :func:`kitbase.options.add_options` leaves to the command: a field without a
+default is a required flag, and the groups the command names are mutually exclusive.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+
+from kitbase.options import add_options, option
+from kittiprep.io.layout import AUTO, IMAGE_EXTS
 
 
-def add_projection_options(p: argparse.ArgumentParser, filter_option: bool) -> None:
-    """The options of :class:`kittiprep.lidar_maps.ProjectionSpec` (motion compensation, velocity model)."""
-    from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL, VELOCITY_MODELS
+def add_config_options(p: argparse.ArgumentParser, cls: type, exclusive: tuple[str, ...] = ()) -> None:
+    """Add the flags of ``cls``'s option fields; those of fields without a default are required.
 
-    g = p.add_mutually_exclusive_group()
-    g.add_argument(
-        "--deskew",
-        dest="deskew",
-        action="store_true",
-        default=None,
-        help="motion-compensate the scans (default where OXTS exists; with --projected: as the maps' meta.json says)",
-    )
-    g.add_argument("--no-deskew", dest="deskew", action="store_false")
-    p.add_argument(
-        "--velocity-model",
-        choices=VELOCITY_MODELS,
-        default=DEFAULT_VELOCITY_MODEL,
-        help="forward: OXTS vf + yaw rate (default, best on the official maps); full: also vl, vu",
-    )
-    if filter_option:
-        p.add_argument(
-            "--filter-occlusions",
-            action="store_true",
-            help="drop points flagged by the annotation-free occlusion filter; writes proj_depth/velodyne_filtered",
-        )
+    Args:
+        exclusive: group titles (a field's ``group``) whose flags exclude each other; listed
+            without a title of their own.
+    """
+    add_options(p, cls, {title: p.add_mutually_exclusive_group() for title in exclusive})
+    required = {f.name for f in dataclasses.fields(cls) if f.default is f.default_factory is dataclasses.MISSING}
+    for action in p._actions:
+        if action.dest in required:
+            action.required = True
 
 
-def projection_spec(args: argparse.Namespace, occlusion_method: str | None = None):
-    """The :class:`~kittiprep.lidar_maps.ProjectionSpec` the options describe."""
+def add_projection_options(p: argparse.ArgumentParser) -> None:
+    """The flags of :class:`~kittiprep.lidar_maps.ProjectionSpec`, and ``--no-deskew`` against ``--deskew``."""
     from kittiprep.lidar_maps import ProjectionSpec
 
-    return ProjectionSpec(deskew=args.deskew, velocity_model=args.velocity_model, occlusion_method=occlusion_method)
+    deskew = p.add_mutually_exclusive_group()
+    add_options(p, ProjectionSpec, {"deskew": deskew}, skip=("velocity_model",))
+    deskew.add_argument("--no-deskew", dest="deskew", action="store_const", const=False, default=argparse.SUPPRESS)
+    add_options(p, ProjectionSpec, skip=("deskew",))  # after --no-deskew: usage shows [--deskew | --no-deskew]
 
 
-def add_image_ext_option(p: argparse.ArgumentParser) -> None:
-    """``--image-ext``: the drives' images, found per drive unless forced."""
-    from kittiprep.io.layout import AUTO, IMAGE_EXTS
+def jobs_help(default: int) -> str:
+    return f"worker processes (0 = all cores; default {default})"
 
-    p.add_argument(
-        "--image-ext",
-        choices=[*IMAGE_EXTS, AUTO],
-        default=AUTO,
+
+def jobs_option(default: int = 0):
+    """A configuration's ``jobs`` field (``--jobs``)."""
+    return option(default, help=jobs_help(default))
+
+
+def image_ext_option():
+    """A configuration's ``image_ext`` field (``--image-ext``): the drives' images, found per drive unless forced."""
+    return option(
+        AUTO,
+        choices=(*IMAGE_EXTS, AUTO),
         help="images are .png (raw release) or .jpg (converted, as monodepth2 does); default: found per drive",
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class _ImageExt:
+    image_ext: str = image_ext_option()
+
+
+def add_image_ext_option(p: argparse.ArgumentParser) -> None:
+    """``--image-ext`` for a command whose configuration has no such field (``args.image_ext``, default auto)."""
+    add_options(p, _ImageExt)
+    p.set_defaults(image_ext=AUTO)
+
+
 def add_jobs_option(p: argparse.ArgumentParser, default: int) -> None:
-    """``--jobs``: worker processes, ``default`` the command's configuration's."""
-    p.add_argument("--jobs", type=int, default=default, help=f"worker processes (0 = all cores; default {default})")
-
-
-def add_cams_option(p: argparse.ArgumentParser, default: tuple[int, ...], what: str) -> None:
-    """``--cams``: the cameras ``what`` names, ``default`` the command's configuration's."""
-    p.add_argument(
-        "--cams", type=int, nargs="+", default=list(default), help=f"{what} (default {' '.join(map(str, default))})"
-    )
+    """``--jobs`` for a command whose configuration declares no flags (``args.jobs``)."""
+    p.add_argument("--jobs", type=int, default=default, help=jobs_help(default))

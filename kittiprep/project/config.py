@@ -6,6 +6,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from kitbase.options import option
+from kittiprep.commands.common import image_ext_option, jobs_option
 from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS, VELODYNE_FILTERED, VELODYNE_RAW
 from kittiprep.io.stage_files import MAP_FORMATS as FORMATS
 from kittiprep.lidar_maps import ProjectionSpec
@@ -30,16 +32,22 @@ class ProjectConfig:
         image_ext: the drive's images, ``png``, ``jpg`` or ``auto`` (found in the drive).
     """
 
-    drive: Path
-    out: Path
-    cams: tuple[int, ...] = COLOR_CAMS
-    projection: ProjectionSpec = ProjectionSpec()
-    jobs: int = 0
-    format: str = "png"
-    overwrite: bool = False
-    skip_bad: bool = False
+    drive: Path = option(help="RAW/<date>/<date>_drive_<NNNN>_sync")
+    out: Path = option(help="output root, created if missing (gets <drive>/proj_depth/velodyne_raw/image_0X/)")
+    cams: tuple[int, ...] = option(
+        COLOR_CAMS, help=f"rectified cameras to project into (default {' '.join(map(str, COLOR_CAMS))})"
+    )
+    image_ext: str = image_ext_option()
+    jobs: int = jobs_option()
+    format: str = option("png", choices=FORMATS, help="png: uint16, depth x 256 (KITTI's); npz: float32 (default png)")
+    overwrite: bool = option(False, switch=True, help="redo frames whose outputs exist")
+    skip_bad: bool = option(
+        False,
+        switch=True,
+        help="record malformed frames in the summary and go on (missing inputs are always skipped and listed)",
+    )
+    projection: ProjectionSpec = ProjectionSpec()  # its own flags: kittiprep.commands.common.add_projection_options
     kind: str | None = None
-    image_ext: str = AUTO
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "drive", Path(self.drive))

@@ -1,37 +1,88 @@
-"""The subcommands take their defaults from their configurations, and show them in --help."""
+"""The subcommands take their flags and defaults from their configurations, and show the defaults in --help."""
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+from pathlib import Path
+
 import pytest
 
+from kitbase.options import flag_name, flags, given
 from kittiprep.audit.config import AuditConfig
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cli import build_parser
+from kittiprep.commands.audit import AuditCommand
+from kittiprep.commands.cache import CacheCommand
+from kittiprep.commands.project import ProjectCommand
+from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig
 from kittiprep.synth.config import SynthConfig
 
-CASES = [
-    (["cache", "--raw", "r", "--out", "o.h5"], CacheConfig, ("source", "height", "width", "target_resize", "jobs")),
-    (["project", "--drive", "d", "--out", "o"], ProjectConfig, ("cams", "jobs", "format")),
-    (
-        ["audit-occlusions", "--drive", "d", "--annotated", "a", "--out", "o"],
-        AuditConfig,
-        ("cams", "threshold", "max_depth", "figures", "jobs"),
-    ),
-    (
-        ["synth", "--out", "o"],
-        SynthConfig,
-        ("frames", "seed", "date", "drive", "first_frame", "subset", "map_window", "jobs"),
-    ),
-]
+# command: (its configuration, the flags of no field of it, the configuration's fields without a flag)
+DECLARED = {
+    "cache": (CacheConfig, CacheCommand, {"projection"}),
+    "project": (ProjectConfig, ProjectCommand, {"projection", "kind"}),
+    "audit-occlusions": (AuditConfig, AuditCommand, {"projection", "min_depth"}),
+}
+PROJECTION_FLAGS = ["--deskew", "--no-deskew", "--velocity-model"]  # ProjectionSpec's, in every command above
 
 
-@pytest.mark.parametrize("argv, config, names", CASES, ids=[c[0][0] for c in CASES])
-def test_parser_defaults_are_the_configurations(argv, config, names):
-    args = vars(build_parser().parse_args(argv))
-    for name in names:
-        value = args[name]
-        assert (tuple(value) if isinstance(value, list) else value) == getattr(config, name), name
+def _subparser(command: str) -> argparse.ArgumentParser:
+    (sub,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return sub.choices[command]
+
+
+@pytest.mark.parametrize("command", DECLARED)
+def test_every_flag_is_one_declared_field_and_every_field_one_flag(command):
+    config, command_flags, unflagged = DECLARED[command]
+    shown = [s for a in _subparser(command)._actions for s in a.option_strings if s not in ("-h", "--help")]
+    declared = [flag_name(cls, f) for cls in (config, ProjectionSpec, command_flags) for f in flags(cls)]
+    assert sorted(shown) == sorted(declared + ["--no-deskew"])  # --no-deskew: ProjectionSpec.deskew's other flag
+    assert len(set(shown)) == len(shown)
+    assert {f.name for f in dataclasses.fields(config)} - set(flags(config)) == unflagged
+    assert [flag_name(ProjectionSpec, f) for f in flags(ProjectionSpec)] == ["--deskew", "--velocity-model"]
+
+
+def test_a_command_line_of_required_flags_builds_the_default_configuration():
+    args = build_parser().parse_args(["cache", "--raw", "r", "--out", "o.h5"])
+    assert given(args, CacheConfig) == {"raw": Path("r"), "out": Path("o.h5")}
+    assert given(args, ProjectionSpec) == {} and CacheCommand(**given(args, CacheCommand)) == CacheCommand()
+    args = build_parser().parse_args(["project", "--drive", "d", "--out", "o", "--cams", "2", "--no-deskew"])
+    assert given(args, ProjectConfig) == {"drive": Path("d"), "out": Path("o"), "cams": (2,)}
+    assert given(args, ProjectionSpec) == {"deskew": False}
+    args = build_parser().parse_args(["project", "--drive", "d", "--out", "o", "--filter-occlusions", "--deskew"])
+    assert given(args, ProjectCommand) == {"occlusion_method": "scan"} and given(args, ProjectionSpec) == {
+        "deskew": True
+    }
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["cache", "--out", "o.h5"], "the following arguments are required: --raw"),
+        (
+            ["cache", "--raw", "r", "--out", "o", "--split", "s", "--drives", "d"],
+            "argument --drives: not allowed with argument --split",
+        ),
+        (
+            ["project", "--drive", "d", "--out", "o", "--deskew", "--no-deskew"],
+            "argument --no-deskew: not allowed with argument --deskew",
+        ),
+        (["audit-occlusions", "--drive", "d", "--out", "o"], "the following arguments are required: --annotated"),
+        (["cache", "--raw", "r", "--out", "o", "--height", "0"], "expected a positive integer, got 0"),
+    ],
+)
+def test_required_and_exclusive_flags(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(argv)
+    assert message in capsys.readouterr().err
+
+
+def test_synth_defaults_are_its_configuration():
+    args = vars(build_parser().parse_args(["synth", "--out", "o"]))
+    for name in ("frames", "seed", "date", "drive", "first_frame", "subset", "map_window", "jobs"):
+        assert args[name] == getattr(SynthConfig, name), name
 
 
 def test_help_shows_the_defaults(capsys):
@@ -43,7 +94,14 @@ def test_help_shows_the_defaults(capsys):
         and "(default 512)" in text
         and "default: annotated" in text
         and "default: zbuffer" in text
+        and "all cores; default 0)" in text
+        and "[--split SPLIT | --drives DRIVE [DRIVE ...]]" in text
+        and "[--deskew | --no-deskew]" in text
     )
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["audit-occlusions", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default 2 3)" in text and "(default 0.05)" in text and "(default 80.0)" in text and "(default 3)" in text
     with pytest.raises(SystemExit):
         build_parser().parse_args(["synth", "--help"])
     text = " ".join(capsys.readouterr().out.split())
