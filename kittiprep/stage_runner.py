@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from kitbase.console import progress_bar
 from kitbase.lifetime import die_with_parent
+from kitbase.options import option
 
 T = TypeVar("T")
 SKIPPED = "skipped"  # what SkipFinished gives for a frame whose outputs were already complete
@@ -140,3 +141,12 @@ def _advancing(results: Iterator[tuple[int, T]], bar: tqdm) -> Iterator[T]:
     for n, result in results:
         bar.update(n)
         yield result
+
+
+def jobs_help(default: int) -> str:
+    return f"worker processes (0 = all cores; default {default})"
+
+
+def jobs_option(default: int = 0):
+    """A configuration's ``jobs`` field (``--jobs``): the stage's worker processes."""
+    return option(default, help=jobs_help(default))

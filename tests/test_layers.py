@@ -60,6 +60,15 @@ def test_audit_does_not_import_the_synthetic_world():
     assert offenders("kittiprep/audit", ("kittiprep.synth",)) == []
 
 
+def test_only_kittiprep_s_command_line_imports_its_commands():
+    found = [
+        o
+        for o in offenders("kittiprep", ("kittiprep.commands",))
+        if not o.startswith(("kittiprep/commands/", "kittiprep/cli.py"))
+    ]
+    assert found == []
+
+
 def test_kittiprep_io_imports_no_stage():
     stages = ("kittiprep.geometry", "kittiprep.project", "kittiprep.audit", "kittiprep.cache", "kittiprep.synth")
     assert offenders("kittiprep/io", stages + ("kittiprep.commands",)) == []

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from kitbase.options import option
 from kittiprep.agreement import MAX_DEPTH, MIN_DEPTH, THRESHOLD
-from kittiprep.commands.common import image_ext_option, jobs_option
-from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS
+from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS, image_ext_option
 from kittiprep.lidar_maps import ProjectionSpec
+from kittiprep.stage_runner import jobs_option
 
 
 @dataclass(frozen=True)

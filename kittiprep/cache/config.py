@@ -11,9 +11,9 @@ from kitbase.options import option
 from kitbase.resize import DEFAULT_TARGET_RESIZE, PAPER_SIZE, TARGET_RESIZES
 from kittiprep import agreement
 from kittiprep.cache.source import SOURCES, TargetSource
-from kittiprep.commands.common import image_ext_option, jobs_option
-from kittiprep.io.layout import AUTO, IMAGE_EXTS
+from kittiprep.io.layout import AUTO, IMAGE_EXTS, image_ext_option
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, MIN_DEPTH, ProjectionSpec
+from kittiprep.stage_runner import jobs_option
 
 __all__ = ["CacheConfig", "MAX_SIDE", "MIN_DEPTH", "SOURCES"]
 

@@ -12,8 +12,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from kitbase.options import add_options, option
-from kittiprep.io.layout import AUTO, IMAGE_EXTS
+from kitbase.options import add_options
+from kittiprep.io.layout import AUTO, image_ext_option
+from kittiprep.stage_runner import jobs_help
 
 
 def add_config_options(p: argparse.ArgumentParser, cls: type, exclusive: tuple[str, ...] = ()) -> None:
@@ -38,24 +39,6 @@ def add_projection_options(p: argparse.ArgumentParser) -> None:
     add_options(p, ProjectionSpec, {"deskew": deskew}, skip=("velocity_model",))
     deskew.add_argument("--no-deskew", dest="deskew", action="store_const", const=False, default=argparse.SUPPRESS)
     add_options(p, ProjectionSpec, skip=("deskew",))  # after --no-deskew: usage shows [--deskew | --no-deskew]
-
-
-def jobs_help(default: int) -> str:
-    return f"worker processes (0 = all cores; default {default})"
-
-
-def jobs_option(default: int = 0):
-    """A configuration's ``jobs`` field (``--jobs``)."""
-    return option(default, help=jobs_help(default))
-
-
-def image_ext_option():
-    """A configuration's ``image_ext`` field (``--image-ext``): the drives' images, found per drive unless forced."""
-    return option(
-        AUTO,
-        choices=(*IMAGE_EXTS, AUTO),
-        help="images are .png (raw release) or .jpg (converted, as monodepth2 does); default: found per drive",
-    )
 
 
 @dataclasses.dataclass(frozen=True)

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.errors import KittiFormatError
+from kitbase.options import option
 
 GROUNDTRUTH = "groundtruth"
 VELODYNE_RAW = "velodyne_raw"
@@ -466,3 +467,12 @@ class SynthRoot:
         (``splits/eigen/test_files.txt`` for monodepth2's ``splits/eigen/test_files.txt``)."""
         source = Path(source)
         return self.splits / source.parent.name / source.name
+
+
+def image_ext_option():
+    """A configuration's ``image_ext`` field (``--image-ext``): the drives' images, found per drive unless forced."""
+    return option(
+        AUTO,
+        choices=(*IMAGE_EXTS, AUTO),
+        help="images are .png (raw release) or .jpg (converted, as monodepth2 does); default: found per drive",
+    )

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.options import option
-from kittiprep.commands.common import image_ext_option, jobs_option
-from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS, VELODYNE_FILTERED, VELODYNE_RAW
+from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS, VELODYNE_FILTERED, VELODYNE_RAW, image_ext_option
 from kittiprep.io.stage_files import MAP_FORMATS as FORMATS
 from kittiprep.lidar_maps import ProjectionSpec
+from kittiprep.stage_runner import jobs_option
 
 
 @dataclass(frozen=True)
