@@ -30,9 +30,8 @@ import numpy as np
 
 from kitbase.metrics import ALL_FIELDS, METRIC_SETS, DepthMetrics
 from kitbase.protocol import MAX_DEPTH_M, crop_mask, kb_cut
-from semidepth.evaluation.evaluate import scored_mask
-from semidepth.evaluation.field_files import PREDICTION_KINDS, read_predictions
-from semidepth.evaluation.protocols import choose, protocol_name
+from semidepth.evaluation.files import PREDICTION_KINDS, read_predictions
+from semidepth.evaluation.protocol import choose, protocol_name, scored_mask
 from semidepth.evaluation.run import TruthReader, evaluate_checkpoint, evaluate_prediction_file, items_from_split
 
 BASES = (("semidepth", {}), ("eigen_benchmark", {}), ("eigen", {}), (None, {"kind": "lidar"}))

@@ -38,8 +38,8 @@ from torch.utils.data import Dataset, Subset, default_collate
 from kitbase.resize import resize_dense
 from kittiprep.io.layout import truth_depth_path
 from semidepth.data.device import to_device
-from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.evaluation.inference import depth_from_inverse, network_inverse_depth
+from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 from semidepth.losses.total import MODES, LossWeights, effective_weights
 from semidepth.models import DepthNet, DepthNetConfig
 from semidepth.models.depth_net import ENCODER_NAMES
@@ -56,7 +56,7 @@ PHASES = tuple(f"{p}_s" for p in STEP_PHASES)  # their columns in metrics.jsonl
 
 def abs_rel(pred_depth: np.ndarray, true_depth: np.ndarray) -> float:
     """Abs Rel of an (H, W) predicted depth against the (H, W) truth over the whole image
-    (:func:`semidepth.evaluation.evaluate.evaluate_image`, :mod:`kitbase.metrics`)."""
+    (:func:`semidepth.evaluation.protocol.evaluate_image`, :mod:`kitbase.metrics`)."""
     return evaluate_image(pred_depth, true_depth, WHOLE_IMAGE).abs_rel
 
 

@@ -62,8 +62,7 @@ from pipelines.steps import (
     train_params,
     train_run,
 )
-from semidepth.evaluation.evaluate import PAPER_TABLE1
-from semidepth.evaluation.protocols import PROTOCOLS
+from semidepth.evaluation.protocol import PAPER_TABLE1, PROTOCOLS
 from semidepth.train.logging import METRICS_NAME
 from semidepth.train.presets import PAPER, PRESETS, Preset, PresetOption, add_preset_options, overridden, preset
 from semidepth.train.runtime import MAX_AUTO_WORKERS

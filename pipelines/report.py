@@ -113,8 +113,8 @@ def heldout_figure(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
     from semidepth.evaluation.inference import load_inference_model
+    from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 
     net = load_inference_model(model, height, width)
     settings = EvalSettings(crop="none", max_depth=max_depth)
@@ -195,8 +195,8 @@ def heldout_pictures(
     import cv2
 
     from kitbase.atomic import atomic_path
-    from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
     from semidepth.evaluation.inference import load_inference_model
+    from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 
     if not frames:
         raise ValueError("heldout_pictures: expected at least one frame, got none")

@@ -13,7 +13,7 @@ from kitbase.atomic import write_text_atomic
 from kittiprep.io.splits import FrameRef, split_line
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
-from semidepth.evaluation.protocols import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
+from semidepth.evaluation.protocol import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
 
 
 @dataclass(frozen=True)
@@ -385,7 +385,7 @@ def evaluate_depth_file(
     """Score a (1, H, W) or per-line (N, H, W) depth ``.npy`` (metres, no scaling) on a split on
     ``protocol``, as a network is scored; writes the metrics JSON and returns it."""
     from kittiprep.io.splits import read_split
-    from semidepth.evaluation.evaluate import Scaling
+    from semidepth.evaluation.protocol import Scaling
     from semidepth.evaluation.run import evaluate_prediction_file, items_from_split
 
     gt = protocol.truth

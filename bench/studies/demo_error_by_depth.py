@@ -5,7 +5,7 @@ it prints the bin's share of the pixels, its Abs Rel, its share of the image's A
 (``contrib``: the bins' contributions add up to the pooled Abs Rel) and the median ratio
 predicted / true depth (below 1: predicted too near), pooled over the drive's scored frames;
 then the same split into pixels within and above the LiDAR's reach
-(:func:`semidepth.evaluation.evaluate.beyond_lidar_region`). Scored on the held-out drive
+(:func:`semidepth.evaluation.protocol.beyond_lidar_region`). Scored on the held-out drive
 (the demo's test split), or with ``--drive`` on any drive of the demo's synthetic world, a
 training drive included: the gap between the two is the network's generalisation gap.
 
@@ -27,8 +27,8 @@ from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import SynthRoot
 from pipelines.steps import write_split
 from semidepth.evaluation.by_depth import error_by_depth
-from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, scored_pixels
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model, predict_with
+from semidepth.evaluation.protocol import EvalSettings, beyond_lidar_region, scored_pixels
 from semidepth.evaluation.run import items_from_split
 from semidepth.train.presets import DEMO
 
@@ -42,7 +42,7 @@ def pooled_pixels(
     settings: EvalSettings = EvalSettings(crop="none"),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """(pred, truth, above-the-LiDAR flag) of every dense-truth pixel the protocol scores
-    (:func:`semidepth.evaluation.evaluate.scored_pixels`; the demo scores the dense truth on the
+    (:func:`semidepth.evaluation.protocol.scored_pixels`; the demo scores the dense truth on the
     whole image) in the split's frames, and the frame count."""
     net = load_inference_model(model, height, width, "cpu")
     items, _ = items_from_split(layout.raw, layout.annotated, split, layout.truth)

@@ -8,7 +8,7 @@ for their folders and file names.
   ``velodyne_raw``, ``groundtruth_depth``; intrinsics: ``<drive>_image_<frame>_image_0<cam>.txt``).
 - ``test_depth_prediction_anonymous/`` (:data:`TEST_PREDICTION`): 500 images, ``image/`` and
   ``intrinsics/``, named ``<index:010d>.png`` / ``.txt``; the server takes one prediction per
-  image under the same name (:mod:`semidepth.evaluation.submission`).
+  image under the same name (:mod:`semidepth.evaluation.files`).
 
 Depth maps are KITTI's uint16 PNGs (depth = value / 256, 0 = none); an intrinsics file holds
 the 3 x 3 camera matrix K of the cropped image, row-major, nine numbers on one line.

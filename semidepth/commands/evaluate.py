@@ -19,8 +19,8 @@ def _protocol(args: argparse.Namespace):
     """The truth and the pixels scored: ``--protocol``, or the choices one by one."""
     from kitbase.protocol import WINDOW_CROP_FRACTIONS
     from kittiprep.io.splits import read_split
-    from semidepth.evaluation.field_files import check_gt_lines, read_gt_record
-    from semidepth.evaluation.protocols import PROTOCOLS, SELECTION_PROTOCOL, choose, file_protocol
+    from semidepth.evaluation.files import check_gt_lines, file_protocol, read_gt_record
+    from semidepth.evaluation.protocol import PROTOCOLS, SELECTION_PROTOCOL, choose
 
     exported_for, protocol = None, args.protocol
     if args.gt_depths is not None:
@@ -66,7 +66,7 @@ def _protocol(args: argparse.Namespace):
 
 
 def _scaling(args: argparse.Namespace):
-    from semidepth.evaluation.evaluate import MONODEPTH2_STEREO_FACTOR, Scaling
+    from semidepth.evaluation.protocol import MONODEPTH2_STEREO_FACTOR, Scaling
 
     if args.scaling is None:
         if args.predictions is not None:
@@ -237,10 +237,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     from kittiprep.commands.common import add_image_ext_option
     from kittiprep.geometry.lidar_truth import LIDAR_DEPTHS, LIDAR_PIXELS
     from semidepth.commands.predict import add_model_options, add_post_process_option
-    from semidepth.evaluation.evaluate import MONODEPTH2_STEREO_FACTOR, SCALINGS
-    from semidepth.evaluation.field_files import PREDICTION_KINDS
-    from semidepth.evaluation.protocols import DEFAULT_PROTOCOL, PROTOCOLS, SELECTION_PROTOCOL
-    from semidepth.evaluation.truth import GROUND_TRUTHS
+    from semidepth.evaluation.files import PREDICTION_KINDS
+    from semidepth.evaluation.protocol import (
+        DEFAULT_PROTOCOL,
+        GROUND_TRUTHS,
+        MONODEPTH2_STEREO_FACTOR,
+        PROTOCOLS,
+        SCALINGS,
+        SELECTION_PROTOCOL,
+    )
 
     p = sub.add_parser(
         "evaluate", help="score a trained network (or another method's predictions) on the Eigen split or a cache"

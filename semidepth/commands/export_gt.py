@@ -22,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from semidepth.evaluation.protocols import PROTOCOLS
+    from semidepth.evaluation.protocol import PROTOCOLS
 
     p = sub.add_parser("export-gt", help="write a protocol's truth of a split's lines as monodepth2's gt_depths.npz")
     p.add_argument(

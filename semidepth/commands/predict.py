@@ -11,9 +11,9 @@ from semidepth.device import DEVICES
 def run(args: argparse.Namespace) -> int:
     import sys
 
+    from semidepth.evaluation.files import check_submission_inputs, submission_warnings
     from semidepth.evaluation.inference import load_inference_model
-    from semidepth.evaluation.predict import check_colour_image, output_paths, predict_images
-    from semidepth.evaluation.submission import check_submission_inputs, submission_warnings, write_submission
+    from semidepth.evaluation.predict import check_colour_image, output_paths, predict_images, write_submission
 
     if (args.out is None) == (args.kitti_submission is None):
         raise ValueError(

@@ -3,7 +3,7 @@
 A network's pooled Abs Rel says how wrong it is, not where: :func:`error_by_depth` splits it
 into depth bins (each bin's share of the pixels, its own Abs Rel, its contribution to the
 pooled figure and its median ratio predicted / true), optionally within a region (e.g. within
-or above the LiDAR's reach, :func:`semidepth.evaluation.evaluate.beyond_lidar_region`), so that
+or above the LiDAR's reach, :func:`semidepth.evaluation.protocol.beyond_lidar_region`), so that
 the rows of a split add up to the whole's. ``bench/studies/demo_error_by_depth.py`` prints it
 for a demo network.
 """

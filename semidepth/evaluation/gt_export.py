@@ -5,14 +5,14 @@ array holds one (H, W) depth map (metres, 0 = none) per line of the split file, 
 order, an object array since KITTI's five days have four image sizes. The file written here
 is that file, read by monodepth2's ``evaluate_depth.py`` as its own, with three members
 beside ``data`` that make it self-describing (monodepth2 reads ``data`` only; the layout is
-:func:`semidepth.evaluation.field_files.write_gt_depths`'s):
+:func:`semidepth.evaluation.files.write_gt_depths`'s):
 
-- ``protocol``: the protocol it was exported for (:data:`~semidepth.evaluation.protocols.PROTOCOLS`);
-- ``truth``: that protocol's truth (JSON of its :class:`~semidepth.evaluation.truth.TruthSpec`
+- ``protocol``: the protocol it was exported for (:data:`~semidepth.evaluation.protocol.PROTOCOLS`);
+- ``truth``: that protocol's truth (JSON of its :class:`~semidepth.evaluation.protocol.TruthSpec`
   choices: the annotated maps, or the scan with monodepth2's depth and pixels);
 - ``lines``: the split lines, ``<date>/<drive> <frame> <l|r>``, one per map.
 
-``semidepth evaluate --gt-depths`` reads them (:func:`semidepth.evaluation.field_files.read_gt_record`):
+``semidepth evaluate --gt-depths`` reads them (:func:`semidepth.evaluation.files.read_gt_record`):
 the protocol need not be said again, a protocol of another truth is refused, and so is a
 split whose lines are not the file's.
 
@@ -34,8 +34,8 @@ import numpy as np
 from tqdm import tqdm
 
 from kittiprep.io.splits import read_split
-from semidepth.evaluation.field_files import GtRecord, truth_record, write_gt_depths
-from semidepth.evaluation.protocols import PROTOCOL_NAMES, PROTOCOLS
+from semidepth.evaluation.files import GtRecord, write_gt_depths
+from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
 from semidepth.evaluation.run import TruthReader, items_from_split
 
 
@@ -67,7 +67,7 @@ def export_gt_depths(
         split_file: a monodepth2 or SemiDepth split; one map per line, in its order.
         raw: KITTI raw root (the scans and calibration of ``eigen``'s truth; not read for the others).
         annotated: the annotated maps' root (``semidepth`` and ``eigen_benchmark``).
-        protocol: a name of :data:`~semidepth.evaluation.protocols.PROTOCOLS`.
+        protocol: a name of :data:`~semidepth.evaluation.protocol.PROTOCOLS`.
 
     Raises:
         ValueError: an unknown protocol, a root the truth needs not given, or a line without
@@ -95,5 +95,5 @@ def export_gt_depths(
         sizes[depth.shape] = sizes.get(depth.shape, 0) + 1
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_gt_depths(out, maps, GtRecord(protocol, truth_record(truth), tuple(item.name for item in items)))
+    write_gt_depths(out, maps, GtRecord(protocol, truth.record(), tuple(item.name for item in items)))
     return GtExport(out, protocol, len(maps), sizes, sum(int(np.count_nonzero(m > 0)) for m in maps))

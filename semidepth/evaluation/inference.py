@@ -210,7 +210,7 @@ def predict_both(net: InferenceModel, rgb: np.ndarray, kb_crop: bool = False) ->
 
 def depth_unclamped(rho: np.ndarray) -> np.ndarray:
     """Metric depth 1 / rho of a predicted inverse depth (rho below 1e-12 taken as 1e-12), not
-    clamped: what a protocol scales, then clamps (:func:`semidepth.evaluation.evaluate.evaluate_scaled`)."""
+    clamped: what a protocol scales, then clamps (:func:`semidepth.evaluation.protocol.score`)."""
     return 1.0 / np.maximum(rho, 1e-12)
 
 

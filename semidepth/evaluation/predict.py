@@ -1,15 +1,19 @@
-"""``semidepth predict``: depth maps for images of any size."""
+"""``semidepth predict``: depth maps for images of any size, as pictures or as a KITTI submission
+(its layout and checks: :mod:`semidepth.evaluation.files`)."""
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from kitbase.atomic import atomic_path
 from kitbase.errors import KittiFormatError
 from kitbase.protocol import check_kb_size
 from kittiprep.io.images import colour_image_header, read_rgb, write_depth_png, write_rgb
+from semidepth.evaluation.files import check_submission, check_submission_inputs, zip_path
 from semidepth.evaluation.inference import InferenceModel, depth_or_none, predict_both
 from semidepth.evaluation.pictures import depth_picture
 
@@ -101,3 +105,33 @@ def predict_images(
             write_rgb(out / f"{image.stem}_colormap.png", depth_picture(depth, max_depth))
         written.append((depth_path, color_path))
     return written
+
+
+def write_submission(net: InferenceModel, images: list[Path], folder: Path, kb_crop: bool = False) -> Path:
+    """Predict every image and write ``folder/<image name>`` (uint16, depth x 256, the image's size)
+    and :func:`zip_path` holding them at its root; the folder must be new or empty. Returns the zip.
+
+    Both are built under temporary names and checked (:func:`check_submission`) before they take
+    their names: a failure leaves neither.
+
+    ``kb_crop``: the network sees each image's KB window; the map holds 0 (no estimate) outside it.
+
+    Raises:
+        ValueError: two images share a file name, or the folder holds files.
+        KittiFormatError: an image that is not a readable PNG, or a map that breaks a rule.
+    """
+    check_submission_inputs(images, folder, kb_crop)
+    min_depth, max_depth = net.depth_range
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    out = zip_path(folder)
+    with atomic_path(folder) as built:
+        built.mkdir()
+        for image in images:
+            _, rho = predict_both(net, read_rgb(image), kb_crop)
+            write_depth_png(built / image.name, depth_or_none(rho, min_depth, max_depth))
+        with atomic_path(out) as zipped:
+            with zipfile.ZipFile(zipped, "w", zipfile.ZIP_DEFLATED) as z:
+                for name in sorted(p.name for p in images):
+                    z.write(built / name, arcname=name)
+            check_submission(built, images, (min_depth, max_depth), zipped)
+    return out

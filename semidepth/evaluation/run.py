@@ -1,5 +1,5 @@
 """``semidepth evaluate``: a network (or another method's predictions) on a split's frames or a
-cache's frames, against the full-resolution truth of its choice (:mod:`semidepth.evaluation.truth`).
+cache's frames, against the full-resolution truth of its choice (:mod:`semidepth.evaluation.protocol`).
 :func:`evaluate_checkpoint` and :func:`evaluate_prediction_file` are the calls the command and
 the pipelines make."""
 
@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -17,23 +18,14 @@ from kitbase.atomic import atomic_path, write_text_atomic
 from kitbase.errors import KittiFormatError, require_roots
 from kitbase.metrics import DEFAULT_METRIC_SET, DepthMetrics, MetricSet, metric_set
 from kitbase.protocol import KB_HEIGHT, KB_WIDTH, check_kb_size, kb_cut, kb_paste
+from kittiprep.calibration import Calibration, load_calibration
+from kittiprep.geometry.lidar_truth import lidar_truth_map
 from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING, find_frames, selected_refs
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import AUTO, annotated_maps, truth_depth_path
 from kittiprep.io.splits import FrameRef, Split, read_split, split_line
-from semidepth.evaluation.evaluate import (
-    AFFINE_INVERSE,
-    PAPER_IMAGES,
-    EvalSettings,
-    Fit,
-    Scaling,
-    beyond_lidar_region,
-    evaluate_image,
-    evaluate_scaled,
-    format_table,
-    scored_mask,
-)
-from semidepth.evaluation.field_files import (
+from kittiprep.io.velodyne import read_scan
+from semidepth.evaluation.files import (
     PREDICTION_KINDS,
     prediction_at,
     prediction_rows,
@@ -41,8 +33,22 @@ from semidepth.evaluation.field_files import (
     read_predictions,
 )
 from semidepth.evaluation.inference import InferenceModel, depth_unclamped, load_inference_model, predict_both
-from semidepth.evaluation.protocols import protocol_name, whose
-from semidepth.evaluation.truth import FROM_FILE, TruthSpec, annotated_truth, lidar_truth
+from semidepth.evaluation.protocol import (
+    AFFINE_INVERSE,
+    FROM_FILE,
+    PAPER_IMAGES,
+    PAPER_TABLE1,
+    EvalSettings,
+    Fit,
+    Scaling,
+    TruthSpec,
+    beyond_lidar_region,
+    evaluate_image,
+    protocol_name,
+    score,
+    scored_mask,
+    whose,
+)
 
 NO_SCORED_PIXEL = "no truth among the protocol's pixels"
 NO_SCALE_FITS = (
@@ -99,7 +105,7 @@ class EvalReport:
     metrics: MetricSet = field(default_factory=lambda: metric_set(DEFAULT_METRIC_SET))
 
     def protocol_name(self) -> str:
-        """The named protocol the numbers follow (:mod:`semidepth.evaluation.protocols`), or ``custom``."""
+        """The named protocol the numbers follow (:mod:`semidepth.evaluation.protocol`), or ``custom``."""
         return protocol_name(self.truth, self.settings)
 
     def protocol(self) -> dict:
@@ -262,6 +268,21 @@ class EvalReport:
             f"{len(names)} images not scored, {reason}: " + ", ".join(names[:3]) + (" ..." if len(names) > 3 else "")
             for reason, names in by_reason.items()
         ]
+
+
+@lru_cache(maxsize=16)
+def _calibration(date_dir: str) -> Calibration:
+    return load_calibration(date_dir)
+
+
+def lidar_truth(scan: Path, date_dir: Path, cam: int, depth: str, pixels: str = "centres") -> np.ndarray:
+    """The ``lidar`` truth of one image: its frame's scan in camera ``cam`` (:data:`GROUND_TRUTHS`)."""
+    return lidar_truth_map(read_scan(scan), _calibration(str(date_dir)), cam, depth, pixels)
+
+
+def annotated_truth(path: Path) -> np.ndarray:
+    """The ``annotated`` truth of one image: its map, in metres (0 = none)."""
+    return read_depth_png(path)
 
 
 def eval_items(
@@ -496,7 +517,7 @@ def _score(
     }
     results: dict[str, DepthMetrics] = {}
     if pixels:
-        sparse, fit = evaluate_scaled(pred, gt, settings, report.scaling)
+        sparse, fit = score(pred, gt, settings, report.scaling)
         if sparse is None:
             report.missing[item.name] = NO_SCALE_FITS
             return
@@ -581,7 +602,7 @@ def evaluate_prediction_file(
 ) -> EvalReport:
     """Score another method's predictions (an (N, H, W) ``.npy``, one per split line, or one map for
     every line) on the same protocol as a network: each resized to its truth's size by its
-    inverse depth (:func:`semidepth.evaluation.field_files.prediction_at`), scaled by ``scaling``.
+    inverse depth (:func:`semidepth.evaluation.files.prediction_at`), scaled by ``scaling``.
 
     Args:
         kind: ``disparity`` (monodepth2's ``--ext_disp_to_eval``: depth = 1 / value, then the
@@ -592,7 +613,7 @@ def evaluate_prediction_file(
         predicted: the split whose lines the file's rows follow when it is not the split scored
             (monodepth2's 697 ``eigen`` predictions scored on the 652 ``eigen_benchmark`` lines):
             each image scored takes the row of the line that names it
-            (:func:`semidepth.evaluation.field_files.prediction_rows`), and the file must hold
+            (:func:`semidepth.evaluation.files.prediction_rows`), and the file must hold
             ``predicted``'s line count (or one map for every line).
     """
     if predicted is None:
@@ -651,6 +672,28 @@ def _prediction_map(
             f"{KB_HEIGHT} x {KB_WIDTH} window's aspect, got {pred.shape}",
         )
     return kb_paste(prediction_at(pred, kind, KB_HEIGHT, KB_WIDTH), *shape, fill=np.inf)
+
+
+def format_table(rows: dict[str, DepthMetrics], with_paper: bool = False, metrics: MetricSet | None = None) -> str:
+    """The metrics of ``metrics`` (default: the paper's set) in its column order, one row per
+    label; ``with_paper``: the paper's Table 1 row below (the caller's rule,
+    :meth:`semidepth.evaluation.run.EvalReport.paper_comparable`; the paper's set only).
+
+    Raises:
+        ValueError: ``with_paper`` with another metric set.
+    """
+    metrics = metrics or metric_set(DEFAULT_METRIC_SET)
+    width = max(10, *(len(k) + 2 for k in metrics.keys()))
+    lines = [f"{'':<24}" + "".join(f"{k:>{width}}" for k in metrics.keys())]
+    for label, m in rows.items():
+        lines.append(f"{label:<24}" + "".join(f"{v:>{width}.4f}" for v in metrics.values(m).values()))
+    if with_paper and metrics.name != DEFAULT_METRIC_SET:
+        raise ValueError(f"the paper's Table 1 row holds the {DEFAULT_METRIC_SET} set, not {metrics.name}")
+    if with_paper:
+        lines.append(
+            f"{'paper (Table 1, semi)':<24}" + "".join(f"{PAPER_TABLE1[k]:>{width}.3f}" for k in metrics.keys())
+        )
+    return "\n".join(lines)
 
 
 def write_report(report: EvalReport, path: Path) -> None:

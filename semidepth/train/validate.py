@@ -4,7 +4,7 @@
 (frames the run does not train on) and, before the first step of a new run, every
 ``val_every`` steps and after the last, predicts the left view's inverse depth of every
 sample of it and scores the depth ``1 / rho`` against that cache's targets with the
-evaluation's metric functions (:func:`semidepth.evaluation.evaluate.evaluate_image`: the
+evaluation's metric functions (:func:`semidepth.evaluation.protocol.evaluate_image`: the
 Garg crop, targets and predictions within (1e-3, 80] m, no median scaling, per image
 then the mean over images), as monodepth2's validation logging does. Everything is
 written where the training losses go:
@@ -34,8 +34,8 @@ from torch.utils.data import Dataset
 
 from kitbase.metrics import DepthMetrics
 from semidepth.data.sample import to_float
-from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.evaluation.inference import depth_from_inverse
+from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 from semidepth.train.checkpoint import Position
 
 PREFIX = "val_"

@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from kittiprep.io.images import read_depth_png, write_rgb
-from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, crop_mask, evaluate_image
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model
+from semidepth.evaluation.protocol import EvalSettings, beyond_lidar_region, crop_mask, evaluate_image
 
 
 def test_garg_crop_on_kitti_size():

@@ -8,8 +8,8 @@ import pytest
 
 from kitbase.errors import KittiFormatError
 from kittiprep.io.splits import read_split, split_line
-from semidepth.evaluation.evaluate import EvalSettings, Scaling, evaluate_scaled
-from semidepth.evaluation.field_files import prediction_at, prediction_rows, read_gt_depths, read_predictions
+from semidepth.evaluation.files import prediction_at, prediction_rows, read_gt_depths, read_predictions
+from semidepth.evaluation.protocol import EvalSettings, Scaling, score
 
 
 def _maps(*shapes):
@@ -102,15 +102,15 @@ def test_scalings_before_the_clamp():
     settings = EvalSettings(crop="none", min_depth=1e-3, max_depth=80.0)
     gt = np.array([[2.0, 4.0, 6.0, 0.0]], dtype=np.float32)
     pred = np.array([[2.0, 4.0, 6.0, 500.0]], dtype=np.float32) / 3.0  # the last pixel has no truth
-    m, fit = evaluate_scaled(pred, gt, settings, Scaling("median"))
+    m, fit = score(pred, gt, settings, Scaling("median"))
     assert fit.scale == pytest.approx(3.0) and m.abs_rel == pytest.approx(0.0, abs=1e-6) and m.a1 == 1.0
-    m, fit = evaluate_scaled(pred * 3 / 5.4, gt, settings, Scaling("fixed", 5.4))
+    m, fit = score(pred * 3 / 5.4, gt, settings, Scaling("fixed", 5.4))
     assert fit.scale == 5.4 and m.abs_rel == pytest.approx(0.0, abs=1e-6)
     # Scaled first, clamped after: 100 m predicted for 60 m of truth scores as 80 m.
     far = np.array([[60.0]], dtype=np.float32)
-    m, _ = evaluate_scaled(np.array([[50.0]], dtype=np.float32), far, settings, Scaling("fixed", 2.0))
+    m, _ = score(np.array([[50.0]], dtype=np.float32), far, settings, Scaling("fixed", 2.0))
     assert m.abs_rel == pytest.approx(20 / 60)
-    m, fit = evaluate_scaled(pred, gt, settings, Scaling())
+    m, fit = score(pred, gt, settings, Scaling())
     assert fit.scale == 1.0 and m.abs_rel == pytest.approx(2 / 3)
     with pytest.raises(ValueError, match="applies to 'fixed' only"):
         Scaling("median", 5.4)
@@ -279,10 +279,10 @@ def test_predictions_made_for_another_split_score_as_if_made_for_this_one(tmp_pa
 
 
 def test_exported_file_records_what_it_holds_and_monodepth2s_does_not(tmp_path):
-    from semidepth.evaluation.field_files import GtRecord, check_gt_lines, read_gt_record, truth_record, write_gt_depths
-    from semidepth.evaluation.protocols import PROTOCOLS, file_protocol
+    from semidepth.evaluation.files import GtRecord, check_gt_lines, file_protocol, read_gt_record, write_gt_depths
+    from semidepth.evaluation.protocol import PROTOCOLS
 
-    eigen = truth_record(PROTOCOLS["eigen"].truth)
+    eigen = PROTOCOLS["eigen"].truth.record()
     record = GtRecord("eigen", eigen, (f"{A} 5 l", f"{B} 12 r"))
     path = tmp_path / "gt.npz"
     write_gt_depths(path, [np.full((3, 4), 7.0), np.zeros((2, 5))], record)
@@ -337,7 +337,7 @@ def test_exported_file_records_what_it_holds_and_monodepth2s_does_not(tmp_path):
 
 
 def test_a_gt_depths_file_cut_short_while_written_is_not_left(tmp_path, monkeypatch):
-    from semidepth.evaluation import field_files
+    from semidepth.evaluation import files as field_files
 
     record = field_files.GtRecord("eigen", "{}", ("a", "b"))
     path = tmp_path / "gt.npz"
@@ -355,7 +355,7 @@ def test_a_gt_depths_file_cut_short_while_written_is_not_left(tmp_path, monkeypa
 
 
 def test_an_exported_file_names_every_protocol_of_its_truth():
-    from semidepth.evaluation.protocols import choose, protocol_name
+    from semidepth.evaluation.protocol import choose, protocol_name
 
     gt = Path("gt.npz")
     truth, settings = choose(None, gt_file=gt, exported_for="semidepth", crop="none", truth_range="positive")

@@ -14,7 +14,7 @@ from kittiprep.geometry.lidar_truth import lidar_truth_map
 from kittiprep.io.images import read_depth_png
 from kittiprep.io.velodyne import read_scan
 from semidepth.cli import main
-from semidepth.evaluation.field_files import read_gt_depths, read_gt_record
+from semidepth.evaluation.files import read_gt_depths, read_gt_record
 
 REAL = Path(__file__).resolve().parents[3].parent / "shared" / "kitti_real"
 D1, D9 = "2011_09_26/2011_09_26_drive_0001_sync", "2011_09_26/2011_09_26_drive_0009_sync"

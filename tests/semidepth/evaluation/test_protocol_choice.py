@@ -7,9 +7,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from semidepth.evaluation.evaluate import EvalSettings, Scaling, evaluate_image, evaluate_scaled, scored_mask
-from semidepth.evaluation.protocols import CUSTOM, PROTOCOLS, choose, protocol_name
-from semidepth.evaluation.truth import FROM_FILE, TruthSpec
+from semidepth.evaluation.protocol import (
+    CUSTOM,
+    FROM_FILE,
+    PROTOCOLS,
+    EvalSettings,
+    Scaling,
+    TruthSpec,
+    choose,
+    evaluate_image,
+    protocol_name,
+    score,
+    scored_mask,
+)
 
 
 def test_named_protocols_fix_truth_and_pixels():
@@ -90,7 +100,7 @@ def test_positive_truth_range_scores_truth_past_the_cap_and_outside_no_crop():
     want = np.mean([5 / 85, 70 / 10, (80 - 0.0005) / 0.0005])
     assert evaluate_image(pred, gt, benchmark).abs_rel == pytest.approx(want, rel=1e-5)
     # Median scaling over the same pixels, then the clamp.
-    m, fit = evaluate_scaled(pred, gt, benchmark, Scaling("median"))
+    m, fit = score(pred, gt, benchmark, Scaling("median"))
     assert fit.scale == pytest.approx(10.0 / 100.0) and m.abs_rel == pytest.approx(
         np.mean([75 / 85, 0.0, (10 - 0.0005) / 0.0005]), rel=1e-5
     )
@@ -174,7 +184,7 @@ def test_selection_choices_start_from_the_selection_protocol(given, name, max_de
     import argparse
 
     from semidepth.commands.evaluate import _protocol
-    from semidepth.evaluation.protocols import protocol_name
+    from semidepth.evaluation.protocol import protocol_name
 
     args = argparse.Namespace(
         protocol=None,
@@ -199,8 +209,7 @@ def test_selection_choices_start_from_the_selection_protocol(given, name, max_de
 
 def test_garg_kb_window_takes_the_garg_fractions_of_the_window():
     from kitbase.protocol import crop_mask
-    from semidepth.evaluation.protocols import PROTOCOLS, protocol_name
-    from semidepth.evaluation.truth import TruthSpec
+    from semidepth.evaluation.protocol import PROTOCOLS, TruthSpec, protocol_name
 
     def span(mask):
         rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))

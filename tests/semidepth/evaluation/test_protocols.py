@@ -15,8 +15,8 @@ from kittiprep.geometry.lidar_truth import lidar_truth_map
 from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.velodyne import read_scan
 from semidepth.cli import main
-from semidepth.evaluation.evaluate import EvalSettings, evaluate_image
 from semidepth.evaluation.inference import load_inference_model, predict_with
+from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 
 REAL = Path(__file__).resolve().parents[3].parent / "shared" / "kitti_real"
 D1, D9 = "2011_09_26/2011_09_26_drive_0001_sync", "2011_09_26/2011_09_26_drive_0009_sync"

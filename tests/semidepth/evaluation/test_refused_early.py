@@ -12,7 +12,7 @@ from semidepth.cli import main
 
 def test_an_input_smaller_than_the_kb_window_is_named(tiny_model, tmp_path, capsys, colour_pngs):
     from kittiprep.io.images import write_depth_png as write_truth
-    from semidepth.evaluation.evaluate import EvalSettings
+    from semidepth.evaluation.protocol import EvalSettings
     from semidepth.evaluation.run import EvalItem, evaluate_checkpoint, evaluate_prediction_file
 
     image = colour_pngs(tmp_path)[0]
@@ -48,7 +48,7 @@ def test_an_input_smaller_than_the_kb_window_is_named(tiny_model, tmp_path, caps
 
 def test_a_refusal_of_skipped_images_comes_before_the_predictions_file(tiny_model, tmp_path, colour_pngs):
     from kittiprep.io.images import write_depth_png as write_truth
-    from semidepth.evaluation.evaluate import EvalSettings
+    from semidepth.evaluation.protocol import EvalSettings
     from semidepth.evaluation.run import NO_SCORED_PIXEL, EvalItem, evaluate_checkpoint
 
     image, truth = colour_pngs(tmp_path)[0], tmp_path / "truth.png"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from semidepth.evaluation.evaluate import EvalSettings, Scaling, evaluate_scaled, fit_scaling
+from semidepth.evaluation.protocol import EvalSettings, Scaling, fit_scaling, score
 
 
 def test_affine_fit_by_hand_and_the_cap():
@@ -27,8 +27,8 @@ def test_relative_prediction_scores_as_the_metric_one():
     metric[gt == 0] = 7.0
     relative_inverse = 3.7 / metric + 0.02  # what a relative model gives: an affine map of inverse depth
     settings = EvalSettings(crop="none")
-    m_metric, fit_metric = evaluate_scaled(metric, gt, settings, Scaling("affine-inverse"))
-    m_relative, fit_relative = evaluate_scaled(
+    m_metric, fit_metric = score(metric, gt, settings, Scaling("affine-inverse"))
+    m_relative, fit_relative = score(
         (1.0 / relative_inverse).astype(np.float32), gt, settings, Scaling("affine-inverse")
     )
     for key, value in m_metric.as_dict(("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "silog")).items():
@@ -60,5 +60,5 @@ def test_an_image_no_affine_fit_can_scale_is_listed_not_scored(case):
     report, groups = EvalReport(EvalSettings(crop="none"), scaling=Scaling("affine-inverse")), {}
     _score(report, groups, EvalItem("d 0 l", None, None), pred, gt)
     assert report.per_image == [] and groups == {} and report.missing == {"d 0 l": NO_SCALE_FITS}
-    m, fit = evaluate_scaled(pred, gt, EvalSettings(crop="none"), Scaling("affine-inverse"))
+    m, fit = score(pred, gt, EvalSettings(crop="none"), Scaling("affine-inverse"))
     assert m is None and fit.degenerate

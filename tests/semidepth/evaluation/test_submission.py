@@ -13,8 +13,8 @@ import pytest
 from kitbase.errors import KittiFormatError
 from kittiprep.io.images import write_depth_png
 from semidepth.cli import main
-from semidepth.evaluation import submission
-from semidepth.evaluation.submission import check_submission, submission_warnings, zip_path
+from semidepth.evaluation import predict as submission
+from semidepth.evaluation.files import check_submission, submission_warnings, zip_path
 
 RANGE = (0.1, 80.0)
 

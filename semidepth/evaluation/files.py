@@ -1,4 +1,5 @@
-"""The field's evaluation files: monodepth2's exported truth and other methods' predictions.
+"""The evaluation's files: monodepth2's exported truth, other methods' predictions, and a KITTI
+depth-prediction submission.
 
 - ``gt_depths.npz`` (monodepth2's ``export_gt_depth.py``): its ``data`` array holds one depth
   map (metres, 0 = none) per line of the split file, in the file's order; maps of different
@@ -7,16 +8,17 @@
   A file ``semidepth export-gt`` writes (:func:`write_gt_depths`) also records, beside
   ``data`` (monodepth2 reads ``data`` only), the protocol it was exported for, that
   protocol's truth and the split lines of its maps (:func:`read_gt_record`).
-- ``--predictions FILE.npy``: an (N, H, W) array, one map per line of the split file (or one
-  map, (1, H, W), for every line: an image-blind prediction), either
-  disparities as monodepth2's ``--ext_disp_to_eval`` takes them (depth = scale / value) or
-  metric depths. Made for another split's lines (monodepth2 predicts the 697 ``eigen`` lines and
-  scores the 652 ``eigen_benchmark`` ones with ``--eval_eigen_to_benchmark``), a file's rows are
-  matched to the lines scored by the image each line names (:func:`prediction_rows`,
-  ``--predictions-split``). :func:`prediction_at` brings one to its truth's size the way monodepth2
-  does: the inverse depth is resized bilinearly (``cv2.resize``), then inverted.
-- Scaling them as monodepth2 does (median, fixed, none) is the protocol's business:
-  :class:`semidepth.evaluation.evaluate.Scaling`.
+- predictions ``.npy``: an (N, H, W) array, one map per line of the split file (or one map,
+  (1, H, W), for every line: an image-blind prediction), either disparities as monodepth2's
+  ``--ext_disp_to_eval`` takes them (depth = scale / value) or metric depths. Made for another
+  split's lines, a file's rows are matched to the lines scored by the image each line names
+  (:func:`prediction_rows`). :func:`prediction_at` brings one to its truth's size as monodepth2
+  does: the inverse depth is resized bilinearly, then inverted.
+- a submission (the devkit's readme): a uint16 PNG per test image (depth in metres = value /
+  256, 0 = no estimate), named and sized as the image, all at the root of a zip.
+  :func:`check_submission` checks a folder and its zip against those rules; a count or names
+  other than the test set's (:data:`kittiprep.io.selection.TEST_IMAGES`) is a warning
+  (:func:`submission_warnings`): a mirror of a few frames legitimately holds fewer.
 
 Every error names the file and the numbers that disagree (:class:`~kitbase.errors.KittiFormatError`).
 """
@@ -24,18 +26,21 @@ Every error names the file and the numbers that disagree (:class:`~kitbase.error
 from __future__ import annotations
 
 import io
-import json
 import pickle
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from kitbase.errors import KittiFormatError
+from kitbase.protocol import check_kb_size
 from kitbase.resize import resize_dense
+from kittiprep.io.images import is_complete_depth_png, png_header
+from kittiprep.io.selection import TEST_IMAGES, anonymous_name
 from kittiprep.io.splits import Split, split_line
-from semidepth.evaluation.truth import TruthSpec
+from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
 
 PREDICTION_KINDS = ("disparity", "depth")
 
@@ -121,20 +126,13 @@ def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.nda
 RECORD_KEYS = ("protocol", "truth", "lines")
 
 
-def truth_record(truth: TruthSpec) -> str:
-    """The choices of a truth read from the scene, as a file's ``truth`` member records them (JSON)."""
-    return json.dumps(
-        {"kind": truth.kind, "lidar_depth": truth.lidar_depth, "lidar_pixels": truth.lidar_pixels}, sort_keys=True
-    )
-
-
 @dataclass(frozen=True)
 class GtRecord:
     """What an exported ``gt_depths.npz`` says of itself.
 
     Attributes:
         protocol: the protocol it was exported for.
-        truth: :func:`truth_record` of that protocol's truth.
+        truth: that protocol's :meth:`TruthSpec.record`.
         lines: the split line of each map, ``<date>/<drive> <frame> <l|r>``, in order.
     """
 
@@ -317,3 +315,143 @@ def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.nd
     with np.errstate(divide="ignore"):
         inverse = resize_dense(pred if kind == "disparity" else 1.0 / pred, height, width)
         return (1.0 / inverse).astype(np.float32)
+
+
+def file_protocol(record: GtRecord | None, given: str | None, path: Path) -> str | None:
+    """The protocol an exported ``gt_depths`` file holds the truth of (:func:`choose`'s
+    ``exported_for``), checked against the one ``given`` (``--protocol``): a protocol whose
+    truth is the file's is taken (``semidepth`` and ``eigen_benchmark`` share the annotated
+    maps), one of another truth is refused. None for a file without a record.
+
+    Raises:
+        KittiFormatError: the record names no known protocol, or another truth than that protocol's.
+        ValueError: ``given`` scores another truth than the file holds.
+    """
+    if record is None:
+        return None
+    if record.protocol not in PROTOCOLS or PROTOCOLS[record.protocol].truth.record() != record.truth:
+        raise KittiFormatError(
+            path,
+            f"was exported for protocol {record.protocol!r} with truth {record.truth}; "
+            f"expected one of {PROTOCOL_NAMES} with its own truth",
+        )
+    if given in PROTOCOLS and PROTOCOLS[given].truth.record() != record.truth:
+        raise ValueError(
+            f"{path} holds {record.protocol}'s truth ({PROTOCOLS[record.protocol].truth.line()}); "
+            f"--protocol {given} scores {PROTOCOLS[given].truth.line()}: leave out --protocol, or export its truth"
+        )
+    return record.protocol
+
+
+DEPTH_SCALE = 256  # KITTI's uint16 depth PNGs: value = depth (m) x 256
+
+
+def zip_path(folder: Path) -> Path:
+    """The zip beside a submission folder: ``<folder>.zip``."""
+    return folder.with_name(folder.name + ".zip")
+
+
+def check_submission_inputs(images: list[Path], folder: Path, kb_crop: bool = False) -> None:
+    """Refuse, before anything runs, inputs a submission cannot be made of: an image that is not
+    a readable ``.png`` (the server's names are the images' own), one smaller than the KB window
+    with ``kb_crop``, two images of one name, or a ``folder`` that holds files.
+
+    Raises:
+        KittiFormatError: an image that is not a ``.png``, whose PNG header cannot be read, or
+            (``kb_crop``) smaller than the window.
+        ValueError: two images share a file name, or the folder is not empty.
+    """
+    names = [p.name for p in images]
+    if len(set(names)) != len(names):
+        raise ValueError(
+            f"two input images share a file name (e.g. {next(n for n in names if names.count(n) > 1)}): "
+            "a submission names each prediction after its image"
+        )
+    for image in images:
+        if image.suffix.lower() != ".png":
+            raise KittiFormatError(image, "expected a .png test image (the server's names are the images' own)")
+        header = png_header(image)
+        if header is None:
+            raise KittiFormatError(image, "expected a whole PNG image (its header could not be read)")
+        if kb_crop:
+            check_kb_size(image, header[1], header[0])
+    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
+        raise ValueError(f"{folder}: not empty; a submission folder holds its predictions alone")
+
+
+def submission_warnings(images: list[Path]) -> list[str]:
+    """Warning lines where ``images`` are not the test set's: not :data:`TEST_IMAGES` of them,
+    or not named ``0000000000.png`` on (the server scores the whole set, under those names)."""
+    names = sorted(p.name for p in images)
+    warnings = []
+    if len(names) != TEST_IMAGES:
+        warnings.append(
+            f"warning: {len(names)} predictions; the benchmark's test set has {TEST_IMAGES} images "
+            "(the server takes them all)"
+        )
+    expected = [anonymous_name(i) for i in range(len(names))]
+    if names != expected:
+        wrong = next(n for n, e in zip(names, expected) if n != e)
+        warnings.append(
+            f"warning: the test images are named {expected[0]} on, in order; {wrong} is not "
+            "(the predictions are named as the images given)"
+        )
+    return warnings
+
+
+def check_submission(
+    folder: Path, images: list[Path], depth_range: tuple[float, float] | None = None, zipped: Path | None = None
+) -> None:
+    """Refuse a submission that breaks the devkit's rules: one PNG per image of the same name and
+    nothing else, each one channel of 16 bits at its image's size, its estimates (non-zero
+    values) within ``depth_range`` x 256 where one is given (a map of metres, or of another
+    scale, falls outside), and the zip (``zipped``, default :func:`zip_path`) holding exactly
+    those files at its root. The test set's count and names are :func:`submission_warnings`'.
+
+    Raises:
+        KittiFormatError: the first broken rule, naming the file.
+    """
+    want = sorted(p.name for p in images)
+    have = sorted(p.name for p in folder.iterdir())
+    if have != want:
+        extra, lacking = sorted(set(have) - set(want)), sorted(set(want) - set(have))
+        raise KittiFormatError(
+            folder,
+            f"expected {len(want)} files named as the images, got {len(have)}"
+            + (f"; extra {extra[:3]}" if extra else "")
+            + (f"; missing {lacking[:3]}" if lacking else ""),
+        )
+    for image in images:
+        path, size = folder / image.name, png_header(image)
+        if size is None:
+            raise KittiFormatError(image, "expected a whole PNG image (its header could not be read)")
+        if not is_complete_depth_png(path, size[:2]):
+            header = png_header(path)
+            got = (
+                "an unreadable PNG"
+                if header is None
+                else f"{header[0]}x{header[1]}, {header[2]}-bit, colour type {header[3]}"
+            )
+            raise KittiFormatError(
+                path, f"expected a one-channel 16-bit PNG of its image's size {size[0]}x{size[1]}, got {got}"
+            )
+        if depth_range is not None:
+            _check_scale(path, depth_range)
+    zipped = zip_path(folder) if zipped is None else zipped
+    with zipfile.ZipFile(zipped) as z:
+        if sorted(z.namelist()) != want:
+            raise KittiFormatError(zipped, "expected the predictions alone, at the zip's root")
+
+
+def _check_scale(path: Path, depth_range: tuple[float, float]) -> None:
+    """Refuse a map whose estimates (non-zero values) lie outside ``depth_range`` x 256."""
+    values = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    estimates = values[values > 0]
+    low, high = int(np.floor(depth_range[0] * DEPTH_SCALE)), int(np.ceil(depth_range[1] * DEPTH_SCALE))
+    if estimates.size and (estimates.min() < low or estimates.max() > high):
+        raise KittiFormatError(
+            path,
+            f"values {int(estimates.min())}..{int(estimates.max())}, expected depth x "
+            f"{DEPTH_SCALE} within {depth_range[0]:g}-{depth_range[1]:g} m ({low}..{high}) "
+            "or 0 (no estimate)",
+        )

@@ -1,0 +1,530 @@
+"""The field's evaluation protocols on KITTI: which truth, which pixels, how a prediction is
+scaled and scored. The one home of every named protocol; the crop fractions, depth range and KB
+window they are made of are :mod:`kitbase.protocol`'s (kittiprep reads them too).
+
+A protocol is a ground truth (:class:`TruthSpec`) and the pixels scored on it
+(:class:`EvalSettings`: crop, depth range, which truth counts). The named ones (:data:`PROTOCOLS`):
+
+- ``semidepth`` (the default): the SemiDepth paper's Table 1 and Monodepth's ``--garg_crop``
+  evaluation: KITTI's annotated maps, truth within 1e-3..80 m, Garg crop.
+- ``eigen_benchmark``: monodepth2's ``--eval_split eigen_benchmark``: the same maps, every pixel
+  with truth (no crop, truth past 80 m kept); only the prediction is clamped to 1e-3..80 m.
+- ``eigen``: monodepth2's ``--eval_split eigen``: the raw scan as its ``export_gt_depth.py`` makes
+  it (Velodyne x, its pixels and merge, :func:`kittiprep.geometry.lidar_truth.lidar_truth_map`),
+  truth within 1e-3..80 m, Garg crop (monodepth2 calls it the Eigen crop, with Garg's fractions).
+- ``garg_kb``: BTS's offline eval (``--garg_crop --do_kb_crop`` on the 652 annotated frames):
+  ``semidepth``'s truth and pixels, the input cut to the KB window before inference, its
+  prediction pasted back into the full frame and the Garg crop applied there.
+- ``garg_kb_window``: AdaBins' ``evaluate.py`` and BTS-derived online evals: the truth cut to the
+  window and the Garg fractions applied to the window's shape (crop ``garg_window``), other pixels.
+- ``kitti_benchmark``: the KITTI depth-prediction server's pixels: every pixel with truth in the
+  KB window (its ``val_selection_cropped`` frames are that window). The server fills a
+  prediction's missing (0) pixels by interpolation before scoring; a full prediction has none.
+
+Predictions are clamped to the depth range under every protocol. How a method's output becomes
+metres (median scaling, a stereo factor, an affine fit of inverse depth) is :class:`Scaling`,
+not part of a protocol. :func:`score` is the one scoring function.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from kitbase.metrics import DepthMetrics, depth_metrics
+from kitbase.protocol import (
+    CROPS,
+    DEFAULT_CROP,
+    DEFAULT_TRUTH_RANGE,
+    MAX_DEPTH_M,
+    MIN_DEPTH_M,
+    TRUTH_RANGES,
+    WINDOW_CROP_FRACTIONS,
+    check_depth_range,
+    crop_mask,
+    kb_mask,
+)
+from kittiprep.geometry.lidar_truth import LIDAR_DEPTHS, LIDAR_PIXELS
+
+# The SemiDepth paper's Table 1 (semi-supervised, 652 Eigen test frames, annotated maps, Garg crop, 80 m).
+PAPER_IMAGES = 652  # the Eigen test frames with an annotated map, scored there
+PAPER_TABLE1 = {
+    "abs_rel": 0.078,
+    "sq_rel": 0.417,
+    "rmse": 3.464,
+    "rmse_log": 0.126,
+    "a1": 0.923,
+    "a2": 0.984,
+    "a3": 0.995,
+}
+
+
+GROUND_TRUTHS = ("annotated", "lidar")
+FROM_FILE = "gt_depths"
+
+
+@dataclass(frozen=True)
+class TruthSpec:
+    """The ground truth of an evaluation.
+
+    Attributes:
+        kind: ``annotated``, ``lidar``, or ``gt_depths`` (a monodepth2 file, ``file``).
+        lidar_depth: with ``lidar``: ``velodyne_x`` (monodepth2's) or ``camera_z``.
+        lidar_pixels: with ``lidar``: ``centres`` or ``monodepth2`` (its exported file's rule).
+        file: with ``gt_depths``: the ``.npz``.
+        exported_for: with ``gt_depths``: the protocol whose truth the file holds, as the file
+            records it (``semidepth export-gt``) or else as its user says
+            (:mod:`semidepth.evaluation.protocol`; None: not said).
+    """
+
+    kind: str = "annotated"
+    lidar_depth: str = "velodyne_x"
+    lidar_pixels: str = "centres"
+    file: Path | None = None
+    exported_for: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in (*GROUND_TRUTHS, FROM_FILE):
+            raise ValueError(f"ground truth: expected one of {GROUND_TRUTHS} or a gt_depths file, got {self.kind!r}")
+        if self.lidar_depth not in LIDAR_DEPTHS:
+            raise ValueError(f"lidar depth: expected one of {LIDAR_DEPTHS}, got {self.lidar_depth!r}")
+        if self.lidar_pixels not in LIDAR_PIXELS:
+            raise ValueError(f"lidar pixels: expected one of {LIDAR_PIXELS}, got {self.lidar_pixels!r}")
+        if (self.kind == FROM_FILE) != (self.file is not None):
+            raise ValueError("ground truth: a gt_depths file goes with kind 'gt_depths', and only with it")
+        if self.exported_for is not None and self.kind != FROM_FILE:
+            raise ValueError("ground truth: the protocol a file was exported for goes with a gt_depths file only")
+
+    def describe(self) -> dict:
+        """What the metrics JSON records of the truth."""
+        if self.kind == "annotated":
+            return {"ground_truth": "annotated", "what": "KITTI's annotated depth maps (Uhrig et al. 2017)"}
+        if self.kind == "lidar":
+            depth = (
+                "Velodyne forward distance (monodepth2's)"
+                if self.lidar_depth == "velodyne_x"
+                else "camera z, as kittiprep project writes"
+            )
+            pixels = (
+                "nearest pixel centre, nearest point per pixel"
+                if self.lidar_pixels == "centres"
+                else "monodepth2's export_gt_depth.py pixels (one up-left) and merge"
+            )
+            return {
+                "ground_truth": "lidar",
+                "depth": self.lidar_depth,
+                "pixels": self.lidar_pixels,
+                "what": f"raw scan, no motion compensation, {depth}, {pixels}",
+            }
+        return {
+            "ground_truth": "gt_depths",
+            "file": str(self.file),
+            "exported_for": self.exported_for,
+            "what": "monodepth2's exported maps, one per split line",
+        }
+
+    def record(self) -> str:
+        """The choices of a truth read from the scene, as an exported file records them (JSON)."""
+        return json.dumps(
+            {"kind": self.kind, "lidar_depth": self.lidar_depth, "lidar_pixels": self.lidar_pixels}, sort_keys=True
+        )
+
+    def line(self) -> str:
+        """The truth in a few words, for the printed protocol line."""
+        if self.kind == "annotated":
+            return "annotated maps"
+        if self.kind == "lidar":
+            depth = "Velodyne x" if self.lidar_depth == "velodyne_x" else "camera z"
+            return f"raw LiDAR ({depth}, {'pixel centres' if self.lidar_pixels == 'centres' else 'monodepth2 export pixels'})"
+        return f"monodepth2 gt_depths ({self.file})"
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """The protocol's pixels: crop, depth range, which truth counts (the paper: Garg crop, truth
+    within 1e-3..80 m; :mod:`kitbase.protocol`). Predictions are clamped to the depth range
+    whatever ``truth_range`` says; ``positive`` scores every pixel with truth (monodepth2's
+    ``eigen_benchmark``), ``depth_range`` only truth inside the range. ``kb_crop``: the input
+    is cut to the KB window before inference (:func:`kitbase.protocol.kb_window`) and only the
+    window's pixels are scored; the crop stays the full frame's (BTS's offline eval: the
+    prediction pasted back into the frame, the rest filled with the minimum depth; the Garg crop
+    lies inside the window at every KITTI size, so the two agree). AdaBins' ``evaluate.py`` and
+    BTS-derived online evals take the Garg fractions of the window's shape instead: other
+    pixels (:mod:`kitbase.protocol`)."""
+
+    crop: str = DEFAULT_CROP
+    min_depth: float = MIN_DEPTH_M
+    max_depth: float = MAX_DEPTH_M
+    truth_range: str = DEFAULT_TRUTH_RANGE
+    kb_crop: bool = False
+
+    def __post_init__(self) -> None:
+        if self.crop not in CROPS:
+            raise ValueError(f"crop: expected one of {CROPS}, got {self.crop!r}")
+        if self.truth_range not in TRUTH_RANGES:
+            raise ValueError(f"truth range: expected one of {TRUTH_RANGES}, got {self.truth_range!r}")
+        check_depth_range(self.min_depth, self.max_depth)
+        if self.crop in WINDOW_CROP_FRACTIONS and not self.kb_crop:
+            raise ValueError(f"crop {self.crop!r} is of the KB window: it goes with the KB crop")
+
+    def truth_words(self) -> str:
+        """Which truth is scored, in a few words."""
+        if self.truth_range == "positive":
+            return "every pixel with truth"
+        return f"truth within {self.min_depth:g}-{self.max_depth:g} m"
+
+
+def scored_pixels(
+    pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels the protocol scores: (predicted, true) depth pairs.
+
+    Args:
+        pred: (H, W) predicted depth in metres, already at the ground truth's size.
+        gt: (H, W) ground truth depth, 0 = none.
+        region: optional (H, W) bool restricting the pixels further.
+
+    Returns:
+        (N,) prediction clamped to ``[min, max]`` and (N,) ``gt``, over :func:`scored_mask`'s
+        pixels, in row-major order.
+    """
+    if pred.shape != gt.shape:
+        raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
+    mask = scored_mask(gt, settings, region)
+    return np.clip(pred[mask], settings.min_depth, settings.max_depth), gt[mask]
+
+
+def scored_mask(gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) bool: the pixels with truth in ``(min, max)`` (``truth_range`` ``positive``: with
+    truth > 0) within the crop (and ``region``)."""
+    if settings.truth_range == "positive":
+        valid = gt > 0
+    else:
+        valid = (gt > settings.min_depth) & (gt < settings.max_depth)
+    mask = valid & crop_mask(*gt.shape, settings.crop)
+    if settings.kb_crop:
+        mask &= kb_mask(*gt.shape)
+    return mask & region if region is not None else mask
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """How a prediction is scaled before scoring.
+
+    ``none``: metric predictions, as this project's networks make (the default); ``median``:
+    each image's prediction times median(truth) / median(prediction) over its scored pixels
+    (monodepth2's default, for monocular methods); ``fixed``: times ``factor`` (monodepth2's
+    ``--eval_stereo`` uses 5.4 for its stereo models, trained with a 0.1-unit baseline);
+    ``affine-inverse``: per image, the least-squares scale s and shift t of the prediction's
+    inverse depth x to the truth's over the scored pixels (MiDaS's and Depth Anything's
+    relative models), depth = 1 / (s x + t) where s x + t is at least 1 / max depth, else the
+    max depth (MiDaS's disparity cap: an aligned inverse depth that is not positive, or below
+    the cap, becomes the cap). The scale applies to the scored pixels before the clamp to the
+    depth range, as there.
+    """
+
+    kind: str = "none"
+    factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SCALINGS:
+            raise ValueError(f"scaling: expected one of {SCALINGS}, got {self.kind!r}")
+        if not (np.isfinite(self.factor) and self.factor > 0):
+            raise ValueError(f"scale factor: expected a positive number, got {self.factor!r}")
+        if self.kind != "fixed" and self.factor != 1.0:
+            raise ValueError(f"scale factor {self.factor} given with scaling {self.kind!r}: it applies to 'fixed' only")
+
+    @property
+    def needs_truth(self) -> bool:
+        """Whether each image's scale is taken from its truth (median, affine-inverse)."""
+        return self.kind in ("median", AFFINE_INVERSE)
+
+    def describe(self) -> dict:
+        return {"scaling": self.kind, "scale_factor": self.factor}
+
+    def words(self) -> str:
+        """The scaling in a few words, for the printed protocol line."""
+        return {
+            "none": "no scaling",
+            "median": "per-image median scaling",
+            "fixed": f"scaled by {self.factor:g}",
+            AFFINE_INVERSE: "per-image least-squares scale and shift of inverse depth",
+        }[self.kind]
+
+
+AFFINE_INVERSE = "affine-inverse"
+SCALINGS = ("none", "median", "fixed", AFFINE_INVERSE)
+# monodepth2's STEREO_SCALE_FACTOR: its stereo models' disparities to metres.
+MONODEPTH2_STEREO_FACTOR = 5.4
+
+
+@dataclass(frozen=True)
+class Fit:
+    """One image's scaling: ``scale`` (the median ratio, the factor, 1, or s of the inverse
+    depth), ``shift`` (t, 1/m; 0 but for ``affine-inverse``), ``kind`` and, for
+    ``affine-inverse``, ``nonpositive``: the scored pixels whose aligned inverse depth was not
+    positive (set to the cap)."""
+
+    kind: str
+    scale: float
+    shift: float = 0.0
+    nonpositive: int = 0
+
+    @property
+    def degenerate(self) -> bool:
+        """Whether no finite scale (and shift) was fitted: the image cannot be scaled."""
+        return not (np.isfinite(self.scale) and np.isfinite(self.shift))
+
+    def depth(self, pred: np.ndarray, max_depth: float) -> np.ndarray:
+        """(...) depth of ``pred`` (metres, not clamped) under this fit, not clamped to the range
+        (but for the affine fit's cap at ``max_depth``)."""
+        if self.kind != AFFINE_INVERSE:
+            return pred * self.scale
+        with np.errstate(divide="ignore"):
+            aligned = self.scale / pred + self.shift
+        return 1.0 / np.maximum(aligned, 1.0 / max_depth)
+
+
+def fit_scaling(pred: np.ndarray, gt: np.ndarray, scaling: Scaling, max_depth: float) -> Fit:
+    """The scaling of one image from its scored pixels.
+
+    Args:
+        pred: (N,) predicted depth (m, not clamped, > 0) at the scored pixels.
+        gt: (N,) their truth (m, > 0).
+        scaling: the kind.
+        max_depth: the cap of an affine fit's inverse depth (its 1 / max_depth).
+
+    Returns:
+        The :class:`Fit`; NaN scale (and shift) for a truth-taken scale with no pixel (or,
+        affine, fewer than two pixels whose inverse depth is finite and positive, or all of
+        theirs equal): :attr:`Fit.degenerate`. The affine fit uses those pixels alone (a
+        depth of 0 or below, or not finite, has no inverse depth to fit).
+    """
+    if scaling.kind == "fixed":
+        return Fit("fixed", scaling.factor)
+    if scaling.kind == "none":
+        return Fit("none", 1.0)
+    if scaling.kind == "median":
+        return Fit("median", float(np.median(gt) / np.median(pred)) if pred.size else float("nan"))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x, y = 1.0 / pred.astype(np.float64), 1.0 / gt.astype(np.float64)
+    usable = np.isfinite(x) & (x > 0)
+    x, y = x[usable], y[usable]
+    if x.size < 2 or np.ptp(x) == 0:
+        return Fit(AFFINE_INVERSE, float("nan"), float("nan"))
+    design = np.stack([x, np.ones_like(x)], axis=1)
+    (s, t), *_ = np.linalg.lstsq(design, y, rcond=None)
+    return Fit(AFFINE_INVERSE, float(s), float(t), int(np.count_nonzero(s * x + t <= 0)))
+
+
+def score(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    settings: EvalSettings,
+    scaling: Scaling = Scaling(),
+    region: np.ndarray | None = None,
+) -> tuple[DepthMetrics | None, Fit]:
+    """The one scoring function: metrics of a prediction scaled by ``scaling``, then clamped to
+    the depth range, over :func:`scored_mask`'s pixels, and the fit used.
+
+    Args:
+        pred: (H, W) predicted depth (m) at the truth's size, not clamped.
+        gt: (H, W) truth (m), 0 = none.
+        region: optional (H, W) bool restricting the pixels further.
+
+    Returns:
+        ``(metrics, fit)`` (:func:`fit_scaling`); metrics None when the fit is degenerate
+        (:attr:`Fit.degenerate`: the image cannot be scaled, so it is not scored).
+
+    Raises:
+        ValueError: ``pred`` and ``gt`` of different shapes.
+    """
+    if pred.shape != gt.shape:
+        raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
+    mask = scored_mask(gt, settings, region)
+    p, g = pred[mask].astype(np.float64), gt[mask]
+    fit = fit_scaling(p, g, scaling, settings.max_depth)
+    if fit.degenerate:
+        return None, fit
+    return depth_metrics(np.clip(fit.depth(p, settings.max_depth), settings.min_depth, settings.max_depth), g), fit
+
+
+def evaluate_image(
+    pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None
+) -> DepthMetrics:
+    """:func:`score` of a metric prediction (no scaling): its metrics alone."""
+    return score(pred, gt, settings, region=region)[0]
+
+
+def beyond_lidar_region(sparse: np.ndarray, halfwidth: int = 10) -> np.ndarray:
+    """(H, W) bool: pixels above the LiDAR's coverage (the paper's Figure 1 argument).
+
+    A pixel is beyond the LiDAR when it lies above the highest LiDAR target in the
+    columns within ``halfwidth`` of it.
+    """
+    height, width = sparse.shape
+    rows = np.where(sparse > 0, np.arange(height)[:, None], height)
+    top = rows.min(axis=0)
+    pad = np.pad(top, halfwidth, mode="edge")
+    top = np.min(np.lib.stride_tricks.sliding_window_view(pad, 2 * halfwidth + 1), axis=1)
+    return np.arange(height)[:, None] < top[None, :]
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A named protocol: its truth, its pixels, and one line saying whose it is."""
+
+    name: str
+    truth: TruthSpec
+    settings: EvalSettings
+    whose: str
+
+
+PROTOCOLS = {
+    p.name: p
+    for p in (
+        Protocol(
+            "semidepth",
+            TruthSpec("annotated"),
+            EvalSettings(),
+            "the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)",
+        ),
+        Protocol(
+            "eigen_benchmark",
+            TruthSpec("annotated"),
+            EvalSettings(crop="none", truth_range="positive"),
+            "monodepth2's eigen_benchmark",
+        ),
+        Protocol("eigen", TruthSpec("lidar", "velodyne_x", "monodepth2"), EvalSettings(), "monodepth2's eigen"),
+        Protocol(
+            "garg_kb",
+            TruthSpec("annotated"),
+            EvalSettings(kb_crop=True),
+            "BTS's offline eval: eigen_test_files_with_gt, --garg_crop --do_kb_crop, the Garg crop of the full frame",
+        ),
+        Protocol(
+            "garg_kb_window",
+            TruthSpec("annotated"),
+            EvalSettings(crop="garg_window", kb_crop=True),
+            "AdaBins' evaluate.py, BTS-derived online evals: --garg_crop --do_kb_crop, the window's Garg fractions",
+        ),
+        Protocol(
+            "kitti_benchmark",
+            TruthSpec("annotated"),
+            EvalSettings(crop="none", truth_range="positive", kb_crop=True),
+            "the KITTI depth-prediction server's pixels: every truth pixel in the KB window",
+        ),
+    )
+}
+PROTOCOL_NAMES = tuple(PROTOCOLS)
+DEFAULT_PROTOCOL = "semidepth"
+SELECTION_PROTOCOL = "kitti_benchmark"  # the default of a val_selection_cropped folder (its frames are the KB window)
+CUSTOM = "custom"
+
+# The command line's names of the choices a protocol fixes.
+_TRUTH_FLAGS = {"kind": "--ground-truth", "lidar_depth": "--lidar-depth", "lidar_pixels": "--lidar-pixels"}
+_SETTINGS_FLAGS = {
+    "crop": "--crop",
+    "min_depth": "--min-depth",
+    "max_depth": "--max-depth",
+    "truth_range": "--truth-range",
+    "kb_crop": "--kb-crop",
+}
+
+
+def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
+    """The protocol ``truth`` and ``settings`` make, or :data:`CUSTOM`. A monodepth2 file
+    (``gt_depths``) is the truth of the protocol it was exported for (``exported_for``, as
+    :func:`choose` records it): the protocol of that truth whose pixels ``settings`` are
+    (``semidepth`` and ``eigen_benchmark`` share the annotated maps). Without one, the file's
+    numbers are no named protocol's (``semidepth`` and ``eigen`` score the same pixels of
+    different truths)."""
+    if truth.kind == FROM_FILE:
+        exported = PROTOCOLS.get(truth.exported_for)
+        same_truth = [p for p in PROTOCOLS.values() if exported is not None and p.truth == exported.truth]
+        return next((p.name for p in same_truth if p.settings == settings), CUSTOM)
+    for p in PROTOCOLS.values():
+        if p.settings == settings and p.truth == truth:
+            return p.name
+    return CUSTOM
+
+
+def choose(
+    protocol: str | None,
+    *,
+    gt_file: Path | None = None,
+    exported_for: str | None = None,
+    start: str | None = None,
+    **given,
+) -> tuple[TruthSpec, EvalSettings]:
+    """The truth and pixels of an evaluation, from a protocol's name and the choices given
+    one by one (None: not given).
+
+    Args:
+        protocol: a name of :data:`PROTOCOLS`, or None: the choices given, each defaulting
+            to :data:`DEFAULT_PROTOCOL`'s (with ``--ground-truth lidar``: pixel centres), or to
+            ``exported_for``'s with a file that records it, or to ``start``'s.
+        gt_file: a monodepth2 ``gt_depths.npz`` standing for the truth.
+        exported_for: the protocol ``gt_file`` records it was exported for
+            (:func:`file_protocol` checks ``protocol`` against it), or None: then the file is
+            taken to hold ``protocol``'s truth, as its user says.
+        start: with ``protocol`` None, the protocol whose pixels the choices given start from
+            (a ``val_selection_cropped`` folder's: :data:`SELECTION_PROTOCOL`); None:
+            :data:`DEFAULT_PROTOCOL`'s.
+        given: ``kind``, ``lidar_depth``, ``lidar_pixels`` (:class:`TruthSpec`) and ``crop``,
+            ``min_depth``, ``max_depth``, ``truth_range``, ``kb_crop`` (:class:`EvalSettings`).
+
+    Raises:
+        ValueError: an unknown name or choice, a choice that contradicts the protocol named
+            (so that no number carries a protocol's name it does not follow), or a LiDAR
+            choice without the LiDAR truth.
+    """
+    unknown = set(given) - set(_TRUTH_FLAGS) - set(_SETTINGS_FLAGS)
+    if unknown:
+        raise TypeError(f"choose: unknown choices {sorted(unknown)}")
+    given = {k: v for k, v in given.items() if v is not None}
+    if gt_file is not None:
+        chosen = [_TRUTH_FLAGS[k] for k in given if k in _TRUTH_FLAGS]
+        if chosen:
+            raise ValueError(f"--gt-depths is the ground truth; leave out {', '.join(chosen)}")
+    if protocol is None:
+        truth_given = {k: v for k, v in given.items() if k in _TRUTH_FLAGS}
+        lidar_only = sorted(_TRUTH_FLAGS[k] for k in truth_given if k != "kind")
+        if lidar_only and truth_given.get("kind", PROTOCOLS[DEFAULT_PROTOCOL].truth.kind) != "lidar":
+            raise ValueError(f"{', '.join(lidar_only)} go with --ground-truth lidar")
+        truth = TruthSpec(**truth_given)
+        if gt_file is not None and exported_for in PROTOCOLS:
+            base = PROTOCOLS[exported_for].settings
+        else:
+            base = PROTOCOLS[start].settings if start is not None else EvalSettings()
+        settings = replace(base, **{k: v for k, v in given.items() if k in _SETTINGS_FLAGS})
+    else:
+        if protocol not in PROTOCOLS:
+            raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
+        p = PROTOCOLS[protocol]
+        for key, value in given.items():
+            fixed = getattr(p.truth if key in _TRUTH_FLAGS else p.settings, key)
+            if value != fixed:
+                flag = _TRUTH_FLAGS.get(key) or _SETTINGS_FLAGS[key]
+                if isinstance(fixed, bool):
+                    raise ValueError(
+                        f"--protocol {protocol} ({p.whose}) scores {'with' if fixed else 'without'} {flag}: "
+                        "leave out one of them"
+                    )
+                shown = f"{fixed:g}" if isinstance(fixed, float) else fixed
+                raise ValueError(
+                    f"--protocol {protocol} ({p.whose}) scores with {flag} {shown}; "
+                    f"{flag} {value} is another protocol: leave out one of them"
+                )
+        truth, settings = p.truth, p.settings
+    if gt_file is not None:
+        truth = TruthSpec(FROM_FILE, file=gt_file, exported_for=exported_for if exported_for is not None else protocol)
+    return truth, settings
+
+
+def whose(name: str) -> str:
+    """Whose protocol ``name`` is (:func:`protocol_name`'s answer), in a few words."""
+    return PROTOCOLS[name].whose if name in PROTOCOLS else "choices of one's own, no published protocol"
