@@ -30,16 +30,18 @@ import numpy as np
 
 from kitbase.metrics import ALL_FIELDS, METRIC_SETS, DepthMetrics
 from kitbase.protocol import MAX_DEPTH_M, crop_mask, kb_cut
-from semidepth.evaluation.files import PREDICTION_KINDS, read_predictions
+from semidepth.evaluation.files import PREDICTION_KINDS, PredictionFile, read_predictions
+from semidepth.evaluation.frames import Frames, TruthReader, line_items
 from semidepth.evaluation.protocol import choose, protocol_name, scored_mask
-from semidepth.evaluation.run import TruthReader, evaluate_checkpoint, evaluate_prediction_file, items_from_split
+from semidepth.evaluation.report import Evaluation, Running
+from semidepth.evaluation.run import evaluate_checkpoint, evaluate_prediction_file
 
 BASES = (("semidepth", {}), ("eigen_benchmark", {}), ("eigen", {}), (None, {"kind": "lidar"}))
 ROWS = tuple((name, given, kb) for name, given in BASES for kb in (False, True)) + (("garg_kb_window", {}, True),)
 
 
 def _annotated_names(raw: Path, annotated: Path, split: Path) -> set[str]:
-    items, _ = items_from_split(raw, annotated, split, per_line=True)
+    items, _ = line_items(raw, annotated, split)
     return {it.name for it in items}
 
 
@@ -61,17 +63,15 @@ def score_rows(
         for name, given, kb in ROWS:
             truth, settings = choose(name, **given)
             settings = replace(settings, kb_crop=kb)
-            items, _ = items_from_split(raw, annotated, split, gt=truth, per_line=True)
+            items, _ = line_items(raw, annotated, split, gt=truth)
             items = [it for it in items if it.name in keep]
             lines = sum(1 for line in split.read_text().splitlines() if line.strip())
+            evaluation = Evaluation(truth, settings, running=Running(device="cpu", progress=False))
             if checkpoint is not None:
-                report = evaluate_checkpoint(
-                    checkpoint, items, {}, settings, gt=truth, lines=lines, progress=False, device="cpu"
-                )
+                report = evaluate_checkpoint(checkpoint, Frames(items, {}, lines), evaluation)
             else:
-                report = evaluate_prediction_file(
-                    window if kb else predictions, kind, items, {}, settings, truth, lines=lines, progress=False
-                )
+                file = PredictionFile(window if kb else predictions, kind)
+                report = evaluate_prediction_file(file, Frames(items, {}, lines), evaluation)
             read = TruthReader(truth, lines)
             pixels = [int(scored_mask(read(it)[0], settings).sum()) for it in items]
             rows.append(
@@ -91,7 +91,7 @@ def annotated_shares(raw: Path, annotated: Path, split: Path) -> dict:
     """Of the annotated maps' pixels with truth: the share at or past 80 m, and the shares outside
     the Garg crop above its top rows, below its bottom rows and beside it (the side columns)."""
     truth, _ = choose("eigen_benchmark")
-    items, _ = items_from_split(raw, annotated, split, gt=truth, per_line=True)
+    items, _ = line_items(raw, annotated, split, gt=truth)
     read = TruthReader(truth)
     counts = dict.fromkeys(("pixels", "far", "above", "below", "beside"), 0)
     for it in items:

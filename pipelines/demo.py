@@ -87,7 +87,7 @@ def build(
     train_opts = train_options(training, cache / "val.h5")
 
     def report() -> None:
-        from semidepth.evaluation.run import items_from_split
+        from semidepth.evaluation.frames import items_from_split
 
         m = json.loads(metrics.read_text())
         pp = json.loads(metrics_pp.read_text())

@@ -392,8 +392,8 @@ def write_kitti_report(
     both protocols, the learning curves, held-out frames at their own size, the tables, the audit.
     ``roots``: the raw and annotated roots; ``splits``: the training and test splits."""
     from kittiprep.io.splits import read_split
+    from semidepth.evaluation.frames import items_from_split
     from semidepth.evaluation.image_blind import spaced
-    from semidepth.evaluation.run import items_from_split
 
     (raw, annotated), (train_split, test_split) = roots, splits
     run_dir = work / "run"

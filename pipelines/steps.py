@@ -325,19 +325,17 @@ def evaluate_run(
     """Evaluate a model on a split on ``protocol`` (its truth and pixels, as ``semidepth evaluate
     --protocol`` scores them; with Monodepth's post-processing if asked); writes the metrics JSON
     and returns it."""
-    from semidepth.evaluation.run import evaluate_checkpoint, items_from_split
+    from semidepth.evaluation.frames import Frames, items_from_split
+    from semidepth.evaluation.report import Evaluation, Running
+    from semidepth.evaluation.run import evaluate_checkpoint
 
     gt = protocol.truth
+    running = Running(height, width, post_process=post_process, progress=False)
     evaluate_checkpoint(
         model,
-        *items_from_split(raw, annotated, split, truth, gt=gt),
-        protocol.settings,
-        height=height,
-        width=width,
-        out=out,
-        progress=False,
-        post_process=post_process,
-        gt=gt,
+        Frames(*items_from_split(raw, annotated, split, truth, gt=gt)),
+        Evaluation(gt, protocol.settings, running=running),
+        out,
     )
     return json.loads(out.read_text())
 
@@ -385,21 +383,18 @@ def evaluate_depth_file(
     """Score a (1, H, W) or per-line (N, H, W) depth ``.npy`` (metres, no scaling) on a split on
     ``protocol``, as a network is scored; writes the metrics JSON and returns it."""
     from kittiprep.io.splits import read_split
+    from semidepth.evaluation.files import PredictionFile
+    from semidepth.evaluation.frames import Frames, line_items
     from semidepth.evaluation.protocol import Scaling
-    from semidepth.evaluation.run import evaluate_prediction_file, items_from_split
+    from semidepth.evaluation.report import Evaluation, Running
+    from semidepth.evaluation.run import evaluate_prediction_file
 
     gt = protocol.truth
-    items, missing = items_from_split(raw, annotated, split, gt=gt, per_line=True)
+    items, missing = line_items(raw, annotated, split, gt=gt)
     evaluate_prediction_file(
-        predictions,
-        "depth",
-        items,
-        missing,
-        protocol.settings,
-        gt=gt,
-        scaling=Scaling("none"),
-        lines=read_split(split).lines,
-        out=out,
-        progress=False,
+        PredictionFile(predictions, "depth"),
+        Frames(items, missing, read_split(split).lines),
+        Evaluation(gt, protocol.settings, Scaling("none"), running=Running(progress=False)),
+        out,
     )
     return json.loads(out.read_text())

@@ -121,7 +121,7 @@ def copy_eval_files(work: Path, carry: Path) -> None:
     """The held-out frames' left image, annotated map and dense truth, under the same relative paths."""
     from kittiprep.io.layout import SynthRoot
     from kittiprep.io.splits import split_line
-    from semidepth.evaluation.run import items_from_split
+    from semidepth.evaluation.frames import items_from_split
 
     synth = work / "synth"
     layout = SynthRoot(synth)

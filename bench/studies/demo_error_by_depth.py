@@ -27,9 +27,9 @@ from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import SynthRoot
 from pipelines.steps import write_split
 from semidepth.evaluation.by_depth import error_by_depth
+from semidepth.evaluation.frames import items_from_split
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model, predict_with
 from semidepth.evaluation.protocol import EvalSettings, beyond_lidar_region, scored_pixels
-from semidepth.evaluation.run import items_from_split
 from semidepth.train.presets import DEMO
 
 

@@ -1,47 +1,50 @@
-"""``semidepth export-gt``: a protocol's truth as monodepth2's ``gt_depths.npz``."""
+"""``semidepth export-gt``: a protocol's truth as monodepth2's ``gt_depths.npz``; every option
+declared once (:mod:`kitbase.options`) on :class:`Options` (``--quiet``: :class:`~semidepth.evaluation.report.Running`'s)."""
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
+
+from kitbase.options import given, option
+from semidepth.commands._flags import add_in_order, required
+from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
+from semidepth.evaluation.report import Running
+
+
+@dataclass(frozen=True)
+class Options:
+    """The command's options (``protocol``, ``split`` and ``out`` required)."""
+
+    protocol: str = option(
+        help="; ".join(f"{name}: {p.truth.line()}" for name, p in PROTOCOLS.items()), choices=PROTOCOL_NAMES
+    )
+    split: Path = option(help="split file (monodepth2 or SemiDepth format): one map per line, in its order")
+    out: Path = option(
+        help="the file: monodepth2's 'data' (one map per line) and the protocol, truth and lines it was made for; "
+        "semidepth evaluate --gt-depths reads them",
+        metavar="FILE.npz",
+    )
+    raw: Path | None = option(None, help="KITTI raw root: the scans and calibration (eigen)")
+    annotated: Path | None = option(None, help="annotated depth root (semidepth, eigen_benchmark)")
+
+
+# Where each option field's flag is listed in --help: every field of the option classes once.
+HELP_ORDER = ((Options, ("protocol", "split", "raw", "annotated", "out")), (Running, ("progress",)))
 
 
 def run(args: argparse.Namespace) -> int:
-    from semidepth.evaluation.gt_export import export_gt_depths
+    from semidepth.evaluation.frames import export_gt_depths
 
-    result = export_gt_depths(
-        Path(args.split),
-        Path(args.raw) if args.raw else None,
-        Path(args.annotated) if args.annotated else None,
-        args.protocol,
-        Path(args.out),
-        progress=not args.quiet,
-    )
+    o, running = Options(**given(args, Options)), Running(**given(args, Running))
+    result = export_gt_depths(o.split, o.raw, o.annotated, o.protocol, o.out, progress=running.progress)
     print(result.summary())
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from semidepth.evaluation.protocol import PROTOCOLS
-
     p = sub.add_parser("export-gt", help="write a protocol's truth of a split's lines as monodepth2's gt_depths.npz")
-    p.add_argument(
-        "--protocol",
-        required=True,
-        choices=tuple(PROTOCOLS),
-        help="; ".join(f"{name}: {p.truth.line()}" for name, p in PROTOCOLS.items()),
-    )
-    p.add_argument(
-        "--split", required=True, help="split file (monodepth2 or SemiDepth format): one map per line, in its order"
-    )
-    p.add_argument("--raw", default=None, help="KITTI raw root: the scans and calibration (eigen)")
-    p.add_argument("--annotated", default=None, help="annotated depth root (semidepth, eigen_benchmark)")
-    p.add_argument(
-        "--out",
-        required=True,
-        metavar="FILE.npz",
-        help="the file: monodepth2's 'data' (one map per line) and the protocol, truth and lines it was made for; "
-        "semidepth evaluate --gt-depths reads them",
-    )
-    p.add_argument("--quiet", action="store_true")
+    add_in_order(p, HELP_ORDER)
+    required(p, Options, "protocol", "split", "out")
     p.set_defaults(func=run)

@@ -298,6 +298,44 @@ def prediction_rows(predicted: Split, scored: list[str]) -> list[int]:
     return [rows[name] for name in scored]
 
 
+@dataclass(frozen=True)
+class PredictionFile:
+    """Another method's predictions: the ``.npy`` (:func:`read_predictions`), ``kind``
+    (``disparity``: monodepth2's ``--ext_disp_to_eval``, depth = 1 / value before scaling;
+    ``depth``: metres), and ``split``: the split whose lines its rows follow when it is not the
+    split scored (monodepth2's 697 ``eigen`` predictions scored on the 652 ``eigen_benchmark``
+    lines), or None."""
+
+    path: Path
+    kind: str = "disparity"
+    split: Split | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in PREDICTION_KINDS:
+            raise ValueError(f"prediction kind: expected one of {PREDICTION_KINDS}, got {self.kind!r}")
+
+    def rows(self, names: list[str], lines: list[int | None], expected: int | None) -> tuple[np.ndarray, list[int]]:
+        """The file's maps and the row of each image scored.
+
+        Args:
+            names: the images scored (:func:`kittiprep.io.splits.split_line`'s names).
+            lines: their lines in the split scored (the rows, without :attr:`split`).
+            expected: the split scored's line count (the rows the file must hold, or one).
+        """
+        if self.split is None:
+            preds = read_predictions(self.path, expected)
+            rows = list(lines)
+        else:
+            preds = read_predictions(self.path, self.split.lines, f"--predictions-split {self.split.path}")
+            rows = prediction_rows(self.split, names) if len(preds) > 1 else [0] * len(names)
+        return preds, [row if len(preds) > 1 else 0 for row in rows]  # one map: every image's
+
+    def describe(self) -> dict:
+        """What a report records of how the predictions were made."""
+        split = {"predictions_split": str(self.split.path)} if self.split is not None else {}
+        return {"predictions": str(self.path), "kind": self.kind, **split}
+
+
 def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.ndarray:
     """One prediction as depth (unscaled) at the truth's (height, width).
 

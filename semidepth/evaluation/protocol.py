@@ -35,10 +35,13 @@ from pathlib import Path
 import numpy as np
 
 from kitbase.metrics import DepthMetrics, depth_metrics
+from kitbase.options import flag_name, option
 from kitbase.protocol import (
     CROPS,
     DEFAULT_CROP,
     DEFAULT_TRUTH_RANGE,
+    KB_HEIGHT,
+    KB_WIDTH,
     MAX_DEPTH_M,
     MIN_DEPTH_M,
     TRUTH_RANGES,
@@ -425,14 +428,89 @@ SELECTION_PROTOCOL = "kitti_benchmark"  # the default of a val_selection_cropped
 CUSTOM = "custom"
 
 # The command line's names of the choices a protocol fixes.
-_TRUTH_FLAGS = {"kind": "--ground-truth", "lidar_depth": "--lidar-depth", "lidar_pixels": "--lidar-pixels"}
-_SETTINGS_FLAGS = {
-    "crop": "--crop",
-    "min_depth": "--min-depth",
-    "max_depth": "--max-depth",
-    "truth_range": "--truth-range",
-    "kb_crop": "--kb-crop",
-}
+PROTOCOL_GROUP = "protocol"
+PROTOCOL_GROUP_HELP = (
+    "a named protocol fixes the truth and the pixels scored; without one, each choice below defaults to "
+    f"{DEFAULT_PROTOCOL}'s. A choice that contradicts the protocol named is refused"
+)
+TRUTH_GROUP = "ground truth"
+
+
+@dataclass(frozen=True)
+class Choices:
+    """A protocol by name, or its choices one by one (None: not given), as the command line
+    gives them: :func:`choose` makes the truth and the pixels of them."""
+
+    protocol: str | None = option(
+        None,
+        help="; ".join(f"{name}: {p.whose}" for name, p in PROTOCOLS.items())
+        + f" (default: the choices given, else {DEFAULT_PROTOCOL})",
+        group=PROTOCOL_GROUP,
+        choices=PROTOCOL_NAMES,
+    )
+    crop: str | None = option(
+        None,
+        help=f"(default {DEFAULT_CROP}); garg_window: the Garg fractions of the KB window's shape "
+        "(AdaBins' evaluate.py), with --kb-crop",
+        group=PROTOCOL_GROUP,
+        choices=CROPS,
+    )
+    min_depth: float | None = option(
+        None, help=f"depth range, metres: predictions are clamped to it (default {MIN_DEPTH_M:g})", group=PROTOCOL_GROUP
+    )
+    max_depth: float | None = option(None, help=f"(default {MAX_DEPTH_M:g})", group=PROTOCOL_GROUP)
+    truth_range: str | None = option(
+        None,
+        help="depth_range: truth within the depth range is scored (default); positive: every pixel with truth",
+        group=PROTOCOL_GROUP,
+        choices=TRUTH_RANGES,
+    )
+    kb_crop: bool | None = option(
+        None,
+        help=f"cut every input to {KB_WIDTH} x {KB_HEIGHT} from the bottom, centred (BTS's do_kb_crop), before "
+        "inference; only that window is scored (--protocol garg_kb: with the Garg crop of the "
+        "full frame, as BTS's offline eval; AdaBins' evaluate.py takes the Garg "
+        "fractions of the window's shape, other pixels)",
+        group=PROTOCOL_GROUP,
+        switch=True,
+    )
+    ground_truth: str | None = option(
+        None,
+        help="annotated maps (default) or raw LiDAR (the scan in the image's camera, no motion compensation, "
+        "nearest point)",
+        group=TRUTH_GROUP,
+        choices=GROUND_TRUTHS,
+    )
+    lidar_depth: str | None = option(
+        None,
+        help="with --ground-truth lidar: the point's forward distance in the Velodyne frame (monodepth2's, "
+        "default) or its camera z (what kittiprep project writes)",
+        group=TRUTH_GROUP,
+        choices=LIDAR_DEPTHS,
+    )
+    lidar_pixels: str | None = option(
+        None,
+        help="with --ground-truth lidar: the nearest pixel centre (default) or monodepth2's export_gt_depth.py "
+        "(one pixel up-left; --protocol eigen uses it)",
+        group=TRUTH_GROUP,
+        choices=LIDAR_PIXELS,
+    )
+
+    def given(self) -> dict:
+        """The choices given one by one, as :func:`choose` takes them (``kind``: ``ground_truth``)."""
+        out = {_CHOICE.get(k, k): getattr(self, k) for k in (*_TRUTH_CHOICES, *_PIXEL_CHOICES)}
+        return {k: v for k, v in out.items() if v is not None}
+
+
+_TRUTH_CHOICES = ("ground_truth", "lidar_depth", "lidar_pixels")  # Choices' fields of the truth
+_PIXEL_CHOICES = ("crop", "min_depth", "max_depth", "truth_range", "kb_crop")  # and of the pixels
+_CHOICE = {"ground_truth": "kind"}  # a Choices field by its TruthSpec name, where they differ
+_TRUTH_KEYS = tuple(_CHOICE.get(k, k) for k in _TRUTH_CHOICES)
+
+
+def _flag(key: str) -> str:
+    """The command line's flag of one of :func:`choose`'s choices."""
+    return flag_name(Choices, {v: k for k, v in _CHOICE.items()}.get(key, key))
 
 
 def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
@@ -482,17 +560,17 @@ def choose(
             (so that no number carries a protocol's name it does not follow), or a LiDAR
             choice without the LiDAR truth.
     """
-    unknown = set(given) - set(_TRUTH_FLAGS) - set(_SETTINGS_FLAGS)
+    unknown = set(given) - set(_TRUTH_KEYS) - set(_PIXEL_CHOICES)
     if unknown:
         raise TypeError(f"choose: unknown choices {sorted(unknown)}")
     given = {k: v for k, v in given.items() if v is not None}
     if gt_file is not None:
-        chosen = [_TRUTH_FLAGS[k] for k in given if k in _TRUTH_FLAGS]
+        chosen = [_flag(k) for k in given if k in _TRUTH_KEYS]
         if chosen:
             raise ValueError(f"--gt-depths is the ground truth; leave out {', '.join(chosen)}")
     if protocol is None:
-        truth_given = {k: v for k, v in given.items() if k in _TRUTH_FLAGS}
-        lidar_only = sorted(_TRUTH_FLAGS[k] for k in truth_given if k != "kind")
+        truth_given = {k: v for k, v in given.items() if k in _TRUTH_KEYS}
+        lidar_only = sorted(_flag(k) for k in truth_given if k != "kind")
         if lidar_only and truth_given.get("kind", PROTOCOLS[DEFAULT_PROTOCOL].truth.kind) != "lidar":
             raise ValueError(f"{', '.join(lidar_only)} go with --ground-truth lidar")
         truth = TruthSpec(**truth_given)
@@ -500,15 +578,15 @@ def choose(
             base = PROTOCOLS[exported_for].settings
         else:
             base = PROTOCOLS[start].settings if start is not None else EvalSettings()
-        settings = replace(base, **{k: v for k, v in given.items() if k in _SETTINGS_FLAGS})
+        settings = replace(base, **{k: v for k, v in given.items() if k in _PIXEL_CHOICES})
     else:
         if protocol not in PROTOCOLS:
             raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
         p = PROTOCOLS[protocol]
         for key, value in given.items():
-            fixed = getattr(p.truth if key in _TRUTH_FLAGS else p.settings, key)
+            fixed = getattr(p.truth if key in _TRUTH_KEYS else p.settings, key)
             if value != fixed:
-                flag = _TRUTH_FLAGS.get(key) or _SETTINGS_FLAGS[key]
+                flag = _flag(key)
                 if isinstance(fixed, bool):
                     raise ValueError(
                         f"--protocol {protocol} ({p.whose}) scores {'with' if fixed else 'without'} {flag}: "

@@ -10,8 +10,8 @@ import torch
 
 from kittiprep.io.images import read_depth_png, read_rgb, write_depth_png, write_rgb
 from pipelines.report import heldout_figure, learning_curves
-from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model, predict_inverse_depth
+from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 from semidepth.models import DepthNet, DepthNetConfig, ModelDescription, save_depth_net
 
 

@@ -21,7 +21,7 @@ from kittiprep.io.layout import audit_folder, depth_maps, detect_image_ext
 from kittiprep.project.config import ProjectConfig
 from kittiprep.project.run import run_projection
 from kittiprep.testing import link_copy_drive, write_split
-from semidepth.evaluation.run import items_from_split
+from semidepth.evaluation.frames import items_from_split
 
 PNG, JPG, GAPS, NO_OXTS = "9001", "9002", "9003", "9004"  # as conftest.py builds them
 

@@ -451,7 +451,7 @@ def test_kb_crop_cuts_a_full_frame_map_keeps_the_window_and_refuses_other_shapes
 
 def test_selection_rows_follow_every_groundtruth_file_frames_without_an_image_counted(tmp_path):
     from kittiprep.io.selection import GROUNDTRUTH_DEPTH, IMAGE, val_name
-    from semidepth.evaluation.run import items_from_selection
+    from semidepth.evaluation.frames import items_from_selection
 
     drive = "2011_09_26_drive_0002_sync"
     for folder in (IMAGE, GROUNDTRUTH_DEPTH):

@@ -12,7 +12,11 @@ import pytest
 from kittiprep.io.frame_selection import find_frames, select_frames
 from kittiprep.io.splits import FrameRef, parse_split_text
 from semidepth.cli import main
-from semidepth.evaluation.run import evaluate_checkpoint, items_from_split
+from semidepth.evaluation.frames import Frames, items_from_split
+from semidepth.evaluation.report import Evaluation, Running
+from semidepth.evaluation.run import evaluate_checkpoint
+
+ON_CPU = Evaluation(running=Running(device="cpu", progress=False))
 
 KITTI_REAL = Path(__file__).resolve().parents[3].parent / "shared" / "kitti_real"
 REAL_DRIVE = "2011_09_26/2011_09_26_drive_0001_sync"
@@ -64,7 +68,7 @@ def test_right_image_lines_are_scored_on_camera_3(synth_drive, tiny_model, tmp_p
     )
     assert missing == {f"{name} 6 l": "no image_02", f"{name} 4 r": "no annotated map"}
     out = tmp_path / "metrics.json"
-    report = evaluate_checkpoint(tiny_model, items, missing, out=out, progress=False, device="cpu")
+    report = evaluate_checkpoint(tiny_model, Frames(items, missing), ON_CPU, out)
     rows = {r["name"]: r for r in json.loads(out.read_text())["per_image"]}
     assert rows[f"{name} 5 r"]["cam"] == 3 and rows[f"{name} 5 l"]["cam"] == 2
     assert rows[f"{name} 5 r"]["sparse"]["abs_rel"] != rows[f"{name} 5 l"]["sparse"]["abs_rel"]
@@ -109,7 +113,7 @@ def test_real_right_image_is_scored_against_its_own_truth(tiny_model, tmp_path):
     items, missing = items_from_split(KITTI_REAL / "raw", KITTI_REAL / "data_depth_annotated", split)
     assert missing == {} and [(i.name, i.cam) for i in items] == [(f"{REAL_DRIVE} 25 l", 2), (f"{REAL_DRIVE} 25 r", 3)]
     assert items[1].image.parts[-3] == "image_03" and items[1].gt.parts[-2] == "image_03"
-    report = evaluate_checkpoint(tiny_model, items, missing, progress=False, device="cpu")
+    report = evaluate_checkpoint(tiny_model, Frames(items, missing), ON_CPU)
     left, right = report.per_image
     assert (left["name"], right["name"]) == (f"{REAL_DRIVE} 25 l", f"{REAL_DRIVE} 25 r")
     assert left["sparse"]["abs_rel"] != right["sparse"]["abs_rel"]

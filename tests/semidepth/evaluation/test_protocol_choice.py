@@ -110,7 +110,9 @@ def test_positive_truth_range_scores_truth_past_the_cap_and_outside_no_crop():
 
 def test_an_image_without_truth_among_the_pixels_is_listed_not_scored(tmp_path):
     from kittiprep.io.images import write_depth_png
-    from semidepth.evaluation.run import NO_SCORED_PIXEL, EvalItem, EvalReport, _score
+    from semidepth.evaluation.frames import EvalItem
+    from semidepth.evaluation.report import EvalReport
+    from semidepth.evaluation.run import NO_SCORED_PIXEL, _score
 
     dense = np.full((10, 10), 20.0, np.float32)
     write_depth_png(tmp_path / "dense.png", dense)
@@ -145,7 +147,8 @@ def test_an_image_without_truth_among_the_pixels_is_listed_not_scored(tmp_path):
 def test_the_paper_row_stands_beside_the_eigen_split_less_its_lines_without_an_annotated_map():
     from kitbase.metrics import depth_metrics, metric_set
     from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING
-    from semidepth.evaluation.run import NO_SCORED_PIXEL, EvalReport
+    from semidepth.evaluation.report import EvalReport
+    from semidepth.evaluation.run import NO_SCORED_PIXEL
 
     m = depth_metrics(np.array([10.0, 20.0]), np.array([10.0, 21.0]))
 
@@ -183,26 +186,11 @@ def test_the_paper_row_stands_beside_the_eigen_split_less_its_lines_without_an_a
 def test_selection_choices_start_from_the_selection_protocol(given, name, max_depth):
     import argparse
 
-    from semidepth.commands.evaluate import _protocol
+    from semidepth.commands.evaluate import Given, _protocol
     from semidepth.evaluation.protocol import protocol_name
 
-    args = argparse.Namespace(
-        protocol=None,
-        gt_depths=None,
-        split=None,
-        selection="val_selection_cropped",
-        ground_truth=None,
-        lidar_depth=None,
-        lidar_pixels=None,
-        crop=None,
-        min_depth=None,
-        max_depth=None,
-        truth_range=None,
-        kb_crop=None,
-    )
-    for key, value in given.items():
-        setattr(args, key, value)
-    truth, settings = _protocol(args)
+    args = argparse.Namespace(checkpoint=Path("m.pt"), selection=Path("val_selection_cropped"), **given)
+    truth, settings = _protocol(Given.read(args))
     assert protocol_name(truth, settings) == name and settings.crop == "none" and settings.kb_crop
     assert settings.max_depth == max_depth and settings.truth_range == "positive"
 

@@ -12,8 +12,11 @@ from semidepth.cli import main
 
 def test_an_input_smaller_than_the_kb_window_is_named(tiny_model, tmp_path, capsys, colour_pngs):
     from kittiprep.io.images import write_depth_png as write_truth
+    from semidepth.evaluation.files import PredictionFile
+    from semidepth.evaluation.frames import EvalItem, Frames
     from semidepth.evaluation.protocol import EvalSettings
-    from semidepth.evaluation.run import EvalItem, evaluate_checkpoint, evaluate_prediction_file
+    from semidepth.evaluation.report import Evaluation, Running
+    from semidepth.evaluation.run import evaluate_checkpoint, evaluate_prediction_file
 
     image = colour_pngs(tmp_path)[0]
     assert (
@@ -38,18 +41,18 @@ def test_an_input_smaller_than_the_kb_window_is_named(tiny_model, tmp_path, caps
     write_truth(truth, np.full((8, 16), 10.0, np.float32))
     items = [EvalItem("d 0 l", image, truth, index=0)]
     with pytest.raises(KittiFormatError, match=rf"{image}: KB crop: expected an image of at least"):
-        evaluate_checkpoint(tiny_model, items, {}, EvalSettings(kb_crop=True), device="cpu", progress=False)
+        kb = Evaluation(pixels=EvalSettings(kb_crop=True), running=Running(device="cpu", progress=False))
+        evaluate_checkpoint(tiny_model, Frames(items), kb)
     np.save(tmp_path / "p.npy", np.ones((1, 8, 16), np.float32))
     with pytest.raises(KittiFormatError, match=rf"{truth}: KB crop: expected an image of at least"):
-        evaluate_prediction_file(
-            tmp_path / "p.npy", "depth", items, {}, EvalSettings(kb_crop=True), lines=1, progress=False
-        )
+        evaluate_prediction_file(PredictionFile(tmp_path / "p.npy", "depth"), Frames(items, {}, 1), kb)
 
 
 def test_a_refusal_of_skipped_images_comes_before_the_predictions_file(tiny_model, tmp_path, colour_pngs):
     from kittiprep.io.images import write_depth_png as write_truth
-    from semidepth.evaluation.protocol import EvalSettings
-    from semidepth.evaluation.run import NO_SCORED_PIXEL, EvalItem, evaluate_checkpoint
+    from semidepth.evaluation.frames import EvalItem, Frames
+    from semidepth.evaluation.report import Evaluation, Running
+    from semidepth.evaluation.run import NO_SCORED_PIXEL, evaluate_checkpoint
 
     image, truth = colour_pngs(tmp_path)[0], tmp_path / "truth.png"
     write_truth(truth, np.zeros((8, 16), np.float32))  # no scored pixel
@@ -63,11 +66,8 @@ def test_a_refusal_of_skipped_images_comes_before_the_predictions_file(tiny_mode
     with pytest.raises(ValueError, match="refused"):
         evaluate_checkpoint(
             tiny_model,
-            [EvalItem("d 0 l", image, truth)],
-            {},
-            EvalSettings(),
-            device="cpu",
-            progress=False,
+            Frames([EvalItem("d 0 l", image, truth)]),
+            Evaluation(running=Running(device="cpu", progress=False)),
             save_predictions=saved,
             before_writing=refuse,
         )

@@ -47,7 +47,9 @@ def test_affine_fit_ignores_a_zero_or_infinite_depth():
 
 @pytest.mark.parametrize("case", ["constant", "one pixel", "one usable pixel"])
 def test_an_image_no_affine_fit_can_scale_is_listed_not_scored(case):
-    from semidepth.evaluation.run import NO_SCALE_FITS, EvalItem, EvalReport, _score
+    from semidepth.evaluation.frames import EvalItem
+    from semidepth.evaluation.report import EvalReport
+    from semidepth.evaluation.run import NO_SCALE_FITS, _score
 
     gt = np.zeros((10, 10), np.float32)
     pred = np.full((10, 10), 10.0)
