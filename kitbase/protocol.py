@@ -25,7 +25,7 @@ and 44-1197).
 
 Every part of both packages that scores depth (``semidepth evaluate``, the trainer's
 validation, ``kittiprep audit-occlusions``, ``semidepth predict``'s depth cap) reads them
-from here.
+from here; the named protocols made of them are :mod:`semidepth.evaluation.protocol`'s.
 """
 
 from __future__ import annotations

@@ -135,7 +135,8 @@ class Options:
             raise ValueError("--verify checks a --cache's samples; give --cache")
         if self.predictions_split is not None and (self.predictions is None or self.split is None):
             raise ValueError(
-                "--predictions-split names the lines a --predictions file follows; give it with --predictions and --split"
+                "--predictions-split names the lines a --predictions "
+                "file follows; give it with --predictions and --split"
             )
 
     @property
@@ -324,7 +325,8 @@ def run(args: argparse.Namespace) -> int:
         print(warning, file=sys.stderr)
     if g.running.post_process:
         print(
-            "predictions post-processed (Monodepth's flip blend); the paper's Table 1 and its released test code score the image alone"
+            "predictions post-processed (Monodepth's flip blend); the "
+            "paper's Table 1 and its released test code score the image alone"
         )
     print(report.worst_table())
     for line in report.missing_lines():

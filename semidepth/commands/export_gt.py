@@ -1,5 +1,6 @@
 """``semidepth export-gt``: a protocol's truth as monodepth2's ``gt_depths.npz``; every option
-declared once (:mod:`kitbase.options`) on :class:`Options` (``--quiet``: :class:`~semidepth.evaluation.report.Running`'s)."""
+declared once (:mod:`kitbase.options`) on :class:`Options` (``--quiet``:
+:class:`~semidepth.evaluation.report.Running`'s)."""
 
 from __future__ import annotations
 

@@ -41,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
     if o.kitti_submission is not None:
         zipped = write_submission(net, images, out, o.kb_crop)
         print(
-            f"{out}: {len(images)} depth maps (uint16, depth x 256, named and sized as the images); {zipped}: the same, "
+            f"{out}: {len(images)} depth maps (uint16, depth x 256, "
+            f"named and sized as the images); {zipped}: the same, "
             "at the zip's root, for the benchmark's server"
         )
         for line in submission_warnings(images):
@@ -96,7 +97,8 @@ class Options:
             )
         if self.kitti_submission is not None and (self.colormap or self.max_depth is not None):
             raise ValueError(
-                "--colormap and --max-depth go with --out; a submission holds the maps alone, at the model's depth range"
+                "--colormap and --max-depth go with --out; a submission "
+                "holds the maps alone, at the model's depth range"
             )
 
 

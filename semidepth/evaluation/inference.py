@@ -127,7 +127,8 @@ def post_process_inverse_depth(
     """
     if rho.shape != rho_of_mirrored.shape or rho.ndim < 2:
         raise ValueError(
-            f"post-processing: expected two (..., H, W) maps of one shape, got {tuple(rho.shape)} and {tuple(rho_of_mirrored.shape)}"
+            "post-processing: expected two (..., H, W) maps of one shape, "
+            f"got {tuple(rho.shape)} and {tuple(rho_of_mirrored.shape)}"
         )
     if not 0 < border < 0.5:
         raise ValueError(f"post-processing border: expected a fraction in (0, 0.5), got {border}")

@@ -141,7 +141,8 @@ class TruthSpec:
             return "annotated maps"
         if self.kind == "lidar":
             depth = "Velodyne x" if self.lidar_depth == "velodyne_x" else "camera z"
-            return f"raw LiDAR ({depth}, {'pixel centres' if self.lidar_pixels == 'centres' else 'monodepth2 export pixels'})"
+            pixels = "pixel centres" if self.lidar_pixels == "centres" else "monodepth2 export pixels"
+            return f"raw LiDAR ({depth}, {pixels})"
         return f"monodepth2 gt_depths ({self.file})"
 
 

@@ -115,7 +115,8 @@ def evaluate_network(
         if rho.shape != truth.shape:
             raise KittiFormatError(
                 where,
-                f"ground truth {truth.shape[1]}x{truth.shape[0]} does not match its image {rgb.shape[1]}x{rgb.shape[0]}",
+                f"ground truth {truth.shape[1]}x{truth.shape[0]} does "
+                f"not match its image {rgb.shape[1]}x{rgb.shape[0]}",
             )
         if keep_predictions:
             kept.append(small)

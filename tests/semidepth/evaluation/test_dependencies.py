@@ -21,3 +21,8 @@ def test_evaluation_imports_nothing_from_semidepth_train():
 def test_models_import_nothing_from_kittiprep():
     assert _naming(SEMIDEPTH / "models", "kittiprep") == []
     assert _naming(SEMIDEPTH / "train", "semidepth.train") != []  # the pattern finds imports where there are some
+
+
+def test_semidepth_imports_nothing_from_kittiprep_commands():
+    assert _naming(SEMIDEPTH, "kittiprep.commands") == []
+    assert _naming(SEMIDEPTH, "kittiprep.io") != []  # the pattern finds imports where there are some
