@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.metrics import DEFAULT_METRIC_SET, METRIC_SETS, metric_set
-from kitbase.options import flags, given, option
+from kitbase.options import given, option
 from semidepth.commands._flags import add_in_order
 from semidepth.evaluation.files import PREDICTION_KINDS
 from semidepth.evaluation.frames import FRAMES_GROUP, Roots
@@ -369,10 +369,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     }
     add_in_order(p, HELP_ORDER, groups)
     p.set_defaults(func=run)
-
-
-def command_fields() -> dict[str, tuple[type, str]]:
-    """``{flag: (option class, field)}`` of every flag of ``semidepth evaluate``."""
-    from kitbase.options import flag_name
-
-    return {flag_name(cls, f): (cls, f) for cls in OPTION_CLASSES for f in flags(cls)}

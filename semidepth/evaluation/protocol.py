@@ -148,16 +148,11 @@ class TruthSpec:
 
 @dataclass(frozen=True)
 class EvalSettings:
-    """The protocol's pixels: crop, depth range, which truth counts (the paper: Garg crop, truth
-    within 1e-3..80 m; :mod:`kitbase.protocol`). Predictions are clamped to the depth range
-    whatever ``truth_range`` says; ``positive`` scores every pixel with truth (monodepth2's
-    ``eigen_benchmark``), ``depth_range`` only truth inside the range. ``kb_crop``: the input
-    is cut to the KB window before inference (:func:`kitbase.protocol.kb_window`) and only the
-    window's pixels are scored; the crop stays the full frame's (BTS's offline eval: the
-    prediction pasted back into the frame, the rest filled with the minimum depth; the Garg crop
-    lies inside the window at every KITTI size, so the two agree). AdaBins' ``evaluate.py`` and
-    BTS-derived online evals take the Garg fractions of the window's shape instead: other
-    pixels (:mod:`kitbase.protocol`)."""
+    """The protocol's pixels: crop, depth range, which truth counts (``positive``: every pixel
+    with truth; ``depth_range``: truth inside the range). Predictions are clamped to the range
+    whatever ``truth_range`` says. ``kb_crop``: the input is cut to the KB window before inference
+    and only the window's pixels are scored, the crop staying the full frame's (BTS's offline
+    eval); ``garg_window`` takes the Garg fractions of the window instead (:mod:`kitbase.protocol`)."""
 
     crop: str = DEFAULT_CROP
     min_depth: float = MIN_DEPTH_M
