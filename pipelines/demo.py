@@ -90,7 +90,7 @@ def build(
         write_split(split, [test_drive.name], {test_drive.name: test_drive.frames})
 
     def report() -> None:
-        from semidepth.evaluation.run import items_from_split
+        from semidepth.evaluation.frames import items_from_split
 
         m = json.loads(metrics.read_text())
         pp = json.loads(metrics_pp.read_text())

@@ -127,7 +127,8 @@ def post_process_inverse_depth(
     """
     if rho.shape != rho_of_mirrored.shape or rho.ndim < 2:
         raise ValueError(
-            f"post-processing: expected two (..., H, W) maps of one shape, got {tuple(rho.shape)} and {tuple(rho_of_mirrored.shape)}"
+            "post-processing: expected two (..., H, W) maps of one shape, "
+            f"got {tuple(rho.shape)} and {tuple(rho_of_mirrored.shape)}"
         )
     if not 0 < border < 0.5:
         raise ValueError(f"post-processing border: expected a fraction in (0, 0.5), got {border}")
@@ -210,7 +211,7 @@ def predict_both(net: InferenceModel, rgb: np.ndarray, kb_crop: bool = False) ->
 
 def depth_unclamped(rho: np.ndarray) -> np.ndarray:
     """Metric depth 1 / rho of a predicted inverse depth (rho below 1e-12 taken as 1e-12), not
-    clamped: what a protocol scales, then clamps (:func:`semidepth.evaluation.evaluate.evaluate_scaled`)."""
+    clamped: what a protocol scales, then clamps (:func:`semidepth.evaluation.protocol.score`)."""
     return 1.0 / np.maximum(rho, 1e-12)
 
 

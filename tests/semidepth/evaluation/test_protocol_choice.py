@@ -7,9 +7,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from semidepth.evaluation.evaluate import EvalSettings, Scaling, evaluate_image, evaluate_scaled, scored_mask
-from semidepth.evaluation.protocols import CUSTOM, PROTOCOLS, choose, protocol_name
-from semidepth.evaluation.truth import FROM_FILE, TruthSpec
+from semidepth.evaluation.protocol import (
+    CUSTOM,
+    FROM_FILE,
+    PROTOCOLS,
+    EvalSettings,
+    Scaling,
+    TruthSpec,
+    choose,
+    evaluate_image,
+    protocol_name,
+    score,
+    scored_mask,
+)
 
 
 def test_named_protocols_fix_truth_and_pixels():
@@ -90,7 +100,7 @@ def test_positive_truth_range_scores_truth_past_the_cap_and_outside_no_crop():
     want = np.mean([5 / 85, 70 / 10, (80 - 0.0005) / 0.0005])
     assert evaluate_image(pred, gt, benchmark).abs_rel == pytest.approx(want, rel=1e-5)
     # Median scaling over the same pixels, then the clamp.
-    m, fit = evaluate_scaled(pred, gt, benchmark, Scaling("median"))
+    m, fit = score(pred, gt, benchmark, Scaling("median"))
     assert fit.scale == pytest.approx(10.0 / 100.0) and m.abs_rel == pytest.approx(
         np.mean([75 / 85, 0.0, (10 - 0.0005) / 0.0005]), rel=1e-5
     )
@@ -100,7 +110,9 @@ def test_positive_truth_range_scores_truth_past_the_cap_and_outside_no_crop():
 
 def test_an_image_without_truth_among_the_pixels_is_listed_not_scored(tmp_path):
     from kittiprep.io.images import write_depth_png
-    from semidepth.evaluation.run import NO_SCORED_PIXEL, EvalItem, EvalReport, _score
+    from semidepth.evaluation.frames import EvalItem
+    from semidepth.evaluation.report import EvalReport
+    from semidepth.evaluation.run import NO_SCORED_PIXEL, _score
 
     dense = np.full((10, 10), 20.0, np.float32)
     write_depth_png(tmp_path / "dense.png", dense)
@@ -135,7 +147,8 @@ def test_an_image_without_truth_among_the_pixels_is_listed_not_scored(tmp_path):
 def test_the_paper_row_stands_beside_the_eigen_split_less_its_lines_without_an_annotated_map():
     from kitbase.metrics import depth_metrics, metric_set
     from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING
-    from semidepth.evaluation.run import NO_SCORED_PIXEL, EvalReport
+    from semidepth.evaluation.report import EvalReport
+    from semidepth.evaluation.run import NO_SCORED_PIXEL
 
     m = depth_metrics(np.array([10.0, 20.0]), np.array([10.0, 21.0]))
 
@@ -173,34 +186,18 @@ def test_the_paper_row_stands_beside_the_eigen_split_less_its_lines_without_an_a
 def test_selection_choices_start_from_the_selection_protocol(given, name, max_depth):
     import argparse
 
-    from semidepth.commands.evaluate import _protocol
-    from semidepth.evaluation.protocols import protocol_name
+    from semidepth.commands.evaluate import Given, _protocol
+    from semidepth.evaluation.protocol import protocol_name
 
-    args = argparse.Namespace(
-        protocol=None,
-        gt_depths=None,
-        split=None,
-        selection="val_selection_cropped",
-        ground_truth=None,
-        lidar_depth=None,
-        lidar_pixels=None,
-        crop=None,
-        min_depth=None,
-        max_depth=None,
-        truth_range=None,
-        kb_crop=None,
-    )
-    for key, value in given.items():
-        setattr(args, key, value)
-    truth, settings = _protocol(args)
+    args = argparse.Namespace(checkpoint=Path("m.pt"), selection=Path("val_selection_cropped"), **given)
+    truth, settings = _protocol(Given.read(args))
     assert protocol_name(truth, settings) == name and settings.crop == "none" and settings.kb_crop
     assert settings.max_depth == max_depth and settings.truth_range == "positive"
 
 
 def test_garg_kb_window_takes_the_garg_fractions_of_the_window():
     from kitbase.protocol import crop_mask
-    from semidepth.evaluation.protocols import PROTOCOLS, protocol_name
-    from semidepth.evaluation.truth import TruthSpec
+    from semidepth.evaluation.protocol import PROTOCOLS, TruthSpec, protocol_name
 
     def span(mask):
         rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
