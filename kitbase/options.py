@@ -41,7 +41,7 @@ class Flag:
     """How one config field appears on the command line.
 
     Attributes:
-        help: the flag's help text.
+        help: the flag's help text; ``{default}`` in it is replaced by the field's default.
         group: title of the argparse group it is listed under (None: the parser's own).
         name: the flag, default ``--`` + the field's name with dashes.
         read: how its text becomes a value (default: from the field's annotation: int,
@@ -83,6 +83,11 @@ def tagged(cls: type, tag: str) -> tuple[str, ...]:
     return tuple(name for name, f in flags(cls).items() if tag in f.tags)
 
 
+def reader(cls: type, field: str) -> Callable[[str], Any]:
+    """How the text of one value of ``cls.field`` is read (its ``read``, else from its annotation)."""
+    return flags(cls)[field].read or _reader(typing.get_type_hints(cls)[field])[0]
+
+
 def _reader(annotation: Any) -> tuple[Callable[[str], Any], str | None]:
     """(how one value is read, argparse nargs) from a field's annotation."""
     if isinstance(annotation, types.UnionType) or typing.get_origin(annotation) is typing.Union:
@@ -95,26 +100,36 @@ def _reader(annotation: Any) -> tuple[Callable[[str], Any], str | None]:
 
 
 def add_options(
-    parser: argparse.ArgumentParser, cls: type, groups: dict[str, Any] | None = None, skip: Iterable[str] = ()
+    parser: argparse.ArgumentParser,
+    cls: type,
+    groups: dict[str, Any] | None = None,
+    skip: Iterable[str] = (),
+    only: Iterable[str] | None = None,
 ) -> dict[str, Any]:
-    """Add an argument per option field of ``cls`` (but ``skip``) to ``parser``.
+    """Add an argument per option field of ``cls`` (but ``skip``; of ``only`` when given) to ``parser``.
 
     Args:
         groups: argparse groups by title, reused and extended (groups are created in the
-            order their first field is declared).
+            order their first field is declared; a command may create one beforehand, with
+            its description, or a mutually exclusive group under a title of its own).
+        only: add just these fields (in declaration order), so that a command can place its
+            own flags between them.
 
     Returns:
         The groups by title.
     """
     groups = {} if groups is None else groups
     hints = typing.get_type_hints(cls)
+    defaults = {f.name: f.default for f in dataclasses.fields(cls)}
+    only = None if only is None else set(only)
     for name, f in flags(cls).items():
-        if name in skip:
+        if name in skip or (only is not None and name not in only):
             continue
         where = parser
         if f.group is not None:
             where = groups.get(f.group) or groups.setdefault(f.group, parser.add_argument_group(f.group))
-        kwargs: dict[str, Any] = {"dest": name, "default": argparse.SUPPRESS, "help": f.help}
+        text = f.help.replace("{default}", str(defaults[name]))
+        kwargs: dict[str, Any] = {"dest": name, "default": argparse.SUPPRESS, "help": text}
         if f.switch is not _NO_SWITCH:
             kwargs.update(action="store_const", const=f.switch)
         else:

@@ -224,19 +224,18 @@ def build(
 
 # The demo's options: each overrides one field of the demo preset.
 _OPTIONS = (
-    PresetOption("--steps", "max_steps", int, "training steps, the demo's budget (bench/results/demo.md)"),
-    PresetOption("--height", "height", int, "training height"),
-    PresetOption("--width", "width", int, "training width"),
-    PresetOption("--batch", "batch_size", int, "stereo pairs per step"),
-    PresetOption("--recipe", "recipe", str, "loss recipe, paper or released"),
+    PresetOption("--steps", "max_steps", "training steps, the demo's budget (bench/results/demo.md)"),
+    PresetOption("--height", "height", "training height"),
+    PresetOption("--width", "width", "training width"),
+    PresetOption("--batch", "batch_size", "stereo pairs per step"),
+    PresetOption("--recipe", "recipe", "loss recipe, paper or released"),
     PresetOption(
         "--lidar-weight",
         "lidar_weight",
-        float,
         "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)",
     ),
-    PresetOption("--lr", "lr", float, "initial learning rate"),
-    PresetOption("--val-every", "val_every", int, "held-out validation period in steps"),
+    PresetOption("--lr", "lr", "initial learning rate"),
+    PresetOption("--val-every", "val_every", "held-out validation period in steps"),
 )
 
 

@@ -106,30 +106,28 @@ def split_name(path: Path) -> str:
 # The training options: each overrides one field of the preset (--preset, paper by default).
 _TRAIN_OPTIONS = (
     PresetOption(
-        "--encoder", "encoder", str, "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"
+        "--encoder", "encoder", "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"
     ),
-    PresetOption("--height", "height", int, "cache and network height (a multiple of 64)"),
-    PresetOption("--width", "width", int, "cache and network width (a multiple of 64)"),
-    PresetOption("--epochs", "epochs", int, "passes over the training split (none with --steps alone)"),
-    PresetOption("--steps", "max_steps", int, "the run's length in steps (alone: no epoch bound)"),
-    PresetOption("--batch-size", "batch_size", int, "stereo pairs per step"),
-    PresetOption("--recipe", "recipe", str, "loss recipe, paper or released"),
+    PresetOption("--height", "height", "cache and network height (a multiple of 64)"),
+    PresetOption("--width", "width", "cache and network width (a multiple of 64)"),
+    PresetOption("--epochs", "epochs", "passes over the training split (none with --steps alone)"),
+    PresetOption("--steps", "max_steps", "the run's length in steps (alone: no epoch bound)"),
+    PresetOption("--batch-size", "batch_size", "stereo pairs per step"),
+    PresetOption("--recipe", "recipe", "loss recipe, paper or released"),
     PresetOption(
         "--lidar-weight",
         "lidar_weight",
-        float,
         "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)",
     ),
-    PresetOption("--lr", "lr", float, "initial learning rate"),
-    PresetOption("--seed", "seed", int, "seeds the weights, the data order and the augmentation"),
+    PresetOption("--lr", "lr", "initial learning rate"),
+    PresetOption("--seed", "seed", "seeds the weights, the data order and the augmentation"),
     PresetOption(
         "--workers",
         "workers",
-        int,
         "DataLoader workers (default: chosen for the device: none on a CPU, the free cores less "
         f"one, up to {MAX_AUTO_WORKERS}, with CUDA)",
     ),
-    PresetOption("--threads", "threads", int, "intra-op CPU threads of training (default: torch's)"),
+    PresetOption("--threads", "threads", "intra-op CPU threads of training (default: torch's)"),
 )
 
 

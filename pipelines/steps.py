@@ -275,10 +275,10 @@ def train_params(options: dict) -> dict:
     ``cache``) with every setting they leave to TrainConfig resolved, so that a changed setting is
     named with both values whoever set it (the settings ``--resume`` may change are left to
     ``options``)."""
-    from semidepth.train.config import RUNTIME_FIELDS, TrainConfig
+    from semidepth.train.config import RESUMABLE, TrainConfig
 
     resolved = TrainConfig(out=Path("."), **options).to_dict()
-    return {k: v for k, v in resolved.items() if k not in (*RUNTIME_FIELDS, "out", "cache")} | options
+    return {k: v for k, v in resolved.items() if k not in (*RESUMABLE, "out", "cache")} | options
 
 
 def train_run(cache: Path, run_dir: Path, **options) -> Path:

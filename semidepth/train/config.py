@@ -20,19 +20,52 @@ value, and the config holds (and ``config.json`` records) the resolved value of 
 
 from __future__ import annotations
 
+import argparse
 import math
-from dataclasses import asdict, dataclass, field, fields
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+from kitbase.console import positive_int
+from kitbase.options import flag_name, option, tagged
 from kitbase.resize import PAPER_SIZE
 from semidepth.device import DEVICES
-from semidepth.losses.recipes import INGREDIENTS, PAPER, resolve_recipe
+from semidepth.losses.recipes import (
+    CENSUS,
+    INGREDIENTS,
+    PAPER,
+    RECIPES,
+    SMOOTHNESS,
+    SUPERVISION,
+    TARGET_RESIZE,
+    resolve_recipe,
+)
 from semidepth.losses.total import MODES
 from semidepth.models.depth_net import ENCODER_NAMES, IMAGENET_ENCODERS, SIZE_MULTIPLE
 from semidepth.train.precision import PRECISIONS
-from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
+from semidepth.train.runtime import COMPILE_CHOICES, MAX_AUTO_WORKERS, MEMORY_FORMATS
 
 PAPER_EPOCHS = 25  # the run's length when neither epochs nor max_steps is given
+RUN_GROUP = "run"  # the title under which the command puts --out, in one exclusive group with --resume
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text}")
+    return value
+
+
+def workers_count(text: str) -> int | None:
+    """An argparse type: ``auto`` (None) or an integer >= 0."""
+    return None if text == "auto" else non_negative_int(text)
+
+
+def _per_recipe(name: str) -> str:
+    """An ingredient's value in each recipe, for its help (``paper: 150, released: 15``)."""
+    values = {r.name: r.ingredients()[name] for r in RECIPES.values()}
+    return ", ".join(f"{n}: {v:g}" if isinstance(v, float) else f"{n}: {v}" for n, v in values.items())
 
 
 def _is_int(value: object) -> bool:
@@ -90,111 +123,173 @@ class AugmentConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Everything that defines a training run.
+    """Everything that defines a training run; each field that is also a ``semidepth train``
+    option is declared here once (:func:`kitbase.options.option`: flag, help, group, reader,
+    and the tags ``resumable``, a resumed run may change it, and ``no-preset``, a preset never
+    sets it).
 
-    Attributes:
-        out: the run folder (config.json, metrics.jsonl, checkpoint.pt, TensorBoard logs).
-        cache: the HDF5 cache the samples come from (None when a script passes its own
-            Dataset).
-        epochs: passes over the training set (paper: 25). None: 25 when ``max_steps`` is
-            None too, else no epoch bound (``max_steps`` alone is the run's length).
-        max_steps: the run's length in optimiser steps (None: ``epochs`` decide); with
-            ``epochs`` given too, whichever bound comes first. The learning rate schedule
-            is laid over the steps the run will actually make.
-        batch_size: stereo pairs per optimiser step, over all processes together (paper: 8);
-            with N processes each takes batch_size / N.
-        height, width: training resolution (multiples of 64); samples of another size are
-            resized on loading.
-        lr: initial learning rate (1e-4).
-        betas, eps: Adam's (0.9, 0.999) and 1e-8.
-        lr_milestones: fractions of the run at which the learning rate is multiplied by
-            ``lr_gamma`` (paper: 15 and 20 of 25 epochs).
-        lr_gamma: the factor (0.5).
-        mode: ``"semi"``, ``"unsupervised"`` (no LiDAR term) or ``"supervised"`` (LiDAR
-            and smoothness only).
-        use_lr: False drops the left-right consistency term (``--no-lr``).
-        recipe: ``"paper"`` or ``"released"``: where the ingredients below not given come from.
-        lidar_weight: weight l3 of the LiDAR term (None: the recipe's, paper 150, released 15).
-        census: census normalisation, ``"mean"`` or ``"unflow"`` (None: the recipe's).
-        smoothness: ``"paper"`` or ``"released"`` (None: the recipe's).
-        supervision: ``"upsample-prediction"`` or ``"downsample-target"`` (None: the recipe's).
-        target_resize: the rule the cache's targets were resized with, ``"zbuffer"`` or
-            ``"nearest"`` (None: the recipe's); checked against the cache by
-            :func:`check_target_resize`.
-        val_cache: an HDF5 cache of held-out samples scored during training (None: no
-            validation), see :mod:`semidepth.train.validate`.
-        val_every: score it every this many steps (and before the first and after the last).
-        encoder: ``"resnet50"`` or ``"resnet18"`` (the paper's), ``"tv-resnet18"`` or
-            ``"tv-resnet50"`` (torchvision's, monodepth2's), see :mod:`semidepth.models.depth_net`.
-        decoder_channels: width of the finest decoder stage (Monodepth: 16).
-        pretrained: start a tv-resnet encoder from torchvision's ImageNet weights, with
-            ImageNet input normalisation (:mod:`semidepth.train.initial_weights`).
-        init_from: a model file or checkpoint whose weights a new run starts from (the same
-            network), or None; see :mod:`semidepth.train.initial_weights`.
-        lr_schedule_steps: the steps the learning-rate milestones are laid over (None: the
-            run's length); a continued run keeps its first length here
-            (:mod:`semidepth.train.continuation`).
-        seed: seeds the weights, the data order and the augmentation.
-        checkpoint_every: write a checkpoint every this many steps (and at the end).
-        log_every: TensorBoard scalars every this many steps (metrics.jsonl gets every step).
-        image_every: TensorBoard images every this many steps.
-        device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
-        progress: show a progress bar.
-        augment: the augmentation.
-        precision: ``"auto"`` (bf16 autocast on CUDA where supported, else fp16 with a
-            gradient scaler; fp32 on the CPU), ``"bf16"``, ``"fp16"`` or ``"fp32"``
-            (see :mod:`semidepth.train.precision`).
-        workers: DataLoader worker processes per training process; None: chosen for the
-            device (:func:`semidepth.train.runtime.auto_workers`).
-        compile: ``"auto"``, ``"on"`` or ``"off"``: ``torch.compile`` the network.
-        memory_format: ``"auto"``, ``"channels-last"`` or ``"contiguous"``.
-        deterministic: deterministic algorithms and no cuDNN autotuning (slower on CUDA).
-        threads: intra-op CPU threads of each training process (None: torch's default).
+    The fields without a flag, set by a preset or a script: ``lr_schedule_steps``, the steps
+    the learning-rate milestones are laid over (None: the run's length; a continued run keeps
+    its first length here, :mod:`semidepth.train.checkpoint`); Adam's ``betas`` and ``eps``;
+    ``lr_milestones``, fractions of the run at which the rate is multiplied by ``lr_gamma``;
+    ``decoder_channels``, the finest decoder stage's width (Monodepth: 16).
+    ``cache`` is None when a script passes its own Dataset; the recipe's ingredients are None
+    until resolved (``lidar_weight`` ... ``target_resize``, :mod:`semidepth.losses.recipes`).
     """
 
-    out: Path
-    cache: Path | None = None
-    epochs: int | None = None
-    max_steps: int | None = None
+    out: Path = option(help="folder of a new run", group=RUN_GROUP, metavar="RUN_DIR", tags={"no-preset"})
+    cache: Path | None = option(
+        None, help="HDF5 cache of training samples (required for a new run)", tags={"resumable", "no-preset"}
+    )
+    epochs: int | None = option(
+        None, help=f"passes over the data (default {PAPER_EPOCHS}; none with --max-steps alone)", read=positive_int
+    )
+    max_steps: int | None = option(
+        None,
+        help="the run's length in optimiser steps (alone: no epoch bound; with --epochs: whichever comes first; "
+        "with --resume: continue the run to this many steps)",
+        read=positive_int,
+    )
     lr_schedule_steps: int | None = None
-    batch_size: int = 8
-    height: int = PAPER_SIZE[0]
-    width: int = PAPER_SIZE[1]
-    lr: float = 1e-4
+    batch_size: int = option(8, help="stereo pairs per step over all processes (default {default})", read=positive_int)
+    height: int = option(PAPER_SIZE[0], help="training height (default: the cache's)", read=positive_int)
+    width: int = option(PAPER_SIZE[1], help="training width (default: the cache's)", read=positive_int)
+    lr: float = option(1e-4, help="initial learning rate (default {default})")
     betas: tuple[float, float] = (0.9, 0.999)
     eps: float = 1e-8
     lr_milestones: tuple[float, ...] = (0.6, 0.8)
     lr_gamma: float = 0.5
-    mode: str = "semi"
-    use_lr: bool = True
-    # --- the loss recipe, its ingredients (resolved from it) and held-out validation ------
-    recipe: str = PAPER.name
-    lidar_weight: float | None = None
-    census: str | None = None
-    smoothness: str | None = None
-    supervision: str | None = None
-    target_resize: str | None = None
-    val_cache: Path | None = None
-    val_every: int = 500
-    # ------------------------------------------------------------------------------------
-    encoder: str = "resnet50"
+    mode: str = option(
+        "semi",
+        help="loss terms: all (semi, default), no LiDAR (unsupervised), LiDAR + smoothness (supervised)",
+        choices=MODES,
+    )
+    use_lr: bool = option(True, help="drop the left-right consistency term (l2 = 0)", name="--no-lr", switch=False)
+    recipe: str = option(
+        PAPER.name,
+        help="paper (the paper's text) or released (the authors' released code); default {default}",
+        group="recipe",
+        metavar="{" + ",".join(RECIPES) + "}",
+    )
+    lidar_weight: float | None = option(
+        None, help=f"weight l3 of the LiDAR term ({_per_recipe('lidar_weight')})", group="recipe"
+    )
+    census: str | None = option(
+        None,
+        help="census normalisation: mean over the 8 neighbours, or UnFlow's sum + Charbonnier"
+        f" ({_per_recipe('census')})",
+        group="recipe",
+        metavar="{" + ",".join(CENSUS) + "}",
+    )
+    smoothness: str | None = option(
+        None,
+        help="paper: forward differences, x and y; released: Sobel, / 2^s, x only (the code's slip)"
+        f" ({_per_recipe('smoothness')})",
+        group="recipe",
+        metavar="{" + ",".join(SMOOTHNESS) + "}",
+    )
+    supervision: str | None = option(
+        None,
+        help="per scale: upsample the prediction, or downsample the target (nearest, rho > 0.01)"
+        f" ({_per_recipe('supervision')})",
+        group="recipe",
+        metavar="{" + ",".join(SUPERVISION) + "}",
+    )
+    target_resize: str | None = option(
+        None,
+        help="the rule the cache's targets were resized with (`kittiprep cache --target-resize`), checked against "
+        f"the cache ({_per_recipe('target_resize')})",
+        group="recipe",
+        metavar="{" + ",".join(TARGET_RESIZE) + "}",
+    )
+    encoder: str = option(
+        "resnet50",
+        help="resnet50, resnet18: the paper's (biases, no batch norm, ELU, to 1/64; default {default}); "
+        "tv-resnet18, tv-resnet50: torchvision's ResNets (monodepth2's encoder: batch norm, ReLU, to 1/32)",
+        choices=ENCODER_NAMES,
+    )
     decoder_channels: int = 16
-    pretrained: bool = False
-    init_from: Path | None = None
-    seed: int = 0
-    checkpoint_every: int = 1000
-    log_every: int = 50
-    image_every: int = 500
-    device: str = "auto"
-    progress: bool = True
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
-    # --- speed: how the step runs on its device ------------------------------------------
-    precision: str = "auto"
-    workers: int | None = None
-    compile: str = "auto"
-    memory_format: str = "auto"
-    deterministic: bool = False
-    threads: int | None = None
+    pretrained: bool = option(
+        False,
+        help="start a tv-resnet encoder from torchvision's ImageNet weights (fetched once into torch's cache, "
+        "$TORCH_HOME/hub/checkpoints; the input is ImageNet-normalised, as the model file records)",
+        switch=True,
+    )
+    init_from: Path | None = option(
+        None,
+        help="start a new run from the weights of MODEL (a depth_net.pt or checkpoint.pt of the same network: "
+        "--encoder, and --pretrained if it was); fresh optimiser, schedule and step count",
+        metavar="MODEL",
+        read=lambda text: Path(text).resolve(),
+    )
+    seed: int = option(0, help="default {default}", read=non_negative_int)
+    checkpoint_every: int = option(
+        1000, help="steps between checkpoints (default {default}; one is also written at the end)", read=positive_int
+    )
+    log_every: int = option(50, help="steps between TensorBoard scalars (default {default})", read=positive_int)
+    image_every: int = option(500, help="steps between TensorBoard images (default {default})", read=positive_int)
+    device: str = option("auto", help="default auto: CUDA when present", choices=DEVICES, tags={"resumable"})
+    augment: AugmentConfig = option(
+        default_factory=AugmentConfig,
+        help="no flip / gamma / brightness / colour",
+        name="--no-augment",
+        switch=AugmentConfig(enabled=False),
+    )
+    progress: bool = option(True, help="no progress bar", name="--quiet", switch=False, tags={"resumable"})
+    val_cache: Path | None = option(
+        None,
+        help="HDF5 cache of held-out samples: Abs Rel, RMSE, delta1 ... against its targets, Garg crop, 80 m",
+        group="validation",
+        metavar="VAL.h5",
+        tags={"resumable"},
+    )
+    val_every: int = option(
+        500,
+        help="validate every N steps, before the first and after the last (default {default})",
+        group="validation",
+        metavar="N",
+        read=positive_int,
+        tags={"resumable"},
+    )
+    precision: str = option(
+        "auto",
+        help="auto (default): bf16 autocast on CUDA where supported, else fp16 with a gradient scaler; fp32 on the CPU",
+        group="speed",
+        choices=PRECISIONS,
+    )
+    workers: int | None = option(
+        None,
+        help=f"DataLoader workers per process (default auto: the free cores less one, up to {MAX_AUTO_WORKERS}, on "
+        "CUDA; none on the CPU); persistent, prefetching",
+        group="speed",
+        metavar="N|auto",
+        read=workers_count,
+        tags={"resumable"},
+    )
+    compile: str = option(
+        "off",
+        help="torch.compile the network (default {default})",
+        group="speed",
+        choices=COMPILE_CHOICES,
+        tags={"resumable"},
+    )
+    memory_format: str = option(
+        "auto",
+        help="default auto: channels-last (on CUDA, and on the CPU where measured faster)",
+        group="speed",
+        choices=MEMORY_FORMATS,
+        tags={"resumable"},
+    )
+    deterministic: bool = option(
+        False,
+        help="deterministic algorithms, no cuDNN autotuning (slower on CUDA)",
+        group="speed",
+        switch=True,
+        tags={"resumable"},
+    )
+    threads: int | None = option(
+        None, help="CPU threads per process (default: torch's)", group="speed", read=positive_int, tags={"resumable"}
+    )
 
     def __post_init__(self) -> None:
         self._resolve_recipe()
@@ -323,14 +418,11 @@ class TrainConfig:
         """Rebuild a config from :meth:`to_dict`'s output; unknown keys are an error."""
         if not isinstance(data, dict):
             raise ValueError(f"TrainConfig: expected a dict, got {type(data).__name__}")
-        known = {f.name for f in fields(cls)} | {"amp"}
+        known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:
             raise ValueError(f"TrainConfig: unknown keys {sorted(unknown)}; expected a subset of {sorted(known)}")
         values = dict(data)
-        if "amp" in values:  # a config.json written before --precision
-            amp = values.pop("amp")
-            values.setdefault("precision", "auto" if amp else "fp32")
         if isinstance(values.get("augment"), dict):
             aug = dict(values["augment"])
             aug_known = {f.name for f in fields(AugmentConfig)}
@@ -346,19 +438,31 @@ class TrainConfig:
         return cls(**values)
 
 
-# Settings that change how a run executes but not what it computes: ``--resume`` may
-# change them (the rest of a resumed run's config comes from its config.json).
-RUNTIME_FIELDS = (
-    "workers",
-    "device",
-    "progress",
-    "val_cache",
-    "val_every",
-    "compile",
-    "memory_format",
-    "deterministic",
-    "threads",
-)
+# The options that change how a run executes but not what it computes (and the cache's
+# place): ``--resume`` may change them; the rest of a resumed run's config comes from its
+# config.json, but for ``max_steps`` (CONTINUES), which continues it to more steps.
+RESUMABLE = tagged(TrainConfig, "resumable")
+CONTINUES = "max_steps"
+
+
+def check_resume_options(given: Iterable[str], config_path: Path, command_flags: Iterable[str] = ()) -> None:
+    """Refuse a ``--resume`` given options that would change the run.
+
+    Args:
+        given: the TrainConfig fields the command line set.
+        config_path: the run's config.json, named in the refusal.
+        command_flags: flags of the command itself given with ``--resume`` that it refuses (``--preset``).
+
+    Raises:
+        ValueError: naming the flags given and the ones a resumed run accepts.
+    """
+    fixed = [flag_name(TrainConfig, n) for n in given if n not in (*RESUMABLE, CONTINUES)] + list(command_flags)
+    if fixed:
+        accepted = ", ".join(flag_name(TrainConfig, n) for n in RESUMABLE)
+        raise ValueError(
+            f"--resume continues {config_path} exactly; it accepts only {accepted} and "
+            f"{flag_name(TrainConfig, CONTINUES)} (to continue it), not {', '.join(fixed)}"
+        )
 
 
 def check_target_resize(config: TrainConfig, dataset: object = None) -> None:

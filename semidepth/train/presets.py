@@ -30,10 +30,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from kitbase.options import flags, reader, tagged
 from semidepth.train.config import TrainConfig
 
-_NOT_PRESET = ("out", "cache")  # where a run writes and reads is never part of a preset
-_PRESETTABLE = tuple(f.name for f in fields(TrainConfig) if f.name not in _NOT_PRESET)
+_PRESETTABLE = tuple(f.name for f in fields(TrainConfig) if f.name not in tagged(TrainConfig, "no-preset"))
 
 
 @dataclass(frozen=True)
@@ -168,18 +168,21 @@ def preset(name: str) -> Preset:
 @dataclass(frozen=True)
 class PresetOption:
     """A command-line flag that overrides one field of a preset (the pipelines' training options).
+    Its value is read as ``semidepth train`` reads the field's own flag (the TrainConfig declaration).
 
     Attributes:
         flag: ``--steps``; its value lands in ``args.<flag without dashes>``.
         field: the TrainConfig field it sets, ``max_steps``.
-        type: how argparse reads it.
         help: what it does; :func:`add_preset_options` adds the preset's default.
     """
 
     flag: str
     field: str
-    type: type
     help: str
+
+    def __post_init__(self) -> None:
+        if self.field not in flags(TrainConfig) or self.field not in _PRESETTABLE:
+            raise ValueError(f"PresetOption {self.flag}: {self.field!r} is not a TrainConfig option a preset sets")
 
     @property
     def dest(self) -> str:
@@ -190,7 +193,7 @@ def add_preset_options(parser, base: Preset, options: tuple[PresetOption, ...]) 
     """Add each option to ``parser`` (default None: the preset's value), its help naming that value."""
     for o in options:
         default = "" if base[o.field] is None else f" (default {base[o.field]}, the {base.name} preset's)"
-        parser.add_argument(o.flag, type=o.type, default=None, help=o.help + default)
+        parser.add_argument(o.flag, type=reader(TrainConfig, o.field), default=None, help=o.help + default)
 
 
 def given_options(args, options: tuple[PresetOption, ...]) -> dict[str, object]:

@@ -15,8 +15,7 @@ machine, tested without a GPU; the measurements behind the defaults are in
   host memory on CUDA, so that the copies to the device are asynchronous.
 * memory format: channels-last on CUDA (tensor-core convolutions want NHWC) and, where
   :data:`CPU_CHANNELS_LAST` says so (measured faster), on the CPU.
-* ``torch.compile``: ``auto`` compiles where :data:`COMPILE_HELPS` says it was measured
-  to help.
+* ``torch.compile``: off unless asked (``--compile on``).
 * Adam: the fused kernel (one launch for all parameters on CUDA; on the CPU one pass over
   each parameter: the optimiser phase of the demo's ResNet18 step 65-75 -> 37-39 ms,
   measured in ``bench/results/train_speed.md``).
@@ -36,16 +35,12 @@ import torch
 from torch import nn
 
 MEMORY_FORMATS = ("auto", "channels-last", "contiguous")
-COMPILE_CHOICES = ("auto", "on", "off")
+COMPILE_CHOICES = ("on", "off")
 MAX_AUTO_WORKERS = 8
 CUDA_PREFETCH = 4
 # Measured on the 2-core CPU machine (bench/results/train_speed.md): see the figures there.
 CPU_AUTO_WORKERS = 0
 CPU_CHANNELS_LAST = True
-# torch.compile by device type when --compile is auto. CPU: measured (slower or no gain
-# after its compile time, see bench/results/train_speed.md). CUDA: not yet measured on a
-# GPU (bench/gpu/gpu_check.sh measures it), so it stays off until a measurement says otherwise.
-COMPILE_HELPS = {"cpu": False, "cuda": False}
 
 
 def auto_workers(device_type: str, cpu_count: int | None, local_world_size: int = 1) -> int:
@@ -102,8 +97,6 @@ def use_compile(requested: str, device_type: str) -> bool:
     """Whether to wrap the network in ``torch.compile``."""
     if requested not in COMPILE_CHOICES:
         raise ValueError(f"compile: expected one of {COMPILE_CHOICES}, got {requested!r}")
-    if requested == "auto":
-        return COMPILE_HELPS.get(device_type, False)
     return requested == "on"
 
 

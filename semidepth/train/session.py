@@ -48,7 +48,7 @@ from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet
 from semidepth.train.checkpoint import CHECKPOINT_NAME, Checkpointer, Position, load_checkpoint, restore
-from semidepth.train.config import RUNTIME_FIELDS, TrainConfig, check_target_resize
+from semidepth.train.config import RESUMABLE, TrainConfig, check_target_resize
 from semidepth.train.continuation import BOUND_FIELDS, bound_changed, continuation, run_schedule, same_rates
 from semidepth.train.distributed import DistContext, barrier, context_from_env, init_distributed, shutdown, wrap_model
 from semidepth.train.initial_weights import StartingWeights, network_config, starting_weights
@@ -136,7 +136,7 @@ def loss_formulas(config: TrainConfig) -> LossFormulas:
 
 
 def _comparable(config: dict) -> dict:
-    return {k: v for k, v in config.items() if k not in (*RUNTIME_FIELDS, *BOUND_FIELDS, "out", "cache")}
+    return {k: v for k, v in config.items() if k not in (*RESUMABLE, *BOUND_FIELDS, "out", "cache")}
 
 
 def _sized(dataset: Dataset, config: TrainConfig, announce: bool) -> Dataset:

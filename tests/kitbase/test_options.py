@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from kitbase.options import add_options, flag_name, flags, given, option, tagged
+from kitbase.options import add_options, flag_name, flags, given, option, reader, tagged
 
 
 @dataclass(frozen=True)
@@ -90,3 +90,18 @@ def test_a_field_of_an_unreadable_type_needs_a_reader():
 
     with pytest.raises(TypeError, match="no reader for a field of type <class 'dict'>; give read="):
         add_options(argparse.ArgumentParser(), Odd)
+
+
+def test_only_places_some_fields_and_help_names_the_default():
+    parser = argparse.ArgumentParser()
+    add_options(parser, Settings, only=["steps", "mode"])
+    assert [a.dest for a in parser._actions[1:]] == ["steps", "mode"]
+    assert reader(Settings, "workers")("auto") is None and reader(Settings, "sizes")("3") == 3
+
+    @dataclass(frozen=True)
+    class Shown:
+        steps: int = option(100, help="optimiser steps (default {default})")
+
+    parser = argparse.ArgumentParser()
+    add_options(parser, Shown)
+    assert "optimiser steps (default 100)" in parser.format_help()

@@ -147,8 +147,8 @@ def test_preset_options_override_only_what_is_given():
     from semidepth.train.presets import PresetOption, add_preset_options, given_options
 
     options = (
-        PresetOption("--steps", "max_steps", int, "steps"),
-        PresetOption("--batch-size", "batch_size", int, "pairs per step"),
+        PresetOption("--steps", "max_steps", "steps"),
+        PresetOption("--batch-size", "batch_size", "pairs per step"),
     )
     p = argparse.ArgumentParser()
     add_preset_options(p, DEMO, options)

@@ -111,7 +111,7 @@ def test_device_choices():
     with pytest.raises(ValueError, match="memory format"):
         use_channels_last("nhwc", "cuda")
     with pytest.raises(ValueError, match="compile"):
-        use_compile("yes", "cuda")
+        use_compile("auto", "cuda")
 
 
 def test_process_settings_are_restored():
@@ -176,10 +176,11 @@ def test_speed_flags_map_to_the_config_and_resume_may_change_them(tmp_path):
         True,
         2,
     )
-    assert (
-        config_from_args(build_parser().parse_args(["train", "--out", "r", "--cache", "d", "--no-amp"]))[0].precision
-        == "fp32"
-    )
+    with pytest.raises(SystemExit):  # no alias of --precision fp32, no --compile auto
+        build_parser().parse_args(["train", "--out", "r", "--cache", "d", "--no-amp"])
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["train", "--out", "r", "--cache", "d", "--compile", "auto"])
+    assert config_from_args(build_parser().parse_args(["train", "--out", "r", "--cache", "d"]))[0].compile == "off"
     run_dir = tmp_path / "old"
     run_dir.mkdir()
     write_config(TrainConfig(out=run_dir, cache=Path("d.h5")))
@@ -193,23 +194,20 @@ def test_speed_flags_map_to_the_config_and_resume_may_change_them(tmp_path):
         config_from_args(build_parser().parse_args(["train", "--resume", str(run_dir), "--precision", "fp32"]))
 
 
-def test_config_validation_and_configs_written_before_precision(tmp_path):
+def test_config_validation(tmp_path):
     for bad in (
         dict(precision="half"),
         dict(workers=-1),
         dict(compile=True),
+        dict(compile="auto"),
         dict(memory_format="nhwc"),
         dict(threads=0),
         dict(deterministic=1),
     ):
         with pytest.raises(ValueError, match="TrainConfig"):
             TrainConfig(out=tmp_path, **bad)
-    legacy = TrainConfig(out=tmp_path).to_dict()
-    del legacy["precision"]
-    legacy["amp"] = False
-    assert TrainConfig.from_dict(legacy).precision == "fp32"
-    legacy["amp"] = True
-    assert TrainConfig.from_dict(legacy).precision == "auto"
+    with pytest.raises(ValueError, match=r"unknown keys \['amp'\]"):
+        TrainConfig.from_dict(TrainConfig(out=tmp_path).to_dict() | {"amp": True})
     write_config(TrainConfig(out=tmp_path, workers=None, threads=None))
     assert read_config(tmp_path).workers is None
 
