@@ -122,37 +122,13 @@ class Position:
     batch_in_epoch: int = 0
 
 
-def cache_identity(path: str | PathLike) -> dict[str, Any]:
-    """What a model file records of the cache it was trained on: its path and what the cache
-    records of itself (build key, sample count, size, target source, and a BLAKE2b-128 digest
-    of its per-sample checksums, which changes with any sample's content)."""
-    import hashlib
-
-    from kittiprep.cache.file import open_cache
-
-    path = Path(path)
-    if not path.is_file():  # a script's own dataset naming a cache file it does not read
-        return {"path": str(path)}
-    with open_cache(path) as cache:
-        attrs = cache.attrs
-        digest = hashlib.blake2b(cache.checksums().tobytes(), digest_size=16).hexdigest()
-        return {
-            "path": str(path.resolve()),
-            "build_key": attrs.build_key,
-            "samples": attrs.n_samples,
-            "height": attrs.height,
-            "width": attrs.width,
-            "source": attrs.source,
-            "target_resize": attrs.target_resize,
-            "checksums_blake2b": digest,
-        }
-
-
-def describe_run(config: dict) -> ModelDescription:
+def describe_run(config: dict, cache: dict | None = None) -> ModelDescription:
     """The model file's description of the network a run trains.
 
     Args:
         config: the run's :meth:`TrainConfig.to_dict`.
+        cache: what the model file records of the run's cache (the session reads it from the
+            file, :func:`semidepth.train.session.cache_facts`); None: only its path, if any.
 
     Raises:
         ValueError: ``config`` lacks the training size.
@@ -169,7 +145,8 @@ def describe_run(config: dict) -> ModelDescription:
         "use_lr": config.get("use_lr"),
         **{name: config.get(name) for name in INGREDIENTS},
     }
-    cache = cache_identity(config["cache"]) if config.get("cache") else None
+    if cache is None and config.get("cache"):
+        cache = {"path": str(config["cache"])}
     return ModelDescription(height, width, recipe=recipe, cache=cache, initialised_from=weights_origin(config))
 
 

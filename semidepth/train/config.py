@@ -465,28 +465,19 @@ def check_resume_options(given: Iterable[str], config_path: Path, command_flags:
         )
 
 
-def check_target_resize(config: TrainConfig, dataset: object = None) -> None:
+def check_target_resize(config: TrainConfig, cache_rule: str | None) -> None:
     """Refuse a cache whose targets were resized by another rule than ``config.target_resize``.
 
-    The cache's ``target_resize`` attribute (``kittiprep cache --target-resize``; caches
-    written before that option are ``zbuffer``, the only rule then): ``dataset``'s when it
-    is the reader of ``config.cache`` (no second open), else read from the file. Nothing to
-    check when the run has no cache file (a script's own dataset).
+    Args:
+        cache_rule: the cache's ``target_resize`` attribute (None: the run reads no cache file,
+            nothing to check).
 
     Raises:
         ValueError: the rules differ; the message says how to proceed either way.
     """
-    if config.cache is None or not config.cache.is_file():
-        return
-    if getattr(dataset, "path", None) == config.cache and hasattr(dataset, "target_resize"):
-        rule = dataset.target_resize
-    else:
-        from kittiprep.cache.file import read_attributes
-
-        rule = read_attributes(config.cache, structure=False).target_resize
-    if rule != config.target_resize:
+    if cache_rule is not None and cache_rule != config.target_resize:
         raise ValueError(
-            f"{config.cache}: its targets were resized with --target-resize {rule}, but this run's recipe "
+            f"{config.cache}: its targets were resized with --target-resize {cache_rule}, but this run's recipe "
             f"({config.recipe}) expects {config.target_resize}; rebuild the cache with `kittiprep cache "
-            f"--target-resize {config.target_resize}`, or pass --target-resize {rule} to train on it as it is"
+            f"--target-resize {config.target_resize}`, or pass --target-resize {cache_rule} to train on it as it is"
         )

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 from torch import Tensor, nn
@@ -47,7 +47,7 @@ from semidepth.train.sampler import ResumableSampler
 from semidepth.train.schedule import StepSchedule
 from semidepth.train.timing import StepTimer
 
-TERMS = ("reconstruction", "left_right", "supervised", "smoothness")
+TERMS = tuple(f.name for f in fields(LossTerms) if f.name != "total")  # the loss terms, unweighted
 
 LossFn = Callable[[dict[str, Tensor], Sequence[Tensor], Sequence[Tensor]], LossTerms]
 

@@ -95,9 +95,8 @@ class Preset:
 
 PAPER = Preset("paper", "the paper's setting: ResNet50, 256 x 512, batch 8, 25 epochs, Adam 1e-4 halved at 60% and 80%")
 # The demo's choices (bench/results/demo.md): LiDAR weight 5 in place of the released
-# recipe's 15 leaves the photometric terms more of the far field, where no target reaches
-# (held-out dense Abs Rel 0.213 with 15); a checkpoint every quarter of its 600 steps,
-# TensorBoard images at half and at the end.
+# recipe's 15 leaves the photometric terms more of the far field, where no target reaches;
+# a checkpoint every quarter of its 600 steps, TensorBoard images at half and at the end.
 DEMO = Preset(
     "demo",
     "the demo's training within 10 minutes on a 2-core CPU: ResNet18, 64 x 128, batch 4, 600 steps, "
@@ -118,10 +117,7 @@ DEMO = Preset(
         progress=False,
     ),
 )
-# The ablation's 300 steps are read off its learning curve (bench/results/ablation.md,
-# 2026-12-17): on the held-out annotated maps, annotated+lr leads unsupervised from step
-# 300 to 800 (2 seeds each; by 0.0009 only at 800). With 35 runs of 300 steps the whole
-# ablation took 2 h 41 min on a 2-core CPU.
+# The ablation's 300 steps are read off its learning curve (bench/results/ablation.md).
 ABLATION = Preset(
     "ablation",
     "every run of the ablation in simulation: ResNet18, 64 x 128, batch 4, 300 steps, lr 3e-4",
@@ -132,8 +128,8 @@ ABLATION = Preset(
 # at twice its resolution, as real frames carry detail that 64 x 128 loses; the paper's
 # encoder, which needs no download (tv-resnet18 --pretrained starts from ImageNet where the
 # weights can be fetched); z-buffer target resizing, which keeps the nearest LiDAR point of a
-# target pixel rather than one from behind a foreground edge; and 600 steps, the length that
-# fits 15 CPU minutes on a 2-core CPU at one thread (1.25 s a step, bench/results/real_learning.md).
+# target pixel rather than one from behind a foreground edge; and 600 steps, the length its
+# budget allows (bench/results/real_learning.md).
 REAL_SMALL = Preset(
     "real-small",
     "a small real-data run within 15 CPU minutes on 2 cores: ResNet18, 128 x 256, batch 4, 600 steps, "

@@ -2,23 +2,21 @@
 
 None of these change what a run computes (beyond floating-point rounding), so ``--resume``
 may change them. Each "auto" choice is a pure function of the device type and the
-machine, tested without a GPU; the measurements behind the defaults are in
-``bench/results/train_speed.md``:
+machine; the measurements behind the defaults are in ``bench/results/train_speed.md``:
 
 * workers: on CUDA the GPU must never wait for the main process to read the cache, so
   ``auto`` takes the cores this process may use (the machine's cores over the processes
   per machine) less one for the main process, at most :data:`MAX_AUTO_WORKERS`. On the
-  CPU the workers would compete with the training threads for the same cores while the
-  data wait is under 1% of a step: ``auto`` is :data:`CPU_AUTO_WORKERS`.
+  CPU the workers would compete with the training threads for the same cores:
+  ``auto`` is :data:`CPU_AUTO_WORKERS`.
 * persistent workers (no restart at each epoch) and ``prefetch_factor``
   (:data:`CUDA_PREFETCH` batches per worker on CUDA) whenever there are workers; pinned
   host memory on CUDA, so that the copies to the device are asynchronous.
 * memory format: channels-last on CUDA (tensor-core convolutions want NHWC) and, where
-  :data:`CPU_CHANNELS_LAST` says so (measured faster), on the CPU.
+  :data:`CPU_CHANNELS_LAST` says so, on the CPU.
 * ``torch.compile``: off unless asked (``--compile on``).
-* Adam: the fused kernel (one launch for all parameters on CUDA; on the CPU one pass over
-  each parameter: the optimiser phase of the demo's ResNet18 step 65-75 -> 37-39 ms,
-  measured in ``bench/results/train_speed.md``).
+* Adam: the fused kernel (one launch for all parameters on CUDA; one pass over each
+  parameter on the CPU).
 * cuDNN autotuning (``torch.backends.cudnn.benchmark``) on CUDA unless the run asks for
   deterministic algorithms.
 """
@@ -38,7 +36,7 @@ MEMORY_FORMATS = ("auto", "channels-last", "contiguous")
 COMPILE_CHOICES = ("on", "off")
 MAX_AUTO_WORKERS = 8
 CUDA_PREFETCH = 4
-# Measured on the 2-core CPU machine (bench/results/train_speed.md): see the figures there.
+# The CPU's defaults: bench/results/train_speed.md.
 CPU_AUTO_WORKERS = 0
 CPU_CHANNELS_LAST = True
 

@@ -47,7 +47,7 @@ from semidepth.device import resolve_device
 from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet
-from semidepth.train.checkpoint import CHECKPOINT_NAME, Checkpointer, Position, load_checkpoint, restore
+from semidepth.train.checkpoint import CHECKPOINT_NAME, Checkpointer, Position, describe_run, load_checkpoint, restore
 from semidepth.train.config import RESUMABLE, TrainConfig, check_target_resize
 from semidepth.train.continuation import BOUND_FIELDS, bound_changed, continuation, run_schedule, same_rates
 from semidepth.train.distributed import DistContext, barrier, context_from_env, init_distributed, shutdown, wrap_model
@@ -123,6 +123,53 @@ def read_config(run_dir: str | os.PathLike) -> TrainConfig:
     data.pop(SERVED_FROM, None)  # a fact of the run's data, not a setting
     data["out"] = str(run_dir)
     return TrainConfig.from_dict(data)
+
+
+@dataclass(frozen=True)
+class CacheFacts:
+    """What a run needs of its cache file, read once (both None when it reads none).
+
+    Attributes:
+        target_resize: the rule its targets were resized with (checked against the recipe's).
+        identity: what the model file records of it (:func:`cache_identity`); None on other
+            processes than rank 0, which write no model file.
+    """
+
+    target_resize: str | None = None
+    identity: dict | None = None
+
+
+def cache_identity(path: Path, cache) -> dict:
+    """What a model file records of the cache at ``path``, open as ``cache``: the path and what the cache
+    records of itself (build key, sample count, size, target source, and a BLAKE2b-128 digest
+    of its per-sample checksums, which changes with any sample's content)."""
+    import hashlib
+
+    attrs = cache.attrs
+    return {
+        "path": str(path.resolve()),
+        "build_key": attrs.build_key,
+        "samples": attrs.n_samples,
+        "height": attrs.height,
+        "width": attrs.width,
+        "source": attrs.source,
+        "target_resize": attrs.target_resize,
+        "checksums_blake2b": hashlib.blake2b(cache.checksums().tobytes(), digest_size=16).hexdigest(),
+    }
+
+
+def cache_facts(path: Path | None, dataset: Dataset, identity: bool) -> CacheFacts:
+    """Read :class:`CacheFacts` of the cache file at ``path`` (no file: none). The target rule is
+    ``dataset``'s when it is the reader of that file; the file is opened once, for the identity."""
+    if path is None or not path.is_file():
+        return CacheFacts()
+    rule = getattr(dataset, "target_resize", None) if getattr(dataset, "path", None) == path else None
+    from kittiprep.cache.file import open_cache, read_attributes
+
+    if not identity:
+        return CacheFacts(rule or read_attributes(path, structure=False).target_resize)
+    with open_cache(path) as cache:
+        return CacheFacts(rule or cache.attrs.target_resize, cache_identity(path, cache))
 
 
 def loss_weights(config: TrainConfig) -> LossWeights:
@@ -241,10 +288,10 @@ def _train(
     # Everything that can refuse the run is checked before anything is written: a failed
     # start leaves no config.json (nor a folder it created) that would block its retry.
     out = config.out
-    ckpt_path = out / CHECKPOINT_NAME
     if not ctx.is_main:
         _refuse_folder(out, resume)
-    check_target_resize(config, dataset)
+    cache = cache_facts(config.cache, dataset, identity=ctx.is_main)
+    check_target_resize(config, cache.target_resize)
     dataset = _sized(dataset, config, ctx.is_main)
     sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
     if resume and (out / CONFIG_NAME).is_file():  # --resume --max-steps N: continued (semidepth.train.continuation)
@@ -256,36 +303,31 @@ def _train(
         if ctx.is_main:
             _refuse_folder(out, resume)  # under the lock: no other run writes it meanwhile
         barrier(ctx)  # every process has checked the folder before rank 0 writes into it
-        return _train_locked(
-            config,
-            dataset,
-            resume,
-            ctx,
-            device,
-            tensorboard,
-            sampler,
-            total,
-            schedule,
-            starting,
-            ckpt_path,
-            stop_request,
-        )
+        plan = _Plan(config, dataset, resume, ctx, device, tensorboard, sampler, total, schedule, starting, cache)
+        return _train_locked(plan, stop_request)
 
 
-def _train_locked(
-    config: TrainConfig,
-    dataset: Dataset,
-    resume: bool,
-    ctx: DistContext,
-    device: torch.device,
-    tensorboard: bool,
-    sampler: ResumableSampler,
-    total: int,
-    schedule: StepSchedule,
-    starting: StartingWeights,
-    ckpt_path: Path,
-    stop_request: StopRequest,
-) -> TrainResult:
+@dataclass(frozen=True)
+class _Plan:
+    """A run as checked before anything is written: its parts that :func:`_train_locked` assembles."""
+
+    config: TrainConfig
+    dataset: Dataset
+    resume: bool
+    ctx: DistContext
+    device: torch.device
+    tensorboard: bool
+    sampler: ResumableSampler
+    total: int
+    schedule: StepSchedule
+    starting: StartingWeights
+    cache: CacheFacts
+
+
+def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
+    config, dataset, resume, ctx, device = plan.config, plan.dataset, plan.resume, plan.ctx, plan.device
+    sampler, total, schedule, starting = plan.sampler, plan.total, plan.schedule, plan.starting
+    ckpt_path = config.out / CHECKPOINT_NAME
     out = config.out
     torch.manual_seed(config.seed)  # same initial weights in every process
     channels_last = use_channels_last(config.memory_format, device.type)
@@ -339,6 +381,7 @@ def _train_locked(
         scaler=scaler,
         enabled=ctx.is_main,
         last_step=resumed_from,
+        description=describe_run(config.to_dict(), plan.cache.identity) if ctx.is_main else None,
     )
     if ctx.is_main:
         logger = RunLogger(
@@ -347,7 +390,7 @@ def _train_locked(
             start_step=start.step,
             log_every=config.log_every,
             image_every=config.image_every,
-            tensorboard=tensorboard,
+            tensorboard=plan.tensorboard,
             progress=config.progress,
         )
     else:

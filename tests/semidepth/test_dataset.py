@@ -138,7 +138,7 @@ def test_a_training_run_opens_its_cache_twice_in_the_main_process(cache, tmp_pat
     )
     assert (config.height, config.width) == (H, W) and len(opened) == 1
     ds = load_cache(config.cache)
-    check_target_resize(config, ds)
+    check_target_resize(config, ds.target_resize)
     for i in range(3):
         ds[i]
     ds.frame_id(2)

@@ -13,6 +13,7 @@ from semidepth.train.checkpoint import (
     Checkpointer,
     Position,
     atomic_torch_save,
+    describe_run,
     load_checkpoint,
     model_payload,
     restore,
@@ -89,7 +90,13 @@ def test_the_checkpoint_and_the_model_file_describe_the_network_alike(tmp_path, 
         "supervision": "upsample-prediction",
         "target_resize": "zbuffer",
     }
-    checkpointer = Checkpointer(tmp_path / "checkpoint.pt", model=net, optimizer=opt, schedule={}, config=config)
+    from semidepth.train.session import cache_facts
+
+    identity = cache_facts(raw_cache, None, identity=True).identity  # the session reads the cache, once
+    description = describe_run(config, identity)
+    checkpointer = Checkpointer(
+        tmp_path / "checkpoint.pt", model=net, optimizer=opt, schedule={}, config=config, description=description
+    )
     checkpointer(Position(3, 0, 3))
     checkpointer.save_model_file(tmp_path / "depth_net.pt")
     from_checkpoint, alone = read_model_file(tmp_path / "checkpoint.pt"), read_model_file(tmp_path / "depth_net.pt")

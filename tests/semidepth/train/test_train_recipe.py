@@ -18,7 +18,7 @@ from semidepth.commands.train import config_from_args
 from semidepth.losses import PAPER, RELEASED
 from semidepth.train.config import TrainConfig, check_target_resize
 from semidepth.train.logging import read_metrics
-from semidepth.train.session import loss_formulas, loss_weights, write_config
+from semidepth.train.session import cache_facts, loss_formulas, loss_weights, write_config
 from semidepth.train.validate import score
 
 
@@ -92,17 +92,21 @@ def test_the_cache_target_resize_must_match_the_recipe(tmp_path):
     cache = tmp_path / "c.h5"
     with create_file(cache) as f:
         f.attrs.update(schema_version=SCHEMA_VERSION, target_resize="nearest")
-    check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"))
+    rule = cache_facts(cache, None, identity=False).target_resize
+    assert rule == "nearest"
+    check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"), rule)
     with pytest.raises(ValueError, match="--target-resize nearest"):
-        check_target_resize(TrainConfig(out=tmp_path, cache=cache))
+        check_target_resize(TrainConfig(out=tmp_path, cache=cache), rule)
     # the reader of the cache answers for it (the file is not opened again)
     reader = SimpleNamespace(path=cache, target_resize="zbuffer")
-    check_target_resize(TrainConfig(out=tmp_path, cache=cache), reader)
+    assert cache_facts(cache, reader, identity=False).target_resize == "zbuffer"
+    check_target_resize(TrainConfig(out=tmp_path, cache=cache), "zbuffer")
+    check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"), None)  # no cache file read
     with create_file(cache) as f:
         f.attrs["schema_version"] = SCHEMA_VERSION  # a cache from before the option: z-buffer
-    check_target_resize(TrainConfig(out=tmp_path, cache=cache))
+    rule = cache_facts(cache, None, identity=False).target_resize
     with pytest.raises(ValueError, match="zbuffer"):
-        check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"))
+        check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"), rule)
 
 
 class ConstantNet(nn.Module):
