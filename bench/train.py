@@ -45,10 +45,9 @@ from semidepth.models import DepthNet, DepthNetConfig
 from semidepth.models.depth_net import ENCODER_NAMES
 from semidepth.testing import SyntheticStereo
 from semidepth.train.config import TrainConfig
-from semidepth.train.logging import read_metrics
-from semidepth.train.loop import make_loss_fn
+from semidepth.train.loop import PHASES as STEP_PHASES
+from semidepth.train.loop import make_loss_fn, read_metrics
 from semidepth.train.session import train
-from semidepth.train.timing import PHASES as STEP_PHASES
 
 WHOLE_IMAGE = EvalSettings(crop="none")  # the dense truth: every pixel within the protocol's depth range
 PHASES = tuple(f"{p}_s" for p in STEP_PHASES)  # their columns in metrics.jsonl

@@ -4,7 +4,7 @@ Every combination of the options given is one short run of the real trainer
 (:func:`semidepth.train.session.train`, all four losses, augmentation on), timed from its
 own ``metrics.jsonl``: the first ``--warmup`` steps (cuDNN autotuning, ``torch.compile``,
 allocator growth) are left out and the median of the remaining ``--steps`` is reported,
-with the phases of :mod:`semidepth.train.timing` (data wait, prep = copy + uint8->float +
+with the phases of :mod:`semidepth.train.loop` (data wait, prep = copy + uint8->float +
 augmentation, forward, losses, backward, optimiser). ``samples/s`` is stereo pairs per
 second, i.e. batch size / median step time. The compile time is the warm-up's excess
 over the eager steps.
@@ -37,11 +37,9 @@ from semidepth.device import DEVICES, resolve_device
 from semidepth.models.depth_net import ENCODER_NAMES
 from semidepth.testing import SyntheticStereo
 from semidepth.train.config import TrainConfig
-from semidepth.train.logging import read_metrics
-from semidepth.train.precision import PRECISIONS
-from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS
+from semidepth.train.loop import PHASES, read_metrics
+from semidepth.train.runtime import COMPILE_CHOICES, MEMORY_FORMATS, PRECISIONS
 from semidepth.train.session import train
-from semidepth.train.timing import PHASES
 
 GRID = ("encoder", "size", "batch_size", "precision", "compile", "memory_format", "threads", "workers", "source")
 

@@ -159,7 +159,7 @@ def follow_launcher(command: str = "semidepth") -> bool:
     them training with nobody to collect them. The parent-death signal here is
     :data:`LAUNCHER_GONE`, which :class:`_LauncherGone` turns into exactly one SIGTERM, what a
     scheduler sends: each process finishes its step, rank 0 checkpoints, all stop after the same
-    step (:mod:`semidepth.train.interrupt`). A torchrun that died before this call has left the
+    step (:mod:`semidepth.train.runtime`). A torchrun that died before this call has left the
     process to init (pid 1, when it is not torchrun itself, as in a container): the process says
     so and ends now, by SIGTERM. Under a subreaper (``tini -s``, ``systemd --user``) an orphan
     is the subreaper's child, which cannot be told from a launcher; call this first thing to

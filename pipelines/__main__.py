@@ -43,7 +43,7 @@ def _main(argv: list[str]) -> int:
 
 def _kept(exc: KeyboardInterrupt) -> str:
     """What an interrupted pipeline keeps, and how to go on (:data:`pipelines.stages.RERUN_RULE`)."""
-    from semidepth.train.interrupt import TrainingInterrupted
+    from semidepth.train.runtime import TrainingInterrupted
 
     kept = "finished stages are complete"
     if isinstance(exc, TrainingInterrupted):

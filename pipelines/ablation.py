@@ -93,7 +93,7 @@ from pipelines.steps import (
     write_split,
 )
 from semidepth.train.config import TrainConfig
-from semidepth.train.logging import METRICS_NAME
+from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import MODEL_NAME
 
 REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames

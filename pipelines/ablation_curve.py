@@ -19,7 +19,7 @@ Curves = dict[str, list[dict[int, float]]]
 
 def read_curve(metrics: Path) -> dict[int, float]:
     """``{step: held-out Abs Rel}`` from one run's ``metrics.jsonl``."""
-    from semidepth.train.logging import read_metrics
+    from semidepth.train.loop import read_metrics
 
     curve = {int(r["step"]): float(r["val_abs_rel"]) for r in read_metrics(metrics) if r.get("val_abs_rel") is not None}
     if not curve:

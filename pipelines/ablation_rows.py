@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from semidepth.train.presets import ABLATION, Preset
+from semidepth.train.config import ABLATION, Preset
 
 
 @dataclass(frozen=True)

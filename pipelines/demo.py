@@ -12,7 +12,7 @@ held-out frames side by side: input, predicted depth, dense truth, error map; an
 of the training loss and the held-out Abs Rel). Each stage reads the previous stage's files,
 and the stage runner redoes a stage when they change.
 
-The training settings are the trainer's ``demo`` preset (:data:`semidepth.train.presets.DEMO`),
+The training settings are the trainer's ``demo`` preset (:data:`semidepth.train.config.DEMO`),
 chosen to learn within the demo's budget of 10 minutes on a 2-core CPU (what they reach is
 measured in ``bench/results/demo.md``); the options below override its fields, and the
 report states each of them.
@@ -46,8 +46,8 @@ from pipelines.steps import (
     train_run,
     write_split,
 )
-from semidepth.train.logging import METRICS_NAME
-from semidepth.train.presets import DEMO, Preset, PresetOption, add_preset_options, overridden
+from semidepth.train.config import DEMO, Preset, PresetOption, add_preset_options, overridden
+from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
 # Three training drives: one drive of 36 frames overfits within 200 steps on the current world
@@ -74,7 +74,7 @@ def build(
     work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN, test_drive: SynthDrive = TEST
 ) -> Pipeline:
     """The demo's stages: the training drives and the held-out drive, trained as ``training``
-    (:data:`semidepth.train.presets.DEMO`, or it with fields overridden) says."""
+    (:data:`semidepth.train.config.DEMO`, or it with fields overridden) says."""
     height, width = training["height"], training["width"]
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     trained = [drive_dir(synth, d) for d in train_drives]

@@ -64,8 +64,8 @@ from pipelines.steps import (
 )
 from semidepth.evaluation.evaluate import PAPER_TABLE1
 from semidepth.evaluation.protocols import PROTOCOLS
-from semidepth.train.logging import METRICS_NAME
-from semidepth.train.presets import PAPER, PRESETS, Preset, PresetOption, add_preset_options, overridden, preset
+from semidepth.train.config import PAPER, PRESETS, Preset, PresetOption, add_preset_options, overridden, preset
+from semidepth.train.loop import METRICS_NAME
 from semidepth.train.runtime import MAX_AUTO_WORKERS
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 

@@ -337,7 +337,7 @@ def learning_curves(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from semidepth.train.logging import read_metrics
+    from semidepth.train.loop import read_metrics
 
     records = read_metrics(metrics)
     train = np.array([(r["step"], r["total"]) for r in records if "total" in r], dtype=float).reshape(-1, 2)
@@ -374,7 +374,7 @@ def training_section(
     """What a run trained, from its ``config.json`` and ``metrics.jsonl``: data, network, recipe and
     every ingredient, schedule, and where its time went."""
     from semidepth.losses.recipes import INGREDIENTS
-    from semidepth.train.logging import read_metrics
+    from semidepth.train.loop import read_metrics
 
     records = read_metrics(metrics)
     steps = [r for r in records if "total" in r]
@@ -412,7 +412,7 @@ def target_line(abs_rel: float, target: float) -> str:
 
 def validation_table(metrics: Path) -> str:
     """Markdown table of the validation lines of a ``metrics.jsonl``: step, Abs Rel, RMSE, delta1."""
-    from semidepth.train.logging import read_metrics
+    from semidepth.train.loop import read_metrics
 
     rows = [r for r in read_metrics(metrics) if "val_abs_rel" in r]
     if not rows:

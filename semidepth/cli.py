@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        with terminate_raises():  # SIGTERM unwinds like Ctrl-C (train checkpoints on both: semidepth.train.interrupt)
+        with terminate_raises():  # SIGTERM unwinds like Ctrl-C (train checkpoints on both: semidepth.train.runtime)
             return args.func(args)
     except USER_ERRORS as exc:
         print(error_line(f"semidepth {args.command}", exc), file=sys.stderr)

@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from kittiprep.cache.file import edit_file, open_cache  # noqa: E402
 from kittiprep.io.layout import SynthRoot  # noqa: E402
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Study, run_name, train_options  # noqa: E402
-from semidepth.train.presets import Preset  # noqa: E402
+from semidepth.train.config import Preset  # noqa: E402
 
 TARGET_PARTS = ("targets", "checksum", "provenance")
 

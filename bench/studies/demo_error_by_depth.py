@@ -30,7 +30,7 @@ from semidepth.evaluation.by_depth import error_by_depth
 from semidepth.evaluation.evaluate import EvalSettings, beyond_lidar_region, scored_pixels
 from semidepth.evaluation.inference import depth_from_inverse, load_inference_model, predict_with
 from semidepth.evaluation.run import items_from_split
-from semidepth.train.presets import DEMO
+from semidepth.train.config import DEMO
 
 
 def pooled_pixels(

@@ -31,7 +31,7 @@ from pathlib import Path
 from kittiprep.io.layout import SynthRoot
 from pipelines.demo import TARGET_ABS_REL, train_options
 from pipelines.steps import evaluate_run, train_run
-from semidepth.train.presets import DEMO, Preset
+from semidepth.train.config import DEMO, Preset
 
 
 def one_seed(work: Path, out: Path, training: Preset, seed: int, threads: int) -> dict:

@@ -32,7 +32,7 @@ from semidepth.data.sample import to_float
 from semidepth.losses.photometric import reconstruction_error
 from semidepth.losses.total import LossWeights
 from semidepth.losses.warp import reconstruct_left_from_right
-from semidepth.train.presets import DEMO
+from semidepth.train.config import DEMO
 from semidepth.train.session import loss_formulas, loss_weights
 
 SCALES = (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.25, 1.4, 1.6)

@@ -2,7 +2,7 @@
 
 Training options are parsed with no argparse defaults, so that :func:`config_from_args`
 (the one place a config is built from the command line) knows which ones were given: a
-new run takes ``--preset``'s fields (:mod:`semidepth.train.presets`; default ``paper``,
+new run takes ``--preset``'s fields (:mod:`semidepth.train.config`; default ``paper``,
 TrainConfig's defaults), trains at the cache's resolution unless the preset or
 ``--height/--width`` say otherwise, and lets every option given override them; a resumed
 run takes everything from ``RUN_DIR/config.json`` and accepts only the options that do
@@ -19,9 +19,8 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 from kitbase.options import add_options, given
-from semidepth.train.config import CONTINUES, RUN_GROUP, TrainConfig, check_resume_options
-from semidepth.train.continuation import extended
-from semidepth.train.presets import PRESETS, preset
+from semidepth.train.checkpoint import extended
+from semidepth.train.config import CONTINUES, PRESETS, RUN_GROUP, TrainConfig, check_resume_options, preset
 
 # The flags of the command itself, not TrainConfig fields: where the run is (--resume), the
 # settings it starts from (--preset) and how its samples are read (--verify).
@@ -45,7 +44,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
 
         config = read_config(args.resume)
         check_resume_options(values, Path(args.resume) / "config.json", ["--preset"] if preset_name else [])
-        if CONTINUES in values:  # continue the run to more steps (semidepth.train.continuation)
+        if CONTINUES in values:  # continue the run to more steps (semidepth.train.checkpoint)
             config = extended(config, values.pop(CONTINUES))
         return replace(config, **values), True
     if values.get("cache") is None:
@@ -88,8 +87,8 @@ def load_cache(path: Path, verify: bool = False):
 def run(args: argparse.Namespace) -> int:
     from kitbase.interrupts import exit_status, interrupted_line, signal_of
     from semidepth.train.checkpoint import CHECKPOINT_NAME
-    from semidepth.train.interrupt import TrainingInterrupted, resume_command
     from semidepth.train.loop import NonFiniteLossError
+    from semidepth.train.runtime import TrainingInterrupted, resume_command
     from semidepth.train.session import train
 
     config, resume = config_from_args(args)

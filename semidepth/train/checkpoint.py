@@ -31,7 +31,7 @@ checkpoint, never a torn one.
 from __future__ import annotations
 
 import random
-from dataclasses import dataclass
+from dataclasses import replace
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -47,6 +47,7 @@ from semidepth.models.model_file import ModelDescription
 from semidepth.models.model_file import model_payload as model_file_payload
 from semidepth.models.torch_files import CheckpointError, load_torch_file, require_format
 from semidepth.train.initial_weights import weights_origin
+from semidepth.train.loop import Position, StepSchedule
 
 FORMAT = "semidepth.TrainCheckpoint"
 VERSION = 1
@@ -111,15 +112,6 @@ def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate((p["version"], tuple(int(v) for v in p["internal"].tolist()), p["gauss_next"]))
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
-
-
-@dataclass(frozen=True)
-class Position:
-    """Where a run stands: steps done, and the epoch and batch the next step takes."""
-
-    step: int = 0
-    epoch: int = 0
-    batch_in_epoch: int = 0
 
 
 def describe_run(config: dict, cache: dict | None = None) -> ModelDescription:
@@ -311,3 +303,72 @@ class Checkpointer:
         if self.last_step is None:
             return f"none (no checkpoint was written before the failure; it would be {self.path})"
         return f"{self.path} (step {self.last_step})"
+
+
+# ==========================================================================================
+# Continuing a run past its bound: ``semidepth train --resume RUN --max-steps N``.
+
+
+# The fields that bound a run; continuing changes them and nothing else.
+BOUND_FIELDS = ("epochs", "max_steps", "lr_schedule_steps")
+
+
+def extended(config: Any, max_steps: int) -> Any:
+    """``config`` bounded by ``max_steps`` alone (the CLI's ``--resume RUN --max-steps N``);
+    :func:`continuation` fixes the schedule once the data's size is known."""
+    return replace(config, epochs=None, max_steps=max_steps)
+
+
+def schedule_steps(config: Any, batches_per_epoch: int) -> int:
+    """The steps the learning-rate milestones are laid over: ``lr_schedule_steps``, else the run's length."""
+    return config.lr_schedule_steps or config.total_steps(batches_per_epoch)
+
+
+def continuation(requested: Any, saved: Any, batches_per_epoch: int, run_dir: Any = None) -> Any:
+    """The config a resumed run trains with: ``requested`` itself, or, when its bound is past
+    ``saved``'s, ``requested`` with the schedule's length fixed at ``saved``'s.
+
+    Args:
+        requested: the config the command line asks for (``saved`` with runtime options,
+            or :func:`extended`).
+        saved: the run's recorded config (``RUN_DIR/config.json``).
+        batches_per_epoch: of the run's data.
+        run_dir: named in the refusal.
+
+    Raises:
+        ValueError: ``requested`` would end the run before its recorded length.
+    """
+    old, new = saved.total_steps(batches_per_epoch), requested.total_steps(batches_per_epoch)
+    if new == old and requested.lr_schedule_steps == saved.lr_schedule_steps:
+        return requested
+    if new < old:
+        where = f"the run in {run_dir}" if run_dir is not None else "the run"
+        raise ValueError(
+            f"--max-steps {requested.max_steps}: {where} is {old} steps long; --resume with --max-steps "
+            f"continues a run to more steps (N >= {old}), it does not shorten one"
+        )
+    return replace(requested, lr_schedule_steps=schedule_steps(saved, batches_per_epoch))
+
+
+def run_schedule(config: Any, batches_per_epoch: int) -> StepSchedule:
+    """A run's learning-rate schedule: the milestones laid over :func:`schedule_steps`, its
+    ``total_steps`` the run's length (:meth:`TrainConfig.total_steps`)."""
+    laid = StepSchedule.from_fractions(
+        config.lr, schedule_steps(config, batches_per_epoch), config.lr_milestones, config.lr_gamma
+    )
+    return replace(laid, total_steps=config.total_steps(batches_per_epoch))
+
+
+def same_rates(saved: dict, schedule: StepSchedule) -> bool:
+    """Whether a checkpoint's schedule (its ``state_dict``) gives every step the rate ``schedule``
+    gives; their lengths may differ (a continued run)."""
+
+    def rates(state: dict) -> dict:
+        return {k: v for k, v in state.items() if k != "total_steps"}
+
+    return rates(saved) == rates(schedule.state_dict())
+
+
+def bound_changed(config: Any, saved: Any) -> bool:
+    """Whether ``config`` bounds the run otherwise than ``saved`` (so ``config.json`` is rewritten)."""
+    return any(getattr(config, name) != getattr(saved, name) for name in BOUND_FIELDS)

@@ -10,10 +10,10 @@
   compute the loss terms (in float32, outside autocast) and average them over the
   processes (:meth:`TrainStep.forward`); stop if one is not finite; back-propagate and
   step the optimiser (:meth:`TrainStep.backward`).
-- **The schedule** (:class:`semidepth.train.schedule.StepSchedule`): the learning rate of
+- **The schedule** (:class:`semidepth.train.loop.StepSchedule`): the learning rate of
   each step, a pure function of the step; its ``total_steps`` is the run's length.
 - **The bookkeeping** (:class:`Bookkeeping`): each step's record (with its time split,
-  :mod:`semidepth.train.timing`) and images go to the logger, a checkpoint is written every
+  :mod:`semidepth.train.loop`) and images go to the logger, a checkpoint is written every
   ``checkpoint_every`` steps and after the last, and the ``after_step`` hook (validation)
   runs. A step's record is logged once the next step has synchronised with the device
   (the finiteness check does), so that timing never stalls a GPU; before a checkpoint and
@@ -27,25 +27,36 @@ with their own parts.
 
 from __future__ import annotations
 
+import bisect
+import json
 import math
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, fields
+from os import PathLike
+from pathlib import Path
+from typing import Protocol
 
 import torch
 from torch import Tensor, nn
 
+from kitbase.atomic import write_text_atomic
 from semidepth.data.device import to_device
 from semidepth.losses.recipes import PAPER, LossFormulas
 from semidepth.losses.total import LossTerms, LossWeights, total_loss
-from semidepth.train.augment import augment_batch, draw_params
-from semidepth.train.checkpoint import Position
 from semidepth.train.config import AugmentConfig
-from semidepth.train.distributed import SINGLE, DistContext, mean_over_processes
-from semidepth.train.logging import Logger, NullLogger
-from semidepth.train.precision import FP32, Precision, autocast
-from semidepth.train.sampler import ResumableSampler
-from semidepth.train.schedule import StepSchedule
-from semidepth.train.timing import StepTimer
+from semidepth.train.data import ResumableSampler, augment_batch, draw_params
+from semidepth.train.runtime import FP32, SINGLE, DistContext, Precision, autocast, mean_over_processes
+
+
+@dataclass(frozen=True)
+class Position:
+    """Where a run stands: steps done, and the epoch and batch the next step takes."""
+
+    step: int = 0
+    epoch: int = 0
+    batch_in_epoch: int = 0
+
 
 TERMS = tuple(f.name for f in fields(LossTerms) if f.name != "total")  # the loss terms, unweighted
 
@@ -77,7 +88,7 @@ class StepSettings:
     Attributes:
         seed: seeds the augmentation (with the epoch and the sample index).
         augment: the augmentation settings.
-        precision: autocast dtype of the forward pass (see :mod:`semidepth.train.precision`;
+        precision: autocast dtype of the forward pass (see :mod:`semidepth.train.runtime`;
             give :class:`TrainStep` a GradScaler for fp16).
         channels_last: feed the network channels-last images (the model must be in that
             format too, see :func:`semidepth.train.runtime.prepare_model`).
@@ -354,7 +365,7 @@ def run(
         stop: polled once a step, with the loss (and averaged over the processes with it,
             so that all stop after the same step); when it said True in any process, the
             step is finished, checkpointed, and :func:`run` returns
-            (:mod:`semidepth.train.interrupt`).
+            (:mod:`semidepth.train.runtime`).
 
     Returns:
         The final position (before ``schedule.total_steps`` when ``stop`` asked).
@@ -380,3 +391,317 @@ def run(
             return pos
     books.flush()
     return pos
+
+
+# ==========================================================================================
+# Learning-rate schedule: constant, then multiplied by a factor at fixed fractions of the run.
+
+
+@dataclass(frozen=True)
+class StepSchedule:
+    """Piecewise-constant learning rate.
+
+    Attributes:
+        base_lr: the rate before the first boundary.
+        boundaries: increasing step counts; once ``step`` completed steps reach a boundary,
+            the rate is multiplied by ``gamma`` once more.
+        gamma: the factor.
+        total_steps: length of the run (for the record).
+    """
+
+    base_lr: float
+    boundaries: tuple[int, ...]
+    gamma: float
+    total_steps: int
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.base_lr) or self.base_lr <= 0:
+            raise ValueError(f"StepSchedule.base_lr: expected a finite number > 0, got {self.base_lr!r}")
+        if not math.isfinite(self.gamma) or self.gamma <= 0:
+            raise ValueError(f"StepSchedule.gamma: expected a finite number > 0, got {self.gamma!r}")
+        if list(self.boundaries) != sorted(self.boundaries) or any(b < 0 for b in self.boundaries):
+            raise ValueError(f"StepSchedule.boundaries: expected increasing step counts >= 0, got {self.boundaries!r}")
+        object.__setattr__(self, "boundaries", tuple(int(b) for b in self.boundaries))
+
+    @classmethod
+    def from_fractions(cls, base_lr: float, total_steps: int, fractions: Sequence[float], gamma: float) -> StepSchedule:
+        """Boundaries at ``round(fraction * total_steps)`` for each fraction.
+
+        Args:
+            base_lr: initial rate.
+            total_steps: steps of the run.
+            fractions: increasing fractions in (0, 1), e.g. (0.6, 0.8).
+            gamma: factor applied at each boundary, e.g. 0.5.
+        """
+        if total_steps < 1:
+            raise ValueError(f"total_steps: expected >= 1, got {total_steps}")
+        # floor(x + 0.5): 0.6 * 25 * n is 15 n up to rounding, whichever way the float falls.
+        boundaries = tuple(int(math.floor(f * total_steps + 0.5)) for f in fractions)
+        return cls(base_lr=float(base_lr), boundaries=boundaries, gamma=float(gamma), total_steps=int(total_steps))
+
+    def lr(self, step: int) -> float:
+        """The learning rate of the optimiser step taken after ``step`` completed steps (0-based)."""
+        return self.base_lr * self.gamma ** bisect.bisect_right(self.boundaries, step)
+
+    def apply(self, optimizer: torch.optim.Optimizer, step: int) -> float:
+        """Set every parameter group's ``lr`` for the step after ``step`` completed ones; returns it."""
+        lr = self.lr(step)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        return lr
+
+    def state_dict(self) -> dict:
+        """Plain description (ints, floats, lists) for checkpoints."""
+        return {
+            "base_lr": self.base_lr,
+            "boundaries": list(self.boundaries),
+            "gamma": self.gamma,
+            "total_steps": self.total_steps,
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> StepSchedule:
+        """Inverse of :meth:`state_dict`."""
+        return cls(
+            base_lr=float(state["base_lr"]),
+            boundaries=tuple(state["boundaries"]),
+            gamma=float(state["gamma"]),
+            total_steps=int(state["total_steps"]),
+        )
+
+
+# ==========================================================================================
+# Per-step time split of the training loop, without stalling a GPU.
+
+
+PHASES = ("data", "prep", "forward", "loss", "backward", "optimizer")
+
+
+class StepTimer:
+    """The marks of one step.
+
+    Args:
+        device: the training device (events are recorded on CUDA).
+    """
+
+    def __init__(self, device: torch.device) -> None:
+        self._cuda = device.type == "cuda"
+        self._host = [time.perf_counter()]
+        self._events: list[torch.cuda.Event] = []
+        self._names: list[str] = []
+        if self._cuda:
+            self._events.append(self._event())
+
+    def _event(self) -> torch.cuda.Event:
+        event = torch.cuda.Event(enable_timing=True)
+        event.record()
+        return event
+
+    def mark(self, phase: str) -> None:
+        """End ``phase`` (the next name of :data:`PHASES`)."""
+        expected = PHASES[len(self._names)] if len(self._names) < len(PHASES) else None
+        if phase != expected:
+            raise ValueError(f"StepTimer.mark: expected phase {expected!r}, got {phase!r}")
+        self._names.append(phase)
+        self._host.append(time.perf_counter())
+        if self._cuda:
+            self._events.append(self._event())
+
+    @property
+    def host_seconds(self) -> float:
+        """Host wall time from the start to the last mark."""
+        return self._host[-1] - self._host[0]
+
+    def split(self) -> dict[str, float]:
+        """``{"<phase>_s": seconds}`` for every marked phase (waits for the step's last event on CUDA)."""
+        out = {}
+        if self._cuda:
+            self._events[-1].synchronize()
+        for k, name in enumerate(self._names):
+            if self._cuda and name != "data":
+                seconds = self._events[k].elapsed_time(self._events[k + 1]) / 1000.0
+            else:
+                seconds = self._host[k + 1] - self._host[k]
+            out[f"{name}_s"] = seconds
+        return out
+
+
+# ==========================================================================================
+# What a run reports: metrics.jsonl, TensorBoard and a progress bar.
+
+
+METRICS_NAME = "metrics.jsonl"
+TENSORBOARD_DIR = "tensorboard"
+
+
+class Logger(Protocol):
+    """What the training loop calls."""
+
+    def log_step(self, record: dict[str, float | int]) -> None: ...
+
+    def wants_images(self, step: int) -> bool: ...
+
+    def log_images(self, step: int, batch: dict[str, Tensor], rho_left: Tensor) -> None: ...
+
+    def log_validation(self, record: dict[str, float | int]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class NullLogger:
+    """Logs nothing (processes other than rank 0)."""
+
+    def log_step(self, record: dict[str, float | int]) -> None:
+        pass
+
+    def wants_images(self, step: int) -> bool:
+        return False
+
+    def log_images(self, step: int, batch: dict[str, Tensor], rho_left: Tensor) -> None:
+        pass
+
+    def log_validation(self, record: dict[str, float | int]) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def read_metrics(path: str | PathLike) -> list[dict]:
+    """The records of a metrics.jsonl, skipping a torn (unparsable) line."""
+    records = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    return records
+
+
+def truncate_metrics(path: str | PathLike, last_step: int) -> None:
+    """Keep only the records with ``step <= last_step`` (rewritten atomically; no file: nothing to do)."""
+    path = Path(path)
+    if not path.exists():
+        return
+    kept = [r for r in read_metrics(path) if isinstance(r.get("step"), int) and r["step"] <= last_step]
+    write_text_atomic(path, "".join(json.dumps(r) + "\n" for r in kept), durable=True)
+
+
+def _normalised(x: Tensor) -> Tensor:
+    """(1, H, W) map scaled to [0, 1] by its maximum (for display)."""
+    x = x.detach().float().cpu()
+    return (x / x.max().clamp(min=1e-12)).clamp(0, 1)
+
+
+class RunLogger:
+    """metrics.jsonl + TensorBoard + progress bar of one run (rank 0).
+
+    Args:
+        out: the run folder.
+        total_steps: steps of the whole run (for the bar).
+        start_step: steps already done (0, or a resumed checkpoint's step).
+        log_every: TensorBoard scalars every this many steps.
+        image_every: TensorBoard images every this many steps.
+        tensorboard: write TensorBoard events (needs the ``tensorboard`` package).
+        progress: show the bar.
+    """
+
+    def __init__(
+        self,
+        out: str | PathLike,
+        *,
+        total_steps: int,
+        start_step: int = 0,
+        log_every: int = 50,
+        image_every: int = 500,
+        tensorboard: bool = True,
+        progress: bool = True,
+    ) -> None:
+        from kitbase.console import progress_bar
+
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.log_every, self.image_every = log_every, image_every
+        metrics = self.out / METRICS_NAME
+        truncate_metrics(metrics, start_step)
+        self._metrics = open(metrics, "a", encoding="utf-8")
+        self._writer = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            # Events of steps after the start (left by an interrupted run) are hidden.
+            self._writer = SummaryWriter(log_dir=str(self.out / TENSORBOARD_DIR), purge_step=start_step + 1)
+        self._bar = progress_bar(
+            total=total_steps, initial=start_step, disable=not progress, unit="step", dynamic_ncols=True
+        )
+        self._rate: float | None = None
+
+    def log_step(self, record: dict[str, float | int]) -> None:
+        """Record one step: ``step``, ``epoch``, ``lr``, the loss terms, ``seconds``, the
+        phase times (``*_s``) and ``images_per_s``."""
+        self._metrics.write(json.dumps(record) + "\n")
+        self._metrics.flush()
+        rate = float(record["images_per_s"])
+        self._rate = rate if self._rate is None else 0.9 * self._rate + 0.1 * rate
+        self._bar.set_postfix(
+            loss=f"{record['total']:.4g}", lr=f"{record['lr']:.2e}", img_s=f"{self._rate:.1f}", refresh=False
+        )
+        self._bar.update(1)
+        step = int(record["step"])
+        if self._writer is not None and (step % self.log_every == 0 or step == 1):
+            for name in ("total", "reconstruction", "left_right", "supervised", "smoothness"):
+                if name in record:
+                    self._writer.add_scalar(f"loss/{name}", record[name], step)
+            self._writer.add_scalar("lr", record["lr"], step)
+            self._writer.add_scalar("perf/images_per_s", rate, step)
+            for key, value in record.items():
+                if key.endswith("_s") and key != "images_per_s":
+                    self._writer.add_scalar(f"time/{key[:-2]}", value, step)
+
+    def wants_images(self, step: int) -> bool:
+        """Whether :meth:`log_images` should be called at ``step``."""
+        return self._writer is not None and (step % self.image_every == 0 or step == 1)
+
+    def log_images(self, step: int, batch: dict[str, Tensor], rho_left: Tensor) -> None:
+        """Show the first sample: left image (3, H, W), predicted rho (1, H, W), LiDAR target.
+
+        Args:
+            step: the step.
+            batch: the (augmented) batch the prediction was made on.
+            rho_left: (B, 1, H, W) finest-scale prediction of the left view.
+        """
+        if self._writer is None:
+            return
+        with torch.no_grad():
+            self._writer.add_image("images/left", batch["left"][0].detach().float().cpu().clamp(0, 1), step)
+            self._writer.add_image("images/rho_left", _normalised(rho_left[0]), step)
+            target = batch["rho_left"][0].masked_fill(~batch["mask_left"][0], 0.0)
+            self._writer.add_image("images/lidar_left", _normalised(target), step)
+
+    def log_validation(self, record: dict[str, float | int]) -> None:
+        """Record one validation: a metrics.jsonl line and the ``val/*`` TensorBoard scalars.
+
+        Args:
+            record: ``step`` and ``val_<metric>`` keys (:mod:`semidepth.train.validate`).
+        """
+        self._metrics.write(json.dumps(record) + "\n")
+        self._metrics.flush()
+        if self._writer is not None:
+            for key, value in record.items():
+                # NaN (no target in the crop) and the protocol's sentence are not plotted
+                if key.startswith("val_") and isinstance(value, (int, float)) and value == value:
+                    self._writer.add_scalar(f"val/{key[4:]}", value, int(record["step"]))
+            self._writer.flush()
+        if not self._bar.disable:
+            self._bar.write(
+                f"step {record['step']}: held-out abs_rel {record.get('val_abs_rel', float('nan')):.4f} "
+                f"rmse {record.get('val_rmse', float('nan')):.3f} a1 {record.get('val_a1', float('nan')):.3f} "
+                f"(at the training size against the cache's targets: not semidepth evaluate's protocol)"
+            )
+
+    def close(self) -> None:
+        self._bar.close()
+        self._metrics.close()
+        if self._writer is not None:
+            self._writer.close()

@@ -23,14 +23,23 @@ machine; the measurements behind the defaults are in ``bench/results/train_speed
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shlex
 import signal
+import sys
+import threading
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
-from torch import nn
+import torch.distributed as dist
+from torch import Tensor, nn
+
+from kitbase.interrupts import forget_sigterm, take_sigterm
+from kitbase.lifetime import follow_launcher
 
 MEMORY_FORMATS = ("auto", "channels-last", "contiguous")
 COMPILE_CHOICES = ("on", "off")
@@ -66,7 +75,7 @@ def usable_cpus() -> int | None:
 def ignore_stop_signals(worker_id: int) -> None:
     """A DataLoader worker's start: it ignores SIGINT and SIGTERM. A terminal's Ctrl-C (or a
     scheduler's SIGTERM to the job) reaches every process; the trainer finishes its step and
-    checkpoints (:mod:`semidepth.train.interrupt`), which needs its workers alive until the
+    checkpoints (:mod:`semidepth.train.runtime`), which needs its workers alive until the
     loader shuts them down (they also exit when the trainer dies)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -157,3 +166,265 @@ def prepare_model(model: nn.Module, channels_last: bool) -> nn.Module:
 def compiled(model: nn.Module, enabled: bool) -> nn.Module:
     """``torch.compile(model)`` when ``enabled`` (static shapes: every training batch has one size)."""
     return torch.compile(model, dynamic=False) if enabled else model
+
+
+# ==========================================================================================
+# Several processes (GPUs or machines) with DistributedDataParallel.
+
+
+@dataclass(frozen=True)
+class DistContext:
+    """This process's place in the job.
+
+    Attributes:
+        rank: global rank (0 .. world_size - 1).
+        world_size: number of processes.
+        local_rank: rank on this machine (selects the GPU).
+    """
+
+    rank: int = 0
+    world_size: int = 1
+    local_rank: int = 0
+
+    def __post_init__(self) -> None:
+        if self.world_size < 1 or not 0 <= self.rank < self.world_size or self.local_rank < 0:
+            raise ValueError(
+                f"DistContext: bad rank {self.rank} / world_size {self.world_size} / local_rank {self.local_rank}"
+            )
+
+    @property
+    def is_main(self) -> bool:
+        """True on rank 0 (the process that logs and checkpoints)."""
+        return self.rank == 0
+
+    @property
+    def is_distributed(self) -> bool:
+        return self.world_size > 1
+
+
+SINGLE = DistContext()
+
+
+def context_from_env() -> DistContext:
+    """Read ``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK`` (as torchrun sets them); absent: one process."""
+    try:
+        world = int(os.environ.get("WORLD_SIZE", "1"))
+        rank = int(os.environ.get("RANK", "0"))
+        local = int(os.environ.get("LOCAL_RANK", str(rank)))
+    except ValueError as exc:
+        raise ValueError(f"RANK / WORLD_SIZE / LOCAL_RANK: expected integers ({exc})") from None
+    return DistContext(rank=rank, world_size=world, local_rank=local)
+
+
+def init_distributed(device: torch.device, ctx: DistContext | None = None, init_method: str = "env://") -> DistContext:
+    """Join the process group when there are several processes.
+
+    Args:
+        device: this process's device (NCCL for CUDA, gloo for the CPU).
+        ctx: the place in the job (default: from the environment).
+        init_method: rendezvous (``env://`` uses MASTER_ADDR / MASTER_PORT, as torchrun
+            sets them; ``file:///path`` or ``tcp://host:port`` work too).
+
+    Returns:
+        The context.
+    """
+    ctx = context_from_env() if ctx is None else ctx
+    follow_launcher()
+    if ctx.is_distributed and not dist.is_initialized():
+        backend = "nccl" if device.type == "cuda" else "gloo"
+        if device.type == "cuda":
+            torch.cuda.set_device(device)
+        dist.init_process_group(backend=backend, init_method=init_method, rank=ctx.rank, world_size=ctx.world_size)
+    return ctx
+
+
+def wrap_model(model: nn.Module, ctx: DistContext, device: torch.device) -> nn.Module:
+    """DistributedDataParallel around ``model`` when there are several processes (it then
+    broadcasts rank 0's weights to all); the model itself otherwise."""
+    if not ctx.is_distributed:
+        return model
+    ids = [device.index] if device.type == "cuda" else None
+    # Gradients as views into the all-reduce buckets: one copy less per step.
+    return nn.parallel.DistributedDataParallel(model, device_ids=ids, gradient_as_bucket_view=True)
+
+
+def mean_over_processes(values: Tensor, ctx: DistContext) -> Tensor:
+    """The element-wise mean of ``values`` over all processes (a NaN anywhere reaches all)."""
+    if not ctx.is_distributed:
+        return values
+    values = values.clone()
+    dist.all_reduce(values, op=dist.ReduceOp.SUM)
+    return values / ctx.world_size
+
+
+def barrier(ctx: DistContext) -> None:
+    """Wait for every process (no-op for one)."""
+    if ctx.is_distributed and dist.is_initialized():
+        dist.barrier()
+
+
+def shutdown(ctx: DistContext) -> None:
+    """Leave the process group, if one was joined."""
+    if ctx.is_distributed and dist.is_initialized():
+        dist.destroy_process_group()
+
+
+# ==========================================================================================
+# Numeric precision of the training step: which autocast dtype, and whether a gradient scaler.
+
+
+PRECISIONS = ("auto", "bf16", "fp16", "fp32")
+
+
+@dataclass(frozen=True)
+class Precision:
+    """A resolved precision.
+
+    Attributes:
+        name: ``"bf16"``, ``"fp16"`` or ``"fp32"``.
+        autocast_dtype: the dtype of the autocast region, or None for none.
+        grad_scaler: whether the loss must be scaled (float16 only).
+    """
+
+    name: str
+    autocast_dtype: torch.dtype | None
+    grad_scaler: bool
+
+
+FP32 = Precision("fp32", None, False)
+BF16 = Precision("bf16", torch.bfloat16, False)
+FP16 = Precision("fp16", torch.float16, True)
+
+
+def resolve_precision(requested: str, device_type: str, bf16_supported: bool) -> Precision:
+    """The precision a run uses.
+
+    Args:
+        requested: one of :data:`PRECISIONS`.
+        device_type: ``"cuda"`` or ``"cpu"``.
+        bf16_supported: whether the device computes bfloat16 natively
+            (``torch.cuda.is_bf16_supported()`` on CUDA; ignored on the CPU).
+
+    Returns:
+        The Precision.
+
+    Raises:
+        ValueError: an unknown request, ``fp16`` on the CPU (no gradient scaling there), or
+            ``bf16`` on a GPU without bfloat16.
+    """
+    if requested not in PRECISIONS:
+        raise ValueError(f"precision: expected one of {PRECISIONS}, got {requested!r}")
+    if device_type not in ("cuda", "cpu"):
+        raise ValueError(f"precision: expected device type 'cuda' or 'cpu', got {device_type!r}")
+    if requested == "fp32":
+        return FP32
+    if device_type == "cpu":
+        if requested == "fp16":
+            raise ValueError(
+                "precision 'fp16' needs a CUDA device (float16 with gradient scaling); "
+                "on the CPU use 'fp32' (default) or 'bf16'"
+            )
+        return BF16 if requested == "bf16" else FP32
+    if requested == "auto":
+        return BF16 if bf16_supported else FP16
+    if requested == "bf16" and not bf16_supported:
+        raise ValueError("precision 'bf16': this GPU does not support bfloat16; use 'fp16' or 'auto'")
+    return BF16 if requested == "bf16" else FP16
+
+
+def device_precision(requested: str, device: torch.device) -> Precision:
+    """:func:`resolve_precision` for an actual device (asks CUDA whether it supports bfloat16)."""
+    bf16 = device.type == "cuda" and torch.cuda.is_bf16_supported()
+    return resolve_precision(requested, device.type, bf16)
+
+
+def autocast(precision: Precision, device_type: str) -> AbstractContextManager:
+    """The autocast context of the forward pass (a no-op for fp32)."""
+    if precision.autocast_dtype is None:
+        return nullcontext()
+    return torch.autocast(device_type, dtype=precision.autocast_dtype)
+
+
+def make_scaler(precision: Precision, device_type: str) -> torch.amp.GradScaler | None:
+    """A gradient scaler where the precision needs one, else None."""
+    return torch.amp.GradScaler(device_type) if precision.grad_scaler else None
+
+
+# ==========================================================================================
+# Stopping a training run cleanly on Ctrl-C (SIGINT) or SIGTERM.
+
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopRequest:
+    """Whether (and by which signal) the run was asked to stop; ``request()`` is the loop's ``stop``."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+
+def resume_command(run_dir: Path) -> str:
+    """The command that continues the run in ``run_dir``."""
+    return f"semidepth train --resume {shlex.quote(str(run_dir))}"
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """A run stopped by a signal after writing a checkpoint.
+
+    Attributes:
+        signum: the signal.
+        step: the step the checkpoint holds.
+        total_steps: the run's length.
+        checkpoint: the checkpoint file.
+        run_dir: the run folder.
+    """
+
+    def __init__(self, signum: int, step: int, total_steps: int, checkpoint: Path, run_dir: Path) -> None:
+        self.signum, self.step, self.total_steps = int(signum), step, total_steps
+        self.checkpoint, self.run_dir = Path(checkpoint), Path(run_dir)
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        return (
+            f"interrupted ({signal.Signals(self.signum).name}) at step {self.step}/{self.total_steps}; checkpoint "
+            f"{self.checkpoint} (step {self.step}); resume with: {resume_command(self.run_dir)}"
+        )
+
+
+@contextlib.contextmanager
+def stop_on_signals(enabled: bool = True) -> Iterator[StopRequest]:
+    """Turn the first SIGINT/SIGTERM into a :class:`StopRequest`; a later SIGINT raises
+    ``KeyboardInterrupt``, a later SIGTERM is ignored (main thread only; elsewhere, or when not
+    ``enabled``, signals keep their handlers and the request never fires)."""
+    request = StopRequest()
+    if not enabled or threading.current_thread() is not threading.main_thread():
+        yield request
+        return
+
+    def handler(signum, frame):
+        if signum == signal.SIGTERM and not take_sigterm():
+            return  # a repeat: the stop is under way
+        if request.signum is not None:
+            if signum == signal.SIGINT:  # Ctrl-C again: stop now
+                raise KeyboardInterrupt()
+            return  # SIGTERM after SIGINT: already stopping
+        request.signum = signum
+        again = "Ctrl-C again" if signum == signal.SIGINT else "SIGINT (Ctrl-C)"
+        print(
+            f"semidepth train: {signal.Signals(signum).name} received: stopping after this step with a checkpoint "
+            f"({again} stops at once, keeping the last checkpoint)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    forget_sigterm()
+    previous = {s: signal.signal(s, handler) for s in SIGNALS}
+    try:
+        yield request
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)

@@ -23,7 +23,7 @@ What a user can do to a run folder, and what happens:
 - ``--resume`` without ``checkpoint.pt`` is refused (nothing to resume) rather than
   silently restarting and replacing ``metrics.jsonl``.
 - SIGINT / SIGTERM: the step is finished and checkpointed, and :class:`TrainingInterrupted`
-  names the ``--resume`` command (:mod:`semidepth.train.interrupt`).
+  names the ``--resume`` command (:mod:`semidepth.train.runtime`).
 """
 
 from __future__ import annotations
@@ -47,30 +47,56 @@ from semidepth.device import resolve_device
 from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet
-from semidepth.train.checkpoint import CHECKPOINT_NAME, Checkpointer, Position, describe_run, load_checkpoint, restore
+from semidepth.train.checkpoint import (
+    BOUND_FIELDS,
+    CHECKPOINT_NAME,
+    Checkpointer,
+    Position,
+    bound_changed,
+    continuation,
+    describe_run,
+    load_checkpoint,
+    restore,
+    run_schedule,
+    same_rates,
+)
 from semidepth.train.config import RESUMABLE, TrainConfig, check_target_resize
-from semidepth.train.continuation import BOUND_FIELDS, bound_changed, continuation, run_schedule, same_rates
-from semidepth.train.distributed import DistContext, barrier, context_from_env, init_distributed, shutdown, wrap_model
+from semidepth.train.data import ResizedDataset, ResumableSampler
 from semidepth.train.initial_weights import StartingWeights, network_config, starting_weights
-from semidepth.train.interrupt import StopRequest, TrainingInterrupted, stop_on_signals
-from semidepth.train.logging import NullLogger, RunLogger
-from semidepth.train.loop import Bookkeeping, DataFeed, StepSettings, TrainStep, make_loss_fn, run
-from semidepth.train.precision import device_precision, make_scaler
-from semidepth.train.resize import ResizedDataset
+from semidepth.train.loop import (
+    Bookkeeping,
+    DataFeed,
+    NullLogger,
+    RunLogger,
+    StepSchedule,
+    StepSettings,
+    TrainStep,
+    make_loss_fn,
+    run,
+)
 from semidepth.train.runtime import (
+    DistContext,
+    StopRequest,
+    TrainingInterrupted,
     adam_options,
     auto_workers,
     backend_flags,
+    barrier,
     compiled,
+    context_from_env,
+    device_precision,
+    init_distributed,
     loader_options,
+    make_scaler,
     prepare_model,
     process_settings,
+    shutdown,
+    stop_on_signals,
     usable_cpus,
     use_channels_last,
     use_compile,
+    wrap_model,
 )
-from semidepth.train.sampler import ResumableSampler
-from semidepth.train.schedule import StepSchedule
 from semidepth.train.validate import make_validator
 
 CONFIG_NAME = "config.json"
@@ -294,7 +320,7 @@ def _train(
     check_target_resize(config, cache.target_resize)
     dataset = _sized(dataset, config, ctx.is_main)
     sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
-    if resume and (out / CONFIG_NAME).is_file():  # --resume --max-steps N: continued (semidepth.train.continuation)
+    if resume and (out / CONFIG_NAME).is_file():  # --resume --max-steps N: continued (semidepth.train.checkpoint)
         config = continuation(config, read_config(out), sampler.batches_per_epoch, out)
     total = config.total_steps(sampler.batches_per_epoch)
     schedule = run_schedule(config, sampler.batches_per_epoch)

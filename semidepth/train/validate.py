@@ -105,7 +105,7 @@ class Validator:
         model: the network (outside DDP).
         dataset: the held-out samples at the training resolution.
         device: where the network is.
-        logger: receives each result (:meth:`semidepth.train.logging.RunLogger.log_validation`).
+        logger: receives each result (:meth:`semidepth.train.loop.RunLogger.log_validation`).
         every: the period in steps.
         total_steps: the run's last step (always validated).
         batch_size: images per forward pass.
@@ -174,7 +174,7 @@ def make_validator(
     if not config.val_cache.is_file():
         raise FileNotFoundError(f"--val-cache {config.val_cache}: no such file")
     from semidepth.data.dataset import CacheDataset
-    from semidepth.train.resize import ResizedDataset
+    from semidepth.train.data import ResizedDataset
 
     dataset: Dataset = CacheDataset(config.val_cache)
     if tuple(dataset[0]["left"].shape[-2:]) != (config.height, config.width):

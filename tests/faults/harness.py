@@ -105,7 +105,7 @@ REPEAT_MAIN = (
     textwrap.dedent("""
     import pathlib, time
     import semidepth.train.checkpoint as checkpoint
-    import semidepth.train.interrupt as interrupt
+    import semidepth.train.runtime as interrupt
 
     take, save = interrupt.take_sigterm, checkpoint.Checkpointer.__call__
 
@@ -168,6 +168,6 @@ def wait_for(condition, proc: subprocess.Popen, what: str, timeout: float = 120)
 
 
 def steps_logged(metrics: Path) -> int:
-    from semidepth.train.logging import read_metrics
+    from semidepth.train.loop import read_metrics
 
     return len([r for r in read_metrics(metrics) if "total" in r]) if metrics.exists() else 0

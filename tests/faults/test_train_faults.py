@@ -12,8 +12,8 @@ import pytest
 from kitbase.interrupts import Terminated, terminate_raises
 from semidepth.cli import main
 from semidepth.train.checkpoint import load_checkpoint
-from semidepth.train.interrupt import stop_on_signals
-from semidepth.train.logging import read_metrics
+from semidepth.train.loop import read_metrics
+from semidepth.train.runtime import stop_on_signals
 from semidepth.train.session import LOCK_NAME
 from tests.faults.harness import TRAIN_OPTIONS, start_train, steps_logged, wait_for
 

@@ -22,7 +22,7 @@ from pipelines.__main__ import main as pipelines_main
 from pipelines.kitti import parse_args, train_options
 from pipelines.steps import merged_root, train_run
 from semidepth.train.checkpoint import load_checkpoint
-from semidepth.train.logging import read_metrics
+from semidepth.train.loop import read_metrics
 from tests.faults.harness import env, steps_logged, wait_for
 from tests.pipelines.test_kitti_real import ANNOTATED, RAW, TEST_DRIVE, TRAIN_DRIVE, _split
 

@@ -115,7 +115,7 @@ def test_definition_errors(tmp_path):
 
 def test_demo_pipeline_shape(tmp_path):
     from pipelines.demo import build
-    from semidepth.train.presets import DEMO
+    from semidepth.train.config import DEMO
 
     p = build(tmp_path, DEMO.with_overrides(max_steps=10, batch_size=2), jobs=1)
     assert [s.name for s in p.stages] == [
@@ -318,8 +318,8 @@ def test_demo_chain_reruns_what_reads_a_touched_map(synth_drive, tmp_path):
     from pipelines.demo import build
     from pipelines.stages import Pipeline
     from pipelines.steps import DATE, SynthDrive, flags_folder, projected_folder
-    from semidepth.train.logging import read_metrics
-    from semidepth.train.presets import DEMO
+    from semidepth.train.config import DEMO
+    from semidepth.train.loop import read_metrics
 
     world, _ = synth_drive
     drives = (SynthDrive("9001", world.frames, 0), SynthDrive("9002", world.frames, 1))
@@ -427,8 +427,7 @@ def test_kitti_pipeline_follows_the_chain(kitti_sample, tmp_path):
 
 def test_demo_training_schedule_defaults_to_the_trainers():
     from pipelines.demo import train_options
-    from semidepth.train.config import TrainConfig
-    from semidepth.train.presets import DEMO
+    from semidepth.train.config import DEMO, TrainConfig
 
     base = dict(out=Path("unused-run"), cache=Path("unused.h5"))
     options = train_options(DEMO, Path("val.h5"))

@@ -8,8 +8,8 @@ from torch.utils.data import default_collate
 from semidepth.data.device import to_device
 from semidepth.losses import reconstruct_left_from_right
 from semidepth.testing import SyntheticStereo
-from semidepth.train.augment import augment_batch, draw_params
 from semidepth.train.config import AugmentConfig
+from semidepth.train.data import augment_batch, draw_params
 
 FLIP_ONLY = AugmentConfig(flip_probability=1.0, probability=0.0)
 SHIFT_ONLY = AugmentConfig(flip_probability=0.0, probability=1.0)

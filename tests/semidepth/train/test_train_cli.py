@@ -232,9 +232,8 @@ def test_max_steps_alone_bounds_the_run(raw_cache, tmp_path):
     from semidepth.data.dataset import CacheDataset
     from semidepth.data.sample import IndexBatches
     from semidepth.train.checkpoint import Position
-    from semidepth.train.loop import Bookkeeping, DataFeed, TrainStep, make_loss_fn, run
-    from semidepth.train.sampler import ResumableSampler
-    from semidepth.train.schedule import StepSchedule
+    from semidepth.train.data import ResumableSampler
+    from semidepth.train.loop import Bookkeeping, DataFeed, StepSchedule, TrainStep, make_loss_fn, run
     from semidepth.train.session import loss_formulas, loss_weights
 
     config, _ = config_from_args(

@@ -15,9 +15,9 @@ from semidepth.commands.train import config_from_args
 from semidepth.models import ImageNetResNet, read_model_file
 from semidepth.models.imagenet_weights import IMAGENET_WEIGHTS
 from semidepth.testing import SyntheticStereo
+from semidepth.train.checkpoint import continuation, extended
 from semidepth.train.config import TrainConfig
-from semidepth.train.continuation import continuation, extended
-from semidepth.train.logging import read_metrics
+from semidepth.train.loop import read_metrics
 from semidepth.train.session import read_config, train, write_config
 
 # 6 samples in batches of 2: 3 batches per epoch.

@@ -9,7 +9,7 @@ from kitbase.resize import resize_image
 from semidepth.data.sample import check_sample, to_float, to_uint8
 from semidepth.losses import reconstruct_left_from_right
 from semidepth.testing import SyntheticStereo
-from semidepth.train.resize import ResizedDataset, resize_sparse
+from semidepth.train.data import ResizedDataset, resize_sparse
 
 
 def test_synthetic_follows_the_contract_and_its_geometry():

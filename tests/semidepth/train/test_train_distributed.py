@@ -10,8 +10,8 @@ import torch.multiprocessing as mp
 
 from semidepth.testing import SyntheticStereo
 from semidepth.train.config import TrainConfig
-from semidepth.train.distributed import DistContext, context_from_env
-from semidepth.train.logging import read_metrics
+from semidepth.train.loop import read_metrics
+from semidepth.train.runtime import DistContext, context_from_env
 from semidepth.train.session import train
 
 STEPS = 4

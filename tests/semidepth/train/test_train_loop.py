@@ -15,10 +15,17 @@ from semidepth.models import load_depth_net
 from semidepth.testing import SyntheticStereo
 from semidepth.train.checkpoint import Checkpointer, load_checkpoint
 from semidepth.train.config import TrainConfig
-from semidepth.train.logging import read_metrics
-from semidepth.train.loop import Bookkeeping, DataFeed, NonFiniteLossError, TrainStep, make_loss_fn, run
-from semidepth.train.sampler import ResumableSampler
-from semidepth.train.schedule import StepSchedule
+from semidepth.train.data import ResumableSampler
+from semidepth.train.loop import (
+    Bookkeeping,
+    DataFeed,
+    NonFiniteLossError,
+    StepSchedule,
+    TrainStep,
+    make_loss_fn,
+    read_metrics,
+    run,
+)
 from semidepth.train.session import loss_weights, train
 
 H, W = 64, 128
@@ -195,7 +202,7 @@ def test_bookkeeping_checkpoints_on_period_last_step_and_stop():
     """The calls around the steps, in order: a checkpoint every 3 steps and at the last, the hook after each step,
     a stop checkpointed once (not twice when it falls on a checkpoint step)."""
     from semidepth.train.checkpoint import Position
-    from semidepth.train.timing import StepTimer
+    from semidepth.train.loop import StepTimer
 
     calls = []
     logged = []
@@ -249,7 +256,7 @@ def test_bookkeeping_checkpoints_on_period_last_step_and_stop():
 
 def test_a_short_loader_is_named():
     from semidepth.train.checkpoint import Position
-    from semidepth.train.timing import StepTimer
+    from semidepth.train.loop import StepTimer
 
     sampler = ResumableSampler(4, 2)
     feed = DataFeed([{"index": torch.tensor([0, 1])}], sampler)  # one batch of an epoch of two

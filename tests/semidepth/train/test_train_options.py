@@ -10,8 +10,16 @@ import pytest
 from kitbase.options import flag_name, flags, tagged
 from semidepth.cli import build_parser
 from semidepth.commands.train import COMMAND_FLAGS, config_from_args
-from semidepth.train.config import CONTINUES, RESUMABLE, TrainConfig, check_resume_options
-from semidepth.train.presets import DEMO, PresetOption, add_preset_options, given_options
+from semidepth.train.config import (
+    CONTINUES,
+    DEMO,
+    RESUMABLE,
+    PresetOption,
+    TrainConfig,
+    add_preset_options,
+    check_resume_options,
+    given_options,
+)
 from semidepth.train.session import write_config
 
 # The fields a preset or a script sets, with no flag (a new one needs a decision either way).

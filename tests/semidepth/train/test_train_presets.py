@@ -9,8 +9,7 @@ import pytest
 
 from semidepth.cli import build_parser
 from semidepth.commands.train import config_from_args
-from semidepth.train.config import TrainConfig
-from semidepth.train.presets import ABLATION, DEMO, PAPER, PRESETS, REAL_SMALL, Preset, preset
+from semidepth.train.config import ABLATION, DEMO, PAPER, PRESETS, REAL_SMALL, Preset, TrainConfig, preset
 
 
 def parse(*argv: str):
@@ -144,7 +143,7 @@ def test_a_resumed_run_refuses_a_preset(tmp_path):
 def test_preset_options_override_only_what_is_given():
     import argparse
 
-    from semidepth.train.presets import PresetOption, add_preset_options, given_options
+    from semidepth.train.config import PresetOption, add_preset_options, given_options
 
     options = (
         PresetOption("--steps", "max_steps", "steps"),

@@ -17,7 +17,7 @@ from semidepth.cli import build_parser, main
 from semidepth.commands.train import config_from_args
 from semidepth.losses import PAPER, RELEASED
 from semidepth.train.config import TrainConfig, check_target_resize
-from semidepth.train.logging import read_metrics
+from semidepth.train.loop import read_metrics
 from semidepth.train.session import cache_facts, loss_formulas, loss_weights, write_config
 from semidepth.train.validate import score
 

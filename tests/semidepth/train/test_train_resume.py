@@ -15,7 +15,7 @@ import torch
 
 from semidepth.testing import SyntheticStereo
 from semidepth.train.checkpoint import load_checkpoint
-from semidepth.train.logging import read_metrics
+from semidepth.train.loop import read_metrics
 
 REPO = Path(__file__).resolve().parents[3]
 STEPS = 10  # 10 samples / batch 2 = 5 steps per epoch, 2 epochs

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from torch.utils.data import DataLoader
 
-from semidepth.train.sampler import ResumableSampler
+from semidepth.train.data import ResumableSampler
 
 
 def test_epoch_order_is_a_seeded_permutation():

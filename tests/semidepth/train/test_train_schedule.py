@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from semidepth.train.schedule import StepSchedule
+from semidepth.train.loop import StepSchedule
 
 
 def test_paper_schedule_15_5_5_epochs():

@@ -14,21 +14,25 @@ from semidepth.commands.train import config_from_args
 from semidepth.testing import SyntheticStereo
 from semidepth.train.checkpoint import unwrap
 from semidepth.train.config import TrainConfig
-from semidepth.train.logging import read_metrics
-from semidepth.train.precision import BF16, FP16, FP32, autocast, make_scaler, resolve_precision
+from semidepth.train.loop import PHASES, StepTimer, read_metrics
 from semidepth.train.runtime import (
+    BF16,
     CPU_AUTO_WORKERS,
+    FP16,
+    FP32,
     adam_options,
     auto_workers,
+    autocast,
     backend_flags,
     ignore_stop_signals,
     loader_options,
+    make_scaler,
     process_settings,
+    resolve_precision,
     use_channels_last,
     use_compile,
 )
 from semidepth.train.session import read_config, train, write_config
-from semidepth.train.timing import PHASES, StepTimer
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,266 @@
+"""The samples a step takes: their order (:class:`ResumableSampler`), Monodepth's augmentation and the
+resize of samples of another size than the run's (:class:`ResizedDataset`).
+
+Resumable, distributed-aware data order.
+
+Epoch ``e`` visits the samples in the order ``default_rng([seed, e]).permutation(N)``,
+cut into global batches of ``batch_size`` (the tail that does not fill a batch is left
+out of that epoch). With ``world_size`` processes, global batch k is split into
+consecutive per-process slices: process r takes positions
+``k * batch_size + r * b .. k * batch_size + (r + 1) * b`` with ``b = batch_size /
+world_size``, so one optimiser step sees the same samples whatever the number of
+processes, and the processes never share a sample.
+
+:meth:`ResumableSampler.set_epoch` takes the batch to start from, so a run resumed in the
+middle of an epoch carries on with exactly the batches the interrupted run had not done.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+from torch.utils.data import Dataset, Sampler
+
+from kitbase.resize import DEFAULT_TARGET_RESIZE, check_target_resize, resize_image_chw, resize_sparse_inverse
+from semidepth.train.config import AugmentConfig
+
+
+class ResumableSampler(Sampler[int]):
+    """Seeded per-epoch permutation, split across processes, startable at any batch.
+
+    Use with ``DataLoader(dataset, batch_size=sampler.local_batch_size, sampler=sampler,
+    drop_last=True)``.
+
+    Args:
+        num_samples: N, the dataset's length.
+        batch_size: samples per optimiser step over all processes.
+        seed: the run's seed (>= 0).
+        rank: this process's rank.
+        world_size: the number of processes; must divide ``batch_size``.
+
+    Raises:
+        ValueError: N < batch_size, or a batch that does not split evenly.
+    """
+
+    def __init__(self, num_samples: int, batch_size: int, seed: int = 0, rank: int = 0, world_size: int = 1) -> None:
+        if world_size < 1 or not 0 <= rank < world_size:
+            raise ValueError(f"rank {rank} / world_size {world_size}: expected 0 <= rank < world_size")
+        if batch_size < 1 or batch_size % world_size:
+            raise ValueError(
+                f"batch_size {batch_size}: must be a positive multiple of the number of processes ({world_size})"
+            )
+        if num_samples < batch_size:
+            raise ValueError(f"the dataset has {num_samples} samples, fewer than one batch of {batch_size}")
+        self.num_samples = num_samples
+        self.batch_size = batch_size
+        self.seed = seed
+        self.rank = rank
+        self.world_size = world_size
+        self.local_batch_size = batch_size // world_size
+        self.batches_per_epoch = num_samples // batch_size
+        self.epoch = 0
+        self.start_batch = 0
+
+    def set_epoch(self, epoch: int, start_batch: int = 0) -> None:
+        """Choose the epoch to iterate and the global batch to start from.
+
+        Args:
+            epoch: the epoch (>= 0): selects the permutation.
+            start_batch: batches of this epoch already done (0 .. batches_per_epoch).
+        """
+        if epoch < 0 or not 0 <= start_batch <= self.batches_per_epoch:
+            raise ValueError(
+                f"epoch {epoch}, start_batch {start_batch}: expected epoch >= 0 and 0 <= start_batch <= "
+                f"{self.batches_per_epoch}"
+            )
+        self.epoch = epoch
+        self.start_batch = start_batch
+
+    def permutation(self, epoch: int) -> np.ndarray:
+        """The full visiting order of ``epoch`` (all processes), (N,) int64."""
+        return np.random.default_rng([int(self.seed), int(epoch)]).permutation(self.num_samples)
+
+    def batch_indices(self, epoch: int, batch: int) -> np.ndarray:
+        """The samples this process takes in global batch ``batch`` of ``epoch``."""
+        start = batch * self.batch_size + self.rank * self.local_batch_size
+        return self.permutation(epoch)[start : start + self.local_batch_size]
+
+    def __iter__(self) -> Iterator[int]:
+        order = self.permutation(self.epoch)
+        for k in range(self.start_batch, self.batches_per_epoch):
+            start = k * self.batch_size + self.rank * self.local_batch_size
+            yield from (int(i) for i in order[start : start + self.local_batch_size])
+
+    def __len__(self) -> int:
+        return (self.batches_per_epoch - self.start_batch) * self.local_batch_size
+
+
+# ==========================================================================================
+# Monodepth's training augmentation, applied to a batch on the training device (after uint8 -> float).
+
+
+_VIEW_PAIRS = (("left", "right"), ("rho_left", "rho_right"), ("mask_left", "mask_right"))
+
+
+@dataclass(frozen=True)
+class AugmentParams:
+    """The random choices for a batch of B samples (CPU tensors).
+
+    Attributes:
+        flip: (B,) bool, mirror and swap the views.
+        gamma: (B,) exponent (1 where no photometric shift).
+        brightness: (B,) factor (1 where none).
+        colour: (B, 3) per-channel factors (1 where none).
+    """
+
+    flip: Tensor
+    gamma: Tensor
+    brightness: Tensor
+    colour: Tensor
+
+
+def draw_params(config: AugmentConfig, seed: int, epoch: int, indices: Sequence[int]) -> AugmentParams:
+    """Draw the augmentation of each sample from ``default_rng([seed, epoch, index])``.
+
+    Every sample consumes the same seven numbers in the same order (flip, apply, gamma,
+    brightness, 3 colours) whatever the config, so changing a probability does not
+    reshuffle the other choices.
+
+    Args:
+        config: the augmentation settings.
+        seed: the run's seed (>= 0).
+        epoch: the epoch (>= 0).
+        indices: the samples' dataset indices (>= 0).
+
+    Returns:
+        AugmentParams for ``len(indices)`` samples; all identity when ``config.enabled`` is False.
+    """
+    n = len(indices)
+    flip = np.zeros(n, dtype=bool)
+    gamma, brightness, colour = np.ones(n), np.ones(n), np.ones((n, 3))
+    if config.enabled:
+        for i, index in enumerate(indices):
+            rng = np.random.default_rng([int(seed), int(epoch), int(index)])
+            u_flip, u_apply = rng.random(2)
+            g = rng.uniform(*config.gamma)
+            b = rng.uniform(*config.brightness)
+            c = rng.uniform(*config.colour, size=3)
+            flip[i] = u_flip < config.flip_probability
+            if u_apply < config.probability:
+                gamma[i], brightness[i], colour[i] = g, b, c
+    return AugmentParams(
+        flip=torch.from_numpy(flip),
+        gamma=torch.from_numpy(gamma).float(),
+        brightness=torch.from_numpy(brightness).float(),
+        colour=torch.from_numpy(colour).float(),
+    )
+
+
+def _mirror(x: Tensor) -> Tensor:
+    return torch.flip(x, dims=(-1,))
+
+
+def augment_batch(batch: dict[str, Tensor], params: AugmentParams) -> dict[str, Tensor]:
+    """Apply ``params`` to a batch (a new dict; the input is not modified).
+
+    Args:
+        batch: a device batch (see :mod:`semidepth.data.device`): left, right (B, 3, H, W)
+            float in [0, 1]; rho_left, mask_left, rho_right, mask_right (B, 1, H, W); bf (B,).
+        params: from :func:`draw_params` for the same B samples.
+
+    Returns:
+        The augmented batch with the same keys, shapes, dtypes and device.
+    """
+    out = dict(batch)
+    device = batch["left"].device
+    flip = params.flip.to(device)
+    if bool(params.flip.any()):
+        sel = flip.view(-1, 1, 1, 1)
+        for a, b in _VIEW_PAIRS:
+            xa, xb = batch[a], batch[b]
+            out[a] = torch.where(sel, _mirror(xb), xa)
+            out[b] = torch.where(sel, _mirror(xa), xb)
+    shifted = (params.gamma != 1) | (params.brightness != 1) | (params.colour != 1).any(dim=1)
+    if bool(shifted.any()):
+        dtype = batch["left"].dtype
+        gamma = params.gamma.to(device, dtype).view(-1, 1, 1, 1)
+        scale = (params.brightness.view(-1, 1) * params.colour).to(device, dtype).view(-1, 3, 1, 1)
+        for key in ("left", "right"):
+            out[key] = (out[key].clamp(min=0) ** gamma * scale).clamp(0.0, 1.0)
+    return out
+
+
+# ==========================================================================================
+# Serve a dataset's samples at another resolution (e.g. a 256 x 512 cache trained at 128 x 256).
+
+
+def resize_image(image: Tensor, height: int, width: int) -> Tensor:
+    """(3, H, W) uint8 image -> (3, height, width) uint8 (area averaging, :func:`kitbase.resize.resize_rgb`)."""
+    if image.dtype != torch.uint8 or image.ndim != 3:
+        raise ValueError(f"image: expected (3, H, W) torch.uint8, got {tuple(image.shape)} {image.dtype}")
+    if tuple(image.shape[-2:]) == (height, width):
+        return image
+    return torch.from_numpy(resize_image_chw(image.numpy(), height, width))
+
+
+def resize_sparse(rho: Tensor, height: int, width: int, rule: str) -> Tensor:
+    """Resample a sparse (1, H, W) inverse-depth target by ``rule`` without interpolating it.
+
+    Args:
+        rho: (1, H, W) float32 inverse depth, 0 (or non-finite) where there is no target.
+        height, width: output size.
+        rule: ``"zbuffer"`` or ``"nearest"`` (:func:`kitbase.resize.resize_sparse_inverse`).
+
+    Returns:
+        (1, height, width) float32 target, 0 where there is none.
+    """
+    if rho.ndim != 3 or rho.shape[0] != 1:
+        raise ValueError(f"rho: expected (1, H, W), got {tuple(rho.shape)}")
+    if tuple(rho.shape[-2:]) == (height, width):
+        return rho
+    return torch.from_numpy(resize_sparse_inverse(rho[0].numpy(), height, width, rule))[None]
+
+
+class ResizedDataset(Dataset):
+    """A contract-following dataset (see :mod:`semidepth.data.sample`) served at ``height`` x ``width``.
+
+    Args:
+        base: the dataset; its samples all have one size.
+        height, width: the output size.
+        target_resize: the sparse targets' rule; None: the base's ``target_resize``
+            attribute (a cache's, as recorded at build time), else ``"zbuffer"``.
+        source_size: the base's sample (height, width), where known (a run records it).
+    """
+
+    def __init__(
+        self,
+        base: Dataset,
+        height: int,
+        width: int,
+        target_resize: str | None = None,
+        source_size: tuple[int, int] | None = None,
+    ) -> None:
+        if int(height) < 1 or int(width) < 1:
+            raise ValueError(f"ResizedDataset: expected height, width >= 1, got {height} x {width}")
+        self.base = base
+        self.source_size = source_size
+        self.height, self.width = int(height), int(width)
+        rule = target_resize if target_resize is not None else getattr(base, "target_resize", DEFAULT_TARGET_RESIZE)
+        self.target_resize = check_target_resize(rule)
+
+    def __len__(self) -> int:
+        return len(self.base)  # type: ignore[arg-type]
+
+    def __getitem__(self, index: int) -> dict[str, Tensor]:
+        sample = self.base[index]
+        w = sample["left"].shape[-1]
+        out = dict(sample)
+        for view in ("left", "right"):
+            out[view] = resize_image(sample[view], self.height, self.width)
+            out[f"rho_{view}"] = resize_sparse(sample[f"rho_{view}"], self.height, self.width, self.target_resize)
+        out["bf"] = sample["bf"] * (self.width / w)
+        return out
