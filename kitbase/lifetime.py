@@ -143,7 +143,7 @@ def follow_launcher(command: str = "semidepth") -> bool:
 
     The parent-death signal is :data:`LAUNCHER_GONE`, which :class:`_LauncherGone` turns into
     exactly one SIGTERM, what a scheduler sends: each process finishes its step, rank 0
-    checkpoints (:mod:`semidepth.train.interrupt`). A process already left to init (pid 1, not
+    checkpoints (:mod:`semidepth.train.runtime`). A process already left to init (pid 1, not
     torchrun) says so and ends now. Under a subreaper (``tini -s``) an orphan cannot be told from
     a launcher's child, so call this first thing (``semidepth.cli`` does). Binding twice is
     binding once.

@@ -13,7 +13,7 @@ held-out frames side by side: input, predicted depth, dense truth, error map; an
 of the training loss and the held-out Abs Rel). Each stage reads the previous stage's files,
 and the stage runner redoes a stage when they change.
 
-The training settings are the trainer's ``demo`` preset (:data:`semidepth.train.presets.DEMO`),
+The training settings are the trainer's ``demo`` preset (:data:`semidepth.train.config.DEMO`),
 chosen to learn within a few CPU minutes (``bench/results/demo.md``); the options below
 override its fields, and the report states each of them.
 """
@@ -48,8 +48,8 @@ from pipelines.steps import (
     train_run,
     write_split,
 )
-from semidepth.train.logging import METRICS_NAME
-from semidepth.train.presets import DEMO, Preset, PresetOption, add_preset_options, overridden
+from semidepth.train.config import DEMO, Preset, PresetOption, add_preset_options, overridden
+from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
 # Three training drives: fewer overfit (bench/results/demo.md, "How the settings were chosen").
@@ -73,7 +73,7 @@ def build(
     work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN, test_drive: SynthDrive = TEST
 ) -> Pipeline:
     """The demo's stages: the training drives and the held-out drive, trained as ``training``
-    (:data:`semidepth.train.presets.DEMO`, or it with fields overridden) says."""
+    (:data:`semidepth.train.config.DEMO`, or it with fields overridden) says."""
     height, width = training["height"], training["width"]
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     trained = [drive_dir(synth, d) for d in train_drives]
@@ -251,19 +251,18 @@ def build(
 
 # The demo's options: each overrides one field of the demo preset.
 _OPTIONS = (
-    PresetOption("--steps", "max_steps", int, "training steps, the demo's budget (bench/results/demo.md)"),
-    PresetOption("--height", "height", int, "training height"),
-    PresetOption("--width", "width", int, "training width"),
-    PresetOption("--batch", "batch_size", int, "stereo pairs per step"),
-    PresetOption("--recipe", "recipe", str, "loss recipe, paper or released"),
+    PresetOption("--steps", "max_steps", "training steps, the demo's budget (bench/results/demo.md)"),
+    PresetOption("--height", "height", "training height"),
+    PresetOption("--width", "width", "training width"),
+    PresetOption("--batch", "batch_size", "stereo pairs per step"),
+    PresetOption("--recipe", "recipe", "loss recipe, paper or released"),
     PresetOption(
         "--lidar-weight",
         "lidar_weight",
-        float,
         "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)",
     ),
-    PresetOption("--lr", "lr", float, "initial learning rate"),
-    PresetOption("--val-every", "val_every", int, "held-out validation period in steps"),
+    PresetOption("--lr", "lr", "initial learning rate"),
+    PresetOption("--val-every", "val_every", "held-out validation period in steps"),
 )
 
 

@@ -90,7 +90,7 @@ note "resumed: exit $? ($(head -c 200 "$RUNS/resumed.log" | tr '\n' ' ')) at $(e
 "$PYTHON" - "$RUNS" "$STEPS" "$OUT" <<'EOF' 2>&1 | tee -a "$SUMMARY"
 import json, sys
 from pathlib import Path
-from semidepth.train.logging import read_metrics
+from semidepth.train.loop import read_metrics
 runs, steps, out = Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
 r = {k: read_metrics(runs / k / "metrics.jsonl") for k in ("a", "b", "killed")}
 for k, v in r.items():

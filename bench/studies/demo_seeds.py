@@ -31,7 +31,7 @@ from pathlib import Path
 from kittiprep.io.layout import SynthRoot
 from pipelines.demo import train_options
 from pipelines.steps import evaluate_run, train_run
-from semidepth.train.presets import DEMO, Preset
+from semidepth.train.config import DEMO, Preset
 
 ABS_REL_BELOW = 0.20  # the held-out dense Abs Rel the seeds' mean is tested to be below
 
