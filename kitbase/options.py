@@ -121,6 +121,7 @@ def add_options(
     groups = {} if groups is None else groups
     hints = typing.get_type_hints(cls)
     defaults = {f.name: f.default for f in dataclasses.fields(cls)}
+    no_default = {f.name for f in dataclasses.fields(cls) if f.default is f.default_factory is dataclasses.MISSING}
     only = None if only is None else set(only)
     for name, f in flags(cls).items():
         if name in skip or (only is not None and name not in only):
@@ -130,6 +131,10 @@ def add_options(
             where = groups.get(f.group) or groups.setdefault(f.group, parser.add_argument_group(f.group))
         text = None if f.help is None else f.help.replace("{default}", str(defaults[name]))
         kwargs: dict[str, Any] = {"dest": name, "default": argparse.SUPPRESS, "help": text}
+        # A field without a default is a required flag, unless it is one of a mutually exclusive
+        # group (argparse requires the group instead: ``required=True`` on it).
+        if name in no_default and not isinstance(where, argparse._MutuallyExclusiveGroup):
+            kwargs["required"] = True
         if f.switch is not _NO_SWITCH:
             kwargs.update(action="store_const", const=f.switch)
         else:

@@ -25,10 +25,6 @@ def add_config_options(p: argparse.ArgumentParser, cls: type, exclusive: tuple[s
             without a title of their own.
     """
     add_options(p, cls, {title: p.add_mutually_exclusive_group() for title in exclusive})
-    required = {f.name for f in dataclasses.fields(cls) if f.default is f.default_factory is dataclasses.MISSING}
-    for action in p._actions:
-        if action.dest in required:
-            action.required = True
 
 
 def add_projection_options(p: argparse.ArgumentParser) -> None:

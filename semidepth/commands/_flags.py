@@ -1,12 +1,12 @@
 """What ``evaluate``, ``predict`` and ``export-gt`` add to :mod:`kitbase.options`: their flags
-listed in a given order (each command's ``HELP_ORDER``, every option field once), and required flags."""
+listed in a given order (each command's ``HELP_ORDER``, every option field once)."""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
 
-from kitbase.options import add_options, flag_name, flags
+from kitbase.options import add_options, flags
 
 
 def add_in_order(
@@ -24,12 +24,3 @@ def add_in_order(
                 raise ValueError(f"{cls.__name__}: expected one of its option fields {tuple(flags(cls))}, got {name!r}")
             add_options(parser, cls, groups, skip=[k for k in flags(cls) if k != name])
     return groups
-
-
-def required(parser: argparse.ArgumentParser, cls: type, *names: str) -> None:
-    """Mark the flags of ``cls``'s fields ``names`` required (``add_options`` adds every flag as
-    optional; argparse then names a missing one in its usage error)."""
-    wanted = {flag_name(cls, n) for n in names}
-    for action in parser._actions:
-        if wanted & set(action.option_strings):
-            action.required = True

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.options import given, option
-from semidepth.commands._flags import add_in_order, required
+from semidepth.commands._flags import add_in_order
 from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
 from semidepth.evaluation.report import Running
 
@@ -47,5 +47,4 @@ def run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export-gt", help="write a protocol's truth of a split's lines as monodepth2's gt_depths.npz")
     add_in_order(p, HELP_ORDER)
-    required(p, Options, "protocol", "split", "out")
     p.set_defaults(func=run)

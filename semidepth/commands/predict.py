@@ -9,7 +9,7 @@ from pathlib import Path
 
 from kitbase.options import given, option
 from kitbase.protocol import KB_HEIGHT, KB_WIDTH
-from semidepth.commands._flags import add_in_order, required
+from semidepth.commands._flags import add_in_order
 from semidepth.evaluation.pictures import NEAREST_SHOWN_M
 from semidepth.evaluation.report import Running
 
@@ -115,5 +115,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("predict", help="depth for images of any size (KITTI uint16 PNG + a colour picture)")
     p.add_argument("images", nargs="+")
     add_in_order(p, HELP_ORDER)
-    required(p, Options, "checkpoint")
     p.set_defaults(func=run)

@@ -105,3 +105,19 @@ def test_only_places_some_fields_and_help_names_the_default():
     parser = argparse.ArgumentParser()
     add_options(parser, Shown)
     assert "optimiser steps (default 100)" in parser.format_help()
+
+
+def test_a_field_without_default_is_a_required_flag_unless_an_exclusive_group_holds_it(capsys):
+    @dataclass(frozen=True)
+    class Needs:
+        raw: Path = option(help="root")
+        out: Path = option(help="where", group="target")
+        resume: Path | None = option(None, help="continue", group="target")
+
+    parser = argparse.ArgumentParser(prog="p")
+    target = parser.add_mutually_exclusive_group(required=True)
+    add_options(parser, Needs, {"target": target})
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--out", "o"])
+    assert "the following arguments are required: --raw" in capsys.readouterr().err
+    assert given(parser.parse_args(["--raw", "r", "--resume", "x"]), Needs) == {"raw": Path("r"), "resume": Path("x")}
