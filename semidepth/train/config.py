@@ -552,7 +552,7 @@ PAPER = Preset("paper", "the paper's setting: ResNet50, 256 x 512, batch 8, 25 e
 # a checkpoint every quarter of its 600 steps, TensorBoard images at half and at the end.
 DEMO = Preset(
     "demo",
-    "the demo's training within 10 minutes on a 2-core CPU: ResNet18, 64 x 128, batch 4, 600 steps, "
+    "the demo's training, sized for a CPU: ResNet18, 64 x 128, batch 4, 600 steps, "
     "recipe released with LiDAR weight 5, lr 3e-4",
     dict(
         encoder="resnet18",
@@ -585,7 +585,7 @@ ABLATION = Preset(
 # budget allows (bench/results/real_learning.md).
 REAL_SMALL = Preset(
     "real-small",
-    "a small real-data run within 15 CPU minutes on 2 cores: ResNet18, 128 x 256, batch 4, 600 steps, "
+    "a small real-data run, sized for a CPU: ResNet18, 128 x 256, batch 4, 600 steps, "
     "recipe released with LiDAR weight 5, lr 3e-4, z-buffer targets",
     dict(
         encoder="resnet18",
