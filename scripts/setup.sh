@@ -17,8 +17,9 @@ if ! ldconfig -p 2>/dev/null | grep 'libusb-1\.0\.so\.0' >/dev/null; then
     fi
 fi
 
-if [ ! -x "$VENV/bin/python" ]; then
-    python3 -m venv "$VENV"
+# A venv whose creation was interrupted has a python but no pip: make it again.
+if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -m pip --version >/dev/null 2>&1; then
+    python3 -m venv --clear "$VENV"
 fi
 STAMP="$VENV/.installed-$(cat "$ROOT/pyproject.toml" "$ROOT/constraints.txt" | sha1sum | cut -c1-12)"
 if [ ! -f "$STAMP" ]; then
