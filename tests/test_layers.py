@@ -6,8 +6,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -78,6 +76,5 @@ def test_semidepth_imports_no_pipeline():
     assert offenders("semidepth", ("pipelines",)) == []
 
 
-@pytest.mark.xfail(strict=False, reason="semidepth/commands/evaluate.py still imports kittiprep.commands.common")
 def test_semidepth_imports_no_kittiprep_command():
     assert offenders("semidepth", ("kittiprep.commands",)) == []
