@@ -1,16 +1,8 @@
 """Atomic file writes under per-process temporary names, and the clean-up of dead runs' temporaries.
 
-A file is written as ``.<name>.<pid>.tmp`` beside its final path and renamed over it, so
-a file with the final name is always complete. The name carries the writer's process id,
-so two runs never share a temporary, and it starts with a dot and ends in ``.tmp``, so no
-``*.png``, ``*.npz`` or ``*.h5`` glob matches it. :func:`remove_dead_temporaries` removes
-only the temporaries of processes that are gone: a live run's files are left alone.
-
-:func:`atomic_path` is the one primitive (a path to write a file or a folder at, renamed
-into place on success, removed on failure); :func:`atomic_write` opens it as a file,
-:func:`write_bytes_atomic` and :func:`write_text_atomic` write a whole file. ``durable``
-adds an ``fsync`` of the file and of its folder, for files a crash must not lose
-(training checkpoints).
+A file is written as ``.<name>.<pid>.tmp`` beside its path and renamed over it: a file with
+the final name is complete, two runs never share a temporary, and no ``*.png``/``*.h5`` glob
+matches one. ``durable`` adds an ``fsync`` of the file and its folder (checkpoints).
 """
 
 from __future__ import annotations
@@ -67,10 +59,8 @@ def _fsync_folder(folder: Path) -> None:
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path, durable: bool = False) -> Iterator[Path]:
-    """``with atomic_path(p) as tmp:`` write a file or a folder at ``tmp``; on success it is
-    renamed to ``p`` (a folder ``p`` must not exist or be empty), on any exception (an
-    interrupt included) it is removed and ``p`` is untouched.
-    """
+    """``with atomic_path(p) as tmp:`` write a file or folder at ``tmp``, renamed to ``p`` on success
+    (a folder ``p`` must be absent or empty), removed on any exception (``p`` untouched)."""
     path = Path(path)
     tmp = temporary_path(path)
     _remove(tmp)  # this process's own leftover (a recycled pid)
@@ -86,8 +76,7 @@ def atomic_path(path: str | Path, durable: bool = False) -> Iterator[Path]:
 
 @contextlib.contextmanager
 def atomic_write(path: str | Path, mode: str = "wb", durable: bool = False, **open_args) -> Iterator[IO]:
-    """``with atomic_write(p, "w", encoding="utf-8") as fh:`` an open file that becomes ``p``
-    when the block ends without an exception (see :func:`atomic_path`)."""
+    """``with atomic_write(p, "w", encoding="utf-8") as fh:`` a file that becomes ``p`` (:func:`atomic_path`)."""
     with atomic_path(path, durable) as tmp, open(tmp, mode, **open_args) as fh:
         yield fh
         if durable:
@@ -96,12 +85,7 @@ def atomic_write(path: str | Path, mode: str = "wb", durable: bool = False, **op
 
 
 def write_bytes_atomic(path: str | Path, data: bytes, durable: bool = False) -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename.
-
-    Raises:
-        OSError: the write failed (e.g. a full disk); the temporary file is removed and
-            ``path`` is untouched.
-    """
+    """Write ``data`` to ``path`` through a temporary file and a rename (on OSError ``path`` is untouched)."""
     with atomic_write(path, "wb", durable) as fh:
         fh.write(data)
 
@@ -112,11 +96,7 @@ def write_text_atomic(path: str | Path, text: str, durable: bool = False) -> Non
 
 
 def remove_dead_temporaries(folder: str | Path) -> list[Path]:
-    """Delete the temporaries (files or folders) in ``folder`` left by processes that no longer exist.
-
-    Returns:
-        The paths removed.
-    """
+    """Delete (and return) the temporaries in ``folder`` of processes that no longer exist."""
     removed = []
     for tmp in Path(folder).glob(f".*{TMP_SUFFIX}"):
         match = _TMP_NAME.match(tmp.name)

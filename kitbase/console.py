@@ -1,13 +1,8 @@
-"""What every command line does at its edge: a closed output pipe, one-line errors, and
-the argument types the commands share (:func:`positive_int`).
+"""What every command line does at its edge: a closed output pipe, one-line errors, progress
+bars and the shared argument types.
 
-``kittiprep inspect ... | head`` closes the pipe before the command has printed all; Python
-then raises ``BrokenPipeError`` at the next write and again when it flushes stdout at exit,
-each with a traceback. :func:`run_command` turns that into the quiet exit a Unix tool makes
-(status 141 = 128 + SIGPIPE, nothing printed), following the recipe of Python's ``signal``
-documentation: stdout is pointed at ``/dev/null`` so that the final flush finds nothing to do.
-
-Every progress bar is :func:`progress_bar`: tqdm's on a terminal, plain lines in a log file.
+A reader that closes the pipe (``... | head``) ends the command with 141 (128 + SIGPIPE),
+silently: stdout is pointed at ``/dev/null`` so that the exit flush finds nothing to do.
 """
 
 from __future__ import annotations
@@ -71,9 +66,8 @@ class _Lines:
 
 
 def progress_bar(*args, **options):
-    """A ``tqdm`` bar (its arguments): drawn in place on a terminal; where the stream (stderr unless
-    ``file``) is none, a log file or a pipe, one plain line at most every :data:`PLAIN_EVERY_S`
-    seconds and the last, rather than one line of carriage-return updates that grows without end."""
+    """A ``tqdm`` bar: in place on a terminal; elsewhere (a log, a pipe) plain lines at most every
+    :data:`PLAIN_EVERY_S` seconds and the last."""
     from tqdm import tqdm
 
     stream = options.pop("file", None) or sys.stderr

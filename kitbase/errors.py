@@ -7,12 +7,7 @@ from pathlib import Path
 
 
 class KittiFormatError(ValueError):
-    """A KITTI file is missing, malformed or inconsistent.
-
-    Args:
-        path: the offending file or folder.
-        reason: what was expected and what was found.
-    """
+    """A KITTI file (``path``) is missing, malformed or inconsistent; ``reason``: expected and found."""
 
     def __init__(self, path: str | Path, reason: str) -> None:
         self.path = Path(path)
@@ -25,11 +20,7 @@ class KittiFormatError(ValueError):
 
 
 class DiskFullError(OSError):
-    """A write failed because the disk (or quota) is full.
-
-    Args:
-        path: the file being written.
-    """
+    """A write of ``path`` failed because the disk (or quota) is full."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -43,11 +34,7 @@ class DiskFullError(OSError):
 
 
 def require_roots(*roots: tuple[str | Path | None, str]) -> None:
-    """Each ``(root, what)`` whose root is given must be a folder.
-
-    Raises:
-        KittiFormatError: the first that is not, as ``ROOT: <what> does not exist``.
-    """
+    """KittiFormatError ``ROOT: <what> does not exist`` for the first given root that is no folder."""
     for root, what in roots:
         if root is not None and not Path(root).is_dir():
             raise KittiFormatError(root, f"{what} does not exist")

@@ -1,14 +1,7 @@
 """Ending a command on Ctrl-C or SIGTERM: clean-up runs, one line is printed, the exit status says which.
 
-Python turns SIGINT into ``KeyboardInterrupt``, which unwinds the stack through every
-``finally`` and ``except BaseException`` (temporaries removed, locks released, workers
-shut down). SIGTERM (what ``kill``, schedulers such as Slurm and containers send) kills
-the process at once by default, without any of that. :func:`terminate_raises` makes it
-raise :class:`Terminated`, a ``KeyboardInterrupt``, so both take the same clean path.
-
-Exit statuses follow the shell's convention, 128 + the signal's number: 130 for SIGINT,
-143 for SIGTERM, which is what a shell reports for a process the signal killed and what
-job schedulers' requeue rules test for.
+:func:`terminate_raises` makes SIGTERM raise :class:`Terminated`, a ``KeyboardInterrupt``, so
+that both unwind through every ``finally``. Exit statuses are 128 + the signal (130, 143).
 """
 
 from __future__ import annotations
@@ -44,12 +37,8 @@ _sigterm_taken = False  # this command has taken a SIGTERM and is ending: a late
 
 
 def take_sigterm() -> bool:
-    """Record that the command took a SIGTERM; False when it had already taken one.
-
-    One stop often arrives as several SIGTERMs (a scheduler signals every process of a job while
-    torchrun forwards its own; a parent-death signal is repeated), and the repeats must not cut
-    a checkpoint or a clean-up short: every handler of ours acts on the first only.
-    """
+    """Record a SIGTERM; False when one was already taken (a stop often arrives as several, and the
+    repeats must not cut a checkpoint or clean-up short)."""
     global _sigterm_taken
     first, _sigterm_taken = not _sigterm_taken, True
     return first

@@ -1,12 +1,8 @@
-"""Worker processes that die with their parent, however the parent died.
+"""Worker processes that die with their parent, however the parent died (SIGKILL, OOM).
 
-A pool's workers (loky's, a DataLoader's, those ``torchrun`` starts) outlive a parent killed
-with SIGKILL, by the OOM killer or a closed terminal, each holding its memory.
-:func:`die_with_parent`, run first in each worker, ends the worker with its parent: on Linux by
-``prctl(PR_SET_PDEATHSIG)``, elsewhere by a thread polling ``os.getppid()`` every
-:data:`POLL_SECONDS`; a parent that died before the call is caught by comparing ``os.getppid()``
-with the pid it passed. :func:`follow_launcher` binds a process ``torchrun`` started (detached,
-without a parent-death signal) to the launcher. Measured: ``bench/results/reliability.md``.
+:func:`die_with_parent` (first thing in a worker) uses ``prctl(PR_SET_PDEATHSIG)`` on Linux,
+elsewhere a thread polling ``os.getppid()``; :func:`follow_launcher` binds a process that
+``torchrun`` started to the launcher. Measured: ``bench/results/reliability.md``.
 """
 
 from __future__ import annotations
@@ -26,8 +22,7 @@ PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 POLL_SECONDS = 0.5  # the fallback watcher's period: how late it notices
 LAUNCHER_ENV = "TORCHELASTIC_RUN_ID"  # set by torchrun in every process it starts
 INIT_PID = 1  # where an orphan goes (without a subreaper)
-# The parent-death signal of a process torchrun started: a real-time signal, which nothing else
-# here sends, so that its handler knows every arrival is the launcher's death (:class:`_LauncherGone`).
+# A process torchrun started gets this real-time signal, sent by nothing else, when the launcher dies.
 LAUNCHER_GONE = getattr(signal, "SIGRTMIN", signal.SIGTERM)
 _followed: int | None = None  # the pid of the launcher this process follows, once bound
 
@@ -56,20 +51,9 @@ def _watch(parent: int, sig: int) -> None:
 
 
 def die_with_parent(parent: int, sig: int = signal.SIGKILL) -> str:
-    """End this process with ``sig`` when process ``parent`` (its parent) ends.
+    """End this process with ``sig`` when ``parent`` (the starter's ``os.getpid()``) ends; now if it has.
 
-    Args:
-        parent: the pid of the process that started this one, as *it* saw itself
-            (``os.getpid()`` there, passed along); if this process's parent is already
-            another one, the parent is gone and this process ends now.
-        sig: the signal to end with: SIGKILL for pool workers (nothing of theirs needs
-            finishing), SIGTERM for a process that checkpoints on it.
-
-    Returns:
-        ``"prctl"`` or ``"watcher"``: how the parent's death will be noticed.
-
-    Raises:
-        ValueError: ``parent`` is not a positive pid.
+    Returns ``"prctl"`` or ``"watcher"`` (how the death is noticed); ValueError for a pid <= 0.
     """
     if int(parent) <= 0:
         raise ValueError(f"parent: expected the parent's pid (a positive integer), got {parent!r}")
@@ -83,15 +67,7 @@ def die_with_parent(parent: int, sig: int = signal.SIGKILL) -> str:
 
 @dataclass(frozen=True)
 class WorkerStart:
-    """A pool's worker start function (``DataLoader(worker_init_fn=...)``) that first binds the
-    worker's life to its parent's (:func:`die_with_parent`), then calls ``then`` (if any) with
-    the arguments the pool gives. Picklable, for pools that spawn their workers.
-
-    Attributes:
-        parent: the pid of the process that starts the workers (``os.getpid()`` there).
-        then: the pool's own start function, or None.
-        sig: the signal a worker ends with.
-    """
+    """A picklable ``worker_init_fn``: :func:`die_with_parent` (``parent``, ``sig``), then ``then(*args)``."""
 
     parent: int
     then: Callable | None = None
@@ -113,15 +89,11 @@ def _is_launcher(pid: int) -> bool:
 
 
 class _LauncherGone:
-    """The handler of :data:`LAUNCHER_GONE`: the first notice says so in one line, sets the signal
-    to be ignored and sends this process one SIGTERM (whatever handles SIGTERM then decides: the
-    trainer checkpoints, a command unwinds, an unprepared process ends).
+    """Handler of :data:`LAUNCHER_GONE`: one line, the signal set to ignored, one SIGTERM to itself.
 
-    The kernel sends the parent-death signal again each time the process is handed to another
-    of the launcher's threads as they exit (``bench/pdeathsig_repeats.py``), so a plain SIGTERM
-    would arrive as a "second SIGTERM" on the trainer's way to its checkpoint. The repeats are
-    ignored by the kernel, not by a flag here: one may come after Python has reset its handlers
-    on the way out, where the signal's default action would end the process by it.
+    The kernel repeats the parent-death signal as the launcher's threads exit
+    (``bench/pdeathsig_repeats.py``); the kernel ignores the repeats, not a flag, since one may
+    come after Python reset its handlers on the way out.
     """
 
     def __init__(self, launcher: int, command: str) -> None:
@@ -138,21 +110,10 @@ class _LauncherGone:
 
 
 def follow_launcher(command: str = "semidepth") -> bool:
-    """In a process ``torchrun`` started (:data:`LAUNCHER_ENV` set): stop as on one SIGTERM when
-    torchrun ends, however it ends.
+    """In a process ``torchrun`` started: stop as on one SIGTERM when torchrun ends; returns whether bound.
 
-    The parent-death signal is :data:`LAUNCHER_GONE`, which :class:`_LauncherGone` turns into
-    exactly one SIGTERM, what a scheduler sends: each process finishes its step, rank 0
-    checkpoints (:mod:`semidepth.train.runtime`). A process already left to init (pid 1, not
-    torchrun) says so and ends now. Under a subreaper (``tini -s``) an orphan cannot be told from
-    a launcher's child, so call this first thing (``semidepth.cli`` does). Binding twice is
-    binding once.
-
-    Args:
-        command: the name the one line starts with.
-
-    Returns:
-        Whether this process was started by torchrun (and is now bound to it).
+    A process already orphaned (parent pid 1, not torchrun) says so and ends now; call this first
+    thing, as an orphan under a subreaper cannot be told apart later. Binding twice is binding once.
     """
     if LAUNCHER_ENV not in os.environ:
         return False
@@ -168,8 +129,7 @@ def follow_launcher(command: str = "semidepth") -> bool:
         )
         _end(signal.SIGTERM)
         return True
-    # Where a handler can be set and the platform has real-time signals (elsewhere the watcher
-    # thread of die_with_parent sends SIGTERM itself, once).
+    # Elsewhere than where a handler can be set and real-time signals exist, the watcher sends SIGTERM once.
     if threading.current_thread() is threading.main_thread() and LAUNCHER_GONE != signal.SIGTERM:
         signal.signal(LAUNCHER_GONE, _LauncherGone(parent, command))
         die_with_parent(parent, LAUNCHER_GONE)

@@ -1,22 +1,10 @@
-"""The depth metrics: the Eigen et al. set of the SemiDepth paper's Table 1, the field's
-additions (SILog, log10) and the KITTI online benchmarks' (relative errors in %, inverse
-errors in 1/km, absolute errors in mm), and the named sets they are shown in.
+"""Depth metrics over matched predicted and true depths (m): the paper's Table 1 (Eigen et
+al.), the field's additions and the KITTI benchmarks', and the named sets they are shown in.
 
-All take matched arrays of predicted and ground-truth depths (metres) over the pixels
-to score; averaging over images is the caller's business (per image, then the mean, as
-both the field's code and the KITTI server average).
-
-A :class:`DepthMetrics` holds every metric in its natural unit; a :class:`MetricSet` says
-which are shown, under which name, in which unit (:data:`METRIC_SETS`, the one home of the
-sets). Definitions, with d = log(pred) - log(gt) over the N pixels:
-
-- ``silog`` = 100 sqrt(mean(d^2) - mean(d)^2) (the field's compute_errors and the KITTI
-  server's "scale invariant log", which the depth-prediction leaderboard ranks by);
-- ``log10`` = mean |log10(pred) - log10(gt)|;
-- ``sq_err_rel`` = mean(((pred - gt) / gt)^2): the benchmark's sqErrorRel, which divides by
-  gt^2, unlike Eigen's Sq Rel (``sq_rel`` = mean((pred - gt)^2 / gt), in metres);
-- ``mae`` = mean |pred - gt| (m); ``irmse``, ``imae``: the RMSE and mean absolute error of
-  1/pred - 1/gt (1/m).
+Averaging over images (per image, then the mean) is the caller's. With d = log(pred) - log(gt):
+``silog`` = 100 sqrt(mean(d^2) - mean(d)^2); ``log10`` = mean |log10(pred) - log10(gt)|;
+``sq_err_rel`` = mean(((pred - gt) / gt)^2) (KITTI's, unlike Eigen's ``sq_rel`` =
+mean((pred - gt)^2 / gt)); ``mae`` (m); ``irmse``, ``imae`` of 1/pred - 1/gt (1/m).
 """
 
 from __future__ import annotations
@@ -26,7 +14,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-# The paper's Table 1 columns, in its order (what every existing table and record shows).
+# The paper's Table 1 columns, in its order.
 METRIC_NAMES = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
 
 
@@ -71,14 +59,7 @@ ALL_FIELDS = tuple(f.name for f in fields(DepthMetrics))
 
 
 def depth_metrics(pred: np.ndarray, gt: np.ndarray) -> DepthMetrics:
-    """Metrics of ``pred`` against ``gt``.
-
-    Args:
-        pred, gt: (N,) positive depths in metres at the same pixels.
-
-    Returns:
-        :class:`DepthMetrics`; all NaN when N = 0.
-    """
+    """Metrics of (N,) positive depths ``pred`` against ``gt`` (m); all NaN when N = 0."""
     pred = np.asarray(pred, dtype=np.float64).ravel()
     gt = np.asarray(gt, dtype=np.float64).ravel()
     if pred.shape != gt.shape:
@@ -139,16 +120,13 @@ class MetricSet:
         return tuple(c.key for c in self.columns)
 
     def values(self, m: DepthMetrics) -> dict[str, float]:
-        """The set's metrics of ``m``, by key, in the shown units."""
         return {c.key: c.value(m) for c in self.columns}
 
     def line(self) -> str:
-        """The set in one printed line: its name, whose, the units of the columns that have one."""
         units = ", ".join(f"{c.key} in {c.unit}" for c in self.columns if c.unit)
         return f"metrics: {self.name} ({self.whose})" + (f"; {units}" if units else "")
 
     def describe(self) -> dict:
-        """What a JSON records of the set: its name, whose, each key's unit."""
         return {"name": self.name, "whose": self.whose, "units": {c.key: c.unit for c in self.columns}}
 
 
@@ -198,11 +176,7 @@ DEFAULT_METRIC_SET = "paper"
 
 
 def metric_set(name: str) -> MetricSet:
-    """The set named ``name``.
-
-    Raises:
-        ValueError: an unknown name (the known ones listed).
-    """
+    """The set named ``name`` (ValueError listing the known ones)."""
     if name not in METRIC_SETS:
         raise ValueError(f"metric set: expected one of {tuple(METRIC_SETS)}, got {name!r}")
     return METRIC_SETS[name]

@@ -1,25 +1,9 @@
 """Command-line options declared once, on the fields of a frozen configuration dataclass.
 
-A field declared with :func:`option` carries its flag in its metadata: help, argparse group,
-how the text is read, and tags a command may ask about (for example whether a resumed run
-may change it). The dataclass stays the one home of the field's name, type, default and
-check (its ``__post_init__``); :func:`add_options` builds the argparse arguments from the
-fields, :func:`given` reads back the fields the command line set, and :func:`tagged` lists
-the fields that carry a tag, so that a rule and its error message derive from one place.
-
-Arguments are added with ``default=argparse.SUPPRESS``: a flag not given leaves no
-attribute, so a command can tell "not given" (take the preset's or the config's value)
-from "given the default".
-
-Example::
-
-    @dataclass(frozen=True)
-    class Settings:
-        steps: int = option(100, help="optimiser steps (default 100)", tags={"resumable"})
-        quiet: bool = option(False, help="no progress bar", switch=True)
-
-    add_options(parser, Settings)
-    Settings(**given(parser.parse_args(), Settings))
+A field made by :func:`option` carries its :class:`Flag` in its metadata; the dataclass stays
+the home of the name, type, default and check. :func:`add_options` builds the argparse
+arguments (``default=argparse.SUPPRESS``, so "not given" differs from "given the default"),
+:func:`given` reads back what the command line set, :func:`tagged` lists fields by tag.
 """
 
 from __future__ import annotations
@@ -40,16 +24,10 @@ _NO_SWITCH = object()
 class Flag:
     """How one config field appears on the command line.
 
-    Attributes:
-        help: the flag's help text; ``{default}`` in it is replaced by the field's default.
-        group: title of the argparse group it is listed under (None: the parser's own).
-        name: the flag, default ``--`` + the field's name with dashes.
-        read: how its text becomes a value (default: from the field's annotation: int,
-            float, str or Path; each element's for a tuple, which takes one or more values).
-        choices, metavar: as argparse's.
-        switch: a flag without a value, setting the field to this value (``True`` for a
-            field that defaults to False; any value for a ``--no-...`` flag).
-        tags: names a command asks about (``"resumable"``, ``"preset"``, ...).
+    ``help``: ``{default}`` in it becomes the field's default; ``group``: argparse group title;
+    ``name``: default ``--field-name``; ``read``: text -> value (default from the annotation, int,
+    float, str, Path or a tuple of them: one or more values); ``switch``: a valueless flag setting
+    this value; ``tags``: names a command asks about (``"resumable"``, ...).
     """
 
     help: str | None  # None: listed without help
@@ -89,7 +67,6 @@ def reader(cls: type, field: str) -> Callable[[str], Any]:
 
 
 def _reader(annotation: Any) -> tuple[Callable[[str], Any], str | None]:
-    """(how one value is read, argparse nargs) from a field's annotation."""
     if isinstance(annotation, types.UnionType) or typing.get_origin(annotation) is typing.Union:
         (annotation,) = [a for a in typing.get_args(annotation) if a is not type(None)]
     if typing.get_origin(annotation) is tuple:
@@ -108,15 +85,8 @@ def add_options(
 ) -> dict[str, Any]:
     """Add an argument per option field of ``cls`` (but ``skip``; of ``only`` when given) to ``parser``.
 
-    Args:
-        groups: argparse groups by title, reused and extended (groups are created in the
-            order their first field is declared; a command may create one beforehand, with
-            its description, or a mutually exclusive group under a title of its own).
-        only: add just these fields (in declaration order), so that a command can place its
-            own flags between them.
-
-    Returns:
-        The groups by title.
+    ``groups``: argparse groups by title, reused and extended (a command may make one beforehand,
+    e.g. mutually exclusive); returned.
     """
     groups = {} if groups is None else groups
     hints = typing.get_type_hints(cls)
@@ -131,8 +101,7 @@ def add_options(
             where = groups.get(f.group) or groups.setdefault(f.group, parser.add_argument_group(f.group))
         text = None if f.help is None else f.help.replace("{default}", str(defaults[name]))
         kwargs: dict[str, Any] = {"dest": name, "default": argparse.SUPPRESS, "help": text}
-        # A field without a default is a required flag, unless it is one of a mutually exclusive
-        # group (argparse requires the group instead: ``required=True`` on it).
+        # A field without a default is required, except in a mutually exclusive group (required as a whole).
         if name in no_default and not isinstance(where, argparse._MutuallyExclusiveGroup):
             kwargs["required"] = True
         if f.switch is not _NO_SWITCH:

@@ -1,36 +1,19 @@
-"""Pure array functions that bring a frame or a training sample to another resolution.
+"""Array functions that bring a frame or a training sample to another resolution.
 
-The cache stage (``kittiprep cache``) uses them to bring KITTI frames to cache
-resolution, the trainer to serve a cache at another size; the rules are recorded in
-every cache file's attributes (:data:`RESIZE_RULES`, :data:`IMAGE_RULE`, ...).
+Pixel ``c`` covers ``[c - 0.5, c + 0.5)``: resizing ``W0 -> W`` maps ``u`` to
+``(u + 0.5) * W / W0 - 0.5`` (rows alike). Images are area-averaged (``INTER_AREA``);
+sparse maps are never interpolated (:data:`TARGET_RESIZES`):
 
-- **Pixel centres.** Pixel ``c`` covers ``[c - 0.5, c + 0.5)``; resizing width ``W0 -> W``
-  maps a continuous coordinate ``u`` to ``(u + 0.5) * W / W0 - 0.5`` (same for rows).
-- **Images**: ``cv2.resize`` with ``INTER_AREA`` (an area average, right for shrinking),
-  8-bit in, 8-bit out.
-- **Sparse maps** are never interpolated. Two rules (:data:`TARGET_RESIZES`,
-  ``kittiprep cache --target-resize``):
+- ``zbuffer`` (default): valid source pixel ``(r, c)`` goes to target pixel
+  ``(floor((r + 0.5) * H / H0), floor((c + 0.5) * W / W0))``, the nearest depth kept, so
+  shrinking raises the density;
+- ``nearest``: target ``(i, j)`` samples source ``(floor((i + 0.5) * H0 / H), ...)``, valid
+  or empty, keeping the source's density, as the released code's nearest-neighbour resize
+  (without TF1's half-pixel offset, so that it agrees with the images and intrinsics).
 
-  - ``zbuffer`` (the default): each valid source pixel ``(r, c)`` goes to the target pixel
-    ``(floor((r + 0.5) * H / H0), floor((c + 0.5) * W / W0))`` (the pixel containing its
-    centre under the convention above), and where several land on one target pixel the
-    **nearest** (smallest depth) is kept. A target pixel is valid exactly when at least
-    one valid source pixel lands on it, so shrinking raises the density (KITTI's annotated
-    map of 2011_09_26_drive_0001 frame 5: 19.5% at 375 x 1242, 33% at 256 x 512, 45% at
-    128 x 256).
-  - ``nearest``: nearest-neighbour sampling, the resize of the authors' released code
-    (``tf.image.resize_images(..., NEAREST_NEIGHBOR)`` on the depth PNG). Target pixel
-    ``(i, j)`` takes the source pixel containing its centre,
-    ``(floor((i + 0.5) * H0 / H), floor((j + 0.5) * W0 / W))``, valid or empty, so the
-    density stays that of the source (the same frame: 19.5% at 128 x 256 and 19.6% at
-    256 x 512). TF1's legacy sampling takes ``floor(i * H0 / H)`` instead, which is half
-    a target pixel off the images' area resize and the intrinsics below; we keep the
-    pixel-centre convention, so only the density and the choice of points are the
-    released code's, not that offset.
-- **Intrinsics**: ``fx' = fx * W / W0``, ``cx' = (cx + 0.5) * W / W0 - 0.5``, same for y.
-- **Targets**: inverse depth ``rho = 1 / depth`` in 1/m; ``disparity = bf * rho`` with
-  ``bf = baseline * fx'`` at the new resolution (SemiDepth's Eq. 4), so ``bf`` scales
-  with the width and ``rho`` keeps its values.
+Intrinsics: ``fx' = fx * W / W0``, ``cx' = (cx + 0.5) * W / W0 - 0.5``. Targets: inverse
+depth ``rho`` (1/m) keeps its values; ``disparity = bf * rho`` with ``bf`` scaling with W.
+The rules are recorded in every cache file (:data:`RESIZE_RULES`, :data:`IMAGE_RULE`, ...).
 """
 
 from __future__ import annotations
@@ -71,14 +54,7 @@ def _check_size(height: int, width: int) -> None:
 
 
 def resize_rgb(rgb: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Area-resize an 8-bit RGB image (the one image rule, :data:`IMAGE_RULE`).
-
-    Args:
-        rgb: (H0, W0, 3) uint8.
-
-    Returns:
-        (height, width, 3) uint8; ``rgb`` itself when it already has that size.
-    """
+    """(H0, W0, 3) uint8 -> (height, width, 3) uint8 by :data:`IMAGE_RULE` (``rgb`` itself at that size)."""
     if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
     _check_size(height, width)
@@ -88,26 +64,12 @@ def resize_rgb(rgb: np.ndarray, height: int, width: int) -> np.ndarray:
 
 
 def resize_image(rgb: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Area-resize an RGB image and put its channels first.
-
-    Args:
-        rgb: (H0, W0, 3) uint8.
-
-    Returns:
-        (3, height, width) uint8, C-contiguous.
-    """
+    """(H0, W0, 3) uint8 -> (3, height, width) uint8, C-contiguous (:func:`resize_rgb`)."""
     return np.ascontiguousarray(resize_rgb(rgb, height, width).transpose(2, 0, 1))
 
 
 def resize_dense(values: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Bilinear resize of a dense map, e.g. a predicted inverse depth back to its image's size.
-
-    Args:
-        values: (H0, W0) float.
-
-    Returns:
-        (height, width) float32.
-    """
+    """Bilinear resize of a dense (H0, W0) map to (height, width) float32."""
     _check_size(height, width)
     if values.ndim != 2:
         raise ValueError(f"values: expected an (H, W) map, got {values.shape}")
@@ -122,13 +84,7 @@ def resize_image_chw(image: np.ndarray, height: int, width: int) -> np.ndarray:
 
 
 def target_pixels(rows: np.ndarray, cols: np.ndarray, src_hw: tuple[int, int], dst_hw: tuple[int, int]) -> np.ndarray:
-    """Flat target index ``row' * W + col'`` of source pixels under the ``zbuffer`` rule
-    (exact integer arithmetic).
-
-    Args:
-        rows, cols: (N,) integer source pixel coordinates.
-        src_hw: ``(H0, W0)``; dst_hw: ``(H, W)``.
-    """
+    """Flat target index ``row' * W + col'`` of (N,) source pixels under the ``zbuffer`` rule (exact integers)."""
     (h0, w0), (h, w) = src_hw, dst_hw
     r = ((2 * rows.astype(np.int64) + 1) * h) // (2 * h0)
     c = ((2 * cols.astype(np.int64) + 1) * w) // (2 * w0)
@@ -155,39 +111,23 @@ def _check_map(name: str, values: np.ndarray, height: int, width: int) -> np.nda
     return values
 
 
-def resize_sparse_nearest(depth: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Bring a sparse depth map to ``(height, width)`` keeping the nearest point per pixel
-    (the ``zbuffer`` rule).
-
-    Args:
-        depth: (H0, W0) float depth in metres; 0, negative or non-finite = empty.
-
-    Returns:
-        (height, width) float32 depth, 0 where no source point landed.
-    """
-    depth = _check_map("depth", depth, height, width)
-    flat_src = depth.ravel()
+def _landing(values: np.ndarray, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``zbuffer`` target index and float32 value of each valid source pixel."""
+    flat_src = values.ravel()
     valid = np.flatnonzero(_valid(flat_src))
-    rows, cols = np.divmod(valid, depth.shape[1])
-    flat = target_pixels(rows, cols, depth.shape, (height, width))
-    out, _ = rasterize_nearest(flat, flat_src[valid].astype(np.float32), height * width, with_winner=False)
+    rows, cols = np.divmod(valid, values.shape[1])
+    return target_pixels(rows, cols, values.shape, (height, width)), flat_src[valid].astype(np.float32)
+
+
+def resize_sparse_nearest(depth: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(H0, W0) depth (m; <= 0 or non-finite = empty) -> (height, width) float32 by ``zbuffer``, 0 = empty."""
+    flat, values = _landing(_check_map("depth", depth, height, width), height, width)
+    out, _ = rasterize_nearest(flat, values, height * width, with_winner=False)
     return out.reshape(height, width)
 
 
 def sample_sparse_nearest(values: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Bring a sparse map to ``(height, width)`` by nearest-neighbour sampling (the
-    ``nearest`` rule).
-
-    Each target pixel takes the source pixel that contains its centre (see the module
-    docstring); the source's density is kept and most of its points are dropped when
-    shrinking. The values are only copied, so depth and inverse depth resize alike.
-
-    Args:
-        values: (H0, W0) float depth (or inverse depth); 0, negative or non-finite = empty.
-
-    Returns:
-        (height, width) float32, 0 where the sampled source pixel is empty.
-    """
+    """(H0, W0) depth or inverse depth -> (height, width) float32 by ``nearest`` (values copied), 0 = empty."""
     values = _check_map("depth", values, height, width)
     rows, cols = sampled_pixels(values.shape, (height, width))
     out = values[np.ix_(rows, cols)].astype(np.float32)
@@ -196,37 +136,18 @@ def sample_sparse_nearest(values: np.ndarray, height: int, width: int) -> np.nda
 
 
 def resize_sparse(depth: np.ndarray, height: int, width: int, rule: str) -> np.ndarray:
-    """A sparse depth map at ``(height, width)`` by ``rule`` (one of :data:`TARGET_RESIZES`).
-
-    Args:
-        depth: (H0, W0) float depth in metres; 0, negative or non-finite = empty.
-
-    Returns:
-        (height, width) float32 depth, 0 = empty.
-    """
+    """(H0, W0) depth (m) -> (height, width) float32 by ``rule`` (:data:`TARGET_RESIZES`), 0 = empty."""
     if check_target_resize(rule) == "zbuffer":
         return resize_sparse_nearest(depth, height, width)
     return sample_sparse_nearest(depth, height, width)
 
 
 def resize_sparse_inverse(rho: np.ndarray, height: int, width: int, rule: str) -> np.ndarray:
-    """A sparse inverse-depth map at ``(height, width)`` by ``rule``: :func:`resize_sparse`
-    on ``1 / rho``, with the kept pixels' values copied exactly.
-
-    Args:
-        rho: (H0, W0) float inverse depth in 1/m; 0, negative or non-finite = empty.
-
-    Returns:
-        (height, width) float32 inverse depth, 0 = empty.
-    """
+    """:func:`resize_sparse` of (H0, W0) inverse depth (1/m) on ``1 / rho``, kept values copied exactly."""
     rho = _check_map("rho", rho, height, width)
     if check_target_resize(rule) == "nearest":
         return sample_sparse_nearest(rho, height, width)
-    flat_src = rho.ravel()
-    valid = np.flatnonzero(_valid(flat_src))
-    rows, cols = np.divmod(valid, rho.shape[1])
-    flat = target_pixels(rows, cols, rho.shape, (height, width))
-    values = flat_src[valid].astype(np.float32)
+    flat, values = _landing(rho, height, width)
     _, winner = rasterize_nearest(flat, np.float32(1.0) / values, height * width)
     out = np.zeros(height * width, dtype=np.float32)
     kept = winner >= 0
@@ -235,15 +156,7 @@ def resize_sparse_inverse(rho: np.ndarray, height: int, width: int, rule: str) -
 
 
 def sparse_inverse_depth(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The valid pixels of a sparse depth map as ``(index, rho)``.
-
-    Args:
-        depth: (H, W) float32 depth, 0 = empty.
-
-    Returns:
-        ``index``: (M,) uint32 flat pixel indices ``row * W + col``, ascending;
-        ``rho``: (M,) float32 inverse depth ``1 / depth`` in 1/m.
-    """
+    """(H, W) depth (0 = empty) -> ``(index, rho)``: (M,) uint32 ascending flat indices, (M,) float32 1/depth."""
     flat = np.asarray(depth, dtype=np.float32).ravel()
     index = np.flatnonzero(flat > 0)
     if flat.size > np.iinfo(np.uint32).max:
@@ -259,15 +172,7 @@ def dense_inverse_depth(index: np.ndarray, rho: np.ndarray, height: int, width: 
 
 
 def scale_intrinsics(K: np.ndarray, src_size: tuple[int, int], dst_size: tuple[int, int]) -> np.ndarray:
-    """Intrinsics of a resized image (pixel-centre convention, see the module docstring).
-
-    Args:
-        K: (3, 3) intrinsics at ``src_size``.
-        src_size, dst_size: ``(width, height)``.
-
-    Returns:
-        (3, 3) float64.
-    """
+    """(3, 3) float64 intrinsics of ``K`` resized from ``src_size`` to ``dst_size`` (both ``(width, height)``)."""
     (w0, h0), (w, h) = src_size, dst_size
     sx, sy = w / w0, h / h0
     out = np.array(K, dtype=np.float64, copy=True)

@@ -1,11 +1,6 @@
-"""One writer per output: an advisory lock file beside (or inside) what a run writes.
-
-``with run_lock(path, out):`` holds an exclusive ``flock`` on ``path`` and records in it
-the holder's process id and start time. A second run on the same output is refused with
-"another run (pid N, since T) is writing OUT". The kernel drops a ``flock`` when its
-holder dies, so a lock file left by a killed run (its process is gone) is simply taken
-over. ``flock`` is used rather than a pid file alone because it cannot be fooled by a
-recycled process id, and two runs that find the same stale file cannot both take it.
+"""One writer per output: an exclusive ``flock`` on a lock file that records the holder's pid
+and start time. A second run is refused naming them; a dead holder's lock is taken over
+(the kernel drops its ``flock``, which a recycled pid cannot fool).
 """
 
 from __future__ import annotations
@@ -44,11 +39,7 @@ def _holder(fd: int) -> str:
 
 @contextlib.contextmanager
 def run_lock(path: str | Path, out: str | Path) -> Iterator[Path]:
-    """Hold the lock file ``path`` for writing ``out`` (the folder of ``path`` must exist).
-
-    Raises:
-        OutputLockedError: another live process holds it (names its pid, start time and ``out``).
-    """
+    """Hold the lock file ``path`` (in an existing folder) for writing ``out``; OutputLockedError if held."""
     path = Path(path)
     while True:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)

@@ -1,8 +1,4 @@
-"""The z-buffer: for each pixel, the nearest of the points that fall on it.
-
-One sort of ``(pixel, depth)`` keys; the LiDAR projection and the sparse-map resize
-both keep the nearest surface per pixel with it.
-"""
+"""The z-buffer: for each pixel, the nearest of the points that fall on it."""
 
 from __future__ import annotations
 
@@ -12,18 +8,8 @@ import numpy as np
 def rasterize_nearest(
     flat: np.ndarray, z: np.ndarray, n_pixels: int, with_winner: bool = True
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Z-buffer: for each pixel the nearest of the points that fall on it.
-
-    Args:
-        flat: (M,) int flat pixel index of each point (all inside the image).
-        z: (M,) positive depths.
-        n_pixels: height * width.
-        with_winner: also return the index of the point kept at each pixel.
-
-    Returns:
-        ``(depth, winner)``: (n_pixels,) float32 depth (0 = empty) and (n_pixels,)
-        int64 index into ``flat``/``z`` of the point kept (-1 = empty), or None.
-    """
+    """(M,) flat pixel indices and positive depths -> ``(depth, winner)``: (n_pixels,) float32 nearest
+    depth (0 = empty) and int64 index of the kept point (-1 = empty; None without ``with_winner``)."""
     # One sort of (pixel, depth) packed in an int64 key: positive float32 depths
     # order like their bit patterns, so the first entry of a pixel group is the nearest.
     z32 = np.asarray(z, dtype=np.float32)
