@@ -54,6 +54,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from dataclasses import replace
 from pathlib import Path
 
 from kitbase.protocol import MAX_DEPTH_M
@@ -75,6 +76,7 @@ from pipelines.ablation_table import (
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
 from pipelines.steps import (
+    CacheInputs,
     SynthDrive,
     audit_drives,
     audit_report,
@@ -97,14 +99,13 @@ from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import MODEL_NAME
 
 REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames
-FILTER = ProjectionSpec(
-    occlusion_method=DEFAULT_OCCLUSION_METHOD
-)  # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
+# ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
+FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)
 
 
 def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:
-    """``artifact_share.json``: per row, the share of its training cache's targets that are
-    the audit's ``farther`` points (:func:`kittiprep.cache.artifacts.cache_artifacts`)."""
+    """``artifact_share.json``: per row, the share of its training cache's targets that are the
+    audit's ``farther`` points (:func:`kittiprep.cache.artifacts.cache_artifacts`)."""
     from dataclasses import asdict
 
     from kitbase.atomic import write_text_atomic
@@ -130,13 +131,24 @@ def _world(args: argparse.Namespace) -> tuple[list[SynthDrive], list[SynthDrive]
 
 def build(args: argparse.Namespace) -> Pipeline:
     work = args.out.resolve()
-    synth, proj, audit = work / "synth", work / "projected", work / "audit"
+    synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     train, test = _world(args)
     layout = SynthRoot(synth)
-    raw, annotated, truth = layout.raw, layout.annotated, layout.truth
-    names = [d.name for d in train]
-    split, frames = work / "test_split.txt", work / "cache" / "train_frames.txt"
+    names, trained = [d.name for d in train], [drive_dir(synth, d) for d in train]
+    split, frames, val = work / "test_split.txt", cache / "train_frames.txt", cache / "val.h5"
     size = {"height": args.height, "width": args.width}
+    base = CacheInputs(layout.raw, layout.annotated, args.height, args.width, args.jobs)
+    study = STUDIES[args.study]
+    # Annotated maps do not cover a drive's first and last frames; every other cache holds
+    # exactly the reference cache's frames, so that only the targets differ between rows.
+    keys = sorted({r.cache_key(args.target_resize) for r in study.rows} | {REFERENCE_CACHE})
+    caches = {key: cache / f"train_{key}.h5" for key in keys}
+    reference = caches[REFERENCE_CACHE]
+
+    def cache_reference() -> None:
+        build_cache(base, reference, "annotated", names, target_resize="zbuffer")
+        write_cache_split(reference, frames)
+
     stages = [
         Stage(
             "synth",
@@ -154,84 +166,48 @@ def build(args: argparse.Namespace) -> Pipeline:
         ),
         Stage(
             "project",
-            lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs),
+            lambda: project_drives(trained, proj, args.jobs),
             tuple(projected_folder(proj, n) / META_NAME for n in names),
             after=("synth",),
             clear=tuple(projected_folder(proj, n) for n in names),
         ),
         Stage(
             "audit",
-            lambda: audit_drives([drive_dir(synth, d) for d in train], annotated, proj, audit, args.jobs),
+            lambda: audit_drives(trained, layout.annotated, proj, audit, args.jobs),
             tuple(audit_report(audit, n) for n in names),
             after=("project",),
             clear=(audit,),
         ),
-    ]
-    study = STUDIES[args.study]
-    # Annotated maps do not cover a drive's first and last frames; every other cache holds
-    # exactly the reference cache's frames, so that only the targets differ between rows.
-    caches = {
-        key: work / "cache" / f"train_{key}.h5"
-        for key in sorted({r.cache_key(args.target_resize) for r in study.rows} | {REFERENCE_CACHE})
-    }
-
-    def cache_annotated() -> None:
-        build_cache(
-            raw,
-            annotated,
-            names,
-            caches[REFERENCE_CACHE],
-            "annotated",
-            args.height,
-            args.width,
-            args.jobs,
-            target_resize="zbuffer",
-        )
-        write_cache_split(caches[REFERENCE_CACHE], frames)
-
-    stages.append(
         Stage(
             f"cache-{REFERENCE_CACHE}",
-            cache_annotated,
-            (caches[REFERENCE_CACHE], frames),
+            cache_reference,
+            (reference, frames),
             after=("synth",),
             params={"source": "annotated", "target_resize": "zbuffer", **size},
-            clear=cache_files(caches[REFERENCE_CACHE]),
-        )
-    )
+            clear=cache_files(reference),
+        ),
+    ]
     if any(key.startswith("filtered-") for key in caches):
         stages.append(
             Stage(
                 "project-filtered",
-                lambda: project_drives([drive_dir(synth, d) for d in train], proj, args.jobs, FILTER),
+                lambda: project_drives(trained, proj, args.jobs, FILTER),
                 tuple(depth_maps(proj, n, VELODYNE_FILTERED).meta for n in names),
                 after=("synth",),
                 params={"projection": FILTER.occlusion_filter()},
                 clear=tuple(depth_maps(proj, n, VELODYNE_FILTERED).folder for n in names),
             )
         )
+    lidar = replace(base, projected=proj, audits=audit)
     for key, path in caches.items():
         if key == REFERENCE_CACHE:
             continue
         source, resize = key.split("-")
+        inputs = base if source == "annotated" else replace(lidar, projection=FILTER) if source == "filtered" else lidar
 
-        def make(source=source, resize=resize, path=path) -> None:
-            lidar = {} if source == "annotated" else {"projected": proj, "audits": audit}
-            build_cache(
-                raw,
-                annotated,
-                [],
-                path,
-                source,
-                args.height,
-                args.width,
-                args.jobs,
-                split=frames,
-                target_resize=resize,
-                projection=FILTER if source == "filtered" else ProjectionSpec(),
-                **lidar,
-            )
-            require_frames_of(path, caches[REFERENCE_CACHE])
+        def make(source=source, resize=resize, path=path, inputs=inputs) -> None:
+            build_cache(inputs, path, source, split=frames, target_resize=resize)
+            require_frames_of(path, reference)
 
         after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
         stages.append(
@@ -244,7 +220,7 @@ def build(args: argparse.Namespace) -> Pipeline:
                 clear=cache_files(path),
             )
         )
-    shares = work / "cache" / "artifact_share.json"
+    shares = cache / "artifact_share.json"
     row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}
     stages.append(
         Stage(
@@ -255,82 +231,50 @@ def build(args: argparse.Namespace) -> Pipeline:
             params={"caches": {k: str(v) for k, v in row_caches.items()}},
         )
     )
-    val = work / "cache" / "val.h5"
     stages.append(
         Stage(
             "cache-val",
-            lambda: build_cache(
-                raw,
-                annotated,
-                [d.name for d in test],
-                val,
-                "annotated",
-                args.height,
-                args.width,
-                args.jobs,
-                target_resize="nearest",
-            ),
+            lambda: build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest"),
             (val,),
             after=("synth",),
             params={"source": "annotated", "target_resize": "nearest", **size},
             clear=cache_files(val),
         )
     )
-
     budget = BUDGET.with_overrides(
         max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr
     )
 
-    def options(row: Row, seed: int, steps: int, val_every: int) -> dict:
-        return train_options(row, seed, steps, val_every, budget, args.target_resize) | dict(
+    def train_stage(name: str, row: Row, seed: int, steps: int, val_every: int, metrics: Path | None = None) -> Stage:
+        """A run of ``row``; with ``metrics``, evaluated on the held-out split into that file."""
+        run_dir, key = work / "runs" / name, row.cache_key(args.target_resize)
+        opts = train_options(row, seed, steps, val_every, budget, args.target_resize) | dict(
             val_cache=val, checkpoint_every=steps, log_every=25, image_every=steps, progress=False, threads=args.threads
         )
 
-    curves = []
+        def run() -> None:
+            train_run(caches[key], run_dir, **opts)
+            if metrics is not None:
+                metrics.parent.mkdir(parents=True, exist_ok=True)
+                evaluate_run(run_dir / MODEL_NAME, layout.raw, layout.annotated, split, layout.truth, metrics, **size)
+
+        outputs = (run_dir / METRICS_NAME, run_dir / MODEL_NAME) if metrics is None else (metrics,)
+        after = (f"cache-{key}", "cache-val") + (() if metrics is None else ("split",))
+        return Stage(name, run, outputs, after=after, params=train_params(opts), clear=(run_dir,))
+
+    first, curves, results = len(stages), [], []
     for name in args.curve_rows:
         for seed in args.curve_seeds:
-            row, stage = ROW[name], f"curve-{run_name(name, seed)}"
-            run_dir, opts = work / "runs" / stage, options(ROW[name], seed, args.curve_steps, args.curve_every)
-            key = row.cache_key(args.target_resize)
-            stages.append(
-                Stage(
-                    stage,
-                    lambda key=key, run_dir=run_dir, opts=opts: train_run(caches[key], run_dir, **opts),
-                    (run_dir / METRICS_NAME, run_dir / MODEL_NAME),
-                    after=(f"cache-{key}", "cache-val"),
-                    params=train_params(opts),
-                    clear=(run_dir,),
-                )
-            )
-            curves.append((name, run_dir / METRICS_NAME))
-    results = []
+            stage = f"curve-{run_name(name, seed)}"
+            stages.append(train_stage(stage, ROW[name], seed, args.curve_steps, args.curve_every))
+            curves.append((name, work / "runs" / stage / METRICS_NAME))
     for seed in args.seeds:  # seeds outermost: an interrupted ablation has every row at its first seeds
         for row in study.rows:
             stage = run_name(row.name, seed)
-            run_dir, metrics = work / "runs" / stage, work / "metrics" / f"{stage}.json"
-            opts = options(row, seed, args.steps, max(1, args.steps // 4))
-
-            key = row.cache_key(args.target_resize)
-
-            def run(key=key, run_dir=run_dir, metrics=metrics, opts=opts) -> None:
-                train_run(caches[key], run_dir, **opts)
-                metrics.parent.mkdir(parents=True, exist_ok=True)
-                evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics, args.height, args.width)
-
-            stages.append(
-                Stage(
-                    stage,
-                    run,
-                    (metrics,),
-                    after=(f"cache-{row.cache_key(args.target_resize)}", "cache-val", "split"),
-                    params=train_params(opts),
-                    clear=(run_dir,),
-                )
-            )
-            results.append((row.name, seed, metrics, run_dir / METRICS_NAME))
-    trained = tuple(f"curve-{run_name(n, k)}" for n in args.curve_rows for k in args.curve_seeds) + tuple(
-        run_name(n, k) for n, k, _, _ in results
-    )
+            metrics = work / "metrics" / f"{stage}.json"
+            stages.append(train_stage(stage, row, seed, args.steps, max(1, args.steps // 4), metrics))
+            results.append((row.name, seed, metrics, work / "runs" / stage / METRICS_NAME))
+    trained = tuple(s.name for s in stages[first:])
     table = (work / "ablation.md", work / "ablation_curve.png", work / "ablation.json")
     stages.append(
         Stage(
@@ -351,14 +295,16 @@ def write_table(
     args: argparse.Namespace,
     shares: Path | None = None,
 ) -> None:
-    """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs' files
-    (and, where given, the rows' surviving artifacts, :func:`write_artifact_shares`)."""
+    """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs'
+    files (and, where given, the rows' surviving artifacts, :func:`write_artifact_shares`)."""
     seeds = list(args.seeds)
     # Entry i of a row is seed seeds[i]'s run in every row (the seed-matched reading pairs them so).
     by_run = {(name, seed): path for name, seed, path, _ in results}
-    rows: dict[str, list[dict]] = {}
-    for name, _, _, _ in results:
-        rows.setdefault(name, [json.loads(by_run[name, seed].read_text())["mean"] for seed in seeds])
+    rows = {
+        name: [json.loads(by_run[name, seed].read_text())["mean"] for seed in seeds]
+        for name in dict.fromkeys(name for name, *_ in results)
+    }
+    found = json.loads(shares.read_text()) if shares is not None and shares.is_file() else None
     study = STUDIES[getattr(args, "study", "paper")]
     rule = getattr(args, "target_resize", None)
     train, test = _world(args)
@@ -389,31 +335,23 @@ def write_table(
         else "Density versus artifacts"
     )
     sections = [("Budget", budget)]
-    if shares is not None and shares.is_file():
-        sections.append(("Artifacts that survive in the targets", artifact_table(json.loads(shares.read_text()))))
+    if found is not None:
+        sections.append(("Artifacts that survive in the targets", artifact_table(found)))
     sections.append((heading, reading))
-    sections.append(
-        (
-            "Seed-matched comparisons (a second reading)",
-            SEED_MATCHED + "\n\n" + paired_table(claim_tests(rows, study.claims, test=paired)),
-        )
-    )
+    paired_tests = paired_table(claim_tests(rows, study.claims, test=paired))
+    sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_tests))
     curve_runs: dict[str, list[dict[int, float]]] = {}
     for name, path in curves:
         curve_runs.setdefault(name, []).append(read_curve(path))
     if curve_runs:
         figure = curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
-        sections.append(
-            (
-                "Learning curve",
-                (
-                    f"{', '.join(curve_runs)} trained for {args.curve_steps} steps (seeds {list(args.curve_seeds)}, otherwise the ablation's "
-                    f"settings), held-out Abs Rel every {args.curve_every} steps (the held-out drives' annotated maps at "
-                    f"{args.height}x{args.width}, Garg crop). {order_sentence(curve_runs)}\n\n"
-                    f"![learning curve]({figure.name})\n\n" + curve_table(curve_runs)
-                ),
-            )
+        curve_text = (
+            f"{', '.join(curve_runs)} trained for {args.curve_steps} steps (seeds {list(args.curve_seeds)}, otherwise the ablation's "
+            f"settings), held-out Abs Rel every {args.curve_every} steps (the held-out drives' annotated maps at "
+            f"{args.height}x{args.width}, Garg crop). {order_sentence(curve_runs)}\n\n"
+            f"![learning curve]({figure.name})\n\n" + curve_table(curve_runs)
         )
+        sections.append(("Learning curve", curve_text))
     at_budget = {name: [read_curve(j) for n, _, _, j in results if n == name] for name in rows}
     sections.append(
         (
@@ -428,15 +366,8 @@ def write_table(
     write_report(work / "ablation.md", "SemiDepth ablation in simulation", sections)
     if not curve_runs:  # the stage's outputs exist either way
         (work / "ablation_curve.png").write_bytes(b"")
-    found = json.loads(shares.read_text()) if shares is not None and shares.is_file() else None
-    (work / "ablation.json").write_text(
-        json.dumps(
-            {"rows": rows, "seeds": seeds, "artifact_share": found, "budget": vars(args) | {"out": str(args.out)}},
-            indent=1,
-            default=str,
-        )
-        + "\n"
-    )
+    record = {"rows": rows, "seeds": seeds, "artifact_share": found, "budget": vars(args) | {"out": str(args.out)}}
+    (work / "ablation.json").write_text(json.dumps(record, indent=1, default=str) + "\n")
 
 
 SEED_MATCHED = (
@@ -482,7 +413,7 @@ def artifact_table(shares: dict[str, dict]) -> str:
 
 def training_stages(pipeline: Pipeline) -> list[str]:
     """The names of the stages that train (the learning curve's and every row x seed)."""
-    return [n for n in pipeline.stages[-1].params["trained"]]
+    return list(pipeline.stages[-1].params["trained"])
 
 
 def _run_stage(args: argparse.Namespace, name: str) -> None:
@@ -494,17 +425,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="python -m pipelines ablation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    b = BUDGET
+    b, steps = BUDGET, BUDGET["max_steps"]
     p.add_argument("--out", type=Path, default=Path("runs/ablation"))
     p.add_argument("--train-drives", type=int, default=3)
     p.add_argument("--frames", type=int, default=40, help="frames per training drive")
     p.add_argument("--test-drives", type=int, default=2)
     p.add_argument("--test-frames", type=int, default=16, help="frames per held-out drive")
     p.add_argument(
-        "--steps",
-        type=int,
-        default=b["max_steps"],
-        help=f"steps per run (default {b['max_steps']}: chosen from the learning curve)",
+        "--steps", type=int, default=steps, help=f"steps per run (default {steps}: chosen from the learning curve)"
     )
     p.add_argument("--batch", type=int, default=b["batch_size"])
     p.add_argument("--height", type=int, default=b["height"])
@@ -526,11 +454,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "samples, as the released code, so the artifacts survive in proportion); default: each row's recipe's rule",
     )
     p.add_argument(
-        "--curve-rows",
-        nargs="*",
-        choices=list(ROW),
-        default=None,
-        help="rows of the learning curve (default: the study's)",
+        "--curve-rows", nargs="*", choices=list(ROW), help="rows of the learning curve (default: the study's)"
     )
     p.add_argument("--curve-seeds", type=int, nargs="*", default=[0, 1])
     p.add_argument("--curve-steps", type=int, default=1200)
@@ -547,11 +471,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     study = STUDIES[args.study]
     if args.curve_rows is None:
         args.curve_rows = list(study.curve_rows)
-    outside = [n for n in args.curve_rows if n not in {r.name for r in study.rows}]
+    rows = [r.name for r in study.rows]
+    outside = [n for n in args.curve_rows if n not in rows]
     if outside:
-        p.error(
-            f"--curve-rows: {outside} are not rows of --study {args.study} ({', '.join(r.name for r in study.rows)})"
-        )
+        p.error(f"--curve-rows: {outside} are not rows of --study {args.study} ({', '.join(rows)})")
     return args
 
 
@@ -565,24 +488,16 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace) -> None:
     pipeline = build(args)
-    runs = training_stages(pipeline)
     if args.parallel == 1 or args.only:
         pipeline.run(args.only, args.force, restart=args.restart)
-    else:
-        from joblib import delayed
+        return
+    from joblib import delayed
 
-        from kittiprep.stage_runner import worker_pool
+    from kittiprep.stage_runner import worker_pool
 
-        pipeline.run(
-            [s.name for s in pipeline.stages if s.name not in runs and s.name != "table"],
-            args.force,
-            restart=args.restart,
-        )
-        pending = [
-            n
-            for n in runs
-            if args.force or not pipeline.is_complete(next(s for s in pipeline.stages if s.name == n))[0]
-        ]
-        with worker_pool(args.parallel) as pool:
-            pool(delayed(_run_stage)(args, n) for n in pending)
-        pipeline.run(["table"], args.force, restart=args.restart)
+    runs = training_stages(pipeline)
+    pipeline.run([s.name for s in pipeline.stages if s.name not in (*runs, "table")], args.force, restart=args.restart)
+    pending = [s.name for s in pipeline.stages if s.name in runs and (args.force or not pipeline.is_complete(s)[0])]
+    with worker_pool(args.parallel) as pool:
+        pool(delayed(_run_stage)(args, n) for n in pending)
+    pipeline.run(["table"], args.force, restart=args.restart)

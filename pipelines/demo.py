@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from kitbase.protocol import MAX_DEPTH_M
@@ -30,6 +31,7 @@ from kittiprep.io.layout import META_NAME, SynthRoot
 from pipelines import report as rep
 from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
 from pipelines.steps import (
+    CacheInputs,
     SynthDrive,
     audit_drives,
     audit_report,
@@ -56,24 +58,19 @@ from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 TRAIN = (SynthDrive("9001", 40, 0), SynthDrive("9003", 40, 2), SynthDrive("9005", 40, 4))
 TEST = SynthDrive("9002", 18, 1)
 HELDOUT_PICTURES = 4
-
-
 # The demo's synth leaves out image_00/01: no stage reads them (SynthConfig.gray_cameras).
 GRAY_CAMERAS = False
 
 
 def train_options(training: Preset, val_cache: Path, seed: int = 0, threads: int | None = None) -> dict:
-    """The :class:`semidepth.train.config.TrainConfig` arguments (besides ``out`` and ``cache``) of
-    the demo's training: the preset's fields, the held-out cache scored during training, the seed
-    and the CPU threads."""
+    """The demo's TrainConfig fields (but ``out``, ``cache``): the preset's, the held-out cache, seed, threads."""
     return training.options() | dict(val_cache=val_cache, seed=seed, threads=threads)
 
 
 def build(
     work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN, test_drive: SynthDrive = TEST
 ) -> Pipeline:
-    """The demo's stages: the training drives and the held-out drive, trained as ``training``
-    (:data:`semidepth.train.config.DEMO`, or it with fields overridden) says."""
+    """The demo's stages: the training drives and the held-out drive, trained as ``training`` says."""
     height, width = training["height"], training["width"]
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     trained = [drive_dir(synth, d) for d in train_drives]
@@ -81,52 +78,54 @@ def build(
     layout = SynthRoot(synth)
     raw, annotated, truth = layout.raw, layout.annotated, layout.truth
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
-    metrics_pp = work / "metrics_post_processed.json"
+    metrics_pp, model, log = (
+        work / "metrics_post_processed.json",
+        work / "run" / MODEL_NAME,
+        work / "run" / METRICS_NAME,
+    )
     train_split, blind, blind_metrics = work / "train_split.txt", work / "image_blind.npy", work / "image_blind.json"
     target_resize = training["target_resize"]  # the recipe's: the training cache is built by its rule
     train_opts = train_options(training, cache / "val.h5")
+    base = CacheInputs(raw, annotated, height, width, jobs)
+    size = {"height": height, "width": width}
+    test = test_drive.name
 
     def write_test_split() -> None:
-        write_split(split, [test_drive.name], {test_drive.name: test_drive.frames})
+        write_split(split, [test], {test: test_drive.frames})
+
+    def evaluate() -> None:
+        write_test_split()
+        evaluate_run(model, raw, annotated, split, truth, metrics, height, width)
+        evaluate_run(model, raw, annotated, split, truth, metrics_pp, height, width, post_process=True)
+
+    def baseline() -> None:
+        write_split(train_split, names, {d.name: d.frames for d in train_drives})
+        write_test_split()
+        image_blind_baseline(proj, train_split, blind)
+        evaluate_depth_file(blind, raw, annotated, split, blind_metrics)
 
     def report() -> None:
         from semidepth.evaluation.frames import items_from_split
 
-        m = json.loads(metrics.read_text())
-        pp = json.loads(metrics_pp.read_text())
-        baseline = json.loads(blind_metrics.read_text())
+        m, pp, blind_m = (json.loads(p.read_text()) for p in (metrics, metrics_pp, blind_metrics))
         config = json.loads((run_dir / CONFIG_NAME).read_text())
         items, _ = items_from_split(raw, annotated, split, truth)
         step = max(1, len(items) // HELDOUT_PICTURES)
         shown = [(it.name, it.image, it.dense) for it in items[::step][:HELDOUT_PICTURES] if it.dense is not None]
-        figure, _ = rep.heldout_figure(run_dir / MODEL_NAME, shown, work / "heldout.png", height, width)
+        figure, _ = rep.heldout_figure(model, shown, work / "heldout.png", height, width)
         dense, sparse = m["mean"]["dense"]["abs_rel"], m["mean"]["sparse"]["abs_rel"]
-        blind_sparse = baseline["mean"]["sparse"]["abs_rel"]
-        curves = rep.learning_curves(
-            run_dir / METRICS_NAME,
-            work / "learning.png",
-            final=dense,
-            baseline=blind_sparse,
-            baseline_label="image-blind baseline vs annotated maps",
-        )
+        blind_sparse = blind_m["mean"]["sparse"]["abs_rel"]
+        label = "image-blind baseline vs annotated maps"
+        curves = rep.learning_curves(log, work / "learning.png", dense, blind_sparse, baseline_label=label)
         rows = {f"{k} ({m['images']} images)": v for k, v in m["mean"].items()}
         rows.update({f"{k}, post-processed": v for k, v in pp["mean"].items()})
-        rows[f"image-blind baseline, sparse ({baseline['images']} images)"] = baseline["mean"]["sparse"]
+        rows[f"image-blind baseline, sparse ({blind_m['images']} images)"] = blind_m["mean"]["sparse"]
+        frames = sum(d.frames for d in train_drives)
         sections = [
-            (
-                "What ran",
-                rep.training_section(
-                    config,
-                    " and ".join(names),
-                    sum(d.frames for d in train_drives),
-                    test_drive.name,
-                    test_drive.frames,
-                    run_dir / METRICS_NAME,
-                ),
-            ),
+            ("What ran", rep.training_section(config, " and ".join(names), frames, test, test_drive.frames, log)),
             (
                 "Result",
-                rep.baseline_line(sparse, blind_sparse, f"the annotated maps of {test_drive.name} (Garg crop)")
+                rep.baseline_line(sparse, blind_sparse, f"the annotated maps of {test} (Garg crop)")
                 + f"\n\nAgainst the dense truth (whole image, {MAX_DEPTH_M:g} m cap) the network's Abs Rel is "
                 f"**{dense:.3f}**; with Monodepth's post-processing (`--post-process`): "
                 f"{pp['mean']['dense']['abs_rel']:.3f}. The image-blind baseline is the per-pixel median of the "
@@ -138,7 +137,7 @@ def build(
                 f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
                 "the final evaluation against its dense truth (full resolution, whole image), and the image-blind "
                 "baseline against its annotated maps.\n\n"
-                f"![learning curves]({curves.name})\n\n" + rep.validation_table(run_dir / METRICS_NAME),
+                f"![learning curves]({curves.name})\n\n" + rep.validation_table(log),
             ),
             (
                 "Held-out frames",
@@ -160,6 +159,7 @@ def build(
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
+    lidar = replace(base, projected=proj, audits=audit)
     stages = [
         Stage(
             "synth",
@@ -185,61 +185,33 @@ def build(
         ),
         Stage(
             "cache",
-            lambda: build_cache(
-                raw,
-                annotated,
-                names,
-                cache / "train.h5",
-                "audited",
-                height,
-                width,
-                jobs,
-                projected=proj,
-                audits=audit,
-                target_resize=target_resize,
-            ),
+            lambda: build_cache(lidar, cache / "train.h5", "audited", names, target_resize=target_resize),
             (cache / "train.h5",),
             after=("audit",),
             inputs=tuple(f(root, n) for n in names for f, root in ((projected_folder, proj), (flags_folder, audit))),
-            params={"height": height, "width": width, "source": "audited", "target_resize": target_resize},
+            params={**size, "source": "audited", "target_resize": target_resize},
             clear=cache_files(cache / "train.h5"),
         ),
         Stage(
             "cache-val",
-            lambda: build_cache(raw, annotated, [test_drive.name], cache / "val.h5", "annotated", height, width, jobs),
+            lambda: build_cache(base, cache / "val.h5", "annotated", [test]),
             (cache / "val.h5",),
             after=("synth",),
-            params={"height": height, "width": width, "source": "annotated"},
+            params={**size, "source": "annotated"},
             clear=cache_files(cache / "val.h5"),
         ),
         Stage(
             "train",
             lambda: train_run(cache / "train.h5", run_dir, **train_opts),
-            (run_dir / MODEL_NAME,),
+            (model,),
             after=("cache", "cache-val"),
             params=train_params(train_opts),
             clear=(run_dir,),
         ),
-        Stage(
-            "evaluate",
-            lambda: (
-                write_test_split(),
-                evaluate_run(run_dir / MODEL_NAME, raw, annotated, split, truth, metrics, height, width),
-                evaluate_run(
-                    run_dir / MODEL_NAME, raw, annotated, split, truth, metrics_pp, height, width, post_process=True
-                ),
-            ),
-            (metrics, metrics_pp),
-            after=("train",),
-        ),
+        Stage("evaluate", evaluate, (metrics, metrics_pp), after=("train",)),
         Stage(
             "baseline",
-            lambda: (
-                write_split(train_split, names, {d.name: d.frames for d in train_drives}),
-                write_test_split(),
-                image_blind_baseline(proj, train_split, blind),
-                evaluate_depth_file(blind, raw, annotated, split, blind_metrics),
-            ),
+            baseline,
             (blind, blind_metrics),
             after=("project",),
             inputs=tuple(projected_folder(proj, n) for n in names),

@@ -48,6 +48,7 @@ from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines.stages import RERUN_RULE, Pipeline, Stage, add_run_options, pipeline_lock
 from pipelines.steps import (
+    CacheInputs,
     audit_drives,
     audit_report,
     build_cache,
@@ -131,15 +132,13 @@ _TRAIN_OPTIONS = (
 
 
 def training(args: argparse.Namespace) -> Preset:
-    """The run's training: the preset ``--preset`` names (default paper) with every training option
-    given on top. Checked now, not after the hours of preparation before training (ValueError
-    naming the option)."""
+    """The ``--preset`` (default paper) with every training option given on top; checked now, not after
+    hours of preparation (ValueError naming the option)."""
     return overridden(preset(getattr(args, "preset", PAPER.name)), args, _TRAIN_OPTIONS)
 
 
 def train_options(args: argparse.Namespace) -> dict:
-    """The TrainConfig fields of the run (besides ``out`` and ``cache``): :func:`training`'s, with
-    the resolution (the cache's) always stated."""
+    """The run's TrainConfig fields (but ``out``, ``cache``): :func:`training`'s, the resolution always stated."""
     chosen = training(args)
     return chosen.options() | {name: chosen[name] for name in ("height", "width")}
 
@@ -154,14 +153,12 @@ def _stages_needed(source: str) -> tuple[str, ...]:
 def check_frames(
     raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None, batch_size: int
 ) -> dict[str, int]:
-    """Count the frames each stage can use (``kittiprep inspect``'s count) before any stage runs.
-
-    Returns:
-        stage -> usable frames (``evaluate``: of the test split; the others: of the training split).
+    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split), before
+    any stage runs.
 
     Raises:
-        ValueError: a stage can use none of its split's frames, or the training cache would
-            hold fewer samples than one batch (in one line naming the split and why).
+        ValueError: a stage can use none of its split's frames, or the training cache would hold
+            fewer samples than one batch (naming the split and why).
         KittiFormatError: a root or a split file does not exist or is malformed.
     """
     from kittiprep.inventory.report import cache_frames, stage_use
@@ -169,10 +166,7 @@ def check_frames(
     from kittiprep.io.splits import read_split
     from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
 
-    train_frames, test_frames = (
-        list(read_split(train_split).frames),
-        list(read_split(test_split).frames),
-    )  # the cheap checks first
+    train_frames, test_frames = list(read_split(train_split).frames), list(read_split(test_split).frames)  # cheap first
     inv = scan_root(raw, annotated)
     if deskew is False:  # frames without an OXTS packet are projected as they are
         inv = replace(inv, drives={k: replace(f, oxts=None) for k, f in inv.drives.items()})
@@ -197,8 +191,7 @@ def check_frames(
 
 
 def input_roots(args: argparse.Namespace) -> tuple[Path, Path]:
-    """The raw and annotated roots the stages read: the one given, or a view of the several given
-    (:func:`pipelines.steps.merged_root`, under ``<out>/inputs``)."""
+    """The raw and annotated roots the stages read: the one given, or a view of several (:func:`merged_root`)."""
     work = args.out.resolve()
     return (
         merged_root([r.resolve() for r in args.raw], work / "inputs" / "raw"),
@@ -218,7 +211,7 @@ def build(args: argparse.Namespace) -> Pipeline:
     target_resize = training(args)["target_resize"]  # the run's rule: its cache is built by it
     truth = args.truth.resolve() if args.truth else None
     projection = ProjectionSpec(deskew=args.deskew)
-    blind = work / "image_blind.npy"
+    blind, model, test = work / "image_blind.npy", run_dir / MODEL_NAME, args.test_split
 
     def per_drive(fn, chosen: list[Path]):
         def run():
@@ -241,52 +234,23 @@ def build(args: argparse.Namespace) -> Pipeline:
     def cache_run():
         src = TargetSource(args.source)
         projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
-        build_cache(
-            raw,
-            annotated,
-            [d.name for d in drives],
-            cache,
-            args.source,
-            height,
-            width,
-            args.jobs if args.jobs > 0 else 0,
-            split=args.train_split,
-            projected=proj if projected else None,
-            audits=audit if src.audited else None,
-            target_resize=target_resize,
-            projection=projection,
-        )
+        lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
+        inputs = CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
+        build_cache(inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize)
 
     def evaluate():
         for name in REPORT_PROTOCOLS:
-            evaluate_run(
-                run_dir / MODEL_NAME,
-                raw,
-                annotated,
-                args.test_split,
-                truth,
-                metrics_path(work, name),
-                height,
-                width,
-                protocol=PROTOCOLS[name],
-            )
+            out = metrics_path(work, name)
+            evaluate_run(model, raw, annotated, test, truth, out, height, width, protocol=PROTOCOLS[name])
 
     def baseline():
         image_blind_baseline(proj, args.train_split, blind)
         for name in REPORT_PROTOCOLS:
-            evaluate_depth_file(
-                blind, raw, annotated, args.test_split, metrics_path(work, name, "image_blind"), PROTOCOLS[name]
-            )
+            evaluate_depth_file(blind, raw, annotated, test, metrics_path(work, name, "image_blind"), PROTOCOLS[name])
 
     def report():
-        write_kitti_report(
-            work,
-            (raw, annotated),
-            (args.train_split, args.test_split),
-            args.source,
-            args.deskew,
-            {d.name: audit_report(audit, d.name) for d in audited},
-        )
+        audits = {d.name: audit_report(audit, d.name) for d in audited}
+        write_kitti_report(work, (raw, annotated), (args.train_split, test), args.source, args.deskew, audits)
 
     deskew = {"deskew": args.deskew}
     stages = [
@@ -324,7 +288,7 @@ def build(args: argparse.Namespace) -> Pipeline:
         Stage(
             "train",
             lambda: train_run(cache, run_dir, **opts),
-            (run_dir / MODEL_NAME,),
+            (model,),
             after=("cache",),
             params=train_params(opts),
             clear=(run_dir,),
@@ -354,9 +318,7 @@ def _protocol(m: dict) -> str:
     p = m["protocol"]
     low, high = p["depth_range_m"]
     scored = "every pixel with truth" if p.get("truth_range") == "positive" else f"truth within {low:g}-{high:g} m"
-    named = (
-        f"Protocol `{p['name']}` ({p['whose']}). " if "name" in p else ""
-    )  # metrics written before protocols had names
+    named = f"Protocol `{p['name']}` ({p['whose']}). " if "name" in p else ""  # metrics from before names
     return (
         f"{named}Truth: {p['what']}; {p['crop']} crop, {scored}, "
         f"each image at its own size, scaling `{p['scaling']}`. "
@@ -386,9 +348,7 @@ def write_kitti_report(
     deskew: bool | None,
     audits: dict[str, Path],
 ) -> Path:
-    """``work/report.md`` of a finished run: what ran, the result against the image-blind baseline on
-    both protocols, the learning curves, held-out frames at their own size, the tables, the audit.
-    ``roots``: the raw and annotated roots; ``splits``: the training and test splits."""
+    """``work/report.md`` of a finished run; ``roots``: raw and annotated; ``splits``: training and test."""
     from kittiprep.io.splits import read_split
     from semidepth.evaluation.frames import items_from_split
     from semidepth.evaluation.image_blind import spaced
@@ -399,45 +359,22 @@ def write_kitti_report(
     net = {k: json.loads(metrics_path(work, k).read_text()) for k in REPORT_PROTOCOLS}
     blind = {k: json.loads(metrics_path(work, k, "image_blind").read_text()) for k in REPORT_PROTOCOLS}
     train, test = read_split(train_split), read_split(test_split)
-    lines = {
-        k: rep.baseline_line(net[k]["mean"]["sparse"]["abs_rel"], blind[k]["mean"]["sparse"]["abs_rel"], TRUTH_WORDS[k])
-        for k in REPORT_PROTOCOLS
-    }
-    curves = rep.learning_curves(
-        run_dir / METRICS_NAME,
-        work / "learning.png",
-        final=net[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
-        baseline=blind[PAPER_PROTOCOL]["mean"]["sparse"]["abs_rel"],
-        final_label="evaluation vs annotated maps",
-        baseline_label="image-blind baseline",
-    )
+    sparse = {k: (net[k]["mean"]["sparse"]["abs_rel"], blind[k]["mean"]["sparse"]["abs_rel"]) for k in net}
+    lines = {k: rep.baseline_line(*sparse[k], TRUTH_WORDS[k]) for k in REPORT_PROTOCOLS}
+    label = "evaluation vs annotated maps"
+    curves = rep.learning_curves(run_dir / METRICS_NAME, work / "learning.png", *sparse[PAPER_PROTOCOL], label)
     items, _ = items_from_split(raw, annotated, test_split)
-    pictures = rep.heldout_pictures(
-        run_dir / MODEL_NAME,
-        [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)],
-        work,
-        config["height"],
-        config["width"],
-    )
+    shown = [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)]
+    pictures = rep.heldout_pictures(run_dir / MODEL_NAME, shown, work, config["height"], config["width"])
     tname, ename = split_name(train_split), split_name(test_split)
+    about_paper = " `paper`: the SemiDepth paper's Table 1 on the Eigen test frames (not these frames unless the split is theirs)."
 
     def table(name: str) -> str:
         rows = {f"network, {key} ({net[name]['images']} images)": v for key, v in net[name]["mean"].items()}
         rows[f"image-blind baseline ({blind[name]['images']} images)"] = blind[name]["mean"]["sparse"]
         paper = name == PAPER_PROTOCOL
         table = rep.metrics_table(rows, paper=PAPER_TABLE1 if paper else None)
-        return (
-            _protocol(net[name])
-            + "\n\n"
-            + table
-            + "\n"
-            + lines[name]
-            + (
-                " `paper`: the SemiDepth paper's Table 1 on the Eigen test frames (not these frames unless the split is theirs)."
-                if paper
-                else ""
-            )
-        )
+        return f"{_protocol(net[name])}\n\n{table}\n{lines[name]}" + (about_paper if paper else "")
 
     train_drives = {(f.date, f.drive) for f in train.frames}
     compensation = "where OXTS exists" if deskew is None else ("on" if deskew else "off")
@@ -483,7 +420,6 @@ def write_kitti_report(
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    """The pipeline's options (the training options checked against the preset: ValueError)."""
     about = __doc__.format(eigen_zhou=eigen_zhou_size(), rule=textwrap.fill(RERUN_RULE, 92))
     p = argparse.ArgumentParser(
         prog="python -m pipelines kitti", description=about, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -509,19 +445,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help=f"training targets (default {CacheConfig.source}, the paper's); raw and audited read project's maps, audited the audit's flags",
     )
     g = p.add_mutually_exclusive_group()
-    g.add_argument(
-        "--deskew",
-        dest="deskew",
-        action="store_true",
-        default=None,
-        help="motion-compensate the scans in project, audit and cache (default: where OXTS exists)",
-    )
-    g.add_argument(
-        "--no-deskew",
-        dest="deskew",
-        action="store_false",
-        help="project the scans as they are (keeps frames without an OXTS packet)",
-    )
+    no_deskew = "project the scans as they are (keeps frames without an OXTS packet)"
+    compensate = "motion-compensate the scans in project, audit and cache (default: where OXTS exists)"
+    g.add_argument("--deskew", action="store_true", default=None, help=compensate)
+    g.add_argument("--no-deskew", dest="deskew", action="store_false", help=no_deskew)
     p.add_argument(
         "--preset",
         choices=list(PRESETS),
@@ -530,13 +457,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     add_preset_options(p, PAPER, _TRAIN_OPTIONS)
     p.add_argument(
-        "--truth",
-        type=Path,
-        default=None,
-        help="dense truth root (a synthetic mirror's truth/): also scored where present",
+        "--truth", type=Path, help="dense truth root (a synthetic mirror's truth/): also scored where present"
     )
     p.add_argument("--jobs", type=int, default=-1, help="parallel drives (joblib)")
-    p.add_argument("--dask", default=None, help="Dask scheduler address for the per-drive stages")
+    p.add_argument("--dask", help="Dask scheduler address for the per-drive stages")
     add_run_options(p)
     return p.parse_args(argv)
 

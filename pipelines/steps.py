@@ -9,8 +9,10 @@ from pathlib import Path
 
 from joblib import delayed
 
-from kitbase.atomic import write_text_atomic
-from kittiprep.io.splits import FrameRef, split_line
+from kitbase.atomic import atomic_path, write_text_atomic
+from kittiprep.io.layout import VELODYNE_RAW, DrivePaths, SynthRoot, audit_folder, depth_maps, drive_name
+from kittiprep.io.layout import audit_report as audit_report
+from kittiprep.io.splits import FrameRef, read_split, split_line
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
 from semidepth.evaluation.protocol import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
@@ -26,32 +28,22 @@ class SynthDrive:
 
     @property
     def name(self) -> str:
-        from kittiprep.io.layout import drive_name
-
         return drive_name(DATE, self.drive)
 
 
 def drive_dir(root: Path, drive: SynthDrive) -> Path:
     """The raw drive folder of a synthetic drive written under ``root``."""
-    from kittiprep.io.layout import SynthRoot
-
     return SynthRoot(root).drive(DATE, drive.name).root
 
 
 def sweep_timestamps(drive: Path) -> Path:
     """A raw drive's ``velodyne_points/timestamps.txt`` (written last by ``kittiprep synth``)."""
-    from kittiprep.io.layout import DrivePaths
-
     return DrivePaths(drive).scan_timestamps()
 
 
 def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2, gray_cameras: bool = True) -> None:
-    """Generate the drives into one root that it does not hold complete yet (:func:`sweep_timestamps`
-    exists), one per worker (each worker single-process). A drive's generation cannot be resumed:
-    an unfinished one is made again.
-
-    ``gray_cameras``: as :class:`kittiprep.synth.config.SynthConfig` (off: no ``image_00``/``image_01``).
-    """
+    """Generate the drives not yet complete under ``root`` (an unfinished one is made again), one
+    per single-process worker; ``gray_cameras`` as :class:`kittiprep.synth.config.SynthConfig`'s."""
     from kittiprep.stage_runner import worker_pool
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
@@ -59,32 +51,19 @@ def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2, gray_camer
     drives = [d for d in drives if not sweep_timestamps(drive_dir(root, d)).is_file()]
     if not drives:
         return
-    cfgs = [
-        SynthConfig(
-            out=root,
-            frames=d.frames,
-            seed=d.seed,
-            drive=d.drive,
-            jobs=1 if len(drives) > 1 else 0,
-            overwrite=True,
-            gray_cameras=gray_cameras,
-        )
-        for d in drives
-    ]
+    common = dict(out=root, jobs=1 if len(drives) > 1 else 0, overwrite=True, gray_cameras=gray_cameras)
+    cfgs = [SynthConfig(frames=d.frames, seed=d.seed, drive=d.drive, **common) for d in drives]
     with worker_pool(min(jobs, len(cfgs))) as pool:
         pool(delayed(generate)(c, False) for c in cfgs)
 
 
 def projected_folder(root: Path, drive_name: str) -> Path:
     """``root/<drive>/proj_depth/velodyne_raw``: a drive's maps from :func:`project_drives`."""
-    from kittiprep.io.layout import VELODYNE_RAW, depth_maps
-
     return depth_maps(root, drive_name, VELODYNE_RAW).folder
 
 
 def project_drives(drives: list[Path], out: Path, jobs: int = 0, projection: ProjectionSpec = ProjectionSpec()) -> None:
-    """``kittiprep project`` of each drive into one root (``projection``: motion compensation and the rest);
-    the frames an earlier run of the same settings finished are kept, as the command's rerun keeps them."""
+    """``kittiprep project`` of each drive into one root; frames a run of the same settings finished are kept."""
     from kittiprep.project.config import ProjectConfig
     from kittiprep.project.run import run_projection
 
@@ -93,18 +72,8 @@ def project_drives(drives: list[Path], out: Path, jobs: int = 0, projection: Pro
 
 
 def flags_folder(audit_root: Path, drive_name: str) -> Path:
-    """A drive's audit from :func:`audit_drives`, its occlusion flags and its report:
-    ``audit_root/<drive>/proj_depth/occlusion_flags``."""
-    from kittiprep.io.layout import audit_folder
-
+    """``audit_root/<drive>/proj_depth/occlusion_flags``: a drive's audit from :func:`audit_drives`."""
     return audit_folder(audit_root, drive_name).folder
-
-
-def audit_report(audit_root: Path, drive_name: str) -> Path:
-    """A drive's ``report.json`` from :func:`audit_drives` (it exists once the drive's audit is complete)."""
-    from kittiprep.io.layout import audit_report as report
-
-    return report(audit_root, drive_name)
 
 
 def audit_drives(
@@ -115,96 +84,78 @@ def audit_drives(
     jobs: int = 0,
     projection: ProjectionSpec = ProjectionSpec(),
 ) -> None:
-    """Every drive's audit into the one root ``out`` (:func:`flags_folder`; projected on the fly
-    when ``projected`` is None, with ``projection``; else ``projection`` is what the maps must agree with).
-    A drive whose audit is there is kept (an audit folder is written whole or not at all)."""
+    """Audit each drive into ``out`` unless its audit is there (written whole or not at all); the
+    scans are projected on the fly with ``projection`` when ``projected`` is None."""
     from kittiprep.audit.config import AuditConfig
     from kittiprep.audit.run import run_audit
 
     for d in drives:
         if not flags_folder(out, d.name).exists():
-            run_audit(
-                AuditConfig(
-                    drive=d, annotated=annotated, out=out, projected=projected, jobs=jobs, projection=projection
-                ),
-                progress=False,
+            cfg = AuditConfig(
+                drive=d, annotated=annotated, out=out, projected=projected, jobs=jobs, projection=projection
             )
+            run_audit(cfg, progress=False)
+
+
+@dataclass(frozen=True)
+class CacheInputs:
+    """What a pipeline's caches are built from: the roots, the cache size and workers, and for
+    the LiDAR sources :func:`project_drives`' root, :func:`audit_drives`' root (``audited``) and
+    how their maps were projected."""
+
+    raw: Path
+    annotated: Path
+    height: int
+    width: int
+    jobs: int = 0
+    projected: Path | None = None
+    audits: Path | None = None
+    projection: ProjectionSpec = ProjectionSpec()
 
 
 def build_cache(
-    raw: Path,
-    annotated: Path,
-    drives: list[str],
+    inputs: CacheInputs,
     out: Path,
     source: str,
-    height: int,
-    width: int,
-    jobs: int = 0,
+    drives: list[str] = (),
     split: Path | None = None,
-    projected: Path | None = None,
-    audits: Path | None = None,
     target_resize: str | None = None,
-    projection: ProjectionSpec = ProjectionSpec(),
 ) -> None:
-    """Cache ``drives`` whole, or only the frames ``split`` names (then ``drives`` is ignored). An
-    interrupted build of ``out`` is resumed; a complete ``out`` is kept.
-
-    Args:
-        projected: :func:`project_drives`' root, to read the LiDAR maps from (LiDAR sources).
-        audits: :func:`audit_drives`' root, to read the occlusion flags from (``audited``).
-        target_resize: the sparse targets' resize rule (None: the cache's default).
-        projection: how the LiDAR sources' maps are made (motion compensation), as ``projected``'s were.
-    """
+    """Cache ``drives`` whole, or only the frames ``split`` names; ``target_resize`` None: the
+    cache's default rule. An interrupted build of ``out`` is resumed; a complete ``out`` is kept."""
     from kittiprep.cache.build import build_cache as build
     from kittiprep.cache.config import CacheConfig
 
     if out.exists():
         return
-    flags = (audits,) if audits is not None and source == "audited" else ()
-    build(
-        CacheConfig(
-            raw=raw,
-            out=out,
-            annotated=annotated,
-            drives=() if split else tuple(drives),
-            split=split,
-            source=source,
-            height=height,
-            width=width,
-            jobs=jobs,
-            projected=projected,
-            flags=flags,
-            projection=projection,
-            **({} if target_resize is None else {"target_resize": target_resize}),
-        ),
-        progress=False,
+    flags = (inputs.audits,) if inputs.audits is not None and source == "audited" else ()
+    resize = {} if target_resize is None else {"target_resize": target_resize}
+    roots = {k: v for k, v in vars(inputs).items() if k != "audits"}
+    config = CacheConfig(
+        out=out, drives=() if split else tuple(drives), split=split, source=source, flags=flags, **roots, **resize
     )
+    build(config, progress=False)
 
 
 def cache_files(cache: Path) -> tuple[Path, Path]:
-    """A cache file and the temporary file an unfinished build of it resumes from: what a stage
-    that builds it owns."""
+    """A cache file and the partial file its unfinished build resumes from: what a stage building it owns."""
     from kittiprep.cache.writer import partial_path
 
     return cache, partial_path(cache)
 
 
 def merged_root(roots: list[Path], view: Path) -> Path:
-    """One root that holds what several KITTI roots hold: ``roots[0]`` when it is the only one,
-    else ``view``, made of links to each root's second-level entries (a raw root's
-    ``<date>/<drive>`` folders and ``<date>/calib_*.txt``; an annotated root's ``<subset>/<drive>``).
-    The view is rebuilt only when the roots' entries changed, so that it never looks newer than
-    what was made from it.
+    """``roots[0]`` when alone, else ``view``: links to each root's second-level entries (a raw root's
+    ``<date>/<drive>`` and ``<date>/calib_*.txt``, an annotated root's ``<subset>/<drive>``), rebuilt
+    only when they changed, so that it never looks newer than what was made from it.
 
     Raises:
         KittiFormatError: a root does not exist.
-        ValueError: an entry in two roots (a drive must be in one; a date's calibration files
-            may repeat only with the same bytes), naming both.
+        ValueError: an entry in two roots (calibration files may repeat with the same bytes).
     """
     import filecmp
     import os
 
-    from kitbase.atomic import atomic_path
     from kitbase.errors import KittiFormatError
 
     if len(roots) == 1:
@@ -250,13 +201,8 @@ def cache_frames(cache: Path) -> list[tuple[str, str, int]]:
 
 
 def require_frames_of(cache: Path, reference: Path) -> None:
-    """Refuse ``cache`` (and remove it) unless it holds ``reference``'s frames in its order: the
-    ablation's rows pair by seed only if a seed's data order and augmentation, functions of the
-    sample index, fall on the same frames in every row.
-
-    Raises:
-        ValueError: the counts, or the first sample that differs, naming both caches.
-    """
+    """Remove ``cache`` and raise ValueError (the counts, the first differing sample) unless it holds
+    ``reference``'s frames in its order: the ablation's rows pair by seed only then."""
     ours, theirs = cache_frames(cache), cache_frames(reference)
     if ours == theirs:
         return
@@ -271,10 +217,9 @@ def require_frames_of(cache: Path, reference: Path) -> None:
 
 
 def train_params(options: dict) -> dict:
-    """A training stage's parameters: ``options`` (the TrainConfig arguments besides ``out`` and
-    ``cache``) with every setting they leave to TrainConfig resolved, so that a changed setting is
-    named with both values whoever set it (the settings ``--resume`` may change are left to
-    ``options``)."""
+    """A training stage's parameters: ``options`` (TrainConfig's fields but ``out``, ``cache``) with what
+    they leave to TrainConfig resolved, so that a change is named with both values (the settings
+    ``--resume`` may change are left to ``options``)."""
     from semidepth.train.config import RESUMABLE, TrainConfig
 
     resolved = TrainConfig(out=Path("."), **options).to_dict()
@@ -282,9 +227,8 @@ def train_params(options: dict) -> dict:
 
 
 def train_run(cache: Path, run_dir: Path, **options) -> Path:
-    """Train on ``cache`` into ``run_dir`` and return the final model file. A run there with a
-    checkpoint is continued from it, as ``semidepth train --resume`` continues it (the same
-    steps, bit for bit); its config must be ``options``' (else ValueError, from the trainer)."""
+    """Train on ``cache`` into ``run_dir`` and return the model file; a checkpointed run there is
+    continued as ``semidepth train --resume`` would (its config must be ``options``')."""
     from semidepth.data.dataset import CacheDataset
     from semidepth.train.checkpoint import CHECKPOINT_NAME
     from semidepth.train.config import TrainConfig
@@ -296,8 +240,7 @@ def train_run(cache: Path, run_dir: Path, **options) -> Path:
         raise ValueError(
             f"{cache}: {len(dataset)} training samples, fewer than one batch of {config.batch_size} (give a smaller --batch-size)"
         )
-    result = train(config, dataset, resume=(run_dir / CHECKPOINT_NAME).is_file(), tensorboard=True)
-    return result.model
+    return train(config, dataset, resume=(run_dir / CHECKPOINT_NAME).is_file(), tensorboard=True).model
 
 
 def write_split(path: Path, drive_names: list[str], frames: dict[str, int]) -> None:
@@ -322,41 +265,29 @@ def evaluate_run(
     post_process: bool = False,
     protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL],
 ) -> dict:
-    """Evaluate a model on a split on ``protocol`` (its truth and pixels, as ``semidepth evaluate
-    --protocol`` scores them; with Monodepth's post-processing if asked); writes the metrics JSON
-    and returns it."""
+    """Score a model on a split as ``semidepth evaluate --protocol`` does (with Monodepth's
+    post-processing if asked); writes the metrics JSON ``out`` and returns it."""
     from semidepth.evaluation.frames import Frames, items_from_split
     from semidepth.evaluation.report import Evaluation, Running
     from semidepth.evaluation.run import evaluate_checkpoint
 
     gt = protocol.truth
     running = Running(height, width, post_process=post_process, progress=False)
-    evaluate_checkpoint(
-        model,
-        Frames(*items_from_split(raw, annotated, split, truth, gt=gt)),
-        Evaluation(gt, protocol.settings, running=running),
-        out,
-    )
+    frames = Frames(*items_from_split(raw, annotated, split, truth, gt=gt))
+    evaluate_checkpoint(model, frames, Evaluation(gt, protocol.settings, running=running), out)
     return json.loads(out.read_text())
 
 
 def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) -> int:
-    """The image-blind baseline (:mod:`semidepth.evaluation.image_blind`) of the training frames
-    ``split`` names, from their maps of camera ``cam`` under ``projected`` (:func:`project_drives`'
-    root), written as a (1, H, W) depth ``.npy``: the prediction of every test line.
-
-    At most :data:`~semidepth.evaluation.image_blind.MAX_FRAMES` maps, evenly spaced, enter it;
-    maps of another size than the first's (KITTI's days differ by a few pixels) are resized
-    to it (nearest). Returns the number of maps used.
+    """Write the image-blind baseline (:mod:`semidepth.evaluation.image_blind`) of the frames ``split``
+    names, from their camera-``cam`` maps under ``projected``, as a (1, H, W) depth ``.npy``; returns
+    the number of maps used (at most ``MAX_FRAMES``, evenly spaced; others' sizes resized to the first's).
 
     Raises:
         ValueError: no frame of ``split`` has a projected map.
     """
     import numpy as np
 
-    from kitbase.atomic import atomic_path
-    from kittiprep.io.layout import VELODYNE_RAW, depth_maps
-    from kittiprep.io.splits import read_split
     from semidepth.evaluation.image_blind import baseline_from_files
 
     paths = [
@@ -380,9 +311,8 @@ def evaluate_depth_file(
     out: Path,
     protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL],
 ) -> dict:
-    """Score a (1, H, W) or per-line (N, H, W) depth ``.npy`` (metres, no scaling) on a split on
-    ``protocol``, as a network is scored; writes the metrics JSON and returns it."""
-    from kittiprep.io.splits import read_split
+    """Score a (1, H, W) or (N, H, W) depth ``.npy`` (m, unscaled) on a split as a network is; writes
+    the metrics JSON ``out`` and returns it."""
     from semidepth.evaluation.files import PredictionFile
     from semidepth.evaluation.frames import Frames, line_items
     from semidepth.evaluation.protocol import Scaling

@@ -253,16 +253,17 @@ def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
     """The ablation's raw cache is built from the annotated cache's frames: only the targets differ."""
     import h5py
 
-    from pipelines.steps import build_cache, require_frames_of, write_cache_split
+    from pipelines.steps import CacheInputs, build_cache, require_frames_of, write_cache_split
 
     cfg, _ = synth_drive
     raw, annotated = cfg.out / "raw", cfg.out / "data_depth_annotated"
     caches = {src: tmp_path / f"{src}.h5" for src in ("annotated", "raw")}
-    build_cache(raw, annotated, [cfg.drive_name], caches["annotated"], "annotated", 64, 128, jobs=1)
+    inputs = CacheInputs(raw, annotated, 64, 128, jobs=1)
+    build_cache(inputs, caches["annotated"], "annotated", [cfg.drive_name])
     split = tmp_path / "frames.txt"
     write_cache_split(caches["annotated"], split)
     assert split.read_text().splitlines() == [f"{cfg.date}/{cfg.drive_name} {k} l" for k in (5, 6)]
-    build_cache(raw, annotated, [cfg.drive_name], caches["raw"], "raw", 64, 128, jobs=1, split=split)
+    build_cache(inputs, caches["raw"], "raw", [cfg.drive_name], split=split)
     frames = {}
     for src, path in caches.items():
         with h5py.File(path, "r") as f:
@@ -271,7 +272,7 @@ def test_raw_cache_holds_the_annotated_cache_frames(synth_drive, tmp_path):
     assert (frames["annotated"][2], frames["raw"][2]) == ("annotated", "raw")
     require_frames_of(caches["raw"], caches["annotated"])  # the same frames: the rows pair by seed
     # Without a split, the raw source takes every frame of the drive: refused as another row's cache, and removed.
-    build_cache(raw, annotated, [cfg.drive_name], tmp_path / "all.h5", "raw", 64, 128, jobs=1)
+    build_cache(inputs, tmp_path / "all.h5", "raw", [cfg.drive_name])
     with h5py.File(tmp_path / "all.h5", "r") as f:
         assert f.attrs["n_samples"] == 12
     with pytest.raises(
