@@ -1,20 +1,10 @@
-"""The ablation's tables: metrics per row (mean and spread over seeds) and the paper's
-claims tested on them with Welch's t (``scipy.stats.ttest_ind``, unequal variances).
+"""The ablation's tables: metrics per row (mean and spread over seeds) and the claims tested on them.
 
-A claim compares two rows on one metric in one region. Its verdict is ``holds`` (the
-row the claim calls better is better, p < 0.05), ``reversed`` (the other one is, p <
-0.05) or ``undecided`` (p >= 0.05: the seeds cannot tell). Beside the p-value each
-claim carries the Benjamini-Hochberg q-value over the whole family of tests in the
-table (``scipy.stats.false_discovery_control``), so a reader can see which verdicts
-survive testing 21 hypotheses at once.
-
-Every row trains with every seed, and a seed fixes the same initial weights, data order and
-augmentation in every row: the rows differ in what they train on, the seed blocks the rest.
-The seed-matched test (:func:`paired`, ``scipy.stats.ttest_rel`` of the per-seed
-differences) uses that design; it is reported beside Welch's as a second reading, with its
-own q-values, and does not change the verdicts, which stay Welch's.
-
-Pure functions of the per-seed metrics; :mod:`pipelines.ablation` reads the files.
+A claim compares two rows on one metric in one region with Welch's t (``scipy.stats.ttest_ind``,
+unequal variances): ``holds`` or ``reversed`` where p < :data:`ALPHA`, else ``undecided``, with
+the Benjamini-Hochberg q over the table's tests. A seed fixes the weights, data order and
+augmentation in every row, so :func:`paired` (``ttest_rel`` of the per-seed differences) is
+reported as a second reading; the verdicts stay Welch's. Pure functions of the per-seed metrics.
 """
 
 from __future__ import annotations
@@ -43,15 +33,8 @@ Rows = dict[str, list[dict]]
 
 @dataclass(frozen=True)
 class ClaimTest:
-    """A test of one claim in one region, and its verdict.
-
-    Attributes:
-        improvement: how much ``better`` beats ``worse``, signed so that positive is the
-            claim's direction (lower Abs Rel, higher delta); ``low``, ``high`` its 95%
-            confidence interval.
-        t, df, p: the statistic (of the improvement), its degrees of freedom and the
-            two-sided p-value.
-    """
+    """A test of one claim in one region: ``improvement`` (positive in the claim's direction) with its
+    95% interval ``low``, ``high``; the statistic ``t``, its ``df`` and the two-sided ``p``."""
 
     claim: Claim
     region: str
@@ -72,15 +55,8 @@ class ClaimTest:
 
 @dataclass(frozen=True)
 class WelchResult(ClaimTest):
-    """Welch's t-test of one claim in one region: the improvement is the difference of the
-    rows' means, ``df`` Welch's.
-
-    Attributes:
-        better_mean, worse_mean, n_better, n_worse: the rows' means and seed counts.
-        d: the effect size, the improvement over the pooled standard deviation
-            ``sqrt((s_better^2 + s_worse^2) / 2)`` (Cohen's d; nan when both rows agree
-            exactly across seeds).
-    """
+    """Welch's test: the rows' means and seed counts, and Cohen's ``d``, the improvement over
+    ``sqrt((s_better^2 + s_worse^2) / 2)`` (nan when both rows agree exactly across seeds)."""
 
     better_mean: float
     worse_mean: float
@@ -120,37 +96,15 @@ def welch(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Wel
     improvement = sign * float(a.mean() - b.mean())
     pooled = math.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2)
     d = improvement / pooled if pooled > 0 else float("nan")
-    return WelchResult(
-        claim,
-        region,
-        metric,
-        improvement,
-        low,
-        high,
-        sign * float(result.statistic),
-        float(result.df),
-        float(result.pvalue),
-        better_mean=float(a.mean()),
-        worse_mean=float(b.mean()),
-        n_better=int(a.size),
-        n_worse=int(b.size),
-        d=d,
-    )
+    stat = (sign * float(result.statistic), float(result.df), float(result.pvalue))
+    means = (float(a.mean()), float(b.mean()))
+    return WelchResult(claim, region, metric, improvement, low, high, *stat, *means, int(a.size), int(b.size), d)
 
 
 @dataclass(frozen=True)
 class PairedResult(ClaimTest):
-    """The seed-matched test of one claim in one region: ``t`` is the paired statistic with
-    ``pairs - 1`` df.
-
-    The improvement is the mean over the seeds of the per-seed improvement, signed as
-    :class:`ClaimTest`'s. A difference the same at every seed (to rounding) has no spread to
-    test: its p is nan and it reads *undecided*.
-
-    Attributes:
-        pairs: the seeds both rows have the metric for.
-        r: the two rows' correlation across seeds (what pairing gains: none at r <= 0).
-    """
+    """The seed-matched test: the mean per-seed improvement, the paired ``t`` with ``pairs - 1`` df, and
+    ``r``, the rows' correlation across seeds. A difference the same at every seed has p nan."""
 
     pairs: int
     r: float
@@ -169,57 +123,22 @@ def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> Pa
         return None
     a, b = (np.array(v, dtype=np.float64) for v in zip(*pairs))
     diff = direction(metric) * (a - b)
-    if np.allclose(
-        diff, diff[0], rtol=1e-9, atol=1e-12
-    ):  # every seed the same difference (to rounding): no spread to test against
-        return PairedResult(
-            claim,
-            region,
-            metric,
-            float(diff.mean()),
-            float(diff.mean()),
-            float(diff.mean()),
-            float("nan"),
-            float(len(pairs) - 1),
-            float("nan"),
-            pairs=len(pairs),
-            r=float("nan"),
-        )
+    mean, nan = float(diff.mean()), float("nan")
+    if np.allclose(diff, diff[0], rtol=1e-9, atol=1e-12):  # the same difference at every seed: no spread
+        return PairedResult(claim, region, metric, mean, mean, mean, nan, float(len(pairs) - 1), nan, len(pairs), nan)
     result = stats.ttest_rel(diff, np.zeros_like(diff))
     ci = result.confidence_interval(0.95)
-    r = float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
-    return PairedResult(
-        claim,
-        region,
-        metric,
-        float(diff.mean()),
-        float(ci.low),
-        float(ci.high),
-        float(result.statistic),
-        float(result.df),
-        float(result.pvalue),
-        pairs=len(pairs),
-        r=r,
-    )
+    r = float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else nan
+    stat = (float(result.statistic), float(result.df), float(result.pvalue))
+    return PairedResult(claim, region, metric, mean, float(ci.low), float(ci.high), *stat, len(pairs), r)
 
 
 def paired_table(results: list[PairedResult]) -> str:
     """Markdown: each claim in each region with its seed-matched test."""
-    columns = (
-        "claim",
-        "region",
-        "seeds",
-        "improvement [95% CI]",
-        "r across seeds",
-        "paired t (df)",
-        "p",
-        "BH q",
-        "seed-matched reading",
-    )
-    return _tests_table(
-        columns,
-        results,
-        lambda t, q: (
+    columns = "claim|region|seeds|improvement [95% CI]|r across seeds|paired t (df)|p|BH q|seed-matched reading"
+
+    def cells(t: PairedResult, q: float) -> tuple[str, ...]:
+        return (
             t.claim.text,
             t.region,
             str(t.pairs),
@@ -229,8 +148,9 @@ def paired_table(results: list[PairedResult]) -> str:
             _p(t.p),
             _p(q),
             t.verdict,
-        ),
-    )
+        )
+
+    return _tests_table(columns.split("|"), results, cells)
 
 
 def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=None) -> list[ClaimTest]:
@@ -255,37 +175,28 @@ def q_values(results: list[ClaimTest]) -> list[float]:
 
 def claims_table(results: list[WelchResult]) -> str:
     """Markdown: each claim in each region with its test and verdict."""
-    columns = (
-        "claim",
-        "region",
-        "better row (mean)",
-        "worse row (mean)",
-        "improvement [95% CI]",
-        "d",
-        "Welch t (df)",
-        "p",
-        "BH q",
-        "verdict",
-    )
-    return _tests_table(
-        columns,
-        results,
-        lambda t, q: (
+    columns = "claim|region|better row (mean)|worse row (mean)|improvement [95% CI]|d|Welch t (df)|p|BH q|verdict"
+
+    def cells(t: WelchResult, q: float) -> tuple[str, ...]:
+        better, worse = f"{t.claim.better} {t.better_mean:.4f}", f"{t.claim.worse} {t.worse_mean:.4f}"
+        stat = f"{t.t:.2f} ({t.df:.1f})"
+        return (
             t.claim.text,
             t.region,
-            f"{t.claim.better} {t.better_mean:.4f}",
-            f"{t.claim.worse} {t.worse_mean:.4f}",
+            better,
+            worse,
             _interval(t),
             f"{t.d:+.2f}",
-            f"{t.t:.2f} ({t.df:.1f})",
+            stat,
             _p(t.p),
             _p(q),
             f"**{t.verdict}**",
-        ),
-    )
+        )
+
+    return _tests_table(columns.split("|"), results, cells)
 
 
-def _tests_table(columns: tuple[str, ...], results: list[ClaimTest], cells) -> str:
+def _tests_table(columns: list[str], results: list[ClaimTest], cells) -> str:
     """Markdown: one line per test, ``cells(test, q)`` its cells (``q``: its BH q over ``results``)."""
     head = "| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n"
     return head + "".join("| " + " | ".join(cells(t, q)) + " |\n" for t, q in zip(results, q_values(results)))

@@ -1,12 +1,6 @@
-"""``report.md`` of a pipeline run: the audit summary, the evaluation table, pictures.
-
-The learning evidence of a training run is two figures: :func:`heldout_figure` (for
-held-out frames, side by side: the input, the predicted depth, the dense truth and the
-error map; :func:`heldout_pictures` for real frames, whose truth is a sparse map: one
-picture per frame at its own size) and :func:`learning_curves` (the training loss and the
-held-out Abs Rel of validation during training, ``semidepth train --val-cache``, over the run).
-Against a baseline, :func:`baseline_line` says in one sentence whether the network beat it.
-"""
+"""``report.md`` of a pipeline run: the audit summary, the evaluation tables, the figures of
+held-out frames (:func:`heldout_figure`, :func:`heldout_pictures`) and of learning
+(:func:`learning_curves`), and whether the network beat the image-blind baseline."""
 
 from __future__ import annotations
 
@@ -55,58 +49,48 @@ def audit_section(report_dir: Path) -> str:
         "```",
         "",
     ]
+    top = report_dir.parent.parent
     if overlays:
-        lines.append(
-            f"![LiDAR overlay with occlusion artifacts (magenta)]({overlays[0].relative_to(report_dir.parent.parent)})"
-        )
+        lines.append(f"![LiDAR overlay with occlusion artifacts (magenta)]({overlays[0].relative_to(top)})")
     plot = report_dir / AUDIT_FIGURES / AUDIT_DISTANCE_FIGURE
     if plot.exists():
-        lines.append(f"![artifacts by distance]({plot.relative_to(report_dir.parent.parent)})")
+        lines.append(f"![artifacts by distance]({plot.relative_to(top)})")
     lines.append(f"\n{len(doc['entries'])} frame-camera comparisons.")
     return "\n".join(lines)
 
 
-def _heldout_frame(
-    net, image: Path, truth_path: Path, max_depth: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """One held-out frame: ``(rgb, truth, predicted depth, truth's valid pixels, top)`` at the image's
-    own size; ``top``: the 95th percentile of the truth's inverse depth (the colour scale's top)."""
+def _heldout_frame(net, image: Path, truth_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """``(rgb, truth, predicted depth, truth's valid pixels, top)`` at the image's own size; ``top``:
+    the 95th percentile of the truth's inverse depth (the colour scale's top)."""
     from kittiprep.io.images import read_depth_png, read_rgb
     from semidepth.evaluation.inference import depth_from_inverse, predict_with
 
     rgb = read_rgb(image)
     truth = read_depth_png(truth_path, (rgb.shape[1], rgb.shape[0]))
-    pred = depth_from_inverse(predict_with(net, rgb), MIN_DEPTH_M, max_depth)
-    valid = (truth > MIN_DEPTH_M) & (truth < max_depth)
+    pred = depth_from_inverse(predict_with(net, rgb), MIN_DEPTH_M, MAX_DEPTH_M)
+    valid = (truth > MIN_DEPTH_M) & (truth < MAX_DEPTH_M)
     top = max(float(np.percentile(_inverse(truth)[valid], 95)) if valid.any() else 1.0, 1e-6)
     return rgb, truth, pred, valid, top
 
 
+ERROR_MAX = 0.5  # the top of the relative error's colour scale
+HELDOUT_TITLES = (
+    "input (left image)",
+    "predicted depth (1/m)",
+    "dense truth (1/m)",
+    f"|pred - truth| / truth (0-{ERROR_MAX:g}; grey: none)",
+)
+
+
 def heldout_figure(
-    model: Path,
-    frames: list[tuple[str, Path, Path]],
-    out: Path,
-    height: int,
-    width: int,
-    max_depth: float = MAX_DEPTH_M,
-    error_max: float = 0.5,
+    model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int
 ) -> tuple[Path, list[float]]:
-    """Held-out frames side by side: input | predicted depth | dense truth | error map.
+    """Held-out frames side by side, one row each: input | predicted depth | dense truth | error map.
 
-    Depth is drawn as inverse depth (near = bright, magma), prediction and truth of a row on
-    one scale (0 to the 95th percentile of the truth's inverse depth); the error map is the
-    relative error ``|pred - truth| / truth`` (0 to ``error_max``, inferno), grey where the
-    truth has no depth (sky). Each row is titled with its frame's Abs Rel against the dense
-    truth over the whole image (the evaluation's ``dense`` row: no crop, truth in (1e-3, 80] m).
-
-    Args:
-        model: ``depth_net.pt``.
-        frames: ``(name, left image, dense truth PNG)`` per row.
-        out: the PNG to write.
-        height, width: the network's input size.
-
-    Returns:
-        ``(out, per-frame Abs Rel)``.
+    ``frames``: ``(name, left image, dense truth PNG)``; ``height``, ``width``: the network's input.
+    Depth is drawn as inverse depth (magma, a row's prediction and truth on one scale), the error
+    as ``|pred - truth| / truth`` (inferno, grey without truth); each row carries its Abs Rel
+    against the dense truth over the whole image. Returns ``(out, per-frame Abs Rel)``.
     """
     import matplotlib
 
@@ -117,44 +101,30 @@ def heldout_figure(
     from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 
     net = load_inference_model(model, height, width)
-    settings = EvalSettings(crop="none", max_depth=max_depth)
+    settings = EvalSettings(crop="none", max_depth=MAX_DEPTH_M)
     fig, axes = plt.subplots(len(frames), 4, figsize=(16, 1.35 * len(frames) + 0.6), squeeze=False)
+    cmap = plt.get_cmap("inferno").with_extremes(bad="0.6")
+    box = dict(facecolor="white", alpha=0.8, lw=0, pad=1.5)
     errors = []
     for row, (name, image, truth_path) in zip(axes, frames):
-        rgb, truth, pred, valid, top = _heldout_frame(net, image, truth_path, max_depth)
+        rgb, truth, pred, valid, top = _heldout_frame(net, image, truth_path)
         abs_rel = evaluate_image(pred, truth, settings).abs_rel
         errors.append(abs_rel)
         rel = np.ma.masked_where(~valid, np.abs(pred - truth) / np.maximum(truth, 1e-6))
-        cmap = plt.get_cmap("inferno").with_extremes(bad="0.6")
+        depth = dict(cmap="magma", vmin=0, vmax=top)
         panels = [
             (rgb, {}),
-            (_inverse(pred), dict(cmap="magma", vmin=0, vmax=top)),
-            (_inverse(truth), dict(cmap="magma", vmin=0, vmax=top)),
-            (rel, dict(cmap=cmap, vmin=0, vmax=error_max)),
+            (_inverse(pred), depth),
+            (_inverse(truth), depth),
+            (rel, dict(cmap=cmap, vmin=0, vmax=ERROR_MAX)),
         ]
         for ax, (img, style) in zip(row, panels):
             shown = ax.imshow(img, **style)
             ax.set_xticks([])
             ax.set_yticks([])
         row[0].set_ylabel(name.split()[-1], rotation=0, labelpad=18)
-        row[3].text(
-            0.02,
-            0.95,
-            f"Abs Rel {abs_rel:.3f}",
-            transform=row[3].transAxes,
-            fontsize=8,
-            va="top",
-            bbox=dict(facecolor="white", alpha=0.8, lw=0, pad=1.5),
-        )
-    for ax, title in zip(
-        axes[0],
-        (
-            "input (left image)",
-            "predicted depth (1/m)",
-            "dense truth (1/m)",
-            f"|pred - truth| / truth (0-{error_max:g}; grey: none)",
-        ),
-    ):
+        row[3].text(0.02, 0.95, f"Abs Rel {abs_rel:.3f}", transform=row[3].transAxes, fontsize=8, va="top", bbox=box)
+    for ax, title in zip(axes[0], HELDOUT_TITLES):
         ax.set_title(title, fontsize=10, loc="left")
     fig.colorbar(shown, ax=axes[:, 3].tolist(), fraction=0.03, pad=0.01)
     fig.savefig(out, dpi=80, bbox_inches="tight")
@@ -166,31 +136,14 @@ POINT_SIZE = 3  # sparse truth drawn as squares of this side (the nearest point 
 
 
 def heldout_pictures(
-    model: Path,
-    frames: list[tuple[str, Path, Path]],
-    out_dir: Path,
-    height: int,
-    width: int,
-    max_depth: float = MAX_DEPTH_M,
-    error_max: float = 0.5,
+    model: Path, frames: list[tuple[str, Path, Path]], out_dir: Path, height: int, width: int
 ) -> list[tuple[Path, float]]:
-    """Held-out real frames, one PNG each at the frame's own size: four panels stacked, the input,
-    the predicted depth, the sparse truth's points, and the relative error at the truth's points.
+    """Held-out real frames, one PNG each at the frame's size (``out_dir/heldout_<drive>_<frame>_<side>.png``):
+    the input, the predicted depth, the sparse truth's points and the relative error at them, stacked.
 
-    Depth is drawn as inverse depth (near = bright, magma), prediction and truth of a frame on one
-    scale (0 to the 95th percentile of the truth's inverse depth); the error is ``|pred - truth| /
-    truth`` (0 to ``error_max``, inferno) at the truth's pixels, grey where it has none; the points
-    are drawn ``POINT_SIZE`` pixels wide. Each picture is labelled with its frame's Abs Rel by the
-    evaluation's protocol (Garg crop, 80 m: the tables' per-image number).
-
-    Args:
-        model: ``depth_net.pt``.
-        frames: ``(name, image, truth PNG)`` per frame (``name``: ``<date>/<drive> <frame> <l|r>``).
-        out_dir: the PNGs go here, ``heldout_<drive>_<frame>_<side>.png``.
-        height, width: the network's input size.
-
-    Returns:
-        ``(picture, Abs Rel)`` per frame, in order.
+    ``frames``: ``(name, image, truth PNG)``, ``name`` as ``<date>/<drive> <frame> <l|r>``. Drawn as
+    :func:`heldout_figure`, the points ``POINT_SIZE`` pixels wide, each labelled with its Abs Rel by
+    the evaluation's protocol (Garg crop, 80 m). Returns ``(picture, Abs Rel)`` per frame.
     """
     import cv2
 
@@ -201,25 +154,21 @@ def heldout_pictures(
     if not frames:
         raise ValueError("heldout_pictures: expected at least one frame, got none")
     net = load_inference_model(model, height, width)
-    settings = EvalSettings(max_depth=max_depth)
+    settings = EvalSettings(max_depth=MAX_DEPTH_M)
     kernel = np.ones((POINT_SIZE, POINT_SIZE), np.uint8)
     out = []
     for name, image, truth_path in frames:
-        rgb, truth, pred, valid, top = _heldout_frame(net, image, truth_path, max_depth)
+        rgb, truth, pred, valid, top = _heldout_frame(net, image, truth_path)
         abs_rel = evaluate_image(pred, truth, settings).abs_rel
         rel = np.where(valid, np.abs(pred - truth) / np.maximum(truth, 1e-6), -1.0).astype(np.float32)
         shown = cv2.dilate(valid.astype(np.uint8), kernel) > 0
+        points = f"truth: annotated points (1/m; grey: none), {int(valid.sum()):,} points"
+        error = f"|pred - truth| / truth at the points (0-{ERROR_MAX:g}), Abs Rel {abs_rel:.3f}"
         panels = [
             _label(rgb, f"{name}: input"),
             _label(_coloured(_inverse(pred), "magma", top, np.ones_like(valid)), "predicted depth (1/m)"),
-            _label(
-                _coloured(cv2.dilate(_inverse(truth).astype(np.float32), kernel), "magma", top, shown),
-                f"truth: annotated points (1/m; grey: none), {int(valid.sum()):,} points",
-            ),
-            _label(
-                _coloured(cv2.dilate(rel, kernel), "inferno", error_max, shown),
-                f"|pred - truth| / truth at the points (0-{error_max:g}), Abs Rel {abs_rel:.3f}",
-            ),
+            _label(_coloured(cv2.dilate(_inverse(truth).astype(np.float32), kernel), "magma", top, shown), points),
+            _label(_coloured(cv2.dilate(rel, kernel), "inferno", ERROR_MAX, shown), error),
         ]
         path = out_dir / f"heldout_{name.replace('/', '_').replace(' ', '_')}.png"
         ok, png = cv2.imencode(".png", cv2.cvtColor(np.concatenate(panels), cv2.COLOR_RGB2BGR))
@@ -250,16 +199,9 @@ def baseline_line(network: float, baseline: float, truth: str) -> str:
 
 
 def audit_table(reports: dict[str, Path]) -> str:
-    """The audit's Table-1 rows: raw LiDAR against the annotated maps, per drive and over all of them.
-
-    Args:
-        reports: drive name -> its audit's ``report.json`` (:func:`pipelines.steps.audit_report`).
-
-    Returns:
-        A markdown table: per drive, camera and motion compensation, the frames, the overlap,
-        the metrics (mean over frames) and the artifacts' share; then the same over all the
-        drives (metrics: mean over every frame; fractions pooled), then the paper's row.
-    """
+    """Markdown: the audit's Table-1 rows (raw LiDAR against the annotated maps) per drive, camera and
+    motion compensation, then over all drives (metrics: mean over frames; fractions pooled), then the
+    paper's row. ``reports``: drive name -> its audit's ``report.json``."""
     if not reports:
         raise ValueError("audit_table: expected at least one audit report, got none")
     head = (
@@ -298,18 +240,10 @@ def audit_table(reports: dict[str, Path]) -> str:
             for k in METRIC_NAMES
             if all(g.get(k) is not None for g in groups)
         }
+        fractions = {"overlap_fraction": overlap / points if points else None}
+        fractions["artifact_fraction"] = far / overlap if overlap else None
         rows.append(
-            line(
-                f"all {len(reports)} drives",
-                {
-                    "cam": cam,
-                    "deskew": deskew,
-                    "frames": frames,
-                    **mean,
-                    "overlap_fraction": overlap / points if points else None,
-                    "artifact_fraction": far / overlap if overlap else None,
-                },
-            )
+            line(f"all {len(reports)} drives", {"cam": cam, "deskew": deskew, "frames": frames, **mean, **fractions})
         )
     rows.append(line("paper (Eigen, raw LiDAR)", {**paper, "artifact_fraction": None}))
     return head + "".join(rows)
@@ -323,15 +257,8 @@ def learning_curves(
     final_label: str = "evaluation vs dense truth",
     baseline_label: str = "image-blind baseline",
 ) -> Path:
-    """Training loss per step and held-out Abs Rel per validation, over the run.
-
-    Args:
-        metrics: the run's ``metrics.jsonl`` (step lines with ``total``, validation lines
-            with ``val_abs_rel``).
-        out: the PNG to write.
-        final: the evaluation's Abs Rel at the end (``final_label``: against what), drawn as a point.
-        baseline: a baseline's Abs Rel (``baseline_label``: which, against what), drawn as a line.
-    """
+    """PNG ``out``: the training loss per step and the held-out Abs Rel per validation of a run's
+    ``metrics.jsonl``, with the final evaluation's Abs Rel as a point and a baseline's as a line."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -371,8 +298,7 @@ def learning_curves(
 def training_section(
     config: dict, train_name: str, train_frames: int, test_name: str, test_frames: int, metrics: Path
 ) -> str:
-    """What a run trained, from its ``config.json`` and ``metrics.jsonl``: data, network, recipe and
-    every ingredient, schedule, and where its time went."""
+    """What a run trained (data, network, recipe, schedule, time), from its config and ``metrics.jsonl``."""
     from semidepth.losses.recipes import INGREDIENTS
     from semidepth.train.loop import read_metrics
 

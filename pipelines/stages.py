@@ -1,21 +1,10 @@
-"""A small stage runner: each stage declares its inputs and outputs and is skipped when
-its outputs are complete and newer than its inputs.
+"""A small stage runner: a stage is skipped when its outputs are complete and newer than its inputs.
 
-A stage leaves ``<work>/.stages/<name>.json`` (its parameters and outputs): ``started`` when
-it begins, ``done`` when it ends. What a rerun does with a stage (:meth:`Pipeline.plan`):
-
-- skips it when it is done, its parameters are the same, its outputs exist, and no input
-  (an upstream stage's stamp, an external path; a folder counts by its newest file) is
-  newer than its stamp;
-- continues it when it was interrupted with the same parameters, or an output is gone: the
-  stage's own resumption picks up its unfinished work (training from its checkpoint);
-- redoes it when its parameters or inputs changed, or its outputs have no stamp. A redo
-  replaces what the stage made before this run, so it is refused, in one line naming the
-  change, unless asked (``--restart``, or ``--force``, which redoes even what is up to date);
-  a redo asked for first removes the stage's :attr:`Stage.clear` paths.
-
-No stage deletes output it did not make in this run unless asked: :data:`RERUN_RULE`.
-One pipeline at a time writes a work folder (:func:`pipeline_lock`).
+Each stage leaves ``<work>/.stages/<name>.json`` (state ``started`` or ``done``, parameters,
+outputs). A rerun skips a stage that is done with the same parameters, its outputs present and
+no input newer; continues one interrupted with the same parameters (or missing an output); and
+redoes one whose parameters or inputs changed, which replaces an earlier run's outputs and is
+therefore refused unless asked (``--restart``, ``--force``): :data:`RERUN_RULE`.
 """
 
 from __future__ import annotations
@@ -46,19 +35,10 @@ class StageRefused(ValueError):
 
 @dataclass(frozen=True)
 class Stage:
-    """One step of a pipeline.
-
-    Attributes:
-        name: unique within the pipeline.
-        run: does the work (takes no arguments; the closure holds its configuration). It
-            continues its own unfinished work where it finds some (never deletes it).
-        outputs: paths that exist when the stage is complete.
-        after: names of upstream stages whose results it reads.
-        inputs: paths it reads (their modification time counts; a folder's is its newest file's).
-        params: what, besides inputs, determines the outputs (JSON-serialisable).
-        clear: what the stage writes besides ``outputs`` (folders whole): removed, with the
-            outputs, before a redo that was asked for, so that the stage starts afresh.
-    """
+    """One step of a pipeline: ``run()`` does the work (continuing its own unfinished work), ``outputs``
+    exist once it is complete, ``after`` names the upstream stages it reads, ``inputs`` the paths it
+    reads (a folder counts by its newest file), ``params`` (JSON) the rest that determines the outputs;
+    ``clear`` is what it writes besides them, removed with them before a redo that was asked for."""
 
     name: str
     run: Callable[[], object]
@@ -88,8 +68,7 @@ def changed_settings(recorded: dict, given: dict) -> str:
 
 
 def pipeline_lock(work: Path) -> AbstractContextManager[Path]:
-    """Hold ``work``'s lock (created where missing) while a pipeline writes it: a second pipeline
-    on the same folder is refused with "another run (pid N, since T) is writing WORK"."""
+    """Hold ``work``'s lock (creating ``work``) while a pipeline writes it (:func:`kitbase.run_lock.run_lock`)."""
     work.mkdir(parents=True, exist_ok=True)
     return run_lock(work / LOCK_NAME, work)
 
@@ -124,7 +103,6 @@ class Pipeline:
         return self.work / ".stages" / f"{name}.json"
 
     def _stale(self, stage: Stage, since: float) -> str | None:
-        """Why an input of ``stage`` is newer than ``since`` (None: none is)."""
         for upstream in stage.after:
             up = self.stamp(upstream)
             if not up.is_file() or up.stat().st_mtime > since:
@@ -138,8 +116,7 @@ class Pipeline:
         return None
 
     def plan(self, stage: Stage) -> tuple[str, str]:
-        """What a run does with ``stage`` (:data:`SKIP`, :data:`RUN`, :data:`CONTINUE` or
-        :data:`REDO`: replacing what an earlier run made) and why."""
+        """``(action, why)``: :data:`SKIP`, :data:`RUN`, :data:`CONTINUE` or :data:`REDO` (replacing what an earlier run made)."""
         stamp = self.stamp(stage.name)
         made = any(p.exists() for p in (*stage.outputs, *stage.clear))
         if not stamp.is_file():
@@ -183,15 +160,8 @@ class Pipeline:
     def run(
         self, only: Iterable[str] = (), force: bool = False, log: Callable[[str], None] = print, restart: bool = False
     ) -> dict[str, float]:
-        """Run the stages that are not complete (``only``: just these; ``force``: redo them from scratch;
-        ``restart``: redo from scratch those whose settings or inputs changed, rather than refuse).
-
-        Returns:
-            Seconds spent per stage that ran.
-
-        Raises:
-            StageRefused: a stage would be redone, replacing an earlier run's outputs, unasked.
-        """
+        """Run the stages not complete (``only``: just these; ``force``: redo them; ``restart``: redo the
+        changed ones rather than raise StageRefused); returns the seconds per stage that ran."""
         only = set(only)
         unknown = only - {s.name for s in self.stages}
         if unknown:
