@@ -72,13 +72,7 @@ def progress_bar(*args, **options):
 
     stream = options.pop("file", None) or sys.stderr
     if not (hasattr(stream, "isatty") and stream.isatty()):
-        options = {
-            **options,
-            "mininterval": PLAIN_EVERY_S,
-            "maxinterval": PLAIN_EVERY_S,
-            "ascii": True,
-            "ncols": 100,
-            "dynamic_ncols": False,
-        }
+        plain = dict(mininterval=PLAIN_EVERY_S, maxinterval=PLAIN_EVERY_S, ascii=True, ncols=100, dynamic_ncols=False)
+        options = {**options, **plain}
         stream = _Lines(stream)
     return tqdm(*args, file=stream, **options)

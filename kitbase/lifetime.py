@@ -101,11 +101,8 @@ class _LauncherGone:
 
     def __call__(self, signum, frame) -> None:
         signal.signal(signum, signal.SIG_IGN)
-        print(
-            f"{self.command}: its launcher (pid {self.launcher}) ended: stopping as on SIGTERM",
-            file=sys.stderr,
-            flush=True,
-        )
+        line = f"{self.command}: its launcher (pid {self.launcher}) ended: stopping as on SIGTERM"
+        print(line, file=sys.stderr, flush=True)
         os.kill(os.getpid(), signal.SIGTERM)
 
 
@@ -122,11 +119,8 @@ def follow_launcher(command: str = "semidepth") -> bool:
         return True
     parent = os.getppid()
     if parent == INIT_PID and not _is_launcher(parent):
-        print(
-            f"{command}: its launcher (torchrun) ended before this process started: stopping",
-            file=sys.stderr,
-            flush=True,
-        )
+        line = f"{command}: its launcher (torchrun) ended before this process started: stopping"
+        print(line, file=sys.stderr, flush=True)
         _end(signal.SIGTERM)
         return True
     # Elsewhere than where a handler can be set and real-time signals exist, the watcher sends SIGTERM once.

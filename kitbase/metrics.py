@@ -130,24 +130,17 @@ class MetricSet:
         return {"name": self.name, "whose": self.whose, "units": {c.key: c.unit for c in self.columns}}
 
 
-_PAPER = tuple(Column(k, k, 1.0, "m" if k in ("sq_rel", "rmse") else "") for k in METRIC_NAMES)
+def _natural(*keys: str) -> tuple[Column, ...]:
+    return tuple(Column(k, k, 1.0, "m" if k in ("sq_rel", "rmse") else "") for k in keys)
+
+
 METRIC_SETS = {
     s.name: s
     for s in (
-        MetricSet("paper", _PAPER, "the SemiDepth paper's Table 1 (Eigen et al.'s seven)"),
+        MetricSet("paper", _natural(*METRIC_NAMES), "the SemiDepth paper's Table 1 (Eigen et al.'s seven)"),
         MetricSet(
             "field",
-            (
-                Column("silog", "silog"),
-                Column("abs_rel", "abs_rel"),
-                Column("log10", "log10"),
-                Column("rmse", "rmse", unit="m"),
-                Column("sq_rel", "sq_rel", unit="m"),
-                Column("rmse_log", "rmse_log"),
-                Column("a1", "a1"),
-                Column("a2", "a2"),
-                Column("a3", "a3"),
-            ),
+            _natural("silog", "abs_rel", "log10", "rmse", "sq_rel", "rmse_log", "a1", "a2", "a3"),
             "BTS, AdaBins, NeWCRFs, ZoeDepth, Metric3D, Depth Anything (their compute_errors)",
         ),
         MetricSet(

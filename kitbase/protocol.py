@@ -87,15 +87,15 @@ def crop_mask(height: int, width: int, crop: str) -> np.ndarray:
     if height < 1 or width < 1:
         raise ValueError(f"crop_mask: expected a positive image size, got {height} x {width}")
     if crop in WINDOW_CROP_FRACTIONS:
-        row, col = kb_window(height, width)
+        top, left = kb_window(height, width)
         mask = np.zeros((height, width), dtype=bool)
-        window = mask[row : row + KB_HEIGHT, col : col + KB_WIDTH]
-        top, bottom, left, right = WINDOW_CROP_FRACTIONS[crop]
-        window[int(top * KB_HEIGHT) : int(bottom * KB_HEIGHT), int(left * KB_WIDTH) : int(right * KB_WIDTH)] = True
+        mask[top : top + KB_HEIGHT, left : left + KB_WIDTH] = _box(KB_HEIGHT, KB_WIDTH, WINDOW_CROP_FRACTIONS[crop])
         return mask
     fractions = CROP_FRACTIONS[crop]
-    if fractions is None:
-        return np.ones((height, width), dtype=bool)
+    return np.ones((height, width), dtype=bool) if fractions is None else _box(height, width, fractions)
+
+
+def _box(height: int, width: int, fractions: tuple[float, float, float, float]) -> np.ndarray:
     top, bottom, left, right = fractions
     mask = np.zeros((height, width), dtype=bool)
     mask[int(top * height) : int(bottom * height), int(left * width) : int(right * width)] = True
