@@ -61,39 +61,12 @@ from kitbase.protocol import MAX_DEPTH_M
 from kitbase.resize import TARGET_RESIZES
 from kittiprep.io.layout import META_NAME, VELODYNE_FILTERED, SynthRoot, depth_maps
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
+from pipelines import ablation_table as tables
+from pipelines import steps
 from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
-from pipelines.ablation_table import (
-    ALPHA,
-    REGIONS,
-    claim_tests,
-    claims_table,
-    metrics_table,
-    paired,
-    paired_table,
-    per_seed_table,
-)
 from pipelines.report import write_report
 from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
-from pipelines.steps import (
-    CacheInputs,
-    SynthDrive,
-    audit_drives,
-    audit_report,
-    build_cache,
-    cache_files,
-    drive_dir,
-    evaluate_run,
-    project_drives,
-    projected_folder,
-    require_frames_of,
-    sweep_timestamps,
-    synth_drives,
-    train_params,
-    train_run,
-    write_cache_split,
-    write_split,
-)
 from semidepth.train.config import TrainConfig
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import MODEL_NAME
@@ -123,9 +96,9 @@ def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path
     write_text_atomic(out, json.dumps(found, indent=1) + "\n")
 
 
-def _world(args: argparse.Namespace) -> tuple[list[SynthDrive], list[SynthDrive]]:
-    train = [SynthDrive(f"{9100 + i}", args.frames, 100 + i) for i in range(args.train_drives)]
-    test = [SynthDrive(f"{9200 + i}", args.test_frames, 200 + i) for i in range(args.test_drives)]
+def _world(args: argparse.Namespace) -> tuple[list[steps.SynthDrive], list[steps.SynthDrive]]:
+    train = [steps.SynthDrive(f"{9100 + i}", args.frames, 100 + i) for i in range(args.train_drives)]
+    test = [steps.SynthDrive(f"{9200 + i}", args.test_frames, 200 + i) for i in range(args.test_drives)]
     return train, test
 
 
@@ -134,10 +107,10 @@ def build(args: argparse.Namespace) -> Pipeline:
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     train, test = _world(args)
     layout = SynthRoot(synth)
-    names, trained = [d.name for d in train], [drive_dir(synth, d) for d in train]
+    names, trained = [d.name for d in train], [steps.drive_dir(synth, d) for d in train]
     split, frames, val = work / "test_split.txt", cache / "train_frames.txt", cache / "val.h5"
     size = {"height": args.height, "width": args.width}
-    base = CacheInputs(layout.raw, layout.annotated, args.height, args.width, args.jobs)
+    base = steps.CacheInputs(layout.raw, layout.annotated, args.height, args.width, args.jobs)
     study = STUDIES[args.study]
     # Annotated maps do not cover a drive's first and last frames; every other cache holds
     # exactly the reference cache's frames, so that only the targets differ between rows.
@@ -146,35 +119,35 @@ def build(args: argparse.Namespace) -> Pipeline:
     reference = caches[REFERENCE_CACHE]
 
     def cache_reference() -> None:
-        build_cache(base, reference, "annotated", names, target_resize="zbuffer")
-        write_cache_split(reference, frames)
+        steps.build_cache(base, reference, "annotated", names, target_resize="zbuffer")
+        steps.write_cache_split(reference, frames)
 
     stages = [
         Stage(
             "synth",
-            lambda: synth_drives(synth, train + test, jobs=args.jobs),
-            tuple(sweep_timestamps(drive_dir(synth, d)) for d in train + test),
+            lambda: steps.synth_drives(synth, train + test, jobs=args.jobs),
+            tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in train + test),
             params={"train": [vars(d) for d in train], "test": [vars(d) for d in test]},
             clear=(synth,),
         ),
         Stage(
             "split",
-            lambda: write_split(split, [d.name for d in test], {d.name: d.frames for d in test}),
+            lambda: steps.write_split(split, [d.name for d in test], {d.name: d.frames for d in test}),
             (split,),
             after=("synth",),
             params={"test": [vars(d) for d in test]},
         ),
         Stage(
             "project",
-            lambda: project_drives(trained, proj, args.jobs),
-            tuple(projected_folder(proj, n) / META_NAME for n in names),
+            lambda: steps.project_drives(trained, proj, args.jobs),
+            tuple(steps.projected_folder(proj, n) / META_NAME for n in names),
             after=("synth",),
-            clear=tuple(projected_folder(proj, n) for n in names),
+            clear=tuple(steps.projected_folder(proj, n) for n in names),
         ),
         Stage(
             "audit",
-            lambda: audit_drives(trained, layout.annotated, proj, audit, args.jobs),
-            tuple(audit_report(audit, n) for n in names),
+            lambda: steps.audit_drives(trained, layout.annotated, proj, audit, args.jobs),
+            tuple(steps.audit_report(audit, n) for n in names),
             after=("project",),
             clear=(audit,),
         ),
@@ -184,14 +157,14 @@ def build(args: argparse.Namespace) -> Pipeline:
             (reference, frames),
             after=("synth",),
             params={"source": "annotated", "target_resize": "zbuffer", **size},
-            clear=cache_files(reference),
+            clear=steps.cache_files(reference),
         ),
     ]
     if any(key.startswith("filtered-") for key in caches):
         stages.append(
             Stage(
                 "project-filtered",
-                lambda: project_drives(trained, proj, args.jobs, FILTER),
+                lambda: steps.project_drives(trained, proj, args.jobs, FILTER),
                 tuple(depth_maps(proj, n, VELODYNE_FILTERED).meta for n in names),
                 after=("synth",),
                 params={"projection": FILTER.occlusion_filter()},
@@ -206,8 +179,8 @@ def build(args: argparse.Namespace) -> Pipeline:
         inputs = base if source == "annotated" else replace(lidar, projection=FILTER) if source == "filtered" else lidar
 
         def make(source=source, resize=resize, path=path, inputs=inputs) -> None:
-            build_cache(inputs, path, source, split=frames, target_resize=resize)
-            require_frames_of(path, reference)
+            steps.build_cache(inputs, path, source, split=frames, target_resize=resize)
+            steps.require_frames_of(path, reference)
 
         after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
         stages.append(
@@ -217,7 +190,7 @@ def build(args: argparse.Namespace) -> Pipeline:
                 (path,),
                 after=after,
                 params={"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size},
-                clear=cache_files(path),
+                clear=steps.cache_files(path),
             )
         )
     shares = cache / "artifact_share.json"
@@ -234,33 +207,40 @@ def build(args: argparse.Namespace) -> Pipeline:
     stages.append(
         Stage(
             "cache-val",
-            lambda: build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest"),
+            lambda: steps.build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest"),
             (val,),
             after=("synth",),
             params={"source": "annotated", "target_resize": "nearest", **size},
-            clear=cache_files(val),
+            clear=steps.cache_files(val),
         )
     )
     budget = BUDGET.with_overrides(
         max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr
     )
 
-    def train_stage(name: str, row: Row, seed: int, steps: int, val_every: int, metrics: Path | None = None) -> Stage:
+    def train_stage(name: str, row: Row, seed: int, n_steps: int, val_every: int, metrics: Path | None = None) -> Stage:
         """A run of ``row``; with ``metrics``, evaluated on the held-out split into that file."""
         run_dir, key = work / "runs" / name, row.cache_key(args.target_resize)
-        opts = train_options(row, seed, steps, val_every, budget, args.target_resize) | dict(
-            val_cache=val, checkpoint_every=steps, log_every=25, image_every=steps, progress=False, threads=args.threads
+        opts = train_options(row, seed, n_steps, val_every, budget, args.target_resize) | dict(
+            val_cache=val,
+            checkpoint_every=n_steps,
+            log_every=25,
+            image_every=n_steps,
+            progress=False,
+            threads=args.threads,
         )
 
         def run() -> None:
-            train_run(caches[key], run_dir, **opts)
+            steps.train_run(caches[key], run_dir, **opts)
             if metrics is not None:
                 metrics.parent.mkdir(parents=True, exist_ok=True)
-                evaluate_run(run_dir / MODEL_NAME, layout.raw, layout.annotated, split, layout.truth, metrics, **size)
+                steps.evaluate_run(
+                    run_dir / MODEL_NAME, layout.raw, layout.annotated, split, layout.truth, metrics, **size
+                )
 
         outputs = (run_dir / METRICS_NAME, run_dir / MODEL_NAME) if metrics is None else (metrics,)
         after = (f"cache-{key}", "cache-val") + (() if metrics is None else ("split",))
-        return Stage(name, run, outputs, after=after, params=train_params(opts), clear=(run_dir,))
+        return Stage(name, run, outputs, after=after, params=steps.train_params(opts), clear=(run_dir,))
 
     first, curves, results = len(stages), [], []
     for name in args.curve_rows:
@@ -322,12 +302,12 @@ def write_table(
         f"resized by {resized}; mean ± sample standard deviation over seeds. Evaluation at the truth's full resolution, "
         f"{MAX_DEPTH_M:g} m cap, no median scaling."
     )
-    results_tests = claim_tests(rows, study.claims)
+    results_tests = tables.claim_tests(rows, study.claims)
     reading = (
         f"Welch's t-test (scipy.stats.ttest_ind, unequal variances) of Abs Rel per claim and region; verdict *holds* / "
-        f"*reversed* only where p < {ALPHA:g}, else *undecided*. BH q: Benjamini-Hochberg adjusted over the {len(results_tests)} "
+        f"*reversed* only where p < {tables.ALPHA:g}, else *undecided*. BH q: Benjamini-Hochberg adjusted over the {len(results_tests)} "
         "tests of this table; d: the improvement over the two rows' pooled standard deviation (Cohen's d).\n\n"
-        + claims_table(results_tests)
+        + tables.claims_table(results_tests)
     )
     heading = (
         "The paper's claims and the density-versus-artifacts question"
@@ -338,7 +318,7 @@ def write_table(
     if found is not None:
         sections.append(("Artifacts that survive in the targets", artifact_table(found)))
     sections.append((heading, reading))
-    paired_tests = paired_table(claim_tests(rows, study.claims, test=paired))
+    paired_tests = tables.paired_table(tables.claim_tests(rows, study.claims, test=tables.paired))
     sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_tests))
     curve_runs: dict[str, list[dict[int, float]]] = {}
     for name, path in curves:
@@ -361,8 +341,8 @@ def write_table(
             + curve_table(at_budget),
         )
     )
-    sections += [(f"Held-out metrics {label}", metrics_table(rows, region)) for region, label in REGIONS]
-    sections.append(("Abs Rel of every run", per_seed_table(rows, seeds)))
+    sections += [(f"Held-out metrics {label}", tables.metrics_table(rows, region)) for region, label in tables.REGIONS]
+    sections.append(("Abs Rel of every run", tables.per_seed_table(rows, seeds)))
     write_report(work / "ablation.md", "SemiDepth ablation in simulation", sections)
     if not curve_runs:  # the stage's outputs exist either way
         (work / "ablation_curve.png").write_bytes(b"")
@@ -425,14 +405,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="python -m pipelines ablation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    b, steps = BUDGET, BUDGET["max_steps"]
+    b, max_steps = BUDGET, BUDGET["max_steps"]
     p.add_argument("--out", type=Path, default=Path("runs/ablation"))
     p.add_argument("--train-drives", type=int, default=3)
     p.add_argument("--frames", type=int, default=40, help="frames per training drive")
     p.add_argument("--test-drives", type=int, default=2)
     p.add_argument("--test-frames", type=int, default=16, help="frames per held-out drive")
     p.add_argument(
-        "--steps", type=int, default=steps, help=f"steps per run (default {steps}: chosen from the learning curve)"
+        "--steps",
+        type=int,
+        default=max_steps,
+        help=f"steps per run (default {max_steps}: chosen from the learning curve)",
     )
     p.add_argument("--batch", type=int, default=b["batch_size"])
     p.add_argument("--height", type=int, default=b["height"])

@@ -29,34 +29,15 @@ from pathlib import Path
 from kitbase.protocol import MAX_DEPTH_M
 from kittiprep.io.layout import META_NAME, SynthRoot
 from pipelines import report as rep
+from pipelines import steps
 from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
-from pipelines.steps import (
-    CacheInputs,
-    SynthDrive,
-    audit_drives,
-    audit_report,
-    build_cache,
-    cache_files,
-    drive_dir,
-    evaluate_depth_file,
-    evaluate_run,
-    flags_folder,
-    image_blind_baseline,
-    project_drives,
-    projected_folder,
-    sweep_timestamps,
-    synth_drives,
-    train_params,
-    train_run,
-    write_split,
-)
 from semidepth.train.config import DEMO, Preset, PresetOption, add_preset_options, overridden
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
 # Three training drives: fewer overfit (bench/results/demo.md, "How the settings were chosen").
-TRAIN = (SynthDrive("9001", 40, 0), SynthDrive("9003", 40, 2), SynthDrive("9005", 40, 4))
-TEST = SynthDrive("9002", 18, 1)
+TRAIN = (steps.SynthDrive("9001", 40, 0), steps.SynthDrive("9003", 40, 2), steps.SynthDrive("9005", 40, 4))
+TEST = steps.SynthDrive("9002", 18, 1)
 HELDOUT_PICTURES = 4
 # The demo's synth leaves out image_00/01: no stage reads them (SynthConfig.gray_cameras).
 GRAY_CAMERAS = False
@@ -68,12 +49,16 @@ def train_options(training: Preset, val_cache: Path, seed: int = 0, threads: int
 
 
 def build(
-    work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN, test_drive: SynthDrive = TEST
+    work: Path,
+    training: Preset,
+    jobs: int,
+    train_drives: tuple[steps.SynthDrive, ...] = TRAIN,
+    test_drive: steps.SynthDrive = TEST,
 ) -> Pipeline:
     """The demo's stages: the training drives and the held-out drive, trained as ``training`` says."""
     height, width = training["height"], training["width"]
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
-    trained = [drive_dir(synth, d) for d in train_drives]
+    trained = [steps.drive_dir(synth, d) for d in train_drives]
     names = [d.name for d in train_drives]
     layout = SynthRoot(synth)
     raw, annotated, truth = layout.raw, layout.annotated, layout.truth
@@ -86,23 +71,23 @@ def build(
     train_split, blind, blind_metrics = work / "train_split.txt", work / "image_blind.npy", work / "image_blind.json"
     target_resize = training["target_resize"]  # the recipe's: the training cache is built by its rule
     train_opts = train_options(training, cache / "val.h5")
-    base = CacheInputs(raw, annotated, height, width, jobs)
+    base = steps.CacheInputs(raw, annotated, height, width, jobs)
     size = {"height": height, "width": width}
     test = test_drive.name
 
     def write_test_split() -> None:
-        write_split(split, [test], {test: test_drive.frames})
+        steps.write_split(split, [test], {test: test_drive.frames})
 
     def evaluate() -> None:
         write_test_split()
-        evaluate_run(model, raw, annotated, split, truth, metrics, height, width)
-        evaluate_run(model, raw, annotated, split, truth, metrics_pp, height, width, post_process=True)
+        steps.evaluate_run(model, raw, annotated, split, truth, metrics, height, width)
+        steps.evaluate_run(model, raw, annotated, split, truth, metrics_pp, height, width, post_process=True)
 
     def baseline() -> None:
-        write_split(train_split, names, {d.name: d.frames for d in train_drives})
+        steps.write_split(train_split, names, {d.name: d.frames for d in train_drives})
         write_test_split()
-        image_blind_baseline(proj, train_split, blind)
-        evaluate_depth_file(blind, raw, annotated, split, blind_metrics)
+        steps.image_blind_baseline(proj, train_split, blind)
+        steps.evaluate_depth_file(blind, raw, annotated, split, blind_metrics)
 
     def report() -> None:
         from semidepth.evaluation.frames import items_from_split
@@ -154,7 +139,7 @@ def build(
             ),
             (
                 "Occlusion audit of the training drives",
-                "\n\n".join(f"{n}:\n\n" + rep.audit_section(flags_folder(audit, n)) for n in names),
+                "\n\n".join(f"{n}:\n\n" + rep.audit_section(steps.flags_folder(audit, n)) for n in names),
             ),
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
@@ -163,49 +148,51 @@ def build(
     stages = [
         Stage(
             "synth",
-            lambda: synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=GRAY_CAMERAS),
-            tuple(sweep_timestamps(d) for d in [*trained, drive_dir(synth, test_drive)]),
+            lambda: steps.synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=GRAY_CAMERAS),
+            tuple(steps.sweep_timestamps(d) for d in [*trained, steps.drive_dir(synth, test_drive)]),
             params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": GRAY_CAMERAS},
             clear=(synth,),
         ),
         Stage(
             "project",
-            lambda: project_drives(trained, proj, jobs),
-            tuple(projected_folder(proj, n) / META_NAME for n in names),
+            lambda: steps.project_drives(trained, proj, jobs),
+            tuple(steps.projected_folder(proj, n) / META_NAME for n in names),
             after=("synth",),
             clear=(proj,),
         ),
         Stage(
             "audit",
-            lambda: audit_drives(trained, annotated, proj, audit, jobs),
-            tuple(audit_report(audit, n) for n in names),
+            lambda: steps.audit_drives(trained, annotated, proj, audit, jobs),
+            tuple(steps.audit_report(audit, n) for n in names),
             after=("project",),
-            inputs=tuple(projected_folder(proj, n) for n in names),
+            inputs=tuple(steps.projected_folder(proj, n) for n in names),
             clear=(audit,),
         ),
         Stage(
             "cache",
-            lambda: build_cache(lidar, cache / "train.h5", "audited", names, target_resize=target_resize),
+            lambda: steps.build_cache(lidar, cache / "train.h5", "audited", names, target_resize=target_resize),
             (cache / "train.h5",),
             after=("audit",),
-            inputs=tuple(f(root, n) for n in names for f, root in ((projected_folder, proj), (flags_folder, audit))),
+            inputs=tuple(
+                f(root, n) for n in names for f, root in ((steps.projected_folder, proj), (steps.flags_folder, audit))
+            ),
             params={**size, "source": "audited", "target_resize": target_resize},
-            clear=cache_files(cache / "train.h5"),
+            clear=steps.cache_files(cache / "train.h5"),
         ),
         Stage(
             "cache-val",
-            lambda: build_cache(base, cache / "val.h5", "annotated", [test]),
+            lambda: steps.build_cache(base, cache / "val.h5", "annotated", [test]),
             (cache / "val.h5",),
             after=("synth",),
             params={**size, "source": "annotated"},
-            clear=cache_files(cache / "val.h5"),
+            clear=steps.cache_files(cache / "val.h5"),
         ),
         Stage(
             "train",
-            lambda: train_run(cache / "train.h5", run_dir, **train_opts),
+            lambda: steps.train_run(cache / "train.h5", run_dir, **train_opts),
             (model,),
             after=("cache", "cache-val"),
-            params=train_params(train_opts),
+            params=steps.train_params(train_opts),
             clear=(run_dir,),
         ),
         Stage("evaluate", evaluate, (metrics, metrics_pp), after=("train",)),
@@ -214,7 +201,7 @@ def build(
             baseline,
             (blind, blind_metrics),
             after=("project",),
-            inputs=tuple(projected_folder(proj, n) for n in names),
+            inputs=tuple(steps.projected_folder(proj, n) for n in names),
         ),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate", "baseline")),
     ]
@@ -227,13 +214,7 @@ _OPTIONS = (
     PresetOption("--height", "height", "training height"),
     PresetOption("--width", "width", "training width"),
     PresetOption("--batch", "batch_size", "stereo pairs per step"),
-    PresetOption("--recipe", "recipe", "loss recipe, paper or released"),
-    PresetOption(
-        "--lidar-weight",
-        "lidar_weight",
-        "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)",
-    ),
-    PresetOption("--lr", "lr", "initial learning rate"),
+    *steps.RECIPE_OPTIONS,
     PresetOption("--val-every", "val_every", "held-out validation period in steps"),
 )
 

@@ -46,23 +46,8 @@ from kittiprep.cache.source import SOURCES, TargetSource
 from kittiprep.io.layout import DEPTH_SUBSETS, GROUNDTRUTH, META_NAME, DrivePaths, find_depth_maps
 from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
+from pipelines import steps
 from pipelines.stages import RERUN_RULE, Pipeline, Stage, add_run_options, pipeline_lock
-from pipelines.steps import (
-    CacheInputs,
-    audit_drives,
-    audit_report,
-    build_cache,
-    cache_files,
-    evaluate_depth_file,
-    evaluate_run,
-    flags_folder,
-    image_blind_baseline,
-    merged_root,
-    project_drives,
-    projected_folder,
-    train_params,
-    train_run,
-)
 from semidepth.evaluation.protocol import PAPER_TABLE1, PROTOCOLS
 from semidepth.train.config import PAPER, PRESETS, Preset, PresetOption, add_preset_options, overridden, preset
 from semidepth.train.loop import METRICS_NAME
@@ -113,13 +98,7 @@ _TRAIN_OPTIONS = (
     PresetOption("--epochs", "epochs", "passes over the training split (none with --steps alone)"),
     PresetOption("--steps", "max_steps", "the run's length in steps (alone: no epoch bound)"),
     PresetOption("--batch-size", "batch_size", "stereo pairs per step"),
-    PresetOption("--recipe", "recipe", "loss recipe, paper or released"),
-    PresetOption(
-        "--lidar-weight",
-        "lidar_weight",
-        "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)",
-    ),
-    PresetOption("--lr", "lr", "initial learning rate"),
+    *steps.RECIPE_OPTIONS,
     PresetOption("--seed", "seed", "seeds the weights, the data order and the augmentation"),
     PresetOption(
         "--workers",
@@ -171,10 +150,8 @@ def check_frames(
     if deskew is False:  # frames without an OXTS packet are projected as they are
         inv = replace(inv, drives={k: replace(f, oxts=None) for k, f in inv.drives.items()})
     counts = {}
-    for split, frames, stages in (
-        (train_split, train_frames, _stages_needed(source)),
-        (test_split, test_frames, ("evaluate",)),
-    ):
+    checks = ((train_split, train_frames, _stages_needed(source)), (test_split, test_frames, ("evaluate",)))
+    for split, frames, stages in checks:
         for use in (u for u in stage_use(inv, frames) if u.stage in stages):
             counts[use.stage] = use.usable
             if use.usable == 0:
@@ -191,11 +168,11 @@ def check_frames(
 
 
 def input_roots(args: argparse.Namespace) -> tuple[Path, Path]:
-    """The raw and annotated roots the stages read: the one given, or a view of several (:func:`merged_root`)."""
+    """The raw and annotated roots the stages read: the one given, or a view of several (:func:`steps.merged_root`)."""
     work = args.out.resolve()
     return (
-        merged_root([r.resolve() for r in args.raw], work / "inputs" / "raw"),
-        merged_root([r.resolve() for r in args.annotated], work / "inputs" / "annotated"),
+        steps.merged_root([r.resolve() for r in args.raw], work / "inputs" / "raw"),
+        steps.merged_root([r.resolve() for r in args.annotated], work / "inputs" / "annotated"),
     )
 
 
@@ -235,39 +212,42 @@ def build(args: argparse.Namespace) -> Pipeline:
         src = TargetSource(args.source)
         projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
         lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
-        inputs = CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
-        build_cache(inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize)
+        inputs = steps.CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
+        steps.build_cache(inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize)
 
     def evaluate():
         for name in REPORT_PROTOCOLS:
             out = metrics_path(work, name)
-            evaluate_run(model, raw, annotated, test, truth, out, height, width, protocol=PROTOCOLS[name])
+            steps.evaluate_run(model, raw, annotated, test, truth, out, height, width, protocol=PROTOCOLS[name])
 
     def baseline():
-        image_blind_baseline(proj, args.train_split, blind)
+        steps.image_blind_baseline(proj, args.train_split, blind)
         for name in REPORT_PROTOCOLS:
-            evaluate_depth_file(blind, raw, annotated, test, metrics_path(work, name, "image_blind"), PROTOCOLS[name])
+            out = metrics_path(work, name, "image_blind")
+            steps.evaluate_depth_file(blind, raw, annotated, test, out, PROTOCOLS[name])
 
     def report():
-        audits = {d.name: audit_report(audit, d.name) for d in audited}
+        audits = {d.name: steps.audit_report(audit, d.name) for d in audited}
         write_kitti_report(work, (raw, annotated), (args.train_split, test), args.source, args.deskew, audits)
 
     deskew = {"deskew": args.deskew}
+    maps = tuple(steps.projected_folder(proj, d.name) for d in drives)
+    flags = tuple(steps.flags_folder(audit, d.name) for d in audited)
     stages = [
         Stage(
             "project",
-            per_drive(lambda d: project_drives([d], proj, 1, projection), drives),
-            tuple(projected_folder(proj, d.name) / META_NAME for d in drives),
+            per_drive(lambda d: steps.project_drives([d], proj, 1, projection), drives),
+            tuple(m / META_NAME for m in maps),
             inputs=raw_roots,
             params=deskew,
             clear=(proj,),
         ),
         Stage(
             "audit",
-            per_drive(lambda d: audit_drives([d], annotated, proj, audit, 1, projection), audited),
-            tuple(audit_report(audit, d.name) for d in audited),
+            per_drive(lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited),
+            tuple(steps.audit_report(audit, d.name) for d in audited),
             after=("project",),
-            inputs=(*annotated_roots, *(projected_folder(proj, d.name) for d in audited)),
+            inputs=(*annotated_roots, *(steps.projected_folder(proj, d.name) for d in audited)),
             params=deskew,
             clear=(audit,),
         ),
@@ -276,21 +256,16 @@ def build(args: argparse.Namespace) -> Pipeline:
             cache_run,
             (cache,),
             after=("audit",),
-            inputs=(
-                *annotated_roots,
-                args.train_split,
-                *(projected_folder(proj, d.name) for d in drives),
-                *(flags_folder(audit, d.name) for d in audited),
-            ),
+            inputs=(*annotated_roots, args.train_split, *maps, *flags),
             params={"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew},
-            clear=cache_files(cache),
+            clear=steps.cache_files(cache),
         ),
         Stage(
             "train",
-            lambda: train_run(cache, run_dir, **opts),
+            lambda: steps.train_run(cache, run_dir, **opts),
             (model,),
             after=("cache",),
-            params=train_params(opts),
+            params=steps.train_params(opts),
             clear=(run_dir,),
         ),
         Stage(
@@ -306,7 +281,7 @@ def build(args: argparse.Namespace) -> Pipeline:
             baseline,
             (blind, *(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)),
             after=("project",),
-            inputs=(args.train_split, args.test_split, *(projected_folder(proj, d.name) for d in drives)),
+            inputs=(args.train_split, args.test_split, *maps),
             params={"protocols": list(REPORT_PROTOCOLS)},
         ),
         Stage("report", report, (work / "report.md",), after=("evaluate", "baseline", "audit")),
@@ -334,10 +309,10 @@ def _plural(n: int, word: str) -> str:
 
 def run_length(config: dict) -> str:
     """A run's length as its config bounds it: ``150 steps``, ``25 epochs``, or both (whichever ends first)."""
-    steps, epochs = config.get("max_steps"), config.get("epochs")
-    if steps and epochs:
-        return f"{_plural(epochs, 'epoch')} or {_plural(steps, 'step')}, whichever ends first"
-    return _plural(steps, "step") if steps else _plural(epochs, "epoch")
+    n_steps, epochs = config.get("max_steps"), config.get("epochs")
+    if n_steps and epochs:
+        return f"{_plural(epochs, 'epoch')} or {_plural(n_steps, 'step')}, whichever ends first"
+    return _plural(n_steps, "step") if n_steps else _plural(epochs, "epoch")
 
 
 def write_kitti_report(

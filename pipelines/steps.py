@@ -16,6 +16,16 @@ from kittiprep.io.splits import FrameRef, read_split, split_line
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
 from semidepth.evaluation.protocol import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
+from semidepth.train.config import PresetOption
+
+# The loss options every pipeline offers over its preset.
+RECIPE_OPTIONS = (
+    PresetOption("--recipe", "recipe", "loss recipe, paper or released"),
+    PresetOption(
+        "--lidar-weight", "lidar_weight", "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)"
+    ),
+    PresetOption("--lr", "lr", "initial learning rate"),
+)
 
 
 @dataclass(frozen=True)
