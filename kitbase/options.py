@@ -115,9 +115,5 @@ def add_options(
 
 def given(args: argparse.Namespace, cls: type) -> dict[str, Any]:
     """``{field: value}`` of the option fields of ``cls`` that the command line set (tuples for nargs)."""
-    out = {}
-    for name in flags(cls):
-        if hasattr(args, name):
-            value = getattr(args, name)
-            out[name] = tuple(value) if isinstance(value, list) else value
-    return out
+    values = {name: getattr(args, name) for name in flags(cls) if hasattr(args, name)}
+    return {name: tuple(v) if isinstance(v, list) else v for name, v in values.items()}

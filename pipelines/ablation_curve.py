@@ -1,11 +1,6 @@
-"""The ablation's learning curve: held-out Abs Rel against training steps, per row.
-
-Read from the validation lines of each run's ``metrics.jsonl`` (``semidepth train
---val-cache``: the held-out drives' annotated maps at the training resolution, Garg
-crop). The table gives, at every validated step, each row's mean and sample standard
-deviation over seeds and which row is ahead; the figure draws the same. The budget of
-the ablation is read off it: the step after which the order of the rows stops changing.
-"""
+"""The ablation's learning curve: held-out Abs Rel (``semidepth train --val-cache``) against
+training steps, per row, as a table and a figure; the budget is read off it, the step after
+which the order of the rows stops changing."""
 
 from __future__ import annotations
 

@@ -1,9 +1,5 @@
-"""The ablation's rows, claims and budget: what is compared, importable without the
-pipeline's dependencies (the GPU script ``bench/gpu/ablation_gpu.py`` runs where neither
-open3d nor joblib is installed).
-
-See :mod:`pipelines.ablation` for the table of rows and what ``audited`` means.
-"""
+"""The ablation's rows, claims and budget (:mod:`pipelines.ablation` has the table of rows),
+importable where neither open3d nor joblib is (``bench/gpu/ablation_gpu.py``)."""
 
 from __future__ import annotations
 
@@ -23,18 +19,9 @@ class Claim:
 
 @dataclass(frozen=True)
 class Row:
-    """One configuration of the ablation.
-
-    Attributes:
-        name: the row's name in the tables.
-        source: the cache's target source (``annotated``, ``raw``, ``filtered`` or ``audited``;
-            :mod:`kittiprep.cache.source`).
-        mode: ``semi``, ``unsupervised`` or ``supervised`` (``semidepth train --mode``).
-        use_lr: the left-right consistency term.
-        recipe: ``paper`` or ``released`` (:mod:`semidepth.losses.recipes`); its target
-            resize picks the cache unless the ablation is told another
-            (:meth:`cache_key`, ``--target-resize``).
-    """
+    """One configuration: its name in the tables, the cache's target ``source``, the training ``mode``,
+    whether it uses the left-right term, and the loss ``recipe`` (whose target resize picks the cache
+    unless ``--target-resize`` says another)."""
 
     name: str
     source: str
@@ -62,9 +49,7 @@ ROWS = (
     Row("annotated+lr (released)", "annotated", "semi", True, "released"),
     Row("audited+lr", "audited", "semi", True, "paper"),
 )
-# Density versus artifacts, asked where the artifacts survive (``--study density``, best
-# with ``--target-resize nearest``): four targets, all semi-supervised with the
-# left-right term and the released recipe, so only the targets differ.
+# ``--study density``: four targets, all else the same (semi, left-right term, released recipe).
 DENSITY_ROWS = (
     Row("raw+lr (released)", "raw", "semi", True, "released"),
     Row("audited+lr (released)", "audited", "semi", True, "released"),
@@ -140,11 +125,8 @@ def run_name(row: str, seed: int) -> str:
 def train_options(
     row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET, target_resize: str | None = None
 ) -> dict:
-    """The ``semidepth.train.config.TrainConfig`` fields one run of ``row`` sets (paths and
-    logging apart): the budget's (the ``ablation`` preset, or it with fields overridden), the
-    row's mode, left-right term and recipe, ``steps`` and the seed, and the resize rule of
-    its cache's targets (:meth:`Row.target_resize`); the same for the CPU pipeline and the
-    GPU script."""
+    """The TrainConfig fields one run of ``row`` sets (paths and logging apart): the budget's, the row's,
+    ``steps``, the seed and its cache's resize rule; the same for the CPU pipeline and the GPU script."""
     return budget.options() | dict(
         max_steps=steps,
         seed=seed,

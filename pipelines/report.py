@@ -44,9 +44,7 @@ def audit_section(report_dir: Path) -> str:
     lines = [
         "Raw LiDAR against the annotated maps (`kittiprep audit-occlusions`):",
         "",
-        "```",
-        summary.rstrip(),
-        "```",
+        f"```\n{summary.rstrip()}\n```",
         "",
     ]
     top = report_dir.parent.parent
@@ -204,23 +202,15 @@ def audit_table(reports: dict[str, Path]) -> str:
     paper's row. ``reports``: drive name -> its audit's ``report.json``."""
     if not reports:
         raise ValueError("audit_table: expected at least one audit report, got none")
-    head = (
-        "| drive | cam | deskew | frames | overlap | "
-        + " | ".join(METRIC_NAMES)
-        + " | artifacts |\n"
-        + "|---|---|---|---:|---:|"
-        + "---:|" * len(METRIC_NAMES)
-        + "---:|\n"
-    )
+    head = f"| drive | cam | deskew | frames | overlap | {' | '.join(METRIC_NAMES)} | artifacts |\n"
+    head += "|---|---|---|---:|---:|" + "---:|" * len(METRIC_NAMES) + "---:|\n"
 
     def line(label: str, g: dict) -> str:
         cells = [f"{100 * g['overlap_fraction']:.2f}%" if g.get("overlap_fraction") is not None else "n/a"]
         cells += [f"{g[k]:.4f}" if g.get(k) is not None else "n/a" for k in METRIC_NAMES]
         cells.append(f"{100 * g['artifact_fraction']:.2f}%" if g.get("artifact_fraction") is not None else "")
         return (
-            f"| {label} | {g.get('cam', '')} | {g.get('deskew', '')} | {g.get('frames', '')} | "
-            + " | ".join(cells)
-            + " |\n"
+            f"| {label} | {g.get('cam', '')} | {g.get('deskew', '')} | {g.get('frames', '')} | {' | '.join(cells)} |\n"
         )
 
     rows, pooled = [], {}
@@ -267,18 +257,17 @@ def learning_curves(
     from semidepth.train.loop import read_metrics
 
     records = read_metrics(metrics)
-    train = np.array([(r["step"], r["total"]) for r in records if "total" in r], dtype=float).reshape(-1, 2)
-    val = np.array(
-        [(r["step"], r["val_abs_rel"]) for r in records if r.get("val_abs_rel") is not None], dtype=float
-    ).reshape(-1, 2)
+    train, val = (
+        np.array([(r["step"], r[key]) for r in records if r.get(key) is not None], dtype=float).reshape(-1, 2)
+        for key in ("total", "val_abs_rel")
+    )
     if not len(train):
         raise ValueError(f"{metrics}: no training step recorded")
     fig, (ax_loss, ax_val) = plt.subplots(1, 2, figsize=(12, 3.6))
     ax_loss.plot(train[:, 0], train[:, 1], lw=0.6, alpha=0.45, label="per step")
     k = max(1, len(train) // 20)
-    if len(train) >= k:
-        smooth = np.convolve(train[:, 1], np.ones(k) / k, mode="valid")
-        ax_loss.plot(train[k - 1 :, 0], smooth, lw=1.8, label=f"mean of {k} steps")
+    smooth = np.convolve(train[:, 1], np.ones(k) / k, mode="valid")
+    ax_loss.plot(train[k - 1 :, 0], smooth, lw=1.8, label=f"mean of {k} steps")
     ax_loss.set(xlabel="step", ylabel="total loss", title="training loss", yscale="log")
     ax_loss.legend(fontsize=8)
     if len(val):
