@@ -98,14 +98,10 @@ class Study:
     def __post_init__(self) -> None:
         names = {r.name for r in self.rows}
         for c in self.claims:
-            if {c.better, c.worse} - names:
-                raise ValueError(
-                    f"study {self.name!r}: claim {c.text!r} names rows outside the study: {sorted({c.better, c.worse} - names)}"
-                )
-        if set(self.curve_rows) - names:
-            raise ValueError(
-                f"study {self.name!r}: curve rows outside the study: {sorted(set(self.curve_rows) - names)}"
-            )
+            if outside := sorted({c.better, c.worse} - names):
+                raise ValueError(f"study {self.name!r}: claim {c.text!r} names rows outside the study: {outside}")
+        if outside := sorted(set(self.curve_rows) - names):
+            raise ValueError(f"study {self.name!r}: curve rows outside the study: {outside}")
 
 
 STUDIES = {
@@ -127,12 +123,6 @@ def train_options(
 ) -> dict:
     """The TrainConfig fields one run of ``row`` sets (paths and logging apart): the budget's, the row's,
     ``steps``, the seed and its cache's resize rule; the same for the CPU pipeline and the GPU script."""
-    return budget.options() | dict(
-        max_steps=steps,
-        seed=seed,
-        mode=row.mode,
-        use_lr=row.use_lr,
-        recipe=row.recipe,
-        val_every=val_every,
-        target_resize=row.target_resize(target_resize),
-    )
+    rule = row.target_resize(target_resize)
+    run = dict(max_steps=steps, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe, val_every=val_every)
+    return budget.options() | run | dict(target_resize=rule)

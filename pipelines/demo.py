@@ -35,9 +35,10 @@ from semidepth.train.config import DEMO, Preset, PresetOption, add_preset_option
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
+SynthDrive = steps.SynthDrive
 # Three training drives: fewer overfit (bench/results/demo.md, "How the settings were chosen").
-TRAIN = (steps.SynthDrive("9001", 40, 0), steps.SynthDrive("9003", 40, 2), steps.SynthDrive("9005", 40, 4))
-TEST = steps.SynthDrive("9002", 18, 1)
+TRAIN = (SynthDrive("9001", 40, 0), SynthDrive("9003", 40, 2), SynthDrive("9005", 40, 4))
+TEST = SynthDrive("9002", 18, 1)
 HELDOUT_PICTURES = 4
 # The demo's synth leaves out image_00/01: no stage reads them (SynthConfig.gray_cameras).
 GRAY_CAMERAS = False
@@ -49,11 +50,7 @@ def train_options(training: Preset, val_cache: Path, seed: int = 0, threads: int
 
 
 def build(
-    work: Path,
-    training: Preset,
-    jobs: int,
-    train_drives: tuple[steps.SynthDrive, ...] = TRAIN,
-    test_drive: steps.SynthDrive = TEST,
+    work: Path, training: Preset, jobs: int, train_drives: tuple[SynthDrive, ...] = TRAIN, test_drive: SynthDrive = TEST
 ) -> Pipeline:
     """The demo's stages: the training drives and the held-out drive, trained as ``training`` says."""
     height, width = training["height"], training["width"]
@@ -63,11 +60,7 @@ def build(
     layout = SynthRoot(synth)
     raw, annotated, truth = layout.raw, layout.annotated, layout.truth
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"
-    metrics_pp, model, log = (
-        work / "metrics_post_processed.json",
-        work / "run" / MODEL_NAME,
-        work / "run" / METRICS_NAME,
-    )
+    metrics_pp, model, log = work / "metrics_post_processed.json", run_dir / MODEL_NAME, run_dir / METRICS_NAME
     train_split, blind, blind_metrics = work / "train_split.txt", work / "image_blind.npy", work / "image_blind.json"
     target_resize = training["target_resize"]  # the recipe's: the training cache is built by its rule
     train_opts = train_options(training, cache / "val.h5")

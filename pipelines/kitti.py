@@ -399,19 +399,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="python -m pipelines kitti", description=about, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument(
-        "--raw", type=Path, nargs="+", required=True, help="KITTI raw roots (<date>/<drive>_sync), one or several"
-    )
-    p.add_argument(
-        "--annotated", type=Path, nargs="+", required=True, help="data_depth_annotated roots, one or several"
-    )
-    p.add_argument("--train-split", type=Path, required=True, help="e.g. splits/eigen_zhou/train_files.txt")
-    p.add_argument(
-        "--test-split",
-        type=Path,
-        required=True,
-        help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)",
-    )
+    path = dict(type=Path, required=True)
+    p.add_argument("--raw", nargs="+", **path, help="KITTI raw roots (<date>/<drive>_sync), one or several")
+    p.add_argument("--annotated", nargs="+", **path, help="data_depth_annotated roots, one or several")
+    p.add_argument("--train-split", **path, help="e.g. splits/eigen_zhou/train_files.txt")
+    p.add_argument("--test-split", **path, help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
     p.add_argument("--out", type=Path, default=Path("runs/kitti"))
     p.add_argument(
         "--source",

@@ -56,13 +56,9 @@ def newest_file(path: Path) -> Path:
     return max((path, *path.rglob("*")), key=lambda p: p.stat().st_mtime)
 
 
-def _plain(value: object) -> object:
-    return json.loads(json.dumps(value, default=str))
-
-
 def changed_settings(recorded: dict, given: dict) -> str:
     """``"lr 0.0001 -> 0.001, seed 0 -> 1"``: the parameters that differ, as recorded and as given."""
-    given = _plain(given)
+    given = json.loads(json.dumps(given, default=str))
     keys = [k for k in {**recorded, **given} if recorded.get(k) != given.get(k)]
     return ", ".join(f"{k} {json.dumps(recorded.get(k))} -> {json.dumps(given.get(k))}" for k in keys)
 
@@ -129,9 +125,9 @@ class Pipeline:
             return CONTINUE, "interrupted: continuing it"
         if changed:
             return (REDO, f"settings changed ({changed})") if made else (RUN, "settings changed, no output left")
-        missing = [str(p) for p in stage.outputs if not p.exists()]
-        if missing:
-            return CONTINUE, f"output missing: {missing[0]}"
+        missing = next((p for p in stage.outputs if not p.exists()), None)
+        if missing is not None:
+            return CONTINUE, f"output missing: {missing}"
         stale = self._stale(stage, stamp.stat().st_mtime)
         if stale:
             return REDO, stale
@@ -149,13 +145,6 @@ class Pipeline:
         if seconds is not None:
             record["seconds"] = round(seconds, 2)
         write_text_atomic(stamp, json.dumps(record, indent=1, default=str) + "\n")
-
-    def _refuse(self, stage: Stage, why: str) -> StageRefused:
-        made = next(p for p in (*stage.clear, *stage.outputs) if p.exists())
-        return StageRefused(
-            f"{made}: stage {stage.name!r}: {why}; redoing it replaces what an earlier run made: "
-            "rerun with --restart to redo it, or choose another --out"
-        )
 
     def run(
         self, only: Iterable[str] = (), force: bool = False, log: Callable[[str], None] = print, restart: bool = False
@@ -175,9 +164,13 @@ class Pipeline:
                 log(f"[{stage.name}] skipped: {why}")
                 continue
             if force or action == REDO:
+                made = [p for p in (*stage.clear, *stage.outputs) if p.exists()]
                 if not (force or restart):
-                    raise self._refuse(stage, why)
-                for path in (p for p in (*stage.clear, *stage.outputs) if p.exists()):
+                    raise StageRefused(
+                        f"{made[0]}: stage {stage.name!r}: {why}; redoing it replaces what an earlier run made: "
+                        "rerun with --restart to redo it, or choose another --out"
+                    )
+                for path in made:
                     shutil.rmtree(path) if path.is_dir() else path.unlink()
                 why = f"{why}; redone from scratch" if action != SKIP else "forced: redone from scratch"
             log(f"[{stage.name}] running ({why})")
