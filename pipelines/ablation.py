@@ -195,16 +195,14 @@ def build(args: argparse.Namespace) -> Pipeline:
         )
     shares = cache / "artifact_share.json"
     row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}
-    stages.append(
+    stages += [
         Stage(
             "artifact-share",
             lambda: write_artifact_shares(row_caches, proj, audit, shares),
             (shares,),
             after=tuple(f"cache-{k}" for k in caches) + ("audit",),
             params={"caches": {k: str(v) for k, v in row_caches.items()}},
-        )
-    )
-    stages.append(
+        ),
         Stage(
             "cache-val",
             lambda: steps.build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest"),
@@ -212,8 +210,8 @@ def build(args: argparse.Namespace) -> Pipeline:
             after=("synth",),
             params={"source": "annotated", "target_resize": "nearest", **size},
             clear=steps.cache_files(val),
-        )
-    )
+        ),
+    ]
     budget = BUDGET.with_overrides(
         max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr
     )
@@ -221,22 +219,16 @@ def build(args: argparse.Namespace) -> Pipeline:
     def train_stage(name: str, row: Row, seed: int, n_steps: int, val_every: int, metrics: Path | None = None) -> Stage:
         """A run of ``row``; with ``metrics``, evaluated on the held-out split into that file."""
         run_dir, key = work / "runs" / name, row.cache_key(args.target_resize)
-        opts = train_options(row, seed, n_steps, val_every, budget, args.target_resize) | dict(
-            val_cache=val,
-            checkpoint_every=n_steps,
-            log_every=25,
-            image_every=n_steps,
-            progress=False,
-            threads=args.threads,
-        )
+        every = dict(checkpoint_every=n_steps, log_every=25, image_every=n_steps)
+        opts = train_options(row, seed, n_steps, val_every, budget, args.target_resize)
+        opts |= dict(val_cache=val, **every, progress=False, threads=args.threads)
 
         def run() -> None:
             steps.train_run(caches[key], run_dir, **opts)
             if metrics is not None:
                 metrics.parent.mkdir(parents=True, exist_ok=True)
-                steps.evaluate_run(
-                    run_dir / MODEL_NAME, layout.raw, layout.annotated, split, layout.truth, metrics, **size
-                )
+                model = run_dir / MODEL_NAME
+                steps.evaluate_run(model, layout.raw, layout.annotated, split, layout.truth, metrics, **size)
 
         outputs = (run_dir / METRICS_NAME, run_dir / MODEL_NAME) if metrics is None else (metrics,)
         after = (f"cache-{key}", "cache-val") + (() if metrics is None else ("split",))

@@ -69,13 +69,8 @@ def curve_table(curves: Curves) -> str:
     steps, mean, std = summary(curves)
     names = list(curves)
     seeds = {n: len(curves[n]) for n in names}
-    head = (
-        "| step | "
-        + " | ".join(f"{n} ({_seeds(seeds[n])})" for n in names)
-        + " | ahead |\n|---|"
-        + "---|" * (len(names) + 1)
-        + "\n"
-    )
+    columns = " | ".join(f"{n} ({_seeds(seeds[n])})" for n in names)
+    head = f"| step | {columns} | ahead |\n|---|" + "---|" * (len(names) + 1) + "\n"
     body = ""
     for i, s in enumerate(steps):
         cells = [f"{mean[n][i]:.4f} ± {std[n][i]:.4f}" if seeds[n] > 1 else f"{mean[n][i]:.4f}" for n in names]

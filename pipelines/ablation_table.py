@@ -237,13 +237,7 @@ def per_seed_column(region: str, seed: int) -> str:
 def per_seed_table(rows: Rows, seeds: list[int], metric: str = "abs_rel") -> str:
     """Markdown: the metric of every run, per region and seed (columns :func:`per_seed_column`)."""
     cols = [(region, seed) for region, _ in REGIONS for seed in seeds]
-    head = (
-        "| row | "
-        + " | ".join(per_seed_column(region, seed) for region, seed in cols)
-        + " |\n|---|"
-        + "---|" * len(cols)
-        + "\n"
-    )
+    head = "| row | " + " | ".join(per_seed_column(*c) for c in cols) + " |\n|---|" + "---|" * len(cols) + "\n"
     body = ""
     for name, runs in rows.items():
         cells = []

@@ -138,6 +138,7 @@ def build(
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
     lidar = replace(base, projected=proj, audits=audit)
+    maps = tuple(steps.projected_folder(proj, n) for n in names)
     stages = [
         Stage(
             "synth",
@@ -149,7 +150,7 @@ def build(
         Stage(
             "project",
             lambda: steps.project_drives(trained, proj, jobs),
-            tuple(steps.projected_folder(proj, n) / META_NAME for n in names),
+            tuple(m / META_NAME for m in maps),
             after=("synth",),
             clear=(proj,),
         ),
@@ -158,7 +159,7 @@ def build(
             lambda: steps.audit_drives(trained, annotated, proj, audit, jobs),
             tuple(steps.audit_report(audit, n) for n in names),
             after=("project",),
-            inputs=tuple(steps.projected_folder(proj, n) for n in names),
+            inputs=maps,
             clear=(audit,),
         ),
         Stage(
@@ -166,9 +167,7 @@ def build(
             lambda: steps.build_cache(lidar, cache / "train.h5", "audited", names, target_resize=target_resize),
             (cache / "train.h5",),
             after=("audit",),
-            inputs=tuple(
-                f(root, n) for n in names for f, root in ((steps.projected_folder, proj), (steps.flags_folder, audit))
-            ),
+            inputs=tuple(p for m, n in zip(maps, names) for p in (m, steps.flags_folder(audit, n))),
             params={**size, "source": "audited", "target_resize": target_resize},
             clear=steps.cache_files(cache / "train.h5"),
         ),
@@ -189,13 +188,7 @@ def build(
             clear=(run_dir,),
         ),
         Stage("evaluate", evaluate, (metrics, metrics_pp), after=("train",)),
-        Stage(
-            "baseline",
-            baseline,
-            (blind, blind_metrics),
-            after=("project",),
-            inputs=tuple(steps.projected_folder(proj, n) for n in names),
-        ),
+        Stage("baseline", baseline, (blind, blind_metrics), after=("project",), inputs=maps),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate", "baseline")),
     ]
     return Pipeline(work, stages)

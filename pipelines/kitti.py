@@ -44,6 +44,7 @@ from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import eigen_zhou_size
 from kittiprep.cache.source import SOURCES, TargetSource
 from kittiprep.io.layout import DEPTH_SUBSETS, GROUNDTRUTH, META_NAME, DrivePaths, find_depth_maps
+from kittiprep.io.splits import read_split
 from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines import steps
@@ -62,18 +63,6 @@ TRUTH_WORDS = {
     "semidepth": "the annotated maps (protocol semidepth)",
     "eigen": "raw LiDAR (protocol eigen: monodepth2's export_gt_depth.py truth)",
 }
-
-
-def _train_drives(raw: Path, split: Path) -> list[Path]:
-    from kittiprep.io.splits import read_split
-
-    names = sorted({(f.date, f.drive) for f in read_split(split).frames})
-    return [p.root for p in (DrivePaths.in_raw(raw, date, drive) for date, drive in names) if p.root.is_dir()]
-
-
-def has_annotated(annotated: Path, drive_name: str) -> bool:
-    """Whether the annotated maps' root holds the drive (the audit runs only on those drives)."""
-    return find_depth_maps(annotated, drive_name, GROUNDTRUTH, DEPTH_SUBSETS) is not None
 
 
 def metrics_path(work: Path, protocol: str, what: str = "network") -> Path:
@@ -122,13 +111,6 @@ def train_options(args: argparse.Namespace) -> dict:
     return chosen.options() | {name: chosen[name] for name in ("height", "width")}
 
 
-def _stages_needed(source: str) -> tuple[str, ...]:
-    """The ``kittiprep inspect`` stages the training split's frames go through for ``source``."""
-    from kittiprep.inventory.report import cache_stages
-
-    return ("project", *(("audit-occlusions",) if TargetSource(source).audited else ()), *cache_stages(source))
-
-
 def check_frames(
     raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None, batch_size: int
 ) -> dict[str, int]:
@@ -140,9 +122,8 @@ def check_frames(
             fewer samples than one batch (naming the split and why).
         KittiFormatError: a root or a split file does not exist or is malformed.
     """
-    from kittiprep.inventory.report import cache_frames, stage_use
+    from kittiprep.inventory.report import cache_frames, cache_stages, stage_use
     from kittiprep.inventory.scan import scan_root
-    from kittiprep.io.splits import read_split
     from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
 
     train_frames, test_frames = list(read_split(train_split).frames), list(read_split(test_split).frames)  # cheap first
@@ -150,7 +131,9 @@ def check_frames(
     if deskew is False:  # frames without an OXTS packet are projected as they are
         inv = replace(inv, drives={k: replace(f, oxts=None) for k, f in inv.drives.items()})
     counts = {}
-    checks = ((train_split, train_frames, _stages_needed(source)), (test_split, test_frames, ("evaluate",)))
+    # The ``kittiprep inspect`` stages the training frames go through for ``source``.
+    needed = ("project", *(("audit-occlusions",) if TargetSource(source).audited else ()), *cache_stages(source))
+    checks = ((train_split, train_frames, needed), (test_split, test_frames, ("evaluate",)))
     for split, frames, stages in checks:
         for use in (u for u in stage_use(inv, frames) if u.stage in stages):
             counts[use.stage] = use.usable
@@ -180,8 +163,10 @@ def build(args: argparse.Namespace) -> Pipeline:
     work = args.out.resolve()
     raw, annotated = input_roots(args)
     raw_roots, annotated_roots = tuple(r.resolve() for r in args.raw), tuple(r.resolve() for r in args.annotated)
-    drives = _train_drives(raw, args.train_split)
-    audited = [d for d in drives if has_annotated(annotated, d.name)]
+    names = sorted({(f.date, f.drive) for f in read_split(args.train_split).frames})
+    drives = [p.root for p in (DrivePaths.in_raw(raw, date, drive) for date, drive in names) if p.root.is_dir()]
+    # The audit runs only on the drives the annotated maps' root holds.
+    audited = [d for d in drives if find_depth_maps(annotated, d.name, GROUNDTRUTH, DEPTH_SUBSETS) is not None]
     proj, audit, cache, run_dir = work / "projected", work / "audit", work / "cache" / "train.h5", work / "run"
     opts = train_options(args)
     height, width = opts["height"], opts["width"]
@@ -324,7 +309,6 @@ def write_kitti_report(
     audits: dict[str, Path],
 ) -> Path:
     """``work/report.md`` of a finished run; ``roots``: raw and annotated; ``splits``: training and test."""
-    from kittiprep.io.splits import read_split
     from semidepth.evaluation.frames import items_from_split
     from semidepth.evaluation.image_blind import spaced
 

@@ -164,10 +164,10 @@ class Pipeline:
                 log(f"[{stage.name}] skipped: {why}")
                 continue
             if force or action == REDO:
-                made = [p for p in (*stage.clear, *stage.outputs) if p.exists()]
+                made = (p for p in (*stage.clear, *stage.outputs) if p.exists())  # lazily: clear holds outputs
                 if not (force or restart):
                     raise StageRefused(
-                        f"{made[0]}: stage {stage.name!r}: {why}; redoing it replaces what an earlier run made: "
+                        f"{next(made)}: stage {stage.name!r}: {why}; redoing it replaces what an earlier run made: "
                         "rerun with --restart to redo it, or choose another --out"
                     )
                 for path in made:
