@@ -153,19 +153,16 @@ def paired_table(results: list[PairedResult]) -> str:
     return _tests_table(columns.split("|"), results, cells)
 
 
-def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=None) -> list[ClaimTest]:
-    """Every claim in every region that ``test`` (:func:`welch`, the default, or :func:`paired`)
-    can test: where both rows have at least 2 seeds (``paired``: 2 seeds in common)."""
-    test = welch if test is None else test
-    out = [test(rows, c, region, metric) for c in claims for region, _ in REGIONS]
+def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=welch) -> list[ClaimTest]:
+    """Every claim in every region that ``test`` (:func:`welch` or :func:`paired`) can test: where both
+    rows have at least 2 seeds (``paired``: 2 seeds in common)."""
+    out = (test(rows, c, region, metric) for c in claims for region, _ in REGIONS)
     return [t for t in out if t is not None]
 
 
 def q_values(results: list[ClaimTest]) -> list[float]:
     """Benjamini-Hochberg adjusted p-values over ``results`` (scipy.stats.false_discovery_control)."""
     p = np.array([t.p for t in results], dtype=np.float64)
-    if not p.size:
-        return []
     ok = np.isfinite(p)
     q = np.full(p.shape, np.nan)
     if ok.any():
