@@ -282,11 +282,8 @@ def write_table(
     train, test = _world(args)
     encoder = BUDGET.options()["encoder"]
     halved = " and ".join(f"{100 * f:g}%" for f in TrainConfig.lr_milestones)
-    resized = (
-        "each row's recipe's rule (the paper's: zbuffer; the released: nearest)"
-        if rule is None
-        else f"`{rule}` for every row"
-    )
+    recipes = "each row's recipe's rule (the paper's: zbuffer; the released: nearest)"
+    resized = recipes if rule is None else f"`{rule}` for every row"
     budget = (
         f"{len(train)} training drives x {args.frames} frames (the frames with annotated maps, the same for every row), "
         f"{len(test)} held-out drives x {args.test_frames} frames; encoder `{encoder}` at {args.height}x{args.width}, "
@@ -301,11 +298,9 @@ def write_table(
         "tests of this table; d: the improvement over the two rows' pooled standard deviation (Cohen's d).\n\n"
         + tables.claims_table(results_tests)
     )
-    heading = (
-        "The paper's claims and the density-versus-artifacts question"
-        if study.name == "paper"
-        else "Density versus artifacts"
-    )
+    heading = "Density versus artifacts"
+    if study.name == "paper":
+        heading = "The paper's claims and the density-versus-artifacts question"
     sections = [("Budget", budget)]
     if found is not None:
         sections.append(("Artifacts that survive in the targets", artifact_table(found)))
