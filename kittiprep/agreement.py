@@ -1,16 +1,10 @@
 """Per-pixel agreement of a projected raw LiDAR map with an annotated map.
 
-The audit (``kittiprep audit-occlusions``) writes these classes as its occlusion flags
-and the cache's ``audited`` source drops the ``FARTHER`` ones. Each raw point (a filled
-pixel of the z-buffered map within the depth range) gets one class, stored as a uint8 code:
-
-- ``AGREES``: an annotation exists and ``|raw - annotated| <= threshold * annotated``;
-- ``FARTHER``: farther than that: an occlusion artifact, the LiDAR saw a surface the
-  camera cannot see at that pixel;
-- ``NEARER``: nearer than that;
-- ``UNSUPPORTED``: no annotation at the pixel;
-
-and ``EMPTY`` (0) is a pixel without a raw point in the depth range.
+The audit (``kittiprep audit-occlusions``) writes these classes as its occlusion flags; the
+cache's ``audited`` source drops the ``FARTHER`` ones. Each raw point (a filled pixel within the
+depth range) gets a uint8 code: ``AGREES`` (``|raw - annotated| <= threshold * annotated``),
+``FARTHER`` (an occlusion artifact: the LiDAR saw a surface the camera cannot see there),
+``NEARER``, ``UNSUPPORTED`` (no annotation); ``EMPTY`` (0) is a pixel without a raw point.
 """
 
 from __future__ import annotations
@@ -32,33 +26,18 @@ CODES = {
     "3": "nearer",
     "4": "unsupported (no annotation)",
 }
-# Defaults of the comparison (the depth range is the evaluation protocol's: kitbase.protocol).
-THRESHOLD = 0.05
+THRESHOLD = 0.05  # the depth range is the evaluation protocol's (kitbase.protocol)
 
 
 def classify(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD) -> np.ndarray:
-    """Class of every pixel (no depth range).
-
-    Args:
-        raw, annotated: (H, W) depth in metres, 0 = empty.
-        threshold: relative tolerance.
-
-    Returns:
-        (H, W) uint8 class codes (``EMPTY`` where there is no raw point).
-    """
+    """(H, W) uint8 class of every pixel of (H, W) depth maps in metres (0 = empty), no depth range."""
     return compare_maps(raw, annotated, threshold, 0.0, np.inf)[1]
 
 
 @dataclass(frozen=True)
 class MapComparison:
-    """Audit of one raw map against one annotated map.
-
-    Attributes:
-        n_points: raw points (filled pixels) within the depth range.
-        n_overlap: of those, with an annotation at their pixel.
-        counts: points per class name.
-        metrics: Table 1 metrics of raw against annotated over the overlap.
-    """
+    """One raw map against its annotated map: ``n_points`` raw points within the depth range,
+    ``n_overlap`` of them with an annotation, ``counts`` per class name, ``metrics`` (Table 1) over the overlap."""
 
     n_points: int
     n_overlap: int
@@ -82,13 +61,8 @@ def compare_maps(
     min_depth: float = MIN_DEPTH,
     max_depth: float = MAX_DEPTH,
 ) -> tuple[MapComparison, np.ndarray]:
-    """Compare one raw map with its annotated map (both restricted to ``(min, max)`` depth).
-
-    Works on the raw map's filled pixels only (a few percent of the image).
-
-    Returns:
-        ``(comparison, classes)`` with the (H, W) class map of :func:`classify`.
-    """
+    """``(comparison, (H, W) classes)`` of one raw map and its annotated map, both restricted to
+    ``(min, max)`` depth. Works on the raw map's filled pixels only (a few percent of the image)."""
     if raw.shape != annotated.shape:
         raise ValueError(f"raw and annotated maps: expected the same shape, got {raw.shape} and {annotated.shape}")
     if not threshold > 0:
@@ -106,10 +80,5 @@ def compare_maps(
     classes = np.zeros(raw.size, dtype=np.uint8)
     classes[idx] = codes
     counts = {name: int(np.count_nonzero(codes == code)) for code, name in CLASS_NAMES.items()}
-    comparison = MapComparison(
-        n_points=int(idx.size),
-        n_overlap=int(np.count_nonzero(both)),
-        counts=counts,
-        metrics=depth_metrics(r[both], a[both]),
-    )
+    comparison = MapComparison(int(idx.size), int(np.count_nonzero(both)), counts, depth_metrics(r[both], a[both]))
     return comparison, classes.reshape(raw.shape)

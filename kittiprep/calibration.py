@@ -1,8 +1,7 @@
 """Typed, frozen calibration of one KITTI recording day.
 
-Naming follows pykitti: ``T_<to>_<from>`` is a 4x4 rigid transform taking points in
-frame ``<from>`` to frame ``<to>``; ``P_rect_0X`` is the 3x4 projection of rectified
-camera X from the rectified camera-0 frame; ``K_camX`` its 3x3 intrinsics.
+Naming follows pykitti: ``T_<to>_<from>`` is a 4x4 rigid transform from frame ``<from>`` to
+``<to>``; ``P_rect_0X`` the 3x4 projection of rectified camera X from rectified camera 0.
 """
 
 from __future__ import annotations
@@ -19,14 +18,16 @@ from kittiprep.io.layout import CALIB_CAM_TO_CAM, CALIB_FILES, CALIB_IMU_TO_VELO
 CAMERAS = (0, 1, 2, 3)
 
 
-def _frozen(a: np.ndarray) -> np.ndarray:
+def _frozen(name: str, a: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    if np.shape(a) != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {np.shape(a)}")
     a = np.array(a, dtype=np.float64)
     a.setflags(write=False)
     return a
 
 
 def rigid(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Build a 4x4 rigid transform from a 3x3 rotation and a 3-vector."""
+    """4x4 rigid transform from a 3x3 rotation and a 3-vector."""
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = t
@@ -34,11 +35,8 @@ def rigid(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def invert_rigid(T: np.ndarray) -> np.ndarray:
-    """Invert a 4x4 rigid transform.
-
-    KITTI's rotations are printed to 7 digits and are not exactly orthonormal, so the
-    general inverse is used: projecting and back-projecting then round-trips exactly.
-    """
+    """Inverse of a 4x4 rigid transform: the general one, since KITTI's 7-digit rotations are not
+    exactly orthonormal (projecting and back-projecting then round-trips exactly)."""
     if np.shape(T) != (4, 4):
         raise ValueError(f"T: expected shape (4, 4), got {np.shape(T)}")
     return np.linalg.inv(T)
@@ -46,16 +44,9 @@ def invert_rigid(T: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Calibration:
-    """Calibration of the rectified KITTI rig.
-
-    Attributes:
-        T_cam0_velo: (4, 4) Velodyne -> unrectified camera 0.
-        R_rect_00: (4, 4) unrectified camera 0 -> rectified camera 0 (rotation only).
-        P_rect: projections ``{cam: (3, 4)}`` of the rectified cameras 0-3, from the
-            rectified camera-0 frame.
-        image_size: ``(width, height)`` of the rectified images.
-        T_velo_imu: (4, 4) IMU -> Velodyne, or None when calib_imu_to_velo.txt is absent.
-    """
+    """Calibration of the rectified KITTI rig: ``T_cam0_velo`` (4, 4) Velodyne -> unrectified camera 0;
+    ``R_rect_00`` (4, 4) unrectified -> rectified camera 0; ``P_rect`` ``{cam: (3, 4)}`` from rectified
+    camera 0; ``image_size`` ``(width, height)``; ``T_velo_imu`` (4, 4) IMU -> Velodyne or None (no file)."""
 
     T_cam0_velo: np.ndarray
     R_rect_00: np.ndarray
@@ -65,26 +56,15 @@ class Calibration:
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        for name in ("T_cam0_velo", "R_rect_00"):
-            value = getattr(self, name)
-            if np.shape(value) != (4, 4):
-                raise ValueError(f"{name}: expected shape (4, 4), got {np.shape(value)}")
-            object.__setattr__(self, name, _frozen(value))
-        if self.T_velo_imu is not None:
-            if np.shape(self.T_velo_imu) != (4, 4):
-                raise ValueError(f"T_velo_imu: expected shape (4, 4), got {np.shape(self.T_velo_imu)}")
-            object.__setattr__(self, "T_velo_imu", _frozen(self.T_velo_imu))
-        P = {}
-        for cam, value in self.P_rect.items():
-            if np.shape(value) != (3, 4):
-                raise ValueError(f"P_rect[{cam}]: expected shape (3, 4), got {np.shape(value)}")
-            P[int(cam)] = _frozen(value)
+        for name in ("T_cam0_velo", "R_rect_00", "T_velo_imu"):
+            if name != "T_velo_imu" or self.T_velo_imu is not None:
+                object.__setattr__(self, name, _frozen(name, getattr(self, name), (4, 4)))
+        P = {int(cam): _frozen(f"P_rect[{cam}]", value, (3, 4)) for cam, value in self.P_rect.items()}
         object.__setattr__(self, "P_rect", P)
         w, h = self.image_size
         if w <= 0 or h <= 0:
             raise ValueError(f"image_size: expected positive (width, height), got {self.image_size}")
 
-    # --- derived quantities -------------------------------------------------------
     @property
     def T_rect0_velo(self) -> np.ndarray:
         """(4, 4) Velodyne -> rectified camera 0."""
@@ -98,30 +78,18 @@ class Calibration:
     def K_cam2(self) -> np.ndarray:
         return self.K(2)
 
-    @property
-    def K_cam3(self) -> np.ndarray:
-        return self.K(3)
-
     def t_rect(self, cam: int) -> np.ndarray:
         """(3,) translation of rectified camera ``cam`` from rectified camera 0 (x_cam = x_rect0 + t)."""
         P = self.P_rect[cam]
         return np.linalg.solve(P[:, :3], P[:, 3])
 
-    def T_cam_rect0(self, cam: int) -> np.ndarray:
-        """(4, 4) rectified camera 0 -> rectified camera ``cam`` (a pure translation)."""
-        return rigid(np.eye(3), self.t_rect(cam))
-
     def T_cam_velo(self, cam: int) -> np.ndarray:
         """(4, 4) Velodyne -> rectified camera ``cam`` (metric; depth is its z)."""
-        return self.T_cam_rect0(cam) @ self.T_rect0_velo
+        return rigid(np.eye(3), self.t_rect(cam)) @ self.T_rect0_velo
 
     @property
     def T_cam2_velo(self) -> np.ndarray:
         return self.T_cam_velo(2)
-
-    @property
-    def T_cam3_velo(self) -> np.ndarray:
-        return self.T_cam_velo(3)
 
     def P_velo_to_image(self, cam: int) -> np.ndarray:
         """(3, 4) ``P_rect_0X @ R_rect_00 @ T_cam0_velo``: Velodyne point -> homogeneous pixel."""
@@ -138,10 +106,8 @@ class Calibration:
         return float(self.P_rect[2][0, 0])
 
 
-def _rt(calib: dict, path: Path, R_key: str, T_key: str) -> np.ndarray:
-    R = require(calib, R_key, 9, path).reshape(3, 3)
-    t = require(calib, T_key, 3, path)
-    return rigid(R, t)
+def _rt(calib: dict, path: Path) -> np.ndarray:
+    return rigid(require(calib, "R", 9, path).reshape(3, 3), require(calib, "T", 3, path))
 
 
 def calibration_from_files_content(
@@ -153,11 +119,8 @@ def calibration_from_files_content(
     imu_path: str | Path = CALIB_IMU_TO_VELO,
     source: str = "",
 ) -> Calibration:
-    """Build a :class:`Calibration` from parsed calibration files (paths for errors only).
-
-    Raises:
-        KittiFormatError: a required key is missing or malformed.
-    """
+    """A :class:`Calibration` from parsed calibration files (paths for errors only); KittiFormatError
+    if a required key is missing or malformed."""
     P = {c: require(cam, f"P_rect_0{c}", 12, cam_path).reshape(3, 4) for c in CAMERAS}
     R_rect = np.eye(4)
     R_rect[:3, :3] = require(cam, "R_rect_00", 9, cam_path).reshape(3, 3)
@@ -165,22 +128,18 @@ def calibration_from_files_content(
     if np.any(size <= 0) or np.any(size != np.round(size)):
         raise KittiFormatError(cam_path, f"key 'S_rect_02': expected positive integer sizes, got {size}")
     return Calibration(
-        T_cam0_velo=_rt(velo, Path(velo_path), "R", "T"),
+        T_cam0_velo=_rt(velo, Path(velo_path)),
         R_rect_00=R_rect,
         P_rect=P,
         image_size=(int(size[0]), int(size[1])),
-        T_velo_imu=_rt(imu, Path(imu_path), "R", "T") if imu is not None else None,
+        T_velo_imu=_rt(imu, Path(imu_path)) if imu is not None else None,
         source=source,
     )
 
 
 def load_calibration(date_dir: str | Path) -> Calibration:
-    """Read ``calib_cam_to_cam.txt``, ``calib_velo_to_cam.txt`` (and, if present,
-    ``calib_imu_to_velo.txt``) from a KITTI date folder.
-
-    Raises:
-        KittiFormatError: a file is missing, or a required key is missing or malformed.
-    """
+    """Read a KITTI date folder's calibration files (``calib_imu_to_velo.txt`` if present);
+    KittiFormatError if a file is missing, or a required key is missing or malformed."""
     date_dir = Path(date_dir)
     cam_path, velo_path, imu_path = (date_dir / name for name in CALIB_FILES)
     imu = read_calib_file(imu_path) if imu_path.exists() else None

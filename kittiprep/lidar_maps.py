@@ -1,10 +1,8 @@
 """Scan -> depth maps: the one projection of a drive's frame into the cameras.
 
-``project``, ``audit-occlusions`` and ``cache`` all make their LiDAR maps here, each
-with a :class:`ProjectionSpec` (motion compensation, velocity model, occlusion filter
-and its parameters) in its configuration. A stage that reads another stage's maps
-checks that the folder's ``meta.json`` agrees with its own spec
-(:func:`agree_with_upstream`).
+``project``, ``audit-occlusions`` and ``cache`` all make their LiDAR maps here, each with a
+:class:`ProjectionSpec` in its configuration; a stage reading another stage's maps checks the
+folder's ``meta.json`` against its own spec (:func:`agree_with_upstream`).
 """
 
 from __future__ import annotations
@@ -56,17 +54,11 @@ DEFAULT_OCCLUSION_METHOD = "scan"  # `project --filter-occlusions`, `cache --sou
 
 @dataclass(frozen=True)
 class ProjectionSpec:
-    """How a scan becomes depth maps.
-
-    Attributes:
-        deskew: motion-compensate the sweep (None = where OXTS data exists; see :meth:`resolved`).
-        velocity_model: OXTS velocity model of the compensation (:func:`sweep_motion`).
-        occlusion_method: drop the points an annotation-free occlusion filter flags:
-            ``scan`` (camera rays cast against the scan's own surface,
-            :func:`~kittiprep.geometry.occlusion.flag_occluded_scan`), ``window`` (map only,
-            :func:`~kittiprep.geometry.occlusion.filter_occluded`), or None (raw maps).
-        occlusion_kernel, occlusion_threshold, occlusion_relative: the ``window`` method's parameters.
-    """
+    """How a scan becomes depth maps. ``deskew`` None: where OXTS data exists (:meth:`resolved`).
+    ``occlusion_method``: drop the points an annotation-free filter flags: ``scan`` (camera rays
+    against the scan's own surface, :func:`~kittiprep.geometry.occlusion.flag_occluded_scan`),
+    ``window`` (map only, :func:`~kittiprep.geometry.occlusion.filter_occluded`, with the
+    ``occlusion_*`` parameters), or None (raw maps)."""
 
     deskew: bool | None = option(
         None,
@@ -126,48 +118,21 @@ class ProjectionSpec:
 def project_frame(
     points: np.ndarray, calib: Calibration, cams: Iterable[int] = (2, 3), motion: SweepMotion | None = None
 ) -> dict[int, np.ndarray]:
-    """Sparse depth maps of one scan in the requested cameras.
-
-    Args:
-        points: (N, 4) raw Velodyne scan.
-        calib: calibration of the drive's day.
-        cams: rectified camera indices (2, 3 for the colour pair).
-        motion: compensate the sweep's ego-motion first, or None for a plain projection.
-
-    Returns:
-        ``{cam: (H, W) float32 depth in metres}``, 0 where there is no point.
-    """
+    """``{cam: (H, W) float32 depth in metres}`` (0: no point) of an (N, 4) Velodyne scan in rectified
+    cameras ``cams``; ``motion``: compensate the sweep's ego-motion first (None: plain projection)."""
     if motion is not None:
-        cams = tuple(cams)
-        points = np.take(points, near_view(points, calib, cams, max_shift(points, motion)), axis=0)
-        points = deskew_points(
-            points,
-            motion.t_start,
-            motion.t_end,
-            motion.t_ref,
-            np.asarray(motion.velocity),
-            motion.yaw_rate,
-            motion.T_velo_imu,
-        )
+        cams, m = tuple(cams), motion
+        points = np.take(points, near_view(points, calib, cams, max_shift(points, m)), axis=0)
+        points = deskew_points(points, m.t_start, m.t_end, m.t_ref, np.asarray(m.velocity), m.yaw_rate, m.T_velo_imu)
     return project_scan(points, calib, cams)
 
 
 def frame_maps(
     inputs: DriveInputs, frame: int, spec: ProjectionSpec, cams: tuple[int, ...]
 ) -> tuple[dict[int, np.ndarray], dict]:
-    """The maps of one frame of an opened drive, made as ``spec`` says.
-
-    Args:
-        spec: with ``deskew`` resolved (:meth:`ProjectionSpec.resolved`).
-
-    Returns:
-        ``({cam: (H, W) float32 depth}, details)``; ``details`` records the scan size, whether
-        it was deskewed and, with an occlusion filter, how many pixels it emptied per camera.
-
-    Raises:
-        KittiFormatError: a bad scan, OXTS packet or timestamp.
-        ValueError: ``spec.deskew`` is not resolved.
-    """
+    """``({cam: (H, W) float32 depth}, details)`` of one frame, made as ``spec`` (``deskew`` resolved,
+    else ValueError) says; ``details``: the scan size, whether deskewed and, with an occlusion
+    filter, the pixels it emptied per camera. KittiFormatError: a bad scan, OXTS packet or timestamp."""
     if spec.deskew is None:
         raise ValueError("frame_maps: resolve the spec's deskew for the drive first (ProjectionSpec.resolved)")
     scan = inputs.scan(frame)
@@ -191,21 +156,9 @@ def frame_maps(
 
 
 def agree_with_upstream(spec: ProjectionSpec, cams: Iterable[int], meta: dict, where: str | Path) -> ProjectionSpec:
-    """``spec`` checked against the ``meta.json`` of the maps a stage reads, ``deskew`` adopted.
-
-    Args:
-        spec: what the reading stage asks for (``deskew`` None = whatever upstream did).
-        cams: the cameras it needs.
-        meta: the upstream ``meta.json`` (``deskew``, ``velocity_model``, ``cams``,
-            ``occlusion_filter``); empty = unknown provenance (KITTI's own maps), nothing to check.
-        where: the ``meta.json``, named in the error.
-
-    Returns:
-        ``spec`` with upstream's ``deskew`` where ``spec`` left it open.
-
-    Raises:
-        ValueError: one line naming both settings where they disagree.
-    """
+    """``spec`` (and the ``cams`` a stage needs) checked against the upstream maps' ``meta.json``
+    (``where``; empty ``meta``: KITTI's own maps, nothing to check), with upstream's ``deskew``
+    where ``spec`` left it None. ValueError: one line naming both settings where they disagree."""
     if not meta:
         return spec
     up_deskew = meta.get("deskew")

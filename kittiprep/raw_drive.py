@@ -1,11 +1,9 @@
-"""A KITTI raw drive opened for reading scans: calibration, frames, sweep timing, OXTS.
-
-The library every stage that reads scans uses (``project``, ``audit-occlusions``,
-``cache``); it checks the drive before any work starts.
-"""
+"""A KITTI raw drive opened for reading scans (calibration, frames, sweep timing, OXTS), checked
+before any work starts; used by every stage that reads scans (``project``, ``audit-occlusions``, ``cache``)."""
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cached_property
@@ -27,16 +25,11 @@ from kittiprep.io.velodyne import ROW_BYTES, read_scan
 class DriveInputs:
     """A raw drive opened for reading scans.
 
-    Attributes:
-        paths: file layout (the image extension resolved).
-        calib: calibration of the day.
-        frames: frame numbers with every input present (scan, images, OXTS packet when deskewing).
-        t_start, t_mid, t_end: sweep timing indexed by frame number (None without OXTS deskew).
-        has_oxts: whether ``oxts/data`` holds packets.
-        bad: one ``"<file>: <reason>"`` per frame left out by ``skip_bad`` (sorted by frame).
-        missing: ``(frame, reason)`` of the frames left out for a missing input (a gap:
-            ``no scan``, ``no image_03``, ``no OXTS packet``), sorted by frame.
-        notice: one line on what was done differently for this drive (no usable OXTS), else "".
+    ``frames``: those with every input (scan, images, OXTS packet when deskewing); ``t_start``,
+    ``t_mid``, ``t_end``: sweep timing by frame number (None without deskew); ``bad``: a
+    ``"<file>: <reason>"`` per frame left out by ``skip_bad``; ``missing``: ``(frame, reason)`` of
+    the gaps (``no scan``, ``no image_03``, ``no OXTS packet``), both by frame; ``notice``: a line on
+    what was done differently for this drive (no usable OXTS), else "".
     """
 
     paths: DrivePaths
@@ -65,29 +58,21 @@ class DriveInputs:
         """Sweep motion of ``frame`` from its OXTS packet (compensated to mid-sweep)."""
         if self.t_start is None:
             raise KittiFormatError(self.paths.scan_timestamps(), "sweep timestamps are needed for motion compensation")
-        packet = read_oxts(self.paths.oxts(frame))
-        return sweep_motion(
-            packet, float(self.t_start[frame]), float(self.t_end[frame]), float(self.t_mid[frame]), model
-        )
+        t = (float(ts[frame]) for ts in (self.t_start, self.t_end, self.t_mid))
+        return sweep_motion(read_oxts(self.paths.oxts(frame)), *t, model)
 
 
 def count_reasons(missing: Iterable[tuple[object, str]]) -> dict[str, int]:
     """How many frames lack each input: ``{"no scan": 3, "no image_03": 1}`` (a frame may count twice)."""
-    counts: dict[str, int] = {}
-    for _, reason in missing:
-        for part in reason.split(", "):
-            counts[part] = counts.get(part, 0) + 1
-    return dict(sorted(counts.items()))
+    return dict(sorted(Counter(part for _, reason in missing for part in reason.split(", ")).items()))
 
 
-NO_PACKET = "no OXTS packet"
-# A frame that lacks only its OXTS packet is still usable without motion compensation.
+NO_PACKET = "no OXTS packet"  # a frame lacking only this is usable without motion compensation
 NO_PACKET_HINT = "--no-deskew keeps the frames without an OXTS packet"
 
 
 def render_missing(missing: Iterable[tuple[object, str]]) -> str:
-    """``"no scan 3, no image_03 1"`` (or ``"none"``), for one-screen summaries; where frames lack
-    an OXTS packet, it says that ``--no-deskew`` keeps them."""
+    """``"no scan 3, no image_03 1"`` (or ``"none"``), with :data:`NO_PACKET_HINT` where a packet lacks."""
     counts = count_reasons(missing)
     text = ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
     return f"{text} ({NO_PACKET_HINT})" if NO_PACKET in counts else text
@@ -96,13 +81,11 @@ def render_missing(missing: Iterable[tuple[object, str]]) -> str:
 def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     out = []
     for which in ("start", "", "end"):
-        path = paths.scan_timestamps(which)
-        stamps = read_timestamps(path)
-        if len(stamps) < n_needed:
+        out.append(read_timestamps(path := paths.scan_timestamps(which)))
+        if len(out[-1]) < n_needed:
             raise KittiFormatError(
-                path, f"expected at least {n_needed} timestamps (one per frame number), got {len(stamps)}"
+                path, f"expected at least {n_needed} timestamps (one per frame number), got {len(out[-1])}"
             )
-        out.append(stamps)
     start, mid, end = out
     bad = np.nonzero(~(end[:n_needed] > start[:n_needed]))[0]
     if bad.size:
@@ -111,7 +94,7 @@ def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, n
 
 
 def _scan_fault(paths: DrivePaths, frame: int) -> KittiFormatError | None:
-    """What the pre-check finds wrong with a frame's scan that is there, or None."""
+    """What is wrong with a frame's scan that is there, or None."""
     size = paths.scan(frame).stat().st_size
     if size == 0 or size % ROW_BYTES:
         return KittiFormatError(
@@ -121,12 +104,7 @@ def _scan_fault(paths: DrivePaths, frame: int) -> KittiFormatError | None:
 
 
 def oxts_unusable(packets: set[int] | None, scans: set[int]) -> str:
-    """Why a drive's OXTS cannot compensate motion ("" where it can).
-
-    Args:
-        packets: frame numbers with an OXTS packet; None without an ``oxts/data`` folder.
-        scans: frame numbers with a scan.
-    """
+    """Why a drive's OXTS cannot compensate motion, or "" (``packets``: None without ``oxts/data``)."""
     if packets is None:
         return "no OXTS data (oxts/data is missing)"
     if not packets & scans:
@@ -135,12 +113,8 @@ def oxts_unusable(packets: set[int] | None, scans: set[int]) -> str:
 
 
 def frame_gaps(frame: int, scans: set[int], images: dict[int, set[int]], packets: set[int] | None) -> str:
-    """The inputs ``frame`` lacks, as the stages record them (``"no scan, no image_03"``), or "".
-
-    Args:
-        images: camera -> frame numbers with an image.
-        packets: frame numbers with an OXTS packet, or None when not deskewing.
-    """
+    """The inputs ``frame`` lacks (``"no scan, no image_03"``), or ""; ``images``: camera -> frames;
+    ``packets``: None when not deskewing."""
     gaps = ([] if frame in scans else [SCAN_MISSING]) + [
         image_missing(c) for c, have in images.items() if frame not in have
     ]
@@ -152,27 +126,13 @@ def frame_gaps(frame: int, scans: set[int], images: dict[int, set[int]], packets
 def open_drive(
     drive: str | Path, cams: tuple[int, ...], deskew: bool | None, skip_bad: bool = False, image_ext: str = AUTO
 ) -> tuple[DriveInputs, bool]:
-    """Open and validate a drive.
+    """``(inputs, deskew resolved)`` of a validated drive.
 
-    Frames are numbers (the union of those with a scan or an image of ``cams``): a frame
-    whose scan, image or (when deskewing) OXTS packet is missing is a gap, left out and
-    listed in ``inputs.missing`` with the reason; it never stops the run. A frame whose
-    files are present but malformed (a ``.bin`` that is empty or not a multiple of 16
-    bytes) raises, unless ``skip_bad``.
-
-    Args:
-        deskew: None = where the drive has usable OXTS data; without it the drive is
-            projected without motion compensation and ``inputs.notice`` says so.
-        skip_bad: leave frames with a malformed file out of ``inputs.frames`` and record them
-            in ``inputs.bad`` instead of raising. Faults of the drive as a whole
-            (calibration, timestamps, no scans) still raise.
-        image_ext: ``png``, ``jpg`` or ``auto`` (see :func:`kittiprep.io.layout.detect_image_ext`).
-
-    Returns:
-        ``(inputs, deskew)`` with ``deskew`` resolved.
-
-    Raises:
-        KittiFormatError: naming the first bad file and why.
+    A frame (of those with a scan or an image of ``cams``) whose scan, image or (deskewing) OXTS
+    packet is missing is a gap, left out and listed in ``inputs.missing``. A malformed ``.bin``
+    raises KittiFormatError (naming the file and why), unless ``skip_bad`` records it in
+    ``inputs.bad``; faults of the drive as a whole always raise. ``deskew`` None: where the drive
+    has usable OXTS data, else without motion compensation (``inputs.notice`` says so).
     """
     paths = DrivePaths.from_folder(drive, image_ext, cams)
     calib = load_calibration(paths.date_dir)

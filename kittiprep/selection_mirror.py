@@ -1,20 +1,12 @@
 """KITTI's depth-selection layouts written from raw drives (``kittiprep selection-mirror``).
 
 The benchmark's ``val_selection_cropped`` and ``test_depth_prediction_anonymous`` folders
-(:mod:`kittiprep.io.selection`) come from raw frames cut to the KB window (352 x 1216, from the
-bottom, centred: :func:`kitbase.protocol.kb_window`). Without that download, the same layouts
-are written here from any raw root with annotated maps, by the same rule:
-
-- validation: every annotated map whose raw image exists: the image, the map
-  (``groundtruth_depth``) and the scan projected into its camera (``velodyne_raw``: camera z,
-  nearest point per pixel centre, as :func:`kittiprep.geometry.lidar_truth.lidar_truth_map`
-  makes it; KITTI's own are motion-compensated, these are not), each cut to the window, and K
-  of the cut image (the principal point moved by the window's corner);
-- test: every left image of the drives named, cut to the window, numbered in drive and frame
-  order, with its K.
-
-Both folders are new (an existing one is refused) and appear whole or not at all: every input
-is checked first, and the layouts are built under temporary names and renamed at the end.
+(:mod:`kittiprep.io.selection`) are raw frames cut to the KB window (:func:`kitbase.protocol.kb_window`);
+here they are written from any raw root with annotated maps, by the same rule. Validation: each
+annotated map whose raw image exists: the image, the map (``groundtruth_depth``), the scan in its
+camera (``velodyne_raw``: camera z, nearest point per pixel centre; KITTI's are motion-compensated,
+these are not), all cut, and K of the cut image. Test: every left image of the named drives, cut,
+numbered in drive and frame order, with its K. Both folders are new and appear whole or not at all.
 """
 
 from __future__ import annotations
@@ -48,8 +40,7 @@ from kittiprep.io.velodyne import read_scan
 
 
 def window_K(K: np.ndarray, height: int, width: int) -> np.ndarray:
-    """(3, 3) K of the KB window of an image of ``height`` x ``width`` whose camera matrix is ``K``:
-    the principal point moves by the window's (left, top); focal lengths stay."""
+    """(3, 3) K of the KB window of a ``height`` x ``width`` image: the principal point moves by its corner."""
     top, left = kb_window(height, width)
     out = np.array(K, dtype=np.float64)
     out[0, 2] -= left
@@ -74,7 +65,7 @@ class SelectionMirror:
 
 
 def _annotated_maps(annotated: Path) -> list[tuple[str, str, int, int, Path]]:
-    """``(date, drive, frame, cam, map)`` of every annotated map under ``annotated``, sorted."""
+    """``(date, drive, frame, cam, map)`` of every annotated map, sorted."""
     found = []
     for path in sorted(annotated.glob("*/*/proj_depth/groundtruth/image_0*/*.png")):
         m = ANNOTATED_MAP_RE.search(path.relative_to(annotated).as_posix())
@@ -90,8 +81,7 @@ def _refuse_existing(*folders: Path) -> None:
 
 
 def _check_input(image: Path, scan: Path | None = None) -> None:
-    """Refuse, before anything is written, a frame whose image is unreadable or smaller than
-    the window, or (validation) whose scan is missing."""
+    """Refuse an image unreadable or smaller than the window, or (validation) a missing scan."""
     header = colour_image_header(image)
     if header is None:
         raise KittiFormatError(image, "expected a readable image (its header could not be read)")
@@ -101,17 +91,10 @@ def _check_input(image: Path, scan: Path | None = None) -> None:
 
 
 def write_selection_mirror(raw: Path, annotated: Path, out: Path, test_drives: tuple[str, ...]) -> SelectionMirror:
-    """Write ``out/val_selection_cropped`` and ``out/test_depth_prediction_anonymous``.
-
-    Both folders and every input are checked first; the layouts are built under temporary
-    names beside their final ones and renamed into place at the end: a failure leaves neither
-    (nor ``out``, when it did not exist).
-
-    Args:
-        raw: KITTI raw root (images, scans, calibration).
-        annotated: the annotated maps' root (``{train,val}/<drive>/proj_depth/groundtruth``).
-        out: the folder of both layouts (``depth_selection/`` in KITTI's download).
-        test_drives: drive names whose left images make the test layout.
+    """Write ``out/val_selection_cropped`` and ``out/test_depth_prediction_anonymous`` (``out``: KITTI's
+    ``depth_selection/``) from ``raw`` and the ``annotated`` maps' root; ``test_drives`` make the test
+    layout. Every input is checked first and the layouts renamed into place at the end: a failure
+    leaves neither (nor ``out``, when it did not exist).
 
     Raises:
         KittiFormatError: a root missing, no annotated map with its raw image, a test drive
@@ -164,21 +147,16 @@ def _write_val(raw: Path, maps: list[tuple[str, str, int, int, Path]], val: Path
         height, width = rgb.shape[:2]
         truth = read_depth_png(map_path, (width, height))
         scan = lidar_truth_map(read_scan(paths.scan(frame)), calib, cam, "camera_z")
-        write_rgb(val / IMAGE / val_name(drive, IMAGE, frame, cam), np.ascontiguousarray(kb_cut(rgb)))
-        write_depth_png(
-            val / GROUNDTRUTH_DEPTH / val_name(drive, GROUNDTRUTH_DEPTH, frame, cam),
-            np.ascontiguousarray(kb_cut(truth)),
-        )
-        write_depth_png(
-            val / VELODYNE_RAW / val_name(drive, VELODYNE_RAW, frame, cam), np.ascontiguousarray(kb_cut(scan))
-        )
-        write_intrinsics(
-            val / INTRINSICS / val_name(drive, INTRINSICS, frame, cam), window_K(calib.K(cam), height, width)
-        )
+        name = {
+            f: val / f / val_name(drive, f, frame, cam) for f in (IMAGE, GROUNDTRUTH_DEPTH, VELODYNE_RAW, INTRINSICS)
+        }
+        write_rgb(name[IMAGE], np.ascontiguousarray(kb_cut(rgb)))
+        write_depth_png(name[GROUNDTRUTH_DEPTH], np.ascontiguousarray(kb_cut(truth)))
+        write_depth_png(name[VELODYNE_RAW], np.ascontiguousarray(kb_cut(scan)))
+        write_intrinsics(name[INTRINSICS], window_K(calib.K(cam), height, width))
 
 
 def _write_test(drives: list[DrivePaths], test: Path) -> int:
-    """Write the test layout's images and K into ``test``; returns the image count."""
     for name in TEST_FOLDERS:
         (test / name).mkdir(parents=True)
     index = 0

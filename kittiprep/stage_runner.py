@@ -1,17 +1,11 @@
 """How every kittiprep stage runs its work: chunks in worker processes (:func:`run_chunks`).
 
-A stage lists its items, keeps those its resume model leaves to do, takes its run lock and
-hands the per-chunk work here. Resume models, one per kind of output:
-
-- one file set per frame (``project``): :class:`SkipFinished`, checked in the workers;
-- one appended file (``cache``): :func:`after_prefix`;
-- one output written whole (``audit-occlusions``, ``synth``): none, a rerun starts afresh.
-
-Every joblib pool of the project is made by :func:`worker_pool`: its loky workers end with
-the command that started them, however it died (:func:`kitbase.lifetime.die_with_parent`),
-and end when the block does rather than after loky's idle timeout. loky's resource tracker
-is left to exit with this process: stopping it while joblib's memory-mapped folders are
-registered makes the next tracker print KeyError tracebacks.
+Resume models: one file set per frame (``project``): :class:`SkipFinished`, checked in the
+workers; one appended file (``cache``): :func:`after_prefix`; one output written whole
+(``audit-occlusions``, ``synth``): none, a rerun starts afresh. :func:`worker_pool` makes every
+joblib pool: its loky workers end with the command (however it died) and with the block. loky's
+resource tracker is left to exit with this process: stopping it while joblib's memory-mapped
+folders are registered makes the next tracker print KeyError tracebacks.
 """
 
 from __future__ import annotations
@@ -36,9 +30,8 @@ SKIPPED = "skipped"  # what SkipFinished gives for a frame whose outputs were al
 
 @contextmanager
 def worker_pool(n_jobs: int, return_as: str = "list") -> Iterator[Parallel]:
-    """``with worker_pool(n) as pool: pool(delayed(f)(x) for x in xs)``: a ``joblib.Parallel(n)``
-    whose loky workers end with this process, and end when the block does (killed after an
-    error or an interrupt). Under another backend it is a plain ``Parallel``."""
+    """A ``joblib.Parallel(n)`` whose loky workers end with this process and with the block
+    (killed after an error or an interrupt)."""
     try:
         yield Parallel(n_jobs=n_jobs, return_as=return_as, initializer=_start_worker, initargs=(os.getpid(),))
     except BaseException:
@@ -48,19 +41,14 @@ def worker_pool(n_jobs: int, return_as: str = "list") -> Iterator[Parallel]:
 
 
 def _start_worker(parent: int) -> None:
-    """A pool worker's start: it ends with ``parent``; its tqdm bars take a thread lock, since
-    the default multiprocessing semaphore of a killed worker is reported leaked."""
+    """Ends with ``parent``; tqdm takes a thread lock (a killed worker's semaphore is reported leaked)."""
     die_with_parent(parent)
     tqdm.set_lock(threading.RLock())
 
 
 def shutdown_workers(kill: bool = True) -> None:
-    """Stop loky's reusable worker processes and wait for them (joblib has no public call).
-
-    Args:
-        kill: end them at once, busy or not; False: let idle workers exit and run their exit
-            handlers (which unregister their locks from the resource tracker).
-    """
+    """Stop loky's reusable workers and wait (joblib has no public call). ``kill=False`` lets
+    them run their exit handlers, which unregister their locks from the resource tracker."""
     from joblib.externals.loky import reusable_executor
 
     executor = getattr(reusable_executor, "_executor", None)
@@ -69,23 +57,14 @@ def shutdown_workers(kill: bool = True) -> None:
 
 
 def chunks(items: Sequence[T], size: int) -> list[list[T]]:
-    """``items`` cut into consecutive lists of ``size`` (the last one shorter).
-
-    Raises:
-        ValueError: ``size`` is not positive.
-    """
+    """``items`` cut into consecutive lists of ``size`` (the last one shorter); ValueError if ``size < 1``."""
     if size < 1:
         raise ValueError(f"chunk size: expected a positive count, got {size}")
     return [list(items[i : i + size]) for i in range(0, len(items), size)]
 
 
 def after_prefix(items: Sequence[T], done: int) -> list[T]:
-    """The resume model of one appended file: the items after the ``done`` it already holds.
-
-    Raises:
-        ValueError: ``done`` is negative or more than ``len(items)`` (the file is not a
-            prefix of this work).
-    """
+    """The items after the ``done`` an appended file already holds; ValueError unless ``0 <= done <= len``."""
     if not 0 <= done <= len(items):
         raise ValueError(f"resume: the output holds {done} items, expected 0 .. {len(items)} (the items to write)")
     return list(items[done:])
@@ -120,14 +99,9 @@ def run_chunks(
     done: int = 0,
     unit: str = "frame",
 ) -> Iterator[Iterator[T]]:
-    """``with run_chunks(work, items, ...) as results: for part in results: ...``: ``work`` (picklable)
-    over chunks of ``chunk`` items in up to ``jobs`` workers (no more than there are chunks),
-    one result per chunk, in order if ``ordered`` else as they finish. A progress bar on
-    stderr (``desc``, ``unit``) starts at ``done``. The workers end with the block.
-
-    Raises:
-        ValueError: ``jobs`` is not positive, or ``done`` is negative.
-    """
+    """``with run_chunks(...) as results``: ``work`` (picklable) over chunks of ``chunk`` items in up to
+    ``jobs`` workers, a result per chunk, in order if ``ordered`` else as they finish; a progress bar
+    (``desc``, ``unit``) from ``done``. ValueError if ``jobs < 1`` or ``done < 0``."""
     if jobs < 1 or done < 0:
         raise ValueError(f"run_chunks: expected jobs >= 1 and done >= 0, got jobs {jobs}, done {done}")
     parts = chunks(items, chunk)
@@ -148,5 +122,5 @@ def jobs_help(default: int) -> str:
 
 
 def jobs_option(default: int = 0):
-    """A configuration's ``jobs`` field (``--jobs``): the stage's worker processes."""
+    """A configuration's ``jobs`` field (``--jobs``)."""
     return option(default, help=jobs_help(default))

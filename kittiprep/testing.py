@@ -21,12 +21,8 @@ from kittiprep.synth.timeline import PERIOD
 
 
 def replicate_drive(src: DrivePaths, dst_raw: Path, n_frames: int) -> DrivePaths:
-    """A drive of ``n_frames`` whose frame k links to ``src`` frame ``k % len(src)``.
-
-    Calibration is copied; timestamps continue at the source's sweep period, so every
-    file is as ``project`` expects. The scene jumps back every len(src) frames, which
-    does not matter for throughput, resumption or bad-input tests.
-    """
+    """A drive of ``n_frames`` whose frame k links to ``src`` frame ``k % len(src)``; calibration
+    copied, timestamps continued at the sweep period, so every file is as ``project`` expects."""
     src_frames = src.frames()
     dst = DrivePaths.in_raw(dst_raw, src.date, src.name)
     if dst.root.exists():
@@ -39,9 +35,9 @@ def replicate_drive(src: DrivePaths, dst_raw: Path, n_frames: int) -> DrivePaths
         path_of(dst, frame=0).parent.mkdir(parents=True)
         for k in range(n_frames):
             os.symlink(path_of(src, frame=src_frames[k % len(src_frames)]), path_of(dst, frame=k))
+    idx = np.arange(n_frames)
     for src_stamps, dst_stamps in zip(src.timestamp_files(COLOR_CAMS), dst.timestamp_files(COLOR_CAMS)):
         stamps = read_timestamps(src_stamps)
-        idx = np.arange(n_frames)
         write_timestamps(dst_stamps, stamps[idx % len(stamps)] + (idx // len(stamps)) * len(stamps) * PERIOD)
     return dst
 
@@ -94,8 +90,7 @@ def flip_pixel(path: Path, sample: int, view: str = "left") -> None:
 
 
 def loky_workers(parent: int | None = None) -> list[int]:
-    """Process ids of the live loky worker processes whose parent is ``parent`` (default: this
-    process), not counting loky's resource tracker."""
+    """Pids of the live loky workers (not the resource tracker) of ``parent`` (default: this process)."""
     parent = os.getpid() if parent is None else parent
     found = []
     for status in Path("/proc").glob("[0-9]*/status"):

@@ -70,22 +70,13 @@ def _world(cfg: SynthConfig, _cache: dict = {}) -> World:  # noqa: B006 - per-pr
 
 
 def _sweep(world: World, cfg: SynthConfig, frame: int) -> Sweep:
-    tl = world.timeline
-    rng = np.random.default_rng([cfg.seed, frame, 2])
-    return simulate_sweep(
-        world.caster,
-        world.lidar,
-        world.lidar.directions(),
-        world.T_world_velo,
-        float(tl.velo_start[frame]),
-        float(tl.velo_end[frame]),
-        rng,
-    )
+    tl, rng = world.timeline, np.random.default_rng([cfg.seed, frame, 2])
+    t0, t1 = float(tl.velo_start[frame]), float(tl.velo_end[frame])
+    return simulate_sweep(world.caster, world.lidar, world.lidar.directions(), world.T_world_velo, t0, t1, rng)
 
 
-def _visibility(
-    world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float
-) -> np.ndarray:
+def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float):
+    """(N,) uint8 visibility code of each scan point in ``camera``."""
     T_cam_world = invert_rigid(T_world_cam)
     cam = sweep.world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
     z = cam[:, 2]
@@ -101,7 +92,7 @@ def _visibility(
 
 
 def _save_npz(path, **arrays) -> None:
-    """``np.savez_compressed`` to ``path``, atomically (the project's temporaries: pid-named, no ``*.npz`` match)."""
+    """``np.savez_compressed``, atomically (the temporary is pid-named, no ``*.npz`` match)."""
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
     write_bytes_atomic(path, buffer.getvalue())
@@ -151,17 +142,11 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
                 write_gray(paths.image(c, first + frame), to_display(gray, noise_rng))
         if has_annotation:
-            accumulated = np.concatenate(
-                [
-                    misregister(
-                        sweeps[k].world_measured,
-                        T_world_velo[:3, 3],
-                        abs(k - frame),
-                        np.random.default_rng([cfg.seed, frame, k, 3]),
-                    )
-                    for k in needed
-                ]
-            )
+            rngs = {k: np.random.default_rng([cfg.seed, frame, k, 3]) for k in needed}
+            parts = [
+                misregister(sweeps[k].world_measured, T_world_velo[:3, 3], abs(k - frame), rngs[k]) for k in needed
+            ]
+            accumulated = np.concatenate(parts)
         visibility, density, occluded = [], [], []
         for c, other in zip(COLOR_CAMS, reversed(COLOR_CAMS)):
             codes = _visibility(world, sweep, poses[c], cameras[c], exposure)
@@ -192,27 +177,17 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
 
 
 def ensure_calibration(date_dir: Path, date: str) -> None:
-    """Write the day's calibration files where they are missing; check those already there.
-
-    Raises:
-        ValueError: files already in ``date_dir`` hold another calibration than the day's
-            (a synthetic drive beside them would not match them).
-    """
+    """Write the day's calibration files where they are missing; ValueError if those already
+    there hold another calibration (a synthetic drive beside them would not match them)."""
     from kittiprep.synth.kitti_calib import write_kitti_calibration
 
     if not any((date_dir / name).exists() for name in CALIB_FILES):
         write_kitti_calibration(date_dir, date)
         return
     theirs, ours = load_calibration(date_dir), builtin_calibration(date)
-    same = (
-        theirs.image_size == ours.image_size
-        and all(
-            np.allclose(getattr(theirs, name), getattr(ours, name), rtol=1e-6, atol=1e-9)
-            for name in ("T_cam0_velo", "R_rect_00")
-        )
-        and all(np.allclose(theirs.P_rect[c], ours.P_rect[c], rtol=1e-6, atol=1e-9) for c in ours.P_rect)
-    )
-    if not same:
+    pairs = [(theirs.T_cam0_velo, ours.T_cam0_velo), (theirs.R_rect_00, ours.R_rect_00)]
+    pairs += [(theirs.P_rect[c], ours.P_rect[c]) for c in ours.P_rect]
+    if theirs.image_size != ours.image_size or not all(np.allclose(a, b, rtol=1e-6, atol=1e-9) for a, b in pairs):
         raise ValueError(
             f"{date_dir}: its calibration files are not the {date} calibration kittiprep synth uses "
             f"(image size {theirs.image_size[0]}x{theirs.image_size[1]}, fx {theirs.focal_length:g}); "
@@ -245,11 +220,10 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
         truth.depth(c, 0).parent.mkdir(parents=True, exist_ok=True)
         truth.moving(c, 0).parent.mkdir(parents=True, exist_ok=True)
     truth.lidar(0).parent.mkdir(parents=True, exist_ok=True)
-    calib = world.calib
-    T_cam2_velo = calib.T_cam_velo(2)
+    T_velo_cam2 = invert_rigid(world.calib.T_cam_velo(2))
     with open(truth.poses, "w") as fh:
         for T_world_velo in world.T_world_velo(tl.velo_mid):
-            T = T_world_velo @ invert_rigid(T_cam2_velo)
+            T = T_world_velo @ T_velo_cam2
             fh.write(" ".join(f"{v:.9e}" for v in T[:3].ravel()) + "\n")
     vehicles = world.traffic.vehicles
     poses = (
@@ -257,18 +231,13 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
         if vehicles
         else np.zeros((cfg.frames, 0, 4, 4))
     )
-    np.savez_compressed(
-        truth.vehicles,
-        kind=np.array([v.kind for v in vehicles], dtype="<U9"),
-        size=np.array(
-            [[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]
-        ).reshape(-1, 3),
-        T_world_vehicle=poses,
-    )
+    size = [[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]
+    kind = np.array([v.kind for v in vehicles], dtype="<U9")
+    np.savez_compressed(truth.vehicles, kind=kind, size=np.array(size).reshape(-1, 3), T_world_vehicle=poses)
 
 
 def existing_drive(cfg: SynthConfig) -> list[Path]:
-    """The folders of ``cfg``'s drive already in its root (raw, truth, annotated maps in either subset)."""
+    """The folders of ``cfg``'s drive already in its root (raw, truth, annotated maps of either subset)."""
     root = cfg.root
     folders = [
         root.drive(cfg.date, cfg.drive_name).root,
@@ -299,13 +268,9 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
     world = _world(cfg)
     _write_static(cfg, world)
     chunk = int(np.clip(-(-cfg.frames // cfg.n_jobs), MIN_CHUNK, MAX_CHUNK))
-    stats: list[FrameStats] = []
-    with run_chunks(
-        partial(_render_chunk, cfg), range(cfg.frames), chunk=chunk, jobs=cfg.n_jobs, desc="synth", progress=progress
-    ) as results:
-        for part in results:
-            stats.extend(part)
-    stats.sort(key=lambda s: s.frame)
+    work = partial(_render_chunk, cfg)
+    with run_chunks(work, range(cfg.frames), chunk=chunk, jobs=cfg.n_jobs, desc="synth", progress=progress) as results:
+        stats = sorted((s for part in results for s in part), key=lambda s: s.frame)
     densities = [d for s in stats for d in s.annotated_density]
     summary = {
         "drive": str(drive_dir),
@@ -326,17 +291,14 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
         "seed": cfg.seed,
         "frames": cfg.frames,
         "drive": cfg.drive_name,
-        "date": cfg.date,
-        "first_frame": cfg.first_frame,
-        "subset": cfg.subset,
-        "map_window": cfg.map_window,
-        "moving_vehicles": cfg.moving_vehicles,
-        "stereo_check": cfg.stereo_check,
+        **{
+            k: getattr(cfg, k)
+            for k in ("date", "first_frame", "subset", "map_window", "moving_vehicles", "stereo_check")
+        },
         "cameras": list(cfg.cameras),
         "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
         "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")},
     }
-    write_bytes_atomic(
-        cfg.root.truth_drive(cfg.drive_name).meta, (json.dumps(meta, indent=2) + "\n").encode()
-    )  # written last: the drive is whole
+    meta_path = cfg.root.truth_drive(cfg.drive_name).meta
+    write_bytes_atomic(meta_path, (json.dumps(meta, indent=2) + "\n").encode())  # written last: the drive is whole
     return summary

@@ -1,23 +1,15 @@
 """A mini KITTI mirror: synthetic drives under the real names and days a split file names.
 
-For every drive the split files name (``2011_09_26/2011_09_26_drive_0002_sync 69 l``), the
-mirror writes a synthetic drive of that name on that day's rig (its image size and
-calibration, :mod:`kittiprep.synth.kitti_calib`), holding ``frames_per_drive`` of the frames
-the splits name there under their real indices, each with the ``map_window`` scans on
-either side its annotated map is accumulated from. The annotated maps go where KITTI's
-depth release files the drive (``data_depth_annotated/{train,val}/``, or the subset a
-SemiDepth-style split names). Each split file is written again under ``ROOT/splits/``, cut
-to the frames the mirror holds, so ``python -m pipelines kitti`` reads the mirror the way it
-reads KITTI. Optionally the images are converted to ``.jpg`` as monodepth2's users convert
-theirs, and a few scans are removed from the middle of drives (real sync drives have such
-gaps, e.g. 2011_09_26_drive_0009; the frame keeps its images and loses its annotated maps,
-which the depth release made from the scans). ``ROOT/mirror.json`` says what was generated from what.
-
-Frames are chosen per drive as the ``frames_per_drive`` consecutive named frames (in index
-order, at least ``map_window`` from the start) that lie closest together, so the drive to
-generate stays short: its frames run from the first chosen frame - ``map_window`` to the last
-+ ``map_window``, named by their real indices (the timestamp files have a line per index
-from 0, as a drive cut out of a longer one).
+For every drive the split files name, a synthetic drive of that name on that day's rig
+(:mod:`kittiprep.synth.kitti_calib`) holds ``frames_per_drive`` of the frames named there, under
+their real indices, each with the ``map_window`` scans on either side its annotated map is
+accumulated from; the chosen frames are the consecutive named ones (at least ``map_window`` from
+the start) that lie closest together, so the drive stays short. The annotated maps go where KITTI's
+depth release files the drive (or the subset a SemiDepth-style split names). Each split file is
+written again under ``ROOT/splits/``, cut to the frames held, so ``python -m pipelines kitti``
+reads the mirror as it reads KITTI. Optionally the images become ``.jpg`` (monodepth2's conversion)
+and a few scans are removed from the middle of drives (real sync drives have such gaps; the frame
+loses its annotated maps too). ``ROOT/mirror.json`` says what was generated from what.
 """
 
 from __future__ import annotations
@@ -26,7 +18,7 @@ import hashlib
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -43,22 +35,9 @@ from kittiprep.synth.kitti_calib import DAYS, check_date
 
 @dataclass(frozen=True)
 class MirrorConfig:
-    """What ``kittiprep synth-mirror`` generates.
-
-    Attributes:
-        out: the mirror's root (:class:`kittiprep.io.layout.SynthRoot`).
-        splits: split files (monodepth2 or SemiDepth format) naming the drives and frames.
-        frames_per_drive: named frames to hold per drive.
-        drives_per_date: at most this many drives of each day, the first by name (None: all).
-        map_window: scans on each side of an annotated frame (KITTI: 5; fewer generate faster).
-        jpg: convert every image to ``.jpg`` (quality 92, monodepth2's conversion).
-        drop_scans: scans to remove (with the frame's annotated maps), one per drive in turn,
-            never a named frame's.
-        seed: the drives' seeds derive from it and their names.
-        jobs: drives generated at once (0 = all cores).
-        overwrite: replace drives that exist.
-        moving_vehicles: cars driving in the synthetic world.
-    """
+    """What ``kittiprep synth-mirror`` generates (the options are its flags'): ``drives_per_date``
+    keeps the first drives of each day by name (None: all); ``drop_scans`` are removed one per drive
+    in turn, never a named frame's; the drives' seeds derive from ``seed`` and their names."""
 
     out: Path
     splits: tuple[Path, ...]
@@ -90,9 +69,8 @@ class MirrorConfig:
         if not 0 <= self.map_window <= WINDOW:
             raise ValueError(f"map_window: expected 0..{WINDOW}, got {self.map_window}")
         if self.drop_scans < 0 or self.seed < 0 or self.jobs < 0:
-            raise ValueError(
-                f"drop_scans, seed, jobs: expected non-negative integers, got {self.drop_scans}, {self.seed}, {self.jobs}"
-            )
+            got = f"{self.drop_scans}, {self.seed}, {self.jobs}"
+            raise ValueError(f"drop_scans, seed, jobs: expected non-negative integers, got {got}")
 
     @property
     def root(self) -> SynthRoot:
@@ -101,16 +79,8 @@ class MirrorConfig:
 
 @dataclass(frozen=True)
 class MirrorDrive:
-    """One drive of the mirror.
-
-    Attributes:
-        date, name: as KITTI names it.
-        frames: the named frames it holds (sorted).
-        first_frame, count: the frames generated, ``first_frame .. first_frame + count - 1``.
-        subset: ``train`` or ``val`` (its annotated maps' folder).
-        seed: its world's seed.
-        dropped: scans removed after generation.
-    """
+    """One drive of the mirror: the named ``frames`` it holds (sorted), generated ``first_frame ..
+    first_frame + count - 1``, its maps' ``subset``, world ``seed`` and the scans ``dropped`` after."""
 
     date: str
     name: str
@@ -119,11 +89,10 @@ class MirrorDrive:
     count: int
     subset: str
     seed: int
-    dropped: tuple[int, ...] = field(default=())
+    dropped: tuple[int, ...] = ()
 
     @property
     def number(self) -> str:
-        """The four-digit drive number."""
         return DrivePaths(Path(self.name)).drive
 
 
@@ -142,12 +111,8 @@ def _seed(seed: int, name: str) -> int:
 
 
 def plan_mirror(cfg: MirrorConfig) -> list[MirrorDrive]:
-    """The drives to generate, by day then name.
-
-    Raises:
-        KittiFormatError: a split file is missing or malformed.
-        ValueError: a split names a day that is not one of KITTI's five.
-    """
+    """The drives to generate, by day then name; KittiFormatError for a missing or malformed split
+    file, ValueError for a day not one of KITTI's five."""
     named: dict[tuple[str, str], dict[int, FrameRef]] = {}
     for path in cfg.splits:
         for ref in read_split(path).frames:
@@ -161,11 +126,8 @@ def plan_mirror(cfg: MirrorConfig) -> list[MirrorDrive]:
         chosen = _closest_run(sorted(refs), cfg.frames_per_drive, cfg.map_window)
         first = max(0, chosen[0] - cfg.map_window)
         subset = next((refs[f].subset for f in chosen if refs[f].subset), None) or depth_subset(name)
-        drives.append(
-            MirrorDrive(
-                date, name, tuple(chosen), first, chosen[-1] + cfg.map_window - first + 1, subset, _seed(cfg.seed, name)
-            )
-        )
+        count = chosen[-1] + cfg.map_window - first + 1
+        drives.append(MirrorDrive(date, name, tuple(chosen), first, count, subset, _seed(cfg.seed, name)))
     return _with_gaps(drives, cfg.drop_scans)
 
 
@@ -195,19 +157,9 @@ def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
 
-    synth = SynthConfig(
-        out=cfg.out,
-        frames=drive.count,
-        seed=drive.seed,
-        drive=drive.number,
-        date=drive.date,
-        jobs=jobs,
-        overwrite=cfg.overwrite,
-        moving_vehicles=cfg.moving_vehicles,
-        first_frame=drive.first_frame,
-        subset=drive.subset,
-        map_window=cfg.map_window,
-    )
+    where = {"out": cfg.out, "drive": drive.number, "date": drive.date, "subset": drive.subset, "seed": drive.seed}
+    frames = {"frames": drive.count, "first_frame": drive.first_frame, "map_window": cfg.map_window}
+    synth = SynthConfig(**where, **frames, jobs=jobs, overwrite=cfg.overwrite, moving_vehicles=cfg.moving_vehicles)
     summary = generate(synth, progress=False)
     paths = cfg.root.drive(drive.date, drive.name)
     maps = cfg.root.annotated_maps(drive.name, drive.subset)
@@ -245,11 +197,8 @@ def _write_splits(cfg: MirrorConfig, drives: list[MirrorDrive]) -> list[dict]:
 
 
 def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
-    """Generate the mirror and return what ``mirror.json`` records (plus the seconds taken).
-
-    Raises:
-        FileExistsError: a drive exists and ``overwrite`` is off (checked before anything is written).
-    """
+    """Generate the mirror; returns what ``mirror.json`` records (plus the seconds taken).
+    FileExistsError: a drive exists and ``overwrite`` is off (checked before anything is written)."""
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import ensure_calibration, existing_drive
 
@@ -262,11 +211,10 @@ def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
                 raise FileExistsError(f"{found[0]}: drive already exists (use --overwrite to replace it)")
     for date in sorted({d.date for d in drives}):
         ensure_calibration(cfg.root.date_dir(date), date)
-    n_jobs = max(1, min(cfg.jobs or _cores(), len(drives)))
+    n_jobs = max(1, min(cfg.jobs or os.cpu_count() or 1, len(drives)))
     work = partial(_generate_drives, cfg, 1 if n_jobs > 1 else 0)
-    with run_chunks(
-        work, drives, chunk=1, jobs=n_jobs, desc="synth-mirror", unit="drive", progress=progress, ordered=True
-    ) as results:
+    opts = {"desc": "synth-mirror", "unit": "drive", "progress": progress, "ordered": True}
+    with run_chunks(work, drives, chunk=1, jobs=n_jobs, **opts) as results:
         summaries = [s for part in results for s in part]
     splits = _write_splits(cfg, drives)
     records = [
@@ -283,9 +231,8 @@ def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
     earlier = json.loads(cfg.root.manifest.read_text()) if cfg.root.manifest.is_file() else {}
     # A mirror extended by a second run keeps the record of the drives and splits of the first.
     names, written = {r["name"] for r in records}, {s["written"] for s in splits}
-    records = sorted(
-        [r for r in earlier.get("drives", []) if r["name"] not in names] + records, key=lambda r: (r["date"], r["name"])
-    )
+    records += [r for r in earlier.get("drives", []) if r["name"] not in names]
+    records.sort(key=lambda r: (r["date"], r["name"]))
     splits = [s for s in earlier.get("splits", []) if s["written"] not in written] + splits
     dates = sorted({r["date"] for r in records})
     manifest = {
@@ -298,15 +245,10 @@ def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
         "image_ext": "jpg" if cfg.jpg else "png",
         "splits": splits,
         "dates": {
-            date: {"image_size": list(DAYS[date].size), "fx": DAYS[date].fx, "stand_ins": list(DAYS[date].stand_ins)}
-            for date in dates
+            d: {"image_size": list(DAYS[d].size), "fx": DAYS[d].fx, "stand_ins": list(DAYS[d].stand_ins)} for d in dates
         },
         "drives": records,
         "dropped_scans": [f"{r['date']}/{r['name']} {f}" for r in records for f in r["dropped"]],
     }
     write_bytes_atomic(cfg.root.manifest, (json.dumps(manifest, indent=1) + "\n").encode())
     return {**manifest, "seconds": round(time.perf_counter() - t0, 1), "frames": sum(d.count for d in drives)}
-
-
-def _cores() -> int:
-    return os.cpu_count() or 1

@@ -1,9 +1,9 @@
 """Procedural street scene along the ego trajectory, as one triangle mesh.
 
-Every triangle carries a material, a base colour and a LiDAR reflectance. The scene
-is built to produce what makes real data hard: thin poles, parked cars, trees and
-building edges close to the road (camera-LiDAR parallax occlusions), tall facades
-and far structure above the LiDAR's +2 degree field of view, open sky.
+Every triangle carries a material, a base colour and a LiDAR reflectance. The scene holds what
+makes real data hard: thin poles, parked cars, trees and building edges close to the road
+(camera-LiDAR parallax occlusions), tall facades and far structure above the LiDAR's +2 degree
+field of view, open sky.
 """
 
 from __future__ import annotations
@@ -41,15 +41,8 @@ KERB_HEIGHT = 0.12
 
 @dataclass(frozen=True)
 class SceneMesh:
-    """Triangle soup with per-triangle attributes.
-
-    Attributes:
-        vertices: (V, 3) float32 world coordinates.
-        triangles: (F, 3) uint32.
-        material: (F,) uint8 :class:`Material`.
-        color: (F, 3) float32 linear RGB base colour in [0, 1].
-        reflectance: (F,) float32 LiDAR reflectance in [0, 1].
-    """
+    """Triangle soup: (V, 3) float32 world ``vertices``, (F, 3) uint32 ``triangles``, per triangle
+    (F,) uint8 :class:`Material`, (F, 3) float32 linear RGB ``color`` and (F,) ``reflectance`` in [0, 1]."""
 
     vertices: np.ndarray
     triangles: np.ndarray
@@ -87,22 +80,21 @@ class _Builder:
         )
 
 
-_BOX_FACES = np.array(
-    [
-        [0, 2, 1],
-        [0, 3, 2],
-        [4, 5, 6],
-        [4, 6, 7],
-        [0, 1, 5],
-        [0, 5, 4],
-        [1, 2, 6],
-        [1, 6, 5],
-        [2, 3, 7],
-        [2, 7, 6],
-        [3, 0, 4],
-        [3, 4, 7],
-    ]
+_BOX_FACES = np.reshape(
+    [0, 2, 1, 0, 3, 2, 4, 5, 6, 4, 6, 7, 0, 1, 5, 0, 5, 4, 1, 2, 6, 1, 6, 5, 2, 3, 7, 2, 7, 6, 3, 0, 4, 3, 4, 7],
+    (12, 3),
 )
+
+
+def _yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _strip_faces(n: int) -> np.ndarray:
+    """Triangles joining two rows of ``n`` vertices (row 1 stored after row 0)."""
+    i = np.arange(n - 1)
+    return np.concatenate([np.stack([i, i + 1, i + n + 1], 1), np.stack([i, i + n + 1, i + n], 1)])
 
 
 def box(center: np.ndarray, size: tuple[float, float, float], yaw: float) -> tuple[np.ndarray, np.ndarray]:
@@ -111,9 +103,7 @@ def box(center: np.ndarray, size: tuple[float, float, float], yaw: float) -> tup
     x = np.array([-L, L, L, -L]) / 2
     y = np.array([-W, -W, W, W]) / 2
     corners = np.concatenate([np.stack([x, y, np.zeros(4)], 1), np.stack([x, y, np.full(4, H)], 1)])
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-    return corners @ R.T + center, _BOX_FACES
+    return corners @ _yaw_matrix(yaw).T + center, _BOX_FACES
 
 
 def cylinder(base: np.ndarray, radius: float, height: float, sides: int = 12) -> tuple[np.ndarray, np.ndarray]:
@@ -124,12 +114,8 @@ def cylinder(base: np.ndarray, radius: float, height: float, sides: int = 12) ->
     i = np.arange(sides)
     j = (i + 1) % sides
     side = np.concatenate([np.stack([i, j, j + sides], 1), np.stack([i, j + sides, i + sides], 1)])
-    caps = np.concatenate(
-        [
-            np.stack([np.full(sides, 2 * sides), j, i], 1),
-            np.stack([np.full(sides, 2 * sides + 1), i + sides, j + sides], 1),
-        ]
-    )
+    bottom, top = np.full(sides, 2 * sides), np.full(sides, 2 * sides + 1)
+    caps = np.concatenate([np.stack([bottom, j, i], 1), np.stack([top, i + sides, j + sides], 1)])
     return verts, np.concatenate([side, caps])
 
 
@@ -156,11 +142,7 @@ class RoadPath:
         self.s_min, self.s_max = float(self.s[0]), float(self.s[-1])
 
     def frames(self, s: np.ndarray, lateral: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Road frames at arc lengths ``s`` (N,), ``lateral`` metres left of the ego lane centre.
-
-        Returns:
-            ``(xy, yaw)``: (N, 2) world positions and (N,) road headings.
-        """
+        """``(xy (N, 2), yaw (N,))``: road frames at arc lengths ``s``, ``lateral`` m left of the ego lane."""
         x, y, yaw = (np.interp(s, self.s, a) for a in (self.x, self.y, self.yaw))
         return np.stack([x - lateral * np.sin(yaw), y + lateral * np.cos(yaw)], -1), yaw
 
@@ -177,15 +159,8 @@ FACADE_COLORS = np.array(
     [[0.72, 0.62, 0.48], [0.55, 0.25, 0.18], [0.6, 0.6, 0.6], [0.85, 0.82, 0.75], [0.75, 0.65, 0.35], [0.45, 0.5, 0.55]]
 )
 CAR_COLORS = np.array(
-    [
-        [0.7, 0.05, 0.05],
-        [0.05, 0.1, 0.5],
-        [0.85, 0.85, 0.85],
-        [0.1, 0.1, 0.1],
-        [0.5, 0.5, 0.52],
-        [0.1, 0.35, 0.15],
-        [0.8, 0.6, 0.1],
-    ]
+    [[0.7, 0.05, 0.05], [0.05, 0.1, 0.5], [0.85, 0.85, 0.85], [0.1, 0.1, 0.1], [0.5, 0.5, 0.52]]
+    + [[0.1, 0.35, 0.15], [0.8, 0.6, 0.1]]
 )
 
 
@@ -193,34 +168,15 @@ def _ground(b: _Builder, path: RoadPath, step: float = 1.0) -> None:
     s = np.arange(path.s_min, path.s_max, step)
     lat = np.array([-60.0, WALK_RIGHT, ROAD_RIGHT, ROAD_RIGHT, ROAD_LEFT, ROAD_LEFT, WALK_LEFT, 60.0])
     z = np.array([KERB_HEIGHT] * 3 + [0.0, 0.0] + [KERB_HEIGHT] * 3)
-    mats = [
-        Material.GRASS,
-        Material.SIDEWALK,
-        Material.SIDEWALK,
-        Material.ROAD,
-        Material.SIDEWALK,
-        Material.SIDEWALK,
-        Material.GRASS,
-    ]
+    mats = [Material.GRASS, *[Material.SIDEWALK] * 2, Material.ROAD, *[Material.SIDEWALK] * 2, Material.GRASS]
     colors = {Material.GRASS: (0.25, 0.4, 0.15), Material.SIDEWALK: (0.62, 0.6, 0.57), Material.ROAD: (0.3, 0.3, 0.31)}
     refl = {Material.GRASS: 0.3, Material.SIDEWALK: 0.35, Material.ROAD: 0.25}
     pts = np.array([[path.at(si, li, zi)[0] for li, zi in zip(lat, z)] for si in s])  # (S, L, 3)
-    n_s = len(s)
     for k, mat in enumerate(mats):
-        v = np.concatenate([pts[:, k], pts[:, k + 1]])
-        i = np.arange(n_s - 1)
-        f = np.concatenate([np.stack([i, i + 1, i + n_s + 1], 1), np.stack([i, i + n_s + 1, i + n_s], 1)])
-        b.add(v, f, mat, colors[mat], refl[mat])
+        b.add(np.concatenate([pts[:, k], pts[:, k + 1]]), _strip_faces(len(s)), mat, colors[mat], refl[mat])
     # A wide plane under everything so that no ray escapes below the horizon.
-    cx, cy = path.x.mean(), path.y.mean()
-    big = np.array(
-        [
-            [cx - 5000, cy - 5000, -0.05],
-            [cx + 5000, cy - 5000, -0.05],
-            [cx + 5000, cy + 5000, -0.05],
-            [cx - 5000, cy + 5000, -0.05],
-        ]
-    )
+    corners = np.array([[-5000, -5000], [5000, -5000], [5000, 5000], [-5000, 5000]]) + [path.x.mean(), path.y.mean()]
+    big = np.column_stack([corners, np.full(4, -0.05)])
     b.add(big, np.array([[0, 1, 2], [0, 2, 3]]), Material.GRASS, colors[Material.GRASS], 0.3)
 
 
@@ -229,10 +185,7 @@ def _markings(b: _Builder, path: RoadPath) -> None:
         s = np.linspace(s0, s1, max(2, int((s1 - s0) / 1.0) + 1))
         left = np.array([path.at(si, lateral + width / 2, 0.004)[0] for si in s])
         right = np.array([path.at(si, lateral - width / 2, 0.004)[0] for si in s])
-        n = len(s)
-        i = np.arange(n - 1)
-        f = np.concatenate([np.stack([i, i + 1, i + n + 1], 1), np.stack([i, i + n + 1, i + n], 1)])
-        b.add(np.concatenate([right, left]), f, Material.MARKING, (0.9, 0.9, 0.88), 0.8)
+        b.add(np.concatenate([right, left]), _strip_faces(len(s)), Material.MARKING, (0.9, 0.9, 0.88), 0.8)
 
     for lateral in (-3.0, 6.5):
         strip(path.s_min, path.s_max, lateral, 0.15)
@@ -248,13 +201,8 @@ def _buildings(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
             length, depth, height = rng.uniform(8, 24), rng.uniform(8, 15), rng.uniform(6, 24)
             lateral = side * (front + rng.uniform(0, 3) + depth / 2)
             center, yaw = path.at(s + length / 2, lateral, 0.0)
-            color = FACADE_COLORS[rng.integers(len(FACADE_COLORS))] * rng.uniform(0.85, 1.1)
-            b.add(
-                *box(center, (length, depth, height), yaw),
-                Material.BUILDING,
-                np.clip(color, 0, 1),
-                rng.uniform(0.2, 0.5),
-            )
+            color = np.clip(FACADE_COLORS[rng.integers(len(FACADE_COLORS))] * rng.uniform(0.85, 1.1), 0, 1)
+            b.add(*box(center, (length, depth, height), yaw), Material.BUILDING, color, rng.uniform(0.2, 0.5))
             s += length
 
 
@@ -270,31 +218,18 @@ def _street_furniture(b: _Builder, path: RoadPath, rng: np.random.Generator) -> 
             r, h = rng.uniform(0.06, 0.15), rng.uniform(3.5, 8.0)
             b.add(*cylinder(base, r, h), Material.POLE, (0.45, 0.46, 0.48), 0.6)
             if rng.random() < 0.4:
-                b.add(
-                    *box(base + [0, 0, 2.0], (0.06, 0.7, 0.7), yaw),
-                    Material.SIGN,
-                    rng.choice([(0.8, 0.1, 0.1), (0.1, 0.2, 0.7), (0.9, 0.8, 0.1)]),
-                    0.95,
-                )
+                color = rng.choice([(0.8, 0.1, 0.1), (0.1, 0.2, 0.7), (0.9, 0.8, 0.1)])
+                b.add(*box(base + [0, 0, 2.0], (0.06, 0.7, 0.7), yaw), Material.SIGN, color, 0.95)
             s += rng.uniform(10, 28)
         s = path.s_min + rng.uniform(0, 8)
         while s < path.s_max:  # trees
             if rng.random() < 0.6:
                 base, _ = path.at(s, tree_lat + rng.uniform(-0.5, 0.5), KERB_HEIGHT)
                 trunk_h, crown = rng.uniform(2.0, 3.5), rng.uniform(1.2, 2.6)
-                b.add(
-                    *cylinder(base, rng.uniform(0.12, 0.25), trunk_h + crown * 0.5, sides=10),
-                    Material.TRUNK,
-                    (0.3, 0.2, 0.12),
-                    0.4,
-                )
-                green = np.array([0.15, 0.35, 0.1]) * rng.uniform(0.7, 1.3)
-                b.add(
-                    *blob(base + [0, 0, trunk_h + crown * 0.6], crown, rng),
-                    Material.FOLIAGE,
-                    np.clip(green, 0, 1),
-                    0.45,
-                )
+                trunk = cylinder(base, rng.uniform(0.12, 0.25), trunk_h + crown * 0.5, sides=10)
+                b.add(*trunk, Material.TRUNK, (0.3, 0.2, 0.12), 0.4)
+                green = np.clip(np.array([0.15, 0.35, 0.1]) * rng.uniform(0.7, 1.3), 0, 1)
+                b.add(*blob(base + [0, 0, trunk_h + crown * 0.6], crown, rng), Material.FOLIAGE, green, 0.45)
             s += rng.uniform(7, 18)
         s = path.s_min
         while s < path.s_max:  # parked cars
@@ -304,38 +239,24 @@ def _street_furniture(b: _Builder, path: RoadPath, rng: np.random.Generator) -> 
                 base, yaw = path.at(s, car_lat + rng.uniform(-0.3, 0.3), 0.0)
                 yaw += rng.normal(0, 0.03)
                 paint = CAR_COLORS[rng.integers(len(CAR_COLORS))]
-                c, s_ = np.cos(yaw), np.sin(yaw)
-                R = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+                R = _yaw_matrix(yaw)
                 for verts, faces, material, color, refl in car_parts(length, width, paint):
                     b.add(verts @ R.T + base, faces, material, color, refl)
 
 
 def car_parts(length: float, width: float, paint) -> list[tuple[np.ndarray, np.ndarray, Material, tuple, float]]:
-    """A car in its own frame (x forward, y left, z up, origin on the ground under its centre).
-
-    Returns:
-        ``[(vertices, triangles, material, colour, reflectance)]``: body, glass cabin and
-        four wheels (so the gap under the body is not empty).
-    """
+    """``[(vertices, triangles, material, colour, reflectance)]`` of a car in its own frame (x forward,
+    y left, z up, origin on the ground under its centre): body, glass cabin and four wheels (so the
+    gap under the body is not empty)."""
+    cabin = box(np.array([0.0, 0.0, 1.05]), (length * 0.55, width * 0.92, 0.5), 0.0)
     parts = [
         (*box(np.array([0.0, 0.0, 0.3]), (length, width, 0.75), 0.0), Material.CAR, tuple(paint), 0.7),
-        (
-            *box(np.array([0.0, 0.0, 1.05]), (length * 0.55, width * 0.92, 0.5), 0.0),
-            Material.GLASS,
-            (0.08, 0.1, 0.12),
-            0.15,
-        ),
+        (*cabin, Material.GLASS, (0.08, 0.1, 0.12), 0.15),
     ]
     for dx in (-0.32, 0.32):
         for dy in (-0.42, 0.42):
-            parts.append(
-                (
-                    *box(np.array([dx * length, dy * width, 0.0]), (0.6, 0.2, 0.6), 0.0),
-                    Material.TRUNK,
-                    (0.05, 0.05, 0.05),
-                    0.1,
-                )
-            )
+            wheel = box(np.array([dx * length, dy * width, 0.0]), (0.6, 0.2, 0.6), 0.0)
+            parts.append((*wheel, Material.TRUNK, (0.05, 0.05, 0.05), 0.1))
     return parts
 
 
