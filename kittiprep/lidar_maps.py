@@ -43,6 +43,7 @@ __all__ = [
     "SweepMotion",
     "VELOCITY_MODELS",
     "agree_with_upstream",
+    "deskew_scan",
     "frame_maps",
     "project_frame",
     "sweep_motion",
@@ -121,10 +122,15 @@ def project_frame(
     """``{cam: (H, W) float32 depth in metres}`` (0: no point) of an (N, 4) Velodyne scan in rectified
     cameras ``cams``; ``motion``: compensate the sweep's ego-motion first (None: plain projection)."""
     if motion is not None:
-        cams, m = tuple(cams), motion
-        points = np.take(points, near_view(points, calib, cams, max_shift(points, m)), axis=0)
-        points = deskew_points(points, m.t_start, m.t_end, m.t_ref, np.asarray(m.velocity), m.yaw_rate, m.T_velo_imu)
+        cams = tuple(cams)
+        points = deskew_scan(np.take(points, near_view(points, calib, cams, max_shift(points, motion)), axis=0), motion)
     return project_scan(points, calib, cams)
+
+
+def deskew_scan(points: np.ndarray, motion: SweepMotion) -> np.ndarray:
+    """(N, 4) scan with the sweep's ego-motion compensated (:func:`kittiprep.geometry.deskew.deskew_points`)."""
+    m = motion
+    return deskew_points(points, m.t_start, m.t_end, m.t_ref, np.asarray(m.velocity), m.yaw_rate, m.T_velo_imu)
 
 
 def frame_maps(

@@ -15,27 +15,9 @@ from kittiprep.stage_runner import jobs_option
 
 @dataclass(frozen=True)
 class AuditConfig:
-    """What to audit.
-
-    Attributes:
-        drive: ``RAW/<date>/<date>_drive_<NNNN>_sync``.
-        annotated: root of the annotated maps (``{train,val}/<drive>/proj_depth/groundtruth``).
-        out: the root of the audits (created with its parents; many drives share one): the
-            drive's flags and report go to ``out/<drive>/proj_depth/occlusion_flags/``, one
-            folder written whole, or not at all (:func:`kittiprep.io.layout.audit_folder`).
-        cams: cameras to audit.
-        projected: root of existing projected maps (``kittiprep project``'s output, or KITTI's
-            ``data_depth_velodyne`` with its ``train/``, ``val/``), or None to project here.
-        projection: how to project here (deskew None: with and without motion compensation,
-            the flags from the compensated maps where OXTS exists); with ``projected``, what
-            the maps' ``meta.json`` must agree with.
-        threshold: relative tolerance of "agrees".
-        min_depth, max_depth: depth range scored (the paper caps at 80 m).
-        figures: how many frames get a Figure-3-like overlay.
-        jobs: worker processes (0 = all cores).
-        overwrite: replace the drive's existing audit folder.
-        image_ext: the drive's images, ``png``, ``jpg`` or ``auto`` (found in the drive).
-    """
+    """What to audit (the fields' help says what each is). ``projection``: how to project here
+    (deskew None: with and without motion compensation, the flags from the compensated maps where
+    OXTS exists); with ``projected``, what the maps' ``meta.json`` must agree with."""
 
     drive: Path = option(help="RAW/<date>/<date>_drive_<NNNN>_sync")
     annotated: Path = option(help="annotated root with {train,val}/<drive>/proj_depth/groundtruth")

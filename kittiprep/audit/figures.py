@@ -39,7 +39,7 @@ def _mark(canvas: np.ndarray, kind: object, r: int, c: int) -> None:
 
 
 def _legend(width: int) -> np.ndarray:
-    """A band under the picture: each of :data:`LEGEND`'s marks drawn as in the picture, and its words."""
+    """A band with each of :data:`LEGEND`'s marks drawn as in the picture, and its words."""
     band = np.zeros((LEGEND_ROW * len(LEGEND) + 4, width, 3), np.uint8)
     ramp = depth_colors(np.geomspace(3.0, MAX_DEPTH_M, 24))
     for i, (kind, words) in enumerate(LEGEND):
@@ -54,9 +54,7 @@ def _legend(width: int) -> np.ndarray:
 
 
 def overlay_figure(path: Path, image_path: Path, raw: np.ndarray, classes: np.ndarray, title: str) -> None:
-    """Image with LiDAR points coloured by depth; occlusion artifacts as magenta crosses,
-    nearer-than-annotation points as white rings, points without annotation dimmed; under it a
-    legend naming each of these marks (:data:`LEGEND`)."""
+    """The image with the LiDAR points marked as :data:`LEGEND` says, and that legend under it."""
     image = read_rgb(image_path)
     canvas = (image * 0.55).astype(np.uint8)
     rows, cols = np.nonzero(raw > 0)
@@ -71,9 +69,7 @@ def overlay_figure(path: Path, image_path: Path, raw: np.ndarray, classes: np.nd
     write_rgb(path, np.concatenate([canvas, _legend(canvas.shape[1])]))
 
 
-def artifact_by_distance_plot(
-    path: Path, bins: np.ndarray, series: dict[str, tuple[np.ndarray, np.ndarray]], title: str
-) -> None:
+def artifact_by_distance_plot(path: Path, bins: np.ndarray, series: dict[str, tuple], title: str) -> None:
     """Line plot of artifacts / overlap per distance bin, one line per series label."""
     import matplotlib
 

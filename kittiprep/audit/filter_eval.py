@@ -1,10 +1,8 @@
 """Scoring occlusion filters against labelled maps: the synthetic world's truth and the annotated maps.
 
-A filter is a function of a :class:`LabelledMap` that returns the (H, W) bool pixels it
-flags as occlusion artifacts; :func:`score` pools its precision and recall over maps.
-The labels come from :mod:`kittiprep.audit.labels`. The defaults of
-:mod:`kittiprep.geometry.occlusion` were chosen with these scores
-(``bench/studies/occlusion_filter.py``), and the filter's tests hold them.
+A filter maps a :class:`LabelledMap` to the (H, W) bool pixels it flags as occlusion artifacts;
+:func:`score` pools its precision and recall over maps (labels: :mod:`kittiprep.audit.labels`).
+The defaults of :mod:`kittiprep.geometry.occlusion` were chosen with these scores.
 """
 
 from __future__ import annotations
@@ -29,14 +27,9 @@ CLEAR = 0.2  # an artifact farther than this fraction beyond the surface seen is
 
 @dataclass(frozen=True)
 class LabelledMap:
-    """A raw map with the pixels to score, and which of them are occlusion artifacts.
-
-    Attributes:
-        depth: (H, W) raw map; K: (3, 3) intrinsics.
-        artifact, scored: (H, W) bool labels and where they hold.
-        clear: (H, W) bool, the artifacts farther than ``CLEAR`` beyond the surface seen.
-        scan, calib, cam, motion: what made ``depth`` (for the filters that need the scan).
-    """
+    """A raw (H, W) map with (H, W) bool labels: ``artifact``, where they hold (``scored``) and the
+    ``clear`` artifacts (farther than ``CLEAR`` beyond the surface seen); ``scan``, ``calib``, ``cam``,
+    ``motion``: what made it (for the filters that need the scan)."""
 
     depth: np.ndarray
     K: np.ndarray
@@ -52,14 +45,10 @@ class LabelledMap:
 def synthetic_maps(
     drive: Path, truth: Path, frames: Iterable[int], cams: Iterable[int] = COLOR_CAMS, threshold: float = THRESHOLD
 ) -> list[LabelledMap]:
-    """Deskewed raw maps of a synthetic drive, labelled by the truth.
-
-    A pixel is an artifact when its point is hidden from the camera (ray-level truth)
-    and its depth exceeds the true depth at the pixel centre by more than
-    ``threshold``. A hidden point that matches the pixel's true depth (the camera ray
-    through the pixel centre passes beside the occluder's silhouette) is ambiguous at
-    pixel resolution and is not scored.
-    """
+    """Deskewed raw maps of a synthetic drive, labelled by the truth: a pixel is an artifact when its
+    point is hidden from the camera and deeper than the true depth at the pixel centre by more than
+    ``threshold``. A hidden point matching the true depth (the ray through the pixel centre passes
+    beside the occluder's silhouette) is ambiguous at pixel resolution and is not scored."""
     inputs, _ = open_drive(drive, tuple(cams), True)
     out = []
     for frame in frames:
@@ -70,19 +59,8 @@ def synthetic_maps(
             beyond = (true_depth == 0) | (depth > true_depth * (1 + threshold))
             farther = (depth > 0) & beyond
             clear = occluded & (depth > 0) & ((true_depth == 0) | (depth > true_depth * (1 + CLEAR)))
-            out.append(
-                LabelledMap(
-                    depth,
-                    inputs.calib.K(cam),
-                    occluded & farther,
-                    (depth > 0) & ~(occluded & ~farther),
-                    clear,
-                    scan,
-                    inputs.calib,
-                    cam,
-                    motion,
-                )
-            )
+            labels = (occluded & farther, (depth > 0) & ~(occluded & ~farther), clear)
+            out.append(LabelledMap(depth, inputs.calib.K(cam), *labels, scan, inputs.calib, cam, motion))
     return out
 
 
@@ -99,9 +77,8 @@ def real_maps(
         ann = read_depth_png(DepthMaps(annotated).path(cam, frame), inputs.calib.image_size)
         artifact, scored = annotated_pixel_truth(maps[cam], ann, threshold)
         clear = artifact & (maps[cam] > ann * (1 + CLEAR))
-        out.append(
-            LabelledMap(maps[cam], inputs.calib.K(cam), artifact, scored, clear, scan, inputs.calib, cam, motion)
-        )
+        labels = (artifact, scored, clear)
+        out.append(LabelledMap(maps[cam], inputs.calib.K(cam), *labels, scan, inputs.calib, cam, motion))
     return out
 
 

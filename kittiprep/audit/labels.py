@@ -1,9 +1,8 @@
 """Labels that occlusion filters are scored against.
 
-- Synthetic world: the true visibility of every LiDAR point from each camera
-  (``truth/<drive>/lidar/*.npz``), carried to the pixel its point wins in the map.
-- Real data: the artifacts the annotated map reveals (class ``farther``), over the
-  pixels that have an annotation.
+Synthetic world: the true visibility of every LiDAR point from each camera (``truth/<drive>/lidar/*.npz``),
+carried to the pixel its point wins in the map. Real data: the artifacts the annotated map reveals
+(class ``farther``), over the pixels that have an annotation.
 """
 
 from __future__ import annotations
@@ -14,36 +13,22 @@ import numpy as np
 
 from kittiprep.agreement import AGREES, FARTHER, NEARER, THRESHOLD, classify
 from kittiprep.calibration import Calibration
-from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
 from kittiprep.geometry.sweep import SweepMotion
 from kittiprep.io.layout import COLOR_CAMS, OCCLUDED, TruthDrive
+from kittiprep.lidar_maps import deskew_scan
 
 
 def synthetic_pixel_truth(
     scan: np.ndarray, visibility: np.ndarray, calib: Calibration, cam: int, motion: SweepMotion | None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The raw map of one camera and, per filled pixel, whether its point is occluded.
-
-    Args:
-        scan: (N, 4) raw scan; visibility: (N,) truth codes of that camera.
-        motion: deskew first (as ``project``), or None.
-
-    Returns:
-        ``(depth, occluded)``: (H, W) float32 map and (H, W) bool truth (False where empty).
-    """
+    """``(depth, occluded)``: the (H, W) float32 raw map of one camera from an (N, 4) scan (deskewed by
+    ``motion`` unless None) and (H, W) bool, whether each filled pixel's point is occluded by the (N,)
+    ``visibility`` truth codes."""
     if len(scan) != len(visibility):
         raise ValueError(f"scan and visibility: expected the same length, got {len(scan)} and {len(visibility)}")
     if motion is not None:
-        scan = deskew_points(
-            scan,
-            motion.t_start,
-            motion.t_end,
-            motion.t_ref,
-            np.asarray(motion.velocity),
-            motion.yaw_rate,
-            motion.T_velo_imu,
-        )
+        scan = deskew_scan(scan, motion)
     uv, z, keep = project_to_camera(scan, calib.P_velo_to_image(cam))
     width, height = calib.image_size
     depth, winner = depth_map_from_projection(uv, z, width, height)
@@ -53,9 +38,7 @@ def synthetic_pixel_truth(
     return depth, occluded
 
 
-def annotated_pixel_truth(
-    raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD
-) -> tuple[np.ndarray, np.ndarray]:
+def annotated_pixel_truth(raw: np.ndarray, annotated: np.ndarray, threshold: float = THRESHOLD):
     """``(artifact, scored)``: (H, W) bool artifacts by the annotated map, and where it can tell."""
     classes = classify(raw, annotated, threshold)
     return classes == FARTHER, np.isin(classes, (AGREES, FARTHER, NEARER))
@@ -70,12 +53,7 @@ def precision_recall(flags: np.ndarray, truth: np.ndarray, scored: np.ndarray) -
 
 
 def load_visibility(truth_dir: Path, frame: int, cam: int) -> np.ndarray:
-    """(N,) visibility codes of one scan for a colour camera (one column per camera of
-    ``COLOR_CAMS``, in its order).
-
-    Raises:
-        ValueError: ``cam`` is not a colour camera.
-    """
+    """(N,) visibility codes of one scan for a colour camera (ValueError for another camera)."""
     if cam not in COLOR_CAMS:
         raise ValueError(f"cam: expected one of {COLOR_CAMS}, got {cam!r}")
     with np.load(TruthDrive(Path(truth_dir)).lidar(frame)) as data:

@@ -16,30 +16,20 @@ from kittiprep.audit.summary import distance_bins, summarize
 from kittiprep.io.layout import AUDIT_DISTANCE_FIGURE, AUDIT_FIGURES, AUDIT_REPORT, AUDIT_SUMMARY, AUDIT_TABLE
 from kittiprep.raw_drive import render_missing
 
-PAPER_RAW_ROW = {
-    "overlap_fraction": 0.5489,
-    "abs_rel": 0.010,
-    "sq_rel": 0.126,
-    "rmse": 1.209,
-    "rmse_log": 0.054,
-    "a1": 0.993,
-    "a2": 0.996,
-    "a3": 0.998,
-}
+PAPER_RAW_ROW = {"overlap_fraction": 0.5489, "abs_rel": 0.010, "sq_rel": 0.126, "rmse": 1.209, "rmse_log": 0.054}
+PAPER_RAW_ROW |= {"a1": 0.993, "a2": 0.996, "a3": 0.998}
+
+
+BY_DISTANCE = ("overlap_by_distance", "artifacts_by_distance")
 
 
 def _clean(value):
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    return value
+    return None if isinstance(value, float) and math.isnan(value) else value
 
 
 def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection: dict | None = None) -> None:
-    """Write every report file into ``folder`` (the caller renames it into place).
-
-    Args:
-        projection: the settings of the maps audited (the flags' ``meta.json`` has them too).
-    """
+    """Write every report file into ``folder`` (the caller renames it into place); ``projection``:
+    the settings of the maps audited (the flags' ``meta.json`` has them too)."""
     from kittiprep.audit.figures import artifact_by_distance_plot
 
     rows = [e.row() for e in result.entries]
@@ -70,41 +60,29 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
         "summary": [{k: _clean(v) for k, v in g.items()} for g in summary["groups"]],
     }
     (folder / AUDIT_REPORT).write_text(json.dumps(doc, indent=1) + "\n")
-    fields = (
-        list(rows[0])
-        if rows
-        else ["frame", "cam", "deskew", "n_points", "overlap_fraction", *METRIC_NAMES, "artifact_fraction"]
-    )
+    empty = ["frame", "cam", "deskew", "n_points", "overlap_fraction", *METRIC_NAMES, "artifact_fraction"]
+    fields = list(rows[0]) if rows else empty
     with open(folder / AUDIT_TABLE, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
         for g in summary["groups"]:
             writer.writerow({k: g.get(k, "") for k in fields})
-    (folder / AUDIT_SUMMARY).write_text(
-        render_summary(summary["groups"], result.frames_without_annotation, result.skipped, result.notice) + "\n"
-    )
+    text = render_summary(summary["groups"], result.frames_without_annotation, result.skipped, result.notice)
+    (folder / AUDIT_SUMMARY).write_text(text + "\n")
     series = {}
     for deskew in result.deskew_variants:
         for cam in cfg.cams:
             sel = [e for e in result.entries if e.cam == cam and e.deskew == deskew]
             if sel:
-                series[f"cam {cam}, deskew {deskew}"] = (
-                    np.sum([e.overlap_by_distance for e in sel], 0),
-                    np.sum([e.artifacts_by_distance for e in sel], 0),
-                )
+                overlap, artifacts = (np.sum([getattr(e, k) for e in sel], 0) for k in BY_DISTANCE)
+                series[f"cam {cam}, deskew {deskew}"] = (overlap, artifacts)
     if series:
-        artifact_by_distance_plot(
-            folder / AUDIT_FIGURES / AUDIT_DISTANCE_FIGURE,
-            distance_bins(cfg.max_depth),
-            series,
-            f"{drive.name}: occlusion artifacts by distance",
-        )
+        path, title = folder / AUDIT_FIGURES / AUDIT_DISTANCE_FIGURE, f"{drive.name}: occlusion artifacts by distance"
+        artifact_by_distance_plot(path, distance_bins(cfg.max_depth), series, title)
 
 
-def render_summary(
-    groups: list[dict], without: dict[int, list[int]], skipped: dict[int, str] | None = None, notice: str = ""
-) -> str:
+def render_summary(groups: list[dict], without: dict[int, list[int]], skipped: dict | None = None, notice: str = ""):
     """A table a person reads: one line per camera and motion compensation, and the paper's row."""
     head = (
         f"{'cam':>3} {'deskew':>6} {'frames':>6} {'points':>9} {'overlap':>8} "
@@ -124,10 +102,8 @@ def render_summary(
         + " ".join(f"{p[m]:>8.4f}" for m in METRIC_NAMES)
     )
     for cam, frames in without.items():
-        lines.append(
-            f"camera {cam}: {len(frames)} frames without an annotated map"
-            + (f" ({frames[:5]}{' ...' if len(frames) > 5 else ''})" if frames else "")
-        )
+        some = f" ({frames[:5]}{' ...' if len(frames) > 5 else ''})" if frames else ""
+        lines.append(f"camera {cam}: {len(frames)} frames without an annotated map{some}")
     if skipped:
         some = sorted(skipped)
         lines.append(

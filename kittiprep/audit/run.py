@@ -2,11 +2,9 @@
 
 A drive's audit is one folder in KITTI's depth layout, ``<out>/<drive>/proj_depth/occlusion_flags/``
 (:func:`kittiprep.io.layout.audit_folder`), written whole or not at all: the class of every
-projected pixel, ``image_0X/%010d.png`` (uint8, the codes of :mod:`kittiprep.agreement`:
-0 no point, 1 agrees, 2 farther = artifact, 3 nearer, 4 unsupported), with a ``meta.json``
-of the projection settings audited, which the cache's ``audited`` source reads
-(``cache --flags <out>``); and the report, ``report.json``, ``report.csv``, ``summary.txt``,
-``figures/``. Every drive audited into one root keeps its own folder.
+projected pixel, ``image_0X/%010d.png`` (uint8, the codes of :mod:`kittiprep.agreement`), with a
+``meta.json`` of the projection settings audited, which the cache's ``audited`` source reads
+(``cache --flags <out>``); and the report, ``report.json``, ``report.csv``, ``summary.txt``, ``figures/``.
 """
 
 from __future__ import annotations
@@ -15,7 +13,7 @@ import shutil
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -40,92 +38,69 @@ from kittiprep.stage_runner import run_chunks
 CHUNK = 10
 
 
-def _raw_maps(
-    cfg: AuditConfig,
-    inputs: DriveInputs,
-    frame: int,
-    variants: tuple[bool | None, ...],
-    spec: ProjectionSpec,
-    projected: DepthMaps | None,
-) -> dict:
-    """``{(deskew, cam): map}`` for the variants audited."""
-    if projected is not None:
-        return {(variants[0], c): read_projected(projected, c, frame, inputs.calib.image_size) for c in cfg.cams}
-    maps = {}
-    for deskew in variants:
-        for cam, depth in frame_maps(inputs, frame, replace(spec, deskew=deskew), cfg.cams)[0].items():
-            maps[(deskew, cam)] = depth
-    return maps
+@dataclass(frozen=True)
+class _Drive:
+    """What every chunk of one drive's audit shares; ``projected``: maps read instead of projected."""
+
+    cfg: AuditConfig
+    inputs: DriveInputs
+    annotated: DepthMaps
+    variants: tuple[bool | None, ...]  # deskew settings audited; the flags come from the last
+    spec: ProjectionSpec
+    projected: DepthMaps | None
+    figure_frames: set[int]
+    out: Path  # the audit folder under construction
+    uncompensated_only: set[int]  # frames without an OXTS packet: audited without deskew only
+
+    def raw_maps(self, frame: int) -> dict:
+        """``{(deskew, cam): map}`` for the variants audited."""
+        cams, calib = self.cfg.cams, self.inputs.calib
+        if self.projected is not None:
+            return {(self.variants[0], c): read_projected(self.projected, c, frame, calib.image_size) for c in cams}
+        variants = (False,) if frame in self.uncompensated_only else self.variants
+        maps = {}
+        for deskew in variants:
+            for cam, depth in frame_maps(self.inputs, frame, replace(self.spec, deskew=deskew), cams)[0].items():
+                maps[(deskew, cam)] = depth
+        return maps
 
 
-def _audit_chunk(
-    cfg: AuditConfig,
-    inputs: DriveInputs,
-    annotated: DepthMaps,
-    variants: tuple[bool | None, ...],
-    spec: ProjectionSpec,
-    projected: DepthMaps | None,
-    figure_frames: set[int],
-    figure_dir: Path,
-    flags: DepthMaps,
-    uncompensated_only: set[int],
-    jobs: list[tuple[int, tuple[int, ...]]],
-) -> list[FrameEntry]:
+def _audit_chunk(d: _Drive, jobs: list[tuple[int, tuple[int, ...]]]) -> list[FrameEntry]:
     from kittiprep.audit.figures import overlay_figure
 
-    entries = []
-    size = inputs.calib.image_size
+    cfg, entries, flags = d.cfg, [], DepthMaps(d.out)
+    size = d.inputs.calib.image_size
     bins = distance_bins(cfg.max_depth)
     for frame, cams in jobs:
-        maps = _raw_maps(cfg, inputs, frame, (False,) if frame in uncompensated_only else variants, spec, projected)
+        maps = d.raw_maps(frame)
         for cam in cams:
-            ann = read_depth_png(annotated.path(cam, frame), size)
+            ann = read_depth_png(d.annotated.path(cam, frame), size)
             for (deskew, c), raw in maps.items():
                 if c != cam:
                     continue
                 comparison, classes = compare_maps(raw, ann, cfg.threshold, cfg.min_depth, cfg.max_depth)
-                if deskew == variants[-1]:
+                if deskew == d.variants[-1]:
                     write_flags(flags, cam, frame, classes)
                 flat = classes.ravel()
                 filled = np.flatnonzero(flat)
                 codes, ann_depth = flat[filled], ann.ravel()[filled]
                 overlap = (codes == AGREES) | (codes == FARTHER) | (codes == NEARER)
-                overlap_hist = np.histogram(ann_depth[overlap], bins)[0]
-                artifact_hist = np.histogram(ann_depth[codes == FARTHER], bins)[0]
-                entries.append(
-                    FrameEntry(
-                        frame,
-                        cam,
-                        deskew,
-                        comparison.n_points,
-                        comparison.n_overlap,
-                        comparison.overlap_fraction,
-                        comparison.metrics,
-                        comparison.artifact_fraction,
-                        comparison.counts,
-                        tuple(int(v) for v in overlap_hist),
-                        tuple(int(v) for v in artifact_hist),
-                    )
-                )
-                if frame in figure_frames and deskew == variants[-1]:
-                    overlay_figure(
-                        figure_dir / audit_overlay(frame, cam),
-                        inputs.paths.image(cam, frame),
-                        raw,
-                        classes,
-                        f"frame {frame}, camera {cam}, deskew {deskew}",
-                    )
+                by_distance = [np.histogram(ann_depth[m], bins)[0] for m in (overlap, codes == FARTHER)]
+                cmp = comparison
+                scores = (cmp.n_points, cmp.n_overlap, cmp.overlap_fraction, cmp.metrics, cmp.artifact_fraction)
+                hists = (tuple(int(v) for v in h) for h in by_distance)
+                entries.append(FrameEntry(frame, cam, deskew, *scores, cmp.counts, *hists))
+                if frame in d.figure_frames and deskew == d.variants[-1]:
+                    title = f"frame {frame}, camera {cam}, deskew {deskew}"
+                    out = d.out / AUDIT_FIGURES / audit_overlay(frame, cam)
+                    overlay_figure(out, d.inputs.paths.image(cam, frame), raw, classes, title)
     return entries
 
 
 def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
-    """Audit ``cfg.drive`` into its folder under the root ``cfg.out`` (whole or not at all).
-
-    Annotated frames whose scan, image, OXTS packet (when deskewing) or projected map is
-    missing are left out and listed in the result's ``skipped`` (and the report).
-
-    One run at a time writes a drive's audit folder: it holds ``<folder>.lock`` beside it
-    (:mod:`kitbase.run_lock`), as ``project`` and ``cache`` do for theirs.
+    """Audit ``cfg.drive`` into its folder under the root ``cfg.out`` (whole or not at all), holding
+    ``<folder>.lock`` (:mod:`kitbase.run_lock`). Annotated frames whose scan, image, OXTS packet (when
+    deskewing) or projected map is missing are left out and listed in the result's ``skipped``.
 
     Raises:
         KittiFormatError: bad inputs, or missing ones the whole drive needs, naming the file.
@@ -136,9 +111,8 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
     t0 = time.perf_counter()
     folder = audit_folder(cfg.out, cfg.drive.name).folder
     _refuse_existing(folder, cfg.overwrite)
-    inputs, has_deskew = open_drive(
-        cfg.drive, cfg.cams, cfg.projection.deskew if cfg.projected is None else False, image_ext=cfg.image_ext
-    )
+    deskew = cfg.projection.deskew if cfg.projected is None else False
+    inputs, has_deskew = open_drive(cfg.drive, cfg.cams, deskew, image_ext=cfg.image_ext)
     annotated = annotated_folder(cfg.annotated, inputs.paths.name)
     drive_frames, gaps = set(inputs.frames), dict(inputs.missing)
     uncompensated_only: set[int] = set()
@@ -175,39 +149,16 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
         remove_dead_temporaries(folder.parent)  # a killed audit's folder under construction
         with atomic_path(folder) as tmp:
             (tmp / AUDIT_FIGURES).mkdir(parents=True)
-            flags = DepthMaps(tmp)
-            audit = partial(
-                _audit_chunk,
-                cfg,
-                inputs,
-                annotated,
-                variants,
-                spec,
-                projected,
-                figure_frames,
-                tmp / AUDIT_FIGURES,
-                flags,
-                uncompensated_only,
-            )
-            entries: list[FrameEntry] = []
+            drive = _Drive(cfg, inputs, annotated, variants, spec, projected, figure_frames, tmp, uncompensated_only)
+            audit = partial(_audit_chunk, drive)
             with run_chunks(audit, work, chunk=CHUNK, jobs=cfg.n_jobs, desc="audit", progress=progress) as results:
-                for part in results:
-                    entries.extend(part)
-            entries.sort(key=lambda e: (e.frame, e.cam, str(e.deskew)))
-            notice = "; ".join(
-                filter(
-                    None,
-                    [
-                        inputs.notice,
-                        f"frames {sorted(uncompensated_only)} have no OXTS packet: audited without "
-                        f"motion compensation only"
-                        if uncompensated_only & set(frames)
-                        else "",
-                    ],
-                )
+                entries = sorted((e for part in results for e in part), key=lambda e: (e.frame, e.cam, str(e.deskew)))
+            no_packet = (
+                f"frames {sorted(uncompensated_only)} have no OXTS packet: audited without motion compensation only"
             )
+            notice = "; ".join(filter(None, [inputs.notice, no_packet if uncompensated_only & set(frames) else ""]))
             result = AuditResult(entries, without, variants, time.perf_counter() - t0, skipped, notice)
-            write_meta(flags, _flags_meta(cfg, spec, upstream))
+            write_meta(DepthMaps(tmp), _flags_meta(cfg, spec, upstream))
             write_report(tmp, cfg, inputs.paths.root, result, spec.meta())
             if folder.exists():
                 shutil.rmtree(folder)

@@ -8,18 +8,12 @@ import numpy as np
 
 from kitbase.metrics import METRIC_NAMES, DepthMetrics
 
-# Edges (m) of the distance bins of the artifacts; those below the audit's max depth are used
-# and the last bin ends at the max depth itself (distance_bins).
 DISTANCE_EDGES = (0.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0)
 
 
 def distance_bins(max_depth: float) -> np.ndarray:
-    """Bin edges (m) of the artifacts by annotated depth for an audit scored up to ``max_depth``:
-    ``DISTANCE_EDGES`` below it, then ``max_depth`` (80: the edges as they stand).
-
-    Raises:
-        ValueError: ``max_depth`` not above the first edge.
-    """
+    """Bin edges (m) of the artifacts by annotated depth: ``DISTANCE_EDGES`` below ``max_depth``, then
+    ``max_depth``; ValueError unless it is above the first edge."""
     if not max_depth > DISTANCE_EDGES[0]:
         raise ValueError(f"max_depth: expected above {DISTANCE_EDGES[0]}, got {max_depth!r}")
     return np.array([e for e in DISTANCE_EDGES if e < max_depth] + [float(max_depth)], dtype=np.float64)
@@ -75,17 +69,8 @@ def summarize(entries: list[FrameEntry]) -> dict:
         n_points = sum(e.n_points for e in group)
         n_overlap = sum(e.n_overlap for e in group)
         n_far = sum(e.counts["farther"] for e in group)
-        mean = DepthMetrics.mean([e.metrics for e in group])
-        out.append(
-            {
-                "frame": "all",
-                "cam": cam,
-                "deskew": deskew,
-                "frames": len(group),
-                "n_points": n_points,
-                "overlap_fraction": n_overlap / n_points if n_points else float("nan"),
-                **mean.as_dict(),
-                "artifact_fraction": n_far / n_overlap if n_overlap else float("nan"),
-            }
-        )
+        row = {"frame": "all", "cam": cam, "deskew": deskew, "frames": len(group), "n_points": n_points}
+        row["overlap_fraction"] = n_overlap / n_points if n_points else float("nan")
+        row |= DepthMetrics.mean([e.metrics for e in group]).as_dict()
+        out.append(row | {"artifact_fraction": n_far / n_overlap if n_overlap else float("nan")})
     return {"groups": out, "metric_names": list(METRIC_NAMES)}

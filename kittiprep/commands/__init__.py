@@ -1,8 +1,7 @@
 """One module per ``kittiprep`` subcommand, each with ``register(subparsers)``.
 
-A module's ``register`` adds its parser and sets ``func`` to a handler taking the
-parsed arguments and returning an exit code. Handlers build the typed configuration
-from the arguments; nothing else does.
+``register`` adds the parser and sets ``func`` to a handler taking the parsed arguments and
+returning an exit code; handlers build the typed configuration from the arguments.
 """
 
 # Order shown in ``kittiprep --help``.

@@ -1,10 +1,9 @@
 """Options shared by the subcommands, and the two rules their flags follow beyond :mod:`kitbase.options`.
 
 A command's flags are the option fields of its configuration, of the
-:class:`~kittiprep.lidar_maps.ProjectionSpec` in it, and of a small dataclass of the flags
-that are no field of either (``--quiet``, ...). :func:`add_config_options` adds them with
-the rules :func:`kitbase.options.add_options` leaves to the command: a field without a
-default is a required flag, and the groups the command names are mutually exclusive.
+:class:`~kittiprep.lidar_maps.ProjectionSpec` in it, and of a small dataclass of the other flags
+(``--quiet``, ...): a field without a default is a required flag, and the groups the command
+names are mutually exclusive.
 """
 
 from __future__ import annotations
@@ -18,12 +17,8 @@ from kittiprep.stage_runner import jobs_help
 
 
 def add_config_options(p: argparse.ArgumentParser, cls: type, exclusive: tuple[str, ...] = ()) -> None:
-    """Add the flags of ``cls``'s option fields; those of fields without a default are required.
-
-    Args:
-        exclusive: group titles (a field's ``group``) whose flags exclude each other; listed
-            without a title of their own.
-    """
+    """Add the flags of ``cls``'s option fields (required without a default); the flags of each group
+    titled in ``exclusive`` (a field's ``group``) exclude each other."""
     add_options(p, cls, {title: p.add_mutually_exclusive_group() for title in exclusive})
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 from kitbase.console import positive_int
 
@@ -10,19 +11,8 @@ from kitbase.console import positive_int
 def run(args: argparse.Namespace) -> int:
     from kittiprep.synth.mirror import MirrorConfig, generate_mirror, plan_mirror
 
-    cfg = MirrorConfig(
-        out=args.out,
-        splits=tuple(args.split),
-        frames_per_drive=args.frames_per_drive,
-        drives_per_date=args.drives_per_date,
-        map_window=args.map_window,
-        jpg=args.jpg,
-        drop_scans=args.drop_scans,
-        seed=args.seed,
-        jobs=args.jobs,
-        overwrite=args.overwrite,
-        moving_vehicles=args.moving_vehicles,
-    )
+    options = {f.name: getattr(args, f.name) for f in dataclasses.fields(MirrorConfig) if f.name != "splits"}
+    cfg = MirrorConfig(splits=tuple(args.split), **options)
     drives = plan_mirror(cfg)
     dates = sorted({d.date for d in drives})
     print(
@@ -67,38 +57,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "synth-mirror", help="a mini KITTI: synthetic drives under the real names, days and frames split files name"
     )
-    p.add_argument(
-        "--out", required=True, help="the mirror's root (raw/, data_depth_annotated/, truth/, splits/, mirror.json)"
-    )
+    out_help = "the mirror's root (raw/, data_depth_annotated/, truth/, splits/, mirror.json)"
+    p.add_argument("--out", required=True, help=out_help)
     p.add_argument("--split", action="append", required=True, help="a split file (repeat for train and test splits)")
     p.add_argument("--frames-per-drive", type=positive_int, default=2, help="named frames each drive holds (default 2)")
-    p.add_argument(
-        "--drives-per-date",
-        type=positive_int,
-        default=None,
-        help="at most this many drives per day, the first by name (default all)",
+    per_date_help = "at most this many drives per day, the first by name (default all)"
+    p.add_argument("--drives-per-date", type=positive_int, default=None, help=per_date_help)
+    window_help = (
+        f"scans accumulated on each side of an annotated map (default {WINDOW}, KITTI's; 1 generates ~4x faster)"
     )
-    p.add_argument(
-        "--map-window",
-        type=int,
-        default=WINDOW,
-        help=f"scans accumulated on each side of an annotated map (default {WINDOW}, KITTI's; 1 generates ~4x faster)",
-    )
+    p.add_argument("--map-window", type=int, default=WINDOW, help=window_help)
     p.add_argument(
         "--jpg", action="store_true", help="images as .jpg (quality 92, as monodepth2's users convert KITTI)"
     )
-    p.add_argument(
-        "--drop-scans",
-        type=int,
-        default=0,
-        help="scans to remove from the middle of drives (gaps as in real sync drives)",
-    )
+    drop_help = "scans to remove from the middle of drives (gaps as in real sync drives)"
+    p.add_argument("--drop-scans", type=int, default=0, help=drop_help)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=0, help="drives generated at once (0 = all cores)")
     p.add_argument("--overwrite", action="store_true", help="replace drives that exist")
-    p.add_argument(
-        "--no-moving-vehicles", dest="moving_vehicles", action="store_false", help="a static world: no cars driving"
-    )
+    no_cars = "a static world: no cars driving"
+    p.add_argument("--no-moving-vehicles", dest="moving_vehicles", action="store_false", help=no_cars)
     p.add_argument("--dry-run", action="store_true", help="print the drives and frames, generate nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -20,8 +20,8 @@ MAX_GAP_LINES = 12
 
 
 def _lacks(facts: DriveFacts | None, ref: FrameRef, stage: str, inv: Inventory) -> str:
-    """What ``stage`` lacks for frame ``ref`` ("" where it can use it): ``evaluate`` scores the
-    cameras the frame's split lines name (``ref.cams``), the other stages both colour cameras."""
+    """What ``stage`` lacks for frame ``ref`` ("" where it can use it); ``evaluate`` needs the cameras
+    the frame's split lines name (``ref.cams``), the other stages both colour cameras."""
     if facts is None:
         return DRIVE_MISSING
     frame = ref.frame
@@ -34,9 +34,8 @@ def _lacks(facts: DriveFacts | None, ref: FrameRef, stage: str, inv: Inventory) 
         why = frame_gaps(frame, facts.scans | {frame}, images, None)  # the scan is not needed
     lacking = why.split(", ") if why else []
     if stage == "cache raw" and inv.projected_root is not None:
-        lacking += [
-            projected_missing(c) for c in COLOR_CAMS if facts.projected is None or frame not in facts.projected[c]
-        ]
+        maps = facts.projected
+        lacking += [projected_missing(c) for c in COLOR_CAMS if maps is None or frame not in maps[c]]
     if stage in ("audit-occlusions", "cache annotated", "evaluate"):
         if facts.annotated is None or any(frame not in facts.annotated[c] for c in cams):
             lacking.append(ANNOTATED_MISSING)
@@ -54,11 +53,8 @@ class StageUse:
 
 def stage_use(inv: Inventory, frames: list[FrameRef]) -> list[StageUse]:
     """Per stage (those whose inputs were given: annotated maps for audit, cache annotated, evaluate)."""
-    stages = [
-        s
-        for s in STAGES
-        if inv.annotated_root is not None or s not in ("audit-occlusions", "cache annotated", "evaluate")
-    ]
+    needs_maps = ("audit-occlusions", "cache annotated", "evaluate")
+    stages = [s for s in STAGES if inv.annotated_root is not None or s not in needs_maps]
     out = []
     for stage in stages:
         reasons: Counter = Counter()
@@ -75,15 +71,13 @@ def stage_use(inv: Inventory, frames: list[FrameRef]) -> list[StageUse]:
 
 def cache_stages(source: str) -> tuple[str, ...]:
     """The stages of :data:`STAGES` whose inputs a cache of ``source`` reads: ``cache annotated``
-    (the annotated maps: ``annotated``, ``audited``) and ``cache raw`` (the LiDAR: ``raw``,
-    ``filtered``, ``audited``)."""
+    (the annotated maps) and ``cache raw`` (the LiDAR)."""
     src = TargetSource(source)
     return (*(("cache annotated",) if src.needs_annotated else ()), *(("cache raw",) if src.uses_lidar else ()))
 
 
 def cached_refs(inv: Inventory, frames: list[FrameRef], source: str) -> list[FrameRef]:
-    """The ``frames`` a cache of ``source`` can hold: those every one of its :func:`cache_stages`
-    can use (``audited``: a scan or projected map and an annotated map)."""
+    """The ``frames`` a cache of ``source`` can hold: those every one of its :func:`cache_stages` can use."""
     stages = cache_stages(source)
     if "cache annotated" in stages and inv.annotated_root is None:
         raise ValueError(f"source {source!r} reads the annotated maps: give their root (--annotated)")
@@ -101,12 +95,10 @@ def all_frames(inv: Inventory) -> list[FrameRef]:
 
 
 def cache_disk(n_samples: int, height: int, width: int, source: str, density: tuple[float, int] | None = None) -> dict:
-    """Bytes of a cache of ``n_samples`` at ``height x width`` (:func:`kittiprep.cache.schema.cache_bytes`):
-    estimated at ``density``, the
-    target share measured on some of its frames at that size (:func:`kittiprep.cache.estimate.measured_density`:
-    ``(share, frames)``), else at the share measured on the real frame at 256 x 512 (of
-    ``source``: the annotated maps'; raw LiDAR's for the LiDAR sources), and the bound with
-    every pixel a target."""
+    """Bytes of a cache of ``n_samples`` at ``height x width``: estimated at ``density`` (``(share, frames)``
+    of :func:`kittiprep.cache.estimate.measured_density`), else at the share measured on the real frame
+    at 256 x 512 (of the annotated maps, or raw LiDAR for the LiDAR sources); and the bound with every
+    pixel a target."""
     if density is None or density[1] == 0:
         fraction, measured = MEASURED_TARGET_FRACTION["raw" if TargetSource(source).uses_lidar else "annotated"], 0
     else:
@@ -114,10 +106,7 @@ def cache_disk(n_samples: int, height: int, width: int, source: str, density: tu
     total = cache_bytes(n_samples, height, width, fraction * height * width)
     per = total / n_samples if n_samples else sample_bytes(height, width, fraction * height * width)
     return {
-        "samples": n_samples,
-        "height": height,
-        "width": width,
-        "source": source,
+        **{"samples": n_samples, "height": height, "width": width, "source": source},
         "bytes_per_sample": round(per),
         "estimate_bytes": round(total),
         "upper_bound_bytes": round(cache_bytes(n_samples, height, width, height * width)),
@@ -134,10 +123,8 @@ def _gap_line(f: DriveFacts, annotated_asked: bool) -> str | None:
     if gaps:
         counts = Counter(r for reason in gaps.values() for r in reason.split(", "))
         some = sorted(gaps)
-        parts.append(
-            ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
-            + f" (frames {', '.join(map(str, some[:4]))}{' ...' if len(some) > 4 else ''})"
-        )
+        frames = f" (frames {', '.join(map(str, some[:4]))}{' ...' if len(some) > 4 else ''})"
+        parts.append(", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + frames)
     if f.oxts_unusable:
         parts.append(f"{f.oxts_unusable}: projected without motion compensation")
     if f.header_problems:
@@ -158,29 +145,31 @@ def _gib(n: float) -> str:
     return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.1f} MiB"
 
 
+def _per_cam(frames: dict[int, set[int]] | None) -> dict[str, int] | None:
+    return None if frames is None else {str(c): len(frames[c]) for c in COLOR_CAMS}
+
+
 def to_json(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict) -> dict:
     """Everything :func:`render` shows, in full (every gap of every drive)."""
-    drives = []
-    for f in inv.drives.values():
-        drives.append(
-            {
-                "date": f.date,
-                "drive": f.name,
-                "frames": len(f.frames),
-                "scans": len(f.scans),
-                "images": {str(c): len(f.images[c]) for c in COLOR_CAMS},
-                "image_ext": None if f.ext_error else f.image_ext,
-                "image_ext_error": f.ext_error or None,
-                "image_sizes": {str(c): [list(s) for s in f.sizes.get(c, [])] for c in COLOR_CAMS},
-                "oxts": None if f.oxts is None else len(f.oxts),
-                "oxts_unusable": f.oxts_unusable or None,
-                "missing": {str(k): v for k, v in f.gaps().items()},
-                "header_problems": f.header_problems,
-                "annotated": None if f.annotated is None else {str(c): len(f.annotated[c]) for c in COLOR_CAMS},
-                "annotated_subset": f.annotated_subset,
-                "projected": None if f.projected is None else {str(c): len(f.projected[c]) for c in COLOR_CAMS},
-            }
-        )
+    drives = [
+        {
+            **{"date": f.date, "drive": f.name, "frames": len(f.frames), "scans": len(f.scans)},
+            "images": _per_cam(f.images),
+            "image_ext": None if f.ext_error else f.image_ext,
+            "image_ext_error": f.ext_error or None,
+            "image_sizes": {str(c): [list(s) for s in f.sizes.get(c, [])] for c in COLOR_CAMS},
+            "oxts": None if f.oxts is None else len(f.oxts),
+            "oxts_unusable": f.oxts_unusable or None,
+            "missing": {str(k): v for k, v in f.gaps().items()},
+            "header_problems": f.header_problems,
+            "annotated": _per_cam(f.annotated),
+            "annotated_subset": f.annotated_subset,
+            "projected": _per_cam(f.projected),
+        }
+        for f in inv.drives.values()
+    ]
+    s = split
+    split_facts = s and {"path": str(s.path), "format": s.format, "lines": s.lines, "frames": len(s.frames)}
     return {
         "root": str(inv.root),
         "annotated": str(inv.annotated_root) if inv.annotated_root else None,
@@ -197,9 +186,7 @@ def to_json(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dic
             for d in inv.dates.values()
         },
         "drives": drives,
-        "split": None
-        if split is None
-        else {"path": str(split.path), "format": split.format, "lines": split.lines, "frames": len(split.frames)},
+        "split": split_facts,
         "stages": {u.stage: {"usable": u.usable, "not_usable": u.reasons} for u in uses},
         "cache_disk": disk,
     }
@@ -250,11 +237,8 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
             f"  projected maps ({inv.projected_root}): {len(with_maps)} of {len(facts)} drives, "
             f"{sum(len(f.projected[2]) for f in with_maps):,} frames (image_02)"
         )
-    what = (
-        f"split {split.path} ({len(split.frames):,} frames, {split.lines:,} lines)"
-        if split
-        else f"all {n_frames:,} frames"
-    )
+    what = f"split {split.path} ({len(split.frames):,} frames, {split.lines:,} lines)" if split else ""
+    what = what or f"all {n_frames:,} frames"
     lines.append(f"  frames each stage can use (evaluate: with every image their lines name), of {what}:")
     for u in uses:
         why = ", ".join(f"{k} {v:,}" for k, v in u.reasons.items())
@@ -267,11 +251,8 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
         f"(target density {100 * disk['target_fraction']:.1f}%, {_density_origin(disk)}; "
         f"at most {_gib(disk['upper_bound_bytes'])})"
     )
-    headers = (
-        "every image's header"
-        if inv.all_headers
-        else "headers of each camera's first and last image (--all-headers: every image)"
-    )
+    headers = "headers of each camera's first and last image (--all-headers: every image)"
+    headers = "every image's header" if inv.all_headers else headers
     made = f", {disk['density_frames']} frames made as the cache makes them" if disk.get("density_frames") else ""
     lines.append(f"  read: folder listings, {headers}{made}")
     return "\n".join(lines)

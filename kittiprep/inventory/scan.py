@@ -1,12 +1,10 @@
 """What a KITTI root holds, read from folder listings and file headers (``kittiprep inspect``).
 
-Nothing is decoded: frames are counted from ``os.scandir`` listings (numbers, not
-positions: real sync drives have gaps), image sizes come from the PNG IHDR chunk or the
-JPEG start-of-frame segment (:func:`kittiprep.io.images.colour_image_header`, tens of
-bytes per file), calibrations are parsed (a few lines per date). By default the headers
-of each camera's first and last image are read (the size of a drive's images, and a
-truncated end); ``all_headers`` reads every image's (one ``open`` per image: on a cold
-disk that is the slow part).
+Nothing is decoded: frames are counted from ``os.scandir`` listings (numbers, not positions: real
+sync drives have gaps), image sizes come from the PNG or JPEG header
+(:func:`kittiprep.io.images.colour_image_header`), calibrations are parsed. By default the headers
+of each camera's first and last image are read; ``all_headers`` reads every image's (on a cold
+disk, the slow part).
 """
 
 from __future__ import annotations
@@ -52,16 +50,9 @@ class DateFacts:
 
 @dataclass
 class DriveFacts:
-    """One drive: which frame numbers have which files, the image extension and sizes.
-
-    Attributes:
-        oxts: frame numbers with an OXTS packet, None without an ``oxts/data`` folder.
-        sizes: per camera, the ``(width, height)`` seen in the headers read.
-        header_problems: ``"<file>: <reason>"`` for headers unreadable, not 8-bit colour,
-            or of another size than the calibration's.
-        annotated, projected: per camera, frame numbers with a map (None: no such folder or not asked).
-        annotated_subset: ``train`` or ``val``, where the annotated maps lie.
-    """
+    """One drive: which frame numbers have which files (``oxts``, ``annotated``, ``projected``: None
+    without such a folder), the image extension, per camera the ``(width, height)`` sizes seen,
+    and ``"<file>: <reason>"`` for each header unreadable, not 8-bit colour or of another size."""
 
     date: str
     name: str
@@ -87,12 +78,10 @@ class DriveFacts:
         return oxts_unusable(self.oxts, self.scans)
 
     def gaps(self) -> dict[int, str]:
-        """Frame number -> the inputs it lacks, as ``project`` records them (motion compensation
-        where the OXTS data is usable)."""
+        """Frame number -> the inputs it lacks, as ``project`` records them (deskewing if OXTS is usable)."""
         packets = None if self.oxts_unusable else self.oxts
-        return {
-            frame: why for frame in sorted(self.frames) if (why := frame_gaps(frame, self.scans, self.images, packets))
-        }
+        gaps = {frame: frame_gaps(frame, self.scans, self.images, packets) for frame in sorted(self.frames)}
+        return {frame: why for frame, why in gaps.items() if why}
 
 
 @dataclass
@@ -139,7 +128,7 @@ def _read_headers(facts: DriveFacts, paths: DrivePaths, expected: tuple[int, int
 
 def _maps(
     root: Path | None, name: str, kind: str, subsets, suffixes: tuple[str, ...]
-) -> tuple[dict[int, set[int]] | None, str | None]:
+) -> tuple[dict | None, str | None]:
     if root is None:
         return None, None
     maps = find_depth_maps(root, name, kind, subsets)
@@ -150,19 +139,10 @@ def _maps(
     return found, subset
 
 
-def drive_facts(
-    raw: Path,
-    date: str,
-    name: str,
-    expected: tuple[int, int] | None,
-    annotated: Path | None = None,
-    projected: Path | None = None,
-    image_ext: str = AUTO,
-    all_headers: bool = False,
-) -> DriveFacts:
+def _drive_facts(inv: Inventory, date: DateFacts, name: str, image_ext: str) -> DriveFacts:
     """What one drive holds (see :class:`DriveFacts`)."""
-    root = Path(raw) / date / name
-    facts = DriveFacts(date, name)
+    root = inv.root / date.date / name
+    facts = DriveFacts(date.date, name)
     try:
         facts.image_ext = detect_image_ext(root, COLOR_CAMS, image_ext)
     except KittiFormatError as exc:
@@ -172,11 +152,10 @@ def drive_facts(
     facts.images = {c: set(paths.image_frames(c)) for c in COLOR_CAMS}
     facts.oxts = set(paths.oxts_frames()) if paths.oxts_dir.is_dir() else None
     if not facts.ext_error:
-        _read_headers(facts, paths, expected, all_headers)
-    facts.annotated, facts.annotated_subset = _maps(annotated, name, GROUNDTRUTH, DEPTH_SUBSETS, (".png",))
-    facts.projected, _ = _maps(
-        projected, name, VELODYNE_RAW, (None, *DEPTH_SUBSETS), tuple(f".{f}" for f in MAP_FORMATS)
-    )
+        _read_headers(facts, paths, date.image_size, inv.all_headers)
+    facts.annotated, facts.annotated_subset = _maps(inv.annotated_root, name, GROUNDTRUTH, DEPTH_SUBSETS, (".png",))
+    suffixes = tuple(f".{f}" for f in MAP_FORMATS)
+    facts.projected, _ = _maps(inv.projected_root, name, VELODYNE_RAW, (None, *DEPTH_SUBSETS), suffixes)
     return facts
 
 
@@ -187,16 +166,13 @@ def scan_root(
     image_ext: str = AUTO,
     all_headers: bool = False,
 ) -> Inventory:
-    """Every date and drive under ``raw`` (``<date>/<date>_drive_<NNNN>_sync``).
-
-    Raises:
-        KittiFormatError: ``raw`` (or a given annotated or projected root) does not exist.
-    """
+    """Every date and drive under ``raw`` (``<date>/<date>_drive_<NNNN>_sync``); KittiFormatError if
+    ``raw`` (or a given annotated or projected root) does not exist."""
     raw = Path(raw)
     require_roots((raw, "raw data root"), (annotated, "annotated maps' root"), (projected, "projected maps' root"))
     annotated = Path(annotated) if annotated is not None else None
     projected = Path(projected) if projected is not None else None
-    dates, drives = {}, {}
+    inv = Inventory(raw, annotated, projected, {}, {}, all_headers)
     for date_dir in sorted(p for p in raw.iterdir() if p.is_dir()):
         names = []
         for drive_dir in sorted(date_dir.iterdir()):
@@ -208,14 +184,12 @@ def scan_root(
                 names.append(name)
         if not names:
             continue
-        dates[date_dir.name] = _date_facts(date_dir)
+        day = inv.dates[date_dir.name] = _date_facts(date_dir)
         for name in names:
-            drives[name] = drive_facts(
-                raw, date_dir.name, name, dates[date_dir.name].image_size, annotated, projected, image_ext, all_headers
-            )
-    if not drives:
+            inv.drives[name] = _drive_facts(inv, day, name, image_ext)
+    if not inv.drives:
         raise KittiFormatError(raw, _no_drive(raw))
-    return Inventory(raw, annotated, projected, dates, drives, all_headers)
+    return inv
 
 
 RAW_LAYOUT = "RAW/<date>/<date>_drive_NNNN_sync/"  # what a raw root holds
@@ -224,18 +198,15 @@ RAW_LAYOUT = "RAW/<date>/<date>_drive_NNNN_sync/"  # what a raw root holds
 def _holds_drives(folder: Path) -> bool:
     """Whether ``folder`` is a raw root: some ``<date>/<date>_drive_NNNN_sync`` folder in it."""
     try:
-        return any(
-            DATE_RE.match(d.name) and any(DRIVE_NAME_RE.match(x.name) for x in d.iterdir() if x.is_dir())
-            for d in folder.iterdir()
-            if d.is_dir()
-        )
+        dates = (d for d in folder.iterdir() if d.is_dir() and DATE_RE.match(d.name))
+        return any(any(DRIVE_NAME_RE.match(x.name) for x in d.iterdir() if x.is_dir()) for d in dates)
     except OSError:  # unreadable: not one to point to
         return False
 
 
 def _no_drive(raw: Path) -> str:
-    """Why ``raw`` is no raw root, in one line: what it holds, what was expected, and the folder
-    the user may have meant (a raw root below it, or the one above a date or drive folder)."""
+    """Why ``raw`` is no raw root, in one line: what it holds, what was expected, and the folder the
+    user may have meant (a raw root below it, or the one above a date or drive folder)."""
     found = sorted(p.name + ("/" if p.is_dir() else "") for p in raw.iterdir())
     holds = f"it holds {', '.join(found[:6])}{' ...' if len(found) > 6 else ''}" if found else "it is empty"
     if DRIVE_NAME_RE.match(raw.name):

@@ -1,18 +1,14 @@
-"""Annotated depth maps the way Uhrig et al. built KITTI's: accumulate the +-5
-neighbouring motion-compensated scans and keep only points consistent with the
-surface the camera sees, where the scans agree and stereo matching succeeds.
+"""Annotated depth maps the way Uhrig et al. built KITTI's: accumulate the +-5 neighbouring
+motion-compensated scans and keep the points consistent with the surface the camera sees, where
+the scans agree and stereo matching succeeds.
 
-Uhrig et al. checked consistency against a stereo reconstruction; the synthetic
-world has the true surface, so the check is made against the dense true depth, at
-the pixels where a stereo matcher would have found it (:mod:`kittiprep.synth.stereo`).
-Accumulated scans compensate the ego-motion only, so a moving car leaves a trail of
-its earlier and later positions: where any scan saw something in front of the
-surface the camera sees (free space the scans disagree about), the pixel is dropped,
-which removes moving vehicles and their trails as the real consistency check does.
-The tolerances, the odometry error and the stereo check's threshold were chosen so that,
-on the default drive, the density (18% of pixels, 28% in the lower half of the image,
-none above the LiDAR's view) and the share of raw points with an annotation (62%) match
-the real annotated map of drive 0001 frame 5 (19.5%, 34%; 60%): bench/results/synth.md.
+Uhrig et al. checked against a stereo reconstruction; here the check is against the dense true
+depth, at the pixels a stereo matcher would match (:mod:`kittiprep.synth.stereo`). Scans
+compensate the ego-motion only, so a moving car leaves a trail; where any scan saw something in
+front of the surface the camera sees, the pixel is dropped, which removes moving vehicles and
+their trails as the real check does. The tolerances were chosen so that the default drive's
+density and share of raw points with an annotation match the real map of drive 0001 frame 5
+(bench/results/synth.md).
 """
 
 from __future__ import annotations
@@ -22,19 +18,13 @@ import numpy as np
 from kittiprep.geometry.projection import depth_map_from_projection, pixel_indices, rasterize_nearest
 
 WINDOW = 5  # scans on each side
-# Registration error of a neighbouring scan, per frame of distance (Uhrig et al.
-# registered scans with the vehicle's odometry, which drifts).
+# Registration error of a neighbouring scan per frame of distance (odometry drifts).
 ODOMETRY_SIGMA_M = 0.01
 ODOMETRY_SIGMA_YAW = 2e-4
 
 
 def misregister(points: np.ndarray, center: np.ndarray, frames_apart: int, rng: np.random.Generator) -> np.ndarray:
-    """Apply a small random rigid error to a neighbouring scan's world points.
-
-    Args:
-        points: (N, 3) world points; center: (3,) sensor position the rotation turns about.
-        frames_apart: distance in frames from the annotated frame (0 = no error).
-    """
+    """(N, 3) world points with a random rigid error about ``center`` growing with ``frames_apart``."""
     if frames_apart == 0:
         return points
     yaw = rng.normal(0, ODOMETRY_SIGMA_YAW * frames_apart)
@@ -59,19 +49,9 @@ def annotated_depth(
     rel_tol: float = 0.01,
     abs_tol: float = 0.03,
 ) -> np.ndarray:
-    """Build one annotated map.
-
-    Args:
-        world_points: (N, 3) measured LiDAR points of the accumulated scans, world frame.
-        T_cam_world: (4, 4) world -> rectified camera.
-        K: (3, 3) camera intrinsics.
-        true_depth: (H, W) dense true depth (0 = sky).
-        matchable: (H, W) bool where stereo matching succeeds (None: everywhere).
-        rel_tol, abs_tol: a point is kept when ``|z - true| <= rel_tol * true + abs_tol``.
-
-    Returns:
-        (H, W) float32 depth, 0 where no consistent point fell.
-    """
+    """(H, W) float32 annotated map (0: no consistent point) of the accumulated (N, 3) world points,
+    seen by the camera ``T_cam_world``, ``K``; ``true_depth`` (H, W) (0: sky); ``matchable`` (H, W)
+    where stereo matching succeeds (None: everywhere). Kept: ``|z - true| <= rel_tol * true + abs_tol``."""
     height, width = true_depth.shape
     cam = world_points @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
     front = cam[:, 2] > 0.5

@@ -8,19 +8,12 @@ import numpy as np
 
 from kittiprep.calibration import Calibration, invert_rigid
 from kittiprep.synth.raycast import SceneCaster
-from kittiprep.synth.textures import shade, sky_color
+from kittiprep.synth.textures import Surface, shade, sky_color
 
 
 @dataclass(frozen=True)
 class RectifiedCamera:
-    """One rectified KITTI camera.
-
-    Attributes:
-        cam: camera index 0-3.
-        K: (3, 3) intrinsics.
-        t_rect: (3,) translation from the rectified camera-0 frame (x_cam = x_rect0 + t).
-        width, height: image size in pixels.
-    """
+    """One rectified KITTI camera: ``K`` (3, 3), ``t_rect`` (3,) from rectified camera 0 (x_cam = x_rect0 + t)."""
 
     cam: int
     K: np.ndarray
@@ -55,16 +48,9 @@ def render(
     tile: np.ndarray,
     sun: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Render one camera at one instant (the moving vehicles where they are at ``time``).
-
-    Args:
-        directions: (H*W, 3) from :meth:`RectifiedCamera.pixel_directions` (reused per frame).
-
-    Returns:
-        ``(linear_rgb, depth, vehicle)``: (H, W, 3) float32 in [0, 1], (H, W) float32 true
-        depth (camera z, metres; 0 where the ray sees the sky) and (H, W) int16 index of the
-        moving vehicle seen (-1: the static scene or the sky).
-    """
+    """One camera at one instant (the moving vehicles where they are at ``time``); ``directions``:
+    :meth:`RectifiedCamera.pixel_directions`. Returns (H, W, 3) float32 linear RGB in [0, 1], (H, W)
+    float32 true depth (camera z, m; 0: sky) and (H, W) int16 moving vehicle seen (-1: none)."""
     R, origin = T_world_cam[:3, :3], T_world_cam[:3, 3]
     dirs_world = directions @ R.T.astype(np.float32)
     hit = caster.cast(origin, dirs_world, time)
@@ -80,17 +66,9 @@ def render(
     cos_inc = np.abs(dot) / ray_len
     depth_hit = hit.t[idx]  # z = 1 directions: t_hit is camera depth
     footprint = depth_hit * ray_len / camera.K[0, 0] / np.maximum(cos_inc, 0.15)
-    color[idx] = shade(
-        hit.texture_point[idx],
-        n,
-        d / ray_len[:, None],
-        depth_hit * ray_len,
-        footprint,
-        hit.material[idx],
-        hit.color[idx],
-        tile,
-        sun,
-    )
+    view, distance = d / ray_len[:, None], depth_hit * ray_len
+    surface = Surface(hit.texture_point[idx], n, view, distance, footprint, hit.material[idx], hit.color[idx])
+    color[idx] = shade(surface, tile, sun)
     depth = np.where(ok, hit.t, 0.0).astype(np.float32)
     shape = (camera.height, camera.width)
     return color.reshape(*shape, 3), depth.reshape(shape), hit.vehicle.reshape(shape)
@@ -99,22 +77,11 @@ def render(
 def visible_from(
     caster: SceneCaster, origin: np.ndarray, points: np.ndarray, time: float, tol: float = 0.05, rel_tol: float = 0.01
 ) -> np.ndarray:
-    """Whether each world point is seen from ``origin`` at ``time``: no surface (moving
-    vehicles where they are at ``time``) blocks the line of sight more than
-    ``tol + rel_tol * distance`` in front of it.
-
-    The margin keeps "occluded" meaningful: a road point hidden by the 4 mm step of a
-    lane marking, or a wall point behind the wall's own corner, has the depth of the
-    surface the camera sees at that pixel and is not an occlusion artifact. A LiDAR point
-    on a moving car lies where the car was when the laser fired; at ``time`` the car may
-    stand in front of that place (occluded) or have left it (visible).
-
-    Args:
-        origin: (3,) viewpoint; points: (N, 3) world points.
-
-    Returns:
-        (N,) bool.
-    """
+    """(N,) bool: whether each (N, 3) world point is seen from ``origin`` at ``time``: no surface (the
+    moving vehicles where they are then) blocks the line of sight more than ``tol + rel_tol * distance``
+    in front of it. The margin keeps "occluded" meaningful: a road point behind the 4 mm step of a lane
+    marking, or a wall point behind the wall's own corner, is not an occlusion artifact. A LiDAR point on
+    a moving car lies where the car was when the laser fired: at ``time`` it may be occluded or not."""
     d = points - origin
     dist = np.linalg.norm(d, axis=1)
     hit = caster.cast(origin, d, time)

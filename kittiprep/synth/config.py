@@ -15,32 +15,10 @@ from kittiprep.synth.kitti_calib import DEFAULT_DATE, check_date
 
 @dataclass(frozen=True)
 class SynthConfig:
-    """What to generate.
-
-    Attributes:
-        out: output root (gets ``raw/``, ``data_depth_annotated/``, ``truth/``); other drives
-            already in it stay.
-        frames: number of frames (annotated maps exist for the frames ``map_window`` or more
-            from either end: 5 .. frames-6 by default).
-        seed: world seed; the same seed gives the same bytes.
-        drive: four-digit drive number.
-        date: recording day, one of KITTI's five: the rig's calibration and image size of that
-            day are used (see :mod:`kittiprep.synth.kitti_calib`).
-        first_frame: index of the drive's first frame (its files are named from there, the
-            timestamp files have a line per index from 0, as a drive cut from a longer one).
-        subset: ``train`` or ``val``, where the annotated maps go (None: where KITTI's depth
-            release files a drive of this name).
-        map_window: scans accumulated on each side of an annotated frame (KITTI: 5).
-        jobs: worker processes (0 = all cores).
-        overwrite: replace an existing drive of the same name.
-        moving_vehicles: cars driving ahead of and towards the ego car (off: a static world).
-        stereo_check: annotated maps keep only what stereo matching of the pair recovers, as
-            KITTI's (off: every point consistent with the true surface is kept).
-        gray_cameras: render the greyscale pair ``image_00``/``image_01`` as KITTI's raw drives
-            have it. Nothing in this toolkit reads them; off leaves them out (no folders, no
-            timestamps) and takes 45% off synth's CPU time (bench/results/synth.md). The colour
-            images, scans, maps and truth are the same bytes either way.
-    """
+    """What to generate (the fields are ``kittiprep synth``'s flags). Annotated maps exist for the
+    frames ``map_window`` or more from either end; files are named from ``first_frame`` (timestamp
+    files have a line per index from 0, as a drive cut from a longer one). The colour images,
+    scans, maps and truth are the same bytes with or without ``gray_cameras``."""
 
     out: Path
     frames: int = 50
@@ -85,13 +63,8 @@ class SynthConfig:
         return SynthRoot(self.out)
 
     @property
-    def frame_indices(self) -> range:
-        """The drive's frame indices (file names)."""
-        return range(self.first_frame, self.first_frame + self.frames)
-
-    @property
     def cameras(self) -> tuple[int, ...]:
-        """The cameras rendered: 0-3, or the colour pair 2 and 3 without :attr:`gray_cameras`."""
+        """The cameras rendered: 0-3, or 2 and 3 without :attr:`gray_cameras`."""
         return GRAY_CAMS + COLOR_CAMS if self.gray_cameras else COLOR_CAMS
 
     @property

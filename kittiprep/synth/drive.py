@@ -108,18 +108,13 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
     cameras = {c: RectifiedCamera.from_calibration(calib, c) for c in range(4)}
     directions = cameras[2].pixel_directions()  # identical for all four (same K)
     sweeps: dict[int, Sweep] = {}
-    stats = []
+    stats, caster = [], world.caster
     for frame in frames:
         # ``frame`` counts from the drive's first frame; its files are named first + frame.
         lo, hi = max(0, frame - window), min(cfg.frames - 1, frame + window)
         has_annotation = frame - window >= 0 and frame + window < cfg.frames
         needed = range(lo, hi + 1) if has_annotation else [frame]
-        for k in list(sweeps):
-            if k not in needed:
-                del sweeps[k]
-        for k in needed:
-            if k not in sweeps:
-                sweeps[k] = _sweep(world, cfg, k)
+        sweeps = {k: sweeps.get(k) or _sweep(world, cfg, k) for k in needed}
         sweep = sweeps[frame]
         write_scan(paths.scan(first + frame), sweep.scan)
 
@@ -129,9 +124,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
         poses, images, depths = {}, {}, {}
         for c in cfg.cameras:
             poses[c] = cameras[c].T_world_cam(T_world_rect0)
-            linear, depths[c], seen = render(
-                world.caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun
-            )
+            linear, depths[c], seen = render(caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun)
             noise_rng = np.random.default_rng([cfg.seed, frame, 10 + c])
             if c in COLOR_CAMS:
                 images[c] = to_display(linear, noise_rng)
@@ -142,11 +135,9 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
                 write_gray(paths.image(c, first + frame), to_display(gray, noise_rng))
         if has_annotation:
-            rngs = {k: np.random.default_rng([cfg.seed, frame, k, 3]) for k in needed}
-            parts = [
-                misregister(sweeps[k].world_measured, T_world_velo[:3, 3], abs(k - frame), rngs[k]) for k in needed
-            ]
-            accumulated = np.concatenate(parts)
+            rngs, at = {k: np.random.default_rng([cfg.seed, frame, k, 3]) for k in needed}, T_world_velo[:3, 3]
+            measured = [misregister(sweeps[k].world_measured, at, abs(k - frame), rngs[k]) for k in needed]
+            accumulated = np.concatenate(measured)
         visibility, density, occluded = [], [], []
         for c, other in zip(COLOR_CAMS, reversed(COLOR_CAMS)):
             codes = _visibility(world, sweep, poses[c], cameras[c], exposure)
@@ -164,13 +155,8 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 density.append(float(np.count_nonzero(annotated) / annotated.size))
         T_velo_world = invert_rigid(T_world_velo)
         deskewed = sweep.world_measured @ T_velo_world[:3, :3].T + T_velo_world[:3, 3]
-        _save_npz(
-            truth.lidar(first + frame),
-            visibility=np.stack(visibility, 1),
-            time=sweep.time - tl.velo_mid[frame],
-            deskewed=deskewed.astype(np.float32),
-            vehicle=sweep.vehicle,
-        )
+        lidar = {"visibility": np.stack(visibility, 1), "time": sweep.time - tl.velo_mid[frame]}
+        _save_npz(truth.lidar(first + frame), **lidar, deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
         moving = float(np.count_nonzero(sweep.vehicle >= 0) / max(len(sweep.vehicle), 1))
         stats.append(FrameStats(first + frame, len(sweep.scan), tuple(density), tuple(occluded), moving))
     return stats
@@ -200,37 +186,27 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
     root, first = cfg.root, cfg.first_frame
     ensure_calibration(root.date_dir(cfg.date), cfg.date)
     paths = root.drive(cfg.date, cfg.drive_name)
-    full = lambda times: tl.base + with_earlier_frames(times, first)  # noqa: E731 - one line per frame index from 0
-    for c in cfg.cameras:
-        paths.image_dir(c).mkdir(parents=True, exist_ok=True)
-        write_timestamps(paths.image_timestamps(c), full(tl.camera))
-    paths.scan_dir.mkdir(parents=True, exist_ok=True)
-    write_timestamps(paths.scan_timestamps(), full(tl.velo_mid))
-    write_timestamps(paths.scan_timestamps("start"), full(tl.velo_start))
-    write_timestamps(paths.scan_timestamps("end"), full(tl.velo_end))
-    paths.oxts_dir.mkdir(parents=True, exist_ok=True)
+    maps, truth = root.annotated_maps(cfg.drive_name, cfg.subset), root.truth_drive(cfg.drive_name)
+    folders = [paths.scan_dir, paths.oxts_dir, truth.lidar(0).parent, *(paths.image_dir(c) for c in cfg.cameras)]
+    folders += [d for c in COLOR_CAMS for d in (maps.cam_dir(c), truth.depth(c, 0).parent, truth.moving(c, 0).parent)]
+    for folder in folders:
+        folder.mkdir(parents=True, exist_ok=True)
+    stamps = {paths.image_timestamps(c): tl.camera for c in cfg.cameras} | {paths.oxts_timestamps: tl.oxts}
+    sweep_stamps = (("", tl.velo_mid), ("start", tl.velo_start), ("end", tl.velo_end))
+    stamps |= {paths.scan_timestamps(which): times for which, times in sweep_stamps}
+    for path, times in stamps.items():  # a line per frame index from 0
+        write_timestamps(path, tl.base + with_earlier_frames(times, first))
     paths.oxts_dataformat.write_text(DATAFORMAT)
-    write_timestamps(paths.oxts_timestamps, full(tl.oxts))
     for frame, packet in enumerate(oxts_packets(world, np.random.default_rng([cfg.seed, 99]))):
         write_oxts(paths.oxts(first + frame), packet)
-    maps = root.annotated_maps(cfg.drive_name, cfg.subset)
-    truth = root.truth_drive(cfg.drive_name)
-    for c in COLOR_CAMS:
-        maps.cam_dir(c).mkdir(parents=True, exist_ok=True)
-        truth.depth(c, 0).parent.mkdir(parents=True, exist_ok=True)
-        truth.moving(c, 0).parent.mkdir(parents=True, exist_ok=True)
-    truth.lidar(0).parent.mkdir(parents=True, exist_ok=True)
     T_velo_cam2 = invert_rigid(world.calib.T_cam_velo(2))
     with open(truth.poses, "w") as fh:
         for T_world_velo in world.T_world_velo(tl.velo_mid):
             T = T_world_velo @ T_velo_cam2
             fh.write(" ".join(f"{v:.9e}" for v in T[:3].ravel()) + "\n")
     vehicles = world.traffic.vehicles
-    poses = (
-        np.stack([world.traffic.poses(k, tl.velo_mid) for k in range(len(vehicles))], 1)
-        if vehicles
-        else np.zeros((cfg.frames, 0, 4, 4))
-    )
+    poses = [world.traffic.poses(k, tl.velo_mid) for k in range(len(vehicles))]
+    poses = np.stack(poses, 1) if poses else np.zeros((cfg.frames, 0, 4, 4))
     size = [[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]
     kind = np.array([v.kind for v in vehicles], dtype="<U9")
     np.savez_compressed(truth.vehicles, kind=kind, size=np.array(size).reshape(-1, 3), T_world_vehicle=poses)
@@ -285,20 +261,13 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
         "image_size": list(world.calib.image_size),
     }
     # No timing in meta.json: the same seed must give the same bytes.
-    meta = {
-        "generator": "kittiprep synth",
-        "version": __version__,
-        "seed": cfg.seed,
-        "frames": cfg.frames,
-        "drive": cfg.drive_name,
-        **{
-            k: getattr(cfg, k)
-            for k in ("date", "first_frame", "subset", "map_window", "moving_vehicles", "stereo_check")
-        },
-        "cameras": list(cfg.cameras),
-        "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
-        "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")},
-    }
+    meta = {"generator": "kittiprep synth", "version": __version__, "seed": cfg.seed, "frames": cfg.frames}
+    meta["drive"] = cfg.drive_name
+    copied = ("date", "first_frame", "subset", "map_window", "moving_vehicles", "stereo_check")
+    meta |= {k: getattr(cfg, k) for k in copied}
+    meta["cameras"] = list(cfg.cameras)
+    meta["visibility_codes"] = {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED}
+    meta["summary"] = {k: v for k, v in summary.items() if k not in ("seconds", "drive")}
     meta_path = cfg.root.truth_drive(cfg.drive_name).meta
     write_bytes_atomic(meta_path, (json.dumps(meta, indent=2) + "\n").encode())  # written last: the drive is whole
     return summary

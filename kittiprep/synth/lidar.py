@@ -1,24 +1,15 @@
 """A Velodyne HDL-64E-like scanner ray-cast into the scene, skewed by ego-motion.
 
-Beams: 32 upper lasers from +2.0 to -8.33 deg (~1/3 deg apart) and 32 lower lasers
-from -8.83 to -24.9 deg (~1/2 deg apart). Azimuth: 2000 columns per turn (0.18 deg),
-the spacing measured on the real KITTI sample (1836 points per ring over the ~340 deg
-kept; the HDL-64E's 0.08-0.09 deg figure holds at 5 Hz, not at KITTI's 10 Hz).
-A sweep starts facing backwards and turns clockwise seen from above, as KITTI's (see
-:mod:`kittiprep.geometry.deskew`); every column is fired from the sensor pose at its
-own time, and each point is stored in the sensor frame at that time, so the raw scan
-is skewed exactly as a real one. Points are written ring by ring, top beam first, with
-azimuth increasing within a ring from behind the car (KITTI's ``.bin`` rings run the same
-way but start straight ahead; :mod:`kittiprep.geometry.scan_mesh` recovers both).
-
-Moving vehicles are where they are when each column fires, so a car's points are skewed
-by its own motion as well (which deskewing with the ego-motion does not undo). Tree crowns
-are porous to the laser: a share of the beams that reach one pass through its gaps and
-return from what lies behind, while the cameras see the leaves (on the real sample, trees
-are where many of the occlusion artifacts lie). A beam is about 2 mrad wide: where its
-footprint straddles a depth edge it may return the range of the other side, which the
-sensor reports along the beam's centre (a "mixed" return floating off the edge), for
-every camera alike.
+Beams: 32 upper lasers from +2.0 to -8.33 deg, 32 lower ones from -8.83 to -24.9 deg; 2000
+columns per turn (0.18 deg, as measured on the real KITTI sample: the HDL-64E's 0.08-0.09 deg
+holds at 5 Hz, not at KITTI's 10 Hz). A sweep starts facing backwards and turns clockwise seen
+from above, as KITTI's (:mod:`kittiprep.geometry.deskew`); each column fires from the sensor pose
+at its own time and its points are stored in the sensor frame of that time, so the raw scan is
+skewed as a real one (moving vehicles by their own motion too). Points are written ring by ring,
+top beam first, azimuth increasing from behind the car (KITTI's rings start straight ahead;
+:mod:`kittiprep.geometry.scan_mesh` recovers both). Tree crowns are porous to the laser (a share
+of the beams returns from behind them, while the cameras see the leaves), and a beam (~2 mrad)
+straddling a depth edge may return the other side's range along its centre (a "mixed" return).
 """
 
 from __future__ import annotations
@@ -73,17 +64,10 @@ class Hdl64:
 
 @dataclass(frozen=True)
 class Sweep:
-    """One simulated sweep.
-
-    Attributes:
-        scan: (N, 4) float32 ``x, y, z, reflectance``, each point in the sensor frame at
-            its firing time (what KITTI's ``.bin`` holds).
-        world: (N, 3) float64 noise-free surface points in the world frame.
-        world_measured: (N, 3) float64 the measured (noisy) points in the world frame,
-            i.e. perfectly motion-compensated.
-        time: (N,) float64 firing time of each point (s, drive clock).
-        vehicle: (N,) int16 index of the moving vehicle each point lies on (-1: static scene).
-    """
+    """One simulated sweep: ``scan`` (N, 4) float32 ``x, y, z, reflectance`` in the sensor frame at each
+    point's firing time (KITTI's ``.bin``); ``world`` (N, 3) noise-free and ``world_measured`` (N, 3)
+    measured points in the world frame (perfectly motion-compensated); firing ``time`` (N,) s;
+    ``vehicle`` (N,) int16 moving vehicle each point lies on (-1: static scene)."""
 
     scan: np.ndarray
     world: np.ndarray
@@ -92,11 +76,15 @@ class Sweep:
     vehicle: np.ndarray
 
 
+def _copy(hits: Hits) -> dict[str, np.ndarray]:
+    return {f.name: np.array(getattr(hits, f.name)) for f in dataclasses.fields(Hits)}
+
+
 def _through_foliage(
     caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, hits: Hits, passing: np.ndarray
 ) -> Hits:
     """``hits`` where the ``passing`` rays that hit foliage go on through it to what lies behind."""
-    fields = {f.name: np.array(getattr(hits, f.name)) for f in dataclasses.fields(Hits)}
+    fields = _copy(hits)
     idx = np.nonzero(passing & hits.ok & (hits.material == Material.FOLIAGE))[0]
     start = hits.t[idx] + 1e-3  # ray parameter to go on from
     for _ in range(4):  # into a crown, out of it, maybe through a second one
@@ -113,21 +101,9 @@ def _through_foliage(
     return Hits(**fields)
 
 
-def _edge_returns(
-    caster: SceneCaster,
-    origins: np.ndarray,
-    dirs: np.ndarray,
-    times: np.ndarray,
-    hits: Hits,
-    n_cols: int,
-    rng: np.random.Generator,
-) -> Hits:
-    """``hits`` where beams whose footprint straddles a depth edge may return the far (or near) side.
-
-    Candidates are the rays whose azimuth neighbour in the ring lies at another depth; a
-    second ray at the edge of the footprint, towards that neighbour, tells whether the edge
-    falls inside the footprint.
-    """
+def _edge_returns(caster: SceneCaster, origins, dirs, times, hits: Hits, n_cols: int, rng: np.random.Generator) -> Hits:
+    """``hits`` where beams whose footprint straddles a depth edge may return the other side: a ray at
+    the footprint's edge, towards an azimuth neighbour at another depth, tells whether it does."""
     t = np.where(hits.ok, hits.t, np.nan).reshape(-1, n_cols)
     step = lambda a, b: np.abs(a - b) > EDGE_STEP + 0.05 * np.fmin(a, b)  # noqa: E731 - NaN compares False
     side = np.zeros(t.shape, dtype=np.int8)
@@ -141,12 +117,9 @@ def _edge_returns(
     d = dirs[idx]
     rotated = np.stack([c * d[:, 0] - s_ * d[:, 1], s_ * d[:, 0] + c * d[:, 1], d[:, 2]], 1)
     other = caster.cast(origins[idx], rotated, times[idx])
-    straddles = (
-        other.ok
-        & step(other.t.astype(np.float64), hits.t[idx].astype(np.float64))
-        & (rng.random(idx.size) < EDGE_OTHER_SIDE)
-    )
-    fields = {f.name: np.array(getattr(hits, f.name)) for f in dataclasses.fields(Hits)}
+    straddles = other.ok & step(other.t.astype(np.float64), hits.t[idx].astype(np.float64))
+    straddles &= rng.random(idx.size) < EDGE_OTHER_SIDE
+    fields = _copy(hits)
     chosen = idx[straddles]
     for name, values in fields.items():
         values[chosen] = getattr(other, name)[straddles]
@@ -162,15 +135,8 @@ def simulate_sweep(
     t_end: float,
     rng: np.random.Generator,
 ) -> Sweep:
-    """Ray-cast one sweep.
-
-    Args:
-        caster: the world (static scene and moving vehicles).
-        directions: (64, C, 3) from :meth:`Hdl64.directions` (reused across sweeps).
-        T_world_velo_at: callable (C,) times -> (C, 4, 4) Velodyne poses.
-        t_start, t_end: sweep interval; a column fires at ``t_start + firing_fraction * (t_end - t_start)``.
-        rng: noise source (per sweep, for determinism).
-    """
+    """Ray-cast one sweep. ``directions``: :meth:`Hdl64.directions` (reused); ``T_world_velo_at``: (C,)
+    times -> (C, 4, 4) poses; a column fires at ``t_start + firing_fraction * (t_end - t_start)``."""
     n_beams, n_cols, _ = directions.shape
     t_col = t_start + lidar.firing_fraction() * (t_end - t_start)
     T = T_world_velo_at(t_col)  # (C, 4, 4)
@@ -197,4 +163,4 @@ def simulate_sweep(
     world = origin_pts + d_flat[idx] * rng_true[idx, None]
     world_measured = origin_pts + d_flat[idx] * measured[:, None]
     scan = np.concatenate([local, refl[:, None]], 1).astype(np.float32)
-    return Sweep(scan=scan, world=world, world_measured=world_measured, time=t_col[col], vehicle=hits.vehicle[idx])
+    return Sweep(scan, world, world_measured, t_col[col], hits.vehicle[idx])

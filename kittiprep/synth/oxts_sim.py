@@ -34,38 +34,10 @@ def oxts_packets(world, rng: np.random.Generator) -> list[OxtsPacket]:
         w = s["yaw_rate"][i] + rng.normal(0, RATE_NOISE)
         yaw = float(np.arctan2(np.sin(s["yaw"][i]), np.cos(s["yaw"][i])))
         a_f, a_l = s["accel"][i], v * w
-        packets.append(
-            OxtsPacket(
-                lat=float(lat[i]),
-                lon=float(lon[i]),
-                alt=ALT0 + IMU_HEIGHT,
-                roll=0.0,
-                pitch=0.0,
-                yaw=yaw,
-                vn=float(v * np.sin(yaw)),
-                ve=float(v * np.cos(yaw)),
-                vf=float(v),
-                vl=float(rng.normal(0, VEL_NOISE)),
-                vu=float(rng.normal(0, VEL_NOISE)),
-                ax=float(a_f),
-                ay=float(a_l),
-                az=9.81,
-                af=float(a_f),
-                al=float(a_l),
-                au=9.81,
-                wx=0.0,
-                wy=0.0,
-                wz=float(w),
-                wf=0.0,
-                wl=0.0,
-                wu=float(w),
-                pos_accuracy=0.03,
-                vel_accuracy=0.013,
-                navstat=4,
-                numsats=11,
-                posmode=6,
-                velmode=6,
-                orimode=6,
-            )
-        )
+        pose = (float(lat[i]), float(lon[i]), ALT0 + IMU_HEIGHT, 0.0, 0.0, yaw)  # lat lon alt roll pitch yaw
+        vl, vu = float(rng.normal(0, VEL_NOISE)), float(rng.normal(0, VEL_NOISE))
+        velocity = (float(v * np.sin(yaw)), float(v * np.cos(yaw)), float(v), vl, vu)  # vn ve vf vl vu
+        accel = (float(a_f), float(a_l), 9.81) * 2  # ax ay az af al au
+        rates = (0.0, 0.0, float(w)) * 2  # wx wy wz wf wl wu
+        packets.append(OxtsPacket(*pose, *velocity, *accel, *rates, 0.03, 0.013, 4, 11, 6, 6, 6))
     return packets

@@ -31,17 +31,10 @@ def cast(scene: o3d.t.geometry.RaycastingScene, origins: np.ndarray, directions:
 
 @dataclass(frozen=True)
 class Hits:
-    """The nearest surface along each ray.
-
-    Attributes:
-        t: (N,) float32 ray parameter (inf where nothing is hit: the sky).
-        ok: (N,) bool, something was hit.
-        material, color, reflectance: (N,), (N, 3), (N,) of the surface hit (0 where none).
-        normal: (N, 3) float32 world unit normal (not yet turned towards the viewer).
-        texture_point: (N, 3) where the texture is looked up: the world point on the static
-            scene, the point in the vehicle's own frame on a vehicle (the paint moves with it).
-        vehicle: (N,) int16 index of the moving vehicle hit, ``STATIC`` (-1) otherwise.
-    """
+    """The nearest surface along each of N rays: ray parameter ``t`` (inf: sky), ``ok``; ``material``,
+    ``color`` (N, 3), ``reflectance`` (0 where none); world unit ``normal`` (not turned to the viewer);
+    ``texture_point``: the world point, or on a vehicle the point in its own frame (the paint moves
+    with it); ``vehicle`` (N,) int16, ``STATIC`` (-1) off the vehicles."""
 
     t: np.ndarray
     ok: np.ndarray
@@ -62,12 +55,7 @@ class SceneCaster:
         self.static = mesh.raycasting_scene()
 
     def cast(self, origins: np.ndarray, directions: np.ndarray, times: np.ndarray | float) -> Hits:
-        """Nearest hit of each ray.
-
-        Args:
-            origins: (N, 3) or (3,); directions: (N, 3) world directions.
-            times: (N,) or a scalar: when each ray is cast (where the vehicles are).
-        """
+        """Nearest hit of each ray ((N, 3) or (3,) origins), cast at ``times`` ((N,) or scalar)."""
         n = len(directions)
         hit = cast(self.static, origins, directions)
         t = np.where(hit["prim"] != INVALID, hit["t_hit"], np.inf).astype(np.float32)
@@ -90,9 +78,8 @@ class SceneCaster:
                     reflectance[nearer[sel]] = vm.reflectance[vp[sel]]
                 t[nearer] = vh.t[nearer]
                 normal[nearer] = vh.normal[nearer]
-                texture_point[nearer] = vh.local[nearer] + 1000.0 * (
-                    vh.vehicle[nearer, None] + 1
-                )  # decorrelate the cars' textures
+                # Offset per car to decorrelate the cars' textures.
+                texture_point[nearer] = vh.local[nearer] + 1000.0 * (vh.vehicle[nearer, None] + 1)
                 vehicle[nearer] = vh.vehicle[nearer]
         ok = np.isfinite(t)
         material = np.where(ok, material, 0).astype(np.uint8)

@@ -1,17 +1,11 @@
 """Where stereo matching succeeds: the mask that KITTI's annotated maps inherit.
 
-Uhrig et al. kept an accumulated LiDAR point only where it agreed with a semi-global
-stereo reconstruction of the rectified pair, so the annotated maps lack what stereo
-cannot match: the sky, regions seen by one camera only (the left border of the left
-image, the right border of the right one, the background beside a near object), and
-surfaces whose two views do not correlate: textureless ones (where sensor noise is all
-there is) and reflective ones (car paint and windows, whose reflections move with the
-viewpoint).
-
-The synthetic world knows the true disparity, so instead of running a matcher it asks
-whether a matcher *could* succeed at each pixel: the window around the pixel must
-correlate with the other image's window at the true disparity (zero-mean normalised
-cross-correlation of the written 8-bit images, sensor noise included), and the surface
+Uhrig et al. kept an accumulated LiDAR point only where it agreed with a semi-global stereo
+reconstruction, so the annotated maps lack what stereo cannot match: the sky, regions seen by one
+camera only, and surfaces whose two views do not correlate (textureless ones, and reflective ones
+whose reflections move with the viewpoint). Knowing the true disparity, this asks whether a matcher
+*could* succeed at each pixel: the window around it must correlate with the other image's window
+at the true disparity (zero-mean NCC of the written 8-bit images, noise included), and the surface
 must be the one the other camera sees there.
 """
 
@@ -20,15 +14,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-# Side of the correlation window (px). SGM aggregates matching costs along paths across
-# the image, so its support is larger than its census window; 15 px makes the synthetic
-# road match with scattered holes, as KITTI's road does.
+# Correlation window (px): SGM's support is larger than its census window; 15 px makes the
+# synthetic road match with scattered holes, as KITTI's road does.
 WINDOW = 15
-# With texture of standard deviation s and sensor noise sigma in both images, the
-# correlation at the true disparity is about s^2 / (s^2 + sigma^2): 0.55 is texture of
-# about 1.1 sigma. Below it a match would not survive SGM's uniqueness and left-right
-# checks. Textureless windows (noise only) correlate near 0, reflective ones (a
-# different reflection in each view) poorly.
+# Texture of std s under noise sigma correlates about s^2 / (s^2 + sigma^2) at the true
+# disparity: 0.55 is ~1.1 sigma, below which a match would not survive SGM's checks.
 MIN_ZNCC = 0.55
 VISIBLE_REL_TOL = 0.03  # the other camera's depth at the match within 3%: same surface
 
@@ -39,30 +29,13 @@ def grey(image: np.ndarray) -> np.ndarray:
     return image @ np.array([0.299, 0.587, 0.114], dtype=np.float32) if image.ndim == 3 else image
 
 
-def matchable(
-    image: np.ndarray,
-    other: np.ndarray,
-    depth: np.ndarray,
-    other_depth: np.ndarray,
-    focal_baseline: float,
-    direction: int,
-) -> np.ndarray:
-    """Pixels of ``image`` that stereo matching against ``other`` would recover.
-
-    Args:
-        image, other: (H, W[, 3]) uint8 images of this camera and the other one of the pair.
-        depth, other_depth: (H, W) true depth of both (0 = sky).
-        focal_baseline: ``f * b`` in pixel metres (disparity = focal_baseline / depth).
-        direction: -1 when ``other`` is to the right (a point at column u is at u - d there),
-            +1 when it is to the left.
-
-    Returns:
-        (H, W) bool.
-    """
+def matchable(image, other, depth, other_depth, focal_baseline: float, direction: int) -> np.ndarray:
+    """(H, W) bool: the pixels of ``image`` that stereo matching against ``other`` (both (H, W[, 3])
+    uint8) would recover, given both true depths (H, W) (0: sky); disparity = ``focal_baseline``
+    (px m) / depth; ``direction`` -1 when ``other`` is to the right (column u is at u - d there), else +1."""
     if image.shape[:2] != depth.shape or other.shape[:2] != depth.shape or other_depth.shape != depth.shape:
-        raise ValueError(
-            f"images and depths: expected one (H, W), got {image.shape}, {other.shape}, {depth.shape}, {other_depth.shape}"
-        )
+        got = f"{image.shape}, {other.shape}, {depth.shape}, {other_depth.shape}"
+        raise ValueError(f"images and depths: expected one (H, W), got {got}")
     if direction not in (-1, 1):
         raise ValueError(f"direction: expected -1 or +1, got {direction}")
     height, width = depth.shape

@@ -1,12 +1,13 @@
 """Band-limited procedural textures and shading for the synthetic cameras.
 
-Textures are sums of octaves of one seamless noise tile sampled at world
-coordinates; an octave is faded out where its features are smaller than about two
-pixels, so the two stereo views see the same (not aliased) texture, which the
-photometric losses need.
+Textures are sums of octaves of one seamless noise tile sampled at world coordinates; an octave
+fades out where its features are smaller than about two pixels, so the two stereo views see the
+same (not aliased) texture, which the photometric losses need.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -30,21 +31,17 @@ def make_noise_tile(rng: np.random.Generator, size: int = TILE, cell: int = 8) -
 
 def sample_tile(tile: np.ndarray, a: np.ndarray, b: np.ndarray, texel: float) -> np.ndarray:
     """Bilinear, wrapping lookup of ``tile`` at world coordinates (a, b) / texel -> (N,) float32."""
-    size = tile.shape[0]
-    n = a.size
+    size, n = tile.shape[0], a.size
     # remap wants a 2D map with sides < 32767: lay the points out in rows of 1024.
     rows = -(-n // 1024)
-    u = np.zeros(rows * 1024, dtype=np.float32)
-    v = np.zeros(rows * 1024, dtype=np.float32)
+    u, v = np.zeros((2, rows * 1024), dtype=np.float32)
     u[:n] = np.mod(a / texel, size)
     v[:n] = np.mod(b / texel, size)
     out = cv2.remap(tile, u.reshape(rows, 1024), v.reshape(rows, 1024), cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     return out.reshape(-1)[:n]
 
 
-def fractal(
-    tile: np.ndarray, a: np.ndarray, b: np.ndarray, footprint: np.ndarray, amps: tuple[float, ...]
-) -> np.ndarray:
+def fractal(tile: np.ndarray, a: np.ndarray, b: np.ndarray, footprint: np.ndarray, amps: tuple[float, ...]):
     """Sum of octaves, centred on 0, each faded by the pixel footprint (m) -> (N,)."""
     out = np.zeros(a.shape, dtype=np.float32)
     inv_footprint = (0.5 / footprint).astype(np.float32)
@@ -58,11 +55,7 @@ def fractal(
 
 
 def surface_coords(points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """2D texture coordinates on a face: (x, y) on horizontal faces, (along, z) on vertical ones.
-
-    Returns:
-        ``(a, b, vertical)`` (N,), (N,), (N,) bool.
-    """
+    """``(a, b, vertical)`` (N,): texture coordinates, (x, y) on horizontal faces, (along, z) on vertical ones."""
     vertical = np.abs(normals[:, 2]) < 0.7
     tangent = np.stack([-normals[:, 1], normals[:, 0]], 1)
     tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
@@ -109,9 +102,8 @@ def sky_color(directions: np.ndarray, tile: np.ndarray) -> np.ndarray:
 
 
 # Mirror-like coats: the share of the reflected environment at normal incidence (Schlick's
-# approximation raises it towards 1 at grazing angles). What they reflect depends on the
-# viewpoint, so the two cameras of the stereo pair see them differently, as on real car
-# paint and windows, where stereo matching fails.
+# approximation raises it towards 1 at grazing angles). It depends on the viewpoint, so the two
+# cameras see them differently, as on real car paint and windows, where stereo matching fails.
 SPECULAR = {Material.GLASS: 0.45, Material.CAR: 0.2}
 GROUND_REFLECTION = np.array([0.22, 0.22, 0.23])
 
@@ -126,33 +118,28 @@ def reflection(view: np.ndarray, normals: np.ndarray, tile: np.ndarray) -> np.nd
     return env
 
 
-def shade(
-    points: np.ndarray,
-    normals: np.ndarray,
-    view: np.ndarray,
-    distance: np.ndarray,
-    footprint: np.ndarray,
-    material: np.ndarray,
-    base_color: np.ndarray,
-    tile: np.ndarray,
-    sun: np.ndarray,
-) -> np.ndarray:
-    """Linear RGB of surface hits.
+@dataclass(frozen=True)
+class Surface:
+    """N surface hits seen by a camera: ``points`` (N, 3) where the texture is looked up (world point,
+    or a vehicle's own frame), ``normals`` (N, 3) world unit normals facing the viewer, ``view`` (N, 3)
+    unit viewing rays, ``distance`` (N,) m from the camera (haze), ``footprint`` (N,) one pixel's size
+    on the surface (m), ``material`` (N,) and ``base_color`` (N, 3)."""
 
-    Args:
-        points: (N, 3) where the texture is looked up (world point, or a vehicle's own frame).
-        normals: (N, 3) world unit normals facing the viewer; view: (N, 3) unit viewing rays.
-        distance: (N,) metres from the camera (for haze).
-        footprint: (N,) size of one pixel on the surface in metres.
-        material, base_color: (N,) :class:`Material` and (N, 3) colours.
-        tile: noise tile; sun: (3,) unit direction towards the sun.
+    points: np.ndarray
+    normals: np.ndarray
+    view: np.ndarray
+    distance: np.ndarray
+    footprint: np.ndarray
+    material: np.ndarray
+    base_color: np.ndarray
 
-    Returns:
-        (N, 3) float32 linear RGB.
-    """
-    a, b, vertical = surface_coords(points, normals)
-    albedo = base_color.astype(np.float32).copy()
-    variation = np.zeros(len(points), dtype=np.float32)
+
+def shade(s: Surface, tile: np.ndarray, sun: np.ndarray) -> np.ndarray:
+    """(N, 3) float32 linear RGB of surface hits; ``sun``: (3,) unit direction towards the sun."""
+    normals, view, material, footprint = s.normals, s.view, s.material, s.footprint
+    a, b, vertical = surface_coords(s.points, normals)
+    albedo = s.base_color.astype(np.float32).copy()
+    variation = np.zeros(len(s.points), dtype=np.float32)
     for mat, amps in AMPLITUDES.items():
         sel = np.nonzero(material == mat)[0]
         if sel.size:
@@ -169,7 +156,7 @@ def shade(
             cos = np.clip(-np.einsum("ij,ij->i", view[sel], normals[sel]), 0.0, 1.0)
             w = (f0 + (1.0 - f0) * (1.0 - cos) ** 5)[:, None]
             color[sel] = (1.0 - w) * color[sel] + w * reflection(view[sel], normals[sel], tile)
-    haze = (1.0 - np.exp(-distance / 350.0))[:, None]
+    haze = (1.0 - np.exp(-s.distance / 350.0))[:, None]
     return (color * (1 - haze) + haze * np.array([0.75, 0.8, 0.88])).astype(np.float32)
 
 

@@ -1,12 +1,10 @@
 """Sensor timing of a synthetic drive, modelled on KITTI's (measured on drive 0001).
 
-The Velodyne sweeps back to back (each sweep's end is the next one's start, about
-0.1036 s apart); ``timestamps.txt`` is the middle of the sweep, when the laser faces
-forward and the cameras are triggered. The cameras' timestamp files read about 10.6
-ms later and the OXTS packets about 20.9 ms later, as in the real drive. That the
-images belong to mid-sweep, not to their timestamps, is measured: on the real sample
-the annotated maps agree with the scan compensated to mid-sweep (median relative
-difference 0.03%), not with it compensated to the image timestamp (0.56%).
+The Velodyne sweeps back to back (about 0.1036 s each); ``timestamps.txt`` is mid-sweep, when the
+laser faces forward and the cameras are triggered; the cameras' timestamp files read about 10.6 ms
+later and the OXTS packets about 20.9 ms later, as in the real drive. The images belong to
+mid-sweep (measured: the real annotated maps agree with the scan compensated to mid-sweep, median
+relative difference 0.03%, not to the image timestamp, 0.56%).
 """
 
 from __future__ import annotations
@@ -30,13 +28,8 @@ def day_start(date: str) -> float:
 
 @dataclass(frozen=True)
 class Timeline:
-    """Times in seconds relative to ``base`` (absolute = base + relative).
-
-    Attributes:
-        base: absolute seconds since 1970 of relative time 0 (= middle of sweep 0).
-        velo_start, velo_end, velo_mid, oxts: (N,) relative seconds.
-        camera: (N,) what the image timestamp files say (the exposure is at velo_mid).
-    """
+    """(N,) times in s relative to ``base`` (seconds since 1970 of the middle of sweep 0); ``camera``:
+    what the image timestamp files say (the exposure is at ``velo_mid``)."""
 
     base: float
     velo_start: np.ndarray

@@ -1,19 +1,13 @@
 """Moving vehicles: cars that drive with the ego car and cars that come towards it.
 
-Each vehicle is a rigid car (:func:`kittiprep.synth.scene.car_parts`) that follows the
-road at a fixed lateral offset. Two kinds, as on a two-lane KITTI street:
-
-- *leading*: in the ego lane ahead, keeping a gap that varies slowly between about 8
-  and 35 m (relative speed up to ~2 m/s); some drives also have a *following* car
-  behind the ego car (seen by the LiDAR only);
-- *oncoming*: in the opposite lane (4.1 m left of the ego lane centre) at 8-14 m/s
-  towards the ego car (relative speed 15-30 m/s), 30-90 m apart, all at one speed.
-
-A vehicle's pose is known at any time, so the LiDAR sees each one where it is when the
-column fires (the raw scans are skewed by the vehicle's own motion, which no ego-motion
-deskew removes) and the cameras and the dense truth see it where it is at the exposure.
-Rays are cast in each vehicle's own frame: a rigid transform keeps the ray parameter, so
-one small ray-casting scene per vehicle serves every time.
+Each vehicle is a rigid car (:func:`kittiprep.synth.scene.car_parts`) following the road at a fixed
+lateral offset: *leading* in the ego lane ahead, at a gap varying slowly between about 8 and 35 m
+(some drives also have a *following* car behind, seen by the LiDAR only); *oncoming* in the
+opposite lane at 8-14 m/s towards the ego car, 30-90 m apart, all at one speed. A vehicle's pose
+is known at any time, so the LiDAR sees each one where it is when the column fires (the raw scans
+are skewed by its own motion, which no ego-motion deskew removes) and the cameras where it is at
+the exposure. Rays are cast in each vehicle's own frame: a rigid transform keeps the ray parameter,
+so one small ray-casting scene per vehicle serves every time.
 """
 
 from __future__ import annotations
@@ -34,17 +28,9 @@ MAX_DISTANCE = 200.0  # m: a camera does not look for cars farther away (they ar
 
 @dataclass(frozen=True)
 class Vehicle:
-    """One moving car.
-
-    Attributes:
-        kind: ``leading``, ``following`` or ``oncoming``.
-        lateral: offset from the ego lane centre (m, left positive).
-        length, width: body size (m).
-        paint: (3,) linear RGB.
-        s0, speed: oncoming cars: arc length at t = 0 and speed (m/s, against the road direction).
-        gap, gap_amp, gap_period, gap_phase: leading/following cars: arc-length offset from the
-            ego car ``gap + gap_amp * sin(2 pi t / gap_period + gap_phase)`` (negative behind).
-    """
+    """One moving car, ``lateral`` m left of the ego lane centre. Oncoming: arc length ``s0`` at t = 0
+    and ``speed`` (m/s, against the road). Leading/following: arc-length offset from the ego car
+    ``gap + gap_amp * sin(2 pi t / gap_period + gap_phase)`` (negative behind)."""
 
     kind: str
     lateral: float
@@ -60,7 +46,7 @@ class Vehicle:
 
     @property
     def radius(self) -> float:
-        """Radius of a sphere about the local origin + 0.8 m up that holds the whole car."""
+        """Of a sphere about the local origin + 0.8 m up that holds the whole car."""
         return float(np.hypot(self.length / 2, self.width / 2) + 0.9)
 
     def mesh(self) -> SceneMesh:
@@ -86,14 +72,8 @@ def place_vehicles(path: RoadPath, t_begin: float, t_end: float, rng: np.random.
     def follow(kind: str, sign: int, near: float, far: float) -> Vehicle:
         mean = rng.uniform(near, far)
         amp = min(rng.uniform(2.0, 8.0), mean - near + 2.0)
-        return car(
-            kind,
-            rng.uniform(-0.25, 0.25),
-            gap=sign * mean,
-            gap_amp=amp,
-            gap_period=rng.uniform(12.0, 30.0),
-            gap_phase=rng.uniform(0, 2 * np.pi),
-        )
+        lateral, period = rng.uniform(-0.25, 0.25), rng.uniform(12.0, 30.0)
+        return car(kind, lateral, gap=sign * mean, gap_amp=amp, gap_period=period, gap_phase=rng.uniform(0, 2 * np.pi))
 
     vehicles = []
     if rng.random() < 0.85:
@@ -107,24 +87,16 @@ def place_vehicles(path: RoadPath, t_begin: float, t_end: float, rng: np.random.
     s = ego[0] - 40.0 + rng.uniform(0.0, 30.0)  # arc length at t_begin
     while s - speed * duration < ego[1] + 120.0:
         if path.s_min + 5.0 < s - speed * duration and s < path.s_max - 5.0:
-            vehicles.append(
-                car(ONCOMING, ONCOMING_LATERAL + rng.uniform(-0.2, 0.2), s0=s + speed * t_begin, speed=speed)
-            )
+            lateral = ONCOMING_LATERAL + rng.uniform(-0.2, 0.2)
+            vehicles.append(car(ONCOMING, lateral, s0=s + speed * t_begin, speed=speed))
         s += rng.uniform(30.0, 90.0)
     return tuple(vehicles)
 
 
 @dataclass(frozen=True)
 class VehicleHits:
-    """Where rays hit the moving vehicles.
-
-    Attributes:
-        t: (N,) ray parameter of the hit (inf = none).
-        vehicle: (N,) index of the vehicle hit (-1 = none).
-        prim: (N,) triangle index in that vehicle's mesh.
-        normal: (N, 3) world unit normal of the hit triangle.
-        local: (N, 3) hit point in the vehicle's frame (moves with it, for texturing).
-    """
+    """Where N rays hit the moving vehicles: ray parameter ``t`` (inf: none), ``vehicle`` index (-1: none),
+    triangle ``prim`` in its mesh, world unit ``normal`` (N, 3), hit point in the vehicle's frame ``local``."""
 
     t: np.ndarray
     vehicle: np.ndarray
@@ -162,28 +134,19 @@ class Traffic:
         return T
 
     def cast(self, origins: np.ndarray, directions: np.ndarray, times: np.ndarray | float) -> VehicleHits:
-        """Cast rays against the vehicles, each ray at its own time.
-
-        Args:
-            origins: (N, 3) or (3,); directions: (N, 3) world rays (``t`` in units of their length).
-            times: (N,) or a scalar, seconds.
-        """
+        """Rays ((N, 3) or (3,) ``origins``, (N, 3) world ``directions``: ``t`` in units of their length)
+        against the vehicles, each ray at its own time ((N,) or scalar, s)."""
         n = len(directions)
         single_origin = np.ndim(origins) == 1
         origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
-        out = VehicleHits(
-            np.full(n, np.inf, np.float32),
-            np.full(n, -1, np.int16),
-            np.zeros(n, np.int64),
-            np.zeros((n, 3), np.float32),
-            np.zeros((n, 3), np.float32),
-        )
+        no_hit = np.full(n, np.inf, np.float32), np.full(n, -1, np.int16), np.zeros(n, np.int64)
+        out = VehicleHits(*no_hit, np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32))
         if n == 0 or not self.vehicles:
             return out
-        scalar_time = np.ndim(times) == 0
-        unique, inverse = (
-            (np.atleast_1d(times), np.zeros(n, np.int64)) if scalar_time else np.unique(times, return_inverse=True)
-        )
+        if np.ndim(times) == 0:
+            unique, inverse = np.atleast_1d(times), np.zeros(n, np.int64)
+        else:
+            unique, inverse = np.unique(times, return_inverse=True)
         inv_len = 1.0 / np.linalg.norm(directions, axis=1)
         for k, v in enumerate(self.vehicles):
             T = self.poses(k, unique)

@@ -18,13 +18,8 @@ DT = 1e-3  # s, integration step
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Densely sampled planar trajectory of the IMU.
-
-    Attributes:
-        t: (T,) seconds relative to the first camera frame.
-        x, y, yaw: (T,) IMU position (m) and heading (rad) in the world frame.
-        speed, yaw_rate, accel: (T,) m/s, rad/s, m/s^2.
-    """
+    """Densely sampled planar IMU trajectory, all (T,): ``t`` s from the first camera frame, world
+    ``x``, ``y`` (m), ``yaw`` (rad), ``speed`` (m/s), ``yaw_rate`` (rad/s), ``accel`` (m/s^2)."""
 
     t: np.ndarray
     x: np.ndarray
@@ -35,12 +30,11 @@ class Trajectory:
     accel: np.ndarray
 
     def sample(self, times: np.ndarray) -> dict[str, np.ndarray]:
-        """Interpolate every state at ``times`` (N,) -> dict of (N,) arrays."""
+        """Every state interpolated at ``times`` (N,), as (N,) arrays."""
         times = np.asarray(times, dtype=np.float64)
         if times.min() < self.t[0] or times.max() > self.t[-1]:
-            raise ValueError(
-                f"times {times.min():.3f}..{times.max():.3f} s outside the trajectory {self.t[0]:.3f}..{self.t[-1]:.3f} s"
-            )
+            span = f"{self.t[0]:.3f}..{self.t[-1]:.3f}"
+            raise ValueError(f"times {times.min():.3f}..{times.max():.3f} s outside the trajectory {span} s")
         return {k: np.interp(times, self.t, getattr(self, k)) for k in ("x", "y", "yaw", "speed", "yaw_rate", "accel")}
 
     def T_world_imu(self, times: np.ndarray) -> np.ndarray:
@@ -58,11 +52,8 @@ class Trajectory:
 
 
 def make_trajectory(rng: np.random.Generator, t_begin: float, t_end: float) -> Trajectory:
-    """Random smooth drive between ``t_begin`` and ``t_end`` seconds.
-
-    Speed: 5-15 m/s with slow variation; yaw rate: two sinusoids of up to ~0.12 rad/s,
-    enough to skew a sweep visibly and to bend the street.
-    """
+    """Random smooth drive between ``t_begin`` and ``t_end`` s: speed 5-15 m/s, yaw rate two sinusoids
+    of up to ~0.12 rad/s (enough to skew a sweep visibly and to bend the street)."""
     t = np.arange(t_begin, t_end + DT, DT)
     v0 = rng.uniform(7.0, 12.0)
     speed = v0 + rng.uniform(1.0, 3.0) * np.sin(2 * np.pi * t / rng.uniform(8, 16) + rng.uniform(0, 2 * np.pi))
@@ -78,5 +69,4 @@ def make_trajectory(rng: np.random.Generator, t_begin: float, t_end: float) -> T
     x = np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * DT)])
     y = np.concatenate([[0.0], np.cumsum(0.5 * (vy[1:] + vy[:-1]) * DT)])
     x, y = x - x[i0], y - y[i0]
-    accel = np.gradient(speed, DT)
-    return Trajectory(t=t, x=x, y=y, yaw=yaw, speed=speed, yaw_rate=yaw_rate, accel=accel)
+    return Trajectory(t, x, y, yaw, speed, yaw_rate, np.gradient(speed, DT))

@@ -25,13 +25,8 @@ def builtin_calibration(date: str = kitti_calib.DEFAULT_DATE) -> Calibration:
     """The calibration of KITTI's recording day ``date`` (see :mod:`kittiprep.synth.kitti_calib`)
     as a :class:`Calibration`, exactly as :func:`kittiprep.calibration.load_calibration` reads
     the files :func:`~kittiprep.synth.kitti_calib.write_kitti_calibration` writes."""
-    parse = lambda entries: parse_calib_text(format_calib_text(entries))  # noqa: E731
-    return calibration_from_files_content(
-        parse(kitti_calib.cam_to_cam(date)),
-        parse(kitti_calib.velo_to_cam(date)),
-        parse(kitti_calib.imu_to_velo(date)),
-        source=f"builtin {date}",
-    )
+    files = (parse_calib_text(format_calib_text(f(date))) for f in kitti_calib.CALIB_ENTRIES.values())
+    return calibration_from_files_content(*files, source=f"builtin {date}")
 
 
 @dataclass(frozen=True)
