@@ -127,14 +127,8 @@ def calibration_from_files_content(
     size = require(cam, "S_rect_02", 2, cam_path)
     if np.any(size <= 0) or np.any(size != np.round(size)):
         raise KittiFormatError(cam_path, f"key 'S_rect_02': expected positive integer sizes, got {size}")
-    return Calibration(
-        T_cam0_velo=_rt(velo, Path(velo_path)),
-        R_rect_00=R_rect,
-        P_rect=P,
-        image_size=(int(size[0]), int(size[1])),
-        T_velo_imu=_rt(imu, Path(imu_path)) if imu is not None else None,
-        source=source,
-    )
+    T_velo_imu = _rt(imu, Path(imu_path)) if imu is not None else None
+    return Calibration(_rt(velo, Path(velo_path)), R_rect, P, (int(size[0]), int(size[1])), T_velo_imu, source)
 
 
 def load_calibration(date_dir: str | Path) -> Calibration:

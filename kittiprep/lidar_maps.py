@@ -81,9 +81,8 @@ class ProjectionSpec:
         if self.velocity_model not in VELOCITY_MODELS:
             raise ValueError(f"velocity_model: expected one of {VELOCITY_MODELS}, got {self.velocity_model!r}")
         if self.occlusion_method is not None and self.occlusion_method not in OCCLUSION_METHODS:
-            raise ValueError(
-                f"occlusion_method: expected one of {OCCLUSION_METHODS} or None, got {self.occlusion_method!r}"
-            )
+            expected = f"one of {OCCLUSION_METHODS} or None"
+            raise ValueError(f"occlusion_method: expected {expected}, got {self.occlusion_method!r}")
         if self.occlusion_kernel < 1 or self.occlusion_kernel % 2 == 0:
             raise ValueError(f"occlusion_kernel: expected an odd size >= 1, got {self.occlusion_kernel}")
         if self.occlusion_threshold < 0 or self.occlusion_relative < 0:

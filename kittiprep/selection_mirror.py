@@ -1,12 +1,10 @@
 """KITTI's depth-selection layouts written from raw drives (``kittiprep selection-mirror``).
 
-The benchmark's ``val_selection_cropped`` and ``test_depth_prediction_anonymous`` folders
-(:mod:`kittiprep.io.selection`) are raw frames cut to the KB window (:func:`kitbase.protocol.kb_window`);
-here they are written from any raw root with annotated maps, by the same rule. Validation: each
-annotated map whose raw image exists: the image, the map (``groundtruth_depth``), the scan in its
-camera (``velodyne_raw``: camera z, nearest point per pixel centre; KITTI's are motion-compensated,
-these are not), all cut, and K of the cut image. Test: every left image of the named drives, cut,
-numbered in drive and frame order, with its K. Both folders are new and appear whole or not at all.
+``val_selection_cropped``: every annotated map whose raw image exists, with the image, the scan
+projected into its camera (camera z, nearest point per pixel; not motion-compensated, unlike
+KITTI's) and K, all cut to the KB window (:func:`kitbase.protocol.kb_window`).
+``test_depth_prediction_anonymous``: the left images of the named drives, cut, numbered in drive
+and frame order, with K. Both folders are new and appear whole or not at all.
 """
 
 from __future__ import annotations
@@ -96,20 +94,15 @@ def write_selection_mirror(raw: Path, annotated: Path, out: Path, test_drives: t
     layout. Every input is checked first and the layouts renamed into place at the end: a failure
     leaves neither (nor ``out``, when it did not exist).
 
-    Raises:
-        KittiFormatError: a root missing, no annotated map with its raw image, a test drive
-            not in ``raw``, a validation frame without its scan, or an image unreadable or
-            smaller than the window.
-        FileExistsError: a layout's folder exists.
+    KittiFormatError: a root missing, no annotated map with its raw image, a test drive not in ``raw``,
+    a validation frame without its scan, or an image unreadable or smaller than the window.
+    FileExistsError: a layout's folder exists.
     """
     require_roots((raw, "raw data root"), (annotated, "annotated maps' root"))
     val, test = Path(out) / VAL_SELECTION, Path(out) / TEST_PREDICTION
     _refuse_existing(val, test)
-    maps = [
-        (d, n, f, c, p)
-        for d, n, f, c, p in _annotated_maps(Path(annotated))
-        if DrivePaths.in_raw(raw, d, n).image(c, f).is_file()
-    ]
+    found = _annotated_maps(Path(annotated))
+    maps = [(d, n, f, c, p) for d, n, f, c, p in found if DrivePaths.in_raw(raw, d, n).image(c, f).is_file()]
     if not maps:
         raise KittiFormatError(annotated, "no annotated map has its raw image under --raw")
     drives = []

@@ -1,11 +1,9 @@
 """How every kittiprep stage runs its work: chunks in worker processes (:func:`run_chunks`).
 
-Resume models: one file set per frame (``project``): :class:`SkipFinished`, checked in the
-workers; one appended file (``cache``): :func:`after_prefix`; one output written whole
-(``audit-occlusions``, ``synth``): none, a rerun starts afresh. :func:`worker_pool` makes every
-joblib pool: its loky workers end with the command (however it died) and with the block. loky's
-resource tracker is left to exit with this process: stopping it while joblib's memory-mapped
-folders are registered makes the next tracker print KeyError tracebacks.
+Resume models: :class:`SkipFinished` (a file set per frame, ``project``), :func:`after_prefix`
+(one appended file, ``cache``), none (one output written whole). :func:`worker_pool`'s loky
+workers end with the command and with the block; loky's resource tracker is left to exit with
+the process (stopping it while joblib's memmaps are registered makes the next one print KeyErrors).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Writing the audit report: ``report.json``, ``report.csv``, ``summary.txt``, figures (names: :mod:`kittiprep.io.layout`)."""
+"""Writing the audit report: ``report.json``, ``report.csv``, ``summary.txt``, figures (:mod:`kittiprep.io.layout`)."""
 
 from __future__ import annotations
 

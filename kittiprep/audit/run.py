@@ -141,9 +141,8 @@ def run_audit(cfg: AuditConfig, progress: bool = True) -> AuditResult:
         spec = replace(cfg.projection, deskew=variants[-1])
     frames = sorted(set().union(*per_cam.values()) - set(skipped))
     work = [(f, tuple(c for c in cfg.cams if f in per_cam[c])) for f in frames]
-    figure_frames = (
-        set(frames[:: max(1, len(frames) // cfg.figures)][: cfg.figures]) if cfg.figures and frames else set()
-    )
+    step = max(1, len(frames) // cfg.figures) if cfg.figures else 1
+    figure_frames = set(frames[::step][: cfg.figures])
     with _created_folders_removed_on_failure(folder.parent), run_lock(lock_path_for(folder), folder):
         _refuse_existing(folder, cfg.overwrite)  # written by a run that held the lock meanwhile
         remove_dead_temporaries(folder.parent)  # a killed audit's folder under construction

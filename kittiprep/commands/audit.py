@@ -12,10 +12,7 @@ from kittiprep.commands.common import add_config_options, add_projection_options
 from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW
 from kittiprep.lidar_maps import ProjectionSpec
 
-PROJECTED_KINDS = {
-    "raw": VELODYNE_RAW,
-    "filtered": VELODYNE_FILTERED,
-}  # --projected-kind -> the folder under proj_depth
+PROJECTED_KINDS = {"raw": VELODYNE_RAW, "filtered": VELODYNE_FILTERED}  # --projected-kind -> folder under proj_depth
 
 
 @dataclass(frozen=True)
@@ -33,17 +30,10 @@ class AuditCommand:
 
 
 def projected_projection(spec: ProjectionSpec, drive: Path, projected: Path | None, kind: str | None):
-    """The projection the audit reads with ``--projected``: ``--projected-kind`` (default: the
-    drive's ``velodyne_raw`` maps, else its ``velodyne_filtered`` ones), and for filtered maps
-    the occlusion filter their ``meta.json`` records (``project --filter-occlusions``).
-
-    Returns:
-        ``(ProjectionSpec, the maps' folder)``; the folder is None without ``--projected``.
-
-    Raises:
-        KittiFormatError: the drive has no maps of the kind asked for (or of either kind), or the
-            filtered maps' ``meta.json`` records no filter.
-    """
+    """``(spec, the maps' folder or None)`` the audit reads with ``--projected``: the ``kind`` asked for
+    (default: the drive's ``velodyne_raw`` maps, else its ``velodyne_filtered`` ones), for filtered
+    maps with the occlusion filter their ``meta.json`` records. KittiFormatError: no such maps, or
+    filtered maps whose ``meta.json`` records no filter."""
     from kitbase.errors import KittiFormatError
     from kittiprep.io.layout import find_depth_maps
     from kittiprep.io.stage_files import locate, read_meta
@@ -59,16 +49,11 @@ def projected_projection(spec: ProjectionSpec, drive: Path, projected: Path | No
         return spec, maps.folder
     recorded = read_meta(maps).get("occlusion_filter")
     if not recorded:
-        raise KittiFormatError(
-            maps.meta,
-            "filtered maps whose meta.json records no occlusion filter (expected `kittiprep project "
-            "--filter-occlusions` output)",
-        )
-    window = (
-        {f"occlusion_{k}": recorded[k] for k in ("kernel", "threshold", "relative")}
-        if recorded["method"] == "window"
-        else {}
-    )
+        expected = "(expected `kittiprep project --filter-occlusions` output)"
+        raise KittiFormatError(maps.meta, f"filtered maps whose meta.json records no occlusion filter {expected}")
+    window = {}
+    if recorded["method"] == "window":
+        window = {f"occlusion_{k}": recorded[k] for k in ("kernel", "threshold", "relative")}
     return replace(spec, occlusion_method=recorded["method"], **window), maps.folder
 
 
@@ -80,22 +65,16 @@ def run(args: argparse.Namespace) -> int:
 
     command = AuditCommand(**given(args, AuditCommand))
     fields = given(args, AuditConfig)
-    projection, read = projected_projection(
-        ProjectionSpec(**given(args, ProjectionSpec)), fields["drive"], fields.get("projected"), command.projected_kind
-    )
+    spec = ProjectionSpec(**given(args, ProjectionSpec))
+    projection, read = projected_projection(spec, fields["drive"], fields.get("projected"), command.projected_kind)
     cfg = AuditConfig(**fields, projection=projection)
     result = run_audit(cfg, progress=not command.quiet)
-    print(
-        render_summary(
-            summarize(result.entries)["groups"], result.frames_without_annotation, result.skipped, result.notice
-        )
-    )
+    groups = summarize(result.entries)["groups"]
+    print(render_summary(groups, result.frames_without_annotation, result.skipped, result.notice))
     folder = audit_folder(cfg.out, cfg.drive.name).folder
     if read is not None:
-        print(
-            f"audited the maps of {read}"
-            + (f" (occlusion filter {projection.occlusion_method})" if projection.occlusion_method else "")
-        )
+        method = projection.occlusion_method
+        print(f"audited the maps of {read}" + (f" (occlusion filter {method})" if method else ""))
     print(
         f"audit: {folder} (flags image_0X/, meta.json; report.json, report.csv, summary.txt, figures/) in {result.seconds:.1f} s"
     )

@@ -18,9 +18,8 @@ def _dask_client(address: str, workers: int):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise ValueError(
-            "--dask needs the optional dependency dask[distributed]: pip install 'semidepth-kit[cluster]'"
-        ) from None
+        missing = "--dask needs the optional dependency dask[distributed]: pip install 'semidepth-kit[cluster]'"
+        raise ValueError(missing) from None
     if address == "local":
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         return contextlib.closing(cluster), Client(cluster)
@@ -61,9 +60,8 @@ def run_cache(args: argparse.Namespace) -> int:
     command = CacheCommand(**given(args, CacheCommand))
     fields = given(args, CacheConfig)
     filtered = fields.get("source", CacheConfig.source) == "filtered"  # --occlusion-method: the filtered source's only
-    projection = ProjectionSpec(
-        **given(args, ProjectionSpec), occlusion_method=command.occlusion_method if filtered else None
-    )
+    method = command.occlusion_method if filtered else None
+    projection = ProjectionSpec(**given(args, ProjectionSpec), occlusion_method=method)
     cfg = CacheConfig(**fields, projection=projection)
     if command.dask is None:
         summary = build_cache(cfg, progress=not command.quiet, strict=command.strict)

@@ -16,8 +16,8 @@ def resolution(text: str) -> tuple[int, int]:
 
 
 def _density(args: argparse.Namespace, source: str, refs: list) -> tuple[float, int] | None:
-    """The target density of the cache at the asked resolution, measured on a few of its frames
-    (:func:`kittiprep.cache.estimate.measured_density`); None where they cannot be read."""
+    """The cache's target density at the asked resolution, measured on a few of its frames; None
+    where they cannot be read."""
     from kitbase.errors import KittiFormatError
     from kittiprep.cache.config import CacheConfig
     from kittiprep.cache.estimate import measured_density
@@ -25,17 +25,9 @@ def _density(args: argparse.Namespace, source: str, refs: list) -> tuple[float, 
 
     height, width = args.resolution
     projected = args.projected if TargetSource(source).uses_lidar and not TargetSource(source).filtered else None
+    roots = {"raw": args.root, "out": Path("estimate.h5"), "annotated": args.annotated, "projected": projected}
     try:
-        cfg = CacheConfig(
-            raw=args.root,
-            out=Path("estimate.h5"),
-            annotated=args.annotated,
-            source=source,
-            height=height,
-            width=width,
-            projected=projected,
-            image_ext=args.image_ext,
-        )
+        cfg = CacheConfig(**roots, source=source, height=height, width=width, image_ext=args.image_ext)
         return measured_density(cfg, refs)
     except (KittiFormatError, ValueError):  # the frames' problems are the inventory's to report
         return None
@@ -63,30 +55,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     from kittiprep.commands.common import add_image_ext_option
 
     default = (CacheConfig.__dataclass_fields__["height"].default, CacheConfig.__dataclass_fields__["width"].default)
-    p = sub.add_parser(
-        "inspect",
-        help="before a long job: dates, drives, frames, image sizes, gaps, usable frames per stage, cache disk",
-    )
+    summary = "before a long job: dates, drives, frames, image sizes, gaps, usable frames per stage, cache disk"
+    p = sub.add_parser("inspect", help=summary)
     p.add_argument("root", help="KITTI raw root (<date>/<date>_drive_<NNNN>_sync)")
     p.add_argument("--annotated", help="annotated maps' root ({train,val}/<drive>/proj_depth/groundtruth)")
     p.add_argument("--projected", help="projected maps' root (`kittiprep project` output or data_depth_velodyne)")
     p.add_argument("--split", help="count the frames of this split file each stage can use (default: every frame)")
-    p.add_argument(
-        "--resolution",
-        type=resolution,
-        default=default,
-        metavar="HxW",
-        help=f"cache resolution for the disk estimate (default {default[0]}x{default[1]}, as `kittiprep cache`)",
-    )
-    p.add_argument(
-        "--source",
-        choices=SOURCES,
-        default=None,
-        help="cache source of the disk estimate (default: annotated with --annotated, else raw)",
-    )
-    p.add_argument(
-        "--all-headers", action="store_true", help="read every image's header (default: first and last per camera)"
-    )
+    size_help = f"cache resolution for the disk estimate (default {default[0]}x{default[1]}, as `kittiprep cache`)"
+    p.add_argument("--resolution", type=resolution, default=default, metavar="HxW", help=size_help)
+    source_help = "cache source of the disk estimate (default: annotated with --annotated, else raw)"
+    p.add_argument("--source", choices=SOURCES, default=None, help=source_help)
+    headers_help = "read every image's header (default: first and last per camera)"
+    p.add_argument("--all-headers", action="store_true", help=headers_help)
     add_image_ext_option(p)
     p.add_argument("--json", action="store_true", help="everything, every gap of every drive, as JSON")
     p.set_defaults(func=run)

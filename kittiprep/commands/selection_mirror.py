@@ -17,23 +17,14 @@ def run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     from kittiprep.io.selection import TEST_PREDICTION, VAL_SELECTION
 
-    p = sub.add_parser(
-        "selection-mirror",
-        help="KITTI's depth_selection layouts (val_selection_cropped, "
-        "test_depth_prediction_anonymous) cut from raw drives with annotated maps",
+    summary = (
+        f"KITTI's depth_selection layouts ({VAL_SELECTION}, {TEST_PREDICTION}) cut from raw drives with annotated maps"
     )
+    p = sub.add_parser("selection-mirror", help=summary)
     p.add_argument("--raw", required=True, help="KITTI raw root (images, scans, calibration)")
-    p.add_argument(
-        "--annotated",
-        required=True,
-        help="annotated maps' root: every map with its raw image becomes a validation frame",
-    )
+    annotated_help = "annotated maps' root: every map with its raw image becomes a validation frame"
+    p.add_argument("--annotated", required=True, help=annotated_help)
     p.add_argument("--out", required=True, help=f"a new folder: OUT/{VAL_SELECTION}/ and OUT/{TEST_PREDICTION}/")
-    p.add_argument(
-        "--test-drives",
-        nargs="+",
-        metavar="DRIVE",
-        default=None,
-        help="drives whose left images make the test layout (default: none, an empty test folder)",
-    )
+    test_help = "drives whose left images make the test layout (default: none, an empty test folder)"
+    p.add_argument("--test-drives", nargs="+", metavar="DRIVE", default=None, help=test_help)
     p.set_defaults(func=run)

@@ -1,10 +1,8 @@
 """What a KITTI root holds, read from folder listings and file headers (``kittiprep inspect``).
 
-Nothing is decoded: frames are counted from ``os.scandir`` listings (numbers, not positions: real
-sync drives have gaps), image sizes come from the PNG or JPEG header
-(:func:`kittiprep.io.images.colour_image_header`), calibrations are parsed. By default the headers
-of each camera's first and last image are read; ``all_headers`` reads every image's (on a cold
-disk, the slow part).
+Nothing is decoded: frames are numbers from the listings (real sync drives have gaps), image sizes
+come from the PNG or JPEG header, calibrations are parsed. ``all_headers`` reads every image's
+header instead of each camera's first and last (on a cold disk, the slow part).
 """
 
 from __future__ import annotations

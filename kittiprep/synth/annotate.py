@@ -1,13 +1,8 @@
-"""Annotated depth maps the way Uhrig et al. built KITTI's: accumulate the +-5 neighbouring
-motion-compensated scans and keep the points consistent with the surface the camera sees, where
-the scans agree and stereo matching succeeds.
-
-Uhrig et al. checked against a stereo reconstruction; here the check is against the dense true
-depth, at the pixels a stereo matcher would match (:mod:`kittiprep.synth.stereo`). Scans
-compensate the ego-motion only, so a moving car leaves a trail; where any scan saw something in
-front of the surface the camera sees, the pixel is dropped, which removes moving vehicles and
-their trails as the real check does. The tolerances were chosen so that the default drive's
-density and share of raw points with an annotation match the real map of drive 0001 frame 5
+"""Annotated depth maps the way Uhrig et al. built KITTI's: the +-5 neighbouring motion-compensated
+scans accumulated, keeping the points consistent with the surface the camera sees (here the true
+depth, where stereo matching would succeed: :mod:`kittiprep.synth.stereo`) and dropping the pixels
+where any scan saw something in front of it, which removes moving vehicles and their trails. The
+tolerances make the default drive's density match the real map of drive 0001 frame 5
 (bench/results/synth.md).
 """
 

@@ -9,9 +9,9 @@ Output under ``out`` (:class:`kittiprep.io.layout.SynthRoot`; other drives and d
     data_depth_annotated/{train,val}/<drive>/proj_depth/groundtruth/image_0{2,3}/%010d.png
     truth/<drive>/depth/image_0{2,3}/%010d.png      dense true depth (uint16, depth*256, 0 = sky)
     (the images are exposed at mid-sweep, ``velodyne_points/timestamps.txt``; see timeline.py)
-    truth/<drive>/lidar/%010d.npz                   per-point truth of each scan (see below)
+    truth/<drive>/lidar/%010d.npz                   per scan point: visibility, time, deskewed, vehicle
     truth/<drive>/vehicles.npz                      the moving vehicles: kind, size, pose at each exposure
-    truth/<drive>/moving/image_0{2,3}/%010d.npz     "vehicle" (H, W) int16: the moving vehicle seen (index into vehicles.npz), -1 elsewhere
+    truth/<drive>/moving/image_0{2,3}/%010d.npz     "vehicle" (H, W) int16: index into vehicles.npz, -1: none
     truth/<drive>/poses_cam02.txt                   T_world_cam2 per frame, 12 values row-major
     truth/<drive>/meta.json
 """

@@ -1,26 +1,15 @@
 """The calibration of the KITTI rig on each of the five recording days of the raw release.
 
-The synthetic rig is the real rig of the chosen day: same rectified image size, same
-rectified projections, same Velodyne-camera transform, so what is computed on a
-synthetic drive of a day transfers to that day's real drives.
-
-Which values are KITTI's and which are stand-ins (also in bench/results/synth.md):
-
-- ``2011_09_26``: every value of the three files is the published one (the files of the
-  raw release, checked against the real sample in ``../shared/kitti_sample``).
-- ``2011_09_28``, ``2011_09_29``, ``2011_09_30``, ``2011_10_03``: the rectified image size
-  (``S_rect_0X``), ``P_rect_00``, ``P_rect_02``, ``R_rect_00`` and ``calib_velo_to_cam.txt``
-  (R, T) are the published values of that day. ``P_rect_01`` and ``P_rect_03`` are
-  published for 09_28, 09_30 and 10_03 (the object and odometry benchmarks' ``P1``/``P3``
-  of those days); for 09_29 only the x offset of ``P_rect_03`` (-336.3147) is known and
-  ``P_rect_01``'s offset (-fx * 0.53715, the baseline to camera 1 on the four known days)
-  and ``P_rect_03``'s y and z offsets (the mean of the four known days) are stand-ins.
-  ``calib_imu_to_velo.txt`` is 09_26's on every day: published for 09_28 (identical to
-  09_26's), a stand-in for 09_29, 09_30 and 10_03. The unrectified entries (``S_0X``,
-  ``K_0X``, ``D_0X``, ``R_0X``, ``T_0X``, ``R_rect_01..03``) and ``calib_time`` are 09_26's
-  stand-ins, except ``K_02``, ``D_02`` and ``R_rect_02`` of 09_30 and 10_03 and
-  ``R_rect_02`` of 09_29, which are published. No stage of this project reads the
-  unrectified entries; they are written so the files have every key KITTI's have.
+The synthetic rig is the real rig of the chosen day, so what is computed on a synthetic drive
+transfers to that day's real drives. Which values are KITTI's (also in bench/results/synth.md):
+``2011_09_26``: every value of the three files (checked against ``../shared/kitti_sample``).
+The other days: ``S_rect_0X``, ``P_rect_00``, ``P_rect_02``, ``R_rect_00`` and
+``calib_velo_to_cam.txt``; ``P_rect_01`` and ``P_rect_03`` for 09_28, 09_30 and 10_03 (the
+object and odometry benchmarks' ``P1``/``P3``); for 09_29 only ``P_rect_03``'s x offset, its y and
+z offsets being the four known days' mean and ``P_rect_01``'s offset -fx * 0.53715 (their
+baseline); ``K_02``, ``D_02``, ``R_rect_02`` of 09_30 and 10_03 and ``R_rect_02`` of 09_29.
+Everything else is 09_26's, a stand-in (``calib_imu_to_velo.txt`` is published for 09_28 and
+identical). No stage reads the unrectified entries; they are written so the files have every key.
 """
 
 from __future__ import annotations
@@ -36,7 +25,7 @@ Entries = dict[str, str | list[float]]
 
 
 def _entries(text: str) -> Entries:
-    """KITTI's ``key: v1 v2 ...`` lines, in order (each number is written back the same by ``%e``)."""
+    """KITTI's ``key: v1 v2 ...`` lines, in order (``%e`` writes each number back the same)."""
     pairs = (line.split(": ", 1) for line in text.strip().splitlines())
     return {k: v if k in TEXT_KEYS else [float(x) for x in v.split()] for k, v in pairs}
 
@@ -195,7 +184,7 @@ RECORDING_DATES = tuple(DAYS)
 
 
 def check_date(date: str) -> DayCalibration:
-    """The day's calibration values; ValueError if ``date`` is not one of KITTI's five recording days."""
+    """The day's calibration; ValueError if ``date`` is not one of KITTI's five recording days."""
     if date not in DAYS:
         raise ValueError(f"date: expected one of KITTI's recording days {', '.join(RECORDING_DATES)}, got {date!r}")
     return DAYS[date]

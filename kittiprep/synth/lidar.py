@@ -1,15 +1,12 @@
 """A Velodyne HDL-64E-like scanner ray-cast into the scene, skewed by ego-motion.
 
-Beams: 32 upper lasers from +2.0 to -8.33 deg, 32 lower ones from -8.83 to -24.9 deg; 2000
-columns per turn (0.18 deg, as measured on the real KITTI sample: the HDL-64E's 0.08-0.09 deg
-holds at 5 Hz, not at KITTI's 10 Hz). A sweep starts facing backwards and turns clockwise seen
-from above, as KITTI's (:mod:`kittiprep.geometry.deskew`); each column fires from the sensor pose
-at its own time and its points are stored in the sensor frame of that time, so the raw scan is
-skewed as a real one (moving vehicles by their own motion too). Points are written ring by ring,
-top beam first, azimuth increasing from behind the car (KITTI's rings start straight ahead;
-:mod:`kittiprep.geometry.scan_mesh` recovers both). Tree crowns are porous to the laser (a share
-of the beams returns from behind them, while the cameras see the leaves), and a beam (~2 mrad)
-straddling a depth edge may return the other side's range along its centre (a "mixed" return).
+64 beams from +2.0 to -24.9 deg, 2000 columns per turn (0.18 deg, as measured on the real sample).
+A sweep starts facing backwards and turns clockwise seen from above, as KITTI's; each column fires
+from the sensor pose at its own time and its points are stored in that pose's frame, so the raw
+scan is skewed as a real one. Points run ring by ring, top beam first, azimuth increasing from
+behind the car (KITTI's start ahead; :mod:`kittiprep.geometry.scan_mesh` reads both). Tree crowns
+are porous to the laser, and a beam (~2 mrad) straddling a depth edge may return the other side's
+range (a "mixed" return).
 """
 
 from __future__ import annotations

@@ -1,15 +1,11 @@
 """A mini KITTI mirror: synthetic drives under the real names and days a split file names.
 
-For every drive the split files name, a synthetic drive of that name on that day's rig
-(:mod:`kittiprep.synth.kitti_calib`) holds ``frames_per_drive`` of the frames named there, under
-their real indices, each with the ``map_window`` scans on either side its annotated map is
-accumulated from; the chosen frames are the consecutive named ones (at least ``map_window`` from
-the start) that lie closest together, so the drive stays short. The annotated maps go where KITTI's
-depth release files the drive (or the subset a SemiDepth-style split names). Each split file is
-written again under ``ROOT/splits/``, cut to the frames held, so ``python -m pipelines kitti``
-reads the mirror as it reads KITTI. Optionally the images become ``.jpg`` (monodepth2's conversion)
-and a few scans are removed from the middle of drives (real sync drives have such gaps; the frame
-loses its annotated maps too). ``ROOT/mirror.json`` says what was generated from what.
+Each drive, on its day's rig, holds ``frames_per_drive`` of the frames named there (the closest
+together, under their real indices), with the ``map_window`` scans around each; its annotated
+maps go where KITTI's depth release files it. The split files are written again under
+``ROOT/splits/``, cut to the frames held, so ``python -m pipelines kitti`` reads the mirror as it
+reads KITTI; ``ROOT/mirror.json`` says what was generated from what. Options: ``.jpg`` images,
+scans removed from the middle of drives (gaps as in real sync drives, the frame's maps too).
 """
 
 from __future__ import annotations
@@ -154,6 +150,7 @@ def _generate_drives(cfg: MirrorConfig, jobs: int, drives: list[MirrorDrive]) ->
 
 
 def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
+    """Generate one drive, then remove its dropped scans and convert its images as ``cfg`` says."""
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
 
@@ -175,11 +172,6 @@ def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
     return summary
 
 
-def _named(split) -> tuple[str, int]:
-    ref = split.frames[0]
-    return ref.drive, ref.frame
-
-
 def _write_splits(cfg: MirrorConfig, drives: list[MirrorDrive]) -> list[dict]:
     """Each split file again under ``ROOT/splits/``, keeping the lines (both sides, comments
     dropped) that name a frame the mirror holds."""
@@ -188,7 +180,8 @@ def _write_splits(cfg: MirrorConfig, drives: list[MirrorDrive]) -> list[dict]:
     for path in cfg.splits:
         read_split(path)  # the whole file is valid
         lines = [ln for ln in read_text(path).splitlines() if ln.split() and not ln.lstrip().startswith("#")]
-        kept = [ln for ln in lines if _named(parse_split_text(ln, path)) in held]
+        refs = [parse_split_text(ln, path).frames[0] for ln in lines]
+        kept = [ln for ln, ref in zip(lines, refs) if (ref.drive, ref.frame) in held]
         target = cfg.root.split_file(path)
         target.parent.mkdir(parents=True, exist_ok=True)
         write_bytes_atomic(target, ("\n".join(kept) + "\n").encode())

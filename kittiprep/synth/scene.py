@@ -16,21 +16,8 @@ import open3d as o3d
 
 from kittiprep.synth.trajectory import Trajectory
 
-
-class Material(IntEnum):
-    SKY = 0
-    ROAD = 1
-    SIDEWALK = 2
-    MARKING = 3
-    BUILDING = 4
-    CAR = 5
-    GLASS = 6
-    POLE = 7
-    TRUNK = 8
-    FOLIAGE = 9
-    FAR = 10
-    GRASS = 11
-    SIGN = 12
+MATERIALS = "SKY ROAD SIDEWALK MARKING BUILDING CAR GLASS POLE TRUNK FOLIAGE FAR GRASS SIGN"
+Material = IntEnum("Material", MATERIALS, start=0)  # coded 0..12 in a mesh's uint8 ``material``
 
 
 # Lateral layout relative to the ego lane centre (left positive), metres.
@@ -57,6 +44,8 @@ class SceneMesh:
 
 
 class _Builder:
+    """Collects parts (vertices, triangles, material, colour, reflectance) into one :class:`SceneMesh`."""
+
     def __init__(self) -> None:
         self.v: list[np.ndarray] = []
         self.f: list[np.ndarray] = []
@@ -207,11 +196,11 @@ def _buildings(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
 
 
 def _street_furniture(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
-    for side_lat in (
+    sides = (
         (ROAD_RIGHT - 0.6, WALK_RIGHT + 1.8, ROAD_RIGHT + 1.0),
         (ROAD_LEFT + 0.6, WALK_LEFT - 1.8, ROAD_LEFT - 1.0),
-    ):
-        pole_lat, tree_lat, car_lat = side_lat
+    )
+    for pole_lat, tree_lat, car_lat in sides:
         s = path.s_min + rng.uniform(0, 10)
         while s < path.s_max:  # poles, some carrying a sign
             base, yaw = path.at(s, pole_lat, KERB_HEIGHT)

@@ -1,12 +1,9 @@
 """Where stereo matching succeeds: the mask that KITTI's annotated maps inherit.
 
-Uhrig et al. kept an accumulated LiDAR point only where it agreed with a semi-global stereo
-reconstruction, so the annotated maps lack what stereo cannot match: the sky, regions seen by one
-camera only, and surfaces whose two views do not correlate (textureless ones, and reflective ones
-whose reflections move with the viewpoint). Knowing the true disparity, this asks whether a matcher
-*could* succeed at each pixel: the window around it must correlate with the other image's window
-at the true disparity (zero-mean NCC of the written 8-bit images, noise included), and the surface
-must be the one the other camera sees there.
+KITTI's maps lack what stereo cannot match (the sky, regions seen by one camera only, textureless
+and reflective surfaces). Knowing the true disparity, a pixel counts as matched when its window
+correlates with the other image's at the true disparity (zero-mean NCC of the written 8-bit
+images) and the other camera sees the same surface there.
 """
 
 from __future__ import annotations

@@ -1,10 +1,7 @@
-"""Sensor timing of a synthetic drive, modelled on KITTI's (measured on drive 0001).
-
-The Velodyne sweeps back to back (about 0.1036 s each); ``timestamps.txt`` is mid-sweep, when the
-laser faces forward and the cameras are triggered; the cameras' timestamp files read about 10.6 ms
-later and the OXTS packets about 20.9 ms later, as in the real drive. The images belong to
-mid-sweep (measured: the real annotated maps agree with the scan compensated to mid-sweep, median
-relative difference 0.03%, not to the image timestamp, 0.56%).
+"""Sensor timing of a synthetic drive, modelled on KITTI's drive 0001: back-to-back sweeps of about
+0.1036 s, ``timestamps.txt`` at mid-sweep (laser forward, cameras triggered), camera timestamps
+~10.6 ms and OXTS ~20.9 ms later. The images belong to mid-sweep: on the real sample the annotated
+maps agree with the scan compensated to mid-sweep, not to the image timestamp.
 """
 
 from __future__ import annotations

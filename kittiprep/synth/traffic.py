@@ -1,13 +1,10 @@
-"""Moving vehicles: cars that drive with the ego car and cars that come towards it.
+"""Moving vehicles: cars that drive with the ego car (ahead or behind) and cars that come towards it.
 
-Each vehicle is a rigid car (:func:`kittiprep.synth.scene.car_parts`) following the road at a fixed
-lateral offset: *leading* in the ego lane ahead, at a gap varying slowly between about 8 and 35 m
-(some drives also have a *following* car behind, seen by the LiDAR only); *oncoming* in the
-opposite lane at 8-14 m/s towards the ego car, 30-90 m apart, all at one speed. A vehicle's pose
-is known at any time, so the LiDAR sees each one where it is when the column fires (the raw scans
-are skewed by its own motion, which no ego-motion deskew removes) and the cameras where it is at
-the exposure. Rays are cast in each vehicle's own frame: a rigid transform keeps the ray parameter,
-so one small ray-casting scene per vehicle serves every time.
+Each is a rigid car (:func:`kittiprep.synth.scene.car_parts`) following the road at a fixed lateral
+offset, its pose known at any time: the LiDAR sees it where it is when the column fires (skewed by
+its own motion, which no ego-motion deskew removes), the cameras where it is at the exposure. Rays
+are cast in each vehicle's own frame (a rigid transform keeps the ray parameter), so one small
+ray-casting scene per vehicle serves every time.
 """
 
 from __future__ import annotations

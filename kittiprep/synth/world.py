@@ -53,10 +53,8 @@ class World:
 
     @cached_property
     def trajectory(self) -> Trajectory:
-        tl = self.timeline
-        return make_trajectory(
-            self._rng_streams["traj"], float(tl.velo_start[0]) - MARGIN, float(tl.velo_end[-1]) + MARGIN
-        )
+        tl, rng = self.timeline, self._rng_streams["traj"]
+        return make_trajectory(rng, float(tl.velo_start[0]) - MARGIN, float(tl.velo_end[-1]) + MARGIN)
 
     @cached_property
     def mesh(self) -> SceneMesh:
