@@ -78,7 +78,7 @@ def _audit_chunk(d: _Drive, jobs: list[tuple[int, tuple[int, ...]]]) -> list[Fra
             for (deskew, c), raw in maps.items():
                 if c != cam:
                     continue
-                comparison, classes = compare_maps(raw, ann, cfg.threshold, cfg.min_depth, cfg.max_depth)
+                cmp, classes = compare_maps(raw, ann, cfg.threshold, cfg.min_depth, cfg.max_depth)
                 if deskew == d.variants[-1]:
                     write_flags(flags, cam, frame, classes)
                 flat = classes.ravel()
@@ -86,7 +86,6 @@ def _audit_chunk(d: _Drive, jobs: list[tuple[int, tuple[int, ...]]]) -> list[Fra
                 codes, ann_depth = flat[filled], ann.ravel()[filled]
                 overlap = (codes == AGREES) | (codes == FARTHER) | (codes == NEARER)
                 by_distance = [np.histogram(ann_depth[m], bins)[0] for m in (overlap, codes == FARTHER)]
-                cmp = comparison
                 scores = (cmp.n_points, cmp.n_overlap, cmp.overlap_fraction, cmp.metrics, cmp.artifact_fraction)
                 hists = (tuple(int(v) for v in h) for h in by_distance)
                 entries.append(FrameEntry(frame, cam, deskew, *scores, cmp.counts, *hists))

@@ -35,30 +35,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.kitti_calib import RECORDING_DATES
 
-    C = SynthConfig
+    d = SynthConfig  # the defaults
     p = sub.add_parser(
         "synth", help="write a synthetic drive in KITTI's formats, with ground truth (adds it to an existing root)"
     )
     p.add_argument("--out", required=True, help="output root folder (drives already in it stay)")
-    p.add_argument("--frames", type=positive_int, default=C.frames, help=f"frames of the drive (default {C.frames})")
-    seed_help = f"world seed: the same seed gives the same bytes (default {C.seed})"
-    p.add_argument("--seed", type=int, default=C.seed, help=seed_help)
-    date_help = f"recording day whose rig (calibration, image size) is used (default {C.date})"
-    p.add_argument("--date", choices=RECORDING_DATES, default=C.date, help=date_help)
-    p.add_argument("--drive", default=C.drive, help=f"four-digit drive number (default {C.drive})")
-    first_help = f"index of the drive's first frame (default {C.first_frame})"
-    p.add_argument("--first-frame", type=int, default=C.first_frame, help=first_help)
+    p.add_argument("--frames", type=positive_int, default=d.frames, help=f"frames of the drive (default {d.frames})")
+    seed_help = f"world seed: the same seed gives the same bytes (default {d.seed})"
+    p.add_argument("--seed", type=int, default=d.seed, help=seed_help)
+    date_help = f"recording day whose rig (calibration, image size) is used (default {d.date})"
+    p.add_argument("--date", choices=RECORDING_DATES, default=d.date, help=date_help)
+    p.add_argument("--drive", default=d.drive, help=f"four-digit drive number (default {d.drive})")
+    first_help = f"index of the drive's first frame (default {d.first_frame})"
+    p.add_argument("--first-frame", type=int, default=d.first_frame, help=first_help)
     subset_help = "where the annotated maps go (default: where KITTI's depth release files a drive of this name)"
-    p.add_argument("--subset", choices=DEPTH_SUBSETS, default=C.subset, help=subset_help)
-    window_help = f"scans accumulated on each side of an annotated map (default {C.map_window}, KITTI's)"
-    p.add_argument("--map-window", type=int, default=C.map_window, help=window_help)
-    add_jobs_option(p, C.jobs)
+    p.add_argument("--subset", choices=DEPTH_SUBSETS, default=d.subset, help=subset_help)
+    window_help = f"scans accumulated on each side of an annotated map (default {d.map_window}, KITTI's)"
+    p.add_argument("--map-window", type=int, default=d.map_window, help=window_help)
+    add_jobs_option(p, d.jobs)
     p.add_argument("--overwrite", action="store_true", help="replace the drive if it exists")
-    no = {"action": "store_false"}
-    p.add_argument("--no-moving-vehicles", dest="moving_vehicles", **no, help="a static world: no cars driving")
+    no_cars = "a static world: no cars driving"
+    p.add_argument("--no-moving-vehicles", dest="moving_vehicles", action="store_false", help=no_cars)
     stereo_help = "annotated maps keep every consistent point, also where stereo matching fails"
-    p.add_argument("--no-stereo-check", dest="stereo_check", **no, help=stereo_help)
+    p.add_argument("--no-stereo-check", dest="stereo_check", action="store_false", help=stereo_help)
     gray_help = "leave out the greyscale pair image_00/image_01 (nothing here reads them; 45%% less CPU time)"
-    p.add_argument("--no-gray-cameras", dest="gray_cameras", **no, help=gray_help)
+    p.add_argument("--no-gray-cameras", dest="gray_cameras", action="store_false", help=gray_help)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
