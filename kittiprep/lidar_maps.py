@@ -35,19 +35,8 @@ from kittiprep.geometry.sweep import (
 )
 from kittiprep.raw_drive import DriveInputs
 
-__all__ = [
-    "DEFAULT_OCCLUSION_METHOD",
-    "MIN_DEPTH",
-    "OCCLUSION_METHODS",
-    "ProjectionSpec",
-    "SweepMotion",
-    "VELOCITY_MODELS",
-    "agree_with_upstream",
-    "deskew_scan",
-    "frame_maps",
-    "project_frame",
-    "sweep_motion",
-]
+__all__ = ["DEFAULT_OCCLUSION_METHOD", "MIN_DEPTH", "OCCLUSION_METHODS", "ProjectionSpec", "SweepMotion"]
+__all__ += ["VELOCITY_MODELS", "agree_with_upstream", "deskew_scan", "frame_maps", "project_frame", "sweep_motion"]
 
 OCCLUSION_METHODS = ("scan", "window")
 DEFAULT_OCCLUSION_METHOD = "scan"  # `project --filter-occlusions`, `cache --source filtered`

@@ -36,17 +36,9 @@ class FrameEntry:
     artifacts_by_distance: tuple[int, ...]
 
     def row(self) -> dict:
-        return {
-            "frame": self.frame,
-            "cam": self.cam,
-            "deskew": self.deskew,
-            "n_points": self.n_points,
-            "n_overlap": self.n_overlap,
-            "overlap_fraction": self.overlap_fraction,
-            **self.metrics.as_dict(),
-            "artifact_fraction": self.artifact_fraction,
-            **{f"n_{k}": v for k, v in self.counts.items()},
-        }
+        row = {k: getattr(self, k) for k in ("frame", "cam", "deskew", "n_points", "n_overlap", "overlap_fraction")}
+        row |= self.metrics.as_dict() | {"artifact_fraction": self.artifact_fraction}
+        return row | {f"n_{k}": v for k, v in self.counts.items()}
 
 
 @dataclass(frozen=True)
