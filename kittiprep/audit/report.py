@@ -84,31 +84,23 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
 
 def render_summary(groups: list[dict], without: dict[int, list[int]], skipped: dict | None = None, notice: str = ""):
     """A table a person reads: one line per camera and motion compensation, and the paper's row."""
-    head = (
-        f"{'cam':>3} {'deskew':>6} {'frames':>6} {'points':>9} {'overlap':>8} "
-        + " ".join(f"{m:>8}" for m in METRIC_NAMES)
-        + f" {'artifacts':>9}"
-    )
-    lines = [head]
+    metrics = " ".join(f"{m:>8}" for m in METRIC_NAMES)
+    lines = [f"{'cam':>3} {'deskew':>6} {'frames':>6} {'points':>9} {'overlap':>8} {metrics} {'artifacts':>9}"]
     for g in groups:
-        lines.append(
-            f"{g['cam']:>3} {str(g['deskew']):>6} {g['frames']:>6} {g['n_points']:>9} {100 * g['overlap_fraction']:>7.2f}% "
-            + " ".join(f"{g[m]:>8.4f}" for m in METRIC_NAMES)
-            + f" {100 * g['artifact_fraction']:>8.2f}%"
-        )
+        scores = " ".join(f"{g[m]:>8.4f}" for m in METRIC_NAMES)
+        row = f"{g['cam']:>3} {str(g['deskew']):>6} {g['frames']:>6} {g['n_points']:>9}"
+        lines.append(f"{row} {100 * g['overlap_fraction']:>7.2f}% {scores} {100 * g['artifact_fraction']:>8.2f}%")
     p = PAPER_RAW_ROW
-    lines.append(
-        f"{'paper (Eigen, raw LiDAR)':>25} {'':>9} {100 * p['overlap_fraction']:>7.2f}% "
-        + " ".join(f"{p[m]:>8.4f}" for m in METRIC_NAMES)
-    )
+    paper = " ".join(f"{p[m]:>8.4f}" for m in METRIC_NAMES)
+    lines.append(f"{'paper (Eigen, raw LiDAR)':>25} {'':>9} {100 * p['overlap_fraction']:>7.2f}% {paper}")
     for cam, frames in without.items():
         some = f" ({frames[:5]}{' ...' if len(frames) > 5 else ''})" if frames else ""
         lines.append(f"camera {cam}: {len(frames)} frames without an annotated map{some}")
     if skipped:
         some = sorted(skipped)
+        first = f"{some[:5]}{' ...' if len(some) > 5 else ''}; all in report.json skipped_frames"
         lines.append(
-            f"{len(skipped)} annotated frames skipped, inputs missing: {render_missing(skipped.items())} "
-            f"({some[:5]}{' ...' if len(some) > 5 else ''}; all in report.json skipped_frames)"
+            f"{len(skipped)} annotated frames skipped, inputs missing: {render_missing(skipped.items())} ({first})"
         )
     if notice:
         lines.append(f"notice: {notice}")
