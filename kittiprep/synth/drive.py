@@ -9,9 +9,9 @@ Output under ``out`` (:class:`kittiprep.io.layout.SynthRoot`; other drives and d
     data_depth_annotated/{train,val}/<drive>/proj_depth/groundtruth/image_0{2,3}/%010d.png
     truth/<drive>/depth/image_0{2,3}/%010d.png      dense true depth (uint16, depth*256, 0 = sky)
     (the images are exposed at mid-sweep, ``velodyne_points/timestamps.txt``; see timeline.py)
-    truth/<drive>/lidar/%010d.npz                   per-point truth of each scan (see below)
+    truth/<drive>/lidar/%010d.npz                   per scan point: visibility, time, deskewed, vehicle
     truth/<drive>/vehicles.npz                      the moving vehicles: kind, size, pose at each exposure
-    truth/<drive>/moving/image_0{2,3}/%010d.npz     "vehicle" (H, W) int16: the moving vehicle seen (index into vehicles.npz), -1 elsewhere
+    truth/<drive>/moving/image_0{2,3}/%010d.npz     "vehicle" (H, W) int16: index into vehicles.npz, -1: none
     truth/<drive>/poses_cam02.txt                   T_world_cam2 per frame, 12 values row-major
     truth/<drive>/meta.json
 """
@@ -70,22 +70,13 @@ def _world(cfg: SynthConfig, _cache: dict = {}) -> World:  # noqa: B006 - per-pr
 
 
 def _sweep(world: World, cfg: SynthConfig, frame: int) -> Sweep:
-    tl = world.timeline
-    rng = np.random.default_rng([cfg.seed, frame, 2])
-    return simulate_sweep(
-        world.caster,
-        world.lidar,
-        world.lidar.directions(),
-        world.T_world_velo,
-        float(tl.velo_start[frame]),
-        float(tl.velo_end[frame]),
-        rng,
-    )
+    tl, rng = world.timeline, np.random.default_rng([cfg.seed, frame, 2])
+    t0, t1 = float(tl.velo_start[frame]), float(tl.velo_end[frame])
+    return simulate_sweep(world.caster, world.lidar, world.lidar.directions(), world.T_world_velo, t0, t1, rng)
 
 
-def _visibility(
-    world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float
-) -> np.ndarray:
+def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float):
+    """(N,) uint8 visibility code of each scan point in ``camera``."""
     T_cam_world = invert_rigid(T_world_cam)
     cam = sweep.world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
     z = cam[:, 2]
@@ -101,7 +92,7 @@ def _visibility(
 
 
 def _save_npz(path, **arrays) -> None:
-    """``np.savez_compressed`` to ``path``, atomically (the project's temporaries: pid-named, no ``*.npz`` match)."""
+    """``np.savez_compressed``, atomically (the temporary is pid-named, no ``*.npz`` match)."""
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
     write_bytes_atomic(path, buffer.getvalue())
@@ -117,18 +108,13 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
     cameras = {c: RectifiedCamera.from_calibration(calib, c) for c in range(4)}
     directions = cameras[2].pixel_directions()  # identical for all four (same K)
     sweeps: dict[int, Sweep] = {}
-    stats = []
+    stats, caster = [], world.caster
     for frame in frames:
         # ``frame`` counts from the drive's first frame; its files are named first + frame.
         lo, hi = max(0, frame - window), min(cfg.frames - 1, frame + window)
         has_annotation = frame - window >= 0 and frame + window < cfg.frames
         needed = range(lo, hi + 1) if has_annotation else [frame]
-        for k in list(sweeps):
-            if k not in needed:
-                del sweeps[k]
-        for k in needed:
-            if k not in sweeps:
-                sweeps[k] = _sweep(world, cfg, k)
+        sweeps = {k: sweeps.get(k) or _sweep(world, cfg, k) for k in needed}
         sweep = sweeps[frame]
         write_scan(paths.scan(first + frame), sweep.scan)
 
@@ -138,9 +124,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
         poses, images, depths = {}, {}, {}
         for c in cfg.cameras:
             poses[c] = cameras[c].T_world_cam(T_world_rect0)
-            linear, depths[c], seen = render(
-                world.caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun
-            )
+            linear, depths[c], seen = render(caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun)
             noise_rng = np.random.default_rng([cfg.seed, frame, 10 + c])
             if c in COLOR_CAMS:
                 images[c] = to_display(linear, noise_rng)
@@ -151,17 +135,9 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
                 write_gray(paths.image(c, first + frame), to_display(gray, noise_rng))
         if has_annotation:
-            accumulated = np.concatenate(
-                [
-                    misregister(
-                        sweeps[k].world_measured,
-                        T_world_velo[:3, 3],
-                        abs(k - frame),
-                        np.random.default_rng([cfg.seed, frame, k, 3]),
-                    )
-                    for k in needed
-                ]
-            )
+            rngs, at = {k: np.random.default_rng([cfg.seed, frame, k, 3]) for k in needed}, T_world_velo[:3, 3]
+            measured = [misregister(sweeps[k].world_measured, at, abs(k - frame), rngs[k]) for k in needed]
+            accumulated = np.concatenate(measured)
         visibility, density, occluded = [], [], []
         for c, other in zip(COLOR_CAMS, reversed(COLOR_CAMS)):
             codes = _visibility(world, sweep, poses[c], cameras[c], exposure)
@@ -179,40 +155,25 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 density.append(float(np.count_nonzero(annotated) / annotated.size))
         T_velo_world = invert_rigid(T_world_velo)
         deskewed = sweep.world_measured @ T_velo_world[:3, :3].T + T_velo_world[:3, 3]
-        _save_npz(
-            truth.lidar(first + frame),
-            visibility=np.stack(visibility, 1),
-            time=sweep.time - tl.velo_mid[frame],
-            deskewed=deskewed.astype(np.float32),
-            vehicle=sweep.vehicle,
-        )
+        lidar = {"visibility": np.stack(visibility, 1), "time": sweep.time - tl.velo_mid[frame]}
+        _save_npz(truth.lidar(first + frame), **lidar, deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
         moving = float(np.count_nonzero(sweep.vehicle >= 0) / max(len(sweep.vehicle), 1))
         stats.append(FrameStats(first + frame, len(sweep.scan), tuple(density), tuple(occluded), moving))
     return stats
 
 
 def ensure_calibration(date_dir: Path, date: str) -> None:
-    """Write the day's calibration files where they are missing; check those already there.
-
-    Raises:
-        ValueError: files already in ``date_dir`` hold another calibration than the day's
-            (a synthetic drive beside them would not match them).
-    """
+    """Write the day's calibration files where they are missing; ValueError if those already
+    there hold another calibration (a synthetic drive beside them would not match them)."""
     from kittiprep.synth.kitti_calib import write_kitti_calibration
 
     if not any((date_dir / name).exists() for name in CALIB_FILES):
         write_kitti_calibration(date_dir, date)
         return
     theirs, ours = load_calibration(date_dir), builtin_calibration(date)
-    same = (
-        theirs.image_size == ours.image_size
-        and all(
-            np.allclose(getattr(theirs, name), getattr(ours, name), rtol=1e-6, atol=1e-9)
-            for name in ("T_cam0_velo", "R_rect_00")
-        )
-        and all(np.allclose(theirs.P_rect[c], ours.P_rect[c], rtol=1e-6, atol=1e-9) for c in ours.P_rect)
-    )
-    if not same:
+    pairs = [(theirs.T_cam0_velo, ours.T_cam0_velo), (theirs.R_rect_00, ours.R_rect_00)]
+    pairs += [(theirs.P_rect[c], ours.P_rect[c]) for c in ours.P_rect]
+    if theirs.image_size != ours.image_size or not all(np.allclose(a, b, rtol=1e-6, atol=1e-9) for a, b in pairs):
         raise ValueError(
             f"{date_dir}: its calibration files are not the {date} calibration kittiprep synth uses "
             f"(image size {theirs.image_size[0]}x{theirs.image_size[1]}, fx {theirs.focal_length:g}); "
@@ -225,50 +186,34 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
     root, first = cfg.root, cfg.first_frame
     ensure_calibration(root.date_dir(cfg.date), cfg.date)
     paths = root.drive(cfg.date, cfg.drive_name)
-    full = lambda times: tl.base + with_earlier_frames(times, first)  # noqa: E731 - one line per frame index from 0
-    for c in cfg.cameras:
-        paths.image_dir(c).mkdir(parents=True, exist_ok=True)
-        write_timestamps(paths.image_timestamps(c), full(tl.camera))
-    paths.scan_dir.mkdir(parents=True, exist_ok=True)
-    write_timestamps(paths.scan_timestamps(), full(tl.velo_mid))
-    write_timestamps(paths.scan_timestamps("start"), full(tl.velo_start))
-    write_timestamps(paths.scan_timestamps("end"), full(tl.velo_end))
-    paths.oxts_dir.mkdir(parents=True, exist_ok=True)
+    maps, truth = root.annotated_maps(cfg.drive_name, cfg.subset), root.truth_drive(cfg.drive_name)
+    folders = [paths.scan_dir, paths.oxts_dir, truth.lidar(0).parent, *(paths.image_dir(c) for c in cfg.cameras)]
+    folders += [d for c in COLOR_CAMS for d in (maps.cam_dir(c), truth.depth(c, 0).parent, truth.moving(c, 0).parent)]
+    for folder in folders:
+        folder.mkdir(parents=True, exist_ok=True)
+    stamps = {paths.image_timestamps(c): tl.camera for c in cfg.cameras} | {paths.oxts_timestamps: tl.oxts}
+    sweep_stamps = (("", tl.velo_mid), ("start", tl.velo_start), ("end", tl.velo_end))
+    stamps |= {paths.scan_timestamps(which): times for which, times in sweep_stamps}
+    for path, times in stamps.items():  # a line per frame index from 0
+        write_timestamps(path, tl.base + with_earlier_frames(times, first))
     paths.oxts_dataformat.write_text(DATAFORMAT)
-    write_timestamps(paths.oxts_timestamps, full(tl.oxts))
     for frame, packet in enumerate(oxts_packets(world, np.random.default_rng([cfg.seed, 99]))):
         write_oxts(paths.oxts(first + frame), packet)
-    maps = root.annotated_maps(cfg.drive_name, cfg.subset)
-    truth = root.truth_drive(cfg.drive_name)
-    for c in COLOR_CAMS:
-        maps.cam_dir(c).mkdir(parents=True, exist_ok=True)
-        truth.depth(c, 0).parent.mkdir(parents=True, exist_ok=True)
-        truth.moving(c, 0).parent.mkdir(parents=True, exist_ok=True)
-    truth.lidar(0).parent.mkdir(parents=True, exist_ok=True)
-    calib = world.calib
-    T_cam2_velo = calib.T_cam_velo(2)
+    T_velo_cam2 = invert_rigid(world.calib.T_cam_velo(2))
     with open(truth.poses, "w") as fh:
         for T_world_velo in world.T_world_velo(tl.velo_mid):
-            T = T_world_velo @ invert_rigid(T_cam2_velo)
+            T = T_world_velo @ T_velo_cam2
             fh.write(" ".join(f"{v:.9e}" for v in T[:3].ravel()) + "\n")
     vehicles = world.traffic.vehicles
-    poses = (
-        np.stack([world.traffic.poses(k, tl.velo_mid) for k in range(len(vehicles))], 1)
-        if vehicles
-        else np.zeros((cfg.frames, 0, 4, 4))
-    )
-    np.savez_compressed(
-        truth.vehicles,
-        kind=np.array([v.kind for v in vehicles], dtype="<U9"),
-        size=np.array(
-            [[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]
-        ).reshape(-1, 3),
-        T_world_vehicle=poses,
-    )
+    poses = [world.traffic.poses(k, tl.velo_mid) for k in range(len(vehicles))]
+    poses = np.stack(poses, 1) if poses else np.zeros((cfg.frames, 0, 4, 4))
+    size = [[v.length, v.width, m.vertices[:, 2].max()] for v, m in zip(vehicles, world.traffic.meshes)]
+    kind = np.array([v.kind for v in vehicles], dtype="<U9")
+    np.savez_compressed(truth.vehicles, kind=kind, size=np.array(size).reshape(-1, 3), T_world_vehicle=poses)
 
 
 def existing_drive(cfg: SynthConfig) -> list[Path]:
-    """The folders of ``cfg``'s drive already in its root (raw, truth, annotated maps in either subset)."""
+    """The folders of ``cfg``'s drive already in its root (raw, truth, annotated maps of either subset)."""
     root = cfg.root
     folders = [
         root.drive(cfg.date, cfg.drive_name).root,
@@ -299,13 +244,9 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
     world = _world(cfg)
     _write_static(cfg, world)
     chunk = int(np.clip(-(-cfg.frames // cfg.n_jobs), MIN_CHUNK, MAX_CHUNK))
-    stats: list[FrameStats] = []
-    with run_chunks(
-        partial(_render_chunk, cfg), range(cfg.frames), chunk=chunk, jobs=cfg.n_jobs, desc="synth", progress=progress
-    ) as results:
-        for part in results:
-            stats.extend(part)
-    stats.sort(key=lambda s: s.frame)
+    work = partial(_render_chunk, cfg)
+    with run_chunks(work, range(cfg.frames), chunk=chunk, jobs=cfg.n_jobs, desc="synth", progress=progress) as results:
+        stats = sorted((s for part in results for s in part), key=lambda s: s.frame)
     densities = [d for s in stats for d in s.annotated_density]
     summary = {
         "drive": str(drive_dir),
@@ -320,23 +261,13 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
         "image_size": list(world.calib.image_size),
     }
     # No timing in meta.json: the same seed must give the same bytes.
-    meta = {
-        "generator": "kittiprep synth",
-        "version": __version__,
-        "seed": cfg.seed,
-        "frames": cfg.frames,
-        "drive": cfg.drive_name,
-        "date": cfg.date,
-        "first_frame": cfg.first_frame,
-        "subset": cfg.subset,
-        "map_window": cfg.map_window,
-        "moving_vehicles": cfg.moving_vehicles,
-        "stereo_check": cfg.stereo_check,
-        "cameras": list(cfg.cameras),
-        "visibility_codes": {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED},
-        "summary": {k: v for k, v in summary.items() if k not in ("seconds", "drive")},
-    }
-    write_bytes_atomic(
-        cfg.root.truth_drive(cfg.drive_name).meta, (json.dumps(meta, indent=2) + "\n").encode()
-    )  # written last: the drive is whole
+    meta = {"generator": "kittiprep synth", "version": __version__, "seed": cfg.seed, "frames": cfg.frames}
+    meta["drive"] = cfg.drive_name
+    copied = ("date", "first_frame", "subset", "map_window", "moving_vehicles", "stereo_check")
+    meta |= {k: getattr(cfg, k) for k in copied}
+    meta["cameras"] = list(cfg.cameras)
+    meta["visibility_codes"] = {"outside": OUTSIDE, "visible": VISIBLE, "occluded": OCCLUDED}
+    meta["summary"] = {k: v for k, v in summary.items() if k not in ("seconds", "drive")}
+    meta_path = cfg.root.truth_drive(cfg.drive_name).meta
+    write_bytes_atomic(meta_path, (json.dumps(meta, indent=2) + "\n").encode())  # written last: the drive is whole
     return summary

@@ -1,491 +1,190 @@
 """The calibration of the KITTI rig on each of the five recording days of the raw release.
 
-The synthetic rig is the real rig of the chosen day: same rectified image size, same
-rectified projections, same Velodyne-camera transform, so what is computed on a
-synthetic drive of a day transfers to that day's real drives.
-
-Which values are KITTI's and which are stand-ins (also in bench/results/synth.md):
-
-- ``2011_09_26``: every value of the three files is the published one (the files of the
-  raw release, checked against the real sample in ``../shared/kitti_sample``).
-- ``2011_09_28``, ``2011_09_29``, ``2011_09_30``, ``2011_10_03``: the rectified image size
-  (``S_rect_0X``), ``P_rect_00``, ``P_rect_02``, ``R_rect_00`` and ``calib_velo_to_cam.txt``
-  (R, T) are the published values of that day. ``P_rect_01`` and ``P_rect_03`` are
-  published for 09_28, 09_30 and 10_03 (the object and odometry benchmarks' ``P1``/``P3``
-  of those days); for 09_29 only the x offset of ``P_rect_03`` (-336.3147) is known and
-  ``P_rect_01``'s offset (-fx * 0.53715, the baseline to camera 1 on the four known days)
-  and ``P_rect_03``'s y and z offsets (the mean of the four known days) are stand-ins.
-  ``calib_imu_to_velo.txt`` is 09_26's on every day: published for 09_28 (identical to
-  09_26's), a stand-in for 09_29, 09_30 and 10_03. The unrectified entries (``S_0X``,
-  ``K_0X``, ``D_0X``, ``R_0X``, ``T_0X``, ``R_rect_01..03``) and ``calib_time`` are 09_26's
-  stand-ins, except ``K_02``, ``D_02`` and ``R_rect_02`` of 09_30 and 10_03 and
-  ``R_rect_02`` of 09_29, which are published. No stage of this project reads the
-  unrectified entries; they are written so the files have every key KITTI's have.
+The synthetic rig is the real rig of the chosen day, so what is computed on a synthetic drive
+transfers to that day's real drives. Which values are KITTI's (also in bench/results/synth.md):
+``2011_09_26``: every value of the three files (checked against ``../shared/kitti_sample``).
+The other days: ``S_rect_0X``, ``P_rect_00``, ``P_rect_02``, ``R_rect_00`` and
+``calib_velo_to_cam.txt``; ``P_rect_01`` and ``P_rect_03`` for 09_28, 09_30 and 10_03 (the
+object and odometry benchmarks' ``P1``/``P3``); for 09_29 only ``P_rect_03``'s x offset, its y and
+z offsets being the four known days' mean and ``P_rect_01``'s offset -fx * 0.53715 (their
+baseline); ``K_02``, ``D_02``, ``R_rect_02`` of 09_30 and 10_03 and ``R_rect_02`` of 09_29.
+Everything else is 09_26's, a stand-in (``calib_imu_to_velo.txt`` is published for 09_28 and
+identical). No stage reads the unrectified entries; they are written so the files have every key.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-from kittiprep.io.calib_files import write_calib_file
+from kittiprep.io.calib_files import TEXT_KEYS, write_calib_file
 from kittiprep.io.layout import CALIB_CAM_TO_CAM, CALIB_IMU_TO_VELO, CALIB_VELO_TO_CAM
 
 DEFAULT_DATE = "2011_09_26"
+Entries = dict[str, str | list[float]]
+
+
+def _entries(text: str) -> Entries:
+    """KITTI's ``key: v1 v2 ...`` lines, in order (``%e`` writes each number back the same)."""
+    pairs = (line.split(": ", 1) for line in text.strip().splitlines())
+    return {k: v if k in TEXT_KEYS else [float(x) for x in v.split()] for k, v in pairs}
+
 
 # 2011_09_26, every entry as published.
-_CAM_TO_CAM_0926 = [
-    ("calib_time", "09-Jan-2012 13:57:47"),
-    ("corner_dist", [9.950000e-02]),
-    ("S_00", [1.392000e03, 5.120000e02]),
-    ("K_00", [9.842439e02, 0, 6.900000e02, 0, 9.808141e02, 2.331966e02, 0, 0, 1]),
-    ("D_00", [-3.728755e-01, 2.037299e-01, 2.219027e-03, 1.383707e-03, -7.233722e-02]),
-    ("R_00", [1, 0, 0, 0, 1, 0, 0, 0, 1]),
-    ("T_00", [2.573699e-16, -1.059758e-16, 1.614870e-16]),
-    ("S_rect_00", [1.242000e03, 3.750000e02]),
-    (
-        "R_rect_00",
-        [
-            9.999239e-01,
-            9.837760e-03,
-            -7.445048e-03,
-            -9.869795e-03,
-            9.999421e-01,
-            -4.278459e-03,
-            7.402527e-03,
-            4.351614e-03,
-            9.999631e-01,
-        ],
-    ),
-    ("P_rect_00", [7.215377e02, 0, 6.095593e02, 0, 0, 7.215377e02, 1.728540e02, 0, 0, 0, 1, 0]),
-    ("S_01", [1.392000e03, 5.120000e02]),
-    ("K_01", [9.895267e02, 0, 7.020000e02, 0, 9.878386e02, 2.455590e02, 0, 0, 1]),
-    ("D_01", [-3.644661e-01, 1.790019e-01, 1.148107e-03, -6.298563e-04, -5.314062e-02]),
-    (
-        "R_01",
-        [
-            9.993513e-01,
-            1.860866e-02,
-            -3.083487e-02,
-            -1.887662e-02,
-            9.997863e-01,
-            -8.421873e-03,
-            3.067156e-02,
-            8.998467e-03,
-            9.994890e-01,
-        ],
-    ),
-    ("T_01", [-5.370000e-01, 4.822061e-03, -1.252488e-02]),
-    ("S_rect_01", [1.242000e03, 3.750000e02]),
-    (
-        "R_rect_01",
-        [
-            9.996878e-01,
-            -8.976826e-03,
-            2.331651e-02,
-            8.876121e-03,
-            9.999508e-01,
-            4.418952e-03,
-            -2.335503e-02,
-            -4.210612e-03,
-            9.997184e-01,
-        ],
-    ),
-    ("P_rect_01", [7.215377e02, 0, 6.095593e02, -3.875744e02, 0, 7.215377e02, 1.728540e02, 0, 0, 0, 1, 0]),
-    ("S_02", [1.392000e03, 5.120000e02]),
-    ("K_02", [9.597910e02, 0, 6.960217e02, 0, 9.569251e02, 2.241806e02, 0, 0, 1]),
-    ("D_02", [-3.691481e-01, 1.968681e-01, 1.353473e-03, 5.677587e-04, -6.770705e-02]),
-    (
-        "R_02",
-        [
-            9.999758e-01,
-            -5.267463e-03,
-            -4.552439e-03,
-            5.251945e-03,
-            9.999804e-01,
-            -3.413835e-03,
-            4.570332e-03,
-            3.389843e-03,
-            9.999838e-01,
-        ],
-    ),
-    ("T_02", [5.956621e-02, 2.900141e-04, 2.577209e-03]),
-    ("S_rect_02", [1.242000e03, 3.750000e02]),
-    (
-        "R_rect_02",
-        [
-            9.998817e-01,
-            1.511453e-02,
-            -2.841595e-03,
-            -1.511724e-02,
-            9.998853e-01,
-            -9.338510e-04,
-            2.827154e-03,
-            9.766976e-04,
-            9.999955e-01,
-        ],
-    ),
-    (
-        "P_rect_02",
-        [7.215377e02, 0, 6.095593e02, 4.485728e01, 0, 7.215377e02, 1.728540e02, 2.163791e-01, 0, 0, 1, 2.745884e-03],
-    ),
-    ("S_03", [1.392000e03, 5.120000e02]),
-    ("K_03", [9.037596e02, 0, 6.957519e02, 0, 9.019653e02, 2.242509e02, 0, 0, 1]),
-    ("D_03", [-3.639558e-01, 1.788651e-01, 6.029694e-04, -3.922424e-04, -5.382460e-02]),
-    (
-        "R_03",
-        [
-            9.995599e-01,
-            1.699522e-02,
-            -2.431313e-02,
-            -1.704422e-02,
-            9.998531e-01,
-            -1.809756e-03,
-            2.427880e-02,
-            2.223358e-03,
-            9.997028e-01,
-        ],
-    ),
-    ("T_03", [-4.731050e-01, 5.551470e-03, -5.250882e-03]),
-    ("S_rect_03", [1.242000e03, 3.750000e02]),
-    (
-        "R_rect_03",
-        [
-            9.998321e-01,
-            -7.193136e-03,
-            1.685599e-02,
-            7.232804e-03,
-            9.999712e-01,
-            -2.293585e-03,
-            -1.683901e-02,
-            2.415116e-03,
-            9.998553e-01,
-        ],
-    ),
-    (
-        "P_rect_03",
-        [7.215377e02, 0, 6.095593e02, -3.395242e02, 0, 7.215377e02, 1.728540e02, 2.199936e00, 0, 0, 1, 2.729905e-03],
-    ),
-]
-
+_CAM_TO_CAM_0926 = _entries(
+    """
+calib_time: 09-Jan-2012 13:57:47
+corner_dist: 0.0995
+S_00: 1392 512
+K_00: 984.2439 0 690 0 980.8141 233.1966 0 0 1
+D_00: -0.3728755 0.2037299 0.002219027 0.001383707 -0.07233722
+R_00: 1 0 0 0 1 0 0 0 1
+T_00: 2.573699e-16 -1.059758e-16 1.61487e-16
+S_rect_00: 1242 375
+R_rect_00: 0.9999239 0.00983776 -0.007445048 -0.009869795 0.9999421 -0.004278459 0.007402527 0.004351614 0.9999631
+P_rect_00: 721.5377 0 609.5593 0 0 721.5377 172.854 0 0 0 1 0
+S_01: 1392 512
+K_01: 989.5267 0 702 0 987.8386 245.559 0 0 1
+D_01: -0.3644661 0.1790019 0.001148107 -0.0006298563 -0.05314062
+R_01: 0.9993513 0.01860866 -0.03083487 -0.01887662 0.9997863 -0.008421873 0.03067156 0.008998467 0.999489
+T_01: -0.537 0.004822061 -0.01252488
+S_rect_01: 1242 375
+R_rect_01: 0.9996878 -0.008976826 0.02331651 0.008876121 0.9999508 0.004418952 -0.02335503 -0.004210612 0.9997184
+P_rect_01: 721.5377 0 609.5593 -387.5744 0 721.5377 172.854 0 0 0 1 0
+S_02: 1392 512
+K_02: 959.791 0 696.0217 0 956.9251 224.1806 0 0 1
+D_02: -0.3691481 0.1968681 0.001353473 0.0005677587 -0.06770705
+R_02: 0.9999758 -0.005267463 -0.004552439 0.005251945 0.9999804 -0.003413835 0.004570332 0.003389843 0.9999838
+T_02: 0.05956621 0.0002900141 0.002577209
+S_rect_02: 1242 375
+R_rect_02: 0.9998817 0.01511453 -0.002841595 -0.01511724 0.9998853 -0.000933851 0.002827154 0.0009766976 0.9999955
+P_rect_02: 721.5377 0 609.5593 44.85728 0 721.5377 172.854 0.2163791 0 0 1 0.002745884
+S_03: 1392 512
+K_03: 903.7596 0 695.7519 0 901.9653 224.2509 0 0 1
+D_03: -0.3639558 0.1788651 0.0006029694 -0.0003922424 -0.0538246
+R_03: 0.9995599 0.01699522 -0.02431313 -0.01704422 0.9998531 -0.001809756 0.0242788 0.002223358 0.9997028
+T_03: -0.473105 0.00555147 -0.005250882
+S_rect_03: 1242 375
+R_rect_03: 0.9998321 -0.007193136 0.01685599 0.007232804 0.9999712 -0.002293585 -0.01683901 0.002415116 0.9998553
+P_rect_03: 721.5377 0 609.5593 -339.5242 0 721.5377 172.854 2.199936 0 0 1 0.002729905
+"""
+)
 _VELO_TO_CAM_TIME = "15-Mar-2012 11:37:16"
-_IMU_TO_VELO = [
-    ("calib_time", "25-May-2012 16:47:16"),
-    (
-        "R",
-        [
-            9.999976e-01,
-            7.553071e-04,
-            -2.035826e-03,
-            -7.854027e-04,
-            9.998898e-01,
-            -1.482298e-02,
-            2.024406e-03,
-            1.482454e-02,
-            9.998881e-01,
-        ],
-    ),
-    ("T", [-8.086759e-01, 3.195559e-01, -7.997231e-01]),
-]
+_IMU_TO_VELO = _entries(
+    """
+calib_time: 25-May-2012 16:47:16
+R: 0.9999976 0.0007553071 -0.002035826 -0.0007854027 0.9998898 -0.01482298 0.002024406 0.01482454 0.9998881
+T: -0.8086759 0.3195559 -0.7997231
+"""
+)
 
 
 @dataclass(frozen=True)
 class DayCalibration:
-    """One recording day's calibration values that differ from 09_26's.
+    """One recording day: ``cam``, its ``calib_cam_to_cam.txt`` values that differ from 09_26's
+    (``S_rect_00`` standing for the four ``S_rect_0X``); ``velo``, its ``calib_velo_to_cam.txt``
+    R and T; ``stand_ins``, the keys (and ``imu_to_velo``) whose values are not the day's published ones."""
 
-    Attributes:
-        size: rectified ``(width, height)``.
-        fx, cx, cy: the rectified intrinsics (shared by the four cameras).
-        offsets: ``{cam: (p03, p13, p23)}``, the fourth column of ``P_rect_0X``.
-        R_rect_00: 9 values, row-major.
-        velo_R, velo_T: ``calib_velo_to_cam.txt``.
-        unrectified: published unrectified entries of the day (``K_02`` ...), by key.
-        stand_ins: the keys of ``calib_cam_to_cam.txt`` (and ``imu_to_velo``) whose values
-            are not the day's published ones.
-    """
-
-    size: tuple[int, int]
-    fx: float
-    cx: float
-    cy: float
-    offsets: dict[int, tuple[float, float, float]]
-    R_rect_00: tuple[float, ...]
-    velo_R: tuple[float, ...]
-    velo_T: tuple[float, float, float]
-    unrectified: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    cam: Entries
+    velo: Entries
     stand_ins: tuple[str, ...] = ()
 
-    def P_rect(self, cam: int) -> list[float]:
-        a, b, c = self.offsets[cam]
-        return [self.fx, 0, self.cx, a, 0, self.fx, self.cy, b, 0, 0, 1, c]
+    @property
+    def size(self) -> tuple[int, int]:
+        """Rectified ``(width, height)``."""
+        w, h = self.cam.get("S_rect_00", _CAM_TO_CAM_0926["S_rect_00"])
+        return int(w), int(h)
+
+    @property
+    def fx(self) -> float:
+        return self.cam.get("P_rect_00", _CAM_TO_CAM_0926["P_rect_00"])[0]
 
 
-_UNRECTIFIED = (
-    "calib_time",
-    "S_00",
-    "K_00",
-    "D_00",
-    "R_00",
-    "T_00",
-    "S_01",
-    "K_01",
-    "D_01",
-    "R_01",
-    "T_01",
-    "R_rect_01",
-    "S_02",
-    "K_02",
-    "D_02",
-    "R_02",
-    "T_02",
-    "R_rect_02",
-    "S_03",
-    "K_03",
-    "D_03",
-    "R_03",
-    "T_03",
-    "R_rect_03",
-)
+def _day(text: str, stand_ins: tuple[str, ...] = ()) -> DayCalibration:
+    """``text``: the day's cam_to_cam entries, then velo_to_cam's ``R:`` and ``T:``."""
+    cam = _entries(text)
+    return DayCalibration(cam, {"R": cam.pop("R"), "T": cam.pop("T")}, stand_ins)
 
 
-def _stand_ins(published: tuple[str, ...]) -> tuple[str, ...]:
-    return tuple(k for k in _UNRECTIFIED if k not in published)
+def _stand_ins(*published: str) -> tuple[str, ...]:
+    """09_26's unrectified entries and ``calib_time``, less those ``published`` for the day."""
+    skip = ("corner_dist", "S_rect", "P_rect", "R_rect_00", *published)
+    return tuple(k for k in _CAM_TO_CAM_0926 if not k.startswith(skip))
 
 
 DAYS: dict[str, DayCalibration] = {
-    "2011_09_26": DayCalibration(
-        (1242, 375),
-        7.215377e02,
-        6.095593e02,
-        1.728540e02,
-        {
-            0: (0, 0, 0),
-            1: (-3.875744e02, 0, 0),
-            2: (4.485728e01, 2.163791e-01, 2.745884e-03),
-            3: (-3.395242e02, 2.199936e00, 2.729905e-03),
-        },
-        (
-            9.999239e-01,
-            9.837760e-03,
-            -7.445048e-03,
-            -9.869795e-03,
-            9.999421e-01,
-            -4.278459e-03,
-            7.402527e-03,
-            4.351614e-03,
-            9.999631e-01,
-        ),
-        (
-            7.533745e-03,
-            -9.999714e-01,
-            -6.166020e-04,
-            1.480249e-02,
-            7.280733e-04,
-            -9.998902e-01,
-            9.998621e-01,
-            7.523790e-03,
-            1.480755e-02,
-        ),
-        (-4.069766e-03, -7.631618e-02, -2.717806e-01),
+    "2011_09_26": _day(
+        """
+R: 0.007533745 -0.9999714 -0.000616602 0.01480249 0.0007280733 -0.9998902 0.9998621 0.00752379 0.01480755
+T: -0.004069766 -0.07631618 -0.2717806
+"""
     ),
-    "2011_09_28": DayCalibration(
-        (1224, 370),
-        7.070493e02,
-        6.040814e02,
-        1.805066e02,
-        {
-            0: (0, 0, 0),
-            1: (-3.797842e02, 0, 0),
-            2: (4.575831e01, -3.454157e-01, 4.981016e-03),
-            3: (-3.341081e02, 2.330660e00, 3.201153e-03),
-        },
-        (
-            9.999128e-01,
-            1.009263e-02,
-            -8.511932e-03,
-            -1.012729e-02,
-            9.999406e-01,
-            -4.037671e-03,
-            8.470675e-03,
-            4.123522e-03,
-            9.999556e-01,
-        ),
-        (
-            6.927964e-03,
-            -9.999722e-01,
-            -2.757829e-03,
-            -1.162982e-03,
-            2.749836e-03,
-            -9.999955e-01,
-            9.999753e-01,
-            6.931141e-03,
-            -1.143899e-03,
-        ),
-        (-2.457729e-02, -6.127237e-02, -3.321029e-01),
-        stand_ins=_stand_ins(()),
+    "2011_09_28": _day(
+        """
+S_rect_00: 1224 370
+P_rect_00: 707.0493 0 604.0814 0 0 707.0493 180.5066 0 0 0 1 0
+P_rect_01: 707.0493 0 604.0814 -379.7842 0 707.0493 180.5066 0 0 0 1 0
+P_rect_02: 707.0493 0 604.0814 45.75831 0 707.0493 180.5066 -0.3454157 0 0 1 0.004981016
+P_rect_03: 707.0493 0 604.0814 -334.1081 0 707.0493 180.5066 2.33066 0 0 1 0.003201153
+R_rect_00: 0.9999128 0.01009263 -0.008511932 -0.01012729 0.9999406 -0.004037671 0.008470675 0.004123522 0.9999556
+R: 0.006927964 -0.9999722 -0.002757829 -0.001162982 0.002749836 -0.9999955 0.9999753 0.006931141 -0.001143899
+T: -0.02457729 -0.06127237 -0.3321029
+""",
+        _stand_ins(),
     ),
-    "2011_09_29": DayCalibration(
-        (1238, 374),
-        7.183351e02,
-        6.003891e02,
-        1.815122e02,
-        # P_rect_01's offset and P_rect_03's y, z offsets are stand-ins (see the module docstring).
-        {
-            0: (0, 0, 0),
-            1: (-3.858600e02, 0, 0),
-            2: (4.450382e01, -5.951107e-01, 2.616315e-03),
-            3: (-3.363147e02, 2.207446e00, 3.541193e-03),
-        },
-        (
-            9.999478e-01,
-            9.791707e-03,
-            -2.925305e-03,
-            -9.806939e-03,
-            9.999382e-01,
-            -5.238719e-03,
-            2.873828e-03,
-            5.267134e-03,
-            9.999820e-01,
-        ),
-        (
-            7.755449e-03,
-            -9.999694e-01,
-            -1.014303e-03,
-            2.294056e-03,
-            1.032122e-03,
-            -9.999968e-01,
-            9.999673e-01,
-            7.753097e-03,
-            2.301990e-03,
-        ),
-        (-7.275538e-03, -6.324057e-02, -2.670414e-01),
-        {
-            "R_rect_02": (
-                9.998896e-01,
-                1.484154e-02,
-                7.649204e-04,
-                -1.484114e-02,
-                9.998897e-01,
-                -5.289052e-04,
-                -7.726858e-04,
-                5.174945e-04,
-                9.999996e-01,
-            )
-        },
-        stand_ins=("P_rect_01", "P_rect_03", "imu_to_velo", *_stand_ins(("R_rect_02",))),
+    # P_rect_01's offset and P_rect_03's y, z offsets are stand-ins (see the module docstring).
+    "2011_09_29": _day(
+        """
+S_rect_00: 1238 374
+P_rect_00: 718.3351 0 600.3891 0 0 718.3351 181.5122 0 0 0 1 0
+P_rect_01: 718.3351 0 600.3891 -385.86 0 718.3351 181.5122 0 0 0 1 0
+P_rect_02: 718.3351 0 600.3891 44.50382 0 718.3351 181.5122 -0.5951107 0 0 1 0.002616315
+P_rect_03: 718.3351 0 600.3891 -336.3147 0 718.3351 181.5122 2.207446 0 0 1 0.003541193
+R_rect_00: 0.9999478 0.009791707 -0.002925305 -0.009806939 0.9999382 -0.005238719 0.002873828 0.005267134 0.999982
+R_rect_02: 0.9998896 0.01484154 0.0007649204 -0.01484114 0.9998897 -0.0005289052 -0.0007726858 0.0005174945 0.9999996
+R: 0.007755449 -0.9999694 -0.001014303 0.002294056 0.001032122 -0.9999968 0.9999673 0.007753097 0.00230199
+T: -0.007275538 -0.06324057 -0.2670414
+""",
+        ("P_rect_01", "P_rect_03", "imu_to_velo", *_stand_ins("R_rect_02")),
     ),
-    "2011_09_30": DayCalibration(
-        (1226, 370),
-        7.070912e02,
-        6.018873e02,
-        1.831104e02,
-        {
-            0: (0, 0, 0),
-            1: (-3.798145e02, 0, 0),
-            2: (4.688783e01, 1.178601e-01, 6.203223e-03),
-            3: (-3.334597e02, 1.930130e00, 3.318498e-03),
-        },
-        (
-            9.999280e-01,
-            8.085985e-03,
-            -8.866797e-03,
-            -8.123205e-03,
-            9.999583e-01,
-            -4.169750e-03,
-            8.832711e-03,
-            4.241477e-03,
-            9.999520e-01,
-        ),
-        (
-            7.027555e-03,
-            -9.999753e-01,
-            2.599616e-05,
-            -2.254837e-03,
-            -4.184312e-05,
-            -9.999975e-01,
-            9.999728e-01,
-            7.027479e-03,
-            -2.255075e-03,
-        ),
-        (-7.137748e-03, -7.482656e-02, -3.336324e-01),
-        {
-            "K_02": (9.591977e02, 0, 6.944383e02, 0, 9.529324e02, 2.416793e02, 0, 0, 1),
-            "D_02": (-3.725637e-01, 1.979803e-01, 1.799970e-04, 1.250593e-03, -6.608481e-02),
-            "R_rect_02": (
-                9.999019e-01,
-                1.307921e-02,
-                -5.015634e-03,
-                -1.307809e-02,
-                9.999144e-01,
-                2.561203e-04,
-                5.018555e-03,
-                -1.905003e-04,
-                9.999874e-01,
-            ),
-        },
-        stand_ins=("imu_to_velo", *_stand_ins(("K_02", "D_02", "R_rect_02"))),
+    "2011_09_30": _day(
+        """
+S_rect_00: 1226 370
+P_rect_00: 707.0912 0 601.8873 0 0 707.0912 183.1104 0 0 0 1 0
+P_rect_01: 707.0912 0 601.8873 -379.8145 0 707.0912 183.1104 0 0 0 1 0
+P_rect_02: 707.0912 0 601.8873 46.88783 0 707.0912 183.1104 0.1178601 0 0 1 0.006203223
+P_rect_03: 707.0912 0 601.8873 -333.4597 0 707.0912 183.1104 1.93013 0 0 1 0.003318498
+R_rect_00: 0.999928 0.008085985 -0.008866797 -0.008123205 0.9999583 -0.00416975 0.008832711 0.004241477 0.999952
+K_02: 959.1977 0 694.4383 0 952.9324 241.6793 0 0 1
+D_02: -0.3725637 0.1979803 0.000179997 0.001250593 -0.06608481
+R_rect_02: 0.9999019 0.01307921 -0.005015634 -0.01307809 0.9999144 0.0002561203 0.005018555 -0.0001905003 0.9999874
+R: 0.007027555 -0.9999753 2.599616e-05 -0.002254837 -4.184312e-05 -0.9999975 0.9999728 0.007027479 -0.002255075
+T: -0.007137748 -0.07482656 -0.3336324
+""",
+        ("imu_to_velo", *_stand_ins("K_02", "D_02", "R_rect_02")),
     ),
-    "2011_10_03": DayCalibration(
-        (1241, 376),
-        7.188560e02,
-        6.071928e02,
-        1.852157e02,
-        {
-            0: (0, 0, 0),
-            1: (-3.861448e02, 0, 0),
-            2: (4.538225e01, -1.130887e-01, 3.779761e-03),
-            3: (-3.372877e02, 2.369057e00, 4.915215e-03),
-        },
-        (
-            9.999454e-01,
-            7.259129e-03,
-            -7.519551e-03,
-            -7.292213e-03,
-            9.999638e-01,
-            -4.381729e-03,
-            7.487471e-03,
-            4.436324e-03,
-            9.999621e-01,
-        ),
-        (
-            7.967514e-03,
-            -9.999679e-01,
-            -8.462264e-04,
-            -2.771053e-03,
-            8.241710e-04,
-            -9.999958e-01,
-            9.999644e-01,
-            7.969825e-03,
-            -2.764397e-03,
-        ),
-        (-1.377769e-02, -5.542117e-02, -2.918589e-01),
-        {
-            "K_02": (9.601149e02, 0, 6.947923e02, 0, 9.548911e02, 2.403547e02, 0, 0, 1),
-            "D_02": (-3.685917e-01, 1.928022e-01, 4.069233e-04, 7.247536e-04, -6.276909e-02),
-            "R_rect_02": (
-                9.999191e-01,
-                1.228161e-02,
-                -3.316013e-03,
-                -1.228209e-02,
-                9.999246e-01,
-                -1.245511e-04,
-                3.314233e-03,
-                1.652686e-04,
-                9.999945e-01,
-            ),
-        },
-        stand_ins=("imu_to_velo", *_stand_ins(("K_02", "D_02", "R_rect_02"))),
+    "2011_10_03": _day(
+        """
+S_rect_00: 1241 376
+P_rect_00: 718.856 0 607.1928 0 0 718.856 185.2157 0 0 0 1 0
+P_rect_01: 718.856 0 607.1928 -386.1448 0 718.856 185.2157 0 0 0 1 0
+P_rect_02: 718.856 0 607.1928 45.38225 0 718.856 185.2157 -0.1130887 0 0 1 0.003779761
+P_rect_03: 718.856 0 607.1928 -337.2877 0 718.856 185.2157 2.369057 0 0 1 0.004915215
+R_rect_00: 0.9999454 0.007259129 -0.007519551 -0.007292213 0.9999638 -0.004381729 0.007487471 0.004436324 0.9999621
+K_02: 960.1149 0 694.7923 0 954.8911 240.3547 0 0 1
+D_02: -0.3685917 0.1928022 0.0004069233 0.0007247536 -0.06276909
+R_rect_02: 0.9999191 0.01228161 -0.003316013 -0.01228209 0.9999246 -0.0001245511 0.003314233 0.0001652686 0.9999945
+R: 0.007967514 -0.9999679 -0.0008462264 -0.002771053 0.000824171 -0.9999958 0.9999644 0.007969825 -0.002764397
+T: -0.01377769 -0.05542117 -0.2918589
+""",
+        ("imu_to_velo", *_stand_ins("K_02", "D_02", "R_rect_02")),
     ),
 }
 RECORDING_DATES = tuple(DAYS)
 
 
 def check_date(date: str) -> DayCalibration:
-    """The day's calibration values.
-
-    Raises:
-        ValueError: not one of KITTI's five recording days.
-    """
+    """The day's calibration; ValueError if ``date`` is not one of KITTI's five recording days."""
     if date not in DAYS:
         raise ValueError(f"date: expected one of KITTI's recording days {', '.join(RECORDING_DATES)}, got {date!r}")
     return DAYS[date]
@@ -494,27 +193,15 @@ def check_date(date: str) -> DayCalibration:
 def cam_to_cam(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
     """The entries of the day's ``calib_cam_to_cam.txt``, in KITTI's order."""
     day = check_date(date)
-    w, h = day.size
-    out: list[tuple[str, str | list[float]]] = []
-    for key, value in _CAM_TO_CAM_0926:
-        if key.startswith("S_rect_"):
-            value = [float(w), float(h)]
-        elif key.startswith("P_rect_"):
-            value = day.P_rect(int(key[-1]))
-        elif key == "R_rect_00":
-            value = list(day.R_rect_00)
-        elif key in day.unrectified:
-            value = list(day.unrectified[key])
-        out.append((key, value))
-    return out
+    return [(k, day.cam.get("S_rect_00" if k.startswith("S_rect_") else k, v)) for k, v in _CAM_TO_CAM_0926.items()]
 
 
 def velo_to_cam(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
     day = check_date(date)
     return [
         ("calib_time", _VELO_TO_CAM_TIME),
-        ("R", list(day.velo_R)),
-        ("T", list(day.velo_T)),
+        ("R", day.velo["R"]),
+        ("T", day.velo["T"]),
         ("delta_f", [0.0, 0.0]),
         ("delta_c", [0.0, 0.0]),
     ]
@@ -522,7 +209,7 @@ def velo_to_cam(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]
 
 def imu_to_velo(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
     check_date(date)
-    return list(_IMU_TO_VELO)
+    return list(_IMU_TO_VELO.items())
 
 
 CALIB_ENTRIES = {CALIB_CAM_TO_CAM: cam_to_cam, CALIB_VELO_TO_CAM: velo_to_cam, CALIB_IMU_TO_VELO: imu_to_velo}
