@@ -27,7 +27,8 @@ class Flag:
     ``help``: ``{default}`` in it becomes the field's default; ``group``: argparse group title;
     ``name``: default ``--field-name``; ``read``: text -> value (default from the annotation, int,
     float, str, Path or a tuple of them: one or more values); ``switch``: a valueless flag setting
-    this value; ``tags``: names a command asks about (``"resumable"``, ...).
+    this value; ``append``: the flag is repeated, once per element of a tuple field;
+    ``tags``: names a command asks about (``"resumable"``, ...).
     """
 
     help: str | None  # None: listed without help
@@ -37,6 +38,7 @@ class Flag:
     choices: Sequence | None = None
     metavar: str | None = None
     switch: Any = _NO_SWITCH
+    append: bool = False
     tags: frozenset[str] = frozenset()
 
 
@@ -108,7 +110,8 @@ def add_options(
             kwargs.update(action="store_const", const=f.switch)
         else:
             read, nargs = (f.read, None) if f.read else _reader(hints[name])
-            kwargs.update(type=read, choices=f.choices, metavar=f.metavar, nargs=nargs)
+            kwargs.update(type=read, choices=f.choices, metavar=f.metavar, nargs=None if f.append else nargs)
+            kwargs["action"] = "append" if f.append else None
         where.add_argument(flag_name(cls, name), **{k: v for k, v in kwargs.items() if v is not None})
     return groups
 

@@ -115,10 +115,6 @@ def _advancing(results: Iterator[tuple[int, T]], bar: tqdm) -> Iterator[T]:
         yield result
 
 
-def jobs_help(default: int) -> str:
-    return f"worker processes (0 = all cores; default {default})"
-
-
 def jobs_option(default: int = 0):
     """A configuration's ``jobs`` field (``--jobs``)."""
-    return option(default, help=jobs_help(default))
+    return option(default, help="worker processes (0 = all cores; default {default})")

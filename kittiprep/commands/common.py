@@ -13,7 +13,6 @@ import dataclasses
 
 from kitbase.options import add_options
 from kittiprep.io.layout import AUTO, image_ext_option
-from kittiprep.stage_runner import jobs_help
 
 
 def add_config_options(p: argparse.ArgumentParser, cls: type, exclusive: tuple[str, ...] = ()) -> None:
@@ -41,8 +40,3 @@ def add_image_ext_option(p: argparse.ArgumentParser) -> None:
     """``--image-ext`` for a command whose configuration has no such field (``args.image_ext``, default auto)."""
     add_options(p, _ImageExt)
     p.set_defaults(image_ext=AUTO)
-
-
-def add_jobs_option(p: argparse.ArgumentParser, default: int) -> None:
-    """``--jobs`` for a command whose configuration declares no flags (``args.jobs``)."""
-    p.add_argument("--jobs", type=int, default=default, help=jobs_help(default))

@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
+from dataclasses import dataclass
 
-from kitbase.console import positive_int
-from kittiprep.commands.common import add_jobs_option
+from kitbase.options import given, option
+from kittiprep.commands.common import add_config_options
 
 
 def run(args: argparse.Namespace) -> int:
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
 
-    cfg = SynthConfig(**{f.name: getattr(args, f.name) for f in dataclasses.fields(SynthConfig)})
-    summary = generate(cfg, progress=not args.quiet)
+    cfg = SynthConfig(**given(args, SynthConfig))
+    summary = generate(cfg, progress=not SynthCommand(**given(args, SynthCommand)).quiet)
     print(f"synthetic drive written: {summary['drive']}")
     print(
         f"  {summary['image_size'][0]}x{summary['image_size'][1]} ({cfg.date}), frames {summary['frames']} "
@@ -30,35 +30,19 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    from kittiprep.io.layout import DEPTH_SUBSETS
-    from kittiprep.synth.config import SynthConfig
-    from kittiprep.synth.kitti_calib import RECORDING_DATES
+@dataclass(frozen=True)
+class SynthCommand:
+    """The flag of ``kittiprep synth`` that is no field of :class:`~kittiprep.synth.config.SynthConfig`."""
 
-    d = SynthConfig  # the defaults
+    quiet: bool = option(False, switch=True, help="no progress bar")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from kittiprep.synth.config import SynthConfig
+
     p = sub.add_parser(
         "synth", help="write a synthetic drive in KITTI's formats, with ground truth (adds it to an existing root)"
     )
-    p.add_argument("--out", required=True, help="output root folder (drives already in it stay)")
-    p.add_argument("--frames", type=positive_int, default=d.frames, help=f"frames of the drive (default {d.frames})")
-    seed_help = f"world seed: the same seed gives the same bytes (default {d.seed})"
-    p.add_argument("--seed", type=int, default=d.seed, help=seed_help)
-    date_help = f"recording day whose rig (calibration, image size) is used (default {d.date})"
-    p.add_argument("--date", choices=RECORDING_DATES, default=d.date, help=date_help)
-    p.add_argument("--drive", default=d.drive, help=f"four-digit drive number (default {d.drive})")
-    first_help = f"index of the drive's first frame (default {d.first_frame})"
-    p.add_argument("--first-frame", type=int, default=d.first_frame, help=first_help)
-    subset_help = "where the annotated maps go (default: where KITTI's depth release files a drive of this name)"
-    p.add_argument("--subset", choices=DEPTH_SUBSETS, default=d.subset, help=subset_help)
-    window_help = f"scans accumulated on each side of an annotated map (default {d.map_window}, KITTI's)"
-    p.add_argument("--map-window", type=int, default=d.map_window, help=window_help)
-    add_jobs_option(p, d.jobs)
-    p.add_argument("--overwrite", action="store_true", help="replace the drive if it exists")
-    no_cars = "a static world: no cars driving"
-    p.add_argument("--no-moving-vehicles", dest="moving_vehicles", action="store_false", help=no_cars)
-    stereo_help = "annotated maps keep every consistent point, also where stereo matching fails"
-    p.add_argument("--no-stereo-check", dest="stereo_check", action="store_false", help=stereo_help)
-    gray_help = "leave out the greyscale pair image_00/image_01 (nothing here reads them; 45%% less CPU time)"
-    p.add_argument("--no-gray-cameras", dest="gray_cameras", action="store_false", help=gray_help)
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_config_options(p, SynthConfig)
+    add_config_options(p, SynthCommand)
     p.set_defaults(func=run)

@@ -7,32 +7,57 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from kitbase.console import positive_int
+from kitbase.options import option
 from kittiprep.io.layout import COLOR_CAMS, DEPTH_SUBSETS, GRAY_CAMS, SynthRoot, depth_subset
 from kittiprep.io.layout import drive_name as kitti_drive_name
+from kittiprep.stage_runner import jobs_option
 from kittiprep.synth.annotate import WINDOW
-from kittiprep.synth.kitti_calib import DEFAULT_DATE, check_date
+from kittiprep.synth.kitti_calib import DEFAULT_DATE, RECORDING_DATES, check_date
+
+NO_CARS = "a static world: no cars driving"  # --no-moving-vehicles of synth and synth-mirror
 
 
 @dataclass(frozen=True)
 class SynthConfig:
-    """What to generate (the fields are ``kittiprep synth``'s flags). Annotated maps exist for the
+    """What to generate (each field is a flag of ``kittiprep synth``). Annotated maps exist for the
     frames ``map_window`` or more from either end; files are named from ``first_frame`` (timestamp
     files have a line per index from 0, as a drive cut from a longer one). The colour images,
     scans, maps and truth are the same bytes with or without ``gray_cameras``."""
 
-    out: Path
-    frames: int = 50
-    seed: int = 0
-    drive: str = "9001"
-    date: str = DEFAULT_DATE
-    jobs: int = 0
-    overwrite: bool = False
-    moving_vehicles: bool = True
-    stereo_check: bool = True
-    gray_cameras: bool = True
-    first_frame: int = 0
-    subset: str | None = None
-    map_window: int = WINDOW
+    out: Path = option(help="output root folder (drives already in it stay)")
+    frames: int = option(50, read=positive_int, help="frames of the drive (default {default})")
+    seed: int = option(0, help="world seed: the same seed gives the same bytes (default {default})")
+    date: str = option(
+        DEFAULT_DATE,
+        choices=RECORDING_DATES,
+        help="recording day whose rig (calibration, image size) is used (default {default})",
+    )
+    drive: str = option("9001", help="four-digit drive number (default {default})")
+    first_frame: int = option(0, help="index of the drive's first frame (default {default})")
+    subset: str | None = option(
+        None,
+        choices=DEPTH_SUBSETS,
+        help="where the annotated maps go (default: where KITTI's depth release files a drive of this name)",
+    )
+    map_window: int = option(
+        WINDOW, help="scans accumulated on each side of an annotated map (default {default}, KITTI's)"
+    )
+    jobs: int = jobs_option()
+    overwrite: bool = option(False, switch=True, help="replace the drive if it exists")
+    moving_vehicles: bool = option(True, name="--no-moving-vehicles", switch=False, help=NO_CARS)
+    stereo_check: bool = option(
+        True,
+        name="--no-stereo-check",
+        switch=False,
+        help="annotated maps keep every consistent point, also where stereo matching fails",
+    )
+    gray_cameras: bool = option(
+        True,
+        name="--no-gray-cameras",
+        switch=False,
+        help="leave out the greyscale pair image_00/image_01 (nothing here reads them; 45%% less CPU time)",
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))

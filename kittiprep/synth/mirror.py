@@ -19,6 +19,8 @@ from functools import partial
 from pathlib import Path
 
 from kitbase.atomic import write_bytes_atomic
+from kitbase.console import positive_int
+from kitbase.options import option
 from kittiprep import __version__
 from kittiprep.io.images import png_to_jpeg
 from kittiprep.io.layout import DrivePaths, SynthRoot, depth_subset
@@ -26,26 +28,34 @@ from kittiprep.io.splits import FrameRef, parse_split_text, read_split
 from kittiprep.io.text import read_text
 from kittiprep.stage_runner import run_chunks
 from kittiprep.synth.annotate import WINDOW
+from kittiprep.synth.config import NO_CARS
 from kittiprep.synth.kitti_calib import DAYS, check_date
 
 
 @dataclass(frozen=True)
 class MirrorConfig:
-    """What ``kittiprep synth-mirror`` generates (the options are its flags'): ``drives_per_date``
+    """What ``kittiprep synth-mirror`` generates (each field is one of its flags): ``drives_per_date``
     keeps the first drives of each day by name (None: all); ``drop_scans`` are removed one per drive
     in turn, never a named frame's; the drives' seeds derive from ``seed`` and their names."""
 
-    out: Path
-    splits: tuple[Path, ...]
-    frames_per_drive: int = 2
-    drives_per_date: int | None = None
-    map_window: int = WINDOW
-    jpg: bool = False
-    drop_scans: int = 0
-    seed: int = 0
-    jobs: int = 0
-    overwrite: bool = False
-    moving_vehicles: bool = True
+    out: Path = option(help="the mirror's root (raw/, data_depth_annotated/, truth/, splits/, mirror.json)")
+    splits: tuple[Path, ...] = option(
+        name="--split", metavar="SPLIT", append=True, help="a split file (repeat for train and test splits)"
+    )
+    frames_per_drive: int = option(2, read=positive_int, help="named frames each drive holds (default {default})")
+    drives_per_date: int | None = option(
+        None, read=positive_int, help="at most this many drives per day, the first by name (default all)"
+    )
+    map_window: int = option(
+        WINDOW,
+        help="scans accumulated on each side of an annotated map (default {default}, KITTI's; 1 generates ~4x faster)",
+    )
+    jpg: bool = option(False, switch=True, help="images as .jpg (quality 92, as monodepth2's users convert KITTI)")
+    drop_scans: int = option(0, help="scans to remove from the middle of drives (gaps as in real sync drives)")
+    seed: int = option(0, help=None)
+    jobs: int = option(0, help="drives generated at once (0 = all cores)")
+    overwrite: bool = option(False, switch=True, help="replace drives that exist")
+    moving_vehicles: bool = option(True, name="--no-moving-vehicles", switch=False, help=NO_CARS)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))

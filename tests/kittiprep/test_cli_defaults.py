@@ -15,9 +15,12 @@ from kittiprep.cli import build_parser
 from kittiprep.commands.audit import AuditCommand
 from kittiprep.commands.cache import CacheCommand
 from kittiprep.commands.project import ProjectCommand
+from kittiprep.commands.synth import SynthCommand
+from kittiprep.commands.synth_mirror import MirrorCommand
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig
 from kittiprep.synth.config import SynthConfig
+from kittiprep.synth.mirror import MirrorConfig
 
 # command: (its configuration, the flags of no field of it, the configuration's fields without a flag)
 DECLARED = {
@@ -25,6 +28,7 @@ DECLARED = {
     "project": (ProjectConfig, ProjectCommand, {"projection", "kind"}),
     "audit-occlusions": (AuditConfig, AuditCommand, {"projection", "min_depth"}),
 }
+UNPROJECTED = {"synth": (SynthConfig, SynthCommand), "synth-mirror": (MirrorConfig, MirrorCommand)}
 PROJECTION_FLAGS = ["--deskew", "--no-deskew", "--velocity-model"]  # ProjectionSpec's, in every command above
 
 
@@ -42,6 +46,26 @@ def test_every_flag_is_one_declared_field_and_every_field_one_flag(command):
     assert len(set(shown)) == len(shown)
     assert {f.name for f in dataclasses.fields(config)} - set(flags(config)) == unflagged
     assert [flag_name(ProjectionSpec, f) for f in flags(ProjectionSpec)] == ["--deskew", "--velocity-model"]
+
+
+@pytest.mark.parametrize("command", UNPROJECTED)
+def test_every_synth_flag_is_one_declared_field_and_every_field_one_flag(command):
+    config, command_flags = UNPROJECTED[command]
+    shown = [s for a in _subparser(command)._actions for s in a.option_strings if s not in ("-h", "--help")]
+    declared = [flag_name(cls, f) for cls in (config, command_flags) for f in flags(cls)]
+    assert shown == declared  # one flag per field, in the order of declaration (as --help lists them)
+    assert set(flags(config)) == {f.name for f in dataclasses.fields(config)}
+
+
+def test_synth_flags_give_their_fields():
+    args = build_parser().parse_args(["synth", "--out", "o", "--frames", "3", "--no-gray-cameras", "--quiet"])
+    assert SynthConfig(**given(args, SynthConfig)) == SynthConfig(out=Path("o"), frames=3, gray_cameras=False)
+    assert SynthCommand(**given(args, SynthCommand)).quiet
+    argv = ["synth-mirror", "--out", "m", "--split", "a.txt", "--split", "b.txt", "--no-moving-vehicles"]
+    args = build_parser().parse_args(argv)
+    cfg = MirrorConfig(**given(args, MirrorConfig))
+    assert cfg.splits == (Path("a.txt"), Path("b.txt")) and not cfg.moving_vehicles and cfg.frames_per_drive == 2
+    assert MirrorCommand(**given(args, MirrorCommand)) == MirrorCommand()
 
 
 def test_a_command_line_of_required_flags_builds_the_default_configuration():
@@ -77,12 +101,6 @@ def test_required_and_exclusive_flags(argv, message, capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(argv)
     assert message in capsys.readouterr().err
-
-
-def test_synth_defaults_are_its_configuration():
-    args = vars(build_parser().parse_args(["synth", "--out", "o"]))
-    for name in ("frames", "seed", "date", "drive", "first_frame", "subset", "map_window", "jobs"):
-        assert args[name] == getattr(SynthConfig, name), name
 
 
 def test_help_shows_the_defaults(capsys):
