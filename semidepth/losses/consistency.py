@@ -1,14 +1,8 @@
-"""Left-right consistency of the two views' inverse-depth maps (E_lr).
-
-Each view's network output is an inverse depth rho (1/m). With ``bf`` = baseline x focal
-length in pixels at the map's width, the disparity of a pixel is ``d = bf * rho``. The
-right map warped into the left view by the left disparities must agree with the left
-map, and the other way round:
+"""Left-right consistency of the two views' inverse-depth maps (E_lr):
 
     E_lr = mean |rho_l - rho_r(x - bf rho_l)| + mean |rho_r - rho_l(x + bf rho_r)|
 
-(see :mod:`semidepth.losses.warp` for the sampling convention). ``bf`` scales with the
-image width: at a scale of width W_s it is ``bf_full * W_s / W_full``.
+``bf``: baseline x focal length in pixels at the maps' width (disparity = bf * rho).
 """
 
 from __future__ import annotations
@@ -25,21 +19,8 @@ from semidepth.losses.warp import (
 
 
 def left_right_consistency_maps(rho_left: Tensor, rho_right: Tensor, bf: Tensor | float) -> tuple[Tensor, Tensor]:
-    """Per-pixel left-right inconsistency of two inverse-depth maps.
-
-    Args:
-        rho_left: (B, 1, H, W) inverse depth of the left view (1/m).
-        rho_right: (B, 1, H, W) inverse depth of the right view (1/m).
-        bf: (B,), (B, 1, 1, 1) or a number: baseline x focal length in pixels at width W
-            (so that disparity in pixels = bf * rho).
-
-    Returns:
-        ``(err_left, err_right)``, each (B, 1, H, W):
-        ``|rho_l - rho_r(x - bf rho_l)|`` and ``|rho_r - rho_l(x + bf rho_r)|``.
-
-    Raises:
-        TypeError, ValueError: bad dtypes or shapes.
-    """
+    """``(err_left, err_right)``, (B, 1, H, W) each, of two (B, 1, H, W) inverse depths (1/m);
+    ``bf``: a number, (B,) or (B, 1, 1, 1)."""
     b, _, _, _ = check_bchw("rho_left", rho_left, channels=1)
     check_bchw("rho_right", rho_right, channels=1)
     check_same_grid("rho_left", rho_left, "rho_right", rho_right)
@@ -50,16 +31,6 @@ def left_right_consistency_maps(rho_left: Tensor, rho_right: Tensor, bf: Tensor 
 
 
 def left_right_consistency(rho_left: Tensor, rho_right: Tensor, bf: Tensor | float) -> Tensor:
-    """E_lr: the mean left-right inconsistency of both views, summed over the views.
-
-    Args:
-        rho_left: (B, 1, H, W) inverse depth of the left view (1/m).
-        rho_right: (B, 1, H, W) inverse depth of the right view (1/m).
-        bf: (B,), (B, 1, 1, 1) or a number: baseline x focal length in pixels at width W.
-
-    Returns:
-        Scalar tensor ``mean(err_left) + mean(err_right)``, see
-        :func:`left_right_consistency_maps`.
-    """
+    """E_lr, a scalar: the two maps' means summed."""
     err_left, err_right = left_right_consistency_maps(rho_left, rho_right, bf)
     return err_left.mean() + err_right.mean()

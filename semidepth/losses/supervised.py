@@ -1,24 +1,10 @@
-"""Supervised term on sparse LiDAR targets (E_supervised).
+"""The supervised term on sparse LiDAR targets (E_sup): the mean ``|rho - rho_gt|`` (1/m) over
+the valid pixels of the batch (0, with zero gradient, when there is none); invalid pixels may
+hold anything, NaN included.
 
-The target is given as inverse depth ``rho_gt = 1 / Z`` (1/m) with an explicit validity
-mask; pixels without a return carry any value (even NaN or inf) and are ignored. The
-term of one view is the mean of ``|rho - rho_gt|`` over the valid pixels of the whole
-batch; with no valid pixel at all it is 0 (and its gradient is 0, not NaN).
-
-Two ways to supervise a coarse scale (``supervision``, an ingredient of the recipes in
-:mod:`semidepth.losses.recipes`); neither ever interpolates a sparse target:
-
-- ``upsample-prediction`` (recipe ``paper``): the prediction is upsampled bilinearly to the
-  full-resolution target (:func:`upsample_to`), so every target pixel and its exact value
-  is used at every scale.
-- ``downsample-target`` (recipe ``released``), the authors' released code: the target is
-  brought to the scale by nearest-neighbour sampling (:func:`downsample_target`: target
-  pixel (i, j) of the scale takes the full-resolution pixel containing its centre,
-  ``(floor((i + 0.5) H / h), floor((j + 0.5) W / w))``, valid or not; TF1's legacy
-  sampling takes ``floor(i H / h)``, half a pixel off; we keep the pixel-centre convention
-  of the cache), and only pixels with rho > 0.01 1/m (depth below 100 m:
-  :data:`RELEASED_MIN_RHO`) count, at every scale including the finest. Coarse scales thus
-  see about 1 / 4^s of the points.
+A coarse scale is supervised by ``upsample-prediction`` (:func:`upsample_to`: the prediction
+brought bilinearly to the full-resolution target) or ``downsample-target`` (the released code:
+:func:`downsample_target`, nearest at pixel centres, and rho > :data:`RELEASED_MIN_RHO`).
 """
 
 from __future__ import annotations
@@ -29,14 +15,14 @@ from torch import Tensor
 
 from semidepth.losses.warp import check_bchw
 
+RELEASED_MIN_RHO = 0.01  # 1/m: the released code's supervision mask, rho > 0.01
+
 
 def as_bool_mask(name: str, mask: Tensor, like: Tensor) -> Tensor:
-    """``mask`` ((B, 1, H, W) bool, or numeric: non-zero = valid; ``name`` for the message) as a
-    bool mask of ``like``'s shape.
+    """``mask`` (bool, or non-zero = valid) as a bool mask of ``like``'s shape.
 
     Raises:
-        TypeError: ``mask`` is not a tensor.
-        ValueError: its shape differs from ``like``'s.
+        TypeError: not a tensor. ValueError: another shape.
     """
     if not isinstance(mask, Tensor):
         raise TypeError(f"{name}: expected a torch.Tensor, got {type(mask).__name__}")
@@ -46,53 +32,21 @@ def as_bool_mask(name: str, mask: Tensor, like: Tensor) -> Tensor:
 
 
 def masked_inverse_depth_l1(rho: Tensor, target: Tensor, mask: Tensor) -> Tensor:
-    """Mean absolute inverse-depth error over the pixels that have a target.
-
-    Args:
-        rho: (B, 1, H, W) predicted inverse depth (1/m).
-        target: (B, 1, H, W) target inverse depth 1/Z (1/m); values at invalid pixels are
-            ignored, whatever they are.
-        mask: (B, 1, H, W) bool (or non-zero = valid) validity of ``target``.
-
-    Returns:
-        Scalar tensor: sum over valid pixels of |rho - target| / number of valid pixels,
-        or 0 when there is none.
-
-    Raises:
-        TypeError, ValueError: bad dtypes or shapes.
-    """
+    """A scalar: the mean |rho - target| over ``mask``'s pixels, all three (B, 1, H, W); 0 with none."""
     check_bchw("rho", rho, channels=1)
     check_bchw("target", target, channels=1)
     if target.shape != rho.shape:
         raise ValueError(f"target: expected shape {tuple(rho.shape)} (that of rho), got {tuple(target.shape)}")
     valid = as_bool_mask("mask", mask, rho)
-    # Invalid pixels take the (detached) prediction as target: their error and gradient are
-    # exactly 0, and a NaN/inf stored there cannot leak into the gradients.
+    # Invalid pixels take the detached prediction: error and gradient 0, no NaN leaks in.
     safe_target = torch.where(valid, target.to(rho.dtype), rho.detach())
-    abs_err = (rho - safe_target).abs()
-    count = valid.sum().clamp(min=1).to(rho.dtype)
-    return abs_err.sum() / count
-
-
-RELEASED_MIN_RHO = 0.01  # 1/m: the released code's supervision mask, rho > 0.01
+    return (rho - safe_target).abs().sum() / valid.sum().clamp(min=1).to(rho.dtype)
 
 
 def downsample_target(target: Tensor, mask: Tensor, size: tuple[int, int]) -> tuple[Tensor, Tensor]:
-    """Nearest-neighbour sampling of a sparse target (and its mask) to ``size`` = (h, w).
-
-    Args:
-        target: (B, 1, H, W) inverse depth; values at invalid pixels are kept as they are
-            (the mask says which are valid).
-        mask: (B, 1, H, W) bool (or non-zero = valid).
-        size: (h, w) with h <= H and w <= W.
-
-    Returns:
-        ``(target_s, mask_s)``, (B, 1, h, w) each (mask_s bool): pixel (i, j) is the input's
-        pixel ``(floor((i + 0.5) * H / h), floor((j + 0.5) * W / w))``; the identity at (H, W).
-
-    Raises:
-        TypeError, ValueError: bad shapes, or a size larger than the target.
-    """
+    """``(target_s, mask_s)`` at ``size`` = (h, w) <= (H, W): pixel (i, j) is the input's
+    ``(floor((i + 0.5) H / h), floor((j + 0.5) W / w))`` (TF1 takes ``floor(i H / h)``, half a
+    pixel off; this is the cache's pixel-centre rule)."""
     check_bchw("target", target, channels=1)
     valid = as_bool_mask("mask", mask, target)
     (big_h, big_w), (h, w) = target.shape[-2:], size
@@ -104,17 +58,7 @@ def downsample_target(target: Tensor, mask: Tensor, size: tuple[int, int]) -> tu
 
 
 def upsample_to(rho: Tensor, size: tuple[int, int]) -> Tensor:
-    """Bilinearly upsample a (B, 1, h, w) map to ``size`` = (H, W) (identity if already H x W).
-
-    Uses ``align_corners=False`` (pixel areas aligned, as F.interpolate's default).
-
-    Args:
-        rho: (B, 1, h, w).
-        size: target (H, W).
-
-    Returns:
-        (B, 1, H, W).
-    """
+    """(B, 1, h, w) ``rho`` bilinearly at ``size`` (``align_corners=False``); itself at that size."""
     check_bchw("rho", rho)
     if tuple(rho.shape[-2:]) == tuple(size):
         return rho

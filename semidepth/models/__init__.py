@@ -1,9 +1,6 @@
 """SemiDepth networks: Monodepth-style residual encoder-decoders predicting inverse depth.
-
-The paper's encoders (the default) or torchvision's ResNets, optionally from its ImageNet
-weights (:mod:`semidepth.models.imagenet_weights`, imported where needed: it is the one
-module that may reach the network).
-"""
+:mod:`semidepth.models.imagenet_weights` is imported where needed: the one module that may
+reach the network."""
 
 from semidepth.models.decoder import NUM_SCALES, DepthDecoder
 from semidepth.models.depth_net import ENCODER_NAMES, IMAGENET_ENCODERS, DepthNet, DepthNetConfig, count_parameters

@@ -1,19 +1,11 @@
-"""Monodepth-style decoder with skip connections and one inverse-depth output per scale.
+"""Monodepth-style decoder: one inverse-depth output per scale, with skip connections.
 
-From the encoder's coarsest map the decoder goes up once per encoder feature map: six times
-from the paper encoders' H/64 bottleneck, five times from an ImageNet ResNet's H/32 (as
-monodepth2's decoder). Each step is an "upconv"
-(nearest-neighbour x2 upsampling, then a 3x3 convolution with ELU), a concatenation with
-the encoder feature map of that resolution, and a 3x3 convolution with ELU ("iconv"). At
-H/8, H/4, H/2 and H a 3x3 convolution followed by a sigmoid predicts the inverse depth
-rho in (0, 1) (1/m); the three finer steps also concatenate the coarser prediction,
-upsampled by nearest neighbour, as Monodepth does with its disparities. Unlike
-Monodepth (two disparity channels, left and right, scaled by 0.3) there is ONE output
-channel per scale: each view goes through the network on its own.
-
-Decoder widths, coarse to fine: 32, 16, 8, 4, 2, 1 times ``base_channels`` (Monodepth:
-base 16, i.e. 512, 256, 128, 64, 32, 16); from a five-map encoder the last five (monodepth2:
-256, 128, 64, 32, 16).
+From the encoder's coarsest map it goes up once per encoder map (six from the paper encoders'
+H/64, five from an ImageNet ResNet's H/32): nearest x2 upsampling, a 3x3 conv + ELU, the
+encoder map of that size concatenated, a 3x3 conv + ELU. At H/8 .. H a 3x3 conv and a sigmoid
+predict rho in (0, 1) (1/m); the finer steps also take the coarser rho, upsampled. Unlike
+Monodepth there is one output channel: each view goes through the network alone. Widths, coarse
+to fine: 32, 16, 8, 4, 2, 1 x ``base_channels`` (the last five from a five-map encoder).
 """
 
 from __future__ import annotations
@@ -28,8 +20,8 @@ from semidepth.models.encoders import conv_elu
 NUM_SCALES = 4
 FEATURE_COUNTS = (6, 5)  # encoder maps the decoder takes: the paper encoders' (to H/64), an ImageNet ResNet's (to H/32)
 _WIDTH_FACTORS = (32, 16, 8, 4, 2, 1)
-# Heads start at sigmoid(-3) = 0.047 1/m (about 20 m, a few pixels of disparity): from the
-# default 0 (rho = 0.5, 2 m) unsupervised training sits on a plateau (bench/results/train.md).
+# Heads start at sigmoid(-3) = 0.047 1/m (about 20 m): from rho = 0.5 (2 m) unsupervised
+# training sits on a plateau (bench/results/train.md).
 HEAD_BIAS = -3.0
 
 
@@ -38,13 +30,8 @@ def _upsample2(x: Tensor) -> Tensor:
 
 
 class DepthDecoder(nn.Module):
-    """Decoder producing inverse depth at full, 1/2, 1/4 and 1/8 of the input resolution.
-
-    Args:
-        skip_channels: channels of the encoder's feature maps, finest (H/2) first: six (the
-            last the H/64 bottleneck) or five (the last at H/32).
-        base_channels: width of the finest decoder stage (Monodepth: 16).
-    """
+    """Inverse depth at 1, 1/2, 1/4, 1/8 of the input size from the encoder's maps, whose
+    ``skip_channels`` (six or five, finest first) it takes; ``base_channels``: Monodepth's 16."""
 
     def __init__(self, skip_channels: tuple[int, ...], base_channels: int = 16) -> None:
         super().__init__()
@@ -56,7 +43,7 @@ class DepthDecoder(nn.Module):
         steps = len(skip_channels)
         self.first_head = steps - NUM_SCALES  # the steps from here on predict, at H/8 .. H
         widths = [f * base_channels for f in _WIDTH_FACTORS[-steps:]]
-        # Skips concatenated at each step, coarse to fine: the encoder's maps but its coarsest, none at H.
+        # Skips, coarse to fine: the encoder's maps but its coarsest, none at H.
         skips = (*reversed(skip_channels[:-1]), 0)
         self.upconvs = nn.ModuleList()
         self.iconvs = nn.ModuleList()
@@ -73,16 +60,7 @@ class DepthDecoder(nn.Module):
             in_channels = width
 
     def forward(self, features: list[Tensor]) -> list[Tensor]:
-        """Decode encoder features into inverse depth.
-
-        Args:
-            features: the encoder's maps, finest first (``ResidualEncoder.forward``,
-                ``ImageNetResNet.forward``), as many as ``skip_channels``.
-
-        Returns:
-            Four (B, 1, H / 2^s, W / 2^s) inverse-depth maps in (0, 1), s = 0..3 (finest
-            first), for an input image of size H x W.
-        """
+        """Four (B, 1, H / 2^s, W / 2^s) inverse depths in (0, 1), finest first, of the encoder's maps."""
         if len(features) != len(self.upconvs):
             raise ValueError(f"features: expected {len(self.upconvs)} encoder maps, got {len(features)}")
         x = features[-1]

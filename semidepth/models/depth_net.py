@@ -1,23 +1,11 @@
-"""DepthNet: image -> inverse depth at four scales.
+"""DepthNet: a (B, 3, H, W) image in [0, 1] -> four inverse-depth maps rho in (0, 1) (1/m),
+finest first, (B, 1, H / 2^s, W / 2^s); H and W multiples of 64 whatever the encoder.
 
-``DepthNet(config)(image)`` maps a (B, 3, H, W) image in [0, 1] to four inverse-depth
-maps rho in (0, 1) (1/m), finest first: (B, 1, H / 2^s, W / 2^s) for s = 0, 1, 2, 3.
-The paper's encoders downsample six times (to H/64), the ImageNet ResNets five (to H/32),
-and the decoder concatenates skips of equal size on the way up; H and W must be multiples
-of 64 whichever the encoder (one size rule for training, the model file and inference).
-Left and right images go through the same network one after the other (the caller does that).
-
-The encoders (:data:`ENCODER_NAMES`):
-
-* ``resnet50``, ``resnet18``: the paper's (Monodepth's): biases, no batch norm, ELUs, to
-  H/64 (:mod:`semidepth.models.encoders`); the default, for fidelity to the paper. No
-  published weights fit them.
-* ``tv-resnet18``, ``tv-resnet50``: torchvision's ResNets (monodepth2's encoder): batch norm,
-  ReLUs, to H/32 (:mod:`semidepth.models.imagenet_resnet`); with
-  ``input_normalisation="imagenet"`` they take torchvision's ImageNet weights
-  (:mod:`semidepth.models.imagenet_weights`).
-
-Saving and loading, with what inference needs to run the network: :mod:`semidepth.models.model_file`.
+Encoders (:data:`ENCODER_NAMES`): ``resnet50``, ``resnet18``, the paper's (Monodepth's: biases,
+no batch norm, ELUs, to H/64; the default; :mod:`semidepth.models.encoders`), and
+``tv-resnet18``, ``tv-resnet50``, torchvision's (monodepth2's: batch norm, ReLUs, to H/32;
+:mod:`semidepth.models.imagenet_resnet`), which take ImageNet weights with
+``input_normalisation="imagenet"``. Saving and loading: :mod:`semidepth.models.model_file`.
 """
 
 from __future__ import annotations
@@ -35,8 +23,7 @@ PAPER_ENCODERS = tuple(ENCODER_LAYOUTS)  # ("resnet50", "resnet18")
 IMAGENET_ENCODERS = tuple(IMAGENET_LAYOUTS)  # ("tv-resnet18", "tv-resnet50")
 ENCODER_NAMES = (*PAPER_ENCODERS, *IMAGENET_ENCODERS)
 INPUT_NORMALISATIONS = ("none", "imagenet")
-# The shortcut each encoder family takes when none is given: Monodepth's projection in every
-# block for the paper's; torchvision's (a projection only where the shape changes) for the others.
+# Without a shortcut given: Monodepth's projection in every block; torchvision's for its ResNets.
 DEFAULT_SHORTCUT = {
     **{name: "projection" for name in PAPER_ENCODERS},
     **{name: "identity" for name in IMAGENET_ENCODERS},
@@ -48,20 +35,13 @@ class DepthNetConfig:
     """Architecture of a DepthNet.
 
     Attributes:
-        encoder: one of :data:`ENCODER_NAMES` (see the module docstring): ``"resnet50"``
-            (the paper's, Monodepth's bottleneck blocks 3-4-6-3), ``"resnet18"`` (the paper's
-            layout with basic blocks 2-2-2-2, lighter), ``"tv-resnet18"`` or ``"tv-resnet50"``
-            (torchvision's, monodepth2's encoder).
-        decoder_base_channels: width of the finest decoder stage; the others are 2, 4,
-            8, 16, 32 times it (Monodepth: 16).
-        shortcut: for the paper's encoders ``"projection"`` (a 1x1 projection shortcut in
-            every residual block, as Monodepth's released code effectively has: ~58M
-            parameters for resnet50; their default) or ``"identity"`` (standard ResNet
-            shortcuts: ~49M); torchvision's encoders have only ``"identity"``. None: the
-            encoder's default (:data:`DEFAULT_SHORTCUT`), filled in at construction.
-        input_normalisation: ``"none"`` (the image in [0, 1] as it is) or ``"imagenet"``
-            (an ImageNet encoder standardises it with ImageNet's mean and standard deviation,
-            as its published weights expect; torchvision's encoders only).
+        encoder: one of :data:`ENCODER_NAMES`.
+        decoder_base_channels: width of the finest decoder stage (Monodepth: 16).
+        shortcut: ``"projection"`` (every block, Monodepth's code: ~58M parameters for
+            resnet50) or ``"identity"`` (standard ResNet, ~49M; torchvision's encoders' only);
+            None: :data:`DEFAULT_SHORTCUT`'s, filled in.
+        input_normalisation: ``"none"`` or ``"imagenet"`` (ImageNet's mean and standard
+            deviation, as its weights expect; torchvision's encoders only).
     """
 
     encoder: str = "resnet50"
@@ -96,13 +76,12 @@ class DepthNetConfig:
             )
 
     def to_dict(self) -> dict[str, str | int]:
-        """The config as a plain dict (safe for ``torch.load(weights_only=True)``)."""
+        """A plain dict (safe for ``torch.load(weights_only=True)``)."""
         return asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> DepthNetConfig:
-        """Rebuild a config from :meth:`to_dict`'s output: a missing key takes its default,
-        an unknown key is an error."""
+        """From :meth:`to_dict`'s output: a missing key takes its default, an unknown one is refused."""
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:
@@ -111,11 +90,7 @@ class DepthNetConfig:
 
 
 class DepthNet(nn.Module):
-    """Monodepth-style encoder-decoder predicting inverse depth at four scales.
-
-    Args:
-        config: the architecture; defaults to the paper's (resnet50 encoder).
-    """
+    """Monodepth-style encoder-decoder predicting inverse depth at four scales (see the module docstring)."""
 
     def __init__(self, config: DepthNetConfig = DepthNetConfig()) -> None:
         super().__init__()
@@ -126,19 +101,8 @@ class DepthNet(nn.Module):
         self.decoder = DepthDecoder(self.encoder.skip_channels, config.decoder_base_channels)
 
     def forward(self, image: Tensor) -> list[Tensor]:
-        """Predict inverse depth.
-
-        Args:
-            image: (B, 3, H, W) floating image with values in [0, 1] (not checked, to avoid a
-                device synchronisation per step); H and W multiples of 64.
-
-        Returns:
-            Four tensors (B, 1, H / 2^s, W / 2^s), s = 0..3, with values in (0, 1) (1/m).
-
-        Raises:
-            TypeError: ``image`` is not a floating tensor.
-            ValueError: its shape is not (B, 3, H, W) with H, W multiples of 64.
-        """
+        """Four (B, 1, H / 2^s, W / 2^s) maps of a (B, 3, H, W) floating image (its values are not
+        checked: no device synchronisation per step); TypeError or ValueError for another input."""
         if not isinstance(image, Tensor) or not image.is_floating_point():
             got = image.dtype if isinstance(image, Tensor) else type(image).__name__
             raise TypeError(f"image: expected a floating-point torch.Tensor, got {got}")
@@ -155,7 +119,7 @@ class DepthNet(nn.Module):
 
 
 def build_encoder(config: DepthNetConfig) -> ResidualEncoder | ImageNetResNet:
-    """The encoder ``config`` names, untrained (ImageNet weights: :mod:`semidepth.models.imagenet_weights`)."""
+    """The encoder ``config`` names, untrained."""
     if config.encoder in IMAGENET_ENCODERS:
         return ImageNetResNet(config.encoder, normalise=config.input_normalisation == "imagenet")
     return ResidualEncoder(config.encoder, config.shortcut)

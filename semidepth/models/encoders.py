@@ -1,32 +1,13 @@
-"""Residual encoders in the style of Monodepth (Godard et al. 2017).
+"""Residual encoders in the style of Monodepth (Godard et al. 2017), the SemiDepth paper's.
 
-Monodepth's "resnet50" encoder, as the SemiDepth paper uses it:
-
-    conv1  7x7, stride 2, 64 ch, ELU            H/2
-    pool1  3x3 max-pool, stride 2               H/4
-    stage  3 bottleneck blocks,  64 -> 256 ch   H/8
-    stage  4 bottleneck blocks, 128 -> 512 ch   H/16
-    stage  6 bottleneck blocks, 256 -> 1024 ch  H/32
-    stage  3 bottleneck blocks, 512 -> 2048 ch  H/64
-
-A bottleneck block is 1x1 (ELU), 3x3 (ELU), 1x1 to 4x the width, added to a shortcut
-and passed through an ELU. As in Monodepth,
-every convolution has a bias and there is no normalisation layer, and each stage
-downsamples in its LAST block (the 3x3 convolution and the projection have stride 2), so
-even the first stage halves the resolution and the deepest features are at H/64.
-
-The light "resnet18" variant keeps the stem and the stage layout but uses basic blocks
-(two 3x3 convolutions, no expansion), 2-2-2-2 of them, with 64/128/256/512 channels.
-
-Shortcuts: Monodepth's released TensorFlow code tests ``tf.shape(x)[3] != num_layers``,
-which compares a tensor object with an int and is therefore always true, so in practice
-EVERY block there has a 1x1 projection shortcut (this is what makes its ResNet50 about
-58M parameters). ``shortcut="projection"`` (the default) reproduces that;
-``shortcut="identity"`` uses the standard ResNet rule (a projection only where the
-shape changes, identity elsewhere).
-
-Encoders return the six feature maps the decoder needs as skips, finest first:
-``[conv1 (H/2), pool1 (H/4), stage1 (H/8), stage2 (H/16), stage3 (H/32), stage4 (H/64)]``.
+``resnet50``: a 7x7 / 2 conv (64, ELU, H/2), a 3x3 / 2 max-pool (H/4), then 3, 4, 6, 3
+bottleneck blocks (1x1, 3x3, 1x1 to 4x the width, plus shortcut, ELU) of widths 64 .. 512,
+to H/64. ``resnet18``: the same with 2-2-2-2 basic blocks (two 3x3). As in Monodepth every
+conv has a bias, there is no normalisation, and each stage downsamples in its LAST block.
+Monodepth's code tests ``tf.shape(x)[3] != num_layers``, always true, so every block has a 1x1
+projection shortcut: ``shortcut="projection"`` (the default) reproduces that, ``"identity"``
+projects only where the shape changes. The six maps returned, finest first: conv1 (H/2),
+pool1 (H/4), the four stages (H/8 .. H/64).
 """
 
 from __future__ import annotations
@@ -44,7 +25,7 @@ SHORTCUTS = ("projection", "identity")
 
 
 def conv_elu(in_channels: int, out_channels: int, kernel_size: int, stride: int = 1, elu: bool = True) -> nn.Sequential:
-    """Convolution with 'same' zero padding (k // 2) and bias, followed by an ELU unless ``elu`` is False."""
+    """Convolution with 'same' zero padding and bias, then an ELU unless ``elu`` is False."""
     layers: list[nn.Module] = [Conv2d(in_channels, out_channels, kernel_size, stride, padding=kernel_size // 2)]
     if elu:
         layers.append(nn.ELU(inplace=True))
@@ -82,17 +63,8 @@ def basic_block(in_channels: int, width: int, stride: int, project: bool = True)
 
 
 class ResidualEncoder(nn.Module):
-    """Monodepth-style residual encoder (see the module docstring).
-
-    Args:
-        name: ``"resnet50"`` (bottleneck blocks 3-4-6-3) or ``"resnet18"`` (basic blocks
-            2-2-2-2).
-        shortcut: ``"projection"`` (1x1 projection in every block, as Monodepth's code
-            effectively has) or ``"identity"`` (projection only where the shape changes).
-
-    Attributes:
-        skip_channels: channels of the six returned feature maps, finest first.
-    """
+    """Monodepth-style residual encoder ``resnet50`` or ``resnet18`` (see the module docstring);
+    ``skip_channels``: the six returned maps' channels, finest first."""
 
     def __init__(self, name: str = "resnet50", shortcut: str = "projection") -> None:
         super().__init__()
@@ -117,14 +89,7 @@ class ResidualEncoder(nn.Module):
         self.skip_channels: tuple[int, ...] = (64, 64, *(w * expansion for w in STAGE_WIDTHS))
 
     def forward(self, image: Tensor) -> list[Tensor]:
-        """Encode an image.
-
-        Args:
-            image: (B, 3, H, W), H and W divisible by 64.
-
-        Returns:
-            Six feature maps, (B, skip_channels[i], H / 2^(i+1), W / 2^(i+1)) for i = 0..5.
-        """
+        """Six maps (B, skip_channels[i], H / 2^(i+1), W / 2^(i+1)) of a (B, 3, H, W) image."""
         c1 = self.conv1(image)
         features = [c1, self.pool1(c1)]
         for stage in self.stages:

@@ -1,31 +1,11 @@
-"""ImageNet-layout ResNet-18 and ResNet-50 encoders (torchvision's architecture, monodepth2's encoder).
+"""ResNet-18 and ResNet-50 encoders in torchvision's layout (monodepth2's encoder), so that
+torchvision's ImageNet weights load unchanged (:mod:`semidepth.models.imagenet_weights`).
 
-The paper's encoders (:mod:`semidepth.models.encoders`) have biases, no batch norm and ELUs,
-so no published ImageNet weights fit them. These are the standard ResNets as torchvision
-builds them, so torchvision's published ImageNet weights load into them unchanged
-(:mod:`semidepth.models.imagenet_weights`):
-
-    conv1    7x7, stride 2, 64 ch, no bias; bn1; ReLU     H/2   (feature 0)
-    maxpool  3x3, stride 2                                 H/4
-    layer1   BasicBlock x2 (64) / Bottleneck x3 (64 -> 256)          H/4   (feature 1)
-    layer2   x2 (128) / x4 (128 -> 512), stride 2 in the first block H/8   (feature 2)
-    layer3   x2 (256) / x6 (256 -> 1024)                             H/16  (feature 3)
-    layer4   x2 (512) / x3 (512 -> 2048)                             H/32  (feature 4)
-
-A BasicBlock is conv1 3x3 (stride), bn1, ReLU, conv2 3x3, bn2; a Bottleneck is conv1 1x1,
-bn1, conv2 3x3 (stride: torchvision's "v1.5"), bn2, conv3 1x1 to 4x the width, bn3; ReLU
-after each but the last, then ReLU(body + shortcut). The shortcut is the identity, or
-``downsample`` (a 1x1 convolution with the block's stride, no bias, and a batch norm) where
-the shape changes. Every ``state_dict`` key and shape is torchvision's (``conv1.weight``,
-``bn1.running_mean``, ``layer2.0.downsample.0.weight``, ...), without its classifier
-(``fc``), which an encoder does not have.
-
-The five returned features, finest first, are monodepth2's: the stem after its ReLU (H/2)
-and the four layers (H/4 .. H/32), with :data:`IMAGENET_SKIP_CHANNELS` channels.
-
-``normalise=True`` (an ImageNet-initialised encoder) standardises the [0, 1] image with
-ImageNet's per-channel mean and standard deviation first, as the weights were trained; the
-model file records it (``DepthNetConfig.input_normalisation``), so inference does the same.
+Every ``state_dict`` key and shape is torchvision's (``conv1.weight``, ``bn1.running_mean``,
+``layer2.0.downsample.0.weight``, ...) without the classifier ``fc``; the Bottleneck strides in
+its 3x3 ("v1.5"). The five maps returned, finest first, are monodepth2's: the stem after its
+ReLU (H/2) and ``layer1`` .. ``layer4`` (H/4 .. H/32). ``normalise=True`` standardises the
+[0, 1] image with ImageNet's mean and standard deviation first, as the weights were trained.
 """
 
 from __future__ import annotations
@@ -51,7 +31,7 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 def _conv(in_channels: int, out_channels: int, kernel_size: int, stride: int = 1) -> Conv2d:
-    """A bias-free convolution with 'same' zero padding (k // 2), as torchvision's ResNets have."""
+    """A bias-free convolution with 'same' zero padding, as torchvision's."""
     return Conv2d(in_channels, out_channels, kernel_size, stride, padding=kernel_size // 2, bias=False)
 
 
@@ -100,16 +80,8 @@ class Bottleneck(nn.Module):
 
 
 class ImageNetResNet(nn.Module):
-    """ResNet-18 or ResNet-50 in torchvision's layout, without the classifier (see the module docstring).
-
-    Args:
-        name: ``"tv-resnet18"`` or ``"tv-resnet50"``.
-        normalise: standardise the image with :data:`IMAGENET_MEAN` and :data:`IMAGENET_STD`
-            first (for ImageNet weights).
-
-    Attributes:
-        skip_channels: channels of the five returned feature maps, finest first.
-    """
+    """``tv-resnet18`` or ``tv-resnet50`` without the classifier (see the module docstring);
+    ``skip_channels``: the five returned maps' channels, finest first."""
 
     def __init__(self, name: str = "tv-resnet18", normalise: bool = False) -> None:
         super().__init__()
@@ -137,7 +109,7 @@ class ImageNetResNet(nn.Module):
         self._initialise()
 
     def _initialise(self) -> None:
-        """torchvision's initialisation of an untrained ResNet: He (fan-out) convolutions, unit batch norms."""
+        """torchvision's: He (fan-out) convolutions, unit batch norms."""
         for module in self.modules():
             if isinstance(module, nn.Conv2d):
                 nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
@@ -145,24 +117,13 @@ class ImageNetResNet(nn.Module):
                 nn.init.ones_(module.weight)
                 nn.init.zeros_(module.bias)
 
-    def layers(self) -> tuple[nn.Sequential, ...]:
-        """``layer1`` .. ``layer4``."""
-        return (self.layer1, self.layer2, self.layer3, self.layer4)
-
     def forward(self, image: Tensor) -> list[Tensor]:
-        """Encode an image.
-
-        Args:
-            image: (B, 3, H, W) in [0, 1], H and W divisible by 32.
-
-        Returns:
-            Five feature maps, (B, skip_channels[i], H / 2^(i+1), W / 2^(i+1)) for i = 0..4.
-        """
+        """Five maps (B, skip_channels[i], H / 2^(i+1), W / 2^(i+1)) of a (B, 3, H, W) image in [0, 1]."""
         x = (image - self.mean.to(image.dtype)) / self.std.to(image.dtype) if self.normalise else image
         stem = self.relu(self.bn1(self.conv1(x)))
         features = [stem]
         x = self.maxpool(stem)
-        for layer in self.layers():
+        for layer in (self.layer1, self.layer2, self.layer3, self.layer4):
             x = layer(x)
             features.append(x)
         return features

@@ -1,17 +1,9 @@
-"""torchvision's published ImageNet weights for the ImageNet ResNet encoders, fetched with torch alone.
-
-The files are torchvision's ``IMAGENET1K_V1`` weights of ResNet-18 and ResNet-50 (the
-weights monodepth2's ``--weights_init pretrained`` starts from), at the addresses
-torchvision publishes; the hex part of each name is the start of the file's SHA-256,
-which the download checks. They are fetched with ``torch.hub.load_state_dict_from_url``
-into torch's cache, ``$TORCH_HOME/hub/checkpoints/`` (``~/.cache/torch/hub/checkpoints/``
-by default), once per machine; a file already there is used as it is, so a machine
-without network takes a file placed there by hand. They are read weights-only (tensors,
-no Python objects), and the classifier (``fc.*``) is dropped: an encoder has none.
-
-Every failure (no network, a failed or corrupted download, a file there that is not
-these weights) is one :class:`PretrainedWeightsError` line naming the address and where
-the file goes.
+"""torchvision's ImageNet weights (``IMAGENET1K_V1``, monodepth2's ``--weights_init pretrained``)
+for the ImageNet ResNet encoders, fetched with ``torch.hub.load_state_dict_from_url`` into
+torch's cache (``$TORCH_HOME/hub/checkpoints/``), checked against the SHA-256 prefix of the
+name; a file already there (placed by hand on a machine without network) is used as it is.
+Read weights-only, the classifier (``fc.*``) dropped. Every failure is one
+:class:`PretrainedWeightsError` line naming the address and where the file goes.
 """
 
 from __future__ import annotations
@@ -27,28 +19,23 @@ from semidepth.models.depth_net import DepthNet, DepthNetConfig
 from semidepth.models.imagenet_resnet import ImageNetResNet
 
 CLASSIFIER_PREFIX = "fc."
-# Batch-norm step counters: in a model's state_dict, absent from files saved before torch
-# had them; they count training steps and play no part in the weights, so a missing one is 0.
+# Batch-norm step counters, absent from files older than them; no part of the weights: 0.
 STEP_COUNTER_SUFFIX = "num_batches_tracked"
 
 
 @dataclass(frozen=True)
 class PublishedWeights:
-    """One published weights file.
-
-    Attributes:
-        url: where torchvision publishes it.
-    """
+    """One published weights file, at ``url``."""
 
     url: str
 
     @property
     def file_name(self) -> str:
-        """The file's name (``resnet18-f37072fd.pth``), also its name in torch's cache."""
+        """``resnet18-f37072fd.pth``, also its name in torch's cache."""
         return self.url.rsplit("/", 1)[-1]
 
     def cache_path(self) -> Path:
-        """Where torch keeps it: ``torch.hub.get_dir()/checkpoints/NAME`` (read at each call, so ``TORCH_HOME`` counts)."""
+        """``torch.hub.get_dir()/checkpoints/NAME``, read at each call (``TORCH_HOME`` counts)."""
         return Path(torch.hub.get_dir()) / "checkpoints" / self.file_name
 
 
@@ -59,12 +46,8 @@ IMAGENET_WEIGHTS: dict[str, PublishedWeights] = {
 
 
 class PretrainedWeightsError(ValueError):
-    """The ImageNet weights could not be fetched or do not fit; the message says where to put the file.
-
-    Args:
-        encoder: the encoder they are for.
-        cause: what went wrong, in a few words.
-    """
+    """The ImageNet weights of ``encoder`` could not be fetched or do not fit (``cause``); the
+    message says where to put the file."""
 
     def __init__(self, encoder: str, cause: str) -> None:
         self.encoder, self.cause = encoder, cause
@@ -75,6 +58,12 @@ class PretrainedWeightsError(ValueError):
         )
 
 
+def _published(encoder: str) -> PublishedWeights:
+    if encoder not in IMAGENET_WEIGHTS:
+        raise ValueError(f"encoder: ImageNet weights exist for {sorted(IMAGENET_WEIGHTS)}, got {encoder!r}")
+    return IMAGENET_WEIGHTS[encoder]
+
+
 def _cause(exc: BaseException) -> str:
     reason = getattr(exc, "reason", None)  # urllib's URLError: the socket's own words
     text = str(reason if reason is not None else exc).strip().splitlines()
@@ -82,25 +71,12 @@ def _cause(exc: BaseException) -> str:
 
 
 def fetch_imagenet_state_dict(encoder: str, progress: bool = True) -> dict[str, Tensor]:
-    """torchvision's ImageNet weights for ``encoder``, without the classifier, as CPU tensors.
-
-    Downloaded into torch's cache the first time (checked against the SHA-256 prefix in
-    the name), read from there afterwards.
-
-    Args:
-        encoder: ``"tv-resnet18"`` or ``"tv-resnet50"``.
-        progress: show the download's progress bar.
-
-    Returns:
-        The ``state_dict`` of an :class:`~semidepth.models.imagenet_resnet.ImageNetResNet`.
+    """The weights of ``encoder`` without the classifier, CPU tensors (downloaded the first time).
 
     Raises:
-        ValueError: ``encoder`` has no published weights.
-        PretrainedWeightsError: the download failed, or the file does not load.
+        ValueError: no published weights. PretrainedWeightsError: the download or the file failed.
     """
-    if encoder not in IMAGENET_WEIGHTS:
-        raise ValueError(f"encoder: ImageNet weights exist for {sorted(IMAGENET_WEIGHTS)}, got {encoder!r}")
-    weights = IMAGENET_WEIGHTS[encoder]
+    weights = _published(encoder)
     had_file = weights.cache_path().is_file()
     try:
         state: Any = torch.hub.load_state_dict_from_url(
@@ -115,14 +91,8 @@ def fetch_imagenet_state_dict(encoder: str, progress: bool = True) -> dict[str, 
 
 
 def imagenet_encoder_state(encoder: str, progress: bool = True) -> dict[str, Tensor]:
-    """torchvision's ImageNet weights for ``encoder``, checked to be an
-    :class:`~semidepth.models.imagenet_resnet.ImageNetResNet`'s ``state_dict`` key for key
-    and shape (batch-norm step counters a file lacks are 0).
-
-    Raises:
-        ValueError: ``encoder`` has no published weights.
-        PretrainedWeightsError: they cannot be fetched, or their keys or shapes do not fit.
-    """
+    """:func:`fetch_imagenet_state_dict`, checked to be an ImageNetResNet's ``state_dict`` key for
+    key and shape (a PretrainedWeightsError otherwise)."""
     state = fetch_imagenet_state_dict(encoder, progress)
     with torch.device("meta"):  # shapes only, no memory, no initialisation cost
         own = ImageNetResNet(encoder).state_dict()
@@ -149,17 +119,11 @@ def imagenet_encoder_state(encoder: str, progress: bool = True) -> dict[str, Ten
 
 def imagenet_origin(encoder: str) -> dict[str, str]:
     """What a model file records of an encoder started from ImageNet weights (``initialised_from``)."""
-    if encoder not in IMAGENET_WEIGHTS:
-        raise ValueError(f"encoder: ImageNet weights exist for {sorted(IMAGENET_WEIGHTS)}, got {encoder!r}")
-    return {"encoder": "imagenet", "weights": IMAGENET_WEIGHTS[encoder].url}
+    return {"encoder": "imagenet", "weights": _published(encoder).url}
 
 
 def check_imagenet_config(config: DepthNetConfig) -> None:
-    """A network that can take ImageNet weights: an ImageNet encoder with ImageNet-normalised input.
-
-    Raises:
-        ValueError: a paper encoder, or input not normalised as the weights expect.
-    """
+    """Raise a ValueError unless ``config`` is an ImageNet encoder with ImageNet-normalised input."""
     if config.encoder not in IMAGENET_WEIGHTS:
         raise ValueError(
             f"ImageNet weights exist for the encoders {sorted(IMAGENET_WEIGHTS)}, not {config.encoder!r} "
@@ -173,20 +137,8 @@ def check_imagenet_config(config: DepthNetConfig) -> None:
 
 
 def load_imagenet_weights(net: DepthNet, progress: bool = True) -> dict[str, str]:
-    """Put torchvision's ImageNet weights into ``net``'s encoder (its decoder stays as it is).
-
-    Args:
-        net: a DepthNet with an ImageNet encoder and ``input_normalisation="imagenet"``.
-        progress: show a download's progress bar.
-
-    Returns:
-        Where the encoder was initialised from, for the model file (:func:`imagenet_origin`):
-        ``{"encoder": "imagenet", "weights": URL}``.
-
-    Raises:
-        ValueError: ``net`` cannot take them (:func:`check_imagenet_config`).
-        PretrainedWeightsError: the weights cannot be fetched, or do not fit the encoder.
-    """
+    """Put the ImageNet weights into ``net``'s encoder (:func:`check_imagenet_config`); returns
+    :func:`imagenet_origin`, for the model file."""
     check_imagenet_config(net.config)
     net.encoder.load_state_dict(imagenet_encoder_state(net.config.encoder, progress))
     return imagenet_origin(net.config.encoder)

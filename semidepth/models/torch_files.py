@@ -1,12 +1,7 @@
-"""Reading semidepth's ``torch.save`` files (training checkpoints, DepthNet files) safely.
-
-Every reader goes through :func:`load_torch_file`: ``torch.load(weights_only=True)``
-always, so a crafted pickle is refused before any of its objects is built, and every way
-a file can fail to load (truncated, random bytes, an empty file, a pickle naming Python
-objects, a folder) ends in one :class:`CheckpointError` line,
-``not a semidepth checkpoint (or damaged): PATH (cause)``. torch's own message is not
-passed on: it advises re-running with ``weights_only=False``, which is exactly the unsafe
-step for a file one did not write.
+"""Reading semidepth's ``torch.save`` files (checkpoints, model files) safely: always
+``torch.load(weights_only=True)``, so a crafted pickle is refused before any object is built,
+and every failure is one :class:`CheckpointError` line. torch's own message is not passed on:
+it advises ``weights_only=False``, the unsafe step for a file one did not write.
 """
 
 from __future__ import annotations
@@ -23,12 +18,7 @@ import torch
 
 
 class CheckpointError(ValueError):
-    """A file that is not a semidepth checkpoint, or a damaged one.
-
-    Args:
-        path: the file.
-        cause: what is wrong with it, in a few words.
-    """
+    """A file that is not a semidepth checkpoint, or a damaged one; ``cause`` in a few words."""
 
     def __init__(self, path: str | PathLike, cause: str) -> None:
         self.path, self.cause = Path(path), cause
@@ -58,12 +48,7 @@ def _cause(exc: BaseException) -> str:
 
 
 def load_torch_file(path: str | PathLike, map_location: str | torch.device = "cpu") -> Any:
-    """``torch.load(path, weights_only=True)``, every failure as one :class:`CheckpointError`.
-
-    Raises:
-        FileNotFoundError: no such file.
-        CheckpointError: the file does not load as tensors and plain values.
-    """
+    """``torch.load(path, weights_only=True)``; FileNotFoundError, or a :class:`CheckpointError` for any failure."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: checkpoint not found")
@@ -75,16 +60,13 @@ def load_torch_file(path: str | PathLike, map_location: str | torch.device = "cp
         raise CheckpointError(path, _cause(exc)) from None
 
 
-def require_format(path: str | PathLike, payload: Any, fmt: str, version: int) -> dict:
-    """``payload`` itself when it is a dict tagged ``format == fmt`` and ``version == version``.
-
-    Raises:
-        CheckpointError: anything else (names the format found).
-    """
+def require_format(path: str | PathLike, payload: Any, fmt: str, version: int, also: str = "") -> dict:
+    """``payload`` when it is a dict of ``format`` ``fmt`` and ``version``; else a CheckpointError
+    naming what was found (``also``: what else the expected format may be)."""
     if not isinstance(payload, dict):
         raise CheckpointError(path, f"holds a {type(payload).__name__}, expected a {fmt} dict")
     if payload.get("format") != fmt:
-        raise CheckpointError(path, f"format {payload.get('format')!r}, expected {fmt!r}")
+        raise CheckpointError(path, f"format {payload.get('format')!r}, expected {fmt!r}{also}")
     if payload.get("version") != version:
         raise CheckpointError(path, f"{fmt} version {payload.get('version')!r}, expected {version}")
     return payload
