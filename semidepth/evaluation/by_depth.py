@@ -1,12 +1,5 @@
-"""The error of a depth prediction split by true depth: which distances make the pooled Abs Rel.
-
-A network's pooled Abs Rel says how wrong it is, not where: :func:`error_by_depth` splits it
-into depth bins (each bin's share of the pixels, its own Abs Rel, its contribution to the
-pooled figure and its median ratio predicted / true), optionally within a region (e.g. within
-or above the LiDAR's reach, :func:`semidepth.evaluation.protocol.beyond_lidar_region`), so that
-the rows of a split add up to the whole's. ``bench/studies/demo_error_by_depth.py`` prints it
-for a demo network.
-"""
+"""The error of a depth prediction split by true depth: which distances make the pooled Abs Rel
+(``bench/studies/demo_error_by_depth.py`` prints it for a demo network)."""
 
 from __future__ import annotations
 
@@ -20,19 +13,10 @@ BINS_M = (0.0, 5.0, 10.0, 20.0, 40.0, MAX_DEPTH_M)  # bin edges (m), up to the e
 def error_by_depth(
     pred: np.ndarray, truth: np.ndarray, select: np.ndarray | None = None, bins: tuple[float, ...] = BINS_M
 ) -> list[dict]:
-    """Per-bin statistics of pooled pixels.
-
-    Args:
-        pred: (N,) predicted depth (m), already clamped to the evaluation range.
-        truth: (N,) true depth (m), all valid (> 0).
-        select: optional (N,) bool: only these pixels are binned (shares and contributions
-            stay fractions of all N pixels, so a split's rows add up to the whole's).
-        bins: increasing bin edges (m); a pixel with true depth in [lo, hi) belongs to a bin.
-
-    Returns:
-        One dict per non-empty bin: ``lo``, ``hi``, ``share`` (of the N pixels), ``abs_rel``,
-        ``contrib`` (the bin's sum of |pred - truth| / truth over N) and ``median_ratio``.
-    """
+    """Per non-empty bin [lo, hi) of true depth: ``lo``, ``hi``, ``share`` of the pixels, ``abs_rel``,
+    ``contrib`` (its sum of |pred - truth| / truth over N) and ``median_ratio`` of (N,) clamped
+    ``pred`` and ``truth`` > 0 (m). ``select``: the (N,) pixels binned (shares and contributions
+    stay of all N, so a split's rows add up to the whole's)."""
     if pred.shape != truth.shape or pred.ndim != 1 or (select is not None and select.shape != pred.shape):
         raise ValueError(
             f"pred, truth (and select): expected (N,) arrays, got {pred.shape}, {truth.shape}"

@@ -1,26 +1,15 @@
-"""The evaluation's files: monodepth2's exported truth, other methods' predictions, and a KITTI
-depth-prediction submission.
+"""The evaluation's files; every error names the file and what disagrees (:class:`KittiFormatError`).
 
-- ``gt_depths.npz`` (monodepth2's ``export_gt_depth.py``): its ``data`` array holds one depth
-  map (metres, 0 = none) per line of the split file, in the file's order; maps of different
-  sizes (KITTI's five days) make it an object array. :func:`read_gt_depths` reads it without
-  running arbitrary pickled code: only numpy's own array reconstruction is let through.
-  A file ``semidepth export-gt`` writes (:func:`write_gt_depths`) also records, beside
-  ``data`` (monodepth2 reads ``data`` only), the protocol it was exported for, that
-  protocol's truth and the split lines of its maps (:func:`read_gt_record`).
-- predictions ``.npy``: an (N, H, W) array, one map per line of the split file (or one map,
-  (1, H, W), for every line: an image-blind prediction), either disparities as monodepth2's
-  ``--ext_disp_to_eval`` takes them (depth = scale / value) or metric depths. Made for another
-  split's lines, a file's rows are matched to the lines scored by the image each line names
-  (:func:`prediction_rows`). :func:`prediction_at` brings one to its truth's size as monodepth2
-  does: the inverse depth is resized bilinearly, then inverted.
-- a submission (the devkit's readme): a uint16 PNG per test image (depth in metres = value /
-  256, 0 = no estimate), named and sized as the image, all at the root of a zip.
-  :func:`check_submission` checks a folder and its zip against those rules; a count or names
-  other than the test set's (:data:`kittiprep.io.selection.TEST_IMAGES`) is a warning
-  (:func:`submission_warnings`): a mirror of a few frames legitimately holds fewer.
-
-Every error names the file and the numbers that disagree (:class:`~kitbase.errors.KittiFormatError`).
+- ``gt_depths.npz`` (monodepth2's ``export_gt_depth.py``): ``data``, one depth map (m, 0 = none)
+  per split line, an object array when sizes differ; read without running pickled code (only
+  numpy's array reconstruction is let through). ``semidepth export-gt`` also records beside it
+  the protocol, its truth and the split lines (:class:`GtRecord`; monodepth2 reads ``data`` only).
+- predictions ``.npy``: (N, H, W), one map per split line (or (1, H, W) for every line),
+  disparities (monodepth2's ``--ext_disp_to_eval``) or metric depths; brought to the truth's
+  size as monodepth2 does (:func:`prediction_at`: the inverse depth resized bilinearly).
+- a KITTI submission (the devkit's readme): a uint16 PNG per test image (depth x 256, 0 = no
+  estimate), named and sized as the image, at the root of a zip (:func:`check_submission`); a
+  count or names other than the test set's are warnings (a mirror legitimately holds fewer).
 """
 
 from __future__ import annotations
@@ -78,15 +67,7 @@ def _object_array(member: io.BufferedIOBase, path: Path) -> np.ndarray:
 
 
 def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.ndarray]:
-    """The maps of a monodepth2 ``gt_depths.npz``, in the file's order.
-
-    Args:
-        path: the ``.npz`` file.
-        expected: the number of maps it must hold (the split file's line count), or None.
-
-    Returns:
-        One (H, W) float32 depth map (metres, 0 = none) per entry.
-    """
+    """The (H, W) float32 maps of a ``gt_depths.npz`` in order (``expected``: their count, or None)."""
     path = Path(path)
     try:
         with zipfile.ZipFile(path) as z:
@@ -122,19 +103,13 @@ def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.nda
     return out
 
 
-# The members of an exported gt_depths file beside monodepth2's ``data``.
 RECORD_KEYS = ("protocol", "truth", "lines")
 
 
 @dataclass(frozen=True)
 class GtRecord:
-    """What an exported ``gt_depths.npz`` says of itself.
-
-    Attributes:
-        protocol: the protocol it was exported for.
-        truth: that protocol's :meth:`TruthSpec.record`.
-        lines: the split line of each map, ``<date>/<drive> <frame> <l|r>``, in order.
-    """
+    """What an exported ``gt_depths.npz`` says of itself: the protocol it was exported for, its
+    :meth:`TruthSpec.record`, and the split line of each map (``<date>/<drive> <frame> <l|r>``)."""
 
     protocol: str
     truth: str
@@ -142,10 +117,8 @@ class GtRecord:
 
 
 class _Numpy1Names(pickle._Pickler):
-    """A pickler that names numpy's functions by the modules every numpy has: numpy 2 pickles
-    ``numpy._core.multiarray._reconstruct``, which numpy 1 (monodepth2's environments) cannot
-    import; ``numpy.core.multiarray`` is the same function in both. (The pure-Python pickler:
-    the C one does not let a subclass choose a global's name.)"""
+    """Names ``numpy._core`` (numpy 2's) as ``numpy.core``, which numpy 1 (monodepth2's) can import
+    too. The pure-Python pickler: the C one does not let a subclass name a global."""
 
     def save_global(self, obj, name=None):
         module = getattr(obj, "__module__", None) or ""
@@ -159,14 +132,8 @@ class _Numpy1Names(pickle._Pickler):
 
 
 def write_gt_depths(path: str | Path, maps: list[np.ndarray], record: GtRecord) -> None:
-    """Write ``maps`` (one (H, W) depth map per line, stored float32) as monodepth2's
-    ``gt_depths.npz``, readable by numpy 1 and 2 alike, with ``record`` beside; whole or not
-    at all.
-
-    ``data`` is the object array monodepth2's ``export_gt_depth.py`` saves (pickled as
-    ``np.save`` pickles it, protocol 3, but with :class:`_Numpy1Names`); the record's members
-    are plain string arrays.
-    """
+    """Write ``maps`` (float32, one per line) as monodepth2's ``gt_depths.npz`` (its object array,
+    pickled as ``np.save`` does, readable by numpy 1 and 2) with ``record`` beside; whole or not at all."""
     from kitbase.atomic import atomic_write
 
     if len(maps) != len(record.lines):
@@ -189,12 +156,8 @@ def write_gt_depths(path: str | Path, maps: list[np.ndarray], record: GtRecord) 
 
 
 def read_gt_record(path: str | Path) -> GtRecord | None:
-    """The record of a ``gt_depths.npz`` written by :func:`write_gt_depths`; None for a file
-    without one (monodepth2's own). Reads no pickled data.
-
-    Raises:
-        KittiFormatError: no such file, not an ``.npz``, or a record in part or unreadable.
-    """
+    """The record of a ``gt_depths.npz`` (None for monodepth2's own); reads no pickled data.
+    KittiFormatError: no such file, not an ``.npz``, or a record in part or unreadable."""
     path = Path(path)
     try:
         with zipfile.ZipFile(path) as z:
@@ -222,11 +185,7 @@ def read_gt_record(path: str | Path) -> GtRecord | None:
 
 
 def check_gt_lines(record: GtRecord, path: str | Path, split: Split) -> None:
-    """Refuse a split whose lines are not the ones an exported file's maps were made for.
-
-    Raises:
-        KittiFormatError: another count of lines, or the first line that names another image.
-    """
+    """Refuse (KittiFormatError) a split of another line count, or naming another image, than the record."""
     names = [split_line(ref, ref.cams[0]) for ref in split.line_refs]
     if len(names) != len(record.lines):
         raise KittiFormatError(
@@ -242,8 +201,8 @@ def check_gt_lines(record: GtRecord, path: str | Path, split: Split) -> None:
 
 
 def read_predictions(path: str | Path, expected: int | None = None, split: str = "the split file") -> np.ndarray:
-    """An (N, H, W) ``.npy`` of predictions (float), checked for shape, count (``expected``:
-    the line count of ``split``, or one map for every line) and finiteness."""
+    """An (N, H, W) float32 ``.npy`` of predictions, checked for shape, count (``expected``: the
+    line count of ``split``, or one map for every line) and finiteness."""
     path = Path(path)
     try:
         pred = np.load(path, allow_pickle=False)
@@ -263,20 +222,9 @@ def read_predictions(path: str | Path, expected: int | None = None, split: str =
 
 
 def prediction_rows(predicted: Split, scored: list[str]) -> list[int]:
-    """The row of a predictions file made for ``predicted``'s lines that holds each image scored.
-
-    Args:
-        predicted: the split whose lines the file's rows follow, in order.
-        scored: the images scored, as :func:`kittiprep.io.splits.split_line` names them
-            (``<date>/<drive> <frame> <l|r>``; a frame's zero padding does not matter).
-
-    Returns:
-        One row index per name of ``scored``.
-
-    Raises:
-        KittiFormatError: ``predicted`` names an image on two lines (which row is its prediction is
-            not known), or does not name an image scored (the first such is named).
-    """
+    """The row of a predictions file following ``predicted``'s lines that holds each image of
+    ``scored`` (:func:`~kittiprep.io.splits.split_line`'s names). KittiFormatError: an image on
+    two lines, or an image scored on none."""
     rows: dict[str, int] = {}
     for row, ref in enumerate(predicted.line_refs):
         name = split_line(ref, ref.cams[0])
@@ -300,11 +248,9 @@ def prediction_rows(predicted: Split, scored: list[str]) -> list[int]:
 
 @dataclass(frozen=True)
 class PredictionFile:
-    """Another method's predictions: the ``.npy`` (:func:`read_predictions`), ``kind``
-    (``disparity``: monodepth2's ``--ext_disp_to_eval``, depth = 1 / value before scaling;
-    ``depth``: metres), and ``split``: the split whose lines its rows follow when it is not the
-    split scored (monodepth2's 697 ``eigen`` predictions scored on the 652 ``eigen_benchmark``
-    lines), or None."""
+    """Another method's predictions: the ``.npy``, ``kind`` (``disparity``: depth = 1 / value
+    before scaling; ``depth``: metres), and ``split``: the split its rows follow when it is not
+    the split scored (monodepth2's 697 ``eigen`` lines scored on the 652 ``eigen_benchmark``), or None."""
 
     path: Path
     kind: str = "disparity"
@@ -315,13 +261,8 @@ class PredictionFile:
             raise ValueError(f"prediction kind: expected one of {PREDICTION_KINDS}, got {self.kind!r}")
 
     def rows(self, names: list[str], lines: list[int | None], expected: int | None) -> tuple[np.ndarray, list[int]]:
-        """The file's maps and the row of each image scored.
-
-        Args:
-            names: the images scored (:func:`kittiprep.io.splits.split_line`'s names).
-            lines: their lines in the split scored (the rows, without :attr:`split`).
-            expected: the split scored's line count (the rows the file must hold, or one).
-        """
+        """The file's maps and the row of each image scored (``names``, at ``lines`` of the split
+        scored, of ``expected`` lines)."""
         if self.split is None:
             preds = read_predictions(self.path, expected)
             rows = list(lines)
@@ -331,21 +272,14 @@ class PredictionFile:
         return preds, [row if len(preds) > 1 else 0 for row in rows]  # one map: every image's
 
     def describe(self) -> dict:
-        """What a report records of how the predictions were made."""
+        """What a report records of the predictions."""
         split = {"predictions_split": str(self.split.path)} if self.split is not None else {}
         return {"predictions": str(self.path), "kind": self.kind, **split}
 
 
 def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.ndarray:
-    """One prediction as depth (unscaled) at the truth's (height, width).
-
-    Args:
-        pred: (h, w) disparity (any positive scale) or metric depth.
-        kind: ``disparity`` or ``depth``.
-
-    Returns:
-        (height, width) float32 depth, ``1 / resize(inverse depth)``; inf where the inverse is 0.
-    """
+    """(height, width) float32 unscaled depth ``1 / resize(inverse depth)`` (inf where it is 0) of
+    an (h, w) ``disparity`` or ``depth`` map."""
     if kind not in PREDICTION_KINDS:
         raise ValueError(f"prediction kind: expected one of {PREDICTION_KINDS}, got {kind!r}")
     if pred.ndim != 2:
@@ -356,15 +290,9 @@ def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.nd
 
 
 def file_protocol(record: GtRecord | None, given: str | None, path: Path) -> str | None:
-    """The protocol an exported ``gt_depths`` file holds the truth of (:func:`choose`'s
-    ``exported_for``), checked against the one ``given`` (``--protocol``): a protocol whose
-    truth is the file's is taken (``semidepth`` and ``eigen_benchmark`` share the annotated
-    maps), one of another truth is refused. None for a file without a record.
-
-    Raises:
-        KittiFormatError: the record names no known protocol, or another truth than that protocol's.
-        ValueError: ``given`` scores another truth than the file holds.
-    """
+    """The protocol whose truth a file records it holds (None without a record), checked against
+    ``--protocol`` ``given``: one of the same truth is taken, one of another refused (ValueError).
+    KittiFormatError: the record names no known protocol, or another truth than that protocol's."""
     if record is None:
         return None
     if record.protocol not in PROTOCOLS or PROTOCOLS[record.protocol].truth.record() != record.truth:
@@ -385,20 +313,14 @@ DEPTH_SCALE = 256  # KITTI's uint16 depth PNGs: value = depth (m) x 256
 
 
 def zip_path(folder: Path) -> Path:
-    """The zip beside a submission folder: ``<folder>.zip``."""
+    """``<folder>.zip``."""
     return folder.with_name(folder.name + ".zip")
 
 
 def check_submission_inputs(images: list[Path], folder: Path, kb_crop: bool = False) -> None:
-    """Refuse, before anything runs, inputs a submission cannot be made of: an image that is not
-    a readable ``.png`` (the server's names are the images' own), one smaller than the KB window
-    with ``kb_crop``, two images of one name, or a ``folder`` that holds files.
-
-    Raises:
-        KittiFormatError: an image that is not a ``.png``, whose PNG header cannot be read, or
-            (``kb_crop``) smaller than the window.
-        ValueError: two images share a file name, or the folder is not empty.
-    """
+    """Refuse, before anything runs, two images of one name or a ``folder`` that holds files
+    (ValueError), or an image that is not a readable ``.png`` or (``kb_crop``) is smaller than
+    the KB window (KittiFormatError)."""
     names = [p.name for p in images]
     if len(set(names)) != len(names):
         raise ValueError(
@@ -418,8 +340,7 @@ def check_submission_inputs(images: list[Path], folder: Path, kb_crop: bool = Fa
 
 
 def submission_warnings(images: list[Path]) -> list[str]:
-    """Warning lines where ``images`` are not the test set's: not :data:`TEST_IMAGES` of them,
-    or not named ``0000000000.png`` on (the server scores the whole set, under those names)."""
+    """Warning lines where ``images`` are not the test set's count or names (the server's)."""
     names = sorted(p.name for p in images)
     warnings = []
     if len(names) != TEST_IMAGES:
@@ -440,15 +361,10 @@ def submission_warnings(images: list[Path]) -> list[str]:
 def check_submission(
     folder: Path, images: list[Path], depth_range: tuple[float, float] | None = None, zipped: Path | None = None
 ) -> None:
-    """Refuse a submission that breaks the devkit's rules: one PNG per image of the same name and
-    nothing else, each one channel of 16 bits at its image's size, its estimates (non-zero
-    values) within ``depth_range`` x 256 where one is given (a map of metres, or of another
-    scale, falls outside), and the zip (``zipped``, default :func:`zip_path`) holding exactly
-    those files at its root. The test set's count and names are :func:`submission_warnings`'.
-
-    Raises:
-        KittiFormatError: the first broken rule, naming the file.
-    """
+    """Refuse (KittiFormatError, naming the file) the first break of the devkit's rules: one PNG per
+    image of its name and nothing else, 16-bit one-channel at its size, estimates within
+    ``depth_range`` x 256 where given (a map of metres falls outside), and the zip (default
+    :func:`zip_path`) holding exactly those at its root."""
     want = sorted(p.name for p in images)
     have = sorted(p.name for p in folder.iterdir())
     if have != want:
@@ -482,7 +398,7 @@ def check_submission(
 
 
 def _check_scale(path: Path, depth_range: tuple[float, float]) -> None:
-    """Refuse a map whose estimates (non-zero values) lie outside ``depth_range`` x 256."""
+    """Refuse a map whose non-zero values lie outside ``depth_range`` x 256."""
     values = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     estimates = values[values > 0]
     low, high = int(np.floor(depth_range[0] * DEPTH_SCALE)), int(np.ceil(depth_range[1] * DEPTH_SCALE))

@@ -1,16 +1,9 @@
-"""The image-blind baseline: the depth a network that ignored its input could learn at best.
+"""The image-blind baseline: the best depth a network that ignored its input could learn.
 
-At each pixel of the full-size image, the median of the training frames' projected LiDAR
-depth at that pixel; where no training frame had a point there, the median of all the
-training points in the pixel's row; in rows no point ever reached (above the LiDAR's
-field of view), the median of the nearest row that has points. Scored like the network
-(same truth, crop, range and clamp), it tells a user at once whether the network learned
-from the image: a network that does not beat it clearly has learned the scene's average
-layout, not depth.
-
-The per-pixel median needs every frame's map at once, so at most ``max_frames`` frames
-(evenly spaced over the training frames, in their order) enter it; 200 maps of KITTI's
-1242 x 375 take 370 MB as float32.
+Per pixel the median of the training frames' LiDAR depth there; without points, the median of
+its row; in rows no point reached, the nearest row's. A network that does not clearly beat it
+learned the scene's average layout, not depth. At most ``max_frames`` frames enter it (evenly
+spaced; 200 KITTI maps take 370 MB).
 """
 
 from __future__ import annotations
@@ -36,17 +29,8 @@ def spaced(items: Sequence, max_items: int = MAX_FRAMES) -> list:
 
 
 def image_blind_depth(maps: Sequence[np.ndarray]) -> np.ndarray:
-    """The baseline's depth map from the training frames' sparse depth maps.
-
-    Args:
-        maps: N >= 1 maps (H, W), metres, 0 = no point; all the same size.
-
-    Returns:
-        (H, W) float32 depth, positive wherever some row of the training maps had a point.
-
-    Raises:
-        ValueError: no maps, maps of different sizes, or no point in any map.
-    """
+    """(H, W) float32 baseline of N >= 1 sparse (H, W) maps (m, 0 = none); ValueError for no maps,
+    maps of several sizes, or no point."""
     if len(maps) == 0:
         raise ValueError("image_blind_depth: expected at least one training map, got none")
     shapes = {np.shape(m) for m in maps}
@@ -71,23 +55,8 @@ def image_blind_depth(maps: Sequence[np.ndarray]) -> np.ndarray:
 def baseline_from_files(
     paths: Sequence[Path], size: tuple[int, int] | None = None, max_frames: int = MAX_FRAMES
 ) -> tuple[np.ndarray, int]:
-    """The baseline from the training frames' projected depth PNGs (``kittiprep project``'s maps).
-
-    At most ``max_frames`` of ``paths`` (:func:`spaced`) enter it. Maps of another size than
-    ``size`` (KITTI's days differ by a few pixels) are brought to it by the cache's z-buffer
-    rule (:func:`kitbase.resize.resize_sparse_nearest`: each point lands once, at the same
-    place relative to the image's size). That is how the cache shows every frame to the
-    network, so the baseline is the best a network blind to the image could learn from them.
-
-    Args:
-        size: ``(H, W)`` of the baseline; default: the first map's.
-
-    Returns:
-        ``((H, W) float32 depth, number of maps used)``.
-
-    Raises:
-        ValueError: no paths.
-    """
+    """``(baseline, maps used)`` of projected depth PNGs at ``size`` (default: the first map's);
+    other sizes are brought to it as the cache brings them (z-buffer). ValueError: no paths."""
     from kitbase.resize import resize_sparse_nearest
     from kittiprep.io.images import read_depth_png
 
@@ -100,7 +69,7 @@ def baseline_from_files(
 
 
 def baseline_at(baseline: np.ndarray, height: int, width: int) -> np.ndarray:
-    """The baseline for an image of another size (KITTI's days differ by a few pixels): nearest resize."""
+    """The baseline at another image size (nearest)."""
     if baseline.shape == (height, width):
         return baseline
     return cv2.resize(baseline, (width, height), interpolation=cv2.INTER_NEAREST)

@@ -1,6 +1,5 @@
 """Depth drawn for people: colour panels, labels, and a depth picture with a colour bar on one
-fixed scale (``semidepth predict --colormap``; the pipelines' held-out panels use the same
-colouring, :mod:`pipelines.report`)."""
+fixed scale (``semidepth predict --colormap``; the pipelines' panels too)."""
 
 from __future__ import annotations
 
@@ -37,13 +36,8 @@ def label(panel: np.ndarray, text: str) -> np.ndarray:
 
 
 def depth_picture(depth: np.ndarray, max_depth: float) -> np.ndarray:
-    """(H, W + :data:`BAR_WIDTH`, 3) uint8 RGB: ``depth`` (m, 0 = none: grey) as inverse depth
-    through magma on one fixed scale for every image (``1 / max_depth`` to ``1 /``
-    :data:`NEAREST_SHOWN_M`), with a colour bar on the right labelled in metres.
-
-    Raises:
-        ValueError: ``depth`` is not (H, W), or ``max_depth`` not above :data:`NEAREST_SHOWN_M`.
-    """
+    """(H, W + :data:`BAR_WIDTH`, 3) uint8 RGB: (H, W) ``depth`` (m, 0 = none: grey) as inverse
+    depth through magma from ``1 / max_depth`` to ``1 / NEAREST_SHOWN_M``, with a colour bar in metres."""
     if depth.ndim != 2:
         raise ValueError(f"depth: expected (H, W), got {depth.shape}")
     if not max_depth > NEAREST_SHOWN_M:

@@ -27,12 +27,8 @@ def colorize_inverse_depth(rho: np.ndarray) -> np.ndarray:
 
 
 def check_colour_image(path: Path, kb_crop: bool = False) -> None:
-    """Refuse an input that is not an 8-bit colour image (a uint16 depth PNG, a grey picture),
-    or, with ``kb_crop``, one smaller than the KB window.
-
-    Raises:
-        KittiFormatError: names the file and what it is.
-    """
+    """Refuse (KittiFormatError) an input that is not an 8-bit colour image, or, with ``kb_crop``,
+    one smaller than the KB window."""
     header = colour_image_header(path)
     if header is not None and not header[2]:
         raise KittiFormatError(
@@ -45,15 +41,8 @@ def check_colour_image(path: Path, kb_crop: bool = False) -> None:
 
 
 def output_paths(images: list[Path], out: Path) -> list[tuple[Path, Path]]:
-    """``(out/<stem>_depth.png, out/<stem>_color.png)`` per image.
-
-    Names stay ``<stem>_depth.png`` (what scripts that follow KITTI's naming expect), so two
-    inputs with one stem (``a/x.png b/x.jpg``) would write the same files: that is refused,
-    before anything is written, rather than one silently overwriting the other.
-
-    Raises:
-        ValueError: two different inputs share a stem (names both).
-    """
+    """``(out/<stem>_depth.png, out/<stem>_color.png)`` per image (KITTI's naming); two inputs of
+    one stem are refused (ValueError naming both) before anything is written."""
     seen: dict[str, Path] = {}
     for image in images:
         other = seen.setdefault(image.stem, image)
@@ -73,21 +62,10 @@ def predict_images(
     kb_crop: bool = False,
     colormap: bool = False,
 ) -> list[tuple[Path, Path]]:
-    """Write ``<stem>_depth.png`` (uint16, depth * 256, KITTI encoding) and ``<stem>_color.png``.
-
-    Args:
-        max_depth: the depth cap in metres (default: the model file's depth range,
-            :attr:`InferenceModel.depth_range`).
-        kb_crop: the network sees each image's KB window; the maps hold 0 (no estimate) outside.
-        colormap: also ``<stem>_colormap.png``: the depth on one fixed scale with a colour bar
-            (:func:`semidepth.evaluation.pictures.depth_picture`).
-
-    Returns:
-        The written (depth, picture) paths per image.
-
-    Raises:
-        ValueError: two inputs share a stem (see :func:`output_paths`).
-    """
+    """Write and return ``<stem>_depth.png`` (uint16, depth x 256) and ``<stem>_color.png`` per
+    image, depth capped at ``max_depth`` (default: the model file's). ``kb_crop``: the network
+    sees the KB window, 0 (no estimate) outside; ``colormap``: also ``<stem>_colormap.png``
+    (:func:`~semidepth.evaluation.pictures.depth_picture`)."""
     if not out.is_dir():
         raise FileNotFoundError(f"{out}: output folder does not exist")
     min_depth, cap = net.depth_range
@@ -108,18 +86,9 @@ def predict_images(
 
 
 def write_submission(net: InferenceModel, images: list[Path], folder: Path, kb_crop: bool = False) -> Path:
-    """Predict every image and write ``folder/<image name>`` (uint16, depth x 256, the image's size)
-    and :func:`zip_path` holding them at its root; the folder must be new or empty. Returns the zip.
-
-    Both are built under temporary names and checked (:func:`check_submission`) before they take
-    their names: a failure leaves neither.
-
-    ``kb_crop``: the network sees each image's KB window; the map holds 0 (no estimate) outside it.
-
-    Raises:
-        ValueError: two images share a file name, or the folder holds files.
-        KittiFormatError: an image that is not a readable PNG, or a map that breaks a rule.
-    """
+    """Write ``folder/<image name>`` (uint16, depth x 256) per image and return :func:`zip_path`
+    holding them; both are built under temporary names and checked first, so a failure leaves
+    neither (errors: :func:`check_submission_inputs`, :func:`check_submission`)."""
     check_submission_inputs(images, folder, kb_crop)
     min_depth, max_depth = net.depth_range
     folder.parent.mkdir(parents=True, exist_ok=True)

@@ -1,29 +1,10 @@
-"""The field's evaluation protocols on KITTI: which truth, which pixels, how a prediction is
-scaled and scored. The one home of every named protocol; the crop fractions, depth range and KB
-window they are made of are :mod:`kitbase.protocol`'s (kittiprep reads them too).
+"""The field's evaluation protocols on KITTI, their one home (:data:`PROTOCOLS`, described in
+``semidepth/evaluation/README.md``), and :func:`score`, the one scoring function.
 
 A protocol is a ground truth (:class:`TruthSpec`) and the pixels scored on it
-(:class:`EvalSettings`: crop, depth range, which truth counts). The named ones (:data:`PROTOCOLS`):
-
-- ``semidepth`` (the default): the SemiDepth paper's Table 1 and Monodepth's ``--garg_crop``
-  evaluation: KITTI's annotated maps, truth within 1e-3..80 m, Garg crop.
-- ``eigen_benchmark``: monodepth2's ``--eval_split eigen_benchmark``: the same maps, every pixel
-  with truth (no crop, truth past 80 m kept); only the prediction is clamped to 1e-3..80 m.
-- ``eigen``: monodepth2's ``--eval_split eigen``: the raw scan as its ``export_gt_depth.py`` makes
-  it (Velodyne x, its pixels and merge, :func:`kittiprep.geometry.lidar_truth.lidar_truth_map`),
-  truth within 1e-3..80 m, Garg crop (monodepth2 calls it the Eigen crop, with Garg's fractions).
-- ``garg_kb``: BTS's offline eval (``--garg_crop --do_kb_crop`` on the 652 annotated frames):
-  ``semidepth``'s truth and pixels, the input cut to the KB window before inference, its
-  prediction pasted back into the full frame and the Garg crop applied there.
-- ``garg_kb_window``: AdaBins' ``evaluate.py`` and BTS-derived online evals: the truth cut to the
-  window and the Garg fractions applied to the window's shape (crop ``garg_window``), other pixels.
-- ``kitti_benchmark``: the KITTI depth-prediction server's pixels: every pixel with truth in the
-  KB window (its ``val_selection_cropped`` frames are that window). The server fills a
-  prediction's missing (0) pixels by interpolation before scoring; a full prediction has none.
-
-Predictions are clamped to the depth range under every protocol. How a method's output becomes
-metres (median scaling, a stereo factor, an affine fit of inverse depth) is :class:`Scaling`,
-not part of a protocol. :func:`score` is the one scoring function.
+(:class:`EvalSettings`); its crop fractions, depth range and KB window are
+:mod:`kitbase.protocol`'s. Predictions are clamped to the depth range under every protocol;
+how a method's output becomes metres is :class:`Scaling`, no part of a protocol.
 """
 
 from __future__ import annotations
@@ -52,8 +33,8 @@ from kitbase.protocol import (
 )
 from kittiprep.geometry.lidar_truth import LIDAR_DEPTHS, LIDAR_PIXELS
 
-# The SemiDepth paper's Table 1 (semi-supervised, 652 Eigen test frames, annotated maps, Garg crop, 80 m).
-PAPER_IMAGES = 652  # the Eigen test frames with an annotated map, scored there
+# The SemiDepth paper's Table 1 (semi-supervised) on the 652 Eigen test frames with an annotated map.
+PAPER_IMAGES = 652
 PAPER_TABLE1 = {
     "abs_rel": 0.078,
     "sq_rel": 0.417,
@@ -67,21 +48,20 @@ PAPER_TABLE1 = {
 
 GROUND_TRUTHS = ("annotated", "lidar")
 FROM_FILE = "gt_depths"
+_WORDS = {  # a LiDAR truth's choices in words: for the metrics JSON, for the printed line
+    "velodyne_x": ("Velodyne forward distance (monodepth2's)", "Velodyne x"),
+    "camera_z": ("camera z, as kittiprep project writes", "camera z"),
+    "centres": ("nearest pixel centre, nearest point per pixel", "pixel centres"),
+    "monodepth2": ("monodepth2's export_gt_depth.py pixels (one up-left) and merge", "monodepth2 export pixels"),
+}
 
 
 @dataclass(frozen=True)
 class TruthSpec:
-    """The ground truth of an evaluation.
-
-    Attributes:
-        kind: ``annotated``, ``lidar``, or ``gt_depths`` (a monodepth2 file, ``file``).
-        lidar_depth: with ``lidar``: ``velodyne_x`` (monodepth2's) or ``camera_z``.
-        lidar_pixels: with ``lidar``: ``centres`` or ``monodepth2`` (its exported file's rule).
-        file: with ``gt_depths``: the ``.npz``.
-        exported_for: with ``gt_depths``: the protocol whose truth the file holds, as the file
-            records it (``semidepth export-gt``) or else as its user says
-            (:mod:`semidepth.evaluation.protocol`; None: not said).
-    """
+    """The ground truth: ``annotated``, ``lidar`` (``lidar_depth`` ``velodyne_x``, monodepth2's, or
+    ``camera_z``; ``lidar_pixels`` ``centres`` or ``monodepth2``, its export's rule) or
+    ``gt_depths`` (a monodepth2 ``file``, holding the truth of protocol ``exported_for`` as the
+    file records it or its user says; None: not said)."""
 
     kind: str = "annotated"
     lidar_depth: str = "velodyne_x"
@@ -106,16 +86,8 @@ class TruthSpec:
         if self.kind == "annotated":
             return {"ground_truth": "annotated", "what": "KITTI's annotated depth maps (Uhrig et al. 2017)"}
         if self.kind == "lidar":
-            depth = (
-                "Velodyne forward distance (monodepth2's)"
-                if self.lidar_depth == "velodyne_x"
-                else "camera z, as kittiprep project writes"
-            )
-            pixels = (
-                "nearest pixel centre, nearest point per pixel"
-                if self.lidar_pixels == "centres"
-                else "monodepth2's export_gt_depth.py pixels (one up-left) and merge"
-            )
+            depth = _WORDS[self.lidar_depth][0]
+            pixels = _WORDS[self.lidar_pixels][0]
             return {
                 "ground_truth": "lidar",
                 "depth": self.lidar_depth,
@@ -130,29 +102,25 @@ class TruthSpec:
         }
 
     def record(self) -> str:
-        """The choices of a truth read from the scene, as an exported file records them (JSON)."""
+        """The truth's choices as an exported file records them (JSON)."""
         return json.dumps(
             {"kind": self.kind, "lidar_depth": self.lidar_depth, "lidar_pixels": self.lidar_pixels}, sort_keys=True
         )
 
     def line(self) -> str:
-        """The truth in a few words, for the printed protocol line."""
+        """For the printed protocol line."""
         if self.kind == "annotated":
             return "annotated maps"
         if self.kind == "lidar":
-            depth = "Velodyne x" if self.lidar_depth == "velodyne_x" else "camera z"
-            pixels = "pixel centres" if self.lidar_pixels == "centres" else "monodepth2 export pixels"
-            return f"raw LiDAR ({depth}, {pixels})"
+            return f"raw LiDAR ({_WORDS[self.lidar_depth][1]}, {_WORDS[self.lidar_pixels][1]})"
         return f"monodepth2 gt_depths ({self.file})"
 
 
 @dataclass(frozen=True)
 class EvalSettings:
-    """The protocol's pixels: crop, depth range, which truth counts (``positive``: every pixel
-    with truth; ``depth_range``: truth inside the range). Predictions are clamped to the range
-    whatever ``truth_range`` says. ``kb_crop``: the input is cut to the KB window before inference
-    and only the window's pixels are scored, the crop staying the full frame's (BTS's offline
-    eval); ``garg_window`` takes the Garg fractions of the window instead (:mod:`kitbase.protocol`)."""
+    """The pixels scored: crop, depth range (predictions are always clamped to it), which truth
+    counts (``positive``: every pixel with truth; ``depth_range``: inside the range) and
+    ``kb_crop`` (the input cut to the KB window before inference, only its pixels scored)."""
 
     crop: str = DEFAULT_CROP
     min_depth: float = MIN_DEPTH_M
@@ -179,17 +147,8 @@ class EvalSettings:
 def scored_pixels(
     pred: np.ndarray, gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The pixels the protocol scores: (predicted, true) depth pairs.
-
-    Args:
-        pred: (H, W) predicted depth in metres, already at the ground truth's size.
-        gt: (H, W) ground truth depth, 0 = none.
-        region: optional (H, W) bool restricting the pixels further.
-
-    Returns:
-        (N,) prediction clamped to ``[min, max]`` and (N,) ``gt``, over :func:`scored_mask`'s
-        pixels, in row-major order.
-    """
+    """(N,) clamped prediction and (N,) truth over :func:`scored_mask`'s pixels, row-major, of
+    (H, W) ``pred`` (m) and ``gt`` (0: none)."""
     if pred.shape != gt.shape:
         raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
     mask = scored_mask(gt, settings, region)
@@ -197,8 +156,7 @@ def scored_pixels(
 
 
 def scored_mask(gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> np.ndarray:
-    """(H, W) bool: the pixels with truth in ``(min, max)`` (``truth_range`` ``positive``: with
-    truth > 0) within the crop (and ``region``)."""
+    """(H, W) bool: the pixels whose truth counts, within the crop (and the KB window, ``region``)."""
     if settings.truth_range == "positive":
         valid = gt > 0
     else:
@@ -211,19 +169,11 @@ def scored_mask(gt: np.ndarray, settings: EvalSettings, region: np.ndarray | Non
 
 @dataclass(frozen=True)
 class Scaling:
-    """How a prediction is scaled before scoring.
-
-    ``none``: metric predictions, as this project's networks make (the default); ``median``:
-    each image's prediction times median(truth) / median(prediction) over its scored pixels
-    (monodepth2's default, for monocular methods); ``fixed``: times ``factor`` (monodepth2's
-    ``--eval_stereo`` uses 5.4 for its stereo models, trained with a 0.1-unit baseline);
-    ``affine-inverse``: per image, the least-squares scale s and shift t of the prediction's
-    inverse depth x to the truth's over the scored pixels (MiDaS's and Depth Anything's
-    relative models), depth = 1 / (s x + t) where s x + t is at least 1 / max depth, else the
-    max depth (MiDaS's disparity cap: an aligned inverse depth that is not positive, or below
-    the cap, becomes the cap). The scale applies to the scored pixels before the clamp to the
-    depth range, as there.
-    """
+    """How a prediction is scaled before the clamp: ``none`` (metric, this project's networks);
+    ``median``: per image, times median(truth) / median(prediction) over the scored pixels
+    (monodepth2's default); ``fixed``: times ``factor`` (its ``--eval_stereo``: 5.4);
+    ``affine-inverse``: per image, the least-squares s, t of the inverse depths x, depth =
+    1 / max(s x + t, 1 / max depth) (MiDaS's relative models and disparity cap)."""
 
     kind: str = "none"
     factor: float = 1.0
@@ -238,14 +188,14 @@ class Scaling:
 
     @property
     def needs_truth(self) -> bool:
-        """Whether each image's scale is taken from its truth (median, affine-inverse)."""
+        """Whether each image's scale is taken from its truth."""
         return self.kind in ("median", AFFINE_INVERSE)
 
     def describe(self) -> dict:
         return {"scaling": self.kind, "scale_factor": self.factor}
 
     def words(self) -> str:
-        """The scaling in a few words, for the printed protocol line."""
+        """For the printed protocol line."""
         return {
             "none": "no scaling",
             "median": "per-image median scaling",
@@ -262,10 +212,8 @@ MONODEPTH2_STEREO_FACTOR = 5.4
 
 @dataclass(frozen=True)
 class Fit:
-    """One image's scaling: ``scale`` (the median ratio, the factor, 1, or s of the inverse
-    depth), ``shift`` (t, 1/m; 0 but for ``affine-inverse``), ``kind`` and, for
-    ``affine-inverse``, ``nonpositive``: the scored pixels whose aligned inverse depth was not
-    positive (set to the cap)."""
+    """One image's scaling: ``scale``, ``shift`` (t, 1/m, affine only) and, affine, the scored
+    pixels whose aligned inverse depth was not positive (``nonpositive``: set to the cap)."""
 
     kind: str
     scale: float
@@ -274,12 +222,11 @@ class Fit:
 
     @property
     def degenerate(self) -> bool:
-        """Whether no finite scale (and shift) was fitted: the image cannot be scaled."""
+        """Whether no finite scale (and shift) was fitted: the image cannot be scored."""
         return not (np.isfinite(self.scale) and np.isfinite(self.shift))
 
     def depth(self, pred: np.ndarray, max_depth: float) -> np.ndarray:
-        """(...) depth of ``pred`` (metres, not clamped) under this fit, not clamped to the range
-        (but for the affine fit's cap at ``max_depth``)."""
+        """``pred`` (m) under this fit, not clamped (but for the affine fit's cap at ``max_depth``)."""
         if self.kind != AFFINE_INVERSE:
             return pred * self.scale
         with np.errstate(divide="ignore"):
@@ -288,20 +235,9 @@ class Fit:
 
 
 def fit_scaling(pred: np.ndarray, gt: np.ndarray, scaling: Scaling, max_depth: float) -> Fit:
-    """The scaling of one image from its scored pixels.
-
-    Args:
-        pred: (N,) predicted depth (m, not clamped, > 0) at the scored pixels.
-        gt: (N,) their truth (m, > 0).
-        scaling: the kind.
-        max_depth: the cap of an affine fit's inverse depth (its 1 / max_depth).
-
-    Returns:
-        The :class:`Fit`; NaN scale (and shift) for a truth-taken scale with no pixel (or,
-        affine, fewer than two pixels whose inverse depth is finite and positive, or all of
-        theirs equal): :attr:`Fit.degenerate`. The affine fit uses those pixels alone (a
-        depth of 0 or below, or not finite, has no inverse depth to fit).
-    """
+    """The :class:`Fit` of one image's (N,) unclamped prediction and truth (m) at its scored
+    pixels. NaN (:attr:`Fit.degenerate`) for a truth-taken scale without pixels, or an affine fit
+    with fewer than two finite positive inverse depths (the only ones it uses), or all equal."""
     if scaling.kind == "fixed":
         return Fit("fixed", scaling.factor)
     if scaling.kind == "none":
@@ -326,21 +262,9 @@ def score(
     scaling: Scaling = Scaling(),
     region: np.ndarray | None = None,
 ) -> tuple[DepthMetrics | None, Fit]:
-    """The one scoring function: metrics of a prediction scaled by ``scaling``, then clamped to
-    the depth range, over :func:`scored_mask`'s pixels, and the fit used.
-
-    Args:
-        pred: (H, W) predicted depth (m) at the truth's size, not clamped.
-        gt: (H, W) truth (m), 0 = none.
-        region: optional (H, W) bool restricting the pixels further.
-
-    Returns:
-        ``(metrics, fit)`` (:func:`fit_scaling`); metrics None when the fit is degenerate
-        (:attr:`Fit.degenerate`: the image cannot be scaled, so it is not scored).
-
-    Raises:
-        ValueError: ``pred`` and ``gt`` of different shapes.
-    """
+    """The one scoring function: ``(metrics, fit)`` of an (H, W) unclamped prediction (m) scaled
+    by ``scaling`` then clamped, against ``gt`` (0: none) over :func:`scored_mask`'s pixels;
+    metrics None when the fit is degenerate. ValueError for two shapes."""
     if pred.shape != gt.shape:
         raise ValueError(f"pred and gt: expected the same shape, got {pred.shape} and {gt.shape}")
     mask = scored_mask(gt, settings, region)
@@ -359,11 +283,8 @@ def evaluate_image(
 
 
 def beyond_lidar_region(sparse: np.ndarray, halfwidth: int = 10) -> np.ndarray:
-    """(H, W) bool: pixels above the LiDAR's coverage (the paper's Figure 1 argument).
-
-    A pixel is beyond the LiDAR when it lies above the highest LiDAR target in the
-    columns within ``halfwidth`` of it.
-    """
+    """(H, W) bool: the pixels above the highest LiDAR target of the columns within ``halfwidth``
+    (the paper's Figure 1 argument)."""
     height, width = sparse.shape
     rows = np.where(sparse > 0, np.arange(height)[:, None], height)
     top = rows.min(axis=0)
@@ -420,7 +341,7 @@ PROTOCOLS = {
 }
 PROTOCOL_NAMES = tuple(PROTOCOLS)
 DEFAULT_PROTOCOL = "semidepth"
-SELECTION_PROTOCOL = "kitti_benchmark"  # the default of a val_selection_cropped folder (its frames are the KB window)
+SELECTION_PROTOCOL = "kitti_benchmark"  # a val_selection_cropped folder's (its frames are the KB window)
 CUSTOM = "custom"
 
 # The command line's names of the choices a protocol fixes.
@@ -434,8 +355,7 @@ TRUTH_GROUP = "ground truth"
 
 @dataclass(frozen=True)
 class Choices:
-    """A protocol by name, or its choices one by one (None: not given), as the command line
-    gives them: :func:`choose` makes the truth and the pixels of them."""
+    """The command line's protocol by name, or its choices one by one (None: not given)."""
 
     protocol: str | None = option(
         None,
@@ -493,7 +413,7 @@ class Choices:
     )
 
     def given(self) -> dict:
-        """The choices given one by one, as :func:`choose` takes them (``kind``: ``ground_truth``)."""
+        """The choices given one by one, as :func:`choose` takes them."""
         out = {_CHOICE.get(k, k): getattr(self, k) for k in (*_TRUTH_CHOICES, *_PIXEL_CHOICES)}
         return {k: v for k, v in out.items() if v is not None}
 
@@ -505,25 +425,18 @@ _TRUTH_KEYS = tuple(_CHOICE.get(k, k) for k in _TRUTH_CHOICES)
 
 
 def _flag(key: str) -> str:
-    """The command line's flag of one of :func:`choose`'s choices."""
+    """The flag of one of :func:`choose`'s choices."""
     return flag_name(Choices, {v: k for k, v in _CHOICE.items()}.get(key, key))
 
 
 def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:
-    """The protocol ``truth`` and ``settings`` make, or :data:`CUSTOM`. A monodepth2 file
-    (``gt_depths``) is the truth of the protocol it was exported for (``exported_for``, as
-    :func:`choose` records it): the protocol of that truth whose pixels ``settings`` are
-    (``semidepth`` and ``eigen_benchmark`` share the annotated maps). Without one, the file's
-    numbers are no named protocol's (``semidepth`` and ``eigen`` score the same pixels of
-    different truths)."""
+    """The protocol ``truth`` and ``settings`` make, or :data:`CUSTOM`. A ``gt_depths`` file holds
+    its ``exported_for``'s truth (which ``eigen_benchmark`` shares with ``semidepth``); without
+    one its numbers are no protocol's (``semidepth`` and ``eigen`` score the same pixels)."""
     if truth.kind == FROM_FILE:
         exported = PROTOCOLS.get(truth.exported_for)
-        same_truth = [p for p in PROTOCOLS.values() if exported is not None and p.truth == exported.truth]
-        return next((p.name for p in same_truth if p.settings == settings), CUSTOM)
-    for p in PROTOCOLS.values():
-        if p.settings == settings and p.truth == truth:
-            return p.name
-    return CUSTOM
+        truth = exported.truth if exported is not None else None
+    return next((p.name for p in PROTOCOLS.values() if p.truth == truth and p.settings == settings), CUSTOM)
 
 
 def choose(
@@ -534,27 +447,13 @@ def choose(
     start: str | None = None,
     **given,
 ) -> tuple[TruthSpec, EvalSettings]:
-    """The truth and pixels of an evaluation, from a protocol's name and the choices given
-    one by one (None: not given).
-
-    Args:
-        protocol: a name of :data:`PROTOCOLS`, or None: the choices given, each defaulting
-            to :data:`DEFAULT_PROTOCOL`'s (with ``--ground-truth lidar``: pixel centres), or to
-            ``exported_for``'s with a file that records it, or to ``start``'s.
-        gt_file: a monodepth2 ``gt_depths.npz`` standing for the truth.
-        exported_for: the protocol ``gt_file`` records it was exported for
-            (:func:`file_protocol` checks ``protocol`` against it), or None: then the file is
-            taken to hold ``protocol``'s truth, as its user says.
-        start: with ``protocol`` None, the protocol whose pixels the choices given start from
-            (a ``val_selection_cropped`` folder's: :data:`SELECTION_PROTOCOL`); None:
-            :data:`DEFAULT_PROTOCOL`'s.
-        given: ``kind``, ``lidar_depth``, ``lidar_pixels`` (:class:`TruthSpec`) and ``crop``,
-            ``min_depth``, ``max_depth``, ``truth_range``, ``kb_crop`` (:class:`EvalSettings`).
+    """The truth and pixels of protocol ``protocol``, or without one of the choices ``given``
+    (:class:`TruthSpec`'s and :class:`EvalSettings`' fields; None: not given), each defaulting to
+    ``exported_for``'s (the protocol ``gt_file`` records), else ``start``'s, else the default's.
 
     Raises:
-        ValueError: an unknown name or choice, a choice that contradicts the protocol named
-            (so that no number carries a protocol's name it does not follow), or a LiDAR
-            choice without the LiDAR truth.
+        ValueError: an unknown name or choice, a choice that contradicts the protocol named (no
+            number carries a protocol's name it does not follow), a LiDAR choice without it.
     """
     unknown = set(given) - set(_TRUTH_KEYS) - set(_PIXEL_CHOICES)
     if unknown:
@@ -600,5 +499,5 @@ def choose(
 
 
 def whose(name: str) -> str:
-    """Whose protocol ``name`` is (:func:`protocol_name`'s answer), in a few words."""
+    """Whose protocol ``name`` (:func:`protocol_name`'s answer) is."""
     return PROTOCOLS[name].whose if name in PROTOCOLS else "choices of one's own, no published protocol"

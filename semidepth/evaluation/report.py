@@ -26,21 +26,14 @@ from semidepth.evaluation.protocol import (
     whose,
 )
 
-METRIC_GROUPS = (
-    "sparse",
-    "dense",
-    "beyond_lidar",
-)  # a row's metrics: against the truth, the dense truth, beyond the LiDAR
+METRIC_GROUPS = ("sparse", "dense", "beyond_lidar")  # a row's metrics: the truth, the dense truth, beyond the LiDAR
 KIND_FACTOR = 10.0  # a prediction this many times off the truth is of the wrong kind (kind_warning)
 
 
 @dataclass
 class EvalReport:
-    """Per-image metrics and their means (over ``sparse`` truth; ``dense`` and
-    ``beyond_lidar`` where dense truth exists), and how the predictions were made
-    (:meth:`InferenceModel.describe`: input size, post-processing). ``per_image`` rows hold
-    every metric in natural units; ``metrics`` is the set shown and written
-    (:data:`kitbase.metrics.METRIC_SETS`)."""
+    """Per-image rows (every metric, natural units) and means of :data:`METRIC_GROUPS`, how the
+    predictions were made (``inference``), and ``metrics``: the set shown and written."""
 
     settings: EvalSettings
     inference: dict = field(default_factory=dict)
@@ -52,12 +45,11 @@ class EvalReport:
     metrics: MetricSet = field(default_factory=lambda: metric_set(DEFAULT_METRIC_SET))
 
     def protocol_name(self) -> str:
-        """The named protocol the numbers follow (:mod:`semidepth.evaluation.protocol`), or ``custom``."""
+        """The named protocol the numbers follow, or ``custom``."""
         return protocol_name(self.truth, self.settings)
 
     def protocol(self) -> dict:
-        """Which protocol the numbers follow: its name, truth, crop, the truth scored, the range
-        predictions are clamped to, resolution, scaling."""
+        """Which protocol the numbers follow, for the JSON."""
         name = self.protocol_name()
         return {
             "name": name,
@@ -73,7 +65,7 @@ class EvalReport:
 
     @property
     def from_network(self) -> bool:
-        """Whether a network made the predictions here (not another method's file)."""
+        """Whether a network made the predictions (not another method's file)."""
         return "height" in self.inference
 
     def protocol_line(self) -> str:
@@ -95,11 +87,9 @@ class EvalReport:
         )
 
     def paper_comparable(self) -> bool:
-        """Whether the paper's Table 1 row stands beside these numbers (the one rule): its
-        protocol (``semidepth``), no scaling, its metric set (:data:`kitbase.metrics.DEFAULT_METRIC_SET`),
-        and its test set: :data:`PAPER_IMAGES` images scored, every other line of the split
-        skipped only for having no annotated map (:data:`ANNOTATED_MISSING`: the Eigen split's
-        697 lines less those 45 are the benchmark's 652)."""
+        """Whether the paper's Table 1 row stands beside these numbers (the one rule): its protocol,
+        no scaling, its metric set, and its :data:`PAPER_IMAGES` images, every other line skipped
+        only for having no annotated map (the Eigen split's 697 less 45)."""
         return (
             self.protocol_name() == "semidepth"
             and self.scaling.kind == "none"
@@ -116,7 +106,7 @@ class EvalReport:
         )
 
     def worst_table(self, rows: int = 20) -> str:
-        """The scored images, worst Abs Rel first, at most ``rows``: frame, pixels, Abs Rel, RMSE, delta1."""
+        """At most ``rows`` scored images, worst Abs Rel first."""
         scored = sorted((r for r in self.per_image if "sparse" in r), key=lambda r: -r["sparse"]["abs_rel"])
         lines = [
             f"per image, worst Abs Rel first ({min(rows, len(scored))} of {len(scored)}; all in the JSON):",
@@ -128,10 +118,9 @@ class EvalReport:
         return "\n".join(lines)
 
     def kind_warning(self, factor: float = KIND_FACTOR) -> str | None:
-        """One warning line when another method's predictions, as scaled, sit more than
-        ``factor`` times off the truth (median over images of each image's median): depths
-        read as disparities, or the reverse, land there. None otherwise, and for a scale
-        taken from the truth (it hides the kind)."""
+        """A warning line when another method's predictions, as scaled, sit more than ``factor``
+        times off the truth (median of the images' medians), as depths read as disparities do,
+        or the reverse; None otherwise, and with a scale taken from the truth (it hides the kind)."""
         rows = [r["median_depth_m"] for r in self.per_image if "median_depth_m" in r]
         if "kind" not in self.inference or self.scaling.needs_truth or not rows:
             return None
@@ -152,11 +141,9 @@ class EvalReport:
         return sum(1 for r in self.per_image if key in r)
 
     def scale_ratios(self) -> dict | None:
-        """With a scale taken from the truth (median, affine-inverse): the median of the images'
-        scales and their spread over it (monodepth2's "Scaling ratios | med | std" line: how
-        consistent the method's scale is from image to image); affine-inverse adds the shifts'
-        median and standard deviation (1/m) and the pixels whose aligned inverse depth was not
-        positive. None otherwise."""
+        """With a scale taken from the truth, the images' median scale and spread over it
+        (monodepth2's "Scaling ratios | med | std"), and affine the shifts' median and standard
+        deviation (1/m) and the pixels not positive when aligned; None otherwise."""
         rows = [r for r in self.per_image if "scale" in r and np.isfinite(r["scale"])]
         if not self.scaling.needs_truth or not rows:
             return None
@@ -210,7 +197,7 @@ class EvalReport:
         }
 
     def missing_lines(self) -> list[str]:
-        """What a user reads of the images not scored: a count per reason, and a few names."""
+        """The images not scored: a count per reason, and a few names."""
         by_reason: dict[str, list[str]] = {}
         for name, reason in self.missing.items():
             by_reason.setdefault(reason, []).append(name)
@@ -222,9 +209,7 @@ class EvalReport:
 
 @dataclass(frozen=True)
 class Running:
-    """How the network runs: its input size (None: the model file's training size), the device
-    (``auto``: CUDA when available), Monodepth's post-processing
-    (:func:`semidepth.evaluation.inference.post_process_inverse_depth`), a progress bar."""
+    """How the network runs: input size (None: the model file's), device, post-processing, progress bar."""
 
     height: int | None = option(
         None, help="network input height (default: the size the model file says it was trained at)"
@@ -246,7 +231,7 @@ class Running:
                 raise ValueError(f"network input {side}: expected a positive number of pixels, got {value}")
 
     def load(self, checkpoint: Path):
-        """The network of ``checkpoint`` run so (:func:`semidepth.evaluation.inference.load_inference_model`)."""
+        """The network of ``checkpoint`` run so."""
         from semidepth.evaluation.inference import load_inference_model
 
         return load_inference_model(checkpoint, self.height, self.width, self.device, self.post_process)
@@ -254,8 +239,7 @@ class Running:
 
 @dataclass(frozen=True)
 class Evaluation:
-    """What is scored (the truth, its pixels, how a prediction becomes metres, the metric set
-    shown) and how the network runs; the command builds it once from its options."""
+    """What is scored and how the network runs; the command builds it once from its options."""
 
     truth: TruthSpec = TruthSpec()
     pixels: EvalSettings = EvalSettings()
@@ -264,18 +248,13 @@ class Evaluation:
     running: Running = Running()
 
     def report(self, made: dict) -> EvalReport:
-        """An empty report of this evaluation; ``made``: how the predictions were made."""
+        """An empty report; ``made``: how the predictions were made."""
         return EvalReport(self.pixels, made, truth=self.truth, scaling=self.scaling, metrics=self.metrics)
 
 
 def format_table(rows: dict[str, DepthMetrics], with_paper: bool = False, metrics: MetricSet | None = None) -> str:
-    """The metrics of ``metrics`` (default: the paper's set) in its column order, one row per
-    label; ``with_paper``: the paper's Table 1 row below (the caller's rule,
-    :meth:`EvalReport.paper_comparable`; the paper's set only).
-
-    Raises:
-        ValueError: ``with_paper`` with another metric set.
-    """
+    """One row per label of ``metrics`` (default: the paper's set); ``with_paper``: the paper's
+    Table 1 row below (its set only: a ValueError otherwise)."""
     metrics = metrics or metric_set(DEFAULT_METRIC_SET)
     width = max(10, *(len(k) + 2 for k in metrics.keys()))
     lines = [f"{'':<24}" + "".join(f"{k:>{width}}" for k in metrics.keys())]

@@ -1,7 +1,6 @@
-"""``semidepth evaluate``'s scoring: a network (:func:`evaluate_checkpoint`) or another method's
-predictions (:func:`evaluate_prediction_file`) on the frames of a selection (:class:`Frames`),
-each image scored at its own size against its full-resolution truth, as an
-:class:`~semidepth.evaluation.report.Evaluation` says."""
+"""``semidepth evaluate``'s scoring of a network (:func:`evaluate_checkpoint`) or of another
+method's predictions (:func:`evaluate_prediction_file`) on a selection's frames, each image at
+its own size against its full-resolution truth."""
 
 from __future__ import annotations
 
@@ -33,13 +32,9 @@ NO_SCALE_FITS = (
 def _score(
     report: EvalReport, groups: dict[str, list[DepthMetrics]], item: EvalItem, pred: np.ndarray, gt: np.ndarray
 ) -> None:
-    """Score one image's prediction (metres, its truth's size, not clamped) into ``report``.
-
-    An image without truth among the protocol's pixels has no ``sparse`` metrics; it is listed
-    as not scored, unless it has dense truth and a scale that needs no truth (``none``,
-    ``fixed``): then its row holds the dense metrics alone (a median has nothing to be taken
-    over). An image whose scale cannot be fitted (:attr:`Fit.degenerate`) is listed as not
-    scored too (:data:`NO_SCALE_FITS`)."""
+    """Score one image's prediction (m, its truth's size, not clamped) into ``report``. An image
+    without truth among the scored pixels is not scored, unless it has dense truth and a scale
+    that needs no truth (its row: the dense metrics alone); nor is one whose scale cannot be fitted."""
     settings = report.settings
     mask = scored_mask(gt, settings)
     pixels = int(mask.sum())
@@ -84,7 +79,7 @@ def _score(
 
 
 def _finish(report: EvalReport, groups: dict[str, list[DepthMetrics]], frames: Frames) -> EvalReport:
-    """The means of ``groups``, and the selection's images not scored ahead of the ones found here."""
+    """The means of ``groups``; the selection's images not scored ahead of those found here."""
     report.means = {k: DepthMetrics.mean(v) for k, v in groups.items()}
     report.missing = {**frames.missing, **report.missing}
     return report
@@ -93,14 +88,9 @@ def _finish(report: EvalReport, groups: dict[str, list[DepthMetrics]], frames: F
 def evaluate_network(
     net: InferenceModel, frames: Frames, evaluation: Evaluation = Evaluation(), keep_predictions: bool = False
 ) -> tuple[EvalReport, np.ndarray | None]:
-    """Predict each image at the network's size, resize to that image's own size (KITTI's five
-    recording days differ), score against the truth; each row records the (width, height) it
-    was scored at.
-
-    Returns:
-        The report and, with ``keep_predictions``, the (N, h, w) inverse depths at the network's
-        size in ``frames.items`` order (monodepth2's ``--save_pred_disps`` layout, in 1/m).
-    """
+    """Predict each image at the network's size, resize to its own, score; returns the report
+    and, with ``keep_predictions``, the (N, h, w) inverse depths (1/m) at the network's size
+    (monodepth2's ``--save_pred_disps`` layout)."""
     kb_crop = evaluation.pixels.kb_crop
     report = evaluation.report(net.describe())
     read_truth = TruthReader(evaluation.truth, frames.lines)
@@ -127,16 +117,8 @@ def evaluate_network(
 def evaluate_prediction_file(
     predictions: PredictionFile, frames: Frames, evaluation: Evaluation = Evaluation(), out: Path | None = None
 ) -> EvalReport:
-    """Score another method's predictions (:class:`~semidepth.evaluation.files.PredictionFile`)
-    on the same protocol as a network: each resized to its truth's size by its inverse depth
-    (:func:`semidepth.evaluation.files.prediction_at`), scaled by ``evaluation.scaling``; the
-    report is written to ``out`` if given.
-
-    ``frames.items`` are per-line items (their ``index`` is their line) and ``frames.lines`` the
-    split's line count: the file must hold as many predictions (or one for every line), unless
-    it follows another split's lines (``predictions.split``: each image scored takes the row of
-    the line that names it, :func:`semidepth.evaluation.files.prediction_rows`).
-    """
+    """Score another method's predictions as a network's (each brought to its truth's size,
+    scaled by ``evaluation.scaling``) on per-line ``frames``; the report is written to ``out``."""
     preds, rows = predictions.rows(
         [item.name for item in frames.items], [item.index for item in frames.items], frames.lines
     )
@@ -161,15 +143,9 @@ def evaluate_prediction_file(
 def _prediction_map(
     pred: np.ndarray, kind: str, shape: tuple[int, int], kb_crop: bool, source: Path | str = "predictions"
 ) -> np.ndarray:
-    """A predictions file's map as depth at the truth's ``shape``; with ``kb_crop`` the map
-    covers the KB window only (inf, no prediction, elsewhere): a map at the truth's own size is
-    cut to the window (:func:`kitbase.protocol.kb_cut`), a map of the window's aspect is the
-    window (at any scale), and any other map is refused.
-
-    Raises:
-        KittiFormatError: with ``kb_crop``, a map neither at the truth's size nor of the
-            window's aspect (naming ``source``, the predictions file).
-    """
+    """A predictions file's map as depth at the truth's ``shape``. With ``kb_crop`` it covers the
+    KB window only (inf elsewhere): a map of the truth's size is cut to it, one of the window's
+    aspect is it, any other is refused (KittiFormatError naming ``source``)."""
     if not kb_crop:
         return prediction_at(pred, kind, *shape)
     if pred.shape == tuple(shape):
@@ -191,15 +167,9 @@ def evaluate_checkpoint(
     save_predictions: Path | None = None,
     before_writing: Callable[[dict[str, str]], None] | None = None,
 ) -> EvalReport:
-    """Load a checkpoint (:meth:`Running.load`), score it on ``frames`` and write the metrics
-    JSON to ``out`` (if given).
-
-    Args:
-        save_predictions: write the (N, h, w) inverse depths (1/m) at the network's size, in
-            the order of ``frames.items``, as a ``.npy`` (monodepth2's layout of saved predictions).
-        before_writing: called with the images not scored (name -> reason) before anything is
-            written; an exception it raises (``--strict``'s refusal) leaves nothing written.
-    """
+    """Score a checkpoint on ``frames``, writing the metrics JSON to ``out`` and the network-size
+    inverse depths to ``save_predictions`` (``.npy``), if given. ``before_writing`` is called
+    with the images not scored first: an exception it raises leaves nothing written."""
     report, kept = evaluate_network(
         evaluation.running.load(checkpoint), frames, evaluation, save_predictions is not None
     )
