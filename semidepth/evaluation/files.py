@@ -84,9 +84,9 @@ def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.nda
         raise KittiFormatError(path, f"not an .npz file ({e})") from None
     try:
         data = np.load(header, allow_pickle=False)
-        maps = list(data) if data.ndim == 3 else None
-        if maps is None:
+        if data.ndim != 3:
             raise KittiFormatError(path, f"'data': expected (N, H, W) maps, got shape {data.shape}")
+        maps = list(data)
     except ValueError as e:
         if "allow_pickle" not in str(e):
             raise KittiFormatError(path, f"'data': unreadable ({e})") from None
@@ -141,18 +141,13 @@ def write_gt_depths(path: str | Path, maps: list[np.ndarray], record: GtRecord) 
     data = np.empty(len(maps), dtype=object)
     for i, m in enumerate(maps):
         data[i] = np.asarray(m, dtype=np.float32)
-    members = {
-        "protocol": np.array(record.protocol),
-        "truth": np.array(record.truth),
-        "lines": np.array(record.lines, dtype=str),
-    }
     with atomic_write(path) as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as z:
         with z.open("data.npy", "w", force_zip64=True) as member:
             np.lib.format.write_array_header_1_0(member, np.lib.format.header_data_from_array_1_0(data))
             _Numpy1Names(member, protocol=3).dump(data)
-        for key, value in members.items():
+        for key, value in zip(RECORD_KEYS, (record.protocol, record.truth, record.lines)):
             with z.open(f"{key}.npy", "w") as member:
-                np.lib.format.write_array(member, value, allow_pickle=False)
+                np.lib.format.write_array(member, np.array(value, dtype=str), allow_pickle=False)
 
 
 def read_gt_record(path: str | Path) -> GtRecord | None:
@@ -174,12 +169,8 @@ def read_gt_record(path: str | Path) -> GtRecord | None:
         raise KittiFormatError(path, f"not an .npz file ({e})") from None
     except ValueError as e:
         raise KittiFormatError(path, f"the record is not plain arrays ({e})") from None
-    if (
-        protocol.ndim != 0
-        or truth.ndim != 0
-        or lines.ndim != 1
-        or not all(a.dtype.kind == "U" for a in (protocol, truth, lines))
-    ):
+    arrays = (protocol, truth, lines)
+    if [a.ndim for a in arrays] != [0, 0, 1] or not all(a.dtype.kind == "U" for a in arrays):
         raise KittiFormatError(path, "the record's protocol and truth must be strings, its lines a list of them")
     return GtRecord(str(protocol), str(truth), tuple(str(v) for v in lines))
 

@@ -59,6 +59,9 @@ class Frames:
     lines: int | None = None
 
 
+Selection = tuple[list[EvalItem], dict[str, str]]  # the items to score, and the others' reasons
+
+
 @lru_cache(maxsize=16)
 def _calibration(date_dir: str) -> Calibration:
     return load_calibration(date_dir)
@@ -92,9 +95,7 @@ class Roots:
     )
 
 
-def _eval_items(
-    roots: Roots, refs: list[FrameRef], gt: TruthSpec, per_line: bool, images: bool
-) -> tuple[list[EvalItem], dict[str, str]]:
+def _eval_items(roots: Roots, refs: list[FrameRef], gt: TruthSpec, per_line: bool, images: bool) -> Selection:
     """The images of ``refs`` (each camera of each) with an image (where ``images``: found as the
     cache's plan finds them) and the truth ``gt`` needs, and the others by name with the
     reason. ``per_line``: ``refs`` are a split's lines, item ``i`` line ``i``."""
@@ -139,9 +140,7 @@ def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) 
         )
 
 
-def _from_split(
-    roots: Roots, split_file: Path, gt: TruthSpec, per_line: bool, images: bool
-) -> tuple[list[EvalItem], dict[str, str]]:
+def _from_split(roots: Roots, split_file: Path, gt: TruthSpec, per_line: bool, images: bool) -> Selection:
     _require_roots(split_file, roots, gt, images)
     refs = list(read_split(split_file).line_refs) if per_line else selected_refs(roots.raw, split_file)[0]
     items, missing = _eval_items(roots, refs, gt, per_line, images)
@@ -156,7 +155,7 @@ def items_from_split(
     truth: Path | None = None,
     image_ext: str = AUTO,
     gt: TruthSpec = TruthSpec(),
-) -> tuple[list[EvalItem], dict[str, str]]:
+) -> Selection:
     """The images a split file names (a frame named twice is scored on both) that exist with the
     truth ``gt`` needs, and the others by name with the reason; ``truth``: the dense truth root.
 
@@ -174,14 +173,14 @@ def line_items(
     truth: Path | None = None,
     image_ext: str = AUTO,
     gt: TruthSpec = TruthSpec(),
-) -> tuple[list[EvalItem], dict[str, str]]:
+) -> Selection:
     """:func:`items_from_split`, one item per line in order (``index``: its line)."""
     return _from_split(Roots(raw, annotated, truth, image_ext), split_file, gt, per_line=True, images=True)
 
 
 def line_truths(
     raw: Path | None, annotated: Path | None, split_file: Path, truth: Path | None = None, gt: TruthSpec = TruthSpec()
-) -> tuple[list[EvalItem], dict[str, str]]:
+) -> Selection:
     """:func:`line_items` without images (predictions, an export of the truth): the raw root is
     read only for the ``lidar`` truth's scans and calibration."""
     return _from_split(Roots(raw, annotated, truth), split_file, gt, per_line=True, images=False)
@@ -203,7 +202,7 @@ def _require_roots(source: Path, roots: Roots, gt: TruthSpec, images: bool = Tru
 
 def items_from_cache(
     cache: Path, roots: Roots = Roots(), gt: TruthSpec = TruthSpec(), verify: bool = False
-) -> tuple[list[EvalItem], dict[str, str]]:
+) -> Selection:
     """The cache's frames as items (left image, full-size truth): the cache says only which
     frames; the roots default to those its configuration records. Checked at open as the
     trainer checks it, with ``verify`` every sample's checksum too.
@@ -231,7 +230,7 @@ def items_from_cache(
     return items, missing
 
 
-def items_from_selection(root: Path) -> tuple[list[EvalItem], dict[str, str]]:
+def items_from_selection(root: Path) -> Selection:
     """The frames of a ``val_selection_cropped`` folder as items named as split lines, in file-name
     order (``index``: the place of its ``groundtruth_depth`` among all, the predictions' row);
     their truth is that file. KittiFormatError: not such a folder; ValueError: none scorable."""

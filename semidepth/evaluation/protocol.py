@@ -157,10 +157,8 @@ def scored_pixels(
 
 def scored_mask(gt: np.ndarray, settings: EvalSettings, region: np.ndarray | None = None) -> np.ndarray:
     """(H, W) bool: the pixels whose truth counts, within the crop (and the KB window, ``region``)."""
-    if settings.truth_range == "positive":
-        valid = gt > 0
-    else:
-        valid = (gt > settings.min_depth) & (gt < settings.max_depth)
+    lo, hi = settings.min_depth, settings.max_depth
+    valid = gt > 0 if settings.truth_range == "positive" else (gt > lo) & (gt < hi)
     mask = valid & crop_mask(*gt.shape, settings.crop)
     if settings.kb_crop:
         mask &= kb_mask(*gt.shape)
@@ -303,40 +301,24 @@ class Protocol:
     whose: str
 
 
+_WHOSE = {
+    "semidepth": "the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)",
+    "eigen_benchmark": "monodepth2's eigen_benchmark",
+    "eigen": "monodepth2's eigen",
+    "garg_kb": "BTS's offline eval: eigen_test_files_with_gt, --garg_crop --do_kb_crop, the Garg crop of the full frame",
+    "garg_kb_window": "AdaBins' evaluate.py, BTS-derived online evals: --garg_crop --do_kb_crop, the window's Garg fractions",
+    "kitti_benchmark": "the KITTI depth-prediction server's pixels: every truth pixel in the KB window",
+}
+_ANNOTATED = TruthSpec("annotated")
 PROTOCOLS = {
-    p.name: p
-    for p in (
-        Protocol(
-            "semidepth",
-            TruthSpec("annotated"),
-            EvalSettings(),
-            "the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)",
-        ),
-        Protocol(
-            "eigen_benchmark",
-            TruthSpec("annotated"),
-            EvalSettings(crop="none", truth_range="positive"),
-            "monodepth2's eigen_benchmark",
-        ),
-        Protocol("eigen", TruthSpec("lidar", "velodyne_x", "monodepth2"), EvalSettings(), "monodepth2's eigen"),
-        Protocol(
-            "garg_kb",
-            TruthSpec("annotated"),
-            EvalSettings(kb_crop=True),
-            "BTS's offline eval: eigen_test_files_with_gt, --garg_crop --do_kb_crop, the Garg crop of the full frame",
-        ),
-        Protocol(
-            "garg_kb_window",
-            TruthSpec("annotated"),
-            EvalSettings(crop="garg_window", kb_crop=True),
-            "AdaBins' evaluate.py, BTS-derived online evals: --garg_crop --do_kb_crop, the window's Garg fractions",
-        ),
-        Protocol(
-            "kitti_benchmark",
-            TruthSpec("annotated"),
-            EvalSettings(crop="none", truth_range="positive", kb_crop=True),
-            "the KITTI depth-prediction server's pixels: every truth pixel in the KB window",
-        ),
+    name: Protocol(name, truth, settings, _WHOSE[name])
+    for name, truth, settings in (
+        ("semidepth", _ANNOTATED, EvalSettings()),
+        ("eigen_benchmark", _ANNOTATED, EvalSettings(crop="none", truth_range="positive")),
+        ("eigen", TruthSpec("lidar", "velodyne_x", "monodepth2"), EvalSettings()),
+        ("garg_kb", _ANNOTATED, EvalSettings(kb_crop=True)),
+        ("garg_kb_window", _ANNOTATED, EvalSettings(crop="garg_window", kb_crop=True)),
+        ("kitti_benchmark", _ANNOTATED, EvalSettings(crop="none", truth_range="positive", kb_crop=True)),
     )
 }
 PROTOCOL_NAMES = tuple(PROTOCOLS)
@@ -414,19 +396,17 @@ class Choices:
 
     def given(self) -> dict:
         """The choices given one by one, as :func:`choose` takes them."""
-        out = {_CHOICE.get(k, k): getattr(self, k) for k in (*_TRUTH_CHOICES, *_PIXEL_CHOICES)}
+        out = {k: getattr(self, "ground_truth" if k == "kind" else k) for k in (*_TRUTH_KEYS, *_PIXEL_CHOICES)}
         return {k: v for k, v in out.items() if v is not None}
 
 
-_TRUTH_CHOICES = ("ground_truth", "lidar_depth", "lidar_pixels")  # Choices' fields of the truth
-_PIXEL_CHOICES = ("crop", "min_depth", "max_depth", "truth_range", "kb_crop")  # and of the pixels
-_CHOICE = {"ground_truth": "kind"}  # a Choices field by its TruthSpec name, where they differ
-_TRUTH_KEYS = tuple(_CHOICE.get(k, k) for k in _TRUTH_CHOICES)
+_TRUTH_KEYS = ("kind", "lidar_depth", "lidar_pixels")  # TruthSpec's choices (kind: Choices.ground_truth)
+_PIXEL_CHOICES = ("crop", "min_depth", "max_depth", "truth_range", "kb_crop")  # EvalSettings'
 
 
 def _flag(key: str) -> str:
     """The flag of one of :func:`choose`'s choices."""
-    return flag_name(Choices, {v: k for k, v in _CHOICE.items()}.get(key, key))
+    return flag_name(Choices, "ground_truth" if key == "kind" else key)
 
 
 def protocol_name(truth: TruthSpec, settings: EvalSettings) -> str:

@@ -99,11 +99,16 @@ class EvalReport:
         )
 
     def table(self) -> str:
-        return format_table(
-            {f"{k} ({self.count(k)})": v for k, v in self.means.items()},
-            with_paper=self.paper_comparable(),
-            metrics=self.metrics,
-        )
+        """The means in the metric set's columns, and the paper's row where :meth:`paper_comparable`."""
+        keys = self.metrics.keys()
+        width = max(10, *(len(k) + 2 for k in keys))
+        lines = [f"{'':<24}" + "".join(f"{k:>{width}}" for k in keys)]
+        for k, m in self.means.items():
+            values = "".join(f"{v:>{width}.4f}" for v in self.metrics.values(m).values())
+            lines.append(f"{f'{k} ({self.count(k)})':<24}{values}")
+        if self.paper_comparable():
+            lines.append(f"{'paper (Table 1, semi)':<24}" + "".join(f"{PAPER_TABLE1[k]:>{width}.3f}" for k in keys))
+        return "\n".join(lines)
 
     def worst_table(self, rows: int = 20) -> str:
         """At most ``rows`` scored images, worst Abs Rel first."""
@@ -250,23 +255,6 @@ class Evaluation:
     def report(self, made: dict) -> EvalReport:
         """An empty report; ``made``: how the predictions were made."""
         return EvalReport(self.pixels, made, truth=self.truth, scaling=self.scaling, metrics=self.metrics)
-
-
-def format_table(rows: dict[str, DepthMetrics], with_paper: bool = False, metrics: MetricSet | None = None) -> str:
-    """One row per label of ``metrics`` (default: the paper's set); ``with_paper``: the paper's
-    Table 1 row below (its set only: a ValueError otherwise)."""
-    metrics = metrics or metric_set(DEFAULT_METRIC_SET)
-    width = max(10, *(len(k) + 2 for k in metrics.keys()))
-    lines = [f"{'':<24}" + "".join(f"{k:>{width}}" for k in metrics.keys())]
-    for label, m in rows.items():
-        lines.append(f"{label:<24}" + "".join(f"{v:>{width}.4f}" for v in metrics.values(m).values()))
-    if with_paper and metrics.name != DEFAULT_METRIC_SET:
-        raise ValueError(f"the paper's Table 1 row holds the {DEFAULT_METRIC_SET} set, not {metrics.name}")
-    if with_paper:
-        lines.append(
-            f"{'paper (Table 1, semi)':<24}" + "".join(f"{PAPER_TABLE1[k]:>{width}.3f}" for k in metrics.keys())
-        )
-    return "\n".join(lines)
 
 
 def write_report(report: EvalReport, path: Path) -> None:

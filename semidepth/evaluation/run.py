@@ -36,17 +36,14 @@ def _score(
     without truth among the scored pixels is not scored, unless it has dense truth and a scale
     that needs no truth (its row: the dense metrics alone); nor is one whose scale cannot be fitted."""
     settings = report.settings
+    lo, hi = settings.min_depth, settings.max_depth
     mask = scored_mask(gt, settings)
     pixels = int(mask.sum())
     if not pixels and (report.scaling.needs_truth or item.dense is None):
         report.missing[item.name] = NO_SCORED_PIXEL
         return
-    row: dict = {
-        "name": item.name,
-        "cam": item.cam,
-        "size": [int(gt.shape[1]), int(gt.shape[0])],  # (width, height) scored at
-        "pixels": pixels,
-    }
+    size = [int(gt.shape[1]), int(gt.shape[0])]  # (width, height) scored at
+    row: dict = {"name": item.name, "cam": item.cam, "size": size, "pixels": pixels}
     results: dict[str, DepthMetrics] = {}
     if pixels:
         sparse, fit = score(pred, gt, settings, report.scaling)
@@ -61,15 +58,13 @@ def _score(
     if report.scaling.kind == AFFINE_INVERSE:
         row.update(shift=fit.shift, nonpositive=fit.nonpositive)
     if pixels:
-        scaled = np.clip(
-            fit.depth(pred[mask].astype(np.float64), settings.max_depth), settings.min_depth, settings.max_depth
-        )
+        scaled = np.clip(fit.depth(pred[mask].astype(np.float64), hi), lo, hi)
         row["median_depth_m"] = {"predicted": float(np.median(scaled)), "truth": float(np.median(gt[mask]))}
     if item.dense is not None:
         # "The whole image": no crop, only the depth range (sky has no truth).
         whole = replace(settings, crop="none")
         dense = read_depth_png(item.dense, (gt.shape[1], gt.shape[0]))
-        clamped = np.clip(fit.depth(pred, settings.max_depth), settings.min_depth, settings.max_depth)
+        clamped = np.clip(fit.depth(pred, hi), lo, hi)
         results["dense"] = evaluate_image(clamped, dense, whole)
         results["beyond_lidar"] = evaluate_image(clamped, dense, whole, beyond_lidar_region(gt))
     for key, m in results.items():
@@ -119,16 +114,14 @@ def evaluate_prediction_file(
 ) -> EvalReport:
     """Score another method's predictions as a network's (each brought to its truth's size,
     scaled by ``evaluation.scaling``) on per-line ``frames``; the report is written to ``out``."""
-    preds, rows = predictions.rows(
-        [item.name for item in frames.items], [item.index for item in frames.items], frames.lines
-    )
+    items = frames.items
+    preds, rows = predictions.rows([item.name for item in items], [item.index for item in items], frames.lines)
     report = evaluation.report(predictions.describe())
     read_truth = TruthReader(evaluation.truth, frames.lines)
     kb_crop = evaluation.pixels.kb_crop
     groups: dict[str, list[DepthMetrics]] = {}
-    for item, row in zip(
-        progress_bar(frames.items, desc="evaluate", unit="image", disable=not evaluation.running.progress), rows
-    ):
+    bar = progress_bar(items, desc="evaluate", unit="image", disable=not evaluation.running.progress)
+    for item, row in zip(bar, rows):
         truth, where = read_truth(item)
         if kb_crop:
             check_kb_size(where, *truth.shape)
@@ -170,9 +163,8 @@ def evaluate_checkpoint(
     """Score a checkpoint on ``frames``, writing the metrics JSON to ``out`` and the network-size
     inverse depths to ``save_predictions`` (``.npy``), if given. ``before_writing`` is called
     with the images not scored first: an exception it raises leaves nothing written."""
-    report, kept = evaluate_network(
-        evaluation.running.load(checkpoint), frames, evaluation, save_predictions is not None
-    )
+    net = evaluation.running.load(checkpoint)
+    report, kept = evaluate_network(net, frames, evaluation, save_predictions is not None)
     if before_writing is not None:
         before_writing(report.missing)
     if save_predictions is not None and kept is not None:
