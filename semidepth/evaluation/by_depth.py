@@ -33,14 +33,7 @@ def error_by_depth(
         if select is not None:
             sel &= select
         if sel.any():
-            rows.append(
-                {
-                    "lo": lo,
-                    "hi": hi,
-                    "share": float(sel.mean()),
-                    "abs_rel": float(rel[sel].mean()),
-                    "contrib": float(rel[sel].sum() / rel.size),
-                    "median_ratio": float(np.median(pred[sel] / truth[sel])),
-                }
-            )
+            share, abs_rel, contrib = float(sel.mean()), float(rel[sel].mean()), float(rel[sel].sum() / rel.size)
+            ratio = float(np.median(pred[sel] / truth[sel]))
+            rows.append(dict(lo=lo, hi=hi, share=share, abs_rel=abs_rel, contrib=contrib, median_ratio=ratio))
     return rows

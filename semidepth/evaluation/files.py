@@ -1,15 +1,12 @@
 """The evaluation's files; every error names the file and what disagrees (:class:`KittiFormatError`).
 
-- ``gt_depths.npz`` (monodepth2's ``export_gt_depth.py``): ``data``, one depth map (m, 0 = none)
-  per split line, an object array when sizes differ; read without running pickled code (only
-  numpy's array reconstruction is let through). ``semidepth export-gt`` also records beside it
-  the protocol, its truth and the split lines (:class:`GtRecord`; monodepth2 reads ``data`` only).
-- predictions ``.npy``: (N, H, W), one map per split line (or (1, H, W) for every line),
-  disparities (monodepth2's ``--ext_disp_to_eval``) or metric depths; brought to the truth's
-  size as monodepth2 does (:func:`prediction_at`: the inverse depth resized bilinearly).
-- a KITTI submission (the devkit's readme): a uint16 PNG per test image (depth x 256, 0 = no
-  estimate), named and sized as the image, at the root of a zip (:func:`check_submission`); a
-  count or names other than the test set's are warnings (a mirror legitimately holds fewer).
+- monodepth2's ``gt_depths.npz``: ``data``, one depth map (m, 0 = none) per split line, read
+  without running pickled code; ``semidepth export-gt`` records beside it its protocol, truth
+  and split lines (:class:`GtRecord`).
+- predictions ``.npy``: (N, H, W), one map per split line (or one for all), disparities
+  (monodepth2's ``--ext_disp_to_eval``) or depths, resized as monodepth2 does (:func:`prediction_at`).
+- a KITTI submission (the devkit's readme): a uint16 PNG (depth x 256, 0 = no estimate) per test
+  image, named and sized as it, at the root of a zip (:func:`check_submission`).
 """
 
 from __future__ import annotations
@@ -255,8 +252,7 @@ class PredictionFile:
         """The file's maps and the row of each image scored (``names``, at ``lines`` of the split
         scored, of ``expected`` lines)."""
         if self.split is None:
-            preds = read_predictions(self.path, expected)
-            rows = list(lines)
+            preds, rows = read_predictions(self.path, expected), list(lines)
         else:
             preds = read_predictions(self.path, self.split.lines, f"--predictions-split {self.split.path}")
             rows = prediction_rows(self.split, names) if len(preds) > 1 else [0] * len(names)
@@ -371,12 +367,8 @@ def check_submission(
         if size is None:
             raise KittiFormatError(image, "expected a whole PNG image (its header could not be read)")
         if not is_complete_depth_png(path, size[:2]):
-            header = png_header(path)
-            got = (
-                "an unreadable PNG"
-                if header is None
-                else f"{header[0]}x{header[1]}, {header[2]}-bit, colour type {header[3]}"
-            )
+            h = png_header(path)
+            got = "an unreadable PNG" if h is None else f"{h[0]}x{h[1]}, {h[2]}-bit, colour type {h[3]}"
             raise KittiFormatError(
                 path, f"expected a one-channel 16-bit PNG of its image's size {size[0]}x{size[1]}, got {got}"
             )

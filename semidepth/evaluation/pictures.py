@@ -51,14 +51,6 @@ def depth_picture(depth: np.ndarray, max_depth: float) -> np.ndarray:
     for tick in (t for t in BAR_TICKS_M if NEAREST_SHOWN_M <= t <= max_depth):
         y = int(round((high - 1.0 / tick) / (high - low) * (height - 1)))
         cv2.line(bar, (30, y), (38, y), (0, 0, 0), 1)
-        cv2.putText(
-            bar,
-            f"{tick:g} m",
-            (42, min(max(y + 5, 12), height - 3)),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.45,
-            (0, 0, 0),
-            1,
-            cv2.LINE_AA,
-        )
+        at = (42, min(max(y + 5, 12), height - 3))
+        cv2.putText(bar, f"{tick:g} m", at, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     return np.concatenate([panel, bar], axis=1)

@@ -305,8 +305,10 @@ _WHOSE = {
     "semidepth": "the SemiDepth paper's Table 1 (Monodepth's --garg_crop on the annotated maps)",
     "eigen_benchmark": "monodepth2's eigen_benchmark",
     "eigen": "monodepth2's eigen",
-    "garg_kb": "BTS's offline eval: eigen_test_files_with_gt, --garg_crop --do_kb_crop, the Garg crop of the full frame",
-    "garg_kb_window": "AdaBins' evaluate.py, BTS-derived online evals: --garg_crop --do_kb_crop, the window's Garg fractions",
+    "garg_kb": "BTS's offline eval: eigen_test_files_with_gt, --garg_crop --do_kb_crop, "
+    "the Garg crop of the full frame",
+    "garg_kb_window": "AdaBins' evaluate.py, BTS-derived online evals: --garg_crop --do_kb_crop, "
+    "the window's Garg fractions",
     "kitti_benchmark": "the KITTI depth-prediction server's pixels: every truth pixel in the KB window",
 }
 _ANNOTATED = TruthSpec("annotated")

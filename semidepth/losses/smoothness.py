@@ -1,12 +1,7 @@
-"""Edge-aware smoothness of an inverse-depth map (E_smooth), two formulas.
-
-``paper`` (:func:`edge_aware_smoothness`): ``mean |d_x rho| exp(-|d_x I|) + mean |d_y rho|
-exp(-|d_y I|)``, forward differences, image gradients averaged over channels (Monodepth).
-
-``released`` (:func:`released_smoothness`), the authors' code: ``mean |S_x rho| exp(-|S_x
-sum_c I_c|) / 2^s``, S_x the 3x3 Sobel with zero padding (TF 'SAME'). The y term is missing
-there through a list-indexing slip (entries 0-3 of ``smoothness_x + smoothness_y`` are all x
-terms); it is reproduced so that the option trains what that code trained.
+"""Edge-aware smoothness of an inverse-depth map (E_smooth): ``paper`` (:func:`edge_aware_smoothness`,
+forward differences, Monodepth's weights) or ``released`` (:func:`released_smoothness`, the
+authors' code: Sobel, / 2^s, and no y term, through a list-indexing slip that is reproduced so
+that the option trains what that code trained).
 """
 
 from __future__ import annotations
@@ -30,7 +25,8 @@ def _check_pair(rho: Tensor, image: Tensor, minimum: int) -> Tensor:
 
 
 def edge_aware_smoothness(rho: Tensor, image: Tensor) -> Tensor:
-    """The paper's E_smooth, a scalar, of (B, 1, H, W) ``rho`` (H, W >= 2) and its (B, C, H, W) view."""
+    """The paper's E_smooth, ``mean |d_x rho| exp(-|d_x I|) + mean |d_y rho| exp(-|d_y I|)`` (image
+    gradients averaged over channels), of (B, 1, H, W) ``rho`` (H, W >= 2) and its (B, C, H, W) view."""
     image = _check_pair(rho, image, 2)
     rho_dx = (rho[..., :, 1:] - rho[..., :, :-1]).abs()
     rho_dy = (rho[..., 1:, :] - rho[..., :-1, :]).abs()
@@ -47,7 +43,8 @@ def sobel_x(x: Tensor) -> Tensor:
 
 
 def released_smoothness(rho: Tensor, image: Tensor, scale: int) -> Tensor:
-    """The released code's E_smooth of scale ``scale`` (0: full resolution), a scalar."""
+    """The released code's E_smooth of scale ``scale`` (0: full resolution),
+    ``mean |S_x rho| exp(-|S_x sum_c I_c|) / 2^scale``."""
     image = _check_pair(rho, image, 1)
     if isinstance(scale, bool) or not isinstance(scale, int) or scale < 0:
         raise ValueError(f"scale: expected an int >= 0, got {scale!r}")

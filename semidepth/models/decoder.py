@@ -1,11 +1,8 @@
-"""Monodepth-style decoder: one inverse-depth output per scale, with skip connections.
-
-From the encoder's coarsest map it goes up once per encoder map (six from the paper encoders'
-H/64, five from an ImageNet ResNet's H/32): nearest x2 upsampling, a 3x3 conv + ELU, the
-encoder map of that size concatenated, a 3x3 conv + ELU. At H/8 .. H a 3x3 conv and a sigmoid
-predict rho in (0, 1) (1/m); the finer steps also take the coarser rho, upsampled. Unlike
-Monodepth there is one output channel: each view goes through the network alone. Widths, coarse
-to fine: 32, 16, 8, 4, 2, 1 x ``base_channels`` (the last five from a five-map encoder).
+"""Monodepth-style decoder: from the encoder's coarsest map, once per encoder map, nearest x2
+upsampling, a 3x3 conv + ELU, the encoder map of that size concatenated, a 3x3 conv + ELU; at
+H/8 .. H a 3x3 conv and a sigmoid predict rho in (0, 1) (1/m), the finer steps also taking the
+coarser rho. One output channel (each view goes through alone, unlike Monodepth). Widths,
+coarse to fine: 32, 16, 8, 4, 2, 1 x ``base_channels`` (the last five from a five-map encoder).
 """
 
 from __future__ import annotations

@@ -24,10 +24,7 @@ IMAGENET_ENCODERS = tuple(IMAGENET_LAYOUTS)  # ("tv-resnet18", "tv-resnet50")
 ENCODER_NAMES = (*PAPER_ENCODERS, *IMAGENET_ENCODERS)
 INPUT_NORMALISATIONS = ("none", "imagenet")
 # Without a shortcut given: Monodepth's projection in every block; torchvision's for its ResNets.
-DEFAULT_SHORTCUT = {
-    **{name: "projection" for name in PAPER_ENCODERS},
-    **{name: "identity" for name in IMAGENET_ENCODERS},
-}
+DEFAULT_SHORTCUT = dict.fromkeys(PAPER_ENCODERS, "projection") | dict.fromkeys(IMAGENET_ENCODERS, "identity")
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,9 @@
-"""Residual encoders in the style of Monodepth (Godard et al. 2017), the SemiDepth paper's.
-
-``resnet50``: a 7x7 / 2 conv (64, ELU, H/2), a 3x3 / 2 max-pool (H/4), then 3, 4, 6, 3
-bottleneck blocks (1x1, 3x3, 1x1 to 4x the width, plus shortcut, ELU) of widths 64 .. 512,
-to H/64. ``resnet18``: the same with 2-2-2-2 basic blocks (two 3x3). As in Monodepth every
-conv has a bias, there is no normalisation, and each stage downsamples in its LAST block.
+"""Monodepth's residual encoders (Godard et al. 2017), the SemiDepth paper's: ``resnet50``
+(3-4-6-3 bottleneck blocks) and ``resnet18`` (2-2-2-2 basic blocks) after a 7x7 / 2 conv and a
+max-pool; biases, no normalisation, ELUs, each stage downsampling in its LAST block, to H/64.
 Monodepth's code tests ``tf.shape(x)[3] != num_layers``, always true, so every block has a 1x1
-projection shortcut: ``shortcut="projection"`` (the default) reproduces that, ``"identity"``
-projects only where the shape changes. The six maps returned, finest first: conv1 (H/2),
-pool1 (H/4), the four stages (H/8 .. H/64).
+projection shortcut (``shortcut="projection"``); ``"identity"`` projects only where the shape
+changes. Six maps, finest first: conv1 (H/2), pool1 (H/4), the stages (H/8 .. H/64).
 """
 
 from __future__ import annotations

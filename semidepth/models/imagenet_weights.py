@@ -96,13 +96,8 @@ def imagenet_encoder_state(encoder: str, progress: bool = True) -> dict[str, Ten
     state = fetch_imagenet_state_dict(encoder, progress)
     with torch.device("meta"):  # shapes only, no memory, no initialisation cost
         own = ImageNetResNet(encoder).state_dict()
-    state.update(
-        {
-            k: torch.zeros((), dtype=v.dtype)
-            for k, v in own.items()
-            if k.endswith(STEP_COUNTER_SUFFIX) and k not in state
-        }
-    )
+    counters = [k for k in own if k.endswith(STEP_COUNTER_SUFFIX) and k not in state]
+    state.update({k: torch.zeros((), dtype=own[k].dtype) for k in counters})
     missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
     wrong = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
     if missing or extra or wrong:

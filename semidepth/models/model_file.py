@@ -64,10 +64,9 @@ class ModelDescription:
         object.__setattr__(self, "min_depth", float(self.min_depth))
         object.__setattr__(self, "max_depth", float(self.max_depth))
         for name in ("recipe", "cache", "initialised_from"):
-            if getattr(self, name) is not None and not isinstance(getattr(self, name), dict):
-                raise ValueError(
-                    f"ModelDescription.{name}: expected a dict or None, got {type(getattr(self, name)).__name__}"
-                )
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, dict):
+                raise ValueError(f"ModelDescription.{name}: expected a dict or None, got {type(value).__name__}")
 
     def inference_dict(self) -> dict[str, Any]:
         return {
