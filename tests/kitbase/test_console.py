@@ -43,13 +43,22 @@ def test_positive_int_is_the_one_argument_type_of_both_command_lines():
     import argparse
 
     from kitbase.console import positive_int
-    from kittiprep.commands import cache, synth, synth_mirror
-    from semidepth.commands import train
+    from kitbase.options import reader
+    from kittiprep.cache.config import CacheConfig
+    from kittiprep.synth.config import SynthConfig
+    from kittiprep.synth.mirror import MirrorConfig
+    from semidepth.train.config import TrainConfig
 
     assert positive_int("3") == 3
     with pytest.raises(argparse.ArgumentTypeError, match="expected a positive integer, got 0"):
         positive_int("0")
-    assert all(m.positive_int is positive_int for m in (cache, synth, synth_mirror, train))
+    counts = [
+        (CacheConfig, "height"),
+        (SynthConfig, "frames"),
+        (MirrorConfig, "frames_per_drive"),
+        (TrainConfig, "epochs"),
+    ]
+    assert all(reader(cls, field) is positive_int for cls, field in counts)
 
 
 def test_a_progress_bar_into_a_log_file_writes_plain_lines(tmp_path):

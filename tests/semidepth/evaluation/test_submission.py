@@ -105,12 +105,11 @@ def test_a_submission_is_whole_or_absent(tiny_model, tmp_path, capsys, monkeypat
         assert sorted(z.namelist()) == [p.name for p in images]
 
 
-def test_predict_help_states_the_constants(capsys, monkeypatch):
+def test_predict_help_states_the_constants(capsys):
     from kitbase.protocol import KB_HEIGHT, KB_WIDTH
-    from semidepth.evaluation import pictures
+    from semidepth.evaluation.pictures import NEAREST_SHOWN_M
 
-    monkeypatch.setattr(pictures, "NEAREST_SHOWN_M", 3.5)
     with pytest.raises(SystemExit):
         main(["predict", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "(3.5 m to the depth cap)" in text and f"{KB_WIDTH} x {KB_HEIGHT} window" in text
+    assert f"({NEAREST_SHOWN_M:g} m to the depth cap)" in text and f"{KB_WIDTH} x {KB_HEIGHT} window" in text
