@@ -1,14 +1,9 @@
 """Motion compensation ("deskewing") of a Velodyne sweep.
 
-KITTI's HDL-64E starts each sweep facing backwards and turns clockwise seen from
-above (left side first), so a point's firing time follows from its azimuth: the
-fraction of the sweep done is ``(pi - atan2(y, x)) / (2 pi)`` (0.25 to the left, 0.5
-straight ahead at ``timestamps.txt``, 0.75 to the right). The direction is measured,
-not assumed: on the real sample frame it reproduces the official ``velodyne_raw`` map
-on 89% of its pixels, the counter-clockwise reading on 24% (see the README). Each point
-is in the sensor frame *at its firing time*; we move it into the sensor frame at a
-reference time assuming constant velocity and yaw rate over the sweep, as read from
-the frame's OXTS packet.
+KITTI's HDL-64E starts each sweep facing backwards and turns clockwise seen from above, so
+the fraction of the sweep done at a point's firing is ``(pi - atan2(y, x)) / (2 pi)`` (the
+direction measured against the official ``velodyne_raw`` maps: see the README). Points move
+into the sensor frame at a reference time under constant velocity and yaw rate (OXTS).
 """
 
 from __future__ import annotations
@@ -19,15 +14,7 @@ from kittiprep.geometry.transforms import rot_z
 
 
 def firing_fraction(points: np.ndarray, dtype: type = np.float64) -> np.ndarray:
-    """Fraction of the sweep completed when each point was fired.
-
-    Args:
-        points: (N, >=2) Velodyne-frame coordinates.
-        dtype: precision of the angle (float32 is sub-microsecond in time).
-
-    Returns:
-        (N,) float64 in [0, 1].
-    """
+    """(N,) float64 in [0, 1]: the sweep done when each of (N, >=2) points fired (angle in ``dtype``)."""
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 2:
         raise ValueError(f"points: expected (N, >=2), got {points.shape}")
@@ -40,8 +27,7 @@ def _turn_terms(dt: np.ndarray, yaw_rate: float) -> tuple[np.ndarray, np.ndarray
     and the integral of R(w tau) over [0, dt], whose columns are ``(a, b)`` and ``(-b, a)``."""
     theta = yaw_rate * dt
     if np.abs(theta).max(initial=0.0) < 0.02:
-        # Taylor series, truncation error < theta^4 / 24 < 7e-9 (0.5 um at 80 m); ~3x
-        # cheaper than sin/cos and free of 0/0 at w ~ 0. A sweep turns ~0.01 rad at 0.2 rad/s.
+        # Taylor series, error < theta^4 / 24 < 7e-9; cheaper than sin/cos and free of 0/0 at w ~ 0.
         t2 = theta * theta
         return 1.0 - 0.5 * t2, theta * (1.0 - t2 / 6.0), dt * (1.0 - t2 / 6.0), 0.5 * dt * theta * (1.0 - t2 / 12.0)
     c, s = np.cos(theta), np.sin(theta)
@@ -49,17 +35,8 @@ def _turn_terms(dt: np.ndarray, yaw_rate: float) -> tuple[np.ndarray, np.ndarray
 
 
 def planar_motion(dt: np.ndarray, velocity: np.ndarray, yaw_rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """Pose after ``dt`` seconds of constant body velocity and yaw rate, in the start frame.
-
-    Args:
-        dt: (N,) seconds (may be negative).
-        velocity: (3,) body-frame velocity (forward, left, up) in m/s.
-        yaw_rate: rad/s about the body's up axis.
-
-    Returns:
-        ``(R, t)``: (N, 3, 3) rotations and (N, 3) translations of the body at ``dt``
-        expressed in the body frame at 0 (x_start = R @ x_dt + t).
-    """
+    """``(R, t)``, (N, 3, 3) and (N, 3): the body after (N,) ``dt`` s of constant (3,) velocity
+    (forward, left, up; m/s) and yaw rate (rad/s), in its frame at 0 (x_start = R @ x_dt + t)."""
     dt = np.asarray(dt, dtype=np.float64)
     vf, vl, vu = (float(v) for v in velocity)
     _, _, a, b = _turn_terms(dt, yaw_rate)
@@ -76,21 +53,9 @@ def deskew_points(
     yaw_rate: float,
     T_velo_imu: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Move each point of a sweep into the Velodyne frame at time ``t_ref``.
-
-    Args:
-        points: (N, 3+) Velodyne points, each in the sensor frame at its firing time;
-            extra columns (reflectance) are passed through.
-        t_start, t_end: sweep start and end (``velodyne_points/timestamps_{start,end}.txt``).
-        t_ref: time to compensate to (``velodyne_points/timestamps.txt``, mid-sweep).
-        velocity: (3,) body velocity (OXTS ``vf, vl, vu``) in m/s.
-        yaw_rate: OXTS ``wu`` in rad/s.
-        T_velo_imu: (4, 4) IMU -> Velodyne to apply the motion at the IMU (lever arm);
-            None applies it at the Velodyne, which reproduces the official maps best.
-
-    Returns:
-        (N, 3+) array of the same dtype with compensated coordinates.
-    """
+    """(N, 3+) points, each in the sensor frame at its firing time, moved into the frame at ``t_ref``
+    (same dtype, extra columns passed through). Times in s; velocity (OXTS vf, vl, vu) m/s; yaw
+    rate (wu) rad/s; ``T_velo_imu`` applies the motion at the IMU, None at the Velodyne."""
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 3:
         raise ValueError(f"points: expected (N, >=3), got {points.shape}")

@@ -1,30 +1,12 @@
 """Raw-LiDAR ground truth for evaluation, the way monodepth2's ``eigen`` protocol makes it.
 
-monodepth2 (Godard et al., ICCV 2019; ``export_gt_depth.py --split eigen``) scores the
-Eigen test split against the raw scan projected into camera 2: no motion compensation,
-points with a negative Velodyne x dropped, and as the depth of a pixel the point's
-*forward distance in the Velodyne frame* (its x), the nearest such point per pixel.
-That is a choice of the truth, not the projection's camera z that ``kittiprep project``
-writes: the two differ by the Velodyne-to-camera offset (about 0.27 m on KITTI's rig)
-and by the points' angle off the optical axis. :data:`LIDAR_DEPTHS` names both.
-
-Where a point lands is a choice too (:data:`LIDAR_PIXELS`):
-
-- ``centres`` (the default): pixel ``(round(u), round(v))``, the pixel whose centre is
-  nearest (the projection's own rule,
-  :func:`~kittiprep.geometry.projection.pixel_indices`), points in front of the camera
-  only, and each pixel keeps the nearest of its own points;
-- ``monodepth2``: its exported file exactly (``export_gt_depth.py``, ``generate_depth_map``):
-  every point ahead of the sensor projected (no test of the camera z), pixel
-  ``(round(u) - 1, round(v) - 1)`` (a one-based-index habit: its maps sit one pixel up and
-  left of the image), each pixel the value of its last point in scan order, then, for
-  each group of points that its ``sub2ind`` (``row * (width - 1) + col - 1``) gives one
-  index, the group's smallest value written to the pixel of the group's first point. That
-  index merges pixel ``(r + 1, 0)`` with ``(r, width - 1)``, so at the image's left and
-  right edges a pixel can take its neighbour's depth; elsewhere it is the nearest point.
-
-``semidepth evaluate --protocol eigen`` scores against ``monodepth2``'s map, so that its
-numbers are monodepth2's; ``--ground-truth lidar`` alone uses ``centres``.
+monodepth2 (``export_gt_depth.py --split eigen``) projects the raw scan, not deskewed, with
+points of negative Velodyne x dropped, and takes as depth the Velodyne x (:data:`LIDAR_DEPTHS`:
+that or the camera z ``project`` writes). Pixels (:data:`LIDAR_PIXELS`): ``centres``, the
+nearest pixel centre and nearest point; or ``monodepth2``'s file exactly: every point ahead
+projected, pixel ``(round(u) - 1, round(v) - 1)``, each pixel its last point in scan order,
+then each ``sub2ind`` group (``row * (width - 1) + col - 1``, which merges ``(r + 1, 0)``
+with ``(r, width - 1)``) its smallest value at the pixel of its first point.
 """
 
 from __future__ import annotations
@@ -35,29 +17,14 @@ from kittiprep.calibration import Calibration
 from kittiprep.geometry.projection import MIN_DEPTH, pixel_indices, project_to_camera, rasterize_nearest
 from kittiprep.io.layout import COLOR_CAMS
 
-# ``velodyne_x``: monodepth2's ``eigen`` truth; ``camera_z``: the depth ``project`` writes.
 LIDAR_DEPTHS = ("velodyne_x", "camera_z")
-# ``centres``: the nearest pixel centre, nearest point; ``monodepth2``: its exported file's rule.
 LIDAR_PIXELS = ("centres", "monodepth2")
 
 
 def lidar_truth_map(
     points: np.ndarray, calib: Calibration, cam: int, depth: str = "velodyne_x", pixels: str = "centres"
 ) -> np.ndarray:
-    """The raw scan's ground-truth depth map in rectified camera ``cam``.
-
-    Args:
-        points: (N, 3+) Velodyne points of one sweep, as recorded (not motion-compensated).
-        calib: the rig's calibration; the map has its image size.
-        cam: a colour camera (2 or 3).
-        depth: ``velodyne_x`` (the point's forward distance in the Velodyne frame,
-            monodepth2's choice) or ``camera_z`` (the depth along camera ``cam``'s axis).
-        pixels: ``centres`` or ``monodepth2`` (:data:`LIDAR_PIXELS`, the module's text).
-
-    Returns:
-        (H, W) float32 depth in metres, 0 where no point fell; with ``centres`` at each pixel
-        the point with the smallest ``depth``.
-    """
+    """(H, W) float32 truth (m, 0 = none) of (N, 3+) raw points in colour camera ``cam`` (module doc)."""
     if depth not in LIDAR_DEPTHS:
         raise ValueError(f"depth: expected one of {LIDAR_DEPTHS}, got {depth!r}")
     if pixels not in LIDAR_PIXELS:
@@ -70,9 +37,8 @@ def lidar_truth_map(
     ahead = np.nonzero(points[:, 0] >= 0)[0]  # monodepth2 drops the points behind the sensor
     width, height = calib.image_size
     if pixels == "monodepth2":
-        with np.errstate(
-            divide="ignore", invalid="ignore"
-        ):  # a point in the camera's plane projects to infinity: dropped
+        # a point in the camera's plane projects to infinity: dropped
+        with np.errstate(divide="ignore", invalid="ignore"):
             uv, z, keep = project_to_camera(points[ahead], calib.P_velo_to_image(cam), -np.inf)
         value = points[ahead[keep], 0].astype(np.float64) if depth == "velodyne_x" else z
         return _monodepth2_raster(uv, value, width, height)
@@ -85,12 +51,7 @@ def lidar_truth_map(
 
 
 def _monodepth2_raster(uv: np.ndarray, value: np.ndarray, width: int, height: int) -> np.ndarray:
-    """monodepth2's raster of projected points (the module's text): (H, W) float32, 0 = none.
-
-    Args:
-        uv: (N, 2) pixel coordinates (may be infinite or NaN: dropped), in scan order.
-        value: (N,) each point's depth.
-    """
+    """monodepth2's raster (module doc) of (N, 2) ``uv`` in scan order (inf, NaN dropped)."""
     col, row = np.round(uv[:, 0]) - 1, np.round(uv[:, 1]) - 1
     inside = (col >= 0) & (row >= 0) & (col < width) & (row < height)
     col, row, value = col[inside].astype(np.int64), row[inside].astype(np.int64), value[inside]

@@ -1,19 +1,10 @@
 """Annotation-free flagging of occlusion artifacts in projected raw LiDAR maps.
 
-The LiDAR sits 0.27 m behind and 0.08 m above the cameras (and 0.47 m beside camera
-3), so it sees surfaces that the cameras cannot: behind a pole or a car edge, far
-points project among near ones. Two methods:
-
-- *window* (map only): a point is flagged when a point within a ``k x k``
-  neighbourhood of its pixel is nearer by more than ``threshold`` metres plus a
-  fraction ``relative`` of its depth (:func:`flag_occluded`, :func:`filter_occluded`).
-- *scan* (needs the scan): the ray from the camera to each point is cast against the
-  scan's own surface (:mod:`kittiprep.geometry.scan_mesh`); :func:`scan_occlusion_maps`
-  and :func:`filter_occluded_scan_maps` give the same maps as
-  :func:`kittiprep.lidar_maps.project_frame`, with their flags.
-
-Defaults are chosen by ``bench/studies/occlusion_filter.py`` (best worst case of precision and
-recall on the synthetic truth and on the real sample frame).
+The LiDAR sits behind and above the cameras, so it sees surfaces they cannot: far points
+project among near ones. The *window* method flags a point when one within ``k x k`` pixels is
+nearer by more than ``threshold + relative * depth`` m; the *scan* method casts the ray from
+the camera to each point against the scan's own surface (:mod:`kittiprep.geometry.scan_mesh`).
+Defaults chosen by ``bench/studies/occlusion_filter.py``.
 """
 
 from __future__ import annotations
@@ -26,7 +17,6 @@ import numpy as np
 import open3d as o3d
 
 from kittiprep.calibration import Calibration
-from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
 from kittiprep.geometry.scan_mesh import (
     MeshParams,
@@ -46,8 +36,8 @@ from kittiprep.io.layout import COLOR_CAMS
 DEFAULT_KERNEL = 5
 DEFAULT_THRESHOLD = 0.3
 DEFAULT_RELATIVE = 0.05
-# The scan method's default: the window's flags (SCAN_*) confirmed by a surface whose
-# skirts span the whole gap (VETO), plus whatever the bare surface hides (SURE).
+# The scan method's default: the window's flags (SCAN_*) confirmed by the full-skirt surface
+# (VETO), plus whatever the bare surface hides (SURE).
 SCAN_KERNEL = 5
 SCAN_THRESHOLD = 0.5
 SCAN_RELATIVE = 0.05
@@ -70,22 +60,11 @@ def flag_occluded(
     threshold: float = DEFAULT_THRESHOLD,
     relative: float = DEFAULT_RELATIVE,
 ) -> np.ndarray:
-    """Flag the pixels of a sparse depth map that look occluded from the camera (window method).
-
-    Args:
-        depth: (H, W) float depth in metres, 0 = empty.
-        kernel: odd window size in pixels.
-        threshold, relative: flagged when ``depth - min_neighbour > threshold + relative * depth``.
-
-    Returns:
-        (H, W) bool, True at valid pixels flagged as occlusion artifacts.
-    """
+    """(H, W) bool: the window method's flags on an (H, W) depth map (m, 0 = empty)."""
     depth = np.asarray(depth)
     if depth.ndim != 2:
         raise ValueError(f"depth: expected (H, W), got shape {depth.shape}")
-    nearest = neighbourhood_min_depth(depth, kernel)
-    valid = depth > 0
-    return valid & (depth - nearest > threshold + relative * depth)
+    return (depth > 0) & (depth - neighbourhood_min_depth(depth, kernel) > threshold + relative * depth)
 
 
 def filter_occluded(
@@ -103,19 +82,8 @@ def filter_occluded(
 def view_points(
     points: np.ndarray, calib: Calibration, cams: tuple[int, ...], motion: SweepMotion | None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The points within reach of the views, as :func:`~kittiprep.lidar_maps.project_frame` uses them.
-
-    Rings come from the raw scan's order; the points near the views are then deskewed
-    exactly as ``project_frame`` does, so their maps are the same.
-
-    Args:
-        points: (N, 4) raw Velodyne scan in its ``.bin`` order.
-        motion: compensate the sweep's ego-motion, or None.
-
-    Returns:
-        ``(xyz, ring, azimuth)``: (M, 3) float64 (deskewed) points, (M,) ring and (M,)
-        raw azimuth of each.
-    """
+    """``(xyz, ring, azimuth)`` of the raw scan's points near the views, deskewed as
+    :func:`~kittiprep.lidar_maps.project_frame` does (rings from the raw order)."""
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 3:
         raise ValueError(f"points: expected (N, >=3), got {points.shape}")
@@ -123,15 +91,7 @@ def view_points(
     near = near_view(points, calib, cams, max_shift(points, motion) if motion is not None else NO_DESKEW_MARGIN)
     sub = np.take(points, near, axis=0)
     if motion is not None:
-        sub = deskew_points(
-            sub,
-            motion.t_start,
-            motion.t_end,
-            motion.t_ref,
-            np.asarray(motion.velocity),
-            motion.yaw_rate,
-            motion.T_velo_imu,
-        )
+        sub = motion.deskew(sub)
     return sub[:, :3].astype(np.float64), ring[near], azimuth[near]
 
 
@@ -148,8 +108,7 @@ def camera_points(xyz: np.ndarray, calib: Calibration, cam: int) -> tuple[np.nda
 def surface_scene(
     xyz: np.ndarray, triangles: np.ndarray, params: MeshParams, splits: dict
 ) -> o3d.t.geometry.RaycastingScene:
-    """Ray-casting scene of the surface ``params`` builds on ``xyz`` ((N, 3)) from the (T, 3)
-    zipped ``triangles``; ``splits`` memoises the continuity test across calls."""
+    """The surface ``params`` builds from zipped ``triangles``; ``splits`` memoises the continuity test."""
     key = (params.edge_ratio, params.min_edge, params.max_angle)
     if key not in splits:
         splits[key] = split_continuous(xyz, triangles, params)
@@ -164,19 +123,8 @@ def scan_occlusion_maps(
     motion: SweepMotion | None,
     surfaces: Iterable[MeshParams] = (DEFAULT_SURE, DEFAULT_VETO),
 ) -> dict[int, tuple[np.ndarray, list[np.ndarray]]]:
-    """Maps of one scan and, for each surface, the pixels it hides (scan method).
-
-    Args:
-        points: (N, 4) raw Velodyne scan in its ``.bin`` order.
-        calib: the rig's calibration; cams: rectified camera indices.
-        motion: compensate the sweep's ego-motion first, or None.
-        surfaces: how to build each surface that is tested.
-
-    Returns:
-        ``{cam: (depth, [hidden, ...])}``: the (H, W) float32 map of
-        :func:`~kittiprep.lidar_maps.project_frame` and one (H, W) bool map per
-        surface, True where the pixel's point is hidden.
-    """
+    """``{cam: (depth, [hidden, ...])}``: the raw scan's (H, W) float32 map as
+    :func:`~kittiprep.lidar_maps.project_frame` makes it and, per surface, (H, W) bool hidden pixels."""
     cams, surfaces = tuple(cams), tuple(surfaces)
     xyz, ring, azimuth = view_points(points, calib, cams, motion)
     triangles = zip_rings(ring, azimuth, elevation_of(xyz))
@@ -209,19 +157,8 @@ def combine_flags(
 def flag_occluded_scan(
     points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, motion: SweepMotion | None = None
 ) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """The maps of :func:`~kittiprep.lidar_maps.project_frame` and the default scan method's flags.
-
-    Same result as :func:`scan_occlusion_maps` with (DEFAULT_SURE, DEFAULT_VETO) then
-    :func:`combine_flags` (the two surfaces share their continuity test and the sure
-    one has no skirts); the veto's skirts are only cast for the window's flags.
-
-    Args:
-        points: (N, 4) raw Velodyne scan in its ``.bin`` order.
-        motion: compensate the sweep's ego-motion first, or None.
-
-    Returns:
-        ``{cam: (depth, flags)}``: (H, W) float32 depth and (H, W) bool.
-    """
+    """``{cam: (depth, flags)}``: :func:`scan_occlusion_maps` then :func:`combine_flags`, faster: the
+    surfaces share their continuity test and the veto's skirts are cast for the window's flags only."""
     cams = tuple(cams)
     xyz, ring, azimuth = view_points(points, calib, cams, motion)
     continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), DEFAULT_VETO)
@@ -248,15 +185,7 @@ def flag_occluded_scan(
 def filter_occluded_scan_maps(
     points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, motion: SweepMotion | None = None
 ) -> dict[int, np.ndarray]:
-    """The maps of :func:`~kittiprep.lidar_maps.project_frame` with the default scan method's flags emptied.
-
-    Args:
-        points: (N, 4) raw Velodyne scan in its ``.bin`` order.
-        motion: compensate the sweep's ego-motion first (as ``project_frame``), or None.
-
-    Returns:
-        ``{cam: (H, W) float32 depth}``, 0 where there is no point or it was flagged.
-    """
+    """``{cam: (H, W) float32 depth}`` of :func:`flag_occluded_scan`, flagged points emptied."""
     return {
         cam: np.where(flags, np.float32(0.0), depth)
         for cam, (depth, flags) in flag_occluded_scan(points, calib, cams, motion).items()
@@ -264,7 +193,6 @@ def filter_occluded_scan_maps(
 
 
 def scan_filter_meta() -> dict:
-    """The default scan method's parameters, for ``meta.json``."""
     return {
         "method": "scan",
         "kernel": SCAN_KERNEL,

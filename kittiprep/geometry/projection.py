@@ -1,9 +1,7 @@
 """Projection of Velodyne points into the rectified cameras with a true z-buffer.
 
-Pixel of a point: ``(round(u), round(v))``; depth: the camera z (the third row of
-``P_rect_0X @ R_rect_00 @ T_cam0_velo``); where several points fall on one pixel the
-nearest is kept (monodepth2's ``sub2ind`` merge of neighbouring pixels is not
-reproduced).
+Pixel ``(round(u), round(v))``, depth the camera z; the nearest point wins a pixel
+(monodepth2's ``sub2ind`` merge of neighbouring pixels is not reproduced).
 """
 
 from __future__ import annotations
@@ -23,17 +21,8 @@ MIN_DEPTH = 0.1
 def project_to_camera(
     points: np.ndarray, P_velo_to_image: np.ndarray, min_depth: float = MIN_DEPTH
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Project Velodyne points with a (3, 4) matrix ``P_rect_0X @ R_rect_00 @ T_cam0_velo``.
-
-    Args:
-        points: (N, 3+) Velodyne coordinates.
-        P_velo_to_image: (3, 4) projection.
-        min_depth: points nearer than this (or behind the camera) are dropped.
-
-    Returns:
-        ``(uv, z, keep)``: (M, 2) float64 pixel coordinates, (M,) camera depth and (M,)
-        indices into ``points`` of the points kept.
-    """
+    """``(uv, z, keep)`` of (N, 3+) Velodyne points through a (3, 4) ``P_rect_0X @ R_rect_00 @ T_cam0_velo``:
+    (M, 2) float64 pixels, (M,) camera depth and indices of the points deeper than ``min_depth``."""
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 3:
         raise ValueError(f"points: expected (N, >=3), got {points.shape}")
@@ -43,8 +32,7 @@ def project_to_camera(
     h = xyz @ P_velo_to_image[:, :3].T + P_velo_to_image[:, 3]
     keep = np.nonzero(h[:, 2] > min_depth)[0]
     h = h[keep]
-    uv = h[:, :2] / h[:, 2:3]
-    return uv, h[:, 2], keep
+    return h[:, :2] / h[:, 2:3], h[:, 2], keep
 
 
 def pixel_indices(uv: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
@@ -56,12 +44,7 @@ def pixel_indices(uv: np.ndarray, width: int, height: int) -> tuple[np.ndarray, 
 
 
 def depth_map_from_projection(uv: np.ndarray, z: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rasterise projected points into a sparse (H, W) depth map, nearest point per pixel.
-
-    Returns:
-        ``(depth, winner)``: (H, W) float32 depth (0 = empty) and (H, W) int64 index
-        into ``uv``/``z`` of the point kept at each pixel (-1 = empty).
-    """
+    """``(depth, winner)``: (H, W) float32 nearest depth (0 = empty), (H, W) int64 index of its point (-1)."""
     flat, inside = pixel_indices(uv, width, height)
     idx = np.nonzero(inside)[0]
     depth, winner = rasterize_nearest(flat[idx], z[idx], width * height)
@@ -72,21 +55,9 @@ def depth_map_from_projection(uv: np.ndarray, z: np.ndarray, width: int, height:
 def project_scan(
     points: np.ndarray, calib: Calibration, cams: Iterable[int] = COLOR_CAMS, min_depth: float = MIN_DEPTH
 ) -> dict[int, np.ndarray]:
-    """Sparse depth maps of one scan in several rectified cameras (the fast path).
-
-    The scan is moved into the rectified camera-0 frame once; the cameras differ from
-    it by a translation only. Points outside every requested camera's view are dropped
-    before the per-camera work. Same result as :func:`project_to_camera` followed by
-    :func:`depth_map_from_projection` for each camera.
-
-    Args:
-        points: (N, 3+) Velodyne points.
-        calib: the rig's calibration.
-        cams: rectified camera indices.
-
-    Returns:
-        ``{cam: (H, W) float32 depth}``, 0 where no point fell.
-    """
+    """``{cam: (H, W) float32 depth}`` (0 = empty) of (N, 3+) Velodyne points: the result of
+    :func:`project_to_camera` and :func:`depth_map_from_projection`, faster (rectified cameras
+    differ by a translation only, so the scan is transformed once and pre-filtered)."""
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 3:
         raise ValueError(f"points: expected (N, >=3), got {points.shape}")

@@ -1,25 +1,13 @@
 """Occlusion of LiDAR points from a camera, by ray casting the scan's own surface.
 
-The scan is a spiral of rings (one per laser, top first, azimuth increasing within a
-ring). Each ring is zipped to the next one down into a triangle strip, in azimuth
-order. A triangle is *continuous* when its longest edge is below ``edge_ratio``
-times the range of its nearest corner (or ``min_edge``, for the noise of near points)
-and its corners are within ``max_angle`` of each other (no bridging across gaps in
-the scan); only those are surface. A point is hidden from a camera when the ray from
-the camera centre to it hits the surface more than ``max(margin, margin_ratio *
-distance)`` before the point (its own triangles are hit at the point itself).
-
-The scan only brackets an object's silhouette: its true edge lies somewhere between
-the last sample on the object and the next ray, which passed it. A *skirt* stands in
-for that unknown strip: each discontinuous triangle is rebuilt at its nearest
-corner's range, reaching a fraction ``skirt`` of the way across the gap (0: no
-skirt; 1: up to the next ray). The fraction is chosen by measurement: a wider skirt
-finds more of the hidden points and flags more visible ones.
-
-Where a ring starts (its *seam*) differs between sources: the real KITTI ``.bin``
-starts each laser straight ahead (azimuth 0), the synthetic scanner behind (+-pi).
-It is found from the data: the laser changes where the elevation of consecutive
-points steps, at the same azimuth on every ring.
+The scan is a spiral of rings (one per laser, top first); each ring is zipped to the next
+one down into a triangle strip. Only *continuous* triangles (longest edge under
+``max(min_edge, edge_ratio * nearest range)``, corners within ``max_angle``) are surface.
+A point is hidden when the ray from the camera to it hits the surface more than
+``max(margin, margin_ratio * distance)`` before it. A *skirt* stands in for the unknown
+strip beyond a silhouette: each discontinuous triangle rebuilt at its nearest corner's
+range, a fraction ``skirt`` of the way across the gap. Where rings start (the *seam*:
+azimuth 0 in KITTI's ``.bin``, +-pi in the synthetic scanner) is found from the data.
 """
 
 from __future__ import annotations
@@ -37,18 +25,8 @@ MIN_SEAM_STEP = np.radians(0.1)  # mean elevation step per ring at a seam (measu
 
 @dataclass(frozen=True)
 class MeshParams:
-    """How the surface is built and when a point counts as hidden (see the module doc).
-
-    The defaults are the surface alone at its best on the synthetic truth, chosen by
-    measurement: ``bench/results/audit.md``.
-
-    Attributes:
-        edge_ratio, min_edge: continuity: longest edge <= max(min_edge, edge_ratio * range).
-        max_angle: continuity: largest angle (deg) between a triangle's corner rays.
-        skirt: fraction of the gap beyond a silhouette that is taken as the object's.
-        margin, margin_ratio: hidden when the surface is hit this far (m, fraction of
-            the distance; the larger counts) before the point.
-    """
+    """How the surface is built and when a point counts as hidden (module doc; lengths in m,
+    ``max_angle`` in deg). Defaults measured on the synthetic truth: ``bench/results/audit.md``."""
 
     edge_ratio: float = 0.1
     min_edge: float = 0.3
@@ -59,14 +37,7 @@ class MeshParams:
 
 
 def spiral_azimuth(points: np.ndarray) -> np.ndarray:
-    """(N,) float64 azimuth unwrapped along the scan order: one turn per ring, never decreasing.
-
-    Within a ring the azimuth only increases, so every decrease (the wrap from +pi to
-    -pi, or the jump back to the next ring's start) adds a turn.
-
-    Args:
-        points: (N, >=2) Velodyne points in the scan's order.
-    """
+    """(N,) float64 azimuth of (N, >=2) points unwrapped along the scan order (each decrease adds a turn)."""
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 2:
         raise ValueError(f"points: expected (N, >=2), got {points.shape}")
@@ -77,25 +48,15 @@ def spiral_azimuth(points: np.ndarray) -> np.ndarray:
 
 
 def elevation_of(points: np.ndarray) -> np.ndarray:
-    """(N,) elevation angle (rad) of Velodyne points ((N, 3+))."""
+    """(N,) elevation (rad) of (N, 3+) points."""
     xyz = np.asarray(points)
     return np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1]))
 
 
 def ring_seam(points: np.ndarray, spiral: np.ndarray | None = None, n_columns: int = N_COLUMNS) -> float:
-    """Azimuth (rad, in [-pi, pi)) where the scan passes from one laser to the next.
-
-    Consecutive points at most two columns apart are binned by the azimuth between
-    them; the seam is the pair of adjacent bins where their elevation steps add up
-    most (the same step on every ring), refined to the median azimuth of the steps
-    there. Without such steps (under ``MIN_SEAM_STEP`` per ring on average: a single
-    ring, or rings that never meet) the seam is taken at the wrap, -pi.
-
-    Args:
-        points: (N, 3+) raw Velodyne points in the scan's order.
-        spiral: (N,) :func:`spiral_azimuth` of ``points`` if already computed.
-        n_columns: bins per turn.
-    """
+    """Azimuth (rad, in [-pi, pi)) where the raw scan passes from one laser to the next: the pair of
+    adjacent bins where the elevation steps between close consecutive points add up most, refined
+    to their median; -pi where the steps are under ``MIN_SEAM_STEP`` per ring."""
     spiral = spiral_azimuth(points) if spiral is None else spiral
     width = 2.0 * np.pi / n_columns
     close = np.flatnonzero(np.diff(spiral) < 2.0 * width)
@@ -120,19 +81,8 @@ def ring_seam(points: np.ndarray, spiral: np.ndarray | None = None, n_columns: i
 def scan_rings(
     points: np.ndarray, n_columns: int = N_COLUMNS, seam: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Ring, azimuth column and azimuth of every point of a raw scan, from its order.
-
-    Args:
-        points: (N, 3+) raw Velodyne points in the ``.bin`` order (before deskewing,
-            which moves azimuths).
-        n_columns: azimuth bins per turn.
-        seam: azimuth where rings start; None finds it with :func:`ring_seam`.
-
-    Returns:
-        ``(ring, column, azimuth)``: (N,) int64 ring from 0 (the scan's first), (N,)
-        int64 azimuth bin in ``[0, n_columns)`` counted from azimuth -pi, and (N,)
-        float64 azimuth in [-pi, pi).
-    """
+    """``(ring, column, azimuth)`` of (N, 3+) raw points in ``.bin`` order (before deskewing): (N,)
+    int64 ring from 0, int64 bin in ``[0, n_columns)`` from -pi, float64 azimuth in [-pi, pi)."""
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
     spiral = spiral_azimuth(points)
@@ -144,20 +94,9 @@ def scan_rings(
 
 
 def zip_rings(ring: np.ndarray, azimuth: np.ndarray, elevation: np.ndarray) -> np.ndarray:
-    """Triangles joining each ring to the next one down, in azimuth order.
-
-    Rings are ordered by their median elevation. The points of two neighbouring rings
-    are merged by azimuth; each point closes the triangle made of itself, the previous
-    point of its own ring and the latest point of the other ring. The strip is cut at
-    azimuth +-pi (behind the sensor).
-
-    Args:
-        ring: (N,) int ring of each point; azimuth: (N,) rad in [-pi, pi];
-        elevation: (N,) rad (only each ring's median is used).
-
-    Returns:
-        (T, 3) int64 point indices (not yet tested for continuity).
-    """
+    """(T, 3) int64 triangles joining each ring (ordered by median elevation) to the next one down:
+    merged by azimuth, each point closes a triangle with the previous point of its own ring and
+    the latest of the other. The strip is cut at +-pi."""
     labels, ring_index = np.unique(ring, return_inverse=True)
     if len(labels) < 2:
         return np.zeros((0, 3), dtype=np.int64)
@@ -190,14 +129,7 @@ def zip_rings(ring: np.ndarray, azimuth: np.ndarray, elevation: np.ndarray) -> n
 
 
 def split_continuous(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams) -> tuple[np.ndarray, np.ndarray]:
-    """``(continuous, discontinuous)``: the triangles on one surface, and those bridging a gap in depth.
-
-    Triangles whose corners are more than ``params.max_angle`` apart (gaps in the
-    scan) are in neither.
-
-    Args:
-        xyz: (N, 3) points in the sensor frame; triangles: (T, 3) indices into them.
-    """
+    """``(continuous, discontinuous)`` triangles; those spanning more than ``max_angle`` are in neither."""
     cols = np.ascontiguousarray(np.asarray(xyz, dtype=np.float32).T)  # (3, N): gathers by column are cheap
     ranges = np.sqrt(cols[0] ** 2 + cols[1] ** 2 + cols[2] ** 2)
     units = cols / np.maximum(ranges, 1e-6)
@@ -217,15 +149,8 @@ def split_continuous(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams)
 
 
 def skirts(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams) -> np.ndarray:
-    """The skirts of discontinuous triangles: (S, 3, 3) corner coordinates.
-
-    Each corner farther than the continuity tolerance beyond the triangle's nearest
-    corner is moved along its own ray to the nearest corner's range, then a fraction
-    ``1 - params.skirt`` of the way back to that corner.
-
-    Args:
-        xyz: (N, 3) points; triangles: (T, 3) discontinuous triangles.
-    """
+    """(S, 3, 3) skirts of discontinuous triangles: each far corner moved along its ray to the nearest
+    corner's range, then ``1 - skirt`` of the way back to that corner."""
     if params.skirt <= 0 or len(triangles) == 0:
         return np.zeros((0, 3, 3))
     corners = np.asarray(xyz, dtype=np.float64)[triangles]
@@ -249,17 +174,8 @@ def assemble(xyz: np.ndarray, continuous: np.ndarray, skirt_corners: np.ndarray)
 def surface(
     points: np.ndarray, ring: np.ndarray, azimuth: np.ndarray, params: MeshParams = MeshParams()
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The scan's surface: its continuous triangles and skirts.
-
-    Args:
-        points: (N, 3+) points (deskewed or not; the topology comes from ``ring`` and
-            ``azimuth``, those of the raw scan, subsets allowed).
-        ring, azimuth: (N,) from :func:`scan_rings`.
-
-    Returns:
-        ``(vertices, triangles)``: (V, 3) float64, the N points followed by the skirt
-        corners, and (T, 3) int64 indices into them.
-    """
+    """The scan's continuous triangles and skirts, as :func:`assemble` returns them. ``points``: (N, 3+),
+    deskewed or not; ``ring``, ``azimuth``: (N,) of the raw scan (:func:`scan_rings`)."""
     xyz = np.asarray(points)[:, :3].astype(np.float64)
     continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), params)
     return assemble(xyz, continuous, skirts(xyz, broken, params))
@@ -279,15 +195,7 @@ def raycasting_scene(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geome
 def hidden_from(
     scene: o3d.t.geometry.RaycastingScene, origin: np.ndarray, targets: np.ndarray, params: MeshParams = MeshParams()
 ) -> np.ndarray:
-    """Which target points the scene hides from ``origin``.
-
-    Args:
-        origin: (3,) viewpoint; targets: (M, 3) points.
-
-    Returns:
-        (M,) bool: the surface is hit more than ``max(margin, margin_ratio * distance)``
-        before the point.
-    """
+    """(M,) bool: the scene hides (M, 3) ``targets`` from (3,) ``origin``."""
     if len(targets) == 0:
         return np.zeros(0, dtype=bool)
     rays = np.empty((len(targets), 6), dtype=np.float32)
@@ -311,18 +219,8 @@ def flag_occluded_points(
     azimuth: np.ndarray | None = None,
     params: MeshParams = MeshParams(),
 ) -> np.ndarray:
-    """Which points of a scan its own surface hides from camera ``cam`` (every point is tested).
-
-    Args:
-        points: (N, 3+) Velodyne points: the raw scan in its ``.bin`` order, or its
-            deskewed copy (or a subset) with ``ring`` and ``azimuth`` from the raw scan.
-        calib: the rig's calibration; cam: rectified camera index.
-        ring, azimuth: (N,) from :func:`scan_rings`; None computes them from ``points``.
-        params: how the surface is built and when a point counts as hidden.
-
-    Returns:
-        (N,) bool.
-    """
+    """(N,) bool: the scan's own surface hides the point from camera ``cam``. ``points``: the raw scan,
+    or a deskewed copy or subset with ``ring`` and ``azimuth`` of the raw scan (:func:`scan_rings`)."""
     if ring is None or azimuth is None:
         ring, _, azimuth = scan_rings(points)
     vertices, triangles = surface(points, ring, azimuth, params)

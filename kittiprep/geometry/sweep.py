@@ -1,8 +1,4 @@
-"""A sweep's motion for compensation, how far it can move a point, and the points near the views.
-
-Pure geometry shared by projection (:mod:`kittiprep.lidar_maps`) and the scan-based
-occlusion filter (:mod:`kittiprep.geometry.occlusion`).
-"""
+"""A sweep's motion for compensation, how far it can move a point, and the points near the views."""
 
 from __future__ import annotations
 
@@ -12,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kittiprep.calibration import Calibration
+from kittiprep.geometry.deskew import deskew_points
 from kittiprep.io.oxts import OxtsPacket
 
 # Motion compensation moves a point by at most ~1.5 m (15 m/s over half a sweep);
@@ -23,15 +20,7 @@ DEFAULT_VELOCITY_MODEL = "forward"  # the closer to the official maps (bench/res
 
 @dataclass(frozen=True)
 class SweepMotion:
-    """What motion compensation needs for one sweep.
-
-    Attributes:
-        t_start, t_end: sweep start and end (s).
-        t_ref: time to compensate to (s); the sweep's middle (``timestamps.txt``).
-        velocity: (3,) IMU velocity forward, left, up (m/s).
-        yaw_rate: rad/s about the up axis.
-        T_velo_imu: (4, 4) IMU -> Velodyne, or None to treat them as one frame.
-    """
+    """One sweep's motion, as :func:`~kittiprep.geometry.deskew.deskew_points` takes it."""
 
     t_start: float
     t_end: float
@@ -39,6 +28,10 @@ class SweepMotion:
     velocity: tuple[float, float, float]
     yaw_rate: float
     T_velo_imu: np.ndarray | None = None
+
+    def deskew(self, points: np.ndarray) -> np.ndarray:
+        m = self
+        return deskew_points(points, m.t_start, m.t_end, m.t_ref, np.asarray(m.velocity), m.yaw_rate, m.T_velo_imu)
 
 
 def max_shift(points: np.ndarray, motion: SweepMotion) -> float:
@@ -52,12 +45,7 @@ def max_shift(points: np.ndarray, motion: SweepMotion) -> float:
 def near_view(
     points: np.ndarray, calib: Calibration, cams: Iterable[int], margin: float = MAX_DESKEW_SHIFT
 ) -> np.ndarray:
-    """Indices of points within ``margin`` metres of any requested camera's view frustum.
-
-    Motion compensation moves a point by less than ``margin``, so no point that ends
-    up in an image is dropped; most of the scan (behind, beside and below the cameras)
-    is, before the costly per-point work.
-    """
+    """Indices of points within ``margin`` m of any camera's view frustum (deskewing moves a point less)."""
     width, height = calib.image_size
     cams = tuple(cams)
     # One frustum serves all cameras: they differ by a translation, which widens the margin.
@@ -86,13 +74,7 @@ def sweep_motion(
     model: str = DEFAULT_VELOCITY_MODEL,
     T_velo_imu: np.ndarray | None = None,
 ) -> SweepMotion:
-    """Motion of a sweep from its OXTS packet.
-
-    Args:
-        model: ``"forward"`` (forward speed and yaw rate, no side slip: the default,
-            which reproduces the official KITTI maps best) or ``"full"`` (also the
-            leftward and upward velocities).
-    """
+    """Motion of a sweep from its OXTS packet; model ``forward`` ignores side slip, ``full`` does not."""
     if model not in VELOCITY_MODELS:
         raise ValueError(f"velocity model: expected one of {VELOCITY_MODELS}, got {model!r}")
     velocity = (packet.vf, packet.vl, packet.vu) if model == "full" else (packet.vf, 0.0, 0.0)

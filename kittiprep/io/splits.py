@@ -1,16 +1,8 @@
 """Which stereo frames a cache or an evaluation uses: split files of the field, or whole drives.
 
-Two split formats are read (the project reads them, it does not ship them):
-
-- monodepth2 (``splits/eigen/test_files.txt``, ``eigen_zhou``, ``eigen_benchmark``): one
-  ``<date>/<drive> <frame> [l|r]`` per line, the frame zero-padded or not.
-- the SemiDepth authors' 4-column lists (``eigen_test_files_withGT.txt``): left image, right
-  image, left annotated map, right annotated map, as paths ending in
-  ``<date>/<drive>/image_02/data/%010d.png`` (or ``.jpg``) and
-  ``data_depth_annotated/{train,val}/<drive>/proj_depth/groundtruth/image_02/%010d.png``.
-
-One sample is one stereo frame (both views), so a frame named twice (``l`` and ``r``, as
-in ``eigen_zhou``) is one sample; the first mention decides its place.
+Formats: monodepth2's ``<date>/<drive> <frame> [l|r]`` lines, and the SemiDepth authors'
+four paths per line (left and right raw images, left and right annotated maps). A frame named
+twice (``l`` and ``r``) is one sample, placed by its first mention.
 """
 
 from __future__ import annotations
@@ -33,23 +25,15 @@ from kittiprep.io.layout import (
 from kittiprep.io.text import read_text
 
 FORMATS = ("monodepth2", "semidepth")
-SIDES = {2: "l", 3: "r"}  # the side a monodepth2 line names of each colour camera: left camera 2, right camera 3
+SIDES = {2: "l", 3: "r"}  # the side a monodepth2 line names for each colour camera
 CAM_OF_SIDE = {side: cam for cam, side in SIDES.items()}
 
 
 @dataclass(frozen=True, order=True)
 class FrameRef:
-    """One stereo frame of a raw drive.
-
-    Attributes:
-        date: recording day, ``2011_09_26``.
-        drive: drive folder name, ``2011_09_26_drive_0001_sync``.
-        frame: frame index.
-        subset: ``train`` or ``val`` where the split names the annotated maps' folder, else None.
-        line: line of the split file that first names it (0 = not from a split).
-        cams: the cameras its lines name, in order (``l`` is camera 2, ``r`` camera 3; a
-            line without a side and a four-column line name camera 2).
-    """
+    """One stereo frame of a raw drive (``drive`` the folder name). ``subset``: the annotated maps'
+    folder where the split names it; ``line``: the first line naming it (0: none); ``cams``: the
+    cameras its lines name, in order (no side: camera 2)."""
 
     date: str
     drive: str
@@ -60,24 +44,13 @@ class FrameRef:
 
     @property
     def key(self) -> str:
-        """``<date>/<drive> <frame>``, as listed in summaries."""
         return f"{self.date}/{self.drive} {self.frame}"
 
 
 @dataclass(frozen=True)
 class Split:
-    """A parsed split file.
-
-    Attributes:
-        path: the file.
-        format: ``monodepth2`` or ``semidepth``.
-        frames: distinct stereo frames, in the order of their first line.
-        lines: non-empty lines read.
-        duplicates: lines naming a frame already named (e.g. its other side).
-        line_refs: one entry per line, in the file's order, each with the one camera its
-            line names: the order of files made per line (monodepth2's ``gt_depths.npz``,
-            another method's predictions).
-    """
+    """A parsed split file: its distinct ``frames`` by first line, and ``line_refs``, one per line
+    with the one camera it names (the order of per-line files such as ``gt_depths.npz``)."""
 
     path: Path
     format: str
@@ -88,16 +61,12 @@ class Split:
 
 
 def split_line(ref: FrameRef, cam: int = 2) -> str:
-    """``<date>/<drive> <frame> <l|r>``: the monodepth2 split line naming ``ref``'s image of ``cam``."""
+    """The monodepth2 split line naming ``ref``'s image of ``cam``."""
     return f"{ref.key} {SIDES[cam]}"
 
 
 def parse_drive_name(name: str) -> tuple[str, str]:
-    """``(date, drive)`` from ``2011_09_26_drive_0001_sync`` or ``2011_09_26/2011_09_26_drive_0001_sync``.
-
-    Raises:
-        ValueError: not a KITTI drive name.
-    """
+    """``(date, drive)`` from ``<drive>`` or ``<date>/<drive>`` (ValueError if neither)."""
     name = name.strip().rstrip("/")
     m = DATE_DRIVE_RE.match(name) or DRIVE_NAME_RE.match(name)
     if not m or ("date2" in m.groupdict() and m["date2"] != m["date"]):
@@ -118,12 +87,7 @@ def _monodepth2_line(parts: list[str], where: str) -> FrameRef:
 
 def _semidepth_line(parts: list[str], where: str) -> FrameRef:
     found = []
-    for text, pattern, cam in (
-        (parts[0], RAW_IMAGE_RE, "2"),
-        (parts[1], RAW_IMAGE_RE, "3"),
-        (parts[2], ANNOTATED_MAP_RE, "2"),
-        (parts[3], ANNOTATED_MAP_RE, "3"),
-    ):
+    for text, pattern, cam in zip(parts, (RAW_IMAGE_RE, RAW_IMAGE_RE, ANNOTATED_MAP_RE, ANNOTATED_MAP_RE), "2323"):
         m = pattern.search(text)
         if not m or m["cam"] != cam:
             raise ValueError(
@@ -139,11 +103,7 @@ def _semidepth_line(parts: list[str], where: str) -> FrameRef:
 
 
 def parse_split_text(text: str, path: str | Path = "<string>") -> Split:
-    """Parse a split file's contents (format detected from the first line).
-
-    Raises:
-        KittiFormatError: an empty file, a malformed line, or lines of both formats.
-    """
+    """Parse a split file's contents (KittiFormatError: empty, malformed line, or mixed formats)."""
     frames: dict[tuple[str, int], FrameRef] = {}
     per_line: list[FrameRef] = []
     lines, fmt = 0, None
@@ -174,7 +134,6 @@ def parse_split_text(text: str, path: str | Path = "<string>") -> Split:
 
 
 def read_split(path: str | Path) -> Split:
-    """Read a split file (see :func:`parse_split_text`)."""
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "split file does not exist")
@@ -182,8 +141,7 @@ def read_split(path: str | Path) -> Split:
 
 
 def drive_frames(drive_dir: Path, image_ext: str = AUTO) -> list[int]:
-    """Frame numbers of a raw drive: those with an image of camera 2 or 3, sorted (a frame
-    lacking one of them is kept, for the stage to report)."""
+    """Sorted frames with an image of camera 2 or 3 (a frame lacking one is kept: the stage reports it)."""
     paths = DrivePaths(drive_dir, detect_image_ext(drive_dir, COLOR_CAMS, image_ext))
     if not paths.image_dir(2).is_dir():
         raise KittiFormatError(paths.image_dir(2), "not a raw drive: image_02/data is missing")
@@ -191,12 +149,7 @@ def drive_frames(drive_dir: Path, image_ext: str = AUTO) -> list[int]:
 
 
 def discover_frames(raw: Path, drives: tuple[str, ...] = (), image_ext: str = AUTO) -> list[FrameRef]:
-    """Every frame of the named drives (or of all drives under ``raw``), by drive then frame.
-
-    Raises:
-        KittiFormatError: ``raw`` or a named drive does not exist, or no drive is found.
-        ValueError: a malformed drive name.
-    """
+    """Every frame of the named drives (or of all under ``raw``), by drive then frame."""
     raw = Path(raw)
     if not raw.is_dir():
         raise KittiFormatError(raw, "raw data root does not exist")
