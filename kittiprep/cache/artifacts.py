@@ -1,25 +1,9 @@
-"""How many of a cache's targets are occlusion artifacts: the share of target pixels whose
-value is a raw LiDAR point that ``kittiprep audit-occlusions`` flags ``farther`` than the
-annotated map (the LiDAR saw a surface the camera cannot; :mod:`kittiprep.agreement`).
+"""How many of a cache's targets are occlusion artifacts: raw LiDAR points that
+``kittiprep audit-occlusions`` flags ``farther`` than the annotated map.
 
-The audit classes points at the original resolution; a cache holds its targets at its own
-resolution, brought there by the cache's rule (:func:`kitbase.resize.resize_sparse`). Which
-artifacts survive depends on that rule: the ``zbuffer`` rule keeps the nearest point of each
-target pixel, so a background point that shows through a foreground object loses to it,
-while ``nearest`` sampling keeps whatever point the sampled pixel holds. The measure is the
-same for every source: a target pixel is an artifact when the cache's value there is the
-value the same rule gives the map of flagged points alone, i.e. when the rule picked a
-flagged point. With ``nearest`` that is exact; with ``zbuffer`` it is exact up to a flagged
-and an unflagged point at the same float32 depth in one target pixel.
-
-- ``raw``: the flagged points the rule keeps.
-- ``audited``: none (the audit's points are removed before resizing).
-- ``filtered``: those the annotation-free filter missed (its maps are the raw maps with
-  the filter's pixels emptied, so the audit's classes of the raw maps apply to them).
-- ``annotated``: none by construction (a flagged point differs from the annotated depth
-  there by more than the audit's threshold).
-
-Pure arithmetic in :func:`artifact_pixels`; :func:`cache_artifacts` reads the files.
+The audit classes points at the original resolution; a target pixel is an artifact when the
+cache's value there is what its resize rule gives the map of flagged points alone, i.e. the
+rule picked a flagged point (exact for ``nearest``; for ``zbuffer`` up to equal float32 depths).
 """
 
 from __future__ import annotations
@@ -39,20 +23,8 @@ from kittiprep.io.stage_files import read_flags, read_projected
 
 
 def artifact_pixels(target_rho: np.ndarray, raw_depth: np.ndarray, classes: np.ndarray, rule: str) -> np.ndarray:
-    """Which of a cache map's target pixels hold a point the audit flags ``farther``.
-
-    Args:
-        target_rho: (H, W) the cache's inverse depth (1/m), 0 = no target.
-        raw_depth: (H0, W0) the raw LiDAR map (m) the audit classed, 0 = no point.
-        classes: (H0, W0) uint8 the audit's classes of ``raw_depth``'s points.
-        rule: the cache's target resize (``zbuffer`` or ``nearest``).
-
-    Returns:
-        (H, W) bool: a target whose value is a flagged point's.
-
-    Raises:
-        ValueError: shapes that do not agree, or an unknown rule.
-    """
+    """(H, W) bool: the targets of (H, W) ``target_rho`` (1/m, 0 = none) that hold a point of the
+    (H0, W0) raw map (m) whose audit ``classes`` are ``farther``, under resize ``rule``."""
     check_target_resize(rule)
     target_rho, raw_depth, classes = np.asarray(target_rho), np.asarray(raw_depth), np.asarray(classes)
     if target_rho.ndim != 2 or raw_depth.ndim != 2:
@@ -64,23 +36,15 @@ def artifact_pixels(target_rho: np.ndarray, raw_depth: np.ndarray, classes: np.n
     flagged = np.where(classes == FARTHER, raw_depth, 0).astype(np.float32)
     small = resize_sparse(flagged, *target_rho.shape, rule)
     kept = (target_rho > 0) & (small > 0)
-    # The cache stores the resized map's rho as kitbase.resize.sparse_inverse_depth makes it;
-    # the same function of the flagged map gives the same float where the rule picked that point.
+    # The same float as the cache's rho where the rule picked a flagged point.
     rho = dense_inverse_depth(*sparse_inverse_depth(small), *small.shape)
     return kept & (rho == target_rho.astype(np.float32))
 
 
 @dataclass(frozen=True)
 class ArtifactShare:
-    """The artifacts among one cache's targets.
-
-    Attributes:
-        cache: the file; rule: its target resize; source: its target source.
-        targets: target pixels (both views, every sample).
-        artifacts: those holding a ``farther`` point (:func:`artifact_pixels`).
-        raw_points, flagged_points: the raw maps' points at the original resolution and
-            the audit's ``farther`` ones among them (the share before any resize).
-    """
+    """The artifacts among one cache's targets (both views), and the flagged share of the raw
+    maps' points at the original resolution."""
 
     cache: str
     rule: str
@@ -93,39 +57,29 @@ class ArtifactShare:
 
     @property
     def share(self) -> float:
-        """Artifacts per target pixel (0 without targets)."""
         return self.artifacts / self.targets if self.targets else 0.0
 
     @property
     def original_share(self) -> float:
-        """Flagged per raw point at the original resolution."""
         return self.flagged_points / self.raw_points if self.raw_points else 0.0
 
 
 def cache_artifacts(cache_path: str | Path, projected: str | Path, audits: str | Path) -> ArtifactShare:
-    """Count the audit's artifacts among a cache's targets (see the module docstring).
-
-    Args:
-        cache_path: a finished cache.
-        projected: the root of the raw maps the audit classed (``ROOT/<drive>/proj_depth/velodyne_raw``).
-        audits: ``audit-occlusions --out``'s root (``ROOT/<drive>/proj_depth/occlusion_flags``).
-
-    Raises:
-        KittiFormatError: a sample's raw map or flags are missing or of another size.
-    """
+    """The audit's artifacts among a cache's targets, from the roots of the raw maps the audit
+    classed and of its flags (KittiFormatError: missing or of another size)."""
     targets = artifacts = raw_points = flagged_points = 0
     with open_cache(cache_path) as cache:
         rule, source = cache.attrs.target_resize, cache.attrs.source
         height, width = cache.attrs.resolution
         for i, (_, drive, frame) in enumerate(cache.frame_ids()):
             h0, w0 = (int(x) for x in cache.read(i)["original_size"])
+            raw_maps, flags = depth_maps(projected, drive, VELODYNE_RAW), audit_folder(audits, drive)
             for view, cam in zip(VIEWS, COLOR_CAMS):
-                raw = read_projected(depth_maps(projected, drive, VELODYNE_RAW), cam, frame, (w0, h0))
-                classes = read_flags(audit_folder(audits, drive), cam, frame, (w0, h0))
+                raw = read_projected(raw_maps, cam, frame, (w0, h0))
+                classes = read_flags(flags, cam, frame, (w0, h0))
                 if np.any((classes != 0) & ~(raw > 0)):
                     raise KittiFormatError(
-                        audit_folder(audits, drive).path(cam, frame),
-                        f"the flags class pixels without a point of {depth_maps(projected, drive, VELODYNE_RAW).folder}",
+                        flags.path(cam, frame), f"the flags class pixels without a point of {raw_maps.folder}"
                     )
                 index, rho = cache.sparse(view, i)
                 target = np.zeros(height * width, np.float32)

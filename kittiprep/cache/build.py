@@ -1,9 +1,7 @@
 """``kittiprep cache``: plan, compute samples in parallel, write them in order.
 
-Workers (joblib, ``--jobs``) compute chunks of consecutive samples and return them; the
-parent writes them in sample order through :class:`kittiprep.cache.writer.CacheWriter`,
-so the same inputs give the same bytes in every dataset whatever the job count, and a
-killed build resumes where its last flush left it.
+The parent writes the workers' chunks in sample order (:class:`~kittiprep.cache.writer.CacheWriter`),
+so the same inputs give the same bytes whatever the job count, and a killed build resumes.
 """
 
 from __future__ import annotations
@@ -65,16 +63,7 @@ class CacheSummary:
         return "\n".join(lines)
 
 
-def check_output(out: Path, overwrite: bool) -> None:
-    """Refuse an output that is a folder, or an existing one without ``overwrite``."""
-    if out.is_dir():
-        raise KittiFormatError(out, "output path is a folder; expected a file name such as data.h5")
-    if out.exists() and not overwrite:
-        raise FileExistsError(f"{out}: cache already exists (use --overwrite to replace it)")
-
-
 def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
-    """The self-description written into every cache file."""
     split = plan.selection.get("split") or f"drives: {plan.selection.get('drives')}"
     deskew = {d: c.lidar.spec.deskew for d, c in sorted(plan.drives.items()) if c.lidar is not None}
     upstream = {d: c.upstream for d, c in sorted(plan.drives.items()) if c.upstream}
@@ -102,17 +91,9 @@ def root_attributes(cfg: CacheConfig, plan: BuildPlan) -> dict:
 
 
 def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool = True) -> CacheSummary:
-    """Write the samples of ``plan`` to ``out`` (resuming a matching ``out.partial``).
-
-    One run at a time writes ``out``: it holds ``<out>.lock`` (:mod:`kitbase.run_lock`).
-
-    Raises:
-        KittiFormatError, ValueError: bad input found while decoding; the temporary file is
-            removed, so nothing is left behind. Any other interruption keeps it for a rerun.
-        OutputLockedError: another live run is writing ``out``.
-        DiskFullError: the disk filled up (one line naming ``out``); ``out`` is not written,
-            the temporary file keeps the samples written so far for the rerun.
-    """
+    """Write the samples of ``plan`` to ``out`` under ``<out>.lock``, resuming a matching ``out.partial``.
+    Bad input (KittiFormatError, ValueError) removes the temporary file; any other interruption,
+    a full disk (DiskFullError) included, keeps it for a rerun."""
     with run_lock(lock_path_for(out), out):
         try:
             return _write_locked(cfg, plan, out, jobs, progress)
@@ -125,9 +106,7 @@ def write_plan(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress
 def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progress: bool) -> CacheSummary:
     t0 = time.perf_counter()
     writer = CacheWriter(out, cfg.height, cfg.width, plan.key, root_attributes(cfg, plan))
-    todo = [
-        (s, plan.drives[s.ref.drive]) for s in after_prefix(plan.samples, writer.done)
-    ]  # each task carries its drives only
+    todo = [(s, plan.drives[s.ref.drive]) for s in after_prefix(plan.samples, writer.done)]  # its drives only
     work = partial(_make_chunk, cfg.height, cfg.width, (cfg.raw, cfg.annotated), cfg.target_resize)
     try:
         with run_chunks(
@@ -140,43 +119,42 @@ def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progr
         writer.abort()
         raise
     finally:
-        with contextlib.suppress(
-            OSError
-        ):  # closing a file on a full disk fails too: the first error is the one to report
+        # closing a file on a full disk fails too: the first error is the one to report
+        with contextlib.suppress(OSError):
             writer.close()
-    return CacheSummary(
-        out,
-        writer.done,
-        writer.resumed_from,
-        dict(plan.missing),
-        plan.selection,
-        time.perf_counter() - t0,
-        out.stat().st_size,
-        plan_notices(plan),
-    )
+    return summarise(plan, out, writer.done, writer.resumed_from, t0, out.stat().st_size)
+
+
+def summarise(plan: BuildPlan, out: Path, samples: int, resumed_from: int, t0: float, size: int) -> CacheSummary:
+    """A finished build's summary (``t0``: its ``time.perf_counter()`` at the start)."""
+    seconds = time.perf_counter() - t0
+    drives = sorted(plan.drives.items())
+    notices = [
+        f"{d}: {c.lidar.inputs.notice}" for d, c in drives if c.lidar and c.lidar.inputs and c.lidar.inputs.notice
+    ]
+    return CacheSummary(out, samples, resumed_from, dict(plan.missing), plan.selection, seconds, size, notices)
 
 
 def _make_chunk(height: int, width: int, roots: tuple, target_resize: str, chunk: list[tuple]) -> list:
-    """The payloads of one chunk of ``(sample, its drive's context)`` (in a worker)."""
     return make_samples([s for s, _ in chunk], {s.ref.drive: c for s, c in chunk}, height, width, roots, target_resize)
 
 
-def plan_notices(plan: BuildPlan) -> list[str]:
-    """``<drive>: <notice>`` of the drives projected differently (no usable OXTS)."""
-    return [
-        f"{d}: {c.lidar.inputs.notice}"
-        for d, c in sorted(plan.drives.items())
-        if c.lidar is not None and c.lidar.inputs is not None and c.lidar.inputs.notice
-    ]
+def build_cache(cfg: CacheConfig, progress: bool = True, strict: bool = False) -> CacheSummary:
+    """Build the cache ``cfg`` describes; a frame without its inputs is skipped and listed (with
+    ``strict``, refused before anything is written). FileExistsError: exists, no ``overwrite``."""
+    plan = prepare(cfg, strict)
+    return write_plan(cfg, plan, cfg.out, cfg.n_jobs, progress)
 
 
-def refuse_skips(plan: BuildPlan, cfg: CacheConfig) -> None:
-    """``--strict``: a selected frame left out for a missing input is an error naming the first.
-
-    Raises:
-        KittiFormatError: some frame is skipped (the split file, or the raw root, is named).
-    """
-    if plan.missing:
+def prepare(cfg: CacheConfig, strict: bool) -> BuildPlan:
+    """The plan, the output checked and its folder created; with ``strict`` a skipped frame is an error."""
+    out = cfg.out
+    if out.is_dir():
+        raise KittiFormatError(out, "output path is a folder; expected a file name such as data.h5")
+    if out.exists() and not cfg.overwrite:
+        raise FileExistsError(f"{out}: cache already exists (use --overwrite to replace it)")
+    plan = make_plan(cfg)
+    if strict and plan.missing:
         key, reason = next(iter(plan.missing.items()))
         raise KittiFormatError(
             cfg.split or cfg.raw,
@@ -184,21 +162,5 @@ def refuse_skips(plan: BuildPlan, cfg: CacheConfig) -> None:
             f"selected frames would be skipped (the first: {key}, {reason}); "
             "--strict refuses any skip",
         )
-
-
-def build_cache(cfg: CacheConfig, progress: bool = True, strict: bool = False) -> CacheSummary:
-    """Build the cache described by ``cfg``; a selected frame without its inputs is skipped and
-    listed (a partial download stays usable), or with ``strict`` refused before anything is written.
-
-    Raises:
-        KittiFormatError: bad input (see :func:`kittiprep.cache.plan.make_plan`); the
-            output's folder is created where missing.
-        FileExistsError: the output exists and ``overwrite`` is off.
-        ValueError: no selected frame has targets.
-    """
-    check_output(cfg.out, cfg.overwrite)
-    plan = make_plan(cfg)
-    if strict:
-        refuse_skips(plan, cfg)
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
-    return write_plan(cfg, plan, cfg.out, cfg.n_jobs, progress)
+    return plan

@@ -24,41 +24,9 @@ SELECTION = "split or drives"  # the group of --split and --drives, which exclud
 
 @dataclass(frozen=True)
 class CacheConfig:
-    """What ``kittiprep cache`` builds.
-
-    Attributes:
-        raw: KITTI raw root (``RAW/<date>/<date>_drive_<NNNN>_sync/``, calibration in ``RAW/<date>/``).
-        out: the cache file to write (``.h5``).
-        annotated: depth-benchmark root with ``{train,val}/<drive>/proj_depth/groundtruth/``;
-            required for the ``annotated`` and ``audited`` sources.
-        split: a split file (monodepth2 lines or the SemiDepth 4-column lists), or None.
-        drives: drive folder names (``2011_09_26_drive_0001_sync``) to cache whole; empty with
-            no split = every drive under ``raw``.
-        source: ``annotated`` (KITTI's annotated maps), ``raw`` (projected raw LiDAR),
-            ``filtered`` (raw minus the points the occlusion filter flags) or ``audited``
-            (raw minus the points the audit finds ``farther`` than the annotation: the
-            annotated source's frames at raw LiDAR's density, without its visible artifacts).
-            Given as its name, held as a :class:`~kittiprep.cache.source.TargetSource`
-            (which also knows whether ``projected`` maps are read).
-        height, width: cache resolution in pixels.
-        target_resize: how sparse maps reach that resolution: ``zbuffer`` (every source
-            point kept, nearest per pixel) or ``nearest`` (nearest-neighbour sampling, the
-            released SemiDepth code's); see :mod:`kitbase.resize`.
-        jobs: worker processes (0 = all cores).
-        overwrite: replace an existing cache file.
-        projection: how the LiDAR sources' maps are made (deskew None = where OXTS data
-            exists, or as ``projected``'s ``meta.json`` says). The ``filtered`` source's filter
-            is ``projection.occlusion_method`` (default ``scan``, as ``kittiprep project
-            --filter-occlusions``; or ``window``); the other sources take unfiltered maps.
-        projected: read the LiDAR maps from ``projected/[train|val/]<drive>/proj_depth/velodyne_raw``
-            (``velodyne_filtered`` for ``filtered``; ``kittiprep project``'s output or KITTI's
-            ``data_depth_velodyne``) instead of projecting the scans; a ``meta.json`` there that
-            disagrees with ``projection`` is refused.
-        flags: roots of ``kittiprep audit-occlusions`` outputs with
-            ``<drive>/proj_depth/occlusion_flags`` (``audited`` only; empty = audit on the fly
-            with the audit's defaults).
-        image_ext: the drives' images, ``png``, ``jpg`` or ``auto`` (found per drive).
-    """
+    """What ``kittiprep cache`` builds (each field's ``help`` says what it is). ``source`` is given
+    by name and held as a :class:`~kittiprep.cache.source.TargetSource`; only the ``filtered``
+    source filters its maps (``projection.occlusion_method``, default ``scan``)."""
 
     raw: Path = option(help="KITTI raw root (RAW/<date>/<date>_drive_<NNNN>_sync, calibration in RAW/<date>)")
     out: Path = option(help="cache file to write, e.g. data.h5 (its folder is created if missing)")
@@ -109,13 +77,10 @@ class CacheConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "raw", Path(self.raw))
         object.__setattr__(self, "out", Path(self.out))
-        if self.annotated is not None:
-            object.__setattr__(self, "annotated", Path(self.annotated))
-        if self.split is not None:
-            object.__setattr__(self, "split", Path(self.split))
+        for name in ("annotated", "split", "projected"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, Path(getattr(self, name)))
         object.__setattr__(self, "drives", tuple(str(d) for d in self.drives))
-        if self.projected is not None:
-            object.__setattr__(self, "projected", Path(self.projected))
         name = self.source.name if isinstance(self.source, TargetSource) else self.source
         source = TargetSource(name, projected=self.projected is not None)  # built once, here
         object.__setattr__(self, "source", source)
@@ -151,29 +116,19 @@ class CacheConfig:
 
     def content(self) -> dict:
         """The settings that decide the bytes of the datasets (no paths, no job count)."""
-        content = {
-            "source": self.source.name,
-            "height": self.height,
-            "width": self.width,
-            "target_resize": self.target_resize,
-        }
+        content = {"source": self.source.name, "height": self.height, "width": self.width}
+        content["target_resize"] = self.target_resize
         if self.source.uses_lidar:
             content.update(self.projection.meta())
             content["lidar_maps"] = "projected here" if self.projected is None else "read from the projected maps"
         if self.source.audited:
-            content["audit"] = (
-                "flags read from the audit's output"
-                if self.flags
-                else {
-                    "threshold": agreement.THRESHOLD,
-                    "min_depth": agreement.MIN_DEPTH,
-                    "max_depth": agreement.MAX_DEPTH,
-                }
-            )
+            defaults = {"threshold": agreement.THRESHOLD, "min_depth": agreement.MIN_DEPTH}
+            defaults["max_depth"] = agreement.MAX_DEPTH
+            content["audit"] = "flags read from the audit's output" if self.flags else defaults
         return content
 
     def resolved(self) -> dict:
-        """The full configuration with absolute paths and the job count resolved (JSON-ready)."""
+        """The full configuration, paths absolute and the job count resolved (JSON-ready)."""
 
         def path(p: Path | None) -> str | None:
             return None if p is None else str(p.resolve())

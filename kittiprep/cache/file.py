@@ -1,13 +1,5 @@
-"""The cache file: the one place that opens it (``h5py.File``), checks it, reads its root
-attributes and its samples, and creates it for the writer.
-
-Readers (the trainer's dataset, ``semidepth evaluate --cache``, ``verify-cache``, the
-model file's record of its cache) open it with :func:`open_cache`, which checks it once:
-the schema version, and (``structure=True``, the default) a finished build, the root
-attributes, every dataset with its dtype and shape at the file's resolution, one sample
-count, the sparse offsets, the virtual sources present, at least one sample. The layout
-itself (datasets, dtypes, checksum) is :mod:`kittiprep.cache.schema`'s.
-"""
+"""The cache file: the one place that opens it (``h5py.File``), checks it (:func:`open_cache`)
+and reads its attributes and samples. The layout itself is :mod:`kittiprep.cache.schema`'s."""
 
 from __future__ import annotations
 
@@ -32,48 +24,27 @@ from kittiprep.cache.schema import (
     sparse_names,
 )
 
-REQUIRED_ATTRS = (
-    "schema_version",
-    "package_version",
-    "source",
-    "height",
-    "width",
-    "split",
-    "config",
-    "n_samples",
-    "target_resize",
-)
+REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "width", "split", "config")
+REQUIRED_ATTRS += ("n_samples", "target_resize")
 
 
 def _h5(path: Path, mode: str) -> h5py.File:
-    """The one call of ``h5py.File`` on a cache (``r``, ``r+`` or ``w``)."""
     return h5py.File(path, mode)
 
 
 def create_file(path: str | Path) -> h5py.File:
-    """A new, empty HDF5 file at ``path`` for the writer (truncates)."""
     return _h5(Path(path), "w")
 
 
 def edit_file(path: str | Path) -> h5py.File:
-    """An existing cache opened read-write without checks (for tests that damage a file on purpose)."""
+    """Read-write, unchecked (for tests that damage a file on purpose)."""
     return _h5(Path(path), "r+")
 
 
 @dataclass(frozen=True)
 class CacheAttributes:
-    """A cache's root attributes, decoded (a missing one reads as its empty value;
-    :func:`open_cache` with ``structure=True`` refuses a file that lacks a required one).
-
-    Attributes:
-        schema_version, height, width, source: as written by ``kittiprep cache``.
-        target_resize: the sparse maps' resize rule (:func:`kitbase.resize.resize_sparse`).
-        complete: the build finished.
-        n_samples, samples_done: sample counts (None when not recorded).
-        build_key: the build plan's key (None when not recorded).
-        config: the build's resolved configuration (``{}`` when not recorded).
-        values: every root attribute, decoded.
-    """
+    """A cache's root attributes, decoded; a missing one reads as its empty value (or None).
+    ``values``: every root attribute."""
 
     schema_version: int
     height: int
@@ -89,12 +60,10 @@ class CacheAttributes:
 
     @property
     def resolution(self) -> tuple[int, int]:
-        """``(height, width)``."""
         return self.height, self.width
 
     @classmethod
     def of(cls, attrs: Any) -> CacheAttributes:
-        """Decode an HDF5 attribute mapping."""
         values = {k: decode_value(v) for k, v in attrs.items()}
 
         def optional_int(name: str) -> int | None:
@@ -116,8 +85,8 @@ class CacheAttributes:
 
 
 def structure_problems(f: h5py.File, height: int, width: int) -> list[str]:
-    """Every problem of a file's structure at ``height x width``: root attributes, datasets with
-    their dtype and shape, one sample count, sparse offsets, virtual sources (empty = none)."""
+    """Every problem of a file's structure at ``height x width`` (attributes, datasets, counts,
+    sparse offsets, virtual sources); empty = none."""
     problems = [f"root attribute {a!r} is missing" for a in REQUIRED_ATTRS if a not in f.attrs]
     expected = {fld.name: (np.dtype(fld.dtype), fld.shape) for fld in per_sample_fields(height, width)}
     expected[CHECKSUM] = (np.dtype("S32"), ())
@@ -162,20 +131,11 @@ def structure_problems(f: h5py.File, height: int, width: int) -> list[str]:
 
 
 def describe_sample(i: int, sample: dict) -> str:
-    """``sample I (DATE/DRIVE frame F)``."""
     return f"sample {i} ({sample['frame_id/date']}/{sample['frame_id/drive']} frame {sample['frame_id/frame']})"
 
 
 class CacheFile:
-    """An open cache (read-only): its attributes, sample count and sample reads.
-
-    Made by :func:`open_cache`; a context manager. Sparse offsets are held in memory.
-
-    Attributes:
-        path: the file.
-        attrs: the root attributes (:class:`CacheAttributes`).
-        h5: the open ``h5py.File``, for the cache package's own modules (verify, shards).
-    """
+    """An open cache, read-only (made by :func:`open_cache`; a context manager)."""
 
     def __init__(self, h5: h5py.File, path: Path) -> None:
         self.h5, self.path = h5, path
@@ -196,7 +156,7 @@ class CacheFile:
         return len(self.h5["left"])
 
     def images(self, view: str) -> h5py.Dataset:
-        """The (N, 3, H, W) uint8 image dataset of ``view`` (slice it: ``images(view)[i]``)."""
+        """The (N, 3, H, W) uint8 images of ``view``."""
         return self.h5[view]
 
     def offsets(self, view: str) -> np.ndarray:
@@ -206,7 +166,7 @@ class CacheFile:
         return self._offsets[view]
 
     def sparse(self, view: str, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Sample ``i``'s targets of ``view``: (M,) intp flat pixel indices and (M,) float32 rho."""
+        """Sample ``i``'s targets: (M,) intp flat pixel indices and (M,) float32 rho."""
         offsets = self.offsets(view)
         a, b = int(offsets[i]), int(offsets[i + 1])
         if a == b:
@@ -216,32 +176,22 @@ class CacheFile:
         return self.h5[index_name][a:b].astype(np.intp), self.h5[rho_name][a:b]
 
     def bf(self) -> np.ndarray:
-        """(N,) float32 ``baseline * fx`` per sample, at cache resolution."""
+        """(N,) float32 ``baseline * fx``, at cache resolution."""
         return self.h5["bf"][:].astype(np.float32)
 
     def checksums(self) -> np.ndarray:
-        """(N,) S32 build-time checksums."""
         return self.h5[CHECKSUM][:]
 
     def frame_ids(self) -> list[tuple[str, str, int]]:
-        """``(date, drive, frame)`` of every sample, in order."""
-        f = self.h5
-        return list(
-            zip(
-                (d.decode() for d in f["frame_id/date"][()]),
-                (d.decode() for d in f["frame_id/drive"][()]),
-                (int(x) for x in f["frame_id/frame"][()]),
-            )
-        )
+        dates, drives, frames = (self.h5[f"frame_id/{k}"][()] for k in ("date", "drive", "frame"))
+        return [(d.decode(), r.decode(), int(x)) for d, r, x in zip(dates, drives, frames)]
 
     def frame_id(self, i: int) -> tuple[str, str, int]:
-        """``(date, drive, frame)`` of sample ``i``."""
         f = self.h5
         return f["frame_id/date"][i].decode(), f["frame_id/drive"][i].decode(), int(f["frame_id/frame"][i])
 
     def read(self, i: int) -> dict[str, object]:
-        """Sample ``i`` whole: field name -> numpy value (strings decoded), the sparse
-        targets under their dataset names (see :func:`~kittiprep.cache.schema.sample_checksum`)."""
+        """Sample ``i`` whole: field or sparse dataset name -> numpy value (strings decoded)."""
         out: dict[str, object] = {
             fld.name: decode_value(self.h5[fld.name][i]) for fld in per_sample_fields(*self.attrs.resolution)
         }
@@ -252,18 +202,12 @@ class CacheFile:
         return out
 
     def checksum_problem(self, sample: dict, stored: bytes) -> str | None:
-        """None when ``sample`` (:meth:`read`) matches its build-time checksum ``stored``, else the problem."""
         if sample_checksum(sample, *self.attrs.resolution).encode() != stored:
             return "checksum mismatch (data changed since the build)"
         return None
 
     def read_checked(self, i: int, stored: bytes) -> dict[str, object]:
-        """:meth:`read`, after checking the sample against its build-time checksum ``stored``
-        (an entry of :meth:`checksums`; the readers' ``--verify``).
-
-        Raises:
-            KittiFormatError: it does not match (names the sample and its frame).
-        """
+        """:meth:`read`, checked against its build-time checksum ``stored`` (KittiFormatError)."""
         sample = self.read(i)
         bad = self.checksum_problem(sample, stored)
         if bad:
@@ -275,7 +219,6 @@ class CacheFile:
 
 
 def require_finished(cache: CacheFile) -> None:
-    """Refuse a file whose build did not finish (KittiFormatError)."""
     if not cache.attrs.complete:
         raise KittiFormatError(
             cache.path,
@@ -284,7 +227,6 @@ def require_finished(cache: CacheFile) -> None:
 
 
 def require_samples(cache: CacheFile) -> int:
-    """The sample count; KittiFormatError when it is 0."""
     n = len(cache)
     if n == 0:
         raise KittiFormatError(cache.path, "the cache holds no samples")
@@ -306,28 +248,14 @@ def _check(cache: CacheFile, structure: bool) -> None:
     require_finished(cache)
     problems = structure_problems(cache.h5, attrs.height, attrs.width)
     if problems:
-        more = (
-            f" (and {len(problems) - 1} more problems: run `kittiprep verify-cache {path}`)"
-            if len(problems) > 1
-            else ""
-        )
-        raise KittiFormatError(path, problems[0] + more)
+        more = f" (and {len(problems) - 1} more problems: run `kittiprep verify-cache {path}`)"
+        raise KittiFormatError(path, problems[0] + (more if len(problems) > 1 else ""))
     require_samples(cache)
 
 
 def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
-    """Open a cache read-only and check it once.
-
-    Args:
-        path: the cache file.
-        structure: also require a finished build, a sound structure and at least one sample
-            (what readers need); False checks the schema version only (``verify-cache``,
-            which then lists every problem; the writer's salvage of a temporary file).
-
-    Raises:
-        KittiFormatError: missing, not HDF5, another schema version; with ``structure``, the
-            first structural problem (one line; ``kittiprep verify-cache`` lists all).
-    """
+    """Open a cache read-only, checking its schema version and, with ``structure``, a finished
+    build, a sound structure and a sample (KittiFormatError naming the first problem)."""
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "cache file does not exist")
@@ -345,6 +273,5 @@ def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
 
 
 def read_attributes(path: str | Path, structure: bool = True) -> CacheAttributes:
-    """A cache's root attributes (the file opened, checked as :func:`open_cache` says, and closed)."""
     with open_cache(path, structure) as cache:
         return cache.attrs

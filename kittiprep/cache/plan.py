@@ -1,11 +1,8 @@
 """The build plan: every sample's input files, checked before the cache file is touched.
 
-Everything that can be checked without decoding is checked here (PNG and JPEG headers
-and trailers, image and map sizes against the calibration, scans for the LiDAR sources),
-so bad input stops the build before any output exists. Frames whose inputs are absent (a
-drive or image not there, no annotated map for the ``annotated`` and ``audited`` sources,
-no scan, OXTS packet or projected map for the LiDAR sources) are not errors: they are
-left out and listed with the reason (``BuildPlan.missing``, the file's ``missing`` attribute).
+Headers, trailers and sizes are checked without decoding, so bad input stops the build before
+any output exists. Frames whose inputs are absent are not errors: they are left out and
+listed with the reason (``BuildPlan.missing``).
 """
 
 from __future__ import annotations
@@ -31,13 +28,7 @@ from kittiprep.raw_drive import open_drive
 
 @dataclass(frozen=True)
 class DriveContext:
-    """What the workers need of one drive.
-
-    Attributes:
-        calib: calibration of the drive's day.
-        lidar: where the LiDAR sources' targets come from (deskew resolved for this drive), else None.
-        upstream: the ``meta.json`` of the projected maps and flags read (provenance), by kind.
-    """
+    """What the workers need of one drive; ``upstream``: the ``meta.json`` of the maps and flags read, by kind."""
 
     calib: Calibration
     lidar: LidarInputs | None = None
@@ -46,13 +37,7 @@ class DriveContext:
 
 @dataclass(frozen=True)
 class PlannedSample:
-    """One stereo frame to cache.
-
-    Attributes:
-        ref: its identity.
-        images: left (cam 2) and right (cam 3) image paths.
-        annotated: the two annotated maps (``annotated`` and ``audited`` sources), else None.
-    """
+    """One stereo frame to cache: its images and annotated maps (cams 2, 3)."""
 
     ref: FrameRef
     images: tuple[Path, Path]
@@ -61,17 +46,8 @@ class PlannedSample:
 
 @dataclass(frozen=True)
 class BuildPlan:
-    """Samples in cache order, their drives, and the frames left out.
-
-    Attributes:
-        samples: in cache order.
-        drives: drive name -> context.
-        missing: ``<date>/<drive> <frame>`` -> reason, of the selected frames left out for a
-            missing input (``no annotated map``, ``no image_03``, ``no scan``, ...).
-        image_ext: drive name -> the extension of the images read (``png`` or ``jpg``).
-        selection: how the frames were chosen (JSON-ready: split file, its line counts, drives).
-        key: digest of everything that decides the datasets' bytes (a resumed build must match it).
-    """
+    """Samples in cache order, drive name -> context, and ``missing``: frame key -> why it is left out.
+    ``key``: digest of everything that decides the datasets' bytes (a resumed build must match it)."""
 
     samples: tuple[PlannedSample, ...]
     drives: dict[str, DriveContext]
@@ -82,7 +58,7 @@ class BuildPlan:
 
 
 def check_image(path: Path, size: tuple[int, int], what: str) -> None:
-    """Raise KittiFormatError unless ``path`` is a complete 8-bit colour PNG or JPEG of ``size`` (w, h)."""
+    """KittiFormatError unless ``path`` is a complete 8-bit colour PNG or JPEG of ``size`` (w, h)."""
     if not path.is_file():
         raise KittiFormatError(path, f"{what} is missing")
     kind = "PNG" if path.suffix == ".png" else "JPEG"
@@ -102,15 +78,14 @@ def check_image(path: Path, size: tuple[int, int], what: str) -> None:
 
 
 def check_depth_map(path: Path, size: tuple[int, int], what: str = "annotated map") -> None:
-    """Raise KittiFormatError unless ``path`` is a complete uint16 map of ``size`` (w, h)."""
+    """KittiFormatError unless ``path`` is a complete uint16 map of ``size`` (w, h)."""
     if not is_complete_depth_png(path, size):
         read_depth_png(path, size)  # raises with the precise reason where it can decode the file
         raise KittiFormatError(path, f"{what} is not a complete 16-bit PNG")
 
 
 def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -> str:
-    """What LiDAR input the frame lacks (a scan, an OXTS packet, a projected map), or ""
-    (checking the projected maps that exist, and the flags)."""
+    """What LiDAR input the frame lacks, or "" (checking the projected maps and flags that exist)."""
     lidar = ctx.lidar
     assert lidar is not None
     if lidar.inputs is not None and frame not in lidar.inputs.frame_set:
@@ -136,8 +111,6 @@ def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -
 
 
 def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration, image_ext: str) -> DriveContext:
-    """The drive's LiDAR inputs: the opened drive, or the projected maps (their ``meta.json``
-    checked against the request), and the audit's flags."""
     if not cfg.source.uses_lidar:
         return DriveContext(calib)
     name, spec, upstream = root.name, cfg.projection, {}
@@ -158,13 +131,7 @@ def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration, image_ext: str
 
 
 def make_plan(cfg: CacheConfig) -> BuildPlan:
-    """Select the frames, check their inputs and resolve every path.
-
-    Raises:
-        KittiFormatError: a missing root or split file, an unreadable/wrong-size image or
-            annotated map, a bad scan (LiDAR sources), a drive holding both .png and .jpg.
-        ValueError: no selected frame has the inputs the source needs.
-    """
+    """Select the frames, check their inputs and resolve every path (ValueError: no frame usable)."""
     require_roots((cfg.annotated, "annotated maps' root"))
     refs, selection = selected_refs(cfg.raw, cfg.split, cfg.drives, cfg.image_ext)
     found, lacking = find_frames(cfg.raw, refs, COLOR_CAMS, cfg.image_ext)  # the rule evaluation uses too

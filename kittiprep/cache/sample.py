@@ -1,9 +1,4 @@
-"""One cache sample from its input files: what a build worker computes.
-
-Workers return payloads (field name -> numpy value, the names of
-:mod:`kittiprep.cache.schema`) and never touch the cache file; the parent writes them
-in sample order, so the bytes do not depend on the number of workers.
-"""
+"""One cache sample from its input files: the payload (field name -> numpy value) a build worker returns."""
 
 from __future__ import annotations
 
@@ -36,21 +31,8 @@ def make_sample(
     roots: tuple[Path, Path | None],
     target_resize: str,
 ) -> dict:
-    """Build one sample.
-
-    Args:
-        item: the frame and its files.
-        drive: calibration (and LiDAR inputs) of its drive.
-        height, width: cache resolution.
-        roots: raw and annotated roots, to record input files relative to them.
-        target_resize: the sparse maps' resize rule (:func:`kitbase.resize.resize_sparse`).
-
-    Returns:
-        The payload: every per-sample field, the sparse targets of both views, the checksum.
-
-    Raises:
-        KittiFormatError: an unreadable image or target file, or an image of the wrong size.
-    """
+    """One sample's payload: every field, both views' sparse targets, the checksum. ``roots``: the
+    raw and annotated roots, provenance paths are relative to them."""
     calib = drive.calib
     w0, h0 = calib.image_size
     raw_root, annotated_root = roots
@@ -99,8 +81,7 @@ def make_sample(
 
 
 class WorkerFormatError(KittiFormatError):
-    """A :class:`KittiFormatError` that survives pickling, so a worker's bad-input error
-    reaches the parent as itself (``KittiFormatError(path, reason)`` does not unpickle)."""
+    """A :class:`KittiFormatError` that survives pickling (from a worker to the parent)."""
 
     def __reduce__(self):
         return type(self), (str(self.path), self.reason)
@@ -114,11 +95,7 @@ def make_samples(
     roots: tuple[Path, Path | None],
     target_resize: str,
 ) -> list[dict]:
-    """:func:`make_sample` over a chunk of consecutive samples (one worker task).
-
-    Raises:
-        WorkerFormatError: bad input, naming the file and the reason.
-    """
+    """:func:`make_sample` over a chunk of consecutive samples (one worker task)."""
     try:
         return [make_sample(item, drives[item.ref.drive], height, width, roots, target_resize) for item in items]
     except KittiFormatError as exc:

@@ -16,12 +16,8 @@ Schema version 1 (``N`` samples at ``H x W``)::
     /provenance                   (N,) utf-8 str       JSON: input files (relative to their roots), source details
     /checksum                     (N,) |S32            BLAKE2b-128 (hex) of the sample's data, see sample_checksum
 
-``<view>`` is ``left`` or ``right``. A target pixel is valid exactly when it is listed
-(``mask = pixel in index``), so validity costs no storage.
-
-Storage: sparse ``index + rho`` targets and uint8 images, no filter. Decoding bounds the
-reader and every filter tried costs several times the decode time it saves in bytes; chosen by
-measurement: ``bench/results/cache.md``.
+``<view>`` is ``left`` or ``right``; a target pixel is valid exactly when listed. No filter:
+each one tried cost more decode time than it saved in bytes (``bench/results/cache.md``).
 """
 
 from __future__ import annotations
@@ -69,21 +65,16 @@ def per_sample_fields(height: int, width: int) -> tuple[Field, ...]:
     )
 
 
-# Target share of the pixels of the real KITTI frame at 256 x 512 (``bench/results/cache.md``:
-# 340 KiB annotated, 130 KiB raw LiDAR, at 8 bytes a target): what ``kittiprep inspect``
-# estimates a cache's size from before it is built.
+# Target share of the pixels of the real KITTI frame at 256 x 512 (``bench/results/cache.md``):
+# what ``kittiprep inspect`` estimates a cache's size from.
 MEASURED_TARGET_FRACTION = {"annotated": 340 * 1024 / 8 / (256 * 512), "raw": 130 * 1024 / 8 / (256 * 512)}
 PROVENANCE_BYTES = 600  # a sample's provenance JSON, typically 300-600 bytes (paths relative to the roots)
-# The distinct stereo frames monodepth2's eigen_zhou training split names (its 39,810 lines: both
-# sides of many frames), which is the number of samples its cache holds.
+# The distinct stereo frames (samples) of monodepth2's eigen_zhou training split.
 EIGEN_ZHOU_FRAMES = 21_880
 
 
 def sample_bytes(height: int, width: int, targets_per_view: float) -> float:
-    """Bytes one sample takes in a cache of ``height x width`` with ``targets_per_view`` targets
-    in each view: every per-sample field at its dtype's size (the provenance string at
-    :data:`PROVENANCE_BYTES`), the checksum, both views' offsets and 8 bytes per target
-    (uint32 index + float32 rho). HDF5's own metadata (chunk indices) comes on top, < 1%."""
+    """Bytes of one sample's fields, checksum, offsets and targets (HDF5's metadata excluded, < 1%)."""
     fixed = 0
     for f in per_sample_fields(height, width):
         n = int(np.prod(f.shape)) if f.shape else 1
@@ -101,10 +92,8 @@ def _whole_chunks(count: int, chunk: int) -> int:
 
 
 def cache_bytes(n_samples: int, height: int, width: int, targets_per_view: float) -> float:
-    """Bytes a cache of ``n_samples`` takes on disk: :func:`sample_bytes`' fields as HDF5 stores a
-    growable dataset, in whole chunks (a table's chunk holds :data:`TABLE_CHUNK` samples, a
-    target chunk :data:`SPARSE_CHUNK` targets: what makes a small cache larger per sample), the
-    provenance strings in the heap, and :data:`FILE_BYTES`."""
+    """Bytes of a cache on disk: :func:`sample_bytes`' fields in whole chunks, strings in the heap, and
+    :data:`FILE_BYTES`."""
     total = FILE_BYTES
     for f in per_sample_fields(height, width):
         n = int(np.prod(f.shape)) if f.shape else 1
@@ -119,15 +108,13 @@ def cache_bytes(n_samples: int, height: int, width: int, targets_per_view: float
 
 
 def eigen_zhou_size() -> str:
-    """The eigen_zhou training cache at the paper's 256 x 512 and the real frame's annotated
-    density, in words ("about 30 GiB"): the one place the figure is derived."""
+    """The eigen_zhou cache at the paper's size and annotated density, in words ("about 30 GiB")."""
     height, width = PAPER_SIZE
     total = cache_bytes(EIGEN_ZHOU_FRAMES, height, width, MEASURED_TARGET_FRACTION["annotated"] * height * width)
     return f"about {total / 2**30:.0f} GiB"
 
 
 def sparse_names(view: str) -> tuple[str, str, str]:
-    """``(index, rho, offsets)`` dataset names of a view."""
     base = f"targets/{view}"
     return f"{base}/index", f"{base}/rho", f"{base}/offsets"
 
@@ -140,31 +127,21 @@ CHECKSUM = "checksum"
 def _canonical(value: object, dtype: object) -> bytes:
     if dtype is STR:
         return (value.decode() if isinstance(value, bytes) else str(value)).encode("utf-8")
-    arr = np.asarray(value, dtype=dtype)
-    return np.ascontiguousarray(arr).tobytes()
+    return np.ascontiguousarray(np.asarray(value, dtype=dtype)).tobytes()
 
 
 def sample_checksum(sample: Mapping[str, object], height: int, width: int) -> str:
-    """BLAKE2b-128 (hex) of one sample: every per-sample field, then the sparse targets.
-
-    Args:
-        sample: field name -> value, with the names of :func:`per_sample_fields` and
-            :data:`SPARSE_FIELDS`.
-    """
+    """BLAKE2b-128 (hex) of a sample (name -> value): every per-sample field, then the sparse targets."""
     h = hashlib.blake2b(digest_size=16)
-    for f in per_sample_fields(height, width):
-        data = _canonical(sample[f.name], f.dtype)
-        h.update(len(data).to_bytes(8, "little"))
-        h.update(data)
-    for name in SPARSE_FIELDS:
-        data = _canonical(sample[name], SPARSE_DTYPES[name])
+    fields = [(f.name, f.dtype) for f in per_sample_fields(height, width)] + list(SPARSE_DTYPES.items())
+    for name, dtype in fields:
+        data = _canonical(sample[name], dtype)
         h.update(len(data).to_bytes(8, "little"))
         h.update(data)
     return h.hexdigest()
 
 
 def create_datasets(f: h5py.Group, height: int, width: int) -> None:
-    """Create the empty, growable datasets of a new cache."""
     for fld in per_sample_fields(height, width):
         f.create_dataset(
             fld.name,
@@ -187,7 +164,7 @@ def create_datasets(f: h5py.Group, height: int, width: int) -> None:
 
 
 def decode_value(value: object) -> object:
-    """h5py scalars to plain Python: bytes -> str, numpy scalars -> int/float."""
+    """h5py scalars to plain Python (bytes -> str, numpy scalars -> int/float)."""
     if isinstance(value, bytes):
         return value.decode()
     if isinstance(value, np.generic):

@@ -1,14 +1,7 @@
-"""Caches that outgrow one machine: one shard file per drive, built on a Dask cluster,
-joined into one logical file with HDF5 virtual datasets.
-
-The shards are ordinary caches (each crash-safe and resumable; a finished shard whose
-plan matches is kept by a rerun), written by Dask workers through joblib's Dask backend
-(``joblib.parallel_config(backend="dask")`` under a ``distributed.Client``), so the shard
-folder must be on storage every worker and the joining machine see. The joined file maps
-its big datasets (images, sparse targets) onto the shards' with virtual datasets, run by
-run in the plan's sample order, and holds its own copies of the small ones (offsets
-recomputed); every dataset reads exactly as in a single-machine build of the same plan.
-Source files are referenced relative to the joined file, so the folder can be moved whole.
+"""Caches that outgrow one machine: one shard cache per drive, built by Dask workers (joblib's
+Dask backend; the shard folder must be shared storage), joined into one file whose images and
+targets are virtual datasets over the shards (relative paths) and whose small tables are
+copies; every dataset reads exactly as in a single-machine build of the same plan.
 """
 
 from __future__ import annotations
@@ -26,10 +19,10 @@ from joblib import Parallel, delayed, parallel_config
 
 from kitbase.atomic import atomic_path
 from kitbase.errors import KittiFormatError
-from kittiprep.cache.build import CacheSummary, check_output, plan_notices, refuse_skips, root_attributes, write_plan
+from kittiprep.cache.build import CacheSummary, prepare, root_attributes, summarise, write_plan
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.file import create_file, open_cache
-from kittiprep.cache.plan import BuildPlan, make_plan
+from kittiprep.cache.plan import BuildPlan
 from kittiprep.cache.schema import CHECKSUM, SPARSE_DTYPES, VIEWS, per_sample_fields, sparse_names
 
 
@@ -39,28 +32,19 @@ def shard_plans(plan: BuildPlan) -> dict[str, BuildPlan]:
     for drive in dict.fromkeys(s.ref.drive for s in plan.samples):
         samples = tuple(s for s in plan.samples if s.ref.drive == drive)
         key = hashlib.sha256(f"{plan.key}/{drive}".encode()).hexdigest()
-        out[drive] = replace(
-            plan,
-            samples=samples,
-            drives={drive: plan.drives[drive]},
-            missing={},
-            key=key,
-            image_ext={drive: plan.image_ext[drive]},
-        )
+        drives, exts = {drive: plan.drives[drive]}, {drive: plan.image_ext[drive]}
+        out[drive] = replace(plan, samples=samples, drives=drives, missing={}, key=key, image_ext=exts)
     return out
 
 
-def _finished(path: Path, key: str) -> bool:
+def build_shard(cfg: CacheConfig, plan: BuildPlan, path: Path) -> int:
+    """Build (or keep, when finished with the same plan) one drive's shard, on a worker."""
     try:
         with open_cache(path, structure=False) as cache:
-            return cache.attrs.complete and cache.attrs.build_key == key
+            finished = cache.attrs.complete and cache.attrs.build_key == plan.key
     except (KittiFormatError, OSError):
-        return False
-
-
-def build_shard(cfg: CacheConfig, plan: BuildPlan, path: Path) -> int:
-    """Build (or keep, when finished with the same plan) one drive's shard; runs on a worker."""
-    if not _finished(path, plan.key):
+        finished = False
+    if not finished:
         write_plan(replace(cfg, out=path, jobs=1), plan, path, jobs=1, progress=False)
     return len(plan.samples)
 
@@ -79,7 +63,6 @@ def _runs(plan: BuildPlan, shards: dict[str, BuildPlan]) -> list[tuple[str, int,
 
 
 def _virtual(f: h5py.Group, name: str, shape: tuple, dtype, pieces: list[tuple[str, tuple, slice, slice]]) -> None:
-    """Create dataset ``name`` mapping ``out[dst] = source[src]`` for each piece."""
     if shape[0] == 0:
         f.create_dataset(name, shape=shape, dtype=dtype, maxshape=(None, *shape[1:]))
         return
@@ -117,11 +100,8 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
                         maxshape=(None, *fld.shape),
                         track_times=False,
                     )
-            f.create_dataset(
-                CHECKSUM,
-                data=np.concatenate([handles[d][CHECKSUM][j : j + k] for d, j, k, _ in runs]),
-                track_times=False,
-            )
+            checksums = np.concatenate([handles[d][CHECKSUM][j : j + k] for d, j, k, _ in runs])
+            f.create_dataset(CHECKSUM, data=checksums, track_times=False)
             for view in VIEWS:
                 index, rho, offsets = sparse_names(view)
                 shard_off = {d: h[offsets][:] for d, h in handles.items()}
@@ -132,18 +112,10 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
                     lengths.append(np.diff(shard_off[d][j : j + k + 1]))
                     start += b - a
                 for name in (index, rho):
-                    _virtual(
-                        f,
-                        name,
-                        (start,),
-                        SPARSE_DTYPES[name],
-                        [(rel[d], handles[d][name].shape, s, t) for d, s, t in pieces],
-                    )
-                f.create_dataset(
-                    offsets,
-                    data=np.concatenate([[0], np.cumsum(np.concatenate(lengths))]).astype(np.int64),
-                    track_times=False,
-                )
+                    sources = [(rel[d], handles[d][name].shape, s, t) for d, s, t in pieces]
+                    _virtual(f, name, (start,), SPARSE_DTYPES[name], sources)
+                data = np.concatenate([[0], np.cumsum(np.concatenate(lengths))]).astype(np.int64)
+                f.create_dataset(offsets, data=data, track_times=False)
             f.attrs["n_samples"] = n
             f.attrs["samples_done"] = n
             f.attrs["complete"] = True
@@ -155,20 +127,10 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
 def build_sharded(
     cfg: CacheConfig, shard_dir: Path | None = None, progress: bool = True, strict: bool = False
 ) -> CacheSummary:
-    """Build one shard per drive on the current Dask cluster, then join them into ``cfg.out``.
-
-    Needs an active ``distributed.Client`` (the caller's); its workers must see ``shard_dir``
-    (default: ``<out without suffix>.shards/`` beside the output).
-
-    Raises:
-        as :func:`kittiprep.cache.build.build_cache`.
-    """
+    """Build one shard per drive on the caller's ``distributed.Client``, whose workers see ``shard_dir``
+    (default ``<out without suffix>.shards/``), then join them into ``cfg.out``; raises as ``build_cache``."""
     t0 = time.perf_counter()
-    check_output(cfg.out, cfg.overwrite)
-    plan = make_plan(cfg)
-    if strict:
-        refuse_skips(plan, cfg)
-    cfg.out.parent.mkdir(parents=True, exist_ok=True)
+    plan = prepare(cfg, strict)
     shard_dir = Path(shard_dir) if shard_dir is not None else cfg.out.with_suffix(".shards")
     shard_dir.mkdir(exist_ok=True)
     shards = shard_plans(plan)
@@ -179,13 +141,4 @@ def build_sharded(
         )
     join_shards(cfg, plan, paths, cfg.out)
     size = cfg.out.stat().st_size + sum(p.stat().st_size for p in paths.values())
-    return CacheSummary(
-        cfg.out,
-        len(plan.samples),
-        0,
-        dict(plan.missing),
-        plan.selection,
-        time.perf_counter() - t0,
-        size,
-        plan_notices(plan),
-    )
+    return summarise(plan, cfg.out, len(plan.samples), 0, t0, size)

@@ -1,5 +1,4 @@
-"""Where a cache's depth targets come from: one type, built once from ``--source`` (and
-whether ``--projected`` maps are read), validated, and asked by every part of the build.
+"""Where a cache's depth targets come from: built once from ``--source`` and ``--projected``.
 
 =============  ===========================================  =====================  ==============
 source         targets                                      needs                  ``--projected``
@@ -24,13 +23,7 @@ LIDAR_SOURCES = ("raw", "filtered", "audited")
 
 @dataclass(frozen=True)
 class TargetSource:
-    """A cache's target source.
-
-    Attributes:
-        name: one of :data:`SOURCES`.
-        projected: the LiDAR maps are read from earlier projected maps (``--projected``)
-            instead of projecting the scans here (LiDAR sources only).
-    """
+    """A cache's target source; ``projected``: its LiDAR maps are read, not projected here."""
 
     name: str
     projected: bool = False
@@ -50,28 +43,23 @@ class TargetSource:
 
     @property
     def uses_lidar(self) -> bool:
-        """Targets made from LiDAR (``raw``, ``filtered``, ``audited``)."""
         return self.name in LIDAR_SOURCES
 
     @property
     def needs_annotated(self) -> bool:
-        """Reads KITTI's annotated maps (``annotated``; ``audited`` classes LiDAR against them)."""
         return self.name in ("annotated", "audited")
 
     @property
     def filtered(self) -> bool:
-        """The occlusion filter empties pixels (``filtered``)."""
         return self.name == "filtered"
 
     @property
     def audited(self) -> bool:
-        """The audit's ``farther`` pixels are dropped (``audited``)."""
         return self.name == "audited"
 
     @property
     def projected_kind(self) -> str:
-        """The folder of projected maps this source reads (``velodyne_filtered`` for ``filtered``,
-        else ``velodyne_raw``); for a source with ``projected`` only."""
+        """The folder of projected maps this source reads."""
         if not self.projected:
             raise ValueError(f"source {self.name!r} reads no projected maps")
         return VELODYNE_FILTERED if self.filtered else VELODYNE_RAW

@@ -1,13 +1,6 @@
-"""Depth targets of one stereo frame at the original resolution, for each source.
-
-- ``annotated``: KITTI's annotated maps (Uhrig et al.), read as they are.
-- ``raw``: the frame's LiDAR maps in cams 2 and 3: projected here with
-  :func:`kittiprep.lidar_maps.frame_maps` (motion-compensated where configured), or read
-  from an earlier ``kittiprep project`` (or KITTI's ``velodyne_raw``) with ``--projected``.
-- ``filtered``: ``raw`` minus the points an occlusion filter flags at the original
-  resolution (where it was tuned), as the projection spec says.
-- ``audited``: ``raw`` minus the pixels the audit classes ``farther`` than the annotated
-  map (:mod:`kittiprep.agreement`): read from ``audit-occlusions``' flags, or classed here.
+"""Depth targets of one stereo frame at the original resolution: the annotated maps, or LiDAR
+maps (projected here or read) for ``raw``, ``filtered`` (the occlusion filter's points removed)
+and ``audited`` (the audit's ``farther`` pixels removed, from its flags or classed here).
 """
 
 from __future__ import annotations
@@ -29,16 +22,8 @@ from kittiprep.raw_drive import DriveInputs
 
 @dataclass(frozen=True)
 class LidarInputs:
-    """Where one drive's LiDAR targets come from.
-
-    Attributes:
-        source: the target source (a LiDAR one).
-        spec: how the maps are made (deskew resolved for this drive, or None when the
-            projected maps do not say).
-        inputs: the opened raw drive, to project here; None with ``projected``.
-        projected: the maps to read instead of projecting.
-        flags: the audit's flags (``audited`` with ``--flags``), else None.
-    """
+    """Where one drive's LiDAR targets come from: the opened drive (``inputs``) or ``projected`` maps,
+    and the audit's ``flags``; ``spec`` with deskew resolved for the drive."""
 
     source: TargetSource
     spec: ProjectionSpec
@@ -57,33 +42,15 @@ class LidarInputs:
 
 
 def annotated_targets(paths: tuple[Path, Path], size: tuple[int, int]) -> dict[int, np.ndarray]:
-    """``{cam: (H0, W0) float32 depth}`` (0 = no target) of cams 2 and 3 from their uint16 PNGs
-    ``paths``, each of ``size`` ``(width, height)``.
-
-    Raises:
-        KittiFormatError: a map is missing, unreadable or of another size.
-    """
+    """``{cam: (H0, W0) float32 depth}`` (0 = none) of cams 2 and 3, each of ``size`` ``(width, height)``."""
     return {cam: read_depth_png(path, size) for cam, path in zip(COLOR_CAMS, paths)}
 
 
 def lidar_targets(
     lidar: LidarInputs, frame: int, size: tuple[int, int], annotated: tuple[Path, Path] | None = None
 ) -> tuple[dict[int, np.ndarray], dict]:
-    """LiDAR targets of one frame (raw, filtered or audited).
-
-    Args:
-        size: the calibration's ``(width, height)``.
-        annotated: the annotated maps (``audited`` without flags: classed against them).
-
-    Returns:
-        ``({cam: (H0, W0) float32 depth}, details)``: ``details`` records the scan size and
-        deskew (projected here) or the maps read, the pixels the occlusion filter emptied,
-        and (``audited``) the pixels dropped as ``farther``.
-
-    Raises:
-        KittiFormatError: a bad scan, OXTS packet, timestamp, projected map or flag file,
-            or flags that do not belong to the maps.
-    """
+    """``({cam: (H0, W0) float32 depth}, details)`` of one frame; ``annotated``: the maps the audited
+    source without flags classes against. ``details`` go into the sample's provenance."""
     if lidar.projected is not None:
         maps = {cam: read_projected(lidar.projected, cam, frame, size) for cam in COLOR_CAMS}
         details: dict = {"maps": [str(projected_map_path(lidar.projected, cam, frame)) for cam in COLOR_CAMS]}

@@ -1,11 +1,7 @@
 """``kittiprep verify-cache``: check a cache file against its schema and its checksums.
 
-Checks, in order: schema version and root attributes; every dataset present with the
-dtype and shape the schema gives at the file's resolution, and all of one sample count;
-virtual datasets' source files present; sparse offsets consistent; then for each
-sample: readable, its checksum (written at build time) matches, no NaN/inf, values in
-range (rho in (0, 1/min_depth], pixel indices ascending and inside H x W, bf and focal
-lengths positive, original size positive). Each problem names the sample and its frame.
+The structure first (:func:`~kittiprep.cache.file.structure_problems`), then each sample:
+readable, its checksum, no NaN/inf, values in range. Each problem names the sample and its frame.
 """
 
 from __future__ import annotations
@@ -17,9 +13,7 @@ import numpy as np
 
 from kittiprep.cache.file import describe_sample, open_cache, require_finished, require_samples, structure_problems
 from kittiprep.cache.schema import VIEWS, sparse_names
-from kittiprep.geometry.projection import (
-    MIN_DEPTH,  # the home of the value (cache.config re-exports it, with open3d behind it)
-)
+from kittiprep.geometry.projection import MIN_DEPTH  # not from cache.config: open3d is behind it
 
 RHO_MAX = 1.0 / MIN_DEPTH * (1 + 1e-6)
 MAX_LISTED = 50
@@ -73,12 +67,7 @@ def _values(sample: dict, height: int, width: int) -> list[str]:
 
 
 def verify_cache(path: str | Path) -> VerifyReport:
-    """Verify a cache file.
-
-    Raises:
-        KittiFormatError: the file is missing, not HDF5, or of another schema version; its
-            build did not finish (``complete`` is not true); it holds no samples.
-    """
+    """Every problem of a cache file (KittiFormatError: unreadable, other schema, unfinished, empty)."""
     path = Path(path)
     report = VerifyReport(path)
     with open_cache(path, structure=False) as cache:

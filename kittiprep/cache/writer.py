@@ -1,17 +1,9 @@
 """Crash-safe, resumable writing of a cache file.
 
-The cache is assembled under ``<out>.partial`` and renamed to ``<out>`` only when every
-sample is in. After each batch the writer records ``samples_done`` in the temporary
-file and flushes it.
-
-HDF5 files are not journaled: a process killed between flushes can leave a file whose
-samples read back but whose internal structures (free space, the heap of variable-length
-strings, chunk indices) must not be written to again. So a rerun never appends to the
-file a killed run was writing. It starts a fresh file, copies into it the samples of the
-old one that read back with their build-time checksum (up to ``samples_done``, stopping
-at the first that does not), replaces the old file with it, and goes on from there. A
-temporary file of another plan (``build_key``) or schema is not used. Either way the
-finished datasets are those of an uninterrupted build.
+The cache is assembled under ``<out>.partial`` (``samples_done`` recorded and flushed after each
+batch) and renamed when complete. HDF5 is not journaled, so a killed file's structures must not
+be written again: a rerun starts a fresh file, copies in the old one's samples that pass their
+checksum (up to ``samples_done``; same plan and schema only) and replaces the old file with it.
 """
 
 from __future__ import annotations
@@ -33,16 +25,12 @@ SALVAGE_BATCH = 32
 
 
 def partial_path(out: Path) -> Path:
-    """The temporary name a cache is assembled under."""
     return out.with_name(out.name + PARTIAL_SUFFIX)
 
 
 def verified_samples(path: Path, key: str) -> Iterator[dict]:
-    """The samples of a temporary file of plan ``key`` that pass their checksum, in order.
-
-    Stops (without raising) at the first sample that is unreadable, past ``samples_done``
-    or fails its checksum, and yields nothing for a file of another plan or schema.
-    """
+    """The samples of a temporary file of plan ``key`` that pass their checksum, in order, up to the
+    first that does not (never raising; nothing for another plan or schema)."""
     try:
         with open_cache(path, structure=False) as cache:
             if cache.attrs.build_key != key or cache.attrs.samples_done is None:
@@ -61,17 +49,7 @@ def verified_samples(path: Path, key: str) -> Iterator[dict]:
 
 class CacheWriter:
     """Appends samples, in order, to ``<out>.partial``; :meth:`commit` renames it to ``out``.
-
-    Args:
-        out: final cache path.
-        height, width: cache resolution.
-        key: the build plan's key (see :class:`kittiprep.cache.plan.BuildPlan`).
-        attrs: root attributes of the file.
-
-    Attributes:
-        resumed_from: samples kept from an interrupted build's temporary file.
-        done: samples written so far.
-    """
+    ``resumed_from``: samples kept from an interrupted build; ``done``: samples written."""
 
     def __init__(self, out: Path, height: int, width: int, key: str, attrs: dict) -> None:
         self.out, self.tmp = Path(out), partial_path(Path(out))
@@ -109,7 +87,6 @@ class CacheWriter:
         os.replace(fresh, self.tmp)  # the open handle follows the file
 
     def append(self, payloads: Sequence[dict]) -> None:
-        """Write samples ``done .. done + len(payloads) - 1`` and record the progress."""
         if not payloads:
             self.f.flush()
             return
@@ -144,7 +121,6 @@ class CacheWriter:
         self.f.flush()
 
     def commit(self, attrs: dict) -> None:
-        """Record the final attributes, close, and rename the file to its final name."""
         self.f.attrs.update(attrs)
         self.f.attrs["samples_done"] = self.done
         self.f.attrs["complete"] = True
@@ -152,11 +128,11 @@ class CacheWriter:
         os.replace(self.tmp, self.out)
 
     def close(self) -> None:
-        """Close without finishing (the temporary file stays for a resumed run)."""
+        """Close without finishing (the temporary file stays for a rerun)."""
         if self.f.id.valid:
             self.f.close()
 
     def abort(self) -> None:
-        """Close and delete the temporary file (bad input: nothing is left behind)."""
+        """Close and delete the temporary file."""
         self.close()
         self.tmp.unlink(missing_ok=True)

@@ -1,9 +1,5 @@
-"""Strict reader and writer for KITTI's ``key: v1 v2 ...`` calibration text files.
-
-pykitti's parser silently drops lines whose values do not parse as floats; this one
-refuses them, naming the file and the key, so a damaged calibration never yields a
-silently wrong projection.
-"""
+"""Strict reader and writer for KITTI's ``key: v1 v2 ...`` calibration files: unlike pykitti's,
+it refuses values that do not parse, so a damaged calibration never gives a wrong projection."""
 
 from __future__ import annotations
 
@@ -20,19 +16,7 @@ TEXT_KEYS = frozenset({"calib_time"})
 
 
 def parse_calib_text(text: str, path: str | Path = "<string>") -> dict[str, np.ndarray | str]:
-    """Parse the contents of a KITTI calibration file.
-
-    Args:
-        text: file contents.
-        path: used in error messages only.
-
-    Returns:
-        Mapping from key to a float64 vector (or the raw string for ``calib_time``).
-
-    Raises:
-        KittiFormatError: a line without ``:``, an empty key, a repeated key, or a
-            value that is not a finite float.
-    """
+    """Key -> float64 vector (the string for ``calib_time``); ``path`` names the file in errors."""
     out: dict[str, np.ndarray | str] = {}
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
@@ -57,7 +41,6 @@ def parse_calib_text(text: str, path: str | Path = "<string>") -> dict[str, np.n
 
 
 def read_calib_file(path: str | Path) -> dict[str, np.ndarray | str]:
-    """Read a KITTI calibration file (see :func:`parse_calib_text`)."""
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "calibration file is missing")
@@ -65,11 +48,7 @@ def read_calib_file(path: str | Path) -> dict[str, np.ndarray | str]:
 
 
 def require(calib: Mapping[str, np.ndarray | str], key: str, size: int, path: str | Path) -> np.ndarray:
-    """Return ``calib[key]`` as a float64 vector of exactly ``size`` values.
-
-    Raises:
-        KittiFormatError: the key is missing or has the wrong number of values.
-    """
+    """``calib[key]``, a float64 vector of exactly ``size`` values (KittiFormatError otherwise)."""
     if key not in calib:
         raise KittiFormatError(path, f"required key {key!r} is missing")
     value = calib[key]
@@ -80,16 +59,10 @@ def require(calib: Mapping[str, np.ndarray | str], key: str, size: int, path: st
 
 
 def format_calib_text(entries: Iterable[tuple[str, str | Iterable[float]]]) -> str:
-    """Format ``(key, values)`` pairs the way KITTI's files are written (``%e``)."""
-    lines = []
-    for key, values in entries:
-        if isinstance(values, str):
-            lines.append(f"{key}: {values}")
-        else:
-            lines.append(f"{key}: " + " ".join(f"{float(v):e}" for v in values))
-    return "\n".join(lines) + "\n"
+    """``(key, values)`` pairs as KITTI's files are written (``%e``)."""
+    text = ((k, v if isinstance(v, str) else " ".join(f"{float(x):e}" for x in v)) for k, v in entries)
+    return "\n".join(f"{key}: {values}" for key, values in text) + "\n"
 
 
 def write_calib_file(path: str | Path, entries: Iterable[tuple[str, str | Iterable[float]]]) -> None:
-    """Write a KITTI calibration file."""
     Path(path).write_text(format_calib_text(entries))

@@ -23,11 +23,9 @@ VELODYNE_FILTERED = "velodyne_filtered"
 OCCLUSION_FLAGS = "occlusion_flags"
 IMAGE_EXTS = ("png", "jpg")  # the raw release's, and monodepth2's converted copies
 AUTO = "auto"  # detect the image extension per drive
-CALIB_CAM_TO_CAM, CALIB_VELO_TO_CAM, CALIB_IMU_TO_VELO = (
-    "calib_cam_to_cam.txt",
-    "calib_velo_to_cam.txt",
-    "calib_imu_to_velo.txt",
-)
+CALIB_CAM_TO_CAM = "calib_cam_to_cam.txt"
+CALIB_VELO_TO_CAM = "calib_velo_to_cam.txt"
+CALIB_IMU_TO_VELO = "calib_imu_to_velo.txt"
 CALIB_FILES = (CALIB_CAM_TO_CAM, CALIB_VELO_TO_CAM, CALIB_IMU_TO_VELO)  # a date folder's
 VELODYNE_POINTS, OXTS = "velodyne_points", "oxts"  # a raw drive's scan and OXTS folders
 SWEEP_TIMESTAMPS = ("", "start", "end")  # velodyne_points/timestamps{,_start,_end}.txt: mid-sweep, start, end
@@ -95,15 +93,18 @@ def raw_drives(raw: str | Path) -> list[tuple[str, str]]:
     )
 
 
-def frame_numbers(folder: Path, suffix: str) -> list[int]:
-    """Sorted frame numbers of the ``%010d<suffix>`` files in ``folder`` ([] where it is missing)."""
+def _names(folder: Path) -> list[str]:
     try:
         with os.scandir(folder) as entries:
-            names = [e.name for e in entries]
+            return [e.name for e in entries]
     except (FileNotFoundError, NotADirectoryError):
         return []
+
+
+def frame_numbers(folder: Path, suffix: str) -> list[int]:
+    """Sorted frame numbers of the ``%010d<suffix>`` files in ``folder`` ([] where it is missing)."""
     n = len(suffix)
-    return sorted(int(name[:-n]) for name in names if name.endswith(suffix) and name[:-n].isdigit())
+    return sorted(int(name[:-n]) for name in _names(folder) if name.endswith(suffix) and name[:-n].isdigit())
 
 
 def detect_image_ext(root: str | Path, cams: tuple[int, ...] = COLOR_CAMS, image_ext: str = AUTO) -> str:
@@ -117,11 +118,7 @@ def detect_image_ext(root: str | Path, cams: tuple[int, ...] = COLOR_CAMS, image
     folders = [DrivePaths(root).image_dir(c) for c in cams]
     counts: dict[str, int] = {}
     for folder in folders:
-        try:
-            with os.scandir(folder) as entries:
-                suffixes = [e.name.rpartition(".")[2].lower() for e in entries]
-        except (FileNotFoundError, NotADirectoryError):
-            continue
+        suffixes = [name.rpartition(".")[2].lower() for name in _names(folder)]
         for ext in IMAGE_EXTS:
             if n := suffixes.count(ext):
                 counts[ext] = counts.get(ext, 0) + n
@@ -215,8 +212,7 @@ class DrivePaths:
         return self.oxts_dir / f"{frame:010d}.txt"
 
     def timestamps(self, sensor: str, which: str = "") -> Path:
-        suffix = f"_{which}" if which else ""
-        return self.root / sensor / f"timestamps{suffix}.txt"
+        return self.root / sensor / f"timestamps{'_' + which if which else ''}.txt"
 
     def scan_timestamps(self, which: str = "") -> Path:
         if which not in SWEEP_TIMESTAMPS:

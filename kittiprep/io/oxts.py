@@ -97,7 +97,6 @@ def parse_oxts_line(line: str, path: str | Path = "<string>") -> OxtsPacket:
 
 
 def read_oxts(path: str | Path) -> OxtsPacket:
-    """Read ``oxts/data/%010d.txt``."""
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "OXTS packet is missing")
@@ -105,7 +104,7 @@ def read_oxts(path: str | Path) -> OxtsPacket:
 
 
 def format_oxts(packet: OxtsPacket) -> str:
-    """Format a packet the way KITTI writes it (full float precision, space separated)."""
+    """A packet as KITTI writes it (full float precision, space separated)."""
     values = astuple(packet)
     text = [repr(float(v)) for v in values[:N_FLOATS]] + [str(int(v)) for v in values[N_FLOATS:]]
     return " ".join(text) + "\n"

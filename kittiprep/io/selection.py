@@ -1,17 +1,7 @@
-"""KITTI's depth-selection layouts (the depth benchmark's ``data_depth_selection``), one home
-for their folders and file names.
-
-- ``val_selection_cropped/`` (:data:`VAL_SELECTION`): 1,000 frames of the depth release's
-  validation drives, each the KB window (352 x 1216, :func:`kitbase.protocol.kb_window`) of
-  its raw frame: ``image/``, ``velodyne_raw/``, ``groundtruth_depth/`` and ``intrinsics/``,
-  named ``<drive>_<kind>_<frame:010d>_image_0<cam>.png`` (``kind``: ``image``,
-  ``velodyne_raw``, ``groundtruth_depth``; intrinsics: ``<drive>_image_<frame>_image_0<cam>.txt``).
-- ``test_depth_prediction_anonymous/`` (:data:`TEST_PREDICTION`): 500 images, ``image/`` and
-  ``intrinsics/``, named ``<index:010d>.png`` / ``.txt``; the server takes one prediction per
-  image under the same name (:mod:`semidepth.evaluation.files`).
-
-Depth maps are KITTI's uint16 PNGs (depth = value / 256, 0 = none); an intrinsics file holds
-the 3 x 3 camera matrix K of the cropped image, row-major, nine numbers on one line.
+"""KITTI's depth-selection layouts (``data_depth_selection``): ``val_selection_cropped/`` (1,000
+KB-window crops of validation frames, four folders of ``<drive>_<kind>_<frame:010d>_image_0<cam>``
+files) and ``test_depth_prediction_anonymous/`` (500 images ``<index:010d>.png``). An intrinsics
+file holds the cropped image's 3 x 3 K, row-major, on one line.
 """
 
 from __future__ import annotations
@@ -38,7 +28,6 @@ _VAL_NAME = re.compile(
 
 
 def val_name(drive: str, kind: str, frame: int, cam: int) -> str:
-    """The file name of a validation frame's ``kind`` (a folder of :data:`VAL_FOLDERS`)."""
     if kind not in VAL_FOLDERS:
         raise ValueError(f"selection kind: expected one of {VAL_FOLDERS}, got {kind!r}")
     if kind == INTRINSICS:
@@ -47,14 +36,12 @@ def val_name(drive: str, kind: str, frame: int, cam: int) -> str:
 
 
 def anonymous_name(index: int, suffix: str = ".png") -> str:
-    """The file name of test image ``index`` (``.png``; its intrinsics ``.txt``)."""
     return f"{index:010d}{suffix}"
 
 
 @dataclass(frozen=True)
 class SelectionFrame:
-    """One validation frame: its drive, frame and camera, and its files (``velodyne`` and
-    ``intrinsics`` may be absent: None); ``index``: its place among the folder's
+    """One validation frame and its files (None: absent); ``index``: its place among the
     ``groundtruth_depth`` files in name order (frames without an image counted)."""
 
     drive: str
@@ -70,12 +57,7 @@ class SelectionFrame:
 
 def selection_frames(root: str | Path) -> tuple[list[SelectionFrame], dict[str, str]]:
     """The frames of a ``val_selection_cropped`` folder, by their ``groundtruth_depth`` files in
-    name order, and the ones without an image (file name -> reason).
-
-    Raises:
-        KittiFormatError: ``root`` or its ``groundtruth_depth/`` missing, or a file there whose
-            name is not the layout's.
-    """
+    name order, and the ones without an image (file name -> reason)."""
     root = Path(root)
     truth = root / GROUNDTRUTH_DEPTH
     if not truth.is_dir():
@@ -90,26 +72,14 @@ def selection_frames(root: str | Path) -> tuple[list[SelectionFrame], dict[str, 
         if not image.is_file():
             missing[path.name] = f"no {IMAGE}/{image.name}"
             continue
-        velodyne = root / VELODYNE_RAW / val_name(drive, VELODYNE_RAW, frame, cam)
-        intrinsics = root / INTRINSICS / val_name(drive, INTRINSICS, frame, cam)
-        frames.append(
-            SelectionFrame(
-                drive,
-                m["date"],
-                frame,
-                cam,
-                image,
-                path,
-                velodyne if velodyne.is_file() else None,
-                intrinsics if intrinsics.is_file() else None,
-                index,
-            )
-        )
+        velodyne, intrinsics = (root / k / val_name(drive, k, frame, cam) for k in (VELODYNE_RAW, INTRINSICS))
+        velodyne, intrinsics = (p if p.is_file() else None for p in (velodyne, intrinsics))
+        frames.append(SelectionFrame(drive, m["date"], frame, cam, image, path, velodyne, intrinsics, index))
     return frames, missing
 
 
 def write_intrinsics(path: Path, K: np.ndarray) -> None:
-    """Write a 3 x 3 K as the layout's one line of nine numbers (whole or not at all)."""
+    """Write a 3 x 3 K as the layout's one line of nine numbers, atomically."""
     from kitbase.atomic import write_text_atomic
 
     K = np.asarray(K, dtype=np.float64)
@@ -119,11 +89,7 @@ def write_intrinsics(path: Path, K: np.ndarray) -> None:
 
 
 def read_intrinsics(path: str | Path) -> np.ndarray:
-    """The (3, 3) K of an intrinsics file.
-
-    Raises:
-        KittiFormatError: not nine numbers.
-    """
+    """The (3, 3) K of an intrinsics file (KittiFormatError: not nine numbers)."""
     try:
         values = np.array(Path(path).read_text().split(), dtype=np.float64)
     except (OSError, ValueError) as e:

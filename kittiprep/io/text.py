@@ -8,12 +8,7 @@ from kitbase.errors import KittiFormatError
 
 
 def read_text(path: str | Path) -> str:
-    """The contents of a text file.
-
-    Raises:
-        KittiFormatError: the file is not UTF-8 text (names the file, the line and the byte).
-        OSError: the file cannot be read.
-    """
+    """The contents of a text file (KittiFormatError naming the line and byte where it is not UTF-8)."""
     path = Path(path)
     data = path.read_bytes()
     try:

@@ -28,7 +28,7 @@ def parse_timestamp(text: str, path: str | Path = "<string>", lineno: int = 0) -
 
 
 def read_timestamps(path: str | Path) -> np.ndarray:
-    """Read a timestamps file as (N,) float64 seconds since 1970."""
+    """(N,) float64 seconds since 1970."""
     path = Path(path)
     if not path.is_file():
         raise KittiFormatError(path, "timestamps file is missing")
@@ -37,7 +37,7 @@ def read_timestamps(path: str | Path) -> np.ndarray:
 
 
 def format_timestamp(seconds: float) -> str:
-    """Format seconds since 1970 with nanosecond digits, as KITTI does."""
+    """Seconds since 1970 with nanosecond digits, as KITTI writes them."""
     whole = int(np.floor(seconds))
     nanos = int(round((seconds - whole) * 1e9))
     if nanos >= 1_000_000_000:

@@ -13,19 +13,7 @@ ROW_BYTES = 16
 
 
 def read_scan(path: str | Path, allow_empty: bool = False) -> np.ndarray:
-    """Read one scan.
-
-    Args:
-        path: a KITTI ``velodyne_points/data/%010d.bin`` file.
-        allow_empty: accept a zero-byte file (otherwise an error).
-
-    Returns:
-        (N, 4) float32 array ``x, y, z, reflectance``.
-
-    Raises:
-        KittiFormatError: missing file, a size that is not a multiple of 16 bytes,
-            an empty scan, or NaN/inf coordinates.
-    """
+    """(N, 4) float32 ``x, y, z, reflectance`` (KittiFormatError: missing, truncated, empty, NaN/inf)."""
     path = Path(path)
     try:
         raw = np.fromfile(path, dtype=np.float32)
@@ -33,9 +21,8 @@ def read_scan(path: str | Path, allow_empty: bool = False) -> np.ndarray:
         raise KittiFormatError(path, "Velodyne scan is missing") from None
     except IsADirectoryError:
         raise KittiFormatError(path, "expected a .bin file, found a folder") from None
-    nbytes = raw.size * 4
     size = path.stat().st_size
-    if size % ROW_BYTES != 0 or nbytes != size:
+    if size % ROW_BYTES != 0 or raw.size * 4 != size:
         raise KittiFormatError(
             path, f"size {size} bytes is not a multiple of {ROW_BYTES} (x, y, z, r float32); truncated?"
         )
@@ -49,7 +36,7 @@ def read_scan(path: str | Path, allow_empty: bool = False) -> np.ndarray:
 
 
 def write_scan(path: str | Path, scan: np.ndarray) -> None:
-    """Write an (N, 4) scan as float32, atomically (temporary name, then rename)."""
+    """Write an (N, 4) scan as float32, atomically."""
     scan = np.ascontiguousarray(scan, dtype=np.float32)
     if scan.ndim != 2 or scan.shape[1] != 4:
         raise ValueError(f"scan: expected shape (N, 4), got {scan.shape}")

@@ -15,22 +15,8 @@ from kittiprep.stage_runner import jobs_option
 
 @dataclass(frozen=True)
 class ProjectConfig:
-    """What to project and where.
-
-    Attributes:
-        drive: ``RAW/<date>/<date>_drive_<NNNN>_sync``.
-        out: output root; maps go to ``out/<drive>/proj_depth/velodyne_raw/image_0X/``.
-        cams: rectified cameras to project into.
-        projection: how scans become maps (motion compensation, velocity model, occlusion
-            filter; :class:`kittiprep.lidar_maps.ProjectionSpec`).
-        jobs: worker processes (0 = all cores).
-        format: ``png`` (uint16, depth * 256) or ``npz`` (float32).
-        overwrite: redo frames whose outputs exist.
-        skip_bad: record bad frames and go on instead of stopping.
-        kind: output folder under ``proj_depth`` (None: ``velodyne_raw``, or
-            ``velodyne_filtered`` with an occlusion filter).
-        image_ext: the drive's images, ``png``, ``jpg`` or ``auto`` (found in the drive).
-    """
+    """What to project and where (each field's ``help`` says what it is). ``kind``: the folder under
+    ``proj_depth`` (None: ``velodyne_raw``, or ``velodyne_filtered`` with an occlusion filter)."""
 
     drive: Path = option(help="RAW/<date>/<date>_drive_<NNNN>_sync")
     out: Path = option(help="output root, created if missing (gets <drive>/proj_depth/velodyne_raw/image_0X/)")
@@ -62,9 +48,8 @@ class ProjectConfig:
         if self.jobs < 0:
             raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
         if self.kind is None:
-            object.__setattr__(
-                self, "kind", VELODYNE_RAW if self.projection.occlusion_method is None else VELODYNE_FILTERED
-            )
+            kind = VELODYNE_RAW if self.projection.occlusion_method is None else VELODYNE_FILTERED
+            object.__setattr__(self, "kind", kind)
 
     @property
     def n_jobs(self) -> int:

@@ -1,9 +1,7 @@
 """The ``project`` stage over a whole drive: parallel, resumable, crash-safe.
 
-Each output is written under a temporary name and renamed, so a file with the final
-name is always complete; a rerun skips frames whose outputs all exist and are valid.
-Workers get frame indices and return small statistics, never maps, so memory stays
-flat with the drive's length.
+Outputs are written under a temporary name and renamed, so a final name is always complete;
+a rerun skips frames whose outputs are valid. Workers return statistics, never maps.
 """
 
 from __future__ import annotations
@@ -86,7 +84,6 @@ def _some(frames: list[int], n: int = 5) -> str:
 
 
 def output_maps(cfg: ProjectConfig, drive_name: str) -> DepthMaps:
-    """``out/<drive>/proj_depth/<kind>``."""
     return depth_maps(cfg.out, drive_name, cfg.kind)
 
 
@@ -122,29 +119,15 @@ def _project_frame(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec
 
 
 def _remove_temporaries(cfg: ProjectConfig, inputs: DriveInputs) -> None:
-    """Delete the temporaries of dead processes (a killed run or worker); a live writer's stay."""
     for cam in cfg.cams:
         remove_dead_temporaries(output_maps(cfg, inputs.paths.name).cam_dir(cam))
 
 
 def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
-    """Project every frame of ``cfg.drive``.
-
-    The output folders are created where missing.
-
-    With ``skip_bad``, every per-frame fault (found by the drive's pre-check or while
-    projecting) is recorded in the summary and in ``meta.json`` (``bad_frames``), and the
-    run goes on. One run at a time writes a drive's folder (see :mod:`kitbase.run_lock`).
-
-    Raises:
-        KittiFormatError: on bad input (the first bad frame, unless ``skip_bad``); the
-            frames finished before it keep their complete outputs, nothing is half-written.
-        OutputLockedError: another live run is writing the same drive's folder.
-    """
+    """Project every frame of ``cfg.drive``, one run at a time per drive folder (OutputLockedError).
+    Bad input raises KittiFormatError, or with ``skip_bad`` is recorded (``bad_frames``) and skipped."""
     t0 = time.perf_counter()
-    inputs, deskew = open_drive(
-        cfg.drive, cfg.cams, cfg.projection.deskew, skip_bad=cfg.skip_bad, image_ext=cfg.image_ext
-    )
+    inputs, deskew = open_drive(cfg.drive, cfg.cams, cfg.projection.deskew, cfg.skip_bad, cfg.image_ext)
     spec = replace(cfg.projection, deskew=deskew)
     if cfg.out.exists() and not cfg.out.is_dir():
         raise KittiFormatError(cfg.out, "output path is a file; expected a folder")
@@ -197,9 +180,7 @@ def _run_locked(
 
 
 def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, bad: list[str]) -> None:
-    """``<drive>/proj_depth/<kind>/meta.json``: how the maps were made (read by audit and cache),
-    the frames ``--skip-bad`` left out (``bad_frames``: ``"<file>: <reason>"``), the frames left out
-    for a missing input (``missing_frames``: frame number -> reason) and the drive's notice."""
+    """``meta.json``: how the maps were made (read by audit and cache) and the frames left out."""
     meta = {
         "generator": "kittiprep project",
         "version": __version__,
