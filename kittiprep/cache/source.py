@@ -1,14 +1,7 @@
-"""Where a cache's depth targets come from: built once from ``--source`` and ``--projected``.
-
-=============  ===========================================  =====================  ==============
-source         targets                                      needs                  ``--projected``
-=============  ===========================================  =====================  ==============
-``annotated``  KITTI's annotated maps                       the annotated root     no
-``raw``        the raw LiDAR projected into cams 2 and 3    scans (or maps)        ``velodyne_raw``
-``filtered``   raw minus the occlusion filter's points      scans (or maps)        ``velodyne_filtered``
-``audited``    raw minus the audit's ``farther`` points     scans (or maps) and    ``velodyne_raw``
-                                                            the annotated root
-=============  ===========================================  =====================  ==============
+"""Where a cache's depth targets come from, built once from ``--source`` and ``--projected``:
+``annotated`` (KITTI's maps), ``raw`` (projected LiDAR, or read from ``velodyne_raw``),
+``filtered`` (raw minus the occlusion filter's points; ``velodyne_filtered``) or ``audited``
+(raw minus the audit's ``farther`` points; needs the annotated root too).
 """
 
 from __future__ import annotations

@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from kittiprep.geometry.transforms import rot_z
+from kittiprep.geometry.transforms import as_points, rot_z
 
 
 def firing_fraction(points: np.ndarray, dtype: type = np.float64) -> np.ndarray:
     """(N,) float64 in [0, 1]: the sweep done when each of (N, >=2) points fired (angle in ``dtype``)."""
-    points = np.asarray(points)
-    if points.ndim != 2 or points.shape[1] < 2:
-        raise ValueError(f"points: expected (N, >=2), got {points.shape}")
+    points = as_points(points, 2)
     az = np.arctan2(points[:, 1].astype(dtype), points[:, 0].astype(dtype))
     return (dtype(np.pi) - az).astype(np.float64) / (2.0 * np.pi)
 
@@ -56,9 +54,7 @@ def deskew_points(
     """(N, 3+) points, each in the sensor frame at its firing time, moved into the frame at ``t_ref``
     (same dtype, extra columns passed through). Times in s; velocity (OXTS vf, vl, vu) m/s; yaw
     rate (wu) rad/s; ``T_velo_imu`` applies the motion at the IMU, None at the Velodyne."""
-    points = np.asarray(points)
-    if points.ndim != 2 or points.shape[1] < 3:
-        raise ValueError(f"points: expected (N, >=3), got {points.shape}")
+    points = as_points(points)
     if not t_end > t_start:
         raise ValueError(f"sweep: expected t_end > t_start, got {t_start} .. {t_end}")
     # Firing times from a float32 angle (sub-microsecond here); the motion itself in float64.

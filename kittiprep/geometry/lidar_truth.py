@@ -15,6 +15,7 @@ import numpy as np
 
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.projection import MIN_DEPTH, pixel_indices, project_to_camera, rasterize_nearest
+from kittiprep.geometry.transforms import as_points
 from kittiprep.io.layout import COLOR_CAMS
 
 LIDAR_DEPTHS = ("velodyne_x", "camera_z")
@@ -31,9 +32,7 @@ def lidar_truth_map(
         raise ValueError(f"pixels: expected one of {LIDAR_PIXELS}, got {pixels!r}")
     if cam not in COLOR_CAMS:
         raise ValueError(f"cam: expected one of the colour cameras {COLOR_CAMS}, got {cam!r}")
-    points = np.asarray(points)
-    if points.ndim != 2 or points.shape[1] < 3:
-        raise ValueError(f"points: expected (N, >=3), got {points.shape}")
+    points = as_points(points)
     ahead = np.nonzero(points[:, 0] >= 0)[0]  # monodepth2 drops the points behind the sensor
     width, height = calib.image_size
     if pixels == "monodepth2":

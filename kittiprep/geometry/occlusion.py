@@ -31,6 +31,7 @@ from kittiprep.geometry.scan_mesh import (
     zip_rings,
 )
 from kittiprep.geometry.sweep import SweepMotion, max_shift, near_view
+from kittiprep.geometry.transforms import as_points
 from kittiprep.io.layout import COLOR_CAMS
 
 DEFAULT_KERNEL = 5
@@ -84,9 +85,7 @@ def view_points(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(xyz, ring, azimuth)`` of the raw scan's points near the views, deskewed as
     :func:`~kittiprep.lidar_maps.project_frame` does (rings from the raw order)."""
-    points = np.asarray(points)
-    if points.ndim != 2 or points.shape[1] < 3:
-        raise ValueError(f"points: expected (N, >=3), got {points.shape}")
+    points = as_points(points)
     ring, _, azimuth = scan_rings(points)
     near = near_view(points, calib, cams, max_shift(points, motion) if motion is not None else NO_DESKEW_MARGIN)
     sub = np.take(points, near, axis=0)
@@ -193,12 +192,5 @@ def filter_occluded_scan_maps(
 
 
 def scan_filter_meta() -> dict:
-    return {
-        "method": "scan",
-        "kernel": SCAN_KERNEL,
-        "threshold": SCAN_THRESHOLD,
-        "relative": SCAN_RELATIVE,
-        "sure": asdict(DEFAULT_SURE),
-        "veto": asdict(DEFAULT_VETO),
-        "rule": "sure | (window & veto)",
-    }
+    window = {"method": "scan", "kernel": SCAN_KERNEL, "threshold": SCAN_THRESHOLD, "relative": SCAN_RELATIVE}
+    return window | {"sure": asdict(DEFAULT_SURE), "veto": asdict(DEFAULT_VETO), "rule": "sure | (window & veto)"}

@@ -12,6 +12,7 @@ import numpy as np
 
 from kitbase.zbuffer import rasterize_nearest  # noqa: F401  (kittiprep.synth imports it from here)
 from kittiprep.calibration import Calibration
+from kittiprep.geometry.transforms import as_points
 from kittiprep.io.layout import COLOR_CAMS
 
 # Points nearer than this to the camera (or behind it) are dropped.
@@ -23,9 +24,7 @@ def project_to_camera(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(uv, z, keep)`` of (N, 3+) Velodyne points through a (3, 4) ``P_rect_0X @ R_rect_00 @ T_cam0_velo``:
     (M, 2) float64 pixels, (M,) camera depth and indices of the points deeper than ``min_depth``."""
-    points = np.asarray(points)
-    if points.ndim != 2 or points.shape[1] < 3:
-        raise ValueError(f"points: expected (N, >=3), got {points.shape}")
+    points = as_points(points)
     if np.shape(P_velo_to_image) != (3, 4):
         raise ValueError(f"P_velo_to_image: expected (3, 4), got {np.shape(P_velo_to_image)}")
     xyz = points[:, :3].astype(np.float64)
@@ -58,9 +57,7 @@ def project_scan(
     """``{cam: (H, W) float32 depth}`` (0 = empty) of (N, 3+) Velodyne points: the result of
     :func:`project_to_camera` and :func:`depth_map_from_projection`, faster (rectified cameras
     differ by a translation only, so the scan is transformed once and pre-filtered)."""
-    points = np.asarray(points)
-    if points.ndim != 2 or points.shape[1] < 3:
-        raise ValueError(f"points: expected (N, >=3), got {points.shape}")
+    points = as_points(points)
     width, height = calib.image_size
     cams = tuple(cams)
     M = {c: calib.P_velo_to_image(c) for c in cams}

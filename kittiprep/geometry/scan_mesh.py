@@ -18,6 +18,7 @@ import numpy as np
 import open3d as o3d
 
 from kittiprep.calibration import Calibration, invert_rigid
+from kittiprep.geometry.transforms import as_points
 
 N_COLUMNS = 2000  # azimuth bins per turn (0.18 deg, the spacing of the HDL-64E at 10 Hz)
 MIN_SEAM_STEP = np.radians(0.1)  # mean elevation step per ring at a seam (measured: 0.29 deg real, 0.35 synthetic)
@@ -38,9 +39,7 @@ class MeshParams:
 
 def spiral_azimuth(points: np.ndarray) -> np.ndarray:
     """(N,) float64 azimuth of (N, >=2) points unwrapped along the scan order (each decrease adds a turn)."""
-    points = np.asarray(points)
-    if points.ndim != 2 or points.shape[1] < 2:
-        raise ValueError(f"points: expected (N, >=2), got {points.shape}")
+    points = as_points(points, 2)
     az = np.arctan2(points[:, 1], points[:, 0]).astype(np.float64)
     turns = np.zeros(len(az))
     np.cumsum(np.diff(az) < 0, out=turns[1:])
@@ -140,9 +139,7 @@ def split_continuous(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams)
     for i, j in ((0, 1), (1, 2), (2, 0)):
         np.maximum(edge2, sum((corner[i][d] - corner[j][d]) ** 2 for d in range(3)), out=edge2)
         np.maximum(chord2, sum((ray[i][d] - ray[j][d]) ** 2 for d in range(3)), out=chord2)
-    nearest = np.minimum(
-        np.minimum(np.take(ranges, triangles[:, 0]), np.take(ranges, triangles[:, 1])), np.take(ranges, triangles[:, 2])
-    )
+    nearest = np.take(ranges, triangles).min(axis=1)
     narrow = chord2 <= (2.0 * np.sin(np.radians(params.max_angle) / 2.0)) ** 2  # chord between unit rays
     smooth = edge2 <= np.maximum(params.min_edge, params.edge_ratio * nearest) ** 2
     return triangles[narrow & smooth], triangles[narrow & ~smooth]

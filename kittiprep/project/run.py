@@ -93,16 +93,14 @@ def _outputs(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> dict[int, P
 
 
 def _is_done(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> bool:
-    size = inputs.calib.image_size
-    for path in _outputs(cfg, inputs, frame).values():
-        if cfg.format == "png":
-            if not is_complete_depth_png(path, size):
-                return False
-        else:
-            try:
-                read_depth_npz(path, size)
-            except KittiFormatError:
-                return False
+    size, paths = inputs.calib.image_size, _outputs(cfg, inputs, frame).values()
+    if cfg.format == "png":
+        return all(is_complete_depth_png(path, size) for path in paths)
+    try:
+        for path in paths:
+            read_depth_npz(path, size)
+    except KittiFormatError:
+        return False
     return True
 
 
