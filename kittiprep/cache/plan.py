@@ -111,8 +111,7 @@ def _lidar_frame_missing(ctx: DriveContext, frame: int, size: tuple[int, int]) -
 
 
 def _open_drive(cfg: CacheConfig, root: Path, calib: Calibration, image_ext: str) -> DriveContext:
-    if not cfg.source.uses_lidar:
-        return DriveContext(calib)
+    """A LiDAR source's drive: its opened scans, or projected maps, and flags (upstream meta.json checked)."""
     name, spec, upstream = root.name, cfg.projection, {}
     inputs = projected = flags = None
     if cfg.source.projected:
