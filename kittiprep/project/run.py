@@ -69,18 +69,16 @@ class ProjectSummary:
             )
         lines.append(f"  time: {self.seconds:.1f} s ({fps:.1f} frames/s)")
         if self.missing:
+            frames = sorted(self.missing)
+            some = ", ".join(map(str, frames[:5])) + (" ..." if len(frames) > 5 else "")
             lines.append(
-                f"  skipped, inputs missing: {render_missing(self.missing.items())} (frames {_some(sorted(self.missing))}; "
+                f"  skipped, inputs missing: {render_missing(self.missing.items())} (frames {some}; "
                 "all in meta.json missing_frames)"
             )
         lines += [f"  bad: {b}" for b in self.bad[:10]]
         if len(self.bad) > 10:
             lines.append(f"  ... and {len(self.bad) - 10} more bad frames")
         return "\n".join(lines)
-
-
-def _some(frames: list[int], n: int = 5) -> str:
-    return ", ".join(map(str, frames[:n])) + (" ..." if len(frames) > n else "")
 
 
 def output_maps(cfg: ProjectConfig, drive_name: str) -> DepthMaps:
