@@ -1,15 +1,7 @@
-"""Where a cache's depth targets come from: one type, built once from ``--source`` (and
-whether ``--projected`` maps are read), validated, and asked by every part of the build.
-
-=============  ===========================================  =====================  ==============
-source         targets                                      needs                  ``--projected``
-=============  ===========================================  =====================  ==============
-``annotated``  KITTI's annotated maps                       the annotated root     no
-``raw``        the raw LiDAR projected into cams 2 and 3    scans (or maps)        ``velodyne_raw``
-``filtered``   raw minus the occlusion filter's points      scans (or maps)        ``velodyne_filtered``
-``audited``    raw minus the audit's ``farther`` points     scans (or maps) and    ``velodyne_raw``
-                                                            the annotated root
-=============  ===========================================  =====================  ==============
+"""Where a cache's depth targets come from, built once from ``--source`` and ``--projected``:
+``annotated`` (KITTI's maps), ``raw`` (projected LiDAR, or read from ``velodyne_raw``),
+``filtered`` (raw minus the occlusion filter's points; ``velodyne_filtered``) or ``audited``
+(raw minus the audit's ``farther`` points; needs the annotated root too).
 """
 
 from __future__ import annotations
@@ -24,13 +16,7 @@ LIDAR_SOURCES = ("raw", "filtered", "audited")
 
 @dataclass(frozen=True)
 class TargetSource:
-    """A cache's target source.
-
-    Attributes:
-        name: one of :data:`SOURCES`.
-        projected: the LiDAR maps are read from earlier projected maps (``--projected``)
-            instead of projecting the scans here (LiDAR sources only).
-    """
+    """A cache's target source; ``projected``: its LiDAR maps are read, not projected here."""
 
     name: str
     projected: bool = False
@@ -50,28 +36,23 @@ class TargetSource:
 
     @property
     def uses_lidar(self) -> bool:
-        """Targets made from LiDAR (``raw``, ``filtered``, ``audited``)."""
         return self.name in LIDAR_SOURCES
 
     @property
     def needs_annotated(self) -> bool:
-        """Reads KITTI's annotated maps (``annotated``; ``audited`` classes LiDAR against them)."""
         return self.name in ("annotated", "audited")
 
     @property
     def filtered(self) -> bool:
-        """The occlusion filter empties pixels (``filtered``)."""
         return self.name == "filtered"
 
     @property
     def audited(self) -> bool:
-        """The audit's ``farther`` pixels are dropped (``audited``)."""
         return self.name == "audited"
 
     @property
     def projected_kind(self) -> str:
-        """The folder of projected maps this source reads (``velodyne_filtered`` for ``filtered``,
-        else ``velodyne_raw``); for a source with ``projected`` only."""
+        """The folder of projected maps this source reads."""
         if not self.projected:
             raise ValueError(f"source {self.name!r} reads no projected maps")
         return VELODYNE_FILTERED if self.filtered else VELODYNE_RAW
