@@ -15,7 +15,6 @@ import numpy as np
 
 from kitbase.options import option
 from kittiprep.calibration import Calibration
-from kittiprep.geometry.deskew import deskew_points
 from kittiprep.geometry.occlusion import (
     DEFAULT_KERNEL,
     DEFAULT_RELATIVE,
@@ -36,7 +35,7 @@ from kittiprep.geometry.sweep import (
 from kittiprep.raw_drive import DriveInputs
 
 __all__ = ["DEFAULT_OCCLUSION_METHOD", "MIN_DEPTH", "OCCLUSION_METHODS", "ProjectionSpec", "SweepMotion"]
-__all__ += ["VELOCITY_MODELS", "agree_with_upstream", "deskew_scan", "frame_maps", "project_frame", "sweep_motion"]
+__all__ += ["VELOCITY_MODELS", "agree_with_upstream", "frame_maps", "project_frame", "sweep_motion"]
 
 OCCLUSION_METHODS = ("scan", "window")
 DEFAULT_OCCLUSION_METHOD = "scan"  # `project --filter-occlusions`, `cache --source filtered`
@@ -111,14 +110,8 @@ def project_frame(
     cameras ``cams``; ``motion``: compensate the sweep's ego-motion first (None: plain projection)."""
     if motion is not None:
         cams = tuple(cams)
-        points = deskew_scan(np.take(points, near_view(points, calib, cams, max_shift(points, motion)), axis=0), motion)
+        points = motion.deskew(np.take(points, near_view(points, calib, cams, max_shift(points, motion)), axis=0))
     return project_scan(points, calib, cams)
-
-
-def deskew_scan(points: np.ndarray, motion: SweepMotion) -> np.ndarray:
-    """(N, 4) scan with the sweep's ego-motion compensated (:func:`kittiprep.geometry.deskew.deskew_points`)."""
-    m = motion
-    return deskew_points(points, m.t_start, m.t_end, m.t_ref, np.asarray(m.velocity), m.yaw_rate, m.T_velo_imu)
 
 
 def frame_maps(

@@ -16,7 +16,6 @@ from kittiprep.calibration import Calibration
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
 from kittiprep.geometry.sweep import SweepMotion
 from kittiprep.io.layout import COLOR_CAMS, OCCLUDED, TruthDrive
-from kittiprep.lidar_maps import deskew_scan
 
 
 def synthetic_pixel_truth(
@@ -28,7 +27,7 @@ def synthetic_pixel_truth(
     if len(scan) != len(visibility):
         raise ValueError(f"scan and visibility: expected the same length, got {len(scan)} and {len(visibility)}")
     if motion is not None:
-        scan = deskew_scan(scan, motion)
+        scan = motion.deskew(scan)
     uv, z, keep = project_to_camera(scan, calib.P_velo_to_image(cam))
     width, height = calib.image_size
     depth, winner = depth_map_from_projection(uv, z, width, height)
