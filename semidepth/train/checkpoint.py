@@ -1,8 +1,6 @@
 """Atomic training checkpoints that load with ``torch.load(weights_only=True)``.
 
-A checkpoint is one ``torch.save`` file holding only tensors and plain Python values
-(dicts, lists, tuples, str, int, float, bool, None), so it is read without unpickling
-any object:
+A checkpoint is one ``torch.save`` file of tensors and plain Python values:
 
 ================== ====================================================================
 key                value
@@ -13,25 +11,22 @@ key                value
 ``epoch``          the epoch the next step belongs to
 ``batch_in_epoch`` batches of that epoch already done
 ``config``         the run's :meth:`TrainConfig.to_dict`
-``model``          the model file (:mod:`semidepth.models.model_file`): architecture, the
-                   description inference needs (training size, depth range, output
-                   convention, recipe, cache) and the CPU weights; ``RUN_DIR/depth_net.pt``
-                   is the same dictionary on its own
+``model``          the model file (:mod:`semidepth.models.model_file`; ``RUN_DIR/depth_net.pt``
+                   is the same dictionary on its own)
 ``optimizer``      ``optimizer.state_dict()``
 ``schedule``       :meth:`StepSchedule.state_dict`
 ``scaler``         the AMP gradient scaler's ``state_dict()`` (empty when unused)
 ``rng``            torch (CPU and CUDA), numpy and Python generator states as tensors
 ================== ====================================================================
 
-It is written to a temporary file in the same folder, flushed to disk and renamed over
-the previous one, so a process killed at any instant leaves either the old or the new
-checkpoint, never a torn one.
+It is written to a temporary file in the same folder, flushed to disk and renamed over the
+previous one, so a process killed at any instant leaves the old or the new checkpoint, never a torn one.
 """
 
 from __future__ import annotations
 
 import random
-from dataclasses import replace
+from dataclasses import KW_ONLY, dataclass, replace
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -66,15 +61,7 @@ def unwrap(model: nn.Module) -> nn.Module:
 
 
 def atomic_torch_save(payload: Any, path: str | PathLike) -> Path:
-    """``torch.save`` to a temporary sibling, fsync, then rename over ``path``.
-
-    Args:
-        payload: what to save.
-        path: destination file; its folder must exist.
-
-    Returns:
-        ``path`` as a Path.
-    """
+    """``torch.save`` to a temporary sibling, fsync, then rename over ``path`` (its folder must exist)."""
     path = Path(path)
     with atomic_write(path, "wb", durable=True) as f:
         torch.save(payload, f)
@@ -115,12 +102,9 @@ def set_rng_state(state: dict[str, Any]) -> None:
 
 
 def describe_run(config: dict, cache: dict | None = None) -> ModelDescription:
-    """The model file's description of the network a run trains.
-
-    Args:
-        config: the run's :meth:`TrainConfig.to_dict`.
-        cache: what the model file records of the run's cache (the session reads it from the
-            file, :func:`semidepth.train.session.cache_facts`); None: only its path, if any.
+    """The model file's description of the network a run (its :meth:`TrainConfig.to_dict`) trains;
+    ``cache``: what it records of the run's cache (:func:`semidepth.train.session.cache_facts`; None:
+    only its path, if any).
 
     Raises:
         ValueError: ``config`` lacks the training size.
@@ -131,12 +115,7 @@ def describe_run(config: dict, cache: dict | None = None) -> ModelDescription:
         raise ValueError(
             f"describe_run: expected a TrainConfig.to_dict() with height and width, got {config!r}"
         ) from None
-    recipe = {
-        "name": config.get("recipe"),
-        "mode": config.get("mode"),
-        "use_lr": config.get("use_lr"),
-        **{name: config.get(name) for name in INGREDIENTS},
-    }
+    recipe = {"name": config.get("recipe"), **{k: config.get(k) for k in ("mode", "use_lr", *INGREDIENTS)}}
     if cache is None and config.get("cache"):
         cache = {"path": str(config["cache"])}
     return ModelDescription(height, width, recipe=recipe, cache=cache, initialised_from=weights_origin(config))
@@ -150,46 +129,11 @@ def model_payload(model: nn.Module, description: ModelDescription) -> dict[str, 
     return model_file_payload(net, description)
 
 
-def save_checkpoint(
-    path: str | PathLike,
-    *,
-    position: Position,
-    model: nn.Module,
-    optimizer: torch.optim.Optimizer,
-    schedule: dict,
-    config: dict,
-    scaler: torch.amp.GradScaler | None = None,
-    description: ModelDescription | None = None,
-) -> Path:
-    """Write a training checkpoint atomically (see the module docstring for its layout).
-
-    Args:
-        path: the file.
-        position: steps done and where the next step's batch comes from.
-        model: the DepthNet (possibly wrapped in DDP).
-        optimizer: its optimiser.
-        schedule: the learning-rate schedule's ``state_dict()``.
-        config: the run's ``TrainConfig.to_dict()``.
-        scaler: the AMP gradient scaler, if any.
-        description: the model file's description (default: :func:`describe_run` of ``config``).
-
-    Returns:
-        The path written.
-    """
-    payload = {
-        "format": FORMAT,
-        "version": VERSION,
-        "step": position.step,
-        "epoch": position.epoch,
-        "batch_in_epoch": position.batch_in_epoch,
-        "config": config,
-        "model": model_payload(model, description or describe_run(config)),
-        "optimizer": optimizer.state_dict(),
-        "schedule": schedule,
-        "scaler": scaler.state_dict() if scaler is not None else {},
-        "rng": rng_state(),
-    }
-    return atomic_torch_save(payload, path)
+def save_checkpoint(path: str | PathLike, *, position: Position, **parts: Any) -> Path:
+    """Write a training checkpoint of ``parts`` (:class:`Checkpointer`'s fields) at ``position``."""
+    checkpointer = Checkpointer(path, **parts)
+    checkpointer(position)
+    return checkpointer.path
 
 
 def load_checkpoint(path: str | PathLike) -> dict[str, Any]:
@@ -197,8 +141,7 @@ def load_checkpoint(path: str | PathLike) -> dict[str, Any]:
 
     Raises:
         FileNotFoundError: no such file.
-        CheckpointError: not a training checkpoint of a known version, or damaged
-            (:mod:`semidepth.models.torch_files`).
+        CheckpointError: not a training checkpoint of a known version, or damaged.
     """
     return require_format(path, load_torch_file(path, "cpu"), FORMAT, VERSION)
 
@@ -211,17 +154,8 @@ def restore(
     scaler: torch.amp.GradScaler | None = None,
     path: str | PathLike | None = None,
 ) -> Position:
-    """Load a checkpoint's weights, optimiser, scaler and RNG states in place.
-
-    Args:
-        payload: from :func:`load_checkpoint`.
-        model: a DepthNet of the checkpoint's architecture (not yet wrapped in DDP).
-        optimizer: its optimiser, freshly built (its state moves to the parameters' device).
-        scaler: the AMP gradient scaler, if the run uses one.
-        path: the file the payload came from (named in errors).
-
-    Returns:
-        The position to continue from.
+    """Load a checkpoint's weights, optimiser, scaler and RNG states in place into a freshly built
+    model (not yet in DDP) and optimiser; returns the position to continue from.
 
     Raises:
         ValueError: the checkpoint's model is another architecture than ``model``.
@@ -237,66 +171,58 @@ def restore(
         if scaler is not None and payload.get("scaler"):
             scaler.load_state_dict(payload["scaler"])
         set_rng_state(payload["rng"])
-        return Position(
-            step=int(payload["step"]), epoch=int(payload["epoch"]), batch_in_epoch=int(payload["batch_in_epoch"])
-        )
+        return Position(int(payload["step"]), int(payload["epoch"]), int(payload["batch_in_epoch"]))
     except (KeyError, TypeError, IndexError, AttributeError, RuntimeError) as exc:
         raise CheckpointError(path or "checkpoint", f"missing or malformed entries ({type(exc).__name__})") from None
 
 
+@dataclass
 class Checkpointer:
-    """Writes the run's checkpoint and remembers the last one written.
+    """Writes the run's checkpoint (``path``) of the parts and remembers the last one written.
 
-    Args:
-        path: the checkpoint file (``RUN_DIR/checkpoint.pt``).
-        model, optimizer, scaler: what to save.
-        schedule: the schedule's ``state_dict()``.
-        config: the run's ``TrainConfig.to_dict()``.
-        enabled: False on processes other than rank 0 (they only keep ``last_step``).
-        last_step: the step of a checkpoint already on disk (when resuming).
-        description: the model file's description (default: :func:`describe_run` of
-            ``config``, built once, on rank 0).
+    ``schedule`` and ``config`` are the ``state_dict()`` / ``to_dict()``; ``enabled`` is False on
+    ranks other than 0 (they only keep ``last_step``, the step of the checkpoint on disk);
+    ``description``: the model file's (default: :func:`describe_run` of ``config``, on rank 0).
     """
 
-    def __init__(
-        self,
-        path: str | PathLike,
-        *,
-        model: nn.Module,
-        optimizer: torch.optim.Optimizer,
-        schedule: dict,
-        config: dict,
-        scaler: torch.amp.GradScaler | None = None,
-        enabled: bool = True,
-        last_step: int | None = None,
-        description: ModelDescription | None = None,
-    ) -> None:
-        self.path = Path(path)
-        self._model, self._optimizer, self._scaler = model, optimizer, scaler
-        self._schedule, self._config = schedule, config
-        self.enabled = enabled
-        self.last_step = last_step
-        self.description = description if description is not None or not enabled else describe_run(config)
+    path: Path
+    _: KW_ONLY
+    model: nn.Module
+    optimizer: torch.optim.Optimizer
+    schedule: dict
+    config: dict
+    scaler: torch.amp.GradScaler | None = None
+    enabled: bool = True
+    last_step: int | None = None
+    description: ModelDescription | None = None
+
+    def __post_init__(self) -> None:
+        self.path = Path(self.path)
+        if self.description is None and self.enabled:
+            self.description = describe_run(self.config)
 
     def __call__(self, position: Position) -> None:
         """Checkpoint the run at ``position``."""
         if self.enabled:
-            save_checkpoint(
-                self.path,
-                position=position,
-                model=self._model,
-                optimizer=self._optimizer,
-                schedule=self._schedule,
-                config=self._config,
-                scaler=self._scaler,
-                description=self.description,
-            )
+            payload = {
+                "format": FORMAT,
+                "version": VERSION,
+                "step": position.step,
+                "epoch": position.epoch,
+                "batch_in_epoch": position.batch_in_epoch,
+                "config": self.config,
+                "model": model_payload(self.model, self.description),
+                "optimizer": self.optimizer.state_dict(),
+                "schedule": self.schedule,
+                "scaler": self.scaler.state_dict() if self.scaler is not None else {},
+                "rng": rng_state(),
+            }
+            atomic_torch_save(payload, self.path)
         self.last_step = position.step
 
     def save_model_file(self, path: str | PathLike) -> Path:
-        """Write the model file alone (``RUN_DIR/depth_net.pt``): the dictionary the
-        checkpoints embed, so both describe the network identically."""
-        return atomic_torch_save(model_payload(self._model, self.description or describe_run(self._config)), path)
+        """Write the model file alone (``RUN_DIR/depth_net.pt``): the dictionary the checkpoints embed."""
+        return atomic_torch_save(model_payload(self.model, self.description or describe_run(self.config)), path)
 
     def describe_last(self) -> str:
         """'PATH (step N)', or a sentence saying that none has been written."""
@@ -314,8 +240,7 @@ BOUND_FIELDS = ("epochs", "max_steps", "lr_schedule_steps")
 
 
 def extended(config: Any, max_steps: int) -> Any:
-    """``config`` bounded by ``max_steps`` alone (the CLI's ``--resume RUN --max-steps N``);
-    :func:`continuation` fixes the schedule once the data's size is known."""
+    """``config`` bounded by ``max_steps`` alone; :func:`continuation` fixes the schedule once the data's size is known."""
     return replace(config, epochs=None, max_steps=max_steps)
 
 
@@ -325,15 +250,8 @@ def schedule_steps(config: Any, batches_per_epoch: int) -> int:
 
 
 def continuation(requested: Any, saved: Any, batches_per_epoch: int, run_dir: Any = None) -> Any:
-    """The config a resumed run trains with: ``requested`` itself, or, when its bound is past
-    ``saved``'s, ``requested`` with the schedule's length fixed at ``saved``'s.
-
-    Args:
-        requested: the config the command line asks for (``saved`` with runtime options,
-            or :func:`extended`).
-        saved: the run's recorded config (``RUN_DIR/config.json``).
-        batches_per_epoch: of the run's data.
-        run_dir: named in the refusal.
+    """The config a resumed run trains with: ``requested`` itself, or, when its bound is past the
+    recorded ``saved``'s, ``requested`` with the schedule's length fixed at ``saved``'s.
 
     Raises:
         ValueError: ``requested`` would end the run before its recorded length.
@@ -352,21 +270,18 @@ def continuation(requested: Any, saved: Any, batches_per_epoch: int, run_dir: An
 
 def run_schedule(config: Any, batches_per_epoch: int) -> StepSchedule:
     """A run's learning-rate schedule: the milestones laid over :func:`schedule_steps`, its
-    ``total_steps`` the run's length (:meth:`TrainConfig.total_steps`)."""
-    laid = StepSchedule.from_fractions(
-        config.lr, schedule_steps(config, batches_per_epoch), config.lr_milestones, config.lr_gamma
-    )
+    ``total_steps`` the run's length."""
+    steps = schedule_steps(config, batches_per_epoch)
+    laid = StepSchedule.from_fractions(config.lr, steps, config.lr_milestones, config.lr_gamma)
     return replace(laid, total_steps=config.total_steps(batches_per_epoch))
 
 
 def same_rates(saved: dict, schedule: StepSchedule) -> bool:
-    """Whether a checkpoint's schedule (its ``state_dict``) gives every step the rate ``schedule``
-    gives; their lengths may differ (a continued run)."""
-
-    def rates(state: dict) -> dict:
-        return {k: v for k, v in state.items() if k != "total_steps"}
-
-    return rates(saved) == rates(schedule.state_dict())
+    """Whether a checkpoint's schedule gives every step the rate ``schedule`` gives (lengths may differ)."""
+    new = schedule.state_dict()
+    return {k: v for k, v in saved.items() if k != "total_steps"} == {
+        k: v for k, v in new.items() if k != "total_steps"
+    }
 
 
 def bound_changed(config: Any, saved: Any) -> bool:

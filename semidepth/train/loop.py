@@ -1,28 +1,14 @@
-"""The training loop, in three parts that :func:`run` chains.
+"""The training loop: :func:`run` chains the step, the schedule and the bookkeeping.
 
-- **The step** (:class:`TrainStep`): take the next batch (uint8 images and targets, see
-  :mod:`semidepth.data.sample`), move it to the device and decode it there
-  (:func:`semidepth.data.device.to_device`), augment it on the device (a pure function of
-  seed, epoch and sample index), predict the inverse depth of the left and right images in
-  one forward pass (the two views concatenated along the batch axis: the network has no
-  batch statistics, so this equals two passes and lets DDP see one forward per backward;
-  under autocast where the precision says so, in channels-last order where asked),
-  compute the loss terms (in float32, outside autocast) and average them over the
-  processes (:meth:`TrainStep.forward`); stop if one is not finite; back-propagate and
-  step the optimiser (:meth:`TrainStep.backward`).
-- **The schedule** (:class:`semidepth.train.loop.StepSchedule`): the learning rate of
-  each step, a pure function of the step; its ``total_steps`` is the run's length.
-- **The bookkeeping** (:class:`Bookkeeping`): each step's record (with its time split,
-  :mod:`semidepth.train.loop`) and images go to the logger, a checkpoint is written every
-  ``checkpoint_every`` steps and after the last, and the ``after_step`` hook (validation)
-  runs. A step's record is logged once the next step has synchronised with the device
-  (the finiteness check does), so that timing never stalls a GPU; before a checkpoint and
-  at the end every pending record is logged first, so metrics.jsonl always reaches the
-  checkpoint's step.
-
-Building the model, optimiser, data loader and the rest from a TrainConfig is
-:func:`semidepth.train.session.train`'s job; tests and benchmarks may call :func:`run`
-with their own parts.
+- :class:`TrainStep`: move the uint8 batch to the device and decode it, augment it there, predict
+  both views in one forward pass (concatenated on the batch axis: the network has no batch
+  statistics, and DDP sees one forward per backward), compute the loss in float32, average it over
+  the processes, stop if a term is not finite, back-propagate and step the optimiser.
+- :class:`StepSchedule`: the learning rate of each step, a pure function of the step.
+- :class:`Bookkeeping`: logging, a checkpoint every ``checkpoint_every`` steps and after the last,
+  and the ``after_step`` hook (validation). A step's record is logged once the next step has
+  synchronised with the device, so timing never stalls a GPU; every pending record is logged
+  before a checkpoint, so metrics.jsonl always reaches the checkpoint's step.
 """
 
 from __future__ import annotations
@@ -32,10 +18,9 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from os import PathLike
 from pathlib import Path
-from typing import Protocol
 
 import torch
 from torch import Tensor, nn
@@ -64,14 +49,8 @@ LossFn = Callable[[dict[str, Tensor], Sequence[Tensor], Sequence[Tensor]], LossT
 
 
 class NonFiniteLossError(RuntimeError):
-    """A loss term became NaN or infinite; the run stopped before applying that step.
-
-    Attributes:
-        step: the step (1-based) whose loss was not finite.
-        term: the first bad term (``"total"`` if only the sum overflowed).
-        value: its value.
-        checkpoint: description of the last good checkpoint.
-    """
+    """A loss term (``term``, or ``"total"`` if only the sum overflowed) of ``step`` (1-based) became NaN
+    or infinite; the run stopped before applying that step. ``checkpoint`` names the last good one."""
 
     def __init__(self, step: int, term: str, value: float, checkpoint: str) -> None:
         self.step, self.term, self.value, self.checkpoint = step, term, value, checkpoint
@@ -83,16 +62,8 @@ class NonFiniteLossError(RuntimeError):
 
 @dataclass(frozen=True)
 class StepSettings:
-    """How :class:`TrainStep` computes a step.
-
-    Attributes:
-        seed: seeds the augmentation (with the epoch and the sample index).
-        augment: the augmentation settings.
-        precision: autocast dtype of the forward pass (see :mod:`semidepth.train.runtime`;
-            give :class:`TrainStep` a GradScaler for fp16).
-        channels_last: feed the network channels-last images (the model must be in that
-            format too, see :func:`semidepth.train.runtime.prepare_model`).
-    """
+    """How :class:`TrainStep` computes a step: the augmentation's seed and settings, the forward
+    pass's precision (fp16 needs a GradScaler) and memory format (the model's must match)."""
 
     seed: int = 0
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -101,24 +72,18 @@ class StepSettings:
 
 
 def make_loss_fn(weights: LossWeights, formulas: LossFormulas = PAPER.formulas) -> LossFn:
-    """The SemiDepth loss of a batch with fixed weights and formulas (see :func:`semidepth.losses.total_loss`).
-
-    Returns:
-        ``loss_fn(batch, rho_left, rho_right) -> LossTerms`` with ``rho_left`` /
-        ``rho_right`` the per-scale (B, 1, H_s, W_s) predictions.
-    """
+    """``loss_fn(batch, rho_left, rho_right) -> LossTerms``, the SemiDepth loss with fixed weights and
+    formulas; ``rho_left`` / ``rho_right`` are the per-scale (B, 1, H_s, W_s) predictions."""
 
     def loss_fn(batch: dict[str, Tensor], rho_left: Sequence[Tensor], rho_right: Sequence[Tensor]) -> LossTerms:
+        targets = (batch["rho_left"], batch["mask_left"], batch["rho_right"], batch["mask_right"])
         return total_loss(
             batch["left"],
             batch["right"],
             rho_left,
             rho_right,
             batch["bf"],
-            batch["rho_left"],
-            batch["mask_left"],
-            batch["rho_right"],
-            batch["mask_right"],
+            *targets,
             weights=weights,
             formulas=formulas,
         )
@@ -128,17 +93,10 @@ def make_loss_fn(weights: LossWeights, formulas: LossFormulas = PAPER.formulas) 
 
 @dataclass
 class StepOutput:
-    """What :meth:`TrainStep.forward` leaves for the rest of the step.
-
-    Attributes:
-        batch: the augmented batch on the device.
-        rho_left: the four (B, 1, H/2^s, W/2^s) float32 predictions of the left view.
-        terms: the loss terms (still attached to the graph).
-        names: ``"total"`` and the terms computed in this mode, in :data:`TERMS` order.
-        values: their values averaged over the processes (floats, in ``names`` order).
-        stop: whether a stop was requested in any process.
-        pairs: stereo pairs of the step over all processes.
-    """
+    """What :meth:`TrainStep.forward` leaves for the rest of the step: the augmented device batch, the
+    left view's four float32 predictions, the loss terms (attached to the graph), ``"total"`` and the
+    terms computed (``names``, :data:`TERMS` order) with their values averaged over the processes,
+    whether any process asked to stop, and the stereo pairs of the step over all processes."""
 
     batch: dict[str, Tensor]
     rho_left: list[Tensor]
@@ -149,12 +107,7 @@ class StepOutput:
     pairs: int
 
     def check_finite(self, step: int, describe_checkpoint: Callable[[], str]) -> None:
-        """Raise :class:`NonFiniteLossError` for the first non-finite term (the terms before the total).
-
-        Args:
-            step: the step (1-based) these values belong to.
-            describe_checkpoint: names the last good checkpoint.
-        """
+        """Raise :class:`NonFiniteLossError` for the first non-finite term (the terms before the total)."""
         pairs = list(zip(self.names, self.values))
         for name, value in pairs[1:] + pairs[:1]:
             if not math.isfinite(value):
@@ -164,15 +117,9 @@ class StepOutput:
 class TrainStep:
     """One optimiser step on one batch, in two halves with the finiteness check between them.
 
-    Args:
-        model: maps (2B, 3, H, W) images to four (2B, 1, H/2^s, W/2^s) inverse depths (a
-            DepthNet, possibly in DDP), on ``device``.
-        optimizer: its optimiser (the schedule sets its learning rate before each step).
-        loss_fn: ``(batch, rho_left, rho_right) -> LossTerms``, e.g. from :func:`make_loss_fn`.
-        device: where the batches go.
-        settings: seed, augmentation, precision, memory format.
-        scaler: gradient scaler for fp16, or None.
-        ctx: this process's place in a multi-process job (the loss is averaged over it).
+    ``model`` maps (2B, 3, H, W) images to four (2B, 1, H/2^s, W/2^s) inverse depths (a DepthNet,
+    possibly in DDP) on ``device``; ``loss_fn`` is :func:`make_loss_fn`'s; ``scaler``: fp16's
+    GradScaler; the loss is averaged over ``ctx``'s processes.
     """
 
     def __init__(
@@ -192,15 +139,8 @@ class TrainStep:
     def forward(
         self, host_batch: dict[str, Tensor], epoch: int, timer: StepTimer, stop: Callable[[], bool] | None = None
     ) -> StepOutput:
-        """Prepare the batch, predict, compute the loss; marks ``prep``, ``forward`` and ``loss``.
-
-        Args:
-            host_batch: the collated batch from the loader (released once on the device).
-            epoch: its epoch (seeds the augmentation).
-            timer: the step's timer.
-            stop: polled once, with the loss: the request travels with the loss terms through
-                the one synchronisation the step makes, so all processes agree.
-        """
+        """Prepare the batch, predict, compute the loss (marks ``prep``, ``forward``, ``loss``). ``stop`` is
+        polled once and travels with the loss through the step's one synchronisation, so all processes agree."""
         s = self.settings
         params = draw_params(s.augment, s.seed, epoch, host_batch["index"].tolist())
         batch = augment_batch(to_device(host_batch, self.device), params)
@@ -243,13 +183,8 @@ class TrainStep:
 
 
 class DataFeed:
-    """The batches of each epoch in the sampler's order, from any position on.
-
-    Args:
-        loader: iterates the batches (contract samples, collated) of the epoch and position
-            last given to ``sampler.set_epoch`` (a DataLoader over ``sampler`` with drop_last=True).
-        sampler: the data order; the feed calls its ``set_epoch`` at each epoch's start.
-    """
+    """The batches of each epoch in the sampler's order, from any position on. ``loader`` iterates
+    the epoch and position last given to ``sampler.set_epoch`` (a DataLoader with drop_last=True)."""
 
     def __init__(self, loader: Iterable[dict[str, Tensor]], sampler: ResumableSampler) -> None:
         self.loader, self.sampler = loader, sampler
@@ -272,24 +207,18 @@ class DataFeed:
 
     def advance(self, pos: Position) -> Position:
         """The position after one more step."""
-        batch = pos.batch_in_epoch + 1
-        if batch == self.sampler.batches_per_epoch:
-            return Position(step=pos.step + 1, epoch=pos.epoch + 1, batch_in_epoch=0)
-        return Position(step=pos.step + 1, epoch=pos.epoch, batch_in_epoch=batch)
+        if pos.batch_in_epoch + 1 == self.sampler.batches_per_epoch:
+            return Position(pos.step + 1, pos.epoch + 1, 0)
+        return Position(pos.step + 1, pos.epoch, pos.batch_in_epoch + 1)
 
 
 class Bookkeeping:
     """What happens around the steps: logging, checkpoints and the after-step hook.
 
-    Args:
-        checkpoint: called with the position every ``checkpoint_every`` steps, after the
-            last one, and at a requested stop.
-        checkpoint_every: the checkpoint period in steps.
-        logger: receives each step's record and images (default: nothing logged).
-        describe_checkpoint: names the last good checkpoint (for the NaN error).
-        after_step: called with the position after every step, once it is logged and
-            checkpointed (validation during training, :mod:`semidepth.train.validate`).
-        start_step: the step the run starts from (its checkpoint is on disk when resuming).
+    ``checkpoint(position)`` is called every ``checkpoint_every`` steps, after the last one and at a
+    requested stop; ``describe_checkpoint`` names the last good one (for the NaN error);
+    ``after_step(position)`` runs after every step, once it is logged and checkpointed (validation);
+    ``start_step``: the step the run starts from (its checkpoint is on disk when resuming).
     """
 
     def __init__(
@@ -297,7 +226,7 @@ class Bookkeeping:
         checkpoint: Callable[[Position], None],
         checkpoint_every: int,
         *,
-        logger: Logger | None = None,
+        logger: RunLogger | NullLogger | None = None,
         describe_checkpoint: Callable[[], str] = lambda: "none",
         after_step: Callable[[Position], None] | None = None,
         start_step: int = 0,
@@ -314,9 +243,8 @@ class Bookkeeping:
         """Log the pending records, their time split complete now (the device has synchronised since)."""
         for record, timer in self._pending:
             record.update(timer.split())
-            seconds = timer.host_seconds
-            record["seconds"] = seconds
-            record["images_per_s"] = record.pop("_pairs") / max(seconds, 1e-9)
+            record["seconds"] = timer.host_seconds
+            record["images_per_s"] = record.pop("_pairs") / max(timer.host_seconds, 1e-9)
             self.logger.log_step(record)
         self._pending.clear()
 
@@ -329,20 +257,22 @@ class Bookkeeping:
         if self.logger.wants_images(pos.step):
             self.logger.log_images(pos.step, out.batch, out.rho_left[0])
 
+    def _checkpoint(self, pos: Position) -> None:
+        self.flush()
+        self.checkpoint(pos)
+        self._checkpointed = pos.step
+
     def end_of_step(self, pos: Position, last: bool, stopping: bool) -> None:
         """Checkpoint when due (every ``checkpoint_every`` steps, the ``last`` one, a stop), run the hook."""
         if pos.step % self.checkpoint_every == 0 or last:
-            self.flush()
-            self.checkpoint(pos)
-            self._checkpointed = pos.step
+            self._checkpoint(pos)
         if self.after_step is not None:
             self.flush()  # its record (e.g. a validation) comes after this step's
             self.after_step(pos)
         if stopping:
             self.flush()
             if self._checkpointed != pos.step:
-                self.checkpoint(pos)
-                self._checkpointed = pos.step
+                self._checkpoint(pos)
 
 
 def run(
@@ -354,21 +284,9 @@ def run(
     start: Position = Position(),
     stop: Callable[[], bool] | None = None,
 ) -> Position:
-    """Train from ``start`` until ``schedule.total_steps`` steps are done, or ``stop`` asks.
-
-    Args:
-        step: computes each step.
-        feed: the batches.
-        schedule: the learning rate of each step; its ``total_steps`` is the run's length.
-        books: logging, checkpoints, the after-step hook.
-        start: where to begin (a resumed checkpoint's position).
-        stop: polled once a step, with the loss (and averaged over the processes with it,
-            so that all stop after the same step); when it said True in any process, the
-            step is finished, checkpointed, and :func:`run` returns
-            (:mod:`semidepth.train.runtime`).
-
-    Returns:
-        The final position (before ``schedule.total_steps`` when ``stop`` asked).
+    """Train from ``start`` until ``schedule.total_steps`` steps are done, or ``stop`` asks; returns the
+    final position. ``stop`` is polled once a step with the loss (averaged over the processes with it,
+    so all stop after the same step); a stopped step is finished and checkpointed.
 
     Raises:
         NonFiniteLossError: a loss term became NaN or infinite (nothing of that step applied).
@@ -393,21 +311,10 @@ def run(
     return pos
 
 
-# ==========================================================================================
-# Learning-rate schedule: constant, then multiplied by a factor at fixed fractions of the run.
-
-
 @dataclass(frozen=True)
 class StepSchedule:
-    """Piecewise-constant learning rate.
-
-    Attributes:
-        base_lr: the rate before the first boundary.
-        boundaries: increasing step counts; once ``step`` completed steps reach a boundary,
-            the rate is multiplied by ``gamma`` once more.
-        gamma: the factor.
-        total_steps: length of the run (for the record).
-    """
+    """Piecewise-constant learning rate: ``base_lr``, multiplied by ``gamma`` once more as the completed
+    steps reach each of the increasing ``boundaries``; ``total_steps`` is the run's length."""
 
     base_lr: float
     boundaries: tuple[int, ...]
@@ -425,19 +332,12 @@ class StepSchedule:
 
     @classmethod
     def from_fractions(cls, base_lr: float, total_steps: int, fractions: Sequence[float], gamma: float) -> StepSchedule:
-        """Boundaries at ``round(fraction * total_steps)`` for each fraction.
-
-        Args:
-            base_lr: initial rate.
-            total_steps: steps of the run.
-            fractions: increasing fractions in (0, 1), e.g. (0.6, 0.8).
-            gamma: factor applied at each boundary, e.g. 0.5.
-        """
+        """Boundaries at ``round(fraction * total_steps)`` for each of the increasing ``fractions`` in (0, 1)."""
         if total_steps < 1:
             raise ValueError(f"total_steps: expected >= 1, got {total_steps}")
         # floor(x + 0.5): 0.6 * 25 * n is 15 n up to rounding, whichever way the float falls.
         boundaries = tuple(int(math.floor(f * total_steps + 0.5)) for f in fractions)
-        return cls(base_lr=float(base_lr), boundaries=boundaries, gamma=float(gamma), total_steps=int(total_steps))
+        return cls(float(base_lr), boundaries, float(gamma), int(total_steps))
 
     def lr(self, step: int) -> float:
         """The learning rate of the optimiser step taken after ``step`` completed steps (0-based)."""
@@ -452,37 +352,19 @@ class StepSchedule:
 
     def state_dict(self) -> dict:
         """Plain description (ints, floats, lists) for checkpoints."""
-        return {
-            "base_lr": self.base_lr,
-            "boundaries": list(self.boundaries),
-            "gamma": self.gamma,
-            "total_steps": self.total_steps,
-        }
+        return {**asdict(self), "boundaries": list(self.boundaries)}
 
     @classmethod
     def from_state_dict(cls, state: dict) -> StepSchedule:
-        """Inverse of :meth:`state_dict`."""
-        return cls(
-            base_lr=float(state["base_lr"]),
-            boundaries=tuple(state["boundaries"]),
-            gamma=float(state["gamma"]),
-            total_steps=int(state["total_steps"]),
-        )
-
-
-# ==========================================================================================
-# Per-step time split of the training loop, without stalling a GPU.
+        s = state
+        return cls(float(s["base_lr"]), tuple(s["boundaries"]), float(s["gamma"]), int(s["total_steps"]))
 
 
 PHASES = ("data", "prep", "forward", "loss", "backward", "optimizer")
 
 
 class StepTimer:
-    """The marks of one step.
-
-    Args:
-        device: the training device (events are recorded on CUDA).
-    """
+    """The marks of one step's :data:`PHASES`, timed with CUDA events on CUDA (without stalling the GPU)."""
 
     def __init__(self, device: torch.device) -> None:
         self._cuda = device.type == "cuda"
@@ -526,30 +408,12 @@ class StepTimer:
         return out
 
 
-# ==========================================================================================
-# What a run reports: metrics.jsonl, TensorBoard and a progress bar.
-
-
 METRICS_NAME = "metrics.jsonl"
 TENSORBOARD_DIR = "tensorboard"
 
 
-class Logger(Protocol):
-    """What the training loop calls."""
-
-    def log_step(self, record: dict[str, float | int]) -> None: ...
-
-    def wants_images(self, step: int) -> bool: ...
-
-    def log_images(self, step: int, batch: dict[str, Tensor], rho_left: Tensor) -> None: ...
-
-    def log_validation(self, record: dict[str, float | int]) -> None: ...
-
-    def close(self) -> None: ...
-
-
 class NullLogger:
-    """Logs nothing (processes other than rank 0)."""
+    """Logs nothing (processes other than rank 0); :class:`RunLogger`'s methods."""
 
     def log_step(self, record: dict[str, float | int]) -> None:
         pass
@@ -595,17 +459,8 @@ def _normalised(x: Tensor) -> Tensor:
 
 
 class RunLogger:
-    """metrics.jsonl + TensorBoard + progress bar of one run (rank 0).
-
-    Args:
-        out: the run folder.
-        total_steps: steps of the whole run (for the bar).
-        start_step: steps already done (0, or a resumed checkpoint's step).
-        log_every: TensorBoard scalars every this many steps.
-        image_every: TensorBoard images every this many steps.
-        tensorboard: write TensorBoard events (needs the ``tensorboard`` package).
-        progress: show the bar.
-    """
+    """metrics.jsonl (kept up to ``start_step``), TensorBoard (scalars every ``log_every`` steps,
+    images every ``image_every``) and the progress bar of one run (rank 0)."""
 
     def __init__(
         self,
@@ -637,11 +492,13 @@ class RunLogger:
         )
         self._rate: float | None = None
 
-    def log_step(self, record: dict[str, float | int]) -> None:
-        """Record one step: ``step``, ``epoch``, ``lr``, the loss terms, ``seconds``, the
-        phase times (``*_s``) and ``images_per_s``."""
+    def _write(self, record: dict) -> None:
         self._metrics.write(json.dumps(record) + "\n")
         self._metrics.flush()
+
+    def log_step(self, record: dict[str, float | int]) -> None:
+        """One step: ``step``, ``epoch``, ``lr``, the loss terms, ``seconds``, ``*_s`` and ``images_per_s``."""
+        self._write(record)
         rate = float(record["images_per_s"])
         self._rate = rate if self._rate is None else 0.9 * self._rate + 0.1 * rate
         self._bar.set_postfix(
@@ -660,17 +517,10 @@ class RunLogger:
                     self._writer.add_scalar(f"time/{key[:-2]}", value, step)
 
     def wants_images(self, step: int) -> bool:
-        """Whether :meth:`log_images` should be called at ``step``."""
         return self._writer is not None and (step % self.image_every == 0 or step == 1)
 
     def log_images(self, step: int, batch: dict[str, Tensor], rho_left: Tensor) -> None:
-        """Show the first sample: left image (3, H, W), predicted rho (1, H, W), LiDAR target.
-
-        Args:
-            step: the step.
-            batch: the (augmented) batch the prediction was made on.
-            rho_left: (B, 1, H, W) finest-scale prediction of the left view.
-        """
+        """The first sample's left image, predicted rho (``rho_left``: (B, 1, H, W), finest) and LiDAR target."""
         if self._writer is None:
             return
         with torch.no_grad():
@@ -680,13 +530,8 @@ class RunLogger:
             self._writer.add_image("images/lidar_left", _normalised(target), step)
 
     def log_validation(self, record: dict[str, float | int]) -> None:
-        """Record one validation: a metrics.jsonl line and the ``val/*`` TensorBoard scalars.
-
-        Args:
-            record: ``step`` and ``val_<metric>`` keys (:mod:`semidepth.train.validate`).
-        """
-        self._metrics.write(json.dumps(record) + "\n")
-        self._metrics.flush()
+        """One validation (``step`` and ``val_*`` keys): a metrics.jsonl line and ``val/*`` scalars."""
+        self._write(record)
         if self._writer is not None:
             for key, value in record.items():
                 # NaN (no target in the crop) and the protocol's sentence are not plotted

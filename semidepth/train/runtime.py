@@ -1,24 +1,11 @@
-"""How a run executes on its device: loader workers, memory format, compilation, optimiser and cuDNN.
+"""How a run executes: loader workers, memory format, compilation, Adam, cuDNN, precision, DDP, signals.
 
-None of these change what a run computes (beyond floating-point rounding), so ``--resume``
-may change them. Each "auto" choice is a pure function of the device type and the
-machine; the measurements behind the defaults are in ``bench/results/train_speed.md``:
-
-* workers: on CUDA the GPU must never wait for the main process to read the cache, so
-  ``auto`` takes the cores this process may use (the machine's cores over the processes
-  per machine) less one for the main process, at most :data:`MAX_AUTO_WORKERS`. On the
-  CPU the workers would compete with the training threads for the same cores:
-  ``auto`` is :data:`CPU_AUTO_WORKERS`.
-* persistent workers (no restart at each epoch) and ``prefetch_factor``
-  (:data:`CUDA_PREFETCH` batches per worker on CUDA) whenever there are workers; pinned
-  host memory on CUDA, so that the copies to the device are asynchronous.
-* memory format: channels-last on CUDA (tensor-core convolutions want NHWC) and, where
-  :data:`CPU_CHANNELS_LAST` says so, on the CPU.
-* ``torch.compile``: off unless asked (``--compile on``).
-* Adam: the fused kernel (one launch for all parameters on CUDA; one pass over each
-  parameter on the CPU).
-* cuDNN autotuning (``torch.backends.cudnn.benchmark``) on CUDA unless the run asks for
-  deterministic algorithms.
+None of these change what a run computes (beyond rounding), so ``--resume`` may change them. Each
+"auto" choice is a pure function of the device type and the machine (measured in
+``bench/results/train_speed.md``): on CUDA, workers on every usable core but one (at most
+:data:`MAX_AUTO_WORKERS`), persistent, prefetching and pinned, channels-last, cuDNN autotuning
+unless deterministic; on the CPU no workers (they would compete with the training threads) and
+:data:`CPU_CHANNELS_LAST`; the fused Adam on both; ``torch.compile`` only when asked.
 """
 
 from __future__ import annotations
@@ -51,13 +38,8 @@ CPU_CHANNELS_LAST = True
 
 
 def auto_workers(device_type: str, cpu_count: int | None, local_world_size: int = 1) -> int:
-    """DataLoader workers per process for ``--workers auto``.
-
-    Args:
-        device_type: ``"cuda"`` or ``"cpu"``.
-        cpu_count: the cores this machine lets the job use (None: unknown, taken as 1).
-        local_world_size: training processes on this machine (they share its cores).
-    """
+    """DataLoader workers per process for ``--workers auto``: ``cpu_count`` (None: 1) is the cores the
+    job may use on this machine, shared by its ``local_world_size`` training processes."""
     if device_type != "cuda":
         return CPU_AUTO_WORKERS
     per_process = max(1, (cpu_count or 1) // max(1, local_world_size))
@@ -73,10 +55,8 @@ def usable_cpus() -> int | None:
 
 
 def ignore_stop_signals(worker_id: int) -> None:
-    """A DataLoader worker's start: it ignores SIGINT and SIGTERM. A terminal's Ctrl-C (or a
-    scheduler's SIGTERM to the job) reaches every process; the trainer finishes its step and
-    checkpoints (:mod:`semidepth.train.runtime`), which needs its workers alive until the
-    loader shuts them down (they also exit when the trainer dies)."""
+    """A DataLoader worker ignores SIGINT and SIGTERM: the trainer, which also gets them, finishes its
+    step and checkpoints, which needs its workers alive until the loader shuts them down."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
@@ -92,7 +72,6 @@ def loader_options(workers: int, device_type: str) -> dict:
 
 
 def use_channels_last(requested: str, device_type: str) -> bool:
-    """Whether the network and its input use the channels-last memory format."""
     if requested not in MEMORY_FORMATS:
         raise ValueError(f"memory format: expected one of {MEMORY_FORMATS}, got {requested!r}")
     if requested == "auto":
@@ -101,7 +80,6 @@ def use_channels_last(requested: str, device_type: str) -> bool:
 
 
 def use_compile(requested: str, device_type: str) -> bool:
-    """Whether to wrap the network in ``torch.compile``."""
     if requested not in COMPILE_CHOICES:
         raise ValueError(f"compile: expected one of {COMPILE_CHOICES}, got {requested!r}")
     return requested == "on"
@@ -114,8 +92,6 @@ def adam_options(device_type: str) -> dict:
 
 @dataclass(frozen=True)
 class BackendFlags:
-    """cuDNN and determinism settings of a run (see :func:`backend_flags`)."""
-
     cudnn_benchmark: bool
     deterministic: bool
 
@@ -127,12 +103,11 @@ def backend_flags(device_type: str, deterministic: bool) -> BackendFlags:
 
 @contextmanager
 def process_settings(flags: BackendFlags, threads: int | None = None) -> Iterator[None]:
-    """Set the process-wide flags for the run, and restore the previous ones afterwards.
+    """Set the process-wide flags (and ``threads`` intra-op threads) for the run, restoring them after.
 
-    cuDNN autotuning as ``flags`` says; deterministic algorithms where asked (they warn
-    instead of failing for the few CUDA kernels without a deterministic version, the
-    bilinear sampling's backward among them, so such a run is deterministic except for
-    those; CUBLAS_WORKSPACE_CONFIG is set if unset); ``threads`` intra-op threads.
+    Deterministic algorithms warn instead of failing for the few CUDA kernels without a
+    deterministic version (the bilinear sampling's backward among them); CUBLAS_WORKSPACE_CONFIG
+    is set if unset.
     """
     saved = (
         torch.backends.cudnn.benchmark,
@@ -156,31 +131,14 @@ def process_settings(flags: BackendFlags, threads: int | None = None) -> Iterato
         torch.set_num_threads(saved[4])
 
 
-def prepare_model(model: nn.Module, channels_last: bool) -> nn.Module:
-    """The model in its memory format (in place; returned for chaining)."""
-    if channels_last:
-        model.to(memory_format=torch.channels_last)
-    return model
-
-
-def compiled(model: nn.Module, enabled: bool) -> nn.Module:
-    """``torch.compile(model)`` when ``enabled`` (static shapes: every training batch has one size)."""
-    return torch.compile(model, dynamic=False) if enabled else model
-
-
 # ==========================================================================================
 # Several processes (GPUs or machines) with DistributedDataParallel.
 
 
 @dataclass(frozen=True)
 class DistContext:
-    """This process's place in the job.
-
-    Attributes:
-        rank: global rank (0 .. world_size - 1).
-        world_size: number of processes.
-        local_rank: rank on this machine (selects the GPU).
-    """
+    """This process's place in the job: global ``rank``, ``world_size`` processes, ``local_rank`` on
+    this machine (selects the GPU). Rank 0 logs and checkpoints."""
 
     rank: int = 0
     world_size: int = 1
@@ -194,7 +152,6 @@ class DistContext:
 
     @property
     def is_main(self) -> bool:
-        """True on rank 0 (the process that logs and checkpoints)."""
         return self.rank == 0
 
     @property
@@ -217,17 +174,8 @@ def context_from_env() -> DistContext:
 
 
 def init_distributed(device: torch.device, ctx: DistContext | None = None, init_method: str = "env://") -> DistContext:
-    """Join the process group when there are several processes.
-
-    Args:
-        device: this process's device (NCCL for CUDA, gloo for the CPU).
-        ctx: the place in the job (default: from the environment).
-        init_method: rendezvous (``env://`` uses MASTER_ADDR / MASTER_PORT, as torchrun
-            sets them; ``file:///path`` or ``tcp://host:port`` work too).
-
-    Returns:
-        The context.
-    """
+    """Join the process group (NCCL on CUDA, gloo on the CPU) when there are several processes.
+    ``init_method``: ``env://`` (MASTER_ADDR / MASTER_PORT, as torchrun sets them), ``file://`` or ``tcp://``."""
     ctx = context_from_env() if ctx is None else ctx
     follow_launcher()
     if ctx.is_distributed and not dist.is_initialized():
@@ -258,13 +206,11 @@ def mean_over_processes(values: Tensor, ctx: DistContext) -> Tensor:
 
 
 def barrier(ctx: DistContext) -> None:
-    """Wait for every process (no-op for one)."""
     if ctx.is_distributed and dist.is_initialized():
         dist.barrier()
 
 
 def shutdown(ctx: DistContext) -> None:
-    """Leave the process group, if one was joined."""
     if ctx.is_distributed and dist.is_initialized():
         dist.destroy_process_group()
 
@@ -278,13 +224,8 @@ PRECISIONS = ("auto", "bf16", "fp16", "fp32")
 
 @dataclass(frozen=True)
 class Precision:
-    """A resolved precision.
-
-    Attributes:
-        name: ``"bf16"``, ``"fp16"`` or ``"fp32"``.
-        autocast_dtype: the dtype of the autocast region, or None for none.
-        grad_scaler: whether the loss must be scaled (float16 only).
-    """
+    """A resolved precision: ``bf16``, ``fp16`` or ``fp32``, its autocast dtype (None: no autocast)
+    and whether the loss is scaled (float16 only)."""
 
     name: str
     autocast_dtype: torch.dtype | None
@@ -297,16 +238,7 @@ FP16 = Precision("fp16", torch.float16, True)
 
 
 def resolve_precision(requested: str, device_type: str, bf16_supported: bool) -> Precision:
-    """The precision a run uses.
-
-    Args:
-        requested: one of :data:`PRECISIONS`.
-        device_type: ``"cuda"`` or ``"cpu"``.
-        bf16_supported: whether the device computes bfloat16 natively
-            (``torch.cuda.is_bf16_supported()`` on CUDA; ignored on the CPU).
-
-    Returns:
-        The Precision.
+    """The precision a run uses; ``bf16_supported`` (ignored on the CPU): the GPU computes bfloat16.
 
     Raises:
         ValueError: an unknown request, ``fp16`` on the CPU (no gradient scaling there), or
@@ -334,8 +266,7 @@ def resolve_precision(requested: str, device_type: str, bf16_supported: bool) ->
 
 def device_precision(requested: str, device: torch.device) -> Precision:
     """:func:`resolve_precision` for an actual device (asks CUDA whether it supports bfloat16)."""
-    bf16 = device.type == "cuda" and torch.cuda.is_bf16_supported()
-    return resolve_precision(requested, device.type, bf16)
+    return resolve_precision(requested, device.type, device.type == "cuda" and torch.cuda.is_bf16_supported())
 
 
 def autocast(precision: Precision, device_type: str) -> AbstractContextManager:
@@ -346,7 +277,6 @@ def autocast(precision: Precision, device_type: str) -> AbstractContextManager:
 
 
 def make_scaler(precision: Precision, device_type: str) -> torch.amp.GradScaler | None:
-    """A gradient scaler where the precision needs one, else None."""
     return torch.amp.GradScaler(device_type) if precision.grad_scaler else None
 
 
@@ -358,7 +288,7 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class StopRequest:
-    """Whether (and by which signal) the run was asked to stop; ``request()`` is the loop's ``stop``."""
+    """Whether (and by which signal) the run was asked to stop; calling it is the loop's ``stop``."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
@@ -368,20 +298,11 @@ class StopRequest:
 
 
 def resume_command(run_dir: Path) -> str:
-    """The command that continues the run in ``run_dir``."""
     return f"semidepth train --resume {shlex.quote(str(run_dir))}"
 
 
 class TrainingInterrupted(KeyboardInterrupt):
-    """A run stopped by a signal after writing a checkpoint.
-
-    Attributes:
-        signum: the signal.
-        step: the step the checkpoint holds.
-        total_steps: the run's length.
-        checkpoint: the checkpoint file.
-        run_dir: the run folder.
-    """
+    """A run stopped by signal ``signum`` after writing its checkpoint at ``step`` of ``total_steps``."""
 
     def __init__(self, signum: int, step: int, total_steps: int, checkpoint: Path, run_dir: Path) -> None:
         self.signum, self.step, self.total_steps = int(signum), step, total_steps

@@ -1,34 +1,24 @@
 """Assemble a training run from a TrainConfig and a Dataset, then hand it to :func:`loop.run`.
 
-:func:`train` is the one place where the config turns into parts: the DepthNet (in its
-memory format, compiled where asked), Adam (fused), the sampler and DataLoader
-(workers, pinned memory, prefetching: :mod:`semidepth.train.runtime`), the schedule, the
-loss weights, the precision and its gradient scaler, DDP, the logger and the checkpointer.
-With ``resume=True`` it restores ``RUN_DIR/checkpoint.pt`` (weights, optimiser, scaler,
-RNG states, data position) after checking that the run's config and schedule are the ones
-that wrote it. At the end it also writes ``RUN_DIR/depth_net.pt``, the model file the
-checkpoints embed (:mod:`semidepth.models.model_file`), for evaluation and prediction.
+:func:`train` is the one place where the config turns into parts (network, Adam, loader, schedule,
+loss, precision, DDP, logger, checkpointer). At the end it writes ``RUN_DIR/depth_net.pt``, the
+model file the checkpoints embed. What a run folder allows:
 
-What a user can do to a run folder, and what happens:
-
-- One run writes a folder at a time: the run holds ``RUN_DIR/.train.lock``
-  (:mod:`kitbase.run_lock`); a second ``train --out`` or ``--resume`` on it is refused
-  with "another run (pid N, since T) is writing RUN_DIR"; the lock of a killed run is taken over.
-- A run's marker is its checkpoint. A new run is refused in a folder that has one
-  ("already holds a run; continue it with --resume"); everything that can refuse a new
-  run (the cache's first sample, the batch size against the cache, the schedule) is
-  checked before anything is written, so a failed start leaves nothing; a folder whose
-  run stopped before its first checkpoint (killed) is simply started again (its
-  ``config.json`` rewritten, its metrics and TensorBoard events from step 0 replaced).
-- ``--resume`` without ``checkpoint.pt`` is refused (nothing to resume) rather than
-  silently restarting and replacing ``metrics.jsonl``.
+- One run writes a folder at a time: rank 0 holds ``RUN_DIR/.train.lock`` (:mod:`kitbase.run_lock`);
+  a second run on it is refused, the lock of a killed run is taken over.
+- A run's marker is its checkpoint. A new run is refused in a folder that has one; everything
+  that can refuse a new run is checked before anything is written, so a failed start leaves
+  nothing; a folder whose run stopped before its first checkpoint is simply started again.
+- ``--resume`` without ``checkpoint.pt`` is refused rather than silently restarting; with one, the
+  run's config and schedule must be the ones that wrote it.
 - SIGINT / SIGTERM: the step is finished and checkpointed, and :class:`TrainingInterrupted`
-  names the ``--resume`` command (:mod:`semidepth.train.runtime`).
+  names the ``--resume`` command.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import signal
@@ -82,13 +72,11 @@ from semidepth.train.runtime import (
     auto_workers,
     backend_flags,
     barrier,
-    compiled,
     context_from_env,
     device_precision,
     init_distributed,
     loader_options,
     make_scaler,
-    prepare_model,
     process_settings,
     shutdown,
     stop_on_signals,
@@ -107,17 +95,8 @@ SERVED_FROM = "served_from"  # config.json: the samples' own size, where the run
 
 @dataclass(frozen=True)
 class TrainResult:
-    """What a finished :func:`train` reports.
-
-    Attributes:
-        position: the final step, epoch and batch.
-        total_steps: the run's length.
-        run_dir: the run folder.
-        checkpoint: the last checkpoint file.
-        model: the final weights (``depth_net.pt``).
-        resumed_from: the step the run was resumed from (None for a fresh run).
-        net: the trained network (this process's copy, outside DDP), in train mode.
-    """
+    """A finished run: its final position and length, its files, the step it was resumed from (None
+    for a fresh run) and the trained network (this process's copy, outside DDP, in train mode)."""
 
     position: Position
     total_steps: int
@@ -129,8 +108,8 @@ class TrainResult:
 
 
 def write_config(config: TrainConfig, served_from: tuple[int, int] | None = None) -> Path:
-    """Write ``config.json`` into the run folder atomically; returns its path. ``served_from``: the
-    samples' own (height, width) when the run resizes them on loading (:data:`SERVED_FROM`)."""
+    """Write ``config.json`` atomically; ``served_from``: the samples' own (height, width) when the run
+    resizes them on loading (:data:`SERVED_FROM`)."""
     path = config.out / CONFIG_NAME
     record = config.to_dict()
     if served_from is not None:
@@ -153,40 +132,16 @@ def read_config(run_dir: str | os.PathLike) -> TrainConfig:
 
 @dataclass(frozen=True)
 class CacheFacts:
-    """What a run needs of its cache file, read once (both None when it reads none).
-
-    Attributes:
-        target_resize: the rule its targets were resized with (checked against the recipe's).
-        identity: what the model file records of it (:func:`cache_identity`); None on other
-            processes than rank 0, which write no model file.
-    """
+    """What a run needs of its cache file, read once: the rule its targets were resized with, and what
+    the model file records of it (None on ranks other than 0, which write no model file)."""
 
     target_resize: str | None = None
     identity: dict | None = None
 
 
-def cache_identity(path: Path, cache) -> dict:
-    """What a model file records of the cache at ``path``, open as ``cache``: the path and what the cache
-    records of itself (build key, sample count, size, target source, and a BLAKE2b-128 digest
-    of its per-sample checksums, which changes with any sample's content)."""
-    import hashlib
-
-    attrs = cache.attrs
-    return {
-        "path": str(path.resolve()),
-        "build_key": attrs.build_key,
-        "samples": attrs.n_samples,
-        "height": attrs.height,
-        "width": attrs.width,
-        "source": attrs.source,
-        "target_resize": attrs.target_resize,
-        "checksums_blake2b": hashlib.blake2b(cache.checksums().tobytes(), digest_size=16).hexdigest(),
-    }
-
-
 def cache_facts(path: Path | None, dataset: Dataset, identity: bool) -> CacheFacts:
-    """Read :class:`CacheFacts` of the cache file at ``path`` (no file: none). The target rule is
-    ``dataset``'s when it is the reader of that file; the file is opened once, for the identity."""
+    """:class:`CacheFacts` of the cache file at ``path`` (no file: none). The identity: the path, the
+    cache's own record and a BLAKE2b-128 digest of its per-sample checksums (it changes with any sample)."""
     if path is None or not path.is_file():
         return CacheFacts()
     rule = getattr(dataset, "target_resize", None) if getattr(dataset, "path", None) == path else None
@@ -195,7 +150,11 @@ def cache_facts(path: Path | None, dataset: Dataset, identity: bool) -> CacheFac
     if not identity:
         return CacheFacts(rule or read_attributes(path, structure=False).target_resize)
     with open_cache(path) as cache:
-        return CacheFacts(rule or cache.attrs.target_resize, cache_identity(path, cache))
+        a = cache.attrs
+        digest = hashlib.blake2b(cache.checksums().tobytes(), digest_size=16).hexdigest()
+        record = {"path": str(path.resolve()), "build_key": a.build_key, "samples": a.n_samples}
+        record |= {"height": a.height, "width": a.width, "source": a.source, "target_resize": a.target_resize}
+        return CacheFacts(rule or a.target_resize, record | {"checksums_blake2b": digest})
 
 
 def loss_weights(config: TrainConfig) -> LossWeights:
@@ -204,18 +163,12 @@ def loss_weights(config: TrainConfig) -> LossWeights:
 
 
 def loss_formulas(config: TrainConfig) -> LossFormulas:
-    """The census, smoothness and supervision formulas of a run (its recipe's, or as given)."""
     return LossFormulas(census=config.census, smoothness=config.smoothness, supervision=config.supervision)
 
 
-def _comparable(config: dict) -> dict:
-    return {k: v for k, v in config.items() if k not in (*RESUMABLE, *BOUND_FIELDS, "out", "cache")}
-
-
 def _sized(dataset: Dataset, config: TrainConfig, announce: bool) -> Dataset:
-    """The dataset at the training resolution, checked against the contract. Samples of another
-    size are resized on loading (:class:`ResizedDataset`), which is said in one line (``announce``)
-    and recorded in ``config.json`` (:data:`SERVED_FROM`)."""
+    """The dataset at the training resolution, checked against the contract; samples of another size
+    are resized on loading, said in one line (``announce``) and recorded in ``config.json``."""
     first = dataset[0]
     size = tuple(first["left"].shape[-2:])
     if size != (config.height, config.width):
@@ -243,19 +196,9 @@ def train(
     init_method: str = "env://",
     tensorboard: bool = True,
 ) -> TrainResult:
-    """Train a DepthNet on ``dataset`` as ``config`` says.
-
-    Args:
-        config: the run.
-        dataset: samples following :mod:`semidepth.data.sample` (any size: they are
-            resized to ``config.height`` x ``config.width`` when they differ).
-        resume: continue the run in ``config.out`` from its checkpoint.
-        ctx: place in a multi-process job (default: from RANK / WORLD_SIZE / LOCAL_RANK).
-        init_method: rendezvous of the process group when there are several processes.
-        tensorboard: write TensorBoard events.
-
-    Returns:
-        TrainResult.
+    """Train a DepthNet on ``dataset`` (contract samples of any size) as ``config`` says, or continue
+    the run in ``config.out`` (``resume``). ``ctx``: the place in a multi-process job (default: from
+    RANK / WORLD_SIZE / LOCAL_RANK); ``init_method``: the process group's rendezvous.
 
     Raises:
         FileExistsError: a new run into a folder that already holds one.
@@ -292,8 +235,8 @@ def _refuse_folder(out: Path, resume: bool) -> None:
 
 @contextlib.contextmanager
 def _run_folder(out: Path, ctx: DistContext) -> Iterator[None]:
-    """Rank 0 holds ``RUN_DIR/.train.lock`` (:mod:`kitbase.run_lock`) for the whole run; a
-    folder it created is removed again if the run leaves nothing in it (a failed start)."""
+    """Rank 0 holds the run's lock for the whole run; a folder it created is removed again if the run
+    leaves nothing in it (a failed start)."""
     if not ctx.is_main:
         yield
         return
@@ -306,6 +249,22 @@ def _run_folder(out: Path, ctx: DistContext) -> Iterator[None]:
         if created:
             with contextlib.suppress(OSError):
                 out.rmdir()  # only when empty
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """A run as checked before anything is written."""
+
+    config: TrainConfig
+    dataset: Dataset
+    resume: bool
+    ctx: DistContext
+    device: torch.device
+    tensorboard: bool
+    sampler: ResumableSampler
+    schedule: StepSchedule
+    starting: StartingWeights
+    cache: CacheFacts
 
 
 def _train(
@@ -322,93 +281,79 @@ def _train(
     sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
     if resume and (out / CONFIG_NAME).is_file():  # --resume --max-steps N: continued (semidepth.train.checkpoint)
         config = continuation(config, read_config(out), sampler.batches_per_epoch, out)
-    total = config.total_steps(sampler.batches_per_epoch)
     schedule = run_schedule(config, sampler.batches_per_epoch)
     starting = StartingWeights() if resume else starting_weights(config, config.progress and ctx.is_main)
     with _run_folder(out, ctx), stop_on_signals() as stop_request:
         if ctx.is_main:
             _refuse_folder(out, resume)  # under the lock: no other run writes it meanwhile
         barrier(ctx)  # every process has checked the folder before rank 0 writes into it
-        plan = _Plan(config, dataset, resume, ctx, device, tensorboard, sampler, total, schedule, starting, cache)
+        plan = _Plan(config, dataset, resume, ctx, device, tensorboard, sampler, schedule, starting, cache)
         return _train_locked(plan, stop_request)
 
 
-@dataclass(frozen=True)
-class _Plan:
-    """A run as checked before anything is written: its parts that :func:`_train_locked` assembles."""
+def _comparable(config: dict) -> dict:
+    return {k: v for k, v in config.items() if k not in (*RESUMABLE, *BOUND_FIELDS, "out", "cache")}
 
-    config: TrainConfig
-    dataset: Dataset
-    resume: bool
-    ctx: DistContext
-    device: torch.device
-    tensorboard: bool
-    sampler: ResumableSampler
-    total: int
-    schedule: StepSchedule
-    starting: StartingWeights
-    cache: CacheFacts
+
+def _restore(plan: _Plan, model: DepthNet, optimizer: torch.optim.Optimizer, scaler) -> Position:
+    """Load the run's checkpoint into the parts, after checking that this run's config and schedule wrote it."""
+    config, path = plan.config, plan.config.out / CHECKPOINT_NAME
+    payload = load_checkpoint(path)
+    if _comparable(TrainConfig.from_dict(payload["config"]).to_dict()) != _comparable(config.to_dict()):
+        raise ValueError(f"{path}: written by a run with another config than {config.out / CONFIG_NAME}")
+    if not same_rates(payload["schedule"], plan.schedule):
+        raise ValueError(
+            f"{path}: its schedule {payload['schedule']} differs from this run's {plan.schedule.state_dict()} "
+            "(the dataset's size changed?)"
+        )
+    return restore(payload, model=model, optimizer=optimizer, scaler=scaler, path=path)
+
+
+def _loader(plan: _Plan) -> DataLoader:
+    device_type, sampler, workers = plan.device.type, plan.sampler, plan.config.workers
+    if workers is None:
+        workers = auto_workers(device_type, usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
+    options = loader_options(workers, device_type)
+    # The workers end with the trainer, however it ends.
+    options["worker_init_fn"] = WorkerStart(os.getpid(), options.get("worker_init_fn"))
+    batches = BatchSampler(sampler, sampler.local_batch_size, drop_last=True)
+    return DataLoader(IndexBatches(plan.dataset), batch_size=None, sampler=batches, **options)
 
 
 def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
-    config, dataset, resume, ctx, device = plan.config, plan.dataset, plan.resume, plan.ctx, plan.device
-    sampler, total, schedule, starting = plan.sampler, plan.total, plan.schedule, plan.starting
-    ckpt_path = config.out / CHECKPOINT_NAME
-    out = config.out
+    config, ctx, device, schedule = plan.config, plan.ctx, plan.device, plan.schedule
+    out, total = config.out, schedule.total_steps
     torch.manual_seed(config.seed)  # same initial weights in every process
     channels_last = use_channels_last(config.memory_format, device.type)
     model = DepthNet(network_config(config))
-    starting.apply(model)  # --init-from / --pretrained (checked before the run wrote anything)
+    plan.starting.apply(model)  # --init-from / --pretrained (checked before the run wrote anything)
     model = model.to(device)
-    prepare_model(model, channels_last)
-    optimizer = torch.optim.Adam(
-        model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps, **adam_options(device.type)
-    )
+    if channels_last:
+        model.to(memory_format=torch.channels_last)
+    adam = adam_options(device.type)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps, **adam)
     precision = device_precision(config.precision, device)
     scaler = make_scaler(precision, device.type)
-
-    start, resumed_from = Position(), None
-    if resume:
-        payload = load_checkpoint(ckpt_path)
-        if _comparable(TrainConfig.from_dict(payload["config"]).to_dict()) != _comparable(config.to_dict()):
-            raise ValueError(f"{ckpt_path}: written by a run with another config than {out / CONFIG_NAME}")
-        if not same_rates(payload["schedule"], schedule):
-            raise ValueError(
-                f"{ckpt_path}: its schedule {payload['schedule']} differs from this run's {schedule.state_dict()} "
-                "(the dataset's size changed?)"
-            )
-        start = restore(payload, model=model, optimizer=optimizer, scaler=scaler, path=ckpt_path)
-        resumed_from = start.step
-        del payload
-    if ctx.is_main and (not resume or not (out / CONFIG_NAME).exists() or bound_changed(config, read_config(out))):
+    start = _restore(plan, model, optimizer, scaler) if plan.resume else Position()
+    if ctx.is_main and (not plan.resume or not (out / CONFIG_NAME).exists() or bound_changed(config, read_config(out))):
         # The run's marker is its checkpoint: a folder with only this one is taken over.
-        write_config(config, getattr(dataset, "source_size", None))
-
-    workers = config.workers
-    if workers is None:
-        workers = auto_workers(device.type, usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
-    options = loader_options(workers, device.type)
-    options["worker_init_fn"] = WorkerStart(
-        os.getpid(), options.get("worker_init_fn")
-    )  # the workers end with the trainer, however it ends
-    loader = DataLoader(
-        IndexBatches(dataset),
-        batch_size=None,
-        sampler=BatchSampler(sampler, sampler.local_batch_size, drop_last=True),
-        **options,
-    )
-    net = compiled(wrap_model(model, ctx, device), use_compile(config.compile, device.type))
+        write_config(config, getattr(plan.dataset, "source_size", None))
+    loader = _loader(plan)
+    net = wrap_model(model, ctx, device)
+    if use_compile(config.compile, device.type):
+        net = torch.compile(net, dynamic=False)  # static shapes: every training batch has one size
     checkpointer = Checkpointer(
-        ckpt_path,
+        out / CHECKPOINT_NAME,
         model=net,
         optimizer=optimizer,
         schedule=schedule.state_dict(),
         config=config.to_dict(),
         scaler=scaler,
         enabled=ctx.is_main,
-        last_step=resumed_from,
+        last_step=start.step if plan.resume else None,
         description=describe_run(config.to_dict(), plan.cache.identity) if ctx.is_main else None,
     )
+    logger = NullLogger()
     if ctx.is_main:
         logger = RunLogger(
             out,
@@ -419,18 +364,9 @@ def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
             tensorboard=plan.tensorboard,
             progress=config.progress,
         )
-    else:
-        logger = NullLogger()
-    settings = StepSettings(seed=config.seed, augment=config.augment, precision=precision, channels_last=channels_last)
-    step = TrainStep(
-        net,
-        optimizer,
-        make_loss_fn(loss_weights(config), loss_formulas(config)),
-        device,
-        settings,
-        scaler=scaler,
-        ctx=ctx,
-    )
+    settings = StepSettings(config.seed, config.augment, precision, channels_last)
+    loss_fn = make_loss_fn(loss_weights(config), loss_formulas(config))
+    step = TrainStep(net, optimizer, loss_fn, device, settings, scaler=scaler, ctx=ctx)
     validator = make_validator(config, model, device, logger, total, start.step) if ctx.is_main else None
     books = Bookkeeping(
         checkpointer,
@@ -441,25 +377,17 @@ def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
         start_step=start.step,
     )
     try:
-        final = run(step, DataFeed(loader, sampler), schedule, books, start=start, stop=stop_request)
+        final = run(step, DataFeed(loader, plan.sampler), schedule, books, start=start, stop=stop_request)
     finally:
         logger.close()
     barrier(ctx)
     if final.step < total:  # a signal asked: the loop checkpointed this step
-        raise TrainingInterrupted(stop_request.signum or signal.SIGINT, final.step, total, ckpt_path, out)
-    model_path = out / MODEL_NAME
+        raise TrainingInterrupted(stop_request.signum or signal.SIGINT, final.step, total, checkpointer.path, out)
     if ctx.is_main:
-        checkpointer.save_model_file(model_path)
+        checkpointer.save_model_file(out / MODEL_NAME)
     barrier(ctx)
-    return TrainResult(
-        position=final,
-        total_steps=total,
-        run_dir=out,
-        checkpoint=ckpt_path,
-        model=model_path,
-        resumed_from=resumed_from,
-        net=model,
-    )
+    resumed_from = start.step if plan.resume else None
+    return TrainResult(final, total, out, checkpointer.path, out / MODEL_NAME, resumed_from, model)
 
 
 __all__ = ["TrainResult", "loss_formulas", "loss_weights", "read_config", "train", "write_config"]
