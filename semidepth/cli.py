@@ -25,12 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def worker_error(exc: BaseException) -> str | None:
-    """The original one-line error of an exception a DataLoader worker raised, or None.
-
-    torch re-raises a worker's exception in the trainer as a RuntimeError (when the original
-    class cannot be rebuilt from one message, as our errors naming a path cannot) whose text
-    holds the worker's whole traceback; its last line is ``module.Class: message``.
-    """
+    """The original one-line error of an exception a DataLoader worker raised, or None: torch re-raises
+    it as a RuntimeError holding the worker's traceback, whose last line is ``module.Class: message``."""
     text = str(exc)
     if not isinstance(exc, RuntimeError) or "DataLoader worker" not in text or "Original Traceback" not in text:
         return None

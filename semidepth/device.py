@@ -1,8 +1,4 @@
-"""Which torch device a command runs on: ``--device auto|cpu|cuda``, one rule for train,
-evaluate and predict.
-
-(:mod:`semidepth.data.device` moves a batch onto the device once it is chosen.)
-"""
+"""Which torch device a command runs on: ``--device auto|cpu|cuda``, one rule for train, evaluate and predict."""
 
 from __future__ import annotations
 
@@ -15,21 +11,13 @@ DEVICES = ("auto", "cpu", "cuda")
 
 
 class DeviceUnavailableError(ValueError, RuntimeError):
-    """``--device cuda`` asked on a machine without a usable GPU.
-
-    A ValueError, so the commands end in one line with exit status 2; a RuntimeError too,
-    as torch's own device errors are.
-    """
+    """``--device cuda`` asked on a machine without a usable GPU: a ValueError, so the commands end in
+    one line with exit status 2, and a RuntimeError, as torch's own device errors are."""
 
 
 def resolve_device(requested: str | torch.device, local_rank: int = 0) -> torch.device:
-    """The device a process runs on.
-
-    Args:
-        requested: ``"auto"`` (CUDA when available), ``"cpu"``, ``"cuda"``, or a
-            ``torch.device`` (taken as it is).
-        local_rank: the process's rank on its machine; on CUDA it picks GPU
-            ``local_rank % device_count``.
+    """The device a process runs on: ``requested`` ``"auto"`` (CUDA when available), ``"cpu"``, ``"cuda"``
+    (GPU ``local_rank % device_count``), or a ``torch.device`` (taken as it is).
 
     Raises:
         DeviceUnavailableError: ``"cuda"`` requested without a GPU.

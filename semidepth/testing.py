@@ -1,15 +1,11 @@
-"""A small in-memory stereo dataset with known geometry, following the sample contract.
+"""A small in-memory stereo dataset with known geometry, following the sample contract, for tests and
+benchmarks that must run without a cache.
 
-For smoke tests and benchmarks that must run without a cache. Every sample views a
-textured surface whose inverse depth depends on the image row only, like a road seen by
-a forward camera: ``rho(y)`` goes linearly from ``rho_top`` at the top row to
-``rho_bottom`` at the bottom row. The right image is the left one shifted by the
-disparity ``d(y) = bf * rho(y)``: ``right(x, y) = left(x + d(y), y)`` (sampled with linear
-interpolation from a texture wider than the image, so no border is missing). The LiDAR
-targets of both views are that inverse depth on a random sparse set of pixels in the
-lower two thirds of the image (where a scanner sees). The geometry is the same for every
-sample and only the texture changes, so a monocular network can learn it. Images are
-quantised to 8 bits as the contract (and a camera) has them.
+Every sample views a textured surface whose inverse depth goes linearly with the row, from
+``rho_top`` to ``rho_bottom``, like a road seen by a forward camera; the right image is the left
+one shifted by the disparity ``bf * rho(y)`` (linear interpolation from a texture wider than the
+image). The LiDAR targets are that inverse depth on random sparse pixels of the lower two thirds.
+Only the texture changes between samples, so a monocular network can learn the geometry.
 """
 
 from __future__ import annotations
@@ -38,20 +34,9 @@ def _texture(rng: np.random.Generator, height: int, width: int) -> Tensor:
 
 
 class SyntheticStereo(Dataset):
-    """``num_samples`` rectified pairs with a row-dependent depth, built at construction.
-
-    Args:
-        num_samples: how many samples.
-        height, width: image size.
-        seed: texture and target seed (sample i uses ``default_rng([seed, i])``).
-        density: fraction of the lower two thirds' pixels with a LiDAR target.
-        rho_top, rho_bottom: inverse depth (1/m) of the top and bottom rows.
-        bf_per_width: ``bf / width`` (KITTI: 0.54 m * 721 px / 1242 px, about 0.31 m).
-
-    Attributes:
-        height, width: the image size.
-        bf: baseline x focal length in pixels at this width.
-    """
+    """``num_samples`` rectified 8-bit pairs, built at construction; sample i uses
+    ``default_rng([seed, i])``; ``density``: the fraction of the lower two thirds' pixels with a
+    target; ``bf_per_width``: ``bf / width`` (KITTI: 0.54 m * 721 px / 1242 px, about 0.31 m)."""
 
     def __init__(
         self,

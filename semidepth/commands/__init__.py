@@ -1,10 +1,5 @@
-"""One module per ``semidepth`` subcommand, each with ``register(subparsers)``.
-
-A module's ``register`` adds its parser and sets ``func`` to a handler taking the parsed
-arguments and returning an exit code. Handlers build the typed configuration from the
-arguments; nothing else does. ``evaluate`` and ``predict`` join by adding their modules
-here.
-"""
+"""One module per ``semidepth`` subcommand; its ``register(subparsers)`` adds the parser and sets
+``func``, the handler that builds the typed configuration from the arguments and returns the exit code."""
 
 # Order shown in ``semidepth --help``.
 COMMAND_MODULES = (

@@ -1,5 +1,4 @@
-"""What ``evaluate``, ``predict`` and ``export-gt`` add to :mod:`kitbase.options`: their flags
-listed in a given order (each command's ``HELP_ORDER``, every option field once)."""
+"""The flags of ``evaluate``, ``predict`` and ``export-gt`` in each command's ``HELP_ORDER``."""
 
 from __future__ import annotations
 

@@ -1,10 +1,9 @@
 """``semidepth evaluate``: a network, or another method's predictions, on the protocol of choice.
 
 Every option is declared once, on a field of a frozen dataclass (:mod:`kitbase.options`): the
-protocol's choices on :class:`~semidepth.evaluation.protocol.Choices`, the frames' roots on
+protocol's on :class:`~semidepth.evaluation.protocol.Choices`, the frames' roots on
 :class:`~semidepth.evaluation.frames.Roots`, how the network runs on
-:class:`~semidepth.evaluation.report.Running`, and the command's own on :class:`Options`. The
-command builds one :class:`~semidepth.evaluation.report.Evaluation` of them.
+:class:`~semidepth.evaluation.report.Running`, the command's own on :class:`Options`.
 """
 
 from __future__ import annotations
@@ -141,7 +140,6 @@ class Options:
 
     @property
     def per_line(self) -> bool:
-        """Whether the items follow a split's lines (a predictions file, a ``gt_depths`` file)."""
         return self.predictions is not None or self.gt_depths is not None
 
     @property
@@ -164,12 +162,7 @@ class Given:
 
     @classmethod
     def read(cls, args: argparse.Namespace) -> Given:
-        return cls(
-            Options(**given(args, Options)),
-            Choices(**given(args, Choices)),
-            Roots(**given(args, Roots)),
-            Running(**given(args, Running)),
-        )
+        return cls(*(kind(**given(args, kind)) for kind in (Options, Choices, Roots, Running)))
 
 
 def _protocol(g: Given):
@@ -237,16 +230,6 @@ def evaluation(g: Given):
     return Evaluation(truth, pixels, _scaling(g.options), metric_set(g.options.metrics), g.running)
 
 
-def _refuse_skips(missing: dict[str, str], source: Path, total: int) -> None:
-    """--strict: any image not scored is an error naming the first."""
-    if missing:
-        name, reason = next(iter(missing.items()))
-        raise ValueError(
-            f"{source}: {len(missing)} of its {total} images are not scored (the first: {name}, {reason}); "
-            "--strict refuses any skip"
-        )
-
-
 def _frames(g: Given, gt):
     """The images to score, the ones skipped, and the line count a per-line file follows."""
     from kittiprep.io.splits import read_split
@@ -299,9 +282,13 @@ def run(args: argparse.Namespace) -> int:
     frames = _frames(g, scoring.truth)
     total = len(frames.items) + len(frames.missing)
 
-    def refuse(not_scored: dict[str, str]) -> None:  # --strict: before --save-predictions is written
-        if o.strict:
-            _refuse_skips(not_scored, o.source, total)
+    def refuse(missing: dict[str, str]) -> None:  # --strict: any image not scored, before --save-predictions
+        if o.strict and missing:
+            name, reason = next(iter(missing.items()))
+            raise ValueError(
+                f"{o.source}: {len(missing)} of its {total} images are not scored (the first: {name}, {reason}); "
+                "--strict refuses any skip"
+            )
 
     refuse(frames.missing)
     if o.predictions is not None:

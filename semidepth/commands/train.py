@@ -1,14 +1,10 @@
 """``semidepth train``: train a DepthNet on an HDF5 cache, or resume a run.
 
-Training options are parsed with no argparse defaults, so that :func:`config_from_args`
-(the one place a config is built from the command line) knows which ones were given: a
-new run takes ``--preset``'s fields (:mod:`semidepth.train.config`; default ``paper``,
-TrainConfig's defaults), trains at the cache's resolution unless the preset or
-``--height/--width`` say otherwise, and lets every option given override them; a resumed
-run takes everything from ``RUN_DIR/config.json`` and accepts only the options that do
-not change what is computed. Values are checked once, by TrainConfig (and the recipe's
-ingredients by :mod:`semidepth.losses.recipes`). Under ``torchrun`` every process runs
-this command.
+Options are parsed without argparse defaults, so that :func:`config_from_args` knows which were
+given: a new run takes ``--preset``'s fields (default ``paper``), trains at the cache's resolution
+unless told otherwise, and every option given overrides them; a resumed run takes everything from
+``RUN_DIR/config.json`` and accepts only the options that do not change what is computed. Values are
+checked once, by TrainConfig. Under ``torchrun`` every process runs this command.
 """
 
 from __future__ import annotations
@@ -28,14 +24,10 @@ COMMAND_FLAGS = ("--resume", "--preset", "--verify")
 
 
 def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
-    """Build the run's TrainConfig from the parsed arguments.
-
-    Returns:
-        (config, resume).
+    """``(config, resume)`` of the parsed arguments.
 
     Raises:
-        ValueError: no ``--cache`` for a new run, or ``--resume`` with options that would
-            change the run.
+        ValueError: no ``--cache`` for a new run, or ``--resume`` with options that would change the run.
     """
     values = given(args, TrainConfig)
     preset_name = getattr(args, "preset", None)
@@ -65,8 +57,8 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
 
 
 def cache_resolution(path: Path) -> dict[str, int]:
-    """``{"height": H, "width": W}`` of a cache, the default training resolution (empty when
-    the file does not exist: :func:`load_cache` reports it)."""
+    """``{"height": H, "width": W}`` of a cache, the default training resolution (empty when the file
+    does not exist: :func:`load_cache` reports it)."""
     from kittiprep.cache.file import read_attributes
 
     if not path.is_file():
@@ -76,7 +68,6 @@ def cache_resolution(path: Path) -> dict[str, int]:
 
 
 def load_cache(path: Path, verify: bool = False):
-    """The cache's Dataset, checked at open (see :class:`semidepth.data.dataset.CacheDataset`)."""
     from semidepth.data.dataset import CacheDataset
 
     if not path.is_file():

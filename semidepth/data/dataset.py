@@ -1,20 +1,10 @@
-"""The trainer's reader of ``kittiprep cache`` files: a ``torch.utils.data.Dataset``.
+"""The trainer's reader of ``kittiprep cache`` files: a ``torch.utils.data.Dataset`` of contract samples.
 
-Samples follow :mod:`semidepth.data.sample`. The constructor checks the file through
-:func:`kittiprep.cache.file.open_cache` (what ``verify-cache`` checks without reading the
-samples); the HDF5 handle is opened once per process (keyed by ``os.getpid()``), since an h5py
-handle must not cross a ``fork``. ``verify=True`` checks every sample read against its
-build-time checksum (the cost: ``bench/results/reliability.md``).
-
-Images are served as stored (uint8) and sparse targets decoded into dense ``(1, H, W)`` maps,
-0 where there is no target; floats and masks are made on the device
-(:func:`semidepth.data.device.to_device`), so a sample crosses the worker boundary as 1.75 MiB
-instead of 4.25 MiB at 256 x 512.
-
-``ds[i]`` is one sample for the default collate; ``ds[list_of_indices]`` fills a whole batch
-directly (in shared memory inside a worker), for ``DataLoader(ds, batch_size=None,
-sampler=BatchSampler(...))``, the trainer's way (:class:`semidepth.data.sample.IndexBatches`).
-The two give identical batches.
+The file is checked at open (:func:`kittiprep.cache.file.open_cache`); the HDF5 handle is opened
+once per process, since an h5py handle must not cross a ``fork``. ``verify=True`` checks every
+sample read against its build-time checksum. Images are served as stored (uint8), sparse targets
+decoded into dense ``(1, H, W)`` maps. ``ds[list_of_indices]`` fills a whole batch directly (in
+shared memory inside a worker), identical to the default collate of the samples.
 """
 
 from __future__ import annotations
@@ -41,11 +31,7 @@ def _empty(shape: tuple[int, ...], dtype: torch.dtype, shared: bool) -> torch.Te
 
 
 class CacheDataset(Dataset):
-    """Samples of a cache file, ready for the trainer; ``ds[list_of_indices]`` is a batch.
-
-    Args:
-        path: a cache written by ``kittiprep cache`` (checked at open, see the module docstring).
-        verify: check every sample read against its build-time checksum.
+    """Samples of a cache file; ``ds[list_of_indices]`` is a batch.
 
     Raises:
         KittiFormatError: missing file, not a cache, another schema version, an unfinished
@@ -93,12 +79,9 @@ class CacheDataset(Dataset):
 
     def _allocate(self, n: int, shared: bool) -> dict[str, torch.Tensor]:
         h, w = self.height, self.width
-        out = {v: _empty((n, 3, h, w), torch.uint8, shared) for v in VIEWS}
-        for v in VIEWS:
-            out[f"rho_{v}"] = _empty((n, 1, h, w), torch.float32, shared)
-        out["bf"] = _empty((n,), torch.float32, shared)
-        out["index"] = _empty((n,), torch.int64, shared)
-        return out
+        kinds = {v: ((3, h, w), torch.uint8) for v in VIEWS} | {f"rho_{v}": ((1, h, w), torch.float32) for v in VIEWS}
+        kinds |= {"bf": ((), torch.float32), "index": ((), torch.int64)}
+        return {key: _empty((n, *shape), dtype, shared) for key, (shape, dtype) in kinds.items()}
 
     def _fill(self, out: dict[str, torch.Tensor], j: int, i: int) -> None:
         """Decode sample ``i`` into row ``j`` of the batch tensors ``out``."""
@@ -119,10 +102,7 @@ class CacheDataset(Dataset):
         out["index"][j] = i
 
     def __getitem__(self, i: int | Sequence[int]) -> dict[str, torch.Tensor]:
-        """Sample ``i``, or, for a sequence of indices, the batch ``default_collate`` would make of them.
-
-        See :mod:`semidepth.data.sample` for keys, shapes and dtypes (a batch adds a leading axis).
-        """
+        """Sample ``i``, or, for a sequence of indices, the batch ``default_collate`` would make of them."""
         if isinstance(i, (Sequence, np.ndarray, torch.Tensor)) and not isinstance(i, (str, bytes)) and np.ndim(i) == 1:
             indices = [self._index(k) for k in i]
             batch = self._allocate(len(indices), shared=get_worker_info() is not None)

@@ -1,23 +1,6 @@
-"""A loader batch on the training device: 8-bit images become float there, masks are derived there.
-
-:func:`to_device` is the one place where the sample contract of
-:mod:`semidepth.data.sample` (uint8 images, targets with 0 where none) turns into what the
-augmentation, the network and the losses take:
-
-=============== ================ =========== ==========================================
-key             shape            dtype       meaning
-=============== ================ =========== ==========================================
-``left``        (B, 3, H, W)     float32     RGB in [0, 1]
-``right``       (B, 3, H, W)     float32
-``rho_left``    (B, 1, H, W)     float32     target inverse depth, 0 where none
-``mask_left``   (B, 1, H, W)     bool        ``rho_left != 0``
-``rho_right``   (B, 1, H, W)     float32
-``mask_right``  (B, 1, H, W)     bool
-``bf``          (B,)             float32
-``index``       (B,)             int64       (left on the host: only the augmentation's seeding reads it)
-=============== ================ =========== ==========================================
-
-The copies are asynchronous (``non_blocking``) when the loader pinned the batch.
+"""A loader batch on the training device: 8-bit images become float32 in [0, 1] there, and the masks
+``mask_left`` / ``mask_right`` (bool, ``rho != 0``) are added; ``index`` stays on the host (only the
+augmentation's seeding reads it). The copies are asynchronous when the loader pinned the batch.
 """
 
 from __future__ import annotations
@@ -29,15 +12,8 @@ from semidepth.data.sample import IMAGE_KEYS, MASK_OF, TARGET_KEYS, to_float
 
 
 def to_device(batch: dict[str, Tensor], device: torch.device) -> dict[str, Tensor]:
-    """Move a collated batch of contract samples to ``device`` and decode it there.
-
-    Args:
-        batch: ``left``/``right`` (B, 3, H, W) uint8, ``rho_left``/``rho_right`` (B, 1, H, W)
-            float32, ``bf`` (B,), ``index`` (B,).
-        device: the training device.
-
-    Returns:
-        The device batch described in the module docstring (a new dict).
+    """Move a collated batch of contract samples (:mod:`semidepth.data.sample`) to ``device`` and decode it
+    there (a new dict).
 
     Raises:
         ValueError: images that are not uint8 (B, 3, H, W) or targets that are not float32

@@ -1,11 +1,8 @@
 """The contract between the cache reader and the trainer: what one sample holds.
 
-A sample is a ``dict[str, torch.Tensor]`` (so the default ``collate_fn`` batches it)
-with exactly these keys; shapes are per sample, a DataLoader adds the batch axis.
-It is built for the trip to the training device: images stay 8-bit, and there is no
-mask (a target is wherever ``rho != 0``), so a sample is 1.75 MiB at 256 x 512
-instead of the 4.25 MiB of float images and boolean masks (see
-``bench/results/train_speed.md`` for what that does to the loader's rate).
+A sample is a ``dict[str, torch.Tensor]`` with exactly these keys (a DataLoader adds the batch
+axis). Images stay 8-bit and there is no mask (a target is wherever ``rho != 0``), so a sample is
+1.75 MiB at 256 x 512 instead of 4.25 MiB (``bench/results/train_speed.md``).
 
 =============== ================ =========== ==================================================
 key             shape            dtype       meaning
@@ -18,9 +15,7 @@ key             shape            dtype       meaning
 ``index``       ()               int64       sample index in the cache (for provenance look-ups)
 =============== ================ =========== ==================================================
 
-On the device, :func:`semidepth.data.device.to_device` turns a batch of these into the
-trainer's batch: images float32 in [0, 1] and the masks ``mask_left`` / ``mask_right``
-(``rho != 0``) added.
+On the device, :func:`semidepth.data.device.to_device` makes images float32 and adds the masks.
 """
 
 from __future__ import annotations
@@ -44,14 +39,9 @@ def check_sample(sample: dict[str, torch.Tensor], height: int, width: int) -> No
     extra = sorted(set(sample) - set(SAMPLE_KEYS))
     if extra:
         raise ValueError(f"sample: unexpected keys {extra}; expected exactly {list(SAMPLE_KEYS)}")
-    expected = {
-        "left": ((3, height, width), torch.uint8),
-        "right": ((3, height, width), torch.uint8),
-        "rho_left": ((1, height, width), torch.float32),
-        "rho_right": ((1, height, width), torch.float32),
-        "bf": ((), torch.float32),
-        "index": ((), torch.int64),
-    }
+    expected = {k: ((3, height, width), torch.uint8) for k in IMAGE_KEYS}
+    expected |= {k: ((1, height, width), torch.float32) for k in TARGET_KEYS}
+    expected |= {"bf": ((), torch.float32), "index": ((), torch.int64)}
     for key, (shape, dtype) in expected.items():
         value = sample[key]
         if tuple(value.shape) != shape or value.dtype != dtype:
@@ -72,16 +62,10 @@ def to_float(image: torch.Tensor) -> torch.Tensor:
 
 
 class IndexBatches(Dataset):
-    """A contract dataset indexed by lists: ``batches[[i, j, ...]]`` is the collated batch.
-
-    For ``DataLoader(IndexBatches(ds), batch_size=None, sampler=BatchSampler(...))``: a
-    dataset with ``reads_batches = True`` (the cache reader) fills the batch itself, in
-    shared memory inside a worker, without the stacking copy of the default collate; any
-    other dataset's samples are read one by one and stacked.
-
-    Args:
-        base: a dataset following this module's contract.
-    """
+    """A contract dataset indexed by lists: ``batches[[i, j, ...]]`` is the collated batch, for
+    ``DataLoader(IndexBatches(ds), batch_size=None, sampler=BatchSampler(...))``. A dataset with
+    ``reads_batches = True`` (the cache reader) fills the batch itself, in shared memory inside a
+    worker, without the default collate's stacking copy; any other's samples are stacked."""
 
     def __init__(self, base: Dataset) -> None:
         self.base = base

@@ -231,16 +231,13 @@ class Checkpointer:
         return f"{self.path} (step {self.last_step})"
 
 
-# ==========================================================================================
 # Continuing a run past its bound: ``semidepth train --resume RUN --max-steps N``.
-
-
 # The fields that bound a run; continuing changes them and nothing else.
 BOUND_FIELDS = ("epochs", "max_steps", "lr_schedule_steps")
 
 
 def extended(config: Any, max_steps: int) -> Any:
-    """``config`` bounded by ``max_steps`` alone; :func:`continuation` fixes the schedule once the data's size is known."""
+    """``config`` bounded by ``max_steps`` alone (:func:`continuation` fixes the schedule)."""
     return replace(config, epochs=None, max_steps=max_steps)
 
 

@@ -1,21 +1,12 @@
-"""Typed, validated configuration of a training run.
+"""Typed, validated configuration of a training run, and the named presets.
 
-A :class:`TrainConfig` is built once (by the ``semidepth train`` command from its
-arguments, or by a script) and is never changed afterwards: every other part of the
-trainer reads it. It round-trips through :meth:`TrainConfig.to_dict` /
-:meth:`TrainConfig.from_dict` as plain JSON values, which is how it is stored in
-``RUN_DIR/config.json`` and in every checkpoint.
-
-Defaults follow the paper (Amiri et al.) and Monodepth: Adam (0.9, 0.999, 1e-8), learning
-rate 1e-4 halved at 60% and at 80% of training, batch 8, 256 x 512, 25 epochs. A run's
-length is ``max_steps`` when given (no epoch bound then, unless ``epochs`` is given too:
-whichever comes first), else ``epochs`` passes over the data; the learning-rate schedule
-is laid over that length. Named partial configs (the demo's, the ablation's) are in
-:mod:`semidepth.train.config`. The loss
-ingredients (LiDAR weight, census, smoothness, supervision per scale, the cache's target
-resize) come from a recipe, ``paper`` by default or ``released`` (the authors' code), see
-:mod:`semidepth.losses.recipes`; any ingredient given explicitly overrides its recipe's
-value, and the config holds (and ``config.json`` records) the resolved value of each.
+A :class:`TrainConfig` is built once (by ``semidepth train`` or a script), never changed, and
+round-trips through :meth:`TrainConfig.to_dict` / :meth:`TrainConfig.from_dict` as plain JSON
+(``RUN_DIR/config.json`` and every checkpoint). Defaults follow the paper (Amiri et al.) and
+Monodepth: Adam (0.9, 0.999, 1e-8), lr 1e-4 halved at 60% and 80% of training, batch 8, 256 x 512,
+25 epochs. A run's length is ``max_steps`` when given (with ``epochs`` too: whichever comes first),
+else ``epochs`` passes. The loss ingredients come from a recipe (:mod:`semidepth.losses.recipes`);
+each one given overrides it, and the config holds the resolved value of each.
 """
 
 from __future__ import annotations
@@ -46,10 +37,11 @@ from semidepth.train.runtime import COMPILE_CHOICES, MAX_AUTO_WORKERS, MEMORY_FO
 
 PAPER_EPOCHS = 25  # the run's length when neither epochs nor max_steps is given
 RUN_GROUP = "run"  # the title under which the command puts --out, in one exclusive group with --resume
+_SPEED = {"group": "speed", "tags": {"resumable"}}  # how a run executes: --resume may change it
+_VALIDATION = {"group": "validation", "tags": {"resumable"}}
 
 
 def non_negative_int(text: str) -> int:
-    """An argparse type: an integer >= 0."""
     value = int(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text}")
@@ -57,7 +49,6 @@ def non_negative_int(text: str) -> int:
 
 
 def workers_count(text: str) -> int | None:
-    """An argparse type: ``auto`` (None) or an integer >= 0."""
     return None if text == "auto" else non_negative_int(text)
 
 
@@ -91,18 +82,16 @@ def _check_probability(owner: str, name: str, value: object) -> None:
         raise ValueError(f"{owner}.{name}: expected a probability in [0, 1], got {value!r}")
 
 
+def _check_bool(owner: str, name: str, value: object) -> None:
+    if not isinstance(value, bool):
+        raise ValueError(f"{owner}.{name}: expected a bool, got {value!r}")
+
+
 @dataclass(frozen=True)
 class AugmentConfig:
-    """Monodepth's training augmentation (see :mod:`semidepth.train.data`).
-
-    Attributes:
-        enabled: False turns every augmentation off.
-        flip_probability: chance that a sample is mirrored with its views swapped.
-        probability: chance that a sample gets the photometric shifts below.
-        gamma: range of the random gamma, image ** gamma.
-        brightness: range of the random brightness factor.
-        colour: range of the three per-channel factors.
-    """
+    """Monodepth's training augmentation (:mod:`semidepth.train.data`): ``enabled`` False turns it off;
+    a sample is mirrored with its views swapped with ``flip_probability``, and gets the photometric
+    shifts (ranges of image ** gamma, a brightness factor, three channel factors) with ``probability``."""
 
     enabled: bool = True
     flip_probability: float = 0.5
@@ -112,8 +101,7 @@ class AugmentConfig:
     colour: tuple[float, float] = (0.8, 1.2)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"AugmentConfig.enabled: expected a bool, got {self.enabled!r}")
+        _check_bool("AugmentConfig", "enabled", self.enabled)
         _check_probability("AugmentConfig", "flip_probability", self.flip_probability)
         _check_probability("AugmentConfig", "probability", self.probability)
         for name in ("gamma", "brightness", "colour"):
@@ -122,18 +110,15 @@ class AugmentConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Everything that defines a training run; each field that is also a ``semidepth train``
-    option is declared here once (:func:`kitbase.options.option`: flag, help, group, reader,
-    and the tags ``resumable``, a resumed run may change it, and ``no-preset``, a preset never
-    sets it).
+    """Everything that defines a training run; each field that is also a ``semidepth train`` option is
+    declared once here (:func:`kitbase.options.option`; tags: ``resumable``, a resumed run may change
+    it; ``no-preset``, a preset never sets it).
 
-    The fields without a flag, set by a preset or a script: ``lr_schedule_steps``, the steps
-    the learning-rate milestones are laid over (None: the run's length; a continued run keeps
-    its first length here, :mod:`semidepth.train.checkpoint`); Adam's ``betas`` and ``eps``;
+    Fields without a flag: ``lr_schedule_steps``, the steps the lr milestones are laid over (None: the
+    run's length; a continued run keeps its first length); Adam's ``betas`` and ``eps``;
     ``lr_milestones``, fractions of the run at which the rate is multiplied by ``lr_gamma``;
-    ``decoder_channels``, the finest decoder stage's width (Monodepth: 16).
-    ``cache`` is None when a script passes its own Dataset; the recipe's ingredients are None
-    until resolved (``lidar_weight`` ... ``target_resize``, :mod:`semidepth.losses.recipes`).
+    ``decoder_channels``, the finest decoder stage's width (Monodepth: 16). ``cache`` is None when a
+    script passes its own Dataset.
     """
 
     out: Path = option(help="folder of a new run", group=RUN_GROUP, metavar="RUN_DIR", tags={"no-preset"})
@@ -238,17 +223,15 @@ class TrainConfig:
     val_cache: Path | None = option(
         None,
         help="HDF5 cache of held-out samples: Abs Rel, RMSE, delta1 ... against its targets, Garg crop, 80 m",
-        group="validation",
         metavar="VAL.h5",
-        tags={"resumable"},
+        **_VALIDATION,
     )
     val_every: int = option(
         500,
         help="validate every N steps, before the first and after the last (default {default})",
-        group="validation",
         metavar="N",
         read=positive_int,
-        tags={"resumable"},
+        **_VALIDATION,
     )
     precision: str = option(
         "auto",
@@ -260,63 +243,52 @@ class TrainConfig:
         None,
         help=f"DataLoader workers per process (default auto: the free cores less one, up to {MAX_AUTO_WORKERS}, on "
         "CUDA; none on the CPU); persistent, prefetching",
-        group="speed",
         metavar="N|auto",
         read=workers_count,
-        tags={"resumable"},
+        **_SPEED,
     )
     compile: str = option(
-        "off",
-        help="torch.compile the network (default {default})",
-        group="speed",
-        choices=COMPILE_CHOICES,
-        tags={"resumable"},
+        "off", help="torch.compile the network (default {default})", choices=COMPILE_CHOICES, **_SPEED
     )
     memory_format: str = option(
         "auto",
         help="default auto: channels-last (on CUDA, and on the CPU where measured faster)",
-        group="speed",
         choices=MEMORY_FORMATS,
-        tags={"resumable"},
+        **_SPEED,
     )
     deterministic: bool = option(
-        False,
-        help="deterministic algorithms, no cuDNN autotuning (slower on CUDA)",
-        group="speed",
-        switch=True,
-        tags={"resumable"},
+        False, help="deterministic algorithms, no cuDNN autotuning (slower on CUDA)", switch=True, **_SPEED
     )
-    threads: int | None = option(
-        None, help="CPU threads per process (default: torch's)", group="speed", read=positive_int, tags={"resumable"}
-    )
+    threads: int | None = option(None, help="CPU threads per process (default: torch's)", read=positive_int, **_SPEED)
 
     def __post_init__(self) -> None:
-        self._resolve_recipe()
+        recipe = resolve_recipe(self.recipe, {name: getattr(self, name) for name in INGREDIENTS}, owner="TrainConfig")
+        for name, value in recipe.ingredients().items():
+            object.__setattr__(self, name, value)
+        self._path("val_cache")
+        self._int("val_every", 1)
         if self.epochs is None and self.max_steps is None:
             object.__setattr__(self, "epochs", PAPER_EPOCHS)
-        if self.epochs is not None and (not _is_int(self.epochs) or self.epochs < 1):
-            raise ValueError(f"TrainConfig.epochs: expected an int >= 1 or None, got {self.epochs!r}")
-        if not isinstance(self.out, (str, Path)) or str(self.out) == "":
-            raise ValueError(f"TrainConfig.out: expected a folder path, got {self.out!r}")
-        object.__setattr__(self, "out", Path(self.out))
-        if self.cache is not None:
-            if not isinstance(self.cache, (str, Path)) or str(self.cache) == "":
-                raise ValueError(f"TrainConfig.cache: expected a file path or None, got {self.cache!r}")
-            object.__setattr__(self, "cache", Path(self.cache))
-        positive = ("batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every", "image_every")
-        for name in positive:
-            value = getattr(self, name)
-            if not _is_int(value) or value < 1:
-                raise ValueError(f"TrainConfig.{name}: expected an int >= 1, got {value!r}")
-        if self.max_steps is not None and (not _is_int(self.max_steps) or self.max_steps < 1):
-            raise ValueError(f"TrainConfig.max_steps: expected an int >= 1 or None, got {self.max_steps!r}")
+        self._int("epochs", 1, optional=True)
+        self._path("out", optional=False)
+        self._path("cache")
+        for name in (
+            "batch_size",
+            "height",
+            "width",
+            "decoder_channels",
+            "checkpoint_every",
+            "log_every",
+            "image_every",
+        ):
+            self._int(name, 1)
+        self._int("max_steps", 1, optional=True)
         for name in ("height", "width"):
             if getattr(self, name) % SIZE_MULTIPLE:
                 raise ValueError(
                     f"TrainConfig.{name}: must be a multiple of {SIZE_MULTIPLE}, got {getattr(self, name)}"
                 )
-        if not _is_int(self.seed) or self.seed < 0:
-            raise ValueError(f"TrainConfig.seed: expected an int >= 0, got {self.seed!r}")
+        self._int("seed", 0)
         for name in ("lr", "eps", "lr_gamma"):
             value = getattr(self, name)
             if not _is_number(value) or value <= 0:
@@ -333,68 +305,54 @@ class TrainConfig:
         ):
             raise ValueError(f"TrainConfig.lr_milestones: expected increasing fractions in (0, 1), got {milestones!r}")
         object.__setattr__(self, "lr_milestones", tuple(float(m) for m in milestones))
-        if self.mode not in MODES:
-            raise ValueError(f"TrainConfig.mode: expected one of {MODES}, got {self.mode!r}")
-        if self.encoder not in ENCODER_NAMES:
-            raise ValueError(f"TrainConfig.encoder: expected one of {list(ENCODER_NAMES)}, got {self.encoder!r}")
-        self._check_starting_weights()
-        if self.device not in DEVICES:
-            raise ValueError(f"TrainConfig.device: expected one of {DEVICES}, got {self.device!r}")
-        for name in ("use_lr", "progress"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"TrainConfig.{name}: expected a bool, got {getattr(self, name)!r}")
-        if not isinstance(self.augment, AugmentConfig):
-            raise ValueError(f"TrainConfig.augment: expected an AugmentConfig, got {type(self.augment).__name__}")
-        if self.mode == "supervised" and self.lidar_weight == 0:
-            raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
-        self._check_speed_options()
-
-    def _check_starting_weights(self) -> None:
-        if not isinstance(self.pretrained, bool):
-            raise ValueError(f"TrainConfig.pretrained: expected a bool, got {self.pretrained!r}")
+        self._choice("mode", MODES)
+        self._choice("encoder", list(ENCODER_NAMES))
+        _check_bool("TrainConfig", "pretrained", self.pretrained)
         if self.pretrained and self.encoder not in IMAGENET_ENCODERS:
             raise ValueError(
                 f"TrainConfig.pretrained: ImageNet weights exist for {' and '.join(IMAGENET_ENCODERS)}, "
                 f"not {self.encoder} (the paper's encoder has no batch norm); choose --encoder tv-resnet18"
             )
-        if self.init_from is not None:
-            if not isinstance(self.init_from, (str, Path)) or str(self.init_from) == "":
-                raise ValueError(f"TrainConfig.init_from: expected a file path or None, got {self.init_from!r}")
-            object.__setattr__(self, "init_from", Path(self.init_from))
-        steps = self.lr_schedule_steps
-        if steps is not None and (not _is_int(steps) or steps < 1):
-            raise ValueError(f"TrainConfig.lr_schedule_steps: expected an int >= 1 or None, got {steps!r}")
-
-    def _check_speed_options(self) -> None:
+        self._path("init_from")
+        self._int("lr_schedule_steps", 1, optional=True)
+        self._choice("device", DEVICES)
+        for name in ("use_lr", "progress"):
+            _check_bool("TrainConfig", name, getattr(self, name))
+        if not isinstance(self.augment, AugmentConfig):
+            raise ValueError(f"TrainConfig.augment: expected an AugmentConfig, got {type(self.augment).__name__}")
+        if self.mode == "supervised" and self.lidar_weight == 0:
+            raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
         for name, choices in (
             ("precision", PRECISIONS),
             ("compile", COMPILE_CHOICES),
             ("memory_format", MEMORY_FORMATS),
         ):
-            if getattr(self, name) not in choices:
-                raise ValueError(f"TrainConfig.{name}: expected one of {choices}, got {getattr(self, name)!r}")
-        for name, low in (("workers", 0), ("threads", 1)):
-            value = getattr(self, name)
-            if value is not None and (not _is_int(value) or value < low):
-                raise ValueError(f"TrainConfig.{name}: expected an int >= {low} or None, got {value!r}")
-        if not isinstance(self.deterministic, bool):
-            raise ValueError(f"TrainConfig.deterministic: expected a bool, got {self.deterministic!r}")
+            self._choice(name, choices)
+        self._int("workers", 0, optional=True)
+        self._int("threads", 1, optional=True)
+        _check_bool("TrainConfig", "deterministic", self.deterministic)
 
-    def _resolve_recipe(self) -> None:
-        """Fill the ingredients not given from the recipe (all checked there); check validation."""
-        recipe = resolve_recipe(self.recipe, {name: getattr(self, name) for name in INGREDIENTS}, owner="TrainConfig")
-        for name, value in recipe.ingredients().items():
-            object.__setattr__(self, name, value)
-        if self.val_cache is not None:
-            if not isinstance(self.val_cache, (str, Path)) or str(self.val_cache) == "":
-                raise ValueError(f"TrainConfig.val_cache: expected a file path or None, got {self.val_cache!r}")
-            object.__setattr__(self, "val_cache", Path(self.val_cache))
-        if not _is_int(self.val_every) or self.val_every < 1:
-            raise ValueError(f"TrainConfig.val_every: expected an int >= 1, got {self.val_every!r}")
+    def _int(self, name: str, low: int, optional: bool = False) -> None:
+        value = getattr(self, name)
+        if not (optional and value is None) and (not _is_int(value) or value < low):
+            none = " or None" if optional else ""
+            raise ValueError(f"TrainConfig.{name}: expected an int >= {low}{none}, got {value!r}")
+
+    def _path(self, name: str, optional: bool = True) -> None:
+        value = getattr(self, name)
+        if optional and value is None:
+            return
+        if not isinstance(value, (str, Path)) or str(value) == "":
+            what = "a file path or None" if optional else "a folder path"
+            raise ValueError(f"TrainConfig.{name}: expected {what}, got {value!r}")
+        object.__setattr__(self, name, Path(value))
+
+    def _choice(self, name: str, choices) -> None:
+        if getattr(self, name) not in choices:
+            raise ValueError(f"TrainConfig.{name}: expected one of {choices}, got {getattr(self, name)!r}")
 
     def total_steps(self, batches_per_epoch: int) -> int:
-        """Optimiser steps of the whole run: ``max_steps`` when given, ``epochs x
-        batches_per_epoch`` when given, the smaller of the two when both are."""
+        """Optimiser steps of the run: ``max_steps``, ``epochs x batches_per_epoch``, or the smaller of the two."""
         if not _is_int(batches_per_epoch) or batches_per_epoch < 1:
             raise ValueError(f"batches_per_epoch: expected an int >= 1, got {batches_per_epoch!r}")
         by_epochs = None if self.epochs is None else self.epochs * batches_per_epoch
@@ -421,40 +379,24 @@ class TrainConfig:
         unknown = set(data) - known
         if unknown:
             raise ValueError(f"TrainConfig: unknown keys {sorted(unknown)}; expected a subset of {sorted(known)}")
-        values = dict(data)
+        values = dict(data)  # lists are taken for pairs: the checks make them tuples
         if isinstance(values.get("augment"), dict):
-            aug = dict(values["augment"])
-            aug_known = {f.name for f in fields(AugmentConfig)}
-            if set(aug) - aug_known:
-                raise ValueError(f"AugmentConfig: unknown keys {sorted(set(aug) - aug_known)}")
-            for name in ("gamma", "brightness", "colour"):
-                if isinstance(aug.get(name), list):
-                    aug[name] = tuple(aug[name])
-            values["augment"] = AugmentConfig(**aug)
-        for name in ("betas", "lr_milestones"):
-            if isinstance(values.get(name), list):
-                values[name] = tuple(values[name])
+            unknown = set(values["augment"]) - {f.name for f in fields(AugmentConfig)}
+            if unknown:
+                raise ValueError(f"AugmentConfig: unknown keys {sorted(unknown)}")
+            values["augment"] = AugmentConfig(**values["augment"])
         return cls(**values)
 
 
-# The options that change how a run executes but not what it computes (and the cache's
-# place): ``--resume`` may change them; the rest of a resumed run's config comes from its
-# config.json, but for ``max_steps`` (CONTINUES), which continues it to more steps.
+# What ``--resume`` may change: how a run executes, not what it computes (and the cache's place);
+# ``max_steps`` (CONTINUES) continues it to more steps.
 RESUMABLE = tagged(TrainConfig, "resumable")
 CONTINUES = "max_steps"
 
 
 def check_resume_options(given: Iterable[str], config_path: Path, command_flags: Iterable[str] = ()) -> None:
-    """Refuse a ``--resume`` given options that would change the run.
-
-    Args:
-        given: the TrainConfig fields the command line set.
-        config_path: the run's config.json, named in the refusal.
-        command_flags: flags of the command itself given with ``--resume`` that it refuses (``--preset``).
-
-    Raises:
-        ValueError: naming the flags given and the ones a resumed run accepts.
-    """
+    """Refuse a ``--resume`` given options that would change the run: TrainConfig fields ``given`` and
+    the command's own ``command_flags`` (``--preset``); the ValueError names ``config_path``."""
     fixed = [flag_name(TrainConfig, n) for n in given if n not in (*RESUMABLE, CONTINUES)] + list(command_flags)
     if fixed:
         accepted = ", ".join(flag_name(TrainConfig, n) for n in RESUMABLE)
@@ -465,15 +407,8 @@ def check_resume_options(given: Iterable[str], config_path: Path, command_flags:
 
 
 def check_target_resize(config: TrainConfig, cache_rule: str | None) -> None:
-    """Refuse a cache whose targets were resized by another rule than ``config.target_resize``.
-
-    Args:
-        cache_rule: the cache's ``target_resize`` attribute (None: the run reads no cache file,
-            nothing to check).
-
-    Raises:
-        ValueError: the rules differ; the message says how to proceed either way.
-    """
+    """Refuse a cache whose targets were resized (``cache_rule``; None: no cache file) by another rule
+    than ``config.target_resize``; the message says how to proceed either way."""
     if cache_rule is not None and cache_rule != config.target_resize:
         raise ValueError(
             f"{config.cache}: its targets were resized with --target-resize {cache_rule}, but this run's recipe "
@@ -482,27 +417,16 @@ def check_target_resize(config: TrainConfig, cache_rule: str | None) -> None:
         )
 
 
-# ==========================================================================================
 # Named training presets: partial :class:`~semidepth.train.config.TrainConfig` values.
-
-
 _PRESETTABLE = tuple(f.name for f in fields(TrainConfig) if f.name not in tagged(TrainConfig, "no-preset"))
 
 
 @dataclass(frozen=True)
 class Preset:
-    """A named partial TrainConfig.
-
-    Attributes:
-        name: what it is called (``semidepth train --preset NAME``).
-        summary: one line saying what it trains and where its choice is measured.
-        values: ``((field, value), ...)``: the TrainConfig fields it sets (a mapping is
-            accepted and stored as pairs, so that a preset is hashable and picklable).
-
-    Raises:
-        ValueError: a field that is not TrainConfig's (or is ``out`` / ``cache``), or
-            values a TrainConfig refuses; the message names the preset.
-    """
+    """A named partial TrainConfig (``semidepth train --preset NAME``): a one-line ``summary`` and the
+    ``values`` it sets, as ``((field, value), ...)`` pairs (a mapping is accepted), so that a preset is
+    hashable and picklable. Raises ValueError, naming the preset, for a field it may not set or values
+    a TrainConfig refuses."""
 
     name: str
     summary: str
@@ -527,20 +451,16 @@ class Preset:
             raise ValueError(f"preset {self.name!r}: {exc}") from None
 
     def options(self) -> dict[str, object]:
-        """``{field: value}`` of the fields the preset sets (the keyword arguments of TrainConfig)."""
         return dict(self.values)
 
     def config(self, out: str | Path, cache: str | Path | None = None, **overrides: object) -> TrainConfig:
-        """The TrainConfig of a run: the preset's values, then ``overrides`` on top."""
         return TrainConfig(out=out, cache=cache, **(self.options() | overrides))
 
     def with_overrides(self, **overrides: object) -> Preset:
-        """The same preset with some fields set otherwise (checked like any preset)."""
         return Preset(self.name, self.summary, self.options() | overrides)
 
     def __getitem__(self, name: str) -> object:
-        """The value a run of this preset has for field ``name``: the preset's, else the one
-        TrainConfig resolves (its default, or the recipe's for an ingredient)."""
+        """The value a run of this preset has for field ``name`` (the preset's, the default or the recipe's)."""
         if name not in _PRESETTABLE:
             raise KeyError(f"{name!r}: not a TrainConfig field a preset sets; expected one of {_PRESETTABLE}")
         return getattr(self.config(out=Path(self.name)), name)
@@ -576,13 +496,10 @@ ABLATION = Preset(
     "every run of the ablation in simulation: ResNet18, 64 x 128, batch 4, 300 steps, lr 3e-4",
     dict(encoder="resnet18", height=64, width=128, batch_size=4, max_steps=300, lr=3e-4),
 )
-# A small real-data run, each choice on principle and none tuned on the frames it is scored on:
-# the demo's recipe and learning rate (measured on the synthetic world, bench/results/demo.md)
-# at twice its resolution, as real frames carry detail that 64 x 128 loses; the paper's
-# encoder, which needs no download (tv-resnet18 --pretrained starts from ImageNet where the
-# weights can be fetched); z-buffer target resizing, which keeps the nearest LiDAR point of a
-# target pixel rather than one from behind a foreground edge; and 600 steps, the length its
-# budget allows (bench/results/real_learning.md).
+# A small real-data run, no choice tuned on the frames it is scored on: the demo's recipe and lr
+# at twice its resolution (real frames carry detail 64 x 128 loses); the paper's encoder (no
+# download); z-buffer targets (the nearest LiDAR point of a pixel, not one from behind a foreground
+# edge); 600 steps, what its budget allows (bench/results/real_learning.md).
 REAL_SMALL = Preset(
     "real-small",
     "a small real-data run, sized for a CPU: ResNet18, 128 x 256, batch 4, 600 steps, "
@@ -604,11 +521,6 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (PAPER, DEMO, ABLATION, REAL_SM
 
 
 def preset(name: str) -> Preset:
-    """The preset called ``name``.
-
-    Raises:
-        ValueError: no preset has that name; the message lists them.
-    """
     if name not in PRESETS:
         raise ValueError(f"preset: expected one of {tuple(PRESETS)}, got {name!r}")
     return PRESETS[name]
@@ -616,14 +528,8 @@ def preset(name: str) -> Preset:
 
 @dataclass(frozen=True)
 class PresetOption:
-    """A command-line flag that overrides one field of a preset (the pipelines' training options).
-    Its value is read as ``semidepth train`` reads the field's own flag (the TrainConfig declaration).
-
-    Attributes:
-        flag: ``--steps``; its value lands in ``args.<flag without dashes>``.
-        field: the TrainConfig field it sets, ``max_steps``.
-        help: what it does; :func:`add_preset_options` adds the preset's default.
-    """
+    """A command-line ``flag`` (value in ``args.<flag without dashes>``) that overrides the TrainConfig
+    ``field`` of a preset (the pipelines' training options), read as that field's own flag is."""
 
     flag: str
     field: str
@@ -646,17 +552,13 @@ def add_preset_options(parser, base: Preset, options: tuple[PresetOption, ...]) 
 
 
 def given_options(args, options: tuple[PresetOption, ...]) -> dict[str, object]:
-    """``{field: value}`` of the options given on the command line (the overrides of the preset)."""
+    """``{field: value}`` of the options given on the command line."""
     return {o.field: getattr(args, o.dest) for o in options if getattr(args, o.dest, None) is not None}
 
 
 def overridden(base: Preset, args, options: tuple[PresetOption, ...]) -> Preset:
-    """``base`` with the options given on the command line on top (:func:`given_options`).
-
-    Raises:
-        ValueError: a value the trainer refuses, naming the option as the user gave it
-            (``--width: must be a multiple of 64, got 100``), not the TrainConfig field.
-    """
+    """``base`` with the options given on top; a refused value names the option as given
+    (``--width: must be a multiple of 64, got 100``), not the TrainConfig field."""
     try:
         return base.with_overrides(**given_options(args, options))
     except ValueError as exc:

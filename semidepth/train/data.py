@@ -1,18 +1,10 @@
-"""The samples a step takes: their order (:class:`ResumableSampler`), Monodepth's augmentation and the
-resize of samples of another size than the run's (:class:`ResizedDataset`).
+"""The samples a step takes: their order, Monodepth's augmentation, and the resize of samples of
+another size than the run's.
 
-Resumable, distributed-aware data order.
-
-Epoch ``e`` visits the samples in the order ``default_rng([seed, e]).permutation(N)``,
-cut into global batches of ``batch_size`` (the tail that does not fill a batch is left
-out of that epoch). With ``world_size`` processes, global batch k is split into
-consecutive per-process slices: process r takes positions
-``k * batch_size + r * b .. k * batch_size + (r + 1) * b`` with ``b = batch_size /
-world_size``, so one optimiser step sees the same samples whatever the number of
-processes, and the processes never share a sample.
-
-:meth:`ResumableSampler.set_epoch` takes the batch to start from, so a run resumed in the
-middle of an epoch carries on with exactly the batches the interrupted run had not done.
+Epoch ``e`` visits the samples in the order ``default_rng([seed, e]).permutation(N)``, cut into
+global batches of ``batch_size`` (the tail is left out). With ``world_size`` processes, global
+batch k is split into consecutive per-process slices, so one optimiser step sees the same samples
+whatever the number of processes. A resumed run starts an epoch at any batch.
 """
 
 from __future__ import annotations
@@ -30,20 +22,11 @@ from semidepth.train.config import AugmentConfig
 
 
 class ResumableSampler(Sampler[int]):
-    """Seeded per-epoch permutation, split across processes, startable at any batch.
-
-    Use with ``DataLoader(dataset, batch_size=sampler.local_batch_size, sampler=sampler,
-    drop_last=True)``.
-
-    Args:
-        num_samples: N, the dataset's length.
-        batch_size: samples per optimiser step over all processes.
-        seed: the run's seed (>= 0).
-        rank: this process's rank.
-        world_size: the number of processes; must divide ``batch_size``.
+    """Seeded per-epoch permutation of ``num_samples``, split across processes, startable at any batch;
+    for ``DataLoader(dataset, batch_size=sampler.local_batch_size, sampler=sampler, drop_last=True)``.
 
     Raises:
-        ValueError: N < batch_size, or a batch that does not split evenly.
+        ValueError: fewer samples than a batch, or a batch that does not split evenly.
     """
 
     def __init__(self, num_samples: int, batch_size: int, seed: int = 0, rank: int = 0, world_size: int = 1) -> None:
@@ -55,23 +38,15 @@ class ResumableSampler(Sampler[int]):
             )
         if num_samples < batch_size:
             raise ValueError(f"the dataset has {num_samples} samples, fewer than one batch of {batch_size}")
-        self.num_samples = num_samples
-        self.batch_size = batch_size
-        self.seed = seed
-        self.rank = rank
-        self.world_size = world_size
+        self.num_samples, self.batch_size, self.seed = num_samples, batch_size, seed
+        self.rank, self.world_size = rank, world_size
         self.local_batch_size = batch_size // world_size
         self.batches_per_epoch = num_samples // batch_size
         self.epoch = 0
         self.start_batch = 0
 
     def set_epoch(self, epoch: int, start_batch: int = 0) -> None:
-        """Choose the epoch to iterate and the global batch to start from.
-
-        Args:
-            epoch: the epoch (>= 0): selects the permutation.
-            start_batch: batches of this epoch already done (0 .. batches_per_epoch).
-        """
+        """Iterate ``epoch`` from global batch ``start_batch`` (0 .. batches_per_epoch) on."""
         if epoch < 0 or not 0 <= start_batch <= self.batches_per_epoch:
             raise ValueError(
                 f"epoch {epoch}, start_batch {start_batch}: expected epoch >= 0 and 0 <= start_batch <= "
@@ -90,32 +65,22 @@ class ResumableSampler(Sampler[int]):
         return self.permutation(epoch)[start : start + self.local_batch_size]
 
     def __iter__(self) -> Iterator[int]:
-        order = self.permutation(self.epoch)
-        for k in range(self.start_batch, self.batches_per_epoch):
-            start = k * self.batch_size + self.rank * self.local_batch_size
-            yield from (int(i) for i in order[start : start + self.local_batch_size])
+        order = self.permutation(self.epoch)[: self.batches_per_epoch * self.batch_size]
+        slices = order.reshape(self.batches_per_epoch, self.world_size, self.local_batch_size)
+        return iter(slices[self.start_batch :, self.rank].ravel().tolist())
 
     def __len__(self) -> int:
         return (self.batches_per_epoch - self.start_batch) * self.local_batch_size
 
 
-# ==========================================================================================
 # Monodepth's training augmentation, applied to a batch on the training device (after uint8 -> float).
-
-
 _VIEW_PAIRS = (("left", "right"), ("rho_left", "rho_right"), ("mask_left", "mask_right"))
 
 
 @dataclass(frozen=True)
 class AugmentParams:
-    """The random choices for a batch of B samples (CPU tensors).
-
-    Attributes:
-        flip: (B,) bool, mirror and swap the views.
-        gamma: (B,) exponent (1 where no photometric shift).
-        brightness: (B,) factor (1 where none).
-        colour: (B, 3) per-channel factors (1 where none).
-    """
+    """The random choices for B samples (CPU tensors): (B,) ``flip`` (mirror and swap the views),
+    (B,) ``gamma`` and ``brightness``, (B, 3) ``colour`` factors (1 where no photometric shift)."""
 
     flip: Tensor
     gamma: Tensor
@@ -124,21 +89,10 @@ class AugmentParams:
 
 
 def draw_params(config: AugmentConfig, seed: int, epoch: int, indices: Sequence[int]) -> AugmentParams:
-    """Draw the augmentation of each sample from ``default_rng([seed, epoch, index])``.
-
-    Every sample consumes the same seven numbers in the same order (flip, apply, gamma,
-    brightness, 3 colours) whatever the config, so changing a probability does not
-    reshuffle the other choices.
-
-    Args:
-        config: the augmentation settings.
-        seed: the run's seed (>= 0).
-        epoch: the epoch (>= 0).
-        indices: the samples' dataset indices (>= 0).
-
-    Returns:
-        AugmentParams for ``len(indices)`` samples; all identity when ``config.enabled`` is False.
-    """
+    """Draw each sample's augmentation from ``default_rng([seed, epoch, index])`` (identity when not
+    ``config.enabled``). Every sample consumes the same seven numbers in the same order (flip,
+    apply, gamma, brightness, 3 colours) whatever the config, so changing a probability does not
+    reshuffle the other choices."""
     n = len(indices)
     flip = np.zeros(n, dtype=bool)
     gamma, brightness, colour = np.ones(n), np.ones(n), np.ones((n, 3))
@@ -152,12 +106,7 @@ def draw_params(config: AugmentConfig, seed: int, epoch: int, indices: Sequence[
             flip[i] = u_flip < config.flip_probability
             if u_apply < config.probability:
                 gamma[i], brightness[i], colour[i] = g, b, c
-    return AugmentParams(
-        flip=torch.from_numpy(flip),
-        gamma=torch.from_numpy(gamma).float(),
-        brightness=torch.from_numpy(brightness).float(),
-        colour=torch.from_numpy(colour).float(),
-    )
+    return AugmentParams(torch.from_numpy(flip), *(torch.from_numpy(a).float() for a in (gamma, brightness, colour)))
 
 
 def _mirror(x: Tensor) -> Tensor:
@@ -165,16 +114,8 @@ def _mirror(x: Tensor) -> Tensor:
 
 
 def augment_batch(batch: dict[str, Tensor], params: AugmentParams) -> dict[str, Tensor]:
-    """Apply ``params`` to a batch (a new dict; the input is not modified).
-
-    Args:
-        batch: a device batch (see :mod:`semidepth.data.device`): left, right (B, 3, H, W)
-            float in [0, 1]; rho_left, mask_left, rho_right, mask_right (B, 1, H, W); bf (B,).
-        params: from :func:`draw_params` for the same B samples.
-
-    Returns:
-        The augmented batch with the same keys, shapes, dtypes and device.
-    """
+    """Apply ``params`` to a device batch (:mod:`semidepth.data.device`); returns a new dict with the
+    same keys, shapes, dtypes and device."""
     out = dict(batch)
     device = batch["left"].device
     flip = params.flip.to(device)
@@ -194,10 +135,7 @@ def augment_batch(batch: dict[str, Tensor], params: AugmentParams) -> dict[str, 
     return out
 
 
-# ==========================================================================================
 # Serve a dataset's samples at another resolution (e.g. a 256 x 512 cache trained at 128 x 256).
-
-
 def resize_image(image: Tensor, height: int, width: int) -> Tensor:
     """(3, H, W) uint8 image -> (3, height, width) uint8 (area averaging, :func:`kitbase.resize.resize_rgb`)."""
     if image.dtype != torch.uint8 or image.ndim != 3:
@@ -208,16 +146,8 @@ def resize_image(image: Tensor, height: int, width: int) -> Tensor:
 
 
 def resize_sparse(rho: Tensor, height: int, width: int, rule: str) -> Tensor:
-    """Resample a sparse (1, H, W) inverse-depth target by ``rule`` without interpolating it.
-
-    Args:
-        rho: (1, H, W) float32 inverse depth, 0 (or non-finite) where there is no target.
-        height, width: output size.
-        rule: ``"zbuffer"`` or ``"nearest"`` (:func:`kitbase.resize.resize_sparse_inverse`).
-
-    Returns:
-        (1, height, width) float32 target, 0 where there is none.
-    """
+    """Resample a sparse (1, H, W) float32 inverse-depth target (0 or non-finite: none) by ``rule``
+    (``"zbuffer"`` or ``"nearest"``, :func:`kitbase.resize.resize_sparse_inverse`), without interpolating."""
     if rho.ndim != 3 or rho.shape[0] != 1:
         raise ValueError(f"rho: expected (1, H, W), got {tuple(rho.shape)}")
     if tuple(rho.shape[-2:]) == (height, width):
@@ -226,15 +156,9 @@ def resize_sparse(rho: Tensor, height: int, width: int, rule: str) -> Tensor:
 
 
 class ResizedDataset(Dataset):
-    """A contract-following dataset (see :mod:`semidepth.data.sample`) served at ``height`` x ``width``.
-
-    Args:
-        base: the dataset; its samples all have one size.
-        height, width: the output size.
-        target_resize: the sparse targets' rule; None: the base's ``target_resize``
-            attribute (a cache's, as recorded at build time), else ``"zbuffer"``.
-        source_size: the base's sample (height, width), where known (a run records it).
-    """
+    """A contract dataset (:mod:`semidepth.data.sample`) whose samples all have one size, served at
+    ``height`` x ``width``. ``target_resize``: the sparse targets' rule (None: the base's, as a cache
+    records it, else ``"zbuffer"``); ``source_size``: the base's (height, width), which a run records."""
 
     def __init__(
         self,

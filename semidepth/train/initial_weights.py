@@ -1,24 +1,11 @@
-"""Where a new run's weights start: at random, from torchvision's ImageNet weights, or from a model.
+"""Where a new run's weights start: at random (seeded), from torchvision's ImageNet weights, or from a model.
 
-A run's network is the one :func:`network_config` makes of its TrainConfig: its encoder,
-its decoder width, and ImageNet input normalisation when ``pretrained`` (an ImageNet
-encoder, ``tv-resnet18`` or ``tv-resnet50``, standardises its input as the published
-weights expect, with or without them). Its first weights:
-
-* ``init_from`` (``semidepth train --init-from MODEL``): every weight of MODEL, a
-  ``depth_net.pt`` or a run's ``checkpoint.pt``, whose network must be the run's (same
-  encoder, decoder width, shortcuts and input normalisation); the optimiser, the schedule,
-  the step counter and the data order start afresh. ``pretrained`` then only says that the
-  network normalises its input; nothing is fetched.
-* ``pretrained`` alone (``--pretrained``): torchvision's ImageNet weights in the encoder
-  (:mod:`semidepth.models.imagenet_weights`), the decoder at random (seeded).
-* neither: at random (seeded), as before.
-
-:func:`starting_weights` reads or fetches them before the run writes anything, so a
-missing file, another architecture or no network refuses the run with one line and no
-files; :meth:`StartingWeights.apply` puts them into the freshly built network. A resumed
-run takes its weights from its checkpoint instead. The model file records the origin
-(:func:`weights_origin`, the ``initialised_from`` entry of its description).
+``init_from`` (``--init-from MODEL``): every weight of a ``depth_net.pt`` or ``checkpoint.pt`` whose
+network is the run's; optimiser, schedule, step count and data order start afresh (``pretrained``
+then only says that the network ImageNet-normalises its input). ``pretrained`` alone: the
+ImageNet weights in the encoder, the decoder at random. :func:`starting_weights` reads or fetches
+them before the run writes anything, so a bad source refuses the run with no files. A resumed run
+takes its weights from its checkpoint instead.
 """
 
 from __future__ import annotations
@@ -38,12 +25,7 @@ ENCODER_PREFIX = "encoder."
 
 
 def network_config(config: Any) -> DepthNetConfig:
-    """The DepthNet a run trains, from its TrainConfig (or anything with its ``encoder``,
-    ``decoder_channels`` and ``pretrained`` attributes).
-
-    Raises:
-        ValueError: ``pretrained`` with a paper encoder (:class:`DepthNetConfig` says which encoders take it).
-    """
+    """The DepthNet a run trains, from its TrainConfig (``encoder``, ``decoder_channels``, ``pretrained``)."""
     return DepthNetConfig(
         encoder=config.encoder,
         decoder_base_channels=config.decoder_channels,
@@ -62,21 +44,12 @@ def weights_origin(config: dict) -> dict | None:
 
 
 class InitFromError(ValueError):
-    """``--init-from MODEL`` names a network other than the run's.
-
-    Args:
-        path: the model file.
-        found: its network.
-        wanted: the run's.
-    """
+    """``--init-from MODEL`` (``path``) names a network (``found``) other than the run's (``wanted``)."""
 
     def __init__(self, path: str | PathLike, found: DepthNetConfig, wanted: DepthNetConfig) -> None:
         self.path, self.found, self.wanted = Path(path), found, wanted
-        differ = [
-            f"{k} {v!r} (the run: {wanted.to_dict()[k]!r})"
-            for k, v in found.to_dict().items()
-            if wanted.to_dict()[k] != v
-        ]
+        w = wanted.to_dict()
+        differ = [f"{k} {v!r} (the run: {w[k]!r})" for k, v in found.to_dict().items() if w[k] != v]
         flags = f"--encoder {found.encoder}" + (" --pretrained" if found.input_normalisation == "imagenet" else "")
         super().__init__(
             f"--init-from {self.path}: another network than this run's: {', '.join(differ)}; "
@@ -86,23 +59,15 @@ class InitFromError(ValueError):
 
 @dataclass(frozen=True)
 class StartingWeights:
-    """A new run's first weights, read before anything is written.
-
-    Attributes:
-        state: DepthNet ``state_dict`` entries to load (every entry for a model, the
-            encoder's for ImageNet weights), or None: the network's own (seeded) weights.
-        origin: what the model file records (:func:`weights_origin`), or None.
-    """
+    """A new run's first weights: DepthNet ``state_dict`` entries to load (all of a model's, the
+    encoder's of ImageNet weights; None: the network's own seeded weights), and the model file's
+    ``initialised_from`` record of them (:func:`weights_origin`)."""
 
     state: dict[str, Tensor] | None = None
     origin: dict | None = None
 
     def apply(self, net: DepthNet) -> None:
-        """Load :attr:`state` into ``net`` (of the run's architecture); every entry must fit.
-
-        Raises:
-            ValueError: an entry has no place in ``net`` (a bug: :func:`starting_weights` checked them).
-        """
+        """Load :attr:`state` into ``net``; an entry without a place in it is a bug (ValueError)."""
         if self.state is None:
             return
         missing, unexpected = net.load_state_dict(self.state, strict=False)
@@ -114,11 +79,8 @@ class StartingWeights:
 
 
 def starting_weights(config: Any, progress: bool = True) -> StartingWeights:
-    """Read (``init_from``) or fetch (``pretrained``) a new run's first weights, checked against its network.
-
-    Args:
-        config: the run's TrainConfig (``encoder``, ``decoder_channels``, ``pretrained``, ``init_from``).
-        progress: show a download's progress bar.
+    """Read (``init_from``) or fetch (``pretrained``, ``progress``: a download's bar) a new run's first
+    weights, checked against its network.
 
     Raises:
         FileNotFoundError: ``init_from`` does not exist.

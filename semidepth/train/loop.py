@@ -170,15 +170,13 @@ class TrainStep:
     def backward(self, out: StepOutput, timer: StepTimer) -> None:
         """Back-propagate the total and step the optimiser; marks ``backward`` and ``optimizer``."""
         self.optimizer.zero_grad(set_to_none=True)
-        if self.scaler is not None:
-            self.scaler.scale(out.terms.total).backward()
-            timer.mark("backward")
+        (out.terms.total if self.scaler is None else self.scaler.scale(out.terms.total)).backward()
+        timer.mark("backward")
+        if self.scaler is None:
+            self.optimizer.step()
+        else:
             self.scaler.step(self.optimizer)
             self.scaler.update()
-        else:
-            out.terms.total.backward()
-            timer.mark("backward")
-            self.optimizer.step()
         timer.mark("optimizer")
 
 

@@ -131,10 +131,7 @@ def process_settings(flags: BackendFlags, threads: int | None = None) -> Iterato
         torch.set_num_threads(saved[4])
 
 
-# ==========================================================================================
 # Several processes (GPUs or machines) with DistributedDataParallel.
-
-
 @dataclass(frozen=True)
 class DistContext:
     """This process's place in the job: global ``rank``, ``world_size`` processes, ``local_rank`` on
@@ -215,10 +212,7 @@ def shutdown(ctx: DistContext) -> None:
         dist.destroy_process_group()
 
 
-# ==========================================================================================
 # Numeric precision of the training step: which autocast dtype, and whether a gradient scaler.
-
-
 PRECISIONS = ("auto", "bf16", "fp16", "fp32")
 
 
@@ -280,10 +274,7 @@ def make_scaler(precision: Precision, device_type: str) -> torch.amp.GradScaler 
     return torch.amp.GradScaler(device_type) if precision.grad_scaler else None
 
 
-# ==========================================================================================
 # Stopping a training run cleanly on Ctrl-C (SIGINT) or SIGTERM.
-
-
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 

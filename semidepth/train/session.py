@@ -37,54 +37,12 @@ from semidepth.device import resolve_device
 from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet
-from semidepth.train.checkpoint import (
-    BOUND_FIELDS,
-    CHECKPOINT_NAME,
-    Checkpointer,
-    Position,
-    bound_changed,
-    continuation,
-    describe_run,
-    load_checkpoint,
-    restore,
-    run_schedule,
-    same_rates,
-)
+from semidepth.train import checkpoint, loop, runtime
+from semidepth.train.checkpoint import CHECKPOINT_NAME, Checkpointer, Position
 from semidepth.train.config import RESUMABLE, TrainConfig, check_target_resize
 from semidepth.train.data import ResizedDataset, ResumableSampler
 from semidepth.train.initial_weights import StartingWeights, network_config, starting_weights
-from semidepth.train.loop import (
-    Bookkeeping,
-    DataFeed,
-    NullLogger,
-    RunLogger,
-    StepSchedule,
-    StepSettings,
-    TrainStep,
-    make_loss_fn,
-    run,
-)
-from semidepth.train.runtime import (
-    DistContext,
-    StopRequest,
-    TrainingInterrupted,
-    adam_options,
-    auto_workers,
-    backend_flags,
-    barrier,
-    context_from_env,
-    device_precision,
-    init_distributed,
-    loader_options,
-    make_scaler,
-    process_settings,
-    shutdown,
-    stop_on_signals,
-    usable_cpus,
-    use_channels_last,
-    use_compile,
-    wrap_model,
-)
+from semidepth.train.runtime import DistContext, StopRequest, TrainingInterrupted, init_distributed
 from semidepth.train.validate import make_validator
 
 CONFIG_NAME = "config.json"
@@ -209,16 +167,16 @@ def train(
         semidepth.train.loop.NonFiniteLossError: a loss term became NaN or infinite.
         TrainingInterrupted: SIGINT or SIGTERM; the run is checkpointed at the step it ended.
     """
-    ctx = context_from_env() if ctx is None else ctx
+    ctx = runtime.context_from_env() if ctx is None else ctx
     device = resolve_device(config.device, ctx.local_rank)
     owns_group = ctx.is_distributed and not torch.distributed.is_initialized()
     init_distributed(device, ctx, init_method)
     try:
-        with process_settings(backend_flags(device.type, config.deterministic), config.threads):
+        with runtime.process_settings(runtime.backend_flags(device.type, config.deterministic), config.threads):
             return _train(config, dataset, resume, ctx, device, tensorboard)
     finally:
         if owns_group:
-            shutdown(ctx)
+            runtime.shutdown(ctx)
 
 
 def _refuse_folder(out: Path, resume: bool) -> None:
@@ -262,7 +220,7 @@ class _Plan:
     device: torch.device
     tensorboard: bool
     sampler: ResumableSampler
-    schedule: StepSchedule
+    schedule: loop.StepSchedule
     starting: StartingWeights
     cache: CacheFacts
 
@@ -280,67 +238,91 @@ def _train(
     dataset = _sized(dataset, config, ctx.is_main)
     sampler = ResumableSampler(len(dataset), config.batch_size, config.seed, ctx.rank, ctx.world_size)
     if resume and (out / CONFIG_NAME).is_file():  # --resume --max-steps N: continued (semidepth.train.checkpoint)
-        config = continuation(config, read_config(out), sampler.batches_per_epoch, out)
-    schedule = run_schedule(config, sampler.batches_per_epoch)
+        config = checkpoint.continuation(config, read_config(out), sampler.batches_per_epoch, out)
+    schedule = checkpoint.run_schedule(config, sampler.batches_per_epoch)
     starting = StartingWeights() if resume else starting_weights(config, config.progress and ctx.is_main)
-    with _run_folder(out, ctx), stop_on_signals() as stop_request:
+    with _run_folder(out, ctx), runtime.stop_on_signals() as stop_request:
         if ctx.is_main:
             _refuse_folder(out, resume)  # under the lock: no other run writes it meanwhile
-        barrier(ctx)  # every process has checked the folder before rank 0 writes into it
+        runtime.barrier(ctx)  # every process has checked the folder before rank 0 writes into it
         plan = _Plan(config, dataset, resume, ctx, device, tensorboard, sampler, schedule, starting, cache)
         return _train_locked(plan, stop_request)
 
 
 def _comparable(config: dict) -> dict:
-    return {k: v for k, v in config.items() if k not in (*RESUMABLE, *BOUND_FIELDS, "out", "cache")}
+    return {k: v for k, v in config.items() if k not in (*RESUMABLE, *checkpoint.BOUND_FIELDS, "out", "cache")}
 
 
 def _restore(plan: _Plan, model: DepthNet, optimizer: torch.optim.Optimizer, scaler) -> Position:
     """Load the run's checkpoint into the parts, after checking that this run's config and schedule wrote it."""
     config, path = plan.config, plan.config.out / CHECKPOINT_NAME
-    payload = load_checkpoint(path)
+    payload = checkpoint.load_checkpoint(path)
     if _comparable(TrainConfig.from_dict(payload["config"]).to_dict()) != _comparable(config.to_dict()):
         raise ValueError(f"{path}: written by a run with another config than {config.out / CONFIG_NAME}")
-    if not same_rates(payload["schedule"], plan.schedule):
+    if not checkpoint.same_rates(payload["schedule"], plan.schedule):
         raise ValueError(
             f"{path}: its schedule {payload['schedule']} differs from this run's {plan.schedule.state_dict()} "
             "(the dataset's size changed?)"
         )
-    return restore(payload, model=model, optimizer=optimizer, scaler=scaler, path=path)
+    return checkpoint.restore(payload, model=model, optimizer=optimizer, scaler=scaler, path=path)
 
 
 def _loader(plan: _Plan) -> DataLoader:
     device_type, sampler, workers = plan.device.type, plan.sampler, plan.config.workers
     if workers is None:
-        workers = auto_workers(device_type, usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
-    options = loader_options(workers, device_type)
+        workers = runtime.auto_workers(device_type, runtime.usable_cpus(), int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
+    options = runtime.loader_options(workers, device_type)
     # The workers end with the trainer, however it ends.
     options["worker_init_fn"] = WorkerStart(os.getpid(), options.get("worker_init_fn"))
     batches = BatchSampler(sampler, sampler.local_batch_size, drop_last=True)
     return DataLoader(IndexBatches(plan.dataset), batch_size=None, sampler=batches, **options)
 
 
-def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
-    config, ctx, device, schedule = plan.config, plan.ctx, plan.device, plan.schedule
-    out, total = config.out, schedule.total_steps
+def _model(plan: _Plan) -> tuple[DepthNet, bool]:
+    """The run's DepthNet on its device, with its first weights, and whether it is channels-last."""
+    config, device = plan.config, plan.device
+    channels_last = runtime.use_channels_last(config.memory_format, device.type)
     torch.manual_seed(config.seed)  # same initial weights in every process
-    channels_last = use_channels_last(config.memory_format, device.type)
     model = DepthNet(network_config(config))
     plan.starting.apply(model)  # --init-from / --pretrained (checked before the run wrote anything)
     model = model.to(device)
     if channels_last:
         model.to(memory_format=torch.channels_last)
-    adam = adam_options(device.type)
+    return model, channels_last
+
+
+def _logger(plan: _Plan, start_step: int) -> loop.RunLogger | loop.NullLogger:
+    c = plan.config
+    if not plan.ctx.is_main:
+        return loop.NullLogger()
+    return loop.RunLogger(
+        c.out,
+        total_steps=plan.schedule.total_steps,
+        start_step=start_step,
+        log_every=c.log_every,
+        image_every=c.image_every,
+        tensorboard=plan.tensorboard,
+        progress=c.progress,
+    )
+
+
+def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
+    config, ctx, device, schedule = plan.config, plan.ctx, plan.device, plan.schedule
+    out, total = config.out, schedule.total_steps
+    model, channels_last = _model(plan)
+    adam = runtime.adam_options(device.type)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps, **adam)
-    precision = device_precision(config.precision, device)
-    scaler = make_scaler(precision, device.type)
+    precision = runtime.device_precision(config.precision, device)
+    scaler = runtime.make_scaler(precision, device.type)
     start = _restore(plan, model, optimizer, scaler) if plan.resume else Position()
-    if ctx.is_main and (not plan.resume or not (out / CONFIG_NAME).exists() or bound_changed(config, read_config(out))):
+    if ctx.is_main and (
+        not plan.resume or not (out / CONFIG_NAME).exists() or checkpoint.bound_changed(config, read_config(out))
+    ):
         # The run's marker is its checkpoint: a folder with only this one is taken over.
         write_config(config, getattr(plan.dataset, "source_size", None))
     loader = _loader(plan)
-    net = wrap_model(model, ctx, device)
-    if use_compile(config.compile, device.type):
+    net = runtime.wrap_model(model, ctx, device)
+    if runtime.use_compile(config.compile, device.type):
         net = torch.compile(net, dynamic=False)  # static shapes: every training batch has one size
     checkpointer = Checkpointer(
         out / CHECKPOINT_NAME,
@@ -351,24 +333,14 @@ def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
         scaler=scaler,
         enabled=ctx.is_main,
         last_step=start.step if plan.resume else None,
-        description=describe_run(config.to_dict(), plan.cache.identity) if ctx.is_main else None,
+        description=checkpoint.describe_run(config.to_dict(), plan.cache.identity) if ctx.is_main else None,
     )
-    logger = NullLogger()
-    if ctx.is_main:
-        logger = RunLogger(
-            out,
-            total_steps=total,
-            start_step=start.step,
-            log_every=config.log_every,
-            image_every=config.image_every,
-            tensorboard=plan.tensorboard,
-            progress=config.progress,
-        )
-    settings = StepSettings(config.seed, config.augment, precision, channels_last)
-    loss_fn = make_loss_fn(loss_weights(config), loss_formulas(config))
-    step = TrainStep(net, optimizer, loss_fn, device, settings, scaler=scaler, ctx=ctx)
+    logger = _logger(plan, start.step)
+    settings = loop.StepSettings(config.seed, config.augment, precision, channels_last)
+    loss_fn = loop.make_loss_fn(loss_weights(config), loss_formulas(config))
+    step = loop.TrainStep(net, optimizer, loss_fn, device, settings, scaler=scaler, ctx=ctx)
     validator = make_validator(config, model, device, logger, total, start.step) if ctx.is_main else None
-    books = Bookkeeping(
+    books = loop.Bookkeeping(
         checkpointer,
         config.checkpoint_every,
         logger=logger,
@@ -377,15 +349,15 @@ def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
         start_step=start.step,
     )
     try:
-        final = run(step, DataFeed(loader, plan.sampler), schedule, books, start=start, stop=stop_request)
+        final = loop.run(step, loop.DataFeed(loader, plan.sampler), schedule, books, start=start, stop=stop_request)
     finally:
         logger.close()
-    barrier(ctx)
+    runtime.barrier(ctx)
     if final.step < total:  # a signal asked: the loop checkpointed this step
         raise TrainingInterrupted(stop_request.signum or signal.SIGINT, final.step, total, checkpointer.path, out)
     if ctx.is_main:
         checkpointer.save_model_file(out / MODEL_NAME)
-    barrier(ctx)
+    runtime.barrier(ctx)
     resumed_from = start.step if plan.resume else None
     return TrainResult(final, total, out, checkpointer.path, out / MODEL_NAME, resumed_from, model)
 

@@ -1,25 +1,12 @@
 """Validation during training: the network scored on held-out samples every N steps.
 
-``semidepth train --val-cache VAL.h5 [--val-every N]`` reads a second ``kittiprep cache``
-(frames the run does not train on) and, before the first step of a new run, every
-``val_every`` steps and after the last, predicts the left view's inverse depth of every
-sample of it and scores the depth ``1 / rho`` against that cache's targets with the
-evaluation's metric functions (:func:`semidepth.evaluation.protocol.evaluate_image`: the
-Garg crop, targets and predictions within (1e-3, 80] m, no median scaling, per image
-then the mean over images), as monodepth2's validation logging does. Everything is
-written where the training losses go:
-
-* ``metrics.jsonl``: one line per validation, ``{"step", "val_abs_rel", "val_sq_rel",
-  "val_rmse", "val_rmse_log", "val_a1", "val_a2", "val_a3", "val_images", "val_seconds",
-  "val_protocol"}`` (the last a sentence saying what these numbers measure)
-  (training-step lines carry ``total``; validation lines do not);
-* TensorBoard: ``val/abs_rel``, ``val/rmse``, ``val/a1`` (delta < 1.25) and the other four.
-
-The scores are against the cache's own targets at the cache's resolution (brought to the
-training resolution first when it differs, as the training samples are), not against the
-full-resolution ground truth of ``semidepth evaluate``: a curve to watch learning by, not
-the protocol's figure. Only the main process validates, with the network outside DDP,
-in eval mode and without gradients; it is put back in train mode afterwards.
+``--val-cache VAL.h5 [--val-every N]``: before the first step of a new run, every ``val_every``
+steps and after the last, the left view's depth ``1 / rho`` of every sample is scored against that
+cache's targets with the evaluation's metrics (Garg crop, (1e-3, 80] m, no median scaling, mean
+over images). Results go to ``metrics.jsonl`` (``step`` and ``val_*`` keys, ``val_protocol`` the
+sentence saying what they measure) and TensorBoard ``val/*``. The scores are at the training
+resolution against the cache's targets, a curve to watch learning by, not ``semidepth evaluate``'s
+figure. Only rank 0 validates, with the network outside DDP, in eval mode, without gradients.
 """
 
 from __future__ import annotations
@@ -39,15 +26,11 @@ from semidepth.evaluation.protocol import EvalSettings, evaluate_image
 from semidepth.train.checkpoint import Position
 
 PREFIX = "val_"
-TENSORBOARD_METRICS = ("abs_rel", "rmse", "a1", "sq_rel", "rmse_log", "a2", "a3")
 
 
 def _left_and_target(sample: dict[str, torch.Tensor]) -> tuple[torch.Tensor, np.ndarray]:
-    """(3, H, W) float image in [0, 1] and (H, W) target depth in m (0 = none) of a sample.
-
-    Accepts float images with explicit masks and 8-bit images with ``rho = 0`` meaning no
-    target, so either form of the sample contract validates.
-    """
+    """(3, H, W) float image in [0, 1] and (H, W) target depth in m (0 = none) of a sample, with
+    float or 8-bit images and with or without masks."""
     image = sample["left"]
     image = to_float(image) if image.dtype == torch.uint8 else image.float()
     rho = sample["rho_left"][0].float()
@@ -65,18 +48,8 @@ def score(
     batch_size: int = 8,
     settings: EvalSettings = EvalSettings(),
 ) -> tuple[DepthMetrics, int]:
-    """Mean metrics of ``model``'s left-view depth over every sample of ``dataset``.
-
-    Args:
-        model: maps (B, 3, H, W) images in [0, 1] to per-scale inverse depths, finest first.
-        dataset: samples of the contract (:mod:`semidepth.data.sample`) at the network's size.
-        device: where ``model`` is.
-        batch_size: images per forward pass.
-        settings: crop and depth range (the evaluation's defaults: Garg, 80 m).
-
-    Returns:
-        ``(mean metrics over the images, number of images with a target in the crop)``.
-    """
+    """``(mean metrics, images with a target in the crop)`` of ``model``'s left-view depth over every
+    sample of ``dataset`` (at the network's size), ``batch_size`` images per forward pass."""
     was_training = model.training
     model.eval()
     per_image: list[DepthMetrics] = []
@@ -98,18 +71,8 @@ def score(
 
 @dataclass
 class Validator:
-    """Scores ``dataset`` at step 0 (via :func:`make_validator`), every ``every`` steps and
-    at ``total_steps``; the training loop's ``after_step`` hook.
-
-    Attributes:
-        model: the network (outside DDP).
-        dataset: the held-out samples at the training resolution.
-        device: where the network is.
-        logger: receives each result (:meth:`semidepth.train.loop.RunLogger.log_validation`).
-        every: the period in steps.
-        total_steps: the run's last step (always validated).
-        batch_size: images per forward pass.
-    """
+    """The loop's ``after_step`` hook: scores ``dataset`` every ``every`` steps and at ``total_steps``,
+    logging each result (:meth:`semidepth.train.loop.RunLogger.log_validation`)."""
 
     model: nn.Module
     dataset: Dataset
@@ -121,19 +84,11 @@ class Validator:
     protocol: str = ""
 
     def validate(self, step: int) -> dict:
-        """Score now and log the result as step ``step``; returns the logged record (with
-        ``val_protocol``, the line saying what the numbers measure)."""
+        """Score now and log (and return) the record of step ``step``."""
         t0 = time.perf_counter()
         metrics, images = score(self.model, self.dataset, self.device, self.batch_size)
-        record: dict[str, float | int | str] = {"step": step}
-        record.update({PREFIX + k: v for k, v in metrics.as_dict().items()})
-        record.update(
-            {
-                PREFIX + "images": images,
-                PREFIX + "seconds": time.perf_counter() - t0,
-                PREFIX + "protocol": self.protocol,
-            }
-        )
+        values = {**metrics.as_dict(), "images": images, "seconds": time.perf_counter() - t0, "protocol": self.protocol}
+        record: dict[str, float | int | str] = {"step": step} | {PREFIX + k: v for k, v in values.items()}
         self.logger.log_validation(record)
         return record
 
@@ -154,17 +109,8 @@ def validation_protocol(height: int, width: int, cache: str, settings: EvalSetti
 def make_validator(
     config, model: nn.Module, device: torch.device, logger, total_steps: int, start_step: int
 ) -> Validator | None:
-    """The run's validator (None without ``config.val_cache``); scores the untrained network
-    at once when the run starts at step 0, so the curve begins where training does.
-
-    Args:
-        config: the run's TrainConfig (``val_cache``, ``val_every``, ``height``, ``width``,
-            ``batch_size``).
-        model: the network, outside DDP.
-        device: where it is.
-        logger: the run's logger.
-        total_steps: the run's length.
-        start_step: 0, or the step a resumed run continues from.
+    """The run's validator (None without ``config.val_cache``); it scores the untrained network at
+    once when the run starts at step 0, so the curve begins where training does.
 
     Raises:
         FileNotFoundError: ``val_cache`` does not exist.
@@ -179,19 +125,11 @@ def make_validator(
     dataset: Dataset = CacheDataset(config.val_cache)
     if tuple(dataset[0]["left"].shape[-2:]) != (config.height, config.width):
         dataset = ResizedDataset(dataset, config.height, config.width)
-    validator = Validator(
-        model,
-        dataset,
-        device,
-        logger,
-        config.val_every,
-        total_steps,
-        config.batch_size,
-        validation_protocol(config.height, config.width, config.val_cache.name),
-    )
+    protocol = validation_protocol(config.height, config.width, config.val_cache.name)
+    validator = Validator(model, dataset, device, logger, config.val_every, total_steps, config.batch_size, protocol)
     if start_step == 0:
         validator.validate(0)
     return validator
 
 
-__all__ = ["TENSORBOARD_METRICS", "Validator", "make_validator", "score", "validation_protocol"]
+__all__ = ["Validator", "make_validator", "score", "validation_protocol"]
