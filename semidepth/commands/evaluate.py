@@ -301,10 +301,7 @@ def run(args: argparse.Namespace) -> int:
     refuse(report.missing)
     if o.out:
         write_report(report, o.out)
-    print(report.counts_line())
-    print(report.protocol_line())
-    print(scoring.metrics.line())
-    print(report.table())
+    print("\n".join((report.counts_line(), report.protocol_line(), scoring.metrics.line(), report.table())))
     if report.scale_line() is not None:
         print(report.scale_line())
     warning = report.kind_warning()

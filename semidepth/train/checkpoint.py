@@ -1,26 +1,13 @@
 """Atomic training checkpoints that load with ``torch.load(weights_only=True)``.
 
-A checkpoint is one ``torch.save`` file of tensors and plain Python values:
-
-================== ====================================================================
-key                value
-================== ====================================================================
-``format``         ``"semidepth.TrainCheckpoint"``
-``version``        1
-``step``           optimiser steps completed
-``epoch``          the epoch the next step belongs to
-``batch_in_epoch`` batches of that epoch already done
-``config``         the run's :meth:`TrainConfig.to_dict`
-``model``          the model file (:mod:`semidepth.models.model_file`; ``RUN_DIR/depth_net.pt``
-                   is the same dictionary on its own)
-``optimizer``      ``optimizer.state_dict()``
-``schedule``       :meth:`StepSchedule.state_dict`
-``scaler``         the AMP gradient scaler's ``state_dict()`` (empty when unused)
-``rng``            torch (CPU and CUDA), numpy and Python generator states as tensors
-================== ====================================================================
-
-It is written to a temporary file in the same folder, flushed to disk and renamed over the
-previous one, so a process killed at any instant leaves the old or the new checkpoint, never a torn one.
+A checkpoint is one ``torch.save`` file of tensors and plain values: ``format``
+(``"semidepth.TrainCheckpoint"``), ``version`` (1), the position (``step`` done, the ``epoch`` and
+``batch_in_epoch`` of the next step), ``config`` (:meth:`TrainConfig.to_dict`), ``model`` (the model
+file, :mod:`semidepth.models.model_file`, which ``RUN_DIR/depth_net.pt`` holds alone), ``optimizer``,
+``schedule`` (:meth:`StepSchedule.state_dict`) and ``scaler`` state dicts (``scaler`` empty when
+unused), and ``rng``, the torch (CPU, CUDA), numpy and Python generator states. It is written to a
+temporary sibling, flushed and renamed over the previous one, so a process killed at any instant
+leaves the old or the new checkpoint, never a torn one.
 """
 
 from __future__ import annotations

@@ -272,15 +272,8 @@ class TrainConfig:
         self._int("epochs", 1, optional=True)
         self._path("out", optional=False)
         self._path("cache")
-        for name in (
-            "batch_size",
-            "height",
-            "width",
-            "decoder_channels",
-            "checkpoint_every",
-            "log_every",
-            "image_every",
-        ):
+        positive = ("batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every", "image_every")
+        for name in positive:
             self._int(name, 1)
         self._int("max_steps", 1, optional=True)
         for name in ("height", "width"):

@@ -1,18 +1,12 @@
 """Assemble a training run from a TrainConfig and a Dataset, then hand it to :func:`loop.run`.
 
-:func:`train` is the one place where the config turns into parts (network, Adam, loader, schedule,
-loss, precision, DDP, logger, checkpointer). At the end it writes ``RUN_DIR/depth_net.pt``, the
-model file the checkpoints embed. What a run folder allows:
-
-- One run writes a folder at a time: rank 0 holds ``RUN_DIR/.train.lock`` (:mod:`kitbase.run_lock`);
-  a second run on it is refused, the lock of a killed run is taken over.
-- A run's marker is its checkpoint. A new run is refused in a folder that has one; everything
-  that can refuse a new run is checked before anything is written, so a failed start leaves
-  nothing; a folder whose run stopped before its first checkpoint is simply started again.
-- ``--resume`` without ``checkpoint.pt`` is refused rather than silently restarting; with one, the
-  run's config and schedule must be the ones that wrote it.
-- SIGINT / SIGTERM: the step is finished and checkpointed, and :class:`TrainingInterrupted`
-  names the ``--resume`` command.
+:func:`train` is the one place where the config turns into parts; at the end it writes
+``RUN_DIR/depth_net.pt``, the model file the checkpoints embed. Rank 0 holds ``RUN_DIR/.train.lock``
+(:mod:`kitbase.run_lock`): a second run on the folder is refused, a killed run's lock taken over.
+A run's marker is its checkpoint: a new run is refused in a folder with one (a folder without one
+is started again), ``--resume`` without one; everything that can refuse a run is checked before
+anything is written, so a failed start leaves nothing. SIGINT / SIGTERM finish and checkpoint the
+step, and :class:`TrainingInterrupted` names the ``--resume`` command.
 """
 
 from __future__ import annotations
