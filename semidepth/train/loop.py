@@ -29,7 +29,7 @@ from kitbase.atomic import write_text_atomic
 from semidepth.data.device import to_device
 from semidepth.losses.recipes import PAPER, LossFormulas
 from semidepth.losses.total import LossTerms, LossWeights, total_loss
-from semidepth.train.config import AugmentConfig
+from semidepth.train.config import AugmentConfig, TrainConfig
 from semidepth.train.data import ResumableSampler, augment_batch, draw_params
 from semidepth.train.runtime import FP32, SINGLE, DistContext, Precision, autocast, mean_over_processes
 
@@ -457,25 +457,15 @@ def _normalised(x: Tensor) -> Tensor:
 
 
 class RunLogger:
-    """metrics.jsonl (kept up to ``start_step``), TensorBoard (scalars every ``log_every`` steps,
-    images every ``image_every``) and the progress bar of one run (rank 0)."""
+    """metrics.jsonl (kept up to ``start_step``), TensorBoard (scalars every ``config.log_every`` steps,
+    images every ``config.image_every``) and the progress bar of the run in ``config.out`` (rank 0)."""
 
-    def __init__(
-        self,
-        out: str | PathLike,
-        *,
-        total_steps: int,
-        start_step: int = 0,
-        log_every: int = 50,
-        image_every: int = 500,
-        tensorboard: bool = True,
-        progress: bool = True,
-    ) -> None:
+    def __init__(self, config: TrainConfig, total_steps: int, start_step: int, tensorboard: bool) -> None:
         from kitbase.console import progress_bar
 
-        self.out = Path(out)
+        self.out = Path(config.out)
         self.out.mkdir(parents=True, exist_ok=True)
-        self.log_every, self.image_every = log_every, image_every
+        self.log_every, self.image_every = config.log_every, config.image_every
         metrics = self.out / METRICS_NAME
         truncate_metrics(metrics, start_step)
         self._metrics = open(metrics, "a", encoding="utf-8")
@@ -486,7 +476,7 @@ class RunLogger:
             # Events of steps after the start (left by an interrupted run) are hidden.
             self._writer = SummaryWriter(log_dir=str(self.out / TENSORBOARD_DIR), purge_step=start_step + 1)
         self._bar = progress_bar(
-            total=total_steps, initial=start_step, disable=not progress, unit="step", dynamic_ncols=True
+            total=total_steps, initial=start_step, disable=not config.progress, unit="step", dynamic_ncols=True
         )
         self._rate: float | None = None
 

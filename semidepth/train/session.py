@@ -285,21 +285,6 @@ def _model(plan: _Plan) -> tuple[DepthNet, bool]:
     return model, channels_last
 
 
-def _logger(plan: _Plan, start_step: int) -> loop.RunLogger | loop.NullLogger:
-    c = plan.config
-    if not plan.ctx.is_main:
-        return loop.NullLogger()
-    return loop.RunLogger(
-        c.out,
-        total_steps=plan.schedule.total_steps,
-        start_step=start_step,
-        log_every=c.log_every,
-        image_every=c.image_every,
-        tensorboard=plan.tensorboard,
-        progress=c.progress,
-    )
-
-
 def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
     config, ctx, device, schedule = plan.config, plan.ctx, plan.device, plan.schedule
     out, total = config.out, schedule.total_steps
@@ -329,7 +314,7 @@ def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
         last_step=start.step if plan.resume else None,
         description=checkpoint.describe_run(config.to_dict(), plan.cache.identity) if ctx.is_main else None,
     )
-    logger = _logger(plan, start.step)
+    logger = loop.RunLogger(config, total, start.step, plan.tensorboard) if ctx.is_main else loop.NullLogger()
     settings = loop.StepSettings(config.seed, config.augment, precision, channels_last)
     loss_fn = loop.make_loss_fn(loss_weights(config), loss_formulas(config))
     step = loop.TrainStep(net, optimizer, loss_fn, device, settings, scaler=scaler, ctx=ctx)
