@@ -24,6 +24,7 @@ import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset
 
 from kitbase.atomic import write_text_atomic
+from kitbase.errors import KittiFormatError
 from kitbase.lifetime import WorkerStart
 from kitbase.run_lock import run_lock
 from semidepth.data.sample import IndexBatches, check_sample
@@ -100,7 +101,10 @@ def cache_facts(path: Path | None, dataset: Dataset, identity: bool) -> CacheFac
     from kittiprep.cache.file import open_cache, read_attributes
 
     if not identity:
-        return CacheFacts(rule or read_attributes(path, structure=False).target_resize)
+        rule = rule or read_attributes(path, structure=False).target_resize
+        if not rule:  # every cache of this schema records it; guessing a rule would train on the wrong targets
+            raise KittiFormatError(path, "root attribute 'target_resize' is missing; rebuild it with `kittiprep cache`")
+        return CacheFacts(rule)
     with open_cache(path) as cache:
         a = cache.attrs
         digest = hashlib.blake2b(cache.checksums().tobytes(), digest_size=16).hexdigest()

@@ -129,6 +129,27 @@ REPEAT_MAIN = (
 )
 
 
+# TRAIN_MAIN that writes SAVED after its first checkpoint and then waits there to be killed: the
+# kill lands after that checkpoint and before the run can end, however loaded the machine is.
+SAVED_MAIN = (
+    textwrap.dedent("""
+    import pathlib, time
+    import semidepth.train.checkpoint as checkpoint
+
+    save = checkpoint.Checkpointer.__call__
+
+    def save_then_wait(self, position):
+        save(self, position)
+        pathlib.Path(SAVED).touch()
+        for _ in range(6000):  # the guard: 10 minutes
+            time.sleep(0.1)
+
+    checkpoint.Checkpointer.__call__ = save_then_wait
+""")
+    + TRAIN_MAIN
+)
+
+
 def shrink(config_from_args):
     """``config_from_args`` whose new runs have the tiny network."""
 
@@ -143,10 +164,11 @@ def env() -> dict:
     return dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
-def start_train(tmp_path: Path, *args: str) -> subprocess.Popen:
-    """``semidepth train ARGS`` (tiny network) as a subprocess in its own session."""
-    script = tmp_path / "train_main.py"
-    script.write_text(TRAIN_MAIN)
+def start_train(tmp_path: Path, *args: str, main: str = TRAIN_MAIN) -> subprocess.Popen:
+    """``semidepth train ARGS`` (tiny network; ``main``: the script, e.g. :data:`SAVED_MAIN` with its
+    constant set) as a subprocess in its own session."""
+    script = tmp_path / f"train_main_{len(list(tmp_path.glob('train_main_*.py')))}.py"
+    script.write_text(main)
     return subprocess.Popen(
         [sys.executable, str(script), "train", *args],
         cwd=REPO,

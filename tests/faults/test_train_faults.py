@@ -15,7 +15,7 @@ from semidepth.train.checkpoint import load_checkpoint
 from semidepth.train.loop import read_metrics
 from semidepth.train.runtime import stop_on_signals
 from semidepth.train.session import LOCK_NAME
-from tests.faults.harness import TRAIN_OPTIONS, start_train, steps_logged, wait_for
+from tests.faults.harness import SAVED_MAIN, TRAIN_OPTIONS, start_train, steps_logged, wait_for
 
 RESUME_OPTIONS = ("--quiet", "--threads", "1")
 
@@ -85,21 +85,12 @@ def test_sigterm_checkpoints_and_a_sigkilled_runs_lock_is_taken_over(tiny_cache,
         "1000",
         *TRAIN_OPTIONS,
     )
-    kill = start_train(
-        tmp_path,
-        "--cache",
-        str(tiny_cache),
-        "--out",
-        str(kill_dir),
-        "--max-steps",
-        "3",
-        "--checkpoint-every",
-        "1",
-        *TRAIN_OPTIONS,
-    )
+    saved = tmp_path / "saved"
+    kill_args = ["--cache", str(tiny_cache), "--out", str(kill_dir), "--max-steps", "3", "--checkpoint-every", "1"]
+    kill = start_train(tmp_path, *kill_args, *TRAIN_OPTIONS, main=f"SAVED = {str(saved)!r}\n" + SAVED_MAIN)
     wait_for(lambda: steps_logged(term_dir / "metrics.jsonl") >= 1, term, "the first step")
     term.send_signal(signal.SIGTERM)
-    wait_for(lambda: (kill_dir / "checkpoint.pt").exists(), kill, "the first checkpoint")
+    wait_for(saved.exists, kill, "the first checkpoint")
     kill.send_signal(signal.SIGKILL)
     _, err = term.communicate(timeout=120)
     kill.wait(timeout=30)

@@ -11,6 +11,7 @@ import pytest
 import torch
 from torch import nn
 
+from kitbase.errors import KittiFormatError
 from kittiprep.cache.file import create_file
 from kittiprep.cache.schema import SCHEMA_VERSION
 from semidepth.cli import build_parser, main
@@ -103,10 +104,9 @@ def test_the_cache_target_resize_must_match_the_recipe(tmp_path):
     check_target_resize(TrainConfig(out=tmp_path, cache=cache), "zbuffer")
     check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"), None)  # no cache file read
     with create_file(cache) as f:
-        f.attrs["schema_version"] = SCHEMA_VERSION  # a cache from before the option: z-buffer
-    rule = cache_facts(cache, None, identity=False).target_resize
-    with pytest.raises(ValueError, match="zbuffer"):
-        check_target_resize(TrainConfig(out=tmp_path, cache=cache, recipe="released"), rule)
+        f.attrs["schema_version"] = SCHEMA_VERSION  # no rule recorded: refused, not guessed
+    with pytest.raises(KittiFormatError, match="c.h5: root attribute 'target_resize' is missing"):
+        cache_facts(cache, None, identity=False)
 
 
 class ConstantNet(nn.Module):
