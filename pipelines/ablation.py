@@ -54,9 +54,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from kitbase.options import flags, option
 from kitbase.protocol import MAX_DEPTH_M
 from kitbase.resize import TARGET_RESIZES
 from kittiprep.io.layout import META_NAME, VELODYNE_FILTERED, SynthRoot, depth_maps
@@ -66,7 +67,7 @@ from pipelines import steps
 from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
 from pipelines.report import write_report
-from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
+from pipelines.stages import ANY, Pipeline, RunFlags, Stage, parse, pipeline_lock
 from semidepth.train.config import TrainConfig
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import MODEL_NAME
@@ -333,7 +334,8 @@ def write_table(
     write_report(work / "ablation.md", "SemiDepth ablation in simulation", sections)
     if not curve_runs:  # the stage's outputs exist either way
         (work / "ablation_curve.png").write_bytes(b"")
-    record = {"rows": rows, "seeds": seeds, "artifact_share": found, "budget": vars(args) | {"out": str(args.out)}}
+    budget = dict(sorted(vars(args).items(), key=lambda kv: kv[0] in flags(RunFlags)))  # as argparse listed them
+    record = {"rows": rows, "seeds": seeds, "artifact_share": found, "budget": budget | {"out": str(args.out)}}
     (work / "ablation.json").write_text(json.dumps(record, indent=1, default=str) + "\n")
 
 
@@ -387,65 +389,64 @@ def _run_stage(args: argparse.Namespace, name: str) -> None:
     build(args).run([name], args.force, restart=args.restart)  # under the parent's lock on --out
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    """The pipeline's options, checked (``--curve-rows`` defaults to the study's)."""
+@dataclass(frozen=True, kw_only=True)
+class AblationConfig(RunFlags):
+    """The pipeline's options: the world, the training budget (defaults: the ablation preset's), the
+    study, the learning curve, the processes; ``threads`` and ``curve_rows`` default from the others."""
+
+    out: Path = option(Path("runs/ablation"), help=None)
+    train_drives: int = option(3, help=None)
+    frames: int = option(40, help="frames per training drive")
+    test_drives: int = option(2, help=None)
+    test_frames: int = option(16, help="frames per held-out drive")
+    steps: int = option(BUDGET["max_steps"], help="steps per run (default {default}: chosen from the learning curve)")
+    batch: int = option(BUDGET["batch_size"], help=None)
+    height: int = option(BUDGET["height"], help=None)
+    width: int = option(BUDGET["width"], help=None)
+    lr: float = option(BUDGET["lr"], help=None)
+    seeds: tuple[int, ...] = option((0, 1, 2, 3, 4), help=None)
+    study: str = option(
+        "paper",
+        help="paper: the seven rows of the paper's claims (default); density: raw, audited, filtered and annotated "
+        "targets with the released recipe (density versus artifacts; use it with --target-resize nearest)",
+        choices=list(STUDIES),
+    )
+    target_resize: str | None = option(
+        None,
+        help="resize every row's training targets by this rule (zbuffer keeps the nearest point per pixel; nearest "
+        "samples, as the released code, so the artifacts survive in proportion); default: each row's recipe's rule",
+        choices=list(TARGET_RESIZES),
+    )
+    curve_rows: tuple[str, ...] | None = option(
+        None, help="rows of the learning curve (default: the study's)", choices=list(ROW), tags={ANY}
+    )
+    curve_seeds: tuple[int, ...] = option((0, 1), help=None, tags={ANY})
+    curve_steps: int = option(1200, help=None)
+    curve_every: int = option(100, help=None)
+    parallel: int = option(1, help="training runs at a time (processes)")
+    threads: int | None = option(None, help="CPU threads per run (default: cores / --parallel)")
+    jobs: int = option(2, help="workers of synth, project, audit and cache")
+
+    def __post_init__(self) -> None:
+        if self.parallel < 1:
+            raise ValueError(f"--parallel: expected >= 1, got {self.parallel}")
+        if self.threads is None:
+            object.__setattr__(self, "threads", max(1, (os.cpu_count() or 1) // self.parallel))
+        study = STUDIES[self.study]
+        if self.curve_rows is None:
+            object.__setattr__(self, "curve_rows", study.curve_rows)
+        rows = [r.name for r in study.rows]
+        outside = [n for n in self.curve_rows if n not in rows]
+        if outside:
+            raise ValueError(f"--curve-rows: {outside} are not rows of --study {self.study} ({', '.join(rows)})")
+
+
+def parse_args(argv: list[str] | None = None) -> AblationConfig:
+    """The pipeline's options, checked."""
     p = argparse.ArgumentParser(
         prog="python -m pipelines ablation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    b, max_steps = BUDGET, BUDGET["max_steps"]
-    p.add_argument("--out", type=Path, default=Path("runs/ablation"))
-    p.add_argument("--train-drives", type=int, default=3)
-    p.add_argument("--frames", type=int, default=40, help="frames per training drive")
-    p.add_argument("--test-drives", type=int, default=2)
-    p.add_argument("--test-frames", type=int, default=16, help="frames per held-out drive")
-    p.add_argument(
-        "--steps",
-        type=int,
-        default=max_steps,
-        help=f"steps per run (default {max_steps}: chosen from the learning curve)",
-    )
-    p.add_argument("--batch", type=int, default=b["batch_size"])
-    p.add_argument("--height", type=int, default=b["height"])
-    p.add_argument("--width", type=int, default=b["width"])
-    p.add_argument("--lr", type=float, default=b["lr"])
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    p.add_argument(
-        "--study",
-        choices=list(STUDIES),
-        default="paper",
-        help="paper: the seven rows of the paper's claims (default); density: raw, audited, filtered and annotated "
-        "targets with the released recipe (density versus artifacts; use it with --target-resize nearest)",
-    )
-    p.add_argument(
-        "--target-resize",
-        choices=list(TARGET_RESIZES),
-        default=None,
-        help="resize every row's training targets by this rule (zbuffer keeps the nearest point per pixel; nearest "
-        "samples, as the released code, so the artifacts survive in proportion); default: each row's recipe's rule",
-    )
-    p.add_argument(
-        "--curve-rows", nargs="*", choices=list(ROW), help="rows of the learning curve (default: the study's)"
-    )
-    p.add_argument("--curve-seeds", type=int, nargs="*", default=[0, 1])
-    p.add_argument("--curve-steps", type=int, default=1200)
-    p.add_argument("--curve-every", type=int, default=100)
-    p.add_argument("--parallel", type=int, default=1, help="training runs at a time (processes)")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads per run (default: cores / --parallel)")
-    p.add_argument("--jobs", type=int, default=2, help="workers of synth, project, audit and cache")
-    add_run_options(p)
-    args = p.parse_args(argv)
-    if args.parallel < 1:
-        p.error(f"--parallel: expected >= 1, got {args.parallel}")
-    if args.threads is None:
-        args.threads = max(1, (os.cpu_count() or 1) // args.parallel)
-    study = STUDIES[args.study]
-    if args.curve_rows is None:
-        args.curve_rows = list(study.curve_rows)
-    rows = [r.name for r in study.rows]
-    outside = [n for n in args.curve_rows if n not in rows]
-    if outside:
-        p.error(f"--curve-rows: {outside} are not rows of --study {args.study} ({', '.join(rows)})")
-    return args
+    return parse(p, AblationConfig, argv)
 
 
 def main(argv: list[str] | None = None) -> int:

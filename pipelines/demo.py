@@ -23,15 +23,16 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from kitbase.options import option
 from kitbase.protocol import MAX_DEPTH_M
 from kittiprep.io.layout import META_NAME, SynthRoot
 from pipelines import report as rep
 from pipelines import steps
-from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
-from semidepth.train.config import DEMO, Preset, PresetOption, add_preset_options, overridden
+from pipelines.stages import Pipeline, RunFlags, Stage, parse, pipeline_lock
+from semidepth.train.config import DEMO, Preset, PresetOption, overridden
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
@@ -203,23 +204,39 @@ _OPTIONS = (
     *steps.RECIPE_OPTIONS,
     PresetOption("--val-every", "val_every", "held-out validation period in steps"),
 )
+_OVERRIDE = {o.dest: steps.overrides(DEMO, o) for o in _OPTIONS}
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemoConfig(RunFlags):
+    """The demo's options; each training option (None: the preset's) overrides a field of the demo preset."""
+
+    out: Path = option(Path("runs/demo"), help=None)
+    steps: int | None = _OVERRIDE["steps"]
+    height: int | None = _OVERRIDE["height"]
+    width: int | None = _OVERRIDE["width"]
+    batch: int | None = _OVERRIDE["batch"]
+    recipe: str | None = _OVERRIDE["recipe"]
+    lidar_weight: float | None = _OVERRIDE["lidar_weight"]
+    lr: float | None = _OVERRIDE["lr"]
+    val_every: int | None = _OVERRIDE["val_every"]
+    jobs: int = option(2, help=None)
+
+    def __post_init__(self) -> None:
+        self.training()
+
+    def training(self) -> Preset:
+        """The demo preset with the training options given on top (ValueError naming the option)."""
+        return overridden(DEMO, self, _OPTIONS)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    add_preset_options(p, DEMO, _OPTIONS)
-    p.add_argument("--jobs", type=int, default=2)
-    add_run_options(p)
-    args = p.parse_args(argv)
+    args = parse(p, DemoConfig, argv)
     t0 = time.perf_counter()
-    try:
-        training = overridden(DEMO, args, _OPTIONS)
-    except ValueError as exc:
-        p.error(str(exc))
     with pipeline_lock(args.out):
-        build(args.out.resolve(), training, args.jobs).run(args.only, args.force, restart=args.restart)
+        build(args.out.resolve(), args.training(), args.jobs).run(args.only, args.force, restart=args.restart)
     print(f"demo finished in {time.perf_counter() - t0:.0f} s: {args.out / 'report.md'}")
     return 0

@@ -34,12 +34,13 @@ import json
 import shutil
 import textwrap
 from contextlib import nullcontext
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from joblib import delayed
 
 from kitbase.console import USER_ERRORS
+from kitbase.options import option
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import eigen_zhou_size
 from kittiprep.cache.source import SOURCES, TargetSource
@@ -48,9 +49,9 @@ from kittiprep.io.splits import read_split
 from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines import steps
-from pipelines.stages import RERUN_RULE, Pipeline, Stage, add_run_options, pipeline_lock
+from pipelines.stages import RERUN_RULE, Pipeline, RunFlags, Stage, parse, pipeline_lock
 from semidepth.evaluation.protocol import PAPER_TABLE1, PROTOCOLS
-from semidepth.train.config import PAPER, PRESETS, Preset, PresetOption, add_preset_options, overridden, preset
+from semidepth.train.config import PAPER, PRESETS, Preset, PresetOption, overridden, preset
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.runtime import MAX_AUTO_WORKERS
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
@@ -378,42 +379,65 @@ def write_kitti_report(
     return out
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+_TRAIN = {o.dest: steps.overrides(PAPER, o) for o in _TRAIN_OPTIONS}
+DESKEW = "deskew"  # the mutually exclusive group of --deskew and --no-deskew
+
+
+@dataclass(frozen=True, kw_only=True)
+class KittiConfig(RunFlags):
+    """The pipeline's options; each training option (None: the preset's) overrides a field of ``--preset``."""
+
+    raw: tuple[Path, ...] = option(help="KITTI raw roots (<date>/<drive>_sync), one or several")
+    annotated: tuple[Path, ...] = option(help="data_depth_annotated roots, one or several")
+    train_split: Path = option(help="e.g. splits/eigen_zhou/train_files.txt")
+    test_split: Path = option(help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
+    out: Path = option(Path("runs/kitti"), help=None)
+    source: str = option(
+        CacheConfig.source,
+        help="training targets (default {default}, the paper's); raw and audited read project's maps, audited the audit's flags",
+        choices=SOURCES,
+    )
+    deskew: bool | None = option(
+        None,
+        help="motion-compensate the scans in project, audit and cache (default: where OXTS exists)",
+        group=DESKEW,
+        switch=True,
+    )
+    no_deskew: bool = option(
+        False, help="project the scans as they are (keeps frames without an OXTS packet)", group=DESKEW, switch=True
+    )
+    preset: str = option(
+        PAPER.name,
+        help="the training preset the options below override (default {default}; real-small: a CPU-sized run)",
+        choices=list(PRESETS),
+    )
+    encoder: str | None = _TRAIN["encoder"]
+    height: int | None = _TRAIN["height"]
+    width: int | None = _TRAIN["width"]
+    epochs: int | None = _TRAIN["epochs"]
+    steps: int | None = _TRAIN["steps"]
+    batch_size: int | None = _TRAIN["batch_size"]
+    recipe: str | None = _TRAIN["recipe"]
+    lidar_weight: float | None = _TRAIN["lidar_weight"]
+    lr: float | None = _TRAIN["lr"]
+    seed: int | None = _TRAIN["seed"]
+    workers: int | None = _TRAIN["workers"]
+    threads: int | None = _TRAIN["threads"]
+    truth: Path | None = option(None, help="dense truth root (a synthetic mirror's truth/): also scored where present")
+    jobs: int = option(-1, help="parallel drives (joblib)")
+    dask: str | None = option(None, help="Dask scheduler address for the per-drive stages")
+
+    def __post_init__(self) -> None:
+        if self.no_deskew:
+            object.__setattr__(self, "deskew", False)
+
+
+def parse_args(argv: list[str] | None = None) -> KittiConfig:
     about = __doc__.format(eigen_zhou=eigen_zhou_size(), rule=textwrap.fill(RERUN_RULE, 92))
     p = argparse.ArgumentParser(
         prog="python -m pipelines kitti", description=about, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    path = dict(type=Path, required=True)
-    p.add_argument("--raw", nargs="+", **path, help="KITTI raw roots (<date>/<drive>_sync), one or several")
-    p.add_argument("--annotated", nargs="+", **path, help="data_depth_annotated roots, one or several")
-    p.add_argument("--train-split", **path, help="e.g. splits/eigen_zhou/train_files.txt")
-    p.add_argument("--test-split", **path, help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
-    p.add_argument("--out", type=Path, default=Path("runs/kitti"))
-    p.add_argument(
-        "--source",
-        choices=SOURCES,
-        default=CacheConfig.source,
-        help=f"training targets (default {CacheConfig.source}, the paper's); raw and audited read project's maps, audited the audit's flags",
-    )
-    g = p.add_mutually_exclusive_group()
-    no_deskew = "project the scans as they are (keeps frames without an OXTS packet)"
-    compensate = "motion-compensate the scans in project, audit and cache (default: where OXTS exists)"
-    g.add_argument("--deskew", action="store_true", default=None, help=compensate)
-    g.add_argument("--no-deskew", dest="deskew", action="store_false", help=no_deskew)
-    p.add_argument(
-        "--preset",
-        choices=list(PRESETS),
-        default=PAPER.name,
-        help=f"the training preset the options below override (default {PAPER.name}; real-small: a CPU-sized run)",
-    )
-    add_preset_options(p, PAPER, _TRAIN_OPTIONS)
-    p.add_argument(
-        "--truth", type=Path, help="dense truth root (a synthetic mirror's truth/): also scored where present"
-    )
-    p.add_argument("--jobs", type=int, default=-1, help="parallel drives (joblib)")
-    p.add_argument("--dask", help="Dask scheduler address for the per-drive stages")
-    add_run_options(p)
-    return p.parse_args(argv)
+    return parse(p, KittiConfig, argv, {DESKEW: p.add_mutually_exclusive_group()})
 
 
 def main(argv: list[str] | None = None) -> int:

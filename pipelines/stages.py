@@ -17,8 +17,10 @@ from collections.abc import Callable, Iterable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from kitbase.atomic import write_text_atomic
+from kitbase.options import add_options, flag_name, flags, given, option, reader
 from kitbase.run_lock import run_lock
 
 RERUN_RULE = (
@@ -27,6 +29,7 @@ RERUN_RULE = (
 )
 LOCK_NAME = ".pipeline.lock"  # held by the pipeline writing the work folder (kitbase.run_lock)
 SKIP, RUN, CONTINUE, REDO = "skip", "run", "continue", "redo"
+ANY = "any"  # the tag of an option taking zero or more values (nargs="*")
 
 
 class StageRefused(ValueError):
@@ -69,16 +72,38 @@ def pipeline_lock(work: Path) -> AbstractContextManager[Path]:
     return run_lock(work / LOCK_NAME, work)
 
 
-def add_run_options(p: argparse.ArgumentParser) -> None:
-    """``--only``, ``--force`` and ``--restart``, as every pipeline takes them (:meth:`Pipeline.run`)."""
-    p.add_argument("--only", nargs="*", default=(), help="run just these stages")
-    p.add_argument("--force", action="store_true", help="redo the stages run from scratch, even when up to date")
-    p.add_argument(
-        "--restart",
-        action="store_true",
+@dataclass(frozen=True, kw_only=True)
+class RunFlags:
+    """``--only``, ``--force`` and ``--restart``, as every pipeline takes them (:meth:`Pipeline.run`); the
+    base of each pipeline's options, whose checks raise ValueError (:func:`parse`)."""
+
+    only: tuple[str, ...] = option((), help="run just these stages", tags={ANY})
+    force: bool = option(False, help="redo the stages run from scratch, even when up to date", switch=True)
+    restart: bool = option(
+        False,
         help="redo the stages whose settings or inputs changed from scratch (their earlier outputs are "
         "replaced); without it such a stage is refused, and an interrupted one is continued",
+        switch=True,
     )
+
+
+def parse(p: argparse.ArgumentParser, cls: type, argv: list[str] | None, groups: dict | None = None) -> Any:
+    """``cls`` from ``argv``: a flag per option field (``cls``'s own, then :class:`RunFlags`'; one tagged
+    :data:`ANY` takes zero or more values), a ValueError of its checks the parser's error."""
+    run = flags(RunFlags)
+    for name, f in [*((n, f) for n, f in flags(cls).items() if n not in run), *run.items()]:
+        if ANY in f.tags:
+            read, flag = reader(cls, name), flag_name(cls, name)
+            p.add_argument(
+                flag, dest=name, nargs="*", type=read, choices=f.choices, default=argparse.SUPPRESS, help=f.help
+            )
+        else:
+            add_options(p, cls, groups, only=[name])
+    args = p.parse_args(argv)
+    try:
+        return cls(**given(args, cls))
+    except ValueError as exc:
+        p.error(str(exc))
 
 
 class Pipeline:

@@ -6,17 +6,19 @@ import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from joblib import delayed
 
 from kitbase.atomic import atomic_path, write_text_atomic
+from kitbase.options import option, reader
 from kittiprep.io.layout import VELODYNE_RAW, DrivePaths, SynthRoot, audit_folder, depth_maps, drive_name
 from kittiprep.io.layout import audit_report as audit_report
 from kittiprep.io.splits import FrameRef, read_split, split_line
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
 from semidepth.evaluation.protocol import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
-from semidepth.train.config import PresetOption
+from semidepth.train.config import Preset, PresetOption, TrainConfig
 
 # The loss options every pipeline offers over its preset.
 RECIPE_OPTIONS = (
@@ -26,6 +28,12 @@ RECIPE_OPTIONS = (
     ),
     PresetOption("--lr", "lr", "initial learning rate"),
 )
+
+
+def overrides(base: Preset, o: PresetOption) -> Any:
+    """The option field of ``o``: None (``base``'s value) unless given, read as ``semidepth train`` reads it."""
+    default = "" if base[o.field] is None else f" (default {base[o.field]}, the {base.name} preset's)"
+    return option(None, help=o.help + default, name=o.flag, read=reader(TrainConfig, o.field))
 
 
 @dataclass(frozen=True)
