@@ -67,7 +67,7 @@ from pipelines import steps
 from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
 from pipelines.report import write_report
-from pipelines.stages import ANY, Pipeline, RunFlags, Stage, parse, pipeline_lock
+from pipelines.stages import ANY, Pipeline, RunFlags, Stage, command, parse, pipeline_lock
 from semidepth.train.config import TrainConfig
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import MODEL_NAME
@@ -110,6 +110,7 @@ def build(args: argparse.Namespace) -> Pipeline:
     layout = SynthRoot(synth)
     names, trained = [d.name for d in train], [steps.drive_dir(synth, d) for d in train]
     split, frames, val = work / "test_split.txt", cache / "train_frames.txt", cache / "val.h5"
+    heldout = steps.Scoring(layout.raw, layout.annotated, split, layout.truth)
     size = {"height": args.height, "width": args.width}
     base = steps.CacheInputs(layout.raw, layout.annotated, args.height, args.width, args.jobs)
     study = STUDIES[args.study]
@@ -229,7 +230,7 @@ def build(args: argparse.Namespace) -> Pipeline:
             if metrics is not None:
                 metrics.parent.mkdir(parents=True, exist_ok=True)
                 model = run_dir / MODEL_NAME
-                steps.evaluate_run(model, layout.raw, layout.annotated, split, layout.truth, metrics, **size)
+                steps.evaluate_run(model, heldout, metrics, **size)
 
         outputs = (run_dir / METRICS_NAME, run_dir / MODEL_NAME) if metrics is None else (metrics,)
         after = (f"cache-{key}", "cache-val") + (() if metrics is None else ("split",))
@@ -441,12 +442,13 @@ class AblationConfig(RunFlags):
             raise ValueError(f"--curve-rows: {outside} are not rows of --study {self.study} ({', '.join(rows)})")
 
 
+def parser() -> argparse.ArgumentParser:
+    return command(AblationConfig, "python -m pipelines ablation", __doc__)
+
+
 def parse_args(argv: list[str] | None = None) -> AblationConfig:
     """The pipeline's options, checked."""
-    p = argparse.ArgumentParser(
-        prog="python -m pipelines ablation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    return parse(p, AblationConfig, argv)
+    return parse(parser(), AblationConfig, argv)
 
 
 def main(argv: list[str] | None = None) -> int:

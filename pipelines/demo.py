@@ -31,7 +31,7 @@ from kitbase.protocol import MAX_DEPTH_M
 from kittiprep.io.layout import META_NAME, SynthRoot
 from pipelines import report as rep
 from pipelines import steps
-from pipelines.stages import Pipeline, RunFlags, Stage, parse, pipeline_lock
+from pipelines.stages import Pipeline, RunFlags, Stage, command, parse, pipeline_lock
 from semidepth.train.config import DEMO, Preset, PresetOption, overridden
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
@@ -67,21 +67,21 @@ def build(
     train_opts = train_options(training, cache / "val.h5")
     base = steps.CacheInputs(raw, annotated, height, width, jobs)
     size = {"height": height, "width": width}
-    test = test_drive.name
+    test, heldout = test_drive.name, steps.Scoring(raw, annotated, split, truth)
 
     def write_test_split() -> None:
         steps.write_split(split, [test], {test: test_drive.frames})
 
     def evaluate() -> None:
         write_test_split()
-        steps.evaluate_run(model, raw, annotated, split, truth, metrics, height, width)
-        steps.evaluate_run(model, raw, annotated, split, truth, metrics_pp, height, width, post_process=True)
+        steps.evaluate_run(model, heldout, metrics, height, width)
+        steps.evaluate_run(model, heldout, metrics_pp, height, width, post_process=True)
 
     def baseline() -> None:
         steps.write_split(train_split, names, {d.name: d.frames for d in train_drives})
         write_test_split()
         steps.image_blind_baseline(proj, train_split, blind)
-        steps.evaluate_depth_file(blind, raw, annotated, split, blind_metrics)
+        steps.evaluate_depth_file(blind, heldout, blind_metrics)
 
     def report() -> None:
         from semidepth.evaluation.frames import items_from_split
@@ -230,11 +230,12 @@ class DemoConfig(RunFlags):
         return overridden(DEMO, self, _OPTIONS)
 
 
+def parser() -> argparse.ArgumentParser:
+    return command(DemoConfig, "python -m pipelines demo", __doc__)
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    args = parse(p, DemoConfig, argv)
+    args = parse(parser(), DemoConfig, argv)
     t0 = time.perf_counter()
     with pipeline_lock(args.out):
         build(args.out.resolve(), args.training(), args.jobs).run(args.only, args.force, restart=args.restart)

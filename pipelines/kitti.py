@@ -49,7 +49,7 @@ from kittiprep.io.splits import read_split
 from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines import steps
-from pipelines.stages import RERUN_RULE, Pipeline, RunFlags, Stage, parse, pipeline_lock
+from pipelines.stages import RERUN_RULE, Pipeline, RunFlags, Stage, command, parse, pipeline_lock
 from semidepth.evaluation.protocol import PAPER_TABLE1, PROTOCOLS
 from semidepth.train.config import PAPER, PRESETS, Preset, PresetOption, overridden, preset
 from semidepth.train.loop import METRICS_NAME
@@ -204,13 +204,13 @@ def build(args: argparse.Namespace) -> Pipeline:
     def evaluate():
         for name in REPORT_PROTOCOLS:
             out = metrics_path(work, name)
-            steps.evaluate_run(model, raw, annotated, test, truth, out, height, width, protocol=PROTOCOLS[name])
+            steps.evaluate_run(model, steps.Scoring(raw, annotated, test, truth, PROTOCOLS[name]), out, height, width)
 
     def baseline():
         steps.image_blind_baseline(proj, args.train_split, blind)
         for name in REPORT_PROTOCOLS:
             out = metrics_path(work, name, "image_blind")
-            steps.evaluate_depth_file(blind, raw, annotated, test, out, PROTOCOLS[name])
+            steps.evaluate_depth_file(blind, steps.Scoring(raw, annotated, test, protocol=PROTOCOLS[name]), out)
 
     def report():
         audits = {d.name: steps.audit_report(audit, d.name) for d in audited}
@@ -432,12 +432,13 @@ class KittiConfig(RunFlags):
             object.__setattr__(self, "deskew", False)
 
 
-def parse_args(argv: list[str] | None = None) -> KittiConfig:
+def parser() -> argparse.ArgumentParser:
     about = __doc__.format(eigen_zhou=eigen_zhou_size(), rule=textwrap.fill(RERUN_RULE, 92))
-    p = argparse.ArgumentParser(
-        prog="python -m pipelines kitti", description=about, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    return parse(p, KittiConfig, argv, {DESKEW: p.add_mutually_exclusive_group()})
+    return command(KittiConfig, "python -m pipelines kitti", about, exclusive=DESKEW)
+
+
+def parse_args(argv: list[str] | None = None) -> KittiConfig:
+    return parse(parser(), KittiConfig, argv)
 
 
 def main(argv: list[str] | None = None) -> int:

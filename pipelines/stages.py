@@ -87,9 +87,11 @@ class RunFlags:
     )
 
 
-def parse(p: argparse.ArgumentParser, cls: type, argv: list[str] | None, groups: dict | None = None) -> Any:
-    """``cls`` from ``argv``: a flag per option field (``cls``'s own, then :class:`RunFlags`'; one tagged
-    :data:`ANY` takes zero or more values), a ValueError of its checks the parser's error."""
+def command(cls: type, prog: str, about: str, exclusive: str | None = None) -> argparse.ArgumentParser:
+    """The parser of ``cls``: a flag per option field (its own, then :class:`RunFlags`'; one tagged :data:`ANY`
+    takes zero or more values); the fields of the group titled ``exclusive`` are mutually exclusive."""
+    p = argparse.ArgumentParser(prog=prog, description=about, formatter_class=argparse.RawDescriptionHelpFormatter)
+    groups = {exclusive: p.add_mutually_exclusive_group()} if exclusive else None
     run = flags(RunFlags)
     for name, f in [*((n, f) for n, f in flags(cls).items() if n not in run), *run.items()]:
         if ANY in f.tags:
@@ -99,6 +101,11 @@ def parse(p: argparse.ArgumentParser, cls: type, argv: list[str] | None, groups:
             )
         else:
             add_options(p, cls, groups, only=[name])
+    return p
+
+
+def parse(p: argparse.ArgumentParser, cls: type, argv: list[str] | None) -> Any:
+    """``cls`` from ``argv``; a ValueError of its checks is the parser's error."""
     args = p.parse_args(argv)
     try:
         return cls(**given(args, cls))

@@ -271,28 +271,29 @@ def _write_lines(path: Path, lines: list[str]) -> None:
     write_text_atomic(path, "\n".join(lines) + "\n")
 
 
-def evaluate_run(
-    model: Path,
-    raw: Path,
-    annotated: Path,
-    split: Path,
-    truth: Path | None,
-    out: Path,
-    height: int,
-    width: int,
-    post_process: bool = False,
-    protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL],
-) -> dict:
+@dataclass(frozen=True)
+class Scoring:
+    """What a pipeline scores on: the raw and annotated roots, the split, the dense truth root (None:
+    none; a depth file is scored without it) and the protocol."""
+
+    raw: Path
+    annotated: Path
+    split: Path
+    truth: Path | None = None
+    protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL]
+
+
+def evaluate_run(model: Path, on: Scoring, out: Path, height: int, width: int, post_process: bool = False) -> dict:
     """Score a model on a split as ``semidepth evaluate --protocol`` does (with Monodepth's
     post-processing if asked); writes the metrics JSON ``out`` and returns it."""
     from semidepth.evaluation.frames import Frames, items_from_split
     from semidepth.evaluation.report import Evaluation, Running
     from semidepth.evaluation.run import evaluate_checkpoint
 
-    gt = protocol.truth
+    gt = on.protocol.truth
     running = Running(height, width, post_process=post_process, progress=False)
-    frames = Frames(*items_from_split(raw, annotated, split, truth, gt=gt))
-    evaluate_checkpoint(model, frames, Evaluation(gt, protocol.settings, running=running), out)
+    frames = Frames(*items_from_split(on.raw, on.annotated, on.split, on.truth, gt=gt))
+    evaluate_checkpoint(model, frames, Evaluation(gt, on.protocol.settings, running=running), out)
     return json.loads(out.read_text())
 
 
@@ -321,14 +322,7 @@ def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) 
     return used
 
 
-def evaluate_depth_file(
-    predictions: Path,
-    raw: Path,
-    annotated: Path,
-    split: Path,
-    out: Path,
-    protocol: Protocol = PROTOCOLS[DEFAULT_PROTOCOL],
-) -> dict:
+def evaluate_depth_file(predictions: Path, on: Scoring, out: Path) -> dict:
     """Score a (1, H, W) or (N, H, W) depth ``.npy`` (m, unscaled) on a split as a network is; writes
     the metrics JSON ``out`` and returns it."""
     from semidepth.evaluation.files import PredictionFile
@@ -337,12 +331,12 @@ def evaluate_depth_file(
     from semidepth.evaluation.report import Evaluation, Running
     from semidepth.evaluation.run import evaluate_prediction_file
 
-    gt = protocol.truth
-    items, missing = line_items(raw, annotated, split, gt=gt)
+    gt = on.protocol.truth
+    items, missing = line_items(on.raw, on.annotated, on.split, gt=gt)
     evaluate_prediction_file(
         PredictionFile(predictions, "depth"),
-        Frames(items, missing, read_split(split).lines),
-        Evaluation(gt, protocol.settings, Scaling("none"), running=Running(progress=False)),
+        Frames(items, missing, read_split(on.split).lines),
+        Evaluation(gt, on.protocol.settings, Scaling("none"), running=Running(progress=False)),
         out,
     )
     return json.loads(out.read_text())

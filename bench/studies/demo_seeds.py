@@ -30,7 +30,7 @@ from pathlib import Path
 
 from kittiprep.io.layout import SynthRoot
 from pipelines.demo import train_options
-from pipelines.steps import evaluate_run, train_run
+from pipelines.steps import Scoring, evaluate_run, train_run
 from semidepth.train.config import DEMO, Preset
 
 ABS_REL_BELOW = 0.20  # the held-out dense Abs Rel the seeds' mean is tested to be below
@@ -45,19 +45,11 @@ def one_seed(work: Path, out: Path, training: Preset, seed: int, threads: int) -
         **train_options(training, work / "cache" / "val.h5", seed, threads),
     )
     layout = SynthRoot(work / "synth")
+    heldout = Scoring(layout.raw, layout.annotated, work / "test_split.txt", layout.truth)
     row: dict = {"seed": seed}
+    size = training["height"], training["width"]
     for name, post in (("plain", False), ("post_processed", True)):
-        m = evaluate_run(
-            model,
-            layout.raw,
-            layout.annotated,
-            work / "test_split.txt",
-            layout.truth,
-            run_dir / f"metrics_{name}.json",
-            training["height"],
-            training["width"],
-            post_process=post,
-        )
+        m = evaluate_run(model, heldout, run_dir / f"metrics_{name}.json", *size, post_process=post)
         row[name] = {k: v["abs_rel"] for k, v in m["mean"].items()}
     records = [json.loads(line) for line in (run_dir / "run" / "metrics.jsonl").read_text().splitlines()]
     row["step_s"] = statistics.median(r["seconds"] for r in records if "seconds" in r)
