@@ -1,10 +1,8 @@
 """The ablation's tables: metrics per row (mean and spread over seeds) and the claims tested on them.
 
-A claim compares two rows on one metric in one region with Welch's t (``scipy.stats.ttest_ind``,
-unequal variances): ``holds`` or ``reversed`` where p < :data:`ALPHA`, else ``undecided``, with
-the Benjamini-Hochberg q over the table's tests. A seed fixes the weights, data order and
-augmentation in every row, so :func:`paired` (``ttest_rel`` of the per-seed differences) is
-reported as a second reading; the verdicts stay Welch's. Pure functions of the per-seed metrics.
+A claim compares two rows on one metric in one region with Welch's t: ``holds`` or ``reversed`` where
+p < :data:`ALPHA`, else ``undecided``, with the Benjamini-Hochberg q over the table's tests; :func:`paired`
+(seed-matched) is a second reading, the verdicts stay Welch's. Pure functions of the per-seed metrics.
 """
 
 from __future__ import annotations

@@ -32,7 +32,8 @@ from kittiprep.io.layout import META_NAME, SynthRoot
 from pipelines import report as rep
 from pipelines import steps
 from pipelines.stages import Pipeline, RunFlags, Stage, command, parse, pipeline_lock
-from semidepth.train.config import DEMO, Preset, PresetOption, overridden
+from pipelines.steps import overrides
+from semidepth.train.config import DEMO, Preset, overridden
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
@@ -195,31 +196,19 @@ def build(
     return Pipeline(work, stages)
 
 
-# The demo's options: each overrides one field of the demo preset.
-_OPTIONS = (
-    PresetOption("--steps", "max_steps", "training steps, the demo's budget (bench/results/demo.md)"),
-    PresetOption("--height", "height", "training height"),
-    PresetOption("--width", "width", "training width"),
-    PresetOption("--batch", "batch_size", "stereo pairs per step"),
-    *steps.RECIPE_OPTIONS,
-    PresetOption("--val-every", "val_every", "held-out validation period in steps"),
-)
-_OVERRIDE = {o.dest: steps.overrides(DEMO, o) for o in _OPTIONS}
-
-
 @dataclass(frozen=True, kw_only=True)
 class DemoConfig(RunFlags):
     """The demo's options; each training option (None: the preset's) overrides a field of the demo preset."""
 
     out: Path = option(Path("runs/demo"), help=None)
-    steps: int | None = _OVERRIDE["steps"]
-    height: int | None = _OVERRIDE["height"]
-    width: int | None = _OVERRIDE["width"]
-    batch: int | None = _OVERRIDE["batch"]
-    recipe: str | None = _OVERRIDE["recipe"]
-    lidar_weight: float | None = _OVERRIDE["lidar_weight"]
-    lr: float | None = _OVERRIDE["lr"]
-    val_every: int | None = _OVERRIDE["val_every"]
+    steps: int | None = overrides(DEMO, "steps", "training steps, the demo's budget (bench/results/demo.md)")
+    height: int | None = overrides(DEMO, "height", "training height")
+    width: int | None = overrides(DEMO, "width", "training width")
+    batch: int | None = overrides(DEMO, "batch", "stereo pairs per step")
+    recipe: str | None = overrides(DEMO, "recipe")
+    lidar_weight: float | None = overrides(DEMO, "lidar_weight")
+    lr: float | None = overrides(DEMO, "lr")
+    val_every: int | None = overrides(DEMO, "val_every", "held-out validation period in steps")
     jobs: int = option(2, help=None)
 
     def __post_init__(self) -> None:
@@ -227,7 +216,7 @@ class DemoConfig(RunFlags):
 
     def training(self) -> Preset:
         """The demo preset with the training options given on top (ValueError naming the option)."""
-        return overridden(DEMO, self, _OPTIONS)
+        return overridden(DEMO, self, steps.preset_options(DemoConfig))
 
 
 def parser() -> argparse.ArgumentParser:

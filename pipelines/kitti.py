@@ -50,8 +50,9 @@ from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines import steps
 from pipelines.stages import RERUN_RULE, Pipeline, RunFlags, Stage, command, parse, pipeline_lock
+from pipelines.steps import overrides
 from semidepth.evaluation.protocol import PAPER_TABLE1, PROTOCOLS
-from semidepth.train.config import PAPER, PRESETS, Preset, PresetOption, overridden, preset
+from semidepth.train.config import PAPER, PRESETS, Preset, overridden, preset
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.runtime import MAX_AUTO_WORKERS
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
@@ -78,32 +79,10 @@ def split_name(path: Path) -> str:
     return f"{path.parent.name}/{path.name}"
 
 
-# The training options: each overrides one field of the preset (--preset, paper by default).
-_TRAIN_OPTIONS = (
-    PresetOption(
-        "--encoder", "encoder", "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"
-    ),
-    PresetOption("--height", "height", "cache and network height (a multiple of 64)"),
-    PresetOption("--width", "width", "cache and network width (a multiple of 64)"),
-    PresetOption("--epochs", "epochs", "passes over the training split (none with --steps alone)"),
-    PresetOption("--steps", "max_steps", "the run's length in steps (alone: no epoch bound)"),
-    PresetOption("--batch-size", "batch_size", "stereo pairs per step"),
-    *steps.RECIPE_OPTIONS,
-    PresetOption("--seed", "seed", "seeds the weights, the data order and the augmentation"),
-    PresetOption(
-        "--workers",
-        "workers",
-        "DataLoader workers (default: chosen for the device: none on a CPU, the free cores less "
-        f"one, up to {MAX_AUTO_WORKERS}, with CUDA)",
-    ),
-    PresetOption("--threads", "threads", "intra-op CPU threads of training (default: torch's)"),
-)
-
-
 def training(args: argparse.Namespace) -> Preset:
     """The ``--preset`` (default paper) with every training option given on top; checked now, not after
     hours of preparation (ValueError naming the option)."""
-    return overridden(preset(getattr(args, "preset", PAPER.name)), args, _TRAIN_OPTIONS)
+    return overridden(preset(getattr(args, "preset", PAPER.name)), args, steps.preset_options(KittiConfig))
 
 
 def train_options(args: argparse.Namespace) -> dict:
@@ -115,14 +94,9 @@ def train_options(args: argparse.Namespace) -> dict:
 def check_frames(
     raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None, batch_size: int
 ) -> dict[str, int]:
-    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split), before
-    any stage runs.
-
-    Raises:
-        ValueError: a stage can use none of its split's frames, or the training cache would hold
-            fewer samples than one batch (naming the split and why).
-        KittiFormatError: a root or a split file does not exist or is malformed.
-    """
+    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split), before any
+    stage runs. ValueError: a stage can use none of its split's frames, or the training cache would hold fewer
+    samples than one batch (naming the split and why); KittiFormatError: a root or split file missing or malformed."""
     from kittiprep.inventory.report import cache_frames, cache_stages, stage_use
     from kittiprep.inventory.scan import scan_root
     from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
@@ -379,7 +353,6 @@ def write_kitti_report(
     return out
 
 
-_TRAIN = {o.dest: steps.overrides(PAPER, o) for o in _TRAIN_OPTIONS}
 DESKEW = "deskew"  # the mutually exclusive group of --deskew and --no-deskew
 
 
@@ -411,18 +384,25 @@ class KittiConfig(RunFlags):
         help="the training preset the options below override (default {default}; real-small: a CPU-sized run)",
         choices=list(PRESETS),
     )
-    encoder: str | None = _TRAIN["encoder"]
-    height: int | None = _TRAIN["height"]
-    width: int | None = _TRAIN["width"]
-    epochs: int | None = _TRAIN["epochs"]
-    steps: int | None = _TRAIN["steps"]
-    batch_size: int | None = _TRAIN["batch_size"]
-    recipe: str | None = _TRAIN["recipe"]
-    lidar_weight: float | None = _TRAIN["lidar_weight"]
-    lr: float | None = _TRAIN["lr"]
-    seed: int | None = _TRAIN["seed"]
-    workers: int | None = _TRAIN["workers"]
-    threads: int | None = _TRAIN["threads"]
+    encoder: str | None = overrides(
+        PAPER, "encoder", "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"
+    )
+    height: int | None = overrides(PAPER, "height", "cache and network height (a multiple of 64)")
+    width: int | None = overrides(PAPER, "width", "cache and network width (a multiple of 64)")
+    epochs: int | None = overrides(PAPER, "epochs", "passes over the training split (none with --steps alone)")
+    steps: int | None = overrides(PAPER, "steps", "the run's length in steps (alone: no epoch bound)")
+    batch_size: int | None = overrides(PAPER, "batch_size", "stereo pairs per step")
+    recipe: str | None = overrides(PAPER, "recipe")
+    lidar_weight: float | None = overrides(PAPER, "lidar_weight")
+    lr: float | None = overrides(PAPER, "lr")
+    seed: int | None = overrides(PAPER, "seed", "seeds the weights, the data order and the augmentation")
+    workers: int | None = overrides(
+        PAPER,
+        "workers",
+        "DataLoader workers (default: chosen for the device: none on a CPU, the free cores less "
+        f"one, up to {MAX_AUTO_WORKERS}, with CUDA)",
+    )
+    threads: int | None = overrides(PAPER, "threads", "intra-op CPU threads of training (default: torch's)")
     truth: Path | None = option(None, help="dense truth root (a synthetic mirror's truth/): also scored where present")
     jobs: int = option(-1, help="parallel drives (joblib)")
     dask: str | None = option(None, help="Dask scheduler address for the per-drive stages")

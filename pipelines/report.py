@@ -83,13 +83,10 @@ HELDOUT_TITLES = (
 def heldout_figure(
     model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int
 ) -> tuple[Path, list[float]]:
-    """Held-out frames side by side, one row each: input | predicted depth | dense truth | error map.
-
+    """Held-out frames side by side, one row each: input | predicted depth | dense truth | error map;
     ``frames``: ``(name, left image, dense truth PNG)``; ``height``, ``width``: the network's input.
-    Depth is drawn as inverse depth (magma, a row's prediction and truth on one scale), the error
-    as ``|pred - truth| / truth`` (inferno, grey without truth); each row carries its Abs Rel
-    against the dense truth over the whole image. Returns ``(out, per-frame Abs Rel)``.
-    """
+    Depth as inverse depth (magma, one scale per row), the error ``|pred - truth| / truth`` (inferno,
+    grey without truth), each row with its Abs Rel over the whole image. Returns ``(out, per-frame Abs Rel)``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -137,12 +134,10 @@ def heldout_pictures(
     model: Path, frames: list[tuple[str, Path, Path]], out_dir: Path, height: int, width: int
 ) -> list[tuple[Path, float]]:
     """Held-out real frames, one PNG each at the frame's size (``out_dir/heldout_<drive>_<frame>_<side>.png``):
-    the input, the predicted depth, the sparse truth's points and the relative error at them, stacked.
-
+    the input, the predicted depth, the sparse truth's points and the relative error at them, stacked;
     ``frames``: ``(name, image, truth PNG)``, ``name`` as ``<date>/<drive> <frame> <l|r>``. Drawn as
-    :func:`heldout_figure`, the points ``POINT_SIZE`` pixels wide, each labelled with its Abs Rel by
-    the evaluation's protocol (Garg crop, 80 m). Returns ``(picture, Abs Rel)`` per frame.
-    """
+    :func:`heldout_figure`, points ``POINT_SIZE`` pixels wide, each labelled with its Abs Rel (Garg crop,
+    80 m). Returns ``(picture, Abs Rel)`` per frame."""
     import cv2
 
     from kitbase.atomic import atomic_path

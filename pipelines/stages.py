@@ -74,8 +74,7 @@ def pipeline_lock(work: Path) -> AbstractContextManager[Path]:
 
 @dataclass(frozen=True, kw_only=True)
 class RunFlags:
-    """``--only``, ``--force`` and ``--restart``, as every pipeline takes them (:meth:`Pipeline.run`); the
-    base of each pipeline's options, whose checks raise ValueError (:func:`parse`)."""
+    """``--only``, ``--force``, ``--restart`` (:meth:`Pipeline.run`): the base of each pipeline's options."""
 
     only: tuple[str, ...] = option((), help="run just these stages", tags={ANY})
     force: bool = option(False, help="redo the stages run from scratch, even when up to date", switch=True)
@@ -95,10 +94,8 @@ def command(cls: type, prog: str, about: str, exclusive: str | None = None) -> a
     run = flags(RunFlags)
     for name, f in [*((n, f) for n, f in flags(cls).items() if n not in run), *run.items()]:
         if ANY in f.tags:
-            read, flag = reader(cls, name), flag_name(cls, name)
-            p.add_argument(
-                flag, dest=name, nargs="*", type=read, choices=f.choices, default=argparse.SUPPRESS, help=f.help
-            )
+            kw = dict(type=reader(cls, name), choices=f.choices, help=f.help, default=argparse.SUPPRESS)
+            p.add_argument(flag_name(cls, name), dest=name, nargs="*", **kw)
         else:
             add_options(p, cls, groups, only=[name])
     return p

@@ -11,7 +11,7 @@ from typing import Any
 from joblib import delayed
 
 from kitbase.atomic import atomic_path, write_text_atomic
-from kitbase.options import option, reader
+from kitbase.options import flag_name, option, reader, tagged
 from kittiprep.io.layout import VELODYNE_RAW, DrivePaths, SynthRoot, audit_folder, depth_maps, drive_name
 from kittiprep.io.layout import audit_report as audit_report
 from kittiprep.io.splits import FrameRef, read_split, split_line
@@ -20,20 +20,27 @@ from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic dr
 from semidepth.evaluation.protocol import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
 from semidepth.train.config import Preset, PresetOption, TrainConfig
 
+PRESET = "preset"  # the tag of a pipeline's option that overrides a field of its preset
+TRAINS = {"steps": "max_steps", "batch": "batch_size"}  # such options named otherwise than their field
 # The loss options every pipeline offers over its preset.
-RECIPE_OPTIONS = (
-    PresetOption("--recipe", "recipe", "loss recipe, paper or released"),
-    PresetOption(
-        "--lidar-weight", "lidar_weight", "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)"
-    ),
-    PresetOption("--lr", "lr", "initial learning rate"),
-)
+RECIPE_HELP = {
+    "recipe": "loss recipe, paper or released",
+    "lidar_weight": "LiDAR term weight l3, in place of the recipe's (150 paper, 15 released)",
+    "lr": "initial learning rate",
+}
 
 
-def overrides(base: Preset, o: PresetOption) -> Any:
-    """The option field of ``o``: None (``base``'s value) unless given, read as ``semidepth train`` reads it."""
-    default = "" if base[o.field] is None else f" (default {base[o.field]}, the {base.name} preset's)"
-    return option(None, help=o.help + default, name=o.flag, read=reader(TrainConfig, o.field))
+def overrides(base: Preset, name: str, help: str | None = None) -> Any:
+    """Option ``name``, overriding TrainConfig's ``TRAINS.get(name, name)``: None (``base``'s value) unless
+    given, read as ``semidepth train`` reads it; ``help`` (default :data:`RECIPE_HELP`'s) gets ``base``'s value."""
+    field = TRAINS.get(name, name)
+    default = "" if base[field] is None else f" (default {base[field]}, the {base.name} preset's)"
+    return option(None, help=(help or RECIPE_HELP[name]) + default, read=reader(TrainConfig, field), tags={PRESET})
+
+
+def preset_options(cls: type) -> tuple[PresetOption, ...]:
+    """The :func:`overrides` fields of ``cls`` as :func:`semidepth.train.config.overridden` takes them."""
+    return tuple(PresetOption(flag_name(cls, n), TRAINS.get(n, n), "") for n in tagged(cls, PRESET))
 
 
 @dataclass(frozen=True)
@@ -165,11 +172,8 @@ def cache_files(cache: Path) -> tuple[Path, Path]:
 def merged_root(roots: list[Path], view: Path) -> Path:
     """``roots[0]`` when alone, else ``view``: links to each root's second-level entries (a raw root's
     ``<date>/<drive>`` and ``<date>/calib_*.txt``, an annotated root's ``<subset>/<drive>``), rebuilt
-    only when they changed, so that it never looks newer than what was made from it.
-
-    Raises:
-        KittiFormatError: a root does not exist.
-        ValueError: an entry in two roots (calibration files may repeat with the same bytes).
+    only when they changed, so that it never looks newer than what was made from it. Raises
+    KittiFormatError (a root missing) or ValueError (an entry in two roots, but calibration files of the same bytes).
     """
     import filecmp
     import os
@@ -301,10 +305,7 @@ def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) 
     """Write the image-blind baseline (:mod:`semidepth.evaluation.image_blind`) of the frames ``split``
     names, from their camera-``cam`` maps under ``projected``, as a (1, H, W) depth ``.npy``; returns
     the number of maps used (at most ``MAX_FRAMES``, evenly spaced; others' sizes resized to the first's).
-
-    Raises:
-        ValueError: no frame of ``split`` has a projected map.
-    """
+    ValueError: no frame of ``split`` has a projected map."""
     import numpy as np
 
     from semidepth.evaluation.image_blind import baseline_from_files
