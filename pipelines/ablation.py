@@ -103,7 +103,7 @@ def _world(args: argparse.Namespace) -> tuple[list[steps.SynthDrive], list[steps
     return train, test
 
 
-def build(args: argparse.Namespace) -> Pipeline:
+def build(args: AblationConfig) -> Pipeline:
     work = args.out.resolve()
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
     train, test = _world(args)
@@ -386,7 +386,7 @@ def training_stages(pipeline: Pipeline) -> list[str]:
     return list(pipeline.stages[-1].params["trained"])
 
 
-def _run_stage(args: argparse.Namespace, name: str) -> None:
+def _run_stage(args: AblationConfig, name: str) -> None:
     build(args).run([name], args.force, restart=args.restart)  # under the parent's lock on --out
 
 
@@ -459,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _run(args: argparse.Namespace) -> None:
+def _run(args: AblationConfig) -> None:
     pipeline = build(args)
     if args.parallel == 1 or args.only:
         pipeline.run(args.only, args.force, restart=args.restart)

@@ -125,7 +125,7 @@ def check_frames(
     return counts
 
 
-def input_roots(args: argparse.Namespace) -> tuple[Path, Path]:
+def input_roots(args: KittiConfig) -> tuple[Path, Path]:
     """The raw and annotated roots the stages read: the one given, or a view of several (:func:`steps.merged_root`)."""
     work = args.out.resolve()
     return (
@@ -134,7 +134,7 @@ def input_roots(args: argparse.Namespace) -> tuple[Path, Path]:
     )
 
 
-def build(args: argparse.Namespace) -> Pipeline:
+def build(args: KittiConfig) -> Pipeline:
     work = args.out.resolve()
     raw, annotated = input_roots(args)
     raw_roots, annotated_roots = tuple(r.resolve() for r in args.raw), tuple(r.resolve() for r in args.annotated)
