@@ -23,15 +23,17 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from kitbase.options import option
 from kitbase.protocol import MAX_DEPTH_M
 from kittiprep.io.layout import META_NAME, SynthRoot
 from pipelines import report as rep
 from pipelines import steps
-from pipelines.stages import Pipeline, Stage, add_run_options, pipeline_lock
-from semidepth.train.config import DEMO, Preset, PresetOption, add_preset_options, overridden
+from pipelines.stages import Pipeline, RunFlags, Stage, command, parse, pipeline_lock
+from pipelines.steps import overrides
+from semidepth.train.config import DEMO, Preset, overridden
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
 
@@ -66,21 +68,21 @@ def build(
     train_opts = train_options(training, cache / "val.h5")
     base = steps.CacheInputs(raw, annotated, height, width, jobs)
     size = {"height": height, "width": width}
-    test = test_drive.name
+    test, heldout = test_drive.name, steps.Scoring(raw, annotated, split, truth)
 
     def write_test_split() -> None:
         steps.write_split(split, [test], {test: test_drive.frames})
 
     def evaluate() -> None:
         write_test_split()
-        steps.evaluate_run(model, raw, annotated, split, truth, metrics, height, width)
-        steps.evaluate_run(model, raw, annotated, split, truth, metrics_pp, height, width, post_process=True)
+        steps.evaluate_run(model, heldout, metrics, height, width)
+        steps.evaluate_run(model, heldout, metrics_pp, height, width, post_process=True)
 
     def baseline() -> None:
         steps.write_split(train_split, names, {d.name: d.frames for d in train_drives})
         write_test_split()
         steps.image_blind_baseline(proj, train_split, blind)
-        steps.evaluate_depth_file(blind, raw, annotated, split, blind_metrics)
+        steps.evaluate_depth_file(blind, heldout, blind_metrics)
 
     def report() -> None:
         from semidepth.evaluation.frames import items_from_split
@@ -194,32 +196,37 @@ def build(
     return Pipeline(work, stages)
 
 
-# The demo's options: each overrides one field of the demo preset.
-_OPTIONS = (
-    PresetOption("--steps", "max_steps", "training steps, the demo's budget (bench/results/demo.md)"),
-    PresetOption("--height", "height", "training height"),
-    PresetOption("--width", "width", "training width"),
-    PresetOption("--batch", "batch_size", "stereo pairs per step"),
-    *steps.RECIPE_OPTIONS,
-    PresetOption("--val-every", "val_every", "held-out validation period in steps"),
-)
+@dataclass(frozen=True, kw_only=True)
+class DemoConfig(RunFlags):
+    """The demo's options; each training option (None: the preset's) overrides a field of the demo preset."""
+
+    out: Path = option(Path("runs/demo"), help=None)
+    steps: int | None = overrides(DEMO, "steps", "training steps, the demo's budget (bench/results/demo.md)")
+    height: int | None = overrides(DEMO, "height", "training height")
+    width: int | None = overrides(DEMO, "width", "training width")
+    batch: int | None = overrides(DEMO, "batch", "stereo pairs per step")
+    recipe: str | None = overrides(DEMO, "recipe")
+    lidar_weight: float | None = overrides(DEMO, "lidar_weight")
+    lr: float | None = overrides(DEMO, "lr")
+    val_every: int | None = overrides(DEMO, "val_every", "held-out validation period in steps")
+    jobs: int = option(2, help=None)
+
+    def __post_init__(self) -> None:
+        self.training()
+
+    def training(self) -> Preset:
+        """The demo preset with the training options given on top (ValueError naming the option)."""
+        return overridden(DEMO, self, steps.preset_options(DemoConfig))
+
+
+def parser() -> argparse.ArgumentParser:
+    return command(DemoConfig, "python -m pipelines demo", __doc__)
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m pipelines demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    add_preset_options(p, DEMO, _OPTIONS)
-    p.add_argument("--jobs", type=int, default=2)
-    add_run_options(p)
-    args = p.parse_args(argv)
+    args = parse(parser(), DemoConfig, argv)
     t0 = time.perf_counter()
-    try:
-        training = overridden(DEMO, args, _OPTIONS)
-    except ValueError as exc:
-        p.error(str(exc))
     with pipeline_lock(args.out):
-        build(args.out.resolve(), training, args.jobs).run(args.only, args.force, restart=args.restart)
+        build(args.out.resolve(), args.training(), args.jobs).run(args.only, args.force, restart=args.restart)
     print(f"demo finished in {time.perf_counter() - t0:.0f} s: {args.out / 'report.md'}")
     return 0

@@ -34,12 +34,13 @@ import json
 import shutil
 import textwrap
 from contextlib import nullcontext
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from joblib import delayed
 
 from kitbase.console import USER_ERRORS
+from kitbase.options import option
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import eigen_zhou_size
 from kittiprep.cache.source import SOURCES, TargetSource
@@ -48,9 +49,10 @@ from kittiprep.io.splits import read_split
 from kittiprep.lidar_maps import ProjectionSpec
 from pipelines import report as rep
 from pipelines import steps
-from pipelines.stages import RERUN_RULE, Pipeline, Stage, add_run_options, pipeline_lock
+from pipelines.stages import RERUN_RULE, Pipeline, RunFlags, Stage, command, parse, pipeline_lock
+from pipelines.steps import overrides
 from semidepth.evaluation.protocol import PAPER_TABLE1, PROTOCOLS
-from semidepth.train.config import PAPER, PRESETS, Preset, PresetOption, add_preset_options, overridden, preset
+from semidepth.train.config import PAPER, PRESETS, Preset, overridden, preset
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.runtime import MAX_AUTO_WORKERS
 from semidepth.train.session import CONFIG_NAME, MODEL_NAME
@@ -77,32 +79,10 @@ def split_name(path: Path) -> str:
     return f"{path.parent.name}/{path.name}"
 
 
-# The training options: each overrides one field of the preset (--preset, paper by default).
-_TRAIN_OPTIONS = (
-    PresetOption(
-        "--encoder", "encoder", "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"
-    ),
-    PresetOption("--height", "height", "cache and network height (a multiple of 64)"),
-    PresetOption("--width", "width", "cache and network width (a multiple of 64)"),
-    PresetOption("--epochs", "epochs", "passes over the training split (none with --steps alone)"),
-    PresetOption("--steps", "max_steps", "the run's length in steps (alone: no epoch bound)"),
-    PresetOption("--batch-size", "batch_size", "stereo pairs per step"),
-    *steps.RECIPE_OPTIONS,
-    PresetOption("--seed", "seed", "seeds the weights, the data order and the augmentation"),
-    PresetOption(
-        "--workers",
-        "workers",
-        "DataLoader workers (default: chosen for the device: none on a CPU, the free cores less "
-        f"one, up to {MAX_AUTO_WORKERS}, with CUDA)",
-    ),
-    PresetOption("--threads", "threads", "intra-op CPU threads of training (default: torch's)"),
-)
-
-
 def training(args: argparse.Namespace) -> Preset:
     """The ``--preset`` (default paper) with every training option given on top; checked now, not after
     hours of preparation (ValueError naming the option)."""
-    return overridden(preset(getattr(args, "preset", PAPER.name)), args, _TRAIN_OPTIONS)
+    return overridden(preset(getattr(args, "preset", PAPER.name)), args, steps.preset_options(KittiConfig))
 
 
 def train_options(args: argparse.Namespace) -> dict:
@@ -114,14 +94,9 @@ def train_options(args: argparse.Namespace) -> dict:
 def check_frames(
     raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None, batch_size: int
 ) -> dict[str, int]:
-    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split), before
-    any stage runs.
-
-    Raises:
-        ValueError: a stage can use none of its split's frames, or the training cache would hold
-            fewer samples than one batch (naming the split and why).
-        KittiFormatError: a root or a split file does not exist or is malformed.
-    """
+    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split), before any
+    stage runs. ValueError: a stage can use none of its split's frames, or the training cache would hold fewer
+    samples than one batch (naming the split and why); KittiFormatError: a root or split file missing or malformed."""
     from kittiprep.inventory.report import cache_frames, cache_stages, stage_use
     from kittiprep.inventory.scan import scan_root
     from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
@@ -150,7 +125,7 @@ def check_frames(
     return counts
 
 
-def input_roots(args: argparse.Namespace) -> tuple[Path, Path]:
+def input_roots(args: KittiConfig) -> tuple[Path, Path]:
     """The raw and annotated roots the stages read: the one given, or a view of several (:func:`steps.merged_root`)."""
     work = args.out.resolve()
     return (
@@ -159,7 +134,7 @@ def input_roots(args: argparse.Namespace) -> tuple[Path, Path]:
     )
 
 
-def build(args: argparse.Namespace) -> Pipeline:
+def build(args: KittiConfig) -> Pipeline:
     work = args.out.resolve()
     raw, annotated = input_roots(args)
     raw_roots, annotated_roots = tuple(r.resolve() for r in args.raw), tuple(r.resolve() for r in args.annotated)
@@ -203,13 +178,13 @@ def build(args: argparse.Namespace) -> Pipeline:
     def evaluate():
         for name in REPORT_PROTOCOLS:
             out = metrics_path(work, name)
-            steps.evaluate_run(model, raw, annotated, test, truth, out, height, width, protocol=PROTOCOLS[name])
+            steps.evaluate_run(model, steps.Scoring(raw, annotated, test, truth, PROTOCOLS[name]), out, height, width)
 
     def baseline():
         steps.image_blind_baseline(proj, args.train_split, blind)
         for name in REPORT_PROTOCOLS:
             out = metrics_path(work, name, "image_blind")
-            steps.evaluate_depth_file(blind, raw, annotated, test, out, PROTOCOLS[name])
+            steps.evaluate_depth_file(blind, steps.Scoring(raw, annotated, test, protocol=PROTOCOLS[name]), out)
 
     def report():
         audits = {d.name: steps.audit_report(audit, d.name) for d in audited}
@@ -378,42 +353,72 @@ def write_kitti_report(
     return out
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    about = __doc__.format(eigen_zhou=eigen_zhou_size(), rule=textwrap.fill(RERUN_RULE, 92))
-    p = argparse.ArgumentParser(
-        prog="python -m pipelines kitti", description=about, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    path = dict(type=Path, required=True)
-    p.add_argument("--raw", nargs="+", **path, help="KITTI raw roots (<date>/<drive>_sync), one or several")
-    p.add_argument("--annotated", nargs="+", **path, help="data_depth_annotated roots, one or several")
-    p.add_argument("--train-split", **path, help="e.g. splits/eigen_zhou/train_files.txt")
-    p.add_argument("--test-split", **path, help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
-    p.add_argument("--out", type=Path, default=Path("runs/kitti"))
-    p.add_argument(
-        "--source",
+DESKEW = "deskew"  # the mutually exclusive group of --deskew and --no-deskew
+
+
+@dataclass(frozen=True, kw_only=True)
+class KittiConfig(RunFlags):
+    """The pipeline's options; each training option (None: the preset's) overrides a field of ``--preset``."""
+
+    raw: tuple[Path, ...] = option(help="KITTI raw roots (<date>/<drive>_sync), one or several")
+    annotated: tuple[Path, ...] = option(help="data_depth_annotated roots, one or several")
+    train_split: Path = option(help="e.g. splits/eigen_zhou/train_files.txt")
+    test_split: Path = option(help="e.g. splits/eigen/test_files.txt (652 of 697 have annotated maps)")
+    out: Path = option(Path("runs/kitti"), help=None)
+    source: str = option(
+        CacheConfig.source,
+        help="training targets (default {default}, the paper's); raw and audited read project's maps, audited the audit's flags",
         choices=SOURCES,
-        default=CacheConfig.source,
-        help=f"training targets (default {CacheConfig.source}, the paper's); raw and audited read project's maps, audited the audit's flags",
     )
-    g = p.add_mutually_exclusive_group()
-    no_deskew = "project the scans as they are (keeps frames without an OXTS packet)"
-    compensate = "motion-compensate the scans in project, audit and cache (default: where OXTS exists)"
-    g.add_argument("--deskew", action="store_true", default=None, help=compensate)
-    g.add_argument("--no-deskew", dest="deskew", action="store_false", help=no_deskew)
-    p.add_argument(
-        "--preset",
+    deskew: bool | None = option(
+        None,
+        help="motion-compensate the scans in project, audit and cache (default: where OXTS exists)",
+        group=DESKEW,
+        switch=True,
+    )
+    no_deskew: bool = option(
+        False, help="project the scans as they are (keeps frames without an OXTS packet)", group=DESKEW, switch=True
+    )
+    preset: str = option(
+        PAPER.name,
+        help="the training preset the options below override (default {default}; real-small: a CPU-sized run)",
         choices=list(PRESETS),
-        default=PAPER.name,
-        help=f"the training preset the options below override (default {PAPER.name}; real-small: a CPU-sized run)",
     )
-    add_preset_options(p, PAPER, _TRAIN_OPTIONS)
-    p.add_argument(
-        "--truth", type=Path, help="dense truth root (a synthetic mirror's truth/): also scored where present"
+    encoder: str | None = overrides(
+        PAPER, "encoder", "resnet50 or resnet18 (the paper's), tv-resnet18 or tv-resnet50 (torchvision's)"
     )
-    p.add_argument("--jobs", type=int, default=-1, help="parallel drives (joblib)")
-    p.add_argument("--dask", help="Dask scheduler address for the per-drive stages")
-    add_run_options(p)
-    return p.parse_args(argv)
+    height: int | None = overrides(PAPER, "height", "cache and network height (a multiple of 64)")
+    width: int | None = overrides(PAPER, "width", "cache and network width (a multiple of 64)")
+    epochs: int | None = overrides(PAPER, "epochs", "passes over the training split (none with --steps alone)")
+    steps: int | None = overrides(PAPER, "steps", "the run's length in steps (alone: no epoch bound)")
+    batch_size: int | None = overrides(PAPER, "batch_size", "stereo pairs per step")
+    recipe: str | None = overrides(PAPER, "recipe")
+    lidar_weight: float | None = overrides(PAPER, "lidar_weight")
+    lr: float | None = overrides(PAPER, "lr")
+    seed: int | None = overrides(PAPER, "seed", "seeds the weights, the data order and the augmentation")
+    workers: int | None = overrides(
+        PAPER,
+        "workers",
+        "DataLoader workers (default: chosen for the device: none on a CPU, the free cores less "
+        f"one, up to {MAX_AUTO_WORKERS}, with CUDA)",
+    )
+    threads: int | None = overrides(PAPER, "threads", "intra-op CPU threads of training (default: torch's)")
+    truth: Path | None = option(None, help="dense truth root (a synthetic mirror's truth/): also scored where present")
+    jobs: int = option(-1, help="parallel drives (joblib)")
+    dask: str | None = option(None, help="Dask scheduler address for the per-drive stages")
+
+    def __post_init__(self) -> None:
+        if self.no_deskew:
+            object.__setattr__(self, "deskew", False)
+
+
+def parser() -> argparse.ArgumentParser:
+    about = __doc__.format(eigen_zhou=eigen_zhou_size(), rule=textwrap.fill(RERUN_RULE, 92))
+    return command(KittiConfig, "python -m pipelines kitti", about, exclusive=DESKEW)
+
+
+def parse_args(argv: list[str] | None = None) -> KittiConfig:
+    return parse(parser(), KittiConfig, argv)
 
 
 def main(argv: list[str] | None = None) -> int:
