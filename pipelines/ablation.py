@@ -46,7 +46,7 @@ maps), the artifact share of each row's cache, and a validation cache of the hel
 drives -> the learning curve (two rows trained longer, validated as they go) -> every row x seed -> the table (``ablation.md``: mean ± std per
 row and region, Welch's t and p per claim, the verdicts, the curve). The stage runner
 skips what is done, so an interrupted run resumes where it stopped; ``--parallel N``
-trains N runs at a time (one CPU thread each on a 2-core machine).
+trains N runs at a time, sharing the cores (``--threads``).
 """
 
 from __future__ import annotations
