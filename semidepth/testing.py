@@ -2,7 +2,7 @@
 benchmarks that must run without a cache.
 
 Every sample views a textured surface whose inverse depth goes linearly with the row, from
-``rho_top`` to ``rho_bottom``, like a road seen by a forward camera; the right image is the left
+``RHO_TOP`` to ``RHO_BOTTOM``, like a road seen by a forward camera; the right image is the left
 one shifted by the disparity ``bf * rho(y)`` (linear interpolation from a texture wider than the
 image). The LiDAR targets are that inverse depth on random sparse pixels of the lower two thirds.
 Only the texture changes between samples, so a monocular network can learn the geometry.
@@ -36,26 +36,21 @@ def _texture(rng: np.random.Generator, height: int, width: int) -> Tensor:
 class SyntheticStereo(Dataset):
     """``num_samples`` rectified 8-bit pairs, built at construction; sample i uses
     ``default_rng([seed, i])``; ``density``: the fraction of the lower two thirds' pixels with a
-    target; ``bf_per_width``: ``bf / width`` (KITTI: 0.54 m * 721 px / 1242 px, about 0.31 m)."""
+    target."""
+
+    RHO_TOP, RHO_BOTTOM = 1 / 40, 1 / 5  # inverse depth (1/m) of the top and bottom rows: 40 m and 5 m
+    BF_PER_WIDTH = 0.31  # bf / width, as KITTI's: 0.54 m * 721 px / 1242 px
 
     def __init__(
-        self,
-        num_samples: int,
-        height: int = 64,
-        width: int = 128,
-        seed: int = 0,
-        density: float = 0.05,
-        rho_top: float = 1 / 40,
-        rho_bottom: float = 1 / 5,
-        bf_per_width: float = 0.31,
+        self, num_samples: int, height: int = 64, width: int = 128, seed: int = 0, density: float = 0.05
     ) -> None:
         if num_samples < 1 or height < 2 or width < 2:
             raise ValueError(f"SyntheticStereo: bad size {num_samples} x {height} x {width}")
         self.height, self.width = height, width
-        self.bf = float(bf_per_width * width)
-        rows = torch.linspace(rho_top, rho_bottom, height)
+        self.bf = float(self.BF_PER_WIDTH * width)
+        rows = torch.linspace(self.RHO_TOP, self.RHO_BOTTOM, height)
         self._rho = rows.view(1, height, 1).expand(1, height, width).contiguous()
-        pad = int(math.ceil(self.bf * max(rho_top, rho_bottom))) + 2
+        pad = int(math.ceil(self.bf * max(self.RHO_TOP, self.RHO_BOTTOM))) + 2
         shift = (self.bf * rows).view(height, 1)  # d(y) in pixels
         x_src = torch.arange(width, dtype=torch.float32).view(1, width) + shift  # (H, W) positions in the texture
         x0 = x_src.floor().long()
