@@ -21,6 +21,7 @@ from tqdm import tqdm
 from kitbase.console import progress_bar
 from kitbase.lifetime import die_with_parent
 from kitbase.options import option
+from kittiprep.io.layout import AUTO, IMAGE_EXTS
 
 T = TypeVar("T")
 SKIPPED = "skipped"  # what SkipFinished gives for a frame whose outputs were already complete
@@ -118,3 +119,19 @@ def _advancing(results: Iterator[tuple[int, T]], bar: tqdm) -> Iterator[T]:
 def jobs_option(default: int = 0):
     """A configuration's ``jobs`` field (``--jobs``)."""
     return option(default, help="worker processes (0 = all cores; default {default})")
+
+
+class StageConfig:
+    """Base of the stage configurations: a ``jobs`` field (0: all cores) and maybe an ``image_ext``."""
+
+    def check_stage(self) -> None:
+        """ValueError unless ``image_ext`` (where declared) is known and ``jobs >= 0``."""
+        exts = (*IMAGE_EXTS, AUTO)
+        if getattr(self, "image_ext", AUTO) not in exts:
+            raise ValueError(f"image_ext: expected one of {exts}, got {self.image_ext!r}")
+        if self.jobs < 0:
+            raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
+
+    @property
+    def n_jobs(self) -> int:
+        return self.jobs or os.cpu_count() or 1

@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.options import option
 from kittiprep.agreement import MAX_DEPTH, MIN_DEPTH, THRESHOLD
-from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS, image_ext_option
+from kittiprep.io.layout import COLOR_CAMS, image_ext_option
 from kittiprep.lidar_maps import ProjectionSpec
-from kittiprep.stage_runner import jobs_option
+from kittiprep.stage_runner import StageConfig, jobs_option
 
 
 @dataclass(frozen=True)
-class AuditConfig:
+class AuditConfig(StageConfig):
     """What to audit (the fields' help says what each is). ``projection``: how to project here
     (deskew None: with and without motion compensation, the flags from the compensated maps where
     OXTS exists); with ``projected``, what the maps' ``meta.json`` must agree with."""
@@ -52,11 +51,6 @@ class AuditConfig:
             raise ValueError(f"threshold: expected a relative tolerance in (0, 1), got {self.threshold}")
         if not 0 <= self.min_depth < self.max_depth:
             raise ValueError(f"depth range: expected 0 <= min < max, got {self.min_depth} .. {self.max_depth}")
-        if self.image_ext not in (*IMAGE_EXTS, AUTO):
-            raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {self.image_ext!r}")
         if self.figures < 0 or self.jobs < 0:
             raise ValueError(f"figures and jobs: expected non-negative, got {self.figures} and {self.jobs}")
-
-    @property
-    def n_jobs(self) -> int:
-        return self.jobs or os.cpu_count() or 1
+        self.check_stage()

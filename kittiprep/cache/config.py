@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -11,9 +10,9 @@ from kitbase.options import option
 from kitbase.resize import DEFAULT_TARGET_RESIZE, PAPER_SIZE, TARGET_RESIZES
 from kittiprep import agreement
 from kittiprep.cache.source import SOURCES, TargetSource
-from kittiprep.io.layout import AUTO, IMAGE_EXTS, image_ext_option
+from kittiprep.io.layout import image_ext_option
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, MIN_DEPTH, ProjectionSpec
-from kittiprep.stage_runner import jobs_option
+from kittiprep.stage_runner import StageConfig, jobs_option
 
 __all__ = ["CacheConfig", "MAX_SIDE", "MIN_DEPTH", "SOURCES"]
 
@@ -23,7 +22,7 @@ SELECTION = "split or drives"  # the group of --split and --drives, which exclud
 
 
 @dataclass(frozen=True)
-class CacheConfig:
+class CacheConfig(StageConfig):
     """What ``kittiprep cache`` builds (each field's ``help`` says what it is). ``source`` is given
     by name and held as a :class:`~kittiprep.cache.source.TargetSource`; only the ``filtered``
     source filters its maps (``projection.occlusion_method``, default ``scan``)."""
@@ -103,16 +102,9 @@ class CacheConfig:
                 raise ValueError(f"{name}: expected an integer in 1..{MAX_SIDE}, got {value!r}")
         if self.target_resize not in TARGET_RESIZES:
             raise ValueError(f"target_resize: expected one of {TARGET_RESIZES}, got {self.target_resize!r}")
-        if self.image_ext not in (*IMAGE_EXTS, AUTO):
-            raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {self.image_ext!r}")
-        if self.jobs < 0:
-            raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
+        self.check_stage()
         if self.out.name.endswith(".partial"):
             raise ValueError(f"out: names ending in .partial are the builder's temporary files, got {str(self.out)!r}")
-
-    @property
-    def n_jobs(self) -> int:
-        return self.jobs or os.cpu_count() or 1
 
     def content(self) -> dict:
         """The settings that decide the bytes of the datasets (no paths, no job count)."""

@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.options import option
-from kittiprep.io.layout import AUTO, COLOR_CAMS, IMAGE_EXTS, VELODYNE_FILTERED, VELODYNE_RAW, image_ext_option
+from kittiprep.io.layout import COLOR_CAMS, VELODYNE_FILTERED, VELODYNE_RAW, image_ext_option
 from kittiprep.io.stage_files import MAP_FORMATS as FORMATS
 from kittiprep.lidar_maps import ProjectionSpec
-from kittiprep.stage_runner import jobs_option
+from kittiprep.stage_runner import StageConfig, jobs_option
 
 
 @dataclass(frozen=True)
-class ProjectConfig:
+class ProjectConfig(StageConfig):
     """What to project and where (each field's ``help`` says what it is). ``kind``: the folder under
     ``proj_depth`` (None: ``velodyne_raw``, or ``velodyne_filtered`` with an occlusion filter)."""
 
@@ -43,14 +42,7 @@ class ProjectConfig:
             raise ValueError(f"cams: expected distinct camera indices from 0-3, got {self.cams}")
         if self.format not in FORMATS:
             raise ValueError(f"format: expected one of {FORMATS}, got {self.format!r}")
-        if self.image_ext not in (*IMAGE_EXTS, AUTO):
-            raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {self.image_ext!r}")
-        if self.jobs < 0:
-            raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
+        self.check_stage()
         if self.kind is None:
             kind = VELODYNE_RAW if self.projection.occlusion_method is None else VELODYNE_FILTERED
             object.__setattr__(self, "kind", kind)
-
-    @property
-    def n_jobs(self) -> int:
-        return self.jobs or os.cpu_count() or 1

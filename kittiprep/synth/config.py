@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,7 +10,7 @@ from kitbase.console import positive_int
 from kitbase.options import option
 from kittiprep.io.layout import COLOR_CAMS, DEPTH_SUBSETS, GRAY_CAMS, SynthRoot, depth_subset
 from kittiprep.io.layout import drive_name as kitti_drive_name
-from kittiprep.stage_runner import jobs_option
+from kittiprep.stage_runner import StageConfig, jobs_option
 from kittiprep.synth.annotate import WINDOW
 from kittiprep.synth.kitti_calib import DEFAULT_DATE, RECORDING_DATES, check_date
 
@@ -19,7 +18,7 @@ NO_CARS = "a static world: no cars driving"  # --no-moving-vehicles of synth and
 
 
 @dataclass(frozen=True)
-class SynthConfig:
+class SynthConfig(StageConfig):
     """What to generate (each field is a flag of ``kittiprep synth``). Annotated maps exist for the
     frames ``map_window`` or more from either end; files are named from ``first_frame`` (timestamp
     files have a line per index from 0, as a drive cut from a longer one). The colour images,
@@ -76,8 +75,7 @@ class SynthConfig:
             raise ValueError(f"subset: expected one of {DEPTH_SUBSETS}, got {self.subset!r}")
         if not 0 <= self.map_window <= WINDOW:
             raise ValueError(f"map_window: expected 0..{WINDOW} scans on each side, got {self.map_window}")
-        if self.jobs < 0:
-            raise ValueError(f"jobs: expected 0 (all cores) or a positive count, got {self.jobs}")
+        self.check_stage()
 
     @property
     def drive_name(self) -> str:
@@ -91,7 +89,3 @@ class SynthConfig:
     def cameras(self) -> tuple[int, ...]:
         """The cameras rendered: 0-3, or 2 and 3 without :attr:`gray_cameras`."""
         return GRAY_CAMS + COLOR_CAMS if self.gray_cameras else COLOR_CAMS
-
-    @property
-    def n_jobs(self) -> int:
-        return self.jobs or os.cpu_count() or 1
