@@ -14,7 +14,6 @@ from dataclasses import asdict
 
 import cv2
 import numpy as np
-import open3d as o3d
 
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
@@ -47,14 +46,6 @@ DEFAULT_VETO = MeshParams(edge_ratio=0.05, skirt=1.0)
 NO_DESKEW_MARGIN = 0.5  # m around the views when the scan is not deskewed
 
 
-def neighbourhood_min_depth(depth: np.ndarray, kernel: int) -> np.ndarray:
-    """(H, W) minimum valid depth in each ``kernel x kernel`` window (inf where none)."""
-    if kernel < 1 or kernel % 2 == 0:
-        raise ValueError(f"kernel: expected an odd size >= 1, got {kernel}")
-    filled = np.where(depth > 0, depth, np.inf).astype(np.float32)
-    return cv2.erode(filled, np.ones((kernel, kernel), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
-
-
 def flag_occluded(
     depth: np.ndarray,
     kernel: int = DEFAULT_KERNEL,
@@ -65,7 +56,11 @@ def flag_occluded(
     depth = np.asarray(depth)
     if depth.ndim != 2:
         raise ValueError(f"depth: expected (H, W), got shape {depth.shape}")
-    return (depth > 0) & (depth - neighbourhood_min_depth(depth, kernel) > threshold + relative * depth)
+    if kernel < 1 or kernel % 2 == 0:
+        raise ValueError(f"kernel: expected an odd size >= 1, got {kernel}")
+    filled = np.where(depth > 0, depth, np.inf).astype(np.float32)  # the nearest in each window, inf where none
+    nearest = cv2.erode(filled, np.ones((kernel, kernel), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
+    return (depth > 0) & (depth - nearest > threshold + relative * depth)
 
 
 def filter_occluded(
@@ -104,17 +99,6 @@ def camera_points(xyz: np.ndarray, calib: Calibration, cam: int) -> tuple[np.nda
     return depth, filled, xyz[keep[winner.ravel()[filled]]]
 
 
-def surface_scene(
-    xyz: np.ndarray, triangles: np.ndarray, params: MeshParams, splits: dict
-) -> o3d.t.geometry.RaycastingScene:
-    """The surface ``params`` builds from zipped ``triangles``; ``splits`` memoises the continuity test."""
-    key = (params.edge_ratio, params.min_edge, params.max_angle)
-    if key not in splits:
-        splits[key] = split_continuous(xyz, triangles, params)
-    continuous, broken = splits[key]
-    return raycasting_scene(*assemble(xyz, continuous, skirts(xyz, broken, params)))
-
-
 def scan_occlusion_maps(
     points: np.ndarray,
     calib: Calibration,
@@ -127,8 +111,12 @@ def scan_occlusion_maps(
     cams, surfaces = tuple(cams), tuple(surfaces)
     xyz, ring, azimuth = view_points(points, calib, cams, motion)
     triangles = zip_rings(ring, azimuth, elevation_of(xyz))
-    splits: dict = {}
-    scenes = [surface_scene(xyz, triangles, p, splits) for p in surfaces]
+    splits: dict = {}  # the continuity test, shared by surfaces with the same parameters
+    scenes = []
+    for p in surfaces:
+        key = (p.edge_ratio, p.min_edge, p.max_angle)
+        continuous, broken = splits[key] = splits.get(key) or split_continuous(xyz, triangles, p)
+        scenes.append(raycasting_scene(*assemble(xyz, continuous, skirts(xyz, broken, p))))
     out = {}
     for cam in cams:
         depth, filled, targets = camera_points(xyz, calib, cam)
