@@ -131,48 +131,42 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     for cam in cfg.cams:
         maps.cam_dir(cam).mkdir(parents=True, exist_ok=True)
     with run_lock(maps.folder / LOCK_NAME, maps.folder):
-        return _run_locked(cfg, inputs, spec, t0, progress)
-
-
-def _run_locked(
-    cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, t0: float, progress: bool
-) -> ProjectSummary:
-    _remove_temporaries(cfg, inputs)  # left by a killed run
-    frames = list(inputs.frames)
-    summary = ProjectSummary(
-        drive=str(inputs.paths.root),
-        deskew=spec.deskew,
-        frames=len(frames) + len(inputs.bad) + len(inputs.missing),
-        bad=list(inputs.bad),
-        missing=dict(inputs.missing),
-        notice=inputs.notice,
-        image_size=inputs.calib.image_size,
-    )
-    points, filled = [], []
-    work = SkipFinished(
-        partial(_project_frame, cfg, inputs, spec), None if cfg.overwrite else partial(_is_done, cfg, inputs)
-    )
-    try:
-        with run_chunks(work, frames, chunk=CHUNK, jobs=cfg.n_jobs, desc="project", progress=progress) as results:
-            for part in results:
-                for r in part:
-                    if r == SKIPPED:
-                        summary.skipped += 1
-                    elif r.status == "done":
-                        summary.done += 1
-                        points.append(r.n_points)
-                        filled.append(r.filled)
-                    else:
-                        summary.bad.append(r.error)
-    finally:
-        _remove_temporaries(cfg, inputs)
-    summary.bad.sort()
-    if points:
-        summary.points_per_scan = float(np.mean(points))
-        summary.filled_per_camera = {c: float(np.mean([f[i] for f in filled])) for i, c in enumerate(cfg.cams)}
-    _write_meta(cfg, inputs, spec, summary.bad)  # missing frames and the notice come from inputs
-    summary.seconds = time.perf_counter() - t0
-    return summary
+        _remove_temporaries(cfg, inputs)  # left by a killed run
+        frames = list(inputs.frames)
+        summary = ProjectSummary(
+            drive=str(inputs.paths.root),
+            deskew=spec.deskew,
+            frames=len(frames) + len(inputs.bad) + len(inputs.missing),
+            bad=list(inputs.bad),
+            missing=dict(inputs.missing),
+            notice=inputs.notice,
+            image_size=inputs.calib.image_size,
+        )
+        points, filled = [], []
+        work = SkipFinished(
+            partial(_project_frame, cfg, inputs, spec), None if cfg.overwrite else partial(_is_done, cfg, inputs)
+        )
+        try:
+            with run_chunks(work, frames, chunk=CHUNK, jobs=cfg.n_jobs, desc="project", progress=progress) as results:
+                for part in results:
+                    for r in part:
+                        if r == SKIPPED:
+                            summary.skipped += 1
+                        elif r.status == "done":
+                            summary.done += 1
+                            points.append(r.n_points)
+                            filled.append(r.filled)
+                        else:
+                            summary.bad.append(r.error)
+        finally:
+            _remove_temporaries(cfg, inputs)
+        summary.bad.sort()
+        if points:
+            summary.points_per_scan = float(np.mean(points))
+            summary.filled_per_camera = {c: float(np.mean([f[i] for f in filled])) for i, c in enumerate(cfg.cams)}
+        _write_meta(cfg, inputs, spec, summary.bad)  # missing frames and the notice come from inputs
+        summary.seconds = time.perf_counter() - t0
+        return summary
 
 
 def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, bad: list[str]) -> None:
