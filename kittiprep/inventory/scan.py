@@ -27,8 +27,8 @@ from kittiprep.io.layout import (
     detect_image_ext,
     find_depth_maps,
     frame_numbers,
+    raw_drives,
 )
-from kittiprep.io.splits import parse_drive_name
 from kittiprep.io.stage_files import MAP_FORMATS
 from kittiprep.raw_drive import frame_gaps, oxts_unusable
 
@@ -171,20 +171,10 @@ def scan_root(
     annotated = Path(annotated) if annotated is not None else None
     projected = Path(projected) if projected is not None else None
     inv = Inventory(raw, annotated, projected, {}, {}, all_headers)
-    for date_dir in sorted(p for p in raw.iterdir() if p.is_dir()):
-        names = []
-        for drive_dir in sorted(date_dir.iterdir()):
-            try:
-                date, name = parse_drive_name(drive_dir.name)
-            except ValueError:
-                continue
-            if date == date_dir.name and drive_dir.is_dir():
-                names.append(name)
-        if not names:
-            continue
-        day = inv.dates[date_dir.name] = _date_facts(date_dir)
-        for name in names:
-            inv.drives[name] = _drive_facts(inv, day, name, image_ext)
+    for date, name in raw_drives(raw):
+        if date not in inv.dates:
+            inv.dates[date] = _date_facts(raw / date)
+        inv.drives[name] = _drive_facts(inv, inv.dates[date], name, image_ext)
     if not inv.drives:
         raise KittiFormatError(raw, _no_drive(raw))
     return inv

@@ -87,13 +87,18 @@ def write_depth_png(path: str | Path, depth: np.ndarray) -> None:
     _atomic_imwrite(Path(path), encode_depth(depth), (cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE))
 
 
+def save_npz(path: str | Path, **arrays: np.ndarray) -> None:
+    """``np.savez_compressed``, atomically (the temporary is pid-named, no ``*.npz`` match)."""
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    write_bytes_atomic(path, buffer.getvalue())
+
+
 def write_depth_npz(path: str | Path, depth: np.ndarray) -> None:
     """Metric depth as float32 ``depth`` in an ``.npz`` (0 = none), atomically."""
     if np.ndim(depth) != 2:
         raise ValueError(f"depth: expected (H, W), got shape {np.shape(depth)}")
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, depth=np.asarray(depth, dtype=np.float32))
-    write_bytes_atomic(path, buffer.getvalue())
+    save_npz(path, depth=np.asarray(depth, dtype=np.float32))
 
 
 def read_depth_npz(path: str | Path, expected_size: tuple[int, int] | None = None) -> np.ndarray:

@@ -18,7 +18,6 @@ Output under ``out`` (:class:`kittiprep.io.layout.SynthRoot`; other drives and d
 
 from __future__ import annotations
 
-import io
 import json
 import shutil
 import time
@@ -31,7 +30,7 @@ import numpy as np
 from kitbase.atomic import write_bytes_atomic
 from kittiprep import __version__
 from kittiprep.calibration import invert_rigid, load_calibration
-from kittiprep.io.images import write_depth_png, write_gray, write_rgb
+from kittiprep.io.images import save_npz, write_depth_png, write_gray, write_rgb
 from kittiprep.io.layout import CALIB_FILES, COLOR_CAMS, DEPTH_SUBSETS, OCCLUDED, OUTSIDE, VISIBLE
 from kittiprep.io.oxts import DATAFORMAT, write_oxts
 from kittiprep.io.timestamps import write_timestamps
@@ -91,13 +90,6 @@ def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: Rec
     return codes
 
 
-def _save_npz(path, **arrays) -> None:
-    """``np.savez_compressed``, atomically (the temporary is pid-named, no ``*.npz`` match)."""
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    write_bytes_atomic(path, buffer.getvalue())
-
-
 def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
     world = _world(cfg)
     calib, tl = world.calib, world.timeline
@@ -130,7 +122,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 images[c] = to_display(linear, noise_rng)
                 write_rgb(paths.image(c, first + frame), images[c])
                 write_depth_png(truth.depth(c, first + frame), depths[c])
-                _save_npz(truth.moving(c, first + frame), vehicle=seen)
+                save_npz(truth.moving(c, first + frame), vehicle=seen)
             else:
                 gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
                 write_gray(paths.image(c, first + frame), to_display(gray, noise_rng))
@@ -156,7 +148,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
         T_velo_world = invert_rigid(T_world_velo)
         deskewed = sweep.world_measured @ T_velo_world[:3, :3].T + T_velo_world[:3, 3]
         lidar = {"visibility": np.stack(visibility, 1), "time": sweep.time - tl.velo_mid[frame]}
-        _save_npz(truth.lidar(first + frame), **lidar, deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
+        save_npz(truth.lidar(first + frame), **lidar, deskewed=deskewed.astype(np.float32), vehicle=sweep.vehicle)
         moving = float(np.count_nonzero(sweep.vehicle >= 0) / max(len(sweep.vehicle), 1))
         stats.append(FrameStats(first + frame, len(sweep.scan), tuple(density), tuple(occluded), moving))
     return stats
