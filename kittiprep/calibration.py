@@ -13,7 +13,7 @@ import numpy as np
 
 from kitbase.errors import KittiFormatError
 from kittiprep.io.calib_files import read_calib_file, require
-from kittiprep.io.layout import CALIB_CAM_TO_CAM, CALIB_FILES, CALIB_IMU_TO_VELO, CALIB_VELO_TO_CAM
+from kittiprep.io.layout import CALIB_FILES
 
 CAMERAS = (0, 1, 2, 3)
 
@@ -111,16 +111,11 @@ def _rt(calib: dict, path: Path) -> np.ndarray:
 
 
 def calibration_from_files_content(
-    cam: dict,
-    velo: dict,
-    imu: dict | None = None,
-    cam_path: str | Path = CALIB_CAM_TO_CAM,
-    velo_path: str | Path = CALIB_VELO_TO_CAM,
-    imu_path: str | Path = CALIB_IMU_TO_VELO,
-    source: str = "",
+    cam: dict, velo: dict, imu: dict | None = None, paths: tuple = CALIB_FILES, source: str = ""
 ) -> Calibration:
-    """A :class:`Calibration` from parsed calibration files (paths for errors only); KittiFormatError
-    if a required key is missing or malformed."""
+    """A :class:`Calibration` from parsed calibration files (``paths``: cam_to_cam, velo_to_cam,
+    imu_to_velo, for errors only); KittiFormatError if a required key is missing or malformed."""
+    cam_path, velo_path, imu_path = paths
     P = {c: require(cam, f"P_rect_0{c}", 12, cam_path).reshape(3, 4) for c in CAMERAS}
     R_rect = np.eye(4)
     R_rect[:3, :3] = require(cam, "R_rect_00", 9, cam_path).reshape(3, 3)
@@ -135,8 +130,7 @@ def load_calibration(date_dir: str | Path) -> Calibration:
     """Read a KITTI date folder's calibration files (``calib_imu_to_velo.txt`` if present);
     KittiFormatError if a file is missing, or a required key is missing or malformed."""
     date_dir = Path(date_dir)
-    cam_path, velo_path, imu_path = (date_dir / name for name in CALIB_FILES)
-    imu = read_calib_file(imu_path) if imu_path.exists() else None
-    return calibration_from_files_content(
-        read_calib_file(cam_path), read_calib_file(velo_path), imu, cam_path, velo_path, imu_path, source=str(date_dir)
-    )
+    paths = tuple(date_dir / name for name in CALIB_FILES)
+    imu = read_calib_file(paths[2]) if paths[2].exists() else None
+    cam, velo = (read_calib_file(p) for p in paths[:2])
+    return calibration_from_files_content(cam, velo, imu, paths, str(date_dir))

@@ -93,16 +93,6 @@ def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, n
     return start, mid, end
 
 
-def _scan_fault(paths: DrivePaths, frame: int) -> KittiFormatError | None:
-    """What is wrong with a frame's scan that is there, or None."""
-    size = paths.scan(frame).stat().st_size
-    if size == 0 or size % ROW_BYTES:
-        return KittiFormatError(
-            paths.scan(frame), f"size {size} bytes: empty or not a multiple of {ROW_BYTES} (x, y, z, r float32)"
-        )
-    return None
-
-
 def oxts_unusable(packets: set[int] | None, scans: set[int]) -> str:
     """Why a drive's OXTS cannot compensate motion, or "" (``packets``: None without ``oxts/data``)."""
     if packets is None:
@@ -115,9 +105,8 @@ def oxts_unusable(packets: set[int] | None, scans: set[int]) -> str:
 def frame_gaps(frame: int, scans: set[int], images: dict[int, set[int]], packets: set[int] | None) -> str:
     """The inputs ``frame`` lacks (``"no scan, no image_03"``), or ""; ``images``: camera -> frames;
     ``packets``: None when not deskewing."""
-    gaps = ([] if frame in scans else [SCAN_MISSING]) + [
-        image_missing(c) for c, have in images.items() if frame not in have
-    ]
+    gaps = [] if frame in scans else [SCAN_MISSING]
+    gaps += [image_missing(c) for c, have in images.items() if frame not in have]
     if packets is not None and frame in scans and frame not in packets:
         gaps.append(NO_PACKET)
     return ", ".join(gaps)
@@ -155,13 +144,14 @@ def open_drive(
         if gaps:
             missing.append((frame, gaps))
             continue
-        fault = _scan_fault(paths, frame)
-        if fault is None:
+        size = paths.scan(frame).stat().st_size
+        if size and not size % ROW_BYTES:
             frames.append(frame)
-        elif skip_bad:
-            bad.append(str(fault))
-        else:
-            raise fault
+            continue
+        what = f"size {size} bytes: empty or not a multiple of {ROW_BYTES} (x, y, z, r float32)"
+        if not skip_bad:
+            raise KittiFormatError(paths.scan(frame), what)
+        bad.append(str(KittiFormatError(paths.scan(frame), what)))
     if not frames:
         first = bad[0] if bad else f"frame {missing[0][0]}: {missing[0][1]}"
         raise KittiFormatError(paths.root, f"no frame has all its inputs (first: {first})")

@@ -72,12 +72,6 @@ def _annotated_maps(annotated: Path) -> list[tuple[str, str, int, int, Path]]:
     return found
 
 
-def _refuse_existing(*folders: Path) -> None:
-    for folder in folders:
-        if folder.exists():
-            raise FileExistsError(f"{folder}: already exists; give a new --out")
-
-
 def _check_input(image: Path, scan: Path | None = None) -> None:
     """Refuse an image unreadable or smaller than the window, or (validation) a missing scan."""
     header = colour_image_header(image)
@@ -100,7 +94,9 @@ def write_selection_mirror(raw: Path, annotated: Path, out: Path, test_drives: t
     """
     require_roots((raw, "raw data root"), (annotated, "annotated maps' root"))
     val, test = Path(out) / VAL_SELECTION, Path(out) / TEST_PREDICTION
-    _refuse_existing(val, test)
+    for folder in (val, test):
+        if folder.exists():
+            raise FileExistsError(f"{folder}: already exists; give a new --out")
     found = _annotated_maps(Path(annotated))
     maps = [(d, n, f, c, p) for d, n, f, c, p in found if DrivePaths.in_raw(raw, d, n).image(c, f).is_file()]
     if not maps:
@@ -140,9 +136,7 @@ def _write_val(raw: Path, maps: list[tuple[str, str, int, int, Path]], val: Path
         height, width = rgb.shape[:2]
         truth = read_depth_png(map_path, (width, height))
         scan = lidar_truth_map(read_scan(paths.scan(frame)), calib, cam, "camera_z")
-        name = {
-            f: val / f / val_name(drive, f, frame, cam) for f in (IMAGE, GROUNDTRUTH_DEPTH, VELODYNE_RAW, INTRINSICS)
-        }
+        name = {f: val / f / val_name(drive, f, frame, cam) for f in VAL_FOLDERS}
         write_rgb(name[IMAGE], np.ascontiguousarray(kb_cut(rgb)))
         write_depth_png(name[GROUNDTRUTH_DEPTH], np.ascontiguousarray(kb_cut(truth)))
         write_depth_png(name[VELODYNE_RAW], np.ascontiguousarray(kb_cut(scan)))

@@ -107,7 +107,7 @@ def _write_locked(cfg: CacheConfig, plan: BuildPlan, out: Path, jobs: int, progr
     t0 = time.perf_counter()
     writer = CacheWriter(out, cfg.height, cfg.width, plan.key, root_attributes(cfg, plan))
     todo = [(s, plan.drives[s.ref.drive]) for s in after_prefix(plan.samples, writer.done)]  # its drives only
-    work = partial(_make_chunk, cfg.height, cfg.width, (cfg.raw, cfg.annotated), cfg.target_resize)
+    work = partial(_make_chunk, cfg)
     try:
         with run_chunks(
             work, todo, chunk=CHUNK, jobs=jobs, desc="cache", progress=progress, ordered=True, done=writer.done
@@ -135,8 +135,8 @@ def summarise(plan: BuildPlan, out: Path, samples: int, resumed_from: int, t0: f
     return CacheSummary(out, samples, resumed_from, dict(plan.missing), plan.selection, seconds, size, notices)
 
 
-def _make_chunk(height: int, width: int, roots: tuple, target_resize: str, chunk: list[tuple]) -> list:
-    return make_samples([s for s, _ in chunk], {s.ref.drive: c for s, c in chunk}, height, width, roots, target_resize)
+def _make_chunk(cfg: CacheConfig, chunk: list[tuple]) -> list:
+    return make_samples([s for s, _ in chunk], {s.ref.drive: c for s, c in chunk}, cfg)
 
 
 def build_cache(cfg: CacheConfig, progress: bool = True, strict: bool = False) -> CacheSummary:

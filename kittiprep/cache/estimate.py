@@ -31,7 +31,6 @@ def measured_density(cfg: CacheConfig, frames: list[FrameRef], count: int = DENS
         split = Path(tmp) / "frames.txt"
         split.write_text("".join(split_line(f) + "\n" for f in chosen))
         plan = make_plan(replace(cfg, split=split, drives=()))
-        roots = (cfg.raw, cfg.annotated)
-        payloads = make_samples(list(plan.samples), plan.drives, cfg.height, cfg.width, roots, cfg.target_resize)
+        payloads = make_samples(list(plan.samples), plan.drives, cfg)
     targets = sum(p[sparse_names(v)[0]].size for p in payloads for v in VIEWS)
     return targets / (len(payloads) * len(VIEWS) * cfg.height * cfg.width), len(payloads)

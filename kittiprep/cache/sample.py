@@ -9,6 +9,7 @@ import numpy as np
 
 from kitbase.errors import KittiFormatError
 from kitbase.resize import resize_image, resize_sparse, scale_intrinsics, sparse_inverse_depth
+from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.plan import DriveContext, PlannedSample
 from kittiprep.cache.schema import CHECKSUM, VIEWS, sample_checksum, sparse_names
 from kittiprep.cache.targets import annotated_targets, lidar_targets
@@ -23,19 +24,12 @@ def _relative(path: Path, root: Path | None) -> str:
         return path.as_posix()
 
 
-def make_sample(
-    item: PlannedSample,
-    drive: DriveContext,
-    height: int,
-    width: int,
-    roots: tuple[Path, Path | None],
-    target_resize: str,
-) -> dict:
-    """One sample's payload: every field, both views' sparse targets, the checksum. ``roots``: the
-    raw and annotated roots, provenance paths are relative to them."""
+def make_sample(item: PlannedSample, drive: DriveContext, cfg: CacheConfig) -> dict:
+    """One sample's payload at ``cfg``'s size: every field, both views' sparse targets, the checksum
+    (provenance paths relative to the raw and annotated roots)."""
     calib = drive.calib
     w0, h0 = calib.image_size
-    raw_root, annotated_root = roots
+    height, width, raw_root, annotated_root = cfg.height, cfg.width, cfg.raw, cfg.annotated
     payload: dict = {}
     for view, path in zip(VIEWS, item.images):
         rgb = read_rgb(path)
@@ -65,7 +59,7 @@ def make_sample(
     counts = []
     for view, cam in zip(VIEWS, COLOR_CAMS):
         index_name, rho_name, _ = sparse_names(view)
-        small = resize_sparse(depth[cam], height, width, target_resize)
+        small = resize_sparse(depth[cam], height, width, cfg.target_resize)
         payload[index_name], payload[rho_name] = sparse_inverse_depth(small)
         payload[f"K_{view}"] = scale_intrinsics(calib.K(cam), calib.image_size, (width, height))
         counts.append([int(np.count_nonzero(depth[cam])), int(payload[index_name].size)])
@@ -87,16 +81,9 @@ class WorkerFormatError(KittiFormatError):
         return type(self), (str(self.path), self.reason)
 
 
-def make_samples(
-    items: list[PlannedSample],
-    drives: dict[str, DriveContext],
-    height: int,
-    width: int,
-    roots: tuple[Path, Path | None],
-    target_resize: str,
-) -> list[dict]:
+def make_samples(items: list[PlannedSample], drives: dict[str, DriveContext], cfg: CacheConfig) -> list[dict]:
     """:func:`make_sample` over a chunk of consecutive samples (one worker task)."""
     try:
-        return [make_sample(item, drives[item.ref.drive], height, width, roots, target_resize) for item in items]
+        return [make_sample(item, drives[item.ref.drive], cfg) for item in items]
     except KittiFormatError as exc:
         raise WorkerFormatError(exc.path, exc.reason) from None

@@ -151,16 +151,13 @@ def create_datasets(f: h5py.Group, height: int, width: int) -> None:
             chunks=(fld.per_chunk, *fld.shape),
             track_times=False,
         )
+    table = {"maxshape": (None,), "track_times": False}
     for view in VIEWS:
         index, rho, offsets = sparse_names(view)
         for name in (index, rho):
-            f.create_dataset(
-                name, shape=(0,), maxshape=(None,), dtype=SPARSE_DTYPES[name], chunks=(SPARSE_CHUNK,), track_times=False
-            )
-        f.create_dataset(
-            offsets, data=np.zeros(1, np.int64), maxshape=(None,), chunks=(TABLE_CHUNK,), track_times=False
-        )
-    f.create_dataset(CHECKSUM, shape=(0,), maxshape=(None,), dtype="S32", chunks=(TABLE_CHUNK,), track_times=False)
+            f.create_dataset(name, shape=(0,), dtype=SPARSE_DTYPES[name], chunks=(SPARSE_CHUNK,), **table)
+        f.create_dataset(offsets, data=np.zeros(1, np.int64), chunks=(TABLE_CHUNK,), **table)
+    f.create_dataset(CHECKSUM, shape=(0,), dtype="S32", chunks=(TABLE_CHUNK,), **table)
 
 
 def decode_value(value: object) -> object:

@@ -98,9 +98,8 @@ class CacheWriter:
                 for k, p in enumerate(payloads):  # one chunk per sample: write each directly
                     ds[n0 + k] = p[fld.name]
             else:
-                ds[n0:n1] = np.array(
-                    [p[fld.name] for p in payloads], dtype=ds.dtype if fld.name != "provenance" else object
-                )
+                dtype = ds.dtype if fld.name != "provenance" else object
+                ds[n0:n1] = np.array([p[fld.name] for p in payloads], dtype=dtype)
         checksum = self.f[CHECKSUM]
         checksum.resize(n1, axis=0)
         checksum[n0:n1] = np.array([p[CHECKSUM].encode() for p in payloads], dtype="S32")
