@@ -233,26 +233,6 @@ def require_samples(cache: CacheFile) -> int:
     return n
 
 
-def _check(cache: CacheFile, structure: bool) -> None:
-    path, attrs = cache.path, cache.attrs
-    if "schema_version" not in attrs.values:
-        raise KittiFormatError(path, "not a kittiprep cache (no schema_version attribute)")
-    if attrs.schema_version != SCHEMA_VERSION:
-        raise KittiFormatError(
-            path,
-            f"cache schema version {attrs.schema_version}, but this version of kittiprep reads "
-            f"version {SCHEMA_VERSION} only; rebuild the cache with `kittiprep cache`",
-        )
-    if not structure:
-        return
-    require_finished(cache)
-    problems = structure_problems(cache.h5, attrs.height, attrs.width)
-    if problems:
-        more = f" (and {len(problems) - 1} more problems: run `kittiprep verify-cache {path}`)"
-        raise KittiFormatError(path, problems[0] + (more if len(problems) > 1 else ""))
-    require_samples(cache)
-
-
 def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
     """Open a cache read-only, checking its schema version and, with ``structure``, a finished
     build, a sound structure and a sample (KittiFormatError naming the first problem)."""
@@ -265,7 +245,22 @@ def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
         raise KittiFormatError(path, f"not a readable HDF5 file ({exc})") from None
     cache = CacheFile(h5, path)
     try:
-        _check(cache, structure)
+        attrs = cache.attrs
+        if "schema_version" not in attrs.values:
+            raise KittiFormatError(path, "not a kittiprep cache (no schema_version attribute)")
+        if attrs.schema_version != SCHEMA_VERSION:
+            raise KittiFormatError(
+                path,
+                f"cache schema version {attrs.schema_version}, but this version of kittiprep reads "
+                f"version {SCHEMA_VERSION} only; rebuild the cache with `kittiprep cache`",
+            )
+        if structure:
+            require_finished(cache)
+            problems = structure_problems(cache.h5, attrs.height, attrs.width)
+            if problems:
+                more = f" (and {len(problems) - 1} more problems: run `kittiprep verify-cache {path}`)"
+                raise KittiFormatError(path, problems[0] + (more if len(problems) > 1 else ""))
+            require_samples(cache)
     except BaseException:
         cache.close()
         raise

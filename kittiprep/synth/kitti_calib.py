@@ -198,13 +198,8 @@ def cam_to_cam(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
 
 def velo_to_cam(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
     day = check_date(date)
-    return [
-        ("calib_time", _VELO_TO_CAM_TIME),
-        ("R", day.velo["R"]),
-        ("T", day.velo["T"]),
-        ("delta_f", [0.0, 0.0]),
-        ("delta_c", [0.0, 0.0]),
-    ]
+    offsets = [("delta_f", [0.0, 0.0]), ("delta_c", [0.0, 0.0])]
+    return [("calib_time", _VELO_TO_CAM_TIME), ("R", day.velo["R"]), ("T", day.velo["T"]), *offsets]
 
 
 def imu_to_velo(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
