@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kittiprep.calibration import Calibration, invert_rigid
 from kittiprep.synth.raycast import SceneCaster
 from kittiprep.synth.textures import Surface, shade, sky_color
+
+if TYPE_CHECKING:
+    from kittiprep.synth.world import World
 
 
 @dataclass(frozen=True)
@@ -40,20 +44,14 @@ class RectifiedCamera:
 
 
 def render(
-    caster: SceneCaster,
-    camera: RectifiedCamera,
-    T_world_cam: np.ndarray,
-    time: float,
-    directions: np.ndarray,
-    tile: np.ndarray,
-    sun: np.ndarray,
+    world: World, camera: RectifiedCamera, T_world_cam: np.ndarray, time: float, directions: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One camera at one instant (the moving vehicles where they are at ``time``); ``directions``:
+    """One camera of ``world`` at one instant (the moving vehicles where they are at ``time``); ``directions``:
     :meth:`RectifiedCamera.pixel_directions`. Returns (H, W, 3) float32 linear RGB in [0, 1], (H, W)
     float32 true depth (camera z, m; 0: sky) and (H, W) int16 moving vehicle seen (-1: none)."""
     R, origin = T_world_cam[:3, :3], T_world_cam[:3, 3]
     dirs_world = directions @ R.T.astype(np.float32)
-    hit = caster.cast(origin, dirs_world, time)
+    hit, tile = world.caster.cast(origin, dirs_world, time), world.tile
     ok = hit.ok
     color = np.empty((ok.size, 3), dtype=np.float32)
     color[~ok] = sky_color(dirs_world[~ok], tile)
@@ -68,7 +66,7 @@ def render(
     footprint = depth_hit * ray_len / camera.K[0, 0] / np.maximum(cos_inc, 0.15)
     view, distance = d / ray_len[:, None], depth_hit * ray_len
     surface = Surface(hit.texture_point[idx], n, view, distance, footprint, hit.material[idx], hit.color[idx])
-    color[idx] = shade(surface, tile, sun)
+    color[idx] = shade(surface, tile, world.sun)
     depth = np.where(ok, hit.t, 0.0).astype(np.float32)
     shape = (camera.height, camera.width)
     return color.reshape(*shape, 3), depth.reshape(shape), hit.vehicle.reshape(shape)

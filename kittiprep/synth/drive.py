@@ -100,7 +100,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
     cameras = {c: RectifiedCamera.from_calibration(calib, c) for c in range(4)}
     directions = cameras[2].pixel_directions()  # identical for all four (same K)
     sweeps: dict[int, Sweep] = {}
-    stats, caster = [], world.caster
+    stats = []
     for frame in frames:
         # ``frame`` counts from the drive's first frame; its files are named first + frame.
         lo, hi = max(0, frame - window), min(cfg.frames - 1, frame + window)
@@ -116,7 +116,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
         poses, images, depths = {}, {}, {}
         for c in cfg.cameras:
             poses[c] = cameras[c].T_world_cam(T_world_rect0)
-            linear, depths[c], seen = render(caster, cameras[c], poses[c], exposure, directions, world.tile, world.sun)
+            linear, depths[c], seen = render(world, cameras[c], poses[c], exposure, directions)
             noise_rng = np.random.default_rng([cfg.seed, frame, 10 + c])
             if c in COLOR_CAMS:
                 images[c] = to_display(linear, noise_rng)
