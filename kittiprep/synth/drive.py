@@ -71,7 +71,7 @@ def _world(cfg: SynthConfig, _cache: dict = {}) -> World:  # noqa: B006 - per-pr
 def _sweep(world: World, cfg: SynthConfig, frame: int) -> Sweep:
     tl, rng = world.timeline, np.random.default_rng([cfg.seed, frame, 2])
     t0, t1 = float(tl.velo_start[frame]), float(tl.velo_end[frame])
-    return simulate_sweep(world.caster, world.lidar, world.lidar.directions(), world.T_world_velo, t0, t1, rng)
+    return simulate_sweep(world, t0, t1, rng)
 
 
 def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float):

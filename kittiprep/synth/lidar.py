@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kittiprep.synth.raycast import Hits, SceneCaster
 from kittiprep.synth.scene import Material
+
+if TYPE_CHECKING:
+    from kittiprep.synth.world import World
 
 MAX_RANGE = 120.0
 MIN_RANGE = 2.0
@@ -123,20 +127,14 @@ def _edge_returns(caster: SceneCaster, origins, dirs, times, hits: Hits, n_cols:
     return Hits(**fields)
 
 
-def simulate_sweep(
-    caster: SceneCaster,
-    lidar: Hdl64,
-    directions: np.ndarray,
-    T_world_velo_at,
-    t_start: float,
-    t_end: float,
-    rng: np.random.Generator,
-) -> Sweep:
-    """Ray-cast one sweep. ``directions``: :meth:`Hdl64.directions` (reused); ``T_world_velo_at``: (C,)
-    times -> (C, 4, 4) poses; a column fires at ``t_start + firing_fraction * (t_end - t_start)``."""
+def simulate_sweep(world: World, t_start: float, t_end: float, rng: np.random.Generator) -> Sweep:
+    """Ray-cast one sweep of ``world``'s scanner along its poses; a column fires at
+    ``t_start + firing_fraction * (t_end - t_start)``."""
+    caster, lidar = world.caster, world.lidar
+    directions = lidar.directions()
     n_beams, n_cols, _ = directions.shape
     t_col = t_start + lidar.firing_fraction() * (t_end - t_start)
-    T = T_world_velo_at(t_col)  # (C, 4, 4)
+    T = world.T_world_velo(t_col)  # (C, 4, 4)
     dirs_world = np.einsum("cij,bcj->bci", T[:, :3, :3], directions)  # (B, C, 3)
     origins = np.broadcast_to(T[None, :, :3, 3], dirs_world.shape).reshape(-1, 3)
     d_flat = dirs_world.reshape(-1, 3)
