@@ -11,7 +11,6 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from semidepth.models.conv import Conv2d
 from semidepth.models.encoders import conv_elu
 
 NUM_SCALES = 4
@@ -51,7 +50,7 @@ class DepthDecoder(nn.Module):
             self.upconvs.append(conv_elu(in_channels, width, 3))
             self.iconvs.append(conv_elu(width + skip + rho_in, width, 3))
             if step >= self.first_head:
-                head = Conv2d(width, 1, 3, padding=1)
+                head = nn.Conv2d(width, 1, 3, padding=1)
                 nn.init.constant_(head.bias, HEAD_BIAS)
                 self.heads.append(head)
             in_channels = width

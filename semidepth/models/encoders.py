@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from torch import Tensor, nn
 
-from semidepth.models.conv import Conv2d
-
 ENCODER_LAYOUTS: dict[str, tuple[str, tuple[int, int, int, int]]] = {
     "resnet50": ("bottleneck", (3, 4, 6, 3)),
     "resnet18": ("basic", (2, 2, 2, 2)),
@@ -22,7 +20,7 @@ SHORTCUTS = ("projection", "identity")
 
 def conv_elu(in_channels: int, out_channels: int, kernel_size: int, stride: int = 1, elu: bool = True) -> nn.Sequential:
     """Convolution with 'same' zero padding and bias, then an ELU unless ``elu`` is False."""
-    layers: list[nn.Module] = [Conv2d(in_channels, out_channels, kernel_size, stride, padding=kernel_size // 2)]
+    layers: list[nn.Module] = [nn.Conv2d(in_channels, out_channels, kernel_size, stride, padding=kernel_size // 2)]
     if elu:
         layers.append(nn.ELU(inplace=True))
     return nn.Sequential(*layers)

@@ -13,8 +13,6 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from semidepth.models.conv import Conv2d
-
 # name -> (block kind, blocks per layer)
 IMAGENET_LAYOUTS: dict[str, tuple[str, tuple[int, int, int, int]]] = {
     "tv-resnet18": ("basic", (2, 2, 2, 2)),
@@ -30,9 +28,9 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
-def _conv(in_channels: int, out_channels: int, kernel_size: int, stride: int = 1) -> Conv2d:
+def _conv(in_channels: int, out_channels: int, kernel_size: int, stride: int = 1) -> nn.Conv2d:
     """A bias-free convolution with 'same' zero padding, as torchvision's."""
-    return Conv2d(in_channels, out_channels, kernel_size, stride, padding=kernel_size // 2, bias=False)
+    return nn.Conv2d(in_channels, out_channels, kernel_size, stride, padding=kernel_size // 2, bias=False)
 
 
 def _downsample(in_channels: int, out_channels: int, stride: int) -> nn.Sequential | None:
