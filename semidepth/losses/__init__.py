@@ -12,10 +12,11 @@ from semidepth.losses.photometric import (
 from semidepth.losses.recipes import PAPER, RECIPES, RELEASED, LossFormulas, Recipe
 from semidepth.losses.smoothness import edge_aware_smoothness, released_smoothness, sobel_x
 from semidepth.losses.supervised import downsample_target, masked_inverse_depth_l1, upsample_to
-from semidepth.losses.total import LossTerms, LossWeights, effective_weights, total_loss
+from semidepth.losses.total import LidarTargets, LossTerms, LossWeights, effective_weights, total_loss
 from semidepth.losses.warp import reconstruct_left_from_right, reconstruct_right_from_left, warp_horizontal
 
 __all__ = [
+    "LidarTargets",
     "LossFormulas",
     "LossTerms",
     "LossWeights",

@@ -120,17 +120,22 @@ def _check_predictions(rho_left: Sequence[Tensor], rho_right: Sequence[Tensor], 
             )
 
 
-def _checked_targets(left: Tensor, targets: dict[str, Tensor | None]) -> tuple[Tensor, ...]:
-    """Both views' targets and masks, each given and (B, 1, H, W) like ``left``."""
-    for name, t in targets.items():
-        if t is None:
-            raise ValueError(f"{name} is required when weights.supervised > 0 (got None); use mode='unsupervised'")
-    for view in ("left", "right"):
-        t = targets[f"target_{view}"]
-        check_bchw(f"target_{view}", t, channels=1)
-        check_same_grid(f"target_{view}", t, "left", left)
-        as_bool_mask(f"mask_{view}", targets[f"mask_{view}"], t)
-    return tuple(targets.values())
+@dataclass(frozen=True)
+class LidarTargets:
+    """(B, 1, H, W) LiDAR inverse depth (1/m) and its bool validity, per view."""
+
+    target_left: Tensor
+    mask_left: Tensor
+    target_right: Tensor
+    mask_right: Tensor
+
+    def check(self, left: Tensor) -> None:
+        """Each target (B, 1, H, W) like ``left``, each mask a bool mask of its target's shape."""
+        for view in ("left", "right"):
+            t = getattr(self, f"target_{view}")
+            check_bchw(f"target_{view}", t, channels=1)
+            check_same_grid(f"target_{view}", t, "left", left)
+            as_bool_mask(f"mask_{view}", getattr(self, f"mask_{view}"), t)
 
 
 def _supervised(rho: Tensor, target: Tensor, mask: Tensor, supervision: str) -> Tensor:
@@ -145,7 +150,7 @@ def _scale_terms(
     images: tuple[Tensor, Tensor],
     rhos: tuple[Tensor, Tensor],
     bf: Tensor,
-    targets: tuple[Tensor, ...] | None,
+    lidar: LidarTargets | None,
     weights: LossWeights,
     formulas: LossFormulas,
     scale: int,
@@ -163,11 +168,9 @@ def _scale_terms(
         )
     if weights.left_right:
         lr = left_right_consistency(rho_left, rho_right, bf)
-    if weights.supervised and targets is not None:
-        target_left, mask_left, target_right, mask_right = targets
-        sup = _supervised(rho_left, target_left, mask_left, formulas.supervision) + _supervised(
-            rho_right, target_right, mask_right, formulas.supervision
-        )
+    if weights.supervised and lidar is not None:
+        sup = _supervised(rho_left, lidar.target_left, lidar.mask_left, formulas.supervision)
+        sup = sup + _supervised(rho_right, lidar.target_right, lidar.mask_right, formulas.supervision)
     if weights.smoothness:
         if formulas.smoothness == "paper":
             smooth = edge_aware_smoothness(rho_left, left) + edge_aware_smoothness(rho_right, right)
@@ -187,10 +190,7 @@ def total_loss(
     rho_left: Sequence[Tensor],
     rho_right: Sequence[Tensor],
     bf: Tensor | float,
-    target_left: Tensor | None = None,
-    mask_left: Tensor | None = None,
-    target_right: Tensor | None = None,
-    mask_right: Tensor | None = None,
+    lidar: LidarTargets | None = None,
     weights: LossWeights = LossWeights(),
     formulas: LossFormulas = PAPER.formulas,
 ) -> LossTerms:
@@ -200,8 +200,7 @@ def total_loss(
         left, right: (B, 3, H, W) images in [0, 1].
         rho_left, rho_right: per-scale inverse depths (1/m), finest first, (B, 1, H_s, W_s).
         bf: a number, (B,) or (B, 1, 1, 1): baseline x focal length in pixels at width W.
-        target_left, mask_left, target_right, mask_right: (B, 1, H, W) LiDAR inverse depth and
-            its bool validity per view; required when ``weights.supervised > 0``.
+        lidar: the LiDAR targets, required when ``weights.supervised > 0``.
 
     Raises:
         TypeError, ValueError: bad shapes, or a missing target with a non-zero supervised weight.
@@ -212,8 +211,10 @@ def total_loss(
         raise ValueError(f"left and right must have the same shape, got {tuple(left.shape)} and {tuple(right.shape)}")
     _check_predictions(rho_left, rho_right, left)
     bf_full = as_batch_scale("bf", bf, b, rho_left[0])
-    given = {"target_left": target_left, "mask_left": mask_left, "target_right": target_right, "mask_right": mask_right}
-    targets = _checked_targets(left, given) if weights.supervised else None
+    if weights.supervised:
+        if lidar is None:
+            raise ValueError("lidar is required when weights.supervised > 0 (got None); use mode='unsupervised'")
+        lidar.check(left)
     if not isinstance(formulas, LossFormulas):
         raise TypeError(f"formulas: expected LossFormulas, got {type(formulas).__name__}")
     result: LossTerms | None = None
@@ -222,6 +223,6 @@ def total_loss(
         images = (left.to(rl.dtype), right.to(rl.dtype))
         if size != (h, w):  # the mean of each block, Monodepth's resize_area
             images = tuple(F.interpolate(x, size=size, mode="area") for x in images)
-        terms = _scale_terms(images, (rl, rr), bf_full * (size[1] / w), targets, weights, formulas, scale)
+        terms = _scale_terms(images, (rl, rr), bf_full * (size[1] / w), lidar, weights, formulas, scale)
         result = terms if result is None else result + terms
     return result

@@ -28,7 +28,7 @@ from torch import Tensor, nn
 from kitbase.atomic import write_text_atomic
 from semidepth.data.device import to_device
 from semidepth.losses.recipes import PAPER, LossFormulas
-from semidepth.losses.total import LossTerms, LossWeights, total_loss
+from semidepth.losses.total import LidarTargets, LossTerms, LossWeights, total_loss
 from semidepth.train.config import AugmentConfig, TrainConfig
 from semidepth.train.data import ResumableSampler, augment_batch, draw_params
 from semidepth.train.runtime import FP32, SINGLE, DistContext, Precision, autocast, mean_over_processes
@@ -76,17 +76,8 @@ def make_loss_fn(weights: LossWeights, formulas: LossFormulas = PAPER.formulas) 
     formulas; ``rho_left`` / ``rho_right`` are the per-scale (B, 1, H_s, W_s) predictions."""
 
     def loss_fn(batch: dict[str, Tensor], rho_left: Sequence[Tensor], rho_right: Sequence[Tensor]) -> LossTerms:
-        targets = (batch["rho_left"], batch["mask_left"], batch["rho_right"], batch["mask_right"])
-        return total_loss(
-            batch["left"],
-            batch["right"],
-            rho_left,
-            rho_right,
-            batch["bf"],
-            *targets,
-            weights=weights,
-            formulas=formulas,
-        )
+        lidar = LidarTargets(batch["rho_left"], batch["mask_left"], batch["rho_right"], batch["mask_right"])
+        return total_loss(batch["left"], batch["right"], rho_left, rho_right, batch["bf"], lidar, weights, formulas)
 
     return loss_fn
 

@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from torch.overrides import TorchFunctionMode
 
 from semidepth.losses import (
+    LidarTargets,
     LossTerms,
     LossWeights,
     edge_aware_smoothness,
@@ -163,13 +164,13 @@ def test_weights_defaults_modes_and_validation():
 def test_total_at_truth_is_small_and_terms_add_up():
     left, right, tl, ml, tr, mr, bf = stereo_batch()
     truth = constant_pyramid(D_PX / BF)
-    terms = total_loss(left, right, truth, truth, bf, tl, ml, tr, mr)
+    terms = total_loss(left, right, truth, truth, bf, LidarTargets(tl, ml, tr, mr))
     assert isinstance(terms, LossTerms)
     assert terms.supervised.item() < 1e-6
     assert terms.left_right.item() < 1e-6
     assert terms.smoothness.item() == 0.0
     wrong = constant_pyramid(0.05)
-    bad = total_loss(left, right, wrong, wrong, bf, tl, ml, tr, mr)
+    bad = total_loss(left, right, wrong, wrong, bf, LidarTargets(tl, ml, tr, mr))
     # Half the disparity: a worse photometric fit and a LiDAR error of 0.05 x 2 views x 4 scales.
     assert bad.reconstruction.item() > 2 * terms.reconstruction.item()
     assert bad.supervised.item() == pytest.approx(0.05 * 8, rel=1e-4)
@@ -189,18 +190,20 @@ def test_total_modes_skip_terms():
     rho = constant_pyramid(0.07, batch=1)
     unsup = total_loss(left, right, rho, rho, bf, weights=effective_weights(mode="unsupervised"))
     assert unsup.supervised is None and unsup.reconstruction is not None
-    sup = total_loss(left, right, rho, rho, bf, tl, ml, tr, mr, weights=effective_weights(mode="supervised"))
+    sup = total_loss(
+        left, right, rho, rho, bf, LidarTargets(tl, ml, tr, mr), weights=effective_weights(mode="supervised")
+    )
     assert sup.reconstruction is None and sup.left_right is None
     assert sup.total.item() == pytest.approx(150 * 0.03 * 8, rel=1e-4)
-    no_lr = total_loss(left, right, rho, rho, bf, tl, ml, tr, mr, weights=effective_weights(use_lr=False))
+    no_lr = total_loss(left, right, rho, rho, bf, LidarTargets(tl, ml, tr, mr), weights=effective_weights(use_lr=False))
     assert no_lr.left_right is None
     assert set(no_lr.scalars()) == {"total", "reconstruction", "supervised", "smoothness"}
-    with pytest.raises(ValueError, match=r"target_left is required when weights.supervised > 0"):
+    with pytest.raises(ValueError, match=r"lidar is required when weights.supervised > 0"):
         total_loss(left, right, rho, rho, bf)
     with pytest.raises(ValueError, match=r"same non-zero number of scales"):
-        total_loss(left, right, rho, rho[:3], bf, tl, ml, tr, mr)
+        total_loss(left, right, rho, rho[:3], bf, LidarTargets(tl, ml, tr, mr))
     with pytest.raises(ValueError, match=r"mask_right: expected shape"):
-        total_loss(left, right, rho, rho, bf, tl, ml, tr, mr[..., :-1])
+        total_loss(left, right, rho, rho, bf, LidarTargets(tl, ml, tr, mr[..., :-1]))
 
 
 class _CountCalls(TorchFunctionMode):
@@ -220,7 +223,7 @@ def test_total_is_vectorised_over_the_batch():
         rho_l = [r.requires_grad_() for r in constant_pyramid(0.08, batch)]
         rho_r = [r.requires_grad_() for r in constant_pyramid(0.09, batch)]
         with _CountCalls() as mode:
-            total_loss(left, right, rho_l, rho_r, bf, tl, ml, tr, mr).total.backward()
+            total_loss(left, right, rho_l, rho_r, bf, LidarTargets(tl, ml, tr, mr)).total.backward()
         counts.append(mode.calls)
     # The same torch calls whatever the batch size (no Python loop over samples or pixels).
     assert counts[0] == counts[1]
@@ -236,7 +239,7 @@ def test_depth_net_training_halves_the_loss():
     optimiser = torch.optim.Adam(model.parameters(), lr=1e-4, betas=(0.5, 0.999))
     losses, start = [], time.perf_counter()
     for _ in range(24):
-        terms = total_loss(left, right, model(left), model(right), bf, tl, ml, tr, mr)
+        terms = total_loss(left, right, model(left), model(right), bf, LidarTargets(tl, ml, tr, mr))
         optimiser.zero_grad()
         terms.total.backward()
         optimiser.step()

@@ -13,6 +13,7 @@ from semidepth.losses import (
     PAPER,
     RECIPES,
     RELEASED,
+    LidarTargets,
     LossFormulas,
     LossWeights,
     census_distance,
@@ -178,7 +179,9 @@ def _supervised_only(supervision: str) -> float:
     rho = [torch.full((1, 1, 4, 4), 0.5, dtype=torch.float64), torch.full((1, 1, 2, 2), 0.25, dtype=torch.float64)]
     weights = LossWeights(reconstruction=0, left_right=0, supervised=2.0, smoothness=0)
     formulas = LossFormulas("mean", "paper", supervision)
-    terms = total_loss(images, images, rho, rho, 1.0, target, mask, target, mask, weights=weights, formulas=formulas)
+    terms = total_loss(
+        images, images, rho, rho, 1.0, LidarTargets(target, mask, target, mask), weights=weights, formulas=formulas
+    )
     assert terms.total.item() == pytest.approx(2.0 * terms.supervised.item())
     return terms.supervised.item()
 
