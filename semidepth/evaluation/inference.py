@@ -29,34 +29,30 @@ class InferenceModel:
     model: DepthNet
     height: int
     width: int
+    description: ModelDescription
     device: torch.device = torch.device("cpu")
     post_process: bool = False
-    description: ModelDescription | None = None
 
     @property
     def depth_range(self) -> tuple[float, float]:
         """(min, max) metres its depth maps are clamped to."""
-        if self.description is None:
-            return MIN_DEPTH_M, MAX_DEPTH_M
         return self.description.min_depth, self.description.max_depth
 
     def describe(self) -> dict:
         """What a report records of how the predictions were made."""
-        out: dict = {
+        d = self.description
+        return {
             "height": self.height,
             "width": self.width,
             "post_process": self.post_process,
             "encoder": self.model.config.encoder,
-        }
-        if self.description is not None:
-            d = self.description
-            out["model"] = {
+            "model": {
                 "trained_at": [d.height, d.width],
                 "depth_range": [d.min_depth, d.max_depth],
                 "recipe": d.recipe,
                 "cache": d.cache,
-            }
-        return out
+            },
+        }
 
 
 def load_inference_model(
@@ -74,10 +70,10 @@ def load_inference_model(
     """
     where = resolve_device(device)
     model_file = read_model_file(Path(path), "cpu")
-    description = model_file.description
-    height = int(height or description.height)
-    width = int(width or description.width)
-    return InferenceModel(model_file.net.to(where).eval(), height, width, where, post_process, description)
+    d = model_file.description
+    return InferenceModel(
+        model_file.net.to(where).eval(), int(height or d.height), int(width or d.width), d, where, post_process
+    )
 
 
 def post_process_inverse_depth(

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from kitbase.console import positive_int
-from kitbase.options import flag_name, flags, option, reader, tagged
+from kitbase.options import flag_name, flags, option, tagged
 from kitbase.resize import PAPER_SIZE
 from semidepth.device import DEVICES
 from semidepth.losses.recipes import (
@@ -535,13 +535,6 @@ class PresetOption:
     @property
     def dest(self) -> str:
         return self.flag[2:].replace("-", "_")
-
-
-def add_preset_options(parser, base: Preset, options: tuple[PresetOption, ...]) -> None:
-    """Add each option to ``parser`` (default None: the preset's value), its help naming that value."""
-    for o in options:
-        default = "" if base[o.field] is None else f" (default {base[o.field]}, the {base.name} preset's)"
-        parser.add_argument(o.flag, type=reader(TrainConfig, o.field), default=None, help=o.help + default)
 
 
 def given_options(args, options: tuple[PresetOption, ...]) -> dict[str, object]:

@@ -79,12 +79,6 @@ def use_channels_last(requested: str, device_type: str) -> bool:
     return requested == "channels-last"
 
 
-def use_compile(requested: str, device_type: str) -> bool:
-    if requested not in COMPILE_CHOICES:
-        raise ValueError(f"compile: expected one of {COMPILE_CHOICES}, got {requested!r}")
-    return requested == "on"
-
-
 def adam_options(device_type: str) -> dict:
     """Extra ``torch.optim.Adam`` arguments: the fused kernel (CUDA and CPU; other devices: none)."""
     return {"fused": True} if device_type in ("cuda", "cpu") else {}

@@ -305,7 +305,7 @@ def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
         write_config(config, getattr(plan.dataset, "source_size", None))
     loader = _loader(plan)
     net = runtime.wrap_model(model, ctx, device)
-    if runtime.use_compile(config.compile, device.type):
+    if config.compile == "on":  # TrainConfig refuses anything but "on" / "off"
         net = torch.compile(net, dynamic=False)  # static shapes: every training batch has one size
     checkpointer = Checkpointer(
         out / CHECKPOINT_NAME,

@@ -16,9 +16,7 @@ from semidepth.train.config import (
     RESUMABLE,
     PresetOption,
     TrainConfig,
-    add_preset_options,
     check_resume_options,
-    given_options,
 )
 from semidepth.train.session import write_config
 
@@ -76,9 +74,3 @@ def test_presets_and_pipeline_flags_read_as_the_declaration_says():
         DEMO.with_overrides(cache=Path("x.h5"))
     with pytest.raises(ValueError, match="'betas' is not a TrainConfig option"):
         PresetOption("--betas", "betas", "Adam's")
-    options = (PresetOption("--jobs", "workers", "workers"), PresetOption("--steps", "max_steps", "steps"))
-    parser = argparse.ArgumentParser()
-    add_preset_options(parser, DEMO, options)
-    assert given_options(parser.parse_args(["--jobs", "auto", "--steps", "7"]), options) == {"max_steps": 7}
-    with pytest.raises(SystemExit):
-        parser.parse_args(["--steps", "0"])  # --max-steps's reader: a positive integer

@@ -138,19 +138,3 @@ def test_a_resumed_run_refuses_a_preset(tmp_path):
     write_config(TrainConfig(out=run_dir, cache=tmp_path / "d.h5", max_steps=20))
     with pytest.raises(ValueError, match="not --preset"):
         config_from_args(parse("--resume", str(run_dir), "--preset", "demo"))
-
-
-def test_preset_options_override_only_what_is_given():
-    import argparse
-
-    from semidepth.train.config import PresetOption, add_preset_options, given_options
-
-    options = (
-        PresetOption("--steps", "max_steps", "steps"),
-        PresetOption("--batch-size", "batch_size", "pairs per step"),
-    )
-    p = argparse.ArgumentParser()
-    add_preset_options(p, DEMO, options)
-    assert "(default 600, the demo preset's)" in " ".join(p.format_help().split())
-    assert given_options(p.parse_args(["--batch-size", "2"]), options) == {"batch_size": 2}
-    assert given_options(p.parse_args([]), options) == {}

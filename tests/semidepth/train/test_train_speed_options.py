@@ -30,7 +30,6 @@ from semidepth.train.runtime import (
     process_settings,
     resolve_precision,
     use_channels_last,
-    use_compile,
 )
 from semidepth.train.session import read_config, train, write_config
 
@@ -108,14 +107,11 @@ def test_loader_options():
 def test_device_choices():
     assert use_channels_last("auto", "cuda") and use_channels_last("channels-last", "cpu")
     assert not use_channels_last("contiguous", "cuda")
-    assert use_compile("on", "cpu") and not use_compile("off", "cuda")
     assert adam_options("cuda") == {"fused": True} == adam_options("cpu") and adam_options("mps") == {}
     assert backend_flags("cuda", False).cudnn_benchmark and not backend_flags("cuda", True).cudnn_benchmark
     assert not backend_flags("cpu", False).cudnn_benchmark
     with pytest.raises(ValueError, match="memory format"):
         use_channels_last("nhwc", "cuda")
-    with pytest.raises(ValueError, match="compile"):
-        use_compile("auto", "cuda")
 
 
 def test_process_settings_are_restored():
