@@ -233,14 +233,7 @@ def evaluation(g: Given):
 def _frames(g: Given, gt):
     """The images to score, the ones skipped, and the line count a per-line file follows."""
     from kittiprep.io.splits import read_split
-    from semidepth.evaluation.frames import (
-        Frames,
-        items_from_cache,
-        items_from_selection,
-        items_from_split,
-        line_items,
-        line_truths,
-    )
+    from semidepth.evaluation.frames import Frames, items_from_cache, items_from_selection, split_items
 
     o, roots = g.options, g.roots
     if o.selection is not None:
@@ -254,16 +247,10 @@ def _frames(g: Given, gt):
         if o.per_line:
             raise ValueError("--predictions and --gt-depths follow a split file's lines; give --split, not --cache")
         return Frames(*items_from_cache(o.cache, roots, gt, o.verify))
-    if not o.per_line:
-        return Frames(*items_from_split(roots.raw, roots.annotated, o.split, roots.dense, roots.image_ext, gt))
-    lines = read_split(o.split).lines
-    if o.predictions is None:
-        items = line_items(roots.raw, roots.annotated, o.split, roots.dense, roots.image_ext, gt)
-    else:
-        # Another method's predictions need no image: only what the truth needs is read
-        # (a gt_depths file alone, the annotated maps alone, or the raw scans).
-        items = line_truths(roots.raw, roots.annotated, o.split, roots.dense, gt)
-    return Frames(*items, lines)
+    # Another method's predictions need no image: only what the truth needs is read
+    # (a gt_depths file alone, the annotated maps alone, or the raw scans).
+    items = split_items(roots, o.split, gt, o.per_line, images=o.predictions is None)
+    return Frames(*items, read_split(o.split).lines if o.per_line else None)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -140,7 +140,9 @@ def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) 
         )
 
 
-def _from_split(roots: Roots, split_file: Path, gt: TruthSpec, per_line: bool, images: bool) -> Selection:
+def split_items(roots: Roots, split_file: Path, gt: TruthSpec, per_line: bool, images: bool = True) -> Selection:
+    """The items of a split file's frames (``per_line``: of its lines, item ``i`` line ``i``),
+    with their images where ``images`` (else the raw root is read only for the ``lidar`` truth)."""
     _require_roots(split_file, roots, gt, images)
     refs = list(read_split(split_file).line_refs) if per_line else selected_refs(roots.raw, split_file)[0]
     items, missing = _eval_items(roots, refs, gt, per_line, images)
@@ -163,7 +165,7 @@ def items_from_split(
         KittiFormatError: no raw root or split file, or a malformed split.
         ValueError: no image can be scored, or a root the truth needs is not given.
     """
-    return _from_split(Roots(raw, annotated, truth, image_ext), split_file, gt, per_line=False, images=True)
+    return split_items(Roots(raw, annotated, truth, image_ext), split_file, gt, per_line=False)
 
 
 def line_items(
@@ -175,15 +177,7 @@ def line_items(
     gt: TruthSpec = TruthSpec(),
 ) -> Selection:
     """:func:`items_from_split`, one item per line in order (``index``: its line)."""
-    return _from_split(Roots(raw, annotated, truth, image_ext), split_file, gt, per_line=True, images=True)
-
-
-def line_truths(
-    raw: Path | None, annotated: Path | None, split_file: Path, truth: Path | None = None, gt: TruthSpec = TruthSpec()
-) -> Selection:
-    """:func:`line_items` without images (predictions, an export of the truth): the raw root is
-    read only for the ``lidar`` truth's scans and calibration."""
-    return _from_split(Roots(raw, annotated, truth), split_file, gt, per_line=True, images=False)
+    return split_items(Roots(raw, annotated, truth, image_ext), split_file, gt, per_line=True)
 
 
 def _require_roots(source: Path, roots: Roots, gt: TruthSpec, images: bool = True) -> None:
@@ -298,7 +292,7 @@ def export_gt_depths(
         raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
     truth = PROTOCOLS[protocol].truth
     split = read_split(split_file)
-    items, missing = line_truths(raw, annotated, Path(split_file), gt=truth)
+    items, missing = split_items(Roots(raw, annotated), Path(split_file), truth, per_line=True, images=False)
     if missing:
         name, reason = next(iter(missing.items()))
         raise ValueError(

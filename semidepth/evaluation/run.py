@@ -18,7 +18,7 @@ from kitbase.protocol import KB_HEIGHT, KB_WIDTH, check_kb_size, kb_cut, kb_past
 from kittiprep.io.images import read_depth_png, read_rgb
 from semidepth.evaluation.files import PredictionFile, prediction_at
 from semidepth.evaluation.frames import EvalItem, Frames, TruthReader
-from semidepth.evaluation.inference import InferenceModel, depth_unclamped, predict_both
+from semidepth.evaluation.inference import depth_unclamped, predict_both
 from semidepth.evaluation.protocol import AFFINE_INVERSE, Fit, beyond_lidar_region, evaluate_image, score, scored_mask
 from semidepth.evaluation.report import EvalReport, Evaluation, write_report
 
@@ -80,35 +80,6 @@ def _finish(report: EvalReport, groups: dict[str, list[DepthMetrics]], frames: F
     return report
 
 
-def evaluate_network(
-    net: InferenceModel, frames: Frames, evaluation: Evaluation = Evaluation(), keep_predictions: bool = False
-) -> tuple[EvalReport, np.ndarray | None]:
-    """Predict each image at the network's size, resize to its own, score; returns the report
-    and, with ``keep_predictions``, the (N, h, w) inverse depths (1/m) at the network's size
-    (monodepth2's ``--save_pred_disps`` layout)."""
-    kb_crop = evaluation.pixels.kb_crop
-    report = evaluation.report(net.describe())
-    read_truth = TruthReader(evaluation.truth, frames.lines)
-    groups: dict[str, list[DepthMetrics]] = {}
-    kept = []
-    for item in progress_bar(frames.items, desc="evaluate", unit="image", disable=not evaluation.running.progress):
-        rgb = read_rgb(item.image)
-        if kb_crop:
-            check_kb_size(item.image, *rgb.shape[:2])
-        truth, where = read_truth(item)
-        small, rho = predict_both(net, rgb, kb_crop)
-        if rho.shape != truth.shape:
-            raise KittiFormatError(
-                where,
-                f"ground truth {truth.shape[1]}x{truth.shape[0]} does "
-                f"not match its image {rgb.shape[1]}x{rgb.shape[0]}",
-            )
-        if keep_predictions:
-            kept.append(small)
-        _score(report, groups, item, depth_unclamped(rho), truth)
-    return _finish(report, groups, frames), (np.stack(kept) if keep_predictions and kept else None)
-
-
 def evaluate_prediction_file(
     predictions: PredictionFile, frames: Frames, evaluation: Evaluation = Evaluation(), out: Path | None = None
 ) -> EvalReport:
@@ -160,16 +131,38 @@ def evaluate_checkpoint(
     save_predictions: Path | None = None,
     before_writing: Callable[[dict[str, str]], None] | None = None,
 ) -> EvalReport:
-    """Score a checkpoint on ``frames``, writing the metrics JSON to ``out`` and the network-size
-    inverse depths to ``save_predictions`` (``.npy``), if given. ``before_writing`` is called
-    with the images not scored first: an exception it raises leaves nothing written."""
+    """Score a checkpoint on ``frames``: each image predicted at the network's size, resized to its
+    own. Writes the metrics JSON to ``out`` and the (N, h, w) network-size inverse depths (1/m,
+    monodepth2's ``--save_pred_disps`` layout) to ``save_predictions`` (``.npy``), if given.
+    ``before_writing`` is called with the images not scored first: an exception it raises leaves
+    nothing written."""
     net = evaluation.running.load(checkpoint)
-    report, kept = evaluate_network(net, frames, evaluation, save_predictions is not None)
+    kb_crop = evaluation.pixels.kb_crop
+    report = evaluation.report(net.describe())
+    read_truth = TruthReader(evaluation.truth, frames.lines)
+    groups: dict[str, list[DepthMetrics]] = {}
+    kept = []
+    for item in progress_bar(frames.items, desc="evaluate", unit="image", disable=not evaluation.running.progress):
+        rgb = read_rgb(item.image)
+        if kb_crop:
+            check_kb_size(item.image, *rgb.shape[:2])
+        truth, where = read_truth(item)
+        small, rho = predict_both(net, rgb, kb_crop)
+        if rho.shape != truth.shape:
+            raise KittiFormatError(
+                where,
+                f"ground truth {truth.shape[1]}x{truth.shape[0]} does "
+                f"not match its image {rgb.shape[1]}x{rgb.shape[0]}",
+            )
+        if save_predictions is not None:
+            kept.append(small)
+        _score(report, groups, item, depth_unclamped(rho), truth)
+    _finish(report, groups, frames)
     if before_writing is not None:
         before_writing(report.missing)
-    if save_predictions is not None and kept is not None:
+    if save_predictions is not None and kept:
         with atomic_path(save_predictions) as tmp, open(tmp, "wb") as f:
-            np.save(f, kept.astype(np.float32))
+            np.save(f, np.stack(kept).astype(np.float32))
     if out is not None:
         write_report(report, out)
     return report
