@@ -68,18 +68,6 @@ class ModelDescription:
             if value is not None and not isinstance(value, dict):
                 raise ValueError(f"ModelDescription.{name}: expected a dict or None, got {type(value).__name__}")
 
-    def inference_dict(self) -> dict[str, Any]:
-        return {
-            "height": self.height,
-            "width": self.width,
-            "min_depth": self.min_depth,
-            "max_depth": self.max_depth,
-            "convention": dict(CONVENTION),
-        }
-
-    def training_dict(self) -> dict[str, Any]:
-        return {"recipe": self.recipe, "cache": self.cache, "initialised_from": self.initialised_from}
-
     @classmethod
     def from_entries(cls, inference: dict, training: dict | None) -> ModelDescription:
         """From a file's ``inference`` and ``training`` entries; ValueError if malformed or of
@@ -113,12 +101,19 @@ def model_payload(net: DepthNet, description: ModelDescription) -> dict[str, Any
         raise TypeError(f"model: expected a DepthNet, got {type(net).__name__}")
     if not isinstance(description, ModelDescription):
         raise TypeError(f"description: expected a ModelDescription, got {type(description).__name__}")
+    d = description
     return {
         "format": FORMAT,
         "version": VERSION,
         "config": net.config.to_dict(),
-        "inference": description.inference_dict(),
-        "training": description.training_dict(),
+        "inference": {
+            "height": d.height,
+            "width": d.width,
+            "min_depth": d.min_depth,
+            "max_depth": d.max_depth,
+            "convention": dict(CONVENTION),
+        },
+        "training": {"recipe": d.recipe, "cache": d.cache, "initialised_from": d.initialised_from},
         "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
     }
 
@@ -130,13 +125,6 @@ def save_depth_net(path: str | PathLike, net: DepthNet, description: ModelDescri
         torch.save(payload, f)
 
 
-def model_entry(path: str | PathLike, payload: Any) -> dict:
-    """The model file's dict: ``payload``, or the one a training checkpoint embeds; else a CheckpointError."""
-    if isinstance(payload, dict) and payload.get("format") != FORMAT and isinstance(payload.get(EMBED_KEY), dict):
-        payload = payload[EMBED_KEY]
-    return require_format(path, payload, FORMAT, VERSION, " or a training checkpoint holding one")
-
-
 def read_model_file(path: str | PathLike, map_location: str | torch.device = "cpu") -> ModelFile:
     """The network (eval mode, on ``map_location``), description and version of a model file or
     of the one a training checkpoint holds.
@@ -145,7 +133,10 @@ def read_model_file(path: str | PathLike, map_location: str | torch.device = "cp
         FileNotFoundError: no such file.
         CheckpointError: not such a file of this version, or its entries missing or not fitting.
     """
-    entry = model_entry(path, load_torch_file(path, map_location))
+    entry = load_torch_file(path, map_location)
+    if isinstance(entry, dict) and entry.get("format") != FORMAT and isinstance(entry.get(EMBED_KEY), dict):
+        entry = entry[EMBED_KEY]  # a training checkpoint's model file
+    entry = require_format(path, entry, FORMAT, VERSION, " or a training checkpoint holding one")
     try:
         net = DepthNet(DepthNetConfig.from_dict(entry["config"]))
         net.load_state_dict(entry["state_dict"])

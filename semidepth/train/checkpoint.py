@@ -262,10 +262,7 @@ def run_schedule(config: Any, batches_per_epoch: int) -> StepSchedule:
 
 def same_rates(saved: dict, schedule: StepSchedule) -> bool:
     """Whether a checkpoint's schedule gives every step the rate ``schedule`` gives (lengths may differ)."""
-    new = schedule.state_dict()
-    return {k: v for k, v in saved.items() if k != "total_steps"} == {
-        k: v for k, v in new.items() if k != "total_steps"
-    }
+    return saved | {"total_steps": None} == schedule.state_dict() | {"total_steps": None}
 
 
 def bound_changed(config: Any, saved: Any) -> bool:

@@ -315,12 +315,9 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.augment: expected an AugmentConfig, got {type(self.augment).__name__}")
         if self.mode == "supervised" and self.lidar_weight == 0:
             raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
-        for name, choices in (
-            ("precision", PRECISIONS),
-            ("compile", COMPILE_CHOICES),
-            ("memory_format", MEMORY_FORMATS),
-        ):
-            self._choice(name, choices)
+        self._choice("precision", PRECISIONS)
+        self._choice("compile", COMPILE_CHOICES)
+        self._choice("memory_format", MEMORY_FORMATS)
         self._int("workers", 0, optional=True)
         self._int("threads", 1, optional=True)
         _check_bool("TrainConfig", "deterministic", self.deterministic)

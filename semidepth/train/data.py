@@ -109,10 +109,6 @@ def draw_params(config: AugmentConfig, seed: int, epoch: int, indices: Sequence[
     return AugmentParams(torch.from_numpy(flip), *(torch.from_numpy(a).float() for a in (gamma, brightness, colour)))
 
 
-def _mirror(x: Tensor) -> Tensor:
-    return torch.flip(x, dims=(-1,))
-
-
 def augment_batch(batch: dict[str, Tensor], params: AugmentParams) -> dict[str, Tensor]:
     """Apply ``params`` to a device batch (:mod:`semidepth.data.device`); returns a new dict with the
     same keys, shapes, dtypes and device."""
@@ -123,8 +119,8 @@ def augment_batch(batch: dict[str, Tensor], params: AugmentParams) -> dict[str, 
         sel = flip.view(-1, 1, 1, 1)
         for a, b in _VIEW_PAIRS:
             xa, xb = batch[a], batch[b]
-            out[a] = torch.where(sel, _mirror(xb), xa)
-            out[b] = torch.where(sel, _mirror(xa), xb)
+            out[a] = torch.where(sel, xb.flip(-1), xa)
+            out[b] = torch.where(sel, xa.flip(-1), xb)
     shifted = (params.gamma != 1) | (params.brightness != 1) | (params.colour != 1).any(dim=1)
     if bool(shifted.any()):
         dtype = batch["left"].dtype

@@ -59,9 +59,8 @@ def score(
             images = torch.stack([p[0] for p in pairs]).to(device)
             rho = model(images)[0][:, 0].float().cpu().numpy()
             for pred_rho, (_, gt) in zip(rho, pairs):
-                metrics = evaluate_image(
-                    depth_from_inverse(pred_rho, settings.min_depth, settings.max_depth), gt, settings
-                )
+                depth = depth_from_inverse(pred_rho, settings.min_depth, settings.max_depth)
+                metrics = evaluate_image(depth, gt, settings)
                 if not np.isnan(metrics.abs_rel):
                     per_image.append(metrics)
     finally:
