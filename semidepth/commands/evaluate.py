@@ -86,10 +86,9 @@ class Options:
     )
     selection: Path | None = option(
         None,
-        help="KITTI's depth_selection/val_selection_cropped (image/, groundtruth_depth/, ...; its frames are the "
-        f"KB window): scored on --protocol {SELECTION_PROTOCOL} unless told (the protocol choices given "
-        f"one by one start from its); a --predictions file holds one row per groundtruth_depth file, "
-        "its frames in file-name order",
+        help="KITTI's depth_selection/val_selection_cropped (image/, groundtruth_depth/, ...; its frames are the KB "
+        f"window): scored on --protocol {SELECTION_PROTOCOL} unless told (the protocol choices given one by one start "
+        "from its); a --predictions file holds one row per groundtruth_depth file, its frames in file-name order",
         group=FRAMES_GROUP,
         metavar="DIR",
     )

@@ -41,9 +41,8 @@ def run(args: argparse.Namespace) -> int:
     if o.kitti_submission is not None:
         zipped = write_submission(net, images, out, o.kb_crop)
         print(
-            f"{out}: {len(images)} depth maps (uint16, depth x 256, "
-            f"named and sized as the images); {zipped}: the same, "
-            "at the zip's root, for the benchmark's server"
+            f"{out}: {len(images)} depth maps (uint16, depth x 256, named and sized as the images); {zipped}: the "
+            "same, at the zip's root, for the benchmark's server"
         )
         for line in submission_warnings(images):
             print(line, file=sys.stderr)

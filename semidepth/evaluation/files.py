@@ -227,9 +227,8 @@ def prediction_rows(predicted: Split, scored: list[str]) -> list[int]:
     if absent:
         raise KittiFormatError(
             predicted.path,
-            f"names {len(absent)} of the {len(scored)} images scored on none of its "
-            f"{predicted.lines} lines, the first {absent[0]}: the predictions were made "
-            "for other images",
+            f"names {len(absent)} of the {len(scored)} images scored on none of its {predicted.lines} lines, the first "
+            f"{absent[0]}: the predictions were made for other images",
         )
     return [rows[name] for name in scored]
 
@@ -388,7 +387,6 @@ def _check_scale(path: Path, depth_range: tuple[float, float]) -> None:
     if estimates.size and (estimates.min() < low or estimates.max() > high):
         raise KittiFormatError(
             path,
-            f"values {int(estimates.min())}..{int(estimates.max())}, expected depth x "
-            f"{DEPTH_SCALE} within {depth_range[0]:g}-{depth_range[1]:g} m ({low}..{high}) "
-            "or 0 (no estimate)",
+            f"values {int(estimates.min())}..{int(estimates.max())}, expected depth x {DEPTH_SCALE} within "
+            f"{depth_range[0]:g}-{depth_range[1]:g} m ({low}..{high}) or 0 (no estimate)",
         )

@@ -296,9 +296,8 @@ def export_gt_depths(
     if missing:
         name, reason = next(iter(missing.items()))
         raise ValueError(
-            f"{split_file}: {len(missing)} of its {split.lines} lines have no {truth.line()} to export "
-            f"(the first: {name}, {reason}); a gt_depths file holds "
-            "one map per line: give a split of the lines that have it"
+            f"{split_file}: {len(missing)} of its {split.lines} lines have no {truth.line()} to export (the first: "
+            f"{name}, {reason}); a gt_depths file holds one map per line: give a split of the lines that have it"
         )
     items = sorted(items, key=lambda item: item.index)
     read_truth = TruthReader(truth)

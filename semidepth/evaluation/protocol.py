@@ -368,9 +368,8 @@ class Choices:
     kb_crop: bool | None = option(
         None,
         help=f"cut every input to {KB_WIDTH} x {KB_HEIGHT} from the bottom, centred (BTS's do_kb_crop), before "
-        "inference; only that window is scored (--protocol garg_kb: with the Garg crop of the "
-        "full frame, as BTS's offline eval; AdaBins' evaluate.py takes the Garg "
-        "fractions of the window's shape, other pixels)",
+        "inference; only that window is scored (--protocol garg_kb: with the Garg crop of the full frame, as BTS's "
+        "offline eval; AdaBins' evaluate.py takes the Garg fractions of the window's shape, other pixels)",
         group=PROTOCOL_GROUP,
         switch=True,
     )

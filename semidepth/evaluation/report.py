@@ -74,9 +74,8 @@ class EvalReport:
         kb = ", KB crop (352 x 1216 window)" if s.kb_crop else ""
         training = " (training's validation scores at the training size: not comparable)" if self.from_network else ""
         return (
-            f"protocol: {name} ({whose(name)}): {self.truth.line()}, "
-            f"{s.crop} crop{kb}, {s.truth_words()}, predictions clamped to "
-            f"{s.min_depth:g}-{s.max_depth:g} m, full resolution, {self.scaling.words()}{training}"
+            f"protocol: {name} ({whose(name)}): {self.truth.line()}, {s.crop} crop{kb}, {s.truth_words()}, predictions "
+            f"clamped to {s.min_depth:g}-{s.max_depth:g} m, full resolution, {self.scaling.words()}{training}"
         )
 
     def counts_line(self) -> str:
@@ -137,9 +136,8 @@ class EvalReport:
         kind = self.inference["kind"]
         other = next(k for k in PREDICTION_KINDS if k != kind)
         return (
-            f"warning: the median predicted depth, {pred:.3g} m, is "
-            f"{off:.0f}x {'below' if pred < truth else 'above'} the "
-            f"truth's, {truth:.3g} m: are these {other} values? they were read with --prediction-kind {kind}"
+            f"warning: the median predicted depth, {pred:.3g} m, is {off:.0f}x {'below' if pred < truth else 'above'} "
+            f"the truth's, {truth:.3g} m: are these {other} values? they were read with --prediction-kind {kind}"
         )
 
     def count(self, key: str) -> int:
@@ -174,9 +172,8 @@ class EvalReport:
         )
         if "shift_median" in r:
             line += (
-                f"; shifts (1/m): median {r['shift_median']:.4g}, std "
-                f"{r['shift_std']:.4g}; {r['nonpositive_pixels']} pixels "
-                "with an aligned inverse depth not positive, set to 1 / max depth"
+                f"; shifts (1/m): median {r['shift_median']:.4g}, std {r['shift_std']:.4g}; {r['nonpositive_pixels']} "
+                "pixels with an aligned inverse depth not positive, set to 1 / max depth"
             )
         return line
 
