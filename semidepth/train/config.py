@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from kitbase.console import positive_int
-from kitbase.options import flag_name, flags, option, reader, tagged
+from kitbase.options import flag_name, flags, option, tagged
 from kitbase.resize import PAPER_SIZE
 from semidepth.device import DEVICES
 from semidepth.losses.recipes import (
@@ -315,12 +315,9 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.augment: expected an AugmentConfig, got {type(self.augment).__name__}")
         if self.mode == "supervised" and self.lidar_weight == 0:
             raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
-        for name, choices in (
-            ("precision", PRECISIONS),
-            ("compile", COMPILE_CHOICES),
-            ("memory_format", MEMORY_FORMATS),
-        ):
-            self._choice(name, choices)
+        self._choice("precision", PRECISIONS)
+        self._choice("compile", COMPILE_CHOICES)
+        self._choice("memory_format", MEMORY_FORMATS)
         self._int("workers", 0, optional=True)
         self._int("threads", 1, optional=True)
         _check_bool("TrainConfig", "deterministic", self.deterministic)
@@ -535,13 +532,6 @@ class PresetOption:
     @property
     def dest(self) -> str:
         return self.flag[2:].replace("-", "_")
-
-
-def add_preset_options(parser, base: Preset, options: tuple[PresetOption, ...]) -> None:
-    """Add each option to ``parser`` (default None: the preset's value), its help naming that value."""
-    for o in options:
-        default = "" if base[o.field] is None else f" (default {base[o.field]}, the {base.name} preset's)"
-        parser.add_argument(o.flag, type=reader(TrainConfig, o.field), default=None, help=o.help + default)
 
 
 def given_options(args, options: tuple[PresetOption, ...]) -> dict[str, object]:
