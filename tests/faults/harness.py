@@ -150,6 +150,28 @@ SAVED_MAIN = (
 )
 
 
+# TRAIN_MAIN whose data feed waits, before the third step, until GATE exists: a signal sent once the
+# first step is logged lands in a running run, however loaded the machine is.
+GATE_MAIN = (
+    textwrap.dedent("""
+    import pathlib, time
+    import semidepth.train.loop as loop
+
+    feed_next = loop.DataFeed.next
+
+    def gated_next(self, pos, timer):
+        for _ in range(12000 if pos.step >= 2 else 0):  # the guard: 10 minutes
+            if pathlib.Path(GATE).exists():
+                break
+            time.sleep(0.05)
+        return feed_next(self, pos, timer)
+
+    loop.DataFeed.next = gated_next
+""")
+    + TRAIN_MAIN
+)
+
+
 def shrink(config_from_args):
     """``config_from_args`` whose new runs have the tiny network."""
 

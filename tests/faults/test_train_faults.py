@@ -15,7 +15,7 @@ from semidepth.train.checkpoint import load_checkpoint
 from semidepth.train.loop import read_metrics
 from semidepth.train.runtime import stop_on_signals
 from semidepth.train.session import LOCK_NAME
-from tests.faults.harness import SAVED_MAIN, TRAIN_OPTIONS, start_train, steps_logged, wait_for
+from tests.faults.harness import GATE_MAIN, SAVED_MAIN, TRAIN_OPTIONS, start_train, steps_logged, wait_for
 
 RESUME_OPTIONS = ("--quiet", "--threads", "1")
 
@@ -26,21 +26,9 @@ def _steps(run_dir) -> list[int]:
 
 def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refused(tiny_cache, tmp_path, capsys):
     """Ctrl-C as a terminal sends it (to the process group: the DataLoader worker gets it too)."""
-    run_dir = tmp_path / "run"
-    proc = start_train(
-        tmp_path,
-        "--cache",
-        str(tiny_cache),
-        "--out",
-        str(run_dir),
-        "--max-steps",
-        "10",
-        "--checkpoint-every",
-        "1000",
-        "--workers",
-        "1",
-        *TRAIN_OPTIONS,
-    )
+    run_dir, gate = tmp_path / "run", tmp_path / "gate"
+    args = ["--cache", str(tiny_cache), "--out", str(run_dir), "--max-steps", "10", "--checkpoint-every", "1000"]
+    proc = start_train(tmp_path, *args, "--workers", "1", *TRAIN_OPTIONS, main=f"GATE = {str(gate)!r}\n" + GATE_MAIN)
     wait_for(lambda: steps_logged(run_dir / "metrics.jsonl") >= 1, proc, "the first step")
     # While it runs, a second run on the folder (new or resumed) is refused, naming the holder.
     for argv in (
@@ -53,6 +41,7 @@ def test_sigint_checkpoints_prints_the_resume_command_and_a_second_run_is_refuse
             err.count("\n") == 1 and f"another run (pid {proc.pid}, since " in err and f"is writing {run_dir}" in err
         ), err
     os.killpg(proc.pid, signal.SIGINT)
+    gate.touch()  # the run, waiting before its third step, goes on and stops after it
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
