@@ -55,6 +55,7 @@ import argparse
 import json
 import os
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 from kitbase.options import flags, option
@@ -124,27 +125,27 @@ def build(args: AblationConfig) -> Pipeline:
         steps.build_cache(base, reference, "annotated", names, target_resize="zbuffer")
         steps.write_cache_split(reference, frames)
 
+    def write_test_split() -> None:
+        steps.write_split(split, [d.name for d in test], {d.name: d.frames for d in test})
+
+    # Synthesis, projection and audit of the world, and the reference cache.
+    tests = {"test": [vars(d) for d in test]}
+    projected = tuple(steps.projected_folder(proj, n) for n in names)
     stages = [
         Stage(
             "synth",
             lambda: steps.synth_drives(synth, train + test, jobs=args.jobs),
             tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in train + test),
-            params={"train": [vars(d) for d in train], "test": [vars(d) for d in test]},
+            params={"train": [vars(d) for d in train]} | tests,
             clear=(synth,),
         ),
-        Stage(
-            "split",
-            lambda: steps.write_split(split, [d.name for d in test], {d.name: d.frames for d in test}),
-            (split,),
-            after=("synth",),
-            params={"test": [vars(d) for d in test]},
-        ),
+        Stage("split", write_test_split, (split,), after=("synth",), params=tests),
         Stage(
             "project",
             lambda: steps.project_drives(trained, proj, args.jobs),
-            tuple(steps.projected_folder(proj, n) / META_NAME for n in names),
+            tuple(p / META_NAME for p in projected),
             after=("synth",),
-            clear=tuple(steps.projected_folder(proj, n) for n in names),
+            clear=projected,
         ),
         Stage(
             "audit",
@@ -163,40 +164,38 @@ def build(args: AblationConfig) -> Pipeline:
         ),
     ]
     if any(key.startswith("filtered-") for key in caches):
+        filtered = [depth_maps(proj, n, VELODYNE_FILTERED) for n in names]
         stages.append(
             Stage(
                 "project-filtered",
                 lambda: steps.project_drives(trained, proj, args.jobs, FILTER),
-                tuple(depth_maps(proj, n, VELODYNE_FILTERED).meta for n in names),
+                tuple(m.meta for m in filtered),
                 after=("synth",),
                 params={"projection": FILTER.occlusion_filter()},
-                clear=tuple(depth_maps(proj, n, VELODYNE_FILTERED).folder for n in names),
+                clear=tuple(m.folder for m in filtered),
             )
         )
+    # One training cache per target source and resize rule, of the reference cache's frames.
     lidar = replace(base, projected=proj, audits=audit)
+    inputs = {"annotated": base, "filtered": replace(lidar, projection=FILTER)}
     for key, path in caches.items():
         if key == REFERENCE_CACHE:
             continue
         source, resize = key.split("-")
-        inputs = base if source == "annotated" else replace(lidar, projection=FILTER) if source == "filtered" else lidar
 
-        def make(source=source, resize=resize, path=path, inputs=inputs) -> None:
-            steps.build_cache(inputs, path, source, split=frames, target_resize=resize)
+        def make(source=source, resize=resize, path=path) -> None:
+            steps.build_cache(inputs.get(source, lidar), path, source, split=frames, target_resize=resize)
             steps.require_frames_of(path, reference)
 
         after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
-        stages.append(
-            Stage(
-                f"cache-{key}",
-                make,
-                (path,),
-                after=after,
-                params={"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size},
-                clear=steps.cache_files(path),
-            )
-        )
+        params = {"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size}
+        stages.append(steps.cache_stage(f"cache-{key}", make, path, after, params))
     shares = cache / "artifact_share.json"
     row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}
+
+    def make_val() -> None:
+        steps.build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest")
+
     stages += [
         Stage(
             "artifact-share",
@@ -205,18 +204,12 @@ def build(args: AblationConfig) -> Pipeline:
             after=tuple(f"cache-{k}" for k in caches) + ("audit",),
             params={"caches": {k: str(v) for k, v in row_caches.items()}},
         ),
-        Stage(
-            "cache-val",
-            lambda: steps.build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest"),
-            (val,),
-            after=("synth",),
-            params={"source": "annotated", "target_resize": "nearest", **size},
-            clear=steps.cache_files(val),
+        steps.cache_stage(
+            "cache-val", make_val, val, ("synth",), {"source": "annotated", "target_resize": "nearest", **size}
         ),
     ]
-    budget = BUDGET.with_overrides(
-        max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr
-    )
+    # The learning curve's runs, then every row x seed, then the table.
+    budget = BUDGET.with_overrides(max_steps=args.steps, **size, batch_size=args.batch, lr=args.lr)
 
     def train_stage(name: str, row: Row, seed: int, n_steps: int, val_every: int, metrics: Path | None = None) -> Stage:
         """A run of ``row``; with ``metrics``, evaluated on the held-out split into that file."""
@@ -229,8 +222,7 @@ def build(args: AblationConfig) -> Pipeline:
             steps.train_run(caches[key], run_dir, **opts)
             if metrics is not None:
                 metrics.parent.mkdir(parents=True, exist_ok=True)
-                model = run_dir / MODEL_NAME
-                steps.evaluate_run(model, heldout, metrics, **size)
+                steps.evaluate_run(run_dir / MODEL_NAME, heldout, metrics, **size)
 
         outputs = (run_dir / METRICS_NAME, run_dir / MODEL_NAME) if metrics is None else (metrics,)
         after = (f"cache-{key}", "cache-val") + (() if metrics is None else ("split",))
@@ -250,15 +242,8 @@ def build(args: AblationConfig) -> Pipeline:
             results.append((row.name, seed, metrics, work / "runs" / stage / METRICS_NAME))
     trained = tuple(s.name for s in stages[first:])
     table = (work / "ablation.md", work / "ablation_curve.png", work / "ablation.json")
-    stages.append(
-        Stage(
-            "table",
-            lambda: write_table(work, results, curves, args, shares),
-            table,
-            after=trained + ("artifact-share",),
-            params={"trained": trained},
-        )
-    )
+    write = partial(write_table, work, results, curves, args, shares)
+    stages.append(Stage("table", write, table, after=trained + ("artifact-share",), params={"trained": trained}))
     return Pipeline(work, stages)
 
 

@@ -65,10 +65,8 @@ class WelchResult(ClaimTest):
 
 def values(rows: Rows, name: str, region: str, metric: str) -> np.ndarray:
     """The per-seed values of one metric (the seeds where it exists)."""
-    return np.array(
-        [r[region][metric] for r in rows.get(name, []) if region in r and r[region].get(metric) is not None],
-        dtype=np.float64,
-    )
+    found = [r[region][metric] for r in rows.get(name, []) if region in r and r[region].get(metric) is not None]
+    return np.array(found, dtype=np.float64)
 
 
 def spread(v: np.ndarray) -> float:
@@ -136,17 +134,8 @@ def paired_table(results: list[PairedResult]) -> str:
     columns = "claim|region|seeds|improvement [95% CI]|r across seeds|paired t (df)|p|BH q|seed-matched reading"
 
     def cells(t: PairedResult, q: float) -> tuple[str, ...]:
-        return (
-            t.claim.text,
-            t.region,
-            str(t.pairs),
-            _interval(t),
-            _r(t.r),
-            f"{t.t:.2f} ({t.df:.0f})",
-            _p(t.p),
-            _p(q),
-            t.verdict,
-        )
+        stat = f"{t.t:.2f} ({t.df:.0f})"
+        return t.claim.text, t.region, str(t.pairs), _interval(t), _r(t.r), stat, _p(t.p), _p(q), t.verdict
 
     return _tests_table(columns.split("|"), results, cells)
 
@@ -174,19 +163,8 @@ def claims_table(results: list[WelchResult]) -> str:
 
     def cells(t: WelchResult, q: float) -> tuple[str, ...]:
         better, worse = f"{t.claim.better} {t.better_mean:.4f}", f"{t.claim.worse} {t.worse_mean:.4f}"
-        stat = f"{t.t:.2f} ({t.df:.1f})"
-        return (
-            t.claim.text,
-            t.region,
-            better,
-            worse,
-            _interval(t),
-            f"{t.d:+.2f}",
-            stat,
-            _p(t.p),
-            _p(q),
-            f"**{t.verdict}**",
-        )
+        stat, verdict = f"{t.t:.2f} ({t.df:.1f})", f"**{t.verdict}**"
+        return t.claim.text, t.region, better, worse, _interval(t), f"{t.d:+.2f}", stat, _p(t.p), _p(q), verdict
 
     return _tests_table(columns.split("|"), results, cells)
 
@@ -216,10 +194,8 @@ def metrics_table(rows: Rows, region: str) -> str:
     head = "| row | seeds | " + " | ".join(METRIC_NAMES) + " |\n|---|---|" + "---|" * len(METRIC_NAMES) + "\n"
     body = ""
     for name in rows:
-        cells = []
-        for k in METRIC_NAMES:
-            v = values(rows, name, region, k)
-            cells.append(f"{v.mean():.4f} ± {spread(v):.4f}" if v.size else "n/a")
+        found = [values(rows, name, region, k) for k in METRIC_NAMES]
+        cells = [f"{v.mean():.4f} ± {spread(v):.4f}" if v.size else "n/a" for v in found]
         body += f"| {name} | {len(rows[name])} | " + " | ".join(cells) + " |\n"
     return head + body
 
@@ -235,10 +211,6 @@ def per_seed_table(rows: Rows, seeds: list[int], metric: str = "abs_rel") -> str
     head = "| row | " + " | ".join(per_seed_column(*c) for c in cols) + " |\n|---|" + "---|" * len(cols) + "\n"
     body = ""
     for name, runs in rows.items():
-        cells = []
-        for region, seed in cols:
-            i = seeds.index(seed)
-            value = runs[i].get(region, {}).get(metric) if i < len(runs) else None
-            cells.append("n/a" if value is None else f"{value:.4f}")
-        body += f"| {name} | " + " | ".join(cells) + " |\n"
+        found = [runs[i].get(r, {}).get(metric) if (i := seeds.index(s)) < len(runs) else None for r, s in cols]
+        body += f"| {name} | " + " | ".join("n/a" if v is None else f"{v:.4f}" for v in found) + " |\n"
     return head + body

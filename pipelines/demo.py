@@ -141,6 +141,16 @@ def build(
 
     lidar = replace(base, projected=proj, audits=audit)
     maps = tuple(steps.projected_folder(proj, n) for n in names)
+    train_cache, val_cache = cache / "train.h5", cache / "val.h5"
+    train_params = {**size, "source": "audited", "target_resize": target_resize}
+    train_inputs = tuple(p for m, n in zip(maps, names) for p in (m, steps.flags_folder(audit, n)))
+
+    def make_train_cache() -> None:
+        steps.build_cache(lidar, train_cache, "audited", names, target_resize=target_resize)
+
+    def make_val_cache() -> None:
+        steps.build_cache(base, val_cache, "annotated", [test])
+
     stages = [
         Stage(
             "synth",
@@ -164,31 +174,9 @@ def build(
             inputs=maps,
             clear=(audit,),
         ),
-        Stage(
-            "cache",
-            lambda: steps.build_cache(lidar, cache / "train.h5", "audited", names, target_resize=target_resize),
-            (cache / "train.h5",),
-            after=("audit",),
-            inputs=tuple(p for m, n in zip(maps, names) for p in (m, steps.flags_folder(audit, n))),
-            params={**size, "source": "audited", "target_resize": target_resize},
-            clear=steps.cache_files(cache / "train.h5"),
-        ),
-        Stage(
-            "cache-val",
-            lambda: steps.build_cache(base, cache / "val.h5", "annotated", [test]),
-            (cache / "val.h5",),
-            after=("synth",),
-            params={**size, "source": "annotated"},
-            clear=steps.cache_files(cache / "val.h5"),
-        ),
-        Stage(
-            "train",
-            lambda: steps.train_run(cache / "train.h5", run_dir, **train_opts),
-            (model,),
-            after=("cache", "cache-val"),
-            params=steps.train_params(train_opts),
-            clear=(run_dir,),
-        ),
+        steps.cache_stage("cache", make_train_cache, train_cache, ("audit",), train_params, inputs=train_inputs),
+        steps.cache_stage("cache-val", make_val_cache, val_cache, ("synth",), {**size, "source": "annotated"}),
+        steps.train_stage("train", train_cache, run_dir, train_opts, after=("cache", "cache-val")),
         Stage("evaluate", evaluate, (metrics, metrics_pp), after=("train",)),
         Stage("baseline", baseline, (blind, blind_metrics), after=("project",), inputs=maps),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate", "baseline")),

@@ -33,11 +33,9 @@ import argparse
 import json
 import shutil
 import textwrap
-from contextlib import nullcontext
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
-
-from joblib import delayed
 
 from kitbase.console import USER_ERRORS
 from kitbase.options import option
@@ -151,22 +149,7 @@ def build(args: KittiConfig) -> Pipeline:
     blind, model, test = work / "image_blind.npy", run_dir / MODEL_NAME, args.test_split
 
     def per_drive(fn, chosen: list[Path]):
-        def run():
-            if not chosen:
-                return
-            backend = nullcontext()
-            if args.dask:
-                import joblib
-                from distributed import Client
-
-                Client(args.dask)
-                backend = joblib.parallel_config(backend="dask")
-            from kittiprep.stage_runner import worker_pool
-
-            with backend, worker_pool(args.jobs) as pool:
-                pool(delayed(fn)(d) for d in chosen)
-
-        return run
+        return partial(steps.per_drive, fn, chosen, args.jobs, args.dask)
 
     def cache_run():
         src = TargetSource(args.source)
@@ -191,6 +174,7 @@ def build(args: KittiConfig) -> Pipeline:
         write_kitti_report(work, (raw, annotated), (args.train_split, test), args.source, args.deskew, audits)
 
     deskew = {"deskew": args.deskew}
+    cache_params = {"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew}
     maps = tuple(steps.projected_folder(proj, d.name) for d in drives)
     flags = tuple(steps.flags_folder(audit, d.name) for d in audited)
     stages = [
@@ -211,23 +195,10 @@ def build(args: KittiConfig) -> Pipeline:
             params=deskew,
             clear=(audit,),
         ),
-        Stage(
-            "cache",
-            cache_run,
-            (cache,),
-            after=("audit",),
-            inputs=(*annotated_roots, args.train_split, *maps, *flags),
-            params={"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew},
-            clear=steps.cache_files(cache),
+        steps.cache_stage(
+            "cache", cache_run, cache, ("audit",), cache_params, (*annotated_roots, args.train_split, *maps, *flags)
         ),
-        Stage(
-            "train",
-            lambda: steps.train_run(cache, run_dir, **opts),
-            (model,),
-            after=("cache",),
-            params=steps.train_params(opts),
-            clear=(run_dir,),
-        ),
+        steps.train_stage("train", cache, run_dir, opts, after=("cache",)),
         Stage(
             "evaluate",
             evaluate,

@@ -1,6 +1,5 @@
-"""``report.md`` of a pipeline run: the audit summary, the evaluation tables, the figures of
-held-out frames (:func:`heldout_figure`, :func:`heldout_pictures`) and of learning
-(:func:`learning_curves`), and whether the network beat the image-blind baseline."""
+"""The pieces of a pipeline's ``report.md``: markdown tables and sections, and the figures of
+held-out frames and of learning."""
 
 from __future__ import annotations
 
@@ -83,10 +82,9 @@ HELDOUT_TITLES = (
 def heldout_figure(
     model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int
 ) -> tuple[Path, list[float]]:
-    """Held-out frames side by side, one row each: input | predicted depth | dense truth | error map;
-    ``frames``: ``(name, left image, dense truth PNG)``; ``height``, ``width``: the network's input.
-    Depth as inverse depth (magma, one scale per row), the error ``|pred - truth| / truth`` (inferno,
-    grey without truth), each row with its Abs Rel over the whole image. Returns ``(out, per-frame Abs Rel)``."""
+    """Held-out frames, one row each: input | predicted depth | dense truth (inverse depth, one scale per
+    row) | ``|pred - truth| / truth``, with the Abs Rel over the whole image; ``frames``: ``(name, left
+    image, dense truth PNG)``; ``height``, ``width``: the network's input. Returns ``(out, per-frame Abs Rel)``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -98,7 +96,7 @@ def heldout_figure(
     net = load_inference_model(model, height, width)
     settings = EvalSettings(crop="none", max_depth=MAX_DEPTH_M)
     fig, axes = plt.subplots(len(frames), 4, figsize=(16, 1.35 * len(frames) + 0.6), squeeze=False)
-    cmap = plt.get_cmap("inferno").with_extremes(bad="0.6")
+    error = dict(cmap=plt.get_cmap("inferno").with_extremes(bad="0.6"), vmin=0, vmax=ERROR_MAX)
     box = dict(facecolor="white", alpha=0.8, lw=0, pad=1.5)
     errors = []
     for row, (name, image, truth_path) in zip(axes, frames):
@@ -107,12 +105,7 @@ def heldout_figure(
         errors.append(abs_rel)
         rel = np.ma.masked_where(~valid, np.abs(pred - truth) / np.maximum(truth, 1e-6))
         depth = dict(cmap="magma", vmin=0, vmax=top)
-        panels = [
-            (rgb, {}),
-            (_inverse(pred), depth),
-            (_inverse(truth), depth),
-            (rel, dict(cmap=cmap, vmin=0, vmax=ERROR_MAX)),
-        ]
+        panels = [(rgb, {}), (_inverse(pred), depth), (_inverse(truth), depth), (rel, error)]
         for ax, (img, style) in zip(row, panels):
             shown = ax.imshow(img, **style)
             ax.set_xticks([])
@@ -134,10 +127,8 @@ def heldout_pictures(
     model: Path, frames: list[tuple[str, Path, Path]], out_dir: Path, height: int, width: int
 ) -> list[tuple[Path, float]]:
     """Held-out real frames, one PNG each at the frame's size (``out_dir/heldout_<drive>_<frame>_<side>.png``):
-    the input, the predicted depth, the sparse truth's points and the relative error at them, stacked;
-    ``frames``: ``(name, image, truth PNG)``, ``name`` as ``<date>/<drive> <frame> <l|r>``. Drawn as
-    :func:`heldout_figure`, points ``POINT_SIZE`` pixels wide, each labelled with its Abs Rel (Garg crop,
-    80 m). Returns ``(picture, Abs Rel)`` per frame."""
+    input, predicted depth, the sparse truth's points and the relative error at them, stacked, with the
+    Abs Rel (Garg crop, 80 m); ``name`` as ``<date>/<drive> <frame> <l|r>``. Returns ``(picture, Abs Rel)`` each."""
     import cv2
 
     from kitbase.atomic import atomic_path
@@ -192,9 +183,8 @@ def baseline_line(network: float, baseline: float, truth: str) -> str:
 
 
 def audit_table(reports: dict[str, Path]) -> str:
-    """Markdown: the audit's Table-1 rows (raw LiDAR against the annotated maps) per drive, camera and
-    motion compensation, then over all drives (metrics: mean over frames; fractions pooled), then the
-    paper's row. ``reports``: drive name -> its audit's ``report.json``."""
+    """Markdown: the audit's Table-1 rows per drive, camera and motion compensation, then over all drives
+    (metrics: mean over frames; fractions pooled), then the paper's row. ``reports``: drive -> ``report.json``."""
     if not reports:
         raise ValueError("audit_table: expected at least one audit report, got none")
     head = f"| drive | cam | deskew | frames | overlap | {' | '.join(METRIC_NAMES)} | artifacts |\n"
@@ -204,9 +194,8 @@ def audit_table(reports: dict[str, Path]) -> str:
         cells = [f"{100 * g['overlap_fraction']:.2f}%" if g.get("overlap_fraction") is not None else "n/a"]
         cells += [f"{g[k]:.4f}" if g.get(k) is not None else "n/a" for k in METRIC_NAMES]
         cells.append(f"{100 * g['artifact_fraction']:.2f}%" if g.get("artifact_fraction") is not None else "")
-        return (
-            f"| {label} | {g.get('cam', '')} | {g.get('deskew', '')} | {g.get('frames', '')} | {' | '.join(cells)} |\n"
-        )
+        head = f"| {label} | {g.get('cam', '')} | {g.get('deskew', '')} | {g.get('frames', '')} | "
+        return head + " | ".join(cells) + " |\n"
 
     rows, pooled = [], {}
     for name, path in reports.items():
@@ -227,9 +216,7 @@ def audit_table(reports: dict[str, Path]) -> str:
         }
         fractions = {"overlap_fraction": overlap / points if points else None}
         fractions["artifact_fraction"] = far / overlap if overlap else None
-        rows.append(
-            line(f"all {len(reports)} drives", {"cam": cam, "deskew": deskew, "frames": frames, **mean, **fractions})
-        )
+        rows.append(line(f"all {len(reports)} drives", dict(cam=cam, deskew=deskew, frames=frames) | mean | fractions))
     rows.append(line("paper (Eigen, raw LiDAR)", {**paper, "artifact_fraction": None}))
     return head + "".join(rows)
 
@@ -242,8 +229,8 @@ def learning_curves(
     final_label: str = "evaluation vs dense truth",
     baseline_label: str = "image-blind baseline",
 ) -> Path:
-    """PNG ``out``: the training loss per step and the held-out Abs Rel per validation of a run's
-    ``metrics.jsonl``, with the final evaluation's Abs Rel as a point and a baseline's as a line."""
+    """PNG ``out``: a run's training loss per step and held-out Abs Rel per validation (``metrics.jsonl``),
+    the final evaluation's Abs Rel as a point and a baseline's as a line."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -311,6 +298,9 @@ def training_section(
     )
 
 
+VALIDATION = ("val_abs_rel", "val_rmse", "val_a1")
+
+
 def validation_table(metrics: Path) -> str:
     """Markdown table of the validation lines of a ``metrics.jsonl``: step, Abs Rel, RMSE, delta1."""
     from semidepth.train.loop import read_metrics
@@ -319,11 +309,6 @@ def validation_table(metrics: Path) -> str:
     if not rows:
         return "(no validation during training)"
 
-    def cell(value) -> str:
-        return "n/a" if value is None else f"{value:.4f}"
-
     head = "| step | held-out Abs Rel | RMSE (m) | delta1 |\n|---:|---:|---:|---:|\n"
-    return head + "".join(
-        f"| {r['step']} | {cell(r.get('val_abs_rel'))} | {cell(r.get('val_rmse'))} | {cell(r.get('val_a1'))} |\n"
-        for r in rows
-    )
+    cells = [[r["step"], *("n/a" if r.get(k) is None else f"{r[k]:.4f}" for k in VALIDATION)] for r in rows]
+    return head + "".join("| " + " | ".join(map(str, c)) + " |\n" for c in cells)

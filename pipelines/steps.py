@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from kittiprep.io.layout import audit_report as audit_report
 from kittiprep.io.splits import FrameRef, read_split, split_line
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.synth.kitti_calib import DEFAULT_DATE as DATE  # the synthetic drives' recording day
+from pipelines.stages import Stage
 from semidepth.evaluation.protocol import DEFAULT_PROTOCOL, PROTOCOLS, Protocol
 from semidepth.train.config import Preset, PresetOption, TrainConfig
 
@@ -80,6 +82,25 @@ def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2, gray_camer
     cfgs = [SynthConfig(frames=d.frames, seed=d.seed, drive=d.drive, **common) for d in drives]
     with worker_pool(min(jobs, len(cfgs))) as pool:
         pool(delayed(generate)(c, False) for c in cfgs)
+
+
+def per_drive(fn: Any, drives: list[Path], jobs: int, dask: str | None = None) -> None:
+    """``fn(drive)`` for each drive through joblib (``jobs`` workers; on the Dask cluster at ``dask`` if given)."""
+    from contextlib import nullcontext
+
+    from kittiprep.stage_runner import worker_pool
+
+    if not drives:
+        return
+    backend = nullcontext()
+    if dask:
+        import joblib
+        from distributed import Client
+
+        Client(dask)
+        backend = joblib.parallel_config(backend="dask")
+    with backend, worker_pool(jobs) as pool:
+        pool(delayed(fn)(d) for d in drives)
 
 
 def projected_folder(root: Path, drive_name: str) -> Path:
@@ -341,3 +362,16 @@ def evaluate_depth_file(predictions: Path, on: Scoring, out: Path) -> dict:
         out,
     )
     return json.loads(out.read_text())
+
+
+def cache_stage(name: str, build: Any, cache: Path, after: tuple[str, ...], params: dict, inputs=()) -> Stage:
+    """The stage running ``build()`` to make ``cache``; it owns the cache and its partial file."""
+    return Stage(name, build, (cache,), after=after, inputs=inputs, params=params, clear=cache_files(cache))
+
+
+def train_stage(name: str, cache: Path, run_dir: Path, options: dict, after: tuple[str, ...]) -> Stage:
+    """The stage training on ``cache`` into ``run_dir`` (:func:`train_run`); its output is the model."""
+    from semidepth.train.session import MODEL_NAME
+
+    run = partial(train_run, cache, run_dir, **options)
+    return Stage(name, run, (run_dir / MODEL_NAME,), after=after, params=train_params(options), clear=(run_dir,))
