@@ -79,8 +79,7 @@ FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)
 
 
 def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:
-    """``artifact_share.json``: per row, the share of its training cache's targets that are the
-    audit's ``farther`` points (:func:`kittiprep.cache.artifacts.cache_artifacts`)."""
+    """``artifact_share.json``: per row, the share of its cache's targets that are the audit's ``farther`` points."""
     from dataclasses import asdict
 
     from kitbase.atomic import write_text_atomic
@@ -255,7 +254,7 @@ def write_table(
     shares: Path | None = None,
 ) -> None:
     """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs'
-    files (and, where given, the rows' surviving artifacts, :func:`write_artifact_shares`)."""
+    files and, where given, :func:`write_artifact_shares`' file."""
     seeds = list(args.seeds)
     # Entry i of a row is seed seeds[i]'s run in every row (the seed-matched reading pairs them so).
     by_run = {(name, seed): path for name, seed, path, _ in results}
@@ -285,9 +284,8 @@ def write_table(
         "tests of this table; d: the improvement over the two rows' pooled standard deviation (Cohen's d).\n\n"
         + tables.claims_table(results_tests)
     )
-    heading = "Density versus artifacts"
-    if study.name == "paper":
-        heading = "The paper's claims and the density-versus-artifacts question"
+    paper = study.name == "paper"
+    heading = "The paper's claims and the density-versus-artifacts question" if paper else "Density versus artifacts"
     sections = [("Budget", budget)]
     if found is not None:
         sections.append(("Artifacts that survive in the targets", artifact_table(found)))
@@ -307,14 +305,11 @@ def write_table(
         )
         sections.append(("Learning curve", curve_text))
     at_budget = {name: [read_curve(j) for n, _, _, j in results if n == name] for name in rows}
-    sections.append(
-        (
-            "Validation during the ablation's runs",
-            "Held-out Abs Rel (annotated maps at the training resolution) at "
-            "a quarter, half, three quarters and the end of every run, mean ± std over seeds.\n\n"
-            + curve_table(at_budget),
-        )
+    validation = (
+        "Held-out Abs Rel (annotated maps at the training resolution) at a quarter, half, three quarters and "
+        "the end of every run, mean ± std over seeds.\n\n" + curve_table(at_budget)
     )
+    sections.append(("Validation during the ablation's runs", validation))
     sections += [(f"Held-out metrics {label}", tables.metrics_table(rows, region)) for region, label in tables.REGIONS]
     sections.append(("Abs Rel of every run", tables.per_seed_table(rows, seeds)))
     write_report(work / "ablation.md", "SemiDepth ablation in simulation", sections)
@@ -335,8 +330,8 @@ ASKED_ABOVE = 0.005  # the question is asked only where raw LiDAR's targets keep
 
 
 def artifact_table(shares: dict[str, dict]) -> str:
-    """Markdown: per row, its training cache's rule, targets and the share that are the audit's
-    ``farther`` points, then whether the density-versus-artifacts question is asked at all."""
+    """Markdown: per row, its cache's rule, targets and share of the audit's ``farther`` points, then
+    whether the density-versus-artifacts question is asked at all."""
     head = (
         "| row | cache | rule | target pixels | artifact pixels | share | flagged share at full resolution |\n"
         "|---|---|---|---|---|---|---|\n"
@@ -367,7 +362,7 @@ def artifact_table(shares: dict[str, dict]) -> str:
 
 
 def training_stages(pipeline: Pipeline) -> list[str]:
-    """The names of the stages that train (the learning curve's and every row x seed)."""
+    """The names of the stages that train."""
     return list(pipeline.stages[-1].params["trained"])
 
 
@@ -377,8 +372,7 @@ def _run_stage(args: AblationConfig, name: str) -> None:
 
 @dataclass(frozen=True, kw_only=True)
 class AblationConfig(RunFlags):
-    """The pipeline's options: the world, the training budget (defaults: the ablation preset's), the
-    study, the learning curve, the processes; ``threads`` and ``curve_rows`` default from the others."""
+    """The pipeline's options; ``threads`` and ``curve_rows`` default from the others."""
 
     out: Path = option(Path("runs/ablation"), help=None)
     train_drives: int = option(3, help=None)
@@ -432,7 +426,6 @@ def parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: list[str] | None = None) -> AblationConfig:
-    """The pipeline's options, checked."""
     return parse(parser(), AblationConfig, argv)
 
 

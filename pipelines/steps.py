@@ -33,8 +33,8 @@ RECIPE_HELP = {
 
 
 def overrides(base: Preset, name: str, help: str | None = None) -> Any:
-    """Option ``name``, overriding TrainConfig's ``TRAINS.get(name, name)``: None (``base``'s value) unless
-    given, read as ``semidepth train`` reads it; ``help`` (default :data:`RECIPE_HELP`'s) gets ``base``'s value."""
+    """Option ``name`` overriding TrainConfig's ``TRAINS.get(name, name)``: None (``base``'s value) unless given,
+    read as ``semidepth train`` reads it; ``help`` (default :data:`RECIPE_HELP`'s) gets ``base``'s value."""
     field = TRAINS.get(name, name)
     default = "" if base[field] is None else f" (default {base[field]}, the {base.name} preset's)"
     return option(None, help=(help or RECIPE_HELP[name]) + default, read=reader(TrainConfig, field), tags={PRESET})
@@ -47,8 +47,6 @@ def preset_options(cls: type) -> tuple[PresetOption, ...]:
 
 @dataclass(frozen=True)
 class SynthDrive:
-    """A synthetic drive to generate: number, frames, seed."""
-
     drive: str
     frames: int
     seed: int
@@ -69,8 +67,7 @@ def sweep_timestamps(drive: Path) -> Path:
 
 
 def synth_drives(root: Path, drives: list[SynthDrive], jobs: int = 2, gray_cameras: bool = True) -> None:
-    """Generate the drives not yet complete under ``root`` (an unfinished one is made again), one
-    per single-process worker; ``gray_cameras`` as :class:`kittiprep.synth.config.SynthConfig`'s."""
+    """Generate the drives not complete under ``root`` (an unfinished one again), one per single-process worker."""
     from kittiprep.stage_runner import worker_pool
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
@@ -109,7 +106,7 @@ def projected_folder(root: Path, drive_name: str) -> Path:
 
 
 def project_drives(drives: list[Path], out: Path, jobs: int = 0, projection: ProjectionSpec = ProjectionSpec()) -> None:
-    """``kittiprep project`` of each drive into one root; frames a run of the same settings finished are kept."""
+    """``kittiprep project`` of each drive into one root (what a run of the same settings finished is kept)."""
     from kittiprep.project.config import ProjectConfig
     from kittiprep.project.run import run_projection
 
@@ -123,31 +120,23 @@ def flags_folder(audit_root: Path, drive_name: str) -> Path:
 
 
 def audit_drives(
-    drives: list[Path],
-    annotated: Path,
-    projected: Path | None,
-    out: Path,
-    jobs: int = 0,
-    projection: ProjectionSpec = ProjectionSpec(),
+    drives: list[Path], annotated: Path, projected: Path | None, out: Path, jobs: int = 0, projection=ProjectionSpec()
 ) -> None:
     """Audit each drive into ``out`` unless its audit is there (written whole or not at all); the
     scans are projected on the fly with ``projection`` when ``projected`` is None."""
     from kittiprep.audit.config import AuditConfig
     from kittiprep.audit.run import run_audit
 
+    common = dict(annotated=annotated, out=out, projected=projected, jobs=jobs, projection=projection)
     for d in drives:
         if not flags_folder(out, d.name).exists():
-            cfg = AuditConfig(
-                drive=d, annotated=annotated, out=out, projected=projected, jobs=jobs, projection=projection
-            )
-            run_audit(cfg, progress=False)
+            run_audit(AuditConfig(drive=d, **common), progress=False)
 
 
 @dataclass(frozen=True)
 class CacheInputs:
-    """What a pipeline's caches are built from: the roots, the cache size and workers, and for
-    the LiDAR sources :func:`project_drives`' root, :func:`audit_drives`' root (``audited``) and
-    how their maps were projected."""
+    """What a pipeline's caches are built from: the roots, the size, the workers, and for the LiDAR
+    sources the projected maps' root, the audits' root (``audited``) and how the maps were projected."""
 
     raw: Path
     annotated: Path
@@ -159,14 +148,7 @@ class CacheInputs:
     projection: ProjectionSpec = ProjectionSpec()
 
 
-def build_cache(
-    inputs: CacheInputs,
-    out: Path,
-    source: str,
-    drives: list[str] = (),
-    split: Path | None = None,
-    target_resize: str | None = None,
-) -> None:
+def build_cache(inputs: CacheInputs, out: Path, source: str, drives=(), split=None, target_resize=None) -> None:
     """Cache ``drives`` whole, or only the frames ``split`` names; ``target_resize`` None: the
     cache's default rule. An interrupted build of ``out`` is resumed; a complete ``out`` is kept."""
     from kittiprep.cache.build import build_cache as build
@@ -177,10 +159,10 @@ def build_cache(
     flags = (inputs.audits,) if inputs.audits is not None and source == "audited" else ()
     resize = {} if target_resize is None else {"target_resize": target_resize}
     roots = {k: v for k, v in vars(inputs).items() if k != "audits"}
-    config = CacheConfig(
-        out=out, drives=() if split else tuple(drives), split=split, source=source, flags=flags, **roots, **resize
+    drives = () if split else tuple(drives)
+    build(
+        CacheConfig(out=out, drives=drives, split=split, source=source, flags=flags, **roots, **resize), progress=False
     )
-    build(config, progress=False)
 
 
 def cache_files(cache: Path) -> tuple[Path, Path]:
@@ -191,11 +173,10 @@ def cache_files(cache: Path) -> tuple[Path, Path]:
 
 
 def merged_root(roots: list[Path], view: Path) -> Path:
-    """``roots[0]`` when alone, else ``view``: links to each root's second-level entries (a raw root's
-    ``<date>/<drive>`` and ``<date>/calib_*.txt``, an annotated root's ``<subset>/<drive>``), rebuilt
-    only when they changed, so that it never looks newer than what was made from it. Raises
-    KittiFormatError (a root missing) or ValueError (an entry in two roots, but calibration files of the same bytes).
-    """
+    """``roots[0]`` when alone, else ``view``: links to each root's second-level entries (``<date>/<drive>``,
+    ``<date>/calib_*.txt``, ``<subset>/<drive>``), rebuilt only when they changed, so that it never looks newer
+    than what was made from it. KittiFormatError: a root missing; ValueError: an entry in two roots (but
+    calibration files of the same bytes)."""
     import filecmp
     import os
 
@@ -260,9 +241,8 @@ def require_frames_of(cache: Path, reference: Path) -> None:
 
 
 def train_params(options: dict) -> dict:
-    """A training stage's parameters: ``options`` (TrainConfig's fields but ``out``, ``cache``) with what
-    they leave to TrainConfig resolved, so that a change is named with both values (the settings
-    ``--resume`` may change are left to ``options``)."""
+    """A training stage's parameters: ``options`` (TrainConfig's fields but ``out``, ``cache``) with what they
+    leave to TrainConfig resolved, so that a change names both values (but those ``--resume`` may change)."""
     from semidepth.train.config import RESUMABLE, TrainConfig
 
     resolved = TrainConfig(out=Path("."), **options).to_dict()
@@ -270,8 +250,8 @@ def train_params(options: dict) -> dict:
 
 
 def train_run(cache: Path, run_dir: Path, **options) -> Path:
-    """Train on ``cache`` into ``run_dir`` and return the model file; a checkpointed run there is
-    continued as ``semidepth train --resume`` would (its config must be ``options``')."""
+    """Train on ``cache`` into ``run_dir`` and return the model file; a checkpointed run there is continued
+    as ``semidepth train --resume`` would."""
     from semidepth.data.dataset import CacheDataset
     from semidepth.train.checkpoint import CHECKPOINT_NAME
     from semidepth.train.config import TrainConfig
@@ -298,8 +278,7 @@ def _write_lines(path: Path, lines: list[str]) -> None:
 
 @dataclass(frozen=True)
 class Scoring:
-    """What a pipeline scores on: the raw and annotated roots, the split, the dense truth root (None:
-    none; a depth file is scored without it) and the protocol."""
+    """What a pipeline scores on; ``truth``: the dense truth root (None: none; a depth file is scored without it)."""
 
     raw: Path
     annotated: Path
@@ -309,8 +288,7 @@ class Scoring:
 
 
 def evaluate_run(model: Path, on: Scoring, out: Path, height: int, width: int, post_process: bool = False) -> dict:
-    """Score a model on a split as ``semidepth evaluate --protocol`` does (with Monodepth's
-    post-processing if asked); writes the metrics JSON ``out`` and returns it."""
+    """Score a model as ``semidepth evaluate --protocol`` does; writes the metrics JSON ``out`` and returns it."""
     from semidepth.evaluation.frames import Frames, items_from_split
     from semidepth.evaluation.report import Evaluation, Running
     from semidepth.evaluation.run import evaluate_checkpoint
@@ -323,9 +301,8 @@ def evaluate_run(model: Path, on: Scoring, out: Path, height: int, width: int, p
 
 
 def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) -> int:
-    """Write the image-blind baseline (:mod:`semidepth.evaluation.image_blind`) of the frames ``split``
-    names, from their camera-``cam`` maps under ``projected``, as a (1, H, W) depth ``.npy``; returns
-    the number of maps used (at most ``MAX_FRAMES``, evenly spaced; others' sizes resized to the first's).
+    """Write the image-blind baseline (:mod:`semidepth.evaluation.image_blind`) of ``split``'s camera-``cam``
+    maps under ``projected`` as a (1, H, W) depth ``.npy``; returns the number of maps used.
     ValueError: no frame of ``split`` has a projected map."""
     import numpy as np
 
@@ -345,8 +322,7 @@ def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) 
 
 
 def evaluate_depth_file(predictions: Path, on: Scoring, out: Path) -> dict:
-    """Score a (1, H, W) or (N, H, W) depth ``.npy`` (m, unscaled) on a split as a network is; writes
-    the metrics JSON ``out`` and returns it."""
+    """Score a (1, H, W) or (N, H, W) depth ``.npy`` (m, unscaled) as a network is; writes and returns the metrics."""
     from semidepth.evaluation.files import PredictionFile
     from semidepth.evaluation.frames import Frames, line_items
     from semidepth.evaluation.protocol import Scaling
