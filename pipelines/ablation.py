@@ -130,50 +130,27 @@ def build(args: AblationConfig) -> Pipeline:
     # Synthesis, projection and audit of the world, and the reference cache.
     tests = {"test": [vars(d) for d in test]}
     projected = tuple(steps.projected_folder(proj, n) for n in names)
+    synthesize = partial(steps.synth_drives, synth, train + test, jobs=args.jobs)
+    sweeps = tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in train + test)
+    project = partial(steps.project_drives, trained, proj, args.jobs)
+    audit_run = partial(steps.audit_drives, trained, layout.annotated, proj, audit, args.jobs)
+    audited = tuple(steps.audit_report(audit, n) for n in names)
+    zbuffer, reference_made = {"source": "annotated", "target_resize": "zbuffer", **size}, (reference, frames)
     stages = [
-        Stage(
-            "synth",
-            lambda: steps.synth_drives(synth, train + test, jobs=args.jobs),
-            tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in train + test),
-            params={"train": [vars(d) for d in train]} | tests,
-            clear=(synth,),
-        ),
+        Stage("synth", synthesize, sweeps, params={"train": [vars(d) for d in train]} | tests, clear=(synth,)),
         Stage("split", write_test_split, (split,), after=("synth",), params=tests),
-        Stage(
-            "project",
-            lambda: steps.project_drives(trained, proj, args.jobs),
-            tuple(p / META_NAME for p in projected),
-            after=("synth",),
-            clear=projected,
-        ),
-        Stage(
-            "audit",
-            lambda: steps.audit_drives(trained, layout.annotated, proj, audit, args.jobs),
-            tuple(steps.audit_report(audit, n) for n in names),
-            after=("project",),
-            clear=(audit,),
-        ),
-        Stage(
-            f"cache-{REFERENCE_CACHE}",
-            cache_reference,
-            (reference, frames),
-            after=("synth",),
-            params={"source": "annotated", "target_resize": "zbuffer", **size},
-            clear=steps.cache_files(reference),
+        Stage("project", project, tuple(p / META_NAME for p in projected), after=("synth",), clear=projected),
+        Stage("audit", audit_run, audited, after=("project",), clear=(audit,)),
+        steps.cache_stage(
+            f"cache-{REFERENCE_CACHE}", cache_reference, reference, ("synth",), zbuffer, outputs=reference_made
         ),
     ]
     if any(key.startswith("filtered-") for key in caches):
         filtered = [depth_maps(proj, n, VELODYNE_FILTERED) for n in names]
-        stages.append(
-            Stage(
-                "project-filtered",
-                lambda: steps.project_drives(trained, proj, args.jobs, FILTER),
-                tuple(m.meta for m in filtered),
-                after=("synth",),
-                params={"projection": FILTER.occlusion_filter()},
-                clear=tuple(m.folder for m in filtered),
-            )
-        )
+        project_filtered = partial(steps.project_drives, trained, proj, args.jobs, FILTER)
+        params, clear = {"projection": FILTER.occlusion_filter()}, tuple(m.folder for m in filtered)
+        metas = tuple(m.meta for m in filtered)
+        stages.append(Stage("project-filtered", project_filtered, metas, ("synth",), params=params, clear=clear))
     # One training cache per target source and resize rule, of the reference cache's frames.
     lidar = replace(base, projected=proj, audits=audit)
     inputs = {"annotated": base, "filtered": replace(lidar, projection=FILTER)}
@@ -195,17 +172,12 @@ def build(args: AblationConfig) -> Pipeline:
     def make_val() -> None:
         steps.build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest")
 
+    share_run = partial(write_artifact_shares, row_caches, proj, audit, shares)
+    share_params = {"caches": {k: str(v) for k, v in row_caches.items()}}
+    nearest = {"source": "annotated", "target_resize": "nearest", **size}
     stages += [
-        Stage(
-            "artifact-share",
-            lambda: write_artifact_shares(row_caches, proj, audit, shares),
-            (shares,),
-            after=tuple(f"cache-{k}" for k in caches) + ("audit",),
-            params={"caches": {k: str(v) for k, v in row_caches.items()}},
-        ),
-        steps.cache_stage(
-            "cache-val", make_val, val, ("synth",), {"source": "annotated", "target_resize": "nearest", **size}
-        ),
+        Stage("artifact-share", share_run, (shares,), (*(f"cache-{k}" for k in caches), "audit"), params=share_params),
+        steps.cache_stage("cache-val", make_val, val, ("synth",), nearest),
     ]
     # The learning curve's runs, then every row x seed, then the table.
     budget = BUDGET.with_overrides(max_steps=args.steps, **size, batch_size=args.batch, lr=args.lr)

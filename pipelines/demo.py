@@ -24,6 +24,7 @@ import argparse
 import json
 import time
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 from kitbase.options import option
@@ -151,29 +152,17 @@ def build(
     def make_val_cache() -> None:
         steps.build_cache(base, val_cache, "annotated", [test])
 
+    drives = [*train_drives, test_drive]
+    synthesize = partial(steps.synth_drives, synth, drives, jobs=jobs, gray_cameras=GRAY_CAMERAS)
+    sweeps = tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in drives)
+    made = {"drives": [vars(d) for d in drives], "gray_cameras": GRAY_CAMERAS}
+    project = partial(steps.project_drives, trained, proj, jobs)
+    audit_run = partial(steps.audit_drives, trained, annotated, proj, audit, jobs)
+    audited = tuple(steps.audit_report(audit, n) for n in names)
     stages = [
-        Stage(
-            "synth",
-            lambda: steps.synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=GRAY_CAMERAS),
-            tuple(steps.sweep_timestamps(d) for d in [*trained, steps.drive_dir(synth, test_drive)]),
-            params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": GRAY_CAMERAS},
-            clear=(synth,),
-        ),
-        Stage(
-            "project",
-            lambda: steps.project_drives(trained, proj, jobs),
-            tuple(m / META_NAME for m in maps),
-            after=("synth",),
-            clear=(proj,),
-        ),
-        Stage(
-            "audit",
-            lambda: steps.audit_drives(trained, annotated, proj, audit, jobs),
-            tuple(steps.audit_report(audit, n) for n in names),
-            after=("project",),
-            inputs=maps,
-            clear=(audit,),
-        ),
+        Stage("synth", synthesize, sweeps, params=made, clear=(synth,)),
+        Stage("project", project, tuple(m / META_NAME for m in maps), after=("synth",), clear=(proj,)),
+        Stage("audit", audit_run, audited, after=("project",), inputs=maps, clear=(audit,)),
         steps.cache_stage("cache", make_train_cache, train_cache, ("audit",), train_params, inputs=train_inputs),
         steps.cache_stage("cache-val", make_val_cache, val_cache, ("synth",), {**size, "source": "annotated"}),
         steps.train_stage("train", train_cache, run_dir, train_opts, after=("cache", "cache-val")),

@@ -177,44 +177,24 @@ def build(args: KittiConfig) -> Pipeline:
     cache_params = {"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew}
     maps = tuple(steps.projected_folder(proj, d.name) for d in drives)
     flags = tuple(steps.flags_folder(audit, d.name) for d in audited)
+    project = per_drive(lambda d: steps.project_drives([d], proj, 1, projection), drives)
+    audit_run = per_drive(lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited)
+    audited_maps = tuple(steps.projected_folder(proj, d.name) for d in audited)
+    reports = tuple(steps.audit_report(audit, d.name) for d in audited)
+    protocols = {"protocols": list(REPORT_PROTOCOLS)}
+    scored = {"truth": str(truth) if truth else None} | protocols
+    blind_metrics = tuple(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)
     stages = [
-        Stage(
-            "project",
-            per_drive(lambda d: steps.project_drives([d], proj, 1, projection), drives),
-            tuple(m / META_NAME for m in maps),
-            inputs=raw_roots,
-            params=deskew,
-            clear=(proj,),
-        ),
-        Stage(
-            "audit",
-            per_drive(lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited),
-            tuple(steps.audit_report(audit, d.name) for d in audited),
-            after=("project",),
-            inputs=(*annotated_roots, *(steps.projected_folder(proj, d.name) for d in audited)),
-            params=deskew,
-            clear=(audit,),
-        ),
+        Stage("project", project, tuple(m / META_NAME for m in maps), inputs=raw_roots, params=deskew, clear=(proj,)),
+        Stage("audit", audit_run, reports, ("project",), (*annotated_roots, *audited_maps), deskew, clear=(audit,)),
         steps.cache_stage(
             "cache", cache_run, cache, ("audit",), cache_params, (*annotated_roots, args.train_split, *maps, *flags)
         ),
         steps.train_stage("train", cache, run_dir, opts, after=("cache",)),
         Stage(
-            "evaluate",
-            evaluate,
-            tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS),
-            after=("train",),
-            inputs=(args.test_split,),
-            params={"truth": str(truth) if truth else None, "protocols": list(REPORT_PROTOCOLS)},
+            "evaluate", evaluate, tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS), ("train",), (test,), scored
         ),
-        Stage(
-            "baseline",
-            baseline,
-            (blind, *(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)),
-            after=("project",),
-            inputs=(args.train_split, args.test_split, *maps),
-            params={"protocols": list(REPORT_PROTOCOLS)},
-        ),
+        Stage("baseline", baseline, (blind, *blind_metrics), ("project",), (args.train_split, test, *maps), protocols),
         Stage("report", report, (work / "report.md",), after=("evaluate", "baseline", "audit")),
     ]
     return Pipeline(work, stages)

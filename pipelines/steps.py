@@ -340,9 +340,11 @@ def evaluate_depth_file(predictions: Path, on: Scoring, out: Path) -> dict:
     return json.loads(out.read_text())
 
 
-def cache_stage(name: str, build: Any, cache: Path, after: tuple[str, ...], params: dict, inputs=()) -> Stage:
-    """The stage running ``build()`` to make ``cache``; it owns the cache and its partial file."""
-    return Stage(name, build, (cache,), after=after, inputs=inputs, params=params, clear=cache_files(cache))
+def cache_stage(name: str, build: Any, cache: Path, after: tuple[str, ...], params: dict, inputs=(), outputs=None):
+    """The stage running ``build()`` to make ``cache`` (``outputs``: the cache unless given); it owns the
+    cache and its partial file."""
+    made = outputs or (cache,)
+    return Stage(name, build, made, after=after, inputs=inputs, params=params, clear=cache_files(cache))
 
 
 def train_stage(name: str, cache: Path, run_dir: Path, options: dict, after: tuple[str, ...]) -> Stage:
