@@ -78,8 +78,7 @@ def split_name(path: Path) -> str:
 
 
 def training(args: argparse.Namespace) -> Preset:
-    """The ``--preset`` (default paper) with every training option given on top; checked now, not after
-    hours of preparation (ValueError naming the option)."""
+    """The ``--preset`` with every training option given on top (ValueError naming the option)."""
     return overridden(preset(getattr(args, "preset", PAPER.name)), args, steps.preset_options(KittiConfig))
 
 
@@ -92,9 +91,9 @@ def train_options(args: argparse.Namespace) -> dict:
 def check_frames(
     raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None, batch_size: int
 ) -> dict[str, int]:
-    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split), before any
-    stage runs. ValueError: a stage can use none of its split's frames, or the training cache would hold fewer
-    samples than one batch (naming the split and why); KittiFormatError: a root or split file missing or malformed."""
+    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split). ValueError: a
+    stage can use none of its split's frames, or the training cache would hold fewer samples than one batch;
+    KittiFormatError: a root or split file missing or malformed."""
     from kittiprep.inventory.report import cache_frames, cache_stages, stage_use
     from kittiprep.inventory.scan import scan_root
     from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
@@ -171,7 +170,7 @@ def build(args: KittiConfig) -> Pipeline:
 
     def report():
         audits = {d.name: steps.audit_report(audit, d.name) for d in audited}
-        write_kitti_report(work, (raw, annotated), (args.train_split, test), args.source, args.deskew, audits)
+        write_kitti_report(args, (raw, annotated), audits)
 
     deskew = {"deskew": args.deskew}
     cache_params = {"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew}
@@ -226,19 +225,13 @@ def run_length(config: dict) -> str:
     return _plural(n_steps, "step") if n_steps else _plural(epochs, "epoch")
 
 
-def write_kitti_report(
-    work: Path,
-    roots: tuple[Path, Path],
-    splits: tuple[Path, Path],
-    source: str,
-    deskew: bool | None,
-    audits: dict[str, Path],
-) -> Path:
-    """``work/report.md`` of a finished run; ``roots``: raw and annotated; ``splits``: training and test."""
+def write_kitti_report(args: KittiConfig, roots: tuple[Path, Path], audits: dict[str, Path]) -> Path:
+    """``report.md`` of a finished run; ``roots``: the raw and annotated roots read; ``audits``: drive -> report."""
     from semidepth.evaluation.frames import items_from_split
     from semidepth.evaluation.image_blind import spaced
 
-    (raw, annotated), (train_split, test_split) = roots, splits
+    (raw, annotated), train_split, test_split, deskew = roots, args.train_split, args.test_split, args.deskew
+    work = args.out.resolve()
     run_dir = work / "run"
     config = json.loads((run_dir / CONFIG_NAME).read_text())
     net = {k: json.loads(metrics_path(work, k).read_text()) for k in REPORT_PROTOCOLS}
@@ -267,7 +260,7 @@ def write_kitti_report(
     ran = "\n".join(
         [
             f"- Training: `{tname}` ({_plural(len(train.frames), 'frame')} of {_plural(len(train_drives), 'drive')}), "
-            f"targets `{source}`, motion compensation {compensation}.",
+            f"targets `{args.source}`, motion compensation {compensation}.",
             f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
             f"{run_length(config)}, recipe `{config['recipe']}`, learning rate {config['lr']:g}, seed {config['seed']}.",
             f"- Test: `{ename}` ({_plural(len(test.frames), 'frame')}), scored on protocols {protocols} "
@@ -275,6 +268,12 @@ def write_kitti_report(
             f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
             f"scored like the network.",
         ]
+    )
+    audited = (
+        "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n"
+        + rep.audit_table(audits)
+        if audits
+        else f"None of the training drives of `{tname}` has annotated maps under {annotated.name}/: the audit runs only where they exist."
     )
     sections = [
         ("What ran", ran),
@@ -291,13 +290,7 @@ def write_kitti_report(
             + "\n\n".join(f"![{p.stem}]({p.name})" for p, _ in pictures),
         ),
         *((f"Evaluation on {ename} against {TRUTH_WORDS[k]}", table(k)) for k in REPORT_PROTOCOLS),
-        (
-            "Occlusion audit of the training drives (Table 1's raw LiDAR row)",
-            "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n"
-            + rep.audit_table(audits)
-            if audits
-            else f"None of the training drives of `{tname}` has annotated maps under {annotated.name}/: the audit runs only where they exist.",
-        ),
+        ("Occlusion audit of the training drives (Table 1's raw LiDAR row)", audited),
     ]
     out = work / "report.md"
     rep.write_report(out, f"SemiDepth on KITTI: trained on {tname}, tested on {ename}", sections)

@@ -1,11 +1,7 @@
-"""A small stage runner: a stage is skipped when its outputs are complete and newer than its inputs.
-
-Each stage leaves ``<work>/.stages/<name>.json`` (state ``started`` or ``done``, parameters,
-outputs). A rerun skips a stage that is done with the same parameters, its outputs present and
-no input newer; continues one interrupted with the same parameters (or missing an output); and
-redoes one whose parameters or inputs changed, which replaces an earlier run's outputs and is
-therefore refused unless asked (``--restart``, ``--force``): :data:`RERUN_RULE`.
-"""
+"""A small stage runner. Each stage leaves ``<work>/.stages/<name>.json`` (state ``started`` or ``done``,
+parameters, outputs); a rerun skips a stage done with the same parameters, its outputs present and no input
+newer; continues one interrupted (or missing an output); and redoes one whose parameters or inputs changed,
+which replaces an earlier run's outputs and is refused unless asked (``--restart``, ``--force``)."""
 
 from __future__ import annotations
 
@@ -67,14 +63,14 @@ def changed_settings(recorded: dict, given: dict) -> str:
 
 
 def pipeline_lock(work: Path) -> AbstractContextManager[Path]:
-    """Hold ``work``'s lock (creating ``work``) while a pipeline writes it (:func:`kitbase.run_lock.run_lock`)."""
+    """Hold ``work``'s lock (creating ``work``) while a pipeline writes it."""
     work.mkdir(parents=True, exist_ok=True)
     return run_lock(work / LOCK_NAME, work)
 
 
 @dataclass(frozen=True, kw_only=True)
 class RunFlags:
-    """``--only``, ``--force``, ``--restart`` (:meth:`Pipeline.run`): the base of each pipeline's options."""
+    """The base of each pipeline's options (:meth:`Pipeline.run`)."""
 
     only: tuple[str, ...] = option((), help="run just these stages", tags={ANY})
     force: bool = option(False, help="redo the stages run from scratch, even when up to date", switch=True)
@@ -135,13 +131,12 @@ class Pipeline:
         for path in stage.inputs:
             if not path.exists():
                 return f"input missing: {path}"
-            newest = newest_file(path)
-            if newest.stat().st_mtime > since:
+            if (newest := newest_file(path)).stat().st_mtime > since:
                 return f"input newer: {newest}"
         return None
 
     def plan(self, stage: Stage) -> tuple[str, str]:
-        """``(action, why)``: :data:`SKIP`, :data:`RUN`, :data:`CONTINUE` or :data:`REDO` (replacing what an earlier run made)."""
+        """``(action, why)``: :data:`SKIP`, :data:`RUN`, :data:`CONTINUE` or :data:`REDO` (replacing earlier outputs)."""
         stamp = self.stamp(stage.name)
         made = any(p.exists() for p in (*stage.outputs, *stage.clear))
         if not stamp.is_file():
@@ -158,9 +153,7 @@ class Pipeline:
         if missing is not None:
             return CONTINUE, f"output missing: {missing}"
         stale = self._stale(stage, stamp.stat().st_mtime)
-        if stale:
-            return REDO, stale
-        return SKIP, "up to date"
+        return (REDO, stale) if stale else (SKIP, "up to date")
 
     def is_complete(self, stage: Stage) -> tuple[bool, str]:
         """Whether ``stage`` may be skipped, and why not."""
@@ -175,9 +168,7 @@ class Pipeline:
             record["seconds"] = round(seconds, 2)
         write_text_atomic(stamp, json.dumps(record, indent=1, default=str) + "\n")
 
-    def run(
-        self, only: Iterable[str] = (), force: bool = False, log: Callable[[str], None] = print, restart: bool = False
-    ) -> dict[str, float]:
+    def run(self, only: Iterable[str] = (), force=False, log: Callable[[str], None] = print, restart=False) -> dict:
         """Run the stages not complete (``only``: just these; ``force``: redo them; ``restart``: redo the
         changed ones rather than raise StageRefused); returns the seconds per stage that ran."""
         only = set(only)
