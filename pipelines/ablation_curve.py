@@ -1,6 +1,5 @@
-"""The ablation's learning curve: held-out Abs Rel (``semidepth train --val-cache``) against
-training steps, per row, as a table and a figure; the budget is read off it, the step after
-which the order of the rows stops changing."""
+"""The ablation's learning curve: held-out Abs Rel against training steps, per row, as a table and a
+figure; the budget is read off it, the step after which the order of the rows stops changing."""
 
 from __future__ import annotations
 
@@ -31,11 +30,9 @@ def common_steps(curves: Curves) -> list[int]:
 def summary(curves: Curves) -> tuple[list[int], dict[str, np.ndarray], dict[str, np.ndarray]]:
     """``(steps, mean, std)``: per row, the mean and sample std over seeds at each common step."""
     steps = common_steps(curves)
-    mean, std = {}, {}
-    for name, runs in curves.items():
-        v = np.array([[c[s] for s in steps] for c in runs], dtype=np.float64)
-        mean[name] = v.mean(axis=0)
-        std[name] = v.std(axis=0, ddof=1) if len(runs) > 1 else np.full(len(steps), np.nan)
+    v = {name: np.array([[c[s] for s in steps] for c in runs], dtype=np.float64) for name, runs in curves.items()}
+    mean = {name: a.mean(axis=0) for name, a in v.items()}
+    std = {name: a.std(axis=0, ddof=1) if len(a) > 1 else np.full(len(steps), np.nan) for name, a in v.items()}
     return steps, mean, std
 
 

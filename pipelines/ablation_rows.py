@@ -1,5 +1,4 @@
-"""The ablation's rows, claims and budget (:mod:`pipelines.ablation` has the table of rows),
-importable where neither open3d nor joblib is (``bench/gpu/ablation_gpu.py``)."""
+"""The ablation's rows, claims and budget, importable where neither open3d nor joblib is."""
 
 from __future__ import annotations
 
@@ -19,9 +18,7 @@ class Claim:
 
 @dataclass(frozen=True)
 class Row:
-    """One configuration: its name in the tables, the cache's target ``source``, the training ``mode``,
-    whether it uses the left-right term, and the loss ``recipe`` (whose target resize picks the cache
-    unless ``--target-resize`` says another)."""
+    """One configuration; the ``recipe``'s target resize picks its cache unless ``--target-resize`` says another."""
 
     name: str
     source: str
@@ -36,7 +33,7 @@ class Row:
         return RECIPES[self.recipe].target_resize if rule is None else rule
 
     def cache_key(self, rule: str | None = None) -> str:
-        """The name of its training cache (``<source>-<resize rule>``; ``rule`` as :meth:`target_resize`)."""
+        """The name of its training cache: ``<source>-<resize rule>``."""
         return f"{self.source}-{self.target_resize(rule)}"
 
 
@@ -121,8 +118,7 @@ def run_name(row: str, seed: int) -> str:
 def train_options(
     row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET, target_resize: str | None = None
 ) -> dict:
-    """The TrainConfig fields one run of ``row`` sets (paths and logging apart): the budget's, the row's,
-    ``steps``, the seed and its cache's resize rule; the same for the CPU pipeline and the GPU script."""
+    """The TrainConfig fields one run of ``row`` sets (paths and logging apart), for the CPU pipeline and the GPU script."""
     rule = row.target_resize(target_resize)
     run = dict(max_steps=steps, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe, val_every=val_every)
     return budget.options() | run | dict(target_resize=rule)

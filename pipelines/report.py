@@ -57,8 +57,8 @@ def audit_section(report_dir: Path) -> str:
 
 
 def _heldout_frame(net, image: Path, truth_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """``(rgb, truth, predicted depth, truth's valid pixels, top)`` at the image's own size; ``top``:
-    the 95th percentile of the truth's inverse depth (the colour scale's top)."""
+    """``(rgb, truth, predicted depth, truth's valid pixels, top)`` at the image's size; ``top``: the colour
+    scale's, the 95th percentile of the truth's inverse depth."""
     from kittiprep.io.images import read_depth_png, read_rgb
     from semidepth.evaluation.inference import depth_from_inverse, predict_with
 
@@ -269,7 +269,7 @@ def learning_curves(
 def training_section(
     config: dict, train_name: str, train_frames: int, test_name: str, test_frames: int, metrics: Path
 ) -> str:
-    """What a run trained (data, network, recipe, schedule, time), from its config and ``metrics.jsonl``."""
+    """What a run trained, from its config and ``metrics.jsonl``."""
     from semidepth.losses.recipes import INGREDIENTS
     from semidepth.train.loop import read_metrics
 
