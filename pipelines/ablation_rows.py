@@ -118,7 +118,7 @@ def run_name(row: str, seed: int) -> str:
 def train_options(
     row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET, target_resize: str | None = None
 ) -> dict:
-    """The TrainConfig fields one run of ``row`` sets (paths and logging apart), for the CPU pipeline and the GPU script."""
+    """The TrainConfig fields one run of ``row`` sets (paths and logging apart), on the CPU as on the GPU."""
     rule = row.target_resize(target_resize)
     run = dict(max_steps=steps, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe, val_every=val_every)
     return budget.options() | run | dict(target_resize=rule)

@@ -56,18 +56,19 @@ def audit_section(report_dir: Path) -> str:
     return "\n".join(lines)
 
 
-def _heldout_frame(net, image: Path, truth_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """``(rgb, truth, predicted depth, truth's valid pixels, top)`` at the image's size; ``top``: the colour
-    scale's, the 95th percentile of the truth's inverse depth."""
+def _heldout_frame(net, image: Path, truth_path: Path, settings) -> tuple:
+    """``(rgb, truth, predicted depth, truth's valid pixels, top, Abs Rel)`` at the image's size; ``top``: the
+    colour scale's, the 95th percentile of the truth's inverse depth."""
     from kittiprep.io.images import read_depth_png, read_rgb
     from semidepth.evaluation.inference import depth_from_inverse, predict_with
+    from semidepth.evaluation.protocol import evaluate_image
 
     rgb = read_rgb(image)
     truth = read_depth_png(truth_path, (rgb.shape[1], rgb.shape[0]))
     pred = depth_from_inverse(predict_with(net, rgb), MIN_DEPTH_M, MAX_DEPTH_M)
     valid = (truth > MIN_DEPTH_M) & (truth < MAX_DEPTH_M)
     top = max(float(np.percentile(_inverse(truth)[valid], 95)) if valid.any() else 1.0, 1e-6)
-    return rgb, truth, pred, valid, top
+    return rgb, truth, pred, valid, top, evaluate_image(pred, truth, settings).abs_rel
 
 
 ERROR_MAX = 0.5  # the top of the relative error's colour scale
@@ -91,7 +92,7 @@ def heldout_figure(
     import matplotlib.pyplot as plt
 
     from semidepth.evaluation.inference import load_inference_model
-    from semidepth.evaluation.protocol import EvalSettings, evaluate_image
+    from semidepth.evaluation.protocol import EvalSettings
 
     net = load_inference_model(model, height, width)
     settings = EvalSettings(crop="none", max_depth=MAX_DEPTH_M)
@@ -100,16 +101,14 @@ def heldout_figure(
     box = dict(facecolor="white", alpha=0.8, lw=0, pad=1.5)
     errors = []
     for row, (name, image, truth_path) in zip(axes, frames):
-        rgb, truth, pred, valid, top = _heldout_frame(net, image, truth_path)
-        abs_rel = evaluate_image(pred, truth, settings).abs_rel
+        rgb, truth, pred, valid, top, abs_rel = _heldout_frame(net, image, truth_path, settings)
         errors.append(abs_rel)
         rel = np.ma.masked_where(~valid, np.abs(pred - truth) / np.maximum(truth, 1e-6))
         depth = dict(cmap="magma", vmin=0, vmax=top)
         panels = [(rgb, {}), (_inverse(pred), depth), (_inverse(truth), depth), (rel, error)]
         for ax, (img, style) in zip(row, panels):
             shown = ax.imshow(img, **style)
-            ax.set_xticks([])
-            ax.set_yticks([])
+            ax.set(xticks=[], yticks=[])
         row[0].set_ylabel(name.split()[-1], rotation=0, labelpad=18)
         row[3].text(0.02, 0.95, f"Abs Rel {abs_rel:.3f}", transform=row[3].transAxes, fontsize=8, va="top", bbox=box)
     for ax, title in zip(axes[0], HELDOUT_TITLES):
@@ -133,7 +132,7 @@ def heldout_pictures(
 
     from kitbase.atomic import atomic_path
     from semidepth.evaluation.inference import load_inference_model
-    from semidepth.evaluation.protocol import EvalSettings, evaluate_image
+    from semidepth.evaluation.protocol import EvalSettings
 
     if not frames:
         raise ValueError("heldout_pictures: expected at least one frame, got none")
@@ -142,8 +141,7 @@ def heldout_pictures(
     kernel = np.ones((POINT_SIZE, POINT_SIZE), np.uint8)
     out = []
     for name, image, truth_path in frames:
-        rgb, truth, pred, valid, top = _heldout_frame(net, image, truth_path)
-        abs_rel = evaluate_image(pred, truth, settings).abs_rel
+        rgb, truth, pred, valid, top, abs_rel = _heldout_frame(net, image, truth_path, settings)
         rel = np.where(valid, np.abs(pred - truth) / np.maximum(truth, 1e-6), -1.0).astype(np.float32)
         shown = cv2.dilate(valid.astype(np.uint8), kernel) > 0
         points = f"truth: annotated points (1/m; grey: none), {int(valid.sum()):,} points"
