@@ -168,10 +168,7 @@ def build(args: AblationConfig) -> Pipeline:
         stages.append(steps.cache_stage(f"cache-{key}", make, path, after, params))
     shares = cache / "artifact_share.json"
     row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}
-
-    def make_val() -> None:
-        steps.build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest")
-
+    make_val = partial(steps.build_cache, base, val, "annotated", [d.name for d in test], target_resize="nearest")
     share_run = partial(write_artifact_shares, row_caches, proj, audit, shares)
     share_params = {"caches": {k: str(v) for k, v in row_caches.items()}}
     nearest = {"source": "annotated", "target_resize": "nearest", **size}

@@ -145,12 +145,8 @@ def build(
     train_cache, val_cache = cache / "train.h5", cache / "val.h5"
     train_params = {**size, "source": "audited", "target_resize": target_resize}
     train_inputs = tuple(p for m, n in zip(maps, names) for p in (m, steps.flags_folder(audit, n)))
-
-    def make_train_cache() -> None:
-        steps.build_cache(lidar, train_cache, "audited", names, target_resize=target_resize)
-
-    def make_val_cache() -> None:
-        steps.build_cache(base, val_cache, "annotated", [test])
+    make_train_cache = partial(steps.build_cache, lidar, train_cache, "audited", names, target_resize=target_resize)
+    make_val_cache = partial(steps.build_cache, base, val_cache, "annotated", [test])
 
     drives = [*train_drives, test_drive]
     synthesize = partial(steps.synth_drives, synth, drives, jobs=jobs, gray_cameras=GRAY_CAMERAS)
