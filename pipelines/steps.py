@@ -308,11 +308,8 @@ def image_blind_baseline(projected: Path, split: Path, out: Path, cam: int = 2) 
 
     from semidepth.evaluation.image_blind import baseline_from_files
 
-    paths = [
-        p
-        for f in read_split(split).frames
-        if (p := depth_maps(projected, f.drive, VELODYNE_RAW).path(cam, f.frame)).is_file()
-    ]
+    maps = (depth_maps(projected, f.drive, VELODYNE_RAW).path(cam, f.frame) for f in read_split(split).frames)
+    paths = [p for p in maps if p.is_file()]
     if not paths:
         raise ValueError(f"{split}: none of its frames has a projected map of camera {cam} under {projected}")
     baseline, used = baseline_from_files(paths)
@@ -331,12 +328,9 @@ def evaluate_depth_file(predictions: Path, on: Scoring, out: Path) -> dict:
 
     gt = on.protocol.truth
     items, missing = line_items(on.raw, on.annotated, on.split, gt=gt)
-    evaluate_prediction_file(
-        PredictionFile(predictions, "depth"),
-        Frames(items, missing, read_split(on.split).lines),
-        Evaluation(gt, on.protocol.settings, Scaling("none"), running=Running(progress=False)),
-        out,
-    )
+    frames = Frames(items, missing, read_split(on.split).lines)
+    scoring = Evaluation(gt, on.protocol.settings, Scaling("none"), running=Running(progress=False))
+    evaluate_prediction_file(PredictionFile(predictions, "depth"), frames, scoring, out)
     return json.loads(out.read_text())
 
 
