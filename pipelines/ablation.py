@@ -54,7 +54,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -80,8 +80,6 @@ FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)
 
 def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:
     """``artifact_share.json``: per row, the share of its cache's targets that are the audit's ``farther`` points."""
-    from dataclasses import asdict
-
     from kitbase.atomic import write_text_atomic
     from kittiprep.cache.artifacts import cache_artifacts
 
@@ -89,9 +87,9 @@ def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path
     for name, path in caches.items():
         share = cache_artifacts(path, projected, audits)
         found[name] = asdict(share) | {"share": share.share, "original_share": share.original_share}
+        pixels = f"{share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%)"
         print(
-            f"[artifact-share] {name}: {share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%) are the "
-            f"audit's farther points ({share.rule}-resized {share.source} targets)",
+            f"[artifact-share] {name}: {pixels} are the audit's farther points ({share.rule}-resized {share.source} targets)",
             flush=True,
         )
     write_text_atomic(out, json.dumps(found, indent=1) + "\n")

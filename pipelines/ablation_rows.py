@@ -47,12 +47,10 @@ ROWS = (
     Row("audited+lr", "audited", "semi", True, "paper"),
 )
 # ``--study density``: four targets, all else the same (semi, left-right term, released recipe).
-DENSITY_ROWS = (
-    Row("raw+lr (released)", "raw", "semi", True, "released"),
-    Row("audited+lr (released)", "audited", "semi", True, "released"),
-    Row("filtered+lr (released)", "filtered", "semi", True, "released"),
-    Row("annotated+lr (released)", "annotated", "semi", True, "released"),
+DENSITY_ROWS = tuple(
+    Row(f"{s}+lr (released)", s, "semi", True, "released") for s in ("raw", "audited", "filtered", "annotated")
 )
+_RAW, _AUDITED, _FILTERED, _ANNOTATED = (r.name for r in DENSITY_ROWS)
 ROW = {r.name: r for r in ROWS + DENSITY_ROWS}
 CLAIMS = (
     Claim("semi-supervised beats unsupervised (Table 1)", "annotated+lr", "unsupervised"),
@@ -64,21 +62,9 @@ CLAIMS = (
     Claim("not a claim: the released code's recipe beats the paper's", "annotated+lr (released)", "annotated+lr"),
 )
 DENSITY_CLAIMS = (
-    Claim(
-        "do artifacts hurt? raw LiDAR without the audit's artifacts beats raw LiDAR",
-        "audited+lr (released)",
-        "raw+lr (released)",
-    ),
-    Claim(
-        "is density what annotated maps add? annotated maps beat artifact-free raw LiDAR",
-        "annotated+lr (released)",
-        "audited+lr (released)",
-    ),
-    Claim(
-        "does the filter help without annotations? filtered raw LiDAR beats raw LiDAR",
-        "filtered+lr (released)",
-        "raw+lr (released)",
-    ),
+    Claim("do artifacts hurt? raw LiDAR without the audit's artifacts beats raw LiDAR", _AUDITED, _RAW),
+    Claim("is density what annotated maps add? annotated maps beat artifact-free raw LiDAR", _ANNOTATED, _AUDITED),
+    Claim("does the filter help without annotations? filtered raw LiDAR beats raw LiDAR", _FILTERED, _RAW),
 )
 CURVE_ROWS = ("annotated+lr", "unsupervised")
 
@@ -103,7 +89,7 @@ class Study:
 
 STUDIES = {
     "paper": Study("paper", ROWS, CLAIMS, CURVE_ROWS),
-    "density": Study("density", DENSITY_ROWS, DENSITY_CLAIMS, ("raw+lr (released)", "annotated+lr (released)")),
+    "density": Study("density", DENSITY_ROWS, DENSITY_CLAIMS, (_RAW, _ANNOTATED)),
 }
 
 

@@ -1,9 +1,6 @@
-"""The ablation's tables: metrics per row (mean and spread over seeds) and the claims tested on them.
-
-A claim compares two rows on one metric in one region with Welch's t: ``holds`` or ``reversed`` where
-p < :data:`ALPHA`, else ``undecided``, with the Benjamini-Hochberg q over the table's tests; :func:`paired`
-(seed-matched) is a second reading, the verdicts stay Welch's. Pure functions of the per-seed metrics.
-"""
+"""The ablation's tables, pure functions of the per-seed metrics: metrics per row and the claims tested
+on them (Welch's t: ``holds`` or ``reversed`` where p < :data:`ALPHA`, else ``undecided``; BH q over the
+table's tests). :func:`paired` (seed-matched) is a second reading; the verdicts stay Welch's."""
 
 from __future__ import annotations
 
@@ -107,9 +104,8 @@ class PairedResult(ClaimTest):
 
 
 def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> PairedResult | None:
-    """The seed-matched test of ``claim``: ``rows[name][i]`` is seed ``i``'s run in every row,
-    so the per-seed differences are tested against zero (``scipy.stats.ttest_rel``). None with
-    fewer than 2 seeds that both rows have the metric for."""
+    """The seed-matched test of ``claim`` (``rows[name][i]`` is seed ``i``'s run in every row): the per-seed
+    differences against zero. None with fewer than 2 seeds that both rows have the metric for."""
 
     def at(name: str) -> list[float | None]:
         return [r.get(region, {}).get(metric) for r in rows.get(name, [])]
@@ -141,14 +137,13 @@ def paired_table(results: list[PairedResult]) -> str:
 
 
 def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=welch) -> list[ClaimTest]:
-    """Every claim in every region that ``test`` (:func:`welch` or :func:`paired`) can test: where both
-    rows have at least 2 seeds (``paired``: 2 seeds in common)."""
+    """Every claim in every region that ``test`` (:func:`welch` or :func:`paired`) can test."""
     out = (test(rows, c, region, metric) for c in claims for region, _ in REGIONS)
     return [t for t in out if t is not None]
 
 
 def q_values(results: list[ClaimTest]) -> list[float]:
-    """Benjamini-Hochberg adjusted p-values over ``results`` (scipy.stats.false_discovery_control)."""
+    """Benjamini-Hochberg adjusted p-values over ``results``."""
     p = np.array([t.p for t in results], dtype=np.float64)
     ok = np.isfinite(p)
     q = np.full(p.shape, np.nan)
@@ -170,7 +165,7 @@ def claims_table(results: list[WelchResult]) -> str:
 
 
 def _tests_table(columns: list[str], results: list[ClaimTest], cells) -> str:
-    """Markdown: one line per test, ``cells(test, q)`` its cells (``q``: its BH q over ``results``)."""
+    """Markdown: one line per test, ``cells(test, q)`` its cells."""
     head = "| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n"
     return head + "".join("| " + " | ".join(cells(t, q)) + " |\n" for t, q in zip(results, q_values(results)))
 

@@ -150,12 +150,13 @@ def build(args: KittiConfig) -> Pipeline:
     def per_drive(fn, chosen: list[Path]):
         return partial(steps.per_drive, fn, chosen, args.jobs, args.dask)
 
-    def cache_run():
-        src = TargetSource(args.source)
-        projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
-        lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
-        inputs = steps.CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
-        steps.build_cache(inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize)
+    src = TargetSource(args.source)
+    projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
+    lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
+    inputs = steps.CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
+    cache_run = partial(
+        steps.build_cache, inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize
+    )
 
     def evaluate():
         for name in REPORT_PROTOCOLS:
@@ -204,12 +205,10 @@ def _protocol(m: dict) -> str:
     low, high = p["depth_range_m"]
     scored = "every pixel with truth" if p.get("truth_range") == "positive" else f"truth within {low:g}-{high:g} m"
     named = f"Protocol `{p['name']}` ({p['whose']}). " if "name" in p else ""  # metrics from before names
+    missing = f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else ""
     return (
-        f"{named}Truth: {p['what']}; {p['crop']} crop, {scored}, "
-        f"each image at its own size, scaling `{p['scaling']}`. "
-        f"{m['images']} images scored"
-        + (f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else "")
-        + "."
+        f"{named}Truth: {p['what']}; {p['crop']} crop, {scored}, each image at its own size, "
+        f"scaling `{p['scaling']}`. {m['images']} images scored{missing}."
     )
 
 

@@ -176,9 +176,7 @@ class Pipeline:
         if unknown:
             raise ValueError(f"unknown stages {sorted(unknown)}; the pipeline has {[s.name for s in self.stages]}")
         spent = {}
-        for stage in self.stages:
-            if only and stage.name not in only:
-                continue
+        for stage in (s for s in self.stages if not only or s.name in only):
             action, why = self.plan(stage)
             if action == SKIP and not force:
                 log(f"[{stage.name}] skipped: {why}")
