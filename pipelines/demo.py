@@ -102,41 +102,39 @@ def build(
         rows.update({f"{k}, post-processed": v for k, v in pp["mean"].items()})
         rows[f"image-blind baseline, sparse ({blind_m['images']} images)"] = blind_m["mean"]["sparse"]
         frames = sum(d.frames for d in train_drives)
+        result = (
+            rep.baseline_line(sparse, blind_sparse, f"the annotated maps of {test} (Garg crop)")
+            + f"\n\nAgainst the dense truth (whole image, {MAX_DEPTH_M:g} m cap) the network's Abs Rel is "
+            f"**{dense:.3f}**; with Monodepth's post-processing (`--post-process`): "
+            f"{pp['mean']['dense']['abs_rel']:.3f}. The image-blind baseline is the per-pixel median of the "
+            f"training drives' projected LiDAR depth (camera 2), the same prediction for every frame."
+        )
+        learning = (
+            "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
+            f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
+            "the final evaluation against its dense truth (full resolution, whole image), and the image-blind "
+            "baseline against its annotated maps.\n\n"
+            f"![learning curves]({curves.name})\n\n" + rep.validation_table(log)
+        )
+        pictures = (
+            "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
+            "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
+            f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})"
+        )
+        evaluation = (
+            f"{MAX_DEPTH_M:g} m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
+            "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
+            "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in). "
+            "`image-blind baseline`: scored like the network's `sparse` row.\n\n" + rep.metrics_table(rows)
+        )
+        audits = "\n\n".join(f"{n}:\n\n" + rep.audit_section(steps.flags_folder(audit, n)) for n in names)
         sections = [
             ("What ran", rep.training_section(config, " and ".join(names), frames, test, test_drive.frames, log)),
-            (
-                "Result",
-                rep.baseline_line(sparse, blind_sparse, f"the annotated maps of {test} (Garg crop)")
-                + f"\n\nAgainst the dense truth (whole image, {MAX_DEPTH_M:g} m cap) the network's Abs Rel is "
-                f"**{dense:.3f}**; with Monodepth's post-processing (`--post-process`): "
-                f"{pp['mean']['dense']['abs_rel']:.3f}. The image-blind baseline is the per-pixel median of the "
-                f"training drives' projected LiDAR depth (camera 2), the same prediction for every frame.",
-            ),
-            (
-                "Learning",
-                "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
-                f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
-                "the final evaluation against its dense truth (full resolution, whole image), and the image-blind "
-                "baseline against its annotated maps.\n\n"
-                f"![learning curves]({curves.name})\n\n" + rep.validation_table(log),
-            ),
-            (
-                "Held-out frames",
-                "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
-                "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
-                f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})",
-            ),
-            (
-                "Evaluation on the held-out drive",
-                f"{MAX_DEPTH_M:g} m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
-                "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
-                "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in). "
-                "`image-blind baseline`: scored like the network's `sparse` row.\n\n" + rep.metrics_table(rows),
-            ),
-            (
-                "Occlusion audit of the training drives",
-                "\n\n".join(f"{n}:\n\n" + rep.audit_section(steps.flags_folder(audit, n)) for n in names),
-            ),
+            ("Result", result),
+            ("Learning", learning),
+            ("Held-out frames", pictures),
+            ("Evaluation on the held-out drive", evaluation),
+            ("Occlusion audit of the training drives", audits),
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
