@@ -54,7 +54,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
+from functools import partial
 from pathlib import Path
 
 from kitbase.options import flags, option
@@ -78,10 +79,7 @@ FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)
 
 
 def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:
-    """``artifact_share.json``: per row, the share of its training cache's targets that are the
-    audit's ``farther`` points (:func:`kittiprep.cache.artifacts.cache_artifacts`)."""
-    from dataclasses import asdict
-
+    """``artifact_share.json``: per row, the share of its cache's targets that are the audit's ``farther`` points."""
     from kitbase.atomic import write_text_atomic
     from kittiprep.cache.artifacts import cache_artifacts
 
@@ -89,9 +87,9 @@ def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path
     for name, path in caches.items():
         share = cache_artifacts(path, projected, audits)
         found[name] = asdict(share) | {"share": share.share, "original_share": share.original_share}
+        pixels = f"{share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%)"
         print(
-            f"[artifact-share] {name}: {share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%) are the "
-            f"audit's farther points ({share.rule}-resized {share.source} targets)",
+            f"[artifact-share] {name}: {pixels} are the audit's farther points ({share.rule}-resized {share.source} targets)",
             flush=True,
         )
     write_text_atomic(out, json.dumps(found, indent=1) + "\n")
@@ -124,99 +122,60 @@ def build(args: AblationConfig) -> Pipeline:
         steps.build_cache(base, reference, "annotated", names, target_resize="zbuffer")
         steps.write_cache_split(reference, frames)
 
+    def write_test_split() -> None:
+        steps.write_split(split, [d.name for d in test], {d.name: d.frames for d in test})
+
+    # Synthesis, projection and audit of the world, and the reference cache.
+    tests = {"test": [vars(d) for d in test]}
+    projected = tuple(steps.projected_folder(proj, n) for n in names)
+    synthesize = partial(steps.synth_drives, synth, train + test, jobs=args.jobs)
+    sweeps = tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in train + test)
+    project = partial(steps.project_drives, trained, proj, args.jobs)
+    audit_run = partial(steps.audit_drives, trained, layout.annotated, proj, audit, args.jobs)
+    audited = tuple(steps.audit_report(audit, n) for n in names)
+    zbuffer, reference_made = {"source": "annotated", "target_resize": "zbuffer", **size}, (reference, frames)
     stages = [
-        Stage(
-            "synth",
-            lambda: steps.synth_drives(synth, train + test, jobs=args.jobs),
-            tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in train + test),
-            params={"train": [vars(d) for d in train], "test": [vars(d) for d in test]},
-            clear=(synth,),
-        ),
-        Stage(
-            "split",
-            lambda: steps.write_split(split, [d.name for d in test], {d.name: d.frames for d in test}),
-            (split,),
-            after=("synth",),
-            params={"test": [vars(d) for d in test]},
-        ),
-        Stage(
-            "project",
-            lambda: steps.project_drives(trained, proj, args.jobs),
-            tuple(steps.projected_folder(proj, n) / META_NAME for n in names),
-            after=("synth",),
-            clear=tuple(steps.projected_folder(proj, n) for n in names),
-        ),
-        Stage(
-            "audit",
-            lambda: steps.audit_drives(trained, layout.annotated, proj, audit, args.jobs),
-            tuple(steps.audit_report(audit, n) for n in names),
-            after=("project",),
-            clear=(audit,),
-        ),
-        Stage(
-            f"cache-{REFERENCE_CACHE}",
-            cache_reference,
-            (reference, frames),
-            after=("synth",),
-            params={"source": "annotated", "target_resize": "zbuffer", **size},
-            clear=steps.cache_files(reference),
+        Stage("synth", synthesize, sweeps, params={"train": [vars(d) for d in train]} | tests, clear=(synth,)),
+        Stage("split", write_test_split, (split,), after=("synth",), params=tests),
+        Stage("project", project, tuple(p / META_NAME for p in projected), after=("synth",), clear=projected),
+        Stage("audit", audit_run, audited, after=("project",), clear=(audit,)),
+        steps.cache_stage(
+            f"cache-{REFERENCE_CACHE}", cache_reference, reference, ("synth",), zbuffer, outputs=reference_made
         ),
     ]
     if any(key.startswith("filtered-") for key in caches):
-        stages.append(
-            Stage(
-                "project-filtered",
-                lambda: steps.project_drives(trained, proj, args.jobs, FILTER),
-                tuple(depth_maps(proj, n, VELODYNE_FILTERED).meta for n in names),
-                after=("synth",),
-                params={"projection": FILTER.occlusion_filter()},
-                clear=tuple(depth_maps(proj, n, VELODYNE_FILTERED).folder for n in names),
-            )
-        )
+        filtered = [depth_maps(proj, n, VELODYNE_FILTERED) for n in names]
+        project_filtered = partial(steps.project_drives, trained, proj, args.jobs, FILTER)
+        params, clear = {"projection": FILTER.occlusion_filter()}, tuple(m.folder for m in filtered)
+        metas = tuple(m.meta for m in filtered)
+        stages.append(Stage("project-filtered", project_filtered, metas, ("synth",), params=params, clear=clear))
+    # One training cache per target source and resize rule, of the reference cache's frames.
     lidar = replace(base, projected=proj, audits=audit)
+    inputs = {"annotated": base, "filtered": replace(lidar, projection=FILTER)}
     for key, path in caches.items():
         if key == REFERENCE_CACHE:
             continue
         source, resize = key.split("-")
-        inputs = base if source == "annotated" else replace(lidar, projection=FILTER) if source == "filtered" else lidar
 
-        def make(source=source, resize=resize, path=path, inputs=inputs) -> None:
-            steps.build_cache(inputs, path, source, split=frames, target_resize=resize)
+        def make(source=source, resize=resize, path=path) -> None:
+            steps.build_cache(inputs.get(source, lidar), path, source, split=frames, target_resize=resize)
             steps.require_frames_of(path, reference)
 
         after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
-        stages.append(
-            Stage(
-                f"cache-{key}",
-                make,
-                (path,),
-                after=after,
-                params={"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size},
-                clear=steps.cache_files(path),
-            )
-        )
+        params = {"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size}
+        stages.append(steps.cache_stage(f"cache-{key}", make, path, after, params))
     shares = cache / "artifact_share.json"
     row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}
+    make_val = partial(steps.build_cache, base, val, "annotated", [d.name for d in test], target_resize="nearest")
+    share_run = partial(write_artifact_shares, row_caches, proj, audit, shares)
+    share_params = {"caches": {k: str(v) for k, v in row_caches.items()}}
+    nearest = {"source": "annotated", "target_resize": "nearest", **size}
     stages += [
-        Stage(
-            "artifact-share",
-            lambda: write_artifact_shares(row_caches, proj, audit, shares),
-            (shares,),
-            after=tuple(f"cache-{k}" for k in caches) + ("audit",),
-            params={"caches": {k: str(v) for k, v in row_caches.items()}},
-        ),
-        Stage(
-            "cache-val",
-            lambda: steps.build_cache(base, val, "annotated", [d.name for d in test], target_resize="nearest"),
-            (val,),
-            after=("synth",),
-            params={"source": "annotated", "target_resize": "nearest", **size},
-            clear=steps.cache_files(val),
-        ),
+        Stage("artifact-share", share_run, (shares,), (*(f"cache-{k}" for k in caches), "audit"), params=share_params),
+        steps.cache_stage("cache-val", make_val, val, ("synth",), nearest),
     ]
-    budget = BUDGET.with_overrides(
-        max_steps=args.steps, height=args.height, width=args.width, batch_size=args.batch, lr=args.lr
-    )
+    # The learning curve's runs, then every row x seed, then the table.
+    budget = BUDGET.with_overrides(max_steps=args.steps, **size, batch_size=args.batch, lr=args.lr)
 
     def train_stage(name: str, row: Row, seed: int, n_steps: int, val_every: int, metrics: Path | None = None) -> Stage:
         """A run of ``row``; with ``metrics``, evaluated on the held-out split into that file."""
@@ -229,8 +188,7 @@ def build(args: AblationConfig) -> Pipeline:
             steps.train_run(caches[key], run_dir, **opts)
             if metrics is not None:
                 metrics.parent.mkdir(parents=True, exist_ok=True)
-                model = run_dir / MODEL_NAME
-                steps.evaluate_run(model, heldout, metrics, **size)
+                steps.evaluate_run(run_dir / MODEL_NAME, heldout, metrics, **size)
 
         outputs = (run_dir / METRICS_NAME, run_dir / MODEL_NAME) if metrics is None else (metrics,)
         after = (f"cache-{key}", "cache-val") + (() if metrics is None else ("split",))
@@ -250,15 +208,8 @@ def build(args: AblationConfig) -> Pipeline:
             results.append((row.name, seed, metrics, work / "runs" / stage / METRICS_NAME))
     trained = tuple(s.name for s in stages[first:])
     table = (work / "ablation.md", work / "ablation_curve.png", work / "ablation.json")
-    stages.append(
-        Stage(
-            "table",
-            lambda: write_table(work, results, curves, args, shares),
-            table,
-            after=trained + ("artifact-share",),
-            params={"trained": trained},
-        )
-    )
+    write = partial(write_table, work, results, curves, args, shares)
+    stages.append(Stage("table", write, table, after=trained + ("artifact-share",), params={"trained": trained}))
     return Pipeline(work, stages)
 
 
@@ -270,7 +221,7 @@ def write_table(
     shares: Path | None = None,
 ) -> None:
     """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs'
-    files (and, where given, the rows' surviving artifacts, :func:`write_artifact_shares`)."""
+    files and, where given, :func:`write_artifact_shares`' file."""
     seeds = list(args.seeds)
     # Entry i of a row is seed seeds[i]'s run in every row (the seed-matched reading pairs them so).
     by_run = {(name, seed): path for name, seed, path, _ in results}
@@ -300,9 +251,8 @@ def write_table(
         "tests of this table; d: the improvement over the two rows' pooled standard deviation (Cohen's d).\n\n"
         + tables.claims_table(results_tests)
     )
-    heading = "Density versus artifacts"
-    if study.name == "paper":
-        heading = "The paper's claims and the density-versus-artifacts question"
+    paper = study.name == "paper"
+    heading = "The paper's claims and the density-versus-artifacts question" if paper else "Density versus artifacts"
     sections = [("Budget", budget)]
     if found is not None:
         sections.append(("Artifacts that survive in the targets", artifact_table(found)))
@@ -322,14 +272,11 @@ def write_table(
         )
         sections.append(("Learning curve", curve_text))
     at_budget = {name: [read_curve(j) for n, _, _, j in results if n == name] for name in rows}
-    sections.append(
-        (
-            "Validation during the ablation's runs",
-            "Held-out Abs Rel (annotated maps at the training resolution) at "
-            "a quarter, half, three quarters and the end of every run, mean ± std over seeds.\n\n"
-            + curve_table(at_budget),
-        )
+    validation = (
+        "Held-out Abs Rel (annotated maps at the training resolution) at a quarter, half, three quarters and "
+        "the end of every run, mean ± std over seeds.\n\n" + curve_table(at_budget)
     )
+    sections.append(("Validation during the ablation's runs", validation))
     sections += [(f"Held-out metrics {label}", tables.metrics_table(rows, region)) for region, label in tables.REGIONS]
     sections.append(("Abs Rel of every run", tables.per_seed_table(rows, seeds)))
     write_report(work / "ablation.md", "SemiDepth ablation in simulation", sections)
@@ -350,8 +297,8 @@ ASKED_ABOVE = 0.005  # the question is asked only where raw LiDAR's targets keep
 
 
 def artifact_table(shares: dict[str, dict]) -> str:
-    """Markdown: per row, its training cache's rule, targets and the share that are the audit's
-    ``farther`` points, then whether the density-versus-artifacts question is asked at all."""
+    """Markdown: per row, its cache's rule, targets and share of the audit's ``farther`` points, then
+    whether the density-versus-artifacts question is asked at all."""
     head = (
         "| row | cache | rule | target pixels | artifact pixels | share | flagged share at full resolution |\n"
         "|---|---|---|---|---|---|---|\n"
@@ -382,7 +329,7 @@ def artifact_table(shares: dict[str, dict]) -> str:
 
 
 def training_stages(pipeline: Pipeline) -> list[str]:
-    """The names of the stages that train (the learning curve's and every row x seed)."""
+    """The names of the stages that train."""
     return list(pipeline.stages[-1].params["trained"])
 
 
@@ -392,8 +339,7 @@ def _run_stage(args: AblationConfig, name: str) -> None:
 
 @dataclass(frozen=True, kw_only=True)
 class AblationConfig(RunFlags):
-    """The pipeline's options: the world, the training budget (defaults: the ablation preset's), the
-    study, the learning curve, the processes; ``threads`` and ``curve_rows`` default from the others."""
+    """The pipeline's options; ``threads`` and ``curve_rows`` default from the others."""
 
     out: Path = option(Path("runs/ablation"), help=None)
     train_drives: int = option(3, help=None)
@@ -447,7 +393,6 @@ def parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: list[str] | None = None) -> AblationConfig:
-    """The pipeline's options, checked."""
     return parse(parser(), AblationConfig, argv)
 
 

@@ -1,5 +1,4 @@
-"""The ablation's rows, claims and budget (:mod:`pipelines.ablation` has the table of rows),
-importable where neither open3d nor joblib is (``bench/gpu/ablation_gpu.py``)."""
+"""The ablation's rows, claims and budget, importable where neither open3d nor joblib is."""
 
 from __future__ import annotations
 
@@ -19,9 +18,7 @@ class Claim:
 
 @dataclass(frozen=True)
 class Row:
-    """One configuration: its name in the tables, the cache's target ``source``, the training ``mode``,
-    whether it uses the left-right term, and the loss ``recipe`` (whose target resize picks the cache
-    unless ``--target-resize`` says another)."""
+    """One configuration; the ``recipe``'s target resize picks its cache unless ``--target-resize`` says another."""
 
     name: str
     source: str
@@ -36,7 +33,7 @@ class Row:
         return RECIPES[self.recipe].target_resize if rule is None else rule
 
     def cache_key(self, rule: str | None = None) -> str:
-        """The name of its training cache (``<source>-<resize rule>``; ``rule`` as :meth:`target_resize`)."""
+        """The name of its training cache: ``<source>-<resize rule>``."""
         return f"{self.source}-{self.target_resize(rule)}"
 
 
@@ -50,12 +47,10 @@ ROWS = (
     Row("audited+lr", "audited", "semi", True, "paper"),
 )
 # ``--study density``: four targets, all else the same (semi, left-right term, released recipe).
-DENSITY_ROWS = (
-    Row("raw+lr (released)", "raw", "semi", True, "released"),
-    Row("audited+lr (released)", "audited", "semi", True, "released"),
-    Row("filtered+lr (released)", "filtered", "semi", True, "released"),
-    Row("annotated+lr (released)", "annotated", "semi", True, "released"),
+DENSITY_ROWS = tuple(
+    Row(f"{s}+lr (released)", s, "semi", True, "released") for s in ("raw", "audited", "filtered", "annotated")
 )
+_RAW, _AUDITED, _FILTERED, _ANNOTATED = (r.name for r in DENSITY_ROWS)
 ROW = {r.name: r for r in ROWS + DENSITY_ROWS}
 CLAIMS = (
     Claim("semi-supervised beats unsupervised (Table 1)", "annotated+lr", "unsupervised"),
@@ -67,21 +62,9 @@ CLAIMS = (
     Claim("not a claim: the released code's recipe beats the paper's", "annotated+lr (released)", "annotated+lr"),
 )
 DENSITY_CLAIMS = (
-    Claim(
-        "do artifacts hurt? raw LiDAR without the audit's artifacts beats raw LiDAR",
-        "audited+lr (released)",
-        "raw+lr (released)",
-    ),
-    Claim(
-        "is density what annotated maps add? annotated maps beat artifact-free raw LiDAR",
-        "annotated+lr (released)",
-        "audited+lr (released)",
-    ),
-    Claim(
-        "does the filter help without annotations? filtered raw LiDAR beats raw LiDAR",
-        "filtered+lr (released)",
-        "raw+lr (released)",
-    ),
+    Claim("do artifacts hurt? raw LiDAR without the audit's artifacts beats raw LiDAR", _AUDITED, _RAW),
+    Claim("is density what annotated maps add? annotated maps beat artifact-free raw LiDAR", _ANNOTATED, _AUDITED),
+    Claim("does the filter help without annotations? filtered raw LiDAR beats raw LiDAR", _FILTERED, _RAW),
 )
 CURVE_ROWS = ("annotated+lr", "unsupervised")
 
@@ -106,7 +89,7 @@ class Study:
 
 STUDIES = {
     "paper": Study("paper", ROWS, CLAIMS, CURVE_ROWS),
-    "density": Study("density", DENSITY_ROWS, DENSITY_CLAIMS, ("raw+lr (released)", "annotated+lr (released)")),
+    "density": Study("density", DENSITY_ROWS, DENSITY_CLAIMS, (_RAW, _ANNOTATED)),
 }
 
 
@@ -121,8 +104,7 @@ def run_name(row: str, seed: int) -> str:
 def train_options(
     row: Row, seed: int, steps: int, val_every: int, budget: Preset = BUDGET, target_resize: str | None = None
 ) -> dict:
-    """The TrainConfig fields one run of ``row`` sets (paths and logging apart): the budget's, the row's,
-    ``steps``, the seed and its cache's resize rule; the same for the CPU pipeline and the GPU script."""
+    """The TrainConfig fields one run of ``row`` sets (paths and logging apart), on the CPU as on the GPU."""
     rule = row.target_resize(target_resize)
     run = dict(max_steps=steps, seed=seed, mode=row.mode, use_lr=row.use_lr, recipe=row.recipe, val_every=val_every)
     return budget.options() | run | dict(target_resize=rule)

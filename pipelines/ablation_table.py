@@ -1,9 +1,6 @@
-"""The ablation's tables: metrics per row (mean and spread over seeds) and the claims tested on them.
-
-A claim compares two rows on one metric in one region with Welch's t: ``holds`` or ``reversed`` where
-p < :data:`ALPHA`, else ``undecided``, with the Benjamini-Hochberg q over the table's tests; :func:`paired`
-(seed-matched) is a second reading, the verdicts stay Welch's. Pure functions of the per-seed metrics.
-"""
+"""The ablation's tables, pure functions of the per-seed metrics: metrics per row and the claims tested
+on them (Welch's t: ``holds`` or ``reversed`` where p < :data:`ALPHA`, else ``undecided``; BH q over the
+table's tests). :func:`paired` (seed-matched) is a second reading; the verdicts stay Welch's."""
 
 from __future__ import annotations
 
@@ -65,10 +62,8 @@ class WelchResult(ClaimTest):
 
 def values(rows: Rows, name: str, region: str, metric: str) -> np.ndarray:
     """The per-seed values of one metric (the seeds where it exists)."""
-    return np.array(
-        [r[region][metric] for r in rows.get(name, []) if region in r and r[region].get(metric) is not None],
-        dtype=np.float64,
-    )
+    found = [r[region][metric] for r in rows.get(name, []) if region in r and r[region].get(metric) is not None]
+    return np.array(found, dtype=np.float64)
 
 
 def spread(v: np.ndarray) -> float:
@@ -109,9 +104,8 @@ class PairedResult(ClaimTest):
 
 
 def paired(rows: Rows, claim: Claim, region: str, metric: str = "abs_rel") -> PairedResult | None:
-    """The seed-matched test of ``claim``: ``rows[name][i]`` is seed ``i``'s run in every row,
-    so the per-seed differences are tested against zero (``scipy.stats.ttest_rel``). None with
-    fewer than 2 seeds that both rows have the metric for."""
+    """The seed-matched test of ``claim`` (``rows[name][i]`` is seed ``i``'s run in every row): the per-seed
+    differences against zero. None with fewer than 2 seeds that both rows have the metric for."""
 
     def at(name: str) -> list[float | None]:
         return [r.get(region, {}).get(metric) for r in rows.get(name, [])]
@@ -136,30 +130,20 @@ def paired_table(results: list[PairedResult]) -> str:
     columns = "claim|region|seeds|improvement [95% CI]|r across seeds|paired t (df)|p|BH q|seed-matched reading"
 
     def cells(t: PairedResult, q: float) -> tuple[str, ...]:
-        return (
-            t.claim.text,
-            t.region,
-            str(t.pairs),
-            _interval(t),
-            _r(t.r),
-            f"{t.t:.2f} ({t.df:.0f})",
-            _p(t.p),
-            _p(q),
-            t.verdict,
-        )
+        stat = f"{t.t:.2f} ({t.df:.0f})"
+        return t.claim.text, t.region, str(t.pairs), _interval(t), _r(t.r), stat, _p(t.p), _p(q), t.verdict
 
     return _tests_table(columns.split("|"), results, cells)
 
 
 def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=welch) -> list[ClaimTest]:
-    """Every claim in every region that ``test`` (:func:`welch` or :func:`paired`) can test: where both
-    rows have at least 2 seeds (``paired``: 2 seeds in common)."""
+    """Every claim in every region that ``test`` (:func:`welch` or :func:`paired`) can test."""
     out = (test(rows, c, region, metric) for c in claims for region, _ in REGIONS)
     return [t for t in out if t is not None]
 
 
 def q_values(results: list[ClaimTest]) -> list[float]:
-    """Benjamini-Hochberg adjusted p-values over ``results`` (scipy.stats.false_discovery_control)."""
+    """Benjamini-Hochberg adjusted p-values over ``results``."""
     p = np.array([t.p for t in results], dtype=np.float64)
     ok = np.isfinite(p)
     q = np.full(p.shape, np.nan)
@@ -174,25 +158,14 @@ def claims_table(results: list[WelchResult]) -> str:
 
     def cells(t: WelchResult, q: float) -> tuple[str, ...]:
         better, worse = f"{t.claim.better} {t.better_mean:.4f}", f"{t.claim.worse} {t.worse_mean:.4f}"
-        stat = f"{t.t:.2f} ({t.df:.1f})"
-        return (
-            t.claim.text,
-            t.region,
-            better,
-            worse,
-            _interval(t),
-            f"{t.d:+.2f}",
-            stat,
-            _p(t.p),
-            _p(q),
-            f"**{t.verdict}**",
-        )
+        stat, verdict = f"{t.t:.2f} ({t.df:.1f})", f"**{t.verdict}**"
+        return t.claim.text, t.region, better, worse, _interval(t), f"{t.d:+.2f}", stat, _p(t.p), _p(q), verdict
 
     return _tests_table(columns.split("|"), results, cells)
 
 
 def _tests_table(columns: list[str], results: list[ClaimTest], cells) -> str:
-    """Markdown: one line per test, ``cells(test, q)`` its cells (``q``: its BH q over ``results``)."""
+    """Markdown: one line per test, ``cells(test, q)`` its cells."""
     head = "| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n"
     return head + "".join("| " + " | ".join(cells(t, q)) + " |\n" for t, q in zip(results, q_values(results)))
 
@@ -216,10 +189,8 @@ def metrics_table(rows: Rows, region: str) -> str:
     head = "| row | seeds | " + " | ".join(METRIC_NAMES) + " |\n|---|---|" + "---|" * len(METRIC_NAMES) + "\n"
     body = ""
     for name in rows:
-        cells = []
-        for k in METRIC_NAMES:
-            v = values(rows, name, region, k)
-            cells.append(f"{v.mean():.4f} ± {spread(v):.4f}" if v.size else "n/a")
+        found = [values(rows, name, region, k) for k in METRIC_NAMES]
+        cells = [f"{v.mean():.4f} ± {spread(v):.4f}" if v.size else "n/a" for v in found]
         body += f"| {name} | {len(rows[name])} | " + " | ".join(cells) + " |\n"
     return head + body
 
@@ -235,10 +206,6 @@ def per_seed_table(rows: Rows, seeds: list[int], metric: str = "abs_rel") -> str
     head = "| row | " + " | ".join(per_seed_column(*c) for c in cols) + " |\n|---|" + "---|" * len(cols) + "\n"
     body = ""
     for name, runs in rows.items():
-        cells = []
-        for region, seed in cols:
-            i = seeds.index(seed)
-            value = runs[i].get(region, {}).get(metric) if i < len(runs) else None
-            cells.append("n/a" if value is None else f"{value:.4f}")
-        body += f"| {name} | " + " | ".join(cells) + " |\n"
+        found = [runs[i].get(r, {}).get(metric) if (i := seeds.index(s)) < len(runs) else None for r, s in cols]
+        body += f"| {name} | " + " | ".join("n/a" if v is None else f"{v:.4f}" for v in found) + " |\n"
     return head + body

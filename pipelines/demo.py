@@ -24,6 +24,7 @@ import argparse
 import json
 import time
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 from kitbase.options import option
@@ -101,94 +102,64 @@ def build(
         rows.update({f"{k}, post-processed": v for k, v in pp["mean"].items()})
         rows[f"image-blind baseline, sparse ({blind_m['images']} images)"] = blind_m["mean"]["sparse"]
         frames = sum(d.frames for d in train_drives)
+        result = (
+            rep.baseline_line(sparse, blind_sparse, f"the annotated maps of {test} (Garg crop)")
+            + f"\n\nAgainst the dense truth (whole image, {MAX_DEPTH_M:g} m cap) the network's Abs Rel is "
+            f"**{dense:.3f}**; with Monodepth's post-processing (`--post-process`): "
+            f"{pp['mean']['dense']['abs_rel']:.3f}. The image-blind baseline is the per-pixel median of the "
+            f"training drives' projected LiDAR depth (camera 2), the same prediction for every frame."
+        )
+        learning = (
+            "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
+            f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
+            "the final evaluation against its dense truth (full resolution, whole image), and the image-blind "
+            "baseline against its annotated maps.\n\n"
+            f"![learning curves]({curves.name})\n\n" + rep.validation_table(log)
+        )
+        pictures = (
+            "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
+            "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
+            f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})"
+        )
+        evaluation = (
+            f"{MAX_DEPTH_M:g} m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
+            "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
+            "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in). "
+            "`image-blind baseline`: scored like the network's `sparse` row.\n\n" + rep.metrics_table(rows)
+        )
+        audits = "\n\n".join(f"{n}:\n\n" + rep.audit_section(steps.flags_folder(audit, n)) for n in names)
         sections = [
             ("What ran", rep.training_section(config, " and ".join(names), frames, test, test_drive.frames, log)),
-            (
-                "Result",
-                rep.baseline_line(sparse, blind_sparse, f"the annotated maps of {test} (Garg crop)")
-                + f"\n\nAgainst the dense truth (whole image, {MAX_DEPTH_M:g} m cap) the network's Abs Rel is "
-                f"**{dense:.3f}**; with Monodepth's post-processing (`--post-process`): "
-                f"{pp['mean']['dense']['abs_rel']:.3f}. The image-blind baseline is the per-pixel median of the "
-                f"training drives' projected LiDAR depth (camera 2), the same prediction for every frame.",
-            ),
-            (
-                "Learning",
-                "Left: the total training loss per step. Right: the held-out drive's Abs Rel during training "
-                f"(`--val-cache`, every {training['val_every']} steps: its annotated maps at {height}x{width}, Garg crop), "
-                "the final evaluation against its dense truth (full resolution, whole image), and the image-blind "
-                "baseline against its annotated maps.\n\n"
-                f"![learning curves]({curves.name})\n\n" + rep.validation_table(log),
-            ),
-            (
-                "Held-out frames",
-                "Frames of the held-out drive (never trained on). Columns: the input, the predicted depth, the dense "
-                "truth (both as inverse depth on one scale per row, near = bright), and the relative error "
-                f"|pred - truth| / truth.\n\n![held-out frames]({figure.name})",
-            ),
-            (
-                "Evaluation on the held-out drive",
-                f"{MAX_DEPTH_M:g} m cap, no median scaling. `sparse`: against the annotated maps, Garg crop; "
-                "`dense`: against the synthetic dense truth, whole image; `beyond_lidar`: dense truth above the LiDAR's reach. "
-                "`post-processed`: the same with Monodepth's post-processing (the mirrored image predicted too and blended in). "
-                "`image-blind baseline`: scored like the network's `sparse` row.\n\n" + rep.metrics_table(rows),
-            ),
-            (
-                "Occlusion audit of the training drives",
-                "\n\n".join(f"{n}:\n\n" + rep.audit_section(steps.flags_folder(audit, n)) for n in names),
-            ),
+            ("Result", result),
+            ("Learning", learning),
+            ("Held-out frames", pictures),
+            ("Evaluation on the held-out drive", evaluation),
+            ("Occlusion audit of the training drives", audits),
         ]
         rep.write_report(work / "report.md", "SemiDepth demo on the synthetic world", sections)
 
     lidar = replace(base, projected=proj, audits=audit)
     maps = tuple(steps.projected_folder(proj, n) for n in names)
+    train_cache, val_cache = cache / "train.h5", cache / "val.h5"
+    train_params = {**size, "source": "audited", "target_resize": target_resize}
+    train_inputs = tuple(p for m, n in zip(maps, names) for p in (m, steps.flags_folder(audit, n)))
+    make_train_cache = partial(steps.build_cache, lidar, train_cache, "audited", names, target_resize=target_resize)
+    make_val_cache = partial(steps.build_cache, base, val_cache, "annotated", [test])
+
+    drives = [*train_drives, test_drive]
+    synthesize = partial(steps.synth_drives, synth, drives, jobs=jobs, gray_cameras=GRAY_CAMERAS)
+    sweeps = tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in drives)
+    made = {"drives": [vars(d) for d in drives], "gray_cameras": GRAY_CAMERAS}
+    project = partial(steps.project_drives, trained, proj, jobs)
+    audit_run = partial(steps.audit_drives, trained, annotated, proj, audit, jobs)
+    audited = tuple(steps.audit_report(audit, n) for n in names)
     stages = [
-        Stage(
-            "synth",
-            lambda: steps.synth_drives(synth, [*train_drives, test_drive], jobs=jobs, gray_cameras=GRAY_CAMERAS),
-            tuple(steps.sweep_timestamps(d) for d in [*trained, steps.drive_dir(synth, test_drive)]),
-            params={"drives": [vars(d) for d in (*train_drives, test_drive)], "gray_cameras": GRAY_CAMERAS},
-            clear=(synth,),
-        ),
-        Stage(
-            "project",
-            lambda: steps.project_drives(trained, proj, jobs),
-            tuple(m / META_NAME for m in maps),
-            after=("synth",),
-            clear=(proj,),
-        ),
-        Stage(
-            "audit",
-            lambda: steps.audit_drives(trained, annotated, proj, audit, jobs),
-            tuple(steps.audit_report(audit, n) for n in names),
-            after=("project",),
-            inputs=maps,
-            clear=(audit,),
-        ),
-        Stage(
-            "cache",
-            lambda: steps.build_cache(lidar, cache / "train.h5", "audited", names, target_resize=target_resize),
-            (cache / "train.h5",),
-            after=("audit",),
-            inputs=tuple(p for m, n in zip(maps, names) for p in (m, steps.flags_folder(audit, n))),
-            params={**size, "source": "audited", "target_resize": target_resize},
-            clear=steps.cache_files(cache / "train.h5"),
-        ),
-        Stage(
-            "cache-val",
-            lambda: steps.build_cache(base, cache / "val.h5", "annotated", [test]),
-            (cache / "val.h5",),
-            after=("synth",),
-            params={**size, "source": "annotated"},
-            clear=steps.cache_files(cache / "val.h5"),
-        ),
-        Stage(
-            "train",
-            lambda: steps.train_run(cache / "train.h5", run_dir, **train_opts),
-            (model,),
-            after=("cache", "cache-val"),
-            params=steps.train_params(train_opts),
-            clear=(run_dir,),
-        ),
+        Stage("synth", synthesize, sweeps, params=made, clear=(synth,)),
+        Stage("project", project, tuple(m / META_NAME for m in maps), after=("synth",), clear=(proj,)),
+        Stage("audit", audit_run, audited, after=("project",), inputs=maps, clear=(audit,)),
+        steps.cache_stage("cache", make_train_cache, train_cache, ("audit",), train_params, inputs=train_inputs),
+        steps.cache_stage("cache-val", make_val_cache, val_cache, ("synth",), {**size, "source": "annotated"}),
+        steps.train_stage("train", train_cache, run_dir, train_opts, after=("cache", "cache-val")),
         Stage("evaluate", evaluate, (metrics, metrics_pp), after=("train",)),
         Stage("baseline", baseline, (blind, blind_metrics), after=("project",), inputs=maps),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate", "baseline")),

@@ -33,11 +33,9 @@ import argparse
 import json
 import shutil
 import textwrap
-from contextlib import nullcontext
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
-
-from joblib import delayed
 
 from kitbase.console import USER_ERRORS
 from kitbase.options import option
@@ -80,8 +78,7 @@ def split_name(path: Path) -> str:
 
 
 def training(args: argparse.Namespace) -> Preset:
-    """The ``--preset`` (default paper) with every training option given on top; checked now, not after
-    hours of preparation (ValueError naming the option)."""
+    """The ``--preset`` with every training option given on top (ValueError naming the option)."""
     return overridden(preset(getattr(args, "preset", PAPER.name)), args, steps.preset_options(KittiConfig))
 
 
@@ -94,9 +91,9 @@ def train_options(args: argparse.Namespace) -> dict:
 def check_frames(
     raw: Path, annotated: Path, train_split: Path, test_split: Path, source: str, deskew: bool | None, batch_size: int
 ) -> dict[str, int]:
-    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split), before any
-    stage runs. ValueError: a stage can use none of its split's frames, or the training cache would hold fewer
-    samples than one batch (naming the split and why); KittiFormatError: a root or split file missing or malformed."""
+    """Stage -> frames it can use (``kittiprep inspect``'s count; ``evaluate``: of the test split). ValueError: a
+    stage can use none of its split's frames, or the training cache would hold fewer samples than one batch;
+    KittiFormatError: a root or split file missing or malformed."""
     from kittiprep.inventory.report import cache_frames, cache_stages, stage_use
     from kittiprep.inventory.scan import scan_root
     from kittiprep.raw_drive import NO_PACKET, NO_PACKET_HINT
@@ -151,29 +148,15 @@ def build(args: KittiConfig) -> Pipeline:
     blind, model, test = work / "image_blind.npy", run_dir / MODEL_NAME, args.test_split
 
     def per_drive(fn, chosen: list[Path]):
-        def run():
-            if not chosen:
-                return
-            backend = nullcontext()
-            if args.dask:
-                import joblib
-                from distributed import Client
+        return partial(steps.per_drive, fn, chosen, args.jobs, args.dask)
 
-                Client(args.dask)
-                backend = joblib.parallel_config(backend="dask")
-            from kittiprep.stage_runner import worker_pool
-
-            with backend, worker_pool(args.jobs) as pool:
-                pool(delayed(fn)(d) for d in chosen)
-
-        return run
-
-    def cache_run():
-        src = TargetSource(args.source)
-        projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
-        lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
-        inputs = steps.CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
-        steps.build_cache(inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize)
+    src = TargetSource(args.source)
+    projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
+    lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
+    inputs = steps.CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
+    cache_run = partial(
+        steps.build_cache, inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize
+    )
 
     def evaluate():
         for name in REPORT_PROTOCOLS:
@@ -188,62 +171,30 @@ def build(args: KittiConfig) -> Pipeline:
 
     def report():
         audits = {d.name: steps.audit_report(audit, d.name) for d in audited}
-        write_kitti_report(work, (raw, annotated), (args.train_split, test), args.source, args.deskew, audits)
+        write_kitti_report(args, (raw, annotated), audits)
 
     deskew = {"deskew": args.deskew}
+    cache_params = {"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew}
     maps = tuple(steps.projected_folder(proj, d.name) for d in drives)
     flags = tuple(steps.flags_folder(audit, d.name) for d in audited)
+    project = per_drive(lambda d: steps.project_drives([d], proj, 1, projection), drives)
+    audit_run = per_drive(lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited)
+    audited_maps = tuple(steps.projected_folder(proj, d.name) for d in audited)
+    reports = tuple(steps.audit_report(audit, d.name) for d in audited)
+    protocols = {"protocols": list(REPORT_PROTOCOLS)}
+    scored = {"truth": str(truth) if truth else None} | protocols
+    blind_metrics = tuple(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)
     stages = [
-        Stage(
-            "project",
-            per_drive(lambda d: steps.project_drives([d], proj, 1, projection), drives),
-            tuple(m / META_NAME for m in maps),
-            inputs=raw_roots,
-            params=deskew,
-            clear=(proj,),
+        Stage("project", project, tuple(m / META_NAME for m in maps), inputs=raw_roots, params=deskew, clear=(proj,)),
+        Stage("audit", audit_run, reports, ("project",), (*annotated_roots, *audited_maps), deskew, clear=(audit,)),
+        steps.cache_stage(
+            "cache", cache_run, cache, ("audit",), cache_params, (*annotated_roots, args.train_split, *maps, *flags)
         ),
+        steps.train_stage("train", cache, run_dir, opts, after=("cache",)),
         Stage(
-            "audit",
-            per_drive(lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited),
-            tuple(steps.audit_report(audit, d.name) for d in audited),
-            after=("project",),
-            inputs=(*annotated_roots, *(steps.projected_folder(proj, d.name) for d in audited)),
-            params=deskew,
-            clear=(audit,),
+            "evaluate", evaluate, tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS), ("train",), (test,), scored
         ),
-        Stage(
-            "cache",
-            cache_run,
-            (cache,),
-            after=("audit",),
-            inputs=(*annotated_roots, args.train_split, *maps, *flags),
-            params={"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew},
-            clear=steps.cache_files(cache),
-        ),
-        Stage(
-            "train",
-            lambda: steps.train_run(cache, run_dir, **opts),
-            (model,),
-            after=("cache",),
-            params=steps.train_params(opts),
-            clear=(run_dir,),
-        ),
-        Stage(
-            "evaluate",
-            evaluate,
-            tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS),
-            after=("train",),
-            inputs=(args.test_split,),
-            params={"truth": str(truth) if truth else None, "protocols": list(REPORT_PROTOCOLS)},
-        ),
-        Stage(
-            "baseline",
-            baseline,
-            (blind, *(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)),
-            after=("project",),
-            inputs=(args.train_split, args.test_split, *maps),
-            params={"protocols": list(REPORT_PROTOCOLS)},
-        ),
+        Stage("baseline", baseline, (blind, *blind_metrics), ("project",), (args.train_split, test, *maps), protocols),
         Stage("report", report, (work / "report.md",), after=("evaluate", "baseline", "audit")),
     ]
     return Pipeline(work, stages)
@@ -254,12 +205,10 @@ def _protocol(m: dict) -> str:
     low, high = p["depth_range_m"]
     scored = "every pixel with truth" if p.get("truth_range") == "positive" else f"truth within {low:g}-{high:g} m"
     named = f"Protocol `{p['name']}` ({p['whose']}). " if "name" in p else ""  # metrics from before names
+    missing = f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else ""
     return (
-        f"{named}Truth: {p['what']}; {p['crop']} crop, {scored}, "
-        f"each image at its own size, scaling `{p['scaling']}`. "
-        f"{m['images']} images scored"
-        + (f", {len(m['missing'])} not ({', '.join(sorted(set(m['missing'].values())))})" if m["missing"] else "")
-        + "."
+        f"{named}Truth: {p['what']}; {p['crop']} crop, {scored}, each image at its own size, "
+        f"scaling `{p['scaling']}`. {m['images']} images scored{missing}."
     )
 
 
@@ -275,19 +224,13 @@ def run_length(config: dict) -> str:
     return _plural(n_steps, "step") if n_steps else _plural(epochs, "epoch")
 
 
-def write_kitti_report(
-    work: Path,
-    roots: tuple[Path, Path],
-    splits: tuple[Path, Path],
-    source: str,
-    deskew: bool | None,
-    audits: dict[str, Path],
-) -> Path:
-    """``work/report.md`` of a finished run; ``roots``: raw and annotated; ``splits``: training and test."""
+def write_kitti_report(args: KittiConfig, roots: tuple[Path, Path], audits: dict[str, Path]) -> Path:
+    """``report.md`` of a finished run; ``roots``: the raw and annotated roots read; ``audits``: drive -> report."""
     from semidepth.evaluation.frames import items_from_split
     from semidepth.evaluation.image_blind import spaced
 
-    (raw, annotated), (train_split, test_split) = roots, splits
+    (raw, annotated), train_split, test_split, deskew = roots, args.train_split, args.test_split, args.deskew
+    work = args.out.resolve()
     run_dir = work / "run"
     config = json.loads((run_dir / CONFIG_NAME).read_text())
     net = {k: json.loads(metrics_path(work, k).read_text()) for k in REPORT_PROTOCOLS}
@@ -316,7 +259,7 @@ def write_kitti_report(
     ran = "\n".join(
         [
             f"- Training: `{tname}` ({_plural(len(train.frames), 'frame')} of {_plural(len(train_drives), 'drive')}), "
-            f"targets `{source}`, motion compensation {compensation}.",
+            f"targets `{args.source}`, motion compensation {compensation}.",
             f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
             f"{run_length(config)}, recipe `{config['recipe']}`, learning rate {config['lr']:g}, seed {config['seed']}.",
             f"- Test: `{ename}` ({_plural(len(test.frames), 'frame')}), scored on protocols {protocols} "
@@ -324,6 +267,12 @@ def write_kitti_report(
             f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
             f"scored like the network.",
         ]
+    )
+    audited = (
+        "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n"
+        + rep.audit_table(audits)
+        if audits
+        else f"None of the training drives of `{tname}` has annotated maps under {annotated.name}/: the audit runs only where they exist."
     )
     sections = [
         ("What ran", ran),
@@ -340,13 +289,7 @@ def write_kitti_report(
             + "\n\n".join(f"![{p.stem}]({p.name})" for p, _ in pictures),
         ),
         *((f"Evaluation on {ename} against {TRUTH_WORDS[k]}", table(k)) for k in REPORT_PROTOCOLS),
-        (
-            "Occlusion audit of the training drives (Table 1's raw LiDAR row)",
-            "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n"
-            + rep.audit_table(audits)
-            if audits
-            else f"None of the training drives of `{tname}` has annotated maps under {annotated.name}/: the audit runs only where they exist.",
-        ),
+        ("Occlusion audit of the training drives (Table 1's raw LiDAR row)", audited),
     ]
     out = work / "report.md"
     rep.write_report(out, f"SemiDepth on KITTI: trained on {tname}, tested on {ename}", sections)
