@@ -58,6 +58,11 @@ def _per_recipe(name: str) -> str:
     return ", ".join(f"{n}: {v:g}" if isinstance(v, float) else f"{n}: {v}" for n, v in values.items())
 
 
+def _recipe_choice(name: str, choices, text: str):
+    """A recipe ingredient's field: None (the recipe's value) unless given; its help names each recipe's."""
+    return option(None, help=f"{text} ({_per_recipe(name)})", group="recipe", metavar="{" + ",".join(choices) + "}")
+
+
 def _is_int(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
@@ -158,33 +163,21 @@ class TrainConfig:
     lidar_weight: float | None = option(
         None, help=f"weight l3 of the LiDAR term ({_per_recipe('lidar_weight')})", group="recipe"
     )
-    census: str | None = option(
-        None,
-        help="census normalisation: mean over the 8 neighbours, or UnFlow's sum + Charbonnier"
-        f" ({_per_recipe('census')})",
-        group="recipe",
-        metavar="{" + ",".join(CENSUS) + "}",
+    census: str | None = _recipe_choice(
+        "census", CENSUS, "census normalisation: mean over the 8 neighbours, or UnFlow's sum + Charbonnier"
     )
-    smoothness: str | None = option(
-        None,
-        help="paper: forward differences, x and y; released: Sobel, / 2^s, x only (the code's slip)"
-        f" ({_per_recipe('smoothness')})",
-        group="recipe",
-        metavar="{" + ",".join(SMOOTHNESS) + "}",
+    smoothness: str | None = _recipe_choice(
+        "smoothness",
+        SMOOTHNESS,
+        "paper: forward differences, x and y; released: Sobel, / 2^s, x only (the code's slip)",
     )
-    supervision: str | None = option(
-        None,
-        help="per scale: upsample the prediction, or downsample the target (nearest, rho > 0.01)"
-        f" ({_per_recipe('supervision')})",
-        group="recipe",
-        metavar="{" + ",".join(SUPERVISION) + "}",
+    supervision: str | None = _recipe_choice(
+        "supervision", SUPERVISION, "per scale: upsample the prediction, or downsample the target (nearest, rho > 0.01)"
     )
-    target_resize: str | None = option(
-        None,
-        help="the rule the cache's targets were resized with (`kittiprep cache --target-resize`), checked against "
-        f"the cache ({_per_recipe('target_resize')})",
-        group="recipe",
-        metavar="{" + ",".join(TARGET_RESIZE) + "}",
+    target_resize: str | None = _recipe_choice(
+        "target_resize",
+        TARGET_RESIZE,
+        "the rule the cache's targets were resized with (`kittiprep cache --target-resize`), checked against the cache",
     )
     encoder: str = option(
         "resnet50",
