@@ -1,7 +1,8 @@
-"""Sensor timing of a synthetic drive, modelled on KITTI's drive 0001: back-to-back sweeps of about
-0.1036 s, ``timestamps.txt`` at mid-sweep (laser forward, cameras triggered), camera timestamps
-~10.6 ms and OXTS ~20.9 ms later. The images belong to mid-sweep: on the real sample the annotated
-maps agree with the scan compensated to mid-sweep, not to the image timestamp.
+"""Sensor timing of a synthetic drive, modelled on KITTI's drive 0001: back-to-back sweeps of
+:data:`PERIOD` seconds, ``timestamps.txt`` at mid-sweep (laser forward, cameras triggered), the camera
+and OXTS timestamps :data:`CAMERA_DELAY` and :data:`OXTS_DELAY` later (as drive 0001's files read).
+The images belong to mid-sweep: on the real sample the annotated maps agree with the scan
+compensated to mid-sweep, not to the image timestamp.
 """
 
 from __future__ import annotations
