@@ -42,7 +42,7 @@ def overrides(base: Preset, name: str, help: str | None = None) -> Any:
 
 def preset_options(cls: type) -> tuple[PresetOption, ...]:
     """The :func:`overrides` fields of ``cls`` as :func:`semidepth.train.config.overridden` takes them."""
-    return tuple(PresetOption(flag_name(cls, n), TRAINS.get(n, n), "") for n in tagged(cls, PRESET))
+    return tuple(PresetOption(flag_name(cls, n), TRAINS.get(n, n)) for n in tagged(cls, PRESET))
 
 
 @dataclass(frozen=True)

@@ -516,7 +516,6 @@ class PresetOption:
 
     flag: str
     field: str
-    help: str
 
     def __post_init__(self) -> None:
         if self.field not in flags(TrainConfig) or self.field not in _PRESETTABLE:

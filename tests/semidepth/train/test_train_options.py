@@ -73,4 +73,4 @@ def test_presets_and_pipeline_flags_read_as_the_declaration_says():
     with pytest.raises(ValueError, match="not TrainConfig fields a preset sets"):
         DEMO.with_overrides(cache=Path("x.h5"))
     with pytest.raises(ValueError, match="'betas' is not a TrainConfig option"):
-        PresetOption("--betas", "betas", "Adam's")
+        PresetOption("--betas", "betas")
