@@ -12,6 +12,7 @@ each one given overrides it, and the config holds the resolved value of each.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, fields
@@ -71,25 +72,38 @@ def _is_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def _check_range(owner: str, name: str, value: object, positive: bool = True) -> tuple[float, float]:
+def _is_path(value: object) -> bool:
+    return isinstance(value, (str, Path)) and str(value) != ""
+
+
+# Field checks, as rows ``(fields, test, what is expected)``: :func:`_check` raises
+# ``ValueError("<Config>.<field>: expected <what>, got <value>")`` for the first value a test refuses.
+def _ints(names: tuple[str, ...], low: int, optional: bool = False) -> tuple:
+    none = " or None" if optional else ""
+    return names, lambda v: (optional and v is None) or (_is_int(v) and v >= low), f"an int >= {low}{none}"
+
+
+def _one_of(name: str, choices) -> tuple:
+    return (name,), lambda v: v in choices, f"one of {choices}"
+
+
+def _check(config: object, rows) -> None:
+    for names, test, expected in rows:
+        for name in names:
+            value = getattr(config, name)
+            if not test(value):
+                raise ValueError(f"{type(config).__name__}.{name}: expected {expected}, got {value!r}")
+
+
+def _pair(where: str, value: object, positive: bool = True) -> tuple[float, float]:
     """Validate a (low, high) pair of finite numbers with low <= high (and low > 0 if ``positive``)."""
     if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(_is_number(v) for v in value):
-        raise ValueError(f"{owner}.{name}: expected a pair (low, high) of finite numbers, got {value!r}")
+        raise ValueError(f"{where}: expected a pair (low, high) of finite numbers, got {value!r}")
     low, high = float(value[0]), float(value[1])
     if low > high or (positive and low <= 0):
         bound = "0 < low <= high" if positive else "low <= high"
-        raise ValueError(f"{owner}.{name}: expected {bound}, got {value!r}")
+        raise ValueError(f"{where}: expected {bound}, got {value!r}")
     return low, high
-
-
-def _check_probability(owner: str, name: str, value: object) -> None:
-    if not _is_number(value) or not 0.0 <= value <= 1.0:
-        raise ValueError(f"{owner}.{name}: expected a probability in [0, 1], got {value!r}")
-
-
-def _check_bool(owner: str, name: str, value: object) -> None:
-    if not isinstance(value, bool):
-        raise ValueError(f"{owner}.{name}: expected a bool, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -106,11 +120,15 @@ class AugmentConfig:
     colour: tuple[float, float] = (0.8, 1.2)
 
     def __post_init__(self) -> None:
-        _check_bool("AugmentConfig", "enabled", self.enabled)
-        _check_probability("AugmentConfig", "flip_probability", self.flip_probability)
-        _check_probability("AugmentConfig", "probability", self.probability)
+        _check(self, _AUGMENT_CHECKS)
         for name in ("gamma", "brightness", "colour"):
-            object.__setattr__(self, name, _check_range("AugmentConfig", name, getattr(self, name)))
+            object.__setattr__(self, name, _pair(f"AugmentConfig.{name}", getattr(self, name)))
+
+
+_AUGMENT_CHECKS = (
+    (("enabled",), lambda v: isinstance(v, bool), "a bool"),
+    (("flip_probability", "probability"), lambda v: _is_number(v) and 0.0 <= v <= 1.0, "a probability in [0, 1]"),
+)
 
 
 @dataclass(frozen=True)
@@ -258,81 +276,31 @@ class TrainConfig:
         recipe = resolve_recipe(self.recipe, {name: getattr(self, name) for name in INGREDIENTS}, owner="TrainConfig")
         for name, value in recipe.ingredients().items():
             object.__setattr__(self, name, value)
-        self._path("val_cache")
-        self._int("val_every", 1)
         if self.epochs is None and self.max_steps is None:
             object.__setattr__(self, "epochs", PAPER_EPOCHS)
-        self._int("epochs", 1, optional=True)
-        self._path("out", optional=False)
-        self._path("cache")
-        positive = ("batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every", "image_every")
-        for name in positive:
-            self._int(name, 1)
-        self._int("max_steps", 1, optional=True)
+        _check(self, _CHECKS)
         for name in ("height", "width"):
             if getattr(self, name) % SIZE_MULTIPLE:
                 raise ValueError(
                     f"TrainConfig.{name}: must be a multiple of {SIZE_MULTIPLE}, got {getattr(self, name)}"
                 )
-        self._int("seed", 0)
-        for name in ("lr", "eps", "lr_gamma"):
-            value = getattr(self, name)
-            if not _is_number(value) or value <= 0:
-                raise ValueError(f"TrainConfig.{name}: expected a finite number > 0, got {value!r}")
-        betas = _check_range("TrainConfig", "betas", self.betas, positive=False)
+        betas = _pair("TrainConfig.betas", self.betas, positive=False)
         if not all(0.0 <= b < 1.0 for b in betas):
             raise ValueError(f"TrainConfig.betas: expected two numbers in [0, 1), got {self.betas!r}")
-        object.__setattr__(self, "betas", (float(self.betas[0]), float(self.betas[1])))
-        milestones = self.lr_milestones
-        if (
-            not isinstance(milestones, (tuple, list))
-            or not all(_is_number(m) and 0 < m < 1 for m in milestones)
-            or list(milestones) != sorted(milestones)
-        ):
-            raise ValueError(f"TrainConfig.lr_milestones: expected increasing fractions in (0, 1), got {milestones!r}")
-        object.__setattr__(self, "lr_milestones", tuple(float(m) for m in milestones))
-        self._choice("mode", MODES)
-        self._choice("encoder", list(ENCODER_NAMES))
-        _check_bool("TrainConfig", "pretrained", self.pretrained)
+        object.__setattr__(self, "betas", betas)
+        object.__setattr__(self, "lr_milestones", tuple(float(m) for m in self.lr_milestones))
+        for name in _PATHS:
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, Path(getattr(self, name)))
         if self.pretrained and self.encoder not in IMAGENET_ENCODERS:
             raise ValueError(
                 f"TrainConfig.pretrained: ImageNet weights exist for {' and '.join(IMAGENET_ENCODERS)}, "
                 f"not {self.encoder} (the paper's encoder has no batch norm); choose --encoder tv-resnet18"
             )
-        self._path("init_from")
-        self._int("lr_schedule_steps", 1, optional=True)
-        self._choice("device", DEVICES)
-        for name in ("use_lr", "progress"):
-            _check_bool("TrainConfig", name, getattr(self, name))
         if not isinstance(self.augment, AugmentConfig):
             raise ValueError(f"TrainConfig.augment: expected an AugmentConfig, got {type(self.augment).__name__}")
         if self.mode == "supervised" and self.lidar_weight == 0:
             raise ValueError("TrainConfig: mode 'supervised' with lidar_weight 0 leaves only the smoothness term")
-        self._choice("precision", PRECISIONS)
-        self._choice("compile", COMPILE_CHOICES)
-        self._choice("memory_format", MEMORY_FORMATS)
-        self._int("workers", 0, optional=True)
-        self._int("threads", 1, optional=True)
-        _check_bool("TrainConfig", "deterministic", self.deterministic)
-
-    def _int(self, name: str, low: int, optional: bool = False) -> None:
-        value = getattr(self, name)
-        if not (optional and value is None) and (not _is_int(value) or value < low):
-            none = " or None" if optional else ""
-            raise ValueError(f"TrainConfig.{name}: expected an int >= {low}{none}, got {value!r}")
-
-    def _path(self, name: str, optional: bool = True) -> None:
-        value = getattr(self, name)
-        if optional and value is None:
-            return
-        if not isinstance(value, (str, Path)) or str(value) == "":
-            what = "a file path or None" if optional else "a folder path"
-            raise ValueError(f"TrainConfig.{name}: expected {what}, got {value!r}")
-        object.__setattr__(self, name, Path(value))
-
-    def _choice(self, name: str, choices) -> None:
-        if getattr(self, name) not in choices:
-            raise ValueError(f"TrainConfig.{name}: expected one of {choices}, got {getattr(self, name)!r}")
 
     def total_steps(self, batches_per_epoch: int) -> int:
         """Optimiser steps of the run: ``max_steps``, ``epochs x batches_per_epoch``, or the smaller of the two."""
@@ -344,14 +312,7 @@ class TrainConfig:
     def to_dict(self) -> dict:
         """The config as JSON values (paths as strings, pairs as lists)."""
 
-        def plain(value):
-            if isinstance(value, dict):
-                return {k: plain(v) for k, v in value.items()}
-            if isinstance(value, (tuple, list)):
-                return [plain(v) for v in value]
-            return str(value) if isinstance(value, Path) else value
-
-        return plain(asdict(self))
+        return json.loads(json.dumps(asdict(self), default=str))
 
     @classmethod
     def from_dict(cls, data: dict) -> TrainConfig:
@@ -370,6 +331,30 @@ class TrainConfig:
             values["augment"] = AugmentConfig(**values["augment"])
         return cls(**values)
 
+
+_PATHS = ("out", "cache", "init_from", "val_cache")
+_CHECKS = (
+    (("out",), _is_path, "a folder path"),
+    (_PATHS[1:], lambda v: v is None or _is_path(v), "a file path or None"),
+    _ints(("epochs", "max_steps", "lr_schedule_steps", "threads"), 1, optional=True),
+    _ints(("batch_size", "height", "width", "decoder_channels", "checkpoint_every", "log_every", "image_every"), 1),
+    _ints(("val_every",), 1),
+    _ints(("seed",), 0),
+    _ints(("workers",), 0, optional=True),
+    (("lr", "eps", "lr_gamma"), lambda v: _is_number(v) and v > 0, "a finite number > 0"),
+    (
+        ("lr_milestones",),
+        lambda v: isinstance(v, (tuple, list)) and all(_is_number(m) and 0 < m < 1 for m in v) and list(v) == sorted(v),
+        "increasing fractions in (0, 1)",
+    ),
+    (("use_lr", "pretrained", "progress", "deterministic"), lambda v: isinstance(v, bool), "a bool"),
+    _one_of("mode", MODES),
+    _one_of("encoder", list(ENCODER_NAMES)),
+    _one_of("device", DEVICES),
+    _one_of("precision", PRECISIONS),
+    _one_of("compile", COMPILE_CHOICES),
+    _one_of("memory_format", MEMORY_FORMATS),
+)
 
 # What ``--resume`` may change: how a run executes, not what it computes (and the cache's place);
 # ``max_steps`` (CONTINUES) continues it to more steps.
@@ -526,16 +511,12 @@ class PresetOption:
         return self.flag[2:].replace("-", "_")
 
 
-def given_options(args, options: tuple[PresetOption, ...]) -> dict[str, object]:
-    """``{field: value}`` of the options given on the command line."""
-    return {o.field: getattr(args, o.dest) for o in options if getattr(args, o.dest, None) is not None}
-
-
 def overridden(base: Preset, args, options: tuple[PresetOption, ...]) -> Preset:
     """``base`` with the options given on top; a refused value names the option as given
     (``--width: must be a multiple of 64, got 100``), not the TrainConfig field."""
     try:
-        return base.with_overrides(**given_options(args, options))
+        given = {o.field: getattr(args, o.dest) for o in options if getattr(args, o.dest, None) is not None}
+        return base.with_overrides(**given)
     except ValueError as exc:
         message = str(exc)
         for o in options:
