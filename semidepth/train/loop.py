@@ -18,7 +18,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import KW_ONLY, asdict, dataclass, field, fields
 from os import PathLike
 from pathlib import Path
 
@@ -105,6 +105,7 @@ class StepOutput:
                 raise NonFiniteLossError(step, name, value, describe_checkpoint())
 
 
+@dataclass
 class TrainStep:
     """One optimiser step on one batch, in two halves with the finiteness check between them.
 
@@ -113,19 +114,13 @@ class TrainStep:
     GradScaler; the loss is averaged over ``ctx``'s processes.
     """
 
-    def __init__(
-        self,
-        model: nn.Module,
-        optimizer: torch.optim.Optimizer,
-        loss_fn: LossFn,
-        device: torch.device,
-        settings: StepSettings = StepSettings(),
-        scaler: torch.amp.GradScaler | None = None,
-        ctx: DistContext = SINGLE,
-    ) -> None:
-        self.model, self.optimizer, self.loss_fn, self.device = model, optimizer, loss_fn, device
-        self.settings, self.scaler, self.ctx = settings, scaler, ctx
-        self._format = torch.channels_last if settings.channels_last else torch.contiguous_format
+    model: nn.Module
+    optimizer: torch.optim.Optimizer
+    loss_fn: LossFn
+    device: torch.device
+    settings: StepSettings = StepSettings()
+    scaler: torch.amp.GradScaler | None = None
+    ctx: DistContext = SINGLE
 
     def forward(
         self, host_batch: dict[str, Tensor], epoch: int, timer: StepTimer, stop: Callable[[], bool] | None = None
@@ -139,7 +134,8 @@ class TrainStep:
         timer.mark("prep")
 
         b = batch["left"].shape[0]
-        images = torch.cat([batch["left"], batch["right"]]).contiguous(memory_format=self._format)
+        layout = torch.channels_last if s.channels_last else torch.contiguous_format
+        images = torch.cat([batch["left"], batch["right"]]).contiguous(memory_format=layout)
         with autocast(s.precision, self.device.type):
             rho = self.model(images)
         del images
@@ -196,37 +192,34 @@ class DataFeed:
 
     def advance(self, pos: Position) -> Position:
         """The position after one more step."""
-        if pos.batch_in_epoch + 1 == self.sampler.batches_per_epoch:
-            return Position(pos.step + 1, pos.epoch + 1, 0)
-        return Position(pos.step + 1, pos.epoch, pos.batch_in_epoch + 1)
+        ends = pos.batch_in_epoch + 1 == self.sampler.batches_per_epoch
+        return Position(pos.step + 1, pos.epoch + ends, 0 if ends else pos.batch_in_epoch + 1)
 
 
+@dataclass
 class Bookkeeping:
     """What happens around the steps: logging, checkpoints and the after-step hook.
 
     ``checkpoint(position)`` is called every ``checkpoint_every`` steps, after the last one and at a
     requested stop; ``describe_checkpoint`` names the last good one (for the NaN error);
     ``after_step(position)`` runs after every step, once it is logged and checkpointed (validation);
-    ``start_step``: the step the run starts from (its checkpoint is on disk when resuming).
+    ``start_step``: the step the run starts from (its checkpoint is on disk when resuming); no
+    ``logger``: nothing is logged (processes other than rank 0).
     """
 
-    def __init__(
-        self,
-        checkpoint: Callable[[Position], None],
-        checkpoint_every: int,
-        *,
-        logger: RunLogger | NullLogger | None = None,
-        describe_checkpoint: Callable[[], str] = lambda: "none",
-        after_step: Callable[[Position], None] | None = None,
-        start_step: int = 0,
-    ) -> None:
-        if not isinstance(checkpoint_every, int) or checkpoint_every < 1:
-            raise ValueError(f"Bookkeeping.checkpoint_every: expected an int >= 1, got {checkpoint_every!r}")
-        self.checkpoint, self.checkpoint_every = checkpoint, checkpoint_every
-        self.logger = logger or NullLogger()
-        self.describe_checkpoint, self.after_step = describe_checkpoint, after_step
+    checkpoint: Callable[[Position], None]
+    checkpoint_every: int
+    _: KW_ONLY
+    logger: RunLogger | None = None
+    describe_checkpoint: Callable[[], str] = lambda: "none"
+    after_step: Callable[[Position], None] | None = None
+    start_step: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.checkpoint_every, int) or self.checkpoint_every < 1:
+            raise ValueError(f"Bookkeeping.checkpoint_every: expected an int >= 1, got {self.checkpoint_every!r}")
         self._pending: list[tuple[dict, StepTimer]] = []
-        self._checkpointed = start_step
+        self._checkpointed = self.start_step
 
     def flush(self) -> None:
         """Log the pending records, their time split complete now (the device has synchronised since)."""
@@ -234,7 +227,8 @@ class Bookkeeping:
             record.update(timer.split())
             record["seconds"] = timer.host_seconds
             record["images_per_s"] = record.pop("_pairs") / max(timer.host_seconds, 1e-9)
-            self.logger.log_step(record)
+            if self.logger is not None:
+                self.logger.log_step(record)
         self._pending.clear()
 
     def record(self, pos: Position, epoch: int, lr: float, out: StepOutput, timer: StepTimer) -> None:
@@ -243,7 +237,7 @@ class Bookkeeping:
         record.update(zip(out.names, out.values))
         record["_pairs"] = out.pairs
         self._pending.append((record, timer))
-        if self.logger.wants_images(pos.step):
+        if self.logger is not None and self.logger.wants_images(pos.step):
             self.logger.log_images(pos.step, out.batch, out.rho_left[0])
 
     def _checkpoint(self, pos: Position) -> None:
@@ -357,16 +351,16 @@ class StepTimer:
 
     def __init__(self, device: torch.device) -> None:
         self._cuda = device.type == "cuda"
-        self._host = [time.perf_counter()]
+        self._host: list[float] = []
         self._events: list[torch.cuda.Event] = []
         self._names: list[str] = []
-        if self._cuda:
-            self._events.append(self._event())
+        self._stamp()
 
-    def _event(self) -> torch.cuda.Event:
-        event = torch.cuda.Event(enable_timing=True)
-        event.record()
-        return event
+    def _stamp(self) -> None:
+        self._host.append(time.perf_counter())
+        if self._cuda:
+            self._events.append(torch.cuda.Event(enable_timing=True))
+            self._events[-1].record()
 
     def mark(self, phase: str) -> None:
         """End ``phase`` (the next name of :data:`PHASES`)."""
@@ -374,9 +368,7 @@ class StepTimer:
         if phase != expected:
             raise ValueError(f"StepTimer.mark: expected phase {expected!r}, got {phase!r}")
         self._names.append(phase)
-        self._host.append(time.perf_counter())
-        if self._cuda:
-            self._events.append(self._event())
+        self._stamp()
 
     @property
     def host_seconds(self) -> float:
@@ -385,39 +377,18 @@ class StepTimer:
 
     def split(self) -> dict[str, float]:
         """``{"<phase>_s": seconds}`` for every marked phase (waits for the step's last event on CUDA)."""
-        out = {}
         if self._cuda:
             self._events[-1].synchronize()
-        for k, name in enumerate(self._names):
-            if self._cuda and name != "data":
-                seconds = self._events[k].elapsed_time(self._events[k + 1]) / 1000.0
-            else:
-                seconds = self._host[k + 1] - self._host[k]
-            out[f"{name}_s"] = seconds
-        return out
+        return {
+            f"{name}_s": self._events[k].elapsed_time(self._events[k + 1]) / 1000.0
+            if self._cuda and name != "data"
+            else self._host[k + 1] - self._host[k]
+            for k, name in enumerate(self._names)
+        }
 
 
 METRICS_NAME = "metrics.jsonl"
 TENSORBOARD_DIR = "tensorboard"
-
-
-class NullLogger:
-    """Logs nothing (processes other than rank 0); :class:`RunLogger`'s methods."""
-
-    def log_step(self, record: dict[str, float | int]) -> None:
-        pass
-
-    def wants_images(self, step: int) -> bool:
-        return False
-
-    def log_images(self, step: int, batch: dict[str, Tensor], rho_left: Tensor) -> None:
-        pass
-
-    def log_validation(self, record: dict[str, float | int]) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
 
 
 def read_metrics(path: str | PathLike) -> list[dict]:
@@ -486,7 +457,7 @@ class RunLogger:
         self._bar.update(1)
         step = int(record["step"])
         if self._writer is not None and (step % self.log_every == 0 or step == 1):
-            for name in ("total", "reconstruction", "left_right", "supervised", "smoothness"):
+            for name in ("total", *TERMS):
                 if name in record:
                     self._writer.add_scalar(f"loss/{name}", record[name], step)
             self._writer.add_scalar("lr", record["lr"], step)

@@ -48,10 +48,7 @@ def auto_workers(device_type: str, cpu_count: int | None, local_world_size: int 
 
 def usable_cpus() -> int | None:
     """The cores this process may run on (affinity mask where the OS has one)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count()
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 def ignore_stop_signals(worker_id: int) -> None:
@@ -74,9 +71,7 @@ def loader_options(workers: int, device_type: str) -> dict:
 def use_channels_last(requested: str, device_type: str) -> bool:
     if requested not in MEMORY_FORMATS:
         raise ValueError(f"memory format: expected one of {MEMORY_FORMATS}, got {requested!r}")
-    if requested == "auto":
-        return device_type == "cuda" or CPU_CHANNELS_LAST
-    return requested == "channels-last"
+    return (device_type == "cuda" or CPU_CHANNELS_LAST) if requested == "auto" else requested == "channels-last"
 
 
 def adam_options(device_type: str) -> dict:
@@ -236,20 +231,16 @@ def resolve_precision(requested: str, device_type: str, bf16_supported: bool) ->
         raise ValueError(f"precision: expected one of {PRECISIONS}, got {requested!r}")
     if device_type not in ("cuda", "cpu"):
         raise ValueError(f"precision: expected device type 'cuda' or 'cpu', got {device_type!r}")
-    if requested == "fp32":
-        return FP32
-    if device_type == "cpu":
-        if requested == "fp16":
-            raise ValueError(
-                "precision 'fp16' needs a CUDA device (float16 with gradient scaling); "
-                "on the CPU use 'fp32' (default) or 'bf16'"
-            )
-        return BF16 if requested == "bf16" else FP32
     if requested == "auto":
-        return BF16 if bf16_supported else FP16
-    if requested == "bf16" and not bf16_supported:
+        requested = "fp32" if device_type == "cpu" else "bf16" if bf16_supported else "fp16"
+    if device_type == "cpu" and requested == "fp16":
+        raise ValueError(
+            "precision 'fp16' needs a CUDA device (float16 with gradient scaling); "
+            "on the CPU use 'fp32' (default) or 'bf16'"
+        )
+    if device_type == "cuda" and requested == "bf16" and not bf16_supported:
         raise ValueError("precision 'bf16': this GPU does not support bfloat16; use 'fp16' or 'auto'")
-    return BF16 if requested == "bf16" else FP16
+    return {"fp32": FP32, "bf16": BF16, "fp16": FP16}[requested]
 
 
 def device_precision(requested: str, device: torch.device) -> Precision:
@@ -259,9 +250,8 @@ def device_precision(requested: str, device: torch.device) -> Precision:
 
 def autocast(precision: Precision, device_type: str) -> AbstractContextManager:
     """The autocast context of the forward pass (a no-op for fp32)."""
-    if precision.autocast_dtype is None:
-        return nullcontext()
-    return torch.autocast(device_type, dtype=precision.autocast_dtype)
+    dtype = precision.autocast_dtype
+    return nullcontext() if dtype is None else torch.autocast(device_type, dtype=dtype)
 
 
 def make_scaler(precision: Precision, device_type: str) -> torch.amp.GradScaler | None:

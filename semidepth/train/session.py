@@ -318,7 +318,7 @@ def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
         last_step=start.step if plan.resume else None,
         description=checkpoint.describe_run(config.to_dict(), plan.cache.identity) if ctx.is_main else None,
     )
-    logger = loop.RunLogger(config, total, start.step, plan.tensorboard) if ctx.is_main else loop.NullLogger()
+    logger = loop.RunLogger(config, total, start.step, plan.tensorboard) if ctx.is_main else None
     settings = loop.StepSettings(config.seed, config.augment, precision, channels_last)
     loss_fn = loop.make_loss_fn(loss_weights(config), loss_formulas(config))
     step = loop.TrainStep(net, optimizer, loss_fn, device, settings, scaler=scaler, ctx=ctx)
@@ -334,7 +334,8 @@ def _train_locked(plan: _Plan, stop_request: StopRequest) -> TrainResult:
     try:
         final = loop.run(step, loop.DataFeed(loader, plan.sampler), schedule, books, start=start, stop=stop_request)
     finally:
-        logger.close()
+        if logger is not None:
+            logger.close()
     runtime.barrier(ctx)
     if final.step < total:  # a signal asked: the loop checkpointed this step
         raise TrainingInterrupted(stop_request.signum or signal.SIGINT, final.step, total, checkpointer.path, out)
