@@ -13,7 +13,7 @@ leaves the old or the new checkpoint, never a torn one.
 from __future__ import annotations
 
 import random
-from dataclasses import KW_ONLY, dataclass, replace
+from dataclasses import KW_ONLY, asdict, dataclass, replace
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -91,11 +91,7 @@ def set_rng_state(state: dict[str, Any]) -> None:
 def describe_run(config: dict, cache: dict | None = None) -> ModelDescription:
     """The model file's description of the network a run (its :meth:`TrainConfig.to_dict`) trains;
     ``cache``: what it records of the run's cache (:func:`semidepth.train.session.cache_facts`; None:
-    only its path, if any).
-
-    Raises:
-        ValueError: ``config`` lacks the training size.
-    """
+    only its path, if any). A ``config`` without the training size is a ValueError."""
     try:
         height, width = config["height"], config["width"]
     except (KeyError, TypeError):
@@ -124,12 +120,8 @@ def save_checkpoint(path: str | PathLike, *, position: Position, **parts: Any) -
 
 
 def load_checkpoint(path: str | PathLike) -> dict[str, Any]:
-    """Read a training checkpoint with ``weights_only=True`` (tensors on the CPU).
-
-    Raises:
-        FileNotFoundError: no such file.
-        CheckpointError: not a training checkpoint of a known version, or damaged.
-    """
+    """Read a training checkpoint with ``weights_only=True`` (tensors on the CPU); FileNotFoundError
+    without one, CheckpointError for another file, an unknown version or a damaged one."""
     return require_format(path, load_torch_file(path, "cpu"), FORMAT, VERSION)
 
 
@@ -142,12 +134,9 @@ def restore(
     path: str | PathLike | None = None,
 ) -> Position:
     """Load a checkpoint's weights, optimiser, scaler and RNG states in place into a freshly built
-    model (not yet in DDP) and optimiser; returns the position to continue from.
-
-    Raises:
-        ValueError: the checkpoint's model is another architecture than ``model``.
-        CheckpointError: entries are missing or malformed (``path``, when given, is named).
-    """
+    model (not yet in DDP) and optimiser; returns the position to continue from. Raises ValueError
+    for another architecture than ``model``'s, CheckpointError (naming ``path``) for missing or
+    malformed entries."""
     net = unwrap(model)
     try:
         saved = payload["model"]["config"]
@@ -194,9 +183,7 @@ class Checkpointer:
             payload = {
                 "format": FORMAT,
                 "version": VERSION,
-                "step": position.step,
-                "epoch": position.epoch,
-                "batch_in_epoch": position.batch_in_epoch,
+                **asdict(position),
                 "config": self.config,
                 "model": model_payload(self.model, self.description),
                 "optimizer": self.optimizer.state_dict(),
@@ -235,11 +222,8 @@ def schedule_steps(config: Any, batches_per_epoch: int) -> int:
 
 def continuation(requested: Any, saved: Any, batches_per_epoch: int, run_dir: Any = None) -> Any:
     """The config a resumed run trains with: ``requested`` itself, or, when its bound is past the
-    recorded ``saved``'s, ``requested`` with the schedule's length fixed at ``saved``'s.
-
-    Raises:
-        ValueError: ``requested`` would end the run before its recorded length.
-    """
+    recorded ``saved``'s, ``requested`` with the schedule's length fixed at ``saved``'s; ValueError
+    when ``requested`` would end the run before its recorded length."""
     old, new = saved.total_steps(batches_per_epoch), requested.total_steps(batches_per_epoch)
     if new == old and requested.lr_schedule_steps == saved.lr_schedule_steps:
         return requested

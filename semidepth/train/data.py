@@ -42,8 +42,7 @@ class ResumableSampler(Sampler[int]):
         self.rank, self.world_size = rank, world_size
         self.local_batch_size = batch_size // world_size
         self.batches_per_epoch = num_samples // batch_size
-        self.epoch = 0
-        self.start_batch = 0
+        self.epoch = self.start_batch = 0
 
     def set_epoch(self, epoch: int, start_batch: int = 0) -> None:
         """Iterate ``epoch`` from global batch ``start_batch`` (0 .. batches_per_epoch) on."""
@@ -52,8 +51,7 @@ class ResumableSampler(Sampler[int]):
                 f"epoch {epoch}, start_batch {start_batch}: expected epoch >= 0 and 0 <= start_batch <= "
                 f"{self.batches_per_epoch}"
             )
-        self.epoch = epoch
-        self.start_batch = start_batch
+        self.epoch, self.start_batch = epoch, start_batch
 
     def permutation(self, epoch: int) -> np.ndarray:
         """The full visiting order of ``epoch`` (all processes), (N,) int64."""
@@ -114,9 +112,8 @@ def augment_batch(batch: dict[str, Tensor], params: AugmentParams) -> dict[str, 
     same keys, shapes, dtypes and device."""
     out = dict(batch)
     device = batch["left"].device
-    flip = params.flip.to(device)
     if bool(params.flip.any()):
-        sel = flip.view(-1, 1, 1, 1)
+        sel = params.flip.to(device).view(-1, 1, 1, 1)
         for a, b in _VIEW_PAIRS:
             xa, xb = batch[a], batch[b]
             out[a] = torch.where(sel, xb.flip(-1), xa)
@@ -157,17 +154,11 @@ class ResizedDataset(Dataset):
     records it, else ``"zbuffer"``); ``source_size``: the base's (height, width), which a run records."""
 
     def __init__(
-        self,
-        base: Dataset,
-        height: int,
-        width: int,
-        target_resize: str | None = None,
-        source_size: tuple[int, int] | None = None,
+        self, base: Dataset, height: int, width: int, target_resize: str | None = None, source_size: tuple | None = None
     ) -> None:
         if int(height) < 1 or int(width) < 1:
             raise ValueError(f"ResizedDataset: expected height, width >= 1, got {height} x {width}")
-        self.base = base
-        self.source_size = source_size
+        self.base, self.source_size = base, source_size
         self.height, self.width = int(height), int(width)
         rule = target_resize if target_resize is not None else getattr(base, "target_resize", DEFAULT_TARGET_RESIZE)
         self.target_resize = check_target_resize(rule)
@@ -177,10 +168,9 @@ class ResizedDataset(Dataset):
 
     def __getitem__(self, index: int) -> dict[str, Tensor]:
         sample = self.base[index]
-        w = sample["left"].shape[-1]
         out = dict(sample)
         for view in ("left", "right"):
             out[view] = resize_image(sample[view], self.height, self.width)
             out[f"rho_{view}"] = resize_sparse(sample[f"rho_{view}"], self.height, self.width, self.target_resize)
-        out["bf"] = sample["bf"] * (self.width / w)
+        out["bf"] = sample["bf"] * (self.width / sample["left"].shape[-1])
         return out

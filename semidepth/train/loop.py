@@ -1,14 +1,10 @@
-"""The training loop: :func:`run` chains the step, the schedule and the bookkeeping.
+"""The training loop: :func:`run` chains the step (:class:`TrainStep`), the learning rate
+(:class:`StepSchedule`, a pure function of the step) and the bookkeeping (:class:`Bookkeeping`).
 
-- :class:`TrainStep`: move the uint8 batch to the device and decode it, augment it there, predict
-  both views in one forward pass (concatenated on the batch axis: the network has no batch
-  statistics, and DDP sees one forward per backward), compute the loss in float32, average it over
-  the processes, stop if a term is not finite, back-propagate and step the optimiser.
-- :class:`StepSchedule`: the learning rate of each step, a pure function of the step.
-- :class:`Bookkeeping`: logging, a checkpoint every ``checkpoint_every`` steps and after the last,
-  and the ``after_step`` hook (validation). A step's record is logged once the next step has
-  synchronised with the device, so timing never stalls a GPU; every pending record is logged
-  before a checkpoint, so metrics.jsonl always reaches the checkpoint's step.
+Both views go through the network in one forward pass, concatenated on the batch axis (it has no
+batch statistics, and DDP sees one forward per backward); the loss is computed in float32. A step's
+record is logged once the next step has synchronised with the device, so timing never stalls a
+GPU; every pending record is logged before a checkpoint, so metrics.jsonl reaches its step.
 """
 
 from __future__ import annotations
@@ -84,10 +80,9 @@ def make_loss_fn(weights: LossWeights, formulas: LossFormulas = PAPER.formulas) 
 
 @dataclass
 class StepOutput:
-    """What :meth:`TrainStep.forward` leaves for the rest of the step: the augmented device batch, the
-    left view's four float32 predictions, the loss terms (attached to the graph), ``"total"`` and the
-    terms computed (``names``, :data:`TERMS` order) with their values averaged over the processes,
-    whether any process asked to stop, and the stereo pairs of the step over all processes."""
+    """What :meth:`TrainStep.forward` leaves for the rest of the step: ``names``, ``"total"`` and the
+    terms computed (:data:`TERMS` order), with ``values`` averaged over the processes; ``pairs``:
+    the stereo pairs of the step over all processes."""
 
     batch: dict[str, Tensor]
     rho_left: list[Tensor]
@@ -267,13 +262,9 @@ def run(
     start: Position = Position(),
     stop: Callable[[], bool] | None = None,
 ) -> Position:
-    """Train from ``start`` until ``schedule.total_steps`` steps are done, or ``stop`` asks; returns the
-    final position. ``stop`` is polled once a step with the loss (averaged over the processes with it,
-    so all stop after the same step); a stopped step is finished and checkpointed.
-
-    Raises:
-        NonFiniteLossError: a loss term became NaN or infinite (nothing of that step applied).
-    """
+    """Train from ``start`` until ``schedule.total_steps`` steps are done, or ``stop`` asks (a stopped
+    step is finished and checkpointed); returns the final position. NonFiniteLossError: a loss term
+    became NaN or infinite (nothing of that step applied)."""
     total, pos = schedule.total_steps, start
     step.model.train()
     while pos.step < total:
@@ -327,14 +318,13 @@ class StepSchedule:
         return self.base_lr * self.gamma ** bisect.bisect_right(self.boundaries, step)
 
     def apply(self, optimizer: torch.optim.Optimizer, step: int) -> float:
-        """Set every parameter group's ``lr`` for the step after ``step`` completed ones; returns it."""
+        """Set every parameter group's ``lr`` to :meth:`lr`; returns it."""
         lr = self.lr(step)
         for group in optimizer.param_groups:
             group["lr"] = lr
         return lr
 
     def state_dict(self) -> dict:
-        """Plain description (ints, floats, lists) for checkpoints."""
         return {**asdict(self), "boundaries": list(self.boundaries)}
 
     @classmethod
@@ -372,7 +362,6 @@ class StepTimer:
 
     @property
     def host_seconds(self) -> float:
-        """Host wall time from the start to the last mark."""
         return self._host[-1] - self._host[0]
 
     def split(self) -> dict[str, float]:

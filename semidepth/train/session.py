@@ -63,12 +63,11 @@ class TrainResult:
 def write_config(config: TrainConfig, served_from: tuple[int, int] | None = None) -> Path:
     """Write ``config.json`` atomically; ``served_from``: the samples' own (height, width) when the run
     resizes them on loading (:data:`SERVED_FROM`)."""
-    path = config.out / CONFIG_NAME
     record = config.to_dict()
     if served_from is not None:
         record[SERVED_FROM] = {"height": served_from[0], "width": served_from[1]}
-    write_text_atomic(path, json.dumps(record, indent=2) + "\n", durable=True)
-    return path
+    write_text_atomic(config.out / CONFIG_NAME, json.dumps(record, indent=2) + "\n", durable=True)
+    return config.out / CONFIG_NAME
 
 
 def read_config(run_dir: str | os.PathLike) -> TrainConfig:
@@ -278,12 +277,11 @@ def _loader(plan: _Plan) -> DataLoader:
 
 def _model(plan: _Plan) -> tuple[DepthNet, bool]:
     """The run's DepthNet on its device, with its first weights, and whether it is channels-last."""
-    config, device = plan.config, plan.device
-    channels_last = runtime.use_channels_last(config.memory_format, device.type)
-    torch.manual_seed(config.seed)  # same initial weights in every process
-    model = DepthNet(network_config(config))
+    channels_last = runtime.use_channels_last(plan.config.memory_format, plan.device.type)
+    torch.manual_seed(plan.config.seed)  # same initial weights in every process
+    model = DepthNet(network_config(plan.config))
     plan.starting.apply(model)  # --init-from / --pretrained (checked before the run wrote anything)
-    model = model.to(device)
+    model = model.to(plan.device)
     if channels_last:
         model.to(memory_format=torch.channels_last)
     return model, channels_last
