@@ -1,6 +1,5 @@
 """SemiDepth losses: stereo warping, photometric, left-right, LiDAR and smoothness terms."""
 
-from semidepth.losses.consistency import left_right_consistency, left_right_consistency_maps
 from semidepth.losses.photometric import (
     census_distance,
     census_transform,
@@ -10,9 +9,21 @@ from semidepth.losses.photometric import (
     to_grey,
 )
 from semidepth.losses.recipes import PAPER, RECIPES, RELEASED, LossFormulas, Recipe
-from semidepth.losses.smoothness import edge_aware_smoothness, released_smoothness, sobel_x
-from semidepth.losses.supervised import downsample_target, masked_inverse_depth_l1, upsample_to
-from semidepth.losses.total import LidarTargets, LossTerms, LossWeights, effective_weights, total_loss
+from semidepth.losses.total import (
+    LidarTargets,
+    LossTerms,
+    LossWeights,
+    downsample_target,
+    edge_aware_smoothness,
+    effective_weights,
+    left_right_consistency,
+    left_right_consistency_maps,
+    masked_inverse_depth_l1,
+    released_smoothness,
+    sobel_x,
+    total_loss,
+    upsample_to,
+)
 from semidepth.losses.warp import reconstruct_left_from_right, reconstruct_right_from_left, warp_horizontal
 
 __all__ = [

@@ -13,8 +13,8 @@ target resize        ``zbuffer``             ``nearest``
 ===================  ======================  =====================================
 
 ``paper`` is the paper's text where it speaks and this project's choice where it is silent.
-The formulas are in :mod:`semidepth.losses.photometric`, ``.smoothness``, ``.supervised`` and
-:mod:`kitbase.resize`; the weights both share are :class:`semidepth.losses.total.LossWeights`.
+The formulas are in :mod:`semidepth.losses.photometric`, ``.total`` and :mod:`kitbase.resize`;
+the weights both share are :class:`semidepth.losses.total.LossWeights`.
 This module is the one home of the ingredients' defaults.
 """
 

@@ -1,10 +1,21 @@
 """The multi-scale SemiDepth loss, ``L = sum_s l1 E_rec + l2 E_lr + l3 E_sup + l4 E_smooth``,
 each term over both views (Amiri et al.; l3 is the recipe's, :mod:`semidepth.losses.recipes`).
 
-A coarse scale's images are area-downsampled (Monodepth's ``resize_area``) and ``bf`` becomes
-``bf * W_s / W``. E_rec compares each view with its reconstruction from the other, warped by
-``d = bf_s * rho``; the census, smoothness and supervision formulas are a
-:class:`~semidepth.losses.recipes.LossFormulas`. A term of weight 0 is not computed (None).
+A coarse scale's images are area-downsampled (Monodepth's ``resize_area``) and ``bf`` (baseline x
+focal length in pixels, disparity = bf * rho) becomes ``bf * W_s / W``. E_rec compares each view with
+its reconstruction from the other, warped by ``d = bf_s * rho`` (:mod:`semidepth.losses.photometric`);
+the census, smoothness and supervision formulas are a :class:`~semidepth.losses.recipes.LossFormulas`.
+A term of weight 0 is not computed (None).
+
+E_lr = mean |rho_l - rho_r(x - bf rho_l)| + mean |rho_r - rho_l(x + bf rho_r)|. E_smooth is ``paper``
+(:func:`edge_aware_smoothness`, forward differences, Monodepth's weights) or ``released``
+(:func:`released_smoothness`, the authors' code: Sobel, / 2^s, and no y term, through a list-indexing
+slip that is reproduced so that the option trains what that code trained). E_sup, on sparse LiDAR
+targets, is the mean ``|rho - rho_gt|`` (1/m) over the valid pixels of the batch (0, with zero
+gradient, when there is none; invalid pixels may hold anything, NaN included); a coarse scale is
+supervised by ``upsample-prediction`` (:func:`upsample_to`: the prediction brought bilinearly to the
+full-resolution target) or ``downsample-target`` (the released code: :func:`downsample_target`,
+nearest at pixel centres, and rho > :data:`RELEASED_MIN_RHO`).
 """
 
 from __future__ import annotations
@@ -14,20 +25,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Literal
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from semidepth.losses.consistency import left_right_consistency
 from semidepth.losses.photometric import reconstruction_error
 from semidepth.losses.recipes import PAPER, LossFormulas
-from semidepth.losses.smoothness import edge_aware_smoothness, released_smoothness
-from semidepth.losses.supervised import (
-    RELEASED_MIN_RHO,
-    as_bool_mask,
-    downsample_target,
-    masked_inverse_depth_l1,
-    upsample_to,
-)
 from semidepth.losses.warp import (
     as_batch_scale,
     check_bchw,
@@ -35,6 +38,115 @@ from semidepth.losses.warp import (
     reconstruct_left_from_right,
     reconstruct_right_from_left,
 )
+
+
+def left_right_consistency_maps(rho_left: Tensor, rho_right: Tensor, bf: Tensor | float) -> tuple[Tensor, Tensor]:
+    """``(err_left, err_right)``, (B, 1, H, W) each, of two (B, 1, H, W) inverse depths (1/m);
+    ``bf``: a number, (B,) or (B, 1, 1, 1)."""
+    b, _, _, _ = check_bchw("rho_left", rho_left, channels=1)
+    check_bchw("rho_right", rho_right, channels=1)
+    check_same_grid("rho_left", rho_left, "rho_right", rho_right)
+    scale = as_batch_scale("bf", bf, b, rho_left)
+    right_in_left = reconstruct_left_from_right(rho_right, scale * rho_left)
+    left_in_right = reconstruct_right_from_left(rho_left, scale * rho_right)
+    return (rho_left - right_in_left).abs(), (rho_right - left_in_right).abs()
+
+
+def left_right_consistency(rho_left: Tensor, rho_right: Tensor, bf: Tensor | float) -> Tensor:
+    """E_lr, a scalar: the two maps' means summed."""
+    err_left, err_right = left_right_consistency_maps(rho_left, rho_right, bf)
+    return err_left.mean() + err_right.mean()
+
+
+SOBEL_X = ((-1.0, 0.0, 1.0), (-2.0, 0.0, 2.0), (-1.0, 0.0, 1.0))
+
+
+def _check_pair(rho: Tensor, image: Tensor, minimum: int) -> Tensor:
+    check_bchw("rho", rho, channels=1)
+    check_bchw("image", image)
+    check_same_grid("rho", rho, "image", image)
+    if min(rho.shape[-2:]) < minimum:
+        raise ValueError(f"rho: smoothness needs H, W >= {minimum}, got shape {tuple(rho.shape)}")
+    return image.to(rho.dtype)
+
+
+def edge_aware_smoothness(rho: Tensor, image: Tensor) -> Tensor:
+    """The paper's E_smooth, ``mean |d_x rho| exp(-|d_x I|) + mean |d_y rho| exp(-|d_y I|)`` (image
+    gradients averaged over channels), of (B, 1, H, W) ``rho`` (H, W >= 2) and its (B, C, H, W) view."""
+    image = _check_pair(rho, image, 2)
+    rho_dx = (rho[..., :, 1:] - rho[..., :, :-1]).abs()
+    rho_dy = (rho[..., 1:, :] - rho[..., :-1, :]).abs()
+    img_dx = (image[..., :, 1:] - image[..., :, :-1]).abs().mean(dim=1, keepdim=True)
+    img_dy = (image[..., 1:, :] - image[..., :-1, :]).abs().mean(dim=1, keepdim=True)
+    return (rho_dx * torch.exp(-img_dx)).mean() + (rho_dy * torch.exp(-img_dy)).mean()
+
+
+def sobel_x(x: Tensor) -> Tensor:
+    """(B, 1, H, W): the horizontal 3x3 Sobel response of (B, C, H, W) ``x``'s channel sum, zero padding."""
+    check_bchw("x", x)
+    kernel = torch.tensor(SOBEL_X, dtype=x.dtype, device=x.device).view(1, 1, 3, 3)
+    return F.conv2d(x.sum(dim=1, keepdim=True), kernel, padding=1)
+
+
+def released_smoothness(rho: Tensor, image: Tensor, scale: int) -> Tensor:
+    """The released code's E_smooth of scale ``scale`` (0: full resolution),
+    ``mean |S_x rho| exp(-|S_x sum_c I_c|) / 2^scale``."""
+    image = _check_pair(rho, image, 1)
+    if isinstance(scale, bool) or not isinstance(scale, int) or scale < 0:
+        raise ValueError(f"scale: expected an int >= 0, got {scale!r}")
+    weight = torch.exp(-sobel_x(image).abs())
+    return (sobel_x(rho).abs() * weight).mean() / 2**scale
+
+
+RELEASED_MIN_RHO = 0.01  # 1/m: the released code's supervision mask, rho > 0.01
+
+
+def as_bool_mask(name: str, mask: Tensor, like: Tensor) -> Tensor:
+    """``mask`` (bool, or non-zero = valid) as a bool mask of ``like``'s shape.
+
+    Raises:
+        TypeError: not a tensor. ValueError: another shape.
+    """
+    if not isinstance(mask, Tensor):
+        raise TypeError(f"{name}: expected a torch.Tensor, got {type(mask).__name__}")
+    if mask.shape != like.shape:
+        raise ValueError(f"{name}: expected shape {tuple(like.shape)}, got {tuple(mask.shape)}")
+    return mask if mask.dtype == torch.bool else mask != 0
+
+
+def masked_inverse_depth_l1(rho: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+    """A scalar: the mean |rho - target| over ``mask``'s pixels, all three (B, 1, H, W); 0 with none."""
+    check_bchw("rho", rho, channels=1)
+    check_bchw("target", target, channels=1)
+    if target.shape != rho.shape:
+        raise ValueError(f"target: expected shape {tuple(rho.shape)} (that of rho), got {tuple(target.shape)}")
+    valid = as_bool_mask("mask", mask, rho)
+    # Invalid pixels take the detached prediction: error and gradient 0, no NaN leaks in.
+    safe_target = torch.where(valid, target.to(rho.dtype), rho.detach())
+    return (rho - safe_target).abs().sum() / valid.sum().clamp(min=1).to(rho.dtype)
+
+
+def downsample_target(target: Tensor, mask: Tensor, size: tuple[int, int]) -> tuple[Tensor, Tensor]:
+    """``(target_s, mask_s)`` at ``size`` = (h, w) <= (H, W): pixel (i, j) is the input's
+    ``(floor((i + 0.5) H / h), floor((j + 0.5) W / w))`` (TF1 takes ``floor(i H / h)``, half a
+    pixel off; this is the cache's pixel-centre rule)."""
+    check_bchw("target", target, channels=1)
+    valid = as_bool_mask("mask", mask, target)
+    (big_h, big_w), (h, w) = target.shape[-2:], size
+    if not (1 <= h <= big_h and 1 <= w <= big_w):
+        raise ValueError(f"size: expected (h, w) within the target's {(big_h, big_w)}, got {tuple(size)}")
+    rows = torch.div((2 * torch.arange(h, device=target.device) + 1) * big_h, 2 * h, rounding_mode="floor")
+    cols = torch.div((2 * torch.arange(w, device=target.device) + 1) * big_w, 2 * w, rounding_mode="floor")
+    return target[..., rows[:, None], cols[None, :]], valid[..., rows[:, None], cols[None, :]]
+
+
+def upsample_to(rho: Tensor, size: tuple[int, int]) -> Tensor:
+    """(B, 1, h, w) ``rho`` bilinearly at ``size`` (``align_corners=False``); itself at that size."""
+    check_bchw("rho", rho)
+    if tuple(rho.shape[-2:]) == tuple(size):
+        return rho
+    return F.interpolate(rho, size=size, mode="bilinear", align_corners=False)
+
 
 Mode = Literal["semi", "unsupervised", "supervised"]
 MODES: tuple[str, ...] = ("semi", "unsupervised", "supervised")
