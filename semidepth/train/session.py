@@ -33,10 +33,9 @@ from semidepth.losses.recipes import LossFormulas
 from semidepth.losses.total import LossWeights, effective_weights
 from semidepth.models.depth_net import DepthNet
 from semidepth.train import checkpoint, loop, runtime
-from semidepth.train.checkpoint import CHECKPOINT_NAME, Checkpointer, Position
+from semidepth.train.checkpoint import CHECKPOINT_NAME, Checkpointer, Position, StartingWeights
 from semidepth.train.config import RESUMABLE, TrainConfig, check_target_resize
 from semidepth.train.data import ResizedDataset, ResumableSampler
-from semidepth.train.initial_weights import StartingWeights, network_config, starting_weights
 from semidepth.train.runtime import DistContext, StopRequest, TrainingInterrupted, init_distributed
 from semidepth.train.validate import make_validator
 
@@ -237,7 +236,7 @@ def _train(
     if resume and (out / CONFIG_NAME).is_file():  # --resume --max-steps N: continued (semidepth.train.checkpoint)
         config = checkpoint.continuation(config, read_config(out), sampler.batches_per_epoch, out)
     schedule = checkpoint.run_schedule(config, sampler.batches_per_epoch)
-    starting = StartingWeights() if resume else starting_weights(config, config.progress and ctx.is_main)
+    starting = StartingWeights() if resume else checkpoint.starting_weights(config, config.progress and ctx.is_main)
     with _run_folder(out, ctx), runtime.stop_on_signals() as stop_request:
         if ctx.is_main:
             _refuse_folder(out, resume)  # under the lock: no other run writes it meanwhile
@@ -279,7 +278,7 @@ def _model(plan: _Plan) -> tuple[DepthNet, bool]:
     """The run's DepthNet on its device, with its first weights, and whether it is channels-last."""
     channels_last = runtime.use_channels_last(plan.config.memory_format, plan.device.type)
     torch.manual_seed(plan.config.seed)  # same initial weights in every process
-    model = DepthNet(network_config(plan.config))
+    model = DepthNet(checkpoint.network_config(plan.config))
     plan.starting.apply(model)  # --init-from / --pretrained (checked before the run wrote anything)
     model = model.to(plan.device)
     if channels_last:

@@ -11,7 +11,7 @@ import torch
 from semidepth.models import DepthNet, DepthNetConfig, ImageNetResNet, ModelDescription, save_depth_net
 from semidepth.models.imagenet_weights import IMAGENET_WEIGHTS, PretrainedWeightsError
 from semidepth.models.torch_files import CheckpointError
-from semidepth.train.initial_weights import (
+from semidepth.train.checkpoint import (
     InitFromError,
     StartingWeights,
     network_config,
