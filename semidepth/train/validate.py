@@ -12,7 +12,7 @@ figure. Only rank 0 validates, with the network outside DDP, in eval mode, witho
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -68,52 +68,11 @@ def score(
     return DepthMetrics.mean(per_image), len(per_image)
 
 
-@dataclass
-class Validator:
-    """The loop's ``after_step`` hook: scores ``dataset`` every ``every`` steps and at ``total_steps``,
-    logging each result (:meth:`semidepth.train.loop.RunLogger.log_validation`)."""
-
-    model: nn.Module
-    dataset: Dataset
-    device: torch.device
-    logger: object
-    every: int
-    total_steps: int
-    batch_size: int = 8
-    protocol: str = ""
-
-    def validate(self, step: int) -> dict:
-        """Score now and log (and return) the record of step ``step``."""
-        t0 = time.perf_counter()
-        metrics, images = score(self.model, self.dataset, self.device, self.batch_size)
-        values = {**metrics.as_dict(), "images": images, "seconds": time.perf_counter() - t0, "protocol": self.protocol}
-        record: dict[str, float | int | str] = {"step": step} | {PREFIX + k: v for k, v in values.items()}
-        self.logger.log_validation(record)
-        return record
-
-    def __call__(self, pos: Position) -> None:
-        if pos.step % self.every == 0 or pos.step == self.total_steps:
-            self.validate(pos.step)
-
-
-def validation_protocol(height: int, width: int, cache: str, settings: EvalSettings = EvalSettings()) -> str:
-    """What validation during training measures, said so that no one compares it with ``semidepth evaluate``."""
-    return (
-        f"validation: {cache}'s targets at the training size {height}x{width}, {settings.crop} crop, "
-        f"{settings.min_depth:g}-{settings.max_depth:g} m; not semidepth evaluate's protocol (full resolution, "
-        f"annotated maps or raw LiDAR)"
-    )
-
-
 def make_validator(
     config, model: nn.Module, device: torch.device, logger, total_steps: int, start_step: int
-) -> Validator | None:
-    """The run's validator (None without ``config.val_cache``); it scores the untrained network at
-    once when the run starts at step 0, so the curve begins where training does.
-
-    Raises:
-        FileNotFoundError: ``val_cache`` does not exist.
-    """
+) -> Callable[[Position], None] | None:
+    """The loop's ``after_step`` hook (None without ``config.val_cache``, FileNotFoundError for a missing
+    one), logging to ``logger.log_validation``; at step 0 it scores the untrained network at once."""
     if config.val_cache is None:
         return None
     if not config.val_cache.is_file():
@@ -124,11 +83,26 @@ def make_validator(
     dataset: Dataset = CacheDataset(config.val_cache)
     if tuple(dataset[0]["left"].shape[-2:]) != (config.height, config.width):
         dataset = ResizedDataset(dataset, config.height, config.width)
-    protocol = validation_protocol(config.height, config.width, config.val_cache.name)
-    validator = Validator(model, dataset, device, logger, config.val_every, total_steps, config.batch_size, protocol)
+    e = EvalSettings()  # said in every record, so that no one compares it with `semidepth evaluate`
+    protocol = (
+        f"validation: {config.val_cache.name}'s targets at the training size {config.height}x{config.width}, "
+        f"{e.crop} crop, {e.min_depth:g}-{e.max_depth:g} m; not semidepth evaluate's protocol (full resolution, "
+        f"annotated maps or raw LiDAR)"
+    )
+
+    def validate(step: int) -> None:
+        t0 = time.perf_counter()
+        metrics, images = score(model, dataset, device, config.batch_size)
+        values = {**metrics.as_dict(), "images": images, "seconds": time.perf_counter() - t0, "protocol": protocol}
+        logger.log_validation({"step": step} | {PREFIX + k: v for k, v in values.items()})
+
+    def after_step(pos: Position) -> None:
+        if pos.step % config.val_every == 0 or pos.step == total_steps:
+            validate(pos.step)
+
     if start_step == 0:
-        validator.validate(0)
-    return validator
+        validate(0)
+    return after_step
 
 
-__all__ = ["Validator", "make_validator", "score", "validation_protocol"]
+__all__ = ["make_validator", "score"]
