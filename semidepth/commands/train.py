@@ -24,11 +24,8 @@ COMMAND_FLAGS = ("--resume", "--preset", "--verify")
 
 
 def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
-    """``(config, resume)`` of the parsed arguments.
-
-    Raises:
-        ValueError: no ``--cache`` for a new run, or ``--resume`` with options that would change the run.
-    """
+    """``(config, resume)`` of the parsed arguments; ValueError without ``--cache`` for a new run, or for
+    ``--resume`` with options that would change the run."""
     values = given(args, TrainConfig)
     preset_name = getattr(args, "preset", None)
     if getattr(args, "resume", None) is not None:
@@ -44,8 +41,11 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
     explicit = set(values)
     values = preset(preset_name or "paper").options() | values
     size = {name: values.pop(name) for name in ("height", "width") if name in values}
-    if len(size) < 2:
-        size = cache_resolution(Path(values["cache"])) | size
+    if len(size) < 2 and Path(values["cache"]).is_file():  # the default: the cache's (none: load_cache says so)
+        from kittiprep.cache.file import read_attributes
+
+        height, width = read_attributes(Path(values["cache"]), structure=False).resolution
+        size = {"height": height, "width": width} | size
     try:
         return TrainConfig(**size, **values), False
     except ValueError as exc:
@@ -54,17 +54,6 @@ def config_from_args(args: argparse.Namespace) -> tuple[TrainConfig, bool]:
                 f"{exc} (the cache's resolution is {size.get('height')}x{size.get('width')}: pass --height and --width)"
             ) from None
         raise
-
-
-def cache_resolution(path: Path) -> dict[str, int]:
-    """``{"height": H, "width": W}`` of a cache, the default training resolution (empty when the file
-    does not exist: :func:`load_cache` reports it)."""
-    from kittiprep.cache.file import read_attributes
-
-    if not path.is_file():
-        return {}
-    height, width = read_attributes(path, structure=False).resolution
-    return {"height": height, "width": width}
 
 
 def load_cache(path: Path, verify: bool = False):

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
+from functools import partial
 from typing import Literal
 
 import torch
@@ -102,11 +103,7 @@ RELEASED_MIN_RHO = 0.01  # 1/m: the released code's supervision mask, rho > 0.01
 
 
 def as_bool_mask(name: str, mask: Tensor, like: Tensor) -> Tensor:
-    """``mask`` (bool, or non-zero = valid) as a bool mask of ``like``'s shape.
-
-    Raises:
-        TypeError: not a tensor. ValueError: another shape.
-    """
+    """``mask`` (bool, or non-zero = valid) as a bool mask of ``like``'s shape (TypeError, ValueError)."""
     if not isinstance(mask, Tensor):
         raise TypeError(f"{name}: expected a torch.Tensor, got {type(mask).__name__}")
     if mask.shape != like.shape:
@@ -209,11 +206,8 @@ class LossTerms:
 
     def __add__(self, other: LossTerms) -> LossTerms:
         """Term by term (None stays None)."""
-        summed = {}
-        for f in fields(LossTerms):
-            x, y = getattr(self, f.name), getattr(other, f.name)
-            summed[f.name] = x if y is None else y if x is None else x + y
-        return LossTerms(**summed)
+        pairs = [(getattr(self, f.name), getattr(other, f.name)) for f in fields(LossTerms)]
+        return LossTerms(*(x if y is None else y if x is None else x + y for x, y in pairs))
 
 
 def _check_predictions(rho_left: Sequence[Tensor], rho_right: Sequence[Tensor], left: Tensor) -> None:
@@ -259,16 +253,15 @@ def _supervised(rho: Tensor, target: Tensor, mask: Tensor, supervision: str) -> 
 
 
 def _scale_terms(
-    images: tuple[Tensor, Tensor],
-    rhos: tuple[Tensor, Tensor],
+    views: tuple[Tensor, ...],
     bf: Tensor,
     lidar: LidarTargets | None,
     weights: LossWeights,
     formulas: LossFormulas,
     scale: int,
 ) -> LossTerms:
-    """The terms of scale ``scale``: (left, right) images and ``bf`` (B, 1, 1, 1) at its size."""
-    (left, right), (rho_left, rho_right) = images, rhos
+    """The terms of scale ``scale``: ``views`` (left, right, rho_left, rho_right) and ``bf`` (B, 1, 1, 1) at its size."""
+    left, right, rho_left, rho_right = views
     rec = lr = sup = smooth = None
     if weights.reconstruction:
         photometric = weights.photometric() | {"census": formulas.census}
@@ -284,10 +277,10 @@ def _scale_terms(
         sup = _supervised(rho_left, lidar.target_left, lidar.mask_left, formulas.supervision)
         sup = sup + _supervised(rho_right, lidar.target_right, lidar.mask_right, formulas.supervision)
     if weights.smoothness:
-        if formulas.smoothness == "paper":
-            smooth = edge_aware_smoothness(rho_left, left) + edge_aware_smoothness(rho_right, right)
-        else:
-            smooth = released_smoothness(rho_left, left, scale) + released_smoothness(rho_right, right, scale)
+        smoothness = (
+            edge_aware_smoothness if formulas.smoothness == "paper" else partial(released_smoothness, scale=scale)
+        )
+        smooth = smoothness(rho_left, left) + smoothness(rho_right, right)
     terms = {"reconstruction": rec, "left_right": lr, "supervised": sup, "smoothness": smooth}
     total = rho_left.new_zeros(())
     for name, term in terms.items():
@@ -335,6 +328,6 @@ def total_loss(
         images = (left.to(rl.dtype), right.to(rl.dtype))
         if size != (h, w):  # the mean of each block, Monodepth's resize_area
             images = tuple(F.interpolate(x, size=size, mode="area") for x in images)
-        terms = _scale_terms(images, (rl, rr), bf_full * (size[1] / w), lidar, weights, formulas, scale)
+        terms = _scale_terms((*images, rl, rr), bf_full * (size[1] / w), lidar, weights, formulas, scale)
         result = terms if result is None else result + terms
     return result

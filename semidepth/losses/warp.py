@@ -19,11 +19,8 @@ _SIGNS: dict[str, float] = {"left_from_right": -1.0, "right_from_left": 1.0}
 
 
 def check_bchw(name: str, tensor: Tensor, channels: int | None = None) -> tuple[int, int, int, int]:
-    """The shape of a floating (B, C, H, W) tensor (C == ``channels`` unless None).
-
-    Raises:
-        TypeError: not a floating-point tensor. ValueError: not 4-D, or another C.
-    """
+    """The shape of a floating (B, C, H, W) tensor (C == ``channels`` unless None); TypeError for
+    another dtype, ValueError for another shape."""
     if not isinstance(tensor, Tensor):
         raise TypeError(f"{name}: expected a torch.Tensor, got {type(tensor).__name__}")
     if not tensor.is_floating_point():
@@ -34,8 +31,7 @@ def check_bchw(name: str, tensor: Tensor, channels: int | None = None) -> tuple[
         raise ValueError(
             f"{name}: expected {channels} channel(s), i.e. shape (B, {channels}, H, W), got {tuple(tensor.shape)}"
         )
-    b, c, h, w = tensor.shape
-    return b, c, h, w
+    return tuple(tensor.shape)
 
 
 def check_same_grid(name_a: str, a: Tensor, name_b: str, b: Tensor) -> None:
@@ -59,11 +55,8 @@ def as_batch_scale(name: str, value: Tensor | float, batch: int, like: Tensor) -
 
 def warp_horizontal(image: Tensor, disparity: Tensor, direction: Direction) -> Tensor:
     """(B, C, H, W) ``image`` sampled at ``(y, x - d)`` (``left_from_right``) or ``(y, x + d)``
-    (``right_from_left``), ``d`` the (B, 1, H, W) disparity in pixels of the view rebuilt.
-
-    Raises:
-        ValueError: bad shapes, W < 2, or an unknown ``direction``.
-    """
+    (``right_from_left``), ``d`` the (B, 1, H, W) disparity in pixels of the view rebuilt; ValueError
+    for bad shapes, W < 2 or an unknown ``direction``."""
     b, _, h, w = check_bchw("image", image)
     check_bchw("disparity", disparity, channels=1)
     check_same_grid("image", image, "disparity", disparity)

@@ -10,7 +10,6 @@ unless deterministic; on the CPU no workers (they would compete with the trainin
 
 from __future__ import annotations
 
-import contextlib
 import os
 import shlex
 import signal
@@ -159,17 +158,15 @@ def context_from_env() -> DistContext:
     return DistContext(rank=rank, world_size=world, local_rank=local)
 
 
-def init_distributed(device: torch.device, ctx: DistContext | None = None, init_method: str = "env://") -> DistContext:
+def init_distributed(device: torch.device, ctx: DistContext, init_method: str = "env://") -> None:
     """Join the process group (NCCL on CUDA, gloo on the CPU) when there are several processes.
     ``init_method``: ``env://`` (MASTER_ADDR / MASTER_PORT, as torchrun sets them), ``file://`` or ``tcp://``."""
-    ctx = context_from_env() if ctx is None else ctx
     follow_launcher()
     if ctx.is_distributed and not dist.is_initialized():
         backend = "nccl" if device.type == "cuda" else "gloo"
         if device.type == "cuda":
             torch.cuda.set_device(device)
         dist.init_process_group(backend=backend, init_method=init_method, rank=ctx.rank, world_size=ctx.world_size)
-    return ctx
 
 
 def wrap_model(model: nn.Module, ctx: DistContext, device: torch.device) -> nn.Module:
@@ -262,11 +259,11 @@ def make_scaler(precision: Precision, device_type: str) -> torch.amp.GradScaler 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+@dataclass
 class StopRequest:
     """Whether (and by which signal) the run was asked to stop; calling it is the loop's ``stop``."""
 
-    def __init__(self) -> None:
-        self.signum: int | None = None
+    signum: int | None = None
 
     def __call__(self) -> bool:
         return self.signum is not None
@@ -291,13 +288,13 @@ class TrainingInterrupted(KeyboardInterrupt):
         )
 
 
-@contextlib.contextmanager
-def stop_on_signals(enabled: bool = True) -> Iterator[StopRequest]:
+@contextmanager
+def stop_on_signals() -> Iterator[StopRequest]:
     """Turn the first SIGINT/SIGTERM into a :class:`StopRequest`; a later SIGINT raises
-    ``KeyboardInterrupt``, a later SIGTERM is ignored (main thread only; elsewhere, or when not
-    ``enabled``, signals keep their handlers and the request never fires)."""
+    ``KeyboardInterrupt``, a later SIGTERM is ignored (main thread only; elsewhere signals keep their
+    handlers and the request never fires)."""
     request = StopRequest()
-    if not enabled or threading.current_thread() is not threading.main_thread():
+    if threading.current_thread() is not threading.main_thread():
         yield request
         return
 
