@@ -29,7 +29,7 @@ CENSUS = ("mean", "unflow")
 SMOOTHNESS = ("paper", "released")
 SUPERVISION = ("upsample-prediction", "downsample-target")
 INGREDIENTS = ("lidar_weight", "census", "smoothness", "supervision", "target_resize")
-_CHOICES = {"census": CENSUS, "smoothness": SMOOTHNESS, "supervision": SUPERVISION, "target_resize": TARGET_RESIZE}
+CHOICES = {"census": CENSUS, "smoothness": SMOOTHNESS, "supervision": SUPERVISION, "target_resize": TARGET_RESIZE}
 
 
 def check_ingredient(owner: str, name: str, value: object) -> None:
@@ -39,10 +39,10 @@ def check_ingredient(owner: str, name: str, value: object) -> None:
         if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
             raise ValueError(f"{owner}.lidar_weight: expected a finite number >= 0, got {value!r}")
         return
-    if name not in _CHOICES:
+    if name not in CHOICES:
         raise ValueError(f"{owner}: {name!r} is not an ingredient; expected one of {INGREDIENTS}")
-    if value not in _CHOICES[name]:
-        raise ValueError(f"{owner}.{name}: expected one of {_CHOICES[name]}, got {value!r}")
+    if value not in CHOICES[name]:
+        raise ValueError(f"{owner}.{name}: expected one of {CHOICES[name]}, got {value!r}")
 
 
 @dataclass(frozen=True)

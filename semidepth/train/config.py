@@ -22,16 +22,7 @@ from kitbase.console import positive_int
 from kitbase.options import flag_name, flags, option, tagged
 from kitbase.resize import PAPER_SIZE
 from semidepth.device import DEVICES
-from semidepth.losses.recipes import (
-    CENSUS,
-    INGREDIENTS,
-    PAPER,
-    RECIPES,
-    SMOOTHNESS,
-    SUPERVISION,
-    TARGET_RESIZE,
-    resolve_recipe,
-)
+from semidepth.losses.recipes import CHOICES, INGREDIENTS, PAPER, RECIPES, resolve_recipe
 from semidepth.losses.total import MODES
 from semidepth.models.depth_net import ENCODER_NAMES, IMAGENET_ENCODERS, SIZE_MULTIPLE
 from semidepth.train.runtime import COMPILE_CHOICES, MAX_AUTO_WORKERS, MEMORY_FORMATS, PRECISIONS
@@ -59,9 +50,10 @@ def _per_recipe(name: str) -> str:
     return ", ".join(f"{n}: {v:g}" if isinstance(v, float) else f"{n}: {v}" for n, v in values.items())
 
 
-def _recipe_choice(name: str, choices, text: str):
+def _ingredient(name: str, text: str):
     """A recipe ingredient's field: None (the recipe's value) unless given; its help names each recipe's."""
-    return option(None, help=f"{text} ({_per_recipe(name)})", group="recipe", metavar="{" + ",".join(choices) + "}")
+    metavar = "{" + ",".join(CHOICES[name]) + "}" if name in CHOICES else None
+    return option(None, help=f"{text} ({_per_recipe(name)})", group="recipe", metavar=metavar)
 
 
 def _is_int(value: object) -> bool:
@@ -178,23 +170,18 @@ class TrainConfig:
         group="recipe",
         metavar="{" + ",".join(RECIPES) + "}",
     )
-    lidar_weight: float | None = option(
-        None, help=f"weight l3 of the LiDAR term ({_per_recipe('lidar_weight')})", group="recipe"
+    lidar_weight: float | None = _ingredient("lidar_weight", "weight l3 of the LiDAR term")
+    census: str | None = _ingredient(
+        "census", "census normalisation: mean over the 8 neighbours, or UnFlow's sum + Charbonnier"
     )
-    census: str | None = _recipe_choice(
-        "census", CENSUS, "census normalisation: mean over the 8 neighbours, or UnFlow's sum + Charbonnier"
+    smoothness: str | None = _ingredient(
+        "smoothness", "paper: forward differences, x and y; released: Sobel, / 2^s, x only (the code's slip)"
     )
-    smoothness: str | None = _recipe_choice(
-        "smoothness",
-        SMOOTHNESS,
-        "paper: forward differences, x and y; released: Sobel, / 2^s, x only (the code's slip)",
+    supervision: str | None = _ingredient(
+        "supervision", "per scale: upsample the prediction, or downsample the target (nearest, rho > 0.01)"
     )
-    supervision: str | None = _recipe_choice(
-        "supervision", SUPERVISION, "per scale: upsample the prediction, or downsample the target (nearest, rho > 0.01)"
-    )
-    target_resize: str | None = _recipe_choice(
+    target_resize: str | None = _ingredient(
         "target_resize",
-        TARGET_RESIZE,
         "the rule the cache's targets were resized with (`kittiprep cache --target-resize`), checked against the cache",
     )
     encoder: str = option(
