@@ -2,20 +2,14 @@
 each term over both views (Amiri et al.; l3 is the recipe's, :mod:`semidepth.losses.recipes`).
 
 A coarse scale's images are area-downsampled (Monodepth's ``resize_area``) and ``bf`` (baseline x
-focal length in pixels, disparity = bf * rho) becomes ``bf * W_s / W``. E_rec compares each view with
-its reconstruction from the other, warped by ``d = bf_s * rho`` (:mod:`semidepth.losses.photometric`);
-the census, smoothness and supervision formulas are a :class:`~semidepth.losses.recipes.LossFormulas`.
-A term of weight 0 is not computed (None).
-
-E_lr = mean |rho_l - rho_r(x - bf rho_l)| + mean |rho_r - rho_l(x + bf rho_r)|. E_smooth is ``paper``
-(:func:`edge_aware_smoothness`, forward differences, Monodepth's weights) or ``released``
-(:func:`released_smoothness`, the authors' code: Sobel, / 2^s, and no y term, through a list-indexing
-slip that is reproduced so that the option trains what that code trained). E_sup, on sparse LiDAR
-targets, is the mean ``|rho - rho_gt|`` (1/m) over the valid pixels of the batch (0, with zero
-gradient, when there is none; invalid pixels may hold anything, NaN included); a coarse scale is
-supervised by ``upsample-prediction`` (:func:`upsample_to`: the prediction brought bilinearly to the
-full-resolution target) or ``downsample-target`` (the released code: :func:`downsample_target`,
-nearest at pixel centres, and rho > :data:`RELEASED_MIN_RHO`).
+focal length in pixels: disparity = bf * rho) becomes ``bf * W_s / W``. E_rec compares each view
+with its reconstruction from the other, warped by ``d = bf_s * rho``; E_lr = mean |rho_l - rho_r(x -
+bf rho_l)| + mean |rho_r - rho_l(x + bf rho_r)|; E_sup is the mean ``|rho - rho_gt|`` (1/m) over the
+valid LiDAR pixels of the batch (0, with zero gradient, when there is none; invalid pixels may hold
+anything, NaN included). The census, smoothness and supervision formulas are a
+:class:`~semidepth.losses.recipes.LossFormulas`; the ``released`` smoothness reproduces a
+list-indexing slip of the authors' code (no y term), so that the option trains what that code
+trained. A term of weight 0 is not computed (None).
 """
 
 from __future__ import annotations

@@ -328,8 +328,7 @@ class StepSchedule:
         return {**asdict(self), "boundaries": list(self.boundaries)}
 
     @classmethod
-    def from_state_dict(cls, state: dict) -> StepSchedule:
-        s = state
+    def from_state_dict(cls, s: dict) -> StepSchedule:
         return cls(float(s["base_lr"]), tuple(s["boundaries"]), float(s["gamma"]), int(s["total_steps"]))
 
 
@@ -446,14 +445,11 @@ class RunLogger:
         self._bar.update(1)
         step = int(record["step"])
         if self._writer is not None and (step % self.log_every == 0 or step == 1):
-            for name in ("total", *TERMS):
-                if name in record:
-                    self._writer.add_scalar(f"loss/{name}", record[name], step)
-            self._writer.add_scalar("lr", record["lr"], step)
-            self._writer.add_scalar("perf/images_per_s", rate, step)
-            for key, value in record.items():
-                if key.endswith("_s") and key != "images_per_s":
-                    self._writer.add_scalar(f"time/{key[:-2]}", value, step)
+            scalars = {f"loss/{name}": record[name] for name in ("total", *TERMS) if name in record}
+            scalars |= {"lr": record["lr"], "perf/images_per_s": rate}
+            scalars |= {f"time/{k[:-2]}": v for k, v in record.items() if k.endswith("_s") and k != "images_per_s"}
+            for tag, value in scalars.items():
+                self._writer.add_scalar(tag, value, step)
 
     def wants_images(self, step: int) -> bool:
         return self._writer is not None and (step % self.image_every == 0 or step == 1)
