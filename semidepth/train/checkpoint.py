@@ -320,14 +320,9 @@ class StartingWeights:
 
 def starting_weights(config: Any, progress: bool = True) -> StartingWeights:
     """Read (``init_from``) or fetch (``pretrained``, ``progress``: a download's bar) a new run's first
-    weights, checked against its network.
-
-    Raises:
-        FileNotFoundError: ``init_from`` does not exist.
-        CheckpointError: it is not a model file nor a checkpoint (or damaged).
-        InitFromError: its network is not the run's.
-        PretrainedWeightsError: the ImageNet weights cannot be fetched or do not fit.
-    """
+    weights, checked against its network. Raises FileNotFoundError (no ``init_from``), CheckpointError
+    (not a model file nor a checkpoint, or damaged), InitFromError (its network is not the run's),
+    PretrainedWeightsError (the ImageNet weights cannot be fetched or do not fit)."""
     wanted = network_config(config)
     init_from = getattr(config, "init_from", None)
     if init_from is not None:

@@ -298,7 +298,6 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         """The config as JSON values (paths as strings, pairs as lists)."""
-
         return json.loads(json.dumps(asdict(self), default=str))
 
     @classmethod

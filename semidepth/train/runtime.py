@@ -219,11 +219,8 @@ FP16 = Precision("fp16", torch.float16, True)
 
 def resolve_precision(requested: str, device_type: str, bf16_supported: bool) -> Precision:
     """The precision a run uses; ``bf16_supported`` (ignored on the CPU): the GPU computes bfloat16.
-
-    Raises:
-        ValueError: an unknown request, ``fp16`` on the CPU (no gradient scaling there), or
-            ``bf16`` on a GPU without bfloat16.
-    """
+    ValueError: an unknown request, ``fp16`` on the CPU (no gradient scaling there), or ``bf16`` on a
+    GPU without bfloat16."""
     if requested not in PRECISIONS:
         raise ValueError(f"precision: expected one of {PRECISIONS}, got {requested!r}")
     if device_type not in ("cuda", "cpu"):
