@@ -188,14 +188,9 @@ def _protocol(g: Given):
     pixels_given = {k: v for k, v in choices.given().items() if k not in ("kind", "lidar_depth", "lidar_pixels")}
     if o.selection is not None and protocol is None and not pixels_given:
         protocol = SELECTION_PROTOCOL  # the selection's frames are the KB window: the server's pixels
-    truth, settings = choose(
-        protocol,
-        gt_file=o.gt_depths,
-        exported_for=exported_for,
-        # With --selection, the choices given one by one start from its protocol's pixels.
-        start=SELECTION_PROTOCOL if o.selection is not None else None,
-        **choices.given(),
-    )
+    # With --selection, the choices given one by one start from its protocol's pixels.
+    start = SELECTION_PROTOCOL if o.selection is not None else None
+    truth, settings = choose(protocol, gt_file=o.gt_depths, exported_for=exported_for, start=start, **choices.given())
     if o.selection is not None and settings.crop not in ("none", *WINDOW_CROP_FRACTIONS):
         raise ValueError(
             f"{o.selection}: its frames are already cut to the KB window, and the {settings.crop} crop's fractions "
@@ -331,11 +326,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "evaluate", help="score a trained network (or another method's predictions) on the Eigen split or a cache"
     )
-    groups = {
-        WHAT_GROUP: p.add_argument_group(WHAT_GROUP),
-        FRAMES_GROUP: p.add_argument_group(FRAMES_GROUP),
-        PROTOCOL_GROUP: p.add_argument_group(PROTOCOL_GROUP, PROTOCOL_GROUP_HELP),
-        TRUTH_GROUP: p.add_argument_group(TRUTH_GROUP),
-    }
+    titles = (WHAT_GROUP, FRAMES_GROUP, PROTOCOL_GROUP, TRUTH_GROUP)
+    groups = {t: p.add_argument_group(t, PROTOCOL_GROUP_HELP if t == PROTOCOL_GROUP else None) for t in titles}
     add_in_order(p, HELP_ORDER, groups)
     p.set_defaults(func=run)

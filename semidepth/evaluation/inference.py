@@ -98,7 +98,6 @@ def post_process_inverse_depth(
     return left * mirrored + right * rho + (1.0 - left - right) * 0.5 * (rho + mirrored)
 
 
-@torch.no_grad()
 def predict_inverse_depth(
     model: DepthNet,
     rgb: np.ndarray,

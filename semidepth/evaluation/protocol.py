@@ -86,26 +86,14 @@ class TruthSpec:
         if self.kind == "annotated":
             return {"ground_truth": "annotated", "what": "KITTI's annotated depth maps (Uhrig et al. 2017)"}
         if self.kind == "lidar":
-            depth = _WORDS[self.lidar_depth][0]
-            pixels = _WORDS[self.lidar_pixels][0]
-            return {
-                "ground_truth": "lidar",
-                "depth": self.lidar_depth,
-                "pixels": self.lidar_pixels,
-                "what": f"raw scan, no motion compensation, {depth}, {pixels}",
-            }
-        return {
-            "ground_truth": "gt_depths",
-            "file": str(self.file),
-            "exported_for": self.exported_for,
-            "what": "monodepth2's exported maps, one per split line",
-        }
+            what = f"raw scan, no motion compensation, {_WORDS[self.lidar_depth][0]}, {_WORDS[self.lidar_pixels][0]}"
+            return {"ground_truth": "lidar", "depth": self.lidar_depth, "pixels": self.lidar_pixels, "what": what}
+        what = "monodepth2's exported maps, one per split line"
+        return {"ground_truth": "gt_depths", "file": str(self.file), "exported_for": self.exported_for, "what": what}
 
     def record(self) -> str:
         """The truth's choices as an exported file records them (JSON)."""
-        return json.dumps(
-            {"kind": self.kind, "lidar_depth": self.lidar_depth, "lidar_pixels": self.lidar_pixels}, sort_keys=True
-        )
+        return json.dumps({k: getattr(self, k) for k in _TRUTH_KEYS}, sort_keys=True)
 
     def line(self) -> str:
         """For the printed protocol line."""
@@ -440,21 +428,17 @@ def choose(
     if unknown:
         raise TypeError(f"choose: unknown choices {sorted(unknown)}")
     given = {k: v for k, v in given.items() if v is not None}
-    if gt_file is not None:
-        chosen = [_flag(k) for k in given if k in _TRUTH_KEYS]
-        if chosen:
-            raise ValueError(f"--gt-depths is the ground truth; leave out {', '.join(chosen)}")
+    truth_given = {k: v for k, v in given.items() if k in _TRUTH_KEYS}
+    if gt_file is not None and truth_given:
+        raise ValueError(f"--gt-depths is the ground truth; leave out {', '.join(map(_flag, truth_given))}")
     if protocol is None:
-        truth_given = {k: v for k, v in given.items() if k in _TRUTH_KEYS}
         lidar_only = sorted(_flag(k) for k in truth_given if k != "kind")
         if lidar_only and truth_given.get("kind", PROTOCOLS[DEFAULT_PROTOCOL].truth.kind) != "lidar":
             raise ValueError(f"{', '.join(lidar_only)} go with --ground-truth lidar")
         truth = TruthSpec(**truth_given)
-        if gt_file is not None and exported_for in PROTOCOLS:
-            base = PROTOCOLS[exported_for].settings
-        else:
-            base = PROTOCOLS[start].settings if start is not None else EvalSettings()
-        settings = replace(base, **{k: v for k, v in given.items() if k in _PIXEL_CHOICES})
+        base = exported_for if gt_file is not None and exported_for in PROTOCOLS else start
+        pixels = {k: v for k, v in given.items() if k in _PIXEL_CHOICES}
+        settings = replace(PROTOCOLS[base].settings if base is not None else EvalSettings(), **pixels)
     else:
         if protocol not in PROTOCOLS:
             raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")

@@ -63,16 +63,12 @@ class EvalReport:
             **self.scaling.describe(),
         }
 
-    @property
-    def from_network(self) -> bool:
-        """Whether a network made the predictions (not another method's file)."""
-        return "height" in self.inference
-
     def protocol_line(self) -> str:
         """The protocol in one printed line, so that no one compares these numbers with others'."""
         s, name = self.settings, self.protocol_name()
         kb = ", KB crop (352 x 1216 window)" if s.kb_crop else ""
-        training = " (training's validation scores at the training size: not comparable)" if self.from_network else ""
+        network = "height" in self.inference  # not another method's file
+        training = " (training's validation scores at the training size: not comparable)" if network else ""
         return (
             f"protocol: {name} ({whose(name)}): {self.truth.line()}, {s.crop} crop{kb}, {s.truth_words()}, predictions "
             f"clamped to {s.min_depth:g}-{s.max_depth:g} m, full resolution, {self.scaling.words()}{training}"
@@ -167,9 +163,8 @@ class EvalReport:
         r = self.scale_ratios()
         if r is None:
             return None
-        line = (
-            f"scaling ratios ({r['images']} images): median {r['median']:.3f}, std / median {r['std_over_median']:.3f}"
-        )
+        line = f"scaling ratios ({r['images']} images): median {r['median']:.3f}, "
+        line += f"std / median {r['std_over_median']:.3f}"
         if "shift_median" in r:
             line += (
                 f"; shifts (1/m): median {r['shift_median']:.4g}, std {r['shift_std']:.4g}; {r['nonpositive_pixels']} "
@@ -200,9 +195,7 @@ class EvalReport:
 
     def missing_lines(self) -> list[str]:
         """The images not scored: a count per reason, and a few names."""
-        by_reason: dict[str, list[str]] = {}
-        for name, reason in self.missing.items():
-            by_reason.setdefault(reason, []).append(name)
+        by_reason = {reason: [n for n, r in self.missing.items() if r == reason] for reason in self.missing.values()}
         return [
             f"{len(names)} images not scored, {reason}: " + ", ".join(names[:3]) + (" ..." if len(names) > 3 else "")
             for reason, names in by_reason.items()

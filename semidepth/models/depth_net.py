@@ -94,7 +94,10 @@ class DepthNet(nn.Module):
         if not isinstance(config, DepthNetConfig):
             raise TypeError(f"config: expected a DepthNetConfig, got {type(config).__name__}")
         self.config = config
-        self.encoder = build_encoder(config)
+        if config.encoder in IMAGENET_ENCODERS:
+            self.encoder = ImageNetResNet(config.encoder, normalise=config.input_normalisation == "imagenet")
+        else:
+            self.encoder = ResidualEncoder(config.encoder, config.shortcut)
         self.decoder = DepthDecoder(self.encoder.skip_channels, config.decoder_base_channels)
 
     def forward(self, image: Tensor) -> list[Tensor]:
@@ -113,13 +116,6 @@ class DepthNet(nn.Module):
                 f"got H={h}, W={w}; resize or pad, e.g. to {hint_h}x{hint_w}"
             )
         return self.decoder(self.encoder(image))
-
-
-def build_encoder(config: DepthNetConfig) -> ResidualEncoder | ImageNetResNet:
-    """The encoder ``config`` names, untrained."""
-    if config.encoder in IMAGENET_ENCODERS:
-        return ImageNetResNet(config.encoder, normalise=config.input_normalisation == "imagenet")
-    return ResidualEncoder(config.encoder, config.shortcut)
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -42,18 +42,15 @@ class _Residual(nn.Module):
         return self.act(self.body(x) + self.shortcut(x))
 
 
-def bottleneck_block(in_channels: int, width: int, stride: int, project: bool = True) -> _Residual:
-    """Monodepth's bottleneck: 1x1 (ELU), 3x3 / stride (ELU), 1x1 to 4 x width, plus shortcut."""
-    body = nn.Sequential(
-        conv_elu(in_channels, width, 1), conv_elu(width, width, 3, stride), conv_elu(width, 4 * width, 1, elu=False)
-    )
-    return _Residual(body, in_channels, 4 * width, stride, project)
-
-
-def basic_block(in_channels: int, width: int, stride: int, project: bool = True) -> _Residual:
-    """Basic block: 3x3 / stride (ELU), 3x3 to width, plus shortcut."""
-    body = nn.Sequential(conv_elu(in_channels, width, 3, stride), conv_elu(width, width, 3, elu=False))
-    return _Residual(body, in_channels, width, stride, project)
+def residual_block(kind: str, in_channels: int, width: int, stride: int, project: bool = True) -> _Residual:
+    """Monodepth's ``bottleneck`` (1x1, 3x3 / stride, 1x1 to 4 x width) or ``basic`` block (3x3 / stride,
+    3x3 to width), ELUs between, plus the shortcut."""
+    if kind == "bottleneck":
+        out_channels, convs = 4 * width, [conv_elu(in_channels, width, 1), conv_elu(width, width, 3, stride)]
+    else:
+        out_channels, convs = width, [conv_elu(in_channels, width, 3, stride)]
+    body = nn.Sequential(*convs, conv_elu(width, out_channels, 1 if kind == "bottleneck" else 3, elu=False))
+    return _Residual(body, in_channels, out_channels, stride, project)
 
 
 class ResidualEncoder(nn.Module):
@@ -68,7 +65,7 @@ class ResidualEncoder(nn.Module):
             raise ValueError(f"shortcut: expected one of {SHORTCUTS}, got {shortcut!r}")
         project = shortcut == "projection"
         kind, counts = ENCODER_LAYOUTS[name]
-        make_block, expansion = (bottleneck_block, 4) if kind == "bottleneck" else (basic_block, 1)
+        expansion = 4 if kind == "bottleneck" else 1
         self.conv1 = conv_elu(3, 64, 7, 2)
         self.pool1 = nn.MaxPool2d(3, stride=2, padding=1)
         stages = []
@@ -76,7 +73,7 @@ class ResidualEncoder(nn.Module):
         for width, count in zip(STAGE_WIDTHS, counts):
             blocks = []
             for i in range(count):
-                blocks.append(make_block(in_channels, width, 2 if i == count - 1 else 1, project))
+                blocks.append(residual_block(kind, in_channels, width, 2 if i == count - 1 else 1, project))
                 in_channels = width * expansion
             stages.append(nn.Sequential(*blocks))
         self.stages = nn.ModuleList(stages)

@@ -40,39 +40,29 @@ def _downsample(in_channels: int, out_channels: int, stride: int) -> nn.Sequenti
     return nn.Sequential(_conv(in_channels, out_channels, 1, stride), nn.BatchNorm2d(out_channels))
 
 
-class BasicBlock(nn.Module):
-    """3x3 (stride), bn, ReLU, 3x3, bn, plus the shortcut, ReLU; ``width`` channels out."""
+class Block(nn.Module):
+    """torchvision's ``basic`` block (3x3 with the stride, 3x3) or ``bottleneck`` (1x1, 3x3 with the stride, 1x1 to
+    4 x ``width``): each convolution with batch norm, ReLUs between, plus the shortcut, ReLU."""
 
-    def __init__(self, in_channels: int, width: int, stride: int) -> None:
+    def __init__(self, kind: str, in_channels: int, width: int, stride: int) -> None:
         super().__init__()
-        self.conv1, self.bn1 = _conv(in_channels, width, 3, stride), nn.BatchNorm2d(width)
-        self.conv2, self.bn2 = _conv(width, width, 3), nn.BatchNorm2d(width)
-        self.relu = nn.ReLU(inplace=True)
-        self.downsample = _downsample(in_channels, width, stride)
-
-    def forward(self, x: Tensor) -> Tensor:
-        out = self.relu(self.bn1(self.conv1(x)))
-        out = self.bn2(self.conv2(out))
-        shortcut = x if self.downsample is None else self.downsample(x)
-        return self.relu(out + shortcut)
-
-
-class Bottleneck(nn.Module):
-    """1x1, bn, ReLU, 3x3 (stride), bn, ReLU, 1x1 to 4 x ``width``, bn, plus the shortcut, ReLU."""
-
-    def __init__(self, in_channels: int, width: int, stride: int) -> None:
-        super().__init__()
-        out_channels = width * EXPANSION["bottleneck"]
-        self.conv1, self.bn1 = _conv(in_channels, width, 1), nn.BatchNorm2d(width)
-        self.conv2, self.bn2 = _conv(width, width, 3, stride), nn.BatchNorm2d(width)
-        self.conv3, self.bn3 = _conv(width, out_channels, 1), nn.BatchNorm2d(out_channels)
+        out_channels = width * EXPANSION[kind]
+        if kind == "basic":
+            convs = ((in_channels, width, 3, stride), (width, width, 3, 1))
+        else:
+            convs = ((in_channels, width, 1, 1), (width, width, 3, stride), (width, out_channels, 1, 1))
+        for i, (cin, cout, kernel, s) in enumerate(convs, start=1):  # torchvision's names: conv1, bn1, ...
+            setattr(self, f"conv{i}", _conv(cin, cout, kernel, s))
+            setattr(self, f"bn{i}", nn.BatchNorm2d(cout))
+        self.depth = len(convs)
         self.relu = nn.ReLU(inplace=True)
         self.downsample = _downsample(in_channels, out_channels, stride)
 
     def forward(self, x: Tensor) -> Tensor:
-        out = self.relu(self.bn1(self.conv1(x)))
-        out = self.relu(self.bn2(self.conv2(out)))
-        out = self.bn3(self.conv3(out))
+        out = x
+        for i in range(1, self.depth + 1):
+            out = getattr(self, f"bn{i}")(getattr(self, f"conv{i}")(out))
+            out = self.relu(out) if i < self.depth else out
         shortcut = x if self.downsample is None else self.downsample(x)
         return self.relu(out + shortcut)
 
@@ -88,7 +78,6 @@ class ImageNetResNet(nn.Module):
         if not isinstance(normalise, bool):
             raise ValueError(f"normalise: expected a bool, got {normalise!r}")
         kind, counts = IMAGENET_LAYOUTS[name]
-        block = BasicBlock if kind == "basic" else Bottleneck
         self.name, self.normalise = name, normalise
         self.conv1, self.bn1 = _conv(3, 64, 7, 2), nn.BatchNorm2d(64)
         self.relu = nn.ReLU(inplace=True)
@@ -97,7 +86,7 @@ class ImageNetResNet(nn.Module):
         for index, (width, count) in enumerate(zip(LAYER_WIDTHS, counts), start=1):
             blocks = []
             for i in range(count):
-                blocks.append(block(in_channels, width, 2 if i == 0 and index > 1 else 1))
+                blocks.append(Block(kind, in_channels, width, 2 if i == 0 and index > 1 else 1))
                 in_channels = width * EXPANSION[kind]
             setattr(self, f"layer{index}", nn.Sequential(*blocks))
         self.skip_channels: tuple[int, ...] = IMAGENET_SKIP_CHANNELS[name]

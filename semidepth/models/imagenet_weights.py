@@ -29,14 +29,10 @@ class PublishedWeights:
 
     url: str
 
-    @property
-    def file_name(self) -> str:
-        """``resnet18-f37072fd.pth``, also its name in torch's cache."""
-        return self.url.rsplit("/", 1)[-1]
-
     def cache_path(self) -> Path:
-        """``torch.hub.get_dir()/checkpoints/NAME``, read at each call (``TORCH_HOME`` counts)."""
-        return Path(torch.hub.get_dir()) / "checkpoints" / self.file_name
+        """``torch.hub.get_dir()/checkpoints/`` and the address's file name (``resnet18-f37072fd.pth``), read at
+        each call (``TORCH_HOME`` counts)."""
+        return Path(torch.hub.get_dir()) / "checkpoints" / self.url.rsplit("/", 1)[-1]
 
 
 IMAGENET_WEIGHTS: dict[str, PublishedWeights] = {
