@@ -17,12 +17,8 @@ class DeviceUnavailableError(ValueError, RuntimeError):
 
 def resolve_device(requested: str | torch.device, local_rank: int = 0) -> torch.device:
     """The device a process runs on: ``requested`` ``"auto"`` (CUDA when available), ``"cpu"``, ``"cuda"``
-    (GPU ``local_rank % device_count``), or a ``torch.device`` (taken as it is).
-
-    Raises:
-        DeviceUnavailableError: ``"cuda"`` requested without a GPU.
-        ValueError: another name.
-    """
+    (GPU ``local_rank % device_count``; DeviceUnavailableError without one), or a ``torch.device`` (taken as
+    it is); ValueError for another name."""
     import torch
 
     if isinstance(requested, torch.device):

@@ -11,11 +11,8 @@ from kitbase.options import add_options, flags
 def add_in_order(
     parser: argparse.ArgumentParser, order: tuple[tuple[type, tuple[str, ...]], ...], groups: dict | None = None
 ) -> dict[str, Any]:
-    """Add the flags of ``order``'s ``(option class, fields)`` to ``parser`` in that order.
-
-    Raises:
-        ValueError: a field of ``order`` that is not an option field of its class.
-    """
+    """Add the flags of ``order``'s ``(option class, fields)`` to ``parser`` in that order;
+    ValueError for a field of ``order`` that is not an option field of its class."""
     groups = {} if groups is None else groups
     for cls, names in order:
         for name in names:

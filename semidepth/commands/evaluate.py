@@ -1,15 +1,12 @@
 """``semidepth evaluate``: a network, or another method's predictions, on the protocol of choice.
-
-Every option is declared once, on a field of a frozen dataclass (:mod:`kitbase.options`): the
-protocol's on :class:`~semidepth.evaluation.protocol.Choices`, the frames' roots on
-:class:`~semidepth.evaluation.frames.Roots`, how the network runs on
-:class:`~semidepth.evaluation.report.Running`, the command's own on :class:`Options`.
+Every option is declared once (:mod:`kitbase.options`): on :class:`Options` or the classes of :data:`OPTION_CLASSES`.
 """
 
 from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from kitbase.metrics import DEFAULT_METRIC_SET, METRIC_SETS, metric_set
@@ -33,70 +30,61 @@ SCALING_HINT = (
     "(monodepth2's stereo models), or --scaling none (metric depths)"
 )
 WHAT_GROUP = "what is scored (one of)"
+_what = partial(option, group=WHAT_GROUP)  # an option listed under WHAT_GROUP
+_frames_option = partial(option, group=FRAMES_GROUP)
 
 
 @dataclass(frozen=True)
 class Options:
     """The command's own options: what is scored, which frames, how scaled, what is written."""
 
-    checkpoint: Path | None = option(
+    checkpoint: Path | None = _what(
         None,
         help="a model file (RUN_DIR/depth_net.pt) or a training checkpoint "
         "(RUN_DIR/checkpoint.pt); both run the network at its training size",
-        group=WHAT_GROUP,
     )
-    predictions: Path | None = option(
+    predictions: Path | None = _what(
         None,
         help="another method's (N, H, W) predictions, one per line of --split (or one map for all)",
-        group=WHAT_GROUP,
         metavar="FILE.npy",
     )
-    predictions_split: Path | None = option(
+    predictions_split: Path | None = _what(
         None,
         help="the split file whose lines --predictions follows, when not --split's: each image scored takes the "
         "row of the line naming it (monodepth2's --eval_eigen_to_benchmark: predictions for splits/eigen's "
         "697 lines, --split splits/eigen_benchmark's 652)",
-        group=WHAT_GROUP,
         metavar="FILE",
     )
-    prediction_kind: str = option(
+    prediction_kind: str = _what(
         "disparity",
         help="disparity (monodepth2's --ext_disp_to_eval: depth = 1 / value) or depth in metres (default disparity)",
-        group=WHAT_GROUP,
         choices=PREDICTION_KINDS,
     )
-    scaling: str | None = option(
+    scaling: str | None = _what(
         None,
         help="per-image median scaling (monocular methods), a fixed factor, affine-inverse (per image, the "
         "least-squares scale and shift of inverse depth over the scored pixels: relative models such as "
         "MiDaS and Depth Anything's; an aligned inverse depth below 1 / max depth, or not positive, becomes "
         "1 / max depth, and the JSON counts the non-positive ones), or none; default none for --checkpoint "
         "(metric), required with --predictions",
-        group=WHAT_GROUP,
         choices=SCALINGS,
     )
-    scale_factor: float | None = option(
-        None,
-        help=f"with --scaling fixed (default {MONODEPTH2_STEREO_FACTOR:g}, monodepth2's stereo factor)",
-        group=WHAT_GROUP,
+    scale_factor: float | None = _what(
+        None, help=f"with --scaling fixed (default {MONODEPTH2_STEREO_FACTOR:g}, monodepth2's stereo factor)"
     )
-    split: Path | None = option(None, help="split file (monodepth2 or SemiDepth 4-column format)", group=FRAMES_GROUP)
-    cache: Path | None = option(
-        None, help="test cache (kittiprep cache); roots from its provenance", group=FRAMES_GROUP
-    )
-    selection: Path | None = option(
+    split: Path | None = _frames_option(None, help="split file (monodepth2 or SemiDepth 4-column format)")
+    cache: Path | None = _frames_option(None, help="test cache (kittiprep cache); roots from its provenance")
+    selection: Path | None = _frames_option(
         None,
         help="KITTI's depth_selection/val_selection_cropped (image/, groundtruth_depth/, ...; its frames are the KB "
         f"window): scored on --protocol {SELECTION_PROTOCOL} unless told (the protocol choices given one by one start "
         "from its); a --predictions file holds one row per groundtruth_depth file, its frames in file-name order",
-        group=FRAMES_GROUP,
         metavar="DIR",
     )
-    strict: bool = option(
+    strict: bool = _frames_option(
         False,
         help="any image not scored (a split line naming a missing frame or truth) is an error; by default it is "
         "skipped, counted on the first line and in the JSON, and listed at the end",
-        group=FRAMES_GROUP,
         switch=True,
     )
     metrics: str = option(

@@ -31,13 +31,9 @@ def _empty(shape: tuple[int, ...], dtype: torch.dtype, shared: bool) -> torch.Te
 
 
 class CacheDataset(Dataset):
-    """Samples of a cache file; ``ds[list_of_indices]`` is a batch.
-
-    Raises:
-        KittiFormatError: missing file, not a cache, another schema version, an unfinished
-            build, a malformed or empty file; with ``verify``, a sample whose checksum does
-            not match (when it is read).
-    """
+    """Samples of a cache file; ``ds[list_of_indices]`` is a batch. KittiFormatError: missing file,
+    not a cache, another schema version, an unfinished build, a malformed or empty file; with
+    ``verify``, a sample whose checksum does not match (when it is read)."""
 
     reads_batches = True  # ds[list_of_indices] is the collated batch (see IndexBatches)
 

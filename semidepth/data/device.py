@@ -13,12 +13,7 @@ from semidepth.data.sample import IMAGE_KEYS, MASK_OF, TARGET_KEYS, to_float
 
 def to_device(batch: dict[str, Tensor], device: torch.device) -> dict[str, Tensor]:
     """Move a collated batch of contract samples (:mod:`semidepth.data.sample`) to ``device`` and decode it
-    there (a new dict).
-
-    Raises:
-        ValueError: images that are not uint8 (B, 3, H, W) or targets that are not float32
-            (B, 1, H, W) of the same size.
-    """
+    there (a new dict). ValueError: images not uint8 (B, 3, H, W), or targets not float32 (B, 1, H, W)."""
     for key in IMAGE_KEYS:
         image = batch[key]
         if image.dtype != torch.uint8 or image.ndim != 4 or image.shape[1] != 3:

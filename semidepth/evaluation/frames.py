@@ -96,9 +96,7 @@ class Roots:
 
 
 def _eval_items(roots: Roots, refs: list[FrameRef], gt: TruthSpec, per_line: bool, images: bool) -> Selection:
-    """The images of ``refs`` (each camera of each) with an image (where ``images``: found as the
-    cache's plan finds them) and the truth ``gt`` needs, and the others by name with the
-    reason. ``per_line``: ``refs`` are a split's lines, item ``i`` line ``i``."""
+    """:func:`split_items` of ``refs`` (each camera of each), images found as the cache's plan finds them."""
     per_image = list(refs) if per_line else [replace(ref, cams=(cam,)) for ref in refs for cam in ref.cams]
     index = {ref.line: i for i, ref in enumerate(per_image)} if per_line else {}
     if images or gt.kind == "lidar":
@@ -141,8 +139,14 @@ def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) 
 
 
 def split_items(roots: Roots, split_file: Path, gt: TruthSpec, per_line: bool, images: bool = True) -> Selection:
-    """The items of a split file's frames (``per_line``: of its lines, item ``i`` line ``i``),
-    with their images where ``images`` (else the raw root is read only for the ``lidar`` truth)."""
+    """The images a split file names (a frame named twice is scored on both; ``per_line``: one item
+    per line, item ``i`` line ``i``) that exist with the truth ``gt`` needs (and, where ``images``,
+    their image), and the others by name with the reason.
+
+    Raises:
+        KittiFormatError: no raw root or split file, or a malformed split.
+        ValueError: no image can be scored, or a root the truth needs is not given.
+    """
     _require_roots(split_file, roots, gt, images)
     refs = list(read_split(split_file).line_refs) if per_line else selected_refs(roots.raw, split_file)[0]
     items, missing = _eval_items(roots, refs, gt, per_line, images)
@@ -158,13 +162,7 @@ def items_from_split(
     image_ext: str = AUTO,
     gt: TruthSpec = TruthSpec(),
 ) -> Selection:
-    """The images a split file names (a frame named twice is scored on both) that exist with the
-    truth ``gt`` needs, and the others by name with the reason; ``truth``: the dense truth root.
-
-    Raises:
-        KittiFormatError: no raw root or split file, or a malformed split.
-        ValueError: no image can be scored, or a root the truth needs is not given.
-    """
+    """:func:`split_items` of a split file's frames and their images; ``truth``: the dense truth root."""
     return split_items(Roots(raw, annotated, truth, image_ext), split_file, gt, per_line=False)
 
 
@@ -182,29 +180,24 @@ def line_items(
 
 def _require_roots(source: Path, roots: Roots, gt: TruthSpec, images: bool = True) -> None:
     """Refuse, in one line, a selection without the roots its images and truth need."""
-    raw, annotated = roots.raw, roots.annotated
-    if raw is None and (images or gt.kind == "lidar"):
-        needs = [w for w, need in (("images", images), ("scans and calibration", gt.kind == "lidar")) if need]
+    lidar, annotated = gt.kind == "lidar", gt.kind == "annotated"
+    if roots.raw is None and (images or lidar):
+        needs = [w for w, need in (("images", images), ("scans and calibration", lidar)) if need]
         raise ValueError(f"{source}: give --raw (the {' and '.join(needs)} of the frames to score)")
-    if gt.kind == "annotated" and annotated is None:
+    if annotated and roots.annotated is None:
         raise ValueError(f"{source}: give --annotated (the annotated maps), or score against --ground-truth lidar")
     require_roots(
-        (raw if images or gt.kind == "lidar" else None, "raw data root"),
-        (annotated if gt.kind == "annotated" else None, "annotated maps' root"),
+        (roots.raw if images or lidar else None, "raw data root"),
+        (roots.annotated if annotated else None, "annotated maps' root"),
     )
 
 
 def items_from_cache(
     cache: Path, roots: Roots = Roots(), gt: TruthSpec = TruthSpec(), verify: bool = False
 ) -> Selection:
-    """The cache's frames as items (left image, full-size truth): the cache says only which
-    frames; the roots default to those its configuration records. Checked at open as the
-    trainer checks it, with ``verify`` every sample's checksum too.
-
-    Raises:
-        KittiFormatError: a missing, unfinished, malformed or empty cache, or a bad checksum.
-        ValueError: no root to read the frames from, or none can be scored.
-    """
+    """The cache's frames as items (left image, full-size truth; the roots default to those its
+    configuration records). KittiFormatError: a missing, unfinished, malformed or empty cache, or
+    (``verify``: every sample's checksum) a bad checksum; ValueError: no root, or none scorable."""
     from kittiprep.cache.file import open_cache
 
     with open_cache(cache) as f:
@@ -282,12 +275,8 @@ def export_gt_depths(
     split_file: Path, raw: Path | None, annotated: Path | None, protocol: str, out: Path, progress: bool = True
 ) -> GtExport:
     """Write ``protocol``'s truth of every line of ``split_file`` to ``out`` (whole or not at all).
-
-    Raises:
-        ValueError: an unknown protocol, a root the truth needs not given, or a line without its
-            truth (the count and the first are named).
-        KittiFormatError: a malformed split or input file, naming it.
-    """
+    ValueError: an unknown protocol, a root the truth needs not given, or a line without its truth
+    (the count and the first are named); KittiFormatError: a malformed split or input file, naming it."""
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
     truth = PROTOCOLS[protocol].truth

@@ -64,10 +64,7 @@ def load_inference_model(
 ) -> InferenceModel:
     """The network of a model file or training checkpoint (:func:`read_model_file`), at
     ``height`` x ``width`` (default: its training size) on ``device`` (``auto``: CUDA when present).
-
-    Raises:
-        FileNotFoundError, CheckpointError, DeviceUnavailableError (``cuda`` without a GPU).
-    """
+    FileNotFoundError, CheckpointError, DeviceUnavailableError (``cuda`` without a GPU)."""
     where = resolve_device(device)
     model_file = read_model_file(Path(path), "cpu")
     d = model_file.description

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -323,63 +324,58 @@ PROTOCOL_GROUP_HELP = (
     f"{DEFAULT_PROTOCOL}'s. A choice that contradicts the protocol named is refused"
 )
 TRUTH_GROUP = "ground truth"
+_pixels_option = partial(option, group=PROTOCOL_GROUP)  # an option listed under PROTOCOL_GROUP
+_truth_option = partial(option, group=TRUTH_GROUP)
 
 
 @dataclass(frozen=True)
 class Choices:
     """The command line's protocol by name, or its choices one by one (None: not given)."""
 
-    protocol: str | None = option(
+    protocol: str | None = _pixels_option(
         None,
         help="; ".join(f"{name}: {p.whose}" for name, p in PROTOCOLS.items())
         + f" (default: the choices given, else {DEFAULT_PROTOCOL})",
-        group=PROTOCOL_GROUP,
         choices=PROTOCOL_NAMES,
     )
-    crop: str | None = option(
+    crop: str | None = _pixels_option(
         None,
         help=f"(default {DEFAULT_CROP}); garg_window: the Garg fractions of the KB window's shape "
         "(AdaBins' evaluate.py), with --kb-crop",
-        group=PROTOCOL_GROUP,
         choices=CROPS,
     )
-    min_depth: float | None = option(
-        None, help=f"depth range, metres: predictions are clamped to it (default {MIN_DEPTH_M:g})", group=PROTOCOL_GROUP
+    min_depth: float | None = _pixels_option(
+        None, help=f"depth range, metres: predictions are clamped to it (default {MIN_DEPTH_M:g})"
     )
-    max_depth: float | None = option(None, help=f"(default {MAX_DEPTH_M:g})", group=PROTOCOL_GROUP)
-    truth_range: str | None = option(
+    max_depth: float | None = _pixels_option(None, help=f"(default {MAX_DEPTH_M:g})")
+    truth_range: str | None = _pixels_option(
         None,
         help="depth_range: truth within the depth range is scored (default); positive: every pixel with truth",
-        group=PROTOCOL_GROUP,
         choices=TRUTH_RANGES,
     )
-    kb_crop: bool | None = option(
+    kb_crop: bool | None = _pixels_option(
         None,
         help=f"cut every input to {KB_WIDTH} x {KB_HEIGHT} from the bottom, centred (BTS's do_kb_crop), before "
         "inference; only that window is scored (--protocol garg_kb: with the Garg crop of the full frame, as BTS's "
         "offline eval; AdaBins' evaluate.py takes the Garg fractions of the window's shape, other pixels)",
-        group=PROTOCOL_GROUP,
         switch=True,
     )
-    ground_truth: str | None = option(
+    ground_truth: str | None = _truth_option(
         None,
         help="annotated maps (default) or raw LiDAR (the scan in the image's camera, no motion compensation, "
         "nearest point)",
-        group=TRUTH_GROUP,
         choices=GROUND_TRUTHS,
     )
-    lidar_depth: str | None = option(
+    lidar_depth: str | None = _truth_option(
         None,
         help="with --ground-truth lidar: the point's forward distance in the Velodyne frame (monodepth2's, "
         "default) or its camera z (what kittiprep project writes)",
-        group=TRUTH_GROUP,
         choices=LIDAR_DEPTHS,
     )
-    lidar_pixels: str | None = option(
+    lidar_pixels: str | None = _truth_option(
         None,
         help="with --ground-truth lidar: the nearest pixel centre (default) or monodepth2's export_gt_depth.py "
         "(one pixel up-left; --protocol eigen uses it)",
-        group=TRUTH_GROUP,
         choices=LIDAR_PIXELS,
     )
 

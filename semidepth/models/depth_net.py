@@ -29,17 +29,11 @@ DEFAULT_SHORTCUT = dict.fromkeys(PAPER_ENCODERS, "projection") | dict.fromkeys(I
 
 @dataclass(frozen=True)
 class DepthNetConfig:
-    """Architecture of a DepthNet.
-
-    Attributes:
-        encoder: one of :data:`ENCODER_NAMES`.
-        decoder_base_channels: width of the finest decoder stage (Monodepth: 16).
-        shortcut: ``"projection"`` (every block, Monodepth's code: ~58M parameters for
-            resnet50) or ``"identity"`` (standard ResNet, ~49M; torchvision's encoders' only);
-            None: :data:`DEFAULT_SHORTCUT`'s, filled in.
-        input_normalisation: ``"none"`` or ``"imagenet"`` (ImageNet's mean and standard
-            deviation, as its weights expect; torchvision's encoders only).
-    """
+    """Architecture of a DepthNet: ``encoder`` (:data:`ENCODER_NAMES`), the finest decoder stage's
+    width (Monodepth: 16), ``shortcut`` ``"projection"`` (every block, Monodepth's code: ~58M
+    parameters for resnet50) or ``"identity"`` (standard ResNet, ~49M; torchvision's encoders'
+    only; None: :data:`DEFAULT_SHORTCUT`'s, filled in), ``input_normalisation`` ``"none"`` or
+    ``"imagenet"`` (ImageNet's mean and standard deviation, as its weights expect; torchvision's only)."""
 
     encoder: str = "resnet50"
     decoder_base_channels: int = 16

@@ -68,10 +68,7 @@ def _cause(exc: BaseException) -> str:
 
 def fetch_imagenet_state_dict(encoder: str, progress: bool = True) -> dict[str, Tensor]:
     """The weights of ``encoder`` without the classifier, CPU tensors (downloaded the first time).
-
-    Raises:
-        ValueError: no published weights. PretrainedWeightsError: the download or the file failed.
-    """
+    ValueError: no published weights. PretrainedWeightsError: the download or the file failed."""
     weights = _published(encoder)
     had_file = weights.cache_path().is_file()
     try:

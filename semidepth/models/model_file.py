@@ -34,16 +34,11 @@ CONVENTION = {
 
 @dataclass(frozen=True)
 class ModelDescription:
-    """What inference needs of a trained DepthNet beyond its architecture and weights.
-
-    Attributes:
-        height, width: the input size it was trained at (positive multiples of 64).
-        min_depth, max_depth: the range (m) its depth maps are clamped to.
-        recipe: the training recipe's name and resolved ingredients, or None.
-        cache: ``{"path", ...}`` and the identity the cache records, or None.
-        initialised_from: None (from scratch), ``{"encoder": "imagenet", "weights": URL}`` or
-            ``{"model": PATH, ...}`` (the model file or checkpoint a run started from).
-    """
+    """What inference needs of a trained DepthNet beyond its architecture and weights: the input
+    size it was trained at (positive multiples of 64), the range (m) its depth maps are clamped
+    to, the training ``recipe`` (name and resolved ingredients), the ``cache`` (``{"path", ...}``
+    and the identity it records) and ``initialised_from``: None (from scratch), ``{"encoder":
+    "imagenet", "weights": URL}`` or ``{"model": PATH, ...}`` (the file a run started from)."""
 
     height: int
     width: int
@@ -127,12 +122,8 @@ def save_depth_net(path: str | PathLike, net: DepthNet, description: ModelDescri
 
 def read_model_file(path: str | PathLike, map_location: str | torch.device = "cpu") -> ModelFile:
     """The network (eval mode, on ``map_location``), description and version of a model file or
-    of the one a training checkpoint holds.
-
-    Raises:
-        FileNotFoundError: no such file.
-        CheckpointError: not such a file of this version, or its entries missing or not fitting.
-    """
+    of the one a training checkpoint holds. FileNotFoundError: no such file; CheckpointError: not
+    such a file of this version, or its entries missing or not fitting."""
     entry = load_torch_file(path, map_location)
     if isinstance(entry, dict) and entry.get("format") != FORMAT and isinstance(entry.get(EMBED_KEY), dict):
         entry = entry[EMBED_KEY]  # a training checkpoint's model file
