@@ -42,22 +42,21 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
+    command = f"semidepth {args.command}"
     try:
         with terminate_raises():  # SIGTERM unwinds like Ctrl-C (train checkpoints on both: semidepth.train.runtime)
             return args.func(args)
     except USER_ERRORS as exc:
-        print(error_line(f"semidepth {args.command}", exc), file=sys.stderr)
+        print(error_line(command, exc), file=sys.stderr)
         return BAD_INPUT
     except RuntimeError as exc:
         line = worker_error(exc)
         if line is None:
             raise
-        print(error_line(f"semidepth {args.command}", line), file=sys.stderr)
+        print(error_line(command, line), file=sys.stderr)
         return BAD_INPUT
     except KeyboardInterrupt as exc:
-        print(
-            interrupted_line(f"semidepth {args.command}", exc, "the files written so far are complete"), file=sys.stderr
-        )
+        print(interrupted_line(command, exc, "the files written so far are complete"), file=sys.stderr)
         return exit_status(signal_of(exc))
 
 

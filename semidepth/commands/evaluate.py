@@ -11,7 +11,7 @@ from pathlib import Path
 
 from kitbase.metrics import DEFAULT_METRIC_SET, METRIC_SETS, metric_set
 from kitbase.options import given, option
-from semidepth.commands._flags import add_in_order
+from semidepth.commands import add_in_order
 from semidepth.evaluation.files import PREDICTION_KINDS
 from semidepth.evaluation.frames import FRAMES_GROUP, Roots
 from semidepth.evaluation.protocol import (

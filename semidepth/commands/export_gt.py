@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.options import given, option
-from semidepth.commands._flags import add_in_order
+from semidepth.commands import add_in_order
 from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
 from semidepth.evaluation.report import Running
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from kitbase.options import given, option
 from kitbase.protocol import KB_HEIGHT, KB_WIDTH
-from semidepth.commands._flags import add_in_order
+from semidepth.commands import add_in_order
 from semidepth.evaluation.pictures import NEAREST_SHOWN_M
 from semidepth.evaluation.report import Running
 

@@ -30,13 +30,9 @@ from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
 
 PREDICTION_KINDS = ("disparity", "depth")
 
-_NUMPY_GLOBALS = {
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"),
+# What np.save's object array of maps names, under numpy 1's and numpy 2's module names.
+_NUMPY_GLOBALS = {("numpy", "ndarray"), ("numpy", "dtype")} | {
+    (f"numpy.{core}.multiarray", name) for core in ("core", "_core") for name in ("_reconstruct", "scalar")
 }
 
 

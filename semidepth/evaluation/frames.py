@@ -141,12 +141,8 @@ def require_items(items: list[EvalItem], missing: dict[str, str], source: Path) 
 def split_items(roots: Roots, split_file: Path, gt: TruthSpec, per_line: bool, images: bool = True) -> Selection:
     """The images a split file names (a frame named twice is scored on both; ``per_line``: one item
     per line, item ``i`` line ``i``) that exist with the truth ``gt`` needs (and, where ``images``,
-    their image), and the others by name with the reason.
-
-    Raises:
-        KittiFormatError: no raw root or split file, or a malformed split.
-        ValueError: no image can be scored, or a root the truth needs is not given.
-    """
+    their image), and the others by name with the reason. KittiFormatError: no raw root or split
+    file, or a malformed split; ValueError: no image can be scored, or a root the truth needs not given."""
     _require_roots(split_file, roots, gt, images)
     refs = list(read_split(split_file).line_refs) if per_line else selected_refs(roots.raw, split_file)[0]
     items, missing = _eval_items(roots, refs, gt, per_line, images)
@@ -246,9 +242,8 @@ class TruthReader:
         if self.spec.kind == "annotated":
             return read_depth_png(item.gt), item.gt
         if self.spec.kind == "lidar":
-            return lidar_truth(
-                item.scan, item.date_dir, item.cam, self.spec.lidar_depth, self.spec.lidar_pixels
-            ), item.scan
+            depth, pixels = self.spec.lidar_depth, self.spec.lidar_pixels
+            return lidar_truth(item.scan, item.date_dir, item.cam, depth, pixels), item.scan
         return self.maps[item.index], f"{self.spec.file} entry {item.index}"
 
 

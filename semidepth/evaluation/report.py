@@ -174,10 +174,7 @@ class EvalReport:
 
     def to_json(self) -> dict:
         def shown(row: dict) -> dict:
-            return {
-                k: (self.metrics.values(DepthMetrics(**v)) if k in self.means or k in METRIC_GROUPS else v)
-                for k, v in row.items()
-            }
+            return {k: self.metrics.values(DepthMetrics(**v)) if k in METRIC_GROUPS else v for k, v in row.items()}
 
         return {
             "protocol": self.protocol(),
@@ -220,8 +217,7 @@ class Running:
     progress: bool = option(True, help=None, name="--quiet", switch=False)
 
     def __post_init__(self) -> None:
-        for side in ("height", "width"):
-            value = getattr(self, side)
+        for side, value in (("height", self.height), ("width", self.width)):
             if value is not None and value < 1:
                 raise ValueError(f"network input {side}: expected a positive number of pixels, got {value}")
 
@@ -248,13 +244,11 @@ class Evaluation:
 
 
 def write_report(report: EvalReport, path: Path) -> None:
-    def clean(obj):
-        if isinstance(obj, float) and obj != obj:
-            return None
+    def clean(obj):  # NaN: null
         if isinstance(obj, dict):
             return {k: clean(v) for k, v in obj.items()}
         if isinstance(obj, list):
             return [clean(v) for v in obj]
-        return obj
+        return None if isinstance(obj, float) and obj != obj else obj
 
     write_text_atomic(path, json.dumps(clean(report.to_json()), indent=1) + "\n")
