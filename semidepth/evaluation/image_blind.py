@@ -47,9 +47,7 @@ def image_blind_depth(maps: Sequence[np.ndarray]) -> np.ndarray:
         row = np.nanmedian(stack.transpose(1, 0, 2).reshape(stack.shape[1], -1), axis=1)
     covered = np.nonzero(np.isfinite(row))[0]
     nearest = covered[np.abs(np.arange(row.size)[:, None] - covered[None, :]).argmin(axis=1)]
-    row = row[nearest]
-    out = np.where(np.isfinite(pixel), pixel, row[:, None])
-    return out.astype(np.float32)
+    return np.where(np.isfinite(pixel), pixel, row[nearest][:, None]).astype(np.float32)
 
 
 def baseline_from_files(

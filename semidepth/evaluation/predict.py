@@ -74,8 +74,7 @@ def predict_images(
     for image, (depth_path, color_path) in zip(images, output_paths(images, out)):
         if (depth_path, color_path) in written:  # the same file given twice
             continue
-        rgb = read_rgb(image)
-        _, rho = predict_both(net, rgb, kb_crop)
+        _, rho = predict_both(net, read_rgb(image), kb_crop)
         depth = depth_or_none(rho, min_depth, max_depth)
         write_depth_png(depth_path, depth)
         write_rgb(color_path, colorize_inverse_depth(rho))

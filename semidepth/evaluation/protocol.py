@@ -442,16 +442,12 @@ def choose(
         for key, value in given.items():
             fixed = getattr(p.truth if key in _TRUTH_KEYS else p.settings, key)
             if value != fixed:
-                flag = _flag(key)
+                flag, head = _flag(key), f"--protocol {protocol} ({p.whose}) scores"
                 if isinstance(fixed, bool):
-                    raise ValueError(
-                        f"--protocol {protocol} ({p.whose}) scores {'with' if fixed else 'without'} {flag}: "
-                        "leave out one of them"
-                    )
+                    raise ValueError(f"{head} {'with' if fixed else 'without'} {flag}: leave out one of them")
                 shown = f"{fixed:g}" if isinstance(fixed, float) else fixed
                 raise ValueError(
-                    f"--protocol {protocol} ({p.whose}) scores with {flag} {shown}; "
-                    f"{flag} {value} is another protocol: leave out one of them"
+                    f"{head} with {flag} {shown}; {flag} {value} is another protocol: leave out one of them"
                 )
         truth, settings = p.truth, p.settings
     if gt_file is not None:

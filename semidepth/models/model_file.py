@@ -30,6 +30,8 @@ CONVENTION = {
     "range": "(0, 1)",
     "disparity": "bf * rho, bf = baseline x focal length in pixels at the input width",
 }
+_INFERENCE_KEYS = ("height", "width", "min_depth", "max_depth")  # the file's "inference" entry, with CONVENTION
+_TRAINING_KEYS = ("recipe", "cache", "initialised_from")  # its "training" entry
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,7 @@ class ModelDescription:
         check_depth_range(float(self.min_depth), float(self.max_depth))
         object.__setattr__(self, "min_depth", float(self.min_depth))
         object.__setattr__(self, "max_depth", float(self.max_depth))
-        for name in ("recipe", "cache", "initialised_from"):
+        for name in _TRAINING_KEYS:
             value = getattr(self, name)
             if value is not None and not isinstance(value, dict):
                 raise ValueError(f"ModelDescription.{name}: expected a dict or None, got {type(value).__name__}")
@@ -71,14 +73,9 @@ class ModelDescription:
             raise ValueError(f"'inference' entry: expected a dict, got {type(inference).__name__}")
         if inference.get("convention") != CONVENTION:
             raise ValueError(f"output convention {inference.get('convention')!r}, expected {CONVENTION!r}")
-        training = training or {}
-        return cls(
-            int(inference["height"]),
-            int(inference["width"]),
-            inference["min_depth"],
-            inference["max_depth"],
-            *(training.get(k) for k in ("recipe", "cache", "initialised_from")),
-        )
+        size = int(inference["height"]), int(inference["width"])
+        depths = inference["min_depth"], inference["max_depth"]
+        return cls(*size, *depths, *((training or {}).get(k) for k in _TRAINING_KEYS))
 
 
 @dataclass(frozen=True)
@@ -101,14 +98,8 @@ def model_payload(net: DepthNet, description: ModelDescription) -> dict[str, Any
         "format": FORMAT,
         "version": VERSION,
         "config": net.config.to_dict(),
-        "inference": {
-            "height": d.height,
-            "width": d.width,
-            "min_depth": d.min_depth,
-            "max_depth": d.max_depth,
-            "convention": dict(CONVENTION),
-        },
-        "training": {"recipe": d.recipe, "cache": d.cache, "initialised_from": d.initialised_from},
+        "inference": {**{k: getattr(d, k) for k in _INFERENCE_KEYS}, "convention": dict(CONVENTION)},
+        "training": {k: getattr(d, k) for k in _TRAINING_KEYS},
         "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
     }
 
