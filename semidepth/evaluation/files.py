@@ -65,12 +65,9 @@ def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.nda
     try:
         with zipfile.ZipFile(path) as z:
             if "data.npy" not in z.namelist():
-                raise KittiFormatError(
-                    path,
-                    f"expected monodepth2's 'data' array, found {sorted(n.removesuffix('.npy') for n in z.namelist())}",
-                )
-            with z.open("data.npy") as member:
-                header = io.BytesIO(member.read())
+                found = sorted(n.removesuffix(".npy") for n in z.namelist())
+                raise KittiFormatError(path, f"expected monodepth2's 'data' array, found {found}")
+            header = io.BytesIO(z.read("data.npy"))
     except (OSError, zipfile.BadZipFile) as e:
         if isinstance(e, FileNotFoundError):
             raise KittiFormatError(path, "no such file") from None

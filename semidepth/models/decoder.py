@@ -41,9 +41,7 @@ class DepthDecoder(nn.Module):
         widths = [f * base_channels for f in _WIDTH_FACTORS[-steps:]]
         # Skips, coarse to fine: the encoder's maps but its coarsest, none at H.
         skips = (*reversed(skip_channels[:-1]), 0)
-        self.upconvs = nn.ModuleList()
-        self.iconvs = nn.ModuleList()
-        self.heads = nn.ModuleList()
+        self.upconvs, self.iconvs, self.heads = nn.ModuleList(), nn.ModuleList(), nn.ModuleList()
         in_channels = skip_channels[-1]
         for step, (width, skip) in enumerate(zip(widths, skips)):
             rho_in = 1 if step > self.first_head else 0  # the three finest steps also take the coarser prediction
