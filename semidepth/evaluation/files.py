@@ -26,7 +26,7 @@ from kitbase.resize import resize_dense
 from kittiprep.io.images import is_complete_depth_png, png_header
 from kittiprep.io.selection import TEST_IMAGES, anonymous_name
 from kittiprep.io.splits import Split, split_line
-from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
+from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS, check_choice
 
 PREDICTION_KINDS = ("disparity", "depth")
 
@@ -237,8 +237,7 @@ class PredictionFile:
     split: Split | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in PREDICTION_KINDS:
-            raise ValueError(f"prediction kind: expected one of {PREDICTION_KINDS}, got {self.kind!r}")
+        check_choice("prediction kind", self.kind, PREDICTION_KINDS)
 
     def rows(self, names: list[str], lines: list[int | None], expected: int | None) -> tuple[np.ndarray, list[int]]:
         """The file's maps and the row of each image scored (``names``, at ``lines`` of the split
@@ -259,8 +258,7 @@ class PredictionFile:
 def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.ndarray:
     """(height, width) float32 unscaled depth ``1 / resize(inverse depth)`` (inf where it is 0) of
     an (h, w) ``disparity`` or ``depth`` map."""
-    if kind not in PREDICTION_KINDS:
-        raise ValueError(f"prediction kind: expected one of {PREDICTION_KINDS}, got {kind!r}")
+    check_choice("prediction kind", kind, PREDICTION_KINDS)
     if pred.ndim != 2:
         raise ValueError(f"pred: expected (h, w), got {pred.shape}")
     with np.errstate(divide="ignore"):

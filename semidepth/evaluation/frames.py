@@ -28,7 +28,7 @@ from kittiprep.io.layout import AUTO, IMAGE_EXTS, annotated_maps, truth_depth_pa
 from kittiprep.io.splits import FrameRef, read_split, split_line
 from kittiprep.io.velodyne import read_scan
 from semidepth.evaluation.files import GtRecord, read_gt_depths, write_gt_depths
-from semidepth.evaluation.protocol import FROM_FILE, PROTOCOL_NAMES, PROTOCOLS, TRUTH_GROUP, TruthSpec
+from semidepth.evaluation.protocol import FROM_FILE, PROTOCOL_NAMES, PROTOCOLS, TRUTH_GROUP, TruthSpec, check_choice
 
 FRAMES_GROUP = "which frames"  # the evaluate command's help group of the frames' options
 
@@ -116,13 +116,12 @@ def _eval_items(roots: Roots, refs: list[FrameRef], gt: TruthSpec, per_line: boo
                 missing[name] = ANNOTATED_MISSING
                 continue
             where = maps[0]
-        scan = paths.scan(ref.frame) if paths is not None else None
+        scan, date_dir = (paths.scan(ref.frame), paths.date_dir) if paths is not None else (None, None)
         if gt.kind == "lidar" and not scan.is_file():
             missing[name] = SCAN_MISSING
             continue
         dense = truth_depth_path(roots.dense, ref.drive, cam, ref.frame) if roots.dense else None
         dense = dense if dense is not None and dense.is_file() else None
-        date_dir = paths.date_dir if paths is not None else None
         items.append(EvalItem(name, image, where, dense, cam, scan, date_dir, index.get(ref.line)))
     order = {split_line(ref, ref.cams[0]): i for i, ref in enumerate(per_image)}
     return items, dict(sorted(missing.items(), key=lambda kv: order[kv[0]]))
@@ -272,8 +271,7 @@ def export_gt_depths(
     """Write ``protocol``'s truth of every line of ``split_file`` to ``out`` (whole or not at all).
     ValueError: an unknown protocol, a root the truth needs not given, or a line without its truth
     (the count and the first are named); KittiFormatError: a malformed split or input file, naming it."""
-    if protocol not in PROTOCOLS:
-        raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
+    check_choice("protocol", protocol, PROTOCOL_NAMES)
     truth = PROTOCOLS[protocol].truth
     split = read_split(split_file)
     items, missing = split_items(Roots(raw, annotated), Path(split_file), truth, per_line=True, images=False)

@@ -47,6 +47,12 @@ PAPER_TABLE1 = {
 }
 
 
+def check_choice(what: str, value: object, choices: tuple) -> None:
+    """Refuse (ValueError, naming ``what`` and the choices) a ``value`` not among ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{what}: expected one of {choices}, got {value!r}")
+
+
 GROUND_TRUTHS = ("annotated", "lidar")
 FROM_FILE = "gt_depths"
 _WORDS = {  # a LiDAR truth's choices in words: for the metrics JSON, for the printed line
@@ -73,10 +79,8 @@ class TruthSpec:
     def __post_init__(self) -> None:
         if self.kind not in (*GROUND_TRUTHS, FROM_FILE):
             raise ValueError(f"ground truth: expected one of {GROUND_TRUTHS} or a gt_depths file, got {self.kind!r}")
-        if self.lidar_depth not in LIDAR_DEPTHS:
-            raise ValueError(f"lidar depth: expected one of {LIDAR_DEPTHS}, got {self.lidar_depth!r}")
-        if self.lidar_pixels not in LIDAR_PIXELS:
-            raise ValueError(f"lidar pixels: expected one of {LIDAR_PIXELS}, got {self.lidar_pixels!r}")
+        check_choice("lidar depth", self.lidar_depth, LIDAR_DEPTHS)
+        check_choice("lidar pixels", self.lidar_pixels, LIDAR_PIXELS)
         if (self.kind == FROM_FILE) != (self.file is not None):
             raise ValueError("ground truth: a gt_depths file goes with kind 'gt_depths', and only with it")
         if self.exported_for is not None and self.kind != FROM_FILE:
@@ -118,10 +122,8 @@ class EvalSettings:
     kb_crop: bool = False
 
     def __post_init__(self) -> None:
-        if self.crop not in CROPS:
-            raise ValueError(f"crop: expected one of {CROPS}, got {self.crop!r}")
-        if self.truth_range not in TRUTH_RANGES:
-            raise ValueError(f"truth range: expected one of {TRUTH_RANGES}, got {self.truth_range!r}")
+        check_choice("crop", self.crop, CROPS)
+        check_choice("truth range", self.truth_range, TRUTH_RANGES)
         check_depth_range(self.min_depth, self.max_depth)
         if self.crop in WINDOW_CROP_FRACTIONS and not self.kb_crop:
             raise ValueError(f"crop {self.crop!r} is of the KB window: it goes with the KB crop")
@@ -166,8 +168,7 @@ class Scaling:
     factor: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.kind not in SCALINGS:
-            raise ValueError(f"scaling: expected one of {SCALINGS}, got {self.kind!r}")
+        check_choice("scaling", self.kind, SCALINGS)
         if not (np.isfinite(self.factor) and self.factor > 0):
             raise ValueError(f"scale factor: expected a positive number, got {self.factor!r}")
         if self.kind != "fixed" and self.factor != 1.0:
@@ -436,8 +437,7 @@ def choose(
         pixels = {k: v for k, v in given.items() if k in _PIXEL_CHOICES}
         settings = replace(PROTOCOLS[base].settings if base is not None else EvalSettings(), **pixels)
     else:
-        if protocol not in PROTOCOLS:
-            raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
+        check_choice("protocol", protocol, PROTOCOL_NAMES)
         p = PROTOCOLS[protocol]
         for key, value in given.items():
             fixed = getattr(p.truth if key in _TRUTH_KEYS else p.settings, key)

@@ -124,8 +124,7 @@ class EvalReport:
         rows = [r["median_depth_m"] for r in self.per_image if "median_depth_m" in r]
         if "kind" not in self.inference or self.scaling.needs_truth or not rows:
             return None
-        pred = float(np.median([r["predicted"] for r in rows]))
-        truth = float(np.median([r["truth"] for r in rows]))
+        pred, truth = (float(np.median([r[k] for r in rows])) for k in ("predicted", "truth"))
         off = max(pred / truth, truth / pred)
         if off <= factor:
             return None
