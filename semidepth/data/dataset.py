@@ -46,8 +46,7 @@ class CacheDataset(Dataset):
         self._len = len(handle)
         self.attrs = handle.attrs
         self.height, self.width = handle.attrs.resolution
-        self.source = handle.attrs.source
-        self.target_resize = handle.attrs.target_resize
+        self.source, self.target_resize = handle.attrs.source, handle.attrs.target_resize
 
     def __len__(self) -> int:
         return self._len

@@ -226,10 +226,8 @@ def fit_scaling(pred: np.ndarray, gt: np.ndarray, scaling: Scaling, max_depth: f
     """The :class:`Fit` of one image's (N,) unclamped prediction and truth (m) at its scored
     pixels. NaN (:attr:`Fit.degenerate`) for a truth-taken scale without pixels, or an affine fit
     with fewer than two finite positive inverse depths (the only ones it uses), or all equal."""
-    if scaling.kind == "fixed":
-        return Fit("fixed", scaling.factor)
-    if scaling.kind == "none":
-        return Fit("none", 1.0)
+    if scaling.kind in ("fixed", "none"):
+        return Fit(scaling.kind, scaling.factor)  # factor 1 without scaling
     if scaling.kind == "median":
         return Fit("median", float(np.median(gt) / np.median(pred)) if pred.size else float("nan"))
     with np.errstate(divide="ignore", invalid="ignore"):
