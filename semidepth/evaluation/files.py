@@ -26,17 +26,13 @@ from kitbase.resize import resize_dense
 from kittiprep.io.images import is_complete_depth_png, png_header
 from kittiprep.io.selection import TEST_IMAGES, anonymous_name
 from kittiprep.io.splits import Split, split_line
-from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
+from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS, check_choice
 
 PREDICTION_KINDS = ("disparity", "depth")
 
-_NUMPY_GLOBALS = {
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"),
+# What np.save's object array of maps names, under numpy 1's and numpy 2's module names.
+_NUMPY_GLOBALS = {("numpy", "ndarray"), ("numpy", "dtype")} | {
+    (f"numpy.{core}.multiarray", name) for core in ("core", "_core") for name in ("_reconstruct", "scalar")
 }
 
 
@@ -69,12 +65,9 @@ def read_gt_depths(path: str | Path, expected: int | None = None) -> list[np.nda
     try:
         with zipfile.ZipFile(path) as z:
             if "data.npy" not in z.namelist():
-                raise KittiFormatError(
-                    path,
-                    f"expected monodepth2's 'data' array, found {sorted(n.removesuffix('.npy') for n in z.namelist())}",
-                )
-            with z.open("data.npy") as member:
-                header = io.BytesIO(member.read())
+                found = sorted(n.removesuffix(".npy") for n in z.namelist())
+                raise KittiFormatError(path, f"expected monodepth2's 'data' array, found {found}")
+            header = io.BytesIO(z.read("data.npy"))
     except (OSError, zipfile.BadZipFile) as e:
         if isinstance(e, FileNotFoundError):
             raise KittiFormatError(path, "no such file") from None
@@ -244,8 +237,7 @@ class PredictionFile:
     split: Split | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in PREDICTION_KINDS:
-            raise ValueError(f"prediction kind: expected one of {PREDICTION_KINDS}, got {self.kind!r}")
+        check_choice("prediction kind", self.kind, PREDICTION_KINDS)
 
     def rows(self, names: list[str], lines: list[int | None], expected: int | None) -> tuple[np.ndarray, list[int]]:
         """The file's maps and the row of each image scored (``names``, at ``lines`` of the split
@@ -266,8 +258,7 @@ class PredictionFile:
 def prediction_at(pred: np.ndarray, kind: str, height: int, width: int) -> np.ndarray:
     """(height, width) float32 unscaled depth ``1 / resize(inverse depth)`` (inf where it is 0) of
     an (h, w) ``disparity`` or ``depth`` map."""
-    if kind not in PREDICTION_KINDS:
-        raise ValueError(f"prediction kind: expected one of {PREDICTION_KINDS}, got {kind!r}")
+    check_choice("prediction kind", kind, PREDICTION_KINDS)
     if pred.ndim != 2:
         raise ValueError(f"pred: expected (h, w), got {pred.shape}")
     with np.errstate(divide="ignore"):

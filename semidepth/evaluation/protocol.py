@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,12 @@ PAPER_TABLE1 = {
 }
 
 
+def check_choice(what: str, value: object, choices: tuple) -> None:
+    """Refuse (ValueError, naming ``what`` and the choices) a ``value`` not among ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{what}: expected one of {choices}, got {value!r}")
+
+
 GROUND_TRUTHS = ("annotated", "lidar")
 FROM_FILE = "gt_depths"
 _WORDS = {  # a LiDAR truth's choices in words: for the metrics JSON, for the printed line
@@ -72,10 +79,8 @@ class TruthSpec:
     def __post_init__(self) -> None:
         if self.kind not in (*GROUND_TRUTHS, FROM_FILE):
             raise ValueError(f"ground truth: expected one of {GROUND_TRUTHS} or a gt_depths file, got {self.kind!r}")
-        if self.lidar_depth not in LIDAR_DEPTHS:
-            raise ValueError(f"lidar depth: expected one of {LIDAR_DEPTHS}, got {self.lidar_depth!r}")
-        if self.lidar_pixels not in LIDAR_PIXELS:
-            raise ValueError(f"lidar pixels: expected one of {LIDAR_PIXELS}, got {self.lidar_pixels!r}")
+        check_choice("lidar depth", self.lidar_depth, LIDAR_DEPTHS)
+        check_choice("lidar pixels", self.lidar_pixels, LIDAR_PIXELS)
         if (self.kind == FROM_FILE) != (self.file is not None):
             raise ValueError("ground truth: a gt_depths file goes with kind 'gt_depths', and only with it")
         if self.exported_for is not None and self.kind != FROM_FILE:
@@ -86,26 +91,14 @@ class TruthSpec:
         if self.kind == "annotated":
             return {"ground_truth": "annotated", "what": "KITTI's annotated depth maps (Uhrig et al. 2017)"}
         if self.kind == "lidar":
-            depth = _WORDS[self.lidar_depth][0]
-            pixels = _WORDS[self.lidar_pixels][0]
-            return {
-                "ground_truth": "lidar",
-                "depth": self.lidar_depth,
-                "pixels": self.lidar_pixels,
-                "what": f"raw scan, no motion compensation, {depth}, {pixels}",
-            }
-        return {
-            "ground_truth": "gt_depths",
-            "file": str(self.file),
-            "exported_for": self.exported_for,
-            "what": "monodepth2's exported maps, one per split line",
-        }
+            what = f"raw scan, no motion compensation, {_WORDS[self.lidar_depth][0]}, {_WORDS[self.lidar_pixels][0]}"
+            return {"ground_truth": "lidar", "depth": self.lidar_depth, "pixels": self.lidar_pixels, "what": what}
+        what = "monodepth2's exported maps, one per split line"
+        return {"ground_truth": "gt_depths", "file": str(self.file), "exported_for": self.exported_for, "what": what}
 
     def record(self) -> str:
         """The truth's choices as an exported file records them (JSON)."""
-        return json.dumps(
-            {"kind": self.kind, "lidar_depth": self.lidar_depth, "lidar_pixels": self.lidar_pixels}, sort_keys=True
-        )
+        return json.dumps({k: getattr(self, k) for k in _TRUTH_KEYS}, sort_keys=True)
 
     def line(self) -> str:
         """For the printed protocol line."""
@@ -129,10 +122,8 @@ class EvalSettings:
     kb_crop: bool = False
 
     def __post_init__(self) -> None:
-        if self.crop not in CROPS:
-            raise ValueError(f"crop: expected one of {CROPS}, got {self.crop!r}")
-        if self.truth_range not in TRUTH_RANGES:
-            raise ValueError(f"truth range: expected one of {TRUTH_RANGES}, got {self.truth_range!r}")
+        check_choice("crop", self.crop, CROPS)
+        check_choice("truth range", self.truth_range, TRUTH_RANGES)
         check_depth_range(self.min_depth, self.max_depth)
         if self.crop in WINDOW_CROP_FRACTIONS and not self.kb_crop:
             raise ValueError(f"crop {self.crop!r} is of the KB window: it goes with the KB crop")
@@ -177,8 +168,7 @@ class Scaling:
     factor: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.kind not in SCALINGS:
-            raise ValueError(f"scaling: expected one of {SCALINGS}, got {self.kind!r}")
+        check_choice("scaling", self.kind, SCALINGS)
         if not (np.isfinite(self.factor) and self.factor > 0):
             raise ValueError(f"scale factor: expected a positive number, got {self.factor!r}")
         if self.kind != "fixed" and self.factor != 1.0:
@@ -236,10 +226,8 @@ def fit_scaling(pred: np.ndarray, gt: np.ndarray, scaling: Scaling, max_depth: f
     """The :class:`Fit` of one image's (N,) unclamped prediction and truth (m) at its scored
     pixels. NaN (:attr:`Fit.degenerate`) for a truth-taken scale without pixels, or an affine fit
     with fewer than two finite positive inverse depths (the only ones it uses), or all equal."""
-    if scaling.kind == "fixed":
-        return Fit("fixed", scaling.factor)
-    if scaling.kind == "none":
-        return Fit("none", 1.0)
+    if scaling.kind in ("fixed", "none"):
+        return Fit(scaling.kind, scaling.factor)  # factor 1 without scaling
     if scaling.kind == "median":
         return Fit("median", float(np.median(gt) / np.median(pred)) if pred.size else float("nan"))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -335,63 +323,58 @@ PROTOCOL_GROUP_HELP = (
     f"{DEFAULT_PROTOCOL}'s. A choice that contradicts the protocol named is refused"
 )
 TRUTH_GROUP = "ground truth"
+_pixels_option = partial(option, group=PROTOCOL_GROUP)  # an option listed under PROTOCOL_GROUP
+_truth_option = partial(option, group=TRUTH_GROUP)
 
 
 @dataclass(frozen=True)
 class Choices:
     """The command line's protocol by name, or its choices one by one (None: not given)."""
 
-    protocol: str | None = option(
+    protocol: str | None = _pixels_option(
         None,
         help="; ".join(f"{name}: {p.whose}" for name, p in PROTOCOLS.items())
         + f" (default: the choices given, else {DEFAULT_PROTOCOL})",
-        group=PROTOCOL_GROUP,
         choices=PROTOCOL_NAMES,
     )
-    crop: str | None = option(
+    crop: str | None = _pixels_option(
         None,
         help=f"(default {DEFAULT_CROP}); garg_window: the Garg fractions of the KB window's shape "
         "(AdaBins' evaluate.py), with --kb-crop",
-        group=PROTOCOL_GROUP,
         choices=CROPS,
     )
-    min_depth: float | None = option(
-        None, help=f"depth range, metres: predictions are clamped to it (default {MIN_DEPTH_M:g})", group=PROTOCOL_GROUP
+    min_depth: float | None = _pixels_option(
+        None, help=f"depth range, metres: predictions are clamped to it (default {MIN_DEPTH_M:g})"
     )
-    max_depth: float | None = option(None, help=f"(default {MAX_DEPTH_M:g})", group=PROTOCOL_GROUP)
-    truth_range: str | None = option(
+    max_depth: float | None = _pixels_option(None, help=f"(default {MAX_DEPTH_M:g})")
+    truth_range: str | None = _pixels_option(
         None,
         help="depth_range: truth within the depth range is scored (default); positive: every pixel with truth",
-        group=PROTOCOL_GROUP,
         choices=TRUTH_RANGES,
     )
-    kb_crop: bool | None = option(
+    kb_crop: bool | None = _pixels_option(
         None,
         help=f"cut every input to {KB_WIDTH} x {KB_HEIGHT} from the bottom, centred (BTS's do_kb_crop), before "
         "inference; only that window is scored (--protocol garg_kb: with the Garg crop of the full frame, as BTS's "
         "offline eval; AdaBins' evaluate.py takes the Garg fractions of the window's shape, other pixels)",
-        group=PROTOCOL_GROUP,
         switch=True,
     )
-    ground_truth: str | None = option(
+    ground_truth: str | None = _truth_option(
         None,
         help="annotated maps (default) or raw LiDAR (the scan in the image's camera, no motion compensation, "
         "nearest point)",
-        group=TRUTH_GROUP,
         choices=GROUND_TRUTHS,
     )
-    lidar_depth: str | None = option(
+    lidar_depth: str | None = _truth_option(
         None,
         help="with --ground-truth lidar: the point's forward distance in the Velodyne frame (monodepth2's, "
         "default) or its camera z (what kittiprep project writes)",
-        group=TRUTH_GROUP,
         choices=LIDAR_DEPTHS,
     )
-    lidar_pixels: str | None = option(
+    lidar_pixels: str | None = _truth_option(
         None,
         help="with --ground-truth lidar: the nearest pixel centre (default) or monodepth2's export_gt_depth.py "
         "(one pixel up-left; --protocol eigen uses it)",
-        group=TRUTH_GROUP,
         choices=LIDAR_PIXELS,
     )
 
@@ -440,38 +423,29 @@ def choose(
     if unknown:
         raise TypeError(f"choose: unknown choices {sorted(unknown)}")
     given = {k: v for k, v in given.items() if v is not None}
-    if gt_file is not None:
-        chosen = [_flag(k) for k in given if k in _TRUTH_KEYS]
-        if chosen:
-            raise ValueError(f"--gt-depths is the ground truth; leave out {', '.join(chosen)}")
+    truth_given = {k: v for k, v in given.items() if k in _TRUTH_KEYS}
+    if gt_file is not None and truth_given:
+        raise ValueError(f"--gt-depths is the ground truth; leave out {', '.join(map(_flag, truth_given))}")
     if protocol is None:
-        truth_given = {k: v for k, v in given.items() if k in _TRUTH_KEYS}
         lidar_only = sorted(_flag(k) for k in truth_given if k != "kind")
         if lidar_only and truth_given.get("kind", PROTOCOLS[DEFAULT_PROTOCOL].truth.kind) != "lidar":
             raise ValueError(f"{', '.join(lidar_only)} go with --ground-truth lidar")
         truth = TruthSpec(**truth_given)
-        if gt_file is not None and exported_for in PROTOCOLS:
-            base = PROTOCOLS[exported_for].settings
-        else:
-            base = PROTOCOLS[start].settings if start is not None else EvalSettings()
-        settings = replace(base, **{k: v for k, v in given.items() if k in _PIXEL_CHOICES})
+        base = exported_for if gt_file is not None and exported_for in PROTOCOLS else start
+        pixels = {k: v for k, v in given.items() if k in _PIXEL_CHOICES}
+        settings = replace(PROTOCOLS[base].settings if base is not None else EvalSettings(), **pixels)
     else:
-        if protocol not in PROTOCOLS:
-            raise ValueError(f"protocol: expected one of {PROTOCOL_NAMES}, got {protocol!r}")
+        check_choice("protocol", protocol, PROTOCOL_NAMES)
         p = PROTOCOLS[protocol]
         for key, value in given.items():
             fixed = getattr(p.truth if key in _TRUTH_KEYS else p.settings, key)
             if value != fixed:
-                flag = _flag(key)
+                flag, head = _flag(key), f"--protocol {protocol} ({p.whose}) scores"
                 if isinstance(fixed, bool):
-                    raise ValueError(
-                        f"--protocol {protocol} ({p.whose}) scores {'with' if fixed else 'without'} {flag}: "
-                        "leave out one of them"
-                    )
+                    raise ValueError(f"{head} {'with' if fixed else 'without'} {flag}: leave out one of them")
                 shown = f"{fixed:g}" if isinstance(fixed, float) else fixed
                 raise ValueError(
-                    f"--protocol {protocol} ({p.whose}) scores with {flag} {shown}; "
-                    f"{flag} {value} is another protocol: leave out one of them"
+                    f"{head} with {flag} {shown}; {flag} {value} is another protocol: leave out one of them"
                 )
         truth, settings = p.truth, p.settings
     if gt_file is not None:

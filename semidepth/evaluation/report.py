@@ -63,16 +63,12 @@ class EvalReport:
             **self.scaling.describe(),
         }
 
-    @property
-    def from_network(self) -> bool:
-        """Whether a network made the predictions (not another method's file)."""
-        return "height" in self.inference
-
     def protocol_line(self) -> str:
         """The protocol in one printed line, so that no one compares these numbers with others'."""
         s, name = self.settings, self.protocol_name()
         kb = ", KB crop (352 x 1216 window)" if s.kb_crop else ""
-        training = " (training's validation scores at the training size: not comparable)" if self.from_network else ""
+        network = "height" in self.inference  # not another method's file
+        training = " (training's validation scores at the training size: not comparable)" if network else ""
         return (
             f"protocol: {name} ({whose(name)}): {self.truth.line()}, {s.crop} crop{kb}, {s.truth_words()}, predictions "
             f"clamped to {s.min_depth:g}-{s.max_depth:g} m, full resolution, {self.scaling.words()}{training}"
@@ -128,8 +124,7 @@ class EvalReport:
         rows = [r["median_depth_m"] for r in self.per_image if "median_depth_m" in r]
         if "kind" not in self.inference or self.scaling.needs_truth or not rows:
             return None
-        pred = float(np.median([r["predicted"] for r in rows]))
-        truth = float(np.median([r["truth"] for r in rows]))
+        pred, truth = (float(np.median([r[k] for r in rows])) for k in ("predicted", "truth"))
         off = max(pred / truth, truth / pred)
         if off <= factor:
             return None
@@ -167,9 +162,8 @@ class EvalReport:
         r = self.scale_ratios()
         if r is None:
             return None
-        line = (
-            f"scaling ratios ({r['images']} images): median {r['median']:.3f}, std / median {r['std_over_median']:.3f}"
-        )
+        line = f"scaling ratios ({r['images']} images): median {r['median']:.3f}, "
+        line += f"std / median {r['std_over_median']:.3f}"
         if "shift_median" in r:
             line += (
                 f"; shifts (1/m): median {r['shift_median']:.4g}, std {r['shift_std']:.4g}; {r['nonpositive_pixels']} "
@@ -179,10 +173,7 @@ class EvalReport:
 
     def to_json(self) -> dict:
         def shown(row: dict) -> dict:
-            return {
-                k: (self.metrics.values(DepthMetrics(**v)) if k in self.means or k in METRIC_GROUPS else v)
-                for k, v in row.items()
-            }
+            return {k: self.metrics.values(DepthMetrics(**v)) if k in METRIC_GROUPS else v for k, v in row.items()}
 
         return {
             "protocol": self.protocol(),
@@ -200,9 +191,7 @@ class EvalReport:
 
     def missing_lines(self) -> list[str]:
         """The images not scored: a count per reason, and a few names."""
-        by_reason: dict[str, list[str]] = {}
-        for name, reason in self.missing.items():
-            by_reason.setdefault(reason, []).append(name)
+        by_reason = {reason: [n for n, r in self.missing.items() if r == reason] for reason in self.missing.values()}
         return [
             f"{len(names)} images not scored, {reason}: " + ", ".join(names[:3]) + (" ..." if len(names) > 3 else "")
             for reason, names in by_reason.items()
@@ -227,8 +216,7 @@ class Running:
     progress: bool = option(True, help=None, name="--quiet", switch=False)
 
     def __post_init__(self) -> None:
-        for side in ("height", "width"):
-            value = getattr(self, side)
+        for side, value in (("height", self.height), ("width", self.width)):
             if value is not None and value < 1:
                 raise ValueError(f"network input {side}: expected a positive number of pixels, got {value}")
 
@@ -255,13 +243,11 @@ class Evaluation:
 
 
 def write_report(report: EvalReport, path: Path) -> None:
-    def clean(obj):
-        if isinstance(obj, float) and obj != obj:
-            return None
+    def clean(obj):  # NaN: null
         if isinstance(obj, dict):
             return {k: clean(v) for k, v in obj.items()}
         if isinstance(obj, list):
             return [clean(v) for v in obj]
-        return obj
+        return None if isinstance(obj, float) and obj != obj else obj
 
     write_text_atomic(path, json.dumps(clean(report.to_json()), indent=1) + "\n")

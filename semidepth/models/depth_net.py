@@ -29,17 +29,11 @@ DEFAULT_SHORTCUT = dict.fromkeys(PAPER_ENCODERS, "projection") | dict.fromkeys(I
 
 @dataclass(frozen=True)
 class DepthNetConfig:
-    """Architecture of a DepthNet.
-
-    Attributes:
-        encoder: one of :data:`ENCODER_NAMES`.
-        decoder_base_channels: width of the finest decoder stage (Monodepth: 16).
-        shortcut: ``"projection"`` (every block, Monodepth's code: ~58M parameters for
-            resnet50) or ``"identity"`` (standard ResNet, ~49M; torchvision's encoders' only);
-            None: :data:`DEFAULT_SHORTCUT`'s, filled in.
-        input_normalisation: ``"none"`` or ``"imagenet"`` (ImageNet's mean and standard
-            deviation, as its weights expect; torchvision's encoders only).
-    """
+    """Architecture of a DepthNet: ``encoder`` (:data:`ENCODER_NAMES`), the finest decoder stage's
+    width (Monodepth: 16), ``shortcut`` ``"projection"`` (every block, Monodepth's code: ~58M
+    parameters for resnet50) or ``"identity"`` (standard ResNet, ~49M; torchvision's encoders'
+    only; None: :data:`DEFAULT_SHORTCUT`'s, filled in), ``input_normalisation`` ``"none"`` or
+    ``"imagenet"`` (ImageNet's mean and standard deviation, as its weights expect; torchvision's only)."""
 
     encoder: str = "resnet50"
     decoder_base_channels: int = 16
@@ -94,7 +88,10 @@ class DepthNet(nn.Module):
         if not isinstance(config, DepthNetConfig):
             raise TypeError(f"config: expected a DepthNetConfig, got {type(config).__name__}")
         self.config = config
-        self.encoder = build_encoder(config)
+        if config.encoder in IMAGENET_ENCODERS:
+            self.encoder = ImageNetResNet(config.encoder, normalise=config.input_normalisation == "imagenet")
+        else:
+            self.encoder = ResidualEncoder(config.encoder, config.shortcut)
         self.decoder = DepthDecoder(self.encoder.skip_channels, config.decoder_base_channels)
 
     def forward(self, image: Tensor) -> list[Tensor]:
@@ -113,13 +110,6 @@ class DepthNet(nn.Module):
                 f"got H={h}, W={w}; resize or pad, e.g. to {hint_h}x{hint_w}"
             )
         return self.decoder(self.encoder(image))
-
-
-def build_encoder(config: DepthNetConfig) -> ResidualEncoder | ImageNetResNet:
-    """The encoder ``config`` names, untrained."""
-    if config.encoder in IMAGENET_ENCODERS:
-        return ImageNetResNet(config.encoder, normalise=config.input_normalisation == "imagenet")
-    return ResidualEncoder(config.encoder, config.shortcut)
 
 
 def count_parameters(model: nn.Module) -> int:

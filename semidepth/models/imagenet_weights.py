@@ -29,14 +29,10 @@ class PublishedWeights:
 
     url: str
 
-    @property
-    def file_name(self) -> str:
-        """``resnet18-f37072fd.pth``, also its name in torch's cache."""
-        return self.url.rsplit("/", 1)[-1]
-
     def cache_path(self) -> Path:
-        """``torch.hub.get_dir()/checkpoints/NAME``, read at each call (``TORCH_HOME`` counts)."""
-        return Path(torch.hub.get_dir()) / "checkpoints" / self.file_name
+        """``torch.hub.get_dir()/checkpoints/`` and the address's file name (``resnet18-f37072fd.pth``), read at
+        each call (``TORCH_HOME`` counts)."""
+        return Path(torch.hub.get_dir()) / "checkpoints" / self.url.rsplit("/", 1)[-1]
 
 
 IMAGENET_WEIGHTS: dict[str, PublishedWeights] = {
@@ -72,10 +68,7 @@ def _cause(exc: BaseException) -> str:
 
 def fetch_imagenet_state_dict(encoder: str, progress: bool = True) -> dict[str, Tensor]:
     """The weights of ``encoder`` without the classifier, CPU tensors (downloaded the first time).
-
-    Raises:
-        ValueError: no published weights. PretrainedWeightsError: the download or the file failed.
-    """
+    ValueError: no published weights. PretrainedWeightsError: the download or the file failed."""
     weights = _published(encoder)
     had_file = weights.cache_path().is_file()
     try:
