@@ -35,14 +35,12 @@ def lidar_truth_map(
     points = as_points(points)
     ahead = np.nonzero(points[:, 0] >= 0)[0]  # monodepth2 drops the points behind the sensor
     width, height = calib.image_size
-    if pixels == "monodepth2":
-        # a point in the camera's plane projects to infinity: dropped
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv, z, keep = project_to_camera(points[ahead], calib.P_velo_to_image(cam), -np.inf)
-        value = points[ahead[keep], 0].astype(np.float64) if depth == "velodyne_x" else z
-        return _monodepth2_raster(uv, value, width, height)
-    uv, z, keep = project_to_camera(points[ahead], calib.P_velo_to_image(cam), MIN_DEPTH)
+    min_depth = -np.inf if pixels == "monodepth2" else MIN_DEPTH  # monodepth2 keeps every point ahead
+    with np.errstate(divide="ignore", invalid="ignore"):  # a point in the camera's plane: at infinity, dropped
+        uv, z, keep = project_to_camera(points[ahead], calib.P_velo_to_image(cam), min_depth)
     value = points[ahead[keep], 0].astype(np.float64) if depth == "velodyne_x" else z
+    if pixels == "monodepth2":
+        return _monodepth2_raster(uv, value, width, height)
     flat, inside = pixel_indices(uv, width, height)
     ok = inside & (value > 0)
     out, _ = rasterize_nearest(flat[ok], value[ok], width * height, with_winner=False)

@@ -19,14 +19,13 @@ from kittiprep.calibration import Calibration
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
 from kittiprep.geometry.scan_mesh import (
     MeshParams,
-    assemble,
     camera_centre,
     elevation_of,
     hidden_from,
-    raycasting_scene,
     scan_rings,
     skirts,
     split_continuous,
+    surface_scene,
     zip_rings,
 )
 from kittiprep.geometry.sweep import SweepMotion, max_shift, near_view
@@ -75,18 +74,17 @@ def filter_occluded(
     return out
 
 
-def view_points(
+def view_mesh(
     points: np.ndarray, calib: Calibration, cams: tuple[int, ...], motion: SweepMotion | None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(xyz, ring, azimuth)`` of the raw scan's points near the views, deskewed as
-    :func:`~kittiprep.lidar_maps.project_frame` does (rings from the raw order)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(xyz, triangles)``: the raw scan's points near the views, deskewed as
+    :func:`~kittiprep.lidar_maps.project_frame` does, zipped into rings found in the raw order."""
     points = as_points(points)
     ring, _, azimuth = scan_rings(points)
     near = near_view(points, calib, cams, max_shift(points, motion) if motion is not None else NO_DESKEW_MARGIN)
     sub = np.take(points, near, axis=0)
-    if motion is not None:
-        sub = motion.deskew(sub)
-    return sub[:, :3].astype(np.float64), ring[near], azimuth[near]
+    xyz = (sub if motion is None else motion.deskew(sub))[:, :3].astype(np.float64)
+    return xyz, zip_rings(ring[near], azimuth[near], elevation_of(xyz))
 
 
 def camera_points(xyz: np.ndarray, calib: Calibration, cam: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -109,14 +107,13 @@ def scan_occlusion_maps(
     """``{cam: (depth, [hidden, ...])}``: the raw scan's (H, W) float32 map as
     :func:`~kittiprep.lidar_maps.project_frame` makes it and, per surface, (H, W) bool hidden pixels."""
     cams, surfaces = tuple(cams), tuple(surfaces)
-    xyz, ring, azimuth = view_points(points, calib, cams, motion)
-    triangles = zip_rings(ring, azimuth, elevation_of(xyz))
+    xyz, triangles = view_mesh(points, calib, cams, motion)
     splits: dict = {}  # the continuity test, shared by surfaces with the same parameters
     scenes = []
     for p in surfaces:
         key = (p.edge_ratio, p.min_edge, p.max_angle)
         continuous, broken = splits[key] = splits.get(key) or split_continuous(xyz, triangles, p)
-        scenes.append(raycasting_scene(*assemble(xyz, continuous, skirts(xyz, broken, p))))
+        scenes.append(surface_scene(xyz, continuous, skirts(xyz, broken, p)))
     out = {}
     for cam in cams:
         depth, filled, targets = camera_points(xyz, calib, cam)
@@ -129,16 +126,13 @@ def scan_occlusion_maps(
     return out
 
 
-def combine_flags(
-    depth: np.ndarray,
-    sure: np.ndarray,
-    veto: np.ndarray,
-    kernel: int = SCAN_KERNEL,
-    threshold: float = SCAN_THRESHOLD,
-    relative: float = SCAN_RELATIVE,
-) -> np.ndarray:
-    """The default scan method: ``sure | (window & veto)``, all (H, W) bool."""
-    return sure | (flag_occluded(depth, kernel, threshold, relative) & veto)
+def combine_flags(depth: np.ndarray, sure: np.ndarray, veto: np.ndarray) -> np.ndarray:
+    """The default scan method: ``sure | (window & veto)``, all (H, W) bool (the window with ``SCAN_*``)."""
+    return sure | (_scan_window(depth) & veto)
+
+
+def _scan_window(depth: np.ndarray) -> np.ndarray:
+    return flag_occluded(depth, SCAN_KERNEL, SCAN_THRESHOLD, SCAN_RELATIVE)
 
 
 def flag_occluded_scan(
@@ -147,9 +141,9 @@ def flag_occluded_scan(
     """``{cam: (depth, flags)}``: :func:`scan_occlusion_maps` then :func:`combine_flags`, faster: the
     surfaces share their continuity test and the veto's skirts are cast for the window's flags only."""
     cams = tuple(cams)
-    xyz, ring, azimuth = view_points(points, calib, cams, motion)
-    continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), DEFAULT_VETO)
-    sure_scene = raycasting_scene(*assemble(xyz, continuous, skirts(xyz, broken, DEFAULT_SURE)))
+    xyz, triangles = view_mesh(points, calib, cams, motion)
+    continuous, broken = split_continuous(xyz, triangles, DEFAULT_VETO)
+    sure_scene = surface_scene(xyz, continuous, skirts(xyz, broken, DEFAULT_SURE))
     # The veto surface is the sure one plus its skirts: only the skirts are left to test.
     skirt_scene = None
     out = {}
@@ -158,12 +152,10 @@ def flag_occluded_scan(
         centre = camera_centre(calib, cam)
         flags = np.zeros(depth.size, dtype=bool)
         flags[filled] = hidden_from(sure_scene, centre, targets, DEFAULT_SURE)
-        ask = np.flatnonzero(
-            flag_occluded(depth, SCAN_KERNEL, SCAN_THRESHOLD, SCAN_RELATIVE).ravel()[filled] & ~flags[filled]
-        )
+        ask = np.flatnonzero(_scan_window(depth).ravel()[filled] & ~flags[filled])
         if ask.size:
             if skirt_scene is None:
-                skirt_scene = raycasting_scene(*assemble(xyz[:0], continuous[:0], skirts(xyz, broken, DEFAULT_VETO)))
+                skirt_scene = surface_scene(xyz[:0], continuous[:0], skirts(xyz, broken, DEFAULT_VETO))
             flags[filled[ask]] = hidden_from(skirt_scene, centre, targets[ask], DEFAULT_VETO)
         out[cam] = (depth, flags.reshape(depth.shape))
     return out

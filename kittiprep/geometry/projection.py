@@ -68,11 +68,8 @@ def project_scan(
     # camera 0's terms the others only shift the bounds by their offsets.
     xyz32 = points[:, :3].astype(np.float32, copy=False)
     uvw0 = xyz32 @ ref[:, :3].T.astype(np.float32)
-    du = [M[c][0, 3] - ref[0, 3] for c in cams]
-    dv = [M[c][1, 3] - ref[1, 3] for c in cams]
-    w = uvw0[:, 2] + np.float32(ref[2, 3])
-    uw = uvw0[:, 0] + np.float32(ref[0, 3])
-    vw = uvw0[:, 1] + np.float32(ref[1, 3])
+    du, dv = ([M[c][k, 3] - ref[k, 3] for c in cams] for k in (0, 1))
+    uw, vw, w = (uvw0[:, k] + np.float32(ref[k, 3]) for k in range(3))
     keep = (w > min_depth - 0.01) & (uw > -2.0 * w - max(du)) & (uw < (width + 1.0) * w - min(du))
     keep &= (vw > -2.0 * w - max(dv)) & (vw < (height + 1.0) * w - min(dv))
     # np.compress, not boolean row indexing of the (N, 4) array: faster (bench/results/projection.md).
@@ -82,8 +79,7 @@ def project_scan(
     with np.errstate(divide="ignore", invalid="ignore"):
         for c in cams:
             z = shared[:, 2] + M[c][2, 3]
-            col = np.rint((shared[:, 0] + M[c][0, 3]) / z)
-            row = np.rint((shared[:, 1] + M[c][1, 3]) / z)
+            col, row = (np.rint((shared[:, k] + M[c][k, 3]) / z) for k in (0, 1))
             ok = (z > min_depth) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
             flat = np.compress(ok, row).astype(np.int64) * width + np.compress(ok, col).astype(np.int64)
             depth, _ = rasterize_nearest(flat, np.compress(ok, z), width * height, with_winner=False)

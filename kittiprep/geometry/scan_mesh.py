@@ -161,23 +161,6 @@ def skirts(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams) -> np.nda
     return np.where(far[:, :, None], moved, corners)[far.any(1)]
 
 
-def assemble(xyz: np.ndarray, continuous: np.ndarray, skirt_corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(vertices, triangles)``: the points followed by the skirt corners ((V, 3)), and (T, 3) indices."""
-    extra = np.asarray(skirt_corners).reshape(-1, 3)
-    own = len(xyz) + np.arange(len(extra)).reshape(-1, 3)
-    return np.concatenate([np.asarray(xyz)[:, :3], extra]), np.concatenate([continuous, own]).astype(np.int64)
-
-
-def surface(
-    points: np.ndarray, ring: np.ndarray, azimuth: np.ndarray, params: MeshParams = MeshParams()
-) -> tuple[np.ndarray, np.ndarray]:
-    """The scan's continuous triangles and skirts, as :func:`assemble` returns them. ``points``: (N, 3+),
-    deskewed or not; ``ring``, ``azimuth``: (N,) of the raw scan (:func:`scan_rings`)."""
-    xyz = np.asarray(points)[:, :3].astype(np.float64)
-    continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), params)
-    return assemble(xyz, continuous, skirts(xyz, broken, params))
-
-
 def raycasting_scene(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geometry.RaycastingScene:
     """An open3d ray-casting scene of one triangle mesh ((V, 3) vertices, (T, 3) indices)."""
     scene = o3d.t.geometry.RaycastingScene()
@@ -187,6 +170,14 @@ def raycasting_scene(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geome
             o3d.core.Tensor(np.ascontiguousarray(triangles, dtype=np.uint32)),
         )
     return scene
+
+
+def surface_scene(xyz: np.ndarray, continuous: np.ndarray, corners: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    """The scene of the (T, 3) ``continuous`` triangles of (N, 3+) ``xyz`` and the (S, 3, 3) skirt ``corners``."""
+    extra = np.asarray(corners).reshape(-1, 3)
+    own = len(xyz) + np.arange(len(extra)).reshape(-1, 3)
+    vertices = np.concatenate([np.asarray(xyz)[:, :3], extra])
+    return raycasting_scene(vertices, np.concatenate([continuous, own]).astype(np.int64))
 
 
 def hidden_from(
@@ -220,7 +211,7 @@ def flag_occluded_points(
     or a deskewed copy or subset with ``ring`` and ``azimuth`` of the raw scan (:func:`scan_rings`)."""
     if ring is None or azimuth is None:
         ring, _, azimuth = scan_rings(points)
-    vertices, triangles = surface(points, ring, azimuth, params)
-    return hidden_from(
-        raycasting_scene(vertices, triangles), camera_centre(calib, cam), np.asarray(points)[:, :3], params
-    )
+    xyz = np.asarray(points)[:, :3].astype(np.float64)
+    continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), params)
+    scene = surface_scene(xyz, continuous, skirts(xyz, broken, params))
+    return hidden_from(scene, camera_centre(calib, cam), np.asarray(points)[:, :3], params)

@@ -59,11 +59,9 @@ def near_view(
     normals = np.array([[1, 0, -lo_u], [-1, 0, hi_u], [0, 1, -lo_v], [0, -1, hi_v]])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     xyz = points[:, :3].astype(np.float32, copy=False)
-    keep = None
-    for n in normals:  # plane in the Velodyne frame: n . (R p + t) >= -margin
-        inside = xyz @ (n @ T[:3, :3]).astype(np.float32) > np.float32(-margin - n @ T[:3, 3])
-        keep = inside if keep is None else keep & inside
-    return np.flatnonzero(keep)
+    # Each plane in the Velodyne frame: n . (R p + t) >= -margin.
+    inside = [xyz @ (n @ T[:3, :3]).astype(np.float32) > np.float32(-margin - n @ T[:3, 3]) for n in normals]
+    return np.flatnonzero(np.logical_and.reduce(inside))
 
 
 def sweep_motion(

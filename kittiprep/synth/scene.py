@@ -14,6 +14,7 @@ from enum import IntEnum
 import numpy as np
 import open3d as o3d
 
+from kittiprep.geometry.scan_mesh import raycasting_scene
 from kittiprep.synth.trajectory import Trajectory
 
 MATERIALS = "SKY ROAD SIDEWALK MARKING BUILDING CAR GLASS POLE TRUNK FOLIAGE FAR GRASS SIGN"
@@ -38,9 +39,7 @@ class SceneMesh:
     reflectance: np.ndarray
 
     def raycasting_scene(self) -> o3d.t.geometry.RaycastingScene:
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(o3d.core.Tensor(self.vertices), o3d.core.Tensor(self.triangles))
-        return scene
+        return raycasting_scene(self.vertices, self.triangles)
 
 
 class _Builder:
@@ -196,11 +195,9 @@ def _buildings(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
 
 
 def _street_furniture(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
-    sides = (
-        (ROAD_RIGHT - 0.6, WALK_RIGHT + 1.8, ROAD_RIGHT + 1.0),
-        (ROAD_LEFT + 0.6, WALK_LEFT - 1.8, ROAD_LEFT - 1.0),
-    )
-    for pole_lat, tree_lat, car_lat in sides:
+    right = (ROAD_RIGHT - 0.6, WALK_RIGHT + 1.8, ROAD_RIGHT + 1.0)  # pole, tree and parked car lateral offsets
+    left = (ROAD_LEFT + 0.6, WALK_LEFT - 1.8, ROAD_LEFT - 1.0)
+    for pole_lat, tree_lat, car_lat in (right, left):
         s = path.s_min + rng.uniform(0, 10)
         while s < path.s_max:  # poles, some carrying a sign
             base, yaw = path.at(s, pole_lat, KERB_HEIGHT)
