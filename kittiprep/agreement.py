@@ -19,13 +19,8 @@ from kitbase.protocol import MIN_DEPTH_M as MIN_DEPTH
 
 EMPTY, AGREES, FARTHER, NEARER, UNSUPPORTED = 0, 1, 2, 3, 4
 CLASS_NAMES = {AGREES: "agrees", FARTHER: "farther", NEARER: "nearer", UNSUPPORTED: "unsupported"}
-CODES = {
-    "0": "no raw point (within the depth range)",
-    "1": "agrees",
-    "2": "farther = occlusion artifact",
-    "3": "nearer",
-    "4": "unsupported (no annotation)",
-}
+CODES = {"0": "no raw point (within the depth range)", "1": "agrees", "2": "farther = occlusion artifact"}
+CODES |= {"3": "nearer", "4": "unsupported (no annotation)"}
 THRESHOLD = 0.05  # the depth range is the evaluation protocol's (kitbase.protocol)
 
 

@@ -117,8 +117,7 @@ def calibration_from_files_content(
     imu_to_velo, for errors only); KittiFormatError if a required key is missing or malformed."""
     cam_path, velo_path, imu_path = paths
     P = {c: require(cam, f"P_rect_0{c}", 12, cam_path).reshape(3, 4) for c in CAMERAS}
-    R_rect = np.eye(4)
-    R_rect[:3, :3] = require(cam, "R_rect_00", 9, cam_path).reshape(3, 3)
+    R_rect = rigid(require(cam, "R_rect_00", 9, cam_path).reshape(3, 3), np.zeros(3))
     size = require(cam, "S_rect_02", 2, cam_path)
     if np.any(size <= 0) or np.any(size != np.round(size)):
         raise KittiFormatError(cam_path, f"key 'S_rect_02': expected positive integer sizes, got {size}")

@@ -86,21 +86,13 @@ class ProjectionSpec:
             return None
         if self.occlusion_method == "scan":
             return scan_filter_meta()
-        return {
-            "method": "window",
-            "kernel": self.occlusion_kernel,
-            "threshold": self.occlusion_threshold,
-            "relative": self.occlusion_relative,
-        }
+        window = {"kernel": self.occlusion_kernel, "threshold": self.occlusion_threshold}
+        return {"method": "window", **window, "relative": self.occlusion_relative}
 
     def meta(self) -> dict:
         """What decides the maps (JSON-ready), as ``meta.json`` and the cache's attributes record it."""
-        return {
-            "deskew": self.deskew,
-            "velocity_model": self.velocity_model,
-            "min_depth": MIN_DEPTH,
-            "occlusion_filter": self.occlusion_filter(),
-        }
+        motion = {"deskew": self.deskew, "velocity_model": self.velocity_model}
+        return motion | {"min_depth": MIN_DEPTH, "occlusion_filter": self.occlusion_filter()}
 
 
 def project_frame(
@@ -125,20 +117,16 @@ def frame_maps(
     scan = inputs.scan(frame)
     motion = inputs.motion(frame, spec.velocity_model) if spec.deskew else None
     details: dict = {"points": int(len(scan)), "deskew": bool(spec.deskew)}
-    if spec.occlusion_method is None:
-        return project_frame(scan, inputs.calib, cams, motion), details
     if spec.occlusion_method == "scan":
-        flagged_maps = flag_occluded_scan(scan, inputs.calib, cams, motion)
-        maps = {cam: np.where(flags, np.float32(0.0), depth) for cam, (depth, flags) in flagged_maps.items()}
-        details["occlusion_flagged"] = [int(np.count_nonzero(flagged_maps[cam][1])) for cam in cams]
-        return maps, details
+        flagged = flag_occluded_scan(scan, inputs.calib, cams, motion)
+        details["occlusion_flagged"] = [int(np.count_nonzero(flagged[cam][1])) for cam in cams]
+        return {cam: np.where(flags, np.float32(0.0), depth) for cam, (depth, flags) in flagged.items()}, details
     maps = project_frame(scan, inputs.calib, cams, motion)
-    flagged = []
-    for cam in cams:
-        kept = filter_occluded(maps[cam], spec.occlusion_kernel, spec.occlusion_threshold, spec.occlusion_relative)
-        flagged.append(int(np.count_nonzero(maps[cam]) - np.count_nonzero(kept)))
-        maps[cam] = kept
-    details["occlusion_flagged"] = flagged
+    if spec.occlusion_method == "window":
+        window = (spec.occlusion_kernel, spec.occlusion_threshold, spec.occlusion_relative)
+        kept = {cam: filter_occluded(maps[cam], *window) for cam in cams}
+        details["occlusion_flagged"] = [int(np.count_nonzero(maps[c]) - np.count_nonzero(kept[c])) for c in cams]
+        maps |= kept
     return maps, details
 
 

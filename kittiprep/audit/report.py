@@ -34,18 +34,13 @@ def write_report(folder: Path, cfg: AuditConfig, drive: Path, result, projection
 
     rows = [e.row() for e in result.entries]
     summary = summarize(result.entries)
+    config = {"threshold": cfg.threshold, "min_depth": cfg.min_depth, "max_depth": cfg.max_depth}
+    config |= {"cams": list(cfg.cams), "projected": str(cfg.projected) if cfg.projected else None}
     doc = {
         "generator": "kittiprep audit-occlusions",
         "version": __version__,
         "drive": str(drive),
-        "config": {
-            "threshold": cfg.threshold,
-            "min_depth": cfg.min_depth,
-            "max_depth": cfg.max_depth,
-            "cams": list(cfg.cams),
-            "projected": str(cfg.projected) if cfg.projected else None,
-            "projection": projection,
-        },
+        "config": config | {"projection": projection},
         "definitions": {
             "n_points": "raw LiDAR points (filled pixels of the z-buffered map) within the depth range",
             "overlap_fraction": "raw points with an annotation at their pixel / n_points",

@@ -186,16 +186,8 @@ def _refuse_existing(folder: Path, overwrite: bool) -> None:
 
 def _flags_meta(cfg: AuditConfig, spec: ProjectionSpec, upstream: dict | None) -> dict:
     """The flags' ``meta.json``: the codes, the comparison and the projection audited."""
-    return {
-        "generator": "kittiprep audit-occlusions",
-        "version": __version__,
-        **spec.meta(),
-        "cams": list(cfg.cams),
-        "codes": CODES,
-        "threshold": cfg.threshold,
-        "min_depth_scored": cfg.min_depth,
-        "max_depth_scored": cfg.max_depth,
-        "maps": "projected by the audit" if cfg.projected is None else str(cfg.projected.resolve()),
-        "upstream": upstream,
-        "annotated": str(cfg.annotated.resolve()),
-    }
+    maps = "projected by the audit" if cfg.projected is None else str(cfg.projected.resolve())
+    meta = {"generator": "kittiprep audit-occlusions", "version": __version__, **spec.meta(), "cams": list(cfg.cams)}
+    meta |= {"codes": CODES, "threshold": cfg.threshold, "min_depth_scored": cfg.min_depth}
+    meta |= {"max_depth_scored": cfg.max_depth, "maps": maps, "upstream": upstream}
+    return meta | {"annotated": str(cfg.annotated.resolve())}

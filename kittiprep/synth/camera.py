@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kittiprep.calibration import Calibration, invert_rigid
+from kittiprep.calibration import Calibration, invert_rigid, rigid
 from kittiprep.synth.raycast import SceneCaster
 from kittiprep.synth.textures import Surface, shade, sky_color
 
@@ -38,9 +38,7 @@ class RectifiedCamera:
 
     def T_world_cam(self, T_world_rect0: np.ndarray) -> np.ndarray:
         """(4, 4) world pose of this camera given the rectified camera-0 pose."""
-        T = np.eye(4)
-        T[:3, 3] = -self.t_rect
-        return T_world_rect0 @ T
+        return T_world_rect0 @ rigid(np.eye(3), -self.t_rect)
 
 
 def render(

@@ -41,7 +41,7 @@ from kittiprep.synth.camera import RectifiedCamera, rect0_pose, render, visible_
 from kittiprep.synth.config import SynthConfig
 from kittiprep.synth.lidar import Sweep, simulate_sweep
 from kittiprep.synth.oxts_sim import oxts_packets
-from kittiprep.synth.stereo import matchable
+from kittiprep.synth.stereo import grey, matchable
 from kittiprep.synth.textures import to_display
 from kittiprep.synth.timeline import with_earlier_frames
 from kittiprep.synth.world import World, builtin_calibration
@@ -69,9 +69,8 @@ def _world(cfg: SynthConfig, _cache: dict = {}) -> World:  # noqa: B006 - per-pr
 
 
 def _sweep(world: World, cfg: SynthConfig, frame: int) -> Sweep:
-    tl, rng = world.timeline, np.random.default_rng([cfg.seed, frame, 2])
-    t0, t1 = float(tl.velo_start[frame]), float(tl.velo_end[frame])
-    return simulate_sweep(world, t0, t1, rng)
+    t0, t1 = float(world.timeline.velo_start[frame]), float(world.timeline.velo_end[frame])
+    return simulate_sweep(world, t0, t1, np.random.default_rng([cfg.seed, frame, 2]))
 
 
 def _visibility(world: World, sweep: Sweep, T_world_cam: np.ndarray, camera: RectifiedCamera, time: float):
@@ -103,9 +102,8 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
     stats = []
     for frame in frames:
         # ``frame`` counts from the drive's first frame; its files are named first + frame.
-        lo, hi = max(0, frame - window), min(cfg.frames - 1, frame + window)
         has_annotation = frame - window >= 0 and frame + window < cfg.frames
-        needed = range(lo, hi + 1) if has_annotation else [frame]
+        needed = range(frame - window, frame + window + 1) if has_annotation else [frame]
         sweeps = {k: sweeps.get(k) or _sweep(world, cfg, k) for k in needed}
         sweep = sweeps[frame]
         write_scan(paths.scan(first + frame), sweep.scan)
@@ -124,8 +122,7 @@ def _render_chunk(cfg: SynthConfig, frames: list[int]) -> list[FrameStats]:
                 write_depth_png(truth.depth(c, first + frame), depths[c])
                 save_npz(truth.moving(c, first + frame), vehicle=seen)
             else:
-                gray = linear @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
-                write_gray(paths.image(c, first + frame), to_display(gray, noise_rng))
+                write_gray(paths.image(c, first + frame), to_display(grey(linear), noise_rng))
         if has_annotation:
             rngs, at = {k: np.random.default_rng([cfg.seed, frame, k, 3]) for k in needed}, T_world_velo[:3, 3]
             measured = [misregister(sweeps[k].world_measured, at, abs(k - frame), rngs[k]) for k in needed]
@@ -240,18 +237,13 @@ def _generate(cfg: SynthConfig, t0: float, drive_dir: Path, progress: bool) -> d
     with run_chunks(work, range(cfg.frames), chunk=chunk, jobs=cfg.n_jobs, desc="synth", progress=progress) as results:
         stats = sorted((s for part in results for s in part), key=lambda s: s.frame)
     densities = [d for s in stats for d in s.annotated_density]
-    summary = {
-        "drive": str(drive_dir),
-        "frames": cfg.frames,
-        "seconds": round(time.perf_counter() - t0, 2),
-        "points_per_scan": float(np.mean([s.n_points for s in stats])),
-        "annotated_frames": sum(1 for s in stats if s.annotated_density),
-        "annotated_density": float(np.mean(densities)) if densities else 0.0,
-        "occluded_fraction": float(np.mean([o for s in stats for o in s.occluded_fraction])),
-        "moving_fraction": float(np.mean([s.moving_fraction for s in stats])),
-        "moving_vehicles": len(world.traffic.vehicles),
-        "image_size": list(world.calib.image_size),
-    }
+    summary = {"drive": str(drive_dir), "frames": cfg.frames, "seconds": round(time.perf_counter() - t0, 2)}
+    summary["points_per_scan"] = float(np.mean([s.n_points for s in stats]))
+    summary["annotated_frames"] = sum(1 for s in stats if s.annotated_density)
+    summary["annotated_density"] = float(np.mean(densities)) if densities else 0.0
+    summary["occluded_fraction"] = float(np.mean([o for s in stats for o in s.occluded_fraction]))
+    summary["moving_fraction"] = float(np.mean([s.moving_fraction for s in stats]))
+    summary |= {"moving_vehicles": len(world.traffic.vehicles), "image_size": list(world.calib.image_size)}
     # No timing in meta.json: the same seed must give the same bytes.
     meta = {"generator": "kittiprep synth", "version": __version__, "seed": cfg.seed, "frames": cfg.frames}
     meta["drive"] = cfg.drive_name

@@ -155,15 +155,12 @@ def _with_gaps(drives: list[MirrorDrive], count: int) -> list[MirrorDrive]:
     return [replace(d, dropped=tuple(sorted(g))) for d, g in zip(drives, dropped)]
 
 
-def _generate_drives(cfg: MirrorConfig, jobs: int, drives: list[MirrorDrive]) -> list[dict]:
-    return [_generate_drive(cfg, d, jobs) for d in drives]
-
-
-def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
-    """Generate one drive, then remove its dropped scans and convert its images as ``cfg`` says."""
+def _generate_drive(cfg: MirrorConfig, jobs: int, chunk: list[MirrorDrive]) -> list[dict]:
+    """Generate a chunk's one drive, then remove its dropped scans and convert its images as ``cfg`` says."""
     from kittiprep.synth.config import SynthConfig
     from kittiprep.synth.drive import generate
 
+    [drive] = chunk
     where = {"out": cfg.out, "drive": drive.number, "date": drive.date, "subset": drive.subset, "seed": drive.seed}
     frames = {"frames": drive.count, "first_frame": drive.first_frame, "map_window": cfg.map_window}
     synth = SynthConfig(**where, **frames, jobs=jobs, overwrite=cfg.overwrite, moving_vehicles=cfg.moving_vehicles)
@@ -179,7 +176,7 @@ def _generate_drive(cfg: MirrorConfig, drive: MirrorDrive, jobs: int) -> dict:
         for cam in range(4):
             for frame in range(drive.first_frame, drive.first_frame + drive.count):
                 png_to_jpeg(paths.image(cam, frame))
-    return summary
+    return [summary]
 
 
 def _write_splits(cfg: MirrorConfig, drives: list[MirrorDrive]) -> list[dict]:
@@ -215,22 +212,16 @@ def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
     for date in sorted({d.date for d in drives}):
         ensure_calibration(cfg.root.date_dir(date), date)
     n_jobs = max(1, min(cfg.jobs or os.cpu_count() or 1, len(drives)))
-    work = partial(_generate_drives, cfg, 1 if n_jobs > 1 else 0)
+    work = partial(_generate_drive, cfg, 1 if n_jobs > 1 else 0)
     opts = {"desc": "synth-mirror", "unit": "drive", "progress": progress, "ordered": True}
     with run_chunks(work, drives, chunk=1, jobs=n_jobs, **opts) as results:
         summaries = [s for part in results for s in part]
-    splits = _write_splits(cfg, drives)
+    splits, ext = _write_splits(cfg, drives), "jpg" if cfg.jpg else "png"
     records = [
-        {
-            **asdict(d),
-            "frames": list(d.frames),
-            "dropped": list(d.dropped),
-            "annotated_frames": s["annotated_frames"],
-            "map_window": cfg.map_window,
-            "image_ext": "jpg" if cfg.jpg else "png",
-        }
+        asdict(d) | {"frames": list(d.frames), "dropped": list(d.dropped), "annotated_frames": s["annotated_frames"]}
         for d, s in zip(drives, summaries)
     ]
+    records = [r | {"map_window": cfg.map_window, "image_ext": ext} for r in records]
     earlier = json.loads(cfg.root.manifest.read_text()) if cfg.root.manifest.is_file() else {}
     # A mirror extended by a second run keeps the record of the drives and splits of the first.
     names, written = {r["name"] for r in records}, {s["written"] for s in splits}
@@ -238,20 +229,13 @@ def generate_mirror(cfg: MirrorConfig, progress: bool = True) -> dict:
     records.sort(key=lambda r: (r["date"], r["name"]))
     splits = [s for s in earlier.get("splits", []) if s["written"] not in written] + splits
     dates = sorted({r["date"] for r in records})
-    manifest = {
-        "generator": "kittiprep synth-mirror",
-        "version": __version__,
-        "seed": cfg.seed,
-        "frames_per_drive": cfg.frames_per_drive,
-        "drives_per_date": cfg.drives_per_date,
-        "map_window": cfg.map_window,
-        "image_ext": "jpg" if cfg.jpg else "png",
-        "splits": splits,
-        "dates": {
-            d: {"image_size": list(DAYS[d].size), "fx": DAYS[d].fx, "stand_ins": list(DAYS[d].stand_ins)} for d in dates
-        },
-        "drives": records,
-        "dropped_scans": [f"{r['date']}/{r['name']} {f}" for r in records for f in r["dropped"]],
+    manifest = {"generator": "kittiprep synth-mirror", "version": __version__, "seed": cfg.seed}
+    manifest |= {"frames_per_drive": cfg.frames_per_drive, "drives_per_date": cfg.drives_per_date}
+    manifest |= {"map_window": cfg.map_window, "image_ext": ext, "splits": splits}
+    days = {
+        d: {"image_size": list(DAYS[d].size), "fx": DAYS[d].fx, "stand_ins": list(DAYS[d].stand_ins)} for d in dates
     }
+    dropped = [f"{r['date']}/{r['name']} {f}" for r in records for f in r["dropped"]]
+    manifest |= {"dates": days, "drives": records, "dropped_scans": dropped}
     write_bytes_atomic(cfg.root.manifest, (json.dumps(manifest, indent=1) + "\n").encode())
     return {**manifest, "seconds": round(time.perf_counter() - t0, 1), "frames": sum(d.count for d in drives)}

@@ -14,6 +14,7 @@ if TYPE_CHECKING:
 
 INVALID = o3d.t.geometry.RaycastingScene.INVALID_ID
 STATIC = -1  # ``Hits.vehicle`` of a hit on the static scene (or of no hit)
+_CAST_KEYS = (("t_hit", "t_hit"), ("prim", "primitive_ids"), ("normal", "primitive_normals"))
 
 
 def cast(scene: o3d.t.geometry.RaycastingScene, origins: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
@@ -22,11 +23,7 @@ def cast(scene: o3d.t.geometry.RaycastingScene, origins: np.ndarray, directions:
     rays[:, :3] = origins
     rays[:, 3:] = directions
     ans = scene.cast_rays(o3d.core.Tensor(rays))
-    return {
-        "t_hit": ans["t_hit"].numpy(),
-        "prim": ans["primitive_ids"].numpy(),
-        "normal": ans["primitive_normals"].numpy(),
-    }
+    return {ours: ans[theirs].numpy() for ours, theirs in _CAST_KEYS}
 
 
 @dataclass(frozen=True)
@@ -71,11 +68,9 @@ class SceneCaster:
             if nearer.size:
                 k, vp = vh.vehicle[nearer], vh.prim[nearer]
                 for j in np.unique(k):
-                    sel = k == j
-                    vm = self.traffic.meshes[j]
-                    material[nearer[sel]] = vm.material[vp[sel]]
-                    color[nearer[sel]] = vm.color[vp[sel]]
-                    reflectance[nearer[sel]] = vm.reflectance[vp[sel]]
+                    sel, vm = k == j, self.traffic.meshes[j]
+                    for ours, theirs in ((material, vm.material), (color, vm.color), (reflectance, vm.reflectance)):
+                        ours[nearer[sel]] = theirs[vp[sel]]
                 t[nearer] = vh.t[nearer]
                 normal[nearer] = vh.normal[nearer]
                 # Offset per car to decorrelate the cars' textures.

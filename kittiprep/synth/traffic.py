@@ -102,12 +102,12 @@ class VehicleHits:
     local: np.ndarray
 
 
+@dataclass(frozen=True)
 class Traffic:
     """The moving vehicles of one drive, with their poses and ray casting at any time."""
 
-    def __init__(self, vehicles: tuple[Vehicle, ...], path: RoadPath) -> None:
-        self.vehicles = vehicles
-        self.path = path
+    vehicles: tuple[Vehicle, ...]
+    path: RoadPath
 
     @cached_property
     def meshes(self) -> list[SceneMesh]:
