@@ -15,23 +15,9 @@ import numpy as np
 
 from kitbase.options import option
 from kittiprep.calibration import Calibration
-from kittiprep.geometry.occlusion import (
-    DEFAULT_KERNEL,
-    DEFAULT_RELATIVE,
-    DEFAULT_THRESHOLD,
-    filter_occluded,
-    flag_occluded_scan,
-    scan_filter_meta,
-)
+from kittiprep.geometry import occlusion, sweep
 from kittiprep.geometry.projection import MIN_DEPTH, project_scan
-from kittiprep.geometry.sweep import (
-    DEFAULT_VELOCITY_MODEL,
-    VELOCITY_MODELS,
-    SweepMotion,
-    max_shift,
-    near_view,
-    sweep_motion,
-)
+from kittiprep.geometry.sweep import DEFAULT_VELOCITY_MODEL, VELOCITY_MODELS, SweepMotion, sweep_motion
 from kittiprep.raw_drive import DriveInputs
 
 __all__ = ["DEFAULT_OCCLUSION_METHOD", "MIN_DEPTH", "OCCLUSION_METHODS", "ProjectionSpec", "SweepMotion"]
@@ -61,9 +47,9 @@ class ProjectionSpec:
         help="forward: OXTS vf + yaw rate (default, best on the official maps); full: also vl, vu",
     )
     occlusion_method: str | None = None
-    occlusion_kernel: int = DEFAULT_KERNEL
-    occlusion_threshold: float = DEFAULT_THRESHOLD
-    occlusion_relative: float = DEFAULT_RELATIVE
+    occlusion_kernel: int = occlusion.DEFAULT_KERNEL
+    occlusion_threshold: float = occlusion.DEFAULT_THRESHOLD
+    occlusion_relative: float = occlusion.DEFAULT_RELATIVE
 
     def __post_init__(self) -> None:
         if self.velocity_model not in VELOCITY_MODELS:
@@ -85,7 +71,7 @@ class ProjectionSpec:
         if self.occlusion_method is None:
             return None
         if self.occlusion_method == "scan":
-            return scan_filter_meta()
+            return occlusion.scan_filter_meta()
         window = {"kernel": self.occlusion_kernel, "threshold": self.occlusion_threshold}
         return {"method": "window", **window, "relative": self.occlusion_relative}
 
@@ -102,7 +88,8 @@ def project_frame(
     cameras ``cams``; ``motion``: compensate the sweep's ego-motion first (None: plain projection)."""
     if motion is not None:
         cams = tuple(cams)
-        points = motion.deskew(np.take(points, near_view(points, calib, cams, max_shift(points, motion)), axis=0))
+        near = sweep.near_view(points, calib, cams, sweep.max_shift(points, motion))
+        points = motion.deskew(np.take(points, near, axis=0))
     return project_scan(points, calib, cams)
 
 
@@ -118,13 +105,13 @@ def frame_maps(
     motion = inputs.motion(frame, spec.velocity_model) if spec.deskew else None
     details: dict = {"points": int(len(scan)), "deskew": bool(spec.deskew)}
     if spec.occlusion_method == "scan":
-        flagged = flag_occluded_scan(scan, inputs.calib, cams, motion)
+        flagged = occlusion.flag_occluded_scan(scan, inputs.calib, cams, motion)
         details["occlusion_flagged"] = [int(np.count_nonzero(flagged[cam][1])) for cam in cams]
         return {cam: np.where(flags, np.float32(0.0), depth) for cam, (depth, flags) in flagged.items()}, details
     maps = project_frame(scan, inputs.calib, cams, motion)
     if spec.occlusion_method == "window":
         window = (spec.occlusion_kernel, spec.occlusion_threshold, spec.occlusion_relative)
-        kept = {cam: filter_occluded(maps[cam], *window) for cam in cams}
+        kept = {cam: occlusion.filter_occluded(maps[cam], *window) for cam in cams}
         details["occlusion_flagged"] = [int(np.count_nonzero(maps[c]) - np.count_nonzero(kept[c])) for c in cams]
         maps |= kept
     return maps, details

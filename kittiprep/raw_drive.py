@@ -83,9 +83,8 @@ def _timing(paths: DrivePaths, n_needed: int) -> tuple[np.ndarray, np.ndarray, n
     for which in ("start", "", "end"):
         out.append(read_timestamps(path := paths.scan_timestamps(which)))
         if len(out[-1]) < n_needed:
-            raise KittiFormatError(
-                path, f"expected at least {n_needed} timestamps (one per frame number), got {len(out[-1])}"
-            )
+            expected = f"expected at least {n_needed} timestamps (one per frame number)"
+            raise KittiFormatError(path, f"{expected}, got {len(out[-1])}")
     start, mid, end = out
     bad = np.nonzero(~(end[:n_needed] > start[:n_needed]))[0]
     if bad.size:
@@ -131,11 +130,9 @@ def open_drive(
     images = {cam: set(paths.image_frames(cam)) for cam in cams}
     packets = set(paths.oxts_frames())
     unusable = oxts_unusable(packets if paths.oxts_dir.is_dir() else None, scans)
-    notice = ""
+    notice = f"{unusable}: projected without motion compensation" if deskew is None and unusable else ""
     if deskew is None:
         deskew = not unusable
-        if unusable:
-            notice = f"{unusable}: projected without motion compensation"
     if deskew and unusable:
         raise KittiFormatError(paths.oxts_dir, f"motion compensation needs OXTS data (or pass --no-deskew): {unusable}")
     frames, bad, missing = [], [], []

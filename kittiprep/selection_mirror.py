@@ -19,21 +19,9 @@ from kitbase.errors import KittiFormatError, require_roots
 from kitbase.protocol import check_kb_size, kb_cut, kb_window
 from kittiprep.calibration import load_calibration
 from kittiprep.geometry.lidar_truth import lidar_truth_map
+from kittiprep.io import selection
 from kittiprep.io.images import colour_image_header, read_depth_png, read_rgb, write_depth_png, write_rgb
 from kittiprep.io.layout import ANNOTATED_MAP_RE, DrivePaths
-from kittiprep.io.selection import (
-    GROUNDTRUTH_DEPTH,
-    IMAGE,
-    INTRINSICS,
-    TEST_FOLDERS,
-    TEST_PREDICTION,
-    VAL_FOLDERS,
-    VAL_SELECTION,
-    VELODYNE_RAW,
-    anonymous_name,
-    val_name,
-    write_intrinsics,
-)
 from kittiprep.io.velodyne import read_scan
 
 
@@ -93,7 +81,7 @@ def write_selection_mirror(raw: Path, annotated: Path, out: Path, test_drives: t
     FileExistsError: a layout's folder exists.
     """
     require_roots((raw, "raw data root"), (annotated, "annotated maps' root"))
-    val, test = Path(out) / VAL_SELECTION, Path(out) / TEST_PREDICTION
+    val, test = Path(out) / selection.VAL_SELECTION, Path(out) / selection.TEST_PREDICTION
     for folder in (val, test):
         if folder.exists():
             raise FileExistsError(f"{folder}: already exists; give a new --out")
@@ -127,7 +115,7 @@ def write_selection_mirror(raw: Path, annotated: Path, out: Path, test_drives: t
 
 
 def _write_val(raw: Path, maps: list[tuple[str, str, int, int, Path]], val: Path) -> None:
-    for name in VAL_FOLDERS:
+    for name in selection.VAL_FOLDERS:
         (val / name).mkdir(parents=True)
     for date, drive, frame, cam, map_path in maps:
         paths = DrivePaths.in_raw(raw, date, drive)
@@ -136,22 +124,23 @@ def _write_val(raw: Path, maps: list[tuple[str, str, int, int, Path]], val: Path
         height, width = rgb.shape[:2]
         truth = read_depth_png(map_path, (width, height))
         scan = lidar_truth_map(read_scan(paths.scan(frame)), calib, cam, "camera_z")
-        name = {f: val / f / val_name(drive, f, frame, cam) for f in VAL_FOLDERS}
-        write_rgb(name[IMAGE], np.ascontiguousarray(kb_cut(rgb)))
-        write_depth_png(name[GROUNDTRUTH_DEPTH], np.ascontiguousarray(kb_cut(truth)))
-        write_depth_png(name[VELODYNE_RAW], np.ascontiguousarray(kb_cut(scan)))
-        write_intrinsics(name[INTRINSICS], window_K(calib.K(cam), height, width))
+        name = {f: val / f / selection.val_name(drive, f, frame, cam) for f in selection.VAL_FOLDERS}
+        write_rgb(name[selection.IMAGE], np.ascontiguousarray(kb_cut(rgb)))
+        write_depth_png(name[selection.GROUNDTRUTH_DEPTH], np.ascontiguousarray(kb_cut(truth)))
+        write_depth_png(name[selection.VELODYNE_RAW], np.ascontiguousarray(kb_cut(scan)))
+        selection.write_intrinsics(name[selection.INTRINSICS], window_K(calib.K(cam), height, width))
 
 
 def _write_test(drives: list[DrivePaths], test: Path) -> int:
-    for name in TEST_FOLDERS:
+    for name in selection.TEST_FOLDERS:
         (test / name).mkdir(parents=True)
     index = 0
     for paths in drives:
         calib = load_calibration(paths.date_dir)
         for frame in paths.image_frames(2):
             rgb = read_rgb(paths.image(2, frame))
-            write_rgb(test / IMAGE / anonymous_name(index), np.ascontiguousarray(kb_cut(rgb)))
-            write_intrinsics(test / INTRINSICS / anonymous_name(index, ".txt"), window_K(calib.K(2), *rgb.shape[:2]))
+            write_rgb(test / selection.IMAGE / selection.anonymous_name(index), np.ascontiguousarray(kb_cut(rgb)))
+            K = window_K(calib.K(2), *rgb.shape[:2])
+            selection.write_intrinsics(test / selection.INTRINSICS / selection.anonymous_name(index, ".txt"), K)
             index += 1
     return index

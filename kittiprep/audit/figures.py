@@ -82,9 +82,7 @@ def artifact_by_distance_plot(path: Path, bins: np.ndarray, series: dict[str, tu
         with np.errstate(invalid="ignore", divide="ignore"):
             frac = np.where(overlap > 0, artifacts / np.maximum(overlap, 1), np.nan)
         ax.plot(centers, 100 * frac, marker="o", label=label)
-    ax.set_xlabel("annotated depth (m)")
-    ax.set_ylabel("occlusion artifacts (% of overlapping points)")
-    ax.set_title(title)
+    ax.set(xlabel="annotated depth (m)", ylabel="occlusion artifacts (% of overlapping points)", title=title)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

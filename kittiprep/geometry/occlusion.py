@@ -16,18 +16,9 @@ import cv2
 import numpy as np
 
 from kittiprep.calibration import Calibration
+from kittiprep.geometry import scan_mesh
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
-from kittiprep.geometry.scan_mesh import (
-    MeshParams,
-    camera_centre,
-    elevation_of,
-    hidden_from,
-    scan_rings,
-    skirts,
-    split_continuous,
-    surface_scene,
-    zip_rings,
-)
+from kittiprep.geometry.scan_mesh import MeshParams, camera_centre, hidden_from, skirts, split_continuous, surface_scene
 from kittiprep.geometry.sweep import SweepMotion, max_shift, near_view
 from kittiprep.geometry.transforms import as_points
 from kittiprep.io.layout import COLOR_CAMS
@@ -80,11 +71,11 @@ def view_mesh(
     """``(xyz, triangles)``: the raw scan's points near the views, deskewed as
     :func:`~kittiprep.lidar_maps.project_frame` does, zipped into rings found in the raw order."""
     points = as_points(points)
-    ring, _, azimuth = scan_rings(points)
+    ring, _, azimuth = scan_mesh.scan_rings(points)
     near = near_view(points, calib, cams, max_shift(points, motion) if motion is not None else NO_DESKEW_MARGIN)
     sub = np.take(points, near, axis=0)
     xyz = (sub if motion is None else motion.deskew(sub))[:, :3].astype(np.float64)
-    return xyz, zip_rings(ring[near], azimuth[near], elevation_of(xyz))
+    return xyz, scan_mesh.zip_rings(ring[near], azimuth[near], scan_mesh.elevation_of(xyz))
 
 
 def camera_points(xyz: np.ndarray, calib: Calibration, cam: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -190,29 +190,18 @@ def check_date(date: str) -> DayCalibration:
     return DAYS[date]
 
 
-def cam_to_cam(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
-    """The entries of the day's ``calib_cam_to_cam.txt``, in KITTI's order."""
+def calib_entries(date: str = DEFAULT_DATE) -> dict[str, list[tuple[str, str | list[float]]]]:
+    """The entries of the day's three calibration files, by file name, each in KITTI's order."""
     day = check_date(date)
-    return [(k, day.cam.get("S_rect_00" if k.startswith("S_rect_") else k, v)) for k, v in _CAM_TO_CAM_0926.items()]
-
-
-def velo_to_cam(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
-    day = check_date(date)
-    offsets = [("delta_f", [0.0, 0.0]), ("delta_c", [0.0, 0.0])]
-    return [("calib_time", _VELO_TO_CAM_TIME), ("R", day.velo["R"]), ("T", day.velo["T"]), *offsets]
-
-
-def imu_to_velo(date: str = DEFAULT_DATE) -> list[tuple[str, str | list[float]]]:
-    check_date(date)
-    return list(_IMU_TO_VELO.items())
-
-
-CALIB_ENTRIES = {CALIB_CAM_TO_CAM: cam_to_cam, CALIB_VELO_TO_CAM: velo_to_cam, CALIB_IMU_TO_VELO: imu_to_velo}
+    cam = [(k, day.cam.get("S_rect_00" if k.startswith("S_rect_") else k, v)) for k, v in _CAM_TO_CAM_0926.items()]
+    velo = [("calib_time", _VELO_TO_CAM_TIME), ("R", day.velo["R"]), ("T", day.velo["T"])]
+    velo += [("delta_f", [0.0, 0.0]), ("delta_c", [0.0, 0.0])]
+    return {CALIB_CAM_TO_CAM: cam, CALIB_VELO_TO_CAM: velo, CALIB_IMU_TO_VELO: list(_IMU_TO_VELO.items())}
 
 
 def write_kitti_calibration(date_dir: str | Path, date: str = DEFAULT_DATE) -> None:
     """Write the day's ``calib_cam_to_cam.txt``, ``calib_velo_to_cam.txt`` and ``calib_imu_to_velo.txt``."""
     date_dir = Path(date_dir)
     date_dir.mkdir(parents=True, exist_ok=True)
-    for name, entries in CALIB_ENTRIES.items():
-        write_calib_file(date_dir / name, entries(date))
+    for name, entries in calib_entries(date).items():
+        write_calib_file(date_dir / name, entries)

@@ -58,8 +58,7 @@ class Hdl64:
 
     def directions(self) -> np.ndarray:
         """(64, C, 3) unit ray directions in the sensor frame (x forward, y left, z up)."""
-        el = self.elevation[:, None]
-        az = self.azimuth[None, :]
+        el, az = self.elevation[:, None], self.azimuth[None, :]
         return np.stack(np.broadcast_arrays(np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)), -1)
 
 

@@ -25,7 +25,7 @@ def builtin_calibration(date: str = kitti_calib.DEFAULT_DATE) -> Calibration:
     """The calibration of KITTI's recording day ``date`` (see :mod:`kittiprep.synth.kitti_calib`)
     as a :class:`Calibration`, exactly as :func:`kittiprep.calibration.load_calibration` reads
     the files :func:`~kittiprep.synth.kitti_calib.write_kitti_calibration` writes."""
-    files = (parse_calib_text(format_calib_text(f(date))) for f in kitti_calib.CALIB_ENTRIES.values())
+    files = (parse_calib_text(format_calib_text(e)) for e in kitti_calib.calib_entries(date).values())
     return calibration_from_files_content(*files, source=f"builtin {date}")
 
 
@@ -63,8 +63,7 @@ class World:
     @cached_property
     def traffic(self) -> Traffic:
         """The moving vehicles (none when ``moving_vehicles`` is off)."""
-        path = RoadPath(self.trajectory)
-        tl = self.timeline
+        path, tl = RoadPath(self.trajectory), self.timeline
         vehicles = place_vehicles(path, float(tl.velo_start[0]), float(tl.velo_end[-1]), self._rng_streams["traffic"])
         return Traffic(vehicles if self.moving_vehicles else (), path)
 
@@ -86,10 +85,6 @@ class World:
     def tile(self) -> np.ndarray:
         return make_noise_tile(self._rng_streams["tex"])
 
-    @cached_property
-    def T_imu_velo(self) -> np.ndarray:
-        return invert_rigid(self.calib.T_velo_imu)
-
     def T_world_velo(self, times: np.ndarray) -> np.ndarray:
         """(N, 4, 4) Velodyne poses at relative ``times``."""
-        return self.trajectory.T_world_imu(times) @ self.T_imu_velo
+        return self.trajectory.T_world_imu(times) @ invert_rigid(self.calib.T_velo_imu)
