@@ -102,21 +102,16 @@ def zip_rings(ring: np.ndarray, azimuth: np.ndarray, elevation: np.ndarray) -> n
     by_ring = np.argsort(ring_index, kind="stable")
     starts = np.searchsorted(ring_index[by_ring], np.arange(len(labels)))
     medians = np.array([np.median(part) for part in np.split(elevation[by_ring], starts[1:])])
-    rank = np.empty(len(labels), dtype=np.int64)
-    rank[np.argsort(-medians, kind="stable")] = np.arange(len(labels))
-    level = rank[ring_index]  # 0 = top ring
+    level = np.argsort(np.argsort(-medians, kind="stable"))[ring_index]  # 0 = top ring
     # Every point joins pair `level` as its upper side (0) and pair `level - 1` as its lower side (1).
     n = len(ring)
-    point = np.concatenate([np.arange(n), np.arange(n)])
-    pair = np.concatenate([level, level - 1])
-    side = np.repeat(np.array([0, 1]), n)
+    point, pair, side = np.tile(np.arange(n), 2), np.concatenate([level, level - 1]), np.repeat([0, 1], n)
     use = (pair >= 0) & (pair < len(labels) - 1)
     point, pair, side = point[use], pair[use], side[use]
     merged = np.argsort(pair * 8.0 + (np.asarray(azimuth, dtype=np.float64)[point] + np.pi))  # azimuth + pi < 8
     point, pair, side = point[merged], pair[merged], side[merged]
     pos = np.arange(len(point))
-    first = np.ones(len(pair), dtype=bool)
-    first[1:] = pair[1:] != pair[:-1]
+    first = np.concatenate([[True], pair[1:] != pair[:-1]])
     group_start = np.maximum.accumulate(np.where(first, pos, 0))
     last = [np.maximum.accumulate(np.where(side == s, pos, -1)) for s in (0, 1)]
     k = pos[1:]

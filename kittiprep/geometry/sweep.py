@@ -27,19 +27,16 @@ class SweepMotion:
     t_ref: float
     velocity: tuple[float, float, float]
     yaw_rate: float
-    T_velo_imu: np.ndarray | None = None
 
     def deskew(self, points: np.ndarray) -> np.ndarray:
-        m = self
-        return deskew_points(points, m.t_start, m.t_end, m.t_ref, np.asarray(m.velocity), m.yaw_rate, m.T_velo_imu)
+        return deskew_points(points, self.t_start, self.t_end, self.t_ref, np.asarray(self.velocity), self.yaw_rate)
 
 
 def max_shift(points: np.ndarray, motion: SweepMotion) -> float:
     """Upper bound (m) of how far motion compensation moves any point of the sweep."""
     half = max(motion.t_ref - motion.t_start, motion.t_end - motion.t_ref)
     reach = float(np.abs(points[:, :3]).max(initial=0.0)) * np.sqrt(3.0)  # >= the largest range
-    lever = 0.0 if motion.T_velo_imu is None else float(np.linalg.norm(motion.T_velo_imu[:3, 3]))
-    return float(np.linalg.norm(motion.velocity)) * half + abs(motion.yaw_rate) * half * (reach + lever) + 0.05
+    return float(np.linalg.norm(motion.velocity)) * half + abs(motion.yaw_rate) * half * reach + 0.05
 
 
 def near_view(
@@ -65,15 +62,10 @@ def near_view(
 
 
 def sweep_motion(
-    packet: OxtsPacket,
-    t_start: float,
-    t_end: float,
-    t_ref: float,
-    model: str = DEFAULT_VELOCITY_MODEL,
-    T_velo_imu: np.ndarray | None = None,
+    packet: OxtsPacket, t_start: float, t_end: float, t_ref: float, model: str = DEFAULT_VELOCITY_MODEL
 ) -> SweepMotion:
     """Motion of a sweep from its OXTS packet; model ``forward`` ignores side slip, ``full`` does not."""
     if model not in VELOCITY_MODELS:
         raise ValueError(f"velocity model: expected one of {VELOCITY_MODELS}, got {model!r}")
     velocity = (packet.vf, packet.vl, packet.vu) if model == "full" else (packet.vf, 0.0, 0.0)
-    return SweepMotion(t_start, t_end, t_ref, velocity, packet.wu, T_velo_imu)
+    return SweepMotion(t_start, t_end, t_ref, velocity, packet.wu)
