@@ -52,43 +52,40 @@ def elevation_of(points: np.ndarray) -> np.ndarray:
     return np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1]))
 
 
-def ring_seam(points: np.ndarray, spiral: np.ndarray | None = None, n_columns: int = N_COLUMNS) -> float:
+def ring_seam(points: np.ndarray, spiral: np.ndarray | None = None) -> float:
     """Azimuth (rad, in [-pi, pi)) where the raw scan passes from one laser to the next: the pair of
     adjacent bins where the elevation steps between close consecutive points add up most, refined
     to their median; -pi where the steps are under ``MIN_SEAM_STEP`` per ring."""
     spiral = spiral_azimuth(points) if spiral is None else spiral
-    width = 2.0 * np.pi / n_columns
+    width = 2.0 * np.pi / N_COLUMNS
     close = np.flatnonzero(np.diff(spiral) < 2.0 * width)
     if close.size == 0:
         return -np.pi
     elevation = elevation_of(points)
     step = np.clip(elevation[close + 1] - elevation[close], -0.05, 0.05)  # a bad point weighs at most 3 deg
     between = np.mod(0.5 * (spiral[close] + spiral[close + 1]) + np.pi, 2.0 * np.pi) - np.pi
-    bins = np.minimum(((between + np.pi) / width).astype(np.int64), n_columns - 1)
-    total = np.bincount(bins, weights=step, minlength=n_columns)
+    bins = np.minimum(((between + np.pi) / width).astype(np.int64), N_COLUMNS - 1)
+    total = np.bincount(bins, weights=step, minlength=N_COLUMNS)
     both = total + np.roll(total, -1)
     best = int(np.argmax(np.abs(both)))
     turns = (spiral[-1] - spiral[0]) / (2.0 * np.pi)
     if abs(both[best]) < MIN_SEAM_STEP * max(turns, 1.0):
         return -np.pi
-    there = ((bins == best) | (bins == (best + 1) % n_columns)) & (np.sign(step) == np.sign(both[best]))
+    there = ((bins == best) | (bins == (best + 1) % N_COLUMNS)) & (np.sign(step) == np.sign(both[best]))
     centre = -np.pi + (best + 1) * width
     offset = np.mod(between[there] - centre + np.pi, 2.0 * np.pi) - np.pi  # no wrap inside the median
     return float(np.mod(centre + np.median(offset) + np.pi, 2.0 * np.pi) - np.pi)
 
 
-def scan_rings(
-    points: np.ndarray, n_columns: int = N_COLUMNS, seam: float | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def scan_rings(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(ring, column, azimuth)`` of (N, 3+) raw points in ``.bin`` order (before deskewing): (N,)
-    int64 ring from 0, int64 bin in ``[0, n_columns)`` from -pi, float64 azimuth in [-pi, pi)."""
+    int64 ring from 0, int64 bin in ``[0, N_COLUMNS)`` from -pi, float64 azimuth in [-pi, pi)."""
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
     spiral = spiral_azimuth(points)
-    seam = ring_seam(points, spiral, n_columns) if seam is None else float(seam)
-    turn = np.floor((spiral - seam) / (2.0 * np.pi)).astype(np.int64)
+    turn = np.floor((spiral - ring_seam(points, spiral)) / (2.0 * np.pi)).astype(np.int64)
     from_back = np.mod(spiral + np.pi, 2.0 * np.pi)
-    column = np.minimum((from_back * (n_columns / (2.0 * np.pi))).astype(np.int64), n_columns - 1)
+    column = np.minimum((from_back * (N_COLUMNS / (2.0 * np.pi))).astype(np.int64), N_COLUMNS - 1)
     return turn - turn[0], column, from_back - np.pi
 
 
@@ -195,17 +192,10 @@ def camera_centre(calib: Calibration, cam: int) -> np.ndarray:
 
 
 def flag_occluded_points(
-    points: np.ndarray,
-    calib: Calibration,
-    cam: int,
-    ring: np.ndarray | None = None,
-    azimuth: np.ndarray | None = None,
-    params: MeshParams = MeshParams(),
+    points: np.ndarray, calib: Calibration, cam: int, params: MeshParams = MeshParams()
 ) -> np.ndarray:
-    """(N,) bool: the scan's own surface hides the point from camera ``cam``. ``points``: the raw scan,
-    or a deskewed copy or subset with ``ring`` and ``azimuth`` of the raw scan (:func:`scan_rings`)."""
-    if ring is None or azimuth is None:
-        ring, _, azimuth = scan_rings(points)
+    """(N,) bool: the raw scan's own surface hides each of its (N, 3+) points from camera ``cam``."""
+    ring, _, azimuth = scan_rings(points)
     xyz = np.asarray(points)[:, :3].astype(np.float64)
     continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), params)
     scene = surface_scene(xyz, continuous, skirts(xyz, broken, params))

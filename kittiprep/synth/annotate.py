@@ -33,35 +33,30 @@ def misregister(points: np.ndarray, center: np.ndarray, frames_apart: int, rng: 
 # it: well beyond range noise and odometry drift, well below a car's displacement in a frame.
 FREE_SPACE_REL_TOL = 0.03
 FREE_SPACE_ABS_TOL = 0.15
+KEEP_REL_TOL, KEEP_ABS_TOL = 0.01, 0.03  # a point consistent with the surface seen
 
 
 def annotated_depth(
-    world_points: np.ndarray,
-    T_cam_world: np.ndarray,
-    K: np.ndarray,
-    true_depth: np.ndarray,
-    matchable: np.ndarray | None = None,
-    rel_tol: float = 0.01,
-    abs_tol: float = 0.03,
+    points: np.ndarray, T_cam_world: np.ndarray, K: np.ndarray, surface: np.ndarray, matchable: np.ndarray | None = None
 ) -> np.ndarray:
-    """(H, W) float32 annotated map (0: no consistent point) of the accumulated (N, 3) world points,
-    seen by the camera ``T_cam_world``, ``K``; ``true_depth`` (H, W) (0: sky); ``matchable`` (H, W)
-    where stereo matching succeeds (None: everywhere). Kept: ``|z - true| <= rel_tol * true + abs_tol``."""
-    height, width = true_depth.shape
-    cam = world_points @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    """(H, W) float32 annotated map (0: no consistent point) of the accumulated (N, 3) world ``points``,
+    seen by the camera ``T_cam_world``, ``K``; ``surface`` (H, W) true depth (0: sky); ``matchable`` (H, W) where
+    stereo matching succeeds (None: everywhere). Kept: ``|z - true| <= KEEP_REL_TOL * true + KEEP_ABS_TOL``."""
+    height, width = surface.shape
+    cam = points @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
     front = cam[:, 2] > 0.5
     cam = cam[front]
     uv = cam[:, :2] / cam[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
     col, row = np.rint(uv[:, 0]).astype(np.int64), np.rint(uv[:, 1]).astype(np.int64)
     inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
     truth = np.zeros(len(cam))
-    truth[inside] = true_depth[row[inside], col[inside]]
+    truth[inside] = surface[row[inside], col[inside]]
     z = cam[:, 2]
     flat, _ = pixel_indices(uv[inside], width, height)
     nearest = rasterize_nearest(flat, z[inside], width * height, with_winner=False)[0].reshape(height, width)
-    disagree = (nearest > 0) & (nearest < true_depth * (1 - FREE_SPACE_REL_TOL) - FREE_SPACE_ABS_TOL)
+    disagree = (nearest > 0) & (nearest < surface * (1 - FREE_SPACE_REL_TOL) - FREE_SPACE_ABS_TOL)
     ok = ~disagree if matchable is None else matchable & ~disagree
-    keep = inside & (truth > 0) & (np.abs(z - truth) <= rel_tol * truth + abs_tol)
+    keep = inside & (truth > 0) & (np.abs(z - truth) <= KEEP_REL_TOL * truth + KEEP_ABS_TOL)
     keep[inside] &= ok[row[inside], col[inside]]
     depth, _ = depth_map_from_projection(uv[keep], z[keep], width, height)
     return depth
