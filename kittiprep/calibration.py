@@ -6,7 +6,7 @@ Naming follows pykitti: ``T_<to>_<from>`` is a 4x4 rigid transform from frame ``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +53,6 @@ class Calibration:
     P_rect: dict[int, np.ndarray]
     image_size: tuple[int, int]
     T_velo_imu: np.ndarray | None = None
-    source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
         for name in ("T_cam0_velo", "R_rect_00", "T_velo_imu"):
@@ -111,7 +110,7 @@ def _rt(calib: dict, path: Path) -> np.ndarray:
 
 
 def calibration_from_files_content(
-    cam: dict, velo: dict, imu: dict | None = None, paths: tuple = CALIB_FILES, source: str = ""
+    cam: dict, velo: dict, imu: dict | None = None, paths: tuple = CALIB_FILES
 ) -> Calibration:
     """A :class:`Calibration` from parsed calibration files (``paths``: cam_to_cam, velo_to_cam,
     imu_to_velo, for errors only); KittiFormatError if a required key is missing or malformed."""
@@ -122,7 +121,7 @@ def calibration_from_files_content(
     if np.any(size <= 0) or np.any(size != np.round(size)):
         raise KittiFormatError(cam_path, f"key 'S_rect_02': expected positive integer sizes, got {size}")
     T_velo_imu = _rt(imu, Path(imu_path)) if imu is not None else None
-    return Calibration(_rt(velo, Path(velo_path)), R_rect, P, (int(size[0]), int(size[1])), T_velo_imu, source)
+    return Calibration(_rt(velo, Path(velo_path)), R_rect, P, (int(size[0]), int(size[1])), T_velo_imu)
 
 
 def load_calibration(date_dir: str | Path) -> Calibration:
@@ -132,4 +131,4 @@ def load_calibration(date_dir: str | Path) -> Calibration:
     paths = tuple(date_dir / name for name in CALIB_FILES)
     imu = read_calib_file(paths[2]) if paths[2].exists() else None
     cam, velo = (read_calib_file(p) for p in paths[:2])
-    return calibration_from_files_content(cam, velo, imu, paths, str(date_dir))
+    return calibration_from_files_content(cam, velo, imu, paths)

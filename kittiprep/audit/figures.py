@@ -12,7 +12,7 @@ from kittiprep.agreement import FARTHER, NEARER, UNSUPPORTED
 from kittiprep.io.images import read_rgb, write_rgb
 
 
-def depth_colors(depth: np.ndarray, max_depth: float = MAX_DEPTH_M) -> np.ndarray:
+def depth_colors(depth: np.ndarray) -> np.ndarray:
     """(N,) depths -> (N, 3) uint8 RGB, near = red, far = blue (inverse-depth scale)."""
     inv = np.clip(1.0 / np.maximum(depth, 1e-3) / (1.0 / 3.0), 0, 1)  # 3 m and nearer = full
     lut = cv2.applyColorMap(np.arange(256, dtype=np.uint8)[:, None], cv2.COLORMAP_JET)[:, 0, ::-1]

@@ -19,7 +19,6 @@ if TYPE_CHECKING:
 class RectifiedCamera:
     """One rectified KITTI camera: ``K`` (3, 3), ``t_rect`` (3,) from rectified camera 0 (x_cam = x_rect0 + t)."""
 
-    cam: int
     K: np.ndarray
     t_rect: np.ndarray
     width: int
@@ -28,7 +27,7 @@ class RectifiedCamera:
     @classmethod
     def from_calibration(cls, calib: Calibration, cam: int) -> RectifiedCamera:
         w, h = calib.image_size
-        return cls(cam, calib.K(cam), calib.t_rect(cam), w, h)
+        return cls(calib.K(cam), calib.t_rect(cam), w, h)
 
     def pixel_directions(self) -> np.ndarray:
         """(H*W, 3) float32 camera-frame rays through pixel centres (u = column, v = row), z = 1."""

@@ -26,7 +26,7 @@ def builtin_calibration(date: str = kitti_calib.DEFAULT_DATE) -> Calibration:
     as a :class:`Calibration`, exactly as :func:`kittiprep.calibration.load_calibration` reads
     the files :func:`~kittiprep.synth.kitti_calib.write_kitti_calibration` writes."""
     files = (parse_calib_text(format_calib_text(e)) for e in kitti_calib.calib_entries(date).values())
-    return calibration_from_files_content(*files, source=f"builtin {date}")
+    return calibration_from_files_content(*files)
 
 
 @dataclass(frozen=True)
