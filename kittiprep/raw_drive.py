@@ -23,14 +23,11 @@ from kittiprep.io.velodyne import ROW_BYTES, read_scan
 
 @dataclass(frozen=True)
 class DriveInputs:
-    """A raw drive opened for reading scans.
-
-    ``frames``: those with every input (scan, images, OXTS packet when deskewing); ``t_start``,
-    ``t_mid``, ``t_end``: sweep timing by frame number (None without deskew); ``bad``: a
-    ``"<file>: <reason>"`` per frame left out by ``skip_bad``; ``missing``: ``(frame, reason)`` of
-    the gaps (``no scan``, ``no image_03``, ``no OXTS packet``), both by frame; ``notice``: a line on
-    what was done differently for this drive (no usable OXTS), else "".
-    """
+    """A raw drive opened for reading scans. ``frames``: those with every input (scan, images, OXTS
+    packet when deskewing); ``t_start``, ``t_mid``, ``t_end``: sweep timing by frame number (None
+    without deskew); ``bad``: a ``"<file>: <reason>"`` per frame left out by ``skip_bad``; ``missing``:
+    ``(frame, reason)`` of the gaps (``no scan``, ``no image_03``, ``no OXTS packet``), both by frame;
+    ``notice``: a line on what was done differently for this drive (no usable OXTS), else ""."""
 
     paths: DrivePaths
     calib: Calibration
@@ -38,7 +35,6 @@ class DriveInputs:
     t_start: np.ndarray | None
     t_mid: np.ndarray | None
     t_end: np.ndarray | None
-    has_oxts: bool
     bad: tuple[str, ...] = ()
     missing: tuple[tuple[int, str], ...] = ()
     notice: str = ""
@@ -114,14 +110,11 @@ def frame_gaps(frame: int, scans: set[int], images: dict[int, set[int]], packets
 def open_drive(
     drive: str | Path, cams: tuple[int, ...], deskew: bool | None, skip_bad: bool = False, image_ext: str = AUTO
 ) -> tuple[DriveInputs, bool]:
-    """``(inputs, deskew resolved)`` of a validated drive.
-
-    A frame (of those with a scan or an image of ``cams``) whose scan, image or (deskewing) OXTS
-    packet is missing is a gap, left out and listed in ``inputs.missing``. A malformed ``.bin``
-    raises KittiFormatError (naming the file and why), unless ``skip_bad`` records it in
-    ``inputs.bad``; faults of the drive as a whole always raise. ``deskew`` None: where the drive
-    has usable OXTS data, else without motion compensation (``inputs.notice`` says so).
-    """
+    """``(inputs, deskew resolved)`` of a validated drive. A frame (of those with a scan or an image of
+    ``cams``) whose scan, image or (deskewing) OXTS packet is missing is a gap, left out and listed in
+    ``inputs.missing``. A malformed ``.bin`` raises KittiFormatError (naming the file and why), unless
+    ``skip_bad`` records it in ``inputs.bad``; faults of the drive as a whole always raise. ``deskew``
+    None: where the drive has usable OXTS data, else without motion compensation (``inputs.notice``)."""
     paths = DrivePaths.from_folder(drive, image_ext, cams)
     calib = load_calibration(paths.date_dir)
     scans = set(paths.frames())
@@ -153,4 +146,4 @@ def open_drive(
         first = bad[0] if bad else f"frame {missing[0][0]}: {missing[0][1]}"
         raise KittiFormatError(paths.root, f"no frame has all its inputs (first: {first})")
     timing = _timing(paths, max(frames) + 1) if deskew else (None, None, None)
-    return DriveInputs(paths, calib, tuple(frames), *timing, bool(packets), tuple(bad), tuple(missing), notice), deskew
+    return DriveInputs(paths, calib, tuple(frames), *timing, tuple(bad), tuple(missing), notice), deskew

@@ -74,12 +74,9 @@ def write_selection_mirror(raw: Path, annotated: Path, out: Path, test_drives: t
     """Write ``out/val_selection_cropped`` and ``out/test_depth_prediction_anonymous`` (``out``: KITTI's
     ``depth_selection/``) from ``raw`` and the ``annotated`` maps' root; ``test_drives`` make the test
     layout. Every input is checked first and the layouts renamed into place at the end: a failure
-    leaves neither (nor ``out``, when it did not exist).
-
-    KittiFormatError: a root missing, no annotated map with its raw image, a test drive not in ``raw``,
-    a validation frame without its scan, or an image unreadable or smaller than the window.
-    FileExistsError: a layout's folder exists.
-    """
+    leaves neither (nor ``out``, when it did not exist). KittiFormatError: a root missing, no annotated
+    map with its raw image, a test drive not in ``raw``, a validation frame without its scan, or an
+    image unreadable or smaller than the window. FileExistsError: a layout's folder exists."""
     require_roots((raw, "raw data root"), (annotated, "annotated maps' root"))
     val, test = Path(out) / selection.VAL_SELECTION, Path(out) / selection.TEST_PREDICTION
     for folder in (val, test):
