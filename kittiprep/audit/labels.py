@@ -29,8 +29,7 @@ def synthetic_pixel_truth(
     if motion is not None:
         scan = motion.deskew(scan)
     uv, z, keep = project_to_camera(scan, calib.P_velo_to_image(cam))
-    width, height = calib.image_size
-    depth, winner = depth_map_from_projection(uv, z, width, height)
+    depth, winner = depth_map_from_projection(uv, z, *calib.image_size)
     occluded = np.zeros(depth.shape, dtype=bool)
     filled = winner >= 0
     occluded[filled] = visibility[keep[winner[filled]]] == OCCLUDED

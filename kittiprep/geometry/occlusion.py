@@ -82,8 +82,7 @@ def camera_points(xyz: np.ndarray, calib: Calibration, cam: int) -> tuple[np.nda
     """``(depth, filled, targets)``: the (H, W) z-buffered map, the (F,) flat indices of its
     filled pixels and the (F, 3) point that won each."""
     uv, z, keep = project_to_camera(xyz, calib.P_velo_to_image(cam))
-    width, height = calib.image_size
-    depth, winner = depth_map_from_projection(uv, z, width, height)
+    depth, winner = depth_map_from_projection(uv, z, *calib.image_size)
     filled = np.flatnonzero(winner.ravel() >= 0)
     return depth, filled, xyz[keep[winner.ravel()[filled]]]
 

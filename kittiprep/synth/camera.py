@@ -26,8 +26,7 @@ class RectifiedCamera:
 
     @classmethod
     def from_calibration(cls, calib: Calibration, cam: int) -> RectifiedCamera:
-        w, h = calib.image_size
-        return cls(calib.K(cam), calib.t_rect(cam), w, h)
+        return cls(calib.K(cam), calib.t_rect(cam), *calib.image_size)
 
     def pixel_directions(self) -> np.ndarray:
         """(H*W, 3) float32 camera-frame rays through pixel centres (u = column, v = row), z = 1."""

@@ -76,15 +76,11 @@ class Sweep:
     vehicle: np.ndarray
 
 
-def _copy(hits: Hits) -> dict[str, np.ndarray]:
-    return {f.name: np.array(getattr(hits, f.name)) for f in dataclasses.fields(Hits)}
-
-
 def _through_foliage(
     caster: SceneCaster, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, hits: Hits, passing: np.ndarray
 ) -> Hits:
     """``hits`` where the ``passing`` rays that hit foliage go on through it to what lies behind."""
-    fields = _copy(hits)
+    fields = dataclasses.asdict(hits)  # copies of the arrays
     idx = np.nonzero(passing & hits.ok & (hits.material == Material.FOLIAGE))[0]
     start = hits.t[idx] + 1e-3  # ray parameter to go on from
     for _ in range(4):  # into a crown, out of it, maybe through a second one
@@ -119,7 +115,7 @@ def _edge_returns(caster: SceneCaster, origins, dirs, times, hits: Hits, n_cols:
     other = caster.cast(origins[idx], rotated, times[idx])
     straddles = other.ok & step(other.t.astype(np.float64), hits.t[idx].astype(np.float64))
     straddles &= rng.random(idx.size) < EDGE_OTHER_SIDE
-    fields = _copy(hits)
+    fields = dataclasses.asdict(hits)  # copies of the arrays
     chosen = idx[straddles]
     for name, values in fields.items():
         values[chosen] = getattr(other, name)[straddles]
