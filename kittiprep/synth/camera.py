@@ -52,8 +52,7 @@ def render(
     color = np.empty((ok.size, 3), dtype=np.float32)
     color[~ok] = sky_color(dirs_world[~ok], tile)
     idx = np.nonzero(ok)[0]
-    n = np.array(hit.normal[idx])
-    d = dirs_world[idx]
+    n, d = np.array(hit.normal[idx]), dirs_world[idx]
     dot = np.einsum("ij,ij->i", n, d)
     n[dot > 0] *= -1.0  # face the viewer
     ray_len = np.sqrt(np.einsum("ij,ij->i", d, d))

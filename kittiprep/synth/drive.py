@@ -203,12 +203,9 @@ def _write_static(cfg: SynthConfig, world: World) -> None:
 
 def existing_drive(cfg: SynthConfig) -> list[Path]:
     """The folders of ``cfg``'s drive already in its root (raw, truth, annotated maps of either subset)."""
-    root = cfg.root
-    folders = [
-        root.drive(cfg.date, cfg.drive_name).root,
-        root.truth_drive(cfg.drive_name).folder,
-        *(root.annotated_maps(cfg.drive_name, s).folder.parents[1] for s in DEPTH_SUBSETS),
-    ]
+    root, name = cfg.root, cfg.drive_name
+    folders = [root.drive(cfg.date, name).root, root.truth_drive(name).folder]
+    folders += [root.annotated_maps(name, s).folder.parents[1] for s in DEPTH_SUBSETS]
     return [p for p in folders if p.exists()]
 
 

@@ -35,8 +35,7 @@ def sample_tile(tile: np.ndarray, a: np.ndarray, b: np.ndarray, texel: float) ->
     # remap wants a 2D map with sides < 32767: lay the points out in rows of 1024.
     rows = -(-n // 1024)
     u, v = np.zeros((2, rows * 1024), dtype=np.float32)
-    u[:n] = np.mod(a / texel, size)
-    v[:n] = np.mod(b / texel, size)
+    u[:n], v[:n] = np.mod(a / texel, size), np.mod(b / texel, size)
     out = cv2.remap(tile, u.reshape(rows, 1024), v.reshape(rows, 1024), cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     return out.reshape(-1)[:n]
 
