@@ -12,7 +12,7 @@ from kittiprep.agreement import FARTHER, NEARER, UNSUPPORTED
 from kittiprep.io.images import read_rgb, write_rgb
 
 
-def depth_colors(depth: np.ndarray, max_depth: float = MAX_DEPTH_M) -> np.ndarray:
+def depth_colors(depth: np.ndarray) -> np.ndarray:
     """(N,) depths -> (N, 3) uint8 RGB, near = red, far = blue (inverse-depth scale)."""
     inv = np.clip(1.0 / np.maximum(depth, 1e-3) / (1.0 / 3.0), 0, 1)  # 3 m and nearer = full
     lut = cv2.applyColorMap(np.arange(256, dtype=np.uint8)[:, None], cv2.COLORMAP_JET)[:, 0, ::-1]
@@ -82,9 +82,7 @@ def artifact_by_distance_plot(path: Path, bins: np.ndarray, series: dict[str, tu
         with np.errstate(invalid="ignore", divide="ignore"):
             frac = np.where(overlap > 0, artifacts / np.maximum(overlap, 1), np.nan)
         ax.plot(centers, 100 * frac, marker="o", label=label)
-    ax.set_xlabel("annotated depth (m)")
-    ax.set_ylabel("occlusion artifacts (% of overlapping points)")
-    ax.set_title(title)
+    ax.set(xlabel="annotated depth (m)", ylabel="occlusion artifacts (% of overlapping points)", title=title)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

@@ -52,43 +52,40 @@ def elevation_of(points: np.ndarray) -> np.ndarray:
     return np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1]))
 
 
-def ring_seam(points: np.ndarray, spiral: np.ndarray | None = None, n_columns: int = N_COLUMNS) -> float:
+def ring_seam(points: np.ndarray, spiral: np.ndarray | None = None) -> float:
     """Azimuth (rad, in [-pi, pi)) where the raw scan passes from one laser to the next: the pair of
     adjacent bins where the elevation steps between close consecutive points add up most, refined
     to their median; -pi where the steps are under ``MIN_SEAM_STEP`` per ring."""
     spiral = spiral_azimuth(points) if spiral is None else spiral
-    width = 2.0 * np.pi / n_columns
+    width = 2.0 * np.pi / N_COLUMNS
     close = np.flatnonzero(np.diff(spiral) < 2.0 * width)
     if close.size == 0:
         return -np.pi
     elevation = elevation_of(points)
     step = np.clip(elevation[close + 1] - elevation[close], -0.05, 0.05)  # a bad point weighs at most 3 deg
     between = np.mod(0.5 * (spiral[close] + spiral[close + 1]) + np.pi, 2.0 * np.pi) - np.pi
-    bins = np.minimum(((between + np.pi) / width).astype(np.int64), n_columns - 1)
-    total = np.bincount(bins, weights=step, minlength=n_columns)
+    bins = np.minimum(((between + np.pi) / width).astype(np.int64), N_COLUMNS - 1)
+    total = np.bincount(bins, weights=step, minlength=N_COLUMNS)
     both = total + np.roll(total, -1)
     best = int(np.argmax(np.abs(both)))
     turns = (spiral[-1] - spiral[0]) / (2.0 * np.pi)
     if abs(both[best]) < MIN_SEAM_STEP * max(turns, 1.0):
         return -np.pi
-    there = ((bins == best) | (bins == (best + 1) % n_columns)) & (np.sign(step) == np.sign(both[best]))
+    there = ((bins == best) | (bins == (best + 1) % N_COLUMNS)) & (np.sign(step) == np.sign(both[best]))
     centre = -np.pi + (best + 1) * width
     offset = np.mod(between[there] - centre + np.pi, 2.0 * np.pi) - np.pi  # no wrap inside the median
     return float(np.mod(centre + np.median(offset) + np.pi, 2.0 * np.pi) - np.pi)
 
 
-def scan_rings(
-    points: np.ndarray, n_columns: int = N_COLUMNS, seam: float | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def scan_rings(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(ring, column, azimuth)`` of (N, 3+) raw points in ``.bin`` order (before deskewing): (N,)
-    int64 ring from 0, int64 bin in ``[0, n_columns)`` from -pi, float64 azimuth in [-pi, pi)."""
+    int64 ring from 0, int64 bin in ``[0, N_COLUMNS)`` from -pi, float64 azimuth in [-pi, pi)."""
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
     spiral = spiral_azimuth(points)
-    seam = ring_seam(points, spiral, n_columns) if seam is None else float(seam)
-    turn = np.floor((spiral - seam) / (2.0 * np.pi)).astype(np.int64)
+    turn = np.floor((spiral - ring_seam(points, spiral)) / (2.0 * np.pi)).astype(np.int64)
     from_back = np.mod(spiral + np.pi, 2.0 * np.pi)
-    column = np.minimum((from_back * (n_columns / (2.0 * np.pi))).astype(np.int64), n_columns - 1)
+    column = np.minimum((from_back * (N_COLUMNS / (2.0 * np.pi))).astype(np.int64), N_COLUMNS - 1)
     return turn - turn[0], column, from_back - np.pi
 
 
@@ -102,21 +99,16 @@ def zip_rings(ring: np.ndarray, azimuth: np.ndarray, elevation: np.ndarray) -> n
     by_ring = np.argsort(ring_index, kind="stable")
     starts = np.searchsorted(ring_index[by_ring], np.arange(len(labels)))
     medians = np.array([np.median(part) for part in np.split(elevation[by_ring], starts[1:])])
-    rank = np.empty(len(labels), dtype=np.int64)
-    rank[np.argsort(-medians, kind="stable")] = np.arange(len(labels))
-    level = rank[ring_index]  # 0 = top ring
+    level = np.argsort(np.argsort(-medians, kind="stable"))[ring_index]  # 0 = top ring
     # Every point joins pair `level` as its upper side (0) and pair `level - 1` as its lower side (1).
     n = len(ring)
-    point = np.concatenate([np.arange(n), np.arange(n)])
-    pair = np.concatenate([level, level - 1])
-    side = np.repeat(np.array([0, 1]), n)
+    point, pair, side = np.tile(np.arange(n), 2), np.concatenate([level, level - 1]), np.repeat([0, 1], n)
     use = (pair >= 0) & (pair < len(labels) - 1)
     point, pair, side = point[use], pair[use], side[use]
     merged = np.argsort(pair * 8.0 + (np.asarray(azimuth, dtype=np.float64)[point] + np.pi))  # azimuth + pi < 8
     point, pair, side = point[merged], pair[merged], side[merged]
     pos = np.arange(len(point))
-    first = np.ones(len(pair), dtype=bool)
-    first[1:] = pair[1:] != pair[:-1]
+    first = np.concatenate([[True], pair[1:] != pair[:-1]])
     group_start = np.maximum.accumulate(np.where(first, pos, 0))
     last = [np.maximum.accumulate(np.where(side == s, pos, -1)) for s in (0, 1)]
     k = pos[1:]
@@ -161,23 +153,6 @@ def skirts(xyz: np.ndarray, triangles: np.ndarray, params: MeshParams) -> np.nda
     return np.where(far[:, :, None], moved, corners)[far.any(1)]
 
 
-def assemble(xyz: np.ndarray, continuous: np.ndarray, skirt_corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(vertices, triangles)``: the points followed by the skirt corners ((V, 3)), and (T, 3) indices."""
-    extra = np.asarray(skirt_corners).reshape(-1, 3)
-    own = len(xyz) + np.arange(len(extra)).reshape(-1, 3)
-    return np.concatenate([np.asarray(xyz)[:, :3], extra]), np.concatenate([continuous, own]).astype(np.int64)
-
-
-def surface(
-    points: np.ndarray, ring: np.ndarray, azimuth: np.ndarray, params: MeshParams = MeshParams()
-) -> tuple[np.ndarray, np.ndarray]:
-    """The scan's continuous triangles and skirts, as :func:`assemble` returns them. ``points``: (N, 3+),
-    deskewed or not; ``ring``, ``azimuth``: (N,) of the raw scan (:func:`scan_rings`)."""
-    xyz = np.asarray(points)[:, :3].astype(np.float64)
-    continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), params)
-    return assemble(xyz, continuous, skirts(xyz, broken, params))
-
-
 def raycasting_scene(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geometry.RaycastingScene:
     """An open3d ray-casting scene of one triangle mesh ((V, 3) vertices, (T, 3) indices)."""
     scene = o3d.t.geometry.RaycastingScene()
@@ -187,6 +162,14 @@ def raycasting_scene(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geome
             o3d.core.Tensor(np.ascontiguousarray(triangles, dtype=np.uint32)),
         )
     return scene
+
+
+def surface_scene(xyz: np.ndarray, continuous: np.ndarray, corners: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    """The scene of the (T, 3) ``continuous`` triangles of (N, 3+) ``xyz`` and the (S, 3, 3) skirt ``corners``."""
+    extra = np.asarray(corners).reshape(-1, 3)
+    own = len(xyz) + np.arange(len(extra)).reshape(-1, 3)
+    vertices = np.concatenate([np.asarray(xyz)[:, :3], extra])
+    return raycasting_scene(vertices, np.concatenate([continuous, own]).astype(np.int64))
 
 
 def hidden_from(
@@ -209,18 +192,11 @@ def camera_centre(calib: Calibration, cam: int) -> np.ndarray:
 
 
 def flag_occluded_points(
-    points: np.ndarray,
-    calib: Calibration,
-    cam: int,
-    ring: np.ndarray | None = None,
-    azimuth: np.ndarray | None = None,
-    params: MeshParams = MeshParams(),
+    points: np.ndarray, calib: Calibration, cam: int, params: MeshParams = MeshParams()
 ) -> np.ndarray:
-    """(N,) bool: the scan's own surface hides the point from camera ``cam``. ``points``: the raw scan,
-    or a deskewed copy or subset with ``ring`` and ``azimuth`` of the raw scan (:func:`scan_rings`)."""
-    if ring is None or azimuth is None:
-        ring, _, azimuth = scan_rings(points)
-    vertices, triangles = surface(points, ring, azimuth, params)
-    return hidden_from(
-        raycasting_scene(vertices, triangles), camera_centre(calib, cam), np.asarray(points)[:, :3], params
-    )
+    """(N,) bool: the raw scan's own surface hides each of its (N, 3+) points from camera ``cam``."""
+    ring, _, azimuth = scan_rings(points)
+    xyz = np.asarray(points)[:, :3].astype(np.float64)
+    continuous, broken = split_continuous(xyz, zip_rings(ring, azimuth, elevation_of(xyz)), params)
+    scene = surface_scene(xyz, continuous, skirts(xyz, broken, params))
+    return hidden_from(scene, camera_centre(calib, cam), np.asarray(points)[:, :3], params)

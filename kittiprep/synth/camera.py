@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kittiprep.calibration import Calibration, invert_rigid
+from kittiprep.calibration import Calibration, invert_rigid, rigid
 from kittiprep.synth.raycast import SceneCaster
 from kittiprep.synth.textures import Surface, shade, sky_color
 
@@ -19,7 +19,6 @@ if TYPE_CHECKING:
 class RectifiedCamera:
     """One rectified KITTI camera: ``K`` (3, 3), ``t_rect`` (3,) from rectified camera 0 (x_cam = x_rect0 + t)."""
 
-    cam: int
     K: np.ndarray
     t_rect: np.ndarray
     width: int
@@ -27,8 +26,7 @@ class RectifiedCamera:
 
     @classmethod
     def from_calibration(cls, calib: Calibration, cam: int) -> RectifiedCamera:
-        w, h = calib.image_size
-        return cls(cam, calib.K(cam), calib.t_rect(cam), w, h)
+        return cls(calib.K(cam), calib.t_rect(cam), *calib.image_size)
 
     def pixel_directions(self) -> np.ndarray:
         """(H*W, 3) float32 camera-frame rays through pixel centres (u = column, v = row), z = 1."""
@@ -38,9 +36,7 @@ class RectifiedCamera:
 
     def T_world_cam(self, T_world_rect0: np.ndarray) -> np.ndarray:
         """(4, 4) world pose of this camera given the rectified camera-0 pose."""
-        T = np.eye(4)
-        T[:3, 3] = -self.t_rect
-        return T_world_rect0 @ T
+        return T_world_rect0 @ rigid(np.eye(3), -self.t_rect)
 
 
 def render(
@@ -56,8 +52,7 @@ def render(
     color = np.empty((ok.size, 3), dtype=np.float32)
     color[~ok] = sky_color(dirs_world[~ok], tile)
     idx = np.nonzero(ok)[0]
-    n = np.array(hit.normal[idx])
-    d = dirs_world[idx]
+    n, d = np.array(hit.normal[idx]), dirs_world[idx]
     dot = np.einsum("ij,ij->i", n, d)
     n[dot > 0] *= -1.0  # face the viewer
     ray_len = np.sqrt(np.einsum("ij,ij->i", d, d))
