@@ -121,20 +121,13 @@ class CacheConfig(StageConfig):
 
     def resolved(self) -> dict:
         """The full configuration, paths absolute and the job count resolved (JSON-ready)."""
-
-        def path(p: Path | None) -> str | None:
-            return None if p is None else str(p.resolve())
-
+        paths = {name: getattr(self, name) for name in ("raw", "out", "annotated", "split", "projected")}
         return {
-            "raw": path(self.raw),
-            "out": path(self.out),
-            "annotated": path(self.annotated),
-            "split": path(self.split),
+            **{name: None if p is None else str(p.resolve()) for name, p in paths.items()},
+            "flags": [str(p.resolve()) for p in self.flags],
             "drives": list(self.drives),
             "jobs": self.n_jobs,
             "overwrite": self.overwrite,
-            "projected": path(self.projected),
-            "flags": [path(p) for p in self.flags],
             "image_ext": self.image_ext,
             **self.projection.meta(),
             **self.content(),

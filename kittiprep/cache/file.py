@@ -28,17 +28,13 @@ REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "widt
 REQUIRED_ATTRS += ("n_samples", "target_resize")
 
 
-def _h5(path: Path, mode: str) -> h5py.File:
-    return h5py.File(path, mode)
-
-
 def create_file(path: str | Path) -> h5py.File:
-    return _h5(Path(path), "w")
+    return h5py.File(path, "w")
 
 
 def edit_file(path: str | Path) -> h5py.File:
     """Read-write, unchecked (for tests that damage a file on purpose)."""
-    return _h5(Path(path), "r+")
+    return h5py.File(path, "r+")
 
 
 @dataclass(frozen=True)
@@ -103,9 +99,7 @@ def structure_problems(f: h5py.File, height: int, width: int) -> list[str]:
         counts[name] = ds.shape[0]
     for view in VIEWS:
         index, rho, offsets = sparse_names(view)
-        for name in (index, rho, offsets):
-            if name not in f:
-                problems.append(f"dataset {name!r} is missing")
+        problems += [f"dataset {name!r} is missing" for name in (index, rho, offsets) if name not in f]
         if problems:
             continue
         if f[index].dtype != SPARSE_DTYPES[index] or f[rho].dtype != SPARSE_DTYPES[rho]:
@@ -240,7 +234,7 @@ def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
     if not path.is_file():
         raise KittiFormatError(path, "cache file does not exist")
     try:
-        h5 = _h5(path, "r")
+        h5 = h5py.File(path, "r")
     except OSError as exc:
         raise KittiFormatError(path, f"not a readable HDF5 file ({exc})") from None
     cache = CacheFile(h5, path)

@@ -15,15 +15,27 @@ from pathlib import Path
 from kitbase.errors import KittiFormatError, require_roots
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cache.schema import SCHEMA_VERSION
-from kittiprep.cache.targets import LidarInputs
+from kittiprep.cache.source import TargetSource
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.io.frame_selection import ANNOTATED_MISSING, SCAN_MISSING, find_frames, projected_missing, selected_refs
 from kittiprep.io.images import colour_image_header, is_complete_depth_png, png_header, read_depth_png
-from kittiprep.io.layout import COLOR_CAMS, OCCLUSION_FLAGS, DrivePaths, annotated_maps
+from kittiprep.io.layout import COLOR_CAMS, OCCLUSION_FLAGS, DepthMaps, DrivePaths, annotated_maps
 from kittiprep.io.splits import FrameRef
 from kittiprep.io.stage_files import locate, projected_map_path, read_meta
-from kittiprep.lidar_maps import agree_with_upstream
-from kittiprep.raw_drive import open_drive
+from kittiprep.lidar_maps import ProjectionSpec, agree_with_upstream
+from kittiprep.raw_drive import DriveInputs, open_drive
+
+
+@dataclass(frozen=True)
+class LidarInputs:
+    """Where one drive's LiDAR targets come from: the opened drive (``inputs``) or ``projected`` maps,
+    and the audit's ``flags``; ``spec`` with deskew resolved for the drive."""
+
+    source: TargetSource
+    spec: ProjectionSpec
+    inputs: DriveInputs | None = None
+    projected: DepthMaps | None = None
+    flags: DepthMaps | None = None
 
 
 @dataclass(frozen=True)

@@ -1,20 +1,63 @@
-"""One cache sample from its input files: the payload (field name -> numpy value) a build worker returns."""
+"""One cache sample from its input files: the payload (field name -> numpy value) a build worker returns.
+
+Depth targets are read at the original resolution: the annotated maps, or LiDAR maps (projected here
+or read) for ``raw``, ``filtered`` (the occlusion filter's points removed) and ``audited`` (the
+audit's ``farther`` pixels removed, from its flags or classed here).
+"""
 
 from __future__ import annotations
 
 import json
+import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from kitbase.errors import KittiFormatError
 from kitbase.resize import resize_image, resize_sparse, scale_intrinsics, sparse_inverse_depth
+from kittiprep import agreement
 from kittiprep.cache.config import CacheConfig
-from kittiprep.cache.plan import DriveContext, PlannedSample
+from kittiprep.cache.plan import DriveContext, LidarInputs, PlannedSample, make_plan
 from kittiprep.cache.schema import CHECKSUM, VIEWS, sample_checksum, sparse_names
-from kittiprep.cache.targets import annotated_targets, lidar_targets
-from kittiprep.io.images import read_rgb
+from kittiprep.io.images import read_depth_png, read_rgb
 from kittiprep.io.layout import COLOR_CAMS
+from kittiprep.io.splits import FrameRef, split_line
+from kittiprep.io.stage_files import projected_map_path, read_flags, read_projected
+from kittiprep.lidar_maps import frame_maps
+
+
+def lidar_targets(
+    lidar: LidarInputs, frame: int, size: tuple[int, int], annotated: tuple[Path, Path] | None = None
+) -> tuple[dict[int, np.ndarray], dict]:
+    """``({cam: (H0, W0) float32 depth}, details)`` of one frame; ``annotated``: the maps the audited
+    source without flags classes against. ``details`` go into the sample's provenance."""
+    if lidar.projected is not None:
+        maps = {cam: read_projected(lidar.projected, cam, frame, size) for cam in COLOR_CAMS}
+        details: dict = {"maps": [str(projected_map_path(lidar.projected, cam, frame)) for cam in COLOR_CAMS]}
+    else:
+        assert lidar.inputs is not None
+        maps, details = frame_maps(lidar.inputs, frame, lidar.spec, COLOR_CAMS)
+    if not lidar.source.audited:
+        return maps, details
+    removed = []
+    for i, cam in enumerate(COLOR_CAMS):
+        if lidar.flags is not None:
+            classes = read_flags(lidar.flags, cam, frame, size)
+            if np.any((classes != agreement.EMPTY) & ~(maps[cam] > 0)):
+                raise KittiFormatError(
+                    lidar.flags.path(cam, frame),
+                    "the flags class pixels without a LiDAR point: they were made from other maps",
+                )
+        else:
+            if annotated is None:
+                raise ValueError("lidar_targets: the audited source without flags needs the annotated maps")
+            classes = agreement.compare_maps(maps[cam], read_depth_png(annotated[i], size))[1]
+        farther = classes == agreement.FARTHER
+        maps[cam] = np.where(farther, np.float32(0.0), maps[cam])
+        removed.append(int(np.count_nonzero(farther)))
+    details["audit_removed"] = removed
+    return maps, details
 
 
 def _relative(path: Path, root: Path | None) -> str:
@@ -39,7 +82,7 @@ def make_sample(item: PlannedSample, drive: DriveContext, cfg: CacheConfig) -> d
     provenance: dict = {"images": [_relative(p, raw_root) for p in item.images]}
     if drive.lidar is None:
         assert item.annotated is not None
-        depth = annotated_targets(item.annotated, calib.image_size)
+        depth = {cam: read_depth_png(path, calib.image_size) for cam, path in zip(COLOR_CAMS, item.annotated)}
         provenance["source"] = "annotated"
         provenance["targets"] = [_relative(p, annotated_root) for p in item.annotated]
     else:
@@ -87,3 +130,24 @@ def make_samples(items: list[PlannedSample], drives: dict[str, DriveContext], cf
         return [make_sample(item, drives[item.ref.drive], cfg) for item in items]
     except KittiFormatError as exc:
         raise WorkerFormatError(exc.path, exc.reason) from None
+
+
+DENSITY_FRAMES = 3  # frames measured: a frame's density varies by a few percent along a drive
+
+
+def measured_density(cfg: CacheConfig, frames: list[FrameRef], count: int = DENSITY_FRAMES) -> tuple[float, int]:
+    """``(density, frames measured)``: the mean share of target pixels per view of ``count`` of
+    ``frames`` (evenly spaced), made as ``cfg`` would make them; (0.0, 0) without frames. Measured, not
+    computed: under ``zbuffer`` density rises as the resolution falls, by how much depends on how the
+    points cluster. For ``kittiprep inspect``'s disk estimate."""
+    if not frames or count < 1:
+        return 0.0, 0
+    step = max(1, len(frames) // count)
+    chosen = frames[step // 2 :: step][:count]
+    with tempfile.TemporaryDirectory() as tmp:
+        split = Path(tmp) / "frames.txt"
+        split.write_text("".join(split_line(f) + "\n" for f in chosen))
+        plan = make_plan(replace(cfg, split=split, drives=()))
+        payloads = make_samples(list(plan.samples), plan.drives, cfg)
+    targets = sum(p[sparse_names(v)[0]].size for p in payloads for v in VIEWS)
+    return targets / (len(payloads) * len(VIEWS) * cfg.height * cfg.width), len(payloads)

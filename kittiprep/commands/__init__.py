@@ -6,9 +6,7 @@ returning an exit code; handlers build the typed configuration from the argument
 
 # Order shown in ``kittiprep --help``.
 COMMAND_MODULES = (
-    "kittiprep.commands.synth",
-    "kittiprep.commands.synth_mirror",
-    "kittiprep.commands.selection_mirror",
+    "kittiprep.commands.synth",  # synth, synth-mirror, selection-mirror
     "kittiprep.commands.inspect",
     "kittiprep.commands.project",
     "kittiprep.commands.audit",

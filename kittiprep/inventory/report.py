@@ -57,15 +57,9 @@ def stage_use(inv: Inventory, frames: list[FrameRef]) -> list[StageUse]:
     stages = [s for s in STAGES if inv.annotated_root is not None or s not in needs_maps]
     out = []
     for stage in stages:
-        reasons: Counter = Counter()
-        usable = 0
-        for ref in frames:
-            why = _lacks(inv.drives.get(ref.drive), ref, stage, inv)
-            if why:
-                reasons.update(why.split(", "))
-            else:
-                usable += 1
-        out.append(StageUse(stage, usable, dict(sorted(reasons.items()))))
+        whys = [_lacks(inv.drives.get(ref.drive), ref, stage, inv) for ref in frames]
+        reasons = Counter(r for why in whys if why for r in why.split(", "))
+        out.append(StageUse(stage, whys.count(""), dict(sorted(reasons.items()))))
     return out
 
 
@@ -96,7 +90,7 @@ def all_frames(inv: Inventory) -> list[FrameRef]:
 
 def cache_disk(n_samples: int, height: int, width: int, source: str, density: tuple[float, int] | None = None) -> dict:
     """Bytes of a cache of ``n_samples`` at ``height x width``: estimated at ``density`` (``(share, frames)``
-    of :func:`kittiprep.cache.estimate.measured_density`), else at the share measured on the real frame
+    of :func:`kittiprep.cache.sample.measured_density`), else at the share measured on the real frame
     at 256 x 512 (of the annotated maps, or raw LiDAR for the LiDAR sources); and the bound with every
     pixel a target."""
     if density is None or density[1] == 0:
@@ -132,13 +126,6 @@ def _gap_line(f: DriveFacts, annotated_asked: bool) -> str | None:
     if annotated_asked and (f.annotated is None or not any(f.annotated.values())):
         parts.append("no annotated maps")
     return f"{f.name}: " + "; ".join(parts) if parts else None
-
-
-def _density_origin(disk: dict) -> str:
-    n = disk.get("density_frames", 0)
-    if n:
-        return f"measured on {n} of its frame{'s' if n > 1 else ''} at {disk['height']}x{disk['width']}"
-    return "the real frame's at 256x512"
 
 
 def _gib(n: float) -> str:
@@ -223,20 +210,15 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
     lines += [f"    {g}" for g in gap_lines[:MAX_GAP_LINES]]
     if len(gap_lines) > MAX_GAP_LINES:
         lines.append(f"    ... and {len(gap_lines) - MAX_GAP_LINES} more (--json lists all)")
-    if inv.annotated_root is not None:
-        with_maps = [f for f in facts if f.annotated is not None]
-        subsets = Counter(f.annotated_subset for f in with_maps)
-        lines.append(
-            f"  annotated maps ({inv.annotated_root}): {len(with_maps)} of {len(facts)} drives "
-            f"({', '.join(f'{k} {v}' for k, v in sorted(subsets.items()))}), "
-            f"{sum(len(f.annotated[2]) for f in with_maps):,} frames (image_02)"
-        )
-    if inv.projected_root is not None:
-        with_maps = [f for f in facts if f.projected is not None]
-        lines.append(
-            f"  projected maps ({inv.projected_root}): {len(with_maps)} of {len(facts)} drives, "
-            f"{sum(len(f.projected[2]) for f in with_maps):,} frames (image_02)"
-        )
+    for kind, root in (("annotated", inv.annotated_root), ("projected", inv.projected_root)):
+        if root is not None:
+            with_maps = [f for f in facts if getattr(f, kind) is not None]
+            subsets = sorted(Counter(f.annotated_subset for f in with_maps).items())
+            subsets = f" ({', '.join(f'{k} {v}' for k, v in subsets)})" if kind == "annotated" else ""
+            lines.append(
+                f"  {kind} maps ({root}): {len(with_maps)} of {len(facts)} drives{subsets}, "
+                f"{sum(len(getattr(f, kind)[2]) for f in with_maps):,} frames (image_02)"
+            )
     what = f"split {split.path} ({len(split.frames):,} frames, {split.lines:,} lines)" if split else ""
     what = what or f"all {n_frames:,} frames"
     lines.append(f"  frames each stage can use (evaluate: with every image their lines name), of {what}:")
@@ -245,10 +227,13 @@ def render(inv: Inventory, split: Split | None, uses: list[StageUse], disk: dict
         lines.append(f"    {u.stage:<17} {u.usable:>8,}" + (f"   not: {why}" if why else ""))
     if any(NO_PACKET in u.reasons for u in uses):
         lines.append(f"    ({NO_PACKET_HINT})")
+    n = disk.get("density_frames", 0)
+    origin = f"measured on {n} of its frame{'s' if n > 1 else ''} at {disk['height']}x{disk['width']}"
+    origin = origin if n else "the real frame's at 256x512"
     lines.append(
         f"  cache ({disk['source']}, {disk['height']}x{disk['width']}): {disk['samples']:,} samples x "
         f"{disk['bytes_per_sample'] / 2**20:.2f} MiB = {_gib(disk['estimate_bytes'])} "
-        f"(target density {100 * disk['target_fraction']:.1f}%, {_density_origin(disk)}; "
+        f"(target density {100 * disk['target_fraction']:.1f}%, {origin}; "
         f"at most {_gib(disk['upper_bound_bytes'])})"
     )
     headers = "headers of each camera's first and last image (--all-headers: every image)"

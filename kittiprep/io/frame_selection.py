@@ -7,7 +7,7 @@ beyond the images it checks itself and adds to the same ``missing`` mapping.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.errors import KittiFormatError
@@ -39,20 +39,6 @@ class FoundFrame:
 
     def image(self, cam: int) -> Path:
         return self.images[self.cams.index(cam)]
-
-
-@dataclass(frozen=True)
-class FrameSelection:
-    """The frames selected, found and missing (frame key -> reason), in selection order, and how
-    they were chosen (JSON-ready)."""
-
-    found: tuple[FoundFrame, ...]
-    missing: dict[str, str] = field(default_factory=dict)
-    selection: dict = field(default_factory=dict)
-
-    @property
-    def count(self) -> int:
-        return len(self.found) + len(self.missing)
 
 
 def selected_refs(
@@ -98,16 +84,3 @@ def find_frames(
             continue
         found.append(FoundFrame(ref, paths, need, images))
     return found, missing
-
-
-def select_frames(
-    raw: Path,
-    split: Path | None = None,
-    drives: tuple[str, ...] = (),
-    cams: tuple[int, ...] | None = COLOR_CAMS,
-    image_ext: str = AUTO,
-) -> FrameSelection:
-    """:func:`selected_refs` then :func:`find_frames`: the selection's frames found and missing."""
-    refs, selection = selected_refs(raw, split, drives, image_ext)
-    found, missing = find_frames(raw, refs, cams, image_ext)
-    return FrameSelection(tuple(found), {ref.key: reason for ref, reason in missing}, selection)

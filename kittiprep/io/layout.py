@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,12 +117,10 @@ def detect_image_ext(root: str | Path, cams: tuple[int, ...] = COLOR_CAMS, image
         raise ValueError(f"image_ext: expected one of {(*IMAGE_EXTS, AUTO)}, got {image_ext!r}")
     root = Path(root)
     folders = [DrivePaths(root).image_dir(c) for c in cams]
-    counts: dict[str, int] = {}
+    counts: Counter = Counter()
     for folder in folders:
-        suffixes = [name.rpartition(".")[2].lower() for name in _names(folder)]
-        for ext in IMAGE_EXTS:
-            if n := suffixes.count(ext):
-                counts[ext] = counts.get(ext, 0) + n
+        suffixes = Counter(name.rpartition(".")[2].lower() for name in _names(folder))
+        counts.update({ext: suffixes[ext] for ext in IMAGE_EXTS if suffixes[ext]})
     if len(counts) == 1:
         return next(iter(counts))
     if len(counts) > 1:
@@ -280,11 +279,8 @@ def find_depth_maps(
     root: str | Path, drive_name: str, kind: str, subsets: tuple[str | None, ...] = (None, *DEPTH_SUBSETS)
 ) -> DepthMaps | None:
     """The first of ``root/[subset/]<drive>/proj_depth/<kind>`` that exists, or None."""
-    for subset in subsets:
-        maps = depth_maps(root, drive_name, kind, subset)
-        if maps.folder.is_dir():
-            return maps
-    return None
+    found = (depth_maps(root, drive_name, kind, subset) for subset in subsets)
+    return next((maps for maps in found if maps.folder.is_dir()), None)
 
 
 def depth_map_path(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import astuple, dataclass, fields
+from dataclasses import astuple, dataclass
 from pathlib import Path
 
 from kitbase.errors import KittiFormatError
@@ -42,45 +42,19 @@ orimode:       orientation mode of primary GPS receiver (see gps_mode_to_string)
 """
 
 N_FLOATS = 25
+# The packet's values in KITTI's order (its dataformat.txt names the third acceleration "ay" twice: it is az).
+FIELD_NAMES = (
+    *("lat", "lon", "alt", "roll", "pitch", "yaw", "vn", "ve", "vf", "vl", "vu", "ax", "ay", "az", "af", "al", "au"),
+    *("wx", "wy", "wz", "wf", "wl", "wu", "pos_accuracy", "vel_accuracy"),
+    *("navstat", "numsats", "posmode", "velmode", "orimode"),
+)
 
 
 @dataclass(frozen=True)
 class OxtsPacket:
-    """One OXTS packet, field names and order as in KITTI's ``dataformat.txt``."""
+    """One OXTS packet: the :data:`FIELD_NAMES`, the first :data:`N_FLOATS` floats, the others integers."""
 
-    lat: float
-    lon: float
-    alt: float
-    roll: float
-    pitch: float
-    yaw: float
-    vn: float
-    ve: float
-    vf: float
-    vl: float
-    vu: float
-    ax: float
-    ay: float
-    az: float
-    af: float
-    al: float
-    au: float
-    wx: float
-    wy: float
-    wz: float
-    wf: float
-    wl: float
-    wu: float
-    pos_accuracy: float
-    vel_accuracy: float
-    navstat: int
-    numsats: int
-    posmode: int
-    velmode: int
-    orimode: int
-
-
-FIELD_NAMES = tuple(f.name for f in fields(OxtsPacket))
+    __annotations__ = {name: float if i < N_FLOATS else int for i, name in enumerate(FIELD_NAMES)}
 
 
 def parse_oxts_line(line: str, path: str | Path = "<string>") -> OxtsPacket:

@@ -15,8 +15,7 @@ from kittiprep.cli import build_parser
 from kittiprep.commands.audit import AuditCommand
 from kittiprep.commands.cache import CacheCommand
 from kittiprep.commands.project import ProjectCommand
-from kittiprep.commands.synth import SynthCommand
-from kittiprep.commands.synth_mirror import MirrorCommand
+from kittiprep.commands.synth import MirrorCommand, SynthCommand
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig
 from kittiprep.synth.config import SynthConfig

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from kittiprep.io.frame_selection import find_frames, select_frames
+from kittiprep.io.frame_selection import find_frames, selected_refs
 from kittiprep.io.splits import FrameRef, parse_split_text
 from semidepth.cli import main
 from semidepth.evaluation.frames import Frames, items_from_split
@@ -45,9 +45,12 @@ def test_frames_found_and_missing_with_reasons(synth_drive, tmp_path):
     assert [(r.frame, why) for r, why in missing] == [(2, "no image_03"), (0, "drive not in the raw root")]
     left_only, _ = find_frames(raw, refs[1:2], (2,))
     assert [f.ref.frame for f in left_only] == [2]  # only the cameras asked for are needed
-    chosen = select_frames(raw, drives=(cfg.drive_name,))
-    assert chosen.count == 12 and chosen.missing == {f"{cfg.date}/{cfg.drive_name} 2": "no image_03"}
-    assert chosen.selection == {"drives": [cfg.drive_name], "frames": 12}
+    refs, selection = selected_refs(raw, drives=(cfg.drive_name,))
+    chosen, missing = find_frames(raw, refs)
+    assert len(chosen) + len(missing) == 12 and [(r.key, why) for r, why in missing] == [
+        (f"{cfg.date}/{cfg.drive_name} 2", "no image_03")
+    ]
+    assert selection == {"drives": [cfg.drive_name], "frames": 12}
 
 
 def test_right_image_lines_are_scored_on_camera_3(synth_drive, tiny_model, tmp_path):
