@@ -47,6 +47,12 @@ class Field:
     shape: tuple[int, ...]
     per_chunk: int = TABLE_CHUNK
 
+    def create(self, f: h5py.Group, data: np.ndarray | None = None) -> None:
+        """This dataset in ``f``, empty or holding ``data``; growable, ``per_chunk`` samples a chunk."""
+        storage = {"chunks": (self.per_chunk, *self.shape), "maxshape": (None, *self.shape), "track_times": False}
+        size = {"shape": (0, *self.shape)} if data is None else {"data": data}
+        f.create_dataset(self.name, dtype=self.dtype, **size, **storage)
+
 
 def per_sample_fields(height: int, width: int) -> tuple[Field, ...]:
     """The fixed-shape per-sample datasets, in checksum order."""
@@ -143,14 +149,7 @@ def sample_checksum(sample: Mapping[str, object], height: int, width: int) -> st
 
 def create_datasets(f: h5py.Group, height: int, width: int) -> None:
     for fld in per_sample_fields(height, width):
-        f.create_dataset(
-            fld.name,
-            shape=(0, *fld.shape),
-            maxshape=(None, *fld.shape),
-            dtype=fld.dtype,
-            chunks=(fld.per_chunk, *fld.shape),
-            track_times=False,
-        )
+        fld.create(f)
     table = {"maxshape": (None,), "track_times": False}
     for view in VIEWS:
         index, rho, offsets = sparse_names(view)

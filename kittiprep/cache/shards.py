@@ -91,15 +91,7 @@ def join_shards(cfg: CacheConfig, plan: BuildPlan, paths: dict[str, Path], out: 
                     ]
                     _virtual(f, fld.name, (n, *fld.shape), fld.dtype, pieces)
                 else:
-                    data = np.concatenate([handles[d][fld.name][j : j + k] for d, j, k, _ in runs])
-                    f.create_dataset(
-                        fld.name,
-                        data=data,
-                        dtype=fld.dtype,
-                        chunks=(fld.per_chunk, *fld.shape),
-                        maxshape=(None, *fld.shape),
-                        track_times=False,
-                    )
+                    fld.create(f, np.concatenate([handles[d][fld.name][j : j + k] for d, j, k, _ in runs]))
             checksums = np.concatenate([handles[d][CHECKSUM][j : j + k] for d, j, k, _ in runs])
             f.create_dataset(CHECKSUM, data=checksums, track_times=False)
             for view in VIEWS:

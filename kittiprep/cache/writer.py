@@ -69,9 +69,7 @@ class CacheWriter:
             raise
 
     def _start(self, fresh: Path, key: str, attrs: dict) -> None:
-        self.f.attrs.update(attrs)
-        self.f.attrs["build_key"] = key
-        self.f.attrs["samples_done"] = 0
+        self.f.attrs.update(attrs, build_key=key, samples_done=0)
         create_datasets(self.f, self.height, self.width)
         self.done = 0
         if self.tmp.exists():
@@ -91,18 +89,14 @@ class CacheWriter:
             self.f.flush()
             return
         n0, n1 = self.done, self.done + len(payloads)
-        for fld in self.fields:
-            ds = self.f[fld.name]
+        for name in (*(fld.name for fld in self.fields), CHECKSUM):
+            ds = self.f[name]
             ds.resize(n1, axis=0)
-            if fld.name in ("left", "right"):
+            if name in ("left", "right"):
                 for k, p in enumerate(payloads):  # one chunk per sample: write each directly
-                    ds[n0 + k] = p[fld.name]
-            else:
-                dtype = ds.dtype if fld.name != "provenance" else object
-                ds[n0:n1] = np.array([p[fld.name] for p in payloads], dtype=dtype)
-        checksum = self.f[CHECKSUM]
-        checksum.resize(n1, axis=0)
-        checksum[n0:n1] = np.array([p[CHECKSUM].encode() for p in payloads], dtype="S32")
+                    ds[n0 + k] = p[name]
+            else:  # strings: "S" datasets take ASCII str as bytes
+                ds[n0:n1] = np.array([p[name] for p in payloads], dtype=object if name == "provenance" else ds.dtype)
         for view in VIEWS:
             index_name, rho_name, offsets_name = sparse_names(view)
             offsets = self.f[offsets_name]

@@ -6,10 +6,11 @@ import argparse
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from kitbase.errors import KittiFormatError
 from kitbase.options import given, option
 from kittiprep.audit.config import AuditConfig
 from kittiprep.commands.common import add_config_options, add_projection_options
-from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW
+from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW, audit_folder, find_depth_maps
 from kittiprep.lidar_maps import ProjectionSpec
 
 PROJECTED_KINDS = {"raw": VELODYNE_RAW, "filtered": VELODYNE_FILTERED}  # --projected-kind -> folder under proj_depth
@@ -34,8 +35,6 @@ def projected_projection(spec: ProjectionSpec, drive: Path, projected: Path | No
     (default: the drive's ``velodyne_raw`` maps, else its ``velodyne_filtered`` ones), for filtered
     maps with the occlusion filter their ``meta.json`` records. KittiFormatError: no such maps, or
     filtered maps whose ``meta.json`` records no filter."""
-    from kitbase.errors import KittiFormatError
-    from kittiprep.io.layout import find_depth_maps
     from kittiprep.io.stage_files import locate, read_meta
 
     if projected is None:
@@ -61,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
     from kittiprep.audit.report import render_summary
     from kittiprep.audit.run import run_audit
     from kittiprep.audit.summary import summarize
-    from kittiprep.io.layout import audit_folder
 
     command = AuditCommand(**given(args, AuditCommand))
     fields = given(args, AuditConfig)

@@ -9,10 +9,8 @@ names are mutually exclusive.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 from kitbase.options import add_options
-from kittiprep.io.layout import AUTO, image_ext_option
 
 
 def add_config_options(p: argparse.ArgumentParser, cls: type, exclusive: tuple[str, ...] = ()) -> None:
@@ -29,14 +27,3 @@ def add_projection_options(p: argparse.ArgumentParser) -> None:
     add_options(p, ProjectionSpec, {"deskew": deskew}, skip=("velocity_model",))
     deskew.add_argument("--no-deskew", dest="deskew", action="store_const", const=False, default=argparse.SUPPRESS)
     add_options(p, ProjectionSpec, skip=("deskew",))  # after --no-deskew: usage shows [--deskew | --no-deskew]
-
-
-@dataclasses.dataclass(frozen=True)
-class _ImageExt:
-    image_ext: str = image_ext_option()
-
-
-def add_image_ext_option(p: argparse.ArgumentParser) -> None:
-    """``--image-ext`` for a command whose configuration has no such field (``args.image_ext``, default auto)."""
-    add_options(p, _ImageExt)
-    p.set_defaults(image_ext=AUTO)

@@ -50,9 +50,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from kitbase.options import add_options
     from kittiprep.cache.config import CacheConfig
     from kittiprep.cache.source import SOURCES
-    from kittiprep.commands.common import add_image_ext_option
+    from kittiprep.io.layout import AUTO
 
     default = (CacheConfig.__dataclass_fields__["height"].default, CacheConfig.__dataclass_fields__["width"].default)
     summary = "before a long job: dates, drives, frames, image sizes, gaps, usable frames per stage, cache disk"
@@ -67,6 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--source", choices=SOURCES, default=None, help=source_help)
     headers_help = "read every image's header (default: first and last per camera)"
     p.add_argument("--all-headers", action="store_true", help=headers_help)
-    add_image_ext_option(p)
+    add_options(p, CacheConfig, only=("image_ext",))  # --image-ext as `kittiprep cache` takes it
+    p.set_defaults(image_ext=AUTO)
     p.add_argument("--json", action="store_true", help="everything, every gap of every drive, as JSON")
     p.set_defaults(func=run)

@@ -124,12 +124,8 @@ def _read_headers(facts: DriveFacts, paths: DrivePaths, expected: tuple[int, int
         facts.sizes[cam] = sorted(sizes)
 
 
-def _maps(
-    root: Path | None, name: str, kind: str, subsets, suffixes: tuple[str, ...]
-) -> tuple[dict | None, str | None]:
-    if root is None:
-        return None, None
-    maps = find_depth_maps(root, name, kind, subsets)
+def _maps(root: Path | None, name: str, kind: str, subsets, suffixes: tuple) -> tuple[dict | None, str | None]:
+    maps = None if root is None else find_depth_maps(root, name, kind, subsets)
     if maps is None:
         return None, None
     found = {c: set().union(*(frame_numbers(maps.cam_dir(c), s) for s in suffixes)) for c in COLOR_CAMS}
@@ -168,9 +164,8 @@ def scan_root(
     ``raw`` (or a given annotated or projected root) does not exist."""
     raw = Path(raw)
     require_roots((raw, "raw data root"), (annotated, "annotated maps' root"), (projected, "projected maps' root"))
-    annotated = Path(annotated) if annotated is not None else None
-    projected = Path(projected) if projected is not None else None
-    inv = Inventory(raw, annotated, projected, {}, {}, all_headers)
+    roots = (None if r is None else Path(r) for r in (annotated, projected))
+    inv = Inventory(raw, *roots, {}, {}, all_headers)
     for date, name in raw_drives(raw):
         if date not in inv.dates:
             inv.dates[date] = _date_facts(raw / date)

@@ -14,12 +14,10 @@ from kitbase.errors import KittiFormatError
 from kittiprep.io.layout import (
     ANNOTATED_MAP_RE,
     AUTO,
-    COLOR_CAMS,
     DATE_DRIVE_RE,
     DRIVE_NAME_RE,
     RAW_IMAGE_RE,
     DrivePaths,
-    detect_image_ext,
     raw_drives,
 )
 from kittiprep.io.text import read_text
@@ -140,23 +138,16 @@ def read_split(path: str | Path) -> Split:
     return parse_split_text(read_text(path), path)
 
 
-def drive_frames(drive_dir: Path, image_ext: str = AUTO) -> list[int]:
-    """Sorted frames with an image of camera 2 or 3 (a frame lacking one is kept: the stage reports it)."""
-    paths = DrivePaths(drive_dir, detect_image_ext(drive_dir, COLOR_CAMS, image_ext))
-    if not paths.image_dir(2).is_dir():
-        raise KittiFormatError(paths.image_dir(2), "not a raw drive: image_02/data is missing")
-    return sorted(set(paths.image_frames(2)) | set(paths.image_frames(3)))
-
-
 def discover_frames(raw: Path, drives: tuple[str, ...] = (), image_ext: str = AUTO) -> list[FrameRef]:
-    """Every frame of the named drives (or of all under ``raw``), by drive then frame."""
+    """Every frame with an image of camera 2 or 3 (a frame lacking one is kept: the stage reports it) of the
+    named drives (or of all under ``raw``), by drive then frame."""
     raw = Path(raw)
     if not raw.is_dir():
         raise KittiFormatError(raw, "raw data root does not exist")
     if drives:
         names = [parse_drive_name(d) for d in drives]
         for date, drive in names:
-            if not DrivePaths.in_raw(raw, date, drive).root.is_dir():
+            if not (raw / date / drive).is_dir():
                 raise KittiFormatError(raw / date / drive, "drive folder does not exist")
     else:
         names = raw_drives(raw)
@@ -164,6 +155,9 @@ def discover_frames(raw: Path, drives: tuple[str, ...] = (), image_ext: str = AU
             raise KittiFormatError(raw, "no drive folders (<date>/<date>_drive_<NNNN>_sync) under the raw root")
     out: dict[tuple[str, int], FrameRef] = {}
     for date, drive in names:
-        for frame in drive_frames(raw / date / drive, image_ext):
+        paths = DrivePaths.in_raw(raw, date, drive, image_ext)
+        if not paths.image_dir(2).is_dir():
+            raise KittiFormatError(paths.image_dir(2), "not a raw drive: image_02/data is missing")
+        for frame in sorted(set(paths.image_frames(2)) | set(paths.image_frames(3))):
             out.setdefault((drive, frame), FrameRef(date, drive, frame))
     return list(out.values())

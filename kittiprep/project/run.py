@@ -81,12 +81,8 @@ class ProjectSummary:
         return "\n".join(lines)
 
 
-def output_maps(cfg: ProjectConfig, drive_name: str) -> DepthMaps:
-    return depth_maps(cfg.out, drive_name, cfg.kind)
-
-
 def _outputs(cfg: ProjectConfig, inputs: DriveInputs, frame: int) -> dict[int, Path]:
-    maps = output_maps(cfg, inputs.paths.name)
+    maps = depth_maps(cfg.out, inputs.paths.name, cfg.kind)
     return {c: maps.path(c, frame, cfg.format) for c in cfg.cams}
 
 
@@ -114,11 +110,6 @@ def _project_frame(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec
     return FrameResult(frame, "done", details["points"], tuple(int(np.count_nonzero(maps[c])) for c in cfg.cams))
 
 
-def _remove_temporaries(cfg: ProjectConfig, inputs: DriveInputs) -> None:
-    for cam in cfg.cams:
-        remove_dead_temporaries(output_maps(cfg, inputs.paths.name).cam_dir(cam))
-
-
 def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     """Project every frame of ``cfg.drive``, one run at a time per drive folder (OutputLockedError).
     Bad input raises KittiFormatError, or with ``skip_bad`` is recorded (``bad_frames``) and skipped."""
@@ -127,11 +118,13 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
     spec = replace(cfg.projection, deskew=deskew)
     if cfg.out.exists() and not cfg.out.is_dir():
         raise KittiFormatError(cfg.out, "output path is a file; expected a folder")
-    maps = output_maps(cfg, inputs.paths.name)
-    for cam in cfg.cams:
-        maps.cam_dir(cam).mkdir(parents=True, exist_ok=True)
+    maps = depth_maps(cfg.out, inputs.paths.name, cfg.kind)
+    cam_dirs = [maps.cam_dir(cam) for cam in cfg.cams]
+    for folder in cam_dirs:
+        folder.mkdir(parents=True, exist_ok=True)
     with run_lock(maps.folder / LOCK_NAME, maps.folder):
-        _remove_temporaries(cfg, inputs)  # left by a killed run
+        for folder in cam_dirs:
+            remove_dead_temporaries(folder)  # left by a killed run
         frames = list(inputs.frames)
         summary = ProjectSummary(
             drive=str(inputs.paths.root),
@@ -142,34 +135,27 @@ def run_projection(cfg: ProjectConfig, progress: bool = True) -> ProjectSummary:
             notice=inputs.notice,
             image_size=inputs.calib.image_size,
         )
-        points, filled = [], []
         work = SkipFinished(
             partial(_project_frame, cfg, inputs, spec), None if cfg.overwrite else partial(_is_done, cfg, inputs)
         )
         try:
             with run_chunks(work, frames, chunk=CHUNK, jobs=cfg.n_jobs, desc="project", progress=progress) as results:
-                for part in results:
-                    for r in part:
-                        if r == SKIPPED:
-                            summary.skipped += 1
-                        elif r.status == "done":
-                            summary.done += 1
-                            points.append(r.n_points)
-                            filled.append(r.filled)
-                        else:
-                            summary.bad.append(r.error)
+                rows = [r for part in results for r in part]
         finally:
-            _remove_temporaries(cfg, inputs)
-        summary.bad.sort()
-        if points:
-            summary.points_per_scan = float(np.mean(points))
-            summary.filled_per_camera = {c: float(np.mean([f[i] for f in filled])) for i, c in enumerate(cfg.cams)}
-        _write_meta(cfg, inputs, spec, summary.bad)  # missing frames and the notice come from inputs
+            for folder in cam_dirs:
+                remove_dead_temporaries(folder)
+        done = [r for r in rows if r != SKIPPED and r.status == "done"]
+        summary.skipped, summary.done = rows.count(SKIPPED), len(done)
+        summary.bad = sorted(summary.bad + [r.error for r in rows if r != SKIPPED and r.status == "bad"])
+        if done:
+            summary.points_per_scan = float(np.mean([r.n_points for r in done]))
+            summary.filled_per_camera = {c: float(np.mean([r.filled[i] for r in done])) for i, c in enumerate(cfg.cams)}
+        _write_meta(maps, cfg, inputs, spec, summary.bad)  # missing frames and the notice come from inputs
         summary.seconds = time.perf_counter() - t0
         return summary
 
 
-def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, bad: list[str]) -> None:
+def _write_meta(maps: DepthMaps, cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, bad: list[str]) -> None:
     """``meta.json``: how the maps were made (read by audit and cache) and the frames left out."""
     meta = {
         "generator": "kittiprep project",
@@ -185,4 +171,4 @@ def _write_meta(cfg: ProjectConfig, inputs: DriveInputs, spec: ProjectionSpec, b
         "missing_frames": {str(f): r for f, r in inputs.missing},
         "notice": inputs.notice or None,
     }
-    write_meta(output_maps(cfg, inputs.paths.name), meta)
+    write_meta(maps, meta)
