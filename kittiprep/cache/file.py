@@ -1,5 +1,9 @@
 """The cache file: the one place that opens it (``h5py.File``), checks it (:func:`open_cache`)
-and reads its attributes and samples. The layout itself is :mod:`kittiprep.cache.schema`'s."""
+and reads its attributes and samples. The layout itself is :mod:`kittiprep.cache.schema`'s.
+
+``kittiprep verify-cache`` (:func:`verify_cache`) checks the structure first (:func:`structure_problems`),
+then each sample: readable, its checksum, no NaN/inf, values in range; each problem names the sample and its frame.
+"""
 
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ from kittiprep.cache.schema import (
     sample_checksum,
     sparse_names,
 )
+from kittiprep.geometry.projection import MIN_DEPTH  # not from cache.config: open3d is behind it
 
 REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "width", "split", "config")
 REQUIRED_ATTRS += ("n_samples", "target_resize")
@@ -264,3 +269,75 @@ def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
 def read_attributes(path: str | Path, structure: bool = True) -> CacheAttributes:
     with open_cache(path, structure) as cache:
         return cache.attrs
+
+
+RHO_MAX = 1.0 / MIN_DEPTH * (1 + 1e-6)
+MAX_LISTED = 50
+
+
+@dataclass
+class VerifyReport:
+    """Outcome of :func:`verify_cache`."""
+
+    path: Path
+    samples: int = 0
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def render(self) -> str:
+        head = f"verify-cache: {self.path}: {self.samples} samples, "
+        if self.ok:
+            return head + "OK (schema, counts, shapes, values, checksums)"
+        lines = [head + f"{len(self.problems)} problem(s)"] + [f"  {p}" for p in self.problems[:MAX_LISTED]]
+        if len(self.problems) > MAX_LISTED:
+            lines.append(f"  ... and {len(self.problems) - MAX_LISTED} more")
+        return "\n".join(lines)
+
+
+def _values(sample: dict, height: int, width: int) -> list[str]:
+    problems = []
+    for view in VIEWS:
+        index_name, rho_name, _ = sparse_names(view)
+        index, rho = np.asarray(sample[index_name]), np.asarray(sample[rho_name])
+        if not np.all(np.isfinite(rho)):
+            problems.append(f"{view} targets hold NaN or inf")
+        elif rho.size and (rho.min() <= 0 or rho.max() > RHO_MAX):
+            problems.append(f"{view} inverse depth outside (0, {1 / MIN_DEPTH:g}] 1/m: [{rho.min():g}, {rho.max():g}]")
+        if index.size and (index.max() >= height * width or np.any(np.diff(index.astype(np.int64)) <= 0)):
+            problems.append(f"{view} target pixels not ascending inside {height}x{width}")
+    for name in ("bf", "K_left", "K_right"):
+        if not np.all(np.isfinite(sample[name])):
+            problems.append(f"{name} holds NaN or inf")
+    if not sample["bf"] > 0:
+        problems.append(f"bf = {sample['bf']}, expected > 0")
+    focal = {name: np.diag(np.asarray(sample[name]))[:2] for name in ("K_left", "K_right")}
+    problems += [f"{name}: focal lengths must be positive" for name, f in focal.items() if not np.all(f > 0)]
+    if np.any(np.asarray(sample["original_size"]) <= 0):
+        problems.append(f"original size {sample['original_size']} is not positive")
+    return problems
+
+
+def verify_cache(path: str | Path) -> VerifyReport:
+    """Every problem of a cache file (KittiFormatError: unreadable, other schema, unfinished, empty)."""
+    path = Path(path)
+    report = VerifyReport(path)
+    with open_cache(path, structure=False) as cache:
+        require_finished(cache)
+        height, width = cache.attrs.resolution
+        report.problems = structure_problems(cache.h5, height, width)
+        if report.problems:
+            return report
+        n = report.samples = require_samples(cache)
+        stored = cache.checksums()
+        for i in range(n):
+            try:
+                sample = cache.read(i)
+            except (OSError, ValueError, RuntimeError) as exc:
+                report.problems.append(f"sample {i}: unreadable ({exc})")
+                continue
+            found = [cache.checksum_problem(sample, stored[i]), *_values(sample, height, width)]
+            report.problems += [f"{describe_sample(i, sample)}: {p}" for p in found if p]
+    return report

@@ -9,6 +9,7 @@ checksum (up to ``samples_done``; same plan and schema only) and replaces the ol
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -53,36 +54,28 @@ class CacheWriter:
 
     def __init__(self, out: Path, height: int, width: int, key: str, attrs: dict) -> None:
         self.out, self.tmp = Path(out), partial_path(Path(out))
-        self.height, self.width = height, width
         self.fields = per_sample_fields(height, width)
         fresh = self.tmp.with_name(self.tmp.name + ".new")
         fresh.unlink(missing_ok=True)  # left by a run killed while salvaging
         self.f: h5py.Group | None = None
         try:
             self.f = create_file(fresh)
-            self._start(fresh, key, attrs)
+            self.f.attrs.update(attrs, build_key=key, samples_done=0)
+            create_datasets(self.f, height, width)
+            self.done = 0
+            if self.tmp.exists():
+                salvaged = verified_samples(self.tmp, key)
+                while batch := list(itertools.islice(salvaged, SALVAGE_BATCH)):
+                    self.append(batch)
+            self.resumed_from = self.done
+            self.f.flush()
+            os.replace(fresh, self.tmp)  # the open handle follows the file
         except BaseException:  # e.g. a full disk: leave no fresh file beside the old one
             if self.f is not None:
                 with contextlib.suppress(OSError):
                     self.f.close()
             fresh.unlink(missing_ok=True)
             raise
-
-    def _start(self, fresh: Path, key: str, attrs: dict) -> None:
-        self.f.attrs.update(attrs, build_key=key, samples_done=0)
-        create_datasets(self.f, self.height, self.width)
-        self.done = 0
-        if self.tmp.exists():
-            batch: list[dict] = []
-            for sample in verified_samples(self.tmp, key):
-                batch.append(sample)
-                if len(batch) == SALVAGE_BATCH:
-                    self.append(batch)
-                    batch = []
-            self.append(batch)
-        self.resumed_from = self.done
-        self.f.flush()
-        os.replace(fresh, self.tmp)  # the open handle follows the file
 
     def append(self, payloads: Sequence[dict]) -> None:
         if not payloads:

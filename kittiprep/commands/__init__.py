@@ -1,6 +1,6 @@
-"""One module per ``kittiprep`` subcommand, each with ``register(subparsers)``.
+"""The ``kittiprep`` subcommands, a few per module, each module with ``register(subparsers)``.
 
-``register`` adds the parser and sets ``func`` to a handler taking the parsed arguments and
+``register`` adds the parsers and sets ``func`` to a handler taking the parsed arguments and
 returning an exit code; handlers build the typed configuration from the arguments.
 """
 
@@ -8,7 +8,5 @@ returning an exit code; handlers build the typed configuration from the argument
 COMMAND_MODULES = (
     "kittiprep.commands.synth",  # synth, synth-mirror, selection-mirror
     "kittiprep.commands.inspect",
-    "kittiprep.commands.project",
-    "kittiprep.commands.audit",
-    "kittiprep.commands.cache",
+    "kittiprep.commands.stages",  # project, audit-occlusions, cache, verify-cache
 )

@@ -20,7 +20,7 @@ def _density(args: argparse.Namespace, source: str, refs: list) -> tuple[float, 
     where they cannot be read."""
     from kitbase.errors import KittiFormatError
     from kittiprep.cache.config import CacheConfig
-    from kittiprep.cache.sample import measured_density
+    from kittiprep.cache.plan import measured_density
     from kittiprep.cache.source import TargetSource
 
     height, width = args.resolution

@@ -23,11 +23,8 @@ def run_synth(args: argparse.Namespace) -> int:
         f"{summary['annotated_frames']} annotated frames ({100 * summary['annotated_density']:.1f}% of pixels), "
         f"{100 * summary['occluded_fraction']:.1f}% of in-image points occluded, {summary['seconds']:.1f} s"
     )
-    maps, truth = (
-        cfg.root.annotated_maps(cfg.drive_name, cfg.subset).folder,
-        cfg.root.truth_drive(cfg.drive_name).folder,
-    )
-    print(f"  annotated maps: {maps}  ground truth: {truth}")
+    maps = cfg.root.annotated_maps(cfg.drive_name, cfg.subset).folder
+    print(f"  annotated maps: {maps}  ground truth: {cfg.root.truth_drive(cfg.drive_name).folder}")
     return 0
 
 

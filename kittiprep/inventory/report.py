@@ -90,7 +90,7 @@ def all_frames(inv: Inventory) -> list[FrameRef]:
 
 def cache_disk(n_samples: int, height: int, width: int, source: str, density: tuple[float, int] | None = None) -> dict:
     """Bytes of a cache of ``n_samples`` at ``height x width``: estimated at ``density`` (``(share, frames)``
-    of :func:`kittiprep.cache.sample.measured_density`), else at the share measured on the real frame
+    of :func:`kittiprep.cache.plan.measured_density`), else at the share measured on the real frame
     at 256 x 512 (of the annotated maps, or raw LiDAR for the LiDAR sources); and the bound with every
     pixel a target."""
     if density is None or density[1] == 0:

@@ -42,12 +42,8 @@ orimode:       orientation mode of primary GPS receiver (see gps_mode_to_string)
 """
 
 N_FLOATS = 25
-# The packet's values in KITTI's order (its dataformat.txt names the third acceleration "ay" twice: it is az).
-FIELD_NAMES = (
-    *("lat", "lon", "alt", "roll", "pitch", "yaw", "vn", "ve", "vf", "vl", "vu", "ax", "ay", "az", "af", "al", "au"),
-    *("wx", "wy", "wz", "wf", "wl", "wu", "pos_accuracy", "vel_accuracy"),
-    *("navstat", "numsats", "posmode", "velmode", "orimode"),
-)
+# The packet's values, named as in DATAFORMAT but the third acceleration, which KITTI's file misnames "ay".
+FIELD_NAMES = tuple("az" if i == 13 else line.split(":")[0] for i, line in enumerate(DATAFORMAT.splitlines()))
 
 
 @dataclass(frozen=True)

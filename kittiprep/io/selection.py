@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.atomic import write_text_atomic
 from kitbase.errors import KittiFormatError
 from kittiprep.io.layout import DRIVE_PATTERN
 
@@ -80,8 +81,6 @@ def selection_frames(root: str | Path) -> tuple[list[SelectionFrame], dict[str, 
 
 def write_intrinsics(path: Path, K: np.ndarray) -> None:
     """Write a 3 x 3 K as the layout's one line of nine numbers, atomically."""
-    from kitbase.atomic import write_text_atomic
-
     K = np.asarray(K, dtype=np.float64)
     if K.shape != (3, 3):
         raise ValueError(f"K: expected (3, 3), got {K.shape}")

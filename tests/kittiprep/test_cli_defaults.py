@@ -12,9 +12,7 @@ from kitbase.options import flag_name, flags, given
 from kittiprep.audit.config import AuditConfig
 from kittiprep.cache.config import CacheConfig
 from kittiprep.cli import build_parser
-from kittiprep.commands.audit import AuditCommand
-from kittiprep.commands.cache import CacheCommand
-from kittiprep.commands.project import ProjectCommand
+from kittiprep.commands.stages import AuditCommand, CacheCommand, ProjectCommand
 from kittiprep.commands.synth import MirrorCommand, SynthCommand
 from kittiprep.lidar_maps import ProjectionSpec
 from kittiprep.project.config import ProjectConfig

@@ -11,7 +11,7 @@ import pytest
 
 from kittiprep.cache.build import build_cache
 from kittiprep.cache.config import CacheConfig
-from kittiprep.cache.verify import verify_cache
+from kittiprep.cache.file import verify_cache
 
 distributed = pytest.importorskip(
     "distributed", reason="dask[distributed] is an optional dependency (extras 'test', 'cluster')"
@@ -27,7 +27,7 @@ def client():
 
 
 def test_sharded_build_on_dask_equals_the_single_machine_cache(linked, tmp_path, client, cache_io):
-    from kittiprep.cache.shards import build_sharded
+    from kittiprep.cache.build import build_sharded
 
     read_datasets, assert_same = cache_io
     raw, annotated, first = linked(5, drive="9001")
@@ -65,7 +65,7 @@ def test_sharded_build_on_dask_equals_the_single_machine_cache(linked, tmp_path,
 
 
 def test_the_dataset_reads_a_joined_cache(linked, tmp_path, client):
-    from kittiprep.cache.shards import build_sharded
+    from kittiprep.cache.build import build_sharded
     from semidepth.data.dataset import CacheDataset
 
     raw, annotated, _ = linked(3, drive="9001")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from kitbase.errors import KittiFormatError
-from kittiprep.cache.verify import verify_cache
+from kittiprep.cache.file import verify_cache
 from kittiprep.cli import main
 from kittiprep.testing import empty_cache
 
