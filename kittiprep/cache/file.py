@@ -66,10 +66,7 @@ class CacheAttributes:
     @classmethod
     def of(cls, attrs: Any) -> CacheAttributes:
         values = {k: decode_value(v) for k, v in attrs.items()}
-
-        def optional_int(name: str) -> int | None:
-            return int(values[name]) if name in values else None
-
+        n_samples, samples_done = (int(values[k]) if k in values else None for k in ("n_samples", "samples_done"))
         return cls(
             schema_version=int(values.get("schema_version", -1)),
             height=int(values.get("height", 0)),
@@ -77,8 +74,8 @@ class CacheAttributes:
             source=str(values.get("source", "")),
             target_resize=str(values.get("target_resize", "")),
             complete=bool(values.get("complete", False)),
-            n_samples=optional_int("n_samples"),
-            samples_done=optional_int("samples_done"),
+            n_samples=n_samples,
+            samples_done=samples_done,
             build_key=str(values["build_key"]) if values.get("build_key") else None,
             config=json.loads(values.get("config") or "{}"),
             values=values,
@@ -201,9 +198,8 @@ class CacheFile:
         return out
 
     def checksum_problem(self, sample: dict, stored: bytes) -> str | None:
-        if sample_checksum(sample, *self.attrs.resolution).encode() != stored:
-            return "checksum mismatch (data changed since the build)"
-        return None
+        same = sample_checksum(sample, *self.attrs.resolution).encode() == stored
+        return None if same else "checksum mismatch (data changed since the build)"
 
     def read_checked(self, i: int, stored: bytes) -> dict[str, object]:
         """:meth:`read`, checked against its build-time checksum ``stored`` (KittiFormatError)."""

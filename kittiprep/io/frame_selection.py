@@ -67,8 +67,7 @@ def find_frames(
     """``refs`` split into the frames whose images of ``cams`` exist (None: the cameras each frame's
     split lines name) and the others with their reasons, in order."""
     layouts: dict[str, DrivePaths] = {}
-    found: list[FoundFrame] = []
-    missing: list[tuple[FrameRef, str]] = []
+    found, missing = [], []
     for ref in refs:
         if ref.drive not in layouts:
             layouts[ref.drive] = DrivePaths.in_raw(raw, ref.date, ref.drive, image_ext, COLOR_CAMS)

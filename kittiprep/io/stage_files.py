@@ -49,11 +49,8 @@ def locate(roots: Path | Sequence[Path], drive_name: str, kind: str, what: str) 
 
 
 def projected_map_path(maps: DepthMaps, cam: int, frame: int) -> Path | None:
-    for ext in MAP_FORMATS:
-        path = maps.path(cam, frame, ext)
-        if path.is_file():
-            return path
-    return None
+    paths = (maps.path(cam, frame, ext) for ext in MAP_FORMATS)
+    return next((path for path in paths if path.is_file()), None)
 
 
 def read_projected(maps: DepthMaps, cam: int, frame: int, size: tuple[int, int]) -> np.ndarray:

@@ -62,8 +62,8 @@ class ProjectSummary:
             f"  motion compensation: {'on' if self.deskew else 'off'}" + (f" ({self.notice})" if self.notice else ""),
             f"  points per scan: {self.points_per_scan:,.0f}",
         ]
+        w, h = self.image_size
         for cam, filled in sorted(self.filled_per_camera.items()):
-            w, h = self.image_size
             lines.append(
                 f"  camera {cam}: {filled:,.0f} pixels filled per frame ({100 * filled / (w * h):.2f}% of {w}x{h})"
             )
