@@ -1,5 +1,9 @@
 """The cache file: the one place that opens it (``h5py.File``), checks it (:func:`open_cache`)
-and reads its attributes and samples. The layout itself is :mod:`kittiprep.cache.schema`'s."""
+and reads its attributes and samples. The layout itself is :mod:`kittiprep.cache.schema`'s.
+
+``kittiprep verify-cache`` (:func:`verify_cache`) checks the structure first (:func:`structure_problems`),
+then each sample: readable, its checksum, no NaN/inf, values in range; each problem names the sample and its frame.
+"""
 
 from __future__ import annotations
 
@@ -23,22 +27,19 @@ from kittiprep.cache.schema import (
     sample_checksum,
     sparse_names,
 )
+from kittiprep.geometry.projection import MIN_DEPTH  # not from cache.config: open3d is behind it
 
 REQUIRED_ATTRS = ("schema_version", "package_version", "source", "height", "width", "split", "config")
 REQUIRED_ATTRS += ("n_samples", "target_resize")
 
 
-def _h5(path: Path, mode: str) -> h5py.File:
-    return h5py.File(path, mode)
-
-
 def create_file(path: str | Path) -> h5py.File:
-    return _h5(Path(path), "w")
+    return h5py.File(path, "w")
 
 
 def edit_file(path: str | Path) -> h5py.File:
     """Read-write, unchecked (for tests that damage a file on purpose)."""
-    return _h5(Path(path), "r+")
+    return h5py.File(path, "r+")
 
 
 @dataclass(frozen=True)
@@ -65,10 +66,7 @@ class CacheAttributes:
     @classmethod
     def of(cls, attrs: Any) -> CacheAttributes:
         values = {k: decode_value(v) for k, v in attrs.items()}
-
-        def optional_int(name: str) -> int | None:
-            return int(values[name]) if name in values else None
-
+        n_samples, samples_done = (int(values[k]) if k in values else None for k in ("n_samples", "samples_done"))
         return cls(
             schema_version=int(values.get("schema_version", -1)),
             height=int(values.get("height", 0)),
@@ -76,8 +74,8 @@ class CacheAttributes:
             source=str(values.get("source", "")),
             target_resize=str(values.get("target_resize", "")),
             complete=bool(values.get("complete", False)),
-            n_samples=optional_int("n_samples"),
-            samples_done=optional_int("samples_done"),
+            n_samples=n_samples,
+            samples_done=samples_done,
             build_key=str(values["build_key"]) if values.get("build_key") else None,
             config=json.loads(values.get("config") or "{}"),
             values=values,
@@ -103,9 +101,7 @@ def structure_problems(f: h5py.File, height: int, width: int) -> list[str]:
         counts[name] = ds.shape[0]
     for view in VIEWS:
         index, rho, offsets = sparse_names(view)
-        for name in (index, rho, offsets):
-            if name not in f:
-                problems.append(f"dataset {name!r} is missing")
+        problems += [f"dataset {name!r} is missing" for name in (index, rho, offsets) if name not in f]
         if problems:
             continue
         if f[index].dtype != SPARSE_DTYPES[index] or f[rho].dtype != SPARSE_DTYPES[rho]:
@@ -202,9 +198,8 @@ class CacheFile:
         return out
 
     def checksum_problem(self, sample: dict, stored: bytes) -> str | None:
-        if sample_checksum(sample, *self.attrs.resolution).encode() != stored:
-            return "checksum mismatch (data changed since the build)"
-        return None
+        same = sample_checksum(sample, *self.attrs.resolution).encode() == stored
+        return None if same else "checksum mismatch (data changed since the build)"
 
     def read_checked(self, i: int, stored: bytes) -> dict[str, object]:
         """:meth:`read`, checked against its build-time checksum ``stored`` (KittiFormatError)."""
@@ -240,7 +235,7 @@ def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
     if not path.is_file():
         raise KittiFormatError(path, "cache file does not exist")
     try:
-        h5 = _h5(path, "r")
+        h5 = h5py.File(path, "r")
     except OSError as exc:
         raise KittiFormatError(path, f"not a readable HDF5 file ({exc})") from None
     cache = CacheFile(h5, path)
@@ -270,3 +265,75 @@ def open_cache(path: str | Path, structure: bool = True) -> CacheFile:
 def read_attributes(path: str | Path, structure: bool = True) -> CacheAttributes:
     with open_cache(path, structure) as cache:
         return cache.attrs
+
+
+RHO_MAX = 1.0 / MIN_DEPTH * (1 + 1e-6)
+MAX_LISTED = 50
+
+
+@dataclass
+class VerifyReport:
+    """Outcome of :func:`verify_cache`."""
+
+    path: Path
+    samples: int = 0
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def render(self) -> str:
+        head = f"verify-cache: {self.path}: {self.samples} samples, "
+        if self.ok:
+            return head + "OK (schema, counts, shapes, values, checksums)"
+        lines = [head + f"{len(self.problems)} problem(s)"] + [f"  {p}" for p in self.problems[:MAX_LISTED]]
+        if len(self.problems) > MAX_LISTED:
+            lines.append(f"  ... and {len(self.problems) - MAX_LISTED} more")
+        return "\n".join(lines)
+
+
+def _values(sample: dict, height: int, width: int) -> list[str]:
+    problems = []
+    for view in VIEWS:
+        index_name, rho_name, _ = sparse_names(view)
+        index, rho = np.asarray(sample[index_name]), np.asarray(sample[rho_name])
+        if not np.all(np.isfinite(rho)):
+            problems.append(f"{view} targets hold NaN or inf")
+        elif rho.size and (rho.min() <= 0 or rho.max() > RHO_MAX):
+            problems.append(f"{view} inverse depth outside (0, {1 / MIN_DEPTH:g}] 1/m: [{rho.min():g}, {rho.max():g}]")
+        if index.size and (index.max() >= height * width or np.any(np.diff(index.astype(np.int64)) <= 0)):
+            problems.append(f"{view} target pixels not ascending inside {height}x{width}")
+    for name in ("bf", "K_left", "K_right"):
+        if not np.all(np.isfinite(sample[name])):
+            problems.append(f"{name} holds NaN or inf")
+    if not sample["bf"] > 0:
+        problems.append(f"bf = {sample['bf']}, expected > 0")
+    focal = {name: np.diag(np.asarray(sample[name]))[:2] for name in ("K_left", "K_right")}
+    problems += [f"{name}: focal lengths must be positive" for name, f in focal.items() if not np.all(f > 0)]
+    if np.any(np.asarray(sample["original_size"]) <= 0):
+        problems.append(f"original size {sample['original_size']} is not positive")
+    return problems
+
+
+def verify_cache(path: str | Path) -> VerifyReport:
+    """Every problem of a cache file (KittiFormatError: unreadable, other schema, unfinished, empty)."""
+    path = Path(path)
+    report = VerifyReport(path)
+    with open_cache(path, structure=False) as cache:
+        require_finished(cache)
+        height, width = cache.attrs.resolution
+        report.problems = structure_problems(cache.h5, height, width)
+        if report.problems:
+            return report
+        n = report.samples = require_samples(cache)
+        stored = cache.checksums()
+        for i in range(n):
+            try:
+                sample = cache.read(i)
+            except (OSError, ValueError, RuntimeError) as exc:
+                report.problems.append(f"sample {i}: unreadable ({exc})")
+                continue
+            found = [cache.checksum_problem(sample, stored[i]), *_values(sample, height, width)]
+            report.problems += [f"{describe_sample(i, sample)}: {p}" for p in found if p]
+    return report

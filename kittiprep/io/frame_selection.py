@@ -7,7 +7,7 @@ beyond the images it checks itself and adds to the same ``missing`` mapping.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.errors import KittiFormatError
@@ -41,20 +41,6 @@ class FoundFrame:
         return self.images[self.cams.index(cam)]
 
 
-@dataclass(frozen=True)
-class FrameSelection:
-    """The frames selected, found and missing (frame key -> reason), in selection order, and how
-    they were chosen (JSON-ready)."""
-
-    found: tuple[FoundFrame, ...]
-    missing: dict[str, str] = field(default_factory=dict)
-    selection: dict = field(default_factory=dict)
-
-    @property
-    def count(self) -> int:
-        return len(self.found) + len(self.missing)
-
-
 def selected_refs(
     raw: Path, split: Path | None = None, drives: tuple[str, ...] = (), image_ext: str = AUTO
 ) -> tuple[list[FrameRef], dict]:
@@ -81,8 +67,7 @@ def find_frames(
     """``refs`` split into the frames whose images of ``cams`` exist (None: the cameras each frame's
     split lines name) and the others with their reasons, in order."""
     layouts: dict[str, DrivePaths] = {}
-    found: list[FoundFrame] = []
-    missing: list[tuple[FrameRef, str]] = []
+    found, missing = [], []
     for ref in refs:
         if ref.drive not in layouts:
             layouts[ref.drive] = DrivePaths.in_raw(raw, ref.date, ref.drive, image_ext, COLOR_CAMS)
@@ -98,16 +83,3 @@ def find_frames(
             continue
         found.append(FoundFrame(ref, paths, need, images))
     return found, missing
-
-
-def select_frames(
-    raw: Path,
-    split: Path | None = None,
-    drives: tuple[str, ...] = (),
-    cams: tuple[int, ...] | None = COLOR_CAMS,
-    image_ext: str = AUTO,
-) -> FrameSelection:
-    """:func:`selected_refs` then :func:`find_frames`: the selection's frames found and missing."""
-    refs, selection = selected_refs(raw, split, drives, image_ext)
-    found, missing = find_frames(raw, refs, cams, image_ext)
-    return FrameSelection(tuple(found), {ref.key: reason for ref, reason in missing}, selection)

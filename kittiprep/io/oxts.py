@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import astuple, dataclass, fields
+from dataclasses import astuple, dataclass
 from pathlib import Path
 
 from kitbase.errors import KittiFormatError
@@ -42,45 +42,15 @@ orimode:       orientation mode of primary GPS receiver (see gps_mode_to_string)
 """
 
 N_FLOATS = 25
+# The packet's values, named as in DATAFORMAT but the third acceleration, which KITTI's file misnames "ay".
+FIELD_NAMES = tuple("az" if i == 13 else line.split(":")[0] for i, line in enumerate(DATAFORMAT.splitlines()))
 
 
 @dataclass(frozen=True)
 class OxtsPacket:
-    """One OXTS packet, field names and order as in KITTI's ``dataformat.txt``."""
+    """One OXTS packet: the :data:`FIELD_NAMES`, the first :data:`N_FLOATS` floats, the others integers."""
 
-    lat: float
-    lon: float
-    alt: float
-    roll: float
-    pitch: float
-    yaw: float
-    vn: float
-    ve: float
-    vf: float
-    vl: float
-    vu: float
-    ax: float
-    ay: float
-    az: float
-    af: float
-    al: float
-    au: float
-    wx: float
-    wy: float
-    wz: float
-    wf: float
-    wl: float
-    wu: float
-    pos_accuracy: float
-    vel_accuracy: float
-    navstat: int
-    numsats: int
-    posmode: int
-    velmode: int
-    orimode: int
-
-
-FIELD_NAMES = tuple(f.name for f in fields(OxtsPacket))
+    __annotations__ = {name: float if i < N_FLOATS else int for i, name in enumerate(FIELD_NAMES)}
 
 
 def parse_oxts_line(line: str, path: str | Path = "<string>") -> OxtsPacket:
