@@ -16,14 +16,10 @@ PIPELINES = {
 USAGE = "usage: python -m pipelines {" + ",".join(PIPELINES) + "} [options]"
 
 
-def _help() -> str:
-    rows = "\n".join(f"  {name:<10}{what}" for name, what in PIPELINES.items())
-    return f"{USAGE}\n\npipelines:\n{rows}\n\n'python -m pipelines NAME --help' lists a pipeline's options."
-
-
 def _main(argv: list[str]) -> int:
     if argv[:1] in (["-h"], ["--help"]):
-        print(_help())
+        rows = "\n".join(f"  {name:<10}{what}" for name, what in PIPELINES.items())
+        print(f"{USAGE}\n\npipelines:\n{rows}\n\n'python -m pipelines NAME --help' lists a pipeline's options.")
         return 0
     if not argv or argv[0] not in PIPELINES:
         got = f"unknown pipeline {argv[0]!r}" if argv else "no pipeline named"

@@ -58,6 +58,8 @@ from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 
+from joblib import delayed
+
 from kitbase.options import flags, option
 from kitbase.protocol import MAX_DEPTH_M
 from kitbase.resize import TARGET_RESIZES
@@ -73,6 +75,7 @@ from semidepth.train.config import TrainConfig
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import MODEL_NAME
 
+Run = tuple[str, int, Path, Path]  # row, seed, its held-out metrics JSON, its metrics.jsonl
 REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames
 # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
 FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)
@@ -88,10 +91,8 @@ def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path
         share = cache_artifacts(path, projected, audits)
         found[name] = asdict(share) | {"share": share.share, "original_share": share.original_share}
         pixels = f"{share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%)"
-        print(
-            f"[artifact-share] {name}: {pixels} are the audit's farther points ({share.rule}-resized {share.source} targets)",
-            flush=True,
-        )
+        targets = f"{share.rule}-resized {share.source} targets"
+        print(f"[artifact-share] {name}: {pixels} are the audit's farther points ({targets})", flush=True)
     write_text_atomic(out, json.dumps(found, indent=1) + "\n")
 
 
@@ -122,25 +123,23 @@ def build(args: AblationConfig) -> Pipeline:
         steps.build_cache(base, reference, "annotated", names, target_resize="zbuffer")
         steps.write_cache_split(reference, frames)
 
-    def write_test_split() -> None:
-        steps.write_split(split, [d.name for d in test], {d.name: d.frames for d in test})
-
     # Synthesis, projection and audit of the world, and the reference cache.
     tests = {"test": [vars(d) for d in test]}
+    write_test_split = partial(steps.write_split, split, [d.name for d in test], {d.name: d.frames for d in test})
     projected = tuple(steps.projected_folder(proj, n) for n in names)
     synthesize = partial(steps.synth_drives, synth, train + test, jobs=args.jobs)
     sweeps = tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in train + test)
     project = partial(steps.project_drives, trained, proj, args.jobs)
     audit_run = partial(steps.audit_drives, trained, layout.annotated, proj, audit, args.jobs)
     audited = tuple(steps.audit_report(audit, n) for n in names)
-    zbuffer, reference_made = {"source": "annotated", "target_resize": "zbuffer", **size}, (reference, frames)
+    zbuffer, made = {"source": "annotated", "target_resize": "zbuffer", **size}, (reference, frames)
     stages = [
         Stage("synth", synthesize, sweeps, params={"train": [vars(d) for d in train]} | tests, clear=(synth,)),
         Stage("split", write_test_split, (split,), after=("synth",), params=tests),
         Stage("project", project, tuple(p / META_NAME for p in projected), after=("synth",), clear=projected),
         Stage("audit", audit_run, audited, after=("project",), clear=(audit,)),
-        steps.cache_stage(
-            f"cache-{REFERENCE_CACHE}", cache_reference, reference, ("synth",), zbuffer, outputs=reference_made
+        replace(
+            steps.cache_stage(f"cache-{REFERENCE_CACHE}", cache_reference, reference, ("synth",), zbuffer), outputs=made
         ),
     ]
     if any(key.startswith("filtered-") for key in caches):
@@ -152,9 +151,7 @@ def build(args: AblationConfig) -> Pipeline:
     # One training cache per target source and resize rule, of the reference cache's frames.
     lidar = replace(base, projected=proj, audits=audit)
     inputs = {"annotated": base, "filtered": replace(lidar, projection=FILTER)}
-    for key, path in caches.items():
-        if key == REFERENCE_CACHE:
-            continue
+    for key, path in ((k, p) for k, p in caches.items() if k != REFERENCE_CACHE):
         source, resize = key.split("-")
 
         def make(source=source, resize=resize, path=path) -> None:
@@ -214,14 +211,10 @@ def build(args: AblationConfig) -> Pipeline:
 
 
 def write_table(
-    work: Path,
-    results: list[tuple[str, int, Path, Path]],
-    curves: list[tuple[str, Path]],
-    args: argparse.Namespace,
-    shares: Path | None = None,
+    work: Path, results: list[Run], curves: list[tuple[str, Path]], args, shares: Path | None = None
 ) -> None:
     """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs'
-    files and, where given, :func:`write_artifact_shares`' file."""
+    files (``args``: :class:`AblationConfig`'s fields) and, where given, :func:`write_artifact_shares`' file."""
     seeds = list(args.seeds)
     # Entry i of a row is seed seeds[i]'s run in every row (the seed-matched reading pairs them so).
     by_run = {(name, seed): path for name, seed, path, _ in results}
@@ -399,23 +392,21 @@ def parse_args(argv: list[str] | None = None) -> AblationConfig:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     with pipeline_lock(args.out):
-        _run(args)
+        pipeline = build(args)
+        if args.parallel == 1 or args.only:
+            pipeline.run(args.only, args.force, restart=args.restart)
+        else:  # the runs in parallel processes, between the stages before them and the table
+            from kittiprep.stage_runner import worker_pool
+
+            runs = training_stages(pipeline)
+            pipeline.run(
+                [s.name for s in pipeline.stages if s.name not in (*runs, "table")], args.force, restart=args.restart
+            )
+            pending = [
+                s.name for s in pipeline.stages if s.name in runs and (args.force or not pipeline.is_complete(s)[0])
+            ]
+            with worker_pool(args.parallel) as pool:
+                pool(delayed(_run_stage)(args, n) for n in pending)
+            pipeline.run(["table"], args.force, restart=args.restart)
     print(f"table: {args.out / 'ablation.md'}")
     return 0
-
-
-def _run(args: AblationConfig) -> None:
-    pipeline = build(args)
-    if args.parallel == 1 or args.only:
-        pipeline.run(args.only, args.force, restart=args.restart)
-        return
-    from joblib import delayed
-
-    from kittiprep.stage_runner import worker_pool
-
-    runs = training_stages(pipeline)
-    pipeline.run([s.name for s in pipeline.stages if s.name not in (*runs, "table")], args.force, restart=args.restart)
-    pending = [s.name for s in pipeline.stages if s.name in runs and (args.force or not pipeline.is_complete(s)[0])]
-    with worker_pool(args.parallel) as pool:
-        pool(delayed(_run_stage)(args, n) for n in pending)
-    pipeline.run(["table"], args.force, restart=args.restart)

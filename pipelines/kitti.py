@@ -72,11 +72,6 @@ def metrics_path(work: Path, protocol: str, what: str = "network") -> Path:
     return work / f"{what}_{protocol}.json"
 
 
-def split_name(path: Path) -> str:
-    """A split as a user names it: ``eigen/test_files.txt``."""
-    return f"{path.parent.name}/{path.name}"
-
-
 def training(args: argparse.Namespace) -> Preset:
     """The ``--preset`` with every training option given on top (ValueError naming the option)."""
     return overridden(preset(getattr(args, "preset", PAPER.name)), args, steps.preset_options(KittiConfig))
@@ -158,15 +153,17 @@ def build(args: KittiConfig) -> Pipeline:
         steps.build_cache, inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize
     )
 
+    net_metrics, blind_metrics = (
+        tuple(metrics_path(work, k, w) for k in REPORT_PROTOCOLS) for w in ("network", "image_blind")
+    )
+
     def evaluate():
-        for name in REPORT_PROTOCOLS:
-            out = metrics_path(work, name)
+        for name, out in zip(REPORT_PROTOCOLS, net_metrics):
             steps.evaluate_run(model, steps.Scoring(raw, annotated, test, truth, PROTOCOLS[name]), out, height, width)
 
     def baseline():
         steps.image_blind_baseline(proj, args.train_split, blind)
-        for name in REPORT_PROTOCOLS:
-            out = metrics_path(work, name, "image_blind")
+        for name, out in zip(REPORT_PROTOCOLS, blind_metrics):
             steps.evaluate_depth_file(blind, steps.Scoring(raw, annotated, test, protocol=PROTOCOLS[name]), out)
 
     def report():
@@ -183,17 +180,13 @@ def build(args: KittiConfig) -> Pipeline:
     reports = tuple(steps.audit_report(audit, d.name) for d in audited)
     protocols = {"protocols": list(REPORT_PROTOCOLS)}
     scored = {"truth": str(truth) if truth else None} | protocols
-    blind_metrics = tuple(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)
+    cache_inputs = (*annotated_roots, args.train_split, *maps, *flags)
     stages = [
         Stage("project", project, tuple(m / META_NAME for m in maps), inputs=raw_roots, params=deskew, clear=(proj,)),
         Stage("audit", audit_run, reports, ("project",), (*annotated_roots, *audited_maps), deskew, clear=(audit,)),
-        steps.cache_stage(
-            "cache", cache_run, cache, ("audit",), cache_params, (*annotated_roots, args.train_split, *maps, *flags)
-        ),
+        steps.cache_stage("cache", cache_run, cache, ("audit",), cache_params, cache_inputs),
         steps.train_stage("train", cache, run_dir, opts, after=("cache",)),
-        Stage(
-            "evaluate", evaluate, tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS), ("train",), (test,), scored
-        ),
+        Stage("evaluate", evaluate, net_metrics, ("train",), (test,), scored),
         Stage("baseline", baseline, (blind, *blind_metrics), ("project",), (args.train_split, test, *maps), protocols),
         Stage("report", report, (work / "report.md",), after=("evaluate", "baseline", "audit")),
     ]
@@ -243,7 +236,7 @@ def write_kitti_report(args: KittiConfig, roots: tuple[Path, Path], audits: dict
     items, _ = items_from_split(raw, annotated, test_split)
     shown = [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)]
     pictures = rep.heldout_pictures(run_dir / MODEL_NAME, shown, work, config["height"], config["width"])
-    tname, ename = split_name(train_split), split_name(test_split)
+    tname, ename = (f"{p.parent.name}/{p.name}" for p in (train_split, test_split))  # as a user names them
     about_paper = " `paper`: the SemiDepth paper's Table 1 on the Eigen test frames (not these frames unless the split is theirs)."
 
     def table(name: str) -> str:
@@ -256,17 +249,15 @@ def write_kitti_report(args: KittiConfig, roots: tuple[Path, Path], audits: dict
     train_drives = {(f.date, f.drive) for f in train.frames}
     compensation = "where OXTS exists" if deskew is None else ("on" if deskew else "off")
     protocols = " and ".join(f"`{k}`" for k in REPORT_PROTOCOLS)
-    ran = "\n".join(
-        [
-            f"- Training: `{tname}` ({_plural(len(train.frames), 'frame')} of {_plural(len(train_drives), 'drive')}), "
-            f"targets `{args.source}`, motion compensation {compensation}.",
-            f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
-            f"{run_length(config)}, recipe `{config['recipe']}`, learning rate {config['lr']:g}, seed {config['seed']}.",
-            f"- Test: `{ename}` ({_plural(len(test.frames), 'frame')}), scored on protocols {protocols} "
-            f"(as `semidepth evaluate --protocol` scores them); the image-blind baseline is the per-pixel "
-            f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
-            f"scored like the network.",
-        ]
+    ran = (
+        f"- Training: `{tname}` ({_plural(len(train.frames), 'frame')} of {_plural(len(train_drives), 'drive')}), "
+        f"targets `{args.source}`, motion compensation {compensation}.\n"
+        f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
+        f"{run_length(config)}, recipe `{config['recipe']}`, learning rate {config['lr']:g}, seed {config['seed']}.\n"
+        f"- Test: `{ename}` ({_plural(len(test.frames), 'frame')}), scored on protocols {protocols} "
+        f"(as `semidepth evaluate --protocol` scores them); the image-blind baseline is the per-pixel "
+        f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
+        f"scored like the network."
     )
     audited = (
         "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kitbase.atomic import write_text_atomic
+from kitbase.atomic import write_bytes_atomic, write_text_atomic
 from kitbase.metrics import METRIC_NAMES
 from kitbase.protocol import MAX_DEPTH_M, MIN_DEPTH_M
 from semidepth.evaluation.pictures import coloured as _coloured
@@ -40,12 +40,8 @@ def audit_section(report_dir: Path) -> str:
     summary = (report_dir / AUDIT_SUMMARY).read_text()
     doc = json.loads((report_dir / AUDIT_REPORT).read_text())
     overlays = sorted((report_dir / AUDIT_FIGURES).glob(audit_overlay("*", 2)))
-    lines = [
-        "Raw LiDAR against the annotated maps (`kittiprep audit-occlusions`):",
-        "",
-        f"```\n{summary.rstrip()}\n```",
-        "",
-    ]
+    head = "Raw LiDAR against the annotated maps (`kittiprep audit-occlusions`):"
+    lines = [head, "", f"```\n{summary.rstrip()}\n```", ""]
     top = report_dir.parent.parent
     if overlays:
         lines.append(f"![LiDAR overlay with occlusion artifacts (magenta)]({overlays[0].relative_to(top)})")
@@ -71,6 +67,7 @@ def _heldout_frame(net, image: Path, truth_path: Path, settings) -> tuple:
     return rgb, truth, pred, valid, top, evaluate_image(pred, truth, settings).abs_rel
 
 
+Shown = list[tuple[str, Path, Path]]  # held-out frames: (name, left image, truth PNG)
 ERROR_MAX = 0.5  # the top of the relative error's colour scale
 HELDOUT_TITLES = (
     "input (left image)",
@@ -80,9 +77,7 @@ HELDOUT_TITLES = (
 )
 
 
-def heldout_figure(
-    model: Path, frames: list[tuple[str, Path, Path]], out: Path, height: int, width: int
-) -> tuple[Path, list[float]]:
+def heldout_figure(model: Path, frames: Shown, out: Path, height: int, width: int) -> tuple[Path, list[float]]:
     """Held-out frames, one row each: input | predicted depth | dense truth (inverse depth, one scale per
     row) | ``|pred - truth| / truth``, with the Abs Rel over the whole image; ``frames``: ``(name, left
     image, dense truth PNG)``; ``height``, ``width``: the network's input. Returns ``(out, per-frame Abs Rel)``."""
@@ -122,15 +117,12 @@ def heldout_figure(
 POINT_SIZE = 3  # sparse truth drawn as squares of this side (the nearest point wins), to be seen at the frame's size
 
 
-def heldout_pictures(
-    model: Path, frames: list[tuple[str, Path, Path]], out_dir: Path, height: int, width: int
-) -> list[tuple[Path, float]]:
+def heldout_pictures(model: Path, frames: Shown, out_dir: Path, height: int, width: int) -> list[tuple[Path, float]]:
     """Held-out real frames, one PNG each at the frame's size (``out_dir/heldout_<drive>_<frame>_<side>.png``):
     input, predicted depth, the sparse truth's points and the relative error at them, stacked, with the
     Abs Rel (Garg crop, 80 m); ``name`` as ``<date>/<drive> <frame> <l|r>``. Returns ``(picture, Abs Rel)`` each."""
     import cv2
 
-    from kitbase.atomic import atomic_path
     from semidepth.evaluation.inference import load_inference_model
     from semidepth.evaluation.protocol import EvalSettings
 
@@ -156,8 +148,7 @@ def heldout_pictures(
         ok, png = cv2.imencode(".png", cv2.cvtColor(np.concatenate(panels), cv2.COLOR_RGB2BGR))
         if not ok:
             raise ValueError(f"{path}: the picture could not be encoded")
-        with atomic_path(path) as tmp:
-            tmp.write_bytes(png.tobytes())
+        write_bytes_atomic(path, png.tobytes())
         out.append((path, float(abs_rel)))
     return out
 
@@ -207,11 +198,8 @@ def audit_table(reports: dict[str, Path]) -> str:
         points = sum(g["n_points"] for g in groups)
         overlap = sum(g["n_points"] * (g["overlap_fraction"] or 0) for g in groups)
         far = sum(g["n_points"] * (g["overlap_fraction"] or 0) * (g["artifact_fraction"] or 0) for g in groups)
-        mean = {
-            k: sum(g[k] * g["frames"] for g in groups) / frames
-            for k in METRIC_NAMES
-            if all(g.get(k) is not None for g in groups)
-        }
+        known = [k for k in METRIC_NAMES if all(g.get(k) is not None for g in groups)]
+        mean = {k: sum(g[k] * g["frames"] for g in groups) / frames for k in known}
         fractions = {"overlap_fraction": overlap / points if points else None}
         fractions["artifact_fraction"] = far / overlap if overlap else None
         rows.append(line(f"all {len(reports)} drives", dict(cam=cam, deskew=deskew, frames=frames) | mean | fractions))
@@ -277,22 +265,18 @@ def training_section(
     train_s, val_s = sum(r["seconds"] for r in steps), sum(r["val_seconds"] for r in val)
     milestones = ", ".join(f"{m:.0%}" for m in config["lr_milestones"])
     ingredients = ", ".join(f"{k} `{config[k]}`" for k in INGREDIENTS)
-    return "\n".join(
-        [
-            "synth -> project -> audit-occlusions -> cache (audited targets: the projected maps minus the audit's 'farther' "
-            "pixels) -> train (scoring the held-out drive as it goes) -> evaluate.",
-            "",
-            f"- Data: synthetic drive {train_name} ({train_frames} frames; training: the frames with annotated maps) and "
-            f"{test_name} ({test_frames} frames, held out: validation and evaluation only).",
-            f"- Network: {config['encoder']} encoder at {config['height']}x{config['width']}, batch {config['batch_size']}, "
-            f"{len(steps)} steps, seed {config['seed']}, mode `{config['mode']}`"
-            + ("" if config["use_lr"] else ", no left-right term")
-            + ".",
-            f"- Recipe `{config['recipe']}`: {ingredients}.",
-            f"- Adam {tuple(config['betas'])}, learning rate {config['lr']:g}, x{config['lr_gamma']:g} at {milestones} of the steps.",
-            f"- Time: training {train_s:.0f} s ({train_s / max(len(steps), 1):.2f} s/step), validation {val_s:.1f} s "
-            f"({len(val)} times). A CPU demo: the figures show learning on a small world, not the paper's accuracy.",
-        ]
+    lr_term = "" if config["use_lr"] else ", no left-right term"
+    return (
+        "synth -> project -> audit-occlusions -> cache (audited targets: the projected maps minus the audit's 'farther' "
+        "pixels) -> train (scoring the held-out drive as it goes) -> evaluate.\n\n"
+        f"- Data: synthetic drive {train_name} ({train_frames} frames; training: the frames with annotated maps) and "
+        f"{test_name} ({test_frames} frames, held out: validation and evaluation only).\n"
+        f"- Network: {config['encoder']} encoder at {config['height']}x{config['width']}, batch {config['batch_size']}, "
+        f"{len(steps)} steps, seed {config['seed']}, mode `{config['mode']}`{lr_term}.\n"
+        f"- Recipe `{config['recipe']}`: {ingredients}.\n"
+        f"- Adam {tuple(config['betas'])}, learning rate {config['lr']:g}, x{config['lr_gamma']:g} at {milestones} of the steps.\n"
+        f"- Time: training {train_s:.0f} s ({train_s / max(len(steps), 1):.2f} s/step), validation {val_s:.1f} s "
+        f"({len(val)} times). A CPU demo: the figures show learning on a small world, not the paper's accuracy."
     )
 
 

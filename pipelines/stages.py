@@ -48,13 +48,6 @@ class Stage:
     clear: tuple[Path, ...] = ()
 
 
-def newest_file(path: Path) -> Path:
-    """``path`` itself, or for a folder the most recently modified file or folder in it."""
-    if not path.is_dir():
-        return path
-    return max((path, *path.rglob("*")), key=lambda p: p.stat().st_mtime)
-
-
 def changed_settings(recorded: dict, given: dict) -> str:
     """``"lr 0.0001 -> 0.001, seed 0 -> 1"``: the parameters that differ, as recorded and as given."""
     given = json.loads(json.dumps(given, default=str))
@@ -116,8 +109,7 @@ class Pipeline:
         if len(set(names)) != len(names):
             raise ValueError(f"stage names must be unique, got {names}")
         for i, stage in enumerate(self.stages):
-            unknown = [a for a in stage.after if a not in names[:i]]
-            if unknown:
+            if unknown := [a for a in stage.after if a not in names[:i]]:
                 raise ValueError(f"stage {stage.name!r}: upstream stages {unknown} are not defined before it")
 
     def stamp(self, name: str) -> Path:
@@ -131,7 +123,8 @@ class Pipeline:
         for path in stage.inputs:
             if not path.exists():
                 return f"input missing: {path}"
-            if (newest := newest_file(path)).stat().st_mtime > since:
+            newest = max((path, *path.rglob("*")), key=lambda p: p.stat().st_mtime) if path.is_dir() else path
+            if newest.stat().st_mtime > since:
                 return f"input newer: {newest}"
         return None
 
@@ -149,8 +142,7 @@ class Pipeline:
             return CONTINUE, "interrupted: continuing it"
         if changed:
             return (REDO, f"settings changed ({changed})") if made else (RUN, "settings changed, no output left")
-        missing = next((p for p in stage.outputs if not p.exists()), None)
-        if missing is not None:
+        if (missing := next((p for p in stage.outputs if not p.exists()), None)) is not None:
             return CONTINUE, f"output missing: {missing}"
         stale = self._stale(stage, stamp.stat().st_mtime)
         return (REDO, stale) if stale else (SKIP, "up to date")
@@ -172,8 +164,7 @@ class Pipeline:
         """Run the stages not complete (``only``: just these; ``force``: redo them; ``restart``: redo the
         changed ones rather than raise StageRefused); returns the seconds per stage that ran."""
         only = set(only)
-        unknown = only - {s.name for s in self.stages}
-        if unknown:
+        if unknown := only - {s.name for s in self.stages}:
             raise ValueError(f"unknown stages {sorted(unknown)}; the pipeline has {[s.name for s in self.stages]}")
         spent = {}
         for stage in (s for s in self.stages if not only or s.name in only):

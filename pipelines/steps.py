@@ -160,16 +160,8 @@ def build_cache(inputs: CacheInputs, out: Path, source: str, drives=(), split=No
     resize = {} if target_resize is None else {"target_resize": target_resize}
     roots = {k: v for k, v in vars(inputs).items() if k != "audits"}
     drives = () if split else tuple(drives)
-    build(
-        CacheConfig(out=out, drives=drives, split=split, source=source, flags=flags, **roots, **resize), progress=False
-    )
-
-
-def cache_files(cache: Path) -> tuple[Path, Path]:
-    """A cache file and the partial file its unfinished build resumes from: what a stage building it owns."""
-    from kittiprep.cache.writer import partial_path
-
-    return cache, partial_path(cache)
+    config = CacheConfig(out=out, drives=drives, split=split, source=source, flags=flags, **roots, **resize)
+    build(config, progress=False)
 
 
 def merged_root(roots: list[Path], view: Path) -> Path:
@@ -215,13 +207,12 @@ def write_cache_split(cache: Path, path: Path) -> None:
 
 def cache_frames(cache: Path) -> list[tuple[str, str, int]]:
     """``(date, drive, frame)`` of every sample of ``cache``, in the cache's order."""
+    from contextlib import closing
+
     from semidepth.data.dataset import CacheDataset
 
-    ds = CacheDataset(cache)
-    try:
+    with closing(CacheDataset(cache)) as ds:
         return [ds.frame_id(i) for i in range(len(ds))]
-    finally:
-        ds.close()
 
 
 def require_frames_of(cache: Path, reference: Path) -> None:
@@ -334,11 +325,12 @@ def evaluate_depth_file(predictions: Path, on: Scoring, out: Path) -> dict:
     return json.loads(out.read_text())
 
 
-def cache_stage(name: str, build: Any, cache: Path, after: tuple[str, ...], params: dict, inputs=(), outputs=None):
-    """The stage running ``build()`` to make ``cache`` (``outputs``: the cache unless given); it owns the
-    cache and its partial file."""
-    made = outputs or (cache,)
-    return Stage(name, build, made, after=after, inputs=inputs, params=params, clear=cache_files(cache))
+def cache_stage(name: str, build: Any, cache: Path, after: tuple[str, ...], params: dict, inputs=()) -> Stage:
+    """The stage running ``build()`` to make ``cache``; it owns the cache and the partial file its unfinished
+    build resumes from."""
+    from kittiprep.cache.writer import partial_path
+
+    return Stage(name, build, (cache,), after=after, inputs=inputs, params=params, clear=(cache, partial_path(cache)))
 
 
 def train_stage(name: str, cache: Path, run_dir: Path, options: dict, after: tuple[str, ...]) -> Stage:
