@@ -49,14 +49,6 @@ def _remove(path: Path) -> None:
         path.unlink(missing_ok=True)
 
 
-def _fsync_folder(folder: Path) -> None:
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 @contextlib.contextmanager
 def atomic_path(path: str | Path, durable: bool = False) -> Iterator[Path]:
     """``with atomic_path(p) as tmp:`` write a file or folder at ``tmp``, renamed to ``p`` on success
@@ -70,8 +62,12 @@ def atomic_path(path: str | Path, durable: bool = False) -> Iterator[Path]:
     except BaseException:
         _remove(tmp)
         raise
-    if durable:
-        _fsync_folder(path.parent)
+    if durable:  # the rename itself, on disk
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
 
 @contextlib.contextmanager

@@ -10,7 +10,7 @@ mean((pred - gt)^2 / gt)); ``mae`` (m); ``irmse``, ``imae`` of 1/pred - 1/gt (1/
 from __future__ import annotations
 
 import warnings
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -40,8 +40,7 @@ class DepthMetrics:
 
     def as_dict(self, names: tuple[str, ...] = METRIC_NAMES) -> dict[str, float]:
         """``names`` (default the paper's seven) by value, natural units."""
-        values = asdict(self)
-        return {k: values[k] for k in names}
+        return {k: getattr(self, k) for k in names}
 
     @classmethod
     def mean(cls, items: list[DepthMetrics]) -> DepthMetrics:

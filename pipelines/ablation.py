@@ -60,6 +60,7 @@ from pathlib import Path
 
 from joblib import delayed
 
+from kitbase.atomic import write_text_atomic
 from kitbase.options import flags, option
 from kitbase.protocol import MAX_DEPTH_M
 from kitbase.resize import TARGET_RESIZES
@@ -67,7 +68,6 @@ from kittiprep.io.layout import META_NAME, VELODYNE_FILTERED, SynthRoot, depth_m
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
 from pipelines import ablation_table as tables
 from pipelines import steps
-from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
 from pipelines.report import write_report
 from pipelines.stages import ANY, Pipeline, RunFlags, Stage, command, parse, pipeline_lock
@@ -83,7 +83,6 @@ FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)
 
 def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:
     """``artifact_share.json``: per row, the share of its cache's targets that are the audit's ``farther`` points."""
-    from kitbase.atomic import write_text_atomic
     from kittiprep.cache.artifacts import cache_artifacts
 
     found = {}
@@ -254,20 +253,20 @@ def write_table(
     sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_tests))
     curve_runs: dict[str, list[dict[int, float]]] = {}
     for name, path in curves:
-        curve_runs.setdefault(name, []).append(read_curve(path))
+        curve_runs.setdefault(name, []).append(tables.read_curve(path))
     if curve_runs:
-        figure = curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
+        figure = tables.curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
         curve_text = (
             f"{', '.join(curve_runs)} trained for {args.curve_steps} steps (seeds {list(args.curve_seeds)}, otherwise the ablation's "
             f"settings), held-out Abs Rel every {args.curve_every} steps (the held-out drives' annotated maps at "
-            f"{args.height}x{args.width}, Garg crop). {order_sentence(curve_runs)}\n\n"
-            f"![learning curve]({figure.name})\n\n" + curve_table(curve_runs)
+            f"{args.height}x{args.width}, Garg crop). {tables.order_sentence(curve_runs)}\n\n"
+            f"![learning curve]({figure.name})\n\n" + tables.curve_table(curve_runs)
         )
         sections.append(("Learning curve", curve_text))
-    at_budget = {name: [read_curve(j) for n, _, _, j in results if n == name] for name in rows}
+    at_budget = {name: [tables.read_curve(j) for n, _, _, j in results if n == name] for name in rows}
     validation = (
         "Held-out Abs Rel (annotated maps at the training resolution) at a quarter, half, three quarters and "
-        "the end of every run, mean ± std over seeds.\n\n" + curve_table(at_budget)
+        "the end of every run, mean ± std over seeds.\n\n" + tables.curve_table(at_budget)
     )
     sections.append(("Validation during the ablation's runs", validation))
     sections += [(f"Held-out metrics {label}", tables.metrics_table(rows, region)) for region, label in tables.REGIONS]
@@ -376,8 +375,7 @@ class AblationConfig(RunFlags):
         if self.curve_rows is None:
             object.__setattr__(self, "curve_rows", study.curve_rows)
         rows = [r.name for r in study.rows]
-        outside = [n for n in self.curve_rows if n not in rows]
-        if outside:
+        if outside := [n for n in self.curve_rows if n not in rows]:
             raise ValueError(f"--curve-rows: {outside} are not rows of --study {self.study} ({', '.join(rows)})")
 
 
@@ -393,20 +391,17 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     with pipeline_lock(args.out):
         pipeline = build(args)
+        run = partial(pipeline.run, force=args.force, restart=args.restart)
         if args.parallel == 1 or args.only:
-            pipeline.run(args.only, args.force, restart=args.restart)
+            run(args.only)
         else:  # the runs in parallel processes, between the stages before them and the table
             from kittiprep.stage_runner import worker_pool
 
-            runs = training_stages(pipeline)
-            pipeline.run(
-                [s.name for s in pipeline.stages if s.name not in (*runs, "table")], args.force, restart=args.restart
-            )
-            pending = [
-                s.name for s in pipeline.stages if s.name in runs and (args.force or not pipeline.is_complete(s)[0])
-            ]
+            runs, stage = training_stages(pipeline), {s.name: s for s in pipeline.stages}
+            run([n for n in stage if n not in (*runs, "table")])
+            pending = [n for n in runs if args.force or not pipeline.is_complete(stage[n])[0]]
             with worker_pool(args.parallel) as pool:
                 pool(delayed(_run_stage)(args, n) for n in pending)
-            pipeline.run(["table"], args.force, restart=args.restart)
+            run(["table"])
     print(f"table: {args.out / 'ablation.md'}")
     return 0

@@ -58,8 +58,7 @@ def build(
     """The demo's stages: the training drives and the held-out drive, trained as ``training`` says."""
     height, width = training["height"], training["width"]
     synth, proj, audit, cache = work / "synth", work / "projected", work / "audit", work / "cache"
-    trained = [steps.drive_dir(synth, d) for d in train_drives]
-    names = [d.name for d in train_drives]
+    trained, names = [steps.drive_dir(synth, d) for d in train_drives], [d.name for d in train_drives]
     layout = SynthRoot(synth)
     raw, annotated, truth = layout.raw, layout.annotated, layout.truth
     run_dir, metrics, split = work / "run", work / "metrics.json", work / "test_split.txt"

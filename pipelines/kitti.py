@@ -142,9 +142,6 @@ def build(args: KittiConfig) -> Pipeline:
     projection = ProjectionSpec(deskew=args.deskew)
     blind, model, test = work / "image_blind.npy", run_dir / MODEL_NAME, args.test_split
 
-    def per_drive(fn, chosen: list[Path]):
-        return partial(steps.per_drive, fn, chosen, args.jobs, args.dask)
-
     src = TargetSource(args.source)
     projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
     lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
@@ -174,8 +171,11 @@ def build(args: KittiConfig) -> Pipeline:
     cache_params = {"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew}
     maps = tuple(steps.projected_folder(proj, d.name) for d in drives)
     flags = tuple(steps.flags_folder(audit, d.name) for d in audited)
-    project = per_drive(lambda d: steps.project_drives([d], proj, 1, projection), drives)
-    audit_run = per_drive(lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited)
+    pool = (args.jobs, args.dask)  # of the per-drive stages: joblib's workers, the Dask scheduler
+    project = partial(steps.per_drive, lambda d: steps.project_drives([d], proj, 1, projection), drives, *pool)
+    audit_run = partial(
+        steps.per_drive, lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited, *pool
+    )
     audited_maps = tuple(steps.projected_folder(proj, d.name) for d in audited)
     reports = tuple(steps.audit_report(audit, d.name) for d in audited)
     protocols = {"protocols": list(REPORT_PROTOCOLS)}
@@ -223,8 +223,7 @@ def write_kitti_report(args: KittiConfig, roots: tuple[Path, Path], audits: dict
     from semidepth.evaluation.image_blind import spaced
 
     (raw, annotated), train_split, test_split, deskew = roots, args.train_split, args.test_split, args.deskew
-    work = args.out.resolve()
-    run_dir = work / "run"
+    work, run_dir = args.out.resolve(), args.out.resolve() / "run"
     config = json.loads((run_dir / CONFIG_NAME).read_text())
     net = {k: json.loads(metrics_path(work, k).read_text()) for k in REPORT_PROTOCOLS}
     blind = {k: json.loads(metrics_path(work, k, "image_blind").read_text()) for k in REPORT_PROTOCOLS}
