@@ -178,9 +178,7 @@ def scale_intrinsics(K: np.ndarray, src_size: tuple[int, int], dst_size: tuple[i
     out = np.array(K, dtype=np.float64, copy=True)
     if out.shape != (3, 3):
         raise ValueError(f"K: expected (3, 3), got {out.shape}")
-    out[0, 0] *= sx
-    out[0, 1] *= sx
-    out[0, 2] = (out[0, 2] + 0.5) * sx - 0.5
+    out[0, :2] *= sx  # fx and the skew
     out[1, 1] *= sy
-    out[1, 2] = (out[1, 2] + 0.5) * sy - 0.5
+    out[:2, 2] = (out[:2, 2] + 0.5) * (sx, sy) - 0.5
     return out

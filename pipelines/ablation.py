@@ -210,10 +210,10 @@ def build(args: AblationConfig) -> Pipeline:
 
 
 def write_table(
-    work: Path, results: list[Run], curves: list[tuple[str, Path]], args, shares: Path | None = None
+    work: Path, results: list[Run], curves: list[tuple[str, Path]], args: argparse.Namespace, shares: Path | None = None
 ) -> None:
     """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs'
-    files (``args``: :class:`AblationConfig`'s fields) and, where given, :func:`write_artifact_shares`' file."""
+    files and, where given, :func:`write_artifact_shares`' file."""
     seeds = list(args.seeds)
     # Entry i of a row is seed seeds[i]'s run in every row (the seed-matched reading pairs them so).
     by_run = {(name, seed): path for name, seed, path, _ in results}
@@ -251,9 +251,7 @@ def write_table(
     sections.append((heading, reading))
     paired_tests = tables.paired_table(tables.claim_tests(rows, study.claims, test=tables.paired))
     sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_tests))
-    curve_runs: dict[str, list[dict[int, float]]] = {}
-    for name, path in curves:
-        curve_runs.setdefault(name, []).append(tables.read_curve(path))
+    curve_runs = {n: [tables.read_curve(p) for m, p in curves if m == n] for n in dict.fromkeys(n for n, _ in curves)}
     if curve_runs:
         figure = tables.curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
         curve_text = (
