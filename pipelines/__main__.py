@@ -32,19 +32,14 @@ def _main(argv: list[str]) -> int:
     except USER_ERRORS as exc:
         print(error_line(prog, exc), file=sys.stderr)
         return BAD_INPUT
-    except KeyboardInterrupt as exc:
-        print(interrupted_line(prog, exc, _kept(exc)), file=sys.stderr)
+    except KeyboardInterrupt as exc:  # what it keeps, and how to go on (pipelines.stages.RERUN_RULE)
+        from semidepth.train.runtime import TrainingInterrupted
+
+        kept = "finished stages are complete"
+        if isinstance(exc, TrainingInterrupted):
+            kept = f"training checkpointed at step {exc.step}/{exc.total_steps} ({exc.checkpoint})"
+        print(interrupted_line(prog, exc, f"{kept}; rerun the same command to continue"), file=sys.stderr)
         return exit_status(signal_of(exc))
-
-
-def _kept(exc: KeyboardInterrupt) -> str:
-    """What an interrupted pipeline keeps, and how to go on (:data:`pipelines.stages.RERUN_RULE`)."""
-    from semidepth.train.runtime import TrainingInterrupted
-
-    kept = "finished stages are complete"
-    if isinstance(exc, TrainingInterrupted):
-        kept = f"training checkpointed at step {exc.step}/{exc.total_steps} ({exc.checkpoint})"
-    return f"{kept}; rerun the same command to continue"
 
 
 def main(argv: list[str] | None = None) -> int:

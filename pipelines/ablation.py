@@ -116,7 +116,7 @@ def build(args: AblationConfig) -> Pipeline:
     # exactly the reference cache's frames, so that only the targets differ between rows.
     keys = sorted({r.cache_key(args.target_resize) for r in study.rows} | {REFERENCE_CACHE})
     caches = {key: cache / f"train_{key}.h5" for key in keys}
-    reference = caches[REFERENCE_CACHE]
+    reference, reference_stage = caches[REFERENCE_CACHE], f"cache-{REFERENCE_CACHE}"
 
     def cache_reference() -> None:
         steps.build_cache(base, reference, "annotated", names, target_resize="zbuffer")
@@ -137,9 +137,7 @@ def build(args: AblationConfig) -> Pipeline:
         Stage("split", write_test_split, (split,), after=("synth",), params=tests),
         Stage("project", project, tuple(p / META_NAME for p in projected), after=("synth",), clear=projected),
         Stage("audit", audit_run, audited, after=("project",), clear=(audit,)),
-        replace(
-            steps.cache_stage(f"cache-{REFERENCE_CACHE}", cache_reference, reference, ("synth",), zbuffer), outputs=made
-        ),
+        replace(steps.cache_stage(reference_stage, cache_reference, reference, ("synth",), zbuffer), outputs=made),
     ]
     if any(key.startswith("filtered-") for key in caches):
         filtered = [depth_maps(proj, n, VELODYNE_FILTERED) for n in names]
@@ -157,8 +155,8 @@ def build(args: AblationConfig) -> Pipeline:
             steps.build_cache(inputs.get(source, lidar), path, source, split=frames, target_resize=resize)
             steps.require_frames_of(path, reference)
 
-        after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
-        params = {"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size}
+        after = (reference_stage, "audit") + (("project-filtered",) if source == "filtered" else ())
+        params = {"source": source, "target_resize": resize, "frames": f"as {reference_stage}", **size}
         stages.append(steps.cache_stage(f"cache-{key}", make, path, after, params))
     shares = cache / "artifact_share.json"
     row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}

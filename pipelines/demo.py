@@ -65,7 +65,7 @@ def build(
     metrics_pp, model, log = work / "metrics_post_processed.json", run_dir / MODEL_NAME, run_dir / METRICS_NAME
     train_split, blind, blind_metrics = work / "train_split.txt", work / "image_blind.npy", work / "image_blind.json"
     target_resize = training["target_resize"]  # the recipe's: the training cache is built by its rule
-    train_opts = train_options(training, cache / "val.h5")
+    train_cache, val_cache = cache / "train.h5", cache / "val.h5"
     base = steps.CacheInputs(raw, annotated, height, width, jobs)
     size = {"height": height, "width": width}
     test, heldout = test_drive.name, steps.Scoring(raw, annotated, split, truth)
@@ -139,7 +139,6 @@ def build(
 
     lidar = replace(base, projected=proj, audits=audit)
     maps = tuple(steps.projected_folder(proj, n) for n in names)
-    train_cache, val_cache = cache / "train.h5", cache / "val.h5"
     train_params = {**size, "source": "audited", "target_resize": target_resize}
     train_inputs = tuple(p for m, n in zip(maps, names) for p in (m, steps.flags_folder(audit, n)))
     make_train_cache = partial(steps.build_cache, lidar, train_cache, "audited", names, target_resize=target_resize)
@@ -158,7 +157,7 @@ def build(
         Stage("audit", audit_run, audited, after=("project",), inputs=maps, clear=(audit,)),
         steps.cache_stage("cache", make_train_cache, train_cache, ("audit",), train_params, inputs=train_inputs),
         steps.cache_stage("cache-val", make_val_cache, val_cache, ("synth",), {**size, "source": "annotated"}),
-        steps.train_stage("train", train_cache, run_dir, train_opts, after=("cache", "cache-val")),
+        steps.train_stage("train", train_cache, run_dir, train_options(training, val_cache), ("cache", "cache-val")),
         Stage("evaluate", evaluate, (metrics, metrics_pp), after=("train",)),
         Stage("baseline", baseline, (blind, blind_metrics), after=("project",), inputs=maps),
         Stage("report", report, (work / "report.md",), after=("audit", "evaluate", "baseline")),

@@ -127,10 +127,9 @@ def input_roots(args: KittiConfig) -> tuple[Path, Path]:
 
 
 def build(args: KittiConfig) -> Pipeline:
-    work = args.out.resolve()
-    raw, annotated = input_roots(args)
+    work, (raw, annotated), split, test = args.out.resolve(), input_roots(args), args.train_split, args.test_split
     raw_roots, annotated_roots = tuple(r.resolve() for r in args.raw), tuple(r.resolve() for r in args.annotated)
-    names = sorted({(f.date, f.drive) for f in read_split(args.train_split).frames})
+    names = sorted({(f.date, f.drive) for f in read_split(split).frames})
     drives = [p.root for p in (DrivePaths.in_raw(raw, date, drive) for date, drive in names) if p.root.is_dir()]
     # The audit runs only on the drives the annotated maps' root holds.
     audited = [d for d in drives if find_depth_maps(annotated, d.name, GROUNDTRUTH, DEPTH_SUBSETS) is not None]
@@ -140,26 +139,23 @@ def build(args: KittiConfig) -> Pipeline:
     target_resize = training(args)["target_resize"]  # the run's rule: its cache is built by it
     truth = args.truth.resolve() if args.truth else None
     projection = ProjectionSpec(deskew=args.deskew)
-    blind, model, test = work / "image_blind.npy", run_dir / MODEL_NAME, args.test_split
+    blind, model = work / "image_blind.npy", run_dir / MODEL_NAME
 
     src = TargetSource(args.source)
     projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
     lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
     inputs = steps.CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
-    cache_run = partial(
-        steps.build_cache, inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize
-    )
+    cache_run = partial(steps.build_cache, inputs, cache, args.source, [d.name for d in drives], split, target_resize)
 
-    net_metrics, blind_metrics = (
-        tuple(metrics_path(work, k, w) for k in REPORT_PROTOCOLS) for w in ("network", "image_blind")
-    )
+    net_metrics = tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS)
+    blind_metrics = tuple(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)
 
     def evaluate():
         for name, out in zip(REPORT_PROTOCOLS, net_metrics):
             steps.evaluate_run(model, steps.Scoring(raw, annotated, test, truth, PROTOCOLS[name]), out, height, width)
 
     def baseline():
-        steps.image_blind_baseline(proj, args.train_split, blind)
+        steps.image_blind_baseline(proj, split, blind)
         for name, out in zip(REPORT_PROTOCOLS, blind_metrics):
             steps.evaluate_depth_file(blind, steps.Scoring(raw, annotated, test, protocol=PROTOCOLS[name]), out)
 
@@ -180,14 +176,14 @@ def build(args: KittiConfig) -> Pipeline:
     reports = tuple(steps.audit_report(audit, d.name) for d in audited)
     protocols = {"protocols": list(REPORT_PROTOCOLS)}
     scored = {"truth": str(truth) if truth else None} | protocols
-    cache_inputs = (*annotated_roots, args.train_split, *maps, *flags)
+    cache_inputs = (*annotated_roots, split, *maps, *flags)
     stages = [
         Stage("project", project, tuple(m / META_NAME for m in maps), inputs=raw_roots, params=deskew, clear=(proj,)),
         Stage("audit", audit_run, reports, ("project",), (*annotated_roots, *audited_maps), deskew, clear=(audit,)),
         steps.cache_stage("cache", cache_run, cache, ("audit",), cache_params, cache_inputs),
         steps.train_stage("train", cache, run_dir, opts, after=("cache",)),
         Stage("evaluate", evaluate, net_metrics, ("train",), (test,), scored),
-        Stage("baseline", baseline, (blind, *blind_metrics), ("project",), (args.train_split, test, *maps), protocols),
+        Stage("baseline", baseline, (blind, *blind_metrics), ("project",), (split, test, *maps), protocols),
         Stage("report", report, (work / "report.md",), after=("evaluate", "baseline", "audit")),
     ]
     return Pipeline(work, stages)

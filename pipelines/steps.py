@@ -172,14 +172,13 @@ def merged_root(roots: list[Path], view: Path) -> Path:
     import filecmp
     import os
 
-    from kitbase.errors import KittiFormatError
+    from kitbase.errors import require_roots
 
     if len(roots) == 1:
         return roots[0]
+    require_roots(*((root, "root") for root in roots))
     links: dict[Path, Path] = {}
     for root in roots:
-        if not root.is_dir():
-            raise KittiFormatError(root, "root does not exist")
         for entry in sorted(e for top in sorted(root.iterdir()) if top.is_dir() for e in top.iterdir()):
             first = links.setdefault(entry.relative_to(root), entry)
             same_file = first.is_file() and entry.is_file() and filecmp.cmp(first, entry, shallow=False)
