@@ -355,8 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     batch = training(args)["batch_size"]
     out_made = not args.out.exists()
     try:
-        roots = input_roots(args)
-        check_frames(*roots, args.train_split, args.test_split, args.source, args.deskew, batch)
+        check_frames(*input_roots(args), args.train_split, args.test_split, args.source, args.deskew, batch)
     except (*USER_ERRORS, KeyboardInterrupt):
         if out_made and args.out.exists():  # nothing but the view of several roots was written
             shutil.rmtree(args.out)
