@@ -7,6 +7,7 @@ read off it, the step after which the order of the rows stops changing."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -136,7 +137,7 @@ def paired_table(results: list[PairedResult]) -> str:
         stat = f"{t.t:.2f} ({t.df:.0f})"
         return t.claim.text, t.region, str(t.pairs), _interval(t), _r(t.r), stat, _p(t.p), _p(q), t.verdict
 
-    return _tests_table(columns.split("|"), results, cells)
+    return _table(columns.split("|"), (cells(t, q) for t, q in zip(results, q_values(results))))
 
 
 def claim_tests(rows: Rows, claims: tuple[Claim, ...], metric: str = "abs_rel", test=welch) -> list[ClaimTest]:
@@ -164,13 +165,13 @@ def claims_table(results: list[WelchResult]) -> str:
         stat, verdict = f"{t.t:.2f} ({t.df:.1f})", f"**{t.verdict}**"
         return t.claim.text, t.region, better, worse, _interval(t), f"{t.d:+.2f}", stat, _p(t.p), _p(q), verdict
 
-    return _tests_table(columns.split("|"), results, cells)
+    return _table(columns.split("|"), (cells(t, q) for t, q in zip(results, q_values(results))))
 
 
-def _tests_table(columns: list[str], results: list[ClaimTest], cells) -> str:
-    """Markdown: one line per test, ``cells(test, q)`` its cells."""
+def _table(columns: list[str], lines: Iterable[Iterable[str]]) -> str:
+    """Markdown: the ``columns``' heading, then a line of each of ``lines``' cells."""
     head = "| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n"
-    return head + "".join("| " + " | ".join(cells(t, q)) + " |\n" for t, q in zip(results, q_values(results)))
+    return head + "".join("| " + " | ".join(cells) + " |\n" for cells in lines)
 
 
 def _interval(t: ClaimTest) -> str:
@@ -189,13 +190,9 @@ def _p(p: float) -> str:
 
 def metrics_table(rows: Rows, region: str) -> str:
     """Markdown: one row per ablation row, ``mean ± sample std`` over seeds per metric."""
-    head = "| row | seeds | " + " | ".join(METRIC_NAMES) + " |\n|---|---|" + "---|" * len(METRIC_NAMES) + "\n"
-    body = ""
-    for name in rows:
-        found = [values(rows, name, region, k) for k in METRIC_NAMES]
-        cells = [f"{v.mean():.4f} ± {spread(v):.4f}" if v.size else "n/a" for v in found]
-        body += f"| {name} | {len(rows[name])} | " + " | ".join(cells) + " |\n"
-    return head + body
+    found = {name: [values(rows, name, region, k) for k in METRIC_NAMES] for name in rows}
+    cells = {name: [f"{v.mean():.4f} ± {spread(v):.4f}" if v.size else "n/a" for v in vs] for name, vs in found.items()}
+    return _table(["row", "seeds", *METRIC_NAMES], ([name, str(len(rows[name])), *c] for name, c in cells.items()))
 
 
 def per_seed_column(region: str, seed: int) -> str:
