@@ -58,6 +58,9 @@ from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 
+from joblib import delayed
+
+from kitbase.atomic import write_text_atomic
 from kitbase.options import flags, option
 from kitbase.protocol import MAX_DEPTH_M
 from kitbase.resize import TARGET_RESIZES
@@ -65,7 +68,6 @@ from kittiprep.io.layout import META_NAME, VELODYNE_FILTERED, SynthRoot, depth_m
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
 from pipelines import ablation_table as tables
 from pipelines import steps
-from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
 from pipelines.report import write_report
 from pipelines.stages import ANY, Pipeline, RunFlags, Stage, command, parse, pipeline_lock
@@ -73,6 +75,7 @@ from semidepth.train.config import TrainConfig
 from semidepth.train.loop import METRICS_NAME
 from semidepth.train.session import MODEL_NAME
 
+Run = tuple[str, int, Path, Path]  # row, seed, its held-out metrics JSON, its metrics.jsonl
 REFERENCE_CACHE = "annotated-zbuffer"  # built first: its frames are every training cache's frames
 # ``kittiprep project --filter-occlusions``: the ``filtered`` source's maps
 FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)
@@ -80,7 +83,6 @@ FILTER = ProjectionSpec(occlusion_method=DEFAULT_OCCLUSION_METHOD)
 
 def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path, out: Path) -> None:
     """``artifact_share.json``: per row, the share of its cache's targets that are the audit's ``farther`` points."""
-    from kitbase.atomic import write_text_atomic
     from kittiprep.cache.artifacts import cache_artifacts
 
     found = {}
@@ -88,10 +90,8 @@ def write_artifact_shares(caches: dict[str, Path], projected: Path, audits: Path
         share = cache_artifacts(path, projected, audits)
         found[name] = asdict(share) | {"share": share.share, "original_share": share.original_share}
         pixels = f"{share.artifacts:,} of {share.targets:,} target pixels ({100 * share.share:.2f}%)"
-        print(
-            f"[artifact-share] {name}: {pixels} are the audit's farther points ({share.rule}-resized {share.source} targets)",
-            flush=True,
-        )
+        targets = f"{share.rule}-resized {share.source} targets"
+        print(f"[artifact-share] {name}: {pixels} are the audit's farther points ({targets})", flush=True)
     write_text_atomic(out, json.dumps(found, indent=1) + "\n")
 
 
@@ -116,32 +116,28 @@ def build(args: AblationConfig) -> Pipeline:
     # exactly the reference cache's frames, so that only the targets differ between rows.
     keys = sorted({r.cache_key(args.target_resize) for r in study.rows} | {REFERENCE_CACHE})
     caches = {key: cache / f"train_{key}.h5" for key in keys}
-    reference = caches[REFERENCE_CACHE]
+    reference, reference_stage = caches[REFERENCE_CACHE], f"cache-{REFERENCE_CACHE}"
 
     def cache_reference() -> None:
         steps.build_cache(base, reference, "annotated", names, target_resize="zbuffer")
         steps.write_cache_split(reference, frames)
 
-    def write_test_split() -> None:
-        steps.write_split(split, [d.name for d in test], {d.name: d.frames for d in test})
-
     # Synthesis, projection and audit of the world, and the reference cache.
     tests = {"test": [vars(d) for d in test]}
+    write_test_split = partial(steps.write_split, split, [d.name for d in test], {d.name: d.frames for d in test})
     projected = tuple(steps.projected_folder(proj, n) for n in names)
     synthesize = partial(steps.synth_drives, synth, train + test, jobs=args.jobs)
     sweeps = tuple(steps.sweep_timestamps(steps.drive_dir(synth, d)) for d in train + test)
     project = partial(steps.project_drives, trained, proj, args.jobs)
     audit_run = partial(steps.audit_drives, trained, layout.annotated, proj, audit, args.jobs)
     audited = tuple(steps.audit_report(audit, n) for n in names)
-    zbuffer, reference_made = {"source": "annotated", "target_resize": "zbuffer", **size}, (reference, frames)
+    zbuffer, made = {"source": "annotated", "target_resize": "zbuffer", **size}, (reference, frames)
     stages = [
         Stage("synth", synthesize, sweeps, params={"train": [vars(d) for d in train]} | tests, clear=(synth,)),
         Stage("split", write_test_split, (split,), after=("synth",), params=tests),
         Stage("project", project, tuple(p / META_NAME for p in projected), after=("synth",), clear=projected),
         Stage("audit", audit_run, audited, after=("project",), clear=(audit,)),
-        steps.cache_stage(
-            f"cache-{REFERENCE_CACHE}", cache_reference, reference, ("synth",), zbuffer, outputs=reference_made
-        ),
+        replace(steps.cache_stage(reference_stage, cache_reference, reference, ("synth",), zbuffer), outputs=made),
     ]
     if any(key.startswith("filtered-") for key in caches):
         filtered = [depth_maps(proj, n, VELODYNE_FILTERED) for n in names]
@@ -152,17 +148,15 @@ def build(args: AblationConfig) -> Pipeline:
     # One training cache per target source and resize rule, of the reference cache's frames.
     lidar = replace(base, projected=proj, audits=audit)
     inputs = {"annotated": base, "filtered": replace(lidar, projection=FILTER)}
-    for key, path in caches.items():
-        if key == REFERENCE_CACHE:
-            continue
+    for key, path in ((k, p) for k, p in caches.items() if k != REFERENCE_CACHE):
         source, resize = key.split("-")
 
         def make(source=source, resize=resize, path=path) -> None:
             steps.build_cache(inputs.get(source, lidar), path, source, split=frames, target_resize=resize)
             steps.require_frames_of(path, reference)
 
-        after = (f"cache-{REFERENCE_CACHE}", "audit") + (("project-filtered",) if source == "filtered" else ())
-        params = {"source": source, "target_resize": resize, "frames": f"as cache-{REFERENCE_CACHE}", **size}
+        after = (reference_stage, "audit") + (("project-filtered",) if source == "filtered" else ())
+        params = {"source": source, "target_resize": resize, "frames": f"as {reference_stage}", **size}
         stages.append(steps.cache_stage(f"cache-{key}", make, path, after, params))
     shares = cache / "artifact_share.json"
     row_caches = {r.name: caches[r.cache_key(args.target_resize)] for r in study.rows}
@@ -214,11 +208,7 @@ def build(args: AblationConfig) -> Pipeline:
 
 
 def write_table(
-    work: Path,
-    results: list[tuple[str, int, Path, Path]],
-    curves: list[tuple[str, Path]],
-    args: argparse.Namespace,
-    shares: Path | None = None,
+    work: Path, results: list[Run], curves: list[tuple[str, Path]], args: argparse.Namespace, shares: Path | None = None
 ) -> None:
     """``ablation.md``, ``ablation_curve.png`` and ``ablation.json`` (every run's metrics) from the runs'
     files and, where given, :func:`write_artifact_shares`' file."""
@@ -259,22 +249,20 @@ def write_table(
     sections.append((heading, reading))
     paired_tests = tables.paired_table(tables.claim_tests(rows, study.claims, test=tables.paired))
     sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_tests))
-    curve_runs: dict[str, list[dict[int, float]]] = {}
-    for name, path in curves:
-        curve_runs.setdefault(name, []).append(read_curve(path))
+    curve_runs = {n: [tables.read_curve(p) for m, p in curves if m == n] for n in dict.fromkeys(n for n, _ in curves)}
     if curve_runs:
-        figure = curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
+        figure = tables.curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
         curve_text = (
             f"{', '.join(curve_runs)} trained for {args.curve_steps} steps (seeds {list(args.curve_seeds)}, otherwise the ablation's "
             f"settings), held-out Abs Rel every {args.curve_every} steps (the held-out drives' annotated maps at "
-            f"{args.height}x{args.width}, Garg crop). {order_sentence(curve_runs)}\n\n"
-            f"![learning curve]({figure.name})\n\n" + curve_table(curve_runs)
+            f"{args.height}x{args.width}, Garg crop). {tables.order_sentence(curve_runs)}\n\n"
+            f"![learning curve]({figure.name})\n\n" + tables.curve_table(curve_runs)
         )
         sections.append(("Learning curve", curve_text))
-    at_budget = {name: [read_curve(j) for n, _, _, j in results if n == name] for name in rows}
+    at_budget = {name: [tables.read_curve(j) for n, _, _, j in results if n == name] for name in rows}
     validation = (
         "Held-out Abs Rel (annotated maps at the training resolution) at a quarter, half, three quarters and "
-        "the end of every run, mean ± std over seeds.\n\n" + curve_table(at_budget)
+        "the end of every run, mean ± std over seeds.\n\n" + tables.curve_table(at_budget)
     )
     sections.append(("Validation during the ablation's runs", validation))
     sections += [(f"Held-out metrics {label}", tables.metrics_table(rows, region)) for region, label in tables.REGIONS]
@@ -383,8 +371,7 @@ class AblationConfig(RunFlags):
         if self.curve_rows is None:
             object.__setattr__(self, "curve_rows", study.curve_rows)
         rows = [r.name for r in study.rows]
-        outside = [n for n in self.curve_rows if n not in rows]
-        if outside:
+        if outside := [n for n in self.curve_rows if n not in rows]:
             raise ValueError(f"--curve-rows: {outside} are not rows of --study {self.study} ({', '.join(rows)})")
 
 
@@ -399,23 +386,18 @@ def parse_args(argv: list[str] | None = None) -> AblationConfig:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     with pipeline_lock(args.out):
-        _run(args)
+        pipeline = build(args)
+        run = partial(pipeline.run, force=args.force, restart=args.restart)
+        if args.parallel == 1 or args.only:
+            run(args.only)
+        else:  # the runs in parallel processes, between the stages before them and the table
+            from kittiprep.stage_runner import worker_pool
+
+            runs, stage = training_stages(pipeline), {s.name: s for s in pipeline.stages}
+            run([n for n in stage if n not in (*runs, "table")])
+            pending = [n for n in runs if args.force or not pipeline.is_complete(stage[n])[0]]
+            with worker_pool(args.parallel) as pool:
+                pool(delayed(_run_stage)(args, n) for n in pending)
+            run(["table"])
     print(f"table: {args.out / 'ablation.md'}")
     return 0
-
-
-def _run(args: AblationConfig) -> None:
-    pipeline = build(args)
-    if args.parallel == 1 or args.only:
-        pipeline.run(args.only, args.force, restart=args.restart)
-        return
-    from joblib import delayed
-
-    from kittiprep.stage_runner import worker_pool
-
-    runs = training_stages(pipeline)
-    pipeline.run([s.name for s in pipeline.stages if s.name not in (*runs, "table")], args.force, restart=args.restart)
-    pending = [s.name for s in pipeline.stages if s.name in runs and (args.force or not pipeline.is_complete(s)[0])]
-    with worker_pool(args.parallel) as pool:
-        pool(delayed(_run_stage)(args, n) for n in pending)
-    pipeline.run(["table"], args.force, restart=args.restart)

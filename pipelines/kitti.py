@@ -72,11 +72,6 @@ def metrics_path(work: Path, protocol: str, what: str = "network") -> Path:
     return work / f"{what}_{protocol}.json"
 
 
-def split_name(path: Path) -> str:
-    """A split as a user names it: ``eigen/test_files.txt``."""
-    return f"{path.parent.name}/{path.name}"
-
-
 def training(args: argparse.Namespace) -> Preset:
     """The ``--preset`` with every training option given on top (ValueError naming the option)."""
     return overridden(preset(getattr(args, "preset", PAPER.name)), args, steps.preset_options(KittiConfig))
@@ -132,10 +127,9 @@ def input_roots(args: KittiConfig) -> tuple[Path, Path]:
 
 
 def build(args: KittiConfig) -> Pipeline:
-    work = args.out.resolve()
-    raw, annotated = input_roots(args)
+    work, (raw, annotated), split, test = args.out.resolve(), input_roots(args), args.train_split, args.test_split
     raw_roots, annotated_roots = tuple(r.resolve() for r in args.raw), tuple(r.resolve() for r in args.annotated)
-    names = sorted({(f.date, f.drive) for f in read_split(args.train_split).frames})
+    names = sorted({(f.date, f.drive) for f in read_split(split).frames})
     drives = [p.root for p in (DrivePaths.in_raw(raw, date, drive) for date, drive in names) if p.root.is_dir()]
     # The audit runs only on the drives the annotated maps' root holds.
     audited = [d for d in drives if find_depth_maps(annotated, d.name, GROUNDTRUTH, DEPTH_SUBSETS) is not None]
@@ -145,28 +139,24 @@ def build(args: KittiConfig) -> Pipeline:
     target_resize = training(args)["target_resize"]  # the run's rule: its cache is built by it
     truth = args.truth.resolve() if args.truth else None
     projection = ProjectionSpec(deskew=args.deskew)
-    blind, model, test = work / "image_blind.npy", run_dir / MODEL_NAME, args.test_split
-
-    def per_drive(fn, chosen: list[Path]):
-        return partial(steps.per_drive, fn, chosen, args.jobs, args.dask)
+    blind, model = work / "image_blind.npy", run_dir / MODEL_NAME
 
     src = TargetSource(args.source)
     projected = src.uses_lidar and not src.filtered  # 'filtered' projects here, with the occlusion filter
     lidar = dict(projected=proj if projected else None, audits=audit if src.audited else None)
     inputs = steps.CacheInputs(raw, annotated, height, width, max(args.jobs, 0), projection=projection, **lidar)
-    cache_run = partial(
-        steps.build_cache, inputs, cache, args.source, [d.name for d in drives], args.train_split, target_resize
-    )
+    cache_run = partial(steps.build_cache, inputs, cache, args.source, [d.name for d in drives], split, target_resize)
+
+    net_metrics = tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS)
+    blind_metrics = tuple(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)
 
     def evaluate():
-        for name in REPORT_PROTOCOLS:
-            out = metrics_path(work, name)
+        for name, out in zip(REPORT_PROTOCOLS, net_metrics):
             steps.evaluate_run(model, steps.Scoring(raw, annotated, test, truth, PROTOCOLS[name]), out, height, width)
 
     def baseline():
-        steps.image_blind_baseline(proj, args.train_split, blind)
-        for name in REPORT_PROTOCOLS:
-            out = metrics_path(work, name, "image_blind")
+        steps.image_blind_baseline(proj, split, blind)
+        for name, out in zip(REPORT_PROTOCOLS, blind_metrics):
             steps.evaluate_depth_file(blind, steps.Scoring(raw, annotated, test, protocol=PROTOCOLS[name]), out)
 
     def report():
@@ -177,24 +167,23 @@ def build(args: KittiConfig) -> Pipeline:
     cache_params = {"source": args.source, "height": height, "width": width, "target_resize": target_resize, **deskew}
     maps = tuple(steps.projected_folder(proj, d.name) for d in drives)
     flags = tuple(steps.flags_folder(audit, d.name) for d in audited)
-    project = per_drive(lambda d: steps.project_drives([d], proj, 1, projection), drives)
-    audit_run = per_drive(lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited)
+    pool = (args.jobs, args.dask)  # of the per-drive stages: joblib's workers, the Dask scheduler
+    project = partial(steps.per_drive, lambda d: steps.project_drives([d], proj, 1, projection), drives, *pool)
+    audit_run = partial(
+        steps.per_drive, lambda d: steps.audit_drives([d], annotated, proj, audit, 1, projection), audited, *pool
+    )
     audited_maps = tuple(steps.projected_folder(proj, d.name) for d in audited)
     reports = tuple(steps.audit_report(audit, d.name) for d in audited)
     protocols = {"protocols": list(REPORT_PROTOCOLS)}
     scored = {"truth": str(truth) if truth else None} | protocols
-    blind_metrics = tuple(metrics_path(work, k, "image_blind") for k in REPORT_PROTOCOLS)
+    cache_inputs = (*annotated_roots, split, *maps, *flags)
     stages = [
         Stage("project", project, tuple(m / META_NAME for m in maps), inputs=raw_roots, params=deskew, clear=(proj,)),
         Stage("audit", audit_run, reports, ("project",), (*annotated_roots, *audited_maps), deskew, clear=(audit,)),
-        steps.cache_stage(
-            "cache", cache_run, cache, ("audit",), cache_params, (*annotated_roots, args.train_split, *maps, *flags)
-        ),
+        steps.cache_stage("cache", cache_run, cache, ("audit",), cache_params, cache_inputs),
         steps.train_stage("train", cache, run_dir, opts, after=("cache",)),
-        Stage(
-            "evaluate", evaluate, tuple(metrics_path(work, k) for k in REPORT_PROTOCOLS), ("train",), (test,), scored
-        ),
-        Stage("baseline", baseline, (blind, *blind_metrics), ("project",), (args.train_split, test, *maps), protocols),
+        Stage("evaluate", evaluate, net_metrics, ("train",), (test,), scored),
+        Stage("baseline", baseline, (blind, *blind_metrics), ("project",), (split, test, *maps), protocols),
         Stage("report", report, (work / "report.md",), after=("evaluate", "baseline", "audit")),
     ]
     return Pipeline(work, stages)
@@ -230,8 +219,7 @@ def write_kitti_report(args: KittiConfig, roots: tuple[Path, Path], audits: dict
     from semidepth.evaluation.image_blind import spaced
 
     (raw, annotated), train_split, test_split, deskew = roots, args.train_split, args.test_split, args.deskew
-    work = args.out.resolve()
-    run_dir = work / "run"
+    work, run_dir = args.out.resolve(), args.out.resolve() / "run"
     config = json.loads((run_dir / CONFIG_NAME).read_text())
     net = {k: json.loads(metrics_path(work, k).read_text()) for k in REPORT_PROTOCOLS}
     blind = {k: json.loads(metrics_path(work, k, "image_blind").read_text()) for k in REPORT_PROTOCOLS}
@@ -243,7 +231,7 @@ def write_kitti_report(args: KittiConfig, roots: tuple[Path, Path], audits: dict
     items, _ = items_from_split(raw, annotated, test_split)
     shown = [(it.name, it.image, it.gt) for it in spaced(items, HELDOUT_PICTURES)]
     pictures = rep.heldout_pictures(run_dir / MODEL_NAME, shown, work, config["height"], config["width"])
-    tname, ename = split_name(train_split), split_name(test_split)
+    tname, ename = (f"{p.parent.name}/{p.name}" for p in (train_split, test_split))  # as a user names them
     about_paper = " `paper`: the SemiDepth paper's Table 1 on the Eigen test frames (not these frames unless the split is theirs)."
 
     def table(name: str) -> str:
@@ -256,17 +244,15 @@ def write_kitti_report(args: KittiConfig, roots: tuple[Path, Path], audits: dict
     train_drives = {(f.date, f.drive) for f in train.frames}
     compensation = "where OXTS exists" if deskew is None else ("on" if deskew else "off")
     protocols = " and ".join(f"`{k}`" for k in REPORT_PROTOCOLS)
-    ran = "\n".join(
-        [
-            f"- Training: `{tname}` ({_plural(len(train.frames), 'frame')} of {_plural(len(train_drives), 'drive')}), "
-            f"targets `{args.source}`, motion compensation {compensation}.",
-            f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
-            f"{run_length(config)}, recipe `{config['recipe']}`, learning rate {config['lr']:g}, seed {config['seed']}.",
-            f"- Test: `{ename}` ({_plural(len(test.frames), 'frame')}), scored on protocols {protocols} "
-            f"(as `semidepth evaluate --protocol` scores them); the image-blind baseline is the per-pixel "
-            f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
-            f"scored like the network.",
-        ]
+    ran = (
+        f"- Training: `{tname}` ({_plural(len(train.frames), 'frame')} of {_plural(len(train_drives), 'drive')}), "
+        f"targets `{args.source}`, motion compensation {compensation}.\n"
+        f"- Network: {config['encoder']} at {config['height']}x{config['width']}, batch {config['batch_size']}, "
+        f"{run_length(config)}, recipe `{config['recipe']}`, learning rate {config['lr']:g}, seed {config['seed']}.\n"
+        f"- Test: `{ename}` ({_plural(len(test.frames), 'frame')}), scored on protocols {protocols} "
+        f"(as `semidepth evaluate --protocol` scores them); the image-blind baseline is the per-pixel "
+        f"median of the training frames' projected LiDAR depth (camera 2, full size; the row's median where no frame had a point), "
+        f"scored like the network."
     )
     audited = (
         "Raw LiDAR against the annotated maps, over the pixels both have (`kittiprep audit-occlusions`).\n\n"
@@ -369,8 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     batch = training(args)["batch_size"]
     out_made = not args.out.exists()
     try:
-        roots = input_roots(args)
-        check_frames(*roots, args.train_split, args.test_split, args.source, args.deskew, batch)
+        check_frames(*input_roots(args), args.train_split, args.test_split, args.source, args.deskew, batch)
     except (*USER_ERRORS, KeyboardInterrupt):
         if out_made and args.out.exists():  # nothing but the view of several roots was written
             shutil.rmtree(args.out)
