@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import pickle
 from pathlib import Path
+from types import SimpleNamespace
 
 import h5py
 import numpy as np
@@ -131,8 +132,8 @@ def test_a_training_run_opens_its_cache_twice_in_the_main_process(cache, tmp_pat
     from semidepth.train.config import check_target_resize
 
     opened = []
-    real = cache_file._h5
-    monkeypatch.setattr(cache_file, "_h5", lambda path, mode: opened.append((path, mode)) or real(path, mode))
+    counting = SimpleNamespace(File=lambda path, mode: opened.append((path, mode)) or h5py.File(path, mode))
+    monkeypatch.setattr(cache_file, "h5py", counting)  # the module opens its files through h5py.File alone
     config, _ = config_from_args(
         build_parser().parse_args(["train", "--out", str(tmp_path / "r"), "--cache", str(cache)])
     )
