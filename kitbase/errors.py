@@ -33,6 +33,12 @@ class DiskFullError(OSError):
         return (type(self), (self.path,))
 
 
+def check_choice(what: str, value: object, choices) -> None:
+    """Refuse (ValueError, naming ``what`` and the choices) a ``value`` not among ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{what}: expected one of {choices}, got {value!r}")
+
+
 def require_roots(*roots: tuple[str | Path | None, str]) -> None:
     """KittiFormatError ``ROOT: <what> does not exist`` for the first given root that is no folder."""
     for root, what in roots:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kitbase.errors import KittiFormatError
+from kitbase.errors import KittiFormatError, check_choice
 
 MIN_DEPTH_M = 1e-3
 MAX_DEPTH_M = 80.0
@@ -82,8 +82,7 @@ def kb_cut(image: np.ndarray) -> np.ndarray:
 def crop_mask(height: int, width: int, crop: str) -> np.ndarray:
     """(height, width) bool, True inside ``crop`` (:data:`CROPS`): rows ``int(top * H)`` to
     ``int(bottom * H)``, ends excluded, columns alike. ValueError: unknown crop, bad size."""
-    if crop not in CROPS:
-        raise ValueError(f"crop: expected one of {CROPS}, got {crop!r}")
+    check_choice("crop", crop, CROPS)
     if height < 1 or width < 1:
         raise ValueError(f"crop_mask: expected a positive image size, got {height} x {width}")
     if crop in WINDOW_CROP_FRACTIONS:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from kitbase.errors import check_choice
 from kitbase.zbuffer import rasterize_nearest
 
 TARGET_RESIZES = ("zbuffer", "nearest")
@@ -43,8 +44,7 @@ TARGET_RULE = "rho = 1/depth (1/m), float32; disparity (pixels at cache resoluti
 
 def check_target_resize(rule: str) -> str:
     """``rule`` if it is one of :data:`TARGET_RESIZES`, else ValueError naming the choices."""
-    if rule not in TARGET_RESIZES:
-        raise ValueError(f"target resize: expected one of {TARGET_RESIZES}, got {rule!r}")
+    check_choice("target resize", rule, TARGET_RESIZES)
     return rule
 
 

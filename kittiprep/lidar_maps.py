@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.errors import check_choice
 from kitbase.options import option
 from kittiprep.calibration import Calibration
 from kittiprep.geometry import occlusion, sweep
@@ -52,8 +53,7 @@ class ProjectionSpec:
     occlusion_relative: float = occlusion.DEFAULT_RELATIVE
 
     def __post_init__(self) -> None:
-        if self.velocity_model not in VELOCITY_MODELS:
-            raise ValueError(f"velocity_model: expected one of {VELOCITY_MODELS}, got {self.velocity_model!r}")
+        check_choice("velocity_model", self.velocity_model, VELOCITY_MODELS)
         if self.occlusion_method is not None and self.occlusion_method not in OCCLUSION_METHODS:
             expected = f"one of {OCCLUSION_METHODS} or None"
             raise ValueError(f"occlusion_method: expected {expected}, got {self.occlusion_method!r}")

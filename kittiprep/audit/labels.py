@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.errors import check_choice
 from kittiprep.agreement import AGREES, FARTHER, NEARER, THRESHOLD, classify
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.projection import depth_map_from_projection, project_to_camera
@@ -52,7 +53,6 @@ def precision_recall(flags: np.ndarray, truth: np.ndarray, scored: np.ndarray) -
 
 def load_visibility(truth_dir: Path, frame: int, cam: int) -> np.ndarray:
     """(N,) visibility codes of one scan for a colour camera (ValueError for another camera)."""
-    if cam not in COLOR_CAMS:
-        raise ValueError(f"cam: expected one of {COLOR_CAMS}, got {cam!r}")
+    check_choice("cam", cam, COLOR_CAMS)
     with np.load(TruthDrive(Path(truth_dir)).lidar(frame)) as data:
         return data["visibility"][:, COLOR_CAMS.index(cam)]

@@ -6,6 +6,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from kitbase.console import positive_int
+from kitbase.errors import check_choice
 from kitbase.options import option
 from kitbase.resize import DEFAULT_TARGET_RESIZE, PAPER_SIZE, TARGET_RESIZES
 from kittiprep import agreement
@@ -100,8 +101,7 @@ class CacheConfig(StageConfig):
             value = getattr(self, name)
             if not isinstance(value, int) or not 1 <= value <= MAX_SIDE:
                 raise ValueError(f"{name}: expected an integer in 1..{MAX_SIDE}, got {value!r}")
-        if self.target_resize not in TARGET_RESIZES:
-            raise ValueError(f"target_resize: expected one of {TARGET_RESIZES}, got {self.target_resize!r}")
+        check_choice("target_resize", self.target_resize, TARGET_RESIZES)
         self.check_stage()
         if self.out.name.endswith(".partial"):
             raise ValueError(f"out: names ending in .partial are the builder's temporary files, got {str(self.out)!r}")

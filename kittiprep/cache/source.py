@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from kitbase.errors import check_choice
 from kittiprep.io.layout import VELODYNE_FILTERED, VELODYNE_RAW
 
 SOURCES = ("annotated", "raw", "filtered", "audited")
@@ -22,8 +23,7 @@ class TargetSource:
     projected: bool = False
 
     def __post_init__(self) -> None:
-        if self.name not in SOURCES:
-            raise ValueError(f"source: expected one of {SOURCES}, got {self.name!r}")
+        check_choice("source", self.name, SOURCES)
         if not isinstance(self.projected, bool):
             raise ValueError(f"source: projected must be a bool, got {self.projected!r}")
         if self.projected and not self.uses_lidar:

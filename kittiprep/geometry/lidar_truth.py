@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from kitbase.errors import check_choice
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.projection import MIN_DEPTH, pixel_indices, project_to_camera, rasterize_nearest
 from kittiprep.geometry.transforms import as_points
@@ -26,10 +27,8 @@ def lidar_truth_map(
     points: np.ndarray, calib: Calibration, cam: int, depth: str = "velodyne_x", pixels: str = "centres"
 ) -> np.ndarray:
     """(H, W) float32 truth (m, 0 = none) of (N, 3+) raw points in colour camera ``cam`` (module doc)."""
-    if depth not in LIDAR_DEPTHS:
-        raise ValueError(f"depth: expected one of {LIDAR_DEPTHS}, got {depth!r}")
-    if pixels not in LIDAR_PIXELS:
-        raise ValueError(f"pixels: expected one of {LIDAR_PIXELS}, got {pixels!r}")
+    check_choice("depth", depth, LIDAR_DEPTHS)
+    check_choice("pixels", pixels, LIDAR_PIXELS)
     if cam not in COLOR_CAMS:
         raise ValueError(f"cam: expected one of the colour cameras {COLOR_CAMS}, got {cam!r}")
     points = as_points(points)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kitbase.errors import check_choice
 from kittiprep.calibration import Calibration
 from kittiprep.geometry.deskew import deskew_points
 from kittiprep.io.oxts import OxtsPacket
@@ -65,7 +66,6 @@ def sweep_motion(
     packet: OxtsPacket, t_start: float, t_end: float, t_ref: float, model: str = DEFAULT_VELOCITY_MODEL
 ) -> SweepMotion:
     """Motion of a sweep from its OXTS packet; model ``forward`` ignores side slip, ``full`` does not."""
-    if model not in VELOCITY_MODELS:
-        raise ValueError(f"velocity model: expected one of {VELOCITY_MODELS}, got {model!r}")
+    check_choice("velocity model", model, VELOCITY_MODELS)
     velocity = (packet.vf, packet.vl, packet.vu) if model == "full" else (packet.vf, 0.0, 0.0)
     return SweepMotion(t_start, t_end, t_ref, velocity, packet.wu)

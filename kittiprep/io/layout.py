@@ -15,7 +15,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from kitbase.errors import KittiFormatError
+from kitbase.errors import KittiFormatError, check_choice
 from kitbase.options import option
 
 GROUNDTRUTH = "groundtruth"
@@ -147,8 +147,7 @@ class DrivePaths:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "root", Path(self.root))
-        if self.image_ext not in IMAGE_EXTS:
-            raise ValueError(f"image_ext: expected one of {IMAGE_EXTS}, got {self.image_ext!r}")
+        check_choice("image_ext", self.image_ext, IMAGE_EXTS)
 
     @classmethod
     def in_raw(
@@ -214,8 +213,7 @@ class DrivePaths:
         return self.root / sensor / f"timestamps{'_' + which if which else ''}.txt"
 
     def scan_timestamps(self, which: str = "") -> Path:
-        if which not in SWEEP_TIMESTAMPS:
-            raise ValueError(f"which: expected one of {SWEEP_TIMESTAMPS}, got {which!r}")
+        check_choice("which", which, SWEEP_TIMESTAMPS)
         return self.timestamps(VELODYNE_POINTS, which)
 
     def image_timestamps(self, cam: int) -> Path:

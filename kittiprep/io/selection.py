@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from kitbase.atomic import write_text_atomic
-from kitbase.errors import KittiFormatError
+from kitbase.errors import KittiFormatError, check_choice
 from kittiprep.io.layout import DRIVE_PATTERN
 
 VAL_SELECTION = "val_selection_cropped"
@@ -29,8 +29,7 @@ _VAL_NAME = re.compile(
 
 
 def val_name(drive: str, kind: str, frame: int, cam: int) -> str:
-    if kind not in VAL_FOLDERS:
-        raise ValueError(f"selection kind: expected one of {VAL_FOLDERS}, got {kind!r}")
+    check_choice("selection kind", kind, VAL_FOLDERS)
     if kind == INTRINSICS:
         return f"{drive}_{IMAGE}_{frame:010d}_image_0{cam}.txt"
     return f"{drive}_{kind}_{frame:010d}_image_0{cam}.png"

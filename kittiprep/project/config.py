@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from kitbase.errors import check_choice
 from kitbase.options import option
 from kittiprep.io.layout import COLOR_CAMS, VELODYNE_FILTERED, VELODYNE_RAW, image_ext_option
 from kittiprep.io.stage_files import MAP_FORMATS as FORMATS
@@ -40,8 +41,7 @@ class ProjectConfig(StageConfig):
         object.__setattr__(self, "cams", tuple(int(c) for c in self.cams))
         if not self.cams or any(c not in (0, 1, 2, 3) for c in self.cams) or len(set(self.cams)) != len(self.cams):
             raise ValueError(f"cams: expected distinct camera indices from 0-3, got {self.cams}")
-        if self.format not in FORMATS:
-            raise ValueError(f"format: expected one of {FORMATS}, got {self.format!r}")
+        check_choice("format", self.format, FORMATS)
         self.check_stage()
         if self.kind is None:
             kind = VELODYNE_RAW if self.projection.occlusion_method is None else VELODYNE_FILTERED

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from kitbase.console import positive_int
+from kitbase.errors import check_choice
 from kitbase.options import option
 from kittiprep.io.layout import COLOR_CAMS, DEPTH_SUBSETS, GRAY_CAMS, SynthRoot, depth_subset
 from kittiprep.io.layout import drive_name as kitti_drive_name
@@ -71,8 +72,7 @@ class SynthConfig(StageConfig):
             raise ValueError(f"first_frame: expected a non-negative index, got {self.first_frame}")
         if self.subset is None:
             object.__setattr__(self, "subset", depth_subset(self.drive_name))
-        if self.subset not in DEPTH_SUBSETS:
-            raise ValueError(f"subset: expected one of {DEPTH_SUBSETS}, got {self.subset!r}")
+        check_choice("subset", self.subset, DEPTH_SUBSETS)
         if not 0 <= self.map_window <= WINDOW:
             raise ValueError(f"map_window: expected 0..{WINDOW} scans on each side, got {self.map_window}")
         self.check_stage()

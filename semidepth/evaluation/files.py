@@ -20,13 +20,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from kitbase.errors import KittiFormatError
+from kitbase.errors import KittiFormatError, check_choice
 from kitbase.protocol import check_kb_size
 from kitbase.resize import resize_dense
 from kittiprep.io.images import is_complete_depth_png, png_header
 from kittiprep.io.selection import TEST_IMAGES, anonymous_name
 from kittiprep.io.splits import Split, split_line
-from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS, check_choice
+from semidepth.evaluation.protocol import PROTOCOL_NAMES, PROTOCOLS
 
 PREDICTION_KINDS = ("disparity", "depth")
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from kitbase.console import progress_bar
-from kitbase.errors import require_roots
+from kitbase.errors import check_choice, require_roots
 from kitbase.options import option
 from kittiprep.calibration import Calibration, load_calibration
 from kittiprep.geometry.lidar_truth import lidar_truth_map
@@ -28,7 +28,7 @@ from kittiprep.io.layout import AUTO, IMAGE_EXTS, annotated_maps, truth_depth_pa
 from kittiprep.io.splits import FrameRef, read_split, split_line
 from kittiprep.io.velodyne import read_scan
 from semidepth.evaluation.files import GtRecord, read_gt_depths, write_gt_depths
-from semidepth.evaluation.protocol import FROM_FILE, PROTOCOL_NAMES, PROTOCOLS, TRUTH_GROUP, TruthSpec, check_choice
+from semidepth.evaluation.protocol import FROM_FILE, PROTOCOL_NAMES, PROTOCOLS, TRUTH_GROUP, TruthSpec
 
 FRAMES_GROUP = "which frames"  # the evaluate command's help group of the frames' options
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kitbase.errors import check_choice
 from kitbase.metrics import DepthMetrics, depth_metrics
 from kitbase.options import flag_name, option
 from kitbase.protocol import (
@@ -45,12 +46,6 @@ PAPER_TABLE1 = {
     "a2": 0.984,
     "a3": 0.995,
 }
-
-
-def check_choice(what: str, value: object, choices: tuple) -> None:
-    """Refuse (ValueError, naming ``what`` and the choices) a ``value`` not among ``choices``."""
-    if value not in choices:
-        raise ValueError(f"{what}: expected one of {choices}, got {value!r}")
 
 
 GROUND_TRUTHS = ("annotated", "lidar")

@@ -19,6 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from kitbase.errors import check_choice
 from semidepth.losses.recipes import CENSUS, PAPER
 from semidepth.losses.warp import check_bchw
 
@@ -114,8 +115,7 @@ def reconstruction_error(
     """(B, 1, H, W): a1 clip((1 - SSIM) / 2, 0, 1) + a2 |I - I~| + a3 census(I, I~) of two
     (B, C, H, W) images in [0, 1], SSIM and L1 averaged over channels (Monodepth); a term
     of weight 0 is not computed. ``census``: ``mean`` or ``unflow``."""
-    if census not in CENSUS:
-        raise ValueError(f"census: expected one of {CENSUS}, got {census!r}")
+    check_choice("census", census, CENSUS)
     _check_same_shape("image", image, "reconstruction", reconstruction)
     error = image.new_zeros((image.shape[0], 1, *image.shape[-2:]))
     if ssim_weight:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from kitbase.errors import check_choice
 from kitbase.resize import TARGET_RESIZES as TARGET_RESIZE
 
 CENSUS = ("mean", "unflow")
@@ -41,8 +42,7 @@ def check_ingredient(owner: str, name: str, value: object) -> None:
         return
     if name not in CHOICES:
         raise ValueError(f"{owner}: {name!r} is not an ingredient; expected one of {INGREDIENTS}")
-    if value not in CHOICES[name]:
-        raise ValueError(f"{owner}.{name}: expected one of {CHOICES[name]}, got {value!r}")
+    check_choice(f"{owner}.{name}", value, CHOICES[name])
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from kitbase.errors import check_choice
 from semidepth.losses.photometric import reconstruction_error
 from semidepth.losses.recipes import PAPER, LossFormulas
 from semidepth.losses.warp import (
@@ -171,8 +172,7 @@ class LossWeights:
 def effective_weights(weights: LossWeights = LossWeights(), mode: Mode = "semi", use_lr: bool = True) -> LossWeights:
     """The weights a training mode uses: ``unsupervised`` sets l3 = 0, ``supervised`` l1 = l2 = 0,
     ``use_lr=False`` l2 = 0; an unknown mode is a ValueError."""
-    if mode not in MODES:
-        raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
+    check_choice("mode", mode, MODES)
     if mode == "unsupervised":
         weights = replace(weights, supervised=0.0)
     elif mode == "supervised":

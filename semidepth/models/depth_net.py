@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, fields
 
 from torch import Tensor, nn
 
+from kitbase.errors import check_choice
 from semidepth.models.decoder import DepthDecoder
 from semidepth.models.encoders import ENCODER_LAYOUTS, SHORTCUTS, ResidualEncoder
 from semidepth.models.imagenet_resnet import IMAGENET_LAYOUTS, ImageNetResNet
@@ -48,8 +49,7 @@ class DepthNetConfig:
             raise ValueError(f"DepthNetConfig.decoder_base_channels: expected an int >= 1, got {base!r}")
         if self.shortcut is None:
             object.__setattr__(self, "shortcut", DEFAULT_SHORTCUT[self.encoder])
-        if self.shortcut not in SHORTCUTS:
-            raise ValueError(f"DepthNetConfig.shortcut: expected one of {SHORTCUTS}, got {self.shortcut!r}")
+        check_choice("DepthNetConfig.shortcut", self.shortcut, SHORTCUTS)
         if self.encoder in IMAGENET_ENCODERS and self.shortcut != "identity":
             raise ValueError(
                 f"DepthNetConfig.shortcut: {self.encoder} has torchvision's shortcuts ('identity'), "

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from torch import Tensor, nn
 
+from kitbase.errors import check_choice
+
 ENCODER_LAYOUTS: dict[str, tuple[str, tuple[int, int, int, int]]] = {
     "resnet50": ("bottleneck", (3, 4, 6, 3)),
     "resnet18": ("basic", (2, 2, 2, 2)),
@@ -61,8 +63,7 @@ class ResidualEncoder(nn.Module):
         super().__init__()
         if name not in ENCODER_LAYOUTS:
             raise ValueError(f"encoder: expected one of {sorted(ENCODER_LAYOUTS)}, got {name!r}")
-        if shortcut not in SHORTCUTS:
-            raise ValueError(f"shortcut: expected one of {SHORTCUTS}, got {shortcut!r}")
+        check_choice("shortcut", shortcut, SHORTCUTS)
         project = shortcut == "projection"
         kind, counts = ENCODER_LAYOUTS[name]
         expansion = 4 if kind == "bottleneck" else 1

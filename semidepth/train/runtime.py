@@ -24,6 +24,7 @@ import torch
 import torch.distributed as dist
 from torch import Tensor, nn
 
+from kitbase.errors import check_choice
 from kitbase.interrupts import forget_sigterm, take_sigterm
 from kitbase.lifetime import follow_launcher
 
@@ -68,8 +69,7 @@ def loader_options(workers: int, device_type: str) -> dict:
 
 
 def use_channels_last(requested: str, device_type: str) -> bool:
-    if requested not in MEMORY_FORMATS:
-        raise ValueError(f"memory format: expected one of {MEMORY_FORMATS}, got {requested!r}")
+    check_choice("memory format", requested, MEMORY_FORMATS)
     return (device_type == "cuda" or CPU_CHANNELS_LAST) if requested == "auto" else requested == "channels-last"
 
 
@@ -221,8 +221,7 @@ def resolve_precision(requested: str, device_type: str, bf16_supported: bool) ->
     """The precision a run uses; ``bf16_supported`` (ignored on the CPU): the GPU computes bfloat16.
     ValueError: an unknown request, ``fp16`` on the CPU (no gradient scaling there), or ``bf16`` on a
     GPU without bfloat16."""
-    if requested not in PRECISIONS:
-        raise ValueError(f"precision: expected one of {PRECISIONS}, got {requested!r}")
+    check_choice("precision", requested, PRECISIONS)
     if device_type not in ("cuda", "cpu"):
         raise ValueError(f"precision: expected device type 'cuda' or 'cpu', got {device_type!r}")
     if requested == "auto":
