@@ -68,6 +68,7 @@ from kittiprep.io.layout import META_NAME, VELODYNE_FILTERED, SynthRoot, depth_m
 from kittiprep.lidar_maps import DEFAULT_OCCLUSION_METHOD, ProjectionSpec
 from pipelines import ablation_table as tables
 from pipelines import steps
+from pipelines.ablation_curve import curve_figure, curve_table, order_sentence, read_curve
 from pipelines.ablation_rows import BUDGET, ROW, STUDIES, Row, run_name, train_options
 from pipelines.report import write_report
 from pipelines.stages import ANY, Pipeline, RunFlags, Stage, command, parse, pipeline_lock
@@ -249,20 +250,22 @@ def write_table(
     sections.append((heading, reading))
     paired_tests = tables.paired_table(tables.claim_tests(rows, study.claims, test=tables.paired))
     sections.append(("Seed-matched comparisons (a second reading)", SEED_MATCHED + "\n\n" + paired_tests))
-    curve_runs = {n: [tables.read_curve(p) for m, p in curves if m == n] for n in dict.fromkeys(n for n, _ in curves)}
+    curve_runs: dict[str, list[dict[int, float]]] = {}
+    for name, path in curves:
+        curve_runs.setdefault(name, []).append(read_curve(path))
     if curve_runs:
-        figure = tables.curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
+        figure = curve_figure(curve_runs, work / "ablation_curve.png", budget=args.steps)
         curve_text = (
             f"{', '.join(curve_runs)} trained for {args.curve_steps} steps (seeds {list(args.curve_seeds)}, otherwise the ablation's "
             f"settings), held-out Abs Rel every {args.curve_every} steps (the held-out drives' annotated maps at "
-            f"{args.height}x{args.width}, Garg crop). {tables.order_sentence(curve_runs)}\n\n"
-            f"![learning curve]({figure.name})\n\n" + tables.curve_table(curve_runs)
+            f"{args.height}x{args.width}, Garg crop). {order_sentence(curve_runs)}\n\n"
+            f"![learning curve]({figure.name})\n\n" + curve_table(curve_runs)
         )
         sections.append(("Learning curve", curve_text))
-    at_budget = {name: [tables.read_curve(j) for n, _, _, j in results if n == name] for name in rows}
+    at_budget = {name: [read_curve(j) for n, _, _, j in results if n == name] for name in rows}
     validation = (
         "Held-out Abs Rel (annotated maps at the training resolution) at a quarter, half, three quarters and "
-        "the end of every run, mean ± std over seeds.\n\n" + tables.curve_table(at_budget)
+        "the end of every run, mean ± std over seeds.\n\n" + curve_table(at_budget)
     )
     sections.append(("Validation during the ablation's runs", validation))
     sections += [(f"Held-out metrics {label}", tables.metrics_table(rows, region)) for region, label in tables.REGIONS]

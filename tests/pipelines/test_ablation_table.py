@@ -9,23 +9,18 @@ import numpy as np
 import pytest
 
 from kitbase.metrics import METRIC_NAMES
+from pipelines.ablation_curve import common_steps, curve_table, order_sentence, order_settles, read_curve, summary
 from pipelines.ablation_rows import CLAIMS, ROW, ROWS, STUDIES, Study, run_name, train_options
 from pipelines.ablation_table import (
     Claim,
     claim_tests,
     claims_table,
-    common_steps,
-    curve_table,
     metrics_table,
-    order_sentence,
-    order_settles,
     paired,
     paired_table,
     per_seed_table,
     q_values,
-    read_curve,
     spread,
-    summary,
     values,
     welch,
 )
