@@ -62,11 +62,12 @@ class TrainResult:
 def write_config(config: TrainConfig, served_from: tuple[int, int] | None = None) -> Path:
     """Write ``config.json`` atomically; ``served_from``: the samples' own (height, width) when the run
     resizes them on loading (:data:`SERVED_FROM`)."""
+    path = config.out / CONFIG_NAME
     record = config.to_dict()
     if served_from is not None:
         record[SERVED_FROM] = {"height": served_from[0], "width": served_from[1]}
-    write_text_atomic(config.out / CONFIG_NAME, json.dumps(record, indent=2) + "\n", durable=True)
-    return config.out / CONFIG_NAME
+    write_text_atomic(path, json.dumps(record, indent=2) + "\n", durable=True)
+    return path
 
 
 def read_config(run_dir: str | os.PathLike) -> TrainConfig:
