@@ -178,14 +178,14 @@ def run_verify(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    stages = (
-        ("project", "project Velodyne scans into the rectified cameras (KITTI velodyne_raw maps)"),
-        ("audit-occlusions", "measure and flag occlusion artifacts of projected raw LiDAR against annotated maps"),
-        ("cache", "build the HDF5 cache of stereo images and inverse-depth targets the trainer reads"),
-    )
-    configs = ((ProjectConfig, ProjectCommand, run_project), (AuditConfig, AuditCommand, run_audit))
-    configs += ((CacheConfig, CacheCommand, run_cache),)
-    for (name, summary), (config, command, run) in zip(stages, configs):
+    project = "project Velodyne scans into the rectified cameras (KITTI velodyne_raw maps)"
+    audit = "measure and flag occlusion artifacts of projected raw LiDAR against annotated maps"
+    cache = "build the HDF5 cache of stereo images and inverse-depth targets the trainer reads"
+    for name, summary, config, command, run in (
+        ("project", project, ProjectConfig, ProjectCommand, run_project),
+        ("audit-occlusions", audit, AuditConfig, AuditCommand, run_audit),
+        ("cache", cache, CacheConfig, CacheCommand, run_cache),
+    ):
         p = sub.add_parser(name, help=summary)
         add_config_options(p, config, exclusive=(SELECTION,) if config is CacheConfig else ())
         add_projection_options(p)
